@@ -1,0 +1,45 @@
+cmake_minimum_required(VERSION 3.22)
+project(rsp VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo)
+endif()
+
+option(RSP_WERROR "Treat compiler warnings as errors (CI)" OFF)
+option(RSP_SANITIZE "Build with AddressSanitizer + UBSan" OFF)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+# One place for the warning flags of every RSP target.
+function(rsp_set_warnings target)
+  target_compile_options(${target} PRIVATE -Wall -Wextra -Wpedantic)
+  if(RSP_WERROR)
+    target_compile_options(${target} PRIVATE -Werror)
+  endif()
+endfunction()
+
+if(RSP_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=all)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.3 REQUIRED CONFIG)
+find_package(spdlog REQUIRED CONFIG)
+find_package(GTest REQUIRED CONFIG)
+
+enable_testing()
+include(GoogleTest)
+
+# Tests find ../shared through this path (the project's sibling folder by default).
+set(RSP_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "Read-only shared data folder")
+
+add_subdirectory(core)
+add_subdirectory(clients)
+add_subdirectory(tests)

@@ -1,0 +1,133 @@
+#include "clients/eval/eval_command.h"
+
+#include <fstream>
+#include <map>
+#include <optional>
+
+#include "clients/eval/eval_report.h"
+#include "core/eval/experiment.h"
+
+namespace rsp::clients {
+namespace {
+
+constexpr char kUsage[] = R"(usage: rsp-eval [options]
+Runs a simulated SLAM experiment in process and prints the paper's accuracy/timing table.
+
+  --scenario NAME        case-study-one (default), loop-4x4, generated-N (N landmarks)
+  --algorithm NAME       ekf (default)
+  --seed N               simulator seed (default 1)
+  --laps N               override the scenario's lap count
+  --range-sigma M        laser range noise per beam, metres (default: scenario's, 0.01)
+  --max-range M          usable laser range, metres (default: scenario's)
+  --wheel-sigma S        wheel error, metres per sqrt(metre) (default 0.002)
+  --kappa K              process noise tuning factor (paper Eq. 3, default 1)
+  --json FILE            also write every figure as a flat JSON object
+  --trajectory-csv FILE  write estimate, truth and dead reckoning per scan
+  --help                 this text
+)";
+
+std::optional<double> ParseNumber(const std::string& text) {
+  try {
+    size_t used = 0;
+    const double value = std::stod(text, &used);
+    if (used == text.size()) return value;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  std::map<std::string, std::string> flags = {{"--scenario", "case-study-one"},
+                                              {"--algorithm", "ekf"},
+                                              {"--seed", "1"}};
+  for (size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == "--help" || args[i] == "-h") {
+      out << kUsage;
+      return 0;
+    }
+    static const char* kKnown[] = {"--scenario", "--algorithm", "--seed",  "--laps",
+                                   "--range-sigma", "--max-range", "--wheel-sigma", "--kappa",
+                                   "--json",     "--trajectory-csv"};
+    if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
+      err << "rsp-eval: unknown option '" << args[i] << "'\n" << kUsage;
+      return 2;
+    }
+    if (i + 1 >= args.size()) {
+      err << "rsp-eval: option " << args[i] << " needs a value\n";
+      return 2;
+    }
+    flags[args[i]] = args[i + 1];
+    ++i;
+  }
+  auto number = [&](const std::string& flag) -> std::optional<double> {
+    const auto it = flags.find(flag);
+    if (it == flags.end()) return std::nullopt;
+    return ParseNumber(it->second);
+  };
+  for (const char* flag : {"--seed", "--laps", "--range-sigma", "--max-range", "--wheel-sigma",
+                           "--kappa"}) {
+    if (flags.count(flag) && !number(flag)) {
+      err << "rsp-eval: " << flag << " needs a number, got '" << flags[flag] << "'\n";
+      return 2;
+    }
+  }
+
+  const uint64_t seed = static_cast<uint64_t>(*number("--seed"));
+  auto scenario = core::sim::ScenarioByName(flags["--scenario"], seed);
+  if (!scenario) {
+    err << "rsp-eval: unknown scenario '" << flags["--scenario"] << "'\n";
+    return 2;
+  }
+  const auto algorithm = core::ParseAlgorithm(flags["--algorithm"]);
+  if (!algorithm) {
+    err << "rsp-eval: unknown algorithm '" << flags["--algorithm"] << "'\n";
+    return 2;
+  }
+  if (auto laps = number("--laps")) scenario->laps = static_cast<int>(*laps);
+  if (auto sigma = number("--range-sigma")) scenario->laser.range_sigma_m = *sigma;
+  if (auto range = number("--max-range")) scenario->laser.max_range_m = *range;
+  core::sim::SimulatorOptions simulator;
+  if (auto wheel = number("--wheel-sigma")) simulator.wheel_sigma_per_sqrt_m = *wheel;
+  core::PipelineOptions options = core::DefaultPipelineOptions(*scenario);
+  options.algorithm = *algorithm;
+  if (auto kappa = number("--kappa")) options.motion.noise.kappa = *kappa;
+
+  core::ExperimentResult result;
+  const core::Status status =
+      core::RunSimulatedExperiment(*scenario, simulator, options, seed, &result);
+  if (!status.ok()) {
+    err << "rsp-eval: " << status.message() << "\n";
+    return 1;
+  }
+  const RunDescription run{scenario->name,
+                           core::AlgorithmName(*algorithm),
+                           seed,
+                           scenario->laps,
+                           scenario->laser.range_sigma_m,
+                           scenario->laser.max_range_m,
+                           simulator.wheel_sigma_per_sqrt_m};
+  const auto rows = BuildReport(run, result);
+  out << "RSP evaluation (in process)\n";
+  PrintReport(rows, out);
+  if (flags.count("--json")) {
+    std::ofstream file(flags["--json"]);
+    WriteJson(rows, file);
+    if (!file) {
+      err << "rsp-eval: cannot write " << flags["--json"] << "\n";
+      return 1;
+    }
+  }
+  if (flags.count("--trajectory-csv")) {
+    std::ofstream file(flags["--trajectory-csv"]);
+    WriteTrajectoryCsv(result, file);
+    if (!file) {
+      err << "rsp-eval: cannot write " << flags["--trajectory-csv"] << "\n";
+      return 1;
+    }
+  }
+  return 0;
+}
+
+}  // namespace rsp::clients

@@ -1,0 +1,109 @@
+#include "clients/eval/eval_report.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <iomanip>
+
+namespace rsp::clients {
+namespace {
+
+std::string Format(double value, int decimals) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
+  return buffer;
+}
+
+std::string Milliseconds(const core::StageTime& stage) { return Format(stage.mean_s() * 1e3, 4); }
+
+}  // namespace
+
+std::vector<ReportRow> BuildReport(const RunDescription& run, const core::ExperimentResult& result) {
+  const auto& t = result.trajectory;
+  const auto& m = result.map;
+  const auto& times = result.stage_times;
+  const double ratio = t.final_error_m > 0.0 ? t.dead_reckoning_final_error_m / t.final_error_m : 0.0;
+  int tentative = 0;
+  for (const auto& landmark : result.final_estimate.landmarks) {
+    tentative += landmark.status == core::LandmarkStatus::kTentative;
+  }
+  return {
+      {"scenario", run.scenario, false},
+      {"algorithm", run.algorithm, false},
+      {"seed", std::to_string(run.seed)},
+      {"laps", std::to_string(run.laps)},
+      {"duration_s", Format(result.duration_s, 1)},
+      {"distance_m", Format(result.distance_m, 2)},
+      {"odometry_samples", std::to_string(result.counts.odometry)},
+      {"scans", std::to_string(result.counts.scans)},
+      {"laser_range_sigma_m", Format(run.laser_range_sigma_m, 4)},
+      {"laser_max_range_m", Format(run.laser_max_range_m, 2)},
+      {"wheel_sigma_per_sqrt_m", Format(run.wheel_sigma_per_sqrt_m, 4)},
+      {"mean_abs_error_m", Format(t.mean_abs_error_m, 4)},
+      {"std_abs_error_m", Format(t.std_abs_error_m, 4)},
+      {"max_abs_error_m", Format(t.max_abs_error_m, 4)},
+      {"ate_rmse_m", Format(t.ate_rmse_m, 4)},
+      {"final_error_m", Format(t.final_error_m, 4)},
+      {"mean_heading_error_deg", Format(t.mean_heading_error_deg, 3)},
+      {"max_heading_error_deg", Format(t.max_heading_error_deg, 3)},
+      {"dead_reckoning_mean_error_m", Format(t.dead_reckoning_mean_error_m, 4)},
+      {"dead_reckoning_max_error_m", Format(t.dead_reckoning_max_error_m, 4)},
+      {"dead_reckoning_final_error_m", Format(t.dead_reckoning_final_error_m, 4)},
+      {"dead_reckoning_to_slam_final_error_ratio", Format(ratio, 1)},
+      {"true_landmarks", std::to_string(m.true_landmarks)},
+      {"landmarks_mapped", std::to_string(m.landmarks_mapped)},
+      {"landmarks_matched", std::to_string(m.landmarks_matched)},
+      {"missed_landmarks", std::to_string(m.missed_landmarks)},
+      {"false_landmarks", std::to_string(m.false_landmarks)},
+      {"doubled_landmarks", std::to_string(m.doubled_landmarks)},
+      {"tentative_landmarks", std::to_string(tentative)},
+      {"landmark_mean_error_m", Format(m.mean_error_m, 4)},
+      {"landmark_max_error_m", Format(m.max_error_m, 4)},
+      {"landmark_rmse_m", Format(m.rmse_m, 4)},
+      {"observations", std::to_string(result.counts.observations)},
+      {"matched_observations", std::to_string(result.counts.matched)},
+      {"landmarks_promoted", std::to_string(result.maintenance.promoted)},
+      {"tentative_dropped", std::to_string(result.maintenance.dropped_tentative)},
+      {"landmarks_dropped", std::to_string(result.maintenance.dropped_confirmed)},
+      {"extraction_mean_ms", Milliseconds(times.extraction)},
+      {"prediction_mean_ms", Milliseconds(times.prediction)},
+      {"association_mean_ms", Milliseconds(times.association)},
+      {"update_mean_ms", Milliseconds(times.update)},
+      {"maintenance_mean_ms", Milliseconds(times.maintenance)},
+      {"wall_time_s", Format(result.wall_time_s, 2)},
+  };
+}
+
+void PrintReport(const std::vector<ReportRow>& rows, std::ostream& out) {
+  size_t width = 0;
+  for (const auto& row : rows) width = std::max(width, row.key.size());
+  for (const auto& row : rows) {
+    out << "  " << std::left << std::setw(static_cast<int>(width) + 2) << row.key << row.text
+        << "\n";
+  }
+}
+
+void WriteJson(const std::vector<ReportRow>& rows, std::ostream& out) {
+  out << "{\n";
+  for (size_t i = 0; i < rows.size(); ++i) {
+    out << "  \"" << rows[i].key << "\": ";
+    if (rows[i].numeric) {
+      out << rows[i].text;
+    } else {
+      out << '"' << rows[i].text << '"';  // Keys and names are plain identifiers: no escaping.
+    }
+    out << (i + 1 < rows.size() ? ",\n" : "\n");
+  }
+  out << "}\n";
+}
+
+void WriteTrajectoryCsv(const core::ExperimentResult& result, std::ostream& out) {
+  out << "time_s,est_x,est_y,est_theta,true_x,true_y,true_theta,dr_x,dr_y,dr_theta\n";
+  out << std::fixed << std::setprecision(5);
+  for (const auto& s : result.samples) {
+    out << s.time << ',' << s.estimate.x << ',' << s.estimate.y << ',' << s.estimate.theta << ','
+        << s.truth.x << ',' << s.truth.y << ',' << s.truth.theta << ',' << s.dead_reckoning.x << ','
+        << s.dead_reckoning.y << ',' << s.dead_reckoning.theta << '\n';
+  }
+}
+
+}  // namespace rsp::clients

@@ -1,0 +1,43 @@
+#ifndef RSP_CLIENTS_EVAL_EVAL_REPORT_H_
+#define RSP_CLIENTS_EVAL_EVAL_REPORT_H_
+
+#include <ostream>
+#include <string>
+#include <vector>
+
+#include "core/eval/experiment.h"
+
+namespace rsp::clients {
+
+// One figure of the report under a stable key (the JSON key), with its printed text.
+struct ReportRow {
+  std::string key;
+  std::string text;
+  bool numeric = true;
+};
+
+// What was run, for the report's header rows.
+struct RunDescription {
+  std::string scenario;
+  std::string algorithm;
+  uint64_t seed = 0;
+  int laps = 0;
+  double laser_range_sigma_m = 0.0;
+  double laser_max_range_m = 0.0;
+  double wheel_sigma_per_sqrt_m = 0.0;
+};
+
+std::vector<ReportRow> BuildReport(const RunDescription& run, const core::ExperimentResult& result);
+
+// The table a person reads: key, value, aligned.
+void PrintReport(const std::vector<ReportRow>& rows, std::ostream& out);
+
+// A flat JSON object of every row (numbers unquoted).
+void WriteJson(const std::vector<ReportRow>& rows, std::ostream& out);
+
+// time, estimate, truth and dead-reckoning poses per sample.
+void WriteTrajectoryCsv(const core::ExperimentResult& result, std::ostream& out);
+
+}  // namespace rsp::clients
+
+#endif  // RSP_CLIENTS_EVAL_EVAL_REPORT_H_

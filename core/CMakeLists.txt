@@ -1,0 +1,37 @@
+# rsp_core: the SLAM pipeline. Depends on Eigen only (no gRPC, no protobuf).
+add_library(rsp_core
+  association/associations.cc
+  eval/experiment.cc
+  eval/metrics.cc
+  filter/ekf_slam.cc
+  map/map_maintenance.cc
+  motion/motion_models.cc
+  observation/range_bearing_model.cc
+  pipeline/slam_pipeline.cc
+  sensor/cylinder_extractor.cc
+  sensor/laser_options.cc
+  sensor/odometry_tracker.cc
+  sim/scenario.cc
+  sim/simulator.cc
+  sim/world.cc
+)
+target_include_directories(rsp_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rsp_core PUBLIC Eigen3::Eigen)
+rsp_set_warnings(rsp_core)
+
+# Unit tests, beside the code they test.
+add_executable(rsp_core_tests
+  association/associations_test.cc
+  eval/metrics_test.cc
+  filter/ekf_slam_test.cc
+  map/map_maintenance_test.cc
+  motion/motion_models_test.cc
+  observation/range_bearing_model_test.cc
+  pipeline/slam_pipeline_test.cc
+  sensor/cylinder_extractor_test.cc
+  sensor/odometry_tracker_test.cc
+  sim/simulator_test.cc
+)
+target_link_libraries(rsp_core_tests PRIVATE rsp_core GTest::gtest_main GTest::gmock)
+rsp_set_warnings(rsp_core_tests)
+gtest_discover_tests(rsp_core_tests DISCOVERY_TIMEOUT 60)

@@ -1,0 +1,58 @@
+#include "core/eval/experiment.h"
+
+#include <chrono>
+
+namespace rsp::core {
+
+PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario) {
+  PipelineOptions options;
+  options.laser = scenario.laser;
+  options.association.search_radius_m = scenario.laser.max_range_m + 0.5;
+  return options;
+}
+
+Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::SimulatorOptions& simulator,
+                              const PipelineOptions& options, uint64_t seed,
+                              ExperimentResult* result) {
+  RSP_RETURN_IF_ERROR(simulator.Validate());
+  const auto start = std::chrono::steady_clock::now();
+  std::unique_ptr<SlamPipeline> pipeline;
+  PoseEstimate initial;
+  initial.pose = scenario.initial_pose;
+  initial.covariance = Eigen::Matrix3d::Identity() * 1e-8;
+  RSP_RETURN_IF_ERROR(SlamPipeline::Create(options, initial, &pipeline));
+
+  *result = ExperimentResult();
+  sim::Simulator sim(scenario, simulator, seed);
+  sim::SimulationStep step;
+  std::optional<Pose2> odometry_origin;  // Dead reckoning: odometry mapped onto the start pose.
+  Pose2 previous_truth = scenario.initial_pose;
+  while (sim.Next(&step)) {
+    if (!odometry_origin) odometry_origin = step.odometry.pose;
+    result->distance_m += (step.true_pose.translation() - previous_truth.translation()).norm();
+    previous_truth = step.true_pose;
+    if (step.scan) RSP_RETURN_IF_ERROR(pipeline->AddScan(*step.scan));
+    RSP_RETURN_IF_ERROR(pipeline->AddOdometry(step.odometry));
+    if (step.scan) {
+      // The scan's update ran inside AddOdometry, at the scan's time; compare at this tick.
+      const Pose2 origin_T_now = odometry_origin->Inverse().Compose(step.odometry.pose);
+      result->samples.push_back({step.time, pipeline->pose().pose, step.true_pose,
+                                 scenario.initial_pose.Compose(origin_T_now)});
+    }
+    result->duration_s = step.time;
+  }
+  pipeline->Flush();
+  result->final_estimate = pipeline->Estimate();
+  result->trajectory = EvaluateTrajectory(result->samples);
+  std::vector<Eigen::Vector2d> truth;
+  for (const auto& cylinder : scenario.world.cylinders) truth.push_back(cylinder.center);
+  result->map = EvaluateMap(result->final_estimate.landmarks, truth, 0.3);
+  result->stage_times = pipeline->stage_times();
+  result->counts = pipeline->counts();
+  result->maintenance = pipeline->maintenance_counts();
+  result->wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return Status::Ok();
+}
+
+}  // namespace rsp::core

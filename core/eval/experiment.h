@@ -1,0 +1,37 @@
+#ifndef RSP_CORE_EVAL_EXPERIMENT_H_
+#define RSP_CORE_EVAL_EXPERIMENT_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "core/eval/metrics.h"
+#include "core/pipeline/slam_pipeline.h"
+#include "core/sim/simulator.h"
+
+namespace rsp::core {
+
+// A simulated experiment run in process: scenario + simulator + pipeline, scored against truth.
+struct ExperimentResult {
+  TrajectoryAccuracy trajectory;
+  MapAccuracy map;
+  std::vector<TrajectorySample> samples;  // One per scan, after its update.
+  SlamEstimate final_estimate;
+  StageTimes stage_times;
+  PipelineCounts counts;
+  MapMaintenanceCounts maintenance;
+  double duration_s = 0.0;      // Simulated robot time.
+  double distance_m = 0.0;      // Distance driven (ground truth).
+  double wall_time_s = 0.0;     // Time the whole run took here.
+};
+
+// The pipeline options matching a scenario's laser (the rest at their defaults).
+PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario);
+
+// Runs the scenario through a pipeline built from `options`. Fails only on invalid options.
+Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::SimulatorOptions& simulator,
+                              const PipelineOptions& options, uint64_t seed,
+                              ExperimentResult* result);
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_EVAL_EXPERIMENT_H_

@@ -1,0 +1,185 @@
+// EKF SLAM step functions. Symbols (Dissanayake et al. 2001; Thrun et al. 2005, ch. 10):
+//   x   state (robot pose then landmarks), P its covariance, n = 3 + 2N its dimension
+//   F   motion Jacobian of the robot pose, Q process noise (paper Eq. 3)
+//   H   measurement Jacobian (2 rows per observation), R measurement noise, S = H P H^T + R
+//   K   Kalman gain, nu innovation, G_r / G_z Jacobians of the landmark initialisation
+#include "core/filter/ekf_slam.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Dense>
+#include <cassert>
+
+namespace rsp::core {
+
+EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
+                 const MotionNoiseOptions& noise, const RangeBearingModel& sensor)
+    : motion_model_(std::move(motion_model)), noise_(noise), sensor_(sensor) {
+  Reserve(3 + 2 * 16);
+  x_.head<3>() = initial.pose.vector();
+  P_.topLeftCorner<3, 3>() = initial.covariance;
+}
+
+void EkfSlam::Reserve(int dimension) {
+  const int capacity = static_cast<int>(x_.size());
+  if (dimension <= capacity) return;
+  const int new_capacity = std::max(dimension, 2 * capacity);
+  const int n = capacity == 0 ? 0 : this->dimension();
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(new_capacity);
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(new_capacity, new_capacity);
+  x.head(n) = x_.head(n);
+  P.topLeftCorner(n, n) = P_.topLeftCorner(n, n);
+  x_.swap(x);
+  P_.swap(P);
+}
+
+int EkfSlam::StateIndex(int64_t landmark_id) const {
+  const auto it = slot_of_id_.find(landmark_id);
+  assert(it != slot_of_id_.end());
+  return 3 + 2 * it->second;
+}
+
+void EkfSlam::Predict(const Increment& increment, double dt) {
+  const int n = dimension();
+  const MotionStep step = motion_model_->Apply(robot(), increment);
+  const Eigen::Matrix3d F = step.J_pose;
+  x_.head<3>() = step.pose.vector();
+  // Only the robot rows and columns change: O(N).
+  auto P = P_.topLeftCorner(n, n);
+  P.topLeftCorner<3, 3>() =
+      F * P.topLeftCorner<3, 3>() * F.transpose() + ProcessNoise(step, increment, dt, noise_);
+  if (n > 3) {
+    P.topRightCorner(3, n - 3) = F * P.topRightCorner(3, n - 3);
+    P.bottomLeftCorner(n - 3, 3) = P.topRightCorner(3, n - 3).transpose();
+  }
+}
+
+void EkfSlam::Update(const std::vector<RangeBearing>& observations,
+                     const std::vector<Match>& matches) {
+  if (matches.empty()) return;
+  const int n = dimension();
+  const int m = 2 * static_cast<int>(matches.size());
+  auto P = P_.topLeftCorner(n, n);
+  const Pose2 pose = robot();
+
+  // H is sparse: each observation's two rows touch the robot and one landmark. PHt = P H^T is
+  // gathered from those columns, so the cost is O(n m), not O(n^2 m).
+  std::vector<Eigen::Matrix<double, 2, 3>> H_robot(matches.size());
+  std::vector<Eigen::Matrix2d> H_landmark(matches.size());
+  std::vector<int> index(matches.size());
+  Eigen::VectorXd nu(m);
+  Eigen::MatrixXd R = Eigen::MatrixXd::Zero(m, m);
+  Eigen::MatrixXd PHt(n, m);
+  for (size_t j = 0; j < matches.size(); ++j) {
+    const RangeBearing& z = observations[matches[j].observation];
+    index[j] = StateIndex(matches[j].landmark_id);
+    const Eigen::Vector2d z_hat =
+        sensor_.Predict(pose, x_.segment<2>(index[j]), &H_robot[j], &H_landmark[j]);
+    nu.segment<2>(2 * j) << z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y());
+    R.block<2, 2>(2 * j, 2 * j) = z.covariance;
+    PHt.middleCols<2>(2 * j) = P.leftCols<3>() * H_robot[j].transpose() +
+                               P.middleCols<2>(index[j]) * H_landmark[j].transpose();
+  }
+  Eigen::MatrixXd S = R;
+  for (size_t j = 0; j < matches.size(); ++j) {
+    S.middleRows<2>(2 * j) += H_robot[j] * PHt.topRows<3>() + H_landmark[j] * PHt.middleRows<2>(index[j]);
+  }
+  S = 0.5 * (S + S.transpose());
+  const Eigen::LLT<Eigen::MatrixXd> llt(S);
+  if (llt.info() != Eigen::Success) return;  // S is PD whenever P is PSD and R is PD.
+
+  // x += K nu with K = PHt S^-1; P -= K S K^T = W W^T with W = PHt L^-T: one symmetric rank-m
+  // update of the lower triangle, then mirrored.
+  x_.head(n) += PHt * llt.solve(nu);
+  x_(2) = WrapAngle(x_(2));
+  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
+  P.selfadjointView<Eigen::Lower>().rankUpdate(W, -1.0);
+  for (int col = 1; col < n; ++col) {
+    P.col(col).head(col) = P.row(col).head(col).transpose();
+  }
+  for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
+}
+
+int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
+  const int n = dimension();
+  Reserve(n + 2);
+  Eigen::Matrix<double, 2, 3> G_r;
+  Eigen::Matrix2d G_z;
+  const Eigen::Vector2d l =
+      sensor_.Invert(robot(), {observation.range, observation.bearing}, &G_r, &G_z);
+  x_.segment<2>(n) = l;
+  // Full cross-covariance with the robot and every landmark: P_l,: = G_r P_r,:.
+  P_.block(n, 0, 2, n) = G_r * P_.topLeftCorner(3, n);
+  P_.block(0, n, n, 2) = P_.block(n, 0, 2, n).transpose();
+  P_.block<2, 2>(n, n) = G_r * P_.topLeftCorner<3, 3>() * G_r.transpose() +
+                         G_z * observation.covariance * G_z.transpose();
+  const int64_t id = next_id_++;
+  slot_of_id_[id] = static_cast<int>(landmarks_.size());
+  landmarks_.push_back({id, observation.known_id, 1});
+  if (observation.known_id != kNoKnownId) id_of_known_id_[observation.known_id] = id;
+  return id;
+}
+
+void EkfSlam::RemoveLandmark(int64_t landmark_id) {
+  const auto it = slot_of_id_.find(landmark_id);
+  if (it == slot_of_id_.end()) return;
+  const int n = dimension();
+  const int i = 3 + 2 * it->second;
+  const int tail = n - i - 2;
+  if (tail > 0) {
+    x_.segment(i, tail) = x_.segment(i + 2, tail).eval();
+    P_.block(i, 0, tail, n) = P_.block(i + 2, 0, tail, n).eval();
+    P_.block(0, i, n - 2, tail) = P_.block(0, i + 2, n - 2, tail).eval();
+  }
+  const int slot = it->second;
+  if (landmarks_[slot].known_id != kNoKnownId) id_of_known_id_.erase(landmarks_[slot].known_id);
+  landmarks_.erase(landmarks_.begin() + slot);
+  slot_of_id_.erase(it);
+  for (size_t k = slot; k < landmarks_.size(); ++k) slot_of_id_[landmarks_[k].id] = static_cast<int>(k);
+}
+
+std::vector<int64_t> EkfSlam::LandmarksNearSensor(double radius) const {
+  const Eigen::Vector2d sensor_position = robot().TransformPoint(sensor_.robot_T_sensor().translation());
+  const double radius2 = radius * radius;
+  std::vector<int64_t> near;
+  for (size_t k = 0; k < landmarks_.size(); ++k) {
+    if ((x_.segment<2>(3 + 2 * k) - sensor_position).squaredNorm() <= radius2) {
+      near.push_back(landmarks_[k].id);
+    }
+  }
+  return near;
+}
+
+std::optional<int64_t> EkfSlam::FindByKnownId(int64_t known_id) const {
+  const auto it = id_of_known_id_.find(known_id);
+  if (it == id_of_known_id_.end()) return std::nullopt;
+  return it->second;
+}
+
+LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
+  const int i = StateIndex(landmark_id);
+  Eigen::Matrix<double, 2, 3> H_r;
+  Eigen::Matrix2d H_l;
+  LandmarkPrediction prediction;
+  prediction.landmark_id = landmark_id;
+  prediction.z_hat = sensor_.Predict(robot(), x_.segment<2>(i), &H_r, &H_l);
+  const Eigen::Matrix<double, 2, 3> P_lr = P_.block<2, 3>(i, 0);
+  prediction.covariance = H_r * P_.topLeftCorner<3, 3>() * H_r.transpose() +
+                          H_r * P_lr.transpose() * H_l.transpose() +
+                          H_l * P_lr * H_r.transpose() + H_l * P_.block<2, 2>(i, i) * H_l.transpose();
+  return prediction;
+}
+
+PoseEstimate EkfSlam::pose() const { return {robot(), P_.topLeftCorner<3, 3>()}; }
+
+std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
+  std::vector<LandmarkEstimate> out;
+  out.reserve(landmarks_.size());
+  for (size_t k = 0; k < landmarks_.size(); ++k) {
+    const int i = 3 + 2 * static_cast<int>(k);
+    out.push_back({landmarks_[k].id, landmarks_[k].known_id, x_.segment<2>(i),
+                   P_.block<2, 2>(i, i), LandmarkStatus::kConfirmed, landmarks_[k].sightings});
+  }
+  return out;
+}
+
+}  // namespace rsp::core

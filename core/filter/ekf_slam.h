@@ -1,0 +1,66 @@
+#ifndef RSP_CORE_FILTER_EKF_SLAM_H_
+#define RSP_CORE_FILTER_EKF_SLAM_H_
+
+#include <Eigen/Core>
+#include <memory>
+#include <unordered_map>
+#include <vector>
+
+#include "core/filter/slam_filter.h"
+#include "core/motion/motion_model.h"
+#include "core/observation/range_bearing_model.h"
+
+namespace rsp::core {
+
+// EKF SLAM (Dissanayake et al. 2001) over the state x = (x_r, y_r, theta_r, l1x, l1y, ...).
+// Invariants: P is symmetric positive semi-definite, (3 + 2N) x (3 + 2N); theta_r is wrapped.
+// x_ and P_ keep spare capacity so adding a landmark costs O(N) amortised, not a reallocation.
+class EkfSlam : public SlamFilter {
+ public:
+  EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
+          const MotionNoiseOptions& noise, const RangeBearingModel& sensor);
+
+  void Predict(const Increment& increment, double dt) override;
+  void Update(const std::vector<RangeBearing>& observations,
+              const std::vector<Match>& matches) override;
+  int64_t AddLandmark(const RangeBearing& observation) override;
+  void RemoveLandmark(int64_t landmark_id) override;
+
+  std::vector<int64_t> LandmarksNearSensor(double radius) const override;
+  std::optional<int64_t> FindByKnownId(int64_t known_id) const override;
+  LandmarkPrediction PredictObservation(int64_t landmark_id) const override;
+
+  PoseEstimate pose() const override;
+  std::vector<LandmarkEstimate> landmarks() const override;
+  int landmark_count() const override { return static_cast<int>(landmarks_.size()); }
+
+  // The full state and covariance, for tests and diagnostics.
+  Eigen::VectorXd state() const { return x_.head(dimension()); }
+  Eigen::MatrixXd covariance() const { return P_.topLeftCorner(dimension(), dimension()); }
+
+ private:
+  struct Landmark {
+    int64_t id;
+    int64_t known_id;
+    int sightings;
+  };
+
+  int dimension() const { return 3 + 2 * landmark_count(); }
+  int StateIndex(int64_t landmark_id) const;
+  Pose2 robot() const { return Pose2::FromVector(x_.head<3>()); }
+  void Reserve(int dimension);
+
+  std::shared_ptr<const MotionModel> motion_model_;
+  MotionNoiseOptions noise_;
+  RangeBearingModel sensor_;
+  Eigen::VectorXd x_;
+  Eigen::MatrixXd P_;
+  std::vector<Landmark> landmarks_;  // In state order: landmark k sits at 3 + 2k.
+  std::unordered_map<int64_t, int> slot_of_id_;
+  std::unordered_map<int64_t, int64_t> id_of_known_id_;
+  int64_t next_id_ = 1;
+};
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_FILTER_EKF_SLAM_H_

@@ -1,0 +1,125 @@
+#include "core/map/map_maintenance.h"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_set>
+
+#include "core/common/validate.h"
+
+namespace rsp::core {
+
+Status MapMaintenanceOptions::Validate() const {
+  if (promote_after_sightings < 1) {
+    return Status::InvalidArgument("maintenance.promote_after_sightings must be >= 1");
+  }
+  if (drop_tentative_after_misses < 1) {
+    return Status::InvalidArgument("maintenance.drop_tentative_after_misses must be >= 1");
+  }
+  if (drop_confirmed_after_misses < 0) {
+    return Status::InvalidArgument("maintenance.drop_confirmed_after_misses must be >= 0");
+  }
+  RSP_RETURN_IF_ERROR(CheckPositive(tentative_gate_m, "maintenance.tentative_gate_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(view_margin_m, "maintenance.view_margin_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(view_margin_rad, "maintenance.view_margin_rad"));
+  return Status::Ok();
+}
+
+MapMaintenance::MapMaintenance(const MapMaintenanceOptions& options, const LaserOptions& laser,
+                               const RangeBearingModel& sensor)
+    : options_(options), laser_(laser), sensor_(sensor) {}
+
+bool MapMaintenance::InView(const Eigen::Vector2d& z) const {
+  return z.x() > laser_.min_range_m + options_.view_margin_m &&
+         z.x() < laser_.max_range_m - options_.view_margin_m &&
+         std::abs(z.y()) < 0.5 * laser_.field_of_view_rad - options_.view_margin_rad;
+}
+
+void MapMaintenance::CountConfirmedMisses(const Association& association, SlamFilter* filter) {
+  std::unordered_set<int64_t> seen;
+  for (const auto& match : association.matches) {
+    seen.insert(match.landmark_id);
+    confirmed_misses_.erase(match.landmark_id);
+  }
+  if (options_.drop_confirmed_after_misses == 0) return;
+  for (const int64_t id : filter->LandmarksNearSensor(laser_.max_range_m)) {
+    if (seen.count(id) || !InView(filter->PredictObservation(id).z_hat)) continue;
+    if (++confirmed_misses_[id] >= options_.drop_confirmed_after_misses) {
+      filter->RemoveLandmark(id);
+      confirmed_misses_.erase(id);
+      ++counts_.dropped_confirmed;
+    }
+  }
+}
+
+MapMaintenance::Tentative* MapMaintenance::FindTentative(const RangeBearing& observation,
+                                                         const Eigen::Vector2d& position) {
+  Tentative* best = nullptr;
+  double best_distance = options_.tentative_gate_m;
+  for (auto& candidate : tentative_) {
+    if (observation.known_id != kNoKnownId) {
+      if (candidate.known_id == observation.known_id) return &candidate;
+      continue;
+    }
+    const double distance = (candidate.position - position).norm();
+    if (distance < best_distance) {
+      best_distance = distance;
+      best = &candidate;
+    }
+  }
+  return best;
+}
+
+void MapMaintenance::Maintain(const std::vector<RangeBearing>& observations,
+                              const Association& association, SlamFilter* filter) {
+  CountConfirmedMisses(association, filter);
+
+  const PoseEstimate pose = filter->pose();
+  std::unordered_set<int64_t> sighted;
+  for (const int index : association.unmatched) {
+    const RangeBearing& observation = observations[index];
+    Eigen::Matrix<double, 2, 3> G_r;
+    Eigen::Matrix2d G_z;
+    const Eigen::Vector2d position =
+        sensor_.Invert(pose.pose, {observation.range, observation.bearing}, &G_r, &G_z);
+    const Eigen::Matrix2d covariance = G_r * pose.covariance * G_r.transpose() +
+                                       G_z * observation.covariance * G_z.transpose();
+    Tentative* candidate = FindTentative(observation, position);
+    if (candidate == nullptr) {
+      tentative_.push_back({next_tentative_id_--, observation.known_id, position, covariance, 0, 0});
+      candidate = &tentative_.back();
+    }
+    if (!sighted.insert(candidate->id).second) continue;  // Seen twice in one scan: not evidence.
+    ++candidate->sightings;
+    candidate->misses = 0;
+    // Running mean of the sightings; the filter re-initialises properly on promotion.
+    candidate->position += (position - candidate->position) / candidate->sightings;
+    candidate->covariance = covariance;
+    if (candidate->sightings >= options_.promote_after_sightings) {
+      filter->AddLandmark(observation);
+      ++counts_.promoted;
+      candidate->sightings = -1;  // Marks it for removal below.
+    }
+  }
+
+  auto expired = [&](Tentative& candidate) {
+    if (candidate.sightings < 0) return true;
+    if (sighted.count(candidate.id)) return false;
+    if (!InView(sensor_.Predict(pose.pose, candidate.position, nullptr, nullptr))) return false;
+    if (++candidate.misses < options_.drop_tentative_after_misses) return false;
+    ++counts_.dropped_tentative;
+    return true;
+  };
+  tentative_.erase(std::remove_if(tentative_.begin(), tentative_.end(), expired), tentative_.end());
+}
+
+std::vector<LandmarkEstimate> MapMaintenance::tentative() const {
+  std::vector<LandmarkEstimate> out;
+  out.reserve(tentative_.size());
+  for (const auto& candidate : tentative_) {
+    out.push_back({candidate.id, candidate.known_id, candidate.position, candidate.covariance,
+                   LandmarkStatus::kTentative, candidate.sightings});
+  }
+  return out;
+}
+
+}  // namespace rsp::core

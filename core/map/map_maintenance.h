@@ -1,0 +1,75 @@
+#ifndef RSP_CORE_MAP_MAP_MAINTENANCE_H_
+#define RSP_CORE_MAP_MAP_MAINTENANCE_H_
+
+#include <cstdint>
+#include <unordered_map>
+#include <vector>
+
+#include "core/association/data_association.h"
+#include "core/filter/slam_filter.h"
+#include "core/observation/range_bearing_model.h"
+#include "core/sensor/laser_options.h"
+
+namespace rsp::core {
+
+struct MapMaintenanceOptions {
+  int promote_after_sightings = 3;       // A tentative landmark joins the filter at this count.
+  int drop_tentative_after_misses = 3;   // In-view scans without a sighting before it is dropped.
+  double tentative_gate_m = 0.15;        // A new observation this close re-sights a tentative one.
+  int drop_confirmed_after_misses = 50;  // Consecutive in-view misses of a mapped landmark; 0: never.
+  double view_margin_m = 0.05;           // In view: inside the laser's range and field of view
+  double view_margin_rad = 0.05;         // by these margins.
+
+  Status Validate() const;
+};
+
+struct MapMaintenanceCounts {
+  int64_t promoted = 0;
+  int64_t dropped_tentative = 0;
+  int64_t dropped_confirmed = 0;
+};
+
+// Map maintenance (the paper's false and doubled features): observations that match nothing
+// become tentative landmarks outside the filter, so a spurious reading never moves the robot
+// estimate; a tentative landmark is promoted into the filter (initialised from its latest
+// observation, with full cross-covariance) after enough sightings, and dropped when it goes
+// unseen while in view. Mapped landmarks that stay unseen in view are removed as well.
+class MapMaintenance {
+ public:
+  MapMaintenance(const MapMaintenanceOptions& options, const LaserOptions& laser,
+                 const RangeBearingModel& sensor);
+
+  // Runs after the update of one scan.
+  void Maintain(const std::vector<RangeBearing>& observations, const Association& association,
+                SlamFilter* filter);
+
+  // Tentative landmarks, with status kTentative and ids distinct from the filter's (negative).
+  std::vector<LandmarkEstimate> tentative() const;
+  const MapMaintenanceCounts& counts() const { return counts_; }
+
+ private:
+  struct Tentative {
+    int64_t id;
+    int64_t known_id;
+    Eigen::Vector2d position;
+    Eigen::Matrix2d covariance;
+    int sightings;
+    int misses;
+  };
+
+  bool InView(const Eigen::Vector2d& z) const;
+  void CountConfirmedMisses(const Association& association, SlamFilter* filter);
+  Tentative* FindTentative(const RangeBearing& observation, const Eigen::Vector2d& position);
+
+  MapMaintenanceOptions options_;
+  LaserOptions laser_;
+  RangeBearingModel sensor_;
+  std::vector<Tentative> tentative_;
+  std::unordered_map<int64_t, int> confirmed_misses_;
+  int64_t next_tentative_id_ = -1;
+  MapMaintenanceCounts counts_;
+};
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_MAP_MAP_MAINTENANCE_H_

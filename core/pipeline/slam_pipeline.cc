@@ -1,0 +1,227 @@
+#include "core/pipeline/slam_pipeline.h"
+
+#include <Eigen/Dense>
+#include <cmath>
+
+#include "core/common/validate.h"
+#include "core/filter/ekf_slam.h"
+
+namespace rsp::core {
+
+std::optional<Algorithm> ParseAlgorithm(const std::string& name) {
+  if (name == "ekf") return Algorithm::kEkf;
+  return std::nullopt;
+}
+
+std::string AlgorithmName(Algorithm algorithm) {
+  switch (algorithm) {
+    case Algorithm::kEkf:
+      return "ekf";
+  }
+  return "unknown";
+}
+
+Status PipelineOptions::Validate() const {
+  RSP_RETURN_IF_ERROR(laser.Validate());
+  RSP_RETURN_IF_ERROR(extractor.Validate());
+  RSP_RETURN_IF_ERROR(motion.Validate());
+  RSP_RETURN_IF_ERROR(association.Validate());
+  RSP_RETURN_IF_ERROR(maintenance.Validate());
+  RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
+  if (max_pending_observation_sets < 0) {
+    return Status::InvalidArgument("max_pending_observation_sets must be >= 0");
+  }
+  return Status::Ok();
+}
+
+PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial) {
+  PipelineStages stages;
+  const RangeBearingModel sensor(options.laser.robot_T_sensor);
+  stages.extractor = std::make_unique<CylinderExtractor>(options.laser, options.extractor);
+  stages.motion_model = MakeMotionModel(options.motion);
+  stages.association = MakeDataAssociation(options.association);
+  switch (options.algorithm) {
+    case Algorithm::kEkf:
+      stages.filter =
+          std::make_unique<EkfSlam>(initial, stages.motion_model, options.motion.noise, sensor);
+      break;
+  }
+  stages.maintenance =
+      std::make_unique<MapMaintenance>(options.maintenance, options.laser, sensor);
+  return stages;
+}
+
+SlamPipeline::SlamPipeline(const PipelineOptions& options, PipelineStages stages)
+    : options_(options), stages_(std::move(stages)) {}
+
+Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& initial,
+                            std::unique_ptr<SlamPipeline>* pipeline) {
+  RSP_RETURN_IF_ERROR(options.Validate());
+  if (!initial.pose.IsFinite() || !initial.covariance.allFinite()) {
+    return Status::InvalidArgument("initial pose or covariance is not finite");
+  }
+  *pipeline = std::make_unique<SlamPipeline>(options, MakePipelineStages(options, initial));
+  return Status::Ok();
+}
+
+Status SlamPipeline::Reject(Status status) {
+  ++counts_.rejected_inputs;
+  return status;
+}
+
+Status SlamPipeline::AddOdometry(const OdometryPose& odometry) {
+  std::optional<Increment> increment;
+  if (Status status = odometry_.Add(odometry, &increment); !status.ok()) return Reject(status);
+  ++counts_.odometry;
+  if (!increment || !filter_time_) {
+    // The first pose only starts the clock; observations before it are applied without motion.
+    filter_time_ = odometry.time;
+    Flush();
+    return Status::Ok();
+  }
+  const double span = odometry.time - *filter_time_;
+  const Increment whole = *increment;
+  AdvanceTo(odometry.time, [&](double dt) {
+    const double fraction = span > 0.0 ? dt / span : 1.0;
+    return Increment{whole.distance * fraction, whole.dtheta * fraction};
+  });
+  return Status::Ok();
+}
+
+Status SlamPipeline::AddControl(const ControlInput& control) {
+  if (!std::isfinite(control.time) || !control.u.allFinite()) {
+    return Reject(Status::InvalidArgument("control time or value is not finite"));
+  }
+  if (last_control_ && control.time <= last_control_->time) {
+    return Reject(Status::FailedPrecondition("control time " + std::to_string(control.time) +
+                                             " does not advance past " +
+                                             std::to_string(last_control_->time)));
+  }
+  ++counts_.controls;
+  if (!last_control_ || !filter_time_) {
+    filter_time_ = control.time;
+    last_control_ = control;
+    Flush();
+    return Status::Ok();
+  }
+  const Eigen::Vector2d held = last_control_->u;  // A control holds until the next one.
+  last_control_ = control;
+  AdvanceTo(control.time,
+            [&](double dt) { return stages_.motion_model->ToIncrement(held, dt); });
+  return Status::Ok();
+}
+
+Status SlamPipeline::AddScan(const LaserScan& scan) {
+  if (!std::isfinite(scan.time)) return Reject(Status::InvalidArgument("scan time is not finite"));
+  ObservationSet observations;
+  {
+    ScopedStageTimer timer(&times_.extraction);
+    if (Status status = stages_.extractor->Extract(scan, &observations); !status.ok()) {
+      return Reject(status);
+    }
+  }
+  RSP_RETURN_IF_ERROR(AddObservations(observations));
+  ++counts_.scans;
+  return Status::Ok();
+}
+
+Status SlamPipeline::AddObservations(const ObservationSet& set) {
+  if (!std::isfinite(set.time)) {
+    return Reject(Status::InvalidArgument("observation time is not finite"));
+  }
+  for (size_t i = 0; i < set.observations.size(); ++i) {
+    const RangeBearing& z = set.observations[i];
+    const bool finite = std::isfinite(z.range) && std::isfinite(z.bearing) &&
+                        std::isfinite(z.diameter) && z.covariance.allFinite();
+    if (!finite || z.range <= 0.0 || z.covariance(0, 0) <= 0.0 ||
+        z.covariance.determinant() <= 0.0) {
+      return Reject(Status::InvalidArgument(
+          "observation " + std::to_string(i) +
+          " needs a finite positive range, finite bearing and positive-definite covariance"));
+    }
+  }
+  if (last_observation_time_ && set.time <= *last_observation_time_) {
+    return Reject(Status::FailedPrecondition("observation time " + std::to_string(set.time) +
+                                             " does not advance past " +
+                                             std::to_string(*last_observation_time_)));
+  }
+  if (filter_time_ && set.time < *filter_time_ - options_.max_observation_lag_s) {
+    return Reject(Status::FailedPrecondition(
+        "observation time " + std::to_string(set.time) + " is more than max_observation_lag_s " +
+        "behind the filter time " + std::to_string(*filter_time_)));
+  }
+  last_observation_time_ = set.time;
+  ++counts_.observation_sets;
+  if (!filter_time_ || set.time <= *filter_time_) {
+    Correct(set);  // Within the allowed lag: applied at the current state.
+    return Status::Ok();
+  }
+  pending_.push_back(set);
+  while (static_cast<int>(pending_.size()) > options_.max_pending_observation_sets) {
+    ++counts_.applied_without_motion;
+    Correct(pending_.front());
+    pending_.pop_front();
+  }
+  return Status::Ok();
+}
+
+void SlamPipeline::Flush() {
+  while (!pending_.empty()) {
+    ++counts_.applied_without_motion;
+    Correct(pending_.front());
+    pending_.pop_front();
+  }
+}
+
+void SlamPipeline::AdvanceTo(double t_end,
+                             const std::function<Increment(double)>& increment_over) {
+  while (!pending_.empty() && pending_.front().time <= t_end) {
+    const double dt = pending_.front().time - *filter_time_;
+    if (dt > 0.0) {
+      Predict(increment_over(dt), dt);
+      filter_time_ = pending_.front().time;
+    }
+    Correct(pending_.front());
+    pending_.pop_front();
+  }
+  const double dt = t_end - *filter_time_;
+  if (dt > 0.0) Predict(increment_over(dt), dt);
+  filter_time_ = t_end;
+}
+
+void SlamPipeline::Predict(const Increment& increment, double dt) {
+  ScopedStageTimer timer(&times_.prediction);
+  stages_.filter->Predict(increment, dt);
+}
+
+void SlamPipeline::Correct(const ObservationSet& set) {
+  Association association;
+  {
+    ScopedStageTimer timer(&times_.association);
+    association = stages_.association->Associate(set.observations, *stages_.filter);
+  }
+  {
+    ScopedStageTimer timer(&times_.update);
+    stages_.filter->Update(set.observations, association.matches);
+  }
+  {
+    ScopedStageTimer timer(&times_.maintenance);
+    stages_.maintenance->Maintain(set.observations, association, stages_.filter.get());
+  }
+  counts_.observations += static_cast<int64_t>(set.observations.size());
+  counts_.matched += static_cast<int64_t>(association.matches.size());
+  counts_.unmatched += static_cast<int64_t>(association.unmatched.size());
+}
+
+SlamEstimate SlamPipeline::Estimate() const {
+  SlamEstimate estimate;
+  estimate.time = time();
+  estimate.pose = stages_.filter->pose();
+  estimate.landmarks = stages_.filter->landmarks();
+  for (auto& tentative : stages_.maintenance->tentative()) {
+    estimate.landmarks.push_back(std::move(tentative));
+  }
+  return estimate;
+}
+
+}  // namespace rsp::core

@@ -1,0 +1,122 @@
+#ifndef RSP_CORE_PIPELINE_SLAM_PIPELINE_H_
+#define RSP_CORE_PIPELINE_SLAM_PIPELINE_H_
+
+#include <deque>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "core/association/associations.h"
+#include "core/common/stage_timer.h"
+#include "core/filter/slam_filter.h"
+#include "core/map/map_maintenance.h"
+#include "core/motion/motion_model.h"
+#include "core/sensor/cylinder_extractor.h"
+#include "core/sensor/odometry_tracker.h"
+
+namespace rsp::core {
+
+enum class Algorithm { kEkf };
+
+// Parses "ekf" (and, as they land, the other algorithms' names).
+std::optional<Algorithm> ParseAlgorithm(const std::string& name);
+std::string AlgorithmName(Algorithm algorithm);
+
+// Everything the paper's RSP configuration file holds, one struct per stage.
+struct PipelineOptions {
+  Algorithm algorithm = Algorithm::kEkf;
+  LaserOptions laser;
+  CylinderExtractorOptions extractor;
+  MotionModelOptions motion;
+  AssociationOptions association;
+  MapMaintenanceOptions maintenance;
+  double max_observation_lag_s = 0.1;    // Older observations than this behind the filter: rejected.
+  int max_pending_observation_sets = 10; // Waiting for odometry to cover them; beyond: applied now.
+
+  Status Validate() const;
+};
+
+struct PipelineCounts {
+  int64_t odometry = 0;
+  int64_t controls = 0;
+  int64_t scans = 0;
+  int64_t observation_sets = 0;
+  int64_t observations = 0;
+  int64_t matched = 0;
+  int64_t unmatched = 0;
+  int64_t applied_without_motion = 0;  // Sets applied at the current state (no odometry covered them).
+  int64_t rejected_inputs = 0;
+};
+
+// The estimate after a step: robot pose with 3x3 covariance, confirmed then tentative landmarks.
+struct SlamEstimate {
+  double time = 0.0;
+  PoseEstimate pose;
+  std::vector<LandmarkEstimate> landmarks;
+};
+
+// The stages of one pipeline; any may be replaced by the caller.
+struct PipelineStages {
+  std::unique_ptr<FeatureExtractor> extractor;
+  std::shared_ptr<const MotionModel> motion_model;
+  std::unique_ptr<DataAssociation> association;
+  std::unique_ptr<SlamFilter> filter;
+  std::unique_ptr<MapMaintenance> maintenance;
+};
+
+// Builds the default stages for `options` (which must be valid).
+PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial);
+
+// The paper's pipeline: sensor observation -> Bayesian prediction -> data association ->
+// Bayesian update -> map maintenance, fed by multi-rate input. Odometry (~100 Hz) drives
+// prediction; each scan (~10 Hz) waits until odometry covers its time, the filter predicts to
+// exactly that time (splitting the odometry step), and updates. Every Add* call either applies
+// its input or returns an error and leaves the state as it was. Not thread-safe: one owner.
+class SlamPipeline {
+ public:
+  SlamPipeline(const PipelineOptions& options, PipelineStages stages);
+
+  // Validates the options and builds the default stages.
+  static Status Create(const PipelineOptions& options, const PoseEstimate& initial,
+                       std::unique_ptr<SlamPipeline>* pipeline);
+
+  Status AddOdometry(const OdometryPose& odometry);  // Player position2d odometric pose.
+  Status AddControl(const ControlInput& control);    // (v, omega) or (speed, steering).
+  Status AddScan(const LaserScan& scan);
+  Status AddObservations(const ObservationSet& observations);  // Pre-extracted features.
+
+  // Applies every observation set still waiting for odometry at the current state.
+  void Flush();
+
+  SlamEstimate Estimate() const;
+  PoseEstimate pose() const { return stages_.filter->pose(); }
+  double time() const { return filter_time_.value_or(0.0); }
+  const StageTimes& stage_times() const { return times_; }
+  const PipelineCounts& counts() const { return counts_; }
+  const MapMaintenanceCounts& maintenance_counts() const { return stages_.maintenance->counts(); }
+  const PipelineOptions& options() const { return options_; }
+
+ private:
+  // Moves the filter from filter_time_ to t_end, stopping at each pending observation set on
+  // the way to update; increment_over(dt) is the motion over a part of length dt.
+  void AdvanceTo(double t_end, const std::function<Increment(double)>& increment_over);
+  void Predict(const Increment& increment, double dt);
+  void Correct(const ObservationSet& observations);
+  Status Reject(Status status);
+
+  PipelineOptions options_;
+  PipelineStages stages_;
+  OdometryTracker odometry_;
+  std::optional<ControlInput> last_control_;
+  std::optional<double> filter_time_;       // Time of the last motion applied.
+  std::optional<double> last_observation_time_;
+  std::deque<ObservationSet> pending_;
+  StageTimes times_;
+  PipelineCounts counts_;
+};
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_PIPELINE_SLAM_PIPELINE_H_

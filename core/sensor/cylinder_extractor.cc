@@ -1,0 +1,163 @@
+#include "core/sensor/cylinder_extractor.h"
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <string>
+
+#include "core/common/validate.h"
+
+namespace rsp::core {
+
+Status CylinderExtractorOptions::Validate() const {
+  RSP_RETURN_IF_ERROR(CheckPositive(segment_jump_m, "extractor.segment_jump_m"));
+  if (min_points < 3) return Status::InvalidArgument("extractor.min_points must be >= 3");
+  RSP_RETURN_IF_ERROR(CheckPositive(min_diameter_m, "extractor.min_diameter_m"));
+  RSP_RETURN_IF_ERROR(
+      CheckLess(min_diameter_m, max_diameter_m, "extractor.min_diameter_m", "extractor.max_diameter_m"));
+  RSP_RETURN_IF_ERROR(CheckPositive(max_fit_rms_sigmas, "extractor.max_fit_rms_sigmas"));
+  if (max_fit_iterations < 1) {
+    return Status::InvalidArgument("extractor.max_fit_iterations must be >= 1");
+  }
+  RSP_RETURN_IF_ERROR(CheckNonNegative(range_sigma_floor_m, "extractor.range_sigma_floor_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(bearing_sigma_floor_rad, "extractor.bearing_sigma_floor_rad"));
+  return Status::Ok();
+}
+
+std::optional<CircleFit> FitCircle(const std::vector<Eigen::Vector2d>& points, double point_sigma,
+                                   int max_iterations) {
+  const int n = static_cast<int>(points.size());
+  if (n < 3) return std::nullopt;
+  // Start from the silhouette: the segment's angular half-width beta and nearest range r_near give
+  // R = r_near sin(beta) / (1 - sin(beta)), centre on the middle bearing at r_near + R.
+  const double bearing_first = std::atan2(points.front().y(), points.front().x());
+  const double bearing_last = std::atan2(points.back().y(), points.back().x());
+  const double half_width = 0.5 * std::abs(WrapAngle(bearing_last - bearing_first));
+  double near_range = points.front().norm();
+  for (const auto& p : points) near_range = std::min(near_range, p.norm());
+  const double sin_beta = std::sin(std::min(half_width, 1.2));
+  double radius = near_range * sin_beta / (1.0 - sin_beta);
+  const double mid_bearing = bearing_first + 0.5 * WrapAngle(bearing_last - bearing_first);
+  Eigen::Vector2d center =
+      (near_range + radius) * Eigen::Vector2d(std::cos(mid_bearing), std::sin(mid_bearing));
+
+  // Gauss-Newton on the orthogonal residuals e_k = |p_k - c| - R over (cx, cy, R).
+  Eigen::Matrix3d JtJ;
+  for (int iteration = 0; iteration < max_iterations; ++iteration) {
+    JtJ.setZero();
+    Eigen::Vector3d Jte = Eigen::Vector3d::Zero();
+    for (const auto& p : points) {
+      const Eigen::Vector2d delta = p - center;
+      const double distance = std::max(delta.norm(), 1e-9);
+      const Eigen::Vector3d J(-delta.x() / distance, -delta.y() / distance, -1.0);
+      JtJ += J * J.transpose();
+      Jte += J * (distance - radius);
+    }
+    const Eigen::Vector3d step = JtJ.ldlt().solve(-Jte);
+    if (!step.allFinite()) return std::nullopt;
+    center += step.head<2>();
+    radius += step.z();
+    if (step.norm() < 1e-7) break;
+  }
+  if (!center.allFinite() || !(radius > 0.0)) return std::nullopt;
+
+  double sum_squares = 0.0;
+  for (const auto& p : points) sum_squares += std::pow((p - center).norm() - radius, 2);
+  CircleFit fit;
+  fit.center = center;
+  fit.radius = radius;
+  fit.rms_residual = std::sqrt(sum_squares / n);
+  const Eigen::Matrix3d covariance = point_sigma * point_sigma * JtJ.inverse();
+  fit.center_covariance = covariance.topLeftCorner<2, 2>();
+  return fit;
+}
+
+CylinderExtractor::CylinderExtractor(const LaserOptions& laser,
+                                     const CylinderExtractorOptions& options)
+    : laser_(laser), options_(options) {}
+
+Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observations) const {
+  observations->time = scan.time;
+  observations->observations.clear();
+  const int n = static_cast<int>(scan.ranges.size());
+  if (n != laser_.beam_count) {
+    return Status::InvalidArgument("scan has " + std::to_string(n) + " beams, laser.beam_count is " +
+                                   std::to_string(laser_.beam_count));
+  }
+  if (!std::isfinite(scan.angle_min) || !std::isfinite(scan.angle_increment) ||
+      std::abs(scan.angle_increment - laser_.angular_resolution_rad) >
+          0.01 * laser_.angular_resolution_rad) {
+    return Status::InvalidArgument("scan angle_increment does not match laser.angular_resolution_rad");
+  }
+  for (int i = 0; i < n; ++i) {
+    if (std::isnan(scan.ranges[i]) || scan.ranges[i] < 0.0) {
+      return Status::InvalidArgument("scan range " + std::to_string(i) + " is NaN or negative");
+    }
+  }
+
+  auto has_return = [&](int i) {
+    return scan.ranges[i] >= laser_.min_range_m && scan.ranges[i] < laser_.max_range_m;
+  };
+  int i = 0;
+  while (i < n) {
+    if (!has_return(i)) {
+      ++i;
+      continue;
+    }
+    int end = i + 1;  // One past the segment's last beam.
+    while (end < n && has_return(end) &&
+           std::abs(scan.ranges[end] - scan.ranges[end - 1]) < options_.segment_jump_m) {
+      ++end;
+    }
+    const int first = i, last = end - 1;
+    i = end;
+    if (last - first + 1 < options_.min_points) continue;
+    if (options_.reject_occluded) {
+      // A nearer return just outside the segment hides part of it: its centre would be biased.
+      auto hidden_by = [&](int neighbour, int edge) {
+        return neighbour < 0 || neighbour >= n ||
+               (has_return(neighbour) && scan.ranges[neighbour] < scan.ranges[edge]);
+      };
+      if (hidden_by(first - 1, first) || hidden_by(last + 1, last)) continue;
+    }
+    std::vector<Eigen::Vector2d> points;
+    points.reserve(last - first + 1);
+    for (int k = first; k <= last; ++k) {
+      const double angle = scan.angle_min + k * scan.angle_increment;
+      points.emplace_back(scan.ranges[k] * std::cos(angle), scan.ranges[k] * std::sin(angle));
+    }
+    // A chord longer than the largest cylinder cannot be one (walls, long boxes).
+    if ((points.back() - points.front()).norm() > options_.max_diameter_m) continue;
+    if (auto observation = FitSegment(points)) observations->observations.push_back(*observation);
+  }
+  return Status::Ok();
+}
+
+std::optional<RangeBearing> CylinderExtractor::FitSegment(
+    const std::vector<Eigen::Vector2d>& points) const {
+  const auto fit = FitCircle(points, laser_.range_sigma_m, options_.max_fit_iterations);
+  if (!fit) return std::nullopt;
+  const double diameter = 2.0 * fit->radius;
+  if (diameter < options_.min_diameter_m || diameter > options_.max_diameter_m) return std::nullopt;
+  if (fit->rms_residual > options_.max_fit_rms_sigmas * laser_.range_sigma_m) return std::nullopt;
+  // The arc must bulge towards the sensor: its centre lies beyond the points (not a concave
+  // corner or the inside of a curve).
+  const double range = fit->center.norm();
+  double mean_point_range = 0.0;
+  for (const auto& p : points) mean_point_range += p.norm();
+  mean_point_range /= static_cast<double>(points.size());
+  if (range <= mean_point_range) return std::nullopt;
+
+  RangeBearing observation;
+  observation.range = range;
+  observation.bearing = std::atan2(fit->center.y(), fit->center.x());
+  observation.diameter = diameter;
+  Eigen::Matrix2d J_polar_center;
+  J_polar_center << fit->center.x() / range, fit->center.y() / range,
+      -fit->center.y() / (range * range), fit->center.x() / (range * range);
+  observation.covariance = J_polar_center * fit->center_covariance * J_polar_center.transpose();
+  observation.covariance(0, 0) += options_.range_sigma_floor_m * options_.range_sigma_floor_m;
+  observation.covariance(1, 1) += options_.bearing_sigma_floor_rad * options_.bearing_sigma_floor_rad;
+  return observation;
+}
+
+}  // namespace rsp::core

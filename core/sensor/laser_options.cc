@@ -1,0 +1,31 @@
+#include "core/sensor/laser_options.h"
+
+#include <cmath>
+
+#include "core/common/validate.h"
+
+namespace rsp::core {
+
+Status LaserOptions::Validate() const {
+  RSP_RETURN_IF_ERROR(CheckNonNegative(min_range_m, "laser.min_range_m"));
+  RSP_RETURN_IF_ERROR(CheckLess(min_range_m, max_range_m, "laser.min_range_m", "laser.max_range_m"));
+  if (beam_count < 2) return Status::InvalidArgument("laser.beam_count must be >= 2");
+  RSP_RETURN_IF_ERROR(CheckPositive(field_of_view_rad, "laser.field_of_view_rad"));
+  if (field_of_view_rad > 2.0 * kPi + 1e-9) {
+    return Status::InvalidArgument("laser.field_of_view_rad must be <= 2 pi");
+  }
+  RSP_RETURN_IF_ERROR(CheckPositive(angular_resolution_rad, "laser.angular_resolution_rad"));
+  const double span = angular_resolution_rad * (beam_count - 1);
+  if (std::abs(span - field_of_view_rad) > angular_resolution_rad) {
+    return Status::InvalidArgument(
+        "laser.beam_count, laser.angular_resolution_rad and laser.field_of_view_rad disagree: "
+        "(beam_count - 1) * angular_resolution_rad must equal field_of_view_rad");
+  }
+  RSP_RETURN_IF_ERROR(CheckPositive(range_sigma_m, "laser.range_sigma_m"));
+  if (!robot_T_sensor.IsFinite()) {
+    return Status::InvalidArgument("laser.robot_T_sensor must be finite");
+  }
+  return Status::Ok();
+}
+
+}  // namespace rsp::core

@@ -1,0 +1,87 @@
+#include "core/sim/scenario.h"
+
+#include <cmath>
+#include <random>
+
+namespace rsp::core::sim {
+namespace {
+
+Cylinder Post(double x, double y, double diameter = 0.1) { return {{x, y}, 0.5 * diameter}; }
+
+}  // namespace
+
+Scenario CaseStudyOne() {
+  Scenario scenario;
+  scenario.name = "case-study-one";
+  scenario.world.cylinders = {Post(0.8, 0.15), Post(1.6, 0.2),  Post(2.4, 0.15), Post(2.85, 1.0),
+                              Post(2.3, 1.85), Post(1.4, 1.8),  Post(0.6, 1.85), Post(0.15, 1.0),
+                              Post(1.1, 1.0),  Post(1.9, 1.0)};
+  scenario.waypoints = {{0.5, 0.5}, {2.5, 0.5}, {2.5, 1.5}, {0.5, 1.5}};
+  scenario.laps = 10;
+  scenario.initial_pose = {0.5, 0.5, 0.0};
+  scenario.laser.max_range_m = 1.0;
+  scenario.laser.range_sigma_m = 0.01;
+  scenario.laser.robot_T_sensor = {0.1, 0.0, 0.0};
+  return scenario;
+}
+
+Scenario FourByFourLoop() {
+  Scenario scenario;
+  scenario.name = "loop-4x4";
+  scenario.world.cylinders = {Post(1.0, 0.1), Post(2.5, 0.1), Post(3.0, 1.0), Post(3.9, 2.0),
+                              Post(3.9, 3.6), Post(2.0, 3.9), Post(0.9, 3.0), Post(0.1, 2.0),
+                              Post(1.5, 1.5), Post(2.5, 2.5)};
+  scenario.waypoints = {{0.6, 0.6}, {3.4, 0.6}, {3.4, 3.4}, {0.6, 3.4}};
+  scenario.laps = 5;
+  scenario.initial_pose = {0.6, 0.6, 0.0};
+  scenario.laser.max_range_m = 1.5;
+  scenario.laser.range_sigma_m = 0.01;
+  scenario.laser.robot_T_sensor = {0.1, 0.0, 0.0};
+  return scenario;
+}
+
+Scenario GeneratedWorld(int landmarks, double spacing_m, uint64_t seed) {
+  Scenario scenario;
+  scenario.name = "generated-" + std::to_string(landmarks);
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> jitter(-0.25 * spacing_m, 0.25 * spacing_m);
+  const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(landmarks))));
+  for (int k = 0; k < landmarks; ++k) {
+    const double x = spacing_m * (k % columns + 0.5) + jitter(rng);
+    const double y = spacing_m * (k / columns + 0.5) + jitter(rng);
+    scenario.world.cylinders.push_back(Post(x, y));
+  }
+  // Lawnmower: along each lane between landmark rows, alternating direction.
+  const int rows = (landmarks + columns - 1) / columns;
+  const double length = spacing_m * columns;
+  for (int lane = 0; lane <= rows; ++lane) {
+    const double y = spacing_m * lane;
+    const bool forward = lane % 2 == 0;
+    scenario.waypoints.emplace_back(forward ? 0.0 : length, y);
+    scenario.waypoints.emplace_back(forward ? length : 0.0, y);
+  }
+  scenario.closed_loop = false;
+  scenario.laps = 1;
+  scenario.initial_pose = {0.0, 0.0, 0.0};
+  scenario.laser.max_range_m = 2.0 * spacing_m;
+  scenario.laser.range_sigma_m = 0.01;
+  scenario.laser.robot_T_sensor = {0.1, 0.0, 0.0};
+  scenario.laser_physical_range_m = 4.0 * spacing_m;
+  return scenario;
+}
+
+std::optional<Scenario> ScenarioByName(const std::string& name, uint64_t seed) {
+  if (name == "case-study-one") return CaseStudyOne();
+  if (name == "loop-4x4") return FourByFourLoop();
+  const std::string prefix = "generated-";
+  if (name.rfind(prefix, 0) == 0) {
+    try {
+      const int landmarks = std::stoi(name.substr(prefix.size()));
+      if (landmarks > 0) return GeneratedWorld(landmarks, 2.0, seed);
+    } catch (const std::exception&) {
+    }
+  }
+  return std::nullopt;
+}
+
+}  // namespace rsp::core::sim
