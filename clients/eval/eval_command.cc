@@ -13,7 +13,8 @@ namespace {
 constexpr char kUsage[] = R"(usage: rsp-eval [options]
 Runs a simulated SLAM experiment in process and prints the paper's accuracy/timing table.
 
-  --scenario NAME        case-study-one (default), loop-4x4, generated-N (N landmarks)
+  --scenario NAME        case-study-one (default), case-study-one-walls, loop-4x4,
+                         generated-N (N landmarks on a 2 m grid)
   --algorithm NAME       ekf (default)
   --seed N               simulator seed (default 1)
   --laps N               override the scenario's lap count
@@ -23,6 +24,7 @@ Runs a simulated SLAM experiment in process and prints the paper's accuracy/timi
   --kappa K              process noise tuning factor (paper Eq. 3, default 1)
   --json FILE            also write every figure as a flat JSON object
   --trajectory-csv FILE  write estimate, truth and dead reckoning per scan
+  --map-csv FILE         write the final map (confirmed and tentative landmarks)
   --help                 this text
 )";
 
@@ -49,7 +51,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     }
     static const char* kKnown[] = {"--scenario", "--algorithm", "--seed",  "--laps",
                                    "--range-sigma", "--max-range", "--wheel-sigma", "--kappa",
-                                   "--json",     "--trajectory-csv"};
+                                   "--json",     "--trajectory-csv", "--map-csv"};
     if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
       err << "rsp-eval: unknown option '" << args[i] << "'\n" << kUsage;
       return 2;
@@ -124,6 +126,14 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     WriteTrajectoryCsv(result, file);
     if (!file) {
       err << "rsp-eval: cannot write " << flags["--trajectory-csv"] << "\n";
+      return 1;
+    }
+  }
+  if (flags.count("--map-csv")) {
+    std::ofstream file(flags["--map-csv"]);
+    WriteMapCsv(result, file);
+    if (!file) {
+      err << "rsp-eval: cannot write " << flags["--map-csv"] << "\n";
       return 1;
     }
   }

@@ -106,4 +106,14 @@ void WriteTrajectoryCsv(const core::ExperimentResult& result, std::ostream& out)
   }
 }
 
+void WriteMapCsv(const core::ExperimentResult& result, std::ostream& out) {
+  out << "id,status,x,y,var_x,cov_xy,var_y,sightings\n";
+  out << std::fixed << std::setprecision(5);
+  for (const auto& l : result.final_estimate.landmarks) {
+    out << l.id << ',' << (l.status == core::LandmarkStatus::kConfirmed ? "confirmed" : "tentative")
+        << ',' << l.position.x() << ',' << l.position.y() << ',' << l.covariance(0, 0) << ','
+        << l.covariance(0, 1) << ',' << l.covariance(1, 1) << ',' << l.sightings << '\n';
+  }
+}
+
 }  // namespace rsp::clients

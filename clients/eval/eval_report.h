@@ -38,6 +38,9 @@ void WriteJson(const std::vector<ReportRow>& rows, std::ostream& out);
 // time, estimate, truth and dead-reckoning poses per sample.
 void WriteTrajectoryCsv(const core::ExperimentResult& result, std::ostream& out);
 
+// id, status, position and covariance of every landmark of the final map.
+void WriteMapCsv(const core::ExperimentResult& result, std::ostream& out);
+
 }  // namespace rsp::clients
 
 #endif  // RSP_CLIENTS_EVAL_EVAL_REPORT_H_

@@ -1,0 +1,168 @@
+#include "core/filter/ekf_slam.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Eigenvalues>
+#include <random>
+
+#include "core/motion/motion_models.h"
+
+namespace rsp::core {
+namespace {
+
+RangeBearing Observation(const Eigen::Vector2d& z, double sigma_range = 0.01,
+                         double sigma_bearing = 0.01) {
+  RangeBearing observation;
+  observation.range = z.x();
+  observation.bearing = z.y();
+  observation.covariance = Eigen::Vector2d(sigma_range * sigma_range,
+                                           sigma_bearing * sigma_bearing).asDiagonal();
+  return observation;
+}
+
+class EkfSlamTest : public ::testing::Test {
+ protected:
+  EkfSlamTest()
+      : sensor_({0.1, 0.0, 0.0}),
+        ekf_({{0.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-4},
+             std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor_) {}
+
+  int64_t AddLandmarkAt(const Eigen::Vector2d& l) {
+    return ekf_.AddLandmark(Observation(sensor_.Predict(ekf_.pose().pose, l, nullptr, nullptr)));
+  }
+
+  void ExpectSymmetricPositiveSemiDefinite() {
+    const Eigen::MatrixXd P = ekf_.covariance();
+    EXPECT_LT((P - P.transpose()).cwiseAbs().maxCoeff(), 1e-15);
+    EXPECT_GT(Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd>(P).eigenvalues().minCoeff(), -1e-12);
+  }
+
+  RangeBearingModel sensor_;
+  EkfSlam ekf_;
+};
+
+TEST_F(EkfSlamTest, NewLandmarkCarriesFullCrossCovariance) {
+  AddLandmarkAt({1.0, 0.5});
+  ekf_.Predict({0.2, 0.1}, 1.0);
+  const Eigen::MatrixXd before = ekf_.covariance();
+  const Eigen::Vector2d z(0.8, -0.3);
+  ekf_.AddLandmark(Observation(z));
+  Eigen::Matrix<double, 2, 3> G_r;
+  Eigen::Matrix2d G_z;
+  sensor_.Invert(ekf_.pose().pose, z, &G_r, &G_z);
+  const Eigen::MatrixXd P = ekf_.covariance();
+  ASSERT_EQ(P.rows(), 7);
+  // P_new,all = G_r P_robot,all and P_new,new = G_r P_rr G_r^T + G_z R G_z^T.
+  EXPECT_TRUE(P.block(5, 0, 2, 5).isApprox(G_r * before.topRows(3)));
+  EXPECT_TRUE(P.block(0, 5, 5, 2).isApprox((G_r * before.topRows(3)).transpose()));
+  const Eigen::Matrix2d R = Observation(z).covariance;
+  const Eigen::Matrix2d P_new = G_r * before.topLeftCorner<3, 3>() * G_r.transpose() +
+                                G_z * R * G_z.transpose();
+  EXPECT_TRUE(P.block(5, 5, 2, 2).isApprox(P_new));
+  EXPECT_TRUE(P.topLeftCorner(5, 5).isApprox(before));
+}
+
+TEST_F(EkfSlamTest, PredictionChangesOnlyRobotRowsAndColumns) {
+  for (int k = 0; k < 5; ++k) AddLandmarkAt({1.0 + k, 0.5 * k});
+  const Eigen::MatrixXd before = ekf_.covariance();
+  const Eigen::VectorXd x_before = ekf_.state();
+  ekf_.Predict({0.3, 0.2}, 0.5);
+  const Eigen::MatrixXd after = ekf_.covariance();
+  const int n = static_cast<int>(after.rows());
+  EXPECT_TRUE(after.bottomRightCorner(n - 3, n - 3).isApprox(before.bottomRightCorner(n - 3, n - 3)));
+  EXPECT_TRUE(ekf_.state().tail(n - 3).isApprox(x_before.tail(n - 3)));
+  const MotionStep step = ApplyEuler(Pose2::FromVector(x_before.head<3>()), {0.3, 0.2});
+  EXPECT_TRUE(after.topRightCorner(3, n - 3).isApprox(step.J_pose * before.topRightCorner(3, n - 3)));
+  ExpectSymmetricPositiveSemiDefinite();
+}
+
+TEST_F(EkfSlamTest, RepeatedUpdatesKeepCovarianceSymmetricPsdAndShrinkIt) {
+  std::mt19937 rng(11);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  std::vector<Eigen::Vector2d> truth = {{1.0, 0.3}, {0.8, -0.4}, {1.5, 0.0}};
+  std::vector<int64_t> ids;
+  for (const auto& l : truth) ids.push_back(AddLandmarkAt(l));
+  const double initial_variance = ekf_.covariance()(3, 3);
+  Pose2 true_pose;
+  for (int step = 0; step < 200; ++step) {
+    const Increment increment{0.005, 0.002};
+    true_pose = ApplyEuler(true_pose, increment).pose;
+    ekf_.Predict(increment, 0.1);
+    std::vector<RangeBearing> observations;
+    std::vector<Match> matches;
+    for (size_t k = 0; k < truth.size(); ++k) {
+      const Eigen::Vector2d z = sensor_.Predict(true_pose, truth[k], nullptr, nullptr);
+      observations.push_back(Observation({z.x() + noise(rng), z.y() + noise(rng)}));
+      matches.push_back({static_cast<int>(k), ids[k], 0.0});
+    }
+    ekf_.Update(observations, matches);
+  }
+  ExpectSymmetricPositiveSemiDefinite();
+  EXPECT_LT(ekf_.covariance()(3, 3), initial_variance);
+  for (size_t k = 0; k < truth.size(); ++k) {
+    EXPECT_LT((ekf_.landmarks()[k].position - truth[k]).norm(), 0.05);
+  }
+  EXPECT_LT((ekf_.pose().pose.translation() - true_pose.translation()).norm(), 0.05);
+}
+
+TEST_F(EkfSlamTest, BatchedUpdateEqualsSequentialUpdatesWhenLinear) {
+  // With the robot pose known exactly the measurement model is the only non-linearity; from the
+  // same prior, one batched update and two sequential ones agree to first order.
+  EkfSlam sequential({{0, 0, 0}, Eigen::Matrix3d::Identity() * 1e-4},
+                     std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor_);
+  const Eigen::Vector2d a(1.0, 0.2), b(0.7, -0.5);
+  for (EkfSlam* filter : {&ekf_, &sequential}) {
+    filter->AddLandmark(Observation(sensor_.Predict({}, a, nullptr, nullptr), 0.05, 0.05));
+    filter->AddLandmark(Observation(sensor_.Predict({}, b, nullptr, nullptr), 0.05, 0.05));
+  }
+  const Eigen::Vector2d za = sensor_.Predict({}, a, nullptr, nullptr) + Eigen::Vector2d(1e-4, 0);
+  const Eigen::Vector2d zb = sensor_.Predict({}, b, nullptr, nullptr) - Eigen::Vector2d(0, 1e-4);
+  ekf_.Update({Observation(za), Observation(zb)}, {{0, 1, 0}, {1, 2, 0}});
+  sequential.Update({Observation(za)}, {{0, 1, 0}});
+  sequential.Update({Observation(zb)}, {{0, 2, 0}});
+  EXPECT_LT((ekf_.state() - sequential.state()).norm(), 1e-6);
+  EXPECT_LT((ekf_.covariance() - sequential.covariance()).norm(), 1e-8);
+}
+
+TEST_F(EkfSlamTest, RemovingALandmarkKeepsTheOthersExactly) {
+  const int64_t a = AddLandmarkAt({1.0, 0.3});
+  const int64_t b = AddLandmarkAt({0.8, -0.4});
+  const int64_t c = AddLandmarkAt({1.5, 0.0});
+  ekf_.Predict({0.1, 0.05}, 0.1);
+  const Eigen::MatrixXd before = ekf_.covariance();
+  ekf_.RemoveLandmark(b);
+  const Eigen::MatrixXd after = ekf_.covariance();
+  ASSERT_EQ(after.rows(), 7);
+  std::vector<int> kept = {0, 1, 2, 3, 4, 7, 8};
+  for (int i = 0; i < 7; ++i) {
+    for (int j = 0; j < 7; ++j) EXPECT_DOUBLE_EQ(after(i, j), before(kept[i], kept[j]));
+  }
+  EXPECT_EQ(ekf_.landmark_count(), 2);
+  EXPECT_EQ(ekf_.landmarks()[0].id, a);
+  EXPECT_EQ(ekf_.landmarks()[1].id, c);
+  EXPECT_EQ(ekf_.PredictObservation(c).z_hat,
+            sensor_.Predict(ekf_.pose().pose, ekf_.landmarks()[1].position, nullptr, nullptr));
+}
+
+TEST_F(EkfSlamTest, GrowingPastCapacityKeepsTheState) {
+  std::vector<Eigen::Vector2d> truth;
+  for (int k = 0; k < 100; ++k) truth.emplace_back(0.5 + 0.01 * k, 0.2 - 0.003 * k);
+  for (const auto& l : truth) AddLandmarkAt(l);
+  const auto landmarks = ekf_.landmarks();
+  ASSERT_EQ(landmarks.size(), truth.size());
+  for (size_t k = 0; k < truth.size(); ++k) EXPECT_LT((landmarks[k].position - truth[k]).norm(), 1e-9);
+  ExpectSymmetricPositiveSemiDefinite();
+}
+
+TEST_F(EkfSlamTest, FindsLandmarksByKnownIdAndNearTheSensor) {
+  RangeBearing z = Observation(sensor_.Predict({}, {1.0, 0.0}, nullptr, nullptr));
+  z.known_id = 17;
+  const int64_t id = ekf_.AddLandmark(z);
+  AddLandmarkAt({5.0, 5.0});
+  EXPECT_EQ(ekf_.FindByKnownId(17), id);
+  EXPECT_FALSE(ekf_.FindByKnownId(18).has_value());
+  EXPECT_EQ(ekf_.LandmarksNearSensor(2.0), std::vector<int64_t>{id});
+}
+
+}  // namespace
+}  // namespace rsp::core

@@ -1,0 +1,155 @@
+#include "core/pipeline/slam_pipeline.h"
+
+#include <gtest/gtest.h>
+
+#include <limits>
+
+#include "core/eval/experiment.h"
+#include "core/sim/simulator.h"
+
+namespace rsp::core {
+namespace {
+
+constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
+
+std::unique_ptr<SlamPipeline> MakePipeline(const PipelineOptions& options, const Pose2& start = {}) {
+  std::unique_ptr<SlamPipeline> pipeline;
+  const Status status =
+      SlamPipeline::Create(options, {start, Eigen::Matrix3d::Identity() * 1e-8}, &pipeline);
+  EXPECT_TRUE(status.ok()) << status.message();
+  return pipeline;
+}
+
+RangeBearing Observation(double range, double bearing) {
+  RangeBearing z;
+  z.range = range;
+  z.bearing = bearing;
+  z.covariance = Eigen::Matrix2d::Identity() * 1e-6;
+  return z;
+}
+
+void ExpectSameEstimate(const SlamEstimate& a, const SlamEstimate& b) {
+  EXPECT_EQ(a.time, b.time);
+  EXPECT_EQ(a.pose.pose.vector(), b.pose.pose.vector());
+  EXPECT_EQ(a.pose.covariance, b.pose.covariance);
+  ASSERT_EQ(a.landmarks.size(), b.landmarks.size());
+  for (size_t k = 0; k < a.landmarks.size(); ++k) {
+    EXPECT_EQ(a.landmarks[k].id, b.landmarks[k].id);
+    EXPECT_EQ(a.landmarks[k].position, b.landmarks[k].position);
+    EXPECT_EQ(a.landmarks[k].covariance, b.landmarks[k].covariance);
+  }
+}
+
+TEST(SlamPipelineTest, CreateRejectsInvalidOptionsNamingTheField) {
+  PipelineOptions options;
+  options.laser.max_range_m = -1.0;
+  std::unique_ptr<SlamPipeline> pipeline;
+  const Status status = SlamPipeline::Create(options, {}, &pipeline);
+  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("laser.max_range_m"), std::string::npos);
+  EXPECT_EQ(pipeline, nullptr);
+}
+
+TEST(SlamPipelineTest, ScanWaitsForOdometryAndIsAppliedAtItsOwnTime) {
+  PipelineOptions options;
+  options.maintenance.promote_after_sightings = 1;
+  options.laser.max_range_m = 4.0;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  // At t = 0.5 the robot is at x = 0.5 and sees a landmark 1.5 m ahead, i.e. at x = 2.
+  ASSERT_TRUE(pipeline->AddObservations({0.5, {Observation(1.5, 0.0)}}).ok());
+  EXPECT_EQ(pipeline->Estimate().landmarks.size(), 0u);  // Waiting for odometry past t = 0.5.
+  ASSERT_TRUE(pipeline->AddOdometry({1.0, {1.0, 0, 0}}).ok());
+  const SlamEstimate estimate = pipeline->Estimate();
+  ASSERT_EQ(estimate.landmarks.size(), 1u);
+  EXPECT_NEAR(estimate.landmarks[0].position.x(), 2.0, 1e-9);
+  EXPECT_NEAR(estimate.pose.pose.x, 1.0, 1e-9);
+  EXPECT_DOUBLE_EQ(estimate.time, 1.0);
+}
+
+TEST(SlamPipelineTest, ControlsAreHeldUntilTheNextOne) {
+  PipelineOptions options;
+  options.motion.type = MotionModelType::kVelocity;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddControl({0.0, {1.0, 0.0}}).ok());
+  ASSERT_TRUE(pipeline->AddControl({2.0, {0.0, 0.0}}).ok());
+  EXPECT_NEAR(pipeline->pose().pose.x, 2.0, 1e-12);
+  EXPECT_EQ(pipeline->AddControl({2.0, {0.0, 0.0}}).code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(pipeline->AddControl({3.0, {kNan, 0.0}}).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(SlamPipelineTest, ObservationsTooFarBehindTheFilterAreRejected) {
+  PipelineOptions options;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddOdometry({1.0, {0.1, 0, 0}}).ok());
+  const Status status = pipeline->AddObservations({0.5, {Observation(0.5, 0.0)}});
+  EXPECT_EQ(status.code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(status.message().find("max_observation_lag_s"), std::string::npos);
+  EXPECT_TRUE(pipeline->AddObservations({0.95, {Observation(0.5, 0.0)}}).ok());
+  EXPECT_EQ(pipeline->AddObservations({0.95, {}}).code(), StatusCode::kFailedPrecondition);
+}
+
+// Bad inputs in the middle of a good run are rejected and change nothing: the final estimate
+// is bit-identical to the run without them.
+TEST(SlamPipelineTest, BadInputMidRunLeavesTheEstimateIdentical) {
+  const sim::Scenario scenario = sim::CaseStudyOne();
+  const PipelineOptions options = DefaultPipelineOptions(scenario);
+  auto clean = MakePipeline(options, scenario.initial_pose);
+  auto dirty = MakePipeline(options, scenario.initial_pose);
+  sim::Simulator simulator(scenario, {}, 5);
+  sim::SimulationStep step;
+  int scans = 0, rejected = 0;
+  while (simulator.Next(&step) && step.time < 30.0) {
+    for (SlamPipeline* pipeline : {clean.get(), dirty.get()}) {
+      if (step.scan) {
+        ASSERT_TRUE(pipeline->AddScan(*step.scan).ok());
+      }
+      ASSERT_TRUE(pipeline->AddOdometry(step.odometry).ok());
+    }
+    if (!step.scan || ++scans % 25 != 0) continue;
+    const SlamEstimate before = dirty->Estimate();
+    LaserScan nan_scan = *step.scan;
+    nan_scan.time += 0.05;
+    nan_scan.ranges[100] = kNan;
+    LaserScan short_scan = *step.scan;
+    short_scan.time += 0.05;
+    short_scan.ranges.resize(10);
+    LaserScan old_scan = *step.scan;  // Same time as the last one: not advancing.
+    OdometryPose backwards = step.odometry;
+    backwards.time -= 0.5;
+    OdometryPose nan_odometry = step.odometry;
+    nan_odometry.time += 0.001;
+    nan_odometry.pose.x = kNan;
+    RangeBearing bad_covariance = Observation(0.5, 0.1);
+    bad_covariance.covariance(1, 1) = -1.0;
+    EXPECT_EQ(dirty->AddScan(nan_scan).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(dirty->AddScan(short_scan).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(dirty->AddScan(old_scan).code(), StatusCode::kFailedPrecondition);
+    EXPECT_EQ(dirty->AddOdometry(backwards).code(), StatusCode::kFailedPrecondition);
+    EXPECT_EQ(dirty->AddOdometry(step.odometry).code(), StatusCode::kFailedPrecondition);
+    EXPECT_EQ(dirty->AddOdometry(nan_odometry).code(), StatusCode::kInvalidArgument);
+    EXPECT_EQ(dirty->AddObservations({step.time + 0.05, {bad_covariance}}).code(),
+              StatusCode::kInvalidArgument);
+    rejected += 7;
+    ExpectSameEstimate(before, dirty->Estimate());
+  }
+  ASSERT_GT(rejected, 0);
+  EXPECT_EQ(dirty->counts().rejected_inputs, rejected);
+  EXPECT_GT(clean->Estimate().landmarks.size(), 0u);
+  ExpectSameEstimate(clean->Estimate(), dirty->Estimate());
+}
+
+TEST(SlamPipelineTest, FlushAppliesObservationsThatNoOdometryCovers) {
+  PipelineOptions options;
+  options.maintenance.promote_after_sightings = 1;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddObservations({0.1, {Observation(0.5, 0.0)}}).ok());
+  pipeline->Flush();
+  EXPECT_EQ(pipeline->Estimate().landmarks.size(), 1u);
+  EXPECT_EQ(pipeline->counts().applied_without_motion, 1);
+}
+
+}  // namespace
+}  // namespace rsp::core

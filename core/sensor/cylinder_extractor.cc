@@ -112,10 +112,15 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
     i = end;
     if (last - first + 1 < options_.min_points) continue;
     if (options_.reject_occluded) {
-      // A nearer return just outside the segment hides part of it: its centre would be biased.
+      // The segment is incomplete, and its centre would be biased, when it touches the scan's
+      // edge, when a nearer return just outside hides part of it, or when the surface goes on
+      // past the usable range (a wall at grazing angle).
       auto hidden_by = [&](int neighbour, int edge) {
-        return neighbour < 0 || neighbour >= n ||
-               (has_return(neighbour) && scan.ranges[neighbour] < scan.ranges[edge]);
+        if (neighbour < 0 || neighbour >= n) return true;
+        const double range = scan.ranges[neighbour];
+        if (has_return(neighbour)) return range < scan.ranges[edge];
+        return range >= laser_.max_range_m &&
+               std::abs(range - scan.ranges[edge]) < options_.segment_jump_m;
       };
       if (hidden_by(first - 1, first) || hidden_by(last + 1, last)) continue;
     }
@@ -146,6 +151,10 @@ std::optional<RangeBearing> CylinderExtractor::FitSegment(
   for (const auto& p : points) mean_point_range += p.norm();
   mean_point_range /= static_cast<double>(points.size());
   if (range <= mean_point_range) return std::nullopt;
+  // A cylinder shows nearly half its circumference, so the segment's chord is close to the
+  // diameter; a short flat piece fitted by a small circle is not.
+  const double chord = (points.back() - points.front()).norm();
+  if (chord < 0.5 * diameter || chord > diameter + 4.0 * laser_.range_sigma_m) return std::nullopt;
 
   RangeBearing observation;
   observation.range = range;

@@ -9,7 +9,7 @@
 namespace rsp::core {
 
 struct CylinderExtractorOptions {
-  double segment_jump_m = 0.05;     // A range step larger than this between beams splits segments.
+  double segment_jump_m = 0.10;     // A range step larger than this between beams splits segments.
   int min_points = 4;               // Fewer beams on a segment cannot be told from noise.
   double min_diameter_m = 0.03;
   double max_diameter_m = 0.30;

@@ -1,0 +1,164 @@
+#include "core/sensor/cylinder_extractor.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+#include <limits>
+#include <random>
+
+#include "core/sim/world.h"
+
+namespace rsp::core {
+namespace {
+
+// Scans a world from the sensor origin with the default (paper's) laser, with optional noise.
+LaserScan ScanOf(const sim::World& world, const LaserOptions& laser, double sigma, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> noise(0.0, sigma);
+  LaserScan scan;
+  scan.time = 1.0;
+  scan.angle_min = -0.5 * laser.field_of_view_rad;
+  scan.angle_increment = laser.angular_resolution_rad;
+  for (int i = 0; i < laser.beam_count; ++i) {
+    const double angle = scan.angle_min + i * scan.angle_increment;
+    const double range = sim::CastRay(world, {0, 0}, {std::cos(angle), std::sin(angle)}, 4.0);
+    scan.ranges.push_back(range < 4.0 && sigma > 0.0 ? range + noise(rng) : range);
+  }
+  return scan;
+}
+
+class CylinderExtractorTest : public ::testing::Test {
+ protected:
+  std::vector<RangeBearing> Extract(const sim::World& world, double sigma, uint32_t seed = 1) {
+    const CylinderExtractor extractor(laser_, options_);
+    ObservationSet set;
+    EXPECT_TRUE(extractor.Extract(ScanOf(world, laser_, sigma, seed), &set).ok());
+    return set.observations;
+  }
+
+  LaserOptions laser_;
+  CylinderExtractorOptions options_;
+};
+
+TEST_F(CylinderExtractorTest, FindsNoiselessCylinderExactly) {
+  sim::World world;
+  world.cylinders = {{{0.6, 0.3}, 0.05}};
+  const auto observations = Extract(world, 0.0);
+  ASSERT_EQ(observations.size(), 1u);
+  EXPECT_NEAR(observations[0].range, std::hypot(0.6, 0.3), 1e-6);
+  EXPECT_NEAR(observations[0].bearing, std::atan2(0.3, 0.6), 1e-6);
+  EXPECT_NEAR(observations[0].diameter, 0.1, 1e-6);
+}
+
+TEST_F(CylinderExtractorTest, CentreErrorWithHokuyoNoiseIsWithinItsCovariance) {
+  sim::World world;
+  world.cylinders = {{{0.7, -0.2}, 0.05}};
+  const Eigen::Vector2d truth(std::hypot(0.7, 0.2), std::atan2(-0.2, 0.7));
+  double sum_d2 = 0.0;
+  const int trials = 1000;
+  for (int seed = 1; seed <= trials; ++seed) {
+    const auto observations = Extract(world, 0.01, seed);
+    ASSERT_EQ(observations.size(), 1u) << "seed " << seed;
+    const Eigen::Vector2d error(observations[0].range - truth.x(), observations[0].bearing - truth.y());
+    const double d2 = error.dot(observations[0].covariance.inverse() * error);
+    EXPECT_LT(d2, 25.0) << "seed " << seed << ": error " << error.transpose();
+    sum_d2 += d2;
+  }
+  std::printf("mean squared Mahalanobis distance %.3f over %d scans\n", sum_d2 / trials, trials);
+  // A consistent covariance gives a mean squared Mahalanobis distance near 2 (two dof).
+  EXPECT_GT(sum_d2 / trials, 1.0);
+  EXPECT_LT(sum_d2 / trials, 3.5);
+}
+
+TEST_F(CylinderExtractorTest, RejectsWallsAndBoxes) {
+  sim::World world;
+  world.walls = {{{0.8, -1.0}, {0.8, 1.0}}};  // A wall across the whole view.
+  const double h = 0.15;                      // A 0.3 m box nearer, seen corner first.
+  const Eigen::Vector2d c(0.5, 0.4);
+  const Eigen::Vector2d corners[] = {c + Eigen::Vector2d(-h, 0), c + Eigen::Vector2d(0, -h),
+                                     c + Eigen::Vector2d(h, 0), c + Eigen::Vector2d(0, h)};
+  for (int k = 0; k < 4; ++k) world.walls.push_back({corners[k], corners[(k + 1) % 4]});
+  for (uint32_t seed = 1; seed <= 20; ++seed) {
+    EXPECT_TRUE(Extract(world, 0.01, seed).empty()) << "seed " << seed;
+  }
+}
+
+TEST_F(CylinderExtractorTest, RejectsCylinderPartlyHiddenBehindAnother) {
+  sim::World world;
+  world.cylinders = {{{0.4, 0.0}, 0.05}, {{0.8, 0.05}, 0.05}};
+  const auto observations = Extract(world, 0.0);
+  ASSERT_EQ(observations.size(), 1u);
+  EXPECT_NEAR(observations[0].range, 0.4, 1e-6);
+}
+
+TEST_F(CylinderExtractorTest, IgnoresCylindersBeyondTheUsableRange) {
+  sim::World world;
+  world.cylinders = {{{1.5, 0.0}, 0.05}, {{0.3, 0.5}, 0.05}};
+  const auto observations = Extract(world, 0.0);
+  ASSERT_EQ(observations.size(), 1u);
+  EXPECT_NEAR(observations[0].bearing, std::atan2(0.5, 0.3), 1e-6);
+}
+
+TEST_F(CylinderExtractorTest, RejectsTooLargeAndTooSmallCylinders) {
+  sim::World world;
+  world.cylinders = {{{0.6, 0.3}, 0.25}, {{0.5, -0.4}, 0.01}};
+  EXPECT_TRUE(Extract(world, 0.0).empty());
+}
+
+TEST_F(CylinderExtractorTest, RejectsNanRangesWithTheirIndex) {
+  const CylinderExtractor extractor(laser_, options_);
+  LaserScan scan = ScanOf({}, laser_, 0.0, 1);
+  scan.ranges[17] = std::numeric_limits<double>::quiet_NaN();
+  ObservationSet set;
+  const Status status = extractor.Extract(scan, &set);
+  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("17"), std::string::npos);
+}
+
+TEST_F(CylinderExtractorTest, TreatsInfinityAsNoReturn) {
+  const CylinderExtractor extractor(laser_, options_);
+  LaserScan scan = ScanOf({}, laser_, 0.0, 1);
+  for (double& range : scan.ranges) range = std::numeric_limits<double>::infinity();
+  ObservationSet set;
+  EXPECT_TRUE(extractor.Extract(scan, &set).ok());
+  EXPECT_TRUE(set.observations.empty());
+}
+
+TEST_F(CylinderExtractorTest, RejectsScanOfTheWrongGeometry) {
+  const CylinderExtractor extractor(laser_, options_);
+  LaserScan scan = ScanOf({}, laser_, 0.0, 1);
+  scan.ranges.pop_back();
+  ObservationSet set;
+  EXPECT_EQ(extractor.Extract(scan, &set).code(), StatusCode::kInvalidArgument);
+  scan = ScanOf({}, laser_, 0.0, 1);
+  scan.angle_increment *= 2.0;
+  EXPECT_EQ(extractor.Extract(scan, &set).code(), StatusCode::kInvalidArgument);
+}
+
+TEST(CircleFitTest, RecoversCircleFromArc) {
+  std::vector<Eigen::Vector2d> points;
+  for (double a = 2.0; a <= 4.2; a += 0.1) {
+    points.emplace_back(1.0 + 0.2 * std::cos(a), 0.5 + 0.2 * std::sin(a));
+  }
+  const auto fit = FitCircle(points, 0.01, 20);
+  ASSERT_TRUE(fit.has_value());
+  EXPECT_NEAR(fit->center.x(), 1.0, 1e-6);
+  EXPECT_NEAR(fit->center.y(), 0.5, 1e-6);
+  EXPECT_NEAR(fit->radius, 0.2, 1e-6);
+  EXPECT_LT(fit->rms_residual, 1e-6);
+}
+
+TEST(LaserOptionsTest, ValidateNamesTheBadField) {
+  LaserOptions laser;
+  laser.max_range_m = 0.0;
+  EXPECT_NE(laser.Validate().message().find("laser.max_range_m"), std::string::npos);
+  laser = {};
+  laser.beam_count = 100;
+  EXPECT_NE(laser.Validate().message().find("laser.beam_count"), std::string::npos);
+  CylinderExtractorOptions extractor;
+  extractor.max_diameter_m = 0.01;
+  EXPECT_NE(extractor.Validate().message().find("extractor.max_diameter_m"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace rsp::core

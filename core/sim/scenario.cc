@@ -25,6 +25,25 @@ Scenario CaseStudyOne() {
   return scenario;
 }
 
+void AddBox(World* world, const Eigen::Vector2d& center, double side) {
+  const double h = 0.5 * side;
+  const Eigen::Vector2d corners[] = {center + Eigen::Vector2d(-h, -h), center + Eigen::Vector2d(h, -h),
+                                     center + Eigen::Vector2d(h, h), center + Eigen::Vector2d(-h, h)};
+  for (int k = 0; k < 4; ++k) world->walls.push_back({corners[k], corners[(k + 1) % 4]});
+}
+
+Scenario CaseStudyOneWithWalls() {
+  Scenario scenario = CaseStudyOne();
+  scenario.name = "case-study-one-walls";
+  // The lab's walls just outside the 3 x 2 m area, and two boxes: things a laser sees that are
+  // not cylinders.
+  const Eigen::Vector2d corners[] = {{-0.25, -0.25}, {3.25, -0.25}, {3.25, 2.25}, {-0.25, 2.25}};
+  for (int k = 0; k < 4; ++k) scenario.world.walls.push_back({corners[k], corners[(k + 1) % 4]});
+  AddBox(&scenario.world, {1.5, 1.15}, 0.3);
+  AddBox(&scenario.world, {3.0, 0.2}, 0.25);
+  return scenario;
+}
+
 Scenario FourByFourLoop() {
   Scenario scenario;
   scenario.name = "loop-4x4";
@@ -72,6 +91,7 @@ Scenario GeneratedWorld(int landmarks, double spacing_m, uint64_t seed) {
 
 std::optional<Scenario> ScenarioByName(const std::string& name, uint64_t seed) {
   if (name == "case-study-one") return CaseStudyOne();
+  if (name == "case-study-one-walls") return CaseStudyOneWithWalls();
   if (name == "loop-4x4") return FourByFourLoop();
   const std::string prefix = "generated-";
   if (name.rfind(prefix, 0) == 0) {

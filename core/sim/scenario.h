@@ -28,6 +28,12 @@ struct Scenario {
 // the Hokuyo URG with the paper's 1 m usable range.
 Scenario CaseStudyOne();
 
+// Case Study One inside the lab's walls, with two boxes: the paper's main error source.
+Scenario CaseStudyOneWithWalls();
+
+// Adds the four sides of a square box (not a landmark) to the world.
+void AddBox(World* world, const Eigen::Vector2d& center, double side);
+
 // The paper's larger lab: a 4 x 4 m loop driven five times among ten cylinders.
 Scenario FourByFourLoop();
 
@@ -35,7 +41,7 @@ Scenario FourByFourLoop();
 // once along a lawnmower path between the rows; for scaling runs.
 Scenario GeneratedWorld(int landmarks, double spacing_m, uint64_t seed);
 
-// "case-study-one", "loop-4x4" or "generated-N" (N landmarks, 2 m spacing, seeded by `seed`).
+// "case-study-one", "case-study-one-walls", "loop-4x4" or "generated-N" (N landmarks, 2 m spacing, seeded by `seed`).
 std::optional<Scenario> ScenarioByName(const std::string& name, uint64_t seed);
 
 }  // namespace rsp::core::sim

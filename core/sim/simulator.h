@@ -21,8 +21,8 @@ struct SimulatorOptions {
   double laser_phase_s = 0.0042;          // Scans fall between odometry samples, as on a robot.
   double track_width_m = 0.33;            // Wheel separation.
   double wheel_sigma_per_sqrt_m = 0.002;  // Random wheel error: variance grows with distance.
-  double left_wheel_scale_error = -0.001; // Systematic: wheel radii slightly off.
-  double right_wheel_scale_error = 0.001;
+  double left_wheel_scale_error = -0.0015; // Systematic: wheel radii slightly off.
+  double right_wheel_scale_error = 0.0015;
   bool laser_noise = true;                // Gaussian range noise of the scenario's sigma.
 
   Status Validate() const;

@@ -1,0 +1,83 @@
+#include "core/sim/simulator.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+
+namespace rsp::core::sim {
+namespace {
+
+TEST(CastRayTest, HitsCylinderAtItsSurfaceAndWallsAtTheirPlane) {
+  World world;
+  world.cylinders = {{{2.0, 0.0}, 0.5}};
+  world.walls = {{{5.0, -1.0}, {5.0, 1.0}}};
+  EXPECT_NEAR(CastRay(world, {0, 0}, {1, 0}, 10.0), 1.5, 1e-12);
+  EXPECT_NEAR(CastRay(world, {0, 0.9}, {1, 0}, 10.0), 5.0, 1e-12);
+  EXPECT_DOUBLE_EQ(CastRay(world, {0, 0}, {-1, 0}, 10.0), 10.0);
+}
+
+TEST(SimulatorTest, SameSeedGivesTheSameRunAndAnotherSeedDoesNot) {
+  const Scenario scenario = CaseStudyOne();
+  Simulator a(scenario, {}, 42), b(scenario, {}, 42), c(scenario, {}, 43);
+  SimulationStep sa, sb, sc;
+  bool differs = false;
+  for (int k = 0; k < 2000; ++k) {
+    ASSERT_TRUE(a.Next(&sa) && b.Next(&sb) && c.Next(&sc));
+    ASSERT_EQ(sa.odometry.pose.vector(), sb.odometry.pose.vector());
+    ASSERT_EQ(sa.scan.has_value(), sb.scan.has_value());
+    if (sa.scan) {
+      ASSERT_EQ(sa.scan->ranges, sb.scan->ranges);
+    }
+    differs = differs || sa.odometry.pose.vector() != sc.odometry.pose.vector();
+  }
+  EXPECT_TRUE(differs);
+}
+
+TEST(SimulatorTest, DrivesThePapersLoopWithinItsSpeedAndTurnRateAtItsSensorRates) {
+  const Scenario scenario = CaseStudyOne();
+  const SimulatorOptions options;
+  Simulator simulator(scenario, options, 1);
+  SimulationStep step, previous;
+  int ticks = 0, scans = 0;
+  double max_speed = 0.0, max_turn = 0.0;
+  Eigen::AlignedBox2d box;
+  while (simulator.Next(&step)) {
+    if (ticks > 0) {
+      const double dt = step.time - previous.time;
+      EXPECT_NEAR(dt, 0.01, 1e-9);
+      max_speed = std::max(max_speed,
+                           (step.true_pose.translation() - previous.true_pose.translation()).norm() / dt);
+      max_turn = std::max(max_turn, std::abs(WrapAngle(step.true_pose.theta - previous.true_pose.theta)) / dt);
+    }
+    if (step.scan) {
+      ++scans;
+      EXPECT_EQ(step.scan->ranges.size(), 513u);
+      EXPECT_LE(step.scan->time, step.time);
+      EXPECT_GT(step.scan->time, step.time - 0.01);
+    }
+    box.extend(step.true_pose.translation());
+    previous = step;
+    ++ticks;
+  }
+  EXPECT_LE(max_speed, options.speed_mps + 1e-9);
+  EXPECT_LE(max_turn, options.max_turn_rate_rad_s + 1e-9);
+  EXPECT_NEAR(static_cast<double>(ticks) / scans, 10.0, 0.01);
+  // Ten laps of a loop inside the 3 x 2 m area, ending where it began.
+  EXPECT_GE(box.min().x(), 0.0);
+  EXPECT_LE(box.max().x(), 3.0);
+  EXPECT_GE(box.min().y(), 0.0);
+  EXPECT_LE(box.max().y(), 2.0);
+  EXPECT_GT(step.time, 300.0);
+  EXPECT_LT((step.true_pose.translation() - scenario.initial_pose.translation()).norm(), 0.1);
+}
+
+TEST(ScenarioTest, NamesResolveAndGeneratedWorldsHaveTheirLandmarkCount) {
+  EXPECT_EQ(ScenarioByName("case-study-one", 1)->world.cylinders.size(), 10u);
+  EXPECT_EQ(ScenarioByName("loop-4x4", 1)->laps, 5);
+  EXPECT_EQ(ScenarioByName("generated-250", 1)->world.cylinders.size(), 250u);
+  EXPECT_FALSE(ScenarioByName("generated-x", 1).has_value());
+  EXPECT_FALSE(ScenarioByName("nowhere", 1).has_value());
+}
+
+}  // namespace
+}  // namespace rsp::core::sim

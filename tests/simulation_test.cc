@@ -1,0 +1,77 @@
+// Accuracy regression tests: the paper's experiments in simulation, through the whole pipeline.
+#include <gtest/gtest.h>
+
+#include "core/eval/experiment.h"
+
+namespace rsp::core {
+namespace {
+
+ExperimentResult RunScenario(const sim::Scenario& scenario, uint64_t seed) {
+  ExperimentResult result;
+  const Status status = RunSimulatedExperiment(scenario, {}, DefaultPipelineOptions(scenario),
+                                               seed, &result);
+  EXPECT_TRUE(status.ok()) << status.message();
+  std::printf("seed %llu: mean %.4f max %.4f m, dead reckoning final %.3f m, %d landmarks\n",
+              static_cast<unsigned long long>(seed), result.trajectory.mean_abs_error_m,
+              result.trajectory.max_abs_error_m, result.trajectory.dead_reckoning_final_error_m,
+              result.map.landmarks_mapped);
+  return result;
+}
+
+class CaseStudyOneTest : public ::testing::TestWithParam<uint64_t> {};
+
+// Issue target: mean <= 0.02 m, max <= 0.05 m with Hokuyo-like noise (10 mm per beam) and
+// odometry that drifts >= 0.3 m over ten laps; SLAM >= 5x better than dead reckoning at the end;
+// every cylinder mapped once, nothing false.
+TEST_P(CaseStudyOneTest, EkfMeetsThePaperTargets) {
+  const sim::Scenario scenario = sim::CaseStudyOne();
+  ASSERT_GE(scenario.laser.range_sigma_m, 0.01);
+  const ExperimentResult result = RunScenario(scenario, GetParam());
+  EXPECT_GE(result.trajectory.dead_reckoning_final_error_m, 0.3);
+  EXPECT_LE(result.trajectory.mean_abs_error_m, 0.02);
+  EXPECT_LE(result.trajectory.max_abs_error_m, 0.05);
+  EXPECT_GE(result.trajectory.dead_reckoning_final_error_m, 5.0 * result.trajectory.final_error_m);
+  EXPECT_EQ(result.map.landmarks_matched, 10);
+  EXPECT_EQ(result.map.false_landmarks, 0);
+  EXPECT_EQ(result.map.doubled_landmarks, 0);
+  EXPECT_LE(result.map.max_error_m, 0.05);
+}
+
+INSTANTIATE_TEST_SUITE_P(Seeds, CaseStudyOneTest, ::testing::Values(1, 2, 3, 4, 5));
+
+TEST(CaseStudyOneWithWallsTest, WallsAndBoxesDoNotBecomeLandmarks) {
+  const ExperimentResult result = RunScenario(sim::CaseStudyOneWithWalls(), 1);
+  EXPECT_EQ(result.map.landmarks_matched, 10);
+  EXPECT_EQ(result.map.false_landmarks, 0);
+  EXPECT_EQ(result.map.doubled_landmarks, 0);
+  EXPECT_LE(result.trajectory.max_abs_error_m, 0.05);
+}
+
+TEST(FourByFourLoopTest, ClosesTheLoopFiveTimesAndMapsEveryPostOnce) {
+  const ExperimentResult result = RunScenario(sim::FourByFourLoop(), 1);
+  EXPECT_LE(result.trajectory.max_abs_error_m, 0.08);
+  EXPECT_LE(result.trajectory.final_error_m, 0.03);
+  EXPECT_EQ(result.map.landmarks_matched, 10);
+  EXPECT_EQ(result.map.false_landmarks + result.map.doubled_landmarks, 0);
+  EXPECT_LE(result.map.max_error_m, 0.05);
+}
+
+TEST(GeneratedWorldTest, MapsAHundredLandmarksAlongALawnmowerPath) {
+  sim::Scenario scenario = sim::GeneratedWorld(100, 2.0, 9);
+  ExperimentResult result;
+  sim::SimulatorOptions simulator;
+  simulator.speed_mps = 0.5;
+  simulator.max_turn_rate_rad_s = 0.5;
+  ASSERT_TRUE(RunSimulatedExperiment(scenario, simulator, DefaultPipelineOptions(scenario), 9,
+                                     &result).ok());
+  std::printf("generated-100: mean %.4f max %.4f m, %d of %d matched, %d false\n",
+              result.trajectory.mean_abs_error_m, result.trajectory.max_abs_error_m,
+              result.map.landmarks_matched, result.map.true_landmarks, result.map.false_landmarks);
+  EXPECT_GE(result.map.landmarks_matched, 95);
+  EXPECT_EQ(result.map.false_landmarks + result.map.doubled_landmarks, 0);
+  // Mostly exploration (adjacent lanes share landmarks, no long loop closes): error grows.
+  EXPECT_LE(result.trajectory.max_abs_error_m, 0.25);
+}
+
+}  // namespace
+}  // namespace rsp::core
