@@ -2,10 +2,15 @@
 #define RSP_CORE_COMMON_STAGE_TIMER_H_
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstdint>
 
 namespace rsp::core {
+
+// Upper bounds of the stage-time histogram's buckets, milliseconds; one more bucket holds the rest.
+constexpr std::array<double, 10> kStageHistogramUpperMs = {0.01, 0.03, 0.1, 0.3, 1.0,
+                                                           3.0,  10.0, 30.0, 100.0, 300.0};
 
 // Running statistics of one pipeline stage's wall-clock time.
 struct StageTime {
@@ -13,12 +18,16 @@ struct StageTime {
   double total_s = 0.0;
   double max_s = 0.0;
   double last_s = 0.0;
+  std::array<int64_t, kStageHistogramUpperMs.size() + 1> histogram = {};
 
   void Add(double seconds) {
     ++count;
     total_s += seconds;
     max_s = std::max(max_s, seconds);
     last_s = seconds;
+    const auto bucket = std::lower_bound(kStageHistogramUpperMs.begin(),
+                                         kStageHistogramUpperMs.end(), seconds * 1e3);
+    ++histogram[bucket - kStageHistogramUpperMs.begin()];
   }
   double mean_s() const { return count > 0 ? total_s / static_cast<double>(count) : 0.0; }
 };

@@ -13,7 +13,9 @@ enum class StatusCode {
   kInvalidArgument,
   kFailedPrecondition,
   kNotFound,
+  kAlreadyExists,
   kResourceExhausted,
+  kUnavailable,
 };
 
 class Status {
@@ -27,6 +29,11 @@ class Status {
   }
   static Status FailedPrecondition(std::string message) {
     return {StatusCode::kFailedPrecondition, std::move(message)};
+  }
+
+  static Status NotFound(std::string message) { return {StatusCode::kNotFound, std::move(message)}; }
+  static Status ResourceExhausted(std::string message) {
+    return {StatusCode::kResourceExhausted, std::move(message)};
   }
 
   bool ok() const { return code_ == StatusCode::kOk; }

@@ -1,0 +1,31 @@
+# Session machinery without gRPC: runs (and is tested) under ThreadSanitizer.
+add_library(rsp_session
+  session/session.cc
+  session/session_registry.cc
+  session/update_queue.cc
+)
+target_link_libraries(rsp_session PUBLIC rsp_core Threads::Threads)
+rsp_set_warnings(rsp_session)
+
+add_executable(rsp_session_tests
+  session/session_test.cc
+  session/update_queue_test.cc
+)
+target_link_libraries(rsp_session_tests PRIVATE rsp_session GTest::gtest_main)
+rsp_set_warnings(rsp_session_tests)
+gtest_discover_tests(rsp_session_tests DISCOVERY_TIMEOUT 60)
+
+if(NOT RSP_SESSION_ONLY)
+  add_library(rsp_api
+    api/config_file.cc
+    api/conversion.cc
+    api/slam_service.cc
+    rsp_server.cc
+  )
+  target_link_libraries(rsp_api PUBLIC rsp_proto rsp_session spdlog::spdlog gRPC::grpc++_reflection)
+  rsp_set_warnings(rsp_api)
+
+  add_executable(rsp-server server_main.cc)
+  target_link_libraries(rsp-server PRIVATE rsp_api)
+  rsp_set_warnings(rsp-server)
+endif()

@@ -1,0 +1,62 @@
+#include "server/api/config_file.h"
+
+#include <google/protobuf/io/tokenizer.h>
+#include <google/protobuf/text_format.h>
+#include <google/protobuf/util/json_util.h>
+
+#include <fstream>
+#include <sstream>
+
+namespace rsp::api {
+namespace {
+
+// Keeps the first parse error with its position.
+class FirstError : public google::protobuf::io::ErrorCollector {
+ public:
+  void AddError(int line, int column, const std::string& message) override {
+    if (error_.empty()) {
+      error_ = "line " + std::to_string(line + 1) + ", column " + std::to_string(column + 1) +
+               ": " + message;
+    }
+  }
+  const std::string& error() const { return error_; }
+
+ private:
+  std::string error_;
+};
+
+}  // namespace
+
+core::Status ParseConfigText(const std::string& text, rsp::v1::SessionConfig* config) {
+  google::protobuf::TextFormat::Parser parser;
+  FirstError errors;
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, config)) {
+    return core::Status::InvalidArgument("config (text format): " + errors.error());
+  }
+  return core::Status::Ok();
+}
+
+core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* config) {
+  google::protobuf::util::JsonParseOptions options;
+  options.ignore_unknown_fields = false;
+  const auto status = google::protobuf::util::JsonStringToMessage(json, config, options);
+  if (!status.ok()) {
+    return core::Status::InvalidArgument("config (JSON): " + std::string(status.message()));
+  }
+  return core::Status::Ok();
+}
+
+core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config) {
+  std::ifstream file(path);
+  if (!file) return core::Status::NotFound("cannot read config file " + path);
+  std::stringstream text;
+  text << file.rdbuf();
+  const bool json = path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0;
+  const core::Status status = json ? ParseConfigJson(text.str(), config)
+                                   : ParseConfigText(text.str(), config);
+  if (!status.ok()) return core::Status::InvalidArgument(path + ": " + status.message());
+  return core::Status::Ok();
+}
+
+}  // namespace rsp::api

@@ -1,0 +1,23 @@
+#ifndef RSP_SERVER_API_CONFIG_FILE_H_
+#define RSP_SERVER_API_CONFIG_FILE_H_
+
+#include <string>
+
+#include "core/common/status.h"
+#include "proto/rsp/v1/rsp.pb.h"
+
+namespace rsp::api {
+
+// Parses a SessionConfig in protobuf text format; unknown fields and syntax errors are
+// INVALID_ARGUMENT with the line and column.
+core::Status ParseConfigText(const std::string& text, rsp::v1::SessionConfig* config);
+
+// Parses a SessionConfig in protobuf's JSON mapping; unknown fields are rejected.
+core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* config);
+
+// Reads a config file: JSON when the name ends in .json, text format otherwise.
+core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config);
+
+}  // namespace rsp::api
+
+#endif  // RSP_SERVER_API_CONFIG_FILE_H_

@@ -1,0 +1,445 @@
+#include "server/api/slam_service.h"
+
+#include <spdlog/spdlog.h>
+
+#include <mutex>
+
+#include "server/api/conversion.h"
+
+namespace rsp::api {
+namespace {
+
+grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, grpc::Status status) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  reactor->Finish(status);
+  return reactor;
+}
+
+void Describe(const server::Session& session, pb::Session* out) {
+  out->set_session_id(session.id());
+  ToProto(session.options(), out->mutable_config());
+  out->mutable_initial_pose()->set_x(session.initial().pose.x);
+  out->mutable_initial_pose()->set_y(session.initial().pose.y);
+  out->mutable_initial_pose()->set_theta(session.initial().pose.theta);
+  const server::SessionSnapshot snapshot = session.Snapshot();
+  out->set_applied_messages(snapshot.applied_messages);
+  out->set_robot_time(snapshot.estimate.time);
+  int confirmed = 0;
+  for (const auto& landmark : snapshot.estimate.landmarks) {
+    confirmed += landmark.status == core::LandmarkStatus::kConfirmed;
+  }
+  out->set_landmarks(confirmed);
+}
+
+// Forwards session callbacks to a reactor until the reactor is gone (it may end before the
+// session has applied everything it queued).
+template <typename Reactor>
+class ReactorLink {
+ public:
+  explicit ReactorLink(Reactor* reactor) : reactor_(reactor) {}
+  template <typename F>
+  void Call(F&& f) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (reactor_) f(reactor_);
+  }
+  void Detach() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    reactor_ = nullptr;
+  }
+
+ private:
+  std::mutex mutex_;
+  Reactor* reactor_;
+};
+
+// One sensor stream. Thread-safety: gRPC reactions and session callbacks (worker thread) meet
+// under mutex_, which guards the ack state and the stream's flags; StartRead/StartWrite/Finish
+// run after it is released.
+class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck> {
+ public:
+  IngestReactor(server::SessionRegistry* registry)
+      : registry_(registry), link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
+        sink_(std::make_shared<Sink>(link_)) {
+    StartRead(&read_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {
+      std::unique_lock<std::mutex> lock(mutex_);
+      reads_done_ = true;
+      Advance(std::move(lock));
+      return;
+    }
+    if (!session_) {
+      Open();
+      return;
+    }
+    Submit();
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mutex_);
+    writing_ = false;
+    if (!ok) {
+      finish_status_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "the client stopped reading acks");
+      reads_done_ = true;
+    }
+    Advance(std::move(lock));
+  }
+
+  void OnCancel() override {
+    std::unique_lock<std::mutex> lock(mutex_);
+    finish_status_ = grpc::Status::CANCELLED;
+    reads_done_ = true;
+    cancelled_ = true;
+    Advance(std::move(lock));
+  }
+
+  void OnDone() override {
+    link_->Detach();
+    delete this;
+  }
+
+  // Worker thread: one input's outcome.
+  void OnOutcome(const server::InputOutcome& outcome) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    --outstanding_;
+    applied_ = std::max(applied_, outcome.sequence);
+    if (!outcome.status.ok()) {
+      auto* rejection = ack_.add_rejections();
+      rejection->set_sequence(outcome.sequence);
+      rejection->set_code(ToGrpcStatus(outcome.status).error_code());
+      rejection->set_message(outcome.status.message());
+    }
+    ack_dirty_ = true;
+    Advance(std::move(lock));
+  }
+
+  // Worker thread: the queue has room for the held message.
+  void OnQueueSpace() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!held_) return;
+    Enqueue(std::move(lock));
+  }
+
+ private:
+  class Sink : public server::OutcomeSink {
+   public:
+    explicit Sink(std::shared_ptr<ReactorLink<IngestReactor>> link) : link_(std::move(link)) {}
+    void OnOutcome(const server::InputOutcome& outcome) override {
+      link_->Call([&](IngestReactor* reactor) { reactor->OnOutcome(outcome); });
+    }
+    void OnQueueSpace() override {
+      link_->Call([](IngestReactor* reactor) { reactor->OnQueueSpace(); });
+    }
+
+   private:
+    std::shared_ptr<ReactorLink<IngestReactor>> link_;
+  };
+
+  void Open() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (read_.payload_case() != pb::SensorMessage::kOpen) {
+      Fail(std::move(lock), {grpc::StatusCode::FAILED_PRECONDITION,
+                             "the first message of a stream must be `open`"});
+      return;
+    }
+    const std::string& id = read_.open().session_id();
+    session_ = registry_->Find(id);
+    if (!session_) {
+      Fail(std::move(lock), {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"});
+      return;
+    }
+    stream_id_ = read_.open().stream_id();
+    applied_ = session_->LastSequence(stream_id_);  // Where the client resumes.
+    ack_dirty_ = true;
+    Advance(std::move(lock));
+    StartRead(&read_);
+  }
+
+  void Submit() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    pending_ = server::SensorInput();
+    if (read_.sequence() == 0) {
+      pending_.stream_id = stream_id_;
+      pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
+    } else {
+      pending_.rejected = FromProto(read_, stream_id_, session_->options().laser, &pending_);
+    }
+    Enqueue(std::move(lock));
+  }
+
+  // Hands pending_ to the session; reads on once it is queued.
+  void Enqueue(std::unique_lock<std::mutex> lock) {
+    switch (session_->Enqueue(pending_, sink_)) {
+      case server::EnqueueResult::kQueued:
+        held_ = false;
+        ++outstanding_;
+        lock.unlock();
+        StartRead(&read_);
+        return;
+      case server::EnqueueResult::kFull:
+        held_ = true;  // Backpressure: no read until OnQueueSpace.
+        return;
+      case server::EnqueueResult::kClosed:
+        held_ = false;
+        Fail(std::move(lock), {grpc::StatusCode::UNAVAILABLE,
+                               "session '" + session_->id() + "' was deleted or the server is stopping"});
+        return;
+    }
+  }
+
+  void Fail(std::unique_lock<std::mutex> lock, grpc::Status status) {
+    finish_status_ = std::move(status);
+    reads_done_ = true;
+    outstanding_ = 0;  // Outcomes still due are dropped: the stream is over.
+    Advance(std::move(lock));
+  }
+
+  // Writes the latest ack when none is in flight, or finishes once nothing is left to say.
+  void Advance(std::unique_lock<std::mutex> lock) {
+    if (finished_ || writing_) return;
+    if (ack_dirty_ && !cancelled_) {
+      ack_.set_applied_sequence(applied_);
+      write_buffer_.Swap(&ack_);
+      ack_.Clear();
+      ack_dirty_ = false;
+      writing_ = true;
+      lock.unlock();
+      StartWrite(&write_buffer_);
+      return;
+    }
+    if (reads_done_ && (outstanding_ <= 0 || !finish_status_.ok() || cancelled_)) {
+      finished_ = true;
+      const grpc::Status status = finish_status_;
+      lock.unlock();
+      Finish(status);
+    }
+  }
+
+  server::SessionRegistry* registry_;
+  std::shared_ptr<ReactorLink<IngestReactor>> link_;
+  std::shared_ptr<Sink> sink_;
+  std::shared_ptr<server::Session> session_;
+  std::string stream_id_;
+  pb::SensorMessage read_;  // Touched only between StartRead and its OnReadDone.
+
+  std::mutex mutex_;
+  server::SensorInput pending_;
+  bool held_ = false;
+  int64_t outstanding_ = 0;  // Queued inputs whose outcome is still due.
+  uint64_t applied_ = 0;
+  pb::StreamAck ack_;
+  bool ack_dirty_ = false;
+  pb::StreamAck write_buffer_;
+  bool writing_ = false;
+  bool reads_done_ = false;
+  bool cancelled_ = false;
+  bool finished_ = false;
+  grpc::Status finish_status_;
+};
+
+// One watcher: writes the updates of its queue, one at a time, until the final one.
+class WatchReactor : public grpc::ServerWriteReactor<pb::Update> {
+ public:
+  explicit WatchReactor(std::shared_ptr<server::Session> session)
+      : session_(std::move(session)), link_(std::make_shared<ReactorLink<WatchReactor>>(this)) {
+    auto link = link_;
+    queue_ = session_->AddWatcher([link] { link->Call([](WatchReactor* r) { r->Next(); }); });
+    Next();
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mutex_);
+    writing_ = false;
+    if (!ok) {
+      FinishLocked(std::move(lock), grpc::Status::CANCELLED);
+      return;
+    }
+    if (wrote_final_) {
+      FinishLocked(std::move(lock), grpc::Status::OK);
+      return;
+    }
+    lock.unlock();
+    Next();
+  }
+
+  void OnCancel() override {
+    std::unique_lock<std::mutex> lock(mutex_);
+    cancelled_ = true;
+    if (!writing_) FinishLocked(std::move(lock), grpc::Status::CANCELLED);
+  }
+
+  void OnDone() override {
+    link_->Detach();
+    session_->RemoveWatcher(queue_);
+    delete this;
+  }
+
+  // Writes the next queued update if no write is in flight (any thread).
+  void Next() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (writing_ || finished_) return;
+    if (cancelled_) {
+      FinishLocked(std::move(lock), grpc::Status::CANCELLED);
+      return;
+    }
+    auto update = queue_->TryPop(/*arm=*/true);
+    if (!update) return;
+    ToProto(*update, &buffer_);
+    wrote_final_ = update->final;
+    writing_ = true;
+    lock.unlock();
+    StartWrite(&buffer_);
+  }
+
+ private:
+  void FinishLocked(std::unique_lock<std::mutex> lock, grpc::Status status) {
+    if (finished_) return;
+    finished_ = true;
+    lock.unlock();
+    Finish(status);
+  }
+
+  std::shared_ptr<server::Session> session_;
+  std::shared_ptr<ReactorLink<WatchReactor>> link_;
+  std::shared_ptr<server::UpdateQueue> queue_;
+  std::mutex mutex_;  // Guards the flags and buffer_ while a write is prepared.
+  pb::Update buffer_;
+  bool writing_ = false;
+  bool wrote_final_ = false;
+  bool cancelled_ = false;
+  bool finished_ = false;
+};
+
+class FailedWatch : public grpc::ServerWriteReactor<pb::Update> {
+ public:
+  explicit FailedWatch(grpc::Status status) { Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+grpc::Status SlamServiceImpl::FindSession(const std::string& id,
+                                          std::shared_ptr<server::Session>* session) const {
+  *session = registry_->Find(id);
+  if (!*session) return {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"};
+  return grpc::Status::OK;
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(grpc::CallbackServerContext* context,
+                                                         const pb::CreateSessionRequest* request,
+                                                         pb::Session* response) {
+  if (stopping_) return FinishUnary(context, {grpc::StatusCode::UNAVAILABLE, "server is stopping"});
+  core::PipelineOptions options;
+  core::PoseEstimate initial;
+  core::Status status = FromProto(request->config(), &options);
+  if (status.ok()) status = FromProto(*request, &initial);
+  std::shared_ptr<server::Session> session;
+  if (status.ok()) status = registry_->Create(request->session_id(), options, initial, &session);
+  if (!status.ok()) return FinishUnary(context, ToGrpcStatus(status));
+  spdlog::info("session '{}' created ({} sessions)", session->id(), registry_->List().size());
+  Describe(*session, response);
+  return FinishUnary(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetSession(grpc::CallbackServerContext* context,
+                                                      const pb::GetSessionRequest* request,
+                                                      pb::Session* response) {
+  std::shared_ptr<server::Session> session;
+  grpc::Status status = FindSession(request->session_id(), &session);
+  if (status.ok()) Describe(*session, response);
+  return FinishUnary(context, status);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::ListSessions(grpc::CallbackServerContext* context,
+                                                        const pb::ListSessionsRequest*,
+                                                        pb::ListSessionsResponse* response) {
+  for (const auto& session : registry_->List()) Describe(*session, response->add_sessions());
+  return FinishUnary(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::DeleteSession(grpc::CallbackServerContext* context,
+                                                         const pb::DeleteSessionRequest* request,
+                                                         pb::DeleteSessionResponse*) {
+  // Closing joins the session's worker after it drains its queue: bounded by the queue size.
+  const core::Status status = registry_->Delete(request->session_id());
+  if (status.ok()) spdlog::info("session '{}' deleted", request->session_id());
+  return FinishUnary(context, ToGrpcStatus(status));
+}
+
+grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck>* SlamServiceImpl::StreamSensors(
+    grpc::CallbackServerContext*) {
+  return new IngestReactor(registry_);
+}
+
+grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServerContext*,
+                                                             const pb::WatchRequest* request) {
+  std::shared_ptr<server::Session> session;
+  grpc::Status status = FindSession(request->session_id(), &session);
+  if (!status.ok()) return new FailedWatch(status);
+  return new WatchReactor(std::move(session));
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(grpc::CallbackServerContext* context,
+                                                  const pb::GetMapRequest* request,
+                                                  pb::MapResponse* response) {
+  std::shared_ptr<server::Session> session;
+  grpc::Status status = FindSession(request->session_id(), &session);
+  if (!status.ok()) return FinishUnary(context, status);
+  const server::SessionSnapshot snapshot = session->Snapshot();
+  response->set_robot_time(snapshot.estimate.time);
+  response->set_applied_messages(snapshot.applied_messages);
+  ToProto(snapshot.estimate.pose, response->mutable_pose());
+  for (const auto& landmark : snapshot.estimate.landmarks) ToProto(landmark, response->add_landmarks());
+  return FinishUnary(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(grpc::CallbackServerContext* context,
+                                                   const pb::GetPoseRequest* request,
+                                                   pb::PoseResponse* response) {
+  std::shared_ptr<server::Session> session;
+  grpc::Status status = FindSession(request->session_id(), &session);
+  if (!status.ok()) return FinishUnary(context, status);
+  const server::SessionSnapshot snapshot = session->Snapshot();
+  response->set_robot_time(snapshot.estimate.time);
+  response->set_applied_messages(snapshot.applied_messages);
+  ToProto(snapshot.estimate.pose, response->mutable_pose());
+  return FinishUnary(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext* context,
+                                                    const pb::GetStatsRequest* request,
+                                                    pb::StatsResponse* response) {
+  std::shared_ptr<server::Session> session;
+  grpc::Status status = FindSession(request->session_id(), &session);
+  if (!status.ok()) return FinishUnary(context, status);
+  const server::SessionStats stats = session->Stats();
+  const std::pair<const char*, const core::StageTime*> stages[] = {
+      {"extraction", &stats.stage_times.extraction},   {"prediction", &stats.stage_times.prediction},
+      {"association", &stats.stage_times.association}, {"update", &stats.stage_times.update},
+      {"maintenance", &stats.stage_times.maintenance}};
+  for (const auto& [name, stage] : stages) {
+    auto* out = response->add_stages();
+    out->set_stage(name);
+    out->set_count(static_cast<uint64_t>(stage->count));
+    out->set_mean_ms(stage->mean_s() * 1e3);
+    out->set_max_ms(stage->max_s * 1e3);
+    for (const double bound : core::kStageHistogramUpperMs) out->add_bucket_upper_ms(bound);
+    for (const int64_t count : stage->histogram) out->add_bucket_counts(static_cast<uint64_t>(count));
+  }
+  response->set_applied_messages(stats.applied_messages);
+  response->set_rejected_messages(stats.rejected_messages);
+  response->set_duplicate_messages(stats.duplicate_messages);
+  response->set_scans(static_cast<uint64_t>(stats.counts.scans));
+  response->set_odometry(static_cast<uint64_t>(stats.counts.odometry + stats.counts.controls));
+  response->set_observations(static_cast<uint64_t>(stats.counts.observations));
+  response->set_queue_depth(stats.queue_depth);
+  response->set_queue_capacity(stats.queue_capacity);
+  response->set_watchers(stats.watchers);
+  response->set_conflated_updates(stats.conflated_updates);
+  response->set_landmarks(stats.landmarks);
+  return FinishUnary(context, grpc::Status::OK);
+}
+
+}  // namespace rsp::api

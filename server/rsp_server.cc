@@ -1,0 +1,59 @@
+#include "server/rsp_server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/security/server_credentials.h>
+#include <grpcpp/server_builder.h>
+
+#include <chrono>
+
+namespace rsp::server {
+
+core::Status ServerOptions::Validate() const {
+  if (listen.empty()) return core::Status::InvalidArgument("--listen must be HOST:PORT");
+  if (max_sessions < 1) return core::Status::InvalidArgument("--max-sessions must be >= 1");
+  if (max_message_bytes < 1024) {
+    return core::Status::InvalidArgument("--max-message-bytes must be >= 1024");
+  }
+  if (input_queue_capacity < 1) return core::Status::InvalidArgument("--queue must be >= 1");
+  if (watcher_queue_capacity < 1) {
+    return core::Status::InvalidArgument("--watcher-queue must be >= 1");
+  }
+  return core::Status::Ok();
+}
+
+RspServer::RspServer(const ServerOptions& options)
+    : registry_({options.max_sessions,
+                 {options.input_queue_capacity, options.watcher_queue_capacity}}),
+      service_(&registry_) {}
+
+core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspServer>* server) {
+  RSP_RETURN_IF_ERROR(options.Validate());
+  std::unique_ptr<RspServer> created(new RspServer(options));
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &created->port_);
+  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  builder.SetMaxSendMessageSize(options.max_message_bytes);
+  builder.RegisterService(&created->service_);
+  created->server_ = builder.BuildAndStart();
+  if (!created->server_ || created->port_ == 0) {
+    return {core::StatusCode::kUnavailable, "cannot listen on " + options.listen};
+  }
+  *server = std::move(created);
+  return core::Status::Ok();
+}
+
+RspServer::~RspServer() { Shutdown(); }
+
+void RspServer::Shutdown() {
+  if (stopped_) return;
+  stopped_ = true;
+  service_.StopAccepting();
+  registry_.CloseAll();
+  server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
+  server_->Wait();
+}
+
+}  // namespace rsp::server

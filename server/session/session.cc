@@ -1,0 +1,239 @@
+#include "server/session/session.h"
+
+#include <algorithm>
+#include <type_traits>
+
+namespace rsp::server {
+namespace {
+
+constexpr size_t kMaxBatch = 256;  // Inputs applied between two publications at most.
+
+bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate& b) {
+  return a.position == b.position && a.covariance == b.covariance && a.status == b.status &&
+         a.sightings == b.sightings;
+}
+
+}  // namespace
+
+core::Status Session::Create(std::string id, const core::PipelineOptions& options,
+                             const core::PoseEstimate& initial, const SessionLimits& limits,
+                             std::shared_ptr<Session>* session) {
+  std::unique_ptr<core::SlamPipeline> pipeline;
+  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options, initial, &pipeline));
+  session->reset(new Session(std::move(id), std::move(pipeline), initial, limits));
+  return core::Status::Ok();
+}
+
+Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
+                 const core::PoseEstimate& initial, const SessionLimits& limits)
+    : id_(std::move(id)),
+      options_(pipeline->options()),
+      initial_(initial),
+      limits_(limits),
+      pipeline_(std::move(pipeline)) {
+  snapshot_.estimate = pipeline_->Estimate();
+  worker_ = std::thread([this] { Run(); });
+}
+
+Session::~Session() { Close(); }
+
+EnqueueResult Session::Enqueue(SensorInput input, std::shared_ptr<OutcomeSink> sink) {
+  {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    if (closing_) return EnqueueResult::kClosed;
+    if (static_cast<int>(queue_.size()) >= limits_.input_queue_capacity) {
+      space_waiters_.push_back(sink);
+      return EnqueueResult::kFull;
+    }
+    queue_.push_back({std::move(input), std::move(sink)});
+  }
+  queue_changed_.notify_one();
+  return EnqueueResult::kQueued;
+}
+
+uint64_t Session::LastSequence(const std::string& stream_id) const {
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  const auto it = last_sequence_.find(stream_id);
+  return it == last_sequence_.end() ? 0 : it->second;
+}
+
+void Session::Run() {
+  std::vector<QueuedInput> batch;
+  for (;;) {
+    std::vector<std::weak_ptr<OutcomeSink>> waiters;
+    bool stop = false;
+    {
+      std::unique_lock<std::mutex> lock(queue_mutex_);
+      queue_changed_.wait(lock, [&] { return closing_ || !queue_.empty(); });
+      const size_t n = std::min(queue_.size(), kMaxBatch);
+      for (size_t k = 0; k < n; ++k) {
+        batch.push_back(std::move(queue_.front()));
+        queue_.pop_front();
+      }
+      waiters.swap(space_waiters_);
+      stop = closing_ && queue_.empty();
+    }
+    for (const auto& waiter : waiters) {
+      if (auto sink = waiter.lock()) sink->OnQueueSpace();
+    }
+    bool changed = false;
+    for (auto& queued : batch) {
+      const InputOutcome outcome = Apply(queued.input);
+      changed = changed || (outcome.status.ok() && !outcome.duplicate);
+      if (queued.sink) queued.sink->OnOutcome(outcome);
+    }
+    batch.clear();
+    if (stop) break;
+    if (changed) Publish(/*final=*/false);
+  }
+  Publish(/*final=*/true);
+}
+
+InputOutcome Session::Apply(const SensorInput& input) {
+  InputOutcome outcome;
+  outcome.sequence = input.sequence;
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    const auto it = last_sequence_.find(input.stream_id);
+    if (it != last_sequence_.end() && input.sequence <= it->second) {
+      ++duplicates_;
+      outcome.duplicate = true;
+      return outcome;
+    }
+  }
+  if (!input.rejected.ok()) {
+    outcome.status = input.rejected;
+  } else {
+    outcome.status = Dispatch(input);
+  }
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  last_sequence_[input.stream_id] = input.sequence;
+  if (outcome.status.ok()) {
+    ++snapshot_.applied_messages;
+  } else {
+    ++rejected_;
+  }
+  return outcome;
+}
+
+core::Status Session::Dispatch(const SensorInput& input) {
+  return std::visit(
+      [&](const auto& payload) {
+        using T = std::decay_t<decltype(payload)>;
+        if constexpr (std::is_same_v<T, core::OdometryPose>) {
+          return pipeline_->AddOdometry(payload);
+        } else if constexpr (std::is_same_v<T, core::ControlInput>) {
+          return pipeline_->AddControl(payload);
+        } else if constexpr (std::is_same_v<T, core::LaserScan>) {
+          return pipeline_->AddScan(payload);
+        } else {
+          return pipeline_->AddObservations(payload);
+        }
+      },
+      input.payload);
+}
+
+void Session::Publish(bool final) {
+  SessionUpdate update;
+  update.pose = pipeline_->pose();
+  update.robot_time = pipeline_->time();
+  update.final = final;
+  // Landmarks change only when observations were applied; between scans an update is a pose.
+  const int64_t observation_sets = pipeline_->counts().observation_sets;
+  std::optional<std::vector<core::LandmarkEstimate>> map;
+  if (observation_sets != published_observation_sets_) {
+    published_observation_sets_ = observation_sets;
+    map = pipeline_->Estimate().landmarks;
+    std::unordered_map<int64_t, core::LandmarkEstimate> current;
+    for (const auto& landmark : *map) {
+      const auto it = published_landmarks_.find(landmark.id);
+      if (it == published_landmarks_.end() || !SameLandmark(it->second, landmark)) {
+        update.landmarks.push_back(landmark);
+      }
+      current.emplace(landmark.id, landmark);
+    }
+    for (const auto& [id, landmark] : published_landmarks_) {
+      if (!current.count(id)) update.removed_landmarks.push_back(id);
+    }
+    published_landmarks_.swap(current);
+  }
+
+  std::vector<std::shared_ptr<UpdateQueue>> wake;
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    update.applied_messages = snapshot_.applied_messages;
+    snapshot_.estimate.time = update.robot_time;
+    snapshot_.estimate.pose = update.pose;
+    if (map) snapshot_.estimate.landmarks = std::move(*map);
+    stage_times_ = pipeline_->stage_times();
+    counts_ = pipeline_->counts();
+    final_published_ = final_published_ || final;
+    for (const auto& watcher : watchers_) {
+      if (watcher->Push(update)) wake.push_back(watcher);
+    }
+  }
+  for (const auto& watcher : wake) watcher->Wake();
+}
+
+std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener) {
+  auto watcher = std::make_shared<UpdateQueue>(limits_.watcher_queue_capacity);
+  watcher->set_listener(std::move(listener));
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  SessionUpdate snapshot;
+  snapshot.snapshot = true;
+  snapshot.robot_time = snapshot_.estimate.time;
+  snapshot.applied_messages = snapshot_.applied_messages;
+  snapshot.pose = snapshot_.estimate.pose;
+  snapshot.landmarks = snapshot_.estimate.landmarks;
+  snapshot.final = final_published_;
+  watcher->Push(std::move(snapshot));
+  watchers_.push_back(watcher);
+  return watcher;
+}
+
+void Session::RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher) {
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  const auto it = std::find(watchers_.begin(), watchers_.end(), watcher);
+  if (it == watchers_.end()) return;
+  retired_conflated_ += watcher->conflated();
+  watchers_.erase(it);
+}
+
+SessionSnapshot Session::Snapshot() const {
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  return snapshot_;
+}
+
+SessionStats Session::Stats() const {
+  SessionStats stats;
+  {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    stats.queue_depth = static_cast<int>(queue_.size());
+  }
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  stats.stage_times = stage_times_;
+  stats.counts = counts_;
+  stats.applied_messages = snapshot_.applied_messages;
+  stats.rejected_messages = rejected_;
+  stats.duplicate_messages = duplicates_;
+  stats.queue_capacity = limits_.input_queue_capacity;
+  stats.watchers = static_cast<int>(watchers_.size());
+  stats.conflated_updates = retired_conflated_;
+  for (const auto& watcher : watchers_) stats.conflated_updates += watcher->conflated();
+  for (const auto& landmark : snapshot_.estimate.landmarks) {
+    stats.landmarks += landmark.status == core::LandmarkStatus::kConfirmed;
+  }
+  return stats;
+}
+
+void Session::Close() {
+  std::lock_guard<std::mutex> close_lock(close_mutex_);
+  {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    closing_ = true;
+  }
+  queue_changed_.notify_one();
+  if (worker_.joinable()) worker_.join();
+}
+
+}  // namespace rsp::server

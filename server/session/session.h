@@ -1,0 +1,132 @@
+#ifndef RSP_SERVER_SESSION_SESSION_H_
+#define RSP_SERVER_SESSION_SESSION_H_
+
+#include <condition_variable>
+#include <deque>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <unordered_map>
+#include <vector>
+
+#include "core/pipeline/slam_pipeline.h"
+#include "server/session/session_types.h"
+#include "server/session/update_queue.h"
+
+namespace rsp::server {
+
+struct SessionLimits {
+  int input_queue_capacity = 4096;
+  int watcher_queue_capacity = 64;
+};
+
+// What a unary read (GetMap, GetPose, GetSession) sees: the estimate as last published.
+struct SessionSnapshot {
+  core::SlamEstimate estimate;
+  uint64_t applied_messages = 0;
+};
+
+struct SessionStats {
+  core::StageTimes stage_times;
+  core::PipelineCounts counts;
+  uint64_t applied_messages = 0;
+  uint64_t rejected_messages = 0;
+  uint64_t duplicate_messages = 0;
+  int queue_depth = 0;
+  int queue_capacity = 0;
+  int watchers = 0;
+  uint64_t conflated_updates = 0;  // Over all watchers, past and present.
+  int landmarks = 0;
+};
+
+enum class EnqueueResult { kQueued, kFull, kClosed };
+
+// One SLAM session: a pipeline, its own worker thread and bounded input queue, and the fan-out
+// of updates to its watchers. The pipeline is touched only by the worker; callers (gRPC
+// threads) only queue inputs and read published snapshots, so no filter work runs on them.
+//
+// Locks: queue_mutex_ guards the input queue, closing_ and space waiters; state_mutex_ guards
+// the published snapshot, the per-stream sequences, the watcher list and the stats. They are
+// never held together, and no callback into a sink or a watcher runs while either is held.
+class Session {
+ public:
+  // Fails with INVALID_ARGUMENT naming the field when the options are invalid.
+  static core::Status Create(std::string id, const core::PipelineOptions& options,
+                             const core::PoseEstimate& initial, const SessionLimits& limits,
+                             std::shared_ptr<Session>* session);
+  ~Session();  // Close()s.
+
+  Session(const Session&) = delete;
+  Session& operator=(const Session&) = delete;
+
+  // Queues an input; never blocks. kFull: nothing queued, and sink->OnQueueSpace() follows once
+  // there is room. kClosed: the session is closing. Outcomes reach the sink from the worker.
+  EnqueueResult Enqueue(SensorInput input, std::shared_ptr<OutcomeSink> sink);
+
+  // The last sequence applied (or rejected) for a stream id, 0 if none: where a client resumes.
+  uint64_t LastSequence(const std::string& stream_id) const;
+
+  // Registers a watcher: its queue starts with a snapshot of the current map, then receives
+  // every later change, with nothing missed or repeated in between.
+  std::shared_ptr<UpdateQueue> AddWatcher(std::function<void()> listener);
+  void RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher);
+
+  SessionSnapshot Snapshot() const;
+  SessionStats Stats() const;
+
+  // Stops accepting input, applies what is queued, sends watchers a final update and joins the
+  // worker. Idempotent.
+  void Close();
+
+  const std::string& id() const { return id_; }
+  const core::PipelineOptions& options() const { return options_; }
+  const core::PoseEstimate& initial() const { return initial_; }
+
+ private:
+  Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
+          const core::PoseEstimate& initial, const SessionLimits& limits);
+
+  struct QueuedInput {
+    SensorInput input;
+    std::shared_ptr<OutcomeSink> sink;
+  };
+
+  void Run();
+  InputOutcome Apply(const SensorInput& input);
+  core::Status Dispatch(const SensorInput& input);  // Hands the payload to the pipeline.
+  void Publish(bool final);
+
+  const std::string id_;
+  const core::PipelineOptions options_;
+  const core::PoseEstimate initial_;
+  const SessionLimits limits_;
+  std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
+  // The map as last published, by landmark id: what watchers have been told (worker only).
+  std::unordered_map<int64_t, core::LandmarkEstimate> published_landmarks_;
+  int64_t published_observation_sets_ = -1;  // Worker only.
+
+  mutable std::mutex queue_mutex_;
+  std::condition_variable queue_changed_;
+  std::deque<QueuedInput> queue_;
+  std::vector<std::weak_ptr<OutcomeSink>> space_waiters_;
+  bool closing_ = false;
+
+  mutable std::mutex state_mutex_;
+  SessionSnapshot snapshot_;
+  std::unordered_map<std::string, uint64_t> last_sequence_;
+  std::vector<std::shared_ptr<UpdateQueue>> watchers_;
+  uint64_t rejected_ = 0;
+  uint64_t duplicates_ = 0;
+  uint64_t retired_conflated_ = 0;
+  bool final_published_ = false;
+  core::StageTimes stage_times_;
+  core::PipelineCounts counts_;
+
+  std::mutex close_mutex_;
+  std::thread worker_;
+};
+
+}  // namespace rsp::server
+
+#endif  // RSP_SERVER_SESSION_SESSION_H_

@@ -1,0 +1,281 @@
+#include "server/session/session.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <condition_variable>
+#include <limits>
+#include <map>
+#include <thread>
+
+#include "core/eval/experiment.h"
+#include "core/sim/simulator.h"
+
+namespace rsp::server {
+namespace {
+
+// The first `seconds` of a simulated Case Study One run as one stream's inputs (scan before the
+// odometry sample that covers it, as a robot would send them).
+std::vector<SensorInput> SimulatedInputs(double seconds, const std::string& stream_id = "robot") {
+  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  core::sim::Simulator simulator(scenario, {}, 7);
+  core::sim::SimulationStep step;
+  std::vector<SensorInput> inputs;
+  while (simulator.Next(&step) && step.time < seconds) {
+    if (step.scan) inputs.push_back({stream_id, inputs.size() + 1, {}, *step.scan});
+    inputs.push_back({stream_id, inputs.size() + 1, {}, step.odometry});
+  }
+  return inputs;
+}
+
+std::shared_ptr<Session> MakeSession(SessionLimits limits = {}) {
+  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  std::shared_ptr<Session> session;
+  const core::Status status =
+      Session::Create("test", core::DefaultPipelineOptions(scenario),
+                      {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, limits, &session);
+  EXPECT_TRUE(status.ok()) << status.message();
+  return session;
+}
+
+// Collects outcomes; lets a test wait until a sequence has been handled.
+class RecordingSink : public OutcomeSink {
+ public:
+  void OnOutcome(const InputOutcome& outcome) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    outcomes_.push_back(outcome);
+    last_ = outcome.sequence;
+    changed_.notify_all();
+  }
+  void OnQueueSpace() override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++space_;
+    changed_.notify_all();
+  }
+  void WaitFor(uint64_t sequence) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return last_ >= sequence; });
+  }
+  void WaitForSpace() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return space_ > 0; });
+    --space_;
+  }
+  std::vector<InputOutcome> outcomes() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return outcomes_;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::vector<InputOutcome> outcomes_;
+  uint64_t last_ = 0;
+  int space_ = 0;
+};
+
+// Pushes every input, waiting for room when the queue is full.
+void Feed(Session* session, const std::vector<SensorInput>& inputs,
+          const std::shared_ptr<RecordingSink>& sink) {
+  for (const auto& input : inputs) {
+    while (session->Enqueue(input, sink) == EnqueueResult::kFull) sink->WaitForSpace();
+  }
+  if (!inputs.empty()) sink->WaitFor(inputs.back().sequence);
+}
+
+// A watcher that reconstructs the map from its updates on its own thread.
+class MapFollower {
+ public:
+  explicit MapFollower(Session* session, int delay_us = 0) : delay_us_(delay_us) {
+    queue_ = session->AddWatcher([this] { wake_.notify_all(); });
+    thread_ = std::thread([this] { Run(); });
+  }
+  ~MapFollower() { Join(); }
+
+  // Waits for the final update; the accessors below are for after this.
+  void Join() {
+    if (thread_.joinable()) thread_.join();
+  }
+
+  std::map<int64_t, Eigen::Vector2d> map() const { return map_; }
+  core::Pose2 pose() const { return pose_; }
+  int updates() const { return updates_; }
+
+ private:
+  void Run() {
+    for (;;) {
+      std::optional<SessionUpdate> update;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        wake_.wait_for(lock, std::chrono::milliseconds(5),
+                       [&] { return (update = queue_->TryPop(true)).has_value(); });
+      }
+      if (!update) continue;
+      if (update->snapshot) map_.clear();
+      for (const auto& l : update->landmarks) map_[l.id] = l.position;
+      for (const int64_t id : update->removed_landmarks) map_.erase(id);
+      pose_ = update->pose.pose;
+      ++updates_;
+      if (update->final) return;
+      if (delay_us_ > 0) std::this_thread::sleep_for(std::chrono::microseconds(delay_us_));
+    }
+  }
+
+  const int delay_us_;
+  std::shared_ptr<UpdateQueue> queue_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::map<int64_t, Eigen::Vector2d> map_;
+  core::Pose2 pose_;
+  int updates_ = 0;
+  std::thread thread_;
+};
+
+std::map<int64_t, Eigen::Vector2d> MapOf(const SessionSnapshot& snapshot) {
+  std::map<int64_t, Eigen::Vector2d> map;
+  for (const auto& l : snapshot.estimate.landmarks) map[l.id] = l.position;
+  return map;
+}
+
+TEST(SessionTest, AppliesInputsInOrderAndSkipsResentDuplicates) {
+  auto session = MakeSession();
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(10.0);
+  const std::vector<SensorInput> first(inputs.begin(), inputs.begin() + 500);
+  Feed(session.get(), first, sink);
+  EXPECT_EQ(session->LastSequence("robot"), 500u);
+  // The link broke after 500 but the client did not see the acks: it resends from 400.
+  Feed(session.get(), {inputs.begin() + 399, inputs.end()}, sink);
+  const auto outcomes = sink->outcomes();
+  int duplicates = 0;
+  for (const auto& outcome : outcomes) {
+    EXPECT_TRUE(outcome.status.ok()) << outcome.status.message();
+    duplicates += outcome.duplicate;
+  }
+  EXPECT_EQ(duplicates, 101);
+  EXPECT_EQ(session->Stats().duplicate_messages, 101u);
+  EXPECT_EQ(session->Snapshot().applied_messages, inputs.size());
+
+  // The same inputs once each give the very same estimate.
+  auto reference = MakeSession();
+  Feed(reference.get(), inputs, std::make_shared<RecordingSink>());
+  EXPECT_EQ(session->Snapshot().estimate.pose.pose.vector(),
+            reference->Snapshot().estimate.pose.pose.vector());
+  EXPECT_EQ(MapOf(session->Snapshot()), MapOf(reference->Snapshot()));
+}
+
+TEST(SessionTest, RejectedInputsReportTheirReasonAndChangeNothing) {
+  auto session = MakeSession();
+  auto sink = std::make_shared<RecordingSink>();
+  auto inputs = SimulatedInputs(3.0);
+  Feed(session.get(), inputs, sink);
+  const SessionSnapshot before = session->Snapshot();
+  core::OdometryPose backwards = std::get<core::OdometryPose>(inputs.back().payload);
+  backwards.time -= 1.0;
+  core::LaserScan nan_scan;
+  nan_scan.time = 100.0;
+  SensorInput undecodable{"robot", inputs.size() + 3, core::Status::InvalidArgument("garbled"), {}};
+  Feed(session.get(),
+       {{"robot", inputs.size() + 1, {}, backwards},
+        {"robot", inputs.size() + 2, {}, nan_scan},
+        undecodable},
+       sink);
+  const auto outcomes = sink->outcomes();
+  ASSERT_GE(outcomes.size(), 3u);
+  EXPECT_EQ(outcomes[outcomes.size() - 3].status.code(), core::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(outcomes[outcomes.size() - 2].status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_EQ(outcomes[outcomes.size() - 1].status.message(), "garbled");
+  EXPECT_EQ(session->Stats().rejected_messages, 3u);
+  EXPECT_EQ(session->Snapshot().estimate.pose.pose.vector(), before.estimate.pose.pose.vector());
+  EXPECT_EQ(session->LastSequence("robot"), inputs.size() + 3);
+}
+
+TEST(SessionTest, EveryWatcherEndsWithTheFinalMapAndASlowOneIsConflatedNotWaitedFor) {
+  auto session = MakeSession({4096, 4});
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(30.0);
+  const size_t half = inputs.size() / 2;
+  MapFollower early(session.get());
+  MapFollower slow(session.get(), /*delay_us=*/3000);
+  Feed(session.get(), {inputs.begin(), inputs.begin() + half}, sink);
+  MapFollower late(session.get());
+  Feed(session.get(), {inputs.begin() + half, inputs.end()}, sink);
+  session->Close();  // Applies everything, then sends the final update that ends each follower.
+  const SessionSnapshot final_state = session->Snapshot();
+  ASSERT_EQ(final_state.applied_messages, inputs.size());
+  ASSERT_GT(final_state.estimate.landmarks.size(), 0u);
+  for (MapFollower* follower : {&early, &slow, &late}) {
+    follower->Join();
+    EXPECT_EQ(follower->map(), MapOf(final_state));
+    EXPECT_EQ(follower->pose().vector(), final_state.estimate.pose.pose.vector());
+  }
+  EXPECT_GT(session->Stats().conflated_updates, 0u);
+  EXPECT_LT(slow.updates(), early.updates());
+  std::printf("updates seen: early %d, slow %d, late %d\n", early.updates(), slow.updates(),
+              late.updates());
+}
+
+TEST(SessionTest, LateWatcherStartsWithASnapshotOfTheMapAtThatTime) {
+  auto session = MakeSession();
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(10.0);
+  Feed(session.get(), inputs, sink);
+  while (session->Snapshot().applied_messages < inputs.size()) std::this_thread::yield();
+  const SessionSnapshot now = session->Snapshot();
+  const auto watcher = session->AddWatcher([] {});
+  const auto first = watcher->TryPop(false);
+  ASSERT_TRUE(first.has_value());
+  EXPECT_TRUE(first->snapshot);
+  EXPECT_EQ(first->applied_messages, now.applied_messages);
+  EXPECT_EQ(first->pose.pose.vector(), now.estimate.pose.pose.vector());
+  ASSERT_EQ(first->landmarks.size(), now.estimate.landmarks.size());
+  for (size_t k = 0; k < now.estimate.landmarks.size(); ++k) {
+    EXPECT_EQ(first->landmarks[k].position, now.estimate.landmarks[k].position);
+    EXPECT_EQ(first->landmarks[k].covariance, now.estimate.landmarks[k].covariance);
+  }
+  session->RemoveWatcher(watcher);
+}
+
+TEST(SessionTest, FullQueueRefusesWithoutBlockingAndSignalsSpace) {
+  auto session = MakeSession({8, 4});
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(20.0);
+  int full = 0;
+  for (const auto& input : inputs) {
+    while (session->Enqueue(input, sink) == EnqueueResult::kFull) {
+      ++full;
+      sink->WaitForSpace();
+    }
+  }
+  sink->WaitFor(inputs.back().sequence);
+  EXPECT_GT(full, 0);
+  EXPECT_EQ(session->Stats().queue_capacity, 8);
+  while (session->Snapshot().applied_messages < inputs.size()) std::this_thread::yield();
+}
+
+TEST(SessionTest, ClosedSessionRefusesInputAndSessionsRunConcurrently) {
+  std::vector<std::shared_ptr<Session>> sessions;
+  for (int k = 0; k < 4; ++k) sessions.push_back(MakeSession());
+  const auto inputs = SimulatedInputs(15.0);
+  std::vector<std::thread> producers;
+  for (auto& session : sessions) {
+    producers.emplace_back([&, session] {
+      MapFollower follower(session.get());
+      Feed(session.get(), inputs, std::make_shared<RecordingSink>());
+      session->Close();
+      follower.Join();
+      EXPECT_EQ(follower.map(), MapOf(session->Snapshot()));
+    });
+  }
+  for (auto& producer : producers) producer.join();
+  for (auto& session : sessions) {
+    EXPECT_EQ(session->Snapshot().applied_messages, inputs.size());
+    EXPECT_EQ(session->Enqueue(inputs.front(), nullptr), EnqueueResult::kClosed);
+  }
+  // Identical input, identical estimate, whatever the interleaving of the sessions' threads.
+  EXPECT_EQ(sessions[0]->Snapshot().estimate.pose.pose.vector(),
+            sessions[3]->Snapshot().estimate.pose.pose.vector());
+}
+
+}  // namespace
+}  // namespace rsp::server

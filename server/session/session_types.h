@@ -1,0 +1,57 @@
+#ifndef RSP_SERVER_SESSION_SESSION_TYPES_H_
+#define RSP_SERVER_SESSION_SESSION_TYPES_H_
+
+#include <cstdint>
+#include <string>
+#include <variant>
+#include <vector>
+
+#include "core/filter/slam_filter.h"
+#include "core/sensor/measurements.h"
+
+// The session layer's own message types: plain structs, no protobuf, so the session machinery
+// can be driven (and run under ThreadSanitizer) without gRPC.
+namespace rsp::server {
+
+// One sensor message of one client stream. A message that could not even be decoded carries
+// its error in `rejected`: the worker reports it in sequence order without applying anything.
+struct SensorInput {
+  std::string stream_id;
+  uint64_t sequence = 0;
+  core::Status rejected;
+  std::variant<core::OdometryPose, core::ControlInput, core::LaserScan, core::ObservationSet>
+      payload;
+};
+
+// What became of one input: applied (ok), rejected with a reason, or skipped as a duplicate.
+struct InputOutcome {
+  uint64_t sequence = 0;
+  core::Status status;
+  bool duplicate = false;
+};
+
+// Receives the outcomes of one stream's inputs, on the session's worker thread, in order.
+class OutcomeSink {
+ public:
+  virtual ~OutcomeSink() = default;
+  virtual void OnOutcome(const InputOutcome& outcome) = 0;
+  // The queue has room again after an Enqueue that found it full.
+  virtual void OnQueueSpace() = 0;
+};
+
+// A change of the session's estimate, as sent to a watcher: a snapshot (the whole map) or a
+// delta (landmarks added or moved, landmarks removed), each with the current pose.
+struct SessionUpdate {
+  double robot_time = 0.0;
+  uint64_t applied_messages = 0;
+  bool snapshot = false;
+  core::PoseEstimate pose;
+  std::vector<core::LandmarkEstimate> landmarks;
+  std::vector<int64_t> removed_landmarks;
+  uint64_t conflated_updates = 0;
+  bool final = false;
+};
+
+}  // namespace rsp::server
+
+#endif  // RSP_SERVER_SESSION_SESSION_TYPES_H_

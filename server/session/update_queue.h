@@ -1,0 +1,49 @@
+#ifndef RSP_SERVER_SESSION_UPDATE_QUEUE_H_
+#define RSP_SERVER_SESSION_UPDATE_QUEUE_H_
+
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <optional>
+
+#include "server/session/session_types.h"
+
+namespace rsp::server {
+
+// One watcher's bounded queue of updates. Push never blocks: when the queue is full the new
+// update is merged into the newest queued one (latest pose wins, landmark changes merged) and
+// counted as conflated, so a slow watcher costs the producer O(update), never a wait.
+// Thread-safe: one producer (the session worker) and one consumer (the watcher's writer).
+class UpdateQueue {
+ public:
+  explicit UpdateQueue(int capacity) : capacity_(capacity) {}
+
+  // Called (outside the queue's lock) when an update arrives for a consumer that found the queue
+  // empty with TryPop(arm = true). Set once, before the queue is shared.
+  void set_listener(std::function<void()> listener) { listener_ = std::move(listener); }
+
+  // Queues or merges `update`; returns true when the armed consumer must be woken (call Wake()
+  // once no other lock is held).
+  bool Push(SessionUpdate update);
+  void Wake() const;
+
+  // The oldest update, or nothing; with arm = true an empty queue arms the listener.
+  std::optional<SessionUpdate> TryPop(bool arm);
+
+  uint64_t conflated() const;
+  int size() const;
+
+ private:
+  static void Merge(SessionUpdate* into, SessionUpdate&& update);
+
+  const int capacity_;
+  std::function<void()> listener_;
+  mutable std::mutex mutex_;  // Guards everything below.
+  std::deque<SessionUpdate> queue_;
+  bool armed_ = false;
+  uint64_t conflated_ = 0;
+};
+
+}  // namespace rsp::server
+
+#endif  // RSP_SERVER_SESSION_UPDATE_QUEUE_H_

@@ -1,0 +1,119 @@
+#include "server/session/update_queue.h"
+
+#include <gtest/gtest.h>
+
+#include <atomic>
+#include <map>
+#include <thread>
+
+namespace rsp::server {
+namespace {
+
+core::LandmarkEstimate Landmark(int64_t id, double x) {
+  core::LandmarkEstimate landmark;
+  landmark.id = id;
+  landmark.position = {x, 0.0};
+  return landmark;
+}
+
+SessionUpdate Delta(double x, std::vector<core::LandmarkEstimate> landmarks = {},
+                    std::vector<int64_t> removed = {}) {
+  SessionUpdate update;
+  update.robot_time = x;
+  update.pose.pose.x = x;
+  update.landmarks = std::move(landmarks);
+  update.removed_landmarks = std::move(removed);
+  return update;
+}
+
+// What a watcher reconstructs from the updates it receives.
+void Apply(const SessionUpdate& update, std::map<int64_t, double>* map, double* pose_x) {
+  if (update.snapshot) map->clear();
+  for (const auto& landmark : update.landmarks) (*map)[landmark.id] = landmark.position.x();
+  for (const int64_t id : update.removed_landmarks) map->erase(id);
+  *pose_x = update.pose.pose.x;
+}
+
+TEST(UpdateQueueTest, KeepsOrderBelowCapacity) {
+  UpdateQueue queue(4);
+  for (int k = 0; k < 3; ++k) queue.Push(Delta(k));
+  for (int k = 0; k < 3; ++k) EXPECT_EQ(queue.TryPop(false)->pose.pose.x, k);
+  EXPECT_FALSE(queue.TryPop(false).has_value());
+  EXPECT_EQ(queue.conflated(), 0u);
+}
+
+TEST(UpdateQueueTest, FullQueueConflatesLatestPoseAndMergedLandmarks) {
+  UpdateQueue queue(1);
+  queue.Push(Delta(1.0, {Landmark(1, 1.0), Landmark(2, 2.0)}));
+  queue.Push(Delta(2.0, {Landmark(1, 1.5), Landmark(3, 3.0)}, {2}));
+  queue.Push(Delta(3.0, {}, {3, 9}));
+  const auto update = queue.TryPop(false);
+  ASSERT_TRUE(update.has_value());
+  EXPECT_FALSE(queue.TryPop(false).has_value());
+  EXPECT_EQ(update->pose.pose.x, 3.0);
+  EXPECT_EQ(update->conflated_updates, 2u);
+  std::map<int64_t, double> map;
+  double pose_x = 0.0;
+  Apply(*update, &map, &pose_x);
+  EXPECT_EQ(map, (std::map<int64_t, double>{{1, 1.5}}));
+}
+
+TEST(UpdateQueueTest, SnapshotStaysASnapshotWhenConflated) {
+  UpdateQueue queue(1);
+  SessionUpdate snapshot = Delta(0.0, {Landmark(1, 1.0), Landmark(2, 2.0)});
+  snapshot.snapshot = true;
+  queue.Push(snapshot);
+  queue.Push(Delta(1.0, {Landmark(4, 4.0)}, {1}));
+  const auto update = queue.TryPop(false);
+  EXPECT_TRUE(update->snapshot);
+  EXPECT_TRUE(update->removed_landmarks.empty());
+  std::map<int64_t, double> map;
+  double pose_x = 0.0;
+  Apply(*update, &map, &pose_x);
+  EXPECT_EQ(map, (std::map<int64_t, double>{{2, 2.0}, {4, 4.0}}));
+}
+
+TEST(UpdateQueueTest, ArmedConsumerIsWokenByTheNextPush) {
+  UpdateQueue queue(2);
+  int woken = 0;
+  queue.set_listener([&] { ++woken; });
+  EXPECT_FALSE(queue.Push(Delta(0.0)));  // Not armed: nobody waits.
+  ASSERT_TRUE(queue.TryPop(true).has_value());
+  EXPECT_FALSE(queue.TryPop(true).has_value());  // Empty: arms.
+  EXPECT_TRUE(queue.Push(Delta(1.0)));
+  queue.Wake();
+  EXPECT_EQ(woken, 1);
+  EXPECT_FALSE(queue.Push(Delta(2.0)));  // Wakes once per arming.
+}
+
+TEST(UpdateQueueTest, SlowConsumerOnAnotherThreadEndsWithTheProducersState) {
+  UpdateQueue queue(8);
+  std::map<int64_t, double> truth;
+  std::atomic<bool> done{false};
+  std::map<int64_t, double> seen;
+  double pose_x = -1.0;
+  std::thread consumer([&] {
+    for (;;) {
+      const bool finished = done.load();
+      while (auto update = queue.TryPop(false)) Apply(*update, &seen, &pose_x);
+      if (finished) break;
+      std::this_thread::sleep_for(std::chrono::microseconds(50));
+    }
+  });
+  for (int k = 1; k <= 20000; ++k) {
+    std::vector<core::LandmarkEstimate> landmarks = {Landmark(k % 37, k)};
+    std::vector<int64_t> removed;
+    if (k % 5 == 0) removed.push_back((k * 7) % 37);
+    for (const auto& l : landmarks) truth[l.id] = l.position.x();
+    for (const int64_t id : removed) truth.erase(id);
+    queue.Push(Delta(k, std::move(landmarks), std::move(removed)));
+  }
+  done = true;
+  consumer.join();
+  EXPECT_EQ(seen, truth);
+  EXPECT_EQ(pose_x, 20000.0);
+  std::printf("conflated %llu of 20000 updates\n", static_cast<unsigned long long>(queue.conflated()));
+}
+
+}  // namespace
+}  // namespace rsp::server
