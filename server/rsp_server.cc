@@ -25,7 +25,7 @@ core::Status ServerOptions::Validate() const {
 RspServer::RspServer(const ServerOptions& options)
     : registry_({options.max_sessions,
                  {options.input_queue_capacity, options.watcher_queue_capacity}}),
-      service_(&registry_) {}
+      service_(&registry_, static_cast<size_t>(options.max_message_bytes)) {}
 
 core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspServer>* server) {
   RSP_RETURN_IF_ERROR(options.Validate());
@@ -34,7 +34,9 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &created->port_);
-  builder.SetMaxReceiveMessageSize(options.max_message_bytes);
+  // gRPC itself cuts calls at twice the limit; below that the service rejects an oversized
+  // sensor message precisely (RESOURCE_EXHAUSTED with its size) and the stream goes on.
+  builder.SetMaxReceiveMessageSize(2 * options.max_message_bytes);
   builder.SetMaxSendMessageSize(options.max_message_bytes);
   builder.RegisterService(&created->service_);
   created->server_ = builder.BuildAndStart();

@@ -14,7 +14,7 @@ namespace rsp::server {
 struct ServerOptions {
   std::string listen = "127.0.0.1:50051";  // Port 0 picks a free one.
   int max_sessions = 100;
-  int max_message_bytes = 4 << 20;
+  int max_message_bytes = 4 << 20;  // Larger sensor messages are rejected.
   int input_queue_capacity = 4096;
   int watcher_queue_capacity = 64;
 

@@ -1,9 +1,11 @@
-# rsp-eval: runs an experiment and prints the paper's accuracy/timing table.
+# rsp-eval: runs an experiment (in process or through rsp-server) and prints the paper's
+# accuracy/timing table.
 add_library(rsp_eval_lib
-  eval_report.cc
   eval_command.cc
+  eval_report.cc
+  remote_experiment.cc
 )
-target_link_libraries(rsp_eval_lib PUBLIC rsp_core)
+target_link_libraries(rsp_eval_lib PUBLIC rsp_core rsp_client)
 rsp_set_warnings(rsp_eval_lib)
 
 add_executable(rsp-eval rsp_eval_main.cc)

@@ -5,13 +5,15 @@
 #include <optional>
 
 #include "clients/eval/eval_report.h"
+#include "clients/eval/remote_experiment.h"
 #include "core/eval/experiment.h"
 
 namespace rsp::clients {
 namespace {
 
 constexpr char kUsage[] = R"(usage: rsp-eval [options]
-Runs a simulated SLAM experiment in process and prints the paper's accuracy/timing table.
+Runs a simulated SLAM experiment and prints the paper's accuracy/timing table: in process, or
+with --server through rsp-server (create a session, stream the robot, watch, score).
 
   --scenario NAME        case-study-one (default), case-study-one-walls, loop-4x4,
                          generated-N (N landmarks on a 2 m grid)
@@ -22,6 +24,10 @@ Runs a simulated SLAM experiment in process and prints the paper's accuracy/timi
   --max-range M          usable laser range, metres (default: scenario's)
   --wheel-sigma S        wheel error, metres per sqrt(metre) (default 0.002)
   --kappa K              process noise tuning factor (paper Eq. 3, default 1)
+  --server HOST:PORT     run remotely through this rsp-server
+  --session-id ID        remote: propose this session id
+  --realtime             remote: stream at the robot's clock (default: as fast as acknowledged)
+  --keep-session         remote: leave the session on the server afterwards
   --json FILE            also write every figure as a flat JSON object
   --trajectory-csv FILE  write estimate, truth and dead reckoning per scan
   --map-csv FILE         write the final map (confirmed and tentative landmarks)
@@ -49,9 +55,13 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
       out << kUsage;
       return 0;
     }
+    if (args[i] == "--realtime" || args[i] == "--keep-session") {
+      flags[args[i]] = "1";
+      continue;
+    }
     static const char* kKnown[] = {"--scenario", "--algorithm", "--seed",  "--laps",
                                    "--range-sigma", "--max-range", "--wheel-sigma", "--kappa",
-                                   "--json",     "--trajectory-csv", "--map-csv"};
+                                   "--json",     "--trajectory-csv", "--map-csv", "--server", "--session-id"};
     if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
       err << "rsp-eval: unknown option '" << args[i] << "'\n" << kUsage;
       return 2;
@@ -97,8 +107,20 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   if (auto kappa = number("--kappa")) options.motion.noise.kappa = *kappa;
 
   core::ExperimentResult result;
-  const core::Status status =
-      core::RunSimulatedExperiment(*scenario, simulator, options, seed, &result);
+  RemoteFacts facts;
+  const bool remote = flags.count("--server") > 0;
+  core::Status status;
+  if (remote) {
+    RemoteOptions remote_options;
+    remote_options.server = flags["--server"];
+    remote_options.session_id = flags.count("--session-id") ? flags["--session-id"] : "";
+    remote_options.realtime = flags.count("--realtime") > 0;
+    remote_options.keep_session = flags.count("--keep-session") > 0;
+    status = RunRemoteExperiment(remote_options, *scenario, simulator, options, seed, &result,
+                                 &facts);
+  } else {
+    status = core::RunSimulatedExperiment(*scenario, simulator, options, seed, &result);
+  }
   if (!status.ok()) {
     err << "rsp-eval: " << status.message() << "\n";
     return 1;
@@ -110,8 +132,18 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
                            scenario->laser.range_sigma_m,
                            scenario->laser.max_range_m,
                            simulator.wheel_sigma_per_sqrt_m};
-  const auto rows = BuildReport(run, result);
-  out << "RSP evaluation (in process)\n";
+  auto rows = BuildReport(run, result);
+  rows.insert(rows.begin() + 2, {"mode", remote ? "remote" : "in-process", false});
+  if (remote) {
+    rows.push_back({"server", flags["--server"], false});
+    rows.push_back({"session_id", facts.session_id, false});
+    rows.push_back({"bytes_sent", std::to_string(facts.bytes_sent)});
+    rows.push_back({"reconnects", std::to_string(facts.reconnects)});
+    rows.push_back({"rejected_messages", std::to_string(facts.rejected)});
+    rows.push_back({"watcher_updates", std::to_string(facts.watcher_updates)});
+    rows.push_back({"watcher_conflated_updates", std::to_string(facts.conflated_updates)});
+  }
+  out << "RSP evaluation (" << (remote ? "remote, " + flags["--server"] : "in process") << ")\n";
   PrintReport(rows, out);
   if (flags.count("--json")) {
     std::ofstream file(flags["--json"]);

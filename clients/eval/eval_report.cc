@@ -35,6 +35,7 @@ std::vector<ReportRow> BuildReport(const RunDescription& run, const core::Experi
       {"distance_m", Format(result.distance_m, 2)},
       {"odometry_samples", std::to_string(result.counts.odometry)},
       {"scans", std::to_string(result.counts.scans)},
+      {"samples", std::to_string(result.trajectory.samples)},
       {"laser_range_sigma_m", Format(run.laser_range_sigma_m, 4)},
       {"laser_max_range_m", Format(run.laser_max_range_m, 2)},
       {"wheel_sigma_per_sqrt_m", Format(run.wheel_sigma_per_sqrt_m, 4)},

@@ -4,6 +4,18 @@
 
 namespace rsp::core {
 
+Pose2 DeadReckoning::Track(const Pose2& odometry) {
+  if (!origin_) origin_ = odometry;
+  return start_.Compose(origin_->Inverse().Compose(odometry));
+}
+
+void ScoreExperiment(const sim::Scenario& scenario, ExperimentResult* result) {
+  result->trajectory = EvaluateTrajectory(result->samples);
+  std::vector<Eigen::Vector2d> truth;
+  for (const auto& cylinder : scenario.world.cylinders) truth.push_back(cylinder.center);
+  result->map = EvaluateMap(result->final_estimate.landmarks, truth, 0.3);
+}
+
 PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario) {
   PipelineOptions options;
   options.laser = scenario.laser;
@@ -25,28 +37,23 @@ Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::Simulato
   *result = ExperimentResult();
   sim::Simulator sim(scenario, simulator, seed);
   sim::SimulationStep step;
-  std::optional<Pose2> odometry_origin;  // Dead reckoning: odometry mapped onto the start pose.
+  DeadReckoning dead_reckoning(scenario.initial_pose);
   Pose2 previous_truth = scenario.initial_pose;
   while (sim.Next(&step)) {
-    if (!odometry_origin) odometry_origin = step.odometry.pose;
     result->distance_m += (step.true_pose.translation() - previous_truth.translation()).norm();
     previous_truth = step.true_pose;
+    const Pose2 dead_reckoned = dead_reckoning.Track(step.odometry.pose);
     if (step.scan) RSP_RETURN_IF_ERROR(pipeline->AddScan(*step.scan));
     RSP_RETURN_IF_ERROR(pipeline->AddOdometry(step.odometry));
     if (step.scan) {
       // The scan's update ran inside AddOdometry, at the scan's time; compare at this tick.
-      const Pose2 origin_T_now = odometry_origin->Inverse().Compose(step.odometry.pose);
-      result->samples.push_back({step.time, pipeline->pose().pose, step.true_pose,
-                                 scenario.initial_pose.Compose(origin_T_now)});
+      result->samples.push_back({step.time, pipeline->pose().pose, step.true_pose, dead_reckoned});
     }
     result->duration_s = step.time;
   }
   pipeline->Flush();
   result->final_estimate = pipeline->Estimate();
-  result->trajectory = EvaluateTrajectory(result->samples);
-  std::vector<Eigen::Vector2d> truth;
-  for (const auto& cylinder : scenario.world.cylinders) truth.push_back(cylinder.center);
-  result->map = EvaluateMap(result->final_estimate.landmarks, truth, 0.3);
+  ScoreExperiment(scenario, result);
   result->stage_times = pipeline->stage_times();
   result->counts = pipeline->counts();
   result->maintenance = pipeline->maintenance_counts();

@@ -2,6 +2,7 @@
 #define RSP_CORE_EVAL_EXPERIMENT_H_
 
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "core/eval/metrics.h"
@@ -23,6 +24,20 @@ struct ExperimentResult {
   double distance_m = 0.0;      // Distance driven (ground truth).
   double wall_time_s = 0.0;     // Time the whole run took here.
 };
+
+// Dead reckoning for comparison: the odometric poses mapped onto the known start pose.
+class DeadReckoning {
+ public:
+  explicit DeadReckoning(const Pose2& start) : start_(start) {}
+  Pose2 Track(const Pose2& odometry);
+
+ private:
+  Pose2 start_;
+  std::optional<Pose2> origin_;
+};
+
+// Fills result->trajectory and result->map from result->samples and result->final_estimate.
+void ScoreExperiment(const sim::Scenario& scenario, ExperimentResult* result);
 
 // The pipeline options matching a scenario's laser (the rest at their defaults).
 PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario);

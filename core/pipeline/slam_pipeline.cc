@@ -208,6 +208,7 @@ void SlamPipeline::Correct(const ObservationSet& set) {
     ScopedStageTimer timer(&times_.maintenance);
     stages_.maintenance->Maintain(set.observations, association, stages_.filter.get());
   }
+  ++counts_.corrections;
   counts_.observations += static_cast<int64_t>(set.observations.size());
   counts_.matched += static_cast<int64_t>(association.matches.size());
   counts_.unmatched += static_cast<int64_t>(association.unmatched.size());

@@ -42,7 +42,8 @@ struct PipelineCounts {
   int64_t odometry = 0;
   int64_t controls = 0;
   int64_t scans = 0;
-  int64_t observation_sets = 0;
+  int64_t observation_sets = 0;        // Admitted (some wait for odometry to cover them).
+  int64_t corrections = 0;             // Applied: association, update and maintenance ran.
   int64_t observations = 0;
   int64_t matched = 0;
   int64_t unmatched = 0;

@@ -90,7 +90,8 @@ LaserScan Simulator::Scan(double time, const Pose2& world_T_robot) {
     const double range = CastRay(scenario_.world, sensor.translation(),
                                  {std::cos(angle), std::sin(angle)}, scenario_.laser_physical_range_m);
     const bool hit = range < scenario_.laser_physical_range_m;
-    scan.ranges[i] = hit && options_.laser_noise ? std::max(0.0, range + noise(rng_)) : range;
+    // Ranges as the device sends them: 32-bit floats (Player, and rsp.v1 on the wire).
+    scan.ranges[i] = static_cast<float>(hit && options_.laser_noise ? std::max(0.0, range + noise(rng_)) : range);
   }
   return scan;
 }

@@ -57,8 +57,8 @@ class ReactorLink {
 // run after it is released.
 class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck> {
  public:
-  IngestReactor(server::SessionRegistry* registry)
-      : registry_(registry), link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
+  IngestReactor(server::SessionRegistry* registry, size_t max_message_bytes)
+      : registry_(registry), max_message_bytes_(max_message_bytes), link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
         sink_(std::make_shared<Sink>(link_)) {
     StartRead(&read_);
   }
@@ -160,9 +160,16 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   void Submit() {
     std::unique_lock<std::mutex> lock(mutex_);
     pending_ = server::SensorInput();
+    const size_t bytes = read_.ByteSizeLong();
     if (read_.sequence() == 0) {
       pending_.stream_id = stream_id_;
       pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
+    } else if (bytes > max_message_bytes_) {
+      pending_.stream_id = stream_id_;
+      pending_.sequence = read_.sequence();
+      pending_.rejected = core::Status::ResourceExhausted(
+          "message " + std::to_string(read_.sequence()) + " is " + std::to_string(bytes) +
+          " bytes, over the server's limit of " + std::to_string(max_message_bytes_));
     } else {
       pending_.rejected = FromProto(read_, stream_id_, session_->options().laser, &pending_);
     }
@@ -218,6 +225,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   }
 
   server::SessionRegistry* registry_;
+  const size_t max_message_bytes_;
   std::shared_ptr<ReactorLink<IngestReactor>> link_;
   std::shared_ptr<Sink> sink_;
   std::shared_ptr<server::Session> session_;
@@ -370,7 +378,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::DeleteSession(grpc::CallbackServerCon
 
 grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck>* SlamServiceImpl::StreamSensors(
     grpc::CallbackServerContext*) {
-  return new IngestReactor(registry_);
+  return new IngestReactor(registry_, max_message_bytes_);
 }
 
 grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServerContext*,
@@ -439,6 +447,10 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
   response->set_watchers(stats.watchers);
   response->set_conflated_updates(stats.conflated_updates);
   response->set_landmarks(stats.landmarks);
+  response->set_matched_observations(static_cast<uint64_t>(stats.counts.matched));
+  response->set_landmarks_promoted(static_cast<uint64_t>(stats.maintenance.promoted));
+  response->set_tentative_dropped(static_cast<uint64_t>(stats.maintenance.dropped_tentative));
+  response->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
   return FinishUnary(context, grpc::Status::OK);
 }
 

@@ -12,7 +12,9 @@ namespace rsp::api {
 // session's queue and take updates from a watcher's queue: no filter work runs on gRPC threads.
 class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
  public:
-  explicit SlamServiceImpl(server::SessionRegistry* registry) : registry_(registry) {}
+  // Sensor messages over max_message_bytes are rejected one by one with RESOURCE_EXHAUSTED.
+  SlamServiceImpl(server::SessionRegistry* registry, size_t max_message_bytes)
+      : registry_(registry), max_message_bytes_(max_message_bytes) {}
 
   // From now on CreateSession answers UNAVAILABLE (the server is shutting down).
   void StopAccepting() { stopping_ = true; }
@@ -48,6 +50,7 @@ class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
   grpc::Status FindSession(const std::string& id, std::shared_ptr<server::Session>* session) const;
 
   server::SessionRegistry* registry_;
+  const size_t max_message_bytes_;
   std::atomic<bool> stopping_{false};
 };
 

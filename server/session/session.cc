@@ -6,7 +6,7 @@
 namespace rsp::server {
 namespace {
 
-constexpr size_t kMaxBatch = 256;  // Inputs applied between two publications at most.
+constexpr size_t kMaxBatch = 256;  // Inputs taken from the queue under one lock.
 
 bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate& b) {
   return a.position == b.position && a.covariance == b.covariance && a.status == b.status &&
@@ -76,15 +76,14 @@ void Session::Run() {
     for (const auto& waiter : waiters) {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();
     }
-    bool changed = false;
     for (auto& queued : batch) {
       const InputOutcome outcome = Apply(queued.input);
-      changed = changed || (outcome.status.ok() && !outcome.duplicate);
+      // Every filter step is published (a slow watcher's queue conflates them).
+      if (outcome.status.ok() && !outcome.duplicate) Publish(/*final=*/false);
       if (queued.sink) queued.sink->OnOutcome(outcome);
     }
     batch.clear();
     if (stop) break;
-    if (changed) Publish(/*final=*/false);
   }
   Publish(/*final=*/true);
 }
@@ -109,7 +108,7 @@ InputOutcome Session::Apply(const SensorInput& input) {
   std::lock_guard<std::mutex> lock(state_mutex_);
   last_sequence_[input.stream_id] = input.sequence;
   if (outcome.status.ok()) {
-    ++snapshot_.applied_messages;
+    ++applied_;
   } else {
     ++rejected_;
   }
@@ -138,11 +137,11 @@ void Session::Publish(bool final) {
   update.pose = pipeline_->pose();
   update.robot_time = pipeline_->time();
   update.final = final;
-  // Landmarks change only when observations were applied; between scans an update is a pose.
-  const int64_t observation_sets = pipeline_->counts().observation_sets;
+  // Landmarks change only when a correction ran; between scans an update is a pose.
+  const int64_t corrections = pipeline_->counts().corrections;
   std::optional<std::vector<core::LandmarkEstimate>> map;
-  if (observation_sets != published_observation_sets_) {
-    published_observation_sets_ = observation_sets;
+  if (corrections != published_corrections_) {
+    published_corrections_ = corrections;
     map = pipeline_->Estimate().landmarks;
     std::unordered_map<int64_t, core::LandmarkEstimate> current;
     for (const auto& landmark : *map) {
@@ -161,12 +160,14 @@ void Session::Publish(bool final) {
   std::vector<std::shared_ptr<UpdateQueue>> wake;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
-    update.applied_messages = snapshot_.applied_messages;
+    update.applied_messages = applied_;
+    snapshot_.applied_messages = applied_;  // Published together with the estimate it produced.
     snapshot_.estimate.time = update.robot_time;
     snapshot_.estimate.pose = update.pose;
     if (map) snapshot_.estimate.landmarks = std::move(*map);
     stage_times_ = pipeline_->stage_times();
     counts_ = pipeline_->counts();
+    maintenance_counts_ = pipeline_->maintenance_counts();
     final_published_ = final_published_ || final;
     for (const auto& watcher : watchers_) {
       if (watcher->Push(update)) wake.push_back(watcher);
@@ -213,7 +214,8 @@ SessionStats Session::Stats() const {
   std::lock_guard<std::mutex> lock(state_mutex_);
   stats.stage_times = stage_times_;
   stats.counts = counts_;
-  stats.applied_messages = snapshot_.applied_messages;
+  stats.maintenance = maintenance_counts_;
+  stats.applied_messages = applied_;
   stats.rejected_messages = rejected_;
   stats.duplicate_messages = duplicates_;
   stats.queue_capacity = limits_.input_queue_capacity;

@@ -30,6 +30,7 @@ struct SessionSnapshot {
 struct SessionStats {
   core::StageTimes stage_times;
   core::PipelineCounts counts;
+  core::MapMaintenanceCounts maintenance;
   uint64_t applied_messages = 0;
   uint64_t rejected_messages = 0;
   uint64_t duplicate_messages = 0;
@@ -104,7 +105,7 @@ class Session {
   std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
   // The map as last published, by landmark id: what watchers have been told (worker only).
   std::unordered_map<int64_t, core::LandmarkEstimate> published_landmarks_;
-  int64_t published_observation_sets_ = -1;  // Worker only.
+  int64_t published_corrections_ = -1;  // Worker only.
 
   mutable std::mutex queue_mutex_;
   std::condition_variable queue_changed_;
@@ -116,12 +117,14 @@ class Session {
   SessionSnapshot snapshot_;
   std::unordered_map<std::string, uint64_t> last_sequence_;
   std::vector<std::shared_ptr<UpdateQueue>> watchers_;
+  uint64_t applied_ = 0;  // Inputs applied so far (the snapshot holds the published count).
   uint64_t rejected_ = 0;
   uint64_t duplicates_ = 0;
   uint64_t retired_conflated_ = 0;
   bool final_published_ = false;
   core::StageTimes stage_times_;
   core::PipelineCounts counts_;
+  core::MapMaintenanceCounts maintenance_counts_;
 
   std::mutex close_mutex_;
   std::thread worker_;

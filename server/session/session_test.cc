@@ -74,13 +74,24 @@ class RecordingSink : public OutcomeSink {
   int space_ = 0;
 };
 
-// Pushes every input, waiting for room when the queue is full.
+// Pushes every input, waiting for room when the queue is full; with one_by_one, waits for each
+// outcome (so the worker publishes after every input).
 void Feed(Session* session, const std::vector<SensorInput>& inputs,
-          const std::shared_ptr<RecordingSink>& sink) {
+          const std::shared_ptr<RecordingSink>& sink, bool one_by_one = false) {
   for (const auto& input : inputs) {
     while (session->Enqueue(input, sink) == EnqueueResult::kFull) sink->WaitForSpace();
+    if (one_by_one) sink->WaitFor(input.sequence);
   }
   if (!inputs.empty()) sink->WaitFor(inputs.back().sequence);
+}
+
+// Waits until the published snapshot reflects `applied` inputs.
+SessionSnapshot WaitPublished(const Session& session, uint64_t applied) {
+  for (;;) {
+    SessionSnapshot snapshot = session.Snapshot();
+    if (snapshot.applied_messages >= applied) return snapshot;
+    std::this_thread::sleep_for(std::chrono::microseconds(100));
+  }
 }
 
 // A watcher that reconstructs the map from its updates on its own thread.
@@ -154,14 +165,15 @@ TEST(SessionTest, AppliesInputsInOrderAndSkipsResentDuplicates) {
   }
   EXPECT_EQ(duplicates, 101);
   EXPECT_EQ(session->Stats().duplicate_messages, 101u);
-  EXPECT_EQ(session->Snapshot().applied_messages, inputs.size());
+  const SessionSnapshot resumed = WaitPublished(*session, inputs.size());
+  EXPECT_EQ(resumed.applied_messages, inputs.size());
 
   // The same inputs once each give the very same estimate.
   auto reference = MakeSession();
   Feed(reference.get(), inputs, std::make_shared<RecordingSink>());
-  EXPECT_EQ(session->Snapshot().estimate.pose.pose.vector(),
-            reference->Snapshot().estimate.pose.pose.vector());
-  EXPECT_EQ(MapOf(session->Snapshot()), MapOf(reference->Snapshot()));
+  const SessionSnapshot once = WaitPublished(*reference, inputs.size());
+  EXPECT_EQ(resumed.estimate.pose.pose.vector(), once.estimate.pose.pose.vector());
+  EXPECT_EQ(MapOf(resumed), MapOf(once));
 }
 
 TEST(SessionTest, RejectedInputsReportTheirReasonAndChangeNothing) {
@@ -169,7 +181,7 @@ TEST(SessionTest, RejectedInputsReportTheirReasonAndChangeNothing) {
   auto sink = std::make_shared<RecordingSink>();
   auto inputs = SimulatedInputs(3.0);
   Feed(session.get(), inputs, sink);
-  const SessionSnapshot before = session->Snapshot();
+  const SessionSnapshot before = WaitPublished(*session, inputs.size());
   core::OdometryPose backwards = std::get<core::OdometryPose>(inputs.back().payload);
   backwards.time -= 1.0;
   core::LaserScan nan_scan;
@@ -197,9 +209,9 @@ TEST(SessionTest, EveryWatcherEndsWithTheFinalMapAndASlowOneIsConflatedNotWaited
   const size_t half = inputs.size() / 2;
   MapFollower early(session.get());
   MapFollower slow(session.get(), /*delay_us=*/3000);
-  Feed(session.get(), {inputs.begin(), inputs.begin() + half}, sink);
+  Feed(session.get(), {inputs.begin(), inputs.begin() + half}, sink, /*one_by_one=*/true);
   MapFollower late(session.get());
-  Feed(session.get(), {inputs.begin() + half, inputs.end()}, sink);
+  Feed(session.get(), {inputs.begin() + half, inputs.end()}, sink, /*one_by_one=*/true);
   session->Close();  // Applies everything, then sends the final update that ends each follower.
   const SessionSnapshot final_state = session->Snapshot();
   ASSERT_EQ(final_state.applied_messages, inputs.size());
@@ -220,8 +232,7 @@ TEST(SessionTest, LateWatcherStartsWithASnapshotOfTheMapAtThatTime) {
   auto sink = std::make_shared<RecordingSink>();
   const auto inputs = SimulatedInputs(10.0);
   Feed(session.get(), inputs, sink);
-  while (session->Snapshot().applied_messages < inputs.size()) std::this_thread::yield();
-  const SessionSnapshot now = session->Snapshot();
+  const SessionSnapshot now = WaitPublished(*session, inputs.size());
   const auto watcher = session->AddWatcher([] {});
   const auto first = watcher->TryPop(false);
   ASSERT_TRUE(first.has_value());
@@ -250,7 +261,7 @@ TEST(SessionTest, FullQueueRefusesWithoutBlockingAndSignalsSpace) {
   sink->WaitFor(inputs.back().sequence);
   EXPECT_GT(full, 0);
   EXPECT_EQ(session->Stats().queue_capacity, 8);
-  while (session->Snapshot().applied_messages < inputs.size()) std::this_thread::yield();
+  EXPECT_EQ(WaitPublished(*session, inputs.size()).applied_messages, inputs.size());
 }
 
 TEST(SessionTest, ClosedSessionRefusesInputAndSessionsRunConcurrently) {

@@ -1,0 +1,165 @@
+#include "clients/eval/remote_experiment.h"
+
+#include <chrono>
+#include <map>
+#include <mutex>
+#include <thread>
+
+#include "clients/lib/rsp_client.h"
+#include "server/api/conversion.h"
+
+namespace rsp::clients {
+namespace {
+
+core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
+  if (status.ok()) return core::Status::Ok();
+  return {core::StatusCode::kUnavailable, what + ": " + status.error_message() + " (code " +
+                                              std::to_string(status.error_code()) + ")"};
+}
+
+void FillStageTime(const pb::StageStats& stats, core::StageTime* stage) {
+  stage->count = static_cast<int64_t>(stats.count());
+  stage->total_s = stats.mean_ms() * 1e-3 * static_cast<double>(stats.count());
+  stage->max_s = stats.max_ms() * 1e-3;
+}
+
+}  // namespace
+
+core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::Scenario& scenario,
+                                 const core::sim::SimulatorOptions& simulator,
+                                 const core::PipelineOptions& options, uint64_t seed,
+                                 core::ExperimentResult* result, RemoteFacts* facts) {
+  RSP_RETURN_IF_ERROR(simulator.Validate());
+  const auto start = std::chrono::steady_clock::now();
+  auto channel = MakeChannel(remote.server);
+  auto stub = pb::SlamService::NewStub(channel);
+
+  pb::CreateSessionRequest create;
+  create.set_session_id(remote.session_id);
+  api::ToProto(options, create.mutable_config());
+  create.mutable_initial_pose()->set_x(scenario.initial_pose.x);
+  create.mutable_initial_pose()->set_y(scenario.initial_pose.y);
+  create.mutable_initial_pose()->set_theta(scenario.initial_pose.theta);
+  pb::Session session;
+  {
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    RSP_RETURN_IF_ERROR(FromGrpc(stub->CreateSession(&context, create, &session), "CreateSession"));
+  }
+  facts->session_id = session.session_id();
+
+  // The watcher records the pose at every robot time it is told about.
+  std::mutex mutex;
+  std::map<double, core::Pose2> poses;
+  uint64_t watched_applied = 0;
+  MapWatcher watcher(channel, session.session_id());
+  std::thread watching([&] {
+    watcher.Run([&](const pb::Update&, const WatchedMap& map) {
+      std::lock_guard<std::mutex> lock(mutex);
+      poses[map.robot_time] = map.pose.pose;
+      watched_applied = map.applied_messages;
+    });
+  });
+
+  *result = core::ExperimentResult();
+  SensorStreamer streamer(channel, {session.session_id(), "eval-robot"});
+  core::sim::Simulator sim(scenario, simulator, seed);
+  core::sim::SimulationStep step;
+  core::DeadReckoning dead_reckoning(scenario.initial_pose);
+  std::vector<core::TrajectorySample> expected;  // Truth at each scan tick; estimate filled later.
+  core::Pose2 previous_truth = scenario.initial_pose;
+  grpc::Status stream_status;
+  while (stream_status.ok() && sim.Next(&step)) {
+    if (remote.realtime) {
+      std::this_thread::sleep_until(start + std::chrono::duration<double>(step.time));
+    }
+    result->distance_m += (step.true_pose.translation() - previous_truth.translation()).norm();
+    previous_truth = step.true_pose;
+    const core::Pose2 dead_reckoned = dead_reckoning.Track(step.odometry.pose);
+    if (step.scan) {
+      stream_status = streamer.Send(api::ToProto(0, *step.scan));
+      expected.push_back({step.time, {}, step.true_pose, dead_reckoned});
+    }
+    if (stream_status.ok()) stream_status = streamer.Send(api::ToProto(0, step.odometry));
+    result->duration_s = step.time;
+  }
+  if (stream_status.ok()) stream_status = streamer.Finish();
+  if (!stream_status.ok()) {
+    watcher.Cancel();
+    watching.join();
+    return FromGrpc(stream_status, "StreamSensors");
+  }
+  facts->bytes_sent = streamer.bytes_sent();
+  facts->reconnects = streamer.reconnects();
+  facts->rejected = streamer.rejections().size();
+
+  pb::MapResponse map;
+  pb::StatsResponse stats;
+  {
+    grpc::ClientContext context;
+    pb::GetMapRequest request;
+    request.set_session_id(session.session_id());
+    RSP_RETURN_IF_ERROR(FromGrpc(stub->GetMap(&context, request, &map), "GetMap"));
+  }
+  {
+    grpc::ClientContext context;
+    pb::GetStatsRequest request;
+    request.set_session_id(session.session_id());
+    RSP_RETURN_IF_ERROR(FromGrpc(stub->GetStats(&context, request, &stats), "GetStats"));
+  }
+  if (remote.keep_session) {
+    // Let the watcher catch up with everything applied, then leave.
+    for (int k = 0; k < 2000; ++k) {
+      {
+        std::lock_guard<std::mutex> lock(mutex);
+        if (watched_applied >= map.applied_messages()) break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    watcher.Cancel();
+  } else {
+    grpc::ClientContext context;
+    pb::DeleteSessionRequest request;
+    request.set_session_id(session.session_id());
+    pb::DeleteSessionResponse response;
+    RSP_RETURN_IF_ERROR(FromGrpc(stub->DeleteSession(&context, request, &response), "DeleteSession"));
+  }
+  watching.join();  // Ends with the session's final update (or the cancel).
+  facts->watcher_updates = watcher.map().updates;
+  facts->conflated_updates = watcher.map().conflated_updates;
+
+  // Score at the scan ticks the watcher saw (a conflated watcher may have skipped some).
+  for (auto& sample : expected) {
+    const auto it = poses.find(sample.time);
+    if (it == poses.end()) continue;
+    sample.estimate = it->second;
+    result->samples.push_back(sample);
+  }
+  result->final_estimate.time = map.robot_time();
+  result->final_estimate.pose = api::FromProto(map.pose());
+  for (const auto& landmark : map.landmarks()) {
+    result->final_estimate.landmarks.push_back(api::FromProto(landmark));
+  }
+  core::ScoreExperiment(scenario, result);
+  for (const auto& stage : stats.stages()) {
+    core::StageTimes& t = result->stage_times;
+    if (stage.stage() == "extraction") FillStageTime(stage, &t.extraction);
+    if (stage.stage() == "prediction") FillStageTime(stage, &t.prediction);
+    if (stage.stage() == "association") FillStageTime(stage, &t.association);
+    if (stage.stage() == "update") FillStageTime(stage, &t.update);
+    if (stage.stage() == "maintenance") FillStageTime(stage, &t.maintenance);
+  }
+  result->counts.scans = static_cast<int64_t>(stats.scans());
+  result->counts.odometry = static_cast<int64_t>(stats.odometry());
+  result->counts.observations = static_cast<int64_t>(stats.observations());
+  result->counts.rejected_inputs = static_cast<int64_t>(stats.rejected_messages());
+  result->counts.matched = static_cast<int64_t>(stats.matched_observations());
+  result->maintenance.promoted = static_cast<int64_t>(stats.landmarks_promoted());
+  result->maintenance.dropped_tentative = static_cast<int64_t>(stats.tentative_dropped());
+  result->maintenance.dropped_confirmed = static_cast<int64_t>(stats.landmarks_dropped());
+  result->wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return core::Status::Ok();
+}
+
+}  // namespace rsp::clients

@@ -1,0 +1,36 @@
+#ifndef RSP_CLIENTS_EVAL_REMOTE_EXPERIMENT_H_
+#define RSP_CLIENTS_EVAL_REMOTE_EXPERIMENT_H_
+
+#include <string>
+
+#include "core/eval/experiment.h"
+
+namespace rsp::clients {
+
+struct RemoteOptions {
+  std::string server;             // HOST:PORT of rsp-server.
+  std::string session_id;         // Proposed id; empty lets the server choose.
+  bool realtime = false;          // Pace the stream at the robot's clock instead of flat out.
+  bool keep_session = false;      // Leave the session on the server afterwards.
+};
+
+struct RemoteFacts {
+  std::string session_id;
+  uint64_t bytes_sent = 0;
+  int reconnects = 0;
+  uint64_t rejected = 0;
+  uint64_t conflated_updates = 0;
+  int64_t watcher_updates = 0;
+};
+
+// The same experiment as RunSimulatedExperiment, run through a server: creates a session from
+// `options`, streams the simulated robot into it, collects the estimate with a watcher, reads the
+// final map and the stage timing from the server, and scores it against the ground truth.
+core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::Scenario& scenario,
+                                 const core::sim::SimulatorOptions& simulator,
+                                 const core::PipelineOptions& options, uint64_t seed,
+                                 core::ExperimentResult* result, RemoteFacts* facts);
+
+}  // namespace rsp::clients
+
+#endif  // RSP_CLIENTS_EVAL_REMOTE_EXPERIMENT_H_

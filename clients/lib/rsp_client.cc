@@ -1,0 +1,202 @@
+#include "clients/lib/rsp_client.h"
+
+#include <grpcpp/create_channel.h>
+#include <grpcpp/security/credentials.h>
+
+#include "server/api/conversion.h"
+
+namespace rsp::clients {
+
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, int max_message_bytes) {
+  grpc::ChannelArguments arguments;
+  arguments.SetMaxReceiveMessageSize(max_message_bytes);
+  arguments.SetMaxSendMessageSize(max_message_bytes);
+  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
+}
+
+SensorStreamer::SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerOptions options)
+    : stub_(pb::SlamService::NewStub(std::move(channel))), options_(std::move(options)) {}
+
+SensorStreamer::~SensorStreamer() { CloseConnection(); }
+
+void SensorStreamer::ReadAcks(grpc::ClientReaderWriter<pb::SensorMessage, pb::StreamAck>* stream) {
+  pb::StreamAck ack;
+  while (stream->Read(&ack)) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    acknowledged_ = std::max(acknowledged_, ack.applied_sequence());
+    while (!unacked_.empty() && unacked_.front().sequence() <= acknowledged_) unacked_.pop_front();
+    for (const auto& rejection : ack.rejections()) rejections_.push_back(rejection);
+    opened_ = true;
+    changed_.notify_all();
+  }
+  std::lock_guard<std::mutex> lock(mutex_);
+  broken_ = true;
+  changed_.notify_all();
+}
+
+grpc::Status SensorStreamer::CloseConnection() {
+  // A stream that ended by itself keeps the server's status; a live one is cut.
+  if (context_ && !broken()) context_->TryCancel();
+  if (reader_.joinable()) reader_.join();
+  grpc::Status status;
+  if (stream_) status = stream_->Finish();
+  stream_.reset();
+  context_.reset();
+  return status;
+}
+
+namespace {
+
+// Answers about the request itself, which a reconnect would only repeat.
+bool IsPermanent(const grpc::Status& status) {
+  switch (status.error_code()) {
+    case grpc::StatusCode::NOT_FOUND:
+    case grpc::StatusCode::INVALID_ARGUMENT:
+    case grpc::StatusCode::FAILED_PRECONDITION:
+    case grpc::StatusCode::PERMISSION_DENIED:
+    case grpc::StatusCode::UNIMPLEMENTED:
+      return true;
+    default:
+      return false;
+  }
+}
+
+}  // namespace
+
+grpc::Status SensorStreamer::Connect() {
+  auto backoff = options_.initial_backoff;
+  for (int attempt = 0;; ++attempt) {
+    CloseConnection();
+    if (connected_once_ || attempt > 0) {
+      if (++reconnects_ > options_.max_reconnects) {
+        return {grpc::StatusCode::UNAVAILABLE,
+                "gave up after " + std::to_string(options_.max_reconnects) + " reconnects"};
+      }
+    }
+    if (attempt > 0) {
+      std::this_thread::sleep_for(backoff);
+      backoff = std::min(options_.max_backoff, backoff * 2);
+    }
+    context_ = std::make_unique<grpc::ClientContext>();
+    stream_ = stub_->StreamSensors(context_.get());
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      opened_ = false;
+      broken_ = false;
+    }
+    pb::SensorMessage open;
+    open.mutable_open()->set_session_id(options_.session_id);
+    open.mutable_open()->set_stream_id(options_.stream_id);
+    if (stream_->Write(open)) {
+      reader_ = std::thread([this, stream = stream_.get()] { ReadAcks(stream); });
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait(lock, [&] { return opened_ || broken_; });
+      if (opened_) {
+        // The server said where this stream stands: resend only what it has not applied.
+        const std::vector<pb::SensorMessage> resend(unacked_.begin(), unacked_.end());
+        lock.unlock();
+        bool ok = true;
+        for (const auto& message : resend) ok = ok && Write(message);
+        if (ok) {
+          connected_once_ = true;
+          return grpc::Status::OK;
+        }
+      }
+    }
+    const grpc::Status status = CloseConnection();
+    if (IsPermanent(status)) return status;
+  }
+}
+
+bool SensorStreamer::Write(const pb::SensorMessage& message) {
+  bytes_sent_ += message.ByteSizeLong();
+  return stream_->Write(message);
+}
+
+bool SensorStreamer::broken() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return broken_;
+}
+
+grpc::Status SensorStreamer::Send(pb::SensorMessage message) {
+  message.set_sequence(next_sequence_++);
+  {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return unacked_.size() < options_.max_unacked || broken_; });
+    unacked_.push_back(message);
+  }
+  // A (re)connection resends every unacknowledged message, this one included.
+  if (broken()) return Connect();
+  if (Write(message)) return grpc::Status::OK;
+  return Connect();
+}
+
+grpc::Status SensorStreamer::Finish() {
+  for (;;) {
+    {
+      std::unique_lock<std::mutex> lock(mutex_);
+      changed_.wait(lock, [&] { return unacked_.empty() || broken_; });
+      if (unacked_.empty()) break;
+    }
+    grpc::Status status = Connect();
+    if (!status.ok()) return status;
+  }
+  if (!stream_ || broken()) {
+    CloseConnection();
+    return grpc::Status::OK;  // Everything was acknowledged before the link went.
+  }
+  stream_->WritesDone();
+  if (reader_.joinable()) reader_.join();
+  const grpc::Status status = stream_->Finish();
+  stream_.reset();
+  context_.reset();
+  return status;
+}
+
+void SensorStreamer::BreakLink() {
+  if (context_) context_->TryCancel();
+}
+
+uint64_t SensorStreamer::acknowledged() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return acknowledged_;
+}
+
+int SensorStreamer::reconnects() const { return reconnects_; }
+uint64_t SensorStreamer::bytes_sent() const { return bytes_sent_; }
+
+std::vector<pb::Rejection> SensorStreamer::rejections() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return rejections_;
+}
+
+void WatchedMap::Apply(const pb::Update& update) {
+  if (update.snapshot()) landmarks.clear();
+  robot_time = update.robot_time();
+  applied_messages = update.applied_messages();
+  pose = api::FromProto(update.pose());
+  for (const auto& landmark : update.landmarks()) landmarks[landmark.id()] = api::FromProto(landmark);
+  for (const int64_t id : update.removed_landmarks()) landmarks.erase(id);
+  conflated_updates = update.conflated_updates();
+  ++updates;
+  final = update.final();
+}
+
+MapWatcher::MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id)
+    : stub_(pb::SlamService::NewStub(std::move(channel))), session_id_(std::move(session_id)) {}
+
+grpc::Status MapWatcher::Run(const Callback& on_update) {
+  pb::WatchRequest request;
+  request.set_session_id(session_id_);
+  auto reader = stub_->Watch(&context_, request);
+  pb::Update update;
+  while (reader->Read(&update)) {
+    map_.Apply(update);
+    if (on_update) on_update(update, map_);
+  }
+  return reader->Finish();
+}
+
+void MapWatcher::Cancel() { context_.TryCancel(); }
+
+}  // namespace rsp::clients

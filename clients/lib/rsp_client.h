@@ -1,0 +1,122 @@
+#ifndef RSP_CLIENTS_LIB_RSP_CLIENT_H_
+#define RSP_CLIENTS_LIB_RSP_CLIENT_H_
+
+#include <grpcpp/channel.h>
+#include <grpcpp/client_context.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "core/filter/slam_filter.h"
+#include "proto/rsp/v1/rsp.grpc.pb.h"
+
+// The client side of rsp.v1, shared by rsp-watch, rsp-eval and the Player bridge.
+namespace rsp::clients {
+
+namespace pb = ::rsp::v1;
+
+// An insecure channel to HOST:PORT with RSP's message size limit.
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
+                                           int max_message_bytes = 4 << 20);
+
+struct StreamerOptions {
+  std::string session_id;
+  std::string stream_id = "sensors";
+  size_t max_unacked = 20000;  // Send() blocks while this many messages await an ack.
+  int max_reconnects = 50;     // Over the streamer's life; then Send/Finish fail UNAVAILABLE.
+  std::chrono::milliseconds initial_backoff{20};
+  std::chrono::milliseconds max_backoff{2000};
+};
+
+// Streams one source's sensor messages into a session. Every message keeps its sequence number
+// until the server acknowledges it; when the stream breaks the streamer reconnects with
+// exponential backoff, learns from the server where it stands and resends exactly the messages
+// not yet applied, so nothing is lost or applied twice. Send and Finish belong to one thread.
+class SensorStreamer {
+ public:
+  SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerOptions options);
+  ~SensorStreamer();
+
+  // Numbers and sends one message (its sequence is overwritten).
+  grpc::Status Send(pb::SensorMessage message);
+
+  // Closes the stream once every message has been acknowledged.
+  grpc::Status Finish();
+
+  // Cuts the current link as a dropped connection would (for tests and link emulation).
+  void BreakLink();
+
+  uint64_t acknowledged() const;
+  int reconnects() const;
+  uint64_t bytes_sent() const;
+  std::vector<pb::Rejection> rejections() const;
+
+ private:
+  grpc::Status Connect();
+  void ReadAcks(grpc::ClientReaderWriter<pb::SensorMessage, pb::StreamAck>* stream);
+  grpc::Status CloseConnection();  // Returns the closed stream's status.
+  bool Write(const pb::SensorMessage& message);
+  bool broken() const;
+
+  std::unique_ptr<pb::SlamService::Stub> stub_;
+  StreamerOptions options_;
+  std::unique_ptr<grpc::ClientContext> context_;
+  std::unique_ptr<grpc::ClientReaderWriter<pb::SensorMessage, pb::StreamAck>> stream_;
+  std::thread reader_;
+  uint64_t next_sequence_ = 1;
+  uint64_t bytes_sent_ = 0;
+  int reconnects_ = 0;
+  bool connected_once_ = false;
+
+  mutable std::mutex mutex_;  // Guards everything below (shared with the reader thread).
+  std::condition_variable changed_;
+  std::deque<pb::SensorMessage> unacked_;
+  uint64_t acknowledged_ = 0;
+  bool opened_ = false;  // The server answered this connection's `open`.
+  bool broken_ = true;   // No usable connection.
+  std::vector<pb::Rejection> rejections_;
+};
+
+// The map as a watcher reconstructs it from a snapshot and the deltas after it.
+struct WatchedMap {
+  double robot_time = 0.0;
+  uint64_t applied_messages = 0;
+  core::PoseEstimate pose;
+  std::map<int64_t, core::LandmarkEstimate> landmarks;
+  uint64_t conflated_updates = 0;
+  int64_t updates = 0;
+  bool final = false;
+
+  void Apply(const pb::Update& update);
+};
+
+// Watches a session until its final update, an error, or Cancel().
+class MapWatcher {
+ public:
+  using Callback = std::function<void(const pb::Update& update, const WatchedMap& map)>;
+
+  MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id);
+
+  // Blocks, calling `on_update` after each update is applied to map().
+  grpc::Status Run(const Callback& on_update = {});
+  void Cancel();  // Any thread.
+  const WatchedMap& map() const { return map_; }
+
+ private:
+  std::unique_ptr<pb::SlamService::Stub> stub_;
+  std::string session_id_;
+  grpc::ClientContext context_;
+  WatchedMap map_;
+};
+
+}  // namespace rsp::clients
+
+#endif  // RSP_CLIENTS_LIB_RSP_CLIENT_H_

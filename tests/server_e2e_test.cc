@@ -1,0 +1,509 @@
+// End-to-end tests of rsp-server through the real gRPC stack on loopback (port 0).
+#include <grpcpp/generic/generic_stub.h>
+#include <grpcpp/support/byte_buffer.h>
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <thread>
+
+#include "clients/eval/remote_experiment.h"
+#include "clients/lib/rsp_client.h"
+#include "core/eval/experiment.h"
+#include "server/api/config_file.h"
+#include "server/api/conversion.h"
+#include "server/rsp_server.h"
+
+namespace rsp {
+namespace {
+
+namespace pb = ::rsp::v1;
+using clients::MapWatcher;
+using clients::SensorStreamer;
+using clients::WatchedMap;
+
+class TestServer {
+ public:
+  explicit TestServer(server::ServerOptions options = {}) {
+    options.listen = "127.0.0.1:0";
+    const core::Status status = server::RspServer::Start(options, &server_);
+    EXPECT_TRUE(status.ok()) << status.message();
+    address_ = "127.0.0.1:" + std::to_string(server_->port());
+    channel_ = clients::MakeChannel(address_, 64 << 20);
+    stub_ = pb::SlamService::NewStub(channel_);
+  }
+
+  const std::string& address() const { return address_; }
+  std::shared_ptr<grpc::Channel> channel() const { return channel_; }
+  pb::SlamService::Stub* stub() { return stub_.get(); }
+  server::RspServer* server() { return server_.get(); }
+
+  grpc::Status Create(const std::string& id, pb::Session* session = nullptr,
+                      const core::PipelineOptions& options =
+                          core::DefaultPipelineOptions(core::sim::CaseStudyOne())) {
+    pb::CreateSessionRequest request;
+    request.set_session_id(id);
+    api::ToProto(options, request.mutable_config());
+    const core::Pose2 start = core::sim::CaseStudyOne().initial_pose;
+    request.mutable_initial_pose()->set_x(start.x);
+    request.mutable_initial_pose()->set_y(start.y);
+    grpc::ClientContext context;
+    pb::Session response;
+    return stub_->CreateSession(&context, request, session ? session : &response);
+  }
+
+  pb::MapResponse Map(const std::string& id, grpc::Status* status = nullptr) {
+    grpc::ClientContext context;
+    pb::GetMapRequest request;
+    request.set_session_id(id);
+    pb::MapResponse response;
+    const grpc::Status result = stub_->GetMap(&context, request, &response);
+    if (status) *status = result;
+    return response;
+  }
+
+  pb::StatsResponse Stats(const std::string& id) {
+    grpc::ClientContext context;
+    pb::GetStatsRequest request;
+    request.set_session_id(id);
+    pb::StatsResponse response;
+    EXPECT_TRUE(stub_->GetStats(&context, request, &response).ok());
+    return response;
+  }
+
+  grpc::Status Delete(const std::string& id) {
+    grpc::ClientContext context;
+    pb::DeleteSessionRequest request;
+    request.set_session_id(id);
+    pb::DeleteSessionResponse response;
+    return stub_->DeleteSession(&context, request, &response);
+  }
+
+ private:
+  std::unique_ptr<server::RspServer> server_;
+  std::string address_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<pb::SlamService::Stub> stub_;
+};
+
+// The first `seconds` of Case Study One as sensor messages, in the order a robot sends them.
+std::vector<pb::SensorMessage> SimulatedMessages(double seconds) {
+  core::sim::Simulator simulator(core::sim::CaseStudyOne(), {}, 3);
+  core::sim::SimulationStep step;
+  std::vector<pb::SensorMessage> messages;
+  while (simulator.Next(&step) && step.time < seconds) {
+    if (step.scan) messages.push_back(api::ToProto(0, *step.scan));
+    messages.push_back(api::ToProto(0, step.odometry));
+  }
+  return messages;
+}
+
+void StreamAll(TestServer* server, const std::string& id, const std::vector<pb::SensorMessage>& messages,
+               const std::string& stream_id = "robot") {
+  SensorStreamer streamer(server->channel(), {id, stream_id});
+  for (const auto& message : messages) ASSERT_TRUE(streamer.Send(message).ok());
+  ASSERT_TRUE(streamer.Finish().ok());
+}
+
+// Waits until the session has published the effect of `applied` messages.
+pb::MapResponse WaitApplied(TestServer* server, const std::string& id, uint64_t applied) {
+  for (int k = 0; k < 10000; ++k) {
+    pb::MapResponse map = server->Map(id);
+    if (map.applied_messages() >= applied) return map;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  ADD_FAILURE() << "session " << id << " never applied " << applied << " messages";
+  return {};
+}
+
+void ExpectSameMap(const pb::MapResponse& map, const WatchedMap& watched) {
+  ASSERT_EQ(static_cast<size_t>(map.landmarks_size()), watched.landmarks.size());
+  for (const auto& landmark : map.landmarks()) {
+    const auto it = watched.landmarks.find(landmark.id());
+    ASSERT_NE(it, watched.landmarks.end()) << "landmark " << landmark.id();
+    EXPECT_EQ(it->second.position.x(), landmark.x());
+    EXPECT_EQ(it->second.position.y(), landmark.y());
+  }
+  EXPECT_EQ(watched.pose.pose.x, map.pose().pose().x());
+  EXPECT_EQ(watched.pose.pose.y, map.pose().pose().y());
+  EXPECT_EQ(watched.pose.pose.theta, map.pose().pose().theta());
+}
+
+TEST(ServerE2eTest, RemoteExperimentEqualsTheInProcessOne) {
+  server::ServerOptions options;
+  options.watcher_queue_capacity = 1 << 20;  // Never conflate: every step is scored.
+  TestServer server(options);
+  core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  scenario.laps = 3;
+  const core::PipelineOptions pipeline = core::DefaultPipelineOptions(scenario);
+  core::ExperimentResult local, remote;
+  ASSERT_TRUE(core::RunSimulatedExperiment(scenario, {}, pipeline, 4, &local).ok());
+  clients::RemoteFacts facts;
+  const core::Status status =
+      clients::RunRemoteExperiment({server.address(), "same", false, false}, scenario, {}, pipeline,
+                                   4, &remote, &facts);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(remote.trajectory.samples, local.trajectory.samples);
+  EXPECT_EQ(remote.trajectory.mean_abs_error_m, local.trajectory.mean_abs_error_m);
+  EXPECT_EQ(remote.trajectory.max_abs_error_m, local.trajectory.max_abs_error_m);
+  EXPECT_EQ(remote.map.landmarks_matched, local.map.landmarks_matched);
+  EXPECT_EQ(remote.map.max_error_m, local.map.max_error_m);
+  EXPECT_EQ(remote.final_estimate.pose.pose.vector(), local.final_estimate.pose.pose.vector());
+  ASSERT_EQ(remote.final_estimate.landmarks.size(), local.final_estimate.landmarks.size());
+  for (size_t k = 0; k < local.final_estimate.landmarks.size(); ++k) {
+    EXPECT_EQ(remote.final_estimate.landmarks[k].position, local.final_estimate.landmarks[k].position);
+  }
+  EXPECT_LE(remote.trajectory.max_abs_error_m, 0.05);
+  EXPECT_EQ(facts.conflated_updates, 0u);
+}
+
+TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {
+  TestServer server;
+  core::sim::Scenario lab = core::sim::CaseStudyOne(), loop = core::sim::FourByFourLoop();
+  lab.laps = 2;
+  loop.laps = 2;
+  core::ExperimentResult lab_result, loop_result;
+  clients::RemoteFacts lab_facts, loop_facts;
+  core::Status lab_status, loop_status;
+  std::thread a([&] {
+    lab_status = clients::RunRemoteExperiment({server.address(), "lab", false, true}, lab, {},
+                                              core::DefaultPipelineOptions(lab), 1, &lab_result,
+                                              &lab_facts);
+  });
+  std::thread b([&] {
+    loop_status = clients::RunRemoteExperiment({server.address(), "loop", false, true}, loop, {},
+                                               core::DefaultPipelineOptions(loop), 2, &loop_result,
+                                               &loop_facts);
+  });
+  a.join();
+  b.join();
+  ASSERT_TRUE(lab_status.ok()) << lab_status.message();
+  ASSERT_TRUE(loop_status.ok()) << loop_status.message();
+  grpc::ClientContext context;
+  pb::ListSessionsResponse list;
+  ASSERT_TRUE(server.stub()->ListSessions(&context, {}, &list).ok());
+  ASSERT_EQ(list.sessions_size(), 2);
+  EXPECT_EQ(list.sessions(0).session_id(), "lab");
+  EXPECT_DOUBLE_EQ(list.sessions(0).config().laser().max_range_m(), 1.0);
+  EXPECT_DOUBLE_EQ(list.sessions(1).config().laser().max_range_m(), 1.5);
+  EXPECT_EQ(lab_result.map.landmarks_matched, 10);
+  EXPECT_EQ(loop_result.map.landmarks_matched, 10);
+  EXPECT_LE(lab_result.trajectory.max_abs_error_m, 0.05);
+  EXPECT_LE(loop_result.trajectory.max_abs_error_m, 0.08);
+  EXPECT_TRUE(server.Delete("lab").ok());
+  EXPECT_TRUE(server.Delete("loop").ok());
+}
+
+TEST(ServerE2eTest, ThreeWatchersSeeTheSameFinalMap) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("watched").ok());
+  std::vector<std::unique_ptr<MapWatcher>> watchers;
+  std::vector<std::thread> threads;
+  std::vector<grpc::Status> statuses(3);
+  for (int k = 0; k < 3; ++k) {
+    watchers.push_back(std::make_unique<MapWatcher>(server.channel(), "watched"));
+    threads.emplace_back([&, k] { statuses[k] = watchers[k]->Run(); });
+  }
+  const auto messages = SimulatedMessages(60.0);
+  StreamAll(&server, "watched", messages);
+  const pb::MapResponse map = WaitApplied(&server, "watched", messages.size());
+  ASSERT_GT(map.landmarks_size(), 3);
+  ASSERT_TRUE(server.Delete("watched").ok());  // Sends the final update.
+  for (int k = 0; k < 3; ++k) {
+    threads[k].join();
+    EXPECT_TRUE(statuses[k].ok()) << statuses[k].error_message();
+    EXPECT_TRUE(watchers[k]->map().final);
+    ExpectSameMap(map, watchers[k]->map());
+  }
+}
+
+TEST(ServerE2eTest, LateWatcherStartsFromASnapshotEqualToTheMapAtThatTime) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("late").ok());
+  const auto messages = SimulatedMessages(40.0);
+  StreamAll(&server, "late", messages);
+  const pb::MapResponse map = WaitApplied(&server, "late", messages.size());
+  MapWatcher watcher(server.channel(), "late");
+  pb::Update first;
+  std::thread thread([&] {
+    watcher.Run([&](const pb::Update& update, const WatchedMap&) {
+      first = update;
+      watcher.Cancel();
+    });
+  });
+  thread.join();
+  EXPECT_TRUE(first.snapshot());
+  EXPECT_EQ(first.applied_messages(), map.applied_messages());
+  ExpectSameMap(map, watcher.map());
+  EXPECT_TRUE(server.Delete("late").ok());
+}
+
+TEST(ServerE2eTest, StalledWatcherNeitherBlocksIngestionNorOtherWatchers) {
+  server::ServerOptions options;
+  options.watcher_queue_capacity = 4;
+  TestServer server(options);
+  ASSERT_TRUE(server.Create("stalled").ok());
+  // A watcher that reads one update and then stops reading: gRPC flow control backs up into
+  // its server-side queue, which must conflate rather than hold the session's worker.
+  grpc::ClientContext stalled_context;
+  pb::WatchRequest request;
+  request.set_session_id("stalled");
+  auto stalled = server.stub()->Watch(&stalled_context, request);
+  pb::Update update;
+  ASSERT_TRUE(stalled->Read(&update));
+  MapWatcher healthy(server.channel(), "stalled");
+  std::thread healthy_thread([&] { healthy.Run(); });
+
+  const auto messages = SimulatedMessages(200.0);  // ~22,000 messages, ~4,400 KB of scans.
+  const auto start = std::chrono::steady_clock::now();
+  StreamAll(&server, "stalled", messages);
+  const pb::MapResponse map = WaitApplied(&server, "stalled", messages.size());
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf("ingested %zu messages in %.2f s with a stalled watcher\n", messages.size(), seconds);
+  const pb::StatsResponse stats = server.Stats("stalled");
+  EXPECT_EQ(stats.watchers(), 2);
+  EXPECT_GT(stats.conflated_updates(), 0u);
+  ASSERT_TRUE(server.Delete("stalled").ok());
+  healthy_thread.join();
+  ExpectSameMap(map, healthy.map());
+  stalled_context.TryCancel();
+  stalled->Finish();
+}
+
+TEST(ServerE2eTest, ResumingAfterCutLinksLosesAndDuplicatesNothing) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("clean").ok());
+  ASSERT_TRUE(server.Create("cut").ok());
+  const auto messages = SimulatedMessages(60.0);
+  StreamAll(&server, "clean", messages);
+  SensorStreamer streamer(server.channel(), {"cut", "robot"});
+  for (size_t k = 0; k < messages.size(); ++k) {
+    ASSERT_TRUE(streamer.Send(messages[k]).ok());
+    if (k % 1500 == 1499) streamer.BreakLink();  // Mid-stream, acks still in flight.
+  }
+  ASSERT_TRUE(streamer.Finish().ok());
+  EXPECT_GE(streamer.reconnects(), 3);
+  const pb::MapResponse clean = WaitApplied(&server, "clean", messages.size());
+  const pb::MapResponse cut = WaitApplied(&server, "cut", messages.size());
+  EXPECT_EQ(cut.applied_messages(), messages.size());  // Nothing lost, nothing twice.
+  EXPECT_EQ(cut.SerializeAsString(), clean.SerializeAsString());
+  std::printf("reconnects %d, duplicates skipped by the server %llu\n", streamer.reconnects(),
+              static_cast<unsigned long long>(server.Stats("cut").duplicate_messages()));
+}
+
+TEST(ServerE2eTest, BadMessagesMidStreamAreRejectedPreciselyAndChangeNothing) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("clean").ok());
+  ASSERT_TRUE(server.Create("dirty").ok());
+  const auto messages = SimulatedMessages(30.0);
+  StreamAll(&server, "clean", messages);
+
+  grpc::ClientContext context;
+  auto stream = server.stub()->StreamSensors(&context);
+  pb::SensorMessage open;
+  open.mutable_open()->set_session_id("dirty");
+  open.mutable_open()->set_stream_id("robot");
+  ASSERT_TRUE(stream->Write(open));
+  uint64_t sequence = 0;
+  std::vector<uint64_t> bad;
+  auto send = [&](pb::SensorMessage message) {
+    message.set_sequence(++sequence);
+    ASSERT_TRUE(stream->Write(message));
+  };
+  for (size_t k = 0; k < messages.size(); ++k) {
+    send(messages[k]);
+    if (k % 700 != 350 || !messages[k].has_odometry()) continue;
+    size_t last_scan = k;
+    while (!messages[last_scan].has_scan()) --last_scan;
+    pb::SensorMessage nan_scan = messages[last_scan];
+    nan_scan.set_time(messages[k].time() + 0.001);
+    nan_scan.mutable_scan()->set_ranges(5, std::numeric_limits<float>::quiet_NaN());
+    pb::SensorMessage backwards = messages[k];
+    backwards.set_time(messages[k].time() - 1.0);
+    pb::SensorMessage empty;
+    empty.set_time(messages[k].time());
+    for (auto& message : {nan_scan, backwards, empty}) {
+      send(message);
+      bad.push_back(sequence);
+    }
+  }
+  stream->WritesDone();
+  pb::StreamAck ack;
+  std::map<uint64_t, pb::Rejection> rejections;
+  uint64_t applied = 0;
+  while (stream->Read(&ack)) {
+    applied = ack.applied_sequence();
+    for (const auto& rejection : ack.rejections()) rejections[rejection.sequence()] = rejection;
+  }
+  ASSERT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(applied, sequence);
+  ASSERT_EQ(rejections.size(), bad.size());
+  for (size_t k = 0; k < bad.size(); k += 3) {
+    EXPECT_EQ(rejections[bad[k]].code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(rejections[bad[k]].message().find("NaN"), std::string::npos);
+    EXPECT_EQ(rejections[bad[k + 1]].code(), grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(rejections[bad[k + 1]].message().find("does not advance"), std::string::npos);
+    EXPECT_EQ(rejections[bad[k + 2]].code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(rejections[bad[k + 2]].message().find("no payload"), std::string::npos);
+  }
+  const pb::MapResponse clean = WaitApplied(&server, "clean", messages.size());
+  const pb::MapResponse dirty = WaitApplied(&server, "dirty", messages.size());
+  EXPECT_EQ(dirty.pose().SerializeAsString(), clean.pose().SerializeAsString());
+  ASSERT_EQ(dirty.landmarks_size(), clean.landmarks_size());
+  for (int k = 0; k < clean.landmarks_size(); ++k) {
+    EXPECT_EQ(dirty.landmarks(k).SerializeAsString(), clean.landmarks(k).SerializeAsString());
+  }
+}
+
+TEST(ServerE2eTest, ClientErrorsGetPreciseStatuses) {
+  server::ServerOptions options;
+  options.max_sessions = 2;
+  options.max_message_bytes = 64 << 10;
+  TestServer server(options);
+  grpc::Status status;
+  server.Map("nobody", &status);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::NOT_FOUND);
+  EXPECT_NE(status.error_message().find("nobody"), std::string::npos);
+
+  core::PipelineOptions invalid = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  invalid.laser.max_range_m = -1.0;
+  status = server.Create("bad", nullptr, invalid);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(status.error_message().find("laser.max_range_m"), std::string::npos);
+  EXPECT_EQ(server.Create("no spaces please").error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+
+  ASSERT_TRUE(server.Create("one").ok());
+  EXPECT_EQ(server.Create("one").error_code(), grpc::StatusCode::ALREADY_EXISTS);
+  pb::Session chosen;
+  ASSERT_TRUE(server.Create("", &chosen).ok());
+  EXPECT_FALSE(chosen.session_id().empty());
+  status = server.Create("three");
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+
+  // Watch and stream on an unknown session.
+  {
+    grpc::ClientContext context;
+    pb::WatchRequest request;
+    request.set_session_id("nobody");
+    auto reader = server.stub()->Watch(&context, request);
+    pb::Update update;
+    EXPECT_FALSE(reader->Read(&update));
+    EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  {
+    SensorStreamer streamer(server.channel(), {"nobody", "robot"});
+    EXPECT_EQ(streamer.Send(SimulatedMessages(0.05).front()).error_code(), grpc::StatusCode::NOT_FOUND);
+  }
+  // An oversized scan (96 KB, over the 64 KiB limit here) is rejected with RESOURCE_EXHAUSTED
+  // saying so; the stream goes on and the session is untouched.
+  {
+    grpc::ClientContext context;
+    auto stream = server.stub()->StreamSensors(&context);
+    pb::SensorMessage open;
+    open.mutable_open()->set_session_id("one");
+    ASSERT_TRUE(stream->Write(open));
+    pb::SensorMessage huge = SimulatedMessages(0.05).front();
+    huge.set_sequence(1);
+    for (int k = 0; k < 24000; ++k) huge.mutable_scan()->add_ranges(1.0f);
+    ASSERT_TRUE(stream->Write(huge));
+    stream->WritesDone();
+    pb::StreamAck ack;
+    std::vector<pb::Rejection> rejections;
+    while (stream->Read(&ack)) {
+      for (const auto& rejection : ack.rejections()) rejections.push_back(rejection);
+    }
+    EXPECT_TRUE(stream->Finish().ok());
+    ASSERT_EQ(rejections.size(), 1u);
+    EXPECT_EQ(rejections[0].code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_NE(rejections[0].message().find("limit"), std::string::npos);
+    EXPECT_EQ(server.Map("one").applied_messages(), 0u);
+  }
+  EXPECT_EQ(server.Delete("nobody").error_code(), grpc::StatusCode::NOT_FOUND);
+}
+
+TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
+  TestServer server;
+  grpc::GenericStub generic(server.channel());
+  grpc::ClientContext context;
+  grpc::Slice empty("");  // HealthCheckRequest{service: ""} is empty on the wire.
+  grpc::ByteBuffer request(&empty, 1), response;
+  std::mutex mutex;
+  std::condition_variable done;
+  bool finished = false;
+  grpc::Status status;
+  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
+                    &response, [&](grpc::Status s) {
+                      std::lock_guard<std::mutex> lock(mutex);
+                      status = s;
+                      finished = true;
+                      done.notify_all();
+                    });
+  std::unique_lock<std::mutex> lock(mutex);
+  done.wait(lock, [&] { return finished; });
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  std::vector<grpc::Slice> slices;
+  ASSERT_TRUE(response.Dump(&slices).ok());
+  std::string bytes;
+  for (const auto& slice : slices) bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+  EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // HealthCheckResponse{status: SERVING}.
+}
+
+TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate) {
+  auto server = std::make_unique<TestServer>();
+  ASSERT_TRUE(server->Create("draining").ok());
+  MapWatcher watcher(server->channel(), "draining");
+  grpc::Status watch_status;
+  std::thread thread([&] { watch_status = watcher.Run(); });
+  const auto messages = SimulatedMessages(20.0);
+  StreamAll(server.get(), "draining", messages);
+  server->server()->Shutdown();
+  thread.join();
+  EXPECT_TRUE(watch_status.ok()) << watch_status.error_message();
+  EXPECT_TRUE(watcher.map().final);
+  EXPECT_EQ(watcher.map().applied_messages, messages.size());
+}
+
+TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
+  for (const char* name : {"pioneer_hokuyo.textproto", "victoria_park.textproto", "pioneer_hokuyo.json"}) {
+    pb::SessionConfig config;
+    const std::string path = std::string(RSP_SOURCE_DIR) + "/configs/" + name;
+    core::Status status = api::LoadConfigFile(path, &config);
+    ASSERT_TRUE(status.ok()) << status.message();
+    core::PipelineOptions options;
+    status = api::FromProto(config, &options);
+    EXPECT_TRUE(status.ok()) << name << ": " << status.message();
+  }
+  pb::SessionConfig config;
+  ASSERT_TRUE(api::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/victoria_park.textproto",
+                                  &config).ok());
+  core::PipelineOptions options;
+  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  EXPECT_EQ(options.motion.type, core::MotionModelType::kAckermann);
+  EXPECT_DOUBLE_EQ(options.laser.robot_T_sensor.x, 3.78);
+  EXPECT_EQ(options.laser.beam_count, 361);
+}
+
+TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
+  pb::SessionConfig config;
+  core::Status status = api::ParseConfigText("laser {\n  max_range: 3\n}\n", &config);
+  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("line 2"), std::string::npos) << status.message();
+  EXPECT_NE(status.message().find("max_range"), std::string::npos);
+  status = api::ParseConfigJson(R"({"laser": {"maxRange": 3}})", &config);
+  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  ASSERT_TRUE(api::ParseConfigText("extractor { min_diameter_m: 0.5 max_diameter_m: 0.1 }", &config).ok());
+  core::PipelineOptions options;
+  status = api::FromProto(config, &options);
+  EXPECT_NE(status.message().find("extractor.min_diameter_m"), std::string::npos);
+  // Round trip: core options -> proto -> core options are the same.
+  const core::PipelineOptions original = core::DefaultPipelineOptions(core::sim::FourByFourLoop());
+  api::ToProto(original, &config);
+  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  EXPECT_EQ(options.laser.max_range_m, original.laser.max_range_m);
+  EXPECT_EQ(options.association.search_radius_m, original.association.search_radius_m);
+}
+
+}  // namespace
+}  // namespace rsp
