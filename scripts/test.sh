@@ -1,8 +1,31 @@
 #!/usr/bin/env bash
-# Sets up a fresh Debian machine, builds RSP with warnings as errors and runs every test.
+# Sets up a fresh Debian machine, builds RSP with warnings as errors and runs every test, then
+# the sanitizer stages: the server end-to-end and session tests under AddressSanitizer + UBSan,
+# and the gRPC-free session machinery under ThreadSanitizer (Debian's gRPC is not TSan-built).
+# --quick skips the sanitizer stages.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
+build=${RSP_BUILD_DIR:-$root/build}
 "$root/scripts/setup.sh"
-"$root/scripts/build.sh" -DRSP_WERROR=ON
-cd "${RSP_BUILD_DIR:-$root/build}"
-ctest --output-on-failure -j"$(nproc)" --timeout 600
+
+echo "== build and test (warnings as errors)"
+RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
+(cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 600)
+[ "${1:-}" = "--quick" ] && exit 0
+
+echo "== AddressSanitizer + UBSan: server end to end, sessions, core"
+cmake -S "$root" -B "$root/build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DRSP_SANITIZE=ON -DRSP_WERROR=ON >/dev/null
+cmake --build "$root/build-asan" -j"$(nproc)" \
+  --target rsp_server_e2e_tests rsp_session_tests rsp_core_tests
+export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
+"$root/build-asan/server/rsp_session_tests"
+"$root/build-asan/core/rsp_core_tests"
+"$root/build-asan/tests/rsp_server_e2e_tests"
+
+echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out"
+cmake -S "$root" -B "$root/build-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DRSP_TSAN=ON -DRSP_SESSION_ONLY=ON -DRSP_WERROR=ON >/dev/null
+cmake --build "$root/build-tsan" -j"$(nproc)" --target rsp_session_tests
+TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build-tsan/server/rsp_session_tests"
+echo "== all stages passed"

@@ -1,0 +1,5 @@
+# Benchmarks: not tests; they print tables.
+add_executable(load_bench load_bench.cc)
+target_link_libraries(load_bench PRIVATE rsp_client)
+target_compile_definitions(load_bench PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>")
+rsp_set_warnings(load_bench)
