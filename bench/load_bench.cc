@@ -3,8 +3,11 @@
 // rsp-server process. Prints, per configuration, whether the sessions keep real time, the
 // latency from sending a message to a watcher seeing its effect, and the server's CPU.
 //
-//   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--server PATH]
+//   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--pose-rate 0]
+//              [--server PATH]
+// --pose-rate: the watchers' max_pose_rate_hz (0: every step; map changes always at once).
 #include <signal.h>
+#include <sys/resource.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -76,6 +79,13 @@ double ProcessCpuSeconds(pid_t pid) {
   return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
+double SelfCpuSeconds() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_utime.tv_sec + usage.ru_stime.tv_sec +
+         1e-6 * (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec);
+}
+
 double Percentile(std::vector<double> values, double p) {
   if (values.empty()) return 0.0;
   std::sort(values.begin(), values.end());
@@ -86,14 +96,14 @@ struct Row {
   int sessions, watchers;
   double input_rate, update_rate;
   double input_p50, input_p99, scan_p50, scan_p99;
-  double cpu_percent, cpu_ms_per_session_s;
+  double cpu_percent, cpu_ms_per_session_s, client_cpu_percent;
   double max_lag_s;
   uint64_t conflated;
   bool keeps_up;
 };
 
-Row Run(const std::string& server_path, int sessions, int watchers, double seconds,
-        const Stream& stream) {
+Row Run(const std::string& server_path, int sessions, int watchers, double pose_rate,
+        double seconds, const Stream& stream) {
   const std::string port_file = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".port";
   std::remove(port_file.c_str());
   const pid_t server = fork();
@@ -140,7 +150,7 @@ Row Run(const std::string& server_path, int sessions, int watchers, double secon
   for (int s = 0; s < sessions; ++s) {
     for (int w = 0; w < watchers; ++w) {
       watcher_objects.push_back(
-          std::make_unique<rsp::clients::MapWatcher>(channel, "load-" + std::to_string(s)));
+          std::make_unique<rsp::clients::MapWatcher>(channel, "load-" + std::to_string(s), pose_rate));
       auto* watcher = watcher_objects.back().get();
       watcher_threads.emplace_back([&, watcher, s, w] {
         std::vector<double> local_input, local_scan;
@@ -166,6 +176,7 @@ Row Run(const std::string& server_path, int sessions, int watchers, double secon
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // Watchers attached.
 
   const double cpu_before = ProcessCpuSeconds(server);
+  const double client_cpu_before = SelfCpuSeconds();
   const auto start = Clock::now() + std::chrono::milliseconds(100);
   std::vector<std::thread> robots;
   for (int s = 0; s < sessions; ++s) {
@@ -189,6 +200,7 @@ Row Run(const std::string& server_path, int sessions, int watchers, double secon
   const auto stop = Clock::now();
   const double wall = std::chrono::duration<double>(stop - start).count();
   const double cpu = ProcessCpuSeconds(server) - cpu_before;
+  const double client_cpu = SelfCpuSeconds() - client_cpu_before;
 
   // Lag: how long after its last send each session's applied count caught up.
   for (int s = 0; s < sessions; ++s) {
@@ -220,6 +232,7 @@ Row Run(const std::string& server_path, int sessions, int watchers, double secon
   row.scan_p99 = Percentile(scan_latency, 0.99);
   row.cpu_percent = 100.0 * cpu / wall;
   row.cpu_ms_per_session_s = 1000.0 * cpu / wall / sessions;
+  row.client_cpu_percent = 100.0 * client_cpu / wall;
   row.max_lag_s = max_lag_s;
   row.conflated = conflated;
   row.keeps_up = row.max_lag_s < 0.1 && row.input_p99 < 100.0;
@@ -240,29 +253,32 @@ int main(int argc, char** argv) {
   std::vector<int> session_counts = {1, 10, 50, 100};
   int watchers = 1;
   double seconds = 10.0;
+  double pose_rate = 0.0;
   std::string server_path = RSP_SERVER_PATH;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i], value = argv[i + 1];
     if (flag == "--sessions") session_counts = ParseList(value);
     else if (flag == "--watchers") watchers = std::stoi(value);
     else if (flag == "--seconds") seconds = std::stod(value);
+    else if (flag == "--pose-rate") pose_rate = std::stod(value);
     else if (flag == "--server") server_path = value;
   }
   signal(SIGPIPE, SIG_IGN);
   const Stream stream = MakeStream(seconds + 1.0);
   std::printf("load_bench: %.0f s per run, 100 Hz odometry + 10 Hz 361-beam scans per session, "
-              "%d watcher(s) per session, server %s, %u cores\n",
-              seconds, watchers, server_path.c_str(), std::thread::hardware_concurrency());
+              "%d watcher(s) per session at max_pose_rate_hz %g, server %s, %u cores\n",
+              seconds, watchers, pose_rate, server_path.c_str(), std::thread::hardware_concurrency());
   std::printf("latency: from sending a message to a watcher receiving the update it caused; "
               "scan latency includes the wait for the next odometry sample (5.8 ms here).\n\n");
-  std::printf("%8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %8s %10s %6s\n", "sessions",
+  std::printf("%8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n", "sessions",
               "watchers", "msgs/s in", "upd/s out", "in p50 ms", "in p99 ms", "scan p50",
-              "scan p99", "cpu %", "cpu ms/ses/s", "lag s", "conflated", "keeps");
+              "scan p99", "srv cpu%", "cpu ms/ses/s", "client cpu%", "lag s", "conflated", "keeps");
   for (const int sessions : session_counts) {
-    const Row r = Run(server_path, sessions, watchers, seconds, stream);
-    std::printf("%8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %8.3f %10llu %6s\n",
+    const Row r = Run(server_path, sessions, watchers, pose_rate, seconds, stream);
+    std::printf("%8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f %8.3f %10llu %6s\n",
                 r.sessions, r.watchers, r.input_rate, r.update_rate, r.input_p50, r.input_p99,
-                r.scan_p50, r.scan_p99, r.cpu_percent, r.cpu_ms_per_session_s, r.max_lag_s,
+                r.scan_p50, r.scan_p99, r.cpu_percent, r.cpu_ms_per_session_s,
+                r.client_cpu_percent, r.max_lag_s,
                 static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
     std::fflush(stdout);
   }

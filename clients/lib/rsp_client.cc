@@ -182,12 +182,16 @@ void WatchedMap::Apply(const pb::Update& update) {
   final = update.final();
 }
 
-MapWatcher::MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id)
-    : stub_(pb::SlamService::NewStub(std::move(channel))), session_id_(std::move(session_id)) {}
+MapWatcher::MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id,
+                       double max_pose_rate_hz)
+    : stub_(pb::SlamService::NewStub(std::move(channel))),
+      session_id_(std::move(session_id)),
+      max_pose_rate_hz_(max_pose_rate_hz) {}
 
 grpc::Status MapWatcher::Run(const Callback& on_update) {
   pb::WatchRequest request;
   request.set_session_id(session_id_);
+  request.set_max_pose_rate_hz(max_pose_rate_hz_);
   auto reader = stub_->Watch(&context_, request);
   pb::Update update;
   while (reader->Read(&update)) {

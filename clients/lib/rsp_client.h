@@ -103,7 +103,9 @@ class MapWatcher {
  public:
   using Callback = std::function<void(const pb::Update& update, const WatchedMap& map)>;
 
-  MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id);
+  // max_pose_rate_hz: 0 for every filter step; otherwise pose-only updates are thinned.
+  MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id,
+             double max_pose_rate_hz = 0.0);
 
   // Blocks, calling `on_update` after each update is applied to map().
   grpc::Status Run(const Callback& on_update = {});
@@ -113,6 +115,7 @@ class MapWatcher {
  private:
   std::unique_ptr<pb::SlamService::Stub> stub_;
   std::string session_id_;
+  double max_pose_rate_hz_;
   grpc::ClientContext context_;
   WatchedMap map_;
 };

@@ -19,6 +19,8 @@ Attaches to a session and shows its live pose and landmark count: one line per u
 
   --record FILE      also write every update (protobuf JSON, one per line)
   --every N          print every Nth update only (default 1); the last is always printed
+  --pose-rate HZ     ask for pose-only updates at most this often (default 0: every step);
+                     map changes always come at once
   --wait-seconds S   retry while the session does not exist yet, up to S seconds (default 0)
   --quiet            print only the summary at the end
   --help             this text
@@ -28,7 +30,8 @@ Ends at the session's final update (deleted, or the server stopping) or on error
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::map<std::string, std::string> flags = {{"--every", "1"}, {"--wait-seconds", "0"}};
+  std::map<std::string, std::string> flags = {
+      {"--every", "1"}, {"--wait-seconds", "0"}, {"--pose-rate", "0"}};
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if (arg == "--help" || arg == "-h") {
@@ -40,7 +43,7 @@ int main(int argc, char** argv) {
       continue;
     }
     if ((arg != "--server" && arg != "--session" && arg != "--record" && arg != "--every" &&
-         arg != "--wait-seconds") || i + 1 >= argc) {
+         arg != "--wait-seconds" && arg != "--pose-rate") || i + 1 >= argc) {
       std::cerr << "rsp-watch: bad argument '" << arg << "'\n" << kUsage;
       return 2;
     }
@@ -51,12 +54,13 @@ int main(int argc, char** argv) {
     return 2;
   }
   int every = 1;
-  double wait_seconds = 0.0;
+  double wait_seconds = 0.0, pose_rate = 0.0;
   try {
     every = std::max(1, std::stoi(flags["--every"]));
     wait_seconds = std::stod(flags["--wait-seconds"]);
+    pose_rate = std::stod(flags["--pose-rate"]);
   } catch (const std::exception&) {
-    std::cerr << "rsp-watch: --every and --wait-seconds take numbers\n";
+    std::cerr << "rsp-watch: --every, --wait-seconds and --pose-rate take numbers\n";
     return 2;
   }
   std::ofstream record;
@@ -71,7 +75,7 @@ int main(int argc, char** argv) {
   auto channel = rsp::clients::MakeChannel(flags["--server"]);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_seconds);
   for (;;) {
-    rsp::clients::MapWatcher watcher(channel, flags["--session"]);
+    rsp::clients::MapWatcher watcher(channel, flags["--session"], pose_rate);
     auto print = [&](const rsp::clients::WatchedMap& map) {
       std::printf("t=%9.3f applied=%8llu pose=(%7.3f, %7.3f, %6.1f deg) landmarks=%zu conflated=%llu%s\n",
                   map.robot_time, static_cast<unsigned long long>(map.applied_messages),

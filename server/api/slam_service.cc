@@ -1,13 +1,20 @@
 #include "server/api/slam_service.h"
 
+#include <grpcpp/alarm.h>
 #include <spdlog/spdlog.h>
 
+#include <chrono>
+#include <cmath>
 #include <mutex>
 
 #include "server/api/conversion.h"
 
 namespace rsp::api {
 namespace {
+
+// Acks are coalesced: at most one per stream per interval while data flows (each costs a write
+// on both ends), at once when the client has finished sending.
+constexpr auto kAckInterval = std::chrono::milliseconds(20);
 
 grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, grpc::Status status) {
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
@@ -115,6 +122,13 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
     Advance(std::move(lock));
   }
 
+  // The coalescing interval has passed.
+  void OnAckTimer() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    alarm_set_ = false;
+    Advance(std::move(lock));
+  }
+
   // Worker thread: the queue has room for the held message.
   void OnQueueSpace() {
     std::unique_lock<std::mutex> lock(mutex_);
@@ -207,6 +221,21 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   void Advance(std::unique_lock<std::mutex> lock) {
     if (finished_ || writing_) return;
     if (ack_dirty_ && !cancelled_) {
+      const auto now = std::chrono::steady_clock::now();
+      if (!reads_done_ && now < last_ack_ + kAckInterval) {
+        if (!alarm_set_) {
+          alarm_set_ = true;
+          // The alarm keeps itself and the link alive until it fires; the reactor may be gone.
+          auto alarm = std::make_shared<grpc::Alarm>();
+          auto link = link_;
+          const auto deadline = std::chrono::system_clock::now() + (last_ack_ + kAckInterval - now);
+          alarm->Set(deadline, [alarm, link](bool) {
+            link->Call([](IngestReactor* reactor) { reactor->OnAckTimer(); });
+          });
+        }
+        return;
+      }
+      last_ack_ = now;
       ack_.set_applied_sequence(applied_);
       write_buffer_.Swap(&ack_);
       ack_.Clear();
@@ -239,6 +268,8 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   uint64_t applied_ = 0;
   pb::StreamAck ack_;
   bool ack_dirty_ = false;
+  std::chrono::steady_clock::time_point last_ack_;
+  bool alarm_set_ = false;
   pb::StreamAck write_buffer_;
   bool writing_ = false;
   bool reads_done_ = false;
@@ -250,10 +281,11 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
 // One watcher: writes the updates of its queue, one at a time, until the final one.
 class WatchReactor : public grpc::ServerWriteReactor<pb::Update> {
  public:
-  explicit WatchReactor(std::shared_ptr<server::Session> session)
+  WatchReactor(std::shared_ptr<server::Session> session, double min_pose_interval_s)
       : session_(std::move(session)), link_(std::make_shared<ReactorLink<WatchReactor>>(this)) {
     auto link = link_;
-    queue_ = session_->AddWatcher([link] { link->Call([](WatchReactor* r) { r->Next(); }); });
+    queue_ = session_->AddWatcher([link] { link->Call([](WatchReactor* r) { r->Next(); }); },
+                                  min_pose_interval_s);
     Next();
   }
 
@@ -386,7 +418,12 @@ grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServe
   std::shared_ptr<server::Session> session;
   grpc::Status status = FindSession(request->session_id(), &session);
   if (!status.ok()) return new FailedWatch(status);
-  return new WatchReactor(std::move(session));
+  const double rate = request->max_pose_rate_hz();
+  if (!std::isfinite(rate) || rate < 0.0) {
+    return new FailedWatch({grpc::StatusCode::INVALID_ARGUMENT,
+                            "max_pose_rate_hz must be >= 0 (0: every step)"});
+  }
+  return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0);
 }
 
 grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(grpc::CallbackServerContext* context,

@@ -169,14 +169,20 @@ void Session::Publish(bool final) {
     counts_ = pipeline_->counts();
     maintenance_counts_ = pipeline_->maintenance_counts();
     final_published_ = final_published_ || final;
-    for (const auto& watcher : watchers_) {
-      if (watcher->Push(update)) wake.push_back(watcher);
+    const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() && !final;
+    for (auto& watcher : watchers_) {
+      if (pose_only && update.robot_time < watcher.last_robot_time + watcher.min_pose_interval_s) {
+        continue;
+      }
+      watcher.last_robot_time = update.robot_time;
+      if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
     }
   }
   for (const auto& watcher : wake) watcher->Wake();
 }
 
-std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener) {
+std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
+                                                 double min_pose_interval_s) {
   auto watcher = std::make_shared<UpdateQueue>(limits_.watcher_queue_capacity);
   watcher->set_listener(std::move(listener));
   std::lock_guard<std::mutex> lock(state_mutex_);
@@ -187,14 +193,16 @@ std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener)
   snapshot.pose = snapshot_.estimate.pose;
   snapshot.landmarks = snapshot_.estimate.landmarks;
   snapshot.final = final_published_;
+  const double time = snapshot.robot_time;
   watcher->Push(std::move(snapshot));
-  watchers_.push_back(watcher);
+  watchers_.push_back({watcher, min_pose_interval_s, time});
   return watcher;
 }
 
 void Session::RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher) {
   std::lock_guard<std::mutex> lock(state_mutex_);
-  const auto it = std::find(watchers_.begin(), watchers_.end(), watcher);
+  const auto it = std::find_if(watchers_.begin(), watchers_.end(),
+                               [&](const Watcher& w) { return w.queue == watcher; });
   if (it == watchers_.end()) return;
   retired_conflated_ += watcher->conflated();
   watchers_.erase(it);
@@ -221,7 +229,7 @@ SessionStats Session::Stats() const {
   stats.queue_capacity = limits_.input_queue_capacity;
   stats.watchers = static_cast<int>(watchers_.size());
   stats.conflated_updates = retired_conflated_;
-  for (const auto& watcher : watchers_) stats.conflated_updates += watcher->conflated();
+  for (const auto& watcher : watchers_) stats.conflated_updates += watcher.queue->conflated();
   for (const auto& landmark : snapshot_.estimate.landmarks) {
     stats.landmarks += landmark.status == core::LandmarkStatus::kConfirmed;
   }

@@ -69,8 +69,10 @@ class Session {
   uint64_t LastSequence(const std::string& stream_id) const;
 
   // Registers a watcher: its queue starts with a snapshot of the current map, then receives
-  // every later change, with nothing missed or repeated in between.
-  std::shared_ptr<UpdateQueue> AddWatcher(std::function<void()> listener);
+  // every later change, with nothing missed or repeated in between. With a positive
+  // min_pose_interval_s, pose-only updates closer than that in robot time are skipped.
+  std::shared_ptr<UpdateQueue> AddWatcher(std::function<void()> listener,
+                                          double min_pose_interval_s = 0.0);
   void RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher);
 
   SessionSnapshot Snapshot() const;
@@ -116,7 +118,12 @@ class Session {
   mutable std::mutex state_mutex_;
   SessionSnapshot snapshot_;
   std::unordered_map<std::string, uint64_t> last_sequence_;
-  std::vector<std::shared_ptr<UpdateQueue>> watchers_;
+  struct Watcher {
+    std::shared_ptr<UpdateQueue> queue;
+    double min_pose_interval_s;
+    double last_robot_time;
+  };
+  std::vector<Watcher> watchers_;
   uint64_t applied_ = 0;  // Inputs applied so far (the snapshot holds the published count).
   uint64_t rejected_ = 0;
   uint64_t duplicates_ = 0;

@@ -97,8 +97,9 @@ SessionSnapshot WaitPublished(const Session& session, uint64_t applied) {
 // A watcher that reconstructs the map from its updates on its own thread.
 class MapFollower {
  public:
-  explicit MapFollower(Session* session, int delay_us = 0) : delay_us_(delay_us) {
-    queue_ = session->AddWatcher([this] { wake_.notify_all(); });
+  explicit MapFollower(Session* session, int delay_us = 0, double min_pose_interval_s = 0.0)
+      : delay_us_(delay_us) {
+    queue_ = session->AddWatcher([this] { wake_.notify_all(); }, min_pose_interval_s);
     thread_ = std::thread([this] { Run(); });
   }
   ~MapFollower() { Join(); }
@@ -225,6 +226,25 @@ TEST(SessionTest, EveryWatcherEndsWithTheFinalMapAndASlowOneIsConflatedNotWaited
   EXPECT_LT(slow.updates(), early.updates());
   std::printf("updates seen: early %d, slow %d, late %d\n", early.updates(), slow.updates(),
               late.updates());
+}
+
+TEST(SessionTest, RateLimitedWatcherGetsEveryMapChangeButFewerPoses) {
+  auto session = MakeSession();
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(20.0);
+  MapFollower every_step(session.get());
+  MapFollower thinned(session.get(), 0, /*min_pose_interval_s=*/0.5);
+  Feed(session.get(), inputs, sink, /*one_by_one=*/true);
+  session->Close();
+  every_step.Join();
+  thinned.Join();
+  const SessionSnapshot final_state = session->Snapshot();
+  EXPECT_EQ(thinned.map(), MapOf(final_state));
+  EXPECT_EQ(thinned.pose().vector(), final_state.estimate.pose.pose.vector());
+  // ~2000 odometry steps and ~200 scans: every scan's map change, and poses at 2 Hz.
+  EXPECT_GT(every_step.updates(), 2000);
+  EXPECT_LT(thinned.updates(), 300);
+  EXPECT_GT(thinned.updates(), 150);
 }
 
 TEST(SessionTest, LateWatcherStartsWithASnapshotOfTheMapAtThatTime) {
