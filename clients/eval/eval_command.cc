@@ -1,6 +1,7 @@
 #include "clients/eval/eval_command.h"
 
 #include <fstream>
+#include <functional>
 #include <map>
 #include <optional>
 
@@ -131,7 +132,9 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
                            scenario->laps,
                            scenario->laser.range_sigma_m,
                            scenario->laser.max_range_m,
-                           simulator.wheel_sigma_per_sqrt_m};
+                           simulator.wheel_sigma_per_sqrt_m,
+                           simulator.left_wheel_scale_error,
+                           simulator.right_wheel_scale_error};
   auto rows = BuildReport(run, result);
   rows.insert(rows.begin() + 2, {"mode", remote ? "remote" : "in-process", false});
   if (remote) {
@@ -145,27 +148,18 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   }
   out << "RSP evaluation (" << (remote ? "remote, " + flags["--server"] : "in process") << ")\n";
   PrintReport(rows, out);
-  if (flags.count("--json")) {
-    std::ofstream file(flags["--json"]);
-    WriteJson(rows, file);
+  // Each optional output file: flag, writer.
+  const std::pair<const char*, std::function<void(std::ostream&)>> outputs[] = {
+      {"--json", [&](std::ostream& file) { WriteJson(rows, file); }},
+      {"--trajectory-csv", [&](std::ostream& file) { WriteTrajectoryCsv(result, file); }},
+      {"--map-csv", [&](std::ostream& file) { WriteMapCsv(result, file); }},
+  };
+  for (const auto& [flag, write] : outputs) {
+    if (!flags.count(flag)) continue;
+    std::ofstream file(flags[flag]);
+    write(file);
     if (!file) {
-      err << "rsp-eval: cannot write " << flags["--json"] << "\n";
-      return 1;
-    }
-  }
-  if (flags.count("--trajectory-csv")) {
-    std::ofstream file(flags["--trajectory-csv"]);
-    WriteTrajectoryCsv(result, file);
-    if (!file) {
-      err << "rsp-eval: cannot write " << flags["--trajectory-csv"] << "\n";
-      return 1;
-    }
-  }
-  if (flags.count("--map-csv")) {
-    std::ofstream file(flags["--map-csv"]);
-    WriteMapCsv(result, file);
-    if (!file) {
-      err << "rsp-eval: cannot write " << flags["--map-csv"] << "\n";
+      err << "rsp-eval: cannot write " << flags[flag] << "\n";
       return 1;
     }
   }

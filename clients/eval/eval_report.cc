@@ -39,6 +39,8 @@ std::vector<ReportRow> BuildReport(const RunDescription& run, const core::Experi
       {"laser_range_sigma_m", Format(run.laser_range_sigma_m, 4)},
       {"laser_max_range_m", Format(run.laser_max_range_m, 2)},
       {"wheel_sigma_per_sqrt_m", Format(run.wheel_sigma_per_sqrt_m, 4)},
+      {"left_wheel_scale_error", Format(run.left_wheel_scale_error, 4)},
+      {"right_wheel_scale_error", Format(run.right_wheel_scale_error, 4)},
       {"mean_abs_error_m", Format(t.mean_abs_error_m, 4)},
       {"std_abs_error_m", Format(t.std_abs_error_m, 4)},
       {"max_abs_error_m", Format(t.max_abs_error_m, 4)},

@@ -25,6 +25,8 @@ struct RunDescription {
   double laser_range_sigma_m = 0.0;
   double laser_max_range_m = 0.0;
   double wheel_sigma_per_sqrt_m = 0.0;
+  double left_wheel_scale_error = 0.0;
+  double right_wheel_scale_error = 0.0;
 };
 
 std::vector<ReportRow> BuildReport(const RunDescription& run, const core::ExperimentResult& result);

@@ -1,6 +1,7 @@
 #include "clients/eval/remote_experiment.h"
 
 #include <chrono>
+#include <condition_variable>
 #include <map>
 #include <mutex>
 #include <thread>
@@ -50,16 +51,28 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
 
   // The watcher records the pose at every robot time it is told about.
   std::mutex mutex;
+  std::condition_variable attached;
   std::map<double, core::Pose2> poses;
   uint64_t watched_applied = 0;
+  bool watching_started = false;
   MapWatcher watcher(channel, session.session_id());
   std::thread watching([&] {
     watcher.Run([&](const pb::Update&, const WatchedMap& map) {
       std::lock_guard<std::mutex> lock(mutex);
       poses[map.robot_time] = map.pose.pose;
       watched_applied = map.applied_messages;
+      watching_started = true;
+      attached.notify_all();
     });
+    std::lock_guard<std::mutex> lock(mutex);
+    watching_started = true;  // Ended (or failed) before any update: do not wait for it.
+    attached.notify_all();
   });
+  {
+    // Stream only once the watcher holds its snapshot, so it sees every step from the start.
+    std::unique_lock<std::mutex> lock(mutex);
+    attached.wait_for(lock, std::chrono::seconds(10), [&] { return watching_started; });
+  }
 
   *result = core::ExperimentResult();
   SensorStreamer streamer(channel, {session.session_id(), "eval-robot"});
