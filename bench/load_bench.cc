@@ -135,10 +135,10 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
   // Send times per session and message; watchers turn them into latencies.
   std::vector<std::vector<Clock::time_point>> sent(sessions,
                                                    std::vector<Clock::time_point>(stream.messages.size()));
-  std::map<double, size_t> odometry_index;  // Robot time -> index of the odometry message.
-  for (size_t k = 0; k < stream.messages.size(); ++k) {
-    if (!stream.is_scan[k]) odometry_index[stream.robot_time_of_update[k]] = k;
-  }
+  // Robot time of an update -> the message that caused it: a scan when the server extrapolates
+  // to the scan's time, else the odometry (which then also carries the scan before it).
+  std::map<double, size_t> message_at;
+  for (size_t k = 0; k < stream.messages.size(); ++k) message_at[stream.messages[k].time()] = k;
   std::vector<std::atomic<size_t>> progress(sessions);
   std::mutex latency_mutex;
   std::vector<double> input_latency, scan_latency;
@@ -154,16 +154,23 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
       auto* watcher = watcher_objects.back().get();
       watcher_threads.emplace_back([&, watcher, s, w] {
         std::vector<double> local_input, local_scan;
+        size_t scan_seen = SIZE_MAX;
         watcher->Run([&](const pb::Update& update, const rsp::clients::WatchedMap& map) {
           const auto now = Clock::now();
           updates++;
-          const auto it = odometry_index.find(map.robot_time);
-          if (update.snapshot() || it == odometry_index.end()) return;
+          const auto it = message_at.find(map.robot_time);
+          if (update.snapshot() || it == message_at.end()) return;
           const size_t k = it->second;
           if (progress[s].load() <= k) return;
-          local_input.push_back(std::chrono::duration<double, std::milli>(now - sent[s][k]).count());
-          if (k > 0 && stream.is_scan[k - 1]) {
-            local_scan.push_back(std::chrono::duration<double, std::milli>(now - sent[s][k - 1]).count());
+          auto since = [&](size_t m) {
+            return std::chrono::duration<double, std::milli>(now - sent[s][m]).count();
+          };
+          local_input.push_back(since(k));
+          if (stream.is_scan[k]) {
+            local_scan.push_back(since(k));
+            scan_seen = k;
+          } else if (k > 0 && stream.is_scan[k - 1] && scan_seen != k - 1) {
+            local_scan.push_back(since(k - 1));  // Interpolating: applied with this odometry.
           }
           if (w == 0) conflated = std::max<uint64_t>(conflated, map.conflated_updates);
         });
@@ -268,8 +275,9 @@ int main(int argc, char** argv) {
   std::printf("load_bench: %.0f s per run, 100 Hz odometry + 10 Hz 361-beam scans per session, "
               "%d watcher(s) per session at max_pose_rate_hz %g, server %s, %u cores\n",
               seconds, watchers, pose_rate, server_path.c_str(), std::thread::hardware_concurrency());
-  std::printf("latency: from sending a message to a watcher receiving the update it caused; "
-              "scan latency includes the wait for the next odometry sample (5.8 ms here).\n\n");
+  std::printf("latency: from sending a message to a watcher receiving the update it caused "
+              "(with scan_timing INTERPOLATE a scan also waits for the next odometry, 5.8 ms here)."
+              "\n\n");
   std::printf("%8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n", "sessions",
               "watchers", "msgs/s in", "upd/s out", "in p50 ms", "in p99 ms", "scan p50",
               "scan p99", "srv cpu%", "cpu ms/ses/s", "client cpu%", "lag s", "conflated", "keeps");

@@ -28,6 +28,7 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   if (max_pending_observation_sets < 0) {
     return Status::InvalidArgument("max_pending_observation_sets must be >= 0");
   }
@@ -73,17 +74,15 @@ Status SlamPipeline::AddOdometry(const OdometryPose& odometry) {
   std::optional<Increment> increment;
   if (Status status = odometry_.Add(odometry, &increment); !status.ok()) return Reject(status);
   ++counts_.odometry;
-  if (!increment || !filter_time_) {
+  if (!increment || !motion_time_) {
     // The first pose only starts the clock; observations before it are applied without motion.
-    filter_time_ = odometry.time;
-    Flush();
+    StartClock(odometry.time);
     return Status::Ok();
   }
-  const double span = odometry.time - *filter_time_;
   const Increment whole = *increment;
-  AdvanceTo(odometry.time, [&](double dt) {
-    const double fraction = span > 0.0 ? dt / span : 1.0;
-    return Increment{whole.distance * fraction, whole.dtheta * fraction};
+  const double span = odometry.time - *motion_time_;
+  ApplyMotion(odometry.time, whole, [whole, span](double dt) {
+    return Increment{whole.distance * dt / span, whole.dtheta * dt / span};
   });
   return Status::Ok();
 }
@@ -98,17 +97,47 @@ Status SlamPipeline::AddControl(const ControlInput& control) {
                                              std::to_string(last_control_->time)));
   }
   ++counts_.controls;
-  if (!last_control_ || !filter_time_) {
-    filter_time_ = control.time;
-    last_control_ = control;
-    Flush();
+  const std::optional<ControlInput> held = last_control_;  // A control holds until the next one.
+  last_control_ = control;
+  auto rate = [model = stages_.motion_model, u = control.u](double dt) {
+    return model->ToIncrement(u, dt);
+  };
+  if (!held || !motion_time_) {
+    StartClock(control.time);
+    rate_ = rate;
     return Status::Ok();
   }
-  const Eigen::Vector2d held = last_control_->u;  // A control holds until the next one.
-  last_control_ = control;
-  AdvanceTo(control.time,
-            [&](double dt) { return stages_.motion_model->ToIncrement(held, dt); });
+  ApplyMotion(control.time, stages_.motion_model->ToIncrement(held->u, control.time - *motion_time_),
+              rate);
   return Status::Ok();
+}
+
+void SlamPipeline::StartClock(double time) {
+  filter_time_ = std::max(filter_time_.value_or(time), time);
+  motion_time_ = time;
+  Flush();
+}
+
+void SlamPipeline::ApplyMotion(double t_end, const Increment& whole,
+                               std::function<Increment(double)> rate) {
+  const Increment remaining{whole.distance - extrapolated_.distance,
+                            whole.dtheta - extrapolated_.dtheta};
+  extrapolated_ = {};
+  motion_time_ = t_end;
+  rate_ = std::move(rate);
+  if (t_end > *filter_time_) {
+    const double span = t_end - *filter_time_;
+    AdvanceTo(t_end, [&](double dt) {
+      return Increment{remaining.distance * dt / span, remaining.dtheta * dt / span};
+    });
+    return;
+  }
+  // The estimate was extrapolated past t_end: correct it to the known motion at once, then
+  // extrapolate again from t_end with the new rate.
+  Predict(remaining, 0.0);
+  const Increment ahead = rate_(*filter_time_ - t_end);
+  Predict(ahead, 0.0);
+  extrapolated_ = ahead;
 }
 
 Status SlamPipeline::AddScan(const LaserScan& scan) {
@@ -154,6 +183,17 @@ Status SlamPipeline::AddObservations(const ObservationSet& set) {
   ++counts_.observation_sets;
   if (!filter_time_ || set.time <= *filter_time_) {
     Correct(set);  // Within the allowed lag: applied at the current state.
+    return Status::Ok();
+  }
+  if (options_.scan_timing == ScanTiming::kExtrapolate && rate_ && pending_.empty() &&
+      set.time - *motion_time_ <= options_.max_extrapolation_s) {
+    const double dt = set.time - *filter_time_;
+    const Increment ahead = rate_(dt);
+    Predict(ahead, dt);
+    extrapolated_.distance += ahead.distance;
+    extrapolated_.dtheta += ahead.dtheta;
+    filter_time_ = set.time;
+    Correct(set);
     return Status::Ok();
   }
   pending_.push_back(set);

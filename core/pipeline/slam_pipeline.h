@@ -24,6 +24,17 @@ enum class Algorithm { kEkf };
 std::optional<Algorithm> ParseAlgorithm(const std::string& name);
 std::string AlgorithmName(Algorithm algorithm);
 
+// How a scan newer than the last odometry is brought to its own time.
+enum class ScanTiming {
+  // Predict to the scan's time at once with the last odometry rate (the held control, for
+  // velocity/Ackermann input), update, and apply the rest of the motion when the odometry that
+  // covers the scan arrives: no waiting, the same total motion.
+  kExtrapolate,
+  // Wait for the odometry that covers the scan and interpolate to its time: exact, but the
+  // update waits for the next odometry sample.
+  kInterpolate,
+};
+
 // Everything the paper's RSP configuration file holds, one struct per stage.
 struct PipelineOptions {
   Algorithm algorithm = Algorithm::kEkf;
@@ -33,6 +44,8 @@ struct PipelineOptions {
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
   double max_observation_lag_s = 0.1;    // Older observations than this behind the filter: rejected.
+  ScanTiming scan_timing = ScanTiming::kExtrapolate;
+  double max_extrapolation_s = 0.05;     // Farther past the last odometry, a scan waits for it.
   int max_pending_observation_sets = 10; // Waiting for odometry to cover them; beyond: applied now.
 
   Status Validate() const;
@@ -72,9 +85,9 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
 
 // The paper's pipeline: sensor observation -> Bayesian prediction -> data association ->
 // Bayesian update -> map maintenance, fed by multi-rate input. Odometry (~100 Hz) drives
-// prediction; each scan (~10 Hz) waits until odometry covers its time, the filter predicts to
-// exactly that time (splitting the odometry step), and updates. Every Add* call either applies
-// its input or returns an error and leaves the state as it was. Not thread-safe: one owner.
+// prediction; before each scan (~10 Hz) the filter predicts to exactly the scan's time (see
+// ScanTiming), then updates. Every Add* call either applies its input or returns an error and
+// leaves the state as it was. Not thread-safe: one owner.
 class SlamPipeline {
  public:
   SlamPipeline(const PipelineOptions& options, PipelineStages stages);
@@ -100,9 +113,13 @@ class SlamPipeline {
   const PipelineOptions& options() const { return options_; }
 
  private:
+  // Applies the motion `whole` known over (motion_time_, t_end], less what extrapolation already
+  // applied; `rate` gives the motion over dt after t_end, for extrapolating to later scans.
+  void ApplyMotion(double t_end, const Increment& whole, std::function<Increment(double)> rate);
   // Moves the filter from filter_time_ to t_end, stopping at each pending observation set on
   // the way to update; increment_over(dt) is the motion over a part of length dt.
   void AdvanceTo(double t_end, const std::function<Increment(double)>& increment_over);
+  void StartClock(double time);  // The first motion input: sets the clocks, flushes waiters.
   void Predict(const Increment& increment, double dt);
   void Correct(const ObservationSet& observations);
   Status Reject(Status status);
@@ -111,7 +128,10 @@ class SlamPipeline {
   PipelineStages stages_;
   OdometryTracker odometry_;
   std::optional<ControlInput> last_control_;
-  std::optional<double> filter_time_;       // Time of the last motion applied.
+  std::optional<double> filter_time_;       // The time the estimate stands at.
+  std::optional<double> motion_time_;       // Motion is known up to here (last odometry/control).
+  Increment extrapolated_;                  // Motion applied past motion_time_ by extrapolation.
+  std::function<Increment(double)> rate_;   // Motion over dt past motion_time_, as last seen.
   std::optional<double> last_observation_time_;
   std::deque<ObservationSet> pending_;
   StageTimes times_;

@@ -50,8 +50,9 @@ TEST(SlamPipelineTest, CreateRejectsInvalidOptionsNamingTheField) {
   EXPECT_EQ(pipeline, nullptr);
 }
 
-TEST(SlamPipelineTest, ScanWaitsForOdometryAndIsAppliedAtItsOwnTime) {
+TEST(SlamPipelineTest, InterpolatingScanWaitsForOdometryAndIsAppliedAtItsOwnTime) {
   PipelineOptions options;
+  options.scan_timing = ScanTiming::kInterpolate;
   options.maintenance.promote_after_sightings = 1;
   options.laser.max_range_m = 4.0;
   auto pipeline = MakePipeline(options);
@@ -65,6 +66,41 @@ TEST(SlamPipelineTest, ScanWaitsForOdometryAndIsAppliedAtItsOwnTime) {
   EXPECT_NEAR(estimate.landmarks[0].position.x(), 2.0, 1e-9);
   EXPECT_NEAR(estimate.pose.pose.x, 1.0, 1e-9);
   EXPECT_DOUBLE_EQ(estimate.time, 1.0);
+}
+
+TEST(SlamPipelineTest, ExtrapolatingScanIsAppliedAtOnceAndTheTotalMotionIsKept) {
+  PipelineOptions options;
+  options.maintenance.promote_after_sightings = 1;
+  options.laser.max_range_m = 4.0;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddOdometry({1.0, {1.0, 0, 0}}).ok());  // 1 m/s.
+  // At t = 1.04 the robot is extrapolated to x = 1.04 and sees a landmark 1.5 m ahead.
+  ASSERT_TRUE(pipeline->AddObservations({1.04, {Observation(1.5, 0.0)}}).ok());
+  SlamEstimate estimate = pipeline->Estimate();
+  ASSERT_EQ(estimate.landmarks.size(), 1u);
+  EXPECT_NEAR(estimate.landmarks[0].position.x(), 2.54, 1e-9);
+  EXPECT_DOUBLE_EQ(estimate.time, 1.04);
+  EXPECT_NEAR(estimate.pose.pose.x, 1.04, 1e-9);
+  // The robot actually slowed down: the odometry's total motion wins, nothing is counted twice.
+  ASSERT_TRUE(pipeline->AddOdometry({1.1, {1.05, 0, 0}}).ok());
+  estimate = pipeline->Estimate();
+  EXPECT_NEAR(estimate.pose.pose.x, 1.05, 1e-9);
+  EXPECT_DOUBLE_EQ(estimate.time, 1.1);
+}
+
+TEST(SlamPipelineTest, ScanFarPastTheLastOdometryWaitsEvenWhenExtrapolating) {
+  PipelineOptions options;
+  options.maintenance.promote_after_sightings = 1;
+  options.laser.max_range_m = 4.0;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddOdometry({1.0, {1.0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddObservations({1.5, {Observation(1.5, 0.0)}}).ok());
+  EXPECT_EQ(pipeline->Estimate().landmarks.size(), 0u);  // 0.5 s > max_extrapolation_s.
+  ASSERT_TRUE(pipeline->AddOdometry({2.0, {2.0, 0, 0}}).ok());
+  ASSERT_EQ(pipeline->Estimate().landmarks.size(), 1u);
+  EXPECT_NEAR(pipeline->Estimate().landmarks[0].position.x(), 3.0, 1e-9);
 }
 
 TEST(SlamPipelineTest, ControlsAreHeldUntilTheNextOne) {

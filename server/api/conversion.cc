@@ -163,7 +163,20 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
   Override(maintenance, &T::has_view_margin_rad, &T::view_margin_rad,
            &o.maintenance.view_margin_rad);
 
+  switch (config.scan_timing()) {
+    case pb::SCAN_TIMING_UNSPECIFIED:
+    case pb::SCAN_TIMING_EXTRAPOLATE:
+      o.scan_timing = core::ScanTiming::kExtrapolate;
+      break;
+    case pb::SCAN_TIMING_INTERPOLATE:
+      o.scan_timing = core::ScanTiming::kInterpolate;
+      break;
+    default:
+      return core::Status::InvalidArgument("config.scan_timing " +
+                                           std::to_string(config.scan_timing()) + " is unknown");
+  }
   using C = pb::SessionConfig;
+  Override(config, &C::has_max_extrapolation_s, &C::max_extrapolation_s, &o.max_extrapolation_s);
   Override(config, &C::has_max_observation_lag_s, &C::max_observation_lag_s,
            &o.max_observation_lag_s);
   Override(config, &C::has_max_pending_observation_sets, &C::max_pending_observation_sets,
@@ -230,6 +243,10 @@ void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
   maintenance->set_view_margin_rad(o.maintenance.view_margin_rad);
   config->set_max_observation_lag_s(o.max_observation_lag_s);
   config->set_max_pending_observation_sets(o.max_pending_observation_sets);
+  config->set_scan_timing(o.scan_timing == core::ScanTiming::kInterpolate
+                              ? pb::SCAN_TIMING_INTERPOLATE
+                              : pb::SCAN_TIMING_EXTRAPOLATE);
+  config->set_max_extrapolation_s(o.max_extrapolation_s);
 }
 
 core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstimate* initial) {
