@@ -139,72 +139,183 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
   // to the scan's time, else the odometry (which then also carries the scan before it).
   std::map<double, size_t> message_at;
   for (size_t k = 0; k < stream.messages.size(); ++k) message_at[stream.messages[k].time()] = k;
-  std::vector<std::atomic<size_t>> progress(sessions);
-  std::mutex latency_mutex;
-  std::vector<double> input_latency, scan_latency;
-  std::atomic<uint64_t> updates{0}, conflated{0};
+  std::vector<size_t> progress(sessions, 0);
   double max_lag_s = 0.0;
 
-  std::vector<std::unique_ptr<rsp::clients::MapWatcher>> watcher_objects;
-  std::vector<std::thread> watcher_threads;
+  // The load generator is one thread driving every stream and watcher through a completion
+  // queue, so that it costs far less than the server it measures.
+  grpc::CompletionQueue cq;
+  struct Robot {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientAsyncReaderWriter<pb::SensorMessage, pb::StreamAck>> stream;
+    pb::StreamAck ack;
+    size_t next = 0;         // Next message to send.
+    bool writing = false;    // One write in flight at a time.
+    bool done = false;       // WritesDone sent.
+    uint64_t sequence = 0;
+    grpc::Status status;
+  };
+  struct Watch {
+    grpc::ClientContext context;
+    std::unique_ptr<grpc::ClientAsyncReader<pb::Update>> reader;
+    pb::Update update;
+    int session = 0;
+    rsp::clients::WatchedMap map;
+    size_t scan_seen = SIZE_MAX;
+    bool ended = false;
+    grpc::Status status;
+  };
+  enum Kind : int { kStart, kWrite, kRead, kWritesDone, kFinish, kWatchStart, kWatchRead, kWatchFinish };
+  struct Tag {
+    Kind kind;
+    int index;
+  };
+  std::vector<Robot> robots(sessions);
+  std::vector<Watch> watches(static_cast<size_t>(sessions) * watchers);
+  std::vector<std::unique_ptr<Tag>> tags;
+  auto tag = [&](Kind kind, int index) {
+    tags.push_back(std::make_unique<Tag>(Tag{kind, index}));
+    return static_cast<void*>(tags.back().get());
+  };
+  for (size_t w = 0; w < watches.size(); ++w) {
+    Watch& watch = watches[w];
+    watch.session = static_cast<int>(w) / watchers;
+    pb::WatchRequest request;
+    request.set_session_id("load-" + std::to_string(watch.session));
+    request.set_max_pose_rate_hz(pose_rate);
+    watch.reader = stub->PrepareAsyncWatch(&watch.context, request, &cq);
+    watch.reader->StartCall(tag(kWatchStart, static_cast<int>(w)));
+  }
   for (int s = 0; s < sessions; ++s) {
-    for (int w = 0; w < watchers; ++w) {
-      watcher_objects.push_back(
-          std::make_unique<rsp::clients::MapWatcher>(channel, "load-" + std::to_string(s), pose_rate));
-      auto* watcher = watcher_objects.back().get();
-      watcher_threads.emplace_back([&, watcher, s, w] {
-        std::vector<double> local_input, local_scan;
-        size_t scan_seen = SIZE_MAX;
-        watcher->Run([&](const pb::Update& update, const rsp::clients::WatchedMap& map) {
-          const auto now = Clock::now();
-          updates++;
-          const auto it = message_at.find(map.robot_time);
-          if (update.snapshot() || it == message_at.end()) return;
-          const size_t k = it->second;
-          if (progress[s].load() <= k) return;
-          auto since = [&](size_t m) {
-            return std::chrono::duration<double, std::milli>(now - sent[s][m]).count();
-          };
-          local_input.push_back(since(k));
-          if (stream.is_scan[k]) {
-            local_scan.push_back(since(k));
-            scan_seen = k;
-          } else if (k > 0 && stream.is_scan[k - 1] && scan_seen != k - 1) {
-            local_scan.push_back(since(k - 1));  // Interpolating: applied with this odometry.
+    robots[s].stream = stub->PrepareAsyncStreamSensors(&robots[s].context, &cq);
+    robots[s].stream->StartCall(tag(kStart, s));
+  }
+
+  std::vector<double> input_latency, scan_latency;
+  uint64_t updates = 0, conflated = 0;
+  const auto start = Clock::now() + std::chrono::milliseconds(500);
+  // Sessions start staggered over one odometry period, as independent robots would.
+  auto due = [&](int s, size_t k) {
+    return start + std::chrono::microseconds(10000 * s / std::max(1, sessions)) +
+           std::chrono::duration_cast<Clock::duration>(
+               std::chrono::duration<double>(stream.messages[k].time()));
+  };
+  Clock::time_point stop = start;
+  size_t last_message = 0;
+  while (last_message < stream.messages.size() && stream.messages[last_message].time() <= seconds) {
+    ++last_message;
+  }
+  auto try_write = [&](int s) {
+    Robot& robot = robots[s];
+    if (robot.writing || robot.done || robot.sequence == 0) return;
+    if (robot.next >= last_message) {
+      robot.done = true;
+      stop = std::max(stop, Clock::now());
+      robot.stream->WritesDone(tag(kWritesDone, s));
+      return;
+    }
+    if (due(s, robot.next) > Clock::now()) return;
+    pb::SensorMessage message = stream.messages[robot.next];
+    message.set_sequence(robot.next + 1);
+    sent[s][robot.next] = Clock::now();
+    progress[s] = robot.next + 1;
+    ++robot.next;
+    robot.writing = true;
+    robot.stream->Write(message, tag(kWrite, s));
+  };
+  int finished_robots = 0, finished_watches = 0;
+  bool stopped_server = false;
+  double cpu_before = 0.0, client_cpu_before = 0.0;
+  bool measuring = false;
+  while (finished_watches < static_cast<int>(watches.size()) || finished_robots < sessions) {
+    if (!measuring && Clock::now() >= start) {
+      measuring = true;
+      cpu_before = ProcessCpuSeconds(server);
+      client_cpu_before = SelfCpuSeconds();
+    }
+    // Wake at the next due message (1 ms granularity is far below the 10 ms odometry period).
+    void* raw = nullptr;
+    bool ok = false;
+    const auto status = cq.AsyncNext(&raw, &ok, std::chrono::system_clock::now() +
+                                                    std::chrono::microseconds(500));
+    if (status == grpc::CompletionQueue::SHUTDOWN) break;
+    if (status == grpc::CompletionQueue::GOT_EVENT) {
+      const Tag& t = *static_cast<Tag*>(raw);
+      if (t.kind <= kFinish) {
+        Robot& robot = robots[t.index];
+        switch (t.kind) {
+          case kStart: {
+            pb::SensorMessage open;
+            open.mutable_open()->set_session_id("load-" + std::to_string(t.index));
+            open.mutable_open()->set_stream_id("robot");
+            robot.writing = true;
+            robot.stream->Write(open, tag(kWrite, t.index));
+            robot.sequence = 1;
+            robot.stream->Read(&robot.ack, tag(kRead, t.index));
+            break;
           }
-          if (w == 0) conflated = std::max<uint64_t>(conflated, map.conflated_updates);
-        });
-        std::lock_guard<std::mutex> lock(latency_mutex);
-        input_latency.insert(input_latency.end(), local_input.begin(), local_input.end());
-        scan_latency.insert(scan_latency.end(), local_scan.begin(), local_scan.end());
-      });
+          case kWrite:
+            robot.writing = false;
+            break;
+          case kRead:
+            if (ok) robot.stream->Read(&robot.ack, tag(kRead, t.index));
+            break;
+          case kWritesDone:
+            robot.stream->Finish(&robot.status, tag(kFinish, t.index));
+            break;
+          case kFinish:
+            ++finished_robots;
+            break;
+          default:
+            break;
+        }
+      } else {
+        Watch& watch = watches[t.index];
+        const int s = watch.session;
+        switch (t.kind) {
+          case kWatchStart:
+            watch.reader->Read(&watch.update, tag(kWatchRead, t.index));
+            break;
+          case kWatchRead: {
+            if (!ok) {
+              watch.reader->Finish(&watch.status, tag(kWatchFinish, t.index));
+              break;
+            }
+            const auto now = Clock::now();
+            watch.map.Apply(watch.update);
+            ++updates;
+            conflated = std::max<uint64_t>(conflated, watch.map.conflated_updates);
+            const auto it = message_at.find(watch.map.robot_time);
+            if (!watch.update.snapshot() && it != message_at.end() && progress[s] > it->second) {
+              const size_t k = it->second;
+              auto since = [&](size_t m) {
+                return std::chrono::duration<double, std::milli>(now - sent[s][m]).count();
+              };
+              input_latency.push_back(since(k));
+              if (stream.is_scan[k]) {
+                scan_latency.push_back(since(k));
+                watch.scan_seen = k;
+              } else if (k > 0 && stream.is_scan[k - 1] && watch.scan_seen != k - 1) {
+                scan_latency.push_back(since(k - 1));  // Interpolating: applied with this odometry.
+              }
+            }
+            watch.reader->Read(&watch.update, tag(kWatchRead, t.index));
+            break;
+          }
+          case kWatchFinish:
+            ++finished_watches;
+            break;
+          default:
+            break;
+        }
+      }
+    }
+    for (int s = 0; s < sessions; ++s) try_write(s);
+    if (finished_robots == sessions && !stopped_server) {
+      stopped_server = true;
+      break;  // Watchers are ended below, after the lag measurement.
     }
   }
-  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // Watchers attached.
-
-  const double cpu_before = ProcessCpuSeconds(server);
-  const double client_cpu_before = SelfCpuSeconds();
-  const auto start = Clock::now() + std::chrono::milliseconds(100);
-  std::vector<std::thread> robots;
-  for (int s = 0; s < sessions; ++s) {
-    robots.emplace_back([&, s] {
-      rsp::clients::SensorStreamer streamer(channel, {"load-" + std::to_string(s), "robot"});
-      // Sessions start staggered over one odometry period, as independent robots would.
-      const auto offset = std::chrono::microseconds(10000 * s / std::max(1, sessions));
-      for (size_t k = 0; k < stream.messages.size(); ++k) {
-        const double t = stream.messages[k].time();
-        if (t > seconds) break;
-        std::this_thread::sleep_until(start + offset + std::chrono::duration_cast<Clock::duration>(
-                                                           std::chrono::duration<double>(t)));
-        sent[s][k] = Clock::now();
-        progress[s] = k + 1;
-        streamer.Send(stream.messages[k]);
-      }
-      streamer.Finish();
-    });
-  }
-  for (auto& robot : robots) robot.join();
-  const auto stop = Clock::now();
   const double wall = std::chrono::duration<double>(stop - start).count();
   const double cpu = ProcessCpuSeconds(server) - cpu_before;
   const double client_cpu = SelfCpuSeconds() - client_cpu_before;
@@ -217,14 +328,35 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
       request.set_session_id("load-" + std::to_string(s));
       pb::PoseResponse pose;
       stub->GetPose(&context, request, &pose);
-      if (pose.applied_messages() >= progress[s].load()) break;
+      if (pose.applied_messages() >= progress[s]) break;
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
     max_lag_s = std::max(max_lag_s, std::chrono::duration<double>(Clock::now() - stop).count());
   }
   kill(server, SIGTERM);  // Graceful stop: watchers get their final update and end.
-  for (auto& thread : watcher_threads) thread.join();
+  while (finished_watches < static_cast<int>(watches.size())) {
+    void* raw = nullptr;
+    bool ok = false;
+    if (cq.Next(&raw, &ok) == false) break;
+    const Tag& t = *static_cast<Tag*>(raw);
+    if (t.kind == kWatchRead) {
+      if (ok) {
+        watches[t.index].reader->Read(&watches[t.index].update, tag(kWatchRead, t.index));
+      } else {
+        watches[t.index].reader->Finish(&watches[t.index].status, tag(kWatchFinish, t.index));
+      }
+    } else if (t.kind == kWatchFinish) {
+      ++finished_watches;
+    } else if (t.kind == kRead && ok) {
+      robots[t.index].stream->Read(&robots[t.index].ack, tag(kRead, t.index));
+    }
+  }
   waitpid(server, nullptr, 0);
+  cq.Shutdown();
+  void* drained;
+  bool drained_ok;
+  while (cq.Next(&drained, &drained_ok)) {
+  }
 
   Row row{};
   row.sessions = sessions;

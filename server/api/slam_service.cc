@@ -126,6 +126,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   void OnAckTimer() {
     std::unique_lock<std::mutex> lock(mutex_);
     alarm_set_ = false;
+    ack_due_ = true;  // Write now: never re-arm (and so destroy) this alarm from its callback.
     Advance(std::move(lock));
   }
 
@@ -222,20 +223,21 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
     if (finished_ || writing_) return;
     if (ack_dirty_ && !cancelled_) {
       const auto now = std::chrono::steady_clock::now();
-      if (!reads_done_ && now < last_ack_ + kAckInterval) {
+      if (!reads_done_ && !ack_due_ && now < last_ack_ + kAckInterval) {
         if (!alarm_set_) {
           alarm_set_ = true;
-          // The alarm keeps itself and the link alive until it fires; the reactor may be gone.
-          auto alarm = std::make_shared<grpc::Alarm>();
-          auto link = link_;
+          // The previous alarm has fired; destroying the reactor cancels a pending one, whose
+          // callback then finds the link detached.
+          alarm_ = std::make_unique<grpc::Alarm>();
           const auto deadline = std::chrono::system_clock::now() + (last_ack_ + kAckInterval - now);
-          alarm->Set(deadline, [alarm, link](bool) {
+          alarm_->Set(deadline, [link = link_](bool) {
             link->Call([](IngestReactor* reactor) { reactor->OnAckTimer(); });
           });
         }
         return;
       }
       last_ack_ = now;
+      ack_due_ = false;
       ack_.set_applied_sequence(applied_);
       write_buffer_.Swap(&ack_);
       ack_.Clear();
@@ -269,7 +271,9 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   pb::StreamAck ack_;
   bool ack_dirty_ = false;
   std::chrono::steady_clock::time_point last_ack_;
+  std::unique_ptr<grpc::Alarm> alarm_;
   bool alarm_set_ = false;
+  bool ack_due_ = false;
   pb::StreamAck write_buffer_;
   bool writing_ = false;
   bool reads_done_ = false;
