@@ -229,7 +229,7 @@ TEST(SessionTest, EveryWatcherEndsWithTheFinalMapAndASlowOneIsConflatedNotWaited
 }
 
 TEST(SessionTest, RateLimitedWatcherGetsEveryMapChangeButFewerPoses) {
-  auto session = MakeSession();
+  auto session = MakeSession({4096, 1 << 20});  // Queues never conflate here: counts are exact.
   auto sink = std::make_shared<RecordingSink>();
   const auto inputs = SimulatedInputs(20.0);
   MapFollower every_step(session.get());
