@@ -33,20 +33,13 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
   RSP_RETURN_IF_ERROR(simulator.Validate());
   const auto start = std::chrono::steady_clock::now();
   auto channel = MakeChannel(remote.server);
-  auto stub = pb::SlamService::NewStub(channel);
-
-  pb::CreateSessionRequest create;
-  create.set_session_id(remote.session_id);
-  api::ToProto(options, create.mutable_config());
-  create.mutable_initial_pose()->set_x(scenario.initial_pose.x);
-  create.mutable_initial_pose()->set_y(scenario.initial_pose.y);
-  create.mutable_initial_pose()->set_theta(scenario.initial_pose.theta);
+  SlamClient client(channel);
+  pb::SessionConfig config;
+  api::ToProto(options, &config);
   pb::Session session;
-  {
-    grpc::ClientContext context;
-    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-    RSP_RETURN_IF_ERROR(FromGrpc(stub->CreateSession(&context, create, &session), "CreateSession"));
-  }
+  RSP_RETURN_IF_ERROR(FromGrpc(
+      client.CreateSession(remote.session_id, config, scenario.initial_pose, &session),
+      "CreateSession"));
   facts->session_id = session.session_id();
 
   // The watcher records the pose at every robot time it is told about.
@@ -108,18 +101,8 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
 
   pb::MapResponse map;
   pb::StatsResponse stats;
-  {
-    grpc::ClientContext context;
-    pb::GetMapRequest request;
-    request.set_session_id(session.session_id());
-    RSP_RETURN_IF_ERROR(FromGrpc(stub->GetMap(&context, request, &map), "GetMap"));
-  }
-  {
-    grpc::ClientContext context;
-    pb::GetStatsRequest request;
-    request.set_session_id(session.session_id());
-    RSP_RETURN_IF_ERROR(FromGrpc(stub->GetStats(&context, request, &stats), "GetStats"));
-  }
+  RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(session.session_id(), &map), "GetMap"));
+  RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(session.session_id(), &stats), "GetStats"));
   if (remote.keep_session) {
     // Let the watcher catch up with everything applied, then leave.
     for (int k = 0; k < 2000; ++k) {
@@ -131,11 +114,7 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
     }
     watcher.Cancel();
   } else {
-    grpc::ClientContext context;
-    pb::DeleteSessionRequest request;
-    request.set_session_id(session.session_id());
-    pb::DeleteSessionResponse response;
-    RSP_RETURN_IF_ERROR(FromGrpc(stub->DeleteSession(&context, request, &response), "DeleteSession"));
+    RSP_RETURN_IF_ERROR(FromGrpc(client.DeleteSession(session.session_id()), "DeleteSession"));
   }
   watching.join();  // Ends with the session's final update (or the cancel).
   facts->watcher_updates = watcher.map().updates;

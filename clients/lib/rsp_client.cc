@@ -14,6 +14,52 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, int max_m
   return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
 }
 
+SlamClient::SlamClient(std::shared_ptr<grpc::Channel> channel, std::chrono::milliseconds deadline)
+    : stub_(pb::SlamService::NewStub(std::move(channel))), deadline_(deadline) {}
+
+void SlamClient::Prepare(grpc::ClientContext* context) const {
+  context->set_deadline(std::chrono::system_clock::now() + deadline_);
+}
+
+grpc::Status SlamClient::CreateSession(const std::string& session_id,
+                                       const pb::SessionConfig& config,
+                                       const core::Pose2& initial_pose, pb::Session* session) {
+  pb::CreateSessionRequest request;
+  request.set_session_id(session_id);
+  *request.mutable_config() = config;
+  request.mutable_initial_pose()->set_x(initial_pose.x);
+  request.mutable_initial_pose()->set_y(initial_pose.y);
+  request.mutable_initial_pose()->set_theta(initial_pose.theta);
+  grpc::ClientContext context;
+  Prepare(&context);
+  return stub_->CreateSession(&context, request, session);
+}
+
+grpc::Status SlamClient::DeleteSession(const std::string& session_id) {
+  pb::DeleteSessionRequest request;
+  request.set_session_id(session_id);
+  pb::DeleteSessionResponse response;
+  grpc::ClientContext context;
+  Prepare(&context);
+  return stub_->DeleteSession(&context, request, &response);
+}
+
+grpc::Status SlamClient::GetMap(const std::string& session_id, pb::MapResponse* map) {
+  pb::GetMapRequest request;
+  request.set_session_id(session_id);
+  grpc::ClientContext context;
+  Prepare(&context);
+  return stub_->GetMap(&context, request, map);
+}
+
+grpc::Status SlamClient::GetStats(const std::string& session_id, pb::StatsResponse* stats) {
+  pb::GetStatsRequest request;
+  request.set_session_id(session_id);
+  grpc::ClientContext context;
+  Prepare(&context);
+  return stub_->GetStats(&context, request, stats);
+}
+
 SensorStreamer::SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerOptions options)
     : stub_(pb::SlamService::NewStub(std::move(channel))), options_(std::move(options)) {}
 

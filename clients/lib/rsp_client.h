@@ -27,6 +27,27 @@ namespace pb = ::rsp::v1;
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
                                            int max_message_bytes = 4 << 20);
 
+// Session lifecycle and unary reads, each with a deadline.
+class SlamClient {
+ public:
+  explicit SlamClient(std::shared_ptr<grpc::Channel> channel,
+                      std::chrono::milliseconds deadline = std::chrono::seconds(10));
+
+  // Creates a session from `config` at `initial_pose` (pose known); an empty id lets the server
+  // choose. The response names the session.
+  grpc::Status CreateSession(const std::string& session_id, const pb::SessionConfig& config,
+                             const core::Pose2& initial_pose, pb::Session* session);
+  grpc::Status DeleteSession(const std::string& session_id);
+  grpc::Status GetMap(const std::string& session_id, pb::MapResponse* map);
+  grpc::Status GetStats(const std::string& session_id, pb::StatsResponse* stats);
+
+ private:
+  void Prepare(grpc::ClientContext* context) const;
+
+  std::unique_ptr<pb::SlamService::Stub> stub_;
+  std::chrono::milliseconds deadline_;
+};
+
 struct StreamerOptions {
   std::string session_id;
   std::string stream_id = "sensors";

@@ -38,6 +38,14 @@ void Describe(const server::Session& session, pb::Session* out) {
   out->set_landmarks(confirmed);
 }
 
+// The fields GetMap and GetPose share, from the last published snapshot.
+template <typename Response>
+void DescribeEstimate(const server::SessionSnapshot& snapshot, Response* response) {
+  response->set_robot_time(snapshot.estimate.time);
+  response->set_applied_messages(snapshot.applied_messages);
+  ToProto(snapshot.estimate.pose, response->mutable_pose());
+}
+
 // Forwards session callbacks to a reactor until the reactor is gone (it may end before the
 // session has applied everything it queued).
 template <typename Reactor>
@@ -437,9 +445,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(grpc::CallbackServerContext* c
   grpc::Status status = FindSession(request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
   const server::SessionSnapshot snapshot = session->Snapshot();
-  response->set_robot_time(snapshot.estimate.time);
-  response->set_applied_messages(snapshot.applied_messages);
-  ToProto(snapshot.estimate.pose, response->mutable_pose());
+  DescribeEstimate(snapshot, response);
   for (const auto& landmark : snapshot.estimate.landmarks) ToProto(landmark, response->add_landmarks());
   return FinishUnary(context, grpc::Status::OK);
 }
@@ -450,10 +456,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(grpc::CallbackServerContext* 
   std::shared_ptr<server::Session> session;
   grpc::Status status = FindSession(request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
-  const server::SessionSnapshot snapshot = session->Snapshot();
-  response->set_robot_time(snapshot.estimate.time);
-  response->set_applied_messages(snapshot.applied_messages);
-  ToProto(snapshot.estimate.pose, response->mutable_pose());
+  DescribeEstimate(session->Snapshot(), response);
   return FinishUnary(context, grpc::Status::OK);
 }
 
