@@ -11,8 +11,10 @@ out=$root/out
 mkdir -p "$out"
 rm -f "$out/server.port"
 
+# The robot is replayed as fast as the server acknowledges (not at 1x): a deep watcher queue lets
+# the evaluating watcher see every step instead of conflated ones.
 "$build/server/rsp-server" --listen 127.0.0.1:0 --port-file "$out/server.port" \
-  > "$out/server.log" 2>&1 &
+  --watcher-queue 100000 > "$out/server.log" 2>&1 &
 server_pid=$!
 watch_pid=""
 cleanup() {
