@@ -8,3 +8,4 @@ target_link_libraries(rsp-watch PRIVATE rsp_client)
 rsp_set_warnings(rsp-watch)
 
 add_subdirectory(eval)
+add_subdirectory(player)
