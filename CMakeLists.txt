@@ -43,6 +43,7 @@ find_package(Threads REQUIRED)
 if(NOT RSP_SESSION_ONLY)
   find_package(Protobuf REQUIRED)
   find_package(gRPC REQUIRED CONFIG)
+  find_package(Boost 1.74 REQUIRED)
 endif()
 
 enable_testing()

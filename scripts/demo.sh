@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# The main job: sets up and builds RSP, starts rsp-server on a free loopback port, attaches a
-# watcher, runs the paper's Case Study One (simulated robot) through the server with rsp-eval,
-# and prints the accuracy/timing table. Outputs go to out/.
+# The main job: sets up and builds RSP, then runs the paper's Case Study One through the whole
+# service on loopback: rsp-server; rsp-player-sim, a simulated Pioneer behind the Player protocol;
+# rsp-player-bridge streaming it into a session; rsp-watch following the session; and rsp-eval,
+# which created the session, scores it against the ground truth and prints the table.
+# Outputs go to out/.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${RSP_BUILD_DIR:-$root/build}
@@ -9,41 +11,54 @@ out=$root/out
 "$root/scripts/setup.sh"
 "$root/scripts/build.sh"
 mkdir -p "$out"
-rm -f "$out/server.port"
+rm -f "$out"/*.port "$out/eval.txt"
 
-# The robot is replayed as fast as the server acknowledges (not at 1x): a deep watcher queue lets
-# the evaluating watcher see every step instead of conflated ones.
-"$build/server/rsp-server" --listen 127.0.0.1:0 --port-file "$out/server.port" \
-  --watcher-queue 100000 > "$out/server.log" 2>&1 &
-server_pid=$!
-watch_pid=""
+pids=()
 cleanup() {
-  [ -n "$watch_pid" ] && kill "$watch_pid" 2>/dev/null || true
-  kill -TERM "$server_pid" 2>/dev/null || true
-  wait "$server_pid" 2>/dev/null || true
+  for pid in "${pids[@]}"; do kill -TERM "$pid" 2>/dev/null || true; done
+  wait 2>/dev/null || true
 }
 trap cleanup EXIT
-for _ in $(seq 100); do [ -s "$out/server.port" ] && break; sleep 0.1; done
-[ -s "$out/server.port" ] || { echo "rsp-server did not start; see $out/server.log"; exit 1; }
-address=127.0.0.1:$(cat "$out/server.port")
-echo "rsp-server listening on $address"
+wait_for_file() {
+  for _ in $(seq 300); do [ -s "$1" ] && return 0; sleep 0.1; done
+  echo "timed out waiting for $1"; exit 1
+}
+
+# The robot is replayed as fast as the link takes it (not at 1x); a deep watcher queue lets the
+# evaluating watcher see every step instead of conflated ones.
+"$build/server/rsp-server" --listen 127.0.0.1:0 --port-file "$out/server.port" \
+  --watcher-queue 100000 > "$out/server.log" 2>&1 &
+pids+=($!)
+"$build/clients/player/rsp-player-sim" --listen 127.0.0.1:0 --port-file "$out/player.port" \
+  --scenario case-study-one --seed 1 --speed 0 > "$out/player-sim.log" 2>&1 &
+pids+=($!)
+wait_for_file "$out/server.port"
+wait_for_file "$out/player.port"
+server=127.0.0.1:$(cat "$out/server.port")
+player=127.0.0.1:$(cat "$out/player.port")
+echo "rsp-server on $server, simulated Player robot on $player"
 
 session=case-study-one-demo
-"$build/clients/rsp-watch" --server "$address" --session "$session" --wait-seconds 30 \
-  --every 500 --record "$out/watch.jsonl" > "$out/watch.log" 2>&1 &
-watch_pid=$!
-
-"$build/clients/eval/rsp-eval" --server "$address" --session-id "$session" \
+"$build/clients/eval/rsp-eval" --server "$server" --session-id "$session" --external-robot \
   --scenario case-study-one --algorithm ekf --seed 1 \
   --json "$out/case-study-one-ekf.json" --trajectory-csv "$out/case-study-one-ekf.csv" \
-  --map-csv "$out/case-study-one-ekf-map.csv"
+  --map-csv "$out/case-study-one-ekf-map.csv" > "$out/eval.txt" 2>&1 &
+eval_pid=$!
+for _ in $(seq 300); do grep -q "waiting for the robot" "$out/eval.txt" 2>/dev/null && break; sleep 0.1; done
+"$build/clients/rsp-watch" --server "$server" --session "$session" --every 5000 \
+  --record "$out/watch.jsonl" > "$out/watch.log" 2>&1 &
+watch_pid=$!
 
+"$build/clients/player/rsp-player-bridge" --server "$server" --session "$session" --attach \
+  --player "$player" --mode push --player-timeout-ms 2000 | tail -n 1
+
+wait "$eval_pid"
 wait "$watch_pid" || true
-watch_pid=""
+cat "$out/eval.txt"
 echo
-echo "watcher (rsp-watch, every 500th update):"
-tail -n 4 "$out/watch.log"
+echo "watcher (rsp-watch, every 5000th update):"
+tail -n 3 "$out/watch.log"
 echo
 echo "outputs: $out/case-study-one-ekf.json (figures), $out/case-study-one-ekf.csv (trajectories),"
 echo "         $out/case-study-one-ekf-map.csv (map), $out/watch.jsonl (every update the watcher saw),"
-echo "         $out/server.log"
+echo "         $out/server.log, $out/player-sim.log"

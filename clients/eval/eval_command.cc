@@ -28,6 +28,10 @@ with --server through rsp-server (create a session, stream the robot, watch, sco
   --server HOST:PORT     run remotely through this rsp-server
   --session-id ID        remote: propose this session id
   --realtime             remote: stream at the robot's clock (default: as fast as acknowledged)
+  --external-robot       remote: create and watch the session, but let another client (e.g.
+                         rsp-player-bridge from rsp-player-sim with the same scenario and seed)
+                         stream the robot; score once the whole run is applied
+  --robot-timeout S      external robot: give up after S seconds without progress (default 60)
   --keep-session         remote: leave the session on the server afterwards
   --json FILE            also write every figure as a flat JSON object
   --trajectory-csv FILE  write estimate, truth and dead reckoning per scan
@@ -56,13 +60,14 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
       out << kUsage;
       return 0;
     }
-    if (args[i] == "--realtime" || args[i] == "--keep-session") {
+    if (args[i] == "--realtime" || args[i] == "--keep-session" || args[i] == "--external-robot") {
       flags[args[i]] = "1";
       continue;
     }
     static const char* kKnown[] = {"--scenario", "--algorithm", "--seed",  "--laps",
                                    "--range-sigma", "--max-range", "--wheel-sigma", "--kappa",
-                                   "--json",     "--trajectory-csv", "--map-csv", "--server", "--session-id"};
+                                   "--json",     "--trajectory-csv", "--map-csv", "--server", "--session-id",
+                                   "--robot-timeout"};
     if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
       err << "rsp-eval: unknown option '" << args[i] << "'\n" << kUsage;
       return 2;
@@ -80,7 +85,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     return ParseNumber(it->second);
   };
   for (const char* flag : {"--seed", "--laps", "--range-sigma", "--max-range", "--wheel-sigma",
-                           "--kappa"}) {
+                           "--kappa", "--robot-timeout"}) {
     if (flags.count(flag) && !number(flag)) {
       err << "rsp-eval: " << flag << " needs a number, got '" << flags[flag] << "'\n";
       return 2;
@@ -117,8 +122,18 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     remote_options.session_id = flags.count("--session-id") ? flags["--session-id"] : "";
     remote_options.realtime = flags.count("--realtime") > 0;
     remote_options.keep_session = flags.count("--keep-session") > 0;
-    status = RunRemoteExperiment(remote_options, *scenario, simulator, options, seed, &result,
-                                 &facts);
+    if (flags.count("--external-robot")) {
+      const double timeout = number("--robot-timeout").value_or(60.0);
+      status = RunExternalRobotExperiment(
+          remote_options, *scenario, simulator, options, seed, timeout,
+          [&](const std::string& id) {
+            out << "rsp-eval: session '" << id << "' is ready; waiting for the robot\n" << std::flush;
+          },
+          &result, &facts);
+    } else {
+      status = RunRemoteExperiment(remote_options, *scenario, simulator, options, seed, &result,
+                                   &facts);
+    }
   } else {
     status = core::RunSimulatedExperiment(*scenario, simulator, options, seed, &result);
   }
@@ -136,13 +151,17 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
                            simulator.left_wheel_scale_error,
                            simulator.right_wheel_scale_error};
   auto rows = BuildReport(run, result);
-  rows.insert(rows.begin() + 2, {"mode", remote ? "remote" : "in-process", false});
+  rows.insert(rows.begin() + 2,
+              {"mode", !remote ? "in-process" : flags.count("--external-robot") ? "external-robot" : "remote",
+               false});
   if (remote) {
     rows.push_back({"server", flags["--server"], false});
     rows.push_back({"session_id", facts.session_id, false});
-    rows.push_back({"bytes_sent", std::to_string(facts.bytes_sent)});
-    rows.push_back({"reconnects", std::to_string(facts.reconnects)});
-    rows.push_back({"rejected_messages", std::to_string(facts.rejected)});
+    if (!flags.count("--external-robot")) {  // Else the robot's own client streamed it.
+      rows.push_back({"bytes_sent", std::to_string(facts.bytes_sent)});
+      rows.push_back({"reconnects", std::to_string(facts.reconnects)});
+      rows.push_back({"rejected_messages", std::to_string(facts.rejected)});
+    }
     rows.push_back({"watcher_updates", std::to_string(facts.watcher_updates)});
     rows.push_back({"watcher_conflated_updates", std::to_string(facts.conflated_updates)});
   }

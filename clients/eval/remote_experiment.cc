@@ -24,6 +24,67 @@ void FillStageTime(const pb::StageStats& stats, core::StageTime* stage) {
   stage->max_s = stats.max_ms() * 1e-3;
 }
 
+// Reads the final map and stats, ends the watcher (deleting the session unless kept) and scores
+// the estimate at the truth samples the watcher saw (within `time_tolerance` seconds).
+core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scenario,
+                    SlamClient& client, const std::string& session_id, std::mutex* mutex,
+                    const uint64_t* watched_applied, MapWatcher* watcher, std::thread* watching,
+                    std::vector<core::TrajectorySample> expected,
+                    const std::map<double, core::Pose2>& poses, double time_tolerance,
+                    core::ExperimentResult* result, RemoteFacts* facts) {
+  pb::MapResponse map;
+  pb::StatsResponse stats;
+  RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(session_id, &map), "GetMap"));
+  RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(session_id, &stats), "GetStats"));
+  if (remote.keep_session) {
+    // Let the watcher catch up with everything applied, then leave.
+    for (int k = 0; k < 2000; ++k) {
+      {
+        std::lock_guard<std::mutex> lock(*mutex);
+        if (*watched_applied >= map.applied_messages()) break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(5));
+    }
+    watcher->Cancel();
+  } else {
+    RSP_RETURN_IF_ERROR(FromGrpc(client.DeleteSession(session_id), "DeleteSession"));
+  }
+  watching->join();  // Ends with the session's final update (or the cancel).
+  facts->watcher_updates = watcher->map().updates;
+  facts->conflated_updates = watcher->map().conflated_updates;
+
+  // Score at the scan ticks the watcher saw (a conflated watcher may have skipped some).
+  for (auto& sample : expected) {
+    auto it = poses.lower_bound(sample.time - time_tolerance);
+    if (it == poses.end() || it->first > sample.time + time_tolerance) continue;
+    sample.estimate = it->second;
+    result->samples.push_back(sample);
+  }
+  result->final_estimate.time = map.robot_time();
+  result->final_estimate.pose = api::FromProto(map.pose());
+  for (const auto& landmark : map.landmarks()) {
+    result->final_estimate.landmarks.push_back(api::FromProto(landmark));
+  }
+  core::ScoreExperiment(scenario, result);
+  for (const auto& stage : stats.stages()) {
+    core::StageTimes& t = result->stage_times;
+    if (stage.stage() == "extraction") FillStageTime(stage, &t.extraction);
+    if (stage.stage() == "prediction") FillStageTime(stage, &t.prediction);
+    if (stage.stage() == "association") FillStageTime(stage, &t.association);
+    if (stage.stage() == "update") FillStageTime(stage, &t.update);
+    if (stage.stage() == "maintenance") FillStageTime(stage, &t.maintenance);
+  }
+  result->counts.scans = static_cast<int64_t>(stats.scans());
+  result->counts.odometry = static_cast<int64_t>(stats.odometry());
+  result->counts.observations = static_cast<int64_t>(stats.observations());
+  result->counts.rejected_inputs = static_cast<int64_t>(stats.rejected_messages());
+  result->counts.matched = static_cast<int64_t>(stats.matched_observations());
+  result->maintenance.promoted = static_cast<int64_t>(stats.landmarks_promoted());
+  result->maintenance.dropped_tentative = static_cast<int64_t>(stats.tentative_dropped());
+  result->maintenance.dropped_confirmed = static_cast<int64_t>(stats.landmarks_dropped());
+  return core::Status::Ok();
+}
+
 }  // namespace
 
 core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::Scenario& scenario,
@@ -99,56 +160,105 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
   facts->reconnects = streamer.reconnects();
   facts->rejected = streamer.rejections().size();
 
-  pb::MapResponse map;
-  pb::StatsResponse stats;
-  RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(session.session_id(), &map), "GetMap"));
-  RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(session.session_id(), &stats), "GetStats"));
-  if (remote.keep_session) {
-    // Let the watcher catch up with everything applied, then leave.
-    for (int k = 0; k < 2000; ++k) {
-      {
-        std::lock_guard<std::mutex> lock(mutex);
-        if (watched_applied >= map.applied_messages()) break;
-      }
-      std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    }
-    watcher.Cancel();
-  } else {
-    RSP_RETURN_IF_ERROR(FromGrpc(client.DeleteSession(session.session_id()), "DeleteSession"));
-  }
-  watching.join();  // Ends with the session's final update (or the cancel).
-  facts->watcher_updates = watcher.map().updates;
-  facts->conflated_updates = watcher.map().conflated_updates;
+  RSP_RETURN_IF_ERROR(Finish(remote, scenario, client, session.session_id(), &mutex,
+                             &watched_applied, &watcher, &watching, expected, poses, 0.0, result,
+                             facts));
+  result->wall_time_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return core::Status::Ok();
+}
 
-  // Score at the scan ticks the watcher saw (a conflated watcher may have skipped some).
-  for (auto& sample : expected) {
-    const auto it = poses.find(sample.time);
-    if (it == poses.end()) continue;
-    sample.estimate = it->second;
-    result->samples.push_back(sample);
+core::Status RunExternalRobotExperiment(
+    const RemoteOptions& remote, const core::sim::Scenario& scenario,
+    const core::sim::SimulatorOptions& simulator, const core::PipelineOptions& options,
+    uint64_t seed, double timeout_s, const std::function<void(const std::string&)>& on_ready,
+    core::ExperimentResult* result, RemoteFacts* facts) {
+  RSP_RETURN_IF_ERROR(simulator.Validate());
+  const auto start = std::chrono::steady_clock::now();
+  *result = core::ExperimentResult();
+
+  // The ground truth of the run the robot will send (the simulator is deterministic).
+  std::vector<core::TrajectorySample> expected;
+  uint64_t messages = 0;
+  {
+    core::sim::Simulator sim(scenario, simulator, seed);
+    core::sim::SimulationStep step;
+    core::DeadReckoning dead_reckoning(scenario.initial_pose);
+    core::Pose2 previous_truth = scenario.initial_pose;
+    while (sim.Next(&step)) {
+      result->distance_m += (step.true_pose.translation() - previous_truth.translation()).norm();
+      previous_truth = step.true_pose;
+      const core::Pose2 dead_reckoned = dead_reckoning.Track(step.odometry.pose);
+      if (step.scan) {
+        expected.push_back({step.time, {}, step.true_pose, dead_reckoned});
+        ++messages;
+      }
+      ++messages;
+      result->duration_s = step.time;
+    }
   }
-  result->final_estimate.time = map.robot_time();
-  result->final_estimate.pose = api::FromProto(map.pose());
-  for (const auto& landmark : map.landmarks()) {
-    result->final_estimate.landmarks.push_back(api::FromProto(landmark));
+
+  auto channel = MakeChannel(remote.server);
+  SlamClient client(channel);
+  pb::SessionConfig config;
+  api::ToProto(options, &config);
+  pb::Session session;
+  RSP_RETURN_IF_ERROR(FromGrpc(
+      client.CreateSession(remote.session_id, config, scenario.initial_pose, &session),
+      "CreateSession"));
+  facts->session_id = session.session_id();
+
+  std::mutex mutex;
+  std::condition_variable attached;
+  std::map<double, core::Pose2> poses;
+  uint64_t watched_applied = 0;
+  bool watching_started = false;
+  MapWatcher watcher(channel, session.session_id());
+  std::thread watching([&] {
+    watcher.Run([&](const pb::Update&, const WatchedMap& map) {
+      std::lock_guard<std::mutex> lock(mutex);
+      poses[map.robot_time] = map.pose.pose;
+      watched_applied = map.applied_messages;
+      watching_started = true;
+      attached.notify_all();
+    });
+    std::lock_guard<std::mutex> lock(mutex);
+    watching_started = true;
+    attached.notify_all();
+  });
+  {
+    std::unique_lock<std::mutex> lock(mutex);
+    attached.wait_for(lock, std::chrono::seconds(10), [&] { return watching_started; });
   }
-  core::ScoreExperiment(scenario, result);
-  for (const auto& stage : stats.stages()) {
-    core::StageTimes& t = result->stage_times;
-    if (stage.stage() == "extraction") FillStageTime(stage, &t.extraction);
-    if (stage.stage() == "prediction") FillStageTime(stage, &t.prediction);
-    if (stage.stage() == "association") FillStageTime(stage, &t.association);
-    if (stage.stage() == "update") FillStageTime(stage, &t.update);
-    if (stage.stage() == "maintenance") FillStageTime(stage, &t.maintenance);
+  if (on_ready) on_ready(session.session_id());
+
+  // Wait for the whole run, as long as it makes progress.
+  uint64_t last = 0;
+  auto last_progress = std::chrono::steady_clock::now();
+  for (;;) {
+    uint64_t applied;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      applied = watched_applied;
+    }
+    if (applied >= messages) break;
+    if (applied != last) {
+      last = applied;
+      last_progress = std::chrono::steady_clock::now();
+    } else if (std::chrono::steady_clock::now() - last_progress >
+               std::chrono::duration<double>(timeout_s)) {
+      watcher.Cancel();
+      watching.join();
+      return {core::StatusCode::kUnavailable,
+              "session '" + session.session_id() + "' applied " + std::to_string(applied) + " of " +
+                  std::to_string(messages) + " messages, then nothing for " +
+                  std::to_string(timeout_s) + " s"};
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  result->counts.scans = static_cast<int64_t>(stats.scans());
-  result->counts.odometry = static_cast<int64_t>(stats.odometry());
-  result->counts.observations = static_cast<int64_t>(stats.observations());
-  result->counts.rejected_inputs = static_cast<int64_t>(stats.rejected_messages());
-  result->counts.matched = static_cast<int64_t>(stats.matched_observations());
-  result->maintenance.promoted = static_cast<int64_t>(stats.landmarks_promoted());
-  result->maintenance.dropped_tentative = static_cast<int64_t>(stats.tentative_dropped());
-  result->maintenance.dropped_confirmed = static_cast<int64_t>(stats.landmarks_dropped());
+  RSP_RETURN_IF_ERROR(Finish(remote, scenario, client, session.session_id(), &mutex,
+                             &watched_applied, &watcher, &watching, expected, poses, 1e-3, result,
+                             facts));
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();

@@ -1,6 +1,7 @@
 #ifndef RSP_CLIENTS_EVAL_REMOTE_EXPERIMENT_H_
 #define RSP_CLIENTS_EVAL_REMOTE_EXPERIMENT_H_
 
+#include <functional>
 #include <string>
 
 #include "core/eval/experiment.h"
@@ -30,6 +31,18 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
                                  const core::sim::SimulatorOptions& simulator,
                                  const core::PipelineOptions& options, uint64_t seed,
                                  core::ExperimentResult* result, RemoteFacts* facts);
+
+// The experiment with the robot outside: creates the session from `options` and watches it,
+// calls on_ready(session id), and waits while another client feeds it the same simulated run
+// (rsp-player-bridge reading rsp-player-sim, say) until the whole run is applied; then scores it
+// like RunRemoteExperiment. The ground truth is regenerated here from the scenario and seed (the
+// simulator is deterministic). Estimate times are matched to the truth within 1 ms (Player
+// timestamps travel as epoch seconds). Fails if the run stalls for timeout_s.
+core::Status RunExternalRobotExperiment(
+    const RemoteOptions& remote, const core::sim::Scenario& scenario,
+    const core::sim::SimulatorOptions& simulator, const core::PipelineOptions& options,
+    uint64_t seed, double timeout_s, const std::function<void(const std::string&)>& on_ready,
+    core::ExperimentResult* result, RemoteFacts* facts);
 
 }  // namespace rsp::clients
 

@@ -1,0 +1,51 @@
+#ifndef RSP_CLIENTS_PLAYER_BRIDGE_H_
+#define RSP_CLIENTS_PLAYER_BRIDGE_H_
+
+#include <cstdint>
+#include <functional>
+#include <string>
+
+#include "core/common/pose2.h"
+#include "core/common/status.h"
+#include "proto/rsp/v1/rsp.pb.h"
+
+namespace rsp::player {
+
+struct BridgeOptions {
+  std::string player_host = "127.0.0.1";
+  uint16_t player_port = 6665;
+  uint16_t position2d_index = 0;
+  uint16_t laser_index = 0;
+  bool pull = true;               // PULL like Player's own client; false: PUSH.
+  int player_timeout_ms = 5000;   // A silent Player link longer than this ends the run.
+  std::string server;             // rsp-server HOST:PORT.
+  std::string session_id;         // Session to create (with `config`) or to attach to.
+  bool create_session = true;
+  rsp::v1::SessionConfig config;  // Its laser mount is taken from Player's laser geometry if unset.
+  double initial_x = 0.0, initial_y = 0.0, initial_theta = 0.0;  // Where the robot starts.
+  std::string stream_id = "player-bridge";
+};
+
+struct BridgeReport {
+  std::string session_id;
+  std::string player_version;
+  uint64_t odometry = 0;
+  uint64_t scans = 0;
+  uint64_t player_dropped = 0;  // DATA the Player server dropped for us (its queue overflowed).
+  uint64_t bytes_sent = 0;     // To rsp-server, sensor messages as encoded.
+  double robot_seconds = 0.0;  // Robot time covered.
+  double wall_seconds = 0.0;
+  int reconnects = 0;          // Of the rsp-server stream.
+  uint64_t rejected = 0;
+};
+
+// Connects to a Player server, subscribes to position2d and laser, reads their geometry, and
+// streams odometric poses and raw scans (Player header timestamps, relative to the first whole
+// second) into an rsp-server session until the Player side ends. `on_progress` (optional) is
+// called after each Player round with the report so far.
+core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
+                       const std::function<void(const BridgeReport&)>& on_progress = {});
+
+}  // namespace rsp::player
+
+#endif  // RSP_CLIENTS_PLAYER_BRIDGE_H_

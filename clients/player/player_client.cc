@@ -1,0 +1,166 @@
+#include "clients/player/player_client.h"
+
+#include <sys/socket.h>
+#include <sys/time.h>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/read.hpp>
+#include <boost/asio/write.hpp>
+#include <cstring>
+
+#include "clients/player/xdr.h"
+
+namespace rsp::player {
+namespace {
+
+constexpr uint32_t kMaxPayload = 16u << 20;  // A bad peer cannot make us allocate more.
+
+core::Status Unavailable(const std::string& what) { return {core::StatusCode::kUnavailable, what}; }
+
+}  // namespace
+
+core::Status PlayerClient::Connect(const std::string& host, uint16_t port,
+                                   std::chrono::milliseconds timeout) {
+  Close();
+  boost::system::error_code error;
+  boost::asio::ip::tcp::resolver resolver(io_);
+  const auto endpoints = resolver.resolve(host, std::to_string(port), error);
+  if (!error) boost::asio::connect(socket_, endpoints, error);
+  if (error) {
+    return Unavailable("cannot connect to Player server " + host + ":" + std::to_string(port) +
+                       ": " + error.message());
+  }
+  socket_.set_option(boost::asio::ip::tcp::no_delay(true));
+  // Blocking reads give up after the timeout instead of hanging on a dead link.
+  timeval tv{static_cast<time_t>(timeout.count() / 1000),
+             static_cast<suseconds_t>((timeout.count() % 1000) * 1000)};
+  setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  std::array<uint8_t, kBannerSize> banner;
+  boost::asio::read(socket_, boost::asio::buffer(banner), error);
+  if (error) return Unavailable("no banner from " + host + ": " + error.message());
+  return CheckBanner(banner.data(), &version_);
+}
+
+void PlayerClient::Close() {
+  boost::system::error_code ignored;
+  if (socket_.is_open()) socket_.close(ignored);
+  early_data_.clear();
+}
+
+core::Status PlayerClient::Send(uint8_t type, uint16_t interface, uint16_t index, uint8_t subtype,
+                                const std::vector<uint8_t>& payload) {
+  MessageHeader header;
+  header.address.interface = interface;
+  header.address.index = index;
+  header.type = type;
+  header.subtype = subtype;
+  header.sequence = sequence_++;
+  header.size = static_cast<uint32_t>(payload.size());
+  const auto head = EncodeHeader(header);
+  std::vector<uint8_t> bytes(head.begin(), head.end());
+  bytes.insert(bytes.end(), payload.begin(), payload.end());
+  boost::system::error_code error;
+  boost::asio::write(socket_, boost::asio::buffer(bytes), error);
+  if (error) return Unavailable("Player link lost while sending: " + error.message());
+  return core::Status::Ok();
+}
+
+core::Status PlayerClient::Read(PlayerMessage* message) {
+  std::array<uint8_t, kHeaderSize> head;
+  boost::system::error_code error;
+  boost::asio::read(socket_, boost::asio::buffer(head), error);
+  if (error) return Unavailable("Player link lost or silent: " + error.message());
+  RSP_RETURN_IF_ERROR(DecodeHeader(head.data(), &message->header));
+  if (message->header.size > kMaxPayload) {
+    return core::Status::InvalidArgument("Player message claims " +
+                                         std::to_string(message->header.size) + " bytes");
+  }
+  message->payload.resize(message->header.size);
+  boost::asio::read(socket_, boost::asio::buffer(message->payload), error);
+  if (error) return Unavailable("Player link lost mid-message: " + error.message());
+  return core::Status::Ok();
+}
+
+core::Status PlayerClient::Request(uint16_t interface, uint16_t index, uint8_t subtype,
+                                   const std::vector<uint8_t>& payload, PlayerMessage* reply) {
+  RSP_RETURN_IF_ERROR(Send(kRequest, interface, index, subtype, payload));
+  for (;;) {
+    PlayerMessage message;
+    RSP_RETURN_IF_ERROR(Read(&message));
+    const MessageHeader& h = message.header;
+    if ((h.type == kResponseAck || h.type == kResponseNack) && h.address.interface == interface &&
+        h.address.index == index && h.subtype == subtype) {
+      if (h.type == kResponseNack) {
+        return core::Status::FailedPrecondition(
+            "Player server refused request " + std::to_string(subtype) + " on interface " +
+            std::to_string(interface) + ":" + std::to_string(index));
+      }
+      *reply = std::move(message);
+      return core::Status::Ok();
+    }
+    if (h.type == kData) early_data_.push_back(std::move(message));
+  }
+}
+
+core::Status PlayerClient::SetDataMode(uint8_t mode) {
+  PlayerMessage reply;
+  return Request(kInterfacePlayer, 0, kPlayerRequestDataMode, {0, 0, 0, mode}, &reply);
+}
+
+core::Status PlayerClient::Subscribe(uint16_t interface, uint16_t index, std::string* driver) {
+  DeviceRequest request;
+  request.address.interface = interface;
+  request.address.index = index;
+  request.access = kAccessOpen;
+  PlayerMessage reply;
+  RSP_RETURN_IF_ERROR(
+      Request(kInterfacePlayer, 0, kPlayerRequestDevice, EncodeDeviceRequest(request), &reply));
+  DeviceRequest granted;
+  RSP_RETURN_IF_ERROR(DecodeDeviceRequest(reply.payload, &granted));
+  if (granted.access != kAccessOpen) {
+    return core::Status::NotFound("Player server has no device " + std::to_string(interface) +
+                                  ":" + std::to_string(index));
+  }
+  *driver = granted.driver_name;
+  return core::Status::Ok();
+}
+
+core::Status PlayerClient::GetGeometry(uint16_t interface, uint16_t index, Geometry* geometry) {
+  PlayerMessage reply;
+  RSP_RETURN_IF_ERROR(Request(interface, index, kRequestGetGeometry, {}, &reply));
+  return DecodeGeometry(reply.payload, geometry);
+}
+
+core::Status PlayerClient::Pull(std::vector<PlayerMessage>* data) {
+  data->assign(std::make_move_iterator(early_data_.begin()), std::make_move_iterator(early_data_.end()));
+  early_data_.clear();
+  PlayerMessage ack;
+  RSP_RETURN_IF_ERROR(Request(kInterfacePlayer, 0, kPlayerRequestData, {}, &ack));
+  for (;;) {
+    PlayerMessage message;
+    RSP_RETURN_IF_ERROR(Read(&message));
+    if (message.header.type == kSynch) {
+      if (message.header.subtype == kSynchOverflow) {
+        XdrReader reader(message.payload.data(), message.payload.size());
+        uint32_t count = 0;
+        if (reader.U32(&count)) dropped_ += count;
+      }
+      return core::Status::Ok();
+    }
+    if (message.header.type == kData) data->push_back(std::move(message));
+  }
+}
+
+core::Status PlayerClient::NextData(PlayerMessage* data) {
+  if (!early_data_.empty()) {
+    *data = std::move(early_data_.front());
+    early_data_.pop_front();
+    return core::Status::Ok();
+  }
+  for (;;) {
+    RSP_RETURN_IF_ERROR(Read(data));
+    if (data->header.type == kData) return core::Status::Ok();
+  }
+}
+
+}  // namespace rsp::player

@@ -1,0 +1,64 @@
+#ifndef RSP_CLIENTS_PLAYER_PLAYER_CLIENT_H_
+#define RSP_CLIENTS_PLAYER_PLAYER_CLIENT_H_
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <chrono>
+#include <deque>
+#include <string>
+#include <vector>
+
+#include "clients/player/player_messages.h"
+
+namespace rsp::player {
+
+struct PlayerMessage {
+  MessageHeader header;
+  std::vector<uint8_t> payload;
+};
+
+// A blocking client of a Player 2.x/3.x server, speaking the protocol the way Player's own
+// libplayerc does: banner, then requests answered by RESP_ACK/RESP_NACK; in PULL mode each
+// Pull() asks for one round of data and reads it up to the SYNCH, in PUSH mode data arrives on
+// its own. One thread owns it.
+class PlayerClient {
+ public:
+  PlayerClient() = default;
+
+  // Connects and reads the banner; `timeout` bounds every later read as well.
+  core::Status Connect(const std::string& host, uint16_t port, std::chrono::milliseconds timeout);
+  void Close();
+
+  core::Status SetDataMode(uint8_t mode);  // kDataModePush or kDataModePull.
+  // Subscribes (access open) to interface:index; `driver` gets the server's driver name.
+  core::Status Subscribe(uint16_t interface, uint16_t index, std::string* driver);
+  core::Status GetGeometry(uint16_t interface, uint16_t index, Geometry* geometry);
+
+  // PULL mode: one round of data (RESP_ACK, the queued DATA messages, SYNCH).
+  core::Status Pull(std::vector<PlayerMessage>* data);
+  // PUSH mode: the next DATA message.
+  core::Status NextData(PlayerMessage* data);
+
+  const std::string& server_version() const { return version_; }
+  // DATA the server dropped for this client (SYNCH OVERFLOW counts, PULL mode).
+  uint64_t dropped() const { return dropped_; }
+
+ private:
+  core::Status Send(uint8_t type, uint16_t interface, uint16_t index, uint8_t subtype,
+                    const std::vector<uint8_t>& payload);
+  core::Status Read(PlayerMessage* message);
+  // Sends a request and reads up to its reply; DATA read meanwhile is kept for later.
+  core::Status Request(uint16_t interface, uint16_t index, uint8_t subtype,
+                       const std::vector<uint8_t>& payload, PlayerMessage* reply);
+
+  boost::asio::io_context io_;
+  boost::asio::ip::tcp::socket socket_{io_};
+  std::string version_;
+  uint32_t sequence_ = 0;
+  uint64_t dropped_ = 0;
+  std::deque<PlayerMessage> early_data_;  // DATA that arrived while waiting for a reply.
+};
+
+}  // namespace rsp::player
+
+#endif  // RSP_CLIENTS_PLAYER_PLAYER_CLIENT_H_

@@ -1,0 +1,89 @@
+#ifndef RSP_CLIENTS_PLAYER_PLAYER_SIM_SERVER_H_
+#define RSP_CLIENTS_PLAYER_PLAYER_SIM_SERVER_H_
+
+#include <atomic>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+
+#include "clients/player/player_messages.h"
+#include "core/sim/simulator.h"
+
+// A Player-protocol server for tests and the demo, written from ../shared/player/PROTOCOL.md
+// (Player itself is not packaged for Debian): a robot with position2d:0 and laser:0 whose data
+// come from the RSP simulator or a writelog file.
+namespace rsp::player {
+
+// One data message a source produces, at robot time `time` (seconds from the start).
+struct SourceMessage {
+  double time = 0.0;
+  uint16_t interface = 0;
+  uint8_t subtype = 0;
+  std::vector<uint8_t> payload;
+};
+
+class DataSource {
+ public:
+  virtual ~DataSource() = default;
+  virtual bool Next(SourceMessage* message) = 0;  // false at the end.
+  virtual Geometry geometry(uint16_t interface) const = 0;
+};
+
+// The simulated robot: position2d DATA_STATE at the odometry rate (the odometric pose), laser
+// DATA_SCAN at the laser rate, each scan before the odometry sample that follows it.
+std::unique_ptr<DataSource> MakeSimulatorSource(const core::sim::Scenario& scenario,
+                                                const core::sim::SimulatorOptions& options,
+                                                uint64_t seed);
+
+// A writelog 0.3.0 file (position2d and laser lines; times relative to the first line).
+core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>* source);
+
+struct PlayerSimOptions {
+  std::string host = "127.0.0.1";
+  uint16_t port = 0;          // 0 picks a free port.
+  double speed = 1.0;         // Multiple of real time; 0: as fast as the connection takes it.
+  double epoch = 1.7e9;       // Header timestamps are epoch + robot time.
+  bool close_at_end = true;   // Close a client's connection once its data has all been sent.
+  // Data starts this long after a client's first subscription, so that a client subscribing to
+  // several devices gets all of them from the start.
+  double start_delay_s = 0.2;
+  std::string version = "3.1.1-rsp-sim";
+};
+
+// Serves each client its own fresh run of a source, from the client's first subscription.
+class PlayerSimServer {
+ public:
+  using SourceFactory = std::function<std::unique_ptr<DataSource>()>;
+
+  static core::Status Start(const PlayerSimOptions& options, SourceFactory factory,
+                            std::unique_ptr<PlayerSimServer>* server);
+  ~PlayerSimServer();
+
+  uint16_t port() const { return port_; }
+  void Stop();
+
+ private:
+  class Connection;
+  PlayerSimServer(const PlayerSimOptions& options, SourceFactory factory);
+  void Accept();
+
+  PlayerSimOptions options_;
+  SourceFactory factory_;
+  boost::asio::io_context io_;
+  boost::asio::ip::tcp::acceptor acceptor_{io_};
+  uint16_t port_ = 0;
+  std::thread accept_thread_;
+  std::atomic<bool> stopping_{false};
+  std::mutex mutex_;  // Guards connections_.
+  std::vector<std::shared_ptr<Connection>> connections_;
+};
+
+}  // namespace rsp::player
+
+#endif  // RSP_CLIENTS_PLAYER_PLAYER_SIM_SERVER_H_

@@ -1,0 +1,105 @@
+// rsp-player-bridge: the robot-side client. Reads position2d and laser from a Player server and
+// streams them into an rsp-server session.
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <string>
+
+#include "clients/player/bridge.h"
+#include "server/api/config_file.h"
+
+namespace {
+
+constexpr char kUsage[] = R"(usage: rsp-player-bridge --server HOST:PORT --session ID [options]
+Subscribes to position2d and laser on a Player 2.x/3.x server and streams odometry and raw
+scans, with the Player timestamps, into an rsp-server session until the Player side ends.
+
+  --player HOST:PORT     Player server (default 127.0.0.1:6665)
+  --position2d N         position2d index (default 0)
+  --laser N              laser index (default 0)
+  --mode pull|push       Player data mode (default pull, as Player's own client)
+  --config FILE          create the session from this config (text format or .json)
+  --attach               stream into an existing session instead of creating one
+  --initial-pose X,Y,TH  the robot's start pose for a created session (default 0,0,0)
+  --player-timeout-ms N  a silent Player link longer than this ends the run (default 5000)
+  --help                 this text
+)";
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::map<std::string, std::string> flags = {{"--player", "127.0.0.1:6665"}, {"--mode", "pull"}};
+  for (int i = 1; i < argc; ++i) {
+    const std::string arg = argv[i];
+    if (arg == "--help" || arg == "-h") {
+      std::cout << kUsage;
+      return 0;
+    }
+    if (arg == "--attach") {
+      flags[arg] = "1";
+      continue;
+    }
+    if (arg.rfind("--", 0) != 0 || i + 1 >= argc) {
+      std::cerr << "rsp-player-bridge: bad argument '" << arg << "'\n" << kUsage;
+      return 2;
+    }
+    flags[arg] = argv[++i];
+  }
+  if (!flags.count("--server") || !flags.count("--session")) {
+    std::cerr << "rsp-player-bridge: --server and --session are required\n" << kUsage;
+    return 2;
+  }
+  rsp::player::BridgeOptions options;
+  options.server = flags["--server"];
+  options.session_id = flags["--session"];
+  options.create_session = !flags.count("--attach");
+  options.pull = flags["--mode"] != "push";
+  try {
+    const std::string player = flags["--player"];
+    options.player_host = player.substr(0, player.rfind(':'));
+    options.player_port = static_cast<uint16_t>(std::stoi(player.substr(player.rfind(':') + 1)));
+    if (flags.count("--position2d")) options.position2d_index = static_cast<uint16_t>(std::stoi(flags["--position2d"]));
+    if (flags.count("--laser")) options.laser_index = static_cast<uint16_t>(std::stoi(flags["--laser"]));
+    if (flags.count("--player-timeout-ms")) options.player_timeout_ms = std::stoi(flags["--player-timeout-ms"]);
+    if (flags.count("--initial-pose") &&
+        std::sscanf(flags["--initial-pose"].c_str(), "%lf,%lf,%lf", &options.initial_x,
+                    &options.initial_y, &options.initial_theta) != 3) {
+      throw std::invalid_argument("--initial-pose");
+    }
+  } catch (const std::exception&) {
+    std::cerr << "rsp-player-bridge: bad --player, index, timeout or --initial-pose value\n";
+    return 2;
+  }
+  if (flags.count("--config")) {
+    const auto status = rsp::api::LoadConfigFile(flags["--config"], &options.config);
+    if (!status.ok()) {
+      std::cerr << "rsp-player-bridge: " << status.message() << "\n";
+      return 2;
+    }
+  }
+  rsp::player::BridgeReport report;
+  double next_print = 0.0;
+  const auto status = rsp::player::RunBridge(options, &report, [&](const rsp::player::BridgeReport& r) {
+    if (r.robot_seconds < next_print) return;
+    next_print = r.robot_seconds + 30.0;
+    std::printf("rsp-player-bridge: robot t=%7.1f s, %llu odometry, %llu scans, %.1f KB sent\n",
+                r.robot_seconds, static_cast<unsigned long long>(r.odometry),
+                static_cast<unsigned long long>(r.scans), r.bytes_sent / 1e3);
+    std::fflush(stdout);
+  });
+  if (!status.ok()) {
+    std::cerr << "rsp-player-bridge: " << status.message() << "\n";
+    return 1;
+  }
+  std::printf("rsp-player-bridge: Player %s -> session '%s': %llu odometry + %llu scans over %.1f s "
+              "of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d reconnects, "
+              "%llu rejected, %llu dropped by the Player server\n",
+              report.player_version.c_str(), report.session_id.c_str(),
+              static_cast<unsigned long long>(report.odometry),
+              static_cast<unsigned long long>(report.scans), report.robot_seconds,
+              report.wall_seconds, report.bytes_sent / 1e3,
+              report.robot_seconds > 0 ? report.bytes_sent / 1e3 / report.robot_seconds : 0.0,
+              report.reconnects, static_cast<unsigned long long>(report.rejected),
+              static_cast<unsigned long long>(report.player_dropped));
+  return 0;
+}
