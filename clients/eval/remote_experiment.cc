@@ -24,13 +24,61 @@ void FillStageTime(const pb::StageStats& stats, core::StageTime* stage) {
   stage->max_s = stats.max_ms() * 1e-3;
 }
 
+// Watches a session on its own thread and records the pose at every robot time it hears of.
+class PoseRecorder {
+ public:
+  PoseRecorder(std::shared_ptr<grpc::Channel> channel, const std::string& session_id)
+      : watcher_(std::move(channel), session_id) {
+    thread_ = std::thread([this] {
+      watcher_.Run([this](const pb::Update&, const WatchedMap& map) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        poses_[map.robot_time] = map.pose.pose;
+        applied_ = map.applied_messages;
+        attached_ = true;
+        changed_.notify_all();
+      });
+      std::lock_guard<std::mutex> lock(mutex_);
+      attached_ = true;  // Ended (or failed) before any update: nobody should wait for it.
+      changed_.notify_all();
+    });
+  }
+  ~PoseRecorder() {
+    watcher_.Cancel();
+    Join();
+  }
+
+  // Waits for the watcher's snapshot, so that it sees every step after this.
+  void WaitAttached() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait_for(lock, std::chrono::seconds(10), [&] { return attached_; });
+  }
+  uint64_t applied() const {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return applied_;
+  }
+  void Cancel() { watcher_.Cancel(); }
+  void Join() {
+    if (thread_.joinable()) thread_.join();
+  }
+  // After Join().
+  const std::map<double, core::Pose2>& poses() const { return poses_; }
+  const WatchedMap& map() const { return watcher_.map(); }
+
+ private:
+  MapWatcher watcher_;
+  mutable std::mutex mutex_;  // Guards poses_, applied_ and attached_ while the thread runs.
+  std::condition_variable changed_;
+  std::map<double, core::Pose2> poses_;
+  uint64_t applied_ = 0;
+  bool attached_ = false;
+  std::thread thread_;
+};
+
 // Reads the final map and stats, ends the watcher (deleting the session unless kept) and scores
 // the estimate at the truth samples the watcher saw (within `time_tolerance` seconds).
 core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scenario,
-                    SlamClient& client, const std::string& session_id, std::mutex* mutex,
-                    const uint64_t* watched_applied, MapWatcher* watcher, std::thread* watching,
-                    std::vector<core::TrajectorySample> expected,
-                    const std::map<double, core::Pose2>& poses, double time_tolerance,
+                    SlamClient& client, const std::string& session_id, PoseRecorder* recorder,
+                    std::vector<core::TrajectorySample> expected, double time_tolerance,
                     core::ExperimentResult* result, RemoteFacts* facts) {
   pb::MapResponse map;
   pb::StatsResponse stats;
@@ -38,20 +86,17 @@ core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scen
   RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(session_id, &stats), "GetStats"));
   if (remote.keep_session) {
     // Let the watcher catch up with everything applied, then leave.
-    for (int k = 0; k < 2000; ++k) {
-      {
-        std::lock_guard<std::mutex> lock(*mutex);
-        if (*watched_applied >= map.applied_messages()) break;
-      }
+    for (int k = 0; k < 2000 && recorder->applied() < map.applied_messages(); ++k) {
       std::this_thread::sleep_for(std::chrono::milliseconds(5));
     }
-    watcher->Cancel();
+    recorder->Cancel();
   } else {
     RSP_RETURN_IF_ERROR(FromGrpc(client.DeleteSession(session_id), "DeleteSession"));
   }
-  watching->join();  // Ends with the session's final update (or the cancel).
-  facts->watcher_updates = watcher->map().updates;
-  facts->conflated_updates = watcher->map().conflated_updates;
+  recorder->Join();  // Ends with the session's final update (or the cancel).
+  facts->watcher_updates = recorder->map().updates;
+  facts->conflated_updates = recorder->map().conflated_updates;
+  const auto& poses = recorder->poses();
 
   // Score at the scan ticks the watcher saw (a conflated watcher may have skipped some).
   for (auto& sample : expected) {
@@ -103,30 +148,9 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
       "CreateSession"));
   facts->session_id = session.session_id();
 
-  // The watcher records the pose at every robot time it is told about.
-  std::mutex mutex;
-  std::condition_variable attached;
-  std::map<double, core::Pose2> poses;
-  uint64_t watched_applied = 0;
-  bool watching_started = false;
-  MapWatcher watcher(channel, session.session_id());
-  std::thread watching([&] {
-    watcher.Run([&](const pb::Update&, const WatchedMap& map) {
-      std::lock_guard<std::mutex> lock(mutex);
-      poses[map.robot_time] = map.pose.pose;
-      watched_applied = map.applied_messages;
-      watching_started = true;
-      attached.notify_all();
-    });
-    std::lock_guard<std::mutex> lock(mutex);
-    watching_started = true;  // Ended (or failed) before any update: do not wait for it.
-    attached.notify_all();
-  });
-  {
-    // Stream only once the watcher holds its snapshot, so it sees every step from the start.
-    std::unique_lock<std::mutex> lock(mutex);
-    attached.wait_for(lock, std::chrono::seconds(10), [&] { return watching_started; });
-  }
+  // The watcher records the pose at every robot time; it holds its snapshot before streaming.
+  PoseRecorder recorder(channel, session.session_id());
+  recorder.WaitAttached();
 
   *result = core::ExperimentResult();
   SensorStreamer streamer(channel, {session.session_id(), "eval-robot"});
@@ -151,18 +175,13 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
     result->duration_s = step.time;
   }
   if (stream_status.ok()) stream_status = streamer.Finish();
-  if (!stream_status.ok()) {
-    watcher.Cancel();
-    watching.join();
-    return FromGrpc(stream_status, "StreamSensors");
-  }
+  if (!stream_status.ok()) return FromGrpc(stream_status, "StreamSensors");
   facts->bytes_sent = streamer.bytes_sent();
   facts->reconnects = streamer.reconnects();
   facts->rejected = streamer.rejections().size();
 
-  RSP_RETURN_IF_ERROR(Finish(remote, scenario, client, session.session_id(), &mutex,
-                             &watched_applied, &watcher, &watching, expected, poses, 0.0, result,
-                             facts));
+  RSP_RETURN_IF_ERROR(
+      Finish(remote, scenario, client, session.session_id(), &recorder, expected, 0.0, result, facts));
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();
@@ -208,47 +227,21 @@ core::Status RunExternalRobotExperiment(
       "CreateSession"));
   facts->session_id = session.session_id();
 
-  std::mutex mutex;
-  std::condition_variable attached;
-  std::map<double, core::Pose2> poses;
-  uint64_t watched_applied = 0;
-  bool watching_started = false;
-  MapWatcher watcher(channel, session.session_id());
-  std::thread watching([&] {
-    watcher.Run([&](const pb::Update&, const WatchedMap& map) {
-      std::lock_guard<std::mutex> lock(mutex);
-      poses[map.robot_time] = map.pose.pose;
-      watched_applied = map.applied_messages;
-      watching_started = true;
-      attached.notify_all();
-    });
-    std::lock_guard<std::mutex> lock(mutex);
-    watching_started = true;
-    attached.notify_all();
-  });
-  {
-    std::unique_lock<std::mutex> lock(mutex);
-    attached.wait_for(lock, std::chrono::seconds(10), [&] { return watching_started; });
-  }
+  PoseRecorder recorder(channel, session.session_id());
+  recorder.WaitAttached();
   if (on_ready) on_ready(session.session_id());
 
   // Wait for the whole run, as long as it makes progress.
   uint64_t last = 0;
   auto last_progress = std::chrono::steady_clock::now();
   for (;;) {
-    uint64_t applied;
-    {
-      std::lock_guard<std::mutex> lock(mutex);
-      applied = watched_applied;
-    }
+    const uint64_t applied = recorder.applied();
     if (applied >= messages) break;
     if (applied != last) {
       last = applied;
       last_progress = std::chrono::steady_clock::now();
     } else if (std::chrono::steady_clock::now() - last_progress >
                std::chrono::duration<double>(timeout_s)) {
-      watcher.Cancel();
-      watching.join();
       return {core::StatusCode::kUnavailable,
               "session '" + session.session_id() + "' applied " + std::to_string(applied) + " of " +
                   std::to_string(messages) + " messages, then nothing for " +
@@ -256,9 +249,8 @@ core::Status RunExternalRobotExperiment(
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  RSP_RETURN_IF_ERROR(Finish(remote, scenario, client, session.session_id(), &mutex,
-                             &watched_applied, &watcher, &watching, expected, poses, 1e-3, result,
-                             facts));
+  RSP_RETURN_IF_ERROR(
+      Finish(remote, scenario, client, session.session_id(), &recorder, expected, 1e-3, result, facts));
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();
