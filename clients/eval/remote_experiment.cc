@@ -74,6 +74,24 @@ class PoseRecorder {
   std::thread thread_;
 };
 
+// Creates the experiment's session from `options` and attaches a recorder that holds its
+// snapshot, so that it sees every step sent after this.
+core::Status OpenSession(const RemoteOptions& remote, const core::sim::Scenario& scenario,
+                         const core::PipelineOptions& options,
+                         const std::shared_ptr<grpc::Channel>& channel, SlamClient* client,
+                         RemoteFacts* facts, std::unique_ptr<PoseRecorder>* recorder) {
+  pb::SessionConfig config;
+  api::ToProto(options, &config);
+  pb::Session session;
+  RSP_RETURN_IF_ERROR(FromGrpc(
+      client->CreateSession(remote.session_id, config, scenario.initial_pose, &session),
+      "CreateSession"));
+  facts->session_id = session.session_id();
+  *recorder = std::make_unique<PoseRecorder>(channel, session.session_id());
+  (*recorder)->WaitAttached();
+  return core::Status::Ok();
+}
+
 // Reads the final map and stats, ends the watcher (deleting the session unless kept) and scores
 // the estimate at the truth samples the watcher saw (within `time_tolerance` seconds).
 core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scenario,
@@ -140,20 +158,11 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
   const auto start = std::chrono::steady_clock::now();
   auto channel = MakeChannel(remote.server);
   SlamClient client(channel);
-  pb::SessionConfig config;
-  api::ToProto(options, &config);
-  pb::Session session;
-  RSP_RETURN_IF_ERROR(FromGrpc(
-      client.CreateSession(remote.session_id, config, scenario.initial_pose, &session),
-      "CreateSession"));
-  facts->session_id = session.session_id();
-
-  // The watcher records the pose at every robot time; it holds its snapshot before streaming.
-  PoseRecorder recorder(channel, session.session_id());
-  recorder.WaitAttached();
+  std::unique_ptr<PoseRecorder> recorder;
+  RSP_RETURN_IF_ERROR(OpenSession(remote, scenario, options, channel, &client, facts, &recorder));
 
   *result = core::ExperimentResult();
-  SensorStreamer streamer(channel, {session.session_id(), "eval-robot"});
+  SensorStreamer streamer(channel, {facts->session_id, "eval-robot"});
   core::sim::Simulator sim(scenario, simulator, seed);
   core::sim::SimulationStep step;
   core::DeadReckoning dead_reckoning(scenario.initial_pose);
@@ -181,7 +190,7 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
   facts->rejected = streamer.rejections().size();
 
   RSP_RETURN_IF_ERROR(
-      Finish(remote, scenario, client, session.session_id(), &recorder, expected, 0.0, result, facts));
+      Finish(remote, scenario, client, facts->session_id, recorder.get(), expected, 0.0, result, facts));
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();
@@ -219,23 +228,15 @@ core::Status RunExternalRobotExperiment(
 
   auto channel = MakeChannel(remote.server);
   SlamClient client(channel);
-  pb::SessionConfig config;
-  api::ToProto(options, &config);
-  pb::Session session;
-  RSP_RETURN_IF_ERROR(FromGrpc(
-      client.CreateSession(remote.session_id, config, scenario.initial_pose, &session),
-      "CreateSession"));
-  facts->session_id = session.session_id();
-
-  PoseRecorder recorder(channel, session.session_id());
-  recorder.WaitAttached();
-  if (on_ready) on_ready(session.session_id());
+  std::unique_ptr<PoseRecorder> recorder;
+  RSP_RETURN_IF_ERROR(OpenSession(remote, scenario, options, channel, &client, facts, &recorder));
+  if (on_ready) on_ready(facts->session_id);
 
   // Wait for the whole run, as long as it makes progress.
   uint64_t last = 0;
   auto last_progress = std::chrono::steady_clock::now();
   for (;;) {
-    const uint64_t applied = recorder.applied();
+    const uint64_t applied = recorder->applied();
     if (applied >= messages) break;
     if (applied != last) {
       last = applied;
@@ -243,14 +244,14 @@ core::Status RunExternalRobotExperiment(
     } else if (std::chrono::steady_clock::now() - last_progress >
                std::chrono::duration<double>(timeout_s)) {
       return {core::StatusCode::kUnavailable,
-              "session '" + session.session_id() + "' applied " + std::to_string(applied) + " of " +
+              "session '" + facts->session_id + "' applied " + std::to_string(applied) + " of " +
                   std::to_string(messages) + " messages, then nothing for " +
                   std::to_string(timeout_s) + " s"};
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   RSP_RETURN_IF_ERROR(
-      Finish(remote, scenario, client, session.session_id(), &recorder, expected, 1e-3, result, facts));
+      Finish(remote, scenario, client, facts->session_id, recorder.get(), expected, 1e-3, result, facts));
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();
