@@ -109,6 +109,36 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
               report.bytes_sent / 1e3 / report.robot_seconds);
 }
 
+TEST_F(BridgeE2eTest, BandwidthModeSendsObservationsAFractionOfTheBytesAndMapsTheSame) {
+  StartRobot(0.0);
+  player::BridgeReport raw, extracted;
+  ASSERT_TRUE(player::RunBridge(Options("raw", false), &raw).ok());
+  player::BridgeOptions options = Options("extracted", false);
+  options.extract_on_robot = true;
+  const core::Status status = player::RunBridge(options, &extracted);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(extracted.scans, raw.scans);
+  EXPECT_EQ(extracted.scans_rejected_locally, 0u);
+  EXPECT_GT(extracted.observations, extracted.scans);  // Usually more than one post in view.
+  const double raw_rate = raw.bytes_sent / raw.robot_seconds;
+  const double extracted_rate = extracted.bytes_sent / extracted.robot_seconds;
+  std::printf("raw scans %.1f KB/s, extracted observations %.1f KB/s (%.1fx less)\n",
+              raw_rate / 1e3, extracted_rate / 1e3, raw_rate / extracted_rate);
+  // Scans shrink ~20x; the 100 Hz odometry (~4 KB/s) then dominates: measured 4.7x overall.
+  EXPECT_LT(extracted_rate, raw_rate / 4.0);
+
+  // The server extracts with the same code and options: the maps agree closely.
+  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
+  pb::MapResponse raw_map, extracted_map;
+  ASSERT_TRUE(client.GetMap("raw", &raw_map).ok());
+  ASSERT_TRUE(client.GetMap("extracted", &extracted_map).ok());
+  ASSERT_EQ(extracted_map.landmarks_size(), raw_map.landmarks_size());
+  for (int k = 0; k < raw_map.landmarks_size(); ++k) {
+    EXPECT_NEAR(extracted_map.landmarks(k).x(), raw_map.landmarks(k).x(), 1e-3);
+    EXPECT_NEAR(extracted_map.landmarks(k).y(), raw_map.landmarks(k).y(), 1e-3);
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(DataModes, BridgeE2eTest, ::testing::Values(false, true),
                          [](const auto& info) { return info.param ? "Pull" : "Push"; });
 

@@ -35,6 +35,14 @@ grpc::Status SlamClient::CreateSession(const std::string& session_id,
   return stub_->CreateSession(&context, request, session);
 }
 
+grpc::Status SlamClient::GetSession(const std::string& session_id, pb::Session* session) {
+  pb::GetSessionRequest request;
+  request.set_session_id(session_id);
+  grpc::ClientContext context;
+  Prepare(&context);
+  return stub_->GetSession(&context, request, session);
+}
+
 grpc::Status SlamClient::DeleteSession(const std::string& session_id) {
   pb::DeleteSessionRequest request;
   request.set_session_id(session_id);

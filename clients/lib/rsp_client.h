@@ -37,6 +37,7 @@ class SlamClient {
   // choose. The response names the session.
   grpc::Status CreateSession(const std::string& session_id, const pb::SessionConfig& config,
                              const core::Pose2& initial_pose, pb::Session* session);
+  grpc::Status GetSession(const std::string& session_id, pb::Session* session);
   grpc::Status DeleteSession(const std::string& session_id);
   grpc::Status GetMap(const std::string& session_id, pb::MapResponse* map);
   grpc::Status GetStats(const std::string& session_id, pb::StatsResponse* stats);

@@ -5,6 +5,7 @@
 
 #include "clients/lib/rsp_client.h"
 #include "clients/player/player_client.h"
+#include "core/sensor/cylinder_extractor.h"
 #include "server/api/conversion.h"
 
 namespace rsp::player {
@@ -49,6 +50,16 @@ core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
         client.CreateSession(options.session_id, config, start_pose, &session), "CreateSession"));
     report->session_id = session.session_id();
   }
+  // Bandwidth mode extracts with exactly the session's own laser and extractor options.
+  std::unique_ptr<core::CylinderExtractor> extractor;
+  if (options.extract_on_robot) {
+    clients::SlamClient client(channel);
+    rsp::v1::Session session;
+    RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report->session_id, &session), "GetSession"));
+    core::PipelineOptions pipeline;
+    RSP_RETURN_IF_ERROR(api::FromProto(session.config(), &pipeline));
+    extractor = std::make_unique<core::CylinderExtractor>(pipeline.laser, pipeline.extractor);
+  }
   clients::SensorStreamer streamer(channel, {report->session_id, options.stream_id});
 
   std::optional<double> time_base, first_time;
@@ -77,7 +88,14 @@ core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
       scan.angle_increment = data.resolution;
       scan.ranges.assign(data.ranges.begin(), data.ranges.end());
       ++report->scans;
-      return FromGrpc(streamer.Send(api::ToProto(0, scan)), "StreamSensors");
+      if (!extractor) return FromGrpc(streamer.Send(api::ToProto(0, scan)), "StreamSensors");
+      core::ObservationSet set;
+      if (!extractor->Extract(scan, &set).ok()) {
+        ++report->scans_rejected_locally;
+        return core::Status::Ok();
+      }
+      report->observations += set.observations.size();
+      return FromGrpc(streamer.Send(api::ToProto(0, set)), "StreamSensors");
     }
     return core::Status::Ok();
   };

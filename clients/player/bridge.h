@@ -24,6 +24,9 @@ struct BridgeOptions {
   rsp::v1::SessionConfig config;  // Its laser mount is taken from Player's laser geometry if unset.
   double initial_x = 0.0, initial_y = 0.0, initial_theta = 0.0;  // Where the robot starts.
   std::string stream_id = "player-bridge";
+  // Bandwidth mode for slow links: extract cylinders here, with the session's laser and extractor
+  // config, and send range-bearing observations instead of raw scans.
+  bool extract_on_robot = false;
 };
 
 struct BridgeReport {
@@ -37,6 +40,8 @@ struct BridgeReport {
   double wall_seconds = 0.0;
   int reconnects = 0;          // Of the rsp-server stream.
   uint64_t rejected = 0;
+  uint64_t observations = 0;     // Bandwidth mode: cylinders sent.
+  uint64_t scans_rejected_locally = 0;  // Bandwidth mode: scans the extractor refused.
 };
 
 // Connects to a Player server, subscribes to position2d and laser, reads their geometry, and

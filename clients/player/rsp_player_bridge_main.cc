@@ -20,6 +20,8 @@ scans, with the Player timestamps, into an rsp-server session until the Player s
   --mode pull|push       Player data mode (default pull, as Player's own client)
   --config FILE          create the session from this config (text format or .json)
   --attach               stream into an existing session instead of creating one
+  --extract              bandwidth mode: extract cylinders here (with the session's config) and
+                         send range-bearing observations instead of raw scans
   --initial-pose X,Y,TH  the robot's start pose for a created session (default 0,0,0)
   --player-timeout-ms N  a silent Player link longer than this ends the run (default 5000)
   --help                 this text
@@ -35,7 +37,7 @@ int main(int argc, char** argv) {
       std::cout << kUsage;
       return 0;
     }
-    if (arg == "--attach") {
+    if (arg == "--attach" || arg == "--extract") {
       flags[arg] = "1";
       continue;
     }
@@ -54,6 +56,7 @@ int main(int argc, char** argv) {
   options.session_id = flags["--session"];
   options.create_session = !flags.count("--attach");
   options.pull = flags["--mode"] != "push";
+  options.extract_on_robot = flags.count("--extract") > 0;
   try {
     const std::string player = flags["--player"];
     options.player_host = player.substr(0, player.rfind(':'));
@@ -91,10 +94,11 @@ int main(int argc, char** argv) {
     std::cerr << "rsp-player-bridge: " << status.message() << "\n";
     return 1;
   }
-  std::printf("rsp-player-bridge: Player %s -> session '%s': %llu odometry + %llu scans over %.1f s "
-              "of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d reconnects, "
-              "%llu rejected, %llu dropped by the Player server\n",
+  std::printf("rsp-player-bridge: Player %s -> session '%s' (%s): %llu odometry + %llu scans over "
+              "%.1f s of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d "
+              "reconnects, %llu rejected, %llu dropped by the Player server\n",
               report.player_version.c_str(), report.session_id.c_str(),
+              options.extract_on_robot ? "observations extracted on the robot" : "raw scans",
               static_cast<unsigned long long>(report.odometry),
               static_cast<unsigned long long>(report.scans), report.robot_seconds,
               report.wall_seconds, report.bytes_sent / 1e3,
