@@ -8,6 +8,7 @@
 #include "clients/player/player_sim_server.h"
 #include "server/api/config_file.h"
 #include "server/rsp_server.h"
+#include "tests/support/link_emulator.h"
 
 namespace rsp {
 namespace {
@@ -136,6 +137,34 @@ TEST_F(BridgeE2eTest, BandwidthModeSendsObservationsAFractionOfTheBytesAndMapsTh
   for (int k = 0; k < raw_map.landmarks_size(); ++k) {
     EXPECT_NEAR(extracted_map.landmarks(k).x(), raw_map.landmarks(k).x(), 1e-3);
     EXPECT_NEAR(extracted_map.landmarks(k).y(), raw_map.landmarks(k).y(), 1e-3);
+  }
+}
+
+TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanLinks) {
+  StartRobot(0.0);
+  player::BridgeReport clean, lossy;
+  ASSERT_TRUE(player::RunBridge(Options("clean", false), &clean).ok());
+  // 5 ms + up to 5 ms of latency, 1 MB/s, and every connection cut every 0.6 s.
+  std::unique_ptr<testing::LinkEmulator> link;
+  ASSERT_TRUE(testing::LinkEmulator::Start({0.005, 0.005, 1e6, 0.6, 7}, "127.0.0.1",
+                                           server_->port(), &link).ok());
+  player::BridgeOptions options = Options("lossy", false);
+  options.server = "127.0.0.1:" + std::to_string(link->port());
+  const core::Status status = player::RunBridge(options, &lossy);
+  ASSERT_TRUE(status.ok()) << status.message();
+  std::printf("%d cuts, %d reconnects, %.1f s over the link (%.1f s clean)\n", link->cuts(),
+              lossy.reconnects, lossy.wall_seconds, clean.wall_seconds);
+  EXPECT_GE(link->cuts(), 2);
+  EXPECT_GE(lossy.reconnects, 1);
+  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
+  pb::MapResponse clean_map, lossy_map;
+  ASSERT_TRUE(client.GetMap("clean", &clean_map).ok());
+  ASSERT_TRUE(client.GetMap("lossy", &lossy_map).ok());
+  EXPECT_EQ(lossy_map.applied_messages(), clean_map.applied_messages());  // None lost or doubled.
+  EXPECT_EQ(lossy_map.pose().SerializeAsString(), clean_map.pose().SerializeAsString());
+  ASSERT_EQ(lossy_map.landmarks_size(), clean_map.landmarks_size());
+  for (int k = 0; k < clean_map.landmarks_size(); ++k) {
+    EXPECT_EQ(lossy_map.landmarks(k).SerializeAsString(), clean_map.landmarks(k).SerializeAsString());
   }
 }
 
