@@ -17,7 +17,6 @@
 #include <cstdio>
 #include <fstream>
 #include <map>
-#include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
@@ -34,7 +33,6 @@ namespace pb = rsp::v1;
 
 struct Stream {
   std::vector<pb::SensorMessage> messages;
-  std::vector<double> robot_time_of_update;  // Per message: robot time of the update it causes.
   std::vector<bool> is_scan;
 };
 
@@ -51,15 +49,11 @@ Stream MakeStream(double seconds) {
   rsp::core::sim::SimulationStep step;
   Stream stream;
   while (simulator.Next(&step) && step.time < seconds) {
-    // A scan is applied when the odometry after it arrives, in the update stamped with that
-    // odometry's time.
     if (step.scan) {
       stream.messages.push_back(rsp::api::ToProto(0, *step.scan));
-      stream.robot_time_of_update.push_back(step.time);
       stream.is_scan.push_back(true);
     }
     stream.messages.push_back(rsp::api::ToProto(0, step.odometry));
-    stream.robot_time_of_update.push_back(step.time);
     stream.is_scan.push_back(false);
   }
   return stream;
@@ -224,10 +218,10 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
     robot.stream->Write(message, tag(kWrite, s));
   };
   int finished_robots = 0, finished_watches = 0;
-  bool stopped_server = false;
   double cpu_before = 0.0, client_cpu_before = 0.0;
   bool measuring = false;
-  while (finished_watches < static_cast<int>(watches.size()) || finished_robots < sessions) {
+  // Until every robot has finished; the watchers are ended after the lag measurement below.
+  while (finished_robots < sessions) {
     if (!measuring && Clock::now() >= start) {
       measuring = true;
       cpu_before = ProcessCpuSeconds(server);
@@ -311,10 +305,6 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
       }
     }
     for (int s = 0; s < sessions; ++s) try_write(s);
-    if (finished_robots == sessions && !stopped_server) {
-      stopped_server = true;
-      break;  // Watchers are ended below, after the lag measurement.
-    }
   }
   const double wall = std::chrono::duration<double>(stop - start).count();
   const double cpu = ProcessCpuSeconds(server) - cpu_before;

@@ -32,6 +32,7 @@ class TestServer {
     address_ = "127.0.0.1:" + std::to_string(server_->port());
     channel_ = clients::MakeChannel(address_, 64 << 20);
     stub_ = pb::SlamService::NewStub(channel_);
+    client_ = std::make_unique<clients::SlamClient>(channel_);
   }
 
   const std::string& address() const { return address_; }
@@ -54,37 +55,26 @@ class TestServer {
   }
 
   pb::MapResponse Map(const std::string& id, grpc::Status* status = nullptr) {
-    grpc::ClientContext context;
-    pb::GetMapRequest request;
-    request.set_session_id(id);
     pb::MapResponse response;
-    const grpc::Status result = stub_->GetMap(&context, request, &response);
+    const grpc::Status result = client_->GetMap(id, &response);
     if (status) *status = result;
     return response;
   }
 
   pb::StatsResponse Stats(const std::string& id) {
-    grpc::ClientContext context;
-    pb::GetStatsRequest request;
-    request.set_session_id(id);
     pb::StatsResponse response;
-    EXPECT_TRUE(stub_->GetStats(&context, request, &response).ok());
+    EXPECT_TRUE(client_->GetStats(id, &response).ok());
     return response;
   }
 
-  grpc::Status Delete(const std::string& id) {
-    grpc::ClientContext context;
-    pb::DeleteSessionRequest request;
-    request.set_session_id(id);
-    pb::DeleteSessionResponse response;
-    return stub_->DeleteSession(&context, request, &response);
-  }
+  grpc::Status Delete(const std::string& id) { return client_->DeleteSession(id); }
 
  private:
   std::unique_ptr<server::RspServer> server_;
   std::string address_;
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<pb::SlamService::Stub> stub_;
+  std::unique_ptr<clients::SlamClient> client_;
 };
 
 // The first `seconds` of Case Study One as sensor messages, in the order a robot sends them.
