@@ -4,6 +4,11 @@ add_library(rsp_core
   eval/experiment.cc
   eval/metrics.cc
   filter/ekf_slam.cc
+  filter/fastslam2.cc
+  filter/landmark_catalog.cc
+  filter/mpf_slam.cc
+  filter/particles.cc
+  map/landmark_grid.cc
   map/map_maintenance.cc
   motion/motion_models.cc
   observation/range_bearing_model.cc

@@ -18,13 +18,16 @@ with --server through rsp-server (create a session, stream the robot, watch, sco
 
   --scenario NAME        case-study-one (default), case-study-one-walls, loop-4x4,
                          generated-N (N landmarks on a 2 m grid)
-  --algorithm NAME       ekf (default)
+  --algorithm NAME       ekf (default), mpf or fastslam2
   --seed N               simulator seed (default 1)
   --laps N               override the scenario's lap count
   --range-sigma M        laser range noise per beam, metres (default: scenario's, 0.01)
   --max-range M          usable laser range, metres (default: scenario's)
   --wheel-sigma S        wheel error, metres per sqrt(metre) (default 0.002)
   --kappa K              process noise tuning factor (paper Eq. 3, default 1)
+  --particles N          mpf / fastslam2: pose particles (default 100)
+  --landmark-particles N mpf: particles per landmark filter (default 10)
+  --filter-seed N        mpf / fastslam2: the filter's generator seed (default: --seed)
   --server HOST:PORT     run remotely through this rsp-server
   --session-id ID        remote: propose this session id
   --realtime             remote: stream at the robot's clock (default: as fast as acknowledged)
@@ -66,6 +69,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     }
     static const char* kKnown[] = {"--scenario", "--algorithm", "--seed",  "--laps",
                                    "--range-sigma", "--max-range", "--wheel-sigma", "--kappa",
+                                   "--particles", "--landmark-particles", "--filter-seed",
                                    "--json",     "--trajectory-csv", "--map-csv", "--server", "--session-id",
                                    "--robot-timeout"};
     if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
@@ -85,7 +89,8 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     return ParseNumber(it->second);
   };
   for (const char* flag : {"--seed", "--laps", "--range-sigma", "--max-range", "--wheel-sigma",
-                           "--kappa", "--robot-timeout"}) {
+                           "--kappa", "--robot-timeout", "--particles", "--landmark-particles",
+                           "--filter-seed"}) {
     if (flags.count(flag) && !number(flag)) {
       err << "rsp-eval: " << flag << " needs a number, got '" << flags[flag] << "'\n";
       return 2;
@@ -111,6 +116,11 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   core::PipelineOptions options = core::DefaultPipelineOptions(*scenario);
   options.algorithm = *algorithm;
   if (auto kappa = number("--kappa")) options.motion.noise.kappa = *kappa;
+  options.particles.seed = static_cast<uint64_t>(number("--filter-seed").value_or(seed));
+  if (auto n = number("--particles")) options.particles.pose_particles = static_cast<int>(*n);
+  if (auto n = number("--landmark-particles")) {
+    options.particles.landmark_particles = static_cast<int>(*n);
+  }
 
   core::ExperimentResult result;
   RemoteFacts facts;

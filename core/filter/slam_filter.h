@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include "core/association/data_association.h"
@@ -49,6 +50,9 @@ class SlamFilter : public LandmarkMapView {
   virtual PoseEstimate pose() const = 0;
   virtual std::vector<LandmarkEstimate> landmarks() const = 0;
   virtual int landmark_count() const = 0;
+
+  // Effective sample size of the pose particles (particle filters only).
+  virtual std::optional<double> effective_sample_size() const { return std::nullopt; }
 };
 
 }  // namespace rsp::core

@@ -1,15 +1,20 @@
 #include "core/pipeline/slam_pipeline.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 
 #include "core/common/validate.h"
 #include "core/filter/ekf_slam.h"
+#include "core/filter/fastslam2.h"
+#include "core/filter/mpf_slam.h"
 
 namespace rsp::core {
 
 std::optional<Algorithm> ParseAlgorithm(const std::string& name) {
   if (name == "ekf") return Algorithm::kEkf;
+  if (name == "mpf") return Algorithm::kMpf;
+  if (name == "fastslam2") return Algorithm::kFastSlam2;
   return std::nullopt;
 }
 
@@ -17,6 +22,10 @@ std::string AlgorithmName(Algorithm algorithm) {
   switch (algorithm) {
     case Algorithm::kEkf:
       return "ekf";
+    case Algorithm::kMpf:
+      return "mpf";
+    case Algorithm::kFastSlam2:
+      return "fastslam2";
   }
   return "unknown";
 }
@@ -27,6 +36,7 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(motion.Validate());
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
+  RSP_RETURN_IF_ERROR(particles.Validate());
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   if (max_pending_observation_sets < 0) {
@@ -38,6 +48,8 @@ Status PipelineOptions::Validate() const {
 PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial) {
   PipelineStages stages;
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
+  // Near-sensor queries span the laser's range: a cell of half of it keeps them to ~25 cells.
+  const double grid_cell_m = std::max(options.laser.max_range_m / 2.0, 0.5);
   stages.extractor = std::make_unique<CylinderExtractor>(options.laser, options.extractor);
   stages.motion_model = MakeMotionModel(options.motion);
   stages.association = MakeDataAssociation(options.association);
@@ -45,6 +57,15 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
     case Algorithm::kEkf:
       stages.filter =
           std::make_unique<EkfSlam>(initial, stages.motion_model, options.motion.noise, sensor);
+      break;
+    case Algorithm::kMpf:
+      stages.filter = std::make_unique<MpfSlam>(initial, stages.motion_model, options.motion.noise,
+                                                sensor, options.particles, grid_cell_m);
+      break;
+    case Algorithm::kFastSlam2:
+      stages.filter = std::make_unique<FastSlam2>(initial, stages.motion_model,
+                                                  options.motion.noise, sensor, options.particles,
+                                                  options.association.gate_chi2, grid_cell_m);
       break;
   }
   stages.maintenance =

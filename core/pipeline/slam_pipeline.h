@@ -10,6 +10,7 @@
 
 #include "core/association/associations.h"
 #include "core/common/stage_timer.h"
+#include "core/filter/particles.h"
 #include "core/filter/slam_filter.h"
 #include "core/map/map_maintenance.h"
 #include "core/motion/motion_model.h"
@@ -18,9 +19,11 @@
 
 namespace rsp::core {
 
-enum class Algorithm { kEkf };
+// EKF SLAM (Dissanayake et al. 2001), MPF SLAM (Yuen & MacDonald 2004), FastSLAM 2.0
+// (Montemerlo et al. 2003).
+enum class Algorithm { kEkf, kMpf, kFastSlam2 };
 
-// Parses "ekf" (and, as they land, the other algorithms' names).
+// Parses "ekf", "mpf" and "fastslam2".
 std::optional<Algorithm> ParseAlgorithm(const std::string& name);
 std::string AlgorithmName(Algorithm algorithm);
 
@@ -43,6 +46,7 @@ struct PipelineOptions {
   MotionModelOptions motion;
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
+  ParticleOptions particles;             // MPF and FastSLAM 2.0.
   double max_observation_lag_s = 0.1;    // Older observations than this behind the filter: rejected.
   ScanTiming scan_timing = ScanTiming::kExtrapolate;
   double max_extrapolation_s = 0.05;     // Farther past the last odometry, a scan waits for it.

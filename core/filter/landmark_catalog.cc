@@ -1,0 +1,68 @@
+#include "core/filter/landmark_catalog.h"
+
+#include <algorithm>
+#include <cassert>
+
+namespace rsp::core {
+
+LandmarkCatalog::LandmarkCatalog(const RangeBearingModel& sensor, double grid_cell_m)
+    : sensor_(sensor), grid_(grid_cell_m) {}
+
+int64_t LandmarkCatalog::Add(int64_t known_id, const PointMoments& moments) {
+  const int64_t id = next_id_++;
+  entries_[id] = {known_id, 1, moments};
+  if (known_id != kNoKnownId) id_of_known_id_[known_id] = id;
+  grid_.Set(id, moments.mean);
+  return id;
+}
+
+void LandmarkCatalog::SetMoments(int64_t id, const PointMoments& moments) {
+  auto& entry = entries_.at(id);
+  entry.moments = moments;
+  grid_.Set(id, moments.mean);
+}
+
+void LandmarkCatalog::CountSighting(int64_t id) { ++entries_.at(id).sightings; }
+
+void LandmarkCatalog::Remove(int64_t id) {
+  const auto it = entries_.find(id);
+  if (it == entries_.end()) return;
+  if (it->second.known_id != kNoKnownId) id_of_known_id_.erase(it->second.known_id);
+  grid_.Erase(id);
+  entries_.erase(it);
+}
+
+std::vector<int64_t> LandmarkCatalog::Near(const Pose2& world_T_robot, double radius) const {
+  return grid_.Near(world_T_robot.TransformPoint(sensor_.robot_T_sensor().translation()), radius);
+}
+
+std::optional<int64_t> LandmarkCatalog::FindByKnownId(int64_t known_id) const {
+  const auto it = id_of_known_id_.find(known_id);
+  if (it == id_of_known_id_.end()) return std::nullopt;
+  return it->second;
+}
+
+LandmarkPrediction LandmarkCatalog::Predict(const PoseMoments& pose, int64_t id) const {
+  const Entry& entry = entries_.at(id);
+  Eigen::Matrix<double, 2, 3> J_z_robot;
+  Eigen::Matrix2d J_z_landmark;
+  LandmarkPrediction prediction;
+  prediction.landmark_id = id;
+  prediction.z_hat = sensor_.Predict(pose.mean, entry.moments.mean, &J_z_robot, &J_z_landmark);
+  prediction.covariance = J_z_robot * pose.covariance * J_z_robot.transpose() +
+                          J_z_landmark * entry.moments.covariance * J_z_landmark.transpose();
+  return prediction;
+}
+
+std::vector<LandmarkEstimate> LandmarkCatalog::Estimates() const {
+  std::vector<LandmarkEstimate> out;
+  out.reserve(entries_.size());
+  for (const auto& [id, entry] : entries_) {
+    out.push_back({id, entry.known_id, entry.moments.mean, entry.moments.covariance,
+                   LandmarkStatus::kConfirmed, entry.sightings});
+  }
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.id < b.id; });
+  return out;
+}
+
+}  // namespace rsp::core

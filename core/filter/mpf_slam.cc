@@ -1,0 +1,177 @@
+// MPF SLAM step functions. Symbols (Yuen & MacDonald 2004):
+//   x_i, w_i   robot pose particles and their log weights (i < N_L)
+//   l_k, v_k   one landmark's position particles and their log weights (k < N_m)
+//   z, R       an observation (range, bearing) and its covariance
+//   S          the covariance of z given one (x_i, l_k) pair: R plus both filters' kernel spread
+//   H_r, H_l   measurement Jacobians at the filters' means
+#include "core/filter/mpf_slam.h"
+
+#include <Eigen/Dense>
+#include <cmath>
+
+namespace rsp::core {
+
+MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
+                 const MotionNoiseOptions& noise, const RangeBearingModel& sensor,
+                 const ParticleOptions& particles, double grid_cell_m)
+    : motion_model_(std::move(motion_model)),
+      noise_(noise),
+      sensor_(sensor),
+      options_(particles),
+      random_(particles.seed),
+      catalog_(sensor, grid_cell_m) {
+  const int n = options_.pose_particles;
+  poses_.reserve(n);
+  for (int i = 0; i < n; ++i) {
+    poses_.push_back(Pose2::FromVector(initial.pose.vector() +
+                                       SampleGaussian(initial.covariance, random_)));
+  }
+  pose_log_weights_.assign(n, -std::log(static_cast<double>(n)));
+  pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
+}
+
+void MpfSlam::Predict(const Increment& increment, double dt) {
+  // Each particle moves by its own draw of the increment noise (paper Eq. 3 scaled by kappa)
+  // plus the per-second floor, so the cloud takes the motion model's non-Gaussian shape.
+  const Eigen::Matrix2d M = noise_.kappa * IncrementCovariance(increment, noise_);
+  const double distance_sigma = std::sqrt(M(0, 0)), dtheta_sigma = std::sqrt(M(1, 1));
+  const double position_sigma = std::sqrt(noise_.kappa * noise_.position_var_per_s * dt);
+  const double heading_sigma = std::sqrt(noise_.kappa * noise_.heading_var_per_s * dt);
+  for (Pose2& pose : poses_) {
+    const Increment noisy{increment.distance + distance_sigma * StandardNormal(random_),
+                          increment.dtheta + dtheta_sigma * StandardNormal(random_)};
+    Pose2 moved = motion_model_->Apply(pose, noisy).pose;
+    moved.x += position_sigma * StandardNormal(random_);
+    moved.y += position_sigma * StandardNormal(random_);
+    moved.theta = WrapAngle(moved.theta + heading_sigma * StandardNormal(random_));
+    pose = moved;
+  }
+  pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
+}
+
+void MpfSlam::Update(const std::vector<RangeBearing>& observations,
+                     const std::vector<Match>& matches) {
+  if (matches.empty()) return;
+  const int n_pose = static_cast<int>(poses_.size());
+  const double h_pose = KernelBandwidth(n_pose, 3);
+  const double h_landmark = KernelBandwidth(options_.landmark_particles, 2);
+  std::vector<double> pose_log_likelihood(n_pose, 0.0);
+  std::vector<double> pair(options_.landmark_particles);
+  std::vector<double> column(n_pose);
+
+  for (const Match& match : matches) {
+    const RangeBearing& z = observations[match.observation];
+    LandmarkFilter& landmark = landmark_filters_.at(match.landmark_id);
+    const PointMoments moments = WeightedPointMoments(landmark.positions, landmark.log_weights);
+    Eigen::Matrix<double, 2, 3> H_r;
+    Eigen::Matrix2d H_l;
+    sensor_.Predict(pose_.mean, moments.mean, &H_r, &H_l);
+    // Each particle stands for a kernel of its filter's spread (regularised particle filter), so
+    // ten landmark particles still give a smooth likelihood.
+    Eigen::Matrix2d S = z.covariance +
+                        h_landmark * h_landmark * H_l * moments.covariance * H_l.transpose() +
+                        h_pose * h_pose * H_r * pose_.covariance * H_r.transpose();
+    S = 0.5 * (S + S.transpose());
+    const Eigen::Matrix2d S_inverse = S.inverse();
+    const double log_det_S = std::log(S.determinant());
+
+    // One pass over the N_L x N_m pairs gives both marginals: the pose side sums over the
+    // landmark particles, the landmark side over the pose particles (with the prior weights).
+    std::vector<double> landmark_log_likelihood(options_.landmark_particles);
+    std::vector<std::vector<double>> by_landmark(options_.landmark_particles,
+                                                 std::vector<double>(n_pose));
+    for (int i = 0; i < n_pose; ++i) {
+      for (int k = 0; k < options_.landmark_particles; ++k) {
+        const Eigen::Vector2d z_hat = sensor_.Predict(poses_[i], landmark.positions[k], nullptr,
+                                                      nullptr);
+        const Eigen::Vector2d residual(z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y()));
+        const double log_p = LogGaussian2(residual, S_inverse, log_det_S);
+        pair[k] = landmark.log_weights[k] + log_p;
+        by_landmark[k][i] = pose_log_weights_[i] + log_p;
+      }
+      pose_log_likelihood[i] += LogSumExp(pair);
+    }
+    for (int k = 0; k < options_.landmark_particles; ++k) {
+      landmark.log_weights[k] += LogSumExp(by_landmark[k]);
+    }
+    NormalizeLogWeights(&landmark.log_weights);
+    if (EffectiveSampleSize(landmark.log_weights) <
+        options_.resample_ess_fraction * options_.landmark_particles) {
+      ResampleLandmark(&landmark);
+    }
+    catalog_.SetMoments(match.landmark_id,
+                        WeightedPointMoments(landmark.positions, landmark.log_weights));
+    catalog_.CountSighting(match.landmark_id);
+  }
+
+  for (int i = 0; i < n_pose; ++i) pose_log_weights_[i] += pose_log_likelihood[i];
+  NormalizeLogWeights(&pose_log_weights_);
+  if (EffectiveSampleSize(pose_log_weights_) < options_.resample_ess_fraction * n_pose) {
+    const std::vector<int> parents = SystematicResample(pose_log_weights_, random_);
+    std::vector<Pose2> resampled(n_pose);
+    for (int i = 0; i < n_pose; ++i) resampled[i] = poses_[parents[i]];
+    poses_.swap(resampled);
+    pose_log_weights_.assign(n_pose, -std::log(static_cast<double>(n_pose)));
+  }
+  pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
+}
+
+void MpfSlam::ResampleLandmark(LandmarkFilter* filter) {
+  // A landmark has no process noise, so copies of one particle would stay identical forever:
+  // resample, then shrink towards the mean and jitter (Liu & West 2001), which keeps the
+  // filter's mean and covariance while restoring diversity.
+  const int n = options_.landmark_particles;
+  const PointMoments moments = WeightedPointMoments(filter->positions, filter->log_weights);
+  const double h = KernelBandwidth(n, 2);
+  const double shrink = std::sqrt(1.0 - h * h);
+  const std::vector<int> parents = SystematicResample(filter->log_weights, random_);
+  std::vector<Eigen::Vector2d> resampled(n);
+  for (int k = 0; k < n; ++k) {
+    resampled[k] = shrink * filter->positions[parents[k]] + (1.0 - shrink) * moments.mean +
+                   SampleGaussian(Eigen::Matrix2d(h * h * moments.covariance), random_);
+  }
+  filter->positions.swap(resampled);
+  filter->log_weights.assign(n, -std::log(static_cast<double>(n)));
+}
+
+int64_t MpfSlam::AddLandmark(const RangeBearing& observation) {
+  // Each particle is one pose particle (drawn by weight) seeing one draw of the observation.
+  const int n = options_.landmark_particles;
+  LandmarkFilter filter;
+  filter.positions.reserve(n);
+  const std::vector<int> parents = SystematicResample(pose_log_weights_, random_);
+  for (int k = 0; k < n; ++k) {
+    const Pose2& pose = poses_[parents[(k * static_cast<int>(poses_.size())) / n]];
+    const Eigen::Vector2d z = Eigen::Vector2d(observation.range, observation.bearing) +
+                              SampleGaussian(observation.covariance, random_);
+    filter.positions.push_back(sensor_.Invert(pose, z, nullptr, nullptr));
+  }
+  filter.log_weights.assign(n, -std::log(static_cast<double>(n)));
+  const int64_t id =
+      catalog_.Add(observation.known_id, WeightedPointMoments(filter.positions, filter.log_weights));
+  landmark_filters_.emplace(id, std::move(filter));
+  return id;
+}
+
+void MpfSlam::RemoveLandmark(int64_t landmark_id) {
+  landmark_filters_.erase(landmark_id);
+  catalog_.Remove(landmark_id);
+}
+
+std::vector<int64_t> MpfSlam::LandmarksNearSensor(double radius) const {
+  return catalog_.Near(pose_.mean, radius);
+}
+
+std::optional<int64_t> MpfSlam::FindByKnownId(int64_t known_id) const {
+  return catalog_.FindByKnownId(known_id);
+}
+
+LandmarkPrediction MpfSlam::PredictObservation(int64_t landmark_id) const {
+  return catalog_.Predict(pose_, landmark_id);
+}
+
+std::optional<double> MpfSlam::effective_sample_size() const {
+  return EffectiveSampleSize(pose_log_weights_);
+}
+
+}  // namespace rsp::core

@@ -1,0 +1,74 @@
+#ifndef RSP_CORE_FILTER_MPF_SLAM_H_
+#define RSP_CORE_FILTER_MPF_SLAM_H_
+
+#include <Eigen/Core>
+#include <memory>
+#include <unordered_map>
+#include <vector>
+
+#include "core/filter/landmark_catalog.h"
+#include "core/filter/particles.h"
+#include "core/filter/slam_filter.h"
+#include "core/motion/motion_model.h"
+#include "core/observation/range_bearing_model.h"
+
+namespace rsp::core {
+
+// Multiple Particle Filter SLAM (Yuen & MacDonald 2004; Yang et al., the paper, section 2): one
+// particle filter of N_L robot poses and, per landmark, a separate filter of N_m world positions,
+// so no landmark distribution has to be Gaussian. The joint posterior is factored as
+// p(x) prod_j p(l_j); each filter is weighted by the observation marginalised over the others'
+// particles. Prediction touches only the pose filter (O(N_L), independent of the map); an
+// update touches the landmarks in view (O(N_L N_m k)). Pose and landmarks are reported as
+// weighted means with covariances, never the heaviest particle (the paper's "sharp fluctuations").
+// Invariants: weights are normalised logs; every landmark filter has N_m particles.
+class MpfSlam : public SlamFilter {
+ public:
+  MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
+          const MotionNoiseOptions& noise, const RangeBearingModel& sensor,
+          const ParticleOptions& particles, double grid_cell_m);
+
+  void Predict(const Increment& increment, double dt) override;
+  void Update(const std::vector<RangeBearing>& observations,
+              const std::vector<Match>& matches) override;
+  int64_t AddLandmark(const RangeBearing& observation) override;
+  void RemoveLandmark(int64_t landmark_id) override;
+
+  std::vector<int64_t> LandmarksNearSensor(double radius) const override;
+  std::optional<int64_t> FindByKnownId(int64_t known_id) const override;
+  LandmarkPrediction PredictObservation(int64_t landmark_id) const override;
+
+  PoseEstimate pose() const override { return {pose_.mean, pose_.covariance}; }
+  std::vector<LandmarkEstimate> landmarks() const override { return catalog_.Estimates(); }
+  int landmark_count() const override { return catalog_.size(); }
+  std::optional<double> effective_sample_size() const override;
+
+  const std::vector<Pose2>& pose_particles() const { return poses_; }
+  // A landmark's particles (world positions), for tests and watchers that ask for them.
+  const std::vector<Eigen::Vector2d>& landmark_particles(int64_t landmark_id) const {
+    return landmark_filters_.at(landmark_id).positions;
+  }
+
+ private:
+  struct LandmarkFilter {
+    std::vector<Eigen::Vector2d> positions;
+    std::vector<double> log_weights;
+  };
+
+  void ResampleLandmark(LandmarkFilter* filter);
+
+  std::shared_ptr<const MotionModel> motion_model_;
+  MotionNoiseOptions noise_;
+  RangeBearingModel sensor_;
+  ParticleOptions options_;
+  Random random_;
+  std::vector<Pose2> poses_;
+  std::vector<double> pose_log_weights_;
+  PoseMoments pose_;  // Moments of the pose particles, refreshed after every step.
+  std::unordered_map<int64_t, LandmarkFilter> landmark_filters_;
+  LandmarkCatalog catalog_;
+};
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_FILTER_MPF_SLAM_H_

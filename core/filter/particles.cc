@@ -1,0 +1,127 @@
+#include "core/filter/particles.h"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/common/validate.h"
+
+namespace rsp::core {
+
+Status ParticleOptions::Validate() const {
+  if (pose_particles < 1) return Status::InvalidArgument("pose_particles must be >= 1");
+  if (landmark_particles < 1) return Status::InvalidArgument("landmark_particles must be >= 1");
+  if (!(resample_ess_fraction >= 0.0 && resample_ess_fraction <= 1.0)) {
+    return Status::InvalidArgument("resample_ess_fraction must be in [0, 1], got " +
+                                   std::to_string(resample_ess_fraction));
+  }
+  return Status::Ok();
+}
+
+double StandardNormal(Random& random) {
+  // Marsaglia's polar method on 53-bit uniforms: portable, so a seed means the same run anywhere.
+  constexpr double kScale = 1.0 / 9007199254740992.0;  // 2^-53
+  while (true) {
+    const double u = 2.0 * static_cast<double>(random() >> 11) * kScale - 1.0;
+    const double v = 2.0 * static_cast<double>(random() >> 11) * kScale - 1.0;
+    const double s = u * u + v * v;
+    if (s > 0.0 && s < 1.0) return u * std::sqrt(-2.0 * std::log(s) / s);
+  }
+}
+
+Eigen::Vector2d SampleGaussian(const Eigen::Matrix2d& covariance, Random& random) {
+  // Cholesky by hand so that a singular (PSD) covariance still samples.
+  const double a = std::sqrt(std::max(covariance(0, 0), 0.0));
+  const double b = a > 0.0 ? covariance(1, 0) / a : 0.0;
+  const double c = std::sqrt(std::max(covariance(1, 1) - b * b, 0.0));
+  const double n0 = StandardNormal(random), n1 = StandardNormal(random);
+  return {a * n0, b * n0 + c * n1};
+}
+
+Eigen::Vector3d SampleGaussian(const Eigen::Matrix3d& covariance, Random& random) {
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(covariance);
+  Eigen::Vector3d n(StandardNormal(random), StandardNormal(random), StandardNormal(random));
+  const Eigen::Vector3d d = ldlt.vectorD().cwiseMax(0.0).cwiseSqrt();
+  Eigen::Vector3d y = ldlt.matrixL() * d.cwiseProduct(n);
+  return ldlt.transpositionsP().transpose() * y;
+}
+
+double LogSumExp(const std::vector<double>& log_values) {
+  const double kNegInf = -std::numeric_limits<double>::infinity();
+  double top = kNegInf;
+  for (const double v : log_values) top = std::max(top, v);
+  if (top == kNegInf) return kNegInf;
+  double sum = 0.0;
+  for (const double v : log_values) sum += std::exp(v - top);
+  return top + std::log(sum);
+}
+
+void NormalizeLogWeights(std::vector<double>* log_weights) {
+  const double total = LogSumExp(*log_weights);
+  if (!std::isfinite(total)) {
+    std::fill(log_weights->begin(), log_weights->end(),
+              -std::log(static_cast<double>(log_weights->size())));
+    return;
+  }
+  for (double& w : *log_weights) w -= total;
+}
+
+double EffectiveSampleSize(const std::vector<double>& log_weights) {
+  double sum2 = 0.0;
+  for (const double w : log_weights) sum2 += std::exp(2.0 * w);
+  return sum2 > 0.0 ? 1.0 / sum2 : 0.0;
+}
+
+std::vector<int> SystematicResample(const std::vector<double>& log_weights, Random& random) {
+  const int n = static_cast<int>(log_weights.size());
+  std::vector<int> parents(n);
+  const double step = 1.0 / n;
+  double pointer = step * static_cast<double>(random() >> 11) / 9007199254740992.0;
+  double cumulative = std::exp(log_weights[0]);
+  int i = 0;
+  for (int slot = 0; slot < n; ++slot) {
+    while (pointer > cumulative && i < n - 1) cumulative += std::exp(log_weights[++i]);
+    parents[slot] = i;
+    pointer += step;
+  }
+  return parents;
+}
+
+PoseMoments WeightedPoseMoments(const std::vector<Pose2>& poses,
+                                const std::vector<double>& log_weights) {
+  PoseMoments moments;
+  double x = 0.0, y = 0.0, c = 0.0, s = 0.0;
+  for (size_t i = 0; i < poses.size(); ++i) {
+    const double w = std::exp(log_weights[i]);
+    x += w * poses[i].x;
+    y += w * poses[i].y;
+    c += w * std::cos(poses[i].theta);
+    s += w * std::sin(poses[i].theta);
+  }
+  moments.mean = {x, y, std::atan2(s, c)};
+  for (size_t i = 0; i < poses.size(); ++i) {
+    const double w = std::exp(log_weights[i]);
+    const Eigen::Vector3d d(poses[i].x - x, poses[i].y - y,
+                            WrapAngle(poses[i].theta - moments.mean.theta));
+    moments.covariance += w * d * d.transpose();
+  }
+  return moments;
+}
+
+PointMoments WeightedPointMoments(const std::vector<Eigen::Vector2d>& points,
+                                  const std::vector<double>& log_weights) {
+  PointMoments moments;
+  for (size_t i = 0; i < points.size(); ++i) moments.mean += std::exp(log_weights[i]) * points[i];
+  for (size_t i = 0; i < points.size(); ++i) {
+    const Eigen::Vector2d d = points[i] - moments.mean;
+    moments.covariance += std::exp(log_weights[i]) * d * d.transpose();
+  }
+  return moments;
+}
+
+double KernelBandwidth(int n, int d) {
+  return std::pow(4.0 / (static_cast<double>(n) * (d + 2.0)), 1.0 / (d + 4.0));
+}
+
+}  // namespace rsp::core

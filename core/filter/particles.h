@@ -1,0 +1,78 @@
+#ifndef RSP_CORE_FILTER_PARTICLES_H_
+#define RSP_CORE_FILTER_PARTICLES_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <random>
+#include <vector>
+
+#include "core/common/pose2.h"
+#include "core/common/status.h"
+
+// Building blocks shared by the particle-filter SLAM algorithms (MPF, FastSLAM 2.0). Weights are
+// kept as natural logarithms so that products of thousands of likelihoods never underflow.
+namespace rsp::core {
+
+struct ParticleOptions {
+  int pose_particles = 100;            // N_L, the paper's localisation filter (MPF, FastSLAM).
+  int landmark_particles = 10;         // N_m, per landmark filter (MPF only).
+  double resample_ess_fraction = 0.5;  // Resample when ESS < this fraction of the particle count.
+  uint64_t seed = 1;                   // Every random draw of a filter comes from this seed.
+
+  Status Validate() const;
+};
+
+// The one generator type of every filter: same seed and input, bit-identical output.
+using Random = std::mt19937_64;
+
+// A standard normal draw, the same sequence from the same generator state on every platform
+// (std::normal_distribution's algorithm is implementation-defined).
+double StandardNormal(Random& random);
+// A draw from N(0, covariance) for a 2x2 symmetric positive semi-definite covariance.
+Eigen::Vector2d SampleGaussian(const Eigen::Matrix2d& covariance, Random& random);
+Eigen::Vector3d SampleGaussian(const Eigen::Matrix3d& covariance, Random& random);
+
+// log(sum(exp(v))) without overflow or underflow; -inf for an empty or all -inf input.
+double LogSumExp(const std::vector<double>& log_values);
+
+// Shifts log weights so that their exponentials sum to one. All -inf (every particle
+// impossible) resets them to uniform: the caller's estimate then stays where it was.
+void NormalizeLogWeights(std::vector<double>* log_weights);
+
+// Effective sample size 1 / sum(w^2) of normalised log weights (Kong et al. 1994).
+double EffectiveSampleSize(const std::vector<double>& log_weights);
+
+// Systematic (low-variance) resampling (Thrun et al. 2005, table 4.4): one uniform draw, N
+// evenly spaced pointers into the cumulative weights. Returns the chosen parent of each slot.
+std::vector<int> SystematicResample(const std::vector<double>& log_weights, Random& random);
+
+// Weighted mean and covariance of poses under normalised log weights; the heading mean is the
+// circular mean and heading deviations are wrapped.
+struct PoseMoments {
+  Pose2 mean;
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+};
+PoseMoments WeightedPoseMoments(const std::vector<Pose2>& poses,
+                                const std::vector<double>& log_weights);
+
+struct PointMoments {
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d covariance = Eigen::Matrix2d::Zero();
+};
+PointMoments WeightedPointMoments(const std::vector<Eigen::Vector2d>& points,
+                                  const std::vector<double>& log_weights);
+
+// Bandwidth factor h of a Gaussian kernel for n samples in d dimensions (Silverman's rule,
+// the regularised particle filter of Musso et al. 2001).
+double KernelBandwidth(int n, int d);
+
+// Log density of N(residual; 0, S) given S's inverse and log determinant.
+inline double LogGaussian2(const Eigen::Vector2d& residual, const Eigen::Matrix2d& S_inverse,
+                           double log_det_S) {
+  constexpr double kLog2Pi = 1.8378770664093453;
+  return -0.5 * (residual.dot(S_inverse * residual) + log_det_S) - kLog2Pi;
+}
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_FILTER_PARTICLES_H_
