@@ -29,6 +29,11 @@ add_executable(rsp_core_tests
   association/associations_test.cc
   eval/metrics_test.cc
   filter/ekf_slam_test.cc
+  filter/fastslam2_test.cc
+  filter/mpf_slam_test.cc
+  filter/particles_test.cc
+  filter/persistent_map_test.cc
+  map/landmark_grid_test.cc
   map/map_maintenance_test.cc
   motion/motion_models_test.cc
   observation/range_bearing_model_test.cc

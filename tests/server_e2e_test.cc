@@ -120,13 +120,19 @@ void ExpectSameMap(const pb::MapResponse& map, const WatchedMap& watched) {
   EXPECT_EQ(watched.pose.pose.theta, map.pose().pose().theta());
 }
 
-TEST(ServerE2eTest, RemoteExperimentEqualsTheInProcessOne) {
+class RemoteExperimentTest : public ::testing::TestWithParam<core::Algorithm> {};
+
+// Through the service, every algorithm gives bit for bit the in-process result (the particle
+// filters included: their generator is seeded from the session config).
+TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
   server::ServerOptions options;
   options.watcher_queue_capacity = 1 << 20;  // Never conflate: every step is scored.
   TestServer server(options);
   core::sim::Scenario scenario = core::sim::CaseStudyOne();
   scenario.laps = 3;
-  const core::PipelineOptions pipeline = core::DefaultPipelineOptions(scenario);
+  core::PipelineOptions pipeline = core::DefaultPipelineOptions(scenario);
+  pipeline.algorithm = GetParam();
+  pipeline.particles.seed = 11;
   core::ExperimentResult local, remote;
   ASSERT_TRUE(core::RunSimulatedExperiment(scenario, {}, pipeline, 4, &local).ok());
   clients::RemoteFacts facts;
@@ -148,6 +154,11 @@ TEST(ServerE2eTest, RemoteExperimentEqualsTheInProcessOne) {
   EXPECT_EQ(facts.conflated_updates, 0u);
 }
 
+INSTANTIATE_TEST_SUITE_P(Algorithms, RemoteExperimentTest,
+                         ::testing::Values(core::Algorithm::kEkf, core::Algorithm::kMpf,
+                                           core::Algorithm::kFastSlam2),
+                         [](const auto& info) { return core::AlgorithmName(info.param); });
+
 TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {
   TestServer server;
   core::sim::Scenario lab = core::sim::CaseStudyOne(), loop = core::sim::FourByFourLoop();
@@ -156,10 +167,11 @@ TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {
   core::ExperimentResult lab_result, loop_result;
   clients::RemoteFacts lab_facts, loop_facts;
   core::Status lab_status, loop_status;
+  core::PipelineOptions lab_options = core::DefaultPipelineOptions(lab);
+  lab_options.algorithm = core::Algorithm::kMpf;
   std::thread a([&] {
     lab_status = clients::RunRemoteExperiment({server.address(), "lab", false, true}, lab, {},
-                                              core::DefaultPipelineOptions(lab), 1, &lab_result,
-                                              &lab_facts);
+                                              lab_options, 1, &lab_result, &lab_facts);
   });
   std::thread b([&] {
     loop_status = clients::RunRemoteExperiment({server.address(), "loop", false, true}, loop, {},
@@ -177,6 +189,21 @@ TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {
   EXPECT_EQ(list.sessions(0).session_id(), "lab");
   EXPECT_DOUBLE_EQ(list.sessions(0).config().laser().max_range_m(), 1.0);
   EXPECT_DOUBLE_EQ(list.sessions(1).config().laser().max_range_m(), 1.5);
+  EXPECT_EQ(list.sessions(0).config().algorithm(), pb::ALGORITHM_MPF);
+  EXPECT_EQ(list.sessions(1).config().algorithm(), pb::ALGORITHM_EKF);
+  for (const char* id : {"lab", "loop"}) {
+    grpc::ClientContext stats_context;
+    pb::GetStatsRequest request;
+    request.set_session_id(id);
+    pb::StatsResponse stats;
+    ASSERT_TRUE(server.stub()->GetStats(&stats_context, request, &stats).ok());
+    // Only the particle filter has an effective sample size, within [1, N_L].
+    EXPECT_EQ(stats.has_effective_sample_size(), std::string(id) == "lab");
+    if (stats.has_effective_sample_size()) {
+      EXPECT_GE(stats.effective_sample_size(), 1.0);
+      EXPECT_LE(stats.effective_sample_size(), 100.0 + 1e-9);
+    }
+  }
   EXPECT_EQ(lab_result.map.landmarks_matched, 10);
   EXPECT_EQ(loop_result.map.landmarks_matched, 10);
   EXPECT_LE(lab_result.trajectory.max_abs_error_m, 0.05);
@@ -493,6 +520,20 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   ASSERT_TRUE(api::FromProto(config, &options).ok());
   EXPECT_EQ(options.laser.max_range_m, original.laser.max_range_m);
   EXPECT_EQ(options.association.search_radius_m, original.association.search_radius_m);
+  core::PipelineOptions particles = original;
+  particles.algorithm = core::Algorithm::kFastSlam2;
+  particles.particles = {250, 12, 0.3, 99};
+  api::ToProto(particles, &config);
+  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  EXPECT_EQ(options.algorithm, core::Algorithm::kFastSlam2);
+  EXPECT_EQ(options.particles.pose_particles, 250);
+  EXPECT_EQ(options.particles.landmark_particles, 12);
+  EXPECT_EQ(options.particles.resample_ess_fraction, 0.3);
+  EXPECT_EQ(options.particles.seed, 99u);
+  ASSERT_TRUE(api::ParseConfigText("algorithm: ALGORITHM_MPF particles { pose_particles: 0 }",
+                                   &config).ok());
+  status = api::FromProto(config, &options);
+  EXPECT_NE(status.message().find("pose_particles"), std::string::npos) << status.message();
 }
 
 }  // namespace

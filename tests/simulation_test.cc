@@ -6,13 +6,17 @@
 namespace rsp::core {
 namespace {
 
-ExperimentResult RunScenario(const sim::Scenario& scenario, uint64_t seed) {
+ExperimentResult RunScenario(const sim::Scenario& scenario, uint64_t seed,
+                             Algorithm algorithm = Algorithm::kEkf) {
   ExperimentResult result;
-  const Status status = RunSimulatedExperiment(scenario, {}, DefaultPipelineOptions(scenario),
-                                               seed, &result);
+  PipelineOptions options = DefaultPipelineOptions(scenario);
+  options.algorithm = algorithm;
+  options.particles.seed = seed;
+  const Status status = RunSimulatedExperiment(scenario, {}, options, seed, &result);
   EXPECT_TRUE(status.ok()) << status.message();
-  std::printf("seed %llu: mean %.4f max %.4f m, dead reckoning final %.3f m, %d landmarks\n",
-              static_cast<unsigned long long>(seed), result.trajectory.mean_abs_error_m,
+  std::printf("%s seed %llu: mean %.4f max %.4f m, dead reckoning final %.3f m, %d landmarks\n",
+              AlgorithmName(algorithm).c_str(), static_cast<unsigned long long>(seed),
+              result.trajectory.mean_abs_error_m,
               result.trajectory.max_abs_error_m, result.trajectory.dead_reckoning_final_error_m,
               result.map.landmarks_mapped);
   return result;
@@ -38,6 +42,42 @@ TEST_P(CaseStudyOneTest, EkfMeetsThePaperTargets) {
 }
 
 INSTANTIATE_TEST_SUITE_P(Seeds, CaseStudyOneTest, ::testing::Values(1, 2, 3, 4, 5));
+
+// Issue targets for the particle filters, seeds 1-5 (the filter seeded like the simulator):
+// MPF mean <= 0.03 m and max <= 0.08 m (the paper: 0.04 m and 0.19 m); FastSLAM 2.0 on average
+// within 20 % of EKF's mean error over the same runs. Every cylinder mapped once, nothing false.
+TEST(CaseStudyOneParticleFiltersTest, MpfAndFastSlam2MeetThePaperTargets) {
+  const sim::Scenario scenario = sim::CaseStudyOne();
+  double ekf_sum = 0.0, fastslam_sum = 0.0;
+  for (uint64_t seed = 1; seed <= 5; ++seed) {
+    const ExperimentResult mpf = RunScenario(scenario, seed, Algorithm::kMpf);
+    EXPECT_LE(mpf.trajectory.mean_abs_error_m, 0.03) << "seed " << seed;
+    EXPECT_LE(mpf.trajectory.max_abs_error_m, 0.08) << "seed " << seed;
+    const ExperimentResult fastslam = RunScenario(scenario, seed, Algorithm::kFastSlam2);
+    EXPECT_LE(fastslam.trajectory.mean_abs_error_m, 0.03) << "seed " << seed;
+    EXPECT_LE(fastslam.trajectory.max_abs_error_m, 0.08) << "seed " << seed;
+    for (const ExperimentResult* result : {&mpf, &fastslam}) {
+      EXPECT_EQ(result->map.landmarks_matched, 10) << "seed " << seed;
+      EXPECT_EQ(result->map.false_landmarks + result->map.doubled_landmarks, 0) << "seed " << seed;
+      EXPECT_LE(result->map.max_error_m, 0.05) << "seed " << seed;
+    }
+    ekf_sum += RunScenario(scenario, seed).trajectory.mean_abs_error_m;
+    fastslam_sum += fastslam.trajectory.mean_abs_error_m;
+  }
+  std::printf("mean over seeds: ekf %.4f fastslam2 %.4f (ratio %.2f)\n", ekf_sum / 5,
+              fastslam_sum / 5, fastslam_sum / ekf_sum);
+  EXPECT_LE(fastslam_sum, 1.2 * ekf_sum);
+}
+
+TEST(FourByFourLoopTest, ParticleFiltersCloseTheLoopAndMapEveryPostOnce) {
+  for (const Algorithm algorithm : {Algorithm::kMpf, Algorithm::kFastSlam2}) {
+    const ExperimentResult result = RunScenario(sim::FourByFourLoop(), 1, algorithm);
+    EXPECT_LE(result.trajectory.max_abs_error_m, 0.08) << AlgorithmName(algorithm);
+    EXPECT_LE(result.trajectory.final_error_m, 0.03) << AlgorithmName(algorithm);
+    EXPECT_EQ(result.map.landmarks_matched, 10) << AlgorithmName(algorithm);
+    EXPECT_EQ(result.map.false_landmarks + result.map.doubled_landmarks, 0);
+  }
+}
 
 TEST(CaseStudyOneWithWallsTest, WallsAndBoxesDoNotBecomeLandmarks) {
   const ExperimentResult result = RunScenario(sim::CaseStudyOneWithWalls(), 1);

@@ -44,6 +44,7 @@ class MpfSlam : public SlamFilter {
   std::optional<double> effective_sample_size() const override;
 
   const std::vector<Pose2>& pose_particles() const { return poses_; }
+  const std::vector<double>& pose_log_weights() const { return pose_log_weights_; }
   // A landmark's particles (world positions), for tests and watchers that ask for them.
   const std::vector<Eigen::Vector2d>& landmark_particles(int64_t landmark_id) const {
     return landmark_filters_.at(landmark_id).positions;

@@ -115,6 +115,9 @@ class SlamPipeline {
   const PipelineCounts& counts() const { return counts_; }
   const MapMaintenanceCounts& maintenance_counts() const { return stages_.maintenance->counts(); }
   const PipelineOptions& options() const { return options_; }
+  std::optional<double> effective_sample_size() const {
+    return stages_.filter->effective_sample_size();
+  }
 
  private:
   // Applies the motion `whole` known over (motion_time_, t_end], less what extrapolation already

@@ -67,6 +67,12 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
     case pb::ALGORITHM_EKF:
       o.algorithm = core::Algorithm::kEkf;
       break;
+    case pb::ALGORITHM_MPF:
+      o.algorithm = core::Algorithm::kMpf;
+      break;
+    case pb::ALGORITHM_FASTSLAM2:
+      o.algorithm = core::Algorithm::kFastSlam2;
+      break;
     default:
       return core::Status::InvalidArgument("config.algorithm " +
                                            std::to_string(config.algorithm()) + " is unknown");
@@ -181,6 +187,14 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
            &o.max_observation_lag_s);
   Override(config, &C::has_max_pending_observation_sets, &C::max_pending_observation_sets,
            &o.max_pending_observation_sets);
+  Override(config, &C::has_seed, &C::seed, &o.particles.seed);
+  const auto& particles = config.particles();
+  using P = pb::ParticleConfig;
+  Override(particles, &P::has_pose_particles, &P::pose_particles, &o.particles.pose_particles);
+  Override(particles, &P::has_landmark_particles, &P::landmark_particles,
+           &o.particles.landmark_particles);
+  Override(particles, &P::has_resample_ess_fraction, &P::resample_ess_fraction,
+           &o.particles.resample_ess_fraction);
   RSP_RETURN_IF_ERROR(o.Validate());
   *options = o;
   return core::Status::Ok();
@@ -188,7 +202,17 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
 
 void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
   config->Clear();
-  config->set_algorithm(pb::ALGORITHM_EKF);
+  switch (o.algorithm) {
+    case core::Algorithm::kEkf:
+      config->set_algorithm(pb::ALGORITHM_EKF);
+      break;
+    case core::Algorithm::kMpf:
+      config->set_algorithm(pb::ALGORITHM_MPF);
+      break;
+    case core::Algorithm::kFastSlam2:
+      config->set_algorithm(pb::ALGORITHM_FASTSLAM2);
+      break;
+  }
   auto* laser = config->mutable_laser();
   laser->set_min_range_m(o.laser.min_range_m);
   laser->set_max_range_m(o.laser.max_range_m);
@@ -247,6 +271,11 @@ void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
                               ? pb::SCAN_TIMING_INTERPOLATE
                               : pb::SCAN_TIMING_EXTRAPOLATE);
   config->set_max_extrapolation_s(o.max_extrapolation_s);
+  config->set_seed(o.particles.seed);
+  auto* particles = config->mutable_particles();
+  particles->set_pose_particles(o.particles.pose_particles);
+  particles->set_landmark_particles(o.particles.landmark_particles);
+  particles->set_resample_ess_fraction(o.particles.resample_ess_fraction);
 }
 
 core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstimate* initial) {

@@ -495,6 +495,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
   response->set_landmarks_promoted(static_cast<uint64_t>(stats.maintenance.promoted));
   response->set_tentative_dropped(static_cast<uint64_t>(stats.maintenance.dropped_tentative));
   response->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
+  if (stats.effective_sample_size) response->set_effective_sample_size(*stats.effective_sample_size);
   return FinishUnary(context, grpc::Status::OK);
 }
 

@@ -168,6 +168,7 @@ void Session::Publish(bool final) {
     stage_times_ = pipeline_->stage_times();
     counts_ = pipeline_->counts();
     maintenance_counts_ = pipeline_->maintenance_counts();
+    effective_sample_size_ = pipeline_->effective_sample_size();
     final_published_ = final_published_ || final;
     const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() && !final;
     for (auto& watcher : watchers_) {
@@ -223,6 +224,7 @@ SessionStats Session::Stats() const {
   stats.stage_times = stage_times_;
   stats.counts = counts_;
   stats.maintenance = maintenance_counts_;
+  stats.effective_sample_size = effective_sample_size_;
   stats.applied_messages = applied_;
   stats.rejected_messages = rejected_;
   stats.duplicate_messages = duplicates_;

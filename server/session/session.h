@@ -5,6 +5,7 @@
 #include <deque>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -39,6 +40,7 @@ struct SessionStats {
   int watchers = 0;
   uint64_t conflated_updates = 0;  // Over all watchers, past and present.
   int landmarks = 0;
+  std::optional<double> effective_sample_size;  // Particle filters only.
 };
 
 enum class EnqueueResult { kQueued, kFull, kClosed };
@@ -132,6 +134,7 @@ class Session {
   core::StageTimes stage_times_;
   core::PipelineCounts counts_;
   core::MapMaintenanceCounts maintenance_counts_;
+  std::optional<double> effective_sample_size_;
 
   std::mutex close_mutex_;
   std::thread worker_;
