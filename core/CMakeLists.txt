@@ -7,7 +7,9 @@ add_library(rsp_core
   filter/fastslam2.cc
   filter/landmark_catalog.cc
   filter/mpf_slam.cc
+  filter/noise_distribution.cc
   filter/particles.cc
+  filter/random.cc
   map/landmark_grid.cc
   map/map_maintenance.cc
   motion/motion_models.cc
@@ -31,6 +33,7 @@ add_executable(rsp_core_tests
   filter/ekf_slam_test.cc
   filter/fastslam2_test.cc
   filter/mpf_slam_test.cc
+  filter/noise_distribution_test.cc
   filter/particles_test.cc
   filter/persistent_map_test.cc
   map/landmark_grid_test.cc

@@ -522,7 +522,7 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   EXPECT_EQ(options.association.search_radius_m, original.association.search_radius_m);
   core::PipelineOptions particles = original;
   particles.algorithm = core::Algorithm::kFastSlam2;
-  particles.particles = {250, 12, 0.3, 99};
+  particles.particles = {250, 12, 0.3, 99, {core::NoiseDistributionType::kStudentT, 5.0}};
   api::ToProto(particles, &config);
   ASSERT_TRUE(api::FromProto(config, &options).ok());
   EXPECT_EQ(options.algorithm, core::Algorithm::kFastSlam2);
@@ -530,6 +530,8 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   EXPECT_EQ(options.particles.landmark_particles, 12);
   EXPECT_EQ(options.particles.resample_ess_fraction, 0.3);
   EXPECT_EQ(options.particles.seed, 99u);
+  EXPECT_EQ(options.particles.noise.type, core::NoiseDistributionType::kStudentT);
+  EXPECT_EQ(options.particles.noise.student_t_dof, 5.0);
   ASSERT_TRUE(api::ParseConfigText("algorithm: ALGORITHM_MPF particles { pose_particles: 0 }",
                                    &config).ok());
   status = api::FromProto(config, &options);

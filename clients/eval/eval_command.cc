@@ -28,6 +28,8 @@ with --server through rsp-server (create a session, stream the robot, watch, sco
   --particles N          mpf / fastslam2: pose particles (default 100)
   --landmark-particles N mpf: particles per landmark filter (default 10)
   --filter-seed N        mpf / fastslam2: the filter's generator seed (default: --seed)
+  --noise LAW            mpf: gaussian (default, the paper's) or student-t
+  --student-t-dof NU     mpf with --noise student-t: degrees of freedom > 2 (default 4)
   --server HOST:PORT     run remotely through this rsp-server
   --session-id ID        remote: propose this session id
   --realtime             remote: stream at the robot's clock (default: as fast as acknowledged)
@@ -70,6 +72,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     static const char* kKnown[] = {"--scenario", "--algorithm", "--seed",  "--laps",
                                    "--range-sigma", "--max-range", "--wheel-sigma", "--kappa",
                                    "--particles", "--landmark-particles", "--filter-seed",
+                                   "--noise", "--student-t-dof",
                                    "--json",     "--trajectory-csv", "--map-csv", "--server", "--session-id",
                                    "--robot-timeout"};
     if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
@@ -90,7 +93,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   };
   for (const char* flag : {"--seed", "--laps", "--range-sigma", "--max-range", "--wheel-sigma",
                            "--kappa", "--robot-timeout", "--particles", "--landmark-particles",
-                           "--filter-seed"}) {
+                           "--filter-seed", "--student-t-dof"}) {
     if (flags.count(flag) && !number(flag)) {
       err << "rsp-eval: " << flag << " needs a number, got '" << flags[flag] << "'\n";
       return 2;
@@ -118,6 +121,16 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   if (auto kappa = number("--kappa")) options.motion.noise.kappa = *kappa;
   options.particles.seed = static_cast<uint64_t>(number("--filter-seed").value_or(seed));
   if (auto n = number("--particles")) options.particles.pose_particles = static_cast<int>(*n);
+  if (flags.count("--noise")) {
+    if (flags["--noise"] != "gaussian" && flags["--noise"] != "student-t") {
+      err << "rsp-eval: --noise is gaussian or student-t, got '" << flags["--noise"] << "'\n";
+      return 2;
+    }
+    if (flags["--noise"] == "student-t") {
+      options.particles.noise.type = core::NoiseDistributionType::kStudentT;
+    }
+  }
+  if (auto nu = number("--student-t-dof")) options.particles.noise.student_t_dof = *nu;
   if (auto n = number("--landmark-particles")) {
     options.particles.landmark_particles = static_cast<int>(*n);
   }

@@ -18,6 +18,7 @@ MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel>
       noise_(noise),
       sensor_(sensor),
       options_(particles),
+      noise_law_(MakeNoiseDistribution(particles.noise)),
       random_(particles.seed),
       catalog_(sensor, grid_cell_m) {
   const int n = options_.pose_particles;
@@ -32,18 +33,19 @@ MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel>
 
 void MpfSlam::Predict(const Increment& increment, double dt) {
   // Each particle moves by its own draw of the increment noise (paper Eq. 3 scaled by kappa)
-  // plus the per-second floor, so the cloud takes the motion model's non-Gaussian shape.
+  // plus the per-second floor, from the configured law, so the cloud takes the motion model's
+  // non-Gaussian shape.
   const Eigen::Matrix2d M = noise_.kappa * IncrementCovariance(increment, noise_);
   const double distance_sigma = std::sqrt(M(0, 0)), dtheta_sigma = std::sqrt(M(1, 1));
   const double position_sigma = std::sqrt(noise_.kappa * noise_.position_var_per_s * dt);
   const double heading_sigma = std::sqrt(noise_.kappa * noise_.heading_var_per_s * dt);
   for (Pose2& pose : poses_) {
-    const Increment noisy{increment.distance + distance_sigma * StandardNormal(random_),
-                          increment.dtheta + dtheta_sigma * StandardNormal(random_)};
+    const Increment noisy{increment.distance + distance_sigma * noise_law_->Sample(random_),
+                          increment.dtheta + dtheta_sigma * noise_law_->Sample(random_)};
     Pose2 moved = motion_model_->Apply(pose, noisy).pose;
-    moved.x += position_sigma * StandardNormal(random_);
-    moved.y += position_sigma * StandardNormal(random_);
-    moved.theta = WrapAngle(moved.theta + heading_sigma * StandardNormal(random_));
+    moved.x += position_sigma * noise_law_->Sample(random_);
+    moved.y += position_sigma * noise_law_->Sample(random_);
+    moved.theta = WrapAngle(moved.theta + heading_sigma * noise_law_->Sample(random_));
     pose = moved;
   }
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
@@ -85,7 +87,8 @@ void MpfSlam::Update(const std::vector<RangeBearing>& observations,
         const Eigen::Vector2d z_hat = sensor_.Predict(poses_[i], landmark.positions[k], nullptr,
                                                       nullptr);
         const Eigen::Vector2d residual(z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y()));
-        const double log_p = LogGaussian2(residual, S_inverse, log_det_S);
+        const double log_p =
+            noise_law_->LogDensity2(residual.dot(S_inverse * residual), log_det_S);
         pair[k] = landmark.log_weights[k] + log_p;
         by_landmark[k][i] = pose_log_weights_[i] + log_p;
       }

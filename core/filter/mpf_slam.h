@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "core/filter/landmark_catalog.h"
+#include "core/filter/noise_distribution.h"
 #include "core/filter/particles.h"
 #include "core/filter/slam_filter.h"
 #include "core/motion/motion_model.h"
@@ -21,6 +22,9 @@ namespace rsp::core {
 // particles. Prediction touches only the pose filter (O(N_L), independent of the map); an
 // update touches the landmarks in view (O(N_L N_m k)). Pose and landmarks are reported as
 // weighted means with covariances, never the heaviest particle (the paper's "sharp fluctuations").
+// Process noise and measurement likelihood follow ParticleOptions::noise (Gaussian, as in the
+// paper, or Student-t); a new landmark's particles are drawn from a Gaussian around its
+// observation.
 // Invariants: weights are normalised logs; every landmark filter has N_m particles.
 class MpfSlam : public SlamFilter {
  public:
@@ -62,6 +66,7 @@ class MpfSlam : public SlamFilter {
   MotionNoiseOptions noise_;
   RangeBearingModel sensor_;
   ParticleOptions options_;
+  std::shared_ptr<const NoiseDistribution> noise_law_;  // Process noise and measurement weights.
   Random random_;
   std::vector<Pose2> poses_;
   std::vector<double> pose_log_weights_;

@@ -27,9 +27,13 @@ RangeBearing Observe(const Pose2& robot, const Eigen::Vector2d& landmark, Random
   return observation;
 }
 
-MpfSlam MakeMpf(uint64_t seed, const Pose2& start = {}) {
+MpfSlam MakeMpf(uint64_t seed, const Pose2& start = {},
+                NoiseDistributionType law = NoiseDistributionType::kGaussian,
+                double resample_ess_fraction = 0.5) {
   ParticleOptions options;
   options.seed = seed;
+  options.noise.type = law;
+  options.resample_ess_fraction = resample_ess_fraction;
   return MpfSlam({start, Eigen::Matrix3d::Identity() * 1e-6}, std::make_shared<OdometryModel>(),
                  MotionNoiseOptions{}, kSensor, options, 2.0);
 }
@@ -105,6 +109,28 @@ TEST(MpfSlamTest, PredictionMovesOnlyThePoseFilter) {
   ASSERT_EQ(before.size(), after.size());
   for (size_t k = 0; k < before.size(); ++k) EXPECT_EQ(before[k].position, after[k].position);
   EXPECT_NEAR(mpf.pose().pose.x - pose_before.x, 0.5, 0.02);
+}
+
+TEST(MpfSlamTest, StudentTNoiseMovesThePoseLessOnAnOutlier) {
+  // One observation 0.3 m off its landmark (a wrong association): the Gaussian law hands the
+  // weight to the few particles that explain it best; Student-t's tails keep the cloud.
+  double ess[2], jump[2];
+  int law_index = 0;
+  for (const auto law : {NoiseDistributionType::kGaussian, NoiseDistributionType::kStudentT}) {
+    MpfSlam mpf = MakeMpf(8, {}, law);
+    Drive(&mpf, 5);
+    const Pose2 before = mpf.pose().pose;
+    const Pose2 truth{2.0, 0.0, 0.0};
+    RangeBearing outlier = Observe(truth, {3.0, 1.1}, nullptr);  // The post is at (3, 0.8).
+    const int64_t id = mpf.landmarks()[2].id;
+    mpf.Update({outlier}, {{0, id, 0.0}});
+    ess[law_index] = *mpf.effective_sample_size();
+    jump[law_index] = (mpf.pose().pose.translation() - before.translation()).norm();
+    ++law_index;
+  }
+  std::printf("after the outlier: ESS gaussian %.1f student-t %.1f, jump %.4f / %.4f m\n", ess[0],
+              ess[1], jump[0], jump[1]);
+  EXPECT_LT(5.0 * jump[1], jump[0]);
 }
 
 TEST(MpfSlamTest, RemovedLandmarksAreForgottenAndIdsNotReused) {

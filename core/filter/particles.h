@@ -3,11 +3,12 @@
 
 #include <Eigen/Core>
 #include <cstdint>
-#include <random>
 #include <vector>
 
 #include "core/common/pose2.h"
 #include "core/common/status.h"
+#include "core/filter/noise_distribution.h"
+#include "core/filter/random.h"
 
 // Building blocks shared by the particle-filter SLAM algorithms (MPF, FastSLAM 2.0). Weights are
 // kept as natural logarithms so that products of thousands of likelihoods never underflow.
@@ -18,19 +19,10 @@ struct ParticleOptions {
   int landmark_particles = 10;         // N_m, per landmark filter (MPF only).
   double resample_ess_fraction = 0.5;  // Resample when ESS < this fraction of the particle count.
   uint64_t seed = 1;                   // Every random draw of a filter comes from this seed.
+  NoiseDistributionOptions noise;      // MPF's process and measurement noise law.
 
   Status Validate() const;
 };
-
-// The one generator type of every filter: same seed and input, bit-identical output.
-using Random = std::mt19937_64;
-
-// A standard normal draw, the same sequence from the same generator state on every platform
-// (std::normal_distribution's algorithm is implementation-defined).
-double StandardNormal(Random& random);
-// A draw from N(0, covariance) for a 2x2 symmetric positive semi-definite covariance.
-Eigen::Vector2d SampleGaussian(const Eigen::Matrix2d& covariance, Random& random);
-Eigen::Vector3d SampleGaussian(const Eigen::Matrix3d& covariance, Random& random);
 
 // log(sum(exp(v))) without overflow or underflow; -inf for an empty or all -inf input.
 double LogSumExp(const std::vector<double>& log_values);

@@ -195,6 +195,19 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
            &o.particles.landmark_particles);
   Override(particles, &P::has_resample_ess_fraction, &P::resample_ess_fraction,
            &o.particles.resample_ess_fraction);
+  switch (particles.noise()) {
+    case pb::NOISE_DISTRIBUTION_UNSPECIFIED:
+    case pb::NOISE_DISTRIBUTION_GAUSSIAN:
+      o.particles.noise.type = core::NoiseDistributionType::kGaussian;
+      break;
+    case pb::NOISE_DISTRIBUTION_STUDENT_T:
+      o.particles.noise.type = core::NoiseDistributionType::kStudentT;
+      break;
+    default:
+      return core::Status::InvalidArgument("config.particles.noise " +
+                                           std::to_string(particles.noise()) + " is unknown");
+  }
+  Override(particles, &P::has_student_t_dof, &P::student_t_dof, &o.particles.noise.student_t_dof);
   RSP_RETURN_IF_ERROR(o.Validate());
   *options = o;
   return core::Status::Ok();
@@ -276,6 +289,10 @@ void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
   particles->set_pose_particles(o.particles.pose_particles);
   particles->set_landmark_particles(o.particles.landmark_particles);
   particles->set_resample_ess_fraction(o.particles.resample_ess_fraction);
+  particles->set_noise(o.particles.noise.type == core::NoiseDistributionType::kStudentT
+                           ? pb::NOISE_DISTRIBUTION_STUDENT_T
+                           : pb::NOISE_DISTRIBUTION_GAUSSIAN);
+  particles->set_student_t_dof(o.particles.noise.student_t_dof);
 }
 
 core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstimate* initial) {
