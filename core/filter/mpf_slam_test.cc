@@ -4,28 +4,15 @@
 
 #include <Eigen/LU>
 
+#include "core/filter/particle_filter_test_support.h"
 #include "core/motion/motion_models.h"
 
 namespace rsp::core {
 namespace {
 
-struct FilterState {
-  PoseEstimate pose;
-  std::vector<LandmarkEstimate> landmarks;
-};
-
-const RangeBearingModel kSensor({0.1, 0.0, 0.0});
-
-RangeBearing Observe(const Pose2& robot, const Eigen::Vector2d& landmark, Random* noise) {
-  const Eigen::Vector2d z = kSensor.Predict(robot, landmark, nullptr, nullptr);
-  RangeBearing observation;
-  observation.covariance = Eigen::Vector2d(1e-4, 1e-4).asDiagonal();
-  const Eigen::Vector2d n = noise ? SampleGaussian(observation.covariance, *noise)
-                                  : Eigen::Vector2d::Zero();
-  observation.range = z.x() + n.x();
-  observation.bearing = z.y() + n.y();
-  return observation;
-}
+using testing::FilterState;
+using testing::kSensor;
+using testing::Observe;
 
 MpfSlam MakeMpf(uint64_t seed, const Pose2& start = {},
                 NoiseDistributionType law = NoiseDistributionType::kGaussian,
