@@ -7,9 +7,31 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cassert>
 
 namespace rsp::core {
+
+namespace {
+
+// Copies the lower triangle onto the upper one in square tiles: a column-by-column copy reads
+// rows with a stride of n doubles, a cache miss per element, and cost more than the update.
+template <typename Block>
+void MirrorLowerToUpper(Block& P) {
+  constexpr int kTile = 64;  // 64 x 64 doubles: 32 KB, an L1/L2-sized tile.
+  const int n = static_cast<int>(P.rows());
+  for (int j0 = 0; j0 < n; j0 += kTile) {
+    const int width = std::min(kTile, n - j0);
+    for (int i0 = 0; i0 < j0; i0 += kTile) {  // Tiles above the diagonal: whole transposes.
+      P.block(i0, j0, kTile, width) = P.block(j0, i0, width, kTile).transpose();
+    }
+    for (int col = j0 + 1; col < j0 + width; ++col) {  // The diagonal tile.
+      P.col(col).segment(j0, col - j0) = P.row(col).segment(j0, col - j0).transpose();
+    }
+  }
+}
+
+}  // namespace
 
 EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
                  const MotionNoiseOptions& noise, const RangeBearingModel& sensor)
@@ -93,9 +115,7 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
   x_(2) = WrapAngle(x_(2));
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
   P.selfadjointView<Eigen::Lower>().rankUpdate(W, -1.0);
-  for (int col = 1; col < n; ++col) {
-    P.col(col).head(col) = P.row(col).head(col).transpose();
-  }
+  MirrorLowerToUpper(P);
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
 }
 

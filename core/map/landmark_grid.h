@@ -28,7 +28,10 @@ class LandmarkGrid {
   };
 
   int64_t CellOf(const Eigen::Vector2d& position) const;
-  static int64_t CellKey(int64_t ix, int64_t iy) { return (ix << 32) ^ (iy & 0xffffffff); }
+  static int64_t CellKey(int64_t ix, int64_t iy) {  // Unsigned: shifting a negative is UB.
+    return static_cast<int64_t>((static_cast<uint64_t>(ix) << 32) ^
+                                (static_cast<uint64_t>(iy) & 0xffffffffu));
+  }
 
   double cell_size_;
   std::unordered_map<int64_t, std::vector<int64_t>> cells_;
