@@ -7,3 +7,16 @@ rsp_set_warnings(load_bench)
 add_executable(filter_scaling_bench filter_scaling_bench.cc)
 target_link_libraries(filter_scaling_bench PRIVATE rsp_core)
 rsp_set_warnings(filter_scaling_bench)
+
+# Side by side with MRPT, when Debian's libmrpt-slam-dev is installed (./scripts/setup.sh --mrpt).
+find_package(mrpt-slam CONFIG QUIET)
+if(mrpt-slam_FOUND)
+  add_executable(mrpt_compare_bench mrpt_compare_bench.cc)
+  target_link_libraries(mrpt_compare_bench PRIVATE rsp_core mrpt::slam)
+  rsp_set_warnings(mrpt_compare_bench)
+  message(STATUS "MRPT found: building bench/mrpt_compare_bench")
+endif()
+
+add_executable(ekf_bound_bench ekf_bound_bench.cc)
+target_link_libraries(ekf_bound_bench PRIVATE rsp_core)
+rsp_set_warnings(ekf_bound_bench)

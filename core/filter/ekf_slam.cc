@@ -14,19 +14,21 @@ namespace rsp::core {
 
 namespace {
 
-// Copies the lower triangle onto the upper one in square tiles: a column-by-column copy reads
-// rows with a stride of n doubles, a cache miss per element, and cost more than the update.
+// P -= W W^T, symmetric, in column panels of kPanel: each panel's lower part (diagonal tile
+// included) is one GEMM, then copied onto the upper triangle while it is still in cache. The
+// same flops as a triangular rank update, and no separate strided pass to mirror it (which,
+// column by column, cost more than the update itself).
 template <typename Block>
-void MirrorLowerToUpper(Block& P) {
-  constexpr int kTile = 64;  // 64 x 64 doubles: 32 KB, an L1/L2-sized tile.
+void SymmetricDowndate(Block& P, const Eigen::MatrixXd& W) {
+  constexpr int kPanel = 64;
   const int n = static_cast<int>(P.rows());
-  for (int j0 = 0; j0 < n; j0 += kTile) {
-    const int width = std::min(kTile, n - j0);
-    for (int i0 = 0; i0 < j0; i0 += kTile) {  // Tiles above the diagonal: whole transposes.
-      P.block(i0, j0, kTile, width) = P.block(j0, i0, width, kTile).transpose();
-    }
-    for (int col = j0 + 1; col < j0 + width; ++col) {  // The diagonal tile.
-      P.col(col).segment(j0, col - j0) = P.row(col).segment(j0, col - j0).transpose();
+  for (int j0 = 0; j0 < n; j0 += kPanel) {
+    const int width = std::min(kPanel, n - j0);
+    const int below = n - j0 - width;
+    P.block(j0, j0, n - j0, width).noalias() -=
+        W.middleRows(j0, n - j0) * W.middleRows(j0, width).transpose();
+    if (below > 0) {
+      P.block(j0, j0 + width, width, below) = P.block(j0 + width, j0, below, width).transpose();
     }
   }
 }
@@ -110,12 +112,11 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
   if (llt.info() != Eigen::Success) return;  // S is PD whenever P is PSD and R is PD.
 
   // x += K nu with K = PHt S^-1; P -= K S K^T = W W^T with W = PHt L^-T: one symmetric rank-m
-  // update of the lower triangle, then mirrored.
+  // update.
   x_.head(n) += PHt * llt.solve(nu);
   x_(2) = WrapAngle(x_(2));
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
-  P.selfadjointView<Eigen::Lower>().rankUpdate(W, -1.0);
-  MirrorLowerToUpper(P);
+  SymmetricDowndate(P, W);
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
 }
 
