@@ -14,22 +14,17 @@ namespace rsp::core {
 
 namespace {
 
-// P -= W W^T, symmetric, in column panels of kPanel: each panel's lower part (diagonal tile
-// included) is one GEMM, then copied onto the upper triangle while it is still in cache. The
-// same flops as a triangular rank update, and no separate strided pass to mirror it (which,
-// column by column, cost more than the update itself).
+// P -= W W^T on the lower triangle, in column panels of kPanel: each panel's lower part is one
+// GEMM (the diagonal tile computed whole). The flops of a triangular rank update at the speed
+// of Eigen's GEMM kernel, about twice that of its triangular product.
 template <typename Block>
-void SymmetricDowndate(Block& P, const Eigen::MatrixXd& W) {
+void LowerDowndate(Block& P, const Eigen::MatrixXd& W) {
   constexpr int kPanel = 64;
   const int n = static_cast<int>(P.rows());
   for (int j0 = 0; j0 < n; j0 += kPanel) {
     const int width = std::min(kPanel, n - j0);
-    const int below = n - j0 - width;
     P.block(j0, j0, n - j0, width).noalias() -=
         W.middleRows(j0, n - j0) * W.middleRows(j0, width).transpose();
-    if (below > 0) {
-      P.block(j0, j0 + width, width, below) = P.block(j0 + width, j0, below, width).transpose();
-    }
   }
 }
 
@@ -68,13 +63,9 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   const Eigen::Matrix3d F = step.J_pose;
   x_.head<3>() = step.pose.vector();
   // Only the robot rows and columns change: O(N).
-  auto P = P_.topLeftCorner(n, n);
-  P.topLeftCorner<3, 3>() =
-      F * P.topLeftCorner<3, 3>() * F.transpose() + ProcessNoise(step, increment, dt, noise_);
-  if (n > 3) {
-    P.topRightCorner(3, n - 3) = F * P.topRightCorner(3, n - 3);
-    P.bottomLeftCorner(n - 3, 3) = P.topRightCorner(3, n - 3).transpose();
-  }
+  P_.topLeftCorner<3, 3>() =
+      F * RobotCovariance() * F.transpose() + ProcessNoise(step, increment, dt, noise_);
+  if (n > 3) P_.block(3, 0, n - 3, 3) = P_.block(3, 0, n - 3, 3) * F.transpose();
 }
 
 void EkfSlam::Update(const std::vector<RangeBearing>& observations,
@@ -84,6 +75,7 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
   const int m = 2 * static_cast<int>(matches.size());
   auto P = P_.topLeftCorner(n, n);
   const Pose2 pose = robot();
+  const Eigen::MatrixX3d P_robot = RobotColumns();
 
   // H is sparse: each observation's two rows touch the robot and one landmark. PHt = P H^T is
   // gathered from those columns, so the cost is O(n m), not O(n^2 m).
@@ -100,8 +92,8 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
         sensor_.Predict(pose, x_.segment<2>(index[j]), &H_robot[j], &H_landmark[j]);
     nu.segment<2>(2 * j) << z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y());
     R.block<2, 2>(2 * j, 2 * j) = z.covariance;
-    PHt.middleCols<2>(2 * j) = P.leftCols<3>() * H_robot[j].transpose() +
-                               P.middleCols<2>(index[j]) * H_landmark[j].transpose();
+    PHt.middleCols<2>(2 * j) = P_robot * H_robot[j].transpose() +
+                               LandmarkColumns(index[j]) * H_landmark[j].transpose();
   }
   Eigen::MatrixXd S = R;
   for (size_t j = 0; j < matches.size(); ++j) {
@@ -116,7 +108,7 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
   x_.head(n) += PHt * llt.solve(nu);
   x_(2) = WrapAngle(x_(2));
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
-  SymmetricDowndate(P, W);
+  LowerDowndate(P, W);
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
 }
 
@@ -128,10 +120,10 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   const Eigen::Vector2d l =
       sensor_.Invert(robot(), {observation.range, observation.bearing}, &G_r, &G_z);
   x_.segment<2>(n) = l;
-  // Full cross-covariance with the robot and every landmark: P_l,: = G_r P_r,:.
-  P_.block(n, 0, 2, n) = G_r * P_.topLeftCorner(3, n);
-  P_.block(0, n, n, 2) = P_.block(n, 0, 2, n).transpose();
-  P_.block<2, 2>(n, n) = G_r * P_.topLeftCorner<3, 3>() * G_r.transpose() +
+  // Full cross-covariance with the robot and every landmark: P_l,: = G_r P_r,: (new rows only:
+  // they are the lower triangle).
+  P_.block(n, 0, 2, n) = G_r * RobotColumns().transpose();
+  P_.block<2, 2>(n, n) = G_r * RobotCovariance() * G_r.transpose() +
                          G_z * observation.covariance * G_z.transpose();
   const int64_t id = next_id_++;
   slot_of_id_[id] = static_cast<int>(landmarks_.size());
@@ -184,13 +176,45 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
   prediction.landmark_id = landmark_id;
   prediction.z_hat = sensor_.Predict(robot(), x_.segment<2>(i), &H_r, &H_l);
   const Eigen::Matrix<double, 2, 3> P_lr = P_.block<2, 3>(i, 0);
-  prediction.covariance = H_r * P_.topLeftCorner<3, 3>() * H_r.transpose() +
+  prediction.covariance = H_r * RobotCovariance() * H_r.transpose() +
                           H_r * P_lr.transpose() * H_l.transpose() +
-                          H_l * P_lr * H_r.transpose() + H_l * P_.block<2, 2>(i, i) * H_l.transpose();
+                          H_l * P_lr * H_r.transpose() + H_l * LandmarkCovariance(i) * H_l.transpose();
   return prediction;
 }
 
-PoseEstimate EkfSlam::pose() const { return {robot(), P_.topLeftCorner<3, 3>()}; }
+PoseEstimate EkfSlam::pose() const { return {robot(), RobotCovariance()}; }
+
+Eigen::MatrixXd EkfSlam::covariance() const {
+  const int n = dimension();
+  Eigen::MatrixXd P = P_.topLeftCorner(n, n).selfadjointView<Eigen::Lower>();
+  return P;
+}
+
+Eigen::Matrix3d EkfSlam::RobotCovariance() const {
+  return P_.topLeftCorner<3, 3>().selfadjointView<Eigen::Lower>();
+}
+
+Eigen::Matrix2d EkfSlam::LandmarkCovariance(int i) const {
+  return P_.block<2, 2>(i, i).selfadjointView<Eigen::Lower>();
+}
+
+Eigen::MatrixX3d EkfSlam::RobotColumns() const {
+  const int n = dimension();
+  Eigen::MatrixX3d columns(n, 3);
+  columns.topRows<3>() = RobotCovariance();
+  columns.bottomRows(n - 3) = P_.block(3, 0, n - 3, 3);
+  return columns;
+}
+
+Eigen::MatrixX2d EkfSlam::LandmarkColumns(int i) const {
+  // Above row i the columns are stored as rows i and i + 1 (left of the diagonal).
+  const int n = dimension();
+  Eigen::MatrixX2d columns(n, 2);
+  columns.topRows(i) = P_.block(i, 0, 2, i).transpose();
+  columns.middleRows<2>(i) = LandmarkCovariance(i);
+  columns.bottomRows(n - i - 2) = P_.block(i + 2, i, n - i - 2, 2);
+  return columns;
+}
 
 std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
   std::vector<LandmarkEstimate> out;
@@ -198,7 +222,7 @@ std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
   for (size_t k = 0; k < landmarks_.size(); ++k) {
     const int i = 3 + 2 * static_cast<int>(k);
     out.push_back({landmarks_[k].id, landmarks_[k].known_id, x_.segment<2>(i),
-                   P_.block<2, 2>(i, i), LandmarkStatus::kConfirmed, landmarks_[k].sightings});
+                   LandmarkCovariance(i), LandmarkStatus::kConfirmed, landmarks_[k].sightings});
   }
   return out;
 }

@@ -14,7 +14,9 @@ namespace rsp::core {
 
 // EKF SLAM (Dissanayake et al. 2001) over the state x = (x_r, y_r, theta_r, l1x, l1y, ...).
 // Invariants: P is symmetric positive semi-definite, (3 + 2N) x (3 + 2N); theta_r is wrapped.
-// x_ and P_ keep spare capacity so adding a landmark costs O(N) amortised, not a reallocation.
+// Only P's lower triangle is stored and updated (the update touches it once, no mirror pass);
+// the strict upper part of P_ is unspecified. x_ and P_ keep spare capacity so adding a
+// landmark costs O(N) amortised, not a reallocation.
 class EkfSlam : public SlamFilter {
  public:
   EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
@@ -36,7 +38,7 @@ class EkfSlam : public SlamFilter {
 
   // The full state and covariance, for tests and diagnostics.
   Eigen::VectorXd state() const { return x_.head(dimension()); }
-  Eigen::MatrixXd covariance() const { return P_.topLeftCorner(dimension(), dimension()); }
+  Eigen::MatrixXd covariance() const;  // Symmetric, both triangles filled.
 
  private:
   struct Landmark {
@@ -49,6 +51,11 @@ class EkfSlam : public SlamFilter {
   int StateIndex(int64_t landmark_id) const;
   Pose2 robot() const { return Pose2::FromVector(x_.head<3>()); }
   void Reserve(int dimension);
+  // Symmetric views assembled from the lower triangle.
+  Eigen::Matrix3d RobotCovariance() const;
+  Eigen::Matrix2d LandmarkCovariance(int i) const;  // i: the landmark's state index.
+  Eigen::MatrixX3d RobotColumns() const;            // P(:, 0:3), n x 3.
+  Eigen::MatrixX2d LandmarkColumns(int i) const;    // P(:, i:i+2), n x 2.
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
