@@ -4,9 +4,9 @@ target_link_libraries(load_bench PRIVATE rsp_client)
 target_compile_definitions(load_bench PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>")
 rsp_set_warnings(load_bench)
 
-add_executable(filter_scaling_bench filter_scaling_bench.cc)
-target_link_libraries(filter_scaling_bench PRIVATE rsp_core)
-rsp_set_warnings(filter_scaling_bench)
+add_executable(case_study_two_bench case_study_two_bench.cc)
+target_link_libraries(case_study_two_bench PRIVATE rsp_core)
+rsp_set_warnings(case_study_two_bench)
 
 # Side by side with MRPT, when Debian's libmrpt-slam-dev is installed (./scripts/setup.sh --mrpt).
 find_package(mrpt-slam CONFIG QUIET)

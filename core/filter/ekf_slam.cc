@@ -182,6 +182,12 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
   return prediction;
 }
 
+size_t EkfSlam::memory_bytes() const {
+  // The covariance's capacity dominates: (3 + 2N)^2 doubles, up to 4x that after a doubling.
+  return sizeof(double) * (static_cast<size_t>(x_.size()) + static_cast<size_t>(P_.size())) +
+         landmarks_.capacity() * sizeof(Landmark) + 2 * slot_of_id_.size() * 32;
+}
+
 PoseEstimate EkfSlam::pose() const { return {robot(), RobotCovariance()}; }
 
 Eigen::MatrixXd EkfSlam::covariance() const {

@@ -34,6 +34,7 @@ class EkfSlam : public SlamFilter {
 
   PoseEstimate pose() const override;
   std::vector<LandmarkEstimate> landmarks() const override;
+  size_t memory_bytes() const override;
   int landmark_count() const override { return static_cast<int>(landmarks_.size()); }
 
   // The full state and covariance, for tests and diagnostics.

@@ -43,6 +43,7 @@ class FastSlam2 : public SlamFilter {
 
   PoseEstimate pose() const override { return {pose_.mean, pose_.covariance}; }
   std::vector<LandmarkEstimate> landmarks() const override { return catalog_.Estimates(); }
+  size_t memory_bytes() const override;
   int landmark_count() const override { return catalog_.size(); }
   std::optional<double> effective_sample_size() const override;
 

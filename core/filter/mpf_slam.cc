@@ -173,6 +173,12 @@ LandmarkPrediction MpfSlam::PredictObservation(int64_t landmark_id) const {
   return catalog_.Predict(pose_, landmark_id);
 }
 
+size_t MpfSlam::memory_bytes() const {
+  const size_t per_landmark =
+      options_.landmark_particles * (sizeof(Eigen::Vector2d) + sizeof(double)) + 160;
+  return poses_.size() * (sizeof(Pose2) + sizeof(double)) + landmark_filters_.size() * per_landmark;
+}
+
 std::optional<double> MpfSlam::effective_sample_size() const {
   return EffectiveSampleSize(pose_log_weights_);
 }

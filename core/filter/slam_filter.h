@@ -2,6 +2,7 @@
 #define RSP_CORE_FILTER_SLAM_FILTER_H_
 
 #include <Eigen/Core>
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <vector>
@@ -50,6 +51,10 @@ class SlamFilter : public LandmarkMapView {
   virtual PoseEstimate pose() const = 0;
   virtual std::vector<LandmarkEstimate> landmarks() const = 0;
   virtual int landmark_count() const = 0;
+
+  // Bytes the estimate holds (state, covariance or particles, landmark bookkeeping): what a
+  // session costs in memory. May walk the whole estimate; not for every step.
+  virtual size_t memory_bytes() const = 0;
 
   // Effective sample size of the pose particles (particle filters only).
   virtual std::optional<double> effective_sample_size() const { return std::nullopt; }

@@ -115,6 +115,7 @@ class SlamPipeline {
   const PipelineCounts& counts() const { return counts_; }
   const MapMaintenanceCounts& maintenance_counts() const { return stages_.maintenance->counts(); }
   const PipelineOptions& options() const { return options_; }
+  size_t filter_memory_bytes() const { return stages_.filter->memory_bytes(); }
   std::optional<double> effective_sample_size() const {
     return stages_.filter->effective_sample_size();
   }

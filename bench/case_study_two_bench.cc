@@ -59,11 +59,13 @@ World MakeWorld(int landmarks, int laps) {
 }
 
 struct Row {
-  double predict_ms = 0.0;  // Mean per odometry message.
+  double predict_ms = 0.0;  // Mean per odometry message (prediction stage).
+  double update_ms = 0.0;   // Mean per scan, the update stage alone.
   double scan_ms = 0.0;     // Mean per scan: extraction, association, update, maintenance.
   double cycle_ms = 0.0;    // One 10 Hz cycle: a scan and its ten odometry messages.
   int scans = 0;
   int landmarks = 0;
+  double memory_mb = 0.0;
 };
 
 Row Run(const World& world, Algorithm algorithm, const std::vector<sim::SimulationStep>& steps) {
@@ -100,34 +102,58 @@ Row Run(const World& world, Algorithm algorithm, const std::vector<sim::Simulati
   }
   Row row;
   // With scan_timing EXTRAPOLATE the scan's update runs inside AddScan; AddOdometry predicts.
-  row.predict_ms = std::chrono::duration<double, std::milli>(predict).count() / odometry;
+  const StageTimes& times = pipeline.stage_times();
+  row.predict_ms = 1e3 * times.prediction.mean_s();
+  row.update_ms = 1e3 * times.update.mean_s();
   row.scan_ms = std::chrono::duration<double, std::milli>(scan).count() / scans;
-  row.cycle_ms = row.scan_ms + row.predict_ms * odometry / scans;
+  row.cycle_ms = row.scan_ms + std::chrono::duration<double, std::milli>(predict).count() / scans;
   row.scans = scans;
-  row.landmarks = pipeline.Estimate().landmarks.size();
+  row.landmarks = static_cast<int>(pipeline.Estimate().landmarks.size());
+  row.memory_mb = pipeline.filter_memory_bytes() / 1e6;
   return row;
 }
 
 }  // namespace
 
+// Least-squares slope of log(cycle) against log(N).
+double LogLogSlope(const std::vector<std::pair<double, double>>& points) {
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const auto& [n, t] : points) {
+    const double x = std::log(n), y = std::log(t);
+    sx += x;
+    sy += y;
+    sxx += x * x;
+    sxy += x * y;
+  }
+  const double k = static_cast<double>(points.size());
+  return (k * sxy - sx * sy) / (k * sxx - sx * sx);
+}
+
 int main(int argc, char** argv) {
-  std::string sizes = "100,1000,10000", algorithms = "mpf,fastslam2";
-  int laps = 3;
+  std::string sizes = "10,30,100,300,1000,3000,5000,10000", algorithms = "ekf,mpf,fastslam2";
+  int laps = 1, ekf_max_n = 5000;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--sizes") sizes = argv[i + 1];
     else if (flag == "--algorithms") algorithms = argv[i + 1];
     else if (flag == "--laps") laps = std::atoi(argv[i + 1]);
+    else if (flag == "--ekf-max-n") ekf_max_n = std::atoi(argv[i + 1]);
     else {
-      std::fprintf(stderr, "usage: %s [--sizes 100,1000,10000] [--laps 3] [--algorithms mpf,fastslam2]\n", argv[0]);
+      std::fprintf(stderr,
+                   "usage: %s [--sizes 10,...,10000] [--laps 1] [--algorithms ekf,mpf,fastslam2] "
+                   "[--ekf-max-n 5000]\n",
+                   argv[0]);
       return 2;
     }
   }
-  std::printf("%-10s %8s %8s %7s %12s %12s %12s %8s\n", "algorithm", "N", "mapped", "scans",
-              "predict_ms", "scan_ms", "cycle_ms", "ratio");
+  std::printf("%-10s %7s %7s %6s %11s %11s %11s %11s %10s %7s\n", "algorithm", "N", "mapped",
+              "scans", "predict_ms", "update_ms", "scan_ms", "cycle_ms", "memory_MB", "ratio");
   std::map<std::string, double> first_cycle;
+  std::map<std::string, std::vector<std::pair<double, double>>> fit;
+  std::map<std::string, Row> at_ten;
   for (const std::string& size : Split(sizes)) {
-    const World world = MakeWorld(std::stoi(size), laps);
+    const int n = std::stoi(size);
+    const World world = MakeWorld(n, laps);
     sim::Simulator simulator(world.local, sim::SimulatorOptions{}, 7);
     std::vector<sim::SimulationStep> steps;
     for (sim::SimulationStep step; simulator.Next(&step);) steps.push_back(step);
@@ -137,12 +163,30 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "unknown algorithm %s\n", name.c_str());
         return 2;
       }
+      if (*algorithm == Algorithm::kEkf && n > ekf_max_n) continue;
       const Row row = Run(world, *algorithm, steps);
       if (!first_cycle.count(name)) first_cycle[name] = row.cycle_ms;
-      std::printf("%-10s %8s %8d %7d %12.4f %12.4f %12.4f %8.2f\n", name.c_str(), size.c_str(),
-                  row.landmarks, row.scans, row.predict_ms, row.scan_ms, row.cycle_ms,
-                  row.cycle_ms / first_cycle[name]);
+      fit[name].emplace_back(n, row.cycle_ms);
+      if (n == 10) at_ten[name] = row;
+      std::printf("%-10s %7d %7d %6d %11.4f %11.4f %11.4f %11.4f %10.2f %7.2f\n", name.c_str(), n,
+                  row.landmarks, row.scans, row.predict_ms, row.update_ms, row.scan_ms,
+                  row.cycle_ms, row.memory_mb, row.cycle_ms / first_cycle[name]);
       std::fflush(stdout);
+    }
+  }
+  std::printf("\nlog-log fit of cycle time against N (the paper: EKF 1.94, MPF 0.29)\n");
+  for (const auto& [name, points] : fit) {
+    if (points.size() >= 2) {
+      std::printf("  %-10s O(N^%.2f) over N = %.0f..%.0f\n", name.c_str(), LogLogSlope(points),
+                  points.front().first, points.back().first);
+    }
+  }
+  if (!at_ten.empty()) {
+    std::printf("\nFig. 16, mean time with 10 landmarks (paper, Pentium 4 3 GHz: EKF 0.31 / 1.08 ms, "
+                "MPF 0.26 / 2.5 ms)\n");
+    std::printf("  %-10s %12s %12s\n", "algorithm", "prediction", "update");
+    for (const auto& [name, row] : at_ten) {
+      std::printf("  %-10s %9.4f ms %9.4f ms\n", name.c_str(), row.predict_ms, row.update_ms);
     }
   }
   return 0;
