@@ -20,3 +20,7 @@ endif()
 add_executable(ekf_bound_bench ekf_bound_bench.cc)
 target_link_libraries(ekf_bound_bench PRIVATE rsp_core)
 rsp_set_warnings(ekf_bound_bench)
+
+add_executable(service_cost_bench service_cost_bench.cc)
+target_link_libraries(service_cost_bench PRIVATE rsp_client)
+rsp_set_warnings(service_cost_bench)
