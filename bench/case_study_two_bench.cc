@@ -176,10 +176,19 @@ int main(int argc, char** argv) {
   }
   std::printf("\nlog-log fit of cycle time against N (the paper: EKF 1.94, MPF 0.29)\n");
   for (const auto& [name, points] : fit) {
-    if (points.size() >= 2) {
-      std::printf("  %-10s O(N^%.2f) over N = %.0f..%.0f\n", name.c_str(), LogLogSlope(points),
-                  points.front().first, points.back().first);
+    if (points.size() < 2) continue;
+    std::printf("  %-10s O(N^%.2f) over N = %.0f..%.0f", name.c_str(), LogLogSlope(points),
+                points.front().first, points.back().first);
+    // Above N = 1000 fixed per-scan costs no longer hide the growth.
+    std::vector<std::pair<double, double>> large;
+    for (const auto& point : points) {
+      if (point.first >= 1000) large.push_back(point);
     }
+    if (large.size() >= 2) {
+      std::printf(", O(N^%.2f) over N = %.0f..%.0f", LogLogSlope(large), large.front().first,
+                  large.back().first);
+    }
+    std::printf("\n");
   }
   if (!at_ten.empty()) {
     std::printf("\nFig. 16, mean time with 10 landmarks (paper, Pentium 4 3 GHz: EKF 0.31 / 1.08 ms, "

@@ -41,7 +41,8 @@ EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel>
 void EkfSlam::Reserve(int dimension) {
   const int capacity = static_cast<int>(x_.size());
   if (dimension <= capacity) return;
-  const int new_capacity = std::max(dimension, 2 * capacity);
+  // Growth by half: O(N) amortised per landmark, at most 2.25x the covariance in memory.
+  const int new_capacity = std::max(dimension, capacity + capacity / 2);
   const int n = capacity == 0 ? 0 : this->dimension();
   Eigen::VectorXd x = Eigen::VectorXd::Zero(new_capacity);
   Eigen::MatrixXd P = Eigen::MatrixXd::Zero(new_capacity, new_capacity);
@@ -183,7 +184,7 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
 }
 
 size_t EkfSlam::memory_bytes() const {
-  // The covariance's capacity dominates: (3 + 2N)^2 doubles, up to 4x that after a doubling.
+  // The covariance's capacity dominates: (3 + 2N)^2 doubles, up to 2.25x that after growing.
   return sizeof(double) * (static_cast<size_t>(x_.size()) + static_cast<size_t>(P_.size())) +
          landmarks_.capacity() * sizeof(Landmark) + 2 * slot_of_id_.size() * 32;
 }

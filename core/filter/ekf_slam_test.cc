@@ -154,18 +154,18 @@ TEST_F(EkfSlamTest, GrowingPastCapacityKeepsTheState) {
   ExpectSymmetricPositiveSemiDefinite();
 }
 
-TEST_F(EkfSlamTest, AddingLandmarksReallocatesOnlyWhenCapacityDoubles) {
+TEST_F(EkfSlamTest, AddingLandmarksReallocatesOnlyWhenCapacityGrowsByHalf) {
   // 1,000 landmarks: the covariance is reallocated (its capacity, hence memory, changes) about
-  // log2(2003 / 35) times, not once per landmark as in MRPT's EKF.
+  // log1.5(2003 / 35) = 10 times, not once per landmark as in MRPT's EKF.
   int reallocations = 0;
   for (int k = 0; k < 1000; ++k) {
     const size_t before = ekf_.memory_bytes();
     AddLandmarkAt({1.0 + 0.001 * k, 0.5});
     reallocations += ekf_.memory_bytes() > before + sizeof(double) * 4 * 1024;
   }
-  EXPECT_LE(reallocations, 7);
+  EXPECT_LE(reallocations, 11);
   EXPECT_GE(ekf_.memory_bytes(), sizeof(double) * 2003 * 2003);
-  EXPECT_LE(ekf_.memory_bytes(), 4 * sizeof(double) * 2003 * 2003 + (1 << 20));
+  EXPECT_LE(ekf_.memory_bytes(), 2.25 * sizeof(double) * 2003 * 2003 + (1 << 20));
 }
 
 TEST_F(EkfSlamTest, FindsLandmarksByKnownIdAndNearTheSensor) {
