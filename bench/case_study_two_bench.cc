@@ -131,17 +131,18 @@ double LogLogSlope(const std::vector<std::pair<double, double>>& points) {
 
 int main(int argc, char** argv) {
   std::string sizes = "10,30,100,300,1000,3000,5000,10000", algorithms = "ekf,mpf,fastslam2";
-  int laps = 1, ekf_max_n = 5000;
+  int laps = 1, ekf_max_n = 5000, repeats = 3;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--sizes") sizes = argv[i + 1];
     else if (flag == "--algorithms") algorithms = argv[i + 1];
     else if (flag == "--laps") laps = std::atoi(argv[i + 1]);
     else if (flag == "--ekf-max-n") ekf_max_n = std::atoi(argv[i + 1]);
+    else if (flag == "--repeats") repeats = std::atoi(argv[i + 1]);
     else {
       std::fprintf(stderr,
                    "usage: %s [--sizes 10,...,10000] [--laps 1] [--algorithms ekf,mpf,fastslam2] "
-                   "[--ekf-max-n 5000]\n",
+                   "[--ekf-max-n 5000] [--repeats 3]\n",
                    argv[0]);
       return 2;
     }
@@ -164,7 +165,12 @@ int main(int argc, char** argv) {
         return 2;
       }
       if (*algorithm == Algorithm::kEkf && n > ekf_max_n) continue;
-      const Row row = Run(world, *algorithm, steps);
+      // The fastest of `repeats` runs (this is a shared VM), but long runs only once.
+      Row row = Run(world, *algorithm, steps);
+      for (int r = 1; r < repeats && row.cycle_ms * row.scans < 5000.0; ++r) {
+        const Row again = Run(world, *algorithm, steps);
+        if (again.cycle_ms < row.cycle_ms) row = again;
+      }
       if (!first_cycle.count(name)) first_cycle[name] = row.cycle_ms;
       fit[name].emplace_back(n, row.cycle_ms);
       if (n == 10) at_ten[name] = row;

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Installs every build and test dependency of RSP from Debian packages.
 # Idempotent: when everything is already installed it prints one line and exits.
+#   --mrpt   also MRPT's SLAM library, for bench/mrpt_compare_bench only (about 250 packages;
+#            never needed by the service, the tests or CI)
 set -euo pipefail
 
 packages=(
@@ -11,6 +13,12 @@ packages=(
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
 )
+if [ "${1:-}" = "--mrpt" ]; then
+  packages+=(libmrpt-slam-dev)
+elif [ -n "${1:-}" ]; then
+  echo "usage: $0 [--mrpt]" >&2
+  exit 2
+fi
 
 missing=()
 for package in "${packages[@]}"; do
