@@ -2,9 +2,13 @@
 // loopback with port 0 everywhere, checked against the simulator's ground truth.
 #include <gtest/gtest.h>
 
+#include <cstdio>
+#include <fstream>
+
 #include "clients/lib/rsp_client.h"
 #include "clients/player/bridge.h"
 #include "clients/player/player_client.h"
+#include "clients/player/player_log.h"
 #include "clients/player/player_sim_server.h"
 #include "server/api/config_file.h"
 #include "server/rsp_server.h"
@@ -30,6 +34,38 @@ Truth SimulatedTruth(const core::sim::Scenario& scenario, uint64_t seed) {
     truth.scans += step.scan.has_value();
   }
   return truth;
+}
+
+// Writes the simulated robot's run as a Player writelog 0.3.0 file, laser geometry first.
+void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed, const std::string& path) {
+  auto source = player::MakeSimulatorSource(scenario, {}, seed);
+  std::ofstream out(path);
+  player::PlayerLogWriter writer(&out, "3.1.1-rsp-sim");
+  player::LogEntry geometry;
+  geometry.time = 1.7e9;
+  geometry.address.interface = player::kInterfaceLaser;
+  geometry.type = player::kResponseAck;
+  geometry.subtype = player::kRequestGetGeometry;
+  geometry.payload = source->geometry(player::kInterfaceLaser);
+  writer.Write(geometry);
+  player::SourceMessage message;
+  while (source->Next(&message)) {
+    player::LogEntry entry;
+    entry.time = 1.7e9 + message.time;
+    entry.address.interface = message.interface;
+    entry.type = player::kData;
+    entry.subtype = message.subtype;
+    if (message.interface == player::kInterfacePosition2d) {
+      player::Position2dState state;
+      ASSERT_TRUE(player::DecodePosition2dState(message.payload, &state).ok());
+      entry.payload = state;
+    } else {
+      player::LaserScanData scan;
+      ASSERT_TRUE(player::DecodeLaserScan(message.payload, &scan).ok());
+      entry.payload = scan;
+    }
+    writer.Write(entry);
+  }
 }
 
 class BridgeE2eTest : public ::testing::TestWithParam<bool> {
@@ -166,6 +202,83 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
   for (int k = 0; k < clean_map.landmarks_size(); ++k) {
     EXPECT_EQ(lossy_map.landmarks(k).SerializeAsString(), clean_map.landmarks(k).SerializeAsString());
   }
+}
+
+TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRate) {
+  // The same robot once through rsp-player-sim, once from its writelog file: the same map.
+  StartRobot(0.0);
+  player::BridgeReport live, fast, paced;
+  ASSERT_TRUE(player::RunBridge(Options("live", false), &live).ok());
+  const std::string path = ::testing::TempDir() + "/rsp_bridge_replay.log";
+  WriteSimulatedLog(scenario_, 3, path);
+  player::BridgeOptions options = Options("fast", false);
+  options.log_path = path;
+  options.log_speed = 0.0;
+  options.max_unacked = 64;  // Paced by the server's acknowledgements.
+  core::Status status = player::RunBridge(options, &fast);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(fast.odometry, live.odometry);
+  EXPECT_EQ(fast.scans, live.scans);
+  EXPECT_EQ(fast.scans_thinned, 0u);
+  EXPECT_EQ(fast.player_version, "3.1.1-rsp-sim");
+  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
+  pb::MapResponse live_map, fast_map;
+  ASSERT_TRUE(client.GetMap("live", &live_map).ok());
+  ASSERT_TRUE(client.GetMap("fast", &fast_map).ok());
+  EXPECT_EQ(fast_map.applied_messages(), live_map.applied_messages());
+  ASSERT_EQ(fast_map.landmarks_size(), live_map.landmarks_size());
+  for (int k = 0; k < live_map.landmarks_size(); ++k) {
+    EXPECT_NEAR(fast_map.landmarks(k).x(), live_map.landmarks(k).x(), 1e-4);  // Log: rounded text.
+    EXPECT_NEAR(fast_map.landmarks(k).y(), live_map.landmarks(k).y(), 1e-4);
+  }
+  // At 40x the recorded rate the replay takes at least its duration / 40.
+  options.session_id = "paced";
+  options.log_speed = 40.0;
+  status = player::RunBridge(options, &paced);
+  ASSERT_TRUE(status.ok()) << status.message();
+  std::printf("replay: %.1f s of robot time in %.2f s as fast as acked, %.2f s at 40x\n",
+              fast.robot_seconds, fast.wall_seconds, paced.wall_seconds);
+  EXPECT_GE(paced.wall_seconds, 0.95 * fast.robot_seconds / 40.0);
+  EXPECT_EQ(paced.odometry, live.odometry);
+  options.log_path = path + ".missing";
+  options.session_id = "missing";
+  status = player::RunBridge(options, &paced);
+  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find(".missing"), std::string::npos) << status.message();
+  std::remove(path.c_str());
+}
+
+TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost) {
+  // Real time at 4x (raw: ~100 KB/s, odometry alone ~30 KB/s framed) over a 60 KB/s link, with
+  // room for 300 messages:
+  // the bridge sends every odometry sample and thins the scans.
+  scenario_.laps = 1;
+  StartRobot(4.0);
+  std::unique_ptr<testing::LinkEmulator> link;
+  ASSERT_TRUE(testing::LinkEmulator::Start({0.002, 0.0, 60e3, 0.0, 1}, "127.0.0.1",
+                                           server_->port(), &link).ok());
+  player::BridgeOptions options = Options("thin", true);
+  options.server = "127.0.0.1:" + std::to_string(link->port());
+  options.max_unacked = 300;
+  player::BridgeReport report;
+  const core::Status status = player::RunBridge(options, &report);
+  ASSERT_TRUE(status.ok()) << status.message();
+  const Truth truth = SimulatedTruth(scenario_, 3);
+  std::printf("thinned %llu of %llu scans, %llu dropped by Player, %.1f s\n",
+              static_cast<unsigned long long>(report.scans_thinned),
+              static_cast<unsigned long long>(report.scans),
+              static_cast<unsigned long long>(report.player_dropped), report.wall_seconds);
+  EXPECT_GT(report.scans_thinned, report.scans / 4);
+  EXPECT_LT(report.scans_thinned, report.scans);
+  EXPECT_EQ(report.player_dropped, 0u);  // The bridge kept reading Player: nothing lost there.
+  EXPECT_EQ(report.odometry, truth.odometry);
+  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
+  pb::MapResponse map;
+  ASSERT_TRUE(client.GetMap("thin", &map).ok());
+  // Everything the bridge sent was applied: all odometry, the scans it did not thin.
+  EXPECT_EQ(map.applied_messages(), report.odometry + report.scans - report.scans_thinned);
+  EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
+                       map.pose().pose().y() - truth.final_pose.y), 0.1);
 }
 
 INSTANTIATE_TEST_SUITE_P(DataModes, BridgeE2eTest, ::testing::Values(false, true),

@@ -220,6 +220,11 @@ uint64_t SensorStreamer::acknowledged() const {
   return acknowledged_;
 }
 
+size_t SensorStreamer::unacknowledged() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return unacked_.size();
+}
+
 int SensorStreamer::reconnects() const { return reconnects_; }
 uint64_t SensorStreamer::bytes_sent() const { return bytes_sent_; }
 

@@ -77,6 +77,8 @@ class SensorStreamer {
   void BreakLink();
 
   uint64_t acknowledged() const;
+  size_t unacknowledged() const;  // Messages sent (or queued to resend) and not yet acked.
+  size_t max_unacknowledged() const { return options_.max_unacked; }
   int reconnects() const;
   uint64_t bytes_sent() const;
   std::vector<pb::Rejection> rejections() const;

@@ -2,9 +2,13 @@
 
 #include <chrono>
 #include <cmath>
+#include <fstream>
+#include <optional>
+#include <thread>
 
 #include "clients/lib/rsp_client.h"
 #include "clients/player/player_client.h"
+#include "clients/player/player_log.h"
 #include "core/sensor/cylinder_extractor.h"
 #include "server/api/conversion.h"
 
@@ -16,12 +20,125 @@ core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
   return {core::StatusCode::kUnavailable, what + ": " + status.error_message()};
 }
 
-}  // namespace
+// Every how many scans one is sent, given how full the unacknowledged buffer is (0: none); the
+// overflow policy stated in bridge.h.
+int ScanStride(size_t unacked, size_t limit) {
+  if (unacked >= limit) return 0;
+  if (4 * unacked >= 3 * limit) return 4;
+  if (2 * unacked >= limit) return 2;
+  return 1;
+}
 
-core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
-                       const std::function<void(const BridgeReport&)>& on_progress) {
-  const auto start = std::chrono::steady_clock::now();
-  *report = BridgeReport();
+// The session side of a run, whatever the input: creates or attaches to the session and
+// streams odometry and scans, stamped relative to the first whole second of the input's clock.
+class SessionSink {
+ public:
+  SessionSink(const BridgeOptions& options, BridgeReport* report)
+      : options_(options), report_(report) {}
+
+  // `laser_mount` (x, y, yaw of the laser on the robot) fills an unset mount of a created session.
+  core::Status Open(const std::optional<Geometry>& laser_mount) {
+    channel_ = clients::MakeChannel(options_.server);
+    report_->session_id = options_.session_id;
+    if (options_.create_session) {
+      rsp::v1::SessionConfig config = options_.config;
+      if (!config.laser().has_robot_t_sensor() && laser_mount) {
+        auto* mount = config.mutable_laser()->mutable_robot_t_sensor();
+        mount->set_x(laser_mount->pose[0]);
+        mount->set_y(laser_mount->pose[1]);
+        mount->set_theta(laser_mount->pose[5]);
+      }
+      clients::SlamClient client(channel_);
+      rsp::v1::Session session;
+      const core::Pose2 start_pose{options_.initial_x, options_.initial_y, options_.initial_theta};
+      RSP_RETURN_IF_ERROR(FromGrpc(
+          client.CreateSession(options_.session_id, config, start_pose, &session), "CreateSession"));
+      report_->session_id = session.session_id();
+    }
+    // Bandwidth mode extracts with exactly the session's own laser and extractor options.
+    if (options_.extract_on_robot) {
+      clients::SlamClient client(channel_);
+      rsp::v1::Session session;
+      RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report_->session_id, &session), "GetSession"));
+      core::PipelineOptions pipeline;
+      RSP_RETURN_IF_ERROR(api::FromProto(session.config(), &pipeline));
+      extractor_ = std::make_unique<core::CylinderExtractor>(pipeline.laser, pipeline.extractor);
+    }
+    clients::StreamerOptions streamer;
+    streamer.session_id = report_->session_id;
+    streamer.stream_id = options_.stream_id;
+    streamer.max_unacked = options_.max_unacked;
+    streamer_ = std::make_unique<clients::SensorStreamer>(channel_, streamer);
+    return core::Status::Ok();
+  }
+
+  core::Status Odometry(double timestamp, const Position2dState& state) {
+    const double time = RobotTime(timestamp);
+    ++report_->odometry;
+    return FromGrpc(
+        streamer_->Send(api::ToProto(0, core::OdometryPose{time, {state.x, state.y, state.yaw}})),
+        "StreamSensors");
+  }
+
+  // `thin`: apply the overflow policy (a real-time input); otherwise wait for the link.
+  core::Status Scan(double timestamp, const LaserScanData& data, bool thin) {
+    const double time = RobotTime(timestamp);
+    ++report_->scans;
+    if (thin) {
+      const int stride = ScanStride(streamer_->unacknowledged(), streamer_->max_unacknowledged());
+      if (stride == 0 || report_->scans % stride != 0) {
+        ++report_->scans_thinned;
+        return core::Status::Ok();
+      }
+    }
+    core::LaserScan scan;
+    scan.time = time;
+    scan.angle_min = data.min_angle;
+    scan.angle_increment = data.resolution;
+    scan.ranges.assign(data.ranges.begin(), data.ranges.end());
+    if (!extractor_) return FromGrpc(streamer_->Send(api::ToProto(0, scan)), "StreamSensors");
+    core::ObservationSet set;
+    if (!extractor_->Extract(scan, &set).ok()) {
+      ++report_->scans_rejected_locally;
+      return core::Status::Ok();
+    }
+    report_->observations += set.observations.size();
+    return FromGrpc(streamer_->Send(api::ToProto(0, set)), "StreamSensors");
+  }
+
+  void UpdateReport() {
+    report_->bytes_sent = streamer_->bytes_sent();
+    report_->robot_seconds = last_time_ - first_time_.value_or(last_time_);
+  }
+
+  core::Status Finish() {
+    RSP_RETURN_IF_ERROR(FromGrpc(streamer_->Finish(), "StreamSensors"));
+    UpdateReport();
+    report_->reconnects = streamer_->reconnects();
+    report_->rejected = streamer_->rejections().size();
+    return core::Status::Ok();
+  }
+
+ private:
+  double RobotTime(double timestamp) {
+    if (!time_base_) time_base_ = std::floor(timestamp);
+    const double time = timestamp - *time_base_;
+    if (!first_time_) first_time_ = time;
+    last_time_ = time;
+    return time;
+  }
+
+  const BridgeOptions& options_;
+  BridgeReport* report_;
+  std::shared_ptr<grpc::Channel> channel_;
+  std::unique_ptr<core::CylinderExtractor> extractor_;
+  std::unique_ptr<clients::SensorStreamer> streamer_;
+  std::optional<double> time_base_, first_time_;
+  double last_time_ = 0.0;
+};
+
+core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
+                           const std::function<void(const BridgeReport&)>& on_progress) {
   PlayerClient player;
   RSP_RETURN_IF_ERROR(player.Connect(options.player_host, options.player_port,
                                      std::chrono::milliseconds(options.player_timeout_ms)));
@@ -32,70 +149,22 @@ core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
   RSP_RETURN_IF_ERROR(player.Subscribe(kInterfaceLaser, options.laser_index, &driver));
   Geometry laser_geometry;
   RSP_RETURN_IF_ERROR(player.GetGeometry(kInterfaceLaser, options.laser_index, &laser_geometry));
+  SessionSink sink(options, report);
+  RSP_RETURN_IF_ERROR(sink.Open(laser_geometry));
 
-  auto channel = clients::MakeChannel(options.server);
-  report->session_id = options.session_id;
-  if (options.create_session) {
-    rsp::v1::SessionConfig config = options.config;
-    if (!config.laser().has_robot_t_sensor()) {
-      auto* mount = config.mutable_laser()->mutable_robot_t_sensor();
-      mount->set_x(laser_geometry.pose[0]);
-      mount->set_y(laser_geometry.pose[1]);
-      mount->set_theta(laser_geometry.pose[5]);
-    }
-    clients::SlamClient client(channel);
-    rsp::v1::Session session;
-    const core::Pose2 start_pose{options.initial_x, options.initial_y, options.initial_theta};
-    RSP_RETURN_IF_ERROR(FromGrpc(
-        client.CreateSession(options.session_id, config, start_pose, &session), "CreateSession"));
-    report->session_id = session.session_id();
-  }
-  // Bandwidth mode extracts with exactly the session's own laser and extractor options.
-  std::unique_ptr<core::CylinderExtractor> extractor;
-  if (options.extract_on_robot) {
-    clients::SlamClient client(channel);
-    rsp::v1::Session session;
-    RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report->session_id, &session), "GetSession"));
-    core::PipelineOptions pipeline;
-    RSP_RETURN_IF_ERROR(api::FromProto(session.config(), &pipeline));
-    extractor = std::make_unique<core::CylinderExtractor>(pipeline.laser, pipeline.extractor);
-  }
-  clients::SensorStreamer streamer(channel, {report->session_id, options.stream_id});
-
-  std::optional<double> time_base, first_time;
-  double last_time = 0.0;
   auto forward = [&](const PlayerMessage& message) -> core::Status {
     const MessageHeader& h = message.header;
-    if (!time_base) time_base = std::floor(h.timestamp);
-    const double time = h.timestamp - *time_base;
-    if (!first_time) first_time = time;
-    last_time = time;
     if (h.address.interface == kInterfacePosition2d && h.address.index == options.position2d_index &&
         h.subtype == kPosition2dDataState) {
       Position2dState state;
       RSP_RETURN_IF_ERROR(DecodePosition2dState(message.payload, &state));
-      ++report->odometry;
-      return FromGrpc(streamer.Send(api::ToProto(0, core::OdometryPose{time, {state.x, state.y, state.yaw}})),
-                      "StreamSensors");
+      return sink.Odometry(h.timestamp, state);
     }
     if (h.address.interface == kInterfaceLaser && h.address.index == options.laser_index &&
         (h.subtype == kLaserDataScan || h.subtype == kLaserDataScanPose)) {
       LaserScanData data;
       RSP_RETURN_IF_ERROR(DecodeLaserScan(message.payload, &data));
-      core::LaserScan scan;
-      scan.time = time;
-      scan.angle_min = data.min_angle;
-      scan.angle_increment = data.resolution;
-      scan.ranges.assign(data.ranges.begin(), data.ranges.end());
-      ++report->scans;
-      if (!extractor) return FromGrpc(streamer.Send(api::ToProto(0, scan)), "StreamSensors");
-      core::ObservationSet set;
-      if (!extractor->Extract(scan, &set).ok()) {
-        ++report->scans_rejected_locally;
-        return core::Status::Ok();
-      }
-      report->observations += set.observations.size();
-      return FromGrpc(streamer.Send(api::ToProto(0, set)), "StreamSensors");
+      return sink.Scan(h.timestamp, data, /*thin=*/true);
     }
     return core::Status::Ok();
   };
@@ -106,19 +175,85 @@ core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
     core::Status status = options.pull ? player.Pull(&round) : player.NextData(&round[0]);
     if (!status.ok()) break;
     for (const auto& message : round) RSP_RETURN_IF_ERROR(forward(message));
-    report->bytes_sent = streamer.bytes_sent();
+    sink.UpdateReport();
     report->player_dropped = player.dropped();
-    report->robot_seconds = last_time - first_time.value_or(last_time);
     if (on_progress) on_progress(*report);
   }
-  RSP_RETURN_IF_ERROR(FromGrpc(streamer.Finish(), "StreamSensors"));
-  report->bytes_sent = streamer.bytes_sent();
-  report->reconnects = streamer.reconnects();
-  report->rejected = streamer.rejections().size();
-  report->robot_seconds = last_time - first_time.value_or(last_time);
+  return sink.Finish();
+}
+
+core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
+                        const std::function<void(const BridgeReport&)>& on_progress) {
+  auto open = [&](std::ifstream* in) -> core::Status {
+    in->open(options.log_path);
+    if (!*in) return core::Status::InvalidArgument("cannot open log file " + options.log_path);
+    return core::Status::Ok();
+  };
+  // First pass: the laser's geometry, if the log has it before its first scan.
+  std::optional<Geometry> laser_mount;
+  {
+    std::ifstream in;
+    RSP_RETURN_IF_ERROR(open(&in));
+    PlayerLogReader reader(&in);
+    while (auto entry = reader.Next()) {
+      if (entry->address.interface != kInterfaceLaser || entry->address.index != options.laser_index) {
+        continue;
+      }
+      if (const auto* geometry = std::get_if<Geometry>(&entry->payload)) laser_mount = *geometry;
+      break;  // Geometry after the first scan would come too late for the session anyway.
+    }
+    RSP_RETURN_IF_ERROR(reader.status());
+  }
+  SessionSink sink(options, report);
+  RSP_RETURN_IF_ERROR(sink.Open(laser_mount));
+
+  std::ifstream in;
+  RSP_RETURN_IF_ERROR(open(&in));
+  PlayerLogReader reader(&in);
+  const auto wall_start = std::chrono::steady_clock::now();
+  std::optional<double> log_start;
+  const bool realtime = options.log_speed > 0.0;
+  while (auto entry = reader.Next()) {
+    if (!log_start) log_start = entry->time;
+    if (realtime) {
+      std::this_thread::sleep_until(
+          wall_start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                           std::chrono::duration<double>((entry->time - *log_start) /
+                                                         options.log_speed)));
+    }
+    const DeviceAddress& address = entry->address;
+    if (address.interface == kInterfacePosition2d && address.index == options.position2d_index) {
+      if (const auto* state = std::get_if<Position2dState>(&entry->payload)) {
+        RSP_RETURN_IF_ERROR(sink.Odometry(entry->time, *state));
+      }
+    } else if (address.interface == kInterfaceLaser && address.index == options.laser_index) {
+      if (const auto* scan = std::get_if<LaserScanData>(&entry->payload)) {
+        RSP_RETURN_IF_ERROR(sink.Scan(entry->time, *scan, realtime));
+      } else if (const auto* posed = std::get_if<LaserScanWithPose>(&entry->payload)) {
+        RSP_RETURN_IF_ERROR(sink.Scan(entry->time, posed->scan, realtime));
+      }
+    }
+    sink.UpdateReport();
+    if (on_progress) on_progress(*report);
+  }
+  RSP_RETURN_IF_ERROR(reader.status());
+  report->player_version = reader.player_version();
+  report->log_lines_skipped = reader.lines_skipped();
+  return sink.Finish();
+}
+
+}  // namespace
+
+core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
+                       const std::function<void(const BridgeReport&)>& on_progress) {
+  const auto start = std::chrono::steady_clock::now();
+  *report = BridgeReport();
+  const core::Status status = options.log_path.empty()
+                                  ? RunFromPlayer(options, report, on_progress)
+                                  : RunFromLog(options, report, on_progress);
   report->wall_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return core::Status::Ok();
+  return status;
 }
 
 }  // namespace rsp::player

@@ -27,6 +27,12 @@ struct BridgeOptions {
   // Bandwidth mode for slow links: extract cylinders here, with the session's laser and extractor
   // config, and send range-bearing observations instead of raw scans.
   bool extract_on_robot = false;
+  // A Player writelog 0.3.0 file instead of a Player server: replayed at `log_speed` times the
+  // recorded rate; 0: as fast as the server acknowledges.
+  std::string log_path;
+  double log_speed = 1.0;
+  // Unacknowledged messages the bridge may hold for the server; beyond it Send() waits.
+  size_t max_unacked = 20000;
 };
 
 struct BridgeReport {
@@ -42,12 +48,21 @@ struct BridgeReport {
   uint64_t rejected = 0;
   uint64_t observations = 0;     // Bandwidth mode: cylinders sent.
   uint64_t scans_rejected_locally = 0;  // Bandwidth mode: scans the extractor refused.
+  uint64_t scans_thinned = 0;    // Not sent: the link was backing up (see RunBridge).
+  int log_lines_skipped = 0;     // Log input: lines of interfaces the bridge does not use.
 };
 
 // Connects to a Player server, subscribes to position2d and laser, reads their geometry, and
 // streams odometric poses and raw scans (Player header timestamps, relative to the first whole
-// second) into an rsp-server session until the Player side ends. `on_progress` (optional) is
-// called after each Player round with the report so far.
+// second) into an rsp-server session until the Player side ends; or replays a Player log file
+// the same way. `on_progress` (optional) is called after each Player round (or log entry) with
+// the report so far.
+//
+// Overflow policy, for a link slower than the data: odometry is always sent (it is small and
+// dead reckoning needs every sample); scans are thinned while more than half of max_unacked
+// messages await acknowledgement: every 2nd scan is sent, every 4th above three quarters, none
+// at the limit; each one left out is counted in scans_thinned. Nothing is dropped once handed
+// to the streamer: it resends across reconnects until acknowledged.
 core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
                        const std::function<void(const BridgeReport&)>& on_progress = {});
 

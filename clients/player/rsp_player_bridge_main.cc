@@ -11,8 +11,11 @@
 namespace {
 
 constexpr char kUsage[] = R"(usage: rsp-player-bridge --server HOST:PORT --session ID [options]
-Subscribes to position2d and laser on a Player 2.x/3.x server and streams odometry and raw
-scans, with the Player timestamps, into an rsp-server session until the Player side ends.
+Subscribes to position2d and laser on a Player 2.x/3.x server (or reads a Player log file)
+and streams odometry and raw scans, with the Player timestamps, into an rsp-server session
+until the Player side (or the log) ends. On a link slower than the data, odometry is always
+sent and scans are thinned (every 2nd above half of --max-unacked waiting, every 4th above
+three quarters, none at the limit); the summary counts them.
 
   --player HOST:PORT     Player server (default 127.0.0.1:6665)
   --position2d N         position2d index (default 0)
@@ -24,6 +27,10 @@ scans, with the Player timestamps, into an rsp-server session until the Player s
                          send range-bearing observations instead of raw scans
   --initial-pose X,Y,TH  the robot's start pose for a created session (default 0,0,0)
   --player-timeout-ms N  a silent Player link longer than this ends the run (default 5000)
+  --log FILE             replay this Player writelog 0.3.0 file instead of a Player server
+  --log-speed X          log replay at X times the recorded rate (default 1); 0: as fast as
+                         the server acknowledges (no thinning)
+  --max-unacked N        messages held for the server until acknowledged (default 20000)
   --help                 this text
 )";
 
@@ -64,13 +71,18 @@ int main(int argc, char** argv) {
     if (flags.count("--position2d")) options.position2d_index = static_cast<uint16_t>(std::stoi(flags["--position2d"]));
     if (flags.count("--laser")) options.laser_index = static_cast<uint16_t>(std::stoi(flags["--laser"]));
     if (flags.count("--player-timeout-ms")) options.player_timeout_ms = std::stoi(flags["--player-timeout-ms"]);
+    if (flags.count("--log")) options.log_path = flags["--log"];
+    if (flags.count("--log-speed")) options.log_speed = std::stod(flags["--log-speed"]);
+    if (flags.count("--max-unacked")) options.max_unacked = std::stoul(flags["--max-unacked"]);
+    if (options.log_speed < 0.0 || options.max_unacked == 0) throw std::invalid_argument("range");
     if (flags.count("--initial-pose") &&
         std::sscanf(flags["--initial-pose"].c_str(), "%lf,%lf,%lf", &options.initial_x,
                     &options.initial_y, &options.initial_theta) != 3) {
       throw std::invalid_argument("--initial-pose");
     }
   } catch (const std::exception&) {
-    std::cerr << "rsp-player-bridge: bad --player, index, timeout or --initial-pose value\n";
+    std::cerr << "rsp-player-bridge: bad --player, index, timeout, --initial-pose, --log-speed or "
+                 "--max-unacked value\n";
     return 2;
   }
   if (flags.count("--config")) {
@@ -96,7 +108,7 @@ int main(int argc, char** argv) {
   }
   std::printf("rsp-player-bridge: Player %s -> session '%s' (%s): %llu odometry + %llu scans over "
               "%.1f s of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d "
-              "reconnects, %llu rejected, %llu dropped by the Player server\n",
+              "reconnects, %llu rejected, %llu dropped by the Player server, %llu scans thinned\n",
               report.player_version.c_str(), report.session_id.c_str(),
               options.extract_on_robot ? "observations extracted on the robot" : "raw scans",
               static_cast<unsigned long long>(report.odometry),
@@ -104,6 +116,7 @@ int main(int argc, char** argv) {
               report.wall_seconds, report.bytes_sent / 1e3,
               report.robot_seconds > 0 ? report.bytes_sent / 1e3 / report.robot_seconds : 0.0,
               report.reconnects, static_cast<unsigned long long>(report.rejected),
-              static_cast<unsigned long long>(report.player_dropped));
+              static_cast<unsigned long long>(report.player_dropped),
+              static_cast<unsigned long long>(report.scans_thinned));
   return 0;
 }
