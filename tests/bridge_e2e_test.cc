@@ -78,9 +78,11 @@ class BridgeE2eTest : public ::testing::TestWithParam<bool> {
     scenario_.laps = 2;
   }
 
-  void StartRobot(double speed) {
+  void StartRobot(double speed, bool one_robot = false) {
     player::PlayerSimOptions options;
     options.speed = speed;
+    options.one_robot = one_robot;
+    if (one_robot) options.start_delay_s = 0.02;  // Short outages: a reconnect is quick.
     ASSERT_TRUE(player::PlayerSimServer::Start(
                     options, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
                     .ok());
@@ -279,6 +281,43 @@ TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost
   EXPECT_EQ(map.applied_messages(), report.odometry + report.scans - report.scans_thinned);
   EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
                        map.pose().pose().y() - truth.final_pose.y), 0.1);
+}
+
+TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
+  // One robot (as a real Player server has), running at 4x real time behind a link cut every
+  // 2.5 s: the bridge reconnects, resubscribes and streams the rest of the run. What the robot
+  // sent while the link was down is lost; odometry poses are absolute, so a gap becomes one
+  // longer motion step.
+  scenario_.laps = 1;
+  StartRobot(4.0, /*one_robot=*/true);
+  std::unique_ptr<testing::LinkEmulator> link;
+  ASSERT_TRUE(testing::LinkEmulator::Start({0.0, 0.0, 0.0, 2.5, 3}, "127.0.0.1", robot_->port(),
+                                           &link).ok());
+  player::BridgeOptions options = Options("replugged", true);
+  options.player_port = link->port();
+  options.player_timeout_ms = 500;
+  options.player_reconnect_s = 1.5;
+  player::BridgeReport report;
+  const core::Status status = player::RunBridge(options, &report);
+  ASSERT_TRUE(status.ok()) << status.message();
+  const Truth truth = SimulatedTruth(scenario_, 3);
+  std::printf("%d cuts, %d Player reconnects, %llu of %llu odometry samples, %.1f s\n",
+              link->cuts(), report.player_reconnects,
+              static_cast<unsigned long long>(report.odometry),
+              static_cast<unsigned long long>(truth.odometry), report.wall_seconds);
+  EXPECT_GE(link->cuts(), 2);
+  EXPECT_GE(report.player_reconnects, 2);
+  EXPECT_LT(report.odometry, truth.odometry);
+  EXPECT_GT(report.odometry, truth.odometry / 2);
+  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
+  pb::MapResponse map;
+  ASSERT_TRUE(client.GetMap("replugged", &map).ok());
+  EXPECT_EQ(map.applied_messages(), report.odometry + report.scans);
+  int confirmed = 0;
+  for (const auto& landmark : map.landmarks()) confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
+  EXPECT_EQ(confirmed, 10);
+  EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
+                       map.pose().pose().y() - truth.final_pose.y), 0.05);
 }
 
 INSTANTIATE_TEST_SUITE_P(DataModes, BridgeE2eTest, ::testing::Values(false, true),

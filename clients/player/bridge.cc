@@ -9,6 +9,7 @@
 #include "clients/lib/rsp_client.h"
 #include "clients/player/player_client.h"
 #include "clients/player/player_log.h"
+#include "spdlog/spdlog.h"
 #include "core/sensor/cylinder_extractor.h"
 #include "server/api/conversion.h"
 
@@ -137,18 +138,53 @@ class SessionSink {
   double last_time_ = 0.0;
 };
 
+// Connects to Player, sets the data mode, subscribes to both devices, reads the laser geometry.
+core::Status ConnectPlayer(const BridgeOptions& options, PlayerClient* player,
+                           Geometry* laser_geometry) {
+  RSP_RETURN_IF_ERROR(player->Connect(options.player_host, options.player_port,
+                                      std::chrono::milliseconds(options.player_timeout_ms)));
+  RSP_RETURN_IF_ERROR(player->SetDataMode(options.pull ? kDataModePull : kDataModePush));
+  std::string driver;
+  RSP_RETURN_IF_ERROR(player->Subscribe(kInterfacePosition2d, options.position2d_index, &driver));
+  RSP_RETURN_IF_ERROR(player->Subscribe(kInterfaceLaser, options.laser_index, &driver));
+  return player->GetGeometry(kInterfaceLaser, options.laser_index, laser_geometry);
+}
+
+// After a lost link: retries ConnectPlayer with backoff until `deadline`.
+std::unique_ptr<PlayerClient> ReconnectPlayer(const BridgeOptions& options,
+                                              const Geometry& laser_geometry,
+                                              std::chrono::steady_clock::time_point deadline,
+                                              int* attempts) {
+  using Clock = std::chrono::steady_clock;
+  auto backoff = std::chrono::milliseconds(100);
+  *attempts = 0;
+  while (Clock::now() < deadline) {
+    std::this_thread::sleep_for(
+        std::min<Clock::duration>(backoff, std::max<Clock::duration>(deadline - Clock::now(), {})));
+    backoff = std::min(2 * backoff, std::chrono::milliseconds(1000));
+    ++*attempts;
+    auto player = std::make_unique<PlayerClient>();
+    Geometry geometry;
+    const core::Status status = ConnectPlayer(options, player.get(), &geometry);
+    if (!status.ok()) {
+      spdlog::debug("Player reconnect attempt {} failed: {}", *attempts, status.message());
+      continue;
+    }
+    if (geometry.pose != laser_geometry.pose) {
+      spdlog::warn("Player laser:{} geometry changed across the reconnect; the session keeps the "
+                   "mount it was created with", options.laser_index);
+    }
+    return player;
+  }
+  return nullptr;
+}
+
 core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
                            const std::function<void(const BridgeReport&)>& on_progress) {
-  PlayerClient player;
-  RSP_RETURN_IF_ERROR(player.Connect(options.player_host, options.player_port,
-                                     std::chrono::milliseconds(options.player_timeout_ms)));
-  report->player_version = player.server_version();
-  RSP_RETURN_IF_ERROR(player.SetDataMode(options.pull ? kDataModePull : kDataModePush));
-  std::string driver;
-  RSP_RETURN_IF_ERROR(player.Subscribe(kInterfacePosition2d, options.position2d_index, &driver));
-  RSP_RETURN_IF_ERROR(player.Subscribe(kInterfaceLaser, options.laser_index, &driver));
+  auto player = std::make_unique<PlayerClient>();
   Geometry laser_geometry;
-  RSP_RETURN_IF_ERROR(player.GetGeometry(kInterfaceLaser, options.laser_index, &laser_geometry));
+  RSP_RETURN_IF_ERROR(ConnectPlayer(options, player.get(), &laser_geometry));
+  report->player_version = player->server_version();
   SessionSink sink(options, report);
   RSP_RETURN_IF_ERROR(sink.Open(laser_geometry));
 
@@ -169,15 +205,43 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
     return core::Status::Ok();
   };
 
-  // Until the Player side ends (the connection closes or goes silent past the timeout).
+  // Until the Player side ends: the connection closes or goes silent past the timeout, and
+  // (with player_reconnect_s) no data comes back for that long, reconnected or not.
+  using Clock = std::chrono::steady_clock;
+  uint64_t dropped_before = 0;  // By earlier Player connections.
+  std::optional<Clock::time_point> lost_since;
   for (;;) {
     std::vector<PlayerMessage> round(1);
-    core::Status status = options.pull ? player.Pull(&round) : player.NextData(&round[0]);
-    if (!status.ok()) break;
-    for (const auto& message : round) RSP_RETURN_IF_ERROR(forward(message));
-    sink.UpdateReport();
-    report->player_dropped = player.dropped();
-    if (on_progress) on_progress(*report);
+    core::Status status = options.pull ? player->Pull(&round) : player->NextData(&round[0]);
+    if (status.ok()) {
+      if (lost_since && !round.empty()) {
+        lost_since.reset();
+        ++report->player_reconnects;
+      }
+      for (const auto& message : round) RSP_RETURN_IF_ERROR(forward(message));
+      sink.UpdateReport();
+      report->player_dropped = dropped_before + player->dropped();
+      if (on_progress) on_progress(*report);
+      continue;
+    }
+    if (options.player_reconnect_s <= 0.0) break;
+    if (!lost_since) {
+      lost_since = Clock::now();
+      spdlog::warn("Player link lost ({}); reconnecting for up to {:.1f} s", status.message(),
+                   options.player_reconnect_s);
+    }
+    dropped_before += player->dropped();
+    const auto deadline = *lost_since + std::chrono::duration_cast<Clock::duration>(
+                                            std::chrono::duration<double>(options.player_reconnect_s));
+    int attempts = 0;
+    player = ReconnectPlayer(options, laser_geometry, deadline, &attempts);
+    if (!player) {
+      spdlog::info("no Player data for {:.1f} s ({} reconnect attempts): the run ends",
+                   options.player_reconnect_s, attempts);
+      break;
+    }
+    spdlog::info("Player link back after {} attempt(s); resubscribed to position2d:{} and laser:{}",
+                 attempts, options.position2d_index, options.laser_index);
   }
   return sink.Finish();
 }

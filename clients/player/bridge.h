@@ -17,7 +17,10 @@ struct BridgeOptions {
   uint16_t position2d_index = 0;
   uint16_t laser_index = 0;
   bool pull = true;               // PULL like Player's own client; false: PUSH.
-  int player_timeout_ms = 5000;   // A silent Player link longer than this ends the run.
+  int player_timeout_ms = 5000;   // A silent Player link longer than this is lost.
+  // A lost Player link is retried (reconnect, data mode, subscriptions, geometry; backoff
+  // 0.1 s doubling to 1 s) for this long before the run ends; 0: the first loss ends it.
+  double player_reconnect_s = 0.0;
   std::string server;             // rsp-server HOST:PORT.
   std::string session_id;         // Session to create (with `config`) or to attach to.
   bool create_session = true;
@@ -45,6 +48,7 @@ struct BridgeReport {
   double robot_seconds = 0.0;  // Robot time covered.
   double wall_seconds = 0.0;
   int reconnects = 0;          // Of the rsp-server stream.
+  int player_reconnects = 0;   // Lost Player links re-established (resubscribed) with data again.
   uint64_t rejected = 0;
   uint64_t observations = 0;     // Bandwidth mode: cylinders sent.
   uint64_t scans_rejected_locally = 0;  // Bandwidth mode: scans the extractor refused.

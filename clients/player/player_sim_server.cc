@@ -8,6 +8,8 @@
 #include <condition_variable>
 #include <deque>
 #include <fstream>
+#include <mutex>
+#include <optional>
 
 #include "clients/player/player_log.h"
 #include "clients/player/xdr.h"
@@ -82,6 +84,32 @@ class SimulatorSource : public DataSource {
   double previous_time_ = 0.0;
 };
 
+}  // namespace
+
+// The one_robot run, read by successive connections: each Next is serialised, and the run's
+// clock starts with the first client's data and keeps going between clients.
+class PlayerSimServer::Robot : public DataSource {
+ public:
+  explicit Robot(std::unique_ptr<DataSource> source) : source_(std::move(source)) {}
+  bool Next(SourceMessage* message) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    return source_->Next(message);
+  }
+  Geometry geometry(uint16_t interface) const override { return source_->geometry(interface); }
+  std::chrono::steady_clock::time_point Start(std::chrono::steady_clock::time_point candidate) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!start_) start_ = candidate;
+    return *start_;
+  }
+
+ private:
+  std::mutex mutex_;
+  std::unique_ptr<DataSource> source_;
+  std::optional<std::chrono::steady_clock::time_point> start_;
+};
+
+namespace {
+
 class LogSource : public DataSource {
  public:
   std::vector<SourceMessage> messages;
@@ -138,9 +166,14 @@ core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>*
 // mutex_ guards the mode, subscriptions, PULL queue and flags; write_mutex_ the socket's writes.
 class PlayerSimServer::Connection {
  public:
-  Connection(tcp::socket socket, const PlayerSimOptions& options, std::unique_ptr<DataSource> source,
-             uint16_t port)
-      : socket_(std::move(socket)), options_(options), source_(std::move(source)), port_(port) {
+  // `robot` is the one_robot run (then also `source`), or null.
+  Connection(tcp::socket socket, const PlayerSimOptions& options, std::shared_ptr<DataSource> source,
+             std::shared_ptr<Robot> robot, uint16_t port)
+      : socket_(std::move(socket)),
+        options_(options),
+        source_(std::move(source)),
+        robot_(std::move(robot)),
+        port_(port) {
     const auto banner = MakeBanner(options_.version);
     boost::system::error_code error;
     boost::asio::write(socket_, boost::asio::buffer(banner), error);
@@ -269,10 +302,12 @@ class PlayerSimServer::Connection {
   void DataLoop() {
     std::unique_lock<std::mutex> lock(mutex_);
     changed_.wait(lock, [&] { return closed_ || laser_subscribed_ || position_subscribed_; });
-    const auto start = std::chrono::steady_clock::now() +
-                       std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                           std::chrono::duration<double>(options_.start_delay_s));
-    changed_.wait_until(lock, start, [&] { return closed_; });
+    const auto joined = std::chrono::steady_clock::now() +
+                        std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                            std::chrono::duration<double>(options_.start_delay_s));
+    changed_.wait_until(lock, joined, [&] { return closed_; });
+    // one_robot: the run's clock, which went on while no client was connected.
+    const auto start = robot_ ? robot_->Start(joined) : joined;
     SourceMessage message;
     while (!closed_) {
       lock.unlock();
@@ -282,6 +317,7 @@ class PlayerSimServer::Connection {
       if (options_.speed > 0.0) {
         const auto due = start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                      std::chrono::duration<double>(message.time / options_.speed));
+        if (robot_ && due < joined) continue;  // Sent while no client was connected: lost.
         changed_.wait_until(lock, due, [&] { return closed_; });
         if (closed_) break;
       }
@@ -309,7 +345,8 @@ class PlayerSimServer::Connection {
 
   tcp::socket socket_;
   const PlayerSimOptions options_;
-  std::unique_ptr<DataSource> source_;
+  std::shared_ptr<DataSource> source_;
+  std::shared_ptr<Robot> robot_;
   const uint16_t port_;
   std::mutex write_mutex_;
   uint32_t sequence_ = 0;
@@ -358,9 +395,11 @@ void PlayerSimServer::Accept() {
     acceptor_.accept(socket, error);
     if (error || stopping_) break;
     socket.set_option(tcp::no_delay(true), error);
-    auto connection = std::make_shared<Connection>(std::move(socket), options_, factory_(), port_);
     std::lock_guard<std::mutex> lock(mutex_);
-    connections_.push_back(std::move(connection));
+    if (options_.one_robot && !robot_) robot_ = std::make_shared<Robot>(factory_());
+    std::shared_ptr<DataSource> source = robot_ ? robot_ : std::shared_ptr<DataSource>(factory_());
+    connections_.push_back(
+        std::make_shared<Connection>(std::move(socket), options_, std::move(source), robot_, port_));
   }
 }
 

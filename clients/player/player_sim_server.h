@@ -50,13 +50,19 @@ struct PlayerSimOptions {
   double speed = 1.0;         // Multiple of real time; 0: as fast as the connection takes it.
   double epoch = 1.7e9;       // Header timestamps are epoch + robot time.
   bool close_at_end = true;   // Close a client's connection once its data has all been sent.
+  // One robot for all clients, like a real Player server: its run goes on in real time (at
+  // `speed`) from the first client's subscription, and a client that connects later gets it
+  // from there (what was due while no client was connected is lost); false: every client gets
+  // its own fresh run.
+  bool one_robot = false;
   // Data starts this long after a client's first subscription, so that a client subscribing to
   // several devices gets all of them from the start.
   double start_delay_s = 0.2;
   std::string version = "3.1.1-rsp-sim";
 };
 
-// Serves each client its own fresh run of a source, from the client's first subscription.
+// Serves each client its own fresh run of a source, from the client's first subscription, or
+// (one_robot) one run that successive clients continue.
 class PlayerSimServer {
  public:
   using SourceFactory = std::function<std::unique_ptr<DataSource>()>;
@@ -70,6 +76,7 @@ class PlayerSimServer {
 
  private:
   class Connection;
+  class Robot;
   PlayerSimServer(const PlayerSimOptions& options, SourceFactory factory);
   void Accept();
 
@@ -80,8 +87,9 @@ class PlayerSimServer {
   uint16_t port_ = 0;
   std::thread accept_thread_;
   std::atomic<bool> stopping_{false};
-  std::mutex mutex_;  // Guards connections_.
+  std::mutex mutex_;  // Guards connections_ and robot_.
   std::vector<std::shared_ptr<Connection>> connections_;
+  std::shared_ptr<Robot> robot_;  // The one_robot run.
 };
 
 }  // namespace rsp::player

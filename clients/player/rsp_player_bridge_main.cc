@@ -26,7 +26,9 @@ three quarters, none at the limit); the summary counts them.
   --extract              bandwidth mode: extract cylinders here (with the session's config) and
                          send range-bearing observations instead of raw scans
   --initial-pose X,Y,TH  the robot's start pose for a created session (default 0,0,0)
-  --player-timeout-ms N  a silent Player link longer than this ends the run (default 5000)
+  --player-timeout-ms N  a silent Player link longer than this is lost (default 5000)
+  --player-reconnect-s S a lost Player link is retried this long (backoff 0.1-1 s), then the
+                         run ends (default 0: the first loss ends it)
   --log FILE             replay this Player writelog 0.3.0 file instead of a Player server
   --log-speed X          log replay at X times the recorded rate (default 1); 0: as fast as
                          the server acknowledges (no thinning)
@@ -72,9 +74,14 @@ int main(int argc, char** argv) {
     if (flags.count("--laser")) options.laser_index = static_cast<uint16_t>(std::stoi(flags["--laser"]));
     if (flags.count("--player-timeout-ms")) options.player_timeout_ms = std::stoi(flags["--player-timeout-ms"]);
     if (flags.count("--log")) options.log_path = flags["--log"];
+    if (flags.count("--player-reconnect-s")) {
+      options.player_reconnect_s = std::stod(flags["--player-reconnect-s"]);
+    }
     if (flags.count("--log-speed")) options.log_speed = std::stod(flags["--log-speed"]);
     if (flags.count("--max-unacked")) options.max_unacked = std::stoul(flags["--max-unacked"]);
-    if (options.log_speed < 0.0 || options.max_unacked == 0) throw std::invalid_argument("range");
+    if (options.log_speed < 0.0 || options.max_unacked == 0 || options.player_reconnect_s < 0.0) {
+      throw std::invalid_argument("range");
+    }
     if (flags.count("--initial-pose") &&
         std::sscanf(flags["--initial-pose"].c_str(), "%lf,%lf,%lf", &options.initial_x,
                     &options.initial_y, &options.initial_theta) != 3) {
@@ -108,14 +115,16 @@ int main(int argc, char** argv) {
   }
   std::printf("rsp-player-bridge: Player %s -> session '%s' (%s): %llu odometry + %llu scans over "
               "%.1f s of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d "
-              "reconnects, %llu rejected, %llu dropped by the Player server, %llu scans thinned\n",
+              "reconnects (%d to Player), %llu rejected, %llu dropped by the Player server, %llu "
+              "scans thinned\n",
               report.player_version.c_str(), report.session_id.c_str(),
               options.extract_on_robot ? "observations extracted on the robot" : "raw scans",
               static_cast<unsigned long long>(report.odometry),
               static_cast<unsigned long long>(report.scans), report.robot_seconds,
               report.wall_seconds, report.bytes_sent / 1e3,
               report.robot_seconds > 0 ? report.bytes_sent / 1e3 / report.robot_seconds : 0.0,
-              report.reconnects, static_cast<unsigned long long>(report.rejected),
+              report.reconnects, report.player_reconnects,
+              static_cast<unsigned long long>(report.rejected),
               static_cast<unsigned long long>(report.player_dropped),
               static_cast<unsigned long long>(report.scans_thinned));
   return 0;

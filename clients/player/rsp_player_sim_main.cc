@@ -21,9 +21,12 @@ subscription, geometry requests) until SIGINT/SIGTERM.
   --laps N             override the scenario's laps
   --log FILE           replay a writelog 0.3.0 file instead of simulating
   --speed X            multiple of real time (default 1; 0: as fast as the client reads)
+  --one-robot          one run for all clients, going on in real time from the first: a
+                       client that reconnects gets it from there (a real robot's Player
+                       server); default: each client its own run
   --help               this text
-Each client gets its own run from the start, from its first subscription; its connection is
-closed when the data ends.
+Each client gets its own run from the start (or, --one-robot, the rest of the one run), from its
+first subscription; its connection is closed when the data ends.
 )";
 
 }  // namespace
@@ -39,6 +42,10 @@ int main(int argc, char** argv) {
       std::cout << kUsage;
       return 0;
     }
+    if (arg == "--one-robot") {
+      flags[arg] = "1";
+      continue;
+    }
     if (arg.rfind("--", 0) != 0 || i + 1 >= argc) {
       std::cerr << "rsp-player-sim: bad argument '" << arg << "'\n" << kUsage;
       return 2;
@@ -53,6 +60,7 @@ int main(int argc, char** argv) {
     options.host = listen.substr(0, listen.rfind(':'));
     options.port = static_cast<uint16_t>(std::stoi(listen.substr(listen.rfind(':') + 1)));
     options.speed = std::stod(flags["--speed"]);
+    options.one_robot = flags.count("--one-robot") > 0;
     seed = std::stoull(flags["--seed"]);
     if (flags.count("--laps")) laps = std::stoi(flags["--laps"]);
   } catch (const std::exception&) {
