@@ -206,6 +206,28 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
   }
 }
 
+TEST_F(BridgeE2eTest, ReadsTheLaserThroughTheRangerInterfaceToTheSameMap) {
+  StartRobot(0.0);
+  player::BridgeReport laser, ranger;
+  ASSERT_TRUE(player::RunBridge(Options("laser", false), &laser).ok());
+  player::BridgeOptions options = Options("ranger", false);
+  options.ranger = true;
+  const core::Status status = player::RunBridge(options, &ranger);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(ranger.scans, laser.scans);
+  EXPECT_EQ(ranger.odometry, laser.odometry);
+  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
+  pb::MapResponse laser_map, ranger_map;
+  ASSERT_TRUE(client.GetMap("laser", &laser_map).ok());
+  ASSERT_TRUE(client.GetMap("ranger", &ranger_map).ok());
+  // The same beams (float ranges carried as doubles), the same scan geometry and mount.
+  EXPECT_EQ(ranger_map.pose().SerializeAsString(), laser_map.pose().SerializeAsString());
+  ASSERT_EQ(ranger_map.landmarks_size(), laser_map.landmarks_size());
+  for (int k = 0; k < laser_map.landmarks_size(); ++k) {
+    EXPECT_EQ(ranger_map.landmarks(k).SerializeAsString(), laser_map.landmarks(k).SerializeAsString());
+  }
+}
+
 TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRate) {
   // The same robot once through rsp-player-sim, once from its writelog file: the same map.
   StartRobot(0.0);

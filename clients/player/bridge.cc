@@ -138,16 +138,28 @@ class SessionSink {
   double last_time_ = 0.0;
 };
 
-// Connects to Player, sets the data mode, subscribes to both devices, reads the laser geometry.
+uint16_t LaserInterface(const BridgeOptions& options) {
+  return options.ranger ? kInterfaceRanger : kInterfaceLaser;
+}
+
+// Connects to Player, sets the data mode, subscribes to both devices, reads the laser geometry
+// (and, for a ranger, its scan configuration).
 core::Status ConnectPlayer(const BridgeOptions& options, PlayerClient* player,
-                           Geometry* laser_geometry) {
+                           Geometry* laser_geometry, RangerConfig* ranger_config) {
   RSP_RETURN_IF_ERROR(player->Connect(options.player_host, options.player_port,
                                       std::chrono::milliseconds(options.player_timeout_ms)));
   RSP_RETURN_IF_ERROR(player->SetDataMode(options.pull ? kDataModePull : kDataModePush));
   std::string driver;
   RSP_RETURN_IF_ERROR(player->Subscribe(kInterfacePosition2d, options.position2d_index, &driver));
-  RSP_RETURN_IF_ERROR(player->Subscribe(kInterfaceLaser, options.laser_index, &driver));
-  return player->GetGeometry(kInterfaceLaser, options.laser_index, laser_geometry);
+  RSP_RETURN_IF_ERROR(player->Subscribe(LaserInterface(options), options.laser_index, &driver));
+  RSP_RETURN_IF_ERROR(player->GetGeometry(LaserInterface(options), options.laser_index, laser_geometry));
+  if (!options.ranger) return core::Status::Ok();
+  RSP_RETURN_IF_ERROR(player->GetRangerConfig(options.laser_index, ranger_config));
+  if (!(ranger_config->angular_res > 0.0)) {
+    return core::Status::FailedPrecondition("ranger:" + std::to_string(options.laser_index) +
+                                            " reports no angular resolution");
+  }
+  return core::Status::Ok();
 }
 
 // After a lost link: retries ConnectPlayer with backoff until `deadline`.
@@ -165,7 +177,8 @@ std::unique_ptr<PlayerClient> ReconnectPlayer(const BridgeOptions& options,
     ++*attempts;
     auto player = std::make_unique<PlayerClient>();
     Geometry geometry;
-    const core::Status status = ConnectPlayer(options, player.get(), &geometry);
+    RangerConfig config;
+    const core::Status status = ConnectPlayer(options, player.get(), &geometry, &config);
     if (!status.ok()) {
       spdlog::debug("Player reconnect attempt {} failed: {}", *attempts, status.message());
       continue;
@@ -183,7 +196,8 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
                            const std::function<void(const BridgeReport&)>& on_progress) {
   auto player = std::make_unique<PlayerClient>();
   Geometry laser_geometry;
-  RSP_RETURN_IF_ERROR(ConnectPlayer(options, player.get(), &laser_geometry));
+  RangerConfig ranger_config;
+  RSP_RETURN_IF_ERROR(ConnectPlayer(options, player.get(), &laser_geometry, &ranger_config));
   report->player_version = player->server_version();
   SessionSink sink(options, report);
   RSP_RETURN_IF_ERROR(sink.Open(laser_geometry));
@@ -200,6 +214,17 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
         (h.subtype == kLaserDataScan || h.subtype == kLaserDataScanPose)) {
       LaserScanData data;
       RSP_RETURN_IF_ERROR(DecodeLaserScan(message.payload, &data));
+      return sink.Scan(h.timestamp, data, /*thin=*/true);
+    }
+    if (options.ranger && h.address.interface == kInterfaceRanger &&
+        h.address.index == options.laser_index && h.subtype == kRangerDataRange) {
+      std::vector<double> ranges;
+      RSP_RETURN_IF_ERROR(DecodeRangerRanges(message.payload, &ranges));
+      LaserScanData data;
+      data.min_angle = static_cast<float>(ranger_config.min_angle);
+      data.resolution = static_cast<float>(ranger_config.angular_res);
+      data.max_range = static_cast<float>(ranger_config.max_range);
+      data.ranges.assign(ranges.begin(), ranges.end());
       return sink.Scan(h.timestamp, data, /*thin=*/true);
     }
     return core::Status::Ok();
@@ -240,8 +265,9 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
                    options.player_reconnect_s, attempts);
       break;
     }
-    spdlog::info("Player link back after {} attempt(s); resubscribed to position2d:{} and laser:{}",
-                 attempts, options.position2d_index, options.laser_index);
+    spdlog::info("Player link back after {} attempt(s); resubscribed to position2d:{} and {}:{}",
+                 attempts, options.position2d_index, options.ranger ? "ranger" : "laser",
+                 options.laser_index);
   }
   return sink.Finish();
 }

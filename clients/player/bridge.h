@@ -16,6 +16,7 @@ struct BridgeOptions {
   uint16_t player_port = 6665;
   uint16_t position2d_index = 0;
   uint16_t laser_index = 0;
+  bool ranger = false;            // Read the laser as ranger:laser_index (Player 3 drivers).
   bool pull = true;               // PULL like Player's own client; false: PUSH.
   int player_timeout_ms = 5000;   // A silent Player link longer than this is lost.
   // A lost Player link is retried (reconnect, data mode, subscriptions, geometry; backoff

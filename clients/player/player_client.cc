@@ -128,7 +128,14 @@ core::Status PlayerClient::Subscribe(uint16_t interface, uint16_t index, std::st
 core::Status PlayerClient::GetGeometry(uint16_t interface, uint16_t index, Geometry* geometry) {
   PlayerMessage reply;
   RSP_RETURN_IF_ERROR(Request(interface, index, kRequestGetGeometry, {}, &reply));
+  if (interface == kInterfaceRanger) return DecodeRangerGeometry(reply.payload, geometry);
   return DecodeGeometry(reply.payload, geometry);
+}
+
+core::Status PlayerClient::GetRangerConfig(uint16_t index, RangerConfig* config) {
+  PlayerMessage reply;
+  RSP_RETURN_IF_ERROR(Request(kInterfaceRanger, index, kRangerRequestGetConfig, {}, &reply));
+  return DecodeRangerConfig(reply.payload, config);
 }
 
 core::Status PlayerClient::Pull(std::vector<PlayerMessage>* data) {

@@ -33,6 +33,8 @@ class PlayerClient {
   // Subscribes (access open) to interface:index; `driver` gets the server's driver name.
   core::Status Subscribe(uint16_t interface, uint16_t index, std::string* driver);
   core::Status GetGeometry(uint16_t interface, uint16_t index, Geometry* geometry);
+  // The ranger's scan geometry (start angle, resolution, ranges), needed to read its data.
+  core::Status GetRangerConfig(uint16_t index, RangerConfig* config);
 
   // PULL mode: one round of data (RESP_ACK, the queued DATA messages, SYNCH).
   core::Status Pull(std::vector<PlayerMessage>* data);

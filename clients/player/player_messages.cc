@@ -137,6 +137,78 @@ core::Status DecodeLaserScan(const std::vector<uint8_t>& payload, LaserScanData*
   return core::Status::Ok();
 }
 
+std::vector<uint8_t> EncodeRangerRanges(const std::vector<double>& ranges) {
+  XdrWriter w;
+  w.U32(static_cast<uint32_t>(ranges.size()));
+  w.U32(static_cast<uint32_t>(ranges.size()));
+  for (const double range : ranges) w.F64(range);
+  return w.bytes();
+}
+
+core::Status DecodeRangerRanges(const std::vector<uint8_t>& payload, std::vector<double>* ranges) {
+  XdrReader r(payload.data(), payload.size());
+  uint32_t count = 0;
+  if (!ReadCount(&r, kMaxBeams, &count)) return Malformed("ranger ranges count");
+  ranges->resize(count);
+  for (double& range : *ranges) {
+    if (!r.F64(&range)) return Malformed("ranger data: fewer ranges than its count");
+  }
+  return core::Status::Ok();
+}
+
+std::vector<uint8_t> EncodeRangerConfig(const RangerConfig& c) {
+  XdrWriter w;
+  for (const double value :
+       {c.min_angle, c.max_angle, c.angular_res, c.min_range, c.max_range, c.range_res, c.frequency}) {
+    w.F64(value);
+  }
+  return w.bytes();
+}
+
+core::Status DecodeRangerConfig(const std::vector<uint8_t>& payload, RangerConfig* c) {
+  const bool with_min_range = payload.size() == 7 * 8;
+  if (!with_min_range && payload.size() != 6 * 8) {
+    return Malformed("ranger config (" + std::to_string(payload.size()) + " bytes, want 48 or 56)");
+  }
+  XdrReader r(payload.data(), payload.size());
+  *c = RangerConfig();
+  r.F64(&c->min_angle);
+  r.F64(&c->max_angle);
+  r.F64(&c->angular_res);
+  if (with_min_range) r.F64(&c->min_range);
+  r.F64(&c->max_range);
+  r.F64(&c->range_res);
+  r.F64(&c->frequency);
+  return core::Status::Ok();
+}
+
+std::vector<uint8_t> EncodeRangerGeometry(const Geometry& geometry) {
+  std::vector<uint8_t> bytes = EncodeGeometry(geometry);
+  XdrWriter counts;
+  for (int k = 0; k < 4; ++k) counts.U32(0);  // No element poses, no element sizes.
+  bytes.insert(bytes.end(), counts.bytes().begin(), counts.bytes().end());
+  return bytes;
+}
+
+core::Status DecodeRangerGeometry(const std::vector<uint8_t>& payload, Geometry* geometry) {
+  XdrReader r(payload.data(), payload.size());
+  for (double& value : geometry->pose) {
+    if (!r.F64(&value)) return Malformed("ranger geometry pose");
+  }
+  for (double& value : geometry->size) {
+    if (!r.F64(&value)) return Malformed("ranger geometry size");
+  }
+  for (const int doubles_each : {6, 3}) {  // element_poses, then element_sizes: skipped.
+    uint32_t count = 0;
+    if (!ReadCount(&r, kMaxBeams, &count)) return Malformed("ranger geometry element count");
+    for (uint32_t k = 0; k < count * doubles_each; ++k) {
+      double ignored = 0.0;
+      if (!r.F64(&ignored)) return Malformed("ranger geometry: fewer elements than their count");
+    }
+  }
+  return core::Status::Ok();
+}
+
 std::vector<uint8_t> EncodeGeometry(const Geometry& geometry) {
   XdrWriter w;
   for (const double value : geometry.pose) w.F64(value);

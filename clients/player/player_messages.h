@@ -44,7 +44,9 @@ constexpr uint8_t kSynchOverflow = 2;
 constexpr uint8_t kPosition2dDataState = 1;
 constexpr uint8_t kLaserDataScan = 1;
 constexpr uint8_t kLaserDataScanPose = 2;
-constexpr uint8_t kRequestGetGeometry = 1;  // position2d and laser alike.
+constexpr uint8_t kRequestGetGeometry = 1;  // position2d, laser and ranger alike.
+constexpr uint8_t kRangerDataRange = 1;
+constexpr uint8_t kRangerRequestGetConfig = 5;
 constexpr uint8_t kAccessOpen = 1;
 constexpr uint8_t kAccessClose = 2;
 
@@ -97,6 +99,22 @@ struct Geometry {
 };
 std::vector<uint8_t> EncodeGeometry(const Geometry& geometry);
 core::Status DecodeGeometry(const std::vector<uint8_t>& payload, Geometry* geometry);
+
+// ranger (Player 3, interface 62; libplayerinterface/interfaces/062_ranger.def). DATA_RANGE:
+// ranges_count, again, N doubles. REQ_GET_CONFIG reply: min_angle, max_angle, angular_res,
+// [min_range,] max_range, range_res, frequency as doubles: Player releases before min_range
+// was added send 6, later ones 7; both decode. REQ_GET_GEOM reply: the laser's pose and size,
+// then element_poses (count, again, 6 doubles each) and element_sizes (count, again, 3 each).
+struct RangerConfig {
+  double min_angle = 0.0, max_angle = 0.0, angular_res = 0.0;
+  double min_range = 0.0, max_range = 0.0, range_res = 0.0, frequency = 0.0;
+};
+std::vector<uint8_t> EncodeRangerRanges(const std::vector<double>& ranges);
+core::Status DecodeRangerRanges(const std::vector<uint8_t>& payload, std::vector<double>* ranges);
+std::vector<uint8_t> EncodeRangerConfig(const RangerConfig& config);  // The 7-double layout.
+core::Status DecodeRangerConfig(const std::vector<uint8_t>& payload, RangerConfig* config);
+std::vector<uint8_t> EncodeRangerGeometry(const Geometry& geometry);  // No element arrays.
+core::Status DecodeRangerGeometry(const std::vector<uint8_t>& payload, Geometry* geometry);
 
 // REQ_DEV: subscribe to (access 1) or leave (2) a device; the reply names the driver.
 struct DeviceRequest {

@@ -120,6 +120,65 @@ TEST(PlayerMessagesTest, GeometryRoundTripsIn72Bytes) {
   EXPECT_EQ(decoded.size, geometry.size);
 }
 
+TEST(PlayerMessagesTest, RangerRangesAreCountedDoubles) {
+  const std::vector<double> ranges = {0.5, 1.25, 7.75};
+  const std::vector<uint8_t> bytes = EncodeRangerRanges(ranges);
+  ASSERT_EQ(bytes.size(), 4u + 4u + 3u * 8u);  // ranges_count, again, then the doubles.
+  EXPECT_EQ(bytes[3], 3);
+  EXPECT_EQ(bytes[7], 3);
+  std::vector<double> decoded;
+  ASSERT_TRUE(DecodeRangerRanges(bytes, &decoded).ok());
+  EXPECT_EQ(decoded, ranges);
+  std::vector<uint8_t> truncated(bytes.begin(), bytes.end() - 8);
+  EXPECT_EQ(DecodeRangerRanges(truncated, &decoded).code(), core::StatusCode::kInvalidArgument);
+  std::vector<uint8_t> inconsistent = bytes;
+  inconsistent[7] = 2;  // The two counts disagree.
+  EXPECT_FALSE(DecodeRangerRanges(inconsistent, &decoded).ok());
+}
+
+TEST(PlayerMessagesTest, RangerConfigDecodesWithAndWithoutMinRange) {
+  const RangerConfig config{-1.5, 1.5, 0.01, 0.02, 5.6, 0.001, 10.0};
+  std::vector<uint8_t> seven = EncodeRangerConfig(config);
+  ASSERT_EQ(seven.size(), 56u);
+  RangerConfig decoded;
+  ASSERT_TRUE(DecodeRangerConfig(seven, &decoded).ok());
+  EXPECT_EQ(decoded.min_range, 0.02);
+  EXPECT_EQ(decoded.max_range, 5.6);
+  EXPECT_EQ(decoded.frequency, 10.0);
+  // Older Player: no min_range field, 6 doubles.
+  XdrWriter six;
+  for (const double value : {-1.5, 1.5, 0.01, 5.6, 0.001, 10.0}) six.F64(value);
+  ASSERT_TRUE(DecodeRangerConfig(six.bytes(), &decoded).ok());
+  EXPECT_EQ(decoded.min_range, 0.0);
+  EXPECT_EQ(decoded.max_range, 5.6);
+  EXPECT_EQ(decoded.angular_res, 0.01);
+  const core::Status bad = DecodeRangerConfig(std::vector<uint8_t>(40), &decoded);
+  EXPECT_NE(bad.message().find("40 bytes"), std::string::npos) << bad.message();
+}
+
+TEST(PlayerMessagesTest, RangerGeometrySkipsItsElementArrays) {
+  Geometry geometry;
+  geometry.pose = {0.1, -0.02, 0.2, 0.0, 0.0, 0.05};
+  geometry.size = {0.05, 0.05, 0.07};
+  XdrWriter w;
+  for (const double value : geometry.pose) w.F64(value);
+  for (const double value : geometry.size) w.F64(value);
+  w.U32(1);
+  w.U32(1);
+  for (int k = 0; k < 6; ++k) w.F64(0.5);  // One element pose.
+  w.U32(1);
+  w.U32(1);
+  for (int k = 0; k < 3; ++k) w.F64(0.25);  // One element size.
+  Geometry decoded;
+  ASSERT_TRUE(DecodeRangerGeometry(w.bytes(), &decoded).ok());
+  EXPECT_EQ(decoded.pose, geometry.pose);
+  EXPECT_EQ(decoded.size, geometry.size);
+  ASSERT_TRUE(DecodeRangerGeometry(EncodeRangerGeometry(geometry), &decoded).ok());
+  EXPECT_EQ(decoded.pose, geometry.pose);
+  std::vector<uint8_t> short_elements(w.bytes().begin(), w.bytes().end() - 8);
+  EXPECT_FALSE(DecodeRangerGeometry(short_elements, &decoded).ok());
+}
+
 TEST(PlayerMessagesTest, BannerIsCheckedByItsPrefixOnly) {
   const auto banner = MakeBanner("3.1.1-dev");
   std::string version;

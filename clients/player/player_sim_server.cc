@@ -51,6 +51,18 @@ class SimulatorSource : public DataSource {
     return geometry;
   }
 
+  RangerConfig ranger_config() const override {
+    const core::LaserOptions& laser = scenario_.laser;
+    RangerConfig config;
+    config.min_angle = -0.5 * laser.field_of_view_rad;
+    config.max_angle = 0.5 * laser.field_of_view_rad;
+    config.angular_res = laser.angular_resolution_rad;
+    config.min_range = laser.min_range_m;
+    config.max_range = scenario_.laser_physical_range_m;
+    config.frequency = 10.0;
+    return config;
+  }
+
  private:
   SourceMessage Scan(const core::LaserScan& scan) const {
     LaserScanData data;
@@ -96,6 +108,7 @@ class PlayerSimServer::Robot : public DataSource {
     return source_->Next(message);
   }
   Geometry geometry(uint16_t interface) const override { return source_->geometry(interface); }
+  RangerConfig ranger_config() const override { return source_->ranger_config(); }
   std::chrono::steady_clock::time_point Start(std::chrono::steady_clock::time_point candidate) {
     std::lock_guard<std::mutex> lock(mutex_);
     if (!start_) start_ = candidate;
@@ -114,6 +127,7 @@ class LogSource : public DataSource {
  public:
   std::vector<SourceMessage> messages;
   Geometry laser, base;
+  RangerConfig scan_config;  // From the first scan.
   size_t next = 0;
 
   bool Next(SourceMessage* message) override {
@@ -124,6 +138,7 @@ class LogSource : public DataSource {
   Geometry geometry(uint16_t interface) const override {
     return interface == kInterfaceLaser ? laser : base;
   }
+  RangerConfig ranger_config() const override { return scan_config; }
 };
 
 }  // namespace
@@ -154,6 +169,13 @@ core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>*
     } else if (auto* with_pose = std::get_if<LaserScanWithPose>(&entry->payload)) {
       message.subtype = kLaserDataScan;  // Served as a plain scan.
       message.payload = EncodeLaserScan(with_pose->scan);
+    }
+    if (message.interface == kInterfaceLaser && log->scan_config.angular_res == 0.0) {
+      LaserScanData first;
+      if (DecodeLaserScan(message.payload, &first).ok()) {
+        log->scan_config = {first.min_angle, first.max_angle, first.resolution, 0.0,
+                            first.max_range, 0.0, 10.0};
+      }
     }
     log->messages.push_back(std::move(message));
   }
@@ -249,7 +271,8 @@ class PlayerSimServer::Connection {
       DeviceRequest device;
       const bool known = DecodeDeviceRequest(payload, &device).ok() && device.address.index == 0 &&
                          (device.address.interface == kInterfacePosition2d ||
-                          device.address.interface == kInterfaceLaser);
+                          device.address.interface == kInterfaceLaser ||
+                          device.address.interface == kInterfaceRanger);
       if (!known) {
         device.access = 3;  // Player's answer for a device it does not have.
         device.driver_name.clear();
@@ -290,18 +313,34 @@ class PlayerSimServer::Connection {
     } else if ((interface == kInterfacePosition2d || interface == kInterfaceLaser) &&
                subtype == kRequestGetGeometry) {
       Write(kResponseAck, interface, subtype, EncodeGeometry(source_->geometry(interface)), Now());
+    } else if (interface == kInterfaceRanger && subtype == kRequestGetGeometry) {
+      Write(kResponseAck, interface, subtype,
+            EncodeRangerGeometry(source_->geometry(kInterfaceLaser)), Now());
+    } else if (interface == kInterfaceRanger && subtype == kRangerRequestGetConfig) {
+      Write(kResponseAck, interface, subtype, EncodeRangerConfig(source_->ranger_config()), Now());
     } else {
       Write(kResponseNack, interface, subtype, {}, Now());
     }
   }
 
   bool& Subscribed(uint16_t interface) {
+    if (interface == kInterfaceRanger) return ranger_subscribed_;
     return interface == kInterfaceLaser ? laser_subscribed_ : position_subscribed_;
+  }
+
+  // A laser scan as ranger DATA_RANGE (the same beams, as doubles).
+  static SourceMessage AsRanger(const SourceMessage& laser) {
+    LaserScanData scan;
+    std::vector<double> ranges;
+    if (DecodeLaserScan(laser.payload, &scan).ok()) ranges.assign(scan.ranges.begin(), scan.ranges.end());
+    return {laser.time, kInterfaceRanger, kRangerDataRange, EncodeRangerRanges(ranges)};
   }
 
   void DataLoop() {
     std::unique_lock<std::mutex> lock(mutex_);
-    changed_.wait(lock, [&] { return closed_ || laser_subscribed_ || position_subscribed_; });
+    changed_.wait(lock, [&] {
+      return closed_ || laser_subscribed_ || position_subscribed_ || ranger_subscribed_;
+    });
     const auto joined = std::chrono::steady_clock::now() +
                         std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                             std::chrono::duration<double>(options_.start_delay_s));
@@ -321,19 +360,24 @@ class PlayerSimServer::Connection {
         changed_.wait_until(lock, due, [&] { return closed_; });
         if (closed_) break;
       }
-      if (!Subscribed(message.interface)) continue;
-      if (mode_ == kDataModePull) {
-        if (queue_.size() < kMaxQueued) {
-          queue_.push_back(std::move(message));
-        } else {
-          ++dropped_;
+      std::vector<SourceMessage> outgoing;
+      if (message.interface == kInterfaceLaser && ranger_subscribed_) outgoing.push_back(AsRanger(message));
+      if (Subscribed(message.interface)) outgoing.push_back(std::move(message));
+      bool written = true;
+      for (auto& out : outgoing) {
+        if (mode_ == kDataModePull) {
+          if (queue_.size() < kMaxQueued) {
+            queue_.push_back(std::move(out));
+          } else {
+            ++dropped_;
+          }
+          continue;
         }
-        continue;
+        lock.unlock();
+        written = Write(kData, out.interface, out.subtype, out.payload, options_.epoch + out.time);
+        lock.lock();
+        if (!written) break;
       }
-      lock.unlock();
-      const bool written =
-          Write(kData, message.interface, message.subtype, message.payload, options_.epoch + message.time);
-      lock.lock();
       if (!written) break;
     }
     if (!options_.close_at_end || closed_) return;
@@ -355,6 +399,7 @@ class PlayerSimServer::Connection {
   uint8_t mode_ = kDataModePush;
   bool laser_subscribed_ = false;
   bool position_subscribed_ = false;
+  bool ranger_subscribed_ = false;
   std::deque<SourceMessage> queue_;
   uint32_t dropped_ = 0;
   bool delivering_ = false;  // A PULL round is being written.

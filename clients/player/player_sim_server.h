@@ -16,8 +16,9 @@
 #include "core/sim/simulator.h"
 
 // A Player-protocol server for tests and the demo, written from ../shared/player/PROTOCOL.md
-// (Player itself is not packaged for Debian): a robot with position2d:0 and laser:0 whose data
-// come from the RSP simulator or a writelog file.
+// (Player itself is not packaged for Debian): a robot with position2d:0 and laser:0 (also served
+// as ranger:0, as Player 3's laser drivers do) whose data come from the RSP simulator or a
+// writelog file.
 namespace rsp::player {
 
 // One data message a source produces, at robot time `time` (seconds from the start).
@@ -33,6 +34,8 @@ class DataSource {
   virtual ~DataSource() = default;
   virtual bool Next(SourceMessage* message) = 0;  // false at the end.
   virtual Geometry geometry(uint16_t interface) const = 0;
+  // The laser's scan geometry, for clients that read it as a Player 3 ranger.
+  virtual RangerConfig ranger_config() const = 0;
 };
 
 // The simulated robot: position2d DATA_STATE at the odometry rate (the odometric pose), laser

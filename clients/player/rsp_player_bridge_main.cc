@@ -20,6 +20,7 @@ three quarters, none at the limit); the summary counts them.
   --player HOST:PORT     Player server (default 127.0.0.1:6665)
   --position2d N         position2d index (default 0)
   --laser N              laser index (default 0)
+  --ranger               read the laser through Player 3's ranger interface (ranger:N)
   --mode pull|push       Player data mode (default pull, as Player's own client)
   --config FILE          create the session from this config (text format or .json)
   --attach               stream into an existing session instead of creating one
@@ -46,7 +47,7 @@ int main(int argc, char** argv) {
       std::cout << kUsage;
       return 0;
     }
-    if (arg == "--attach" || arg == "--extract") {
+    if (arg == "--attach" || arg == "--extract" || arg == "--ranger") {
       flags[arg] = "1";
       continue;
     }
@@ -66,6 +67,7 @@ int main(int argc, char** argv) {
   options.create_session = !flags.count("--attach");
   options.pull = flags["--mode"] != "push";
   options.extract_on_robot = flags.count("--extract") > 0;
+  options.ranger = flags.count("--ranger") > 0;
   try {
     const std::string player = flags["--player"];
     options.player_host = player.substr(0, player.rfind(':'));
