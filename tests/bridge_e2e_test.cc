@@ -2,6 +2,7 @@
 // loopback with port 0 everywhere, checked against the simulator's ground truth.
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cstdio>
 #include <fstream>
 
@@ -115,8 +116,13 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
   if (pull) scenario_.laps = 1;
   StartRobot(pull ? 10.0 : 0.0);
   player::BridgeReport report;
-  const core::Status status = player::RunBridge(Options("bridged", pull), &report);
+  std::atomic<int> estimates{0};
+  const core::Status status = player::RunBridge(Options("bridged", pull), &report, {},
+                                                [&](const player::BridgeEstimate&) { ++estimates; });
   ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_GT(estimates, 10);  // The bridge watched its session's updates come back.
+  EXPECT_EQ(report.robot_geometry.size[0], 0.38);  // position2d geometry: the P3-DX footprint.
+  EXPECT_EQ(report.robot_geometry.size[1], 0.45);
   const Truth truth = SimulatedTruth(scenario_, 3);
   EXPECT_EQ(report.odometry, truth.odometry);
   EXPECT_EQ(report.scans, truth.scans);
@@ -142,6 +148,11 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
   EXPECT_EQ(confirmed, 10);
   EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
                        map.pose().pose().y() - truth.final_pose.y), 0.05);
+  // The last estimate the bridge got back is the session's final one.
+  EXPECT_EQ(report.estimate.applied_messages, map.applied_messages());
+  EXPECT_EQ(report.estimate.pose.x, map.pose().pose().x());
+  EXPECT_EQ(report.estimate.pose.y, map.pose().pose().y());
+  EXPECT_EQ(report.estimate.confirmed_landmarks, 10);
   std::printf("%s: %llu odometry + %llu scans, %.1f KB per robot second\n", pull ? "PULL" : "PUSH",
               static_cast<unsigned long long>(report.odometry),
               static_cast<unsigned long long>(report.scans),

@@ -34,8 +34,11 @@ int ScanStride(size_t unacked, size_t limit) {
 // streams odometry and scans, stamped relative to the first whole second of the input's clock.
 class SessionSink {
  public:
-  SessionSink(const BridgeOptions& options, BridgeReport* report)
-      : options_(options), report_(report) {}
+  SessionSink(const BridgeOptions& options, BridgeReport* report,
+              std::function<void(const BridgeEstimate&)> on_estimate)
+      : options_(options), report_(report), on_estimate_(std::move(on_estimate)) {}
+
+  ~SessionSink() { StopWatching(); }
 
   // `laser_mount` (x, y, yaw of the laser on the robot) fills an unset mount of a created session.
   core::Status Open(const std::optional<Geometry>& laser_mount) {
@@ -70,6 +73,7 @@ class SessionSink {
     streamer.stream_id = options_.stream_id;
     streamer.max_unacked = options_.max_unacked;
     streamer_ = std::make_unique<clients::SensorStreamer>(channel_, streamer);
+    if (on_estimate_) StartWatching();
     return core::Status::Ok();
   }
 
@@ -117,10 +121,50 @@ class SessionSink {
     UpdateReport();
     report_->reconnects = streamer_->reconnects();
     report_->rejected = streamer_->rejections().size();
+    StopWatching();
+    if (!on_estimate_) return core::Status::Ok();
+    // The watcher thins pose-only updates; the final estimate is one unary read.
+    clients::SlamClient client(channel_);
+    rsp::v1::MapResponse map;
+    RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(report_->session_id, &map), "GetMap"));
+    BridgeEstimate estimate;
+    estimate.robot_time = map.robot_time();
+    estimate.applied_messages = map.applied_messages();
+    estimate.pose = api::FromProto(map.pose()).pose;
+    for (const auto& landmark : map.landmarks()) {
+      (landmark.status() == rsp::v1::LANDMARK_CONFIRMED ? estimate.confirmed_landmarks
+                                                         : estimate.tentative_landmarks)++;
+    }
+    report_->estimate = estimate;
+    on_estimate_(estimate);
     return core::Status::Ok();
   }
 
  private:
+  void StartWatching() {
+    watcher_ = std::make_unique<clients::MapWatcher>(channel_, report_->session_id, 2.0);
+    watch_thread_ = std::thread([this] {
+      watcher_->Run([this](const rsp::v1::Update&, const clients::WatchedMap& map) {
+        BridgeEstimate estimate;
+        estimate.robot_time = map.robot_time;
+        estimate.applied_messages = map.applied_messages;
+        estimate.pose = map.pose.pose;
+        for (const auto& [id, landmark] : map.landmarks) {
+          (landmark.status == core::LandmarkStatus::kConfirmed ? estimate.confirmed_landmarks
+                                                               : estimate.tentative_landmarks)++;
+        }
+        on_estimate_(estimate);
+      });
+    });
+  }
+
+  void StopWatching() {
+    if (!watcher_) return;
+    watcher_->Cancel();
+    if (watch_thread_.joinable()) watch_thread_.join();
+    watcher_.reset();
+  }
+
   double RobotTime(double timestamp) {
     if (!time_base_) time_base_ = std::floor(timestamp);
     const double time = timestamp - *time_base_;
@@ -136,6 +180,9 @@ class SessionSink {
   std::unique_ptr<clients::SensorStreamer> streamer_;
   std::optional<double> time_base_, first_time_;
   double last_time_ = 0.0;
+  std::function<void(const BridgeEstimate&)> on_estimate_;
+  std::unique_ptr<clients::MapWatcher> watcher_;
+  std::thread watch_thread_;
 };
 
 uint16_t LaserInterface(const BridgeOptions& options) {
@@ -145,13 +192,16 @@ uint16_t LaserInterface(const BridgeOptions& options) {
 // Connects to Player, sets the data mode, subscribes to both devices, reads the laser geometry
 // (and, for a ranger, its scan configuration).
 core::Status ConnectPlayer(const BridgeOptions& options, PlayerClient* player,
-                           Geometry* laser_geometry, RangerConfig* ranger_config) {
+                           Geometry* laser_geometry, RangerConfig* ranger_config,
+                           Geometry* robot_geometry) {
   RSP_RETURN_IF_ERROR(player->Connect(options.player_host, options.player_port,
                                       std::chrono::milliseconds(options.player_timeout_ms)));
   RSP_RETURN_IF_ERROR(player->SetDataMode(options.pull ? kDataModePull : kDataModePush));
   std::string driver;
   RSP_RETURN_IF_ERROR(player->Subscribe(kInterfacePosition2d, options.position2d_index, &driver));
   RSP_RETURN_IF_ERROR(player->Subscribe(LaserInterface(options), options.laser_index, &driver));
+  RSP_RETURN_IF_ERROR(
+      player->GetGeometry(kInterfacePosition2d, options.position2d_index, robot_geometry));
   RSP_RETURN_IF_ERROR(player->GetGeometry(LaserInterface(options), options.laser_index, laser_geometry));
   if (!options.ranger) return core::Status::Ok();
   RSP_RETURN_IF_ERROR(player->GetRangerConfig(options.laser_index, ranger_config));
@@ -178,7 +228,8 @@ std::unique_ptr<PlayerClient> ReconnectPlayer(const BridgeOptions& options,
     auto player = std::make_unique<PlayerClient>();
     Geometry geometry;
     RangerConfig config;
-    const core::Status status = ConnectPlayer(options, player.get(), &geometry, &config);
+    Geometry robot;
+    const core::Status status = ConnectPlayer(options, player.get(), &geometry, &config, &robot);
     if (!status.ok()) {
       spdlog::debug("Player reconnect attempt {} failed: {}", *attempts, status.message());
       continue;
@@ -193,13 +244,15 @@ std::unique_ptr<PlayerClient> ReconnectPlayer(const BridgeOptions& options,
 }
 
 core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
-                           const std::function<void(const BridgeReport&)>& on_progress) {
+                           const std::function<void(const BridgeReport&)>& on_progress,
+                           const std::function<void(const BridgeEstimate&)>& on_estimate) {
   auto player = std::make_unique<PlayerClient>();
   Geometry laser_geometry;
   RangerConfig ranger_config;
-  RSP_RETURN_IF_ERROR(ConnectPlayer(options, player.get(), &laser_geometry, &ranger_config));
+  RSP_RETURN_IF_ERROR(ConnectPlayer(options, player.get(), &laser_geometry, &ranger_config,
+                                    &report->robot_geometry));
   report->player_version = player->server_version();
-  SessionSink sink(options, report);
+  SessionSink sink(options, report, on_estimate);
   RSP_RETURN_IF_ERROR(sink.Open(laser_geometry));
 
   auto forward = [&](const PlayerMessage& message) -> core::Status {
@@ -273,7 +326,8 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
 }
 
 core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
-                        const std::function<void(const BridgeReport&)>& on_progress) {
+                        const std::function<void(const BridgeReport&)>& on_progress,
+                        const std::function<void(const BridgeEstimate&)>& on_estimate) {
   auto open = [&](std::ifstream* in) -> core::Status {
     in->open(options.log_path);
     if (!*in) return core::Status::InvalidArgument("cannot open log file " + options.log_path);
@@ -294,7 +348,7 @@ core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
     }
     RSP_RETURN_IF_ERROR(reader.status());
   }
-  SessionSink sink(options, report);
+  SessionSink sink(options, report, on_estimate);
   RSP_RETURN_IF_ERROR(sink.Open(laser_mount));
 
   std::ifstream in;
@@ -335,12 +389,13 @@ core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
 }  // namespace
 
 core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
-                       const std::function<void(const BridgeReport&)>& on_progress) {
+                       const std::function<void(const BridgeReport&)>& on_progress,
+                       const std::function<void(const BridgeEstimate&)>& on_estimate) {
   const auto start = std::chrono::steady_clock::now();
   *report = BridgeReport();
   const core::Status status = options.log_path.empty()
-                                  ? RunFromPlayer(options, report, on_progress)
-                                  : RunFromLog(options, report, on_progress);
+                                  ? RunFromPlayer(options, report, on_progress, on_estimate)
+                                  : RunFromLog(options, report, on_progress, on_estimate);
   report->wall_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return status;

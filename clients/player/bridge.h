@@ -6,6 +6,7 @@
 #include <string>
 
 #include "core/common/pose2.h"
+#include "clients/player/player_messages.h"
 #include "core/common/status.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
@@ -39,6 +40,15 @@ struct BridgeOptions {
   size_t max_unacked = 20000;
 };
 
+// The session's estimate as the bridge gets it back (a Watch on its own session).
+struct BridgeEstimate {
+  double robot_time = 0.0;
+  uint64_t applied_messages = 0;
+  core::Pose2 pose;
+  int confirmed_landmarks = 0;
+  int tentative_landmarks = 0;
+};
+
 struct BridgeReport {
   std::string session_id;
   std::string player_version;
@@ -55,6 +65,8 @@ struct BridgeReport {
   uint64_t scans_rejected_locally = 0;  // Bandwidth mode: scans the extractor refused.
   uint64_t scans_thinned = 0;    // Not sent: the link was backing up (see RunBridge).
   int log_lines_skipped = 0;     // Log input: lines of interfaces the bridge does not use.
+  Geometry robot_geometry;       // position2d's (the robot's footprint in `size`).
+  BridgeEstimate estimate;       // With on_estimate: the session's final estimate.
 };
 
 // Connects to a Player server, subscribes to position2d and laser, reads their geometry, and
@@ -68,8 +80,12 @@ struct BridgeReport {
 // messages await acknowledgement: every 2nd scan is sent, every 4th above three quarters, none
 // at the limit; each one left out is counted in scans_thinned. Nothing is dropped once handed
 // to the streamer: it resends across reconnects until acknowledged.
+// `on_estimate` (optional) watches the session and is called with each pose and landmark
+// update it sends back (pose-only updates at most 2 per second), from the watcher's thread,
+// and last with the final estimate (read once the stream is all applied).
 core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
-                       const std::function<void(const BridgeReport&)>& on_progress = {});
+                       const std::function<void(const BridgeReport&)>& on_progress = {},
+                       const std::function<void(const BridgeEstimate&)>& on_estimate = {});
 
 }  // namespace rsp::player
 

@@ -3,6 +3,7 @@
 #include <cstdio>
 #include <iostream>
 #include <map>
+#include <mutex>
 #include <string>
 
 #include "clients/player/bridge.h"
@@ -102,15 +103,29 @@ int main(int argc, char** argv) {
     }
   }
   rsp::player::BridgeReport report;
-  double next_print = 0.0;
-  const auto status = rsp::player::RunBridge(options, &report, [&](const rsp::player::BridgeReport& r) {
+  double next_print = 0.0, next_estimate = 0.0;
+  std::mutex print_mutex;  // Progress (this thread) and estimates (the watcher's) both print.
+  const auto on_progress = [&](const rsp::player::BridgeReport& r) {
     if (r.robot_seconds < next_print) return;
     next_print = r.robot_seconds + 30.0;
+    std::lock_guard<std::mutex> lock(print_mutex);
     std::printf("rsp-player-bridge: robot t=%7.1f s, %llu odometry, %llu scans, %.1f KB sent\n",
                 r.robot_seconds, static_cast<unsigned long long>(r.odometry),
                 static_cast<unsigned long long>(r.scans), r.bytes_sent / 1e3);
     std::fflush(stdout);
-  });
+  };
+  // The session's estimate as it comes back, every 10 s of robot time.
+  const auto on_estimate = [&](const rsp::player::BridgeEstimate& e) {
+    if (e.robot_time < next_estimate) return;
+    next_estimate = e.robot_time + 10.0;
+    std::lock_guard<std::mutex> lock(print_mutex);
+    std::printf("rsp-player-bridge: estimate t=%7.1f s: pose (%.3f, %.3f, %.3f), %d landmarks "
+                "(+%d tentative)\n",
+                e.robot_time, e.pose.x, e.pose.y, e.pose.theta, e.confirmed_landmarks,
+                e.tentative_landmarks);
+    std::fflush(stdout);
+  };
+  const auto status = rsp::player::RunBridge(options, &report, on_progress, on_estimate);
   if (!status.ok()) {
     std::cerr << "rsp-player-bridge: " << status.message() << "\n";
     return 1;
@@ -129,5 +144,8 @@ int main(int argc, char** argv) {
               static_cast<unsigned long long>(report.rejected),
               static_cast<unsigned long long>(report.player_dropped),
               static_cast<unsigned long long>(report.scans_thinned));
+  std::printf("rsp-player-bridge: final estimate: pose (%.3f, %.3f, %.3f), %d landmarks\n",
+              report.estimate.pose.x, report.estimate.pose.y, report.estimate.pose.theta,
+              report.estimate.confirmed_landmarks);
   return 0;
 }
