@@ -50,7 +50,7 @@ for _ in $(seq 300); do grep -q "waiting for the robot" "$out/eval.txt" 2>/dev/n
 watch_pid=$!
 
 "$build/clients/player/rsp-player-bridge" --server "$server" --session "$session" --attach \
-  --player "$player" --mode push --player-timeout-ms 2000 | tail -n 1
+  --player "$player" --mode push --player-timeout-ms 2000 | tee "$out/bridge.log" | tail -n 2
 
 wait "$eval_pid"
 wait "$watch_pid" || true
@@ -61,4 +61,4 @@ tail -n 3 "$out/watch.log"
 echo
 echo "outputs: $out/case-study-one-ekf.json (figures), $out/case-study-one-ekf.csv (trajectories),"
 echo "         $out/case-study-one-ekf-map.csv (map), $out/watch.jsonl (every update the watcher saw),"
-echo "         $out/server.log, $out/player-sim.log"
+echo "         $out/server.log, $out/player-sim.log, $out/bridge.log"
