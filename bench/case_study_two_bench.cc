@@ -134,11 +134,16 @@ int main(int argc, char** argv) {
   int laps = 1, ekf_max_n = 5000, repeats = 3;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--sizes") sizes = argv[i + 1];
-    else if (flag == "--algorithms") algorithms = argv[i + 1];
-    else if (flag == "--laps") laps = std::atoi(argv[i + 1]);
-    else if (flag == "--ekf-max-n") ekf_max_n = std::atoi(argv[i + 1]);
-    else if (flag == "--repeats") repeats = std::atoi(argv[i + 1]);
+    if (flag == "--sizes")
+      sizes = argv[i + 1];
+    else if (flag == "--algorithms")
+      algorithms = argv[i + 1];
+    else if (flag == "--laps")
+      laps = std::atoi(argv[i + 1]);
+    else if (flag == "--ekf-max-n")
+      ekf_max_n = std::atoi(argv[i + 1]);
+    else if (flag == "--repeats")
+      repeats = std::atoi(argv[i + 1]);
     else {
       std::fprintf(stderr,
                    "usage: %s [--sizes 10,...,10000] [--laps 1] [--algorithms ekf,mpf,fastslam2] "
@@ -197,8 +202,9 @@ int main(int argc, char** argv) {
     std::printf("\n");
   }
   if (!at_ten.empty()) {
-    std::printf("\nFig. 16, mean time with 10 landmarks (paper, Pentium 4 3 GHz: EKF 0.31 / 1.08 ms, "
-                "MPF 0.26 / 2.5 ms)\n");
+    std::printf(
+        "\nFig. 16, mean time with 10 landmarks (paper, Pentium 4 3 GHz: EKF 0.31 / 1.08 ms, "
+        "MPF 0.26 / 2.5 ms)\n");
     std::printf("  %-10s %12s %12s\n", "algorithm", "prediction", "update");
     for (const auto& [name, row] : at_ten) {
       std::printf("  %-10s %9.4f ms %9.4f ms\n", name.c_str(), row.predict_ms, row.update_ms);

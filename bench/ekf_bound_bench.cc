@@ -87,11 +87,15 @@ int main(int argc, char** argv) {
   int observations = 10, repeats = 5;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--sizes") sizes = argv[i + 1];
-    else if (flag == "--observations") observations = std::atoi(argv[i + 1]);
-    else if (flag == "--repeats") repeats = std::atoi(argv[i + 1]);
+    if (flag == "--sizes")
+      sizes = argv[i + 1];
+    else if (flag == "--observations")
+      observations = std::atoi(argv[i + 1]);
+    else if (flag == "--repeats")
+      repeats = std::atoi(argv[i + 1]);
     else {
-      std::fprintf(stderr, "usage: %s [--sizes 1000,2000,3000] [--observations 10] [--repeats 5]\n", argv[0]);
+      std::fprintf(stderr, "usage: %s [--sizes 1000,2000,3000] [--observations 10] [--repeats 5]\n",
+                   argv[0]);
       return 2;
     }
   }

@@ -34,8 +34,10 @@ using Clock = std::chrono::steady_clock;
 constexpr double kRangeSigma = 0.01;
 constexpr double kBearingSigma = 0.5 * kPi / 180.0;
 constexpr double kViewRange = 5.0;
-constexpr int kOdometryPerStep = 10;                   // 100 Hz odometry, 10 Hz observations.
-constexpr double kHeadingSigma = 0.01 * kPi / 180.0;  // Per odometry sample.  // With posts every 2 m and a 180 deg view: ~10 in view.
+constexpr int kOdometryPerStep = 10;  // 100 Hz odometry, 10 Hz observations.
+constexpr double kHeadingSigma =
+    0.01 * kPi /
+    180.0;  // Per odometry sample.  // With posts every 2 m and a 180 deg view: ~10 in view.
 
 struct Sighting {
   double range, bearing;
@@ -64,7 +66,7 @@ Stream MakeStream(int n, int steps, uint64_t seed) {
     stream.landmarks.emplace_back(2.0 * (k % columns) + 1.0 + jitter(random),
                                   2.0 * (k / columns) + 1.0 + jitter(random));
   }
-  const Eigen::Vector2d center(columns, columns);  // Mid-world, between the rows.
+  const Eigen::Vector2d center(columns, columns);         // Mid-world, between the rows.
   const double radius = 3.0, step_angle = 0.05 / radius;  // 0.5 m/s at 10 Hz.
   Pose2 truth{center.x() + radius, center.y(), kPi / 2};
   Pose2 odometry = truth;
@@ -105,11 +107,12 @@ struct Result {
 Result RunRsp(const Stream& stream) {
   PipelineOptions options;
   options.association.mode = AssociationMode::kKnownId;
-  options.maintenance.promote_after_sightings = 1;   // Like MRPT: a new id joins at once.
+  options.maintenance.promote_after_sightings = 1;  // Like MRPT: a new id joins at once.
   options.maintenance.drop_confirmed_after_misses = 0;
-  options.laser.max_range_m = 1000.0;                // The first step sees the whole world.
+  options.laser.max_range_m = 1000.0;           // The first step sees the whole world.
   options.laser.field_of_view_rad = 2.0 * kPi;  // Only the view test uses these here.
-  options.laser.angular_resolution_rad = options.laser.field_of_view_rad / (options.laser.beam_count - 1);
+  options.laser.angular_resolution_rad =
+      options.laser.field_of_view_rad / (options.laser.beam_count - 1);
   options.laser.robot_T_sensor = {};
   options.max_observation_lag_s = 1.0;
   // The stream's own odometry noise: 1 % of distance, kHeadingSigma per 5 mm sample.
@@ -134,7 +137,8 @@ Result RunRsp(const Stream& stream) {
       RangeBearing z;
       z.range = sighting.range;
       z.bearing = sighting.bearing;
-      z.covariance = Eigen::Vector2d(kRangeSigma * kRangeSigma, kBearingSigma * kBearingSigma).asDiagonal();
+      z.covariance =
+          Eigen::Vector2d(kRangeSigma * kRangeSigma, kBearingSigma * kBearingSigma).asDiagonal();
       z.known_id = sighting.id;
       set.observations.push_back(z);
     }
@@ -215,7 +219,8 @@ Result RunMrpt(const Stream& stream, mrpt::bayes::TKFMethod method) {
     if (s > 0) {
       mrpt::poses::CPosePDFGaussian pose;
       slam.getCurrentRobotPose(pose);
-      const Pose2 world = stream.steps[0].truth.Compose({pose.mean.x(), pose.mean.y(), pose.mean.phi()});
+      const Pose2 world =
+          stream.steps[0].truth.Compose({pose.mean.x(), pose.mean.y(), pose.mean.phi()});
       result.mean_position_error_m += (world.translation() - step.truth.translation()).norm();
     }
   }
@@ -253,11 +258,16 @@ int main(int argc, char** argv) {
   int steps = 50, naive_max_n = 1000;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
-    if (flag == "--sizes") sizes = ParseSizes(argv[i + 1]);
-    else if (flag == "--steps") steps = std::atoi(argv[i + 1]);
-    else if (flag == "--naive-max-n") naive_max_n = std::atoi(argv[i + 1]);
+    if (flag == "--sizes")
+      sizes = ParseSizes(argv[i + 1]);
+    else if (flag == "--steps")
+      steps = std::atoi(argv[i + 1]);
+    else if (flag == "--naive-max-n")
+      naive_max_n = std::atoi(argv[i + 1]);
     else {
-      std::fprintf(stderr, "usage: %s [--sizes 100,200,400,800,1000] [--steps 50] [--naive-max-n N]\n", argv[0]);
+      std::fprintf(stderr,
+                   "usage: %s [--sizes 100,200,400,800,1000] [--steps 50] [--naive-max-n N]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -267,22 +277,24 @@ int main(int argc, char** argv) {
   for (const int n : sizes) {
     const Stream stream = MakeStream(n, steps, 17);
     double observations = 0.0;
-    for (size_t s = 1; s < stream.steps.size(); ++s) observations += stream.steps[s].sightings.size();
+    for (size_t s = 1; s < stream.steps.size(); ++s)
+      observations += stream.steps[s].sightings.size();
     observations /= static_cast<double>(steps);
     const Result rsp = RunRsp(stream);
     const Result davison = RunMrpt(stream, mrpt::bayes::kfEKFAlaDavison);
     const Result naive = n <= naive_max_n ? RunMrpt(stream, mrpt::bayes::kfEKFNaive) : Result{};
-    std::printf("%6d %5.1f | %10.3f %10.3f %10s | %10.4f %10.4f %10s | %9.1f %9s\n", n,
-                observations, rsp.ms_per_step, davison.ms_per_step,
-                naive.ran ? std::to_string(naive.ms_per_step).substr(0, 8).c_str() : "-",
-                rsp.mean_position_error_m, davison.mean_position_error_m,
-                naive.ran ? std::to_string(naive.mean_position_error_m).substr(0, 6).c_str() : "-",
-                davison.ms_per_step / rsp.ms_per_step,
-                naive.ran ? std::to_string(naive.ms_per_step / rsp.ms_per_step).substr(0, 6).c_str()
-                          : "-");
-    std::printf("%6s %5s   landmark rmse: rsp %.4f m, davison %.4f m%s\n", "", "", rsp.landmark_rmse_m,
-                davison.landmark_rmse_m,
-                naive.ran ? (", naive " + std::to_string(naive.landmark_rmse_m) + " m").c_str() : "");
+    std::printf(
+        "%6d %5.1f | %10.3f %10.3f %10s | %10.4f %10.4f %10s | %9.1f %9s\n", n, observations,
+        rsp.ms_per_step, davison.ms_per_step,
+        naive.ran ? std::to_string(naive.ms_per_step).substr(0, 8).c_str() : "-",
+        rsp.mean_position_error_m, davison.mean_position_error_m,
+        naive.ran ? std::to_string(naive.mean_position_error_m).substr(0, 6).c_str() : "-",
+        davison.ms_per_step / rsp.ms_per_step,
+        naive.ran ? std::to_string(naive.ms_per_step / rsp.ms_per_step).substr(0, 6).c_str() : "-");
+    std::printf(
+        "%6s %5s   landmark rmse: rsp %.4f m, davison %.4f m%s\n", "", "", rsp.landmark_rmse_m,
+        davison.landmark_rmse_m,
+        naive.ran ? (", naive " + std::to_string(naive.landmark_rmse_m) + " m").c_str() : "");
     std::fflush(stdout);
   }
   return 0;

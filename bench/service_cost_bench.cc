@@ -61,7 +61,8 @@ int main(int argc, char** argv) {
   }
   std::printf("bytes per message (protobuf, before gRPC framing):\n");
   std::printf("  odometry pose          %8.1f\n", double(odometry_bytes) / odometry);
-  std::printf("  raw scan (%d beams)   %8.1f\n", options.laser.beam_count, double(scan_bytes) / scans);
+  std::printf("  raw scan (%d beams)   %8.1f\n", options.laser.beam_count,
+              double(scan_bytes) / scans);
   std::printf("  extracted observations %8.1f  (%.1f cylinders per scan)\n",
               double(observation_bytes) / observation_sets, double(cylinders) / observation_sets);
   std::printf("  per robot second: raw %.1f KB, extracted %.1f KB\n",
@@ -110,7 +111,7 @@ int main(int argc, char** argv) {
   std::printf("  in-process pipeline   %8.2f us per message\n", 1e6 * local_s / n);
   std::printf("  through rsp-server    %8.2f us per message (streamed, acknowledged)\n",
               1e6 * remote_s / n);
-  std::printf("  service overhead      %8.2f us per message (%.1fx)\n", 1e6 * (remote_s - local_s) / n,
-              remote_s / local_s);
+  std::printf("  service overhead      %8.2f us per message (%.1fx)\n",
+              1e6 * (remote_s - local_s) / n, remote_s / local_s);
   return 0;
 }

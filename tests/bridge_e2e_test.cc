@@ -38,7 +38,8 @@ Truth SimulatedTruth(const core::sim::Scenario& scenario, uint64_t seed) {
 }
 
 // Writes the simulated robot's run as a Player writelog 0.3.0 file, laser geometry first.
-void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed, const std::string& path) {
+void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed,
+                       const std::string& path) {
   auto source = player::MakeSimulatorSource(scenario, {}, seed);
   std::ofstream out(path);
   player::PlayerLogWriter writer(&out, "3.1.1-rsp-sim");
@@ -84,9 +85,10 @@ class BridgeE2eTest : public ::testing::TestWithParam<bool> {
     options.speed = speed;
     options.one_robot = one_robot;
     if (one_robot) options.start_delay_s = 0.02;  // Short outages: a reconnect is quick.
-    ASSERT_TRUE(player::PlayerSimServer::Start(
-                    options, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
-                    .ok());
+    ASSERT_TRUE(
+        player::PlayerSimServer::Start(
+            options, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
+            .ok());
   }
 
   player::BridgeOptions Options(const std::string& session, bool pull) {
@@ -96,8 +98,10 @@ class BridgeE2eTest : public ::testing::TestWithParam<bool> {
     options.server = "127.0.0.1:" + std::to_string(server_->port());
     options.session_id = session;
     options.player_timeout_ms = 2000;
-    EXPECT_TRUE(api::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto",
-                                    &options.config).ok());
+    EXPECT_TRUE(
+        api::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto",
+                            &options.config)
+            .ok());
     options.config.mutable_laser()->clear_robot_t_sensor();  // Taken from Player's geometry.
     options.initial_x = scenario_.initial_pose.x;
     options.initial_y = scenario_.initial_pose.y;
@@ -117,8 +121,8 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
   StartRobot(pull ? 10.0 : 0.0);
   player::BridgeReport report;
   std::atomic<int> estimates{0};
-  const core::Status status = player::RunBridge(Options("bridged", pull), &report, {},
-                                                [&](const player::BridgeEstimate&) { ++estimates; });
+  const core::Status status = player::RunBridge(
+      Options("bridged", pull), &report, {}, [&](const player::BridgeEstimate&) { ++estimates; });
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_GT(estimates, 10);  // The bridge watched its session's updates come back.
   EXPECT_EQ(report.robot_geometry.size[0], 0.38);  // position2d geometry: the P3-DX footprint.
@@ -144,10 +148,12 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
     }
     EXPECT_LT(nearest, 0.05) << "post at " << cylinder.center.transpose();
   }
-  for (const auto& landmark : map.landmarks()) confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
+  for (const auto& landmark : map.landmarks())
+    confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
   EXPECT_EQ(confirmed, 10);
   EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
-                       map.pose().pose().y() - truth.final_pose.y), 0.05);
+                       map.pose().pose().y() - truth.final_pose.y),
+            0.05);
   // The last estimate the bridge got back is the session's final one.
   EXPECT_EQ(report.estimate.applied_messages, map.applied_messages());
   EXPECT_EQ(report.estimate.pose.x, map.pose().pose().x());
@@ -195,8 +201,9 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
   ASSERT_TRUE(player::RunBridge(Options("clean", false), &clean).ok());
   // 5 ms + up to 5 ms of latency, 1 MB/s, and every connection cut every 0.6 s.
   std::unique_ptr<testing::LinkEmulator> link;
-  ASSERT_TRUE(testing::LinkEmulator::Start({0.005, 0.005, 1e6, 0.6, 7}, "127.0.0.1",
-                                           server_->port(), &link).ok());
+  ASSERT_TRUE(
+      testing::LinkEmulator::Start({0.005, 0.005, 1e6, 0.6, 7}, "127.0.0.1", server_->port(), &link)
+          .ok());
   player::BridgeOptions options = Options("lossy", false);
   options.server = "127.0.0.1:" + std::to_string(link->port());
   const core::Status status = player::RunBridge(options, &lossy);
@@ -213,7 +220,8 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
   EXPECT_EQ(lossy_map.pose().SerializeAsString(), clean_map.pose().SerializeAsString());
   ASSERT_EQ(lossy_map.landmarks_size(), clean_map.landmarks_size());
   for (int k = 0; k < clean_map.landmarks_size(); ++k) {
-    EXPECT_EQ(lossy_map.landmarks(k).SerializeAsString(), clean_map.landmarks(k).SerializeAsString());
+    EXPECT_EQ(lossy_map.landmarks(k).SerializeAsString(),
+              clean_map.landmarks(k).SerializeAsString());
   }
 }
 
@@ -235,7 +243,8 @@ TEST_F(BridgeE2eTest, ReadsTheLaserThroughTheRangerInterfaceToTheSameMap) {
   EXPECT_EQ(ranger_map.pose().SerializeAsString(), laser_map.pose().SerializeAsString());
   ASSERT_EQ(ranger_map.landmarks_size(), laser_map.landmarks_size());
   for (int k = 0; k < laser_map.landmarks_size(); ++k) {
-    EXPECT_EQ(ranger_map.landmarks(k).SerializeAsString(), laser_map.landmarks(k).SerializeAsString());
+    EXPECT_EQ(ranger_map.landmarks(k).SerializeAsString(),
+              laser_map.landmarks(k).SerializeAsString());
   }
 }
 
@@ -290,8 +299,9 @@ TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost
   scenario_.laps = 1;
   StartRobot(4.0);
   std::unique_ptr<testing::LinkEmulator> link;
-  ASSERT_TRUE(testing::LinkEmulator::Start({0.002, 0.0, 60e3, 0.0, 1}, "127.0.0.1",
-                                           server_->port(), &link).ok());
+  ASSERT_TRUE(
+      testing::LinkEmulator::Start({0.002, 0.0, 60e3, 0.0, 1}, "127.0.0.1", server_->port(), &link)
+          .ok());
   player::BridgeOptions options = Options("thin", true);
   options.server = "127.0.0.1:" + std::to_string(link->port());
   options.max_unacked = 300;
@@ -313,7 +323,8 @@ TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost
   // Everything the bridge sent was applied: all odometry, the scans it did not thin.
   EXPECT_EQ(map.applied_messages(), report.odometry + report.scans - report.scans_thinned);
   EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
-                       map.pose().pose().y() - truth.final_pose.y), 0.1);
+                       map.pose().pose().y() - truth.final_pose.y),
+            0.1);
 }
 
 TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
@@ -324,8 +335,9 @@ TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
   scenario_.laps = 1;
   StartRobot(4.0, /*one_robot=*/true);
   std::unique_ptr<testing::LinkEmulator> link;
-  ASSERT_TRUE(testing::LinkEmulator::Start({0.0, 0.0, 0.0, 2.5, 3}, "127.0.0.1", robot_->port(),
-                                           &link).ok());
+  ASSERT_TRUE(
+      testing::LinkEmulator::Start({0.0, 0.0, 0.0, 2.5, 3}, "127.0.0.1", robot_->port(), &link)
+          .ok());
   player::BridgeOptions options = Options("replugged", true);
   options.player_port = link->port();
   options.player_timeout_ms = 500;
@@ -347,10 +359,12 @@ TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
   ASSERT_TRUE(client.GetMap("replugged", &map).ok());
   EXPECT_EQ(map.applied_messages(), report.odometry + report.scans);
   int confirmed = 0;
-  for (const auto& landmark : map.landmarks()) confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
+  for (const auto& landmark : map.landmarks())
+    confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
   EXPECT_EQ(confirmed, 10);
   EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
-                       map.pose().pose().y() - truth.final_pose.y), 0.05);
+                       map.pose().pose().y() - truth.final_pose.y),
+            0.05);
 }
 
 INSTANTIATE_TEST_SUITE_P(DataModes, BridgeE2eTest, ::testing::Values(false, true),
@@ -362,17 +376,21 @@ TEST(PlayerClientTest, ReportsAnAbsentServerAndAnUnknownDevice) {
   uint16_t closed_port = 0;
   {
     std::unique_ptr<player::PlayerSimServer> gone;
-    ASSERT_TRUE(player::PlayerSimServer::Start({}, [] { return nullptr; }, &gone).ok());
+    ASSERT_TRUE(player::PlayerSimServer::Start(
+                    {}, [] { return nullptr; }, &gone)
+                    .ok());
     closed_port = gone->port();
   }
-  const core::Status absent = client.Connect("127.0.0.1", closed_port, std::chrono::milliseconds(500));
+  const core::Status absent =
+      client.Connect("127.0.0.1", closed_port, std::chrono::milliseconds(500));
   EXPECT_EQ(absent.code(), core::StatusCode::kUnavailable);
   EXPECT_NE(absent.message().find(std::to_string(closed_port)), std::string::npos);
 
   std::unique_ptr<player::PlayerSimServer> robot;
-  ASSERT_TRUE(player::PlayerSimServer::Start(
-                  {}, [] { return player::MakeSimulatorSource(core::sim::CaseStudyOne(), {}, 1); }, &robot)
-                  .ok());
+  ASSERT_TRUE(
+      player::PlayerSimServer::Start(
+          {}, [] { return player::MakeSimulatorSource(core::sim::CaseStudyOne(), {}, 1); }, &robot)
+          .ok());
   ASSERT_TRUE(client.Connect("127.0.0.1", robot->port(), std::chrono::milliseconds(2000)).ok());
   std::string driver;
   EXPECT_EQ(client.Subscribe(player::kInterfaceLaser, 3, &driver).code(),
@@ -385,7 +403,8 @@ TEST(PlayerClientTest, ReportsAnAbsentServerAndAnUnknownDevice) {
   ASSERT_TRUE(client.SetDataMode(player::kDataModePull).ok());
   std::vector<player::PlayerMessage> round;
   ASSERT_TRUE(client.Pull(&round).ok());
-  for (const auto& message : round) EXPECT_EQ(message.header.address.interface, player::kInterfaceLaser);
+  for (const auto& message : round)
+    EXPECT_EQ(message.header.address.interface, player::kInterfaceLaser);
 }
 
 }  // namespace

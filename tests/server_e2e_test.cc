@@ -89,7 +89,8 @@ std::vector<pb::SensorMessage> SimulatedMessages(double seconds) {
   return messages;
 }
 
-void StreamAll(TestServer* server, const std::string& id, const std::vector<pb::SensorMessage>& messages,
+void StreamAll(TestServer* server, const std::string& id,
+               const std::vector<pb::SensorMessage>& messages,
                const std::string& stream_id = "robot") {
   SensorStreamer streamer(server->channel(), {id, stream_id});
   for (const auto& message : messages) ASSERT_TRUE(streamer.Send(message).ok());
@@ -136,9 +137,8 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
   core::ExperimentResult local, remote;
   ASSERT_TRUE(core::RunSimulatedExperiment(scenario, {}, pipeline, 4, &local).ok());
   clients::RemoteFacts facts;
-  const core::Status status =
-      clients::RunRemoteExperiment({server.address(), "same", false, false}, scenario, {}, pipeline,
-                                   4, &remote, &facts);
+  const core::Status status = clients::RunRemoteExperiment(
+      {server.address(), "same", false, false}, scenario, {}, pipeline, 4, &remote, &facts);
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(remote.trajectory.samples, local.trajectory.samples);
   EXPECT_EQ(remote.trajectory.mean_abs_error_m, local.trajectory.mean_abs_error_m);
@@ -148,7 +148,8 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
   EXPECT_EQ(remote.final_estimate.pose.pose.vector(), local.final_estimate.pose.pose.vector());
   ASSERT_EQ(remote.final_estimate.landmarks.size(), local.final_estimate.landmarks.size());
   for (size_t k = 0; k < local.final_estimate.landmarks.size(); ++k) {
-    EXPECT_EQ(remote.final_estimate.landmarks[k].position, local.final_estimate.landmarks[k].position);
+    EXPECT_EQ(remote.final_estimate.landmarks[k].position,
+              local.final_estimate.landmarks[k].position);
   }
   EXPECT_LE(remote.trajectory.max_abs_error_m, 0.05);
   EXPECT_EQ(facts.conflated_updates, 0u);
@@ -411,7 +412,8 @@ TEST(ServerE2eTest, ClientErrorsGetPreciseStatuses) {
   }
   {
     SensorStreamer streamer(server.channel(), {"nobody", "robot"});
-    EXPECT_EQ(streamer.Send(SimulatedMessages(0.05).front()).error_code(), grpc::StatusCode::NOT_FOUND);
+    EXPECT_EQ(streamer.Send(SimulatedMessages(0.05).front()).error_code(),
+              grpc::StatusCode::NOT_FOUND);
   }
   // An oversized scan (96 KB, over the 64 KiB limit here) is rejected with RESOURCE_EXHAUSTED
   // saying so; the stream goes on and the session is untouched.
@@ -463,7 +465,8 @@ TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
   std::vector<grpc::Slice> slices;
   ASSERT_TRUE(response.Dump(&slices).ok());
   std::string bytes;
-  for (const auto& slice : slices) bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+  for (const auto& slice : slices)
+    bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
   EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // HealthCheckResponse{status: SERVING}.
 }
 
@@ -483,7 +486,8 @@ TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate)
 }
 
 TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
-  for (const char* name : {"pioneer_hokuyo.textproto", "victoria_park.textproto", "pioneer_hokuyo.json"}) {
+  for (const char* name :
+       {"pioneer_hokuyo.textproto", "victoria_park.textproto", "pioneer_hokuyo.json"}) {
     pb::SessionConfig config;
     const std::string path = std::string(RSP_SOURCE_DIR) + "/configs/" + name;
     core::Status status = api::LoadConfigFile(path, &config);
@@ -493,8 +497,9 @@ TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
     EXPECT_TRUE(status.ok()) << name << ": " << status.message();
   }
   pb::SessionConfig config;
-  ASSERT_TRUE(api::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/victoria_park.textproto",
-                                  &config).ok());
+  ASSERT_TRUE(
+      api::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/victoria_park.textproto", &config)
+          .ok());
   core::PipelineOptions options;
   ASSERT_TRUE(api::FromProto(config, &options).ok());
   EXPECT_EQ(options.motion.type, core::MotionModelType::kAckermann);
@@ -510,7 +515,8 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   EXPECT_NE(status.message().find("max_range"), std::string::npos);
   status = api::ParseConfigJson(R"({"laser": {"maxRange": 3}})", &config);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
-  ASSERT_TRUE(api::ParseConfigText("extractor { min_diameter_m: 0.5 max_diameter_m: 0.1 }", &config).ok());
+  ASSERT_TRUE(
+      api::ParseConfigText("extractor { min_diameter_m: 0.5 max_diameter_m: 0.1 }", &config).ok());
   core::PipelineOptions options;
   status = api::FromProto(config, &options);
   EXPECT_NE(status.message().find("extractor.min_diameter_m"), std::string::npos);
@@ -532,8 +538,9 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   EXPECT_EQ(options.particles.seed, 99u);
   EXPECT_EQ(options.particles.noise.type, core::NoiseDistributionType::kStudentT);
   EXPECT_EQ(options.particles.noise.student_t_dof, 5.0);
-  ASSERT_TRUE(api::ParseConfigText("algorithm: ALGORITHM_MPF particles { pose_particles: 0 }",
-                                   &config).ok());
+  ASSERT_TRUE(
+      api::ParseConfigText("algorithm: ALGORITHM_MPF particles { pose_particles: 0 }", &config)
+          .ok());
   status = api::FromProto(config, &options);
   EXPECT_NE(status.message().find("pose_particles"), std::string::npos) << status.message();
 }

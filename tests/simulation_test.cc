@@ -16,9 +16,8 @@ ExperimentResult RunScenario(const sim::Scenario& scenario, uint64_t seed,
   EXPECT_TRUE(status.ok()) << status.message();
   std::printf("%s seed %llu: mean %.4f max %.4f m, dead reckoning final %.3f m, %d landmarks\n",
               AlgorithmName(algorithm).c_str(), static_cast<unsigned long long>(seed),
-              result.trajectory.mean_abs_error_m,
-              result.trajectory.max_abs_error_m, result.trajectory.dead_reckoning_final_error_m,
-              result.map.landmarks_mapped);
+              result.trajectory.mean_abs_error_m, result.trajectory.max_abs_error_m,
+              result.trajectory.dead_reckoning_final_error_m, result.map.landmarks_mapped);
   return result;
 }
 
@@ -102,8 +101,9 @@ TEST(GeneratedWorldTest, MapsAHundredLandmarksAlongALawnmowerPath) {
   sim::SimulatorOptions simulator;
   simulator.speed_mps = 0.5;
   simulator.max_turn_rate_rad_s = 0.5;
-  ASSERT_TRUE(RunSimulatedExperiment(scenario, simulator, DefaultPipelineOptions(scenario), 9,
-                                     &result).ok());
+  ASSERT_TRUE(
+      RunSimulatedExperiment(scenario, simulator, DefaultPipelineOptions(scenario), 9, &result)
+          .ok());
   std::printf("generated-100: mean %.4f max %.4f m, %d of %d matched, %d false\n",
               result.trajectory.mean_abs_error_m, result.trajectory.max_abs_error_m,
               result.map.landmarks_matched, result.map.true_landmarks, result.map.false_landmarks);

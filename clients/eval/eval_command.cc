@@ -57,9 +57,8 @@ std::optional<double> ParseNumber(const std::string& text) {
 }  // namespace
 
 int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
-  std::map<std::string, std::string> flags = {{"--scenario", "case-study-one"},
-                                              {"--algorithm", "ekf"},
-                                              {"--seed", "1"}};
+  std::map<std::string, std::string> flags = {
+      {"--scenario", "case-study-one"}, {"--algorithm", "ekf"}, {"--seed", "1"}};
   for (size_t i = 0; i < args.size(); ++i) {
     if (args[i] == "--help" || args[i] == "-h") {
       out << kUsage;
@@ -69,11 +68,15 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
       flags[args[i]] = "1";
       continue;
     }
-    static const char* kKnown[] = {"--scenario", "--algorithm", "--seed",  "--laps",
-                                   "--range-sigma", "--max-range", "--wheel-sigma", "--kappa",
-                                   "--particles", "--landmark-particles", "--filter-seed",
-                                   "--noise", "--student-t-dof",
-                                   "--json",     "--trajectory-csv", "--map-csv", "--server", "--session-id",
+    static const char* kKnown[] = {"--scenario",       "--algorithm",
+                                   "--seed",           "--laps",
+                                   "--range-sigma",    "--max-range",
+                                   "--wheel-sigma",    "--kappa",
+                                   "--particles",      "--landmark-particles",
+                                   "--filter-seed",    "--noise",
+                                   "--student-t-dof",  "--json",
+                                   "--trajectory-csv", "--map-csv",
+                                   "--server",         "--session-id",
                                    "--robot-timeout"};
     if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
       err << "rsp-eval: unknown option '" << args[i] << "'\n" << kUsage;
@@ -150,12 +153,13 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
       status = RunExternalRobotExperiment(
           remote_options, *scenario, simulator, options, seed, timeout,
           [&](const std::string& id) {
-            out << "rsp-eval: session '" << id << "' is ready; waiting for the robot\n" << std::flush;
+            out << "rsp-eval: session '" << id << "' is ready; waiting for the robot\n"
+                << std::flush;
           },
           &result, &facts);
     } else {
-      status = RunRemoteExperiment(remote_options, *scenario, simulator, options, seed, &result,
-                                   &facts);
+      status =
+          RunRemoteExperiment(remote_options, *scenario, simulator, options, seed, &result, &facts);
     }
   } else {
     status = core::RunSimulatedExperiment(*scenario, simulator, options, seed, &result);
@@ -174,9 +178,11 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
                            simulator.left_wheel_scale_error,
                            simulator.right_wheel_scale_error};
   auto rows = BuildReport(run, result);
-  rows.insert(rows.begin() + 2,
-              {"mode", !remote ? "in-process" : flags.count("--external-robot") ? "external-robot" : "remote",
-               false});
+  rows.insert(rows.begin() + 2, {"mode",
+                                 !remote                           ? "in-process"
+                                 : flags.count("--external-robot") ? "external-robot"
+                                                                   : "remote",
+                                 false});
   if (remote) {
     rows.push_back({"server", flags["--server"], false});
     rows.push_back({"session_id", facts.session_id, false});

@@ -238,7 +238,8 @@ void WatchedMap::Apply(const pb::Update& update) {
   robot_time = update.robot_time();
   applied_messages = update.applied_messages();
   pose = api::FromProto(update.pose());
-  for (const auto& landmark : update.landmarks()) landmarks[landmark.id()] = api::FromProto(landmark);
+  for (const auto& landmark : update.landmarks())
+    landmarks[landmark.id()] = api::FromProto(landmark);
   for (const int64_t id : update.removed_landmarks()) landmarks.erase(id);
   conflated_updates = update.conflated_updates();
   ++updates;

@@ -9,9 +9,9 @@
 #include "clients/lib/rsp_client.h"
 #include "clients/player/player_client.h"
 #include "clients/player/player_log.h"
-#include "spdlog/spdlog.h"
 #include "core/sensor/cylinder_extractor.h"
 #include "server/api/conversion.h"
+#include "spdlog/spdlog.h"
 
 namespace rsp::player {
 namespace {
@@ -55,8 +55,9 @@ class SessionSink {
       clients::SlamClient client(channel_);
       rsp::v1::Session session;
       const core::Pose2 start_pose{options_.initial_x, options_.initial_y, options_.initial_theta};
-      RSP_RETURN_IF_ERROR(FromGrpc(
-          client.CreateSession(options_.session_id, config, start_pose, &session), "CreateSession"));
+      RSP_RETURN_IF_ERROR(
+          FromGrpc(client.CreateSession(options_.session_id, config, start_pose, &session),
+                   "CreateSession"));
       report_->session_id = session.session_id();
     }
     // Bandwidth mode extracts with exactly the session's own laser and extractor options.
@@ -133,7 +134,7 @@ class SessionSink {
     estimate.pose = api::FromProto(map.pose()).pose;
     for (const auto& landmark : map.landmarks()) {
       (landmark.status() == rsp::v1::LANDMARK_CONFIRMED ? estimate.confirmed_landmarks
-                                                         : estimate.tentative_landmarks)++;
+                                                        : estimate.tentative_landmarks)++;
     }
     report_->estimate = estimate;
     on_estimate_(estimate);
@@ -202,7 +203,8 @@ core::Status ConnectPlayer(const BridgeOptions& options, PlayerClient* player,
   RSP_RETURN_IF_ERROR(player->Subscribe(LaserInterface(options), options.laser_index, &driver));
   RSP_RETURN_IF_ERROR(
       player->GetGeometry(kInterfacePosition2d, options.position2d_index, robot_geometry));
-  RSP_RETURN_IF_ERROR(player->GetGeometry(LaserInterface(options), options.laser_index, laser_geometry));
+  RSP_RETURN_IF_ERROR(
+      player->GetGeometry(LaserInterface(options), options.laser_index, laser_geometry));
   if (!options.ranger) return core::Status::Ok();
   RSP_RETURN_IF_ERROR(player->GetRangerConfig(options.laser_index, ranger_config));
   if (!(ranger_config->angular_res > 0.0)) {
@@ -235,8 +237,10 @@ std::unique_ptr<PlayerClient> ReconnectPlayer(const BridgeOptions& options,
       continue;
     }
     if (geometry.pose != laser_geometry.pose) {
-      spdlog::warn("Player laser:{} geometry changed across the reconnect; the session keeps the "
-                   "mount it was created with", options.laser_index);
+      spdlog::warn(
+          "Player laser:{} geometry changed across the reconnect; the session keeps the "
+          "mount it was created with",
+          options.laser_index);
     }
     return player;
   }
@@ -257,8 +261,8 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
 
   auto forward = [&](const PlayerMessage& message) -> core::Status {
     const MessageHeader& h = message.header;
-    if (h.address.interface == kInterfacePosition2d && h.address.index == options.position2d_index &&
-        h.subtype == kPosition2dDataState) {
+    if (h.address.interface == kInterfacePosition2d &&
+        h.address.index == options.position2d_index && h.subtype == kPosition2dDataState) {
       Position2dState state;
       RSP_RETURN_IF_ERROR(DecodePosition2dState(message.payload, &state));
       return sink.Odometry(h.timestamp, state);
@@ -309,8 +313,9 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
                    options.player_reconnect_s);
     }
     dropped_before += player->dropped();
-    const auto deadline = *lost_since + std::chrono::duration_cast<Clock::duration>(
-                                            std::chrono::duration<double>(options.player_reconnect_s));
+    const auto deadline =
+        *lost_since + std::chrono::duration_cast<Clock::duration>(
+                          std::chrono::duration<double>(options.player_reconnect_s));
     int attempts = 0;
     player = ReconnectPlayer(options, laser_geometry, deadline, &attempts);
     if (!player) {
@@ -340,7 +345,8 @@ core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
     RSP_RETURN_IF_ERROR(open(&in));
     PlayerLogReader reader(&in);
     while (auto entry = reader.Next()) {
-      if (entry->address.interface != kInterfaceLaser || entry->address.index != options.laser_index) {
+      if (entry->address.interface != kInterfaceLaser ||
+          entry->address.index != options.laser_index) {
         continue;
       }
       if (const auto* geometry = std::get_if<Geometry>(&entry->payload)) laser_mount = *geometry;
@@ -361,9 +367,9 @@ core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
     if (!log_start) log_start = entry->time;
     if (realtime) {
       std::this_thread::sleep_until(
-          wall_start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
-                           std::chrono::duration<double>((entry->time - *log_start) /
-                                                         options.log_speed)));
+          wall_start +
+          std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+              std::chrono::duration<double>((entry->time - *log_start) / options.log_speed)));
     }
     const DeviceAddress& address = entry->address;
     if (address.interface == kInterfacePosition2d && address.index == options.position2d_index) {

@@ -5,8 +5,8 @@
 #include <functional>
 #include <string>
 
-#include "core/common/pose2.h"
 #include "clients/player/player_messages.h"
+#include "core/common/pose2.h"
 #include "core/common/status.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
@@ -17,14 +17,14 @@ struct BridgeOptions {
   uint16_t player_port = 6665;
   uint16_t position2d_index = 0;
   uint16_t laser_index = 0;
-  bool ranger = false;            // Read the laser as ranger:laser_index (Player 3 drivers).
-  bool pull = true;               // PULL like Player's own client; false: PUSH.
-  int player_timeout_ms = 5000;   // A silent Player link longer than this is lost.
+  bool ranger = false;           // Read the laser as ranger:laser_index (Player 3 drivers).
+  bool pull = true;              // PULL like Player's own client; false: PUSH.
+  int player_timeout_ms = 5000;  // A silent Player link longer than this is lost.
   // A lost Player link is retried (reconnect, data mode, subscriptions, geometry; backoff
   // 0.1 s doubling to 1 s) for this long before the run ends; 0: the first loss ends it.
   double player_reconnect_s = 0.0;
-  std::string server;             // rsp-server HOST:PORT.
-  std::string session_id;         // Session to create (with `config`) or to attach to.
+  std::string server;      // rsp-server HOST:PORT.
+  std::string session_id;  // Session to create (with `config`) or to attach to.
   bool create_session = true;
   rsp::v1::SessionConfig config;  // Its laser mount is taken from Player's laser geometry if unset.
   double initial_x = 0.0, initial_y = 0.0, initial_theta = 0.0;  // Where the robot starts.
@@ -55,18 +55,18 @@ struct BridgeReport {
   uint64_t odometry = 0;
   uint64_t scans = 0;
   uint64_t player_dropped = 0;  // DATA the Player server dropped for us (its queue overflowed).
-  uint64_t bytes_sent = 0;     // To rsp-server, sensor messages as encoded.
-  double robot_seconds = 0.0;  // Robot time covered.
+  uint64_t bytes_sent = 0;      // To rsp-server, sensor messages as encoded.
+  double robot_seconds = 0.0;   // Robot time covered.
   double wall_seconds = 0.0;
-  int reconnects = 0;          // Of the rsp-server stream.
-  int player_reconnects = 0;   // Lost Player links re-established (resubscribed) with data again.
+  int reconnects = 0;         // Of the rsp-server stream.
+  int player_reconnects = 0;  // Lost Player links re-established (resubscribed) with data again.
   uint64_t rejected = 0;
-  uint64_t observations = 0;     // Bandwidth mode: cylinders sent.
+  uint64_t observations = 0;            // Bandwidth mode: cylinders sent.
   uint64_t scans_rejected_locally = 0;  // Bandwidth mode: scans the extractor refused.
-  uint64_t scans_thinned = 0;    // Not sent: the link was backing up (see RunBridge).
-  int log_lines_skipped = 0;     // Log input: lines of interfaces the bridge does not use.
-  Geometry robot_geometry;       // position2d's (the robot's footprint in `size`).
-  BridgeEstimate estimate;       // With on_estimate: the session's final estimate.
+  uint64_t scans_thinned = 0;           // Not sent: the link was backing up (see RunBridge).
+  int log_lines_skipped = 0;            // Log input: lines of interfaces the bridge does not use.
+  Geometry robot_geometry;              // position2d's (the robot's footprint in `size`).
+  BridgeEstimate estimate;              // With on_estimate: the session's final estimate.
 };
 
 // Connects to a Player server, subscribes to position2d and laser, reads their geometry, and

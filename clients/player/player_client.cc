@@ -118,8 +118,8 @@ core::Status PlayerClient::Subscribe(uint16_t interface, uint16_t index, std::st
   DeviceRequest granted;
   RSP_RETURN_IF_ERROR(DecodeDeviceRequest(reply.payload, &granted));
   if (granted.access != kAccessOpen) {
-    return core::Status::NotFound("Player server has no device " + std::to_string(interface) +
-                                  ":" + std::to_string(index));
+    return core::Status::NotFound("Player server has no device " + std::to_string(interface) + ":" +
+                                  std::to_string(index));
   }
   *driver = granted.driver_name;
   return core::Status::Ok();
@@ -139,7 +139,8 @@ core::Status PlayerClient::GetRangerConfig(uint16_t index, RangerConfig* config)
 }
 
 core::Status PlayerClient::Pull(std::vector<PlayerMessage>* data) {
-  data->assign(std::make_move_iterator(early_data_.begin()), std::make_move_iterator(early_data_.end()));
+  data->assign(std::make_move_iterator(early_data_.begin()),
+               std::make_move_iterator(early_data_.end()));
   early_data_.clear();
   PlayerMessage ack;
   RSP_RETURN_IF_ERROR(Request(kInterfacePlayer, 0, kPlayerRequestData, {}, &ack));

@@ -158,8 +158,8 @@ core::Status DecodeRangerRanges(const std::vector<uint8_t>& payload, std::vector
 
 std::vector<uint8_t> EncodeRangerConfig(const RangerConfig& c) {
   XdrWriter w;
-  for (const double value :
-       {c.min_angle, c.max_angle, c.angular_res, c.min_range, c.max_range, c.range_res, c.frequency}) {
+  for (const double value : {c.min_angle, c.max_angle, c.angular_res, c.min_range, c.max_range,
+                             c.range_res, c.frequency}) {
     w.F64(value);
   }
   return w.bytes();

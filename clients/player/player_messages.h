@@ -12,7 +12,7 @@
 // ../shared/player/PROTOCOL.md (checked there against a real Player 3.1 server).
 namespace rsp::player {
 
-constexpr size_t kBannerSize = 32;   // "Player v." + version, NUL padded.
+constexpr size_t kBannerSize = 32;  // "Player v." + version, NUL padded.
 constexpr size_t kHeaderSize = 40;
 constexpr uint16_t kDefaultPort = 6665;
 
@@ -63,7 +63,7 @@ struct MessageHeader {
   uint8_t subtype = 0;
   double timestamp = 0.0;  // Seconds since the epoch, the sender's clock.
   uint32_t sequence = 0;
-  uint32_t size = 0;       // Payload bytes that follow.
+  uint32_t size = 0;  // Payload bytes that follow.
 };
 
 std::array<uint8_t, kHeaderSize> EncodeHeader(const MessageHeader& header);

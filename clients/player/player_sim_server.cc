@@ -18,7 +18,7 @@ namespace rsp::player {
 namespace {
 
 using boost::asio::ip::tcp;
-constexpr size_t kMaxQueued = 1024;      // Player's per-client queue; new DATA is dropped past it.
+constexpr size_t kMaxQueued = 1024;  // Player's per-client queue; new DATA is dropped past it.
 constexpr uint32_t kLocalHost = 16777343;  // 127.0.0.1 as Player puts it in headers.
 
 class SimulatorSource : public DataSource {
@@ -42,8 +42,9 @@ class SimulatorSource : public DataSource {
   Geometry geometry(uint16_t interface) const override {
     Geometry geometry;
     if (interface == kInterfaceLaser) {
-      geometry.pose = {scenario_.laser.robot_T_sensor.x, scenario_.laser.robot_T_sensor.y, 0.2,
-                       0.0, 0.0, scenario_.laser.robot_T_sensor.theta};
+      geometry.pose = {
+          scenario_.laser.robot_T_sensor.x,    scenario_.laser.robot_T_sensor.y, 0.2, 0.0, 0.0,
+          scenario_.laser.robot_T_sensor.theta};
       geometry.size = {0.05, 0.05, 0.07};
     } else {
       geometry.size = {0.38, 0.45, 0.24};  // Pioneer P3-DX footprint.
@@ -68,7 +69,8 @@ class SimulatorSource : public DataSource {
     LaserScanData data;
     data.min_angle = static_cast<float>(scan.angle_min);
     data.resolution = static_cast<float>(scan.angle_increment);
-    data.max_angle = static_cast<float>(scan.angle_min + (scan.ranges.size() - 1) * scan.angle_increment);
+    data.max_angle =
+        static_cast<float>(scan.angle_min + (scan.ranges.size() - 1) * scan.angle_increment);
     data.max_range = static_cast<float>(scenario_.laser_physical_range_m);
     data.ranges.assign(scan.ranges.begin(), scan.ranges.end());
     return {scan.time, kInterfaceLaser, kLaserDataScan, EncodeLaserScan(data)};
@@ -173,8 +175,8 @@ core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>*
     if (message.interface == kInterfaceLaser && log->scan_config.angular_res == 0.0) {
       LaserScanData first;
       if (DecodeLaserScan(message.payload, &first).ok()) {
-        log->scan_config = {first.min_angle, first.max_angle, first.resolution, 0.0,
-                            first.max_range, 0.0, 10.0};
+        log->scan_config = {
+            first.min_angle, first.max_angle, first.resolution, 0.0, first.max_range, 0.0, 10.0};
       }
     }
     log->messages.push_back(std::move(message));
@@ -189,8 +191,8 @@ core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>*
 class PlayerSimServer::Connection {
  public:
   // `robot` is the one_robot run (then also `source`), or null.
-  Connection(tcp::socket socket, const PlayerSimOptions& options, std::shared_ptr<DataSource> source,
-             std::shared_ptr<Robot> robot, uint16_t port)
+  Connection(tcp::socket socket, const PlayerSimOptions& options,
+             std::shared_ptr<DataSource> source, std::shared_ptr<Robot> robot, uint16_t port)
       : socket_(std::move(socket)),
         options_(options),
         source_(std::move(source)),
@@ -238,7 +240,8 @@ class PlayerSimServer::Connection {
   }
 
   double Now() const {
-    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+    return std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch())
+        .count();
   }
 
   void ReadLoop() {
@@ -299,7 +302,8 @@ class PlayerSimServer::Connection {
       }
       Write(kResponseAck, interface, subtype, {}, Now());
       for (const auto& message : round) {
-        Write(kData, message.interface, message.subtype, message.payload, options_.epoch + message.time);
+        Write(kData, message.interface, message.subtype, message.payload,
+              options_.epoch + message.time);
       }
       XdrWriter overflow;
       overflow.U32(dropped);
@@ -332,7 +336,8 @@ class PlayerSimServer::Connection {
   static SourceMessage AsRanger(const SourceMessage& laser) {
     LaserScanData scan;
     std::vector<double> ranges;
-    if (DecodeLaserScan(laser.payload, &scan).ok()) ranges.assign(scan.ranges.begin(), scan.ranges.end());
+    if (DecodeLaserScan(laser.payload, &scan).ok())
+      ranges.assign(scan.ranges.begin(), scan.ranges.end());
     return {laser.time, kInterfaceRanger, kRangerDataRange, EncodeRangerRanges(ranges)};
   }
 
@@ -361,7 +366,8 @@ class PlayerSimServer::Connection {
         if (closed_) break;
       }
       std::vector<SourceMessage> outgoing;
-      if (message.interface == kInterfaceLaser && ranger_subscribed_) outgoing.push_back(AsRanger(message));
+      if (message.interface == kInterfaceLaser && ranger_subscribed_)
+        outgoing.push_back(AsRanger(message));
       if (Subscribed(message.interface)) outgoing.push_back(std::move(message));
       bool written = true;
       for (auto& out : outgoing) {
@@ -423,9 +429,9 @@ core::Status PlayerSimServer::Start(const PlayerSimOptions& options, SourceFacto
   if (!error) created->acceptor_.bind(endpoint, error);
   if (!error) created->acceptor_.listen(16, error);
   if (error) {
-    return {core::StatusCode::kUnavailable,
-            "cannot listen on " + options.host + ":" + std::to_string(options.port) + ": " +
-                error.message()};
+    return {core::StatusCode::kUnavailable, "cannot listen on " + options.host + ":" +
+                                                std::to_string(options.port) + ": " +
+                                                error.message()};
   }
   created->port_ = created->acceptor_.local_endpoint().port();
   created->accept_thread_ = std::thread([raw = created.get()] { raw->Accept(); });
@@ -443,8 +449,8 @@ void PlayerSimServer::Accept() {
     std::lock_guard<std::mutex> lock(mutex_);
     if (options_.one_robot && !robot_) robot_ = std::make_shared<Robot>(factory_());
     std::shared_ptr<DataSource> source = robot_ ? robot_ : std::shared_ptr<DataSource>(factory_());
-    connections_.push_back(
-        std::make_shared<Connection>(std::move(socket), options_, std::move(source), robot_, port_));
+    connections_.push_back(std::make_shared<Connection>(std::move(socket), options_,
+                                                        std::move(source), robot_, port_));
   }
 }
 

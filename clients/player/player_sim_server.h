@@ -2,15 +2,14 @@
 #define RSP_CLIENTS_PLAYER_PLAYER_SIM_SERVER_H_
 
 #include <atomic>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
 #include <functional>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/tcp.hpp>
 
 #include "clients/player/player_messages.h"
 #include "core/sim/simulator.h"
@@ -49,10 +48,10 @@ core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>*
 
 struct PlayerSimOptions {
   std::string host = "127.0.0.1";
-  uint16_t port = 0;          // 0 picks a free port.
-  double speed = 1.0;         // Multiple of real time; 0: as fast as the connection takes it.
-  double epoch = 1.7e9;       // Header timestamps are epoch + robot time.
-  bool close_at_end = true;   // Close a client's connection once its data has all been sent.
+  uint16_t port = 0;         // 0 picks a free port.
+  double speed = 1.0;        // Multiple of real time; 0: as fast as the connection takes it.
+  double epoch = 1.7e9;      // Header timestamps are epoch + robot time.
+  bool close_at_end = true;  // Close a client's connection once its data has all been sent.
   // One robot for all clients, like a real Player server: its run goes on in real time (at
   // `speed`) from the first client's subscription, and a client that connects later gets it
   // from there (what was due while no client was connected is lost); false: every client gets

@@ -73,9 +73,12 @@ int main(int argc, char** argv) {
     const std::string player = flags["--player"];
     options.player_host = player.substr(0, player.rfind(':'));
     options.player_port = static_cast<uint16_t>(std::stoi(player.substr(player.rfind(':') + 1)));
-    if (flags.count("--position2d")) options.position2d_index = static_cast<uint16_t>(std::stoi(flags["--position2d"]));
-    if (flags.count("--laser")) options.laser_index = static_cast<uint16_t>(std::stoi(flags["--laser"]));
-    if (flags.count("--player-timeout-ms")) options.player_timeout_ms = std::stoi(flags["--player-timeout-ms"]);
+    if (flags.count("--position2d"))
+      options.position2d_index = static_cast<uint16_t>(std::stoi(flags["--position2d"]));
+    if (flags.count("--laser"))
+      options.laser_index = static_cast<uint16_t>(std::stoi(flags["--laser"]));
+    if (flags.count("--player-timeout-ms"))
+      options.player_timeout_ms = std::stoi(flags["--player-timeout-ms"]);
     if (flags.count("--log")) options.log_path = flags["--log"];
     if (flags.count("--player-reconnect-s")) {
       options.player_reconnect_s = std::stod(flags["--player-reconnect-s"]);
@@ -119,10 +122,11 @@ int main(int argc, char** argv) {
     if (e.robot_time < next_estimate) return;
     next_estimate = e.robot_time + 10.0;
     std::lock_guard<std::mutex> lock(print_mutex);
-    std::printf("rsp-player-bridge: estimate t=%7.1f s: pose (%.3f, %.3f, %.3f), %d landmarks "
-                "(+%d tentative)\n",
-                e.robot_time, e.pose.x, e.pose.y, e.pose.theta, e.confirmed_landmarks,
-                e.tentative_landmarks);
+    std::printf(
+        "rsp-player-bridge: estimate t=%7.1f s: pose (%.3f, %.3f, %.3f), %d landmarks "
+        "(+%d tentative)\n",
+        e.robot_time, e.pose.x, e.pose.y, e.pose.theta, e.confirmed_landmarks,
+        e.tentative_landmarks);
     std::fflush(stdout);
   };
   const auto status = rsp::player::RunBridge(options, &report, on_progress, on_estimate);
@@ -130,20 +134,20 @@ int main(int argc, char** argv) {
     std::cerr << "rsp-player-bridge: " << status.message() << "\n";
     return 1;
   }
-  std::printf("rsp-player-bridge: Player %s -> session '%s' (%s): %llu odometry + %llu scans over "
-              "%.1f s of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d "
-              "reconnects (%d to Player), %llu rejected, %llu dropped by the Player server, %llu "
-              "scans thinned\n",
-              report.player_version.c_str(), report.session_id.c_str(),
-              options.extract_on_robot ? "observations extracted on the robot" : "raw scans",
-              static_cast<unsigned long long>(report.odometry),
-              static_cast<unsigned long long>(report.scans), report.robot_seconds,
-              report.wall_seconds, report.bytes_sent / 1e3,
-              report.robot_seconds > 0 ? report.bytes_sent / 1e3 / report.robot_seconds : 0.0,
-              report.reconnects, report.player_reconnects,
-              static_cast<unsigned long long>(report.rejected),
-              static_cast<unsigned long long>(report.player_dropped),
-              static_cast<unsigned long long>(report.scans_thinned));
+  std::printf(
+      "rsp-player-bridge: Player %s -> session '%s' (%s): %llu odometry + %llu scans over "
+      "%.1f s of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d "
+      "reconnects (%d to Player), %llu rejected, %llu dropped by the Player server, %llu "
+      "scans thinned\n",
+      report.player_version.c_str(), report.session_id.c_str(),
+      options.extract_on_robot ? "observations extracted on the robot" : "raw scans",
+      static_cast<unsigned long long>(report.odometry),
+      static_cast<unsigned long long>(report.scans), report.robot_seconds, report.wall_seconds,
+      report.bytes_sent / 1e3,
+      report.robot_seconds > 0 ? report.bytes_sent / 1e3 / report.robot_seconds : 0.0,
+      report.reconnects, report.player_reconnects, static_cast<unsigned long long>(report.rejected),
+      static_cast<unsigned long long>(report.player_dropped),
+      static_cast<unsigned long long>(report.scans_thinned));
   std::printf("rsp-player-bridge: final estimate: pose (%.3f, %.3f, %.3f), %d landmarks\n",
               report.estimate.pose.x, report.estimate.pose.y, report.estimate.pose.theta,
               report.estimate.confirmed_landmarks);

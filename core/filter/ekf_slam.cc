@@ -93,12 +93,13 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
         sensor_.Predict(pose, x_.segment<2>(index[j]), &H_robot[j], &H_landmark[j]);
     nu.segment<2>(2 * j) << z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y());
     R.block<2, 2>(2 * j, 2 * j) = z.covariance;
-    PHt.middleCols<2>(2 * j) = P_robot * H_robot[j].transpose() +
-                               LandmarkColumns(index[j]) * H_landmark[j].transpose();
+    PHt.middleCols<2>(2 * j) =
+        P_robot * H_robot[j].transpose() + LandmarkColumns(index[j]) * H_landmark[j].transpose();
   }
   Eigen::MatrixXd S = R;
   for (size_t j = 0; j < matches.size(); ++j) {
-    S.middleRows<2>(2 * j) += H_robot[j] * PHt.topRows<3>() + H_landmark[j] * PHt.middleRows<2>(index[j]);
+    S.middleRows<2>(2 * j) +=
+        H_robot[j] * PHt.topRows<3>() + H_landmark[j] * PHt.middleRows<2>(index[j]);
   }
   S = 0.5 * (S + S.transpose());
   const Eigen::LLT<Eigen::MatrixXd> llt(S);
@@ -124,8 +125,8 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   // Full cross-covariance with the robot and every landmark: P_l,: = G_r P_r,: (new rows only:
   // they are the lower triangle).
   P_.block(n, 0, 2, n) = G_r * RobotColumns().transpose();
-  P_.block<2, 2>(n, n) = G_r * RobotCovariance() * G_r.transpose() +
-                         G_z * observation.covariance * G_z.transpose();
+  P_.block<2, 2>(n, n) =
+      G_r * RobotCovariance() * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
   const int64_t id = next_id_++;
   slot_of_id_[id] = static_cast<int>(landmarks_.size());
   landmarks_.push_back({id, observation.known_id, 1});
@@ -148,11 +149,13 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   if (landmarks_[slot].known_id != kNoKnownId) id_of_known_id_.erase(landmarks_[slot].known_id);
   landmarks_.erase(landmarks_.begin() + slot);
   slot_of_id_.erase(it);
-  for (size_t k = slot; k < landmarks_.size(); ++k) slot_of_id_[landmarks_[k].id] = static_cast<int>(k);
+  for (size_t k = slot; k < landmarks_.size(); ++k)
+    slot_of_id_[landmarks_[k].id] = static_cast<int>(k);
 }
 
 std::vector<int64_t> EkfSlam::LandmarksNearSensor(double radius) const {
-  const Eigen::Vector2d sensor_position = robot().TransformPoint(sensor_.robot_T_sensor().translation());
+  const Eigen::Vector2d sensor_position =
+      robot().TransformPoint(sensor_.robot_T_sensor().translation());
   const double radius2 = radius * radius;
   std::vector<int64_t> near;
   for (size_t k = 0; k < landmarks_.size(); ++k) {
@@ -178,8 +181,8 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
   prediction.z_hat = sensor_.Predict(robot(), x_.segment<2>(i), &H_r, &H_l);
   const Eigen::Matrix<double, 2, 3> P_lr = P_.block<2, 3>(i, 0);
   prediction.covariance = H_r * RobotCovariance() * H_r.transpose() +
-                          H_r * P_lr.transpose() * H_l.transpose() +
-                          H_l * P_lr * H_r.transpose() + H_l * LandmarkCovariance(i) * H_l.transpose();
+                          H_r * P_lr.transpose() * H_l.transpose() + H_l * P_lr * H_r.transpose() +
+                          H_l * LandmarkCovariance(i) * H_l.transpose();
   return prediction;
 }
 

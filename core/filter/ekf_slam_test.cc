@@ -15,8 +15,8 @@ RangeBearing Observation(const Eigen::Vector2d& z, double sigma_range = 0.01,
   RangeBearing observation;
   observation.range = z.x();
   observation.bearing = z.y();
-  observation.covariance = Eigen::Vector2d(sigma_range * sigma_range,
-                                           sigma_bearing * sigma_bearing).asDiagonal();
+  observation.covariance =
+      Eigen::Vector2d(sigma_range * sigma_range, sigma_bearing * sigma_bearing).asDiagonal();
   return observation;
 }
 
@@ -56,8 +56,8 @@ TEST_F(EkfSlamTest, NewLandmarkCarriesFullCrossCovariance) {
   EXPECT_TRUE(P.block(5, 0, 2, 5).isApprox(G_r * before.topRows(3)));
   EXPECT_TRUE(P.block(0, 5, 5, 2).isApprox((G_r * before.topRows(3)).transpose()));
   const Eigen::Matrix2d R = Observation(z).covariance;
-  const Eigen::Matrix2d P_new = G_r * before.topLeftCorner<3, 3>() * G_r.transpose() +
-                                G_z * R * G_z.transpose();
+  const Eigen::Matrix2d P_new =
+      G_r * before.topLeftCorner<3, 3>() * G_r.transpose() + G_z * R * G_z.transpose();
   EXPECT_TRUE(P.block(5, 5, 2, 2).isApprox(P_new));
   EXPECT_TRUE(P.topLeftCorner(5, 5).isApprox(before));
 }
@@ -69,10 +69,12 @@ TEST_F(EkfSlamTest, PredictionChangesOnlyRobotRowsAndColumns) {
   ekf_.Predict({0.3, 0.2}, 0.5);
   const Eigen::MatrixXd after = ekf_.covariance();
   const int n = static_cast<int>(after.rows());
-  EXPECT_TRUE(after.bottomRightCorner(n - 3, n - 3).isApprox(before.bottomRightCorner(n - 3, n - 3)));
+  EXPECT_TRUE(
+      after.bottomRightCorner(n - 3, n - 3).isApprox(before.bottomRightCorner(n - 3, n - 3)));
   EXPECT_TRUE(ekf_.state().tail(n - 3).isApprox(x_before.tail(n - 3)));
   const MotionStep step = ApplyEuler(Pose2::FromVector(x_before.head<3>()), {0.3, 0.2});
-  EXPECT_TRUE(after.topRightCorner(3, n - 3).isApprox(step.J_pose * before.topRightCorner(3, n - 3)));
+  EXPECT_TRUE(
+      after.topRightCorner(3, n - 3).isApprox(step.J_pose * before.topRightCorner(3, n - 3)));
   ExpectSymmetricPositiveSemiDefinite();
 }
 
@@ -150,7 +152,8 @@ TEST_F(EkfSlamTest, GrowingPastCapacityKeepsTheState) {
   for (const auto& l : truth) AddLandmarkAt(l);
   const auto landmarks = ekf_.landmarks();
   ASSERT_EQ(landmarks.size(), truth.size());
-  for (size_t k = 0; k < truth.size(); ++k) EXPECT_LT((landmarks[k].position - truth[k]).norm(), 1e-9);
+  for (size_t k = 0; k < truth.size(); ++k)
+    EXPECT_LT((landmarks[k].position - truth[k]).norm(), 1e-9);
   ExpectSymmetricPositiveSemiDefinite();
 }
 

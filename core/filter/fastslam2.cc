@@ -35,8 +35,8 @@ FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionMo
   const int n = options_.pose_particles;
   particles_.resize(n);
   for (Particle& particle : particles_) {
-    particle.pose = Pose2::FromVector(initial.pose.vector() +
-                                      SampleGaussian(initial.covariance, random_));
+    particle.pose =
+        Pose2::FromVector(initial.pose.vector() + SampleGaussian(initial.covariance, random_));
   }
   log_weights_.assign(n, -std::log(static_cast<double>(n)));
   RefreshPose();
@@ -45,8 +45,9 @@ FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionMo
 void FastSlam2::Predict(const Increment& increment, double dt) {
   for (Particle& particle : particles_) {
     const MotionStep step = motion_model_->Apply(particle.pose, increment);
-    particle.motion_covariance = step.J_pose * particle.motion_covariance * step.J_pose.transpose() +
-                                 ProcessNoise(step, increment, dt, noise_);
+    particle.motion_covariance =
+        step.J_pose * particle.motion_covariance * step.J_pose.transpose() +
+        ProcessNoise(step, increment, dt, noise_);
     particle.pose = step.pose;
   }
   RefreshPose();
@@ -64,15 +65,18 @@ std::vector<FastSlam2::Pairing> FastSlam2::AssociateInParticle(
   for (const Match& match : matches) {
     const RangeBearing& z = observations[match.observation];
     for (const Match& other : matches) {
-      const LandmarkGaussian* landmark = particle.map.Find(static_cast<uint64_t>(other.landmark_id));
+      const LandmarkGaussian* landmark =
+          particle.map.Find(static_cast<uint64_t>(other.landmark_id));
       if (!landmark) continue;
       Eigen::Matrix<double, 2, 3> H_x;
       Eigen::Matrix2d H_m;
-      const Eigen::Vector2d nu = Innovation(z, sensor_.Predict(particle.pose, landmark->mean, &H_x, &H_m));
+      const Eigen::Vector2d nu =
+          Innovation(z, sensor_.Predict(particle.pose, landmark->mean, &H_x, &H_m));
       const Eigen::Matrix2d S = H_x * particle.motion_covariance * H_x.transpose() +
                                 H_m * landmark->covariance * H_m.transpose() + z.covariance;
       const double distance2 = nu.dot(S.ldlt().solve(nu));
-      if (distance2 <= gate_chi2_) candidates.push_back({distance2, match.observation, other.landmark_id});
+      if (distance2 <= gate_chi2_)
+        candidates.push_back({distance2, match.observation, other.landmark_id});
     }
   }
   std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
@@ -103,7 +107,8 @@ double FastSlam2::ProposeAndWeigh(Particle* particle, const std::vector<RangeBea
   double log_weight = 0.0;
   for (const Pairing& pairing : pairings) {
     const RangeBearing& z = observations[pairing.observation];
-    const LandmarkGaussian& landmark = *particle->map.Find(static_cast<uint64_t>(pairing.landmark_id));
+    const LandmarkGaussian& landmark =
+        *particle->map.Find(static_cast<uint64_t>(pairing.landmark_id));
     Eigen::Matrix<double, 2, 3> H_x;
     Eigen::Matrix2d H_m;
     const Eigen::Vector2d nu =
@@ -178,7 +183,8 @@ int64_t FastSlam2::AddLandmark(const RangeBearing& observation) {
     Eigen::Matrix<double, 2, 3> G_r;
     Eigen::Matrix2d G_z;
     const Particle& particle = particles_[i];
-    initial[i].mean = sensor_.Invert(particle.pose, {observation.range, observation.bearing}, &G_r, &G_z);
+    initial[i].mean =
+        sensor_.Invert(particle.pose, {observation.range, observation.bearing}, &G_r, &G_z);
     initial[i].covariance = G_z * observation.covariance * G_z.transpose() +
                             G_r * particle.motion_covariance * G_r.transpose();
   }

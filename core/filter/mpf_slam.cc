@@ -24,8 +24,8 @@ MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel>
   const int n = options_.pose_particles;
   poses_.reserve(n);
   for (int i = 0; i < n; ++i) {
-    poses_.push_back(Pose2::FromVector(initial.pose.vector() +
-                                       SampleGaussian(initial.covariance, random_)));
+    poses_.push_back(
+        Pose2::FromVector(initial.pose.vector() + SampleGaussian(initial.covariance, random_)));
   }
   pose_log_weights_.assign(n, -std::log(static_cast<double>(n)));
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
@@ -84,11 +84,10 @@ void MpfSlam::Update(const std::vector<RangeBearing>& observations,
                                                  std::vector<double>(n_pose));
     for (int i = 0; i < n_pose; ++i) {
       for (int k = 0; k < options_.landmark_particles; ++k) {
-        const Eigen::Vector2d z_hat = sensor_.Predict(poses_[i], landmark.positions[k], nullptr,
-                                                      nullptr);
+        const Eigen::Vector2d z_hat =
+            sensor_.Predict(poses_[i], landmark.positions[k], nullptr, nullptr);
         const Eigen::Vector2d residual(z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y()));
-        const double log_p =
-            noise_law_->LogDensity2(residual.dot(S_inverse * residual), log_det_S);
+        const double log_p = noise_law_->LogDensity2(residual.dot(S_inverse * residual), log_det_S);
         pair[k] = landmark.log_weights[k] + log_p;
         by_landmark[k][i] = pose_log_weights_[i] + log_p;
       }
@@ -150,8 +149,8 @@ int64_t MpfSlam::AddLandmark(const RangeBearing& observation) {
     filter.positions.push_back(sensor_.Invert(pose, z, nullptr, nullptr));
   }
   filter.log_weights.assign(n, -std::log(static_cast<double>(n)));
-  const int64_t id =
-      catalog_.Add(observation.known_id, WeightedPointMoments(filter.positions, filter.log_weights));
+  const int64_t id = catalog_.Add(observation.known_id,
+                                  WeightedPointMoments(filter.positions, filter.log_weights));
   landmark_filters_.emplace(id, std::move(filter));
   return id;
 }

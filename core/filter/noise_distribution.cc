@@ -36,8 +36,7 @@ class StudentT : public NoiseDistribution {
     // Scale matrix S (nu - 2) / nu has covariance S.
     const double scaled2 = distance2 / variance_scale_;
     const double log_det_scale = log_det_S + 2.0 * std::log(variance_scale_);
-    return log_normalizer_ - 0.5 * log_det_scale -
-           0.5 * (nu_ + 2.0) * std::log1p(scaled2 / nu_);
+    return log_normalizer_ - 0.5 * log_det_scale - 0.5 * (nu_ + 2.0) * std::log1p(scaled2 / nu_);
   }
 
  private:
@@ -60,7 +59,8 @@ class StudentT : public NoiseDistribution {
 }  // namespace
 
 Status NoiseDistributionOptions::Validate() const {
-  if (type == NoiseDistributionType::kStudentT && !(student_t_dof > 2.0 && std::isfinite(student_t_dof))) {
+  if (type == NoiseDistributionType::kStudentT &&
+      !(student_t_dof > 2.0 && std::isfinite(student_t_dof))) {
     return Status::InvalidArgument("student_t_dof must be > 2 (finite variance), got " +
                                    std::to_string(student_t_dof));
   }

@@ -68,8 +68,7 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
                                                   options.association.gate_chi2, grid_cell_m);
       break;
   }
-  stages.maintenance =
-      std::make_unique<MapMaintenance>(options.maintenance, options.laser, sensor);
+  stages.maintenance = std::make_unique<MapMaintenance>(options.maintenance, options.laser, sensor);
   return stages;
 }
 
@@ -128,8 +127,8 @@ Status SlamPipeline::AddControl(const ControlInput& control) {
     rate_ = rate;
     return Status::Ok();
   }
-  ApplyMotion(control.time, stages_.motion_model->ToIncrement(held->u, control.time - *motion_time_),
-              rate);
+  ApplyMotion(control.time,
+              stages_.motion_model->ToIncrement(held->u, control.time - *motion_time_), rate);
   return Status::Ok();
 }
 
@@ -234,8 +233,7 @@ void SlamPipeline::Flush() {
   }
 }
 
-void SlamPipeline::AdvanceTo(double t_end,
-                             const std::function<Increment(double)>& increment_over) {
+void SlamPipeline::AdvanceTo(double t_end, const std::function<Increment(double)>& increment_over) {
   while (!pending_.empty() && pending_.front().time <= t_end) {
     const double dt = pending_.front().time - *filter_time_;
     if (dt > 0.0) {

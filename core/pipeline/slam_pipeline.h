@@ -46,11 +46,12 @@ struct PipelineOptions {
   MotionModelOptions motion;
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
-  ParticleOptions particles;             // MPF and FastSLAM 2.0.
-  double max_observation_lag_s = 0.1;    // Older observations than this behind the filter: rejected.
+  ParticleOptions particles;           // MPF and FastSLAM 2.0.
+  double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.
   ScanTiming scan_timing = ScanTiming::kExtrapolate;
-  double max_extrapolation_s = 0.05;     // Farther past the last odometry, a scan waits for it.
-  int max_pending_observation_sets = 10; // Waiting for odometry to cover them; beyond: applied now.
+  double max_extrapolation_s = 0.05;  // Farther past the last odometry, a scan waits for it.
+  int max_pending_observation_sets =
+      10;  // Waiting for odometry to cover them; beyond: applied now.
 
   Status Validate() const;
 };
@@ -59,12 +60,13 @@ struct PipelineCounts {
   int64_t odometry = 0;
   int64_t controls = 0;
   int64_t scans = 0;
-  int64_t observation_sets = 0;        // Admitted (some wait for odometry to cover them).
-  int64_t corrections = 0;             // Applied: association, update and maintenance ran.
+  int64_t observation_sets = 0;  // Admitted (some wait for odometry to cover them).
+  int64_t corrections = 0;       // Applied: association, update and maintenance ran.
   int64_t observations = 0;
   int64_t matched = 0;
   int64_t unmatched = 0;
-  int64_t applied_without_motion = 0;  // Sets applied at the current state (no odometry covered them).
+  int64_t applied_without_motion =
+      0;  // Sets applied at the current state (no odometry covered them).
   int64_t rejected_inputs = 0;
 };
 
@@ -136,10 +138,10 @@ class SlamPipeline {
   PipelineStages stages_;
   OdometryTracker odometry_;
   std::optional<ControlInput> last_control_;
-  std::optional<double> filter_time_;       // The time the estimate stands at.
-  std::optional<double> motion_time_;       // Motion is known up to here (last odometry/control).
-  Increment extrapolated_;                  // Motion applied past motion_time_ by extrapolation.
-  std::function<Increment(double)> rate_;   // Motion over dt past motion_time_, as last seen.
+  std::optional<double> filter_time_;      // The time the estimate stands at.
+  std::optional<double> motion_time_;      // Motion is known up to here (last odometry/control).
+  Increment extrapolated_;                 // Motion applied past motion_time_ by extrapolation.
+  std::function<Increment(double)> rate_;  // Motion over dt past motion_time_, as last seen.
   std::optional<double> last_observation_time_;
   std::deque<ObservationSet> pending_;
   StageTimes times_;

@@ -21,7 +21,8 @@ void ToProto(const core::Pose2& pose, pb::Pose2* out) {
 }
 
 template <int N>
-void ToProto(const Eigen::Matrix<double, N, N>& matrix, google::protobuf::RepeatedField<double>* out) {
+void ToProto(const Eigen::Matrix<double, N, N>& matrix,
+             google::protobuf::RepeatedField<double>* out) {
   out->Clear();
   for (int r = 0; r < N; ++r) {
     for (int c = 0; c < N; ++c) out->Add(matrix(r, c));
@@ -306,14 +307,17 @@ core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstima
     return core::Status::Ok();
   }
   if (request.initial_covariance_size() != 9) {
-    return core::Status::InvalidArgument("initial_covariance must have 9 values (row-major 3x3), got " +
-                                         std::to_string(request.initial_covariance_size()));
+    return core::Status::InvalidArgument(
+        "initial_covariance must have 9 values (row-major 3x3), got " +
+        std::to_string(request.initial_covariance_size()));
   }
   initial->covariance = FromProto<3>(request.initial_covariance());
-  if (!initial->covariance.allFinite() || !initial->covariance.isApprox(initial->covariance.transpose()) ||
+  if (!initial->covariance.allFinite() ||
+      !initial->covariance.isApprox(initial->covariance.transpose()) ||
       initial->covariance.diagonal().minCoeff() < 0.0) {
-    return core::Status::InvalidArgument("initial_covariance must be finite and symmetric with a "
-                                         "non-negative diagonal");
+    return core::Status::InvalidArgument(
+        "initial_covariance must be finite and symmetric with a "
+        "non-negative diagonal");
   }
   return core::Status::Ok();
 }
@@ -328,8 +332,7 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
       input->payload = core::OdometryPose{time, FromProto(message.odometry().pose())};
       return core::Status::Ok();
     case pb::SensorMessage::kControl:
-      input->payload =
-          core::ControlInput{time, {message.control().u0(), message.control().u1()}};
+      input->payload = core::ControlInput{time, {message.control().u0(), message.control().u1()}};
       return core::Status::Ok();
     case pb::SensorMessage::kScan: {
       core::LaserScan scan;

@@ -73,7 +73,9 @@ class ReactorLink {
 class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck> {
  public:
   IngestReactor(server::SessionRegistry* registry, size_t max_message_bytes)
-      : registry_(registry), max_message_bytes_(max_message_bytes), link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
+      : registry_(registry),
+        max_message_bytes_(max_message_bytes),
+        link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
         sink_(std::make_shared<Sink>(link_)) {
     StartRead(&read_);
   }
@@ -96,7 +98,8 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
     std::unique_lock<std::mutex> lock(mutex_);
     writing_ = false;
     if (!ok) {
-      finish_status_ = grpc::Status(grpc::StatusCode::UNAVAILABLE, "the client stopped reading acks");
+      finish_status_ =
+          grpc::Status(grpc::StatusCode::UNAVAILABLE, "the client stopped reading acks");
       reads_done_ = true;
     }
     Advance(std::move(lock));
@@ -163,8 +166,8 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   void Open() {
     std::unique_lock<std::mutex> lock(mutex_);
     if (read_.payload_case() != pb::SensorMessage::kOpen) {
-      Fail(std::move(lock), {grpc::StatusCode::FAILED_PRECONDITION,
-                             "the first message of a stream must be `open`"});
+      Fail(std::move(lock),
+           {grpc::StatusCode::FAILED_PRECONDITION, "the first message of a stream must be `open`"});
       return;
     }
     const std::string& id = read_.open().session_id();
@@ -213,8 +216,9 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
         return;
       case server::EnqueueResult::kClosed:
         held_ = false;
-        Fail(std::move(lock), {grpc::StatusCode::UNAVAILABLE,
-                               "session '" + session_->id() + "' was deleted or the server is stopping"});
+        Fail(std::move(lock),
+             {grpc::StatusCode::UNAVAILABLE,
+              "session '" + session_->id() + "' was deleted or the server is stopping"});
         return;
     }
   }
@@ -432,8 +436,8 @@ grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServe
   if (!status.ok()) return new FailedWatch(status);
   const double rate = request->max_pose_rate_hz();
   if (!std::isfinite(rate) || rate < 0.0) {
-    return new FailedWatch({grpc::StatusCode::INVALID_ARGUMENT,
-                            "max_pose_rate_hz must be >= 0 (0: every step)"});
+    return new FailedWatch(
+        {grpc::StatusCode::INVALID_ARGUMENT, "max_pose_rate_hz must be >= 0 (0: every step)"});
   }
   return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0);
 }
@@ -446,7 +450,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(grpc::CallbackServerContext* c
   if (!status.ok()) return FinishUnary(context, status);
   const server::SessionSnapshot snapshot = session->Snapshot();
   DescribeEstimate(snapshot, response);
-  for (const auto& landmark : snapshot.estimate.landmarks) ToProto(landmark, response->add_landmarks());
+  for (const auto& landmark : snapshot.estimate.landmarks)
+    ToProto(landmark, response->add_landmarks());
   return FinishUnary(context, grpc::Status::OK);
 }
 
@@ -468,8 +473,10 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
   if (!status.ok()) return FinishUnary(context, status);
   const server::SessionStats stats = session->Stats();
   const std::pair<const char*, const core::StageTime*> stages[] = {
-      {"extraction", &stats.stage_times.extraction},   {"prediction", &stats.stage_times.prediction},
-      {"association", &stats.stage_times.association}, {"update", &stats.stage_times.update},
+      {"extraction", &stats.stage_times.extraction},
+      {"prediction", &stats.stage_times.prediction},
+      {"association", &stats.stage_times.association},
+      {"update", &stats.stage_times.update},
       {"maintenance", &stats.stage_times.maintenance}};
   for (const auto& [name, stage] : stages) {
     auto* out = response->add_stages();
@@ -478,7 +485,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
     out->set_mean_ms(stage->mean_s() * 1e3);
     out->set_max_ms(stage->max_s * 1e3);
     for (const double bound : core::kStageHistogramUpperMs) out->add_bucket_upper_ms(bound);
-    for (const int64_t count : stage->histogram) out->add_bucket_counts(static_cast<uint64_t>(count));
+    for (const int64_t count : stage->histogram)
+      out->add_bucket_counts(static_cast<uint64_t>(count));
   }
   response->set_applied_messages(stats.applied_messages);
   response->set_rejected_messages(stats.rejected_messages);
@@ -495,7 +503,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
   response->set_landmarks_promoted(static_cast<uint64_t>(stats.maintenance.promoted));
   response->set_tentative_dropped(static_cast<uint64_t>(stats.maintenance.dropped_tentative));
   response->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
-  if (stats.effective_sample_size) response->set_effective_sample_size(*stats.effective_sample_size);
+  if (stats.effective_sample_size)
+    response->set_effective_sample_size(*stats.effective_sample_size);
   return FinishUnary(context, grpc::Status::OK);
 }
 
