@@ -5,7 +5,10 @@
 
 #include <chrono>
 #include <cmath>
+#include <condition_variable>
 #include <limits>
+#include <mutex>
+#include <string>
 #include <thread>
 
 #include "clients/eval/remote_experiment.h"
@@ -468,6 +471,69 @@ TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
   for (const auto& slice : slices)
     bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
   EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // HealthCheckResponse{status: SERVING}.
+}
+
+// Server reflection (grpc.reflection.v1alpha), driven as raw bytes since Debian ships no
+// reflection.proto: ServerReflectionRequest{list_services: ""} is field 7, an empty string.
+class ReflectionReader : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
+ public:
+  void Start() {
+    grpc::Slice list_services(std::string("\x3a\x00", 2));
+    request_ = grpc::ByteBuffer(&list_services, 1);
+    StartWrite(&request_);
+    StartRead(&response_);
+    StartCall();
+  }
+  void OnWriteDone(bool) override { StartWritesDone(); }
+  void OnReadDone(bool ok) override {
+    if (!ok) return;
+    std::vector<grpc::Slice> slices;
+    if (response_.Dump(&slices).ok()) {
+      for (const auto& slice : slices) {
+        bytes_.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+      }
+    }
+    StartRead(&response_);
+  }
+  void OnDone(const grpc::Status& status) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    status_ = status;
+    done_ = true;
+    changed_.notify_all();
+  }
+  grpc::Status Wait(std::string* bytes) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return done_; });
+    *bytes = bytes_;
+    return status_;
+  }
+
+ private:
+  grpc::ByteBuffer request_, response_;
+  std::string bytes_;  // Every response, as received.
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  bool done_ = false;
+  grpc::Status status_;
+};
+
+TEST(ServerE2eTest, ServerReflectionListsTheSlamAndHealthServices) {
+  TestServer server;
+  grpc::GenericStub generic(server.channel());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  ReflectionReader reader;
+  generic.PrepareBidiStreamingCall(&context,
+                                   "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo",
+                                   grpc::StubOptions(), &reader);
+  reader.Start();
+  std::string bytes;
+  const grpc::Status status = reader.Wait(&bytes);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  // ListServiceResponse (field 6) of ServiceResponse{name} entries.
+  EXPECT_NE(bytes.find("rsp.v1.SlamService"), std::string::npos);
+  EXPECT_NE(bytes.find("grpc.health.v1.Health"), std::string::npos);
+  EXPECT_NE(bytes.find("grpc.reflection.v1alpha.ServerReflection"), std::string::npos);
 }
 
 TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate) {
