@@ -70,6 +70,24 @@ void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed,
   }
 }
 
+// Two maps with the same landmarks, position by position: within `tolerance` metres, or, for
+// a tolerance of 0, bit for bit (pose included).
+void ExpectSameMap(const pb::MapResponse& actual, const pb::MapResponse& expected,
+                   double tolerance) {
+  if (tolerance == 0.0) {
+    EXPECT_EQ(actual.pose().SerializeAsString(), expected.pose().SerializeAsString());
+  }
+  ASSERT_EQ(actual.landmarks_size(), expected.landmarks_size());
+  for (int k = 0; k < expected.landmarks_size(); ++k) {
+    if (tolerance == 0.0) {
+      EXPECT_EQ(actual.landmarks(k).SerializeAsString(), expected.landmarks(k).SerializeAsString());
+    } else {
+      EXPECT_NEAR(actual.landmarks(k).x(), expected.landmarks(k).x(), tolerance);
+      EXPECT_NEAR(actual.landmarks(k).y(), expected.landmarks(k).y(), tolerance);
+    }
+  }
+}
+
 class BridgeE2eTest : public ::testing::TestWithParam<bool> {
  protected:
   void SetUp() override {
@@ -108,6 +126,13 @@ class BridgeE2eTest : public ::testing::TestWithParam<bool> {
     return options;
   }
 
+  // The session's map as the server holds it now.
+  grpc::Status GetMap(const std::string& session, pb::MapResponse* map) {
+    clients::SlamClient client(
+        clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
+    return client.GetMap(session, map);
+  }
+
   std::unique_ptr<server::RspServer> server_;
   std::unique_ptr<player::PlayerSimServer> robot_;
   core::sim::Scenario scenario_;
@@ -134,9 +159,8 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
   EXPECT_EQ(report.player_dropped, 0u);
   EXPECT_EQ(report.player_version, "3.1.1-rsp-sim");
 
-  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
   pb::MapResponse map;
-  ASSERT_TRUE(client.GetMap("bridged", &map).ok());
+  ASSERT_TRUE(GetMap("bridged", &map).ok());
   EXPECT_EQ(map.applied_messages(), truth.odometry + truth.scans);
   int confirmed = 0;
   for (const auto& cylinder : scenario_.world.cylinders) {
@@ -184,15 +208,10 @@ TEST_F(BridgeE2eTest, BandwidthModeSendsObservationsAFractionOfTheBytesAndMapsTh
   EXPECT_LT(extracted_rate, raw_rate / 4.0);
 
   // The server extracts with the same code and options: the maps agree closely.
-  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
   pb::MapResponse raw_map, extracted_map;
-  ASSERT_TRUE(client.GetMap("raw", &raw_map).ok());
-  ASSERT_TRUE(client.GetMap("extracted", &extracted_map).ok());
-  ASSERT_EQ(extracted_map.landmarks_size(), raw_map.landmarks_size());
-  for (int k = 0; k < raw_map.landmarks_size(); ++k) {
-    EXPECT_NEAR(extracted_map.landmarks(k).x(), raw_map.landmarks(k).x(), 1e-3);
-    EXPECT_NEAR(extracted_map.landmarks(k).y(), raw_map.landmarks(k).y(), 1e-3);
-  }
+  ASSERT_TRUE(GetMap("raw", &raw_map).ok());
+  ASSERT_TRUE(GetMap("extracted", &extracted_map).ok());
+  ExpectSameMap(extracted_map, raw_map, 1e-3);
 }
 
 TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanLinks) {
@@ -212,17 +231,11 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
               lossy.reconnects, lossy.wall_seconds, clean.wall_seconds);
   EXPECT_GE(link->cuts(), 2);
   EXPECT_GE(lossy.reconnects, 1);
-  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
   pb::MapResponse clean_map, lossy_map;
-  ASSERT_TRUE(client.GetMap("clean", &clean_map).ok());
-  ASSERT_TRUE(client.GetMap("lossy", &lossy_map).ok());
+  ASSERT_TRUE(GetMap("clean", &clean_map).ok());
+  ASSERT_TRUE(GetMap("lossy", &lossy_map).ok());
   EXPECT_EQ(lossy_map.applied_messages(), clean_map.applied_messages());  // None lost or doubled.
-  EXPECT_EQ(lossy_map.pose().SerializeAsString(), clean_map.pose().SerializeAsString());
-  ASSERT_EQ(lossy_map.landmarks_size(), clean_map.landmarks_size());
-  for (int k = 0; k < clean_map.landmarks_size(); ++k) {
-    EXPECT_EQ(lossy_map.landmarks(k).SerializeAsString(),
-              clean_map.landmarks(k).SerializeAsString());
-  }
+  ExpectSameMap(lossy_map, clean_map, 0.0);
 }
 
 TEST_F(BridgeE2eTest, ReadsTheLaserThroughTheRangerInterfaceToTheSameMap) {
@@ -235,17 +248,11 @@ TEST_F(BridgeE2eTest, ReadsTheLaserThroughTheRangerInterfaceToTheSameMap) {
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(ranger.scans, laser.scans);
   EXPECT_EQ(ranger.odometry, laser.odometry);
-  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
   pb::MapResponse laser_map, ranger_map;
-  ASSERT_TRUE(client.GetMap("laser", &laser_map).ok());
-  ASSERT_TRUE(client.GetMap("ranger", &ranger_map).ok());
+  ASSERT_TRUE(GetMap("laser", &laser_map).ok());
+  ASSERT_TRUE(GetMap("ranger", &ranger_map).ok());
   // The same beams (float ranges carried as doubles), the same scan geometry and mount.
-  EXPECT_EQ(ranger_map.pose().SerializeAsString(), laser_map.pose().SerializeAsString());
-  ASSERT_EQ(ranger_map.landmarks_size(), laser_map.landmarks_size());
-  for (int k = 0; k < laser_map.landmarks_size(); ++k) {
-    EXPECT_EQ(ranger_map.landmarks(k).SerializeAsString(),
-              laser_map.landmarks(k).SerializeAsString());
-  }
+  ExpectSameMap(ranger_map, laser_map, 0.0);
 }
 
 TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRate) {
@@ -265,16 +272,11 @@ TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRa
   EXPECT_EQ(fast.scans, live.scans);
   EXPECT_EQ(fast.scans_thinned, 0u);
   EXPECT_EQ(fast.player_version, "3.1.1-rsp-sim");
-  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
   pb::MapResponse live_map, fast_map;
-  ASSERT_TRUE(client.GetMap("live", &live_map).ok());
-  ASSERT_TRUE(client.GetMap("fast", &fast_map).ok());
+  ASSERT_TRUE(GetMap("live", &live_map).ok());
+  ASSERT_TRUE(GetMap("fast", &fast_map).ok());
   EXPECT_EQ(fast_map.applied_messages(), live_map.applied_messages());
-  ASSERT_EQ(fast_map.landmarks_size(), live_map.landmarks_size());
-  for (int k = 0; k < live_map.landmarks_size(); ++k) {
-    EXPECT_NEAR(fast_map.landmarks(k).x(), live_map.landmarks(k).x(), 1e-4);  // Log: rounded text.
-    EXPECT_NEAR(fast_map.landmarks(k).y(), live_map.landmarks(k).y(), 1e-4);
-  }
+  ExpectSameMap(fast_map, live_map, 1e-4);  // The log rounds its text.
   // At 40x the recorded rate the replay takes at least its duration / 40.
   options.session_id = "paced";
   options.log_speed = 40.0;
@@ -317,9 +319,8 @@ TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost
   EXPECT_LT(report.scans_thinned, report.scans);
   EXPECT_EQ(report.player_dropped, 0u);  // The bridge kept reading Player: nothing lost there.
   EXPECT_EQ(report.odometry, truth.odometry);
-  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
   pb::MapResponse map;
-  ASSERT_TRUE(client.GetMap("thin", &map).ok());
+  ASSERT_TRUE(GetMap("thin", &map).ok());
   // Everything the bridge sent was applied: all odometry, the scans it did not thin.
   EXPECT_EQ(map.applied_messages(), report.odometry + report.scans - report.scans_thinned);
   EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
@@ -354,9 +355,8 @@ TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
   EXPECT_GE(report.player_reconnects, 2);
   EXPECT_LT(report.odometry, truth.odometry);
   EXPECT_GT(report.odometry, truth.odometry / 2);
-  clients::SlamClient client(clients::MakeChannel("127.0.0.1:" + std::to_string(server_->port())));
   pb::MapResponse map;
-  ASSERT_TRUE(client.GetMap("replugged", &map).ok());
+  ASSERT_TRUE(GetMap("replugged", &map).ok());
   EXPECT_EQ(map.applied_messages(), report.odometry + report.scans);
   int confirmed = 0;
   for (const auto& landmark : map.landmarks())

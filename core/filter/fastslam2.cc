@@ -239,10 +239,8 @@ LandmarkPrediction FastSlam2::PredictObservation(int64_t landmark_id) const {
 
 size_t FastSlam2::memory_bytes() const {
   // Tree nodes shared between particles count once; a leaf holds 16 landmark Gaussians.
-  std::unordered_set<const void*> seen;
-  for (const Particle& particle : particles_) particle.map.CollectNodes(&seen);
-  return seen.size() * (16 * sizeof(LandmarkGaussian) + 64) + particles_.size() * sizeof(Particle) +
-         static_cast<size_t>(catalog_.size()) * 160;
+  return distinct_map_nodes() * (16 * sizeof(LandmarkGaussian) + 64) +
+         particles_.size() * sizeof(Particle) + static_cast<size_t>(catalog_.size()) * 160;
 }
 
 std::optional<double> FastSlam2::effective_sample_size() const {

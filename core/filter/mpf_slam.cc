@@ -59,7 +59,9 @@ void MpfSlam::Update(const std::vector<RangeBearing>& observations,
   const double h_landmark = KernelBandwidth(options_.landmark_particles, 2);
   std::vector<double> pose_log_likelihood(n_pose, 0.0);
   std::vector<double> pair(options_.landmark_particles);
-  std::vector<double> column(n_pose);
+  // by_landmark[k][i]: pose particle i's prior log weight plus the log likelihood of pair (i, k).
+  std::vector<std::vector<double>> by_landmark(options_.landmark_particles,
+                                               std::vector<double>(n_pose));
 
   for (const Match& match : matches) {
     const RangeBearing& z = observations[match.observation];
@@ -79,9 +81,6 @@ void MpfSlam::Update(const std::vector<RangeBearing>& observations,
 
     // One pass over the N_L x N_m pairs gives both marginals: the pose side sums over the
     // landmark particles, the landmark side over the pose particles (with the prior weights).
-    std::vector<double> landmark_log_likelihood(options_.landmark_particles);
-    std::vector<std::vector<double>> by_landmark(options_.landmark_particles,
-                                                 std::vector<double>(n_pose));
     for (int i = 0; i < n_pose; ++i) {
       for (int k = 0; k < options_.landmark_particles; ++k) {
         const Eigen::Vector2d z_hat =
