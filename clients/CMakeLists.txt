@@ -1,11 +1,21 @@
 # rsp_client: the client side of rsp.v1 (sessions, resuming sensor streams, watching).
-add_library(rsp_client lib/rsp_client.cc)
-target_link_libraries(rsp_client PUBLIC rsp_api)
+add_library(rsp_client lib/rsp_client.cc lib/link_emulator.cc)
+target_link_libraries(rsp_client PUBLIC rsp_api Boost::headers)
 rsp_set_warnings(rsp_client)
 
 add_executable(rsp-watch watch/rsp_watch_main.cc)
 target_link_libraries(rsp-watch PRIVATE rsp_client)
 rsp_set_warnings(rsp-watch)
+
+# Dataset readers and scoring: recorded robots for the service (../shared/datasets).
+add_library(rsp_datasets
+  datasets/dataset.cc
+  datasets/dataset_scoring.cc
+  datasets/mrclam.cc
+  datasets/victoria_park.cc
+)
+target_link_libraries(rsp_datasets PUBLIC rsp_core rsp_proto)
+rsp_set_warnings(rsp_datasets)
 
 add_subdirectory(eval)
 add_subdirectory(player)

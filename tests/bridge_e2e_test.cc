@@ -13,7 +13,7 @@
 #include "clients/player/player_sim_server.h"
 #include "server/api/config_file.h"
 #include "server/rsp_server.h"
-#include "tests/support/link_emulator.h"
+#include "clients/lib/link_emulator.h"
 
 namespace rsp {
 namespace {
@@ -219,9 +219,9 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
   player::BridgeReport clean, lossy;
   ASSERT_TRUE(player::RunBridge(Options("clean", false), &clean).ok());
   // 5 ms + up to 5 ms of latency, 1 MB/s, and every connection cut every 0.6 s.
-  std::unique_ptr<testing::LinkEmulator> link;
+  std::unique_ptr<clients::LinkEmulator> link;
   ASSERT_TRUE(
-      testing::LinkEmulator::Start({0.005, 0.005, 1e6, 0.6, 7}, "127.0.0.1", server_->port(), &link)
+      clients::LinkEmulator::Start({0.005, 0.005, 1e6, 0.6, 7}, "127.0.0.1", server_->port(), &link)
           .ok());
   player::BridgeOptions options = Options("lossy", false);
   options.server = "127.0.0.1:" + std::to_string(link->port());
@@ -300,9 +300,9 @@ TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost
   // the bridge sends every odometry sample and thins the scans.
   scenario_.laps = 1;
   StartRobot(4.0);
-  std::unique_ptr<testing::LinkEmulator> link;
+  std::unique_ptr<clients::LinkEmulator> link;
   ASSERT_TRUE(
-      testing::LinkEmulator::Start({0.002, 0.0, 60e3, 0.0, 1}, "127.0.0.1", server_->port(), &link)
+      clients::LinkEmulator::Start({0.002, 0.0, 60e3, 0.0, 1}, "127.0.0.1", server_->port(), &link)
           .ok());
   player::BridgeOptions options = Options("thin", true);
   options.server = "127.0.0.1:" + std::to_string(link->port());
@@ -335,9 +335,9 @@ TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
   // longer motion step.
   scenario_.laps = 1;
   StartRobot(4.0, /*one_robot=*/true);
-  std::unique_ptr<testing::LinkEmulator> link;
+  std::unique_ptr<clients::LinkEmulator> link;
   ASSERT_TRUE(
-      testing::LinkEmulator::Start({0.0, 0.0, 0.0, 2.5, 3}, "127.0.0.1", robot_->port(), &link)
+      clients::LinkEmulator::Start({0.0, 0.0, 0.0, 2.5, 3}, "127.0.0.1", robot_->port(), &link)
           .ok());
   player::BridgeOptions options = Options("replugged", true);
   options.player_port = link->port();

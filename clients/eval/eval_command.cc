@@ -5,6 +5,7 @@
 #include <map>
 #include <optional>
 
+#include "clients/eval/dataset_command.h"
 #include "clients/eval/eval_report.h"
 #include "clients/eval/remote_experiment.h"
 #include "core/eval/experiment.h"
@@ -42,6 +43,7 @@ with --server through rsp-server (create a session, stream the robot, watch, sco
   --trajectory-csv FILE  write estimate, truth and dead reckoning per scan
   --map-csv FILE         write the final map (confirmed and tentative landmarks)
   --help                 this text
+With --dataset NAME: a recorded dataset instead (rsp-eval --dataset x --help).
 )";
 
 std::optional<double> ParseNumber(const std::string& text) {
@@ -57,6 +59,9 @@ std::optional<double> ParseNumber(const std::string& text) {
 }  // namespace
 
 int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {
+  if (std::find(args.begin(), args.end(), "--dataset") != args.end()) {
+    return RunDatasetEvalCommand(args, out, err);
+  }
   std::map<std::string, std::string> flags = {
       {"--scenario", "case-study-one"}, {"--algorithm", "ekf"}, {"--seed", "1"}};
   for (size_t i = 0; i < args.size(); ++i) {

@@ -72,6 +72,31 @@ grpc::Status SlamClient::GetStats(const std::string& session_id, pb::StatsRespon
   return stub_->GetStats(&context, request, stats);
 }
 
+grpc::Status SlamClient::GetTrajectory(const std::string& session_id,
+                                       std::vector<std::pair<double, core::Pose2>>* poses) {
+  poses->clear();
+  pb::GetTrajectoryRequest request;
+  request.set_session_id(session_id);
+  for (;;) {
+    grpc::ClientContext context;
+    Prepare(&context);
+    pb::TrajectoryResponse page;
+    grpc::Status status = stub_->GetTrajectory(&context, request, &page);
+    if (!status.ok()) return status;
+    if (page.oldest_index() > 0 && request.from_index() == 0) {
+      return {grpc::StatusCode::DATA_LOSS, "the server forgot the first " +
+                                               std::to_string(page.oldest_index()) + " poses"};
+    }
+    for (const auto& pose : page.poses()) {
+      poses->emplace_back(pose.robot_time(),
+                          core::Pose2{pose.pose().x(), pose.pose().y(), pose.pose().theta()});
+    }
+    const uint64_t next = page.first_index() + static_cast<uint64_t>(page.poses_size());
+    if (page.poses_size() == 0 || next >= page.total()) return grpc::Status::OK;
+    request.set_from_index(next);
+  }
+}
+
 SensorStreamer::SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerOptions options)
     : stub_(pb::SlamService::NewStub(std::move(channel))), options_(std::move(options)) {}
 

@@ -30,6 +30,22 @@ std::string AlgorithmName(Algorithm algorithm) {
   return "unknown";
 }
 
+Status ObservationNoiseOptions::Validate() const {
+  if (range_sigma_m && !(*range_sigma_m > 0.0 && std::isfinite(*range_sigma_m))) {
+    return Status::InvalidArgument("observation_noise.range_sigma_m must be positive");
+  }
+  if (!(bearing_sigma_rad > 0.0 && std::isfinite(bearing_sigma_rad))) {
+    return Status::InvalidArgument("observation_noise.bearing_sigma_rad must be positive");
+  }
+  return Status::Ok();
+}
+
+Eigen::Matrix2d ObservationNoiseOptions::Covariance(const LaserOptions& laser) const {
+  const double range_sigma = range_sigma_m.value_or(laser.range_sigma_m);
+  return Eigen::Vector2d(range_sigma * range_sigma, bearing_sigma_rad * bearing_sigma_rad)
+      .asDiagonal();
+}
+
 Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(laser.Validate());
   RSP_RETURN_IF_ERROR(extractor.Validate());
@@ -37,6 +53,7 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
   RSP_RETURN_IF_ERROR(particles.Validate());
+  RSP_RETURN_IF_ERROR(observation_noise.Validate());
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   if (max_pending_observation_sets < 0) {

@@ -38,6 +38,16 @@ enum class ScanTiming {
   kInterpolate,
 };
 
+// Noise of pre-extracted observations (a dataset's detections) that arrive without their own
+// covariance.
+struct ObservationNoiseOptions {
+  std::optional<double> range_sigma_m;  // Unset: the laser's range_sigma_m.
+  double bearing_sigma_rad = 0.01;
+
+  Status Validate() const;
+  Eigen::Matrix2d Covariance(const LaserOptions& laser) const;  // Over (range, bearing).
+};
+
 // Everything the paper's RSP configuration file holds, one struct per stage.
 struct PipelineOptions {
   Algorithm algorithm = Algorithm::kEkf;
@@ -47,6 +57,7 @@ struct PipelineOptions {
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
   ParticleOptions particles;           // MPF and FastSLAM 2.0.
+  ObservationNoiseOptions observation_noise;
   double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.
   ScanTiming scan_timing = ScanTiming::kExtrapolate;
   double max_extrapolation_s = 0.05;  // Farther past the last odometry, a scan waits for it.

@@ -189,6 +189,13 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
   Override(config, &C::has_max_pending_observation_sets, &C::max_pending_observation_sets,
            &o.max_pending_observation_sets);
   Override(config, &C::has_seed, &C::seed, &o.particles.seed);
+  const auto& observation_noise = config.observation_noise();
+  if (observation_noise.has_range_sigma_m()) {
+    o.observation_noise.range_sigma_m = observation_noise.range_sigma_m();
+  }
+  if (observation_noise.has_bearing_sigma_rad()) {
+    o.observation_noise.bearing_sigma_rad = observation_noise.bearing_sigma_rad();
+  }
   const auto& particles = config.particles();
   using P = pb::ParticleConfig;
   Override(particles, &P::has_pose_particles, &P::pose_particles, &o.particles.pose_particles);
@@ -286,6 +293,11 @@ void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
                               : pb::SCAN_TIMING_EXTRAPOLATE);
   config->set_max_extrapolation_s(o.max_extrapolation_s);
   config->set_seed(o.particles.seed);
+  auto* observation_noise = config->mutable_observation_noise();
+  if (o.observation_noise.range_sigma_m) {
+    observation_noise->set_range_sigma_m(*o.observation_noise.range_sigma_m);
+  }
+  observation_noise->set_bearing_sigma_rad(o.observation_noise.bearing_sigma_rad);
   auto* particles = config->mutable_particles();
   particles->set_pose_particles(o.particles.pose_particles);
   particles->set_landmark_particles(o.particles.landmark_particles);
@@ -323,7 +335,7 @@ core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstima
 }
 
 core::Status FromProto(const pb::SensorMessage& message, const std::string& stream_id,
-                       const core::LaserOptions& laser, server::SensorInput* input) {
+                       const core::PipelineOptions& options, server::SensorInput* input) {
   input->stream_id = stream_id;
   input->sequence = message.sequence();
   const double time = message.time();
@@ -347,7 +359,7 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
       core::ObservationSet set;
       set.time = time;
       const Eigen::Matrix2d default_covariance =
-          Eigen::Vector2d(laser.range_sigma_m * laser.range_sigma_m, 1e-4).asDiagonal();
+          options.observation_noise.Covariance(options.laser);
       for (const auto& z : message.observations().observations()) {
         core::RangeBearing observation;
         observation.range = z.range();

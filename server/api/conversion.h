@@ -26,9 +26,9 @@ void ToProto(const core::PipelineOptions& options, pb::SessionConfig* config);
 core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstimate* initial);
 
 // A sensor message (not `open`) of stream `stream_id`. Observations without a covariance get
-// the laser's configured noise.
+// the configured observation noise.
 core::Status FromProto(const pb::SensorMessage& message, const std::string& stream_id,
-                       const core::LaserOptions& laser, server::SensorInput* input);
+                       const core::PipelineOptions& options, server::SensorInput* input);
 
 pb::SensorMessage ToProto(uint64_t sequence, const core::OdometryPose& odometry);
 pb::SensorMessage ToProto(uint64_t sequence, const core::ControlInput& control);

@@ -197,7 +197,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
           "message " + std::to_string(read_.sequence()) + " is " + std::to_string(bytes) +
           " bytes, over the server's limit of " + std::to_string(max_message_bytes_));
     } else {
-      pending_.rejected = FromProto(read_, stream_id_, session_->options().laser, &pending_);
+      pending_.rejected = FromProto(read_, stream_id_, session_->options(), &pending_);
     }
     Enqueue(std::move(lock));
   }
@@ -462,6 +462,33 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(grpc::CallbackServerContext* 
   grpc::Status status = FindSession(request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
   DescribeEstimate(session->Snapshot(), response);
+  return FinishUnary(context, grpc::Status::OK);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(grpc::CallbackServerContext* context,
+                                                         const pb::GetTrajectoryRequest* request,
+                                                         pb::TrajectoryResponse* response) {
+  constexpr int kMaxPage = 20000;  // About 1 MB: well inside the message size limit.
+  if (request->max_poses() < 0) {
+    return FinishUnary(context, {grpc::StatusCode::INVALID_ARGUMENT,
+                                 "max_poses must be >= 0, got " + std::to_string(request->max_poses())});
+  }
+  std::shared_ptr<server::Session> session;
+  grpc::Status status = FindSession(request->session_id(), &session);
+  if (!status.ok()) return FinishUnary(context, status);
+  const int page_size = request->max_poses() == 0 ? kMaxPage : std::min(request->max_poses(), kMaxPage);
+  const server::TrajectoryPage page =
+      session->Trajectory(request->from_index(), static_cast<size_t>(page_size));
+  response->set_first_index(page.first_index);
+  response->set_oldest_index(page.oldest_index);
+  response->set_total(page.total);
+  for (const auto& pose : page.poses) {
+    auto* out = response->add_poses();
+    out->set_robot_time(pose.robot_time);
+    out->mutable_pose()->set_x(pose.pose.x);
+    out->mutable_pose()->set_y(pose.pose.y);
+    out->mutable_pose()->set_theta(pose.pose.theta);
+  }
   return FinishUnary(context, grpc::Status::OK);
 }
 

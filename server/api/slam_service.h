@@ -44,6 +44,9 @@ class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
   grpc::ServerUnaryReactor* GetStats(grpc::CallbackServerContext* context,
                                      const rsp::v1::GetStatsRequest* request,
                                      rsp::v1::StatsResponse* response) override;
+  grpc::ServerUnaryReactor* GetTrajectory(grpc::CallbackServerContext* context,
+                                          const rsp::v1::GetTrajectoryRequest* request,
+                                          rsp::v1::TrajectoryResponse* response) override;
 
  private:
   // The session named by a request, or NOT_FOUND.

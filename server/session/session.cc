@@ -164,6 +164,17 @@ void Session::Publish(bool final) {
     snapshot_.applied_messages = applied_;  // Published together with the estimate it produced.
     snapshot_.estimate.time = update.robot_time;
     snapshot_.estimate.pose = update.pose;
+    // A step that changed neither time nor pose (a rejected input, say) adds nothing.
+    const core::Pose2& pose = update.pose.pose;
+    if (trajectory_.empty() || trajectory_.back().robot_time != update.robot_time ||
+        trajectory_.back().pose.x != pose.x || trajectory_.back().pose.y != pose.y ||
+        trajectory_.back().pose.theta != pose.theta) {
+      trajectory_.push_back({update.robot_time, pose});
+      if (trajectory_.size() > limits_.max_trajectory_poses) {
+        trajectory_.pop_front();
+        ++trajectory_forgotten_;
+      }
+    }
     if (map) snapshot_.estimate.landmarks = std::move(*map);
     stage_times_ = pipeline_->stage_times();
     counts_ = pipeline_->counts();
@@ -212,6 +223,18 @@ void Session::RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher) {
 SessionSnapshot Session::Snapshot() const {
   std::lock_guard<std::mutex> lock(state_mutex_);
   return snapshot_;
+}
+
+TrajectoryPage Session::Trajectory(uint64_t from, size_t max_poses) const {
+  TrajectoryPage page;
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  page.oldest_index = trajectory_forgotten_;
+  page.total = trajectory_forgotten_ + trajectory_.size();
+  page.first_index = std::min(std::max(from, page.oldest_index), page.total);
+  const auto begin = trajectory_.begin() + static_cast<ptrdiff_t>(page.first_index - page.oldest_index);
+  const auto count = std::min<size_t>(max_poses, static_cast<size_t>(trajectory_.end() - begin));
+  page.poses.assign(begin, begin + static_cast<ptrdiff_t>(count));
+  return page;
 }
 
 SessionStats Session::Stats() const {

@@ -20,6 +20,22 @@ namespace rsp::server {
 struct SessionLimits {
   int input_queue_capacity = 4096;
   int watcher_queue_capacity = 64;
+  size_t max_trajectory_poses = 1 << 20;  // Kept for GetTrajectory; older ones are forgotten.
+};
+
+// One published robot pose (the mean, without covariance): the session's trajectory.
+struct TimedPose {
+  double robot_time = 0.0;
+  core::Pose2 pose;
+};
+
+// A page of the trajectory: poses [first_index, first_index + poses.size()) of all the poses
+// published so far (`total`); indices below `oldest_index` were forgotten.
+struct TrajectoryPage {
+  std::vector<TimedPose> poses;
+  uint64_t first_index = 0;
+  uint64_t oldest_index = 0;
+  uint64_t total = 0;
 };
 
 // What a unary read (GetMap, GetPose, GetSession) sees: the estimate as last published.
@@ -80,6 +96,10 @@ class Session {
   SessionSnapshot Snapshot() const;
   SessionStats Stats() const;
 
+  // Up to max_poses published poses from index `from` (or from the oldest still kept): how an
+  // evaluation over a lossy link gets every pose however its watcher was conflated.
+  TrajectoryPage Trajectory(uint64_t from, size_t max_poses) const;
+
   // Stops accepting input, applies what is queued, sends watchers a final update and joins the
   // worker. Idempotent.
   void Close();
@@ -126,6 +146,8 @@ class Session {
     double last_robot_time;
   };
   std::vector<Watcher> watchers_;
+  std::deque<TimedPose> trajectory_;  // The newest max_trajectory_poses published poses.
+  uint64_t trajectory_forgotten_ = 0;  // Poses dropped from its front.
   uint64_t applied_ = 0;  // Inputs applied so far (the snapshot holds the published count).
   uint64_t rejected_ = 0;
   uint64_t duplicates_ = 0;

@@ -1,4 +1,4 @@
-#include "tests/support/link_emulator.h"
+#include "clients/lib/link_emulator.h"
 
 #include <sys/socket.h>
 
@@ -6,8 +6,9 @@
 #include <boost/asio/write.hpp>
 #include <chrono>
 #include <random>
+#include <sstream>
 
-namespace rsp::testing {
+namespace rsp::clients {
 
 using boost::asio::ip::tcp;
 using Clock = std::chrono::steady_clock;
@@ -52,12 +53,18 @@ void LinkEmulator::Accept() {
     boost::system::error_code error;
     acceptor_.accept(pair->client, error);
     if (error || stopping_) break;
+    if (Clock::now().time_since_epoch().count() < outage_until_ns_) {
+      ++refused_;
+      pair->client.close(error);
+      continue;
+    }
     tcp::resolver resolver(io_);
     boost::asio::connect(pair->target, resolver.resolve(target_host_, std::to_string(target_port_), error),
                          error);
     if (error) continue;  // The target is down: the client sees its connection closed.
     pair->client.set_option(tcp::no_delay(true), error);
     pair->target.set_option(tcp::no_delay(true), error);
+    ++connections_;
     std::lock_guard<std::mutex> lock(mutex_);
     pairs_.push_back(pair);
     threads_.emplace_back([this, pair] { Pump(pair, true); });
@@ -73,6 +80,10 @@ void LinkEmulator::Cut() {
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
     if (Clock::now() < next) continue;
     next += period;
+    outage_until_ns_ = (Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                           std::chrono::duration<double>(options_.cut_duration_s)))
+                           .time_since_epoch()
+                           .count();
     std::lock_guard<std::mutex> lock(mutex_);
     bool any = false;
     for (auto& pair : pairs_) {
@@ -110,8 +121,46 @@ void LinkEmulator::Pump(std::shared_ptr<Pair> pair, bool upstream) {
     if (pair->cut) break;
     boost::asio::write(to, boost::asio::buffer(buffer.data(), size), error);
     if (error) break;
+    (upstream ? bytes_up_ : bytes_down_) += size;
   }
   pair->Shutdown();
+}
+
+LinkStats LinkEmulator::stats() const {
+  return {connections_, refused_, cuts_, bytes_up_, bytes_down_};
+}
+
+core::Status ParseLinkSpec(const std::string& spec, LinkOptions* options) {
+  std::stringstream items(spec);
+  std::string item;
+  double jitter_ms = 0.0, delay_ms = 0.0;
+  while (std::getline(items, item, ',')) {
+    const size_t eq = item.find('=');
+    double value = 0.0;
+    try {
+      size_t used = 0;
+      if (eq == std::string::npos) throw std::invalid_argument(item);
+      value = std::stod(item.substr(eq + 1), &used);
+      if (used != item.size() - eq - 1 || value < 0.0) throw std::invalid_argument(item);
+    } catch (const std::exception&) {
+      return core::Status::InvalidArgument("link: '" + item + "' is not key=non-negative number");
+    }
+    const std::string key = item.substr(0, eq);
+    if (key == "delay_ms") delay_ms = value;
+    else if (key == "jitter_ms") jitter_ms = value;
+    else if (key == "kbps") options->bandwidth_bytes_per_s = value * 1000.0 / 8.0;
+    else if (key == "cut_every_s") options->cut_every_s = value;
+    else if (key == "cut_s") options->cut_duration_s = value;
+    else if (key == "seed") options->seed = static_cast<uint64_t>(value);
+    else return core::Status::InvalidArgument("link: unknown key '" + key + "'");
+  }
+  if (jitter_ms > delay_ms) {
+    return core::Status::InvalidArgument("link: jitter_ms must not exceed delay_ms");
+  }
+  // delay +- jitter: the emulator adds a uniform [0, jitter_s] to a fixed delay.
+  options->delay_s = (delay_ms - jitter_ms) / 1000.0;
+  options->jitter_s = 2.0 * jitter_ms / 1000.0;
+  return core::Status::Ok();
 }
 
 void LinkEmulator::Stop() {
@@ -132,4 +181,4 @@ void LinkEmulator::Stop() {
 
 LinkEmulator::~LinkEmulator() { Stop(); }
 
-}  // namespace rsp::testing
+}  // namespace rsp::clients

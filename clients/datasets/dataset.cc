@@ -1,0 +1,54 @@
+#include "clients/datasets/dataset.h"
+
+#include <cerrno>
+#include <cstdlib>
+#include <fstream>
+
+namespace rsp::clients {
+namespace {
+
+// Splits `line` into numbers; false if any field is not one.
+bool ParseNumbers(const std::string& line, std::vector<double>* values) {
+  values->clear();
+  const char* p = line.c_str();
+  for (;;) {
+    while (*p == ' ' || *p == '\t' || *p == ',' || *p == '\r') ++p;
+    if (*p == '\0') return true;
+    char* end = nullptr;
+    errno = 0;
+    const double value = std::strtod(p, &end);
+    if (end == p || errno == ERANGE) return false;
+    values->push_back(value);
+    p = end;
+    if (*p != '\0' && *p != ' ' && *p != '\t' && *p != ',' && *p != '\r') return false;
+  }
+}
+
+}  // namespace
+
+core::Status ReadNumericTable(const std::string& path, size_t min_columns,
+                              std::vector<std::vector<double>>* rows) {
+  std::ifstream file(path);
+  if (!file) return core::Status::NotFound("cannot open " + path);
+  rows->clear();
+  std::string line;
+  std::vector<double> values;
+  for (int number = 1; std::getline(file, line); ++number) {
+    const size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    if (!ParseNumbers(line, &values)) {
+      if (rows->empty() && number == 1) continue;  // A header.
+      return core::Status::InvalidArgument(path + ":" + std::to_string(number) +
+                                           ": not a row of numbers");
+    }
+    if (values.size() < min_columns) {
+      return core::Status::InvalidArgument(path + ":" + std::to_string(number) + ": " +
+                                           std::to_string(values.size()) + " columns, expected " +
+                                           std::to_string(min_columns));
+    }
+    rows->push_back(values);
+  }
+  return core::Status::Ok();
+}
+
+}  // namespace rsp::clients

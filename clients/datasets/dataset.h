@@ -1,0 +1,55 @@
+#ifndef RSP_CLIENTS_DATASETS_DATASET_H_
+#define RSP_CLIENTS_DATASETS_DATASET_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "core/common/pose2.h"
+#include "core/common/status.h"
+#include "core/sensor/measurements.h"
+#include "proto/rsp/v1/rsp.pb.h"
+
+// Recorded datasets turned into the service's sensor stream, with what ground truth they have.
+// Readers live in the clients, not in core: a dataset is one more robot talking to the server.
+namespace rsp::clients {
+
+struct TimedPosition {
+  double time = 0.0;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+};
+
+struct TimedPose {
+  double time = 0.0;
+  core::Pose2 pose;
+};
+
+struct Dataset {
+  std::string name;
+  // In robot-time order, with the robot's own timestamps; sequence numbers are the streamer's.
+  std::vector<rsp::v1::SensorMessage> messages;
+  core::Pose2 initial_pose;         // World pose of the robot frame at the first message.
+  std::string initial_pose_method;  // How the reader found it, for the report.
+  // The point on the robot that ground-truth positions refer to (Victoria Park: the GPS at the
+  // laser; MRCLAM: the robot frame itself).
+  core::Pose2 robot_T_reference;
+  std::vector<TimedPosition> gps;  // Victoria Park: GPS fixes of the reference point.
+  std::vector<TimedPose> truth;    // MRCLAM: Vicon poses of the robot.
+  // MRCLAM: Vicon landmark positions by the identity observations carry (the barcode).
+  std::map<int64_t, Eigen::Vector2d> landmark_truth;
+  // Victoria Park raw scans: the ACFR detector's trees per scan, for scoring our extraction.
+  std::vector<core::ObservationSet> reference_detections;
+  double duration_s = 0.0;  // Robot time from the first message to the last.
+};
+
+// Numeric rows of a text table: fields split on commas or whitespace; blank lines, '#' comments
+// and a first line that is not numeric (a header) are skipped. Every row must have at least
+// min_columns numbers; an error names the file and line.
+core::Status ReadNumericTable(const std::string& path, size_t min_columns,
+                              std::vector<std::vector<double>>* rows);
+
+}  // namespace rsp::clients
+
+#endif  // RSP_CLIENTS_DATASETS_DATASET_H_

@@ -1,0 +1,188 @@
+#include "clients/datasets/dataset_scoring.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "core/common/angle.h"
+
+namespace rsp::clients {
+
+std::optional<core::Pose2> InterpolatePose(const Trajectory& trajectory, double t,
+                                           double max_gap_s) {
+  const auto after = std::lower_bound(trajectory.begin(), trajectory.end(), t,
+                                      [](const auto& sample, double time) { return sample.first < time; });
+  if (after == trajectory.end()) return std::nullopt;
+  if (after->first == t) return after->second;
+  if (after == trajectory.begin()) return std::nullopt;
+  const auto before = after - 1;
+  const double gap = after->first - before->first;
+  if (gap > max_gap_s) return std::nullopt;
+  const double f = (t - before->first) / gap;
+  const core::Pose2& a = before->second;
+  const core::Pose2& b = after->second;
+  return core::Pose2{a.x + f * (b.x - a.x), a.y + f * (b.y - a.y),
+                     core::WrapAngle(a.theta + f * core::WrapAngle(b.theta - a.theta))};
+}
+
+std::vector<bool> FlagGpsGlitches(const std::vector<TimedPosition>& gps, double max_speed_mps,
+                                  double slack_m) {
+  std::vector<bool> glitch(gps.size(), false);
+  size_t good = 0;
+  for (size_t i = 1; i < gps.size(); ++i) {
+    const double reach = slack_m + max_speed_mps * (gps[i].time - gps[good].time);
+    if ((gps[i].position - gps[good].position).norm() > reach) {
+      glitch[i] = true;
+    } else {
+      good = i;
+    }
+  }
+  return glitch;
+}
+
+GpsScore ScoreAgainstGps(const Trajectory& estimate, const core::Pose2& robot_T_reference,
+                         const std::vector<TimedPosition>& gps, const std::vector<bool>& glitch,
+                         double max_gap_s) {
+  GpsScore score;
+  if (estimate.empty()) return score;
+  double all = 0.0, clean = 0.0, clean_sum = 0.0;
+  int clean_count = 0;
+  for (size_t i = 0; i < gps.size(); ++i) {
+    if (gps[i].time < estimate.front().first || gps[i].time > estimate.back().first) continue;
+    ++score.fixes;
+    const auto pose = InterpolatePose(estimate, gps[i].time, max_gap_s);
+    if (!pose) continue;
+    const double error =
+        (pose->TransformPoint(robot_T_reference.translation()) - gps[i].position).norm();
+    ++score.fixes_scored;
+    all += error * error;
+    if (glitch[i]) {
+      ++score.glitches;
+      continue;
+    }
+    ++clean_count;
+    clean += error * error;
+    clean_sum += error;
+    score.max_error_m = std::max(score.max_error_m, error);
+  }
+  if (score.fixes_scored > 0) score.rmse_m = std::sqrt(all / score.fixes_scored);
+  if (clean_count > 0) {
+    score.rmse_without_glitches_m = std::sqrt(clean / clean_count);
+    score.mean_error_m = clean_sum / clean_count;
+  }
+  return score;
+}
+
+TruthScore ScoreAgainstTruth(const Trajectory& estimate, const std::vector<TimedPose>& truth,
+                             double max_gap_s) {
+  TruthScore score;
+  double squares = 0.0, sum = 0.0, heading_squares = 0.0;
+  for (const auto& sample : truth) {
+    const auto pose = InterpolatePose(estimate, sample.time, max_gap_s);
+    if (!pose) continue;
+    const double error = (pose->translation() - sample.pose.translation()).norm();
+    const double heading = core::RadToDeg(core::WrapAngle(pose->theta - sample.pose.theta));
+    ++score.samples;
+    squares += error * error;
+    sum += error;
+    heading_squares += heading * heading;
+    score.max_error_m = std::max(score.max_error_m, error);
+    score.final_error_m = error;
+  }
+  if (score.samples > 0) {
+    score.ate_rmse_m = std::sqrt(squares / score.samples);
+    score.mean_error_m = sum / score.samples;
+    score.heading_rmse_deg = std::sqrt(heading_squares / score.samples);
+  }
+  return score;
+}
+
+core::Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from,
+                       const std::vector<Eigen::Vector2d>& to) {
+  Eigen::Vector2d mean_from = Eigen::Vector2d::Zero(), mean_to = Eigen::Vector2d::Zero();
+  for (size_t i = 0; i < from.size(); ++i) {
+    mean_from += from[i];
+    mean_to += to[i];
+  }
+  mean_from /= static_cast<double>(from.size());
+  mean_to /= static_cast<double>(to.size());
+  // In 2-D the optimal rotation is atan2 of the summed cross and dot products of the centred
+  // pairs.
+  double cross = 0.0, dot = 0.0;
+  for (size_t i = 0; i < from.size(); ++i) {
+    const Eigen::Vector2d a = from[i] - mean_from, b = to[i] - mean_to;
+    cross += a.x() * b.y() - a.y() * b.x();
+    dot += a.dot(b);
+  }
+  const double theta = std::atan2(cross, dot);
+  const core::Pose2 rotation{0.0, 0.0, theta};
+  const Eigen::Vector2d t = mean_to - rotation.TransformPoint(mean_from);
+  return {t.x(), t.y(), theta};
+}
+
+LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
+                             const std::map<int64_t, Eigen::Vector2d>& truth) {
+  LandmarkScore score;
+  score.true_landmarks = static_cast<int>(truth.size());
+  // The most-seen confirmed landmark per identity.
+  std::map<int64_t, const core::LandmarkEstimate*> by_identity;
+  for (const auto& landmark : map) {
+    if (landmark.status != core::LandmarkStatus::kConfirmed) continue;
+    ++score.mapped;
+    if (!truth.count(landmark.known_id)) {
+      ++score.unlabelled;
+      continue;
+    }
+    auto& best = by_identity[landmark.known_id];
+    if (best) ++score.doubled;
+    if (!best || landmark.sightings > best->sightings) best = &landmark;
+  }
+
+  // Identity check: nearest true landmark of each estimate.
+  auto nearest_truth = [&](const Eigen::Vector2d& p) {
+    int64_t best = -1;
+    double best_distance = INFINITY;
+    for (const auto& [id, position] : truth) {
+      const double d = (p - position).norm();
+      if (d < best_distance) best_distance = d, best = id;
+    }
+    return best;
+  };
+  std::map<int64_t, Eigen::Vector2d> checked = truth;
+  for (const auto& [a, landmark_a] : by_identity) {
+    const int64_t b = nearest_truth(landmark_a->position);
+    if (b == a || b < a || !by_identity.count(b)) continue;  // Each pair once, a < b.
+    const auto* landmark_b = by_identity.at(b);
+    if (nearest_truth(landmark_b->position) != a) continue;
+    const bool a_at_b = 2.0 * (landmark_a->position - truth.at(b)).norm() <=
+                        (landmark_a->position - truth.at(a)).norm();
+    const bool b_at_a = 2.0 * (landmark_b->position - truth.at(a)).norm() <=
+                        (landmark_b->position - truth.at(b)).norm();
+    if (!a_at_b || !b_at_a) continue;
+    std::swap(checked[a], checked[b]);
+    score.swapped_identities.emplace_back(a, b);
+  }
+
+  std::vector<Eigen::Vector2d> estimated, expected;
+  for (const auto& [id, landmark] : by_identity) {
+    estimated.push_back(landmark->position);
+    expected.push_back(checked.at(id));
+  }
+  score.scored = static_cast<int>(estimated.size());
+  if (estimated.empty()) return score;
+  double squares = 0.0;
+  for (size_t i = 0; i < estimated.size(); ++i) squares += (estimated[i] - expected[i]).squaredNorm();
+  score.rmse_m = std::sqrt(squares / estimated.size());
+  if (estimated.size() >= 2) {
+    const core::Pose2 fit = FitRigid2d(estimated, expected);
+    double fitted = 0.0;
+    for (size_t i = 0; i < estimated.size(); ++i) {
+      const double e = (fit.TransformPoint(estimated[i]) - expected[i]).norm();
+      fitted += e * e;
+      score.max_fitted_error_m = std::max(score.max_fitted_error_m, e);
+    }
+    score.rmse_fitted_m = std::sqrt(fitted / estimated.size());
+  }
+  return score;
+}
+
+}  // namespace rsp::clients

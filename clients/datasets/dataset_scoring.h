@@ -1,0 +1,86 @@
+#ifndef RSP_CLIENTS_DATASETS_DATASET_SCORING_H_
+#define RSP_CLIENTS_DATASETS_DATASET_SCORING_H_
+
+#include <optional>
+#include <utility>
+#include <vector>
+
+#include "clients/datasets/dataset.h"
+#include "core/filter/slam_filter.h"
+
+// Scoring a SLAM run against a dataset's ground truth: GPS (sparse, late, with glitches),
+// Vicon poses, and landmark positions (in the truth's frame and after the best rigid fit).
+namespace rsp::clients {
+
+using Trajectory = std::vector<std::pair<double, core::Pose2>>;  // (robot time, pose), sorted.
+
+// The pose at time t, linear between the two samples around it (heading along the shorter
+// arc); none outside the trajectory or where those samples are more than max_gap_s apart.
+std::optional<core::Pose2> InterpolatePose(const Trajectory& trajectory, double t,
+                                           double max_gap_s);
+
+// GPS glitches, from the fixes alone: a fix is a glitch when reaching it from the last good fix
+// would need more than max_speed_mps (plus slack_m for the receiver's own noise). The first fix
+// is taken as good.
+std::vector<bool> FlagGpsGlitches(const std::vector<TimedPosition>& gps, double max_speed_mps,
+                                  double slack_m);
+
+struct GpsScore {
+  int fixes = 0;         // In the run's time span.
+  int fixes_scored = 0;  // With an estimate around them.
+  int glitches = 0;      // Of the scored ones, by FlagGpsGlitches.
+  double rmse_m = 0.0;   // Over every scored fix.
+  double rmse_without_glitches_m = 0.0;
+  double mean_error_m = 0.0;  // Without glitches.
+  double max_error_m = 0.0;   // Without glitches.
+};
+
+// Compares the reference point (robot pose * robot_T_reference) with each fix, interpolating
+// the estimate at the fix's time.
+GpsScore ScoreAgainstGps(const Trajectory& estimate, const core::Pose2& robot_T_reference,
+                         const std::vector<TimedPosition>& gps, const std::vector<bool>& glitch,
+                         double max_gap_s);
+
+struct TruthScore {
+  int samples = 0;
+  double ate_rmse_m = 0.0;  // Position RMSE in the truth's frame (no alignment).
+  double mean_error_m = 0.0;
+  double max_error_m = 0.0;
+  double final_error_m = 0.0;
+  double heading_rmse_deg = 0.0;
+};
+
+// Compares the estimate with every truth pose, at the truth's times.
+TruthScore ScoreAgainstTruth(const Trajectory& estimate, const std::vector<TimedPose>& truth,
+                             double max_gap_s);
+
+// The rotation and translation (no scale) that best maps `from` onto `to` in least squares
+// (Umeyama 1991, in 2-D): to ~ fit.TransformPoint(from). Needs two or more pairs.
+core::Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from,
+                       const std::vector<Eigen::Vector2d>& to);
+
+struct LandmarkScore {
+  int true_landmarks = 0;
+  int mapped = 0;   // Confirmed landmarks in the estimate.
+  int scored = 0;   // Paired with a true landmark by identity.
+  int doubled = 0;  // Further confirmed landmarks with an identity already scored.
+  int unlabelled = 0;  // Confirmed landmarks whose identity is not in the truth.
+  double rmse_m = 0.0;         // In the truth's frame.
+  double rmse_fitted_m = 0.0;  // After the best rigid fit of the scored pairs.
+  double max_fitted_error_m = 0.0;
+  // Identity pairs whose landmarks sit each at the other's true position (see ScoreLandmarks).
+  std::vector<std::pair<int64_t, int64_t>> swapped_identities;
+};
+
+// Scores confirmed landmarks by the identity they carry (known_id: the dataset's label of the
+// sighting that created them). Before scoring, identities are checked: when landmark a's
+// estimate is nearest to b's true position and b's to a's, and each is at least twice as close
+// to the other's truth as to its own, the two truths are taken as swapped (MRCLAM Dataset 1
+// has one such pair, see its SOURCE.md) and the swap is reported. Of several landmarks with one
+// identity, the one seen most is scored.
+LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
+                             const std::map<int64_t, Eigen::Vector2d>& truth);
+
+}  // namespace rsp::clients
+
+#endif  // RSP_CLIENTS_DATASETS_DATASET_SCORING_H_

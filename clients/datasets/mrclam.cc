@@ -1,0 +1,85 @@
+#include "clients/datasets/mrclam.h"
+
+#include <map>
+
+namespace rsp::clients {
+namespace {
+
+constexpr int kRobots = 5;  // Subjects 1-5 are the robots, 6-20 the landmarks.
+
+}  // namespace
+
+core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options, Dataset* dataset,
+                        int* dropped_sightings) {
+  if (options.robot < 1 || options.robot > kRobots) {
+    return core::Status::InvalidArgument("MRCLAM robot must be 1 to 5, got " +
+                                         std::to_string(options.robot));
+  }
+  *dataset = Dataset();
+  dataset->name = "mrclam-robot" + std::to_string(options.robot);
+  const std::string prefix = folder + "/sampled_50Hz/Robot" + std::to_string(options.robot) + "_";
+  std::vector<std::vector<double>> barcodes, landmarks, odometry, measurements, truth;
+  RSP_RETURN_IF_ERROR(ReadNumericTable(folder + "/Barcodes.dat", 2, &barcodes));
+  RSP_RETURN_IF_ERROR(ReadNumericTable(folder + "/Landmark_Groundtruth.dat", 3, &landmarks));
+  RSP_RETURN_IF_ERROR(ReadNumericTable(prefix + "Odometry.dat", 3, &odometry));
+  RSP_RETURN_IF_ERROR(ReadNumericTable(prefix + "Measurement.dat", 4, &measurements));
+  RSP_RETURN_IF_ERROR(ReadNumericTable(prefix + "Groundtruth.dat", 4, &truth));
+  if (odometry.empty() || truth.empty()) {
+    return core::Status::InvalidArgument(prefix + "*: no odometry or ground truth");
+  }
+
+  std::map<int, int64_t> barcode_of_subject;
+  for (const auto& row : barcodes) barcode_of_subject[static_cast<int>(row[0])] = static_cast<int64_t>(row[1]);
+  std::map<int64_t, bool> is_landmark;  // By barcode.
+  for (const auto& [subject, barcode] : barcode_of_subject) is_landmark[barcode] = subject > kRobots;
+  for (const auto& row : landmarks) {
+    const auto it = barcode_of_subject.find(static_cast<int>(row[0]));
+    if (it == barcode_of_subject.end()) {
+      return core::Status::InvalidArgument(folder + "/Landmark_Groundtruth.dat: subject " +
+                                           std::to_string(static_cast<int>(row[0])) +
+                                           " has no barcode");
+    }
+    dataset->landmark_truth[it->second] = {row[1], row[2]};
+  }
+
+  const double end = options.max_time_s >= 0.0 ? options.max_time_s : odometry.back()[0];
+  int dropped = 0;
+  size_t m = 0;
+  auto& out = dataset->messages;
+  for (const auto& row : odometry) {
+    const double t = row[0];
+    if (t > end) break;
+    rsp::v1::SensorMessage control;
+    control.set_time(t);
+    control.mutable_control()->set_u0(row[1]);
+    control.mutable_control()->set_u1(row[2]);
+    out.push_back(std::move(control));
+    // The sightings at this grid time (measurements sit on the same 0.02 s grid).
+    rsp::v1::SensorMessage sightings;
+    sightings.set_time(t);
+    for (; m < measurements.size() && measurements[m][0] <= t + 1e-6; ++m) {
+      const auto barcode = static_cast<int64_t>(measurements[m][1]);
+      const auto it = is_landmark.find(barcode);
+      if (it == is_landmark.end() || !it->second) {
+        ++dropped;
+        continue;
+      }
+      auto* z = sightings.mutable_observations()->add_observations();
+      z->set_range(measurements[m][2]);
+      z->set_bearing(measurements[m][3]);
+      z->set_known_id(barcode);
+    }
+    if (sightings.has_observations()) out.push_back(std::move(sightings));
+  }
+  for (const auto& row : truth) {
+    if (row[0] > end) break;
+    dataset->truth.push_back({row[0], {row[1], row[2], row[3]}});
+  }
+  dataset->initial_pose = dataset->truth.front().pose;
+  dataset->initial_pose_method = "first Vicon pose";
+  dataset->duration_s = out.back().time() - out.front().time();
+  if (dropped_sightings) *dropped_sightings = dropped;
+  return core::Status::Ok();
+}
+
+}  // namespace rsp::clients

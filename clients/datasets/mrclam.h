@@ -1,0 +1,26 @@
+#ifndef RSP_CLIENTS_DATASETS_MRCLAM_H_
+#define RSP_CLIENTS_DATASETS_MRCLAM_H_
+
+#include <string>
+
+#include "clients/datasets/dataset.h"
+
+namespace rsp::clients {
+
+// UTIAS MRCLAM (Leung et al., IJRR 2011), one robot of one dataset, from its 50 Hz resampled
+// files (the folder's SOURCE.md).
+struct MrclamOptions {
+  int robot = 1;            // 1 to 5.
+  double max_time_s = -1.0;  // Stop at this dataset time; negative: the whole run.
+};
+
+// Reads the robot's (v, omega) commands as controls, its barcode sightings of landmarks as
+// range-bearing observations with the barcode as known id (sightings of other robots and of
+// barcodes in neither list are dropped and counted), its Vicon poses as truth and the Vicon
+// landmark positions by barcode. The initial pose is the first Vicon pose.
+core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options, Dataset* dataset,
+                        int* dropped_sightings = nullptr);
+
+}  // namespace rsp::clients
+
+#endif  // RSP_CLIENTS_DATASETS_MRCLAM_H_

@@ -1,0 +1,521 @@
+#include "clients/eval/dataset_command.h"
+
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <mutex>
+#include <optional>
+#include <thread>
+
+#include "clients/datasets/mrclam.h"
+#include "clients/datasets/victoria_park.h"
+#include "clients/eval/dataset_experiment.h"
+#include "clients/eval/eval_report.h"
+#include "clients/eval/extraction_score.h"
+#include "clients/lib/link_emulator.h"
+#include "core/motion/motion_model.h"
+#include "core/sensor/cylinder_extractor.h"
+#include "server/api/config_file.h"
+#include "server/api/conversion.h"
+#include "server/rsp_server.h"
+
+namespace rsp::clients {
+namespace {
+
+constexpr char kUsage[] = R"(usage: rsp-eval --dataset NAME --data FOLDER [options]
+Streams a recorded dataset through rsp-server (an in-process one on a loopback port unless
+--server is given), scores the estimate against the dataset's ground truth and prints a table.
+
+  --dataset NAME         victoria-park (ACFR tree detections, all 7249 scans),
+                         victoria-park-raw (raw laser scans 0-1999, the server extracts trees),
+                         mrclam (UTIAS MRCLAM; --data is an MRCLAM_DatasetN folder)
+  --data FOLDER          the dataset's folder, e.g. ../shared/datasets/victoria_park
+  --algorithm NAME       ekf, mpf or fastslam2 (default: the config's)
+  --config FILE          session config (text or .json; default: the built-in copy of
+                         configs/victoria_park.textproto or configs/mrclam.textproto)
+  --robot N|all          mrclam: which robot (default all: five concurrent sessions)
+  --association MODE     mrclam: known (barcodes, default) or unknown (nearest neighbour)
+  --max-scans N          victoria-park: only the first N scans (and their odometry)
+  --max-time S           mrclam: only the first S seconds
+  --particles N          mpf / fastslam2: pose particles
+  --filter-seed N        mpf / fastslam2: the filter's seed
+  --server HOST:PORT     use this rsp-server
+  --link SPEC            through an emulated wireless link, e.g.
+                         delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2
+  --json FILE            every figure as a flat JSON object
+  --out-dir DIR          CSV of trajectories, maps and errors (and PNG plots, see --plot)
+  --plot                 with --out-dir: draw PNG plots with scripts/plot_dataset.py
+                         (Debian's python3-matplotlib)
+  --quiet                no progress lines
+  --help                 this text
+)";
+
+struct Flags {
+  std::map<std::string, std::string> values;
+  bool has(const std::string& key) const { return values.count(key) > 0; }
+  std::string get(const std::string& key, const std::string& fallback = "") const {
+    const auto it = values.find(key);
+    return it == values.end() ? fallback : it->second;
+  }
+};
+
+std::optional<double> Number(const std::string& text) {
+  try {
+    size_t used = 0;
+    const double value = std::stod(text, &used);
+    if (used == text.size()) return value;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
+
+std::string Fixed(double value, int decimals) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
+  return buffer;
+}
+
+// Dead reckoning of the dataset's controls from its initial pose, with the session's model.
+Trajectory DeadReckon(const Dataset& dataset, const core::MotionModelOptions& motion) {
+  const auto model = core::MakeMotionModel(motion);
+  Trajectory out;
+  core::Pose2 pose = dataset.initial_pose;
+  std::optional<std::pair<double, Eigen::Vector2d>> control;
+  for (const auto& message : dataset.messages) {
+    if (!message.has_control()) continue;
+    if (control) {
+      pose = model->Apply(pose, model->ToIncrement(control->second, message.time() - control->first)).pose;
+    }
+    out.emplace_back(message.time(), pose);
+    control = std::make_pair(message.time(), Eigen::Vector2d(message.control().u0(), message.control().u1()));
+  }
+  return out;
+}
+
+// One dataset run: what was streamed, what came back, and its scores.
+struct RunResult {
+  Dataset dataset;
+  DatasetRun run;
+  Trajectory dead_reckoning;
+  std::optional<GpsScore> gps, gps_dead_reckoning;
+  std::optional<TruthScore> truth, truth_dead_reckoning;
+  std::optional<LandmarkScore> landmarks;
+  core::Status status;
+};
+
+void Score(RunResult* result) {
+  const Dataset& d = result->dataset;
+  constexpr double kMaxGapS = 0.5;  // Estimates are at least 40 Hz; a gap means a stalled run.
+  if (!d.gps.empty()) {
+    const auto glitch = FlagGpsGlitches(d.gps, 10.0, 5.0);
+    result->gps = ScoreAgainstGps(result->run.trajectory, d.robot_T_reference, d.gps, glitch, kMaxGapS);
+    result->gps_dead_reckoning =
+        ScoreAgainstGps(result->dead_reckoning, d.robot_T_reference, d.gps, glitch, kMaxGapS);
+  }
+  if (!d.truth.empty()) {
+    result->truth = ScoreAgainstTruth(result->run.trajectory, d.truth, kMaxGapS);
+    result->truth_dead_reckoning = ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxGapS);
+  }
+  if (!d.landmark_truth.empty()) result->landmarks = ScoreLandmarks(result->run.landmarks, d.landmark_truth);
+}
+
+void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<ReportRow>* rows) {
+  auto add = [&](const std::string& key, const std::string& text, bool numeric = true) {
+    rows->push_back({prefix + key, text, numeric});
+  };
+  const auto& stats = r.run.stats;
+  int confirmed = 0, tentative = 0;
+  for (const auto& landmark : r.run.landmarks) {
+    (landmark.status == core::LandmarkStatus::kConfirmed ? confirmed : tentative)++;
+  }
+  add("session_id", r.run.session_id, false);
+  add("initial_pose", Fixed(r.dataset.initial_pose.x, 3) + " " + Fixed(r.dataset.initial_pose.y, 3) +
+                          " " + Fixed(core::RadToDeg(r.dataset.initial_pose.theta), 3) + " deg", false);
+  add("initial_pose_method", r.dataset.initial_pose_method, false);
+  add("messages", std::to_string(r.run.messages));
+  add("scans", std::to_string(stats.scans()));
+  add("observations", std::to_string(stats.observations()));
+  add("rejected_messages", std::to_string(stats.rejected_messages()));
+  add("duration_s", Fixed(r.dataset.duration_s, 1));
+  add("wall_time_s", Fixed(r.run.wall_time_s, 2));
+  add("realtime_factor", Fixed(r.dataset.duration_s / std::max(1e-9, r.run.wall_time_s), 1));
+  add("landmarks", std::to_string(confirmed));
+  add("tentative_landmarks", std::to_string(tentative));
+  add("trajectory_poses", std::to_string(r.run.trajectory.size()));
+  if (r.gps) {
+    add("gps_fixes", std::to_string(r.gps->fixes));
+    add("gps_fixes_scored", std::to_string(r.gps->fixes_scored));
+    add("gps_glitches", std::to_string(r.gps->glitches));
+    add("gps_rmse_m", Fixed(r.gps->rmse_m, 3));
+    add("gps_rmse_without_glitches_m", Fixed(r.gps->rmse_without_glitches_m, 3));
+    add("gps_mean_error_m", Fixed(r.gps->mean_error_m, 3));
+    add("gps_max_error_m", Fixed(r.gps->max_error_m, 3));
+    add("dead_reckoning_gps_rmse_m", Fixed(r.gps_dead_reckoning->rmse_without_glitches_m, 3));
+  }
+  if (r.truth) {
+    add("truth_samples", std::to_string(r.truth->samples));
+    add("ate_rmse_m", Fixed(r.truth->ate_rmse_m, 4));
+    add("max_position_error_m", Fixed(r.truth->max_error_m, 4));
+    add("final_position_error_m", Fixed(r.truth->final_error_m, 4));
+    add("heading_rmse_deg", Fixed(r.truth->heading_rmse_deg, 3));
+    add("dead_reckoning_ate_rmse_m", Fixed(r.truth_dead_reckoning->ate_rmse_m, 4));
+  }
+  if (r.landmarks) {
+    const auto& l = *r.landmarks;
+    add("landmarks_scored", std::to_string(l.scored));
+    add("landmarks_doubled", std::to_string(l.doubled));
+    add("landmarks_unlabelled", std::to_string(l.unlabelled));
+    add("landmark_rmse_vicon_m", Fixed(l.rmse_m, 4));
+    add("landmark_rmse_m", Fixed(l.rmse_fitted_m, 4));
+    add("landmark_max_error_m", Fixed(l.max_fitted_error_m, 4));
+    std::string swaps;
+    for (const auto& [a, b] : l.swapped_identities) {
+      swaps += (swaps.empty() ? "" : " ") + std::to_string(a) + "<->" + std::to_string(b);
+    }
+    add("landmark_identity_swaps", swaps.empty() ? "none" : swaps, false);
+  }
+  for (const auto& stage : stats.stages()) {
+    add(stage.stage() + "_mean_ms", Fixed(stage.mean_ms(), 4));
+  }
+  add("bytes_sent", std::to_string(r.run.bytes_sent));
+  add("stream_reconnects", std::to_string(r.run.stream_reconnects));
+  add("watcher_updates", std::to_string(r.run.watcher_updates));
+  add("watcher_reconnects", std::to_string(r.run.watcher_reconnects));
+  add("watcher_conflated_updates", std::to_string(r.run.watcher_conflated));
+}
+
+core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::string& name) {
+  const std::string base = dir + "/" + name;
+  {
+    std::ofstream file(base + "_trajectory.csv");
+    file << "time_s,slam_x,slam_y,slam_theta,ref_x,ref_y\n";
+    for (const auto& [t, pose] : r.run.trajectory) {
+      const Eigen::Vector2d ref = pose.TransformPoint(r.dataset.robot_T_reference.translation());
+      file << Fixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ',' << ref.x()
+           << ',' << ref.y() << '\n';
+    }
+    if (!file) return core::Status::NotFound("cannot write " + base + "_trajectory.csv");
+  }
+  {
+    std::ofstream file(base + "_dead_reckoning.csv");
+    file << "time_s,x,y,theta,ref_x,ref_y\n";
+    for (size_t i = 0; i < r.dead_reckoning.size(); i += 4) {  // Plenty for a plot.
+      const auto& [t, pose] = r.dead_reckoning[i];
+      const Eigen::Vector2d ref = pose.TransformPoint(r.dataset.robot_T_reference.translation());
+      file << Fixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ','
+           << ref.x() << ',' << ref.y() << '\n';
+    }
+  }
+  {
+    std::ofstream file(base + "_map.csv");
+    file << "id,known_id,status,x,y,var_x,cov_xy,var_y,sightings\n";
+    for (const auto& l : r.run.landmarks) {
+      file << l.id << ',' << l.known_id << ','
+           << (l.status == core::LandmarkStatus::kConfirmed ? "confirmed" : "tentative") << ','
+           << l.position.x() << ',' << l.position.y() << ',' << l.covariance(0, 0) << ','
+           << l.covariance(0, 1) << ',' << l.covariance(1, 1) << ',' << l.sightings << '\n';
+    }
+  }
+  {
+    // The ground truth, and the error of SLAM and dead reckoning over time.
+    std::ofstream truth(base + "_truth.csv"), errors(base + "_errors.csv");
+    truth << "time_s,x,y\n";
+    errors << "time_s,slam_error_m,dead_reckoning_error_m\n";
+    auto row = [&](double t, const Eigen::Vector2d& p) {
+      truth << Fixed(t, 3) << ',' << p.x() << ',' << p.y() << '\n';
+      const auto slam = InterpolatePose(r.run.trajectory, t, 0.5);
+      const auto dr = InterpolatePose(r.dead_reckoning, t, 0.5);
+      if (!slam || !dr) return;
+      const Eigen::Vector2d offset = r.dataset.robot_T_reference.translation();
+      errors << Fixed(t, 3) << ',' << (slam->TransformPoint(offset) - p).norm() << ','
+             << (dr->TransformPoint(offset) - p).norm() << '\n';
+    };
+    for (const auto& fix : r.dataset.gps) row(fix.time, fix.position);
+    for (size_t i = 0; i < r.dataset.truth.size(); i += 10) {  // 5 Hz of the 50 Hz Vicon.
+      row(r.dataset.truth[i].time, r.dataset.truth[i].pose.translation());
+    }
+  }
+  if (!r.dataset.landmark_truth.empty()) {
+    std::ofstream file(base + "_landmark_truth.csv");
+    file << "known_id,x,y\n";
+    for (const auto& [id, p] : r.dataset.landmark_truth) {
+      file << id << ',' << p.x() << ',' << p.y() << '\n';
+    }
+  }
+  return core::Status::Ok();
+}
+
+// Our tree extraction on the raw scans, with the session's laser and extractor settings.
+ExtractionScore ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options) {
+  const core::CylinderExtractor extractor(options.laser, options.extractor);
+  std::vector<core::ObservationSet> ours;
+  for (const auto& message : dataset.messages) {
+    if (!message.has_scan()) continue;
+    core::LaserScan scan;
+    scan.time = message.time();
+    scan.angle_min = message.scan().angle_min();
+    scan.angle_increment = message.scan().angle_increment();
+    scan.ranges.assign(message.scan().ranges().begin(), message.scan().ranges().end());
+    core::ObservationSet set;
+    extractor.Extract(scan, &set);
+    ours.push_back(std::move(set));
+  }
+  return ScoreExtraction(ours, dataset.reference_detections, 0.5);
+}
+
+}  // namespace
+
+int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& out,
+                          std::ostream& err) {
+  Flags flags;
+  static const char* kValued[] = {"--dataset",     "--data",        "--algorithm", "--config",
+                                  "--robot",       "--association", "--max-scans", "--max-time",
+                                  "--particles",   "--filter-seed", "--server",    "--link",
+                                  "--json",        "--out-dir"};
+  for (size_t i = 0; i < args.size(); ++i) {
+    if (args[i] == "--help" || args[i] == "-h") {
+      out << kUsage;
+      return 0;
+    }
+    if (args[i] == "--plot" || args[i] == "--quiet") {
+      flags.values[args[i]] = "1";
+      continue;
+    }
+    if (std::find(std::begin(kValued), std::end(kValued), args[i]) == std::end(kValued)) {
+      err << "rsp-eval: unknown option '" << args[i] << "' with --dataset\n" << kUsage;
+      return 2;
+    }
+    if (i + 1 >= args.size()) {
+      err << "rsp-eval: option " << args[i] << " needs a value\n";
+      return 2;
+    }
+    flags.values[args[i]] = args[i + 1];
+    ++i;
+  }
+  for (const char* flag : {"--max-scans", "--max-time", "--particles", "--filter-seed"}) {
+    if (flags.has(flag) && !Number(flags.get(flag))) {
+      err << "rsp-eval: " << flag << " needs a number, got '" << flags.get(flag) << "'\n";
+      return 2;
+    }
+  }
+  const std::string name = flags.get("--dataset");
+  const bool mrclam = name == "mrclam";
+  if (name != "victoria-park" && name != "victoria-park-raw" && !mrclam) {
+    err << "rsp-eval: unknown dataset '" << name << "' (victoria-park, victoria-park-raw, mrclam)\n";
+    return 2;
+  }
+  if (!flags.has("--data")) {
+    err << "rsp-eval: --dataset needs --data FOLDER\n";
+    return 2;
+  }
+
+  // The session config: a file, or the built-in copy of the shipped one.
+  pb::SessionConfig config;
+  core::Status status =
+      flags.has("--config")
+          ? api::LoadConfigFile(flags.get("--config"), &config)
+          : api::ParseConfigText(EmbeddedConfig(mrclam ? "mrclam" : "victoria_park"), &config);
+  if (!status.ok()) {
+    err << "rsp-eval: config: " << status.message() << "\n";
+    return 2;
+  }
+  if (flags.has("--algorithm")) {
+    const auto algorithm = core::ParseAlgorithm(flags.get("--algorithm"));
+    if (!algorithm) {
+      err << "rsp-eval: unknown algorithm '" << flags.get("--algorithm") << "'\n";
+      return 2;
+    }
+    config.set_algorithm(*algorithm == core::Algorithm::kEkf   ? pb::ALGORITHM_EKF
+                         : *algorithm == core::Algorithm::kMpf ? pb::ALGORITHM_MPF
+                                                               : pb::ALGORITHM_FASTSLAM2);
+  }
+  if (flags.has("--particles")) {
+    config.mutable_particles()->set_pose_particles(static_cast<int>(*Number(flags.get("--particles"))));
+  }
+  if (flags.has("--filter-seed")) {
+    config.set_seed(static_cast<uint64_t>(*Number(flags.get("--filter-seed"))));
+  }
+  const std::string association = flags.get("--association", "known");
+  if (association != "known" && association != "unknown") {
+    err << "rsp-eval: --association is known or unknown, got '" << association << "'\n";
+    return 2;
+  }
+  if (mrclam && association == "unknown") {
+    config.mutable_association()->set_mode(pb::ASSOCIATION_NEAREST_NEIGHBOUR);
+  }
+  core::PipelineOptions options;
+  status = api::FromProto(config, &options);
+  if (!status.ok()) {
+    err << "rsp-eval: config: " << status.message() << "\n";
+    return 2;
+  }
+
+  // The datasets to run: one, or MRCLAM's robots side by side.
+  std::vector<int> robots = {0};
+  if (mrclam) {
+    const std::string robot = flags.get("--robot", "all");
+    if (robot == "all") {
+      robots = {1, 2, 3, 4, 5};
+    } else if (auto n = Number(robot); n && *n >= 1 && *n <= 5 && *n == static_cast<int>(*n)) {
+      robots = {static_cast<int>(*n)};
+    } else {
+      err << "rsp-eval: --robot is 1 to 5 or all, got '" << robot << "'\n";
+      return 2;
+    }
+  }
+  std::vector<RunResult> results(robots.size());
+  for (size_t i = 0; i < robots.size(); ++i) {
+    if (mrclam) {
+      MrclamOptions reader;
+      reader.robot = robots[i];
+      reader.max_time_s = flags.has("--max-time") ? *Number(flags.get("--max-time")) : -1.0;
+      status = ReadMrclam(flags.get("--data"), reader, &results[i].dataset);
+    } else {
+      VictoriaParkOptions reader;
+      reader.raw_scans = name == "victoria-park-raw";
+      reader.max_scans = flags.has("--max-scans") ? static_cast<int>(*Number(flags.get("--max-scans"))) : -1;
+      reader.vehicle = options.motion.ackermann;
+      reader.robot_T_laser = options.laser.robot_T_sensor;
+      status = ReadVictoriaPark(flags.get("--data"), reader, &results[i].dataset);
+    }
+    if (!status.ok()) {
+      err << "rsp-eval: " << status.message() << "\n";
+      return 1;
+    }
+    results[i].dead_reckoning = DeadReckon(results[i].dataset, options.motion);
+  }
+
+  // The server, and the link to it.
+  std::unique_ptr<server::RspServer> local_server;
+  std::string address = flags.get("--server");
+  if (address.empty()) {
+    server::ServerOptions server_options;
+    server_options.listen = "127.0.0.1:0";
+    status = server::RspServer::Start(server_options, &local_server);
+    if (!status.ok()) {
+      err << "rsp-eval: starting the in-process server: " << status.message() << "\n";
+      return 1;
+    }
+    address = "127.0.0.1:" + std::to_string(local_server->port());
+  }
+  std::unique_ptr<LinkEmulator> link;
+  if (flags.has("--link")) {
+    LinkOptions link_options;
+    status = ParseLinkSpec(flags.get("--link"), &link_options);
+    const size_t colon = address.rfind(':');
+    if (status.ok()) {
+      status = LinkEmulator::Start(link_options, address.substr(0, colon),
+                                   static_cast<uint16_t>(std::stoi(address.substr(colon + 1))), &link);
+    }
+    if (!status.ok()) {
+      err << "rsp-eval: " << status.message() << "\n";
+      return 2;
+    }
+    address = "127.0.0.1:" + std::to_string(link->port());
+  }
+
+  // Run (concurrently when several), with a progress line now and then.
+  const bool quiet = flags.has("--quiet");
+  std::mutex progress_mutex;
+  std::vector<std::thread> threads;
+  for (auto& result : results) {
+    threads.emplace_back([&, r = &result] {
+      DatasetRunOptions run_options;
+      run_options.server = address;
+      run_options.config = config;
+      const double start = r->dataset.messages.front().time();
+      if (!quiet) {
+        run_options.on_progress = [&, r, start](double t) {
+          std::lock_guard<std::mutex> lock(progress_mutex);
+          err << "rsp-eval: " << r->dataset.name << " " << Fixed(100.0 * (t - start) / r->dataset.duration_s, 0)
+              << "% (" << Fixed(t - start, 0) << " of " << Fixed(r->dataset.duration_s, 0) << " s)\n";
+        };
+      }
+      r->status = RunDatasetThroughServer(r->dataset, run_options, &r->run);
+      if (r->status.ok()) Score(r);
+    });
+  }
+  for (auto& thread : threads) thread.join();
+  for (const auto& result : results) {
+    if (!result.status.ok()) {
+      err << "rsp-eval: " << result.dataset.name << ": " << result.status.message() << "\n";
+      return 1;
+    }
+  }
+
+  std::vector<ReportRow> rows = {{"dataset", name, false},
+                                 {"algorithm", core::AlgorithmName(options.algorithm), false},
+                                 {"association",
+                                  options.association.mode == core::AssociationMode::kKnownId
+                                      ? "known-id"
+                                      : "nearest-neighbour",
+                                  false},
+                                 {"server", flags.has("--server") ? address : "in-process", false}};
+  if (results.size() == 1) {
+    AddRunRows(results[0], "", &rows);
+  } else {
+    double worst_ate = 0.0, worst_landmarks = 0.0, wall = 0.0;
+    for (const auto& r : results) {
+      AddRunRows(r, r.dataset.name.substr(r.dataset.name.find("robot")) + "_", &rows);
+      worst_ate = std::max(worst_ate, r.truth->ate_rmse_m);
+      worst_landmarks = std::max(worst_landmarks, r.landmarks->rmse_fitted_m);
+      wall = std::max(wall, r.run.wall_time_s);
+    }
+    rows.push_back({"robots", std::to_string(results.size())});
+    rows.push_back({"max_ate_rmse_m", Fixed(worst_ate, 4)});
+    rows.push_back({"max_landmark_rmse_m", Fixed(worst_landmarks, 4)});
+    rows.push_back({"concurrent_wall_time_s", Fixed(wall, 2)});
+  }
+  if (name == "victoria-park-raw") {
+    const ExtractionScore extraction = ScoreOwnExtraction(results[0].dataset, options);
+    rows.push_back({"extraction_detections", std::to_string(extraction.detections)});
+    rows.push_back({"extraction_reference_detections", std::to_string(extraction.reference)});
+    rows.push_back({"extraction_recall", Fixed(extraction.recall, 4)});
+    rows.push_back({"extraction_precision", Fixed(extraction.precision, 4)});
+    rows.push_back({"extraction_mean_offset_m", Fixed(extraction.mean_offset_m, 3)});
+  }
+  if (link) {
+    const LinkStats stats = link->stats();
+    rows.push_back({"link", flags.get("--link"), false});
+    rows.push_back({"link_connections", std::to_string(stats.connections)});
+    rows.push_back({"link_refused_connections", std::to_string(stats.refused)});
+    rows.push_back({"link_cuts", std::to_string(stats.cuts)});
+    rows.push_back({"link_bytes_up", std::to_string(stats.bytes_up)});
+    rows.push_back({"link_bytes_down", std::to_string(stats.bytes_down)});
+  }
+  out << "RSP dataset evaluation\n";
+  PrintReport(rows, out);
+  if (flags.has("--json")) {
+    std::ofstream file(flags.get("--json"));
+    WriteJson(rows, file);
+    if (!file) {
+      err << "rsp-eval: cannot write " << flags.get("--json") << "\n";
+      return 1;
+    }
+  }
+  if (flags.has("--out-dir")) {
+    const std::string dir = flags.get("--out-dir");
+    for (const auto& r : results) {
+      status = WriteCsvs(r, dir, r.dataset.name);
+      if (!status.ok()) {
+        err << "rsp-eval: " << status.message() << "\n";
+        return 1;
+      }
+    }
+    out << "CSV written to " << dir << "\n";
+    if (flags.has("--plot")) {
+      std::string command = "/usr/bin/python3 '" RSP_PLOT_SCRIPT "' '" + dir + "'";
+      for (const auto& r : results) command += " " + r.dataset.name;
+      if (std::system(command.c_str()) != 0) {
+        err << "rsp-eval: plotting failed (" << command << ")\n";
+        return 1;
+      }
+    }
+  }
+  return 0;
+}
+
+}  // namespace rsp::clients

@@ -1,0 +1,47 @@
+#ifndef RSP_CLIENTS_EVAL_DATASET_EXPERIMENT_H_
+#define RSP_CLIENTS_EVAL_DATASET_EXPERIMENT_H_
+
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "clients/datasets/dataset.h"
+#include "clients/datasets/dataset_scoring.h"
+#include "clients/lib/rsp_client.h"
+
+namespace rsp::clients {
+
+struct DatasetRunOptions {
+  std::string server;      // HOST:PORT (a link emulator's port, for a run over a poor link).
+  std::string session_id;  // Proposed id; empty lets the server choose.
+  rsp::v1::SessionConfig config;
+  double watch_pose_rate_hz = 10.0;  // The live watcher's pose rate (robot time).
+  // Called now and then from the streaming thread with the robot time reached.
+  std::function<void(double robot_time)> on_progress;
+};
+
+// What a run through the server gives back.
+struct DatasetRun {
+  std::string session_id;
+  Trajectory trajectory;  // Every pose the session published (GetTrajectory).
+  std::vector<core::LandmarkEstimate> landmarks;  // The final map (GetMap).
+  rsp::v1::StatsResponse stats;
+  uint64_t messages = 0;
+  uint64_t bytes_sent = 0;
+  int stream_reconnects = 0;
+  uint64_t rejected = 0;
+  int64_t watcher_updates = 0;
+  int watcher_reconnects = 0;
+  uint64_t watcher_conflated = 0;
+  double wall_time_s = 0.0;
+};
+
+// Creates a session from `options.config` at the dataset's initial pose, streams every message
+// into it (resuming across broken links without loss or duplication) while a watcher follows
+// it live, then reads the trajectory, map and stats and deletes the session.
+core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOptions& options,
+                                     DatasetRun* run);
+
+}  // namespace rsp::clients
+
+#endif  // RSP_CLIENTS_EVAL_DATASET_EXPERIMENT_H_

@@ -1,0 +1,50 @@
+#include "clients/eval/extraction_score.h"
+
+#include <algorithm>
+#include <cmath>
+#include <tuple>
+
+namespace rsp::clients {
+namespace {
+
+Eigen::Vector2d Point(const core::RangeBearing& z) {
+  return {z.range * std::cos(z.bearing), z.range * std::sin(z.bearing)};
+}
+
+}  // namespace
+
+ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
+                                const std::vector<core::ObservationSet>& reference,
+                                double match_radius_m) {
+  ExtractionScore score;
+  double offsets = 0.0;
+  for (size_t scan = 0; scan < std::min(ours.size(), reference.size()); ++scan) {
+    const auto& a = ours[scan].observations;
+    const auto& b = reference[scan].observations;
+    score.detections += static_cast<int>(a.size());
+    score.reference += static_cast<int>(b.size());
+    std::vector<std::tuple<double, size_t, size_t>> pairs;
+    for (size_t i = 0; i < a.size(); ++i) {
+      for (size_t j = 0; j < b.size(); ++j) {
+        const double d = (Point(a[i]) - Point(b[j])).norm();
+        if (d <= match_radius_m) pairs.emplace_back(d, i, j);
+      }
+    }
+    std::sort(pairs.begin(), pairs.end());
+    std::vector<bool> used_a(a.size()), used_b(b.size());
+    for (const auto& [d, i, j] : pairs) {
+      if (used_a[i] || used_b[j]) continue;
+      used_a[i] = used_b[j] = true;
+      ++score.matched;
+      offsets += d;
+    }
+  }
+  if (score.reference > 0) score.recall = static_cast<double>(score.matched) / score.reference;
+  if (score.detections > 0) {
+    score.precision = static_cast<double>(score.matched) / score.detections;
+  }
+  if (score.matched > 0) score.mean_offset_m = offsets / score.matched;
+  return score;
+}
+
+}  // namespace rsp::clients
