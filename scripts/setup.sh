@@ -12,6 +12,7 @@ packages=(
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
+  python3-matplotlib
 )
 if [ "${1:-}" = "--mrpt" ]; then
   packages+=(libmrpt-slam-dev)

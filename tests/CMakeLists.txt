@@ -17,3 +17,10 @@ target_link_libraries(rsp_bridge_e2e_tests PRIVATE rsp_bridge GTest::gtest_main)
 target_compile_definitions(rsp_bridge_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 rsp_set_warnings(rsp_bridge_e2e_tests)
 gtest_discover_tests(rsp_bridge_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# Real datasets from ../shared through a real server: short slices, with regression bounds.
+add_executable(rsp_dataset_tests dataset_test.cc)
+target_link_libraries(rsp_dataset_tests PRIVATE rsp_eval_lib GTest::gtest_main)
+target_compile_definitions(rsp_dataset_tests PRIVATE RSP_SHARED_DIR="${RSP_SHARED_DIR}")
+rsp_set_warnings(rsp_dataset_tests)
+gtest_discover_tests(rsp_dataset_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -553,7 +553,8 @@ TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate)
 
 TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
   for (const char* name :
-       {"pioneer_hokuyo.textproto", "victoria_park.textproto", "pioneer_hokuyo.json"}) {
+       {"pioneer_hokuyo.textproto", "victoria_park.textproto", "mrclam.textproto",
+        "pioneer_hokuyo.json"}) {
     pb::SessionConfig config;
     const std::string path = std::string(RSP_SOURCE_DIR) + "/configs/" + name;
     core::Status status = api::LoadConfigFile(path, &config);

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <set>
+#include <tuple>
 
 #include "core/common/angle.h"
 
@@ -9,8 +11,9 @@ namespace rsp::clients {
 
 std::optional<core::Pose2> InterpolatePose(const Trajectory& trajectory, double t,
                                            double max_gap_s) {
-  const auto after = std::lower_bound(trajectory.begin(), trajectory.end(), t,
-                                      [](const auto& sample, double time) { return sample.first < time; });
+  const auto after =
+      std::lower_bound(trajectory.begin(), trajectory.end(), t,
+                       [](const auto& sample, double time) { return sample.first < time; });
   if (after == trajectory.end()) return std::nullopt;
   if (after->first == t) return after->second;
   if (after == trajectory.begin()) return std::nullopt;
@@ -137,27 +140,27 @@ LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
     if (!best || landmark.sightings > best->sightings) best = &landmark;
   }
 
-  // Identity check: nearest true landmark of each estimate.
-  auto nearest_truth = [&](const Eigen::Vector2d& p) {
-    int64_t best = -1;
-    double best_distance = INFINITY;
-    for (const auto& [id, position] : truth) {
-      const double d = (p - position).norm();
-      if (d < best_distance) best_distance = d, best = id;
+  // Identity check: swap the truths of a pair when that cuts the pair's squared error
+  // fourfold; the clearest swaps first, each landmark at most once.
+  std::vector<std::tuple<double, int64_t, int64_t>> swaps;  // (ratio, a, b)
+  for (auto a = by_identity.begin(); a != by_identity.end(); ++a) {
+    for (auto b = std::next(a); b != by_identity.end(); ++b) {
+      const Eigen::Vector2d& pa = a->second->position;
+      const Eigen::Vector2d& pb = b->second->position;
+      const double kept =
+          (pa - truth.at(a->first)).squaredNorm() + (pb - truth.at(b->first)).squaredNorm();
+      const double swapped =
+          (pa - truth.at(b->first)).squaredNorm() + (pb - truth.at(a->first)).squaredNorm();
+      if (4.0 * swapped < kept) swaps.emplace_back(swapped / kept, a->first, b->first);
     }
-    return best;
-  };
+  }
+  std::sort(swaps.begin(), swaps.end());
   std::map<int64_t, Eigen::Vector2d> checked = truth;
-  for (const auto& [a, landmark_a] : by_identity) {
-    const int64_t b = nearest_truth(landmark_a->position);
-    if (b == a || b < a || !by_identity.count(b)) continue;  // Each pair once, a < b.
-    const auto* landmark_b = by_identity.at(b);
-    if (nearest_truth(landmark_b->position) != a) continue;
-    const bool a_at_b = 2.0 * (landmark_a->position - truth.at(b)).norm() <=
-                        (landmark_a->position - truth.at(a)).norm();
-    const bool b_at_a = 2.0 * (landmark_b->position - truth.at(a)).norm() <=
-                        (landmark_b->position - truth.at(b)).norm();
-    if (!a_at_b || !b_at_a) continue;
+  std::set<int64_t> swapped_once;
+  for (const auto& [ratio, a, b] : swaps) {
+    if (swapped_once.count(a) || swapped_once.count(b)) continue;
+    swapped_once.insert(a);
+    swapped_once.insert(b);
     std::swap(checked[a], checked[b]);
     score.swapped_identities.emplace_back(a, b);
   }
@@ -170,7 +173,8 @@ LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
   score.scored = static_cast<int>(estimated.size());
   if (estimated.empty()) return score;
   double squares = 0.0;
-  for (size_t i = 0; i < estimated.size(); ++i) squares += (estimated[i] - expected[i]).squaredNorm();
+  for (size_t i = 0; i < estimated.size(); ++i)
+    squares += (estimated[i] - expected[i]).squaredNorm();
   score.rmse_m = std::sqrt(squares / estimated.size());
   if (estimated.size() >= 2) {
     const core::Pose2 fit = FitRigid2d(estimated, expected);

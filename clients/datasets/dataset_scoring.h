@@ -61,10 +61,10 @@ core::Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from,
 
 struct LandmarkScore {
   int true_landmarks = 0;
-  int mapped = 0;   // Confirmed landmarks in the estimate.
-  int scored = 0;   // Paired with a true landmark by identity.
-  int doubled = 0;  // Further confirmed landmarks with an identity already scored.
-  int unlabelled = 0;  // Confirmed landmarks whose identity is not in the truth.
+  int mapped = 0;              // Confirmed landmarks in the estimate.
+  int scored = 0;              // Paired with a true landmark by identity.
+  int doubled = 0;             // Further confirmed landmarks with an identity already scored.
+  int unlabelled = 0;          // Confirmed landmarks whose identity is not in the truth.
   double rmse_m = 0.0;         // In the truth's frame.
   double rmse_fitted_m = 0.0;  // After the best rigid fit of the scored pairs.
   double max_fitted_error_m = 0.0;
@@ -73,11 +73,11 @@ struct LandmarkScore {
 };
 
 // Scores confirmed landmarks by the identity they carry (known_id: the dataset's label of the
-// sighting that created them). Before scoring, identities are checked: when landmark a's
-// estimate is nearest to b's true position and b's to a's, and each is at least twice as close
-// to the other's truth as to its own, the two truths are taken as swapped (MRCLAM Dataset 1
-// has one such pair, see its SOURCE.md) and the swap is reported. Of several landmarks with one
-// identity, the one seen most is scored.
+// sighting that created them). Before scoring, identities are checked: when giving landmarks a
+// and b each other's true positions cuts their summed squared error at least fourfold, the two
+// truths are taken as swapped (MRCLAM Dataset 1 has one such pair, see its SOURCE.md) and the
+// swap is reported. Of
+// several landmarks with one identity, the one seen most is scored.
 LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
                              const std::map<int64_t, Eigen::Vector2d>& truth);
 

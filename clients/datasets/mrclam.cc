@@ -1,11 +1,29 @@
 #include "clients/datasets/mrclam.h"
 
+#include <cmath>
 #include <map>
 
 namespace rsp::clients {
 namespace {
 
-constexpr int kRobots = 5;  // Subjects 1-5 are the robots, 6-20 the landmarks.
+constexpr int kRobots = 5;       // Subjects 1-5 are the robots, 6-20 the landmarks.
+constexpr double kGridS = 0.02;  // The resampled files' time step.
+
+// The files print times with 5 significant digits, so from 1000 s on they repeat (1000, 1000,
+// 1000, 1000.1, ...). The rows are on a 0.02 s grid from 0, so a row's time is its index times
+// the step; the printed time must agree to within its rounding.
+core::Status GridTimes(const std::string& path, std::vector<std::vector<double>>* rows) {
+  for (size_t i = 0; i < rows->size(); ++i) {
+    const double t = static_cast<double>(i) * kGridS;
+    if (std::abs((*rows)[i][0] - t) > 0.051) {
+      return core::Status::InvalidArgument(path + ": row " + std::to_string(i + 1) + " has time " +
+                                           std::to_string((*rows)[i][0]) + ", expected about " +
+                                           std::to_string(t) + " (a 0.02 s grid from 0)");
+    }
+    (*rows)[i][0] = t;
+  }
+  return core::Status::Ok();
+}
 
 }  // namespace
 
@@ -27,11 +45,15 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
   if (odometry.empty() || truth.empty()) {
     return core::Status::InvalidArgument(prefix + "*: no odometry or ground truth");
   }
+  RSP_RETURN_IF_ERROR(GridTimes(prefix + "Odometry.dat", &odometry));
+  RSP_RETURN_IF_ERROR(GridTimes(prefix + "Groundtruth.dat", &truth));
 
   std::map<int, int64_t> barcode_of_subject;
-  for (const auto& row : barcodes) barcode_of_subject[static_cast<int>(row[0])] = static_cast<int64_t>(row[1]);
+  for (const auto& row : barcodes)
+    barcode_of_subject[static_cast<int>(row[0])] = static_cast<int64_t>(row[1]);
   std::map<int64_t, bool> is_landmark;  // By barcode.
-  for (const auto& [subject, barcode] : barcode_of_subject) is_landmark[barcode] = subject > kRobots;
+  for (const auto& [subject, barcode] : barcode_of_subject)
+    is_landmark[barcode] = subject > kRobots;
   for (const auto& row : landmarks) {
     const auto it = barcode_of_subject.find(static_cast<int>(row[0]));
     if (it == barcode_of_subject.end()) {

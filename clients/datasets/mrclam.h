@@ -10,14 +10,16 @@ namespace rsp::clients {
 // UTIAS MRCLAM (Leung et al., IJRR 2011), one robot of one dataset, from its 50 Hz resampled
 // files (the folder's SOURCE.md).
 struct MrclamOptions {
-  int robot = 1;            // 1 to 5.
+  int robot = 1;             // 1 to 5.
   double max_time_s = -1.0;  // Stop at this dataset time; negative: the whole run.
 };
 
 // Reads the robot's (v, omega) commands as controls, its barcode sightings of landmarks as
 // range-bearing observations with the barcode as known id (sightings of other robots and of
 // barcodes in neither list are dropped and counted), its Vicon poses as truth and the Vicon
-// landmark positions by barcode. The initial pose is the first Vicon pose.
+// landmark positions by barcode. The initial pose is the first Vicon pose. From 1000 s on the
+// files print times to 0.1 s only: odometry and truth times come from their 0.02 s grid, and a
+// sighting keeps its printed time (up to 0.05 s off).
 core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options, Dataset* dataset,
                         int* dropped_sightings = nullptr);
 

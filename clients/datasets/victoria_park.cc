@@ -47,7 +47,10 @@ double FitInitialHeading(const std::vector<rsp::v1::SensorMessage>& messages,
     // Advance to t with the held control, scoring each fix on the way.
     while (control && next_fix < gps.size() && gps[next_fix].time <= t) {
       if (gps[next_fix].time > control->first) {
-        robot = model.Apply(robot, model.ToIncrement(control->second, gps[next_fix].time - control->first)).pose;
+        robot = model
+                    .Apply(robot,
+                           model.ToIncrement(control->second, gps[next_fix].time - control->first))
+                    .pose;
         control->first = gps[next_fix].time;
       }
       const Eigen::Vector2d laser = robot.TransformPoint(robot_T_laser.translation());
@@ -67,7 +70,8 @@ double FitInitialHeading(const std::vector<rsp::v1::SensorMessage>& messages,
       path += (laser - last_laser).norm();
       last_laser = laser;
     }
-    while (next_fix < gps.size() && gps[next_fix].time <= t) ++next_fix;  // Before the first control.
+    while (next_fix < gps.size() && gps[next_fix].time <= t)
+      ++next_fix;  // Before the first control.
     control = std::make_pair(t, Eigen::Vector2d(message.control().u0(), message.control().u1()));
   }
   if (fixes_used) *fixes_used = used;
@@ -122,8 +126,9 @@ core::Status ReadVictoriaPark(const std::string& folder, const VictoriaParkOptio
       scan->set_angle_min(-core::kPi / 2.0);
       scan->set_angle_increment(core::kPi / 360.0);
       for (int k = 0; k < kRawBeams; ++k) {
-        const double range = k < kBlockedBeams ? std::numeric_limits<double>::infinity()
-                                               : AcfrLaserRange(static_cast<uint32_t>(scans[i][2 + k]));
+        const double range = k < kBlockedBeams
+                                 ? std::numeric_limits<double>::infinity()
+                                 : AcfrLaserRange(static_cast<uint32_t>(scans[i][2 + k]));
         scan->add_ranges(static_cast<float>(range));
       }
     } else {

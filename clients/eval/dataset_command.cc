@@ -87,10 +87,13 @@ Trajectory DeadReckon(const Dataset& dataset, const core::MotionModelOptions& mo
   for (const auto& message : dataset.messages) {
     if (!message.has_control()) continue;
     if (control) {
-      pose = model->Apply(pose, model->ToIncrement(control->second, message.time() - control->first)).pose;
+      pose =
+          model->Apply(pose, model->ToIncrement(control->second, message.time() - control->first))
+              .pose;
     }
     out.emplace_back(message.time(), pose);
-    control = std::make_pair(message.time(), Eigen::Vector2d(message.control().u0(), message.control().u1()));
+    control = std::make_pair(message.time(),
+                             Eigen::Vector2d(message.control().u0(), message.control().u1()));
   }
   return out;
 }
@@ -111,7 +114,8 @@ void Score(RunResult* result) {
   constexpr double kMaxGapS = 0.5;  // Estimates are at least 40 Hz; a gap means a stalled run.
   if (!d.gps.empty()) {
     const auto glitch = FlagGpsGlitches(d.gps, 10.0, 5.0);
-    result->gps = ScoreAgainstGps(result->run.trajectory, d.robot_T_reference, d.gps, glitch, kMaxGapS);
+    result->gps =
+        ScoreAgainstGps(result->run.trajectory, d.robot_T_reference, d.gps, glitch, kMaxGapS);
     result->gps_dead_reckoning =
         ScoreAgainstGps(result->dead_reckoning, d.robot_T_reference, d.gps, glitch, kMaxGapS);
   }
@@ -119,7 +123,8 @@ void Score(RunResult* result) {
     result->truth = ScoreAgainstTruth(result->run.trajectory, d.truth, kMaxGapS);
     result->truth_dead_reckoning = ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxGapS);
   }
-  if (!d.landmark_truth.empty()) result->landmarks = ScoreLandmarks(result->run.landmarks, d.landmark_truth);
+  if (!d.landmark_truth.empty())
+    result->landmarks = ScoreLandmarks(result->run.landmarks, d.landmark_truth);
 }
 
 void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<ReportRow>* rows) {
@@ -132,13 +137,17 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     (landmark.status == core::LandmarkStatus::kConfirmed ? confirmed : tentative)++;
   }
   add("session_id", r.run.session_id, false);
-  add("initial_pose", Fixed(r.dataset.initial_pose.x, 3) + " " + Fixed(r.dataset.initial_pose.y, 3) +
-                          " " + Fixed(core::RadToDeg(r.dataset.initial_pose.theta), 3) + " deg", false);
+  add("initial_pose",
+      Fixed(r.dataset.initial_pose.x, 3) + " " + Fixed(r.dataset.initial_pose.y, 3) + " " +
+          Fixed(core::RadToDeg(r.dataset.initial_pose.theta), 3) + " deg",
+      false);
   add("initial_pose_method", r.dataset.initial_pose_method, false);
   add("messages", std::to_string(r.run.messages));
   add("scans", std::to_string(stats.scans()));
   add("observations", std::to_string(stats.observations()));
   add("rejected_messages", std::to_string(stats.rejected_messages()));
+  add("matched_observations", std::to_string(stats.matched_observations()));
+  if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
   add("duration_s", Fixed(r.dataset.duration_s, 1));
   add("wall_time_s", Fixed(r.run.wall_time_s, 2));
   add("realtime_factor", Fixed(r.dataset.duration_s / std::max(1e-9, r.run.wall_time_s), 1));
@@ -205,8 +214,8 @@ core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::st
     for (size_t i = 0; i < r.dead_reckoning.size(); i += 4) {  // Plenty for a plot.
       const auto& [t, pose] = r.dead_reckoning[i];
       const Eigen::Vector2d ref = pose.TransformPoint(r.dataset.robot_T_reference.translation());
-      file << Fixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ','
-           << ref.x() << ',' << ref.y() << '\n';
+      file << Fixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ',' << ref.x()
+           << ',' << ref.y() << '\n';
     }
   }
   {
@@ -263,7 +272,7 @@ ExtractionScore ScoreOwnExtraction(const Dataset& dataset, const core::PipelineO
     extractor.Extract(scan, &set);
     ours.push_back(std::move(set));
   }
-  return ScoreExtraction(ours, dataset.reference_detections, 0.5);
+  return ScoreExtraction(ours, dataset.reference_detections, 0.5, options.laser.max_range_m);
 }
 
 }  // namespace
@@ -271,10 +280,10 @@ ExtractionScore ScoreOwnExtraction(const Dataset& dataset, const core::PipelineO
 int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& out,
                           std::ostream& err) {
   Flags flags;
-  static const char* kValued[] = {"--dataset",     "--data",        "--algorithm", "--config",
-                                  "--robot",       "--association", "--max-scans", "--max-time",
-                                  "--particles",   "--filter-seed", "--server",    "--link",
-                                  "--json",        "--out-dir"};
+  static const char* kValued[] = {"--dataset",   "--data",        "--algorithm", "--config",
+                                  "--robot",     "--association", "--max-scans", "--max-time",
+                                  "--particles", "--filter-seed", "--server",    "--link",
+                                  "--json",      "--out-dir"};
   for (size_t i = 0; i < args.size(); ++i) {
     if (args[i] == "--help" || args[i] == "-h") {
       out << kUsage;
@@ -304,7 +313,8 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   const std::string name = flags.get("--dataset");
   const bool mrclam = name == "mrclam";
   if (name != "victoria-park" && name != "victoria-park-raw" && !mrclam) {
-    err << "rsp-eval: unknown dataset '" << name << "' (victoria-park, victoria-park-raw, mrclam)\n";
+    err << "rsp-eval: unknown dataset '" << name
+        << "' (victoria-park, victoria-park-raw, mrclam)\n";
     return 2;
   }
   if (!flags.has("--data")) {
@@ -333,7 +343,8 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
                                                                : pb::ALGORITHM_FASTSLAM2);
   }
   if (flags.has("--particles")) {
-    config.mutable_particles()->set_pose_particles(static_cast<int>(*Number(flags.get("--particles"))));
+    config.mutable_particles()->set_pose_particles(
+        static_cast<int>(*Number(flags.get("--particles"))));
   }
   if (flags.has("--filter-seed")) {
     config.set_seed(static_cast<uint64_t>(*Number(flags.get("--filter-seed"))));
@@ -376,7 +387,8 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     } else {
       VictoriaParkOptions reader;
       reader.raw_scans = name == "victoria-park-raw";
-      reader.max_scans = flags.has("--max-scans") ? static_cast<int>(*Number(flags.get("--max-scans"))) : -1;
+      reader.max_scans =
+          flags.has("--max-scans") ? static_cast<int>(*Number(flags.get("--max-scans"))) : -1;
       reader.vehicle = options.motion.ackermann;
       reader.robot_T_laser = options.laser.robot_T_sensor;
       status = ReadVictoriaPark(flags.get("--data"), reader, &results[i].dataset);
@@ -407,8 +419,9 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     status = ParseLinkSpec(flags.get("--link"), &link_options);
     const size_t colon = address.rfind(':');
     if (status.ok()) {
-      status = LinkEmulator::Start(link_options, address.substr(0, colon),
-                                   static_cast<uint16_t>(std::stoi(address.substr(colon + 1))), &link);
+      status =
+          LinkEmulator::Start(link_options, address.substr(0, colon),
+                              static_cast<uint16_t>(std::stoi(address.substr(colon + 1))), &link);
     }
     if (!status.ok()) {
       err << "rsp-eval: " << status.message() << "\n";
@@ -430,8 +443,9 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
       if (!quiet) {
         run_options.on_progress = [&, r, start](double t) {
           std::lock_guard<std::mutex> lock(progress_mutex);
-          err << "rsp-eval: " << r->dataset.name << " " << Fixed(100.0 * (t - start) / r->dataset.duration_s, 0)
-              << "% (" << Fixed(t - start, 0) << " of " << Fixed(r->dataset.duration_s, 0) << " s)\n";
+          err << "rsp-eval: " << r->dataset.name << " "
+              << Fixed(100.0 * (t - start) / r->dataset.duration_s, 0) << "% ("
+              << Fixed(t - start, 0) << " of " << Fixed(r->dataset.duration_s, 0) << " s)\n";
         };
       }
       r->status = RunDatasetThroughServer(r->dataset, run_options, &r->run);
@@ -446,14 +460,14 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     }
   }
 
-  std::vector<ReportRow> rows = {{"dataset", name, false},
-                                 {"algorithm", core::AlgorithmName(options.algorithm), false},
-                                 {"association",
-                                  options.association.mode == core::AssociationMode::kKnownId
-                                      ? "known-id"
-                                      : "nearest-neighbour",
-                                  false},
-                                 {"server", flags.has("--server") ? address : "in-process", false}};
+  std::vector<ReportRow> rows = {
+      {"dataset", name, false},
+      {"algorithm", core::AlgorithmName(options.algorithm), false},
+      {"association",
+       options.association.mode == core::AssociationMode::kKnownId ? "known-id"
+                                                                   : "nearest-neighbour",
+       false},
+      {"server", flags.has("--server") ? address : "in-process", false}};
   if (results.size() == 1) {
     AddRunRows(results[0], "", &rows);
   } else {
@@ -473,6 +487,7 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     const ExtractionScore extraction = ScoreOwnExtraction(results[0].dataset, options);
     rows.push_back({"extraction_detections", std::to_string(extraction.detections)});
     rows.push_back({"extraction_reference_detections", std::to_string(extraction.reference)});
+    rows.push_back({"extraction_max_range_m", Fixed(options.laser.max_range_m, 1)});
     rows.push_back({"extraction_recall", Fixed(extraction.recall, 4)});
     rows.push_back({"extraction_precision", Fixed(extraction.precision, 4)});
     rows.push_back({"extraction_mean_offset_m", Fixed(extraction.mean_offset_m, 3)});

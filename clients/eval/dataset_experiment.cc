@@ -2,6 +2,8 @@
 
 #include <atomic>
 #include <chrono>
+#include <cstdio>
+#include <random>
 #include <thread>
 
 #include "server/api/conversion.h"
@@ -66,6 +68,51 @@ class LiveWatcher {
   std::thread thread_;  // Last: starts after the members it uses.
 };
 
+// Retries a call that failed UNAVAILABLE (a cut link) for up to ~15 s; only for calls that
+// are safe to repeat.
+grpc::Status Retried(const std::function<grpc::Status()>& call) {
+  auto backoff = std::chrono::milliseconds(50);
+  for (int attempt = 0;; ++attempt) {
+    const grpc::Status status = call();
+    if (status.error_code() != grpc::StatusCode::UNAVAILABLE || attempt == 20) return status;
+    std::this_thread::sleep_for(backoff);
+    backoff = std::min(backoff * 2, std::chrono::milliseconds(1000));
+  }
+}
+
+// A session id of the client's own, so that a CreateSession repeated after a lost reply is
+// recognised (ALREADY_EXISTS) rather than creating a second session.
+std::string ProposeSessionId(const std::string& name) {
+  std::random_device device;
+  char suffix[17];
+  std::snprintf(suffix, sizeof(suffix), "%08x%08x", device(), device());
+  return name + "-" + suffix;
+}
+
+// Every pose the session published, in pages small enough to cross a poor link between cuts;
+// DATA_LOSS if the server had to forget the oldest.
+grpc::Status ReadTrajectory(SlamClient& client, const std::string& session_id, Trajectory* out) {
+  constexpr int kPagePoses = 2000;  // About 80 kB.
+  out->clear();
+  uint64_t next = 0;
+  for (;;) {
+    pb::TrajectoryResponse page;
+    const grpc::Status status =
+        Retried([&] { return client.GetTrajectoryPage(session_id, next, kPagePoses, &page); });
+    if (!status.ok()) return status;
+    if (page.oldest_index() > 0) {
+      return {grpc::StatusCode::DATA_LOSS,
+              "the server forgot the first " + std::to_string(page.oldest_index()) + " poses"};
+    }
+    for (const auto& pose : page.poses()) {
+      out->emplace_back(pose.robot_time(),
+                        core::Pose2{pose.pose().x(), pose.pose().y(), pose.pose().theta()});
+    }
+    next = page.first_index() + static_cast<uint64_t>(page.poses_size());
+    if (page.poses_size() == 0 || next >= page.total()) return grpc::Status::OK;
+  }
+}
+
 }  // namespace
 
 core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOptions& options,
@@ -75,11 +122,18 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   auto channel = MakeChannel(options.server);
   // Generous deadlines: over an emulated wireless link a call may wait out a cut.
   SlamClient client(channel, std::chrono::seconds(60));
+  run->session_id =
+      options.session_id.empty() ? ProposeSessionId(dataset.name) : options.session_id;
   pb::Session session;
-  RSP_RETURN_IF_ERROR(FromGrpc(
-      client.CreateSession(options.session_id, options.config, dataset.initial_pose, &session),
-      "CreateSession"));
-  run->session_id = session.session_id();
+  int attempts = 0;
+  grpc::Status created = Retried([&] {
+    ++attempts;
+    return client.CreateSession(run->session_id, options.config, dataset.initial_pose, &session);
+  });
+  if (created.error_code() == grpc::StatusCode::ALREADY_EXISTS && attempts > 1) {
+    created = grpc::Status::OK;  // An earlier attempt made it; its reply was lost.
+  }
+  RSP_RETURN_IF_ERROR(FromGrpc(created, "CreateSession"));
   LiveWatcher watcher(channel, run->session_id, options.watch_pose_rate_hz);
 
   SensorStreamer streamer(channel, {run->session_id, "dataset"});
@@ -97,20 +151,33 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   if (status.ok()) status = streamer.Finish();
   run->bytes_sent = streamer.bytes_sent();
   run->stream_reconnects = streamer.reconnects();
-  run->rejected = streamer.rejections().size();
+  const auto rejections = streamer.rejections();
+  run->rejected = rejections.size();
+  if (!rejections.empty()) {
+    run->first_rejection = "sequence " + std::to_string(rejections.front().sequence()) + ": " +
+                           rejections.front().message();
+  }
   if (!status.ok()) {
     watcher.Stop();
-    client.DeleteSession(run->session_id);
+    Retried([&] { return client.DeleteSession(run->session_id); });
     return FromGrpc(status, "StreamSensors");
   }
 
   pb::MapResponse map;
-  RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(run->session_id, &map), "GetMap"));
-  RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(run->session_id, &run->stats), "GetStats"));
+  const std::string& id = run->session_id;
+  RSP_RETURN_IF_ERROR(FromGrpc(Retried([&] { return client.GetMap(id, &map); }), "GetMap"));
   RSP_RETURN_IF_ERROR(
-      FromGrpc(client.GetTrajectory(run->session_id, &run->trajectory), "GetTrajectory"));
+      FromGrpc(Retried([&] { return client.GetStats(id, &run->stats); }), "GetStats"));
+  RSP_RETURN_IF_ERROR(FromGrpc(ReadTrajectory(client, id, &run->trajectory), "GetTrajectory"));
   for (const auto& landmark : map.landmarks()) run->landmarks.push_back(api::FromProto(landmark));
-  RSP_RETURN_IF_ERROR(FromGrpc(client.DeleteSession(run->session_id), "DeleteSession"));
+  int deletes = 0;
+  grpc::Status deleted = Retried([&] {
+    ++deletes;
+    return client.DeleteSession(id);
+  });
+  if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
+    deleted = grpc::Status::OK;
+  RSP_RETURN_IF_ERROR(FromGrpc(deleted, "DeleteSession"));
   watcher.Stop();  // Its session's final update ends it.
   run->watcher_updates = watcher.updates();
   run->watcher_conflated = watcher.conflated();

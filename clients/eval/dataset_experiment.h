@@ -13,7 +13,7 @@ namespace rsp::clients {
 
 struct DatasetRunOptions {
   std::string server;      // HOST:PORT (a link emulator's port, for a run over a poor link).
-  std::string session_id;  // Proposed id; empty lets the server choose.
+  std::string session_id;  // Empty: the client proposes "<dataset>-<random hex>".
   rsp::v1::SessionConfig config;
   double watch_pose_rate_hz = 10.0;  // The live watcher's pose rate (robot time).
   // Called now and then from the streaming thread with the robot time reached.
@@ -30,6 +30,7 @@ struct DatasetRun {
   uint64_t bytes_sent = 0;
   int stream_reconnects = 0;
   uint64_t rejected = 0;
+  std::string first_rejection;  // The server's message for the first rejected message.
   int64_t watcher_updates = 0;
   int watcher_reconnects = 0;
   uint64_t watcher_conflated = 0;
@@ -38,7 +39,8 @@ struct DatasetRun {
 
 // Creates a session from `options.config` at the dataset's initial pose, streams every message
 // into it (resuming across broken links without loss or duplication) while a watcher follows
-// it live, then reads the trajectory, map and stats and deletes the session.
+// it live, then reads the trajectory, map and stats and deletes the session. Calls that fail
+// UNAVAILABLE on a cut link are retried where repeating them is safe.
 core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOptions& options,
                                      DatasetRun* run);
 

@@ -39,9 +39,9 @@ TEST(EvalCommandTest, WritesTheTableAndJsonUnderStableKeys) {
   std::ifstream file(json_path);
   std::stringstream json;
   json << file.rdbuf();
-  for (const std::string key : {"mean_abs_error_m", "max_abs_error_m", "ate_rmse_m",
-                                "dead_reckoning_final_error_m", "landmarks_mapped",
-                                "update_mean_ms"}) {
+  for (const std::string key :
+       {"mean_abs_error_m", "max_abs_error_m", "ate_rmse_m", "dead_reckoning_final_error_m",
+        "landmarks_mapped", "update_mean_ms"}) {
     EXPECT_NE(json.str().find("\"" + key + "\": "), std::string::npos) << key;
     EXPECT_NE(out.str().find(key), std::string::npos) << key;
   }

@@ -17,11 +17,13 @@ std::string Milliseconds(const core::StageTime& stage) { return Format(stage.mea
 
 }  // namespace
 
-std::vector<ReportRow> BuildReport(const RunDescription& run, const core::ExperimentResult& result) {
+std::vector<ReportRow> BuildReport(const RunDescription& run,
+                                   const core::ExperimentResult& result) {
   const auto& t = result.trajectory;
   const auto& m = result.map;
   const auto& times = result.stage_times;
-  const double ratio = t.final_error_m > 0.0 ? t.dead_reckoning_final_error_m / t.final_error_m : 0.0;
+  const double ratio =
+      t.final_error_m > 0.0 ? t.dead_reckoning_final_error_m / t.final_error_m : 0.0;
   int tentative = 0;
   for (const auto& landmark : result.final_estimate.landmarks) {
     tentative += landmark.status == core::LandmarkStatus::kTentative;

@@ -15,12 +15,15 @@ Eigen::Vector2d Point(const core::RangeBearing& z) {
 
 ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
                                 const std::vector<core::ObservationSet>& reference,
-                                double match_radius_m) {
+                                double match_radius_m, double max_range_m) {
   ExtractionScore score;
   double offsets = 0.0;
   for (size_t scan = 0; scan < std::min(ours.size(), reference.size()); ++scan) {
     const auto& a = ours[scan].observations;
-    const auto& b = reference[scan].observations;
+    std::vector<core::RangeBearing> b;
+    for (const auto& z : reference[scan].observations) {
+      if (z.range <= max_range_m) b.push_back(z);
+    }
     score.detections += static_cast<int>(a.size());
     score.reference += static_cast<int>(b.size());
     std::vector<std::tuple<double, size_t, size_t>> pairs;

@@ -17,10 +17,11 @@ struct ExtractionScore {
 };
 
 // Pairs our detections with a reference detector's, scan by scan, closest first and one to
-// one, as points in the sensor frame within match_radius_m.
+// one, as points in the sensor frame within match_radius_m. Reference detections farther than
+// max_range_m (our configured laser range) are left out.
 ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
                                 const std::vector<core::ObservationSet>& reference,
-                                double match_radius_m);
+                                double match_radius_m, double max_range_m);
 
 }  // namespace rsp::clients
 

@@ -83,9 +83,9 @@ core::Status OpenSession(const RemoteOptions& remote, const core::sim::Scenario&
   pb::SessionConfig config;
   api::ToProto(options, &config);
   pb::Session session;
-  RSP_RETURN_IF_ERROR(FromGrpc(
-      client->CreateSession(remote.session_id, config, scenario.initial_pose, &session),
-      "CreateSession"));
+  RSP_RETURN_IF_ERROR(
+      FromGrpc(client->CreateSession(remote.session_id, config, scenario.initial_pose, &session),
+               "CreateSession"));
   facts->session_id = session.session_id();
   *recorder = std::make_unique<PoseRecorder>(channel, session.session_id());
   (*recorder)->WaitAttached();
@@ -189,18 +189,20 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
   facts->reconnects = streamer.reconnects();
   facts->rejected = streamer.rejections().size();
 
-  RSP_RETURN_IF_ERROR(
-      Finish(remote, scenario, client, facts->session_id, recorder.get(), expected, 0.0, result, facts));
+  RSP_RETURN_IF_ERROR(Finish(remote, scenario, client, facts->session_id, recorder.get(), expected,
+                             0.0, result, facts));
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();
 }
 
-core::Status RunExternalRobotExperiment(
-    const RemoteOptions& remote, const core::sim::Scenario& scenario,
-    const core::sim::SimulatorOptions& simulator, const core::PipelineOptions& options,
-    uint64_t seed, double timeout_s, const std::function<void(const std::string&)>& on_ready,
-    core::ExperimentResult* result, RemoteFacts* facts) {
+core::Status RunExternalRobotExperiment(const RemoteOptions& remote,
+                                        const core::sim::Scenario& scenario,
+                                        const core::sim::SimulatorOptions& simulator,
+                                        const core::PipelineOptions& options, uint64_t seed,
+                                        double timeout_s,
+                                        const std::function<void(const std::string&)>& on_ready,
+                                        core::ExperimentResult* result, RemoteFacts* facts) {
   RSP_RETURN_IF_ERROR(simulator.Validate());
   const auto start = std::chrono::steady_clock::now();
   *result = core::ExperimentResult();
@@ -250,8 +252,8 @@ core::Status RunExternalRobotExperiment(
     }
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  RSP_RETURN_IF_ERROR(
-      Finish(remote, scenario, client, facts->session_id, recorder.get(), expected, 1e-3, result, facts));
+  RSP_RETURN_IF_ERROR(Finish(remote, scenario, client, facts->session_id, recorder.get(), expected,
+                             1e-3, result, facts));
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();

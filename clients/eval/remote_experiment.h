@@ -9,10 +9,10 @@
 namespace rsp::clients {
 
 struct RemoteOptions {
-  std::string server;             // HOST:PORT of rsp-server.
-  std::string session_id;         // Proposed id; empty lets the server choose.
-  bool realtime = false;          // Pace the stream at the robot's clock instead of flat out.
-  bool keep_session = false;      // Leave the session on the server afterwards.
+  std::string server;         // HOST:PORT of rsp-server.
+  std::string session_id;     // Proposed id; empty lets the server choose.
+  bool realtime = false;      // Pace the stream at the robot's clock instead of flat out.
+  bool keep_session = false;  // Leave the session on the server afterwards.
 };
 
 struct RemoteFacts {
@@ -38,11 +38,13 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
 // like RunRemoteExperiment. The ground truth is regenerated here from the scenario and seed (the
 // simulator is deterministic). Estimate times are matched to the truth within 1 ms (Player
 // timestamps travel as epoch seconds). Fails if the run stalls for timeout_s.
-core::Status RunExternalRobotExperiment(
-    const RemoteOptions& remote, const core::sim::Scenario& scenario,
-    const core::sim::SimulatorOptions& simulator, const core::PipelineOptions& options,
-    uint64_t seed, double timeout_s, const std::function<void(const std::string&)>& on_ready,
-    core::ExperimentResult* result, RemoteFacts* facts);
+core::Status RunExternalRobotExperiment(const RemoteOptions& remote,
+                                        const core::sim::Scenario& scenario,
+                                        const core::sim::SimulatorOptions& simulator,
+                                        const core::PipelineOptions& options, uint64_t seed,
+                                        double timeout_s,
+                                        const std::function<void(const std::string&)>& on_ready,
+                                        core::ExperimentResult* result, RemoteFacts* facts);
 
 }  // namespace rsp::clients
 

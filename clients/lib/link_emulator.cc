@@ -59,8 +59,8 @@ void LinkEmulator::Accept() {
       continue;
     }
     tcp::resolver resolver(io_);
-    boost::asio::connect(pair->target, resolver.resolve(target_host_, std::to_string(target_port_), error),
-                         error);
+    boost::asio::connect(
+        pair->target, resolver.resolve(target_host_, std::to_string(target_port_), error), error);
     if (error) continue;  // The target is down: the client sees its connection closed.
     pair->client.set_option(tcp::no_delay(true), error);
     pair->target.set_option(tcp::no_delay(true), error);
@@ -109,12 +109,14 @@ void LinkEmulator::Pump(std::shared_ptr<Pair> pair, bool upstream) {
     if (error || size == 0) break;
     // A chunk leaves after the latency, never before the previous one, and no faster than
     // the bandwidth allows.
-    auto due = Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
-                                  options_.delay_s + (options_.jitter_s > 0 ? jitter(rng) : 0.0)));
+    auto due =
+        Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                           options_.delay_s + (options_.jitter_s > 0 ? jitter(rng) : 0.0)));
     due = std::max(due, released);
     if (options_.bandwidth_bytes_per_s > 0.0) {
-      due = std::max(due, released + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
-                                         size / options_.bandwidth_bytes_per_s)));
+      due = std::max(
+          due, released + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(
+                              size / options_.bandwidth_bytes_per_s)));
     }
     std::this_thread::sleep_until(due);
     released = due;
@@ -146,13 +148,20 @@ core::Status ParseLinkSpec(const std::string& spec, LinkOptions* options) {
       return core::Status::InvalidArgument("link: '" + item + "' is not key=non-negative number");
     }
     const std::string key = item.substr(0, eq);
-    if (key == "delay_ms") delay_ms = value;
-    else if (key == "jitter_ms") jitter_ms = value;
-    else if (key == "kbps") options->bandwidth_bytes_per_s = value * 1000.0 / 8.0;
-    else if (key == "cut_every_s") options->cut_every_s = value;
-    else if (key == "cut_s") options->cut_duration_s = value;
-    else if (key == "seed") options->seed = static_cast<uint64_t>(value);
-    else return core::Status::InvalidArgument("link: unknown key '" + key + "'");
+    if (key == "delay_ms")
+      delay_ms = value;
+    else if (key == "jitter_ms")
+      jitter_ms = value;
+    else if (key == "kbps")
+      options->bandwidth_bytes_per_s = value * 1000.0 / 8.0;
+    else if (key == "cut_every_s")
+      options->cut_every_s = value;
+    else if (key == "cut_s")
+      options->cut_duration_s = value;
+    else if (key == "seed")
+      options->seed = static_cast<uint64_t>(value);
+    else
+      return core::Status::InvalidArgument("link: unknown key '" + key + "'");
   }
   if (jitter_ms > delay_ms) {
     return core::Status::InvalidArgument("link: jitter_ms must not exceed delay_ms");

@@ -2,15 +2,14 @@
 #define RSP_CLIENTS_LIB_LINK_EMULATOR_H_
 
 #include <atomic>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
 #include <cstdint>
 #include <memory>
 #include <mutex>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <boost/asio/io_context.hpp>
-#include <boost/asio/ip/tcp.hpp>
 
 #include "core/common/status.h"
 
@@ -23,7 +22,7 @@ struct LinkOptions {
   double bandwidth_bytes_per_s = 0.0;  // 0: unlimited.
   double cut_every_s = 0.0;            // Every so often all connections are cut; 0: never.
   uint64_t seed = 1;
-  double cut_duration_s = 0.0;         // After a cut, new connections are refused this long.
+  double cut_duration_s = 0.0;  // After a cut, new connections are refused this long.
 };
 
 // "delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2,seed=1" (any subset): a one-way

@@ -72,29 +72,15 @@ grpc::Status SlamClient::GetStats(const std::string& session_id, pb::StatsRespon
   return stub_->GetStats(&context, request, stats);
 }
 
-grpc::Status SlamClient::GetTrajectory(const std::string& session_id,
-                                       std::vector<std::pair<double, core::Pose2>>* poses) {
-  poses->clear();
+grpc::Status SlamClient::GetTrajectoryPage(const std::string& session_id, uint64_t from,
+                                           int max_poses, pb::TrajectoryResponse* page) {
   pb::GetTrajectoryRequest request;
   request.set_session_id(session_id);
-  for (;;) {
-    grpc::ClientContext context;
-    Prepare(&context);
-    pb::TrajectoryResponse page;
-    grpc::Status status = stub_->GetTrajectory(&context, request, &page);
-    if (!status.ok()) return status;
-    if (page.oldest_index() > 0 && request.from_index() == 0) {
-      return {grpc::StatusCode::DATA_LOSS, "the server forgot the first " +
-                                               std::to_string(page.oldest_index()) + " poses"};
-    }
-    for (const auto& pose : page.poses()) {
-      poses->emplace_back(pose.robot_time(),
-                          core::Pose2{pose.pose().x(), pose.pose().y(), pose.pose().theta()});
-    }
-    const uint64_t next = page.first_index() + static_cast<uint64_t>(page.poses_size());
-    if (page.poses_size() == 0 || next >= page.total()) return grpc::Status::OK;
-    request.set_from_index(next);
-  }
+  request.set_from_index(from);
+  request.set_max_poses(max_poses);
+  grpc::ClientContext context;
+  Prepare(&context);
+  return stub_->GetTrajectory(&context, request, page);
 }
 
 SensorStreamer::SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerOptions options)
@@ -230,9 +216,11 @@ grpc::Status SensorStreamer::Finish() {
   }
   stream_->WritesDone();
   if (reader_.joinable()) reader_.join();
-  const grpc::Status status = stream_->Finish();
+  grpc::Status status = stream_->Finish();
   stream_.reset();
   context_.reset();
+  // Every message was acknowledged before this: a link cut while closing loses nothing.
+  if (status.error_code() == grpc::StatusCode::UNAVAILABLE) status = grpc::Status::OK;
   return status;
 }
 

@@ -41,10 +41,9 @@ class SlamClient {
   grpc::Status DeleteSession(const std::string& session_id);
   grpc::Status GetMap(const std::string& session_id, pb::MapResponse* map);
   grpc::Status GetStats(const std::string& session_id, pb::StatsResponse* stats);
-  // Every pose the session still keeps, page by page; fails DATA_LOSS if the server had to
-  // forget some of the oldest.
-  grpc::Status GetTrajectory(const std::string& session_id,
-                             std::vector<std::pair<double, core::Pose2>>* poses);
+  // Up to max_poses of the session's published poses from index `from` (see GetTrajectory).
+  grpc::Status GetTrajectoryPage(const std::string& session_id, uint64_t from, int max_poses,
+                                 pb::TrajectoryResponse* page);
 
  private:
   void Prepare(grpc::ClientContext* context) const;

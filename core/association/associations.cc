@@ -13,7 +13,8 @@ namespace rsp::core {
 Status AssociationOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(gate_chi2, "association.gate_chi2"));
   if (!(new_landmark_chi2 >= gate_chi2)) {
-    return Status::InvalidArgument("association.new_landmark_chi2 must be >= association.gate_chi2");
+    return Status::InvalidArgument(
+        "association.new_landmark_chi2 must be >= association.gate_chi2");
   }
   RSP_RETURN_IF_ERROR(CheckPositive(search_radius_m, "association.search_radius_m"));
   return Status::Ok();
@@ -74,8 +75,10 @@ Association KnownIdAssociation::Associate(const std::vector<RangeBearing>& obser
     if (known_id == kNoKnownId || !seen.insert(known_id).second) continue;
     if (const auto landmark = map.FindByKnownId(known_id)) {
       const LandmarkPrediction prediction = map.PredictObservation(*landmark);
-      result.matches.push_back(
-          {static_cast<int>(i), *landmark, MahalanobisDistance2(observations[i], prediction)});
+      const double d2 = MahalanobisDistance2(observations[i], prediction);
+      // The identity is known, the reading may still be wrong (a mis-read range): outside the
+      // gate it is an outlier and is used neither to match nor to start a landmark.
+      if (d2 < gate_chi2_) result.matches.push_back({static_cast<int>(i), *landmark, d2});
     } else {
       result.unmatched.push_back(static_cast<int>(i));
     }
@@ -84,7 +87,9 @@ Association KnownIdAssociation::Associate(const std::vector<RangeBearing>& obser
 }
 
 std::unique_ptr<DataAssociation> MakeDataAssociation(const AssociationOptions& options) {
-  if (options.mode == AssociationMode::kKnownId) return std::make_unique<KnownIdAssociation>();
+  if (options.mode == AssociationMode::kKnownId) {
+    return std::make_unique<KnownIdAssociation>(options.gate_chi2);
+  }
   return std::make_unique<NearestNeighbourAssociation>(options);
 }
 

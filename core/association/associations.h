@@ -1,6 +1,7 @@
 #ifndef RSP_CORE_ASSOCIATION_ASSOCIATIONS_H_
 #define RSP_CORE_ASSOCIATION_ASSOCIATIONS_H_
 
+#include <limits>
 #include <memory>
 
 #include "core/association/data_association.h"
@@ -24,11 +25,17 @@ class NearestNeighbourAssociation : public DataAssociation {
 };
 
 // For datasets that name their landmarks: an observation matches the landmark with its identity
-// or starts a new one. Observations without an identity are not used.
+// or starts a new one. Observations without an identity, and those whose innovation falls
+// outside the chi-square gate (outliers), are not used.
 class KnownIdAssociation : public DataAssociation {
  public:
+  explicit KnownIdAssociation(double gate_chi2 = std::numeric_limits<double>::infinity())
+      : gate_chi2_(gate_chi2) {}
   Association Associate(const std::vector<RangeBearing>& observations,
                         const LandmarkMapView& map) const override;
+
+ private:
+  double gate_chi2_;
 };
 
 std::unique_ptr<DataAssociation> MakeDataAssociation(const AssociationOptions& options);

@@ -57,8 +57,14 @@ MapMaintenance::Tentative* MapMaintenance::FindTentative(const RangeBearing& obs
   double best_distance = options_.tentative_gate_m;
   for (auto& candidate : tentative_) {
     if (observation.known_id != kNoKnownId) {
-      if (candidate.known_id == observation.known_id) return &candidate;
-      continue;
+      if (candidate.known_id != observation.known_id) continue;
+      // The identity is known, the reading may be an outlier: only sightings that agree count,
+      // and one that disagrees starts the count again from itself.
+      if ((candidate.position - position).norm() > options_.tentative_gate_m) {
+        candidate.position = position;
+        candidate.sightings = 0;
+      }
+      return &candidate;
     }
     const double distance = (candidate.position - position).norm();
     if (distance < best_distance) {
@@ -81,11 +87,12 @@ void MapMaintenance::Maintain(const std::vector<RangeBearing>& observations,
     Eigen::Matrix2d G_z;
     const Eigen::Vector2d position =
         sensor_.Invert(pose.pose, {observation.range, observation.bearing}, &G_r, &G_z);
-    const Eigen::Matrix2d covariance = G_r * pose.covariance * G_r.transpose() +
-                                       G_z * observation.covariance * G_z.transpose();
+    const Eigen::Matrix2d covariance =
+        G_r * pose.covariance * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
     Tentative* candidate = FindTentative(observation, position);
     if (candidate == nullptr) {
-      tentative_.push_back({next_tentative_id_--, observation.known_id, position, covariance, 0, 0});
+      tentative_.push_back(
+          {next_tentative_id_--, observation.known_id, position, covariance, 0, 0});
       candidate = &tentative_.back();
     }
     if (!sighted.insert(candidate->id).second) continue;  // Seen twice in one scan: not evidence.

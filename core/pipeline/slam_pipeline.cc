@@ -186,17 +186,21 @@ Status SlamPipeline::AddScan(const LaserScan& scan) {
       return Reject(status);
     }
   }
-  RSP_RETURN_IF_ERROR(AddObservations(observations));
+  RSP_RETURN_IF_ERROR(Admit(observations, /*from_outside=*/false));
   ++counts_.scans;
   return Status::Ok();
 }
 
-Status SlamPipeline::AddObservations(const ObservationSet& set) {
-  if (!std::isfinite(set.time)) {
+Status SlamPipeline::AddObservations(const ObservationSet& observations) {
+  return Admit(observations, /*from_outside=*/true);
+}
+
+Status SlamPipeline::Admit(const ObservationSet& input, bool from_outside) {
+  if (!std::isfinite(input.time)) {
     return Reject(Status::InvalidArgument("observation time is not finite"));
   }
-  for (size_t i = 0; i < set.observations.size(); ++i) {
-    const RangeBearing& z = set.observations[i];
+  for (size_t i = 0; i < input.observations.size(); ++i) {
+    const RangeBearing& z = input.observations[i];
     const bool finite = std::isfinite(z.range) && std::isfinite(z.bearing) &&
                         std::isfinite(z.diameter) && z.covariance.allFinite();
     if (!finite || z.range <= 0.0 || z.covariance(0, 0) <= 0.0 ||
@@ -204,6 +208,16 @@ Status SlamPipeline::AddObservations(const ObservationSet& set) {
       return Reject(Status::InvalidArgument(
           "observation " + std::to_string(i) +
           " needs a finite positive range, finite bearing and positive-definite covariance"));
+    }
+  }
+  // Pre-extracted observations: only what the sensor's configured limits allow (a dataset's
+  // detector may see farther). Our own extractor already kept to them (a cylinder's centre may
+  // lie a radius beyond its last return).
+  ObservationSet set{input.time, {}};
+  for (const RangeBearing& z : input.observations) {
+    if (!from_outside ||
+        (z.range >= options_.laser.min_range_m && z.range <= options_.laser.max_range_m)) {
+      set.observations.push_back(z);
     }
   }
   if (last_observation_time_ && set.time <= *last_observation_time_) {

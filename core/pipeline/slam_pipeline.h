@@ -56,7 +56,7 @@ struct PipelineOptions {
   MotionModelOptions motion;
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
-  ParticleOptions particles;           // MPF and FastSLAM 2.0.
+  ParticleOptions particles;  // MPF and FastSLAM 2.0.
   ObservationNoiseOptions observation_noise;
   double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.
   ScanTiming scan_timing = ScanTiming::kExtrapolate;
@@ -116,7 +116,8 @@ class SlamPipeline {
   Status AddOdometry(const OdometryPose& odometry);  // Player position2d odometric pose.
   Status AddControl(const ControlInput& control);    // (v, omega) or (speed, steering).
   Status AddScan(const LaserScan& scan);
-  Status AddObservations(const ObservationSet& observations);  // Pre-extracted features.
+  // Pre-extracted features; those outside the laser's [min_range_m, max_range_m] are not used.
+  Status AddObservations(const ObservationSet& observations);
 
   // Applies every observation set still waiting for odometry at the current state.
   void Flush();
@@ -140,6 +141,8 @@ class SlamPipeline {
   // Moves the filter from filter_time_ to t_end, stopping at each pending observation set on
   // the way to update; increment_over(dt) is the motion over a part of length dt.
   void AdvanceTo(double t_end, const std::function<Increment(double)>& increment_over);
+  // Validates and admits an observation set (from_outside: pre-extracted, range-limited here).
+  Status Admit(const ObservationSet& observations, bool from_outside);
   void StartClock(double time);  // The first motion input: sets the clocks, flushes waiters.
   void Predict(const Increment& increment, double dt);
   void Correct(const ObservationSet& observations);

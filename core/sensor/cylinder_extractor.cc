@@ -11,15 +11,20 @@ namespace rsp::core {
 Status CylinderExtractorOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(segment_jump_m, "extractor.segment_jump_m"));
   if (min_points < 3) return Status::InvalidArgument("extractor.min_points must be >= 3");
+  if (silhouette_min_points < 0 || silhouette_min_points >= min_points) {
+    return Status::InvalidArgument(
+        "extractor.silhouette_min_points must be 0 (off) or between 1 and min_points - 1");
+  }
   RSP_RETURN_IF_ERROR(CheckPositive(min_diameter_m, "extractor.min_diameter_m"));
-  RSP_RETURN_IF_ERROR(
-      CheckLess(min_diameter_m, max_diameter_m, "extractor.min_diameter_m", "extractor.max_diameter_m"));
+  RSP_RETURN_IF_ERROR(CheckLess(min_diameter_m, max_diameter_m, "extractor.min_diameter_m",
+                                "extractor.max_diameter_m"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_fit_rms_sigmas, "extractor.max_fit_rms_sigmas"));
   if (max_fit_iterations < 1) {
     return Status::InvalidArgument("extractor.max_fit_iterations must be >= 1");
   }
   RSP_RETURN_IF_ERROR(CheckNonNegative(range_sigma_floor_m, "extractor.range_sigma_floor_m"));
-  RSP_RETURN_IF_ERROR(CheckNonNegative(bearing_sigma_floor_rad, "extractor.bearing_sigma_floor_rad"));
+  RSP_RETURN_IF_ERROR(
+      CheckNonNegative(bearing_sigma_floor_rad, "extractor.bearing_sigma_floor_rad"));
   return Status::Ok();
 }
 
@@ -80,13 +85,15 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
   observations->observations.clear();
   const int n = static_cast<int>(scan.ranges.size());
   if (n != laser_.beam_count) {
-    return Status::InvalidArgument("scan has " + std::to_string(n) + " beams, laser.beam_count is " +
+    return Status::InvalidArgument("scan has " + std::to_string(n) +
+                                   " beams, laser.beam_count is " +
                                    std::to_string(laser_.beam_count));
   }
   if (!std::isfinite(scan.angle_min) || !std::isfinite(scan.angle_increment) ||
       std::abs(scan.angle_increment - laser_.angular_resolution_rad) >
           0.01 * laser_.angular_resolution_rad) {
-    return Status::InvalidArgument("scan angle_increment does not match laser.angular_resolution_rad");
+    return Status::InvalidArgument(
+        "scan angle_increment does not match laser.angular_resolution_rad");
   }
   for (int i = 0; i < n; ++i) {
     if (std::isnan(scan.ranges[i]) || scan.ranges[i] < 0.0) {
@@ -110,7 +117,12 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
     }
     const int first = i, last = end - 1;
     i = end;
-    if (last - first + 1 < options_.min_points) continue;
+    const int count = last - first + 1;
+    const bool silhouette = count < options_.min_points;
+    if (silhouette &&
+        (options_.silhouette_min_points == 0 || count < options_.silhouette_min_points)) {
+      continue;
+    }
     if (options_.reject_occluded) {
       // The segment is incomplete, and its centre would be biased, when it touches the scan's
       // edge, when a nearer return just outside hides part of it, or when the surface goes on
@@ -124,6 +136,12 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
       };
       if (hidden_by(first - 1, first) || hidden_by(last + 1, last)) continue;
     }
+    if (silhouette) {
+      if (auto observation = Silhouette(scan, first, last)) {
+        observations->observations.push_back(*observation);
+      }
+      continue;
+    }
     std::vector<Eigen::Vector2d> points;
     points.reserve(last - first + 1);
     for (int k = first; k <= last; ++k) {
@@ -135,6 +153,28 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
     if (auto observation = FitSegment(points)) observations->observations.push_back(*observation);
   }
   return Status::Ok();
+}
+
+std::optional<RangeBearing> CylinderExtractor::Silhouette(const LaserScan& scan, int first,
+                                                          int last) const {
+  double nearest = scan.ranges[first];
+  for (int k = first; k <= last; ++k) nearest = std::min(nearest, scan.ranges[k]);
+  const double width = (last - first + 1) * scan.angle_increment;  // The beams' angular cover.
+  const double diameter = width * nearest;
+  if (diameter < options_.min_diameter_m || diameter > options_.max_diameter_m) return std::nullopt;
+  RangeBearing observation;
+  observation.range = nearest + diameter / 2.0;
+  observation.bearing = scan.angle_min + 0.5 * (first + last) * scan.angle_increment;
+  observation.diameter = diameter;
+  // Half a beam of width either way on each side: the radius is uncertain by that much, the
+  // bearing by half a beam.
+  const double range_sigma =
+      std::hypot(laser_.range_sigma_m, 0.5 * scan.angle_increment * nearest) +
+      options_.range_sigma_floor_m;
+  const double bearing_sigma = 0.5 * scan.angle_increment + options_.bearing_sigma_floor_rad;
+  observation.covariance =
+      Eigen::Vector2d(range_sigma * range_sigma, bearing_sigma * bearing_sigma).asDiagonal();
+  return observation;
 }
 
 std::optional<RangeBearing> CylinderExtractor::FitSegment(
@@ -165,7 +205,8 @@ std::optional<RangeBearing> CylinderExtractor::FitSegment(
       -fit->center.y() / (range * range), fit->center.x() / (range * range);
   observation.covariance = J_polar_center * fit->center_covariance * J_polar_center.transpose();
   observation.covariance(0, 0) += options_.range_sigma_floor_m * options_.range_sigma_floor_m;
-  observation.covariance(1, 1) += options_.bearing_sigma_floor_rad * options_.bearing_sigma_floor_rad;
+  observation.covariance(1, 1) +=
+      options_.bearing_sigma_floor_rad * options_.bearing_sigma_floor_rad;
   return observation;
 }
 

@@ -9,15 +9,19 @@
 namespace rsp::core {
 
 struct CylinderExtractorOptions {
-  double segment_jump_m = 0.10;     // A range step larger than this between beams splits segments.
-  int min_points = 4;               // Fewer beams on a segment cannot be told from noise.
+  double segment_jump_m = 0.10;  // A range step larger than this between beams splits segments.
+  int min_points = 4;            // Fewer beams on a segment cannot be told from noise.
   double min_diameter_m = 0.03;
   double max_diameter_m = 0.30;
   double max_fit_rms_sigmas = 2.0;  // Arc test: fit residual RMS <= this * laser range sigma.
   bool reject_occluded = true;      // Drop segments cut by a nearer object or the scan's edge.
   int max_fit_iterations = 15;
-  double range_sigma_floor_m = 0.005;     // Added to the fit covariance: unmodelled error.
+  double range_sigma_floor_m = 0.005;  // Added to the fit covariance: unmodelled error.
   double bearing_sigma_floor_rad = 0.002;
+  // Far trunks hit by fewer than min_points beams: segments of at least this many beams are
+  // taken from their silhouette instead of a circle fit (diameter = angular width x range,
+  // centre one radius behind the nearest return). 0: off.
+  int silhouette_min_points = 0;
 
   Status Validate() const;
 };
@@ -47,6 +51,7 @@ class CylinderExtractor : public FeatureExtractor {
 
  private:
   std::optional<RangeBearing> FitSegment(const std::vector<Eigen::Vector2d>& points) const;
+  std::optional<RangeBearing> Silhouette(const LaserScan& scan, int first, int last) const;
 
   LaserOptions laser_;
   CylinderExtractorOptions options_;

@@ -53,8 +53,8 @@ core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* con
   std::stringstream text;
   text << file.rdbuf();
   const bool json = path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0;
-  const core::Status status = json ? ParseConfigJson(text.str(), config)
-                                   : ParseConfigText(text.str(), config);
+  const core::Status status =
+      json ? ParseConfigJson(text.str(), config) : ParseConfigText(text.str(), config);
   if (!status.ok()) return core::Status::InvalidArgument(path + ": " + status.message());
   return core::Status::Ok();
 }

@@ -470,13 +470,15 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(grpc::CallbackServerCon
                                                          pb::TrajectoryResponse* response) {
   constexpr int kMaxPage = 20000;  // About 1 MB: well inside the message size limit.
   if (request->max_poses() < 0) {
-    return FinishUnary(context, {grpc::StatusCode::INVALID_ARGUMENT,
-                                 "max_poses must be >= 0, got " + std::to_string(request->max_poses())});
+    return FinishUnary(context,
+                       {grpc::StatusCode::INVALID_ARGUMENT,
+                        "max_poses must be >= 0, got " + std::to_string(request->max_poses())});
   }
   std::shared_ptr<server::Session> session;
   grpc::Status status = FindSession(request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
-  const int page_size = request->max_poses() == 0 ? kMaxPage : std::min(request->max_poses(), kMaxPage);
+  const int page_size =
+      request->max_poses() == 0 ? kMaxPage : std::min(request->max_poses(), kMaxPage);
   const server::TrajectoryPage page =
       session->Trajectory(request->from_index(), static_cast<size_t>(page_size));
   response->set_first_index(page.first_index);

@@ -231,7 +231,8 @@ TrajectoryPage Session::Trajectory(uint64_t from, size_t max_poses) const {
   page.oldest_index = trajectory_forgotten_;
   page.total = trajectory_forgotten_ + trajectory_.size();
   page.first_index = std::min(std::max(from, page.oldest_index), page.total);
-  const auto begin = trajectory_.begin() + static_cast<ptrdiff_t>(page.first_index - page.oldest_index);
+  const auto begin =
+      trajectory_.begin() + static_cast<ptrdiff_t>(page.first_index - page.oldest_index);
   const auto count = std::min<size_t>(max_poses, static_cast<size_t>(trajectory_.end() - begin));
   page.poses.assign(begin, begin + static_cast<ptrdiff_t>(count));
   return page;

@@ -146,7 +146,7 @@ class Session {
     double last_robot_time;
   };
   std::vector<Watcher> watchers_;
-  std::deque<TimedPose> trajectory_;  // The newest max_trajectory_poses published poses.
+  std::deque<TimedPose> trajectory_;   // The newest max_trajectory_poses published poses.
   uint64_t trajectory_forgotten_ = 0;  // Poses dropped from its front.
   uint64_t applied_ = 0;  // Inputs applied so far (the snapshot holds the published count).
   uint64_t rejected_ = 0;

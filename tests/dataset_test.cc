@@ -1,0 +1,232 @@
+// Real datasets (../shared/datasets) through a real rsp-server on loopback: short slices, so
+// that CI stays fast, with bounds a regression would cross. The figures each bound was set from
+// are in the comments (measured with rsp-eval on the same slice).
+#include <gtest/gtest.h>
+
+#include <fstream>
+
+#include "clients/datasets/dataset_scoring.h"
+#include "clients/datasets/mrclam.h"
+#include "clients/datasets/victoria_park.h"
+#include "clients/eval/dataset_command.h"
+#include "clients/eval/dataset_experiment.h"
+#include "clients/lib/link_emulator.h"
+#include "server/api/config_file.h"
+#include "server/rsp_server.h"
+
+namespace rsp {
+namespace {
+
+const std::string kVictoriaPark = std::string(RSP_SHARED_DIR) + "/datasets/victoria_park";
+const std::string kMrclam = std::string(RSP_SHARED_DIR) + "/datasets/utias_mrclam/MRCLAM_Dataset1";
+
+class DatasetTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    server::ServerOptions options;
+    options.listen = "127.0.0.1:0";
+    ASSERT_TRUE(server::RspServer::Start(options, &server_).ok());
+  }
+  std::string address() const { return "127.0.0.1:" + std::to_string(server_->port()); }
+
+  clients::DatasetRunOptions RunOptions(const std::string& config_name) {
+    clients::DatasetRunOptions options;
+    options.server = address();
+    EXPECT_TRUE(api::ParseConfigText(clients::EmbeddedConfig(config_name), &options.config).ok());
+    return options;
+  }
+
+  std::unique_ptr<server::RspServer> server_;
+};
+
+TEST_F(DatasetTest, VictoriaParkDetectionsBeatDeadReckoningAgainstGps) {
+  clients::VictoriaParkOptions reader;
+  reader.max_scans = 1000;  // 227 s, 1140 GPS fixes.
+  clients::Dataset dataset;
+  ASSERT_TRUE(clients::ReadVictoriaPark(kVictoriaPark, reader, &dataset).ok());
+  size_t observation_sets = 0;
+  for (const auto& message : dataset.messages) observation_sets += message.has_observations();
+  EXPECT_EQ(observation_sets, 1000u);
+  // The fitted initial heading, from the data (36-38.5 deg in published and our own fits).
+  EXPECT_NEAR(core::RadToDeg(dataset.initial_pose.theta), 37.8, 1.0);
+
+  clients::DatasetRun run;
+  const core::Status status =
+      clients::RunDatasetThroughServer(dataset, RunOptions("victoria_park"), &run);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(run.rejected, 0u);
+  EXPECT_EQ(run.stats.observations(), 8455u) << "every ACFR detection of the 1000 scans";
+  const auto glitch = clients::FlagGpsGlitches(dataset.gps, 10.0, 5.0);
+  const auto score =
+      clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference, dataset.gps, glitch, 0.5);
+  // Measured: 1.93 m with 114 landmarks; dead reckoning 31 m.
+  EXPECT_GT(score.fixes_scored, 600);  // 671: GPS has gaps.
+  EXPECT_LT(score.rmse_without_glitches_m, 2.5);
+  int confirmed = 0;
+  for (const auto& landmark : run.landmarks)
+    confirmed += landmark.status == core::LandmarkStatus::kConfirmed;
+  EXPECT_GT(confirmed, 90);
+  EXPECT_LT(confirmed, 140);
+}
+
+TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
+  clients::VictoriaParkOptions reader;
+  reader.raw_scans = true;
+  reader.max_scans = 500;
+  clients::Dataset dataset;
+  ASSERT_TRUE(clients::ReadVictoriaPark(kVictoriaPark, reader, &dataset).ok());
+  ASSERT_EQ(dataset.reference_detections.size(), 500u);
+  clients::DatasetRun run;
+  const core::Status status =
+      clients::RunDatasetThroughServer(dataset, RunOptions("victoria_park"), &run);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(run.stats.scans(), 500u);
+  const auto glitch = clients::FlagGpsGlitches(dataset.gps, 10.0, 5.0);
+  const auto score =
+      clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference, dataset.gps, glitch, 0.5);
+  EXPECT_LT(score.rmse_without_glitches_m, 2.5);  // Measured: 1.90 m, 125 landmarks.
+}
+
+TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPair) {
+  clients::MrclamOptions reader;
+  reader.robot = 2;
+  reader.max_time_s = 300.0;
+  clients::Dataset dataset;
+  int dropped = 0;
+  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset, &dropped).ok());
+  EXPECT_EQ(dataset.landmark_truth.size(), 15u);
+  EXPECT_GT(dropped, 0) << "sightings of other robots are not landmarks";
+  clients::DatasetRun run;
+  const core::Status status = clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), &run);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(run.rejected, 0u);
+  const auto truth = clients::ScoreAgainstTruth(run.trajectory, dataset.truth, 0.5);
+  EXPECT_EQ(truth.samples, 15001);
+  EXPECT_LT(truth.ate_rmse_m, 0.6);  // Measured: 0.41 m; dead reckoning 1.30 m.
+  const auto landmarks = clients::ScoreLandmarks(run.landmarks, dataset.landmark_truth);
+  EXPECT_EQ(landmarks.doubled, 0);
+  EXPECT_LT(landmarks.rmse_fitted_m, 0.3);  // Measured: 0.19 m.
+  ASSERT_EQ(landmarks.swapped_identities.size(), 1u);
+  EXPECT_EQ(landmarks.swapped_identities[0], (std::pair<int64_t, int64_t>(18, 61)));
+}
+
+TEST_F(DatasetTest, ARunOverAPoorLinkEqualsTheRunOverACleanOne) {
+  clients::MrclamOptions reader;
+  reader.robot = 1;
+  reader.max_time_s = 400.0;
+  clients::Dataset dataset;
+  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
+  clients::DatasetRun clean, poor;
+  ASSERT_TRUE(clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), &clean).ok());
+
+  clients::LinkOptions link_options;
+  ASSERT_TRUE(
+      clients::ParseLinkSpec("delay_ms=5,jitter_ms=3,kbps=8000,cut_every_s=0.3,cut_s=0.05,seed=3",
+                             &link_options)
+          .ok());
+  std::unique_ptr<clients::LinkEmulator> link;
+  ASSERT_TRUE(clients::LinkEmulator::Start(link_options, "127.0.0.1", server_->port(), &link).ok());
+  auto options = RunOptions("mrclam");
+  options.server = "127.0.0.1:" + std::to_string(link->port());
+  const core::Status status = clients::RunDatasetThroughServer(dataset, options, &poor);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_GT(link->stats().cuts, 0);
+  EXPECT_GT(poor.stream_reconnects, 0);
+  EXPECT_EQ(poor.rejected, 0u);
+  // Nothing lost, nothing applied twice: the same poses, bit for bit.
+  ASSERT_EQ(poor.trajectory.size(), clean.trajectory.size());
+  for (size_t i = 0; i < clean.trajectory.size(); ++i) {
+    ASSERT_EQ(poor.trajectory[i].first, clean.trajectory[i].first) << i;
+    ASSERT_EQ(poor.trajectory[i].second.x, clean.trajectory[i].second.x) << i;
+    ASSERT_EQ(poor.trajectory[i].second.theta, clean.trajectory[i].second.theta) << i;
+  }
+}
+
+TEST(DatasetScoringTest, RigidFitRecoversARotationAndTranslation) {
+  const core::Pose2 truth{1.5, -2.0, 0.7};
+  std::vector<Eigen::Vector2d> from = {{0, 0}, {3, 1}, {-2, 4}, {5, -3}}, to;
+  for (const auto& p : from) to.push_back(truth.TransformPoint(p));
+  const core::Pose2 fit = clients::FitRigid2d(from, to);
+  EXPECT_NEAR(fit.x, truth.x, 1e-12);
+  EXPECT_NEAR(fit.y, truth.y, 1e-12);
+  EXPECT_NEAR(fit.theta, truth.theta, 1e-12);
+}
+
+TEST(DatasetScoringTest, LandmarkScoreIsInvariantToARigidMotionOnlyAfterTheFit) {
+  std::map<int64_t, Eigen::Vector2d> truth = {{1, {0, 0}}, {2, {4, 0}}, {3, {0, 3}}, {4, {5, 5}}};
+  const core::Pose2 moved{0.3, 0.2, 0.05};
+  std::vector<core::LandmarkEstimate> map;
+  for (const auto& [id, p] : truth) map.push_back({id, id, moved.TransformPoint(p)});
+  const auto score = clients::ScoreLandmarks(map, truth);
+  EXPECT_EQ(score.scored, 4);
+  EXPECT_GT(score.rmse_m, 0.2);
+  EXPECT_NEAR(score.rmse_fitted_m, 0.0, 1e-9);
+  EXPECT_TRUE(score.swapped_identities.empty());
+}
+
+TEST(DatasetScoringTest, ASwappedPairOfIdentitiesIsFoundAndReported) {
+  std::map<int64_t, Eigen::Vector2d> truth = {{1, {0, 0}}, {2, {4, 0}}, {3, {0, 3}}, {4, {5, 5}}};
+  std::vector<core::LandmarkEstimate> map = {
+      {1, 1, {0.1, 0}}, {2, 2, {4, 0.1}}, {3, 3, {5, 5.1}}, {4, 4, {0.1, 3}}};
+  const auto score = clients::ScoreLandmarks(map, truth);
+  ASSERT_EQ(score.swapped_identities.size(), 1u);
+  EXPECT_EQ(score.swapped_identities[0], (std::pair<int64_t, int64_t>(3, 4)));
+  EXPECT_LT(score.rmse_m, 0.11);
+}
+
+TEST(DatasetScoringTest, GpsGlitchesAreJumpsNoCarCouldMake) {
+  std::vector<clients::TimedPosition> gps = {
+      {0.0, {0, 0}}, {1.0, {5, 0}}, {2.0, {150, 0}}, {3.0, {15, 0}}, {60.0, {400, 0}}};
+  const auto glitch = clients::FlagGpsGlitches(gps, 10.0, 5.0);
+  EXPECT_EQ(glitch, (std::vector<bool>{false, false, true, false, false}));
+}
+
+TEST(DatasetScoringTest, InterpolationStopsAtGapsAndEnds) {
+  const clients::Trajectory trajectory = {
+      {0.0, {0, 0, 3.0}}, {1.0, {2, 0, -3.0}}, {5.0, {2, 2, 0}}};
+  const auto mid = clients::InterpolatePose(trajectory, 0.5, 2.0);
+  ASSERT_TRUE(mid);
+  EXPECT_DOUBLE_EQ(mid->x, 1.0);
+  EXPECT_NEAR(std::abs(mid->theta), core::kPi, 1e-9) << "across +-pi, the short way";
+  EXPECT_FALSE(clients::InterpolatePose(trajectory, 3.0, 2.0));
+  EXPECT_FALSE(clients::InterpolatePose(trajectory, -0.1, 2.0));
+  EXPECT_FALSE(clients::InterpolatePose(trajectory, 5.1, 2.0));
+}
+
+TEST(DatasetReaderTest, MissingFilesAndBadRowsAreClearErrors) {
+  clients::Dataset dataset;
+  core::Status status = clients::ReadVictoriaPark("/nonexistent", {}, &dataset);
+  EXPECT_EQ(status.code(), core::StatusCode::kNotFound);
+  EXPECT_NE(status.message().find("/nonexistent/odometry.csv"), std::string::npos);
+  clients::MrclamOptions reader;
+  reader.robot = 6;
+  EXPECT_EQ(clients::ReadMrclam(kMrclam, reader, &dataset).code(),
+            core::StatusCode::kInvalidArgument);
+  std::vector<std::vector<double>> rows;
+  const std::string path = ::testing::TempDir() + "/bad_table.csv";
+  {
+    std::ofstream file(path);
+    file << "a,b\n1,2\n3,x\n";
+  }
+  status = clients::ReadNumericTable(path, 2, &rows);
+  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find(":3:"), std::string::npos) << status.message();
+}
+
+TEST(LinkSpecTest, ParsesAWirelessLinkAndRejectsNonsense) {
+  clients::LinkOptions options;
+  ASSERT_TRUE(
+      clients::ParseLinkSpec("delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2", &options)
+          .ok());
+  EXPECT_DOUBLE_EQ(options.delay_s, 0.030);
+  EXPECT_DOUBLE_EQ(options.jitter_s, 0.040);
+  EXPECT_DOUBLE_EQ(options.bandwidth_bytes_per_s, 125000.0);
+  EXPECT_DOUBLE_EQ(options.cut_every_s, 30.0);
+  EXPECT_DOUBLE_EQ(options.cut_duration_s, 2.0);
+  EXPECT_FALSE(clients::ParseLinkSpec("delay_ms=fast", &options).ok());
+  EXPECT_FALSE(clients::ParseLinkSpec("latency=5", &options).ok());
+  EXPECT_FALSE(clients::ParseLinkSpec("delay_ms=5,jitter_ms=10", &options).ok());
+}
+
+}  // namespace
+}  // namespace rsp
