@@ -56,12 +56,18 @@ TEST_F(DatasetTest, VictoriaParkDetectionsBeatDeadReckoningAgainstGps) {
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(run.rejected, 0u);
   EXPECT_EQ(run.stats.observations(), 8455u) << "every ACFR detection of the 1000 scans";
-  const auto glitch = clients::FlagGpsGlitches(dataset.gps, 10.0, 5.0);
-  const auto score =
-      clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference, dataset.gps, glitch, 0.5);
+  const auto glitch = clients::FlagGpsGlitches(dataset.gps);
+  const auto score = clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference,
+                                              dataset.gps, glitch, clients::kMaxEstimateGapS);
   // Measured: 1.93 m with 114 landmarks; dead reckoning 31 m.
   EXPECT_GT(score.fixes_scored, 600);  // 671: GPS has gaps.
   EXPECT_LT(score.rmse_without_glitches_m, 2.5);
+  core::MotionModelOptions motion;
+  motion.type = core::MotionModelType::kAckermann;
+  const auto dead_reckoning = clients::ScoreAgainstGps(
+      clients::DeadReckon(dataset.messages, dataset.initial_pose, *core::MakeMotionModel(motion)),
+      dataset.robot_T_reference, dataset.gps, glitch, clients::kMaxEstimateGapS);
+  EXPECT_GT(dead_reckoning.rmse_without_glitches_m, 10.0 * score.rmse_without_glitches_m);
   int confirmed = 0;
   for (const auto& landmark : run.landmarks)
     confirmed += landmark.status == core::LandmarkStatus::kConfirmed;
@@ -81,9 +87,9 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
       clients::RunDatasetThroughServer(dataset, RunOptions("victoria_park"), &run);
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(run.stats.scans(), 500u);
-  const auto glitch = clients::FlagGpsGlitches(dataset.gps, 10.0, 5.0);
-  const auto score =
-      clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference, dataset.gps, glitch, 0.5);
+  const auto glitch = clients::FlagGpsGlitches(dataset.gps);
+  const auto score = clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference,
+                                              dataset.gps, glitch, clients::kMaxEstimateGapS);
   EXPECT_LT(score.rmse_without_glitches_m, 2.5);  // Measured: 1.90 m, 125 landmarks.
 }
 
@@ -100,7 +106,8 @@ TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPai
   const core::Status status = clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), &run);
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(run.rejected, 0u);
-  const auto truth = clients::ScoreAgainstTruth(run.trajectory, dataset.truth, 0.5);
+  const auto truth =
+      clients::ScoreAgainstTruth(run.trajectory, dataset.truth, clients::kMaxEstimateGapS);
   EXPECT_EQ(truth.samples, 15001);
   EXPECT_LT(truth.ate_rmse_m, 0.6);  // Measured: 0.41 m; dead reckoning 1.30 m.
   const auto landmarks = clients::ScoreLandmarks(run.landmarks, dataset.landmark_truth);
@@ -177,7 +184,7 @@ TEST(DatasetScoringTest, ASwappedPairOfIdentitiesIsFoundAndReported) {
 TEST(DatasetScoringTest, GpsGlitchesAreJumpsNoCarCouldMake) {
   std::vector<clients::TimedPosition> gps = {
       {0.0, {0, 0}}, {1.0, {5, 0}}, {2.0, {150, 0}}, {3.0, {15, 0}}, {60.0, {400, 0}}};
-  const auto glitch = clients::FlagGpsGlitches(gps, 10.0, 5.0);
+  const auto glitch = clients::FlagGpsGlitches(gps);
   EXPECT_EQ(glitch, (std::vector<bool>{false, false, true, false, false}));
 }
 

@@ -443,6 +443,15 @@ TEST(ServerE2eTest, ClientErrorsGetPreciseStatuses) {
     EXPECT_EQ(server.Map("one").applied_messages(), 0u);
   }
   EXPECT_EQ(server.Delete("nobody").error_code(), grpc::StatusCode::NOT_FOUND);
+  {
+    pb::TrajectoryResponse page;
+    clients::SlamClient client(server.channel());
+    EXPECT_EQ(client.GetTrajectoryPage("nobody", 0, 10, &page).error_code(),
+              grpc::StatusCode::NOT_FOUND);
+    status = client.GetTrajectoryPage("one", 0, -1, &page);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(status.error_message().find("max_poses"), std::string::npos);
+  }
 }
 
 TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
@@ -552,9 +561,8 @@ TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate)
 }
 
 TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
-  for (const char* name :
-       {"pioneer_hokuyo.textproto", "victoria_park.textproto", "mrclam.textproto",
-        "pioneer_hokuyo.json"}) {
+  for (const char* name : {"pioneer_hokuyo.textproto", "victoria_park.textproto",
+                           "mrclam.textproto", "pioneer_hokuyo.json"}) {
     pb::SessionConfig config;
     const std::string path = std::string(RSP_SOURCE_DIR) + "/configs/" + name;
     core::Status status = api::LoadConfigFile(path, &config);

@@ -26,6 +26,24 @@ bool ParseNumbers(const std::string& line, std::vector<double>* values) {
 
 }  // namespace
 
+Trajectory DeadReckon(const std::vector<rsp::v1::SensorMessage>& messages, const core::Pose2& start,
+                      const core::MotionModel& model) {
+  Trajectory out;
+  core::Pose2 pose = start;
+  double held_since = 0.0;
+  Eigen::Vector2d held = Eigen::Vector2d::Zero();
+  for (const auto& message : messages) {
+    if (!message.has_control()) continue;
+    if (!out.empty()) {
+      pose = model.Apply(pose, model.ToIncrement(held, message.time() - held_since)).pose;
+    }
+    out.emplace_back(message.time(), pose);
+    held_since = message.time();
+    held = {message.control().u0(), message.control().u1()};
+  }
+  return out;
+}
+
 core::Status ReadNumericTable(const std::string& path, size_t min_columns,
                               std::vector<std::vector<double>>* rows) {
   std::ifstream file(path);

@@ -5,10 +5,12 @@
 #include <cstdint>
 #include <map>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "core/common/pose2.h"
 #include "core/common/status.h"
+#include "core/motion/motion_model.h"
 #include "core/sensor/measurements.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
@@ -25,6 +27,8 @@ struct TimedPose {
   double time = 0.0;
   core::Pose2 pose;
 };
+
+using Trajectory = std::vector<std::pair<double, core::Pose2>>;  // (robot time, pose), sorted.
 
 struct Dataset {
   std::string name;
@@ -43,6 +47,11 @@ struct Dataset {
   std::vector<core::ObservationSet> reference_detections;
   double duration_s = 0.0;  // Robot time from the first message to the last.
 };
+
+// Dead reckoning of the controls in `messages` from `start`: the pose at each control's time,
+// every control held until the next one (as the session's motion model holds it).
+Trajectory DeadReckon(const std::vector<rsp::v1::SensorMessage>& messages, const core::Pose2& start,
+                      const core::MotionModel& model);
 
 // Numeric rows of a text table: fields split on commas or whitespace; blank lines, '#' comments
 // and a first line that is not numeric (a header) are skipped. Every row must have at least

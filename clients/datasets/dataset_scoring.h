@@ -12,7 +12,9 @@
 // Vicon poses, and landmark positions (in the truth's frame and after the best rigid fit).
 namespace rsp::clients {
 
-using Trajectory = std::vector<std::pair<double, core::Pose2>>;  // (robot time, pose), sorted.
+// Estimates further apart than this do not interpolate (they are 25 ms apart or closer in a
+// running session; a larger gap is a stalled run).
+constexpr double kMaxEstimateGapS = 0.5;
 
 // The pose at time t, linear between the two samples around it (heading along the shorter
 // arc); none outside the trajectory or where those samples are more than max_gap_s apart.
@@ -21,9 +23,10 @@ std::optional<core::Pose2> InterpolatePose(const Trajectory& trajectory, double 
 
 // GPS glitches, from the fixes alone: a fix is a glitch when reaching it from the last good fix
 // would need more than max_speed_mps (plus slack_m for the receiver's own noise). The first fix
-// is taken as good.
-std::vector<bool> FlagGpsGlitches(const std::vector<TimedPosition>& gps, double max_speed_mps,
-                                  double slack_m);
+// is taken as good. The defaults are the stated rule: no car here goes 10 m/s (the Ute's
+// fastest is 6.6 m/s), and 5 m covers the receiver's noise.
+std::vector<bool> FlagGpsGlitches(const std::vector<TimedPosition>& gps,
+                                  double max_speed_mps = 10.0, double slack_m = 5.0);
 
 struct GpsScore {
   int fixes = 0;         // In the run's time span.

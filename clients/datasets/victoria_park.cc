@@ -3,8 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <optional>
 
+#include "clients/datasets/dataset_scoring.h"
 #include "core/common/angle.h"
 #include "core/motion/motion_models.h"
 
@@ -32,47 +32,33 @@ double FitInitialHeading(const std::vector<rsp::v1::SensorMessage>& messages,
                          const std::vector<TimedPosition>& gps,
                          const core::AckermannOptions& vehicle, const core::Pose2& robot_T_laser,
                          double fit_distance_m, int* fixes_used) {
-  const core::AckermannModel model(vehicle);
   const Eigen::Vector2d origin = gps.front().position;
   // Dead reckoning with heading 0, the laser point starting at the first fix.
-  core::Pose2 robot = core::Pose2{origin.x(), origin.y(), 0.0}.Compose(robot_T_laser.Inverse());
+  const core::Pose2 start =
+      core::Pose2{origin.x(), origin.y(), 0.0}.Compose(robot_T_laser.Inverse());
+  const Trajectory dead_reckoning = DeadReckon(messages, start, core::AckermannModel(vehicle));
   double sum_cross = 0.0, sum_dot = 0.0, path = 0.0;
-  Eigen::Vector2d last_laser = origin;
-  size_t next_fix = 1;
+  Eigen::Vector2d last = origin;
+  auto walk_to = [&](const Eigen::Vector2d& laser) {  // Path length along the dead reckoning.
+    path += (laser - last).norm();
+    last = laser;
+  };
+  size_t next_sample = 0;
   int used = 0;
-  std::optional<std::pair<double, Eigen::Vector2d>> control;  // (time, u)
-  for (const auto& message : messages) {
-    if (!message.has_control()) continue;
-    const double t = message.time();
-    // Advance to t with the held control, scoring each fix on the way.
-    while (control && next_fix < gps.size() && gps[next_fix].time <= t) {
-      if (gps[next_fix].time > control->first) {
-        robot = model
-                    .Apply(robot,
-                           model.ToIncrement(control->second, gps[next_fix].time - control->first))
-                    .pose;
-        control->first = gps[next_fix].time;
-      }
-      const Eigen::Vector2d laser = robot.TransformPoint(robot_T_laser.translation());
-      path += (laser - last_laser).norm();
-      last_laser = laser;
-      if (path > fit_distance_m) break;
-      const Eigen::Vector2d a = laser - origin, b = gps[next_fix].position - origin;
-      sum_cross += a.x() * b.y() - a.y() * b.x();
-      sum_dot += a.dot(b);
-      ++used;
-      ++next_fix;
+  for (size_t i = 1; i < gps.size(); ++i) {
+    const auto pose = InterpolatePose(dead_reckoning, gps[i].time, kMaxEstimateGapS);
+    if (!pose) continue;  // Before the first control, or in a gap.
+    for (; next_sample < dead_reckoning.size() && dead_reckoning[next_sample].first < gps[i].time;
+         ++next_sample) {
+      walk_to(dead_reckoning[next_sample].second.TransformPoint(robot_T_laser.translation()));
     }
-    if (path > fit_distance_m || next_fix >= gps.size()) break;
-    if (control && t > control->first) {
-      robot = model.Apply(robot, model.ToIncrement(control->second, t - control->first)).pose;
-      const Eigen::Vector2d laser = robot.TransformPoint(robot_T_laser.translation());
-      path += (laser - last_laser).norm();
-      last_laser = laser;
-    }
-    while (next_fix < gps.size() && gps[next_fix].time <= t)
-      ++next_fix;  // Before the first control.
-    control = std::make_pair(t, Eigen::Vector2d(message.control().u0(), message.control().u1()));
+    const Eigen::Vector2d laser = pose->TransformPoint(robot_T_laser.translation());
+    walk_to(laser);
+    if (path > fit_distance_m) break;
+    const Eigen::Vector2d a = laser - origin, b = gps[i].position - origin;
+    sum_cross += a.x() * b.y() - a.y() * b.x();
+    sum_dot += a.dot(b);
+    ++used;
   }
   if (fixes_used) *fixes_used = used;
   return std::atan2(sum_cross, sum_dot);

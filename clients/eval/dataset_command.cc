@@ -62,42 +62,6 @@ struct Flags {
   }
 };
 
-std::optional<double> Number(const std::string& text) {
-  try {
-    size_t used = 0;
-    const double value = std::stod(text, &used);
-    if (used == text.size()) return value;
-  } catch (const std::exception&) {
-  }
-  return std::nullopt;
-}
-
-std::string Fixed(double value, int decimals) {
-  char buffer[64];
-  std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
-  return buffer;
-}
-
-// Dead reckoning of the dataset's controls from its initial pose, with the session's model.
-Trajectory DeadReckon(const Dataset& dataset, const core::MotionModelOptions& motion) {
-  const auto model = core::MakeMotionModel(motion);
-  Trajectory out;
-  core::Pose2 pose = dataset.initial_pose;
-  std::optional<std::pair<double, Eigen::Vector2d>> control;
-  for (const auto& message : dataset.messages) {
-    if (!message.has_control()) continue;
-    if (control) {
-      pose =
-          model->Apply(pose, model->ToIncrement(control->second, message.time() - control->first))
-              .pose;
-    }
-    out.emplace_back(message.time(), pose);
-    control = std::make_pair(message.time(),
-                             Eigen::Vector2d(message.control().u0(), message.control().u1()));
-  }
-  return out;
-}
-
 // One dataset run: what was streamed, what came back, and its scores.
 struct RunResult {
   Dataset dataset;
@@ -111,17 +75,17 @@ struct RunResult {
 
 void Score(RunResult* result) {
   const Dataset& d = result->dataset;
-  constexpr double kMaxGapS = 0.5;  // Estimates are at least 40 Hz; a gap means a stalled run.
   if (!d.gps.empty()) {
-    const auto glitch = FlagGpsGlitches(d.gps, 10.0, 5.0);
-    result->gps =
-        ScoreAgainstGps(result->run.trajectory, d.robot_T_reference, d.gps, glitch, kMaxGapS);
-    result->gps_dead_reckoning =
-        ScoreAgainstGps(result->dead_reckoning, d.robot_T_reference, d.gps, glitch, kMaxGapS);
+    const auto glitch = FlagGpsGlitches(d.gps);
+    result->gps = ScoreAgainstGps(result->run.trajectory, d.robot_T_reference, d.gps, glitch,
+                                  kMaxEstimateGapS);
+    result->gps_dead_reckoning = ScoreAgainstGps(result->dead_reckoning, d.robot_T_reference, d.gps,
+                                                 glitch, kMaxEstimateGapS);
   }
   if (!d.truth.empty()) {
-    result->truth = ScoreAgainstTruth(result->run.trajectory, d.truth, kMaxGapS);
-    result->truth_dead_reckoning = ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxGapS);
+    result->truth = ScoreAgainstTruth(result->run.trajectory, d.truth, kMaxEstimateGapS);
+    result->truth_dead_reckoning =
+        ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxEstimateGapS);
   }
   if (!d.landmark_truth.empty())
     result->landmarks = ScoreLandmarks(result->run.landmarks, d.landmark_truth);
@@ -138,8 +102,8 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   }
   add("session_id", r.run.session_id, false);
   add("initial_pose",
-      Fixed(r.dataset.initial_pose.x, 3) + " " + Fixed(r.dataset.initial_pose.y, 3) + " " +
-          Fixed(core::RadToDeg(r.dataset.initial_pose.theta), 3) + " deg",
+      FormatFixed(r.dataset.initial_pose.x, 3) + " " + FormatFixed(r.dataset.initial_pose.y, 3) +
+          " " + FormatFixed(core::RadToDeg(r.dataset.initial_pose.theta), 3) + " deg",
       false);
   add("initial_pose_method", r.dataset.initial_pose_method, false);
   add("messages", std::to_string(r.run.messages));
@@ -148,9 +112,9 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   add("rejected_messages", std::to_string(stats.rejected_messages()));
   add("matched_observations", std::to_string(stats.matched_observations()));
   if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
-  add("duration_s", Fixed(r.dataset.duration_s, 1));
-  add("wall_time_s", Fixed(r.run.wall_time_s, 2));
-  add("realtime_factor", Fixed(r.dataset.duration_s / std::max(1e-9, r.run.wall_time_s), 1));
+  add("duration_s", FormatFixed(r.dataset.duration_s, 1));
+  add("wall_time_s", FormatFixed(r.run.wall_time_s, 2));
+  add("realtime_factor", FormatFixed(r.dataset.duration_s / std::max(1e-9, r.run.wall_time_s), 1));
   add("landmarks", std::to_string(confirmed));
   add("tentative_landmarks", std::to_string(tentative));
   add("trajectory_poses", std::to_string(r.run.trajectory.size()));
@@ -158,28 +122,28 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("gps_fixes", std::to_string(r.gps->fixes));
     add("gps_fixes_scored", std::to_string(r.gps->fixes_scored));
     add("gps_glitches", std::to_string(r.gps->glitches));
-    add("gps_rmse_m", Fixed(r.gps->rmse_m, 3));
-    add("gps_rmse_without_glitches_m", Fixed(r.gps->rmse_without_glitches_m, 3));
-    add("gps_mean_error_m", Fixed(r.gps->mean_error_m, 3));
-    add("gps_max_error_m", Fixed(r.gps->max_error_m, 3));
-    add("dead_reckoning_gps_rmse_m", Fixed(r.gps_dead_reckoning->rmse_without_glitches_m, 3));
+    add("gps_rmse_m", FormatFixed(r.gps->rmse_m, 3));
+    add("gps_rmse_without_glitches_m", FormatFixed(r.gps->rmse_without_glitches_m, 3));
+    add("gps_mean_error_m", FormatFixed(r.gps->mean_error_m, 3));
+    add("gps_max_error_m", FormatFixed(r.gps->max_error_m, 3));
+    add("dead_reckoning_gps_rmse_m", FormatFixed(r.gps_dead_reckoning->rmse_without_glitches_m, 3));
   }
   if (r.truth) {
     add("truth_samples", std::to_string(r.truth->samples));
-    add("ate_rmse_m", Fixed(r.truth->ate_rmse_m, 4));
-    add("max_position_error_m", Fixed(r.truth->max_error_m, 4));
-    add("final_position_error_m", Fixed(r.truth->final_error_m, 4));
-    add("heading_rmse_deg", Fixed(r.truth->heading_rmse_deg, 3));
-    add("dead_reckoning_ate_rmse_m", Fixed(r.truth_dead_reckoning->ate_rmse_m, 4));
+    add("ate_rmse_m", FormatFixed(r.truth->ate_rmse_m, 4));
+    add("max_position_error_m", FormatFixed(r.truth->max_error_m, 4));
+    add("final_position_error_m", FormatFixed(r.truth->final_error_m, 4));
+    add("heading_rmse_deg", FormatFixed(r.truth->heading_rmse_deg, 3));
+    add("dead_reckoning_ate_rmse_m", FormatFixed(r.truth_dead_reckoning->ate_rmse_m, 4));
   }
   if (r.landmarks) {
     const auto& l = *r.landmarks;
     add("landmarks_scored", std::to_string(l.scored));
     add("landmarks_doubled", std::to_string(l.doubled));
     add("landmarks_unlabelled", std::to_string(l.unlabelled));
-    add("landmark_rmse_vicon_m", Fixed(l.rmse_m, 4));
-    add("landmark_rmse_m", Fixed(l.rmse_fitted_m, 4));
-    add("landmark_max_error_m", Fixed(l.max_fitted_error_m, 4));
+    add("landmark_rmse_vicon_m", FormatFixed(l.rmse_m, 4));
+    add("landmark_rmse_m", FormatFixed(l.rmse_fitted_m, 4));
+    add("landmark_max_error_m", FormatFixed(l.max_fitted_error_m, 4));
     std::string swaps;
     for (const auto& [a, b] : l.swapped_identities) {
       swaps += (swaps.empty() ? "" : " ") + std::to_string(a) + "<->" + std::to_string(b);
@@ -187,7 +151,7 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("landmark_identity_swaps", swaps.empty() ? "none" : swaps, false);
   }
   for (const auto& stage : stats.stages()) {
-    add(stage.stage() + "_mean_ms", Fixed(stage.mean_ms(), 4));
+    add(stage.stage() + "_mean_ms", FormatFixed(stage.mean_ms(), 4));
   }
   add("bytes_sent", std::to_string(r.run.bytes_sent));
   add("stream_reconnects", std::to_string(r.run.stream_reconnects));
@@ -203,8 +167,8 @@ core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::st
     file << "time_s,slam_x,slam_y,slam_theta,ref_x,ref_y\n";
     for (const auto& [t, pose] : r.run.trajectory) {
       const Eigen::Vector2d ref = pose.TransformPoint(r.dataset.robot_T_reference.translation());
-      file << Fixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ',' << ref.x()
-           << ',' << ref.y() << '\n';
+      file << FormatFixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ','
+           << ref.x() << ',' << ref.y() << '\n';
     }
     if (!file) return core::Status::NotFound("cannot write " + base + "_trajectory.csv");
   }
@@ -214,8 +178,8 @@ core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::st
     for (size_t i = 0; i < r.dead_reckoning.size(); i += 4) {  // Plenty for a plot.
       const auto& [t, pose] = r.dead_reckoning[i];
       const Eigen::Vector2d ref = pose.TransformPoint(r.dataset.robot_T_reference.translation());
-      file << Fixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ',' << ref.x()
-           << ',' << ref.y() << '\n';
+      file << FormatFixed(t, 3) << ',' << pose.x << ',' << pose.y << ',' << pose.theta << ','
+           << ref.x() << ',' << ref.y() << '\n';
     }
   }
   {
@@ -234,12 +198,12 @@ core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::st
     truth << "time_s,x,y\n";
     errors << "time_s,slam_error_m,dead_reckoning_error_m\n";
     auto row = [&](double t, const Eigen::Vector2d& p) {
-      truth << Fixed(t, 3) << ',' << p.x() << ',' << p.y() << '\n';
-      const auto slam = InterpolatePose(r.run.trajectory, t, 0.5);
-      const auto dr = InterpolatePose(r.dead_reckoning, t, 0.5);
+      truth << FormatFixed(t, 3) << ',' << p.x() << ',' << p.y() << '\n';
+      const auto slam = InterpolatePose(r.run.trajectory, t, kMaxEstimateGapS);
+      const auto dr = InterpolatePose(r.dead_reckoning, t, kMaxEstimateGapS);
       if (!slam || !dr) return;
       const Eigen::Vector2d offset = r.dataset.robot_T_reference.translation();
-      errors << Fixed(t, 3) << ',' << (slam->TransformPoint(offset) - p).norm() << ','
+      errors << FormatFixed(t, 3) << ',' << (slam->TransformPoint(offset) - p).norm() << ','
              << (dr->TransformPoint(offset) - p).norm() << '\n';
     };
     for (const auto& fix : r.dataset.gps) row(fix.time, fix.position);
@@ -258,21 +222,22 @@ core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::st
 }
 
 // Our tree extraction on the raw scans, with the session's laser and extractor settings.
-ExtractionScore ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options) {
+core::Status ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options,
+                                ExtractionScore* score) {
   const core::CylinderExtractor extractor(options.laser, options.extractor);
   std::vector<core::ObservationSet> ours;
   for (const auto& message : dataset.messages) {
     if (!message.has_scan()) continue;
-    core::LaserScan scan;
-    scan.time = message.time();
-    scan.angle_min = message.scan().angle_min();
-    scan.angle_increment = message.scan().angle_increment();
-    scan.ranges.assign(message.scan().ranges().begin(), message.scan().ranges().end());
+    server::SensorInput input;
+    RSP_RETURN_IF_ERROR(api::FromProto(message, "dataset", options, &input));
     core::ObservationSet set;
-    extractor.Extract(scan, &set);
+    RSP_RETURN_IF_ERROR(extractor.Extract(std::get<core::LaserScan>(input.payload), &set));
     ours.push_back(std::move(set));
   }
-  return ScoreExtraction(ours, dataset.reference_detections, 0.5, options.laser.max_range_m);
+  constexpr double kMatchRadiusM = 0.5;  // The criterion.
+  *score =
+      ScoreExtraction(ours, dataset.reference_detections, kMatchRadiusM, options.laser.max_range_m);
+  return core::Status::Ok();
 }
 
 }  // namespace
@@ -305,7 +270,7 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     ++i;
   }
   for (const char* flag : {"--max-scans", "--max-time", "--particles", "--filter-seed"}) {
-    if (flags.has(flag) && !Number(flags.get(flag))) {
+    if (flags.has(flag) && !ParseNumber(flags.get(flag))) {
       err << "rsp-eval: " << flag << " needs a number, got '" << flags.get(flag) << "'\n";
       return 2;
     }
@@ -344,10 +309,10 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   }
   if (flags.has("--particles")) {
     config.mutable_particles()->set_pose_particles(
-        static_cast<int>(*Number(flags.get("--particles"))));
+        static_cast<int>(*ParseNumber(flags.get("--particles"))));
   }
   if (flags.has("--filter-seed")) {
-    config.set_seed(static_cast<uint64_t>(*Number(flags.get("--filter-seed"))));
+    config.set_seed(static_cast<uint64_t>(*ParseNumber(flags.get("--filter-seed"))));
   }
   const std::string association = flags.get("--association", "known");
   if (association != "known" && association != "unknown") {
@@ -370,7 +335,7 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     const std::string robot = flags.get("--robot", "all");
     if (robot == "all") {
       robots = {1, 2, 3, 4, 5};
-    } else if (auto n = Number(robot); n && *n >= 1 && *n <= 5 && *n == static_cast<int>(*n)) {
+    } else if (auto n = ParseNumber(robot); n && *n >= 1 && *n <= 5 && *n == static_cast<int>(*n)) {
       robots = {static_cast<int>(*n)};
     } else {
       err << "rsp-eval: --robot is 1 to 5 or all, got '" << robot << "'\n";
@@ -382,13 +347,13 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     if (mrclam) {
       MrclamOptions reader;
       reader.robot = robots[i];
-      reader.max_time_s = flags.has("--max-time") ? *Number(flags.get("--max-time")) : -1.0;
+      reader.max_time_s = flags.has("--max-time") ? *ParseNumber(flags.get("--max-time")) : -1.0;
       status = ReadMrclam(flags.get("--data"), reader, &results[i].dataset);
     } else {
       VictoriaParkOptions reader;
       reader.raw_scans = name == "victoria-park-raw";
       reader.max_scans =
-          flags.has("--max-scans") ? static_cast<int>(*Number(flags.get("--max-scans"))) : -1;
+          flags.has("--max-scans") ? static_cast<int>(*ParseNumber(flags.get("--max-scans"))) : -1;
       reader.vehicle = options.motion.ackermann;
       reader.robot_T_laser = options.laser.robot_T_sensor;
       status = ReadVictoriaPark(flags.get("--data"), reader, &results[i].dataset);
@@ -397,7 +362,9 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
       err << "rsp-eval: " << status.message() << "\n";
       return 1;
     }
-    results[i].dead_reckoning = DeadReckon(results[i].dataset, options.motion);
+    results[i].dead_reckoning =
+        DeadReckon(results[i].dataset.messages, results[i].dataset.initial_pose,
+                   *core::MakeMotionModel(options.motion));
   }
 
   // The server, and the link to it.
@@ -418,10 +385,15 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     LinkOptions link_options;
     status = ParseLinkSpec(flags.get("--link"), &link_options);
     const size_t colon = address.rfind(':');
+    const double port =
+        colon == std::string::npos ? 0.0 : ParseNumber(address.substr(colon + 1)).value_or(0.0);
+    if (status.ok() && !(port >= 1.0 && port <= 65535.0)) {
+      status = core::Status::InvalidArgument("--link needs --server as HOST:PORT, got '" + address +
+                                             "'");
+    }
     if (status.ok()) {
-      status =
-          LinkEmulator::Start(link_options, address.substr(0, colon),
-                              static_cast<uint16_t>(std::stoi(address.substr(colon + 1))), &link);
+      status = LinkEmulator::Start(link_options, address.substr(0, colon),
+                                   static_cast<uint16_t>(port), &link);
     }
     if (!status.ok()) {
       err << "rsp-eval: " << status.message() << "\n";
@@ -444,8 +416,9 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
         run_options.on_progress = [&, r, start](double t) {
           std::lock_guard<std::mutex> lock(progress_mutex);
           err << "rsp-eval: " << r->dataset.name << " "
-              << Fixed(100.0 * (t - start) / r->dataset.duration_s, 0) << "% ("
-              << Fixed(t - start, 0) << " of " << Fixed(r->dataset.duration_s, 0) << " s)\n";
+              << FormatFixed(100.0 * (t - start) / r->dataset.duration_s, 0) << "% ("
+              << FormatFixed(t - start, 0) << " of " << FormatFixed(r->dataset.duration_s, 0)
+              << " s)\n";
         };
       }
       r->status = RunDatasetThroughServer(r->dataset, run_options, &r->run);
@@ -479,18 +452,23 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
       wall = std::max(wall, r.run.wall_time_s);
     }
     rows.push_back({"robots", std::to_string(results.size())});
-    rows.push_back({"max_ate_rmse_m", Fixed(worst_ate, 4)});
-    rows.push_back({"max_landmark_rmse_m", Fixed(worst_landmarks, 4)});
-    rows.push_back({"concurrent_wall_time_s", Fixed(wall, 2)});
+    rows.push_back({"max_ate_rmse_m", FormatFixed(worst_ate, 4)});
+    rows.push_back({"max_landmark_rmse_m", FormatFixed(worst_landmarks, 4)});
+    rows.push_back({"concurrent_wall_time_s", FormatFixed(wall, 2)});
   }
   if (name == "victoria-park-raw") {
-    const ExtractionScore extraction = ScoreOwnExtraction(results[0].dataset, options);
+    ExtractionScore extraction;
+    status = ScoreOwnExtraction(results[0].dataset, options, &extraction);
+    if (!status.ok()) {
+      err << "rsp-eval: extraction: " << status.message() << "\n";
+      return 1;
+    }
     rows.push_back({"extraction_detections", std::to_string(extraction.detections)});
     rows.push_back({"extraction_reference_detections", std::to_string(extraction.reference)});
-    rows.push_back({"extraction_max_range_m", Fixed(options.laser.max_range_m, 1)});
-    rows.push_back({"extraction_recall", Fixed(extraction.recall, 4)});
-    rows.push_back({"extraction_precision", Fixed(extraction.precision, 4)});
-    rows.push_back({"extraction_mean_offset_m", Fixed(extraction.mean_offset_m, 3)});
+    rows.push_back({"extraction_max_range_m", FormatFixed(options.laser.max_range_m, 1)});
+    rows.push_back({"extraction_recall", FormatFixed(extraction.recall, 4)});
+    rows.push_back({"extraction_precision", FormatFixed(extraction.precision, 4)});
+    rows.push_back({"extraction_mean_offset_m", FormatFixed(extraction.mean_offset_m, 3)});
   }
   if (link) {
     const LinkStats stats = link->stats();

@@ -1,6 +1,5 @@
 #include "clients/eval/dataset_experiment.h"
 
-#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <random>
@@ -11,23 +10,17 @@
 namespace rsp::clients {
 namespace {
 
-core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
-  if (status.ok()) return core::Status::Ok();
-  return {core::StatusCode::kUnavailable, what + ": " + status.error_message() + " (code " +
-                                              std::to_string(status.error_code()) + ")"};
-}
-
 // Follows a session live, watching again (from a fresh snapshot) whenever the link breaks,
 // until stopped.
 class LiveWatcher {
  public:
   LiveWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id, double pose_rate_hz)
       : thread_([this, channel, session_id, pose_rate_hz] {
-          while (!stopping_) {
+          for (;;) {
             MapWatcher watcher(channel, session_id, pose_rate_hz);
             {
               std::lock_guard<std::mutex> lock(mutex_);
-              if (stopping_) break;
+              if (stopping_) return;
               current_ = &watcher;
             }
             const grpc::Status status = watcher.Run();
@@ -36,10 +29,12 @@ class LiveWatcher {
               current_ = nullptr;
               updates_ += watcher.map().updates;
               conflated_ += watcher.map().conflated_updates;
-              if (watcher.map().final || stopping_) break;
+              if (watcher.map().final || stopping_ ||
+                  status.error_code() == grpc::StatusCode::NOT_FOUND) {
+                return;
+              }
               ++reconnects_;
             }
-            if (status.error_code() == grpc::StatusCode::NOT_FOUND) break;
             std::this_thread::sleep_for(std::chrono::milliseconds(100));
           }
         }) {}
@@ -178,7 +173,7 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
     deleted = grpc::Status::OK;
   RSP_RETURN_IF_ERROR(FromGrpc(deleted, "DeleteSession"));
-  watcher.Stop();  // Its session's final update ends it.
+  watcher.Stop();
   run->watcher_updates = watcher.updates();
   run->watcher_conflated = watcher.conflated();
   run->watcher_reconnects = watcher.reconnects();

@@ -46,16 +46,6 @@ with --server through rsp-server (create a session, stream the robot, watch, sco
 With --dataset NAME: a recorded dataset instead (rsp-eval --dataset x --help).
 )";
 
-std::optional<double> ParseNumber(const std::string& text) {
-  try {
-    size_t used = 0;
-    const double value = std::stod(text, &used);
-    if (used == text.size()) return value;
-  } catch (const std::exception&) {
-  }
-  return std::nullopt;
-}
-
 }  // namespace
 
 int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std::ostream& err) {

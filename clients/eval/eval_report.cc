@@ -5,15 +5,28 @@
 #include <iomanip>
 
 namespace rsp::clients {
-namespace {
 
-std::string Format(double value, int decimals) {
+std::string FormatFixed(double value, int decimals) {
   char buffer[64];
   std::snprintf(buffer, sizeof(buffer), "%.*f", decimals, value);
   return buffer;
 }
 
-std::string Milliseconds(const core::StageTime& stage) { return Format(stage.mean_s() * 1e3, 4); }
+std::optional<double> ParseNumber(const std::string& text) {
+  try {
+    size_t used = 0;
+    const double value = std::stod(text, &used);
+    if (used == text.size()) return value;
+  } catch (const std::exception&) {
+  }
+  return std::nullopt;
+}
+
+namespace {
+
+std::string Milliseconds(const core::StageTime& stage) {
+  return FormatFixed(stage.mean_s() * 1e3, 4);
+}
 
 }  // namespace
 
@@ -33,27 +46,27 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
       {"algorithm", run.algorithm, false},
       {"seed", std::to_string(run.seed)},
       {"laps", std::to_string(run.laps)},
-      {"duration_s", Format(result.duration_s, 1)},
-      {"distance_m", Format(result.distance_m, 2)},
+      {"duration_s", FormatFixed(result.duration_s, 1)},
+      {"distance_m", FormatFixed(result.distance_m, 2)},
       {"odometry_samples", std::to_string(result.counts.odometry)},
       {"scans", std::to_string(result.counts.scans)},
       {"samples", std::to_string(result.trajectory.samples)},
-      {"laser_range_sigma_m", Format(run.laser_range_sigma_m, 4)},
-      {"laser_max_range_m", Format(run.laser_max_range_m, 2)},
-      {"wheel_sigma_per_sqrt_m", Format(run.wheel_sigma_per_sqrt_m, 4)},
-      {"left_wheel_scale_error", Format(run.left_wheel_scale_error, 4)},
-      {"right_wheel_scale_error", Format(run.right_wheel_scale_error, 4)},
-      {"mean_abs_error_m", Format(t.mean_abs_error_m, 4)},
-      {"std_abs_error_m", Format(t.std_abs_error_m, 4)},
-      {"max_abs_error_m", Format(t.max_abs_error_m, 4)},
-      {"ate_rmse_m", Format(t.ate_rmse_m, 4)},
-      {"final_error_m", Format(t.final_error_m, 4)},
-      {"mean_heading_error_deg", Format(t.mean_heading_error_deg, 3)},
-      {"max_heading_error_deg", Format(t.max_heading_error_deg, 3)},
-      {"dead_reckoning_mean_error_m", Format(t.dead_reckoning_mean_error_m, 4)},
-      {"dead_reckoning_max_error_m", Format(t.dead_reckoning_max_error_m, 4)},
-      {"dead_reckoning_final_error_m", Format(t.dead_reckoning_final_error_m, 4)},
-      {"dead_reckoning_to_slam_final_error_ratio", Format(ratio, 1)},
+      {"laser_range_sigma_m", FormatFixed(run.laser_range_sigma_m, 4)},
+      {"laser_max_range_m", FormatFixed(run.laser_max_range_m, 2)},
+      {"wheel_sigma_per_sqrt_m", FormatFixed(run.wheel_sigma_per_sqrt_m, 4)},
+      {"left_wheel_scale_error", FormatFixed(run.left_wheel_scale_error, 4)},
+      {"right_wheel_scale_error", FormatFixed(run.right_wheel_scale_error, 4)},
+      {"mean_abs_error_m", FormatFixed(t.mean_abs_error_m, 4)},
+      {"std_abs_error_m", FormatFixed(t.std_abs_error_m, 4)},
+      {"max_abs_error_m", FormatFixed(t.max_abs_error_m, 4)},
+      {"ate_rmse_m", FormatFixed(t.ate_rmse_m, 4)},
+      {"final_error_m", FormatFixed(t.final_error_m, 4)},
+      {"mean_heading_error_deg", FormatFixed(t.mean_heading_error_deg, 3)},
+      {"max_heading_error_deg", FormatFixed(t.max_heading_error_deg, 3)},
+      {"dead_reckoning_mean_error_m", FormatFixed(t.dead_reckoning_mean_error_m, 4)},
+      {"dead_reckoning_max_error_m", FormatFixed(t.dead_reckoning_max_error_m, 4)},
+      {"dead_reckoning_final_error_m", FormatFixed(t.dead_reckoning_final_error_m, 4)},
+      {"dead_reckoning_to_slam_final_error_ratio", FormatFixed(ratio, 1)},
       {"true_landmarks", std::to_string(m.true_landmarks)},
       {"landmarks_mapped", std::to_string(m.landmarks_mapped)},
       {"landmarks_matched", std::to_string(m.landmarks_matched)},
@@ -61,9 +74,9 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
       {"false_landmarks", std::to_string(m.false_landmarks)},
       {"doubled_landmarks", std::to_string(m.doubled_landmarks)},
       {"tentative_landmarks", std::to_string(tentative)},
-      {"landmark_mean_error_m", Format(m.mean_error_m, 4)},
-      {"landmark_max_error_m", Format(m.max_error_m, 4)},
-      {"landmark_rmse_m", Format(m.rmse_m, 4)},
+      {"landmark_mean_error_m", FormatFixed(m.mean_error_m, 4)},
+      {"landmark_max_error_m", FormatFixed(m.max_error_m, 4)},
+      {"landmark_rmse_m", FormatFixed(m.rmse_m, 4)},
       {"observations", std::to_string(result.counts.observations)},
       {"matched_observations", std::to_string(result.counts.matched)},
       {"landmarks_promoted", std::to_string(result.maintenance.promoted)},
@@ -74,7 +87,7 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
       {"association_mean_ms", Milliseconds(times.association)},
       {"update_mean_ms", Milliseconds(times.update)},
       {"maintenance_mean_ms", Milliseconds(times.maintenance)},
-      {"wall_time_s", Format(result.wall_time_s, 2)},
+      {"wall_time_s", FormatFixed(result.wall_time_s, 2)},
   };
 }
 

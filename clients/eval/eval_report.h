@@ -1,6 +1,7 @@
 #ifndef RSP_CLIENTS_EVAL_EVAL_REPORT_H_
 #define RSP_CLIENTS_EVAL_EVAL_REPORT_H_
 
+#include <optional>
 #include <ostream>
 #include <string>
 #include <vector>
@@ -8,6 +9,12 @@
 #include "core/eval/experiment.h"
 
 namespace rsp::clients {
+
+// `value` with `decimals` digits after the point, as every figure of a report is printed.
+std::string FormatFixed(double value, int decimals);
+
+// The whole of `text` as a number (a command-line value), or nothing.
+std::optional<double> ParseNumber(const std::string& text);
 
 // One figure of the report under a stable key (the JSON key), with its printed text.
 struct ReportRow {

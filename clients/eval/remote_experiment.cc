@@ -12,12 +12,6 @@
 namespace rsp::clients {
 namespace {
 
-core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
-  if (status.ok()) return core::Status::Ok();
-  return {core::StatusCode::kUnavailable, what + ": " + status.error_message() + " (code " +
-                                              std::to_string(status.error_code()) + ")"};
-}
-
 void FillStageTime(const pb::StageStats& stats, core::StageTime* stage) {
   stage->count = static_cast<int64_t>(stats.count());
   stage->total_s = stats.mean_ms() * 1e-3 * static_cast<double>(stats.count());

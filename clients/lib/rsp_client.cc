@@ -7,6 +7,12 @@
 
 namespace rsp::clients {
 
+core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
+  if (status.ok()) return core::Status::Ok();
+  return {core::StatusCode::kUnavailable, what + ": " + status.error_message() + " (code " +
+                                              std::to_string(status.error_code()) + ")"};
+}
+
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, int max_message_bytes) {
   grpc::ChannelArguments arguments;
   arguments.SetMaxReceiveMessageSize(max_message_bytes);

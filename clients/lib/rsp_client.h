@@ -15,6 +15,7 @@
 #include <thread>
 #include <vector>
 
+#include "core/common/status.h"
 #include "core/filter/slam_filter.h"
 #include "proto/rsp/v1/rsp.grpc.pb.h"
 
@@ -22,6 +23,9 @@
 namespace rsp::clients {
 
 namespace pb = ::rsp::v1;
+
+// A failed call as the clients report it: UNAVAILABLE, "what: message (code N)"; OK stays OK.
+core::Status FromGrpc(const grpc::Status& status, const std::string& what);
 
 // An insecure channel to HOST:PORT with RSP's message size limit.
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,

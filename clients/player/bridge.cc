@@ -16,10 +16,7 @@
 namespace rsp::player {
 namespace {
 
-core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
-  if (status.ok()) return core::Status::Ok();
-  return {core::StatusCode::kUnavailable, what + ": " + status.error_message()};
-}
+using clients::FromGrpc;
 
 // Every how many scans one is sent, given how full the unacknowledged buffer is (0: none); the
 // overflow policy stated in bridge.h.

@@ -110,6 +110,19 @@ TEST(KnownIdAssociationTest, MatchesByIdentityAndStartsUnknownOnes) {
   EXPECT_EQ(result.unmatched[0], 1);
 }
 
+TEST(KnownIdAssociationTest, AReadingFarOutsideTheGateIsAnOutlierNotANewLandmark) {
+  FakeMap map;
+  map.Add(7, 1.0, 0.0, /*known_id=*/42);
+  const KnownIdAssociation association(/*gate_chi2=*/16.0);
+  const Association result =
+      association.Associate({Observation(1.3, 0.0, 42), Observation(1.01, 0.0, 42)}, map);
+  EXPECT_TRUE(result.matches.empty()) << "30 cm off with 1 cm sigmas; the second is a repeat";
+  EXPECT_TRUE(result.unmatched.empty());
+  const Association good = association.Associate({Observation(1.01, 0.0, 42)}, map);
+  ASSERT_EQ(good.matches.size(), 1u);
+  EXPECT_EQ(good.matches[0].landmark_id, 7);
+}
+
 TEST(AssociationOptionsTest, ValidateNamesTheBadField) {
   AssociationOptions options;
   options.new_landmark_chi2 = 1.0;

@@ -57,6 +57,28 @@ TEST_F(MapMaintenanceTest, PromotesATentativeLandmarkAfterEnoughSightings) {
   EXPECT_EQ(maintenance.counts().promoted, 1);
 }
 
+TEST_F(MapMaintenanceTest, AKnownIdentityIsPromotedOnlyAfterSightingsThatAgree) {
+  options_.promote_after_sightings = 2;
+  options_.tentative_gate_m = 0.1;
+  MapMaintenance maintenance(options_, laser_, sensor_);
+  auto sight = [&](const Eigen::Vector2d& l) {
+    RangeBearing z = See(l);
+    z.known_id = 9;
+    Association association;
+    association.unmatched = {0};
+    maintenance.Maintain({z}, association, &ekf_);
+  };
+  sight({0.5, 0.2});
+  sight({0.8, -0.3});  // A misreading: the count starts again from it.
+  EXPECT_EQ(ekf_.landmark_count(), 0);
+  ASSERT_EQ(maintenance.tentative().size(), 1u);
+  EXPECT_EQ(maintenance.tentative()[0].sightings, 1);
+  sight({0.5, 0.2});  // Disagrees with the misreading: starts again.
+  sight({0.51, 0.2});
+  ASSERT_EQ(ekf_.landmark_count(), 1);
+  EXPECT_LT((ekf_.landmarks()[0].position - Eigen::Vector2d(0.51, 0.2)).norm(), 1e-9);
+}
+
 TEST_F(MapMaintenanceTest, DropsASpuriousSightingThatIsNotSeenAgainWhileInView) {
   MapMaintenance maintenance(options_, laser_, sensor_);
   ScanOfNew(&maintenance, {{0.5, 0.2}});

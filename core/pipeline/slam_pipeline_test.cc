@@ -12,7 +12,8 @@ namespace {
 
 constexpr double kNan = std::numeric_limits<double>::quiet_NaN();
 
-std::unique_ptr<SlamPipeline> MakePipeline(const PipelineOptions& options, const Pose2& start = {}) {
+std::unique_ptr<SlamPipeline> MakePipeline(const PipelineOptions& options,
+                                           const Pose2& start = {}) {
   std::unique_ptr<SlamPipeline> pipeline;
   const Status status =
       SlamPipeline::Create(options, {start, Eigen::Matrix3d::Identity() * 1e-8}, &pipeline);
@@ -124,6 +125,34 @@ TEST(SlamPipelineTest, ObservationsTooFarBehindTheFilterAreRejected) {
   EXPECT_NE(status.message().find("max_observation_lag_s"), std::string::npos);
   EXPECT_TRUE(pipeline->AddObservations({0.95, {Observation(0.5, 0.0)}}).ok());
   EXPECT_EQ(pipeline->AddObservations({0.95, {}}).code(), StatusCode::kFailedPrecondition);
+}
+
+TEST(SlamPipelineTest, PreExtractedObservationsOutsideTheLaserRangeAreNotUsed) {
+  PipelineOptions options;  // Usable range 0.02-1 m.
+  options.maintenance.promote_after_sightings = 1;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(
+      pipeline
+          ->AddObservations(
+              {0.0, {Observation(0.5, 0.0), Observation(3.0, 0.5), Observation(0.01, -0.5)}})
+          .ok());
+  EXPECT_EQ(pipeline->counts().observations, 1);
+  EXPECT_EQ(pipeline->Estimate().landmarks.size(), 1u);
+}
+
+TEST(SlamPipelineTest, ObservationsWithoutCovarianceGetTheConfiguredNoise) {
+  ObservationNoiseOptions noise;
+  LaserOptions laser;
+  laser.range_sigma_m = 0.02;
+  EXPECT_EQ(noise.Covariance(laser),
+            Eigen::Vector2d(0.02 * 0.02, 0.01 * 0.01).asDiagonal().toDenseMatrix());
+  noise.range_sigma_m = 0.3;
+  noise.bearing_sigma_rad = 0.05;
+  EXPECT_TRUE(noise.Covariance(laser).isApprox(
+      Eigen::Vector2d(0.09, 0.0025).asDiagonal().toDenseMatrix(), 1e-12));
+  noise.bearing_sigma_rad = 0.0;
+  EXPECT_EQ(noise.Validate().code(), StatusCode::kInvalidArgument);
 }
 
 // Bad inputs in the middle of a good run are rejected and change nothing: the final estimate

@@ -59,7 +59,8 @@ TEST_F(CylinderExtractorTest, CentreErrorWithHokuyoNoiseIsWithinItsCovariance) {
   for (int seed = 1; seed <= trials; ++seed) {
     const auto observations = Extract(world, 0.01, seed);
     ASSERT_EQ(observations.size(), 1u) << "seed " << seed;
-    const Eigen::Vector2d error(observations[0].range - truth.x(), observations[0].bearing - truth.y());
+    const Eigen::Vector2d error(observations[0].range - truth.x(),
+                                observations[0].bearing - truth.y());
     const double d2 = error.dot(observations[0].covariance.inverse() * error);
     EXPECT_LT(d2, 25.0) << "seed " << seed << ": error " << error.transpose();
     sum_d2 += d2;
@@ -97,6 +98,24 @@ TEST_F(CylinderExtractorTest, IgnoresCylindersBeyondTheUsableRange) {
   const auto observations = Extract(world, 0.0);
   ASSERT_EQ(observations.size(), 1u);
   EXPECT_NEAR(observations[0].bearing, std::atan2(0.5, 0.3), 1e-6);
+}
+
+TEST_F(CylinderExtractorTest, AFarCylinderOnTwoBeamsIsTakenFromItsSilhouetteOnlyWhenAsked) {
+  // 3.5 m away, 2 cm across: the 0.35 deg beams (2.1 cm apart there) hit it once or twice.
+  laser_.max_range_m = 4.0;
+  sim::World world;
+  world.cylinders = {{{3.5, 0.0}, 0.01}};
+  options_.min_diameter_m = 0.005;
+  EXPECT_TRUE(Extract(world, 0.0).empty()) << "too few beams for a circle fit";
+  options_.silhouette_min_points = 1;
+  const auto observations = Extract(world, 0.0);
+  ASSERT_EQ(observations.size(), 1u);
+  EXPECT_NEAR(observations[0].range, 3.5, 0.02);
+  EXPECT_NEAR(observations[0].bearing, 0.0, laser_.angular_resolution_rad);
+  // The covariance owns up to the beam width: the error is within 3 sigma.
+  EXPECT_LT(std::abs(observations[0].range - 3.5),
+            3.0 * std::sqrt(observations[0].covariance(0, 0)));
+  EXPECT_LT(std::abs(observations[0].bearing), 3.0 * std::sqrt(observations[0].covariance(1, 1)));
 }
 
 TEST_F(CylinderExtractorTest, RejectsTooLargeAndTooSmallCylinders) {

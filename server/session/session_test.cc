@@ -31,9 +31,9 @@ std::vector<SensorInput> SimulatedInputs(double seconds, const std::string& stre
 std::shared_ptr<Session> MakeSession(SessionLimits limits = {}) {
   const core::sim::Scenario scenario = core::sim::CaseStudyOne();
   std::shared_ptr<Session> session;
-  const core::Status status =
-      Session::Create("test", core::DefaultPipelineOptions(scenario),
-                      {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, limits, &session);
+  const core::Status status = Session::Create(
+      "test", core::DefaultPipelineOptions(scenario),
+      {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, limits, &session);
   EXPECT_TRUE(status.ok()) << status.message();
   return session;
 }
@@ -175,6 +175,32 @@ TEST(SessionTest, AppliesInputsInOrderAndSkipsResentDuplicates) {
   const SessionSnapshot once = WaitPublished(*reference, inputs.size());
   EXPECT_EQ(resumed.estimate.pose.pose.vector(), once.estimate.pose.pose.vector());
   EXPECT_EQ(MapOf(resumed), MapOf(once));
+}
+
+TEST(SessionTest, TrajectoryPagesGiveEveryPublishedPoseAndForgetOnlyTheOldest) {
+  SessionLimits limits;
+  limits.max_trajectory_poses = 300;
+  auto session = MakeSession(limits);
+  const auto inputs = SimulatedInputs(5.0);
+  Feed(session.get(), inputs, std::make_shared<RecordingSink>());
+  const SessionSnapshot last = WaitPublished(*session, inputs.size());
+  const TrajectoryPage all = session->Trajectory(0, 1000);
+  ASSERT_EQ(all.poses.size(), 300u);
+  EXPECT_GT(all.total, 300u) << "more poses were published than are kept";
+  EXPECT_EQ(all.oldest_index, all.total - 300);
+  EXPECT_EQ(all.first_index, all.oldest_index);
+  EXPECT_EQ(all.poses.back().robot_time, last.estimate.time);
+  EXPECT_EQ(all.poses.back().pose.vector(), last.estimate.pose.pose.vector());
+  for (size_t i = 1; i < all.poses.size(); ++i) {
+    EXPECT_LE(all.poses[i - 1].robot_time, all.poses[i].robot_time);
+  }
+  // Pages join without gap or overlap.
+  const TrajectoryPage first = session->Trajectory(all.oldest_index, 120);
+  const TrajectoryPage second = session->Trajectory(first.first_index + 120, 1000);
+  ASSERT_EQ(first.poses.size() + second.poses.size(), 300u);
+  EXPECT_EQ(first.poses[119].robot_time, all.poses[119].robot_time);
+  EXPECT_EQ(second.poses[0].robot_time, all.poses[120].robot_time);
+  EXPECT_TRUE(session->Trajectory(all.total + 5, 10).poses.empty());
 }
 
 TEST(SessionTest, RejectedInputsReportTheirReasonAndChangeNothing) {
