@@ -19,3 +19,7 @@ rsp_set_warnings(rsp_datasets)
 
 add_subdirectory(eval)
 add_subdirectory(player)
+
+add_executable(rsp-health health/rsp_health_main.cc)
+target_link_libraries(rsp-health PRIVATE rsp_health_proto)
+rsp_set_warnings(rsp-health)

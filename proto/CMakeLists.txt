@@ -5,14 +5,21 @@
 set(RSP_GENERATED_DIR ${CMAKE_BINARY_DIR}/generated)
 file(MAKE_DIRECTORY ${RSP_GENERATED_DIR}/proto)
 
-add_library(rsp_proto rsp/v1/rsp.proto)
-target_include_directories(rsp_proto PUBLIC ${RSP_GENERATED_DIR} ${RSP_GENERATED_DIR}/proto)
-target_link_libraries(rsp_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-protobuf_generate(TARGET rsp_proto LANGUAGE cpp
-  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
-  PROTOC_OUT_DIR ${RSP_GENERATED_DIR}/proto)
-protobuf_generate(TARGET rsp_proto LANGUAGE grpc
-  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
-  PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
-  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
-  PROTOC_OUT_DIR ${RSP_GENERATED_DIR}/proto)
+# One library of messages and stubs per proto file.
+function(rsp_proto_library target proto)
+  add_library(${target} ${proto})
+  target_include_directories(${target} PUBLIC ${RSP_GENERATED_DIR} ${RSP_GENERATED_DIR}/proto)
+  target_link_libraries(${target} PUBLIC protobuf::libprotobuf gRPC::grpc++)
+  protobuf_generate(TARGET ${target} LANGUAGE cpp
+    IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+    PROTOC_OUT_DIR ${RSP_GENERATED_DIR}/proto)
+  protobuf_generate(TARGET ${target} LANGUAGE grpc
+    GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
+    PLUGIN "protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>"
+    IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
+    PROTOC_OUT_DIR ${RSP_GENERATED_DIR}/proto)
+endfunction()
+
+rsp_proto_library(rsp_proto rsp/v1/rsp.proto)
+# The standard grpc.health.v1 client stubs (for rsp-health and the container health check).
+rsp_proto_library(rsp_health_proto grpc/health/v1/health.proto)

@@ -12,7 +12,8 @@ packages=(
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev libbenchmark-dev
-  python3-matplotlib
+  python3-matplotlib python3-yaml
+  nginx
 )
 if [ "${1:-}" = "--mrpt" ]; then
   packages+=(libmrpt-slam-dev)

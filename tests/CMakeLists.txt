@@ -24,3 +24,17 @@ target_link_libraries(rsp_dataset_tests PRIVATE rsp_eval_lib GTest::gtest_main)
 target_compile_definitions(rsp_dataset_tests PRIVATE RSP_SHARED_DIR="${RSP_SHARED_DIR}")
 rsp_set_warnings(rsp_dataset_tests)
 gtest_discover_tests(rsp_dataset_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# Programs the tests start and own (servers, nginx).
+add_library(rsp_test_support support/child_process.cc)
+target_include_directories(rsp_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+rsp_set_warnings(rsp_test_support)
+
+# Scale-out: rsp-server processes behind nginx's gRPC proxy (docker/gateway).
+add_executable(rsp_gateway_tests gateway_test.cc)
+target_link_libraries(rsp_gateway_tests PRIVATE rsp_client rsp_test_support GTest::gtest_main)
+target_compile_definitions(rsp_gateway_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>")
+add_dependencies(rsp_gateway_tests rsp-server)
+rsp_set_warnings(rsp_gateway_tests)
+gtest_discover_tests(rsp_gateway_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

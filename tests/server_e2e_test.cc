@@ -454,6 +454,59 @@ TEST(ServerE2eTest, ClientErrorsGetPreciseStatuses) {
   }
 }
 
+TEST(ServerE2eTest, RefusesCallsRoutedForAnotherSession) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("mine").ok());
+  auto routed_for = [](const std::string& header) {
+    auto context = std::make_unique<grpc::ClientContext>();
+    context->AddMetadata(api::kSessionHeader, header);
+    return context;
+  };
+  pb::GetMapRequest request;
+  request.set_session_id("mine");
+  pb::MapResponse map;
+  grpc::Status status = server.stub()->GetMap(routed_for("other").get(), request, &map);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(status.error_message().find("x-rsp-session 'other' does not match session_id 'mine'"),
+            std::string::npos)
+      << status.error_message();
+  EXPECT_TRUE(server.stub()->GetMap(routed_for("mine").get(), request, &map).ok());
+
+  pb::DeleteSessionRequest remove;
+  remove.set_session_id("mine");
+  pb::DeleteSessionResponse removed;
+  EXPECT_EQ(server.stub()->DeleteSession(routed_for("other").get(), remove, &removed).error_code(),
+            grpc::StatusCode::INVALID_ARGUMENT);
+
+  auto context = routed_for("other");
+  auto stream = server.stub()->StreamSensors(context.get());
+  pb::SensorMessage open;
+  open.mutable_open()->set_session_id("mine");
+  stream->Write(open);
+  stream->WritesDone();
+  pb::StreamAck ack;
+  while (stream->Read(&ack)) {
+  }
+  EXPECT_EQ(stream->Finish().error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_EQ(server.Map("mine").applied_messages(), 0u);  // The session is untouched.
+}
+
+TEST(ServerE2eTest, ClientProposesTheIdOfAnUnnamedSession) {
+  TestServer server;
+  clients::SlamClient client(server.channel());
+  pb::Session first, second;
+  const core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  pb::SessionConfig config;
+  api::ToProto(options, &config);
+  ASSERT_TRUE(client.CreateSession("", config, {}, &first).ok());
+  ASSERT_TRUE(client.CreateSession("", config, {}, &second).ok());
+  EXPECT_EQ(first.session_id().rfind("rsp-", 0), 0u) << first.session_id();
+  EXPECT_EQ(first.session_id().size(), 20u);
+  EXPECT_NE(first.session_id(), second.session_id());
+  pb::Session found;
+  EXPECT_TRUE(client.GetSession(first.session_id(), &found).ok());
+}
+
 TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
   TestServer server;
   grpc::GenericStub generic(server.channel());

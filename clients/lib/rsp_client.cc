@@ -3,6 +3,9 @@
 #include <grpcpp/create_channel.h>
 #include <grpcpp/security/credentials.h>
 
+#include <cstdio>
+#include <random>
+
 #include "server/api/conversion.h"
 
 namespace rsp::clients {
@@ -24,24 +27,37 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, int max_m
   return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
 }
 
+void RouteToSession(const std::string& session_id, grpc::ClientContext* context) {
+  if (!session_id.empty()) context->AddMetadata(api::kSessionHeader, session_id);
+}
+
+std::string ProposeSessionId() {
+  std::random_device device;
+  const uint64_t bits = (static_cast<uint64_t>(device()) << 32) | device();
+  char id[24];
+  std::snprintf(id, sizeof(id), "rsp-%016llx", static_cast<unsigned long long>(bits));
+  return id;
+}
+
 SlamClient::SlamClient(std::shared_ptr<grpc::Channel> channel, std::chrono::milliseconds deadline)
     : stub_(pb::SlamService::NewStub(std::move(channel))), deadline_(deadline) {}
 
-void SlamClient::Prepare(grpc::ClientContext* context) const {
+void SlamClient::Prepare(const std::string& session_id, grpc::ClientContext* context) const {
   context->set_deadline(std::chrono::system_clock::now() + deadline_);
+  RouteToSession(session_id, context);
 }
 
 grpc::Status SlamClient::CreateSession(const std::string& session_id,
                                        const pb::SessionConfig& config,
                                        const core::Pose2& initial_pose, pb::Session* session) {
   pb::CreateSessionRequest request;
-  request.set_session_id(session_id);
+  request.set_session_id(session_id.empty() ? ProposeSessionId() : session_id);
   *request.mutable_config() = config;
   request.mutable_initial_pose()->set_x(initial_pose.x);
   request.mutable_initial_pose()->set_y(initial_pose.y);
   request.mutable_initial_pose()->set_theta(initial_pose.theta);
   grpc::ClientContext context;
-  Prepare(&context);
+  Prepare(request.session_id(), &context);
   return stub_->CreateSession(&context, request, session);
 }
 
@@ -49,7 +65,7 @@ grpc::Status SlamClient::GetSession(const std::string& session_id, pb::Session* 
   pb::GetSessionRequest request;
   request.set_session_id(session_id);
   grpc::ClientContext context;
-  Prepare(&context);
+  Prepare(session_id, &context);
   return stub_->GetSession(&context, request, session);
 }
 
@@ -58,7 +74,7 @@ grpc::Status SlamClient::DeleteSession(const std::string& session_id) {
   request.set_session_id(session_id);
   pb::DeleteSessionResponse response;
   grpc::ClientContext context;
-  Prepare(&context);
+  Prepare(session_id, &context);
   return stub_->DeleteSession(&context, request, &response);
 }
 
@@ -66,7 +82,7 @@ grpc::Status SlamClient::GetMap(const std::string& session_id, pb::MapResponse* 
   pb::GetMapRequest request;
   request.set_session_id(session_id);
   grpc::ClientContext context;
-  Prepare(&context);
+  Prepare(session_id, &context);
   return stub_->GetMap(&context, request, map);
 }
 
@@ -74,7 +90,7 @@ grpc::Status SlamClient::GetStats(const std::string& session_id, pb::StatsRespon
   pb::GetStatsRequest request;
   request.set_session_id(session_id);
   grpc::ClientContext context;
-  Prepare(&context);
+  Prepare(session_id, &context);
   return stub_->GetStats(&context, request, stats);
 }
 
@@ -85,7 +101,7 @@ grpc::Status SlamClient::GetTrajectoryPage(const std::string& session_id, uint64
   request.set_from_index(from);
   request.set_max_poses(max_poses);
   grpc::ClientContext context;
-  Prepare(&context);
+  Prepare(session_id, &context);
   return stub_->GetTrajectory(&context, request, page);
 }
 
@@ -153,6 +169,7 @@ grpc::Status SensorStreamer::Connect() {
       backoff = std::min(options_.max_backoff, backoff * 2);
     }
     context_ = std::make_unique<grpc::ClientContext>();
+    RouteToSession(options_.session_id, context_.get());
     stream_ = stub_->StreamSensors(context_.get());
     {
       std::lock_guard<std::mutex> lock(mutex_);
@@ -275,6 +292,7 @@ grpc::Status MapWatcher::Run(const Callback& on_update) {
   pb::WatchRequest request;
   request.set_session_id(session_id_);
   request.set_max_pose_rate_hz(max_pose_rate_hz_);
+  RouteToSession(session_id_, &context_);
   auto reader = stub_->Watch(&context_, request);
   pb::Update update;
   while (reader->Read(&update)) {

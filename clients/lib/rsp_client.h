@@ -18,6 +18,7 @@
 #include "core/common/status.h"
 #include "core/filter/slam_filter.h"
 #include "proto/rsp/v1/rsp.grpc.pb.h"
+#include "server/api/session_header.h"
 
 // The client side of rsp.v1, shared by rsp-watch, rsp-eval and the Player bridge.
 namespace rsp::clients {
@@ -26,6 +27,13 @@ namespace pb = ::rsp::v1;
 
 // A failed call as the clients report it: UNAVAILABLE, "what: message (code N)"; OK stays OK.
 core::Status FromGrpc(const grpc::Status& status, const std::string& what);
+
+// Adds the session header (api::kSessionHeader) to a call's metadata, so that a gateway routes it
+// to the session's server; nothing for an empty id.
+void RouteToSession(const std::string& session_id, grpc::ClientContext* context);
+
+// A fresh random session id ("rsp-" and 16 hex digits, 64 bits of randomness).
+std::string ProposeSessionId();
 
 // An insecure channel to HOST:PORT with RSP's message size limit.
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
@@ -37,8 +45,9 @@ class SlamClient {
   explicit SlamClient(std::shared_ptr<grpc::Channel> channel,
                       std::chrono::milliseconds deadline = std::chrono::seconds(10));
 
-  // Creates a session from `config` at `initial_pose` (pose known); an empty id lets the server
-  // choose. The response names the session.
+  // Creates a session from `config` at `initial_pose` (pose known). An empty id is replaced by
+  // ProposeSessionId(): the client always names the session, so that a gateway can route the
+  // CreateSession call to the server that will own it. The response names the session.
   grpc::Status CreateSession(const std::string& session_id, const pb::SessionConfig& config,
                              const core::Pose2& initial_pose, pb::Session* session);
   grpc::Status GetSession(const std::string& session_id, pb::Session* session);
@@ -50,7 +59,7 @@ class SlamClient {
                                  pb::TrajectoryResponse* page);
 
  private:
-  void Prepare(grpc::ClientContext* context) const;
+  void Prepare(const std::string& session_id, grpc::ClientContext* context) const;
 
   std::unique_ptr<pb::SlamService::Stub> stub_;
   std::chrono::milliseconds deadline_;

@@ -8,6 +8,7 @@
 #include <mutex>
 
 #include "server/api/conversion.h"
+#include "server/api/session_header.h"
 
 namespace rsp::api {
 namespace {
@@ -20,6 +21,21 @@ grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, grpc
   grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
   reactor->Finish(status);
   return reactor;
+}
+
+// The session the call's metadata routes to: empty when it carries no session header.
+std::string RoutedSession(const grpc::CallbackServerContext& context) {
+  const auto found = context.client_metadata().find(kSessionHeader);
+  if (found == context.client_metadata().end()) return {};
+  return std::string(found->second.data(), found->second.size());
+}
+
+// A call routed by its header must be for the session its request names.
+grpc::Status CheckRoute(const std::string& routed, const std::string& session_id) {
+  if (routed.empty() || routed == session_id) return grpc::Status::OK;
+  return {grpc::StatusCode::INVALID_ARGUMENT, std::string(kSessionHeader) + " '" + routed +
+                                                  "' does not match session_id '" + session_id +
+                                                  "'"};
 }
 
 void Describe(const server::Session& session, pb::Session* out) {
@@ -72,8 +88,9 @@ class ReactorLink {
 // run after it is released.
 class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck> {
  public:
-  IngestReactor(server::SessionRegistry* registry, size_t max_message_bytes)
+  IngestReactor(server::SessionRegistry* registry, size_t max_message_bytes, std::string routed)
       : registry_(registry),
+        routed_(std::move(routed)),
         max_message_bytes_(max_message_bytes),
         link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
         sink_(std::make_shared<Sink>(link_)) {
@@ -171,6 +188,11 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
       return;
     }
     const std::string& id = read_.open().session_id();
+    const grpc::Status route = CheckRoute(routed_, id);
+    if (!route.ok()) {
+      Fail(std::move(lock), route);
+      return;
+    }
     session_ = registry_->Find(id);
     if (!session_) {
       Fail(std::move(lock), {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"});
@@ -268,6 +290,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   }
 
   server::SessionRegistry* registry_;
+  const std::string routed_;  // The session header of the call ("" if none).
   const size_t max_message_bytes_;
   std::shared_ptr<ReactorLink<IngestReactor>> link_;
   std::shared_ptr<Sink> sink_;
@@ -376,8 +399,11 @@ class FailedWatch : public grpc::ServerWriteReactor<pb::Update> {
 
 }  // namespace
 
-grpc::Status SlamServiceImpl::FindSession(const std::string& id,
+grpc::Status SlamServiceImpl::FindSession(const grpc::CallbackServerContext& context,
+                                          const std::string& id,
                                           std::shared_ptr<server::Session>* session) const {
+  const grpc::Status route = CheckRoute(RoutedSession(context), id);
+  if (!route.ok()) return route;
   *session = registry_->Find(id);
   if (!*session) return {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"};
   return grpc::Status::OK;
@@ -391,6 +417,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(grpc::CallbackServerCon
   core::PoseEstimate initial;
   core::Status status = FromProto(request->config(), &options);
   if (status.ok()) status = FromProto(*request, &initial);
+  const grpc::Status route = CheckRoute(RoutedSession(*context), request->session_id());
+  if (!route.ok()) return FinishUnary(context, route);
   std::shared_ptr<server::Session> session;
   if (status.ok()) status = registry_->Create(request->session_id(), options, initial, &session);
   if (!status.ok()) return FinishUnary(context, ToGrpcStatus(status));
@@ -403,7 +431,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetSession(grpc::CallbackServerContex
                                                       const pb::GetSessionRequest* request,
                                                       pb::Session* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(request->session_id(), &session);
+  grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (status.ok()) Describe(*session, response);
   return FinishUnary(context, status);
 }
@@ -418,6 +446,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::ListSessions(grpc::CallbackServerCont
 grpc::ServerUnaryReactor* SlamServiceImpl::DeleteSession(grpc::CallbackServerContext* context,
                                                          const pb::DeleteSessionRequest* request,
                                                          pb::DeleteSessionResponse*) {
+  const grpc::Status route = CheckRoute(RoutedSession(*context), request->session_id());
+  if (!route.ok()) return FinishUnary(context, route);
   // Closing joins the session's worker after it drains its queue: bounded by the queue size.
   const core::Status status = registry_->Delete(request->session_id());
   if (status.ok()) spdlog::info("session '{}' deleted", request->session_id());
@@ -425,14 +455,14 @@ grpc::ServerUnaryReactor* SlamServiceImpl::DeleteSession(grpc::CallbackServerCon
 }
 
 grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck>* SlamServiceImpl::StreamSensors(
-    grpc::CallbackServerContext*) {
-  return new IngestReactor(registry_, max_message_bytes_);
+    grpc::CallbackServerContext* context) {
+  return new IngestReactor(registry_, max_message_bytes_, RoutedSession(*context));
 }
 
-grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServerContext*,
+grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServerContext* context,
                                                              const pb::WatchRequest* request) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(request->session_id(), &session);
+  grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (!status.ok()) return new FailedWatch(status);
   const double rate = request->max_pose_rate_hz();
   if (!std::isfinite(rate) || rate < 0.0) {
@@ -446,7 +476,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(grpc::CallbackServerContext* c
                                                   const pb::GetMapRequest* request,
                                                   pb::MapResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(request->session_id(), &session);
+  grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
   const server::SessionSnapshot snapshot = session->Snapshot();
   DescribeEstimate(snapshot, response);
@@ -459,7 +489,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(grpc::CallbackServerContext* 
                                                    const pb::GetPoseRequest* request,
                                                    pb::PoseResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(request->session_id(), &session);
+  grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
   DescribeEstimate(session->Snapshot(), response);
   return FinishUnary(context, grpc::Status::OK);
@@ -475,7 +505,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(grpc::CallbackServerCon
                         "max_poses must be >= 0, got " + std::to_string(request->max_poses())});
   }
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(request->session_id(), &session);
+  grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
   const int page_size =
       request->max_poses() == 0 ? kMaxPage : std::min(request->max_poses(), kMaxPage);
@@ -498,7 +528,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
                                                     const pb::GetStatsRequest* request,
                                                     pb::StatsResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(request->session_id(), &session);
+  grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
   const server::SessionStats stats = session->Stats();
   const std::pair<const char*, const core::StageTime*> stages[] = {

@@ -49,8 +49,10 @@ class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
                                           rsp::v1::TrajectoryResponse* response) override;
 
  private:
-  // The session named by a request, or NOT_FOUND.
-  grpc::Status FindSession(const std::string& id, std::shared_ptr<server::Session>* session) const;
+  // The session named by a request, or NOT_FOUND (INVALID_ARGUMENT when the call's session
+  // header names another session).
+  grpc::Status FindSession(const grpc::CallbackServerContext& context, const std::string& id,
+                           std::shared_ptr<server::Session>* session) const;
 
   server::SessionRegistry* registry_;
   const size_t max_message_bytes_;

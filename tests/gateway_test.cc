@@ -1,0 +1,296 @@
+// Scale-out end to end: three rsp-server processes behind Debian's nginx as the gRPC gateway,
+// configured by docker/gateway/render-config.sh, everything on loopback.
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <stdlib.h>
+
+#include <cstdio>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "clients/lib/rsp_client.h"
+#include "core/eval/experiment.h"
+#include "core/sim/simulator.h"
+#include "server/api/conversion.h"
+#include "tests/support/child_process.h"
+
+namespace rsp {
+namespace {
+
+namespace pb = ::rsp::v1;
+using testing::ChildProcess;
+
+constexpr char kNginx[] = "/usr/sbin/nginx";
+constexpr int kSessions = 30;
+
+std::string SessionName(int k) {
+  char name[16];
+  std::snprintf(name, sizeof(name), "robot-%02d", k);
+  return name;
+}
+
+// A temporary folder, removed with everything in it.
+class ScratchDir {
+ public:
+  ScratchDir() {
+    char pattern[] = "/tmp/rsp_gateway_test.XXXXXX";
+    path_ = mkdtemp(pattern);
+  }
+  ~ScratchDir() { std::filesystem::remove_all(path_); }
+  const std::string& path() const { return path_; }
+
+ private:
+  std::string path_;
+};
+
+// One rsp-server process on a port it chose.
+struct Replica {
+  ChildProcess process;
+  std::string address;
+  std::shared_ptr<grpc::Channel> channel;  // Direct, bypassing the gateway.
+};
+
+Replica StartReplica(const std::string& dir, int k) {
+  const std::string port_file = dir + "/replica-" + std::to_string(k) + ".port";
+  Replica replica;
+  replica.process = ChildProcess({RSP_SERVER_BINARY, "--listen", "127.0.0.1:0", "--port-file",
+                                  port_file, "--log-level", "warn"});
+  const int port = testing::ReadPortFile(port_file, std::chrono::seconds(10));
+  EXPECT_GT(port, 0) << "replica " << k << " did not start";
+  replica.address = "127.0.0.1:" + std::to_string(port);
+  replica.channel = clients::MakeChannel(replica.address);
+  return replica;
+}
+
+// nginx with the repository's gateway config routing to `backends`.
+class Gateway {
+ public:
+  Gateway(const std::string& dir, const std::vector<std::string>& backends) : dir_(dir) {
+    std::filesystem::create_directories(dir_ + "/temp");
+    for (int attempt = 0; attempt < 5 && !process_.running(); ++attempt) {
+      const int port = testing::PickFreePort();
+      std::string render = std::string("sh ") + RSP_SOURCE_DIR +
+                           "/docker/gateway/render-config.sh 127.0.0.1:" + std::to_string(port);
+      for (const auto& backend : backends) render += " " + backend;
+      render += " > " + dir_ + "/nginx.conf";
+      if (std::system(render.c_str()) != 0) {
+        ADD_FAILURE() << "failed: " << render;
+        return;
+      }
+      process_ =
+          ChildProcess({kNginx, "-e", dir_ + "/error.log", "-p", dir_ + "/", "-c",
+                        dir_ + "/nginx.conf", "-g", "daemon off; pid " + dir_ + "/nginx.pid;"},
+                       SIGTERM);
+      if (testing::WaitForListener(port, std::chrono::seconds(5))) {
+        address_ = "127.0.0.1:" + std::to_string(port);
+        channel_ = clients::MakeChannel(address_);
+      } else {
+        process_.Stop(SIGTERM);  // The port was taken meanwhile, or nginx failed: see the log.
+      }
+    }
+    EXPECT_TRUE(process_.running()) << "nginx did not start; see " << dir_ << "/error.log";
+  }
+
+  std::shared_ptr<grpc::Channel> channel() const { return channel_; }
+
+ private:
+  std::string dir_;
+  ChildProcess process_;
+  std::string address_;
+  std::shared_ptr<grpc::Channel> channel_;
+};
+
+pb::SessionConfig CaseStudyOneConfig() {
+  pb::SessionConfig config;
+  api::ToProto(core::DefaultPipelineOptions(core::sim::CaseStudyOne()), &config);
+  return config;
+}
+
+// Case Study One's robot from `from` to `to` seconds, as the sensor messages it sends.
+std::vector<pb::SensorMessage> RobotMessages(double from, double to) {
+  core::sim::Simulator simulator(core::sim::CaseStudyOne(), {}, 3);
+  core::sim::SimulationStep step;
+  std::vector<pb::SensorMessage> messages;
+  while (simulator.Next(&step) && step.time < to) {
+    if (step.time < from) continue;
+    if (step.scan) messages.push_back(api::ToProto(0, *step.scan));
+    messages.push_back(api::ToProto(0, step.odometry));
+  }
+  return messages;
+}
+
+void Stream(const std::shared_ptr<grpc::Channel>& channel, const std::string& session,
+            const std::vector<pb::SensorMessage>& messages, const std::string& stream = "robot") {
+  clients::SensorStreamer streamer(channel, {session, stream});
+  for (const auto& message : messages) ASSERT_TRUE(streamer.Send(message).ok()) << session;
+  ASSERT_TRUE(streamer.Finish().ok()) << session;
+}
+
+// The session's map once it has applied `applied` messages.
+pb::MapResponse MapAfter(clients::SlamClient* client, const std::string& session,
+                         uint64_t applied) {
+  pb::MapResponse map;
+  for (int k = 0; k < 5000; ++k) {
+    const grpc::Status status = client->GetMap(session, &map);
+    EXPECT_TRUE(status.ok()) << session << ": " << status.error_message();
+    if (!status.ok() || map.applied_messages() >= applied) return map;
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  ADD_FAILURE() << session << " never applied " << applied << " messages";
+  return map;
+}
+
+void ExpectSameMap(const pb::MapResponse& expected, const pb::MapResponse& actual,
+                   const std::string& session) {
+  EXPECT_EQ(actual.pose().pose().x(), expected.pose().pose().x()) << session;
+  EXPECT_EQ(actual.pose().pose().y(), expected.pose().pose().y()) << session;
+  EXPECT_EQ(actual.pose().pose().theta(), expected.pose().pose().theta()) << session;
+  ASSERT_EQ(actual.landmarks_size(), expected.landmarks_size()) << session;
+  for (int i = 0; i < actual.landmarks_size(); ++i) {
+    EXPECT_EQ(actual.landmarks(i).x(), expected.landmarks(i).x()) << session;
+    EXPECT_EQ(actual.landmarks(i).y(), expected.landmarks(i).y()) << session;
+  }
+}
+
+class GatewayTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    ASSERT_TRUE(std::filesystem::exists(kNginx)) << kNginx << " missing: run scripts/setup.sh";
+    for (int k = 0; k < 3; ++k) replicas_.push_back(StartReplica(scratch_.path(), k));
+    gateway_ = std::make_unique<Gateway>(scratch_.path() + "/gateway", Backends());
+    ASSERT_FALSE(HasFailure());
+  }
+
+  std::vector<std::string> Backends() const {
+    std::vector<std::string> backends;
+    for (const auto& replica : replicas_) backends.push_back(replica.address);
+    return backends;
+  }
+
+  // Creates kSessions sessions through the gateway; returns the replica that holds each, found
+  // by asking every replica directly.
+  std::vector<int> CreateSessionsThroughGateway() {
+    clients::SlamClient client(gateway_->channel());
+    std::vector<int> owner(kSessions, -1);
+    for (int k = 0; k < kSessions; ++k) {
+      pb::Session session;
+      const grpc::Status status =
+          client.CreateSession(SessionName(k), CaseStudyOneConfig(), {}, &session);
+      EXPECT_TRUE(status.ok()) << SessionName(k) << ": " << status.error_message();
+      for (size_t r = 0; r < replicas_.size(); ++r) {
+        clients::SlamClient direct(replicas_[r].channel);
+        if (direct.GetSession(SessionName(k), &session).ok()) {
+          EXPECT_EQ(owner[k], -1) << SessionName(k) << " exists on two replicas";
+          owner[k] = static_cast<int>(r);
+        }
+      }
+      EXPECT_NE(owner[k], -1) << SessionName(k) << " exists on no replica";
+    }
+    return owner;
+  }
+
+  ScratchDir scratch_;
+  std::vector<Replica> replicas_;
+  std::unique_ptr<Gateway> gateway_;
+};
+
+TEST_F(GatewayTest, RoutesEveryCallOfASessionToItsOwnerWithTheDirectResult) {
+  const std::vector<int> owner = CreateSessionsThroughGateway();
+  std::vector<int> per_replica(replicas_.size(), 0);
+  for (const int r : owner) per_replica[std::max(r, 0)]++;
+  for (size_t r = 0; r < replicas_.size(); ++r) {
+    EXPECT_GT(per_replica[r], 0) << "replica " << r << " got no session";
+    std::printf("replica %zu owns %d of %d sessions\n", r, per_replica[r], kSessions);
+  }
+
+  // The reference: the same robot streamed straight into one replica.
+  const std::vector<pb::SensorMessage> messages = RobotMessages(0.0, 4.0);
+  clients::SlamClient direct(replicas_[0].channel);
+  pb::Session reference_session;
+  ASSERT_TRUE(direct.CreateSession("direct", CaseStudyOneConfig(), {}, &reference_session).ok());
+  Stream(replicas_[0].channel, "direct", messages);
+  const pb::MapResponse reference = MapAfter(&direct, "direct", messages.size());
+  ASSERT_GT(reference.landmarks_size(), 0);
+
+  // Each session through the gateway: a watcher, the stream, GetMap, then delete (which ends
+  // the watcher with its final update).
+  clients::SlamClient client(gateway_->channel());
+  for (int k = 0; k < kSessions; ++k) {
+    const std::string name = SessionName(k);
+    clients::MapWatcher watcher(gateway_->channel(), name);
+    grpc::Status watch_status;
+    std::thread watching([&] { watch_status = watcher.Run(); });
+    Stream(gateway_->channel(), name, messages);
+    const pb::MapResponse map = MapAfter(&client, name, messages.size());
+    ExpectSameMap(reference, map, name);
+    ASSERT_TRUE(client.DeleteSession(name).ok()) << name;
+    watching.join();
+    EXPECT_TRUE(watch_status.ok()) << name << ": " << watch_status.error_message();
+    EXPECT_TRUE(watcher.map().final) << name;
+    EXPECT_EQ(watcher.map().applied_messages, messages.size()) << name;
+    EXPECT_EQ(watcher.map().landmarks.size(), static_cast<size_t>(map.landmarks_size())) << name;
+  }
+}
+
+TEST_F(GatewayTest, StoppingAReplicaFailsOnlyItsOwnSessions) {
+  const std::vector<int> owner = CreateSessionsThroughGateway();
+  const std::vector<pb::SensorMessage> first = RobotMessages(0.0, 2.0);
+  for (int k = 0; k < kSessions; ++k) Stream(gateway_->channel(), SessionName(k), first);
+
+  const int stopped = owner[0];
+  replicas_[stopped].process.Stop(SIGKILL);  // As a crash or a lost node would.
+
+  clients::SlamClient client(gateway_->channel(), std::chrono::seconds(5));
+  const std::vector<pb::SensorMessage> more = RobotMessages(2.0, 3.0);
+  int failed = 0;
+  for (int k = 0; k < kSessions; ++k) {
+    const std::string name = SessionName(k);
+    pb::MapResponse map;
+    const grpc::Status status = client.GetMap(name, &map);
+    if (owner[k] == stopped) {
+      ++failed;
+      EXPECT_EQ(status.error_code(), grpc::StatusCode::UNAVAILABLE) << name;
+      EXPECT_NE(status.error_message().find("is unavailable"), std::string::npos)
+          << name << ": " << status.error_message();
+      continue;
+    }
+    // The others run on: they take more data and apply all of it.
+    ASSERT_TRUE(status.ok()) << name << ": " << status.error_message();
+    Stream(gateway_->channel(), name, more, "robot-after");
+    EXPECT_EQ(MapAfter(&client, name, first.size() + more.size()).applied_messages(),
+              first.size() + more.size())
+        << name;
+  }
+  EXPECT_GT(failed, 0);
+  EXPECT_LT(failed, kSessions);
+  std::printf("replica %d stopped: %d of %d sessions UNAVAILABLE, the rest served\n", stopped,
+              failed, kSessions);
+}
+
+TEST_F(GatewayTest, AddingAReplicaMovesFewSessions) {
+  const std::vector<int> owner = CreateSessionsThroughGateway();
+  replicas_.push_back(StartReplica(scratch_.path(), 3));
+  Gateway wider(scratch_.path() + "/gateway-4", Backends());
+  // A session that moved is now routed to the new replica, which does not hold it.
+  clients::SlamClient client(wider.channel());
+  int moved = 0;
+  for (int k = 0; k < kSessions; ++k) {
+    pb::Session session;
+    const grpc::Status status = client.GetSession(SessionName(k), &session);
+    if (status.error_code() == grpc::StatusCode::NOT_FOUND) {
+      ++moved;
+    } else {
+      EXPECT_TRUE(status.ok()) << SessionName(k) << ": " << status.error_message();
+    }
+  }
+  std::printf("a 4th replica takes %d of %d sessions\n", moved, kSessions);
+  // Consistent hashing moves about a quarter; rehashing modulo N would move three quarters.
+  EXPECT_GT(moved, 0);
+  EXPECT_LE(moved, kSessions * 6 / 10);
+}
+
+}  // namespace
+}  // namespace rsp
