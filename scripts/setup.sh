@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Installs every build and test dependency of RSP from Debian packages.
 # Idempotent: when everything is already installed it prints one line and exits.
-#   --mrpt   also MRPT's SLAM library, for bench/mrpt_compare_bench only (about 250 packages;
-#            never needed by the service, the tests or CI)
+#   --build-only  only what building the binaries needs (the container image's build stage)
+#   --containers  also what docker/check.sh needs: podman, buildah, debootstrap, iproute2
+#   --mrpt        also MRPT's SLAM library, for bench/mrpt_compare_bench only (about 250
+#                 packages; never needed by the service, the tests or CI)
 set -euo pipefail
 
 packages=(
@@ -11,16 +13,20 @@ packages=(
   libprotobuf-dev protobuf-compiler
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc
   libspdlog-dev libfmt-dev
-  libgtest-dev libgmock-dev libbenchmark-dev
-  python3-matplotlib python3-yaml
-  nginx
+  libgtest-dev libgmock-dev
 )
-if [ "${1:-}" = "--mrpt" ]; then
-  packages+=(libmrpt-slam-dev)
-elif [ -n "${1:-}" ]; then
-  echo "usage: $0 [--mrpt]" >&2
-  exit 2
-fi
+# Tests, benchmarks, plots and the gateway (nginx) tests.
+tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx)
+case "${1:-}" in
+  "") packages+=("${tools[@]}") ;;
+  --build-only) ;;
+  --containers) packages+=("${tools[@]}" podman buildah debootstrap iproute2) ;;
+  --mrpt) packages+=("${tools[@]}" libmrpt-slam-dev) ;;
+  *)
+    echo "usage: $0 [--build-only | --containers | --mrpt]" >&2
+    exit 2
+    ;;
+esac
 
 missing=()
 for package in "${packages[@]}"; do

@@ -38,3 +38,6 @@ target_compile_definitions(rsp_gateway_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_S
 add_dependencies(rsp_gateway_tests rsp-server)
 rsp_set_warnings(rsp_gateway_tests)
 gtest_discover_tests(rsp_gateway_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# The Kubernetes manifests, the compose file and the Dockerfile checked against each other.
+add_test(NAME deploy_files COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy_files_test.py)

@@ -5,7 +5,8 @@
 namespace rsp::player {
 
 void XdrWriter::U32(uint32_t value) {
-  for (int shift = 24; shift >= 0; shift -= 8) bytes_.push_back(static_cast<uint8_t>(value >> shift));
+  for (int shift = 24; shift >= 0; shift -= 8)
+    bytes_.push_back(static_cast<uint8_t>(value >> shift));
 }
 
 void XdrWriter::F32(float value) {
@@ -55,7 +56,7 @@ bool XdrReader::F32(float* value) {
 
 bool XdrReader::F64(double* value) {
   if (remaining() < 8) return false;
-  uint32_t high, low;
+  uint32_t high = 0, low = 0;
   U32(&high);
   U32(&low);
   const uint64_t bits = (uint64_t{high} << 32) | low;

@@ -1,0 +1,54 @@
+# The RSP demo as services: rsp-server, a simulated Player robot, the Player bridge streaming it
+# into a session, a watcher, and rsp-eval scoring the run (as scripts/demo.sh does on one host).
+#   docker compose -f docker/compose.yaml up --build      (or podman-compose)
+# What a user changes is here at the top: the published port, the session and robot, and the
+# config folder mounted over the image's /etc/rsp (session configs: textproto or JSON).
+x-settings:
+  server-port: &server-port "127.0.0.1:50051:50051"  # host:port published for outside clients
+  session: &session demo
+  scenario: &scenario case-study-one  # the simulated robot, and what eval scores against
+  configs: &configs ../configs:/etc/rsp:ro
+
+x-rsp: &rsp
+  image: rsp-runtime:latest
+  build: {context: .., dockerfile: docker/Dockerfile, target: runtime}
+  volumes: [*configs]
+
+services:
+  server:
+    <<: *rsp
+    command: ["--listen", "0.0.0.0:50051", "--watcher-queue", "100000"]
+    ports: [*server-port]
+
+  robot:
+    <<: *rsp
+    entrypoint: ["rsp-player-sim"]
+    command: ["--listen", "0.0.0.0:6665", "--scenario", *scenario, "--seed", "1", "--speed", "1"]
+
+  # Creates the session, watches it and scores the run once the robot's data is all applied.
+  eval:
+    <<: *rsp
+    entrypoint: ["rsp-eval"]
+    command: ["--server", "server:50051", "--session-id", *session, "--external-robot",
+              "--scenario", *scenario, "--seed", "1", "--keep-session"]
+    depends_on:
+      server: {condition: service_healthy}
+
+  bridge:
+    <<: *rsp
+    entrypoint: ["rsp-player-bridge"]
+    command: ["--server", "server:50051", "--session", *session, "--attach",
+              "--player", "robot:6665", "--player-reconnect-s", "30"]
+    restart: on-failure  # Until eval has created the session (NOT_FOUND before that).
+    depends_on:
+      server: {condition: service_healthy}
+      robot: {condition: service_started}
+      eval: {condition: service_started}
+
+  watcher:
+    <<: *rsp
+    entrypoint: ["rsp-watch"]
+    command: ["--server", "server:50051", "--session", *session, "--wait-seconds", "60",
+              "--pose-rate", "2"]
+    depends_on:
+      server: {condition: service_healthy}
