@@ -4,8 +4,11 @@
 // latency from sending a message to a watcher seeing its effect, and the server's CPU.
 //
 //   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--pose-rate 0]
-//              [--server PATH]
+//              [--phase-ms 100] [--server PATH]
 // --pose-rate: the watchers' max_pose_rate_hz (0: every step; map changes always at once).
+// --phase-ms: the robots start at phases spread evenly over this many ms. 100 (one scan period)
+//   is independent robots; 10 (one odometry period) lines up every robot's scans within 10 ms,
+//   a burst of N scans every 100 ms: the worst case.
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -97,7 +100,7 @@ struct Row {
 };
 
 Row Run(const std::string& server_path, int sessions, int watchers, double pose_rate,
-        double seconds, const Stream& stream) {
+        double phase_ms, double seconds, const Stream& stream) {
   const std::string port_file = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".port";
   std::remove(port_file.c_str());
   const pid_t server = fork();
@@ -123,12 +126,13 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
     request.mutable_initial_pose()->set_y(0.5);
     grpc::ClientContext context;
     pb::Session response;
-    if (!stub->CreateSession(&context, request, &response).ok()) std::fprintf(stderr, "create failed\n");
+    if (!stub->CreateSession(&context, request, &response).ok())
+      std::fprintf(stderr, "create failed\n");
   }
 
   // Send times per session and message; watchers turn them into latencies.
-  std::vector<std::vector<Clock::time_point>> sent(sessions,
-                                                   std::vector<Clock::time_point>(stream.messages.size()));
+  std::vector<std::vector<Clock::time_point>> sent(
+      sessions, std::vector<Clock::time_point>(stream.messages.size()));
   // Robot time of an update -> the message that caused it: a scan when the server extrapolates
   // to the scan's time, else the odometry (which then also carries the scan before it).
   std::map<double, size_t> message_at;
@@ -143,9 +147,9 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
     grpc::ClientContext context;
     std::unique_ptr<grpc::ClientAsyncReaderWriter<pb::SensorMessage, pb::StreamAck>> stream;
     pb::StreamAck ack;
-    size_t next = 0;         // Next message to send.
-    bool writing = false;    // One write in flight at a time.
-    bool done = false;       // WritesDone sent.
+    size_t next = 0;       // Next message to send.
+    bool writing = false;  // One write in flight at a time.
+    bool done = false;     // WritesDone sent.
     uint64_t sequence = 0;
     grpc::Status status;
   };
@@ -159,7 +163,16 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
     bool ended = false;
     grpc::Status status;
   };
-  enum Kind : int { kStart, kWrite, kRead, kWritesDone, kFinish, kWatchStart, kWatchRead, kWatchFinish };
+  enum Kind : int {
+    kStart,
+    kWrite,
+    kRead,
+    kWritesDone,
+    kFinish,
+    kWatchStart,
+    kWatchRead,
+    kWatchFinish
+  };
   struct Tag {
     Kind kind;
     int index;
@@ -188,9 +201,11 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
   std::vector<double> input_latency, scan_latency;
   uint64_t updates = 0, conflated = 0;
   const auto start = Clock::now() + std::chrono::milliseconds(500);
-  // Sessions start staggered over one odometry period, as independent robots would.
+  // Sessions start at phases spread over phase_ms.
   auto due = [&](int s, size_t k) {
-    return start + std::chrono::microseconds(10000 * s / std::max(1, sessions)) +
+    return start +
+           std::chrono::microseconds(
+               static_cast<int64_t>(1000.0 * phase_ms * s / std::max(1, sessions))) +
            std::chrono::duration_cast<Clock::duration>(
                std::chrono::duration<double>(stream.messages[k].time()));
   };
@@ -230,8 +245,8 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
     // Wake at the next due message (1 ms granularity is far below the 10 ms odometry period).
     void* raw = nullptr;
     bool ok = false;
-    const auto status = cq.AsyncNext(&raw, &ok, std::chrono::system_clock::now() +
-                                                    std::chrono::microseconds(500));
+    const auto status =
+        cq.AsyncNext(&raw, &ok, std::chrono::system_clock::now() + std::chrono::microseconds(500));
     if (status == grpc::CompletionQueue::SHUTDOWN) break;
     if (status == grpc::CompletionQueue::GOT_EVENT) {
       const Tag& t = *static_cast<Tag*>(raw);
@@ -383,33 +398,45 @@ int main(int argc, char** argv) {
   int watchers = 1;
   double seconds = 10.0;
   double pose_rate = 0.0;
+  double phase_ms = 100.0;
   std::string server_path = RSP_SERVER_PATH;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i], value = argv[i + 1];
-    if (flag == "--sessions") session_counts = ParseList(value);
-    else if (flag == "--watchers") watchers = std::stoi(value);
-    else if (flag == "--seconds") seconds = std::stod(value);
-    else if (flag == "--pose-rate") pose_rate = std::stod(value);
-    else if (flag == "--server") server_path = value;
+    if (flag == "--sessions")
+      session_counts = ParseList(value);
+    else if (flag == "--watchers")
+      watchers = std::stoi(value);
+    else if (flag == "--seconds")
+      seconds = std::stod(value);
+    else if (flag == "--pose-rate")
+      pose_rate = std::stod(value);
+    else if (flag == "--phase-ms")
+      phase_ms = std::stod(value);
+    else if (flag == "--server")
+      server_path = value;
   }
   signal(SIGPIPE, SIG_IGN);
   const Stream stream = MakeStream(seconds + 1.0);
-  std::printf("load_bench: %.0f s per run, 100 Hz odometry + 10 Hz 361-beam scans per session, "
-              "%d watcher(s) per session at max_pose_rate_hz %g, server %s, %u cores\n",
-              seconds, watchers, pose_rate, server_path.c_str(), std::thread::hardware_concurrency());
-  std::printf("latency: from sending a message to a watcher receiving the update it caused "
-              "(with scan_timing INTERPOLATE a scan also waits for the next odometry, 5.8 ms here)."
-              "\n\n");
+  std::printf(
+      "load_bench: %.0f s per run, 100 Hz odometry + 10 Hz 361-beam scans per session, "
+      "%d watcher(s) per session at max_pose_rate_hz %g, robots' phases over %g ms, "
+      "server %s, %u cores\n",
+      seconds, watchers, pose_rate, phase_ms, server_path.c_str(),
+      std::thread::hardware_concurrency());
+  std::printf(
+      "latency: from sending a message to a watcher receiving the update it caused "
+      "(with scan_timing INTERPOLATE a scan also waits for the next odometry, 5.8 ms here)."
+      "\n\n");
   std::printf("%8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n", "sessions",
               "watchers", "msgs/s in", "upd/s out", "in p50 ms", "in p99 ms", "scan p50",
               "scan p99", "srv cpu%", "cpu ms/ses/s", "client cpu%", "lag s", "conflated", "keeps");
   for (const int sessions : session_counts) {
-    const Row r = Run(server_path, sessions, watchers, pose_rate, seconds, stream);
-    std::printf("%8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f %8.3f %10llu %6s\n",
-                r.sessions, r.watchers, r.input_rate, r.update_rate, r.input_p50, r.input_p99,
-                r.scan_p50, r.scan_p99, r.cpu_percent, r.cpu_ms_per_session_s,
-                r.client_cpu_percent, r.max_lag_s,
-                static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
+    const Row r = Run(server_path, sessions, watchers, pose_rate, phase_ms, seconds, stream);
+    std::printf(
+        "%8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f %8.3f %10llu %6s\n",
+        r.sessions, r.watchers, r.input_rate, r.update_rate, r.input_p50, r.input_p99, r.scan_p50,
+        r.scan_p99, r.cpu_percent, r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
+        static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
     std::fflush(stdout);
   }
   return 0;

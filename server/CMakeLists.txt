@@ -22,7 +22,8 @@ if(NOT RSP_SESSION_ONLY)
     api/slam_service.cc
     rsp_server.cc
   )
-  target_link_libraries(rsp_api PUBLIC rsp_proto rsp_session spdlog::spdlog gRPC::grpc++_reflection)
+  target_link_libraries(rsp_api PUBLIC rsp_proto rsp_session spdlog::spdlog gRPC::grpc++_reflection
+    absl::synchronization)
   rsp_set_warnings(rsp_api)
 
   add_executable(rsp-server server_main.cc)

@@ -1,5 +1,6 @@
 #include "server/rsp_server.h"
 
+#include <absl/synchronization/mutex.h>
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
@@ -23,13 +24,17 @@ core::Status ServerOptions::Validate() const {
 }
 
 RspServer::RspServer(const ServerOptions& options)
-    : registry_({options.max_sessions,
-                 {options.input_queue_capacity, options.watcher_queue_capacity}}),
+    : registry_(
+          {options.max_sessions, {options.input_queue_capacity, options.watcher_queue_capacity}}),
       service_(&registry_, static_cast<size_t>(options.max_message_bytes)) {}
 
 core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspServer>* server) {
   RSP_RETURN_IF_ERROR(options.Validate());
   std::unique_ptr<RspServer> created(new RspServer(options));
+  // Debian builds abseil without NDEBUG, so every one of gRPC's internal absl::Mutex locks also
+  // updated a lock-order graph for deadlock detection: measured at 1-2% of the server's CPU
+  // under load (load_bench, 100 sessions). gRPC's own locking is not ours to debug.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;

@@ -1,5 +1,7 @@
 #include "server/session/session.h"
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <type_traits>
 
@@ -32,7 +34,10 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
       limits_(limits),
       pipeline_(std::move(pipeline)) {
   snapshot_.estimate = pipeline_->Estimate();
-  worker_ = std::thread([this] { Run(); });
+  worker_ = std::thread([this] {
+    pthread_setname_np(pthread_self(), "rsp-session");  // Not the creating gRPC thread's name.
+    Run();
+  });
 }
 
 Session::~Session() { Close(); }
