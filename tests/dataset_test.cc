@@ -3,7 +3,9 @@
 // are in the comments (measured with rsp-eval on the same slice).
 #include <gtest/gtest.h>
 
+#include <filesystem>
 #include <fstream>
+#include <sstream>
 
 #include "clients/datasets/dataset_scoring.h"
 #include "clients/datasets/mrclam.h"
@@ -218,6 +220,20 @@ TEST(DatasetReaderTest, MissingFilesAndBadRowsAreClearErrors) {
   status = clients::ReadNumericTable(path, 2, &rows);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find(":3:"), std::string::npos) << status.message();
+}
+
+TEST(DatasetCommandTest, OutDirIsMadeAndFilledWithTheRunsCsv) {
+  const std::string dir = ::testing::TempDir() + "/rsp_out_dir_test/nested";
+  std::filesystem::remove_all(::testing::TempDir() + "/rsp_out_dir_test");
+  std::ostringstream out, err;
+  const int code =
+      clients::RunDatasetEvalCommand({"--dataset", "victoria-park", "--data", kVictoriaPark,
+                                      "--max-scans", "50", "--quiet", "--out-dir", dir},
+                                     out, err);
+  ASSERT_EQ(code, 0) << err.str();
+  EXPECT_TRUE(std::filesystem::exists(dir + "/victoria-park_trajectory.csv"));
+  EXPECT_TRUE(std::filesystem::exists(dir + "/victoria-park_errors.csv"));
+  std::filesystem::remove_all(::testing::TempDir() + "/rsp_out_dir_test");
 }
 
 TEST(LinkSpecTest, ParsesAWirelessLinkAndRejectsNonsense) {

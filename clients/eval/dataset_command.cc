@@ -4,6 +4,7 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <mutex>
@@ -285,6 +286,14 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   if (!flags.has("--data")) {
     err << "rsp-eval: --dataset needs --data FOLDER\n";
     return 2;
+  }
+  if (flags.has("--out-dir")) {  // Made before the run, so that a long run cannot fail at its end.
+    std::error_code error;
+    std::filesystem::create_directories(flags.get("--out-dir"), error);
+    if (error) {
+      err << "rsp-eval: cannot make " << flags.get("--out-dir") << ": " << error.message() << "\n";
+      return 1;
+    }
   }
 
   // The session config: a file, or the built-in copy of the shipped one.
