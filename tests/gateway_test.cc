@@ -240,6 +240,15 @@ TEST_F(GatewayTest, StoppingAReplicaFailsOnlyItsOwnSessions) {
   const std::vector<pb::SensorMessage> first = RobotMessages(0.0, 2.0);
   for (int k = 0; k < kSessions; ++k) Stream(gateway_->channel(), SessionName(k), first);
 
+  // A watcher on every session, through the gateway, open across the crash.
+  std::vector<std::unique_ptr<clients::MapWatcher>> watchers;
+  std::vector<grpc::Status> watch_status(kSessions);
+  std::vector<std::thread> watching;
+  for (int k = 0; k < kSessions; ++k) {
+    watchers.push_back(std::make_unique<clients::MapWatcher>(gateway_->channel(), SessionName(k)));
+    watching.emplace_back([&, k] { watch_status[k] = watchers[k]->Run(); });
+  }
+
   const int stopped = owner[0];
   replicas_[stopped].process.Stop(SIGKILL);  // As a crash or a lost node would.
 
@@ -264,10 +273,32 @@ TEST_F(GatewayTest, StoppingAReplicaFailsOnlyItsOwnSessions) {
               first.size() + more.size())
         << name;
   }
+  // The survivors' watchers saw all of it and end normally when their session does; the lost
+  // sessions' watchers ended with an error, not a final map.
+  for (int k = 0; k < kSessions; ++k) {
+    if (owner[k] != stopped) {
+      EXPECT_TRUE(client.DeleteSession(SessionName(k)).ok());
+    }
+  }
+  for (auto& thread : watching) thread.join();
+  for (int k = 0; k < kSessions; ++k) {
+    const std::string name = SessionName(k);
+    if (owner[k] == stopped) {
+      EXPECT_FALSE(watch_status[k].ok()) << name;
+      EXPECT_FALSE(watchers[k]->map().final) << name;
+      continue;
+    }
+    EXPECT_TRUE(watch_status[k].ok()) << name << ": " << watch_status[k].error_message();
+    EXPECT_TRUE(watchers[k]->map().final) << name;
+    EXPECT_EQ(watchers[k]->map().applied_messages, first.size() + more.size()) << name;
+  }
   EXPECT_GT(failed, 0);
   EXPECT_LT(failed, kSessions);
-  std::printf("replica %d stopped: %d of %d sessions UNAVAILABLE, the rest served\n", stopped,
-              failed, kSessions);
+  std::printf(
+      "replica %d stopped: %d of %d sessions UNAVAILABLE (their watchers ended with "
+      "code %d, '%s'), the rest served\n",
+      stopped, failed, kSessions, watch_status[0].error_code(),
+      watch_status[0].error_message().c_str());  // owner[0] == stopped.
 }
 
 TEST_F(GatewayTest, AddingAReplicaMovesFewSessions) {
