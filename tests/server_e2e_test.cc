@@ -633,6 +633,7 @@ TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
   EXPECT_EQ(options.motion.type, core::MotionModelType::kAckermann);
   EXPECT_DOUBLE_EQ(options.laser.robot_T_sensor.x, 3.78);
   EXPECT_EQ(options.laser.beam_count, 361);
+  EXPECT_EQ(options.association.mode, core::AssociationMode::kJointCompatibility);
 }
 
 TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
@@ -671,6 +672,20 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
           .ok());
   status = api::FromProto(config, &options);
   EXPECT_NE(status.message().find("pose_particles"), std::string::npos) << status.message();
+  ASSERT_TRUE(api::ParseConfigText("association { mode: ASSOCIATION_JOINT_COMPATIBILITY "
+                                   "joint_max_nodes: 0 }",
+                                   &config)
+                  .ok());
+  status = api::FromProto(config, &options);
+  EXPECT_NE(status.message().find("association.joint_max_nodes"), std::string::npos)
+      << status.message();
+  core::PipelineOptions joint = original;
+  joint.association.mode = core::AssociationMode::kJointCompatibility;
+  joint.association.joint_max_nodes = 777;
+  api::ToProto(joint, &config);
+  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  EXPECT_EQ(options.association.mode, core::AssociationMode::kJointCompatibility);
+  EXPECT_EQ(options.association.joint_max_nodes, 777);
 }
 
 }  // namespace

@@ -445,10 +445,7 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   std::vector<ReportRow> rows = {
       {"dataset", name, false},
       {"algorithm", core::AlgorithmName(options.algorithm), false},
-      {"association",
-       options.association.mode == core::AssociationMode::kKnownId ? "known-id"
-                                                                   : "nearest-neighbour",
-       false},
+      {"association", core::AssociationModeName(options.association.mode), false},
       {"server", flags.has("--server") ? address : "in-process", false}};
   if (results.size() == 1) {
     AddRunRows(results[0], "", &rows);

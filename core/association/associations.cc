@@ -2,7 +2,9 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <cmath>
 #include <limits>
+#include <string>
 #include <unordered_set>
 
 #include "core/common/angle.h"
@@ -17,6 +19,10 @@ Status AssociationOptions::Validate() const {
         "association.new_landmark_chi2 must be >= association.gate_chi2");
   }
   RSP_RETURN_IF_ERROR(CheckPositive(search_radius_m, "association.search_radius_m"));
+  if (joint_max_nodes < 1) {
+    return Status::InvalidArgument("association.joint_max_nodes must be >= 1, got " +
+                                   std::to_string(joint_max_nodes));
+  }
   return Status::Ok();
 }
 
@@ -86,9 +92,202 @@ Association KnownIdAssociation::Associate(const std::vector<RangeBearing>& obser
   return result;
 }
 
+JointPrediction LandmarkMapView::PredictJointObservation(
+    const std::vector<int64_t>& landmark_ids) const {
+  const int n = static_cast<int>(landmark_ids.size());
+  JointPrediction joint{Eigen::VectorXd(2 * n), Eigen::MatrixXd::Zero(2 * n, 2 * n)};
+  for (int k = 0; k < n; ++k) {
+    const LandmarkPrediction prediction = PredictObservation(landmark_ids[k]);
+    joint.z_hat.segment<2>(2 * k) = prediction.z_hat;
+    joint.covariance.block<2, 2>(2 * k, 2 * k) = prediction.covariance;
+  }
+  return joint;
+}
+
+namespace {
+
+// Branch and bound over the observations in order: each takes one of its candidate landmarks
+// (if the pairing stays jointly compatible) or none.
+class JointSearch {
+ public:
+  JointSearch(const std::vector<RangeBearing>& observations,
+              const std::vector<std::vector<int>>& candidates, const JointPrediction& joint,
+              const JointCompatibilityAssociation& association, int max_nodes)
+      : observations_(observations),
+        candidates_(candidates),
+        joint_(joint),
+        association_(association),
+        max_nodes_(max_nodes),
+        current_(observations.size(), -1),
+        best_(current_),
+        taken_(joint.z_hat.size() / 2, false),
+        pairable_after_(observations.size() + 1, 0) {
+    for (size_t i = observations.size(); i-- > 0;) {
+      pairable_after_[i] = pairable_after_[i + 1] + (candidates[i].empty() ? 0 : 1);
+    }
+  }
+
+  // The best pairing: for each observation, the index of its landmark in the joint prediction,
+  // or -1.
+  std::vector<int> Run() {
+    Visit(0, 0, 0.0);
+    return best_;
+  }
+
+ private:
+  void Visit(size_t i, int pairs, double nis) {
+    if (++nodes_ > max_nodes_) return;
+    if (i == observations_.size()) {
+      if (pairs > best_pairs_ || (pairs == best_pairs_ && nis < best_nis_)) {
+        best_ = current_;
+        best_pairs_ = pairs;
+        best_nis_ = nis;
+      }
+      return;
+    }
+    if (pairs + pairable_after_[i] < best_pairs_) return;  // Cannot catch up with the best.
+    for (const int landmark : candidates_[i]) {
+      if (taken_[landmark]) continue;
+      current_[i] = landmark;
+      const double joint_nis = JointNis();
+      if (joint_nis < association_.JointGate(pairs + 1)) {
+        taken_[landmark] = true;
+        Visit(i + 1, pairs + 1, joint_nis);
+        taken_[landmark] = false;
+      }
+      current_[i] = -1;
+    }
+    // Leaving this observation out can still tie the best (with a smaller NIS) or beat it.
+    if (pairs + pairable_after_[i + 1] >= best_pairs_) Visit(i + 1, pairs, nis);
+  }
+
+  // The normalised innovation squared of every pair in current_, jointly.
+  double JointNis() const {
+    std::vector<std::pair<size_t, int>> pairs;
+    for (size_t i = 0; i < current_.size(); ++i) {
+      if (current_[i] >= 0) pairs.emplace_back(i, current_[i]);
+    }
+    const int k = static_cast<int>(pairs.size());
+    Eigen::VectorXd innovation(2 * k);
+    Eigen::MatrixXd S(2 * k, 2 * k);
+    for (int a = 0; a < k; ++a) {
+      const RangeBearing& z = observations_[pairs[a].first];
+      const int la = pairs[a].second;
+      innovation(2 * a) = z.range - joint_.z_hat(2 * la);
+      innovation(2 * a + 1) = WrapAngle(z.bearing - joint_.z_hat(2 * la + 1));
+      for (int b = 0; b < k; ++b) {
+        S.block<2, 2>(2 * a, 2 * b) = joint_.covariance.block<2, 2>(2 * la, 2 * pairs[b].second);
+      }
+      S.block<2, 2>(2 * a, 2 * a) += z.covariance;
+    }
+    return innovation.dot(S.ldlt().solve(innovation));
+  }
+
+  const std::vector<RangeBearing>& observations_;
+  const std::vector<std::vector<int>>& candidates_;
+  const JointPrediction& joint_;
+  const JointCompatibilityAssociation& association_;
+  const int max_nodes_;
+  std::vector<int> current_, best_;
+  std::vector<bool> taken_;
+  std::vector<int> pairable_after_;  // Observations from i on with any candidate.
+  int best_pairs_ = 0;
+  double best_nis_ = std::numeric_limits<double>::infinity();
+  int nodes_ = 0;
+};
+
+// The standard normal quantile of p, by bisection on erfc (p in (0, 1)).
+double NormalQuantile(double p) {
+  double lo = -10.0, hi = 10.0;
+  for (int k = 0; k < 100; ++k) {
+    const double mid = 0.5 * (lo + hi);
+    (0.5 * std::erfc(-mid / std::sqrt(2.0)) < p ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+}  // namespace
+
+JointCompatibilityAssociation::JointCompatibilityAssociation(const AssociationOptions& options)
+    : options_(options),
+      // A chi-square with 2 dof has P(X < g) = 1 - exp(-g / 2).
+      gate_quantile_z_(NormalQuantile(1.0 - std::exp(-0.5 * options.gate_chi2))) {}
+
+double JointCompatibilityAssociation::JointGate(int pairs) const {
+  if (pairs <= 1) return options_.gate_chi2;
+  // Wilson-Hilferty: chi2(dof) ~ dof (1 - 2/(9 dof) + z sqrt(2/(9 dof)))^3, within 1 % here.
+  const double dof = 2.0 * pairs, c = 2.0 / (9.0 * dof);
+  return dof * std::pow(1.0 - c + gate_quantile_z_ * std::sqrt(c), 3);
+}
+
+Association JointCompatibilityAssociation::Associate(const std::vector<RangeBearing>& observations,
+                                                     const LandmarkMapView& map) const {
+  const std::vector<int64_t> near = map.LandmarksNearSensor(options_.search_radius_m);
+  std::vector<LandmarkPrediction> predictions;
+  for (const int64_t id : near) predictions.push_back(map.PredictObservation(id));
+
+  // Individual compatibility; only landmarks some observation may pair with enter the search.
+  std::vector<std::vector<std::pair<double, size_t>>> compatible(observations.size());
+  std::vector<double> nearest(observations.size(), std::numeric_limits<double>::infinity());
+  std::vector<int> joint_index(near.size(), -1);
+  std::vector<int64_t> joint_ids;
+  for (size_t i = 0; i < observations.size(); ++i) {
+    for (size_t j = 0; j < predictions.size(); ++j) {
+      const double d2 = MahalanobisDistance2(observations[i], predictions[j]);
+      nearest[i] = std::min(nearest[i], d2);
+      if (d2 >= options_.gate_chi2) continue;
+      compatible[i].emplace_back(d2, j);
+      if (joint_index[j] < 0) {
+        joint_index[j] = static_cast<int>(joint_ids.size());
+        joint_ids.push_back(near[j]);
+      }
+    }
+  }
+  std::vector<std::vector<int>> candidates(observations.size());
+  for (size_t i = 0; i < observations.size(); ++i) {
+    std::sort(compatible[i].begin(), compatible[i].end());  // Best first: good bounds early.
+    for (const auto& [d2, j] : compatible[i]) candidates[i].push_back(joint_index[j]);
+  }
+
+  const JointPrediction joint = map.PredictJointObservation(joint_ids);
+  const std::vector<int> pairing =
+      JointSearch(observations, candidates, joint, *this, options_.joint_max_nodes).Run();
+
+  Association result;
+  for (size_t i = 0; i < observations.size(); ++i) {
+    if (pairing[i] >= 0) {
+      double d2 = 0.0;
+      for (const auto& [distance2, j] : compatible[i]) {
+        if (joint_index[j] == pairing[i]) d2 = distance2;
+      }
+      result.matches.push_back({static_cast<int>(i), joint_ids[pairing[i]], d2});
+    } else if (nearest[i] > options_.new_landmark_chi2) {
+      result.unmatched.push_back(static_cast<int>(i));
+    }
+  }
+  return result;
+}
+
+const char* AssociationModeName(AssociationMode mode) {
+  switch (mode) {
+    case AssociationMode::kNearestNeighbour:
+      return "nearest-neighbour";
+    case AssociationMode::kKnownId:
+      return "known-id";
+    case AssociationMode::kJointCompatibility:
+      return "joint-compatibility";
+  }
+  return "unknown";
+}
+
 std::unique_ptr<DataAssociation> MakeDataAssociation(const AssociationOptions& options) {
-  if (options.mode == AssociationMode::kKnownId) {
-    return std::make_unique<KnownIdAssociation>(options.gate_chi2);
+  switch (options.mode) {
+    case AssociationMode::kKnownId:
+      return std::make_unique<KnownIdAssociation>(options.gate_chi2);
+    case AssociationMode::kJointCompatibility:
+      return std::make_unique<JointCompatibilityAssociation>(options);
+    case AssociationMode::kNearestNeighbour:
+      break;
   }
   return std::make_unique<NearestNeighbourAssociation>(options);
 }

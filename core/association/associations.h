@@ -38,6 +38,26 @@ class KnownIdAssociation : public DataAssociation {
   double gate_chi2_;
 };
 
+// Joint compatibility branch and bound (Neira & Tardos, IEEE T-RA 17(6), 2001). Among the
+// pairings of observations with individually compatible landmarks (gate_chi2), the one with
+// the most pairs whose joint innovation passes a chi-square test at 2k dof, at the confidence
+// of gate_chi2 (ties: the smaller joint NIS). The joint test sees the robot pose error that all
+// pairs share, which nearest neighbour cannot: a pose offset that makes each observation look
+// closest to the wrong landmark is rejected as a whole. New landmarks as nearest neighbour.
+class JointCompatibilityAssociation : public DataAssociation {
+ public:
+  explicit JointCompatibilityAssociation(const AssociationOptions& options);
+  Association Associate(const std::vector<RangeBearing>& observations,
+                        const LandmarkMapView& map) const override;
+
+  // The joint gate for k pairs (2k dof); k = 1 gives gate_chi2.
+  double JointGate(int pairs) const;
+
+ private:
+  AssociationOptions options_;
+  double gate_quantile_z_;  // The standard normal quantile of gate_chi2's confidence.
+};
+
 std::unique_ptr<DataAssociation> MakeDataAssociation(const AssociationOptions& options);
 
 }  // namespace rsp::core

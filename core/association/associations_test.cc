@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <map>
+#include <set>
 
 #include "core/common/angle.h"
 
@@ -32,9 +33,30 @@ class FakeMap : public LandmarkMapView {
     if (it == known_.end()) return std::nullopt;
     return it->second;
   }
-  LandmarkPrediction PredictObservation(int64_t id) const override { return predictions_.at(id); }
+  LandmarkPrediction PredictObservation(int64_t id) const override {
+    LandmarkPrediction prediction = predictions_.at(id);
+    prediction.covariance(1, 1) += shared_heading_variance_;
+    return prediction;
+  }
+  // A robot heading variance in every predicted bearing. Shared (the truth: one heading), the
+  // bearings move together; not shared, the joint prediction is the default block diagonal.
+  void set_heading_variance(double variance, bool shared = true) {
+    shared_heading_variance_ = variance;
+    shared_ = shared;
+  }
+  JointPrediction PredictJointObservation(const std::vector<int64_t>& ids) const override {
+    JointPrediction joint = LandmarkMapView::PredictJointObservation(ids);
+    for (size_t a = 0; a < ids.size(); ++a) {
+      for (size_t b = 0; b < ids.size(); ++b) {
+        if (a != b && shared_) joint.covariance(2 * a + 1, 2 * b + 1) += shared_heading_variance_;
+      }
+    }
+    return joint;
+  }
 
  private:
+  double shared_heading_variance_ = 0.0;
+  bool shared_ = true;
   std::map<int64_t, LandmarkPrediction> predictions_;
   std::map<int64_t, int64_t> known_;
 };
@@ -127,6 +149,98 @@ TEST(AssociationOptionsTest, ValidateNamesTheBadField) {
   AssociationOptions options;
   options.new_landmark_chi2 = 1.0;
   EXPECT_NE(options.Validate().message().find("association.new_landmark_chi2"), std::string::npos);
+}
+
+// Two trees 0.2 rad apart seen after an unmodelled 0.2 rad turn: each observation lands at the
+// other tree's predicted bearing. Individually the nearest tree is the wrong one; jointly, one
+// shared heading error explains both observations with their own trees.
+class RotatedRobotTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    map_.Add(1, 10.0, 0.1);
+    map_.Add(2, 10.0, -0.1);
+    map_.set_heading_variance(0.01);  // Heading sigma 0.1 rad, shared by both.
+  }
+  std::vector<RangeBearing> Seen() const {
+    return {Observation(10.0, 0.1 - 0.2), Observation(10.0, -0.1 - 0.2)};
+  }
+  AssociationOptions Options() const {
+    AssociationOptions options;
+    options.search_radius_m = 20.0;
+    return options;
+  }
+  FakeMap map_;
+};
+
+std::map<int, int64_t> LandmarkOf(const Association& result) {
+  std::map<int, int64_t> landmark_of;
+  for (const auto& match : result.matches) landmark_of[match.observation] = match.landmark_id;
+  return landmark_of;
+}
+
+TEST_F(RotatedRobotTest, JointCompatibilityPairsEachObservationWithItsOwnLandmark) {
+  const JointCompatibilityAssociation association(Options());
+  const Association result = association.Associate(Seen(), map_);
+  EXPECT_EQ(LandmarkOf(result), (std::map<int, int64_t>{{0, 1}, {1, 2}}));
+  EXPECT_TRUE(result.unmatched.empty());
+}
+
+TEST_F(RotatedRobotTest, NearestNeighbourTakesTheWrongLandmark) {
+  const NearestNeighbourAssociation association(Options());
+  const Association result = association.Associate(Seen(), map_);
+  // Observation 0 sits on landmark 2's prediction and takes it; observation 1 is left over.
+  EXPECT_EQ(LandmarkOf(result), (std::map<int, int64_t>{{0, 2}}));
+}
+
+TEST_F(RotatedRobotTest, ObservationsThatNoSingleTurnExplainsAreNotBothPaired) {
+  // Each is 0.15 rad off its own landmark, in opposite directions: individually compatible,
+  // jointly not (the shared heading moves both bearings the same way). Without the
+  // correlation the two pairs would pass: 2.2 + 2.2 is far below the gate.
+  const std::vector<RangeBearing> seen = {Observation(10.0, 0.1 + 0.15),
+                                          Observation(10.0, -0.1 - 0.15)};
+  const JointCompatibilityAssociation association(Options());
+  EXPECT_EQ(association.Associate(seen, map_).matches.size(), 1u);
+  map_.set_heading_variance(0.01, /*shared=*/false);
+  EXPECT_EQ(association.Associate(seen, map_).matches.size(), 2u);
+}
+
+TEST(JointCompatibilityTest, JointGateFollowsTheChiSquareQuantiles) {
+  AssociationOptions options;
+  options.gate_chi2 = 9.21;  // 99 % at 2 dof.
+  const JointCompatibilityAssociation association(options);
+  EXPECT_DOUBLE_EQ(association.JointGate(1), 9.21);
+  // Tabulated 99 % quantiles at 4, 6 and 10 dof.
+  EXPECT_NEAR(association.JointGate(2), 13.277, 0.01 * 13.277);
+  EXPECT_NEAR(association.JointGate(3), 16.812, 0.01 * 16.812);
+  EXPECT_NEAR(association.JointGate(5), 23.209, 0.01 * 23.209);
+}
+
+TEST(JointCompatibilityTest, FarObservationsStartLandmarksAndAnEmptyMapStartsAll) {
+  FakeMap map;
+  map.Add(1, 1.0, 0.0);
+  AssociationOptions options;
+  const JointCompatibilityAssociation association(options);
+  const Association result =
+      association.Associate({Observation(1.0, 0.001), Observation(1.5, 1.0)}, map);
+  EXPECT_EQ(LandmarkOf(result), (std::map<int, int64_t>{{0, 1}}));
+  EXPECT_EQ(result.unmatched, std::vector<int>{1});
+  const Association empty = association.Associate({Observation(1.0, 0.0)}, FakeMap());
+  EXPECT_TRUE(empty.matches.empty());
+  EXPECT_EQ(empty.unmatched, std::vector<int>{0});
+}
+
+TEST(JointCompatibilityTest, ABudgetOfOneNodeStillGivesAConsistentAnswer) {
+  FakeMap map;
+  for (int k = 0; k < 6; ++k) map.Add(k, 1.0, 0.1 * k);
+  AssociationOptions options;
+  options.joint_max_nodes = 1;
+  const JointCompatibilityAssociation association(options);
+  std::vector<RangeBearing> seen;
+  for (int k = 0; k < 6; ++k) seen.push_back(Observation(1.0, 0.1 * k));
+  const Association result = association.Associate(seen, map);
+  EXPECT_LE(result.matches.size(), 6u);  // Whatever it found, never a landmark twice.
+  std::set<int64_t> used;
+  for (const auto& match : result.matches) EXPECT_TRUE(used.insert(match.landmark_id).second);
 }
 
 }  // namespace

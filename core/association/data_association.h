@@ -19,6 +19,14 @@ struct LandmarkPrediction {
   Eigen::Matrix2d covariance = Eigen::Matrix2d::Zero();
 };
 
+// Several landmarks' predicted measurements at once, for joint compatibility: z_hat stacked as
+// (range, bearing) pairs in the order asked, and their joint covariance H P H^T (2n x 2n), whose
+// off-diagonal blocks carry the correlation through the shared robot pose.
+struct JointPrediction {
+  Eigen::VectorXd z_hat;
+  Eigen::MatrixXd covariance;
+};
+
 // What the association may ask of the current map estimate (implemented by each filter).
 class LandmarkMapView {
  public:
@@ -29,10 +37,13 @@ class LandmarkMapView {
   virtual std::optional<int64_t> FindByKnownId(int64_t known_id) const = 0;
   // Prediction of one mapped landmark's measurement from the current state.
   virtual LandmarkPrediction PredictObservation(int64_t landmark_id) const = 0;
+  // Predictions of several landmarks with their cross-covariances. This default knows no
+  // correlations (block diagonal): filters that keep them (EKF) override it.
+  virtual JointPrediction PredictJointObservation(const std::vector<int64_t>& landmark_ids) const;
 };
 
 struct Match {
-  int observation = 0;     // Index into the scan's observations.
+  int observation = 0;  // Index into the scan's observations.
   int64_t landmark_id = 0;
   double distance2 = 0.0;  // Squared Mahalanobis distance of the innovation.
 };
@@ -51,13 +62,19 @@ class DataAssociation {
                                 const LandmarkMapView& map) const = 0;
 };
 
-enum class AssociationMode { kNearestNeighbour, kKnownId };
+enum class AssociationMode { kNearestNeighbour, kKnownId, kJointCompatibility };
+
+// "nearest-neighbour", "known-id", "joint-compatibility".
+const char* AssociationModeName(AssociationMode mode);
 
 struct AssociationOptions {
   AssociationMode mode = AssociationMode::kNearestNeighbour;
   double gate_chi2 = 9.21;          // Match gate: chi-square, 2 dof, 99 %.
   double new_landmark_chi2 = 40.0;  // New landmark only when every landmark is farther than this.
   double search_radius_m = 2.0;     // Landmarks farther than this from the sensor are not tried.
+  // Joint compatibility: branch-and-bound nodes one scan may visit; past it, the best pairing
+  // found so far is used.
+  int joint_max_nodes = 20000;
 
   Status Validate() const;
 };

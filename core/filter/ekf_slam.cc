@@ -186,6 +186,36 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
   return prediction;
 }
 
+JointPrediction EkfSlam::PredictJointObservation(const std::vector<int64_t>& landmark_ids) const {
+  // Only the robot's and these landmarks' rows of P matter: H is zero elsewhere.
+  const int n = static_cast<int>(landmark_ids.size());
+  std::vector<int> rows = {0, 1, 2};
+  for (const int64_t id : landmark_ids) {
+    rows.push_back(StateIndex(id));
+    rows.push_back(StateIndex(id) + 1);
+  }
+  const int m = static_cast<int>(rows.size());
+  Eigen::MatrixXd P_sub(m, m);  // P_ holds its lower triangle.
+  for (int r = 0; r < m; ++r) {
+    for (int c = 0; c < m; ++c) {
+      P_sub(r, c) = rows[r] >= rows[c] ? P_(rows[r], rows[c]) : P_(rows[c], rows[r]);
+    }
+  }
+  JointPrediction prediction;
+  prediction.z_hat.resize(2 * n);
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2 * n, m);
+  for (int k = 0; k < n; ++k) {
+    Eigen::Matrix<double, 2, 3> H_r;
+    Eigen::Matrix2d H_l;
+    prediction.z_hat.segment<2>(2 * k) =
+        sensor_.Predict(robot(), x_.segment<2>(StateIndex(landmark_ids[k])), &H_r, &H_l);
+    H.block<2, 3>(2 * k, 0) = H_r;
+    H.block<2, 2>(2 * k, 3 + 2 * k) = H_l;
+  }
+  prediction.covariance = H * P_sub * H.transpose();
+  return prediction;
+}
+
 size_t EkfSlam::memory_bytes() const {
   // The covariance's capacity dominates: (3 + 2N)^2 doubles, up to 2.25x that after growing.
   return sizeof(double) * (static_cast<size_t>(x_.size()) + static_cast<size_t>(P_.size())) +

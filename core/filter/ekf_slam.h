@@ -31,6 +31,7 @@ class EkfSlam : public SlamFilter {
   std::vector<int64_t> LandmarksNearSensor(double radius) const override;
   std::optional<int64_t> FindByKnownId(int64_t known_id) const override;
   LandmarkPrediction PredictObservation(int64_t landmark_id) const override;
+  JointPrediction PredictJointObservation(const std::vector<int64_t>& landmark_ids) const override;
 
   PoseEstimate pose() const override;
   std::vector<LandmarkEstimate> landmarks() const override;

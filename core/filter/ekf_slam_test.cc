@@ -146,6 +146,24 @@ TEST_F(EkfSlamTest, RemovingALandmarkKeepsTheOthersExactly) {
             sensor_.Predict(ekf_.pose().pose, ekf_.landmarks()[1].position, nullptr, nullptr));
 }
 
+TEST_F(EkfSlamTest, JointPredictionHasEachLandmarksOwnBlockAndTheirCorrelation) {
+  const int64_t a = AddLandmarkAt({1.0, 0.3});
+  const int64_t b = AddLandmarkAt({0.8, -0.4});
+  ekf_.Predict({0.1, 0.05}, 0.1);  // Robot uncertainty, which both predictions share.
+  const JointPrediction joint = ekf_.PredictJointObservation({b, a});
+  ASSERT_EQ(joint.covariance.rows(), 4);
+  const LandmarkPrediction pb = ekf_.PredictObservation(b), pa = ekf_.PredictObservation(a);
+  EXPECT_LT((joint.z_hat.head<2>() - pb.z_hat).norm(), 1e-12);
+  EXPECT_LT((joint.z_hat.tail<2>() - pa.z_hat).norm(), 1e-12);
+  const Eigen::Matrix2d own_b = joint.covariance.topLeftCorner(2, 2);
+  const Eigen::Matrix2d own_a = joint.covariance.bottomRightCorner(2, 2);
+  const Eigen::Matrix2d cross = joint.covariance.topRightCorner(2, 2);
+  EXPECT_LT((own_b - pb.covariance).norm(), 1e-12);
+  EXPECT_LT((own_a - pa.covariance).norm(), 1e-12);
+  EXPECT_GT(cross.norm(), 1e-6);
+  EXPECT_LT((joint.covariance - joint.covariance.transpose()).norm(), 1e-12);
+}
+
 TEST_F(EkfSlamTest, GrowingPastCapacityKeepsTheState) {
   std::vector<Eigen::Vector2d> truth;
   for (int k = 0; k < 100; ++k) truth.emplace_back(0.5 + 0.01 * k, 0.2 - 0.003 * k);

@@ -147,6 +147,9 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
     case pb::ASSOCIATION_KNOWN_ID:
       o.association.mode = core::AssociationMode::kKnownId;
       break;
+    case pb::ASSOCIATION_JOINT_COMPATIBILITY:
+      o.association.mode = core::AssociationMode::kJointCompatibility;
+      break;
     default:
       return core::Status::InvalidArgument("config.association.mode " +
                                            std::to_string(association.mode()) + " is unknown");
@@ -157,6 +160,8 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
            &o.association.new_landmark_chi2);
   Override(association, &A::has_search_radius_m, &A::search_radius_m,
            &o.association.search_radius_m);
+  Override(association, &A::has_joint_max_nodes, &A::joint_max_nodes,
+           &o.association.joint_max_nodes);
 
   const auto& maintenance = config.maintenance();
   using T = pb::MaintenanceConfig;
@@ -276,9 +281,18 @@ void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
   noise->set_position_var_per_s(o.motion.noise.position_var_per_s);
   noise->set_heading_var_per_s(o.motion.noise.heading_var_per_s);
   auto* association = config->mutable_association();
-  association->set_mode(o.association.mode == core::AssociationMode::kKnownId
-                            ? pb::ASSOCIATION_KNOWN_ID
-                            : pb::ASSOCIATION_NEAREST_NEIGHBOUR);
+  switch (o.association.mode) {
+    case core::AssociationMode::kNearestNeighbour:
+      association->set_mode(pb::ASSOCIATION_NEAREST_NEIGHBOUR);
+      break;
+    case core::AssociationMode::kKnownId:
+      association->set_mode(pb::ASSOCIATION_KNOWN_ID);
+      break;
+    case core::AssociationMode::kJointCompatibility:
+      association->set_mode(pb::ASSOCIATION_JOINT_COMPATIBILITY);
+      break;
+  }
+  association->set_joint_max_nodes(o.association.joint_max_nodes);
   association->set_gate_chi2(o.association.gate_chi2);
   association->set_new_landmark_chi2(o.association.new_landmark_chi2);
   association->set_search_radius_m(o.association.search_radius_m);
