@@ -236,6 +236,22 @@ TEST(DatasetCommandTest, OutDirIsMadeAndFilledWithTheRunsCsv) {
   std::filesystem::remove_all(::testing::TempDir() + "/rsp_out_dir_test");
 }
 
+TEST(DatasetCommandTest, MrclamAssociationModesAreChosenByName) {
+  std::ostringstream out, err;
+  ASSERT_EQ(clients::RunDatasetEvalCommand({"--dataset", "mrclam", "--data", kMrclam, "--robot",
+                                            "2", "--association", "joint", "--max-time", "60"},
+                                           out, err),
+            0)
+      << err.str();
+  EXPECT_NE(out.str().find("joint-compatibility"), std::string::npos) << out.str();
+  std::ostringstream bad_out, bad_err;
+  EXPECT_EQ(
+      clients::RunDatasetEvalCommand(
+          {"--dataset", "mrclam", "--data", kMrclam, "--association", "fuzzy"}, bad_out, bad_err),
+      2);
+  EXPECT_NE(bad_err.str().find("known, unknown or joint"), std::string::npos) << bad_err.str();
+}
+
 TEST(LinkSpecTest, ParsesAWirelessLinkAndRejectsNonsense) {
   clients::LinkOptions options;
   ASSERT_TRUE(

@@ -38,7 +38,8 @@ Streams a recorded dataset through rsp-server (an in-process one on a loopback p
   --config FILE          session config (text or .json; default: the built-in copy of
                          configs/victoria_park.textproto or configs/mrclam.textproto)
   --robot N|all          mrclam: which robot (default all: five concurrent sessions)
-  --association MODE     mrclam: known (barcodes, default) or unknown (nearest neighbour)
+  --association MODE     mrclam: known (barcodes, default), unknown (nearest neighbour) or
+                         joint (unknown, joint compatibility)
   --max-scans N          victoria-park: only the first N scans (and their odometry)
   --max-time S           mrclam: only the first S seconds
   --particles N          mpf / fastslam2: pose particles
@@ -324,12 +325,14 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     config.set_seed(static_cast<uint64_t>(*ParseNumber(flags.get("--filter-seed"))));
   }
   const std::string association = flags.get("--association", "known");
-  if (association != "known" && association != "unknown") {
-    err << "rsp-eval: --association is known or unknown, got '" << association << "'\n";
+  if (association != "known" && association != "unknown" && association != "joint") {
+    err << "rsp-eval: --association is known, unknown or joint, got '" << association << "'\n";
     return 2;
   }
-  if (mrclam && association == "unknown") {
-    config.mutable_association()->set_mode(pb::ASSOCIATION_NEAREST_NEIGHBOUR);
+  if (mrclam && association != "known") {
+    config.mutable_association()->set_mode(association == "joint"
+                                               ? pb::ASSOCIATION_JOINT_COMPATIBILITY
+                                               : pb::ASSOCIATION_NEAREST_NEIGHBOUR);
   }
   core::PipelineOptions options;
   status = api::FromProto(config, &options);
