@@ -116,7 +116,7 @@ class ComposeFileTest(unittest.TestCase):
         for name, service in self.services.items():
             for arg in service.get("command", []):
                 match = re.fullmatch(r"([a-z-]+):(\d+)", str(arg))
-                if match and not arg.startswith("0.0.0.0"):
+                if match:
                     self.assertIn(match.group(1), self.services, f"{name}: {arg}")
 
     def test_waiting_on_a_healthy_server_uses_the_images_healthcheck(self):

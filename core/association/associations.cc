@@ -26,9 +26,17 @@ Status AssociationOptions::Validate() const {
   return Status::Ok();
 }
 
+namespace {
+
+// z - z_hat over (range, bearing), the bearing wrapped to (-pi, pi].
+Eigen::Vector2d Innovation(const RangeBearing& observation, const Eigen::Vector2d& z_hat) {
+  return {observation.range - z_hat.x(), WrapAngle(observation.bearing - z_hat.y())};
+}
+
+}  // namespace
+
 double MahalanobisDistance2(const RangeBearing& observation, const LandmarkPrediction& prediction) {
-  const Eigen::Vector2d innovation(observation.range - prediction.z_hat.x(),
-                                   WrapAngle(observation.bearing - prediction.z_hat.y()));
+  const Eigen::Vector2d innovation = Innovation(observation, prediction.z_hat);
   const Eigen::Matrix2d S = prediction.covariance + observation.covariance;
   return innovation.dot(S.ldlt().solve(innovation));
 }
@@ -136,8 +144,10 @@ class JointSearch {
 
  private:
   void Visit(size_t i, int pairs, double nis) {
-    if (++nodes_ > max_nodes_) return;
+    // The budget ends the search only after its first, greedy descent has reached a leaf.
+    if (++nodes_ > max_nodes_ && reached_leaf_) return;
     if (i == observations_.size()) {
+      reached_leaf_ = true;
       if (pairs > best_pairs_ || (pairs == best_pairs_ && nis < best_nis_)) {
         best_ = current_;
         best_pairs_ = pairs;
@@ -173,8 +183,7 @@ class JointSearch {
     for (int a = 0; a < k; ++a) {
       const RangeBearing& z = observations_[pairs[a].first];
       const int la = pairs[a].second;
-      innovation(2 * a) = z.range - joint_.z_hat(2 * la);
-      innovation(2 * a + 1) = WrapAngle(z.bearing - joint_.z_hat(2 * la + 1));
+      innovation.segment<2>(2 * a) = Innovation(z, joint_.z_hat.segment<2>(2 * la));
       for (int b = 0; b < k; ++b) {
         S.block<2, 2>(2 * a, 2 * b) = joint_.covariance.block<2, 2>(2 * la, 2 * pairs[b].second);
       }
@@ -194,6 +203,7 @@ class JointSearch {
   int best_pairs_ = 0;
   double best_nis_ = std::numeric_limits<double>::infinity();
   int nodes_ = 0;
+  bool reached_leaf_ = false;
 };
 
 // The standard normal quantile of p, by bisection on erfc (p in (0, 1)).

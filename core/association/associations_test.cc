@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <map>
-#include <set>
 
 #include "core/common/angle.h"
 
@@ -229,7 +228,7 @@ TEST(JointCompatibilityTest, FarObservationsStartLandmarksAndAnEmptyMapStartsAll
   EXPECT_EQ(empty.unmatched, std::vector<int>{0});
 }
 
-TEST(JointCompatibilityTest, ABudgetOfOneNodeStillGivesAConsistentAnswer) {
+TEST(JointCompatibilityTest, ABudgetOfOneNodeStillPairsByTheFirstDescent) {
   FakeMap map;
   for (int k = 0; k < 6; ++k) map.Add(k, 1.0, 0.1 * k);
   AssociationOptions options;
@@ -238,9 +237,9 @@ TEST(JointCompatibilityTest, ABudgetOfOneNodeStillGivesAConsistentAnswer) {
   std::vector<RangeBearing> seen;
   for (int k = 0; k < 6; ++k) seen.push_back(Observation(1.0, 0.1 * k));
   const Association result = association.Associate(seen, map);
-  EXPECT_LE(result.matches.size(), 6u);  // Whatever it found, never a landmark twice.
-  std::set<int64_t> used;
-  for (const auto& match : result.matches) EXPECT_TRUE(used.insert(match.landmark_id).second);
+  std::map<int, int64_t> expected;
+  for (int k = 0; k < 6; ++k) expected[k] = k;
+  EXPECT_EQ(LandmarkOf(result), expected);  // Each observation's nearest, jointly compatible.
 }
 
 }  // namespace

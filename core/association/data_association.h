@@ -73,7 +73,8 @@ struct AssociationOptions {
   double new_landmark_chi2 = 40.0;  // New landmark only when every landmark is farther than this.
   double search_radius_m = 2.0;     // Landmarks farther than this from the sensor are not tried.
   // Joint compatibility: branch-and-bound nodes one scan may visit; past it, the best pairing
-  // found so far is used.
+  // found so far is used (at least the first descent's: each observation's best candidate
+  // that stays jointly compatible).
   int joint_max_nodes = 20000;
 
   Status Validate() const;
