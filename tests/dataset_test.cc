@@ -61,8 +61,8 @@ TEST_F(DatasetTest, VictoriaParkDetectionsBeatDeadReckoningAgainstGps) {
   const auto glitch = clients::FlagGpsGlitches(dataset.gps);
   const auto score = clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference,
                                               dataset.gps, glitch, clients::kMaxEstimateGapS);
-  // Measured: 1.92 m with 113 landmarks (joint compatibility; 1.93 m, 114 with nearest
-  // neighbour); dead reckoning 31 m.
+  // Measured: 1.73 m with 113 landmarks (joint compatibility, the tuned noise of 2026-12-15;
+  // 1.92 m before it); dead reckoning 31 m.
   EXPECT_GT(score.fixes_scored, 600);  // 671: GPS has gaps.
   EXPECT_LT(score.rmse_without_glitches_m, 2.5);
   core::MotionModelOptions motion;
@@ -93,7 +93,7 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
   const auto glitch = clients::FlagGpsGlitches(dataset.gps);
   const auto score = clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference,
                                               dataset.gps, glitch, clients::kMaxEstimateGapS);
-  EXPECT_LT(score.rmse_without_glitches_m, 2.5);  // Measured: 1.87 m, 127 landmarks.
+  EXPECT_LT(score.rmse_without_glitches_m, 2.5);  // Measured: 1.75 m, 121 landmarks.
 }
 
 TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPair) {
