@@ -12,8 +12,10 @@
 #include "clients/datasets/victoria_park.h"
 #include "clients/eval/dataset_command.h"
 #include "clients/eval/dataset_experiment.h"
+#include "clients/eval/extraction_score.h"
 #include "clients/lib/link_emulator.h"
 #include "server/api/config_file.h"
+#include "server/api/conversion.h"
 #include "server/rsp_server.h"
 
 namespace rsp {
@@ -93,7 +95,19 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
   const auto glitch = clients::FlagGpsGlitches(dataset.gps);
   const auto score = clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference,
                                               dataset.gps, glitch, clients::kMaxEstimateGapS);
-  EXPECT_LT(score.rmse_without_glitches_m, 2.5);  // Measured: 1.75 m, 121 landmarks.
+  EXPECT_LT(score.rmse_without_glitches_m, 2.25);  // Measured: 1.756 m, 93 landmarks.
+
+  // Our extraction against the ACFR detector's, within 0.5 m.
+  core::PipelineOptions options;
+  ASSERT_TRUE(api::FromProto(RunOptions("victoria_park").config, &options).ok());
+  std::vector<core::ObservationSet> ours;
+  clients::ExtractionScore extraction;
+  ASSERT_TRUE(clients::ScoreOwnExtraction(dataset, options, &ours, &extraction).ok());
+  ASSERT_EQ(ours.size(), 500u);
+  // Measured: recall 0.917, precision 0.849 (0.667 before fences were bridged and trunks with
+  // a bush just behind dropped).
+  EXPECT_GT(extraction.recall, 0.9);
+  EXPECT_GT(extraction.precision, 0.82);
 }
 
 TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPair) {

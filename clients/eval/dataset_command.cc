@@ -223,22 +223,26 @@ core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::st
   return core::Status::Ok();
 }
 
-// Our tree extraction on the raw scans, with the session's laser and extractor settings.
-core::Status ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options,
-                                ExtractionScore* score) {
-  const core::CylinderExtractor extractor(options.laser, options.extractor);
-  std::vector<core::ObservationSet> ours;
-  for (const auto& message : dataset.messages) {
-    if (!message.has_scan()) continue;
-    server::SensorInput input;
-    RSP_RETURN_IF_ERROR(api::FromProto(message, "dataset", options, &input));
-    core::ObservationSet set;
-    RSP_RETURN_IF_ERROR(extractor.Extract(std::get<core::LaserScan>(input.payload), &set));
-    ours.push_back(std::move(set));
+// Ours and the reference's detections, scan by scan, in the sensor frame: what a person looks
+// at to see which of ours the reference has not (and which of its we missed).
+core::Status WriteDetectionsCsv(const Dataset& dataset,
+                                const std::vector<core::ObservationSet>& ours,
+                                const ExtractionScore& score, const std::string& path) {
+  std::ofstream file(path);
+  file << "scan,source,range_m,bearing_rad,diameter_m,matched\n";
+  for (size_t scan = 0; scan < ours.size(); ++scan) {
+    const auto& set = ours[scan].observations;
+    for (size_t i = 0; i < set.size(); ++i) {
+      const bool matched = scan < score.matched_ours.size() && score.matched_ours[scan][i];
+      file << scan << ",ours," << set[i].range << ',' << set[i].bearing << ',' << set[i].diameter
+           << ',' << (matched ? 1 : 0) << '\n';
+    }
+    if (scan >= dataset.reference_detections.size()) continue;
+    for (const auto& z : dataset.reference_detections[scan].observations) {
+      file << scan << ",reference," << z.range << ',' << z.bearing << ',' << z.diameter << ",\n";
+    }
   }
-  constexpr double kMatchRadiusM = 0.5;  // The criterion.
-  *score =
-      ScoreExtraction(ours, dataset.reference_detections, kMatchRadiusM, options.laser.max_range_m);
+  if (!file) return core::Status::NotFound("cannot write " + path);
   return core::Status::Ok();
 }
 
@@ -465,9 +469,10 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     rows.push_back({"max_landmark_rmse_m", FormatFixed(worst_landmarks, 4)});
     rows.push_back({"concurrent_wall_time_s", FormatFixed(wall, 2)});
   }
+  std::vector<core::ObservationSet> detections;
+  ExtractionScore extraction;
   if (name == "victoria-park-raw") {
-    ExtractionScore extraction;
-    status = ScoreOwnExtraction(results[0].dataset, options, &extraction);
+    status = ScoreOwnExtraction(results[0].dataset, options, &detections, &extraction);
     if (!status.ok()) {
       err << "rsp-eval: extraction: " << status.message() << "\n";
       return 1;
@@ -502,6 +507,14 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     const std::string dir = flags.get("--out-dir");
     for (const auto& r : results) {
       status = WriteCsvs(r, dir, r.dataset.name);
+      if (!status.ok()) {
+        err << "rsp-eval: " << status.message() << "\n";
+        return 1;
+      }
+    }
+    if (!detections.empty()) {
+      status = WriteDetectionsCsv(results[0].dataset, detections, extraction,
+                                  dir + "/" + name + "_detections.csv");
       if (!status.ok()) {
         err << "rsp-eval: " << status.message() << "\n";
         return 1;

@@ -4,6 +4,9 @@
 #include <cmath>
 #include <tuple>
 
+#include "core/sensor/cylinder_extractor.h"
+#include "server/api/conversion.h"
+
 namespace rsp::clients {
 namespace {
 
@@ -41,6 +44,7 @@ ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
       ++score.matched;
       offsets += d;
     }
+    score.matched_ours.push_back(std::move(used_a));
   }
   if (score.reference > 0) score.recall = static_cast<double>(score.matched) / score.reference;
   if (score.detections > 0) {
@@ -48,6 +52,26 @@ ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
   }
   if (score.matched > 0) score.mean_offset_m = offsets / score.matched;
   return score;
+}
+
+core::Status ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options,
+                                std::vector<core::ObservationSet>* detections,
+                                ExtractionScore* score) {
+  const core::CylinderExtractor extractor(options.laser, options.extractor);
+  std::vector<core::ObservationSet>& ours = *detections;
+  ours.clear();
+  for (const auto& message : dataset.messages) {
+    if (!message.has_scan()) continue;
+    server::SensorInput input;
+    RSP_RETURN_IF_ERROR(api::FromProto(message, "dataset", options, &input));
+    core::ObservationSet set;
+    RSP_RETURN_IF_ERROR(extractor.Extract(std::get<core::LaserScan>(input.payload), &set));
+    ours.push_back(std::move(set));
+  }
+  constexpr double kMatchRadiusM = 0.5;
+  *score =
+      ScoreExtraction(ours, dataset.reference_detections, kMatchRadiusM, options.laser.max_range_m);
+  return core::Status::Ok();
 }
 
 }  // namespace rsp::clients

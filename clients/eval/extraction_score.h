@@ -3,6 +3,8 @@
 
 #include <vector>
 
+#include "clients/datasets/dataset.h"
+#include "core/pipeline/slam_pipeline.h"
 #include "core/sensor/measurements.h"
 
 namespace rsp::clients {
@@ -13,7 +15,8 @@ struct ExtractionScore {
   int matched = 0;     // Pairs within the radius, one to one.
   double recall = 0.0;
   double precision = 0.0;
-  double mean_offset_m = 0.0;  // Of the matched pairs.
+  double mean_offset_m = 0.0;                   // Of the matched pairs.
+  std::vector<std::vector<bool>> matched_ours;  // Per scan, per detection of ours.
 };
 
 // Pairs our detections with a reference detector's, scan by scan, closest first and one to
@@ -22,6 +25,13 @@ struct ExtractionScore {
 ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
                                 const std::vector<core::ObservationSet>& reference,
                                 double match_radius_m, double max_range_m);
+
+// Our tree extraction on a dataset's raw scans, with the session's laser and extractor
+// settings, scored against the dataset's reference detections within 0.5 m (the issue's
+// criterion). Our detections are kept in *detections, one set per scan.
+core::Status ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options,
+                                std::vector<core::ObservationSet>* detections,
+                                ExtractionScore* score);
 
 }  // namespace rsp::clients
 

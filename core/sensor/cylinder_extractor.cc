@@ -10,6 +10,10 @@ namespace rsp::core {
 
 Status CylinderExtractorOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(segment_jump_m, "extractor.segment_jump_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(min_background_gap_m, "extractor.min_background_gap_m"));
+  if (bridge_gap_beams < 0) {
+    return Status::InvalidArgument("extractor.bridge_gap_beams must be >= 0");
+  }
   if (min_points < 3) return Status::InvalidArgument("extractor.min_points must be >= 3");
   if (silhouette_min_points < 0 || silhouette_min_points >= min_points) {
     return Status::InvalidArgument(
@@ -110,14 +114,20 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
       ++i;
       continue;
     }
-    int end = i + 1;  // One past the segment's last beam.
-    while (end < n && has_return(end) &&
-           std::abs(scan.ranges[end] - scan.ranges[end - 1]) < options_.segment_jump_m) {
-      ++end;
+    // A segment runs on while the range steps less than segment_jump_m per beam; it may cross
+    // up to bridge_gap_beams beams without a return (a fence or hedge seen through gaps is
+    // one long segment, not a row of posts).
+    const int first = i;
+    int last = i, count = 1;
+    for (int k = i + 1; k < n && k - last <= options_.bridge_gap_beams + 1; ++k) {
+      if (!has_return(k)) continue;
+      if (std::abs(scan.ranges[k] - scan.ranges[last]) >= options_.segment_jump_m * (k - last)) {
+        break;
+      }
+      last = k;
+      ++count;
     }
-    const int first = i, last = end - 1;
-    i = end;
-    const int count = last - first + 1;
+    i = last + 1;
     const bool silhouette = count < options_.min_points;
     if (silhouette &&
         (options_.silhouette_min_points == 0 || count < options_.silhouette_min_points)) {
@@ -126,11 +136,15 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
     if (options_.reject_occluded) {
       // The segment is incomplete, and its centre would be biased, when it touches the scan's
       // edge, when a nearer return just outside hides part of it, or when the surface goes on
-      // past the usable range (a wall at grazing angle).
+      // past the usable range (a wall at grazing angle). A return just behind the edge (within
+      // min_background_gap_m) says the segment is a part of a bush or hedge, not a trunk
+      // standing clear.
       auto hidden_by = [&](int neighbour, int edge) {
         if (neighbour < 0 || neighbour >= n) return true;
         const double range = scan.ranges[neighbour];
-        if (has_return(neighbour)) return range < scan.ranges[edge];
+        if (has_return(neighbour)) {
+          return range < scan.ranges[edge] + options_.min_background_gap_m;
+        }
         return range >= laser_.max_range_m &&
                std::abs(range - scan.ranges[edge]) < options_.segment_jump_m;
       };
@@ -145,6 +159,7 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
     std::vector<Eigen::Vector2d> points;
     points.reserve(last - first + 1);
     for (int k = first; k <= last; ++k) {
+      if (!has_return(k)) continue;
       const double angle = scan.angle_min + k * scan.angle_increment;
       points.emplace_back(scan.ranges[k] * std::cos(angle), scan.ranges[k] * std::sin(angle));
     }
@@ -158,7 +173,9 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
 std::optional<RangeBearing> CylinderExtractor::Silhouette(const LaserScan& scan, int first,
                                                           int last) const {
   double nearest = scan.ranges[first];
-  for (int k = first; k <= last; ++k) nearest = std::min(nearest, scan.ranges[k]);
+  for (int k = first; k <= last; ++k) {
+    if (scan.ranges[k] >= laser_.min_range_m) nearest = std::min(nearest, scan.ranges[k]);
+  }
   const double width = (last - first + 1) * scan.angle_increment;  // The beams' angular cover.
   const double diameter = width * nearest;
   if (diameter < options_.min_diameter_m || diameter > options_.max_diameter_m) return std::nullopt;

@@ -10,11 +10,17 @@ namespace rsp::core {
 
 struct CylinderExtractorOptions {
   double segment_jump_m = 0.10;  // A range step larger than this between beams splits segments.
-  int min_points = 4;            // Fewer beams on a segment cannot be told from noise.
+  // Beams without a return that a segment may cross (the range step allowed grows with the
+  // beams crossed). 0: any missing return ends a segment.
+  int bridge_gap_beams = 0;
+  int min_points = 4;  // Fewer beams on a segment cannot be told from noise.
   double min_diameter_m = 0.03;
   double max_diameter_m = 0.30;
   double max_fit_rms_sigmas = 2.0;  // Arc test: fit residual RMS <= this * laser range sigma.
   bool reject_occluded = true;      // Drop segments cut by a nearer object or the scan's edge.
+  // With reject_occluded: also drop segments with a return less than this far behind an edge
+  // (part of a bush or hedge, not a trunk standing clear). 0: off.
+  double min_background_gap_m = 0.0;
   int max_fit_iterations = 15;
   double range_sigma_floor_m = 0.005;  // Added to the fit covariance: unmodelled error.
   double bearing_sigma_floor_rad = 0.002;

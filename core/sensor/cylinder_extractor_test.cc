@@ -6,6 +6,7 @@
 #include <limits>
 #include <random>
 
+#include "core/common/angle.h"
 #include "core/sim/world.h"
 
 namespace rsp::core {
@@ -152,6 +153,70 @@ TEST_F(CylinderExtractorTest, RejectsScanOfTheWrongGeometry) {
   scan = ScanOf({}, laser_, 0.0, 1);
   scan.angle_increment *= 2.0;
   EXPECT_EQ(extractor.Extract(scan, &set).code(), StatusCode::kInvalidArgument);
+}
+
+// Victoria Park's SICK: 361 beams of 0.5 deg over 180 deg, 40 m usable; every beam "no return"
+// unless set.
+class OutdoorScanTest : public ::testing::Test {
+ protected:
+  OutdoorScanTest() {
+    laser_.beam_count = 361;
+    laser_.field_of_view_rad = kPi;
+    laser_.angular_resolution_rad = kPi / 360.0;
+    laser_.max_range_m = 40.0;
+    laser_.range_sigma_m = 0.05;
+    options_.segment_jump_m = 0.5;
+    options_.min_points = 3;
+    options_.min_diameter_m = 0.05;
+    options_.max_diameter_m = 1.5;
+    options_.silhouette_min_points = 1;
+    scan_.time = 1.0;
+    scan_.angle_min = -kPi / 2.0;
+    scan_.angle_increment = laser_.angular_resolution_rad;
+    scan_.ranges.assign(361, std::numeric_limits<double>::infinity());
+  }
+
+  std::vector<RangeBearing> Extract() const {
+    const CylinderExtractor extractor(laser_, options_);
+    ObservationSet set;
+    EXPECT_TRUE(extractor.Extract(scan_, &set).ok());
+    return set.observations;
+  }
+
+  LaserOptions laser_;
+  CylinderExtractorOptions options_;
+  LaserScan scan_;
+};
+
+TEST_F(OutdoorScanTest, AFenceSeenThroughGapsIsNotARowOfPostsWhenGapsAreBridged) {
+  // 30 beams of fence at 25 m (6.5 m long), with returns missing as in Victoria Park's scans.
+  for (int k = 100; k < 130; ++k) {
+    if (k % 3 != 2 && k % 7 != 0) scan_.ranges[k] = 25.0 - 0.02 * (k - 100);
+  }
+  scan_.ranges[200] = scan_.ranges[201] = 20.0;  // A lone post, clear of everything.
+  EXPECT_GT(Extract().size(), 3u) << "every piece between gaps looks like a thin post";
+  options_.bridge_gap_beams = 3;
+  const auto observations = Extract();
+  ASSERT_EQ(observations.size(), 1u);
+  EXPECT_NEAR(observations[0].bearing, scan_.angle_min + 200.5 * scan_.angle_increment, 1e-9);
+}
+
+TEST_F(OutdoorScanTest, ATrunkWithABushJustBehindIsNotTakenWhenAskedForABackgroundGap) {
+  scan_.ranges[150] = scan_.ranges[151] = 20.0;            // Trunk (0.35 m: its silhouette).
+  for (int k = 140; k < 150; ++k) scan_.ranges[k] = 21.0;  // Bush 1 m behind its left edge.
+  scan_.ranges[250] = scan_.ranges[251] = 15.0;            // Trunk with open ground around.
+  for (int k = 240; k < 250; ++k) scan_.ranges[k] = 30.0;  // Far trees behind it.
+  EXPECT_EQ(Extract().size(), 2u);
+  options_.min_background_gap_m = 3.0;
+  const auto observations = Extract();
+  ASSERT_EQ(observations.size(), 1u);
+  EXPECT_NEAR(observations[0].range, 15.0, 0.3);
+  options_.min_background_gap_m = -1.0;
+  EXPECT_NE(options_.Validate().message().find("extractor.min_background_gap_m"),
+            std::string::npos);
+  options_.min_background_gap_m = 0.0;
+  options_.bridge_gap_beams = -1;
+  EXPECT_NE(options_.Validate().message().find("extractor.bridge_gap_beams"), std::string::npos);
 }
 
 TEST(CircleFitTest, RecoversCircleFromArc) {

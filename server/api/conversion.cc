@@ -95,6 +95,10 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
   Override(extractor, &E::has_min_points, &E::min_points, &o.extractor.min_points);
   Override(extractor, &E::has_silhouette_min_points, &E::silhouette_min_points,
            &o.extractor.silhouette_min_points);
+  Override(extractor, &E::has_bridge_gap_beams, &E::bridge_gap_beams,
+           &o.extractor.bridge_gap_beams);
+  Override(extractor, &E::has_min_background_gap_m, &E::min_background_gap_m,
+           &o.extractor.min_background_gap_m);
   Override(extractor, &E::has_min_diameter_m, &E::min_diameter_m, &o.extractor.min_diameter_m);
   Override(extractor, &E::has_max_diameter_m, &E::max_diameter_m, &o.extractor.max_diameter_m);
   Override(extractor, &E::has_max_fit_rms_sigmas, &E::max_fit_rms_sigmas,
@@ -253,6 +257,8 @@ void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
   extractor->set_segment_jump_m(o.extractor.segment_jump_m);
   extractor->set_min_points(o.extractor.min_points);
   extractor->set_silhouette_min_points(o.extractor.silhouette_min_points);
+  extractor->set_bridge_gap_beams(o.extractor.bridge_gap_beams);
+  extractor->set_min_background_gap_m(o.extractor.min_background_gap_m);
   extractor->set_min_diameter_m(o.extractor.min_diameter_m);
   extractor->set_max_diameter_m(o.extractor.max_diameter_m);
   extractor->set_max_fit_rms_sigmas(o.extractor.max_fit_rms_sigmas);
