@@ -11,6 +11,7 @@ namespace rsp::core {
 Status CylinderExtractorOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(segment_jump_m, "extractor.segment_jump_m"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(min_background_gap_m, "extractor.min_background_gap_m"));
+  RSP_RETURN_IF_ERROR(CheckPositive(bridge_jump_m, "extractor.bridge_jump_m"));
   if (bridge_gap_beams < 0) {
     return Status::InvalidArgument("extractor.bridge_gap_beams must be >= 0");
   }
@@ -114,16 +115,16 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
       ++i;
       continue;
     }
-    // A segment runs on while the range steps less than segment_jump_m per beam; it may cross
-    // up to bridge_gap_beams beams without a return (a fence or hedge seen through gaps is
-    // one long segment, not a row of posts).
+    // A segment runs on while the range steps less than segment_jump_m from beam to beam. It
+    // may cross up to bridge_gap_beams beams without a return, if the range across the gap
+    // steps less than bridge_jump_m: a fence or hedge seen through gaps is one long segment,
+    // not a row of posts.
     const int first = i;
     int last = i, count = 1;
     for (int k = i + 1; k < n && k - last <= options_.bridge_gap_beams + 1; ++k) {
       if (!has_return(k)) continue;
-      if (std::abs(scan.ranges[k] - scan.ranges[last]) >= options_.segment_jump_m * (k - last)) {
-        break;
-      }
+      const double step = std::abs(scan.ranges[k] - scan.ranges[last]);
+      if (step >= (k == last + 1 ? options_.segment_jump_m : options_.bridge_jump_m)) break;
       last = k;
       ++count;
     }

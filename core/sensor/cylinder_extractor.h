@@ -10,9 +10,10 @@ namespace rsp::core {
 
 struct CylinderExtractorOptions {
   double segment_jump_m = 0.10;  // A range step larger than this between beams splits segments.
-  // Beams without a return that a segment may cross (the range step allowed grows with the
-  // beams crossed). 0: any missing return ends a segment.
+  // Beams without a return that a segment may cross, if the range across them steps less
+  // than bridge_jump_m. 0: any missing return ends a segment.
   int bridge_gap_beams = 0;
+  double bridge_jump_m = 0.5;
   int min_points = 4;  // Fewer beams on a segment cannot be told from noise.
   double min_diameter_m = 0.03;
   double max_diameter_m = 0.30;

@@ -194,11 +194,16 @@ TEST_F(OutdoorScanTest, AFenceSeenThroughGapsIsNotARowOfPostsWhenGapsAreBridged)
     if (k % 3 != 2 && k % 7 != 0) scan_.ranges[k] = 25.0 - 0.02 * (k - 100);
   }
   scan_.ranges[200] = scan_.ranges[201] = 20.0;  // A lone post, clear of everything.
-  EXPECT_GT(Extract().size(), 3u) << "every piece between gaps looks like a thin post";
+  // A post 4.5 m in front of the fence's end, three beams on: too far in range to be bridged.
+  scan_.ranges[133] = scan_.ranges[134] = 20.0;
+  EXPECT_GT(Extract().size(), 4u) << "every piece between gaps looks like a thin post";
   options_.bridge_gap_beams = 3;
   const auto observations = Extract();
-  ASSERT_EQ(observations.size(), 1u);
-  EXPECT_NEAR(observations[0].bearing, scan_.angle_min + 200.5 * scan_.angle_increment, 1e-9);
+  ASSERT_EQ(observations.size(), 2u);
+  EXPECT_NEAR(observations[0].bearing, scan_.angle_min + 133.5 * scan_.angle_increment, 1e-9);
+  EXPECT_NEAR(observations[1].bearing, scan_.angle_min + 200.5 * scan_.angle_increment, 1e-9);
+  options_.bridge_jump_m = 5.0;  // Now the post is taken as part of the fence.
+  EXPECT_EQ(Extract().size(), 1u);
 }
 
 TEST_F(OutdoorScanTest, ATrunkWithABushJustBehindIsNotTakenWhenAskedForABackgroundGap) {
@@ -217,6 +222,9 @@ TEST_F(OutdoorScanTest, ATrunkWithABushJustBehindIsNotTakenWhenAskedForABackgrou
   options_.min_background_gap_m = 0.0;
   options_.bridge_gap_beams = -1;
   EXPECT_NE(options_.Validate().message().find("extractor.bridge_gap_beams"), std::string::npos);
+  options_.bridge_gap_beams = 0;
+  options_.bridge_jump_m = 0.0;
+  EXPECT_NE(options_.Validate().message().find("extractor.bridge_jump_m"), std::string::npos);
 }
 
 TEST(CircleFitTest, RecoversCircleFromArc) {

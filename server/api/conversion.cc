@@ -97,6 +97,7 @@ core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* o
            &o.extractor.silhouette_min_points);
   Override(extractor, &E::has_bridge_gap_beams, &E::bridge_gap_beams,
            &o.extractor.bridge_gap_beams);
+  Override(extractor, &E::has_bridge_jump_m, &E::bridge_jump_m, &o.extractor.bridge_jump_m);
   Override(extractor, &E::has_min_background_gap_m, &E::min_background_gap_m,
            &o.extractor.min_background_gap_m);
   Override(extractor, &E::has_min_diameter_m, &E::min_diameter_m, &o.extractor.min_diameter_m);
@@ -259,6 +260,7 @@ void ToProto(const core::PipelineOptions& o, pb::SessionConfig* config) {
   extractor->set_silhouette_min_points(o.extractor.silhouette_min_points);
   extractor->set_bridge_gap_beams(o.extractor.bridge_gap_beams);
   extractor->set_min_background_gap_m(o.extractor.min_background_gap_m);
+  extractor->set_bridge_jump_m(o.extractor.bridge_jump_m);
   extractor->set_min_diameter_m(o.extractor.min_diameter_m);
   extractor->set_max_diameter_m(o.extractor.max_diameter_m);
   extractor->set_max_fit_rms_sigmas(o.extractor.max_fit_rms_sigmas);
