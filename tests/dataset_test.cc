@@ -95,7 +95,7 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
   const auto glitch = clients::FlagGpsGlitches(dataset.gps);
   const auto score = clients::ScoreAgainstGps(run.trajectory, dataset.robot_T_reference,
                                               dataset.gps, glitch, clients::kMaxEstimateGapS);
-  EXPECT_LT(score.rmse_without_glitches_m, 2.25);  // Measured: 1.812 m, 94 landmarks.
+  EXPECT_LT(score.rmse_without_glitches_m, 2.25);  // Measured: 1.807 m, 93 landmarks.
 
   // Our extraction against the ACFR detector's, within 0.5 m.
   core::PipelineOptions options;
@@ -104,10 +104,10 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
   clients::ExtractionScore extraction;
   ASSERT_TRUE(clients::ScoreOwnExtraction(dataset, options, &ours, &extraction).ok());
   ASSERT_EQ(ours.size(), 500u);
-  // Measured: recall 0.922, precision 0.865 (0.690 before fences were bridged and trunks with
-  // a bush just behind dropped).
+  // Measured: recall 0.922, precision 0.878 (0.690 before fences were bridged, trunks with a
+  // bush just behind dropped and silhouettes deeper than their radius dropped).
   EXPECT_GT(extraction.recall, 0.9);
-  EXPECT_GT(extraction.precision, 0.82);
+  EXPECT_GT(extraction.precision, 0.85);
 }
 
 TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPair) {

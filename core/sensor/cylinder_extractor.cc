@@ -173,13 +173,18 @@ Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observa
 
 std::optional<RangeBearing> CylinderExtractor::Silhouette(const LaserScan& scan, int first,
                                                           int last) const {
-  double nearest = scan.ranges[first];
+  double nearest = scan.ranges[first], farthest = scan.ranges[first];
   for (int k = first; k <= last; ++k) {
-    if (scan.ranges[k] >= laser_.min_range_m) nearest = std::min(nearest, scan.ranges[k]);
+    if (scan.ranges[k] < laser_.min_range_m || scan.ranges[k] >= laser_.max_range_m) continue;
+    nearest = std::min(nearest, scan.ranges[k]);
+    farthest = std::max(farthest, scan.ranges[k]);
   }
   const double width = (last - first + 1) * scan.angle_increment;  // The beams' angular cover.
   const double diameter = width * nearest;
   if (diameter < options_.min_diameter_m || diameter > options_.max_diameter_m) return std::nullopt;
+  // The visible half of a trunk is at most a radius deep: deeper returns are two objects, or
+  // one seen edge on.
+  if (farthest - nearest > diameter / 2.0) return std::nullopt;
   RangeBearing observation;
   observation.range = nearest + diameter / 2.0;
   observation.bearing = scan.angle_min + 0.5 * (first + last) * scan.angle_increment;

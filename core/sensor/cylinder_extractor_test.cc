@@ -227,6 +227,16 @@ TEST_F(OutdoorScanTest, ATrunkWithABushJustBehindIsNotTakenWhenAskedForABackgrou
   EXPECT_NE(options_.Validate().message().find("extractor.bridge_jump_m"), std::string::npos);
 }
 
+TEST_F(OutdoorScanTest, ATwoBeamSilhouetteDeeperThanItsRadiusIsNotATrunk) {
+  scan_.ranges[100] = 20.0;  // 0.35 m across at 20 m: at most 0.17 m deep.
+  scan_.ranges[101] = 20.1;
+  scan_.ranges[200] = 20.0;
+  scan_.ranges[201] = 20.3;  // Two things, or a board seen edge on.
+  const auto observations = Extract();
+  ASSERT_EQ(observations.size(), 1u);
+  EXPECT_NEAR(observations[0].bearing, scan_.angle_min + 100.5 * scan_.angle_increment, 1e-9);
+}
+
 TEST(CircleFitTest, RecoversCircleFromArc) {
   std::vector<Eigen::Vector2d> points;
   for (double a = 2.0; a <= 4.2; a += 0.1) {
