@@ -3,6 +3,8 @@
 // are in the comments (measured with rsp-eval on the same slice).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -110,6 +112,46 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
   EXPECT_GT(extraction.precision, 0.85);
 }
 
+// Median |range error| against Vicon of one robot's sightings, as the reader turns them into
+// observations (barcodes 18 and 61 left out: their ground truth is swapped in this copy).
+double MedianRangeErrorAgainstVicon(const clients::MrclamOptions& reader) {
+  clients::Dataset dataset;
+  EXPECT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
+  clients::Trajectory truth;
+  for (const auto& sample : dataset.truth) truth.emplace_back(sample.time, sample.pose);
+  std::vector<double> errors;
+  for (const auto& message : dataset.messages) {
+    if (!message.has_observations()) continue;
+    const auto pose = clients::InterpolatePose(truth, message.time(), clients::kMaxEstimateGapS);
+    if (!pose) continue;
+    for (const auto& z : message.observations().observations()) {
+      if (z.known_id() == 18 || z.known_id() == 61) continue;
+      const Eigen::Vector2d landmark = dataset.landmark_truth.at(z.known_id());
+      errors.push_back(std::abs(z.range() - (landmark - pose->translation()).norm()));
+    }
+  }
+  EXPECT_GT(errors.size(), 1000u);
+  std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
+  return errors[errors.size() / 2];
+}
+
+TEST_F(DatasetTest, MrclamRangesAsDepthAlongTheCameraAxisAgreeWithVicon) {
+  for (int robot : {1, 3, 5}) {
+    clients::MrclamOptions reader;
+    reader.robot = robot;
+    reader.max_time_s = 600.0;
+    const double modelled = MedianRangeErrorAgainstVicon(reader);
+    reader.range_is_depth = false;
+    reader.range_offset_m = 0.0;
+    const double recorded = MedianRangeErrorAgainstVicon(reader);
+    std::printf("robot %d median range error: modelled %.3f recorded %.3f\n", robot, modelled,
+                recorded);
+    // Measured (robots 1, 3, 5): 0.018, 0.017, 0.027 m modelled; 0.064, 0.069, 0.087 m recorded.
+    EXPECT_LT(modelled, 0.035) << "robot " << robot;
+    EXPECT_LT(modelled, 0.5 * recorded) << "robot " << robot;
+  }
+}
+
 TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPair) {
   clients::MrclamOptions reader;
   reader.robot = 2;
@@ -126,10 +168,11 @@ TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPai
   const auto truth =
       clients::ScoreAgainstTruth(run.trajectory, dataset.truth, clients::kMaxEstimateGapS);
   EXPECT_EQ(truth.samples, 15001);
-  EXPECT_LT(truth.ate_rmse_m, 0.6);  // Measured: 0.41 m; dead reckoning 1.30 m.
+  // Measured: 0.26 m (0.41 m with the ranges as recorded); dead reckoning 1.30 m.
+  EXPECT_LT(truth.ate_rmse_m, 0.4);
   const auto landmarks = clients::ScoreLandmarks(run.landmarks, dataset.landmark_truth);
   EXPECT_EQ(landmarks.doubled, 0);
-  EXPECT_LT(landmarks.rmse_fitted_m, 0.3);  // Measured: 0.19 m.
+  EXPECT_LT(landmarks.rmse_fitted_m, 0.3);  // Measured: 0.19 m (the same as recorded).
   ASSERT_EQ(landmarks.swapped_identities.size(), 1u);
   EXPECT_EQ(landmarks.swapped_identities[0], (std::pair<int64_t, int64_t>(18, 61)));
 }

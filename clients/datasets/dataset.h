@@ -36,6 +36,8 @@ struct Dataset {
   std::vector<rsp::v1::SensorMessage> messages;
   core::Pose2 initial_pose;         // World pose of the robot frame at the first message.
   std::string initial_pose_method;  // How the reader found it, for the report.
+  std::string
+      observation_model;  // How the reader turned readings into observations, if not as recorded.
   // The point on the robot that ground-truth positions refer to (Victoria Park: the GPS at the
   // laser; MRCLAM: the robot frame itself).
   core::Pose2 robot_T_reference;

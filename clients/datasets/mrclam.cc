@@ -86,9 +86,17 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
         ++dropped;
         continue;
       }
+      const double bearing = measurements[m][3];
+      double range = measurements[m][2];
+      if (options.range_is_depth) range /= std::cos(bearing);
+      range -= options.range_offset_m;
+      if (!(range > 0.0)) {
+        ++dropped;
+        continue;
+      }
       auto* z = sightings.mutable_observations()->add_observations();
-      z->set_range(measurements[m][2]);
-      z->set_bearing(measurements[m][3]);
+      z->set_range(range);
+      z->set_bearing(bearing);
       z->set_known_id(barcode);
     }
     if (sightings.has_observations()) out.push_back(std::move(sightings));
@@ -99,6 +107,9 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
   }
   dataset->initial_pose = dataset->truth.front().pose;
   dataset->initial_pose_method = "first Vicon pose";
+  dataset->observation_model =
+      std::string(options.range_is_depth ? "range = depth / cos(bearing)" : "range as recorded") +
+      " - " + std::to_string(options.range_offset_m) + " m";
   dataset->duration_s = out.back().time() - out.front().time();
   if (dropped_sightings) *dropped_sightings = dropped;
   return core::Status::Ok();

@@ -12,14 +12,21 @@ namespace rsp::clients {
 struct MrclamOptions {
   int robot = 1;             // 1 to 5.
   double max_time_s = -1.0;  // Stop at this dataset time; negative: the whole run.
+  // The camera's "range" is the barcode's depth along the optical axis (it comes from the
+  // barcode's height in the image), so the range is depth / cos(bearing). Against Vicon the
+  // raw value is off by -0.42 to -0.52 x range x bearing^2 on robots 1-5; depth predicts -0.5.
+  bool range_is_depth = true;
+  // Then subtracted from every range: the median error of the depth model against Vicon on
+  // robot 1 (0.090 m; robots 2-5, not used to set it: 0.169, 0.089, 0.164, 0.092 m).
+  double range_offset_m = 0.09;
 };
 
 // Reads the robot's (v, omega) commands as controls, its barcode sightings of landmarks as
-// range-bearing observations with the barcode as known id (sightings of other robots and of
-// barcodes in neither list are dropped and counted), its Vicon poses as truth and the Vicon
-// landmark positions by barcode. The initial pose is the first Vicon pose. From 1000 s on the
-// files print times to 0.1 s only: odometry and truth times come from their 0.02 s grid, and a
-// sighting keeps its printed time (up to 0.05 s off).
+// range-bearing observations (the range from the camera model above) with the barcode as known id
+// (sightings of other robots and of barcodes in neither list are dropped and counted), its Vicon
+// poses as truth and the Vicon landmark positions by barcode. The initial pose is the first Vicon
+// pose. From 1000 s on the files print times to 0.1 s only: odometry and truth times come from
+// their 0.02 s grid, and a sighting keeps its printed time (up to 0.05 s off).
 core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options, Dataset* dataset,
                         int* dropped_sightings = nullptr);
 

@@ -42,6 +42,10 @@ Streams a recorded dataset through rsp-server (an in-process one on a loopback p
                          joint (unknown, joint compatibility)
   --max-scans N          victoria-park: only the first N scans (and their odometry)
   --max-time S           mrclam: only the first S seconds
+  --range-model M        mrclam: depth (default: the camera's range is depth along its axis,
+                         range = depth / cos(bearing)) or raw (as recorded)
+  --range-offset M       mrclam: metres subtracted from every range (default 0.09: robot 1's
+                         median error against Vicon with the depth model)
   --particles N          mpf / fastslam2: pose particles
   --filter-seed N        mpf / fastslam2: the filter's seed
   --server HOST:PORT     use this rsp-server
@@ -108,6 +112,9 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
           " " + FormatFixed(core::RadToDeg(r.dataset.initial_pose.theta), 3) + " deg",
       false);
   add("initial_pose_method", r.dataset.initial_pose_method, false);
+  if (!r.dataset.observation_model.empty()) {
+    add("observation_model", r.dataset.observation_model, false);
+  }
   add("messages", std::to_string(r.run.messages));
   add("scans", std::to_string(stats.scans()));
   add("observations", std::to_string(stats.observations()));
@@ -251,10 +258,10 @@ core::Status WriteDetectionsCsv(const Dataset& dataset,
 int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& out,
                           std::ostream& err) {
   Flags flags;
-  static const char* kValued[] = {"--dataset",   "--data",        "--algorithm", "--config",
-                                  "--robot",     "--association", "--max-scans", "--max-time",
-                                  "--particles", "--filter-seed", "--server",    "--link",
-                                  "--json",      "--out-dir"};
+  static const char* kValued[] = {
+      "--dataset",   "--data",     "--algorithm",   "--config",      "--robot",  "--association",
+      "--max-scans", "--max-time", "--particles",   "--filter-seed", "--server", "--link",
+      "--json",      "--out-dir",  "--range-model", "--range-offset"};
   for (size_t i = 0; i < args.size(); ++i) {
     if (args[i] == "--help" || args[i] == "-h") {
       out << kUsage;
@@ -345,6 +352,20 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     return 2;
   }
 
+  const std::string range_model = flags.get("--range-model", "depth");
+  if (range_model != "depth" && range_model != "raw") {
+    err << "rsp-eval: --range-model is depth or raw, got '" << range_model << "'\n";
+    return 2;
+  }
+  std::optional<double> range_offset;
+  if (flags.has("--range-offset")) {
+    range_offset = ParseNumber(flags.get("--range-offset"));
+    if (!range_offset || !std::isfinite(*range_offset)) {
+      err << "rsp-eval: --range-offset is metres, got '" << flags.get("--range-offset") << "'\n";
+      return 2;
+    }
+  }
+
   // The datasets to run: one, or MRCLAM's robots side by side.
   std::vector<int> robots = {0};
   if (mrclam) {
@@ -364,6 +385,8 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
       MrclamOptions reader;
       reader.robot = robots[i];
       reader.max_time_s = flags.has("--max-time") ? *ParseNumber(flags.get("--max-time")) : -1.0;
+      reader.range_is_depth = range_model == "depth";
+      if (range_offset) reader.range_offset_m = *range_offset;
       status = ReadMrclam(flags.get("--data"), reader, &results[i].dataset);
     } else {
       VictoriaParkOptions reader;
