@@ -170,7 +170,9 @@ TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPai
   EXPECT_EQ(truth.samples, 15001);
   // Measured: 0.26 m (0.41 m with the ranges as recorded); dead reckoning 1.30 m.
   EXPECT_LT(truth.ate_rmse_m, 0.4);
-  const auto landmarks = clients::ScoreLandmarks(run.landmarks, dataset.landmark_truth);
+  const auto swaps = clients::FindSwappedIdentities(clients::SightedLandmarkPositions(dataset),
+                                                    dataset.landmark_truth);
+  const auto landmarks = clients::ScoreLandmarks(run.landmarks, dataset.landmark_truth, swaps);
   EXPECT_EQ(landmarks.doubled, 0);
   EXPECT_LT(landmarks.rmse_fitted_m, 0.3);  // Measured: 0.19 m (the same as recorded).
   ASSERT_EQ(landmarks.swapped_identities.size(), 1u);
@@ -235,7 +237,13 @@ TEST(DatasetScoringTest, ASwappedPairOfIdentitiesIsFoundAndReported) {
   std::map<int64_t, Eigen::Vector2d> truth = {{1, {0, 0}}, {2, {4, 0}}, {3, {0, 3}}, {4, {5, 5}}};
   std::vector<core::LandmarkEstimate> map = {
       {1, 1, {0.1, 0}}, {2, 2, {4, 0.1}}, {3, 3, {5, 5.1}}, {4, 4, {0.1, 3}}};
-  const auto score = clients::ScoreLandmarks(map, truth);
+  std::map<int64_t, Eigen::Vector2d> positions;
+  for (const auto& landmark : map) positions[landmark.known_id] = landmark.position;
+  const auto swaps = clients::FindSwappedIdentities(positions, truth);
+  ASSERT_EQ(swaps.size(), 1u);
+  EXPECT_EQ(swaps[0], (std::pair<int64_t, int64_t>(3, 4)));
+  EXPECT_GT(clients::ScoreLandmarks(map, truth).rmse_m, 2.0) << "not exchanged unless asked";
+  const auto score = clients::ScoreLandmarks(map, truth, swaps);
   ASSERT_EQ(score.swapped_identities.size(), 1u);
   EXPECT_EQ(score.swapped_identities[0], (std::pair<int64_t, int64_t>(3, 4)));
   EXPECT_LT(score.rmse_m, 0.11);

@@ -122,8 +122,62 @@ core::Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from,
   return {t.x(), t.y(), theta};
 }
 
+std::map<int64_t, Eigen::Vector2d> SightedLandmarkPositions(const Dataset& dataset) {
+  Trajectory truth;
+  for (const auto& sample : dataset.truth) truth.emplace_back(sample.time, sample.pose);
+  std::map<int64_t, std::vector<double>> xs, ys;
+  for (const auto& message : dataset.messages) {
+    if (!message.has_observations()) continue;
+    const auto pose = InterpolatePose(truth, message.time(), kMaxEstimateGapS);
+    if (!pose) continue;
+    for (const auto& z : message.observations().observations()) {
+      if (!z.has_known_id()) continue;
+      const Eigen::Vector2d p = pose->TransformPoint(
+          {z.range() * std::cos(z.bearing()), z.range() * std::sin(z.bearing())});
+      xs[z.known_id()].push_back(p.x());
+      ys[z.known_id()].push_back(p.y());
+    }
+  }
+  auto median = [](std::vector<double>& v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  std::map<int64_t, Eigen::Vector2d> positions;
+  for (auto& [id, x] : xs) positions[id] = {median(x), median(ys[id])};
+  return positions;
+}
+
+IdentitySwaps FindSwappedIdentities(const std::map<int64_t, Eigen::Vector2d>& positions,
+                                    const std::map<int64_t, Eigen::Vector2d>& truth) {
+  std::vector<std::tuple<double, int64_t, int64_t>> candidates;  // (ratio, a, b)
+  for (auto a = positions.begin(); a != positions.end(); ++a) {
+    if (!truth.count(a->first)) continue;
+    for (auto b = std::next(a); b != positions.end(); ++b) {
+      if (!truth.count(b->first)) continue;
+      const Eigen::Vector2d& pa = a->second;
+      const Eigen::Vector2d& pb = b->second;
+      const double kept =
+          (pa - truth.at(a->first)).squaredNorm() + (pb - truth.at(b->first)).squaredNorm();
+      const double swapped =
+          (pa - truth.at(b->first)).squaredNorm() + (pb - truth.at(a->first)).squaredNorm();
+      if (4.0 * swapped < kept) candidates.emplace_back(swapped / kept, a->first, b->first);
+    }
+  }
+  std::sort(candidates.begin(), candidates.end());
+  IdentitySwaps swaps;
+  std::set<int64_t> swapped_once;
+  for (const auto& [ratio, a, b] : candidates) {
+    if (swapped_once.count(a) || swapped_once.count(b)) continue;
+    swapped_once.insert(a);
+    swapped_once.insert(b);
+    swaps.emplace_back(a, b);
+  }
+  return swaps;
+}
+
 LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
-                             const std::map<int64_t, Eigen::Vector2d>& truth) {
+                             const std::map<int64_t, Eigen::Vector2d>& truth,
+                             const IdentitySwaps& swaps) {
   LandmarkScore score;
   score.true_landmarks = static_cast<int>(truth.size());
   // The most-seen confirmed landmark per identity.
@@ -140,27 +194,9 @@ LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
     if (!best || landmark.sightings > best->sightings) best = &landmark;
   }
 
-  // Identity check: swap the truths of a pair when that cuts the pair's squared error
-  // fourfold; the clearest swaps first, each landmark at most once.
-  std::vector<std::tuple<double, int64_t, int64_t>> swaps;  // (ratio, a, b)
-  for (auto a = by_identity.begin(); a != by_identity.end(); ++a) {
-    for (auto b = std::next(a); b != by_identity.end(); ++b) {
-      const Eigen::Vector2d& pa = a->second->position;
-      const Eigen::Vector2d& pb = b->second->position;
-      const double kept =
-          (pa - truth.at(a->first)).squaredNorm() + (pb - truth.at(b->first)).squaredNorm();
-      const double swapped =
-          (pa - truth.at(b->first)).squaredNorm() + (pb - truth.at(a->first)).squaredNorm();
-      if (4.0 * swapped < kept) swaps.emplace_back(swapped / kept, a->first, b->first);
-    }
-  }
-  std::sort(swaps.begin(), swaps.end());
   std::map<int64_t, Eigen::Vector2d> checked = truth;
-  std::set<int64_t> swapped_once;
-  for (const auto& [ratio, a, b] : swaps) {
-    if (swapped_once.count(a) || swapped_once.count(b)) continue;
-    swapped_once.insert(a);
-    swapped_once.insert(b);
+  for (const auto& [a, b] : swaps) {
+    if (!checked.count(a) || !checked.count(b)) continue;
     std::swap(checked[a], checked[b]);
     score.swapped_identities.emplace_back(a, b);
   }

@@ -71,18 +71,29 @@ struct LandmarkScore {
   double rmse_m = 0.0;         // In the truth's frame.
   double rmse_fitted_m = 0.0;  // After the best rigid fit of the scored pairs.
   double max_fitted_error_m = 0.0;
-  // Identity pairs whose landmarks sit each at the other's true position (see ScoreLandmarks).
+  // Identity pairs whose truths were exchanged before scoring (see FindSwappedIdentities).
   std::vector<std::pair<int64_t, int64_t>> swapped_identities;
 };
 
+using IdentitySwaps = std::vector<std::pair<int64_t, int64_t>>;
+
+// Where the dataset's sightings put each identity: the median of every sighting placed with the
+// true robot pose at its time (MRCLAM), by known_id. Independent of any estimate.
+std::map<int64_t, Eigen::Vector2d> SightedLandmarkPositions(const Dataset& dataset);
+
+// Identity pairs whose positions sit each at the other's true position: giving a and b each
+// other's truths cuts their summed squared error at least fourfold (MRCLAM Dataset 1 has one
+// such pair, see its SOURCE.md); the clearest first, each identity at most once.
+IdentitySwaps FindSwappedIdentities(const std::map<int64_t, Eigen::Vector2d>& positions,
+                                    const std::map<int64_t, Eigen::Vector2d>& truth);
+
 // Scores confirmed landmarks by the identity they carry (known_id: the dataset's label of the
-// sighting that created them). Before scoring, identities are checked: when giving landmarks a
-// and b each other's true positions cuts their summed squared error at least fourfold, the two
-// truths are taken as swapped (MRCLAM Dataset 1 has one such pair, see its SOURCE.md) and the
-// swap is reported. Of
-// several landmarks with one identity, the one seen most is scored.
+// sighting that created them), with the truths of each pair in `swaps` exchanged first (they
+// are reported in the score). Of several landmarks with one identity, the one seen most is
+// scored.
 LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
-                             const std::map<int64_t, Eigen::Vector2d>& truth);
+                             const std::map<int64_t, Eigen::Vector2d>& truth,
+                             const IdentitySwaps& swaps = {});
 
 }  // namespace rsp::clients
 

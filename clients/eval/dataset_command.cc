@@ -93,8 +93,13 @@ void Score(RunResult* result) {
     result->truth_dead_reckoning =
         ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxEstimateGapS);
   }
-  if (!d.landmark_truth.empty())
-    result->landmarks = ScoreLandmarks(result->run.landmarks, d.landmark_truth);
+  if (!d.landmark_truth.empty()) {
+    // Identities are checked on the data (sightings placed with the Vicon poses), not on the
+    // estimate: a distorted map must not make up a swap.
+    const IdentitySwaps swaps =
+        FindSwappedIdentities(SightedLandmarkPositions(d), d.landmark_truth);
+    result->landmarks = ScoreLandmarks(result->run.landmarks, d.landmark_truth, swaps);
+  }
 }
 
 void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<ReportRow>* rows) {
