@@ -256,6 +256,29 @@ TEST(DatasetScoringTest, GpsGlitchesAreJumpsNoCarCouldMake) {
   EXPECT_EQ(glitch, (std::vector<bool>{false, false, true, false, false}));
 }
 
+TEST(DatasetScoringTest, GpsScoreSeparatesAWholeMapRotationFromTheRest) {
+  // GPS on a 40 m circle; the estimate is the same circle turned 2 deg about the first fix,
+  // with the reference point 1 m ahead of the robot.
+  const core::Pose2 robot_T_reference{1.0, 0.0, 0.0};
+  const core::Pose2 turn = core::Pose2{40.0, 0.0, 0.0}.Compose(
+      core::Pose2{0.0, 0.0, core::DegToRad(2.0)}.Compose(core::Pose2{-40.0, 0.0, 0.0}));
+  std::vector<clients::TimedPosition> gps;
+  clients::Trajectory estimate;
+  for (int i = 0; i <= 100; ++i) {
+    const double a = 0.05 * i;
+    const Eigen::Vector2d fix(40.0 * std::cos(a), 40.0 * std::sin(a));
+    gps.push_back({static_cast<double>(i), fix});
+    const core::Pose2 reference = turn.Compose({fix.x(), fix.y(), a + core::kPi / 2.0});
+    estimate.emplace_back(static_cast<double>(i), reference.Compose(robot_T_reference.Inverse()));
+  }
+  const auto score = clients::ScoreAgainstGps(estimate, robot_T_reference, gps,
+                                              std::vector<bool>(gps.size(), false), 2.0);
+  EXPECT_EQ(score.fixes_scored, 101);
+  EXPECT_GT(score.rmse_without_glitches_m, 1.0);
+  EXPECT_NEAR(score.rmse_after_rigid_fit_m, 0.0, 1e-6);
+  EXPECT_NEAR(core::RadToDeg(score.rigid_fit_rotation_rad), -2.0, 1e-6);
+}
+
 TEST(DatasetScoringTest, InterpolationStopsAtGapsAndEnds) {
   const clients::Trajectory trajectory = {
       {0.0, {0, 0, 3.0}}, {1.0, {2, 0, -3.0}}, {5.0, {2, 2, 0}}};

@@ -49,6 +49,7 @@ GpsScore ScoreAgainstGps(const Trajectory& estimate, const core::Pose2& robot_T_
   if (estimate.empty()) return score;
   double all = 0.0, clean = 0.0, clean_sum = 0.0;
   int clean_count = 0;
+  std::vector<Eigen::Vector2d> estimated, fixes;  // Without glitches, for the rigid fit.
   for (size_t i = 0; i < gps.size(); ++i) {
     if (gps[i].time < estimate.front().first || gps[i].time > estimate.back().first) continue;
     ++score.fixes;
@@ -66,11 +67,22 @@ GpsScore ScoreAgainstGps(const Trajectory& estimate, const core::Pose2& robot_T_
     clean += error * error;
     clean_sum += error;
     score.max_error_m = std::max(score.max_error_m, error);
+    estimated.push_back(pose->TransformPoint(robot_T_reference.translation()));
+    fixes.push_back(gps[i].position);
   }
   if (score.fixes_scored > 0) score.rmse_m = std::sqrt(all / score.fixes_scored);
   if (clean_count > 0) {
     score.rmse_without_glitches_m = std::sqrt(clean / clean_count);
     score.mean_error_m = clean_sum / clean_count;
+  }
+  if (estimated.size() >= 2) {
+    const core::Pose2 fit = FitRigid2d(estimated, fixes);
+    double fitted = 0.0;
+    for (size_t i = 0; i < estimated.size(); ++i) {
+      fitted += (fit.TransformPoint(estimated[i]) - fixes[i]).squaredNorm();
+    }
+    score.rmse_after_rigid_fit_m = std::sqrt(fitted / estimated.size());
+    score.rigid_fit_rotation_rad = fit.theta;
   }
   return score;
 }

@@ -36,6 +36,10 @@ struct GpsScore {
   double rmse_without_glitches_m = 0.0;
   double mean_error_m = 0.0;  // Without glitches.
   double max_error_m = 0.0;   // Without glitches.
+  // Without glitches, after the best rigid fit of the estimate onto GPS: what is left when the
+  // unobservable whole-map rotation and shift are taken out (a diagnostic, not the score).
+  double rmse_after_rigid_fit_m = 0.0;
+  double rigid_fit_rotation_rad = 0.0;
 };
 
 // Compares the reference point (robot pose * robot_T_reference) with each fix, interpolating

@@ -17,6 +17,7 @@
 #include "clients/eval/eval_report.h"
 #include "clients/eval/extraction_score.h"
 #include "clients/lib/link_emulator.h"
+#include "core/common/angle.h"
 #include "core/motion/motion_model.h"
 #include "core/sensor/cylinder_extractor.h"
 #include "server/api/config_file.h"
@@ -140,6 +141,9 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("gps_rmse_without_glitches_m", FormatFixed(r.gps->rmse_without_glitches_m, 3));
     add("gps_mean_error_m", FormatFixed(r.gps->mean_error_m, 3));
     add("gps_max_error_m", FormatFixed(r.gps->max_error_m, 3));
+    add("gps_rmse_after_rigid_fit_m", FormatFixed(r.gps->rmse_after_rigid_fit_m, 3));
+    add("gps_rigid_fit_rotation_deg",
+        FormatFixed(core::RadToDeg(r.gps->rigid_fit_rotation_rad), 2));
     add("dead_reckoning_gps_rmse_m", FormatFixed(r.gps_dead_reckoning->rmse_without_glitches_m, 3));
   }
   if (r.truth) {
