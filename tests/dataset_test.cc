@@ -117,19 +117,13 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
 double MedianRangeErrorAgainstVicon(const clients::MrclamOptions& reader) {
   clients::Dataset dataset;
   EXPECT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
-  clients::Trajectory truth;
-  for (const auto& sample : dataset.truth) truth.emplace_back(sample.time, sample.pose);
   std::vector<double> errors;
-  for (const auto& message : dataset.messages) {
-    if (!message.has_observations()) continue;
-    const auto pose = clients::InterpolatePose(truth, message.time(), clients::kMaxEstimateGapS);
-    if (!pose) continue;
-    for (const auto& z : message.observations().observations()) {
-      if (z.known_id() == 18 || z.known_id() == 61) continue;
-      const Eigen::Vector2d landmark = dataset.landmark_truth.at(z.known_id());
-      errors.push_back(std::abs(z.range() - (landmark - pose->translation()).norm()));
-    }
-  }
+  clients::ForEachSightingAtTruePose(
+      dataset, [&](const core::Pose2& pose, const rsp::v1::RangeBearing& z) {
+        if (z.known_id() == 18 || z.known_id() == 61) return;
+        const Eigen::Vector2d landmark = dataset.landmark_truth.at(z.known_id());
+        errors.push_back(std::abs(z.range() - (landmark - pose.translation()).norm()));
+      });
   EXPECT_GT(errors.size(), 1000u);
   std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
   return errors[errors.size() / 2];

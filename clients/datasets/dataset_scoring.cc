@@ -134,22 +134,28 @@ core::Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from,
   return {t.x(), t.y(), theta};
 }
 
-std::map<int64_t, Eigen::Vector2d> SightedLandmarkPositions(const Dataset& dataset) {
+void ForEachSightingAtTruePose(
+    const Dataset& dataset,
+    const std::function<void(const core::Pose2&, const rsp::v1::RangeBearing&)>& visit) {
   Trajectory truth;
   for (const auto& sample : dataset.truth) truth.emplace_back(sample.time, sample.pose);
-  std::map<int64_t, std::vector<double>> xs, ys;
   for (const auto& message : dataset.messages) {
     if (!message.has_observations()) continue;
     const auto pose = InterpolatePose(truth, message.time(), kMaxEstimateGapS);
     if (!pose) continue;
-    for (const auto& z : message.observations().observations()) {
-      if (!z.has_known_id()) continue;
-      const Eigen::Vector2d p = pose->TransformPoint(
-          {z.range() * std::cos(z.bearing()), z.range() * std::sin(z.bearing())});
-      xs[z.known_id()].push_back(p.x());
-      ys[z.known_id()].push_back(p.y());
-    }
+    for (const auto& z : message.observations().observations()) visit(*pose, z);
   }
+}
+
+std::map<int64_t, Eigen::Vector2d> SightedLandmarkPositions(const Dataset& dataset) {
+  std::map<int64_t, std::vector<double>> xs, ys;
+  ForEachSightingAtTruePose(dataset, [&](const core::Pose2& pose, const rsp::v1::RangeBearing& z) {
+    if (!z.has_known_id()) return;
+    const Eigen::Vector2d p =
+        pose.TransformPoint({z.range() * std::cos(z.bearing()), z.range() * std::sin(z.bearing())});
+    xs[z.known_id()].push_back(p.x());
+    ys[z.known_id()].push_back(p.y());
+  });
   auto median = [](std::vector<double>& v) {
     std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
     return v[v.size() / 2];

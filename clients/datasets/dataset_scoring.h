@@ -1,6 +1,8 @@
 #ifndef RSP_CLIENTS_DATASETS_DATASET_SCORING_H_
 #define RSP_CLIENTS_DATASETS_DATASET_SCORING_H_
 
+#include <functional>
+#include <map>
 #include <optional>
 #include <utility>
 #include <vector>
@@ -80,6 +82,12 @@ struct LandmarkScore {
 };
 
 using IdentitySwaps = std::vector<std::pair<int64_t, int64_t>>;
+
+// Calls visit(pose, sighting) for every sighting in the dataset's messages, with the true robot
+// pose at its time (MRCLAM's Vicon); sightings where the truth has a gap are skipped.
+void ForEachSightingAtTruePose(
+    const Dataset& dataset,
+    const std::function<void(const core::Pose2&, const rsp::v1::RangeBearing&)>& visit);
 
 // Where the dataset's sightings put each identity: the median of every sighting placed with the
 // true robot pose at its time (MRCLAM), by known_id. Independent of any estimate.
