@@ -5,7 +5,7 @@ target_compile_definitions(load_bench PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp
 rsp_set_warnings(load_bench)
 
 add_executable(case_study_two_bench case_study_two_bench.cc)
-target_link_libraries(case_study_two_bench PRIVATE rsp_core)
+target_link_libraries(case_study_two_bench PRIVATE rsp_session)
 rsp_set_warnings(case_study_two_bench)
 
 # Side by side with MRPT, when Debian's libmrpt-slam-dev is installed (./scripts/setup.sh --mrpt).
@@ -22,5 +22,5 @@ target_link_libraries(ekf_bound_bench PRIVATE rsp_core)
 rsp_set_warnings(ekf_bound_bench)
 
 add_executable(service_cost_bench service_cost_bench.cc)
-target_link_libraries(service_cost_bench PRIVATE rsp_client)
+target_link_libraries(service_cost_bench PRIVATE rsp_client rsp_api)
 rsp_set_warnings(service_cost_bench)

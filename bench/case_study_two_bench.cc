@@ -5,18 +5,21 @@
 //
 //   filter_scaling_bench [--sizes 100,1000,10000] [--laps 3] [--algorithms mpf,fastslam2]
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <map>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "core/eval/experiment.h"
 #include "core/pipeline/slam_pipeline.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
+#include "server/session/session.h"
 
 namespace {
 
@@ -68,12 +71,15 @@ struct Row {
   double memory_mb = 0.0;
 };
 
-Row Run(const World& world, Algorithm algorithm, const std::vector<sim::SimulationStep>& steps) {
+PoseEstimate InitialPose(const World& world) {
+  return {world.local.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
+}
+
+// A pipeline whose map already holds the whole world.
+std::unique_ptr<SlamPipeline> MappedPipeline(const World& world, Algorithm algorithm) {
   PipelineOptions options = DefaultPipelineOptions(world.local);
   options.algorithm = algorithm;
-  PoseEstimate initial;
-  initial.pose = world.local.initial_pose;
-  initial.covariance = Eigen::Matrix3d::Identity() * 1e-8;
+  const PoseEstimate initial = InitialPose(world);
   PipelineStages stages = MakePipelineStages(options, initial);
   // The whole world is mapped before the drive, each landmark seen once from the start.
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
@@ -85,7 +91,12 @@ Row Run(const World& world, Algorithm algorithm, const std::vector<sim::Simulati
     observation.covariance = Eigen::Vector2d(1e-4, 1e-6).asDiagonal();
     stages.filter->AddLandmark(observation);
   }
-  SlamPipeline pipeline(options, std::move(stages));
+  return std::make_unique<SlamPipeline>(options, std::move(stages));
+}
+
+Row Run(const World& world, Algorithm algorithm, const std::vector<sim::SimulationStep>& steps) {
+  const std::unique_ptr<SlamPipeline> mapped = MappedPipeline(world, algorithm);
+  SlamPipeline& pipeline = *mapped;
   Clock::duration predict{}, scan{};
   int odometry = 0, scans = 0;
   for (const auto& step : steps) {
@@ -113,6 +124,40 @@ Row Run(const World& world, Algorithm algorithm, const std::vector<sim::Simulati
   return row;
 }
 
+// The same drive through a server::Session (its worker, publishing to one watcher that keeps
+// up): the worker's mean time per odometry message and per scan, publishing included.
+struct SessionRow {
+  double odometry_us = 0.0;
+  double scan_ms = 0.0;
+};
+
+SessionRow RunThroughSession(const World& world, Algorithm algorithm,
+                             const std::vector<sim::SimulationStep>& steps) {
+  rsp::server::SessionLimits limits;
+  limits.input_queue_capacity = static_cast<int>(2 * steps.size() + 16);
+  auto session = rsp::server::Session::Create("bench", MappedPipeline(world, algorithm),
+                                              InitialPose(world), limits);
+  auto watcher = session->AddWatcher(nullptr);
+  std::atomic<bool> done{false};
+  std::thread drain([&] {
+    while (!done) {
+      while (watcher->TryPop(false)) {
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    }
+  });
+  uint64_t sequence = 0;
+  for (const auto& step : steps) {
+    if (step.scan) session->Enqueue({"bench", ++sequence, {}, *step.scan}, nullptr);
+    session->Enqueue({"bench", ++sequence, {}, step.odometry}, nullptr);
+  }
+  session->Close();
+  done = true;
+  drain.join();
+  const rsp::server::SessionStats stats = session->Stats();
+  return {1e6 * stats.worker_odometry.mean_s(), 1e3 * stats.worker_scan.mean_s()};
+}
+
 }  // namespace
 
 // Least-squares slope of log(cycle) against log(N).
@@ -132,6 +177,7 @@ double LogLogSlope(const std::vector<std::pair<double, double>>& points) {
 int main(int argc, char** argv) {
   std::string sizes = "10,30,100,300,1000,3000,5000,10000", algorithms = "ekf,mpf,fastslam2";
   int laps = 1, ekf_max_n = 5000, repeats = 3;
+  bool session = true;
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string flag = argv[i];
     if (flag == "--sizes")
@@ -144,10 +190,12 @@ int main(int argc, char** argv) {
       ekf_max_n = std::atoi(argv[i + 1]);
     else if (flag == "--repeats")
       repeats = std::atoi(argv[i + 1]);
+    else if (flag == "--session")
+      session = std::string(argv[i + 1]) != "0";
     else {
       std::fprintf(stderr,
                    "usage: %s [--sizes 10,...,10000] [--laps 1] [--algorithms ekf,mpf,fastslam2] "
-                   "[--ekf-max-n 5000] [--repeats 3]\n",
+                   "[--ekf-max-n 5000] [--repeats 3] [--session 1|0]\n",
                    argv[0]);
       return 2;
     }
@@ -157,6 +205,12 @@ int main(int argc, char** argv) {
   std::map<std::string, double> first_cycle;
   std::map<std::string, std::vector<std::pair<double, double>>> fit;
   std::map<std::string, Row> at_ten;
+  struct SessionLine {
+    std::string name;
+    int n;
+    SessionRow row;
+  };
+  std::vector<SessionLine> through_session;
   for (const std::string& size : Split(sizes)) {
     const int n = std::stoi(size);
     const World world = MakeWorld(n, laps);
@@ -183,6 +237,27 @@ int main(int argc, char** argv) {
                   row.landmarks, row.scans, row.predict_ms, row.update_ms, row.scan_ms,
                   row.cycle_ms, row.memory_mb, row.cycle_ms / first_cycle[name]);
       std::fflush(stdout);
+      if (session) {
+        SessionRow best = RunThroughSession(world, *algorithm, steps);
+        for (int r = 1; r < repeats && best.scan_ms * row.scans < 5000.0; ++r) {
+          const SessionRow again = RunThroughSession(world, *algorithm, steps);
+          best.odometry_us = std::min(best.odometry_us, again.odometry_us);
+          best.scan_ms = std::min(best.scan_ms, again.scan_ms);
+        }
+        through_session.push_back({name, n, best});
+      }
+    }
+  }
+  if (!through_session.empty()) {
+    std::printf("\nthrough a Session (worker time per input, publishing to one watcher)\n");
+    std::printf("%-10s %7s %14s %9s %11s %9s\n", "algorithm", "N", "odometry_us", "ratio",
+                "scan_ms", "ratio");
+    std::map<std::string, SessionRow> smallest;
+    for (const auto& line : through_session) {
+      if (!smallest.count(line.name)) smallest[line.name] = line.row;
+      std::printf("%-10s %7d %14.3f %9.2f %11.4f %9.2f\n", line.name.c_str(), line.n,
+                  line.row.odometry_us, line.row.odometry_us / smallest[line.name].odometry_us,
+                  line.row.scan_ms, line.row.scan_ms / smallest[line.name].scan_ms);
     }
   }
   std::printf("\nlog-log fit of cycle time against N (the paper: EKF 1.94, MPF 0.29)\n");

@@ -27,7 +27,8 @@
 
 #include "clients/lib/rsp_client.h"
 #include "core/eval/experiment.h"
-#include "server/api/conversion.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 
 namespace {
 
@@ -53,10 +54,10 @@ Stream MakeStream(double seconds) {
   Stream stream;
   while (simulator.Next(&step) && step.time < seconds) {
     if (step.scan) {
-      stream.messages.push_back(rsp::api::ToProto(0, *step.scan));
+      stream.messages.push_back(rsp::proto::ToProto(0, *step.scan));
       stream.is_scan.push_back(true);
     }
-    stream.messages.push_back(rsp::api::ToProto(0, step.odometry));
+    stream.messages.push_back(rsp::proto::ToProto(0, step.odometry));
     stream.is_scan.push_back(false);
   }
   return stream;
@@ -121,7 +122,7 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
   for (int s = 0; s < sessions; ++s) {
     pb::CreateSessionRequest request;
     request.set_session_id("load-" + std::to_string(s));
-    rsp::api::ToProto(options, request.mutable_config());
+    rsp::proto::ToProto(options, request.mutable_config());
     request.mutable_initial_pose()->set_x(0.5);
     request.mutable_initial_pose()->set_y(0.5);
     grpc::ClientContext context;

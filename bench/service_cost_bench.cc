@@ -14,7 +14,8 @@
 #include "core/eval/experiment.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
-#include "server/api/conversion.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 #include "server/rsp_server.h"
 
 namespace {
@@ -42,20 +43,20 @@ int main(int argc, char** argv) {
   std::vector<v1::SensorMessage> messages;
   size_t odometry_bytes = 0, scan_bytes = 0, observation_bytes = 0, cylinders = 0;
   int odometry = 0, scans = 0, observation_sets = 0;
-  core::CylinderExtractor extractor(options.laser, options.extractor);
+  const auto extractor = core::MakeFeatureExtractor(options.laser, options.extractors);
   for (core::sim::SimulationStep step; simulator.Next(&step) && step.time < seconds;) {
     if (step.scan) {
-      messages.push_back(api::ToProto(0, *step.scan));
+      messages.push_back(proto::ToProto(0, *step.scan));
       scan_bytes += messages.back().ByteSizeLong();
       ++scans;
       core::ObservationSet set;
-      if (extractor.Extract(*step.scan, &set).ok()) {
-        observation_bytes += api::ToProto(0, set).ByteSizeLong();
+      if (extractor->Extract(*step.scan, &set).ok()) {
+        observation_bytes += proto::ToProto(0, set).ByteSizeLong();
         cylinders += set.observations.size();
         ++observation_sets;
       }
     }
-    messages.push_back(api::ToProto(0, step.odometry));
+    messages.push_back(proto::ToProto(0, step.odometry));
     odometry_bytes += messages.back().ByteSizeLong();
     ++odometry;
   }
@@ -92,7 +93,7 @@ int main(int argc, char** argv) {
   auto channel = clients::MakeChannel("127.0.0.1:" + std::to_string(server->port()));
   clients::SlamClient client(channel);
   v1::SessionConfig config;
-  api::ToProto(options, &config);
+  proto::ToProto(options, &config);
   v1::Session session;
   if (!client.CreateSession("cost", config, scenario.initial_pose, &session).ok()) return 1;
   const auto remote_start = Clock::now();

@@ -1,6 +1,6 @@
 # rsp_client: the client side of rsp.v1 (sessions, resuming sensor streams, watching).
 add_library(rsp_client lib/rsp_client.cc lib/link_emulator.cc)
-target_link_libraries(rsp_client PUBLIC rsp_api Boost::headers)
+target_link_libraries(rsp_client PUBLIC rsp_proto_conversion Boost::headers)
 rsp_set_warnings(rsp_client)
 
 add_executable(rsp-watch watch/rsp_watch_main.cc)
@@ -14,7 +14,7 @@ add_library(rsp_datasets
   datasets/mrclam.cc
   datasets/victoria_park.cc
 )
-target_link_libraries(rsp_datasets PUBLIC rsp_core rsp_proto)
+target_link_libraries(rsp_datasets PUBLIC rsp_core rsp_proto_conversion)
 rsp_set_warnings(rsp_datasets)
 
 add_subdirectory(eval)

@@ -10,14 +10,17 @@ add_library(rsp_core
   filter/noise_distribution.cc
   filter/particles.cc
   filter/random.cc
+  filter/slam_filter.cc
   map/landmark_grid.cc
   map/map_maintenance.cc
   motion/motion_models.cc
   observation/range_bearing_model.cc
   pipeline/slam_pipeline.cc
   sensor/cylinder_extractor.cc
+  sensor/extractors.cc
   sensor/laser_options.cc
   sensor/odometry_tracker.cc
+  sensor/reflector_extractor.cc
   sim/scenario.cc
   sim/simulator.cc
   sim/world.cc
@@ -35,6 +38,7 @@ add_executable(rsp_core_tests
   filter/mpf_slam_test.cc
   filter/noise_distribution_test.cc
   filter/particles_test.cc
+  filter/slam_filter_test.cc
   filter/persistent_map_test.cc
   map/landmark_grid_test.cc
   map/map_maintenance_test.cc
@@ -43,6 +47,7 @@ add_executable(rsp_core_tests
   pipeline/slam_pipeline_test.cc
   sensor/cylinder_extractor_test.cc
   sensor/odometry_tracker_test.cc
+  sensor/reflector_extractor_test.cc
   sim/simulator_test.cc
 )
 target_link_libraries(rsp_core_tests PRIVATE rsp_core GTest::gtest_main GTest::gmock)

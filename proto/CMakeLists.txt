@@ -23,3 +23,18 @@ endfunction()
 rsp_proto_library(rsp_proto rsp/v1/rsp.proto)
 # The standard grpc.health.v1 client stubs (for rsp-health and the container health check).
 rsp_proto_library(rsp_health_proto grpc/health/v1/health.proto)
+
+# rsp_proto_conversion: rsp.v1 <-> core (messages, configs, config files). Depends on core and
+# the generated code only: what clients, the bridge, the benchmarks and the server share.
+add_library(rsp_proto_conversion
+  config_file.cc
+  config_options.cc
+  conversion.cc
+)
+target_link_libraries(rsp_proto_conversion PUBLIC rsp_proto rsp_core)
+rsp_set_warnings(rsp_proto_conversion)
+
+add_executable(rsp_proto_tests config_options_test.cc conversion_test.cc)
+target_link_libraries(rsp_proto_tests PRIVATE rsp_proto_conversion GTest::gtest_main)
+rsp_set_warnings(rsp_proto_tests)
+gtest_discover_tests(rsp_proto_tests DISCOVERY_TIMEOUT 60)

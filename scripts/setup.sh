@@ -14,6 +14,7 @@ packages=(
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev
+  libcli11-dev nlohmann-json3-dev
 )
 # Tests, benchmarks, plots and the gateway (nginx) tests.
 tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx)

@@ -17,13 +17,12 @@ gtest_discover_tests(rsp_session_tests DISCOVERY_TIMEOUT 60)
 
 if(NOT RSP_SESSION_ONLY)
   add_library(rsp_api
-    api/config_file.cc
-    api/conversion.cc
+    api/session_conversion.cc
     api/slam_service.cc
     rsp_server.cc
   )
-  target_link_libraries(rsp_api PUBLIC rsp_proto rsp_session spdlog::spdlog gRPC::grpc++_reflection
-    absl::synchronization)
+  target_link_libraries(rsp_api PUBLIC rsp_proto_conversion rsp_session spdlog::spdlog
+    gRPC::grpc++_reflection absl::synchronization)
   rsp_set_warnings(rsp_api)
 
   add_executable(rsp-server server_main.cc)

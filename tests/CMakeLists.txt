@@ -13,7 +13,7 @@ gtest_discover_tests(rsp_server_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOU
 
 # The Player bridge end to end: simulated Player robot -> bridge -> rsp-server.
 add_executable(rsp_bridge_e2e_tests bridge_e2e_test.cc)
-target_link_libraries(rsp_bridge_e2e_tests PRIVATE rsp_bridge GTest::gtest_main)
+target_link_libraries(rsp_bridge_e2e_tests PRIVATE rsp_bridge rsp_api GTest::gtest_main)
 target_compile_definitions(rsp_bridge_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 rsp_set_warnings(rsp_bridge_e2e_tests)
 gtest_discover_tests(rsp_bridge_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -6,14 +6,14 @@
 #include <cstdio>
 #include <fstream>
 
+#include "clients/lib/link_emulator.h"
 #include "clients/lib/rsp_client.h"
 #include "clients/player/bridge.h"
 #include "clients/player/player_client.h"
 #include "clients/player/player_log.h"
 #include "clients/player/player_sim_server.h"
-#include "server/api/config_file.h"
+#include "proto/config_file.h"
 #include "server/rsp_server.h"
-#include "clients/lib/link_emulator.h"
 
 namespace rsp {
 namespace {
@@ -117,8 +117,8 @@ class BridgeE2eTest : public ::testing::TestWithParam<bool> {
     options.session_id = session;
     options.player_timeout_ms = 2000;
     EXPECT_TRUE(
-        api::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto",
-                            &options.config)
+        proto::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto",
+                              &options.config)
             .ok());
     options.config.mutable_laser()->clear_robot_t_sensor();  // Taken from Player's geometry.
     options.initial_x = scenario_.initial_pose.x;

@@ -16,8 +16,9 @@
 #include "clients/eval/dataset_experiment.h"
 #include "clients/eval/extraction_score.h"
 #include "clients/lib/link_emulator.h"
-#include "server/api/config_file.h"
-#include "server/api/conversion.h"
+#include "proto/config_file.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 #include "server/rsp_server.h"
 
 namespace rsp {
@@ -38,7 +39,7 @@ class DatasetTest : public ::testing::Test {
   clients::DatasetRunOptions RunOptions(const std::string& config_name) {
     clients::DatasetRunOptions options;
     options.server = address();
-    EXPECT_TRUE(api::ParseConfigText(clients::EmbeddedConfig(config_name), &options.config).ok());
+    EXPECT_TRUE(proto::ParseConfigText(clients::EmbeddedConfig(config_name), &options.config).ok());
     return options;
   }
 
@@ -101,7 +102,7 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
 
   // Our extraction against the ACFR detector's, within 0.5 m.
   core::PipelineOptions options;
-  ASSERT_TRUE(api::FromProto(RunOptions("victoria_park").config, &options).ok());
+  ASSERT_TRUE(proto::FromProto(RunOptions("victoria_park").config, &options).ok());
   std::vector<core::ObservationSet> ours;
   clients::ExtractionScore extraction;
   ASSERT_TRUE(clients::ScoreOwnExtraction(dataset, options, &ours, &extraction).ok());

@@ -14,7 +14,8 @@
 #include "clients/lib/rsp_client.h"
 #include "core/eval/experiment.h"
 #include "core/sim/simulator.h"
-#include "server/api/conversion.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 #include "tests/support/child_process.h"
 
 namespace rsp {
@@ -105,7 +106,7 @@ class Gateway {
 
 pb::SessionConfig CaseStudyOneConfig() {
   pb::SessionConfig config;
-  api::ToProto(core::DefaultPipelineOptions(core::sim::CaseStudyOne()), &config);
+  proto::ToProto(core::DefaultPipelineOptions(core::sim::CaseStudyOne()), &config);
   return config;
 }
 
@@ -116,8 +117,8 @@ std::vector<pb::SensorMessage> RobotMessages(double from, double to) {
   std::vector<pb::SensorMessage> messages;
   while (simulator.Next(&step) && step.time < to) {
     if (step.time < from) continue;
-    if (step.scan) messages.push_back(api::ToProto(0, *step.scan));
-    messages.push_back(api::ToProto(0, step.odometry));
+    if (step.scan) messages.push_back(proto::ToProto(0, *step.scan));
+    messages.push_back(proto::ToProto(0, step.odometry));
   }
   return messages;
 }

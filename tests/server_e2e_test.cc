@@ -14,8 +14,9 @@
 #include "clients/eval/remote_experiment.h"
 #include "clients/lib/rsp_client.h"
 #include "core/eval/experiment.h"
-#include "server/api/config_file.h"
-#include "server/api/conversion.h"
+#include "proto/config_file.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 #include "server/rsp_server.h"
 
 namespace rsp {
@@ -48,7 +49,7 @@ class TestServer {
                           core::DefaultPipelineOptions(core::sim::CaseStudyOne())) {
     pb::CreateSessionRequest request;
     request.set_session_id(id);
-    api::ToProto(options, request.mutable_config());
+    proto::ToProto(options, request.mutable_config());
     const core::Pose2 start = core::sim::CaseStudyOne().initial_pose;
     request.mutable_initial_pose()->set_x(start.x);
     request.mutable_initial_pose()->set_y(start.y);
@@ -86,8 +87,8 @@ std::vector<pb::SensorMessage> SimulatedMessages(double seconds) {
   core::sim::SimulationStep step;
   std::vector<pb::SensorMessage> messages;
   while (simulator.Next(&step) && step.time < seconds) {
-    if (step.scan) messages.push_back(api::ToProto(0, *step.scan));
-    messages.push_back(api::ToProto(0, step.odometry));
+    if (step.scan) messages.push_back(proto::ToProto(0, *step.scan));
+    messages.push_back(proto::ToProto(0, step.odometry));
   }
   return messages;
 }
@@ -459,7 +460,7 @@ TEST(ServerE2eTest, RefusesCallsRoutedForAnotherSession) {
   ASSERT_TRUE(server.Create("mine").ok());
   auto routed_for = [](const std::string& header) {
     auto context = std::make_unique<grpc::ClientContext>();
-    context->AddMetadata(api::kSessionHeader, header);
+    context->AddMetadata(proto::kSessionHeader, header);
     return context;
   };
   pb::GetMapRequest request;
@@ -497,7 +498,7 @@ TEST(ServerE2eTest, ClientProposesTheIdOfAnUnnamedSession) {
   pb::Session first, second;
   const core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
   pb::SessionConfig config;
-  api::ToProto(options, &config);
+  proto::ToProto(options, &config);
   ASSERT_TRUE(client.CreateSession("", config, {}, &first).ok());
   ASSERT_TRUE(client.CreateSession("", config, {}, &second).ok());
   EXPECT_EQ(first.session_id().rfind("rsp-", 0), 0u) << first.session_id();
@@ -613,23 +614,83 @@ TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate)
   EXPECT_EQ(watcher.map().applied_messages, messages.size());
 }
 
+// Intensities end to end: a session with both extractors maps three retro-reflective beacons
+// from scans that carry intensities, and refuses a scan without them.
+TEST(ServerE2eTest, ReflectorBeaconsAreMappedFromScanIntensities) {
+  TestServer server;
+  core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  options.extractors = {core::CylinderExtractorOptions{}, core::ReflectorExtractorOptions{}};
+  ASSERT_TRUE(server.Create("beacons", nullptr, options).ok());
+  const core::LaserOptions& laser = options.laser;
+  const std::vector<std::pair<double, double>> beacons = {{0.5, -0.8}, {0.7, 0.0}, {0.6, 0.8}};
+  core::LaserScan scan;
+  scan.angle_min = -0.5 * laser.field_of_view_rad;
+  scan.angle_increment = laser.angular_resolution_rad;
+  scan.ranges.assign(laser.beam_count, std::numeric_limits<double>::infinity());
+  scan.intensities.assign(laser.beam_count, 0.0);
+  for (const auto& [range, bearing] : beacons) {
+    const int centre =
+        static_cast<int>(std::lround((bearing - scan.angle_min) / scan.angle_increment));
+    for (int k = centre - 1; k <= centre + 1; ++k) {
+      scan.ranges[k] = range;
+      scan.intensities[k] = 1.0;
+    }
+  }
+  const core::Pose2 start = core::sim::CaseStudyOne().initial_pose;
+  std::vector<pb::SensorMessage> messages;
+  for (int step = 0; step <= 100; ++step) {  // One second at rest: 100 odometry, 10 scans.
+    const double time = 0.01 * step;
+    if (step % 10 == 5) {
+      scan.time = time;
+      messages.push_back(proto::ToProto(0, scan));
+    }
+    messages.push_back(proto::ToProto(0, core::OdometryPose{time, start}));
+  }
+  core::LaserScan dark = scan;
+  dark.time = 1.005;
+  dark.intensities.clear();
+  messages.push_back(proto::ToProto(0, dark));
+  SensorStreamer streamer(server.channel(), {"beacons", "robot"});
+  for (const auto& message : messages) ASSERT_TRUE(streamer.Send(message).ok());
+  ASSERT_TRUE(streamer.Finish().ok());
+  const auto rejections = streamer.rejections();
+  ASSERT_EQ(rejections.size(), 1u);
+  EXPECT_EQ(rejections[0].code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(rejections[0].message().find("no intensities"), std::string::npos);
+  const pb::MapResponse map = WaitApplied(&server, "beacons", messages.size() - 1);
+  std::vector<Eigen::Vector2d> mapped;
+  for (const auto& landmark : map.landmarks()) {
+    if (landmark.status() == pb::LANDMARK_CONFIRMED)
+      mapped.emplace_back(landmark.x(), landmark.y());
+  }
+  ASSERT_EQ(mapped.size(), beacons.size());
+  const core::Pose2 sensor = start.Compose(laser.robot_T_sensor);
+  for (const auto& [range, bearing] : beacons) {
+    const Eigen::Vector2d expected =
+        sensor.TransformPoint({range * std::cos(bearing), range * std::sin(bearing)});
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const auto& position : mapped) nearest = std::min(nearest, (position - expected).norm());
+    EXPECT_LT(nearest, 0.01) << "beacon at " << range << " m, " << bearing << " rad";
+  }
+}
+
 TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
   for (const char* name : {"pioneer_hokuyo.textproto", "victoria_park.textproto",
                            "mrclam.textproto", "pioneer_hokuyo.json"}) {
     pb::SessionConfig config;
     const std::string path = std::string(RSP_SOURCE_DIR) + "/configs/" + name;
-    core::Status status = api::LoadConfigFile(path, &config);
+    core::Status status = proto::LoadConfigFile(path, &config);
     ASSERT_TRUE(status.ok()) << status.message();
     core::PipelineOptions options;
-    status = api::FromProto(config, &options);
+    status = proto::FromProto(config, &options);
     EXPECT_TRUE(status.ok()) << name << ": " << status.message();
   }
   pb::SessionConfig config;
-  ASSERT_TRUE(
-      api::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/victoria_park.textproto", &config)
-          .ok());
+  ASSERT_TRUE(proto::LoadConfigFile(
+                  std::string(RSP_SOURCE_DIR) + "/configs/victoria_park.textproto", &config)
+                  .ok());
   core::PipelineOptions options;
-  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  ASSERT_TRUE(proto::FromProto(config, &options).ok());
   EXPECT_EQ(options.motion.type, core::MotionModelType::kAckermann);
   EXPECT_DOUBLE_EQ(options.laser.robot_T_sensor.x, 3.78);
   EXPECT_EQ(options.laser.beam_count, 361);
@@ -638,28 +699,29 @@ TEST(ConfigFileTest, ShippedConfigsParseAndValidate) {
 
 TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   pb::SessionConfig config;
-  core::Status status = api::ParseConfigText("laser {\n  max_range: 3\n}\n", &config);
+  core::Status status = proto::ParseConfigText("laser {\n  max_range: 3\n}\n", &config);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find("line 2"), std::string::npos) << status.message();
   EXPECT_NE(status.message().find("max_range"), std::string::npos);
-  status = api::ParseConfigJson(R"({"laser": {"maxRange": 3}})", &config);
+  status = proto::ParseConfigJson(R"({"laser": {"maxRange": 3}})", &config);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
-  ASSERT_TRUE(
-      api::ParseConfigText("extractor { min_diameter_m: 0.5 max_diameter_m: 0.1 }", &config).ok());
+  ASSERT_TRUE(proto::ParseConfigText(
+                  "extractors { cylinders { min_diameter_m: 0.5 max_diameter_m: 0.1 } }", &config)
+                  .ok());
   core::PipelineOptions options;
-  status = api::FromProto(config, &options);
-  EXPECT_NE(status.message().find("extractor.min_diameter_m"), std::string::npos);
+  status = proto::FromProto(config, &options);
+  EXPECT_NE(status.message().find("cylinders.min_diameter_m"), std::string::npos);
   // Round trip: core options -> proto -> core options are the same.
   const core::PipelineOptions original = core::DefaultPipelineOptions(core::sim::FourByFourLoop());
-  api::ToProto(original, &config);
-  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  proto::ToProto(original, &config);
+  ASSERT_TRUE(proto::FromProto(config, &options).ok());
   EXPECT_EQ(options.laser.max_range_m, original.laser.max_range_m);
   EXPECT_EQ(options.association.search_radius_m, original.association.search_radius_m);
   core::PipelineOptions particles = original;
   particles.algorithm = core::Algorithm::kFastSlam2;
   particles.particles = {250, 12, 0.3, 99, {core::NoiseDistributionType::kStudentT, 5.0}};
-  api::ToProto(particles, &config);
-  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  proto::ToProto(particles, &config);
+  ASSERT_TRUE(proto::FromProto(config, &options).ok());
   EXPECT_EQ(options.algorithm, core::Algorithm::kFastSlam2);
   EXPECT_EQ(options.particles.pose_particles, 250);
   EXPECT_EQ(options.particles.landmark_particles, 12);
@@ -668,22 +730,22 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   EXPECT_EQ(options.particles.noise.type, core::NoiseDistributionType::kStudentT);
   EXPECT_EQ(options.particles.noise.student_t_dof, 5.0);
   ASSERT_TRUE(
-      api::ParseConfigText("algorithm: ALGORITHM_MPF particles { pose_particles: 0 }", &config)
+      proto::ParseConfigText("algorithm: ALGORITHM_MPF particles { pose_particles: 0 }", &config)
           .ok());
-  status = api::FromProto(config, &options);
+  status = proto::FromProto(config, &options);
   EXPECT_NE(status.message().find("pose_particles"), std::string::npos) << status.message();
-  ASSERT_TRUE(api::ParseConfigText("association { mode: ASSOCIATION_JOINT_COMPATIBILITY "
-                                   "joint_max_nodes: 0 }",
-                                   &config)
+  ASSERT_TRUE(proto::ParseConfigText("association { mode: ASSOCIATION_JOINT_COMPATIBILITY "
+                                     "joint_max_nodes: 0 }",
+                                     &config)
                   .ok());
-  status = api::FromProto(config, &options);
+  status = proto::FromProto(config, &options);
   EXPECT_NE(status.message().find("association.joint_max_nodes"), std::string::npos)
       << status.message();
   core::PipelineOptions joint = original;
   joint.association.mode = core::AssociationMode::kJointCompatibility;
   joint.association.joint_max_nodes = 777;
-  api::ToProto(joint, &config);
-  ASSERT_TRUE(api::FromProto(config, &options).ok());
+  proto::ToProto(joint, &config);
+  ASSERT_TRUE(proto::FromProto(config, &options).ok());
   EXPECT_EQ(options.association.mode, core::AssociationMode::kJointCompatibility);
   EXPECT_EQ(options.association.joint_max_nodes, 777);
 }

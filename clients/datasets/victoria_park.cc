@@ -28,6 +28,8 @@ double AcfrLaserRange(uint32_t raw) {
   return centimetres / 100.0;
 }
 
+double AcfrLaserIntensity(uint32_t raw) { return static_cast<double>(raw >> 13); }
+
 double FitInitialHeading(const std::vector<rsp::v1::SensorMessage>& messages,
                          const std::vector<TimedPosition>& gps,
                          const core::AckermannOptions& vehicle, const core::Pose2& robot_T_laser,
@@ -116,6 +118,9 @@ core::Status ReadVictoriaPark(const std::string& folder, const VictoriaParkOptio
                                  ? std::numeric_limits<double>::infinity()
                                  : AcfrLaserRange(static_cast<uint32_t>(scans[i][2 + k]));
         scan->add_ranges(static_cast<float>(range));
+        scan->add_intensities(k < kBlockedBeams ? 0.0f
+                                                : static_cast<float>(AcfrLaserIntensity(
+                                                      static_cast<uint32_t>(scans[i][2 + k]))));
       }
     } else {
       auto* set = message.mutable_observations();

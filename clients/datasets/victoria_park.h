@@ -40,6 +40,8 @@ double FitInitialHeading(const std::vector<rsp::v1::SensorMessage>& messages,
 // One raw ACFR laser value (SOURCE.md): range in cm in the low 13 bits; 8000 cm or more is no
 // return. Metres, or +inf for no return.
 double AcfrLaserRange(uint32_t raw);
+// Its intensity/reflectivity bits (raw >> 13): 0 for a normal return.
+double AcfrLaserIntensity(uint32_t raw);
 
 }  // namespace rsp::clients
 

@@ -20,8 +20,9 @@
 #include "core/common/angle.h"
 #include "core/motion/motion_model.h"
 #include "core/sensor/cylinder_extractor.h"
-#include "server/api/config_file.h"
-#include "server/api/conversion.h"
+#include "proto/config_file.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 #include "server/rsp_server.h"
 
 namespace rsp::clients {
@@ -321,21 +322,19 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   pb::SessionConfig config;
   core::Status status =
       flags.has("--config")
-          ? api::LoadConfigFile(flags.get("--config"), &config)
-          : api::ParseConfigText(EmbeddedConfig(mrclam ? "mrclam" : "victoria_park"), &config);
+          ? proto::LoadConfigFile(flags.get("--config"), &config)
+          : proto::ParseConfigText(EmbeddedConfig(mrclam ? "mrclam" : "victoria_park"), &config);
   if (!status.ok()) {
     err << "rsp-eval: config: " << status.message() << "\n";
     return 2;
   }
+  std::optional<core::Algorithm> algorithm;
   if (flags.has("--algorithm")) {
-    const auto algorithm = core::ParseAlgorithm(flags.get("--algorithm"));
+    algorithm = core::ParseAlgorithm(flags.get("--algorithm"));
     if (!algorithm) {
       err << "rsp-eval: unknown algorithm '" << flags.get("--algorithm") << "'\n";
       return 2;
     }
-    config.set_algorithm(*algorithm == core::Algorithm::kEkf   ? pb::ALGORITHM_EKF
-                         : *algorithm == core::Algorithm::kMpf ? pb::ALGORITHM_MPF
-                                                               : pb::ALGORITHM_FASTSLAM2);
   }
   if (flags.has("--particles")) {
     config.mutable_particles()->set_pose_particles(
@@ -355,10 +354,14 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
                                                : pb::ASSOCIATION_NEAREST_NEIGHBOUR);
   }
   core::PipelineOptions options;
-  status = api::FromProto(config, &options);
+  status = proto::FromProto(config, &options);
   if (!status.ok()) {
     err << "rsp-eval: config: " << status.message() << "\n";
     return 2;
+  }
+  if (algorithm) {  // Through the options: the config's one conversion.
+    options.algorithm = *algorithm;
+    proto::ToProto(options, &config);
   }
 
   const std::string range_model = flags.get("--range-model", "depth");

@@ -5,7 +5,7 @@
 #include <random>
 #include <thread>
 
-#include "server/api/conversion.h"
+#include "proto/conversion.h"
 
 namespace rsp::clients {
 namespace {
@@ -164,7 +164,7 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   RSP_RETURN_IF_ERROR(
       FromGrpc(Retried([&] { return client.GetStats(id, &run->stats); }), "GetStats"));
   RSP_RETURN_IF_ERROR(FromGrpc(ReadTrajectory(client, id, &run->trajectory), "GetTrajectory"));
-  for (const auto& landmark : map.landmarks()) run->landmarks.push_back(api::FromProto(landmark));
+  for (const auto& landmark : map.landmarks()) run->landmarks.push_back(proto::FromProto(landmark));
   int deletes = 0;
   grpc::Status deleted = Retried([&] {
     ++deletes;

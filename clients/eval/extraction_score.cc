@@ -4,8 +4,9 @@
 #include <cmath>
 #include <tuple>
 
-#include "core/sensor/cylinder_extractor.h"
-#include "server/api/conversion.h"
+#include "core/sensor/extractors.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 
 namespace rsp::clients {
 namespace {
@@ -57,15 +58,13 @@ ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
 core::Status ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options,
                                 std::vector<core::ObservationSet>* detections,
                                 ExtractionScore* score) {
-  const core::CylinderExtractor extractor(options.laser, options.extractor);
+  const auto extractor = core::MakeFeatureExtractor(options.laser, options.extractors);
   std::vector<core::ObservationSet>& ours = *detections;
   ours.clear();
   for (const auto& message : dataset.messages) {
     if (!message.has_scan()) continue;
-    server::SensorInput input;
-    RSP_RETURN_IF_ERROR(api::FromProto(message, "dataset", options, &input));
     core::ObservationSet set;
-    RSP_RETURN_IF_ERROR(extractor.Extract(std::get<core::LaserScan>(input.payload), &set));
+    RSP_RETURN_IF_ERROR(extractor->Extract(proto::FromProto(message.scan(), message.time()), &set));
     ours.push_back(std::move(set));
   }
   constexpr double kMatchRadiusM = 0.5;

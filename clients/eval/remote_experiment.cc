@@ -7,7 +7,8 @@
 #include <thread>
 
 #include "clients/lib/rsp_client.h"
-#include "server/api/conversion.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 
 namespace rsp::clients {
 namespace {
@@ -75,7 +76,7 @@ core::Status OpenSession(const RemoteOptions& remote, const core::sim::Scenario&
                          const std::shared_ptr<grpc::Channel>& channel, SlamClient* client,
                          RemoteFacts* facts, std::unique_ptr<PoseRecorder>* recorder) {
   pb::SessionConfig config;
-  api::ToProto(options, &config);
+  proto::ToProto(options, &config);
   pb::Session session;
   RSP_RETURN_IF_ERROR(
       FromGrpc(client->CreateSession(remote.session_id, config, scenario.initial_pose, &session),
@@ -118,9 +119,9 @@ core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scen
     result->samples.push_back(sample);
   }
   result->final_estimate.time = map.robot_time();
-  result->final_estimate.pose = api::FromProto(map.pose());
+  result->final_estimate.pose = proto::FromProto(map.pose());
   for (const auto& landmark : map.landmarks()) {
-    result->final_estimate.landmarks.push_back(api::FromProto(landmark));
+    result->final_estimate.landmarks.push_back(proto::FromProto(landmark));
   }
   core::ScoreExperiment(scenario, result);
   for (const auto& stage : stats.stages()) {
@@ -171,10 +172,10 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
     previous_truth = step.true_pose;
     const core::Pose2 dead_reckoned = dead_reckoning.Track(step.odometry.pose);
     if (step.scan) {
-      stream_status = streamer.Send(api::ToProto(0, *step.scan));
+      stream_status = streamer.Send(proto::ToProto(0, *step.scan));
       expected.push_back({step.time, {}, step.true_pose, dead_reckoned});
     }
-    if (stream_status.ok()) stream_status = streamer.Send(api::ToProto(0, step.odometry));
+    if (stream_status.ok()) stream_status = streamer.Send(proto::ToProto(0, step.odometry));
     result->duration_s = step.time;
   }
   if (stream_status.ok()) stream_status = streamer.Finish();

@@ -6,7 +6,7 @@
 #include <cstdio>
 #include <random>
 
-#include "server/api/conversion.h"
+#include "proto/conversion.h"
 
 namespace rsp::clients {
 
@@ -28,7 +28,7 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, int max_m
 }
 
 void RouteToSession(const std::string& session_id, grpc::ClientContext* context) {
-  if (!session_id.empty()) context->AddMetadata(api::kSessionHeader, session_id);
+  if (!session_id.empty()) context->AddMetadata(proto::kSessionHeader, session_id);
 }
 
 std::string ProposeSessionId() {
@@ -273,9 +273,9 @@ void WatchedMap::Apply(const pb::Update& update) {
   if (update.snapshot()) landmarks.clear();
   robot_time = update.robot_time();
   applied_messages = update.applied_messages();
-  pose = api::FromProto(update.pose());
+  pose = proto::FromProto(update.pose());
   for (const auto& landmark : update.landmarks())
-    landmarks[landmark.id()] = api::FromProto(landmark);
+    landmarks[landmark.id()] = proto::FromProto(landmark);
   for (const int64_t id : update.removed_landmarks()) landmarks.erase(id);
   conflated_updates = update.conflated_updates();
   ++updates;

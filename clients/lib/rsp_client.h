@@ -18,7 +18,7 @@
 #include "core/common/status.h"
 #include "core/filter/slam_filter.h"
 #include "proto/rsp/v1/rsp.grpc.pb.h"
-#include "server/api/session_header.h"
+#include "proto/session_header.h"
 
 // The client side of rsp.v1, shared by rsp-watch, rsp-eval and the Player bridge.
 namespace rsp::clients {
@@ -28,7 +28,7 @@ namespace pb = ::rsp::v1;
 // A failed call as the clients report it: UNAVAILABLE, "what: message (code N)"; OK stays OK.
 core::Status FromGrpc(const grpc::Status& status, const std::string& what);
 
-// Adds the session header (api::kSessionHeader) to a call's metadata, so that a gateway routes it
+// Adds the session header (proto::kSessionHeader) to a call's metadata, so that a gateway routes it
 // to the session's server; nothing for an empty id.
 void RouteToSession(const std::string& session_id, grpc::ClientContext* context);
 

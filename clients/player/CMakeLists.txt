@@ -12,7 +12,7 @@ rsp_set_warnings(rsp_player)
 
 # The bridge: Player in, rsp-server out.
 add_library(rsp_bridge bridge.cc)
-target_link_libraries(rsp_bridge PUBLIC rsp_player rsp_client)
+target_link_libraries(rsp_bridge PUBLIC rsp_player rsp_client spdlog::spdlog)
 rsp_set_warnings(rsp_bridge)
 
 add_executable(rsp-player-sim rsp_player_sim_main.cc)

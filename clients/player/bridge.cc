@@ -9,8 +9,9 @@
 #include "clients/lib/rsp_client.h"
 #include "clients/player/player_client.h"
 #include "clients/player/player_log.h"
-#include "core/sensor/cylinder_extractor.h"
-#include "server/api/conversion.h"
+#include "core/sensor/extractors.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
 #include "spdlog/spdlog.h"
 
 namespace rsp::player {
@@ -57,14 +58,20 @@ class SessionSink {
                    "CreateSession"));
       report_->session_id = session.session_id();
     }
-    // Bandwidth mode extracts with exactly the session's own laser and extractor options.
+    // The session's own config decides what the robot sends: bandwidth mode extracts with
+    // exactly its laser and extractor options; intensities go along only for an extractor that
+    // reads them (they would double a raw scan's size).
+    clients::SlamClient client(channel_);
+    rsp::v1::Session session;
+    RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report_->session_id, &session), "GetSession"));
+    core::PipelineOptions pipeline;
+    RSP_RETURN_IF_ERROR(proto::FromProto(session.config(), &pipeline));
+    for (const auto& extractor : pipeline.extractors) {
+      send_intensities_ =
+          send_intensities_ || std::holds_alternative<core::ReflectorExtractorOptions>(extractor);
+    }
     if (options_.extract_on_robot) {
-      clients::SlamClient client(channel_);
-      rsp::v1::Session session;
-      RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report_->session_id, &session), "GetSession"));
-      core::PipelineOptions pipeline;
-      RSP_RETURN_IF_ERROR(api::FromProto(session.config(), &pipeline));
-      extractor_ = std::make_unique<core::CylinderExtractor>(pipeline.laser, pipeline.extractor);
+      extractor_ = core::MakeFeatureExtractor(pipeline.laser, pipeline.extractors);
     }
     clients::StreamerOptions streamer;
     streamer.session_id = report_->session_id;
@@ -79,7 +86,7 @@ class SessionSink {
     const double time = RobotTime(timestamp);
     ++report_->odometry;
     return FromGrpc(
-        streamer_->Send(api::ToProto(0, core::OdometryPose{time, {state.x, state.y, state.yaw}})),
+        streamer_->Send(proto::ToProto(0, core::OdometryPose{time, {state.x, state.y, state.yaw}})),
         "StreamSensors");
   }
 
@@ -99,14 +106,17 @@ class SessionSink {
     scan.angle_min = data.min_angle;
     scan.angle_increment = data.resolution;
     scan.ranges.assign(data.ranges.begin(), data.ranges.end());
-    if (!extractor_) return FromGrpc(streamer_->Send(api::ToProto(0, scan)), "StreamSensors");
+    if (send_intensities_ && data.intensity.size() == data.ranges.size()) {
+      scan.intensities.assign(data.intensity.begin(), data.intensity.end());
+    }
+    if (!extractor_) return FromGrpc(streamer_->Send(proto::ToProto(0, scan)), "StreamSensors");
     core::ObservationSet set;
     if (!extractor_->Extract(scan, &set).ok()) {
       ++report_->scans_rejected_locally;
       return core::Status::Ok();
     }
     report_->observations += set.observations.size();
-    return FromGrpc(streamer_->Send(api::ToProto(0, set)), "StreamSensors");
+    return FromGrpc(streamer_->Send(proto::ToProto(0, set)), "StreamSensors");
   }
 
   void UpdateReport() {
@@ -128,7 +138,7 @@ class SessionSink {
     BridgeEstimate estimate;
     estimate.robot_time = map.robot_time();
     estimate.applied_messages = map.applied_messages();
-    estimate.pose = api::FromProto(map.pose()).pose;
+    estimate.pose = proto::FromProto(map.pose()).pose;
     for (const auto& landmark : map.landmarks()) {
       (landmark.status() == rsp::v1::LANDMARK_CONFIRMED ? estimate.confirmed_landmarks
                                                         : estimate.tentative_landmarks)++;
@@ -174,7 +184,8 @@ class SessionSink {
   const BridgeOptions& options_;
   BridgeReport* report_;
   std::shared_ptr<grpc::Channel> channel_;
-  std::unique_ptr<core::CylinderExtractor> extractor_;
+  std::unique_ptr<core::FeatureExtractor> extractor_;
+  bool send_intensities_ = false;  // The session has an extractor that reads them.
   std::unique_ptr<clients::SensorStreamer> streamer_;
   std::optional<double> time_base_, first_time_;
   double last_time_ = 0.0;

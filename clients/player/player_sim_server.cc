@@ -2,6 +2,7 @@
 
 #include <sys/socket.h>
 
+#include <algorithm>
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
 #include <chrono>
@@ -73,6 +74,9 @@ class SimulatorSource : public DataSource {
         static_cast<float>(scan.angle_min + (scan.ranges.size() - 1) * scan.angle_increment);
     data.max_range = static_cast<float>(scenario_.laser_physical_range_m);
     data.ranges.assign(scan.ranges.begin(), scan.ranges.end());
+    for (const double intensity : scan.intensities) {  // Player's laser intensity is a byte.
+      data.intensity.push_back(static_cast<uint8_t>(std::clamp(intensity, 0.0, 255.0)));
+    }
     return {scan.time, kInterfaceLaser, kLaserDataScan, EncodeLaserScan(data)};
   }
 

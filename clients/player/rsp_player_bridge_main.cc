@@ -7,7 +7,7 @@
 #include <string>
 
 #include "clients/player/bridge.h"
-#include "server/api/config_file.h"
+#include "proto/config_file.h"
 
 namespace {
 
@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
     return 2;
   }
   if (flags.count("--config")) {
-    const auto status = rsp::api::LoadConfigFile(flags["--config"], &options.config);
+    const auto status = rsp::proto::LoadConfigFile(flags["--config"], &options.config);
     if (!status.ok()) {
       std::cerr << "rsp-player-bridge: " << status.message() << "\n";
       return 2;

@@ -63,15 +63,36 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   const MotionStep step = motion_model_->Apply(robot(), increment);
   const Eigen::Matrix3d F = step.J_pose;
   x_.head<3>() = step.pose.vector();
-  // Only the robot rows and columns change: O(N).
+  // The robot block changes now; the landmark-robot cross-covariances only need F's product
+  // applied before they are next read (P_lr' = P_lr F_1^T ... F_k^T), so a prediction costs
+  // O(1), not O(N), and a run of k predictions between scans one O(N) pass.
   P_.topLeftCorner<3, 3>() =
       F * RobotCovariance() * F.transpose() + ProcessNoise(step, increment, dt, noise_);
-  if (n > 3) P_.block(3, 0, n - 3, 3) = P_.block(3, 0, n - 3, 3) * F.transpose();
+  if (n > 3) {
+    deferred_F_ = F * deferred_F_;
+    motion_deferred_ = true;
+  }
 }
 
-void EkfSlam::Update(const std::vector<RangeBearing>& observations,
-                     const std::vector<Match>& matches) {
-  if (matches.empty()) return;
+void EkfSlam::ApplyDeferredMotion() {
+  if (!motion_deferred_) return;
+  const int n = dimension();
+  if (n > 3) P_.block(3, 0, n - 3, 3) = P_.block(3, 0, n - 3, 3) * deferred_F_.transpose();
+  deferred_F_.setIdentity();
+  motion_deferred_ = false;
+}
+
+Eigen::Matrix<double, 2, 3> EkfSlam::LandmarkRobotCovariance(int i) const {
+  if (!motion_deferred_) return P_.block<2, 3>(i, 0);
+  return P_.block<2, 3>(i, 0) * deferred_F_.transpose();
+}
+
+Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
+                       const std::vector<Match>& matches) {
+  RSP_RETURN_IF_ERROR(
+      CheckMatches(observations, matches, [&](int64_t id) { return slot_of_id_.count(id) != 0; }));
+  if (matches.empty()) return Status::Ok();
+  ApplyDeferredMotion();
   const int n = dimension();
   const int m = 2 * static_cast<int>(matches.size());
   auto P = P_.topLeftCorner(n, n);
@@ -103,7 +124,10 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
   }
   S = 0.5 * (S + S.transpose());
   const Eigen::LLT<Eigen::MatrixXd> llt(S);
-  if (llt.info() != Eigen::Success) return;  // S is PD whenever P is PSD and R is PD.
+  if (llt.info() != Eigen::Success) {  // S is PD whenever P is PSD and R is PD.
+    ++skipped_updates_;
+    return Status::Ok();
+  }
 
   // x += K nu with K = PHt S^-1; P -= K S K^T = W W^T with W = PHt L^-T: one symmetric rank-m
   // update.
@@ -112,9 +136,29 @@ void EkfSlam::Update(const std::vector<RangeBearing>& observations,
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
   LowerDowndate(P, W);
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
+  changes_.all = true;  // The update moves every correlated landmark.
+  return Status::Ok();
+}
+
+std::optional<LandmarkEstimate> EkfSlam::landmark(int64_t landmark_id) const {
+  const auto it = slot_of_id_.find(landmark_id);
+  if (it == slot_of_id_.end()) return std::nullopt;
+  const int k = it->second;
+  const int i = 3 + 2 * k;
+  return LandmarkEstimate{landmarks_[k].id,           landmarks_[k].known_id,
+                          x_.segment<2>(i),           LandmarkCovariance(i),
+                          LandmarkStatus::kConfirmed, landmarks_[k].sightings};
+}
+
+LandmarkChanges EkfSlam::TakeLandmarkChanges() {
+  LandmarkChanges changes;
+  std::swap(changes, changes_);
+  if (changes.all) changes.changed.clear();
+  return changes;
 }
 
 int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
+  ApplyDeferredMotion();
   const int n = dimension();
   Reserve(n + 2);
   Eigen::Matrix<double, 2, 3> G_r;
@@ -131,12 +175,14 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   slot_of_id_[id] = static_cast<int>(landmarks_.size());
   landmarks_.push_back({id, observation.known_id, 1});
   if (observation.known_id != kNoKnownId) id_of_known_id_[observation.known_id] = id;
+  changes_.changed.push_back(id);
   return id;
 }
 
 void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   const auto it = slot_of_id_.find(landmark_id);
   if (it == slot_of_id_.end()) return;
+  ApplyDeferredMotion();
   const int n = dimension();
   const int i = 3 + 2 * it->second;
   const int tail = n - i - 2;
@@ -151,6 +197,7 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   slot_of_id_.erase(it);
   for (size_t k = slot; k < landmarks_.size(); ++k)
     slot_of_id_[landmarks_[k].id] = static_cast<int>(k);
+  changes_.removed.push_back(landmark_id);
 }
 
 std::vector<int64_t> EkfSlam::LandmarksNearSensor(double radius) const {
@@ -179,7 +226,7 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
   LandmarkPrediction prediction;
   prediction.landmark_id = landmark_id;
   prediction.z_hat = sensor_.Predict(robot(), x_.segment<2>(i), &H_r, &H_l);
-  const Eigen::Matrix<double, 2, 3> P_lr = P_.block<2, 3>(i, 0);
+  const Eigen::Matrix<double, 2, 3> P_lr = LandmarkRobotCovariance(i);
   prediction.covariance = H_r * RobotCovariance() * H_r.transpose() +
                           H_r * P_lr.transpose() * H_l.transpose() + H_l * P_lr * H_r.transpose() +
                           H_l * LandmarkCovariance(i) * H_l.transpose();
@@ -200,6 +247,10 @@ JointPrediction EkfSlam::PredictJointObservation(const std::vector<int64_t>& lan
     for (int c = 0; c < m; ++c) {
       P_sub(r, c) = rows[r] >= rows[c] ? P_(rows[r], rows[c]) : P_(rows[c], rows[r]);
     }
+  }
+  for (int k = 0; k < n; ++k) {  // The landmark-robot blocks with the deferred motion.
+    P_sub.block<2, 3>(3 + 2 * k, 0) = LandmarkRobotCovariance(StateIndex(landmark_ids[k]));
+    P_sub.block<3, 2>(0, 3 + 2 * k) = P_sub.block<2, 3>(3 + 2 * k, 0).transpose();
   }
   JointPrediction prediction;
   prediction.z_hat.resize(2 * n);
@@ -227,6 +278,10 @@ PoseEstimate EkfSlam::pose() const { return {robot(), RobotCovariance()}; }
 Eigen::MatrixXd EkfSlam::covariance() const {
   const int n = dimension();
   Eigen::MatrixXd P = P_.topLeftCorner(n, n).selfadjointView<Eigen::Lower>();
+  if (motion_deferred_ && n > 3) {
+    P.block(3, 0, n - 3, 3) = P.block(3, 0, n - 3, 3) * deferred_F_.transpose();
+    P.block(0, 3, 3, n - 3) = P.block(3, 0, n - 3, 3).transpose();
+  }
   return P;
 }
 

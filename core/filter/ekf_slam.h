@@ -14,6 +14,8 @@ namespace rsp::core {
 
 // EKF SLAM (Dissanayake et al. 2001) over the state x = (x_r, y_r, theta_r, l1x, l1y, ...).
 // Invariants: P is symmetric positive semi-definite, (3 + 2N) x (3 + 2N); theta_r is wrapped.
+// P's landmark-robot blocks are stored without the motion since the last correction: the true
+// P(l, r) is P_(l, r) deferred_F_^T (deferred_F_ the product of the predictions' Jacobians).
 // Only P's lower triangle is stored and updated (the update touches it once, no mirror pass);
 // the strict upper part of P_ is unspecified. x_ and P_ keep spare capacity so adding a
 // landmark costs O(N) amortised, not a reallocation.
@@ -23,8 +25,8 @@ class EkfSlam : public SlamFilter {
           const MotionNoiseOptions& noise, const RangeBearingModel& sensor);
 
   void Predict(const Increment& increment, double dt) override;
-  void Update(const std::vector<RangeBearing>& observations,
-              const std::vector<Match>& matches) override;
+  Status Update(const std::vector<RangeBearing>& observations,
+                const std::vector<Match>& matches) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
 
@@ -35,6 +37,9 @@ class EkfSlam : public SlamFilter {
 
   PoseEstimate pose() const override;
   std::vector<LandmarkEstimate> landmarks() const override;
+  std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const override;
+  LandmarkChanges TakeLandmarkChanges() override;
+  int64_t skipped_updates() const override { return skipped_updates_; }
   size_t memory_bytes() const override;
   int landmark_count() const override { return static_cast<int>(landmarks_.size()); }
 
@@ -58,6 +63,8 @@ class EkfSlam : public SlamFilter {
   Eigen::Matrix2d LandmarkCovariance(int i) const;  // i: the landmark's state index.
   Eigen::MatrixX3d RobotColumns() const;            // P(:, 0:3), n x 3.
   Eigen::MatrixX2d LandmarkColumns(int i) const;    // P(:, i:i+2), n x 2.
+  void ApplyDeferredMotion();  // Brings P_'s landmark-robot blocks up to date: O(N).
+  Eigen::Matrix<double, 2, 3> LandmarkRobotCovariance(int i) const;  // True P(i:i+2, 0:3).
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
@@ -68,6 +75,10 @@ class EkfSlam : public SlamFilter {
   std::unordered_map<int64_t, int> slot_of_id_;
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   int64_t next_id_ = 1;
+  LandmarkChanges changes_;  // Since TakeLandmarkChanges.
+  Eigen::Matrix3d deferred_F_ = Eigen::Matrix3d::Identity();
+  bool motion_deferred_ = false;
+  int64_t skipped_updates_ = 0;
 };
 
 }  // namespace rsp::core

@@ -143,8 +143,10 @@ double FastSlam2::ProposeAndWeigh(Particle* particle, const std::vector<RangeBea
   return log_weight;
 }
 
-void FastSlam2::Update(const std::vector<RangeBearing>& observations,
-                       const std::vector<Match>& matches) {
+Status FastSlam2::Update(const std::vector<RangeBearing>& observations,
+                         const std::vector<Match>& matches) {
+  RSP_RETURN_IF_ERROR(
+      CheckMatches(observations, matches, [&](int64_t id) { return catalog_.Contains(id); }));
   const int n = static_cast<int>(particles_.size());
   for (int i = 0; i < n; ++i) {
     Particle& particle = particles_[i];
@@ -175,6 +177,7 @@ void FastSlam2::Update(const std::vector<RangeBearing>& observations,
     catalog_.CountSighting(match.landmark_id);
   }
   RefreshPose();
+  return Status::Ok();
 }
 
 int64_t FastSlam2::AddLandmark(const RangeBearing& observation) {

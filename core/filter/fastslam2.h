@@ -32,8 +32,8 @@ class FastSlam2 : public SlamFilter {
             const ParticleOptions& particles, double gate_chi2, double grid_cell_m);
 
   void Predict(const Increment& increment, double dt) override;
-  void Update(const std::vector<RangeBearing>& observations,
-              const std::vector<Match>& matches) override;
+  Status Update(const std::vector<RangeBearing>& observations,
+                const std::vector<Match>& matches) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
 
@@ -43,6 +43,10 @@ class FastSlam2 : public SlamFilter {
 
   PoseEstimate pose() const override { return {pose_.mean, pose_.covariance}; }
   std::vector<LandmarkEstimate> landmarks() const override { return catalog_.Estimates(); }
+  std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const override {
+    return catalog_.Estimate(landmark_id);
+  }
+  LandmarkChanges TakeLandmarkChanges() override { return catalog_.TakeChanges(); }
   size_t memory_bytes() const override;
   int landmark_count() const override { return catalog_.size(); }
   std::optional<double> effective_sample_size() const override;

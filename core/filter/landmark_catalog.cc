@@ -13,6 +13,7 @@ int64_t LandmarkCatalog::Add(int64_t known_id, const PointMoments& moments) {
   entries_[id] = {known_id, 1, moments};
   if (known_id != kNoKnownId) id_of_known_id_[known_id] = id;
   grid_.Set(id, moments.mean);
+  changes_.changed.push_back(id);
   return id;
 }
 
@@ -20,9 +21,13 @@ void LandmarkCatalog::SetMoments(int64_t id, const PointMoments& moments) {
   auto& entry = entries_.at(id);
   entry.moments = moments;
   grid_.Set(id, moments.mean);
+  changes_.changed.push_back(id);
 }
 
-void LandmarkCatalog::CountSighting(int64_t id) { ++entries_.at(id).sightings; }
+void LandmarkCatalog::CountSighting(int64_t id) {
+  ++entries_.at(id).sightings;
+  changes_.changed.push_back(id);
+}
 
 void LandmarkCatalog::Remove(int64_t id) {
   const auto it = entries_.find(id);
@@ -30,6 +35,7 @@ void LandmarkCatalog::Remove(int64_t id) {
   if (it->second.known_id != kNoKnownId) id_of_known_id_.erase(it->second.known_id);
   grid_.Erase(id);
   entries_.erase(it);
+  changes_.removed.push_back(id);
 }
 
 std::vector<int64_t> LandmarkCatalog::Near(const Pose2& world_T_robot, double radius) const {
@@ -63,6 +69,31 @@ std::vector<LandmarkEstimate> LandmarkCatalog::Estimates() const {
   }
   std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) { return a.id < b.id; });
   return out;
+}
+
+std::optional<LandmarkEstimate> LandmarkCatalog::Estimate(int64_t id) const {
+  const auto it = entries_.find(id);
+  if (it == entries_.end()) return std::nullopt;
+  const Entry& entry = it->second;
+  return LandmarkEstimate{id,
+                          entry.known_id,
+                          entry.moments.mean,
+                          entry.moments.covariance,
+                          LandmarkStatus::kConfirmed,
+                          entry.sightings};
+}
+
+LandmarkChanges LandmarkCatalog::TakeChanges() {
+  LandmarkChanges changes;
+  std::swap(changes, changes_);
+  auto& changed = changes.changed;
+  std::sort(changed.begin(), changed.end());
+  changed.erase(std::unique(changed.begin(), changed.end()), changed.end());
+  // A landmark added and removed since the last call was never seen: only its removal is.
+  changed.erase(std::remove_if(changed.begin(), changed.end(),
+                               [&](int64_t id) { return entries_.count(id) == 0; }),
+                changed.end());
+  return changes;
 }
 
 }  // namespace rsp::core

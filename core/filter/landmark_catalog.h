@@ -37,7 +37,11 @@ class LandmarkCatalog {
   std::optional<int64_t> FindByKnownId(int64_t known_id) const;
   LandmarkPrediction Predict(const PoseMoments& pose, int64_t id) const;
 
-  std::vector<LandmarkEstimate> Estimates() const;  // In id order.
+  std::vector<LandmarkEstimate> Estimates() const;  // In id order: O(N log N), for full reads.
+  std::optional<LandmarkEstimate> Estimate(int64_t id) const;
+
+  // Landmarks added, moved, re-sighted or removed since the last call (SlamFilter's contract).
+  LandmarkChanges TakeChanges();
 
  private:
   struct Entry {
@@ -51,6 +55,7 @@ class LandmarkCatalog {
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   LandmarkGrid grid_;
   int64_t next_id_ = 1;
+  LandmarkChanges changes_;  // `changed` may repeat an id until TakeChanges.
 };
 
 }  // namespace rsp::core

@@ -51,9 +51,11 @@ void MpfSlam::Predict(const Increment& increment, double dt) {
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
 }
 
-void MpfSlam::Update(const std::vector<RangeBearing>& observations,
-                     const std::vector<Match>& matches) {
-  if (matches.empty()) return;
+Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
+                       const std::vector<Match>& matches) {
+  RSP_RETURN_IF_ERROR(
+      CheckMatches(observations, matches, [&](int64_t id) { return catalog_.Contains(id); }));
+  if (matches.empty()) return Status::Ok();
   const int n_pose = static_cast<int>(poses_.size());
   const double h_pose = KernelBandwidth(n_pose, 3);
   const double h_landmark = KernelBandwidth(options_.landmark_particles, 2);
@@ -115,6 +117,7 @@ void MpfSlam::Update(const std::vector<RangeBearing>& observations,
     pose_log_weights_.assign(n_pose, -std::log(static_cast<double>(n_pose)));
   }
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
+  return Status::Ok();
 }
 
 void MpfSlam::ResampleLandmark(LandmarkFilter* filter) {

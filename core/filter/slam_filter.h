@@ -4,11 +4,14 @@
 #include <Eigen/Core>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <optional>
+#include <utility>
 #include <vector>
 
 #include "core/association/data_association.h"
 #include "core/common/pose2.h"
+#include "core/common/status.h"
 #include "core/motion/motion_model.h"
 #include "core/sensor/measurements.h"
 
@@ -30,6 +33,30 @@ struct LandmarkEstimate {
   int sightings = 0;
 };
 
+// A pose of the estimated trajectory, keyed by robot and robot time: what a smoother (or a
+// multi-robot filter) revises. Robot 0 is a session's only robot today.
+struct PoseKey {
+  int robot_id = 0;
+  double time = 0.0;
+};
+
+// Past poses the estimate has changed: every pose of `robot_id` from `from_time` on is now as
+// listed (a smoother's re-optimisation, a loop closure). Filters never revise the past.
+struct TrajectoryRevision {
+  int robot_id = 0;
+  double from_time = 0.0;
+  std::vector<std::pair<PoseKey, Pose2>> poses;  // In time order.
+};
+
+// Which landmarks changed since the filter was last asked: what a session publishes, so a
+// step's cost follows what changed, not the map's size.
+struct LandmarkChanges {
+  bool all = false;              // Every landmark may have moved (an EKF update).
+  std::vector<int64_t> changed;  // Added, moved or re-sighted (without `all`).
+  std::vector<int64_t> removed;
+  bool empty() const { return !all && changed.empty() && removed.empty(); }
+};
+
 // The Bayesian prediction and update stages of one SLAM algorithm over the robot pose and the
 // confirmed landmarks. Everything else (extraction, association, map maintenance, timing,
 // multi-rate input) is the pipeline's and shared by all algorithms.
@@ -39,8 +66,10 @@ class SlamFilter : public LandmarkMapView {
   virtual void Predict(const Increment& increment, double dt) = 0;
 
   // Corrects the estimate with the matched observations of one scan, as one batched update.
-  virtual void Update(const std::vector<RangeBearing>& observations,
-                      const std::vector<Match>& matches) = 0;
+  // A match naming no mapped landmark or no observation is INVALID_ARGUMENT, and nothing
+  // changes. A numerically unusable update (EKF: S not positive definite) is skipped and counted.
+  virtual Status Update(const std::vector<RangeBearing>& observations,
+                        const std::vector<Match>& matches) = 0;
 
   // Adds a landmark initialised from one observation; returns its id (ids are never reused).
   virtual int64_t AddLandmark(const RangeBearing& observation) = 0;
@@ -50,7 +79,20 @@ class SlamFilter : public LandmarkMapView {
 
   virtual PoseEstimate pose() const = 0;
   virtual std::vector<LandmarkEstimate> landmarks() const = 0;
+  virtual std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const = 0;
   virtual int landmark_count() const = 0;
+
+  // The landmarks changed since the last call; clears them.
+  virtual LandmarkChanges TakeLandmarkChanges() = 0;
+
+  // Past poses revised since the last call (smoothers), clearing them; filters: none.
+  virtual std::optional<TrajectoryRevision> TakeTrajectoryRevision() { return std::nullopt; }
+
+  // Robots the estimate follows, ids 0 .. robot_count() - 1.
+  virtual int robot_count() const { return 1; }
+
+  // Updates skipped as numerically unusable, so far.
+  virtual int64_t skipped_updates() const { return 0; }
 
   // Bytes the estimate holds (state, covariance or particles, landmark bookkeeping): what a
   // session costs in memory. May walk the whole estimate; not for every step.
@@ -59,6 +101,11 @@ class SlamFilter : public LandmarkMapView {
   // Effective sample size of the pose particles (particle filters only).
   virtual std::optional<double> effective_sample_size() const { return std::nullopt; }
 };
+
+// SlamFilter::Update's precondition: INVALID_ARGUMENT unless every match names an observation
+// of `observations` and a landmark for which `mapped(id)` holds.
+Status CheckMatches(const std::vector<RangeBearing>& observations,
+                    const std::vector<Match>& matches, const std::function<bool(int64_t)>& mapped);
 
 }  // namespace rsp::core
 

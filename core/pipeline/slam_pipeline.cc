@@ -48,7 +48,12 @@ Eigen::Matrix2d ObservationNoiseOptions::Covariance(const LaserOptions& laser) c
 
 Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(laser.Validate());
-  RSP_RETURN_IF_ERROR(extractor.Validate());
+  if (extractors.empty()) return Status::InvalidArgument("extractors must not be empty");
+  for (size_t k = 0; k < extractors.size(); ++k) {
+    if (Status status = core::Validate(extractors[k]); !status.ok()) {
+      return Status::InvalidArgument("extractors[" + std::to_string(k) + "]." + status.message());
+    }
+  }
   RSP_RETURN_IF_ERROR(motion.Validate());
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
@@ -67,7 +72,7 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
   // Near-sensor queries span the laser's range: a cell of half of it keeps them to ~25 cells.
   const double grid_cell_m = std::max(options.laser.max_range_m / 2.0, 0.5);
-  stages.extractor = std::make_unique<CylinderExtractor>(options.laser, options.extractor);
+  stages.extractor = MakeFeatureExtractor(options.laser, options.extractors);
   stages.motion_model = MakeMotionModel(options.motion);
   stages.association = MakeDataAssociation(options.association);
   switch (options.algorithm) {
@@ -292,7 +297,12 @@ void SlamPipeline::Correct(const ObservationSet& set) {
   }
   {
     ScopedStageTimer timer(&times_.update);
-    stages_.filter->Update(set.observations, association.matches);
+    if (!stages_.filter->Update(set.observations, association.matches).ok()) {
+      // The association stage paired something the filter does not map: a defect of that
+      // stage, counted; the scan's correction is dropped whole.
+      ++counts_.invalid_associations;
+      return;
+    }
   }
   {
     ScopedStageTimer timer(&times_.maintenance);

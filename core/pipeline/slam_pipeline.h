@@ -14,7 +14,7 @@
 #include "core/filter/slam_filter.h"
 #include "core/map/map_maintenance.h"
 #include "core/motion/motion_model.h"
-#include "core/sensor/cylinder_extractor.h"
+#include "core/sensor/extractors.h"
 #include "core/sensor/odometry_tracker.h"
 
 namespace rsp::core {
@@ -52,7 +52,7 @@ struct ObservationNoiseOptions {
 struct PipelineOptions {
   Algorithm algorithm = Algorithm::kEkf;
   LaserOptions laser;
-  CylinderExtractorOptions extractor;
+  std::vector<ExtractorOptions> extractors = {CylinderExtractorOptions{}};  // In scan order.
   MotionModelOptions motion;
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
@@ -79,6 +79,7 @@ struct PipelineCounts {
   int64_t applied_without_motion =
       0;  // Sets applied at the current state (no odometry covered them).
   int64_t rejected_inputs = 0;
+  int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
 };
 
 // The estimate after a step: robot pose with 3x3 covariance, confirmed then tentative landmarks.
@@ -130,6 +131,23 @@ class SlamPipeline {
   const MapMaintenanceCounts& maintenance_counts() const { return stages_.maintenance->counts(); }
   const PipelineOptions& options() const { return options_; }
   size_t filter_memory_bytes() const { return stages_.filter->memory_bytes(); }
+  int64_t skipped_updates() const { return stages_.filter->skipped_updates(); }
+
+  // What a publisher of the estimate needs, at the cost of what changed: the filter's
+  // landmark changes since the last call, one confirmed landmark, the tentative landmarks (few:
+  // those recently seen near the sensor) and the filter's revisions of past poses.
+  LandmarkChanges TakeLandmarkChanges() { return stages_.filter->TakeLandmarkChanges(); }
+  std::optional<LandmarkEstimate> landmark(int64_t id) const {
+    return stages_.filter->landmark(id);
+  }
+  std::vector<LandmarkEstimate> confirmed_landmarks() const { return stages_.filter->landmarks(); }
+  std::vector<LandmarkEstimate> tentative_landmarks() const {
+    return stages_.maintenance->tentative();
+  }
+  std::optional<TrajectoryRevision> TakeTrajectoryRevision() {
+    return stages_.filter->TakeTrajectoryRevision();
+  }
+  int robot_count() const { return stages_.filter->robot_count(); }
   std::optional<double> effective_sample_size() const {
     return stages_.filter->effective_sample_size();
   }

@@ -9,27 +9,27 @@
 namespace rsp::core {
 
 Status CylinderExtractorOptions::Validate() const {
-  RSP_RETURN_IF_ERROR(CheckPositive(segment_jump_m, "extractor.segment_jump_m"));
-  RSP_RETURN_IF_ERROR(CheckNonNegative(min_background_gap_m, "extractor.min_background_gap_m"));
-  RSP_RETURN_IF_ERROR(CheckPositive(bridge_jump_m, "extractor.bridge_jump_m"));
+  RSP_RETURN_IF_ERROR(CheckPositive(segment_jump_m, "cylinders.segment_jump_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(min_background_gap_m, "cylinders.min_background_gap_m"));
+  RSP_RETURN_IF_ERROR(CheckPositive(bridge_jump_m, "cylinders.bridge_jump_m"));
   if (bridge_gap_beams < 0) {
-    return Status::InvalidArgument("extractor.bridge_gap_beams must be >= 0");
+    return Status::InvalidArgument("cylinders.bridge_gap_beams must be >= 0");
   }
-  if (min_points < 3) return Status::InvalidArgument("extractor.min_points must be >= 3");
+  if (min_points < 3) return Status::InvalidArgument("cylinders.min_points must be >= 3");
   if (silhouette_min_points < 0 || silhouette_min_points >= min_points) {
     return Status::InvalidArgument(
-        "extractor.silhouette_min_points must be 0 (off) or between 1 and min_points - 1");
+        "cylinders.silhouette_min_points must be 0 (off) or between 1 and min_points - 1");
   }
-  RSP_RETURN_IF_ERROR(CheckPositive(min_diameter_m, "extractor.min_diameter_m"));
-  RSP_RETURN_IF_ERROR(CheckLess(min_diameter_m, max_diameter_m, "extractor.min_diameter_m",
-                                "extractor.max_diameter_m"));
-  RSP_RETURN_IF_ERROR(CheckPositive(max_fit_rms_sigmas, "extractor.max_fit_rms_sigmas"));
+  RSP_RETURN_IF_ERROR(CheckPositive(min_diameter_m, "cylinders.min_diameter_m"));
+  RSP_RETURN_IF_ERROR(CheckLess(min_diameter_m, max_diameter_m, "cylinders.min_diameter_m",
+                                "cylinders.max_diameter_m"));
+  RSP_RETURN_IF_ERROR(CheckPositive(max_fit_rms_sigmas, "cylinders.max_fit_rms_sigmas"));
   if (max_fit_iterations < 1) {
-    return Status::InvalidArgument("extractor.max_fit_iterations must be >= 1");
+    return Status::InvalidArgument("cylinders.max_fit_iterations must be >= 1");
   }
-  RSP_RETURN_IF_ERROR(CheckNonNegative(range_sigma_floor_m, "extractor.range_sigma_floor_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(range_sigma_floor_m, "cylinders.range_sigma_floor_m"));
   RSP_RETURN_IF_ERROR(
-      CheckNonNegative(bearing_sigma_floor_rad, "extractor.bearing_sigma_floor_rad"));
+      CheckNonNegative(bearing_sigma_floor_rad, "cylinders.bearing_sigma_floor_rad"));
   return Status::Ok();
 }
 
@@ -88,23 +88,8 @@ CylinderExtractor::CylinderExtractor(const LaserOptions& laser,
 Status CylinderExtractor::Extract(const LaserScan& scan, ObservationSet* observations) const {
   observations->time = scan.time;
   observations->observations.clear();
+  RSP_RETURN_IF_ERROR(laser_.CheckScan(scan));
   const int n = static_cast<int>(scan.ranges.size());
-  if (n != laser_.beam_count) {
-    return Status::InvalidArgument("scan has " + std::to_string(n) +
-                                   " beams, laser.beam_count is " +
-                                   std::to_string(laser_.beam_count));
-  }
-  if (!std::isfinite(scan.angle_min) || !std::isfinite(scan.angle_increment) ||
-      std::abs(scan.angle_increment - laser_.angular_resolution_rad) >
-          0.01 * laser_.angular_resolution_rad) {
-    return Status::InvalidArgument(
-        "scan angle_increment does not match laser.angular_resolution_rad");
-  }
-  for (int i = 0; i < n; ++i) {
-    if (std::isnan(scan.ranges[i]) || scan.ranges[i] < 0.0) {
-      return Status::InvalidArgument("scan range " + std::to_string(i) + " is NaN or negative");
-    }
-  }
 
   auto has_return = [&](int i) {
     return scan.ranges[i] >= laser_.min_range_m && scan.ranges[i] < laser_.max_range_m;

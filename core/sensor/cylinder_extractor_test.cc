@@ -217,14 +217,14 @@ TEST_F(OutdoorScanTest, ATrunkWithABushJustBehindIsNotTakenWhenAskedForABackgrou
   ASSERT_EQ(observations.size(), 1u);
   EXPECT_NEAR(observations[0].range, 15.0, 0.3);
   options_.min_background_gap_m = -1.0;
-  EXPECT_NE(options_.Validate().message().find("extractor.min_background_gap_m"),
+  EXPECT_NE(options_.Validate().message().find("cylinders.min_background_gap_m"),
             std::string::npos);
   options_.min_background_gap_m = 0.0;
   options_.bridge_gap_beams = -1;
-  EXPECT_NE(options_.Validate().message().find("extractor.bridge_gap_beams"), std::string::npos);
+  EXPECT_NE(options_.Validate().message().find("cylinders.bridge_gap_beams"), std::string::npos);
   options_.bridge_gap_beams = 0;
   options_.bridge_jump_m = 0.0;
-  EXPECT_NE(options_.Validate().message().find("extractor.bridge_jump_m"), std::string::npos);
+  EXPECT_NE(options_.Validate().message().find("cylinders.bridge_jump_m"), std::string::npos);
 }
 
 TEST_F(OutdoorScanTest, ATwoBeamSilhouetteDeeperThanItsRadiusIsNotATrunk) {
@@ -259,7 +259,7 @@ TEST(LaserOptionsTest, ValidateNamesTheBadField) {
   EXPECT_NE(laser.Validate().message().find("laser.beam_count"), std::string::npos);
   CylinderExtractorOptions extractor;
   extractor.max_diameter_m = 0.01;
-  EXPECT_NE(extractor.Validate().message().find("extractor.max_diameter_m"), std::string::npos);
+  EXPECT_NE(extractor.Validate().message().find("cylinders.max_diameter_m"), std::string::npos);
 }
 
 }  // namespace

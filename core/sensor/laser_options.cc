@@ -1,6 +1,7 @@
 #include "core/sensor/laser_options.h"
 
 #include <cmath>
+#include <string>
 
 #include "core/common/validate.h"
 
@@ -8,7 +9,8 @@ namespace rsp::core {
 
 Status LaserOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(min_range_m, "laser.min_range_m"));
-  RSP_RETURN_IF_ERROR(CheckLess(min_range_m, max_range_m, "laser.min_range_m", "laser.max_range_m"));
+  RSP_RETURN_IF_ERROR(
+      CheckLess(min_range_m, max_range_m, "laser.min_range_m", "laser.max_range_m"));
   if (beam_count < 2) return Status::InvalidArgument("laser.beam_count must be >= 2");
   RSP_RETURN_IF_ERROR(CheckPositive(field_of_view_rad, "laser.field_of_view_rad"));
   if (field_of_view_rad > 2.0 * kPi + 1e-9) {
@@ -24,6 +26,36 @@ Status LaserOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(range_sigma_m, "laser.range_sigma_m"));
   if (!robot_T_sensor.IsFinite()) {
     return Status::InvalidArgument("laser.robot_T_sensor must be finite");
+  }
+  return Status::Ok();
+}
+
+Status LaserOptions::CheckScan(const LaserScan& scan) const {
+  const int n = static_cast<int>(scan.ranges.size());
+  if (n != beam_count) {
+    return Status::InvalidArgument("scan has " + std::to_string(n) +
+                                   " beams, laser.beam_count is " + std::to_string(beam_count));
+  }
+  if (!std::isfinite(scan.angle_min) || !std::isfinite(scan.angle_increment) ||
+      std::abs(scan.angle_increment - angular_resolution_rad) > 0.01 * angular_resolution_rad) {
+    return Status::InvalidArgument(
+        "scan angle_increment does not match laser.angular_resolution_rad");
+  }
+  for (int i = 0; i < n; ++i) {
+    if (std::isnan(scan.ranges[i]) || scan.ranges[i] < 0.0) {
+      return Status::InvalidArgument("scan range " + std::to_string(i) + " is NaN or negative");
+    }
+  }
+  if (!scan.intensities.empty()) {
+    if (static_cast<int>(scan.intensities.size()) != n) {
+      return Status::InvalidArgument("scan has " + std::to_string(scan.intensities.size()) +
+                                     " intensities for " + std::to_string(n) + " beams");
+    }
+    for (int i = 0; i < n; ++i) {
+      if (!std::isfinite(scan.intensities[i])) {
+        return Status::InvalidArgument("scan intensity " + std::to_string(i) + " is not finite");
+      }
+    }
   }
   return Status::Ok();
 }

@@ -4,6 +4,7 @@
 #include "core/common/angle.h"
 #include "core/common/pose2.h"
 #include "core/common/status.h"
+#include "core/sensor/measurements.h"
 
 namespace rsp::core {
 
@@ -15,10 +16,14 @@ struct LaserOptions {
   int beam_count = 513;
   double field_of_view_rad = kPi;
   double angular_resolution_rad = kPi / 512.0;
-  double range_sigma_m = 0.01;   // Per-beam range noise, used to weigh the circle fit.
-  Pose2 robot_T_sensor;          // Mounting offset of the laser on the robot.
+  double range_sigma_m = 0.01;  // Per-beam range noise, used to weigh the circle fit.
+  Pose2 robot_T_sensor;         // Mounting offset of the laser on the robot.
 
   Status Validate() const;
+
+  // INVALID_ARGUMENT unless `scan` is one of this laser's: its beam count and increment, no NaN
+  // or negative range, intensities absent or one finite value per beam.
+  Status CheckScan(const LaserScan& scan) const;
 };
 
 }  // namespace rsp::core

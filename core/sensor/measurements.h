@@ -18,6 +18,7 @@ struct LaserScan {
   double angle_min = 0.0;
   double angle_increment = 0.0;
   std::vector<double> ranges;
+  std::vector<double> intensities;  // Per beam, as the sensor reports them; empty: none.
 };
 
 // An odometric pose as reported by Player's position2d: the robot's dead-reckoned pose.

@@ -7,10 +7,18 @@
 #include <cmath>
 #include <mutex>
 
-#include "server/api/conversion.h"
-#include "server/api/session_header.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
+#include "proto/session_header.h"
+#include "server/api/session_conversion.h"
 
-namespace rsp::api {
+namespace rsp::server::api {
+
+using proto::FromProto;
+using proto::kSessionHeader;
+using proto::ToGrpcStatus;
+using proto::ToProto;
+
 namespace {
 
 // Acks are coalesced: at most one per stream per interval while data flows (each costs a write
@@ -41,25 +49,20 @@ grpc::Status CheckRoute(const std::string& routed, const std::string& session_id
 void Describe(const server::Session& session, pb::Session* out) {
   out->set_session_id(session.id());
   ToProto(session.options(), out->mutable_config());
-  out->mutable_initial_pose()->set_x(session.initial().pose.x);
-  out->mutable_initial_pose()->set_y(session.initial().pose.y);
-  out->mutable_initial_pose()->set_theta(session.initial().pose.theta);
-  const server::SessionSnapshot snapshot = session.Snapshot();
-  out->set_applied_messages(snapshot.applied_messages);
-  out->set_robot_time(snapshot.estimate.time);
-  int confirmed = 0;
-  for (const auto& landmark : snapshot.estimate.landmarks) {
-    confirmed += landmark.status == core::LandmarkStatus::kConfirmed;
-  }
-  out->set_landmarks(confirmed);
+  ToProto(session.initial().pose, out->mutable_initial_pose());
+  const server::SessionSummary summary = session.Summary();
+  out->set_applied_messages(summary.applied_messages);
+  out->set_robot_time(summary.robot_time);
+  out->set_landmarks(summary.confirmed_landmarks);
 }
 
-// The fields GetMap and GetPose share, from the last published snapshot.
+// The fields GetMap and GetPose share, from the last published estimate.
 template <typename Response>
-void DescribeEstimate(const server::SessionSnapshot& snapshot, Response* response) {
-  response->set_robot_time(snapshot.estimate.time);
-  response->set_applied_messages(snapshot.applied_messages);
-  ToProto(snapshot.estimate.pose, response->mutable_pose());
+void DescribeEstimate(double robot_time, const core::PoseEstimate& pose, uint64_t applied,
+                      Response* response) {
+  response->set_robot_time(robot_time);
+  response->set_applied_messages(applied);
+  ToProto(pose, response->mutable_pose());
 }
 
 // Forwards session callbacks to a reactor until the reactor is gone (it may end before the
@@ -479,7 +482,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(grpc::CallbackServerContext* c
   grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
   const server::SessionSnapshot snapshot = session->Snapshot();
-  DescribeEstimate(snapshot, response);
+  DescribeEstimate(snapshot.estimate.time, snapshot.estimate.pose, snapshot.applied_messages,
+                   response);
   for (const auto& landmark : snapshot.estimate.landmarks)
     ToProto(landmark, response->add_landmarks());
   return FinishUnary(context, grpc::Status::OK);
@@ -491,7 +495,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(grpc::CallbackServerContext* 
   std::shared_ptr<server::Session> session;
   grpc::Status status = FindSession(*context, request->session_id(), &session);
   if (!status.ok()) return FinishUnary(context, status);
-  DescribeEstimate(session->Snapshot(), response);
+  const server::SessionSummary summary = session->Summary();
+  DescribeEstimate(summary.robot_time, summary.pose, summary.applied_messages, response);
   return FinishUnary(context, grpc::Status::OK);
 }
 
@@ -517,9 +522,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(grpc::CallbackServerCon
   for (const auto& pose : page.poses) {
     auto* out = response->add_poses();
     out->set_robot_time(pose.robot_time);
-    out->mutable_pose()->set_x(pose.pose.x);
-    out->mutable_pose()->set_y(pose.pose.y);
-    out->mutable_pose()->set_theta(pose.pose.theta);
+    ToProto(pose.pose, out->mutable_pose());
+    out->set_robot_id(static_cast<uint32_t>(pose.robot_id));
   }
   return FinishUnary(context, grpc::Status::OK);
 }
@@ -536,7 +540,9 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
       {"prediction", &stats.stage_times.prediction},
       {"association", &stats.stage_times.association},
       {"update", &stats.stage_times.update},
-      {"maintenance", &stats.stage_times.maintenance}};
+      {"maintenance", &stats.stage_times.maintenance},
+      {"worker_odometry", &stats.worker_odometry},
+      {"worker_scan", &stats.worker_scan}};
   for (const auto& [name, stage] : stages) {
     auto* out = response->add_stages();
     out->set_stage(name);
@@ -564,7 +570,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
   response->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
   if (stats.effective_sample_size)
     response->set_effective_sample_size(*stats.effective_sample_size);
+  response->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
   return FinishUnary(context, grpc::Status::OK);
 }
 
-}  // namespace rsp::api
+}  // namespace rsp::server::api

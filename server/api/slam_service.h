@@ -6,7 +6,7 @@
 #include "proto/rsp/v1/rsp.grpc.pb.h"
 #include "server/session/session_registry.h"
 
-namespace rsp::api {
+namespace rsp::server::api {
 
 // The SlamService on gRPC's callback API. Its reactors only convert messages, hand inputs to a
 // session's queue and take updates from a watcher's queue: no filter work runs on gRPC threads.
@@ -59,6 +59,6 @@ class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
   std::atomic<bool> stopping_{false};
 };
 
-}  // namespace rsp::api
+}  // namespace rsp::server::api
 
 #endif  // RSP_SERVER_API_SLAM_SERVICE_H_

@@ -3,6 +3,7 @@
 #include <pthread.h>
 
 #include <algorithm>
+#include <chrono>
 #include <type_traits>
 
 namespace rsp::server {
@@ -22,8 +23,15 @@ core::Status Session::Create(std::string id, const core::PipelineOptions& option
                              std::shared_ptr<Session>* session) {
   std::unique_ptr<core::SlamPipeline> pipeline;
   RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options, initial, &pipeline));
-  session->reset(new Session(std::move(id), std::move(pipeline), initial, limits));
+  *session = Create(std::move(id), std::move(pipeline), initial, limits);
   return core::Status::Ok();
+}
+
+std::shared_ptr<Session> Session::Create(std::string id,
+                                         std::unique_ptr<core::SlamPipeline> pipeline,
+                                         const core::PoseEstimate& initial,
+                                         const SessionLimits& limits) {
+  return std::shared_ptr<Session>(new Session(std::move(id), std::move(pipeline), initial, limits));
 }
 
 Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
@@ -33,7 +41,8 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
       initial_(initial),
       limits_(limits),
       pipeline_(std::move(pipeline)) {
-  snapshot_.estimate = pipeline_->Estimate();
+  summary_.pose = pipeline_->pose();
+  summary_.robot_time = pipeline_->time();
   worker_ = std::thread([this] {
     pthread_setname_np(pthread_self(), "rsp-session");  // Not the creating gRPC thread's name.
     Run();
@@ -82,9 +91,18 @@ void Session::Run() {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();
     }
     for (auto& queued : batch) {
+      const auto start = std::chrono::steady_clock::now();
       const InputOutcome outcome = Apply(queued.input);
       // Every filter step is published (a slow watcher's queue conflates them).
       if (outcome.status.ok() && !outcome.duplicate) Publish(/*final=*/false);
+      const double seconds =
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      if (outcome.status.ok() && !outcome.duplicate) {
+        const bool motion = std::holds_alternative<core::OdometryPose>(queued.input.payload) ||
+                            std::holds_alternative<core::ControlInput>(queued.input.payload);
+        std::lock_guard<std::mutex> lock(state_mutex_);
+        (motion ? worker_odometry_ : worker_scan_).Add(seconds);
+      }
       if (queued.sink) queued.sink->OnOutcome(outcome);
     }
     batch.clear();
@@ -121,6 +139,11 @@ InputOutcome Session::Apply(const SensorInput& input) {
 }
 
 core::Status Session::Dispatch(const SensorInput& input) {
+  if (input.robot_id < 0 || input.robot_id >= pipeline_->robot_count()) {
+    return core::Status::InvalidArgument(
+        "robot_id " + std::to_string(input.robot_id) + ": this session estimates " +
+        std::to_string(pipeline_->robot_count()) + " robot(s), ids from 0");
+  }
   return std::visit(
       [&](const auto& payload) {
         using T = std::decay_t<decltype(payload)>;
@@ -137,6 +160,57 @@ core::Status Session::Dispatch(const SensorInput& input) {
       input.payload);
 }
 
+void Session::CollectLandmarkChanges(SessionUpdate* update) {
+  const core::LandmarkChanges changes = pipeline_->TakeLandmarkChanges();
+  if (changes.all) {
+    update->landmarks = pipeline_->confirmed_landmarks();
+  } else {
+    for (const int64_t id : changes.changed) {
+      if (auto landmark = pipeline_->landmark(id)) update->landmarks.push_back(*landmark);
+    }
+  }
+  update->removed_landmarks = changes.removed;
+  std::unordered_map<int64_t, core::LandmarkEstimate> tentative;
+  for (auto& landmark : pipeline_->tentative_landmarks()) {
+    const auto it = published_tentative_.find(landmark.id);
+    if (it == published_tentative_.end() || !SameLandmark(it->second, landmark)) {
+      update->landmarks.push_back(landmark);
+    }
+    tentative.emplace(landmark.id, std::move(landmark));
+  }
+  for (const auto& [id, landmark] : published_tentative_) {
+    if (!tentative.count(id)) update->removed_landmarks.push_back(id);
+  }
+  published_tentative_.swap(tentative);
+}
+
+void Session::ApplyToPublishedMap(const SessionUpdate& update) {
+  for (const auto& landmark : update.landmarks) {
+    const auto [it, added] = landmarks_.insert_or_assign(landmark.id, landmark);
+    summary_.confirmed_landmarks += added && landmark.status == core::LandmarkStatus::kConfirmed;
+  }
+  for (const int64_t id : update.removed_landmarks) {
+    const auto it = landmarks_.find(id);
+    if (it == landmarks_.end()) continue;
+    summary_.confirmed_landmarks -= it->second.status == core::LandmarkStatus::kConfirmed;
+    landmarks_.erase(it);
+  }
+}
+
+std::optional<uint64_t> Session::ReviseTrajectory(const core::TrajectoryRevision& revision) {
+  // Times never decrease along the trajectory: the first revised pose by binary search.
+  const auto first =
+      std::lower_bound(trajectory_.begin(), trajectory_.end(), revision.from_time,
+                       [](const TimedPose& pose, double time) { return pose.robot_time < time; });
+  const uint64_t index = trajectory_forgotten_ + static_cast<uint64_t>(first - trajectory_.begin());
+  trajectory_.erase(first, trajectory_.end());
+  for (const auto& [key, pose] : revision.poses) {
+    if (key.time < revision.from_time) continue;
+    trajectory_.push_back({key.time, pose, key.robot_id});
+  }
+  return index;
+}
+
 void Session::Publish(bool final) {
   SessionUpdate update;
   update.pose = pipeline_->pose();
@@ -144,49 +218,40 @@ void Session::Publish(bool final) {
   update.final = final;
   // Landmarks change only when a correction ran; between scans an update is a pose.
   const int64_t corrections = pipeline_->counts().corrections;
-  std::optional<std::vector<core::LandmarkEstimate>> map;
   if (corrections != published_corrections_) {
     published_corrections_ = corrections;
-    map = pipeline_->Estimate().landmarks;
-    std::unordered_map<int64_t, core::LandmarkEstimate> current;
-    for (const auto& landmark : *map) {
-      const auto it = published_landmarks_.find(landmark.id);
-      if (it == published_landmarks_.end() || !SameLandmark(it->second, landmark)) {
-        update.landmarks.push_back(landmark);
-      }
-      current.emplace(landmark.id, landmark);
-    }
-    for (const auto& [id, landmark] : published_landmarks_) {
-      if (!current.count(id)) update.removed_landmarks.push_back(id);
-    }
-    published_landmarks_.swap(current);
+    CollectLandmarkChanges(&update);
   }
+  const std::optional<core::TrajectoryRevision> revision = pipeline_->TakeTrajectoryRevision();
 
   std::vector<std::shared_ptr<UpdateQueue>> wake;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
     update.applied_messages = applied_;
-    snapshot_.applied_messages = applied_;  // Published together with the estimate it produced.
-    snapshot_.estimate.time = update.robot_time;
-    snapshot_.estimate.pose = update.pose;
+    summary_.applied_messages = applied_;  // Published together with the estimate it produced.
+    summary_.robot_time = update.robot_time;
+    summary_.pose = update.pose;
+    ApplyToPublishedMap(update);
+    if (revision) update.trajectory_revised_from = ReviseTrajectory(*revision);
     // A step that changed neither time nor pose (a rejected input, say) adds nothing.
     const core::Pose2& pose = update.pose.pose;
     if (trajectory_.empty() || trajectory_.back().robot_time != update.robot_time ||
         trajectory_.back().pose.x != pose.x || trajectory_.back().pose.y != pose.y ||
         trajectory_.back().pose.theta != pose.theta) {
-      trajectory_.push_back({update.robot_time, pose});
+      trajectory_.push_back({update.robot_time, pose, 0});
       if (trajectory_.size() > limits_.max_trajectory_poses) {
         trajectory_.pop_front();
         ++trajectory_forgotten_;
       }
     }
-    if (map) snapshot_.estimate.landmarks = std::move(*map);
     stage_times_ = pipeline_->stage_times();
     counts_ = pipeline_->counts();
     maintenance_counts_ = pipeline_->maintenance_counts();
     effective_sample_size_ = pipeline_->effective_sample_size();
+    skipped_updates_ = pipeline_->skipped_updates();
     final_published_ = final_published_ || final;
-    const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() && !final;
+    const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() &&
+                           !update.trajectory_revised_from && !final;
     for (auto& watcher : watchers_) {
       if (pose_only && update.robot_time < watcher.last_robot_time + watcher.min_pose_interval_s) {
         continue;
@@ -205,15 +270,29 @@ std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
   std::lock_guard<std::mutex> lock(state_mutex_);
   SessionUpdate snapshot;
   snapshot.snapshot = true;
-  snapshot.robot_time = snapshot_.estimate.time;
-  snapshot.applied_messages = snapshot_.applied_messages;
-  snapshot.pose = snapshot_.estimate.pose;
-  snapshot.landmarks = snapshot_.estimate.landmarks;
+  snapshot.robot_time = summary_.robot_time;
+  snapshot.applied_messages = summary_.applied_messages;
+  snapshot.pose = summary_.pose;
+  snapshot.landmarks = PublishedLandmarks();
   snapshot.final = final_published_;
   const double time = snapshot.robot_time;
   watcher->Push(std::move(snapshot));
   watchers_.push_back({watcher, min_pose_interval_s, time});
   return watcher;
+}
+
+std::vector<core::LandmarkEstimate> Session::PublishedLandmarks() const {
+  std::vector<core::LandmarkEstimate> out;
+  out.reserve(landmarks_.size());
+  // Confirmed (positive ids) first, then tentative (ids -1, -2, ...: oldest first).
+  for (auto it = landmarks_.lower_bound(0); it != landmarks_.end(); ++it) {
+    out.push_back(it->second);
+  }
+  for (auto it = std::make_reverse_iterator(landmarks_.lower_bound(0)); it != landmarks_.rend();
+       ++it) {
+    out.push_back(it->second);
+  }
+  return out;
 }
 
 void Session::RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher) {
@@ -226,8 +305,18 @@ void Session::RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher) {
 }
 
 SessionSnapshot Session::Snapshot() const {
+  SessionSnapshot snapshot;
   std::lock_guard<std::mutex> lock(state_mutex_);
-  return snapshot_;
+  snapshot.applied_messages = summary_.applied_messages;
+  snapshot.estimate.time = summary_.robot_time;
+  snapshot.estimate.pose = summary_.pose;
+  snapshot.estimate.landmarks = PublishedLandmarks();
+  return snapshot;
+}
+
+SessionSummary Session::Summary() const {
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  return summary_;
 }
 
 TrajectoryPage Session::Trajectory(uint64_t from, size_t max_poses) const {
@@ -261,9 +350,10 @@ SessionStats Session::Stats() const {
   stats.watchers = static_cast<int>(watchers_.size());
   stats.conflated_updates = retired_conflated_;
   for (const auto& watcher : watchers_) stats.conflated_updates += watcher.queue->conflated();
-  for (const auto& landmark : snapshot_.estimate.landmarks) {
-    stats.landmarks += landmark.status == core::LandmarkStatus::kConfirmed;
-  }
+  stats.landmarks = summary_.confirmed_landmarks;
+  stats.skipped_updates = skipped_updates_;
+  stats.worker_odometry = worker_odometry_;
+  stats.worker_scan = worker_scan_;
   return stats;
 }
 

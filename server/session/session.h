@@ -3,6 +3,7 @@
 
 #include <condition_variable>
 #include <deque>
+#include <map>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -27,6 +28,7 @@ struct SessionLimits {
 struct TimedPose {
   double robot_time = 0.0;
   core::Pose2 pose;
+  int robot_id = 0;
 };
 
 // A page of the trajectory: poses [first_index, first_index + poses.size()) of all the poses
@@ -38,10 +40,18 @@ struct TrajectoryPage {
   uint64_t total = 0;
 };
 
-// What a unary read (GetMap, GetPose, GetSession) sees: the estimate as last published.
+// What a unary read (GetMap) sees: the estimate as last published.
 struct SessionSnapshot {
-  core::SlamEstimate estimate;
+  core::SlamEstimate estimate;  // Confirmed landmarks, then tentative, each in id order.
   uint64_t applied_messages = 0;
+};
+
+// The published estimate without its map (GetPose, GetSession): O(1) to read.
+struct SessionSummary {
+  double robot_time = 0.0;
+  core::PoseEstimate pose;
+  uint64_t applied_messages = 0;
+  int confirmed_landmarks = 0;
 };
 
 struct SessionStats {
@@ -57,6 +67,10 @@ struct SessionStats {
   uint64_t conflated_updates = 0;  // Over all watchers, past and present.
   int landmarks = 0;
   std::optional<double> effective_sample_size;  // Particle filters only.
+  int64_t skipped_updates = 0;
+  // The worker's time per input (apply and publish), by kind: the session's cost per message.
+  core::StageTime worker_odometry;
+  core::StageTime worker_scan;
 };
 
 enum class EnqueueResult { kQueued, kFull, kClosed };
@@ -74,6 +88,11 @@ class Session {
   static core::Status Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session);
+  // A session over a pipeline built by the caller (custom stages).
+  static std::shared_ptr<Session> Create(std::string id,
+                                         std::unique_ptr<core::SlamPipeline> pipeline,
+                                         const core::PoseEstimate& initial,
+                                         const SessionLimits& limits);
   ~Session();  // Close()s.
 
   Session(const Session&) = delete;
@@ -93,7 +112,8 @@ class Session {
                                           double min_pose_interval_s = 0.0);
   void RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher);
 
-  SessionSnapshot Snapshot() const;
+  SessionSnapshot Snapshot() const;  // Copies the whole map.
+  SessionSummary Summary() const;    // No landmark is copied.
   SessionStats Stats() const;
 
   // Up to max_poses published poses from index `from` (or from the oldest still kept): how an
@@ -121,14 +141,23 @@ class Session {
   InputOutcome Apply(const SensorInput& input);
   core::Status Dispatch(const SensorInput& input);  // Hands the payload to the pipeline.
   void Publish(bool final);
+  // Fills `update` with the landmarks changed since the last publish (worker only).
+  void CollectLandmarkChanges(SessionUpdate* update);
+  // Applies a revision of past poses to the trajectory; returns the first revised index.
+  // Requires state_mutex_.
+  std::optional<uint64_t> ReviseTrajectory(const core::TrajectoryRevision& revision);
+  void ApplyToPublishedMap(const SessionUpdate& update);  // Requires state_mutex_.
+  // The published map, confirmed landmarks then tentative (requires state_mutex_).
+  std::vector<core::LandmarkEstimate> PublishedLandmarks() const;
 
   const std::string id_;
   const core::PipelineOptions options_;
   const core::PoseEstimate initial_;
   const SessionLimits limits_;
   std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
-  // The map as last published, by landmark id: what watchers have been told (worker only).
-  std::unordered_map<int64_t, core::LandmarkEstimate> published_landmarks_;
+  // The tentative landmarks as last published (worker only): they are few, so each
+  // correction compares them all; confirmed ones come from the filter's change set.
+  std::unordered_map<int64_t, core::LandmarkEstimate> published_tentative_;
   int64_t published_corrections_ = -1;  // Worker only.
 
   mutable std::mutex queue_mutex_;
@@ -138,7 +167,10 @@ class Session {
   bool closing_ = false;
 
   mutable std::mutex state_mutex_;
-  SessionSnapshot snapshot_;
+  SessionSummary summary_;
+  // The published map by id (tentative ids are negative, confirmed positive), updated by each
+  // step's delta: O(changes log N) per step.
+  std::map<int64_t, core::LandmarkEstimate> landmarks_;
   std::unordered_map<std::string, uint64_t> last_sequence_;
   struct Watcher {
     std::shared_ptr<UpdateQueue> queue;
@@ -157,6 +189,9 @@ class Session {
   core::PipelineCounts counts_;
   core::MapMaintenanceCounts maintenance_counts_;
   std::optional<double> effective_sample_size_;
+  int64_t skipped_updates_ = 0;
+  core::StageTime worker_odometry_;
+  core::StageTime worker_scan_;
 
   std::mutex close_mutex_;
   std::thread worker_;

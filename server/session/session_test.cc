@@ -9,6 +9,7 @@
 #include <thread>
 
 #include "core/eval/experiment.h"
+#include "core/filter/ekf_slam.h"
 #include "core/sim/simulator.h"
 
 namespace rsp::server {
@@ -332,6 +333,94 @@ TEST(SessionTest, ClosedSessionRefusesInputAndSessionsRunConcurrently) {
   // Identical input, identical estimate, whatever the interleaving of the sessions' threads.
   EXPECT_EQ(sessions[0]->Snapshot().estimate.pose.pose.vector(),
             sessions[3]->Snapshot().estimate.pose.pose.vector());
+}
+
+// An EKF that, like a smoother, revises its past: after each correction it says every pose
+// from `from_time` on is shifted by 1 m in x.
+class RevisingFilter : public core::EkfSlam {
+ public:
+  using EkfSlam::EkfSlam;
+  core::Status Update(const std::vector<core::RangeBearing>& observations,
+                      const std::vector<core::Match>& matches) override {
+    ++updates_;
+    return EkfSlam::Update(observations, matches);
+  }
+  std::optional<core::TrajectoryRevision> TakeTrajectoryRevision() override {
+    if (updates_ != 5 || revised_) return std::nullopt;
+    revised_ = true;
+    core::TrajectoryRevision revision;
+    revision.from_time = 0.2;
+    for (double t = 0.2; t <= 0.45; t += 0.05) {
+      revision.poses.push_back({{0, t}, core::Pose2{1.0 + t, 0.0, 0.0}});
+    }
+    return revision;
+  }
+
+ private:
+  int updates_ = 0;
+  bool revised_ = false;
+};
+
+TEST(SessionTest, RevisedPastPosesReachTheTrajectoryAndEveryWatcher) {
+  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  const core::PoseEstimate initial{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
+  core::PipelineStages stages = core::MakePipelineStages(options, initial);
+  stages.filter =
+      std::make_unique<RevisingFilter>(initial, stages.motion_model, options.motion.noise,
+                                       core::RangeBearingModel(options.laser.robot_T_sensor));
+  auto session = Session::Create(
+      "revising", std::make_unique<core::SlamPipeline>(options, std::move(stages)), initial, {});
+  auto watcher = session->AddWatcher(nullptr);
+  Feed(session.get(), SimulatedInputs(2.0), std::make_shared<RecordingSink>());
+  session->Close();
+  std::optional<uint64_t> revised_from;
+  while (auto update = watcher->TryPop(false)) {
+    if (update->trajectory_revised_from) revised_from = update->trajectory_revised_from;
+  }
+  ASSERT_TRUE(revised_from.has_value());
+  const TrajectoryPage page = session->Trajectory(*revised_from, 6);
+  ASSERT_EQ(page.poses.size(), 6u);
+  for (const auto& pose : page.poses) {
+    EXPECT_GE(pose.robot_time, 0.2);
+    EXPECT_DOUBLE_EQ(pose.pose.x, 1.0 + pose.robot_time);
+  }
+  const TrajectoryPage before = session->Trajectory(*revised_from - 1, 1);
+  ASSERT_EQ(before.poses.size(), 1u);
+  EXPECT_LT(before.poses[0].robot_time, 0.2);
+}
+
+TEST(SessionTest, InputForAnotherRobotIsRejectedAndTheSessionGoesOn) {
+  auto session = MakeSession();
+  auto inputs = SimulatedInputs(1.0);
+  inputs[3].robot_id = 2;
+  auto sink = std::make_shared<RecordingSink>();
+  Feed(session.get(), inputs, sink);
+  sink->WaitFor(inputs.back().sequence);
+  const auto outcomes = sink->outcomes();
+  EXPECT_EQ(outcomes[3].status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(outcomes[3].status.message().find("robot_id 2"), std::string::npos);
+  EXPECT_EQ(session->Stats().rejected_messages, 1u);
+  EXPECT_EQ(WaitPublished(*session, inputs.size() - 1).applied_messages, inputs.size() - 1);
+}
+
+TEST(SessionTest, WorkerTimeIsCountedPerInputKindAndSummaryMatchesTheMap) {
+  auto session = MakeSession();
+  const auto inputs = SimulatedInputs(5.0);
+  Feed(session.get(), inputs, std::make_shared<RecordingSink>());
+  session->Close();
+  const SessionStats stats = session->Stats();
+  EXPECT_EQ(static_cast<uint64_t>(stats.worker_odometry.count + stats.worker_scan.count),
+            inputs.size());
+  EXPECT_GT(stats.worker_scan.count, 0);
+  const SessionSnapshot snapshot = session->Snapshot();
+  int confirmed = 0;
+  for (const auto& landmark : snapshot.estimate.landmarks) {
+    confirmed += landmark.status == core::LandmarkStatus::kConfirmed;
+  }
+  EXPECT_GT(confirmed, 0);
+  EXPECT_EQ(session->Summary().confirmed_landmarks, confirmed);
+  EXPECT_EQ(stats.landmarks, confirmed);
 }
 
 }  // namespace

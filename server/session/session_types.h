@@ -2,6 +2,7 @@
 #define RSP_SERVER_SESSION_SESSION_TYPES_H_
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <variant>
 #include <vector>
@@ -21,6 +22,7 @@ struct SensorInput {
   core::Status rejected;
   std::variant<core::OdometryPose, core::ControlInput, core::LaserScan, core::ObservationSet>
       payload;
+  int robot_id = 0;  // Which of the session's robots (0 for a single-robot session).
 };
 
 // What became of one input: applied (ok), rejected with a reason, or skipped as a duplicate.
@@ -50,6 +52,8 @@ struct SessionUpdate {
   std::vector<int64_t> removed_landmarks;
   uint64_t conflated_updates = 0;
   bool final = false;
+  // Trajectory poses from this index on were revised (see Session::Trajectory).
+  std::optional<uint64_t> trajectory_revised_from;
 };
 
 }  // namespace rsp::server

@@ -9,8 +9,9 @@ bool UpdateQueue::Push(SessionUpdate update) {
   std::lock_guard<std::mutex> lock(mutex_);
   if (static_cast<int>(queue_.size()) < capacity_ || queue_.empty()) {
     queue_.push_back(std::move(update));
+    back_indexed_ = false;
   } else {
-    Merge(&queue_.back(), std::move(update));
+    MergeIntoBack(std::move(update));
     ++conflated_;
   }
   queue_.back().conflated_updates = conflated_;
@@ -31,6 +32,7 @@ std::optional<SessionUpdate> UpdateQueue::TryPop(bool arm) {
   }
   SessionUpdate update = std::move(queue_.front());
   queue_.pop_front();
+  if (queue_.empty()) back_indexed_ = false;
   return update;
 }
 
@@ -44,34 +46,53 @@ int UpdateQueue::size() const {
   return static_cast<int>(queue_.size());
 }
 
-void UpdateQueue::Merge(SessionUpdate* into, SessionUpdate&& update) {
+void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
+  SessionUpdate* into = &queue_.back();
   into->robot_time = update.robot_time;
   into->applied_messages = update.applied_messages;
   into->pose = update.pose;
   into->final = into->final || update.final;
-  std::unordered_map<int64_t, size_t> slot;
-  for (size_t k = 0; k < into->landmarks.size(); ++k) slot[into->landmarks[k].id] = k;
+  if (update.trajectory_revised_from) {
+    into->trajectory_revised_from =
+        std::min(into->trajectory_revised_from.value_or(*update.trajectory_revised_from),
+                 *update.trajectory_revised_from);
+  }
+  if (update.landmarks.empty() && update.removed_landmarks.empty()) return;  // A pose.
+  auto& landmarks = into->landmarks;
+  if (!back_indexed_) {
+    back_slots_.clear();
+    for (size_t k = 0; k < landmarks.size(); ++k) back_slots_[landmarks[k].id] = k;
+    back_indexed_ = true;
+  }
+  // Removals queued for the back update: only those it lists, so a re-added id is rare and a
+  // linear erase over them is cheap.
+  auto& removed = into->removed_landmarks;
   for (auto& landmark : update.landmarks) {
     const int64_t id = landmark.id;
-    auto& removed = into->removed_landmarks;
-    removed.erase(std::remove(removed.begin(), removed.end(), id), removed.end());
-    const auto it = slot.find(id);
-    if (it != slot.end()) {
-      into->landmarks[it->second] = std::move(landmark);
+    if (!removed.empty())
+      removed.erase(std::remove(removed.begin(), removed.end(), id), removed.end());
+    const auto it = back_slots_.find(id);
+    if (it != back_slots_.end()) {
+      landmarks[it->second] = std::move(landmark);
     } else {
-      slot[id] = into->landmarks.size();
-      into->landmarks.push_back(std::move(landmark));
+      back_slots_[id] = landmarks.size();
+      landmarks.push_back(std::move(landmark));
     }
   }
   for (const int64_t id : update.removed_landmarks) {
-    const auto it = slot.find(id);
-    if (it != slot.end()) {
-      into->landmarks.erase(into->landmarks.begin() + static_cast<long>(it->second));
-      slot.clear();
-      for (size_t k = 0; k < into->landmarks.size(); ++k) slot[into->landmarks[k].id] = k;
+    const auto it = back_slots_.find(id);
+    if (it != back_slots_.end()) {
+      // Swap with the last landmark: O(1), the order of a delta's landmarks means nothing.
+      const size_t slot = it->second;
+      back_slots_.erase(it);
+      if (slot + 1 != landmarks.size()) {
+        landmarks[slot] = std::move(landmarks.back());
+        back_slots_[landmarks[slot].id] = slot;
+      }
+      landmarks.pop_back();
     }
     // A snapshot lists the whole map, so a removal after it needs no mention.
-    if (!into->snapshot) into->removed_landmarks.push_back(id);
+    if (!into->snapshot) removed.push_back(id);
   }
 }
 

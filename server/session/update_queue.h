@@ -5,6 +5,7 @@
 #include <functional>
 #include <mutex>
 #include <optional>
+#include <unordered_map>
 
 #include "server/session/session_types.h"
 
@@ -34,12 +35,16 @@ class UpdateQueue {
   int size() const;
 
  private:
-  static void Merge(SessionUpdate* into, SessionUpdate&& update);
+  // Merges into queue_.back(); back_slots_ indexes its landmarks by id, built when the first
+  // landmark update merges into it, so a merge costs O(update), never O(queued landmarks).
+  void MergeIntoBack(SessionUpdate&& update);
 
   const int capacity_;
   std::function<void()> listener_;
   mutable std::mutex mutex_;  // Guards everything below.
   std::deque<SessionUpdate> queue_;
+  std::unordered_map<int64_t, size_t> back_slots_;
+  bool back_indexed_ = false;
   bool armed_ = false;
   uint64_t conflated_ = 0;
 };

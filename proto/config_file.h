@@ -1,12 +1,12 @@
-#ifndef RSP_SERVER_API_CONFIG_FILE_H_
-#define RSP_SERVER_API_CONFIG_FILE_H_
+#ifndef RSP_PROTO_CONFIG_FILE_H_
+#define RSP_PROTO_CONFIG_FILE_H_
 
 #include <string>
 
 #include "core/common/status.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
-namespace rsp::api {
+namespace rsp::proto {
 
 // Parses a SessionConfig in protobuf text format; unknown fields and syntax errors are
 // INVALID_ARGUMENT with the line and column.
@@ -18,6 +18,6 @@ core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* co
 // Reads a config file: JSON when the name ends in .json, text format otherwise.
 core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config);
 
-}  // namespace rsp::api
+}  // namespace rsp::proto
 
-#endif  // RSP_SERVER_API_CONFIG_FILE_H_
+#endif  // RSP_PROTO_CONFIG_FILE_H_

@@ -1,4 +1,4 @@
-#include "server/api/config_file.h"
+#include "proto/config_file.h"
 
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
@@ -7,7 +7,7 @@
 #include <fstream>
 #include <sstream>
 
-namespace rsp::api {
+namespace rsp::proto {
 namespace {
 
 // Keeps the first parse error with its position.
@@ -59,4 +59,4 @@ core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* con
   return core::Status::Ok();
 }
 
-}  // namespace rsp::api
+}  // namespace rsp::proto

@@ -1,0 +1,27 @@
+#ifndef RSP_CORE_SENSOR_EXTRACTORS_H_
+#define RSP_CORE_SENSOR_EXTRACTORS_H_
+
+#include <memory>
+#include <variant>
+#include <vector>
+
+#include "core/sensor/cylinder_extractor.h"
+#include "core/sensor/feature_extractor.h"
+#include "core/sensor/reflector_extractor.h"
+
+namespace rsp::core {
+
+// One feature extractor of a session, chosen by its options' type. A new extractor is a new
+// alternative here, a case in MakeFeatureExtractor, and its options' proto message.
+using ExtractorOptions = std::variant<CylinderExtractorOptions, ReflectorExtractorOptions>;
+
+Status Validate(const ExtractorOptions& options);
+
+// The session's extractor: the one configured, or all of them run on every scan with their
+// observations concatenated in config order. `extractors` is non-empty and valid.
+std::unique_ptr<FeatureExtractor> MakeFeatureExtractor(
+    const LaserOptions& laser, const std::vector<ExtractorOptions>& extractors);
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_SENSOR_EXTRACTORS_H_

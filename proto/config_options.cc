@@ -1,0 +1,467 @@
+#include "proto/config_options.h"
+
+#include <google/protobuf/descriptor.h>
+
+#include <functional>
+#include <optional>
+#include <sstream>
+#include <type_traits>
+#include <utility>
+
+namespace rsp::proto {
+namespace {
+
+using google::protobuf::Descriptor;
+using google::protobuf::FieldDescriptor;
+using google::protobuf::Message;
+
+// One option: a field path below the table's root message and what it reads and writes. The
+// leaf field is handed over with the message that holds it.
+template <typename Options>
+struct Binding {
+  std::string path;
+  std::function<core::Status(const Message& parent, const FieldDescriptor* field, Options*)> read;
+  std::function<void(const Options&, Message* parent, const FieldDescriptor* field)> write;
+};
+
+template <typename T>
+T GetScalar(const Message& message, const FieldDescriptor* field) {
+  const auto* reflection = message.GetReflection();
+  switch (field->cpp_type()) {
+    case FieldDescriptor::CPPTYPE_DOUBLE:
+      return static_cast<T>(reflection->GetDouble(message, field));
+    case FieldDescriptor::CPPTYPE_FLOAT:
+      return static_cast<T>(reflection->GetFloat(message, field));
+    case FieldDescriptor::CPPTYPE_INT32:
+      return static_cast<T>(reflection->GetInt32(message, field));
+    case FieldDescriptor::CPPTYPE_INT64:
+      return static_cast<T>(reflection->GetInt64(message, field));
+    case FieldDescriptor::CPPTYPE_UINT32:
+      return static_cast<T>(reflection->GetUInt32(message, field));
+    case FieldDescriptor::CPPTYPE_UINT64:
+      return static_cast<T>(reflection->GetUInt64(message, field));
+    case FieldDescriptor::CPPTYPE_BOOL:
+      return static_cast<T>(reflection->GetBool(message, field));
+    default:
+      break;
+  }
+  return T{};  // The coverage test binds scalars to scalar fields only.
+}
+
+template <typename T>
+void SetScalar(Message* message, const FieldDescriptor* field, T value) {
+  const auto* reflection = message->GetReflection();
+  switch (field->cpp_type()) {
+    case FieldDescriptor::CPPTYPE_DOUBLE:
+      return reflection->SetDouble(message, field, static_cast<double>(value));
+    case FieldDescriptor::CPPTYPE_FLOAT:
+      return reflection->SetFloat(message, field, static_cast<float>(value));
+    case FieldDescriptor::CPPTYPE_INT32:
+      return reflection->SetInt32(message, field, static_cast<int32_t>(value));
+    case FieldDescriptor::CPPTYPE_INT64:
+      return reflection->SetInt64(message, field, static_cast<int64_t>(value));
+    case FieldDescriptor::CPPTYPE_UINT32:
+      return reflection->SetUInt32(message, field, static_cast<uint32_t>(value));
+    case FieldDescriptor::CPPTYPE_UINT64:
+      return reflection->SetUInt64(message, field, static_cast<uint64_t>(value));
+    case FieldDescriptor::CPPTYPE_BOOL:
+      return reflection->SetBool(message, field, static_cast<bool>(value));
+    default:
+      break;
+  }
+}
+
+template <typename T>
+struct IsOptional : std::false_type {};
+template <typename T>
+struct IsOptional<std::optional<T>> : std::true_type {};
+
+// A number or flag: `access(options)` is the member (a plain value or a std::optional, unset
+// when the proto field is).
+template <typename Options, typename Access>
+Binding<Options> Scalar(std::string path, Access access) {
+  using Member = std::remove_reference_t<decltype(access(std::declval<Options&>()))>;
+  Binding<Options> binding;
+  binding.path = std::move(path);
+  binding.read = [access](const Message& parent, const FieldDescriptor* field, Options* o) {
+    if constexpr (IsOptional<Member>::value) {
+      access(*o) = GetScalar<typename Member::value_type>(parent, field);
+    } else {
+      access(*o) = GetScalar<Member>(parent, field);
+    }
+    return core::Status::Ok();
+  };
+  binding.write = [access](const Options& o, Message* parent, const FieldDescriptor* field) {
+    const auto& value = access(o);
+    if constexpr (IsOptional<Member>::value) {
+      if (value) SetScalar(parent, field, *value);
+    } else {
+      SetScalar(parent, field, value);
+    }
+  };
+  return binding;
+}
+
+// An enum: the proto value of each core value. The proto's 0 (UNSPECIFIED) keeps the default.
+template <typename Options, typename Access, typename Core>
+Binding<Options> Enum(std::string path, Access access, std::vector<std::pair<int, Core>> values) {
+  Binding<Options> binding;
+  binding.path = path;
+  binding.read = [access, values, path](const Message& parent, const FieldDescriptor* field,
+                                        Options* o) {
+    const int number = parent.GetReflection()->GetEnumValue(parent, field);
+    if (number == 0) return core::Status::Ok();
+    for (const auto& [proto_value, core_value] : values) {
+      if (proto_value == number) {
+        access(*o) = core_value;
+        return core::Status::Ok();
+      }
+    }
+    return core::Status::InvalidArgument("config." + path + " " + std::to_string(number) +
+                                         " is unknown");
+  };
+  binding.write = [access, values](const Options& o, Message* parent,
+                                   const FieldDescriptor* field) {
+    const Core value = access(o);
+    for (const auto& [proto_value, core_value] : values) {
+      if (core_value == value) parent->GetReflection()->SetEnumValue(parent, field, proto_value);
+    }
+  };
+  return binding;
+}
+
+// A Pose2 message field.
+template <typename Options, typename Access>
+Binding<Options> Pose(std::string path, Access access) {
+  Binding<Options> binding;
+  binding.path = std::move(path);
+  binding.read = [access](const Message& parent, const FieldDescriptor* field, Options* o) {
+    const auto& pose =
+        static_cast<const pb::Pose2&>(parent.GetReflection()->GetMessage(parent, field));
+    access(*o) = core::Pose2{pose.x(), pose.y(), pose.theta()};
+    return core::Status::Ok();
+  };
+  binding.write = [access](const Options& o, Message* parent, const FieldDescriptor* field) {
+    const core::Pose2& value = access(o);
+    auto* pose = static_cast<pb::Pose2*>(parent->GetReflection()->MutableMessage(parent, field));
+    pose->set_x(value.x);
+    pose->set_y(value.y);
+    pose->set_theta(value.theta);
+  };
+  return binding;
+}
+
+// Splits "a.b.c" into the message path ("a", "b") and the leaf ("c").
+std::vector<std::string> SplitPath(const std::string& path) {
+  std::vector<std::string> parts;
+  std::stringstream stream(path);
+  for (std::string part; std::getline(stream, part, '.');) parts.push_back(part);
+  return parts;
+}
+
+// The message holding a binding's leaf field within `root`, or null when an enclosing message
+// is not set (nothing below it is).
+const Message* FindParent(const Message& root, const std::vector<std::string>& parts) {
+  const Message* message = &root;
+  for (size_t k = 0; k + 1 < parts.size(); ++k) {
+    const FieldDescriptor* field = message->GetDescriptor()->FindFieldByName(parts[k]);
+    if (!message->GetReflection()->HasField(*message, field)) return nullptr;
+    message = &message->GetReflection()->GetMessage(*message, field);
+  }
+  return message;
+}
+
+Message* MutableParent(Message* root, const std::vector<std::string>& parts) {
+  Message* message = root;
+  for (size_t k = 0; k + 1 < parts.size(); ++k) {
+    const FieldDescriptor* field = message->GetDescriptor()->FindFieldByName(parts[k]);
+    message = message->GetReflection()->MutableMessage(message, field);
+  }
+  return message;
+}
+
+template <typename Options>
+core::Status Apply(const Message& root, const std::vector<Binding<Options>>& bindings,
+                   Options* options) {
+  for (const auto& binding : bindings) {
+    const auto parts = SplitPath(binding.path);
+    const Message* parent = FindParent(root, parts);
+    if (!parent) continue;
+    const FieldDescriptor* field = parent->GetDescriptor()->FindFieldByName(parts.back());
+    // Fields without presence (enums) are always read: their 0 keeps the default.
+    if (field->has_presence() && !parent->GetReflection()->HasField(*parent, field)) continue;
+    RSP_RETURN_IF_ERROR(binding.read(*parent, field, options));
+  }
+  return core::Status::Ok();
+}
+
+template <typename Options>
+void Write(const Options& options, const std::vector<Binding<Options>>& bindings, Message* root) {
+  for (const auto& binding : bindings) {
+    const auto parts = SplitPath(binding.path);
+    Message* parent = MutableParent(root, parts);
+    binding.write(options, parent, parent->GetDescriptor()->FindFieldByName(parts.back()));
+  }
+}
+
+using core::PipelineOptions;
+using P = PipelineOptions;
+
+// The options of SessionConfig outside the extractors, one line each.
+const std::vector<Binding<P>>& SessionBindings() {
+  static const auto* const bindings = new std::vector<Binding<P>>{
+      Enum<P>(
+          "algorithm", [](auto& o) -> auto& { return o.algorithm; },
+          std::vector<std::pair<int, core::Algorithm>>{
+              {pb::ALGORITHM_EKF, core::Algorithm::kEkf},
+              {pb::ALGORITHM_MPF, core::Algorithm::kMpf},
+              {pb::ALGORITHM_FASTSLAM2, core::Algorithm::kFastSlam2}}),
+      Scalar<P>(
+          "laser.min_range_m", [](auto& o) -> auto& { return o.laser.min_range_m; }),
+      Scalar<P>(
+          "laser.max_range_m", [](auto& o) -> auto& { return o.laser.max_range_m; }),
+      Scalar<P>(
+          "laser.beam_count", [](auto& o) -> auto& { return o.laser.beam_count; }),
+      Scalar<P>(
+          "laser.field_of_view_rad", [](auto& o) -> auto& { return o.laser.field_of_view_rad; }),
+      Scalar<P>(
+          "laser.angular_resolution_rad",
+          [](auto& o) -> auto& { return o.laser.angular_resolution_rad; }),
+      Scalar<P>(
+          "laser.range_sigma_m", [](auto& o) -> auto& { return o.laser.range_sigma_m; }),
+      Pose<P>(
+          "laser.robot_t_sensor", [](auto& o) -> auto& { return o.laser.robot_T_sensor; }),
+      Enum<P>(
+          "motion.type", [](auto& o) -> auto& { return o.motion.type; },
+          std::vector<std::pair<int, core::MotionModelType>>{
+              {pb::MOTION_MODEL_ODOMETRY, core::MotionModelType::kOdometry},
+              {pb::MOTION_MODEL_VELOCITY, core::MotionModelType::kVelocity},
+              {pb::MOTION_MODEL_ACKERMANN, core::MotionModelType::kAckermann}}),
+      Scalar<P>(
+          "motion.wheelbase_m", [](auto& o) -> auto& { return o.motion.ackermann.wheelbase_m; }),
+      Scalar<P>(
+          "motion.encoder_lateral_offset_m",
+          [](auto& o) -> auto& { return o.motion.ackermann.encoder_lateral_offset_m; }),
+      Scalar<P>(
+          "motion.noise.kappa", [](auto& o) -> auto& { return o.motion.noise.kappa; }),
+      Scalar<P>(
+          "motion.noise.distance_var_per_m",
+          [](auto& o) -> auto& { return o.motion.noise.distance_var_per_m; }),
+      Scalar<P>(
+          "motion.noise.dtheta_var_per_rad",
+          [](auto& o) -> auto& { return o.motion.noise.dtheta_var_per_rad; }),
+      Scalar<P>(
+          "motion.noise.dtheta_var_per_m",
+          [](auto& o) -> auto& { return o.motion.noise.dtheta_var_per_m; }),
+      Scalar<P>(
+          "motion.noise.position_var_per_s",
+          [](auto& o) -> auto& { return o.motion.noise.position_var_per_s; }),
+      Scalar<P>(
+          "motion.noise.heading_var_per_s",
+          [](auto& o) -> auto& { return o.motion.noise.heading_var_per_s; }),
+      Enum<P>(
+          "association.mode", [](auto& o) -> auto& { return o.association.mode; },
+          std::vector<std::pair<int, core::AssociationMode>>{
+              {pb::ASSOCIATION_NEAREST_NEIGHBOUR, core::AssociationMode::kNearestNeighbour},
+              {pb::ASSOCIATION_KNOWN_ID, core::AssociationMode::kKnownId},
+              {pb::ASSOCIATION_JOINT_COMPATIBILITY, core::AssociationMode::kJointCompatibility}}),
+      Scalar<P>(
+          "association.gate_chi2", [](auto& o) -> auto& { return o.association.gate_chi2; }),
+      Scalar<P>(
+          "association.new_landmark_chi2",
+          [](auto& o) -> auto& { return o.association.new_landmark_chi2; }),
+      Scalar<P>(
+          "association.search_radius_m",
+          [](auto& o) -> auto& { return o.association.search_radius_m; }),
+      Scalar<P>(
+          "association.joint_max_nodes",
+          [](auto& o) -> auto& { return o.association.joint_max_nodes; }),
+      Scalar<P>(
+          "maintenance.promote_after_sightings",
+          [](auto& o) -> auto& { return o.maintenance.promote_after_sightings; }),
+      Scalar<P>(
+          "maintenance.drop_tentative_after_misses",
+          [](auto& o) -> auto& { return o.maintenance.drop_tentative_after_misses; }),
+      Scalar<P>(
+          "maintenance.tentative_gate_m",
+          [](auto& o) -> auto& { return o.maintenance.tentative_gate_m; }),
+      Scalar<P>(
+          "maintenance.drop_confirmed_after_misses",
+          [](auto& o) -> auto& { return o.maintenance.drop_confirmed_after_misses; }),
+      Scalar<P>(
+          "maintenance.view_margin_m",
+          [](auto& o) -> auto& { return o.maintenance.view_margin_m; }),
+      Scalar<P>(
+          "maintenance.view_margin_rad",
+          [](auto& o) -> auto& { return o.maintenance.view_margin_rad; }),
+      Scalar<P>(
+          "max_observation_lag_s", [](auto& o) -> auto& { return o.max_observation_lag_s; }),
+      Scalar<P>(
+          "max_pending_observation_sets",
+          [](auto& o) -> auto& { return o.max_pending_observation_sets; }),
+      Scalar<P>(
+          "seed", [](auto& o) -> auto& { return o.particles.seed; }),
+      Enum<P>(
+          "scan_timing", [](auto& o) -> auto& { return o.scan_timing; },
+          std::vector<std::pair<int, core::ScanTiming>>{
+              {pb::SCAN_TIMING_EXTRAPOLATE, core::ScanTiming::kExtrapolate},
+              {pb::SCAN_TIMING_INTERPOLATE, core::ScanTiming::kInterpolate}}),
+      Scalar<P>(
+          "max_extrapolation_s", [](auto& o) -> auto& { return o.max_extrapolation_s; }),
+      Scalar<P>(
+          "particles.pose_particles", [](auto& o) -> auto& { return o.particles.pose_particles; }),
+      Scalar<P>(
+          "particles.landmark_particles",
+          [](auto& o) -> auto& { return o.particles.landmark_particles; }),
+      Scalar<P>(
+          "particles.resample_ess_fraction",
+          [](auto& o) -> auto& { return o.particles.resample_ess_fraction; }),
+      Enum<P>(
+          "particles.noise", [](auto& o) -> auto& { return o.particles.noise.type; },
+          std::vector<std::pair<int, core::NoiseDistributionType>>{
+              {pb::NOISE_DISTRIBUTION_GAUSSIAN, core::NoiseDistributionType::kGaussian},
+              {pb::NOISE_DISTRIBUTION_STUDENT_T, core::NoiseDistributionType::kStudentT}}),
+      Scalar<P>(
+          "particles.student_t_dof",
+          [](auto& o) -> auto& { return o.particles.noise.student_t_dof; }),
+      Scalar<P>(
+          "observation_noise.range_sigma_m",
+          [](auto& o) -> auto& { return o.observation_noise.range_sigma_m; }),
+      Scalar<P>(
+          "observation_noise.bearing_sigma_rad",
+          [](auto& o) -> auto& { return o.observation_noise.bearing_sigma_rad; }),
+  };
+  return *bindings;
+}
+
+using C = core::CylinderExtractorOptions;
+
+// CylinderExtractorConfig.
+const std::vector<Binding<C>>& CylinderBindings() {
+  static const auto* const bindings = new std::vector<Binding<C>>{
+      Scalar<C>(
+          "segment_jump_m", [](auto& o) -> auto& { return o.segment_jump_m; }),
+      Scalar<C>(
+          "bridge_gap_beams", [](auto& o) -> auto& { return o.bridge_gap_beams; }),
+      Scalar<C>(
+          "bridge_jump_m", [](auto& o) -> auto& { return o.bridge_jump_m; }),
+      Scalar<C>(
+          "min_points", [](auto& o) -> auto& { return o.min_points; }),
+      Scalar<C>(
+          "min_diameter_m", [](auto& o) -> auto& { return o.min_diameter_m; }),
+      Scalar<C>(
+          "max_diameter_m", [](auto& o) -> auto& { return o.max_diameter_m; }),
+      Scalar<C>(
+          "max_fit_rms_sigmas", [](auto& o) -> auto& { return o.max_fit_rms_sigmas; }),
+      Scalar<C>(
+          "reject_occluded", [](auto& o) -> auto& { return o.reject_occluded; }),
+      Scalar<C>(
+          "min_background_gap_m", [](auto& o) -> auto& { return o.min_background_gap_m; }),
+      Scalar<C>(
+          "max_fit_iterations", [](auto& o) -> auto& { return o.max_fit_iterations; }),
+      Scalar<C>(
+          "range_sigma_floor_m", [](auto& o) -> auto& { return o.range_sigma_floor_m; }),
+      Scalar<C>(
+          "bearing_sigma_floor_rad", [](auto& o) -> auto& { return o.bearing_sigma_floor_rad; }),
+      Scalar<C>(
+          "silhouette_min_points", [](auto& o) -> auto& { return o.silhouette_min_points; }),
+  };
+  return *bindings;
+}
+
+using R = core::ReflectorExtractorOptions;
+
+// ReflectorExtractorConfig.
+const std::vector<Binding<R>>& ReflectorBindings() {
+  static const auto* const bindings = new std::vector<Binding<R>>{
+      Scalar<R>(
+          "min_intensity", [](auto& o) -> auto& { return o.min_intensity; }),
+      Scalar<R>(
+          "min_points", [](auto& o) -> auto& { return o.min_points; }),
+      Scalar<R>(
+          "cluster_jump_m", [](auto& o) -> auto& { return o.cluster_jump_m; }),
+      Scalar<R>(
+          "max_width_m", [](auto& o) -> auto& { return o.max_width_m; }),
+      Scalar<R>(
+          "reflector_radius_m", [](auto& o) -> auto& { return o.reflector_radius_m; }),
+      Scalar<R>(
+          "range_sigma_floor_m", [](auto& o) -> auto& { return o.range_sigma_floor_m; }),
+      Scalar<R>(
+          "bearing_sigma_floor_rad", [](auto& o) -> auto& { return o.bearing_sigma_floor_rad; }),
+  };
+  return *bindings;
+}
+
+core::Status ApplyExtractor(const pb::ExtractorConfig& config, int index,
+                            core::ExtractorOptions* out) {
+  switch (config.kind_case()) {
+    case pb::ExtractorConfig::kCylinders: {
+      core::CylinderExtractorOptions options;
+      RSP_RETURN_IF_ERROR(Apply(config.cylinders(), CylinderBindings(), &options));
+      *out = options;
+      return core::Status::Ok();
+    }
+    case pb::ExtractorConfig::kReflectors: {
+      core::ReflectorExtractorOptions options;
+      RSP_RETURN_IF_ERROR(Apply(config.reflectors(), ReflectorBindings(), &options));
+      *out = options;
+      return core::Status::Ok();
+    }
+    case pb::ExtractorConfig::KIND_NOT_SET:
+      break;
+  }
+  return core::Status::InvalidArgument("config.extractors[" + std::to_string(index) +
+                                       "] names no extractor (cylinders or reflectors)");
+}
+
+template <typename Options>
+void AppendPaths(const std::string& prefix, const std::vector<Binding<Options>>& bindings,
+                 std::vector<std::string>* paths) {
+  for (const auto& binding : bindings) paths->push_back(prefix + binding.path);
+}
+
+}  // namespace
+
+core::Status ApplyConfig(const pb::SessionConfig& config, core::PipelineOptions* options) {
+  RSP_RETURN_IF_ERROR(Apply(config, SessionBindings(), options));
+  if (config.extractors_size() > 0) {
+    std::vector<core::ExtractorOptions> extractors(config.extractors_size());
+    for (int k = 0; k < config.extractors_size(); ++k) {
+      RSP_RETURN_IF_ERROR(ApplyExtractor(config.extractors(k), k, &extractors[k]));
+    }
+    options->extractors = std::move(extractors);
+  }
+  return core::Status::Ok();
+}
+
+core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* options) {
+  core::PipelineOptions result;
+  RSP_RETURN_IF_ERROR(ApplyConfig(config, &result));
+  RSP_RETURN_IF_ERROR(result.Validate());
+  *options = std::move(result);
+  return core::Status::Ok();
+}
+
+void ToProto(const core::PipelineOptions& options, pb::SessionConfig* config) {
+  config->Clear();
+  Write(options, SessionBindings(), config);
+  for (const auto& extractor : options.extractors) {
+    auto* out = config->add_extractors();
+    if (const auto* cylinders = std::get_if<core::CylinderExtractorOptions>(&extractor)) {
+      Write(*cylinders, CylinderBindings(), out->mutable_cylinders());
+    } else {
+      Write(std::get<core::ReflectorExtractorOptions>(extractor), ReflectorBindings(),
+            out->mutable_reflectors());
+    }
+  }
+}
+
+std::vector<std::string> BoundConfigPaths() {
+  std::vector<std::string> paths;
+  AppendPaths("", SessionBindings(), &paths);
+  AppendPaths("extractors.cylinders.", CylinderBindings(), &paths);
+  AppendPaths("extractors.reflectors.", ReflectorBindings(), &paths);
+  return paths;
+}
+
+}  // namespace rsp::proto

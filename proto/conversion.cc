@@ -1,0 +1,194 @@
+#include "proto/conversion.h"
+
+#include <string>
+
+namespace rsp::proto {
+namespace {
+
+template <int N>
+void ToProto(const Eigen::Matrix<double, N, N>& matrix,
+             google::protobuf::RepeatedField<double>* out) {
+  out->Clear();
+  for (int r = 0; r < N; ++r) {
+    for (int c = 0; c < N; ++c) out->Add(matrix(r, c));
+  }
+}
+
+// Row-major N x N; anything but N * N values gives zero.
+template <int N>
+Eigen::Matrix<double, N, N> FromProto(const google::protobuf::RepeatedField<double>& values) {
+  Eigen::Matrix<double, N, N> matrix = Eigen::Matrix<double, N, N>::Zero();
+  if (values.size() != N * N) return matrix;
+  for (int r = 0; r < N; ++r) {
+    for (int c = 0; c < N; ++c) matrix(r, c) = values.Get(r * N + c);
+  }
+  return matrix;
+}
+
+pb::SensorMessage Stamped(uint64_t sequence, double time) {
+  pb::SensorMessage message;
+  message.set_sequence(sequence);
+  message.set_time(time);
+  return message;
+}
+
+}  // namespace
+
+grpc::Status ToGrpcStatus(const core::Status& status) {
+  switch (status.code()) {
+    case core::StatusCode::kOk:
+      return grpc::Status::OK;
+    case core::StatusCode::kInvalidArgument:
+      return {grpc::StatusCode::INVALID_ARGUMENT, status.message()};
+    case core::StatusCode::kFailedPrecondition:
+      return {grpc::StatusCode::FAILED_PRECONDITION, status.message()};
+    case core::StatusCode::kNotFound:
+      return {grpc::StatusCode::NOT_FOUND, status.message()};
+    case core::StatusCode::kAlreadyExists:
+      return {grpc::StatusCode::ALREADY_EXISTS, status.message()};
+    case core::StatusCode::kResourceExhausted:
+      return {grpc::StatusCode::RESOURCE_EXHAUSTED, status.message()};
+    case core::StatusCode::kUnavailable:
+      return {grpc::StatusCode::UNAVAILABLE, status.message()};
+  }
+  return {grpc::StatusCode::INTERNAL, status.message()};
+}
+
+core::Pose2 FromProto(const pb::Pose2& pose) { return {pose.x(), pose.y(), pose.theta()}; }
+
+void ToProto(const core::Pose2& pose, pb::Pose2* out) {
+  out->set_x(pose.x);
+  out->set_y(pose.y);
+  out->set_theta(pose.theta);
+}
+
+core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstimate* initial) {
+  initial->pose = FromProto(request.initial_pose());
+  if (!initial->pose.IsFinite()) {
+    return core::Status::InvalidArgument("initial_pose must be finite");
+  }
+  initial->pose.theta = core::WrapAngle(initial->pose.theta);
+  if (request.initial_covariance_size() == 0) {
+    initial->covariance = Eigen::Matrix3d::Identity() * 1e-8;
+    return core::Status::Ok();
+  }
+  if (request.initial_covariance_size() != 9) {
+    return core::Status::InvalidArgument(
+        "initial_covariance must have 9 values (row-major 3x3), got " +
+        std::to_string(request.initial_covariance_size()));
+  }
+  initial->covariance = FromProto<3>(request.initial_covariance());
+  if (!initial->covariance.allFinite() ||
+      !initial->covariance.isApprox(initial->covariance.transpose()) ||
+      initial->covariance.diagonal().minCoeff() < 0.0) {
+    return core::Status::InvalidArgument(
+        "initial_covariance must be finite and symmetric with a non-negative diagonal");
+  }
+  return core::Status::Ok();
+}
+
+pb::SensorMessage ToProto(uint64_t sequence, const core::OdometryPose& odometry) {
+  pb::SensorMessage message = Stamped(sequence, odometry.time);
+  ToProto(odometry.pose, message.mutable_odometry()->mutable_pose());
+  return message;
+}
+
+pb::SensorMessage ToProto(uint64_t sequence, const core::ControlInput& control) {
+  pb::SensorMessage message = Stamped(sequence, control.time);
+  message.mutable_control()->set_u0(control.u.x());
+  message.mutable_control()->set_u1(control.u.y());
+  return message;
+}
+
+pb::SensorMessage ToProto(uint64_t sequence, const core::LaserScan& scan) {
+  pb::SensorMessage message = Stamped(sequence, scan.time);
+  auto* out = message.mutable_scan();
+  out->set_angle_min(scan.angle_min);
+  out->set_angle_increment(scan.angle_increment);
+  out->mutable_ranges()->Reserve(static_cast<int>(scan.ranges.size()));
+  for (const double range : scan.ranges) out->add_ranges(static_cast<float>(range));
+  out->mutable_intensities()->Add(scan.intensities.begin(), scan.intensities.end());
+  return message;
+}
+
+pb::SensorMessage ToProto(uint64_t sequence, const core::ObservationSet& observations) {
+  pb::SensorMessage message = Stamped(sequence, observations.time);
+  auto* out = message.mutable_observations();
+  for (const auto& z : observations.observations) {
+    auto* observation = out->add_observations();
+    observation->set_range(z.range);
+    observation->set_bearing(z.bearing);
+    observation->set_diameter(z.diameter);
+    ToProto<2>(z.covariance, observation->mutable_covariance());
+    if (z.known_id != core::kNoKnownId) observation->set_known_id(z.known_id);
+  }
+  return message;
+}
+
+core::LaserScan FromProto(const pb::LaserScan& scan, double time) {
+  core::LaserScan out;
+  out.time = time;
+  out.angle_min = scan.angle_min();
+  out.angle_increment = scan.angle_increment();
+  out.ranges.assign(scan.ranges().begin(), scan.ranges().end());
+  out.intensities.assign(scan.intensities().begin(), scan.intensities().end());
+  return out;
+}
+
+core::Status FromProto(const pb::Observations& observations, double time,
+                       const Eigen::Matrix2d& default_covariance, core::ObservationSet* out) {
+  out->time = time;
+  out->observations.clear();
+  for (const auto& z : observations.observations()) {
+    core::RangeBearing observation;
+    observation.range = z.range();
+    observation.bearing = z.bearing();
+    observation.diameter = z.diameter();
+    if (z.covariance_size() == 0) {
+      observation.covariance = default_covariance;
+    } else if (z.covariance_size() == 4) {
+      observation.covariance = FromProto<2>(z.covariance());
+    } else {
+      return core::Status::InvalidArgument(
+          "observations.covariance must have 4 values (row-major 2x2) or none, got " +
+          std::to_string(z.covariance_size()));
+    }
+    if (z.has_known_id()) observation.known_id = z.known_id();
+    out->observations.push_back(observation);
+  }
+  return core::Status::Ok();
+}
+
+void ToProto(const core::PoseEstimate& pose, pb::PoseEstimate* out) {
+  ToProto(pose.pose, out->mutable_pose());
+  ToProto<3>(pose.covariance, out->mutable_covariance());
+}
+
+void ToProto(const core::LandmarkEstimate& landmark, pb::Landmark* out) {
+  out->set_id(landmark.id);
+  out->set_x(landmark.position.x());
+  out->set_y(landmark.position.y());
+  ToProto<2>(landmark.covariance, out->mutable_covariance());
+  out->set_status(landmark.status == core::LandmarkStatus::kConfirmed ? pb::LANDMARK_CONFIRMED
+                                                                      : pb::LANDMARK_TENTATIVE);
+  out->set_sightings(landmark.sightings);
+  if (landmark.known_id != core::kNoKnownId) out->set_known_id(landmark.known_id);
+}
+
+core::PoseEstimate FromProto(const pb::PoseEstimate& pose) {
+  return {FromProto(pose.pose()), FromProto<3>(pose.covariance())};
+}
+
+core::LandmarkEstimate FromProto(const pb::Landmark& landmark) {
+  core::LandmarkEstimate out;
+  out.id = landmark.id();
+  out.position = {landmark.x(), landmark.y()};
+  out.covariance = FromProto<2>(landmark.covariance());
+  out.status = landmark.status() == pb::LANDMARK_TENTATIVE ? core::LandmarkStatus::kTentative
+                                                           : core::LandmarkStatus::kConfirmed;
+  out.sightings = landmark.sightings();
+  out.known_id = landmark.has_known_id() ? landmark.known_id() : core::kNoKnownId;
+  return out;
+}
+
+}  // namespace rsp::proto

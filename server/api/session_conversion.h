@@ -1,0 +1,25 @@
+#ifndef RSP_SERVER_API_SESSION_CONVERSION_H_
+#define RSP_SERVER_API_SESSION_CONVERSION_H_
+
+#include <string>
+
+#include "core/pipeline/slam_pipeline.h"
+#include "proto/rsp/v1/rsp.pb.h"
+#include "server/session/session_types.h"
+
+// The server's own conversions: sensor messages into session inputs, session updates out.
+// Everything a client shares lives in proto/conversion.h.
+namespace rsp::server::api {
+
+namespace pb = ::rsp::v1;
+
+// A sensor message (not `open`) of stream `stream_id`. Observations without a covariance get
+// the configured observation noise.
+core::Status FromProto(const pb::SensorMessage& message, const std::string& stream_id,
+                       const core::PipelineOptions& options, SensorInput* input);
+
+void ToProto(const SessionUpdate& update, pb::Update* out);
+
+}  // namespace rsp::server::api
+
+#endif  // RSP_SERVER_API_SESSION_CONVERSION_H_
