@@ -7,15 +7,18 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <mutex>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
 #include "core/eval/experiment.h"
+#include "core/observation/range_bearing_model.h"
 #include "core/pipeline/slam_pipeline.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
@@ -131,6 +134,32 @@ struct SessionRow {
   double scan_ms = 0.0;
 };
 
+// Signals when the input with a given sequence has been handled.
+class Progress : public rsp::server::OutcomeSink {
+ public:
+  void OnOutcome(const rsp::server::InputOutcome& outcome) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    last_ = outcome.sequence;
+    changed_.notify_all();
+  }
+  void OnQueueSpace() override {}
+  void WaitFor(uint64_t sequence) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    changed_.wait(lock, [&] { return last_ >= sequence; });
+  }
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  uint64_t last_ = 0;
+};
+
+// Mean seconds per input between two readings of a worker's stage time.
+double MeanBetween(const StageTime& before, const StageTime& after) {
+  const int64_t count = after.count - before.count;
+  return count > 0 ? (after.total_s - before.total_s) / static_cast<double>(count) : 0.0;
+}
+
 SessionRow RunThroughSession(const World& world, Algorithm algorithm,
                              const std::vector<sim::SimulationStep>& steps) {
   rsp::server::SessionLimits limits;
@@ -146,16 +175,26 @@ SessionRow RunThroughSession(const World& world, Algorithm algorithm,
       std::this_thread::sleep_for(std::chrono::milliseconds(1));
     }
   });
+  // The first second is left out: its first publish carries the whole pre-loaded map.
+  auto progress = std::make_shared<Progress>();
   uint64_t sequence = 0;
-  for (const auto& step : steps) {
-    if (step.scan) session->Enqueue({"bench", ++sequence, {}, *step.scan}, nullptr);
-    session->Enqueue({"bench", ++sequence, {}, step.odometry}, nullptr);
+  size_t k = 0;
+  for (; k < steps.size() && steps[k].time < 1.0; ++k) {
+    if (steps[k].scan) session->Enqueue({"bench", ++sequence, {}, *steps[k].scan}, progress);
+    session->Enqueue({"bench", ++sequence, {}, steps[k].odometry}, progress);
+  }
+  progress->WaitFor(sequence);
+  const rsp::server::SessionStats warm = session->Stats();
+  for (; k < steps.size(); ++k) {
+    if (steps[k].scan) session->Enqueue({"bench", ++sequence, {}, *steps[k].scan}, nullptr);
+    session->Enqueue({"bench", ++sequence, {}, steps[k].odometry}, nullptr);
   }
   session->Close();
   done = true;
   drain.join();
   const rsp::server::SessionStats stats = session->Stats();
-  return {1e6 * stats.worker_odometry.mean_s(), 1e3 * stats.worker_scan.mean_s()};
+  return {1e6 * MeanBetween(warm.worker_odometry, stats.worker_odometry),
+          1e3 * MeanBetween(warm.worker_scan, stats.worker_scan)};
 }
 
 }  // namespace

@@ -22,4 +22,5 @@ add_subdirectory(player)
 
 add_executable(rsp-health health/rsp_health_main.cc)
 target_link_libraries(rsp-health PRIVATE rsp_health_proto)
+target_include_directories(rsp-health PRIVATE ${PROJECT_SOURCE_DIR})
 rsp_set_warnings(rsp-health)

@@ -11,7 +11,7 @@ add_library(rsp_core
   filter/particles.cc
   filter/random.cc
   filter/slam_filter.cc
-  map/landmark_grid.cc
+  common/landmark_grid.cc
   map/map_maintenance.cc
   motion/motion_models.cc
   observation/range_bearing_model.cc
@@ -26,7 +26,7 @@ add_library(rsp_core
   sim/world.cc
 )
 target_include_directories(rsp_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(rsp_core PUBLIC Eigen3::Eigen)
+target_link_libraries(rsp_core PUBLIC Eigen3::Eigen Boost::headers)
 rsp_set_warnings(rsp_core)
 
 # Unit tests, beside the code they test.
@@ -37,10 +37,11 @@ add_executable(rsp_core_tests
   filter/fastslam2_test.cc
   filter/mpf_slam_test.cc
   filter/noise_distribution_test.cc
+  filter/particle_filters_test.cc
   filter/particles_test.cc
   filter/slam_filter_test.cc
   filter/persistent_map_test.cc
-  map/landmark_grid_test.cc
+  common/landmark_grid_test.cc
   map/map_maintenance_test.cc
   motion/motion_models_test.cc
   observation/range_bearing_model_test.cc

@@ -17,7 +17,7 @@ packages=(
   libcli11-dev nlohmann-json3-dev
 )
 # Tests, benchmarks, plots and the gateway (nginx) tests.
-tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx)
+tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx clang-format git)
 case "${1:-}" in
   "") packages+=("${tools[@]}") ;;
   --build-only) ;;

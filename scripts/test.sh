@@ -8,6 +8,9 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build=${RSP_BUILD_DIR:-$root/build}
 "$root/scripts/setup.sh"
 
+echo "== clang-format: every C++ file as .clang-format says"
+(cd "$root" && git ls-files '*.cc' '*.h' | xargs clang-format --dry-run --Werror)
+
 echo "== build and test (warnings as errors)"
 RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
 (cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 600)

@@ -4,60 +4,43 @@
 #include <csignal>
 #include <fstream>
 #include <iostream>
-#include <map>
 #include <string>
 
+#include "proto/command_line.h"
 #include "server/rsp_server.h"
 
-namespace {
-
-constexpr char kUsage[] = R"(usage: rsp-server [options]
-Hosts many SLAM sessions behind the rsp.v1.SlamService gRPC API (plus grpc.health.v1 and
-server reflection).
-
-  --listen HOST:PORT       address to listen on (default 127.0.0.1:50051; port 0 picks one)
-  --port-file FILE         write the chosen port to FILE once listening
-  --max-sessions N         sessions held at once (default 100)
-  --max-message-bytes N    largest message accepted or sent (default 4194304)
-  --queue N                per-session input queue bound (default 4096)
-  --watcher-queue N        per-watcher update queue bound before conflation (default 64)
-  --log-level LEVEL        trace, debug, info (default), warn, error, off
-  --help                   this text
-)";
-
-}  // namespace
-
 int main(int argc, char** argv) {
-  std::map<std::string, std::string> flags;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      std::cout << kUsage;
-      return 0;
-    }
-    if (arg.rfind("--", 0) != 0 || i + 1 >= argc) {
-      std::cerr << "rsp-server: bad argument '" << arg << "'\n" << kUsage;
-      return 2;
-    }
-    flags[arg] = argv[++i];
-  }
   rsp::server::ServerOptions options;
-  std::string port_file;
-  try {
-    for (const auto& [flag, value] : flags) {
-      if (flag == "--listen") options.listen = value;
-      else if (flag == "--port-file") port_file = value;
-      else if (flag == "--max-sessions") options.max_sessions = std::stoi(value);
-      else if (flag == "--max-message-bytes") options.max_message_bytes = std::stoi(value);
-      else if (flag == "--queue") options.input_queue_capacity = std::stoi(value);
-      else if (flag == "--watcher-queue") options.watcher_queue_capacity = std::stoi(value);
-      else if (flag == "--log-level") spdlog::set_level(spdlog::level::from_str(value));
-      else throw std::invalid_argument("unknown option " + flag);
-    }
-  } catch (const std::exception& e) {
-    std::cerr << "rsp-server: " << e.what() << "\n" << kUsage;
-    return 2;
+  std::string port_file, log_level = "info";
+  CLI::App app(
+      "Hosts many SLAM sessions behind the rsp.v1.SlamService gRPC API (plus grpc.health.v1 and "
+      "server reflection) until SIGINT or SIGTERM.",
+      "rsp-server");
+  app.add_option("--listen", options.listen, "address to listen on (port 0 picks one)")
+      ->check(rsp::proto::kHostPort)
+      ->capture_default_str();
+  app.add_option("--port-file", port_file, "write the chosen port to FILE once listening");
+  app.add_option("--max-sessions", options.max_sessions, "sessions held at once")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--max-message-bytes", options.max_message_bytes,
+                 "largest message accepted or sent")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--queue", options.input_queue_capacity, "per-session input queue bound")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--watcher-queue", options.watcher_queue_capacity,
+                 "per-watcher update queue bound before conflation")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--log-level", log_level, "log level")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
+      ->capture_default_str();
+  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+    return exit_code;
   }
+  spdlog::set_level(spdlog::level::from_str(log_level));
 
   // Signals are taken synchronously by this thread; every other thread inherits the mask.
   sigset_t signals;
@@ -75,8 +58,14 @@ int main(int argc, char** argv) {
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
   spdlog::info("rsp-server listening on {}:{}", host, server->port());
   if (!port_file.empty()) {
-    std::ofstream(port_file + ".tmp") << server->port() << "\n";
-    std::rename((port_file + ".tmp").c_str(), port_file.c_str());
+    std::ofstream file(port_file + ".tmp");
+    file << server->port() << "\n";
+    file.close();
+    if (!file || std::rename((port_file + ".tmp").c_str(), port_file.c_str()) != 0) {
+      std::cerr << "rsp-server: cannot write --port-file " << port_file << "\n";
+      server->Shutdown();
+      return 1;
+    }
   }
   int signal = 0;
   sigwait(&signals, &signal);

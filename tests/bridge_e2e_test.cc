@@ -19,6 +19,7 @@ namespace rsp {
 namespace {
 
 namespace pb = ::rsp::v1;
+namespace player = ::rsp::clients::player;
 
 struct Truth {
   core::Pose2 final_pose;

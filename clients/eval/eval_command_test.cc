@@ -4,10 +4,28 @@
 
 #include <cstdio>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <sstream>
+
+#include "clients/eval/eval_report.h"
 
 namespace rsp::clients {
 namespace {
+
+TEST(EvalReportTest, JsonEscapesFreeTextAndKeepsNumbersNumbers) {
+  const std::vector<ReportRow> rows = {{"server_message", "said \"no\"\nat line 2", false},
+                                       {"landmarks", "10", true},
+                                       {"rmse_m", "0.0123", true},
+                                       {"ratio", "nan", true}};
+  std::ostringstream out;
+  WriteJson(rows, out);
+  const nlohmann::json json = nlohmann::json::parse(out.str());
+  EXPECT_EQ(json["server_message"], "said \"no\"\nat line 2");
+  EXPECT_EQ(json["landmarks"], 10);
+  EXPECT_DOUBLE_EQ(json["rmse_m"].get<double>(), 0.0123);
+  EXPECT_TRUE(json["ratio"].is_null());
+  EXPECT_LT(out.str().find("server_message"), out.str().find("landmarks"));  // Row order kept.
+}
 
 TEST(EvalCommandTest, HelpExitsZeroAndNamesTheOptions) {
   std::ostringstream out, err;

@@ -1,8 +1,10 @@
 #include "clients/eval/eval_report.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <iomanip>
+#include <nlohmann/json.hpp>
 
 namespace rsp::clients {
 
@@ -101,17 +103,19 @@ void PrintReport(const std::vector<ReportRow>& rows, std::ostream& out) {
 }
 
 void WriteJson(const std::vector<ReportRow>& rows, std::ostream& out) {
-  out << "{\n";
-  for (size_t i = 0; i < rows.size(); ++i) {
-    out << "  \"" << rows[i].key << "\": ";
-    if (rows[i].numeric) {
-      out << rows[i].text;
+  nlohmann::ordered_json json = nlohmann::ordered_json::object();
+  for (const auto& row : rows) {
+    if (!row.numeric) {
+      json[row.key] = row.text;  // Free text (a server's message, say): the library escapes it.
+    } else if (row.text.find_first_not_of("-0123456789") == std::string::npos) {
+      json[row.key] = std::stoll(row.text);
+    } else if (const auto number = ParseNumber(row.text); number && std::isfinite(*number)) {
+      json[row.key] = *number;
     } else {
-      out << '"' << rows[i].text << '"';  // Keys and names are plain identifiers: no escaping.
+      json[row.key] = nullptr;  // nan or inf has no JSON number.
     }
-    out << (i + 1 < rows.size() ? ",\n" : "\n");
   }
-  out << "}\n";
+  out << json.dump(2) << "\n";
 }
 
 void WriteTrajectoryCsv(const core::ExperimentResult& result, std::ostream& out) {

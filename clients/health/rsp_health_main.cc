@@ -7,51 +7,25 @@
 #include <iostream>
 #include <string>
 
+#include "proto/command_line.h"
 #include "proto/grpc/health/v1/health.grpc.pb.h"
-
-namespace {
-
-constexpr char kUsage[] =
-    R"(usage: rsp-health [--server HOST:PORT] [--service NAME] [--timeout-ms N]
-Checks grpc.health.v1.Health/Check on a server; prints the status; exits 0 only when SERVING.
-
-  --server HOST:PORT   the server (default 127.0.0.1:50051)
-  --service NAME       the service to ask about (default "": the whole server)
-  --timeout-ms N       deadline of the call (default 2000)
-  --help               this text
-)";
-
-}  // namespace
 
 int main(int argc, char** argv) {
   std::string server = "127.0.0.1:50051", service;
   int timeout_ms = 2000;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (arg == "--help" || arg == "-h") {
-      std::cout << kUsage;
-      return 0;
-    }
-    if (i + 1 >= argc) {
-      std::cerr << "rsp-health: " << arg << " needs a value\n" << kUsage;
-      return 2;
-    }
-    const std::string value = argv[++i];
-    if (arg == "--server") {
-      server = value;
-    } else if (arg == "--service") {
-      service = value;
-    } else if (arg == "--timeout-ms") {
-      try {
-        timeout_ms = std::stoi(value);
-      } catch (const std::exception&) {
-        std::cerr << "rsp-health: --timeout-ms takes a number, got '" << value << "'\n";
-        return 2;
-      }
-    } else {
-      std::cerr << "rsp-health: bad argument '" << arg << "'\n" << kUsage;
-      return 2;
-    }
+  CLI::App app(
+      "Checks grpc.health.v1.Health/Check on a server; prints the status; exits 0 only when "
+      "SERVING.",
+      "rsp-health");
+  app.add_option("--server", server, "the server")
+      ->check(rsp::proto::kHostPort)
+      ->capture_default_str();
+  app.add_option("--service", service, "the service to ask about (\"\": the whole server)");
+  app.add_option("--timeout-ms", timeout_ms, "deadline of the call")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+    return exit_code;
   }
   auto stub = grpc::health::v1::Health::NewStub(
       grpc::CreateChannel(server, grpc::InsecureChannelCredentials()));

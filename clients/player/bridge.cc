@@ -14,7 +14,7 @@
 #include "proto/conversion.h"
 #include "spdlog/spdlog.h"
 
-namespace rsp::player {
+namespace rsp::clients::player {
 namespace {
 
 using clients::FromGrpc;
@@ -134,7 +134,17 @@ class SessionSink {
     // The watcher thins pose-only updates; the final estimate is one unary read.
     clients::SlamClient client(channel_);
     rsp::v1::MapResponse map;
-    RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(report_->session_id, &map), "GetMap"));
+    const grpc::Status read = client.GetMap(report_->session_id, &map);
+    if (read.error_code() == grpc::StatusCode::NOT_FOUND && last_watched_) {
+      // Everything was acknowledged and the session's owner (an evaluation, say) has already
+      // deleted it: the estimate is the last one watched, its final update.
+      spdlog::info("session '{}' was deleted after the run; final estimate from its watcher",
+                   report_->session_id);
+      report_->estimate = *last_watched_;
+      on_estimate_(*last_watched_);
+      return core::Status::Ok();
+    }
+    RSP_RETURN_IF_ERROR(FromGrpc(read, "GetMap"));
     BridgeEstimate estimate;
     estimate.robot_time = map.robot_time();
     estimate.applied_messages = map.applied_messages();
@@ -161,6 +171,7 @@ class SessionSink {
           (landmark.status == core::LandmarkStatus::kConfirmed ? estimate.confirmed_landmarks
                                                                : estimate.tentative_landmarks)++;
         }
+        last_watched_ = estimate;  // Only this thread writes it until StopWatching joins.
         on_estimate_(estimate);
       });
     });
@@ -191,6 +202,7 @@ class SessionSink {
   double last_time_ = 0.0;
   std::function<void(const BridgeEstimate&)> on_estimate_;
   std::unique_ptr<clients::MapWatcher> watcher_;
+  std::optional<BridgeEstimate> last_watched_;  // Written by the watch thread, read after join.
   std::thread watch_thread_;
 };
 
@@ -415,4 +427,4 @@ core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
   return status;
 }
 
-}  // namespace rsp::player
+}  // namespace rsp::clients::player

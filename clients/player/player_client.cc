@@ -10,7 +10,7 @@
 
 #include "clients/player/xdr.h"
 
-namespace rsp::player {
+namespace rsp::clients::player {
 namespace {
 
 constexpr uint32_t kMaxPayload = 16u << 20;  // A bad peer cannot make us allocate more.
@@ -171,4 +171,4 @@ core::Status PlayerClient::NextData(PlayerMessage* data) {
   }
 }
 
-}  // namespace rsp::player
+}  // namespace rsp::clients::player

@@ -10,7 +10,7 @@
 
 #include "clients/player/player_messages.h"
 
-namespace rsp::player {
+namespace rsp::clients::player {
 
 struct PlayerMessage {
   MessageHeader header;
@@ -61,6 +61,6 @@ class PlayerClient {
   std::deque<PlayerMessage> early_data_;  // DATA that arrived while waiting for a reply.
 };
 
-}  // namespace rsp::player
+}  // namespace rsp::clients::player
 
 #endif  // RSP_CLIENTS_PLAYER_PLAYER_CLIENT_H_

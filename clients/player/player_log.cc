@@ -4,7 +4,7 @@
 #include <sstream>
 #include <vector>
 
-namespace rsp::player {
+namespace rsp::clients::player {
 namespace {
 
 const char* InterfaceName(uint16_t interface) {
@@ -45,7 +45,8 @@ std::optional<LogEntry> PlayerLogReader::Next() {
   while (status_.ok() && std::getline(*in_, line)) {
     ++line_number_;
     const auto bad = [&](const std::string& why) {
-      status_ = core::Status::InvalidArgument("log line " + std::to_string(line_number_) + ": " + why);
+      status_ =
+          core::Status::InvalidArgument("log line " + std::to_string(line_number_) + ": " + why);
       return std::nullopt;
     };
     if (line.empty()) continue;
@@ -78,8 +79,8 @@ std::optional<LogEntry> PlayerLogReader::Next() {
     if (type == kResponseAck && subtype == kRequestGetGeometry) {
       // Geometry: px py yaw then the size (laser: sl sw; position2d the same fields).
       Geometry geometry;
-      if (!(fields >> geometry.pose[0] >> geometry.pose[1] >> geometry.pose[5] >> geometry.size[1] >>
-            geometry.size[0])) {
+      if (!(fields >> geometry.pose[0] >> geometry.pose[1] >> geometry.pose[5] >>
+            geometry.size[1] >> geometry.size[0])) {
         return bad("geometry needs px py yaw length width");
       }
       entry.payload = geometry;
@@ -88,7 +89,8 @@ std::optional<LogEntry> PlayerLogReader::Next() {
     if (*code == kInterfacePosition2d && subtype == kPosition2dDataState) {
       Position2dState state;
       int stall = 0;
-      if (!(fields >> state.x >> state.y >> state.yaw >> state.vx >> state.vy >> state.vyaw >> stall)) {
+      if (!(fields >> state.x >> state.y >> state.yaw >> state.vx >> state.vy >> state.vyaw >>
+            stall)) {
         return bad("position2d state needs x y yaw vx vy vyaw stall");
       }
       state.stall = stall != 0;
@@ -98,7 +100,8 @@ std::optional<LogEntry> PlayerLogReader::Next() {
     if (*code == kInterfaceLaser && subtype == kLaserDataScan) {
       LaserScanData scan;
       if (!(fields >> scan.id >> scan.min_angle >> scan.max_angle >> scan.resolution >>
-            scan.max_range) || !ReadBeams(&fields, &scan)) {
+            scan.max_range) ||
+          !ReadBeams(&fields, &scan)) {
         return bad("laser scan needs id min max resolution max_range count, then count pairs");
       }
       entry.payload = scan;
@@ -109,7 +112,8 @@ std::optional<LogEntry> PlayerLogReader::Next() {
       if (!(fields >> scan.scan.id >> scan.x >> scan.y >> scan.yaw >> scan.scan.min_angle >>
             scan.scan.max_angle >> scan.scan.resolution >> scan.scan.max_range) ||
           !ReadBeams(&fields, &scan.scan)) {
-        return bad("laser scan with pose needs id px py pa min max resolution max_range count, pairs");
+        return bad(
+            "laser scan with pose needs id px py pa min max resolution max_range count, pairs");
       }
       entry.payload = scan;
       return entry;
@@ -136,7 +140,8 @@ void PlayerLogWriter::Write(const LogEntry& entry) {
   auto beams = [&](const LaserScanData& scan) {
     line << scan.ranges.size();
     for (size_t k = 0; k < scan.ranges.size(); ++k) {
-      line << ' ' << scan.ranges[k] << ' ' << static_cast<int>(k < scan.intensity.size() ? scan.intensity[k] : 0);
+      line << ' ' << scan.ranges[k] << ' '
+           << static_cast<int>(k < scan.intensity.size() ? scan.intensity[k] : 0);
     }
   };
   std::visit(
@@ -150,8 +155,8 @@ void PlayerLogWriter::Write(const LogEntry& entry) {
                << payload.resolution << ' ' << payload.max_range << ' ';
           beams(payload);
         } else if constexpr (std::is_same_v<T, LaserScanWithPose>) {
-          line << payload.scan.id << ' ' << payload.x << ' ' << payload.y << ' ' << payload.yaw << ' '
-               << payload.scan.min_angle << ' ' << payload.scan.max_angle << ' '
+          line << payload.scan.id << ' ' << payload.x << ' ' << payload.y << ' ' << payload.yaw
+               << ' ' << payload.scan.min_angle << ' ' << payload.scan.max_angle << ' '
                << payload.scan.resolution << ' ' << payload.scan.max_range << ' ';
           beams(payload.scan);
         } else {
@@ -163,4 +168,4 @@ void PlayerLogWriter::Write(const LogEntry& entry) {
   *out_ << line.str() << '\n';
 }
 
-}  // namespace rsp::player
+}  // namespace rsp::clients::player

@@ -4,7 +4,7 @@
 
 #include <sstream>
 
-namespace rsp::player {
+namespace rsp::clients::player {
 namespace {
 
 // The example lines of ../shared/player/PROTOCOL.md (file version 0.3.0), laser cut to 3 beams.
@@ -113,4 +113,4 @@ TEST(PlayerLogTest, SkipsInterfacesItDoesNotUse) {
 }
 
 }  // namespace
-}  // namespace rsp::player
+}  // namespace rsp::clients::player

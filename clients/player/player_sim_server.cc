@@ -15,7 +15,7 @@
 #include "clients/player/player_log.h"
 #include "clients/player/xdr.h"
 
-namespace rsp::player {
+namespace rsp::clients::player {
 namespace {
 
 using boost::asio::ip::tcp;
@@ -471,4 +471,4 @@ void PlayerSimServer::Stop() {
 
 PlayerSimServer::~PlayerSimServer() { Stop(); }
 
-}  // namespace rsp::player
+}  // namespace rsp::clients::player

@@ -18,7 +18,7 @@
 // (Player itself is not packaged for Debian): a robot with position2d:0 and laser:0 (also served
 // as ranger:0, as Player 3's laser drivers do) whose data come from the RSP simulator or a
 // writelog file.
-namespace rsp::player {
+namespace rsp::clients::player {
 
 // One data message a source produces, at robot time `time` (seconds from the start).
 struct SourceMessage {
@@ -94,6 +94,6 @@ class PlayerSimServer {
   std::shared_ptr<Robot> robot_;  // The one_robot run.
 };
 
-}  // namespace rsp::player
+}  // namespace rsp::clients::player
 
 #endif  // RSP_CLIENTS_PLAYER_PLAYER_SIM_SERVER_H_

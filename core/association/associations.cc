@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <boost/math/distributions/chi_squared.hpp>
 #include <cmath>
 #include <limits>
 #include <string>
@@ -206,28 +207,26 @@ class JointSearch {
   bool reached_leaf_ = false;
 };
 
-// The standard normal quantile of p, by bisection on erfc (p in (0, 1)).
-double NormalQuantile(double p) {
-  double lo = -10.0, hi = 10.0;
-  for (int k = 0; k < 100; ++k) {
-    const double mid = 0.5 * (lo + hi);
-    (0.5 * std::erfc(-mid / std::sqrt(2.0)) < p ? lo : hi) = mid;
-  }
-  return 0.5 * (lo + hi);
-}
-
 }  // namespace
 
 JointCompatibilityAssociation::JointCompatibilityAssociation(const AssociationOptions& options)
     : options_(options),
-      // A chi-square with 2 dof has P(X < g) = 1 - exp(-g / 2).
-      gate_quantile_z_(NormalQuantile(1.0 - std::exp(-0.5 * options.gate_chi2))) {}
+      confidence_(boost::math::cdf(boost::math::chi_squared(2.0), options.gate_chi2)) {
+  // The joint search asks for the gate of every pairing size up to a scan's observations:
+  // computed once here (Boost.Math's quantile is an iterative root find).
+  joint_gates_.push_back(options_.gate_chi2);  // 0 pairs: unused.
+  joint_gates_.push_back(options_.gate_chi2);
+  for (int pairs = 2; pairs <= kTabulatedPairs; ++pairs) joint_gates_.push_back(Quantile(pairs));
+}
+
+double JointCompatibilityAssociation::Quantile(int pairs) const {
+  return boost::math::quantile(boost::math::chi_squared(2.0 * pairs), confidence_);
+}
 
 double JointCompatibilityAssociation::JointGate(int pairs) const {
   if (pairs <= 1) return options_.gate_chi2;
-  // Wilson-Hilferty: chi2(dof) ~ dof (1 - 2/(9 dof) + z sqrt(2/(9 dof)))^3, within 1 % here.
-  const double dof = 2.0 * pairs, c = 2.0 / (9.0 * dof);
-  return dof * std::pow(1.0 - c + gate_quantile_z_ * std::sqrt(c), 3);
+  if (pairs < static_cast<int>(joint_gates_.size())) return joint_gates_[pairs];
+  return Quantile(pairs);
 }
 
 Association JointCompatibilityAssociation::Associate(const std::vector<RangeBearing>& observations,

@@ -3,6 +3,7 @@
 
 #include <limits>
 #include <memory>
+#include <vector>
 
 #include "core/association/data_association.h"
 
@@ -54,8 +55,12 @@ class JointCompatibilityAssociation : public DataAssociation {
   double JointGate(int pairs) const;
 
  private:
+  static constexpr int kTabulatedPairs = 64;
+  double Quantile(int pairs) const;  // The chi-square quantile at 2 pairs dof, confidence_.
+
   AssociationOptions options_;
-  double gate_quantile_z_;  // The standard normal quantile of gate_chi2's confidence.
+  double confidence_;                // P(X < gate_chi2) for X ~ chi-square(2).
+  std::vector<double> joint_gates_;  // JointGate(k) for k <= kTabulatedPairs.
 };
 
 std::unique_ptr<DataAssociation> MakeDataAssociation(const AssociationOptions& options);

@@ -208,10 +208,11 @@ TEST(JointCompatibilityTest, JointGateFollowsTheChiSquareQuantiles) {
   options.gate_chi2 = 9.21;  // 99 % at 2 dof.
   const JointCompatibilityAssociation association(options);
   EXPECT_DOUBLE_EQ(association.JointGate(1), 9.21);
-  // Tabulated 99 % quantiles at 4, 6 and 10 dof.
-  EXPECT_NEAR(association.JointGate(2), 13.277, 0.01 * 13.277);
-  EXPECT_NEAR(association.JointGate(3), 16.812, 0.01 * 16.812);
-  EXPECT_NEAR(association.JointGate(5), 23.209, 0.01 * 23.209);
+  // Tabulated 99 % quantiles at 4, 6, 10 and 200 dof (9.21 is 98.999 % at 2 dof).
+  EXPECT_NEAR(association.JointGate(2), 13.277, 1e-3);
+  EXPECT_NEAR(association.JointGate(3), 16.812, 1e-3);
+  EXPECT_NEAR(association.JointGate(5), 23.209, 1e-3);
+  EXPECT_NEAR(association.JointGate(100), 249.445, 0.05);  // Past the table.
 }
 
 TEST(JointCompatibilityTest, FarObservationsStartLandmarksAndAnEmptyMapStartsAll) {

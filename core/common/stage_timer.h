@@ -9,7 +9,7 @@
 namespace rsp::core {
 
 // Upper bounds of the stage-time histogram's buckets, milliseconds; one more bucket holds the rest.
-constexpr std::array<double, 10> kStageHistogramUpperMs = {0.01, 0.03, 0.1, 0.3, 1.0,
+constexpr std::array<double, 10> kStageHistogramUpperMs = {0.01, 0.03, 0.1,  0.3,   1.0,
                                                            3.0,  10.0, 30.0, 100.0, 300.0};
 
 // Running statistics of one pipeline stage's wall-clock time.

@@ -20,9 +20,9 @@ struct ExperimentResult {
   StageTimes stage_times;
   PipelineCounts counts;
   MapMaintenanceCounts maintenance;
-  double duration_s = 0.0;      // Simulated robot time.
-  double distance_m = 0.0;      // Distance driven (ground truth).
-  double wall_time_s = 0.0;     // Time the whole run took here.
+  double duration_s = 0.0;   // Simulated robot time.
+  double distance_m = 0.0;   // Distance driven (ground truth).
+  double wall_time_s = 0.0;  // Time the whole run took here.
 };
 
 // Dead reckoning for comparison: the odometric poses mapped onto the known start pose.

@@ -13,7 +13,8 @@ TrajectoryAccuracy EvaluateTrajectory(const std::vector<TrajectorySample>& sampl
   double sum = 0.0, sum_squares = 0.0, heading_sum = 0.0, dr_sum = 0.0;
   for (const auto& sample : samples) {
     const double error = (sample.estimate.translation() - sample.truth.translation()).norm();
-    const double heading = std::abs(RadToDeg(WrapAngle(sample.estimate.theta - sample.truth.theta)));
+    const double heading =
+        std::abs(RadToDeg(WrapAngle(sample.estimate.theta - sample.truth.theta)));
     const double dr_error =
         (sample.dead_reckoning.translation() - sample.truth.translation()).norm();
     sum += error;
@@ -72,7 +73,8 @@ MapAccuracy EvaluateMap(const std::vector<LandmarkEstimate>& mapped,
                                         [&](const auto& pair) { return std::get<1>(pair) == i; });
     ++(near_truth ? result.doubled_landmarks : result.false_landmarks);
   }
-  result.missed_landmarks = static_cast<int>(std::count(truth_used.begin(), truth_used.end(), false));
+  result.missed_landmarks =
+      static_cast<int>(std::count(truth_used.begin(), truth_used.end(), false));
   if (result.landmarks_matched > 0) {
     result.mean_error_m = sum / result.landmarks_matched;
     result.rmse_m = std::sqrt(sum_squares / result.landmarks_matched);

@@ -21,7 +21,7 @@ struct TrajectoryAccuracy {
   double mean_abs_error_m = 0.0;  // The paper's mean / standard deviation / maximum of the
   double std_abs_error_m = 0.0;   // absolute position error |p_est - p_true|.
   double max_abs_error_m = 0.0;
-  double ate_rmse_m = 0.0;        // RMS of the same errors (same frame, no alignment).
+  double ate_rmse_m = 0.0;  // RMS of the same errors (same frame, no alignment).
   double final_error_m = 0.0;
   double mean_heading_error_deg = 0.0;
   double max_heading_error_deg = 0.0;

@@ -31,10 +31,10 @@ TEST(EvaluateMapTest, CountsMatchedMissedFalseAndDoubledLandmarks) {
     return l;
   };
   const std::vector<LandmarkEstimate> estimate = {
-      mapped(1, 0.01, 0.0, LandmarkStatus::kConfirmed),   // Matches truth 0.
-      mapped(2, 0.1, 0.0, LandmarkStatus::kConfirmed),    // Near truth 0, which is taken: doubled.
-      mapped(3, 5.0, 5.0, LandmarkStatus::kConfirmed),    // Near nothing: false.
-      mapped(4, 2.0, 0.0, LandmarkStatus::kTentative),    // Ignored.
+      mapped(1, 0.01, 0.0, LandmarkStatus::kConfirmed),  // Matches truth 0.
+      mapped(2, 0.1, 0.0, LandmarkStatus::kConfirmed),   // Near truth 0, which is taken: doubled.
+      mapped(3, 5.0, 5.0, LandmarkStatus::kConfirmed),   // Near nothing: false.
+      mapped(4, 2.0, 0.0, LandmarkStatus::kTentative),   // Ignored.
   };
   const MapAccuracy accuracy =
       EvaluateMap(estimate, {{0.0, 0.0}, {2.0, 0.0}}, /*match_radius_m=*/0.3);

@@ -31,11 +31,12 @@ void LowerDowndate(Block& P, const Eigen::MatrixXd& W) {
 }  // namespace
 
 EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-                 const MotionNoiseOptions& noise, const RangeBearingModel& sensor)
-    : motion_model_(std::move(motion_model)), noise_(noise), sensor_(sensor) {
+                 const MotionNoiseOptions& noise, const ObservationModel& sensor)
+    : motion_model_(std::move(motion_model)), noise_(noise), sensor_(sensor.Clone()) {
   Reserve(3 + 2 * 16);
   x_.head<3>() = initial.pose.vector();
   P_.topLeftCorner<3, 3>() = initial.covariance;
+  robot_covariance_ = P_.topLeftCorner<3, 3>().selfadjointView<Eigen::Lower>();
 }
 
 void EkfSlam::Reserve(int dimension) {
@@ -63,20 +64,21 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   const MotionStep step = motion_model_->Apply(robot(), increment);
   const Eigen::Matrix3d F = step.J_pose;
   x_.head<3>() = step.pose.vector();
-  // The robot block changes now; the landmark-robot cross-covariances only need F's product
+  // The robot block changes now (in robot_covariance_, not in P_: a prediction touches no
+  // memory that grows with the map); the landmark-robot cross-covariances only need F's product
   // applied before they are next read (P_lr' = P_lr F_1^T ... F_k^T), so a prediction costs
   // O(1), not O(N), and a run of k predictions between scans one O(N) pass.
-  P_.topLeftCorner<3, 3>() =
-      F * RobotCovariance() * F.transpose() + ProcessNoise(step, increment, dt, noise_);
-  if (n > 3) {
-    deferred_F_ = F * deferred_F_;
-    motion_deferred_ = true;
-  }
+  const Eigen::Matrix3d predicted =
+      F * robot_covariance_ * F.transpose() + ProcessNoise(step, increment, dt, noise_);
+  robot_covariance_ = predicted.selfadjointView<Eigen::Lower>();  // As P_ stores it.
+  motion_deferred_ = true;
+  if (n > 3) deferred_F_ = F * deferred_F_;
 }
 
 void EkfSlam::ApplyDeferredMotion() {
   if (!motion_deferred_) return;
   const int n = dimension();
+  P_.topLeftCorner<3, 3>() = robot_covariance_;
   if (n > 3) P_.block(3, 0, n - 3, 3) = P_.block(3, 0, n - 3, 3) * deferred_F_.transpose();
   deferred_F_.setIdentity();
   motion_deferred_ = false;
@@ -111,7 +113,7 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
     const RangeBearing& z = observations[matches[j].observation];
     index[j] = StateIndex(matches[j].landmark_id);
     const Eigen::Vector2d z_hat =
-        sensor_.Predict(pose, x_.segment<2>(index[j]), &H_robot[j], &H_landmark[j]);
+        sensor_->Predict(pose, x_.segment<2>(index[j]), &H_robot[j], &H_landmark[j]);
     nu.segment<2>(2 * j) << z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y());
     R.block<2, 2>(2 * j, 2 * j) = z.covariance;
     PHt.middleCols<2>(2 * j) =
@@ -135,6 +137,7 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   x_(2) = WrapAngle(x_(2));
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
   LowerDowndate(P, W);
+  robot_covariance_ = P_.topLeftCorner<3, 3>().selfadjointView<Eigen::Lower>();
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
   changes_.all = true;  // The update moves every correlated landmark.
   return Status::Ok();
@@ -164,7 +167,7 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   Eigen::Matrix<double, 2, 3> G_r;
   Eigen::Matrix2d G_z;
   const Eigen::Vector2d l =
-      sensor_.Invert(robot(), {observation.range, observation.bearing}, &G_r, &G_z);
+      sensor_->Invert(robot(), {observation.range, observation.bearing}, &G_r, &G_z);
   x_.segment<2>(n) = l;
   // Full cross-covariance with the robot and every landmark: P_l,: = G_r P_r,: (new rows only:
   // they are the lower triangle).
@@ -202,7 +205,7 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
 
 std::vector<int64_t> EkfSlam::LandmarksNearSensor(double radius) const {
   const Eigen::Vector2d sensor_position =
-      robot().TransformPoint(sensor_.robot_T_sensor().translation());
+      robot().TransformPoint(sensor_->robot_T_sensor().translation());
   const double radius2 = radius * radius;
   std::vector<int64_t> near;
   for (size_t k = 0; k < landmarks_.size(); ++k) {
@@ -225,7 +228,7 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
   Eigen::Matrix2d H_l;
   LandmarkPrediction prediction;
   prediction.landmark_id = landmark_id;
-  prediction.z_hat = sensor_.Predict(robot(), x_.segment<2>(i), &H_r, &H_l);
+  prediction.z_hat = sensor_->Predict(robot(), x_.segment<2>(i), &H_r, &H_l);
   const Eigen::Matrix<double, 2, 3> P_lr = LandmarkRobotCovariance(i);
   prediction.covariance = H_r * RobotCovariance() * H_r.transpose() +
                           H_r * P_lr.transpose() * H_l.transpose() + H_l * P_lr * H_r.transpose() +
@@ -248,6 +251,7 @@ JointPrediction EkfSlam::PredictJointObservation(const std::vector<int64_t>& lan
       P_sub(r, c) = rows[r] >= rows[c] ? P_(rows[r], rows[c]) : P_(rows[c], rows[r]);
     }
   }
+  P_sub.topLeftCorner<3, 3>() = robot_covariance_;
   for (int k = 0; k < n; ++k) {  // The landmark-robot blocks with the deferred motion.
     P_sub.block<2, 3>(3 + 2 * k, 0) = LandmarkRobotCovariance(StateIndex(landmark_ids[k]));
     P_sub.block<3, 2>(0, 3 + 2 * k) = P_sub.block<2, 3>(3 + 2 * k, 0).transpose();
@@ -259,7 +263,7 @@ JointPrediction EkfSlam::PredictJointObservation(const std::vector<int64_t>& lan
     Eigen::Matrix<double, 2, 3> H_r;
     Eigen::Matrix2d H_l;
     prediction.z_hat.segment<2>(2 * k) =
-        sensor_.Predict(robot(), x_.segment<2>(StateIndex(landmark_ids[k])), &H_r, &H_l);
+        sensor_->Predict(robot(), x_.segment<2>(StateIndex(landmark_ids[k])), &H_r, &H_l);
     H.block<2, 3>(2 * k, 0) = H_r;
     H.block<2, 2>(2 * k, 3 + 2 * k) = H_l;
   }
@@ -278,6 +282,7 @@ PoseEstimate EkfSlam::pose() const { return {robot(), RobotCovariance()}; }
 Eigen::MatrixXd EkfSlam::covariance() const {
   const int n = dimension();
   Eigen::MatrixXd P = P_.topLeftCorner(n, n).selfadjointView<Eigen::Lower>();
+  P.topLeftCorner<3, 3>() = robot_covariance_;
   if (motion_deferred_ && n > 3) {
     P.block(3, 0, n - 3, 3) = P.block(3, 0, n - 3, 3) * deferred_F_.transpose();
     P.block(0, 3, 3, n - 3) = P.block(3, 0, n - 3, 3).transpose();
@@ -285,9 +290,7 @@ Eigen::MatrixXd EkfSlam::covariance() const {
   return P;
 }
 
-Eigen::Matrix3d EkfSlam::RobotCovariance() const {
-  return P_.topLeftCorner<3, 3>().selfadjointView<Eigen::Lower>();
-}
+Eigen::Matrix3d EkfSlam::RobotCovariance() const { return robot_covariance_; }
 
 Eigen::Matrix2d EkfSlam::LandmarkCovariance(int i) const {
   return P_.block<2, 2>(i, i).selfadjointView<Eigen::Lower>();

@@ -8,21 +8,22 @@
 
 #include "core/filter/slam_filter.h"
 #include "core/motion/motion_model.h"
-#include "core/observation/range_bearing_model.h"
+#include "core/observation/observation_model.h"
 
 namespace rsp::core {
 
 // EKF SLAM (Dissanayake et al. 2001) over the state x = (x_r, y_r, theta_r, l1x, l1y, ...).
 // Invariants: P is symmetric positive semi-definite, (3 + 2N) x (3 + 2N); theta_r is wrapped.
-// P's landmark-robot blocks are stored without the motion since the last correction: the true
-// P(l, r) is P_(l, r) deferred_F_^T (deferred_F_ the product of the predictions' Jacobians).
+// Between corrections P_ lags the motion: the robot block is robot_covariance_, and the true
+// P(l, r) is P_(l, r) deferred_F_^T (deferred_F_ the product of the predictions' Jacobians);
+// ApplyDeferredMotion brings P_ up to date before anything reads or writes it whole.
 // Only P's lower triangle is stored and updated (the update touches it once, no mirror pass);
 // the strict upper part of P_ is unspecified. x_ and P_ keep spare capacity so adding a
 // landmark costs O(N) amortised, not a reallocation.
 class EkfSlam : public SlamFilter {
  public:
   EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-          const MotionNoiseOptions& noise, const RangeBearingModel& sensor);
+          const MotionNoiseOptions& noise, const ObservationModel& sensor);
 
   void Predict(const Increment& increment, double dt) override;
   Status Update(const std::vector<RangeBearing>& observations,
@@ -68,14 +69,15 @@ class EkfSlam : public SlamFilter {
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
-  RangeBearingModel sensor_;
+  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   Eigen::VectorXd x_;
   Eigen::MatrixXd P_;
   std::vector<Landmark> landmarks_;  // In state order: landmark k sits at 3 + 2k.
   std::unordered_map<int64_t, int> slot_of_id_;
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   int64_t next_id_ = 1;
-  LandmarkChanges changes_;  // Since TakeLandmarkChanges.
+  LandmarkChanges changes_;           // Since TakeLandmarkChanges.
+  Eigen::Matrix3d robot_covariance_;  // P(0:3, 0:3), symmetric: always current.
   Eigen::Matrix3d deferred_F_ = Eigen::Matrix3d::Identity();
   bool motion_deferred_ = false;
   int64_t skipped_updates_ = 0;

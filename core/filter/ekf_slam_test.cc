@@ -6,6 +6,7 @@
 #include <random>
 
 #include "core/motion/motion_models.h"
+#include "core/observation/range_bearing_model.h"
 
 namespace rsp::core {
 namespace {

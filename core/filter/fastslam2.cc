@@ -23,15 +23,15 @@ Eigen::Vector2d Innovation(const RangeBearing& z, const Eigen::Vector2d& z_hat) 
 }  // namespace
 
 FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-                     const MotionNoiseOptions& noise, const RangeBearingModel& sensor,
+                     const MotionNoiseOptions& noise, const ObservationModel& sensor,
                      const ParticleOptions& particles, double gate_chi2, double grid_cell_m)
-    : motion_model_(std::move(motion_model)),
+    : CatalogFilter(sensor, grid_cell_m),
+      motion_model_(std::move(motion_model)),
       noise_(noise),
-      sensor_(sensor),
+      sensor_(sensor.Clone()),
       options_(particles),
       gate_chi2_(gate_chi2),
-      random_(particles.seed),
-      catalog_(sensor, grid_cell_m) {
+      random_(particles.seed) {
   const int n = options_.pose_particles;
   particles_.resize(n);
   for (Particle& particle : particles_) {
@@ -71,7 +71,7 @@ std::vector<FastSlam2::Pairing> FastSlam2::AssociateInParticle(
       Eigen::Matrix<double, 2, 3> H_x;
       Eigen::Matrix2d H_m;
       const Eigen::Vector2d nu =
-          Innovation(z, sensor_.Predict(particle.pose, landmark->mean, &H_x, &H_m));
+          Innovation(z, sensor_->Predict(particle.pose, landmark->mean, &H_x, &H_m));
       const Eigen::Matrix2d S = H_x * particle.motion_covariance * H_x.transpose() +
                                 H_m * landmark->covariance * H_m.transpose() + z.covariance;
       const double distance2 = nu.dot(S.ldlt().solve(nu));
@@ -112,7 +112,7 @@ double FastSlam2::ProposeAndWeigh(Particle* particle, const std::vector<RangeBea
     Eigen::Matrix<double, 2, 3> H_x;
     Eigen::Matrix2d H_m;
     const Eigen::Vector2d nu =
-        Innovation(z, sensor_.Predict(Pose2::FromVector(x), landmark.mean, &H_x, &H_m));
+        Innovation(z, sensor_->Predict(Pose2::FromVector(x), landmark.mean, &H_x, &H_m));
     const Eigen::Matrix2d Q = z.covariance + H_m * landmark.covariance * H_m.transpose();
     const Eigen::Matrix2d S = H_x * Sigma_x * H_x.transpose() + Q;
     const Eigen::Matrix2d S_inverse = S.inverse();
@@ -133,7 +133,7 @@ double FastSlam2::ProposeAndWeigh(Particle* particle, const std::vector<RangeBea
         *particle->map.FindMutable(static_cast<uint64_t>(pairing.landmark_id));
     Eigen::Matrix2d H_m;
     const Eigen::Vector2d nu =
-        Innovation(z, sensor_.Predict(particle->pose, landmark.mean, nullptr, &H_m));
+        Innovation(z, sensor_->Predict(particle->pose, landmark.mean, nullptr, &H_m));
     const Eigen::Matrix2d S = H_m * landmark.covariance * H_m.transpose() + z.covariance;
     const Eigen::Matrix2d K = landmark.covariance * H_m.transpose() * S.inverse();
     landmark.mean += K * nu;
@@ -187,7 +187,7 @@ int64_t FastSlam2::AddLandmark(const RangeBearing& observation) {
     Eigen::Matrix2d G_z;
     const Particle& particle = particles_[i];
     initial[i].mean =
-        sensor_.Invert(particle.pose, {observation.range, observation.bearing}, &G_r, &G_z);
+        sensor_->Invert(particle.pose, {observation.range, observation.bearing}, &G_r, &G_z);
     initial[i].covariance = G_z * observation.covariance * G_z.transpose() +
                             G_r * particle.motion_covariance * G_r.transpose();
   }
@@ -226,18 +226,6 @@ void FastSlam2::RefreshPose() {
   for (size_t i = 0; i < particles_.size(); ++i) {
     pose_.covariance += std::exp(log_weights_[i]) * particles_[i].motion_covariance;
   }
-}
-
-std::vector<int64_t> FastSlam2::LandmarksNearSensor(double radius) const {
-  return catalog_.Near(pose_.mean, radius);
-}
-
-std::optional<int64_t> FastSlam2::FindByKnownId(int64_t known_id) const {
-  return catalog_.FindByKnownId(known_id);
-}
-
-LandmarkPrediction FastSlam2::PredictObservation(int64_t landmark_id) const {
-  return catalog_.Predict(pose_, landmark_id);
 }
 
 size_t FastSlam2::memory_bytes() const {

@@ -6,12 +6,12 @@
 #include <unordered_set>
 #include <vector>
 
+#include "core/filter/catalog_filter.h"
 #include "core/filter/landmark_catalog.h"
 #include "core/filter/particles.h"
 #include "core/filter/persistent_map.h"
-#include "core/filter/slam_filter.h"
 #include "core/motion/motion_model.h"
-#include "core/observation/range_bearing_model.h"
+#include "core/observation/observation_model.h"
 
 namespace rsp::core {
 
@@ -25,10 +25,10 @@ namespace rsp::core {
 // resampling copies a map in O(1) and a scan costs O(M k log N).
 // Reported landmarks are the particle mixture's moments, refreshed for the landmarks a scan
 // touched (the others change only through resampling, which leaves their mixture nearly as is).
-class FastSlam2 : public SlamFilter {
+class FastSlam2 : public CatalogFilter {
  public:
   FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-            const MotionNoiseOptions& noise, const RangeBearingModel& sensor,
+            const MotionNoiseOptions& noise, const ObservationModel& sensor,
             const ParticleOptions& particles, double gate_chi2, double grid_cell_m);
 
   void Predict(const Increment& increment, double dt) override;
@@ -37,18 +37,7 @@ class FastSlam2 : public SlamFilter {
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
 
-  std::vector<int64_t> LandmarksNearSensor(double radius) const override;
-  std::optional<int64_t> FindByKnownId(int64_t known_id) const override;
-  LandmarkPrediction PredictObservation(int64_t landmark_id) const override;
-
-  PoseEstimate pose() const override { return {pose_.mean, pose_.covariance}; }
-  std::vector<LandmarkEstimate> landmarks() const override { return catalog_.Estimates(); }
-  std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const override {
-    return catalog_.Estimate(landmark_id);
-  }
-  LandmarkChanges TakeLandmarkChanges() override { return catalog_.TakeChanges(); }
   size_t memory_bytes() const override;
-  int landmark_count() const override { return catalog_.size(); }
   std::optional<double> effective_sample_size() const override;
 
   // Tree nodes reachable from all particles' maps together (shared nodes counted once).
@@ -79,14 +68,12 @@ class FastSlam2 : public SlamFilter {
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
-  RangeBearingModel sensor_;
+  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   ParticleOptions options_;
   double gate_chi2_;
   Random random_;
   std::vector<Particle> particles_;
   std::vector<double> log_weights_;
-  PoseMoments pose_;
-  LandmarkCatalog catalog_;
 };
 
 }  // namespace rsp::core

@@ -5,8 +5,8 @@
 
 namespace rsp::core {
 
-LandmarkCatalog::LandmarkCatalog(const RangeBearingModel& sensor, double grid_cell_m)
-    : sensor_(sensor), grid_(grid_cell_m) {}
+LandmarkCatalog::LandmarkCatalog(const ObservationModel& sensor, double grid_cell_m)
+    : sensor_(sensor.Clone()), grid_(grid_cell_m) {}
 
 int64_t LandmarkCatalog::Add(int64_t known_id, const PointMoments& moments) {
   const int64_t id = next_id_++;
@@ -39,7 +39,7 @@ void LandmarkCatalog::Remove(int64_t id) {
 }
 
 std::vector<int64_t> LandmarkCatalog::Near(const Pose2& world_T_robot, double radius) const {
-  return grid_.Near(world_T_robot.TransformPoint(sensor_.robot_T_sensor().translation()), radius);
+  return grid_.Near(world_T_robot.TransformPoint(sensor_->robot_T_sensor().translation()), radius);
 }
 
 std::optional<int64_t> LandmarkCatalog::FindByKnownId(int64_t known_id) const {
@@ -54,7 +54,7 @@ LandmarkPrediction LandmarkCatalog::Predict(const PoseMoments& pose, int64_t id)
   Eigen::Matrix2d J_z_landmark;
   LandmarkPrediction prediction;
   prediction.landmark_id = id;
-  prediction.z_hat = sensor_.Predict(pose.mean, entry.moments.mean, &J_z_robot, &J_z_landmark);
+  prediction.z_hat = sensor_->Predict(pose.mean, entry.moments.mean, &J_z_robot, &J_z_landmark);
   prediction.covariance = J_z_robot * pose.covariance * J_z_robot.transpose() +
                           J_z_landmark * entry.moments.covariance * J_z_landmark.transpose();
   return prediction;

@@ -7,10 +7,10 @@
 #include <vector>
 
 #include "core/association/data_association.h"
+#include "core/common/landmark_grid.h"
 #include "core/filter/particles.h"
 #include "core/filter/slam_filter.h"
-#include "core/map/landmark_grid.h"
-#include "core/observation/range_bearing_model.h"
+#include "core/observation/observation_model.h"
 
 namespace rsp::core {
 
@@ -21,7 +21,7 @@ namespace rsp::core {
 // what is near the sensor, never the map size.
 class LandmarkCatalog {
  public:
-  LandmarkCatalog(const RangeBearingModel& sensor, double grid_cell_m);
+  LandmarkCatalog(const ObservationModel& sensor, double grid_cell_m);
 
   int64_t Add(int64_t known_id, const PointMoments& moments);  // Returns the new id (never reused).
   void SetMoments(int64_t id, const PointMoments& moments);
@@ -50,7 +50,7 @@ class LandmarkCatalog {
     PointMoments moments;
   };
 
-  RangeBearingModel sensor_;
+  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   std::unordered_map<int64_t, Entry> entries_;
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   LandmarkGrid grid_;

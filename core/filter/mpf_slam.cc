@@ -12,15 +12,15 @@
 namespace rsp::core {
 
 MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-                 const MotionNoiseOptions& noise, const RangeBearingModel& sensor,
+                 const MotionNoiseOptions& noise, const ObservationModel& sensor,
                  const ParticleOptions& particles, double grid_cell_m)
-    : motion_model_(std::move(motion_model)),
+    : CatalogFilter(sensor, grid_cell_m),
+      motion_model_(std::move(motion_model)),
       noise_(noise),
-      sensor_(sensor),
+      sensor_(sensor.Clone()),
       options_(particles),
       noise_law_(MakeNoiseDistribution(particles.noise)),
-      random_(particles.seed),
-      catalog_(sensor, grid_cell_m) {
+      random_(particles.seed) {
   const int n = options_.pose_particles;
   poses_.reserve(n);
   for (int i = 0; i < n; ++i) {
@@ -71,7 +71,7 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
     const PointMoments moments = WeightedPointMoments(landmark.positions, landmark.log_weights);
     Eigen::Matrix<double, 2, 3> H_r;
     Eigen::Matrix2d H_l;
-    sensor_.Predict(pose_.mean, moments.mean, &H_r, &H_l);
+    sensor_->Predict(pose_.mean, moments.mean, &H_r, &H_l);
     // Each particle stands for a kernel of its filter's spread (regularised particle filter), so
     // ten landmark particles still give a smooth likelihood.
     Eigen::Matrix2d S = z.covariance +
@@ -86,7 +86,7 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
     for (int i = 0; i < n_pose; ++i) {
       for (int k = 0; k < options_.landmark_particles; ++k) {
         const Eigen::Vector2d z_hat =
-            sensor_.Predict(poses_[i], landmark.positions[k], nullptr, nullptr);
+            sensor_->Predict(poses_[i], landmark.positions[k], nullptr, nullptr);
         const Eigen::Vector2d residual(z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y()));
         const double log_p = noise_law_->LogDensity2(residual.dot(S_inverse * residual), log_det_S);
         pair[k] = landmark.log_weights[k] + log_p;
@@ -148,7 +148,7 @@ int64_t MpfSlam::AddLandmark(const RangeBearing& observation) {
     const Pose2& pose = poses_[parents[(k * static_cast<int>(poses_.size())) / n]];
     const Eigen::Vector2d z = Eigen::Vector2d(observation.range, observation.bearing) +
                               SampleGaussian(observation.covariance, random_);
-    filter.positions.push_back(sensor_.Invert(pose, z, nullptr, nullptr));
+    filter.positions.push_back(sensor_->Invert(pose, z, nullptr, nullptr));
   }
   filter.log_weights.assign(n, -std::log(static_cast<double>(n)));
   const int64_t id = catalog_.Add(observation.known_id,
@@ -160,18 +160,6 @@ int64_t MpfSlam::AddLandmark(const RangeBearing& observation) {
 void MpfSlam::RemoveLandmark(int64_t landmark_id) {
   landmark_filters_.erase(landmark_id);
   catalog_.Remove(landmark_id);
-}
-
-std::vector<int64_t> MpfSlam::LandmarksNearSensor(double radius) const {
-  return catalog_.Near(pose_.mean, radius);
-}
-
-std::optional<int64_t> MpfSlam::FindByKnownId(int64_t known_id) const {
-  return catalog_.FindByKnownId(known_id);
-}
-
-LandmarkPrediction MpfSlam::PredictObservation(int64_t landmark_id) const {
-  return catalog_.Predict(pose_, landmark_id);
 }
 
 size_t MpfSlam::memory_bytes() const {

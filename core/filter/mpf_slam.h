@@ -6,12 +6,12 @@
 #include <unordered_map>
 #include <vector>
 
+#include "core/filter/catalog_filter.h"
 #include "core/filter/landmark_catalog.h"
 #include "core/filter/noise_distribution.h"
 #include "core/filter/particles.h"
-#include "core/filter/slam_filter.h"
 #include "core/motion/motion_model.h"
-#include "core/observation/range_bearing_model.h"
+#include "core/observation/observation_model.h"
 
 namespace rsp::core {
 
@@ -26,10 +26,10 @@ namespace rsp::core {
 // paper, or Student-t); a new landmark's particles are drawn from a Gaussian around its
 // observation.
 // Invariants: weights are normalised logs; every landmark filter has N_m particles.
-class MpfSlam : public SlamFilter {
+class MpfSlam : public CatalogFilter {
  public:
   MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-          const MotionNoiseOptions& noise, const RangeBearingModel& sensor,
+          const MotionNoiseOptions& noise, const ObservationModel& sensor,
           const ParticleOptions& particles, double grid_cell_m);
 
   void Predict(const Increment& increment, double dt) override;
@@ -38,18 +38,7 @@ class MpfSlam : public SlamFilter {
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
 
-  std::vector<int64_t> LandmarksNearSensor(double radius) const override;
-  std::optional<int64_t> FindByKnownId(int64_t known_id) const override;
-  LandmarkPrediction PredictObservation(int64_t landmark_id) const override;
-
-  PoseEstimate pose() const override { return {pose_.mean, pose_.covariance}; }
-  std::vector<LandmarkEstimate> landmarks() const override { return catalog_.Estimates(); }
-  std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const override {
-    return catalog_.Estimate(landmark_id);
-  }
-  LandmarkChanges TakeLandmarkChanges() override { return catalog_.TakeChanges(); }
   size_t memory_bytes() const override;
-  int landmark_count() const override { return catalog_.size(); }
   std::optional<double> effective_sample_size() const override;
 
   const std::vector<Pose2>& pose_particles() const { return poses_; }
@@ -69,15 +58,13 @@ class MpfSlam : public SlamFilter {
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
-  RangeBearingModel sensor_;
+  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   ParticleOptions options_;
   std::shared_ptr<const NoiseDistribution> noise_law_;  // Process noise and measurement weights.
   Random random_;
   std::vector<Pose2> poses_;
   std::vector<double> pose_log_weights_;
-  PoseMoments pose_;  // Moments of the pose particles, refreshed after every step.
   std::unordered_map<int64_t, LandmarkFilter> landmark_filters_;
-  LandmarkCatalog catalog_;
 };
 
 }  // namespace rsp::core

@@ -25,8 +25,8 @@ Status MapMaintenanceOptions::Validate() const {
 }
 
 MapMaintenance::MapMaintenance(const MapMaintenanceOptions& options, const LaserOptions& laser,
-                               const RangeBearingModel& sensor)
-    : options_(options), laser_(laser), sensor_(sensor) {}
+                               const ObservationModel& sensor)
+    : options_(options), laser_(laser), sensor_(sensor.Clone()) {}
 
 bool MapMaintenance::InView(const Eigen::Vector2d& z) const {
   return z.x() > laser_.min_range_m + options_.view_margin_m &&
@@ -86,7 +86,7 @@ void MapMaintenance::Maintain(const std::vector<RangeBearing>& observations,
     Eigen::Matrix<double, 2, 3> G_r;
     Eigen::Matrix2d G_z;
     const Eigen::Vector2d position =
-        sensor_.Invert(pose.pose, {observation.range, observation.bearing}, &G_r, &G_z);
+        sensor_->Invert(pose.pose, {observation.range, observation.bearing}, &G_r, &G_z);
     const Eigen::Matrix2d covariance =
         G_r * pose.covariance * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
     Tentative* candidate = FindTentative(observation, position);
@@ -111,7 +111,7 @@ void MapMaintenance::Maintain(const std::vector<RangeBearing>& observations,
   auto expired = [&](Tentative& candidate) {
     if (candidate.sightings < 0) return true;
     if (sighted.count(candidate.id)) return false;
-    if (!InView(sensor_.Predict(pose.pose, candidate.position, nullptr, nullptr))) return false;
+    if (!InView(sensor_->Predict(pose.pose, candidate.position, nullptr, nullptr))) return false;
     if (++candidate.misses < options_.drop_tentative_after_misses) return false;
     ++counts_.dropped_tentative;
     return true;

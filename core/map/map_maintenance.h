@@ -7,18 +7,19 @@
 
 #include "core/association/data_association.h"
 #include "core/filter/slam_filter.h"
-#include "core/observation/range_bearing_model.h"
+#include "core/observation/observation_model.h"
 #include "core/sensor/laser_options.h"
 
 namespace rsp::core {
 
 struct MapMaintenanceOptions {
-  int promote_after_sightings = 3;       // A tentative landmark joins the filter at this count.
-  int drop_tentative_after_misses = 3;   // In-view scans without a sighting before it is dropped.
-  double tentative_gate_m = 0.15;        // A new observation this close re-sights a tentative one.
-  int drop_confirmed_after_misses = 50;  // Consecutive in-view misses of a mapped landmark; 0: never.
-  double view_margin_m = 0.05;           // In view: inside the laser's range and field of view
-  double view_margin_rad = 0.05;         // by these margins.
+  int promote_after_sightings = 3;      // A tentative landmark joins the filter at this count.
+  int drop_tentative_after_misses = 3;  // In-view scans without a sighting before it is dropped.
+  double tentative_gate_m = 0.15;       // A new observation this close re-sights a tentative one.
+  int drop_confirmed_after_misses =
+      50;                         // Consecutive in-view misses of a mapped landmark; 0: never.
+  double view_margin_m = 0.05;    // In view: inside the laser's range and field of view
+  double view_margin_rad = 0.05;  // by these margins.
 
   Status Validate() const;
 };
@@ -37,7 +38,7 @@ struct MapMaintenanceCounts {
 class MapMaintenance {
  public:
   MapMaintenance(const MapMaintenanceOptions& options, const LaserOptions& laser,
-                 const RangeBearingModel& sensor);
+                 const ObservationModel& sensor);
 
   // Runs after the update of one scan.
   void Maintain(const std::vector<RangeBearing>& observations, const Association& association,
@@ -63,7 +64,7 @@ class MapMaintenance {
 
   MapMaintenanceOptions options_;
   LaserOptions laser_;
-  RangeBearingModel sensor_;
+  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   std::vector<Tentative> tentative_;
   std::unordered_map<int64_t, int> confirmed_misses_;
   int64_t next_tentative_id_ = -1;

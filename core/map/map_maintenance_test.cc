@@ -4,6 +4,7 @@
 
 #include "core/filter/ekf_slam.h"
 #include "core/motion/motion_models.h"
+#include "core/observation/range_bearing_model.h"
 
 namespace rsp::core {
 namespace {

@@ -43,11 +43,11 @@ class MotionModel {
 // Eq. 3 scales a diagonal process noise by the tuning factor kappa; so does this one.
 struct MotionNoiseOptions {
   double kappa = 1.0;
-  double distance_var_per_m = 1e-4;     // m^2 per metre travelled.
-  double dtheta_var_per_rad = 1e-3;     // rad^2 per radian turned.
-  double dtheta_var_per_m = 2e-4;       // rad^2 per metre travelled.
-  double position_var_per_s = 1e-8;     // m^2 per second, even at rest.
-  double heading_var_per_s = 1e-8;      // rad^2 per second, even at rest.
+  double distance_var_per_m = 1e-4;  // m^2 per metre travelled.
+  double dtheta_var_per_rad = 1e-3;  // rad^2 per radian turned.
+  double dtheta_var_per_m = 2e-4;    // rad^2 per metre travelled.
+  double position_var_per_s = 1e-8;  // m^2 per second, even at rest.
+  double heading_var_per_s = 1e-8;   // rad^2 per second, even at rest.
 
   Status Validate() const;
 };

@@ -35,11 +35,12 @@ void ExpectJacobiansMatchCentralDifferences(ApplyFunction apply) {
       const auto of_increment = [&](const Eigen::VectorXd& u) -> Eigen::VectorXd {
         return apply(pose, {u(0), u(1)}).pose.vector();
       };
-      EXPECT_TRUE(step.J_pose.isApprox(testing::NumericJacobian(of_pose, pose.vector(), {2}), 1e-5) ||
-                  (step.J_pose - testing::NumericJacobian(of_pose, pose.vector(), {2})).norm() < 1e-6)
+      EXPECT_TRUE(
+          step.J_pose.isApprox(testing::NumericJacobian(of_pose, pose.vector(), {2}), 1e-5) ||
+          (step.J_pose - testing::NumericJacobian(of_pose, pose.vector(), {2})).norm() < 1e-6)
           << "J_pose at theta " << pose.theta << ", d " << increment.distance;
-      const Eigen::MatrixXd numeric =
-          testing::NumericJacobian(of_increment, Eigen::Vector2d(increment.distance, increment.dtheta), {2});
+      const Eigen::MatrixXd numeric = testing::NumericJacobian(
+          of_increment, Eigen::Vector2d(increment.distance, increment.dtheta), {2});
       EXPECT_LT((step.J_increment - numeric).norm(), 1e-5)
           << "J_increment at theta " << pose.theta << ", d " << increment.distance << ", dtheta "
           << increment.dtheta;

@@ -22,7 +22,8 @@ std::vector<Case> TestCases() {
                              {{0, 0, 0}, {-1.5, -1e-4}}};
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(-3.0, 3.0);
-  for (int k = 0; k < 6; ++k) cases.push_back({{u(rng), u(rng), WrapAngle(u(rng))}, {u(rng), u(rng)}});
+  for (int k = 0; k < 6; ++k)
+    cases.push_back({{u(rng), u(rng), WrapAngle(u(rng))}, {u(rng), u(rng)}});
   return cases;
 }
 

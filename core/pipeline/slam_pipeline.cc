@@ -8,6 +8,7 @@
 #include "core/filter/ekf_slam.h"
 #include "core/filter/fastslam2.h"
 #include "core/filter/mpf_slam.h"
+#include "core/observation/range_bearing_model.h"
 
 namespace rsp::core {
 

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <random>
 
+#include "core/filter/random.h"
+
 namespace rsp::core::sim {
 namespace {
 
@@ -13,8 +15,8 @@ Cylinder Post(double x, double y, double diameter = 0.1) { return {{x, y}, 0.5 *
 Scenario CaseStudyOne() {
   Scenario scenario;
   scenario.name = "case-study-one";
-  scenario.world.cylinders = {Post(0.8, 0.15), Post(1.6, 0.2),  Post(2.4, 0.15), Post(2.85, 1.0),
-                              Post(2.3, 1.85), Post(1.4, 1.8),  Post(0.6, 1.85), Post(0.15, 1.0),
+  scenario.world.cylinders = {Post(0.8, 0.15), Post(1.6, 0.2), Post(2.4, 0.15), Post(2.85, 1.0),
+                              Post(2.3, 1.85), Post(1.4, 1.8), Post(0.6, 1.85), Post(0.15, 1.0),
                               Post(1.1, 1.0),  Post(1.9, 1.0)};
   scenario.waypoints = {{0.5, 0.5}, {2.5, 0.5}, {2.5, 1.5}, {0.5, 1.5}};
   scenario.laps = 10;
@@ -27,8 +29,9 @@ Scenario CaseStudyOne() {
 
 void AddBox(World* world, const Eigen::Vector2d& center, double side) {
   const double h = 0.5 * side;
-  const Eigen::Vector2d corners[] = {center + Eigen::Vector2d(-h, -h), center + Eigen::Vector2d(h, -h),
-                                     center + Eigen::Vector2d(h, h), center + Eigen::Vector2d(-h, h)};
+  const Eigen::Vector2d corners[] = {
+      center + Eigen::Vector2d(-h, -h), center + Eigen::Vector2d(h, -h),
+      center + Eigen::Vector2d(h, h), center + Eigen::Vector2d(-h, h)};
   for (int k = 0; k < 4; ++k) world->walls.push_back({corners[k], corners[(k + 1) % 4]});
 }
 
@@ -63,7 +66,10 @@ Scenario GeneratedWorld(int landmarks, double spacing_m, uint64_t seed) {
   Scenario scenario;
   scenario.name = "generated-" + std::to_string(landmarks);
   std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> jitter(-0.25 * spacing_m, 0.25 * spacing_m);
+  // The project's own uniform draw: the same world from the same seed with every library.
+  auto jitter = [&](std::mt19937_64& random) {
+    return spacing_m * (0.5 * Uniform01(random) - 0.25);
+  };
   const int columns = static_cast<int>(std::ceil(std::sqrt(static_cast<double>(landmarks))));
   for (int k = 0; k < landmarks; ++k) {
     const double x = spacing_m * (k % columns + 0.5) + jitter(rng);

@@ -20,8 +20,8 @@ struct Scenario {
   bool closed_loop = true;                 // false: drive the polyline once, end to end.
   int laps = 1;
   Pose2 initial_pose;
-  LaserOptions laser;                      // Usable range, noise and mounting for SLAM.
-  double laser_physical_range_m = 4.0;     // What the simulated device can return at all.
+  LaserOptions laser;                   // Usable range, noise and mounting for SLAM.
+  double laser_physical_range_m = 4.0;  // What the simulated device can return at all.
 };
 
 // The paper's Case Study One: a 3 x 2 m area, ten 100 mm cylinders, the loop driven ten times;
@@ -41,7 +41,8 @@ Scenario FourByFourLoop();
 // once along a lawnmower path between the rows; for scaling runs.
 Scenario GeneratedWorld(int landmarks, double spacing_m, uint64_t seed);
 
-// "case-study-one", "case-study-one-walls", "loop-4x4" or "generated-N" (N landmarks, 2 m spacing, seeded by `seed`).
+// "case-study-one", "case-study-one-walls", "loop-4x4" or "generated-N" (N landmarks, 2 m spacing,
+// seeded by `seed`).
 std::optional<Scenario> ScenarioByName(const std::string& name, uint64_t seed);
 
 }  // namespace rsp::core::sim

@@ -4,6 +4,7 @@
 #include <cmath>
 
 #include "core/common/validate.h"
+#include "core/filter/random.h"
 #include "core/motion/motion_model.h"
 
 namespace rsp::core::sim {
@@ -72,8 +73,9 @@ void Simulator::Control(double* v, double* omega) {
     *v = options_.max_turn_rate_rad_s / std::abs(curvature);
   }
   if (std::abs(alpha) > 0.5 * kPi) *v = 0.0;  // Turn in place towards a target behind.
-  *omega = std::clamp(*v > 0.0 ? curvature * *v : std::copysign(options_.max_turn_rate_rad_s, alpha),
-                      -options_.max_turn_rate_rad_s, options_.max_turn_rate_rad_s);
+  *omega =
+      std::clamp(*v > 0.0 ? curvature * *v : std::copysign(options_.max_turn_rate_rad_s, alpha),
+                 -options_.max_turn_rate_rad_s, options_.max_turn_rate_rad_s);
 }
 
 LaserScan Simulator::Scan(double time, const Pose2& world_T_robot) {
@@ -84,14 +86,17 @@ LaserScan Simulator::Scan(double time, const Pose2& world_T_robot) {
   scan.angle_increment = laser.angular_resolution_rad;
   scan.ranges.resize(laser.beam_count);
   const Pose2 sensor = world_T_robot.Compose(laser.robot_T_sensor);
-  std::normal_distribution<double> noise(0.0, laser.range_sigma_m);
   for (int i = 0; i < laser.beam_count; ++i) {
     const double angle = sensor.theta + scan.angle_min + i * scan.angle_increment;
-    const double range = CastRay(scenario_.world, sensor.translation(),
-                                 {std::cos(angle), std::sin(angle)}, scenario_.laser_physical_range_m);
+    const double range =
+        CastRay(scenario_.world, sensor.translation(), {std::cos(angle), std::sin(angle)},
+                scenario_.laser_physical_range_m);
     const bool hit = range < scenario_.laser_physical_range_m;
     // Ranges as the device sends them: 32-bit floats (Player, and rsp.v1 on the wire).
-    scan.ranges[i] = static_cast<float>(hit && options_.laser_noise ? std::max(0.0, range + noise(rng_)) : range);
+    scan.ranges[i] =
+        static_cast<float>(hit && options_.laser_noise
+                               ? std::max(0.0, range + laser.range_sigma_m * StandardNormal(rng_))
+                               : range);
   }
   return scan;
 }
@@ -120,12 +125,11 @@ bool Simulator::Next(SimulationStep* step) {
     const double half_track = 0.5 * options_.track_width_m;
     const double right = truth.distance + truth.dtheta * half_track;
     const double left = truth.distance - truth.dtheta * half_track;
-    std::normal_distribution<double> unit(0.0, 1.0);
     const double sigma = options_.wheel_sigma_per_sqrt_m;
     const double right_measured = right * (1.0 + options_.right_wheel_scale_error) +
-                                  sigma * std::sqrt(std::abs(right)) * unit(rng_);
+                                  sigma * std::sqrt(std::abs(right)) * StandardNormal(rng_);
     const double left_measured = left * (1.0 + options_.left_wheel_scale_error) +
-                                 sigma * std::sqrt(std::abs(left)) * unit(rng_);
+                                 sigma * std::sqrt(std::abs(left)) * StandardNormal(rng_);
     const Increment measured{0.5 * (right_measured + left_measured),
                              (right_measured - left_measured) / options_.track_width_m};
     odometry_pose_ = ApplyArc(odometry_pose_, measured).pose;

@@ -13,17 +13,17 @@ namespace rsp::core::sim {
 
 // A Pioneer-like differential-drive robot with wheel odometry and a Hokuyo-like laser.
 struct SimulatorOptions {
-  double speed_mps = 0.2;                 // Cruise speed (slower where the turn rate caps it).
+  double speed_mps = 0.2;  // Cruise speed (slower where the turn rate caps it).
   double max_turn_rate_rad_s = 11.0 * kPi / 180.0;
-  double lookahead_m = 0.35;              // Pure-pursuit lookahead along the path.
+  double lookahead_m = 0.35;  // Pure-pursuit lookahead along the path.
   double odometry_rate_hz = 100.0;
   double laser_rate_hz = 10.0;
-  double laser_phase_s = 0.0042;          // Scans fall between odometry samples, as on a robot.
-  double track_width_m = 0.33;            // Wheel separation.
-  double wheel_sigma_per_sqrt_m = 0.002;  // Random wheel error: variance grows with distance.
-  double left_wheel_scale_error = -0.0015; // Systematic: wheel radii slightly off.
+  double laser_phase_s = 0.0042;            // Scans fall between odometry samples, as on a robot.
+  double track_width_m = 0.33;              // Wheel separation.
+  double wheel_sigma_per_sqrt_m = 0.002;    // Random wheel error: variance grows with distance.
+  double left_wheel_scale_error = -0.0015;  // Systematic: wheel radii slightly off.
   double right_wheel_scale_error = 0.0015;
-  bool laser_noise = true;                // Gaussian range noise of the scenario's sigma.
+  bool laser_noise = true;  // Gaussian range noise of the scenario's sigma.
 
   Status Validate() const;
 };
@@ -59,7 +59,7 @@ class Simulator {
   std::mt19937_64 rng_;
   std::vector<double> cumulative_;  // Path length up to waypoint k (closed with waypoints[0]).
   double path_length_ = 0.0;
-  double progress_ = 0.0;           // Arc length driven along the path, over all laps.
+  double progress_ = 0.0;  // Arc length driven along the path, over all laps.
   Pose2 true_pose_;
   Pose2 odometry_pose_;
   int64_t tick_ = 0;

@@ -45,9 +45,10 @@ TEST(SimulatorTest, DrivesThePapersLoopWithinItsSpeedAndTurnRateAtItsSensorRates
     if (ticks > 0) {
       const double dt = step.time - previous.time;
       EXPECT_NEAR(dt, 0.01, 1e-9);
-      max_speed = std::max(max_speed,
-                           (step.true_pose.translation() - previous.true_pose.translation()).norm() / dt);
-      max_turn = std::max(max_turn, std::abs(WrapAngle(step.true_pose.theta - previous.true_pose.theta)) / dt);
+      max_speed = std::max(
+          max_speed, (step.true_pose.translation() - previous.true_pose.translation()).norm() / dt);
+      max_turn = std::max(
+          max_turn, std::abs(WrapAngle(step.true_pose.theta - previous.true_pose.theta)) / dt);
     }
     if (step.scan) {
       ++scans;

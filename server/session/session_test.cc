@@ -10,6 +10,7 @@
 
 #include "core/eval/experiment.h"
 #include "core/filter/ekf_slam.h"
+#include "core/observation/range_bearing_model.h"
 #include "core/sim/simulator.h"
 
 namespace rsp::server {

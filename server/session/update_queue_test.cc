@@ -112,7 +112,8 @@ TEST(UpdateQueueTest, SlowConsumerOnAnotherThreadEndsWithTheProducersState) {
   consumer.join();
   EXPECT_EQ(seen, truth);
   EXPECT_EQ(pose_x, 20000.0);
-  std::printf("conflated %llu of 20000 updates\n", static_cast<unsigned long long>(queue.conflated()));
+  std::printf("conflated %llu of 20000 updates\n",
+              static_cast<unsigned long long>(queue.conflated()));
 }
 
 }  // namespace

@@ -10,9 +10,9 @@ namespace rsp::testing {
 
 // Central-difference Jacobian of f at x. Output rows listed in `angle_rows` are differenced
 // through WrapAngle so that a result near +-pi is not torn apart.
-inline Eigen::MatrixXd NumericJacobian(const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f,
-                                       const Eigen::VectorXd& x, std::initializer_list<int> angle_rows = {},
-                                       double h = 1e-6) {
+inline Eigen::MatrixXd NumericJacobian(
+    const std::function<Eigen::VectorXd(const Eigen::VectorXd&)>& f, const Eigen::VectorXd& x,
+    std::initializer_list<int> angle_rows = {}, double h = 1e-6) {
   const Eigen::VectorXd f0 = f(x);
   Eigen::MatrixXd J(f0.size(), x.size());
   for (int k = 0; k < x.size(); ++k) {

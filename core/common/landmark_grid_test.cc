@@ -1,4 +1,4 @@
-#include "core/map/landmark_grid.h"
+#include "core/common/landmark_grid.h"
 
 #include <gtest/gtest.h>
 

@@ -1,5 +1,5 @@
-#ifndef RSP_CORE_MAP_LANDMARK_GRID_H_
-#define RSP_CORE_MAP_LANDMARK_GRID_H_
+#ifndef RSP_CORE_COMMON_LANDMARK_GRID_H_
+#define RSP_CORE_COMMON_LANDMARK_GRID_H_
 
 #include <Eigen/Core>
 #include <cstdint>
@@ -40,4 +40,4 @@ class LandmarkGrid {
 
 }  // namespace rsp::core
 
-#endif  // RSP_CORE_MAP_LANDMARK_GRID_H_
+#endif  // RSP_CORE_COMMON_LANDMARK_GRID_H_

@@ -1,0 +1,69 @@
+#ifndef RSP_PROTO_COMMAND_LINE_H_
+#define RSP_PROTO_COMMAND_LINE_H_
+
+#include <CLI/CLI.hpp>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <string>
+
+// The command lines of the server and the clients (CLI11): unknown flags, malformed numbers and
+// missing values are errors that name the flag.
+namespace rsp::proto {
+
+// Parses argv into `app`. Returns -1 to go on, else the exit code: 0 after --help (printed),
+// 2 after an error (printed to stderr with the program's name and a pointer to --help).
+inline int ParseCommandLine(CLI::App* app, int argc, char** argv) {
+  try {
+    app->parse(argc, argv);
+  } catch (const CLI::CallForHelp&) {
+    std::cout << app->help();
+    return 0;
+  } catch (const CLI::ParseError& error) {
+    std::cerr << app->get_name() << ": " << error.what() << "\nRun with --help for more.\n";
+    return 2;
+  }
+  return -1;
+}
+
+// HOST:PORT with a port in 0..65535 (0: the server picks one).
+inline const CLI::Validator kHostPort(
+    [](std::string& value) -> std::string {
+      const size_t colon = value.rfind(':');
+      if (colon == std::string::npos || colon == 0 || colon + 1 == value.size()) {
+        return "expected HOST:PORT, got '" + value + "'";
+      }
+      const std::string port = value.substr(colon + 1);
+      if (port.find_first_not_of("0123456789") != std::string::npos || port.size() > 5 ||
+          std::stoi(port) > 65535) {
+        return "the port of '" + value + "' is not a number in 0..65535";
+      }
+      return {};
+    },
+    "HOST:PORT");
+
+// A number (the whole text) at least `minimum`, or above it with `strictly`.
+inline CLI::Validator NumberAtLeast(double minimum, bool strictly) {
+  return CLI::Validator(
+      [minimum, strictly](std::string& value) -> std::string {
+        char* end = nullptr;
+        const double number = std::strtod(value.c_str(), &end);
+        if (value.empty() || end != value.c_str() + value.size() || !std::isfinite(number)) {
+          return "expected a number, got '" + value + "'";
+        }
+        if (strictly ? !(number > minimum) : !(number >= minimum)) {
+          char bound[32];
+          std::snprintf(bound, sizeof(bound), "%g", minimum);
+          return std::string("must be ") + (strictly ? "> " : ">= ") + bound + ", got " + value;
+        }
+        return {};
+      },
+      strictly ? "POSITIVE" : "NON-NEGATIVE");
+}
+inline const CLI::Validator kPositive = NumberAtLeast(0.0, true);
+inline const CLI::Validator kNonNegative = NumberAtLeast(0.0, false);
+
+}  // namespace rsp::proto
+
+#endif  // RSP_PROTO_COMMAND_LINE_H_
