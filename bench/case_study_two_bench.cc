@@ -22,6 +22,7 @@
 #include "core/pipeline/slam_pipeline.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
+#include "proto/command_line.h"
 #include "server/session/session.h"
 
 namespace {
@@ -217,27 +218,20 @@ int main(int argc, char** argv) {
   std::string sizes = "10,30,100,300,1000,3000,5000,10000", algorithms = "ekf,mpf,fastslam2";
   int laps = 1, ekf_max_n = 5000, repeats = 3;
   bool session = true;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    const std::string flag = argv[i];
-    if (flag == "--sizes")
-      sizes = argv[i + 1];
-    else if (flag == "--algorithms")
-      algorithms = argv[i + 1];
-    else if (flag == "--laps")
-      laps = std::atoi(argv[i + 1]);
-    else if (flag == "--ekf-max-n")
-      ekf_max_n = std::atoi(argv[i + 1]);
-    else if (flag == "--repeats")
-      repeats = std::atoi(argv[i + 1]);
-    else if (flag == "--session")
-      session = std::string(argv[i + 1]) != "0";
-    else {
-      std::fprintf(stderr,
-                   "usage: %s [--sizes 10,...,10000] [--laps 1] [--algorithms ekf,mpf,fastslam2] "
-                   "[--ekf-max-n 5000] [--repeats 3] [--session 1|0]\n",
-                   argv[0]);
-      return 2;
-    }
+  CLI::App app("Time per scan against the number of mapped landmarks, per SLAM filter.",
+               "case_study_two_bench");
+  app.add_option("--sizes", sizes, "comma-separated N")->capture_default_str();
+  app.add_option("--algorithms", algorithms, "comma-separated: ekf, mpf, fastslam2")
+      ->capture_default_str();
+  app.add_option("--laps", laps, "laps of the loop")->check(rsp::proto::kPositive);
+  app.add_option("--ekf-max-n", ekf_max_n, "largest N the EKF runs")->capture_default_str();
+  app.add_option("--repeats", repeats, "best of this many runs (short ones)")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--session", session, "also through a server::Session (1) or not (0)")
+      ->capture_default_str();
+  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+    return exit_code;
   }
   std::printf("%-10s %7s %7s %6s %11s %11s %11s %11s %10s %7s\n", "algorithm", "N", "mapped",
               "scans", "predict_ms", "update_ms", "scan_ms", "cycle_ms", "memory_MB", "ratio");

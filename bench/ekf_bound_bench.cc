@@ -20,6 +20,7 @@
 #include "core/filter/ekf_slam.h"
 #include "core/motion/motion_models.h"
 #include "core/observation/range_bearing_model.h"
+#include "proto/command_line.h"
 
 namespace {
 
@@ -86,19 +87,17 @@ double EkfUpdateMs(int landmarks, int observations, int repeats) {
 int main(int argc, char** argv) {
   std::string sizes = "1000,2000,3000";
   int observations = 10, repeats = 5;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    const std::string flag = argv[i];
-    if (flag == "--sizes")
-      sizes = argv[i + 1];
-    else if (flag == "--observations")
-      observations = std::atoi(argv[i + 1]);
-    else if (flag == "--repeats")
-      repeats = std::atoi(argv[i + 1]);
-    else {
-      std::fprintf(stderr, "usage: %s [--sizes 1000,2000,3000] [--observations 10] [--repeats 5]\n",
-                   argv[0]);
-      return 2;
-    }
+  CLI::App app("The EKF update against the bound of one pass over P's lower triangle.",
+               "ekf_bound_bench");
+  app.add_option("--sizes", sizes, "comma-separated N")->capture_default_str();
+  app.add_option("--observations", observations, "observations per update")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--repeats", repeats, "best of this many")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+    return exit_code;
   }
   std::printf("triad bandwidth: %.1f GB/s (one thread)\n", TriadGBs());
   std::printf("%6s %6s %10s %14s %14s %8s\n", "N", "k", "P_MB", "bound_ms", "ekf_update_ms",

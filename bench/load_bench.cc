@@ -27,6 +27,7 @@
 
 #include "clients/lib/rsp_client.h"
 #include "core/eval/experiment.h"
+#include "proto/command_line.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 
@@ -401,21 +402,27 @@ int main(int argc, char** argv) {
   double pose_rate = 0.0;
   double phase_ms = 100.0;
   std::string server_path = RSP_SERVER_PATH;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    const std::string flag = argv[i], value = argv[i + 1];
-    if (flag == "--sessions")
-      session_counts = ParseList(value);
-    else if (flag == "--watchers")
-      watchers = std::stoi(value);
-    else if (flag == "--seconds")
-      seconds = std::stod(value);
-    else if (flag == "--pose-rate")
-      pose_rate = std::stod(value);
-    else if (flag == "--phase-ms")
-      phase_ms = std::stod(value);
-    else if (flag == "--server")
-      server_path = value;
+  std::string sessions_list = "1,10,50,100";
+  CLI::App app("N real-time sessions against a separate rsp-server process.", "load_bench");
+  app.add_option("--sessions", sessions_list, "comma-separated session counts")
+      ->capture_default_str();
+  app.add_option("--watchers", watchers, "watchers per session")
+      ->check(rsp::proto::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--seconds", seconds, "seconds per run")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--pose-rate", pose_rate, "watchers' max_pose_rate_hz (0: every step)")
+      ->check(rsp::proto::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--phase-ms", phase_ms, "robots' phases spread over this many ms")
+      ->check(rsp::proto::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--server", server_path, "the rsp-server binary")->check(CLI::ExistingFile);
+  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+    return exit_code;
   }
+  session_counts = ParseList(sessions_list);
   signal(SIGPIPE, SIG_IGN);
   const Stream stream = MakeStream(seconds + 1.0);
   std::printf(

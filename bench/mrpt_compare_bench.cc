@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "core/pipeline/slam_pipeline.h"
+#include "proto/command_line.h"
 
 namespace {
 
@@ -256,21 +257,18 @@ std::vector<int> ParseSizes(const std::string& list) {
 int main(int argc, char** argv) {
   std::vector<int> sizes = {100, 200, 400, 800, 1000};
   int steps = 50, naive_max_n = 1000;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    const std::string flag = argv[i];
-    if (flag == "--sizes")
-      sizes = ParseSizes(argv[i + 1]);
-    else if (flag == "--steps")
-      steps = std::atoi(argv[i + 1]);
-    else if (flag == "--naive-max-n")
-      naive_max_n = std::atoi(argv[i + 1]);
-    else {
-      std::fprintf(stderr,
-                   "usage: %s [--sizes 100,200,400,800,1000] [--steps 50] [--naive-max-n N]\n",
-                   argv[0]);
-      return 2;
-    }
+  std::string sizes_list = "100,200,400,800,1000";
+  CLI::App app("RSP's EKF side by side with MRPT's range-bearing EKF SLAM.", "mrpt_compare_bench");
+  app.add_option("--sizes", sizes_list, "comma-separated N")->capture_default_str();
+  app.add_option("--steps", steps, "steps per size")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  app.add_option("--naive-max-n", naive_max_n, "largest N MRPT's naive EKF runs")
+      ->capture_default_str();
+  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+    return exit_code;
   }
+  sizes = ParseSizes(sizes_list);
   std::printf("%6s %5s | %10s %10s %10s | %10s %10s %10s | %9s %9s\n", "N", "obs", "rsp_ms",
               "davison_ms", "naive_ms", "rsp_err_m", "dav_err_m", "naive_err", "x_davison",
               "x_naive");

@@ -14,6 +14,7 @@
 #include "core/eval/experiment.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
+#include "proto/command_line.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "server/rsp_server.h"
@@ -29,13 +30,13 @@ double Seconds(Clock::duration d) { return std::chrono::duration<double>(d).coun
 
 int main(int argc, char** argv) {
   double seconds = 120.0;
-  for (int i = 1; i + 1 < argc; i += 2) {
-    if (std::string(argv[i]) == "--seconds") {
-      seconds = std::atof(argv[i + 1]);
-    } else {
-      std::fprintf(stderr, "usage: %s [--seconds 120]\n", argv[0]);
-      return 2;
-    }
+  CLI::App app("Bytes per message and the cost of a message through rsp-server.",
+               "service_cost_bench");
+  app.add_option("--seconds", seconds, "robot seconds streamed")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
+  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+    return exit_code;
   }
   const core::sim::Scenario scenario = core::sim::CaseStudyOne();
   const core::PipelineOptions options = core::DefaultPipelineOptions(scenario);

@@ -2,29 +2,39 @@
 #define RSP_PROTO_COMMAND_LINE_H_
 
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
 #include <string>
+#include <vector>
 
 // The command lines of the server and the clients (CLI11): unknown flags, malformed numbers and
 // missing values are errors that name the flag.
 namespace rsp::proto {
 
-// Parses argv into `app`. Returns -1 to go on, else the exit code: 0 after --help (printed),
-// 2 after an error (printed to stderr with the program's name and a pointer to --help).
-inline int ParseCommandLine(CLI::App* app, int argc, char** argv) {
+// Parses `args` (the arguments after the program's name) into `app`. Returns -1 to go on,
+// else the exit code: 0 after --help (printed to `out`), 2 after an error (printed to `err`
+// with the program's name and a pointer to --help).
+inline int ParseCommandLine(CLI::App* app, std::vector<std::string> args, std::ostream& out,
+                            std::ostream& err) {
+  std::reverse(args.begin(), args.end());  // CLI11 takes them last first.
   try {
-    app->parse(argc, argv);
+    app->parse(std::move(args));
   } catch (const CLI::CallForHelp&) {
-    std::cout << app->help();
+    out << app->help();
     return 0;
   } catch (const CLI::ParseError& error) {
-    std::cerr << app->get_name() << ": " << error.what() << "\nRun with --help for more.\n";
+    err << app->get_name() << ": " << error.what() << "\nRun with --help for more.\n";
     return 2;
   }
   return -1;
+}
+
+inline int ParseCommandLine(CLI::App* app, int argc, char** argv) {
+  return ParseCommandLine(app, std::vector<std::string>(argv + 1, argv + argc), std::cout,
+                          std::cerr);
 }
 
 // HOST:PORT with a port in 0..65535 (0: the server picks one).

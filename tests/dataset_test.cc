@@ -333,7 +333,9 @@ TEST(DatasetCommandTest, MrclamAssociationModesAreChosenByName) {
       clients::RunDatasetEvalCommand(
           {"--dataset", "mrclam", "--data", kMrclam, "--association", "fuzzy"}, bad_out, bad_err),
       2);
-  EXPECT_NE(bad_err.str().find("known, unknown or joint"), std::string::npos) << bad_err.str();
+  EXPECT_NE(bad_err.str().find("--association: fuzzy not in {known,unknown,joint}"),
+            std::string::npos)
+      << bad_err.str();
 }
 
 TEST(LinkSpecTest, ParsesAWirelessLinkAndRejectsNonsense) {

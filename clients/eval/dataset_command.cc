@@ -2,11 +2,11 @@
 
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <map>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -20,6 +20,7 @@
 #include "core/common/angle.h"
 #include "core/motion/motion_model.h"
 #include "core/sensor/cylinder_extractor.h"
+#include "proto/command_line.h"
 #include "proto/config_file.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
@@ -28,47 +29,65 @@
 namespace rsp::clients {
 namespace {
 
-constexpr char kUsage[] = R"(usage: rsp-eval --dataset NAME --data FOLDER [options]
-Streams a recorded dataset through rsp-server (an in-process one on a loopback port unless
---server is given), scores the estimate against the dataset's ground truth and prints a table.
-
-  --dataset NAME         victoria-park (ACFR tree detections, all 7249 scans),
-                         victoria-park-raw (raw laser scans 0-1999, the server extracts trees),
-                         mrclam (UTIAS MRCLAM; --data is an MRCLAM_DatasetN folder)
-  --data FOLDER          the dataset's folder, e.g. ../shared/datasets/victoria_park
-  --algorithm NAME       ekf, mpf or fastslam2 (default: the config's)
-  --config FILE          session config (text or .json; default: the built-in copy of
-                         configs/victoria_park.textproto or configs/mrclam.textproto)
-  --robot N|all          mrclam: which robot (default all: five concurrent sessions)
-  --association MODE     mrclam: known (barcodes, default), unknown (nearest neighbour) or
-                         joint (unknown, joint compatibility)
-  --max-scans N          victoria-park: only the first N scans (and their odometry)
-  --max-time S           mrclam: only the first S seconds
-  --range-model M        mrclam: depth (default: the camera's range is depth along its axis,
-                         range = depth / cos(bearing)) or raw (as recorded)
-  --range-offset M       mrclam: metres subtracted from every range (default 0.09: robot 1's
-                         median error against Vicon with the depth model)
-  --particles N          mpf / fastslam2: pose particles
-  --filter-seed N        mpf / fastslam2: the filter's seed
-  --server HOST:PORT     use this rsp-server
-  --link SPEC            through an emulated wireless link, e.g.
-                         delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2
-  --json FILE            every figure as a flat JSON object
-  --out-dir DIR          CSV of trajectories, maps and errors (and PNG plots, see --plot)
-  --plot                 with --out-dir: draw PNG plots with scripts/plot_dataset.py
-                         (Debian's python3-matplotlib)
-  --quiet                no progress lines
-  --help                 this text
-)";
-
-struct Flags {
-  std::map<std::string, std::string> values;
-  bool has(const std::string& key) const { return values.count(key) > 0; }
-  std::string get(const std::string& key, const std::string& fallback = "") const {
-    const auto it = values.find(key);
-    return it == values.end() ? fallback : it->second;
-  }
+// Everything rsp-eval --dataset's command line says.
+struct DatasetFlags {
+  std::string dataset, data, algorithm, config, robot = "all", association = "known", server, link,
+                                                json, out_dir, range_model = "depth";
+  std::optional<int> max_scans, particles;
+  std::optional<double> max_time_s, range_offset_m;
+  std::optional<uint64_t> filter_seed;
+  bool plot = false, quiet = false;
+  bool mrclam() const { return dataset == "mrclam"; }
 };
+
+void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
+  app->add_option("--dataset", f->dataset,
+                  "victoria-park (ACFR tree detections, all 7249 scans), victoria-park-raw (raw "
+                  "laser scans 0-1999, the server extracts trees), mrclam (UTIAS MRCLAM; --data "
+                  "is an MRCLAM_DatasetN folder)")
+      ->required()
+      ->check(CLI::IsMember({"victoria-park", "victoria-park-raw", "mrclam"}));
+  app->add_option("--data", f->data, "the dataset's folder, e.g. ../shared/datasets/victoria_park")
+      ->required();
+  app->add_option("--algorithm", f->algorithm, "ekf, mpf or fastslam2 (default: the config's)")
+      ->check(CLI::IsMember({"ekf", "mpf", "fastslam2"}));
+  app->add_option("--config", f->config,
+                  "session config (text or .json; default: the built-in copy of "
+                  "configs/victoria_park.textproto or configs/mrclam.textproto)");
+  app->add_option("--robot", f->robot, "mrclam: which robot, 1 to 5, or all (five concurrent)")
+      ->check(CLI::IsMember({"1", "2", "3", "4", "5", "all"}))
+      ->capture_default_str();
+  app->add_option("--association", f->association,
+                  "mrclam: known (barcodes), unknown (nearest neighbour) or joint (unknown, "
+                  "joint compatibility)")
+      ->check(CLI::IsMember({"known", "unknown", "joint"}))
+      ->capture_default_str();
+  app->add_option("--max-scans", f->max_scans,
+                  "victoria-park: only the first N scans (and their odometry)");
+  app->add_option("--max-time", f->max_time_s, "mrclam: only the first S seconds");
+  app->add_option("--range-model", f->range_model,
+                  "mrclam: depth (the camera's range is depth along its axis, range = depth / "
+                  "cos(bearing)) or raw (as recorded)")
+      ->check(CLI::IsMember({"depth", "raw"}))
+      ->capture_default_str();
+  app->add_option("--range-offset", f->range_offset_m,
+                  "mrclam: metres subtracted from every range (default 0.09: robot 1's median "
+                  "error against Vicon with the depth model)");
+  app->add_option("--particles", f->particles, "mpf / fastslam2: pose particles");
+  app->add_option("--filter-seed", f->filter_seed, "mpf / fastslam2: the filter's seed");
+  app->add_option("--server", f->server, "use this rsp-server (default: an in-process one)")
+      ->check(proto::kHostPort);
+  app->add_option("--link", f->link,
+                  "through an emulated wireless link, e.g. "
+                  "delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2");
+  app->add_option("--json", f->json, "every figure as a flat JSON object");
+  app->add_option("--out-dir", f->out_dir,
+                  "CSV of trajectories, maps and errors (and PNG plots, see --plot)");
+  app->add_flag("--plot", f->plot,
+                "with --out-dir: draw PNG plots with scripts/plot_dataset.py (Debian's "
+                "python3-matplotlib)");
+  app->add_flag("--quiet", f->quiet, "no progress lines");
+}
 
 // One dataset run: what was streamed, what came back, and its scores.
 struct RunResult {
@@ -263,207 +282,104 @@ core::Status WriteDetectionsCsv(const Dataset& dataset,
   return core::Status::Ok();
 }
 
-}  // namespace
+// The session config: the file or the built-in copy of the shipped one, with the command
+// line's overrides applied through the options (the config's one conversion).
+core::Status LoadSessionConfig(const DatasetFlags& flags, pb::SessionConfig* config,
+                               core::PipelineOptions* options) {
+  RSP_RETURN_IF_ERROR(flags.config.empty()
+                          ? proto::ParseConfigText(
+                                EmbeddedConfig(flags.mrclam() ? "mrclam" : "victoria_park"), config)
+                          : proto::LoadConfigFile(flags.config, config));
+  RSP_RETURN_IF_ERROR(proto::FromProto(*config, options));
+  if (!flags.algorithm.empty()) options->algorithm = *core::ParseAlgorithm(flags.algorithm);
+  if (flags.particles) options->particles.pose_particles = *flags.particles;
+  if (flags.filter_seed) options->particles.seed = *flags.filter_seed;
+  if (flags.mrclam() && flags.association != "known") {
+    options->association.mode = flags.association == "joint"
+                                    ? core::AssociationMode::kJointCompatibility
+                                    : core::AssociationMode::kNearestNeighbour;
+  }
+  RSP_RETURN_IF_ERROR(options->Validate());
+  proto::ToProto(*options, config);
+  return core::Status::Ok();
+}
 
-int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& out,
-                          std::ostream& err) {
-  Flags flags;
-  static const char* kValued[] = {
-      "--dataset",   "--data",     "--algorithm",   "--config",      "--robot",  "--association",
-      "--max-scans", "--max-time", "--particles",   "--filter-seed", "--server", "--link",
-      "--json",      "--out-dir",  "--range-model", "--range-offset"};
-  for (size_t i = 0; i < args.size(); ++i) {
-    if (args[i] == "--help" || args[i] == "-h") {
-      out << kUsage;
-      return 0;
-    }
-    if (args[i] == "--plot" || args[i] == "--quiet") {
-      flags.values[args[i]] = "1";
-      continue;
-    }
-    if (std::find(std::begin(kValued), std::end(kValued), args[i]) == std::end(kValued)) {
-      err << "rsp-eval: unknown option '" << args[i] << "' with --dataset\n" << kUsage;
-      return 2;
-    }
-    if (i + 1 >= args.size()) {
-      err << "rsp-eval: option " << args[i] << " needs a value\n";
-      return 2;
-    }
-    flags.values[args[i]] = args[i + 1];
-    ++i;
-  }
-  for (const char* flag : {"--max-scans", "--max-time", "--particles", "--filter-seed"}) {
-    if (flags.has(flag) && !ParseNumber(flags.get(flag))) {
-      err << "rsp-eval: " << flag << " needs a number, got '" << flags.get(flag) << "'\n";
-      return 2;
-    }
-  }
-  const std::string name = flags.get("--dataset");
-  const bool mrclam = name == "mrclam";
-  if (name != "victoria-park" && name != "victoria-park-raw" && !mrclam) {
-    err << "rsp-eval: unknown dataset '" << name
-        << "' (victoria-park, victoria-park-raw, mrclam)\n";
-    return 2;
-  }
-  if (!flags.has("--data")) {
-    err << "rsp-eval: --dataset needs --data FOLDER\n";
-    return 2;
-  }
-  if (flags.has("--out-dir")) {  // Made before the run, so that a long run cannot fail at its end.
-    std::error_code error;
-    std::filesystem::create_directories(flags.get("--out-dir"), error);
-    if (error) {
-      err << "rsp-eval: cannot make " << flags.get("--out-dir") << ": " << error.message() << "\n";
-      return 1;
-    }
-  }
-
-  // The session config: a file, or the built-in copy of the shipped one.
-  pb::SessionConfig config;
-  core::Status status =
-      flags.has("--config")
-          ? proto::LoadConfigFile(flags.get("--config"), &config)
-          : proto::ParseConfigText(EmbeddedConfig(mrclam ? "mrclam" : "victoria_park"), &config);
-  if (!status.ok()) {
-    err << "rsp-eval: config: " << status.message() << "\n";
-    return 2;
-  }
-  std::optional<core::Algorithm> algorithm;
-  if (flags.has("--algorithm")) {
-    algorithm = core::ParseAlgorithm(flags.get("--algorithm"));
-    if (!algorithm) {
-      err << "rsp-eval: unknown algorithm '" << flags.get("--algorithm") << "'\n";
-      return 2;
-    }
-  }
-  if (flags.has("--particles")) {
-    config.mutable_particles()->set_pose_particles(
-        static_cast<int>(*ParseNumber(flags.get("--particles"))));
-  }
-  if (flags.has("--filter-seed")) {
-    config.set_seed(static_cast<uint64_t>(*ParseNumber(flags.get("--filter-seed"))));
-  }
-  const std::string association = flags.get("--association", "known");
-  if (association != "known" && association != "unknown" && association != "joint") {
-    err << "rsp-eval: --association is known, unknown or joint, got '" << association << "'\n";
-    return 2;
-  }
-  if (mrclam && association != "known") {
-    config.mutable_association()->set_mode(association == "joint"
-                                               ? pb::ASSOCIATION_JOINT_COMPATIBILITY
-                                               : pb::ASSOCIATION_NEAREST_NEIGHBOUR);
-  }
-  core::PipelineOptions options;
-  status = proto::FromProto(config, &options);
-  if (!status.ok()) {
-    err << "rsp-eval: config: " << status.message() << "\n";
-    return 2;
-  }
-  if (algorithm) {  // Through the options: the config's one conversion.
-    options.algorithm = *algorithm;
-    proto::ToProto(options, &config);
-  }
-
-  const std::string range_model = flags.get("--range-model", "depth");
-  if (range_model != "depth" && range_model != "raw") {
-    err << "rsp-eval: --range-model is depth or raw, got '" << range_model << "'\n";
-    return 2;
-  }
-  std::optional<double> range_offset;
-  if (flags.has("--range-offset")) {
-    range_offset = ParseNumber(flags.get("--range-offset"));
-    if (!range_offset || !std::isfinite(*range_offset)) {
-      err << "rsp-eval: --range-offset is metres, got '" << flags.get("--range-offset") << "'\n";
-      return 2;
-    }
-  }
-
-  // The datasets to run: one, or MRCLAM's robots side by side.
+// The datasets to run: one, or MRCLAM's robots side by side; with their dead reckoning.
+core::Status ReadDatasets(const DatasetFlags& flags, const core::PipelineOptions& options,
+                          std::vector<RunResult>* results) {
   std::vector<int> robots = {0};
-  if (mrclam) {
-    const std::string robot = flags.get("--robot", "all");
-    if (robot == "all") {
-      robots = {1, 2, 3, 4, 5};
-    } else if (auto n = ParseNumber(robot); n && *n >= 1 && *n <= 5 && *n == static_cast<int>(*n)) {
-      robots = {static_cast<int>(*n)};
-    } else {
-      err << "rsp-eval: --robot is 1 to 5 or all, got '" << robot << "'\n";
-      return 2;
-    }
+  if (flags.mrclam()) {
+    robots = flags.robot == "all" ? std::vector<int>{1, 2, 3, 4, 5}
+                                  : std::vector<int>{std::stoi(flags.robot)};
   }
-  std::vector<RunResult> results(robots.size());
+  results->assign(robots.size(), RunResult());
   for (size_t i = 0; i < robots.size(); ++i) {
-    if (mrclam) {
+    RunResult& result = (*results)[i];
+    if (flags.mrclam()) {
       MrclamOptions reader;
       reader.robot = robots[i];
-      reader.max_time_s = flags.has("--max-time") ? *ParseNumber(flags.get("--max-time")) : -1.0;
-      reader.range_is_depth = range_model == "depth";
-      if (range_offset) reader.range_offset_m = *range_offset;
-      status = ReadMrclam(flags.get("--data"), reader, &results[i].dataset);
+      reader.max_time_s = flags.max_time_s.value_or(-1.0);
+      reader.range_is_depth = flags.range_model == "depth";
+      if (flags.range_offset_m) reader.range_offset_m = *flags.range_offset_m;
+      RSP_RETURN_IF_ERROR(ReadMrclam(flags.data, reader, &result.dataset));
     } else {
       VictoriaParkOptions reader;
-      reader.raw_scans = name == "victoria-park-raw";
-      reader.max_scans =
-          flags.has("--max-scans") ? static_cast<int>(*ParseNumber(flags.get("--max-scans"))) : -1;
+      reader.raw_scans = flags.dataset == "victoria-park-raw";
+      reader.max_scans = flags.max_scans.value_or(-1);
       reader.vehicle = options.motion.ackermann;
       reader.robot_T_laser = options.laser.robot_T_sensor;
-      status = ReadVictoriaPark(flags.get("--data"), reader, &results[i].dataset);
+      RSP_RETURN_IF_ERROR(ReadVictoriaPark(flags.data, reader, &result.dataset));
     }
-    if (!status.ok()) {
-      err << "rsp-eval: " << status.message() << "\n";
-      return 1;
-    }
-    results[i].dead_reckoning =
-        DeadReckon(results[i].dataset.messages, results[i].dataset.initial_pose,
-                   *core::MakeMotionModel(options.motion));
+    result.dead_reckoning = DeadReckon(result.dataset.messages, result.dataset.initial_pose,
+                                       *core::MakeMotionModel(options.motion));
   }
+  return core::Status::Ok();
+}
 
-  // The server, and the link to it.
+// Where the runs stream to: --server or an in-process server, through --link when given.
+struct Connection {
   std::unique_ptr<server::RspServer> local_server;
-  std::string address = flags.get("--server");
-  if (address.empty()) {
+  std::unique_ptr<LinkEmulator> link;
+  std::string address;
+};
+
+core::Status Connect(const DatasetFlags& flags, Connection* connection) {
+  connection->address = flags.server;
+  if (connection->address.empty()) {
     server::ServerOptions server_options;
     server_options.listen = "127.0.0.1:0";
-    status = server::RspServer::Start(server_options, &local_server);
+    core::Status status = server::RspServer::Start(server_options, &connection->local_server);
     if (!status.ok()) {
-      err << "rsp-eval: starting the in-process server: " << status.message() << "\n";
-      return 1;
+      return {status.code(), "starting the in-process server: " + status.message()};
     }
-    address = "127.0.0.1:" + std::to_string(local_server->port());
+    connection->address = "127.0.0.1:" + std::to_string(connection->local_server->port());
   }
-  std::unique_ptr<LinkEmulator> link;
-  if (flags.has("--link")) {
-    LinkOptions link_options;
-    status = ParseLinkSpec(flags.get("--link"), &link_options);
-    const size_t colon = address.rfind(':');
-    const double port =
-        colon == std::string::npos ? 0.0 : ParseNumber(address.substr(colon + 1)).value_or(0.0);
-    if (status.ok() && !(port >= 1.0 && port <= 65535.0)) {
-      status = core::Status::InvalidArgument("--link needs --server as HOST:PORT, got '" + address +
-                                             "'");
-    }
-    if (status.ok()) {
-      status = LinkEmulator::Start(link_options, address.substr(0, colon),
-                                   static_cast<uint16_t>(port), &link);
-    }
-    if (!status.ok()) {
-      err << "rsp-eval: " << status.message() << "\n";
-      return 2;
-    }
-    address = "127.0.0.1:" + std::to_string(link->port());
-  }
+  if (flags.link.empty()) return core::Status::Ok();
+  LinkOptions link_options;
+  RSP_RETURN_IF_ERROR(ParseLinkSpec(flags.link, &link_options));
+  const std::string& address = connection->address;
+  const size_t colon = address.rfind(':');
+  RSP_RETURN_IF_ERROR(LinkEmulator::Start(
+      link_options, address.substr(0, colon),
+      static_cast<uint16_t>(std::stoi(address.substr(colon + 1))), &connection->link));
+  connection->address = "127.0.0.1:" + std::to_string(connection->link->port());
+  return core::Status::Ok();
+}
 
-  // Run (concurrently when several), with a progress line now and then.
-  const bool quiet = flags.has("--quiet");
+// Streams every dataset at once (one session each), with a progress line now and then, and
+// scores each; the first failure, if any.
+core::Status RunAndScore(const DatasetFlags& flags, const std::string& address,
+                         const pb::SessionConfig& config, std::vector<RunResult>* results,
+                         std::ostream& err) {
   std::mutex progress_mutex;
   std::vector<std::thread> threads;
-  for (auto& result : results) {
+  for (auto& result : *results) {
     threads.emplace_back([&, r = &result] {
       DatasetRunOptions run_options;
       run_options.server = address;
       run_options.config = config;
       const double start = r->dataset.messages.front().time();
-      if (!quiet) {
+      if (!flags.quiet) {
         run_options.on_progress = [&, r, start](double t) {
           std::lock_guard<std::mutex> lock(progress_mutex);
           err << "rsp-eval: " << r->dataset.name << " "
@@ -477,18 +393,23 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     });
   }
   for (auto& thread : threads) thread.join();
-  for (const auto& result : results) {
+  for (const auto& result : *results) {
     if (!result.status.ok()) {
-      err << "rsp-eval: " << result.dataset.name << ": " << result.status.message() << "\n";
-      return 1;
+      return {result.status.code(), result.dataset.name + ": " + result.status.message()};
     }
   }
+  return core::Status::Ok();
+}
 
+// The report's rows: what ran, each run's figures (per robot when several), the link's.
+std::vector<ReportRow> ReportRows(const DatasetFlags& flags, const core::PipelineOptions& options,
+                                  const Connection& connection,
+                                  const std::vector<RunResult>& results) {
   std::vector<ReportRow> rows = {
-      {"dataset", name, false},
+      {"dataset", flags.dataset, false},
       {"algorithm", core::AlgorithmName(options.algorithm), false},
       {"association", core::AssociationModeName(options.association.mode), false},
-      {"server", flags.has("--server") ? address : "in-process", false}};
+      {"server", flags.server.empty() ? "in-process" : connection.address, false}};
   if (results.size() == 1) {
     AddRunRows(results[0], "", &rows);
   } else {
@@ -504,66 +425,118 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     rows.push_back({"max_landmark_rmse_m", FormatFixed(worst_landmarks, 4)});
     rows.push_back({"concurrent_wall_time_s", FormatFixed(wall, 2)});
   }
-  std::vector<core::ObservationSet> detections;
-  ExtractionScore extraction;
-  if (name == "victoria-park-raw") {
-    status = ScoreOwnExtraction(results[0].dataset, options, &detections, &extraction);
-    if (!status.ok()) {
-      err << "rsp-eval: extraction: " << status.message() << "\n";
-      return 1;
-    }
-    rows.push_back({"extraction_detections", std::to_string(extraction.detections)});
-    rows.push_back({"extraction_reference_detections", std::to_string(extraction.reference)});
-    rows.push_back({"extraction_max_range_m", FormatFixed(options.laser.max_range_m, 1)});
-    rows.push_back({"extraction_recall", FormatFixed(extraction.recall, 4)});
-    rows.push_back({"extraction_precision", FormatFixed(extraction.precision, 4)});
-    rows.push_back({"extraction_mean_offset_m", FormatFixed(extraction.mean_offset_m, 3)});
-  }
-  if (link) {
-    const LinkStats stats = link->stats();
-    rows.push_back({"link", flags.get("--link"), false});
+  if (connection.link) {
+    const LinkStats stats = connection.link->stats();
+    rows.push_back({"link", flags.link, false});
     rows.push_back({"link_connections", std::to_string(stats.connections)});
     rows.push_back({"link_refused_connections", std::to_string(stats.refused)});
     rows.push_back({"link_cuts", std::to_string(stats.cuts)});
     rows.push_back({"link_bytes_up", std::to_string(stats.bytes_up)});
     rows.push_back({"link_bytes_down", std::to_string(stats.bytes_down)});
   }
-  out << "RSP dataset evaluation\n";
-  PrintReport(rows, out);
-  if (flags.has("--json")) {
-    std::ofstream file(flags.get("--json"));
-    WriteJson(rows, file);
-    if (!file) {
-      err << "rsp-eval: cannot write " << flags.get("--json") << "\n";
-      return 1;
+  return rows;
+}
+
+void AddExtractionRows(const ExtractionScore& extraction, const core::PipelineOptions& options,
+                       std::vector<ReportRow>* rows) {
+  rows->push_back({"extraction_detections", std::to_string(extraction.detections)});
+  rows->push_back({"extraction_reference_detections", std::to_string(extraction.reference)});
+  rows->push_back({"extraction_max_range_m", FormatFixed(options.laser.max_range_m, 1)});
+  rows->push_back({"extraction_recall", FormatFixed(extraction.recall, 4)});
+  rows->push_back({"extraction_precision", FormatFixed(extraction.precision, 4)});
+  rows->push_back({"extraction_mean_offset_m", FormatFixed(extraction.mean_offset_m, 3)});
+}
+
+// --out-dir: each run's CSVs, the detections of a raw run, and with --plot the PNGs.
+core::Status WriteOutDir(const DatasetFlags& flags, const std::vector<RunResult>& results,
+                         const std::vector<core::ObservationSet>& detections,
+                         const ExtractionScore& extraction) {
+  const std::string& dir = flags.out_dir;
+  for (const auto& r : results) RSP_RETURN_IF_ERROR(WriteCsvs(r, dir, r.dataset.name));
+  if (!detections.empty()) {
+    RSP_RETURN_IF_ERROR(WriteDetectionsCsv(results[0].dataset, detections, extraction,
+                                           dir + "/" + flags.dataset + "_detections.csv"));
+  }
+  if (!flags.plot) return core::Status::Ok();
+  std::string command = "/usr/bin/python3 '" RSP_PLOT_SCRIPT "' '" + dir + "'";
+  for (const auto& r : results) command += " " + r.dataset.name;
+  if (std::system(command.c_str()) != 0) {
+    return core::Status::FailedPrecondition("plotting failed (" + command + ")");
+  }
+  return core::Status::Ok();
+}
+
+}  // namespace
+
+int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& out,
+                          std::ostream& err) {
+  DatasetFlags flags;
+  CLI::App app(
+      "Streams a recorded dataset through rsp-server (an in-process one on a loopback port "
+      "unless --server is given), scores the estimate against the dataset's ground truth and "
+      "prints a table.",
+      "rsp-eval --dataset");
+  AddDatasetOptions(&app, &flags);
+  if (const int exit_code = proto::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
+    return exit_code;
+  }
+  // Each step's failure: its message, and exit 2 for what the command line got wrong.
+  auto fail = [&](const core::Status& status, int exit_code) {
+    err << "rsp-eval: " << status.message() << "\n";
+    return exit_code;
+  };
+  if (!flags.out_dir.empty()) {  // Made before the run, so that a long run cannot fail at its end.
+    std::error_code error;
+    std::filesystem::create_directories(flags.out_dir, error);
+    if (error) {
+      return fail(
+          core::Status::FailedPrecondition("cannot make " + flags.out_dir + ": " + error.message()),
+          1);
     }
   }
-  if (flags.has("--out-dir")) {
-    const std::string dir = flags.get("--out-dir");
-    for (const auto& r : results) {
-      status = WriteCsvs(r, dir, r.dataset.name);
-      if (!status.ok()) {
-        err << "rsp-eval: " << status.message() << "\n";
-        return 1;
-      }
+  pb::SessionConfig config;
+  core::PipelineOptions options;
+  if (core::Status status = LoadSessionConfig(flags, &config, &options); !status.ok()) {
+    return fail({status.code(), "config: " + status.message()}, 2);
+  }
+  std::vector<RunResult> results;
+  if (core::Status status = ReadDatasets(flags, options, &results); !status.ok()) {
+    return fail(status, 1);
+  }
+  Connection connection;
+  if (core::Status status = Connect(flags, &connection); !status.ok()) {
+    return fail(status, flags.link.empty() ? 1 : 2);
+  }
+  if (core::Status status = RunAndScore(flags, connection.address, config, &results, err);
+      !status.ok()) {
+    return fail(status, 1);
+  }
+  std::vector<ReportRow> rows = ReportRows(flags, options, connection, results);
+  std::vector<core::ObservationSet> detections;
+  ExtractionScore extraction;
+  if (flags.dataset == "victoria-park-raw") {
+    const core::Status status =
+        ScoreOwnExtraction(results[0].dataset, options, &detections, &extraction);
+    if (!status.ok()) return fail({status.code(), "extraction: " + status.message()}, 1);
+    // The extraction rows stand before the link's, as they always have.
+    std::vector<ReportRow> extraction_rows;
+    AddExtractionRows(extraction, options, &extraction_rows);
+    const auto link_row = std::find_if(rows.begin(), rows.end(),
+                                       [](const ReportRow& row) { return row.key == "link"; });
+    rows.insert(link_row, extraction_rows.begin(), extraction_rows.end());
+  }
+  out << "RSP dataset evaluation\n";
+  PrintReport(rows, out);
+  if (!flags.json.empty()) {
+    std::ofstream file(flags.json);
+    WriteJson(rows, file);
+    if (!file) return fail(core::Status::FailedPrecondition("cannot write " + flags.json), 1);
+  }
+  if (!flags.out_dir.empty()) {
+    if (core::Status status = WriteOutDir(flags, results, detections, extraction); !status.ok()) {
+      return fail(status, 1);
     }
-    if (!detections.empty()) {
-      status = WriteDetectionsCsv(results[0].dataset, detections, extraction,
-                                  dir + "/" + name + "_detections.csv");
-      if (!status.ok()) {
-        err << "rsp-eval: " << status.message() << "\n";
-        return 1;
-      }
-    }
-    out << "CSV written to " << dir << "\n";
-    if (flags.has("--plot")) {
-      std::string command = "/usr/bin/python3 '" RSP_PLOT_SCRIPT "' '" + dir + "'";
-      for (const auto& r : results) command += " " + r.dataset.name;
-      if (std::system(command.c_str()) != 0) {
-        err << "rsp-eval: plotting failed (" << command << ")\n";
-        return 1;
-      }
-    }
+    out << "CSV written to " << flags.out_dir << "\n";
   }
   return 0;
 }

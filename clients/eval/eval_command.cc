@@ -1,50 +1,75 @@
 #include "clients/eval/eval_command.h"
 
+#include <algorithm>
 #include <fstream>
 #include <functional>
-#include <map>
 #include <optional>
 
 #include "clients/eval/dataset_command.h"
 #include "clients/eval/eval_report.h"
 #include "clients/eval/remote_experiment.h"
 #include "core/eval/experiment.h"
+#include "proto/command_line.h"
 
 namespace rsp::clients {
 namespace {
 
-constexpr char kUsage[] = R"(usage: rsp-eval [options]
-Runs a simulated SLAM experiment and prints the paper's accuracy/timing table: in process, or
-with --server through rsp-server (create a session, stream the robot, watch, score).
+// Everything the simulated experiment's command line says.
+struct EvalFlags {
+  std::string scenario = "case-study-one", algorithm = "ekf", noise, server, session_id, json,
+              trajectory_csv, map_csv;
+  uint64_t seed = 1;
+  std::optional<int> laps, particles, landmark_particles;
+  std::optional<uint64_t> filter_seed;
+  std::optional<double> range_sigma, max_range, wheel_sigma, kappa, student_t_dof;
+  double robot_timeout_s = 60.0;
+  bool realtime = false, external_robot = false, keep_session = false;
+};
 
-  --scenario NAME        case-study-one (default), case-study-one-walls, loop-4x4,
-                         generated-N (N landmarks on a 2 m grid)
-  --algorithm NAME       ekf (default), mpf or fastslam2
-  --seed N               simulator seed (default 1)
-  --laps N               override the scenario's lap count
-  --range-sigma M        laser range noise per beam, metres (default: scenario's, 0.01)
-  --max-range M          usable laser range, metres (default: scenario's)
-  --wheel-sigma S        wheel error, metres per sqrt(metre) (default 0.002)
-  --kappa K              process noise tuning factor (paper Eq. 3, default 1)
-  --particles N          mpf / fastslam2: pose particles (default 100)
-  --landmark-particles N mpf: particles per landmark filter (default 10)
-  --filter-seed N        mpf / fastslam2: the filter's generator seed (default: --seed)
-  --noise LAW            mpf: gaussian (default, the paper's) or student-t
-  --student-t-dof NU     mpf with --noise student-t: degrees of freedom > 2 (default 4)
-  --server HOST:PORT     run remotely through this rsp-server
-  --session-id ID        remote: propose this session id
-  --realtime             remote: stream at the robot's clock (default: as fast as acknowledged)
-  --external-robot       remote: create and watch the session, but let another client (e.g.
-                         rsp-player-bridge from rsp-player-sim with the same scenario and seed)
-                         stream the robot; score once the whole run is applied
-  --robot-timeout S      external robot: give up after S seconds without progress (default 60)
-  --keep-session         remote: leave the session on the server afterwards
-  --json FILE            also write every figure as a flat JSON object
-  --trajectory-csv FILE  write estimate, truth and dead reckoning per scan
-  --map-csv FILE         write the final map (confirmed and tentative landmarks)
-  --help                 this text
-With --dataset NAME: a recorded dataset instead (rsp-eval --dataset x --help).
-)";
+void AddEvalOptions(CLI::App* app, EvalFlags* f) {
+  app->add_option("--scenario", f->scenario,
+                  "case-study-one, case-study-one-walls, loop-4x4, generated-N (N landmarks on "
+                  "a 2 m grid)")
+      ->capture_default_str();
+  app->add_option("--algorithm", f->algorithm, "ekf, mpf or fastslam2")
+      ->check(CLI::IsMember({"ekf", "mpf", "fastslam2"}))
+      ->capture_default_str();
+  app->add_option("--seed", f->seed, "simulator seed")->capture_default_str();
+  app->add_option("--laps", f->laps, "override the scenario's lap count");
+  app->add_option("--range-sigma", f->range_sigma, "laser range noise per beam, metres");
+  app->add_option("--max-range", f->max_range, "usable laser range, metres");
+  app->add_option("--wheel-sigma", f->wheel_sigma, "wheel error, metres per sqrt(metre)");
+  app->add_option("--kappa", f->kappa, "process noise tuning factor (paper Eq. 3)");
+  app->add_option("--particles", f->particles, "mpf / fastslam2: pose particles (default 100)");
+  app->add_option("--landmark-particles", f->landmark_particles,
+                  "mpf: particles per landmark filter (default 10)");
+  app->add_option("--filter-seed", f->filter_seed,
+                  "mpf / fastslam2: the filter's generator seed (default: --seed)");
+  app->add_option("--noise", f->noise, "mpf: gaussian (the paper's) or student-t")
+      ->check(CLI::IsMember({"gaussian", "student-t"}));
+  app->add_option("--student-t-dof", f->student_t_dof,
+                  "mpf with --noise student-t: degrees of freedom > 2 (default 4)");
+  app->add_option("--server", f->server, "run remotely through this rsp-server")
+      ->check(proto::kHostPort);
+  app->add_option("--session-id", f->session_id, "remote: propose this session id");
+  app->add_flag("--realtime", f->realtime,
+                "remote: stream at the robot's clock (default: as fast as acknowledged)");
+  app->add_flag("--external-robot", f->external_robot,
+                "remote: create and watch the session, but let another client (e.g. "
+                "rsp-player-bridge from rsp-player-sim with the same scenario and seed) stream "
+                "the robot; score once the whole run is applied");
+  app->add_option("--robot-timeout", f->robot_timeout_s,
+                  "external robot: give up after S seconds without progress")
+      ->check(proto::kPositive)
+      ->capture_default_str();
+  app->add_flag("--keep-session", f->keep_session,
+                "remote: leave the session on the server afterwards");
+  app->add_option("--json", f->json, "also write every figure as a flat JSON object");
+  app->add_option("--trajectory-csv", f->trajectory_csv,
+                  "write estimate, truth and dead reckoning per scan");
+  app->add_option("--map-csv", f->map_csv,
+                  "write the final map (confirmed and tentative landmarks)");
+}
 
 }  // namespace
 
@@ -52,99 +77,51 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   if (std::find(args.begin(), args.end(), "--dataset") != args.end()) {
     return RunDatasetEvalCommand(args, out, err);
   }
-  std::map<std::string, std::string> flags = {
-      {"--scenario", "case-study-one"}, {"--algorithm", "ekf"}, {"--seed", "1"}};
-  for (size_t i = 0; i < args.size(); ++i) {
-    if (args[i] == "--help" || args[i] == "-h") {
-      out << kUsage;
-      return 0;
-    }
-    if (args[i] == "--realtime" || args[i] == "--keep-session" || args[i] == "--external-robot") {
-      flags[args[i]] = "1";
-      continue;
-    }
-    static const char* kKnown[] = {"--scenario",       "--algorithm",
-                                   "--seed",           "--laps",
-                                   "--range-sigma",    "--max-range",
-                                   "--wheel-sigma",    "--kappa",
-                                   "--particles",      "--landmark-particles",
-                                   "--filter-seed",    "--noise",
-                                   "--student-t-dof",  "--json",
-                                   "--trajectory-csv", "--map-csv",
-                                   "--server",         "--session-id",
-                                   "--robot-timeout"};
-    if (std::find(std::begin(kKnown), std::end(kKnown), args[i]) == std::end(kKnown)) {
-      err << "rsp-eval: unknown option '" << args[i] << "'\n" << kUsage;
-      return 2;
-    }
-    if (i + 1 >= args.size()) {
-      err << "rsp-eval: option " << args[i] << " needs a value\n";
-      return 2;
-    }
-    flags[args[i]] = args[i + 1];
-    ++i;
+  EvalFlags flags;
+  CLI::App app(
+      "Runs a simulated SLAM experiment and prints the paper's accuracy/timing table: in "
+      "process, or with --server through rsp-server (create a session, stream the robot, watch, "
+      "score). With --dataset NAME: a recorded dataset instead (rsp-eval --dataset x --help).",
+      "rsp-eval");
+  AddEvalOptions(&app, &flags);
+  if (const int exit_code = proto::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
+    return exit_code;
   }
-  auto number = [&](const std::string& flag) -> std::optional<double> {
-    const auto it = flags.find(flag);
-    if (it == flags.end()) return std::nullopt;
-    return ParseNumber(it->second);
-  };
-  for (const char* flag : {"--seed", "--laps", "--range-sigma", "--max-range", "--wheel-sigma",
-                           "--kappa", "--robot-timeout", "--particles", "--landmark-particles",
-                           "--filter-seed", "--student-t-dof"}) {
-    if (flags.count(flag) && !number(flag)) {
-      err << "rsp-eval: " << flag << " needs a number, got '" << flags[flag] << "'\n";
-      return 2;
-    }
-  }
-
-  const uint64_t seed = static_cast<uint64_t>(*number("--seed"));
-  auto scenario = core::sim::ScenarioByName(flags["--scenario"], seed);
+  const uint64_t seed = flags.seed;
+  auto scenario = core::sim::ScenarioByName(flags.scenario, seed);
   if (!scenario) {
-    err << "rsp-eval: unknown scenario '" << flags["--scenario"] << "'\n";
+    err << "rsp-eval: unknown scenario '" << flags.scenario << "'\n";
     return 2;
   }
-  const auto algorithm = core::ParseAlgorithm(flags["--algorithm"]);
-  if (!algorithm) {
-    err << "rsp-eval: unknown algorithm '" << flags["--algorithm"] << "'\n";
-    return 2;
-  }
-  if (auto laps = number("--laps")) scenario->laps = static_cast<int>(*laps);
-  if (auto sigma = number("--range-sigma")) scenario->laser.range_sigma_m = *sigma;
-  if (auto range = number("--max-range")) scenario->laser.max_range_m = *range;
+  const auto algorithm = core::ParseAlgorithm(flags.algorithm);
+  if (flags.laps) scenario->laps = *flags.laps;
+  if (flags.range_sigma) scenario->laser.range_sigma_m = *flags.range_sigma;
+  if (flags.max_range) scenario->laser.max_range_m = *flags.max_range;
   core::sim::SimulatorOptions simulator;
-  if (auto wheel = number("--wheel-sigma")) simulator.wheel_sigma_per_sqrt_m = *wheel;
+  if (flags.wheel_sigma) simulator.wheel_sigma_per_sqrt_m = *flags.wheel_sigma;
   core::PipelineOptions options = core::DefaultPipelineOptions(*scenario);
   options.algorithm = *algorithm;
-  if (auto kappa = number("--kappa")) options.motion.noise.kappa = *kappa;
-  options.particles.seed = static_cast<uint64_t>(number("--filter-seed").value_or(seed));
-  if (auto n = number("--particles")) options.particles.pose_particles = static_cast<int>(*n);
-  if (flags.count("--noise")) {
-    if (flags["--noise"] != "gaussian" && flags["--noise"] != "student-t") {
-      err << "rsp-eval: --noise is gaussian or student-t, got '" << flags["--noise"] << "'\n";
-      return 2;
-    }
-    if (flags["--noise"] == "student-t") {
-      options.particles.noise.type = core::NoiseDistributionType::kStudentT;
-    }
+  if (flags.kappa) options.motion.noise.kappa = *flags.kappa;
+  options.particles.seed = flags.filter_seed.value_or(seed);
+  if (flags.particles) options.particles.pose_particles = *flags.particles;
+  if (flags.noise == "student-t") {
+    options.particles.noise.type = core::NoiseDistributionType::kStudentT;
   }
-  if (auto nu = number("--student-t-dof")) options.particles.noise.student_t_dof = *nu;
-  if (auto n = number("--landmark-particles")) {
-    options.particles.landmark_particles = static_cast<int>(*n);
-  }
+  if (flags.student_t_dof) options.particles.noise.student_t_dof = *flags.student_t_dof;
+  if (flags.landmark_particles) options.particles.landmark_particles = *flags.landmark_particles;
 
   core::ExperimentResult result;
   RemoteFacts facts;
-  const bool remote = flags.count("--server") > 0;
+  const bool remote = !flags.server.empty();
   core::Status status;
   if (remote) {
     RemoteOptions remote_options;
-    remote_options.server = flags["--server"];
-    remote_options.session_id = flags.count("--session-id") ? flags["--session-id"] : "";
-    remote_options.realtime = flags.count("--realtime") > 0;
-    remote_options.keep_session = flags.count("--keep-session") > 0;
-    if (flags.count("--external-robot")) {
-      const double timeout = number("--robot-timeout").value_or(60.0);
+    remote_options.server = flags.server;
+    remote_options.session_id = flags.session_id;
+    remote_options.realtime = flags.realtime;
+    remote_options.keep_session = flags.keep_session;
+    if (flags.external_robot) {
+      const double timeout = flags.robot_timeout_s;
       status = RunExternalRobotExperiment(
           remote_options, *scenario, simulator, options, seed, timeout,
           [&](const std::string& id) {
@@ -174,14 +151,14 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
                            simulator.right_wheel_scale_error};
   auto rows = BuildReport(run, result);
   rows.insert(rows.begin() + 2, {"mode",
-                                 !remote                           ? "in-process"
-                                 : flags.count("--external-robot") ? "external-robot"
-                                                                   : "remote",
+                                 !remote                ? "in-process"
+                                 : flags.external_robot ? "external-robot"
+                                                        : "remote",
                                  false});
   if (remote) {
-    rows.push_back({"server", flags["--server"], false});
+    rows.push_back({"server", flags.server, false});
     rows.push_back({"session_id", facts.session_id, false});
-    if (!flags.count("--external-robot")) {  // Else the robot's own client streamed it.
+    if (!flags.external_robot) {  // Else the robot's own client streamed it.
       rows.push_back({"bytes_sent", std::to_string(facts.bytes_sent)});
       rows.push_back({"reconnects", std::to_string(facts.reconnects)});
       rows.push_back({"rejected_messages", std::to_string(facts.rejected)});
@@ -189,20 +166,20 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     rows.push_back({"watcher_updates", std::to_string(facts.watcher_updates)});
     rows.push_back({"watcher_conflated_updates", std::to_string(facts.conflated_updates)});
   }
-  out << "RSP evaluation (" << (remote ? "remote, " + flags["--server"] : "in process") << ")\n";
+  out << "RSP evaluation (" << (remote ? "remote, " + flags.server : "in process") << ")\n";
   PrintReport(rows, out);
-  // Each optional output file: flag, writer.
-  const std::pair<const char*, std::function<void(std::ostream&)>> outputs[] = {
-      {"--json", [&](std::ostream& file) { WriteJson(rows, file); }},
-      {"--trajectory-csv", [&](std::ostream& file) { WriteTrajectoryCsv(result, file); }},
-      {"--map-csv", [&](std::ostream& file) { WriteMapCsv(result, file); }},
+  // Each optional output file: its path, its writer.
+  const std::pair<const std::string*, std::function<void(std::ostream&)>> outputs[] = {
+      {&flags.json, [&](std::ostream& file) { WriteJson(rows, file); }},
+      {&flags.trajectory_csv, [&](std::ostream& file) { WriteTrajectoryCsv(result, file); }},
+      {&flags.map_csv, [&](std::ostream& file) { WriteMapCsv(result, file); }},
   };
-  for (const auto& [flag, write] : outputs) {
-    if (!flags.count(flag)) continue;
-    std::ofstream file(flags[flag]);
+  for (const auto& [path, write] : outputs) {
+    if (path->empty()) continue;
+    std::ofstream file(*path);
     write(file);
     if (!file) {
-      err << "rsp-eval: cannot write " << flags[flag] << "\n";
+      err << "rsp-eval: cannot write " << *path << "\n";
       return 1;
     }
   }
