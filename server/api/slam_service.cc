@@ -101,9 +101,9 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   }
 
   void OnReadDone(bool ok) override {
-    if (!ok) {
+    if (!ok) {  // The client has sent everything.
       std::unique_lock<std::mutex> lock(mutex_);
-      reads_done_ = true;
+      EndReads();
       Advance(std::move(lock));
       return;
     }
@@ -116,11 +116,11 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
 
   void OnWriteDone(bool ok) override {
     std::unique_lock<std::mutex> lock(mutex_);
-    writing_ = false;
+    write_ = AckWrite::kIdle;
     if (!ok) {
       finish_status_ =
           grpc::Status(grpc::StatusCode::UNAVAILABLE, "the client stopped reading acks");
-      reads_done_ = true;
+      EndReads();
     }
     Advance(std::move(lock));
   }
@@ -128,8 +128,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   void OnCancel() override {
     std::unique_lock<std::mutex> lock(mutex_);
     finish_status_ = grpc::Status::CANCELLED;
-    reads_done_ = true;
-    cancelled_ = true;
+    if (phase_ != Phase::kFinished) phase_ = Phase::kCancelled;
     Advance(std::move(lock));
   }
 
@@ -156,8 +155,8 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   // The coalescing interval has passed.
   void OnAckTimer() {
     std::unique_lock<std::mutex> lock(mutex_);
-    alarm_set_ = false;
-    ack_due_ = true;  // Write now: never re-arm (and so destroy) this alarm from its callback.
+    timer_ = AckTimer::kFired;  // Write now: never re-arm (and so destroy) this alarm from its
+                                // callback.
     Advance(std::move(lock));
   }
 
@@ -202,6 +201,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
       return;
     }
     stream_id_ = read_.open().stream_id();
+    phase_ = Phase::kStreaming;
     applied_ = session_->LastSequence(stream_id_);  // Where the client resumes.
     ack_dirty_ = true;
     Advance(std::move(lock));
@@ -250,19 +250,26 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
 
   void Fail(std::unique_lock<std::mutex> lock, grpc::Status status) {
     finish_status_ = std::move(status);
-    reads_done_ = true;
+    EndReads();
     outstanding_ = 0;  // Outcomes still due are dropped: the stream is over.
     Advance(std::move(lock));
   }
 
+  // No more reads count (the client closed, the stream failed): once every outcome is
+  // acknowledged the stream finishes.
+  void EndReads() {
+    if (phase_ == Phase::kOpening || phase_ == Phase::kStreaming) phase_ = Phase::kDraining;
+  }
+
   // Writes the latest ack when none is in flight, or finishes once nothing is left to say.
   void Advance(std::unique_lock<std::mutex> lock) {
-    if (finished_ || writing_) return;
-    if (ack_dirty_ && !cancelled_) {
+    if (phase_ == Phase::kFinished || write_ == AckWrite::kInFlight) return;
+    const bool reads_done = phase_ == Phase::kDraining || phase_ == Phase::kCancelled;
+    if (ack_dirty_ && phase_ != Phase::kCancelled) {
       const auto now = std::chrono::steady_clock::now();
-      if (!reads_done_ && !ack_due_ && now < last_ack_ + kAckInterval) {
-        if (!alarm_set_) {
-          alarm_set_ = true;
+      if (!reads_done && timer_ != AckTimer::kFired && now < last_ack_ + kAckInterval) {
+        if (timer_ == AckTimer::kIdle) {
+          timer_ = AckTimer::kArmed;
           // The previous alarm has fired; destroying the reactor cancels a pending one, whose
           // callback then finds the link detached.
           alarm_ = std::make_unique<grpc::Alarm>();
@@ -274,18 +281,20 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
         return;
       }
       last_ack_ = now;
-      ack_due_ = false;
+      // A fired timer is used up; an armed one stays armed (it must fire before a new one is
+      // made: destroying it pending would cancel it under our lock).
+      if (timer_ == AckTimer::kFired) timer_ = AckTimer::kIdle;
       ack_.set_applied_sequence(applied_);
       write_buffer_.Swap(&ack_);
       ack_.Clear();
       ack_dirty_ = false;
-      writing_ = true;
+      write_ = AckWrite::kInFlight;
       lock.unlock();
       StartWrite(&write_buffer_);
       return;
     }
-    if (reads_done_ && (outstanding_ <= 0 || !finish_status_.ok() || cancelled_)) {
-      finished_ = true;
+    if (reads_done && (outstanding_ <= 0 || !finish_status_.ok() || phase_ == Phase::kCancelled)) {
+      phase_ = Phase::kFinished;
       const grpc::Status status = finish_status_;
       lock.unlock();
       Finish(status);
@@ -301,22 +310,26 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   std::string stream_id_;
   pb::SensorMessage read_;  // Touched only between StartRead and its OnReadDone.
 
-  std::mutex mutex_;
+  // The stream's life: waiting for `open`, streaming, draining (no more reads count: outcomes
+  // still due are acknowledged, then it finishes), cancelled (finishes at once), finished.
+  enum class Phase { kOpening, kStreaming, kDraining, kCancelled, kFinished };
+  // The ack coalescing timer: idle, armed for the end of the interval, fired (write now).
+  enum class AckTimer { kIdle, kArmed, kFired };
+  enum class AckWrite { kIdle, kInFlight };
+
+  std::mutex mutex_;  // Guards everything below.
+  Phase phase_ = Phase::kOpening;
+  AckTimer timer_ = AckTimer::kIdle;
+  AckWrite write_ = AckWrite::kIdle;
   server::SensorInput pending_;
-  bool held_ = false;
+  bool held_ = false;        // pending_ waits for queue space (backpressure): no read until then.
   int64_t outstanding_ = 0;  // Queued inputs whose outcome is still due.
   uint64_t applied_ = 0;
   pb::StreamAck ack_;
   bool ack_dirty_ = false;
   std::chrono::steady_clock::time_point last_ack_;
   std::unique_ptr<grpc::Alarm> alarm_;
-  bool alarm_set_ = false;
-  bool ack_due_ = false;
   pb::StreamAck write_buffer_;
-  bool writing_ = false;
-  bool reads_done_ = false;
-  bool cancelled_ = false;
-  bool finished_ = false;
   grpc::Status finish_status_;
 };
 
