@@ -385,6 +385,8 @@ const std::vector<Binding<R>>& ReflectorBindings() {
       Scalar<R>(
           "reflector_radius_m", [](auto& o) -> auto& { return o.reflector_radius_m; }),
       Scalar<R>(
+          "reject_cut", [](auto& o) -> auto& { return o.reject_cut; }),
+      Scalar<R>(
           "range_sigma_floor_m", [](auto& o) -> auto& { return o.range_sigma_floor_m; }),
       Scalar<R>(
           "bearing_sigma_floor_rad", [](auto& o) -> auto& { return o.bearing_sigma_floor_rad; }),

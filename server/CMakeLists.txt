@@ -2,6 +2,7 @@
 add_library(rsp_session
   session/session.cc
   session/session_registry.cc
+  session/stream_progress.cc
   session/update_queue.cc
 )
 target_link_libraries(rsp_session PUBLIC rsp_core Threads::Threads)
@@ -9,6 +10,7 @@ rsp_set_warnings(rsp_session)
 
 add_executable(rsp_session_tests
   session/session_test.cc
+  session/stream_progress_test.cc
   session/update_queue_test.cc
 )
 target_link_libraries(rsp_session_tests PRIVATE rsp_session GTest::gtest_main)

@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdio>
 #include <fstream>
+#include <limits>
 
 #include "clients/lib/link_emulator.h"
 #include "clients/lib/rsp_client.h"
@@ -38,9 +39,10 @@ Truth SimulatedTruth(const core::sim::Scenario& scenario, uint64_t seed) {
   return truth;
 }
 
-// Writes the simulated robot's run as a Player writelog 0.3.0 file, laser geometry first.
-void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed,
-                       const std::string& path) {
+// Writes the simulated robot's run as a Player writelog 0.3.0 file, laser geometry first. With
+// `bright`, every return inside the laser's range reads intensity 1 (a retro-reflective world).
+void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed, const std::string& path,
+                       bool bright = false) {
   auto source = player::MakeSimulatorSource(scenario, {}, seed);
   std::ofstream out(path);
   player::PlayerLogWriter writer(&out, "3.1.1-rsp-sim");
@@ -65,6 +67,12 @@ void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed,
     } else {
       player::LaserScanData scan;
       ASSERT_TRUE(player::DecodeLaserScan(message.payload, &scan).ok());
+      if (bright) {
+        scan.intensity.clear();
+        for (const float range : scan.ranges) {
+          scan.intensity.push_back(range < scenario.laser.max_range_m ? 1 : 0);
+        }
+      }
       entry.payload = scan;
     }
     writer.Write(entry);
@@ -293,6 +301,57 @@ TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRa
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find(".missing"), std::string::npos) << status.message();
   std::remove(path.c_str());
+}
+
+// Player's laser intensities, through a writelog, the bridge and the server, to a session that
+// finds reflectors: every post of a retro-reflective world is mapped once, near where the
+// cylinder session maps it; the same log with dim returns maps none.
+TEST_F(BridgeE2eTest, LaserIntensitiesReachASessionThatMapsReflectors) {
+  StartRobot(0.0);
+  player::BridgeReport cylinders, bright, dim;
+  ASSERT_TRUE(player::RunBridge(Options("cylinders", false), &cylinders).ok());
+  const std::string bright_path = ::testing::TempDir() + "/rsp_bridge_bright.log";
+  const std::string dim_path = ::testing::TempDir() + "/rsp_bridge_dim.log";
+  WriteSimulatedLog(scenario_, 3, bright_path, /*bright=*/true);
+  WriteSimulatedLog(scenario_, 3, dim_path);
+  player::BridgeOptions options = Options("bright", false);
+  options.config.clear_extractors();
+  auto* reflectors = options.config.add_extractors()->mutable_reflectors();
+  reflectors->set_max_width_m(0.15);         // The posts are 0.1 m across.
+  reflectors->set_reflector_radius_m(0.05);  // Their centre is a radius behind the surface.
+  reflectors->set_min_points(3);
+  options.log_path = bright_path;
+  options.log_speed = 0.0;
+  core::Status status = player::RunBridge(options, &bright);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(bright.rejected, 0u);
+  options.session_id = "dim";
+  options.log_path = dim_path;
+  ASSERT_TRUE(player::RunBridge(options, &dim).ok());
+  EXPECT_EQ(dim.rejected, 0u);
+  EXPECT_EQ(dim.estimate.confirmed_landmarks, 0);
+
+  pb::MapResponse cylinder_map, bright_map;
+  ASSERT_TRUE(GetMap("cylinders", &cylinder_map).ok());
+  ASSERT_TRUE(GetMap("bright", &bright_map).ok());
+  std::vector<Eigen::Vector2d> posts, beacons;
+  for (const auto& l : cylinder_map.landmarks()) {
+    if (l.status() == pb::LANDMARK_CONFIRMED) posts.emplace_back(l.x(), l.y());
+  }
+  for (const auto& l : bright_map.landmarks()) {
+    if (l.status() == pb::LANDMARK_CONFIRMED) beacons.emplace_back(l.x(), l.y());
+  }
+  ASSERT_EQ(posts.size(), 10u);
+  ASSERT_EQ(beacons.size(), posts.size());
+  for (const auto& post : posts) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const auto& beacon : beacons) nearest = std::min(nearest, (beacon - post).norm());
+    // Two independent runs, and the beacon model (mean range plus a radius) is not a circle
+    // fit: measured 0.01-0.05 m apart.
+    EXPECT_LT(nearest, 0.06);
+  }
+  std::remove(bright_path.c_str());
+  std::remove(dim_path.c_str());
 }
 
 TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost) {

@@ -54,6 +54,16 @@ Status ReflectorExtractor::Extract(const LaserScan& scan, ObservationSet* observ
     i = last + 1;
     const int count = last - first + 1;
     if (count < options_.min_points) continue;
+    if (options_.reject_cut) {
+      auto cuts = [&](int neighbour, int edge) {
+        if (neighbour < 0 || neighbour >= n) return true;
+        const double range = scan.ranges[neighbour];
+        if (range < laser_.min_range_m) return false;
+        if (range < laser_.max_range_m) return range < scan.ranges[edge];      // A nearer return.
+        return std::abs(range - scan.ranges[edge]) < options_.cluster_jump_m;  // Range limit.
+      };
+      if (cuts(first - 1, first) || cuts(last + 1, last)) continue;
+    }
     const double width = (point(last) - point(first)).norm();
     if (width > options_.max_width_m) continue;
     double range_sum = 0.0;

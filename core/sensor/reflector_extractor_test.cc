@@ -64,6 +64,23 @@ TEST_F(ReflectorExtractorTest, DimReturnsWideClustersAndRangeStepsAreNotOneBeaco
   EXPECT_NEAR(set.observations[0].bearing, Bearing(299), 1e-12);
 }
 
+TEST_F(ReflectorExtractorTest, ClustersThatMayBeCutShortAreDropped) {
+  AddBeacon(1, 3, 2.0);    // At the scan's edge.
+  AddBeacon(100, 3, 2.0);  // Beside a nearer return.
+  scan_.ranges[98] = 1.0;
+  AddBeacon(300, 3, 9.95);  // Running on past the usable range (10 m).
+  scan_.ranges[302] = 10.05;
+  AddBeacon(400, 3, 2.0);  // Clear.
+  const ReflectorExtractor extractor(laser_, options_);
+  ObservationSet set;
+  ASSERT_TRUE(extractor.Extract(scan_, &set).ok());
+  ASSERT_EQ(set.observations.size(), 1u);
+  EXPECT_NEAR(set.observations[0].bearing, Bearing(400), 1e-12);
+  options_.reject_cut = false;
+  ASSERT_TRUE(ReflectorExtractor(laser_, options_).Extract(scan_, &set).ok());
+  EXPECT_EQ(set.observations.size(), 4u);
+}
+
 TEST_F(ReflectorExtractorTest, ScansWithoutIntensitiesOrWithBadOnesAreRejected) {
   const ReflectorExtractor extractor(laser_, options_);
   ObservationSet set;

@@ -11,6 +11,7 @@
 #include "proto/conversion.h"
 #include "proto/session_header.h"
 #include "server/api/session_conversion.h"
+#include "server/session/stream_progress.h"
 
 namespace rsp::server::api {
 
@@ -87,8 +88,9 @@ class ReactorLink {
 };
 
 // One sensor stream. Thread-safety: gRPC reactions and session callbacks (worker thread) meet
-// under mutex_, which guards the ack state and the stream's flags; StartRead/StartWrite/Finish
-// run after it is released.
+// under mutex_, which guards progress_ (the stream's ack state machine, server/session/
+// stream_progress.h, tested under ThreadSanitizer) and the held input; StartRead/StartWrite/
+// Finish run after it is released.
 class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck> {
  public:
   IngestReactor(server::SessionRegistry* registry, size_t max_message_bytes, std::string routed)
@@ -96,14 +98,15 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
         routed_(std::move(routed)),
         max_message_bytes_(max_message_bytes),
         link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
-        sink_(std::make_shared<Sink>(link_)) {
+        sink_(std::make_shared<Sink>(link_)),
+        progress_(kAckInterval) {
     StartRead(&read_);
   }
 
   void OnReadDone(bool ok) override {
     if (!ok) {  // The client has sent everything.
       std::unique_lock<std::mutex> lock(mutex_);
-      EndReads();
+      progress_.EndReads();
       Advance(std::move(lock));
       return;
     }
@@ -116,11 +119,11 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
 
   void OnWriteDone(bool ok) override {
     std::unique_lock<std::mutex> lock(mutex_);
-    write_ = AckWrite::kIdle;
+    progress_.WriteDone();
     if (!ok) {
       finish_status_ =
           grpc::Status(grpc::StatusCode::UNAVAILABLE, "the client stopped reading acks");
-      EndReads();
+      progress_.EndReads();
     }
     Advance(std::move(lock));
   }
@@ -128,7 +131,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   void OnCancel() override {
     std::unique_lock<std::mutex> lock(mutex_);
     finish_status_ = grpc::Status::CANCELLED;
-    if (phase_ != Phase::kFinished) phase_ = Phase::kCancelled;
+    progress_.Cancel();
     Advance(std::move(lock));
   }
 
@@ -140,23 +143,15 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   // Worker thread: one input's outcome.
   void OnOutcome(const server::InputOutcome& outcome) {
     std::unique_lock<std::mutex> lock(mutex_);
-    --outstanding_;
-    applied_ = std::max(applied_, outcome.sequence);
-    if (!outcome.status.ok()) {
-      auto* rejection = ack_.add_rejections();
-      rejection->set_sequence(outcome.sequence);
-      rejection->set_code(ToGrpcStatus(outcome.status).error_code());
-      rejection->set_message(outcome.status.message());
-    }
-    ack_dirty_ = true;
+    progress_.Outcome(outcome);
     Advance(std::move(lock));
   }
 
   // The coalescing interval has passed.
   void OnAckTimer() {
     std::unique_lock<std::mutex> lock(mutex_);
-    timer_ = AckTimer::kFired;  // Write now: never re-arm (and so destroy) this alarm from its
-                                // callback.
+    progress_
+        .TimerFired();  // Write now: never re-arm (and so destroy) this alarm from its callback.
     Advance(std::move(lock));
   }
 
@@ -201,9 +196,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
       return;
     }
     stream_id_ = read_.open().stream_id();
-    phase_ = Phase::kStreaming;
-    applied_ = session_->LastSequence(stream_id_);  // Where the client resumes.
-    ack_dirty_ = true;
+    progress_.Opened(session_->LastSequence(stream_id_));  // Where the client resumes.
     Advance(std::move(lock));
     StartRead(&read_);
   }
@@ -232,7 +225,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
     switch (session_->Enqueue(pending_, sink_)) {
       case server::EnqueueResult::kQueued:
         held_ = false;
-        ++outstanding_;
+        progress_.Queued();
         lock.unlock();
         StartRead(&read_);
         return;
@@ -250,54 +243,48 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
 
   void Fail(std::unique_lock<std::mutex> lock, grpc::Status status) {
     finish_status_ = std::move(status);
-    EndReads();
-    outstanding_ = 0;  // Outcomes still due are dropped: the stream is over.
+    progress_.EndReads();
+    progress_.DropOutstanding();  // Outcomes still due are dropped: the stream is over.
     Advance(std::move(lock));
   }
 
-  // No more reads count (the client closed, the stream failed): once every outcome is
-  // acknowledged the stream finishes.
-  void EndReads() {
-    if (phase_ == Phase::kOpening || phase_ == Phase::kStreaming) phase_ = Phase::kDraining;
-  }
-
-  // Writes the latest ack when none is in flight, or finishes once nothing is left to say.
+  // Does what the stream's state machine says next: write the latest ack, arm the coalescing
+  // timer, or finish once nothing is left to say.
   void Advance(std::unique_lock<std::mutex> lock) {
-    if (phase_ == Phase::kFinished || write_ == AckWrite::kInFlight) return;
-    const bool reads_done = phase_ == Phase::kDraining || phase_ == Phase::kCancelled;
-    if (ack_dirty_ && phase_ != Phase::kCancelled) {
-      const auto now = std::chrono::steady_clock::now();
-      if (!reads_done && timer_ != AckTimer::kFired && now < last_ack_ + kAckInterval) {
-        if (timer_ == AckTimer::kIdle) {
-          timer_ = AckTimer::kArmed;
-          // The previous alarm has fired; destroying the reactor cancels a pending one, whose
-          // callback then finds the link detached.
-          alarm_ = std::make_unique<grpc::Alarm>();
-          const auto deadline = std::chrono::system_clock::now() + (last_ack_ + kAckInterval - now);
-          alarm_->Set(deadline, [link = link_](bool) {
-            link->Call([](IngestReactor* reactor) { reactor->OnAckTimer(); });
-          });
-        }
+    server::StreamProgress::Step step =
+        progress_.Next(std::chrono::steady_clock::now(), !finish_status_.ok());
+    switch (step.kind) {
+      case server::StreamProgress::Step::Kind::kNone:
+        return;
+      case server::StreamProgress::Step::Kind::kArmTimer: {
+        // The previous alarm has fired; destroying the reactor cancels a pending one, whose
+        // callback then finds the link detached.
+        alarm_ = std::make_unique<grpc::Alarm>();
+        const auto deadline =
+            std::chrono::system_clock::now() + (step.timer_at - std::chrono::steady_clock::now());
+        alarm_->Set(deadline, [link = link_](bool) {
+          link->Call([](IngestReactor* reactor) { reactor->OnAckTimer(); });
+        });
         return;
       }
-      last_ack_ = now;
-      // A fired timer is used up; an armed one stays armed (it must fire before a new one is
-      // made: destroying it pending would cancel it under our lock).
-      if (timer_ == AckTimer::kFired) timer_ = AckTimer::kIdle;
-      ack_.set_applied_sequence(applied_);
-      write_buffer_.Swap(&ack_);
-      ack_.Clear();
-      ack_dirty_ = false;
-      write_ = AckWrite::kInFlight;
-      lock.unlock();
-      StartWrite(&write_buffer_);
-      return;
-    }
-    if (reads_done && (outstanding_ <= 0 || !finish_status_.ok() || phase_ == Phase::kCancelled)) {
-      phase_ = Phase::kFinished;
-      const grpc::Status status = finish_status_;
-      lock.unlock();
-      Finish(status);
+      case server::StreamProgress::Step::Kind::kWriteAck:
+        write_buffer_.Clear();
+        write_buffer_.set_applied_sequence(step.applied_sequence);
+        for (const auto& outcome : step.rejections) {
+          auto* rejection = write_buffer_.add_rejections();
+          rejection->set_sequence(outcome.sequence);
+          rejection->set_code(ToGrpcStatus(outcome.status).error_code());
+          rejection->set_message(outcome.status.message());
+        }
+        lock.unlock();
+        StartWrite(&write_buffer_);
+        return;
+      case server::StreamProgress::Step::Kind::kFinish: {
+        const grpc::Status status = finish_status_;
+        lock.unlock();
+        Finish(status);
+        return;
+      }
     }
   }
 
@@ -310,26 +297,12 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   std::string stream_id_;
   pb::SensorMessage read_;  // Touched only between StartRead and its OnReadDone.
 
-  // The stream's life: waiting for `open`, streaming, draining (no more reads count: outcomes
-  // still due are acknowledged, then it finishes), cancelled (finishes at once), finished.
-  enum class Phase { kOpening, kStreaming, kDraining, kCancelled, kFinished };
-  // The ack coalescing timer: idle, armed for the end of the interval, fired (write now).
-  enum class AckTimer { kIdle, kArmed, kFired };
-  enum class AckWrite { kIdle, kInFlight };
-
   std::mutex mutex_;  // Guards everything below.
-  Phase phase_ = Phase::kOpening;
-  AckTimer timer_ = AckTimer::kIdle;
-  AckWrite write_ = AckWrite::kIdle;
+  server::StreamProgress progress_;
   server::SensorInput pending_;
-  bool held_ = false;        // pending_ waits for queue space (backpressure): no read until then.
-  int64_t outstanding_ = 0;  // Queued inputs whose outcome is still due.
-  uint64_t applied_ = 0;
-  pb::StreamAck ack_;
-  bool ack_dirty_ = false;
-  std::chrono::steady_clock::time_point last_ack_;
+  bool held_ = false;  // pending_ waits for queue space (backpressure): no read until then.
   std::unique_ptr<grpc::Alarm> alarm_;
-  pb::StreamAck write_buffer_;
+  pb::StreamAck write_buffer_;  // The ack in flight.
   grpc::Status finish_status_;
 };
 
