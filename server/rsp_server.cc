@@ -39,6 +39,9 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &created->port_);
+  // gRPC sets SO_REUSEPORT by default: a second server on the same port would start and split
+  // the calls with the first. It must fail instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   // gRPC itself cuts calls at twice the limit; below that the service rejects an oversized
   // sensor message precisely (RESOURCE_EXHAUSTED with its size) and the stream goes on.
   builder.SetMaxReceiveMessageSize(2 * options.max_message_bytes);
@@ -59,6 +62,7 @@ void RspServer::Shutdown() {
   stopped_ = true;
   service_.StopAccepting();
   registry_.CloseAll();
+  if (!server_) return;  // It never listened (Start failed).
   server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));
   server_->Wait();
 }

@@ -379,6 +379,47 @@ TEST(ServerE2eTest, BadMessagesMidStreamAreRejectedPreciselyAndChangeNothing) {
   }
 }
 
+// Hardening: a server that cannot listen fails cleanly (it crashed in Shutdown), a second
+// server on a taken port fails instead of sharing it (SO_REUSEPORT), and an oversized session
+// id is refused without being echoed back.
+TEST(ServerE2eTest, ListenFailuresAreErrorsAndAPortIsNotShared) {
+  std::unique_ptr<server::RspServer> server;
+  server::ServerOptions options;
+  options.listen = "nonsense";
+  core::Status status = server::RspServer::Start(options, &server);
+  EXPECT_EQ(status.code(), core::StatusCode::kUnavailable);
+  EXPECT_NE(status.message().find("cannot listen on nonsense"), std::string::npos);
+  EXPECT_EQ(server, nullptr);
+
+  TestServer first;
+  options.listen = first.address();
+  status = server::RspServer::Start(options, &server);
+  EXPECT_EQ(status.code(), core::StatusCode::kUnavailable) << "a second server took the port";
+  ASSERT_TRUE(first.Create("still-mine").ok());
+  pb::Session session;
+  EXPECT_TRUE(clients::SlamClient(first.channel()).GetSession("still-mine", &session).ok());
+}
+
+TEST(ServerE2eTest, AHugeSessionIdIsRefusedWithoutBeingEchoed) {
+  TestServer server;
+  const std::string huge(100000, 'x');
+  // Through the stub, without the routing header (100 KB of metadata is refused by gRPC).
+  pb::GetMapRequest request;
+  request.set_session_id(huge);
+  pb::MapResponse map;
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  grpc::Status status = server.stub()->GetMap(&context, request, &map);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(status.error_message().find("100000 characters"), std::string::npos);
+  EXPECT_LT(status.error_message().size(), 200u);
+  status = server.Create(huge);  // Create sends no header: its id is in the request only.
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_LT(status.error_message().size(), 200u);
+  // The channel is still usable.
+  EXPECT_TRUE(server.Create("after-the-huge-one").ok());
+}
+
 TEST(ServerE2eTest, ClientErrorsGetPreciseStatuses) {
   server::ServerOptions options;
   options.max_sessions = 2;

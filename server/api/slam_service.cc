@@ -185,6 +185,10 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
       return;
     }
     const std::string& id = read_.open().session_id();
+    if (const core::Status valid = server::SessionRegistry::CheckId(id); !valid.ok()) {
+      Fail(std::move(lock), ToGrpcStatus(valid));
+      return;
+    }
     const grpc::Status route = CheckRoute(routed_, id);
     if (!route.ok()) {
       Fail(std::move(lock), route);
@@ -391,6 +395,9 @@ class FailedWatch : public grpc::ServerWriteReactor<pb::Update> {
 grpc::Status SlamServiceImpl::FindSession(const grpc::CallbackServerContext& context,
                                           const std::string& id,
                                           std::shared_ptr<server::Session>* session) const {
+  if (const core::Status valid = server::SessionRegistry::CheckId(id); !valid.ok()) {
+    return ToGrpcStatus(valid);
+  }
   const grpc::Status route = CheckRoute(RoutedSession(context), id);
   if (!route.ok()) return route;
   *session = registry_->Find(id);

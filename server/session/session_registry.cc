@@ -10,13 +10,19 @@ bool SessionRegistry::IsValidId(const std::string& id) {
   });
 }
 
+core::Status SessionRegistry::CheckId(const std::string& id) {
+  if (IsValidId(id)) return core::Status::Ok();
+  // Echo only a short id: a reply must not carry a client's megabytes back.
+  const std::string got =
+      id.size() <= 64 ? "'" + id + "'" : std::to_string(id.size()) + " characters";
+  return core::Status::InvalidArgument(
+      "session_id must be 1 to 64 characters of [A-Za-z0-9._-], got " + got);
+}
+
 core::Status SessionRegistry::Create(const std::string& id, const core::PipelineOptions& options,
                                      const core::PoseEstimate& initial,
                                      std::shared_ptr<Session>* session) {
-  if (!id.empty() && !IsValidId(id)) {
-    return core::Status::InvalidArgument(
-        "session_id must be 1 to 64 characters of [A-Za-z0-9._-], got '" + id + "'");
-  }
+  if (!id.empty()) RSP_RETURN_IF_ERROR(CheckId(id));
   std::string chosen = id;
   {
     std::lock_guard<std::mutex> lock(mutex_);

@@ -36,6 +36,8 @@ class SessionRegistry {
   void CloseAll();
 
   static bool IsValidId(const std::string& id);
+  // INVALID_ARGUMENT unless IsValidId; echoes the id only when it is short.
+  static core::Status CheckId(const std::string& id);
 
  private:
   const RegistryLimits limits_;
