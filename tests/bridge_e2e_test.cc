@@ -453,8 +453,9 @@ TEST(PlayerClientTest, ReportsAnAbsentServerAndAnUnknownDevice) {
           .ok());
   ASSERT_TRUE(client.Connect("127.0.0.1", robot->port(), std::chrono::milliseconds(2000)).ok());
   std::string driver;
-  EXPECT_EQ(client.Subscribe(player::kInterfaceLaser, 3, &driver).code(),
-            core::StatusCode::kFailedPrecondition);  // Player answers RESP_NACK.
+  const core::Status missing = client.Subscribe(player::kInterfaceLaser, 3, &driver);
+  EXPECT_EQ(missing.code(), core::StatusCode::kNotFound);  // Player answers RESP_NACK.
+  EXPECT_NE(missing.message().find("no laser:3 device"), std::string::npos) << missing.message();
   ASSERT_TRUE(client.Subscribe(player::kInterfaceLaser, 0, &driver).ok());
   EXPECT_EQ(driver, "rspsim");
   player::Geometry geometry;

@@ -107,19 +107,44 @@ core::Status PlayerClient::SetDataMode(uint8_t mode) {
   return Request(kInterfacePlayer, 0, kPlayerRequestDataMode, {0, 0, 0, mode}, &reply);
 }
 
+// "ranger:0": how Player's own tools name a device.
+std::string DeviceName(uint16_t interface, uint16_t index) {
+  std::string name;
+  switch (interface) {
+    case kInterfacePosition2d:
+      name = "position2d";
+      break;
+    case kInterfaceLaser:
+      name = "laser";
+      break;
+    case kInterfaceRanger:
+      name = "ranger";
+      break;
+    default:
+      name = "interface " + std::to_string(interface);
+  }
+  return name + ":" + std::to_string(index);
+}
+
 core::Status PlayerClient::Subscribe(uint16_t interface, uint16_t index, std::string* driver) {
   DeviceRequest request;
   request.address.interface = interface;
   request.address.index = index;
   request.access = kAccessOpen;
   PlayerMessage reply;
-  RSP_RETURN_IF_ERROR(
-      Request(kInterfacePlayer, 0, kPlayerRequestDevice, EncodeDeviceRequest(request), &reply));
+  const core::Status asked =
+      Request(kInterfacePlayer, 0, kPlayerRequestDevice, EncodeDeviceRequest(request), &reply);
+  // Real Player refuses (NACKs) a subscription to a device it does not have.
+  if (asked.code() == core::StatusCode::kFailedPrecondition) {
+    return core::Status::NotFound("Player server has no " + DeviceName(interface, index) +
+                                  " device (it refused the subscription)");
+  }
+  RSP_RETURN_IF_ERROR(asked);
   DeviceRequest granted;
   RSP_RETURN_IF_ERROR(DecodeDeviceRequest(reply.payload, &granted));
   if (granted.access != kAccessOpen) {
-    return core::Status::NotFound("Player server has no device " + std::to_string(interface) + ":" +
-                                  std::to_string(index));
+    return core::Status::NotFound("Player server has no " + DeviceName(interface, index) +
+                                  " device");
   }
   *driver = granted.driver_name;
   return core::Status::Ok();

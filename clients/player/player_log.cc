@@ -51,11 +51,16 @@ std::optional<LogEntry> PlayerLogReader::Next() {
     };
     if (line.empty()) continue;
     if (line[0] == '#') {
+      // Player's own writelog ends its header lines with a space: values are trimmed.
       const std::string player = "## Player version ", file = "## File version ";
-      if (line.rfind(player, 0) == 0) player_version_ = line.substr(player.size());
-      if (line.rfind(file, 0) == 0 && line.substr(file.size()) != "0.3.0") {
-        return bad("file version " + line.substr(file.size()) +
-                   " is not supported (Player 2.x/3.x logs are 0.3.0)");
+      const auto value = [&](const std::string& key) {
+        const std::string rest = line.substr(key.size());
+        return rest.substr(0, rest.find_last_not_of(" \t\r") + 1);
+      };
+      if (line.rfind(player, 0) == 0) player_version_ = value(player);
+      if (line.rfind(file, 0) == 0 && value(file) != "0.3.0") {
+        return bad("file version '" + value(file) +
+                   "' is not supported (Player 2.x/3.x logs are 0.3.0)");
       }
       continue;
     }

@@ -102,6 +102,18 @@ TEST(PlayerLogTest, MalformedLinesAndOldVersionsAreReportedWithTheirLine) {
   EXPECT_NE(old_reader.status().message().find("0.1.0"), std::string::npos);
 }
 
+// Player's writelog driver ends its header lines with a space (PROTOCOL.md).
+TEST(PlayerLogTest, HeaderLinesWithTrailingSpaceAsPlayerWritesThem) {
+  std::istringstream in(
+      "## Player version 3.0.2 \n## File version 0.3.0 \r\n"
+      "1700000000.000 16777343 6665 position2d 00 001 001 -03.000 +00.200 +0.000 +00.500 "
+      "+00.000 +00.100 0\n");
+  PlayerLogReader reader(&in);
+  const auto entry = reader.Next();
+  ASSERT_TRUE(entry.has_value()) << reader.status().message();
+  EXPECT_EQ(reader.player_version(), "3.0.2");
+}
+
 TEST(PlayerLogTest, SkipsInterfacesItDoesNotUse) {
   std::istringstream in(
       "## File version 0.3.0\n"
