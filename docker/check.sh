@@ -8,11 +8,24 @@
 #      entrypoint and user, its HEALTHCHECK command exactly as the image declares it, one short
 #      session through it (rsp-eval), and the same session again through the gateway image.
 # Needs root (debootstrap, chroot, namespaces) and about 15 minutes on 2 cores; the work goes to
-# build-docker/ (or $RSP_DOCKER_DIR). Set RSP_DEBIAN_MIRROR to use another Debian mirror.
+# build-docker/ (or $RSP_DOCKER_DIR). The Debian mirror is the one apt uses on this machine
+# (its deb822 .sources or one-line sources); RSP_DEBIAN_MIRROR overrides it.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 work=${RSP_DOCKER_DIR:-$root/build-docker}
-mirror=${RSP_DEBIAN_MIRROR:-http://deb.debian.org/debian}
+# The first Debian archive (not its security suite) in apt's sources.
+apt_mirror() {
+  {
+    grep -hsE '^URIs:' /etc/apt/sources.list.d/*.sources || true
+    grep -hsE '^deb ' /etc/apt/sources.list /etc/apt/sources.list.d/*.list || true
+  } | sed -E 's/^URIs: *//; s/^deb +(\[[^]]*\] +)?//' | awk '$1 !~ /-security/ {print $1}' |
+    awk 'NR == 1'
+}
+mirror=${RSP_DEBIAN_MIRROR:-$(apt_mirror)}
+if [ -z "$mirror" ]; then
+  echo "check.sh: no Debian archive in apt's sources; set RSP_DEBIAN_MIRROR" >&2
+  exit 1
+fi
 mkdir -p "$work"
 start=$(date +%s)
 step() { echo "== [$(($(date +%s) - start)) s] $*"; }
