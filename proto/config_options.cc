@@ -309,6 +309,8 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "max_extrapolation_s", [](auto& o) -> auto& { return o.max_extrapolation_s; }),
       Scalar<P>(
+          "max_time_jump_s", [](auto& o) -> auto& { return o.max_time_jump_s; }),
+      Scalar<P>(
           "particles.pose_particles", [](auto& o) -> auto& { return o.particles.pose_particles; }),
       Scalar<P>(
           "particles.landmark_particles",

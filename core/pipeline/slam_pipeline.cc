@@ -62,6 +62,7 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(observation_noise.Validate());
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
+  RSP_RETURN_IF_ERROR(CheckPositive(max_time_jump_s, "max_time_jump_s"));
   if (max_pending_observation_sets < 0) {
     return Status::InvalidArgument("max_pending_observation_sets must be >= 0");
   }
@@ -113,7 +114,22 @@ Status SlamPipeline::Reject(Status status) {
   return status;
 }
 
+Status SlamPipeline::CheckTimeJump(double time) const {
+  std::optional<double> newest = motion_time_;
+  if (last_observation_time_ && (!newest || *last_observation_time_ > *newest)) {
+    newest = last_observation_time_;
+  }
+  if (!newest || !std::isfinite(time) || time - *newest <= options_.max_time_jump_s) {
+    return Status::Ok();
+  }
+  return Status::InvalidArgument(
+      "time " + std::to_string(time) + " jumps " + std::to_string(time - *newest) +
+      " s past the newest input, more than max_time_jump_s (" +
+      std::to_string(options_.max_time_jump_s) + "): rejected, the session goes on");
+}
+
 Status SlamPipeline::AddOdometry(const OdometryPose& odometry) {
+  if (Status status = CheckTimeJump(odometry.time); !status.ok()) return Reject(status);
   std::optional<Increment> increment;
   if (Status status = odometry_.Add(odometry, &increment); !status.ok()) return Reject(status);
   ++counts_.odometry;
@@ -134,6 +150,7 @@ Status SlamPipeline::AddControl(const ControlInput& control) {
   if (!std::isfinite(control.time) || !control.u.allFinite()) {
     return Reject(Status::InvalidArgument("control time or value is not finite"));
   }
+  if (Status status = CheckTimeJump(control.time); !status.ok()) return Reject(status);
   if (last_control_ && control.time <= last_control_->time) {
     return Reject(Status::FailedPrecondition("control time " + std::to_string(control.time) +
                                              " does not advance past " +
@@ -185,6 +202,7 @@ void SlamPipeline::ApplyMotion(double t_end, const Increment& whole,
 
 Status SlamPipeline::AddScan(const LaserScan& scan) {
   if (!std::isfinite(scan.time)) return Reject(Status::InvalidArgument("scan time is not finite"));
+  if (Status status = CheckTimeJump(scan.time); !status.ok()) return Reject(status);
   ObservationSet observations;
   {
     ScopedStageTimer timer(&times_.extraction);
@@ -205,6 +223,7 @@ Status SlamPipeline::Admit(const ObservationSet& input, bool from_outside) {
   if (!std::isfinite(input.time)) {
     return Reject(Status::InvalidArgument("observation time is not finite"));
   }
+  if (Status status = CheckTimeJump(input.time); !status.ok()) return Reject(status);
   for (size_t i = 0; i < input.observations.size(); ++i) {
     const RangeBearing& z = input.observations[i];
     const bool finite = std::isfinite(z.range) && std::isfinite(z.bearing) &&

@@ -61,6 +61,9 @@ struct PipelineOptions {
   double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.
   ScanTiming scan_timing = ScanTiming::kExtrapolate;
   double max_extrapolation_s = 0.05;  // Farther past the last odometry, a scan waits for it.
+  // An input this much newer than the newest one so far is rejected alone (a clock glitch must
+  // not make every later input "going backwards"); robot time, seconds.
+  double max_time_jump_s = 30.0;
   int max_pending_observation_sets =
       10;  // Waiting for odometry to cover them; beyond: applied now.
 
@@ -165,6 +168,7 @@ class SlamPipeline {
   void Predict(const Increment& increment, double dt);
   void Correct(const ObservationSet& observations);
   Status Reject(Status status);
+  Status CheckTimeJump(double time) const;  // INVALID_ARGUMENT past max_time_jump_s.
 
   PipelineOptions options_;
   PipelineStages stages_;

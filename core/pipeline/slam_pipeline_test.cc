@@ -104,6 +104,28 @@ TEST(SlamPipelineTest, ScanFarPastTheLastOdometryWaitsEvenWhenExtrapolating) {
   EXPECT_NEAR(pipeline->Estimate().landmarks[0].position.x(), 3.0, 1e-9);
 }
 
+// One glitched clock must not brick a session: the jump is rejected alone and the next valid
+// input goes on (it used to be taken, and everything after it was "going backwards").
+TEST(SlamPipelineTest, ATimeJumpBeyondTheBoundIsRejectedAloneAndTheSessionGoesOn) {
+  PipelineOptions options;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddOdometry({0.01, {0.001, 0, 0}}).ok());
+  const Status jump = pipeline->AddOdometry({1e300, {0.002, 0, 0}});
+  EXPECT_EQ(jump.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(jump.message().find("max_time_jump_s"), std::string::npos) << jump.message();
+  LaserScan ahead;
+  ahead.time = 1e6;
+  EXPECT_NE(pipeline->AddScan(ahead).message().find("max_time_jump_s"), std::string::npos);
+  EXPECT_EQ(pipeline->AddObservations({1e6, {Observation(1.0, 0.0)}}).code(),
+            StatusCode::kInvalidArgument);
+  ASSERT_TRUE(pipeline->AddOdometry({0.02, {0.002, 0, 0}}).ok());
+  EXPECT_NEAR(pipeline->pose().pose.x, 0.002, 1e-12);
+  EXPECT_EQ(pipeline->counts().rejected_inputs, 3);
+  // A gap inside the bound is data, not a glitch.
+  ASSERT_TRUE(pipeline->AddOdometry({0.02 + options.max_time_jump_s, {0.003, 0, 0}}).ok());
+}
+
 TEST(SlamPipelineTest, ControlsAreHeldUntilTheNextOne) {
   PipelineOptions options;
   options.motion.type = MotionModelType::kVelocity;
