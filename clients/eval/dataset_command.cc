@@ -1,7 +1,5 @@
 #include "clients/eval/dataset_command.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -19,7 +17,6 @@
 #include "clients/lib/link_emulator.h"
 #include "core/common/angle.h"
 #include "core/motion/motion_model.h"
-#include "core/sensor/cylinder_extractor.h"
 #include "proto/command_line.h"
 #include "proto/config_file.h"
 #include "proto/config_options.h"

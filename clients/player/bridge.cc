@@ -1,5 +1,6 @@
 #include "clients/player/bridge.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -66,10 +67,10 @@ class SessionSink {
     RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report_->session_id, &session), "GetSession"));
     core::PipelineOptions pipeline;
     RSP_RETURN_IF_ERROR(proto::FromProto(session.config(), &pipeline));
-    for (const auto& extractor : pipeline.extractors) {
-      send_intensities_ =
-          send_intensities_ || std::holds_alternative<core::ReflectorExtractorOptions>(extractor);
-    }
+    send_intensities_ = std::any_of(
+        pipeline.extractors.begin(), pipeline.extractors.end(), [](const auto& extractor) {
+          return std::holds_alternative<core::ReflectorExtractorOptions>(extractor);
+        });
     if (options_.extract_on_robot) {
       extractor_ = core::MakeFeatureExtractor(pipeline.laser, pipeline.extractors);
     }

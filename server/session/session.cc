@@ -197,7 +197,7 @@ void Session::ApplyToPublishedMap(const SessionUpdate& update) {
   }
 }
 
-std::optional<uint64_t> Session::ReviseTrajectory(const core::TrajectoryRevision& revision) {
+uint64_t Session::ReviseTrajectory(const core::TrajectoryRevision& revision) {
   // Times never decrease along the trajectory: the first revised pose by binary search.
   const auto first =
       std::lower_bound(trajectory_.begin(), trajectory_.end(), revision.from_time,

@@ -145,7 +145,7 @@ class Session {
   void CollectLandmarkChanges(SessionUpdate* update);
   // Applies a revision of past poses to the trajectory; returns the first revised index.
   // Requires state_mutex_.
-  std::optional<uint64_t> ReviseTrajectory(const core::TrajectoryRevision& revision);
+  uint64_t ReviseTrajectory(const core::TrajectoryRevision& revision);
   void ApplyToPublishedMap(const SessionUpdate& update);  // Requires state_mutex_.
   // The published map, confirmed landmarks then tentative (requires state_mutex_).
   std::vector<core::LandmarkEstimate> PublishedLandmarks() const;
