@@ -50,6 +50,8 @@ grpc::Status ToGrpcStatus(const core::Status& status) {
       return {grpc::StatusCode::RESOURCE_EXHAUSTED, status.message()};
     case core::StatusCode::kUnavailable:
       return {grpc::StatusCode::UNAVAILABLE, status.message()};
+    case core::StatusCode::kDataLoss:
+      return {grpc::StatusCode::DATA_LOSS, status.message()};
   }
   return {grpc::StatusCode::INTERNAL, status.message()};
 }

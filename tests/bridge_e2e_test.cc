@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cstdio>
 #include <fstream>
+#include <future>
 #include <limits>
 
 #include "clients/lib/link_emulator.h"
@@ -27,8 +28,9 @@ struct Truth {
   uint64_t odometry = 0, scans = 0;
 };
 
-Truth SimulatedTruth(const core::sim::Scenario& scenario, uint64_t seed) {
-  core::sim::Simulator simulator(scenario, {}, seed);
+Truth SimulatedTruth(const core::sim::Scenario& scenario, uint64_t seed,
+                     const core::sim::SimulatorOptions& options = {}) {
+  core::sim::Simulator simulator(scenario, options, seed);
   core::sim::SimulationStep step;
   Truth truth;
   while (simulator.Next(&step)) {
@@ -425,6 +427,77 @@ TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
   EXPECT_LT(std::hypot(map.pose().pose().x() - truth.final_pose.x,
                        map.pose().pose().y() - truth.final_pose.y),
             0.05);
+}
+
+TEST_P(BridgeE2eTest, APlayerServerThatGoesSilentIsDetectedWithinTheTimeout) {
+  // Connected and subscribed, and then nothing: the end of a readlog replay, a hung robot.
+  const bool pull = GetParam();
+  scenario_.laps = 1;
+  player::PlayerSimOptions sim;
+  sim.speed = 10.0;
+  sim.silent_after_s = 2.0;
+  ASSERT_TRUE(player::PlayerSimServer::Start(
+                  sim, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
+                  .ok());
+  player::BridgeOptions options = Options("hung", pull);
+  options.player_timeout_ms = 300;
+  player::BridgeReport report;
+  auto run = std::async(std::launch::async, [&] { return player::RunBridge(options, &report); });
+  if (run.wait_for(std::chrono::seconds(20)) != std::future_status::ready) {
+    robot_->Stop();  // Hangs up, so that the bridge returns and the test can end.
+    run.wait();
+    FAIL() << "the bridge still waited for a silent Player server after 20 s";
+  }
+  const core::Status status = run.get();
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_GT(report.robot_seconds, 1.8);  // All that came before the silence was streamed.
+  EXPECT_LT(report.robot_seconds, 2.01);
+  EXPECT_LT(report.wall_seconds, 5.0) << "2 s of robot time at 10x, then the 0.3 s timeout";
+}
+
+TEST_P(BridgeE2eTest, TheFirstScanArrivesWhenDataStartsAtTheFirstSubscription) {
+  // Player's readlog starts playback when the first device is subscribed: the bridge takes
+  // the laser first, so its first scan is not lost (a position2d pose missed meanwhile is
+  // covered by the next, absolute one).
+  // With the laser in phase with odometry, a scan stamped 0 is due the moment data starts.
+  scenario_.laps = 1;
+  core::sim::SimulatorOptions simulator;
+  simulator.laser_phase_s = 0.0;
+  player::PlayerSimOptions sim;
+  sim.speed = 10.0;
+  sim.start_delay_s = 0.0;
+  ASSERT_TRUE(
+      player::PlayerSimServer::Start(
+          sim, [this, simulator] { return player::MakeSimulatorSource(scenario_, simulator, 3); },
+          &robot_)
+          .ok());
+  player::BridgeReport report;
+  const core::Status status = player::RunBridge(Options("first-scan", GetParam()), &report);
+  ASSERT_TRUE(status.ok()) << status.message();
+  const Truth truth = SimulatedTruth(scenario_, 3, simulator);
+  EXPECT_EQ(report.scans, truth.scans);
+  EXPECT_GE(report.odometry + 3, truth.odometry);
+}
+
+TEST_F(BridgeE2eTest, PullLossFailsTheRunUnlessAllowedAndTheSessionKeepsTheRest) {
+  // As fast as the simulator goes: its queue (Player's 1024 messages) overflows between rounds.
+  scenario_.laps = 1;
+  StartRobot(0.0);
+  player::BridgeReport report;
+  const core::Status lost = player::RunBridge(Options("lossy", /*pull=*/true), &report);
+  EXPECT_EQ(lost.code(), core::StatusCode::kDataLoss) << lost.message();
+  EXPECT_GT(report.player_dropped, 0u);
+  EXPECT_NE(lost.message().find(std::to_string(report.player_dropped)), std::string::npos)
+      << lost.message();
+  pb::MapResponse map;
+  ASSERT_TRUE(GetMap("lossy", &map).ok());
+  EXPECT_EQ(map.applied_messages(), report.odometry + report.scans) << "the rest all arrived";
+
+  player::BridgeOptions allowed = Options("lossy-allowed", /*pull=*/true);
+  allowed.allow_loss = true;
+  const core::Status status = player::RunBridge(allowed, &report);
+  EXPECT_TRUE(status.ok()) << status.message();
+  EXPECT_GT(report.player_dropped, 0u);
 }
 
 INSTANTIATE_TEST_SUITE_P(DataModes, BridgeE2eTest, ::testing::Values(false, true),

@@ -152,10 +152,10 @@ TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPai
   reader.robot = 2;
   reader.max_time_s = 300.0;
   clients::Dataset dataset;
-  int dropped = 0;
-  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset, &dropped).ok());
+  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
   EXPECT_EQ(dataset.landmark_truth.size(), 15u);
-  EXPECT_GT(dropped, 0) << "sightings of other robots are not landmarks";
+  EXPECT_GT(dataset.dropped.at("sightings_of_robots_or_unknown_barcodes"), 0)
+      << "sightings of other robots are not landmarks";
   clients::DatasetRun run;
   const core::Status status = clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), &run);
   ASSERT_TRUE(status.ok()) << status.message();
@@ -304,6 +304,101 @@ TEST(DatasetReaderTest, MissingFilesAndBadRowsAreClearErrors) {
   status = clients::ReadNumericTable(path, 2, &rows);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find(":3:"), std::string::npos) << status.message();
+}
+
+// A small MRCLAM folder of our own: robot 1 standing still for 2 s at the origin, two
+// landmarks (subjects 6, 7: barcodes 60, 70), and the sightings given.
+std::string WriteTinyMrclam(const std::string& name, const std::string& sightings) {
+  const std::string dir = ::testing::TempDir() + "/" + name;
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir + "/sampled_50Hz");
+  std::ofstream(dir + "/Barcodes.dat") << "# Subject # Barcode #\n1 10\n6 60\n7 70\n";
+  std::ofstream(dir + "/Landmark_Groundtruth.dat") << "6 2.0 0.0\n7 0.0 2.0\n";
+  std::ofstream odometry(dir + "/sampled_50Hz/Robot1_Odometry.dat");
+  std::ofstream truth(dir + "/sampled_50Hz/Robot1_Groundtruth.dat");
+  for (int i = 0; i <= 100; ++i) {
+    odometry << i * 0.02 << " 0 0\n";
+    truth << i * 0.02 << " 0 0 0\n";
+  }
+  std::ofstream(dir + "/sampled_50Hz/Robot1_Measurement.dat") << sightings;
+  return dir;
+}
+
+TEST(DatasetReaderTest, MrclamSightingsLeftOutAreCountedByReason) {
+  const std::string dir = WriteTinyMrclam("rsp_tiny_mrclam",
+                                          "-0.5 60 2.0 0.0\n"   // Before the odometry: dropped.
+                                          "-0.02 70 2.0 0.3\n"  // Likewise.
+                                          "0.0 60 2.0 0.0\n"
+                                          "0.5 10 1.0 0.0\n"     // Robot 1's own barcode.
+                                          "1.0 70 0.05 0.0\n");  // No range left after the offset.
+  clients::MrclamOptions reader;
+  reader.robot = 1;
+  clients::Dataset dataset;
+  const core::Status status = clients::ReadMrclam(dir, reader, &dataset);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(dataset.dropped.at("sightings_before_first_odometry"), 2);
+  EXPECT_EQ(dataset.dropped.at("sightings_of_robots_or_unknown_barcodes"), 1);
+  EXPECT_EQ(dataset.dropped.at("sightings_without_positive_range"), 1);
+  int sightings = 0;
+  for (const auto& message : dataset.messages) {
+    if (!message.has_observations()) continue;
+    EXPECT_DOUBLE_EQ(message.time(), 0.0);
+    sightings += message.observations().observations_size();
+  }
+  EXPECT_EQ(sightings, 1) << "the t = 0 sighting alone; the early ones were not folded into it";
+}
+
+TEST(DatasetCommandTest, ReportCountsDroppedAndOutOfRangeSightings) {
+  // The shipped MRCLAM config's laser reaches 6 m: the 9 m sighting is left out by the session
+  // and counted there.
+  const std::string dir = WriteTinyMrclam("rsp_tiny_mrclam_report",
+                                          "-0.1 60 2.0 0.0\n"
+                                          "0.5 60 2.0 0.0\n"
+                                          "1.0 70 9.0 0.3\n"
+                                          "1.5 70 2.0 0.3\n");
+  std::ostringstream out, err;
+  ASSERT_EQ(clients::RunDatasetEvalCommand(
+                {"--dataset", "mrclam", "--data", dir, "--robot", "1", "--quiet"}, out, err),
+            0)
+      << err.str();
+  const std::string report = out.str();
+  auto row = [&](const std::string& key) {
+    const size_t at = report.find("\n  " + key + " ");
+    if (at == std::string::npos) return std::string("missing");
+    std::istringstream line(report.substr(at + key.size() + 3));
+    std::string value;
+    line >> value;
+    return value;
+  };
+  EXPECT_EQ(row("dropped_sightings_before_first_odometry"), "1") << report;
+  EXPECT_EQ(row("observations_out_of_range"), "1") << report;
+  EXPECT_EQ(row("observations"), "2") << report;
+}
+
+TEST(DatasetCommandTest, RawVictoriaParkWithoutReferenceRunsAndSaysSo) {
+  // The data without tree_detections.csv: links to the shared files, nothing copied.
+  const std::string dir = ::testing::TempDir() + "/rsp_vp_no_reference";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  for (const char* file : {"odometry.csv", "gps.csv", "laser_raw_first2000.csv"}) {
+    std::filesystem::create_symlink(kVictoriaPark + "/" + file, dir + "/" + file);
+  }
+  std::ostringstream out, err;
+  ASSERT_EQ(clients::RunDatasetEvalCommand(
+                {"--dataset", "victoria-park-raw", "--data", dir, "--max-scans", "40", "--quiet"},
+                out, err),
+            0)
+      << err.str();
+  EXPECT_NE(out.str().find("no reference"), std::string::npos) << out.str();
+  EXPECT_EQ(out.str().find("extraction_recall"), std::string::npos) << out.str();
+  // The processed dataset's observations are the detections: there they stay required.
+  std::ostringstream out2, err2;
+  EXPECT_NE(clients::RunDatasetEvalCommand(
+                {"--dataset", "victoria-park", "--data", dir, "--max-scans", "40", "--quiet"}, out2,
+                err2),
+            0);
+  EXPECT_NE(err2.str().find("tree_detections.csv"), std::string::npos) << err2.str();
+  std::filesystem::remove_all(dir);
 }
 
 TEST(DatasetCommandTest, OutDirIsMadeAndFilledWithTheRunsCsv) {

@@ -315,6 +315,41 @@ TEST(ServerE2eTest, ResumingAfterCutLinksLosesAndDuplicatesNothing) {
               static_cast<unsigned long long>(server.Stats("cut").duplicate_messages()));
 }
 
+TEST(ServerE2eTest, SequenceZeroIsRejectedAndTheStreamGoesOn) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("s").ok());
+  const auto messages = SimulatedMessages(1.0);
+  grpc::ClientContext context;
+  auto stream = server.stub()->StreamSensors(&context);
+  pb::SensorMessage open;
+  open.mutable_open()->set_session_id("s");
+  open.mutable_open()->set_stream_id("robot");
+  ASSERT_TRUE(stream->Write(open));
+  pb::SensorMessage zero = messages[0];
+  zero.set_sequence(0);
+  ASSERT_TRUE(stream->Write(zero));
+  for (size_t k = 0; k < messages.size(); ++k) {
+    pb::SensorMessage message = messages[k];
+    message.set_sequence(k + 1);
+    ASSERT_TRUE(stream->Write(message));
+  }
+  stream->WritesDone();
+  pb::StreamAck ack;
+  std::vector<pb::Rejection> rejections;
+  uint64_t applied = 0;
+  while (stream->Read(&ack)) {
+    applied = ack.applied_sequence();
+    for (const auto& rejection : ack.rejections()) rejections.push_back(rejection);
+  }
+  ASSERT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(applied, messages.size());
+  ASSERT_EQ(rejections.size(), 1u);
+  EXPECT_EQ(rejections[0].sequence(), 0u);
+  EXPECT_EQ(rejections[0].code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(rejections[0].message().find("sequence must be >= 1"), std::string::npos);
+  EXPECT_EQ(server.Stats("s").rejected_messages(), 1u);
+}
+
 TEST(ServerE2eTest, BadMessagesMidStreamAreRejectedPreciselyAndChangeNothing) {
   TestServer server;
   ASSERT_TRUE(server.Create("clean").ok());
@@ -346,7 +381,10 @@ TEST(ServerE2eTest, BadMessagesMidStreamAreRejectedPreciselyAndChangeNothing) {
     backwards.set_time(messages[k].time() - 1.0);
     pb::SensorMessage empty;
     empty.set_time(messages[k].time());
-    for (auto& message : {nan_scan, backwards, empty}) {
+    pb::SensorMessage control;  // This session's motion comes from odometry poses.
+    control.set_time(messages[k].time() + 0.002);
+    control.mutable_control()->set_u0(1.0);
+    for (auto& message : {nan_scan, backwards, empty, control}) {
       send(message);
       bad.push_back(sequence);
     }
@@ -362,13 +400,15 @@ TEST(ServerE2eTest, BadMessagesMidStreamAreRejectedPreciselyAndChangeNothing) {
   ASSERT_TRUE(stream->Finish().ok());
   EXPECT_EQ(applied, sequence);
   ASSERT_EQ(rejections.size(), bad.size());
-  for (size_t k = 0; k < bad.size(); k += 3) {
+  for (size_t k = 0; k < bad.size(); k += 4) {
     EXPECT_EQ(rejections[bad[k]].code(), grpc::StatusCode::INVALID_ARGUMENT);
     EXPECT_NE(rejections[bad[k]].message().find("NaN"), std::string::npos);
     EXPECT_EQ(rejections[bad[k + 1]].code(), grpc::StatusCode::FAILED_PRECONDITION);
     EXPECT_NE(rejections[bad[k + 1]].message().find("does not advance"), std::string::npos);
     EXPECT_EQ(rejections[bad[k + 2]].code(), grpc::StatusCode::INVALID_ARGUMENT);
     EXPECT_NE(rejections[bad[k + 2]].message().find("no payload"), std::string::npos);
+    EXPECT_EQ(rejections[bad[k + 3]].code(), grpc::StatusCode::FAILED_PRECONDITION);
+    EXPECT_NE(rejections[bad[k + 3]].message().find("odometry poses"), std::string::npos);
   }
   const pb::MapResponse clean = WaitApplied(&server, "clean", messages.size());
   const pb::MapResponse dirty = WaitApplied(&server, "dirty", messages.size());

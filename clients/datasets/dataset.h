@@ -46,7 +46,11 @@ struct Dataset {
   // MRCLAM: Vicon landmark positions by the identity observations carry (the barcode).
   std::map<int64_t, Eigen::Vector2d> landmark_truth;
   // Victoria Park raw scans: the ACFR detector's trees per scan, for scoring our extraction.
+  // Empty when the folder has none (the run goes on, unscored).
   std::vector<core::ObservationSet> reference_detections;
+  // What the reader left out of the stream, by reason ("sightings_of_robots": 12, ...), for the
+  // report: nothing in a file is dropped without a count.
+  std::map<std::string, int64_t> dropped;
   double duration_s = 0.0;  // Robot time from the first message to the last.
 };
 

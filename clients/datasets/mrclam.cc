@@ -27,8 +27,7 @@ core::Status GridTimes(const std::string& path, std::vector<std::vector<double>>
 
 }  // namespace
 
-core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options, Dataset* dataset,
-                        int* dropped_sightings) {
+core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options, Dataset* dataset) {
   if (options.robot < 1 || options.robot > kRobots) {
     return core::Status::InvalidArgument("MRCLAM robot must be 1 to 5, got " +
                                          std::to_string(options.robot));
@@ -65,8 +64,16 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
   }
 
   const double end = options.max_time_s >= 0.0 ? options.max_time_s : odometry.back()[0];
-  int dropped = 0;
+  auto& dropped = dataset->dropped;
+  dropped = {{"sightings_of_robots_or_unknown_barcodes", 0},
+             {"sightings_before_first_odometry", 0},
+             {"sightings_without_positive_range", 0}};
   size_t m = 0;
+  // Sightings stamped before the odometry starts (the files have some at negative times) have
+  // no motion to sit on: dropped, not folded into the first step.
+  for (; m < measurements.size() && measurements[m][0] < odometry.front()[0] - 1e-6; ++m) {
+    ++dropped["sightings_before_first_odometry"];
+  }
   auto& out = dataset->messages;
   for (const auto& row : odometry) {
     const double t = row[0];
@@ -83,7 +90,7 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
       const auto barcode = static_cast<int64_t>(measurements[m][1]);
       const auto it = is_landmark.find(barcode);
       if (it == is_landmark.end() || !it->second) {
-        ++dropped;
+        ++dropped["sightings_of_robots_or_unknown_barcodes"];
         continue;
       }
       const double bearing = measurements[m][3];
@@ -91,7 +98,7 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
       if (options.range_is_depth) range /= std::cos(bearing);
       range -= options.range_offset_m;
       if (!(range > 0.0)) {
-        ++dropped;
+        ++dropped["sightings_without_positive_range"];
         continue;
       }
       auto* z = sightings.mutable_observations()->add_observations();
@@ -111,7 +118,6 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
       std::string(options.range_is_depth ? "range = depth / cos(bearing)" : "range as recorded") +
       " - " + std::to_string(options.range_offset_m) + " m";
   dataset->duration_s = out.back().time() - out.front().time();
-  if (dropped_sightings) *dropped_sightings = dropped;
   return core::Status::Ok();
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 
 #include "clients/datasets/dataset_scoring.h"
@@ -74,7 +75,12 @@ core::Status ReadVictoriaPark(const std::string& folder, const VictoriaParkOptio
   std::vector<std::vector<double>> odometry, gps, scans, detections;
   RSP_RETURN_IF_ERROR(ReadNumericTable(folder + "/odometry.csv", 3, &odometry));
   RSP_RETURN_IF_ERROR(ReadNumericTable(folder + "/gps.csv", 3, &gps));
-  RSP_RETURN_IF_ERROR(ReadNumericTable(folder + "/tree_detections.csv", 5, &detections));
+  // The ACFR detections are the observations of a processed run; a raw run only scores its own
+  // extraction against them, so there they may be missing.
+  const std::string detections_path = folder + "/tree_detections.csv";
+  if (!options.raw_scans || std::filesystem::exists(detections_path)) {
+    RSP_RETURN_IF_ERROR(ReadNumericTable(detections_path, 5, &detections));
+  }
   if (options.raw_scans) {
     RSP_RETURN_IF_ERROR(
         ReadNumericTable(folder + "/laser_raw_first2000.csv", 2 + kRawBeams, &scans));
@@ -143,7 +149,7 @@ core::Status ReadVictoriaPark(const std::string& folder, const VictoriaParkOptio
     out.push_back(std::move(message));
   }
   while (s < scans.size()) emit_scan(s++);
-  if (options.raw_scans) dataset->reference_detections = std::move(trees);
+  if (options.raw_scans && !detections.empty()) dataset->reference_detections = std::move(trees);
 
   for (const auto& row : gps) {
     const double t = row[0] / 1000.0;

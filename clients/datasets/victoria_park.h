@@ -23,7 +23,9 @@ struct VictoriaParkOptions {
 };
 
 // Reads odometry (as speed/steering controls), the scans or detections and the GPS fixes, and
-// sets the initial pose from the first GPS fix and FitInitialHeading.
+// sets the initial pose from the first GPS fix and FitInitialHeading. With raw scans the
+// detections are only the reference for scoring extraction: a folder without
+// tree_detections.csv (or with no rows in it) gives no reference_detections.
 core::Status ReadVictoriaPark(const std::string& folder, const VictoriaParkOptions& options,
                               Dataset* dataset);
 

@@ -139,8 +139,11 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("observation_model", r.dataset.observation_model, false);
   }
   add("messages", std::to_string(r.run.messages));
+  for (const auto& [reason, count] : r.dataset.dropped)
+    add("dropped_" + reason, std::to_string(count));
   add("scans", std::to_string(stats.scans()));
   add("observations", std::to_string(stats.observations()));
+  add("observations_out_of_range", std::to_string(stats.out_of_range_observations()));
   add("rejected_messages", std::to_string(stats.rejected_messages()));
   add("matched_observations", std::to_string(stats.matched_observations()));
   if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
@@ -435,8 +438,12 @@ std::vector<ReportRow> ReportRows(const DatasetFlags& flags, const core::Pipelin
 }
 
 void AddExtractionRows(const ExtractionScore& extraction, const core::PipelineOptions& options,
-                       std::vector<ReportRow>* rows) {
+                       bool has_reference, std::vector<ReportRow>* rows) {
   rows->push_back({"extraction_detections", std::to_string(extraction.detections)});
+  if (!has_reference) {  // A recall of 0 against nothing would read as a broken extractor.
+    rows->push_back({"extraction_reference", "no reference (no tree_detections.csv rows)", false});
+    return;
+  }
   rows->push_back({"extraction_reference_detections", std::to_string(extraction.reference)});
   rows->push_back({"extraction_max_range_m", FormatFixed(options.laser.max_range_m, 1)});
   rows->push_back({"extraction_recall", FormatFixed(extraction.recall, 4)});
@@ -517,7 +524,8 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     if (!status.ok()) return fail({status.code(), "extraction: " + status.message()}, 1);
     // The extraction rows stand before the link's, as they always have.
     std::vector<ReportRow> extraction_rows;
-    AddExtractionRows(extraction, options, &extraction_rows);
+    AddExtractionRows(extraction, options, !results[0].dataset.reference_detections.empty(),
+                      &extraction_rows);
     const auto link_row = std::find_if(rows.begin(), rows.end(),
                                        [](const ReportRow& row) { return row.key == "link"; });
     rows.insert(link_row, extraction_rows.begin(), extraction_rows.end());

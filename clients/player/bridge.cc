@@ -219,9 +219,12 @@ core::Status ConnectPlayer(const BridgeOptions& options, PlayerClient* player,
   RSP_RETURN_IF_ERROR(player->Connect(options.player_host, options.player_port,
                                       std::chrono::milliseconds(options.player_timeout_ms)));
   RSP_RETURN_IF_ERROR(player->SetDataMode(options.pull ? kDataModePull : kDataModePush));
+  // The laser first: Player's readlog starts playback at the first subscription, and a scan
+  // missed at the start is a scan lost (a missed first odometry pose costs nothing: poses are
+  // absolute, the next one carries its motion).
   std::string driver;
-  RSP_RETURN_IF_ERROR(player->Subscribe(kInterfacePosition2d, options.position2d_index, &driver));
   RSP_RETURN_IF_ERROR(player->Subscribe(LaserInterface(options), options.laser_index, &driver));
+  RSP_RETURN_IF_ERROR(player->Subscribe(kInterfacePosition2d, options.position2d_index, &driver));
   RSP_RETURN_IF_ERROR(
       player->GetGeometry(kInterfacePosition2d, options.position2d_index, robot_geometry));
   RSP_RETURN_IF_ERROR(
@@ -348,7 +351,14 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
                  attempts, options.position2d_index, options.ranger ? "ranger" : "laser",
                  options.laser_index);
   }
-  return sink.Finish();
+  RSP_RETURN_IF_ERROR(sink.Finish());
+  if (report->player_dropped > 0 && !options.allow_loss) {
+    return {core::StatusCode::kDataLoss,
+            "the Player server dropped " + std::to_string(report->player_dropped) +
+                " data messages (its queue overflowed: the source outran the bridge); the "
+                "session has the rest (--allow-loss accepts such a run)"};
+  }
+  return core::Status::Ok();
 }
 
 core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,

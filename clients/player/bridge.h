@@ -23,6 +23,9 @@ struct BridgeOptions {
   // A lost Player link is retried (reconnect, data mode, subscriptions, geometry; backoff
   // 0.1 s doubling to 1 s) for this long before the run ends; 0: the first loss ends it.
   double player_reconnect_s = 0.0;
+  // Data the Player server dropped for us (PULL mode reports it) makes the run fail with
+  // DATA_LOSS after streaming the rest; true: counted and reported only.
+  bool allow_loss = false;
   std::string server;      // rsp-server HOST:PORT.
   std::string session_id;  // Session to create (with `config`) or to attach to.
   bool create_session = true;

@@ -1,12 +1,10 @@
 #include "clients/player/player_client.h"
 
-#include <sys/socket.h>
-#include <sys/time.h>
-
 #include <boost/asio/connect.hpp>
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
 #include <cstring>
+#include <optional>
 
 #include "clients/player/xdr.h"
 
@@ -19,25 +17,45 @@ core::Status Unavailable(const std::string& what) { return {core::StatusCode::kU
 
 }  // namespace
 
+template <typename Start>
+core::Status PlayerClient::RunWithDeadline(const std::string& what, Start start) {
+  std::optional<boost::system::error_code> result;
+  start([&result](const boost::system::error_code& error, auto&&...) { result = error; });
+  io_.restart();
+  io_.run_for(timeout_);
+  if (!result) {  // Past the deadline: cancel, and let the handler see operation_aborted.
+    boost::system::error_code ignored;
+    socket_.close(ignored);
+    io_.restart();
+    io_.run();
+    return Unavailable("Player server silent for " + std::to_string(timeout_.count()) + " ms (" +
+                       what + ")");
+  }
+  if (*result) {
+    boost::system::error_code ignored;
+    socket_.close(ignored);
+    return Unavailable("Player link lost (" + what + "): " + result->message());
+  }
+  return core::Status::Ok();
+}
+
 core::Status PlayerClient::Connect(const std::string& host, uint16_t port,
                                    std::chrono::milliseconds timeout) {
   Close();
+  timeout_ = timeout;
+  const std::string name = "Player server " + host + ":" + std::to_string(port);
   boost::system::error_code error;
   boost::asio::ip::tcp::resolver resolver(io_);
   const auto endpoints = resolver.resolve(host, std::to_string(port), error);
-  if (!error) boost::asio::connect(socket_, endpoints, error);
-  if (error) {
-    return Unavailable("cannot connect to Player server " + host + ":" + std::to_string(port) +
-                       ": " + error.message());
-  }
-  socket_.set_option(boost::asio::ip::tcp::no_delay(true));
-  // Blocking reads give up after the timeout instead of hanging on a dead link.
-  timeval tv{static_cast<time_t>(timeout.count() / 1000),
-             static_cast<suseconds_t>((timeout.count() % 1000) * 1000)};
-  setsockopt(socket_.native_handle(), SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  if (error) return Unavailable("cannot resolve " + name + ": " + error.message());
+  const core::Status connected = RunWithDeadline(
+      "connecting", [&](auto handler) { boost::asio::async_connect(socket_, endpoints, handler); });
+  if (!connected.ok()) return Unavailable("cannot connect to " + name + ": " + connected.message());
+  socket_.set_option(boost::asio::ip::tcp::no_delay(true), error);
   std::array<uint8_t, kBannerSize> banner;
-  boost::asio::read(socket_, boost::asio::buffer(banner), error);
-  if (error) return Unavailable("no banner from " + host + ": " + error.message());
+  RSP_RETURN_IF_ERROR(RunWithDeadline("reading the banner of " + name, [&](auto handler) {
+    boost::asio::async_read(socket_, boost::asio::buffer(banner), handler);
+  }));
   return CheckBanner(banner.data(), &version_);
 }
 
@@ -59,26 +77,25 @@ core::Status PlayerClient::Send(uint8_t type, uint16_t interface, uint16_t index
   const auto head = EncodeHeader(header);
   std::vector<uint8_t> bytes(head.begin(), head.end());
   bytes.insert(bytes.end(), payload.begin(), payload.end());
-  boost::system::error_code error;
-  boost::asio::write(socket_, boost::asio::buffer(bytes), error);
-  if (error) return Unavailable("Player link lost while sending: " + error.message());
-  return core::Status::Ok();
+  return RunWithDeadline("sending", [&](auto handler) {
+    boost::asio::async_write(socket_, boost::asio::buffer(bytes), handler);
+  });
 }
 
 core::Status PlayerClient::Read(PlayerMessage* message) {
   std::array<uint8_t, kHeaderSize> head;
-  boost::system::error_code error;
-  boost::asio::read(socket_, boost::asio::buffer(head), error);
-  if (error) return Unavailable("Player link lost or silent: " + error.message());
+  RSP_RETURN_IF_ERROR(RunWithDeadline("waiting for a message", [&](auto handler) {
+    boost::asio::async_read(socket_, boost::asio::buffer(head), handler);
+  }));
   RSP_RETURN_IF_ERROR(DecodeHeader(head.data(), &message->header));
   if (message->header.size > kMaxPayload) {
     return core::Status::InvalidArgument("Player message claims " +
                                          std::to_string(message->header.size) + " bytes");
   }
   message->payload.resize(message->header.size);
-  boost::asio::read(socket_, boost::asio::buffer(message->payload), error);
-  if (error) return Unavailable("Player link lost mid-message: " + error.message());
-  return core::Status::Ok();
+  return RunWithDeadline("reading a message's payload", [&](auto handler) {
+    boost::asio::async_read(socket_, boost::asio::buffer(message->payload), handler);
+  });
 }
 
 core::Status PlayerClient::Request(uint16_t interface, uint16_t index, uint8_t subtype,

@@ -20,7 +20,9 @@ struct PlayerMessage {
 // A blocking client of a Player 2.x/3.x server, speaking the protocol the way Player's own
 // libplayerc does: banner, then requests answered by RESP_ACK/RESP_NACK; in PULL mode each
 // Pull() asks for one round of data and reads it up to the SYNCH, in PUSH mode data arrives on
-// its own. One thread owns it.
+// its own. Every connect, read and write has a deadline (the timeout given to Connect): a
+// server that stays connected but goes silent is reported UNAVAILABLE, and the connection is
+// closed (a read cut short leaves the stream out of step). One thread owns it.
 class PlayerClient {
  public:
   PlayerClient() = default;
@@ -49,12 +51,17 @@ class PlayerClient {
   core::Status Send(uint8_t type, uint16_t interface, uint16_t index, uint8_t subtype,
                     const std::vector<uint8_t>& payload);
   core::Status Read(PlayerMessage* message);
+  // Runs one asynchronous operation on io_ until it completes or timeout_ passes (then it is
+  // cancelled and the socket closed); `what` names it in the error.
+  template <typename Start>
+  core::Status RunWithDeadline(const std::string& what, Start start);
   // Sends a request and reads up to its reply; DATA read meanwhile is kept for later.
   core::Status Request(uint16_t interface, uint16_t index, uint8_t subtype,
                        const std::vector<uint8_t>& payload, PlayerMessage* reply);
 
   boost::asio::io_context io_;
   boost::asio::ip::tcp::socket socket_{io_};
+  std::chrono::milliseconds timeout_{5000};
   std::string version_;
   uint32_t sequence_ = 0;
   uint64_t dropped_ = 0;

@@ -300,6 +300,10 @@ class PlayerSimServer::Connection {
       uint32_t dropped = 0;
       {
         std::lock_guard<std::mutex> lock(mutex_);
+        if (silent_) {  // Hung: the request is acknowledged, and that is all.
+          Write(kResponseAck, interface, subtype, {}, Now());
+          return;
+        }
         round.swap(queue_);
         std::swap(dropped, dropped_);
         delivering_ = true;  // The data thread must not hang up mid-round.
@@ -362,6 +366,10 @@ class PlayerSimServer::Connection {
       const bool more = source_->Next(&message);
       lock.lock();
       if (!more) break;
+      if (options_.silent_after_s >= 0.0 && message.time >= options_.silent_after_s) {
+        silent_ = true;  // Connected, subscribed, and never another word.
+        return;
+      }
       if (options_.speed > 0.0) {
         const auto due = start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                                      std::chrono::duration<double>(message.time / options_.speed));
@@ -413,6 +421,7 @@ class PlayerSimServer::Connection {
   std::deque<SourceMessage> queue_;
   uint32_t dropped_ = 0;
   bool delivering_ = false;  // A PULL round is being written.
+  bool silent_ = false;      // Past silent_after_s.
   bool closed_ = false;
   std::thread reader_;
   std::thread data_;

@@ -60,6 +60,9 @@ struct PlayerSimOptions {
   // Data starts this long after a client's first subscription, so that a client subscribing to
   // several devices gets all of them from the start.
   double start_delay_s = 0.2;
+  // A hung robot: at this robot time the data stops but the connection stays open; a PULL
+  // data request then gets its RESP_ACK and nothing after it (no SYNCH). Negative: never.
+  double silent_after_s = -1.0;
   std::string version = "3.1.1-rsp-sim";
 };
 

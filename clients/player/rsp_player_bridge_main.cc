@@ -58,6 +58,9 @@ int main(int argc, char** argv) {
                  "log replay at X times the recorded rate; 0: as fast as the server acknowledges")
       ->check(rsp::proto::kNonNegative)
       ->capture_default_str();
+  app.add_flag("--allow-loss", options.allow_loss,
+               "exit 0 even when the Player server dropped data for the bridge (its queue "
+               "overflowed); without it such a run exits 3");
   app.add_option("--max-unacked", options.max_unacked,
                  "messages held for the server until acknowledged")
       ->check(rsp::proto::kPositive)
@@ -110,7 +113,8 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
   };
   const auto status = rsp::clients::player::RunBridge(options, &report, on_progress, on_estimate);
-  if (!status.ok()) {
+  const bool lost_data = status.code() == rsp::core::StatusCode::kDataLoss;
+  if (!status.ok() && !lost_data) {
     std::cerr << "rsp-player-bridge: " << status.message() << "\n";
     return 1;
   }
@@ -131,5 +135,12 @@ int main(int argc, char** argv) {
   std::printf("rsp-player-bridge: final estimate: pose (%.3f, %.3f, %.3f), %d landmarks\n",
               report.estimate.pose.x, report.estimate.pose.y, report.estimate.pose.theta,
               report.estimate.confirmed_landmarks);
-  return 0;
+  if (report.player_dropped > 0) {  // Last, where it is seen.
+    std::fprintf(stderr, "rsp-player-bridge: DATA LOST: %s\n",
+                 lost_data ? status.message().c_str()
+                           : (std::to_string(report.player_dropped) +
+                              " data messages dropped by the Player server (--allow-loss)")
+                                 .c_str());
+  }
+  return lost_data ? 3 : 0;
 }

@@ -31,9 +31,20 @@ int main(int argc, char** argv) {
   app.add_option("--laps", laps, "override the scenario's laps")->check(rsp::proto::kNonNegative);
   app.add_option("--log", log_path, "replay a writelog 0.3.0 file instead of simulating")
       ->check(CLI::ExistingFile);
-  app.add_option("--speed", speed, "multiple of real time (0: as fast as the client reads)")
+  app.add_option("--speed", speed,
+                 "multiple of real time (0: as fast as it goes: PUSH waits for the client, PULL "
+                 "overflows Player's 1024-message queue as real Player would)")
       ->check(rsp::proto::kNonNegative)
       ->capture_default_str();
+  app.add_option("--start-delay", options.start_delay_s,
+                 "seconds from a client's first subscription to its first data (0: at once, as "
+                 "Player's readlog starts playback)")
+      ->check(rsp::proto::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--go-silent-after", options.silent_after_s,
+                 "stop sending at this robot time but keep the connection open, as a hung robot "
+                 "does (PULL requests get their ACK and no SYNCH)")
+      ->check(rsp::proto::kNonNegative);
   app.add_flag("--one-robot", options.one_robot,
                "one run for all clients, going on in real time from the first: a client that "
                "reconnects gets it from there (a real robot's Player server)");

@@ -16,6 +16,7 @@ enum class StatusCode {
   kAlreadyExists,
   kResourceExhausted,
   kUnavailable,
+  kDataLoss,  // The work finished, but some of its input was lost on the way.
 };
 
 class Status {

@@ -128,10 +128,22 @@ Status SlamPipeline::CheckTimeJump(double time) const {
       std::to_string(options_.max_time_jump_s) + "): rejected, the session goes on");
 }
 
+Status SlamPipeline::CheckMotionSource(MotionSource source) {
+  if (motion_source_ && *motion_source_ != source) {
+    return Reject(Status::FailedPrecondition(
+        source == MotionSource::kControls
+            ? "this session's motion comes from odometry poses: a control is rejected"
+            : "this session's motion comes from controls: an odometry pose is rejected"));
+  }
+  return Status::Ok();
+}
+
 Status SlamPipeline::AddOdometry(const OdometryPose& odometry) {
   if (Status status = CheckTimeJump(odometry.time); !status.ok()) return Reject(status);
+  RSP_RETURN_IF_ERROR(CheckMotionSource(MotionSource::kOdometry));
   std::optional<Increment> increment;
   if (Status status = odometry_.Add(odometry, &increment); !status.ok()) return Reject(status);
+  motion_source_ = MotionSource::kOdometry;
   ++counts_.odometry;
   if (!increment || !motion_time_) {
     // The first pose only starts the clock; observations before it are applied without motion.
@@ -151,11 +163,13 @@ Status SlamPipeline::AddControl(const ControlInput& control) {
     return Reject(Status::InvalidArgument("control time or value is not finite"));
   }
   if (Status status = CheckTimeJump(control.time); !status.ok()) return Reject(status);
+  RSP_RETURN_IF_ERROR(CheckMotionSource(MotionSource::kControls));
   if (last_control_ && control.time <= last_control_->time) {
     return Reject(Status::FailedPrecondition("control time " + std::to_string(control.time) +
                                              " does not advance past " +
                                              std::to_string(last_control_->time)));
   }
+  motion_source_ = MotionSource::kControls;
   ++counts_.controls;
   const std::optional<ControlInput> held = last_control_;  // A control holds until the next one.
   last_control_ = control;
@@ -239,10 +253,13 @@ Status SlamPipeline::Admit(const ObservationSet& input, bool from_outside) {
   // detector may see farther). Our own extractor already kept to them (a cylinder's centre may
   // lie a radius beyond its last return).
   ObservationSet set{input.time, {}};
+  int64_t out_of_range = 0;
   for (const RangeBearing& z : input.observations) {
     if (!from_outside ||
         (z.range >= options_.laser.min_range_m && z.range <= options_.laser.max_range_m)) {
       set.observations.push_back(z);
+    } else {
+      ++out_of_range;
     }
   }
   if (last_observation_time_ && set.time <= *last_observation_time_) {
@@ -257,6 +274,7 @@ Status SlamPipeline::Admit(const ObservationSet& input, bool from_outside) {
   }
   last_observation_time_ = set.time;
   ++counts_.observation_sets;
+  counts_.out_of_range_observations += out_of_range;  // Only for admitted sets: once each.
   if (!filter_time_ || set.time <= *filter_time_) {
     Correct(set);  // Within the allowed lag: applied at the current state.
     return Status::Ok();

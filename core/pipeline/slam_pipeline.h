@@ -77,6 +77,7 @@ struct PipelineCounts {
   int64_t observation_sets = 0;  // Admitted (some wait for odometry to cover them).
   int64_t corrections = 0;       // Applied: association, update and maintenance ran.
   int64_t observations = 0;
+  int64_t out_of_range_observations = 0;  // Given ones outside the laser's limits: left out.
   int64_t matched = 0;
   int64_t unmatched = 0;
   int64_t applied_without_motion =
@@ -117,6 +118,8 @@ class SlamPipeline {
   static Status Create(const PipelineOptions& options, const PoseEstimate& initial,
                        std::unique_ptr<SlamPipeline>* pipeline);
 
+  // A session's motion comes from odometry poses or from controls, whichever comes first; the
+  // other kind is then rejected (both would count the same motion twice).
   Status AddOdometry(const OdometryPose& odometry);  // Player position2d odometric pose.
   Status AddControl(const ControlInput& control);    // (v, omega) or (speed, steering).
   Status AddScan(const LaserScan& scan);
@@ -167,14 +170,17 @@ class SlamPipeline {
   void StartClock(double time);  // The first motion input: sets the clocks, flushes waiters.
   void Predict(const Increment& increment, double dt);
   void Correct(const ObservationSet& observations);
+  enum class MotionSource { kOdometry, kControls };
   Status Reject(Status status);
+  Status CheckMotionSource(MotionSource source);
   Status CheckTimeJump(double time) const;  // INVALID_ARGUMENT past max_time_jump_s.
 
   PipelineOptions options_;
   PipelineStages stages_;
   OdometryTracker odometry_;
   std::optional<ControlInput> last_control_;
-  std::optional<double> filter_time_;      // The time the estimate stands at.
+  std::optional<MotionSource> motion_source_;  // Set by the first accepted motion input.
+  std::optional<double> filter_time_;          // The time the estimate stands at.
   std::optional<double> motion_time_;      // Motion is known up to here (last odometry/control).
   Increment extrapolated_;                 // Motion applied past motion_time_ by extrapolation.
   std::function<Increment(double)> rate_;  // Motion over dt past motion_time_, as last seen.

@@ -137,6 +137,27 @@ TEST(SlamPipelineTest, ControlsAreHeldUntilTheNextOne) {
   EXPECT_EQ(pipeline->AddControl({3.0, {kNan, 0.0}}).code(), StatusCode::kInvalidArgument);
 }
 
+TEST(SlamPipelineTest, OneSessionTakesOdometryPosesOrControlsNotBoth) {
+  PipelineOptions options;
+  auto by_odometry = MakePipeline(options);
+  EXPECT_FALSE(by_odometry->AddOdometry({0.0, {kNan, 0, 0}}).ok());  // Not accepted: no choice.
+  ASSERT_TRUE(by_odometry->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(by_odometry->AddOdometry({1.0, {0.5, 0, 0}}).ok());
+  const Status control = by_odometry->AddControl({1.5, {1.0, 0.0}});
+  EXPECT_EQ(control.code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(control.message().find("odometry poses"), std::string::npos) << control.message();
+  ASSERT_TRUE(by_odometry->AddOdometry({2.0, {1.0, 0, 0}}).ok());
+  EXPECT_NEAR(by_odometry->pose().pose.x, 1.0, 1e-12) << "the control moved nothing";
+  EXPECT_EQ(by_odometry->counts().rejected_inputs, 2);
+
+  options.motion.type = MotionModelType::kVelocity;
+  auto by_controls = MakePipeline(options);
+  ASSERT_TRUE(by_controls->AddControl({0.0, {1.0, 0.0}}).ok());
+  EXPECT_EQ(by_controls->AddOdometry({0.5, {3.0, 0, 0}}).code(), StatusCode::kFailedPrecondition);
+  ASSERT_TRUE(by_controls->AddControl({1.0, {0.0, 0.0}}).ok());
+  EXPECT_NEAR(by_controls->pose().pose.x, 1.0, 1e-12);
+}
+
 TEST(SlamPipelineTest, ObservationsTooFarBehindTheFilterAreRejected) {
   PipelineOptions options;
   auto pipeline = MakePipeline(options);
@@ -160,6 +181,7 @@ TEST(SlamPipelineTest, PreExtractedObservationsOutsideTheLaserRangeAreNotUsed) {
               {0.0, {Observation(0.5, 0.0), Observation(3.0, 0.5), Observation(0.01, -0.5)}})
           .ok());
   EXPECT_EQ(pipeline->counts().observations, 1);
+  EXPECT_EQ(pipeline->counts().out_of_range_observations, 2);
   EXPECT_EQ(pipeline->Estimate().landmarks.size(), 1u);
 }
 

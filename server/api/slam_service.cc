@@ -564,6 +564,8 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
   if (stats.effective_sample_size)
     response->set_effective_sample_size(*stats.effective_sample_size);
   response->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
+  response->set_out_of_range_observations(
+      static_cast<uint64_t>(stats.counts.out_of_range_observations));
   return FinishUnary(context, grpc::Status::OK);
 }
 
