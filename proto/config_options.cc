@@ -295,6 +295,9 @@ const std::vector<Binding<P>>& SessionBindings() {
           "maintenance.view_margin_rad",
           [](auto& o) -> auto& { return o.maintenance.view_margin_rad; }),
       Scalar<P>(
+          "maintenance.max_landmarks",
+          [](auto& o) -> auto& { return o.maintenance.max_landmarks; }),
+      Scalar<P>(
           "max_observation_lag_s", [](auto& o) -> auto& { return o.max_observation_lag_s; }),
       Scalar<P>(
           "max_pending_observation_sets",

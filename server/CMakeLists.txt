@@ -9,6 +9,7 @@ target_link_libraries(rsp_session PUBLIC rsp_core Threads::Threads)
 rsp_set_warnings(rsp_session)
 
 add_executable(rsp_session_tests
+  session/session_registry_test.cc
   session/session_test.cc
   session/stream_progress_test.cc
   session/update_queue_test.cc

@@ -5,8 +5,11 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
+#include <fstream>
 
 namespace rsp::server {
 
@@ -20,13 +23,41 @@ core::Status ServerOptions::Validate() const {
   if (watcher_queue_capacity < 1) {
     return core::Status::InvalidArgument("--watcher-queue must be >= 1");
   }
+  if (max_landmarks < 1 || max_landmarks > core::MapMaintenanceOptions::kMaxLandmarks) {
+    return core::Status::InvalidArgument(
+        "--max-landmarks must be in [1, " +
+        std::to_string(core::MapMaintenanceOptions::kMaxLandmarks) + "]");
+  }
   return core::Status::Ok();
 }
 
+size_t DefaultMemoryBudget() {
+  double bytes = static_cast<double>(sysconf(_SC_PHYS_PAGES)) * sysconf(_SC_PAGESIZE);
+  std::ifstream cgroup("/sys/fs/cgroup/memory.max");  // cgroup v2; "max" when unlimited.
+  double limit = 0.0;
+  if (cgroup >> limit && limit > 0.0) bytes = std::min(bytes, limit);
+  return static_cast<size_t>(0.75 * bytes);
+}
+
+namespace {
+
+RegistryLimits ToRegistryLimits(const ServerOptions& options) {
+  RegistryLimits limits;
+  limits.max_sessions = options.max_sessions;
+  limits.max_memory_bytes =
+      options.max_memory_bytes > 0 ? options.max_memory_bytes : DefaultMemoryBudget();
+  limits.max_landmarks = options.max_landmarks;
+  limits.session.input_queue_capacity = options.input_queue_capacity;
+  limits.session.watcher_queue_capacity = options.watcher_queue_capacity;
+  return limits;
+}
+
+}  // namespace
+
 RspServer::RspServer(const ServerOptions& options)
-    : registry_(
-          {options.max_sessions, {options.input_queue_capacity, options.watcher_queue_capacity}}),
-      service_(&registry_, static_cast<size_t>(options.max_message_bytes)) {}
+    : registry_(ToRegistryLimits(options)),
+      service_(&registry_, static_cast<size_t>(options.max_message_bytes)),
+      memory_budget_(ToRegistryLimits(options).max_memory_bytes) {}
 
 core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspServer>* server) {
   RSP_RETURN_IF_ERROR(options.Validate());

@@ -17,9 +17,18 @@ struct ServerOptions {
   int max_message_bytes = 4 << 20;  // Larger sensor messages are rejected.
   int input_queue_capacity = 4096;
   int watcher_queue_capacity = 64;
+  // Memory all sessions together may reserve (Session::EstimateMemoryBytes each); beyond it
+  // CreateSession fails RESOURCE_EXHAUSTED. 0: three quarters of the memory this process may
+  // use (the machine's, or its cgroup's limit if lower).
+  size_t max_memory_bytes = 0;
+  int max_landmarks = 10000;  // The largest maintenance.max_landmarks a session may ask for.
 
   core::Status Validate() const;
 };
+
+// Three quarters of the memory this process may use: physical memory, or the cgroup's limit
+// (a container's) when lower.
+size_t DefaultMemoryBudget();
 
 // A running rsp-server: the SlamService plus gRPC health checking and server reflection.
 class RspServer {
@@ -28,6 +37,7 @@ class RspServer {
   ~RspServer();
 
   int port() const { return port_; }
+  size_t memory_budget_bytes() const { return memory_budget_; }
   SessionRegistry& registry() { return registry_; }
 
   // Graceful stop: refuse new sessions, let every session apply what it has queued and send
@@ -41,6 +51,7 @@ class RspServer {
   api::SlamServiceImpl service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
+  size_t memory_budget_ = 0;
   bool stopped_ = false;
 };
 

@@ -34,6 +34,16 @@ int main(int argc, char** argv) {
                  "per-watcher update queue bound before conflation")
       ->check(rsp::proto::kPositive)
       ->capture_default_str();
+  app.add_option("--max-memory", options.max_memory_bytes,
+                 "memory all sessions may reserve, e.g. 8GiB (each reserves its worst case: "
+                 "filter at max_landmarks, full queue, full trajectory); 0: 3/4 of the "
+                 "machine's or the container's memory")
+      ->transform(CLI::AsSizeValue(false))
+      ->capture_default_str();
+  app.add_option("--max-landmarks", options.max_landmarks,
+                 "the largest maintenance.max_landmarks a session may ask for")
+      ->check(CLI::Range(1, rsp::core::MapMaintenanceOptions::kMaxLandmarks))
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();
@@ -56,7 +66,8 @@ int main(int argc, char** argv) {
     return 1;
   }
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
-  spdlog::info("rsp-server listening on {}:{}", host, server->port());
+  spdlog::info("rsp-server listening on {}:{}; memory budget {} MiB", host, server->port(),
+               server->memory_budget_bytes() >> 20);
   if (!port_file.empty()) {
     std::ofstream file(port_file + ".tmp");
     file << server->port() << "\n";

@@ -617,18 +617,18 @@ TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
   EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // HealthCheckResponse{status: SERVING}.
 }
 
-// Server reflection (grpc.reflection.v1alpha), driven as raw bytes since Debian ships no
-// reflection.proto: ServerReflectionRequest{list_services: ""} is field 7, an empty string.
-class ReflectionReader : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
+// A bidi call driven as raw bytes: writes `requests` in order, reads every response.
+class RawBidiCall : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
+  explicit RawBidiCall(std::vector<std::string> requests) : requests_(std::move(requests)) {}
   void Start() {
-    grpc::Slice list_services(std::string("\x3a\x00", 2));
-    request_ = grpc::ByteBuffer(&list_services, 1);
-    StartWrite(&request_);
     StartRead(&response_);
+    WriteNext();
     StartCall();
   }
-  void OnWriteDone(bool) override { StartWritesDone(); }
+  void OnWriteDone(bool ok) override {
+    if (ok) WriteNext();
+  }
   void OnReadDone(bool ok) override {
     if (!ok) return;
     std::vector<grpc::Slice> slices;
@@ -637,6 +637,7 @@ class ReflectionReader : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::
         bytes_.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
       }
     }
+    ++responses_;
     StartRead(&response_);
   }
   void OnDone(const grpc::Status& status) override {
@@ -645,28 +646,74 @@ class ReflectionReader : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::
     done_ = true;
     changed_.notify_all();
   }
-  grpc::Status Wait(std::string* bytes) {
+  grpc::Status Wait(std::string* bytes = nullptr) {
     std::unique_lock<std::mutex> lock(mutex_);
     changed_.wait(lock, [&] { return done_; });
-    *bytes = bytes_;
+    if (bytes) *bytes = bytes_;
     return status_;
   }
 
  private:
+  void WriteNext() {
+    if (next_ == requests_.size()) {
+      StartWritesDone();
+      return;
+    }
+    grpc::Slice slice(requests_[next_++]);
+    request_ = grpc::ByteBuffer(&slice, 1);
+    StartWrite(&request_);
+  }
+
+  std::vector<std::string> requests_;
+  size_t next_ = 0;
   grpc::ByteBuffer request_, response_;
   std::string bytes_;  // Every response, as received.
+  int responses_ = 0;
   std::mutex mutex_;
   std::condition_variable changed_;
   bool done_ = false;
   grpc::Status status_;
 };
 
+// A unary call with raw bytes as its request.
+grpc::Status RawUnaryCall(const std::shared_ptr<grpc::Channel>& channel, const std::string& method,
+                          const std::string& bytes, std::string* reply = nullptr) {
+  grpc::GenericStub generic(channel);
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  grpc::Slice slice(bytes);
+  grpc::ByteBuffer request(&slice, 1), response;
+  std::mutex mutex;
+  std::condition_variable done;
+  bool finished = false;
+  grpc::Status status;
+  generic.UnaryCall(&context, method, grpc::StubOptions(), &request, &response,
+                    [&](grpc::Status s) {
+                      std::lock_guard<std::mutex> lock(mutex);
+                      status = s;
+                      finished = true;
+                      done.notify_all();
+                    });
+  std::unique_lock<std::mutex> lock(mutex);
+  done.wait(lock, [&] { return finished; });
+  if (reply && status.ok()) {
+    std::vector<grpc::Slice> slices;
+    if (response.Dump(&slices).ok()) {
+      for (const auto& s : slices)
+        reply->append(reinterpret_cast<const char*>(s.begin()), s.size());
+    }
+  }
+  return status;
+}
+
 TEST(ServerE2eTest, ServerReflectionListsTheSlamAndHealthServices) {
   TestServer server;
   grpc::GenericStub generic(server.channel());
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
-  ReflectionReader reader;
+  // Server reflection (grpc.reflection.v1alpha) as raw bytes, since Debian ships no
+  // reflection.proto: ServerReflectionRequest{list_services: ""} is field 7, an empty string.
+  RawBidiCall reader({std::string("\x3a\x00", 2)});
   generic.PrepareBidiStreamingCall(&context,
                                    "/grpc.reflection.v1alpha.ServerReflection/ServerReflectionInfo",
                                    grpc::StubOptions(), &reader);
@@ -678,6 +725,97 @@ TEST(ServerE2eTest, ServerReflectionListsTheSlamAndHealthServices) {
   EXPECT_NE(bytes.find("rsp.v1.SlamService"), std::string::npos);
   EXPECT_NE(bytes.find("grpc.health.v1.Health"), std::string::npos);
   EXPECT_NE(bytes.find("grpc.reflection.v1alpha.ServerReflection"), std::string::npos);
+}
+
+TEST(ServerE2eTest, UndecodableBytesGetInvalidArgumentNamingTheMessage) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("raw").ok());
+  const std::string garbage("\xff\xff\xff\xff\x0f", 5);  // A varint key that never ends.
+  for (const char* method : {"GetSession", "GetMap", "CreateSession", "DeleteSession",
+                             "ListSessions", "GetPose", "GetStats", "GetTrajectory"}) {
+    const grpc::Status status =
+        RawUnaryCall(server.channel(), std::string("/rsp.v1.SlamService/") + method, garbage);
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << method;
+    EXPECT_NE(status.error_message().find("not a valid rsp.v1."), std::string::npos)
+        << method << ": " << status.error_message();
+  }
+  {  // Server-streaming: Watch.
+    grpc::GenericStub generic(server.channel());
+    grpc::ClientContext context;
+    context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+    RawBidiCall call({garbage});
+    generic.PrepareBidiStreamingCall(&context, "/rsp.v1.SlamService/Watch", grpc::StubOptions(),
+                                     &call);
+    call.Start();
+    const grpc::Status status = call.Wait();
+    EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+    EXPECT_NE(status.error_message().find("rsp.v1.WatchRequest"), std::string::npos)
+        << status.error_message();
+  }
+  // A stream: a good open, a good message, then bytes that are no SensorMessage.
+  pb::SensorMessage open;
+  open.mutable_open()->set_session_id("raw");
+  open.mutable_open()->set_stream_id("robot");
+  pb::SensorMessage good = SimulatedMessages(0.1).front();
+  good.set_sequence(1);
+  grpc::GenericStub generic(server.channel());
+  grpc::ClientContext context;
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  RawBidiCall call({open.SerializeAsString(), good.SerializeAsString(), garbage});
+  generic.PrepareBidiStreamingCall(&context, "/rsp.v1.SlamService/StreamSensors",
+                                   grpc::StubOptions(), &call);
+  call.Start();
+  const grpc::Status status = call.Wait();
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << status.error_message();
+  EXPECT_NE(status.error_message().find("message 3 of the stream"), std::string::npos)
+      << status.error_message();
+  // What came before the bad bytes was applied; the session is whole and takes more.
+  EXPECT_EQ(WaitApplied(&server, "raw", 1).applied_messages(), 1u);
+  pb::Session found;
+  grpc::ClientContext get;
+  pb::GetSessionRequest request;
+  request.set_session_id("raw");
+  EXPECT_TRUE(server.stub()->GetSession(&get, request, &found).ok());
+}
+
+TEST(ServerE2eTest, SizesAreBoundedTheMemoryBudgetHoldsAndTheMapCapIsCounted) {
+  server::ServerOptions options;
+  core::PipelineOptions pipeline = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  pipeline.maintenance.max_landmarks = 4;  // Case Study One has 10 posts.
+  pipeline.maintenance.promote_after_sightings = 2;
+  // Room for two sessions such as this one, not three.
+  server::SessionLimits limits;
+  options.max_memory_bytes = 2 * server::Session::EstimateMemoryBytes(pipeline, limits) + 1000;
+  TestServer server(options);
+
+  core::PipelineOptions huge = pipeline;
+  huge.algorithm = core::Algorithm::kFastSlam2;
+  huge.particles.pose_particles = 20000000;
+  const auto start = std::chrono::steady_clock::now();
+  grpc::Status status = server.Create("huge", nullptr, huge);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(status.error_message().find("particles.pose_particles must be in [1, 100000]"),
+            std::string::npos)
+      << status.error_message();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(2));
+
+  ASSERT_TRUE(server.Create("capped", nullptr, pipeline).ok());
+  ASSERT_TRUE(server.Create("second", nullptr, pipeline).ok());
+  status = server.Create("third", nullptr, pipeline);
+  EXPECT_EQ(status.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(status.error_message().find("memory budget"), std::string::npos)
+      << status.error_message();
+  ASSERT_TRUE(server.Delete("second").ok());
+  EXPECT_TRUE(server.Create("third", nullptr, pipeline).ok()) << "the budget was given back";
+
+  const auto messages = SimulatedMessages(60.0);
+  StreamAll(&server, "capped", messages);
+  const pb::MapResponse map = WaitApplied(&server, "capped", messages.size());
+  int confirmed = 0;
+  for (const auto& landmark : map.landmarks())
+    confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
+  EXPECT_EQ(confirmed, 4);
+  EXPECT_GT(server.Stats("capped").landmarks_refused_at_cap(), 0u);
 }
 
 TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate) {

@@ -146,6 +146,7 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   add("observations_out_of_range", std::to_string(stats.out_of_range_observations()));
   add("rejected_messages", std::to_string(stats.rejected_messages()));
   add("matched_observations", std::to_string(stats.matched_observations()));
+  add("landmarks_refused_at_cap", std::to_string(stats.landmarks_refused_at_cap()));
   if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
   add("duration_s", FormatFixed(r.dataset.duration_s, 1));
   add("wall_time_s", FormatFixed(r.run.wall_time_s, 2));

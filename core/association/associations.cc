@@ -20,10 +20,7 @@ Status AssociationOptions::Validate() const {
         "association.new_landmark_chi2 must be >= association.gate_chi2");
   }
   RSP_RETURN_IF_ERROR(CheckPositive(search_radius_m, "association.search_radius_m"));
-  if (joint_max_nodes < 1) {
-    return Status::InvalidArgument("association.joint_max_nodes must be >= 1, got " +
-                                   std::to_string(joint_max_nodes));
-  }
+  RSP_RETURN_IF_ERROR(CheckCount(joint_max_nodes, 1, 1000000, "association.joint_max_nodes"));
   return Status::Ok();
 }
 

@@ -28,6 +28,16 @@ inline Status CheckNonNegative(double value, const std::string& field) {
   return Status::Ok();
 }
 
+// Size-like integers have an upper bound as well: a config must not be able to ask for 10^9
+// particles and take the server's memory with it.
+inline Status CheckCount(long long value, long long low, long long high, const std::string& field) {
+  if (value < low || value > high) {
+    return Status::InvalidArgument(field + " must be in [" + std::to_string(low) + ", " +
+                                   std::to_string(high) + "], got " + std::to_string(value));
+  }
+  return Status::Ok();
+}
+
 inline Status CheckLess(double low, double high, const std::string& low_field,
                         const std::string& high_field) {
   if (!(low < high)) {

@@ -10,8 +10,9 @@
 namespace rsp::core {
 
 Status ParticleOptions::Validate() const {
-  if (pose_particles < 1) return Status::InvalidArgument("pose_particles must be >= 1");
-  if (landmark_particles < 1) return Status::InvalidArgument("landmark_particles must be >= 1");
+  RSP_RETURN_IF_ERROR(CheckCount(pose_particles, 1, kMaxPoseParticles, "particles.pose_particles"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(landmark_particles, 1, kMaxLandmarkParticles, "particles.landmark_particles"));
   if (!(resample_ess_fraction >= 0.0 && resample_ess_fraction <= 1.0)) {
     return Status::InvalidArgument("resample_ess_fraction must be in [0, 1], got " +
                                    std::to_string(resample_ess_fraction));

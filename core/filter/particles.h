@@ -15,6 +15,9 @@
 namespace rsp::core {
 
 struct ParticleOptions {
+  // Upper bounds (Validate): 10^5 pose particles already take seconds per scan.
+  static constexpr int kMaxPoseParticles = 100000;
+  static constexpr int kMaxLandmarkParticles = 10000;
   int pose_particles = 100;            // N_L, the paper's localisation filter (MPF, FastSLAM).
   int landmark_particles = 10;         // N_m, per landmark filter (MPF only).
   double resample_ess_fraction = 0.5;  // Resample when ESS < this fraction of the particle count.

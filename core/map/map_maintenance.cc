@@ -9,15 +9,13 @@
 namespace rsp::core {
 
 Status MapMaintenanceOptions::Validate() const {
-  if (promote_after_sightings < 1) {
-    return Status::InvalidArgument("maintenance.promote_after_sightings must be >= 1");
-  }
-  if (drop_tentative_after_misses < 1) {
-    return Status::InvalidArgument("maintenance.drop_tentative_after_misses must be >= 1");
-  }
-  if (drop_confirmed_after_misses < 0) {
-    return Status::InvalidArgument("maintenance.drop_confirmed_after_misses must be >= 0");
-  }
+  RSP_RETURN_IF_ERROR(
+      CheckCount(promote_after_sightings, 1, 100000, "maintenance.promote_after_sightings"));
+  RSP_RETURN_IF_ERROR(CheckCount(drop_tentative_after_misses, 1, 100000,
+                                 "maintenance.drop_tentative_after_misses"));
+  RSP_RETURN_IF_ERROR(CheckCount(drop_confirmed_after_misses, 0, 100000000,
+                                 "maintenance.drop_confirmed_after_misses"));
+  RSP_RETURN_IF_ERROR(CheckCount(max_landmarks, 1, kMaxLandmarks, "maintenance.max_landmarks"));
   RSP_RETURN_IF_ERROR(CheckPositive(tentative_gate_m, "maintenance.tentative_gate_m"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(view_margin_m, "maintenance.view_margin_m"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(view_margin_rad, "maintenance.view_margin_rad"));
@@ -90,6 +88,10 @@ void MapMaintenance::Maintain(const std::vector<RangeBearing>& observations,
     const Eigen::Matrix2d covariance =
         G_r * pose.covariance * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
     Tentative* candidate = FindTentative(observation, position);
+    if (candidate == nullptr && static_cast<int>(tentative_.size()) >= options_.max_landmarks) {
+      ++counts_.refused_at_cap;
+      continue;
+    }
     if (candidate == nullptr) {
       tentative_.push_back(
           {next_tentative_id_--, observation.known_id, position, covariance, 0, 0});
@@ -102,8 +104,12 @@ void MapMaintenance::Maintain(const std::vector<RangeBearing>& observations,
     candidate->position += (position - candidate->position) / candidate->sightings;
     candidate->covariance = covariance;
     if (candidate->sightings >= options_.promote_after_sightings) {
-      filter->AddLandmark(observation);
-      ++counts_.promoted;
+      if (filter->landmark_count() < options_.max_landmarks) {
+        filter->AddLandmark(observation);
+        ++counts_.promoted;
+      } else {
+        ++counts_.refused_at_cap;
+      }
       candidate->sightings = -1;  // Marks it for removal below.
     }
   }

@@ -20,6 +20,11 @@ struct MapMaintenanceOptions {
       50;                         // Consecutive in-view misses of a mapped landmark; 0: never.
   double view_margin_m = 0.05;    // In view: inside the laser's range and field of view
   double view_margin_rad = 0.05;  // by these margins.
+  // The map's size limit: at most this many landmarks in the filter, and as many tentative
+  // ones. At the cap a promotion is refused (the candidate is dropped) and no new candidate
+  // is started; both are counted in refused_at_cap. The map goes on being updated.
+  static constexpr int kMaxLandmarks = 100000;
+  int max_landmarks = 1000;
 
   Status Validate() const;
 };
@@ -28,6 +33,7 @@ struct MapMaintenanceCounts {
   int64_t promoted = 0;
   int64_t dropped_tentative = 0;
   int64_t dropped_confirmed = 0;
+  int64_t refused_at_cap = 0;  // Candidates not started and promotions refused at max_landmarks.
 };
 
 // Map maintenance (the paper's false and doubled features): observations that match nothing

@@ -58,6 +58,30 @@ TEST_F(MapMaintenanceTest, PromotesATentativeLandmarkAfterEnoughSightings) {
   EXPECT_EQ(maintenance.counts().promoted, 1);
 }
 
+TEST_F(MapMaintenanceTest, AtTheLandmarkCapPromotionsAndNewCandidatesAreRefusedAndCounted) {
+  options_.max_landmarks = 3;
+  options_.promote_after_sightings = 2;
+  MapMaintenance maintenance(options_, laser_, sensor_);
+  std::vector<Eigen::Vector2d> posts;
+  for (int k = 0; k < 8; ++k) {  // 0.2 m apart: farther than the tentative gate.
+    posts.push_back(0.6 * Eigen::Vector2d(std::cos(-1.2 + 0.34 * k), std::sin(-1.2 + 0.34 * k)));
+  }
+  ScanOfNew(&maintenance, posts);  // 3 candidates started, 5 refused.
+  EXPECT_EQ(maintenance.tentative().size(), 3u);
+  EXPECT_EQ(maintenance.counts().refused_at_cap, 5);
+  ScanOfNew(&maintenance, {posts[0], posts[1], posts[2]});  // Promoted: the filter is full.
+  EXPECT_EQ(ekf_.landmark_count(), 3);
+  ScanOfNew(&maintenance, {posts[3]});
+  ScanOfNew(&maintenance, {posts[3]});  // Would be promoted: refused, dropped.
+  EXPECT_EQ(ekf_.landmark_count(), 3);
+  EXPECT_TRUE(maintenance.tentative().empty());
+  EXPECT_EQ(maintenance.counts().promoted, 3);
+  EXPECT_EQ(maintenance.counts().refused_at_cap, 6);
+  options_.max_landmarks = MapMaintenanceOptions::kMaxLandmarks + 1;
+  EXPECT_NE(options_.Validate().message().find("maintenance.max_landmarks must be in [1, 100000]"),
+            std::string::npos);
+}
+
 TEST_F(MapMaintenanceTest, AKnownIdentityIsPromotedOnlyAfterSightingsThatAgree) {
   options_.promote_after_sightings = 2;
   options_.tentative_gate_m = 0.1;

@@ -63,8 +63,9 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_time_jump_s, "max_time_jump_s"));
-  if (max_pending_observation_sets < 0) {
-    return Status::InvalidArgument("max_pending_observation_sets must be >= 0");
+  if (max_pending_observation_sets < 0 || max_pending_observation_sets > 10000) {
+    return Status::InvalidArgument("max_pending_observation_sets must be in [0, 10000], got " +
+                                   std::to_string(max_pending_observation_sets));
   }
   return Status::Ok();
 }
@@ -98,6 +99,31 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
 
 SlamPipeline::SlamPipeline(const PipelineOptions& options, PipelineStages stages)
     : options_(options), stages_(std::move(stages)) {}
+
+size_t EstimatePeakMemoryBytes(const PipelineOptions& options) {
+  const double landmarks = options.maintenance.max_landmarks;
+  const double particles = options.particles.pose_particles;
+  double filter = 0.0;
+  switch (options.algorithm) {
+    case Algorithm::kEkf: {
+      // The covariance's capacity after growing (EkfSlam::memory_bytes), and one update's copy.
+      const double dimension = 3.0 + 2.0 * landmarks;
+      filter = 3.25 * sizeof(double) * dimension * dimension;
+      break;
+    }
+    case Algorithm::kMpf:  // One pose filter, a small filter per landmark; two generations.
+      filter = 2.0 * particles * (sizeof(Pose2) + sizeof(double)) +
+               2.0 * landmarks *
+                   (options.particles.landmark_particles * (sizeof(Eigen::Vector2d) + 8.0) + 160.0);
+      break;
+    case Algorithm::kFastSlam2:  // Every particle's map distinct (no sharing), two generations.
+      filter = 2.0 * particles * (landmarks * (6.0 * sizeof(double) + 8.0) + 256.0);
+      break;
+  }
+  // Tentative landmarks, the landmark index, one scan's extraction buffers.
+  const double rest = landmarks * 400.0 + 64.0 * options.laser.beam_count + (1 << 20);
+  return static_cast<size_t>(filter + rest);
+}
 
 Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& initial,
                             std::unique_ptr<SlamPipeline>* pipeline) {

@@ -86,6 +86,11 @@ struct PipelineCounts {
   int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
 };
 
+// The most memory a pipeline with these options can come to hold (its filter at
+// maintenance.max_landmarks, with the copies an update or a resampling makes), for a server's
+// memory budget. An upper estimate from the filters' own layouts, not a measurement.
+size_t EstimatePeakMemoryBytes(const PipelineOptions& options);
+
 // The estimate after a step: robot pose with 3x3 covariance, confirmed then tentative landmarks.
 struct SlamEstimate {
   double time = 0.0;

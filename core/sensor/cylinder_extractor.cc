@@ -12,10 +12,9 @@ Status CylinderExtractorOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(segment_jump_m, "cylinders.segment_jump_m"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(min_background_gap_m, "cylinders.min_background_gap_m"));
   RSP_RETURN_IF_ERROR(CheckPositive(bridge_jump_m, "cylinders.bridge_jump_m"));
-  if (bridge_gap_beams < 0) {
-    return Status::InvalidArgument("cylinders.bridge_gap_beams must be >= 0");
-  }
-  if (min_points < 3) return Status::InvalidArgument("cylinders.min_points must be >= 3");
+  RSP_RETURN_IF_ERROR(
+      CheckCount(bridge_gap_beams, 0, LaserOptions::kMaxBeams, "cylinders.bridge_gap_beams"));
+  RSP_RETURN_IF_ERROR(CheckCount(min_points, 3, LaserOptions::kMaxBeams, "cylinders.min_points"));
   if (silhouette_min_points < 0 || silhouette_min_points >= min_points) {
     return Status::InvalidArgument(
         "cylinders.silhouette_min_points must be 0 (off) or between 1 and min_points - 1");
@@ -24,9 +23,7 @@ Status CylinderExtractorOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckLess(min_diameter_m, max_diameter_m, "cylinders.min_diameter_m",
                                 "cylinders.max_diameter_m"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_fit_rms_sigmas, "cylinders.max_fit_rms_sigmas"));
-  if (max_fit_iterations < 1) {
-    return Status::InvalidArgument("cylinders.max_fit_iterations must be >= 1");
-  }
+  RSP_RETURN_IF_ERROR(CheckCount(max_fit_iterations, 1, 1000, "cylinders.max_fit_iterations"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(range_sigma_floor_m, "cylinders.range_sigma_floor_m"));
   RSP_RETURN_IF_ERROR(
       CheckNonNegative(bearing_sigma_floor_rad, "cylinders.bearing_sigma_floor_rad"));

@@ -11,7 +11,7 @@ Status LaserOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(min_range_m, "laser.min_range_m"));
   RSP_RETURN_IF_ERROR(
       CheckLess(min_range_m, max_range_m, "laser.min_range_m", "laser.max_range_m"));
-  if (beam_count < 2) return Status::InvalidArgument("laser.beam_count must be >= 2");
+  RSP_RETURN_IF_ERROR(CheckCount(beam_count, 2, kMaxBeams, "laser.beam_count"));
   RSP_RETURN_IF_ERROR(CheckPositive(field_of_view_rad, "laser.field_of_view_rad"));
   if (field_of_view_rad > 2.0 * kPi + 1e-9) {
     return Status::InvalidArgument("laser.field_of_view_rad must be <= 2 pi");

@@ -11,6 +11,7 @@ namespace rsp::core {
 // What the laser rangefinder is and where it sits: the "sensor limits" part of the paper's RSP
 // configuration file. Defaults: the paper's Hokuyo URG (180 deg, 0.35 deg, 1 m usable range).
 struct LaserOptions {
+  static constexpr int kMaxBeams = 100000;  // Planar scanners have at most a few thousand.
   double min_range_m = 0.02;
   double max_range_m = 1.0;
   int beam_count = 513;

@@ -8,7 +8,7 @@ namespace rsp::core {
 
 Status ReflectorExtractorOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckFinite(min_intensity, "reflectors.min_intensity"));
-  if (min_points < 1) return Status::InvalidArgument("reflectors.min_points must be >= 1");
+  RSP_RETURN_IF_ERROR(CheckCount(min_points, 1, LaserOptions::kMaxBeams, "reflectors.min_points"));
   RSP_RETURN_IF_ERROR(CheckPositive(cluster_jump_m, "reflectors.cluster_jump_m"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_width_m, "reflectors.max_width_m"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(reflector_radius_m, "reflectors.reflector_radius_m"));

@@ -32,6 +32,23 @@ grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, grpc
   return reactor;
 }
 
+// A message from raw bytes; `what` says where it came from in the error.
+template <typename Message>
+grpc::Status Parse(const grpc::ByteBuffer& bytes, const std::string& what, Message* message) {
+  grpc::ByteBuffer copy(bytes);  // Shares the slices; Deserialize consumes its argument.
+  if (grpc::SerializationTraits<Message>::Deserialize(&copy, message).ok()) return grpc::Status::OK;
+  return {grpc::StatusCode::INVALID_ARGUMENT,
+          what + " is not a valid " + Message::descriptor()->full_name() + " (" +
+              std::to_string(bytes.Length()) + " bytes that do not parse)"};
+}
+
+template <typename Message>
+grpc::Status Serialize(const Message& message, grpc::ByteBuffer* bytes) {
+  bytes->Clear();  // The last write's bytes, if any: the writer wants an empty buffer.
+  bool own_buffer = false;
+  return grpc::SerializationTraits<Message>::Serialize(message, bytes, &own_buffer);
+}
+
 // The session the call's metadata routes to: empty when it carries no session header.
 std::string RoutedSession(const grpc::CallbackServerContext& context) {
   const auto found = context.client_metadata().find(kSessionHeader);
@@ -91,7 +108,7 @@ class ReactorLink {
 // under mutex_, which guards progress_ (the stream's ack state machine, server/session/
 // stream_progress.h, tested under ThreadSanitizer) and the held input; StartRead/StartWrite/
 // Finish run after it is released.
-class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck> {
+class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   IngestReactor(server::SessionRegistry* registry, size_t max_message_bytes, std::string routed)
       : registry_(registry),
@@ -100,7 +117,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
         link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
         sink_(std::make_shared<Sink>(link_)),
         progress_(kAckInterval) {
-    StartRead(&read_);
+    StartRead(&raw_read_);
   }
 
   void OnReadDone(bool ok) override {
@@ -108,6 +125,15 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
       std::unique_lock<std::mutex> lock(mutex_);
       progress_.EndReads();
       Advance(std::move(lock));
+      return;
+    }
+    ++messages_read_;
+    read_.Clear();
+    if (grpc::Status parsed = Parse(
+            raw_read_, "message " + std::to_string(messages_read_) + " of the stream", &read_);
+        !parsed.ok()) {
+      // What came before it stands; nothing after it can be trusted to be in step.
+      Fail(std::unique_lock<std::mutex>(mutex_), parsed);
       return;
     }
     if (!session_) {
@@ -202,13 +228,13 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
     stream_id_ = read_.open().stream_id();
     progress_.Opened(session_->LastSequence(stream_id_));  // Where the client resumes.
     Advance(std::move(lock));
-    StartRead(&read_);
+    StartRead(&raw_read_);
   }
 
   void Submit() {
     std::unique_lock<std::mutex> lock(mutex_);
     pending_ = server::SensorInput();
-    const size_t bytes = read_.ByteSizeLong();
+    const size_t bytes = raw_read_.Length();
     if (read_.sequence() == 0) {
       pending_.stream_id = stream_id_;
       pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
@@ -231,7 +257,7 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
         held_ = false;
         progress_.Queued();
         lock.unlock();
-        StartRead(&read_);
+        StartRead(&raw_read_);
         return;
       case server::EnqueueResult::kFull:
         held_ = true;  // Backpressure: no read until OnQueueSpace.
@@ -280,8 +306,9 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
           rejection->set_code(ToGrpcStatus(outcome.status).error_code());
           rejection->set_message(outcome.status.message());
         }
+        Serialize(write_buffer_, &raw_write_);
         lock.unlock();
-        StartWrite(&write_buffer_);
+        StartWrite(&raw_write_);
         return;
       case server::StreamProgress::Step::Kind::kFinish: {
         const grpc::Status status = finish_status_;
@@ -299,19 +326,23 @@ class IngestReactor : public grpc::ServerBidiReactor<pb::SensorMessage, pb::Stre
   std::shared_ptr<Sink> sink_;
   std::shared_ptr<server::Session> session_;
   std::string stream_id_;
-  pb::SensorMessage read_;  // Touched only between StartRead and its OnReadDone.
+  // Touched only between StartRead and its OnReadDone.
+  grpc::ByteBuffer raw_read_;
+  pb::SensorMessage read_;
+  uint64_t messages_read_ = 0;
 
   std::mutex mutex_;  // Guards everything below.
   server::StreamProgress progress_;
   server::SensorInput pending_;
   bool held_ = false;  // pending_ waits for queue space (backpressure): no read until then.
   std::unique_ptr<grpc::Alarm> alarm_;
-  pb::StreamAck write_buffer_;  // The ack in flight.
+  pb::StreamAck write_buffer_;  // The ack in flight, and its bytes.
+  grpc::ByteBuffer raw_write_;
   grpc::Status finish_status_;
 };
 
 // One watcher: writes the updates of its queue, one at a time, until the final one.
-class WatchReactor : public grpc::ServerWriteReactor<pb::Update> {
+class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
   WatchReactor(std::shared_ptr<server::Session> session, double min_pose_interval_s)
       : session_(std::move(session)), link_(std::make_shared<ReactorLink<WatchReactor>>(this)) {
@@ -359,10 +390,11 @@ class WatchReactor : public grpc::ServerWriteReactor<pb::Update> {
     auto update = queue_->TryPop(/*arm=*/true);
     if (!update) return;
     ToProto(*update, &buffer_);
+    Serialize(buffer_, &raw_buffer_);
     wrote_final_ = update->final;
     writing_ = true;
     lock.unlock();
-    StartWrite(&buffer_);
+    StartWrite(&raw_buffer_);
   }
 
  private:
@@ -378,13 +410,14 @@ class WatchReactor : public grpc::ServerWriteReactor<pb::Update> {
   std::shared_ptr<server::UpdateQueue> queue_;
   std::mutex mutex_;  // Guards the flags and buffer_ while a write is prepared.
   pb::Update buffer_;
+  grpc::ByteBuffer raw_buffer_;
   bool writing_ = false;
   bool wrote_final_ = false;
   bool cancelled_ = false;
   bool finished_ = false;
 };
 
-class FailedWatch : public grpc::ServerWriteReactor<pb::Update> {
+class FailedWatch : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
   explicit FailedWatch(grpc::Status status) { Finish(status); }
   void OnDone() override { delete this; }
@@ -405,62 +438,183 @@ grpc::Status SlamServiceImpl::FindSession(const grpc::CallbackServerContext& con
   return grpc::Status::OK;
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(grpc::CallbackServerContext* context,
-                                                         const pb::CreateSessionRequest* request,
-                                                         pb::Session* response) {
-  if (stopping_) return FinishUnary(context, {grpc::StatusCode::UNAVAILABLE, "server is stopping"});
-  core::PipelineOptions options;
-  core::PoseEstimate initial;
-  core::Status status = FromProto(request->config(), &options);
-  if (status.ok()) status = FromProto(*request, &initial);
-  const grpc::Status route = CheckRoute(RoutedSession(*context), request->session_id());
-  if (!route.ok()) return FinishUnary(context, route);
-  std::shared_ptr<server::Session> session;
-  if (status.ok()) status = registry_->Create(request->session_id(), options, initial, &session);
-  if (!status.ok()) return FinishUnary(context, ToGrpcStatus(status));
-  spdlog::info("session '{}' created ({} sessions)", session->id(), registry_->List().size());
-  Describe(*session, response);
-  return FinishUnary(context, grpc::Status::OK);
+namespace {
+
+// CreateSession's reactor: finished by the builder thread, which must know of a cancel.
+class CreateSessionReactor : public grpc::ServerUnaryReactor {
+ public:
+  void OnCancel() override { cancelled_ = true; }
+  void OnDone() override { delete this; }
+  bool cancelled() const { return cancelled_; }
+
+ private:
+  std::atomic<bool> cancelled_{false};
+};
+
+}  // namespace
+
+JobThread::JobThread()
+    : thread_([this] {
+        std::unique_lock<std::mutex> lock(mutex_);
+        for (;;) {
+          changed_.wait(lock, [&] { return stopping_ || !jobs_.empty(); });
+          if (jobs_.empty()) return;  // Stopping, and every job has run.
+          std::function<void()> job = std::move(jobs_.front());
+          jobs_.pop_front();
+          lock.unlock();
+          job();
+          lock.lock();
+        }
+      }) {}
+
+JobThread::~JobThread() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stopping_ = true;
+  }
+  changed_.notify_one();
+  thread_.join();
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::GetSession(grpc::CallbackServerContext* context,
-                                                      const pb::GetSessionRequest* request,
-                                                      pb::Session* response) {
-  std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(*context, request->session_id(), &session);
-  if (status.ok()) Describe(*session, response);
+void JobThread::Post(std::function<void()> job) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    jobs_.push_back(std::move(job));
+  }
+  changed_.notify_one();
+}
+
+template <typename Request, typename Response>
+grpc::ServerUnaryReactor* SlamServiceImpl::Unary(
+    Context* context, const Bytes* request, Bytes* response,
+    grpc::Status (SlamServiceImpl::*handler)(const Context&, const Request&, Response*)) {
+  Request parsed;
+  grpc::Status status = Parse(*request, "the request", &parsed);
+  Response reply;
+  if (status.ok()) status = (this->*handler)(*context, parsed, &reply);
+  if (status.ok()) status = Serialize(reply, response);
   return FinishUnary(context, status);
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::ListSessions(grpc::CallbackServerContext* context,
-                                                        const pb::ListSessionsRequest*,
-                                                        pb::ListSessionsResponse* response) {
+grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const Bytes* request,
+                                                         Bytes* response) {
+  auto* reactor = new CreateSessionReactor();
+  auto request_message = std::make_shared<pb::CreateSessionRequest>();
+  grpc::Status status = Parse(*request, "the request", request_message.get());
+  if (status.ok() && stopping_) status = {grpc::StatusCode::UNAVAILABLE, "server is stopping"};
+  if (status.ok()) status = CheckRoute(RoutedSession(*context), request_message->session_id());
+  auto options = std::make_shared<core::PipelineOptions>();
+  auto initial = std::make_shared<core::PoseEstimate>();
+  if (status.ok()) status = ToGrpcStatus(FromProto(request_message->config(), options.get()));
+  if (status.ok()) status = ToGrpcStatus(FromProto(*request_message, initial.get()));
+  if (!status.ok()) {
+    reactor->Finish(status);
+    return reactor;
+  }
+  // Built on the builder thread; the reply goes from there.
+  builder_.Post([this, reactor, response, request_message, options, initial] {
+    if (stopping_) {
+      reactor->Finish({grpc::StatusCode::UNAVAILABLE, "server is stopping"});
+      return;
+    }
+    std::shared_ptr<server::Session> session;
+    const core::Status created =
+        registry_->Create(request_message->session_id(), *options, *initial, &session);
+    if (!created.ok()) {
+      reactor->Finish(ToGrpcStatus(created));
+      return;
+    }
+    if (reactor->cancelled()) {  // The caller gave up: nobody would know of this session.
+      registry_->Delete(session->id());
+      spdlog::info("session '{}' built after its CreateSession was cancelled: deleted",
+                   session->id());
+      reactor->Finish(grpc::Status::CANCELLED);
+      return;
+    }
+    spdlog::info("session '{}' created ({} sessions, {} MiB of memory reserved)", session->id(),
+                 registry_->List().size(), registry_->reserved_memory_bytes() >> 20);
+    pb::Session reply;
+    Describe(*session, &reply);
+    reactor->Finish(Serialize(reply, response));
+  });
+  return reactor;
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetSession(Context* context, const Bytes* request,
+                                                      Bytes* response) {
+  return Unary(context, request, response, &SlamServiceImpl::DoGetSession);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::ListSessions(Context* context, const Bytes* request,
+                                                        Bytes* response) {
+  return Unary(context, request, response, &SlamServiceImpl::DoListSessions);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::DeleteSession(Context* context, const Bytes* request,
+                                                         Bytes* response) {
+  return Unary(context, request, response, &SlamServiceImpl::DoDeleteSession);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(Context* context, const Bytes* request,
+                                                  Bytes* response) {
+  return Unary(context, request, response, &SlamServiceImpl::DoGetMap);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(Context* context, const Bytes* request,
+                                                   Bytes* response) {
+  return Unary(context, request, response, &SlamServiceImpl::DoGetPose);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(Context* context, const Bytes* request,
+                                                    Bytes* response) {
+  return Unary(context, request, response, &SlamServiceImpl::DoGetStats);
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(Context* context, const Bytes* request,
+                                                         Bytes* response) {
+  return Unary(context, request, response, &SlamServiceImpl::DoGetTrajectory);
+}
+
+grpc::Status SlamServiceImpl::DoGetSession(const Context& context,
+                                           const pb::GetSessionRequest& request,
+                                           pb::Session* response) {
+  std::shared_ptr<server::Session> session;
+  grpc::Status status = FindSession(context, request.session_id(), &session);
+  if (status.ok()) Describe(*session, response);
+  return status;
+}
+
+grpc::Status SlamServiceImpl::DoListSessions(const Context&, const pb::ListSessionsRequest&,
+                                             pb::ListSessionsResponse* response) {
   for (const auto& session : registry_->List()) Describe(*session, response->add_sessions());
-  return FinishUnary(context, grpc::Status::OK);
+  return grpc::Status::OK;
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::DeleteSession(grpc::CallbackServerContext* context,
-                                                         const pb::DeleteSessionRequest* request,
-                                                         pb::DeleteSessionResponse*) {
-  const grpc::Status route = CheckRoute(RoutedSession(*context), request->session_id());
-  if (!route.ok()) return FinishUnary(context, route);
+grpc::Status SlamServiceImpl::DoDeleteSession(const Context& context,
+                                              const pb::DeleteSessionRequest& request,
+                                              pb::DeleteSessionResponse*) {
+  const grpc::Status route = CheckRoute(RoutedSession(context), request.session_id());
+  if (!route.ok()) return route;
   // Closing joins the session's worker after it drains its queue: bounded by the queue size.
-  const core::Status status = registry_->Delete(request->session_id());
-  if (status.ok()) spdlog::info("session '{}' deleted", request->session_id());
-  return FinishUnary(context, ToGrpcStatus(status));
+  const core::Status status = registry_->Delete(request.session_id());
+  if (status.ok()) spdlog::info("session '{}' deleted", request.session_id());
+  return ToGrpcStatus(status);
 }
 
-grpc::ServerBidiReactor<pb::SensorMessage, pb::StreamAck>* SlamServiceImpl::StreamSensors(
-    grpc::CallbackServerContext* context) {
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* SlamServiceImpl::StreamSensors(
+    Context* context) {
   return new IngestReactor(registry_, max_message_bytes_, RoutedSession(*context));
 }
 
-grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServerContext* context,
-                                                             const pb::WatchRequest* request) {
-  std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(*context, request->session_id(), &session);
+grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* context,
+                                                                   const Bytes* bytes) {
+  pb::WatchRequest request;
+  grpc::Status status = Parse(*bytes, "the request", &request);
   if (!status.ok()) return new FailedWatch(status);
-  const double rate = request->max_pose_rate_hz();
+  std::shared_ptr<server::Session> session;
+  status = FindSession(*context, request.session_id(), &session);
+  if (!status.ok()) return new FailedWatch(status);
+  const double rate = request.max_pose_rate_hz();
   if (!std::isfinite(rate) || rate < 0.0) {
     return new FailedWatch(
         {grpc::StatusCode::INVALID_ARGUMENT, "max_pose_rate_hz must be >= 0 (0: every step)"});
@@ -468,47 +622,44 @@ grpc::ServerWriteReactor<pb::Update>* SlamServiceImpl::Watch(grpc::CallbackServe
   return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0);
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(grpc::CallbackServerContext* context,
-                                                  const pb::GetMapRequest* request,
-                                                  pb::MapResponse* response) {
+grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const pb::GetMapRequest& request,
+                                       pb::MapResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(*context, request->session_id(), &session);
-  if (!status.ok()) return FinishUnary(context, status);
+  grpc::Status status = FindSession(context, request.session_id(), &session);
+  if (!status.ok()) return status;
   const server::SessionSnapshot snapshot = session->Snapshot();
   DescribeEstimate(snapshot.estimate.time, snapshot.estimate.pose, snapshot.applied_messages,
                    response);
   for (const auto& landmark : snapshot.estimate.landmarks)
     ToProto(landmark, response->add_landmarks());
-  return FinishUnary(context, grpc::Status::OK);
+  return grpc::Status::OK;
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(grpc::CallbackServerContext* context,
-                                                   const pb::GetPoseRequest* request,
-                                                   pb::PoseResponse* response) {
+grpc::Status SlamServiceImpl::DoGetPose(const Context& context, const pb::GetPoseRequest& request,
+                                        pb::PoseResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(*context, request->session_id(), &session);
-  if (!status.ok()) return FinishUnary(context, status);
+  grpc::Status status = FindSession(context, request.session_id(), &session);
+  if (!status.ok()) return status;
   const server::SessionSummary summary = session->Summary();
   DescribeEstimate(summary.robot_time, summary.pose, summary.applied_messages, response);
-  return FinishUnary(context, grpc::Status::OK);
+  return grpc::Status::OK;
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(grpc::CallbackServerContext* context,
-                                                         const pb::GetTrajectoryRequest* request,
-                                                         pb::TrajectoryResponse* response) {
+grpc::Status SlamServiceImpl::DoGetTrajectory(const Context& context,
+                                              const pb::GetTrajectoryRequest& request,
+                                              pb::TrajectoryResponse* response) {
   constexpr int kMaxPage = 20000;  // About 1 MB: well inside the message size limit.
-  if (request->max_poses() < 0) {
-    return FinishUnary(context,
-                       {grpc::StatusCode::INVALID_ARGUMENT,
-                        "max_poses must be >= 0, got " + std::to_string(request->max_poses())});
+  if (request.max_poses() < 0) {
+    return {grpc::StatusCode::INVALID_ARGUMENT,
+            "max_poses must be >= 0, got " + std::to_string(request.max_poses())};
   }
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(*context, request->session_id(), &session);
-  if (!status.ok()) return FinishUnary(context, status);
+  grpc::Status status = FindSession(context, request.session_id(), &session);
+  if (!status.ok()) return status;
   const int page_size =
-      request->max_poses() == 0 ? kMaxPage : std::min(request->max_poses(), kMaxPage);
+      request.max_poses() == 0 ? kMaxPage : std::min(request.max_poses(), kMaxPage);
   const server::TrajectoryPage page =
-      session->Trajectory(request->from_index(), static_cast<size_t>(page_size));
+      session->Trajectory(request.from_index(), static_cast<size_t>(page_size));
   response->set_first_index(page.first_index);
   response->set_oldest_index(page.oldest_index);
   response->set_total(page.total);
@@ -518,15 +669,14 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(grpc::CallbackServerCon
     ToProto(pose.pose, out->mutable_pose());
     out->set_robot_id(static_cast<uint32_t>(pose.robot_id));
   }
-  return FinishUnary(context, grpc::Status::OK);
+  return grpc::Status::OK;
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext* context,
-                                                    const pb::GetStatsRequest* request,
-                                                    pb::StatsResponse* response) {
+grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const pb::GetStatsRequest& request,
+                                         pb::StatsResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(*context, request->session_id(), &session);
-  if (!status.ok()) return FinishUnary(context, status);
+  grpc::Status status = FindSession(context, request.session_id(), &session);
+  if (!status.ok()) return status;
   const server::SessionStats stats = session->Stats();
   const std::pair<const char*, const core::StageTime*> stages[] = {
       {"extraction", &stats.stage_times.extraction},
@@ -564,9 +714,10 @@ grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(grpc::CallbackServerContext*
   if (stats.effective_sample_size)
     response->set_effective_sample_size(*stats.effective_sample_size);
   response->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
+  response->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));
   response->set_out_of_range_observations(
       static_cast<uint64_t>(stats.counts.out_of_range_observations));
-  return FinishUnary(context, grpc::Status::OK);
+  return grpc::Status::OK;
 }
 
 }  // namespace rsp::server::api

@@ -2,15 +2,51 @@
 #define RSP_SERVER_API_SLAM_SERVICE_H_
 
 #include <atomic>
+#include <condition_variable>
+#include <deque>
+#include <functional>
+#include <mutex>
+#include <thread>
 
 #include "proto/rsp/v1/rsp.grpc.pb.h"
 #include "server/session/session_registry.h"
 
 namespace rsp::server::api {
 
+// Every method on raw bytes (gRPC's generated raw-method wrappers), parsed here: a request that
+// does not parse gets INVALID_ARGUMENT naming its type and, in a stream, its place, where
+// gRPC's typed handlers answer UNIMPLEMENTED with no message (and end a stream with OK).
+using RawSlamService = rsp::v1::SlamService::WithRawCallbackMethod_CreateSession<
+    rsp::v1::SlamService::WithRawCallbackMethod_GetSession<
+        rsp::v1::SlamService::WithRawCallbackMethod_ListSessions<
+            rsp::v1::SlamService::WithRawCallbackMethod_DeleteSession<
+                rsp::v1::SlamService::WithRawCallbackMethod_StreamSensors<
+                    rsp::v1::SlamService::WithRawCallbackMethod_Watch<
+                        rsp::v1::SlamService::WithRawCallbackMethod_GetMap<
+                            rsp::v1::SlamService::WithRawCallbackMethod_GetPose<
+                                rsp::v1::SlamService::WithRawCallbackMethod_GetStats<
+                                    rsp::v1::SlamService::WithRawCallbackMethod_GetTrajectory<
+                                        rsp::v1::SlamService::Service>>>>>>>>>>;
+
+// Runs jobs one after another on its own thread: sessions are built there, so that allocating
+// a large filter never holds a gRPC thread.
+class JobThread {
+ public:
+  JobThread();
+  ~JobThread();
+  void Post(std::function<void()> job);
+
+ private:
+  std::mutex mutex_;
+  std::condition_variable changed_;
+  std::deque<std::function<void()>> jobs_;
+  bool stopping_ = false;
+  std::thread thread_;  // Last: started once the rest is ready.
+};
+
 // The SlamService on gRPC's callback API. Its reactors only convert messages, hand inputs to a
 // session's queue and take updates from a watcher's queue: no filter work runs on gRPC threads.
-class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
+class SlamServiceImpl final : public RawSlamService {
  public:
   // Sensor messages over max_message_bytes are rejected one by one with RESOURCE_EXHAUSTED.
   SlamServiceImpl(server::SessionRegistry* registry, size_t max_message_bytes)
@@ -19,36 +55,51 @@ class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
   // From now on CreateSession answers UNAVAILABLE (the server is shutting down).
   void StopAccepting() { stopping_ = true; }
 
+  using Bytes = grpc::ByteBuffer;
   grpc::ServerUnaryReactor* CreateSession(grpc::CallbackServerContext* context,
-                                          const rsp::v1::CreateSessionRequest* request,
-                                          rsp::v1::Session* response) override;
-  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* context,
-                                       const rsp::v1::GetSessionRequest* request,
-                                       rsp::v1::Session* response) override;
-  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* context,
-                                         const rsp::v1::ListSessionsRequest* request,
-                                         rsp::v1::ListSessionsResponse* response) override;
+                                          const Bytes* request, Bytes* response) override;
+  grpc::ServerUnaryReactor* GetSession(grpc::CallbackServerContext* context, const Bytes* request,
+                                       Bytes* response) override;
+  grpc::ServerUnaryReactor* ListSessions(grpc::CallbackServerContext* context, const Bytes* request,
+                                         Bytes* response) override;
   grpc::ServerUnaryReactor* DeleteSession(grpc::CallbackServerContext* context,
-                                          const rsp::v1::DeleteSessionRequest* request,
-                                          rsp::v1::DeleteSessionResponse* response) override;
-  grpc::ServerBidiReactor<rsp::v1::SensorMessage, rsp::v1::StreamAck>* StreamSensors(
+                                          const Bytes* request, Bytes* response) override;
+  grpc::ServerBidiReactor<Bytes, Bytes>* StreamSensors(
       grpc::CallbackServerContext* context) override;
-  grpc::ServerWriteReactor<rsp::v1::Update>* Watch(grpc::CallbackServerContext* context,
-                                                   const rsp::v1::WatchRequest* request) override;
-  grpc::ServerUnaryReactor* GetMap(grpc::CallbackServerContext* context,
-                                   const rsp::v1::GetMapRequest* request,
-                                   rsp::v1::MapResponse* response) override;
-  grpc::ServerUnaryReactor* GetPose(grpc::CallbackServerContext* context,
-                                    const rsp::v1::GetPoseRequest* request,
-                                    rsp::v1::PoseResponse* response) override;
-  grpc::ServerUnaryReactor* GetStats(grpc::CallbackServerContext* context,
-                                     const rsp::v1::GetStatsRequest* request,
-                                     rsp::v1::StatsResponse* response) override;
+  grpc::ServerWriteReactor<Bytes>* Watch(grpc::CallbackServerContext* context,
+                                         const Bytes* request) override;
+  grpc::ServerUnaryReactor* GetMap(grpc::CallbackServerContext* context, const Bytes* request,
+                                   Bytes* response) override;
+  grpc::ServerUnaryReactor* GetPose(grpc::CallbackServerContext* context, const Bytes* request,
+                                    Bytes* response) override;
+  grpc::ServerUnaryReactor* GetStats(grpc::CallbackServerContext* context, const Bytes* request,
+                                     Bytes* response) override;
   grpc::ServerUnaryReactor* GetTrajectory(grpc::CallbackServerContext* context,
-                                          const rsp::v1::GetTrajectoryRequest* request,
-                                          rsp::v1::TrajectoryResponse* response) override;
+                                          const Bytes* request, Bytes* response) override;
 
  private:
+  using Context = grpc::CallbackServerContext;
+  // A unary method on typed messages: parses the request, runs `handler`, serializes the reply.
+  template <typename Request, typename Response>
+  grpc::ServerUnaryReactor* Unary(Context* context, const Bytes* request, Bytes* response,
+                                  grpc::Status (SlamServiceImpl::*handler)(const Context&,
+                                                                           const Request&,
+                                                                           Response*));
+  grpc::Status DoGetSession(const Context& context, const rsp::v1::GetSessionRequest& request,
+                            rsp::v1::Session* response);
+  grpc::Status DoListSessions(const Context& context, const rsp::v1::ListSessionsRequest& request,
+                              rsp::v1::ListSessionsResponse* response);
+  grpc::Status DoDeleteSession(const Context& context, const rsp::v1::DeleteSessionRequest& request,
+                               rsp::v1::DeleteSessionResponse* response);
+  grpc::Status DoGetMap(const Context& context, const rsp::v1::GetMapRequest& request,
+                        rsp::v1::MapResponse* response);
+  grpc::Status DoGetPose(const Context& context, const rsp::v1::GetPoseRequest& request,
+                         rsp::v1::PoseResponse* response);
+  grpc::Status DoGetStats(const Context& context, const rsp::v1::GetStatsRequest& request,
+                          rsp::v1::StatsResponse* response);
+  grpc::Status DoGetTrajectory(const Context& context, const rsp::v1::GetTrajectoryRequest& request,
+                               rsp::v1::TrajectoryResponse* response);
+
   // The session named by a request, or NOT_FOUND (INVALID_ARGUMENT when the call's session
   // header names another session).
   grpc::Status FindSession(const grpc::CallbackServerContext& context, const std::string& id,
@@ -57,6 +108,7 @@ class SlamServiceImpl final : public rsp::v1::SlamService::CallbackService {
   server::SessionRegistry* registry_;
   const size_t max_message_bytes_;
   std::atomic<bool> stopping_{false};
+  JobThread builder_;  // Last: its jobs use the members above, and it joins first.
 };
 
 }  // namespace rsp::server::api

@@ -18,6 +18,15 @@ bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate&
 
 }  // namespace
 
+size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
+                                    const SessionLimits& limits) {
+  // A queued scan holds its ranges and intensities as doubles; a kept pose is a TimedPose.
+  const size_t scan = 2 * sizeof(double) * static_cast<size_t>(options.laser.beam_count) + 256;
+  return core::EstimatePeakMemoryBytes(options) +
+         static_cast<size_t>(limits.input_queue_capacity) * scan +
+         limits.max_trajectory_poses * sizeof(TimedPose);
+}
+
 core::Status Session::Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session) {

@@ -88,6 +88,10 @@ class Session {
   static core::Status Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session);
+  // The most memory a session with these options and limits can hold: its pipeline's peak,
+  // a full input queue of scans, a full trajectory. What the server's budget reserves.
+  static size_t EstimateMemoryBytes(const core::PipelineOptions& options,
+                                    const SessionLimits& limits);
   // A session over a pipeline built by the caller (custom stages).
   static std::shared_ptr<Session> Create(std::string id,
                                          std::unique_ptr<core::SlamPipeline> pipeline,

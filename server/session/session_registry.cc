@@ -19,13 +19,35 @@ core::Status SessionRegistry::CheckId(const std::string& id) {
       "session_id must be 1 to 64 characters of [A-Za-z0-9._-], got " + got);
 }
 
+namespace {
+
+std::string MiB(size_t bytes) { return std::to_string((bytes + (1 << 19)) >> 20) + " MiB"; }
+
+}  // namespace
+
 core::Status SessionRegistry::Create(const std::string& id, const core::PipelineOptions& options,
                                      const core::PoseEstimate& initial,
                                      std::shared_ptr<Session>* session) {
   if (!id.empty()) RSP_RETURN_IF_ERROR(CheckId(id));
+  RSP_RETURN_IF_ERROR(options.Validate());  // Before the estimate, which trusts the sizes.
+  if (options.maintenance.max_landmarks > limits_.max_landmarks) {
+    return core::Status::InvalidArgument(
+        "maintenance.max_landmarks " + std::to_string(options.maintenance.max_landmarks) +
+        " is over this server's maximum of " + std::to_string(limits_.max_landmarks));
+  }
+  const size_t memory = Session::EstimateMemoryBytes(options, limits_.session);
   std::string chosen = id;
   {
     std::lock_guard<std::mutex> lock(mutex_);
+    if (limits_.max_memory_bytes > 0 && reserved_total_ + memory > limits_.max_memory_bytes) {
+      return core::Status::ResourceExhausted(
+          "the session would reserve up to " + MiB(memory) + " (" +
+          core::AlgorithmName(options.algorithm) + ", " +
+          std::to_string(options.maintenance.max_landmarks) + " landmarks, " +
+          std::to_string(options.particles.pose_particles) + " particles); the server has " +
+          MiB(limits_.max_memory_bytes - std::min(reserved_total_, limits_.max_memory_bytes)) +
+          " of its " + MiB(limits_.max_memory_bytes) + " memory budget left");
+    }
     if (static_cast<int>(sessions_.size()) >= limits_.max_sessions) {
       return core::Status::ResourceExhausted("server holds its maximum of " +
                                              std::to_string(limits_.max_sessions) + " sessions");
@@ -38,12 +60,15 @@ core::Status SessionRegistry::Create(const std::string& id, const core::Pipeline
       return {core::StatusCode::kAlreadyExists, "session '" + chosen + "' already exists"};
     }
     sessions_[chosen] = nullptr;  // Reserves the id while the session is built unlocked.
+    reserved_[chosen] = memory;
+    reserved_total_ += memory;
   }
   std::shared_ptr<Session> created;
   const core::Status status = Session::Create(chosen, options, initial, limits_.session, &created);
   std::lock_guard<std::mutex> lock(mutex_);
   if (!status.ok()) {
     sessions_.erase(chosen);
+    Release(chosen);
     return status;
   }
   sessions_[chosen] = created;
@@ -69,6 +94,8 @@ core::Status SessionRegistry::Delete(const std::string& id) {
     sessions_.erase(it);
   }
   session->Close();
+  std::lock_guard<std::mutex> lock(mutex_);
+  Release(id);  // Once closed: until then its worker may still hold the memory.
   return core::Status::Ok();
 }
 
@@ -81,6 +108,18 @@ std::vector<std::shared_ptr<Session>> SessionRegistry::List() const {
   return sessions;
 }
 
+void SessionRegistry::Release(const std::string& id) {
+  const auto it = reserved_.find(id);
+  if (it == reserved_.end()) return;
+  reserved_total_ -= it->second;
+  reserved_.erase(it);
+}
+
+size_t SessionRegistry::reserved_memory_bytes() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return reserved_total_;
+}
+
 void SessionRegistry::CloseAll() {
   std::map<std::string, std::shared_ptr<Session>> sessions;
   {
@@ -90,6 +129,8 @@ void SessionRegistry::CloseAll() {
   for (auto& [id, session] : sessions) {
     if (session) session->Close();
   }
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (const auto& [id, session] : sessions) Release(id);
 }
 
 }  // namespace rsp::server

@@ -13,6 +13,10 @@ namespace rsp::server {
 
 struct RegistryLimits {
   int max_sessions = 100;
+  // Every session reserves Session::EstimateMemoryBytes from this budget while it lives; a
+  // session that would not fit is refused (RESOURCE_EXHAUSTED). 0: no budget.
+  size_t max_memory_bytes = 0;
+  int max_landmarks = 10000;  // The largest maintenance.max_landmarks a session may ask for.
   SessionLimits session;
 };
 
@@ -24,7 +28,8 @@ class SessionRegistry {
   ~SessionRegistry() { CloseAll(); }
 
   // Creates a session under `id`, or a fresh id when empty. INVALID_ARGUMENT for a malformed
-  // id or invalid options, ALREADY_EXISTS, RESOURCE_EXHAUSTED past max_sessions.
+  // id, invalid options or max_landmarks over the server's, ALREADY_EXISTS, RESOURCE_EXHAUSTED
+  // past max_sessions or the memory budget.
   core::Status Create(const std::string& id, const core::PipelineOptions& options,
                       const core::PoseEstimate& initial, std::shared_ptr<Session>* session);
 
@@ -35,14 +40,20 @@ class SessionRegistry {
   // Closes every session (each drains its queue and tells its watchers), then forgets them.
   void CloseAll();
 
+  size_t reserved_memory_bytes() const;  // By the live sessions, against max_memory_bytes.
+
   static bool IsValidId(const std::string& id);
   // INVALID_ARGUMENT unless IsValidId; echoes the id only when it is short.
   static core::Status CheckId(const std::string& id);
 
  private:
+  void Release(const std::string& id);  // Under mutex_: gives back an id's reservation.
+
   const RegistryLimits limits_;
   mutable std::mutex mutex_;
   std::map<std::string, std::shared_ptr<Session>> sessions_;
+  std::map<std::string, size_t> reserved_;  // Memory reserved by each id, built or being built.
+  size_t reserved_total_ = 0;
   uint64_t next_id_ = 1;
 };
 
