@@ -8,6 +8,7 @@
 #include <condition_variable>
 #include <limits>
 #include <mutex>
+#include <set>
 #include <string>
 #include <thread>
 
@@ -816,6 +817,72 @@ TEST(ServerE2eTest, SizesAreBoundedTheMemoryBudgetHoldsAndTheMapCapIsCounted) {
     confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
   EXPECT_EQ(confirmed, 4);
   EXPECT_GT(server.Stats("capped").landmarks_refused_at_cap(), 0u);
+}
+
+// A map larger than the message limit: 200 landmarks (about 16 KB) under a 4 KB limit.
+TEST(ServerE2eTest, AMapLargerThanTheMessageLimitIsPagedAndItsSnapshotSplit) {
+  server::ServerOptions options;
+  options.max_message_bytes = 4096;
+  TestServer server(options);
+  core::PipelineOptions pipeline = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  pipeline.association.mode = core::AssociationMode::kKnownId;
+  pipeline.maintenance.promote_after_sightings = 1;
+  ASSERT_TRUE(server.Create("big", nullptr, pipeline).ok());
+  constexpr int kLandmarks = 200;
+  std::vector<pb::SensorMessage> messages;
+  messages.push_back(proto::ToProto(0, core::OdometryPose{0.0, {0, 0, 0}}));
+  for (int set = 0; set < kLandmarks / 20; ++set) {  // 20 per message: each under the limit.
+    const double t = 0.01 * (set + 1);
+    messages.push_back(proto::ToProto(0, core::OdometryPose{t, {0, 0, 0}}));
+    core::ObservationSet observations{t, {}};
+    for (int k = 0; k < 20; ++k) {
+      const int id = 20 * set + k;
+      core::RangeBearing z;
+      z.range = 0.2 + 0.004 * id;
+      z.bearing = -1.4 + 0.014 * id;
+      z.covariance = Eigen::Matrix2d::Identity() * 1e-6;
+      z.known_id = id + 1;
+      observations.observations.push_back(z);
+    }
+    messages.push_back(proto::ToProto(0, observations));
+  }
+  StreamAll(&server, "big", messages);
+  ASSERT_EQ(server.Stats("big").rejected_messages(), 0u);
+
+  // One page as an independent client gets it: under the limit, saying how much there is.
+  pb::GetMapRequest request;
+  request.set_session_id("big");
+  pb::MapResponse page;
+  grpc::ClientContext context;
+  const grpc::Status status = server.stub()->GetMap(&context, request, &page);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(page.total_landmarks(), static_cast<uint32_t>(kLandmarks));
+  EXPECT_GT(page.landmarks_size(), 0);
+  EXPECT_LT(page.landmarks_size(), kLandmarks);
+  EXPECT_LE(page.ByteSizeLong(), 4096u);
+
+  // The client library reads every page: the whole map, each landmark once.
+  const pb::MapResponse map = server.Map("big");
+  ASSERT_EQ(map.landmarks_size(), kLandmarks);
+  std::set<int64_t> ids;
+  for (const auto& landmark : map.landmarks()) ids.insert(landmark.known_id());
+  EXPECT_EQ(ids.size(), static_cast<size_t>(kLandmarks));
+
+  // A new watcher's snapshot arrives in parts; its callback sees only the whole map.
+  MapWatcher watcher(server.channel(), "big");
+  int parts = 0;
+  size_t seen_landmarks = 0;
+  std::thread thread([&] {
+    watcher.Run([&](const pb::Update& update, const WatchedMap& watched) {
+      EXPECT_FALSE(update.more_follows());
+      seen_landmarks = watched.landmarks.size();
+      watcher.Cancel();
+    });
+  });
+  thread.join();
+  parts = static_cast<int>(watcher.map().updates);
+  EXPECT_EQ(seen_landmarks, static_cast<size_t>(kLandmarks));
+  EXPECT_GT(parts, 1) << "the snapshot went as one message over the limit";
 }
 
 TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate) {

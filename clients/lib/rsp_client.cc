@@ -79,11 +79,38 @@ grpc::Status SlamClient::DeleteSession(const std::string& session_id) {
 }
 
 grpc::Status SlamClient::GetMap(const std::string& session_id, pb::MapResponse* map) {
-  pb::GetMapRequest request;
-  request.set_session_id(session_id);
-  grpc::ClientContext context;
-  Prepare(session_id, &context);
-  return stub_->GetMap(&context, request, map);
+  constexpr int kAttempts = 20;  // A live session may change between pages: read it again.
+  for (int attempt = 0; attempt < kAttempts; ++attempt) {
+    pb::GetMapRequest request;
+    request.set_session_id(session_id);
+    map->Clear();
+    bool consistent = true;
+    do {
+      request.set_from_index(static_cast<uint32_t>(map->landmarks_size()));
+      pb::MapResponse page;
+      grpc::ClientContext context;
+      Prepare(session_id, &context);
+      if (grpc::Status status = stub_->GetMap(&context, request, &page); !status.ok()) {
+        return status;
+      }
+      const int got = page.landmarks_size();
+      if (request.from_index() == 0) {
+        *map = std::move(page);
+      } else if (page.applied_messages() != map->applied_messages() ||
+                 page.total_landmarks() != map->total_landmarks()) {
+        consistent = false;
+      } else {
+        for (auto& landmark : *page.mutable_landmarks())
+          *map->add_landmarks() = std::move(landmark);
+      }
+      if (got == 0 && static_cast<uint32_t>(map->landmarks_size()) < map->total_landmarks()) {
+        return {grpc::StatusCode::INTERNAL, "GetMap page made no progress"};
+      }
+    } while (consistent && static_cast<uint32_t>(map->landmarks_size()) < map->total_landmarks());
+    if (consistent) return grpc::Status::OK;
+  }
+  return {grpc::StatusCode::ABORTED,
+          "the map kept changing while its pages were read; read it when the session is idle"};
 }
 
 grpc::Status SlamClient::GetStats(const std::string& session_id, pb::StatsResponse* stats) {
@@ -297,7 +324,7 @@ grpc::Status MapWatcher::Run(const Callback& on_update) {
   pb::Update update;
   while (reader->Read(&update)) {
     map_.Apply(update);
-    if (on_update) on_update(update, map_);
+    if (on_update && !update.more_follows()) on_update(update, map_);  // Whole maps only.
   }
   return reader->Finish();
 }

@@ -52,6 +52,8 @@ class SlamClient {
                              const core::Pose2& initial_pose, pb::Session* session);
   grpc::Status GetSession(const std::string& session_id, pb::Session* session);
   grpc::Status DeleteSession(const std::string& session_id);
+  // The whole map, page by page when it is larger than one message (all pages of one state:
+  // re-read while the session moves on between them).
   grpc::Status GetMap(const std::string& session_id, pb::MapResponse* map);
   grpc::Status GetStats(const std::string& session_id, pb::StatsResponse* stats);
   // Up to max_poses of the session's published poses from index `from` (see GetTrajectory).

@@ -3,8 +3,10 @@
 #include <grpcpp/alarm.h>
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <mutex>
 
 #include "proto/config_options.h"
@@ -341,11 +343,61 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   grpc::Status finish_status_;
 };
 
-// One watcher: writes the updates of its queue, one at a time, until the final one.
+// Room for landmarks in a message under the limit: the rest of a map message (pose with
+// covariance, counts) and each landmark's field framing fit in this margin.
+constexpr size_t kMessageMarginBytes = 1024;
+
+// How many of `landmarks`, from `from`, fit in `budget` bytes (at least one, so that a tiny
+// limit still makes progress).
+size_t LandmarksThatFit(const google::protobuf::RepeatedPtrField<pb::Landmark>& landmarks, int from,
+                        size_t budget) {
+  size_t bytes = 0, count = 0;
+  for (int k = from; k < landmarks.size(); ++k) {
+    bytes += landmarks[k].ByteSizeLong() + 4;  // Tag and length of the repeated field.
+    if (bytes > budget && count > 0) break;
+    ++count;
+  }
+  return count;
+}
+
+// An update over `limit` bytes as several: the first keeps everything but the landmarks that
+// do not fit; the others carry the rest, each with the first's pose and counts.
+std::deque<pb::Update> SplitUpdate(pb::Update update, size_t limit) {
+  std::deque<pb::Update> parts;
+  if (update.ByteSizeLong() <= limit) {
+    parts.push_back(std::move(update));
+    return parts;
+  }
+  const size_t budget = limit > 2 * kMessageMarginBytes ? limit - kMessageMarginBytes : limit / 2;
+  pb::Update rest_template = update;
+  rest_template.clear_landmarks();
+  rest_template.clear_removed_landmarks();
+  rest_template.set_snapshot(false);
+  rest_template.clear_trajectory_revised_from();
+  const auto& landmarks = update.landmarks();
+  for (int from = 0; from < landmarks.size() || parts.empty();) {
+    const size_t count = LandmarksThatFit(landmarks, from, budget);
+    pb::Update part = parts.empty() ? update : rest_template;
+    part.clear_landmarks();
+    for (size_t k = 0; k < count; ++k)
+      *part.add_landmarks() = landmarks[from + static_cast<int>(k)];
+    from += static_cast<int>(count);
+    part.set_more_follows(from < landmarks.size());
+    part.set_final(update.final() && from >= landmarks.size());
+    parts.push_back(std::move(part));
+  }
+  return parts;
+}
+
+// One watcher: writes the updates of its queue, one at a time, until the final one; an update
+// over the message limit goes as several (SplitUpdate).
 class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
-  WatchReactor(std::shared_ptr<server::Session> session, double min_pose_interval_s)
-      : session_(std::move(session)), link_(std::make_shared<ReactorLink<WatchReactor>>(this)) {
+  WatchReactor(std::shared_ptr<server::Session> session, double min_pose_interval_s,
+               size_t max_message_bytes)
+      : session_(std::move(session)),
+        link_(std::make_shared<ReactorLink<WatchReactor>>(this)),
+        max_message_bytes_(max_message_bytes) {
     auto link = link_;
     queue_ = session_->AddWatcher([link] { link->Call([](WatchReactor* r) { r->Next(); }); },
                                   min_pose_interval_s);
@@ -387,11 +439,16 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
       FinishLocked(std::move(lock), grpc::Status::CANCELLED);
       return;
     }
-    auto update = queue_->TryPop(/*arm=*/true);
-    if (!update) return;
-    ToProto(*update, &buffer_);
-    Serialize(buffer_, &raw_buffer_);
-    wrote_final_ = update->final;
+    if (parts_.empty()) {
+      auto update = queue_->TryPop(/*arm=*/true);
+      if (!update) return;
+      pb::Update message;
+      ToProto(*update, &message);
+      parts_ = SplitUpdate(std::move(message), max_message_bytes_);
+    }
+    Serialize(parts_.front(), &raw_buffer_);
+    wrote_final_ = parts_.front().final();
+    parts_.pop_front();
     writing_ = true;
     lock.unlock();
     StartWrite(&raw_buffer_);
@@ -408,8 +465,9 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   std::shared_ptr<server::Session> session_;
   std::shared_ptr<ReactorLink<WatchReactor>> link_;
   std::shared_ptr<server::UpdateQueue> queue_;
-  std::mutex mutex_;  // Guards the flags and buffer_ while a write is prepared.
-  pb::Update buffer_;
+  const size_t max_message_bytes_;
+  std::mutex mutex_;              // Guards the flags and the buffers while a write is prepared.
+  std::deque<pb::Update> parts_;  // Of the update being written, still to write.
   grpc::ByteBuffer raw_buffer_;
   bool writing_ = false;
   bool wrote_final_ = false;
@@ -619,7 +677,7 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* cont
     return new FailedWatch(
         {grpc::StatusCode::INVALID_ARGUMENT, "max_pose_rate_hz must be >= 0 (0: every step)"});
   }
-  return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0);
+  return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0, max_message_bytes_);
 }
 
 grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const pb::GetMapRequest& request,
@@ -630,8 +688,23 @@ grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const pb::GetMapR
   const server::SessionSnapshot snapshot = session->Snapshot();
   DescribeEstimate(snapshot.estimate.time, snapshot.estimate.pose, snapshot.applied_messages,
                    response);
-  for (const auto& landmark : snapshot.estimate.landmarks)
-    ToProto(landmark, response->add_landmarks());
+  const auto& landmarks = snapshot.estimate.landmarks;
+  const size_t total = landmarks.size();
+  const size_t from = std::min<size_t>(request.from_index(), total);
+  const size_t wanted = request.max_landmarks() == 0 ? total : request.max_landmarks();
+  const size_t budget = max_message_bytes_ > 2 * kMessageMarginBytes
+                            ? max_message_bytes_ - kMessageMarginBytes
+                            : max_message_bytes_ / 2;
+  size_t bytes = 0;
+  for (size_t k = from; k < total && k - from < wanted; ++k) {
+    pb::Landmark out;
+    ToProto(landmarks[k], &out);
+    bytes += out.ByteSizeLong() + 4;
+    if (bytes > budget && k > from) break;  // The rest on the next page.
+    *response->add_landmarks() = std::move(out);
+  }
+  response->set_total_landmarks(static_cast<uint32_t>(total));
+  response->set_first_index(static_cast<uint32_t>(from));
   return grpc::Status::OK;
 }
 
