@@ -41,3 +41,14 @@ gtest_discover_tests(rsp_gateway_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 3
 
 # The Kubernetes manifests, the compose file and the Dockerfile checked against each other.
 add_test(NAME deploy_files COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy_files_test.py)
+
+# Fault injection: the real programs as processes, killed, silenced and cut (tests/fault_test.cc).
+add_executable(rsp_fault_tests fault_test.cc)
+target_link_libraries(rsp_fault_tests PRIVATE rsp_client rsp_test_support GTest::gtest_main)
+target_compile_definitions(rsp_fault_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>"
+  RSP_BRIDGE_BINARY="$<TARGET_FILE:rsp-player-bridge>"
+  RSP_PLAYER_SIM_BINARY="$<TARGET_FILE:rsp-player-sim>")
+add_dependencies(rsp_fault_tests rsp-server rsp-player-bridge rsp-player-sim)
+rsp_set_warnings(rsp_fault_tests)
+gtest_discover_tests(rsp_fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -48,6 +48,11 @@ core::Status ReadNumericTable(const std::string& path, size_t min_columns,
                               std::vector<std::vector<double>>* rows) {
   std::ifstream file(path);
   if (!file) return core::Status::NotFound("cannot open " + path);
+  return ReadNumericTable(file, path, min_columns, rows);
+}
+
+core::Status ReadNumericTable(std::istream& file, const std::string& path, size_t min_columns,
+                              std::vector<std::vector<double>>* rows) {
   rows->clear();
   std::string line;
   std::vector<double> values;

@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <istream>
 #include <map>
 #include <string>
 #include <utility>
@@ -63,6 +64,9 @@ Trajectory DeadReckon(const std::vector<rsp::v1::SensorMessage>& messages, const
 // and a first line that is not numeric (a header) are skipped. Every row must have at least
 // min_columns numbers; an error names the file and line.
 core::Status ReadNumericTable(const std::string& path, size_t min_columns,
+                              std::vector<std::vector<double>>* rows);
+// The same from a stream; `name` stands for it in errors.
+core::Status ReadNumericTable(std::istream& in, const std::string& name, size_t min_columns,
                               std::vector<std::vector<double>>* rows);
 
 }  // namespace rsp::clients

@@ -238,6 +238,14 @@ bool SensorStreamer::broken() const {
 }
 
 grpc::Status SensorStreamer::Send(pb::SensorMessage message) {
+  if (!connected_once_) {
+    // A new streamer on a stream the session already has (a restarted bridge) goes on after
+    // the session's last sequence: numbered from 1, its messages would pass for resent ones
+    // and be skipped.
+    if (grpc::Status status = Connect(); !status.ok()) return status;
+    std::lock_guard<std::mutex> lock(mutex_);
+    next_sequence_ = std::max(next_sequence_, acknowledged_ + 1);
+  }
   message.set_sequence(next_sequence_++);
   {
     std::unique_lock<std::mutex> lock(mutex_);

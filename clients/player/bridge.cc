@@ -78,6 +78,7 @@ class SessionSink {
     streamer.session_id = report_->session_id;
     streamer.stream_id = options_.stream_id;
     streamer.max_unacked = options_.max_unacked;
+    streamer.max_reconnects = options_.max_reconnects;
     streamer_ = std::make_unique<clients::SensorStreamer>(channel_, streamer);
     if (on_estimate_) StartWatching();
     return core::Status::Ok();
@@ -330,7 +331,10 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
       if (on_progress) on_progress(*report);
       continue;
     }
-    if (options.player_reconnect_s <= 0.0) break;
+    if (options.player_reconnect_s <= 0.0) {
+      spdlog::info("Player link ended ({}): the run ends", status.message());
+      break;
+    }
     if (!lost_since) {
       lost_since = Clock::now();
       spdlog::warn("Player link lost ({}); reconnecting for up to {:.1f} s", status.message(),

@@ -41,6 +41,8 @@ struct BridgeOptions {
   double log_speed = 1.0;
   // Unacknowledged messages the bridge may hold for the server; beyond it Send() waits.
   size_t max_unacked = 20000;
+  // Reconnects to rsp-server over the run (backoff 20 ms doubling to 2 s); then it fails.
+  int max_reconnects = 50;
 };
 
 // The session's estimate as the bridge gets it back (a Watch on its own session).

@@ -61,6 +61,10 @@ int main(int argc, char** argv) {
   app.add_flag("--allow-loss", options.allow_loss,
                "exit 0 even when the Player server dropped data for the bridge (its queue "
                "overflowed); without it such a run exits 3");
+  app.add_option("--max-reconnects", options.max_reconnects,
+                 "reconnects to rsp-server over the run before giving up")
+      ->check(rsp::proto::kNonNegative)
+      ->capture_default_str();
   app.add_option("--max-unacked", options.max_unacked,
                  "messages held for the server until acknowledged")
       ->check(rsp::proto::kPositive)

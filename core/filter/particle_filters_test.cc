@@ -50,7 +50,7 @@ struct FastSlam {
 template <typename Traits>
 class ParticleFilterTest : public ::testing::Test {};
 using ParticleFilters = ::testing::Types<Mpf, FastSlam>;
-TYPED_TEST_SUITE(ParticleFilterTest, ParticleFilters);
+TYPED_TEST_SUITE(ParticleFilterTest, ParticleFilters, );  // Empty: clang -Wpedantic.
 
 TYPED_TEST(ParticleFilterTest, SameSeedSameInputGivesBitIdenticalOutput) {
   auto a = TypeParam::Make(3), b = TypeParam::Make(3), c = TypeParam::Make(4);

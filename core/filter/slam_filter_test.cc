@@ -42,7 +42,7 @@ struct FastSlam {
 template <typename Factory>
 class SlamFilterContractTest : public ::testing::Test {};
 using Filters = ::testing::Types<Ekf, Mpf, FastSlam>;
-TYPED_TEST_SUITE(SlamFilterContractTest, Filters);
+TYPED_TEST_SUITE(SlamFilterContractTest, Filters, );  // Empty: clang -Wpedantic.
 
 TYPED_TEST(SlamFilterContractTest, AMatchNamingNoLandmarkIsRejectedAndChangesNothing) {
   auto filter = TypeParam::Make();

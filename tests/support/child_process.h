@@ -5,6 +5,7 @@
 #include <sys/types.h>
 
 #include <chrono>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,8 +16,9 @@ namespace rsp::testing {
 class ChildProcess {
  public:
   ChildProcess() = default;
-  // argv[0] is the program's path.
-  explicit ChildProcess(const std::vector<std::string>& argv, int stop_signal = SIGKILL);
+  // argv[0] is the program's path; with `output`, its stdout and stderr go to that file.
+  explicit ChildProcess(const std::vector<std::string>& argv, int stop_signal = SIGKILL,
+                        const std::string& output = "");
   ChildProcess(ChildProcess&& other) noexcept;
   ChildProcess& operator=(ChildProcess&& other) noexcept;
   ~ChildProcess();
@@ -26,6 +28,9 @@ class ChildProcess {
 
   // Sends `signal` and waits for the exit; returns the wait status (-1 if not running).
   int Stop(int signal);
+  void Signal(int signal) const;  // Sends it and returns at once.
+  // Waits up to `timeout` for the program to exit by itself: its wait status, or nothing.
+  std::optional<int> WaitFor(std::chrono::milliseconds timeout);
 
  private:
   pid_t pid_ = -1;

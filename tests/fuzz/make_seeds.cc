@@ -1,0 +1,148 @@
+// Writes the fuzzers' seed corpora (tests/fuzz/corpus/<target>/): one small valid input of
+// each kind, from the same encoders and simulator the service uses. Run from the build tree:
+//   build-fuzz/tests/fuzz/make_seeds tests/fuzz/corpus
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+
+#include "clients/player/player_log.h"
+#include "clients/player/player_messages.h"
+#include "clients/player/player_sim_server.h"
+#include "core/sim/simulator.h"
+#include "proto/conversion.h"
+
+namespace {
+
+using namespace rsp;
+namespace player = clients::player;
+
+void Write(const std::string& path, const std::string& bytes) {
+  std::filesystem::create_directories(std::filesystem::path(path).parent_path());
+  std::ofstream(path, std::ios::binary) << bytes;
+}
+
+std::string Frame(uint16_t interface, uint8_t type, uint8_t subtype,
+                  const std::vector<uint8_t>& payload) {
+  player::MessageHeader header;
+  header.address.interface = interface;
+  header.type = type;
+  header.subtype = subtype;
+  header.timestamp = 1.7e9;
+  header.size = static_cast<uint32_t>(payload.size());
+  const auto head = player::EncodeHeader(header);
+  return std::string(head.begin(), head.end()) + std::string(payload.begin(), payload.end());
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc != 2) {
+    std::cerr << "usage: make_seeds CORPUS_DIR\n";
+    return 2;
+  }
+  const std::string dir = argv[1];
+  // Sensor messages: 0.3 s of Case Study One (odometry and scans), a control, an observation set.
+  core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  core::sim::Simulator simulator(scenario, {}, 1);
+  std::string stream;
+  {
+    google::protobuf::io::StringOutputStream out(&stream);
+    google::protobuf::io::CodedOutputStream coded(&out);
+    auto put = [&](const v1::SensorMessage& message) {
+      coded.WriteVarint32(static_cast<uint32_t>(message.ByteSizeLong()));
+      message.SerializeToCodedStream(&coded);
+    };
+    core::sim::SimulationStep step;
+    for (int k = 0; k < 30 && simulator.Next(&step); ++k) {
+      put(proto::ToProto(0, step.odometry));
+      if (step.scan) put(proto::ToProto(0, *step.scan));
+    }
+    core::RangeBearing z;
+    z.range = 0.5;
+    z.bearing = 0.1;
+    z.covariance = Eigen::Matrix2d::Identity() * 1e-4;
+    put(proto::ToProto(0, core::ObservationSet{0.31, {z}}));
+    put(proto::ToProto(0, core::ControlInput{0.32, {0.1, 0.0}}));
+  }
+  Write(dir + "/fuzz_sensor_messages/sim", stream);
+
+  // Player frames.
+  auto source = player::MakeSimulatorSource(scenario, {}, 1);
+  player::SourceMessage message;
+  while (source->Next(&message) && message.interface != player::kInterfaceLaser) {
+  }
+  Write(dir + "/fuzz_player_frames/laser",
+        Frame(player::kInterfaceLaser, player::kData, player::kLaserDataScan, message.payload));
+  Write(dir + "/fuzz_player_frames/position2d",
+        Frame(player::kInterfacePosition2d, player::kData, player::kPosition2dDataState,
+              player::EncodePosition2dState({})));
+  Write(dir + "/fuzz_player_frames/geometry",
+        Frame(player::kInterfaceLaser, player::kResponseAck, player::kRequestGetGeometry,
+              player::EncodeGeometry(source->geometry(player::kInterfaceLaser))));
+  Write(dir + "/fuzz_player_frames/ranger_config",
+        Frame(player::kInterfaceRanger, player::kResponseAck, player::kRangerRequestGetConfig,
+              player::EncodeRangerConfig(source->ranger_config())));
+  Write(dir + "/fuzz_player_frames/ranges",
+        Frame(player::kInterfaceRanger, player::kData, player::kRangerDataRange,
+              player::EncodeRangerRanges({1.0, 2.0, 3.0})));
+  player::DeviceRequest device;
+  device.address.interface = player::kInterfaceLaser;
+  device.access = player::kAccessOpen;
+  device.driver_name = "readlog";
+  Write(dir + "/fuzz_player_frames/device",
+        Frame(player::kInterfacePlayer, player::kResponseAck, player::kPlayerRequestDevice,
+              player::EncodeDeviceRequest(device)));
+
+  // A writelog: geometry, then a few odometry and laser lines.
+  std::ostringstream log;
+  {
+    player::PlayerLogWriter writer(&log, "3.1.1");
+    auto log_source = player::MakeSimulatorSource(scenario, {}, 1);
+    for (int k = 0; k < 12 && log_source->Next(&message); ++k) {
+      player::LogEntry entry;
+      entry.time = 1.7e9 + message.time;
+      entry.address.interface = message.interface;
+      entry.type = player::kData;
+      entry.subtype = message.subtype;
+      if (message.interface == player::kInterfaceLaser) {
+        player::LaserScanData scan;
+        player::DecodeLaserScan(message.payload, &scan);
+        entry.payload = scan;
+      } else {
+        player::Position2dState state;
+        player::DecodePosition2dState(message.payload, &state);
+        entry.payload = state;
+      }
+      writer.Write(entry);
+    }
+  }
+  Write(dir + "/fuzz_writelog/sim.log", log.str());
+
+  // Dataset tables: a header, a comment, rows (the first byte is the column count wanted).
+  Write(dir + "/fuzz_dataset_tables/csv", std::string("\x03") +
+                                              "time_ms,speed,steering\n# comment\n"
+                                              "1000,2.5,0.01\n1025,2.5,-0.02\n");
+  Write(dir + "/fuzz_dataset_tables/dat", std::string("\x04") + "0.0 5 1.2 0.3\n0.02\t6\t2 -1\n");
+
+  // A scan with a post in it, with intensities (byte 0 odd).
+  core::sim::SimulationStep step;
+  core::sim::Simulator again(scenario, {}, 2);
+  while (again.Next(&step) && !step.scan) {
+  }
+  std::string scan_bytes(1, '\x01');
+  for (const double range : step.scan->ranges) {
+    const float value = static_cast<float>(range);
+    scan_bytes.append(reinterpret_cast<const char*>(&value), sizeof(value));
+  }
+  for (size_t k = 0; k < step.scan->ranges.size(); ++k) {
+    const float value = k % 50 < 3 ? 200.0f : 10.0f;
+    scan_bytes.append(reinterpret_cast<const char*>(&value), sizeof(value));
+  }
+  Write(dir + "/fuzz_extractors/scan", scan_bytes);
+  std::cout << "seeds written under " << dir << "\n";
+  return 0;
+}
