@@ -24,3 +24,10 @@ rsp_set_warnings(ekf_bound_bench)
 add_executable(service_cost_bench service_cost_bench.cc)
 target_link_libraries(service_cost_bench PRIVATE rsp_client rsp_api)
 rsp_set_warnings(service_cost_bench)
+
+# Soak (scripts/soak.sh): bounded in time, not in CI.
+add_executable(soak soak.cc)
+target_link_libraries(soak PRIVATE rsp_client)
+target_compile_definitions(soak PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>")
+add_dependencies(soak rsp-server)
+rsp_set_warnings(soak)

@@ -17,7 +17,9 @@ packages=(
   libcli11-dev nlohmann-json3-dev
 )
 # Tests, benchmarks, plots and the gateway (nginx) tests.
-tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx clang-format git)
+# clang and its runtime (libFuzzer) for the fuzz stage.
+tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx clang-format git clang
+  libclang-rt-14-dev)
 case "${1:-}" in
   "") packages+=("${tools[@]}") ;;
   --build-only) ;;

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian machine, builds RSP with warnings as errors and runs every test, then
 # the sanitizer stages: the server end-to-end and session tests under AddressSanitizer + UBSan,
-# and the gRPC-free session machinery under ThreadSanitizer (Debian's gRPC is not TSan-built).
+# every libFuzzer target for a bounded time (RSP_FUZZ_SECONDS, default 60), and the gRPC-free
+# session machinery under ThreadSanitizer (Debian's gRPC is not TSan-built).
 # --quick skips the sanitizer stages.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -26,6 +27,9 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 "$root/build-asan/core/rsp_core_tests"
 "$root/build-asan/tests/rsp_server_e2e_tests"
 "$root/build-asan/tests/rsp_bridge_e2e_tests"
+
+echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-60} s from its seeds"
+"$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-60}"
 
 echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out"
 cmake -S "$root" -B "$root/build-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -49,6 +49,7 @@ RegistryLimits ToRegistryLimits(const ServerOptions& options) {
   limits.max_landmarks = options.max_landmarks;
   limits.session.input_queue_capacity = options.input_queue_capacity;
   limits.session.watcher_queue_capacity = options.watcher_queue_capacity;
+  limits.session.max_trajectory_poses = options.max_trajectory_poses;
   return limits;
 }
 

@@ -17,6 +17,7 @@ struct ServerOptions {
   int max_message_bytes = 4 << 20;  // Larger sensor messages are rejected.
   int input_queue_capacity = 4096;
   int watcher_queue_capacity = 64;
+  size_t max_trajectory_poses = 1 << 20;  // Per session, kept for GetTrajectory.
   // Memory all sessions together may reserve (Session::EstimateMemoryBytes each); beyond it
   // CreateSession fails RESOURCE_EXHAUSTED. 0: three quarters of the memory this process may
   // use (the machine's, or its cgroup's limit if lower).

@@ -44,6 +44,10 @@ int main(int argc, char** argv) {
                  "the largest maintenance.max_landmarks a session may ask for")
       ->check(CLI::Range(1, rsp::core::MapMaintenanceOptions::kMaxLandmarks))
       ->capture_default_str();
+  app.add_option("--max-trajectory-poses", options.max_trajectory_poses,
+                 "poses each session keeps for GetTrajectory (older ones are forgotten)")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();
