@@ -239,9 +239,12 @@ TEST_F(FaultTest, AClientKilledMidMessageHarmsNothingAndARestartedBridgeGoesOn) 
   const std::string log = ReadFile(dir_ + "/second.log");
   EXPECT_EQ(WEXITSTATUS(*status), 0) << log;
   EXPECT_GT(Streamed(log), 50u) << log;
-  // Everything the second bridge sent was applied after what the first left: none of it was
-  // taken for a resent duplicate of the first's.
-  EXPECT_EQ(Applied("restarted"), before + Streamed(log)) << log;
+  // Everything the second bridge sent was applied after what the first left, or rejected
+  // with a reason (its clock is based anew: messages older than the session's newest are
+  // refused as going backwards): none of it was skipped as a resent duplicate of the first's.
+  std::smatch rejected;
+  ASSERT_TRUE(std::regex_search(log, rejected, std::regex("(\\d+) rejected"))) << log;
+  EXPECT_EQ(Applied("restarted") + std::stoull(rejected[1]), before + Streamed(log)) << log;
 }
 
 }  // namespace
