@@ -4,6 +4,7 @@
 #include <fcntl.h>
 #include <netinet/in.h>
 #include <signal.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -21,6 +22,9 @@ ChildProcess::ChildProcess(const std::vector<std::string>& argv, int stop_signal
   args.push_back(nullptr);
   pid_ = fork();
   if (pid_ == 0) {
+    // Dies with the test (with the thread that started it): a test killed on its timeout runs
+    // no destructor to stop its programs.
+    prctl(PR_SET_PDEATHSIG, SIGKILL);
     if (!output.empty()) {
       const int fd = open(output.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
       if (fd >= 0) {
