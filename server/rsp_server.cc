@@ -11,6 +11,8 @@
 #include <chrono>
 #include <fstream>
 
+#include "core/common/validate.h"
+
 namespace rsp::server {
 
 core::Status ServerOptions::Validate() const {
@@ -23,12 +25,8 @@ core::Status ServerOptions::Validate() const {
   if (watcher_queue_capacity < 1) {
     return core::Status::InvalidArgument("--watcher-queue must be >= 1");
   }
-  if (max_landmarks < 1 || max_landmarks > core::MapMaintenanceOptions::kMaxLandmarks) {
-    return core::Status::InvalidArgument(
-        "--max-landmarks must be in [1, " +
-        std::to_string(core::MapMaintenanceOptions::kMaxLandmarks) + "]");
-  }
-  return core::Status::Ok();
+  return core::CheckCount(max_landmarks, 1, core::MapMaintenanceOptions::kMaxLandmarks,
+                          "--max-landmarks");
 }
 
 size_t DefaultMemoryBudget() {
@@ -57,8 +55,7 @@ RegistryLimits ToRegistryLimits(const ServerOptions& options) {
 
 RspServer::RspServer(const ServerOptions& options)
     : registry_(ToRegistryLimits(options)),
-      service_(&registry_, static_cast<size_t>(options.max_message_bytes)),
-      memory_budget_(ToRegistryLimits(options).max_memory_bytes) {}
+      service_(&registry_, static_cast<size_t>(options.max_message_bytes)) {}
 
 core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspServer>* server) {
   RSP_RETURN_IF_ERROR(options.Validate());

@@ -38,7 +38,7 @@ class RspServer {
   ~RspServer();
 
   int port() const { return port_; }
-  size_t memory_budget_bytes() const { return memory_budget_; }
+  size_t memory_budget_bytes() const { return registry_.limits().max_memory_bytes; }
   SessionRegistry& registry() { return registry_; }
 
   // Graceful stop: refuse new sessions, let every session apply what it has queued and send
@@ -52,7 +52,6 @@ class RspServer {
   api::SlamServiceImpl service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
-  size_t memory_budget_ = 0;
   bool stopped_ = false;
 };
 

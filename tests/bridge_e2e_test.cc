@@ -58,24 +58,12 @@ void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed, const
   player::SourceMessage message;
   while (source->Next(&message)) {
     player::LogEntry entry;
-    entry.time = 1.7e9 + message.time;
-    entry.address.interface = message.interface;
-    entry.type = player::kData;
-    entry.subtype = message.subtype;
-    if (message.interface == player::kInterfacePosition2d) {
-      player::Position2dState state;
-      ASSERT_TRUE(player::DecodePosition2dState(message.payload, &state).ok());
-      entry.payload = state;
-    } else {
-      player::LaserScanData scan;
-      ASSERT_TRUE(player::DecodeLaserScan(message.payload, &scan).ok());
-      if (bright) {
-        scan.intensity.clear();
-        for (const float range : scan.ranges) {
-          scan.intensity.push_back(range < scenario.laser.max_range_m ? 1 : 0);
-        }
+    ASSERT_TRUE(player::ToLogEntry(message, 1.7e9, &entry).ok());
+    if (auto* scan = std::get_if<player::LaserScanData>(&entry.payload); scan && bright) {
+      scan->intensity.clear();
+      for (const float range : scan->ranges) {
+        scan->intensity.push_back(range < scenario.laser.max_range_m ? 1 : 0);
       }
-      entry.payload = scan;
     }
     writer.Write(entry);
   }
@@ -480,9 +468,14 @@ TEST_P(BridgeE2eTest, TheFirstScanArrivesWhenDataStartsAtTheFirstSubscription) {
 }
 
 TEST_F(BridgeE2eTest, PullLossFailsTheRunUnlessAllowedAndTheSessionKeepsTheRest) {
-  // As fast as the simulator goes: its queue (Player's 1024 messages) overflows between rounds.
+  // As fast as the simulator goes, into a queue of 4: it overflows between rounds, every run.
   scenario_.laps = 1;
-  StartRobot(0.0);
+  player::PlayerSimOptions sim;
+  sim.speed = 0.0;
+  sim.pull_queue_capacity = 4;
+  ASSERT_TRUE(player::PlayerSimServer::Start(
+                  sim, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
+                  .ok());
   player::BridgeReport report;
   const core::Status lost = player::RunBridge(Options("lossy", /*pull=*/true), &report);
   EXPECT_EQ(lost.code(), core::StatusCode::kDataLoss) << lost.message();

@@ -590,32 +590,15 @@ TEST(ServerE2eTest, ClientProposesTheIdOfAnUnnamedSession) {
   EXPECT_TRUE(client.GetSession(first.session_id(), &found).ok());
 }
 
-TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
-  TestServer server;
-  grpc::GenericStub generic(server.channel());
-  grpc::ClientContext context;
-  grpc::Slice empty("");  // HealthCheckRequest{service: ""} is empty on the wire.
-  grpc::ByteBuffer request(&empty, 1), response;
-  std::mutex mutex;
-  std::condition_variable done;
-  bool finished = false;
-  grpc::Status status;
-  generic.UnaryCall(&context, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request,
-                    &response, [&](grpc::Status s) {
-                      std::lock_guard<std::mutex> lock(mutex);
-                      status = s;
-                      finished = true;
-                      done.notify_all();
-                    });
-  std::unique_lock<std::mutex> lock(mutex);
-  done.wait(lock, [&] { return finished; });
-  ASSERT_TRUE(status.ok()) << status.error_message();
+// A byte buffer's contents.
+std::string BufferBytes(const grpc::ByteBuffer& buffer) {
   std::vector<grpc::Slice> slices;
-  ASSERT_TRUE(response.Dump(&slices).ok());
   std::string bytes;
-  for (const auto& slice : slices)
+  if (!buffer.Dump(&slices).ok()) return bytes;
+  for (const auto& slice : slices) {
     bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
-  EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // HealthCheckResponse{status: SERVING}.
+  }
+  return bytes;
 }
 
 // A bidi call driven as raw bytes: writes `requests` in order, reads every response.
@@ -632,13 +615,7 @@ class RawBidiCall : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::ByteB
   }
   void OnReadDone(bool ok) override {
     if (!ok) return;
-    std::vector<grpc::Slice> slices;
-    if (response_.Dump(&slices).ok()) {
-      for (const auto& slice : slices) {
-        bytes_.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
-      }
-    }
-    ++responses_;
+    bytes_ += BufferBytes(response_);
     StartRead(&response_);
   }
   void OnDone(const grpc::Status& status) override {
@@ -669,7 +646,6 @@ class RawBidiCall : public grpc::ClientBidiReactor<grpc::ByteBuffer, grpc::ByteB
   size_t next_ = 0;
   grpc::ByteBuffer request_, response_;
   std::string bytes_;  // Every response, as received.
-  int responses_ = 0;
   std::mutex mutex_;
   std::condition_variable changed_;
   bool done_ = false;
@@ -697,14 +673,18 @@ grpc::Status RawUnaryCall(const std::shared_ptr<grpc::Channel>& channel, const s
                     });
   std::unique_lock<std::mutex> lock(mutex);
   done.wait(lock, [&] { return finished; });
-  if (reply && status.ok()) {
-    std::vector<grpc::Slice> slices;
-    if (response.Dump(&slices).ok()) {
-      for (const auto& s : slices)
-        reply->append(reinterpret_cast<const char*>(s.begin()), s.size());
-    }
-  }
+  if (reply && status.ok()) *reply = BufferBytes(response);
   return status;
+}
+
+TEST(ServerE2eTest, AnswersTheStandardHealthCheck) {
+  TestServer server;
+  std::string bytes;
+  // HealthCheckRequest{service: ""} is empty on the wire.
+  const grpc::Status status =
+      RawUnaryCall(server.channel(), "/grpc.health.v1.Health/Check", "", &bytes);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+  EXPECT_EQ(bytes, std::string("\x08\x01", 2));  // HealthCheckResponse{status: SERVING}.
 }
 
 TEST(ServerE2eTest, ServerReflectionListsTheSlamAndHealthServices) {

@@ -15,6 +15,25 @@ constexpr uint32_t kMaxPayload = 16u << 20;  // A bad peer cannot make us alloca
 
 core::Status Unavailable(const std::string& what) { return {core::StatusCode::kUnavailable, what}; }
 
+// "ranger:0": how Player's own tools name a device.
+std::string DeviceName(uint16_t interface, uint16_t index) {
+  std::string name;
+  switch (interface) {
+    case kInterfacePosition2d:
+      name = "position2d";
+      break;
+    case kInterfaceLaser:
+      name = "laser";
+      break;
+    case kInterfaceRanger:
+      name = "ranger";
+      break;
+    default:
+      name = "interface " + std::to_string(interface);
+  }
+  return name + ":" + std::to_string(index);
+}
+
 }  // namespace
 
 template <typename Start>
@@ -122,25 +141,6 @@ core::Status PlayerClient::Request(uint16_t interface, uint16_t index, uint8_t s
 core::Status PlayerClient::SetDataMode(uint8_t mode) {
   PlayerMessage reply;
   return Request(kInterfacePlayer, 0, kPlayerRequestDataMode, {0, 0, 0, mode}, &reply);
-}
-
-// "ranger:0": how Player's own tools name a device.
-std::string DeviceName(uint16_t interface, uint16_t index) {
-  std::string name;
-  switch (interface) {
-    case kInterfacePosition2d:
-      name = "position2d";
-      break;
-    case kInterfaceLaser:
-      name = "laser";
-      break;
-    case kInterfaceRanger:
-      name = "ranger";
-      break;
-    default:
-      name = "interface " + std::to_string(interface);
-  }
-  return name + ":" + std::to_string(index);
 }
 
 core::Status PlayerClient::Subscribe(uint16_t interface, uint16_t index, std::string* driver) {

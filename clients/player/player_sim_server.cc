@@ -19,7 +19,6 @@ namespace rsp::clients::player {
 namespace {
 
 using boost::asio::ip::tcp;
-constexpr size_t kMaxQueued = 1024;  // Player's per-client queue; new DATA is dropped past it.
 constexpr uint32_t kLocalHost = 16777343;  // 127.0.0.1 as Player puts it in headers.
 
 class SimulatorSource : public DataSource {
@@ -188,6 +187,28 @@ core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>*
   RSP_RETURN_IF_ERROR(reader.status());
   *source = std::move(log);
   return core::Status::Ok();
+}
+
+core::Status ToLogEntry(const SourceMessage& message, double epoch, LogEntry* entry) {
+  *entry = LogEntry();
+  entry->time = epoch + message.time;
+  entry->address.interface = message.interface;
+  entry->type = kData;
+  entry->subtype = message.subtype;
+  if (message.interface == kInterfacePosition2d) {
+    Position2dState state;
+    RSP_RETURN_IF_ERROR(DecodePosition2dState(message.payload, &state));
+    entry->payload = state;
+    return core::Status::Ok();
+  }
+  if (message.interface == kInterfaceLaser) {
+    LaserScanData scan;
+    RSP_RETURN_IF_ERROR(DecodeLaserScan(message.payload, &scan));
+    entry->payload = scan;
+    return core::Status::Ok();
+  }
+  return core::Status::InvalidArgument("no writelog line for interface " +
+                                       std::to_string(message.interface));
 }
 
 // One client: a reader thread answering requests, a data thread producing DATA in time.
@@ -384,7 +405,7 @@ class PlayerSimServer::Connection {
       bool written = true;
       for (auto& out : outgoing) {
         if (mode_ == kDataModePull) {
-          if (queue_.size() < kMaxQueued) {
+          if (queue_.size() < options_.pull_queue_capacity) {
             queue_.push_back(std::move(out));
           } else {
             ++dropped_;

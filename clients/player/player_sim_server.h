@@ -11,6 +11,7 @@
 #include <thread>
 #include <vector>
 
+#include "clients/player/player_log.h"
 #include "clients/player/player_messages.h"
 #include "core/sim/simulator.h"
 
@@ -46,6 +47,10 @@ std::unique_ptr<DataSource> MakeSimulatorSource(const core::sim::Scenario& scena
 // A writelog 0.3.0 file (position2d and laser lines; times relative to the first line).
 core::Status MakeLogSource(const std::string& path, std::unique_ptr<DataSource>* source);
 
+// A source's position2d or laser message as a writelog entry stamped epoch + its time: what
+// MakeLogSource reads back.
+core::Status ToLogEntry(const SourceMessage& message, double epoch, LogEntry* entry);
+
 struct PlayerSimOptions {
   std::string host = "127.0.0.1";
   uint16_t port = 0;         // 0 picks a free port.
@@ -63,6 +68,7 @@ struct PlayerSimOptions {
   // A hung robot: at this robot time the data stops but the connection stays open; a PULL
   // data request then gets its RESP_ACK and nothing after it (no SYNCH). Negative: never.
   double silent_after_s = -1.0;
+  size_t pull_queue_capacity = 1024;  // Player's per-client queue; new DATA is dropped past it.
   std::string version = "3.1.1-rsp-sim";
 };
 

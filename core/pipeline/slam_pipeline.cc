@@ -63,11 +63,7 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_time_jump_s, "max_time_jump_s"));
-  if (max_pending_observation_sets < 0 || max_pending_observation_sets > 10000) {
-    return Status::InvalidArgument("max_pending_observation_sets must be in [0, 10000], got " +
-                                   std::to_string(max_pending_observation_sets));
-  }
-  return Status::Ok();
+  return CheckCount(max_pending_observation_sets, 0, 10000, "max_pending_observation_sets");
 }
 
 PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial) {
@@ -154,19 +150,19 @@ Status SlamPipeline::CheckTimeJump(double time) const {
       std::to_string(options_.max_time_jump_s) + "): rejected, the session goes on");
 }
 
-Status SlamPipeline::CheckMotionSource(MotionSource source) {
-  if (motion_source_ && *motion_source_ != source) {
-    return Reject(Status::FailedPrecondition(
-        source == MotionSource::kControls
-            ? "this session's motion comes from odometry poses: a control is rejected"
-            : "this session's motion comes from controls: an odometry pose is rejected"));
-  }
-  return Status::Ok();
+Status SlamPipeline::CheckMotionSource(MotionSource source) const {
+  if (!motion_source_ || *motion_source_ == source) return Status::Ok();
+  return Status::FailedPrecondition(
+      source == MotionSource::kControls
+          ? "this session's motion comes from odometry poses: a control is rejected"
+          : "this session's motion comes from controls: an odometry pose is rejected");
 }
 
 Status SlamPipeline::AddOdometry(const OdometryPose& odometry) {
-  if (Status status = CheckTimeJump(odometry.time); !status.ok()) return Reject(status);
-  RSP_RETURN_IF_ERROR(CheckMotionSource(MotionSource::kOdometry));
+  for (const Status& status :
+       {CheckTimeJump(odometry.time), CheckMotionSource(MotionSource::kOdometry)}) {
+    if (!status.ok()) return Reject(status);
+  }
   std::optional<Increment> increment;
   if (Status status = odometry_.Add(odometry, &increment); !status.ok()) return Reject(status);
   motion_source_ = MotionSource::kOdometry;
@@ -188,8 +184,10 @@ Status SlamPipeline::AddControl(const ControlInput& control) {
   if (!std::isfinite(control.time) || !control.u.allFinite()) {
     return Reject(Status::InvalidArgument("control time or value is not finite"));
   }
-  if (Status status = CheckTimeJump(control.time); !status.ok()) return Reject(status);
-  RSP_RETURN_IF_ERROR(CheckMotionSource(MotionSource::kControls));
+  for (const Status& status :
+       {CheckTimeJump(control.time), CheckMotionSource(MotionSource::kControls)}) {
+    if (!status.ok()) return Reject(status);
+  }
   if (last_control_ && control.time <= last_control_->time) {
     return Reject(Status::FailedPrecondition("control time " + std::to_string(control.time) +
                                              " does not advance past " +

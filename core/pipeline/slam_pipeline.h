@@ -177,8 +177,8 @@ class SlamPipeline {
   void Correct(const ObservationSet& observations);
   enum class MotionSource { kOdometry, kControls };
   Status Reject(Status status);
-  Status CheckMotionSource(MotionSource source);
-  Status CheckTimeJump(double time) const;  // INVALID_ARGUMENT past max_time_jump_s.
+  Status CheckMotionSource(MotionSource source) const;  // FAILED_PRECONDITION for the other kind.
+  Status CheckTimeJump(double time) const;              // INVALID_ARGUMENT past max_time_jump_s.
 
   PipelineOptions options_;
   PipelineStages stages_;

@@ -343,22 +343,25 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   grpc::Status finish_status_;
 };
 
-// Room for landmarks in a message under the limit: the rest of a map message (pose with
-// covariance, counts) and each landmark's field framing fit in this margin.
-constexpr size_t kMessageMarginBytes = 1024;
-
-// How many of `landmarks`, from `from`, fit in `budget` bytes (at least one, so that a tiny
-// limit still makes progress).
-size_t LandmarksThatFit(const google::protobuf::RepeatedPtrField<pb::Landmark>& landmarks, int from,
-                        size_t budget) {
-  size_t bytes = 0, count = 0;
-  for (int k = from; k < landmarks.size(); ++k) {
-    bytes += landmarks[k].ByteSizeLong() + 4;  // Tag and length of the repeated field.
-    if (bytes > budget && count > 0) break;
-    ++count;
+// Fills messages with landmarks up to a size limit; the rest of a map message (pose with
+// covariance, counts) fits in a margin kept free.
+class LandmarkBudget {
+ public:
+  explicit LandmarkBudget(size_t limit)
+      : budget_(limit > 2 * kMarginBytes ? limit - kMarginBytes : limit / 2) {}
+  // Counts a landmark in: false when it would pass the budget. The first always goes in, so
+  // that a tiny limit still makes progress.
+  bool Take(const pb::Landmark& landmark) {
+    bytes_ += landmark.ByteSizeLong() + 4;  // Tag and length of the repeated field.
+    return ++taken_ == 1 || bytes_ <= budget_;
   }
-  return count;
-}
+  void Reset() { bytes_ = taken_ = 0; }
+
+ private:
+  static constexpr size_t kMarginBytes = 1024;
+  const size_t budget_;
+  size_t bytes_ = 0, taken_ = 0;
+};
 
 // An update over `limit` bytes as several: the first keeps everything but the landmarks that
 // do not fit; the others carry the rest, each with the first's pose and counts.
@@ -368,23 +371,25 @@ std::deque<pb::Update> SplitUpdate(pb::Update update, size_t limit) {
     parts.push_back(std::move(update));
     return parts;
   }
-  const size_t budget = limit > 2 * kMessageMarginBytes ? limit - kMessageMarginBytes : limit / 2;
-  pb::Update rest_template = update;
-  rest_template.clear_landmarks();
-  rest_template.clear_removed_landmarks();
-  rest_template.set_snapshot(false);
-  rest_template.clear_trajectory_revised_from();
-  const auto& landmarks = update.landmarks();
-  for (int from = 0; from < landmarks.size() || parts.empty();) {
-    const size_t count = LandmarksThatFit(landmarks, from, budget);
-    pb::Update part = parts.empty() ? update : rest_template;
-    part.clear_landmarks();
-    for (size_t k = 0; k < count; ++k)
-      *part.add_landmarks() = landmarks[from + static_cast<int>(k)];
-    from += static_cast<int>(count);
-    part.set_more_follows(from < landmarks.size());
-    part.set_final(update.final() && from >= landmarks.size());
-    parts.push_back(std::move(part));
+  google::protobuf::RepeatedPtrField<pb::Landmark> landmarks;
+  landmarks.Swap(update.mutable_landmarks());
+  pb::Update rest = update;  // What every later part repeats.
+  rest.clear_removed_landmarks();
+  rest.set_snapshot(false);
+  rest.clear_trajectory_revised_from();
+  parts.push_back(std::move(update));
+  LandmarkBudget budget(limit);
+  for (auto& landmark : landmarks) {
+    if (!budget.Take(landmark)) {
+      parts.push_back(rest);
+      budget.Reset();
+      budget.Take(landmark);
+    }
+    *parts.back().add_landmarks() = std::move(landmark);
+  }
+  for (size_t k = 0; k < parts.size(); ++k) {
+    parts[k].set_more_follows(k + 1 < parts.size());
+    parts[k].set_final(rest.final() && k + 1 == parts.size());
   }
   return parts;
 }
@@ -692,15 +697,11 @@ grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const pb::GetMapR
   const size_t total = landmarks.size();
   const size_t from = std::min<size_t>(request.from_index(), total);
   const size_t wanted = request.max_landmarks() == 0 ? total : request.max_landmarks();
-  const size_t budget = max_message_bytes_ > 2 * kMessageMarginBytes
-                            ? max_message_bytes_ - kMessageMarginBytes
-                            : max_message_bytes_ / 2;
-  size_t bytes = 0;
+  LandmarkBudget budget(max_message_bytes_);
   for (size_t k = from; k < total && k - from < wanted; ++k) {
     pb::Landmark out;
     ToProto(landmarks[k], &out);
-    bytes += out.ByteSizeLong() + 4;
-    if (bytes > budget && k > from) break;  // The rest on the next page.
+    if (!budget.Take(out)) break;  // The rest on the next page.
     *response->add_landmarks() = std::move(out);
   }
   response->set_total_landmarks(static_cast<uint32_t>(total));

@@ -41,6 +41,7 @@ class SessionRegistry {
   void CloseAll();
 
   size_t reserved_memory_bytes() const;  // By the live sessions, against max_memory_bytes.
+  const RegistryLimits& limits() const { return limits_; }
 
   static bool IsValidId(const std::string& id);
   // INVALID_ARGUMENT unless IsValidId; echoes the id only when it is short.

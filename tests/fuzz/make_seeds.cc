@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <sstream>
 
 #include "clients/player/player_log.h"
 #include "clients/player/player_messages.h"
@@ -97,27 +98,14 @@ int main(int argc, char** argv) {
         Frame(player::kInterfacePlayer, player::kResponseAck, player::kPlayerRequestDevice,
               player::EncodeDeviceRequest(device)));
 
-  // A writelog: geometry, then a few odometry and laser lines.
+  // A writelog: a few odometry and laser lines.
   std::ostringstream log;
   {
     player::PlayerLogWriter writer(&log, "3.1.1");
     auto log_source = player::MakeSimulatorSource(scenario, {}, 1);
     for (int k = 0; k < 12 && log_source->Next(&message); ++k) {
       player::LogEntry entry;
-      entry.time = 1.7e9 + message.time;
-      entry.address.interface = message.interface;
-      entry.type = player::kData;
-      entry.subtype = message.subtype;
-      if (message.interface == player::kInterfaceLaser) {
-        player::LaserScanData scan;
-        player::DecodeLaserScan(message.payload, &scan);
-        entry.payload = scan;
-      } else {
-        player::Position2dState state;
-        player::DecodePosition2dState(message.payload, &state);
-        entry.payload = state;
-      }
-      writer.Write(entry);
+      if (player::ToLogEntry(message, 1.7e9, &entry).ok()) writer.Write(entry);
     }
   }
   Write(dir + "/fuzz_writelog/sim.log", log.str());
