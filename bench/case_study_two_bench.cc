@@ -181,14 +181,14 @@ SessionRow RunThroughSession(const World& world, Algorithm algorithm,
   uint64_t sequence = 0;
   size_t k = 0;
   for (; k < steps.size() && steps[k].time < 1.0; ++k) {
-    if (steps[k].scan) session->Enqueue({"bench", ++sequence, {}, *steps[k].scan}, progress);
-    session->Enqueue({"bench", ++sequence, {}, steps[k].odometry}, progress);
+    if (steps[k].scan) session->Enqueue({"bench", ++sequence, {}, *steps[k].scan, 0, {}}, progress);
+    session->Enqueue({"bench", ++sequence, {}, steps[k].odometry, 0, {}}, progress);
   }
   progress->WaitFor(sequence);
   const rsp::server::SessionStats warm = session->Stats();
   for (; k < steps.size(); ++k) {
-    if (steps[k].scan) session->Enqueue({"bench", ++sequence, {}, *steps[k].scan}, nullptr);
-    session->Enqueue({"bench", ++sequence, {}, steps[k].odometry}, nullptr);
+    if (steps[k].scan) session->Enqueue({"bench", ++sequence, {}, *steps[k].scan, 0, {}}, nullptr);
+    session->Enqueue({"bench", ++sequence, {}, steps[k].odometry, 0, {}}, nullptr);
   }
   session->Close();
   done = true;

@@ -23,6 +23,9 @@ endfunction()
 rsp_proto_library(rsp_proto rsp/v1/rsp.proto)
 # The standard grpc.health.v1 client stubs (for rsp-health and the container health check).
 rsp_proto_library(rsp_health_proto grpc/health/v1/health.proto)
+# What rsp-server keeps in its data directory (server/storage).
+rsp_proto_library(rsp_storage_proto rsp/storage/v1/storage.proto)
+target_link_libraries(rsp_storage_proto PUBLIC rsp_proto)
 
 # rsp_proto_conversion: rsp.v1 <-> core (messages, configs, config files). Depends on core and
 # the generated code only: what clients, the bridge, the benchmarks and the server share.

@@ -19,12 +19,28 @@ rsp_set_warnings(rsp_session_tests)
 gtest_discover_tests(rsp_session_tests DISCOVERY_TIMEOUT 60)
 
 if(NOT RSP_SESSION_ONLY)
+  # --data-dir: sessions' journals and snapshots in files.
+  add_library(rsp_storage
+    storage/data_directory.cc
+    storage/journal_file.cc
+  )
+  target_link_libraries(rsp_storage PUBLIC rsp_session rsp_storage_proto)
+  rsp_set_warnings(rsp_storage)
+
+  add_executable(rsp_storage_tests
+    storage/data_directory_test.cc
+    storage/journal_file_test.cc
+  )
+  target_link_libraries(rsp_storage_tests PRIVATE rsp_storage GTest::gtest_main)
+  rsp_set_warnings(rsp_storage_tests)
+  gtest_discover_tests(rsp_storage_tests DISCOVERY_TIMEOUT 60)
+
   add_library(rsp_api
     api/session_conversion.cc
     api/slam_service.cc
     rsp_server.cc
   )
-  target_link_libraries(rsp_api PUBLIC rsp_proto_conversion rsp_session spdlog::spdlog
+  target_link_libraries(rsp_api PUBLIC rsp_proto_conversion rsp_session rsp_storage spdlog::spdlog
     gRPC::grpc++_reflection absl::synchronization)
   rsp_set_warnings(rsp_api)
 

@@ -12,8 +12,13 @@
 #include <fstream>
 
 #include "core/common/validate.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
+#include "server/api/session_conversion.h"
 
 namespace rsp::server {
+
+namespace pb = ::rsp::v1;
 
 core::Status ServerOptions::Validate() const {
   if (listen.empty()) return core::Status::InvalidArgument("--listen must be HOST:PORT");
@@ -24,6 +29,9 @@ core::Status ServerOptions::Validate() const {
   if (input_queue_capacity < 1) return core::Status::InvalidArgument("--queue must be >= 1");
   if (watcher_queue_capacity < 1) {
     return core::Status::InvalidArgument("--watcher-queue must be >= 1");
+  }
+  if (fsync_interval.count() < 100 || fsync_interval > std::chrono::seconds(1)) {
+    return core::Status::InvalidArgument("--fsync-interval-ms must be in [0.1, 1000]");
   }
   return core::CheckCount(max_landmarks, 1, core::MapMaintenanceOptions::kMaxLandmarks,
                           "--max-landmarks");
@@ -53,13 +61,67 @@ RegistryLimits ToRegistryLimits(const ServerOptions& options) {
 
 }  // namespace
 
-RspServer::RspServer(const ServerOptions& options)
-    : registry_(ToRegistryLimits(options)),
+RspServer::RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data)
+    : data_(std::move(data)),
+      registry_(ToRegistryLimits(options), data_),
       service_(&registry_, static_cast<size_t>(options.max_message_bytes)) {}
+
+void RspServer::RestoreSessions() {
+  const auto start = std::chrono::steady_clock::now();
+  for (auto& stored : data_->List(&restored_.problems)) {
+    const pb::CreateSessionRequest& request = stored.stored.request();
+    core::PipelineOptions options;
+    core::PoseEstimate initial;
+    core::Status status = proto::FromProto(request.config(), &options);
+    if (status.ok()) status = proto::FromProto(request, &initial);
+    const auto journal = stored.journal;
+    // The reactor's own decoding: a replayed message becomes the input it was.
+    auto decode = [options](const storage::spb::JournalRecord& record, SensorInput* input) {
+      pb::SensorMessage message;
+      if (!message.ParseFromString(record.message())) {
+        return core::Status{core::StatusCode::kDataLoss,
+                            "a journal record's message does not parse"};
+      }
+      input->rejected = api::FromProto(message, record.stream_id(), options, input);
+      input->wire = record.message();
+      return core::Status::Ok();
+    };
+    SessionJournal replayed{journal, [journal, decode](const auto& apply) {
+                              return journal->Replay(decode, apply);
+                            }};
+    std::shared_ptr<Session> session;
+    if (status.ok()) {
+      status = registry_.Restore(stored.id, options, initial, std::move(replayed), &session);
+    }
+    if (!status.ok()) {
+      restored_.problems.push_back("session '" + stored.id +
+                                   "' not restored (its data is kept): " + status.message());
+      continue;
+    }
+    ++restored_.sessions;
+    restored_.records += journal->scan().records;
+    if (!journal->scan().damage.empty()) {
+      restored_.problems.push_back(
+          "session '" + stored.id + "': journal cut after " +
+          std::to_string(journal->scan().records) + " records (" +
+          std::to_string(journal->scan().valid_bytes) + " of " +
+          std::to_string(journal->scan().file_bytes) + " bytes): " + journal->scan().damage);
+    }
+  }
+  restored_.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
 
 core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspServer>* server) {
   RSP_RETURN_IF_ERROR(options.Validate());
-  std::unique_ptr<RspServer> created(new RspServer(options));
+  std::shared_ptr<storage::DataDirectory> data;
+  if (!options.data_dir.empty()) {
+    RSP_RETURN_IF_ERROR(storage::DataDirectory::Open(
+        {options.data_dir, options.fsync, options.fsync_interval}, &data));
+  }
+  std::unique_ptr<RspServer> created(new RspServer(options, data));
+  // Every stored session is back before the server listens, so before it reports SERVING.
+  if (data) created->RestoreSessions();
   // Debian builds abseil without NDEBUG, so every one of gRPC's internal absl::Mutex locks also
   // updated a lock-order graph for deadlock detection: measured at 1-2% of the server's CPU
   // under load (load_bench, 100 sessions). gRPC's own locking is not ours to debug.

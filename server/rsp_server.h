@@ -8,6 +8,7 @@
 
 #include "server/api/slam_service.h"
 #include "server/session/session_registry.h"
+#include "server/storage/data_directory.h"
 
 namespace rsp::server {
 
@@ -23,6 +24,11 @@ struct ServerOptions {
   // use (the machine's, or its cgroup's limit if lower).
   size_t max_memory_bytes = 0;
   int max_landmarks = 10000;  // The largest maintenance.max_landmarks a session may ask for.
+  // Where sessions are kept across restarts (empty: in memory only), and when an acknowledged
+  // input is on disk (storage::FsyncPolicy).
+  std::string data_dir;
+  storage::FsyncPolicy fsync = storage::FsyncPolicy::kBatch;
+  std::chrono::microseconds fsync_interval{std::chrono::milliseconds(10)};  // For kBatch.
 
   core::Status Validate() const;
 };
@@ -41,18 +47,31 @@ class RspServer {
   size_t memory_budget_bytes() const { return registry_.limits().max_memory_bytes; }
   SessionRegistry& registry() { return registry_; }
 
+  // What Start found in the data directory and restored, for the log.
+  struct Restored {
+    int sessions = 0;
+    uint64_t records = 0;
+    double seconds = 0.0;
+    std::vector<std::string> problems;  // Sessions not restored, journals cut: one line each.
+  };
+  const Restored& restored() const { return restored_; }
+
   // Graceful stop: refuse new sessions, let every session apply what it has queued and send
   // its watchers a final update, then end the remaining calls. Idempotent.
   void Shutdown();
 
  private:
-  explicit RspServer(const ServerOptions& options);
+  RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data);
+  // Rebuilds every stored session from its journal (before the server listens).
+  void RestoreSessions();
 
+  std::shared_ptr<storage::DataDirectory> data_;  // Null without --data-dir.
   SessionRegistry registry_;
   api::SlamServiceImpl service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;
   bool stopped_ = false;
+  Restored restored_;
 };
 
 }  // namespace rsp::server

@@ -48,6 +48,21 @@ int main(int argc, char** argv) {
                  "poses each session keeps for GetTrajectory (older ones are forgotten)")
       ->check(rsp::proto::kPositive)
       ->capture_default_str();
+  app.add_option("--data-dir", options.data_dir,
+                 "keep sessions here (a journal of their inputs; restored on start); empty: "
+                 "in memory only");
+  std::string fsync = rsp::server::storage::FsyncPolicyName(options.fsync);
+  app.add_option("--fsync", fsync,
+                 "with --data-dir, when an acknowledged input is on disk: always (fdatasync "
+                 "before each ack batch), batch (one syncfs for all sessions every "
+                 "--fsync-interval-ms; acks wait for it), never (written to the kernel: "
+                 "survives a killed server, not a power cut)")
+      ->check(CLI::IsMember({"always", "batch", "never"}))
+      ->capture_default_str();
+  double fsync_interval_ms = 10.0;
+  app.add_option("--fsync-interval-ms", fsync_interval_ms, "the batch policy's group commit")
+      ->check(CLI::Range(0.1, 1000.0))
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();
@@ -55,6 +70,8 @@ int main(int argc, char** argv) {
     return exit_code;
   }
   spdlog::set_level(spdlog::level::from_str(log_level));
+  options.fsync = *rsp::server::storage::ParseFsyncPolicy(fsync);
+  options.fsync_interval = std::chrono::microseconds(static_cast<int64_t>(fsync_interval_ms * 1e3));
 
   // Signals are taken synchronously by this thread; every other thread inherits the mask.
   sigset_t signals;
@@ -68,6 +85,13 @@ int main(int argc, char** argv) {
   if (!status.ok()) {
     std::cerr << "rsp-server: " << status.message() << "\n";
     return 1;
+  }
+  if (!options.data_dir.empty()) {
+    const auto& restored = server->restored();
+    spdlog::info("data directory {} (fsync {}): {} sessions restored from {} journal records in "
+                 "{:.3f} s",
+                 options.data_dir, fsync, restored.sessions, restored.records, restored.seconds);
+    for (const auto& problem : restored.problems) spdlog::warn("{}", problem);
   }
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
   spdlog::info("rsp-server listening on {}:{}; memory budget {} MiB", host, server->port(),

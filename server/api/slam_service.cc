@@ -44,6 +44,18 @@ grpc::Status Parse(const grpc::ByteBuffer& bytes, const std::string& what, Messa
               std::to_string(bytes.Length()) + " bytes that do not parse)"};
 }
 
+// The bytes of a buffer, as one string (what a journal stores).
+std::string ToBytes(const grpc::ByteBuffer& buffer) {
+  std::vector<grpc::Slice> slices;
+  std::string bytes;
+  if (!buffer.Dump(&slices).ok()) return bytes;
+  bytes.reserve(buffer.Length());
+  for (const auto& slice : slices) {
+    bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
+  }
+  return bytes;
+}
+
 template <typename Message>
 grpc::Status Serialize(const Message& message, grpc::ByteBuffer* bytes) {
   bytes->Clear();  // The last write's bytes, if any: the writer wants an empty buffer.
@@ -248,6 +260,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
           " bytes, over the server's limit of " + std::to_string(max_message_bytes_));
     } else {
       pending_.rejected = FromProto(read_, stream_id_, session_->options(), &pending_);
+      if (pending_.rejected.ok() && session_->durable()) pending_.wire = ToBytes(raw_read_);
     }
     Enqueue(std::move(lock));
   }
@@ -581,8 +594,9 @@ grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const
       return;
     }
     std::shared_ptr<server::Session> session;
-    const core::Status created =
-        registry_->Create(request_message->session_id(), *options, *initial, &session);
+    const core::Status created = registry_->Create(request_message->session_id(), *options,
+                                                   *initial, &session,
+                                                   request_message->SerializeAsString());
     if (!created.ok()) {
       reactor->Finish(ToGrpcStatus(created));
       return;

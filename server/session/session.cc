@@ -21,7 +21,10 @@ bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate&
 size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
                                     const SessionLimits& limits) {
   // A queued scan holds its ranges and intensities as doubles; a kept pose is a TimedPose.
-  const size_t scan = 2 * sizeof(double) * static_cast<size_t>(options.laser.beam_count) + 256;
+  // (A durable session's queued scan also holds its message as it arrived: 2 floats a beam.)
+  const size_t scan =
+      (2 * sizeof(double) + 2 * sizeof(float)) * static_cast<size_t>(options.laser.beam_count) +
+      256;
   return core::EstimatePeakMemoryBytes(options) +
          static_cast<size_t>(limits.input_queue_capacity) * scan +
          limits.max_trajectory_poses * sizeof(TimedPose);
@@ -29,10 +32,18 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
 
 core::Status Session::Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
-                             std::shared_ptr<Session>* session) {
+                             std::shared_ptr<Session>* session, SessionJournal journal) {
   std::unique_ptr<core::SlamPipeline> pipeline;
   RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options, initial, &pipeline));
-  *session = Create(std::move(id), std::move(pipeline), initial, limits);
+  std::shared_ptr<Session> created(new Session(std::move(id), std::move(pipeline), initial, limits));
+  if (journal.replay) {
+    // Before the worker starts: nothing else touches the pipeline yet.
+    RSP_RETURN_IF_ERROR(journal.replay(
+        [&](const SensorInput& input) { created->Handle(input, /*journal=*/false); }));
+  }
+  created->journal_ = std::move(journal.journal);
+  created->Start();
+  *session = std::move(created);
   return core::Status::Ok();
 }
 
@@ -40,7 +51,9 @@ std::shared_ptr<Session> Session::Create(std::string id,
                                          std::unique_ptr<core::SlamPipeline> pipeline,
                                          const core::PoseEstimate& initial,
                                          const SessionLimits& limits) {
-  return std::shared_ptr<Session>(new Session(std::move(id), std::move(pipeline), initial, limits));
+  std::shared_ptr<Session> session(new Session(std::move(id), std::move(pipeline), initial, limits));
+  session->Start();
+  return session;
 }
 
 Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
@@ -52,6 +65,9 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
       pipeline_(std::move(pipeline)) {
   summary_.pose = pipeline_->pose();
   summary_.robot_time = pipeline_->time();
+}
+
+void Session::Start() {
   worker_ = std::thread([this] {
     pthread_setname_np(pthread_self(), "rsp-session");  // Not the creating gRPC thread's name.
     Run();
@@ -82,6 +98,7 @@ uint64_t Session::LastSequence(const std::string& stream_id) const {
 
 void Session::Run() {
   std::vector<QueuedInput> batch;
+  std::vector<InputOutcome> outcomes;
   for (;;) {
     std::vector<std::weak_ptr<OutcomeSink>> waiters;
     bool stop = false;
@@ -99,28 +116,30 @@ void Session::Run() {
     for (const auto& waiter : waiters) {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();
     }
-    for (auto& queued : batch) {
-      const auto start = std::chrono::steady_clock::now();
-      const InputOutcome outcome = Apply(queued.input);
-      // Every filter step is published (a slow watcher's queue conflates them).
-      if (outcome.status.ok() && !outcome.duplicate) Publish(/*final=*/false);
-      const double seconds =
-          std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-      if (outcome.status.ok() && !outcome.duplicate) {
-        const bool motion = std::holds_alternative<core::OdometryPose>(queued.input.payload) ||
-                            std::holds_alternative<core::ControlInput>(queued.input.payload);
-        std::lock_guard<std::mutex> lock(state_mutex_);
-        (motion ? worker_odometry_ : worker_scan_).Add(seconds);
+    for (auto& queued : batch) outcomes.push_back(Handle(queued.input, /*journal=*/true));
+    if (journal_) {
+      // Acknowledged means stored: the outcomes wait for the journal's commit.
+      if (const core::Status committed = journal_->Commit(); !committed.ok()) {
+        for (auto& outcome : outcomes) {
+          if (outcome.status.ok() && !outcome.duplicate) {
+            outcome.status = {core::StatusCode::kUnavailable,
+                              "applied, but the journal could not make it durable: " +
+                                  committed.message()};
+          }
+        }
       }
-      if (queued.sink) queued.sink->OnOutcome(outcome);
+    }
+    for (size_t k = 0; k < batch.size(); ++k) {
+      if (batch[k].sink) batch[k].sink->OnOutcome(outcomes[k]);
     }
     batch.clear();
+    outcomes.clear();
     if (stop) break;
   }
   Publish(/*final=*/true);
 }
 
-InputOutcome Session::Apply(const SensorInput& input) {
+InputOutcome Session::Handle(const SensorInput& input, bool journal) {
   InputOutcome outcome;
   outcome.sequence = input.sequence;
   {
@@ -132,19 +151,34 @@ InputOutcome Session::Apply(const SensorInput& input) {
       return outcome;
     }
   }
-  if (!input.rejected.ok()) {
-    outcome.status = input.rejected;
-  } else {
-    outcome.status = Dispatch(input);
+  if (journal && journal_) {
+    // Not journaled, not applied: the state stays what a replay of the journal gives.
+    outcome.status = journal_->Append(input);
+    if (!outcome.status.ok()) return outcome;
   }
+  const auto start = std::chrono::steady_clock::now();
+  outcome.status = Apply(input);
+  if (!outcome.status.ok()) return outcome;
+  Publish(/*final=*/false);  // Every filter step is published (a slow watcher's queue conflates).
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const bool motion = std::holds_alternative<core::OdometryPose>(input.payload) ||
+                      std::holds_alternative<core::ControlInput>(input.payload);
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  (motion ? worker_odometry_ : worker_scan_).Add(seconds);
+  return outcome;
+}
+
+core::Status Session::Apply(const SensorInput& input) {
+  const core::Status status = input.rejected.ok() ? Dispatch(input) : input.rejected;
   std::lock_guard<std::mutex> lock(state_mutex_);
   last_sequence_[input.stream_id] = input.sequence;
-  if (outcome.status.ok()) {
+  if (status.ok()) {
     ++applied_;
   } else {
     ++rejected_;
   }
-  return outcome;
+  return status;
 }
 
 core::Status Session::Dispatch(const SensorInput& input) {

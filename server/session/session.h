@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/pipeline/slam_pipeline.h"
+#include "server/session/input_journal.h"
 #include "server/session/session_types.h"
 #include "server/session/update_queue.h"
 
@@ -75,6 +76,13 @@ struct SessionStats {
 
 enum class EnqueueResult { kQueued, kFull, kClosed };
 
+// A durable session's journal, and the inputs it replays before taking new ones (none for a
+// new session).
+struct SessionJournal {
+  std::shared_ptr<InputJournal> journal;
+  JournalReplay replay;
+};
+
 // One SLAM session: a pipeline, its own worker thread and bounded input queue, and the fan-out
 // of updates to its watchers. The pipeline is touched only by the worker; callers (gRPC
 // threads) only queue inputs and read published snapshots, so no filter work runs on them.
@@ -84,10 +92,13 @@ enum class EnqueueResult { kQueued, kFull, kClosed };
 // never held together, and no callback into a sink or a watcher runs while either is held.
 class Session {
  public:
-  // Fails with INVALID_ARGUMENT naming the field when the options are invalid.
+  // Fails with INVALID_ARGUMENT naming the field when the options are invalid. With a
+  // journal, every input is journaled before it is applied, and its outcome goes out once the
+  // journal has committed it; `journal.replay` is applied first, as the same steps (so the
+  // session reaches the state it had, bit for bit), and its error fails the creation.
   static core::Status Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
-                             std::shared_ptr<Session>* session);
+                             std::shared_ptr<Session>* session, SessionJournal journal = {});
   // The most memory a session with these options and limits can hold: its pipeline's peak,
   // a full input queue of scans, a full trajectory. What the server's budget reserves.
   static size_t EstimateMemoryBytes(const core::PipelineOptions& options,
@@ -131,6 +142,7 @@ class Session {
   const std::string& id() const { return id_; }
   const core::PipelineOptions& options() const { return options_; }
   const core::PoseEstimate& initial() const { return initial_; }
+  bool durable() const { return journal_ != nullptr; }  // Inputs are journaled (SensorInput::wire).
 
  private:
   Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
@@ -141,8 +153,12 @@ class Session {
     std::shared_ptr<OutcomeSink> sink;
   };
 
+  void Start();  // Starts the worker.
   void Run();
-  InputOutcome Apply(const SensorInput& input);
+  // One input, as the worker handles it: duplicates skipped, the rest journaled (when
+  // `journal`), applied and published.
+  InputOutcome Handle(const SensorInput& input, bool journal);
+  core::Status Apply(const SensorInput& input);  // Counts it and records its sequence.
   core::Status Dispatch(const SensorInput& input);  // Hands the payload to the pipeline.
   void Publish(bool final);
   // Fills `update` with the landmarks changed since the last publish (worker only).
@@ -159,6 +175,7 @@ class Session {
   const core::PoseEstimate initial_;
   const SessionLimits limits_;
   std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
+  std::shared_ptr<InputJournal> journal_;          // Worker thread only; null: not durable.
   // The tentative landmarks as last published (worker only): they are few, so each
   // correction compares them all; confirmed ones come from the filter's change set.
   std::unordered_map<int64_t, core::LandmarkEstimate> published_tentative_;

@@ -27,7 +27,34 @@ std::string MiB(size_t bytes) { return std::to_string((bytes + (1 << 19)) >> 20)
 
 core::Status SessionRegistry::Create(const std::string& id, const core::PipelineOptions& options,
                                      const core::PoseEstimate& initial,
-                                     std::shared_ptr<Session>* session) {
+                                     std::shared_ptr<Session>* session,
+                                     const std::string& description) {
+  return Build(
+      id, options, initial,
+      [&](const std::string& chosen, SessionJournal* journal) {
+        return storage_ ? storage_->Open(chosen, description, &journal->journal)
+                        : core::Status::Ok();
+      },
+      /*created_now=*/true, session);
+}
+
+core::Status SessionRegistry::Restore(const std::string& id, const core::PipelineOptions& options,
+                                      const core::PoseEstimate& initial, SessionJournal journal,
+                                      std::shared_ptr<Session>* session) {
+  if (id.empty()) return core::Status::InvalidArgument("a restored session needs its id");
+  return Build(
+      id, options, initial,
+      [&](const std::string&, SessionJournal* opened) {
+        *opened = std::move(journal);
+        return core::Status::Ok();
+      },
+      /*created_now=*/false, session);
+}
+
+core::Status SessionRegistry::Build(
+    const std::string& id, const core::PipelineOptions& options, const core::PoseEstimate& initial,
+    const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
+    bool created_now, std::shared_ptr<Session>* session) {
   if (!id.empty()) RSP_RETURN_IF_ERROR(CheckId(id));
   RSP_RETURN_IF_ERROR(options.Validate());  // Before the estimate, which trusts the sizes.
   if (options.maintenance.max_landmarks > limits_.max_landmarks) {
@@ -64,7 +91,14 @@ core::Status SessionRegistry::Create(const std::string& id, const core::Pipeline
     reserved_total_ += memory;
   }
   std::shared_ptr<Session> created;
-  const core::Status status = Session::Create(chosen, options, initial, limits_.session, &created);
+  SessionJournal journal;
+  core::Status status = open_journal(chosen, &journal);
+  if (status.ok()) {
+    status = Session::Create(chosen, options, initial, limits_.session, &created,
+                             std::move(journal));
+    // A new session that failed leaves nothing stored; a restored one keeps its data.
+    if (!status.ok() && created_now && storage_) storage_->Remove(chosen);
+  }
   std::lock_guard<std::mutex> lock(mutex_);
   if (!status.ok()) {
     sessions_.erase(chosen);
@@ -90,11 +124,12 @@ core::Status SessionRegistry::Delete(const std::string& id) {
     if (it == sessions_.end() || !it->second) {
       return core::Status::NotFound("no session '" + id + "'");
     }
-    session = std::move(it->second);
-    sessions_.erase(it);
+    session = std::move(it->second);  // The id stays taken until its data is gone.
   }
   session->Close();
+  if (storage_) storage_->Remove(id);
   std::lock_guard<std::mutex> lock(mutex_);
+  sessions_.erase(id);
   Release(id);  // Once closed: until then its worker may still hold the memory.
   return core::Status::Ok();
 }

@@ -24,14 +24,24 @@ struct RegistryLimits {
 // closing a session (which joins its worker) never happens under it.
 class SessionRegistry {
  public:
-  explicit SessionRegistry(const RegistryLimits& limits) : limits_(limits) {}
+  // With `storage`, every session is stored there when created and removed when deleted.
+  explicit SessionRegistry(const RegistryLimits& limits,
+                           std::shared_ptr<SessionStorage> storage = nullptr)
+      : limits_(limits), storage_(std::move(storage)) {}
   ~SessionRegistry() { CloseAll(); }
 
   // Creates a session under `id`, or a fresh id when empty. INVALID_ARGUMENT for a malformed
   // id, invalid options or max_landmarks over the server's, ALREADY_EXISTS, RESOURCE_EXHAUSTED
-  // past max_sessions or the memory budget.
+  // past max_sessions or the memory budget. `description` is what the storage keeps to
+  // recreate the session (the API's request).
   core::Status Create(const std::string& id, const core::PipelineOptions& options,
-                      const core::PoseEstimate& initial, std::shared_ptr<Session>* session);
+                      const core::PoseEstimate& initial, std::shared_ptr<Session>* session,
+                      const std::string& description = "");
+  // A stored session back after a restart, under its id: checked like Create, then rebuilt by
+  // replaying its journal before it takes input.
+  core::Status Restore(const std::string& id, const core::PipelineOptions& options,
+                       const core::PoseEstimate& initial, SessionJournal journal,
+                       std::shared_ptr<Session>* session);
 
   std::shared_ptr<Session> Find(const std::string& id) const;  // nullptr when unknown.
   core::Status Delete(const std::string& id);                  // NOT_FOUND when unknown.
@@ -49,9 +59,18 @@ class SessionRegistry {
 
  private:
   void Release(const std::string& id);  // Under mutex_: gives back an id's reservation.
+  // Create and Restore: checks and reserves the id, then builds the session over the journal
+  // that `open_journal` gives; a session that fails to build is stored no more when `created_now`.
+  core::Status Build(const std::string& id, const core::PipelineOptions& options,
+                     const core::PoseEstimate& initial,
+                     const std::function<core::Status(const std::string&, SessionJournal*)>&
+                         open_journal,
+                     bool created_now, std::shared_ptr<Session>* session);
 
   const RegistryLimits limits_;
+  const std::shared_ptr<SessionStorage> storage_;  // Null: sessions live in memory only.
   mutable std::mutex mutex_;
+  // Null while a session is built or deleted: its id is taken, the session not there.
   std::map<std::string, std::shared_ptr<Session>> sessions_;
   std::map<std::string, size_t> reserved_;  // Memory reserved by each id, built or being built.
   size_t reserved_total_ = 0;

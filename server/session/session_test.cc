@@ -24,8 +24,8 @@ std::vector<SensorInput> SimulatedInputs(double seconds, const std::string& stre
   core::sim::SimulationStep step;
   std::vector<SensorInput> inputs;
   while (simulator.Next(&step) && step.time < seconds) {
-    if (step.scan) inputs.push_back({stream_id, inputs.size() + 1, {}, *step.scan});
-    inputs.push_back({stream_id, inputs.size() + 1, {}, step.odometry});
+    if (step.scan) inputs.push_back({stream_id, inputs.size() + 1, {}, *step.scan, 0, {}});
+    inputs.push_back({stream_id, inputs.size() + 1, {}, step.odometry, 0, {}});
   }
   return inputs;
 }
@@ -215,10 +215,10 @@ TEST(SessionTest, RejectedInputsReportTheirReasonAndChangeNothing) {
   backwards.time -= 1.0;
   core::LaserScan nan_scan;
   nan_scan.time = 100.0;
-  SensorInput undecodable{"robot", inputs.size() + 3, core::Status::InvalidArgument("garbled"), {}};
+  SensorInput undecodable{"robot", inputs.size() + 3, core::Status::InvalidArgument("garbled"), {}, 0, {}};
   Feed(session.get(),
-       {{"robot", inputs.size() + 1, {}, backwards},
-        {"robot", inputs.size() + 2, {}, nan_scan},
+       {{"robot", inputs.size() + 1, {}, backwards, 0, {}},
+        {"robot", inputs.size() + 2, {}, nan_scan, 0, {}},
         undecodable},
        sink);
   const auto outcomes = sink->outcomes();

@@ -23,6 +23,9 @@ struct SensorInput {
   std::variant<core::OdometryPose, core::ControlInput, core::LaserScan, core::ObservationSet>
       payload;
   int robot_id = 0;  // Which of the session's robots (0 for a single-robot session).
+  // The rsp.v1.SensorMessage as it arrived, kept for a durable session's journal (empty
+  // otherwise, or when the message was rejected before it was decoded).
+  std::string wire;
 };
 
 // What became of one input: applied (ok), rejected with a reason, or skipped as a duplicate.

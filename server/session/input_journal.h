@@ -1,0 +1,46 @@
+#ifndef RSP_SERVER_SESSION_INPUT_JOURNAL_H_
+#define RSP_SERVER_SESSION_INPUT_JOURNAL_H_
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "core/common/status.h"
+#include "server/session/session_types.h"
+
+// What makes sessions durable, seen from the session layer; server/storage implements it.
+namespace rsp::server {
+
+// Where a durable session writes every input it handles (applied or rejected; not duplicates),
+// in order, before applying it: replayed in the same order, the inputs rebuild the same state.
+// Called from the session's worker thread only.
+class InputJournal {
+ public:
+  virtual ~InputJournal() = default;
+  // Appends one input, handed to the operating system before it returns (a killed process
+  // loses none). An error: the input is neither applied nor acknowledged.
+  virtual core::Status Append(const SensorInput& input) = 0;
+  // Makes everything appended durable as the server's fsync policy says; blocks until it is.
+  // Outcomes (acknowledgements) go out only after it returns.
+  virtual core::Status Commit() = 0;
+};
+
+// A stored session's journal, read back on restart: calls `apply` with each input in order.
+using JournalReplay =
+    std::function<core::Status(const std::function<void(const SensorInput&)>& apply)>;
+
+// Where a registry keeps its sessions.
+class SessionStorage {
+ public:
+  virtual ~SessionStorage() = default;
+  // Stores what recreates a new session (`description`, opaque here) before it takes input,
+  // and opens its journal.
+  virtual core::Status Open(const std::string& id, const std::string& description,
+                            std::shared_ptr<InputJournal>* journal) = 0;
+  // Forgets a deleted session's data.
+  virtual void Remove(const std::string& id) = 0;
+};
+
+}  // namespace rsp::server
+
+#endif  // RSP_SERVER_SESSION_INPUT_JOURNAL_H_

@@ -1,0 +1,126 @@
+#include "server/storage/data_directory.h"
+
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <filesystem>
+
+namespace rsp::server::storage {
+namespace {
+
+class DataDirectoryTest : public ::testing::TestWithParam<FsyncPolicy> {
+ protected:
+  void SetUp() override {
+    path_ = (std::filesystem::temp_directory_path() /
+             ("rsp_data_dir_test_" + std::to_string(::getpid())))
+                .string();
+    std::filesystem::remove_all(path_);
+  }
+  void TearDown() override { std::filesystem::remove_all(path_); }
+
+  DataDirectoryOptions Options() const {
+    DataDirectoryOptions options;
+    options.path = path_;
+    options.fsync = GetParam();
+    options.batch_interval = std::chrono::milliseconds(2);
+    return options;
+  }
+
+  static std::string Description(const std::string& id) {
+    ::rsp::v1::CreateSessionRequest request;
+    request.set_session_id(id);
+    request.mutable_initial_pose()->set_x(1.5);
+    return request.SerializeAsString();
+  }
+
+  static SensorInput Input(uint64_t sequence, const std::string& wire) {
+    SensorInput input;
+    input.stream_id = "robot";
+    input.sequence = sequence;
+    input.wire = wire;
+    return input;
+  }
+
+  std::string path_;
+};
+
+TEST_P(DataDirectoryTest, StoredSessionsAndTheirInputsComeBackAfterReopening) {
+  {
+    std::shared_ptr<DataDirectory> directory;
+    ASSERT_TRUE(DataDirectory::Open(Options(), &directory).ok());
+    std::shared_ptr<InputJournal> journal;
+    ASSERT_TRUE(directory->Open("b", Description("b"), &journal).ok());
+    ASSERT_TRUE(journal->Append(Input(1, "first")).ok());
+    SensorInput rejected = Input(2, "");
+    rejected.rejected = core::Status::InvalidArgument("too big");
+    ASSERT_TRUE(journal->Append(rejected).ok());
+    ASSERT_TRUE(journal->Commit().ok());
+    ASSERT_TRUE(directory->Open("..", Description(".."), &journal).ok());  // Not a path.
+    // An input without its message cannot be journaled (and so must not be applied).
+    EXPECT_EQ(journal->Append(Input(1, "")).code(), core::StatusCode::kFailedPrecondition);
+  }
+  std::shared_ptr<DataDirectory> directory;
+  ASSERT_TRUE(DataDirectory::Open(Options(), &directory).ok());
+  std::vector<std::string> problems;
+  auto stored = directory->List(&problems);
+  EXPECT_TRUE(problems.empty());
+  ASSERT_EQ(stored.size(), 2u);
+  EXPECT_EQ(stored[0].id, "..");
+  EXPECT_EQ(stored[1].id, "b");
+  EXPECT_EQ(stored[1].stored.request().initial_pose().x(), 1.5);
+
+  std::vector<SensorInput> replayed;
+  const auto decode = [](const spb::JournalRecord& record, SensorInput* input) {
+    input->stream_id = record.stream_id();
+    input->sequence = record.sequence();
+    input->wire = record.message();
+    return core::Status::Ok();
+  };
+  ASSERT_TRUE(stored[1]
+                  .journal->Replay(decode, [&](const SensorInput& in) { replayed.push_back(in); })
+                  .ok());
+  ASSERT_EQ(replayed.size(), 2u);
+  EXPECT_EQ(replayed[0].wire, "first");
+  EXPECT_TRUE(replayed[0].rejected.ok());
+  EXPECT_EQ(replayed[1].sequence, 2u);
+  EXPECT_EQ(replayed[1].rejected.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_EQ(replayed[1].rejected.message(), "too big");
+  // Appends go on after the replayed records.
+  ASSERT_TRUE(stored[1].journal->Append(Input(3, "third")).ok());
+  ASSERT_TRUE(stored[1].journal->Commit().ok());
+
+  directory->Remove("b");
+  EXPECT_EQ(directory->List(&problems).size(), 1u);
+}
+
+TEST_P(DataDirectoryTest, ASecondServerOnTheSameFolderIsRefused) {
+  std::shared_ptr<DataDirectory> first, second;
+  ASSERT_TRUE(DataDirectory::Open(Options(), &first).ok());
+  const core::Status status = DataDirectory::Open(Options(), &second);
+  EXPECT_EQ(status.code(), core::StatusCode::kFailedPrecondition);
+  EXPECT_NE(status.message().find("in use"), std::string::npos);
+  first.reset();
+  EXPECT_TRUE(DataDirectory::Open(Options(), &second).ok());
+}
+
+TEST_P(DataDirectoryTest, AFolderKilledBeforeItsDescriptionIsDroppedAndAStrangeOneKept) {
+  std::shared_ptr<DataDirectory> directory;
+  ASSERT_TRUE(DataDirectory::Open(Options(), &directory).ok());
+  std::filesystem::create_directories(path_ + "/sessions/s-half");
+  std::filesystem::create_directories(path_ + "/sessions/s-odd");
+  ASSERT_TRUE(WriteFileAtomically(path_ + "/sessions/s-odd/session.pb", "garbage").ok());
+  std::vector<std::string> problems;
+  EXPECT_TRUE(directory->List(&problems).empty());
+  EXPECT_FALSE(std::filesystem::exists(path_ + "/sessions/s-half"));
+  ASSERT_EQ(problems.size(), 1u);
+  EXPECT_NE(problems[0].find("s-odd"), std::string::npos);
+  EXPECT_TRUE(std::filesystem::exists(path_ + "/sessions/s-odd"));
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryPolicy, DataDirectoryTest,
+                         ::testing::Values(FsyncPolicy::kAlways, FsyncPolicy::kBatch,
+                                           FsyncPolicy::kNever),
+                         [](const auto& info) { return FsyncPolicyName(info.param); });
+
+}  // namespace
+}  // namespace rsp::server::storage

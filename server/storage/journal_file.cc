@@ -1,0 +1,189 @@
+#include "server/storage/journal_file.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <boost/crc.hpp>
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <memory>
+#include <sstream>
+
+namespace rsp::server::storage {
+namespace {
+
+// CRC-32C: polynomial 0x1EDC6F41, reflected, all ones in and out (RFC 3720).
+using Crc32c = boost::crc_optimal<32, 0x1EDC6F41, 0xFFFFFFFF, 0xFFFFFFFF, true, true>;
+
+void PutUint32(uint32_t value, char* out) {
+  for (int k = 0; k < 4; ++k) out[k] = static_cast<char>((value >> (8 * k)) & 0xff);
+}
+
+uint32_t GetUint32(const char* in) {
+  uint32_t value = 0;
+  for (int k = 3; k >= 0; --k) value = (value << 8) | static_cast<unsigned char>(in[k]);
+  return value;
+}
+
+core::Status Errno(const std::string& what) {
+  return {core::StatusCode::kUnavailable, what + ": " + std::strerror(errno)};
+}
+
+// write(2) until everything is written (a signal or a full pipe may write less).
+bool WriteAll(int fd, const char* data, size_t bytes) {
+  while (bytes > 0) {
+    const ssize_t written = ::write(fd, data, bytes);
+    if (written < 0 && errno == EINTR) continue;
+    if (written <= 0) return false;
+    data += written;
+    bytes -= static_cast<size_t>(written);
+  }
+  return true;
+}
+
+std::string Folder(const std::string& path) {
+  const size_t slash = path.rfind('/');
+  return slash == std::string::npos ? "." : path.substr(0, slash == 0 ? 1 : slash);
+}
+
+}  // namespace
+
+uint32_t MaskedCrc32c(const void* data, size_t bytes) {
+  Crc32c crc;
+  crc.process_bytes(data, bytes);
+  const uint32_t value = crc.checksum();
+  return ((value >> 15) | (value << 17)) + 0xa282ead8u;
+}
+
+std::string FrameRecord(const std::string& payload) {
+  std::string framed(kRecordHeaderBytes + payload.size(), '\0');
+  PutUint32(static_cast<uint32_t>(payload.size()), &framed[0]);
+  PutUint32(MaskedCrc32c(payload.data(), payload.size()), &framed[4]);
+  std::memcpy(&framed[kRecordHeaderBytes], payload.data(), payload.size());
+  return framed;
+}
+
+core::Status ScanJournal(const std::string& path,
+                         const std::function<core::Status(uint64_t, const std::string&)>& record,
+                         JournalScan* scan) {
+  *scan = JournalScan();
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return core::Status::NotFound("no journal " + path);
+  std::string contents((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  scan->file_bytes = contents.size();
+  if (contents.size() < kJournalMagicBytes) {
+    if (!contents.empty()) scan->damage = "the file is shorter than its magic (a torn creation)";
+    return core::Status::Ok();
+  }
+  if (contents.compare(0, kJournalMagicBytes, kJournalMagic) != 0) {
+    return {core::StatusCode::kDataLoss, path + " is not an RSP journal (no RSPJRNL1 magic)"};
+  }
+  size_t at = kJournalMagicBytes;
+  scan->valid_bytes = at;
+  std::string payload;
+  while (at < contents.size()) {
+    std::ostringstream where;
+    where << "record " << scan->records << " at byte " << at;
+    if (contents.size() - at < kRecordHeaderBytes) {
+      scan->damage = where.str() + ": its header is cut off";
+      break;
+    }
+    const uint32_t length = GetUint32(&contents[at]);
+    const uint32_t crc = GetUint32(&contents[at + 4]);
+    if (length > kMaxRecordBytes) {
+      scan->damage = where.str() + ": a length of " + std::to_string(length) + " bytes";
+      break;
+    }
+    if (contents.size() - at - kRecordHeaderBytes < length) {
+      scan->damage = where.str() + ": " + std::to_string(length) + " bytes announced, " +
+                     std::to_string(contents.size() - at - kRecordHeaderBytes) + " there";
+      break;
+    }
+    if (MaskedCrc32c(&contents[at + kRecordHeaderBytes], length) != crc) {
+      scan->damage = where.str() + ": its CRC32C does not match";
+      break;
+    }
+    payload.assign(contents, at + kRecordHeaderBytes, length);
+    RSP_RETURN_IF_ERROR(record(scan->records, payload));
+    at += kRecordHeaderBytes + length;
+    scan->valid_bytes = at;
+    ++scan->records;
+  }
+  return core::Status::Ok();
+}
+
+core::Status JournalWriter::Open(const std::string& path, uint64_t valid_bytes,
+                                 std::unique_ptr<JournalWriter>* writer) {
+  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0644);
+  if (fd < 0) return Errno("cannot open " + path);
+  std::unique_ptr<JournalWriter> opened(new JournalWriter(fd, valid_bytes));
+  if (::ftruncate(fd, static_cast<off_t>(valid_bytes)) != 0) return Errno("cannot cut " + path);
+  if (::lseek(fd, static_cast<off_t>(valid_bytes), SEEK_SET) < 0) {
+    return Errno("cannot seek in " + path);
+  }
+  if (valid_bytes < kJournalMagicBytes) {
+    if (::ftruncate(fd, 0) != 0 || ::lseek(fd, 0, SEEK_SET) < 0 ||
+        !WriteAll(fd, kJournalMagic, kJournalMagicBytes)) {
+      return Errno("cannot start " + path);
+    }
+    opened->bytes_ = kJournalMagicBytes;
+  }
+  // The cut (or the new file) must be on disk before records follow it.
+  if (::fdatasync(fd) != 0) return Errno("cannot sync " + path);
+  *writer = std::move(opened);
+  return core::Status::Ok();
+}
+
+JournalWriter::~JournalWriter() { ::close(fd_); }
+
+core::Status JournalWriter::Append(const std::string& payload) {
+  if (!failed_.ok()) return failed_;
+  const std::string framed = FrameRecord(payload);
+  if (!WriteAll(fd_, framed.data(), framed.size())) {
+    failed_ = Errno("cannot write the journal");
+    // A partial record would be cut at the next start; later ones must not follow it.
+    if (::ftruncate(fd_, static_cast<off_t>(bytes_)) == 0) {
+      ::lseek(fd_, static_cast<off_t>(bytes_), SEEK_SET);
+    }
+    return failed_;
+  }
+  bytes_ += framed.size();
+  ++records_;
+  return core::Status::Ok();
+}
+
+core::Status JournalWriter::Sync() {
+  if (!failed_.ok()) return failed_;
+  // After a failed fdatasync the kernel may have dropped the pages: retrying proves nothing.
+  if (::fdatasync(fd_) != 0) failed_ = Errno("cannot sync the journal");
+  return failed_;
+}
+
+core::Status WriteFileAtomically(const std::string& path, const std::string& contents) {
+  const std::string temporary = path + ".tmp";
+  const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return Errno("cannot create " + temporary);
+  const bool written = WriteAll(fd, contents.data(), contents.size()) && ::fsync(fd) == 0;
+  const int saved = errno;
+  ::close(fd);
+  errno = saved;
+  if (!written) return Errno("cannot write " + temporary);
+  if (::rename(temporary.c_str(), path.c_str()) != 0) return Errno("cannot rename " + temporary);
+  const int folder = ::open(Folder(path).c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (folder < 0) return Errno("cannot open the folder of " + path);
+  const bool synced = ::fsync(folder) == 0;
+  ::close(folder);
+  if (!synced) return Errno("cannot sync the folder of " + path);
+  return core::Status::Ok();
+}
+
+core::Status ReadWholeFile(const std::string& path, std::string* contents) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return core::Status::NotFound("cannot read " + path);
+  contents->assign((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  return core::Status::Ok();
+}
+
+}  // namespace rsp::server::storage

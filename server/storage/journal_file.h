@@ -1,0 +1,77 @@
+#ifndef RSP_SERVER_STORAGE_JOURNAL_FILE_H_
+#define RSP_SERVER_STORAGE_JOURNAL_FILE_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "core/common/status.h"
+
+// The journal's file format (proto/rsp/storage/v1/storage.proto says it byte for byte): the
+// magic, then records framed by their length and a masked CRC32C.
+namespace rsp::server::storage {
+
+inline constexpr char kJournalMagic[] = "RSPJRNL1";  // The first 8 bytes of a journal.
+inline constexpr size_t kJournalMagicBytes = 8;
+inline constexpr size_t kRecordHeaderBytes = 8;
+inline constexpr uint32_t kMaxRecordBytes = 64u << 20;  // Longer: the length is damage.
+
+// CRC32C (Castagnoli), masked as LevelDB masks stored CRCs: a CRC of data holding CRCs stays
+// meaningful.
+uint32_t MaskedCrc32c(const void* data, size_t bytes);
+
+// A record's header and payload as one buffer, ready for a single write.
+std::string FrameRecord(const std::string& payload);
+
+// What reading a journal found.
+struct JournalScan {
+  uint64_t records = 0;      // Good records, in order.
+  uint64_t valid_bytes = 0;  // The file up to the end of the last good record.
+  uint64_t file_bytes = 0;
+  std::string damage;  // Empty when the file ends after its last record; else what is wrong.
+};
+
+// Reads a journal, calling `record` with each good payload in order (its 0-based index too)
+// until the file ends or a record does not hold. `record` may stop the scan with an error,
+// which is returned. A missing file is NOT_FOUND.
+core::Status ScanJournal(const std::string& path,
+                         const std::function<core::Status(uint64_t, const std::string&)>& record,
+                         JournalScan* scan);
+
+// An open journal being appended to. Not thread-safe: one writer.
+class JournalWriter {
+ public:
+  // Opens `path` for appending after its first `valid_bytes` (anything later is cut off); a
+  // new file gets the magic.
+  static core::Status Open(const std::string& path, uint64_t valid_bytes,
+                           std::unique_ptr<JournalWriter>* writer);
+  ~JournalWriter();
+
+  JournalWriter(const JournalWriter&) = delete;
+  JournalWriter& operator=(const JournalWriter&) = delete;
+
+  // Writes one record with one write(2): in the kernel when it returns.
+  core::Status Append(const std::string& payload);
+  core::Status Sync();  // fdatasync(2).
+
+  uint64_t bytes() const { return bytes_; }
+  uint64_t records() const { return records_; }
+
+ private:
+  JournalWriter(int fd, uint64_t bytes) : fd_(fd), bytes_(bytes) {}
+
+  int fd_;
+  uint64_t bytes_;
+  uint64_t records_ = 0;  // Appended by this writer.
+  core::Status failed_;   // After a failed write or sync nothing more is written.
+};
+
+// Writes a whole file so that it is either there complete or not at all: a temporary file,
+// fsync, rename, fsync of the folder.
+core::Status WriteFileAtomically(const std::string& path, const std::string& contents);
+core::Status ReadWholeFile(const std::string& path, std::string* contents);
+
+}  // namespace rsp::server::storage
+
+#endif  // RSP_SERVER_STORAGE_JOURNAL_FILE_H_
