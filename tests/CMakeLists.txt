@@ -42,6 +42,15 @@ gtest_discover_tests(rsp_gateway_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 3
 # The Kubernetes manifests, the compose file and the Dockerfile checked against each other.
 add_test(NAME deploy_files COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/deploy_files_test.py)
 
+# Durable sessions: a real rsp-server killed and restarted on its data directory.
+add_executable(rsp_durability_tests durability_test.cc)
+target_link_libraries(rsp_durability_tests PRIVATE rsp_client rsp_test_support GTest::gtest_main)
+target_compile_definitions(rsp_durability_tests PRIVATE
+  RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>")
+add_dependencies(rsp_durability_tests rsp-server)
+rsp_set_warnings(rsp_durability_tests)
+gtest_discover_tests(rsp_durability_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
 # Fault injection: the real programs as processes, killed, silenced and cut (tests/fault_test.cc).
 add_executable(rsp_fault_tests fault_test.cc)
 target_link_libraries(rsp_fault_tests PRIVATE rsp_client rsp_test_support GTest::gtest_main)

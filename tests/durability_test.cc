@@ -1,0 +1,222 @@
+// Durable sessions with the real rsp-server as a separate process: killed with SIGKILL at
+// random moments while a robot streams through the resuming client, restarted on its data
+// directory each time; the run must end bit for bit as an uninterrupted one, nothing
+// acknowledged lost, for every algorithm.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <thread>
+
+#include "clients/lib/rsp_client.h"
+#include "core/eval/experiment.h"
+#include "core/sim/simulator.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
+#include "tests/support/child_process.h"
+
+namespace rsp {
+namespace {
+
+namespace pb = ::rsp::v1;
+using testing::ChildProcess;
+using namespace std::chrono_literals;
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
+// Case Study One as the robot sends it: each scan, then the odometry sample that covers it.
+std::vector<pb::SensorMessage> CaseStudyOneMessages() {
+  core::sim::Simulator simulator(core::sim::CaseStudyOne(), {}, 3);
+  core::sim::SimulationStep step;
+  std::vector<pb::SensorMessage> messages;
+  while (simulator.Next(&step)) {
+    if (step.scan) messages.push_back(proto::ToProto(0, *step.scan));
+    messages.push_back(proto::ToProto(0, step.odometry));
+  }
+  return messages;
+}
+
+// What the run ends with, as bytes: equal bytes are equal doubles.
+struct Outcome {
+  std::string map;
+  std::string trajectory;
+  uint64_t applied = 0;
+};
+
+// One rsp-server process on a fixed loopback port, restartable on the same data directory.
+class Server {
+ public:
+  Server(std::string dir, std::vector<std::string> extra)
+      : dir_(std::move(dir)), extra_(std::move(extra)) {}
+
+  void Start() {
+    const std::string port_file = dir_ + "/server.port";
+    std::filesystem::remove(port_file);
+    // The first start picks a port; restarts take the same one, where the robot reconnects.
+    std::vector<std::string> argv = {RSP_SERVER_BINARY,
+                                     "--listen",
+                                     "127.0.0.1:" + std::to_string(port_),
+                                     "--port-file",
+                                     port_file,
+                                     "--log-level",
+                                     "warn"};
+    argv.insert(argv.end(), extra_.begin(), extra_.end());
+    ++starts_;
+    process_ = ChildProcess(argv, SIGKILL, dir_ + "/server." + std::to_string(starts_) + ".log");
+    port_ = testing::ReadPortFile(port_file, 30s);
+    ASSERT_GT(port_, 0) << ReadFile(dir_ + "/server." + std::to_string(starts_) + ".log");
+  }
+  void Kill() { process_.Stop(SIGKILL); }
+
+  std::string address() const { return "127.0.0.1:" + std::to_string(port_); }
+  std::string log() const { return ReadFile(dir_ + "/server." + std::to_string(starts_) + ".log"); }
+
+ private:
+  const std::string dir_;
+  const std::vector<std::string> extra_;
+  int port_ = 0;
+  int starts_ = 0;
+  ChildProcess process_;
+};
+
+pb::SessionConfig Config(core::Algorithm algorithm) {
+  core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  options.algorithm = algorithm;
+  options.particles.pose_particles = 50;  // Keeps the particle runs short.
+  pb::SessionConfig config;
+  proto::ToProto(options, &config);
+  return config;
+}
+
+void Create(const std::string& address, core::Algorithm algorithm) {
+  clients::SlamClient client(clients::MakeChannel(address));
+  pb::Session session;
+  const grpc::Status status = client.CreateSession(
+      "robot", Config(algorithm), core::sim::CaseStudyOne().initial_pose, &session);
+  ASSERT_TRUE(status.ok()) << status.error_message();
+}
+
+Outcome Read(const std::string& address) {
+  clients::SlamClient client(clients::MakeChannel(address, 64 << 20));
+  Outcome outcome;
+  pb::MapResponse map;
+  EXPECT_TRUE(client.GetMap("robot", &map).ok());
+  outcome.map = map.SerializeAsString();
+  outcome.applied = map.applied_messages();
+  uint64_t from = 0;
+  for (;;) {
+    pb::TrajectoryResponse page;
+    EXPECT_TRUE(client.GetTrajectoryPage("robot", from, 10000, &page).ok());
+    for (const auto& pose : page.poses()) outcome.trajectory += pose.SerializeAsString();
+    from = page.first_index() + static_cast<uint64_t>(page.poses_size());
+    if (page.poses_size() == 0 || from >= page.total()) break;
+  }
+  return outcome;
+}
+
+// Streams every message, paced to last about `seconds`, through the resuming client.
+void Stream(const std::string& address, const std::vector<pb::SensorMessage>& messages,
+            double seconds, grpc::Status* status) {
+  clients::StreamerOptions options;
+  options.session_id = "robot";
+  options.max_reconnects = 100000;
+  options.initial_backoff = 5ms;
+  options.max_backoff = 50ms;
+  clients::SensorStreamer streamer(clients::MakeChannel(address), options);
+  const auto start = std::chrono::steady_clock::now();
+  for (size_t k = 0; k < messages.size(); ++k) {
+    std::this_thread::sleep_until(start + std::chrono::duration<double>(seconds * k /
+                                                                        messages.size()));
+    *status = streamer.Send(messages[k]);
+    if (!status->ok()) return;
+  }
+  *status = streamer.Finish();
+}
+
+class DurabilityTest : public ::testing::TestWithParam<std::tuple<core::Algorithm, int>> {
+ protected:
+  void SetUp() override {
+    char pattern[] = "/tmp/rsp_durability_test.XXXXXX";
+    dir_ = mkdtemp(pattern);
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+
+  std::string dir_;
+};
+
+TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUninterruptedRun) {
+  const auto [algorithm, kills] = GetParam();
+  const std::vector<pb::SensorMessage> messages = CaseStudyOneMessages();
+
+  Outcome reference;
+  {
+    Server server(dir_ + "/reference", {});
+    std::filesystem::create_directories(dir_ + "/reference");
+    server.Start();
+    Create(server.address(), algorithm);
+    grpc::Status status;
+    Stream(server.address(), messages, 0.0, &status);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    reference = Read(server.address());
+  }
+  ASSERT_EQ(reference.applied, messages.size());
+
+  Server server(dir_, {"--data-dir", dir_ + "/data", "--fsync", "batch"});
+  server.Start();
+  Create(server.address(), algorithm);
+  grpc::Status streamed;
+  std::atomic<bool> done{false};
+  // About 0.3 s between kills, and the restarts between them.
+  std::thread robot([&] {
+    Stream(server.address(), messages, 0.45 * kills, &streamed);
+    done = true;
+  });
+  const unsigned seed = std::random_device{}();
+  std::mt19937 random(seed);
+  SCOPED_TRACE("kill times seeded with " + std::to_string(seed));
+  std::uniform_int_distribution<int> pause_ms(20, 400);
+  int killed = 0;
+  for (; killed < kills && !done; ++killed) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(pause_ms(random)));
+    server.Kill();
+    server.Start();
+    if (HasFatalFailure()) break;
+  }
+  robot.join();
+  ASSERT_TRUE(streamed.ok()) << streamed.error_message() << "\n" << server.log();
+  EXPECT_EQ(killed, kills) << "the robot finished before every kill: slow the stream";
+
+  const Outcome durable = Read(server.address());
+  EXPECT_EQ(durable.applied, messages.size()) << "acknowledged messages were lost";
+  EXPECT_TRUE(durable.map == reference.map) << "the map differs from the uninterrupted run's";
+  EXPECT_TRUE(durable.trajectory == reference.trajectory)
+      << "the trajectory differs (" << durable.trajectory.size() << " bytes, uninterrupted "
+      << reference.trajectory.size() << ")";
+
+  // Finished and killed once more: the whole session comes back as it was.
+  server.Kill();
+  server.Start();
+  const Outcome again = Read(server.address());
+  EXPECT_TRUE(again.map == reference.map);
+  EXPECT_EQ(again.applied, messages.size());
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    EveryAlgorithm, DurabilityTest,
+    ::testing::Values(std::make_tuple(core::Algorithm::kEkf, 50),
+                      std::make_tuple(core::Algorithm::kMpf, 10),
+                      std::make_tuple(core::Algorithm::kFastSlam2, 10)),
+    [](const auto& info) { return core::AlgorithmName(std::get<0>(info.param)); });
+
+}  // namespace
+}  // namespace rsp
