@@ -86,8 +86,8 @@ void RspServer::RestoreSessions() {
       input->wire = record.message();
       return core::Status::Ok();
     };
-    SessionJournal replayed{journal, [journal, decode](const auto& apply) {
-                              return journal->Replay(decode, apply);
+    SessionJournal replayed{journal, [journal, decode](const auto& load, const auto& apply) {
+                              return journal->Replay(decode, load, apply);
                             }};
     std::shared_ptr<Session> session;
     if (status.ok()) {
@@ -99,13 +99,9 @@ void RspServer::RestoreSessions() {
       continue;
     }
     ++restored_.sessions;
-    restored_.records += journal->scan().records;
-    if (!journal->scan().damage.empty()) {
-      restored_.problems.push_back(
-          "session '" + stored.id + "': journal cut after " +
-          std::to_string(journal->scan().records) + " records (" +
-          std::to_string(journal->scan().valid_bytes) + " of " +
-          std::to_string(journal->scan().file_bytes) + " bytes): " + journal->scan().damage);
+    restored_.records += journal->records() - journal->snapshot_records();
+    for (const auto& note : journal->notes()) {
+      restored_.problems.push_back("session '" + stored.id + "': " + note);
     }
   }
   restored_.seconds =
@@ -117,7 +113,8 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   std::shared_ptr<storage::DataDirectory> data;
   if (!options.data_dir.empty()) {
     RSP_RETURN_IF_ERROR(storage::DataDirectory::Open(
-        {options.data_dir, options.fsync, options.fsync_interval}, &data));
+        {options.data_dir, options.fsync, options.fsync_interval, options.snapshot_records},
+        &data));
   }
   std::unique_ptr<RspServer> created(new RspServer(options, data));
   // Every stored session is back before the server listens, so before it reports SERVING.

@@ -29,6 +29,7 @@ struct ServerOptions {
   std::string data_dir;
   storage::FsyncPolicy fsync = storage::FsyncPolicy::kBatch;
   std::chrono::microseconds fsync_interval{std::chrono::milliseconds(10)};  // For kBatch.
+  uint64_t snapshot_records = 20000;  // A session snapshot every this many inputs; 0: none.
 
   core::Status Validate() const;
 };
@@ -50,7 +51,7 @@ class RspServer {
   // What Start found in the data directory and restored, for the log.
   struct Restored {
     int sessions = 0;
-    uint64_t records = 0;
+    uint64_t records = 0;  // Replayed after the snapshots.
     double seconds = 0.0;
     std::vector<std::string> problems;  // Sessions not restored, journals cut: one line each.
   };

@@ -63,6 +63,10 @@ int main(int argc, char** argv) {
   app.add_option("--fsync-interval-ms", fsync_interval_ms, "the batch policy's group commit")
       ->check(CLI::Range(0.1, 1000.0))
       ->capture_default_str();
+  app.add_option("--snapshot-every", options.snapshot_records,
+                 "with --data-dir, a session's snapshot every this many inputs (a restart "
+                 "replays at most that many); 0: none (a restart replays everything)")
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();
@@ -88,9 +92,10 @@ int main(int argc, char** argv) {
   }
   if (!options.data_dir.empty()) {
     const auto& restored = server->restored();
-    spdlog::info("data directory {} (fsync {}): {} sessions restored from {} journal records in "
-                 "{:.3f} s",
-                 options.data_dir, fsync, restored.sessions, restored.records, restored.seconds);
+    spdlog::info(
+        "data directory {} (fsync {}): {} sessions restored from {} journal records in "
+        "{:.3f} s (after their snapshots)",
+        options.data_dir, fsync, restored.sessions, restored.records, restored.seconds);
     for (const auto& problem : restored.problems) spdlog::warn("{}", problem);
   }
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));

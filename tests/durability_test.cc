@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
+#include <regex>
 #include <sstream>
 #include <thread>
 
@@ -69,7 +70,7 @@ class Server {
                                      "--port-file",
                                      port_file,
                                      "--log-level",
-                                     "warn"};
+                                     "info"};
     argv.insert(argv.end(), extra_.begin(), extra_.end());
     ++starts_;
     process_ = ChildProcess(argv, SIGKILL, dir_ + "/server." + std::to_string(starts_) + ".log");
@@ -135,8 +136,8 @@ void Stream(const std::string& address, const std::vector<pb::SensorMessage>& me
   clients::SensorStreamer streamer(clients::MakeChannel(address), options);
   const auto start = std::chrono::steady_clock::now();
   for (size_t k = 0; k < messages.size(); ++k) {
-    std::this_thread::sleep_until(start + std::chrono::duration<double>(seconds * k /
-                                                                        messages.size()));
+    std::this_thread::sleep_until(start +
+                                  std::chrono::duration<double>(seconds * k / messages.size()));
     *status = streamer.Send(messages[k]);
     if (!status->ok()) return;
   }
@@ -171,7 +172,9 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
   }
   ASSERT_EQ(reference.applied, messages.size());
 
-  Server server(dir_, {"--data-dir", dir_ + "/data", "--fsync", "batch"});
+  // Snapshots every 400 inputs: many are taken, some while the server is killed.
+  Server server(dir_,
+                {"--data-dir", dir_ + "/data", "--fsync", "batch", "--snapshot-every", "400"});
   server.Start();
   Create(server.address(), algorithm);
   grpc::Status streamed;
@@ -203,20 +206,28 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
       << "the trajectory differs (" << durable.trajectory.size() << " bytes, uninterrupted "
       << reference.trajectory.size() << ")";
 
-  // Finished and killed once more: the whole session comes back as it was.
+  // Finished and killed once more: the whole session comes back as it was, from a snapshot
+  // and at most the 400 inputs after it.
   server.Kill();
   server.Start();
   const Outcome again = Read(server.address());
   EXPECT_TRUE(again.map == reference.map);
   EXPECT_EQ(again.applied, messages.size());
+  std::smatch restored;
+  const std::string log = server.log();
+  ASSERT_TRUE(
+      std::regex_search(log, restored, std::regex("1 sessions restored from (\\d+) journal")))
+      << log;
+  EXPECT_LE(std::stoi(restored[1]), 400) << log;
 }
 
-INSTANTIATE_TEST_SUITE_P(
-    EveryAlgorithm, DurabilityTest,
-    ::testing::Values(std::make_tuple(core::Algorithm::kEkf, 50),
-                      std::make_tuple(core::Algorithm::kMpf, 10),
-                      std::make_tuple(core::Algorithm::kFastSlam2, 10)),
-    [](const auto& info) { return core::AlgorithmName(std::get<0>(info.param)); });
+INSTANTIATE_TEST_SUITE_P(EveryAlgorithm, DurabilityTest,
+                         ::testing::Values(std::make_tuple(core::Algorithm::kEkf, 50),
+                                           std::make_tuple(core::Algorithm::kMpf, 10),
+                                           std::make_tuple(core::Algorithm::kFastSlam2, 10)),
+                         [](const auto& info) {
+                           return core::AlgorithmName(std::get<0>(info.param));
+                         });
 
 }  // namespace
 }  // namespace rsp

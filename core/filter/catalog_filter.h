@@ -34,6 +34,17 @@ class CatalogFilter : public SlamFilter {
   int landmark_count() const override { return catalog_.size(); }
 
  protected:
+  // What the two subclasses' snapshots share: the pose moments and the catalog.
+  void SaveCatalog(StateWriter* out) const {
+    out->Put(pose_.mean);
+    out->PutMatrix(pose_.covariance);
+    catalog_.SaveState(out);
+  }
+  bool LoadCatalog(StateReader* in) {
+    return in->Get(&pose_.mean) && in->GetMatrix(&pose_.covariance) && catalog_.LoadState(in);
+  }
+
+ protected:
   CatalogFilter(const ObservationModel& sensor, double grid_cell_m)
       : catalog_(sensor, grid_cell_m) {}
 

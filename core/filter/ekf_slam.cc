@@ -325,4 +325,64 @@ std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
   return out;
 }
 
+bool EkfSlam::SaveState(StateWriter* out) const {
+  // The used part of the state and covariance, and the capacity reserved around it (so that
+  // later steps see the same memory layout).
+  const int n = dimension();
+  out->Put<int64_t>(x_.size());
+  out->PutMatrix(x_.head(n));
+  out->PutMatrix(P_.topLeftCorner(n, n));
+  out->Put<uint64_t>(landmarks_.size());
+  for (const Landmark& landmark : landmarks_) {
+    out->Put(landmark.id);
+    out->Put(landmark.known_id);
+    out->Put(landmark.sightings);
+  }
+  SaveIdMap(id_of_known_id_, out);
+  out->Put(next_id_);
+  SaveChanges(changes_, out);
+  out->PutMatrix(robot_covariance_);
+  out->PutMatrix(deferred_F_);
+  out->Put<uint8_t>(motion_deferred_);
+  out->Put(skipped_updates_);
+  return true;
+}
+
+Status EkfSlam::LoadState(StateReader* in) {
+  int64_t capacity = 0;
+  Eigen::VectorXd x;
+  Eigen::MatrixXd P;
+  uint64_t count = 0;
+  if (!in->Get(&capacity) || !in->GetMatrix(&x) || !in->GetMatrix(&P) ||
+      !in->GetCount(&count, 2 * sizeof(int64_t) + sizeof(int))) {
+    return in->Error("EKF state");
+  }
+  const int64_t n = 3 + 2 * static_cast<int64_t>(count);
+  if (x.size() != n || P.rows() != n || P.cols() != n || capacity < n ||
+      capacity > 3 + 2 * int64_t{1000000}) {
+    return in->Error("EKF dimensions");
+  }
+  x_ = Eigen::VectorXd::Zero(capacity);
+  P_ = Eigen::MatrixXd::Zero(capacity, capacity);
+  x_.head(n) = x;
+  P_.topLeftCorner(n, n) = P;
+  landmarks_.assign(count, {});
+  slot_of_id_.clear();
+  for (uint64_t k = 0; k < count; ++k) {
+    Landmark& landmark = landmarks_[k];
+    if (!in->Get(&landmark.id) || !in->Get(&landmark.known_id) || !in->Get(&landmark.sightings)) {
+      return in->Error("EKF landmarks");
+    }
+    slot_of_id_[landmark.id] = static_cast<int>(k);
+  }
+  uint8_t deferred = 0;
+  if (!LoadIdMap(in, &id_of_known_id_) || !in->Get(&next_id_) || !LoadChanges(in, &changes_) ||
+      !in->GetMatrix(&robot_covariance_) || !in->GetMatrix(&deferred_F_) || !in->Get(&deferred) ||
+      !in->Get(&skipped_updates_)) {
+    return in->Error("EKF bookkeeping");
+  }
+  motion_deferred_ = deferred != 0;
+  return Status::Ok();
+}
+
 }  // namespace rsp::core

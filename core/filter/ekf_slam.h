@@ -43,6 +43,8 @@ class EkfSlam : public SlamFilter {
   int64_t skipped_updates() const override { return skipped_updates_; }
   size_t memory_bytes() const override;
   int landmark_count() const override { return static_cast<int>(landmarks_.size()); }
+  bool SaveState(StateWriter* out) const override;
+  Status LoadState(StateReader* in) override;
 
   // The full state and covariance, for tests and diagnostics.
   Eigen::VectorXd state() const { return x_.head(dimension()); }

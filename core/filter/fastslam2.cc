@@ -244,4 +244,52 @@ size_t FastSlam2::distinct_map_nodes() const {
   return seen.size();
 }
 
+bool FastSlam2::SaveState(StateWriter* out) const {
+  SaveCatalog(out);
+  out->PutEngine(random_);
+  out->PutVector(log_weights_);
+  out->Put<uint64_t>(particles_.size());
+  for (const Particle& particle : particles_) {
+    out->Put(particle.pose);
+    out->PutMatrix(particle.motion_covariance);
+    out->Put<uint64_t>(particle.map.size());
+    particle.map.ForEach([&](uint64_t key, const LandmarkGaussian& landmark) {
+      out->Put(key);
+      out->PutMatrix(landmark.mean);
+      out->PutMatrix(landmark.covariance);
+    });
+  }
+  return true;
+}
+
+Status FastSlam2::LoadState(StateReader* in) {
+  uint64_t count = 0;
+  if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&log_weights_) ||
+      !in->GetCount(&count, 3 * sizeof(double)) || count != log_weights_.size()) {
+    return in->Error("FastSLAM 2.0 particles");
+  }
+  particles_.assign(count, Particle{});
+  for (Particle& particle : particles_) {
+    uint64_t landmarks = 0;
+    if (!in->Get(&particle.pose) || !in->GetMatrix(&particle.motion_covariance) ||
+        !in->GetCount(&landmarks, sizeof(uint64_t))) {
+      return in->Error("FastSLAM 2.0 particle");
+    }
+    for (uint64_t k = 0; k < landmarks; ++k) {
+      uint64_t key = 0;
+      LandmarkGaussian landmark;
+      Eigen::Vector2d mean;
+      Eigen::Matrix2d covariance;
+      if (!in->Get(&key) || !in->GetMatrix(&mean) || !in->GetMatrix(&covariance) ||
+          key > (uint64_t{1} << 40)) {
+        return in->Error("FastSLAM 2.0 particle map");
+      }
+      landmark.mean = mean;
+      landmark.covariance = covariance;
+      particle.map.Set(key, landmark);
+    }
+  }
+  return Status::Ok();
+}
+
 }  // namespace rsp::core

@@ -42,6 +42,8 @@ class FastSlam2 : public CatalogFilter {
 
   // Tree nodes reachable from all particles' maps together (shared nodes counted once).
   size_t distinct_map_nodes() const;
+  bool SaveState(StateWriter* out) const override;
+  Status LoadState(StateReader* in) override;
 
  private:
   struct LandmarkGaussian {

@@ -96,4 +96,40 @@ LandmarkChanges LandmarkCatalog::TakeChanges() {
   return changes;
 }
 
+void LandmarkCatalog::SaveState(StateWriter* out) const {
+  std::vector<int64_t> ids;
+  ids.reserve(entries_.size());
+  for (const auto& [id, entry] : entries_) ids.push_back(id);
+  std::sort(ids.begin(), ids.end());
+  out->Put<uint64_t>(ids.size());
+  for (const int64_t id : ids) {
+    const Entry& entry = entries_.at(id);
+    out->Put(id);
+    out->Put(entry.known_id);
+    out->Put(entry.sightings);
+    out->PutMatrix(entry.moments.mean);
+    out->PutMatrix(entry.moments.covariance);
+  }
+  SaveIdMap(id_of_known_id_, out);
+  out->Put(next_id_);
+  SaveChanges(changes_, out);
+}
+
+bool LandmarkCatalog::LoadState(StateReader* in) {
+  uint64_t count = 0;
+  if (!in->GetCount(&count, 2 * sizeof(int64_t))) return false;
+  entries_.clear();
+  for (uint64_t k = 0; k < count; ++k) {
+    int64_t id = 0;
+    Entry entry{};
+    if (!in->Get(&id) || !in->Get(&entry.known_id) || !in->Get(&entry.sightings) ||
+        !in->GetMatrix(&entry.moments.mean) || !in->GetMatrix(&entry.moments.covariance)) {
+      return false;
+    }
+    grid_.Set(id, entry.moments.mean);  // Near() sorts: the grid's own order never shows.
+    entries_[id] = entry;
+  }
+  return LoadIdMap(in, &id_of_known_id_) && in->Get(&next_id_) && LoadChanges(in, &changes_);
+}
+
 }  // namespace rsp::core

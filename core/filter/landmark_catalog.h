@@ -43,6 +43,10 @@ class LandmarkCatalog {
   // Landmarks added, moved, re-sighted or removed since the last call (SlamFilter's contract).
   LandmarkChanges TakeChanges();
 
+  // Every entry and the bookkeeping, for a filter's snapshot; the grid is rebuilt on load.
+  void SaveState(StateWriter* out) const;
+  bool LoadState(StateReader* in);
+
  private:
   struct Entry {
     int64_t known_id;

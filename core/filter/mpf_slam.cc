@@ -7,6 +7,7 @@
 #include "core/filter/mpf_slam.h"
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 
 namespace rsp::core {
@@ -170,6 +171,54 @@ size_t MpfSlam::memory_bytes() const {
 
 std::optional<double> MpfSlam::effective_sample_size() const {
   return EffectiveSampleSize(pose_log_weights_);
+}
+
+bool MpfSlam::SaveState(StateWriter* out) const {
+  SaveCatalog(out);
+  out->PutEngine(random_);
+  out->PutVector(poses_);
+  out->PutVector(pose_log_weights_);
+  std::vector<int64_t> ids;
+  for (const auto& [id, filter] : landmark_filters_) ids.push_back(id);
+  std::sort(ids.begin(), ids.end());
+  out->Put<uint64_t>(ids.size());
+  for (const int64_t id : ids) {
+    const LandmarkFilter& filter = landmark_filters_.at(id);
+    out->Put(id);
+    out->Put<uint64_t>(filter.positions.size());
+    for (const auto& position : filter.positions) out->PutMatrix(position);
+    out->PutVector(filter.log_weights);
+  }
+  return true;
+}
+
+Status MpfSlam::LoadState(StateReader* in) {
+  uint64_t count = 0;
+  if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&poses_) ||
+      !in->GetVector(&pose_log_weights_) || poses_.size() != pose_log_weights_.size() ||
+      !in->GetCount(&count, sizeof(int64_t))) {
+    return in->Error("MPF pose particles");
+  }
+  landmark_filters_.clear();
+  for (uint64_t k = 0; k < count; ++k) {
+    int64_t id = 0;
+    uint64_t particles = 0;
+    LandmarkFilter filter;
+    if (!in->Get(&id) || !in->GetCount(&particles, 2 * sizeof(double))) {
+      return in->Error("MPF landmark filters");
+    }
+    filter.positions.resize(particles);
+    for (auto& position : filter.positions) {
+      Eigen::Vector2d read;
+      if (!in->GetMatrix(&read)) return in->Error("MPF landmark particles");
+      position = read;
+    }
+    if (!in->GetVector(&filter.log_weights) || filter.log_weights.size() != particles) {
+      return in->Error("MPF landmark weights");
+    }
+    landmark_filters_.emplace(id, std::move(filter));
+  }
+  return Status::Ok();
 }
 
 }  // namespace rsp::core

@@ -40,6 +40,8 @@ class MpfSlam : public CatalogFilter {
 
   size_t memory_bytes() const override;
   std::optional<double> effective_sample_size() const override;
+  bool SaveState(StateWriter* out) const override;
+  Status LoadState(StateReader* in) override;
 
   const std::vector<Pose2>& pose_particles() const { return poses_; }
   const std::vector<double>& pose_log_weights() const { return pose_log_weights_; }

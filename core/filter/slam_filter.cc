@@ -1,5 +1,6 @@
 #include "core/filter/slam_filter.h"
 
+#include <algorithm>
 #include <string>
 
 namespace rsp::core {
@@ -18,6 +19,43 @@ Status CheckMatches(const std::vector<RangeBearing>& observations,
     }
   }
   return Status::Ok();
+}
+
+void SaveChanges(const LandmarkChanges& changes, StateWriter* out) {
+  out->Put<uint8_t>(changes.all);
+  out->PutVector(changes.changed);
+  out->PutVector(changes.removed);
+}
+
+void SaveIdMap(const std::unordered_map<int64_t, int64_t>& map, StateWriter* out) {
+  std::vector<std::pair<int64_t, int64_t>> entries(map.begin(), map.end());
+  std::sort(entries.begin(), entries.end());
+  out->Put<uint64_t>(entries.size());
+  for (const auto& [key, value] : entries) {
+    out->Put(key);
+    out->Put(value);
+  }
+}
+
+bool LoadIdMap(StateReader* in, std::unordered_map<int64_t, int64_t>* map) {
+  uint64_t count = 0;
+  if (!in->GetCount(&count, 2 * sizeof(int64_t))) return false;
+  map->clear();
+  for (uint64_t k = 0; k < count; ++k) {
+    int64_t key = 0, value = 0;
+    if (!in->Get(&key) || !in->Get(&value)) return false;
+    (*map)[key] = value;
+  }
+  return true;
+}
+
+bool LoadChanges(StateReader* in, LandmarkChanges* changes) {
+  uint8_t all = 0;
+  if (!in->Get(&all) || !in->GetVector(&changes->changed) || !in->GetVector(&changes->removed)) {
+    return false;
+  }
+  changes->all = all != 0;
+  return true;
 }
 
 }  // namespace rsp::core

@@ -6,11 +6,13 @@
 #include <cstdint>
 #include <functional>
 #include <optional>
+#include <unordered_map>
 #include <utility>
 #include <vector>
 
 #include "core/association/data_association.h"
 #include "core/common/pose2.h"
+#include "core/common/state_io.h"
 #include "core/common/status.h"
 #include "core/motion/motion_model.h"
 #include "core/sensor/measurements.h"
@@ -100,7 +102,21 @@ class SlamFilter : public LandmarkMapView {
 
   // Effective sample size of the pose particles (particle filters only).
   virtual std::optional<double> effective_sample_size() const { return std::nullopt; }
+
+  // The whole estimate (generator state included) as bytes, and back into a filter built with
+  // the same options: a session's snapshot, after which both go on bit for bit alike. false:
+  // this filter cannot be saved. After a failed load the filter is to be discarded.
+  virtual bool SaveState(StateWriter*) const { return false; }
+  virtual Status LoadState(StateReader*) {
+    return Status::FailedPrecondition("this filter cannot be loaded from a snapshot");
+  }
 };
+
+void SaveChanges(const LandmarkChanges& changes, StateWriter* out);
+// An id -> id map, in key order (hash order must not reach the bytes).
+void SaveIdMap(const std::unordered_map<int64_t, int64_t>& map, StateWriter* out);
+bool LoadIdMap(StateReader* in, std::unordered_map<int64_t, int64_t>* map);
+bool LoadChanges(StateReader* in, LandmarkChanges* changes);
 
 // SlamFilter::Update's precondition: INVALID_ARGUMENT unless every match names an observation
 // of `observations` and a landmark for which `mapped(id)` holds.

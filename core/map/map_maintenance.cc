@@ -135,4 +135,56 @@ std::vector<LandmarkEstimate> MapMaintenance::tentative() const {
   return out;
 }
 
+void MapMaintenance::SaveState(StateWriter* out) const {
+  out->Put<uint64_t>(tentative_.size());
+  for (const Tentative& tentative : tentative_) {  // In order: FindTentative scans it.
+    out->Put(tentative.id);
+    out->Put(tentative.known_id);
+    out->PutMatrix(tentative.position);
+    out->PutMatrix(tentative.covariance);
+    out->Put(tentative.sightings);
+    out->Put(tentative.misses);
+  }
+  std::vector<std::pair<int64_t, int>> misses(confirmed_misses_.begin(), confirmed_misses_.end());
+  std::sort(misses.begin(), misses.end());
+  out->Put<uint64_t>(misses.size());
+  for (const auto& [id, count] : misses) {
+    out->Put(id);
+    out->Put(count);
+  }
+  out->Put(next_tentative_id_);
+  out->Put(counts_.promoted);
+  out->Put(counts_.dropped_tentative);
+  out->Put(counts_.dropped_confirmed);
+  out->Put(counts_.refused_at_cap);
+}
+
+bool MapMaintenance::LoadState(StateReader* in) {
+  uint64_t count = 0;
+  if (!in->GetCount(&count, 2 * sizeof(int64_t))) return false;
+  tentative_.assign(count, {});
+  for (Tentative& tentative : tentative_) {
+    Eigen::Vector2d position;
+    Eigen::Matrix2d covariance;
+    if (!in->Get(&tentative.id) || !in->Get(&tentative.known_id) || !in->GetMatrix(&position) ||
+        !in->GetMatrix(&covariance) || !in->Get(&tentative.sightings) ||
+        !in->Get(&tentative.misses)) {
+      return false;
+    }
+    tentative.position = position;
+    tentative.covariance = covariance;
+  }
+  if (!in->GetCount(&count, sizeof(int64_t) + sizeof(int))) return false;
+  confirmed_misses_.clear();
+  for (uint64_t k = 0; k < count; ++k) {
+    int64_t id = 0;
+    int misses = 0;
+    if (!in->Get(&id) || !in->Get(&misses)) return false;
+    confirmed_misses_[id] = misses;
+  }
+  return in->Get(&next_tentative_id_) && in->Get(&counts_.promoted) &&
+         in->Get(&counts_.dropped_tentative) && in->Get(&counts_.dropped_confirmed) &&
+         in->Get(&counts_.refused_at_cap);
+}
+
 }  // namespace rsp::core

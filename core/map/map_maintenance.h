@@ -54,6 +54,10 @@ class MapMaintenance {
   std::vector<LandmarkEstimate> tentative() const;
   const MapMaintenanceCounts& counts() const { return counts_; }
 
+  // Tentative landmarks, miss counts and counters, for a session's snapshot.
+  void SaveState(StateWriter* out) const;
+  bool LoadState(StateReader* in);
+
  private:
   struct Tentative {
     int64_t id;

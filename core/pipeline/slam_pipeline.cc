@@ -172,11 +172,11 @@ Status SlamPipeline::AddOdometry(const OdometryPose& odometry) {
     StartClock(odometry.time);
     return Status::Ok();
   }
-  const Increment whole = *increment;
-  const double span = odometry.time - *motion_time_;
-  ApplyMotion(odometry.time, whole, [whole, span](double dt) {
-    return Increment{whole.distance * dt / span, whole.dtheta * dt / span};
-  });
+  MotionRate rate;
+  rate.kind = MotionRate::Kind::kOdometry;
+  rate.whole = *increment;
+  rate.span = odometry.time - *motion_time_;
+  ApplyMotion(odometry.time, rate.whole, rate);
   return Status::Ok();
 }
 
@@ -197,9 +197,9 @@ Status SlamPipeline::AddControl(const ControlInput& control) {
   ++counts_.controls;
   const std::optional<ControlInput> held = last_control_;  // A control holds until the next one.
   last_control_ = control;
-  auto rate = [model = stages_.motion_model, u = control.u](double dt) {
-    return model->ToIncrement(u, dt);
-  };
+  MotionRate rate;
+  rate.kind = MotionRate::Kind::kControl;
+  rate.u = control.u;
   if (!held || !motion_time_) {
     StartClock(control.time);
     rate_ = rate;
@@ -216,13 +216,24 @@ void SlamPipeline::StartClock(double time) {
   Flush();
 }
 
-void SlamPipeline::ApplyMotion(double t_end, const Increment& whole,
-                               std::function<Increment(double)> rate) {
+Increment SlamPipeline::RateOver(double dt) const {
+  switch (rate_.kind) {
+    case MotionRate::Kind::kOdometry:
+      return {rate_.whole.distance * dt / rate_.span, rate_.whole.dtheta * dt / rate_.span};
+    case MotionRate::Kind::kControl:
+      return stages_.motion_model->ToIncrement(rate_.u, dt);
+    case MotionRate::Kind::kNone:
+      break;
+  }
+  return {};
+}
+
+void SlamPipeline::ApplyMotion(double t_end, const Increment& whole, const MotionRate& rate) {
   const Increment remaining{whole.distance - extrapolated_.distance,
                             whole.dtheta - extrapolated_.dtheta};
   extrapolated_ = {};
   motion_time_ = t_end;
-  rate_ = std::move(rate);
+  rate_ = rate;
   if (t_end > *filter_time_) {
     const double span = t_end - *filter_time_;
     AdvanceTo(t_end, [&](double dt) {
@@ -233,7 +244,7 @@ void SlamPipeline::ApplyMotion(double t_end, const Increment& whole,
   // The estimate was extrapolated past t_end: correct it to the known motion at once, then
   // extrapolate again from t_end with the new rate.
   Predict(remaining, 0.0);
-  const Increment ahead = rate_(*filter_time_ - t_end);
+  const Increment ahead = RateOver(*filter_time_ - t_end);
   Predict(ahead, 0.0);
   extrapolated_ = ahead;
 }
@@ -303,10 +314,10 @@ Status SlamPipeline::Admit(const ObservationSet& input, bool from_outside) {
     Correct(set);  // Within the allowed lag: applied at the current state.
     return Status::Ok();
   }
-  if (options_.scan_timing == ScanTiming::kExtrapolate && rate_ && pending_.empty() &&
-      set.time - *motion_time_ <= options_.max_extrapolation_s) {
+  if (options_.scan_timing == ScanTiming::kExtrapolate && rate_.kind != MotionRate::Kind::kNone &&
+      pending_.empty() && set.time - *motion_time_ <= options_.max_extrapolation_s) {
     const double dt = set.time - *filter_time_;
-    const Increment ahead = rate_(dt);
+    const Increment ahead = RateOver(dt);
     Predict(ahead, dt);
     extrapolated_.distance += ahead.distance;
     extrapolated_.dtheta += ahead.dtheta;
@@ -385,6 +396,115 @@ SlamEstimate SlamPipeline::Estimate() const {
     estimate.landmarks.push_back(std::move(tentative));
   }
   return estimate;
+}
+
+namespace {
+
+void PutObservations(const ObservationSet& set, StateWriter* out) {
+  out->Put(set.time);
+  out->Put<uint64_t>(set.observations.size());
+  for (const RangeBearing& z : set.observations) {
+    out->Put(z.range);
+    out->Put(z.bearing);
+    out->Put(z.diameter);
+    out->PutMatrix(z.covariance);
+    out->Put(z.known_id);
+  }
+}
+
+bool GetObservations(StateReader* in, ObservationSet* set) {
+  uint64_t count = 0;
+  if (!in->Get(&set->time) || !in->GetCount(&count, 4 * sizeof(double))) return false;
+  set->observations.assign(count, {});
+  for (RangeBearing& z : set->observations) {
+    Eigen::Matrix2d covariance;
+    if (!in->Get(&z.range) || !in->Get(&z.bearing) || !in->Get(&z.diameter) ||
+        !in->GetMatrix(&covariance) || !in->Get(&z.known_id)) {
+      return false;
+    }
+    z.covariance = covariance;
+  }
+  return true;
+}
+
+// Every count, in declaration order.
+template <typename Counts, typename F>
+void ForEachCount(Counts& counts, F&& f) {
+  for (auto* count : {&counts.odometry, &counts.controls, &counts.scans, &counts.observation_sets,
+                      &counts.corrections, &counts.observations, &counts.out_of_range_observations,
+                      &counts.matched, &counts.unmatched, &counts.applied_without_motion,
+                      &counts.rejected_inputs, &counts.invalid_associations}) {
+    f(count);
+  }
+}
+
+}  // namespace
+
+bool SlamPipeline::SaveState(StateWriter* out) const {
+  const auto& odometry = odometry_.last();
+  out->Put<uint8_t>(odometry.has_value());
+  if (odometry) {
+    out->Put(odometry->time);
+    out->Put(odometry->pose);
+  }
+  out->Put<uint8_t>(last_control_.has_value());
+  if (last_control_) {
+    out->Put(last_control_->time);
+    out->PutMatrix(last_control_->u);
+  }
+  out->Put<int8_t>(motion_source_ ? static_cast<int8_t>(*motion_source_) : int8_t{-1});
+  out->PutOptional(filter_time_);
+  out->PutOptional(motion_time_);
+  out->Put(extrapolated_.distance);
+  out->Put(extrapolated_.dtheta);
+  out->Put(static_cast<uint8_t>(rate_.kind));
+  out->Put(rate_.whole.distance);
+  out->Put(rate_.whole.dtheta);
+  out->Put(rate_.span);
+  out->PutMatrix(rate_.u);
+  out->PutOptional(last_observation_time_);
+  out->Put<uint64_t>(pending_.size());
+  for (const ObservationSet& set : pending_) PutObservations(set, out);
+  ForEachCount(counts_, [&](const int64_t* count) { out->Put(*count); });
+  if (!stages_.filter->SaveState(out)) return false;
+  stages_.maintenance->SaveState(out);
+  return true;
+}
+
+Status SlamPipeline::LoadState(StateReader* in) {
+  uint8_t has_odometry = 0, has_control = 0, rate_kind = 0;
+  int8_t source = -1;
+  OdometryPose odometry;
+  ControlInput control;
+  if (!in->Get(&has_odometry) ||
+      (has_odometry && (!in->Get(&odometry.time) || !in->Get(&odometry.pose))) ||
+      !in->Get(&has_control) ||
+      (has_control && (!in->Get(&control.time) || !in->GetMatrix(&control.u))) ||
+      !in->Get(&source) || source < -1 || source > 1) {
+    return in->Error("pipeline motion inputs");
+  }
+  odometry_.Restore(has_odometry ? std::optional<OdometryPose>(odometry) : std::nullopt);
+  last_control_ = has_control ? std::optional<ControlInput>(control) : std::nullopt;
+  motion_source_ = source < 0 ? std::nullopt : std::optional<MotionSource>(MotionSource(source));
+  uint64_t pending = 0;
+  if (!in->GetOptional(&filter_time_) || !in->GetOptional(&motion_time_) ||
+      !in->Get(&extrapolated_.distance) || !in->Get(&extrapolated_.dtheta) ||
+      !in->Get(&rate_kind) || rate_kind > 2 || !in->Get(&rate_.whole.distance) ||
+      !in->Get(&rate_.whole.dtheta) || !in->Get(&rate_.span) || !in->GetMatrix(&rate_.u) ||
+      !in->GetOptional(&last_observation_time_) || !in->GetCount(&pending, sizeof(double))) {
+    return in->Error("pipeline clocks");
+  }
+  rate_.kind = static_cast<MotionRate::Kind>(rate_kind);
+  pending_.assign(pending, {});
+  for (ObservationSet& set : pending_) {
+    if (!GetObservations(in, &set)) return in->Error("pipeline's waiting observations");
+  }
+  bool counted = true;
+  ForEachCount(counts_, [&](int64_t* count) { counted = counted && in->Get(count); });
+  if (!counted) return in->Error("pipeline counts");
+  RSP_RETURN_IF_ERROR(stages_.filter->LoadState(in));
+  if (!stages_.maintenance->LoadState(in)) return in->Error("map maintenance");
+  return Status::Ok();
 }
 
 }  // namespace rsp::core

@@ -159,14 +159,32 @@ class SlamPipeline {
     return stages_.filter->TakeTrajectoryRevision();
   }
   int robot_count() const { return stages_.filter->robot_count(); }
+
+  // The pipeline's whole state (clocks, held motion, waiting observation sets, counts, the
+  // filter and map maintenance) as bytes, and back into a pipeline built with the same options
+  // and stages: a session's snapshot, after which both run on bit for bit alike (stage times
+  // are not kept). false: a stage cannot be saved. After a failed load, discard the pipeline.
+  bool SaveState(StateWriter* out) const;
+  Status LoadState(StateReader* in);
   std::optional<double> effective_sample_size() const {
     return stages_.filter->effective_sample_size();
   }
 
  private:
+  // The motion per dt past motion_time_, as last seen: the last odometry increment spread
+  // evenly over its span, or the held control. Plain data, so that a snapshot keeps it.
+  struct MotionRate {
+    enum class Kind : uint8_t { kNone, kOdometry, kControl };
+    Kind kind = Kind::kNone;
+    Increment whole;  // kOdometry: the increment over `span` seconds.
+    double span = 1.0;
+    Eigen::Vector2d u = Eigen::Vector2d::Zero();  // kControl.
+  };
+  Increment RateOver(double dt) const;  // The motion over dt past motion_time_ at rate_.
+
   // Applies the motion `whole` known over (motion_time_, t_end], less what extrapolation already
   // applied; `rate` gives the motion over dt after t_end, for extrapolating to later scans.
-  void ApplyMotion(double t_end, const Increment& whole, std::function<Increment(double)> rate);
+  void ApplyMotion(double t_end, const Increment& whole, const MotionRate& rate);
   // Moves the filter from filter_time_ to t_end, stopping at each pending observation set on
   // the way to update; increment_over(dt) is the motion over a part of length dt.
   void AdvanceTo(double t_end, const std::function<Increment(double)>& increment_over);
@@ -186,9 +204,9 @@ class SlamPipeline {
   std::optional<ControlInput> last_control_;
   std::optional<MotionSource> motion_source_;  // Set by the first accepted motion input.
   std::optional<double> filter_time_;          // The time the estimate stands at.
-  std::optional<double> motion_time_;      // Motion is known up to here (last odometry/control).
-  Increment extrapolated_;                 // Motion applied past motion_time_ by extrapolation.
-  std::function<Increment(double)> rate_;  // Motion over dt past motion_time_, as last seen.
+  std::optional<double> motion_time_;  // Motion is known up to here (last odometry/control).
+  Increment extrapolated_;             // Motion applied past motion_time_ by extrapolation.
+  MotionRate rate_;
   std::optional<double> last_observation_time_;
   std::deque<ObservationSet> pending_;
   StageTimes times_;

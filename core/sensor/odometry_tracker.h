@@ -22,6 +22,8 @@ class OdometryTracker {
   static Increment Between(const Pose2& from, const Pose2& to);
 
   const std::optional<OdometryPose>& last() const { return last_; }
+  // The last pose back after a snapshot.
+  void Restore(const std::optional<OdometryPose>& last) { last_ = last; }
 
  private:
   std::optional<OdometryPose> last_;

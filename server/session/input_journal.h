@@ -23,11 +23,20 @@ class InputJournal {
   // Makes everything appended durable as the server's fsync policy says; blocks until it is.
   // Outcomes (acknowledgements) go out only after it returns.
   virtual core::Status Commit() = 0;
+
+  // Whether the session should take a snapshot now (asked after each commit; `closing`: the
+  // session is being closed, the last chance).
+  virtual bool SnapshotDue(bool /*closing*/) const { return false; }
+  // The session's whole state after every input appended so far (Session::SaveState); kept
+  // in the background, so that a restart replays only the inputs after it.
+  virtual void Snapshot(std::string /*state*/) {}
 };
 
-// A stored session's journal, read back on restart: calls `apply` with each input in order.
+// A stored session read back on restart: hands its newest good snapshot (if any) to `load`,
+// then every input journaled after it to `apply`, in order.
 using JournalReplay =
-    std::function<core::Status(const std::function<void(const SensorInput&)>& apply)>;
+    std::function<core::Status(const std::function<core::Status(const std::string&)>& load,
+                               const std::function<void(const SensorInput&)>& apply)>;
 
 // Where a registry keeps its sessions.
 class SessionStorage {

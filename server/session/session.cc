@@ -35,10 +35,12 @@ core::Status Session::Create(std::string id, const core::PipelineOptions& option
                              std::shared_ptr<Session>* session, SessionJournal journal) {
   std::unique_ptr<core::SlamPipeline> pipeline;
   RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options, initial, &pipeline));
-  std::shared_ptr<Session> created(new Session(std::move(id), std::move(pipeline), initial, limits));
+  std::shared_ptr<Session> created(
+      new Session(std::move(id), std::move(pipeline), initial, limits));
   if (journal.replay) {
     // Before the worker starts: nothing else touches the pipeline yet.
     RSP_RETURN_IF_ERROR(journal.replay(
+        [&](const std::string& state) { return created->LoadState(state); },
         [&](const SensorInput& input) { created->Handle(input, /*journal=*/false); }));
   }
   created->journal_ = std::move(journal.journal);
@@ -51,7 +53,8 @@ std::shared_ptr<Session> Session::Create(std::string id,
                                          std::unique_ptr<core::SlamPipeline> pipeline,
                                          const core::PoseEstimate& initial,
                                          const SessionLimits& limits) {
-  std::shared_ptr<Session> session(new Session(std::move(id), std::move(pipeline), initial, limits));
+  std::shared_ptr<Session> session(
+      new Session(std::move(id), std::move(pipeline), initial, limits));
   session->Start();
   return session;
 }
@@ -122,9 +125,9 @@ void Session::Run() {
       if (const core::Status committed = journal_->Commit(); !committed.ok()) {
         for (auto& outcome : outcomes) {
           if (outcome.status.ok() && !outcome.duplicate) {
-            outcome.status = {core::StatusCode::kUnavailable,
-                              "applied, but the journal could not make it durable: " +
-                                  committed.message()};
+            outcome.status = {
+                core::StatusCode::kUnavailable,
+                "applied, but the journal could not make it durable: " + committed.message()};
           }
         }
       }
@@ -134,6 +137,7 @@ void Session::Run() {
     }
     batch.clear();
     outcomes.clear();
+    if (journal_ && journal_->SnapshotDue(/*closing=*/stop)) TakeSnapshot();
     if (stop) break;
   }
   Publish(/*final=*/true);
@@ -408,6 +412,106 @@ void Session::Close() {
   }
   queue_changed_.notify_one();
   if (worker_.joinable()) worker_.join();
+}
+
+void Session::TakeSnapshot() {
+  std::string state;
+  if (SaveState(&state)) journal_->Snapshot(std::move(state));
+}
+
+bool Session::SaveState(std::string* state) const {
+  core::StateWriter out;
+  out.Put<uint32_t>(1);  // The layout's version.
+  if (!pipeline_->SaveState(&out)) return false;
+  out.Put(published_corrections_);
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  std::vector<std::pair<std::string, uint64_t>> sequences(last_sequence_.begin(),
+                                                          last_sequence_.end());
+  std::sort(sequences.begin(), sequences.end());
+  out.Put<uint64_t>(sequences.size());
+  for (const auto& [stream, sequence] : sequences) {
+    out.Put(stream);
+    out.Put(sequence);
+  }
+  out.Put(applied_);
+  out.Put(rejected_);
+  out.Put(duplicates_);
+  out.Put(trajectory_forgotten_);
+  out.Put<uint64_t>(trajectory_.size());
+  for (const TimedPose& pose : trajectory_) {
+    out.Put(pose.robot_time);
+    out.Put(pose.pose);
+    out.Put(pose.robot_id);
+  }
+  *state = out.Take();
+  return true;
+}
+
+core::Status Session::LoadState(const std::string& state) {
+  core::StateReader in(state);
+  uint32_t version = 0;
+  if (!in.Get(&version) || version != 1) return in.Error("session layout version");
+  // Into a new pipeline: a load that fails half way leaves this session as it was.
+  std::unique_ptr<core::SlamPipeline> pipeline;
+  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline));
+  RSP_RETURN_IF_ERROR(pipeline->LoadState(&in));
+  int64_t corrections = 0;
+  uint64_t streams = 0;
+  if (!in.Get(&corrections) || !in.GetCount(&streams, sizeof(uint64_t) * 2)) {
+    return in.Error("session streams");
+  }
+  std::unordered_map<std::string, uint64_t> sequences;
+  for (uint64_t k = 0; k < streams; ++k) {
+    std::string stream;
+    uint64_t sequence = 0;
+    if (!in.Get(&stream) || !in.Get(&sequence)) return in.Error("session streams");
+    sequences[stream] = sequence;
+  }
+  uint64_t applied = 0, rejected = 0, duplicates = 0, forgotten = 0, poses = 0;
+  if (!in.Get(&applied) || !in.Get(&rejected) || !in.Get(&duplicates) || !in.Get(&forgotten) ||
+      !in.GetCount(&poses, 4 * sizeof(double))) {
+    return in.Error("session counts");
+  }
+  std::deque<TimedPose> trajectory;
+  for (uint64_t k = 0; k < poses; ++k) {
+    TimedPose pose;
+    if (!in.Get(&pose.robot_time) || !in.Get(&pose.pose) || !in.Get(&pose.robot_id)) {
+      return in.Error("session trajectory");
+    }
+    trajectory.push_back(pose);
+  }
+  if (!in.done()) return in.Error("end");
+
+  pipeline_ = std::move(pipeline);
+  published_corrections_ = corrections;
+  // What was published is the pipeline's map as it stands: every applied input was published.
+  published_tentative_.clear();
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  landmarks_.clear();
+  summary_.confirmed_landmarks = 0;
+  for (const auto& landmark : pipeline_->confirmed_landmarks()) {
+    landmarks_[landmark.id] = landmark;
+    ++summary_.confirmed_landmarks;
+  }
+  for (const auto& landmark : pipeline_->tentative_landmarks()) {
+    landmarks_[landmark.id] = landmark;
+    published_tentative_[landmark.id] = landmark;
+  }
+  summary_.pose = pipeline_->pose();
+  summary_.robot_time = pipeline_->time();
+  summary_.applied_messages = applied;
+  last_sequence_ = std::move(sequences);
+  applied_ = applied;
+  rejected_ = rejected;
+  duplicates_ = duplicates;
+  trajectory_ = std::move(trajectory);
+  trajectory_forgotten_ = forgotten;
+  stage_times_ = pipeline_->stage_times();
+  counts_ = pipeline_->counts();
+  maintenance_counts_ = pipeline_->maintenance_counts();
+  effective_sample_size_ = pipeline_->effective_sample_size();
+  skipped_updates_ = pipeline_->skipped_updates();
+  return core::Status::Ok();
 }
 
 }  // namespace rsp::server

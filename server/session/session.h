@@ -139,6 +139,12 @@ class Session {
   // worker. Idempotent.
   void Close();
 
+  // The whole session (pipeline, stream sequences, counts, trajectory) as bytes, and back into
+  // a session created with the same options and not started: a durable session's snapshot.
+  // false: its pipeline cannot be saved (a custom stage).
+  bool SaveState(std::string* state) const;
+  core::Status LoadState(const std::string& state);
+
   const std::string& id() const { return id_; }
   const core::PipelineOptions& options() const { return options_; }
   const core::PoseEstimate& initial() const { return initial_; }
@@ -153,12 +159,13 @@ class Session {
     std::shared_ptr<OutcomeSink> sink;
   };
 
-  void Start();  // Starts the worker.
+  void Start();         // Starts the worker.
+  void TakeSnapshot();  // Worker only: hands the state to the journal.
   void Run();
   // One input, as the worker handles it: duplicates skipped, the rest journaled (when
   // `journal`), applied and published.
   InputOutcome Handle(const SensorInput& input, bool journal);
-  core::Status Apply(const SensorInput& input);  // Counts it and records its sequence.
+  core::Status Apply(const SensorInput& input);     // Counts it and records its sequence.
   core::Status Dispatch(const SensorInput& input);  // Hands the payload to the pipeline.
   void Publish(bool final);
   // Fills `update` with the landmarks changed since the last publish (worker only).
@@ -175,7 +182,7 @@ class Session {
   const core::PoseEstimate initial_;
   const SessionLimits limits_;
   std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
-  std::shared_ptr<InputJournal> journal_;          // Worker thread only; null: not durable.
+  std::shared_ptr<InputJournal> journal_;         // Worker thread only; null: not durable.
   // The tentative landmarks as last published (worker only): they are few, so each
   // correction compares them all; confirmed ones come from the filter's change set.
   std::unordered_map<int64_t, core::LandmarkEstimate> published_tentative_;

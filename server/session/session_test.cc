@@ -215,7 +215,8 @@ TEST(SessionTest, RejectedInputsReportTheirReasonAndChangeNothing) {
   backwards.time -= 1.0;
   core::LaserScan nan_scan;
   nan_scan.time = 100.0;
-  SensorInput undecodable{"robot", inputs.size() + 3, core::Status::InvalidArgument("garbled"), {}, 0, {}};
+  SensorInput undecodable{
+      "robot", inputs.size() + 3, core::Status::InvalidArgument("garbled"), {}, 0, {}};
   Feed(session.get(),
        {{"robot", inputs.size() + 1, {}, backwards, 0, {}},
         {"robot", inputs.size() + 2, {}, nan_scan, 0, {}},
@@ -423,6 +424,130 @@ TEST(SessionTest, WorkerTimeIsCountedPerInputKindAndSummaryMatchesTheMap) {
   EXPECT_EQ(session->Summary().confirmed_landmarks, confirmed);
   EXPECT_EQ(stats.landmarks, confirmed);
 }
+
+}  // namespace
+}  // namespace rsp::server
+
+namespace rsp::server {
+namespace {
+
+// A journal in memory: every input and every snapshot the session hands it.
+class MemoryJournal : public InputJournal {
+ public:
+  explicit MemoryJournal(uint64_t snapshot_every) : snapshot_every_(snapshot_every) {}
+  core::Status Append(const SensorInput& input) override {
+    inputs.push_back(input);
+    return core::Status::Ok();
+  }
+  core::Status Commit() override { return core::Status::Ok(); }
+  bool SnapshotDue(bool) const override {
+    return inputs.size() - last_snapshot_ >= snapshot_every_;
+  }
+  void Snapshot(std::string state) override {
+    last_snapshot_ = inputs.size();
+    snapshots.emplace_back(inputs.size(), std::move(state));
+  }
+
+  std::vector<SensorInput> inputs;
+  std::vector<std::pair<size_t, std::string>> snapshots;  // (inputs before it, state)
+
+ private:
+  const uint64_t snapshot_every_;
+  size_t last_snapshot_ = 0;
+};
+
+bool SameMap(const SessionSnapshot& a, const SessionSnapshot& b) {
+  if (a.applied_messages != b.applied_messages || a.estimate.time != b.estimate.time ||
+      a.estimate.pose.pose.vector() != b.estimate.pose.pose.vector() ||
+      a.estimate.pose.covariance != b.estimate.pose.covariance ||
+      a.estimate.landmarks.size() != b.estimate.landmarks.size()) {
+    return false;
+  }
+  for (size_t k = 0; k < a.estimate.landmarks.size(); ++k) {
+    const auto &p = a.estimate.landmarks[k], &q = b.estimate.landmarks[k];
+    if (p.id != q.id || p.position != q.position || p.covariance != q.covariance ||
+        p.status != q.status || p.sightings != q.sightings || p.known_id != q.known_id) {
+      return false;
+    }
+  }
+  return true;
+}
+
+class SessionSnapshotTest : public ::testing::TestWithParam<core::Algorithm> {};
+
+// A session restored from a snapshot taken mid-run, and given the inputs after it, ends bit for
+// bit as the session that ran through: map, pose, counts, trajectory.
+TEST_P(SessionSnapshotTest, RestoredFromAMidRunSnapshotItEndsBitForBitAsTheUninterruptedRun) {
+  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  options.algorithm = GetParam();
+  options.particles.pose_particles = 40;
+  const core::PoseEstimate initial{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
+  const std::vector<SensorInput> inputs = SimulatedInputs(60.0);
+
+  auto journal = std::make_shared<MemoryJournal>(1500);
+  std::shared_ptr<Session> original;
+  ASSERT_TRUE(Session::Create("a", options, initial, {}, &original, {journal, {}}).ok());
+  Feed(original.get(), inputs, std::make_shared<RecordingSink>(), /*one_by_one=*/true);
+  original->Close();
+  ASSERT_GE(journal->snapshots.size(), 2u);
+  ASSERT_EQ(journal->inputs.size(), inputs.size());
+
+  const auto& [taken_after, state] = journal->snapshots[journal->snapshots.size() / 2];
+  SCOPED_TRACE("snapshot after " + std::to_string(taken_after) + " of " +
+               std::to_string(inputs.size()) + " inputs");
+  size_t replayed = 0;
+  JournalReplay replay = [&](const auto& load, const auto& apply) {
+    RSP_RETURN_IF_ERROR(load(state));
+    for (size_t k = taken_after; k < journal->inputs.size(); ++k, ++replayed) {
+      apply(journal->inputs[k]);
+    }
+    return core::Status::Ok();
+  };
+  std::shared_ptr<Session> restored;
+  const core::Status status =
+      Session::Create("a", options, initial, {}, &restored, {nullptr, replay});
+  ASSERT_TRUE(status.ok()) << status.message();
+  restored->Close();
+  EXPECT_EQ(replayed, inputs.size() - taken_after);
+  EXPECT_TRUE(SameMap(restored->Snapshot(), original->Snapshot()));
+  EXPECT_EQ(restored->Stats().counts.corrections, original->Stats().counts.corrections);
+  EXPECT_EQ(restored->LastSequence("robot"), inputs.size());
+  const TrajectoryPage a = original->Trajectory(0, 1 << 20), b = restored->Trajectory(0, 1 << 20);
+  ASSERT_EQ(a.total, b.total);
+  for (size_t k = 0; k < a.poses.size(); ++k) {
+    ASSERT_EQ(a.poses[k].robot_time, b.poses[k].robot_time) << k;
+    ASSERT_EQ(a.poses[k].pose.vector(), b.poses[k].pose.vector()) << k;
+  }
+}
+
+TEST_P(SessionSnapshotTest, DamagedSnapshotBytesAreRefusedAndLeaveTheSessionAsItWas) {
+  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  options.algorithm = GetParam();
+  options.particles.pose_particles = 40;
+  const core::PoseEstimate initial{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
+  auto journal = std::make_shared<MemoryJournal>(500);
+  std::shared_ptr<Session> original;
+  ASSERT_TRUE(Session::Create("a", options, initial, {}, &original, {journal, {}}).ok());
+  Feed(original.get(), SimulatedInputs(10.0), std::make_shared<RecordingSink>());
+  original->Close();
+  ASSERT_FALSE(journal->snapshots.empty());
+  const std::string& state = journal->snapshots.back().second;
+  for (const std::string& damaged :
+       {state.substr(0, state.size() / 2), state + "x", std::string("\x02\0\0\0", 4) + state}) {
+    std::shared_ptr<Session> session;
+    const core::Status status =
+        Session::Create("a", options, initial, {}, &session,
+                        {nullptr, [&](const auto& load, const auto&) { return load(damaged); }});
+    EXPECT_EQ(status.code(), core::StatusCode::kDataLoss) << status.message();
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(EveryAlgorithm, SessionSnapshotTest,
+                         ::testing::Values(core::Algorithm::kEkf, core::Algorithm::kMpf,
+                                           core::Algorithm::kFastSlam2),
+                         [](const auto& info) { return core::AlgorithmName(info.param); });
 
 }  // namespace
 }  // namespace rsp::server

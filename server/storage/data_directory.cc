@@ -4,9 +4,10 @@
 #include <sys/file.h>
 #include <unistd.h>
 
-#include <cerrno>
-#include <cstring>
 #include <algorithm>
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
 #include <filesystem>
 
 namespace rsp::server::storage {
@@ -16,7 +17,6 @@ namespace fs = std::filesystem;
 
 constexpr char kSessionsFolder[] = "sessions";
 constexpr char kSessionFile[] = "session.pb";
-constexpr char kJournalFile[] = "journal.log";
 // Session folders are "s-" and the id: an id may be "." or "..", a folder name may not.
 constexpr char kFolderPrefix[] = "s-";
 
@@ -99,11 +99,132 @@ void GroupCommit::Run() {
   }
 }
 
-SessionJournalFile::SessionJournalFile(std::string path, FsyncPolicy policy,
-                                       std::shared_ptr<GroupCommit> group)
-    : path_(std::move(path)), policy_(policy), group_(std::move(group)) {}
+BackgroundWriter::BackgroundWriter()
+    : thread_([this] {
+        std::unique_lock<std::mutex> lock(mutex_);
+        for (;;) {
+          changed_.wait(lock, [&] { return stop_ || !jobs_.empty(); });
+          if (jobs_.empty()) return;  // Stopping, and everything is done.
+          std::function<void()> job = std::move(jobs_.front());
+          jobs_.pop_front();
+          lock.unlock();
+          job();
+          lock.lock();
+        }
+      }) {}
 
-core::Status SessionJournalFile::Start() { return JournalWriter::Open(path_, 0, &writer_); }
+BackgroundWriter::~BackgroundWriter() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  changed_.notify_all();
+  thread_.join();
+}
+
+void BackgroundWriter::Post(std::function<void()> job) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    jobs_.push_back(std::move(job));
+  }
+  changed_.notify_all();
+}
+
+namespace {
+
+constexpr char kSnapshotMagic[] = "RSPSNAP1";
+
+std::string SegmentName(uint64_t start) {
+  char name[40];
+  std::snprintf(name, sizeof(name), "journal-%020llu.log", static_cast<unsigned long long>(start));
+  return name;
+}
+
+std::string SnapshotName(uint64_t records) {
+  char name[40];
+  std::snprintf(name, sizeof(name), "snapshot-%020llu.pb",
+                static_cast<unsigned long long>(records));
+  return name;
+}
+
+// The numbered files of a session folder ("journal-N.log", "snapshot-N.pb"), by number.
+std::vector<std::pair<uint64_t, fs::path>> Numbered(const std::string& folder,
+                                                    const std::string& prefix,
+                                                    const std::string& suffix) {
+  std::vector<std::pair<uint64_t, fs::path>> files;
+  std::error_code error;
+  for (const auto& entry : fs::directory_iterator(folder, error)) {
+    const std::string name = entry.path().filename().string();
+    if (name.size() != prefix.size() + 20 + suffix.size() || name.rfind(prefix, 0) != 0 ||
+        name.compare(name.size() - suffix.size(), suffix.size(), suffix) != 0) {
+      continue;
+    }
+    const std::string digits = name.substr(prefix.size(), 20);
+    if (digits.find_first_not_of("0123456789") != std::string::npos) continue;
+    files.emplace_back(std::stoull(digits), entry.path());
+  }
+  std::sort(files.begin(), files.end());
+  return files;
+}
+
+core::Status ReadSnapshot(const fs::path& path, spb::Snapshot* snapshot) {
+  std::string contents;
+  RSP_RETURN_IF_ERROR(ReadWholeFile(path.string(), &contents));
+  const size_t header = kJournalMagicBytes + kRecordHeaderBytes;
+  if (contents.size() < header || contents.compare(0, kJournalMagicBytes, kSnapshotMagic) != 0) {
+    return {core::StatusCode::kDataLoss, path.string() + " has no RSPSNAP1 magic"};
+  }
+  const std::string framed = FrameRecord(contents.substr(header));
+  if (contents.compare(kJournalMagicBytes, framed.size(), framed) != 0 ||
+      contents.size() != kJournalMagicBytes + framed.size()) {
+    return {core::StatusCode::kDataLoss, path.string() + ": its length or CRC32C does not match"};
+  }
+  if (!snapshot->ParseFromString(contents.substr(header)) || snapshot->format_version() != 1) {
+    return {core::StatusCode::kDataLoss, path.string() + " is not a Snapshot (format 1)"};
+  }
+  return core::Status::Ok();
+}
+
+// After snapshot `records` is on disk: keeps it and the one before, and the segments from that
+// one on; with a single snapshot, everything (a full replay is its fallback).
+void Prune(const std::string& folder, uint64_t records) {
+  std::error_code error;
+  auto snapshots = Numbered(folder, "snapshot-", ".pb");
+  std::vector<uint64_t> kept;
+  for (auto it = snapshots.rbegin(); it != snapshots.rend(); ++it) {
+    if (it->first > records) continue;  // A newer one, written meanwhile.
+    if (kept.size() < 2) {
+      kept.push_back(it->first);
+    } else {
+      fs::remove(it->second, error);
+    }
+  }
+  if (kept.size() < 2) return;
+  const uint64_t oldest = kept.back();
+  const auto segments = Numbered(folder, "journal-", ".log");
+  for (size_t k = 0; k + 1 < segments.size(); ++k) {
+    if (segments[k + 1].first <= oldest) fs::remove(segments[k].second, error);
+  }
+}
+
+}  // namespace
+
+SessionJournalFile::SessionJournalFile(std::string folder, const Options& options,
+                                       std::shared_ptr<GroupCommit> group,
+                                       std::shared_ptr<BackgroundWriter> background)
+    : folder_(std::move(folder)),
+      options_(options),
+      group_(std::move(group)),
+      background_(std::move(background)) {}
+
+core::Status SessionJournalFile::OpenSegment(uint64_t start, uint64_t valid_bytes) {
+  writer_.reset();
+  RSP_RETURN_IF_ERROR(JournalWriter::Open((fs::path(folder_) / SegmentName(start)).string(),
+                                          valid_bytes, &writer_));
+  return core::Status::Ok();
+}
+
+core::Status SessionJournalFile::Start() { return OpenSegment(0, 0); }
 
 core::Status SessionJournalFile::Append(const SensorInput& input) {
   if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
@@ -120,12 +241,14 @@ core::Status SessionJournalFile::Append(const SensorInput& input) {
     record_.set_message(input.wire);
   }
   record_.SerializeToString(&payload_);
-  return writer_->Append(payload_);
+  RSP_RETURN_IF_ERROR(writer_->Append(payload_));
+  ++records_;
+  return core::Status::Ok();
 }
 
 core::Status SessionJournalFile::Commit() {
   if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
-  switch (policy_) {
+  switch (options_.fsync) {
     case FsyncPolicy::kAlways:
       return writer_->Sync();
     case FsyncPolicy::kBatch:
@@ -136,44 +259,138 @@ core::Status SessionJournalFile::Commit() {
   return core::Status::Ok();
 }
 
+bool SessionJournalFile::SnapshotDue(bool closing) const {
+  if (options_.snapshot_records == 0 || !writer_ || records_ == last_snapshot_) return false;
+  return closing || records_ - last_snapshot_ >= options_.snapshot_records;
+}
+
+void SessionJournalFile::Snapshot(std::string state) {
+  // Records from here on go to a new segment, so that older segments can go with old snapshots.
+  if (writer_->Sync().ok() && OpenSegment(records_, 0).ok()) last_snapshot_ = records_;
+  if (!writer_) {
+    notes_.push_back("cannot start a journal segment at record " + std::to_string(records_));
+    return;
+  }
+  spb::Snapshot snapshot;
+  snapshot.set_format_version(1);
+  snapshot.set_journal_records(records_);
+  snapshot.set_state(std::move(state));
+  background_->Post([folder = folder_, records = records_, bytes = snapshot.SerializeAsString()] {
+    const std::string contents = kSnapshotMagic + FrameRecord(bytes);
+    const std::string path = (fs::path(folder) / SnapshotName(records)).string();
+    // A session deleted meanwhile has no folder any more: nothing to keep.
+    if (WriteFileAtomically(path, contents).ok()) Prune(folder, records);
+  });
+}
+
 core::Status SessionJournalFile::Replay(const Decoder& decode,
+                                        const std::function<core::Status(const std::string&)>& load,
                                         const std::function<void(const SensorInput&)>& apply) {
+  std::error_code error;
+  for (const auto& entry : fs::directory_iterator(folder_, error)) {
+    if (entry.path().extension() == ".tmp") fs::remove(entry.path(), error);  // A torn write.
+  }
+  const auto segments = Numbered(folder_, "journal-", ".log");
+  const auto snapshots = Numbered(folder_, "snapshot-", ".pb");
+  base_ = 0;
+  bool loaded = false;
+  for (auto it = snapshots.rbegin(); it != snapshots.rend() && !loaded; ++it) {
+    spb::Snapshot snapshot;
+    core::Status status = ReadSnapshot(it->second, &snapshot);
+    if (status.ok() && snapshot.journal_records() != it->first) {
+      status = {core::StatusCode::kDataLoss, it->second.string() + " names another record"};
+    }
+    if (status.ok()) status = load(snapshot.state());
+    if (status.ok()) {
+      base_ = it->first;
+      loaded = true;
+    } else {
+      notes_.push_back("snapshot " + it->second.filename().string() +
+                       " not used: " + status.message());
+    }
+  }
+  // The segments from the last one starting at or before base_, gapless.
+  size_t first = 0;
+  while (first + 1 < segments.size() && segments[first + 1].first <= base_) ++first;
+  if (segments.empty() ? base_ != 0 || !snapshots.empty() : segments[first].first > base_) {
+    return {core::StatusCode::kDataLoss,
+            "no snapshot loads and the journal before record " +
+                std::to_string(segments.empty() ? 0 : segments[first].first) + " is gone"};
+  }
+  uint64_t next = segments.empty() ? 0 : segments[first].first;
+  size_t last = first;
+  JournalScan scan;
   spb::JournalRecord record;
   SensorInput input;
-  const core::Status scanned = ScanJournal(
-      path_,
-      [&](uint64_t index, const std::string& payload) {
-        if (!record.ParseFromString(payload)) {
-          return core::Status{core::StatusCode::kDataLoss,
-                              "record " + std::to_string(index) + " of " + path_ +
-                                  " passes its CRC but is not a JournalRecord"};
-        }
-        input = SensorInput();
-        if (record.rejected_code() != 0) {
-          input.stream_id = record.stream_id();
-          input.sequence = record.sequence();
-          input.rejected = {static_cast<core::StatusCode>(record.rejected_code()),
-                            record.rejected_message()};
-        } else {
-          RSP_RETURN_IF_ERROR(decode(record, &input));
-        }
-        apply(input);
-        return core::Status::Ok();
-      },
-      &scan_);
-  // A session created but killed before its journal existed has none: it starts empty.
-  if (!scanned.ok() && scanned.code() != core::StatusCode::kNotFound) return scanned;
-  return JournalWriter::Open(path_, scan_.valid_bytes, &writer_);
+  for (size_t k = first; k < segments.size(); ++k) {
+    if (segments[k].first != next) {
+      notes_.push_back("journal segment " + segments[k].second.filename().string() +
+                       " does not follow record " + std::to_string(next) +
+                       ": it and later "
+                       "ones are not replayed");
+      break;
+    }
+    last = k;
+    const uint64_t start = segments[k].first;
+    const core::Status scanned = ScanJournal(
+        segments[k].second.string(),
+        [&](uint64_t index, const std::string& payload) {
+          if (start + index < base_) return core::Status::Ok();
+          if (!record.ParseFromString(payload)) {
+            return core::Status{core::StatusCode::kDataLoss,
+                                "record " + std::to_string(start + index) +
+                                    " passes its CRC but is not a JournalRecord"};
+          }
+          input = SensorInput();
+          if (record.rejected_code() != 0) {
+            input.stream_id = record.stream_id();
+            input.sequence = record.sequence();
+            input.rejected = {static_cast<core::StatusCode>(record.rejected_code()),
+                              record.rejected_message()};
+          } else {
+            RSP_RETURN_IF_ERROR(decode(record, &input));
+          }
+          apply(input);
+          return core::Status::Ok();
+        },
+        &scan);
+    RSP_RETURN_IF_ERROR(scanned);
+    next = start + scan.records;
+    if (!scan.damage.empty()) {
+      notes_.push_back("journal cut after record " + std::to_string(next) + " (" +
+                       segments[k].second.filename().string() + ", " +
+                       std::to_string(scan.valid_bytes) + " of " + std::to_string(scan.file_bytes) +
+                       " bytes): " + scan.damage);
+      if (k + 1 < segments.size()) {
+        notes_.push_back("the " + std::to_string(segments.size() - k - 1) +
+                         " later journal segment(s) cannot follow the cut: not replayed");
+      }
+      break;
+    }
+  }
+  if (next < base_) {
+    return {core::StatusCode::kDataLoss, "the journal ends at record " + std::to_string(next) +
+                                             ", before its snapshot's " + std::to_string(base_)};
+  }
+  // Later segments that cannot follow are set aside (kept, renamed), never appended after.
+  for (size_t k = last + 1; k < segments.size(); ++k) {
+    fs::rename(segments[k].second, segments[k].second.string() + ".unreplayed", error);
+  }
+  records_ = next;
+  last_snapshot_ = base_;
+  if (segments.empty()) return OpenSegment(0, 0);
+  return OpenSegment(segments[last].first, scan.valid_bytes);
 }
 
 DataDirectory::DataDirectory(const DataDirectoryOptions& options, int lock_fd)
-    : options_(options), lock_fd_(lock_fd) {
+    : options_(options), lock_fd_(lock_fd), background_(std::make_shared<BackgroundWriter>()) {
   if (options_.fsync == FsyncPolicy::kBatch) {
     group_ = std::make_shared<GroupCommit>(lock_fd_, options_.batch_interval);
   }
 }
 
 DataDirectory::~DataDirectory() {
+  background_.reset();
   group_.reset();
   ::close(lock_fd_);  // Releases the lock.
 }
@@ -219,7 +436,8 @@ core::Status DataDirectory::Open(const std::string& id, const std::string& descr
   }
   // The journal exists before the description: a session found on start always has both.
   auto file = std::make_shared<SessionJournalFile>(
-      (fs::path(folder) / kJournalFile).string(), options_.fsync, group_);
+      folder, SessionJournalFile::Options{options_.fsync, options_.snapshot_records}, group_,
+      background_);
   RSP_RETURN_IF_ERROR(file->Start());
   RSP_RETURN_IF_ERROR(
       WriteFileAtomically((fs::path(folder) / kSessionFile).string(), stored.SerializeAsString()));
@@ -268,8 +486,9 @@ std::vector<StoredSession> DataDirectory::List(std::vector<std::string>* problem
       continue;
     }
     session.id = session.stored.session_id();
-    session.journal = std::make_shared<SessionJournalFile>((folder / kJournalFile).string(),
-                                                           options_.fsync, group_);
+    session.journal = std::make_shared<SessionJournalFile>(
+        folder.string(), SessionJournalFile::Options{options_.fsync, options_.snapshot_records},
+        group_, background_);
     sessions.push_back(std::move(session));
   }
   return sessions;

@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <mutex>
@@ -34,6 +35,7 @@ struct DataDirectoryOptions {
   std::string path;
   FsyncPolicy fsync = FsyncPolicy::kBatch;
   std::chrono::microseconds batch_interval{std::chrono::milliseconds(10)};
+  uint64_t snapshot_records = 20000;  // A snapshot every this many journal records; 0: none.
 };
 
 // Group commit for FsyncPolicy::kBatch: a thread runs one syncfs(2) per round, at most one
@@ -62,34 +64,69 @@ class GroupCommit {
   std::thread thread_;
 };
 
-// One session's journal file: appends records, commits them per the policy, and on restart
-// replays the good ones and cuts a damaged tail.
+// Runs jobs (snapshot writes) one after another on its own thread; drains them when destroyed.
+class BackgroundWriter {
+ public:
+  BackgroundWriter();
+  ~BackgroundWriter();
+  void Post(std::function<void()> job);
+
+ private:
+  std::mutex mutex_;  // Guards jobs_ and stop_.
+  std::condition_variable changed_;
+  std::deque<std::function<void()>> jobs_;
+  bool stop_ = false;
+  std::thread thread_;
+};
+
+// One session's journal, in segments, and its snapshots: appends records, commits them per the
+// policy, starts a segment and writes a snapshot (in the background) every `snapshot_records`
+// records; on restart loads the newest good snapshot and replays the records after it.
 class SessionJournalFile : public InputJournal {
  public:
   // Turns a stored record back into the input it was (the server's decoding of messages).
   using Decoder = std::function<core::Status(const spb::JournalRecord&, SensorInput*)>;
 
-  SessionJournalFile(std::string path, FsyncPolicy policy, std::shared_ptr<GroupCommit> group);
+  struct Options {
+    FsyncPolicy fsync = FsyncPolicy::kBatch;
+    uint64_t snapshot_records = 20000;  // 0: no snapshots.
+  };
+
+  SessionJournalFile(std::string folder, const Options& options, std::shared_ptr<GroupCommit> group,
+                     std::shared_ptr<BackgroundWriter> background);
 
   core::Status Append(const SensorInput& input) override;
   core::Status Commit() override;
+  bool SnapshotDue(bool closing) const override;
+  void Snapshot(std::string state) override;
 
-  // A new journal (empty, its magic on disk).
+  // A new journal (its first segment empty, on disk).
   core::Status Start();
-  // Applies every good record in order, then cuts what follows the last one and opens the
-  // journal for appending. What was cut is in scan().damage.
-  core::Status Replay(const Decoder& decode, const std::function<void(const SensorInput&)>& apply);
+  // Hands the newest snapshot that loads to `load` (older ones when it fails), applies every
+  // good record after it in order, cuts what follows the last one and opens the journal for
+  // appending. What it found wrong is in notes().
+  core::Status Replay(const Decoder& decode,
+                      const std::function<core::Status(const std::string&)>& load,
+                      const std::function<void(const SensorInput&)>& apply);
 
-  const JournalScan& scan() const { return scan_; }
+  uint64_t records() const { return records_; }
+  uint64_t snapshot_records() const { return base_; }  // Where the last replay started.
+  const std::vector<std::string>& notes() const { return notes_; }
 
  private:
-  const std::string path_;
-  const FsyncPolicy policy_;
+  core::Status OpenSegment(uint64_t start, uint64_t valid_bytes);
+
+  const std::string folder_;
+  const Options options_;
   const std::shared_ptr<GroupCommit> group_;
-  std::unique_ptr<JournalWriter> writer_;
+  const std::shared_ptr<BackgroundWriter> background_;
+  std::unique_ptr<JournalWriter> writer_;  // The newest segment.
+  uint64_t records_ = 0;                   // Journaled so far, over all segments.
+  uint64_t last_snapshot_ = 0;             // Records covered by the newest snapshot.
+  uint64_t base_ = 0;
   spb::JournalRecord record_;  // Reused: no allocation per input.
   std::string payload_;
-  JournalScan scan_;
+  std::vector<std::string> notes_;
 };
 
 // A stored session as found at start.
@@ -123,6 +160,7 @@ class DataDirectory : public SessionStorage {
   const DataDirectoryOptions options_;
   const int lock_fd_;  // Holds the folder's lock; also the file group commit syncs through.
   std::shared_ptr<GroupCommit> group_;  // kBatch only.
+  std::shared_ptr<BackgroundWriter> background_;
 };
 
 }  // namespace rsp::server::storage

@@ -3,7 +3,9 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <fstream>
 
 namespace rsp::server::storage {
 namespace {
@@ -76,9 +78,15 @@ TEST_P(DataDirectoryTest, StoredSessionsAndTheirInputsComeBackAfterReopening) {
     input->wire = record.message();
     return core::Status::Ok();
   };
-  ASSERT_TRUE(stored[1]
-                  .journal->Replay(decode, [&](const SensorInput& in) { replayed.push_back(in); })
-                  .ok());
+  const auto no_snapshot = [](const std::string&) {
+    ADD_FAILURE() << "no snapshot was taken";
+    return core::Status::Ok();
+  };
+  ASSERT_TRUE(
+      stored[1]
+          .journal
+          ->Replay(decode, no_snapshot, [&](const SensorInput& in) { replayed.push_back(in); })
+          .ok());
   ASSERT_EQ(replayed.size(), 2u);
   EXPECT_EQ(replayed[0].wire, "first");
   EXPECT_TRUE(replayed[0].rejected.ok());
@@ -115,6 +123,92 @@ TEST_P(DataDirectoryTest, AFolderKilledBeforeItsDescriptionIsDroppedAndAStrangeO
   ASSERT_EQ(problems.size(), 1u);
   EXPECT_NE(problems[0].find("s-odd"), std::string::npos);
   EXPECT_TRUE(std::filesystem::exists(path_ + "/sessions/s-odd"));
+}
+
+// Snapshots every 3 records: a restart loads the newest that reads back and replays only what
+// follows it; a damaged one falls back to the one before; old segments go.
+TEST_P(DataDirectoryTest, RestartLoadsTheNewestGoodSnapshotAndReplaysOnlyTheRecordsAfterIt) {
+  DataDirectoryOptions options = Options();
+  options.snapshot_records = 3;
+  const std::string folder = path_ + "/sessions/s-a";
+  {
+    std::shared_ptr<DataDirectory> directory;
+    ASSERT_TRUE(DataDirectory::Open(options, &directory).ok());
+    std::shared_ptr<InputJournal> journal;
+    ASSERT_TRUE(directory->Open("a", Description("a"), &journal).ok());
+    for (uint64_t k = 1; k <= 10; ++k) {
+      ASSERT_TRUE(journal->Append(Input(k, "m" + std::to_string(k))).ok());
+      ASSERT_TRUE(journal->Commit().ok());
+      // The session snapshots when asked: its "state" is here the records so far.
+      if (journal->SnapshotDue(false)) journal->Snapshot("after " + std::to_string(k));
+    }
+    EXPECT_TRUE(journal->SnapshotDue(/*closing=*/true));  // Record 10 is after the last one.
+  }  // Closing the directory finishes the snapshot writes.
+  const auto names = [&] {
+    std::vector<std::string> found;
+    for (const auto& entry : std::filesystem::directory_iterator(folder)) {
+      found.push_back(entry.path().filename().string());
+    }
+    std::sort(found.begin(), found.end());
+    return found;
+  };
+  // Snapshots after 3, 6 and 9: the newest two kept, and the segments from 6 on.
+  EXPECT_EQ(names(), (std::vector<std::string>{"journal-00000000000000000006.log",
+                                               "journal-00000000000000000009.log", "session.pb",
+                                               "snapshot-00000000000000000006.pb",
+                                               "snapshot-00000000000000000009.pb"}));
+
+  const auto replay = [&](std::string* loaded, std::vector<uint64_t>* sequences) {
+    std::shared_ptr<DataDirectory> directory;
+    EXPECT_TRUE(DataDirectory::Open(options, &directory).ok());
+    std::vector<std::string> problems;
+    auto stored = directory->List(&problems);
+    EXPECT_EQ(stored.size(), 1u);
+    const core::Status status = stored[0].journal->Replay(
+        [](const spb::JournalRecord& record, SensorInput* input) {
+          input->sequence = record.sequence();
+          return core::Status::Ok();
+        },
+        [&](const std::string& state) {
+          if (state == "after 9" && loaded->empty()) {
+            *loaded = "refused";
+            return core::Status{core::StatusCode::kDataLoss, "refused by the test"};
+          }
+          *loaded = state;
+          return core::Status::Ok();
+        },
+        [&](const SensorInput& input) { sequences->push_back(input.sequence); });
+    EXPECT_TRUE(status.ok()) << status.message();
+    return stored[0].journal;
+  };
+  std::string loaded = "first";  // Not empty: the newest snapshot is taken.
+  std::vector<uint64_t> sequences;
+  replay(&loaded, &sequences);
+  EXPECT_EQ(loaded, "after 9");
+  EXPECT_EQ(sequences, (std::vector<uint64_t>{10}));
+
+  // The newest snapshot refused (as a damaged one is): the one before, and more replay.
+  loaded.clear();
+  sequences.clear();
+  const auto journal = replay(&loaded, &sequences);
+  EXPECT_EQ(loaded, "after 6");
+  EXPECT_EQ(sequences, (std::vector<uint64_t>{7, 8, 9, 10}));
+  ASSERT_EQ(journal->notes().size(), 1u);
+  EXPECT_NE(journal->notes()[0].find("refused by the test"), std::string::npos);
+
+  // A damaged snapshot file is found by its CRC.
+  {
+    std::fstream file(folder + "/snapshot-00000000000000000009.pb",
+                      std::ios::in | std::ios::out | std::ios::binary);
+    file.seekp(-1, std::ios::end);
+    file.put('X');
+  }
+  loaded = "first";
+  sequences.clear();
+  const auto damaged = replay(&loaded, &sequences);
+  EXPECT_EQ(loaded, "after 6");
+  ASSERT_EQ(damaged->notes().size(), 1u);
+  EXPECT_NE(damaged->notes()[0].find("CRC32C"), std::string::npos) << damaged->notes()[0];
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryPolicy, DataDirectoryTest,
