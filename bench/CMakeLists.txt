@@ -31,3 +31,10 @@ target_link_libraries(soak PRIVATE rsp_client)
 target_compile_definitions(soak PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>")
 add_dependencies(soak rsp-server)
 rsp_set_warnings(soak)
+
+# Durable sessions: restore time and stored bytes of a long session (not in CI).
+add_executable(recovery_bench recovery_bench.cc)
+target_link_libraries(recovery_bench PRIVATE rsp_client)
+target_compile_definitions(recovery_bench PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>")
+add_dependencies(recovery_bench rsp-server)
+rsp_set_warnings(recovery_bench)

@@ -4,11 +4,14 @@
 // latency from sending a message to a watcher seeing its effect, and the server's CPU.
 //
 //   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--pose-rate 0]
-//              [--phase-ms 100] [--server PATH]
+//              [--phase-ms 100] [--durability none] [--server PATH]
 // --pose-rate: the watchers' max_pose_rate_hz (0: every step; map changes always at once).
 // --phase-ms: the robots start at phases spread evenly over this many ms. 100 (one scan period)
 //   is independent robots; 10 (one odometry period) lines up every robot's scans within 10 ms,
 //   a burst of N scans every 100 ms: the worst case.
+// --durability: comma-separated: none (no --data-dir) or an --fsync policy (always, batch,
+//   never) with a fresh --data-dir; each session count runs once per entry, side by side. The
+//   data directory's size after the run gives the bytes kept per robot hour.
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -18,6 +21,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <sstream>
@@ -92,6 +96,8 @@ double Percentile(std::vector<double> values, double p) {
 }
 
 struct Row {
+  std::string durability;
+  double mb_per_robot_hour;
   int sessions, watchers;
   double input_rate, update_rate;
   double input_p50, input_p99, scan_p50, scan_p99;
@@ -101,14 +107,24 @@ struct Row {
   bool keeps_up;
 };
 
-Row Run(const std::string& server_path, int sessions, int watchers, double pose_rate,
-        double phase_ms, double seconds, const Stream& stream) {
+Row Run(const std::string& server_path, const std::string& durability, int sessions, int watchers,
+        double pose_rate, double phase_ms, double seconds, const Stream& stream) {
   const std::string port_file = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".port";
+  const std::string data_dir = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".data";
   std::remove(port_file.c_str());
+  std::filesystem::remove_all(data_dir);
+  std::vector<std::string> args = {server_path,   "--listen",       "127.0.0.1:0",
+                                   "--port-file", port_file,        "--log-level",
+                                   "warn",        "--max-sessions", "1000"};
+  if (durability != "none") {
+    args.insert(args.end(), {"--data-dir", data_dir, "--fsync", durability});
+  }
   const pid_t server = fork();
   if (server == 0) {
-    execl(server_path.c_str(), server_path.c_str(), "--listen", "127.0.0.1:0", "--port-file",
-          port_file.c_str(), "--log-level", "warn", "--max-sessions", "1000", nullptr);
+    std::vector<char*> argv;
+    for (auto& arg : args) argv.push_back(arg.data());
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
     _exit(127);
   }
   std::string port;
@@ -366,6 +382,14 @@ Row Run(const std::string& server_path, int sessions, int watchers, double pose_
   }
 
   Row row{};
+  row.durability = durability;
+  uint64_t stored_bytes = 0;
+  std::error_code error;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(data_dir, error)) {
+    if (entry.is_regular_file()) stored_bytes += entry.file_size();
+  }
+  std::filesystem::remove_all(data_dir, error);
+  row.mb_per_robot_hour = stored_bytes / 1e6 / sessions / (wall / 3600.0);
   row.sessions = sessions;
   row.watchers = watchers;
   size_t messages = 0;
@@ -403,6 +427,7 @@ int main(int argc, char** argv) {
   double phase_ms = 100.0;
   std::string server_path = RSP_SERVER_PATH;
   std::string sessions_list = "1,10,50,100";
+  std::string durability_list = "none";
   CLI::App app("N real-time sessions against a separate rsp-server process.", "load_bench");
   app.add_option("--sessions", sessions_list, "comma-separated session counts")
       ->capture_default_str();
@@ -417,6 +442,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--phase-ms", phase_ms, "robots' phases spread over this many ms")
       ->check(rsp::proto::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--durability", durability_list,
+                 "comma-separated: none, or an --fsync policy with a --data-dir")
       ->capture_default_str();
   app.add_option("--server", server_path, "the rsp-server binary")->check(CLI::ExistingFile);
   if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
@@ -435,17 +463,29 @@ int main(int argc, char** argv) {
       "latency: from sending a message to a watcher receiving the update it caused "
       "(with scan_timing INTERPOLATE a scan also waits for the next odometry, 5.8 ms here)."
       "\n\n");
-  std::printf("%8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n", "sessions",
-              "watchers", "msgs/s in", "upd/s out", "in p50 ms", "in p99 ms", "scan p50",
-              "scan p99", "srv cpu%", "cpu ms/ses/s", "client cpu%", "lag s", "conflated", "keeps");
+  std::printf("%8s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
+              "durable", "MB/robot-h", "sessions", "watchers", "msgs/s in", "upd/s out",
+              "in p50 ms", "in p99 ms", "scan p50", "scan p99", "srv cpu%", "cpu ms/ses/s",
+              "client cpu%", "lag s", "conflated", "keeps");
+  std::vector<std::string> durabilities;
+  {
+    std::stringstream list(durability_list);
+    std::string item;
+    while (std::getline(list, item, ',')) durabilities.push_back(item);
+  }
   for (const int sessions : session_counts) {
-    const Row r = Run(server_path, sessions, watchers, pose_rate, phase_ms, seconds, stream);
-    std::printf(
-        "%8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f %8.3f %10llu %6s\n",
-        r.sessions, r.watchers, r.input_rate, r.update_rate, r.input_p50, r.input_p99, r.scan_p50,
-        r.scan_p99, r.cpu_percent, r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
-        static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
-    std::fflush(stdout);
+    for (const auto& durability : durabilities) {
+      const Row r =
+          Run(server_path, durability, sessions, watchers, pose_rate, phase_ms, seconds, stream);
+      std::printf(
+          "%8s %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f %8.3f "
+          "%10llu %6s\n",
+          r.durability.c_str(), r.mb_per_robot_hour, r.sessions, r.watchers, r.input_rate,
+          r.update_rate, r.input_p50, r.input_p99, r.scan_p50, r.scan_p99, r.cpu_percent,
+          r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
+          static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
+      std::fflush(stdout);
+    }
   }
   return 0;
 }

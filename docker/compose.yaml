@@ -17,8 +17,11 @@ x-rsp: &rsp
 services:
   server:
     <<: *rsp
-    command: ["--listen", "0.0.0.0:50051", "--watcher-queue", "100000"]
+    # Sessions are kept on the `sessions` volume: a restarted server gets them back.
+    command: ["--listen", "0.0.0.0:50051", "--watcher-queue", "100000",
+              "--data-dir", "/var/lib/rsp", "--fsync", "batch"]
     ports: [*server-port]
+    volumes: [*configs, "sessions:/var/lib/rsp"]
 
   robot:
     <<: *rsp
@@ -52,3 +55,6 @@ services:
               "--pose-rate", "2"]
     depends_on:
       server: {condition: service_healthy}
+
+volumes:
+  sessions: {}

@@ -93,6 +93,14 @@ class KubernetesManifestTest(unittest.TestCase):
         entrypoint = (DOCKER / "gateway" / "gateway-entrypoint.sh").read_text()
         self.assertIn(f"config={mount['mountPath']}/nginx.conf", entrypoint)
 
+    def test_each_replica_keeps_its_sessions_on_its_own_volume_claim(self):
+        container = self.servers["spec"]["template"]["spec"]["containers"][0]
+        args = container["args"]
+        data_dir = args[args.index("--data-dir") + 1]
+        claims = {c["metadata"]["name"] for c in self.servers["spec"]["volumeClaimTemplates"]}
+        mounts = {m["mountPath"]: m["name"] for m in container["volumeMounts"]}
+        self.assertIn(mounts.get(data_dir), claims)
+
     def test_pods_run_as_the_users_the_images_make(self):
         stages = dockerfile_stages()
         for workload, stage in ((self.servers, "runtime"), (self.gateway, "gateway")):
@@ -126,6 +134,12 @@ class ComposeFileTest(unittest.TestCase):
                  if "server" in s.get("depends_on", {})]
         self.assertTrue(waits)
         self.assertTrue(all(condition == "service_healthy" for condition in waits))
+
+    def test_the_server_keeps_its_sessions_on_a_named_volume(self):
+        server = self.services["server"]
+        data_dir = server["command"][server["command"].index("--data-dir") + 1]
+        named = {v.split(":")[0] for v in server["volumes"] if v.split(":")[1] == data_dir}
+        self.assertTrue(named & set(self.compose["volumes"]), server["volumes"])
 
     def test_the_demo_has_a_server_robot_bridge_and_watcher(self):
         entrypoints = {s.get("entrypoint", ["rsp-server"])[0] for s in self.services.values()}

@@ -54,11 +54,16 @@ struct Replica {
   std::shared_ptr<grpc::Channel> channel;  // Direct, bypassing the gateway.
 };
 
-Replica StartReplica(const std::string& dir, int k) {
+// A replica keeps its sessions in its own data directory, as each pod of the StatefulSet does;
+// `port` 0 picks one (a restarted replica takes its old one).
+Replica StartReplica(const std::string& dir, int k, int port_wanted = 0) {
   const std::string port_file = dir + "/replica-" + std::to_string(k) + ".port";
+  std::filesystem::remove(port_file);
   Replica replica;
-  replica.process = ChildProcess({RSP_SERVER_BINARY, "--listen", "127.0.0.1:0", "--port-file",
-                                  port_file, "--log-level", "warn"});
+  replica.process =
+      ChildProcess({RSP_SERVER_BINARY, "--listen", "127.0.0.1:" + std::to_string(port_wanted),
+                    "--port-file", port_file, "--log-level", "warn", "--data-dir",
+                    dir + "/replica-" + std::to_string(k) + ".data"});
   const int port = testing::ReadPortFile(port_file, std::chrono::seconds(10));
   EXPECT_GT(port, 0) << "replica " << k << " did not start";
   replica.address = "127.0.0.1:" + std::to_string(port);
@@ -300,6 +305,50 @@ TEST_F(GatewayTest, StoppingAReplicaFailsOnlyItsOwnSessions) {
       "code %d, '%s'), the rest served\n",
       stopped, failed, kSessions, watch_status[0].error_code(),
       watch_status[0].error_message().c_str());  // owner[0] == stopped.
+}
+
+TEST_F(GatewayTest, AKilledReplicaRestartedOnItsDataGetsItsSessionsBackAndItsRobotsResume) {
+  const std::vector<int> owner = CreateSessionsThroughGateway();
+  const std::vector<pb::SensorMessage> messages = RobotMessages(0.0, 6.0);
+  clients::SlamClient direct(replicas_[0].channel);
+  pb::Session reference_session;
+  ASSERT_TRUE(direct.CreateSession("direct", CaseStudyOneConfig(), {}, &reference_session).ok());
+  Stream(replicas_[0].channel, "direct", messages);
+  const pb::MapResponse reference = MapAfter(&direct, "direct", messages.size());
+
+  // Session 0's robot streams through the gateway, paced over 2 s, while its replica is
+  // SIGKILLed and restarted on its data directory and port.
+  const std::string name = SessionName(0);
+  grpc::Status streamed;
+  std::thread robot([&] {
+    clients::StreamerOptions options{name, "robot"};
+    options.max_reconnects = 1000;
+    options.max_backoff = std::chrono::milliseconds(100);
+    clients::SensorStreamer streamer(gateway_->channel(), options);
+    for (size_t k = 0; k < messages.size() && streamed.ok(); ++k) {
+      streamed = streamer.Send(messages[k]);
+      std::this_thread::sleep_for(std::chrono::microseconds(2000000 / messages.size()));
+    }
+    if (streamed.ok()) streamed = streamer.Finish();
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  const int killed = owner[0];
+  const std::string port =
+      replicas_[killed].address.substr(replicas_[killed].address.rfind(':') + 1);
+  replicas_[killed].process.Stop(SIGKILL);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // The robot finds it gone.
+  replicas_[killed] = StartReplica(scratch_.path(), killed, std::stoi(port));
+  robot.join();
+  ASSERT_TRUE(streamed.ok()) << streamed.error_message();
+
+  clients::SlamClient client(gateway_->channel());
+  ExpectSameMap(reference, MapAfter(&client, name, messages.size()), name);
+  // The replica's other sessions are back too.
+  for (int k = 1; k < kSessions; ++k) {
+    if (owner[k] != killed) continue;
+    pb::Session session;
+    EXPECT_TRUE(client.GetSession(SessionName(k), &session).ok()) << SessionName(k);
+  }
 }
 
 TEST_F(GatewayTest, AddingAReplicaMovesFewSessions) {

@@ -32,14 +32,19 @@ spec:
     metadata:
       labels: {app.kubernetes.io/name: rsp-server}
     spec:
-      securityContext: {runAsNonRoot: true, runAsUser: 10001}
+      securityContext: {runAsNonRoot: true, runAsUser: 10001, fsGroup: 10001}
       terminationGracePeriodSeconds: 30  # SIGTERM: sessions finish their queued work.
       containers:
         - name: rsp-server
           image: rsp-runtime:latest
-          args: ["--listen", "0.0.0.0:50051", "--max-sessions", "100", "--log-level", "info"]
+          # Sessions live on the replica's own volume: a restarted pod gets them back (they are
+          # restored before the health check says SERVING) and its robots resume.
+          args: ["--listen", "0.0.0.0:50051", "--max-sessions", "100", "--log-level", "info",
+                 "--data-dir", "/var/lib/rsp", "--fsync", "batch"]
           ports:
             - {name: grpc, containerPort: 50051}
+          volumeMounts:
+            - {name: sessions, mountPath: /var/lib/rsp}
           # The standard grpc.health.v1 service, probed by the kubelet itself.
           readinessProbe:
             grpc: {port: 50051}
@@ -51,6 +56,11 @@ spec:
           resources:
             requests: {cpu: 500m, memory: 256Mi}
             limits: {memory: 2Gi}
+  volumeClaimTemplates:  # One claim per replica, kept across pod restarts and rescheduling.
+    - metadata: {name: sessions}
+      spec:
+        accessModes: [ReadWriteOnce]
+        resources: {requests: {storage: 10Gi}}
 ---
 apiVersion: v1
 kind: ConfigMap
