@@ -10,8 +10,9 @@
 //   is independent robots; 10 (one odometry period) lines up every robot's scans within 10 ms,
 //   a burst of N scans every 100 ms: the worst case.
 // --durability: comma-separated: none (no --data-dir) or an --fsync policy (always, batch,
-//   never) with a fresh --data-dir; each session count runs once per entry, side by side. The
-//   data directory's size after the run gives the bytes kept per robot hour.
+//   never; batch:MS with an --fsync-interval-ms) with a fresh --data-dir; each session count runs
+//   once per entry, side by side. The data directory's size after the run gives the bytes kept per
+//   robot hour.
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -117,7 +118,12 @@ Row Run(const std::string& server_path, const std::string& durability, int sessi
                                    "--port-file", port_file,        "--log-level",
                                    "warn",        "--max-sessions", "1000"};
   if (durability != "none") {
-    args.insert(args.end(), {"--data-dir", data_dir, "--fsync", durability});
+    // "batch:20": the batch policy with a 20 ms group commit.
+    const size_t colon = durability.find(':');
+    args.insert(args.end(), {"--data-dir", data_dir, "--fsync", durability.substr(0, colon)});
+    if (colon != std::string::npos) {
+      args.insert(args.end(), {"--fsync-interval-ms", durability.substr(colon + 1)});
+    }
   }
   const pid_t server = fork();
   if (server == 0) {

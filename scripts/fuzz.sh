@@ -8,7 +8,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 seconds=${1:-60}
 build=${RSP_FUZZ_BUILD_DIR:-$root/build-fuzz}
 targets=(fuzz_sensor_messages fuzz_config fuzz_player_frames fuzz_writelog fuzz_dataset_tables
-  fuzz_extractors)
+  fuzz_extractors fuzz_snapshots)
 CC=clang CXX=clang++ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DRSP_SANITIZE=ON -DRSP_FUZZ=ON -DRSP_WERROR=ON >/dev/null
 cmake --build "$build" -j"$(nproc)" --target "${targets[@]}"

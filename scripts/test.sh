@@ -17,13 +17,15 @@ RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
 (cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 600)
 [ "${1:-}" = "--quick" ] && exit 0
 
-echo "== AddressSanitizer + UBSan: server and bridge end to end, sessions, core"
+echo "== AddressSanitizer + UBSan: server and bridge end to end, sessions, storage, core"
 cmake -S "$root" -B "$root/build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DRSP_SANITIZE=ON -DRSP_WERROR=ON >/dev/null
 cmake --build "$root/build-asan" -j"$(nproc)" \
-  --target rsp_server_e2e_tests rsp_bridge_e2e_tests rsp_session_tests rsp_core_tests
+  --target rsp_server_e2e_tests rsp_bridge_e2e_tests rsp_session_tests rsp_core_tests \
+  rsp_storage_tests
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
 "$root/build-asan/server/rsp_session_tests"
+"$root/build-asan/server/rsp_storage_tests"
 "$root/build-asan/core/rsp_core_tests"
 "$root/build-asan/tests/rsp_server_e2e_tests"
 "$root/build-asan/tests/rsp_bridge_e2e_tests"

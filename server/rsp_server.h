@@ -28,7 +28,7 @@ struct ServerOptions {
   // input is on disk (storage::FsyncPolicy).
   std::string data_dir;
   storage::FsyncPolicy fsync = storage::FsyncPolicy::kBatch;
-  std::chrono::microseconds fsync_interval{std::chrono::milliseconds(10)};  // For kBatch.
+  std::chrono::microseconds fsync_interval{std::chrono::milliseconds(20)};  // For kBatch.
   uint64_t snapshot_records = 20000;  // A session snapshot every this many inputs; 0: none.
 
   core::Status Validate() const;

@@ -59,7 +59,7 @@ int main(int argc, char** argv) {
                  "survives a killed server, not a power cut)")
       ->check(CLI::IsMember({"always", "batch", "never"}))
       ->capture_default_str();
-  double fsync_interval_ms = 10.0;
+  double fsync_interval_ms = 20.0;
   app.add_option("--fsync-interval-ms", fsync_interval_ms, "the batch policy's group commit")
       ->check(CLI::Range(0.1, 1000.0))
       ->capture_default_str();

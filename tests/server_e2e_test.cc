@@ -2,10 +2,12 @@
 #include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/support/byte_buffer.h>
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <filesystem>
 #include <limits>
 #include <mutex>
 #include <set>
@@ -314,6 +316,54 @@ TEST(ServerE2eTest, ResumingAfterCutLinksLosesAndDuplicatesNothing) {
   EXPECT_EQ(cut.SerializeAsString(), clean.SerializeAsString());
   std::printf("reconnects %d, duplicates skipped by the server %llu\n", streamer.reconnects(),
               static_cast<unsigned long long>(server.Stats("cut").duplicate_messages()));
+}
+
+// In process (so that the sanitizer stage covers it): a server on a data directory stopped
+// half way and a new one on the same directory; the second half streams in, and the map is
+// the uninterrupted run's. Oversized and undecodable inputs are journaled as rejected too.
+TEST(ServerE2eTest, ADurableSessionOutlivesItsServerAndEndsAsAnUninterruptedRun) {
+  char pattern[] = "/tmp/rsp_e2e_data.XXXXXX";
+  const std::string dir = mkdtemp(pattern);
+  server::ServerOptions options;
+  options.data_dir = dir;
+  options.snapshot_records = 700;
+  const auto messages = SimulatedMessages(40.0);
+  const size_t half = messages.size() / 2;
+  pb::MapResponse reference;
+  {
+    TestServer plain;
+    ASSERT_TRUE(plain.Create("s").ok());
+    StreamAll(&plain, "s", messages);
+    reference = WaitApplied(&plain, "s", messages.size());
+  }
+  {
+    TestServer first(options);
+    ASSERT_TRUE(first.Create("s").ok());
+    SensorStreamer streamer(first.channel(), {"s", "robot"});
+    for (size_t k = 0; k < half; ++k) ASSERT_TRUE(streamer.Send(messages[k]).ok());
+    ASSERT_TRUE(streamer.Finish().ok());
+  }
+  {
+    TestServer second(options);
+    EXPECT_EQ(second.server()->restored().sessions, 1);
+    EXPECT_TRUE(second.server()->restored().problems.empty());
+    SensorStreamer streamer(second.channel(), {"s", "robot"});
+    for (size_t k = half; k < messages.size(); ++k) {
+      ASSERT_TRUE(streamer.Send(messages[k]).ok());
+    }
+    ASSERT_TRUE(streamer.Finish().ok());
+    const pb::MapResponse map = WaitApplied(&second, "s", messages.size());
+    EXPECT_EQ(map.SerializeAsString(), reference.SerializeAsString());
+    // Deleted: its data goes with it.
+    grpc::ClientContext context;
+    pb::DeleteSessionRequest request;
+    request.set_session_id("s");
+    pb::DeleteSessionResponse response;
+    ASSERT_TRUE(second.stub()->DeleteSession(&context, request, &response).ok());
+  }
+  TestServer third(options);
+  EXPECT_EQ(third.server()->restored().sessions, 0);
+  std::filesystem::remove_all(dir);
 }
 
 TEST(ServerE2eTest, SequenceZeroIsRejectedAndTheStreamGoesOn) {

@@ -358,8 +358,9 @@ Status EkfSlam::LoadState(StateReader* in) {
     return in->Error("EKF state");
   }
   const int64_t n = 3 + 2 * static_cast<int64_t>(count);
+  // Reserve() grows by half from 3 + 2 * 16: a larger capacity is damage, not a layout.
   if (x.size() != n || P.rows() != n || P.cols() != n || capacity < n ||
-      capacity > 3 + 2 * int64_t{1000000}) {
+      capacity > std::max<int64_t>(3 + 2 * 16, 2 * n + 3)) {
     return in->Error("EKF dimensions");
   }
   x_ = Eigen::VectorXd::Zero(capacity);

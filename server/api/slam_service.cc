@@ -267,7 +267,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
 
   // Hands pending_ to the session; reads on once it is queued.
   void Enqueue(std::unique_lock<std::mutex> lock) {
-    switch (session_->Enqueue(pending_, sink_)) {
+    switch (session_->Enqueue(std::move(pending_), sink_)) {
       case server::EnqueueResult::kQueued:
         held_ = false;
         progress_.Queued();
@@ -594,9 +594,9 @@ grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const
       return;
     }
     std::shared_ptr<server::Session> session;
-    const core::Status created = registry_->Create(request_message->session_id(), *options,
-                                                   *initial, &session,
-                                                   request_message->SerializeAsString());
+    const core::Status created =
+        registry_->Create(request_message->session_id(), *options, *initial, &session,
+                          request_message->SerializeAsString());
     if (!created.ok()) {
       reactor->Finish(ToGrpcStatus(created));
       return;

@@ -4,6 +4,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <utility>
 
 #include "core/common/status.h"
 #include "server/session/session_types.h"
@@ -20,9 +21,11 @@ class InputJournal {
   // Appends one input, handed to the operating system before it returns (a killed process
   // loses none). An error: the input is neither applied nor acknowledged.
   virtual core::Status Append(const SensorInput& input) = 0;
-  // Makes everything appended durable as the server's fsync policy says; blocks until it is.
-  // Outcomes (acknowledgements) go out only after it returns.
-  virtual core::Status Commit() = 0;
+  // Makes everything appended so far durable as the server's fsync policy says, then calls
+  // `done` with the result: at once, or later from another thread (a group commit), never
+  // under a lock of the caller's. Commits complete in the order they were asked for. The
+  // outcomes (acknowledgements) of the inputs go out from `done`.
+  virtual void Commit(std::function<void(core::Status)> done) = 0;
 
   // Whether the session should take a snapshot now (asked after each commit; `closing`: the
   // session is being closed, the last chance).

@@ -79,7 +79,7 @@ void Session::Start() {
 
 Session::~Session() { Close(); }
 
-EnqueueResult Session::Enqueue(SensorInput input, std::shared_ptr<OutcomeSink> sink) {
+EnqueueResult Session::Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink> sink) {
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
     if (closing_) return EnqueueResult::kClosed;
@@ -120,27 +120,48 @@ void Session::Run() {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();
     }
     for (auto& queued : batch) outcomes.push_back(Handle(queued.input, /*journal=*/true));
+    std::vector<std::shared_ptr<OutcomeSink>> sinks;
+    sinks.reserve(batch.size());
+    for (auto& queued : batch) sinks.push_back(std::move(queued.sink));
     if (journal_) {
-      // Acknowledged means stored: the outcomes wait for the journal's commit.
-      if (const core::Status committed = journal_->Commit(); !committed.ok()) {
-        for (auto& outcome : outcomes) {
-          if (outcome.status.ok() && !outcome.duplicate) {
-            outcome.status = {
-                core::StatusCode::kUnavailable,
-                "applied, but the journal could not make it durable: " + committed.message()};
-          }
-        }
+      // Acknowledged means stored: the outcomes wait for the journal's commit, the worker
+      // does not (the estimate is published already; a group commit answers later).
+      {
+        std::lock_guard<std::mutex> lock(commit_mutex_);
+        ++commits_in_flight_;
       }
-    }
-    for (size_t k = 0; k < batch.size(); ++k) {
-      if (batch[k].sink) batch[k].sink->OnOutcome(outcomes[k]);
+      journal_->Commit([this, sinks = std::move(sinks),
+                        outcomes = std::move(outcomes)](const core::Status& committed) mutable {
+        DeliverCommitted(std::move(sinks), std::move(outcomes), committed);
+        std::lock_guard<std::mutex> lock(commit_mutex_);
+        --commits_in_flight_;
+        commits_done_.notify_all();
+      });
+    } else {
+      DeliverCommitted(std::move(sinks), std::move(outcomes), core::Status::Ok());
     }
     batch.clear();
     outcomes.clear();
     if (journal_ && journal_->SnapshotDue(/*closing=*/stop)) TakeSnapshot();
     if (stop) break;
   }
+  std::unique_lock<std::mutex> lock(commit_mutex_);
+  commits_done_.wait(lock, [&] { return commits_in_flight_ == 0; });
+  lock.unlock();
   Publish(/*final=*/true);
+}
+
+void Session::DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
+                               std::vector<InputOutcome> outcomes, const core::Status& committed) {
+  for (size_t k = 0; k < sinks.size(); ++k) {
+    InputOutcome& outcome = outcomes[k];
+    if (!committed.ok() && outcome.status.ok() && !outcome.duplicate) {
+      outcome.status = {
+          core::StatusCode::kUnavailable,
+          "applied, but the journal could not make it durable: " + committed.message()};
+    }
+    if (sinks[k]) sinks[k]->OnOutcome(outcome);
+  }
 }
 
 InputOutcome Session::Handle(const SensorInput& input, bool journal) {

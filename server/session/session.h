@@ -115,7 +115,12 @@ class Session {
 
   // Queues an input; never blocks. kFull: nothing queued, and sink->OnQueueSpace() follows once
   // there is room. kClosed: the session is closing. Outcomes reach the sink from the worker.
-  EnqueueResult Enqueue(SensorInput input, std::shared_ptr<OutcomeSink> sink);
+  // `input` is moved from only when it is queued (a held input stays the caller's, uncopied).
+  EnqueueResult Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink> sink);
+  EnqueueResult Enqueue(const SensorInput& input, std::shared_ptr<OutcomeSink> sink) {
+    SensorInput copy = input;
+    return Enqueue(std::move(copy), std::move(sink));
+  }
 
   // The last sequence applied (or rejected) for a stream id, 0 if none: where a client resumes.
   uint64_t LastSequence(const std::string& stream_id) const;
@@ -161,6 +166,10 @@ class Session {
 
   void Start();         // Starts the worker.
   void TakeSnapshot();  // Worker only: hands the state to the journal.
+  // Delivers a batch's outcomes once the journal has committed it (from the journal's thread
+  // for a group commit); `committed` turns applied inputs into errors when it failed.
+  void DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
+                        std::vector<InputOutcome> outcomes, const core::Status& committed);
   void Run();
   // One input, as the worker handles it: duplicates skipped, the rest journaled (when
   // `journal`), applied and published.
@@ -220,6 +229,11 @@ class Session {
   int64_t skipped_updates_ = 0;
   core::StageTime worker_odometry_;
   core::StageTime worker_scan_;
+
+  // Batches handed to the journal and not yet delivered: the worker ends only when none is.
+  std::mutex commit_mutex_;
+  std::condition_variable commits_done_;
+  int commits_in_flight_ = 0;
 
   std::mutex close_mutex_;
   std::thread worker_;

@@ -439,7 +439,7 @@ class MemoryJournal : public InputJournal {
     inputs.push_back(input);
     return core::Status::Ok();
   }
-  core::Status Commit() override { return core::Status::Ok(); }
+  void Commit(std::function<void(core::Status)> done) override { done(core::Status::Ok()); }
   bool SnapshotDue(bool) const override {
     return inputs.size() - last_snapshot_ >= snapshot_every_;
   }

@@ -35,7 +35,8 @@ struct InputOutcome {
   bool duplicate = false;
 };
 
-// Receives the outcomes of one stream's inputs, on the session's worker thread, in order.
+// Receives the outcomes of one stream's inputs, in order: from the session's worker thread, or
+// for a durable session from its journal's commit thread.
 class OutcomeSink {
  public:
   virtual ~OutcomeSink() = default;

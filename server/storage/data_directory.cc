@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
+#include <future>
 
 namespace rsp::server::storage {
 namespace {
@@ -57,45 +58,47 @@ GroupCommit::~GroupCommit() {
   thread_.join();
 }
 
-core::Status GroupCommit::Wait() {
-  std::unique_lock<std::mutex> lock(mutex_);
-  // Round started_ + 1 has not begun: what the caller wrote before now is in it.
-  const uint64_t round = started_ + 1;
-  if (requested_ < round) {
-    requested_ = round;
-    changed_.notify_all();
+void GroupCommit::Enqueue(std::function<core::Status()> flush,
+                          std::function<void(core::Status)> done) {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    waiting_.push_back({std::move(flush), std::move(done)});
   }
-  changed_.wait(lock, [&] { return finished_ >= round || stop_; });
-  if (finished_ < round) return {core::StatusCode::kUnavailable, "the server is stopping"};
-  return failed_round_ >= round ? failure_ : core::Status::Ok();
+  changed_.notify_all();
+}
+
+core::Status GroupCommit::Wait() {
+  std::promise<core::Status> result;
+  Enqueue(nullptr, [&](core::Status status) { result.set_value(std::move(status)); });
+  return result.get_future().get();
 }
 
 void GroupCommit::Run() {
   auto last_start = std::chrono::steady_clock::now() - interval_;
   std::unique_lock<std::mutex> lock(mutex_);
   for (;;) {
-    changed_.wait(lock, [&] { return stop_ || requested_ > started_; });
-    if (stop_) {
-      // Nobody is left to wait once the directory closes; sync what is written anyway.
-      lock.unlock();
-      ::syncfs(fd_);
-      return;
-    }
+    changed_.wait(lock, [&] { return stop_ || !waiting_.empty(); });
+    if (waiting_.empty()) return;  // Stopping, nothing waits.
     // At most one round per interval: the waiters of a few milliseconds share one sync.
-    changed_.wait_until(lock, last_start + interval_, [&] { return stop_; });
+    if (!stop_) changed_.wait_until(lock, last_start + interval_, [&] { return stop_; });
     last_start = std::chrono::steady_clock::now();
-    const uint64_t round = ++started_;
+    // What waits now was written before this round starts: the sync covers it.
+    std::vector<Waiter> round;
+    round.swap(waiting_);
     lock.unlock();
-    const int result = ::syncfs(fd_);
-    const int error = errno;
-    lock.lock();
-    finished_ = round;
-    if (result != 0) {
-      failed_round_ = round;
-      failure_ = {core::StatusCode::kUnavailable,
-                  std::string("syncfs of the data directory failed: ") + std::strerror(error)};
+    std::vector<core::Status> flushed(round.size());
+    for (size_t k = 0; k < round.size(); ++k) {
+      if (round[k].flush) flushed[k] = round[k].flush();
     }
-    changed_.notify_all();
+    core::Status status;
+    if (::syncfs(fd_) != 0) {
+      status = {core::StatusCode::kUnavailable,
+                std::string("syncfs of the data directory failed: ") + std::strerror(errno)};
+    }
+    for (size_t k = 0; k < round.size(); ++k) {
+      round[k].done(flushed[k].ok() ? status : flushed[k]);
+    }
+    lock.lock();
   }
 }
 
@@ -218,6 +221,7 @@ SessionJournalFile::SessionJournalFile(std::string folder, const Options& option
       background_(std::move(background)) {}
 
 core::Status SessionJournalFile::OpenSegment(uint64_t start, uint64_t valid_bytes) {
+  std::lock_guard<std::mutex> lock(write_mutex_);
   writer_.reset();
   RSP_RETURN_IF_ERROR(JournalWriter::Open((fs::path(folder_) / SegmentName(start)).string(),
                                           valid_bytes, &writer_));
@@ -227,7 +231,6 @@ core::Status SessionJournalFile::OpenSegment(uint64_t start, uint64_t valid_byte
 core::Status SessionJournalFile::Start() { return OpenSegment(0, 0); }
 
 core::Status SessionJournalFile::Append(const SensorInput& input) {
-  if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
   record_.Clear();
   record_.set_stream_id(input.stream_id);
   record_.set_sequence(input.sequence);
@@ -240,23 +243,56 @@ core::Status SessionJournalFile::Append(const SensorInput& input) {
   } else {
     record_.set_message(input.wire);
   }
-  record_.SerializeToString(&payload_);
-  RSP_RETURN_IF_ERROR(writer_->Append(payload_));
+  // Framed where it is written from: no copy of the message beyond the record's own.
+  const size_t size = record_.ByteSizeLong();
+  std::lock_guard<std::mutex> lock(write_mutex_);
+  if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
+  std::string& framed = options_.fsync == FsyncPolicy::kBatch ? buffer_ : payload_;
+  if (&framed == &payload_) payload_.clear();
+  const size_t at = framed.size();
+  framed.resize(at + kRecordHeaderBytes + size);
+  record_.SerializeWithCachedSizesToArray(
+      reinterpret_cast<uint8_t*>(&framed[at + kRecordHeaderBytes]));
+  FrameInPlace(&framed, at);
+  if (&framed == &buffer_) {
+    ++buffered_;
+  } else {
+    RSP_RETURN_IF_ERROR(writer_->AppendFramed(payload_, 1));
+  }
   ++records_;
   return core::Status::Ok();
 }
 
-core::Status SessionJournalFile::Commit() {
+core::Status SessionJournalFile::Flush() {
+  std::lock_guard<std::mutex> lock(write_mutex_);
+  if (buffered_ == 0) return core::Status::Ok();
   if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
+  const core::Status status = writer_->AppendFramed(buffer_, buffered_);
+  buffer_.clear();
+  buffered_ = 0;
+  return status;
+}
+
+void SessionJournalFile::Commit(std::function<void(core::Status)> done) {
   switch (options_.fsync) {
-    case FsyncPolicy::kAlways:
-      return writer_->Sync();
+    case FsyncPolicy::kAlways: {
+      std::lock_guard<std::mutex> lock(write_mutex_);
+      if (!writer_) return done({core::StatusCode::kUnavailable, "the journal is not open"});
+      return done(writer_->Sync());
+    }
     case FsyncPolicy::kBatch:
-      return group_->Wait();
+      // The session waits for every commit before it goes: `this` outlives the round.
+      return group_->Enqueue([this] { return Flush(); }, std::move(done));
     case FsyncPolicy::kNever:
       break;
   }
-  return core::Status::Ok();
+  done(core::Status::Ok());
+}
+
+core::Status SessionJournalFile::CommitNow() {
+  std::promise<core::Status> result;
+  Commit([&](core::Status status) { result.set_value(std::move(status)); });
+  return result.get_future().get();
 }
 
 bool SessionJournalFile::SnapshotDue(bool closing) const {
@@ -266,7 +302,12 @@ bool SessionJournalFile::SnapshotDue(bool closing) const {
 
 void SessionJournalFile::Snapshot(std::string state) {
   // Records from here on go to a new segment, so that older segments can go with old snapshots.
-  if (writer_->Sync().ok() && OpenSegment(records_, 0).ok()) last_snapshot_ = records_;
+  bool synced = Flush().ok();
+  {
+    std::lock_guard<std::mutex> lock(write_mutex_);
+    synced = synced && writer_ && writer_->Sync().ok();
+  }
+  if (synced && OpenSegment(records_, 0).ok()) last_snapshot_ = records_;
   if (!writer_) {
     notes_.push_back("cannot start a journal segment at record " + std::to_string(records_));
     return;

@@ -34,32 +34,36 @@ std::string FsyncPolicyName(FsyncPolicy policy);
 struct DataDirectoryOptions {
   std::string path;
   FsyncPolicy fsync = FsyncPolicy::kBatch;
-  std::chrono::microseconds batch_interval{std::chrono::milliseconds(10)};
+  std::chrono::microseconds batch_interval{std::chrono::milliseconds(20)};
   uint64_t snapshot_records = 20000;  // A snapshot every this many journal records; 0: none.
 };
 
 // Group commit for FsyncPolicy::kBatch: a thread runs one syncfs(2) per round, at most one
-// round per interval, whenever someone waits.
+// round per interval, whenever something waits, and then answers what waited for that round
+// in the order it came.
 class GroupCommit {
  public:
   GroupCommit(int fd, std::chrono::microseconds interval);
-  ~GroupCommit();
+  ~GroupCommit();  // Runs a last round for whatever still waits.
 
-  // Blocks until a round that started after this call has finished; its error if it failed.
-  core::Status Wait();
+  // Calls `done` (from the commit thread) once a round that started after this call has
+  // finished, with its error if it failed. `flush`, if given, runs at the round's start (it
+  // writes what its journal buffered); its error goes to `done` instead.
+  void Enqueue(std::function<core::Status()> flush, std::function<void(core::Status)> done);
+  core::Status Wait();  // A round, blocking.
 
  private:
   void Run();
 
   const int fd_;  // Any file of the file system to sync.
   const std::chrono::microseconds interval_;
-  std::mutex mutex_;  // Guards the round counters, the error and stop_.
+  std::mutex mutex_;  // Guards waiting_ and stop_.
   std::condition_variable changed_;
-  uint64_t requested_ = 0;  // The highest round someone waits for.
-  uint64_t started_ = 0;
-  uint64_t finished_ = 0;
-  uint64_t failed_round_ = 0;
-  core::Status failure_;
+  struct Waiter {
+    std::function<core::Status()> flush;
+    std::function<void(core::Status)> done;
+  };
+  std::vector<Waiter> waiting_;  // For the next round.
   bool stop_ = false;
   std::thread thread_;
 };
@@ -96,7 +100,8 @@ class SessionJournalFile : public InputJournal {
                      std::shared_ptr<BackgroundWriter> background);
 
   core::Status Append(const SensorInput& input) override;
-  core::Status Commit() override;
+  void Commit(std::function<void(core::Status)> done) override;
+  core::Status CommitNow();  // Commit, waiting for it.
   bool SnapshotDue(bool closing) const override;
   void Snapshot(std::string state) override;
 
@@ -120,12 +125,19 @@ class SessionJournalFile : public InputJournal {
   const Options options_;
   const std::shared_ptr<GroupCommit> group_;
   const std::shared_ptr<BackgroundWriter> background_;
+  core::Status Flush();  // Writes the buffered records (kBatch).
+
+  // kBatch buffers the framed records until the group commit's round writes them all with one
+  // write(2): fewer writes, and an ack still follows both the write and the sync.
+  std::mutex write_mutex_;  // Guards writer_ and buffer_ (the worker and the commit thread).
+  std::string buffer_;
+  uint64_t buffered_ = 0;                  // Records in buffer_.
   std::unique_ptr<JournalWriter> writer_;  // The newest segment.
   uint64_t records_ = 0;                   // Journaled so far, over all segments.
   uint64_t last_snapshot_ = 0;             // Records covered by the newest snapshot.
   uint64_t base_ = 0;
   spb::JournalRecord record_;  // Reused: no allocation per input.
-  std::string payload_;
+  std::string payload_;        // The framed record being written (reused).
   std::vector<std::string> notes_;
 };
 

@@ -6,9 +6,17 @@
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
+#include <future>
 
 namespace rsp::server::storage {
 namespace {
+
+// Commits and waits for the answer.
+core::Status CommitNow(InputJournal* journal) {
+  std::promise<core::Status> result;
+  journal->Commit([&](core::Status status) { result.set_value(std::move(status)); });
+  return result.get_future().get();
+}
 
 class DataDirectoryTest : public ::testing::TestWithParam<FsyncPolicy> {
  protected:
@@ -56,7 +64,7 @@ TEST_P(DataDirectoryTest, StoredSessionsAndTheirInputsComeBackAfterReopening) {
     SensorInput rejected = Input(2, "");
     rejected.rejected = core::Status::InvalidArgument("too big");
     ASSERT_TRUE(journal->Append(rejected).ok());
-    ASSERT_TRUE(journal->Commit().ok());
+    ASSERT_TRUE(CommitNow(journal.get()).ok());
     ASSERT_TRUE(directory->Open("..", Description(".."), &journal).ok());  // Not a path.
     // An input without its message cannot be journaled (and so must not be applied).
     EXPECT_EQ(journal->Append(Input(1, "")).code(), core::StatusCode::kFailedPrecondition);
@@ -95,7 +103,7 @@ TEST_P(DataDirectoryTest, StoredSessionsAndTheirInputsComeBackAfterReopening) {
   EXPECT_EQ(replayed[1].rejected.message(), "too big");
   // Appends go on after the replayed records.
   ASSERT_TRUE(stored[1].journal->Append(Input(3, "third")).ok());
-  ASSERT_TRUE(stored[1].journal->Commit().ok());
+  ASSERT_TRUE(CommitNow(stored[1].journal.get()).ok());
 
   directory->Remove("b");
   EXPECT_EQ(directory->List(&problems).size(), 1u);
@@ -138,7 +146,7 @@ TEST_P(DataDirectoryTest, RestartLoadsTheNewestGoodSnapshotAndReplaysOnlyTheReco
     ASSERT_TRUE(directory->Open("a", Description("a"), &journal).ok());
     for (uint64_t k = 1; k <= 10; ++k) {
       ASSERT_TRUE(journal->Append(Input(k, "m" + std::to_string(k))).ok());
-      ASSERT_TRUE(journal->Commit().ok());
+      ASSERT_TRUE(CommitNow(journal.get()).ok());
       // The session snapshots when asked: its "state" is here the records so far.
       if (journal->SnapshotDue(false)) journal->Snapshot("after " + std::to_string(k));
     }

@@ -57,6 +57,12 @@ uint32_t MaskedCrc32c(const void* data, size_t bytes) {
   return ((value >> 15) | (value << 17)) + 0xa282ead8u;
 }
 
+void FrameInPlace(std::string* framed, size_t at) {
+  const size_t length = framed->size() - at - kRecordHeaderBytes;
+  PutUint32(static_cast<uint32_t>(length), &(*framed)[at]);
+  PutUint32(MaskedCrc32c(framed->data() + at + kRecordHeaderBytes, length), &(*framed)[at + 4]);
+}
+
 std::string FrameRecord(const std::string& payload) {
   std::string framed(kRecordHeaderBytes + payload.size(), '\0');
   PutUint32(static_cast<uint32_t>(payload.size()), &framed[0]);
@@ -139,8 +145,11 @@ core::Status JournalWriter::Open(const std::string& path, uint64_t valid_bytes,
 JournalWriter::~JournalWriter() { ::close(fd_); }
 
 core::Status JournalWriter::Append(const std::string& payload) {
+  return AppendFramed(FrameRecord(payload), 1);
+}
+
+core::Status JournalWriter::AppendFramed(const std::string& framed, uint64_t count) {
   if (!failed_.ok()) return failed_;
-  const std::string framed = FrameRecord(payload);
   if (!WriteAll(fd_, framed.data(), framed.size())) {
     failed_ = Errno("cannot write the journal");
     // A partial record would be cut at the next start; later ones must not follow it.
@@ -150,7 +159,7 @@ core::Status JournalWriter::Append(const std::string& payload) {
     return failed_;
   }
   bytes_ += framed.size();
-  ++records_;
+  records_ += count;
   return core::Status::Ok();
 }
 

@@ -23,6 +23,9 @@ uint32_t MaskedCrc32c(const void* data, size_t bytes);
 
 // A record's header and payload as one buffer, ready for a single write.
 std::string FrameRecord(const std::string& payload);
+// Fills in the header of the record at `framed[at:]`: kRecordHeaderBytes of room, then the
+// payload up to the end of `framed`.
+void FrameInPlace(std::string* framed, size_t at);
 
 // What reading a journal found.
 struct JournalScan {
@@ -53,6 +56,8 @@ class JournalWriter {
 
   // Writes one record with one write(2): in the kernel when it returns.
   core::Status Append(const std::string& payload);
+  // Records framed by FrameInPlace, `count` of them back to back, with one write(2).
+  core::Status AppendFramed(const std::string& framed, uint64_t count);
   core::Status Sync();  // fdatasync(2).
 
   uint64_t bytes() const { return bytes_; }

@@ -13,8 +13,10 @@
 #include "clients/player/player_log.h"
 #include "clients/player/player_messages.h"
 #include "clients/player/player_sim_server.h"
+#include "core/eval/experiment.h"
 #include "core/sim/simulator.h"
 #include "proto/conversion.h"
+#include "server/session/session.h"
 
 namespace {
 
@@ -131,6 +133,46 @@ int main(int argc, char** argv) {
     scan_bytes.append(reinterpret_cast<const char*>(&value), sizeof(value));
   }
   Write(dir + "/fuzz_extractors/scan", scan_bytes);
+
+  // A real snapshot of each algorithm after 5 s of Case Study One (fuzz_snapshots' layout:
+  // the algorithm's byte, then the state).
+  for (const auto algorithm :
+       {core::Algorithm::kEkf, core::Algorithm::kMpf, core::Algorithm::kFastSlam2}) {
+    core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+    options.algorithm = algorithm;
+    options.particles.pose_particles = 20;
+    std::shared_ptr<server::Session> session;
+    if (!server::Session::Create("seed", options,
+                                 {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, {},
+                                 &session,
+                                 {nullptr,
+                                  [&](const auto&, const auto& apply) {
+                                    core::sim::Simulator robot(scenario, {}, 4);
+                                    core::sim::SimulationStep at;
+                                    uint64_t sequence = 0;
+                                    while (robot.Next(&at) && at.time < 5.0) {
+                                      server::SensorInput input;
+                                      input.stream_id = "seed";
+                                      if (at.scan) {
+                                        input.sequence = ++sequence;
+                                        input.payload = *at.scan;
+                                        apply(input);
+                                      }
+                                      input.sequence = ++sequence;
+                                      input.payload = at.odometry;
+                                      apply(input);
+                                    }
+                                    return core::Status::Ok();
+                                  }})
+             .ok()) {
+      return 1;
+    }
+    session->Close();
+    std::string state;
+    session->SaveState(&state);
+    Write(dir + "/fuzz_snapshots/" + core::AlgorithmName(algorithm),
+          std::string(1, static_cast<char>(algorithm)) + state);
+  }
   std::cout << "seeds written under " << dir << "\n";
   return 0;
 }
