@@ -144,7 +144,9 @@ void Stream(const std::string& address, const std::vector<pb::SensorMessage>& me
   *status = streamer.Finish();
 }
 
-class DurabilityTest : public ::testing::TestWithParam<std::tuple<core::Algorithm, int>> {
+// The algorithm, the kills, the --fsync policy (each policy under kills once).
+class DurabilityTest
+    : public ::testing::TestWithParam<std::tuple<core::Algorithm, int, std::string>> {
  protected:
   void SetUp() override {
     char pattern[] = "/tmp/rsp_durability_test.XXXXXX";
@@ -156,7 +158,7 @@ class DurabilityTest : public ::testing::TestWithParam<std::tuple<core::Algorith
 };
 
 TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUninterruptedRun) {
-  const auto [algorithm, kills] = GetParam();
+  const auto [algorithm, kills, fsync] = GetParam();
   const std::vector<pb::SensorMessage> messages = CaseStudyOneMessages();
 
   Outcome reference;
@@ -172,9 +174,12 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
   }
   ASSERT_EQ(reference.applied, messages.size());
 
-  // Snapshots every 400 inputs: many are taken, some while the server is killed.
-  Server server(dir_,
-                {"--data-dir", dir_ + "/data", "--fsync", "batch", "--snapshot-every", "400"});
+  // About 0.15 s of streaming between snapshots, each write paused half way for 60 ms (the
+  // server's fault injection): a fair share of the kills land in the middle of one.
+  const uint64_t snapshot_every = messages.size() / (3 * kills);
+  ::setenv("RSP_FAULT_SNAPSHOT_PAUSE_MS", "60", 1);
+  Server server(dir_, {"--data-dir", dir_ + "/data", "--fsync", fsync, "--snapshot-every",
+                       std::to_string(snapshot_every)});
   server.Start();
   Create(server.address(), algorithm);
   grpc::Status streamed;
@@ -188,16 +193,38 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
   std::mt19937 random(seed);
   SCOPED_TRACE("kill times seeded with " + std::to_string(seed));
   std::uniform_int_distribution<int> pause_ms(20, 400);
-  int killed = 0;
+  // A snapshot-N.pb.tmp is a snapshot being written (its rename ends the write).
+  const auto writing_snapshot = [&] {
+    for (const auto& entry : std::filesystem::recursive_directory_iterator(dir_ + "/data")) {
+      if (entry.path().extension() == ".tmp") return true;
+    }
+    return false;
+  };
+  int killed = 0, torn_snapshots = 0, aimed = 0;
   for (; killed < kills && !done; ++killed) {
     std::this_thread::sleep_for(std::chrono::milliseconds(pause_ms(random)));
+    if (killed % 5 == 4) {
+      // Every fifth kill waits for a snapshot write to be under way (paused half way).
+      ++aimed;
+      for (int wait = 0; wait < 2000 && !writing_snapshot(); ++wait) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(1));
+      }
+    }
     server.Kill();
+    torn_snapshots += writing_snapshot();  // Killed in the middle of a snapshot write.
+    if (killed + 1 == kills) ::unsetenv("RSP_FAULT_SNAPSHOT_PAUSE_MS");  // The rest runs as is.
     server.Start();
     if (HasFatalFailure()) break;
   }
+  ::unsetenv("RSP_FAULT_SNAPSHOT_PAUSE_MS");
   robot.join();
   ASSERT_TRUE(streamed.ok()) << streamed.error_message() << "\n" << server.log();
   EXPECT_EQ(killed, kills) << "the robot finished before every kill: slow the stream";
+  std::printf("%d kills, %d of them during a snapshot write (%d aimed at one)\n", killed,
+              torn_snapshots, aimed);
+  // An aimed kill misses when no snapshot starts within its wait or the write ends first (seen:
+  // 6 of 10 hit); the particle filters' 2 aimed kills are not asked.
+  if (aimed >= 10) EXPECT_GE(torn_snapshots, aimed / 4) << "too few kills hit a snapshot write";
 
   const Outcome durable = Read(server.address());
   EXPECT_EQ(durable.applied, messages.size()) << "acknowledged messages were lost";
@@ -207,7 +234,7 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
       << reference.trajectory.size() << ")";
 
   // Finished and killed once more: the whole session comes back as it was, from a snapshot
-  // and at most the 400 inputs after it.
+  // and a few snapshot intervals of inputs after it (the newest may still have been queued).
   server.Kill();
   server.Start();
   const Outcome again = Read(server.address());
@@ -218,16 +245,21 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
   ASSERT_TRUE(
       std::regex_search(log, restored, std::regex("1 sessions restored from (\\d+) journal")))
       << log;
-  EXPECT_LE(std::stoi(restored[1]), 400) << log;
+  std::string files;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(dir_ + "/data")) {
+    if (entry.is_regular_file()) {
+      files += entry.path().filename().string() + " " + std::to_string(entry.file_size()) + "\n";
+    }
+  }
+  EXPECT_LE(static_cast<uint64_t>(std::stoi(restored[1])), 3 * snapshot_every) << log << files;
 }
 
-INSTANTIATE_TEST_SUITE_P(EveryAlgorithm, DurabilityTest,
-                         ::testing::Values(std::make_tuple(core::Algorithm::kEkf, 50),
-                                           std::make_tuple(core::Algorithm::kMpf, 10),
-                                           std::make_tuple(core::Algorithm::kFastSlam2, 10)),
-                         [](const auto& info) {
-                           return core::AlgorithmName(std::get<0>(info.param));
-                         });
+INSTANTIATE_TEST_SUITE_P(
+    EveryAlgorithm, DurabilityTest,
+    ::testing::Values(std::make_tuple(core::Algorithm::kEkf, 50, std::string("batch")),
+                      std::make_tuple(core::Algorithm::kMpf, 10, std::string("always")),
+                      std::make_tuple(core::Algorithm::kFastSlam2, 10, std::string("never"))),
+    [](const auto& info) { return core::AlgorithmName(std::get<0>(info.param)); });
 
 }  // namespace
 }  // namespace rsp

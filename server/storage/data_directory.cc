@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <future>
@@ -170,6 +171,17 @@ std::vector<std::pair<uint64_t, fs::path>> Numbered(const std::string& folder,
   return files;
 }
 
+// Fault injection for tests that kill the server during a snapshot write: with
+// RSP_FAULT_SNAPSHOT_PAUSE_MS set, every snapshot write pauses that long half way through.
+std::function<void()> SnapshotFault() {
+  static const int pause_ms = [] {
+    const char* value = std::getenv("RSP_FAULT_SNAPSHOT_PAUSE_MS");
+    return value ? std::atoi(value) : 0;
+  }();
+  if (pause_ms <= 0) return nullptr;
+  return [] { std::this_thread::sleep_for(std::chrono::milliseconds(pause_ms)); };
+}
+
 core::Status ReadSnapshot(const fs::path& path, spb::Snapshot* snapshot) {
   std::string contents;
   RSP_RETURN_IF_ERROR(ReadWholeFile(path.string(), &contents));
@@ -316,11 +328,25 @@ void SessionJournalFile::Snapshot(std::string state) {
   snapshot.set_format_version(1);
   snapshot.set_journal_records(records_);
   snapshot.set_state(std::move(state));
-  background_->Post([folder = folder_, records = records_, bytes = snapshot.SerializeAsString()] {
-    const std::string contents = kSnapshotMagic + FrameRecord(bytes);
+  {
+    std::lock_guard<std::mutex> lock(pending_->mutex);
+    pending_->contents = kSnapshotMagic + FrameRecord(snapshot.SerializeAsString());
+    pending_->records = records_;
+    if (pending_->queued) return;  // The posted job will write this newer one instead.
+    pending_->queued = true;
+  }
+  background_->Post([folder = folder_, pending = pending_] {
+    std::string contents;
+    uint64_t records = 0;
+    {
+      std::lock_guard<std::mutex> lock(pending->mutex);
+      contents.swap(pending->contents);
+      records = pending->records;
+      pending->queued = false;
+    }
     const std::string path = (fs::path(folder) / SnapshotName(records)).string();
     // A session deleted meanwhile has no folder any more: nothing to keep.
-    if (WriteFileAtomically(path, contents).ok()) Prune(folder, records);
+    if (WriteFileAtomically(path, contents, SnapshotFault()).ok()) Prune(folder, records);
   });
 }
 

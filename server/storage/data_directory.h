@@ -139,6 +139,15 @@ class SessionJournalFile : public InputJournal {
   spb::JournalRecord record_;  // Reused: no allocation per input.
   std::string payload_;        // The framed record being written (reused).
   std::vector<std::string> notes_;
+  // The newest snapshot not yet written: a writer behind (a burst, a replay catching up)
+  // writes only the newest one, never a queue of stale ones.
+  struct PendingSnapshot {
+    std::mutex mutex;  // Guards the fields below (the worker and the background writer).
+    std::string contents;
+    uint64_t records = 0;
+    bool queued = false;  // A write job is posted and has not taken `contents` yet.
+  };
+  std::shared_ptr<PendingSnapshot> pending_ = std::make_shared<PendingSnapshot>();
 };
 
 // A stored session as found at start.

@@ -4,9 +4,11 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <future>
+#include <thread>
 
 namespace rsp::server::storage {
 namespace {
@@ -147,8 +149,17 @@ TEST_P(DataDirectoryTest, RestartLoadsTheNewestGoodSnapshotAndReplaysOnlyTheReco
     for (uint64_t k = 1; k <= 10; ++k) {
       ASSERT_TRUE(journal->Append(Input(k, "m" + std::to_string(k))).ok());
       ASSERT_TRUE(CommitNow(journal.get()).ok());
-      // The session snapshots when asked: its "state" is here the records so far.
-      if (journal->SnapshotDue(false)) journal->Snapshot("after " + std::to_string(k));
+      // The session snapshots when asked: its "state" is here the records so far. Each is
+      // waited for (a writer behind would write only the newest of several).
+      if (journal->SnapshotDue(false)) {
+        journal->Snapshot("after " + std::to_string(k));
+        char name[40];
+        std::snprintf(name, sizeof(name), "/snapshot-%020llu.pb",
+                      static_cast<unsigned long long>(k));
+        for (int wait = 0; wait < 5000 && !std::filesystem::exists(folder + name); ++wait) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(1));
+        }
+      }
     }
     EXPECT_TRUE(journal->SnapshotDue(/*closing=*/true));  // Record 10 is after the last one.
   }  // Closing the directory finishes the snapshot writes.

@@ -170,11 +170,16 @@ core::Status JournalWriter::Sync() {
   return failed_;
 }
 
-core::Status WriteFileAtomically(const std::string& path, const std::string& contents) {
+core::Status WriteFileAtomically(const std::string& path, const std::string& contents,
+                                 const std::function<void()>& midway) {
   const std::string temporary = path + ".tmp";
   const int fd = ::open(temporary.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) return Errno("cannot create " + temporary);
-  const bool written = WriteAll(fd, contents.data(), contents.size()) && ::fsync(fd) == 0;
+  const size_t half = contents.size() / 2;
+  bool written = WriteAll(fd, contents.data(), half);
+  if (written && midway) midway();
+  written =
+      written && WriteAll(fd, contents.data() + half, contents.size() - half) && ::fsync(fd) == 0;
   const int saved = errno;
   ::close(fd);
   errno = saved;

@@ -73,8 +73,9 @@ class JournalWriter {
 };
 
 // Writes a whole file so that it is either there complete or not at all: a temporary file,
-// fsync, rename, fsync of the folder.
-core::Status WriteFileAtomically(const std::string& path, const std::string& contents);
+// fsync, rename, fsync of the folder. `midway` (fault injection) runs when half is written.
+core::Status WriteFileAtomically(const std::string& path, const std::string& contents,
+                                 const std::function<void()>& midway = nullptr);
 core::Status ReadWholeFile(const std::string& path, std::string* contents);
 
 }  // namespace rsp::server::storage
