@@ -224,7 +224,9 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
               torn_snapshots, aimed);
   // An aimed kill misses when no snapshot starts within its wait or the write ends first (seen:
   // 6 of 10 hit); the particle filters' 2 aimed kills are not asked.
-  if (aimed >= 10) EXPECT_GE(torn_snapshots, aimed / 4) << "too few kills hit a snapshot write";
+  if (aimed >= 10) {
+    EXPECT_GE(torn_snapshots, aimed / 4) << "too few kills hit a snapshot write";
+  }
 
   const Outcome durable = Read(server.address());
   EXPECT_EQ(durable.applied, messages.size()) << "acknowledged messages were lost";

@@ -7,9 +7,18 @@ namespace rsp::core {
 
 LandmarkGrid::LandmarkGrid(double cell_size_m) : cell_size_(cell_size_m) {}
 
+int64_t LandmarkGrid::CellIndex(double coordinate) const {
+  // Clamped: a diverged (huge or NaN) position must not make the cast undefined; it lands in
+  // an edge cell, where it is still found by its own coordinates.
+  constexpr double kLimit = 1099511627776.0;  // 2^40 cells.
+  const double cell = std::floor(coordinate / cell_size_);
+  if (!(cell > -kLimit)) return -static_cast<int64_t>(kLimit);
+  if (!(cell < kLimit)) return static_cast<int64_t>(kLimit);
+  return static_cast<int64_t>(cell);
+}
+
 int64_t LandmarkGrid::CellOf(const Eigen::Vector2d& position) const {
-  return CellKey(static_cast<int64_t>(std::floor(position.x() / cell_size_)),
-                 static_cast<int64_t>(std::floor(position.y() / cell_size_)));
+  return CellKey(CellIndex(position.x()), CellIndex(position.y()));
 }
 
 void LandmarkGrid::Set(int64_t id, const Eigen::Vector2d& position) {
@@ -40,7 +49,7 @@ void LandmarkGrid::Erase(int64_t id) {
 std::vector<int64_t> LandmarkGrid::Near(const Eigen::Vector2d& center, double radius) const {
   std::vector<int64_t> near;
   const double radius2 = radius * radius;
-  const auto index = [this](double v) { return static_cast<int64_t>(std::floor(v / cell_size_)); };
+  const auto index = [this](double v) { return CellIndex(v); };
   for (int64_t ix = index(center.x() - radius); ix <= index(center.x() + radius); ++ix) {
     for (int64_t iy = index(center.y() - radius); iy <= index(center.y() + radius); ++iy) {
       const auto cell = cells_.find(CellKey(ix, iy));

@@ -27,6 +27,7 @@ class LandmarkGrid {
     int64_t cell;
   };
 
+  int64_t CellIndex(double coordinate) const;  // floor(coordinate / cell size), clamped.
   int64_t CellOf(const Eigen::Vector2d& position) const;
   static int64_t CellKey(int64_t ix, int64_t iy) {  // Unsigned: shifting a negative is UB.
     return static_cast<int64_t>((static_cast<uint64_t>(ix) << 32) ^

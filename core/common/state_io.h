@@ -110,7 +110,10 @@ class StateReader {
         (Derived::ColsAtCompileTime != Eigen::Dynamic && cols != Derived::ColsAtCompileTime)) {
       return Fail();
     }
-    if (!Has(static_cast<uint64_t>(rows) * static_cast<uint64_t>(cols) * sizeof(double))) {
+    // Each size bounded, and their product by what is left (no overflow on the way).
+    const uint64_t left = (bytes_.size() - at_) / sizeof(double);
+    if (rows > (int64_t{1} << 31) || cols > (int64_t{1} << 31) ||
+        (rows > 0 && static_cast<uint64_t>(cols) > left / static_cast<uint64_t>(rows))) {
       return Fail();
     }
     matrix->resize(rows, cols);

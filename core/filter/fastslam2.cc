@@ -265,7 +265,8 @@ bool FastSlam2::SaveState(StateWriter* out) const {
 Status FastSlam2::LoadState(StateReader* in) {
   uint64_t count = 0;
   if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&log_weights_) ||
-      !in->GetCount(&count, 3 * sizeof(double)) || count != log_weights_.size()) {
+      !in->GetCount(&count, 3 * sizeof(double)) || count != log_weights_.size() ||
+      count != static_cast<uint64_t>(options_.pose_particles)) {
     return in->Error("FastSLAM 2.0 particles");
   }
   particles_.assign(count, Particle{});

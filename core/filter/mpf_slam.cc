@@ -195,8 +195,9 @@ bool MpfSlam::SaveState(StateWriter* out) const {
 Status MpfSlam::LoadState(StateReader* in) {
   uint64_t count = 0;
   if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&poses_) ||
-      !in->GetVector(&pose_log_weights_) || poses_.size() != pose_log_weights_.size() ||
-      !in->GetCount(&count, sizeof(int64_t))) {
+      !in->GetVector(&pose_log_weights_) ||
+      poses_.size() != static_cast<size_t>(options_.pose_particles) ||
+      poses_.size() != pose_log_weights_.size() || !in->GetCount(&count, sizeof(int64_t))) {
     return in->Error("MPF pose particles");
   }
   landmark_filters_.clear();
@@ -204,7 +205,8 @@ Status MpfSlam::LoadState(StateReader* in) {
     int64_t id = 0;
     uint64_t particles = 0;
     LandmarkFilter filter;
-    if (!in->Get(&id) || !in->GetCount(&particles, 2 * sizeof(double))) {
+    if (!in->Get(&id) || !in->GetCount(&particles, 2 * sizeof(double)) ||
+        particles != static_cast<uint64_t>(options_.landmark_particles)) {
       return in->Error("MPF landmark filters");
     }
     filter.positions.resize(particles);
