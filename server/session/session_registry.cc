@@ -94,8 +94,8 @@ core::Status SessionRegistry::Build(
   SessionJournal journal;
   core::Status status = open_journal(chosen, &journal);
   if (status.ok()) {
-    status = Session::Create(chosen, options, initial, limits_.session, &created,
-                             std::move(journal));
+    status =
+        Session::Create(chosen, options, initial, limits_.session, &created, std::move(journal));
     // A new session that failed leaves nothing stored; a restored one keeps its data.
     if (!status.ok() && created_now && storage_) storage_->Remove(chosen);
   }

@@ -61,11 +61,11 @@ class SessionRegistry {
   void Release(const std::string& id);  // Under mutex_: gives back an id's reservation.
   // Create and Restore: checks and reserves the id, then builds the session over the journal
   // that `open_journal` gives; a session that fails to build is stored no more when `created_now`.
-  core::Status Build(const std::string& id, const core::PipelineOptions& options,
-                     const core::PoseEstimate& initial,
-                     const std::function<core::Status(const std::string&, SessionJournal*)>&
-                         open_journal,
-                     bool created_now, std::shared_ptr<Session>* session);
+  core::Status Build(
+      const std::string& id, const core::PipelineOptions& options,
+      const core::PoseEstimate& initial,
+      const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
+      bool created_now, std::shared_ptr<Session>* session);
 
   const RegistryLimits limits_;
   const std::shared_ptr<SessionStorage> storage_;  // Null: sessions live in memory only.

@@ -112,8 +112,8 @@ TEST_F(JournalFileTest, AFileWithoutTheMagicIsRefusedNotCut) {
     file << "this is some other file";
   }
   JournalScan scan;
-  const core::Status status =
-      ScanJournal(path_, [](uint64_t, const std::string&) { return core::Status::Ok(); }, &scan);
+  const core::Status status = ScanJournal(
+      path_, [](uint64_t, const std::string&) { return core::Status::Ok(); }, &scan);
   EXPECT_EQ(status.code(), core::StatusCode::kDataLoss);
   EXPECT_NE(status.message().find("RSPJRNL1"), std::string::npos);
 }
