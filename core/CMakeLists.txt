@@ -6,6 +6,7 @@ add_library(rsp_core
   filter/ekf_slam.cc
   filter/fastslam2.cc
   filter/landmark_catalog.cc
+  filter/localization_filter.cc
   filter/mpf_slam.cc
   filter/noise_distribution.cc
   filter/particles.cc
@@ -13,6 +14,8 @@ add_library(rsp_core
   filter/slam_filter.cc
   common/landmark_grid.cc
   map/map_maintenance.cc
+  map/relocalizer.cc
+  map/starting_map.cc
   motion/motion_models.cc
   observation/range_bearing_model.cc
   pipeline/slam_pipeline.cc
@@ -45,6 +48,7 @@ add_executable(rsp_core_tests
   map/map_maintenance_test.cc
   motion/motion_models_test.cc
   observation/range_bearing_model_test.cc
+  pipeline/localization_test.cc
   pipeline/slam_pipeline_test.cc
   sensor/cylinder_extractor_test.cc
   sensor/odometry_tracker_test.cc

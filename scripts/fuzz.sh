@@ -2,16 +2,14 @@
 # Runs every libFuzzer target (tests/fuzz) for a bounded time each, under ASan + UBSan, from its
 # seed corpus, and prints one line per target: executions, corpus size, crashes. Exit 1 on any
 # crash. Usage: scripts/fuzz.sh [SECONDS_PER_TARGET (default 60)]; builds into build-fuzz/
-# with Debian's clang. A crash leaves its input in build-fuzz/crashes/<target>/.
+# with Debian's clang (scripts/build-sanitized.sh). A crash leaves its input in
+# build-fuzz/crashes/<target>/.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 seconds=${1:-60}
-build=${RSP_FUZZ_BUILD_DIR:-$root/build-fuzz}
 targets=(fuzz_sensor_messages fuzz_config fuzz_player_frames fuzz_writelog fuzz_dataset_tables
   fuzz_extractors fuzz_snapshots)
-CC=clang CXX=clang++ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DRSP_SANITIZE=ON -DRSP_FUZZ=ON -DRSP_WERROR=ON >/dev/null
-cmake --build "$build" -j"$(nproc)" --target "${targets[@]}"
+build=$("$root/scripts/build-sanitized.sh" "${targets[@]}")
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
 failed=0
 for target in "${targets[@]}"; do

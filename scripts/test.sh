@@ -17,18 +17,15 @@ RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
 (cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 600)
 [ "${1:-}" = "--quick" ] && exit 0
 
-echo "== AddressSanitizer + UBSan: server and bridge end to end, sessions, storage, core"
-cmake -S "$root" -B "$root/build-asan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-  -DRSP_SANITIZE=ON -DRSP_WERROR=ON >/dev/null
-cmake --build "$root/build-asan" -j"$(nproc)" \
-  --target rsp_server_e2e_tests rsp_bridge_e2e_tests rsp_session_tests rsp_core_tests \
-  rsp_storage_tests
+echo "== AddressSanitizer + UBSan (clang): server and bridge end to end, sessions, storage, core"
+sanitized=$("$root/scripts/build-sanitized.sh" rsp_server_e2e_tests rsp_bridge_e2e_tests \
+  rsp_session_tests rsp_core_tests rsp_storage_tests)
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
-"$root/build-asan/server/rsp_session_tests"
-"$root/build-asan/server/rsp_storage_tests"
-"$root/build-asan/core/rsp_core_tests"
-"$root/build-asan/tests/rsp_server_e2e_tests"
-"$root/build-asan/tests/rsp_bridge_e2e_tests"
+"$sanitized/server/rsp_session_tests"
+"$sanitized/server/rsp_storage_tests"
+"$sanitized/core/rsp_core_tests"
+"$sanitized/tests/rsp_server_e2e_tests"
+"$sanitized/tests/rsp_bridge_e2e_tests"
 
 echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-60} s from its seeds"
 "$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-60}"

@@ -25,14 +25,15 @@ PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario) {
 
 Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::SimulatorOptions& simulator,
                               const PipelineOptions& options, uint64_t seed,
-                              ExperimentResult* result) {
+                              ExperimentResult* result, const ExperimentStart& start_from) {
   RSP_RETURN_IF_ERROR(simulator.Validate());
   const auto start = std::chrono::steady_clock::now();
   std::unique_ptr<SlamPipeline> pipeline;
   PoseEstimate initial;
   initial.pose = scenario.initial_pose;
   initial.covariance = Eigen::Matrix3d::Identity() * 1e-8;
-  RSP_RETURN_IF_ERROR(SlamPipeline::Create(options, initial, &pipeline));
+  RSP_RETURN_IF_ERROR(SlamPipeline::Create(options, start_from.initial.value_or(initial), &pipeline,
+                                           start_from.map));
 
   *result = ExperimentResult();
   sim::Simulator sim(scenario, simulator, seed);
@@ -57,6 +58,9 @@ Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::Simulato
   result->stage_times = pipeline->stage_times();
   result->counts = pipeline->counts();
   result->maintenance = pipeline->maintenance_counts();
+  if (const RelocalizationStatus* status = pipeline->relocalization()) {
+    result->relocalization = *status;
+  }
   result->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return Status::Ok();

@@ -20,9 +20,16 @@ struct ExperimentResult {
   StageTimes stage_times;
   PipelineCounts counts;
   MapMaintenanceCounts maintenance;
-  double duration_s = 0.0;   // Simulated robot time.
-  double distance_m = 0.0;   // Distance driven (ground truth).
-  double wall_time_s = 0.0;  // Time the whole run took here.
+  double duration_s = 0.0;                             // Simulated robot time.
+  double distance_m = 0.0;                             // Distance driven (ground truth).
+  double wall_time_s = 0.0;                            // Time the whole run took here.
+  std::optional<RelocalizationStatus> relocalization;  // Localization runs.
+};
+
+// How an experiment starts: from a saved map (localization, continuing), at another pose.
+struct ExperimentStart {
+  StartingMap map;
+  std::optional<PoseEstimate> initial;  // Unset: the scenario's start pose, known.
 };
 
 // Dead reckoning for comparison: the odometric poses mapped onto the known start pose.
@@ -45,7 +52,7 @@ PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario);
 // Runs the scenario through a pipeline built from `options`. Fails only on invalid options.
 Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::SimulatorOptions& simulator,
                               const PipelineOptions& options, uint64_t seed,
-                              ExperimentResult* result);
+                              ExperimentResult* result, const ExperimentStart& start = {});
 
 }  // namespace rsp::core
 

@@ -182,6 +182,25 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   return id;
 }
 
+Status EkfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
+  if (!landmarks_.empty()) return Status::FailedPrecondition("the EKF already maps landmarks");
+  RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(landmarks));
+  ApplyDeferredMotion();
+  Reserve(3 + 2 * static_cast<int>(landmarks.size()));
+  for (const LandmarkEstimate& landmark : landmarks) {
+    const int i = dimension();
+    x_.segment<2>(i) = landmark.position;
+    P_.block(i, 0, 2, i).setZero();  // No correlation with the robot or other landmarks.
+    P_.block<2, 2>(i, i) = landmark.covariance;
+    slot_of_id_[landmark.id] = static_cast<int>(landmarks_.size());
+    landmarks_.push_back({landmark.id, landmark.known_id, landmark.sightings});
+    if (landmark.known_id != kNoKnownId) id_of_known_id_[landmark.known_id] = landmark.id;
+    next_id_ = std::max(next_id_, landmark.id + 1);
+    changes_.changed.push_back(landmark.id);
+  }
+  return Status::Ok();
+}
+
 void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   const auto it = slot_of_id_.find(landmark_id);
   if (it == slot_of_id_.end()) return;

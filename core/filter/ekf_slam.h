@@ -30,6 +30,7 @@ class EkfSlam : public SlamFilter {
                 const std::vector<Match>& matches) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
+  Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;
 
   std::vector<int64_t> LandmarksNearSensor(double radius) const override;
   std::optional<int64_t> FindByKnownId(int64_t known_id) const override;

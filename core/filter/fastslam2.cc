@@ -199,6 +199,22 @@ int64_t FastSlam2::AddLandmark(const RangeBearing& observation) {
   return id;
 }
 
+Status FastSlam2::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
+  if (catalog_.size() > 0) {
+    return Status::FailedPrecondition("FastSLAM 2.0 already maps landmarks");
+  }
+  RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(landmarks));
+  if (particles_.empty()) return Status::Ok();
+  for (const LandmarkEstimate& landmark : landmarks) {
+    catalog_.Insert(landmark, {landmark.position, landmark.covariance});
+    particles_[0].map.Set(static_cast<uint64_t>(landmark.id),
+                          {landmark.position, landmark.covariance});
+  }
+  // Every particle starts from the same map: one shared tree (copy-on-write).
+  for (Particle& particle : particles_) particle.map = particles_[0].map;
+  return Status::Ok();
+}
+
 void FastSlam2::RemoveLandmark(int64_t landmark_id) {
   if (!catalog_.Contains(landmark_id)) return;
   for (Particle& particle : particles_) particle.map.Erase(static_cast<uint64_t>(landmark_id));

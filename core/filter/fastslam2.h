@@ -36,6 +36,7 @@ class FastSlam2 : public CatalogFilter {
                 const std::vector<Match>& matches) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
+  Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;
 
   size_t memory_bytes() const override;
   std::optional<double> effective_sample_size() const override;

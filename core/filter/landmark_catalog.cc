@@ -17,6 +17,14 @@ int64_t LandmarkCatalog::Add(int64_t known_id, const PointMoments& moments) {
   return id;
 }
 
+void LandmarkCatalog::Insert(const LandmarkEstimate& landmark, const PointMoments& moments) {
+  entries_[landmark.id] = {landmark.known_id, landmark.sightings, moments};
+  if (landmark.known_id != kNoKnownId) id_of_known_id_[landmark.known_id] = landmark.id;
+  grid_.Set(landmark.id, moments.mean);
+  next_id_ = std::max(next_id_, landmark.id + 1);
+  changes_.changed.push_back(landmark.id);
+}
+
 void LandmarkCatalog::SetMoments(int64_t id, const PointMoments& moments) {
   auto& entry = entries_.at(id);
   entry.moments = moments;

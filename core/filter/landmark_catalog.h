@@ -24,6 +24,8 @@ class LandmarkCatalog {
   LandmarkCatalog(const ObservationModel& sensor, double grid_cell_m);
 
   int64_t Add(int64_t known_id, const PointMoments& moments);  // Returns the new id (never reused).
+  // Adds a saved map's landmark under its own id (absent so far); later ids come after it.
+  void Insert(const LandmarkEstimate& landmark, const PointMoments& moments);
   void SetMoments(int64_t id, const PointMoments& moments);
   void CountSighting(int64_t id);
   void Remove(int64_t id);

@@ -158,6 +158,24 @@ int64_t MpfSlam::AddLandmark(const RangeBearing& observation) {
   return id;
 }
 
+Status MpfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
+  if (catalog_.size() > 0) return Status::FailedPrecondition("the MPF already maps landmarks");
+  RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(landmarks));
+  // Each landmark's particle filter is drawn from its saved Gaussian.
+  const int n = options_.landmark_particles;
+  for (const LandmarkEstimate& landmark : landmarks) {
+    LandmarkFilter filter;
+    filter.positions.reserve(n);
+    for (int k = 0; k < n; ++k) {
+      filter.positions.push_back(landmark.position + SampleGaussian(landmark.covariance, random_));
+    }
+    filter.log_weights.assign(n, -std::log(static_cast<double>(n)));
+    catalog_.Insert(landmark, WeightedPointMoments(filter.positions, filter.log_weights));
+    landmark_filters_.emplace(landmark.id, std::move(filter));
+  }
+  return Status::Ok();
+}
+
 void MpfSlam::RemoveLandmark(int64_t landmark_id) {
   landmark_filters_.erase(landmark_id);
   catalog_.Remove(landmark_id);

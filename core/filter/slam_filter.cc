@@ -2,8 +2,42 @@
 
 #include <algorithm>
 #include <string>
+#include <unordered_set>
 
 namespace rsp::core {
+
+Status SlamFilter::SeedLandmarks(const std::vector<LandmarkEstimate>&) {
+  return Status::FailedPrecondition("this filter cannot start from a saved map");
+}
+
+Status SlamFilter::ResetPose(const PoseEstimate&) {
+  return Status::FailedPrecondition("this filter's map is correlated with its pose: cannot reset");
+}
+
+Status ValidateSavedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
+  std::unordered_set<int64_t> ids, known_ids;
+  for (const LandmarkEstimate& landmark : landmarks) {
+    const std::string which = "saved landmark " + std::to_string(landmark.id);
+    if (landmark.id <= 0 || !ids.insert(landmark.id).second) {
+      return Status::InvalidArgument(which + ": ids must be positive and unique");
+    }
+    if (landmark.known_id != kNoKnownId && !known_ids.insert(landmark.known_id).second) {
+      return Status::InvalidArgument(which + ": known id " + std::to_string(landmark.known_id) +
+                                     " is already another landmark's");
+    }
+    const Eigen::Matrix2d& c = landmark.covariance;
+    if (!landmark.position.allFinite() || !c.allFinite()) {
+      return Status::InvalidArgument(which + ": position or covariance is not finite");
+    }
+    if (c(0, 1) != c(1, 0) || c(0, 0) < 0 || c(1, 1) < 0 ||
+        c(0, 0) * c(1, 1) - c(0, 1) * c(1, 0) < 0) {
+      return Status::InvalidArgument(which +
+                                     ": covariance is not symmetric positive semi-definite");
+    }
+    if (landmark.sightings < 0) return Status::InvalidArgument(which + ": negative sightings");
+  }
+  return Status::Ok();
+}
 
 Status CheckMatches(const std::vector<RangeBearing>& observations,
                     const std::vector<Match>& matches, const std::function<bool(int64_t)>& mapped) {

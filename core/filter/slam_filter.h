@@ -100,6 +100,16 @@ class SlamFilter : public LandmarkMapView {
   // session costs in memory. May walk the whole estimate; not for every step.
   virtual size_t memory_bytes() const = 0;
 
+  // Starts the map from a saved map's landmarks (a session continuing it): each keeps its id,
+  // identity, sightings, mean and covariance; a saved map keeps no cross-covariances, so they
+  // start at zero. Only while the filter has no landmark (FAILED_PRECONDITION otherwise); the
+  // landmarks must pass ValidateSavedLandmarks. Later landmarks get ids above the largest seeded.
+  virtual Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks);
+
+  // Moves the robot estimate to `pose` (a relocalization's result), keeping the map. Filters
+  // whose landmarks are correlated with the pose refuse it (FAILED_PRECONDITION).
+  virtual Status ResetPose(const PoseEstimate& pose);
+
   // Effective sample size of the pose particles (particle filters only).
   virtual std::optional<double> effective_sample_size() const { return std::nullopt; }
 
@@ -111,6 +121,10 @@ class SlamFilter : public LandmarkMapView {
     return Status::FailedPrecondition("this filter cannot be loaded from a snapshot");
   }
 };
+
+// INVALID_ARGUMENT unless every landmark has a positive id, unique, a finite position and a
+// finite symmetric positive semi-definite covariance, and known ids are unique.
+Status ValidateSavedLandmarks(const std::vector<LandmarkEstimate>& landmarks);
 
 void SaveChanges(const LandmarkChanges& changes, StateWriter* out);
 // An id -> id map, in key order (hash order must not reach the bytes).

@@ -2,11 +2,14 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <cassert>
 #include <cmath>
+#include <string>
 
 #include "core/common/validate.h"
 #include "core/filter/ekf_slam.h"
 #include "core/filter/fastslam2.h"
+#include "core/filter/localization_filter.h"
 #include "core/filter/mpf_slam.h"
 #include "core/observation/range_bearing_model.h"
 
@@ -60,13 +63,15 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(maintenance.Validate());
   RSP_RETURN_IF_ERROR(particles.Validate());
   RSP_RETURN_IF_ERROR(observation_noise.Validate());
+  RSP_RETURN_IF_ERROR(relocalization.Validate());
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_time_jump_s, "max_time_jump_s"));
   return CheckCount(max_pending_observation_sets, 0, 10000, "max_pending_observation_sets");
 }
 
-PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial) {
+PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial,
+                                  const StartingMap& map) {
   PipelineStages stages;
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
   // Near-sensor queries span the laser's range: a cell of half of it keeps them to ~25 cells.
@@ -74,27 +79,41 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   stages.extractor = MakeFeatureExtractor(options.laser, options.extractors);
   stages.motion_model = MakeMotionModel(options.motion);
   stages.association = MakeDataAssociation(options.association);
-  switch (options.algorithm) {
-    case Algorithm::kEkf:
-      stages.filter =
-          std::make_unique<EkfSlam>(initial, stages.motion_model, options.motion.noise, sensor);
-      break;
-    case Algorithm::kMpf:
-      stages.filter = std::make_unique<MpfSlam>(initial, stages.motion_model, options.motion.noise,
-                                                sensor, options.particles, grid_cell_m);
-      break;
-    case Algorithm::kFastSlam2:
-      stages.filter = std::make_unique<FastSlam2>(initial, stages.motion_model,
-                                                  options.motion.noise, sensor, options.particles,
-                                                  options.association.gate_chi2, grid_cell_m);
-      break;
+  if (map.mode == MapMode::kLocalization) {
+    stages.filter = std::make_unique<LocalizationFilter>(initial, stages.motion_model,
+                                                         options.motion.noise, sensor, grid_cell_m);
+    RelocalizationOptions relocalization = options.relocalization;
+    if (relocalization.max_pair_distance_m == 0) {
+      relocalization.max_pair_distance_m = 2 * options.laser.max_range_m;
+    }
+    stages.relocalizer = std::make_unique<Relocalizer>(relocalization, sensor, map.landmarks,
+                                                       !map.pose_unknown, options.particles.seed);
+    stages.map_fixed = true;
+  } else {
+    switch (options.algorithm) {
+      case Algorithm::kEkf:
+        stages.filter =
+            std::make_unique<EkfSlam>(initial, stages.motion_model, options.motion.noise, sensor);
+        break;
+      case Algorithm::kMpf:
+        stages.filter =
+            std::make_unique<MpfSlam>(initial, stages.motion_model, options.motion.noise, sensor,
+                                      options.particles, grid_cell_m);
+        break;
+      case Algorithm::kFastSlam2:
+        stages.filter = std::make_unique<FastSlam2>(initial, stages.motion_model,
+                                                    options.motion.noise, sensor, options.particles,
+                                                    options.association.gate_chi2, grid_cell_m);
+        break;
+    }
+  }
+  if (map.mode != MapMode::kMapping) {
+    [[maybe_unused]] const Status seeded = stages.filter->SeedLandmarks(map.landmarks);
+    assert(seeded.ok());  // Validated by SlamPipeline::Create.
   }
   stages.maintenance = std::make_unique<MapMaintenance>(options.maintenance, options.laser, sensor);
   return stages;
 }
-
-SlamPipeline::SlamPipeline(const PipelineOptions& options, PipelineStages stages)
-    : options_(options), stages_(std::move(stages)) {}
 
 size_t EstimatePeakMemoryBytes(const PipelineOptions& options) {
   const double landmarks = options.maintenance.max_landmarks;
@@ -121,13 +140,29 @@ size_t EstimatePeakMemoryBytes(const PipelineOptions& options) {
   return static_cast<size_t>(filter + rest);
 }
 
+SlamPipeline::SlamPipeline(const PipelineOptions& options, PipelineStages stages)
+    : options_(options), stages_(std::move(stages)) {}
+
 Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& initial,
-                            std::unique_ptr<SlamPipeline>* pipeline) {
+                            std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
   RSP_RETURN_IF_ERROR(options.Validate());
   if (!initial.pose.IsFinite() || !initial.covariance.allFinite()) {
     return Status::InvalidArgument("initial pose or covariance is not finite");
   }
-  *pipeline = std::make_unique<SlamPipeline>(options, MakePipelineStages(options, initial));
+  RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(map.landmarks));
+  if (map.mode == MapMode::kMapping && !map.landmarks.empty()) {
+    return Status::InvalidArgument("a mapping session starts without a map");
+  }
+  if (map.pose_unknown && map.mode != MapMode::kLocalization) {
+    return Status::InvalidArgument("only a localization session may start without a pose");
+  }
+  if (map.mode == MapMode::kContinue &&
+      static_cast<int>(map.landmarks.size()) > options.maintenance.max_landmarks) {
+    return Status::InvalidArgument("the map has " + std::to_string(map.landmarks.size()) +
+                                   " landmarks, more than maintenance.max_landmarks (" +
+                                   std::to_string(options.maintenance.max_landmarks) + ")");
+  }
+  *pipeline = std::make_unique<SlamPipeline>(options, MakePipelineStages(options, initial, map));
   return Status::Ok();
 }
 
@@ -363,6 +398,20 @@ void SlamPipeline::Predict(const Increment& increment, double dt) {
 }
 
 void SlamPipeline::Correct(const ObservationSet& set) {
+  const int observations = static_cast<int>(set.observations.size());
+  if (stages_.relocalizer && !stages_.relocalizer->locked()) {
+    // Lost on the map: the scan serves the search (association's work, timed as such).
+    ScopedStageTimer timer(&times_.association);
+    if (const auto found =
+            stages_.relocalizer->Search(set.time, set.observations, stages_.filter->pose().pose)) {
+      [[maybe_unused]] const Status reset = stages_.filter->ResetPose(*found);
+      assert(reset.ok());  // The localization filter takes any finite pose.
+    }
+    ++counts_.corrections;
+    counts_.observations += observations;
+    counts_.unmatched += observations;
+    return;
+  }
   Association association;
   {
     ScopedStageTimer timer(&times_.association);
@@ -377,12 +426,16 @@ void SlamPipeline::Correct(const ObservationSet& set) {
       return;
     }
   }
-  {
+  if (!stages_.map_fixed) {
     ScopedStageTimer timer(&times_.maintenance);
     stages_.maintenance->Maintain(set.observations, association, stages_.filter.get());
   }
+  if (stages_.relocalizer) {
+    stages_.relocalizer->Check(set.time, observations,
+                               static_cast<int>(association.matches.size()));
+  }
   ++counts_.corrections;
-  counts_.observations += static_cast<int64_t>(set.observations.size());
+  counts_.observations += observations;
   counts_.matched += static_cast<int64_t>(association.matches.size());
   counts_.unmatched += static_cast<int64_t>(association.unmatched.size());
 }
@@ -468,6 +521,7 @@ bool SlamPipeline::SaveState(StateWriter* out) const {
   ForEachCount(counts_, [&](const int64_t* count) { out->Put(*count); });
   if (!stages_.filter->SaveState(out)) return false;
   stages_.maintenance->SaveState(out);
+  if (stages_.relocalizer) stages_.relocalizer->SaveState(out);
   return true;
 }
 
@@ -504,6 +558,9 @@ Status SlamPipeline::LoadState(StateReader* in) {
   if (!counted) return in->Error("pipeline counts");
   RSP_RETURN_IF_ERROR(stages_.filter->LoadState(in));
   if (!stages_.maintenance->LoadState(in)) return in->Error("map maintenance");
+  if (stages_.relocalizer && !stages_.relocalizer->LoadState(in)) {
+    return in->Error("relocalization");
+  }
   return Status::Ok();
 }
 

@@ -13,6 +13,8 @@
 #include "core/filter/particles.h"
 #include "core/filter/slam_filter.h"
 #include "core/map/map_maintenance.h"
+#include "core/map/relocalizer.h"
+#include "core/map/starting_map.h"
 #include "core/motion/motion_model.h"
 #include "core/sensor/extractors.h"
 #include "core/sensor/odometry_tracker.h"
@@ -58,6 +60,7 @@ struct PipelineOptions {
   MapMaintenanceOptions maintenance;
   ParticleOptions particles;  // MPF and FastSLAM 2.0.
   ObservationNoiseOptions observation_noise;
+  RelocalizationOptions relocalization;  // Localization sessions.
   double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.
   ScanTiming scan_timing = ScanTiming::kExtrapolate;
   double max_extrapolation_s = 0.05;  // Farther past the last odometry, a scan waits for it.
@@ -105,10 +108,17 @@ struct PipelineStages {
   std::unique_ptr<DataAssociation> association;
   std::unique_ptr<SlamFilter> filter;
   std::unique_ptr<MapMaintenance> maintenance;
+  bool map_fixed = false;  // Localization: maintenance never runs, the map stays as loaded.
+  // Localization: finds the pose on the map when it is unknown, and checks every lock.
+  std::unique_ptr<Relocalizer> relocalizer;
 };
 
-// Builds the default stages for `options` (which must be valid).
-PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial);
+// Builds the default stages for `options` and `map` (both valid: see SlamPipeline::Create).
+// Localization replaces the filter by a LocalizationFilter over the map (whatever the
+// algorithm: the saved map is not re-estimated) and adds a Relocalizer; continuing seeds the
+// algorithm's filter with the map.
+PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial,
+                                  const StartingMap& map = {});
 
 // The paper's pipeline: sensor observation -> Bayesian prediction -> data association ->
 // Bayesian update -> map maintenance, fed by multi-rate input. Odometry (~100 Hz) drives
@@ -119,9 +129,9 @@ class SlamPipeline {
  public:
   SlamPipeline(const PipelineOptions& options, PipelineStages stages);
 
-  // Validates the options and builds the default stages.
+  // Validates the options and the starting map and builds the default stages.
   static Status Create(const PipelineOptions& options, const PoseEstimate& initial,
-                       std::unique_ptr<SlamPipeline>* pipeline);
+                       std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map = {});
 
   // A session's motion comes from odometry poses or from controls, whichever comes first; the
   // other kind is then rejected (both would count the same motion twice).
@@ -159,6 +169,10 @@ class SlamPipeline {
     return stages_.filter->TakeTrajectoryRevision();
   }
   int robot_count() const { return stages_.filter->robot_count(); }
+  // Localization sessions: searching or locked, and what happened last.
+  const RelocalizationStatus* relocalization() const {
+    return stages_.relocalizer ? &stages_.relocalizer->status() : nullptr;
+  }
 
   // The pipeline's whole state (clocks, held motion, waiting observation sets, counts, the
   // filter and map maintenance) as bytes, and back into a pipeline built with the same options

@@ -1,0 +1,299 @@
+#include "core/map/relocalizer.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <utility>
+
+#include "core/common/angle.h"
+
+namespace rsp::core {
+namespace {
+
+std::string Format(const char* format, double a, double b, double c, double d, double e) {
+  char text[256];
+  std::snprintf(text, sizeof text, format, a, b, c, d, e);
+  return text;
+}
+
+}  // namespace
+
+Status RelocalizationOptions::Validate() const {
+  if (window_scans < 1 || hypotheses_per_scan < 1 || min_inliers < 2 || ambiguity_margin < 0 ||
+      check_window_scans < 1 || min_check_observations < 1 || max_pairs < 1) {
+    return Status::InvalidArgument(
+        "relocalization: window_scans, hypotheses_per_scan, check_window_scans, "
+        "min_check_observations and max_pairs must be positive, min_inliers at least 2, "
+        "ambiguity_margin not negative");
+  }
+  if (!(pair_tolerance_m > 0) || !(inlier_gate_m > 0) || !(max_pair_distance_m >= 0) ||
+      !std::isfinite(pair_tolerance_m) || !std::isfinite(inlier_gate_m) ||
+      !std::isfinite(max_pair_distance_m)) {
+    return Status::InvalidArgument(
+        "relocalization: pair_tolerance_m and inlier_gate_m must be positive and finite, "
+        "max_pair_distance_m finite and not negative");
+  }
+  if (!(min_inlier_share >= 0 && min_inlier_share <= 1) ||
+      !(min_match_share >= 0 && min_match_share <= 1)) {
+    return Status::InvalidArgument(
+        "relocalization: min_inlier_share and min_match_share must lie in [0, 1]");
+  }
+  return Status::Ok();
+}
+
+Relocalizer::Relocalizer(const RelocalizationOptions& options, const ObservationModel& sensor,
+                         const std::vector<LandmarkEstimate>& map, bool pose_known, uint64_t seed)
+    : options_(options),
+      sensor_(sensor.Clone()),
+      grid_(std::max(options.inlier_gate_m * 4, 1.0)),
+      random_(seed) {
+  map_.reserve(map.size());
+  for (const LandmarkEstimate& landmark : map) map_.push_back(landmark.position);
+  for (size_t i = 0; i < map_.size(); ++i) grid_.Set(static_cast<int64_t>(i), map_[i]);
+  // Every pair within reach of one window, found through a coarse grid of its own.
+  const double reach = options_.max_pair_distance_m;
+  LandmarkGrid coarse(std::max(reach / 2, 1.0));
+  for (size_t i = 0; i < map_.size(); ++i) coarse.Set(static_cast<int64_t>(i), map_[i]);
+  for (size_t i = 0; i < map_.size(); ++i) {
+    for (const int64_t j : coarse.Near(map_[i], reach)) {
+      if (j <= static_cast<int64_t>(i)) continue;
+      pairs_.push_back({(map_[j] - map_[i]).norm(), static_cast<int>(i), static_cast<int>(j)});
+    }
+  }
+  std::sort(pairs_.begin(), pairs_.end(), [](const Pair& p, const Pair& q) {
+    return p.distance < q.distance ||
+           (p.distance == q.distance && (p.a < q.a || (p.a == q.a && p.b < q.b)));
+  });
+  if (pairs_.size() > static_cast<size_t>(options_.max_pairs)) pairs_.resize(options_.max_pairs);
+  if (pose_known) {
+    status_.state = LocalizationState::kLocked;
+    status_.last_event = "started at the given pose";
+  } else {
+    status_.last_event = "searching: no initial pose";
+  }
+}
+
+int Relocalizer::CountInliers(const Pose2& map_T_odometry,
+                              std::vector<std::pair<int, int>>* inliers) const {
+  int count = 0;
+  const double gate2 = options_.inlier_gate_m * options_.inlier_gate_m;
+  for (size_t k = 0; k < window_points_.size(); ++k) {
+    const Eigen::Vector2d w = map_T_odometry.TransformPoint(window_points_[k]);
+    int nearest = -1;
+    double nearest2 = gate2;
+    for (const int64_t id : grid_.Near(w, options_.inlier_gate_m)) {
+      const double d2 = (map_[id] - w).squaredNorm();
+      if (d2 <= nearest2) {
+        nearest2 = d2;
+        nearest = static_cast<int>(id);
+      }
+    }
+    if (nearest < 0) continue;
+    ++count;
+    if (inliers) inliers->emplace_back(static_cast<int>(k), nearest);
+  }
+  return count;
+}
+
+Pose2 Relocalizer::FitRigid(const std::vector<Eigen::Vector2d>& from,
+                            const std::vector<Eigen::Vector2d>& to) {
+  // Least squares rigid motion to <- from (2-D Procrustes): rotation from the centred points'
+  // cross terms, translation between the centroids.
+  Eigen::Vector2d from_mean = Eigen::Vector2d::Zero(), to_mean = Eigen::Vector2d::Zero();
+  for (size_t k = 0; k < from.size(); ++k) {
+    from_mean += from[k];
+    to_mean += to[k];
+  }
+  from_mean /= static_cast<double>(from.size());
+  to_mean /= static_cast<double>(to.size());
+  double dot = 0, cross = 0;
+  for (size_t k = 0; k < from.size(); ++k) {
+    const Eigen::Vector2d p = from[k] - from_mean, q = to[k] - to_mean;
+    dot += p.dot(q);
+    cross += p.x() * q.y() - p.y() * q.x();
+  }
+  const double angle = std::atan2(cross, dot);
+  const Eigen::Vector2d t = to_mean - Eigen::Rotation2Dd(angle) * from_mean;
+  return {t.x(), t.y(), angle};
+}
+
+std::optional<PoseEstimate> Relocalizer::Search(double time,
+                                                const std::vector<RangeBearing>& observations,
+                                                const Pose2& odometry_pose) {
+  ++status_.searched_scans;
+  for (const RangeBearing& z : observations) {
+    window_points_.push_back(
+        sensor_->Invert(odometry_pose, {z.range, z.bearing}, nullptr, nullptr));
+  }
+  window_counts_.push_back(static_cast<int>(observations.size()));
+  while (static_cast<int>(window_counts_.size()) > options_.window_scans) {
+    window_points_.erase(window_points_.begin(), window_points_.begin() + window_counts_.front());
+    window_counts_.pop_front();
+  }
+  const int n = static_cast<int>(window_points_.size());
+  if (n < options_.min_inliers || pairs_.empty()) return std::nullopt;
+
+  Hypothesis best, runner_up;
+  const auto distinct = [&](const Pose2& p, const Pose2& q) {
+    return (p.translation() - q.translation()).norm() > 2 * options_.inlier_gate_m ||
+           std::abs(WrapAngle(p.theta - q.theta)) > 0.1;
+  };
+  std::uniform_int_distribution<int> first(0, n - 1), second(0, n - 2);
+  for (int draw = 0; draw < options_.hypotheses_per_scan; ++draw) {
+    const int i = first(random_);
+    int j = second(random_);
+    if (j >= i) ++j;
+    const Eigen::Vector2d pi = window_points_[i], pj = window_points_[j];
+    const double d = (pj - pi).norm();
+    if (d < 2 * options_.pair_tolerance_m) continue;  // Too short to fix a heading.
+    const auto lo =
+        std::lower_bound(pairs_.begin(), pairs_.end(), d - options_.pair_tolerance_m,
+                         [](const Pair& pair, double value) { return pair.distance < value; });
+    const auto hi =
+        std::upper_bound(lo, pairs_.end(), d + options_.pair_tolerance_m,
+                         [](double value, const Pair& pair) { return value < pair.distance; });
+    if (lo == hi) continue;
+    const Pair& pair = *(lo + std::uniform_int_distribution<long>(0, hi - lo - 1)(random_));
+    const bool swap = std::uniform_int_distribution<int>(0, 1)(random_) == 1;
+    const Eigen::Vector2d ma = map_[swap ? pair.b : pair.a], mb = map_[swap ? pair.a : pair.b];
+    const double angle =
+        std::atan2((mb - ma).y(), (mb - ma).x()) - std::atan2((pj - pi).y(), (pj - pi).x());
+    const Eigen::Vector2d t = ma - Eigen::Rotation2Dd(angle) * pi;
+    const Hypothesis h{{t.x(), t.y(), WrapAngle(angle)}, 0};
+    const int inliers = CountInliers(h.map_T_odometry, nullptr);
+    if (inliers > best.inliers) {
+      if (distinct(h.map_T_odometry, best.map_T_odometry)) runner_up = best;
+      best = {h.map_T_odometry, inliers};
+    } else if (inliers > runner_up.inliers && distinct(h.map_T_odometry, best.map_T_odometry)) {
+      runner_up = {h.map_T_odometry, inliers};
+    }
+  }
+  if (best.inliers < options_.min_inliers || best.inliers < options_.min_inlier_share * n ||
+      best.inliers < runner_up.inliers + options_.ambiguity_margin) {
+    return std::nullopt;
+  }
+
+  // Refined over every observation the best pose put on a landmark.
+  std::vector<std::pair<int, int>> inliers;
+  CountInliers(best.map_T_odometry, &inliers);
+  std::vector<Eigen::Vector2d> from, to;
+  for (const auto& [k, m] : inliers) {
+    from.push_back(window_points_[k]);
+    to.push_back(map_[m]);
+  }
+  Pose2 map_T_odometry = FitRigid(from, to);
+  if (CountInliers(map_T_odometry, nullptr) < best.inliers) map_T_odometry = best.map_T_odometry;
+  double residual2 = 0, spread2 = 0;
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  for (const auto& point : to) centre += point / static_cast<double>(to.size());
+  for (size_t k = 0; k < from.size(); ++k) {
+    residual2 += (map_T_odometry.TransformPoint(from[k]) - to[k]).squaredNorm() / from.size();
+    spread2 += (to[k] - centre).squaredNorm() / from.size();
+  }
+  // Conservative: the filter tightens it within a few scans.
+  const double position_sigma = std::max(std::sqrt(residual2), options_.pair_tolerance_m);
+  const double heading_sigma = position_sigma / std::max(std::sqrt(spread2), 1.0);
+  PoseEstimate found;
+  found.pose = map_T_odometry.Compose(odometry_pose);
+  found.covariance.diagonal() << position_sigma * position_sigma, position_sigma * position_sigma,
+      heading_sigma * heading_sigma;
+
+  status_.state = LocalizationState::kLocked;
+  ++status_.locks;
+  if (!status_.first_lock_time) {
+    status_.first_lock_time = time;
+    status_.scans_until_first_lock = status_.searched_scans;
+  }
+  status_.last_lock_time = time;
+  status_.last_event = Format(
+      "locked on at t = %.2f s: %.0f of %.0f observations of the last %.0f scans on map "
+      "landmarks (the next best pose: %.0f)",
+      time, best.inliers, n, static_cast<double>(window_counts_.size()), runner_up.inliers);
+  window_points_.clear();
+  window_counts_.clear();
+  checks_.clear();
+  check_observations_ = check_matched_ = 0;
+  return found;
+}
+
+bool Relocalizer::Check(double time, int observations, int matched) {
+  checks_.emplace_back(observations, matched);
+  check_observations_ += observations;
+  check_matched_ += matched;
+  while (static_cast<int>(checks_.size()) > options_.check_window_scans) {
+    check_observations_ -= checks_.front().first;
+    check_matched_ -= checks_.front().second;
+    checks_.pop_front();
+  }
+  if (check_observations_ < options_.min_check_observations ||
+      check_matched_ >= options_.min_match_share * check_observations_) {
+    return true;
+  }
+  status_.state = LocalizationState::kSearching;
+  ++status_.lost_locks;
+  status_.last_event = Format(
+      "lock lost at t = %.2f s: %.0f of %.0f observations matched the map over the last %.0f "
+      "scans (%.0f %%): a wrong lock or a robot off the map; searching again",
+      time, static_cast<double>(check_matched_), static_cast<double>(check_observations_),
+      static_cast<double>(checks_.size()), 100.0 * check_matched_ / check_observations_);
+  checks_.clear();
+  check_observations_ = check_matched_ = 0;
+  return false;
+}
+
+void Relocalizer::SaveState(StateWriter* out) const {
+  out->PutEngine(random_);
+  out->Put<uint64_t>(window_points_.size());
+  for (const auto& point : window_points_) out->PutMatrix(point);
+  out->Put<uint64_t>(window_counts_.size());
+  for (const int count : window_counts_) out->Put(count);
+  out->Put<uint64_t>(checks_.size());
+  for (const auto& [observations, matched] : checks_) {
+    out->Put(observations);
+    out->Put(matched);
+  }
+  out->Put(check_observations_);
+  out->Put(check_matched_);
+  out->Put(static_cast<uint8_t>(status_.state));
+  out->Put(status_.locks);
+  out->Put(status_.lost_locks);
+  out->Put(status_.searched_scans);
+  out->PutOptional(status_.first_lock_time);
+  out->PutOptional(status_.last_lock_time);
+  out->Put(status_.scans_until_first_lock);
+  out->Put(status_.last_event);
+}
+
+bool Relocalizer::LoadState(StateReader* in) {
+  uint64_t points = 0, counts = 0, checks = 0;
+  if (!in->GetEngine(&random_) || !in->GetCount(&points, 2 * sizeof(double))) return false;
+  window_points_.assign(points, Eigen::Vector2d::Zero());
+  for (auto& point : window_points_) {
+    if (!in->GetMatrix(&point)) return false;
+  }
+  if (!in->GetCount(&counts, sizeof(int))) return false;
+  window_counts_.assign(counts, 0);
+  uint64_t counted = 0;
+  for (int& count : window_counts_) {
+    if (!in->Get(&count) || count < 0) return false;
+    counted += static_cast<uint64_t>(count);
+  }
+  if (counted != points || !in->GetCount(&checks, 2 * sizeof(int))) return false;
+  checks_.assign(checks, {});
+  for (auto& [observations, matched] : checks_) {
+    if (!in->Get(&observations) || !in->Get(&matched)) return false;
+  }
+  uint8_t state = 0;
+  if (!in->Get(&check_observations_) || !in->Get(&check_matched_) || !in->Get(&state) ||
+      state > 1) {
+    return false;
+  }
+  status_.state = static_cast<LocalizationState>(state);
+  return in->Get(&status_.locks) && in->Get(&status_.lost_locks) &&
+         in->Get(&status_.searched_scans) && in->GetOptional(&status_.first_lock_time) &&
+         in->GetOptional(&status_.last_lock_time) && in->Get(&status_.scans_until_first_lock) &&
+         in->Get(&status_.last_event);
+}
+
+}  // namespace rsp::core
