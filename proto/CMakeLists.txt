@@ -33,11 +33,13 @@ add_library(rsp_proto_conversion
   config_file.cc
   config_options.cc
   conversion.cc
+  framing.cc
+  map_file.cc
 )
 target_link_libraries(rsp_proto_conversion PUBLIC rsp_proto rsp_core)
 rsp_set_warnings(rsp_proto_conversion)
 
-add_executable(rsp_proto_tests config_options_test.cc conversion_test.cc)
+add_executable(rsp_proto_tests config_options_test.cc conversion_test.cc map_file_test.cc)
 target_link_libraries(rsp_proto_tests PRIVATE rsp_proto_conversion GTest::gtest_main)
 rsp_set_warnings(rsp_proto_tests)
 gtest_discover_tests(rsp_proto_tests DISCOVERY_TIMEOUT 60)

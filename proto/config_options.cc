@@ -335,6 +335,41 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "observation_noise.bearing_sigma_rad",
           [](auto& o) -> auto& { return o.observation_noise.bearing_sigma_rad; }),
+      Scalar<P>(
+          "relocalization.window_scans",
+          [](auto& o) -> auto& { return o.relocalization.window_scans; }),
+      Scalar<P>(
+          "relocalization.pair_tolerance_m",
+          [](auto& o) -> auto& { return o.relocalization.pair_tolerance_m; }),
+      Scalar<P>(
+          "relocalization.inlier_gate_m",
+          [](auto& o) -> auto& { return o.relocalization.inlier_gate_m; }),
+      Scalar<P>(
+          "relocalization.min_inliers",
+          [](auto& o) -> auto& { return o.relocalization.min_inliers; }),
+      Scalar<P>(
+          "relocalization.min_inlier_share",
+          [](auto& o) -> auto& { return o.relocalization.min_inlier_share; }),
+      Scalar<P>(
+          "relocalization.ambiguity_margin",
+          [](auto& o) -> auto& { return o.relocalization.ambiguity_margin; }),
+      Scalar<P>(
+          "relocalization.hypotheses_per_scan",
+          [](auto& o) -> auto& { return o.relocalization.hypotheses_per_scan; }),
+      Scalar<P>(
+          "relocalization.check_window_scans",
+          [](auto& o) -> auto& { return o.relocalization.check_window_scans; }),
+      Scalar<P>(
+          "relocalization.min_check_observations",
+          [](auto& o) -> auto& { return o.relocalization.min_check_observations; }),
+      Scalar<P>(
+          "relocalization.min_match_share",
+          [](auto& o) -> auto& { return o.relocalization.min_match_share; }),
+      Scalar<P>(
+          "relocalization.max_pair_distance_m",
+          [](auto& o) -> auto& { return o.relocalization.max_pair_distance_m; }),
+      Scalar<P>(
+          "relocalization.max_pairs", [](auto& o) -> auto& { return o.relocalization.max_pairs; }),
   };
   return *bindings;
 }

@@ -193,4 +193,16 @@ core::LandmarkEstimate FromProto(const pb::Landmark& landmark) {
   return out;
 }
 
+void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* out) {
+  out->set_state(status.state == core::LocalizationState::kLocked ? pb::LOCALIZATION_LOCKED
+                                                                  : pb::LOCALIZATION_SEARCHING);
+  out->set_locks(static_cast<uint64_t>(status.locks));
+  out->set_lost_locks(static_cast<uint64_t>(status.lost_locks));
+  out->set_searched_scans(static_cast<uint64_t>(status.searched_scans));
+  if (status.first_lock_time) out->set_first_lock_time(*status.first_lock_time);
+  if (status.last_lock_time) out->set_last_lock_time(*status.last_lock_time);
+  out->set_scans_until_first_lock(static_cast<uint64_t>(status.scans_until_first_lock));
+  out->set_last_event(status.last_event);
+}
+
 }  // namespace rsp::proto

@@ -6,6 +6,7 @@
 #include <cstdint>
 
 #include "core/filter/slam_filter.h"
+#include "core/map/relocalizer.h"
 #include "core/sensor/measurements.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
@@ -41,6 +42,7 @@ void ToProto(const core::PoseEstimate& pose, pb::PoseEstimate* out);
 void ToProto(const core::LandmarkEstimate& landmark, pb::Landmark* out);
 core::PoseEstimate FromProto(const pb::PoseEstimate& pose);
 core::LandmarkEstimate FromProto(const pb::Landmark& landmark);
+void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* out);
 
 }  // namespace rsp::proto
 

@@ -24,7 +24,7 @@ if(NOT RSP_SESSION_ONLY)
     storage/data_directory.cc
     storage/journal_file.cc
   )
-  target_link_libraries(rsp_storage PUBLIC rsp_session rsp_storage_proto)
+  target_link_libraries(rsp_storage PUBLIC rsp_session rsp_storage_proto rsp_proto_conversion)
   rsp_set_warnings(rsp_storage)
 
   add_executable(rsp_storage_tests
@@ -37,6 +37,7 @@ if(NOT RSP_SESSION_ONLY)
 
   add_library(rsp_api
     api/session_conversion.cc
+    api/map_calls.cc
     api/slam_service.cc
     rsp_server.cc
   )

@@ -14,6 +14,7 @@
 #include "core/common/validate.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
+#include "proto/map_file.h"
 #include "server/api/session_conversion.h"
 
 namespace rsp::server {
@@ -74,6 +75,19 @@ void RspServer::RestoreSessions() {
     core::PoseEstimate initial;
     core::Status status = proto::FromProto(request.config(), &options);
     if (status.ok()) status = proto::FromProto(request, &initial);
+    std::shared_ptr<core::StartingMap> map;
+    if (status.ok() && !stored.stored.map_file().empty()) {  // A session from a saved map.
+      pb::SavedMap saved;
+      map = std::make_shared<core::StartingMap>();
+      status = proto::DecodeMapFile(stored.stored.map_file(), &saved);
+      if (status.ok()) {
+        status = proto::ToStartingMap(saved,
+                                      request.mode() == pb::SESSION_MODE_LOCALIZATION
+                                          ? core::MapMode::kLocalization
+                                          : core::MapMode::kContinue,
+                                      request.relocalize(), map.get());
+      }
+    }
     const auto journal = stored.journal;
     // The reactor's own decoding: a replayed message becomes the input it was.
     auto decode = [options](const storage::spb::JournalRecord& record, SensorInput* input) {
@@ -91,7 +105,8 @@ void RspServer::RestoreSessions() {
                             }};
     std::shared_ptr<Session> session;
     if (status.ok()) {
-      status = registry_.Restore(stored.id, options, initial, std::move(replayed), &session);
+      status = registry_.Restore(stored.id, options, initial, std::move(replayed), &session,
+                                 std::move(map));
     }
     if (!status.ok()) {
       restored_.problems.push_back("session '" + stored.id +

@@ -61,6 +61,54 @@ grpc::Status SlamClient::CreateSession(const std::string& session_id,
   return stub_->CreateSession(&context, request, session);
 }
 
+grpc::Status SlamClient::ExportMap(const std::string& session_id, std::string* file) {
+  pb::ExportMapRequest request;
+  request.set_session_id(session_id);
+  grpc::ClientContext context;
+  Prepare(session_id, &context);
+  auto reader = stub_->ExportMap(&context, request);
+  file->clear();
+  pb::MapChunk chunk;
+  uint64_t total = 0;
+  while (reader->Read(&chunk)) {
+    if (chunk.offset() != file->size()) {
+      context.TryCancel();
+      reader->Finish();
+      return {grpc::StatusCode::DATA_LOSS, "ExportMap sent a chunk out of order"};
+    }
+    total = chunk.total_bytes();
+    *file += chunk.data();
+  }
+  grpc::Status status = reader->Finish();
+  if (status.ok() && file->size() != total) {
+    return {grpc::StatusCode::DATA_LOSS, "ExportMap ended after " + std::to_string(file->size()) +
+                                             " of " + std::to_string(total) + " bytes"};
+  }
+  return status;
+}
+
+grpc::Status SlamClient::CreateSessionFromMap(pb::CreateSessionRequest request,
+                                              const std::string& file, pb::Session* session,
+                                              size_t chunk_bytes) {
+  if (request.session_id().empty()) request.set_session_id(ProposeSessionId());
+  grpc::ClientContext context;
+  Prepare(request.session_id(), &context);
+  auto writer = stub_->CreateSessionFromMap(&context, session);
+  pb::CreateFromMapMessage message;
+  *message.mutable_request() = request;
+  bool written = writer->Write(message);
+  for (size_t at = 0; written && at < file.size(); at += chunk_bytes) {
+    message.Clear();
+    pb::MapChunk* chunk = message.mutable_chunk();
+    chunk->set_offset(at);
+    chunk->set_total_bytes(file.size());
+    chunk->set_data(file.substr(at, chunk_bytes));
+    written = writer->Write(message);
+  }
+  writer->WritesDone();  // A refused write ends the call: Finish says why.
+  return writer->Finish();
+}
+
 grpc::Status SlamClient::GetSession(const std::string& session_id, pb::Session* session) {
   pb::GetSessionRequest request;
   request.set_session_id(session_id);

@@ -59,6 +59,12 @@ class SlamClient {
   // Up to max_poses of the session's published poses from index `from` (see GetTrajectory).
   grpc::Status GetTrajectoryPage(const std::string& session_id, uint64_t from, int max_poses,
                                  pb::TrajectoryResponse* page);
+  // The session's map file (ExportMap's chunks joined, checked to add up to the whole file).
+  grpc::Status ExportMap(const std::string& session_id, std::string* file);
+  // A session on a map file (CreateSessionFromMap): `request` gives its mode (LOCALIZATION or
+  // CONTINUE), config and start; an empty id is proposed as CreateSession's.
+  grpc::Status CreateSessionFromMap(pb::CreateSessionRequest request, const std::string& file,
+                                    pb::Session* session, size_t chunk_bytes = size_t{1} << 20);
 
  private:
   void Prepare(const std::string& session_id, grpc::ClientContext* context) const;

@@ -11,7 +11,9 @@
 
 #include "proto/config_options.h"
 #include "proto/conversion.h"
+#include "proto/rsp/storage/v1/storage.pb.h"
 #include "proto/session_header.h"
+#include "server/api/raw_calls.h"
 #include "server/api/session_conversion.h"
 #include "server/session/stream_progress.h"
 
@@ -28,56 +30,6 @@ namespace {
 // on both ends), at once when the client has finished sending.
 constexpr auto kAckInterval = std::chrono::milliseconds(20);
 
-grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context, grpc::Status status) {
-  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
-  reactor->Finish(status);
-  return reactor;
-}
-
-// A message from raw bytes; `what` says where it came from in the error.
-template <typename Message>
-grpc::Status Parse(const grpc::ByteBuffer& bytes, const std::string& what, Message* message) {
-  grpc::ByteBuffer copy(bytes);  // Shares the slices; Deserialize consumes its argument.
-  if (grpc::SerializationTraits<Message>::Deserialize(&copy, message).ok()) return grpc::Status::OK;
-  return {grpc::StatusCode::INVALID_ARGUMENT,
-          what + " is not a valid " + Message::descriptor()->full_name() + " (" +
-              std::to_string(bytes.Length()) + " bytes that do not parse)"};
-}
-
-// The bytes of a buffer, as one string (what a journal stores).
-std::string ToBytes(const grpc::ByteBuffer& buffer) {
-  std::vector<grpc::Slice> slices;
-  std::string bytes;
-  if (!buffer.Dump(&slices).ok()) return bytes;
-  bytes.reserve(buffer.Length());
-  for (const auto& slice : slices) {
-    bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
-  }
-  return bytes;
-}
-
-template <typename Message>
-grpc::Status Serialize(const Message& message, grpc::ByteBuffer* bytes) {
-  bytes->Clear();  // The last write's bytes, if any: the writer wants an empty buffer.
-  bool own_buffer = false;
-  return grpc::SerializationTraits<Message>::Serialize(message, bytes, &own_buffer);
-}
-
-// The session the call's metadata routes to: empty when it carries no session header.
-std::string RoutedSession(const grpc::CallbackServerContext& context) {
-  const auto found = context.client_metadata().find(kSessionHeader);
-  if (found == context.client_metadata().end()) return {};
-  return std::string(found->second.data(), found->second.size());
-}
-
-// A call routed by its header must be for the session its request names.
-grpc::Status CheckRoute(const std::string& routed, const std::string& session_id) {
-  if (routed.empty() || routed == session_id) return grpc::Status::OK;
-  return {grpc::StatusCode::INVALID_ARGUMENT, std::string(kSessionHeader) + " '" + routed +
-                                                  "' does not match session_id '" + session_id +
-                                                  "'"};
-}
-
 void Describe(const server::Session& session, pb::Session* out) {
   out->set_session_id(session.id());
   ToProto(session.options(), out->mutable_config());
@@ -86,6 +38,14 @@ void Describe(const server::Session& session, pb::Session* out) {
   out->set_applied_messages(summary.applied_messages);
   out->set_robot_time(summary.robot_time);
   out->set_landmarks(summary.confirmed_landmarks);
+  if (const core::StartingMap* map = session.starting_map()) {
+    out->set_mode(map->mode == core::MapMode::kLocalization ? pb::SESSION_MODE_LOCALIZATION
+                  : map->mode == core::MapMode::kContinue   ? pb::SESSION_MODE_CONTINUE
+                                                            : pb::SESSION_MODE_MAPPING);
+    out->set_relocalize(map->pose_unknown);
+  } else {
+    out->set_mode(pb::SESSION_MODE_MAPPING);
+  }
 }
 
 // The fields GetMap and GetPose share, from the last published estimate.
@@ -572,48 +532,84 @@ grpc::ServerUnaryReactor* SlamServiceImpl::Unary(
   return FinishUnary(context, status);
 }
 
-grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const Bytes* request,
-                                                         Bytes* response) {
-  auto* reactor = new CreateSessionReactor();
-  auto request_message = std::make_shared<pb::CreateSessionRequest>();
-  grpc::Status status = Parse(*request, "the request", request_message.get());
-  if (status.ok() && stopping_) status = {grpc::StatusCode::UNAVAILABLE, "server is stopping"};
-  if (status.ok()) status = CheckRoute(RoutedSession(*context), request_message->session_id());
-  auto options = std::make_shared<core::PipelineOptions>();
-  auto initial = std::make_shared<core::PoseEstimate>();
-  if (status.ok()) status = ToGrpcStatus(FromProto(request_message->config(), options.get()));
-  if (status.ok()) status = ToGrpcStatus(FromProto(*request_message, initial.get()));
-  if (!status.ok()) {
-    reactor->Finish(status);
-    return reactor;
-  }
-  // Built on the builder thread; the reply goes from there.
-  builder_.Post([this, reactor, response, request_message, options, initial] {
+grpc::Status SlamServiceImpl::CheckCreate(const Context& context,
+                                          const pb::CreateSessionRequest& request,
+                                          core::PipelineOptions* options,
+                                          core::PoseEstimate* initial) const {
+  if (stopping_) return {grpc::StatusCode::UNAVAILABLE, "server is stopping"};
+  grpc::Status status = CheckRoute(RoutedSession(context), request.session_id());
+  if (status.ok()) status = ToGrpcStatus(FromProto(request.config(), options));
+  if (status.ok()) status = ToGrpcStatus(FromProto(request, initial));
+  return status;
+}
+
+void SlamServiceImpl::BuildSession(
+    std::shared_ptr<Creation> creation, std::function<bool()> cancelled,
+    std::function<void(const grpc::Status&, const pb::Session*)> finish) {
+  builder_.Post([this, creation, cancelled, finish] {
     if (stopping_) {
-      reactor->Finish({grpc::StatusCode::UNAVAILABLE, "server is stopping"});
+      finish({grpc::StatusCode::UNAVAILABLE, "server is stopping"}, nullptr);
       return;
     }
     std::shared_ptr<server::Session> session;
     const core::Status created =
-        registry_->Create(request_message->session_id(), *options, *initial, &session,
-                          request_message->SerializeAsString());
+        registry_->Create(creation->request->session_id(), creation->options, creation->initial,
+                          &session, creation->stored, creation->map);
     if (!created.ok()) {
-      reactor->Finish(ToGrpcStatus(created));
+      finish(ToGrpcStatus(created), nullptr);
       return;
     }
-    if (reactor->cancelled()) {  // The caller gave up: nobody would know of this session.
+    if (cancelled()) {  // The caller gave up: nobody would know of this session.
       registry_->Delete(session->id());
-      spdlog::info("session '{}' built after its CreateSession was cancelled: deleted",
-                   session->id());
-      reactor->Finish(grpc::Status::CANCELLED);
+      spdlog::info("session '{}' built after its creation was cancelled: deleted", session->id());
+      finish(grpc::Status::CANCELLED, nullptr);
       return;
     }
-    spdlog::info("session '{}' created ({} sessions, {} MiB of memory reserved)", session->id(),
+    const core::StartingMap* map = session->starting_map();
+    spdlog::info("session '{}' created ({}{} sessions, {} MiB of memory reserved)", session->id(),
+                 map ? std::string(core::MapModeName(map->mode)) + " on a map of " +
+                           std::to_string(map->landmarks.size()) + " landmarks; "
+                     : std::string(),
                  registry_->List().size(), registry_->reserved_memory_bytes() >> 20);
     pb::Session reply;
     Describe(*session, &reply);
-    reactor->Finish(Serialize(reply, response));
+    finish(grpc::Status::OK, &reply);
   });
+}
+
+grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const Bytes* request,
+                                                         Bytes* response) {
+  auto* reactor = new CreateSessionReactor();
+  auto creation = std::make_shared<Creation>();
+  auto request_message = std::make_shared<pb::CreateSessionRequest>();
+  grpc::Status status = Parse(*request, "the request", request_message.get());
+  if (status.ok()) {
+    status = CheckCreate(*context, *request_message, &creation->options, &creation->initial);
+  }
+  if (status.ok() && (request_message->mode() == pb::SESSION_MODE_LOCALIZATION ||
+                      request_message->mode() == pb::SESSION_MODE_CONTINUE)) {
+    status = {grpc::StatusCode::INVALID_ARGUMENT,
+              "mode " + pb::SessionMode_Name(request_message->mode()) +
+                  " starts from a saved map: use CreateSessionFromMap"};
+  }
+  if (status.ok() && request_message->relocalize()) {
+    status = {grpc::StatusCode::INVALID_ARGUMENT,
+              "relocalize is for LOCALIZATION sessions (CreateSessionFromMap)"};
+  }
+  if (!status.ok()) {
+    reactor->Finish(status);
+    return reactor;
+  }
+  storage::v1::StoredSession stored;
+  *stored.mutable_request() = *request_message;
+  creation->stored = stored.SerializeAsString();
+  creation->request = std::move(request_message);
+  // Built on the builder thread; the reply goes from there.
+  BuildSession(
+      creation, [reactor] { return reactor->cancelled(); },
+      [reactor, response](const grpc::Status& status, const pb::Session* session) {
+        reactor->Finish(status.ok() ? Serialize(*session, response) : status);
+      });
   return reactor;
 }
 
@@ -801,6 +797,7 @@ grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const pb::GetSt
   response->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
   if (stats.effective_sample_size)
     response->set_effective_sample_size(*stats.effective_sample_size);
+  if (stats.relocalization) ToProto(*stats.relocalization, response->mutable_localization());
   response->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
   response->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));
   response->set_out_of_range_observations(

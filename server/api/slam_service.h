@@ -26,7 +26,10 @@ using RawSlamService = rsp::v1::SlamService::WithRawCallbackMethod_CreateSession
                             rsp::v1::SlamService::WithRawCallbackMethod_GetPose<
                                 rsp::v1::SlamService::WithRawCallbackMethod_GetStats<
                                     rsp::v1::SlamService::WithRawCallbackMethod_GetTrajectory<
-                                        rsp::v1::SlamService::Service>>>>>>>>>>;
+                                        rsp::v1::SlamService::WithRawCallbackMethod_ExportMap<
+                                            rsp::v1::SlamService::
+                                                WithRawCallbackMethod_CreateSessionFromMap<
+                                                    rsp::v1::SlamService::Service>>>>>>>>>>>>;
 
 // Runs jobs one after another on its own thread: sessions are built there, so that allocating
 // a large filter never holds a gRPC thread.
@@ -76,6 +79,11 @@ class SlamServiceImpl final : public RawSlamService {
                                      Bytes* response) override;
   grpc::ServerUnaryReactor* GetTrajectory(grpc::CallbackServerContext* context,
                                           const Bytes* request, Bytes* response) override;
+  // Maps as files (map_calls.cc).
+  grpc::ServerWriteReactor<Bytes>* ExportMap(grpc::CallbackServerContext* context,
+                                             const Bytes* request) override;
+  grpc::ServerReadReactor<Bytes>* CreateSessionFromMap(grpc::CallbackServerContext* context,
+                                                       Bytes* response) override;
 
  private:
   using Context = grpc::CallbackServerContext;
@@ -99,6 +107,22 @@ class SlamServiceImpl final : public RawSlamService {
                           rsp::v1::StatsResponse* response);
   grpc::Status DoGetTrajectory(const Context& context, const rsp::v1::GetTrajectoryRequest& request,
                                rsp::v1::TrajectoryResponse* response);
+
+  // Checks a CreateSessionRequest (and its session header) into options and an initial pose.
+  grpc::Status CheckCreate(const Context& context, const rsp::v1::CreateSessionRequest& request,
+                           core::PipelineOptions* options, core::PoseEstimate* initial) const;
+  // Builds a session on the builder thread, then calls `finish` there with the outcome (and
+  // the session's description when built). `cancelled` says whether the caller gave up.
+  // `stored` is what the data directory keeps (a StoredSession with the request and map file).
+  struct Creation {
+    std::shared_ptr<const rsp::v1::CreateSessionRequest> request;
+    core::PipelineOptions options;
+    core::PoseEstimate initial;
+    server::StartingMapPtr map;
+    std::string stored;
+  };
+  void BuildSession(std::shared_ptr<Creation> creation, std::function<bool()> cancelled,
+                    std::function<void(const grpc::Status&, const rsp::v1::Session*)> finish);
 
   // The session named by a request, or NOT_FOUND (INVALID_ARGUMENT when the call's session
   // header names another session).

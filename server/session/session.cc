@@ -19,7 +19,11 @@ bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate&
 }  // namespace
 
 size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
-                                    const SessionLimits& limits) {
+                                    const SessionLimits& limits, const core::StartingMap* map) {
+  // A localization session's fixed map: catalog entry, grid and id maps, and the
+  // relocalizer's index of landmark pairs (some fifty per landmark on an outdoor map).
+  const size_t saved_map =
+      map && map->mode == core::MapMode::kLocalization ? map->landmarks.size() * 1536 : 0;
   // A queued scan holds its ranges and intensities as doubles; a kept pose is a TimedPose.
   // (A durable session's queued scan also holds its message as it arrived: 2 floats a beam.)
   const size_t scan =
@@ -27,16 +31,19 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
       256;
   return core::EstimatePeakMemoryBytes(options) +
          static_cast<size_t>(limits.input_queue_capacity) * scan +
-         limits.max_trajectory_poses * sizeof(TimedPose);
+         limits.max_trajectory_poses * sizeof(TimedPose) + saved_map;
 }
 
 core::Status Session::Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
-                             std::shared_ptr<Session>* session, SessionJournal journal) {
+                             std::shared_ptr<Session>* session, SessionJournal journal,
+                             StartingMapPtr map) {
   std::unique_ptr<core::SlamPipeline> pipeline;
-  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options, initial, &pipeline));
+  RSP_RETURN_IF_ERROR(
+      core::SlamPipeline::Create(options, initial, &pipeline, map ? *map : core::StartingMap{}));
   std::shared_ptr<Session> created(
       new Session(std::move(id), std::move(pipeline), initial, limits));
+  created->map_ = std::move(map);
   if (journal.replay) {
     // Before the worker starts: nothing else touches the pipeline yet.
     RSP_RETURN_IF_ERROR(journal.replay(
@@ -68,6 +75,11 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
       pipeline_(std::move(pipeline)) {
   summary_.pose = pipeline_->pose();
   summary_.robot_time = pipeline_->time();
+  // A saved map's landmarks are there before the first input: published at once.
+  SessionUpdate initial_map;
+  CollectLandmarkChanges(&initial_map);
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  ApplyToPublishedMap(initial_map);
 }
 
 void Session::Start() {
@@ -317,6 +329,7 @@ void Session::Publish(bool final) {
     maintenance_counts_ = pipeline_->maintenance_counts();
     effective_sample_size_ = pipeline_->effective_sample_size();
     skipped_updates_ = pipeline_->skipped_updates();
+    CopyRelocalization();
     final_published_ = final_published_ || final;
     const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() &&
                            !update.trajectory_revised_from && !final;
@@ -411,6 +424,7 @@ SessionStats Session::Stats() const {
   stats.counts = counts_;
   stats.maintenance = maintenance_counts_;
   stats.effective_sample_size = effective_sample_size_;
+  stats.relocalization = relocalization_;
   stats.applied_messages = applied_;
   stats.rejected_messages = rejected_;
   stats.duplicate_messages = duplicates_;
@@ -468,13 +482,24 @@ bool Session::SaveState(std::string* state) const {
   return true;
 }
 
+void Session::CopyRelocalization() {
+  const core::RelocalizationStatus* status = pipeline_->relocalization();
+  if (!status) return;
+  if (!relocalization_ || relocalization_->locks != status->locks ||
+      relocalization_->lost_locks != status->lost_locks ||
+      relocalization_->searched_scans != status->searched_scans) {
+    relocalization_ = *status;  // Its words change only with these counts.
+  }
+}
+
 core::Status Session::LoadState(const std::string& state) {
   core::StateReader in(state);
   uint32_t version = 0;
   if (!in.Get(&version) || version != 1) return in.Error("session layout version");
   // Into a new pipeline: a load that fails half way leaves this session as it was.
   std::unique_ptr<core::SlamPipeline> pipeline;
-  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline));
+  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,
+                                                 map_ ? *map_ : core::StartingMap{}));
   RSP_RETURN_IF_ERROR(pipeline->LoadState(&in));
   int64_t corrections = 0;
   uint64_t streams = 0;
@@ -532,6 +557,7 @@ core::Status Session::LoadState(const std::string& state) {
   maintenance_counts_ = pipeline_->maintenance_counts();
   effective_sample_size_ = pipeline_->effective_sample_size();
   skipped_updates_ = pipeline_->skipped_updates();
+  CopyRelocalization();
   return core::Status::Ok();
 }
 

@@ -12,6 +12,7 @@
 #include <unordered_map>
 #include <vector>
 
+#include "core/map/starting_map.h"
 #include "core/pipeline/slam_pipeline.h"
 #include "server/session/input_journal.h"
 #include "server/session/session_types.h"
@@ -67,7 +68,8 @@ struct SessionStats {
   int watchers = 0;
   uint64_t conflated_updates = 0;  // Over all watchers, past and present.
   int landmarks = 0;
-  std::optional<double> effective_sample_size;  // Particle filters only.
+  std::optional<double> effective_sample_size;               // Particle filters only.
+  std::optional<core::RelocalizationStatus> relocalization;  // Localization sessions only.
   int64_t skipped_updates = 0;
   // The worker's time per input (apply and publish), by kind: the session's cost per message.
   core::StageTime worker_odometry;
@@ -90,19 +92,26 @@ struct SessionJournal {
 // Locks: queue_mutex_ guards the input queue, closing_ and space waiters; state_mutex_ guards
 // the published snapshot, the per-stream sequences, the watcher list and the stats. They are
 // never held together, and no callback into a sink or a watcher runs while either is held.
+// A saved map a session starts from (localization or continuing); null: a mapping session.
+using StartingMapPtr = std::shared_ptr<const core::StartingMap>;
+
 class Session {
  public:
   // Fails with INVALID_ARGUMENT naming the field when the options are invalid. With a
   // journal, every input is journaled before it is applied, and its outcome goes out once the
   // journal has committed it; `journal.replay` is applied first, as the same steps (so the
   // session reaches the state it had, bit for bit), and its error fails the creation.
+  // `map`: the saved map the session starts from.
   static core::Status Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
-                             std::shared_ptr<Session>* session, SessionJournal journal = {});
+                             std::shared_ptr<Session>* session, SessionJournal journal = {},
+                             StartingMapPtr map = nullptr);
   // The most memory a session with these options and limits can hold: its pipeline's peak,
-  // a full input queue of scans, a full trajectory. What the server's budget reserves.
+  // a full input queue of scans, a full trajectory, a saved map's landmarks. What the
+  // server's budget reserves.
   static size_t EstimateMemoryBytes(const core::PipelineOptions& options,
-                                    const SessionLimits& limits);
+                                    const SessionLimits& limits,
+                                    const core::StartingMap* map = nullptr);
   // A session over a pipeline built by the caller (custom stages).
   static std::shared_ptr<Session> Create(std::string id,
                                          std::unique_ptr<core::SlamPipeline> pipeline,
@@ -153,6 +162,7 @@ class Session {
   const std::string& id() const { return id_; }
   const core::PipelineOptions& options() const { return options_; }
   const core::PoseEstimate& initial() const { return initial_; }
+  const core::StartingMap* starting_map() const { return map_.get(); }  // Null: mapping.
   bool durable() const { return journal_ != nullptr; }  // Inputs are journaled (SensorInput::wire).
 
  private:
@@ -179,6 +189,8 @@ class Session {
   void Publish(bool final);
   // Fills `update` with the landmarks changed since the last publish (worker only).
   void CollectLandmarkChanges(SessionUpdate* update);
+  // The pipeline's relocalization status into relocalization_ (requires state_mutex_).
+  void CopyRelocalization();
   // Applies a revision of past poses to the trajectory; returns the first revised index.
   // Requires state_mutex_.
   uint64_t ReviseTrajectory(const core::TrajectoryRevision& revision);
@@ -189,6 +201,7 @@ class Session {
   const std::string id_;
   const core::PipelineOptions options_;
   const core::PoseEstimate initial_;
+  StartingMapPtr map_;  // Set before the worker starts, then never changed.
   const SessionLimits limits_;
   std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
   std::shared_ptr<InputJournal> journal_;         // Worker thread only; null: not durable.
@@ -226,6 +239,7 @@ class Session {
   core::PipelineCounts counts_;
   core::MapMaintenanceCounts maintenance_counts_;
   std::optional<double> effective_sample_size_;
+  std::optional<core::RelocalizationStatus> relocalization_;
   int64_t skipped_updates_ = 0;
   core::StageTime worker_odometry_;
   core::StageTime worker_scan_;

@@ -28,19 +28,19 @@ std::string MiB(size_t bytes) { return std::to_string((bytes + (1 << 19)) >> 20)
 core::Status SessionRegistry::Create(const std::string& id, const core::PipelineOptions& options,
                                      const core::PoseEstimate& initial,
                                      std::shared_ptr<Session>* session,
-                                     const std::string& description) {
+                                     const std::string& description, StartingMapPtr map) {
   return Build(
       id, options, initial,
       [&](const std::string& chosen, SessionJournal* journal) {
         return storage_ ? storage_->Open(chosen, description, &journal->journal)
                         : core::Status::Ok();
       },
-      /*created_now=*/true, session);
+      /*created_now=*/true, std::move(map), session);
 }
 
 core::Status SessionRegistry::Restore(const std::string& id, const core::PipelineOptions& options,
                                       const core::PoseEstimate& initial, SessionJournal journal,
-                                      std::shared_ptr<Session>* session) {
+                                      std::shared_ptr<Session>* session, StartingMapPtr map) {
   if (id.empty()) return core::Status::InvalidArgument("a restored session needs its id");
   return Build(
       id, options, initial,
@@ -48,13 +48,13 @@ core::Status SessionRegistry::Restore(const std::string& id, const core::Pipelin
         *opened = std::move(journal);
         return core::Status::Ok();
       },
-      /*created_now=*/false, session);
+      /*created_now=*/false, std::move(map), session);
 }
 
 core::Status SessionRegistry::Build(
     const std::string& id, const core::PipelineOptions& options, const core::PoseEstimate& initial,
     const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
-    bool created_now, std::shared_ptr<Session>* session) {
+    bool created_now, StartingMapPtr map, std::shared_ptr<Session>* session) {
   if (!id.empty()) RSP_RETURN_IF_ERROR(CheckId(id));
   RSP_RETURN_IF_ERROR(options.Validate());  // Before the estimate, which trusts the sizes.
   if (options.maintenance.max_landmarks > limits_.max_landmarks) {
@@ -62,7 +62,7 @@ core::Status SessionRegistry::Build(
         "maintenance.max_landmarks " + std::to_string(options.maintenance.max_landmarks) +
         " is over this server's maximum of " + std::to_string(limits_.max_landmarks));
   }
-  const size_t memory = Session::EstimateMemoryBytes(options, limits_.session);
+  const size_t memory = Session::EstimateMemoryBytes(options, limits_.session, map.get());
   std::string chosen = id;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -94,8 +94,8 @@ core::Status SessionRegistry::Build(
   SessionJournal journal;
   core::Status status = open_journal(chosen, &journal);
   if (status.ok()) {
-    status =
-        Session::Create(chosen, options, initial, limits_.session, &created, std::move(journal));
+    status = Session::Create(chosen, options, initial, limits_.session, &created,
+                             std::move(journal), std::move(map));
     // A new session that failed leaves nothing stored; a restored one keeps its data.
     if (!status.ok() && created_now && storage_) storage_->Remove(chosen);
   }

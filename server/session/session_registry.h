@@ -34,14 +34,15 @@ class SessionRegistry {
   // id, invalid options or max_landmarks over the server's, ALREADY_EXISTS, RESOURCE_EXHAUSTED
   // past max_sessions or the memory budget. `description` is what the storage keeps to
   // recreate the session (the API's request).
+  // `map`: the saved map the session starts from (null: mapping).
   core::Status Create(const std::string& id, const core::PipelineOptions& options,
                       const core::PoseEstimate& initial, std::shared_ptr<Session>* session,
-                      const std::string& description = "");
+                      const std::string& description = "", StartingMapPtr map = nullptr);
   // A stored session back after a restart, under its id: checked like Create, then rebuilt by
   // replaying its journal before it takes input.
   core::Status Restore(const std::string& id, const core::PipelineOptions& options,
                        const core::PoseEstimate& initial, SessionJournal journal,
-                       std::shared_ptr<Session>* session);
+                       std::shared_ptr<Session>* session, StartingMapPtr map = nullptr);
 
   std::shared_ptr<Session> Find(const std::string& id) const;  // nullptr when unknown.
   core::Status Delete(const std::string& id);                  // NOT_FOUND when unknown.
@@ -65,7 +66,7 @@ class SessionRegistry {
       const std::string& id, const core::PipelineOptions& options,
       const core::PoseEstimate& initial,
       const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
-      bool created_now, std::shared_ptr<Session>* session);
+      bool created_now, StartingMapPtr map, std::shared_ptr<Session>* session);
 
   const RegistryLimits limits_;
   const std::shared_ptr<SessionStorage> storage_;  // Null: sessions live in memory only.

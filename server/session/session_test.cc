@@ -493,7 +493,10 @@ TEST_P(SessionSnapshotTest, RestoredFromAMidRunSnapshotItEndsBitForBitAsTheUnint
   ASSERT_GE(journal->snapshots.size(), 2u);
   ASSERT_EQ(journal->inputs.size(), inputs.size());
 
-  const auto& [taken_after, state] = journal->snapshots[journal->snapshots.size() / 2];
+  // Not a structured binding: C++17 lambdas cannot capture one (clang holds to it).
+  const auto& snapshot = journal->snapshots[journal->snapshots.size() / 2];
+  const size_t taken_after = snapshot.first;
+  const std::string& state = snapshot.second;
   SCOPED_TRACE("snapshot after " + std::to_string(taken_after) + " of " +
                std::to_string(inputs.size()) + " inputs");
   size_t replayed = 0;

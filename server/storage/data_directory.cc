@@ -489,11 +489,11 @@ std::string DataDirectory::SessionFolder(const std::string& id) const {
 core::Status DataDirectory::Open(const std::string& id, const std::string& description,
                                  std::shared_ptr<InputJournal>* journal) {
   spb::StoredSession stored;
+  if (!stored.ParseFromString(description)) {
+    return core::Status::InvalidArgument("the session's description is not a StoredSession");
+  }
   stored.set_format_version(1);
   stored.set_session_id(id);
-  if (!stored.mutable_request()->ParseFromString(description)) {
-    return core::Status::InvalidArgument("the session's description is not a request");
-  }
   const std::string folder = SessionFolder(id);
   std::error_code error;
   fs::remove_all(folder, error);  // A failed creation's remains.

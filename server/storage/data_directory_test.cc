@@ -39,10 +39,10 @@ class DataDirectoryTest : public ::testing::TestWithParam<FsyncPolicy> {
   }
 
   static std::string Description(const std::string& id) {
-    ::rsp::v1::CreateSessionRequest request;
-    request.set_session_id(id);
-    request.mutable_initial_pose()->set_x(1.5);
-    return request.SerializeAsString();
+    ::rsp::storage::v1::StoredSession stored;
+    stored.mutable_request()->set_session_id(id);
+    stored.mutable_request()->mutable_initial_pose()->set_x(1.5);
+    return stored.SerializeAsString();
   }
 
   static SensorInput Input(uint64_t sequence, const std::string& wire) {

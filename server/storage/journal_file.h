@@ -7,6 +7,7 @@
 #include <string>
 
 #include "core/common/status.h"
+#include "proto/framing.h"
 
 // The journal's file format (proto/rsp/storage/v1/storage.proto says it byte for byte): the
 // magic, then records framed by their length and a masked CRC32C.
@@ -14,18 +15,15 @@ namespace rsp::server::storage {
 
 inline constexpr char kJournalMagic[] = "RSPJRNL1";  // The first 8 bytes of a journal.
 inline constexpr size_t kJournalMagicBytes = 8;
-inline constexpr size_t kRecordHeaderBytes = 8;
 inline constexpr uint32_t kMaxRecordBytes = 64u << 20;  // Longer: the length is damage.
 
-// CRC32C (Castagnoli), masked as LevelDB masks stored CRCs: a CRC of data holding CRCs stays
-// meaningful.
-uint32_t MaskedCrc32c(const void* data, size_t bytes);
-
-// A record's header and payload as one buffer, ready for a single write.
-std::string FrameRecord(const std::string& payload);
-// Fills in the header of the record at `framed[at:]`: kRecordHeaderBytes of room, then the
-// payload up to the end of `framed`.
-void FrameInPlace(std::string* framed, size_t at);
+// The records' frame (proto/framing.h), shared with the map files.
+using proto::FrameInPlace;
+using proto::FrameRecord;
+using proto::GetUint32;
+using proto::kRecordHeaderBytes;
+using proto::MaskedCrc32c;
+using proto::PutUint32;
 
 // What reading a journal found.
 struct JournalScan {
