@@ -12,9 +12,9 @@ RUN /src/scripts/setup.sh --build-only && rm -rf /var/lib/apt/lists/*
 COPY . /src
 RUN cmake -S /src -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null \
  && cmake --build /build -j"$(nproc)" --target rsp-server rsp-player-bridge rsp-player-sim \
-      rsp-watch rsp-eval rsp-health \
+      rsp-watch rsp-eval rsp-health rsp-map \
  && install -D -t /out/usr/local/bin /build/server/rsp-server /build/clients/rsp-watch \
-      /build/clients/rsp-health /build/clients/eval/rsp-eval \
+      /build/clients/rsp-health /build/clients/rsp-map /build/clients/eval/rsp-eval \
       /build/clients/player/rsp-player-bridge /build/clients/player/rsp-player-sim
 
 # Runtime: the shared libraries the binaries link (found with ldd and dpkg -S; their own

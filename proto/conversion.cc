@@ -198,6 +198,7 @@ void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* o
                                                                   : pb::LOCALIZATION_SEARCHING);
   out->set_locks(static_cast<uint64_t>(status.locks));
   out->set_lost_locks(static_cast<uint64_t>(status.lost_locks));
+  out->set_off_map_searches(static_cast<uint64_t>(status.off_map_searches));
   out->set_searched_scans(static_cast<uint64_t>(status.searched_scans));
   if (status.first_lock_time) out->set_first_lock_time(*status.first_lock_time);
   if (status.last_lock_time) out->set_last_lock_time(*status.last_lock_time);

@@ -348,6 +348,53 @@ TEST(DatasetReaderTest, MrclamSightingsLeftOutAreCountedByReason) {
   EXPECT_EQ(sightings, 1) << "the t = 0 sighting alone; the early ones were not folded into it";
 }
 
+// A report row's first word ("missing" when the row is not there).
+std::string Row(const std::string& report, const std::string& key) {
+  const size_t at = report.find("\n  " + key + " ");
+  if (at == std::string::npos) return "missing";
+  std::istringstream line(report.substr(at + key.size() + 3));
+  std::string value;
+  line >> value;
+  return value;
+}
+
+// Victoria Park's first 300 s mapped and saved, then 300-450 s on that map: localization from
+// the saved pose, from nowhere (relocalization), and continuing the map. Measured with rsp-eval
+// on this slice: RMSE against GPS 1.79 m in both localization runs (the map itself is 2.05 m
+// off over its own 300 s), lock-on at the first scan, no lock lost; continuing 1.8 m.
+TEST(DatasetCommandTest, AVictoriaParkMapIsSavedLocalizedOnFromNowhereAndContinued) {
+  const std::string map = ::testing::TempDir() + "/rsp_vp_first_300s.rspmap";
+  auto run = [&](std::vector<std::string> args) {
+    std::ostringstream out, err;
+    args.insert(args.begin(), {"--dataset", "victoria-park", "--data", kVictoriaPark, "--quiet"});
+    EXPECT_EQ(clients::RunDatasetEvalCommand(args, out, err), 0) << err.str();
+    return out.str();
+  };
+  const std::string mapped = run({"--until-time", "300", "--save-map", map});
+  ASSERT_TRUE(std::filesystem::exists(map)) << mapped;
+  const std::vector<std::string> slice = {"--map",        map,  "--from-time", "300",
+                                          "--until-time", "450"};
+  auto with = [&](std::vector<std::string> extra) {
+    extra.insert(extra.begin(), slice.begin(), slice.end());
+    return extra;
+  };
+  const std::string located = run(with({"--mode", "localization"}));
+  EXPECT_EQ(Row(located, "landmarks"), Row(mapped, "landmarks")) << located;  // Fixed map.
+  EXPECT_LT(std::stod(Row(located, "gps_rmse_on_map_without_glitches_m")), 2.5) << located;
+  EXPECT_EQ(Row(located, "localization_lost_locks"), "0") << located;
+
+  const std::string found = run(with({"--mode", "localization", "--relocalize"}));
+  EXPECT_EQ(Row(found, "localization_state"), "LOCALIZATION_LOCKED") << found;
+  EXPECT_LE(std::stoi(Row(found, "localization_scans_until_lock")), 5) << found;
+  EXPECT_EQ(Row(found, "localization_lost_locks"), "0") << found;
+  EXPECT_LT(std::stod(Row(found, "gps_rmse_after_lock_without_glitches_m")), 2.5) << found;
+
+  const std::string continued = run(with({"--mode", "continue"}));
+  EXPECT_GE(std::stoi(Row(continued, "landmarks")), std::stoi(Row(mapped, "landmarks")));
+  EXPECT_LT(std::stod(Row(continued, "gps_rmse_without_glitches_m")), 3.0) << continued;
+  std::filesystem::remove(map);
+}
+
 TEST(DatasetCommandTest, ReportCountsDroppedAndOutOfRangeSightings) {
   // The shipped MRCLAM config's laser reaches 6 m: the 9 m sighting is left out by the session
   // and counted there.
@@ -362,17 +409,9 @@ TEST(DatasetCommandTest, ReportCountsDroppedAndOutOfRangeSightings) {
             0)
       << err.str();
   const std::string report = out.str();
-  auto row = [&](const std::string& key) {
-    const size_t at = report.find("\n  " + key + " ");
-    if (at == std::string::npos) return std::string("missing");
-    std::istringstream line(report.substr(at + key.size() + 3));
-    std::string value;
-    line >> value;
-    return value;
-  };
-  EXPECT_EQ(row("dropped_sightings_before_first_odometry"), "1") << report;
-  EXPECT_EQ(row("observations_out_of_range"), "1") << report;
-  EXPECT_EQ(row("observations"), "2") << report;
+  EXPECT_EQ(Row(report, "dropped_sightings_before_first_odometry"), "1") << report;
+  EXPECT_EQ(Row(report, "observations_out_of_range"), "1") << report;
+  EXPECT_EQ(Row(report, "observations"), "2") << report;
 }
 
 TEST(DatasetCommandTest, RawVictoriaParkWithoutReferenceRunsAndSaysSo) {

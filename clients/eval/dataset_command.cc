@@ -21,6 +21,7 @@
 #include "proto/config_file.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
+#include "proto/map_file.h"
 #include "server/rsp_server.h"
 
 namespace rsp::clients {
@@ -31,7 +32,9 @@ struct DatasetFlags {
   std::string dataset, data, algorithm, config, robot = "all", association = "known", server, link,
                                                 json, out_dir, range_model = "depth";
   std::optional<int> max_scans, particles;
-  std::optional<double> max_time_s, range_offset_m;
+  std::optional<double> max_time_s, range_offset_m, from_time_s, until_time_s, score_from_time_s;
+  std::string map, mode = "localization", save_map;
+  bool relocalize = false;
   std::optional<uint64_t> filter_seed;
   bool plot = false, quiet = false;
   bool mrclam() const { return dataset == "mrclam"; }
@@ -84,6 +87,20 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
                 "with --out-dir: draw PNG plots with scripts/plot_dataset.py (Debian's "
                 "python3-matplotlib)");
   app->add_flag("--quiet", f->quiet, "no progress lines");
+  app->add_option("--from-time", f->from_time_s,
+                  "only messages from S seconds after the first on (with --map: the slice "
+                  "starts where the saved map's run stopped, at its saved pose)");
+  app->add_option("--until-time", f->until_time_s,
+                  "only messages before S seconds after the first");
+  app->add_option("--score-from-time", f->score_from_time_s,
+                  "score the trajectory from S seconds after the first message on");
+  app->add_option("--save-map", f->save_map, "export the session's final map to this file");
+  app->add_option("--map", f->map, "start the session from this map file (see --mode)");
+  app->add_option("--mode", f->mode, "with --map: localization or continue")
+      ->check(CLI::IsMember({"localization", "continue"}))
+      ->capture_default_str();
+  app->add_flag("--relocalize", f->relocalize,
+                "with --mode localization: no start pose; the session finds it on the map");
 }
 
 // One dataset run: what was streamed, what came back, and its scores.
@@ -91,23 +108,58 @@ struct RunResult {
   Dataset dataset;
   DatasetRun run;
   Trajectory dead_reckoning;
-  std::optional<GpsScore> gps, gps_dead_reckoning;
+  std::optional<GpsScore> gps, gps_dead_reckoning, gps_after_lock, gps_on_map;
+  // A run from a saved map: its landmarks, and the GPS fixes within the laser's range of one
+  // (where localization can see the map; elsewhere it is dead reckoning).
+  std::vector<Eigen::Vector2d> saved_map;
+  double map_reach_m = 0.0;
   std::optional<TruthScore> truth, truth_dead_reckoning;
   std::optional<LandmarkScore> landmarks;
   core::Status status;
 };
 
-void Score(RunResult* result) {
+// The poses from robot time `from` on.
+Trajectory From(const Trajectory& trajectory, double from) {
+  Trajectory out;
+  for (const auto& sample : trajectory) {
+    if (sample.first >= from) out.push_back(sample);
+  }
+  return out;
+}
+
+void Score(RunResult* result, std::optional<double> score_from) {
   const Dataset& d = result->dataset;
+  const Trajectory scored =
+      score_from ? From(result->run.trajectory, *score_from) : result->run.trajectory;
   if (!d.gps.empty()) {
     const auto glitch = FlagGpsGlitches(d.gps);
-    result->gps = ScoreAgainstGps(result->run.trajectory, d.robot_T_reference, d.gps, glitch,
-                                  kMaxEstimateGapS);
+    result->gps = ScoreAgainstGps(scored, d.robot_T_reference, d.gps, glitch, kMaxEstimateGapS);
+    if (!result->saved_map.empty()) {
+      std::vector<TimedPosition> near;
+      std::vector<bool> near_glitch;
+      for (size_t i = 0; i < d.gps.size(); ++i) {
+        for (const auto& landmark : result->saved_map) {
+          if ((landmark - d.gps[i].position).norm() <= result->map_reach_m) {
+            near.push_back(d.gps[i]);
+            near_glitch.push_back(glitch[i]);
+            break;
+          }
+        }
+      }
+      result->gps_on_map =
+          ScoreAgainstGps(scored, d.robot_T_reference, near, near_glitch, kMaxEstimateGapS);
+    }
+    const auto& localization = result->run.stats.localization();
+    if (localization.has_first_lock_time()) {  // Relocalized: the error once locked on.
+      result->gps_after_lock =
+          ScoreAgainstGps(From(result->run.trajectory, localization.first_lock_time()),
+                          d.robot_T_reference, d.gps, glitch, kMaxEstimateGapS);
+    }
     result->gps_dead_reckoning = ScoreAgainstGps(result->dead_reckoning, d.robot_T_reference, d.gps,
                                                  glitch, kMaxEstimateGapS);
   }
   if (!d.truth.empty()) {
-    result->truth = ScoreAgainstTruth(result->run.trajectory, d.truth, kMaxEstimateGapS);
+    result->truth = ScoreAgainstTruth(scored, d.truth, kMaxEstimateGapS);
     result->truth_dead_reckoning =
         ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxEstimateGapS);
   }
@@ -188,6 +240,30 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
       swaps += (swaps.empty() ? "" : " ") + std::to_string(a) + "<->" + std::to_string(b);
     }
     add("landmark_identity_swaps", swaps.empty() ? "none" : swaps, false);
+  }
+  if (r.gps_on_map) {
+    add("gps_fixes_on_map", std::to_string(r.gps_on_map->fixes_scored));
+    add("gps_rmse_on_map_without_glitches_m",
+        FormatFixed(r.gps_on_map->rmse_without_glitches_m, 3));
+    add("gps_max_error_on_map_m", FormatFixed(r.gps_on_map->max_error_m, 3));
+  }
+  if (stats.has_localization()) {
+    const auto& l = stats.localization();
+    const double start = r.dataset.messages.front().time();
+    add("localization_state", pb::LocalizationState_Name(l.state()), false);
+    add("localization_locks", std::to_string(l.locks()));
+    add("localization_lost_locks", std::to_string(l.lost_locks()));
+    add("localization_off_map_searches", std::to_string(l.off_map_searches()));
+    if (l.has_first_lock_time()) {
+      add("localization_first_lock_s", FormatFixed(l.first_lock_time() - start, 2));
+      add("localization_scans_until_lock", std::to_string(l.scans_until_first_lock()));
+    }
+    add("localization_last_event", l.last_event(), false);
+    if (r.gps_after_lock) {
+      add("gps_rmse_after_lock_without_glitches_m",
+          FormatFixed(r.gps_after_lock->rmse_without_glitches_m, 3));
+      add("gps_max_error_after_lock_m", FormatFixed(r.gps_after_lock->max_error_m, 3));
+    }
   }
   for (const auto& stage : stats.stages()) {
     add(stage.stage() + "_mean_ms", FormatFixed(stage.mean_ms(), 4));
@@ -337,6 +413,62 @@ core::Status ReadDatasets(const DatasetFlags& flags, const core::PipelineOptions
   return core::Status::Ok();
 }
 
+// --from-time / --until-time cut each dataset to a slice of robot time (relative to its first
+// message); --map reads the map file, and a slice then starts at the map's saved pose (the
+// mapping run stopped there). Without a start pose (--relocalize) the session is told the
+// origin, where its dead reckoning starts until it finds itself on the map.
+core::Status SliceDatasets(const DatasetFlags& flags, const core::PipelineOptions& options,
+                           std::vector<RunResult>* results, std::string* map_file) {
+  if (flags.relocalize && (flags.map.empty() || flags.mode != "localization")) {
+    return core::Status::InvalidArgument("--relocalize needs --map and --mode localization");
+  }
+  if (flags.from_time_s && flags.map.empty()) {
+    return core::Status::InvalidArgument(
+        "--from-time needs --map: a slice starts at the pose its map was saved at");
+  }
+  std::optional<core::Pose2> map_pose;
+  if (!flags.map.empty()) {
+    pb::SavedMap map;
+    RSP_RETURN_IF_ERROR(proto::ReadMapFile(flags.map, &map));
+    map_pose = proto::FromProto(map.pose().pose());
+    for (RunResult& result : *results) {
+      for (const auto& landmark : map.landmarks()) {
+        result.saved_map.emplace_back(landmark.x(), landmark.y());
+      }
+      result.map_reach_m = options.laser.max_range_m;
+    }
+    std::ifstream in(flags.map, std::ios::binary);
+    map_file->assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  for (RunResult& result : *results) {
+    Dataset& d = result.dataset;
+    if (d.messages.empty()) continue;
+    const double start = d.messages.front().time();
+    if (flags.from_time_s || flags.until_time_s) {
+      const double from = start + flags.from_time_s.value_or(0.0);
+      const double until = start + flags.until_time_s.value_or(1e300);
+      std::vector<pb::SensorMessage> kept;
+      for (auto& message : d.messages) {
+        if (message.time() >= from && message.time() < until) kept.push_back(std::move(message));
+      }
+      if (kept.empty()) return core::Status::InvalidArgument("the time slice holds no message");
+      d.messages = std::move(kept);
+      d.duration_s = d.messages.back().time() - d.messages.front().time();
+    }
+    if (map_pose && flags.from_time_s) {
+      d.initial_pose = *map_pose;
+      d.initial_pose_method = "the map file's saved pose";
+    }
+    if (flags.relocalize) {
+      d.initial_pose = {};
+      d.initial_pose_method = "none (relocalization)";
+    }
+    result.dead_reckoning =
+        DeadReckon(d.messages, d.initial_pose, *core::MakeMotionModel(options.motion));
+  }
+  return core::Status::Ok();
+}
+
 // Where the runs stream to: --server or an in-process server, through --link when given.
 struct Connection {
   std::unique_ptr<server::RspServer> local_server;
@@ -370,8 +502,8 @@ core::Status Connect(const DatasetFlags& flags, Connection* connection) {
 // Streams every dataset at once (one session each), with a progress line now and then, and
 // scores each; the first failure, if any.
 core::Status RunAndScore(const DatasetFlags& flags, const std::string& address,
-                         const pb::SessionConfig& config, std::vector<RunResult>* results,
-                         std::ostream& err) {
+                         const pb::SessionConfig& config, const std::string& map_file,
+                         std::vector<RunResult>* results, std::ostream& err) {
   std::mutex progress_mutex;
   std::vector<std::thread> threads;
   for (auto& result : *results) {
@@ -379,6 +511,11 @@ core::Status RunAndScore(const DatasetFlags& flags, const std::string& address,
       DatasetRunOptions run_options;
       run_options.server = address;
       run_options.config = config;
+      run_options.map_file = map_file;
+      run_options.mode =
+          flags.mode == "continue" ? pb::SESSION_MODE_CONTINUE : pb::SESSION_MODE_LOCALIZATION;
+      run_options.relocalize = flags.relocalize;
+      run_options.save_map = flags.save_map;
       const double start = r->dataset.messages.front().time();
       if (!flags.quiet) {
         run_options.on_progress = [&, r, start](double t) {
@@ -390,7 +527,10 @@ core::Status RunAndScore(const DatasetFlags& flags, const std::string& address,
         };
       }
       r->status = RunDatasetThroughServer(r->dataset, run_options, &r->run);
-      if (r->status.ok()) Score(r);
+      if (r->status.ok()) {
+        Score(r, flags.score_from_time_s ? std::optional<double>(start + *flags.score_from_time_s)
+                                         : std::nullopt);
+      }
     });
   }
   for (auto& thread : threads) thread.join();
@@ -512,7 +652,11 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   if (core::Status status = Connect(flags, &connection); !status.ok()) {
     return fail(status, flags.link.empty() ? 1 : 2);
   }
-  if (core::Status status = RunAndScore(flags, connection.address, config, &results, err);
+  std::string map_file;
+  if (core::Status status = SliceDatasets(flags, options, &results, &map_file); !status.ok()) {
+    return fail(status, 2);
+  }
+  if (core::Status status = RunAndScore(flags, connection.address, config, map_file, &results, err);
       !status.ok()) {
     return fail(status, 1);
   }

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cstdio>
+#include <fstream>
 #include <random>
 #include <thread>
 
@@ -123,7 +124,16 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   int attempts = 0;
   grpc::Status created = Retried([&] {
     ++attempts;
-    return client.CreateSession(run->session_id, options.config, dataset.initial_pose, &session);
+    if (options.map_file.empty()) {
+      return client.CreateSession(run->session_id, options.config, dataset.initial_pose, &session);
+    }
+    pb::CreateSessionRequest request;
+    request.set_session_id(run->session_id);
+    *request.mutable_config() = options.config;
+    proto::ToProto(dataset.initial_pose, request.mutable_initial_pose());
+    request.set_mode(options.mode);
+    request.set_relocalize(options.relocalize);
+    return client.CreateSessionFromMap(request, options.map_file, &session);
   });
   if (created.error_code() == grpc::StatusCode::ALREADY_EXISTS && attempts > 1) {
     created = grpc::Status::OK;  // An earlier attempt made it; its reply was lost.
@@ -165,6 +175,15 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
       FromGrpc(Retried([&] { return client.GetStats(id, &run->stats); }), "GetStats"));
   RSP_RETURN_IF_ERROR(FromGrpc(ReadTrajectory(client, id, &run->trajectory), "GetTrajectory"));
   for (const auto& landmark : map.landmarks()) run->landmarks.push_back(proto::FromProto(landmark));
+  if (!options.save_map.empty()) {
+    std::string file;
+    RSP_RETURN_IF_ERROR(
+        FromGrpc(Retried([&] { return client.ExportMap(id, &file); }), "ExportMap"));
+    std::ofstream out(options.save_map, std::ios::binary | std::ios::trunc);
+    out << file;
+    out.flush();
+    if (!out) return core::Status::Unavailable("cannot write " + options.save_map);
+  }
   int deletes = 0;
   grpc::Status deleted = Retried([&] {
     ++deletes;

@@ -16,6 +16,11 @@ struct DatasetRunOptions {
   std::string session_id;  // Empty: the client proposes "<dataset>-<random hex>".
   rsp::v1::SessionConfig config;
   double watch_pose_rate_hz = 10.0;  // The live watcher's pose rate (robot time).
+  // A map file to start from (CreateSessionFromMap) in `mode`; empty: a mapping session.
+  std::string map_file;
+  rsp::v1::SessionMode mode = rsp::v1::SESSION_MODE_MAPPING;
+  bool relocalize = false;  // Localization without a start pose.
+  std::string save_map;     // Non-empty: the final map is exported to this file.
   // Called now and then from the streaming thread with the robot time reached.
   std::function<void(double robot_time)> on_progress;
 };

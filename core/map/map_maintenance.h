@@ -50,6 +50,9 @@ class MapMaintenance {
   void Maintain(const std::vector<RangeBearing>& observations, const Association& association,
                 SlamFilter* filter);
 
+  // Whether a measurement z = (range, bearing) lies inside the laser's view, by the margins.
+  bool InView(const Eigen::Vector2d& z) const;
+
   // Tentative landmarks, with status kTentative and ids distinct from the filter's (negative).
   std::vector<LandmarkEstimate> tentative() const;
   const MapMaintenanceCounts& counts() const { return counts_; }
@@ -68,7 +71,6 @@ class MapMaintenance {
     int misses;
   };
 
-  bool InView(const Eigen::Vector2d& z) const;
   void CountConfirmedMisses(const Association& association, SlamFilter* filter);
   Tentative* FindTentative(const RangeBearing& observation, const Eigen::Vector2d& position);
 

@@ -9,15 +9,6 @@
 #include "core/common/angle.h"
 
 namespace rsp::core {
-namespace {
-
-std::string Format(const char* format, double a, double b, double c, double d, double e) {
-  char text[256];
-  std::snprintf(text, sizeof text, format, a, b, c, d, e);
-  return text;
-}
-
-}  // namespace
 
 Status RelocalizationOptions::Validate() const {
   if (window_scans < 1 || hypotheses_per_scan < 1 || min_inliers < 2 || ambiguity_margin < 0 ||
@@ -74,10 +65,11 @@ Relocalizer::Relocalizer(const RelocalizationOptions& options, const Observation
   }
 }
 
-int Relocalizer::CountInliers(const Pose2& map_T_odometry,
-                              std::vector<std::pair<int, int>>* inliers) const {
-  int count = 0;
+Relocalizer::Hypothesis Relocalizer::Score(const Pose2& map_T_odometry,
+                                           std::vector<std::pair<int, int>>* inliers) const {
+  Hypothesis score{map_T_odometry, 0, 0};
   const double gate2 = options_.inlier_gate_m * options_.inlier_gate_m;
+  std::vector<int> landmarks;
   for (size_t k = 0; k < window_points_.size(); ++k) {
     const Eigen::Vector2d w = map_T_odometry.TransformPoint(window_points_[k]);
     int nearest = -1;
@@ -90,10 +82,14 @@ int Relocalizer::CountInliers(const Pose2& map_T_odometry,
       }
     }
     if (nearest < 0) continue;
-    ++count;
+    ++score.inliers;
+    landmarks.push_back(nearest);
     if (inliers) inliers->emplace_back(static_cast<int>(k), nearest);
   }
-  return count;
+  std::sort(landmarks.begin(), landmarks.end());
+  score.landmarks =
+      static_cast<int>(std::unique(landmarks.begin(), landmarks.end()) - landmarks.begin());
+  return score;
 }
 
 Pose2 Relocalizer::FitRigid(const std::vector<Eigen::Vector2d>& from,
@@ -160,30 +156,34 @@ std::optional<PoseEstimate> Relocalizer::Search(double time,
     const double angle =
         std::atan2((mb - ma).y(), (mb - ma).x()) - std::atan2((pj - pi).y(), (pj - pi).x());
     const Eigen::Vector2d t = ma - Eigen::Rotation2Dd(angle) * pi;
-    const Hypothesis h{{t.x(), t.y(), WrapAngle(angle)}, 0};
-    const int inliers = CountInliers(h.map_T_odometry, nullptr);
-    if (inliers > best.inliers) {
+    const Hypothesis h = Score({t.x(), t.y(), WrapAngle(angle)}, nullptr);
+    const auto better = [](const Hypothesis& a, const Hypothesis& b) {
+      return a.landmarks > b.landmarks || (a.landmarks == b.landmarks && a.inliers > b.inliers);
+    };
+    if (better(h, best)) {
       if (distinct(h.map_T_odometry, best.map_T_odometry)) runner_up = best;
-      best = {h.map_T_odometry, inliers};
-    } else if (inliers > runner_up.inliers && distinct(h.map_T_odometry, best.map_T_odometry)) {
-      runner_up = {h.map_T_odometry, inliers};
+      best = h;
+    } else if (better(h, runner_up) && distinct(h.map_T_odometry, best.map_T_odometry)) {
+      runner_up = h;
     }
   }
-  if (best.inliers < options_.min_inliers || best.inliers < options_.min_inlier_share * n ||
-      best.inliers < runner_up.inliers + options_.ambiguity_margin) {
+  if (best.landmarks < options_.min_inliers || best.inliers < options_.min_inlier_share * n ||
+      best.landmarks < runner_up.landmarks + options_.ambiguity_margin) {
     return std::nullopt;
   }
 
   // Refined over every observation the best pose put on a landmark.
   std::vector<std::pair<int, int>> inliers;
-  CountInliers(best.map_T_odometry, &inliers);
+  Score(best.map_T_odometry, &inliers);
   std::vector<Eigen::Vector2d> from, to;
   for (const auto& [k, m] : inliers) {
     from.push_back(window_points_[k]);
     to.push_back(map_[m]);
   }
   Pose2 map_T_odometry = FitRigid(from, to);
-  if (CountInliers(map_T_odometry, nullptr) < best.inliers) map_T_odometry = best.map_T_odometry;
+  if (Score(map_T_odometry, nullptr).landmarks < best.landmarks) {
+    map_T_odometry = best.map_T_odometry;
+  }
   double residual2 = 0, spread2 = 0;
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();
   for (const auto& point : to) centre += point / static_cast<double>(to.size());
@@ -206,39 +206,59 @@ std::optional<PoseEstimate> Relocalizer::Search(double time,
     status_.scans_until_first_lock = status_.searched_scans;
   }
   status_.last_lock_time = time;
-  status_.last_event = Format(
-      "locked on at t = %.2f s: %.0f of %.0f observations of the last %.0f scans on map "
-      "landmarks (the next best pose: %.0f)",
-      time, best.inliers, n, static_cast<double>(window_counts_.size()), runner_up.inliers);
+  char event[256];
+  std::snprintf(event, sizeof event,
+                "locked on at t = %.2f s: %d of %d observations of the last %zu scans on %d map "
+                "landmarks (the next best pose: %d landmarks)",
+                time, best.inliers, n, window_counts_.size(), best.landmarks, runner_up.landmarks);
+  status_.last_event = event;
   window_points_.clear();
   window_counts_.clear();
   checks_.clear();
-  check_observations_ = check_matched_ = 0;
+  check_sums_ = {};
   return found;
 }
 
-bool Relocalizer::Check(double time, int observations, int matched) {
-  checks_.emplace_back(observations, matched);
-  check_observations_ += observations;
-  check_matched_ += matched;
+bool Relocalizer::Check(double time, int observations, int expected, int matched) {
+  const CheckCounts counts{observations, expected, matched};
+  checks_.push_back(counts);
+  check_sums_.observations += observations;
+  check_sums_.expected += expected;
+  check_sums_.matched += matched;
   while (static_cast<int>(checks_.size()) > options_.check_window_scans) {
-    check_observations_ -= checks_.front().first;
-    check_matched_ -= checks_.front().second;
+    check_sums_.observations -= checks_.front().observations;
+    check_sums_.expected -= checks_.front().expected;
+    check_sums_.matched -= checks_.front().matched;
     checks_.pop_front();
   }
-  if (check_observations_ < options_.min_check_observations ||
-      check_matched_ >= options_.min_match_share * check_observations_) {
-    return true;
-  }
+  if (static_cast<int>(checks_.size()) < options_.check_window_scans) return true;
+  const CheckCounts& sums = check_sums_;
+  const bool wrong =
+      sums.expected >= options_.min_check_observations &&
+      std::min(sums.matched, sums.expected) < options_.min_match_share * sums.expected;
+  const bool off_map = sums.expected < options_.min_check_observations &&
+                       sums.observations >= options_.min_check_observations &&
+                       sums.matched < options_.min_match_share * sums.observations;
+  if (!wrong && !off_map) return true;
   status_.state = LocalizationState::kSearching;
-  ++status_.lost_locks;
-  status_.last_event = Format(
-      "lock lost at t = %.2f s: %.0f of %.0f observations matched the map over the last %.0f "
-      "scans (%.0f %%): a wrong lock or a robot off the map; searching again",
-      time, static_cast<double>(check_matched_), static_cast<double>(check_observations_),
-      static_cast<double>(checks_.size()), 100.0 * check_matched_ / check_observations_);
+  char event[256];
+  if (wrong) {
+    ++status_.lost_locks;
+    std::snprintf(event, sizeof event,
+                  "lock lost at t = %.2f s: %d of %d map landmarks expected in view were seen "
+                  "over the last %zu scans: a wrong lock; searching again",
+                  time, sums.matched, sums.expected, checks_.size());
+  } else {
+    ++status_.off_map_searches;
+    std::snprintf(event, sizeof event,
+                  "searching at t = %.2f s: %d observations over the last %zu scans and the "
+                  "estimate sees no mapped landmark (%d expected): off the map, or back on it "
+                  "after drifting",
+                  time, sums.observations, checks_.size(), sums.expected);
+  }
+  status_.last_event = event;
   checks_.clear();
-  check_observations_ = check_matched_ = 0;
+  check_sums_ = {};
   return false;
 }
 
@@ -249,15 +269,15 @@ void Relocalizer::SaveState(StateWriter* out) const {
   out->Put<uint64_t>(window_counts_.size());
   for (const int count : window_counts_) out->Put(count);
   out->Put<uint64_t>(checks_.size());
-  for (const auto& [observations, matched] : checks_) {
-    out->Put(observations);
-    out->Put(matched);
+  for (const CheckCounts& counts : checks_) {
+    out->Put(counts.observations);
+    out->Put(counts.expected);
+    out->Put(counts.matched);
   }
-  out->Put(check_observations_);
-  out->Put(check_matched_);
   out->Put(static_cast<uint8_t>(status_.state));
   out->Put(status_.locks);
   out->Put(status_.lost_locks);
+  out->Put(status_.off_map_searches);
   out->Put(status_.searched_scans);
   out->PutOptional(status_.first_lock_time);
   out->PutOptional(status_.last_lock_time);
@@ -279,21 +299,26 @@ bool Relocalizer::LoadState(StateReader* in) {
     if (!in->Get(&count) || count < 0) return false;
     counted += static_cast<uint64_t>(count);
   }
-  if (counted != points || !in->GetCount(&checks, 2 * sizeof(int))) return false;
+  if (counted != points || !in->GetCount(&checks, 3 * sizeof(int))) return false;
   checks_.assign(checks, {});
-  for (auto& [observations, matched] : checks_) {
-    if (!in->Get(&observations) || !in->Get(&matched)) return false;
+  check_sums_ = {};
+  for (CheckCounts& counts : checks_) {
+    if (!in->Get(&counts.observations) || !in->Get(&counts.expected) || !in->Get(&counts.matched)) {
+      return false;
+    }
+    check_sums_.observations += counts.observations;
+    check_sums_.expected += counts.expected;
+    check_sums_.matched += counts.matched;
   }
   uint8_t state = 0;
-  if (!in->Get(&check_observations_) || !in->Get(&check_matched_) || !in->Get(&state) ||
-      state > 1) {
+  if (!in->Get(&state) || state > 1) {
     return false;
   }
   status_.state = static_cast<LocalizationState>(state);
   return in->Get(&status_.locks) && in->Get(&status_.lost_locks) &&
-         in->Get(&status_.searched_scans) && in->GetOptional(&status_.first_lock_time) &&
-         in->GetOptional(&status_.last_lock_time) && in->Get(&status_.scans_until_first_lock) &&
-         in->Get(&status_.last_event);
+         in->Get(&status_.off_map_searches) && in->Get(&status_.searched_scans) &&
+         in->GetOptional(&status_.first_lock_time) && in->GetOptional(&status_.last_lock_time) &&
+         in->Get(&status_.scans_until_first_lock) && in->Get(&status_.last_event);
 }
 
 }  // namespace rsp::core

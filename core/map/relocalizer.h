@@ -27,18 +27,23 @@ struct RelocalizationOptions {
   // this; an observation then lands on a landmark within inlier_gate_m.
   double pair_tolerance_m = 0.3;
   double inlier_gate_m = 0.5;
-  // Lock on when the best pose puts at least min_inliers observations, and min_inlier_share of
-  // the window's, on landmarks, and at least ambiguity_margin more than any other pose does.
+  // Lock on when the best pose puts observations on at least min_inliers distinct landmarks,
+  // min_inlier_share of the window's observations on landmarks, and beats any other pose by
+  // ambiguity_margin distinct landmarks.
   int min_inliers = 5;
   double min_inlier_share = 0.5;
   int ambiguity_margin = 2;
   int hypotheses_per_scan = 2000;  // RANSAC draws per scan while searching.
-  // Locked: over the last check_window_scans scans, with at least min_check_observations
-  // observations, fewer than min_match_share matched means a wrong lock (or a robot off the
-  // map): reported, and the search starts again.
+  // Locked: over the last check_window_scans scans, of at least min_check_observations map
+  // landmarks expected in view, fewer than min_match_share matched means a wrong lock:
+  // reported, and the search starts again. (Outdoors many mapped trees in view are hidden
+  // behind others: Victoria Park's first half sees about a fifth of them from the right pose.)
+  // Where the estimate expects no map landmark in view but min_check_observations
+  // observations matched nothing, the robot is off the map, or back on it with a pose that
+  // drifted on odometry: a search runs (the pose is kept until it locks).
   int check_window_scans = 30;
   int min_check_observations = 15;
-  double min_match_share = 0.2;
+  double min_match_share = 0.08;
   // Landmark pairs farther apart than this are not indexed (default: twice the laser's range,
   // set by the pipeline); at most max_pairs pairs are kept, the shortest.
   double max_pair_distance_m = 0.0;
@@ -52,7 +57,8 @@ enum class LocalizationState { kSearching, kLocked };
 struct RelocalizationStatus {
   LocalizationState state = LocalizationState::kSearching;
   int64_t locks = 0;
-  int64_t lost_locks = 0;  // Locks found wrong (or lost) by the check.
+  int64_t lost_locks = 0;        // Locks found wrong by the check.
+  int64_t off_map_searches = 0;  // Searches started off the map (see RelocalizationOptions).
   int64_t searched_scans = 0;
   std::optional<double> first_lock_time;
   std::optional<double> last_lock_time;
@@ -81,9 +87,10 @@ class Relocalizer {
   std::optional<PoseEstimate> Search(double time, const std::vector<RangeBearing>& observations,
                                      const Pose2& odometry_pose);
 
-  // Locked: one scan's count of observations and matched ones. false: the lock is found wrong
-  // (status says why) and the search starts again.
-  bool Check(double time, int observations, int matched);
+  // Locked: one scan's observations, map landmarks expected in view and matched observations.
+  // false: the lock is found wrong, or the robot off the map (status says which), and the
+  // search starts again.
+  bool Check(double time, int observations, int expected, int matched);
 
   void SaveState(StateWriter* out) const;
   bool LoadState(StateReader* in);
@@ -95,10 +102,12 @@ class Relocalizer {
   };
   struct Hypothesis {
     Pose2 map_T_odometry;
-    int inliers = 0;
+    int inliers = 0;    // Observations on a landmark,
+    int landmarks = 0;  // and the distinct landmarks they fall on.
   };
 
-  int CountInliers(const Pose2& map_T_odometry, std::vector<std::pair<int, int>>* inliers) const;
+  // The observations of the window that `map_T_odometry` puts on a landmark (and which).
+  Hypothesis Score(const Pose2& map_T_odometry, std::vector<std::pair<int, int>>* inliers) const;
   static Pose2 FitRigid(const std::vector<Eigen::Vector2d>& from,
                         const std::vector<Eigen::Vector2d>& to);
 
@@ -111,9 +120,12 @@ class Relocalizer {
   // The search window: observation points in the odometry frame, and each scan's count.
   std::vector<Eigen::Vector2d> window_points_;
   std::deque<int> window_counts_;
-  // The check: per scan (observations, matched), and their sums.
-  std::deque<std::pair<int, int>> checks_;
-  int64_t check_observations_ = 0, check_matched_ = 0;
+  // The check: per scan, and the sums over the window.
+  struct CheckCounts {
+    int observations = 0, expected = 0, matched = 0;
+  };
+  std::deque<CheckCounts> checks_;
+  CheckCounts check_sums_;
   RelocalizationStatus status_;
 };
 

@@ -19,7 +19,7 @@ PipelineOptions Options(const sim::Scenario& scenario) {
   options.relocalization.window_scans = 30;  // 3 s, 0.6 m of driving.
   options.relocalization.pair_tolerance_m = 0.05;
   options.relocalization.inlier_gate_m = 0.1;
-  options.relocalization.min_inliers = 8;
+  options.relocalization.min_inliers = 5;  // Distinct posts.
   return options;
 }
 

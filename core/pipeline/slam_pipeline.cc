@@ -431,7 +431,12 @@ void SlamPipeline::Correct(const ObservationSet& set) {
     stages_.maintenance->Maintain(set.observations, association, stages_.filter.get());
   }
   if (stages_.relocalizer) {
-    stages_.relocalizer->Check(set.time, observations,
+    // The map landmarks the estimate says are in view: a wrong pose sees few of them.
+    int expected = 0;
+    for (const int64_t id : stages_.filter->LandmarksNearSensor(options_.laser.max_range_m)) {
+      expected += stages_.maintenance->InView(stages_.filter->PredictObservation(id).z_hat);
+    }
+    stages_.relocalizer->Check(set.time, observations, expected,
                                static_cast<int>(association.matches.size()));
   }
   ++counts_.corrections;

@@ -487,6 +487,7 @@ void Session::CopyRelocalization() {
   if (!status) return;
   if (!relocalization_ || relocalization_->locks != status->locks ||
       relocalization_->lost_locks != status->lost_locks ||
+      relocalization_->off_map_searches != status->off_map_searches ||
       relocalization_->searched_scans != status->searched_scans) {
     relocalization_ = *status;  // Its words change only with these counts.
   }
