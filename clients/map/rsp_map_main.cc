@@ -3,6 +3,8 @@
 //   rsp-map print FILE
 //   rsp-map csv FILE [--out FILE]
 //   rsp-map geojson FILE [--out FILE] [--origin LAT,LON[,BEARING_DEG]]
+#include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iostream>
 #include <optional>

@@ -14,6 +14,7 @@ rsp_fuzzer(fuzz_writelog rsp_player)
 rsp_fuzzer(fuzz_dataset_tables rsp_datasets)
 rsp_fuzzer(fuzz_extractors rsp_core)
 rsp_fuzzer(fuzz_snapshots rsp_session)
+rsp_fuzzer(fuzz_map_files rsp_proto_conversion)
 
 add_executable(make_seeds make_seeds.cc)
 target_link_libraries(make_seeds PRIVATE rsp_player rsp_proto_conversion rsp_session)
