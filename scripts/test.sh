@@ -9,15 +9,15 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build=${RSP_BUILD_DIR:-$root/build}
 "$root/scripts/setup.sh"
 
-echo "== clang-format: every C++ file as .clang-format says"
+echo "== clang-format: every C++ file as .clang-format says ($(date +%T))"
 (cd "$root" && git ls-files '*.cc' '*.h' | xargs clang-format --dry-run --Werror)
 
-echo "== build and test (warnings as errors)"
+echo "== build and test (warnings as errors) ($(date +%T))"
 RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
 (cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 600)
 [ "${1:-}" = "--quick" ] && exit 0
 
-echo "== AddressSanitizer + UBSan (clang): server and bridge end to end, sessions, storage, core"
+echo "== AddressSanitizer + UBSan (clang): server and bridge end to end, sessions, storage, core ($(date +%T))"
 sanitized=$("$root/scripts/build-sanitized.sh" rsp_server_e2e_tests rsp_bridge_e2e_tests \
   rsp_session_tests rsp_core_tests rsp_storage_tests)
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
@@ -27,12 +27,12 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 "$sanitized/tests/rsp_server_e2e_tests"
 "$sanitized/tests/rsp_bridge_e2e_tests"
 
-echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-60} s from its seeds"
+echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-60} s from its seeds ($(date +%T))"
 "$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-60}"
 
-echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out"
+echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out ($(date +%T))"
 cmake -S "$root" -B "$root/build-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DRSP_TSAN=ON -DRSP_SESSION_ONLY=ON -DRSP_WERROR=ON >/dev/null
 cmake --build "$root/build-tsan" -j"$(nproc)" --target rsp_session_tests
 TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build-tsan/server/rsp_session_tests"
-echo "== all stages passed"
+echo "== all stages passed ($(date +%T))"
