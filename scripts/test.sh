@@ -23,8 +23,10 @@ sanitized=$("$root/scripts/build-sanitized.sh" rsp_server_e2e_tests rsp_bridge_e
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
 "$sanitized/server/rsp_session_tests"
 "$sanitized/server/rsp_storage_tests"
-"$sanitized/core/rsp_core_tests"
-"$sanitized/tests/rsp_server_e2e_tests"
+# The simulated worlds that localization tests drive cost minutes under the sanitizers; the
+# relocalizer's code runs here through the Case Study One map tests and under fuzz_map_files.
+"$sanitized/core/rsp_core_tests" --gtest_filter='-RelocalizationTest.*:SavedMapTest.Continuing*'
+"$sanitized/tests/rsp_server_e2e_tests" --gtest_filter='-MapE2eTest.ARelocalizing*'
 "$sanitized/tests/rsp_bridge_e2e_tests"
 
 echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-60} s from its seeds ($(date +%T))"
