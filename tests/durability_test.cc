@@ -26,14 +26,8 @@ namespace {
 
 namespace pb = ::rsp::v1;
 using testing::ChildProcess;
+using testing::ReadFile;
 using namespace std::chrono_literals;
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
 
 // Case Study One as the robot sends it: each scan, then the odometry sample that covers it.
 std::vector<pb::SensorMessage> CaseStudyOneMessages() {
@@ -148,13 +142,8 @@ void Stream(const std::string& address, const std::vector<pb::SensorMessage>& me
 class DurabilityTest
     : public ::testing::TestWithParam<std::tuple<core::Algorithm, int, std::string>> {
  protected:
-  void SetUp() override {
-    char pattern[] = "/tmp/rsp_durability_test.XXXXXX";
-    dir_ = mkdtemp(pattern);
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
-
-  std::string dir_;
+  testing::ScratchDir scratch_{"rsp_durability_test"};
+  const std::string dir_ = scratch_.path();
 };
 
 TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUninterruptedRun) {

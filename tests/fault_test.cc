@@ -24,24 +24,13 @@ namespace {
 
 namespace pb = ::rsp::v1;
 using testing::ChildProcess;
+using testing::ReadFile;
 using namespace std::chrono_literals;
-
-std::string ReadFile(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream text;
-  text << in.rdbuf();
-  return text.str();
-}
 
 // The programs of one test, in a scratch folder, each on a port it chose.
 class FaultTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    char pattern[] = "/tmp/rsp_fault_test.XXXXXX";
-    dir_ = mkdtemp(pattern);
-    StartServer();
-  }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
+  void SetUp() override { StartServer(); }
 
   void StartServer() {
     const std::string port_file = dir_ + "/server.port";
@@ -113,7 +102,8 @@ class FaultTest : public ::testing::Test {
     FAIL() << "no data reached session " << session;
   }
 
-  std::string dir_;
+  testing::ScratchDir scratch_{"rsp_fault_test"};
+  const std::string dir_ = scratch_.path();
   ChildProcess server_, robot_;
   std::string server_address_, robot_address_;
 };

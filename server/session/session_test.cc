@@ -524,7 +524,7 @@ TEST_P(SessionSnapshotTest, RestoredFromAMidRunSnapshotItEndsBitForBitAsTheUnint
   }
 }
 
-TEST_P(SessionSnapshotTest, DamagedSnapshotBytesAreRefusedAndLeaveTheSessionAsItWas) {
+TEST_P(SessionSnapshotTest, TruncatedExtendedOrMislabelledSnapshotsAreRefusedAsDataLoss) {
   const core::sim::Scenario scenario = core::sim::CaseStudyOne();
   core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   options.algorithm = GetParam();

@@ -10,7 +10,6 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <future>
 
 namespace rsp::server::storage {
 namespace {
@@ -66,12 +65,6 @@ void GroupCommit::Enqueue(std::function<core::Status()> flush,
     waiting_.push_back({std::move(flush), std::move(done)});
   }
   changed_.notify_all();
-}
-
-core::Status GroupCommit::Wait() {
-  std::promise<core::Status> result;
-  Enqueue(nullptr, [&](core::Status status) { result.set_value(std::move(status)); });
-  return result.get_future().get();
 }
 
 void GroupCommit::Run() {
@@ -299,12 +292,6 @@ void SessionJournalFile::Commit(std::function<void(core::Status)> done) {
       break;
   }
   done(core::Status::Ok());
-}
-
-core::Status SessionJournalFile::CommitNow() {
-  std::promise<core::Status> result;
-  Commit([&](core::Status status) { result.set_value(std::move(status)); });
-  return result.get_future().get();
 }
 
 bool SessionJournalFile::SnapshotDue(bool closing) const {

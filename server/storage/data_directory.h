@@ -50,7 +50,6 @@ class GroupCommit {
   // finished, with its error if it failed. `flush`, if given, runs at the round's start (it
   // writes what its journal buffered); its error goes to `done` instead.
   void Enqueue(std::function<core::Status()> flush, std::function<void(core::Status)> done);
-  core::Status Wait();  // A round, blocking.
 
  private:
   void Run();
@@ -101,7 +100,6 @@ class SessionJournalFile : public InputJournal {
 
   core::Status Append(const SensorInput& input) override;
   void Commit(std::function<void(core::Status)> done) override;
-  core::Status CommitNow();  // Commit, waiting for it.
   bool SnapshotDue(bool closing) const override;
   void Snapshot(std::string state) override;
 
