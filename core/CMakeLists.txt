@@ -13,6 +13,7 @@ add_library(rsp_core
   filter/random.cc
   filter/slam_filter.cc
   common/landmark_grid.cc
+  common/rigid_fit.cc
   map/map_maintenance.cc
   map/relocalizer.cc
   map/starting_map.cc

@@ -111,29 +111,6 @@ TruthScore ScoreAgainstTruth(const Trajectory& estimate, const std::vector<Timed
   return score;
 }
 
-core::Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from,
-                       const std::vector<Eigen::Vector2d>& to) {
-  Eigen::Vector2d mean_from = Eigen::Vector2d::Zero(), mean_to = Eigen::Vector2d::Zero();
-  for (size_t i = 0; i < from.size(); ++i) {
-    mean_from += from[i];
-    mean_to += to[i];
-  }
-  mean_from /= static_cast<double>(from.size());
-  mean_to /= static_cast<double>(to.size());
-  // In 2-D the optimal rotation is atan2 of the summed cross and dot products of the centred
-  // pairs.
-  double cross = 0.0, dot = 0.0;
-  for (size_t i = 0; i < from.size(); ++i) {
-    const Eigen::Vector2d a = from[i] - mean_from, b = to[i] - mean_to;
-    cross += a.x() * b.y() - a.y() * b.x();
-    dot += a.dot(b);
-  }
-  const double theta = std::atan2(cross, dot);
-  const core::Pose2 rotation{0.0, 0.0, theta};
-  const Eigen::Vector2d t = mean_to - rotation.TransformPoint(mean_from);
-  return {t.x(), t.y(), theta};
-}
-
 void ForEachSightingAtTruePose(
     const Dataset& dataset,
     const std::function<void(const core::Pose2&, const rsp::v1::RangeBearing&)>& visit) {

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "clients/datasets/dataset.h"
+#include "core/common/rigid_fit.h"
 #include "core/filter/slam_filter.h"
 
 // Scoring a SLAM run against a dataset's ground truth: GPS (sparse, late, with glitches),
@@ -63,10 +64,7 @@ struct TruthScore {
 TruthScore ScoreAgainstTruth(const Trajectory& estimate, const std::vector<TimedPose>& truth,
                              double max_gap_s);
 
-// The rotation and translation (no scale) that best maps `from` onto `to` in least squares
-// (Umeyama 1991, in 2-D): to ~ fit.TransformPoint(from). Needs two or more pairs.
-core::Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from,
-                       const std::vector<Eigen::Vector2d>& to);
+using core::FitRigid2d;  // core/common/rigid_fit.h: the scores' rigid fits.
 
 struct LandmarkScore {
   int true_landmarks = 0;

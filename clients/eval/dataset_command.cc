@@ -428,8 +428,13 @@ core::Status SliceDatasets(const DatasetFlags& flags, const core::PipelineOption
   }
   std::optional<core::Pose2> map_pose;
   if (!flags.map.empty()) {
+    std::ifstream in(flags.map, std::ios::binary);
+    if (!in) return core::Status::NotFound("cannot open map file " + flags.map);
+    map_file->assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
     pb::SavedMap map;
-    RSP_RETURN_IF_ERROR(proto::ReadMapFile(flags.map, &map));
+    if (const core::Status decoded = proto::DecodeMapFile(*map_file, &map); !decoded.ok()) {
+      return {decoded.code(), flags.map + ": " + decoded.message()};
+    }
     map_pose = proto::FromProto(map.pose().pose());
     for (RunResult& result : *results) {
       for (const auto& landmark : map.landmarks()) {
@@ -437,8 +442,6 @@ core::Status SliceDatasets(const DatasetFlags& flags, const core::PipelineOption
       }
       result.map_reach_m = options.laser.max_range_m;
     }
-    std::ifstream in(flags.map, std::ios::binary);
-    map_file->assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   }
   for (RunResult& result : *results) {
     Dataset& d = result.dataset;

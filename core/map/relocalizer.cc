@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "core/common/angle.h"
+#include "core/common/rigid_fit.h"
 
 namespace rsp::core {
 
@@ -92,28 +93,6 @@ Relocalizer::Hypothesis Relocalizer::Score(const Pose2& map_T_odometry,
   return score;
 }
 
-Pose2 Relocalizer::FitRigid(const std::vector<Eigen::Vector2d>& from,
-                            const std::vector<Eigen::Vector2d>& to) {
-  // Least squares rigid motion to <- from (2-D Procrustes): rotation from the centred points'
-  // cross terms, translation between the centroids.
-  Eigen::Vector2d from_mean = Eigen::Vector2d::Zero(), to_mean = Eigen::Vector2d::Zero();
-  for (size_t k = 0; k < from.size(); ++k) {
-    from_mean += from[k];
-    to_mean += to[k];
-  }
-  from_mean /= static_cast<double>(from.size());
-  to_mean /= static_cast<double>(to.size());
-  double dot = 0, cross = 0;
-  for (size_t k = 0; k < from.size(); ++k) {
-    const Eigen::Vector2d p = from[k] - from_mean, q = to[k] - to_mean;
-    dot += p.dot(q);
-    cross += p.x() * q.y() - p.y() * q.x();
-  }
-  const double angle = std::atan2(cross, dot);
-  const Eigen::Vector2d t = to_mean - Eigen::Rotation2Dd(angle) * from_mean;
-  return {t.x(), t.y(), angle};
-}
-
 std::optional<PoseEstimate> Relocalizer::Search(double time,
                                                 const std::vector<RangeBearing>& observations,
                                                 const Pose2& odometry_pose) {
@@ -180,7 +159,7 @@ std::optional<PoseEstimate> Relocalizer::Search(double time,
     from.push_back(window_points_[k]);
     to.push_back(map_[m]);
   }
-  Pose2 map_T_odometry = FitRigid(from, to);
+  Pose2 map_T_odometry = FitRigid2d(from, to);
   if (Score(map_T_odometry, nullptr).landmarks < best.landmarks) {
     map_T_odometry = best.map_T_odometry;
   }

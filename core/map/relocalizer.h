@@ -108,8 +108,6 @@ class Relocalizer {
 
   // The observations of the window that `map_T_odometry` puts on a landmark (and which).
   Hypothesis Score(const Pose2& map_T_odometry, std::vector<std::pair<int, int>>* inliers) const;
-  static Pose2 FitRigid(const std::vector<Eigen::Vector2d>& from,
-                        const std::vector<Eigen::Vector2d>& to);
 
   RelocalizationOptions options_;
   std::shared_ptr<const ObservationModel> sensor_;

@@ -196,24 +196,29 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
     if (status.ok() && request.relocalize() && !localization) {
       status = {grpc::StatusCode::INVALID_ARGUMENT, "relocalize is for LOCALIZATION sessions"};
     }
-    pb::SavedMap map;
-    if (status.ok()) status = ToGrpcStatus(proto::DecodeMapFile(file, &map));
-    auto starting = std::make_shared<core::StartingMap>();
-    if (status.ok()) {
-      status = ToGrpcStatus(proto::ToStartingMap(
-          map, localization ? core::MapMode::kLocalization : core::MapMode::kContinue,
-          request.relocalize(), starting.get()));
-    }
     if (!status.ok()) {
       reader->Finish(status);
       return;
     }
-    storage::v1::StoredSession stored;
-    *stored.mutable_request() = request;
-    stored.set_map_file(std::move(file));
-    creation->stored = stored.SerializeAsString();
     creation->request = std::make_shared<pb::CreateSessionRequest>(std::move(request));
-    creation->map = std::move(starting);
+    // Decoding a map file of up to 512 MiB is the builder thread's work, not a gRPC thread's.
+    creation->prepare = [file = std::move(file), localization](Creation* made) mutable {
+      pb::SavedMap map;
+      auto starting = std::make_shared<core::StartingMap>();
+      core::Status status = proto::DecodeMapFile(file, &map);
+      if (status.ok()) {
+        status = proto::ToStartingMap(
+            map, localization ? core::MapMode::kLocalization : core::MapMode::kContinue,
+            made->request->relocalize(), starting.get());
+      }
+      if (!status.ok()) return ToGrpcStatus(status);
+      storage::v1::StoredSession stored;
+      *stored.mutable_request() = *made->request;
+      stored.set_map_file(std::move(file));
+      made->stored = stored.SerializeAsString();
+      made->map = std::move(starting);
+      return grpc::Status::OK;
+    };
     BuildSession(
         creation, [reader] { return reader->cancelled(); },
         [reader, response](const grpc::Status& status, const pb::Session* session) {

@@ -551,6 +551,12 @@ void SlamServiceImpl::BuildSession(
       finish({grpc::StatusCode::UNAVAILABLE, "server is stopping"}, nullptr);
       return;
     }
+    if (creation->prepare) {
+      if (const grpc::Status prepared = creation->prepare(creation.get()); !prepared.ok()) {
+        finish(prepared, nullptr);
+        return;
+      }
+    }
     std::shared_ptr<server::Session> session;
     const core::Status created =
         registry_->Create(creation->request->session_id(), creation->options, creation->initial,

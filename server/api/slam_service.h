@@ -120,6 +120,8 @@ class SlamServiceImpl final : public RawSlamService {
     core::PoseEstimate initial;
     server::StartingMapPtr map;
     std::string stored;
+    // Run first on the builder thread when set (decoding a map file): fills map and stored.
+    std::function<grpc::Status(Creation*)> prepare;
   };
   void BuildSession(std::shared_ptr<Creation> creation, std::function<bool()> cancelled,
                     std::function<void(const grpc::Status&, const rsp::v1::Session*)> finish);
