@@ -52,6 +52,7 @@ find_package(Boost 1.74 REQUIRED)  # Headers: Asio (Player link), Math (chi-squa
 if(NOT RSP_SESSION_ONLY)
   find_package(Protobuf REQUIRED)
   find_package(gRPC REQUIRED CONFIG)
+  find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (gRPC itself uses the same libssl).
 endif()
 
 enable_testing()

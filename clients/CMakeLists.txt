@@ -1,5 +1,5 @@
 # rsp_client: the client side of rsp.v1 (sessions, resuming sensor streams, watching).
-add_library(rsp_client lib/rsp_client.cc lib/link_emulator.cc)
+add_library(rsp_client lib/rsp_client.cc lib/channel_security.cc lib/link_emulator.cc)
 target_link_libraries(rsp_client PUBLIC rsp_proto_conversion Boost::headers)
 rsp_set_warnings(rsp_client)
 
@@ -21,7 +21,7 @@ add_subdirectory(eval)
 add_subdirectory(player)
 
 add_executable(rsp-health health/rsp_health_main.cc)
-target_link_libraries(rsp-health PRIVATE rsp_health_proto)
+target_link_libraries(rsp-health PRIVATE rsp_health_proto rsp_client)
 target_include_directories(rsp-health PRIVATE ${PROJECT_SOURCE_DIR})
 rsp_set_warnings(rsp-health)
 

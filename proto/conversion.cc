@@ -52,6 +52,10 @@ grpc::Status ToGrpcStatus(const core::Status& status) {
       return {grpc::StatusCode::UNAVAILABLE, status.message()};
     case core::StatusCode::kDataLoss:
       return {grpc::StatusCode::DATA_LOSS, status.message()};
+    case core::StatusCode::kOutOfRange:
+      return {grpc::StatusCode::OUT_OF_RANGE, status.message()};
+    case core::StatusCode::kPermissionDenied:
+      return {grpc::StatusCode::PERMISSION_DENIED, status.message()};
   }
   return {grpc::StatusCode::INTERNAL, status.message()};
 }

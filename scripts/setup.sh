@@ -14,12 +14,12 @@ packages=(
   libgrpc++-dev libgrpc-dev protobuf-compiler-grpc
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev
-  libcli11-dev nlohmann-json3-dev
+  libcli11-dev nlohmann-json3-dev libssl-dev
 )
 # Tests, benchmarks, plots and the gateway (nginx) tests.
 # clang and its runtime (libFuzzer) for the fuzz stage.
 tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx clang-format git clang
-  libclang-rt-14-dev)
+  libclang-rt-14-dev openssl)
 case "${1:-}" in
   "") packages+=("${tools[@]}") ;;
   --build-only) ;;

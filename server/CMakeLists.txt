@@ -35,13 +35,23 @@ if(NOT RSP_SESSION_ONLY)
   rsp_set_warnings(rsp_storage_tests)
   gtest_discover_tests(rsp_storage_tests DISCOVERY_TIMEOUT 60)
 
+  # Who may call the server: principals, roles, per-call checks, audit, TLS.
+  add_library(rsp_security
+    security/access_control.cc
+    security/principals.cc
+    security/server_tls.cc
+  )
+  target_link_libraries(rsp_security PUBLIC rsp_proto_conversion spdlog::spdlog OpenSSL::Crypto)
+  rsp_set_warnings(rsp_security)
+
   add_library(rsp_api
     api/session_conversion.cc
     api/map_calls.cc
     api/slam_service.cc
     rsp_server.cc
   )
-  target_link_libraries(rsp_api PUBLIC rsp_proto_conversion rsp_session rsp_storage spdlog::spdlog
+  target_link_libraries(rsp_api PUBLIC rsp_proto_conversion rsp_session rsp_storage rsp_security
+    spdlog::spdlog
     gRPC::grpc++_reflection absl::synchronization)
   rsp_set_warnings(rsp_api)
 

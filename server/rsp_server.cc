@@ -5,6 +5,7 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
+#include <spdlog/sinks/basic_file_sink.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -15,6 +16,7 @@
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "proto/map_file.h"
+#include "proto/transport_security.h"
 #include "server/api/session_conversion.h"
 
 namespace rsp::server {
@@ -30,6 +32,24 @@ core::Status ServerOptions::Validate() const {
   if (input_queue_capacity < 1) return core::Status::InvalidArgument("--queue must be >= 1");
   if (watcher_queue_capacity < 1) {
     return core::Status::InvalidArgument("--watcher-queue must be >= 1");
+  }
+  RSP_RETURN_IF_ERROR(tls.Validate());
+  if (!insecure && !proto::IsLoopback(listen)) {
+    if (!tls.enabled()) {
+      return core::Status::InvalidArgument(
+          "listening on " + listen +
+          " (not loopback) in plaintext: give --tls-cert and --tls-key, or --insecure");
+    }
+    if (principals_file.empty()) {
+      return core::Status::InvalidArgument(
+          "listening on " + listen +
+          " (not loopback) lets anyone in: give --principals, or --insecure");
+    }
+  }
+  if (max_sessions_per_principal < 0 || max_streams_per_session < 0 ||
+      !(max_stream_rate >= 0.0) || max_sequence_gap < 1) {
+    return core::Status::InvalidArgument(
+        "quotas must be >= 0 (0: no limit) and --max-sequence-gap >= 1");
   }
   if (fsync_interval.count() < 100 || fsync_interval > std::chrono::seconds(1)) {
     return core::Status::InvalidArgument("--fsync-interval-ms must be in [0.1, 1000]");
@@ -57,15 +77,28 @@ RegistryLimits ToRegistryLimits(const ServerOptions& options) {
   limits.session.input_queue_capacity = options.input_queue_capacity;
   limits.session.watcher_queue_capacity = options.watcher_queue_capacity;
   limits.session.max_trajectory_poses = options.max_trajectory_poses;
+  limits.session.max_sequence_gap = options.max_sequence_gap;
+  return limits;
+}
+
+api::ServiceLimits ToServiceLimits(const ServerOptions& options) {
+  api::ServiceLimits limits;
+  limits.max_message_bytes = static_cast<size_t>(options.max_message_bytes);
+  limits.max_sessions_per_principal = options.max_sessions_per_principal;
+  limits.max_streams_per_session = options.max_streams_per_session;
+  limits.max_messages_per_second = options.max_stream_rate;
   return limits;
 }
 
 }  // namespace
 
-RspServer::RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data)
+RspServer::RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data,
+                     std::optional<security::Principals> principals,
+                     std::shared_ptr<spdlog::logger> audit)
     : data_(std::move(data)),
       registry_(ToRegistryLimits(options), data_),
-      service_(&registry_, static_cast<size_t>(options.max_message_bytes)) {}
+      access_(std::move(principals), std::move(audit)),
+      service_(&registry_, ToServiceLimits(options), &access_) {}
 
 void RspServer::RestoreSessions() {
   const auto start = std::chrono::steady_clock::now();
@@ -106,7 +139,7 @@ void RspServer::RestoreSessions() {
     std::shared_ptr<Session> session;
     if (status.ok()) {
       status = registry_.Restore(stored.id, options, initial, std::move(replayed), &session,
-                                 std::move(map));
+                                 {"", std::move(map), stored.stored.owner()});
     }
     if (!status.ok()) {
       restored_.problems.push_back("session '" + stored.id +
@@ -131,7 +164,26 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
         {options.data_dir, options.fsync, options.fsync_interval, options.snapshot_records},
         &data));
   }
-  std::unique_ptr<RspServer> created(new RspServer(options, data));
+  std::shared_ptr<grpc::ServerCredentials> credentials;
+  RSP_RETURN_IF_ERROR(security::MakeServerCredentials(options.tls, &credentials));
+  std::optional<security::Principals> principals;
+  if (!options.principals_file.empty()) {
+    principals.emplace();
+    RSP_RETURN_IF_ERROR(security::Principals::Load(options.principals_file, &*principals));
+  }
+  std::shared_ptr<spdlog::logger> audit;
+  if (!options.audit_log.empty()) {
+    try {  // Appended to; a line is on disk when the call's outcome is.
+      audit = std::make_shared<spdlog::logger>(
+          "audit", std::make_shared<spdlog::sinks::basic_file_sink_mt>(options.audit_log));
+      audit->flush_on(spdlog::level::info);
+    } catch (const spdlog::spdlog_ex& error) {
+      return core::Status::InvalidArgument("--audit-log " + options.audit_log + ": " +
+                                           error.what());
+    }
+  }
+  std::unique_ptr<RspServer> created(
+      new RspServer(options, data, std::move(principals), std::move(audit)));
   // Every stored session is back before the server listens, so before it reports SERVING.
   if (data) created->RestoreSessions();
   // Debian builds abseil without NDEBUG, so every one of gRPC's internal absl::Mutex locks also
@@ -141,7 +193,7 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
-  builder.AddListeningPort(options.listen, grpc::InsecureServerCredentials(), &created->port_);
+  builder.AddListeningPort(options.listen, credentials, &created->port_);
   // gRPC sets SO_REUSEPORT by default: a second server on the same port would start and split
   // the calls with the first. It must fail instead.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);

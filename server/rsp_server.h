@@ -7,6 +7,8 @@
 #include <string>
 
 #include "server/api/slam_service.h"
+#include "server/security/access_control.h"
+#include "server/security/server_tls.h"
 #include "server/session/session_registry.h"
 #include "server/storage/data_directory.h"
 
@@ -30,6 +32,17 @@ struct ServerOptions {
   storage::FsyncPolicy fsync = storage::FsyncPolicy::kBatch;
   std::chrono::microseconds fsync_interval{std::chrono::milliseconds(20)};  // For kBatch.
   uint64_t snapshot_records = 20000;  // A session snapshot every this many inputs; 0: none.
+
+  // Security. Off loopback the server needs TLS and principals, unless `insecure`.
+  security::ServerTls tls;
+  std::string principals_file;  // Principals (security::Principals); empty: no authentication.
+  std::string audit_log;        // Audit lines to this file; empty: to the server's log.
+  bool insecure = false;
+  // Quotas (0: no limit); a principal's own limits override the first and the last.
+  int max_sessions_per_principal = 0;
+  int max_streams_per_session = 8;
+  double max_stream_rate = 0.0;  // Messages per second per stream.
+  uint64_t max_sequence_gap = 1000;
 
   core::Status Validate() const;
 };
@@ -62,12 +75,15 @@ class RspServer {
   void Shutdown();
 
  private:
-  RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data);
+  RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data,
+            std::optional<security::Principals> principals,
+            std::shared_ptr<spdlog::logger> audit);
   // Rebuilds every stored session from its journal (before the server listens).
   void RestoreSessions();
 
   std::shared_ptr<storage::DataDirectory> data_;  // Null without --data-dir.
   SessionRegistry registry_;
+  security::AccessControl access_;
   api::SlamServiceImpl service_;
   std::unique_ptr<grpc::Server> server_;
   int port_ = 0;

@@ -67,6 +67,45 @@ int main(int argc, char** argv) {
                  "with --data-dir, a session's snapshot every this many inputs (a restart "
                  "replays at most that many); 0: none (a restart replays everything)")
       ->capture_default_str();
+  auto* security = app.add_option_group("Security");
+  security->add_option("--tls-cert", options.tls.cert_file, "TLS: the server's certificate (PEM)")
+      ->check(CLI::ExistingFile);
+  security->add_option("--tls-key", options.tls.key_file, "TLS: its private key (PEM)")
+      ->check(CLI::ExistingFile);
+  security->add_option("--tls-client-ca", options.tls.client_ca_file,
+                       "verify client certificates against this CA (mutual TLS); a verified "
+                       "certificate's subject CN can name the caller's principal")
+      ->check(CLI::ExistingFile);
+  security->add_flag("--require-client-cert", options.tls.require_client_certificate,
+                     "refuse TLS handshakes without a client certificate of --tls-client-ca");
+  security->add_option("--principals", options.principals_file,
+                       "authenticate every call (health excepted) against this JSON file of "
+                       "principals, their roles and token hashes; without it every caller "
+                       "is an anonymous admin")
+      ->check(CLI::ExistingFile);
+  security->add_option("--audit-log", options.audit_log,
+                       "append an audit line per create, delete and denied call to this file "
+                       "(default: the server's log)");
+  security->add_flag("--insecure", options.insecure,
+                     "allow plaintext and anonymous callers off loopback");
+  security->add_option("--max-sessions-per-principal", options.max_sessions_per_principal,
+                       "sessions one principal may hold (0: no limit)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  security->add_option("--max-streams-per-session", options.max_streams_per_session,
+                       "sensor streams open at once into one session (0: no limit)")
+      ->check(CLI::NonNegativeNumber)
+      ->capture_default_str();
+  security->add_option("--max-stream-rate", options.max_stream_rate,
+                       "messages per second one stream may send, with a burst of one "
+                       "second's worth; beyond it messages are rejected (0: no limit)")
+      ->check(rsp::proto::kNonNegative)
+      ->capture_default_str();
+  security->add_option("--max-sequence-gap", options.max_sequence_gap,
+                       "how far past its stream's last sequence a message may jump; one "
+                       "further ahead is refused (OUT_OF_RANGE) rather than applied")
+      ->check(rsp::proto::kPositive)
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();
@@ -99,7 +138,9 @@ int main(int argc, char** argv) {
     for (const auto& problem : restored.problems) spdlog::warn("{}", problem);
   }
   const std::string host = options.listen.substr(0, options.listen.rfind(':'));
-  spdlog::info("rsp-server listening on {}:{}; memory budget {} MiB", host, server->port(),
+  spdlog::info("rsp-server listening on {}:{} ({}{}); memory budget {} MiB", host, server->port(),
+               options.tls.enabled() ? "TLS" : "plaintext",
+               options.principals_file.empty() ? ", no authentication" : ", authenticated",
                server->memory_budget_bytes() >> 20);
   if (!port_file.empty()) {
     std::ofstream file(port_file + ".tmp");

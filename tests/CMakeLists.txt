@@ -11,6 +11,14 @@ target_compile_definitions(rsp_server_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJEC
 rsp_set_warnings(rsp_server_e2e_tests)
 gtest_discover_tests(rsp_server_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
+# Security through real TLS on loopback (certificates from scripts/make-certs.sh).
+add_executable(rsp_security_tests security_test.cc)
+target_link_libraries(rsp_security_tests PRIVATE rsp_api rsp_client rsp_test_support
+  rsp_health_proto GTest::gtest_main)
+target_compile_definitions(rsp_security_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+rsp_set_warnings(rsp_security_tests)
+gtest_discover_tests(rsp_security_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
 # The Player bridge end to end: simulated Player robot -> bridge -> rsp-server.
 add_executable(rsp_bridge_e2e_tests bridge_e2e_test.cc)
 target_link_libraries(rsp_bridge_e2e_tests PRIVATE rsp_bridge rsp_api GTest::gtest_main)

@@ -397,6 +397,7 @@ TEST(ServerE2eTest, ListenFailuresAreErrorsAndAPortIsNotShared) {
   std::unique_ptr<server::RspServer> server;
   server::ServerOptions options;
   options.listen = "nonsense";
+  options.insecure = true;  // Not loopback: plaintext there needs it.
   core::Status status = server::RspServer::Start(options, &server);
   EXPECT_EQ(status.code(), core::StatusCode::kUnavailable);
   EXPECT_NE(status.message().find("cannot listen on nonsense"), std::string::npos);

@@ -1,3 +1,4 @@
+#include "clients/lib/channel_security.h"
 #include "clients/eval/dataset_command.h"
 
 #include <algorithm>
@@ -29,6 +30,7 @@ namespace {
 
 // Everything rsp-eval --dataset's command line says.
 struct DatasetFlags {
+  ChannelSecurity security;  // How --server is reached.
   std::string dataset, data, algorithm, config, robot = "all", association = "known", server, link,
                                                 json, out_dir, range_model = "depth";
   std::optional<int> max_scans, particles;
@@ -77,6 +79,7 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
   app->add_option("--filter-seed", f->filter_seed, "mpf / fastslam2: the filter's seed");
   app->add_option("--server", f->server, "use this rsp-server (default: an in-process one)")
       ->check(proto::kHostPort);
+  AddChannelSecurityFlags(app, &f->security);
   app->add_option("--link", f->link,
                   "through an emulated wireless link, e.g. "
                   "delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2");
@@ -628,6 +631,13 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   if (const int exit_code = proto::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
     return exit_code;
   }
+  ChannelCredentials credentials;
+  if (const core::Status loaded = LoadChannelCredentials(flags.security, {flags.server}, &credentials);
+      !loaded.ok()) {
+    err << "rsp-eval: " << loaded.message() << "\n";
+    return 2;
+  }
+  SetDefaultChannelCredentials(std::move(credentials));
   // Each step's failure: its message, and exit 2 for what the command line got wrong.
   auto fail = [&](const core::Status& status, int exit_code) {
     err << "rsp-eval: " << status.message() << "\n";

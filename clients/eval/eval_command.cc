@@ -6,6 +6,7 @@
 #include <optional>
 
 #include "clients/eval/dataset_command.h"
+#include "clients/lib/channel_security.h"
 #include "clients/eval/eval_report.h"
 #include "clients/eval/remote_experiment.h"
 #include "core/eval/experiment.h"
@@ -16,6 +17,7 @@ namespace {
 
 // Everything the simulated experiment's command line says.
 struct EvalFlags {
+  ChannelSecurity security;  // How --server is reached.
   std::string scenario = "case-study-one", algorithm = "ekf", noise, server, session_id, json,
               trajectory_csv, map_csv;
   uint64_t seed = 1;
@@ -51,6 +53,7 @@ void AddEvalOptions(CLI::App* app, EvalFlags* f) {
                   "mpf with --noise student-t: degrees of freedom > 2 (default 4)");
   app->add_option("--server", f->server, "run remotely through this rsp-server")
       ->check(proto::kHostPort);
+  AddChannelSecurityFlags(app, &f->security);
   app->add_option("--session-id", f->session_id, "remote: propose this session id");
   app->add_flag("--realtime", f->realtime,
                 "remote: stream at the robot's clock (default: as fast as acknowledged)");
@@ -87,6 +90,13 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   if (const int exit_code = proto::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
     return exit_code;
   }
+  ChannelCredentials credentials;
+  if (const core::Status loaded = LoadChannelCredentials(flags.security, {flags.server}, &credentials);
+      !loaded.ok()) {
+    err << "rsp-eval: " << loaded.message() << "\n";
+    return 2;
+  }
+  SetDefaultChannelCredentials(std::move(credentials));
   const uint64_t seed = flags.seed;
   auto scenario = core::sim::ScenarioByName(flags.scenario, seed);
   if (!scenario) {

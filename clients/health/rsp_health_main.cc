@@ -1,12 +1,10 @@
 // rsp-health: asks a server's standard gRPC health service (grpc.health.v1) whether it serves.
 // Exit status 0 when SERVING, 1 otherwise: the container HEALTHCHECK and scripts use it.
-#include <grpcpp/create_channel.h>
-#include <grpcpp/security/credentials.h>
-
 #include <chrono>
 #include <iostream>
 #include <string>
 
+#include "clients/lib/channel_security.h"
 #include "proto/command_line.h"
 #include "proto/grpc/health/v1/health.grpc.pb.h"
 
@@ -24,11 +22,19 @@ int main(int argc, char** argv) {
   app.add_option("--timeout-ms", timeout_ms, "deadline of the call")
       ->check(rsp::proto::kPositive)
       ->capture_default_str();
+  rsp::clients::ChannelSecurity security;
+  rsp::clients::AddChannelSecurityFlags(&app, &security);
   if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
-  auto stub = grpc::health::v1::Health::NewStub(
-      grpc::CreateChannel(server, grpc::InsecureChannelCredentials()));
+  rsp::clients::ChannelCredentials credentials;
+  if (const auto loaded = rsp::clients::LoadChannelCredentials(security, {server}, &credentials);
+      !loaded.ok()) {
+    std::cerr << "rsp-health: " << loaded.message() << "\n";
+    return 2;
+  }
+  auto stub =
+      grpc::health::v1::Health::NewStub(rsp::clients::MakeChannel(server, credentials));
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(timeout_ms));
   grpc::health::v1::HealthCheckRequest request;

@@ -16,17 +16,6 @@ core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
                                               std::to_string(status.error_code()) + ")"};
 }
 
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, int max_message_bytes) {
-  grpc::ChannelArguments arguments;
-  arguments.SetMaxReceiveMessageSize(max_message_bytes);
-  arguments.SetMaxSendMessageSize(max_message_bytes);
-  // A robot's link drops and comes back: reconnect quickly rather than after gRPC's default 1 s+.
-  arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 50);
-  arguments.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 50);
-  arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
-  return grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), arguments);
-}
-
 void RouteToSession(const std::string& session_id, grpc::ClientContext* context) {
   if (!session_id.empty()) context->AddMetadata(proto::kSessionHeader, session_id);
 }

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "core/common/status.h"
+#include "clients/lib/channel_security.h"
 #include "core/filter/slam_filter.h"
 #include "proto/rsp/v1/rsp.grpc.pb.h"
 #include "proto/session_header.h"
@@ -35,7 +36,8 @@ void RouteToSession(const std::string& session_id, grpc::ClientContext* context)
 // A fresh random session id ("rsp-" and 16 hex digits, 64 bits of randomness).
 std::string ProposeSessionId();
 
-// An insecure channel to HOST:PORT with RSP's message size limit.
+// A channel to HOST:PORT with RSP's message size limit and the client's credentials
+// (SetDefaultChannelCredentials; plaintext until set).
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
                                            int max_message_bytes = 4 << 20);
 

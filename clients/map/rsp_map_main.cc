@@ -50,6 +50,8 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   export_map->add_option("--session", session, "the session")->required();
   export_map->add_option("--out", out, "the map file to write")->required();
+  rsp::clients::ChannelSecurity security;
+  rsp::clients::AddChannelSecurityFlags(export_map, &security);
 
   CLI::App* print = app.add_subcommand("print", "a map file's header and landmarks");
   print->add_option("file", file, "the map file")->required();
@@ -68,6 +70,7 @@ int main(int argc, char** argv) {
   }
 
   if (export_map->parsed()) {
+    if (!rsp::clients::UseChannelSecurity(security, {server}, "rsp-map")) return 2;
     rsp::clients::SlamClient client(rsp::clients::MakeChannel(server), std::chrono::seconds(60));
     std::string bytes;
     const grpc::Status status = client.ExportMap(session, &bytes);

@@ -5,6 +5,7 @@
 #include <mutex>
 #include <string>
 
+#include "clients/lib/channel_security.h"
 #include "clients/player/bridge.h"
 #include "proto/command_line.h"
 #include "proto/config_file.h"
@@ -69,9 +70,12 @@ int main(int argc, char** argv) {
                  "messages held for the server until acknowledged")
       ->check(rsp::proto::kPositive)
       ->capture_default_str();
+  rsp::clients::ChannelSecurity security;
+  rsp::clients::AddChannelSecurityFlags(&app, &security);
   if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
+  if (!rsp::clients::UseChannelSecurity(security, {options.server}, "rsp-player-bridge")) return 2;
   options.create_session = !attach;
   options.pull = mode == "pull";
   options.player_host = player.substr(0, player.rfind(':'));

@@ -40,9 +40,12 @@ int main(int argc, char** argv) {
       ->check(rsp::proto::kNonNegative)
       ->capture_default_str();
   app.add_flag("--quiet", quiet, "print only the summary at the end");
+  rsp::clients::ChannelSecurity security;
+  rsp::clients::AddChannelSecurityFlags(&app, &security);
   if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
+  if (!rsp::clients::UseChannelSecurity(security, {server}, "rsp-watch")) return 2;
   std::ofstream record;
   if (!record_path.empty()) {
     record.open(record_path);

@@ -17,6 +17,8 @@ enum class StatusCode {
   kResourceExhausted,
   kUnavailable,
   kDataLoss,  // The work finished, but some of its input was lost on the way.
+  kOutOfRange,
+  kPermissionDenied,
 };
 
 class Status {

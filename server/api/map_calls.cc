@@ -86,10 +86,15 @@ class MapWriter : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::ExportMap(Context* context,
                                                                        const Bytes* request) {
+  Caller caller;
+  grpc::Status status = access_->Authenticate(*context, "ExportMap", &caller);
   pb::ExportMapRequest parsed;
-  grpc::Status status = Parse(*request, "the request", &parsed);
+  if (status.ok()) status = Parse(*request, "the request", &parsed);
   std::shared_ptr<Session> session;
-  if (status.ok()) status = FindSession(*context, parsed.session_id(), &session);
+  if (status.ok()) {
+    status = FindSession(*context, caller, security::Permission::kRead, parsed.session_id(),
+                         &session);
+  }
   const size_t limit = max_message_bytes_ > 1024 ? max_message_bytes_ - 1024 : 1024;
   if (status.ok() && parsed.chunk_bytes() > limit) {
     status = {grpc::StatusCode::INVALID_ARGUMENT,
@@ -114,7 +119,10 @@ namespace {
 class MapReader : public grpc::ServerReadReactor<grpc::ByteBuffer> {
  public:
   using Done = std::function<void(MapReader*, pb::CreateSessionRequest, std::string file)>;
-  explicit MapReader(Done done) : done_(std::move(done)) { StartRead(&buffer_); }
+  // `read`: false for a call refused before its first message (finished by the caller).
+  explicit MapReader(Done done, bool read = true) : done_(std::move(done)) {
+    if (read) StartRead(&buffer_);
+  }
 
   void OnReadDone(bool ok) override {
     if (!ok) {  // The client is done sending.
@@ -183,10 +191,18 @@ class MapReader : public grpc::ServerReadReactor<grpc::ByteBuffer> {
 
 grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap(Context* context,
                                                                                  Bytes* response) {
-  return new MapReader([this, context, response](
+  auto creation = std::make_shared<Creation>();
+  const grpc::Status authenticated =
+      access_->Authenticate(*context, "CreateSessionFromMap", &creation->caller);
+  if (!authenticated.ok()) {
+    auto* failed = new MapReader({}, /*read=*/false);
+    failed->Finish(authenticated);
+    return failed;
+  }
+  return new MapReader([this, context, response, creation](
                            MapReader* reader, pb::CreateSessionRequest request, std::string file) {
-    auto creation = std::make_shared<Creation>();
-    grpc::Status status = CheckCreate(*context, request, &creation->options, &creation->initial);
+    grpc::Status status = CheckCreate(*context, creation->caller, request, &creation->options,
+                                      &creation->initial);
     const bool localization = request.mode() == pb::SESSION_MODE_LOCALIZATION;
     if (status.ok() && !localization && request.mode() != pb::SESSION_MODE_CONTINUE) {
       status = {grpc::StatusCode::INVALID_ARGUMENT,
@@ -197,6 +213,9 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
       status = {grpc::StatusCode::INVALID_ARGUMENT, "relocalize is for LOCALIZATION sessions"};
     }
     if (!status.ok()) {
+      if (status.error_code() != grpc::StatusCode::PERMISSION_DENIED) {  // Audited already.
+        access_->Audit(creation->caller, request.session_id(), status);
+      }
       reader->Finish(status);
       return;
     }
@@ -215,6 +234,7 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
       storage::v1::StoredSession stored;
       *stored.mutable_request() = *made->request;
       stored.set_map_file(std::move(file));
+      stored.set_owner(made->caller.principal->name);
       made->stored = stored.SerializeAsString();
       made->map = std::move(starting);
       return grpc::Status::OK;

@@ -38,6 +38,7 @@ void Describe(const server::Session& session, pb::Session* out) {
   out->set_applied_messages(summary.applied_messages);
   out->set_robot_time(summary.robot_time);
   out->set_landmarks(summary.confirmed_landmarks);
+  out->set_owner(session.owner());
   if (const core::StartingMap* map = session.starting_map()) {
     out->set_mode(map->mode == core::MapMode::kLocalization ? pb::SESSION_MODE_LOCALIZATION
                   : map->mode == core::MapMode::kContinue   ? pb::SESSION_MODE_CONTINUE
@@ -84,10 +85,17 @@ class ReactorLink {
 // Finish run after it is released.
 class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
-  IngestReactor(server::SessionRegistry* registry, size_t max_message_bytes, std::string routed)
+  IngestReactor(server::SessionRegistry* registry, const ServiceLimits& limits,
+                const security::AccessControl* access, security::Caller caller, std::string routed)
       : registry_(registry),
+        access_(access),
+        caller_(std::move(caller)),
         routed_(std::move(routed)),
-        max_message_bytes_(max_message_bytes),
+        max_message_bytes_(limits.max_message_bytes),
+        max_streams_(limits.max_streams_per_session),
+        rate_(caller_.principal->max_messages_per_second >= 0.0
+                  ? caller_.principal->max_messages_per_second
+                  : limits.max_messages_per_second),
         link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
         sink_(std::make_shared<Sink>(link_)),
         progress_(kAckInterval) {
@@ -137,6 +145,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
 
   void OnDone() override {
     link_->Detach();
+    if (session_) session_->CloseStream();
     delete this;
   }
 
@@ -194,12 +203,26 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
       Fail(std::move(lock), route);
       return;
     }
-    session_ = registry_->Find(id);
-    if (!session_) {
+    std::shared_ptr<server::Session> session = registry_->Find(id);
+    if (!session) {
       Fail(std::move(lock), {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"});
       return;
     }
+    grpc::Status allowed =
+        access_->Authorize(caller_, security::Permission::kStream, id, session->owner());
+    if (allowed.ok()) {
+      allowed = ToGrpcStatus(
+          session->OpenStream(read_.open().stream_id(), caller_.principal->name, max_streams_));
+      if (!allowed.ok()) access_->Audit(caller_, id, allowed);
+    }
+    if (!allowed.ok()) {
+      Fail(std::move(lock), allowed);
+      return;
+    }
+    session_ = std::move(session);  // Its stream is open: closed in OnDone.
     stream_id_ = read_.open().stream_id();
+    tokens_ = rate_;
+    last_refill_ = std::chrono::steady_clock::now();
     progress_.Opened(session_->LastSequence(stream_id_));  // Where the client resumes.
     Advance(std::move(lock));
     StartRead(&raw_read_);
@@ -212,6 +235,12 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     if (read_.sequence() == 0) {
       pending_.stream_id = stream_id_;
       pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
+    } else if (!TakeToken()) {
+      pending_.stream_id = stream_id_;
+      pending_.sequence = read_.sequence();
+      pending_.rejected = core::Status::ResourceExhausted(
+          "message " + std::to_string(read_.sequence()) + " is over the stream's limit of " +
+          std::to_string(rate_) + " messages per second");
     } else if (bytes > max_message_bytes_) {
       pending_.stream_id = stream_id_;
       pending_.sequence = read_.sequence();
@@ -223,6 +252,18 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
       if (pending_.rejected.ok() && session_->durable()) pending_.wire = ToBytes(raw_read_);
     }
     Enqueue(std::move(lock));
+  }
+
+  // The rate limit's token bucket (a burst of one second's worth): false when it is empty.
+  bool TakeToken() {
+    if (rate_ <= 0.0) return true;
+    const auto now = std::chrono::steady_clock::now();
+    tokens_ = std::min(rate_, tokens_ + rate_ * std::chrono::duration<double>(now - last_refill_)
+                                                    .count());
+    last_refill_ = now;
+    if (tokens_ < 1.0) return false;
+    tokens_ -= 1.0;
+    return true;
   }
 
   // Hands pending_ to the session; reads on once it is queued.
@@ -295,8 +336,14 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   }
 
   server::SessionRegistry* registry_;
+  const security::AccessControl* access_;
+  const security::Caller caller_;
   const std::string routed_;  // The session header of the call ("" if none).
   const size_t max_message_bytes_;
+  const int max_streams_;
+  const double rate_;  // Messages per second; 0: no limit.
+  double tokens_ = 0.0;
+  std::chrono::steady_clock::time_point last_refill_;
   std::shared_ptr<ReactorLink<IngestReactor>> link_;
   std::shared_ptr<Sink> sink_;
   std::shared_ptr<server::Session> session_;
@@ -459,9 +506,16 @@ class FailedWatch : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   void OnDone() override { delete this; }
 };
 
+class FailedStream : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
+ public:
+  explicit FailedStream(grpc::Status status) { Finish(status); }
+  void OnDone() override { delete this; }
+};
+
 }  // namespace
 
 grpc::Status SlamServiceImpl::FindSession(const grpc::CallbackServerContext& context,
+                                          const Caller& caller, security::Permission permission,
                                           const std::string& id,
                                           std::shared_ptr<server::Session>* session) const {
   if (const core::Status valid = server::SessionRegistry::CheckId(id); !valid.ok()) {
@@ -471,7 +525,22 @@ grpc::Status SlamServiceImpl::FindSession(const grpc::CallbackServerContext& con
   if (!route.ok()) return route;
   *session = registry_->Find(id);
   if (!*session) return {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"};
-  return grpc::Status::OK;
+  const grpc::Status allowed = access_->Authorize(caller, permission, id, (*session)->owner());
+  if (!allowed.ok()) session->reset();
+  return allowed;
+}
+
+grpc::Status SlamServiceImpl::CheckSessionQuota(const Caller& caller) const {
+  const int own_limit = caller.principal->max_sessions;
+  const int limit = own_limit >= 0 ? own_limit : limits_.max_sessions_per_principal;
+  if (limit <= 0 && own_limit != 0) return grpc::Status::OK;
+  int owned = 0;
+  for (const auto& session : registry_->List()) owned += session->owner() == caller.principal->name;
+  if (owned < limit) return grpc::Status::OK;
+  return {grpc::StatusCode::RESOURCE_EXHAUSTED,
+          "principal '" + caller.principal->name + "' holds its maximum of " +
+              std::to_string(limit) + " sessions (" +
+              (own_limit >= 0 ? "its max_sessions" : "--max-sessions-per-principal") + ")"};
 }
 
 namespace {
@@ -522,22 +591,27 @@ void JobThread::Post(std::function<void()> job) {
 
 template <typename Request, typename Response>
 grpc::ServerUnaryReactor* SlamServiceImpl::Unary(
-    Context* context, const Bytes* request, Bytes* response,
-    grpc::Status (SlamServiceImpl::*handler)(const Context&, const Request&, Response*)) {
+    Context* context, const char* method, const Bytes* request, Bytes* response,
+    grpc::Status (SlamServiceImpl::*handler)(const Context&, const Caller&, const Request&,
+                                             Response*)) {
+  Caller caller;
+  grpc::Status status = access_->Authenticate(*context, method, &caller);
   Request parsed;
-  grpc::Status status = Parse(*request, "the request", &parsed);
+  if (status.ok()) status = Parse(*request, "the request", &parsed);
   Response reply;
-  if (status.ok()) status = (this->*handler)(*context, parsed, &reply);
+  if (status.ok()) status = (this->*handler)(*context, caller, parsed, &reply);
   if (status.ok()) status = Serialize(reply, response);
   return FinishUnary(context, status);
 }
 
-grpc::Status SlamServiceImpl::CheckCreate(const Context& context,
+grpc::Status SlamServiceImpl::CheckCreate(const Context& context, const Caller& caller,
                                           const pb::CreateSessionRequest& request,
                                           core::PipelineOptions* options,
                                           core::PoseEstimate* initial) const {
   if (stopping_) return {grpc::StatusCode::UNAVAILABLE, "server is stopping"};
-  grpc::Status status = CheckRoute(RoutedSession(context), request.session_id());
+  grpc::Status status =
+      access_->Authorize(caller, security::Permission::kCreate, request.session_id());
+  if (status.ok()) status = CheckRoute(RoutedSession(context), request.session_id());
   if (status.ok()) status = ToGrpcStatus(FromProto(request.config(), options));
   if (status.ok()) status = ToGrpcStatus(FromProto(request, initial));
   return status;
@@ -546,9 +620,19 @@ grpc::Status SlamServiceImpl::CheckCreate(const Context& context,
 void SlamServiceImpl::BuildSession(
     std::shared_ptr<Creation> creation, std::function<bool()> cancelled,
     std::function<void(const grpc::Status&, const pb::Session*)> finish) {
-  builder_.Post([this, creation, cancelled, finish] {
+  builder_.Post([this, creation, cancelled, reply = std::move(finish)] {
+    // Every creation's outcome is audited.
+    auto finish = [&](const grpc::Status& status, const pb::Session* session) {
+      access_->Audit(creation->caller, creation->request->session_id(), status);
+      reply(status, session);
+    };
     if (stopping_) {
       finish({grpc::StatusCode::UNAVAILABLE, "server is stopping"}, nullptr);
+      return;
+    }
+    // Creations run one at a time here, so the count cannot change before the session exists.
+    if (const grpc::Status quota = CheckSessionQuota(creation->caller); !quota.ok()) {
+      finish(quota, nullptr);
       return;
     }
     if (creation->prepare) {
@@ -560,7 +644,8 @@ void SlamServiceImpl::BuildSession(
     std::shared_ptr<server::Session> session;
     const core::Status created =
         registry_->Create(creation->request->session_id(), creation->options, creation->initial,
-                          &session, creation->stored, creation->map);
+                          &session,
+                          {creation->stored, creation->map, creation->caller.principal->name});
     if (!created.ok()) {
       finish(ToGrpcStatus(created), nullptr);
       return;
@@ -588,9 +673,15 @@ grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const
   auto* reactor = new CreateSessionReactor();
   auto creation = std::make_shared<Creation>();
   auto request_message = std::make_shared<pb::CreateSessionRequest>();
-  grpc::Status status = Parse(*request, "the request", request_message.get());
+  grpc::Status status = access_->Authenticate(*context, "CreateSession", &creation->caller);
+  if (!status.ok()) {
+    reactor->Finish(status);
+    return reactor;
+  }
+  status = Parse(*request, "the request", request_message.get());
   if (status.ok()) {
-    status = CheckCreate(*context, *request_message, &creation->options, &creation->initial);
+    status = CheckCreate(*context, creation->caller, *request_message, &creation->options,
+                         &creation->initial);
   }
   if (status.ok() && (request_message->mode() == pb::SESSION_MODE_LOCALIZATION ||
                       request_message->mode() == pb::SESSION_MODE_CONTINUE)) {
@@ -603,11 +694,15 @@ grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const
               "relocalize is for LOCALIZATION sessions (CreateSessionFromMap)"};
   }
   if (!status.ok()) {
+    if (status.error_code() != grpc::StatusCode::PERMISSION_DENIED) {  // Audited already.
+      access_->Audit(creation->caller, request_message->session_id(), status);
+    }
     reactor->Finish(status);
     return reactor;
   }
   storage::v1::StoredSession stored;
   *stored.mutable_request() = *request_message;
+  stored.set_owner(creation->caller.principal->name);
   creation->stored = stored.SerializeAsString();
   creation->request = std::move(request_message);
   // Built on the builder thread; the reply goes from there.
@@ -621,77 +716,94 @@ grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const
 
 grpc::ServerUnaryReactor* SlamServiceImpl::GetSession(Context* context, const Bytes* request,
                                                       Bytes* response) {
-  return Unary(context, request, response, &SlamServiceImpl::DoGetSession);
+  return Unary(context, "GetSession", request, response, &SlamServiceImpl::DoGetSession);
 }
 
 grpc::ServerUnaryReactor* SlamServiceImpl::ListSessions(Context* context, const Bytes* request,
                                                         Bytes* response) {
-  return Unary(context, request, response, &SlamServiceImpl::DoListSessions);
+  return Unary(context, "ListSessions", request, response, &SlamServiceImpl::DoListSessions);
 }
 
 grpc::ServerUnaryReactor* SlamServiceImpl::DeleteSession(Context* context, const Bytes* request,
                                                          Bytes* response) {
-  return Unary(context, request, response, &SlamServiceImpl::DoDeleteSession);
+  return Unary(context, "DeleteSession", request, response, &SlamServiceImpl::DoDeleteSession);
 }
 
 grpc::ServerUnaryReactor* SlamServiceImpl::GetMap(Context* context, const Bytes* request,
                                                   Bytes* response) {
-  return Unary(context, request, response, &SlamServiceImpl::DoGetMap);
+  return Unary(context, "GetMap", request, response, &SlamServiceImpl::DoGetMap);
 }
 
 grpc::ServerUnaryReactor* SlamServiceImpl::GetPose(Context* context, const Bytes* request,
                                                    Bytes* response) {
-  return Unary(context, request, response, &SlamServiceImpl::DoGetPose);
+  return Unary(context, "GetPose", request, response, &SlamServiceImpl::DoGetPose);
 }
 
 grpc::ServerUnaryReactor* SlamServiceImpl::GetStats(Context* context, const Bytes* request,
                                                     Bytes* response) {
-  return Unary(context, request, response, &SlamServiceImpl::DoGetStats);
+  return Unary(context, "GetStats", request, response, &SlamServiceImpl::DoGetStats);
 }
 
 grpc::ServerUnaryReactor* SlamServiceImpl::GetTrajectory(Context* context, const Bytes* request,
                                                          Bytes* response) {
-  return Unary(context, request, response, &SlamServiceImpl::DoGetTrajectory);
+  return Unary(context, "GetTrajectory", request, response, &SlamServiceImpl::DoGetTrajectory);
 }
 
-grpc::Status SlamServiceImpl::DoGetSession(const Context& context,
+grpc::Status SlamServiceImpl::DoGetSession(const Context& context, const Caller& caller,
                                            const pb::GetSessionRequest& request,
                                            pb::Session* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(context, request.session_id(), &session);
+  grpc::Status status =
+      FindSession(context, caller, security::Permission::kRead, request.session_id(), &session);
   if (status.ok()) Describe(*session, response);
   return status;
 }
 
-grpc::Status SlamServiceImpl::DoListSessions(const Context&, const pb::ListSessionsRequest&,
+grpc::Status SlamServiceImpl::DoListSessions(const Context&, const Caller& caller,
+                                             const pb::ListSessionsRequest&,
                                              pb::ListSessionsResponse* response) {
-  for (const auto& session : registry_->List()) Describe(*session, response->add_sessions());
+  for (const auto& session : registry_->List()) {  // Only those the caller may read.
+    if (access_->Permits(caller, security::Permission::kRead, session->id(), session->owner())) {
+      Describe(*session, response->add_sessions());
+    }
+  }
   return grpc::Status::OK;
 }
 
-grpc::Status SlamServiceImpl::DoDeleteSession(const Context& context,
+grpc::Status SlamServiceImpl::DoDeleteSession(const Context& context, const Caller& caller,
                                               const pb::DeleteSessionRequest& request,
                                               pb::DeleteSessionResponse*) {
-  const grpc::Status route = CheckRoute(RoutedSession(context), request.session_id());
-  if (!route.ok()) return route;
+  std::shared_ptr<server::Session> session;
+  grpc::Status status =
+      FindSession(context, caller, security::Permission::kDelete, request.session_id(), &session);
+  if (status.error_code() == grpc::StatusCode::PERMISSION_DENIED) return status;  // Audited.
   // Closing joins the session's worker after it drains its queue: bounded by the queue size.
-  const core::Status status = registry_->Delete(request.session_id());
+  if (status.ok()) status = ToGrpcStatus(registry_->Delete(request.session_id()));
+  access_->Audit(caller, request.session_id(), status);
   if (status.ok()) spdlog::info("session '{}' deleted", request.session_id());
-  return ToGrpcStatus(status);
+  return status;
 }
 
 grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* SlamServiceImpl::StreamSensors(
     Context* context) {
-  return new IngestReactor(registry_, max_message_bytes_, RoutedSession(*context));
+  Caller caller;
+  const grpc::Status status = access_->Authenticate(*context, "StreamSensors", &caller);
+  if (!status.ok()) return new FailedStream(status);
+  return new IngestReactor(registry_, limits_, access_, std::move(caller),
+                           RoutedSession(*context));
 }
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* context,
                                                                    const Bytes* bytes) {
+  Caller caller;
+  grpc::Status status = access_->Authenticate(*context, "Watch", &caller);
+  if (!status.ok()) return new FailedWatch(status);
   pb::WatchRequest request;
-  grpc::Status status = Parse(*bytes, "the request", &request);
+  status = Parse(*bytes, "the request", &request);
   if (!status.ok()) return new FailedWatch(status);
   std::shared_ptr<server::Session> session;
-  status = FindSession(*context, request.session_id(), &session);
+  status =
+      FindSession(*context, caller, security::Permission::kRead, request.session_id(), &session);
   if (!status.ok()) return new FailedWatch(status);
   const double rate = request.max_pose_rate_hz();
   if (!std::isfinite(rate) || rate < 0.0) {
@@ -701,10 +813,12 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* cont
   return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0, max_message_bytes_);
 }
 
-grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const pb::GetMapRequest& request,
+grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const Caller& caller,
+                                       const pb::GetMapRequest& request,
                                        pb::MapResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(context, request.session_id(), &session);
+  grpc::Status status =
+      FindSession(context, caller, security::Permission::kRead, request.session_id(), &session);
   if (!status.ok()) return status;
   const server::SessionSnapshot snapshot = session->Snapshot();
   DescribeEstimate(snapshot.estimate.time, snapshot.estimate.pose, snapshot.applied_messages,
@@ -725,17 +839,19 @@ grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const pb::GetMapR
   return grpc::Status::OK;
 }
 
-grpc::Status SlamServiceImpl::DoGetPose(const Context& context, const pb::GetPoseRequest& request,
+grpc::Status SlamServiceImpl::DoGetPose(const Context& context, const Caller& caller,
+                                       const pb::GetPoseRequest& request,
                                         pb::PoseResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(context, request.session_id(), &session);
+  grpc::Status status =
+      FindSession(context, caller, security::Permission::kRead, request.session_id(), &session);
   if (!status.ok()) return status;
   const server::SessionSummary summary = session->Summary();
   DescribeEstimate(summary.robot_time, summary.pose, summary.applied_messages, response);
   return grpc::Status::OK;
 }
 
-grpc::Status SlamServiceImpl::DoGetTrajectory(const Context& context,
+grpc::Status SlamServiceImpl::DoGetTrajectory(const Context& context, const Caller& caller,
                                               const pb::GetTrajectoryRequest& request,
                                               pb::TrajectoryResponse* response) {
   constexpr int kMaxPage = 20000;  // About 1 MB: well inside the message size limit.
@@ -744,7 +860,8 @@ grpc::Status SlamServiceImpl::DoGetTrajectory(const Context& context,
             "max_poses must be >= 0, got " + std::to_string(request.max_poses())};
   }
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(context, request.session_id(), &session);
+  grpc::Status status =
+      FindSession(context, caller, security::Permission::kRead, request.session_id(), &session);
   if (!status.ok()) return status;
   const int page_size =
       request.max_poses() == 0 ? kMaxPage : std::min(request.max_poses(), kMaxPage);
@@ -762,10 +879,12 @@ grpc::Status SlamServiceImpl::DoGetTrajectory(const Context& context,
   return grpc::Status::OK;
 }
 
-grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const pb::GetStatsRequest& request,
+grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const Caller& caller,
+                                       const pb::GetStatsRequest& request,
                                          pb::StatsResponse* response) {
   std::shared_ptr<server::Session> session;
-  grpc::Status status = FindSession(context, request.session_id(), &session);
+  grpc::Status status =
+      FindSession(context, caller, security::Permission::kRead, request.session_id(), &session);
   if (!status.ok()) return status;
   const server::SessionStats stats = session->Stats();
   const std::pair<const char*, const core::StageTime*> stages[] = {

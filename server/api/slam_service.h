@@ -9,9 +9,19 @@
 #include <thread>
 
 #include "proto/rsp/v1/rsp.grpc.pb.h"
+#include "server/security/access_control.h"
 #include "server/session/session_registry.h"
 
 namespace rsp::server::api {
+
+// What the service allows each caller: 0 means no limit. A principal's own max_sessions and
+// max_messages_per_second (principals file) override the server's.
+struct ServiceLimits {
+  size_t max_message_bytes = 4 << 20;  // Larger sensor messages are rejected one by one.
+  int max_sessions_per_principal = 0;
+  int max_streams_per_session = 0;     // Open at once.
+  double max_messages_per_second = 0;  // Per stream, with a burst of one second's worth.
+};
 
 // Every method on raw bytes (gRPC's generated raw-method wrappers), parsed here: a request that
 // does not parse gets INVALID_ARGUMENT naming its type and, in a stream, its place, where
@@ -51,9 +61,13 @@ class JobThread {
 // session's queue and take updates from a watcher's queue: no filter work runs on gRPC threads.
 class SlamServiceImpl final : public RawSlamService {
  public:
-  // Sensor messages over max_message_bytes are rejected one by one with RESOURCE_EXHAUSTED.
-  SlamServiceImpl(server::SessionRegistry* registry, size_t max_message_bytes)
-      : registry_(registry), max_message_bytes_(max_message_bytes) {}
+  // Every call is authenticated and authorized by `access`.
+  SlamServiceImpl(server::SessionRegistry* registry, const ServiceLimits& limits,
+                  const security::AccessControl* access)
+      : registry_(registry),
+        limits_(limits),
+        max_message_bytes_(limits.max_message_bytes),
+        access_(access) {}
 
   // From now on CreateSession answers UNAVAILABLE (the server is shutting down).
   void StopAccepting() { stopping_ = true; }
@@ -87,34 +101,48 @@ class SlamServiceImpl final : public RawSlamService {
 
  private:
   using Context = grpc::CallbackServerContext;
-  // A unary method on typed messages: parses the request, runs `handler`, serializes the reply.
+  using Caller = security::Caller;
+  // A unary method on typed messages: authenticates the caller, parses the request, runs
+  // `handler`, serializes the reply.
   template <typename Request, typename Response>
-  grpc::ServerUnaryReactor* Unary(Context* context, const Bytes* request, Bytes* response,
+  grpc::ServerUnaryReactor* Unary(Context* context, const char* method, const Bytes* request,
+                                  Bytes* response,
                                   grpc::Status (SlamServiceImpl::*handler)(const Context&,
+                                                                           const Caller&,
                                                                            const Request&,
                                                                            Response*));
-  grpc::Status DoGetSession(const Context& context, const rsp::v1::GetSessionRequest& request,
+  grpc::Status DoGetSession(const Context& context, const Caller& caller,
+                            const rsp::v1::GetSessionRequest& request,
                             rsp::v1::Session* response);
-  grpc::Status DoListSessions(const Context& context, const rsp::v1::ListSessionsRequest& request,
+  grpc::Status DoListSessions(const Context& context, const Caller& caller,
+                            const rsp::v1::ListSessionsRequest& request,
                               rsp::v1::ListSessionsResponse* response);
-  grpc::Status DoDeleteSession(const Context& context, const rsp::v1::DeleteSessionRequest& request,
+  grpc::Status DoDeleteSession(const Context& context, const Caller& caller,
+                            const rsp::v1::DeleteSessionRequest& request,
                                rsp::v1::DeleteSessionResponse* response);
-  grpc::Status DoGetMap(const Context& context, const rsp::v1::GetMapRequest& request,
+  grpc::Status DoGetMap(const Context& context, const Caller& caller,
+                            const rsp::v1::GetMapRequest& request,
                         rsp::v1::MapResponse* response);
-  grpc::Status DoGetPose(const Context& context, const rsp::v1::GetPoseRequest& request,
+  grpc::Status DoGetPose(const Context& context, const Caller& caller,
+                            const rsp::v1::GetPoseRequest& request,
                          rsp::v1::PoseResponse* response);
-  grpc::Status DoGetStats(const Context& context, const rsp::v1::GetStatsRequest& request,
+  grpc::Status DoGetStats(const Context& context, const Caller& caller,
+                            const rsp::v1::GetStatsRequest& request,
                           rsp::v1::StatsResponse* response);
-  grpc::Status DoGetTrajectory(const Context& context, const rsp::v1::GetTrajectoryRequest& request,
+  grpc::Status DoGetTrajectory(const Context& context, const Caller& caller,
+                            const rsp::v1::GetTrajectoryRequest& request,
                                rsp::v1::TrajectoryResponse* response);
 
-  // Checks a CreateSessionRequest (and its session header) into options and an initial pose.
-  grpc::Status CheckCreate(const Context& context, const rsp::v1::CreateSessionRequest& request,
+  // Checks a CreateSessionRequest (its caller's permission, its session header) into options
+  // and an initial pose.
+  grpc::Status CheckCreate(const Context& context, const Caller& caller,
+                           const rsp::v1::CreateSessionRequest& request,
                            core::PipelineOptions* options, core::PoseEstimate* initial) const;
   // Builds a session on the builder thread, then calls `finish` there with the outcome (and
   // the session's description when built). `cancelled` says whether the caller gave up.
   // `stored` is what the data directory keeps (a StoredSession with the request and map file).
   struct Creation {
+    Caller caller;  // The session's owner-to-be.
     std::shared_ptr<const rsp::v1::CreateSessionRequest> request;
     core::PipelineOptions options;
     core::PoseEstimate initial;
@@ -126,13 +154,18 @@ class SlamServiceImpl final : public RawSlamService {
   void BuildSession(std::shared_ptr<Creation> creation, std::function<bool()> cancelled,
                     std::function<void(const grpc::Status&, const rsp::v1::Session*)> finish);
 
-  // The session named by a request, or NOT_FOUND (INVALID_ARGUMENT when the call's session
-  // header names another session).
-  grpc::Status FindSession(const grpc::CallbackServerContext& context, const std::string& id,
+  // The session named by a request if the caller has `permission` on it: NOT_FOUND,
+  // PERMISSION_DENIED, or INVALID_ARGUMENT when the call's session header names another session.
+  grpc::Status FindSession(const grpc::CallbackServerContext& context, const Caller& caller,
+                           security::Permission permission, const std::string& id,
                            std::shared_ptr<server::Session>* session) const;
+  // RESOURCE_EXHAUSTED when the caller already owns its quota of sessions (builder thread).
+  grpc::Status CheckSessionQuota(const Caller& caller) const;
 
   server::SessionRegistry* registry_;
+  const ServiceLimits limits_;
   const size_t max_message_bytes_;
+  const security::AccessControl* access_;
   std::atomic<bool> stopping_{false};
   JobThread builder_;  // Last: its jobs use the members above, and it joins first.
 };

@@ -37,13 +37,14 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
 core::Status Session::Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session, SessionJournal journal,
-                             StartingMapPtr map) {
+                             StartingMapPtr map, std::string owner) {
   std::unique_ptr<core::SlamPipeline> pipeline;
   RSP_RETURN_IF_ERROR(
       core::SlamPipeline::Create(options, initial, &pipeline, map ? *map : core::StartingMap{}));
   std::shared_ptr<Session> created(
       new Session(std::move(id), std::move(pipeline), initial, limits));
   created->map_ = std::move(map);
+  created->owner_ = std::move(owner);
   if (journal.replay) {
     // Before the worker starts: nothing else touches the pipeline yet.
     RSP_RETURN_IF_ERROR(journal.replay(
@@ -103,6 +104,28 @@ EnqueueResult Session::Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink>
   }
   queue_changed_.notify_one();
   return EnqueueResult::kQueued;
+}
+
+core::Status Session::OpenStream(const std::string& stream_id, const std::string& principal,
+                                 int max_open) {
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  if (max_open > 0 && open_streams_ >= max_open) {
+    return core::Status::ResourceExhausted("session '" + id_ + "' has its maximum of " +
+                                           std::to_string(max_open) +
+                                           " open streams (--max-streams-per-session)");
+  }
+  const auto [opener, first] = stream_openers_.try_emplace(stream_id, principal);
+  if (!first && opener->second != principal) {
+    return {core::StatusCode::kPermissionDenied,
+            "stream '" + stream_id + "' of session '" + id_ + "' belongs to another principal"};
+  }
+  ++open_streams_;
+  return core::Status::Ok();
+}
+
+void Session::CloseStream() {
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  --open_streams_;
 }
 
 uint64_t Session::LastSequence(const std::string& stream_id) const {
@@ -182,9 +205,21 @@ InputOutcome Session::Handle(const SensorInput& input, bool journal) {
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
     const auto it = last_sequence_.find(input.stream_id);
-    if (it != last_sequence_.end() && input.sequence <= it->second) {
+    const uint64_t last = it == last_sequence_.end() ? 0 : it->second;
+    if (it != last_sequence_.end() && input.sequence <= last) {
       ++duplicates_;
       outcome.duplicate = true;
+      return outcome;
+    }
+    if (input.sequence - last > limits_.max_sequence_gap) {
+      // Neither journaled nor applied, and the stream's sequence stays where it was.
+      ++rejected_;
+      outcome.status = {core::StatusCode::kOutOfRange,
+                        "sequence " + std::to_string(input.sequence) + " jumps " +
+                            std::to_string(input.sequence - last) + " ahead of stream '" +
+                            input.stream_id + "' (last " + std::to_string(last) +
+                            "); the server allows " + std::to_string(limits_.max_sequence_gap) +
+                            " (--max-sequence-gap)"};
       return outcome;
     }
   }

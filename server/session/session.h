@@ -24,6 +24,10 @@ struct SessionLimits {
   int input_queue_capacity = 4096;
   int watcher_queue_capacity = 64;
   size_t max_trajectory_poses = 1 << 20;  // Kept for GetTrajectory; older ones are forgotten.
+  // An input whose sequence is more than this ahead of its stream's last one is refused
+  // (OUT_OF_RANGE), not applied: one forged far-ahead sequence would otherwise turn every
+  // later message of the stream into a "duplicate". Clients number their messages 1, 2, ...
+  uint64_t max_sequence_gap = 1000;
 };
 
 // One published robot pose (the mean, without covariance): the session's trajectory.
@@ -105,7 +109,7 @@ class Session {
   static core::Status Create(std::string id, const core::PipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session, SessionJournal journal = {},
-                             StartingMapPtr map = nullptr);
+                             StartingMapPtr map = nullptr, std::string owner = "");
   // The most memory a session with these options and limits can hold: its pipeline's peak,
   // a full input queue of scans, a full trajectory, a saved map's landmarks. What the
   // server's budget reserves.
@@ -133,6 +137,14 @@ class Session {
 
   // The last sequence applied (or rejected) for a stream id, 0 if none: where a client resumes.
   uint64_t LastSequence(const std::string& stream_id) const;
+
+  // Admits one more open stream: RESOURCE_EXHAUSTED when `max_open` are open already (0: no
+  // limit), PERMISSION_DENIED when `stream_id` was opened first by another principal (a
+  // stream id belongs to its first opener while the session is in memory). Each admitted
+  // stream is given back with CloseStream().
+  core::Status OpenStream(const std::string& stream_id, const std::string& principal,
+                          int max_open);
+  void CloseStream();
 
   // Registers a watcher: its queue starts with a snapshot of the current map, then receives
   // every later change, with nothing missed or repeated in between. With a positive
@@ -163,6 +175,8 @@ class Session {
   const core::PipelineOptions& options() const { return options_; }
   const core::PoseEstimate& initial() const { return initial_; }
   const core::StartingMap* starting_map() const { return map_.get(); }  // Null: mapping.
+  // The principal the session belongs to ("" when it was created without authentication).
+  const std::string& owner() const { return owner_; }
   bool durable() const { return journal_ != nullptr; }  // Inputs are journaled (SensorInput::wire).
 
  private:
@@ -202,6 +216,7 @@ class Session {
   const core::PipelineOptions options_;
   const core::PoseEstimate initial_;
   StartingMapPtr map_;  // Set before the worker starts, then never changed.
+  std::string owner_;   // Likewise.
   const SessionLimits limits_;
   std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
   std::shared_ptr<InputJournal> journal_;         // Worker thread only; null: not durable.
@@ -222,6 +237,8 @@ class Session {
   // step's delta: O(changes log N) per step.
   std::map<int64_t, core::LandmarkEstimate> landmarks_;
   std::unordered_map<std::string, uint64_t> last_sequence_;
+  std::unordered_map<std::string, std::string> stream_openers_;  // Stream id -> principal.
+  int open_streams_ = 0;
   struct Watcher {
     std::shared_ptr<UpdateQueue> queue;
     double min_pose_interval_s;

@@ -28,19 +28,19 @@ std::string MiB(size_t bytes) { return std::to_string((bytes + (1 << 19)) >> 20)
 core::Status SessionRegistry::Create(const std::string& id, const core::PipelineOptions& options,
                                      const core::PoseEstimate& initial,
                                      std::shared_ptr<Session>* session,
-                                     const std::string& description, StartingMapPtr map) {
+                                     SessionOrigin origin) {
+  const std::string stored = origin.stored;
   return Build(
       id, options, initial,
       [&](const std::string& chosen, SessionJournal* journal) {
-        return storage_ ? storage_->Open(chosen, description, &journal->journal)
-                        : core::Status::Ok();
+        return storage_ ? storage_->Open(chosen, stored, &journal->journal) : core::Status::Ok();
       },
-      /*created_now=*/true, std::move(map), session);
+      /*created_now=*/true, std::move(origin), session);
 }
 
 core::Status SessionRegistry::Restore(const std::string& id, const core::PipelineOptions& options,
                                       const core::PoseEstimate& initial, SessionJournal journal,
-                                      std::shared_ptr<Session>* session, StartingMapPtr map) {
+                                      std::shared_ptr<Session>* session, SessionOrigin origin) {
   if (id.empty()) return core::Status::InvalidArgument("a restored session needs its id");
   return Build(
       id, options, initial,
@@ -48,21 +48,22 @@ core::Status SessionRegistry::Restore(const std::string& id, const core::Pipelin
         *opened = std::move(journal);
         return core::Status::Ok();
       },
-      /*created_now=*/false, std::move(map), session);
+      /*created_now=*/false, std::move(origin), session);
 }
 
 core::Status SessionRegistry::Build(
     const std::string& id, const core::PipelineOptions& options, const core::PoseEstimate& initial,
     const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
-    bool created_now, StartingMapPtr map, std::shared_ptr<Session>* session) {
+    bool created_now, SessionOrigin origin, std::shared_ptr<Session>* session) {
   if (!id.empty()) RSP_RETURN_IF_ERROR(CheckId(id));
   RSP_RETURN_IF_ERROR(options.Validate());  // Before the estimate, which trusts the sizes.
   if (options.maintenance.max_landmarks > limits_.max_landmarks) {
-    return core::Status::InvalidArgument(
+    return core::Status::ResourceExhausted(
         "maintenance.max_landmarks " + std::to_string(options.maintenance.max_landmarks) +
-        " is over this server's maximum of " + std::to_string(limits_.max_landmarks));
+        " is over this server's maximum of " + std::to_string(limits_.max_landmarks) +
+        " landmarks per session (--max-landmarks)");
   }
-  const size_t memory = Session::EstimateMemoryBytes(options, limits_.session, map.get());
+  const size_t memory = Session::EstimateMemoryBytes(options, limits_.session, origin.map.get());
   std::string chosen = id;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -95,7 +96,7 @@ core::Status SessionRegistry::Build(
   core::Status status = open_journal(chosen, &journal);
   if (status.ok()) {
     status = Session::Create(chosen, options, initial, limits_.session, &created,
-                             std::move(journal), std::move(map));
+                             std::move(journal), std::move(origin.map), std::move(origin.owner));
     // A new session that failed leaves nothing stored; a restored one keeps its data.
     if (!status.ok() && created_now && storage_) storage_->Remove(chosen);
   }

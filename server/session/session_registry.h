@@ -11,6 +11,13 @@
 
 namespace rsp::server {
 
+// Where a session comes from, beside its options and start.
+struct SessionOrigin {
+  std::string stored;      // What the storage keeps to recreate the session (the API's record).
+  StartingMapPtr map;      // The saved map it starts from (null: mapping).
+  std::string owner;       // The principal it belongs to.
+};
+
 struct RegistryLimits {
   int max_sessions = 100;
   // Every session reserves Session::EstimateMemoryBytes from this budget while it lives; a
@@ -31,18 +38,16 @@ class SessionRegistry {
   ~SessionRegistry() { CloseAll(); }
 
   // Creates a session under `id`, or a fresh id when empty. INVALID_ARGUMENT for a malformed
-  // id, invalid options or max_landmarks over the server's, ALREADY_EXISTS, RESOURCE_EXHAUSTED
-  // past max_sessions or the memory budget. `description` is what the storage keeps to
-  // recreate the session (the API's request).
-  // `map`: the saved map the session starts from (null: mapping).
+  // id or invalid options, ALREADY_EXISTS, RESOURCE_EXHAUSTED for max_landmarks over the
+  // server's, past max_sessions or the memory budget.
   core::Status Create(const std::string& id, const core::PipelineOptions& options,
                       const core::PoseEstimate& initial, std::shared_ptr<Session>* session,
-                      const std::string& description = "", StartingMapPtr map = nullptr);
+                      SessionOrigin origin = {});
   // A stored session back after a restart, under its id: checked like Create, then rebuilt by
   // replaying its journal before it takes input.
   core::Status Restore(const std::string& id, const core::PipelineOptions& options,
                        const core::PoseEstimate& initial, SessionJournal journal,
-                       std::shared_ptr<Session>* session, StartingMapPtr map = nullptr);
+                       std::shared_ptr<Session>* session, SessionOrigin origin = {});
 
   std::shared_ptr<Session> Find(const std::string& id) const;  // nullptr when unknown.
   core::Status Delete(const std::string& id);                  // NOT_FOUND when unknown.
@@ -66,7 +71,7 @@ class SessionRegistry {
       const std::string& id, const core::PipelineOptions& options,
       const core::PoseEstimate& initial,
       const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
-      bool created_now, StartingMapPtr map, std::shared_ptr<Session>* session);
+      bool created_now, SessionOrigin origin, std::shared_ptr<Session>* session);
 
   const RegistryLimits limits_;
   const std::shared_ptr<SessionStorage> storage_;  // Null: sessions live in memory only.

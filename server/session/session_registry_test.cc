@@ -30,7 +30,7 @@ TEST(SessionRegistryTest, AMapCapOverTheServersIsRefused) {
   options.maintenance.max_landmarks = 501;
   std::shared_ptr<Session> session;
   const core::Status status = registry.Create("big-map", options, Start(), &session);
-  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_EQ(status.code(), core::StatusCode::kResourceExhausted);  // A quota.
   EXPECT_NE(status.message().find("over this server's maximum of 500"), std::string::npos)
       << status.message();
   options.maintenance.max_landmarks = 500;

@@ -1,0 +1,39 @@
+#ifndef RSP_PROTO_TRANSPORT_SECURITY_H_
+#define RSP_PROTO_TRANSPORT_SECURITY_H_
+
+#include <fstream>
+#include <sstream>
+#include <string>
+
+#include "core/common/status.h"
+
+// What the server and the clients share about transport security.
+namespace rsp::proto {
+
+// Whether HOST:PORT names this machine's loopback (127.0.0.0/8, ::1, localhost): the only
+// place plaintext is allowed without --insecure.
+inline bool IsLoopback(const std::string& host_port) {
+  std::string host = host_port.substr(0, host_port.rfind(':'));
+  if (host.size() >= 2 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  if (host.compare(0, 5, "ipv4:") == 0) host = host.substr(5);
+  return host == "localhost" || host == "::1" || host.compare(0, 4, "127.") == 0;
+}
+
+// A PEM file's text; `flag` names it in the error.
+inline core::Status ReadPemFile(const std::string& path, const std::string& flag,
+                                std::string* text) {
+  std::ifstream file(path);
+  std::stringstream content;
+  if (file) content << file.rdbuf();
+  if (!file || content.str().find("-----BEGIN ") == std::string::npos) {
+    return core::Status::InvalidArgument(flag + " " + path + ": not a readable PEM file");
+  }
+  *text = content.str();
+  return core::Status::Ok();
+}
+
+}  // namespace rsp::proto
+
+#endif  // RSP_PROTO_TRANSPORT_SECURITY_H_
