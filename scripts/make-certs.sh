@@ -4,7 +4,8 @@
 #   make-certs.sh DIR [SERVER_NAME...]
 # DIR gets (PEM, EC P-256 keys):
 #   ca.pem ca.key                  the test CA
-#   server.pem server.key          rsp-server; subjectAltName localhost, 127.0.0.1 and each
+#   server.pem server.key          rsp-server; subjectAltName localhost, 127.0.0.1, rsp-server
+#                                  (the name the gateway checks) and each
 #                                  SERVER_NAME (compose and Kubernetes service names)
 #   gateway.pem gateway.key        the gateway's certificate: its server side to clients and
 #                                  its client side to the backends
@@ -51,7 +52,7 @@ sign() {
   rm -f "$name.csr" "$name.ext"
 }
 
-san="DNS:localhost,IP:127.0.0.1"
+san="DNS:localhost,IP:127.0.0.1,DNS:rsp-server"
 for name in "$@"; do san="$san,DNS:$name"; done
 
 ca ca "RSP test CA" 3650

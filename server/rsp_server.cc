@@ -46,8 +46,8 @@ core::Status ServerOptions::Validate() const {
           " (not loopback) lets anyone in: give --principals, or --insecure");
     }
   }
-  if (max_sessions_per_principal < 0 || max_streams_per_session < 0 ||
-      !(max_stream_rate >= 0.0) || max_sequence_gap < 1) {
+  if (max_sessions_per_principal < 0 || max_streams_per_session < 0 || !(max_stream_rate >= 0.0) ||
+      max_sequence_gap < 1) {
     return core::Status::InvalidArgument(
         "quotas must be >= 0 (0: no limit) and --max-sequence-gap >= 1");
   }

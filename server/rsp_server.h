@@ -76,8 +76,7 @@ class RspServer {
 
  private:
   RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data,
-            std::optional<security::Principals> principals,
-            std::shared_ptr<spdlog::logger> audit);
+            std::optional<security::Principals> principals, std::shared_ptr<spdlog::logger> audit);
   // Rebuilds every stored session from its journal (before the server listens).
   void RestoreSessions();
 

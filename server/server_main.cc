@@ -72,38 +72,44 @@ int main(int argc, char** argv) {
       ->check(CLI::ExistingFile);
   security->add_option("--tls-key", options.tls.key_file, "TLS: its private key (PEM)")
       ->check(CLI::ExistingFile);
-  security->add_option("--tls-client-ca", options.tls.client_ca_file,
-                       "verify client certificates against this CA (mutual TLS); a verified "
-                       "certificate's subject CN can name the caller's principal")
+  security
+      ->add_option("--tls-client-ca", options.tls.client_ca_file,
+                   "verify client certificates against this CA (mutual TLS); a verified "
+                   "certificate's subject CN can name the caller's principal")
       ->check(CLI::ExistingFile);
   security->add_flag("--require-client-cert", options.tls.require_client_certificate,
                      "refuse TLS handshakes without a client certificate of --tls-client-ca");
-  security->add_option("--principals", options.principals_file,
-                       "authenticate every call (health excepted) against this JSON file of "
-                       "principals, their roles and token hashes; without it every caller "
-                       "is an anonymous admin")
+  security
+      ->add_option("--principals", options.principals_file,
+                   "authenticate every call (health excepted) against this JSON file of "
+                   "principals, their roles and token hashes; without it every caller "
+                   "is an anonymous admin")
       ->check(CLI::ExistingFile);
   security->add_option("--audit-log", options.audit_log,
                        "append an audit line per create, delete and denied call to this file "
                        "(default: the server's log)");
   security->add_flag("--insecure", options.insecure,
                      "allow plaintext and anonymous callers off loopback");
-  security->add_option("--max-sessions-per-principal", options.max_sessions_per_principal,
-                       "sessions one principal may hold (0: no limit)")
+  security
+      ->add_option("--max-sessions-per-principal", options.max_sessions_per_principal,
+                   "sessions one principal may hold (0: no limit)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  security->add_option("--max-streams-per-session", options.max_streams_per_session,
-                       "sensor streams open at once into one session (0: no limit)")
+  security
+      ->add_option("--max-streams-per-session", options.max_streams_per_session,
+                   "sensor streams open at once into one session (0: no limit)")
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
-  security->add_option("--max-stream-rate", options.max_stream_rate,
-                       "messages per second one stream may send, with a burst of one "
-                       "second's worth; beyond it messages are rejected (0: no limit)")
+  security
+      ->add_option("--max-stream-rate", options.max_stream_rate,
+                   "messages per second one stream may send, with a burst of one "
+                   "second's worth; beyond it messages are rejected (0: no limit)")
       ->check(rsp::proto::kNonNegative)
       ->capture_default_str();
-  security->add_option("--max-sequence-gap", options.max_sequence_gap,
-                       "how far past its stream's last sequence a message may jump; one "
-                       "further ahead is refused (OUT_OF_RANGE) rather than applied")
+  security
+      ->add_option("--max-sequence-gap", options.max_sequence_gap,
+                   "how far past its stream's last sequence a message may jump; one "
+                   "further ahead is refused (OUT_OF_RANGE) rather than applied")
       ->check(rsp::proto::kPositive)
       ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")

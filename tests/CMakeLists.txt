@@ -40,7 +40,8 @@ rsp_set_warnings(rsp_test_support)
 
 # Scale-out: rsp-server processes behind nginx's gRPC proxy (docker/gateway).
 add_executable(rsp_gateway_tests gateway_test.cc)
-target_link_libraries(rsp_gateway_tests PRIVATE rsp_client rsp_test_support GTest::gtest_main)
+target_link_libraries(rsp_gateway_tests PRIVATE rsp_eval_lib rsp_client rsp_security
+  rsp_test_support GTest::gtest_main)
 target_compile_definitions(rsp_gateway_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>")
 add_dependencies(rsp_gateway_tests rsp-server)

@@ -6,16 +6,19 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "clients/eval/remote_experiment.h"
 #include "clients/lib/rsp_client.h"
 #include "core/eval/experiment.h"
 #include "core/sim/simulator.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
+#include "server/security/principals.h"
 #include "tests/support/child_process.h"
 
 namespace rsp {
@@ -56,14 +59,23 @@ struct Replica {
 
 // A replica keeps its sessions in its own data directory, as each pod of the StatefulSet does;
 // `port` 0 picks one (a restarted replica takes its old one).
-Replica StartReplica(const std::string& dir, int k, int port_wanted = 0) {
+// `extra`: more flags (TLS, principals).
+Replica StartReplica(const std::string& dir, int k, int port_wanted = 0,
+                     const std::vector<std::string>& extra = {}) {
   const std::string port_file = dir + "/replica-" + std::to_string(k) + ".port";
   std::filesystem::remove(port_file);
   Replica replica;
-  replica.process =
-      ChildProcess({RSP_SERVER_BINARY, "--listen", "127.0.0.1:" + std::to_string(port_wanted),
-                    "--port-file", port_file, "--log-level", "warn", "--data-dir",
-                    dir + "/replica-" + std::to_string(k) + ".data"});
+  std::vector<std::string> argv = {RSP_SERVER_BINARY,
+                                   "--listen",
+                                   "127.0.0.1:" + std::to_string(port_wanted),
+                                   "--port-file",
+                                   port_file,
+                                   "--log-level",
+                                   "warn",
+                                   "--data-dir",
+                                   dir + "/replica-" + std::to_string(k) + ".data"};
+  argv.insert(argv.end(), extra.begin(), extra.end());
+  replica.process = ChildProcess(argv);
   const int port = testing::ReadPortFile(port_file, std::chrono::seconds(10));
   EXPECT_GT(port, 0) << "replica " << k << " did not start";
   replica.address = "127.0.0.1:" + std::to_string(port);
@@ -71,15 +83,19 @@ Replica StartReplica(const std::string& dir, int k, int port_wanted = 0) {
   return replica;
 }
 
-// nginx with the repository's gateway config routing to `backends`.
+// nginx with the repository's gateway config routing to `backends` (with TLS to both sides
+// from the certificates in `tls_dir`, when set).
 class Gateway {
  public:
-  Gateway(const std::string& dir, const std::vector<std::string>& backends) : dir_(dir) {
+  Gateway(const std::string& dir, const std::vector<std::string>& backends,
+          const std::string& tls_dir = "")
+      : dir_(dir) {
     std::filesystem::create_directories(dir_ + "/temp");
     for (int attempt = 0; attempt < 5 && !process_.running(); ++attempt) {
       const int port = testing::PickFreePort();
-      std::string render = std::string("sh ") + RSP_SOURCE_DIR +
-                           "/docker/gateway/render-config.sh 127.0.0.1:" + std::to_string(port);
+      std::string render =
+          std::string("sh ") + RSP_SOURCE_DIR + "/docker/gateway/render-config.sh " +
+          (tls_dir.empty() ? "" : "--tls " + tls_dir + " ") + "127.0.0.1:" + std::to_string(port);
       for (const auto& backend : backends) render += " " + backend;
       render += " > " + dir_ + "/nginx.conf";
       if (std::system(render.c_str()) != 0) {
@@ -101,6 +117,7 @@ class Gateway {
   }
 
   std::shared_ptr<grpc::Channel> channel() const { return channel_; }
+  const std::string& address() const { return address_; }
 
  private:
   std::string dir_;
@@ -371,6 +388,78 @@ TEST_F(GatewayTest, AddingAReplicaMovesFewSessions) {
   // Consistent hashing moves about a quarter; rehashing modulo N would move three quarters.
   EXPECT_GT(moved, 0);
   EXPECT_LE(moved, kSessions * 6 / 10);
+}
+
+// The whole Case Study One run (rsp-eval's remote experiment: create, stream, watch, score)
+// through the gateway: in plaintext, then with TLS from client to gateway to replicas and
+// bearer tokens checked by the replicas. The figures must be the same.
+TEST(GatewayTlsTest, CaseStudyOneThroughATlsGatewayGivesThePlaintextFigures) {
+  ASSERT_TRUE(std::filesystem::exists(kNginx)) << kNginx << " missing: run scripts/setup.sh";
+  testing::ScratchDir scratch("rsp_gateway_tls_test");
+  const std::string certs = scratch.path() + "/certs";
+  ASSERT_EQ(
+      std::system((std::string(RSP_SOURCE_DIR) + "/scripts/make-certs.sh " + certs + " > /dev/null")
+                      .c_str()),
+      0);
+  const std::string token = "case-study-writer-token";
+  const std::string principals = scratch.path() + "/principals.json";
+  std::ofstream(principals) << R"({"principals": [{"name": "eval", "roles": ["writer"], )"
+                            << R"("token_sha256": ")" << server::security::Sha256Hex(token)
+                            << "\"}]}";
+  const std::vector<std::string> tls_flags = {
+      "--tls-cert",      certs + "/server.pem", "--tls-key",    certs + "/server.key",
+      "--tls-client-ca", certs + "/ca.pem",     "--principals", principals};
+
+  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  auto run = [&](const std::string& dir, bool tls, core::ExperimentResult* result) {
+    clients::ChannelCredentials credentials;
+    if (tls) {
+      clients::ChannelSecurity security;
+      security.ca_file = certs + "/ca.pem";
+      ASSERT_TRUE(clients::LoadChannelCredentials(security, {}, &credentials).ok());
+      credentials.token = token;
+    }
+    clients::SetDefaultChannelCredentials(credentials);  // rsp-eval's channels use these.
+    std::vector<Replica> replicas;
+    std::vector<std::string> backends;
+    for (int k = 0; k < 2; ++k) {
+      replicas.push_back(StartReplica(dir, k, 0, tls ? tls_flags : std::vector<std::string>{}));
+      backends.push_back(replicas.back().address);
+    }
+    Gateway gateway(dir + "/gateway", backends, tls ? certs : "");
+    clients::RemoteOptions remote;
+    remote.server = gateway.address();
+    remote.session_id = "case-study-one";
+    clients::RemoteFacts facts;
+    const core::Status status =
+        clients::RunRemoteExperiment(remote, scenario, {}, options, 1, result, &facts);
+    ASSERT_TRUE(status.ok()) << status.message();
+    EXPECT_EQ(facts.rejected, 0u);
+    clients::SetDefaultChannelCredentials({});
+  };
+  core::ExperimentResult plaintext, tls;
+  std::filesystem::create_directories(scratch.path() + "/plain");
+  std::filesystem::create_directories(scratch.path() + "/tls");
+  run(scratch.path() + "/plain", false, &plaintext);
+  run(scratch.path() + "/tls", true, &tls);
+  // The filter saw the same inputs in the same order: the same map and final pose, bit for
+  // bit. The trajectory is scored from the poses the watcher heard, and a watcher that falls
+  // behind is conflated, so its sample count varies from run to run (plaintext too).
+  ASSERT_GT(plaintext.samples.size(), 100u);
+  EXPECT_EQ(tls.map.landmarks_mapped, plaintext.map.landmarks_mapped);
+  EXPECT_EQ(tls.map.rmse_m, plaintext.map.rmse_m);
+  EXPECT_EQ(tls.map.max_error_m, plaintext.map.max_error_m);
+  EXPECT_EQ(tls.final_estimate.pose.pose.x, plaintext.final_estimate.pose.pose.x);
+  EXPECT_EQ(tls.final_estimate.pose.pose.y, plaintext.final_estimate.pose.pose.y);
+  EXPECT_EQ(tls.counts.matched, plaintext.counts.matched);
+  EXPECT_NEAR(tls.trajectory.mean_abs_error_m, plaintext.trajectory.mean_abs_error_m, 2e-3);
+  EXPECT_NEAR(tls.trajectory.max_abs_error_m, plaintext.trajectory.max_abs_error_m, 1e-2);
+  std::printf(
+      "Case Study One through the gateway: mean position error %.4f m plaintext, %.4f m TLS; "
+      "%d landmarks each\n",
+      plaintext.trajectory.mean_abs_error_m, tls.trajectory.mean_abs_error_m,
+      tls.map.landmarks_mapped);
 }
 
 }  // namespace

@@ -125,9 +125,8 @@ grpc::Status Create(const std::shared_ptr<grpc::Channel>& channel, const std::st
 // Opens `stream_id` on a raw stream and sends `messages` numbered from `first`; returns the
 // stream's final status and the acks' rejections.
 grpc::Status RawStream(const std::shared_ptr<grpc::Channel>& channel, const std::string& session,
-                       const std::string& stream_id,
-                       const std::vector<pb::SensorMessage>& messages, uint64_t first,
-                       std::vector<pb::Rejection>* rejections = nullptr,
+                       const std::string& stream_id, const std::vector<pb::SensorMessage>& messages,
+                       uint64_t first, std::vector<pb::Rejection>* rejections = nullptr,
                        uint64_t* applied = nullptr) {
   auto stub = pb::SlamService::NewStub(channel);
   grpc::ClientContext context;
@@ -263,12 +262,13 @@ TEST(SecurityTest, RolesAndOwnershipDecideEveryCall) {
   const std::string audit = testing::ReadFile(server.audit_log());
   for (const std::string line :
        {"principal='robot-team' peer=ipv4:127.0.0.1",
-        "method=CreateSession session='private-run' outcome=OK",
-        "principal='viewer'", "method=StreamSensors session='shared-run' outcome=PERMISSION_DENIED",
-        "principal='other-team'", "method=DeleteSession session='private-run' outcome="
-                                  "PERMISSION_DENIED",
-        "method=DeleteSession session='shared-run' outcome=OK",
-        "principal='ops'", "method=DeleteSession session='other-run' outcome=OK"}) {
+        "method=CreateSession session='private-run' outcome=OK", "principal='viewer'",
+        "method=StreamSensors session='shared-run' outcome=PERMISSION_DENIED",
+        "principal='other-team'",
+        "method=DeleteSession session='private-run' outcome="
+        "PERMISSION_DENIED",
+        "method=DeleteSession session='shared-run' outcome=OK", "principal='ops'",
+        "method=DeleteSession session='other-run' outcome=OK"}) {
     EXPECT_NE(audit.find(line), std::string::npos) << line << " not in\n" << audit;
   }
 }
@@ -392,8 +392,7 @@ TEST(SecurityTest, QuotasAreResourceExhaustedNamingTheLimit) {
   pb::Session session;
   const grpc::Status huge = client.CreateSession("huge", config, {}, &session);
   EXPECT_EQ(huge.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
-  EXPECT_NE(huge.error_message().find("landmarks per session (--max-landmarks)"),
-            std::string::npos)
+  EXPECT_NE(huge.error_message().find("landmarks per session (--max-landmarks)"), std::string::npos)
       << huge.error_message();
 }
 

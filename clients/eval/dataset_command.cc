@@ -1,4 +1,3 @@
-#include "clients/lib/channel_security.h"
 #include "clients/eval/dataset_command.h"
 
 #include <algorithm>
@@ -15,6 +14,7 @@
 #include "clients/eval/dataset_experiment.h"
 #include "clients/eval/eval_report.h"
 #include "clients/eval/extraction_score.h"
+#include "clients/lib/channel_security.h"
 #include "clients/lib/link_emulator.h"
 #include "core/common/angle.h"
 #include "core/motion/motion_model.h"
@@ -632,7 +632,8 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     return exit_code;
   }
   ChannelCredentials credentials;
-  if (const core::Status loaded = LoadChannelCredentials(flags.security, {flags.server}, &credentials);
+  if (const core::Status loaded =
+          LoadChannelCredentials(flags.security, {flags.server}, &credentials);
       !loaded.ok()) {
     err << "rsp-eval: " << loaded.message() << "\n";
     return 2;

@@ -6,9 +6,9 @@
 #include <optional>
 
 #include "clients/eval/dataset_command.h"
-#include "clients/lib/channel_security.h"
 #include "clients/eval/eval_report.h"
 #include "clients/eval/remote_experiment.h"
+#include "clients/lib/channel_security.h"
 #include "core/eval/experiment.h"
 #include "proto/command_line.h"
 
@@ -91,7 +91,8 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     return exit_code;
   }
   ChannelCredentials credentials;
-  if (const core::Status loaded = LoadChannelCredentials(flags.security, {flags.server}, &credentials);
+  if (const core::Status loaded =
+          LoadChannelCredentials(flags.security, {flags.server}, &credentials);
       !loaded.ok()) {
     err << "rsp-eval: " << loaded.message() << "\n";
     return 2;

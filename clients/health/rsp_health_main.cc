@@ -33,8 +33,7 @@ int main(int argc, char** argv) {
     std::cerr << "rsp-health: " << loaded.message() << "\n";
     return 2;
   }
-  auto stub =
-      grpc::health::v1::Health::NewStub(rsp::clients::MakeChannel(server, credentials));
+  auto stub = grpc::health::v1::Health::NewStub(rsp::clients::MakeChannel(server, credentials));
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(timeout_ms));
   grpc::health::v1::HealthCheckRequest request;

@@ -82,7 +82,8 @@ core::Status LoadChannelCredentials(const ChannelSecurity& security,
   if (tls) {
     grpc::SslCredentialsOptions options;
     if (!security.ca_file.empty()) {
-      RSP_RETURN_IF_ERROR(proto::ReadPemFile(security.ca_file, "--tls-ca", &options.pem_root_certs));
+      RSP_RETURN_IF_ERROR(
+          proto::ReadPemFile(security.ca_file, "--tls-ca", &options.pem_root_certs));
     }
     if (!security.cert_file.empty()) {
       RSP_RETURN_IF_ERROR(

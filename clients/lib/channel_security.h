@@ -16,13 +16,13 @@ namespace rsp::clients {
 
 // What the command line says (the same flags on every client).
 struct ChannelSecurity {
-  bool tls = false;          // --tls: TLS, trusting the system's CAs unless --tls-ca.
-  std::string ca_file;       // --tls-ca: the CA that signed the server (implies --tls).
-  std::string cert_file;     // --tls-cert and --tls-key: a client certificate (mutual TLS).
+  bool tls = false;       // --tls: TLS, trusting the system's CAs unless --tls-ca.
+  std::string ca_file;    // --tls-ca: the CA that signed the server (implies --tls).
+  std::string cert_file;  // --tls-cert and --tls-key: a client certificate (mutual TLS).
   std::string key_file;
-  std::string server_name;   // --tls-server-name: the name the server's certificate must hold.
-  std::string token_file;    // --token-file: a bearer token (else $RSP_TOKEN, if set).
-  bool insecure = false;     // --insecure: plaintext to a server off loopback.
+  std::string server_name;  // --tls-server-name: the name the server's certificate must hold.
+  std::string token_file;   // --token-file: a bearer token (else $RSP_TOKEN, if set).
+  bool insecure = false;    // --insecure: plaintext to a server off loopback.
 };
 
 void AddChannelSecurityFlags(CLI::App* app, ChannelSecurity* security);

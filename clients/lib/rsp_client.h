@@ -15,8 +15,8 @@
 #include <thread>
 #include <vector>
 
-#include "core/common/status.h"
 #include "clients/lib/channel_security.h"
+#include "core/common/status.h"
 #include "core/filter/slam_filter.h"
 #include "proto/rsp/v1/rsp.grpc.pb.h"
 #include "proto/session_header.h"

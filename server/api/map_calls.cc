@@ -92,8 +92,8 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::ExportMap(Context* 
   if (status.ok()) status = Parse(*request, "the request", &parsed);
   std::shared_ptr<Session> session;
   if (status.ok()) {
-    status = FindSession(*context, caller, security::Permission::kRead, parsed.session_id(),
-                         &session);
+    status =
+        FindSession(*context, caller, security::Permission::kRead, parsed.session_id(), &session);
   }
   const size_t limit = max_message_bytes_ > 1024 ? max_message_bytes_ - 1024 : 1024;
   if (status.ok() && parsed.chunk_bytes() > limit) {
@@ -201,8 +201,8 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
   }
   return new MapReader([this, context, response, creation](
                            MapReader* reader, pb::CreateSessionRequest request, std::string file) {
-    grpc::Status status = CheckCreate(*context, creation->caller, request, &creation->options,
-                                      &creation->initial);
+    grpc::Status status =
+        CheckCreate(*context, creation->caller, request, &creation->options, &creation->initial);
     const bool localization = request.mode() == pb::SESSION_MODE_LOCALIZATION;
     if (status.ok() && !localization && request.mode() != pb::SESSION_MODE_CONTINUE) {
       status = {grpc::StatusCode::INVALID_ARGUMENT,

@@ -258,8 +258,8 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   bool TakeToken() {
     if (rate_ <= 0.0) return true;
     const auto now = std::chrono::steady_clock::now();
-    tokens_ = std::min(rate_, tokens_ + rate_ * std::chrono::duration<double>(now - last_refill_)
-                                                    .count());
+    tokens_ = std::min(rate_,
+                       tokens_ + rate_ * std::chrono::duration<double>(now - last_refill_).count());
     last_refill_ = now;
     if (tokens_ < 1.0) return false;
     tokens_ -= 1.0;
@@ -642,10 +642,9 @@ void SlamServiceImpl::BuildSession(
       }
     }
     std::shared_ptr<server::Session> session;
-    const core::Status created =
-        registry_->Create(creation->request->session_id(), creation->options, creation->initial,
-                          &session,
-                          {creation->stored, creation->map, creation->caller.principal->name});
+    const core::Status created = registry_->Create(
+        creation->request->session_id(), creation->options, creation->initial, &session,
+        {creation->stored, creation->map, creation->caller.principal->name});
     if (!created.ok()) {
       finish(ToGrpcStatus(created), nullptr);
       return;
@@ -789,8 +788,7 @@ grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* SlamServiceImpl::St
   Caller caller;
   const grpc::Status status = access_->Authenticate(*context, "StreamSensors", &caller);
   if (!status.ok()) return new FailedStream(status);
-  return new IngestReactor(registry_, limits_, access_, std::move(caller),
-                           RoutedSession(*context));
+  return new IngestReactor(registry_, limits_, access_, std::move(caller), RoutedSession(*context));
 }
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* context,
@@ -840,7 +838,7 @@ grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const Caller& cal
 }
 
 grpc::Status SlamServiceImpl::DoGetPose(const Context& context, const Caller& caller,
-                                       const pb::GetPoseRequest& request,
+                                        const pb::GetPoseRequest& request,
                                         pb::PoseResponse* response) {
   std::shared_ptr<server::Session> session;
   grpc::Status status =
@@ -880,7 +878,7 @@ grpc::Status SlamServiceImpl::DoGetTrajectory(const Context& context, const Call
 }
 
 grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const Caller& caller,
-                                       const pb::GetStatsRequest& request,
+                                         const pb::GetStatsRequest& request,
                                          pb::StatsResponse* response) {
   std::shared_ptr<server::Session> session;
   grpc::Status status =

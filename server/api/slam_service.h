@@ -107,30 +107,25 @@ class SlamServiceImpl final : public RawSlamService {
   template <typename Request, typename Response>
   grpc::ServerUnaryReactor* Unary(Context* context, const char* method, const Bytes* request,
                                   Bytes* response,
-                                  grpc::Status (SlamServiceImpl::*handler)(const Context&,
-                                                                           const Caller&,
-                                                                           const Request&,
-                                                                           Response*));
+                                  grpc::Status (SlamServiceImpl::*handler)(
+                                      const Context&, const Caller&, const Request&, Response*));
   grpc::Status DoGetSession(const Context& context, const Caller& caller,
-                            const rsp::v1::GetSessionRequest& request,
-                            rsp::v1::Session* response);
+                            const rsp::v1::GetSessionRequest& request, rsp::v1::Session* response);
   grpc::Status DoListSessions(const Context& context, const Caller& caller,
-                            const rsp::v1::ListSessionsRequest& request,
+                              const rsp::v1::ListSessionsRequest& request,
                               rsp::v1::ListSessionsResponse* response);
   grpc::Status DoDeleteSession(const Context& context, const Caller& caller,
-                            const rsp::v1::DeleteSessionRequest& request,
+                               const rsp::v1::DeleteSessionRequest& request,
                                rsp::v1::DeleteSessionResponse* response);
   grpc::Status DoGetMap(const Context& context, const Caller& caller,
-                            const rsp::v1::GetMapRequest& request,
-                        rsp::v1::MapResponse* response);
+                        const rsp::v1::GetMapRequest& request, rsp::v1::MapResponse* response);
   grpc::Status DoGetPose(const Context& context, const Caller& caller,
-                            const rsp::v1::GetPoseRequest& request,
-                         rsp::v1::PoseResponse* response);
+                         const rsp::v1::GetPoseRequest& request, rsp::v1::PoseResponse* response);
   grpc::Status DoGetStats(const Context& context, const Caller& caller,
-                            const rsp::v1::GetStatsRequest& request,
+                          const rsp::v1::GetStatsRequest& request,
                           rsp::v1::StatsResponse* response);
   grpc::Status DoGetTrajectory(const Context& context, const Caller& caller,
-                            const rsp::v1::GetTrajectoryRequest& request,
+                               const rsp::v1::GetTrajectoryRequest& request,
                                rsp::v1::TrajectoryResponse* response);
 
   // Checks a CreateSessionRequest (its caller's permission, its session header) into options

@@ -52,8 +52,8 @@ AccessControl::AccessControl(std::optional<Principals> principals,
                              std::shared_ptr<spdlog::logger> audit)
     : principals_(std::move(principals)), audit_(std::move(audit)) {}
 
-grpc::Status AccessControl::Authenticate(const grpc::ServerContextBase& context,
-                                         const char* method, Caller* caller) const {
+grpc::Status AccessControl::Authenticate(const grpc::ServerContextBase& context, const char* method,
+                                         Caller* caller) const {
   caller->method = method;
   caller->peer = context.peer();
   if (!principals_) {
@@ -97,8 +97,8 @@ grpc::Status AccessControl::Authorize(const Caller& caller, Permission permissio
                                       const std::string& session_id,
                                       const std::string& owner) const {
   if (Permits(caller, permission, session_id, owner)) return grpc::Status::OK;
-  std::string message = "principal '" + caller.principal->name + "' may not " +
-                        PermissionName(permission);
+  std::string message =
+      "principal '" + caller.principal->name + "' may not " + PermissionName(permission);
   if (permission != Permission::kCreate) message += " session '" + session_id + "'";
   const grpc::Status denied(grpc::StatusCode::PERMISSION_DENIED, message);
   Audit(caller, session_id, denied);
@@ -107,19 +107,29 @@ grpc::Status AccessControl::Authorize(const Caller& caller, Permission permissio
 
 void AccessControl::Audit(const Caller& caller, const std::string& session_id,
                           const grpc::Status& outcome) const {
-  static constexpr const char* kCodes[] = {
-      "OK",        "CANCELLED",         "UNKNOWN",           "INVALID_ARGUMENT",
-      "DEADLINE_EXCEEDED", "NOT_FOUND", "ALREADY_EXISTS",    "PERMISSION_DENIED",
-      "RESOURCE_EXHAUSTED", "FAILED_PRECONDITION", "ABORTED", "OUT_OF_RANGE",
-      "UNIMPLEMENTED", "INTERNAL",     "UNAVAILABLE",       "DATA_LOSS",
-      "UNAUTHENTICATED"};
+  static constexpr const char* kCodes[] = {"OK",
+                                           "CANCELLED",
+                                           "UNKNOWN",
+                                           "INVALID_ARGUMENT",
+                                           "DEADLINE_EXCEEDED",
+                                           "NOT_FOUND",
+                                           "ALREADY_EXISTS",
+                                           "PERMISSION_DENIED",
+                                           "RESOURCE_EXHAUSTED",
+                                           "FAILED_PRECONDITION",
+                                           "ABORTED",
+                                           "OUT_OF_RANGE",
+                                           "UNIMPLEMENTED",
+                                           "INTERNAL",
+                                           "UNAVAILABLE",
+                                           "DATA_LOSS",
+                                           "UNAUTHENTICATED"};
   const int code = outcome.error_code();
   const char* name = code >= 0 && code <= 16 ? kCodes[code] : "UNKNOWN";
   const std::string who = caller.principal ? caller.principal->name : std::string();
   auto& log = audit_ ? *audit_ : *spdlog::default_logger();
   log.info("audit principal='{}' peer={} method={} session='{}' outcome={}{}{}", who, caller.peer,
-           caller.method, session_id, name, outcome.ok() ? "" : ": ",
-           outcome.error_message());
+           caller.method, session_id, name, outcome.ok() ? "" : ": ", outcome.error_message());
 }
 
 }  // namespace rsp::server::security

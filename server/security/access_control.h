@@ -50,8 +50,8 @@ class AccessControl {
 
   // OK, or PERMISSION_DENIED naming the principal, the permission and the session (audited).
   // `owner`: the session's owner (unused for kCreate).
-  grpc::Status Authorize(const Caller& caller, Permission permission,
-                         const std::string& session_id, const std::string& owner = "") const;
+  grpc::Status Authorize(const Caller& caller, Permission permission, const std::string& session_id,
+                         const std::string& owner = "") const;
 
   // One audit line for a call's outcome.
   void Audit(const Caller& caller, const std::string& session_id,

@@ -45,9 +45,9 @@ bool IsHexDigest(const std::string& text) {
 }
 
 core::Status ParsePrincipal(const Json& entry, const std::string& where, Principal* principal) {
-  static const std::set<std::string> kKeys = {"name",         "roles",          "token_sha256",
-                                              "certificate_cn", "sessions",   "max_sessions",
-                                              "max_messages_per_second"};
+  static const std::set<std::string> kKeys = {
+      "name",     "roles",        "token_sha256",           "certificate_cn",
+      "sessions", "max_sessions", "max_messages_per_second"};
   if (!entry.is_object()) return Invalid(where, "must be an object");
   for (const auto& [key, value] : entry.items()) {
     if (!kKeys.count(key)) return Invalid(where, "unknown field '" + key + "'");

@@ -25,7 +25,7 @@ core::Status MakeServerCredentials(const ServerTls& tls,
     return core::Status::Ok();
   }
   grpc::SslServerCredentialsOptions options(
-      tls.client_ca_file.empty()          ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+      tls.client_ca_file.empty()       ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
       : tls.require_client_certificate ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
                                        : GRPC_SSL_REQUEST_CLIENT_CERTIFICATE_AND_VERIFY);
   grpc::SslServerCredentialsOptions::PemKeyCertPair pair;

@@ -142,8 +142,7 @@ class Session {
   // limit), PERMISSION_DENIED when `stream_id` was opened first by another principal (a
   // stream id belongs to its first opener while the session is in memory). Each admitted
   // stream is given back with CloseStream().
-  core::Status OpenStream(const std::string& stream_id, const std::string& principal,
-                          int max_open);
+  core::Status OpenStream(const std::string& stream_id, const std::string& principal, int max_open);
   void CloseStream();
 
   // Registers a watcher: its queue starts with a snapshot of the current map, then receives

@@ -27,8 +27,7 @@ std::string MiB(size_t bytes) { return std::to_string((bytes + (1 << 19)) >> 20)
 
 core::Status SessionRegistry::Create(const std::string& id, const core::PipelineOptions& options,
                                      const core::PoseEstimate& initial,
-                                     std::shared_ptr<Session>* session,
-                                     SessionOrigin origin) {
+                                     std::shared_ptr<Session>* session, SessionOrigin origin) {
   const std::string stored = origin.stored;
   return Build(
       id, options, initial,

@@ -13,9 +13,9 @@ namespace rsp::server {
 
 // Where a session comes from, beside its options and start.
 struct SessionOrigin {
-  std::string stored;      // What the storage keeps to recreate the session (the API's record).
-  StartingMapPtr map;      // The saved map it starts from (null: mapping).
-  std::string owner;       // The principal it belongs to.
+  std::string stored;  // What the storage keeps to recreate the session (the API's record).
+  StartingMapPtr map;  // The saved map it starts from (null: mapping).
+  std::string owner;   // The principal it belongs to.
 };
 
 struct RegistryLimits {
