@@ -6,7 +6,9 @@
 #   3. each image's filesystem exported and run with chroot in fresh network, mount and PID
 #      namespaces (only a loopback interface, like a container): rsp-server as the image's own
 #      entrypoint and user, its HEALTHCHECK command exactly as the image declares it, one short
-#      session through it (rsp-eval), and the same session again through the gateway image.
+#      session through it (rsp-eval), and the same session again through the gateway image;
+#      everything with TLS and a bearer token from a test CA (scripts/make-certs.sh) placed
+#      where the images expect the mounted secret, /etc/rsp-tls.
 # Needs root (debootstrap, chroot, namespaces) and about 15 minutes on 2 cores; the work goes to
 # build-docker/ (or $RSP_DOCKER_DIR). The Debian mirror is the one apt uses on this machine
 # (its deb822 .sources or one-line sources); RSP_DEBIAN_MIRROR overrides it.
@@ -80,7 +82,18 @@ echo "gateway:     $gateway_command (user $gateway_user)"
 [ -n "$health_command" ] || { echo "check: the runtime image has no HEALTHCHECK" >&2; exit 1; }
 [ "$server_user" != "root" ] && [ -n "$server_user" ] || { echo "check: server runs as root" >&2; exit 1; }
 
-step "run in chroot: server, health check, one session direct and through the gateway"
+# The mounted secret: a test CA's certificates, tokens and principals at /etc/rsp-tls, owned
+# by each image's user.
+rm -rf "$work/tls"
+"$root/scripts/make-certs.sh" "$work/tls" > /dev/null
+for target in runtime gateway; do
+  rm -rf "$work/$target/etc/rsp-tls"
+  cp -r "$work/tls" "$work/$target/etc/rsp-tls"
+done
+chown -R 10001:10001 "$work/runtime/etc/rsp-tls"
+chown -R 10002:10002 "$work/gateway/etc/rsp-tls"
+
+step "run in chroot: server (TLS), health check, one session direct and through the gateway"
 export work server_command health_command server_user gateway_command gateway_user
 unshare --net --mount --pid --fork bash -euo pipefail -c '
   ip link set lo up
@@ -96,15 +109,17 @@ unshare --net --mount --pid --fork bash -euo pipefail -c '
     sleep 0.2
   done
   [ "$healthy" = 1 ] || { echo "check: the HEALTHCHECK never passed"; cat "$work/server.log"; exit 1; }
-  in_image "$work/runtime" "$server_user" rsp-eval --server 127.0.0.1:50051 --laps 1 \
+  as_writer="--tls-ca /etc/rsp-tls/ca.pem --token-file /etc/rsp-tls/writer.token"
+  in_image "$work/runtime" "$server_user" rsp-eval --server 127.0.0.1:50051 $as_writer --laps 1 \
     --session-id direct --json /tmp/direct.json | tail -n 4
-  in_image "$work/gateway" "$gateway_user" env RSP_GATEWAY_LISTEN=127.0.0.1:8080 \
+  in_image "$work/gateway" "$gateway_user" env RSP_GATEWAY_LISTEN=127.0.0.1:8443 \
     RSP_BACKENDS=127.0.0.1:50051 $gateway_command > "$work/gateway.log" 2>&1 &
   for attempt in $(seq 50); do
-    in_image "$work/runtime" "$server_user" rsp-health --server 127.0.0.1:8080 >/dev/null 2>&1 && break
+    in_image "$work/runtime" "$server_user" rsp-health --server 127.0.0.1:8443 \
+      --tls-ca /etc/rsp-tls/ca.pem >/dev/null 2>&1 && break
     sleep 0.2
   done
-  in_image "$work/runtime" "$server_user" rsp-eval --server 127.0.0.1:8080 --laps 1 \
+  in_image "$work/runtime" "$server_user" rsp-eval --server 127.0.0.1:8443 $as_writer --laps 1 \
     --session-id via-gateway --json /tmp/gateway.json | tail -n 4
   # The figures of the final estimate (the trajectory scores depend on how the watcher was
   # conflated, so they may differ between two runs of the same data).

@@ -3,6 +3,8 @@
 # service on loopback: rsp-server; rsp-player-sim, a simulated Pioneer behind the Player protocol;
 # rsp-player-bridge streaming it into a session; rsp-watch following the session; and rsp-eval,
 # which created the session, scores it against the ground truth and prints the table.
+# Everything talks TLS with a test CA (scripts/make-certs.sh, in out/tls) and bearer tokens:
+# rsp-eval and the bridge as the principal "writer", the watcher as "watcher".
 # Outputs go to out/.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
@@ -12,6 +14,9 @@ out=$root/out
 "$root/scripts/build.sh"
 mkdir -p "$out"
 rm -f "$out"/*.port "$out/eval.txt"
+tls=$out/tls
+"$root/scripts/make-certs.sh" "$tls" > /dev/null
+as_writer=(--tls-ca "$tls/ca.pem" --token-file "$tls/writer.token")
 
 pids=()
 cleanup() {
@@ -27,7 +32,9 @@ wait_for_file() {
 # The robot is replayed as fast as the link takes it (not at 1x); a deep watcher queue lets the
 # evaluating watcher see every step instead of conflated ones.
 "$build/server/rsp-server" --listen 127.0.0.1:0 --port-file "$out/server.port" \
-  --watcher-queue 100000 > "$out/server.log" 2>&1 &
+  --watcher-queue 100000 --tls-cert "$tls/server.pem" --tls-key "$tls/server.key" \
+  --tls-client-ca "$tls/ca.pem" --principals "$tls/principals.json" \
+  --audit-log "$out/audit.log" > "$out/server.log" 2>&1 &
 pids+=($!)
 "$build/clients/player/rsp-player-sim" --listen 127.0.0.1:0 --port-file "$out/player.port" \
   --scenario case-study-one --seed 1 --speed 0 > "$out/player-sim.log" 2>&1 &
@@ -36,20 +43,23 @@ wait_for_file "$out/server.port"
 wait_for_file "$out/player.port"
 server=127.0.0.1:$(cat "$out/server.port")
 player=127.0.0.1:$(cat "$out/player.port")
-echo "rsp-server on $server, simulated Player robot on $player"
+echo "rsp-server on $server (TLS, tokens), simulated Player robot on $player"
 
 session=case-study-one-demo
-"$build/clients/eval/rsp-eval" --server "$server" --session-id "$session" --external-robot \
+"$build/clients/eval/rsp-eval" --server "$server" "${as_writer[@]}" --session-id "$session" \
+  --external-robot \
   --scenario case-study-one --algorithm ekf --seed 1 \
   --json "$out/case-study-one-ekf.json" --trajectory-csv "$out/case-study-one-ekf.csv" \
   --map-csv "$out/case-study-one-ekf-map.csv" > "$out/eval.txt" 2>&1 &
 eval_pid=$!
 for _ in $(seq 300); do grep -q "waiting for the robot" "$out/eval.txt" 2>/dev/null && break; sleep 0.1; done
-"$build/clients/rsp-watch" --server "$server" --session "$session" --every 5000 \
+"$build/clients/rsp-watch" --server "$server" --tls-ca "$tls/ca.pem" \
+  --token-file "$tls/watcher.token" --session "$session" --every 5000 \
   --record "$out/watch.jsonl" > "$out/watch.log" 2>&1 &
 watch_pid=$!
 
-"$build/clients/player/rsp-player-bridge" --server "$server" --session "$session" --attach \
+"$build/clients/player/rsp-player-bridge" --server "$server" "${as_writer[@]}" \
+  --session "$session" --attach \
   --player "$player" --mode push --player-timeout-ms 2000 | tee "$out/bridge.log" | tail -n 2
 
 wait "$eval_pid"
@@ -61,4 +71,4 @@ tail -n 3 "$out/watch.log"
 echo
 echo "outputs: $out/case-study-one-ekf.json (figures), $out/case-study-one-ekf.csv (trajectories),"
 echo "         $out/case-study-one-ekf-map.csv (map), $out/watch.jsonl (every update the watcher saw),"
-echo "         $out/server.log, $out/player-sim.log, $out/bridge.log"
+echo "         $out/server.log, $out/audit.log, $out/player-sim.log, $out/bridge.log"

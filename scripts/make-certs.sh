@@ -14,6 +14,10 @@
 #   expired.pem expired.key        a client certificate of this CA that expired yesterday
 #   foreign-ca.pem foreign.pem foreign.key
 #                                  a client certificate from another CA
+#   admin.token writer.token watcher.token
+#                                  random bearer tokens, and principals.json (rsp-server
+#                                  --principals) naming them by hash and by certificate CN:
+#                                  admin, writer, and watcher (may watch every session)
 # Existing files are kept (running it twice is harmless).
 set -euo pipefail
 if [ $# -lt 1 ]; then
@@ -65,5 +69,18 @@ sign expired writer -1 clientAuth
 ca foreign-ca "Another CA" 3650
 sign foreign writer 825 clientAuth foreign-ca
 rm -f ./*.srl foreign-ca.key
-chmod 600 ./*.key
+
+for principal in admin writer watcher; do openssl rand -hex 24 > "$principal.token"; done
+token_hash() { printf %s "$(head -n 1 "$1.token")" | sha256sum | cut -d ' ' -f 1; }
+cat > principals.json <<JSON
+{"principals": [
+  {"name": "admin", "roles": ["admin"], "token_sha256": "$(token_hash admin)",
+   "certificate_cn": "admin"},
+  {"name": "writer", "roles": ["writer"], "token_sha256": "$(token_hash writer)",
+   "certificate_cn": "writer"},
+  {"name": "watcher", "roles": ["watcher"], "token_sha256": "$(token_hash watcher)",
+   "certificate_cn": "watcher", "sessions": ["*"]}
+]}
+JSON
+chmod 600 ./*.key ./*.token
 echo "make-certs: test CA and certificates in $(pwd)"

@@ -13,9 +13,10 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 DOCKER = ROOT / "docker"
 
 
-def render_gateway(listen, backends):
-    return subprocess.run([str(DOCKER / "gateway" / "render-config.sh"), listen, *backends],
-                          check=True, capture_output=True, text=True).stdout
+def render_gateway(listen, backends, tls=None):
+    flags = ["--tls", tls] if tls else []
+    return subprocess.run([str(DOCKER / "gateway" / "render-config.sh"), *flags, listen,
+                           *backends], check=True, capture_output=True, text=True).stdout
 
 
 def dockerfile_stages():
@@ -65,12 +66,27 @@ class KubernetesManifestTest(unittest.TestCase):
             for port in self.service(service)["spec"]["ports"]:
                 self.assertIn(port["targetPort"], names, service)
 
-    def test_servers_are_probed_with_the_standard_grpc_health_check(self):
+    def test_servers_are_probed_with_the_standard_grpc_health_check_over_tls(self):
         container = self.servers["spec"]["template"]["spec"]["containers"][0]
         port = container["ports"][0]["containerPort"]
-        self.assertIn(f"0.0.0.0:{port}", container["args"])
+        args = container["args"]
+        self.assertIn(f"0.0.0.0:{port}", args)
+        ca = args[args.index("--tls-client-ca") + 1]
         for probe in ("readinessProbe", "livenessProbe"):
-            self.assertEqual(container[probe]["grpc"]["port"], port)
+            command = container[probe]["exec"]["command"]
+            self.assertEqual(command[0], "rsp-health")
+            self.assertEqual(command[command.index("--server") + 1], f"127.0.0.1:{port}")
+            self.assertEqual(command[command.index("--tls-ca") + 1], ca)
+
+    def test_servers_and_gateway_take_tls_from_the_mounted_secret(self):
+        container = self.servers["spec"]["template"]["spec"]["containers"][0]
+        args = container["args"]
+        mounts = {m["name"]: m["mountPath"] for m in container["volumeMounts"]}
+        for flag in ("--tls-cert", "--tls-key", "--tls-client-ca", "--principals"):
+            self.assertTrue(args[args.index(flag) + 1].startswith(mounts["tls"] + "/"), flag)
+        for workload in (self.servers, self.gateway):
+            volumes = {v["name"]: v for v in workload["spec"]["template"]["spec"]["volumes"]}
+            self.assertEqual(volumes["tls"]["secret"]["secretName"], "rsp-tls")
 
     def test_gateway_config_routes_to_every_replica_and_is_current(self):
         replicas = self.servers["spec"]["replicas"]
@@ -79,7 +95,10 @@ class KubernetesManifestTest(unittest.TestCase):
         gateway_port = self.gateway["spec"]["template"]["spec"]["containers"][0]["ports"][0]
         backends = [f"{self.servers['metadata']['name']}-{i}.{service}:{port}"
                     for i in range(replicas)]
-        expected = render_gateway(f"0.0.0.0:{gateway_port['containerPort']}", backends)
+        gateway_mounts = {m["name"]: m["mountPath"] for m in
+                          self.gateway["spec"]["template"]["spec"]["containers"][0]["volumeMounts"]}
+        expected = render_gateway(f"0.0.0.0:{gateway_port['containerPort']}", backends,
+                                  tls=gateway_mounts["tls"])
         config = self.by_kind["ConfigMap"][0]
         self.assertEqual(config["data"]["nginx.conf"], expected,
                          "regenerate the ConfigMap with docker/gateway/render-config.sh")
@@ -140,6 +159,16 @@ class ComposeFileTest(unittest.TestCase):
         data_dir = server["command"][server["command"].index("--data-dir") + 1]
         named = {v.split(":")[0] for v in server["volumes"] if v.split(":")[1] == data_dir}
         self.assertTrue(named & set(self.compose["volumes"]), server["volumes"])
+
+    def test_every_client_of_the_server_uses_tls_and_a_token(self):
+        server = self.services["server"]["command"]
+        self.assertIn("--tls-cert", server)
+        self.assertIn("--principals", server)
+        for name, service in self.services.items():
+            command = [str(arg) for arg in service.get("command", [])]
+            if "server:50051" in command:
+                self.assertIn("--tls-ca", command, name)
+                self.assertIn("--token-file", command, name)
 
     def test_the_demo_has_a_server_robot_bridge_and_watcher(self):
         entrypoints = {s.get("entrypoint", ["rsp-server"])[0] for s in self.services.values()}

@@ -1,6 +1,11 @@
 # RSP on Kubernetes: three rsp-servers as a StatefulSet (stable names rsp-server-0..2 through
 # the headless Service) behind the nginx gateway (a Deployment) that routes each session to its
-# owner by the x-rsp-session header. Clients talk to the rsp-gateway Service on port 8080.
+# owner by the x-rsp-session header. Clients talk to the rsp-gateway Service on port 8443.
+# Everything is TLS, from the Secret rsp-tls (server and gateway certificates, the CA, and
+# principals.json with the callers' token hashes), made before applying this file, e.g. with
+# the test CA maker (replace it with your own CA for real use):
+#   scripts/make-certs.sh tls rsp-gateway.example.org
+#   kubectl create secret generic rsp-tls --from-file=tls/
 #   kubectl apply -f docker/k8s/rsp.yaml
 # Images: rsp-runtime and rsp-gateway, built from docker/Dockerfile (targets runtime, gateway)
 # and pushed where the cluster can pull them. Scaling the StatefulSet also needs the gateway's
@@ -40,22 +45,35 @@ spec:
           # Sessions live on the replica's own volume: a restarted pod gets them back (they are
           # restored before the health check says SERVING) and its robots resume.
           args: ["--listen", "0.0.0.0:50051", "--max-sessions", "100", "--log-level", "info",
-                 "--data-dir", "/var/lib/rsp", "--fsync", "batch"]
+                 "--data-dir", "/var/lib/rsp", "--fsync", "batch",
+                 "--tls-cert", "/etc/rsp-tls/server.pem", "--tls-key", "/etc/rsp-tls/server.key",
+                 "--tls-client-ca", "/etc/rsp-tls/ca.pem",
+                 "--principals", "/etc/rsp-tls/principals.json",
+                 "--max-sessions-per-principal", "20"]
           ports:
             - {name: grpc, containerPort: 50051}
           volumeMounts:
             - {name: sessions, mountPath: /var/lib/rsp}
-          # The standard grpc.health.v1 service, probed by the kubelet itself.
+            - {name: tls, mountPath: /etc/rsp-tls, readOnly: true}
+          # The standard grpc.health.v1 service over TLS (the kubelet's own gRPC probe speaks
+          # only plaintext), with the image's rsp-health.
           readinessProbe:
-            grpc: {port: 50051}
+            exec:
+              command: ["rsp-health", "--server", "127.0.0.1:50051",
+                        "--tls-ca", "/etc/rsp-tls/ca.pem"]
             periodSeconds: 5
           livenessProbe:
-            grpc: {port: 50051}
+            exec:
+              command: ["rsp-health", "--server", "127.0.0.1:50051",
+                        "--tls-ca", "/etc/rsp-tls/ca.pem"]
             periodSeconds: 10
             failureThreshold: 3
           resources:
             requests: {cpu: 500m, memory: 256Mi}
             limits: {memory: 2Gi}
+      volumes:
+        - name: tls
+          secret: {secretName: rsp-tls, defaultMode: 0440}  # Read by the pod's fsGroup.
   volumeClaimTemplates:  # One claim per replica, kept across pod restarts and rescheduling.
     - metadata: {name: sessions}
       spec:
@@ -68,8 +86,9 @@ metadata:
   name: rsp-gateway
   labels: {app.kubernetes.io/name: rsp-gateway}
 data:
-  # Generated: docker/gateway/render-config.sh 0.0.0.0:8080 rsp-server-0.rsp-server:50051
-  #   rsp-server-1.rsp-server:50051 rsp-server-2.rsp-server:50051 (a test checks it is current)
+  # Generated: docker/gateway/render-config.sh --tls /etc/rsp-tls 0.0.0.0:8443
+  #   rsp-server-0.rsp-server:50051 rsp-server-1.rsp-server:50051 rsp-server-2.rsp-server:50051
+  #   (a test checks it is current)
   nginx.conf: |
     # The gateway in front of many rsp-servers: Debian's nginx with its gRPC proxy module.
     # render-config.sh fills in the listen address and the backends; main-context paths (pid, error
@@ -104,7 +123,10 @@ data:
       }
 
       server {
-        listen 0.0.0.0:8080 http2;
+        listen 0.0.0.0:8443 ssl http2;
+        ssl_certificate /etc/rsp-tls/gateway.pem;
+        ssl_certificate_key /etc/rsp-tls/gateway.key;
+        ssl_protocols TLSv1.2 TLSv1.3;
 
         # Sensor streams and watchers last as long as a run, and may idle while a robot waits.
         client_max_body_size 0;
@@ -115,7 +137,13 @@ data:
         grpc_send_timeout 1h;
 
         location / {
-          grpc_pass grpc://rsp_servers;
+          grpc_pass grpcs://rsp_servers;
+          grpc_ssl_trusted_certificate /etc/rsp-tls/ca.pem;
+          grpc_ssl_verify on;
+          grpc_ssl_name rsp-server;
+          grpc_ssl_certificate /etc/rsp-tls/gateway.pem;
+          grpc_ssl_certificate_key /etc/rsp-tls/gateway.key;
+          grpc_ssl_session_reuse on;
           # A session lives on its owner only: a call is never retried on another server (which
           # would answer NOT_FOUND, or worse, create the session twice).
           grpc_next_upstream off;
@@ -145,20 +173,23 @@ spec:
     metadata:
       labels: {app.kubernetes.io/name: rsp-gateway}
     spec:
-      securityContext: {runAsNonRoot: true, runAsUser: 10002}
+      securityContext: {runAsNonRoot: true, runAsUser: 10002, fsGroup: 10002}
       containers:
         - name: nginx
           image: rsp-gateway:latest
           ports:
-            - {name: grpc, containerPort: 8080}
+            - {name: grpc, containerPort: 8443}
           volumeMounts:
             - {name: config, mountPath: /etc/rsp-gateway, readOnly: true}
+            - {name: tls, mountPath: /etc/rsp-tls, readOnly: true}
           readinessProbe:
             tcpSocket: {port: grpc}
             periodSeconds: 5
       volumes:
         - name: config
           configMap: {name: rsp-gateway}
+        - name: tls
+          secret: {secretName: rsp-tls, defaultMode: 0440}
 ---
 apiVersion: v1
 kind: Service
@@ -168,4 +199,4 @@ metadata:
 spec:
   selector: {app.kubernetes.io/name: rsp-gateway}
   ports:
-    - {name: grpc, port: 8080, targetPort: grpc}
+    - {name: grpc, port: 8443, targetPort: grpc}
