@@ -1,7 +1,8 @@
 # Benchmarks: not tests; they print tables.
 add_executable(load_bench load_bench.cc)
 target_link_libraries(load_bench PRIVATE rsp_client)
-target_compile_definitions(load_bench PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>")
+target_compile_definitions(load_bench PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>"
+  RSP_MAKE_CERTS="${PROJECT_SOURCE_DIR}/scripts/make-certs.sh")
 rsp_set_warnings(load_bench)
 
 add_executable(case_study_two_bench case_study_two_bench.cc)

@@ -4,7 +4,7 @@
 // latency from sending a message to a watcher seeing its effect, and the server's CPU.
 //
 //   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--pose-rate 0]
-//              [--phase-ms 100] [--durability none] [--server PATH]
+//              [--phase-ms 100] [--durability none] [--transport plaintext] [--server PATH]
 // --pose-rate: the watchers' max_pose_rate_hz (0: every step; map changes always at once).
 // --phase-ms: the robots start at phases spread evenly over this many ms. 100 (one scan period)
 //   is independent robots; 10 (one odometry period) lines up every robot's scans within 10 ms,
@@ -13,6 +13,9 @@
 //   never; batch:MS with an --fsync-interval-ms) with a fresh --data-dir; each session count runs
 //   once per entry, side by side. The data directory's size after the run gives the bytes kept per
 //   robot hour.
+// --transport: comma-separated: plaintext, or tls (TLS with a test CA from scripts/make-certs.sh,
+//   and every call authenticated by a bearer token against a principals file, as deployed);
+//   each runs side by side with the others.
 #include <signal.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -97,6 +100,7 @@ double Percentile(std::vector<double> values, double p) {
 }
 
 struct Row {
+  std::string transport;
   std::string durability;
   double mb_per_robot_hour;
   int sessions, watchers;
@@ -108,8 +112,22 @@ struct Row {
   bool keeps_up;
 };
 
-Row Run(const std::string& server_path, const std::string& durability, int sessions, int watchers,
-        double pose_rate, double phase_ms, double seconds, const Stream& stream) {
+// The test CA's folder (made once per process), for --transport tls.
+const std::string& CertificateDir() {
+  static const std::string dir = [] {
+    const std::string path = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".tls";
+    if (std::system((std::string(RSP_MAKE_CERTS) + " " + path + " > /dev/null").c_str()) != 0) {
+      std::fprintf(stderr, "load_bench: %s failed\n", RSP_MAKE_CERTS);
+      std::exit(1);
+    }
+    return path;
+  }();
+  return dir;
+}
+
+Row Run(const std::string& server_path, const std::string& transport, const std::string& durability,
+        int sessions, int watchers, double pose_rate, double phase_ms, double seconds,
+        const Stream& stream) {
   const std::string port_file = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".port";
   const std::string data_dir = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".data";
   std::remove(port_file.c_str());
@@ -117,6 +135,17 @@ Row Run(const std::string& server_path, const std::string& durability, int sessi
   std::vector<std::string> args = {server_path,   "--listen",       "127.0.0.1:0",
                                    "--port-file", port_file,        "--log-level",
                                    "warn",        "--max-sessions", "1000"};
+  rsp::clients::ChannelCredentials credentials;
+  if (transport == "tls") {
+    const std::string& tls = CertificateDir();
+    args.insert(args.end(), {"--tls-cert", tls + "/server.pem", "--tls-key", tls + "/server.key",
+                             "--principals", tls + "/principals.json"});
+    rsp::clients::ChannelSecurity security;
+    security.ca_file = tls + "/ca.pem";
+    security.token_file = tls + "/writer.token";
+    const auto loaded = rsp::clients::LoadChannelCredentials(security, {}, &credentials);
+    if (!loaded.ok()) std::fprintf(stderr, "load_bench: %s\n", loaded.message().c_str());
+  }
   if (durability != "none") {
     // "batch:20": the batch policy with a 20 ms group commit.
     const size_t colon = durability.find(':');
@@ -139,7 +168,7 @@ Row Run(const std::string& server_path, const std::string& durability, int sessi
     std::ifstream(port_file) >> port;
   }
   const std::string address = "127.0.0.1:" + port;
-  auto channel = rsp::clients::MakeChannel(address);
+  auto channel = rsp::clients::MakeChannel(address, credentials);
   auto stub = pb::SlamService::NewStub(channel);
   const auto options = rsp::core::DefaultPipelineOptions(LoadScenario());
   for (int s = 0; s < sessions; ++s) {
@@ -388,6 +417,7 @@ Row Run(const std::string& server_path, const std::string& durability, int sessi
   }
 
   Row row{};
+  row.transport = transport;
   row.durability = durability;
   uint64_t stored_bytes = 0;
   std::error_code error;
@@ -434,6 +464,7 @@ int main(int argc, char** argv) {
   std::string server_path = RSP_SERVER_PATH;
   std::string sessions_list = "1,10,50,100";
   std::string durability_list = "none";
+  std::string transport_list = "plaintext";
   CLI::App app("N real-time sessions against a separate rsp-server process.", "load_bench");
   app.add_option("--sessions", sessions_list, "comma-separated session counts")
       ->capture_default_str();
@@ -452,6 +483,9 @@ int main(int argc, char** argv) {
   app.add_option("--durability", durability_list,
                  "comma-separated: none, or an --fsync policy with a --data-dir")
       ->capture_default_str();
+  app.add_option("--transport", transport_list,
+                 "comma-separated: plaintext, tls (TLS and bearer tokens)")
+      ->capture_default_str();
   app.add_option("--server", server_path, "the rsp-server binary")->check(CLI::ExistingFile);
   if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
@@ -469,29 +503,45 @@ int main(int argc, char** argv) {
       "latency: from sending a message to a watcher receiving the update it caused "
       "(with scan_timing INTERPOLATE a scan also waits for the next odometry, 5.8 ms here)."
       "\n\n");
-  std::printf("%8s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
-              "durable", "MB/robot-h", "sessions", "watchers", "msgs/s in", "upd/s out",
-              "in p50 ms", "in p99 ms", "scan p50", "scan p99", "srv cpu%", "cpu ms/ses/s",
-              "client cpu%", "lag s", "conflated", "keeps");
-  std::vector<std::string> durabilities;
-  {
-    std::stringstream list(durability_list);
+  std::printf("%9s %8s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
+              "transport", "durable", "MB/robot-h", "sessions", "watchers", "msgs/s in",
+              "upd/s out", "in p50 ms", "in p99 ms", "scan p50", "scan p99", "srv cpu%",
+              "cpu ms/ses/s", "client cpu%", "lag s", "conflated", "keeps");
+  auto split = [](const std::string& text) {
+    std::vector<std::string> items;
+    std::stringstream list(text);
     std::string item;
-    while (std::getline(list, item, ',')) durabilities.push_back(item);
+    while (std::getline(list, item, ',')) items.push_back(item);
+    return items;
+  };
+  const std::vector<std::string> durabilities = split(durability_list);
+  const std::vector<std::string> transports = split(transport_list);
+  for (const auto& transport : transports) {
+    if (transport != "plaintext" && transport != "tls") {
+      std::fprintf(stderr, "load_bench: --transport takes plaintext or tls, got '%s'\n",
+                   transport.c_str());
+      return 2;
+    }
   }
   for (const int sessions : session_counts) {
     for (const auto& durability : durabilities) {
-      const Row r =
-          Run(server_path, durability, sessions, watchers, pose_rate, phase_ms, seconds, stream);
-      std::printf(
-          "%8s %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f %8.3f "
-          "%10llu %6s\n",
-          r.durability.c_str(), r.mb_per_robot_hour, r.sessions, r.watchers, r.input_rate,
-          r.update_rate, r.input_p50, r.input_p99, r.scan_p50, r.scan_p99, r.cpu_percent,
-          r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
-          static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
-      std::fflush(stdout);
+      for (const auto& transport : transports) {
+        const Row r = Run(server_path, transport, durability, sessions, watchers, pose_rate,
+                          phase_ms, seconds, stream);
+        std::printf(
+            "%9s %8s %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f "
+            "%8.3f "
+            "%10llu %6s\n",
+            r.transport.c_str(), r.durability.c_str(), r.mb_per_robot_hour, r.sessions, r.watchers,
+            r.input_rate, r.update_rate, r.input_p50, r.input_p99, r.scan_p50, r.scan_p99,
+            r.cpu_percent, r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
+            static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
+        std::fflush(stdout);
+      }
     }
+  }
+  if (std::find(transports.begin(), transports.end(), "tls") != transports.end()) {
+    std::filesystem::remove_all(CertificateDir());
   }
   return 0;
 }

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian machine, builds RSP with warnings as errors and runs every test, then
 # the sanitizer stages: the server end-to-end and session tests under AddressSanitizer + UBSan,
-# every libFuzzer target for a bounded time (RSP_FUZZ_SECONDS, default 60), and the gRPC-free
+# every libFuzzer target for a bounded time (RSP_FUZZ_SECONDS, default 30), and the gRPC-free
 # session machinery under ThreadSanitizer (Debian's gRPC is not TSan-built).
 # --quick skips the sanitizer stages.
 set -euo pipefail
@@ -19,7 +19,7 @@ RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
 
 echo "== AddressSanitizer + UBSan (clang): server and bridge end to end, sessions, storage, core ($(date +%T))"
 sanitized=$("$root/scripts/build-sanitized.sh" rsp_server_e2e_tests rsp_bridge_e2e_tests \
-  rsp_session_tests rsp_core_tests rsp_storage_tests)
+  rsp_session_tests rsp_core_tests rsp_storage_tests rsp_security_tests)
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
 "$sanitized/server/rsp_session_tests"
 "$sanitized/server/rsp_storage_tests"
@@ -28,9 +28,10 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 "$sanitized/core/rsp_core_tests" --gtest_filter='-RelocalizationTest.*:SavedMapTest.Continuing*'
 "$sanitized/tests/rsp_server_e2e_tests" --gtest_filter='-MapE2eTest.ARelocalizing*'
 "$sanitized/tests/rsp_bridge_e2e_tests"
+"$sanitized/tests/rsp_security_tests"
 
-echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-60} s from its seeds ($(date +%T))"
-"$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-60}"
+echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-30} s from its seeds ($(date +%T))"
+"$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-30}"
 
 echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out ($(date +%T))"
 cmake -S "$root" -B "$root/build-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

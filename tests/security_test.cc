@@ -60,6 +60,7 @@ struct Options {
   bool require_client_certificate = false;
   int max_sessions_per_principal = 0;
   int max_streams_per_session = 8;
+  std::string data_dir;  // Empty: sessions in memory only.
 };
 
 // An authenticating TLS server on loopback, and channels into it as each principal.
@@ -78,6 +79,7 @@ class SecureServer {
     server_options.audit_log = audit_log();
     server_options.max_sessions_per_principal = options.max_sessions_per_principal;
     server_options.max_streams_per_session = options.max_streams_per_session;
+    server_options.data_dir = options.data_dir;
     const core::Status status = server::RspServer::Start(server_options, &server_);
     EXPECT_TRUE(status.ok()) << status.message();
     address_ = "127.0.0.1:" + std::to_string(server_ ? server_->port() : 0);
@@ -314,6 +316,27 @@ TEST(SecurityTest, AStreamCannotBeTakenOver) {
   after = MapAfter(robot, "robot-run", 200);
   EXPECT_EQ(after.applied_messages(), 200u);
   EXPECT_LT(std::abs(after.pose().pose().x() - before.pose().pose().x()), 5.0);
+}
+
+TEST(SecurityTest, OwnershipSurvivesARestart) {
+  testing::ScratchDir data("rsp_security_data");
+  Options options;
+  options.data_dir = data.path();
+  const auto messages = SimulatedMessages(1.0);
+  {
+    SecureServer server(options);
+    ASSERT_TRUE(Create(server.Channel(kWriterToken), "durable-run").ok());
+    ASSERT_TRUE(RawStream(server.Channel(kWriterToken), "durable-run", "robot", messages, 1).ok());
+  }
+  SecureServer restarted(options);
+  clients::SlamClient other(restarted.Channel(kOtherToken));
+  EXPECT_EQ(other.DeleteSession("durable-run").error_code(), grpc::StatusCode::PERMISSION_DENIED);
+  clients::SlamClient writer(restarted.Channel(kWriterToken));
+  pb::Session session;
+  ASSERT_TRUE(writer.GetSession("durable-run", &session).ok());
+  EXPECT_EQ(session.owner(), "robot-team");
+  EXPECT_EQ(session.applied_messages(), messages.size());
+  EXPECT_TRUE(writer.DeleteSession("durable-run").ok());
 }
 
 TEST(SecurityTest, HandshakesFailForAForeignOrExpiredCertificateAndForPlaintext) {
