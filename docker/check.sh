@@ -75,6 +75,7 @@ server_command="$(declared runtime Entrypoint) $(declared runtime Cmd)"
 health_command=$(declared runtime Healthcheck)
 server_user=$(declared runtime User)
 gateway_command=$(declared gateway Entrypoint)
+gateway_env=$(declared gateway Env)  # chroot does not apply the image's ENV: passed by hand.
 gateway_user=$(declared gateway User)
 echo "server:      $server_command (user $server_user)"
 echo "healthcheck: $health_command"
@@ -94,7 +95,7 @@ chown -R 10001:10001 "$work/runtime/etc/rsp-tls"
 chown -R 10002:10002 "$work/gateway/etc/rsp-tls"
 
 step "run in chroot: server (TLS), health check, one session direct and through the gateway"
-export work server_command health_command server_user gateway_command gateway_user
+export work server_command health_command server_user gateway_command gateway_user gateway_env
 unshare --net --mount --pid --fork bash -euo pipefail -c '
   ip link set lo up
   for fs in "$work/runtime" "$work/gateway"; do
@@ -112,8 +113,9 @@ unshare --net --mount --pid --fork bash -euo pipefail -c '
   as_writer="--tls-ca /etc/rsp-tls/ca.pem --token-file /etc/rsp-tls/writer.token"
   in_image "$work/runtime" "$server_user" rsp-eval --server 127.0.0.1:50051 $as_writer --laps 1 \
     --session-id direct --json /tmp/direct.json | tail -n 4
-  in_image "$work/gateway" "$gateway_user" env RSP_GATEWAY_LISTEN=127.0.0.1:8443 \
-    RSP_BACKENDS=127.0.0.1:50051 $gateway_command > "$work/gateway.log" 2>&1 &
+  eval "in_image \"\$work/gateway\" \"\$gateway_user\" env $gateway_env \
+    RSP_GATEWAY_LISTEN=127.0.0.1:8443 RSP_BACKENDS=127.0.0.1:50051 $gateway_command" \
+    > "$work/gateway.log" 2>&1 &
   for attempt in $(seq 50); do
     in_image "$work/runtime" "$server_user" rsp-health --server 127.0.0.1:8443 \
       --tls-ca /etc/rsp-tls/ca.pem >/dev/null 2>&1 && break
