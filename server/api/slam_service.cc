@@ -239,8 +239,8 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
       pending_.stream_id = stream_id_;
       pending_.sequence = read_.sequence();
       pending_.rejected = core::Status::ResourceExhausted(
-          "message " + std::to_string(read_.sequence()) + " is over the stream's limit of " +
-          std::to_string(rate_) + " messages per second");
+          fmt::format("message {} is over the stream's limit of {:g} messages per second",
+                      read_.sequence(), rate_));
     } else if (bytes > max_message_bytes_) {
       pending_.stream_id = stream_id_;
       pending_.sequence = read_.sequence();
@@ -620,11 +620,11 @@ grpc::Status SlamServiceImpl::CheckCreate(const Context& context, const Caller& 
 void SlamServiceImpl::BuildSession(
     std::shared_ptr<Creation> creation, std::function<bool()> cancelled,
     std::function<void(const grpc::Status&, const pb::Session*)> finish) {
-  builder_.Post([this, creation, cancelled, reply = std::move(finish)] {
+  builder_.Post([this, creation, cancelled, answer = std::move(finish)] {
     // Every creation's outcome is audited.
     auto finish = [&](const grpc::Status& status, const pb::Session* session) {
       access_->Audit(creation->caller, creation->request->session_id(), status);
-      reply(status, session);
+      answer(status, session);
     };
     if (stopping_) {
       finish({grpc::StatusCode::UNAVAILABLE, "server is stopping"}, nullptr);
