@@ -47,14 +47,20 @@ core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* co
   return core::Status::Ok();
 }
 
-core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config) {
+core::Status ReadTextFile(const std::string& path, const std::string& what, std::string* text) {
   std::ifstream file(path);
-  if (!file) return core::Status::NotFound("cannot read config file " + path);
-  std::stringstream text;
-  text << file.rdbuf();
+  if (!file) return core::Status::NotFound("cannot read " + what + " " + path);
+  std::stringstream content;
+  content << file.rdbuf();
+  *text = content.str();
+  return core::Status::Ok();
+}
+
+core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config) {
+  std::string text;
+  RSP_RETURN_IF_ERROR(ReadTextFile(path, "config file", &text));
   const bool json = path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0;
-  const core::Status status =
-      json ? ParseConfigJson(text.str(), config) : ParseConfigText(text.str(), config);
+  const core::Status status = json ? ParseConfigJson(text, config) : ParseConfigText(text, config);
   if (!status.ok()) return core::Status::InvalidArgument(path + ": " + status.message());
   return core::Status::Ok();
 }

@@ -1,11 +1,10 @@
 #ifndef RSP_PROTO_TRANSPORT_SECURITY_H_
 #define RSP_PROTO_TRANSPORT_SECURITY_H_
 
-#include <fstream>
-#include <sstream>
 #include <string>
 
 #include "core/common/status.h"
+#include "proto/config_file.h"
 
 // What the server and the clients share about transport security.
 namespace rsp::proto {
@@ -24,13 +23,9 @@ inline bool IsLoopback(const std::string& host_port) {
 // A PEM file's text; `flag` names it in the error.
 inline core::Status ReadPemFile(const std::string& path, const std::string& flag,
                                 std::string* text) {
-  std::ifstream file(path);
-  std::stringstream content;
-  if (file) content << file.rdbuf();
-  if (!file || content.str().find("-----BEGIN ") == std::string::npos) {
+  if (!ReadTextFile(path, flag, text).ok() || text->find("-----BEGIN ") == std::string::npos) {
     return core::Status::InvalidArgument(flag + " " + path + ": not a readable PEM file");
   }
-  *text = content.str();
   return core::Status::Ok();
 }
 

@@ -36,20 +36,6 @@ std::string SessionName(int k) {
   return name;
 }
 
-// A temporary folder, removed with everything in it.
-class ScratchDir {
- public:
-  ScratchDir() {
-    char pattern[] = "/tmp/rsp_gateway_test.XXXXXX";
-    path_ = mkdtemp(pattern);
-  }
-  ~ScratchDir() { std::filesystem::remove_all(path_); }
-  const std::string& path() const { return path_; }
-
- private:
-  std::string path_;
-};
-
 // One rsp-server process on a port it chose.
 struct Replica {
   ChildProcess process;
@@ -215,7 +201,7 @@ class GatewayTest : public ::testing::Test {
     return owner;
   }
 
-  ScratchDir scratch_;
+  testing::ScratchDir scratch_{"rsp_gateway_test"};
   std::vector<Replica> replicas_;
   std::unique_ptr<Gateway> gateway_;
 };

@@ -196,8 +196,8 @@ TEST(SecurityTest, AClientCertificateNamesItsPrincipal) {
   ASSERT_TRUE(client.GetSession("by-certificate", &session).ok());
   EXPECT_EQ(session.owner(), "robot-team");  // The certificate's CN "writer" maps to it.
   // A certificate whose CN names no principal authenticates nobody.
-  const grpc::Status watcher = Create(server.Channel("", "admin"), "unknown-cn");
-  EXPECT_EQ(watcher.error_code(), grpc::StatusCode::UNAUTHENTICATED);
+  const grpc::Status unknown = Create(server.Channel("", "admin"), "unknown-cn");
+  EXPECT_EQ(unknown.error_code(), grpc::StatusCode::UNAUTHENTICATED);
 }
 
 TEST(SecurityTest, RolesAndOwnershipDecideEveryCall) {

@@ -631,14 +631,7 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   if (const int exit_code = proto::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
     return exit_code;
   }
-  ChannelCredentials credentials;
-  if (const core::Status loaded =
-          LoadChannelCredentials(flags.security, {flags.server}, &credentials);
-      !loaded.ok()) {
-    err << "rsp-eval: " << loaded.message() << "\n";
-    return 2;
-  }
-  SetDefaultChannelCredentials(std::move(credentials));
+  if (!UseChannelSecurity(flags.security, {flags.server}, "rsp-eval", err)) return 2;
   // Each step's failure: its message, and exit 2 for what the command line got wrong.
   auto fail = [&](const core::Status& status, int exit_code) {
     err << "rsp-eval: " << status.message() << "\n";

@@ -90,14 +90,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   if (const int exit_code = proto::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
     return exit_code;
   }
-  ChannelCredentials credentials;
-  if (const core::Status loaded =
-          LoadChannelCredentials(flags.security, {flags.server}, &credentials);
-      !loaded.ok()) {
-    err << "rsp-eval: " << loaded.message() << "\n";
-    return 2;
-  }
-  SetDefaultChannelCredentials(std::move(credentials));
+  if (!UseChannelSecurity(flags.security, {flags.server}, "rsp-eval", err)) return 2;
   const uint64_t seed = flags.seed;
   auto scenario = core::sim::ScenarioByName(flags.scenario, seed);
   if (!scenario) {

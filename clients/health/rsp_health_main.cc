@@ -27,13 +27,8 @@ int main(int argc, char** argv) {
   if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
-  rsp::clients::ChannelCredentials credentials;
-  if (const auto loaded = rsp::clients::LoadChannelCredentials(security, {server}, &credentials);
-      !loaded.ok()) {
-    std::cerr << "rsp-health: " << loaded.message() << "\n";
-    return 2;
-  }
-  auto stub = grpc::health::v1::Health::NewStub(rsp::clients::MakeChannel(server, credentials));
+  if (!rsp::clients::UseChannelSecurity(security, {server}, "rsp-health")) return 2;
+  auto stub = grpc::health::v1::Health::NewStub(rsp::clients::MakeChannel(server));
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(timeout_ms));
   grpc::health::v1::HealthCheckRequest request;

@@ -5,7 +5,6 @@
 
 #include <cstdlib>
 #include <fstream>
-#include <iostream>
 #include <mutex>
 
 #include "proto/transport_security.h"
@@ -118,11 +117,11 @@ core::Status LoadChannelCredentials(const ChannelSecurity& security,
 }
 
 bool UseChannelSecurity(const ChannelSecurity& security, const std::vector<std::string>& addresses,
-                        const std::string& program) {
+                        const std::string& program, std::ostream& err) {
   ChannelCredentials credentials;
   const core::Status status = LoadChannelCredentials(security, addresses, &credentials);
   if (!status.ok()) {
-    std::cerr << program << ": " << status.message() << "\n";
+    err << program << ": " << status.message() << "\n";
     return false;
   }
   SetDefaultChannelCredentials(std::move(credentials));

@@ -4,6 +4,7 @@
 #include <grpcpp/security/credentials.h>
 
 #include <CLI/CLI.hpp>
+#include <iostream>
 #include <memory>
 #include <string>
 #include <vector>
@@ -42,12 +43,17 @@ core::Status LoadChannelCredentials(const ChannelSecurity& security,
                                     ChannelCredentials* credentials);
 
 // For a client's main: loads the credentials and makes them the default; false after
-// printing the error as "program: message".
+// printing the error to `err` as "program: message".
 bool UseChannelSecurity(const ChannelSecurity& security, const std::vector<std::string>& addresses,
-                        const std::string& program);
+                        const std::string& program, std::ostream& err = std::cerr);
 
 // What MakeChannel(address) uses from now on (a client's main sets it once from its flags).
 void SetDefaultChannelCredentials(ChannelCredentials credentials);
+
+// A channel to HOST:PORT with RSP's message size limit and the client's credentials
+// (SetDefaultChannelCredentials; plaintext until set).
+std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
+                                           int max_message_bytes = 4 << 20);
 
 // A channel to HOST:PORT with RSP's message size limit, with these credentials.
 std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,

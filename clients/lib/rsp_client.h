@@ -36,11 +36,6 @@ void RouteToSession(const std::string& session_id, grpc::ClientContext* context)
 // A fresh random session id ("rsp-" and 16 hex digits, 64 bits of randomness).
 std::string ProposeSessionId();
 
-// A channel to HOST:PORT with RSP's message size limit and the client's credentials
-// (SetDefaultChannelCredentials; plaintext until set).
-std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
-                                           int max_message_bytes = 4 << 20);
-
 // Session lifecycle and unary reads, each with a deadline.
 class SlamClient {
  public:

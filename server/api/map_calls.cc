@@ -95,7 +95,8 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::ExportMap(Context* 
     status =
         FindSession(*context, caller, security::Permission::kRead, parsed.session_id(), &session);
   }
-  const size_t limit = max_message_bytes_ > 1024 ? max_message_bytes_ - 1024 : 1024;
+  const size_t max_bytes = limits_.max_message_bytes;
+  const size_t limit = max_bytes > 1024 ? max_bytes - 1024 : 1024;
   if (status.ok() && parsed.chunk_bytes() > limit) {
     status = {grpc::StatusCode::INVALID_ARGUMENT,
               "chunk_bytes " + std::to_string(parsed.chunk_bytes()) +

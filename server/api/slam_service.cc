@@ -531,9 +531,9 @@ grpc::Status SlamServiceImpl::FindSession(const grpc::CallbackServerContext& con
 }
 
 grpc::Status SlamServiceImpl::CheckSessionQuota(const Caller& caller) const {
-  const int own_limit = caller.principal->max_sessions;
+  const int own_limit = caller.principal->max_sessions;  // -1: the server's.
+  if (own_limit < 0 && limits_.max_sessions_per_principal <= 0) return grpc::Status::OK;
   const int limit = own_limit >= 0 ? own_limit : limits_.max_sessions_per_principal;
-  if (limit <= 0 && own_limit != 0) return grpc::Status::OK;
   int owned = 0;
   for (const auto& session : registry_->List()) owned += session->owner() == caller.principal->name;
   if (owned < limit) return grpc::Status::OK;
@@ -808,7 +808,8 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* cont
     return new FailedWatch(
         {grpc::StatusCode::INVALID_ARGUMENT, "max_pose_rate_hz must be >= 0 (0: every step)"});
   }
-  return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0, max_message_bytes_);
+  return new WatchReactor(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0,
+                          limits_.max_message_bytes);
 }
 
 grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const Caller& caller,
@@ -825,7 +826,7 @@ grpc::Status SlamServiceImpl::DoGetMap(const Context& context, const Caller& cal
   const size_t total = landmarks.size();
   const size_t from = std::min<size_t>(request.from_index(), total);
   const size_t wanted = request.max_landmarks() == 0 ? total : request.max_landmarks();
-  LandmarkBudget budget(max_message_bytes_);
+  LandmarkBudget budget(limits_.max_message_bytes);
   for (size_t k = from; k < total && k - from < wanted; ++k) {
     pb::Landmark out;
     ToProto(landmarks[k], &out);

@@ -64,10 +64,7 @@ class SlamServiceImpl final : public RawSlamService {
   // Every call is authenticated and authorized by `access`.
   SlamServiceImpl(server::SessionRegistry* registry, const ServiceLimits& limits,
                   const security::AccessControl* access)
-      : registry_(registry),
-        limits_(limits),
-        max_message_bytes_(limits.max_message_bytes),
-        access_(access) {}
+      : registry_(registry), limits_(limits), access_(access) {}
 
   // From now on CreateSession answers UNAVAILABLE (the server is shutting down).
   void StopAccepting() { stopping_ = true; }
@@ -159,7 +156,6 @@ class SlamServiceImpl final : public RawSlamService {
 
   server::SessionRegistry* registry_;
   const ServiceLimits limits_;
-  const size_t max_message_bytes_;
   const security::AccessControl* access_;
   std::atomic<bool> stopping_{false};
   JobThread builder_;  // Last: its jobs use the members above, and it joins first.

@@ -3,10 +3,10 @@
 #include <fnmatch.h>
 #include <openssl/evp.h>
 
-#include <fstream>
 #include <nlohmann/json.hpp>
 #include <set>
-#include <sstream>
+
+#include "proto/config_file.h"
 
 namespace rsp::server::security {
 
@@ -146,11 +146,12 @@ core::Status Principals::Parse(const std::string& text, Principals* principals) 
 }
 
 core::Status Principals::Load(const std::string& path, Principals* principals) {
-  std::ifstream file(path);
-  if (!file) return core::Status::InvalidArgument("cannot read the principals file " + path);
-  std::stringstream text;
-  text << file.rdbuf();
-  const core::Status status = Parse(text.str(), principals);
+  std::string text;
+  if (const core::Status read = proto::ReadTextFile(path, "the principals file", &text);
+      !read.ok()) {
+    return core::Status::InvalidArgument(read.message());
+  }
+  const core::Status status = Parse(text, principals);
   if (status.ok()) return status;
   return core::Status::InvalidArgument(path + ": " + status.message());
 }
