@@ -17,8 +17,10 @@ add_library(rsp_core
   map/map_maintenance.cc
   map/relocalizer.cc
   map/starting_map.cc
+  motion/calibration.cc
   motion/motion_models.cc
   observation/range_bearing_model.cc
+  pipeline/consistency_monitor.cc
   pipeline/slam_pipeline.cc
   sensor/cylinder_extractor.cc
   sensor/extractors.cc
@@ -49,6 +51,7 @@ add_executable(rsp_core_tests
   map/map_maintenance_test.cc
   motion/motion_models_test.cc
   observation/range_bearing_model_test.cc
+  pipeline/calibration_test.cc
   pipeline/localization_test.cc
   pipeline/slam_pipeline_test.cc
   sensor/cylinder_extractor_test.cc

@@ -210,4 +210,42 @@ void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* o
   out->set_last_event(status.last_event);
 }
 
+void ToProto(const core::ConsistencyReport& report, int64_t rejected_sightings,
+             pb::ConsistencyStatus* out) {
+  switch (report.state) {
+    case core::HealthState::kConsistent:
+      out->set_state(pb::HEALTH_CONSISTENT);
+      break;
+    case core::HealthState::kDegraded:
+      out->set_state(pb::HEALTH_DEGRADED);
+      break;
+    case core::HealthState::kDiverged:
+      out->set_state(pb::HEALTH_DIVERGED);
+      break;
+  }
+  out->set_reason(report.reason);
+  out->set_nis_samples(static_cast<uint32_t>(report.nis_samples));
+  out->set_nis_mean(report.nis_mean);
+  out->set_nis_lower(report.nis_lower);
+  out->set_nis_upper(report.nis_upper);
+  out->set_judged_sightings(static_cast<uint32_t>(report.judged_sightings));
+  out->set_rejected_share(report.rejected_share);
+  out->set_range_innovation_mean(report.innovation_mean.x());
+  out->set_bearing_innovation_mean(report.innovation_mean.y());
+  out->set_state_changes(static_cast<uint64_t>(report.state_changes));
+  out->set_recoveries(static_cast<uint64_t>(report.recoveries));
+  out->set_rejected_sightings(static_cast<uint64_t>(rejected_sightings));
+}
+
+void ToProto(const core::CalibrationEstimate& calibration, pb::CalibrationStatus* out) {
+  out->set_distance_scale(calibration.mean.distance_scale);
+  out->set_turn_scale(calibration.mean.turn_scale);
+  out->set_turn_bias(calibration.mean.turn_bias);
+  out->set_range_bias(calibration.mean.range_bias);
+  out->set_distance_scale_sigma(calibration.sigma(0));
+  out->set_turn_scale_sigma(calibration.sigma(1));
+  out->set_turn_bias_sigma(calibration.sigma(2));
+  out->set_range_bias_sigma(calibration.sigma(3));
+}
+
 }  // namespace rsp::proto

@@ -7,6 +7,7 @@
 
 #include "core/filter/slam_filter.h"
 #include "core/map/relocalizer.h"
+#include "core/pipeline/consistency_monitor.h"
 #include "core/sensor/measurements.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
@@ -43,6 +44,9 @@ void ToProto(const core::LandmarkEstimate& landmark, pb::Landmark* out);
 core::PoseEstimate FromProto(const pb::PoseEstimate& pose);
 core::LandmarkEstimate FromProto(const pb::Landmark& landmark);
 void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* out);
+void ToProto(const core::ConsistencyReport& report, int64_t rejected_sightings,
+             pb::ConsistencyStatus* out);
+void ToProto(const core::CalibrationEstimate& calibration, pb::CalibrationStatus* out);
 
 }  // namespace rsp::proto
 

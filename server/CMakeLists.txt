@@ -5,7 +5,7 @@ add_library(rsp_session
   session/stream_progress.cc
   session/update_queue.cc
 )
-target_link_libraries(rsp_session PUBLIC rsp_core Threads::Threads)
+target_link_libraries(rsp_session PUBLIC rsp_core spdlog::spdlog Threads::Threads)
 rsp_set_warnings(rsp_session)
 
 add_executable(rsp_session_tests

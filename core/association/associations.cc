@@ -24,14 +24,17 @@ Status AssociationOptions::Validate() const {
   return Status::Ok();
 }
 
-namespace {
-
-// z - z_hat over (range, bearing), the bearing wrapped to (-pi, pi].
 Eigen::Vector2d Innovation(const RangeBearing& observation, const Eigen::Vector2d& z_hat) {
   return {observation.range - z_hat.x(), WrapAngle(observation.bearing - z_hat.y())};
 }
 
-}  // namespace
+Eigen::Vector2d WhitenedInnovation(const RangeBearing& observation,
+                                   const LandmarkPrediction& prediction) {
+  const Eigen::Matrix2d S = prediction.covariance + observation.covariance;
+  const Eigen::LLT<Eigen::Matrix2d> llt(S);
+  if (llt.info() != Eigen::Success) return Eigen::Vector2d::Zero();
+  return llt.matrixL().solve(Innovation(observation, prediction.z_hat));
+}
 
 double MahalanobisDistance2(const RangeBearing& observation, const LandmarkPrediction& prediction) {
   const Eigen::Vector2d innovation = Innovation(observation, prediction.z_hat);
@@ -47,11 +50,12 @@ Association NearestNeighbourAssociation::Associate(const std::vector<RangeBearin
     predictions.push_back(map.PredictObservation(id));
   }
   std::vector<Match> candidates;
-  std::vector<double> nearest(observations.size(), std::numeric_limits<double>::infinity());
+  std::vector<Match> nearest(observations.size(),
+                             {0, 0, std::numeric_limits<double>::infinity()});
   for (size_t i = 0; i < observations.size(); ++i) {
     for (const auto& prediction : predictions) {
       const double d2 = MahalanobisDistance2(observations[i], prediction);
-      nearest[i] = std::min(nearest[i], d2);
+      if (d2 < nearest[i].distance2) nearest[i] = {static_cast<int>(i), prediction.landmark_id, d2};
       if (d2 < options_.gate_chi2) {
         candidates.push_back({static_cast<int>(i), prediction.landmark_id, d2});
       }
@@ -70,8 +74,11 @@ Association NearestNeighbourAssociation::Associate(const std::vector<RangeBearin
     result.matches.push_back(candidate);
   }
   for (size_t i = 0; i < observations.size(); ++i) {
-    if (!observation_used[i] && nearest[i] > options_.new_landmark_chi2) {
+    if (observation_used[i]) continue;
+    if (nearest[i].distance2 > options_.new_landmark_chi2) {
       result.unmatched.push_back(static_cast<int>(i));
+    } else {
+      result.rejected.push_back(nearest[i]);
     }
   }
   return result;
@@ -90,7 +97,11 @@ Association KnownIdAssociation::Associate(const std::vector<RangeBearing>& obser
       const double d2 = MahalanobisDistance2(observations[i], prediction);
       // The identity is known, the reading may still be wrong (a mis-read range): outside the
       // gate it is an outlier and is used neither to match nor to start a landmark.
-      if (d2 < gate_chi2_) result.matches.push_back({static_cast<int>(i), *landmark, d2});
+      if (d2 < gate_chi2_) {
+        result.matches.push_back({static_cast<int>(i), *landmark, d2});
+      } else {
+        result.rejected.push_back({static_cast<int>(i), *landmark, d2});
+      }
     } else {
       result.unmatched.push_back(static_cast<int>(i));
     }
@@ -234,13 +245,14 @@ Association JointCompatibilityAssociation::Associate(const std::vector<RangeBear
 
   // Individual compatibility; only landmarks some observation may pair with enter the search.
   std::vector<std::vector<std::pair<double, size_t>>> compatible(observations.size());
-  std::vector<double> nearest(observations.size(), std::numeric_limits<double>::infinity());
+  std::vector<Match> nearest(observations.size(),
+                             {0, 0, std::numeric_limits<double>::infinity()});
   std::vector<int> joint_index(near.size(), -1);
   std::vector<int64_t> joint_ids;
   for (size_t i = 0; i < observations.size(); ++i) {
     for (size_t j = 0; j < predictions.size(); ++j) {
       const double d2 = MahalanobisDistance2(observations[i], predictions[j]);
-      nearest[i] = std::min(nearest[i], d2);
+      if (d2 < nearest[i].distance2) nearest[i] = {static_cast<int>(i), near[j], d2};
       if (d2 >= options_.gate_chi2) continue;
       compatible[i].emplace_back(d2, j);
       if (joint_index[j] < 0) {
@@ -267,8 +279,10 @@ Association JointCompatibilityAssociation::Associate(const std::vector<RangeBear
         if (joint_index[j] == pairing[i]) d2 = distance2;
       }
       result.matches.push_back({static_cast<int>(i), joint_ids[pairing[i]], d2});
-    } else if (nearest[i] > options_.new_landmark_chi2) {
+    } else if (nearest[i].distance2 > options_.new_landmark_chi2) {
       result.unmatched.push_back(static_cast<int>(i));
+    } else {
+      result.rejected.push_back(nearest[i]);
     }
   }
   return result;

@@ -9,6 +9,14 @@
 
 namespace rsp::core {
 
+// The innovation z - z_hat over (range, bearing), the bearing wrapped to (-pi, pi].
+Eigen::Vector2d Innovation(const RangeBearing& observation, const Eigen::Vector2d& z_hat);
+
+// L^-1 (z - z_hat) with S = HPH^T + R = L L^T: unit covariance when the filter is consistent;
+// its squared norm is the squared Mahalanobis distance (the NIS).
+Eigen::Vector2d WhitenedInnovation(const RangeBearing& observation,
+                                   const LandmarkPrediction& prediction);
+
 // Squared Mahalanobis distance of the innovation z - z_hat (bearing wrapped) under S = HPH^T + R.
 double MahalanobisDistance2(const RangeBearing& observation, const LandmarkPrediction& prediction);
 

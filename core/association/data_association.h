@@ -49,10 +49,14 @@ struct Match {
 };
 
 // The data association stage's output (the paper's "list of matches" and "list of previously
-// unobserved objects"). Observations in neither list were ambiguous and are not used.
+// unobserved objects"). Observations in neither list were ambiguous and are not used; those
+// of them that named a mapped landmark (known identity) or had one near (search modes) are in
+// `rejected` with that landmark (the nearest by Mahalanobis distance): what the consistency
+// monitor counts and a recovery sizes its inflation from.
 struct Association {
   std::vector<Match> matches;
   std::vector<int> unmatched;
+  std::vector<Match> rejected;
 };
 
 class DataAssociation {

@@ -1,8 +1,9 @@
 // EKF SLAM step functions. Symbols (Dissanayake et al. 2001; Thrun et al. 2005, ch. 10):
-//   x   state (robot pose then landmarks), P its covariance, n = 3 + 2N its dimension
+//   x   state (robot block then landmarks), P its covariance, n = 7 + 2N its dimension
 //   F   motion Jacobian of the robot pose, Q process noise (paper Eq. 3)
 //   H   measurement Jacobian (2 rows per observation), R measurement noise, S = H P H^T + R
 //   K   Kalman gain, nu innovation, G_r / G_z Jacobians of the landmark initialisation
+//   c   odometry calibration (k_d, k_theta, b), b_r range bias: the robot block's last four
 #include "core/filter/ekf_slam.h"
 
 #include <Eigen/Cholesky>
@@ -30,13 +31,29 @@ void LowerDowndate(Block& P, const Eigen::MatrixXd& W) {
 
 }  // namespace
 
+namespace {
+constexpr int kCalibration = 3;  // State index of c.
+constexpr int kRangeBias = 6;    // State index of b_r.
+}  // namespace
+
 EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-                 const MotionNoiseOptions& noise, const ObservationModel& sensor)
-    : motion_model_(std::move(motion_model)), noise_(noise), sensor_(sensor.Clone()) {
-  Reserve(3 + 2 * 16);
+                 const MotionNoiseOptions& noise, const ObservationModel& sensor,
+                 const CalibrationSetup& calibration)
+    : motion_model_(std::move(motion_model)),
+      noise_(noise),
+      sensor_(sensor.Clone()),
+      calibration_(calibration) {
+  Reserve(kRobot + 2 * 16);
   x_.head<3>() = initial.pose.vector();
+  x_.segment<3>(kCalibration) = Calibration{}.odometry();
+  x_(kRangeBias) = 0.0;
   P_.topLeftCorner<3, 3>() = initial.covariance;
-  robot_covariance_ = P_.topLeftCorner<3, 3>().selfadjointView<Eigen::Lower>();
+  P_.block<3, 3>(kCalibration, kCalibration) = OdometryCalibrationPrior(calibration.options);
+  if (calibration.options.range_bias) {
+    P_(kRangeBias, kRangeBias) =
+        calibration.options.range_bias_sigma * calibration.options.range_bias_sigma;
+  }
+  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
 }
 
 void EkfSlam::Reserve(int dimension) {
@@ -56,37 +73,62 @@ void EkfSlam::Reserve(int dimension) {
 int EkfSlam::StateIndex(int64_t landmark_id) const {
   const auto it = slot_of_id_.find(landmark_id);
   assert(it != slot_of_id_.end());
-  return 3 + 2 * it->second;
+  return kRobot + 2 * it->second;
 }
 
 void EkfSlam::Predict(const Increment& increment, double dt) {
   const int n = dimension();
-  const MotionStep step = motion_model_->Apply(robot(), increment);
-  const Eigen::Matrix3d F = step.J_pose;
+  Calibration c;
+  c.set_odometry(x_.segment<3>(kCalibration));
+  Eigen::Matrix<double, 2, 3> G_c;
+  const Increment calibrated =
+      Calibrate(increment, dt, c, calibration_.turn_bias_per_second, &G_c);
+  const MotionStep step = motion_model_->Apply(robot(), calibrated);
+  RobotMatrix F = RobotMatrix::Identity();
+  F.topLeftCorner<3, 3>() = step.J_pose;
+  F.block<3, 3>(0, kCalibration) = step.J_increment * G_c;
+  RobotMatrix Q = RobotMatrix::Zero();
+  Q.topLeftCorner<3, 3>() = ProcessNoise(step, calibrated, dt, noise_);
+  Q.block<3, 3>(kCalibration, kCalibration) = OdometryCalibrationWalk(calibration_.options, dt);
+  if (calibration_.options.range_bias) {
+    Q(kRangeBias, kRangeBias) = calibration_.options.range_bias_var_per_s * dt;
+  }
   x_.head<3>() = step.pose.vector();
   // The robot block changes now (in robot_covariance_, not in P_: a prediction touches no
   // memory that grows with the map); the landmark-robot cross-covariances only need F's product
   // applied before they are next read (P_lr' = P_lr F_1^T ... F_k^T), so a prediction costs
   // O(1), not O(N), and a run of k predictions between scans one O(N) pass.
-  const Eigen::Matrix3d predicted =
-      F * robot_covariance_ * F.transpose() + ProcessNoise(step, increment, dt, noise_);
-  robot_covariance_ = predicted.selfadjointView<Eigen::Lower>();  // As P_ stores it.
+  robot_covariance_ = F * robot_covariance_ * F.transpose() + Q;
+  robot_covariance_ = (0.5 * (robot_covariance_ + robot_covariance_.transpose())).eval();
   motion_deferred_ = true;
-  if (n > 3) deferred_F_ = F * deferred_F_;
+  if (n > kRobot) deferred_F_ = F * deferred_F_;
 }
 
 void EkfSlam::ApplyDeferredMotion() {
   if (!motion_deferred_) return;
   const int n = dimension();
-  P_.topLeftCorner<3, 3>() = robot_covariance_;
-  if (n > 3) P_.block(3, 0, n - 3, 3) = P_.block(3, 0, n - 3, 3) * deferred_F_.transpose();
+  P_.topLeftCorner<kRobot, kRobot>() = robot_covariance_;
+  if (n > kRobot) {
+    P_.block(kRobot, 0, n - kRobot, kRobot) =
+        P_.block(kRobot, 0, n - kRobot, kRobot) * deferred_F_.transpose();
+  }
   deferred_F_.setIdentity();
   motion_deferred_ = false;
 }
 
-Eigen::Matrix<double, 2, 3> EkfSlam::LandmarkRobotCovariance(int i) const {
-  if (!motion_deferred_) return P_.block<2, 3>(i, 0);
-  return P_.block<2, 3>(i, 0) * deferred_F_.transpose();
+EkfSlam::RobotJacobian EkfSlam::LandmarkRobotCovariance(int i) const {
+  if (!motion_deferred_) return P_.block<2, kRobot>(i, 0);
+  return P_.block<2, kRobot>(i, 0) * deferred_F_.transpose();
+}
+
+Eigen::Vector2d EkfSlam::PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Matrix2d* H_l) const {
+  Eigen::Matrix<double, 2, 3> H_pose;
+  Eigen::Vector2d z_hat = sensor_->Predict(robot(), x_.segment<2>(i), &H_pose, H_l);
+  z_hat.x() += x_(kRangeBias);
+  H_r->setZero();
+  H_r->leftCols<3>() = H_pose;
+  (*H_r)(0, kRangeBias) = 1.0;
+  return z_hat;
 }
 
 Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
@@ -98,12 +140,11 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   const int n = dimension();
   const int m = 2 * static_cast<int>(matches.size());
   auto P = P_.topLeftCorner(n, n);
-  const Pose2 pose = robot();
-  const Eigen::MatrixX3d P_robot = RobotColumns();
+  const Eigen::MatrixXd P_robot = RobotColumns();
 
   // H is sparse: each observation's two rows touch the robot and one landmark. PHt = P H^T is
   // gathered from those columns, so the cost is O(n m), not O(n^2 m).
-  std::vector<Eigen::Matrix<double, 2, 3>> H_robot(matches.size());
+  std::vector<RobotJacobian> H_robot(matches.size());
   std::vector<Eigen::Matrix2d> H_landmark(matches.size());
   std::vector<int> index(matches.size());
   Eigen::VectorXd nu(m);
@@ -112,8 +153,7 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   for (size_t j = 0; j < matches.size(); ++j) {
     const RangeBearing& z = observations[matches[j].observation];
     index[j] = StateIndex(matches[j].landmark_id);
-    const Eigen::Vector2d z_hat =
-        sensor_->Predict(pose, x_.segment<2>(index[j]), &H_robot[j], &H_landmark[j]);
+    const Eigen::Vector2d z_hat = PredictMeasurement(index[j], &H_robot[j], &H_landmark[j]);
     nu.segment<2>(2 * j) << z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y());
     R.block<2, 2>(2 * j, 2 * j) = z.covariance;
     PHt.middleCols<2>(2 * j) =
@@ -122,7 +162,7 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   Eigen::MatrixXd S = R;
   for (size_t j = 0; j < matches.size(); ++j) {
     S.middleRows<2>(2 * j) +=
-        H_robot[j] * PHt.topRows<3>() + H_landmark[j] * PHt.middleRows<2>(index[j]);
+        H_robot[j] * PHt.topRows<kRobot>() + H_landmark[j] * PHt.middleRows<2>(index[j]);
   }
   S = 0.5 * (S + S.transpose());
   const Eigen::LLT<Eigen::MatrixXd> llt(S);
@@ -137,7 +177,7 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   x_(2) = WrapAngle(x_(2));
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
   LowerDowndate(P, W);
-  robot_covariance_ = P_.topLeftCorner<3, 3>().selfadjointView<Eigen::Lower>();
+  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
   changes_.all = true;  // The update moves every correlated landmark.
   return Status::Ok();
@@ -147,7 +187,7 @@ std::optional<LandmarkEstimate> EkfSlam::landmark(int64_t landmark_id) const {
   const auto it = slot_of_id_.find(landmark_id);
   if (it == slot_of_id_.end()) return std::nullopt;
   const int k = it->second;
-  const int i = 3 + 2 * k;
+  const int i = kRobot + 2 * k;
   return LandmarkEstimate{landmarks_[k].id,           landmarks_[k].known_id,
                           x_.segment<2>(i),           LandmarkCovariance(i),
                           LandmarkStatus::kConfirmed, landmarks_[k].sightings};
@@ -164,16 +204,20 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   ApplyDeferredMotion();
   const int n = dimension();
   Reserve(n + 2);
-  Eigen::Matrix<double, 2, 3> G_r;
+  // The landmark from the range less the bias: G_r over the robot block gains dl/db_r.
+  Eigen::Matrix<double, 2, 3> G_pose;
   Eigen::Matrix2d G_z;
-  const Eigen::Vector2d l =
-      sensor_->Invert(robot(), {observation.range, observation.bearing}, &G_r, &G_z);
+  const Eigen::Vector2d l = sensor_->Invert(
+      robot(), {observation.range - x_(kRangeBias), observation.bearing}, &G_pose, &G_z);
+  RobotJacobian G_r = RobotJacobian::Zero();
+  G_r.leftCols<3>() = G_pose;
+  G_r.col(kRangeBias) = -G_z.col(0);
   x_.segment<2>(n) = l;
   // Full cross-covariance with the robot and every landmark: P_l,: = G_r P_r,: (new rows only:
   // they are the lower triangle).
   P_.block(n, 0, 2, n) = G_r * RobotColumns().transpose();
   P_.block<2, 2>(n, n) =
-      G_r * RobotCovariance() * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
+      G_r * robot_covariance_ * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
   const int64_t id = next_id_++;
   slot_of_id_[id] = static_cast<int>(landmarks_.size());
   landmarks_.push_back({id, observation.known_id, 1});
@@ -186,7 +230,7 @@ Status EkfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
   if (!landmarks_.empty()) return Status::FailedPrecondition("the EKF already maps landmarks");
   RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(landmarks));
   ApplyDeferredMotion();
-  Reserve(3 + 2 * static_cast<int>(landmarks.size()));
+  Reserve(kRobot + 2 * static_cast<int>(landmarks.size()));
   for (const LandmarkEstimate& landmark : landmarks) {
     const int i = dimension();
     x_.segment<2>(i) = landmark.position;
@@ -206,7 +250,7 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   if (it == slot_of_id_.end()) return;
   ApplyDeferredMotion();
   const int n = dimension();
-  const int i = 3 + 2 * it->second;
+  const int i = kRobot + 2 * it->second;
   const int tail = n - i - 2;
   if (tail > 0) {
     x_.segment(i, tail) = x_.segment(i + 2, tail).eval();
@@ -228,7 +272,7 @@ std::vector<int64_t> EkfSlam::LandmarksNearSensor(double radius) const {
   const double radius2 = radius * radius;
   std::vector<int64_t> near;
   for (size_t k = 0; k < landmarks_.size(); ++k) {
-    if ((x_.segment<2>(3 + 2 * k) - sensor_position).squaredNorm() <= radius2) {
+    if ((x_.segment<2>(kRobot + 2 * k) - sensor_position).squaredNorm() <= radius2) {
       near.push_back(landmarks_[k].id);
     }
   }
@@ -243,13 +287,13 @@ std::optional<int64_t> EkfSlam::FindByKnownId(int64_t known_id) const {
 
 LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
   const int i = StateIndex(landmark_id);
-  Eigen::Matrix<double, 2, 3> H_r;
+  RobotJacobian H_r;
   Eigen::Matrix2d H_l;
   LandmarkPrediction prediction;
   prediction.landmark_id = landmark_id;
-  prediction.z_hat = sensor_->Predict(robot(), x_.segment<2>(i), &H_r, &H_l);
-  const Eigen::Matrix<double, 2, 3> P_lr = LandmarkRobotCovariance(i);
-  prediction.covariance = H_r * RobotCovariance() * H_r.transpose() +
+  prediction.z_hat = PredictMeasurement(i, &H_r, &H_l);
+  const RobotJacobian P_lr = LandmarkRobotCovariance(i);
+  prediction.covariance = H_r * robot_covariance_ * H_r.transpose() +
                           H_r * P_lr.transpose() * H_l.transpose() + H_l * P_lr * H_r.transpose() +
                           H_l * LandmarkCovariance(i) * H_l.transpose();
   return prediction;
@@ -258,7 +302,8 @@ LandmarkPrediction EkfSlam::PredictObservation(int64_t landmark_id) const {
 JointPrediction EkfSlam::PredictJointObservation(const std::vector<int64_t>& landmark_ids) const {
   // Only the robot's and these landmarks' rows of P matter: H is zero elsewhere.
   const int n = static_cast<int>(landmark_ids.size());
-  std::vector<int> rows = {0, 1, 2};
+  std::vector<int> rows;
+  for (int r = 0; r < kRobot; ++r) rows.push_back(r);
   for (const int64_t id : landmark_ids) {
     rows.push_back(StateIndex(id));
     rows.push_back(StateIndex(id) + 1);
@@ -270,56 +315,74 @@ JointPrediction EkfSlam::PredictJointObservation(const std::vector<int64_t>& lan
       P_sub(r, c) = rows[r] >= rows[c] ? P_(rows[r], rows[c]) : P_(rows[c], rows[r]);
     }
   }
-  P_sub.topLeftCorner<3, 3>() = robot_covariance_;
+  P_sub.topLeftCorner<kRobot, kRobot>() = robot_covariance_;
   for (int k = 0; k < n; ++k) {  // The landmark-robot blocks with the deferred motion.
-    P_sub.block<2, 3>(3 + 2 * k, 0) = LandmarkRobotCovariance(StateIndex(landmark_ids[k]));
-    P_sub.block<3, 2>(0, 3 + 2 * k) = P_sub.block<2, 3>(3 + 2 * k, 0).transpose();
+    const int row = kRobot + 2 * k;
+    P_sub.block<2, kRobot>(row, 0) = LandmarkRobotCovariance(StateIndex(landmark_ids[k]));
+    P_sub.block<kRobot, 2>(0, row) = P_sub.block<2, kRobot>(row, 0).transpose();
   }
   JointPrediction prediction;
   prediction.z_hat.resize(2 * n);
   Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2 * n, m);
   for (int k = 0; k < n; ++k) {
-    Eigen::Matrix<double, 2, 3> H_r;
+    RobotJacobian H_r;
     Eigen::Matrix2d H_l;
     prediction.z_hat.segment<2>(2 * k) =
-        sensor_->Predict(robot(), x_.segment<2>(StateIndex(landmark_ids[k])), &H_r, &H_l);
-    H.block<2, 3>(2 * k, 0) = H_r;
-    H.block<2, 2>(2 * k, 3 + 2 * k) = H_l;
+        PredictMeasurement(StateIndex(landmark_ids[k]), &H_r, &H_l);
+    H.block<2, kRobot>(2 * k, 0) = H_r;
+    H.block<2, 2>(2 * k, kRobot + 2 * k) = H_l;
   }
   prediction.covariance = H * P_sub * H.transpose();
   return prediction;
 }
 
 size_t EkfSlam::memory_bytes() const {
-  // The covariance's capacity dominates: (3 + 2N)^2 doubles, up to 2.25x that after growing.
+  // The covariance's capacity dominates: (7 + 2N)^2 doubles, up to 2.25x that after growing.
   return sizeof(double) * (static_cast<size_t>(x_.size()) + static_cast<size_t>(P_.size())) +
          landmarks_.capacity() * sizeof(Landmark) + 2 * slot_of_id_.size() * 32;
 }
 
-PoseEstimate EkfSlam::pose() const { return {robot(), RobotCovariance()}; }
+PoseEstimate EkfSlam::pose() const {
+  return {robot(), robot_covariance_.topLeftCorner<3, 3>()};
+}
+
+std::optional<CalibrationEstimate> EkfSlam::calibration() const {
+  if (!calibration_.options.any()) return std::nullopt;
+  CalibrationEstimate estimate;
+  estimate.mean.set_odometry(x_.segment<3>(kCalibration));
+  estimate.mean.range_bias = x_(kRangeBias);
+  estimate.sigma = robot_covariance_.diagonal().tail<4>().cwiseMax(0.0).cwiseSqrt();
+  return estimate;
+}
+
+bool EkfSlam::InflatePoseCovariance(const Eigen::Matrix3d& added) {
+  // Process noise on the pose alone: the landmark cross-covariances stay as they are.
+  robot_covariance_.topLeftCorner<3, 3>() += 0.5 * (added + added.transpose());
+  if (!motion_deferred_) P_.topLeftCorner<kRobot, kRobot>() = robot_covariance_;
+  return true;
+}
 
 Eigen::MatrixXd EkfSlam::covariance() const {
   const int n = dimension();
   Eigen::MatrixXd P = P_.topLeftCorner(n, n).selfadjointView<Eigen::Lower>();
-  P.topLeftCorner<3, 3>() = robot_covariance_;
-  if (motion_deferred_ && n > 3) {
-    P.block(3, 0, n - 3, 3) = P.block(3, 0, n - 3, 3) * deferred_F_.transpose();
-    P.block(0, 3, 3, n - 3) = P.block(3, 0, n - 3, 3).transpose();
+  P.topLeftCorner<kRobot, kRobot>() = robot_covariance_;
+  if (motion_deferred_ && n > kRobot) {
+    P.block(kRobot, 0, n - kRobot, kRobot) =
+        P.block(kRobot, 0, n - kRobot, kRobot) * deferred_F_.transpose();
+    P.block(0, kRobot, kRobot, n - kRobot) = P.block(kRobot, 0, n - kRobot, kRobot).transpose();
   }
   return P;
 }
-
-Eigen::Matrix3d EkfSlam::RobotCovariance() const { return robot_covariance_; }
 
 Eigen::Matrix2d EkfSlam::LandmarkCovariance(int i) const {
   return P_.block<2, 2>(i, i).selfadjointView<Eigen::Lower>();
 }
 
-Eigen::MatrixX3d EkfSlam::RobotColumns() const {
+Eigen::MatrixXd EkfSlam::RobotColumns() const {
   const int n = dimension();
-  Eigen::MatrixX3d columns(n, 3);
-  columns.topRows<3>() = RobotCovariance();
-  columns.bottomRows(n - 3) = P_.block(3, 0, n - 3, 3);
+  Eigen::MatrixXd columns(n, kRobot);
+  columns.topRows<kRobot>() = robot_covariance_;
+  columns.bottomRows(n - kRobot) = P_.block(kRobot, 0, n - kRobot, kRobot);
   return columns;
 }
 
@@ -337,7 +400,7 @@ std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
   std::vector<LandmarkEstimate> out;
   out.reserve(landmarks_.size());
   for (size_t k = 0; k < landmarks_.size(); ++k) {
-    const int i = 3 + 2 * static_cast<int>(k);
+    const int i = kRobot + 2 * static_cast<int>(k);
     out.push_back({landmarks_[k].id, landmarks_[k].known_id, x_.segment<2>(i),
                    LandmarkCovariance(i), LandmarkStatus::kConfirmed, landmarks_[k].sightings});
   }
@@ -376,10 +439,10 @@ Status EkfSlam::LoadState(StateReader* in) {
       !in->GetCount(&count, 2 * sizeof(int64_t) + sizeof(int))) {
     return in->Error("EKF state");
   }
-  const int64_t n = 3 + 2 * static_cast<int64_t>(count);
-  // Reserve() grows by half from 3 + 2 * 16: a larger capacity is damage, not a layout.
+  const int64_t n = kRobot + 2 * static_cast<int64_t>(count);
+  // Reserve() grows by half from kRobot + 2 * 16: a larger capacity is damage, not a layout.
   if (x.size() != n || P.rows() != n || P.cols() != n || capacity < n ||
-      capacity > std::max<int64_t>(3 + 2 * 16, 2 * n + 3)) {
+      capacity > std::max<int64_t>(kRobot + 2 * 16, 2 * n + kRobot)) {
     return in->Error("EKF dimensions");
   }
   x_ = Eigen::VectorXd::Zero(capacity);

@@ -12,8 +12,16 @@
 
 namespace rsp::core {
 
-// EKF SLAM (Dissanayake et al. 2001) over the state x = (x_r, y_r, theta_r, l1x, l1y, ...).
-// Invariants: P is symmetric positive semi-definite, (3 + 2N) x (3 + 2N); theta_r is wrapped.
+// EKF SLAM (Dissanayake et al. 2001) over the state
+//   x = (x_r, y_r, theta_r, k_d, k_theta, b, b_r, l1x, l1y, ...):
+// the robot block r (kRobot = 7) is the pose, the odometry calibration c = (k_d, k_theta, b)
+// and the range bias b_r (core/motion/calibration.h). Prediction with calibration:
+//   pose' = f(pose, g(u, c)),  g the calibrated increment,  c' = c + w_c,  b_r' = b_r + w_r
+//   F = [J_pose  J_increment G_c  0; 0 I 0; 0 0 1],  G_c = dg/dc (Calibrate's J_c)
+// and the measurement h(x) = (|l - s| + b_r, bearing), so H_r gains dh/db_r = (1, 0).
+// A disabled calibration has zero prior and zero walk: its rows of P stay zero, K never moves
+// it, and the filter is the plain pose-only EKF.
+// Invariants: P is symmetric positive semi-definite, (7 + 2N) x (7 + 2N); theta_r is wrapped.
 // Between corrections P_ lags the motion: the robot block is robot_covariance_, and the true
 // P(l, r) is P_(l, r) deferred_F_^T (deferred_F_ the product of the predictions' Jacobians);
 // ApplyDeferredMotion brings P_ up to date before anything reads or writes it whole.
@@ -22,8 +30,11 @@ namespace rsp::core {
 // landmark costs O(N) amortised, not a reallocation.
 class EkfSlam : public SlamFilter {
  public:
+  static constexpr int kRobot = 7;  // Pose, odometry calibration, range bias.
+
   EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
-          const MotionNoiseOptions& noise, const ObservationModel& sensor);
+          const MotionNoiseOptions& noise, const ObservationModel& sensor,
+          const CalibrationSetup& calibration = {});
 
   void Predict(const Increment& increment, double dt) override;
   Status Update(const std::vector<RangeBearing>& observations,
@@ -42,12 +53,15 @@ class EkfSlam : public SlamFilter {
   std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const override;
   LandmarkChanges TakeLandmarkChanges() override;
   int64_t skipped_updates() const override { return skipped_updates_; }
+  std::optional<CalibrationEstimate> calibration() const override;
+  bool InflatePoseCovariance(const Eigen::Matrix3d& added) override;
   size_t memory_bytes() const override;
   int landmark_count() const override { return static_cast<int>(landmarks_.size()); }
   bool SaveState(StateWriter* out) const override;
   Status LoadState(StateReader* in) override;
 
-  // The full state and covariance, for tests and diagnostics.
+  // The full state and covariance (robot block first, landmark k at kRobot + 2k), for tests and
+  // diagnostics.
   Eigen::VectorXd state() const { return x_.head(dimension()); }
   Eigen::MatrixXd covariance() const;  // Symmetric, both triangles filled.
 
@@ -58,30 +72,35 @@ class EkfSlam : public SlamFilter {
     int sightings;
   };
 
-  int dimension() const { return 3 + 2 * landmark_count(); }
+  using RobotMatrix = Eigen::Matrix<double, kRobot, kRobot>;
+  using RobotJacobian = Eigen::Matrix<double, 2, kRobot>;  // Of a measurement or a landmark.
+
+  int dimension() const { return kRobot + 2 * landmark_count(); }
   int StateIndex(int64_t landmark_id) const;
   Pose2 robot() const { return Pose2::FromVector(x_.head<3>()); }
   void Reserve(int dimension);
   // Symmetric views assembled from the lower triangle.
-  Eigen::Matrix3d RobotCovariance() const;
   Eigen::Matrix2d LandmarkCovariance(int i) const;  // i: the landmark's state index.
-  Eigen::MatrixX3d RobotColumns() const;            // P(:, 0:3), n x 3.
+  Eigen::MatrixXd RobotColumns() const;             // P(:, 0:kRobot), n x kRobot.
   Eigen::MatrixX2d LandmarkColumns(int i) const;    // P(:, i:i+2), n x 2.
   void ApplyDeferredMotion();  // Brings P_'s landmark-robot blocks up to date: O(N).
-  Eigen::Matrix<double, 2, 3> LandmarkRobotCovariance(int i) const;  // True P(i:i+2, 0:3).
+  RobotJacobian LandmarkRobotCovariance(int i) const;  // True P(i:i+2, 0:kRobot).
+  // The predicted measurement of the landmark at state index i, with H over the robot block.
+  Eigen::Vector2d PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Matrix2d* H_l) const;
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
   std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
+  CalibrationSetup calibration_;
   Eigen::VectorXd x_;
   Eigen::MatrixXd P_;
-  std::vector<Landmark> landmarks_;  // In state order: landmark k sits at 3 + 2k.
+  std::vector<Landmark> landmarks_;  // In state order: landmark k sits at kRobot + 2k.
   std::unordered_map<int64_t, int> slot_of_id_;
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   int64_t next_id_ = 1;
   LandmarkChanges changes_;           // Since TakeLandmarkChanges.
-  Eigen::Matrix3d robot_covariance_;  // P(0:3, 0:3), symmetric: always current.
-  Eigen::Matrix3d deferred_F_ = Eigen::Matrix3d::Identity();
+  RobotMatrix robot_covariance_;  // P(0:kRobot, 0:kRobot), symmetric: always current.
+  RobotMatrix deferred_F_ = RobotMatrix::Identity();
   bool motion_deferred_ = false;
   int64_t skipped_updates_ = 0;
 };

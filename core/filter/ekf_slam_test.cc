@@ -52,15 +52,16 @@ TEST_F(EkfSlamTest, NewLandmarkCarriesFullCrossCovariance) {
   Eigen::Matrix2d G_z;
   sensor_.Invert(ekf_.pose().pose, z, &G_r, &G_z);
   const Eigen::MatrixXd P = ekf_.covariance();
-  ASSERT_EQ(P.rows(), 7);
+  constexpr int kR = EkfSlam::kRobot;  // Pose, then the (here fixed) calibration.
+  ASSERT_EQ(P.rows(), kR + 4);
   // P_new,all = G_r P_robot,all and P_new,new = G_r P_rr G_r^T + G_z R G_z^T.
-  EXPECT_TRUE(P.block(5, 0, 2, 5).isApprox(G_r * before.topRows(3)));
-  EXPECT_TRUE(P.block(0, 5, 5, 2).isApprox((G_r * before.topRows(3)).transpose()));
+  EXPECT_TRUE(P.block(kR + 2, 0, 2, kR + 2).isApprox(G_r * before.topRows(3)));
+  EXPECT_TRUE(P.block(0, kR + 2, kR + 2, 2).isApprox((G_r * before.topRows(3)).transpose()));
   const Eigen::Matrix2d R = Observation(z).covariance;
   const Eigen::Matrix2d P_new =
       G_r * before.topLeftCorner<3, 3>() * G_r.transpose() + G_z * R * G_z.transpose();
-  EXPECT_TRUE(P.block(5, 5, 2, 2).isApprox(P_new));
-  EXPECT_TRUE(P.topLeftCorner(5, 5).isApprox(before));
+  EXPECT_TRUE(P.block(kR + 2, kR + 2, 2, 2).isApprox(P_new));
+  EXPECT_TRUE(P.topLeftCorner(kR + 2, kR + 2).isApprox(before));
 }
 
 TEST_F(EkfSlamTest, PredictionChangesOnlyRobotRowsAndColumns) {
@@ -85,7 +86,7 @@ TEST_F(EkfSlamTest, RepeatedUpdatesKeepCovarianceSymmetricPsdAndShrinkIt) {
   std::vector<Eigen::Vector2d> truth = {{1.0, 0.3}, {0.8, -0.4}, {1.5, 0.0}};
   std::vector<int64_t> ids;
   for (const auto& l : truth) ids.push_back(AddLandmarkAt(l));
-  const double initial_variance = ekf_.covariance()(3, 3);
+  const double initial_variance = ekf_.covariance()(EkfSlam::kRobot, EkfSlam::kRobot);
   Pose2 true_pose;
   for (int step = 0; step < 200; ++step) {
     const Increment increment{0.005, 0.002};
@@ -101,7 +102,7 @@ TEST_F(EkfSlamTest, RepeatedUpdatesKeepCovarianceSymmetricPsdAndShrinkIt) {
     ekf_.Update(observations, matches);
   }
   ExpectSymmetricPositiveSemiDefinite();
-  EXPECT_LT(ekf_.covariance()(3, 3), initial_variance);
+  EXPECT_LT(ekf_.covariance()(EkfSlam::kRobot, EkfSlam::kRobot), initial_variance);
   for (size_t k = 0; k < truth.size(); ++k) {
     EXPECT_LT((ekf_.landmarks()[k].position - truth[k]).norm(), 0.05);
   }
@@ -135,10 +136,14 @@ TEST_F(EkfSlamTest, RemovingALandmarkKeepsTheOthersExactly) {
   const Eigen::MatrixXd before = ekf_.covariance();
   ekf_.RemoveLandmark(b);
   const Eigen::MatrixXd after = ekf_.covariance();
-  ASSERT_EQ(after.rows(), 7);
-  std::vector<int> kept = {0, 1, 2, 3, 4, 7, 8};
-  for (int i = 0; i < 7; ++i) {
-    for (int j = 0; j < 7; ++j) EXPECT_DOUBLE_EQ(after(i, j), before(kept[i], kept[j]));
+  constexpr int kR = EkfSlam::kRobot;
+  ASSERT_EQ(after.rows(), kR + 4);
+  std::vector<int> kept;
+  for (int i = 0; i < kR + 2; ++i) kept.push_back(i);  // The robot block and landmark a.
+  kept.push_back(kR + 4);                              // Landmark c.
+  kept.push_back(kR + 5);
+  for (int i = 0; i < kR + 4; ++i) {
+    for (int j = 0; j < kR + 4; ++j) EXPECT_DOUBLE_EQ(after(i, j), before(kept[i], kept[j]));
   }
   EXPECT_EQ(ekf_.landmark_count(), 2);
   EXPECT_EQ(ekf_.landmarks()[0].id, a);

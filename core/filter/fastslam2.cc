@@ -24,13 +24,15 @@ Eigen::Vector2d Innovation(const RangeBearing& z, const Eigen::Vector2d& z_hat) 
 
 FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
                      const MotionNoiseOptions& noise, const ObservationModel& sensor,
-                     const ParticleOptions& particles, double gate_chi2, double grid_cell_m)
+                     const ParticleOptions& particles, double gate_chi2, double grid_cell_m,
+                     const CalibrationSetup& calibration)
     : CatalogFilter(sensor, grid_cell_m),
       motion_model_(std::move(motion_model)),
       noise_(noise),
       sensor_(sensor.Clone()),
       options_(particles),
       gate_chi2_(gate_chi2),
+      calibration_(calibration),
       random_(particles.seed) {
   const int n = options_.pose_particles;
   particles_.resize(n);
@@ -38,16 +40,27 @@ FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionMo
     particle.pose =
         Pose2::FromVector(initial.pose.vector() + SampleGaussian(initial.covariance, random_));
   }
+  if (calibration_.options.odometry) {
+    for (Particle& particle : particles_) {
+      particle.calibration = SampleCalibrationPrior(calibration_.options, random_);
+    }
+  }
   log_weights_.assign(n, -std::log(static_cast<double>(n)));
   RefreshPose();
 }
 
 void FastSlam2::Predict(const Increment& increment, double dt) {
+  const bool calibrating = calibration_.options.odometry;
   for (Particle& particle : particles_) {
-    const MotionStep step = motion_model_->Apply(particle.pose, increment);
+    Increment moved_by = increment;
+    if (calibrating) {
+      WalkCalibration(calibration_.options, dt, random_, &particle.calibration);
+      moved_by = Calibrate(increment, dt, particle.calibration, calibration_.turn_bias_per_second);
+    }
+    const MotionStep step = motion_model_->Apply(particle.pose, moved_by);
     particle.motion_covariance =
         step.J_pose * particle.motion_covariance * step.J_pose.transpose() +
-        ProcessNoise(step, increment, dt, noise_);
+        ProcessNoise(step, moved_by, dt, noise_);
     particle.pose = step.pose;
   }
   RefreshPose();
@@ -268,6 +281,7 @@ bool FastSlam2::SaveState(StateWriter* out) const {
   for (const Particle& particle : particles_) {
     out->Put(particle.pose);
     out->PutMatrix(particle.motion_covariance);
+    if (calibration_.options.odometry) out->PutMatrix(particle.calibration.odometry());
     out->Put<uint64_t>(particle.map.size());
     particle.map.ForEach([&](uint64_t key, const LandmarkGaussian& landmark) {
       out->Put(key);
@@ -277,6 +291,15 @@ bool FastSlam2::SaveState(StateWriter* out) const {
   }
   return true;
 }
+
+namespace {
+bool LoadCalibration(StateReader* in, Calibration* calibration) {
+  Eigen::Vector3d odometry;
+  if (!in->GetMatrix(&odometry)) return false;
+  calibration->set_odometry(odometry);
+  return true;
+}
+}  // namespace
 
 Status FastSlam2::LoadState(StateReader* in) {
   uint64_t count = 0;
@@ -289,6 +312,7 @@ Status FastSlam2::LoadState(StateReader* in) {
   for (Particle& particle : particles_) {
     uint64_t landmarks = 0;
     if (!in->Get(&particle.pose) || !in->GetMatrix(&particle.motion_covariance) ||
+        (calibration_.options.odometry && !LoadCalibration(in, &particle.calibration)) ||
         !in->GetCount(&landmarks, sizeof(uint64_t))) {
       return in->Error("FastSLAM 2.0 particle");
     }
@@ -307,6 +331,21 @@ Status FastSlam2::LoadState(StateReader* in) {
     }
   }
   return Status::Ok();
+}
+
+std::optional<CalibrationEstimate> FastSlam2::calibration() const {
+  if (!calibration_.options.odometry) return std::nullopt;
+  std::vector<Calibration> calibrations(particles_.size());
+  for (size_t i = 0; i < particles_.size(); ++i) calibrations[i] = particles_[i].calibration;
+  return WeightedCalibration(calibrations, log_weights_);
+}
+
+bool FastSlam2::InflatePoseCovariance(const Eigen::Matrix3d& added) {
+  for (Particle& particle : particles_) {
+    particle.pose = Pose2::FromVector(particle.pose.vector() + SampleGaussian(added, random_));
+  }
+  RefreshPose();
+  return true;
 }
 
 }  // namespace rsp::core

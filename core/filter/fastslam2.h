@@ -29,7 +29,8 @@ class FastSlam2 : public CatalogFilter {
  public:
   FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
             const MotionNoiseOptions& noise, const ObservationModel& sensor,
-            const ParticleOptions& particles, double gate_chi2, double grid_cell_m);
+            const ParticleOptions& particles, double gate_chi2, double grid_cell_m,
+            const CalibrationSetup& calibration = {});
 
   void Predict(const Increment& increment, double dt) override;
   Status Update(const std::vector<RangeBearing>& observations,
@@ -40,6 +41,8 @@ class FastSlam2 : public CatalogFilter {
 
   size_t memory_bytes() const override;
   std::optional<double> effective_sample_size() const override;
+  std::optional<CalibrationEstimate> calibration() const override;
+  bool InflatePoseCovariance(const Eigen::Matrix3d& added) override;
 
   // Tree nodes reachable from all particles' maps together (shared nodes counted once).
   size_t distinct_map_nodes() const;
@@ -55,6 +58,7 @@ class FastSlam2 : public CatalogFilter {
     Pose2 pose;
     Eigen::Matrix3d motion_covariance = Eigen::Matrix3d::Zero();  // Since the last draw.
     PersistentMap<LandmarkGaussian> map;
+    Calibration calibration;  // Its own odometry calibration (particles.h), if estimated.
   };
   struct Pairing {
     int observation;
@@ -74,6 +78,7 @@ class FastSlam2 : public CatalogFilter {
   std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   ParticleOptions options_;
   double gate_chi2_;
+  CalibrationSetup calibration_;
   Random random_;
   std::vector<Particle> particles_;
   std::vector<double> log_weights_;

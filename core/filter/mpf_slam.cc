@@ -14,12 +14,14 @@ namespace rsp::core {
 
 MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
                  const MotionNoiseOptions& noise, const ObservationModel& sensor,
-                 const ParticleOptions& particles, double grid_cell_m)
+                 const ParticleOptions& particles, double grid_cell_m,
+                 const CalibrationSetup& calibration)
     : CatalogFilter(sensor, grid_cell_m),
       motion_model_(std::move(motion_model)),
       noise_(noise),
       sensor_(sensor.Clone()),
       options_(particles),
+      calibration_(calibration),
       noise_law_(MakeNoiseDistribution(particles.noise)),
       random_(particles.seed) {
   const int n = options_.pose_particles;
@@ -27,6 +29,11 @@ MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel>
   for (int i = 0; i < n; ++i) {
     poses_.push_back(
         Pose2::FromVector(initial.pose.vector() + SampleGaussian(initial.covariance, random_)));
+  }
+  if (calibration_.options.odometry) {
+    for (int i = 0; i < n; ++i) {
+      calibrations_.push_back(SampleCalibrationPrior(calibration_.options, random_));
+    }
   }
   pose_log_weights_.assign(n, -std::log(static_cast<double>(n)));
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
@@ -40,9 +47,15 @@ void MpfSlam::Predict(const Increment& increment, double dt) {
   const double distance_sigma = std::sqrt(M(0, 0)), dtheta_sigma = std::sqrt(M(1, 1));
   const double position_sigma = std::sqrt(noise_.kappa * noise_.position_var_per_s * dt);
   const double heading_sigma = std::sqrt(noise_.kappa * noise_.heading_var_per_s * dt);
-  for (Pose2& pose : poses_) {
-    const Increment noisy{increment.distance + distance_sigma * noise_law_->Sample(random_),
-                          increment.dtheta + dtheta_sigma * noise_law_->Sample(random_)};
+  for (size_t i = 0; i < poses_.size(); ++i) {
+    Pose2& pose = poses_[i];
+    Increment moved_by = increment;
+    if (!calibrations_.empty()) {
+      WalkCalibration(calibration_.options, dt, random_, &calibrations_[i]);
+      moved_by = Calibrate(increment, dt, calibrations_[i], calibration_.turn_bias_per_second);
+    }
+    const Increment noisy{moved_by.distance + distance_sigma * noise_law_->Sample(random_),
+                          moved_by.dtheta + dtheta_sigma * noise_law_->Sample(random_)};
     Pose2 moved = motion_model_->Apply(pose, noisy).pose;
     moved.x += position_sigma * noise_law_->Sample(random_);
     moved.y += position_sigma * noise_law_->Sample(random_);
@@ -115,6 +128,11 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
     std::vector<Pose2> resampled(n_pose);
     for (int i = 0; i < n_pose; ++i) resampled[i] = poses_[parents[i]];
     poses_.swap(resampled);
+    if (!calibrations_.empty()) {
+      std::vector<Calibration> kept(n_pose);
+      for (int i = 0; i < n_pose; ++i) kept[i] = calibrations_[parents[i]];
+      calibrations_.swap(kept);
+    }
     pose_log_weights_.assign(n_pose, -std::log(static_cast<double>(n_pose)));
   }
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
@@ -196,6 +214,7 @@ bool MpfSlam::SaveState(StateWriter* out) const {
   out->PutEngine(random_);
   out->PutVector(poses_);
   out->PutVector(pose_log_weights_);
+  for (const Calibration& c : calibrations_) out->PutMatrix(c.odometry());  // Older: none.
   std::vector<int64_t> ids;
   for (const auto& [id, filter] : landmark_filters_) ids.push_back(id);
   std::sort(ids.begin(), ids.end());
@@ -214,8 +233,9 @@ Status MpfSlam::LoadState(StateReader* in) {
   uint64_t count = 0;
   if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&poses_) ||
       !in->GetVector(&pose_log_weights_) ||
-      poses_.size() != static_cast<size_t>(options_.pose_particles) ||
-      poses_.size() != pose_log_weights_.size() || !in->GetCount(&count, sizeof(int64_t))) {
+      !LoadCalibrations(in) || poses_.size() != static_cast<size_t>(options_.pose_particles) ||
+      poses_.size() != pose_log_weights_.size() ||
+      !in->GetCount(&count, sizeof(int64_t))) {
     return in->Error("MPF pose particles");
   }
   landmark_filters_.clear();
@@ -239,6 +259,29 @@ Status MpfSlam::LoadState(StateReader* in) {
     landmark_filters_.emplace(id, std::move(filter));
   }
   return Status::Ok();
+}
+
+bool MpfSlam::LoadCalibrations(StateReader* in) {
+  calibrations_.assign(calibration_.options.odometry ? poses_.size() : 0, {});
+  for (Calibration& c : calibrations_) {
+    Eigen::Vector3d odometry;
+    if (!in->GetMatrix(&odometry)) return false;
+    c.set_odometry(odometry);
+  }
+  return true;
+}
+
+std::optional<CalibrationEstimate> MpfSlam::calibration() const {
+  if (calibrations_.empty()) return std::nullopt;
+  return WeightedCalibration(calibrations_, pose_log_weights_);
+}
+
+bool MpfSlam::InflatePoseCovariance(const Eigen::Matrix3d& added) {
+  for (Pose2& pose : poses_) {
+    pose = Pose2::FromVector(pose.vector() + SampleGaussian(added, random_));
+  }
+  pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
+  return true;
 }
 
 }  // namespace rsp::core

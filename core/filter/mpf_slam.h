@@ -24,13 +24,14 @@ namespace rsp::core {
 // weighted means with covariances, never the heaviest particle (the paper's "sharp fluctuations").
 // Process noise and measurement likelihood follow ParticleOptions::noise (Gaussian, as in the
 // paper, or Student-t); a new landmark's particles are drawn from a Gaussian around its
-// observation.
+// observation. With odometry calibration each pose particle carries its own (particles.h).
 // Invariants: weights are normalised logs; every landmark filter has N_m particles.
 class MpfSlam : public CatalogFilter {
  public:
   MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
           const MotionNoiseOptions& noise, const ObservationModel& sensor,
-          const ParticleOptions& particles, double grid_cell_m);
+          const ParticleOptions& particles, double grid_cell_m,
+          const CalibrationSetup& calibration = {});
 
   void Predict(const Increment& increment, double dt) override;
   Status Update(const std::vector<RangeBearing>& observations,
@@ -41,6 +42,8 @@ class MpfSlam : public CatalogFilter {
 
   size_t memory_bytes() const override;
   std::optional<double> effective_sample_size() const override;
+  std::optional<CalibrationEstimate> calibration() const override;
+  bool InflatePoseCovariance(const Eigen::Matrix3d& added) override;
   bool SaveState(StateWriter* out) const override;
   Status LoadState(StateReader* in) override;
 
@@ -58,15 +61,18 @@ class MpfSlam : public CatalogFilter {
   };
 
   void ResampleLandmark(LandmarkFilter* filter);
+  bool LoadCalibrations(StateReader* in);  // One per pose particle when calibrating.
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
   std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   ParticleOptions options_;
+  CalibrationSetup calibration_;
   std::shared_ptr<const NoiseDistribution> noise_law_;  // Process noise and measurement weights.
   Random random_;
   std::vector<Pose2> poses_;
   std::vector<double> pose_log_weights_;
+  std::vector<Calibration> calibrations_;  // Per pose particle; empty without calibration.
   std::unordered_map<int64_t, LandmarkFilter> landmark_filters_;
 };
 

@@ -97,4 +97,31 @@ double KernelBandwidth(int n, int d) {
   return std::pow(4.0 / (static_cast<double>(n) * (d + 2.0)), 1.0 / (d + 4.0));
 }
 
+Calibration SampleCalibrationPrior(const CalibrationOptions& options, Random& random) {
+  Calibration calibration;
+  calibration.set_odometry(calibration.odometry() +
+                           SampleGaussian(OdometryCalibrationPrior(options), random));
+  return calibration;
+}
+
+void WalkCalibration(const CalibrationOptions& options, double dt, Random& random,
+                     Calibration* calibration) {
+  calibration->set_odometry(calibration->odometry() +
+                            SampleGaussian(OdometryCalibrationWalk(options, dt), random));
+}
+
+CalibrationEstimate WeightedCalibration(const std::vector<Calibration>& calibrations,
+                                        const std::vector<double>& log_weights) {
+  CalibrationEstimate estimate;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero(), square = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < calibrations.size(); ++i) {
+    const double w = std::exp(log_weights[i]);
+    mean += w * calibrations[i].odometry();
+    square += w * calibrations[i].odometry().cwiseAbs2();
+  }
+  estimate.mean.set_odometry(mean);
+  estimate.sigma.head<3>() = (square - mean.cwiseAbs2()).cwiseMax(0.0).cwiseSqrt();
+  return estimate;
+}
+
 }  // namespace rsp::core

@@ -7,6 +7,7 @@
 
 #include "core/common/pose2.h"
 #include "core/common/status.h"
+#include "core/motion/calibration.h"
 #include "core/filter/noise_distribution.h"
 #include "core/filter/random.h"
 
@@ -56,6 +57,17 @@ struct PointMoments {
 };
 PointMoments WeightedPointMoments(const std::vector<Eigen::Vector2d>& points,
                                   const std::vector<double>& log_weights);
+
+// Per-particle odometry calibration (core/motion/calibration.h): each pose particle carries its
+// own c = (k_d, k_theta, b), drawn from the prior and walking over time; resampling keeps the
+// values that explain the observations. Shared by MPF and FastSLAM 2.0 (the range bias is the
+// EKF's only).
+Calibration SampleCalibrationPrior(const CalibrationOptions& options, Random& random);
+void WalkCalibration(const CalibrationOptions& options, double dt, Random& random,
+                     Calibration* calibration);
+// Weighted mean and standard deviations of the particles' calibrations.
+CalibrationEstimate WeightedCalibration(const std::vector<Calibration>& calibrations,
+                                        const std::vector<double>& log_weights);
 
 // Bandwidth factor h of a Gaussian kernel for n samples in d dimensions (Silverman's rule,
 // the regularised particle filter of Musso et al. 2001).

@@ -14,6 +14,7 @@
 #include "core/common/pose2.h"
 #include "core/common/state_io.h"
 #include "core/common/status.h"
+#include "core/motion/calibration.h"
 #include "core/motion/motion_model.h"
 #include "core/sensor/measurements.h"
 
@@ -109,6 +110,14 @@ class SlamFilter : public LandmarkMapView {
   // Moves the robot estimate to `pose` (a relocalization's result), keeping the map. Filters
   // whose landmarks are correlated with the pose refuse it (FAILED_PRECONDITION).
   virtual Status ResetPose(const PoseEstimate& pose);
+
+  // The online calibration's estimate; none when the filter calibrates nothing.
+  virtual std::optional<CalibrationEstimate> calibration() const { return std::nullopt; }
+
+  // Adds `added` (3x3, positive semi-definite) to the pose uncertainty: extra process noise, so
+  // that sightings the gate rejected can be matched again (a recovery). Particle filters spread
+  // their pose particles by it. false: this filter cannot (its pose is not estimated).
+  virtual bool InflatePoseCovariance(const Eigen::Matrix3d& /*added*/) { return false; }
 
   // Effective sample size of the pose particles (particle filters only).
   virtual std::optional<double> effective_sample_size() const { return std::nullopt; }

@@ -64,6 +64,8 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(particles.Validate());
   RSP_RETURN_IF_ERROR(observation_noise.Validate());
   RSP_RETURN_IF_ERROR(relocalization.Validate());
+  RSP_RETURN_IF_ERROR(calibration.Validate());
+  RSP_RETURN_IF_ERROR(consistency.Validate());
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_time_jump_s, "max_time_jump_s"));
@@ -79,6 +81,7 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   stages.extractor = MakeFeatureExtractor(options.laser, options.extractors);
   stages.motion_model = MakeMotionModel(options.motion);
   stages.association = MakeDataAssociation(options.association);
+  const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};
   if (map.mode == MapMode::kLocalization) {
     stages.filter = std::make_unique<LocalizationFilter>(initial, stages.motion_model,
                                                          options.motion.noise, sensor, grid_cell_m);
@@ -93,17 +96,19 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
     switch (options.algorithm) {
       case Algorithm::kEkf:
         stages.filter =
-            std::make_unique<EkfSlam>(initial, stages.motion_model, options.motion.noise, sensor);
+            std::make_unique<EkfSlam>(initial, stages.motion_model, options.motion.noise, sensor,
+                                      calibration);
         break;
       case Algorithm::kMpf:
         stages.filter =
             std::make_unique<MpfSlam>(initial, stages.motion_model, options.motion.noise, sensor,
-                                      options.particles, grid_cell_m);
+                                      options.particles, grid_cell_m, calibration);
         break;
       case Algorithm::kFastSlam2:
         stages.filter = std::make_unique<FastSlam2>(initial, stages.motion_model,
                                                     options.motion.noise, sensor, options.particles,
-                                                    options.association.gate_chi2, grid_cell_m);
+                                                    options.association.gate_chi2, grid_cell_m,
+                                                    calibration);
         break;
     }
   }
@@ -122,7 +127,7 @@ size_t EstimatePeakMemoryBytes(const PipelineOptions& options) {
   switch (options.algorithm) {
     case Algorithm::kEkf: {
       // The covariance's capacity after growing (EkfSlam::memory_bytes), and one update's copy.
-      const double dimension = 3.0 + 2.0 * landmarks;
+      const double dimension = EkfSlam::kRobot + 2.0 * landmarks;
       filter = 3.25 * sizeof(double) * dimension * dimension;
       break;
     }
@@ -141,7 +146,7 @@ size_t EstimatePeakMemoryBytes(const PipelineOptions& options) {
 }
 
 SlamPipeline::SlamPipeline(const PipelineOptions& options, PipelineStages stages)
-    : options_(options), stages_(std::move(stages)) {}
+    : options_(options), stages_(std::move(stages)), monitor_(options.consistency) {}
 
 Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& initial,
                             std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
@@ -413,9 +418,15 @@ void SlamPipeline::Correct(const ObservationSet& set) {
     return;
   }
   Association association;
+  std::vector<Eigen::Vector2d> whitened;
   {
     ScopedStageTimer timer(&times_.association);
     association = stages_.association->Associate(set.observations, *stages_.filter);
+    whitened.reserve(association.matches.size());
+    for (const Match& match : association.matches) {
+      whitened.push_back(WhitenedInnovation(set.observations[match.observation],
+                                            stages_.filter->PredictObservation(match.landmark_id)));
+    }
   }
   {
     ScopedStageTimer timer(&times_.update);
@@ -426,6 +437,7 @@ void SlamPipeline::Correct(const ObservationSet& set) {
       return;
     }
   }
+  Monitor(set.observations, association, whitened);
   if (!stages_.map_fixed) {
     ScopedStageTimer timer(&times_.maintenance);
     stages_.maintenance->Maintain(set.observations, association, stages_.filter.get());
@@ -443,6 +455,44 @@ void SlamPipeline::Correct(const ObservationSet& set) {
   counts_.observations += observations;
   counts_.matched += static_cast<int64_t>(association.matches.size());
   counts_.unmatched += static_cast<int64_t>(association.unmatched.size());
+}
+
+void SlamPipeline::Monitor(const std::vector<RangeBearing>& observations,
+                           const Association& association,
+                           const std::vector<Eigen::Vector2d>& whitened) {
+  const int rejected = static_cast<int>(association.rejected.size());
+  monitor_.AddScan(whitened, rejected);
+  counts_.rejected_sightings += rejected;
+  const ConsistencyOptions& options = options_.consistency;
+  const bool known = options_.association.mode == AssociationMode::kKnownId;
+  const int needed = known ? options.recover_after_rejections : options.recover_after_ambiguous;
+  if (needed == 0 || stages_.map_fixed) return;  // Localization: the relocalizer's job.
+  if (association.matches.size() > association.rejected.size()) {
+    run_ = {};
+    return;
+  }
+  for (const Match& match : association.rejected) {
+    // The innovation at the updated estimate: what the pose must be able to explain.
+    const Eigen::Vector2d nu =
+        Innovation(observations[match.observation],
+                   stages_.filter->PredictObservation(match.landmark_id).z_hat);
+    ++run_.count;
+    run_.positive_bearing += nu.y() > 0;
+    run_.max_range2 = std::max(run_.max_range2, nu.x() * nu.x());
+    run_.max_bearing2 = std::max(run_.max_bearing2, nu.y() * nu.y());
+  }
+  if (run_.count < needed) return;
+  const double agreeing =
+      static_cast<double>(std::max(run_.positive_bearing, run_.count - run_.positive_bearing));
+  if (known || agreeing >= options.ambiguous_agreement * run_.count) {
+    const Eigen::Matrix3d added =
+        Eigen::Vector3d(run_.max_range2, run_.max_range2, run_.max_bearing2).asDiagonal();
+    if (stages_.filter->InflatePoseCovariance(added)) {
+      ++counts_.recoveries;
+      monitor_.CountRecovery();
+    }
+  }
+  run_ = {};
 }
 
 SlamEstimate SlamPipeline::Estimate() const {
@@ -491,7 +541,8 @@ void ForEachCount(Counts& counts, F&& f) {
   for (auto* count : {&counts.odometry, &counts.controls, &counts.scans, &counts.observation_sets,
                       &counts.corrections, &counts.observations, &counts.out_of_range_observations,
                       &counts.matched, &counts.unmatched, &counts.applied_without_motion,
-                      &counts.rejected_inputs, &counts.invalid_associations}) {
+                      &counts.rejected_inputs, &counts.invalid_associations,
+                      &counts.rejected_sightings, &counts.recoveries}) {
     f(count);
   }
 }
@@ -524,6 +575,11 @@ bool SlamPipeline::SaveState(StateWriter* out) const {
   out->Put<uint64_t>(pending_.size());
   for (const ObservationSet& set : pending_) PutObservations(set, out);
   ForEachCount(counts_, [&](const int64_t* count) { out->Put(*count); });
+  monitor_.SaveState(out);
+  out->Put(run_.count);
+  out->Put(run_.positive_bearing);
+  out->Put(run_.max_range2);
+  out->Put(run_.max_bearing2);
   if (!stages_.filter->SaveState(out)) return false;
   stages_.maintenance->SaveState(out);
   if (stages_.relocalizer) stages_.relocalizer->SaveState(out);
@@ -561,6 +617,10 @@ Status SlamPipeline::LoadState(StateReader* in) {
   bool counted = true;
   ForEachCount(counts_, [&](int64_t* count) { counted = counted && in->Get(count); });
   if (!counted) return in->Error("pipeline counts");
+  if (!monitor_.LoadState(in) || !in->Get(&run_.count) || !in->Get(&run_.positive_bearing) ||
+      !in->Get(&run_.max_range2) || !in->Get(&run_.max_bearing2)) {
+    return in->Error("consistency monitor");
+  }
   RSP_RETURN_IF_ERROR(stages_.filter->LoadState(in));
   if (!stages_.maintenance->LoadState(in)) return in->Error("map maintenance");
   if (stages_.relocalizer && !stages_.relocalizer->LoadState(in)) {

@@ -15,7 +15,9 @@
 #include "core/map/map_maintenance.h"
 #include "core/map/relocalizer.h"
 #include "core/map/starting_map.h"
+#include "core/motion/calibration.h"
 #include "core/motion/motion_model.h"
+#include "core/pipeline/consistency_monitor.h"
 #include "core/sensor/extractors.h"
 #include "core/sensor/odometry_tracker.h"
 
@@ -61,6 +63,8 @@ struct PipelineOptions {
   ParticleOptions particles;  // MPF and FastSLAM 2.0.
   ObservationNoiseOptions observation_noise;
   RelocalizationOptions relocalization;  // Localization sessions.
+  CalibrationOptions calibration;        // Online odometry and range-bias calibration.
+  ConsistencyOptions consistency;        // The consistency monitor and its recovery.
   double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.
   ScanTiming scan_timing = ScanTiming::kExtrapolate;
   double max_extrapolation_s = 0.05;  // Farther past the last odometry, a scan waits for it.
@@ -87,6 +91,8 @@ struct PipelineCounts {
       0;  // Sets applied at the current state (no odometry covered them).
   int64_t rejected_inputs = 0;
   int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
+  int64_t rejected_sightings = 0;    // Sightings of mapped landmarks the gate rejected.
+  int64_t recoveries = 0;            // Pose covariance inflations after runs of those.
 };
 
 // The most memory a pipeline with these options can come to hold (its filter at
@@ -183,6 +189,8 @@ class SlamPipeline {
   std::optional<double> effective_sample_size() const {
     return stages_.filter->effective_sample_size();
   }
+  std::optional<CalibrationEstimate> calibration() const { return stages_.filter->calibration(); }
+  const ConsistencyReport& consistency() const { return monitor_.report(); }
 
  private:
   // The motion per dt past motion_time_, as last seen: the last odometry increment spread
@@ -207,6 +215,10 @@ class SlamPipeline {
   void StartClock(double time);  // The first motion input: sets the clocks, flushes waiters.
   void Predict(const Increment& increment, double dt);
   void Correct(const ObservationSet& observations);
+  // Feeds the monitor one scan's matches and rejections, and inflates the pose covariance after
+  // a run of rejections (ConsistencyOptions). `whitened`: the matches' innovations, pre-update.
+  void Monitor(const std::vector<RangeBearing>& observations, const Association& association,
+               const std::vector<Eigen::Vector2d>& whitened);
   enum class MotionSource { kOdometry, kControls };
   Status Reject(Status status);
   Status CheckMotionSource(MotionSource source) const;  // FAILED_PRECONDITION for the other kind.
@@ -225,6 +237,15 @@ class SlamPipeline {
   std::deque<ObservationSet> pending_;
   StageTimes times_;
   PipelineCounts counts_;
+  ConsistencyMonitor monitor_;
+  // Rejected sightings since the last scan whose matches outnumbered its rejections.
+  struct RejectionRun {
+    int64_t count = 0;
+    int64_t positive_bearing = 0;  // Of those, with a positive bearing innovation.
+    double max_range2 = 0.0;       // Largest squared range innovation, m^2.
+    double max_bearing2 = 0.0;     // Largest squared bearing innovation, rad^2.
+  };
+  RejectionRun run_;
 };
 
 }  // namespace rsp::core

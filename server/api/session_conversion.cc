@@ -49,6 +49,9 @@ void ToProto(const SessionUpdate& update, pb::Update* out) {
   if (update.trajectory_revised_from) {
     out->set_trajectory_revised_from(*update.trajectory_revised_from);
   }
+  if (update.consistency) {
+    proto::ToProto(*update.consistency, 0, out->mutable_consistency());
+  }
 }
 
 }  // namespace rsp::server::api

@@ -6,6 +6,8 @@
 #include <chrono>
 #include <type_traits>
 
+#include <spdlog/spdlog.h>
+
 namespace rsp::server {
 namespace {
 
@@ -359,15 +361,19 @@ void Session::Publish(bool final) {
         ++trajectory_forgotten_;
       }
     }
-    stage_times_ = pipeline_->stage_times();
-    counts_ = pipeline_->counts();
-    maintenance_counts_ = pipeline_->maintenance_counts();
-    effective_sample_size_ = pipeline_->effective_sample_size();
-    skipped_updates_ = pipeline_->skipped_updates();
-    CopyRelocalization();
+    const int64_t recoveries = counts_.recoveries;
+    if (CopyPipelineStats()) update.consistency = consistency_;
+    if (counts_.recoveries != recoveries) {
+      spdlog::info("session {}: pose covariance inflated after {} rejected sightings ({} so far)",
+                   id_, counts_.rejected_sightings, counts_.recoveries);
+    }
+    if (update.consistency) {
+      spdlog::info("session {}: estimate {}: {}", id_, core::HealthStateName(consistency_.state),
+                   consistency_.reason);
+    }
     final_published_ = final_published_ || final;
     const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() &&
-                           !update.trajectory_revised_from && !final;
+                           !update.trajectory_revised_from && !update.consistency && !final;
     for (auto& watcher : watchers_) {
       if (pose_only && update.robot_time < watcher.last_robot_time + watcher.min_pose_interval_s) {
         continue;
@@ -391,6 +397,7 @@ std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
   snapshot.pose = summary_.pose;
   snapshot.landmarks = PublishedLandmarks();
   snapshot.final = final_published_;
+  snapshot.consistency = consistency_;
   const double time = snapshot.robot_time;
   watcher->Push(std::move(snapshot));
   watchers_.push_back({watcher, min_pose_interval_s, time});
@@ -460,6 +467,8 @@ SessionStats Session::Stats() const {
   stats.maintenance = maintenance_counts_;
   stats.effective_sample_size = effective_sample_size_;
   stats.relocalization = relocalization_;
+  stats.consistency = consistency_;
+  stats.calibration = calibration_;
   stats.applied_messages = applied_;
   stats.rejected_messages = rejected_;
   stats.duplicate_messages = duplicates_;
@@ -491,7 +500,7 @@ void Session::TakeSnapshot() {
 
 bool Session::SaveState(std::string* state) const {
   core::StateWriter out;
-  out.Put<uint32_t>(1);  // The layout's version.
+  out.Put<uint32_t>(2);  // The layout's version (2: calibration and consistency monitor).
   if (!pipeline_->SaveState(&out)) return false;
   out.Put(published_corrections_);
   std::lock_guard<std::mutex> lock(state_mutex_);
@@ -517,6 +526,20 @@ bool Session::SaveState(std::string* state) const {
   return true;
 }
 
+bool Session::CopyPipelineStats() {
+  stage_times_ = pipeline_->stage_times();
+  counts_ = pipeline_->counts();
+  maintenance_counts_ = pipeline_->maintenance_counts();
+  effective_sample_size_ = pipeline_->effective_sample_size();
+  skipped_updates_ = pipeline_->skipped_updates();
+  calibration_ = pipeline_->calibration();
+  const core::ConsistencyReport& consistency = pipeline_->consistency();
+  const bool changed = consistency.state != consistency_.state;
+  consistency_ = consistency;
+  CopyRelocalization();
+  return changed;
+}
+
 void Session::CopyRelocalization() {
   const core::RelocalizationStatus* status = pipeline_->relocalization();
   if (!status) return;
@@ -531,7 +554,11 @@ void Session::CopyRelocalization() {
 core::Status Session::LoadState(const std::string& state) {
   core::StateReader in(state);
   uint32_t version = 0;
-  if (!in.Get(&version) || version != 1) return in.Error("session layout version");
+  if (!in.Get(&version) || version != 2) {
+    return core::Status::InvalidArgument("session snapshot layout version " +
+                                         std::to_string(version) +
+                                         " is not this server's (2): written by another release");
+  }
   // Into a new pipeline: a load that fails half way leaves this session as it was.
   std::unique_ptr<core::SlamPipeline> pipeline;
   RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,
@@ -588,12 +615,7 @@ core::Status Session::LoadState(const std::string& state) {
   duplicates_ = duplicates;
   trajectory_ = std::move(trajectory);
   trajectory_forgotten_ = forgotten;
-  stage_times_ = pipeline_->stage_times();
-  counts_ = pipeline_->counts();
-  maintenance_counts_ = pipeline_->maintenance_counts();
-  effective_sample_size_ = pipeline_->effective_sample_size();
-  skipped_updates_ = pipeline_->skipped_updates();
-  CopyRelocalization();
+  CopyPipelineStats();
   return core::Status::Ok();
 }
 

@@ -74,6 +74,8 @@ struct SessionStats {
   int landmarks = 0;
   std::optional<double> effective_sample_size;               // Particle filters only.
   std::optional<core::RelocalizationStatus> relocalization;  // Localization sessions only.
+  core::ConsistencyReport consistency;
+  std::optional<core::CalibrationEstimate> calibration;  // When the session calibrates.
   int64_t skipped_updates = 0;
   // The worker's time per input (apply and publish), by kind: the session's cost per message.
   core::StageTime worker_odometry;
@@ -202,6 +204,9 @@ class Session {
   void Publish(bool final);
   // Fills `update` with the landmarks changed since the last publish (worker only).
   void CollectLandmarkChanges(SessionUpdate* update);
+  // The pipeline's counts, timings, health and calibration into the published stats; true when
+  // the health state changed (requires state_mutex_).
+  bool CopyPipelineStats();
   // The pipeline's relocalization status into relocalization_ (requires state_mutex_).
   void CopyRelocalization();
   // Applies a revision of past poses to the trajectory; returns the first revised index.
@@ -257,6 +262,8 @@ class Session {
   std::optional<double> effective_sample_size_;
   std::optional<core::RelocalizationStatus> relocalization_;
   int64_t skipped_updates_ = 0;
+  core::ConsistencyReport consistency_;
+  std::optional<core::CalibrationEstimate> calibration_;
   core::StageTime worker_odometry_;
   core::StageTime worker_scan_;
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "core/filter/slam_filter.h"
+#include "core/pipeline/consistency_monitor.h"
 #include "core/sensor/measurements.h"
 
 // The session layer's own message types: plain structs, no protobuf, so the session machinery
@@ -58,6 +59,8 @@ struct SessionUpdate {
   bool final = false;
   // Trajectory poses from this index on were revised (see Session::Trajectory).
   std::optional<uint64_t> trajectory_revised_from;
+  // The estimate's health: in a snapshot, and in the update where its state changed.
+  std::optional<core::ConsistencyReport> consistency;
 };
 
 }  // namespace rsp::server

@@ -52,6 +52,7 @@ void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
   into->applied_messages = update.applied_messages;
   into->pose = update.pose;
   into->final = into->final || update.final;
+  if (update.consistency) into->consistency = std::move(update.consistency);
   if (update.trajectory_revised_from) {
     into->trajectory_revised_from =
         std::min(into->trajectory_revised_from.value_or(*update.trajectory_revised_from),

@@ -1,0 +1,164 @@
+#include "core/pipeline/consistency_monitor.h"
+
+#include <boost/math/distributions/chi_squared.hpp>
+#include <cmath>
+#include <cstdio>
+
+#include "core/common/validate.h"
+
+namespace rsp::core {
+
+const char* HealthStateName(HealthState state) {
+  switch (state) {
+    case HealthState::kConsistent:
+      return "CONSISTENT";
+    case HealthState::kDegraded:
+      return "DEGRADED";
+    case HealthState::kDiverged:
+      return "DIVERGED";
+  }
+  return "UNKNOWN";
+}
+
+Status ConsistencyOptions::Validate() const {
+  RSP_RETURN_IF_ERROR(CheckCount(window, 1, 10000, "consistency.window"));
+  RSP_RETURN_IF_ERROR(CheckCount(min_samples, 1, window, "consistency.min_samples"));
+  if (!(confidence > 0.5 && confidence < 1.0)) {
+    return Status::InvalidArgument("consistency.confidence must be in (0.5, 1)");
+  }
+  if (!(degraded_rejected_share > 0 && degraded_rejected_share <= diverged_rejected_share &&
+        diverged_rejected_share <= 1)) {
+    return Status::InvalidArgument(
+        "consistency: need 0 < degraded_rejected_share <= diverged_rejected_share <= 1");
+  }
+  RSP_RETURN_IF_ERROR(CheckPositive(diverged_nis_ratio, "consistency.diverged_nis_ratio"));
+  RSP_RETURN_IF_ERROR(CheckPositive(bias_sigmas, "consistency.bias_sigmas"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(recover_after_rejections, 0, 1000000, "consistency.recover_after_rejections"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(recover_after_ambiguous, 0, 1000000, "consistency.recover_after_ambiguous"));
+  if (!(ambiguous_agreement >= 0.5 && ambiguous_agreement <= 1.0)) {
+    return Status::InvalidArgument("consistency.ambiguous_agreement must be in [0.5, 1]");
+  }
+  return Status::Ok();
+}
+
+ConsistencyMonitor::ConsistencyMonitor(const ConsistencyOptions& options) : options_(options) {
+  // Boost.Math's quantile is an iterative root find: tabulated once per session.
+  const double tail = 0.5 * (1.0 - options_.confidence);
+  for (int n = 1; n <= options_.window; ++n) {
+    const boost::math::chi_squared law(2.0 * n);
+    lower_.push_back(boost::math::quantile(law, tail) / n);
+    upper_.push_back(boost::math::quantile(boost::math::complement(law, tail)) / n);
+  }
+}
+
+void ConsistencyMonitor::AddScan(const std::vector<Eigen::Vector2d>& whitened_innovations,
+                                 int rejected) {
+  const size_t window = static_cast<size_t>(options_.window);
+  for (const Eigen::Vector2d& w : whitened_innovations) {
+    innovations_.push_back(w);
+    rejected_.push_back(0);
+  }
+  for (int k = 0; k < rejected; ++k) rejected_.push_back(1);
+  while (innovations_.size() > window) innovations_.pop_front();
+  while (rejected_.size() > window) rejected_.pop_front();
+  Judge();
+}
+
+void ConsistencyMonitor::Judge() {
+  ConsistencyReport& r = report_;
+  const int n = static_cast<int>(innovations_.size());
+  double nis = 0.0;
+  Eigen::Vector2d sum = Eigen::Vector2d::Zero();
+  for (const Eigen::Vector2d& w : innovations_) {
+    nis += w.squaredNorm();
+    sum += w;
+  }
+  int rejected = 0;
+  for (const uint8_t flag : rejected_) rejected += flag;
+  r.nis_samples = n;
+  r.nis_mean = n > 0 ? nis / n : 0.0;
+  r.nis_lower = n > 0 ? lower_[n - 1] : 0.0;
+  r.nis_upper = n > 0 ? upper_[n - 1] : 0.0;
+  r.judged_sightings = static_cast<int>(rejected_.size());
+  r.rejected_share = rejected_.empty() ? 0.0 : static_cast<double>(rejected) / rejected_.size();
+  r.innovation_mean = n > 0 ? Eigen::Vector2d(sum / n) : Eigen::Vector2d::Zero();
+
+  char reason[160];
+  HealthState state = HealthState::kConsistent;
+  const bool judged = r.judged_sightings >= options_.min_samples;
+  const bool sampled = n >= options_.min_samples;
+  const double bias = sampled ? r.innovation_mean.cwiseAbs().maxCoeff() * std::sqrt(n) : 0.0;
+  if (judged && r.rejected_share >= options_.diverged_rejected_share) {
+    state = HealthState::kDiverged;
+    std::snprintf(reason, sizeof reason, "%d of %d sightings of mapped landmarks rejected",
+                  rejected, r.judged_sightings);
+  } else if (sampled && r.nis_mean > options_.diverged_nis_ratio * 2.0) {
+    state = HealthState::kDiverged;
+    std::snprintf(reason, sizeof reason, "NIS mean %.1f, %.0f times its expectation 2",
+                  r.nis_mean, r.nis_mean / 2.0);
+  } else if (judged && r.rejected_share >= options_.degraded_rejected_share) {
+    state = HealthState::kDegraded;
+    std::snprintf(reason, sizeof reason, "%d of %d sightings of mapped landmarks rejected",
+                  rejected, r.judged_sightings);
+  } else if (sampled && r.nis_mean > r.nis_upper) {
+    state = HealthState::kDegraded;
+    std::snprintf(reason, sizeof reason, "NIS mean %.2f above its %.0f %% bound %.2f",
+                  r.nis_mean, 100 * options_.confidence, r.nis_upper);
+  } else if (sampled && bias > options_.bias_sigmas) {
+    state = HealthState::kDegraded;
+    const bool range = std::abs(r.innovation_mean.x()) >= std::abs(r.innovation_mean.y());
+    std::snprintf(reason, sizeof reason, "%s innovations biased %+.1f standard errors",
+                  range ? "range" : "bearing",
+                  (range ? r.innovation_mean.x() : r.innovation_mean.y()) * std::sqrt(n));
+  } else if (!sampled) {
+    std::snprintf(reason, sizeof reason, "warming up: %d of %d matched observations", n,
+                  options_.min_samples);
+  } else if (r.nis_mean < r.nis_lower) {
+    std::snprintf(reason, sizeof reason, "conservative: NIS mean %.2f below its bound %.2f",
+                  r.nis_mean, r.nis_lower);
+  } else {
+    std::snprintf(reason, sizeof reason, "NIS mean %.2f within [%.2f, %.2f]", r.nis_mean,
+                  r.nis_lower, r.nis_upper);
+  }
+  if (state != r.state) ++r.state_changes;
+  r.state = state;
+  r.reason = reason;
+}
+
+void ConsistencyMonitor::SaveState(StateWriter* out) const {
+  out->Put<uint64_t>(innovations_.size());
+  for (const Eigen::Vector2d& w : innovations_) out->PutMatrix(w);
+  out->Put<uint64_t>(rejected_.size());
+  for (const uint8_t flag : rejected_) out->Put(flag);
+  out->Put(static_cast<uint8_t>(report_.state));
+  out->Put(report_.state_changes);
+  out->Put(report_.recoveries);
+}
+
+bool ConsistencyMonitor::LoadState(StateReader* in) {
+  uint64_t count = 0;
+  if (!in->GetCount(&count, 2 * sizeof(double)) || count > static_cast<uint64_t>(options_.window)) {
+    return false;
+  }
+  innovations_.assign(count, Eigen::Vector2d::Zero());
+  for (Eigen::Vector2d& w : innovations_) {
+    if (!in->GetMatrix(&w)) return false;
+  }
+  if (!in->GetCount(&count, 1) || count > static_cast<uint64_t>(options_.window)) return false;
+  rejected_.assign(count, 0);
+  for (uint8_t& flag : rejected_) {
+    if (!in->Get(&flag) || flag > 1) return false;
+  }
+  uint8_t state = 0;
+  if (!in->Get(&state) || state > 2 || !in->Get(&report_.state_changes) ||
+      !in->Get(&report_.recoveries)) {
+    return false;
+  }
+  report_.state = static_cast<HealthState>(state);
+  Judge();  // The report from the windows (state_changes unchanged: the state is the same).
+  return true;
+}
+
+}  // namespace rsp::core
