@@ -49,9 +49,11 @@ add_executable(rsp_core_tests
   filter/persistent_map_test.cc
   common/landmark_grid_test.cc
   map/map_maintenance_test.cc
+  motion/calibration_test.cc
   motion/motion_models_test.cc
   observation/range_bearing_model_test.cc
   pipeline/calibration_test.cc
+  pipeline/consistency_monitor_test.cc
   pipeline/localization_test.cc
   pipeline/slam_pipeline_test.cc
   sensor/cylinder_extractor_test.cc

@@ -300,21 +300,28 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "calibration.odometry", [](auto& o) -> auto& { return o.calibration.odometry; }),
       Scalar<P>(
-          "calibration.distance_scale_sigma", [](auto& o) -> auto& { return o.calibration.distance_scale_sigma; }),
+          "calibration.distance_scale_sigma",
+          [](auto& o) -> auto& { return o.calibration.distance_scale_sigma; }),
       Scalar<P>(
-          "calibration.turn_scale_sigma", [](auto& o) -> auto& { return o.calibration.turn_scale_sigma; }),
+          "calibration.turn_scale_sigma",
+          [](auto& o) -> auto& { return o.calibration.turn_scale_sigma; }),
       Scalar<P>(
-          "calibration.turn_bias_sigma", [](auto& o) -> auto& { return o.calibration.turn_bias_sigma; }),
+          "calibration.turn_bias_sigma",
+          [](auto& o) -> auto& { return o.calibration.turn_bias_sigma; }),
       Scalar<P>(
-          "calibration.scale_var_per_s", [](auto& o) -> auto& { return o.calibration.scale_var_per_s; }),
+          "calibration.scale_var_per_s",
+          [](auto& o) -> auto& { return o.calibration.scale_var_per_s; }),
       Scalar<P>(
-          "calibration.turn_bias_var_per_s", [](auto& o) -> auto& { return o.calibration.turn_bias_var_per_s; }),
+          "calibration.turn_bias_var_per_s",
+          [](auto& o) -> auto& { return o.calibration.turn_bias_var_per_s; }),
       Scalar<P>(
           "calibration.range_bias", [](auto& o) -> auto& { return o.calibration.range_bias; }),
       Scalar<P>(
-          "calibration.range_bias_sigma", [](auto& o) -> auto& { return o.calibration.range_bias_sigma; }),
+          "calibration.range_bias_sigma",
+          [](auto& o) -> auto& { return o.calibration.range_bias_sigma; }),
       Scalar<P>(
-          "calibration.range_bias_var_per_s", [](auto& o) -> auto& { return o.calibration.range_bias_var_per_s; }),
+          "calibration.range_bias_var_per_s",
+          [](auto& o) -> auto& { return o.calibration.range_bias_var_per_s; }),
       Scalar<P>(
           "consistency.window", [](auto& o) -> auto& { return o.consistency.window; }),
       Scalar<P>(
@@ -322,19 +329,25 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "consistency.confidence", [](auto& o) -> auto& { return o.consistency.confidence; }),
       Scalar<P>(
-          "consistency.degraded_rejected_share", [](auto& o) -> auto& { return o.consistency.degraded_rejected_share; }),
+          "consistency.degraded_rejected_share",
+          [](auto& o) -> auto& { return o.consistency.degraded_rejected_share; }),
       Scalar<P>(
-          "consistency.diverged_rejected_share", [](auto& o) -> auto& { return o.consistency.diverged_rejected_share; }),
+          "consistency.diverged_rejected_share",
+          [](auto& o) -> auto& { return o.consistency.diverged_rejected_share; }),
       Scalar<P>(
-          "consistency.diverged_nis_ratio", [](auto& o) -> auto& { return o.consistency.diverged_nis_ratio; }),
+          "consistency.diverged_nis_ratio",
+          [](auto& o) -> auto& { return o.consistency.diverged_nis_ratio; }),
       Scalar<P>(
           "consistency.bias_sigmas", [](auto& o) -> auto& { return o.consistency.bias_sigmas; }),
       Scalar<P>(
-          "consistency.recover_after_rejections", [](auto& o) -> auto& { return o.consistency.recover_after_rejections; }),
+          "consistency.recover_after_rejections",
+          [](auto& o) -> auto& { return o.consistency.recover_after_rejections; }),
       Scalar<P>(
-          "consistency.recover_after_ambiguous", [](auto& o) -> auto& { return o.consistency.recover_after_ambiguous; }),
+          "consistency.recover_after_ambiguous",
+          [](auto& o) -> auto& { return o.consistency.recover_after_ambiguous; }),
       Scalar<P>(
-          "consistency.ambiguous_agreement", [](auto& o) -> auto& { return o.consistency.ambiguous_agreement; }),
+          "consistency.ambiguous_agreement",
+          [](auto& o) -> auto& { return o.consistency.ambiguous_agreement; }),
       Scalar<P>(
           "max_observation_lag_s", [](auto& o) -> auto& { return o.max_observation_lag_s; }),
       Scalar<P>(

@@ -237,6 +237,33 @@ void ToProto(const core::ConsistencyReport& report, int64_t rejected_sightings,
   out->set_rejected_sightings(static_cast<uint64_t>(rejected_sightings));
 }
 
+core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status) {
+  core::ConsistencyReport report;
+  report.state = status.state() == pb::HEALTH_DIVERGED   ? core::HealthState::kDiverged
+                 : status.state() == pb::HEALTH_DEGRADED ? core::HealthState::kDegraded
+                                                         : core::HealthState::kConsistent;
+  report.reason = status.reason();
+  report.nis_samples = static_cast<int>(status.nis_samples());
+  report.nis_mean = status.nis_mean();
+  report.nis_lower = status.nis_lower();
+  report.nis_upper = status.nis_upper();
+  report.judged_sightings = static_cast<int>(status.judged_sightings());
+  report.rejected_share = status.rejected_share();
+  report.innovation_mean = {status.range_innovation_mean(), status.bearing_innovation_mean()};
+  report.state_changes = static_cast<int64_t>(status.state_changes());
+  report.recoveries = static_cast<int64_t>(status.recoveries());
+  return report;
+}
+
+core::CalibrationEstimate FromProto(const pb::CalibrationStatus& status) {
+  core::CalibrationEstimate calibration;
+  calibration.mean = {status.distance_scale(), status.turn_scale(), status.turn_bias(),
+                      status.range_bias()};
+  calibration.sigma << status.distance_scale_sigma(), status.turn_scale_sigma(),
+      status.turn_bias_sigma(), status.range_bias_sigma();
+  return calibration;
+}
+
 void ToProto(const core::CalibrationEstimate& calibration, pb::CalibrationStatus* out) {
   out->set_distance_scale(calibration.mean.distance_scale);
   out->set_turn_scale(calibration.mean.turn_scale);

@@ -47,6 +47,8 @@ void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* o
 void ToProto(const core::ConsistencyReport& report, int64_t rejected_sightings,
              pb::ConsistencyStatus* out);
 void ToProto(const core::CalibrationEstimate& calibration, pb::CalibrationStatus* out);
+core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status);
+core::CalibrationEstimate FromProto(const pb::CalibrationStatus& status);
 
 }  // namespace rsp::proto
 

@@ -115,7 +115,9 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
 
 // Median |range error| against Vicon of one robot's sightings, as the reader turns them into
 // observations (barcodes 18 and 61 left out: their ground truth is swapped in this copy).
-double MedianRangeErrorAgainstVicon(const clients::MrclamOptions& reader) {
+// The median absolute deviation of the signed range errors against Vicon: their spread about a
+// constant offset (the offset itself is the session's to estimate, calibration.range_bias).
+double RangeErrorSpreadAgainstVicon(const clients::MrclamOptions& reader) {
   clients::Dataset dataset;
   EXPECT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
   std::vector<double> errors;
@@ -123,11 +125,16 @@ double MedianRangeErrorAgainstVicon(const clients::MrclamOptions& reader) {
       dataset, [&](const core::Pose2& pose, const rsp::v1::RangeBearing& z) {
         if (z.known_id() == 18 || z.known_id() == 61) return;
         const Eigen::Vector2d landmark = dataset.landmark_truth.at(z.known_id());
-        errors.push_back(std::abs(z.range() - (landmark - pose.translation()).norm()));
+        errors.push_back(z.range() - (landmark - pose.translation()).norm());
       });
   EXPECT_GT(errors.size(), 1000u);
-  std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
-  return errors[errors.size() / 2];
+  const auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const double offset = median(errors);
+  for (double& e : errors) e = std::abs(e - offset);
+  return median(errors);
 }
 
 TEST_F(DatasetTest, MrclamRangesAsDepthAlongTheCameraAxisAgreeWithVicon) {
@@ -135,15 +142,13 @@ TEST_F(DatasetTest, MrclamRangesAsDepthAlongTheCameraAxisAgreeWithVicon) {
     clients::MrclamOptions reader;
     reader.robot = robot;
     reader.max_time_s = 600.0;
-    const double modelled = MedianRangeErrorAgainstVicon(reader);
+    const double modelled = RangeErrorSpreadAgainstVicon(reader);
     reader.range_is_depth = false;
-    reader.range_offset_m = 0.0;
-    const double recorded = MedianRangeErrorAgainstVicon(reader);
-    std::printf("robot %d median range error: modelled %.3f recorded %.3f\n", robot, modelled,
+    const double recorded = RangeErrorSpreadAgainstVicon(reader);
+    std::printf("robot %d range error spread: modelled %.3f recorded %.3f\n", robot, modelled,
                 recorded);
-    // Measured (robots 1, 3, 5): 0.018, 0.017, 0.027 m modelled; 0.064, 0.069, 0.087 m recorded.
     EXPECT_LT(modelled, 0.035) << "robot " << robot;
-    EXPECT_LT(modelled, 0.5 * recorded) << "robot " << robot;
+    EXPECT_LT(modelled, 0.7 * recorded) << "robot " << robot;
   }
 }
 
@@ -163,8 +168,16 @@ TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPai
   const auto truth =
       clients::ScoreAgainstTruth(run.trajectory, dataset.truth, clients::kMaxEstimateGapS);
   EXPECT_EQ(truth.samples, 15001);
-  // Measured: 0.26 m (0.41 m with the ranges as recorded); dead reckoning 1.30 m.
-  EXPECT_LT(truth.ate_rmse_m, 0.4);
+  // Measured: 0.46 m (0.26 m before online calibration, with a 0.09 m range offset fitted
+  // to Vicon; the whole run: 0.35 against 0.24 m); dead reckoning 1.30 m.
+  EXPECT_LT(truth.ate_rmse_m, 0.6);
+  // The commands overstate the turn; the session says how much, and that it is consistent.
+  ASSERT_TRUE(run.stats.has_calibration());
+  EXPECT_LT(run.stats.calibration().turn_scale(), 0.95);
+  EXPECT_GT(run.stats.calibration().turn_scale(), 0.7);
+  EXPECT_LT(run.stats.calibration().turn_scale_sigma(), 0.05);
+  EXPECT_NE(run.stats.consistency().state(), rsp::v1::HEALTH_DIVERGED)
+      << run.stats.consistency().reason();
   const auto swaps = clients::FindSwappedIdentities(clients::SightedLandmarkPositions(dataset),
                                                     dataset.landmark_truth);
   const auto landmarks = clients::ScoreLandmarks(run.landmarks, dataset.landmark_truth, swaps);
@@ -333,6 +346,7 @@ TEST(DatasetReaderTest, MrclamSightingsLeftOutAreCountedByReason) {
                                           "1.0 70 0.05 0.0\n");  // No range left after the offset.
   clients::MrclamOptions reader;
   reader.robot = 1;
+  reader.range_offset_m = 0.09;  // A user's correction: 0.05 m leaves no range.
   clients::Dataset dataset;
   const core::Status status = clients::ReadMrclam(dir, reader, &dataset);
   ASSERT_TRUE(status.ok()) << status.message();

@@ -16,9 +16,11 @@ struct MrclamOptions {
   // barcode's height in the image), so the range is depth / cos(bearing). Against Vicon the
   // raw value is off by -0.42 to -0.52 x range x bearing^2 on robots 1-5; depth predicts -0.5.
   bool range_is_depth = true;
-  // Then subtracted from every range: the median error of the depth model against Vicon on
-  // robot 1 (0.090 m; robots 2-5, not used to set it: 0.169, 0.089, 0.164, 0.092 m).
-  double range_offset_m = 0.09;
+  // Then subtracted from every range (a user's own correction; 0 by default). The camera's
+  // offset differs per robot (the depth model's median error against Vicon is 0.09 to 0.17 m
+  // on Dataset 1) and is not fitted here: the shipped config estimates it online
+  // (calibration.range_bias).
+  double range_offset_m = 0.0;
 };
 
 // Reads the robot's (v, omega) commands as controls, its barcode sightings of landmarks as

@@ -73,8 +73,8 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
       ->check(CLI::IsMember({"depth", "raw"}))
       ->capture_default_str();
   app->add_option("--range-offset", f->range_offset_m,
-                  "mrclam: metres subtracted from every range (default 0.09: robot 1's median "
-                  "error against Vicon with the depth model)");
+                  "mrclam: metres subtracted from every range (default 0: the config's "
+                  "calibration.range_bias estimates the offset online)");
   app->add_option("--particles", f->particles, "mpf / fastslam2: pose particles");
   app->add_option("--filter-seed", f->filter_seed, "mpf / fastslam2: the filter's seed");
   app->add_option("--server", f->server, "use this rsp-server (default: an in-process one)")
@@ -201,6 +201,15 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   add("observations_out_of_range", std::to_string(stats.out_of_range_observations()));
   add("rejected_messages", std::to_string(stats.rejected_messages()));
   add("matched_observations", std::to_string(stats.matched_observations()));
+  {
+    std::vector<ReportRow> health;
+    AddHealthRows(proto::FromProto(stats.consistency()), stats.consistency().rejected_sightings(),
+                  stats.has_calibration() ? std::optional<core::CalibrationEstimate>(
+                                                proto::FromProto(stats.calibration()))
+                                          : std::nullopt,
+                  &health);
+    for (const ReportRow& row : health) add(row.key, row.text, row.numeric);
+  }
   add("landmarks_refused_at_cap", std::to_string(stats.landmarks_refused_at_cap()));
   if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
   add("duration_s", FormatFixed(r.dataset.duration_s, 1));

@@ -32,6 +32,31 @@ std::string Milliseconds(const core::StageTime& stage) {
 
 }  // namespace
 
+void AddHealthRows(const core::ConsistencyReport& consistency, int64_t rejected_sightings,
+                   const std::optional<core::CalibrationEstimate>& calibration,
+                   std::vector<ReportRow>* rows) {
+  const auto add = [&](const std::string& key, const std::string& text, bool numeric = true) {
+    rows->push_back({key, text, numeric});
+  };
+  add("health_state", core::HealthStateName(consistency.state), false);
+  add("health_reason", consistency.reason, false);
+  add("health_state_changes", std::to_string(consistency.state_changes));
+  add("nis_mean", FormatFixed(consistency.nis_mean, 3));
+  add("nis_lower_bound", FormatFixed(consistency.nis_lower, 3));
+  add("nis_upper_bound", FormatFixed(consistency.nis_upper, 3));
+  add("rejected_share", FormatFixed(consistency.rejected_share, 3));
+  add("rejected_sightings", std::to_string(rejected_sightings));
+  add("recoveries", std::to_string(consistency.recoveries));
+  if (!calibration) return;
+  const char* names[] = {"distance_scale", "turn_scale", "turn_bias", "range_bias_m"};
+  const double means[] = {calibration->mean.distance_scale, calibration->mean.turn_scale,
+                          calibration->mean.turn_bias, calibration->mean.range_bias};
+  for (int k = 0; k < 4; ++k) {
+    add(std::string("calibration_") + names[k], FormatFixed(means[k], 4));
+    add(std::string("calibration_") + names[k] + "_sigma", FormatFixed(calibration->sigma(k), 4));
+  }
+}
+
 std::vector<ReportRow> BuildReport(const RunDescription& run,
                                    const core::ExperimentResult& result) {
   const auto& t = result.trajectory;
@@ -43,7 +68,7 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
   for (const auto& landmark : result.final_estimate.landmarks) {
     tentative += landmark.status == core::LandmarkStatus::kTentative;
   }
-  return {
+  std::vector<ReportRow> rows = {
       {"scenario", run.scenario, false},
       {"algorithm", run.algorithm, false},
       {"seed", std::to_string(run.seed)},
@@ -91,6 +116,8 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
       {"maintenance_mean_ms", Milliseconds(times.maintenance)},
       {"wall_time_s", FormatFixed(result.wall_time_s, 2)},
   };
+  AddHealthRows(result.consistency, result.counts.rejected_sightings, result.calibration, &rows);
+  return rows;
 }
 
 void PrintReport(const std::vector<ReportRow>& rows, std::ostream& out) {

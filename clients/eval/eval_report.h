@@ -36,6 +36,12 @@ struct RunDescription {
   double right_wheel_scale_error = 0.0;
 };
 
+// The estimate's health (consistency monitor) and calibration, beside the error rows:
+// health_state, health_reason, nis_mean, ..., calibration_turn_scale, ...
+void AddHealthRows(const core::ConsistencyReport& consistency, int64_t rejected_sightings,
+                   const std::optional<core::CalibrationEstimate>& calibration,
+                   std::vector<ReportRow>* rows);
+
 std::vector<ReportRow> BuildReport(const RunDescription& run, const core::ExperimentResult& result);
 
 // The table a person reads: key, value, aligned.

@@ -59,6 +59,7 @@ int main(int argc, char** argv) {
       std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_seconds);
   for (;;) {
     rsp::clients::MapWatcher watcher(channel, session, pose_rate);
+    std::string health = "unknown";  // The consistency monitor's last word (Watch sends changes).
     auto print = [&](const rsp::clients::WatchedMap& map) {
       std::printf(
           "t=%9.3f applied=%8llu pose=(%7.3f, %7.3f, %6.1f deg) landmarks=%zu conflated=%llu%s\n",
@@ -74,6 +75,13 @@ int main(int argc, char** argv) {
             google::protobuf::util::MessageToJsonString(update, &line);
             record << line << "\n";
           }
+          if (update.has_consistency()) {
+            const auto& c = update.consistency();
+            health = rsp::v1::HealthState_Name(c.state()) + " (" + c.reason() + ")";
+            if (!quiet) {
+              std::printf("t=%9.3f health %s\n", update.robot_time(), health.c_str());
+            }
+          }
           if (!quiet && (map.updates % every == 0 || map.final)) print(map);
         });
     if (status.error_code() == grpc::StatusCode::NOT_FOUND && watcher.map().updates == 0 &&
@@ -82,10 +90,11 @@ int main(int argc, char** argv) {
       continue;
     }
     const auto& map = watcher.map();
-    std::printf("rsp-watch: %lld updates, %zu landmarks, robot time %.3f s, %llu conflated%s\n",
-                static_cast<long long>(map.updates), map.landmarks.size(), map.robot_time,
-                static_cast<unsigned long long>(map.conflated_updates),
-                record ? (", recorded to " + record_path).c_str() : "");
+    std::printf(
+        "rsp-watch: %lld updates, %zu landmarks, robot time %.3f s, %llu conflated, health %s%s\n",
+        static_cast<long long>(map.updates), map.landmarks.size(), map.robot_time,
+        static_cast<unsigned long long>(map.conflated_updates), health.c_str(),
+        record ? (", recorded to " + record_path).c_str() : "");
     if (!status.ok()) {
       std::cerr << "rsp-watch: " << status.error_message() << " (code " << status.error_code()
                 << ")\n";

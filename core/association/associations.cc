@@ -50,8 +50,7 @@ Association NearestNeighbourAssociation::Associate(const std::vector<RangeBearin
     predictions.push_back(map.PredictObservation(id));
   }
   std::vector<Match> candidates;
-  std::vector<Match> nearest(observations.size(),
-                             {0, 0, std::numeric_limits<double>::infinity()});
+  std::vector<Match> nearest(observations.size(), {0, 0, std::numeric_limits<double>::infinity()});
   for (size_t i = 0; i < observations.size(); ++i) {
     for (const auto& prediction : predictions) {
       const double d2 = MahalanobisDistance2(observations[i], prediction);
@@ -245,8 +244,7 @@ Association JointCompatibilityAssociation::Associate(const std::vector<RangeBear
 
   // Individual compatibility; only landmarks some observation may pair with enter the search.
   std::vector<std::vector<std::pair<double, size_t>>> compatible(observations.size());
-  std::vector<Match> nearest(observations.size(),
-                             {0, 0, std::numeric_limits<double>::infinity()});
+  std::vector<Match> nearest(observations.size(), {0, 0, std::numeric_limits<double>::infinity()});
   std::vector<int> joint_index(near.size(), -1);
   std::vector<int64_t> joint_ids;
   for (size_t i = 0; i < observations.size(); ++i) {

@@ -58,6 +58,8 @@ Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::Simulato
   result->stage_times = pipeline->stage_times();
   result->counts = pipeline->counts();
   result->maintenance = pipeline->maintenance_counts();
+  result->consistency = pipeline->consistency();
+  result->calibration = pipeline->calibration();
   if (const RelocalizationStatus* status = pipeline->relocalization()) {
     result->relocalization = *status;
   }

@@ -24,6 +24,8 @@ struct ExperimentResult {
   double distance_m = 0.0;                             // Distance driven (ground truth).
   double wall_time_s = 0.0;                            // Time the whole run took here.
   std::optional<RelocalizationStatus> relocalization;  // Localization runs.
+  ConsistencyReport consistency;                       // At the end of the run.
+  std::optional<CalibrationEstimate> calibration;      // When the run calibrates.
 };
 
 // How an experiment starts: from a saved map (localization, continuing), at another pose.

@@ -81,8 +81,7 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   Calibration c;
   c.set_odometry(x_.segment<3>(kCalibration));
   Eigen::Matrix<double, 2, 3> G_c;
-  const Increment calibrated =
-      Calibrate(increment, dt, c, calibration_.turn_bias_per_second, &G_c);
+  const Increment calibrated = Calibrate(increment, dt, c, calibration_.turn_bias_per_second, &G_c);
   const MotionStep step = motion_model_->Apply(robot(), calibrated);
   RobotMatrix F = RobotMatrix::Identity();
   F.topLeftCorner<3, 3>() = step.J_pose;
@@ -342,9 +341,7 @@ size_t EkfSlam::memory_bytes() const {
          landmarks_.capacity() * sizeof(Landmark) + 2 * slot_of_id_.size() * 32;
 }
 
-PoseEstimate EkfSlam::pose() const {
-  return {robot(), robot_covariance_.topLeftCorner<3, 3>()};
-}
+PoseEstimate EkfSlam::pose() const { return {robot(), robot_covariance_.topLeftCorner<3, 3>()}; }
 
 std::optional<CalibrationEstimate> EkfSlam::calibration() const {
   if (!calibration_.options.any()) return std::nullopt;

@@ -98,7 +98,7 @@ class EkfSlam : public SlamFilter {
   std::unordered_map<int64_t, int> slot_of_id_;
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   int64_t next_id_ = 1;
-  LandmarkChanges changes_;           // Since TakeLandmarkChanges.
+  LandmarkChanges changes_;       // Since TakeLandmarkChanges.
   RobotMatrix robot_covariance_;  // P(0:kRobot, 0:kRobot), symmetric: always current.
   RobotMatrix deferred_F_ = RobotMatrix::Identity();
   bool motion_deferred_ = false;

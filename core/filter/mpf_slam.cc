@@ -232,10 +232,9 @@ bool MpfSlam::SaveState(StateWriter* out) const {
 Status MpfSlam::LoadState(StateReader* in) {
   uint64_t count = 0;
   if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&poses_) ||
-      !in->GetVector(&pose_log_weights_) ||
-      !LoadCalibrations(in) || poses_.size() != static_cast<size_t>(options_.pose_particles) ||
-      poses_.size() != pose_log_weights_.size() ||
-      !in->GetCount(&count, sizeof(int64_t))) {
+      !in->GetVector(&pose_log_weights_) || !LoadCalibrations(in) ||
+      poses_.size() != static_cast<size_t>(options_.pose_particles) ||
+      poses_.size() != pose_log_weights_.size() || !in->GetCount(&count, sizeof(int64_t))) {
     return in->Error("MPF pose particles");
   }
   landmark_filters_.clear();

@@ -7,9 +7,9 @@
 
 #include "core/common/pose2.h"
 #include "core/common/status.h"
-#include "core/motion/calibration.h"
 #include "core/filter/noise_distribution.h"
 #include "core/filter/random.h"
+#include "core/motion/calibration.h"
 
 // Building blocks shared by the particle-filter SLAM algorithms (MPF, FastSLAM 2.0). Weights are
 // kept as natural logarithms so that products of thousands of likelihoods never underflow.

@@ -107,7 +107,7 @@ Outcome Drive(const PipelineOptions& options, Algorithm algorithm = Algorithm::k
   return run;
 }
 
-TEST(CalibrationTest, TheEkfLearnsTheTurnScaleAndStaysConsistent) {
+TEST(CalibratingPipelineTest, TheEkfLearnsTheTurnScaleAndStaysConsistent) {
   const Outcome run = Drive(Options(/*calibrate=*/true, /*recover=*/true));
   ASSERT_TRUE(run.calibration.has_value());
   // At one commanded turn rate only k_theta omega + b is observable, not each: that is checked.
@@ -121,7 +121,7 @@ TEST(CalibrationTest, TheEkfLearnsTheTurnScaleAndStaysConsistent) {
   EXPECT_NE(run.worst, HealthState::kDiverged);
 }
 
-TEST(CalibrationTest, WithoutCalibrationOrRecoveryTheMonitorSaysDiverged) {
+TEST(CalibratingPipelineTest, WithoutCalibrationOrRecoveryTheMonitorSaysDiverged) {
   const Outcome run = Drive(Options(/*calibrate=*/false, /*recover=*/false));
   EXPECT_FALSE(run.calibration.has_value());
   EXPECT_EQ(run.final_report.state, HealthState::kDiverged) << run.final_report.reason;
@@ -131,7 +131,7 @@ TEST(CalibrationTest, WithoutCalibrationOrRecoveryTheMonitorSaysDiverged) {
   EXPECT_GT(run.counts.rejected_sightings, run.counts.matched / 2);
 }
 
-TEST(CalibrationTest, RecoveryRematchesRejectedSightingsWithoutCalibration) {
+TEST(CalibratingPipelineTest, RecoveryRematchesRejectedSightingsWithoutCalibration) {
   const Outcome lost = Drive(Options(/*calibrate=*/false, /*recover=*/false));
   const Outcome recovered = Drive(Options(/*calibrate=*/false, /*recover=*/true));
   EXPECT_GT(recovered.counts.recoveries, 0);
@@ -142,7 +142,7 @@ TEST(CalibrationTest, RecoveryRematchesRejectedSightingsWithoutCalibration) {
   EXPECT_LT(recovered.ate_m, 1.0);
 }
 
-TEST(CalibrationTest, ParticleFiltersLearnTheTurnScaleToo) {
+TEST(CalibratingPipelineTest, ParticleFiltersLearnTheTurnScaleToo) {
   for (const Algorithm algorithm : {Algorithm::kMpf, Algorithm::kFastSlam2}) {
     SCOPED_TRACE(AlgorithmName(algorithm));
     const Outcome run = Drive(Options(/*calibrate=*/true, /*recover=*/true), algorithm);

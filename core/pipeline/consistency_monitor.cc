@@ -96,22 +96,22 @@ void ConsistencyMonitor::Judge() {
                   rejected, r.judged_sightings);
   } else if (sampled && r.nis_mean > options_.diverged_nis_ratio * 2.0) {
     state = HealthState::kDiverged;
-    std::snprintf(reason, sizeof reason, "NIS mean %.1f, %.0f times its expectation 2",
-                  r.nis_mean, r.nis_mean / 2.0);
+    std::snprintf(reason, sizeof reason, "NIS mean %.1f, %.0f times its expectation 2", r.nis_mean,
+                  r.nis_mean / 2.0);
   } else if (judged && r.rejected_share >= options_.degraded_rejected_share) {
     state = HealthState::kDegraded;
     std::snprintf(reason, sizeof reason, "%d of %d sightings of mapped landmarks rejected",
                   rejected, r.judged_sightings);
-  } else if (sampled && r.nis_mean > r.nis_upper) {
-    state = HealthState::kDegraded;
-    std::snprintf(reason, sizeof reason, "NIS mean %.2f above its %.0f %% bound %.2f",
-                  r.nis_mean, 100 * options_.confidence, r.nis_upper);
-  } else if (sampled && bias > options_.bias_sigmas) {
+  } else if (sampled && bias > options_.bias_sigmas) {  // Before the NIS: it says more.
     state = HealthState::kDegraded;
     const bool range = std::abs(r.innovation_mean.x()) >= std::abs(r.innovation_mean.y());
     std::snprintf(reason, sizeof reason, "%s innovations biased %+.1f standard errors",
                   range ? "range" : "bearing",
                   (range ? r.innovation_mean.x() : r.innovation_mean.y()) * std::sqrt(n));
+  } else if (sampled && r.nis_mean > r.nis_upper) {
+    state = HealthState::kDegraded;
+    std::snprintf(reason, sizeof reason, "NIS mean %.2f above its %.0f %% bound %.2f", r.nis_mean,
+                  100 * options_.confidence, r.nis_upper);
   } else if (!sampled) {
     std::snprintf(reason, sizeof reason, "warming up: %d of %d matched observations", n,
                   options_.min_samples);

@@ -95,9 +95,8 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   } else {
     switch (options.algorithm) {
       case Algorithm::kEkf:
-        stages.filter =
-            std::make_unique<EkfSlam>(initial, stages.motion_model, options.motion.noise, sensor,
-                                      calibration);
+        stages.filter = std::make_unique<EkfSlam>(initial, stages.motion_model,
+                                                  options.motion.noise, sensor, calibration);
         break;
       case Algorithm::kMpf:
         stages.filter =
@@ -105,10 +104,9 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
                                       options.particles, grid_cell_m, calibration);
         break;
       case Algorithm::kFastSlam2:
-        stages.filter = std::make_unique<FastSlam2>(initial, stages.motion_model,
-                                                    options.motion.noise, sensor, options.particles,
-                                                    options.association.gate_chi2, grid_cell_m,
-                                                    calibration);
+        stages.filter = std::make_unique<FastSlam2>(
+            initial, stages.motion_model, options.motion.noise, sensor, options.particles,
+            options.association.gate_chi2, grid_cell_m, calibration);
         break;
     }
   }
@@ -538,11 +536,11 @@ bool GetObservations(StateReader* in, ObservationSet* set) {
 // Every count, in declaration order.
 template <typename Counts, typename F>
 void ForEachCount(Counts& counts, F&& f) {
-  for (auto* count : {&counts.odometry, &counts.controls, &counts.scans, &counts.observation_sets,
-                      &counts.corrections, &counts.observations, &counts.out_of_range_observations,
-                      &counts.matched, &counts.unmatched, &counts.applied_without_motion,
-                      &counts.rejected_inputs, &counts.invalid_associations,
-                      &counts.rejected_sightings, &counts.recoveries}) {
+  for (auto* count :
+       {&counts.odometry, &counts.controls, &counts.scans, &counts.observation_sets,
+        &counts.corrections, &counts.observations, &counts.out_of_range_observations,
+        &counts.matched, &counts.unmatched, &counts.applied_without_motion, &counts.rejected_inputs,
+        &counts.invalid_associations, &counts.rejected_sightings, &counts.recoveries}) {
     f(count);
   }
 }

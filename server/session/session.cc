@@ -1,12 +1,11 @@
 #include "server/session/session.h"
 
 #include <pthread.h>
+#include <spdlog/spdlog.h>
 
 #include <algorithm>
 #include <chrono>
 #include <type_traits>
-
-#include <spdlog/spdlog.h>
 
 namespace rsp::server {
 namespace {
@@ -364,8 +363,10 @@ void Session::Publish(bool final) {
     const int64_t recoveries = counts_.recoveries;
     if (CopyPipelineStats()) update.consistency = consistency_;
     if (counts_.recoveries != recoveries) {
-      spdlog::info("session {}: pose covariance inflated after {} rejected sightings ({} so far)",
-                   id_, counts_.rejected_sightings, counts_.recoveries);
+      spdlog::info(
+          "session {}: a run of rejected sightings: pose covariance inflated (recovery {}, {} "
+          "sightings rejected so far)",
+          id_, counts_.recoveries, counts_.rejected_sightings);
     }
     if (update.consistency) {
       spdlog::info("session {}: estimate {}: {}", id_, core::HealthStateName(consistency_.state),

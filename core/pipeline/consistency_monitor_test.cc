@@ -1,0 +1,101 @@
+#include "core/pipeline/consistency_monitor.h"
+
+#include <gtest/gtest.h>
+
+#include <random>
+
+namespace rsp::core {
+namespace {
+
+// Scans of three whitened innovations each, drawn N(0, scale^2 I) plus a bias.
+void Feed(ConsistencyMonitor* monitor, int scans, double scale, Eigen::Vector2d bias = {0, 0},
+          int rejected_per_scan = 0, uint64_t seed = 3) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (int s = 0; s < scans; ++s) {
+    std::vector<Eigen::Vector2d> whitened;
+    for (int k = 0; k < 3; ++k) {
+      whitened.push_back(bias + scale * Eigen::Vector2d(normal(rng), normal(rng)));
+    }
+    monitor->AddScan(whitened, rejected_per_scan);
+  }
+}
+
+TEST(ConsistencyMonitorTest, HonestInnovationsAreConsistentAfterWarmingUp) {
+  ConsistencyMonitor monitor({});
+  Feed(&monitor, 3, 1.0);
+  EXPECT_EQ(monitor.report().state, HealthState::kConsistent);
+  EXPECT_NE(monitor.report().reason.find("warming up"), std::string::npos);
+  Feed(&monitor, 100, 1.0);
+  const ConsistencyReport& report = monitor.report();
+  EXPECT_EQ(report.state, HealthState::kConsistent) << report.reason;
+  EXPECT_EQ(report.nis_samples, 100);
+  EXPECT_NEAR(report.nis_mean, 2.0, 0.5);
+  EXPECT_LT(report.nis_lower, 2.0);
+  EXPECT_GT(report.nis_upper, 2.0);
+  EXPECT_EQ(report.rejected_share, 0.0);
+}
+
+TEST(ConsistencyMonitorTest, OverconfidenceBiasAndRejectionsAreNamed) {
+  ConsistencyMonitor overconfident({});
+  Feed(&overconfident, 50, 1.6);  // NIS about 5: above the 99 % bound, below 5x.
+  EXPECT_EQ(overconfident.report().state, HealthState::kDegraded);
+  EXPECT_NE(overconfident.report().reason.find("above"), std::string::npos);
+
+  ConsistencyMonitor far_off({});
+  Feed(&far_off, 50, 4.0);  // NIS about 32.
+  EXPECT_EQ(far_off.report().state, HealthState::kDiverged);
+
+  ConsistencyMonitor biased({});
+  Feed(&biased, 50, 1.0, {0.0, 0.7});
+  EXPECT_EQ(biased.report().state, HealthState::kDegraded);
+  EXPECT_NE(biased.report().reason.find("bearing innovations biased"), std::string::npos);
+
+  ConsistencyMonitor rejecting({});
+  Feed(&rejecting, 50, 1.0, {0, 0}, /*rejected_per_scan=*/1);  // 25 %.
+  EXPECT_EQ(rejecting.report().state, HealthState::kDegraded);
+  Feed(&rejecting, 50, 1.0, {0, 0}, /*rejected_per_scan=*/4);  // 57 %.
+  EXPECT_EQ(rejecting.report().state, HealthState::kDiverged);
+  EXPECT_NE(rejecting.report().reason.find("sightings of mapped landmarks rejected"),
+            std::string::npos);
+  EXPECT_EQ(rejecting.report().state_changes, 2);
+  // Matches again: the window forgets the rejections.
+  Feed(&rejecting, 50, 1.0);
+  EXPECT_EQ(rejecting.report().state, HealthState::kConsistent) << rejecting.report().reason;
+}
+
+TEST(ConsistencyMonitorTest, SavesAndLoadsItsWindows) {
+  ConsistencyMonitor monitor({});
+  Feed(&monitor, 40, 1.0, {0, 0}, 1);
+  monitor.CountRecovery();
+  StateWriter out;
+  monitor.SaveState(&out);
+  const std::string bytes = out.Take();
+  ConsistencyMonitor loaded({});
+  StateReader in(bytes);
+  ASSERT_TRUE(loaded.LoadState(&in));
+  EXPECT_EQ(loaded.report().reason, monitor.report().reason);
+  EXPECT_EQ(loaded.report().recoveries, 1);
+  EXPECT_EQ(loaded.report().nis_mean, monitor.report().nis_mean);
+  Feed(&monitor, 5, 2.0);
+  Feed(&loaded, 5, 2.0);
+  EXPECT_EQ(loaded.report().nis_mean, monitor.report().nis_mean);
+  StateReader truncated(bytes.substr(0, bytes.size() / 2));
+  EXPECT_FALSE(ConsistencyMonitor({}).LoadState(&truncated));
+}
+
+TEST(ConsistencyMonitorTest, ValidatesItsOptions) {
+  ConsistencyOptions options;
+  options.min_samples = options.window + 1;
+  EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);
+  options = {};
+  options.degraded_rejected_share = 0.6;  // Above the diverged share.
+  EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);
+  options = {};
+  options.confidence = 1.0;
+  EXPECT_EQ(options.Validate().code(), StatusCode::kInvalidArgument);
+  EXPECT_TRUE(ConsistencyOptions{}.Validate().ok());
+}
+
+}  // namespace
+}  // namespace rsp::core
