@@ -183,6 +183,12 @@ Status FastSlam2::Update(const std::vector<RangeBearing>& observations,
     resampled.reserve(n);
     for (const int parent : parents) resampled.push_back(particles_[parent]);
     particles_.swap(resampled);
+    if (calibration_.options.odometry) {
+      std::vector<Calibration> calibrations;
+      for (const Particle& particle : particles_) calibrations.push_back(particle.calibration);
+      RejuvenateCalibrations(&calibrations, random_);
+      for (int i = 0; i < n; ++i) particles_[i].calibration = calibrations[i];
+    }
     log_weights_.assign(n, -std::log(static_cast<double>(n)));
   }
   for (const Match& match : matches) {

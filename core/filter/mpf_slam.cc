@@ -132,6 +132,7 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
       std::vector<Calibration> kept(n_pose);
       for (int i = 0; i < n_pose; ++i) kept[i] = calibrations_[parents[i]];
       calibrations_.swap(kept);
+      RejuvenateCalibrations(&calibrations_, random_);
     }
     pose_log_weights_.assign(n_pose, -std::log(static_cast<double>(n_pose)));
   }

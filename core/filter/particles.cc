@@ -124,4 +124,22 @@ CalibrationEstimate WeightedCalibration(const std::vector<Calibration>& calibrat
   return estimate;
 }
 
+void RejuvenateCalibrations(std::vector<Calibration>* calibrations, Random& random) {
+  const int n = static_cast<int>(calibrations->size());
+  if (n < 2) return;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (const Calibration& c : *calibrations) mean += c.odometry() / n;
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  for (const Calibration& c : *calibrations) {
+    const Eigen::Vector3d d = c.odometry() - mean;
+    covariance += d * d.transpose() / n;
+  }
+  const double h = KernelBandwidth(n, 3);
+  const double shrink = std::sqrt(1.0 - h * h);
+  const Eigen::Matrix3d jitter = h * h * covariance;
+  for (Calibration& c : *calibrations) {
+    c.set_odometry(shrink * c.odometry() + (1.0 - shrink) * mean + SampleGaussian(jitter, random));
+  }
+}
+
 }  // namespace rsp::core

@@ -65,6 +65,11 @@ PointMoments WeightedPointMoments(const std::vector<Eigen::Vector2d>& points,
 Calibration SampleCalibrationPrior(const CalibrationOptions& options, Random& random);
 void WalkCalibration(const CalibrationOptions& options, double dt, Random& random,
                      Calibration* calibration);
+// After a resampling (equal weights): shrinks each calibration towards the mean and jitters it
+// by the kernel bandwidth (Liu & West 2001), so that the copies of a few parents spread again
+// without the cloud's variance growing: a static parameter would otherwise collapse onto the
+// few values that explained the first scans.
+void RejuvenateCalibrations(std::vector<Calibration>* calibrations, Random& random);
 // Weighted mean and standard deviations of the particles' calibrations.
 CalibrationEstimate WeightedCalibration(const std::vector<Calibration>& calibrations,
                                         const std::vector<double>& log_weights);
