@@ -80,7 +80,8 @@ TEST(ConsistencyMonitorTest, SavesAndLoadsItsWindows) {
   Feed(&monitor, 5, 2.0);
   Feed(&loaded, 5, 2.0);
   EXPECT_EQ(loaded.report().nis_mean, monitor.report().nis_mean);
-  StateReader truncated(bytes.substr(0, bytes.size() / 2));
+  const std::string half = bytes.substr(0, bytes.size() / 2);  // The reader keeps a reference.
+  StateReader truncated(half);
   EXPECT_FALSE(ConsistencyMonitor({}).LoadState(&truncated));
 }
 
