@@ -1,6 +1,7 @@
 #include "clients/eval/dataset_command.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -236,6 +237,12 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("ate_rmse_m", FormatFixed(r.truth->ate_rmse_m, 4));
     add("max_position_error_m", FormatFixed(r.truth->max_error_m, 4));
     add("final_position_error_m", FormatFixed(r.truth->final_error_m, 4));
+    // What the estimate itself claims: a final error of metres with a sigma of centimetres is
+    // an inconsistency no innovation shows (a map rotated as a whole while nothing was in view).
+    const Eigen::Matrix3d& P = r.run.final_pose.covariance;
+    add("final_position_sigma_m", FormatFixed(std::sqrt(std::max(0.0, P(0, 0) + P(1, 1))), 4));
+    add("final_heading_sigma_deg",
+        FormatFixed(core::RadToDeg(std::sqrt(std::max(0.0, P(2, 2)))), 3));
     add("heading_rmse_deg", FormatFixed(r.truth->heading_rmse_deg, 3));
     add("dead_reckoning_ate_rmse_m", FormatFixed(r.truth_dead_reckoning->ate_rmse_m, 4));
   }

@@ -175,6 +175,7 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
       FromGrpc(Retried([&] { return client.GetStats(id, &run->stats); }), "GetStats"));
   RSP_RETURN_IF_ERROR(FromGrpc(ReadTrajectory(client, id, &run->trajectory), "GetTrajectory"));
   for (const auto& landmark : map.landmarks()) run->landmarks.push_back(proto::FromProto(landmark));
+  run->final_pose = proto::FromProto(map.pose());
   if (!options.save_map.empty()) {
     std::string file;
     RSP_RETURN_IF_ERROR(

@@ -30,6 +30,7 @@ struct DatasetRun {
   std::string session_id;
   Trajectory trajectory;  // Every pose the session published (GetTrajectory).
   std::vector<core::LandmarkEstimate> landmarks;  // The final map (GetMap).
+  core::PoseEstimate final_pose;                  // With the map, and its covariance.
   rsp::v1::StatsResponse stats;
   uint64_t messages = 0;
   uint64_t bytes_sent = 0;

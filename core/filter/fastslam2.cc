@@ -10,17 +10,9 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/association/associations.h"
+
 namespace rsp::core {
-
-namespace {
-
-constexpr double kLog2Pi = 1.8378770664093453;
-
-Eigen::Vector2d Innovation(const RangeBearing& z, const Eigen::Vector2d& z_hat) {
-  return {z.range - z_hat.x(), WrapAngle(z.bearing - z_hat.y())};
-}
-
-}  // namespace
 
 FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
                      const MotionNoiseOptions& noise, const ObservationModel& sensor,

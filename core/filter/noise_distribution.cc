@@ -6,8 +6,6 @@ namespace rsp::core {
 
 namespace {
 
-constexpr double kLog2Pi = 1.8378770664093453;
-
 class Gaussian : public NoiseDistribution {
  public:
   double Sample(Random& random) const override { return StandardNormal(random); }

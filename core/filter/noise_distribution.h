@@ -8,6 +8,9 @@
 
 namespace rsp::core {
 
+// log(2 pi): the normalisation of a bivariate Gaussian's log density.
+inline constexpr double kLog2Pi = 1.8378770664093453;
+
 enum class NoiseDistributionType { kGaussian, kStudentT };
 
 struct NoiseDistributionOptions {

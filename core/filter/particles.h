@@ -81,7 +81,6 @@ double KernelBandwidth(int n, int d);
 // Log density of N(residual; 0, S) given S's inverse and log determinant.
 inline double LogGaussian2(const Eigen::Vector2d& residual, const Eigen::Matrix2d& S_inverse,
                            double log_det_S) {
-  constexpr double kLog2Pi = 1.8378770664093453;
   return -0.5 * (residual.dot(S_inverse * residual) + log_det_S) - kLog2Pi;
 }
 
