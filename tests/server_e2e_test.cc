@@ -61,6 +61,11 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
   core::PipelineOptions pipeline = core::DefaultPipelineOptions(scenario);
   pipeline.algorithm = GetParam();
   pipeline.particles.seed = 11;
+  // Calibration through the config, the filters and GetStats too; not for MPF, whose per-particle
+  // calibration costs it the paper's 0.05 m here (0.070 m).
+  const bool calibrating = GetParam() != core::Algorithm::kMpf;
+  pipeline.calibration.odometry = calibrating;
+  pipeline.calibration.range_bias = calibrating;
   core::ExperimentResult local, remote;
   ASSERT_TRUE(core::RunSimulatedExperiment(scenario, {}, pipeline, 4, &local).ok());
   clients::RemoteFacts facts;
@@ -78,6 +83,19 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
     EXPECT_EQ(remote.final_estimate.landmarks[k].position,
               local.final_estimate.landmarks[k].position);
   }
+  // The estimate's health and calibration, as GetStats reports them.
+  EXPECT_EQ(remote.consistency.state, local.consistency.state);
+  EXPECT_EQ(remote.consistency.reason, local.consistency.reason);
+  EXPECT_EQ(remote.consistency.nis_mean, local.consistency.nis_mean);
+  EXPECT_EQ(remote.consistency.recoveries, local.consistency.recoveries);
+  EXPECT_EQ(remote.counts.rejected_sightings, local.counts.rejected_sightings);
+  ASSERT_EQ(local.calibration.has_value(), calibrating);
+  ASSERT_EQ(remote.calibration.has_value(), calibrating);
+  if (calibrating) {
+    EXPECT_EQ(remote.calibration->mean.odometry(), local.calibration->mean.odometry());
+    EXPECT_EQ(remote.calibration->sigma, local.calibration->sigma);
+  }
+  EXPECT_NE(local.consistency.state, core::HealthState::kDiverged) << local.consistency.reason;
   EXPECT_LE(remote.trajectory.max_abs_error_m, 0.05);
   EXPECT_EQ(facts.conflated_updates, 0u);
 }

@@ -59,7 +59,8 @@ int main(int argc, char** argv) {
       std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_seconds);
   for (;;) {
     rsp::clients::MapWatcher watcher(channel, session, pose_rate);
-    std::string health = "unknown";  // The consistency monitor's last word (Watch sends changes).
+    // The consistency monitor's state: Watch sends it in the snapshot and when it changes.
+    std::string health = "unknown";
     auto print = [&](const rsp::clients::WatchedMap& map) {
       std::printf(
           "t=%9.3f applied=%8llu pose=(%7.3f, %7.3f, %6.1f deg) landmarks=%zu conflated=%llu%s\n",
@@ -77,9 +78,10 @@ int main(int argc, char** argv) {
           }
           if (update.has_consistency()) {
             const auto& c = update.consistency();
-            health = rsp::v1::HealthState_Name(c.state()) + " (" + c.reason() + ")";
+            health = rsp::v1::HealthState_Name(c.state()).substr(std::string("HEALTH_").size());
             if (!quiet) {
-              std::printf("t=%9.3f health %s\n", update.robot_time(), health.c_str());
+              std::printf("t=%9.3f health %s: %s\n", update.robot_time(), health.c_str(),
+                          c.reason().c_str());
             }
           }
           if (!quiet && (map.updates % every == 0 || map.final)) print(map);

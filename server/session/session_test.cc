@@ -293,6 +293,46 @@ TEST(SessionTest, LateWatcherStartsWithASnapshotOfTheMapAtThatTime) {
     EXPECT_EQ(first->landmarks[k].position, now.estimate.landmarks[k].position);
     EXPECT_EQ(first->landmarks[k].covariance, now.estimate.landmarks[k].covariance);
   }
+  // The snapshot carries the estimate's health, as GetStats has it.
+  ASSERT_TRUE(first->consistency.has_value());
+  EXPECT_EQ(first->consistency->reason, session->Stats().consistency.reason);
+  EXPECT_GT(first->consistency->nis_samples, 0);
+  session->RemoveWatcher(watcher);
+}
+
+TEST(SessionTest, AWatcherHearsEveryChangeOfTheHealthState) {
+  // A monitor with a small window and tight bounds (NIS, bias): its state flips between CONSISTENT
+  // and DEGRADED, and each change reaches the watcher in the update where it happened.
+  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  options.consistency.window = 4;
+  options.consistency.min_samples = 2;
+  options.consistency.confidence = 0.6;
+  options.consistency.bias_sigmas = 0.5;
+  SessionLimits limits;
+  limits.watcher_queue_capacity = 1 << 20;  // Never conflated (a slow one hears the latest).
+  std::shared_ptr<Session> session;
+  ASSERT_TRUE(Session::Create("test", options,
+                              {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, limits,
+                              &session)
+                  .ok());
+  const auto watcher = session->AddWatcher([] {});
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(20.0);
+  Feed(session.get(), inputs, sink);
+  WaitPublished(*session, inputs.size());
+  int64_t changes_heard = 0;
+  std::optional<core::HealthState> last;
+  while (const auto update = watcher->TryPop(false)) {
+    if (!update->consistency) continue;
+    if (last && *last != update->consistency->state) ++changes_heard;
+    last = update->consistency->state;
+  }
+  const SessionStats stats = session->Stats();
+  ASSERT_TRUE(last.has_value());
+  EXPECT_EQ(*last, stats.consistency.state);
+  EXPECT_EQ(changes_heard, stats.consistency.state_changes);
+  EXPECT_GT(changes_heard, 2);
   session->RemoveWatcher(watcher);
 }
 
