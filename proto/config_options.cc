@@ -349,6 +349,8 @@ const std::vector<Binding<P>>& SessionBindings() {
           "consistency.ambiguous_agreement",
           [](auto& o) -> auto& { return o.consistency.ambiguous_agreement; }),
       Scalar<P>(
+          "consistency.settle_scans", [](auto& o) -> auto& { return o.consistency.settle_scans; }),
+      Scalar<P>(
           "max_observation_lag_s", [](auto& o) -> auto& { return o.max_observation_lag_s; }),
       Scalar<P>(
           "max_pending_observation_sets",

@@ -33,6 +33,7 @@ Status ConsistencyOptions::Validate() const {
   }
   RSP_RETURN_IF_ERROR(CheckPositive(diverged_nis_ratio, "consistency.diverged_nis_ratio"));
   RSP_RETURN_IF_ERROR(CheckPositive(bias_sigmas, "consistency.bias_sigmas"));
+  RSP_RETURN_IF_ERROR(CheckCount(settle_scans, 0, 100000, "consistency.settle_scans"));
   RSP_RETURN_IF_ERROR(
       CheckCount(recover_after_rejections, 0, 1000000, "consistency.recover_after_rejections"));
   RSP_RETURN_IF_ERROR(
@@ -63,10 +64,10 @@ void ConsistencyMonitor::AddScan(const std::vector<Eigen::Vector2d>& whitened_in
   for (int k = 0; k < rejected; ++k) rejected_.push_back(1);
   while (innovations_.size() > window) innovations_.pop_front();
   while (rejected_.size() > window) rejected_.pop_front();
-  Judge();
+  Judge(/*scan=*/true);
 }
 
-void ConsistencyMonitor::Judge() {
+void ConsistencyMonitor::Judge(bool scan) {
   ConsistencyReport& r = report_;
   const int n = static_cast<int>(innovations_.size());
   double nis = 0.0;
@@ -122,6 +123,16 @@ void ConsistencyMonitor::Judge() {
     std::snprintf(reason, sizeof reason, "NIS mean %.2f within [%.2f, %.2f]", r.nis_mean,
                   r.nis_lower, r.nis_upper);
   }
+  if (state < r.state) {  // Better: only once it has held for settle_scans scans.
+    if (scan) ++better_scans_;
+    if (better_scans_ < options_.settle_scans) {
+      r.reason = std::string("settling (") + std::to_string(better_scans_) + " of " +
+                 std::to_string(options_.settle_scans) + " scans " + HealthStateName(state) +
+                 "): " + reason;
+      return;
+    }
+  }
+  better_scans_ = 0;
   if (state != r.state) ++r.state_changes;
   r.state = state;
   r.reason = reason;
@@ -135,6 +146,7 @@ void ConsistencyMonitor::SaveState(StateWriter* out) const {
   out->Put(static_cast<uint8_t>(report_.state));
   out->Put(report_.state_changes);
   out->Put(report_.recoveries);
+  out->Put(better_scans_);
 }
 
 bool ConsistencyMonitor::LoadState(StateReader* in) {
@@ -153,11 +165,11 @@ bool ConsistencyMonitor::LoadState(StateReader* in) {
   }
   uint8_t state = 0;
   if (!in->Get(&state) || state > 2 || !in->Get(&report_.state_changes) ||
-      !in->Get(&report_.recoveries)) {
+      !in->Get(&report_.recoveries) || !in->Get(&better_scans_) || better_scans_ < 0) {
     return false;
   }
   report_.state = static_cast<HealthState>(state);
-  Judge();  // The report from the windows (state_changes unchanged: the state is the same).
+  Judge(/*scan=*/false);  // The report from the windows (the state as saved).
   return true;
 }
 

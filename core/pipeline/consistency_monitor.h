@@ -33,6 +33,9 @@ struct ConsistencyOptions {
   double diverged_rejected_share = 0.5;  // ... DIVERGED.
   double diverged_nis_ratio = 5.0;       // NIS mean this many times its expectation: DIVERGED.
   double bias_sigmas = 5.0;  // A whitened innovation mean this many standard errors: DEGRADED.
+  // A worse state is taken at once; a better one only after this many scans in a row judge it
+  // so (no flapping at a bound).
+  int settle_scans = 5;
   // Recovery: this many sightings of mapped landmarks rejected in a row (scans where matches
   // outnumber rejections end a run) inflate the pose covariance by what their innovations say.
   int recover_after_rejections = 3;
@@ -73,13 +76,15 @@ class ConsistencyMonitor {
   bool LoadState(StateReader* in);
 
  private:
-  void Judge();
+  // Judges the windows; `scan`: after a new scan (counts towards settling), not a reload.
+  void Judge(bool scan);
 
   ConsistencyOptions options_;
   std::vector<double> lower_, upper_;        // NIS-mean bounds for n = 1 .. window.
   std::deque<Eigen::Vector2d> innovations_;  // Whitened, newest last.
   std::deque<uint8_t> rejected_;             // Per judged sighting: 1 if rejected.
   ConsistencyReport report_;
+  int better_scans_ = 0;  // Scans in a row that judged a better state than the current one.
 };
 
 }  // namespace rsp::core

@@ -64,6 +64,31 @@ TEST(ConsistencyMonitorTest, OverconfidenceBiasAndRejectionsAreNamed) {
   EXPECT_EQ(rejecting.report().state, HealthState::kConsistent) << rejecting.report().reason;
 }
 
+TEST(ConsistencyMonitorTest, AWorseStateIsTakenAtOnceABetterOneAfterSettling) {
+  ConsistencyOptions options;
+  options.window = 20;
+  options.min_samples = 5;
+  options.settle_scans = 4;
+  ConsistencyMonitor monitor(options);
+  Feed(&monitor, 10, 1.0, {0, 0}, /*rejected_per_scan=*/3);  // 50 % rejected: at once.
+  ASSERT_EQ(monitor.report().state, HealthState::kDiverged);
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  int scans = 0;
+  while (monitor.report().state == HealthState::kDiverged && scans < 100) {
+    monitor.AddScan({{normal(rng), normal(rng)}, {normal(rng), normal(rng)}, {0.1, -0.2}}, 0);
+    ++scans;
+    if (monitor.report().state == HealthState::kDiverged) {
+      EXPECT_NE(monitor.report().reason.find("settling"), std::string::npos)
+          << monitor.report().reason;
+    }
+  }
+  // The windows forget the rejections after a few scans; then four more scans must agree.
+  EXPECT_LT(scans, 100);
+  EXPECT_GE(scans, options.settle_scans);
+  EXPECT_EQ(monitor.report().state_changes, 2);  // Diverged, then better once settled.
+}
+
 TEST(ConsistencyMonitorTest, SavesAndLoadsItsWindows) {
   ConsistencyMonitor monitor({});
   Feed(&monitor, 40, 1.0, {0, 0}, 1);
