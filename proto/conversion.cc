@@ -210,8 +210,7 @@ void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* o
   out->set_last_event(status.last_event);
 }
 
-void ToProto(const core::ConsistencyReport& report, int64_t rejected_sightings,
-             pb::ConsistencyStatus* out) {
+void ToProto(const core::ConsistencyReport& report, pb::ConsistencyStatus* out) {
   switch (report.state) {
     case core::HealthState::kConsistent:
       out->set_state(pb::HEALTH_CONSISTENT);
@@ -234,7 +233,7 @@ void ToProto(const core::ConsistencyReport& report, int64_t rejected_sightings,
   out->set_bearing_innovation_mean(report.innovation_mean.y());
   out->set_state_changes(static_cast<uint64_t>(report.state_changes));
   out->set_recoveries(static_cast<uint64_t>(report.recoveries));
-  out->set_rejected_sightings(static_cast<uint64_t>(rejected_sightings));
+  out->set_rejected_sightings(static_cast<uint64_t>(report.rejected_sightings));
 }
 
 core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status) {
@@ -252,6 +251,7 @@ core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status) {
   report.innovation_mean = {status.range_innovation_mean(), status.bearing_innovation_mean()};
   report.state_changes = static_cast<int64_t>(status.state_changes());
   report.recoveries = static_cast<int64_t>(status.recoveries());
+  report.rejected_sightings = static_cast<int64_t>(status.rejected_sightings());
   return report;
 }
 

@@ -44,8 +44,7 @@ void ToProto(const core::LandmarkEstimate& landmark, pb::Landmark* out);
 core::PoseEstimate FromProto(const pb::PoseEstimate& pose);
 core::LandmarkEstimate FromProto(const pb::Landmark& landmark);
 void ToProto(const core::RelocalizationStatus& status, pb::LocalizationStatus* out);
-void ToProto(const core::ConsistencyReport& report, int64_t rejected_sightings,
-             pb::ConsistencyStatus* out);
+void ToProto(const core::ConsistencyReport& report, pb::ConsistencyStatus* out);
 void ToProto(const core::CalibrationEstimate& calibration, pb::CalibrationStatus* out);
 core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status);
 core::CalibrationEstimate FromProto(const pb::CalibrationStatus& status);

@@ -88,7 +88,7 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
   EXPECT_EQ(remote.consistency.reason, local.consistency.reason);
   EXPECT_EQ(remote.consistency.nis_mean, local.consistency.nis_mean);
   EXPECT_EQ(remote.consistency.recoveries, local.consistency.recoveries);
-  EXPECT_EQ(remote.counts.rejected_sightings, local.counts.rejected_sightings);
+  EXPECT_EQ(remote.consistency.rejected_sightings, local.consistency.rejected_sightings);
   ASSERT_EQ(local.calibration.has_value(), calibrating);
   ASSERT_EQ(remote.calibration.has_value(), calibrating);
   if (calibrating) {

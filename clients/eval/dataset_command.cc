@@ -202,15 +202,9 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   add("observations_out_of_range", std::to_string(stats.out_of_range_observations()));
   add("rejected_messages", std::to_string(stats.rejected_messages()));
   add("matched_observations", std::to_string(stats.matched_observations()));
-  {
-    std::vector<ReportRow> health;
-    AddHealthRows(proto::FromProto(stats.consistency()), stats.consistency().rejected_sightings(),
-                  stats.has_calibration() ? std::optional<core::CalibrationEstimate>(
-                                                proto::FromProto(stats.calibration()))
-                                          : std::nullopt,
-                  &health);
-    for (const ReportRow& row : health) add(row.key, row.text, row.numeric);
-  }
+  std::optional<core::CalibrationEstimate> calibration;
+  if (stats.has_calibration()) calibration = proto::FromProto(stats.calibration());
+  AddHealthRows(proto::FromProto(stats.consistency()), calibration, rows, prefix);
   add("landmarks_refused_at_cap", std::to_string(stats.landmarks_refused_at_cap()));
   if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
   add("duration_s", FormatFixed(r.dataset.duration_s, 1));

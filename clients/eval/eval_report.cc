@@ -32,11 +32,11 @@ std::string Milliseconds(const core::StageTime& stage) {
 
 }  // namespace
 
-void AddHealthRows(const core::ConsistencyReport& consistency, int64_t rejected_sightings,
+void AddHealthRows(const core::ConsistencyReport& consistency,
                    const std::optional<core::CalibrationEstimate>& calibration,
-                   std::vector<ReportRow>* rows) {
+                   std::vector<ReportRow>* rows, const std::string& prefix) {
   const auto add = [&](const std::string& key, const std::string& text, bool numeric = true) {
-    rows->push_back({key, text, numeric});
+    rows->push_back({prefix + key, text, numeric});
   };
   add("health_state", core::HealthStateName(consistency.state), false);
   add("health_reason", consistency.reason, false);
@@ -45,7 +45,7 @@ void AddHealthRows(const core::ConsistencyReport& consistency, int64_t rejected_
   add("nis_lower_bound", FormatFixed(consistency.nis_lower, 3));
   add("nis_upper_bound", FormatFixed(consistency.nis_upper, 3));
   add("rejected_share", FormatFixed(consistency.rejected_share, 3));
-  add("rejected_sightings", std::to_string(rejected_sightings));
+  add("rejected_sightings", std::to_string(consistency.rejected_sightings));
   add("recoveries", std::to_string(consistency.recoveries));
   if (!calibration) return;
   const char* names[] = {"distance_scale", "turn_scale", "turn_bias", "range_bias_m"};
@@ -116,7 +116,7 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
       {"maintenance_mean_ms", Milliseconds(times.maintenance)},
       {"wall_time_s", FormatFixed(result.wall_time_s, 2)},
   };
-  AddHealthRows(result.consistency, result.counts.rejected_sightings, result.calibration, &rows);
+  AddHealthRows(result.consistency, result.calibration, &rows);
   return rows;
 }
 

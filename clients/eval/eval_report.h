@@ -38,9 +38,9 @@ struct RunDescription {
 
 // The estimate's health (consistency monitor) and calibration, beside the error rows:
 // health_state, health_reason, nis_mean, ..., calibration_turn_scale, ...
-void AddHealthRows(const core::ConsistencyReport& consistency, int64_t rejected_sightings,
+void AddHealthRows(const core::ConsistencyReport& consistency,
                    const std::optional<core::CalibrationEstimate>& calibration,
-                   std::vector<ReportRow>* rows);
+                   std::vector<ReportRow>* rows, const std::string& prefix = "");
 
 std::vector<ReportRow> BuildReport(const RunDescription& run, const core::ExperimentResult& result);
 

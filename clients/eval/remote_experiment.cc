@@ -140,9 +140,6 @@ core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scen
   result->maintenance.promoted = static_cast<int64_t>(stats.landmarks_promoted());
   result->maintenance.dropped_tentative = static_cast<int64_t>(stats.tentative_dropped());
   result->maintenance.dropped_confirmed = static_cast<int64_t>(stats.landmarks_dropped());
-  result->counts.rejected_sightings =
-      static_cast<int64_t>(stats.consistency().rejected_sightings());
-  result->counts.recoveries = static_cast<int64_t>(stats.consistency().recoveries());
   result->consistency = proto::FromProto(stats.consistency());
   if (stats.has_calibration()) result->calibration = proto::FromProto(stats.calibration());
   return core::Status::Ok();

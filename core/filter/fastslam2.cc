@@ -279,7 +279,7 @@ bool FastSlam2::SaveState(StateWriter* out) const {
   for (const Particle& particle : particles_) {
     out->Put(particle.pose);
     out->PutMatrix(particle.motion_covariance);
-    if (calibration_.options.odometry) out->PutMatrix(particle.calibration.odometry());
+    if (calibration_.options.odometry) PutCalibration(particle.calibration, out);
     out->Put<uint64_t>(particle.map.size());
     particle.map.ForEach([&](uint64_t key, const LandmarkGaussian& landmark) {
       out->Put(key);
@@ -289,15 +289,6 @@ bool FastSlam2::SaveState(StateWriter* out) const {
   }
   return true;
 }
-
-namespace {
-bool LoadCalibration(StateReader* in, Calibration* calibration) {
-  Eigen::Vector3d odometry;
-  if (!in->GetMatrix(&odometry)) return false;
-  calibration->set_odometry(odometry);
-  return true;
-}
-}  // namespace
 
 Status FastSlam2::LoadState(StateReader* in) {
   uint64_t count = 0;
@@ -310,7 +301,7 @@ Status FastSlam2::LoadState(StateReader* in) {
   for (Particle& particle : particles_) {
     uint64_t landmarks = 0;
     if (!in->Get(&particle.pose) || !in->GetMatrix(&particle.motion_covariance) ||
-        (calibration_.options.odometry && !LoadCalibration(in, &particle.calibration)) ||
+        (calibration_.options.odometry && !GetCalibration(in, &particle.calibration)) ||
         !in->GetCount(&landmarks, sizeof(uint64_t))) {
       return in->Error("FastSLAM 2.0 particle");
     }

@@ -215,7 +215,7 @@ bool MpfSlam::SaveState(StateWriter* out) const {
   out->PutEngine(random_);
   out->PutVector(poses_);
   out->PutVector(pose_log_weights_);
-  for (const Calibration& c : calibrations_) out->PutMatrix(c.odometry());  // Older: none.
+  for (const Calibration& c : calibrations_) PutCalibration(c, out);  // None when not calibrating.
   std::vector<int64_t> ids;
   for (const auto& [id, filter] : landmark_filters_) ids.push_back(id);
   std::sort(ids.begin(), ids.end());
@@ -264,9 +264,7 @@ Status MpfSlam::LoadState(StateReader* in) {
 bool MpfSlam::LoadCalibrations(StateReader* in) {
   calibrations_.assign(calibration_.options.odometry ? poses_.size() : 0, {});
   for (Calibration& c : calibrations_) {
-    Eigen::Vector3d odometry;
-    if (!in->GetMatrix(&odometry)) return false;
-    c.set_odometry(odometry);
+    if (!GetCalibration(in, &c)) return false;
   }
   return true;
 }

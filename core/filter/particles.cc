@@ -110,6 +110,17 @@ void WalkCalibration(const CalibrationOptions& options, double dt, Random& rando
                             SampleGaussian(OdometryCalibrationWalk(options, dt), random));
 }
 
+void PutCalibration(const Calibration& calibration, StateWriter* out) {
+  out->PutMatrix(calibration.odometry());
+}
+
+bool GetCalibration(StateReader* in, Calibration* calibration) {
+  Eigen::Vector3d odometry;
+  if (!in->GetMatrix(&odometry)) return false;
+  calibration->set_odometry(odometry);
+  return true;
+}
+
 CalibrationEstimate WeightedCalibration(const std::vector<Calibration>& calibrations,
                                         const std::vector<double>& log_weights) {
   CalibrationEstimate estimate;

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "core/common/pose2.h"
+#include "core/common/state_io.h"
 #include "core/common/status.h"
 #include "core/filter/noise_distribution.h"
 #include "core/filter/random.h"
@@ -70,6 +71,9 @@ void WalkCalibration(const CalibrationOptions& options, double dt, Random& rando
 // without the cloud's variance growing: a static parameter would otherwise collapse onto the
 // few values that explained the first scans.
 void RejuvenateCalibrations(std::vector<Calibration>* calibrations, Random& random);
+// A particle's calibration in a snapshot: (k_d, k_theta, b) as one vector.
+void PutCalibration(const Calibration& calibration, StateWriter* out);
+bool GetCalibration(StateReader* in, Calibration* calibration);
 // Weighted mean and standard deviations of the particles' calibrations.
 CalibrationEstimate WeightedCalibration(const std::vector<Calibration>& calibrations,
                                         const std::vector<double>& log_weights);

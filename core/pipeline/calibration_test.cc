@@ -127,15 +127,14 @@ TEST(CalibratingPipelineTest, WithoutCalibrationOrRecoveryTheMonitorSaysDiverged
   EXPECT_EQ(run.final_report.state, HealthState::kDiverged) << run.final_report.reason;
   EXPECT_NE(run.final_report.reason.find("rejected"), std::string::npos);
   EXPECT_GT(run.ate_m, 1.0);
-  EXPECT_EQ(run.counts.recoveries, 0);
-  EXPECT_GT(run.counts.rejected_sightings, run.counts.matched / 2);
+  EXPECT_EQ(run.final_report.recoveries, 0);
+  EXPECT_GT(run.final_report.rejected_sightings, run.counts.matched / 2);
 }
 
 TEST(CalibratingPipelineTest, RecoveryRematchesRejectedSightingsWithoutCalibration) {
   const Outcome lost = Drive(Options(/*calibrate=*/false, /*recover=*/false));
   const Outcome recovered = Drive(Options(/*calibrate=*/false, /*recover=*/true));
-  EXPECT_GT(recovered.counts.recoveries, 0);
-  EXPECT_EQ(recovered.final_report.recoveries, recovered.counts.recoveries);
+  EXPECT_GT(recovered.final_report.recoveries, 0);
   EXPECT_GT(recovered.counts.matched, 2 * lost.counts.matched);
   // Each lap still drifts while blind: the recovery re-acquires, it cannot calibrate.
   EXPECT_LT(recovered.ate_m, lost.ate_m / 2);

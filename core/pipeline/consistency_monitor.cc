@@ -62,6 +62,7 @@ void ConsistencyMonitor::AddScan(const std::vector<Eigen::Vector2d>& whitened_in
     rejected_.push_back(0);
   }
   for (int k = 0; k < rejected; ++k) rejected_.push_back(1);
+  report_.rejected_sightings += rejected;
   while (innovations_.size() > window) innovations_.pop_front();
   while (rejected_.size() > window) rejected_.pop_front();
   Judge(/*scan=*/true);
@@ -145,6 +146,7 @@ void ConsistencyMonitor::SaveState(StateWriter* out) const {
   for (const uint8_t flag : rejected_) out->Put(flag);
   out->Put(static_cast<uint8_t>(report_.state));
   out->Put(report_.state_changes);
+  out->Put(report_.rejected_sightings);
   out->Put(report_.recoveries);
   out->Put(better_scans_);
 }
@@ -165,7 +167,8 @@ bool ConsistencyMonitor::LoadState(StateReader* in) {
   }
   uint8_t state = 0;
   if (!in->Get(&state) || state > 2 || !in->Get(&report_.state_changes) ||
-      !in->Get(&report_.recoveries) || !in->Get(&better_scans_) || better_scans_ < 0) {
+      !in->Get(&report_.rejected_sightings) || !in->Get(&report_.recoveries) ||
+      !in->Get(&better_scans_) || better_scans_ < 0) {
     return false;
   }
   report_.state = static_cast<HealthState>(state);

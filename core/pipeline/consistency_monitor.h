@@ -58,7 +58,8 @@ struct ConsistencyReport {
   double rejected_share = 0.0;  // Of those, rejected by the gate.
   Eigen::Vector2d innovation_mean = Eigen::Vector2d::Zero();  // Whitened (range, bearing).
   int64_t state_changes = 0;
-  int64_t recoveries = 0;  // Pose covariance inflations (counted by the pipeline).
+  int64_t rejected_sightings = 0;  // Over the session.
+  int64_t recoveries = 0;          // Pose covariance inflations (the pipeline's recovery).
 };
 
 class ConsistencyMonitor {

@@ -460,7 +460,6 @@ void SlamPipeline::Monitor(const std::vector<RangeBearing>& observations,
                            const std::vector<Eigen::Vector2d>& whitened) {
   const int rejected = static_cast<int>(association.rejected.size());
   monitor_.AddScan(whitened, rejected);
-  counts_.rejected_sightings += rejected;
   const ConsistencyOptions& options = options_.consistency;
   const bool known = options_.association.mode == AssociationMode::kKnownId;
   const int needed = known ? options.recover_after_rejections : options.recover_after_ambiguous;
@@ -486,7 +485,6 @@ void SlamPipeline::Monitor(const std::vector<RangeBearing>& observations,
     const Eigen::Matrix3d added =
         Eigen::Vector3d(run_.max_range2, run_.max_range2, run_.max_bearing2).asDiagonal();
     if (stages_.filter->InflatePoseCovariance(added)) {
-      ++counts_.recoveries;
       monitor_.CountRecovery();
     }
   }
@@ -536,11 +534,10 @@ bool GetObservations(StateReader* in, ObservationSet* set) {
 // Every count, in declaration order.
 template <typename Counts, typename F>
 void ForEachCount(Counts& counts, F&& f) {
-  for (auto* count :
-       {&counts.odometry, &counts.controls, &counts.scans, &counts.observation_sets,
-        &counts.corrections, &counts.observations, &counts.out_of_range_observations,
-        &counts.matched, &counts.unmatched, &counts.applied_without_motion, &counts.rejected_inputs,
-        &counts.invalid_associations, &counts.rejected_sightings, &counts.recoveries}) {
+  for (auto* count : {&counts.odometry, &counts.controls, &counts.scans, &counts.observation_sets,
+                      &counts.corrections, &counts.observations, &counts.out_of_range_observations,
+                      &counts.matched, &counts.unmatched, &counts.applied_without_motion,
+                      &counts.rejected_inputs, &counts.invalid_associations}) {
     f(count);
   }
 }

@@ -91,8 +91,6 @@ struct PipelineCounts {
       0;  // Sets applied at the current state (no odometry covered them).
   int64_t rejected_inputs = 0;
   int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
-  int64_t rejected_sightings = 0;    // Sightings of mapped landmarks the gate rejected.
-  int64_t recoveries = 0;            // Pose covariance inflations after runs of those.
 };
 
 // The most memory a pipeline with these options can come to hold (its filter at

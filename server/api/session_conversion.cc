@@ -50,7 +50,7 @@ void ToProto(const SessionUpdate& update, pb::Update* out) {
     out->set_trajectory_revised_from(*update.trajectory_revised_from);
   }
   if (update.consistency) {
-    proto::ToProto(*update.consistency, 0, out->mutable_consistency());
+    proto::ToProto(*update.consistency, out->mutable_consistency());
   }
 }
 

@@ -922,7 +922,7 @@ grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const Caller& c
   if (stats.effective_sample_size)
     response->set_effective_sample_size(*stats.effective_sample_size);
   if (stats.relocalization) ToProto(*stats.relocalization, response->mutable_localization());
-  ToProto(stats.consistency, stats.counts.rejected_sightings, response->mutable_consistency());
+  ToProto(stats.consistency, response->mutable_consistency());
   if (stats.calibration) ToProto(*stats.calibration, response->mutable_calibration());
   response->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
   response->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));

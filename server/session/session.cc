@@ -360,13 +360,13 @@ void Session::Publish(bool final) {
         ++trajectory_forgotten_;
       }
     }
-    const int64_t recoveries = counts_.recoveries;
+    const int64_t recoveries = consistency_.recoveries;
     if (CopyPipelineStats()) update.consistency = consistency_;
-    if (counts_.recoveries != recoveries) {
+    if (consistency_.recoveries != recoveries) {
       spdlog::info(
           "session {}: a run of rejected sightings: pose covariance inflated (recovery {}, {} "
           "sightings rejected so far)",
-          id_, counts_.recoveries, counts_.rejected_sightings);
+          id_, consistency_.recoveries, consistency_.rejected_sightings);
     }
     if (update.consistency) {
       spdlog::info("session {}: estimate {}: {}", id_, core::HealthStateName(consistency_.state),
