@@ -48,6 +48,7 @@ find_package(Eigen3 3.3 REQUIRED CONFIG)
 find_package(spdlog REQUIRED CONFIG)
 find_package(GTest REQUIRED CONFIG)
 find_package(Threads REQUIRED)
+find_package(Ceres 2.0 REQUIRED CONFIG)  # The smoother's least squares.
 find_package(Boost 1.74 REQUIRED)  # Headers: Asio (Player link), Math (chi-square quantiles).
 if(NOT RSP_SESSION_ONLY)
   find_package(Protobuf REQUIRED)

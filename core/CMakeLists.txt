@@ -1,4 +1,5 @@
-# rsp_core: the SLAM pipeline. Depends on Eigen only (no gRPC, no protobuf).
+# rsp_core: the SLAM pipeline. Depends on Eigen, Boost headers and Ceres (the smoother); no gRPC,
+# no protobuf.
 add_library(rsp_core
   association/associations.cc
   eval/experiment.cc
@@ -30,9 +31,11 @@ add_library(rsp_core
   sim/scenario.cc
   sim/simulator.cc
   sim/world.cc
+  smoother/pose_graph.cc
+  smoother/smoother_slam.cc
 )
 target_include_directories(rsp_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(rsp_core PUBLIC Eigen3::Eigen Boost::headers)
+target_link_libraries(rsp_core PUBLIC Eigen3::Eigen Boost::headers PRIVATE Ceres::ceres)
 rsp_set_warnings(rsp_core)
 
 # Unit tests, beside the code they test.
@@ -58,6 +61,7 @@ add_executable(rsp_core_tests
   pipeline/slam_pipeline_test.cc
   sensor/cylinder_extractor_test.cc
   sensor/odometry_tracker_test.cc
+  smoother/smoother_slam_test.cc
   sensor/reflector_extractor_test.cc
   sim/simulator_test.cc
 )

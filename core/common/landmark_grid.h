@@ -13,6 +13,7 @@ namespace rsp::core {
 class LandmarkGrid {
  public:
   explicit LandmarkGrid(double cell_size_m);
+  double cell_size() const { return cell_size_; }
 
   // Inserts or moves a landmark.
   void Set(int64_t id, const Eigen::Vector2d& position);

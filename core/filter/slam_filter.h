@@ -65,6 +65,10 @@ struct LandmarkChanges {
 // multi-rate input) is the pipeline's and shared by all algorithms.
 class SlamFilter : public LandmarkMapView {
  public:
+  // The robot time the estimate stands at, before each correction (a smoother keys its poses
+  // by it); filters need no clock.
+  virtual void SetTime(double /*time*/) {}
+
   // Moves the estimate by one motion increment taken over dt seconds.
   virtual void Predict(const Increment& increment, double dt) = 0;
 
@@ -87,6 +91,10 @@ class SlamFilter : public LandmarkMapView {
 
   // The landmarks changed since the last call; clears them.
   virtual LandmarkChanges TakeLandmarkChanges() = 0;
+
+  // The input has ended: a smoother runs its last full optimization (blocking); filters have
+  // nothing left to do.
+  virtual void Finish() {}
 
   // Past poses revised since the last call (smoothers), clearing them; filters: none.
   virtual std::optional<TrajectoryRevision> TakeTrajectoryRevision() { return std::nullopt; }

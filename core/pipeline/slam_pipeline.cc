@@ -11,6 +11,7 @@
 #include "core/filter/fastslam2.h"
 #include "core/filter/localization_filter.h"
 #include "core/filter/mpf_slam.h"
+#include "core/smoother/smoother_slam.h"
 #include "core/observation/range_bearing_model.h"
 
 namespace rsp::core {
@@ -19,6 +20,7 @@ std::optional<Algorithm> ParseAlgorithm(const std::string& name) {
   if (name == "ekf") return Algorithm::kEkf;
   if (name == "mpf") return Algorithm::kMpf;
   if (name == "fastslam2") return Algorithm::kFastSlam2;
+  if (name == "smoother") return Algorithm::kSmoother;
   return std::nullopt;
 }
 
@@ -30,6 +32,8 @@ std::string AlgorithmName(Algorithm algorithm) {
       return "mpf";
     case Algorithm::kFastSlam2:
       return "fastslam2";
+    case Algorithm::kSmoother:
+      return "smoother";
   }
   return "unknown";
 }
@@ -62,6 +66,7 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
   RSP_RETURN_IF_ERROR(particles.Validate());
+  RSP_RETURN_IF_ERROR(smoother.Validate());
   RSP_RETURN_IF_ERROR(observation_noise.Validate());
   RSP_RETURN_IF_ERROR(relocalization.Validate());
   RSP_RETURN_IF_ERROR(calibration.Validate());
@@ -108,6 +113,11 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
             initial, stages.motion_model, options.motion.noise, sensor, options.particles,
             options.association.gate_chi2, grid_cell_m, calibration);
         break;
+      case Algorithm::kSmoother:
+        stages.filter =
+            std::make_unique<SmootherSlam>(initial, stages.motion_model, options.motion.noise,
+                                           sensor, options.smoother, grid_cell_m, calibration);
+        break;
     }
   }
   if (map.mode != MapMode::kMapping) {
@@ -137,6 +147,10 @@ size_t EstimatePeakMemoryBytes(const PipelineOptions& options) {
     case Algorithm::kFastSlam2:  // Every particle's map distinct (no sharing), two generations.
       filter = 2.0 * particles * (landmarks * (6.0 * sizeof(double) + 8.0) + 256.0);
       break;
+    case Algorithm::kSmoother:  // Grows with the trajectory, not bounded by the map: the graph
+      // at a day's keyframes (10 Hz, 8 h), each with a few sightings; twice while optimizing.
+      filter = 2.0 * 288000.0 * (3.0 * sizeof(SightingFactor) + 200.0);
+      break;
   }
   // Tentative landmarks, the landmark index, one scan's extraction buffers.
   const double rest = landmarks * 400.0 + 64.0 * options.laser.beam_count + (1 << 20);
@@ -158,6 +172,10 @@ Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& 
   }
   if (map.pose_unknown && map.mode != MapMode::kLocalization) {
     return Status::InvalidArgument("only a localization session may start without a pose");
+  }
+  if (map.mode == MapMode::kContinue && options.algorithm == Algorithm::kSmoother) {
+    return Status::InvalidArgument("the smoother cannot continue a saved map (it keeps no "
+                                   "trajectory of it): continue it with ekf, mpf or fastslam2");
   }
   if (map.mode == MapMode::kContinue &&
       static_cast<int>(map.landmarks.size()) > options.maintenance.max_landmarks) {
@@ -380,6 +398,11 @@ void SlamPipeline::Flush() {
   }
 }
 
+void SlamPipeline::Finish() {
+  Flush();
+  stages_.filter->Finish();
+}
+
 void SlamPipeline::AdvanceTo(double t_end, const std::function<Increment(double)>& increment_over) {
   while (!pending_.empty() && pending_.front().time <= t_end) {
     const double dt = pending_.front().time - *filter_time_;
@@ -402,6 +425,7 @@ void SlamPipeline::Predict(const Increment& increment, double dt) {
 
 void SlamPipeline::Correct(const ObservationSet& set) {
   const int observations = static_cast<int>(set.observations.size());
+  stages_.filter->SetTime(time());
   if (stages_.relocalizer && !stages_.relocalizer->locked()) {
     // Lost on the map: the scan serves the search (association's work, timed as such).
     ScopedStageTimer timer(&times_.association);

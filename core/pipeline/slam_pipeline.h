@@ -20,12 +20,13 @@
 #include "core/pipeline/consistency_monitor.h"
 #include "core/sensor/extractors.h"
 #include "core/sensor/odometry_tracker.h"
+#include "core/smoother/pose_graph.h"
 
 namespace rsp::core {
 
 // EKF SLAM (Dissanayake et al. 2001), MPF SLAM (Yuen & MacDonald 2004), FastSLAM 2.0
 // (Montemerlo et al. 2003).
-enum class Algorithm { kEkf, kMpf, kFastSlam2 };
+enum class Algorithm { kEkf, kMpf, kFastSlam2, kSmoother };
 
 // Parses "ekf", "mpf" and "fastslam2".
 std::optional<Algorithm> ParseAlgorithm(const std::string& name);
@@ -61,6 +62,7 @@ struct PipelineOptions {
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
   ParticleOptions particles;  // MPF and FastSLAM 2.0.
+  SmootherOptions smoother;   // The smoother.
   ObservationNoiseOptions observation_noise;
   RelocalizationOptions relocalization;  // Localization sessions.
   CalibrationOptions calibration;        // Online odometry and range-bias calibration.
@@ -147,6 +149,9 @@ class SlamPipeline {
 
   // Applies every observation set still waiting for odometry at the current state.
   void Flush();
+
+  // The input has ended: Flush, then the filter's last step (a smoother's full optimization).
+  void Finish();
 
   SlamEstimate Estimate() const;
   PoseEstimate pose() const { return stages_.filter->pose(); }

@@ -1,0 +1,367 @@
+#include "core/smoother/pose_graph.h"
+
+#include <ceres/ceres.h>
+
+#include <Eigen/Cholesky>
+#include <algorithm>
+#include <memory>
+
+#include "core/common/angle.h"
+#include "core/common/validate.h"
+
+namespace rsp::core {
+
+Status SmootherOptions::Validate() const {
+  RSP_RETURN_IF_ERROR(CheckCount(window_poses, 1, 100000, "smoother.window_poses"));
+  RSP_RETURN_IF_ERROR(CheckCount(window_iterations, 1, 1000, "smoother.window_iterations"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(window_fixed_sightings, 0, 100000, "smoother.window_fixed_sightings"));
+  RSP_RETURN_IF_ERROR(CheckCount(full_iterations, 1, 10000, "smoother.full_iterations"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(loop_closure_gap_poses, 1, 1000000, "smoother.loop_closure_gap_poses"));
+  RSP_RETURN_IF_ERROR(CheckCount(full_every_poses, 1, 1000000, "smoother.full_every_poses"));
+  RSP_RETURN_IF_ERROR(CheckCount(merge_after_poses, 1, 1000000, "smoother.merge_after_poses"));
+  return CheckPositive(loss_scale, "smoother.loss_scale");
+}
+
+template <int N>
+Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& covariance) {
+  const Eigen::Matrix<double, N, N> information = covariance.inverse();
+  return Eigen::LLT<Eigen::Matrix<double, N, N>>(0.5 * (information + information.transpose()))
+      .matrixU();
+}
+template Eigen::Matrix2d SqrtInformation<2>(const Eigen::Matrix2d&);
+template Eigen::Matrix3d SqrtInformation<3>(const Eigen::Matrix3d&);
+
+void PoseGraph::AddSighting(const SightingFactor& factor) {
+  const int index = static_cast<int>(sightings.size());
+  sightings.push_back(factor);
+  sightings_of_pose[factor.pose].push_back(index);
+  landmarks[factor.landmark].sightings.push_back(index);
+}
+
+void PoseGraph::Save(StateWriter* out) const {
+  out->Put<uint64_t>(poses.size());
+  for (const GraphPose& pose : poses) {
+    out->Put(pose.time);
+    out->PutMatrix(pose.x);
+  }
+  for (const OdometryFactor& factor : odometry) {
+    out->PutMatrix(factor.delta);
+    out->PutMatrix(factor.J_c);
+    out->PutMatrix(factor.c0);
+    out->PutMatrix(factor.sqrt_information);
+  }
+  out->Put<uint64_t>(landmarks.size());
+  for (const GraphLandmark& landmark : landmarks) {
+    out->Put(landmark.id);
+    out->Put(landmark.known_id);
+    out->PutMatrix(landmark.position);
+    out->Put<uint8_t>(landmark.removed);
+  }
+  out->Put<uint64_t>(sightings.size());
+  for (const SightingFactor& factor : sightings) {
+    out->Put(factor.pose);
+    out->Put(factor.landmark);
+    out->PutMatrix(factor.z);
+    out->PutMatrix(factor.sqrt_information);
+  }
+  out->PutMatrix(first_pose_prior);
+  out->PutMatrix(first_pose_sqrt_information);
+  out->PutMatrix(odometry_calibration);
+  out->Put(range_bias);
+  out->PutMatrix(calibration_prior_weight);
+  out->Put(range_bias_prior_weight);
+}
+
+bool PoseGraph::Load(StateReader* in) {
+  *this = PoseGraph();
+  uint64_t count = 0;
+  if (!in->GetCount(&count, sizeof(double))) return false;
+  poses.resize(count);
+  sightings_of_pose.resize(count);
+  for (GraphPose& pose : poses) {
+    if (!in->Get(&pose.time) || !in->GetMatrix(&pose.x)) return false;
+  }
+  odometry.resize(count == 0 ? 0 : count - 1);
+  for (OdometryFactor& factor : odometry) {
+    if (!in->GetMatrix(&factor.delta) || !in->GetMatrix(&factor.J_c) ||
+        !in->GetMatrix(&factor.c0) || !in->GetMatrix(&factor.sqrt_information)) {
+      return false;
+    }
+  }
+  if (!in->GetCount(&count, sizeof(int64_t))) return false;
+  landmarks.resize(count);
+  for (GraphLandmark& landmark : landmarks) {
+    uint8_t removed = 0;
+    if (!in->Get(&landmark.id) || !in->Get(&landmark.known_id) ||
+        !in->GetMatrix(&landmark.position) || !in->Get(&removed) || removed > 1) {
+      return false;
+    }
+    landmark.removed = removed;
+  }
+  if (!in->GetCount(&count, 2 * sizeof(int))) return false;
+  for (uint64_t k = 0; k < count; ++k) {
+    SightingFactor factor;
+    if (!in->Get(&factor.pose) || !in->Get(&factor.landmark) || !in->GetMatrix(&factor.z) ||
+        !in->GetMatrix(&factor.sqrt_information)) {
+      return false;
+    }
+    if (factor.pose < 0 || factor.pose >= static_cast<int>(poses.size()) || factor.landmark < 0 ||
+        factor.landmark >= static_cast<int>(landmarks.size())) {
+      return false;
+    }
+    AddSighting(factor);
+  }
+  return in->GetMatrix(&first_pose_prior) && in->GetMatrix(&first_pose_sqrt_information) &&
+         in->GetMatrix(&odometry_calibration) && in->Get(&range_bias) &&
+         in->GetMatrix(&calibration_prior_weight) && in->Get(&range_bias_prior_weight);
+}
+
+namespace {
+
+// Pose k+1 seen from pose k against the calibrated odometry (automatic derivatives).
+struct OdometryResidual {
+  const OdometryFactor* factor;
+
+  template <typename T>
+  bool operator()(const T* a, const T* b, const T* c, T* residual) const {
+    using Vector3 = Eigen::Matrix<T, 3, 1>;
+    const Vector3 calibration(c[0], c[1], c[2]);
+    const Vector3 expected = factor->delta.cast<T>() +
+                             factor->J_c.cast<T>() * (calibration - factor->c0.cast<T>());
+    const T cos_a = cos(a[2]), sin_a = sin(a[2]);
+    const T dx = b[0] - a[0], dy = b[1] - a[1];
+    const T dtheta = b[2] - a[2] - expected(2);
+    const Vector3 error(cos_a * dx + sin_a * dy - expected(0),
+                        -sin_a * dx + cos_a * dy - expected(1), atan2(sin(dtheta), cos(dtheta)));
+    Eigen::Map<Vector3> out(residual);
+    out = factor->sqrt_information.cast<T>() * error;
+    return true;
+  }
+};
+
+// A landmark's range and bearing from a pose, with the range bias; the observation model
+// gives the Jacobians, so any ObservationModel works unchanged.
+class SightingCost : public ceres::SizedCostFunction<2, 3, 2, 1> {
+ public:
+  SightingCost(const ObservationModel& sensor, const SightingFactor& factor)
+      : sensor_(sensor), factor_(factor) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const Pose2 pose{parameters[0][0], parameters[0][1], parameters[0][2]};
+    const Eigen::Vector2d landmark(parameters[1][0], parameters[1][1]);
+    Eigen::Matrix<double, 2, 3> J_pose;
+    Eigen::Matrix2d J_landmark;
+    Eigen::Vector2d z_hat = sensor_.Predict(pose, landmark, &J_pose, &J_landmark);
+    const Eigen::Vector2d error(z_hat.x() + parameters[2][0] - factor_.z.x(),
+                                WrapAngle(z_hat.y() - factor_.z.y()));
+    const Eigen::Matrix2d& L = factor_.sqrt_information;
+    Eigen::Map<Eigen::Vector2d> out(residuals);
+    out = L * error;
+    if (jacobians) {
+      using RowMajor23 = Eigen::Matrix<double, 2, 3, Eigen::RowMajor>;
+      using RowMajor22 = Eigen::Matrix<double, 2, 2, Eigen::RowMajor>;
+      if (jacobians[0]) Eigen::Map<RowMajor23>{jacobians[0]} = L * J_pose;
+      if (jacobians[1]) Eigen::Map<RowMajor22>{jacobians[1]} = L * J_landmark;
+      if (jacobians[2]) Eigen::Map<Eigen::Vector2d>{jacobians[2]} = L.col(0);
+    }
+    return true;
+  }
+
+ private:
+  const ObservationModel& sensor_;
+  const SightingFactor& factor_;
+};
+
+struct PosePrior {
+  const PoseGraph* graph;
+  template <typename T>
+  bool operator()(const T* x, T* residual) const {
+    const Eigen::Matrix<T, 3, 1> prior = graph->first_pose_prior.cast<T>();
+    const T dtheta = x[2] - prior(2);
+    const Eigen::Matrix<T, 3, 1> error(x[0] - prior(0), x[1] - prior(1),
+                                       atan2(sin(dtheta), cos(dtheta)));
+    Eigen::Map<Eigen::Matrix<T, 3, 1>> out(residual);
+    out = graph->first_pose_sqrt_information.cast<T>() * error;
+    return true;
+  }
+};
+
+struct CalibrationPrior {
+  Eigen::Vector3d weight;
+  template <typename T>
+  bool operator()(const T* c, T* residual) const {
+    residual[0] = T(weight(0)) * (c[0] - T(1.0));
+    residual[1] = T(weight(1)) * (c[1] - T(1.0));
+    residual[2] = T(weight(2)) * c[2];
+    return true;
+  }
+};
+
+struct RangeBiasPrior {
+  double weight;
+  template <typename T>
+  bool operator()(const T* b, T* residual) const {
+    residual[0] = T(weight) * b[0];
+    return true;
+  }
+};
+
+std::unique_ptr<ceres::LossFunction> MakeLoss(const SmootherOptions& options) {
+  switch (options.loss) {
+    case RobustLoss::kHuber:
+      return std::make_unique<ceres::HuberLoss>(options.loss_scale);
+    case RobustLoss::kCauchy:
+      return std::make_unique<ceres::CauchyLoss>(options.loss_scale);
+    case RobustLoss::kNone:
+      break;
+  }
+  return nullptr;
+}
+
+// The sightings a scope uses, and the landmarks it frees (those a free pose saw).
+void CollectSightings(const SolveScope& scope, const PoseGraph& graph, std::vector<int>* used,
+                      std::vector<int>* free_landmarks) {
+  std::vector<char> is_free(graph.landmarks.size(), 0);
+  for (int k = scope.first_free_pose; k < static_cast<int>(graph.poses.size()); ++k) {
+    for (const int s : graph.sightings_of_pose[k]) {
+      const int j = graph.sightings[s].landmark;
+      if (graph.landmarks[j].removed) continue;
+      used->push_back(s);
+      is_free[j] = 1;
+    }
+  }
+  for (int j = 0; j < static_cast<int>(graph.landmarks.size()); ++j) {
+    if (!is_free[j]) continue;
+    free_landmarks->push_back(j);
+    // Its sightings from fixed poses, newest first, up to the cap.
+    const std::vector<int>& all = graph.landmarks[j].sightings;
+    int taken = 0;
+    for (auto it = all.rbegin(); it != all.rend(); ++it) {
+      if (graph.sightings[*it].pose >= scope.first_free_pose) continue;
+      if (scope.fixed_sightings_per_landmark > 0 && taken == scope.fixed_sightings_per_landmark) {
+        break;
+      }
+      used->push_back(*it);
+      ++taken;
+    }
+  }
+}
+
+}  // namespace
+
+SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& options,
+                           const ObservationModel& sensor, PoseGraph* graph) {
+  SolveReport report;
+  const int n = static_cast<int>(graph->poses.size());
+  if (n == 0) return report;
+  const int first_free = std::clamp(scope.first_free_pose, 0, n - 1);
+  SolveScope effective = scope;
+  effective.first_free_pose = first_free;
+
+  ceres::Problem::Options problem_options;
+  problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(problem_options);
+  const std::unique_ptr<ceres::LossFunction> loss = MakeLoss(options);
+  double* calibration = graph->odometry_calibration.data();
+  double* range_bias = &graph->range_bias;
+
+  for (int k = std::max(first_free - 1, 0); k + 1 < n; ++k) {
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3, 3>(
+            new OdometryResidual{&graph->odometry[k]}),
+        nullptr, graph->poses[k].x.data(), graph->poses[k + 1].x.data(), calibration);
+  }
+  std::vector<int> used;
+  CollectSightings(effective, *graph, &used, &report.free_landmarks);
+  for (const int s : used) {
+    const SightingFactor& factor = graph->sightings[s];
+    problem.AddResidualBlock(new SightingCost(sensor, factor), loss.get(),
+                             graph->poses[factor.pose].x.data(),
+                             graph->landmarks[factor.landmark].position.data(), range_bias);
+  }
+  for (int k = 0; k < first_free; ++k) {
+    if (problem.HasParameterBlock(graph->poses[k].x.data())) {
+      problem.SetParameterBlockConstant(graph->poses[k].x.data());
+    }
+  }
+  if (first_free == 0) {
+    double* x0 = graph->poses[0].x.data();
+    if (graph->first_pose_sqrt_information.isZero()) {
+      if (problem.HasParameterBlock(x0)) problem.SetParameterBlockConstant(x0);
+    } else {
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<PosePrior, 3, 3>(new PosePrior{graph}), nullptr, x0);
+    }
+  }
+  // The calibration: free in a full optimization where enabled, else constant.
+  if (problem.HasParameterBlock(calibration)) {
+    const Eigen::Vector3d& weight = graph->calibration_prior_weight;
+    std::vector<int> fixed;
+    for (int i = 0; i < 3; ++i) {
+      if (!scope.calibration_free || weight(i) == 0.0) fixed.push_back(i);
+    }
+    if (fixed.size() == 3) {
+      problem.SetParameterBlockConstant(calibration);
+    } else {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(
+                                   new CalibrationPrior{weight}),
+                               nullptr, calibration);
+      if (!fixed.empty()) problem.SetManifold(calibration, new ceres::SubsetManifold(3, fixed));
+    }
+  }
+  if (problem.HasParameterBlock(range_bias)) {
+    if (!scope.calibration_free || graph->range_bias_prior_weight == 0.0) {
+      problem.SetParameterBlockConstant(range_bias);
+    } else {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<RangeBiasPrior, 1, 1>(
+                                   new RangeBiasPrior{graph->range_bias_prior_weight}),
+                               nullptr, range_bias);
+    }
+  }
+
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  solver_options.max_num_iterations = scope.max_iterations;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, &problem, &summary);
+  report.iterations = static_cast<int>(summary.iterations.size());
+  report.initial_cost = summary.initial_cost;
+  report.final_cost = summary.final_cost;
+  for (int k = first_free; k < n; ++k) graph->poses[k].x.z() = WrapAngle(graph->poses[k].x.z());
+
+  if (scope.covariance) {
+    ceres::Covariance::Options covariance_options;
+    covariance_options.num_threads = 1;
+    ceres::Covariance covariance(covariance_options);
+    const double* newest = graph->poses[n - 1].x.data();
+    std::vector<std::pair<const double*, const double*>> blocks{{newest, newest}};
+    for (const int j : report.free_landmarks) {
+      const double* l = graph->landmarks[j].position.data();
+      blocks.emplace_back(l, l);
+      blocks.emplace_back(newest, l);
+    }
+    if (problem.HasParameterBlock(newest) && covariance.Compute(blocks, &problem)) {
+      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> pose;
+      covariance.GetCovarianceBlock(newest, newest, pose.data());
+      report.pose_covariance = pose;
+      for (const int j : report.free_landmarks) {
+        const double* l = graph->landmarks[j].position.data();
+        Eigen::Matrix<double, 2, 2, Eigen::RowMajor> landmark;
+        Eigen::Matrix<double, 3, 2, Eigen::RowMajor> cross;
+        covariance.GetCovarianceBlock(l, l, landmark.data());
+        covariance.GetCovarianceBlock(newest, l, cross.data());
+        report.landmark_covariance.push_back(landmark);
+        report.cross_covariance.push_back(cross);
+      }
+      report.covariance_ok = true;
+    }
+  }
+  return report;
+}
+
+}  // namespace rsp::core

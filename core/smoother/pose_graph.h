@@ -1,0 +1,123 @@
+#ifndef RSP_CORE_SMOOTHER_POSE_GRAPH_H_
+#define RSP_CORE_SMOOTHER_POSE_GRAPH_H_
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <vector>
+
+#include "core/common/state_io.h"
+#include "core/common/status.h"
+#include "core/observation/observation_model.h"
+
+// The smoother's factor graph as plain data, and its least-squares solution with Ceres.
+//   poses       x_k = (x, y, theta), one per keyframe (a scan that saw a landmark)
+//   landmarks   l_j = (x, y)
+//   odometry    r = L (pose_{k+1} in pose_k's frame - (delta + J_c (c - c0))), theta wrapped
+//   sightings   r = L (h(x_k, l_j) + (b_r, 0) - z), bearing wrapped, under the robust loss
+//   priors      on x_0 (the initial pose's covariance) and on c = (k_d, k_theta, b) and b_r
+// L is the upper Cholesky factor of a factor's information (L^T L = Sigma^-1), so every residual
+// is whitened. c enters the odometry factors linearised about c0, the calibration the
+// increments were integrated with (core/motion/calibration.h).
+namespace rsp::core {
+
+enum class RobustLoss { kNone, kHuber, kCauchy };
+
+struct SmootherOptions {
+  // The per-scan solve moves the newest window_poses poses and the landmarks they saw; older
+  // poses are held fixed (not marginalised: their information is kept exactly, frozen).
+  int window_poses = 20;
+  int window_iterations = 5;
+  // A free landmark's sightings from fixed poses in the window solve, newest first: they anchor
+  // it to the fixed past at a cost that does not grow with the trajectory.
+  int window_fixed_sightings = 20;
+  // The full optimization (every pose, landmark and the calibration) runs in the background:
+  // when a landmark is seen again after loop_closure_gap_poses poses without a sighting, and
+  // every full_every_poses poses. Its result is merged merge_after_poses poses after it started,
+  // waiting for it if it is not done: same input, same output, whatever the machine's speed.
+  int full_iterations = 30;
+  int loop_closure_gap_poses = 100;
+  int full_every_poses = 500;
+  int merge_after_poses = 20;
+  RobustLoss loss = RobustLoss::kHuber;
+  double loss_scale = 3.0;  // In whitened units (standard deviations).
+
+  Status Validate() const;
+};
+
+struct GraphPose {
+  double time = 0.0;
+  Eigen::Vector3d x = Eigen::Vector3d::Zero();
+};
+
+struct OdometryFactor {  // Between poses k and k + 1, k its index in PoseGraph::odometry.
+  Eigen::Vector3d delta = Eigen::Vector3d::Zero();  // Pose k+1 in pose k's frame, at c0.
+  Eigen::Matrix3d J_c = Eigen::Matrix3d::Zero();    // d delta / d c at c0.
+  Eigen::Vector3d c0 = Eigen::Vector3d(1.0, 1.0, 0.0);
+  Eigen::Matrix3d sqrt_information = Eigen::Matrix3d::Identity();
+};
+
+struct SightingFactor {
+  int pose = 0;
+  int landmark = 0;  // Slot in PoseGraph::landmarks.
+  Eigen::Vector2d z = Eigen::Vector2d::Zero();
+  Eigen::Matrix2d sqrt_information = Eigen::Matrix2d::Identity();
+};
+
+struct GraphLandmark {
+  int64_t id = 0;
+  int64_t known_id = 0;
+  Eigen::Vector2d position = Eigen::Vector2d::Zero();
+  bool removed = false;  // Its sightings stay in the graph, unused: indices never shift.
+  std::vector<int> sightings;  // Indices into PoseGraph::sightings, in time order.
+};
+
+struct PoseGraph {
+  std::vector<GraphPose> poses;
+  std::vector<OdometryFactor> odometry;  // odometry.size() == poses.size() - 1.
+  std::vector<SightingFactor> sightings;
+  std::vector<std::vector<int>> sightings_of_pose;
+  std::vector<GraphLandmark> landmarks;
+  Eigen::Vector3d first_pose_prior = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d first_pose_sqrt_information = Eigen::Matrix3d::Zero();  // Zero: x_0 fixed.
+  Eigen::Vector3d odometry_calibration = Eigen::Vector3d(1.0, 1.0, 0.0);
+  double range_bias = 0.0;
+  // Prior standard deviations' inverses about (1, 1, 0) and 0; a zero holds that part fixed.
+  Eigen::Vector3d calibration_prior_weight = Eigen::Vector3d::Zero();
+  double range_bias_prior_weight = 0.0;
+
+  void AddSighting(const SightingFactor& factor);
+  void Save(StateWriter* out) const;
+  bool Load(StateReader* in);
+};
+
+// The upper Cholesky factor L of covariance^-1 (L^T L = covariance^-1).
+template <int N>
+Eigen::Matrix<double, N, N> SqrtInformation(const Eigen::Matrix<double, N, N>& covariance);
+
+struct SolveScope {
+  int first_free_pose = 0;  // Poses before it and landmarks no free pose saw are constant.
+  int max_iterations = 5;
+  bool calibration_free = false;
+  int fixed_sightings_per_landmark = 0;  // 0: every sighting of a free landmark.
+  bool covariance = false;  // Marginals of the newest pose and the free landmarks.
+};
+
+struct SolveReport {
+  int iterations = 0;
+  double initial_cost = 0.0;
+  double final_cost = 0.0;
+  std::vector<int> free_landmarks;  // Slots, ascending.
+  bool covariance_ok = false;
+  Eigen::Matrix3d pose_covariance = Eigen::Matrix3d::Zero();  // Of the newest pose.
+  std::vector<Eigen::Matrix2d> landmark_covariance;            // Per free landmark.
+  std::vector<Eigen::Matrix<double, 3, 2>> cross_covariance;   // Newest pose x landmark.
+};
+
+// Minimises the graph's cost over the scope's free variables in place (single-threaded, so
+// the same graph always gives the same result); thetas come back wrapped.
+SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& options,
+                           const ObservationModel& sensor, PoseGraph* graph);
+
+}  // namespace rsp::core
+
+#endif  // RSP_CORE_SMOOTHER_POSE_GRAPH_H_

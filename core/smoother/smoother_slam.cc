@@ -1,0 +1,472 @@
+#include "core/smoother/smoother_slam.h"
+
+#include <algorithm>
+#include <cassert>
+
+#include "core/common/angle.h"
+
+namespace rsp::core {
+
+namespace {
+
+SolveScope FullScope(const SmootherOptions& options) {
+  SolveScope scope;
+  scope.max_iterations = options.full_iterations;
+  scope.calibration_free = true;
+  return scope;
+}
+
+double InverseOrZero(double sigma) { return sigma > 0.0 ? 1.0 / sigma : 0.0; }
+
+// Covariances of a few 1e-12 keep an exactly known quantity invertible.
+constexpr double kTiny = 1e-12;
+
+}  // namespace
+
+SmootherSlam::SmootherSlam(const PoseEstimate& initial,
+                           std::shared_ptr<const MotionModel> motion_model,
+                           const MotionNoiseOptions& noise, const ObservationModel& sensor,
+                           const SmootherOptions& options, double grid_cell_m,
+                           const CalibrationSetup& calibration)
+    : motion_model_(std::move(motion_model)),
+      noise_(noise),
+      sensor_(sensor.Clone()),
+      options_(options),
+      calibration_(calibration),
+      grid_(grid_cell_m),
+      current_(initial.pose),
+      keyframe_covariance_(initial.covariance) {
+  graph_.poses.push_back({0.0, initial.pose.vector()});
+  graph_.sightings_of_pose.emplace_back();
+  drift_.push_back(Eigen::Vector2d::Zero());
+  graph_.first_pose_prior = initial.pose.vector();
+  if (initial.covariance.diagonal().maxCoeff() > kTiny) {
+    graph_.first_pose_sqrt_information =
+        SqrtInformation<3>(initial.covariance + kTiny * Eigen::Matrix3d::Identity());
+  }
+  const CalibrationOptions& c = calibration.options;
+  if (c.odometry) {
+    graph_.calibration_prior_weight << InverseOrZero(c.distance_scale_sigma),
+        InverseOrZero(c.turn_scale_sigma), InverseOrZero(c.turn_bias_sigma);
+  }
+  if (c.range_bias) graph_.range_bias_prior_weight = InverseOrZero(c.range_bias_sigma);
+}
+
+SmootherSlam::~SmootherSlam() {
+  if (full_result_.valid()) full_result_.wait();
+}
+
+void SmootherSlam::SetTime(double time) {
+  if (!time_known_) graph_.poses[0].time = time - elapsed_;
+  time_known_ = true;
+  time_ = time;
+}
+
+void SmootherSlam::Predict(const Increment& increment, double dt) {
+  Calibration c;
+  c.set_odometry(graph_.odometry_calibration);
+  Eigen::Matrix<double, 2, 3> G_c;
+  const Increment calibrated = Calibrate(increment, dt, c, calibration_.turn_bias_per_second, &G_c);
+  const MotionStep step = motion_model_->Apply(run_, calibrated);
+  run_covariance_ = step.J_pose * run_covariance_ * step.J_pose.transpose() +
+                    ProcessNoise(step, calibrated, dt, noise_);
+  run_J_c_ = step.J_pose * run_J_c_ + step.J_increment * G_c;
+  run_ = step.pose;
+  run_moved_ = true;
+  if (!time_known_) elapsed_ += dt;
+  if (time_known_) time_ += dt;
+  RefreshCurrent();
+}
+
+void SmootherSlam::RefreshCurrent() { current_ = Keyframe(newest()).Compose(run_); }
+
+Eigen::Matrix3d SmootherSlam::CurrentFromKeyframe() const {
+  const double theta = graph_.poses[newest()].x.z();
+  const double c = std::cos(theta), s = std::sin(theta);
+  Eigen::Matrix3d J = Eigen::Matrix3d::Identity();
+  J(0, 2) = -s * run_.x - c * run_.y;
+  J(1, 2) = c * run_.x - s * run_.y;
+  return J;
+}
+
+PoseEstimate SmootherSlam::pose() const {
+  const Eigen::Matrix3d J = CurrentFromKeyframe();
+  const double theta = graph_.poses[newest()].x.z();
+  Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+  R.topLeftCorner<2, 2>() << std::cos(theta), -std::sin(theta), std::sin(theta), std::cos(theta);
+  Eigen::Matrix3d covariance =
+      J * keyframe_covariance_ * J.transpose() + R * run_covariance_ * R.transpose();
+  return {current_, 0.5 * (covariance + covariance.transpose())};
+}
+
+void SmootherSlam::EnsureKeyframe() {
+  if (!run_moved_) return;
+  OdometryFactor factor;
+  factor.delta = run_.vector();
+  factor.J_c = run_J_c_;
+  factor.c0 = graph_.odometry_calibration;
+  factor.sqrt_information =
+      SqrtInformation<3>(run_covariance_ + kTiny * Eigen::Matrix3d::Identity());
+  keyframe_covariance_ = pose().covariance;
+  graph_.odometry.push_back(factor);
+  graph_.poses.push_back({time_known_ ? time_ : elapsed_, current_.vector()});
+  graph_.sightings_of_pose.emplace_back();
+  drift_.push_back(drift_.back() + Eigen::Vector2d(run_covariance_.topLeftCorner<2, 2>().trace(),
+                                                   run_covariance_(2, 2)));
+  run_ = Pose2();
+  run_covariance_.setZero();
+  run_J_c_.setZero();
+  run_moved_ = false;
+}
+
+Status SmootherSlam::Update(const std::vector<RangeBearing>& observations,
+                            const std::vector<Match>& matches) {
+  RSP_RETURN_IF_ERROR(
+      CheckMatches(observations, matches, [&](int64_t id) { return slot_of_id_.count(id) != 0; }));
+  if (matches.empty()) return Status::Ok();
+  EnsureKeyframe();
+  if (full_result_.valid() && newest() - full_started_at_ >= options_.merge_after_poses) {
+    MergeFull();
+  }
+  const int n = newest();
+  for (const Match& match : matches) {
+    const RangeBearing& z = observations[match.observation];
+    const int slot = slot_of_id_.at(match.landmark_id);
+    LandmarkState& state = states_[slot];
+    if (n - state.last_pose > options_.loop_closure_gap_poses) full_wanted_ = true;
+    state.last_pose = n;
+    ++state.sightings;
+    graph_.AddSighting({n, slot, {z.range, z.bearing}, SqrtInformation<2>(z.covariance)});
+  }
+  SolveWindow();
+  if (!full_result_.valid() && (full_wanted_ || n - last_full_at_ >= options_.full_every_poses)) {
+    LaunchFull();
+  }
+  return Status::Ok();
+}
+
+void SmootherSlam::SolveWindow() {
+  const int n = newest();
+  SolveScope scope;
+  scope.first_free_pose = std::max(0, n + 1 - options_.window_poses);
+  scope.max_iterations = options_.window_iterations;
+  scope.fixed_sightings_per_landmark = options_.window_fixed_sightings;
+  scope.covariance = true;
+  const SolveReport report = SolvePoseGraph(scope, options_, *sensor_, &graph_);
+  if (report.covariance_ok) keyframe_covariance_ = report.pose_covariance;
+  for (size_t k = 0; k < report.free_landmarks.size(); ++k) {
+    const int slot = report.free_landmarks[k];
+    const GraphLandmark& landmark = graph_.landmarks[slot];
+    if (report.covariance_ok) {
+      states_[slot].covariance = report.landmark_covariance[k];
+      states_[slot].cross = report.cross_covariance[k];
+      states_[slot].cross_pose = n;
+    }
+    grid_.Set(landmark.id, landmark.position);
+    changes_.changed.push_back(landmark.id);
+  }
+  RefreshCurrent();
+  ReviseFrom(scope.first_free_pose);
+}
+
+void SmootherSlam::ReviseFrom(int first_pose) {
+  revised_from_ = std::min(revised_from_.value_or(first_pose), first_pose);
+}
+
+void SmootherSlam::LaunchFull() {
+  full_input_ = std::make_shared<const PoseGraph>(graph_);
+  full_started_at_ = newest();
+  last_full_at_ = newest();
+  full_wanted_ = false;
+  StartFull();
+}
+
+void SmootherSlam::StartFull() {
+  full_result_ = std::async(
+      std::launch::async, [input = full_input_, options = options_, sensor = sensor_] {
+        PoseGraph graph = *input;
+        SolvePoseGraph(FullScope(options), options, *sensor, &graph);
+        return graph;
+      });
+}
+
+void SmootherSlam::MergeFull() {
+  const PoseGraph result = full_result_.get();
+  full_input_.reset();
+  const int m = static_cast<int>(result.poses.size());
+  // Keyframes added since the start follow the newest optimized one rigidly.
+  const Pose2 moved = Pose2::FromVector(result.poses[m - 1].x).Compose(Keyframe(m - 1).Inverse());
+  for (int k = 0; k < static_cast<int>(graph_.poses.size()); ++k) {
+    graph_.poses[k].x =
+        k < m ? result.poses[k].x : moved.Compose(Keyframe(k)).vector();
+  }
+  for (size_t slot = 0; slot < graph_.landmarks.size(); ++slot) {
+    Eigen::Vector2d& position = graph_.landmarks[slot].position;
+    position = slot < result.landmarks.size() ? result.landmarks[slot].position
+                                              : moved.TransformPoint(position);
+  }
+  graph_.odometry_calibration = result.odometry_calibration;
+  graph_.range_bias = result.range_bias;
+  ++full_optimizations_;
+  AfterGlobalChange(0);
+}
+
+void SmootherSlam::AfterGlobalChange(int first_pose) {
+  for (const GraphLandmark& landmark : graph_.landmarks) {
+    if (!landmark.removed) grid_.Set(landmark.id, landmark.position);
+  }
+  changes_.all = true;
+  RefreshCurrent();
+  ReviseFrom(first_pose);
+}
+
+void SmootherSlam::Finish() {
+  EnsureKeyframe();
+  if (full_result_.valid()) MergeFull();
+  SolvePoseGraph(FullScope(options_), options_, *sensor_, &graph_);
+  last_full_at_ = newest();
+  full_wanted_ = false;
+  ++full_optimizations_;
+  AfterGlobalChange(0);
+}
+
+int64_t SmootherSlam::AddLandmark(const RangeBearing& observation) {
+  EnsureKeyframe();
+  const int n = newest();
+  const Pose2 robot = Keyframe(n);
+  Eigen::Matrix<double, 2, 3> J_robot;
+  Eigen::Matrix2d J_z;
+  const Eigen::Vector2d z(observation.range - graph_.range_bias, observation.bearing);
+  const int64_t id = next_id_++;
+  const int slot = static_cast<int>(graph_.landmarks.size());
+  GraphLandmark landmark;
+  landmark.id = id;
+  landmark.known_id = observation.known_id;
+  landmark.position = sensor_->Invert(robot, z, &J_robot, &J_z);
+  graph_.landmarks.push_back(landmark);
+  LandmarkState state;
+  state.covariance = J_robot * keyframe_covariance_ * J_robot.transpose() +
+                     J_z * observation.covariance * J_z.transpose();
+  state.cross = keyframe_covariance_ * J_robot.transpose();
+  state.cross_pose = n;
+  state.last_pose = n;
+  state.sightings = 1;
+  states_.push_back(state);
+  graph_.AddSighting({n, slot, {observation.range, observation.bearing},
+                      SqrtInformation<2>(observation.covariance)});
+  slot_of_id_[id] = slot;
+  if (observation.known_id != kNoKnownId) id_of_known_id_[observation.known_id] = id;
+  grid_.Set(id, landmark.position);
+  changes_.changed.push_back(id);
+  return id;
+}
+
+void SmootherSlam::RemoveLandmark(int64_t landmark_id) {
+  const auto it = slot_of_id_.find(landmark_id);
+  if (it == slot_of_id_.end()) return;
+  GraphLandmark& landmark = graph_.landmarks[it->second];
+  landmark.removed = true;
+  if (landmark.known_id != kNoKnownId) id_of_known_id_.erase(landmark.known_id);
+  slot_of_id_.erase(it);
+  grid_.Erase(landmark_id);
+  changes_.removed.push_back(landmark_id);
+}
+
+std::vector<int64_t> SmootherSlam::LandmarksNearSensor(double radius) const {
+  return grid_.Near(current_.TransformPoint(sensor_->robot_T_sensor().translation()), radius);
+}
+
+std::optional<int64_t> SmootherSlam::FindByKnownId(int64_t known_id) const {
+  const auto it = id_of_known_id_.find(known_id);
+  if (it == id_of_known_id_.end()) return std::nullopt;
+  return it->second;
+}
+
+LandmarkPrediction SmootherSlam::PredictObservation(int64_t landmark_id) const {
+  const int slot = slot_of_id_.at(landmark_id);
+  const LandmarkState& state = states_[slot];
+  const Eigen::Vector2d& l = graph_.landmarks[slot].position;
+  Eigen::Matrix<double, 2, 3> H_r;
+  Eigen::Matrix2d H_l;
+  LandmarkPrediction prediction;
+  prediction.landmark_id = landmark_id;
+  prediction.z_hat = sensor_->Predict(current_, l, &H_r, &H_l);
+  prediction.z_hat.x() += graph_.range_bias;
+  Eigen::Matrix2d P_ll = state.covariance;
+  Eigen::Matrix<double, 3, 2> P_rl = Eigen::Matrix<double, 3, 2>::Zero();
+  if (state.cross_pose == newest()) {
+    P_rl = CurrentFromKeyframe() * state.cross;
+  } else {
+    // Outside the window: the odometry's variance since its last sighting, position and
+    // heading (swept out to the landmark's distance), is what the pose may have drifted.
+    const Eigen::Vector2d drift = drift_[newest()] - drift_[state.last_pose] +
+                                  Eigen::Vector2d(run_covariance_.topLeftCorner<2, 2>().trace(),
+                                                  run_covariance_(2, 2));
+    const double distance2 = (l - current_.translation()).squaredNorm();
+    P_ll += (0.5 * drift.x() + drift.y() * distance2) * Eigen::Matrix2d::Identity();
+  }
+  const Eigen::Matrix2d cross = H_r * P_rl * H_l.transpose();
+  prediction.covariance = H_r * pose().covariance * H_r.transpose() +
+                          H_l * P_ll * H_l.transpose() + cross + cross.transpose();
+  return prediction;
+}
+
+std::vector<LandmarkEstimate> SmootherSlam::landmarks() const {
+  std::vector<LandmarkEstimate> out;
+  out.reserve(slot_of_id_.size());
+  for (const GraphLandmark& landmark : graph_.landmarks) {  // Slots are in id order.
+    if (!landmark.removed) out.push_back(*this->landmark(landmark.id));
+  }
+  return out;
+}
+
+std::optional<LandmarkEstimate> SmootherSlam::landmark(int64_t landmark_id) const {
+  const auto it = slot_of_id_.find(landmark_id);
+  if (it == slot_of_id_.end()) return std::nullopt;
+  const GraphLandmark& landmark = graph_.landmarks[it->second];
+  const LandmarkState& state = states_[it->second];
+  return LandmarkEstimate{landmark.id,      landmark.known_id,          landmark.position,
+                          state.covariance, LandmarkStatus::kConfirmed, state.sightings};
+}
+
+LandmarkChanges SmootherSlam::TakeLandmarkChanges() {
+  LandmarkChanges changes;
+  std::swap(changes, changes_);
+  if (changes.all) {
+    changes.changed.clear();
+  } else {
+    std::sort(changes.changed.begin(), changes.changed.end());
+    changes.changed.erase(std::unique(changes.changed.begin(), changes.changed.end()),
+                          changes.changed.end());
+    // A landmark added and removed since the last call is only removed.
+    changes.changed.erase(std::remove_if(changes.changed.begin(), changes.changed.end(),
+                                         [&](int64_t id) { return slot_of_id_.count(id) == 0; }),
+                          changes.changed.end());
+  }
+  return changes;
+}
+
+std::optional<TrajectoryRevision> SmootherSlam::TakeTrajectoryRevision() {
+  if (!revised_from_) return std::nullopt;
+  TrajectoryRevision revision;
+  revision.from_time = graph_.poses[*revised_from_].time;
+  for (int k = *revised_from_; k <= newest(); ++k) {
+    revision.poses.push_back({PoseKey{0, graph_.poses[k].time}, Keyframe(k)});
+  }
+  revised_from_.reset();
+  return revision;
+}
+
+std::optional<CalibrationEstimate> SmootherSlam::calibration() const {
+  if (!calibration_.options.any()) return std::nullopt;
+  CalibrationEstimate estimate;  // The smoother computes no marginal for it: sigma stays 0.
+  estimate.mean.set_odometry(graph_.odometry_calibration);
+  estimate.mean.range_bias = graph_.range_bias;
+  return estimate;
+}
+
+bool SmootherSlam::InflatePoseCovariance(const Eigen::Matrix3d& added) {
+  // The run since the newest keyframe is less certain: its odometry factor weighs less.
+  run_covariance_ += 0.5 * (added + added.transpose());
+  return true;
+}
+
+size_t SmootherSlam::memory_bytes() const {
+  size_t bytes = graph_.poses.capacity() * sizeof(GraphPose) +
+                 graph_.odometry.capacity() * sizeof(OdometryFactor) +
+                 graph_.sightings.capacity() * (sizeof(SightingFactor) + 2 * sizeof(int)) +
+                 graph_.sightings_of_pose.capacity() * sizeof(std::vector<int>) +
+                 graph_.landmarks.capacity() * sizeof(GraphLandmark) +
+                 states_.capacity() * sizeof(LandmarkState) +
+                 drift_.capacity() * sizeof(Eigen::Vector2d) + slot_of_id_.size() * 48;
+  if (full_input_) bytes *= 2;  // The background optimization's copy.
+  return bytes;
+}
+
+bool SmootherSlam::SaveState(StateWriter* out) const {
+  graph_.Save(out);
+  for (const LandmarkState& state : states_) {
+    out->PutMatrix(state.covariance);
+    out->PutMatrix(state.cross);
+    out->Put(state.cross_pose);
+    out->Put(state.last_pose);
+    out->Put(state.sightings);
+  }
+  for (const Eigen::Vector2d& drift : drift_) out->PutMatrix(drift);
+  out->Put(next_id_);
+  out->Put(run_);
+  out->PutMatrix(run_covariance_);
+  out->PutMatrix(run_J_c_);
+  out->Put<uint8_t>(run_moved_);
+  out->PutMatrix(keyframe_covariance_);
+  out->Put(time_);
+  out->Put(elapsed_);
+  out->Put<uint8_t>(time_known_);
+  SaveChanges(changes_, out);
+  out->PutOptional(revised_from_);
+  out->Put<uint8_t>(full_input_ != nullptr);
+  if (full_input_) {
+    full_input_->Save(out);
+    out->Put(full_started_at_);
+  }
+  out->Put<uint8_t>(full_wanted_);
+  out->Put(last_full_at_);
+  out->Put(full_optimizations_);
+  return true;
+}
+
+Status SmootherSlam::LoadState(StateReader* in) {
+  if (full_result_.valid()) full_result_.wait();
+  full_result_ = {};
+  full_input_.reset();
+  uint8_t run_moved = 0, time_known = 0, running = 0, wanted = 0;
+  if (!graph_.Load(in)) return in->Error("smoother graph");
+  states_.assign(graph_.landmarks.size(), LandmarkState());
+  for (LandmarkState& state : states_) {
+    if (!in->GetMatrix(&state.covariance) || !in->GetMatrix(&state.cross) ||
+        !in->Get(&state.cross_pose) || !in->Get(&state.last_pose) || !in->Get(&state.sightings)) {
+      return in->Error("smoother landmarks");
+    }
+  }
+  drift_.assign(graph_.poses.size(), Eigen::Vector2d::Zero());
+  for (Eigen::Vector2d& drift : drift_) {
+    if (!in->GetMatrix(&drift)) return in->Error("smoother drift");
+  }
+  if (!in->Get(&next_id_) || !in->Get(&run_) || !in->GetMatrix(&run_covariance_) ||
+      !in->GetMatrix(&run_J_c_) || !in->Get(&run_moved) || !in->GetMatrix(&keyframe_covariance_) ||
+      !in->Get(&time_) || !in->Get(&elapsed_) || !in->Get(&time_known) ||
+      !LoadChanges(in, &changes_) || !in->GetOptional(&revised_from_) || !in->Get(&running)) {
+    return in->Error("smoother run");
+  }
+  if (graph_.poses.empty() ||
+      (revised_from_ && (*revised_from_ < 0 || *revised_from_ > newest()))) {
+    return in->Error("smoother graph");
+  }
+  if (running) {
+    PoseGraph input;
+    if (!input.Load(in) || !in->Get(&full_started_at_)) return in->Error("smoother optimization");
+    full_input_ = std::make_shared<const PoseGraph>(std::move(input));
+  }
+  if (!in->Get(&wanted) || !in->Get(&last_full_at_) || !in->Get(&full_optimizations_)) {
+    return in->Error("smoother schedule");
+  }
+  run_moved_ = run_moved;
+  time_known_ = time_known;
+  full_wanted_ = wanted;
+  slot_of_id_.clear();
+  id_of_known_id_.clear();
+  grid_ = LandmarkGrid(grid_.cell_size());
+  for (size_t slot = 0; slot < graph_.landmarks.size(); ++slot) {
+    const GraphLandmark& landmark = graph_.landmarks[slot];
+    if (landmark.removed) continue;
+    slot_of_id_[landmark.id] = static_cast<int>(slot);
+    if (landmark.known_id != kNoKnownId) id_of_known_id_[landmark.known_id] = landmark.id;
+    grid_.Set(landmark.id, landmark.position);
+  }
+  // Rerun from the same input: the same result as the saved one would have given.
+  if (full_input_) StartFull();
+  RefreshCurrent();
+  return Status::Ok();
+}
+
+}  // namespace rsp::core
