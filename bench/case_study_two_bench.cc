@@ -221,7 +221,7 @@ int main(int argc, char** argv) {
   CLI::App app("Time per scan against the number of mapped landmarks, per SLAM filter.",
                "case_study_two_bench");
   app.add_option("--sizes", sizes, "comma-separated N")->capture_default_str();
-  app.add_option("--algorithms", algorithms, "comma-separated: ekf, mpf, fastslam2")
+  app.add_option("--algorithms", algorithms, "comma-separated: ekf, mpf, fastslam2, smoother")
       ->capture_default_str();
   app.add_option("--laps", laps, "laps of the loop")->check(rsp::proto::kPositive);
   app.add_option("--ekf-max-n", ekf_max_n, "largest N the EKF runs")->capture_default_str();

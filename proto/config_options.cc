@@ -215,7 +215,8 @@ const std::vector<Binding<P>>& SessionBindings() {
           std::vector<std::pair<int, core::Algorithm>>{
               {pb::ALGORITHM_EKF, core::Algorithm::kEkf},
               {pb::ALGORITHM_MPF, core::Algorithm::kMpf},
-              {pb::ALGORITHM_FASTSLAM2, core::Algorithm::kFastSlam2}}),
+              {pb::ALGORITHM_FASTSLAM2, core::Algorithm::kFastSlam2},
+              {pb::ALGORITHM_SMOOTHER, core::Algorithm::kSmoother}}),
       Scalar<P>(
           "laser.min_range_m", [](auto& o) -> auto& { return o.laser.min_range_m; }),
       Scalar<P>(
@@ -382,6 +383,34 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "particles.student_t_dof",
           [](auto& o) -> auto& { return o.particles.noise.student_t_dof; }),
+      Scalar<P>(
+          "smoother.window_poses", [](auto& o) -> auto& { return o.smoother.window_poses; }),
+      Scalar<P>(
+          "smoother.window_iterations",
+          [](auto& o) -> auto& { return o.smoother.window_iterations; }),
+      Scalar<P>(
+          "smoother.window_fixed_sightings",
+          [](auto& o) -> auto& { return o.smoother.window_fixed_sightings; }),
+      Scalar<P>(
+          "smoother.full_iterations", [](auto& o) -> auto& { return o.smoother.full_iterations; }),
+      Scalar<P>(
+          "smoother.loop_closure_gap_poses",
+          [](auto& o) -> auto& { return o.smoother.loop_closure_gap_poses; }),
+      Scalar<P>(
+          "smoother.full_every_poses", [](auto& o) -> auto& { return o.smoother.full_every_poses; }),
+      Scalar<P>(
+          "smoother.merge_after_poses",
+          [](auto& o) -> auto& { return o.smoother.merge_after_poses; }),
+      Enum<P>(
+          "smoother.loss", [](auto& o) -> auto& { return o.smoother.loss; },
+          std::vector<std::pair<int, core::RobustLoss>>{
+              {pb::ROBUST_LOSS_NONE, core::RobustLoss::kNone},
+              {pb::ROBUST_LOSS_HUBER, core::RobustLoss::kHuber},
+              {pb::ROBUST_LOSS_CAUCHY, core::RobustLoss::kCauchy}}),
+      Scalar<P>(
+          "smoother.loss_scale", [](auto& o) -> auto& { return o.smoother.loss_scale; }),
+      Scalar<P>(
+          "smoother.drift_scale", [](auto& o) -> auto& { return o.smoother.drift_scale; }),
       Scalar<P>(
           "observation_noise.range_sigma_m",
           [](auto& o) -> auto& { return o.observation_noise.range_sigma_m; }),

@@ -102,7 +102,7 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
 
 INSTANTIATE_TEST_SUITE_P(Algorithms, RemoteExperimentTest,
                          ::testing::Values(core::Algorithm::kEkf, core::Algorithm::kMpf,
-                                           core::Algorithm::kFastSlam2),
+                                           core::Algorithm::kFastSlam2, core::Algorithm::kSmoother),
                          [](const auto& info) { return core::AlgorithmName(info.param); });
 
 TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {

@@ -52,8 +52,8 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
       ->check(CLI::IsMember({"victoria-park", "victoria-park-raw", "mrclam"}));
   app->add_option("--data", f->data, "the dataset's folder, e.g. ../shared/datasets/victoria_park")
       ->required();
-  app->add_option("--algorithm", f->algorithm, "ekf, mpf or fastslam2 (default: the config's)")
-      ->check(CLI::IsMember({"ekf", "mpf", "fastslam2"}));
+  app->add_option("--algorithm", f->algorithm, "ekf, mpf, fastslam2 or smoother (default: the config's)")
+      ->check(CLI::IsMember({"ekf", "mpf", "fastslam2", "smoother"}));
   app->add_option("--config", f->config,
                   "session config (text or .json; default: the built-in copy of "
                   "configs/victoria_park.textproto or configs/mrclam.textproto)");
@@ -118,6 +118,9 @@ struct RunResult {
   std::vector<Eigen::Vector2d> saved_map;
   double map_reach_m = 0.0;
   std::optional<TruthScore> truth, truth_dead_reckoning;
+  // The online (causal) estimate, where it differs from the final one (a smoother revises).
+  std::optional<GpsScore> online_gps;
+  std::optional<TruthScore> online_truth;
   std::optional<LandmarkScore> landmarks;
   core::Status status;
 };
@@ -135,6 +138,8 @@ void Score(RunResult* result, std::optional<double> score_from) {
   const Dataset& d = result->dataset;
   const Trajectory scored =
       score_from ? From(result->run.trajectory, *score_from) : result->run.trajectory;
+  const Trajectory online = From(result->run.online_trajectory, score_from.value_or(-1e300));
+  const bool revised = result->run.stats.trajectory_revisions() > 0 && !online.empty();
   if (!d.gps.empty()) {
     const auto glitch = FlagGpsGlitches(d.gps);
     result->gps = ScoreAgainstGps(scored, d.robot_T_reference, d.gps, glitch, kMaxEstimateGapS);
@@ -161,9 +166,14 @@ void Score(RunResult* result, std::optional<double> score_from) {
     }
     result->gps_dead_reckoning = ScoreAgainstGps(result->dead_reckoning, d.robot_T_reference, d.gps,
                                                  glitch, kMaxEstimateGapS);
+    if (revised) {
+      result->online_gps =
+          ScoreAgainstGps(online, d.robot_T_reference, d.gps, glitch, kMaxEstimateGapS);
+    }
   }
   if (!d.truth.empty()) {
     result->truth = ScoreAgainstTruth(scored, d.truth, kMaxEstimateGapS);
+    if (revised) result->online_truth = ScoreAgainstTruth(online, d.truth, kMaxEstimateGapS);
     result->truth_dead_reckoning =
         ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxEstimateGapS);
   }
@@ -225,6 +235,10 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("gps_rigid_fit_rotation_deg",
         FormatFixed(core::RadToDeg(r.gps->rigid_fit_rotation_rad), 2));
     add("dead_reckoning_gps_rmse_m", FormatFixed(r.gps_dead_reckoning->rmse_without_glitches_m, 3));
+    if (r.online_gps) {
+      add("online_gps_rmse_without_glitches_m", FormatFixed(r.online_gps->rmse_without_glitches_m, 3));
+      add("online_gps_max_error_m", FormatFixed(r.online_gps->max_error_m, 3));
+    }
   }
   if (r.truth) {
     add("truth_samples", std::to_string(r.truth->samples));
@@ -239,6 +253,7 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
         FormatFixed(core::RadToDeg(std::sqrt(std::max(0.0, P(2, 2)))), 3));
     add("heading_rmse_deg", FormatFixed(r.truth->heading_rmse_deg, 3));
     add("dead_reckoning_ate_rmse_m", FormatFixed(r.truth_dead_reckoning->ate_rmse_m, 4));
+    if (r.online_truth) add("online_ate_rmse_m", FormatFixed(r.online_truth->ate_rmse_m, 4));
   }
   if (r.landmarks) {
     const auto& l = *r.landmarks;

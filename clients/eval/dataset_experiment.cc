@@ -24,7 +24,14 @@ class LiveWatcher {
               if (stopping_) return;
               current_ = &watcher;
             }
-            const grpc::Status status = watcher.Run();
+            const grpc::Status status =
+                watcher.Run([this](const pb::Update& update, const WatchedMap& map) {
+                  // The pose as first published: the causal estimate, before any revision.
+                  if (update.snapshot() || !(update.robot_time() > last_time_)) return;
+                  last_time_ = update.robot_time();
+                  std::lock_guard<std::mutex> lock(mutex_);
+                  online_.emplace_back(update.robot_time(), map.pose.pose);
+                });
             {
               std::lock_guard<std::mutex> lock(mutex_);
               current_ = nullptr;
@@ -53,6 +60,7 @@ class LiveWatcher {
   int64_t updates() const { return updates_; }
   uint64_t conflated() const { return conflated_; }
   int reconnects() const { return reconnects_; }
+  const Trajectory& online() const { return online_; }
 
  private:
   std::mutex mutex_;  // Guards current_, stopping_ and the counts while the thread runs.
@@ -61,6 +69,8 @@ class LiveWatcher {
   int64_t updates_ = 0;
   uint64_t conflated_ = 0;
   int reconnects_ = 0;
+  double last_time_ = -1e300;  // The watcher thread's own.
+  Trajectory online_;
   std::thread thread_;  // Last: starts after the members it uses.
 };
 
@@ -153,6 +163,13 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
       options.on_progress(message.time());
     }
   }
+  if (status.ok() && !dataset.messages.empty()) {
+    // The input ends: a smoother's last full optimization runs before this is acknowledged.
+    pb::SensorMessage end;
+    end.set_time(dataset.messages.back().time());
+    end.mutable_end_of_input();
+    status = streamer.Send(end);
+  }
   if (status.ok()) status = streamer.Finish();
   run->bytes_sent = streamer.bytes_sent();
   run->stream_reconnects = streamer.reconnects();
@@ -197,6 +214,7 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   run->watcher_updates = watcher.updates();
   run->watcher_conflated = watcher.conflated();
   run->watcher_reconnects = watcher.reconnects();
+  run->online_trajectory = watcher.online();
   run->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return core::Status::Ok();

@@ -28,7 +28,8 @@ struct DatasetRunOptions {
 // What a run through the server gives back.
 struct DatasetRun {
   std::string session_id;
-  Trajectory trajectory;  // Every pose the session published (GetTrajectory).
+  Trajectory trajectory;  // The session's trajectory at the end, revisions applied (GetTrajectory).
+  Trajectory online_trajectory;  // The live watcher's poses as first published (causal).
   std::vector<core::LandmarkEstimate> landmarks;  // The final map (GetMap).
   core::PoseEstimate final_pose;                  // With the map, and its covariance.
   rsp::v1::StatsResponse stats;

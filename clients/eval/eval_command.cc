@@ -33,8 +33,8 @@ void AddEvalOptions(CLI::App* app, EvalFlags* f) {
                   "case-study-one, case-study-one-walls, loop-4x4, generated-N (N landmarks on "
                   "a 2 m grid)")
       ->capture_default_str();
-  app->add_option("--algorithm", f->algorithm, "ekf, mpf or fastslam2")
-      ->check(CLI::IsMember({"ekf", "mpf", "fastslam2"}))
+  app->add_option("--algorithm", f->algorithm, "ekf, mpf, fastslam2 or smoother")
+      ->check(CLI::IsMember({"ekf", "mpf", "fastslam2", "smoother"}))
       ->capture_default_str();
   app->add_option("--seed", f->seed, "simulator seed")->capture_default_str();
   app->add_option("--laps", f->laps, "override the scenario's lap count");

@@ -116,6 +116,11 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
       {"maintenance_mean_ms", Milliseconds(times.maintenance)},
       {"wall_time_s", FormatFixed(result.wall_time_s, 2)},
   };
+  if (!result.smoothed.empty()) {  // The smoother: its final, revised trajectory too.
+    const core::TrajectoryAccuracy smoothed = core::EvaluateTrajectory(result.smoothed);
+    rows.push_back({"smoothed_ate_rmse_m", FormatFixed(smoothed.ate_rmse_m, 4)});
+    rows.push_back({"smoothed_max_abs_error_m", FormatFixed(smoothed.max_abs_error_m, 4)});
+  }
   AddHealthRows(result.consistency, result.calibration, &rows);
   return rows;
 }

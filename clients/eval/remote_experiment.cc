@@ -180,6 +180,12 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
     if (stream_status.ok()) stream_status = streamer.Send(proto::ToProto(0, step.odometry));
     result->duration_s = step.time;
   }
+  if (stream_status.ok()) {  // As in process: a smoother's last full optimization.
+    pb::SensorMessage end;
+    end.set_time(result->duration_s);
+    end.mutable_end_of_input();
+    stream_status = streamer.Send(end);
+  }
   if (stream_status.ok()) stream_status = streamer.Finish();
   if (!stream_status.ok()) return FromGrpc(stream_status, "StreamSensors");
   facts->bytes_sent = streamer.bytes_sent();

@@ -1,6 +1,8 @@
 #include "core/eval/experiment.h"
 
+#include <algorithm>
 #include <chrono>
+#include <iterator>
 
 namespace rsp::core {
 
@@ -22,6 +24,27 @@ PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario) {
   options.association.search_radius_m = scenario.laser.max_range_m + 0.5;
   return options;
 }
+
+namespace {
+
+// The samples with each estimate replaced by the revised pose taken last before it, within
+// 20 ms (a scan's keyframe, one odometry tick or so before the sample; samples without one
+// keep theirs).
+std::vector<TrajectorySample> Smoothed(std::vector<TrajectorySample> samples,
+                                       const TrajectoryRevision& revision) {
+  const auto& poses = revision.poses;
+  for (TrajectorySample& sample : samples) {
+    const auto after = std::upper_bound(
+        poses.begin(), poses.end(), sample.time,
+        [](double time, const std::pair<PoseKey, Pose2>& pose) { return time < pose.first.time; });
+    if (after == poses.begin()) continue;
+    const auto& [key, pose] = *std::prev(after);
+    if (sample.time - key.time <= 0.02) sample.estimate = pose;
+  }
+  return samples;
+}
+
+}  // namespace
 
 Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::SimulatorOptions& simulator,
                               const PipelineOptions& options, uint64_t seed,
@@ -52,8 +75,11 @@ Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::Simulato
     }
     result->duration_s = step.time;
   }
-  pipeline->Flush();
+  pipeline->Finish();
   result->final_estimate = pipeline->Estimate();
+  if (const std::optional<TrajectoryRevision> revision = pipeline->TakeTrajectoryRevision()) {
+    result->smoothed = Smoothed(result->samples, *revision);
+  }
   ScoreExperiment(scenario, result);
   result->stage_times = pipeline->stage_times();
   result->counts = pipeline->counts();

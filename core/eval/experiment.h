@@ -16,6 +16,9 @@ struct ExperimentResult {
   TrajectoryAccuracy trajectory;
   MapAccuracy map;
   std::vector<TrajectorySample> samples;  // One per scan, after its update.
+  // The samples at the end, the smoother's revisions applied (the online estimate is
+  // `samples`); empty when nothing revised the past.
+  std::vector<TrajectorySample> smoothed;
   SlamEstimate final_estimate;
   StageTimes stage_times;
   PipelineCounts counts;

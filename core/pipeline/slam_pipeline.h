@@ -28,7 +28,7 @@ namespace rsp::core {
 // (Montemerlo et al. 2003).
 enum class Algorithm { kEkf, kMpf, kFastSlam2, kSmoother };
 
-// Parses "ekf", "mpf" and "fastslam2".
+// Parses "ekf", "mpf", "fastslam2" and "smoother".
 std::optional<Algorithm> ParseAlgorithm(const std::string& name);
 std::string AlgorithmName(Algorithm algorithm);
 

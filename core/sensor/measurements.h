@@ -47,6 +47,11 @@ struct RangeBearing {
   int64_t known_id = kNoKnownId;
 };
 
+// The source has no more data (SlamPipeline::Finish).
+struct EndOfInput {
+  double time = 0.0;
+};
+
 // All landmarks extracted from one scan (or given pre-extracted), stamped with the scan's time.
 struct ObservationSet {
   double time = 0.0;

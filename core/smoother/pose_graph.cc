@@ -21,6 +21,7 @@ Status SmootherOptions::Validate() const {
       CheckCount(loop_closure_gap_poses, 1, 1000000, "smoother.loop_closure_gap_poses"));
   RSP_RETURN_IF_ERROR(CheckCount(full_every_poses, 1, 1000000, "smoother.full_every_poses"));
   RSP_RETURN_IF_ERROR(CheckCount(merge_after_poses, 1, 1000000, "smoother.merge_after_poses"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(drift_scale, "smoother.drift_scale"));
   return CheckPositive(loss_scale, "smoother.loss_scale");
 }
 

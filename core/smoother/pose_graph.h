@@ -38,6 +38,9 @@ struct SmootherOptions {
   int loop_closure_gap_poses = 100;
   int full_every_poses = 500;
   int merge_after_poses = 20;
+  // A landmark outside the window is associated with its last marginal widened by this share of
+  // the odometry's variance accumulated since it was last seen (smoother_slam.h).
+  double drift_scale = 0.1;
   RobustLoss loss = RobustLoss::kHuber;
   double loss_scale = 3.0;  // In whitened units (standard deviations).
 

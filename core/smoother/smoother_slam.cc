@@ -297,13 +297,16 @@ LandmarkPrediction SmootherSlam::PredictObservation(int64_t landmark_id) const {
   if (state.cross_pose == newest()) {
     P_rl = CurrentFromKeyframe() * state.cross;
   } else {
-    // Outside the window: the odometry's variance since its last sighting, position and
-    // heading (swept out to the landmark's distance), is what the pose may have drifted.
+    // Outside the window: a share (drift_scale) of the odometry's variance since its last
+    // sighting, position and heading (swept out to the landmark's distance). All of it would be
+    // the drift of dead reckoning; landmarks seen on the way hold the pose far better, and a
+    // gate that wide admits wrong matches that pull the graph apart (Victoria Park).
     const Eigen::Vector2d drift = drift_[newest()] - drift_[state.last_pose] +
                                   Eigen::Vector2d(run_covariance_.topLeftCorner<2, 2>().trace(),
                                                   run_covariance_(2, 2));
     const double distance2 = (l - current_.translation()).squaredNorm();
-    P_ll += (0.5 * drift.x() + drift.y() * distance2) * Eigen::Matrix2d::Identity();
+    P_ll += options_.drift_scale * (0.5 * drift.x() + drift.y() * distance2) *
+            Eigen::Matrix2d::Identity();
   }
   const Eigen::Matrix2d cross = H_r * P_rl * H_l.transpose();
   prediction.covariance = H_r * pose().covariance * H_r.transpose() +

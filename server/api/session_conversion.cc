@@ -27,6 +27,9 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
       input->payload = std::move(set);
       return core::Status::Ok();
     }
+    case pb::SensorMessage::kEndOfInput:
+      input->payload = core::EndOfInput{time};
+      return core::Status::Ok();
     case pb::SensorMessage::kOpen:
       return core::Status::InvalidArgument("a stream is opened once, by its first message");
     case pb::SensorMessage::PAYLOAD_NOT_SET:

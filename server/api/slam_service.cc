@@ -925,6 +925,7 @@ grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const Caller& c
   ToProto(stats.consistency, response->mutable_consistency());
   if (stats.calibration) ToProto(*stats.calibration, response->mutable_calibration());
   response->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
+  response->set_trajectory_revisions(stats.trajectory_revisions);
   response->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));
   response->set_out_of_range_observations(
       static_cast<uint64_t>(stats.counts.out_of_range_observations));

@@ -269,8 +269,11 @@ core::Status Session::Dispatch(const SensorInput& input) {
           return pipeline_->AddControl(payload);
         } else if constexpr (std::is_same_v<T, core::LaserScan>) {
           return pipeline_->AddScan(payload);
-        } else {
+        } else if constexpr (std::is_same_v<T, core::ObservationSet>) {
           return pipeline_->AddObservations(payload);
+        } else {
+          pipeline_->Finish();
+          return core::Status::Ok();
         }
       },
       input.payload);
@@ -319,6 +322,7 @@ uint64_t Session::ReviseTrajectory(const core::TrajectoryRevision& revision) {
       std::lower_bound(trajectory_.begin(), trajectory_.end(), revision.from_time,
                        [](const TimedPose& pose, double time) { return pose.robot_time < time; });
   const uint64_t index = trajectory_forgotten_ + static_cast<uint64_t>(first - trajectory_.begin());
+  ++trajectory_revisions_;
   trajectory_.erase(first, trajectory_.end());
   for (const auto& [key, pose] : revision.poses) {
     if (key.time < revision.from_time) continue;
@@ -479,6 +483,7 @@ SessionStats Session::Stats() const {
   for (const auto& watcher : watchers_) stats.conflated_updates += watcher.queue->conflated();
   stats.landmarks = summary_.confirmed_landmarks;
   stats.skipped_updates = skipped_updates_;
+  stats.trajectory_revisions = trajectory_revisions_;
   stats.worker_odometry = worker_odometry_;
   stats.worker_scan = worker_scan_;
   return stats;

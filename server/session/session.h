@@ -77,6 +77,7 @@ struct SessionStats {
   core::ConsistencyReport consistency;
   std::optional<core::CalibrationEstimate> calibration;  // When the session calibrates.
   int64_t skipped_updates = 0;
+  uint64_t trajectory_revisions = 0;  // Since this process started the session.
   // The worker's time per input (apply and publish), by kind: the session's cost per message.
   core::StageTime worker_odometry;
   core::StageTime worker_scan;
@@ -251,6 +252,7 @@ class Session {
   std::vector<Watcher> watchers_;
   std::deque<TimedPose> trajectory_;   // The newest max_trajectory_poses published poses.
   uint64_t trajectory_forgotten_ = 0;  // Poses dropped from its front.
+  uint64_t trajectory_revisions_ = 0;  // Revisions applied (ReviseTrajectory).
   uint64_t applied_ = 0;  // Inputs applied so far (the snapshot holds the published count).
   uint64_t rejected_ = 0;
   uint64_t duplicates_ = 0;

@@ -589,7 +589,7 @@ TEST_P(SessionSnapshotTest, TruncatedExtendedOrMislabelledSnapshotsAreRefusedAsD
 
 INSTANTIATE_TEST_SUITE_P(EveryAlgorithm, SessionSnapshotTest,
                          ::testing::Values(core::Algorithm::kEkf, core::Algorithm::kMpf,
-                                           core::Algorithm::kFastSlam2),
+                                           core::Algorithm::kFastSlam2, core::Algorithm::kSmoother),
                          [](const auto& info) { return core::AlgorithmName(info.param); });
 
 }  // namespace

@@ -21,7 +21,8 @@ struct SensorInput {
   std::string stream_id;
   uint64_t sequence = 0;
   core::Status rejected;
-  std::variant<core::OdometryPose, core::ControlInput, core::LaserScan, core::ObservationSet>
+  std::variant<core::OdometryPose, core::ControlInput, core::LaserScan, core::ObservationSet,
+               core::EndOfInput>
       payload;
   int robot_id = 0;  // Which of the session's robots (0 for a single-robot session).
   // The rsp.v1.SensorMessage as it arrived, kept for a durable session's journal (empty
