@@ -39,3 +39,7 @@ target_link_libraries(recovery_bench PRIVATE rsp_client)
 target_compile_definitions(recovery_bench PRIVATE RSP_SERVER_PATH="$<TARGET_FILE:rsp-server>")
 add_dependencies(recovery_bench rsp-server)
 rsp_set_warnings(recovery_bench)
+
+add_executable(smoother_bench smoother_bench.cc)
+target_link_libraries(smoother_bench PRIVATE rsp_datasets rsp_proto_conversion)
+rsp_set_warnings(smoother_bench)

@@ -397,7 +397,8 @@ const std::vector<Binding<P>>& SessionBindings() {
           "smoother.loop_closure_gap_poses",
           [](auto& o) -> auto& { return o.smoother.loop_closure_gap_poses; }),
       Scalar<P>(
-          "smoother.full_every_poses", [](auto& o) -> auto& { return o.smoother.full_every_poses; }),
+          "smoother.full_every_poses",
+          [](auto& o) -> auto& { return o.smoother.full_every_poses; }),
       Scalar<P>(
           "smoother.merge_after_poses",
           [](auto& o) -> auto& { return o.smoother.merge_after_poses; }),

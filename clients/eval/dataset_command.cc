@@ -52,7 +52,8 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
       ->check(CLI::IsMember({"victoria-park", "victoria-park-raw", "mrclam"}));
   app->add_option("--data", f->data, "the dataset's folder, e.g. ../shared/datasets/victoria_park")
       ->required();
-  app->add_option("--algorithm", f->algorithm, "ekf, mpf, fastslam2 or smoother (default: the config's)")
+  app->add_option("--algorithm", f->algorithm,
+                  "ekf, mpf, fastslam2 or smoother (default: the config's)")
       ->check(CLI::IsMember({"ekf", "mpf", "fastslam2", "smoother"}));
   app->add_option("--config", f->config,
                   "session config (text or .json; default: the built-in copy of "
@@ -236,7 +237,8 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
         FormatFixed(core::RadToDeg(r.gps->rigid_fit_rotation_rad), 2));
     add("dead_reckoning_gps_rmse_m", FormatFixed(r.gps_dead_reckoning->rmse_without_glitches_m, 3));
     if (r.online_gps) {
-      add("online_gps_rmse_without_glitches_m", FormatFixed(r.online_gps->rmse_without_glitches_m, 3));
+      add("online_gps_rmse_without_glitches_m",
+          FormatFixed(r.online_gps->rmse_without_glitches_m, 3));
       add("online_gps_max_error_m", FormatFixed(r.online_gps->max_error_m, 3));
     }
   }

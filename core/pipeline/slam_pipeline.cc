@@ -11,8 +11,8 @@
 #include "core/filter/fastslam2.h"
 #include "core/filter/localization_filter.h"
 #include "core/filter/mpf_slam.h"
-#include "core/smoother/smoother_slam.h"
 #include "core/observation/range_bearing_model.h"
+#include "core/smoother/smoother_slam.h"
 
 namespace rsp::core {
 
@@ -174,8 +174,9 @@ Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& 
     return Status::InvalidArgument("only a localization session may start without a pose");
   }
   if (map.mode == MapMode::kContinue && options.algorithm == Algorithm::kSmoother) {
-    return Status::InvalidArgument("the smoother cannot continue a saved map (it keeps no "
-                                   "trajectory of it): continue it with ekf, mpf or fastslam2");
+    return Status::InvalidArgument(
+        "the smoother cannot continue a saved map (it keeps no "
+        "trajectory of it): continue it with ekf, mpf or fastslam2");
   }
   if (map.mode == MapMode::kContinue &&
       static_cast<int>(map.landmarks.size()) > options.maintenance.max_landmarks) {

@@ -5,6 +5,7 @@
 #include <Eigen/Cholesky>
 #include <algorithm>
 #include <memory>
+#include <unordered_map>
 
 #include "core/common/angle.h"
 #include "core/common/validate.h"
@@ -129,8 +130,8 @@ struct OdometryResidual {
   bool operator()(const T* a, const T* b, const T* c, T* residual) const {
     using Vector3 = Eigen::Matrix<T, 3, 1>;
     const Vector3 calibration(c[0], c[1], c[2]);
-    const Vector3 expected = factor->delta.cast<T>() +
-                             factor->J_c.cast<T>() * (calibration - factor->c0.cast<T>());
+    const Vector3 expected =
+        factor->delta.cast<T>() + factor->J_c.cast<T>() * (calibration - factor->c0.cast<T>());
     const T cos_a = cos(a[2]), sin_a = sin(a[2]);
     const T dx = b[0] - a[0], dy = b[1] - a[1];
     const T dtheta = b[2] - a[2] - expected(2);
@@ -251,6 +252,57 @@ void CollectSightings(const SolveScope& scope, const PoseGraph& graph, std::vect
   }
 }
 
+// The marginals of the newest pose and the free landmarks: blocks of (J^T J)^-1 over the free
+// variables, J the whitened (and robustified) Jacobian at the solution. Dense: a window is small.
+void WindowCovariance(const PoseGraph& graph, ceres::Problem* problem, SolveReport* report) {
+  const int n = static_cast<int>(graph.poses.size());
+  double* newest = const_cast<double*>(graph.poses[n - 1].x.data());
+  if (!problem->HasParameterBlock(newest) || problem->IsParameterBlockConstant(newest)) return;
+  ceres::Problem::EvaluateOptions options;
+  options.num_threads = 1;
+  std::vector<double*> blocks;
+  problem->GetParameterBlocks(&blocks);
+  int size = 0, newest_at = -1;
+  std::unordered_map<const double*, int> offset;
+  for (double* block : blocks) {
+    if (problem->IsParameterBlockConstant(block)) continue;
+    options.parameter_blocks.push_back(block);
+    offset[block] = size;
+    if (block == newest) newest_at = size;
+    size += problem->ParameterBlockTangentSize(block);
+  }
+  ceres::CRSMatrix crs;
+  if (!problem->Evaluate(options, nullptr, nullptr, nullptr, &crs)) return;
+  Eigen::MatrixXd information = Eigen::MatrixXd::Zero(size, size);
+  for (int row = 0; row < crs.num_rows; ++row) {
+    for (int a = crs.rows[row]; a < crs.rows[row + 1]; ++a) {
+      for (int b = crs.rows[row]; b < crs.rows[row + 1]; ++b) {
+        information(crs.cols[a], crs.cols[b]) += crs.values[a] * crs.values[b];
+      }
+    }
+  }
+  // The columns asked for: the newest pose's and each free landmark's.
+  std::vector<int> columns{newest_at, newest_at + 1, newest_at + 2};
+  std::vector<int> landmark_at;
+  for (const int j : report->free_landmarks) {
+    landmark_at.push_back(offset.at(graph.landmarks[j].position.data()));
+    columns.push_back(landmark_at.back());
+    columns.push_back(landmark_at.back() + 1);
+  }
+  Eigen::MatrixXd unit = Eigen::MatrixXd::Zero(size, static_cast<int>(columns.size()));
+  for (size_t c = 0; c < columns.size(); ++c) unit(columns[c], static_cast<int>(c)) = 1.0;
+  const Eigen::LLT<Eigen::MatrixXd> llt(information);
+  if (llt.info() != Eigen::Success) return;
+  const Eigen::MatrixXd covariance = llt.solve(unit);  // size x columns.
+  report->pose_covariance = covariance.block<3, 3>(newest_at, 0);
+  for (size_t k = 0; k < landmark_at.size(); ++k) {
+    const int column = 3 + 2 * static_cast<int>(k);
+    report->landmark_covariance.push_back(covariance.block<2, 2>(landmark_at[k], column));
+    report->cross_covariance.push_back(covariance.block<3, 2>(newest_at, column));
+  }
+  report->covariance_ok = true;
+}
+
 }  // namespace
 
 SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& options,
@@ -270,10 +322,10 @@ SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& optio
   double* range_bias = &graph->range_bias;
 
   for (int k = std::max(first_free - 1, 0); k + 1 < n; ++k) {
-    problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3, 3>(
-            new OdometryResidual{&graph->odometry[k]}),
-        nullptr, graph->poses[k].x.data(), graph->poses[k + 1].x.data(), calibration);
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3, 3>(
+                                 new OdometryResidual{&graph->odometry[k]}),
+                             nullptr, graph->poses[k].x.data(), graph->poses[k + 1].x.data(),
+                             calibration);
   }
   std::vector<int> used;
   CollectSightings(effective, *graph, &used, &report.free_landmarks);
@@ -307,9 +359,9 @@ SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& optio
     if (fixed.size() == 3) {
       problem.SetParameterBlockConstant(calibration);
     } else {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(
-                                   new CalibrationPrior{weight}),
-                               nullptr, calibration);
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(new CalibrationPrior{weight}),
+          nullptr, calibration);
       if (!fixed.empty()) problem.SetManifold(calibration, new ceres::SubsetManifold(3, fixed));
     }
   }
@@ -324,7 +376,10 @@ SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& optio
   }
 
   ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  // A window is a few dozen poses: their dense Schur complement (landmarks eliminated) beats a
+  // sparse factorization and its ordering.
+  solver_options.linear_solver_type =
+      first_free > 0 ? ceres::DENSE_SCHUR : ceres::SPARSE_NORMAL_CHOLESKY;
   solver_options.max_num_iterations = scope.max_iterations;
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
@@ -335,33 +390,7 @@ SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& optio
   report.final_cost = summary.final_cost;
   for (int k = first_free; k < n; ++k) graph->poses[k].x.z() = WrapAngle(graph->poses[k].x.z());
 
-  if (scope.covariance) {
-    ceres::Covariance::Options covariance_options;
-    covariance_options.num_threads = 1;
-    ceres::Covariance covariance(covariance_options);
-    const double* newest = graph->poses[n - 1].x.data();
-    std::vector<std::pair<const double*, const double*>> blocks{{newest, newest}};
-    for (const int j : report.free_landmarks) {
-      const double* l = graph->landmarks[j].position.data();
-      blocks.emplace_back(l, l);
-      blocks.emplace_back(newest, l);
-    }
-    if (problem.HasParameterBlock(newest) && covariance.Compute(blocks, &problem)) {
-      Eigen::Matrix<double, 3, 3, Eigen::RowMajor> pose;
-      covariance.GetCovarianceBlock(newest, newest, pose.data());
-      report.pose_covariance = pose;
-      for (const int j : report.free_landmarks) {
-        const double* l = graph->landmarks[j].position.data();
-        Eigen::Matrix<double, 2, 2, Eigen::RowMajor> landmark;
-        Eigen::Matrix<double, 3, 2, Eigen::RowMajor> cross;
-        covariance.GetCovarianceBlock(l, l, landmark.data());
-        covariance.GetCovarianceBlock(newest, l, cross.data());
-        report.landmark_covariance.push_back(landmark);
-        report.cross_covariance.push_back(cross);
-      }
-      report.covariance_ok = true;
-    }
-  }
+  if (scope.covariance) WindowCovariance(*graph, &problem, &report);
   return report;
 }
 

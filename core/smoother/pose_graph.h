@@ -37,10 +37,12 @@ struct SmootherOptions {
   int full_iterations = 30;
   int loop_closure_gap_poses = 100;
   int full_every_poses = 500;
-  int merge_after_poses = 20;
+  int merge_after_poses = 100;  // At 5 keyframes/s, 20 s for it (Victoria Park: 0.1-2 s).
   // A landmark outside the window is associated with its last marginal widened by this share of
   // the odometry's variance accumulated since it was last seen (smoother_slam.h).
-  double drift_scale = 0.1;
+  // 0 by default, chosen on Victoria Park scans 0-999: 1 let wrong matches in (19 m RMSE), 0.1
+  // and 0 gave 1.96 and 1.94 m.
+  double drift_scale = 0.0;
   RobustLoss loss = RobustLoss::kHuber;
   double loss_scale = 3.0;  // In whitened units (standard deviations).
 
@@ -70,7 +72,7 @@ struct GraphLandmark {
   int64_t id = 0;
   int64_t known_id = 0;
   Eigen::Vector2d position = Eigen::Vector2d::Zero();
-  bool removed = false;  // Its sightings stay in the graph, unused: indices never shift.
+  bool removed = false;        // Its sightings stay in the graph, unused: indices never shift.
   std::vector<int> sightings;  // Indices into PoseGraph::sightings, in time order.
 };
 
@@ -102,7 +104,7 @@ struct SolveScope {
   int max_iterations = 5;
   bool calibration_free = false;
   int fixed_sightings_per_landmark = 0;  // 0: every sighting of a free landmark.
-  bool covariance = false;  // Marginals of the newest pose and the free landmarks.
+  bool covariance = false;               // Marginals of the newest pose and the free landmarks.
 };
 
 struct SolveReport {
@@ -112,8 +114,8 @@ struct SolveReport {
   std::vector<int> free_landmarks;  // Slots, ascending.
   bool covariance_ok = false;
   Eigen::Matrix3d pose_covariance = Eigen::Matrix3d::Zero();  // Of the newest pose.
-  std::vector<Eigen::Matrix2d> landmark_covariance;            // Per free landmark.
-  std::vector<Eigen::Matrix<double, 3, 2>> cross_covariance;   // Newest pose x landmark.
+  std::vector<Eigen::Matrix2d> landmark_covariance;           // Per free landmark.
+  std::vector<Eigen::Matrix<double, 3, 2>> cross_covariance;  // Newest pose x landmark.
 };
 
 // Minimises the graph's cost over the scope's free variables in place (single-threaded, so

@@ -182,8 +182,8 @@ void SmootherSlam::LaunchFull() {
 }
 
 void SmootherSlam::StartFull() {
-  full_result_ = std::async(
-      std::launch::async, [input = full_input_, options = options_, sensor = sensor_] {
+  full_result_ =
+      std::async(std::launch::async, [input = full_input_, options = options_, sensor = sensor_] {
         PoseGraph graph = *input;
         SolvePoseGraph(FullScope(options), options, *sensor, &graph);
         return graph;
@@ -197,8 +197,7 @@ void SmootherSlam::MergeFull() {
   // Keyframes added since the start follow the newest optimized one rigidly.
   const Pose2 moved = Pose2::FromVector(result.poses[m - 1].x).Compose(Keyframe(m - 1).Inverse());
   for (int k = 0; k < static_cast<int>(graph_.poses.size()); ++k) {
-    graph_.poses[k].x =
-        k < m ? result.poses[k].x : moved.Compose(Keyframe(k)).vector();
+    graph_.poses[k].x = k < m ? result.poses[k].x : moved.Compose(Keyframe(k)).vector();
   }
   for (size_t slot = 0; slot < graph_.landmarks.size(); ++slot) {
     Eigen::Vector2d& position = graph_.landmarks[slot].position;
@@ -252,7 +251,9 @@ int64_t SmootherSlam::AddLandmark(const RangeBearing& observation) {
   state.last_pose = n;
   state.sightings = 1;
   states_.push_back(state);
-  graph_.AddSighting({n, slot, {observation.range, observation.bearing},
+  graph_.AddSighting({n,
+                      slot,
+                      {observation.range, observation.bearing},
                       SqrtInformation<2>(observation.covariance)});
   slot_of_id_[id] = slot;
   if (observation.known_id != kNoKnownId) id_of_known_id_[observation.known_id] = id;
@@ -301,16 +302,16 @@ LandmarkPrediction SmootherSlam::PredictObservation(int64_t landmark_id) const {
     // sighting, position and heading (swept out to the landmark's distance). All of it would be
     // the drift of dead reckoning; landmarks seen on the way hold the pose far better, and a
     // gate that wide admits wrong matches that pull the graph apart (Victoria Park).
-    const Eigen::Vector2d drift = drift_[newest()] - drift_[state.last_pose] +
-                                  Eigen::Vector2d(run_covariance_.topLeftCorner<2, 2>().trace(),
-                                                  run_covariance_(2, 2));
+    const Eigen::Vector2d drift =
+        drift_[newest()] - drift_[state.last_pose] +
+        Eigen::Vector2d(run_covariance_.topLeftCorner<2, 2>().trace(), run_covariance_(2, 2));
     const double distance2 = (l - current_.translation()).squaredNorm();
     P_ll += options_.drift_scale * (0.5 * drift.x() + drift.y() * distance2) *
             Eigen::Matrix2d::Identity();
   }
   const Eigen::Matrix2d cross = H_r * P_rl * H_l.transpose();
-  prediction.covariance = H_r * pose().covariance * H_r.transpose() +
-                          H_l * P_ll * H_l.transpose() + cross + cross.transpose();
+  prediction.covariance = H_r * pose().covariance * H_r.transpose() + H_l * P_ll * H_l.transpose() +
+                          cross + cross.transpose();
   return prediction;
 }
 
@@ -445,6 +446,12 @@ Status SmootherSlam::LoadState(StateReader* in) {
       (revised_from_ && (*revised_from_ < 0 || *revised_from_ > newest()))) {
     return in->Error("smoother graph");
   }
+  for (const LandmarkState& state : states_) {  // Indices into the keyframes.
+    if (state.last_pose < 0 || state.last_pose > newest() || state.cross_pose < -1 ||
+        state.cross_pose > newest()) {
+      return in->Error("smoother landmarks");
+    }
+  }
   if (running) {
     PoseGraph input;
     if (!input.Load(in) || !in->Get(&full_started_at_)) return in->Error("smoother optimization");
@@ -461,8 +468,11 @@ Status SmootherSlam::LoadState(StateReader* in) {
   grid_ = LandmarkGrid(grid_.cell_size());
   for (size_t slot = 0; slot < graph_.landmarks.size(); ++slot) {
     const GraphLandmark& landmark = graph_.landmarks[slot];
+    if (landmark.id <= 0 || landmark.id >= next_id_) return in->Error("smoother landmark ids");
     if (landmark.removed) continue;
-    slot_of_id_[landmark.id] = static_cast<int>(slot);
+    if (!slot_of_id_.emplace(landmark.id, static_cast<int>(slot)).second) {
+      return in->Error("smoother landmark ids");
+    }
     if (landmark.known_id != kNoKnownId) id_of_known_id_[landmark.known_id] = landmark.id;
     grid_.Set(landmark.id, landmark.position);
   }

@@ -94,8 +94,8 @@ class SmootherSlam : public SlamFilter {
   SmootherOptions options_;
   CalibrationSetup calibration_;
   PoseGraph graph_;
-  std::vector<LandmarkState> states_;       // By graph slot.
-  std::vector<Eigen::Vector2d> drift_;      // Per keyframe: summed odometry variance (xy, theta).
+  std::vector<LandmarkState> states_;   // By graph slot.
+  std::vector<Eigen::Vector2d> drift_;  // Per keyframe: summed odometry variance (xy, theta).
   std::unordered_map<int64_t, int> slot_of_id_;
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   LandmarkGrid grid_;

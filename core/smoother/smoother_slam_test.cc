@@ -111,9 +111,8 @@ class LoopWorld {
       for (size_t j = 0; j < landmarks_.size(); ++j) {
         const Eigen::Vector2d z = sensor.Predict(truth, landmarks_[j], nullptr, nullptr);
         if (z.x() > 6.0 || std::abs(z.y()) > kPi / 2) continue;
-        const RangeBearing seen =
-            Observation({z.x() + 0.02 * unit(random), z.y() + 0.01 * unit(random)},
-                        static_cast<int64_t>(j));
+        const RangeBearing seen = Observation(
+            {z.x() + 0.02 * unit(random), z.y() + 0.01 * unit(random)}, static_cast<int64_t>(j));
         if (const auto id = smoother->FindByKnownId(static_cast<int64_t>(j))) {
           matches.push_back({static_cast<int>(observations.size()), *id, 0.0});
           observations.push_back(seen);
@@ -124,8 +123,9 @@ class LoopWorld {
       EXPECT_TRUE(smoother->Update(observations, matches).ok());
       for (const RangeBearing& z : fresh) smoother->AddLandmark(z);
       if (scan < 600) {
-        errors.before_closure = std::max(
-            errors.before_closure, (smoother->pose().pose.translation() - truth.translation()).norm());
+        errors.before_closure =
+            std::max(errors.before_closure,
+                     (smoother->pose().pose.translation() - truth.translation()).norm());
       }
       truths.push_back(truth);
     }

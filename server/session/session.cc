@@ -336,13 +336,14 @@ void Session::Publish(bool final) {
   update.pose = pipeline_->pose();
   update.robot_time = pipeline_->time();
   update.final = final;
-  // Landmarks change only when a correction ran; between scans an update is a pose.
+  // Landmarks change only when a correction ran or the past was revised (a smoother's last
+  // optimization runs without one); between scans an update is a pose.
+  const std::optional<core::TrajectoryRevision> revision = pipeline_->TakeTrajectoryRevision();
   const int64_t corrections = pipeline_->counts().corrections;
-  if (corrections != published_corrections_) {
+  if (corrections != published_corrections_ || revision) {
     published_corrections_ = corrections;
     CollectLandmarkChanges(&update);
   }
-  const std::optional<core::TrajectoryRevision> revision = pipeline_->TakeTrajectoryRevision();
 
   std::vector<std::shared_ptr<UpdateQueue>> wake;
   {

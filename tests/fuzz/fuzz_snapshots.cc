@@ -14,7 +14,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size < 1) return 0;
   const core::sim::Scenario scenario = core::sim::CaseStudyOne();
   core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
-  options.algorithm = static_cast<core::Algorithm>(data[0] % 3);
+  options.algorithm = static_cast<core::Algorithm>(data[0] % 4);
   options.particles.pose_particles = 20;
   const std::string state(reinterpret_cast<const char*>(data + 1), size - 1);
   std::shared_ptr<server::Session> session;

@@ -136,8 +136,8 @@ int main(int argc, char** argv) {
 
   // A real snapshot of each algorithm after 5 s of Case Study One (fuzz_snapshots' layout:
   // the algorithm's byte, then the state).
-  for (const auto algorithm :
-       {core::Algorithm::kEkf, core::Algorithm::kMpf, core::Algorithm::kFastSlam2}) {
+  for (const auto algorithm : {core::Algorithm::kEkf, core::Algorithm::kMpf,
+                               core::Algorithm::kFastSlam2, core::Algorithm::kSmoother}) {
     core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
     options.algorithm = algorithm;
     options.particles.pose_particles = 20;
