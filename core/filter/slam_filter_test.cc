@@ -11,6 +11,7 @@
 #include "core/filter/mpf_slam.h"
 #include "core/filter/particle_filter_test_support.h"
 #include "core/motion/motion_models.h"
+#include "core/smoother/smoother_slam.h"
 
 namespace rsp::core {
 namespace {
@@ -21,27 +22,38 @@ using testing::Observe;
 const PoseEstimate kStart{{}, Eigen::Matrix3d::Identity() * 1e-6};
 
 struct Ekf {
+  static constexpr bool kRevises = false;
   static std::unique_ptr<SlamFilter> Make() {
     return std::make_unique<EkfSlam>(kStart, std::make_shared<OdometryModel>(),
                                      MotionNoiseOptions{}, kSensor);
   }
 };
 struct Mpf {
+  static constexpr bool kRevises = false;
   static std::unique_ptr<SlamFilter> Make() {
     return std::make_unique<MpfSlam>(kStart, std::make_shared<OdometryModel>(),
                                      MotionNoiseOptions{}, kSensor, ParticleOptions{}, 2.0);
   }
 };
 struct FastSlam {
+  static constexpr bool kRevises = false;
   static std::unique_ptr<SlamFilter> Make() {
     return std::make_unique<FastSlam2>(kStart, std::make_shared<OdometryModel>(),
                                        MotionNoiseOptions{}, kSensor, ParticleOptions{}, 9.21, 2.0);
   }
 };
 
+struct Smoother {
+  static constexpr bool kRevises = true;  // Every solve revises its window's keyframes.
+  static std::unique_ptr<SlamFilter> Make() {
+    return std::make_unique<SmootherSlam>(kStart, std::make_shared<OdometryModel>(),
+                                          MotionNoiseOptions{}, kSensor, SmootherOptions{}, 2.0);
+  }
+};
+
 template <typename Factory>
 class SlamFilterContractTest : public ::testing::Test {};
-using Filters = ::testing::Types<Ekf, Mpf, FastSlam>;
+using Filters = ::testing::Types<Ekf, Mpf, FastSlam, Smoother>;
 TYPED_TEST_SUITE(SlamFilterContractTest, Filters, );  // Empty: clang -Wpedantic.
 
 TYPED_TEST(SlamFilterContractTest, AMatchNamingNoLandmarkIsRejectedAndChangesNothing) {
@@ -77,8 +89,10 @@ TYPED_TEST(SlamFilterContractTest, ChangesNameWhatWasAddedUpdatedAndRemoved) {
   const Pose2 robot{0.1, 0.0, 0.0};
   ASSERT_TRUE(filter->Update({Observe(robot, a, nullptr)}, {{0, id_a, 0.0}}).ok());
   changes = filter->TakeLandmarkChanges();
-  // The EKF's update moves every correlated landmark; a particle filter's only the matched one.
-  EXPECT_TRUE(changes.all || changes.changed == std::vector<int64_t>{id_a});
+  // The EKF's update moves every correlated landmark; a particle filter's only the matched one;
+  // the smoother's those its window solved (here both, seen from the same keyframe).
+  EXPECT_TRUE(changes.all || changes.changed == std::vector<int64_t>{id_a} ||
+              (TypeParam::kRevises && changes.changed == std::vector<int64_t>{id_a, id_b}));
 
   const int64_t id_c = filter->AddLandmark(Observe(robot, c, nullptr));
   filter->RemoveLandmark(id_b);
@@ -95,7 +109,8 @@ TYPED_TEST(SlamFilterContractTest, ChangesNameWhatWasAddedUpdatedAndRemoved) {
     EXPECT_EQ(one->sightings, landmark.sightings);
   }
   EXPECT_EQ(filter->robot_count(), 1);
-  EXPECT_FALSE(filter->TakeTrajectoryRevision().has_value());
+  EXPECT_EQ(filter->TakeTrajectoryRevision().has_value(), TypeParam::kRevises);
+  EXPECT_FALSE(filter->TakeTrajectoryRevision().has_value());  // Taken: cleared.
 }
 
 }  // namespace
