@@ -3,12 +3,13 @@
 // solve is bounded by the window, so its time must follow the landmarks in view, not the map or
 // the trajectory; the full optimization grows with both and runs in the background.
 //
-//   smoother_bench [--landmarks 50,200,800] [--laps 1,3] [--victoria-park DIR --config FILE]
+//   smoother_bench [--landmarks 25,50,100] [--laps 2,5,10] [--victoria-park DIR --config FILE]
 //
 // With --victoria-park the whole dataset (ACFR detections) runs in process through the
 // pipeline with the given config (algorithm forced to the smoother) and the last full
 // optimization (SlamPipeline::Finish) is timed at its end.
 #include <CLI/CLI.hpp>
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -37,12 +38,14 @@ struct Row {
   int landmarks = 0;
 };
 
+// landmarks > 0: a generated world of that many, driven once; else Case Study One's ten posts.
 Row RunSimulated(core::Algorithm algorithm, int landmarks, int laps) {
-  core::sim::Scenario scenario = core::sim::GeneratedWorld(landmarks, 2.0, 7);
+  core::sim::Scenario scenario =
+      landmarks > 0 ? core::sim::GeneratedWorld(landmarks, 2.0, 7) : core::sim::CaseStudyOne();
   scenario.laps = laps;
   core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   options.algorithm = algorithm;
-  options.maintenance.max_landmarks = 4 * landmarks;
+  options.maintenance.max_landmarks = 4 * std::max(landmarks, 25);
   std::unique_ptr<core::SlamPipeline> pipeline;
   if (!core::SlamPipeline::Create(options, {scenario.initial_pose, Eigen::Matrix3d::Zero()},
                                   &pipeline)
@@ -124,11 +127,12 @@ int RunVictoriaPark(const std::string& folder, const std::string& config_file) {
 
 int main(int argc, char** argv) {
   CLI::App app{"Smoother cost per scan against map size and trajectory length, beside the EKF"};
-  std::vector<int> landmark_counts{50, 200, 800};
-  std::vector<int> laps{1, 3};
+  std::vector<int> landmark_counts{25, 50, 100};
+  std::vector<int> laps{2, 5, 10};
   std::string victoria_park, config = "configs/victoria_park.textproto";
-  app.add_option("--landmarks", landmark_counts, "generated worlds' sizes")->delimiter(',');
-  app.add_option("--laps", laps, "trajectory lengths, in laps of the lawnmower path")
+  app.add_option("--landmarks", landmark_counts, "map sizes: generated worlds, driven once")
+      ->delimiter(',');
+  app.add_option("--laps", laps, "trajectory lengths: laps of Case Study One (ten posts)")
       ->delimiter(',');
   app.add_option("--victoria-park", victoria_park, "also time the dataset's end (its folder)");
   app.add_option("--config", config, "with --victoria-park: the session config");
@@ -136,16 +140,17 @@ int main(int argc, char** argv) {
 
   std::printf("%9s %5s | %12s %12s %7s | %14s | %9s %9s\n", "landmarks", "laps", "ekf ms/scan",
               "smooth ms/scan", "ratio", "full opt ms", "ekf ATE", "sm ATE");
-  for (const int n : landmark_counts) {
-    for (const int lap : laps) {
-      const Row ekf = RunSimulated(core::Algorithm::kEkf, n, lap);
-      const Row smoother = RunSimulated(core::Algorithm::kSmoother, n, lap);
-      std::printf("%9d %5d | %12.3f %12.3f %7.1f | %14.1f | %9.4f %9.4f\n", n, lap, ekf.update_ms,
-                  smoother.update_ms, smoother.update_ms / std::max(1e-9, ekf.update_ms),
-                  smoother.finish_ms, ekf.ate_m, smoother.ate_m);
-      std::fflush(stdout);
-    }
-  }
+  auto row = [](int n, int lap) {
+    const Row ekf = RunSimulated(core::Algorithm::kEkf, n, lap);
+    const Row smoother = RunSimulated(core::Algorithm::kSmoother, n, lap);
+    std::printf("%9d %5d | %12.3f %12.3f %7.1f | %14.1f | %9.4f %9.4f\n",
+                n > 0 ? n : smoother.landmarks, lap, ekf.update_ms, smoother.update_ms,
+                smoother.update_ms / std::max(1e-9, ekf.update_ms), smoother.finish_ms, ekf.ate_m,
+                smoother.ate_m);
+    std::fflush(stdout);
+  };
+  for (const int n : landmark_counts) row(n, 1);  // Map size grows, one pass.
+  for (const int lap : laps) row(0, lap);         // Trajectory grows, ten posts.
   if (!victoria_park.empty()) return RunVictoriaPark(victoria_park, config);
   return 0;
 }

@@ -37,3 +37,5 @@ add_executable(rsp_map_tests map/map_formats_test.cc)
 target_link_libraries(rsp_map_tests PRIVATE rsp_map_formats GTest::gtest_main)
 rsp_set_warnings(rsp_map_tests)
 gtest_discover_tests(rsp_map_tests DISCOVERY_TIMEOUT 60)
+
+add_subdirectory(web)

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -35,6 +36,16 @@ inline int ParseCommandLine(CLI::App* app, std::vector<std::string> args, std::o
 inline int ParseCommandLine(CLI::App* app, int argc, char** argv) {
   return ParseCommandLine(app, std::vector<std::string>(argv + 1, argv + argc), std::cout,
                           std::cerr);
+}
+
+// --port-file: the port, written whole (to a temporary, then renamed) so that a reader polling
+// the file never sees half a number. False when it cannot be written.
+inline bool WritePortFile(const std::string& path, int port) {
+  const std::string temporary = path + ".tmp";
+  std::ofstream file(temporary);
+  file << port << "\n";
+  file.close();
+  return file && std::rename(temporary.c_str(), path.c_str()) == 0;
 }
 
 // HOST:PORT with a port in 0..65535 (0: the server picks one).

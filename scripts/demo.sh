@@ -3,10 +3,15 @@
 # service on loopback: rsp-server; rsp-player-sim, a simulated Pioneer behind the Player protocol;
 # rsp-player-bridge streaming it into a session; rsp-watch following the session; and rsp-eval,
 # which created the session, scores it against the ground truth and prints the table.
+# rsp-web serves a live viewer of the session to any browser (its address is printed).
 # Everything talks TLS with a test CA (scripts/make-certs.sh, in out/tls) and bearer tokens:
-# rsp-eval and the bridge as the principal "writer", the watcher as "watcher".
+# rsp-eval and the bridge as the principal "writer", the watcher as "watcher", rsp-web with its
+# own client certificate as "web" (which may watch the demo's session).
 # Outputs go to out/.
+#   demo.sh [--serve]   --serve: keep the server and the viewer running until Ctrl-C
 set -euo pipefail
+serve=false
+[ "${1:-}" = "--serve" ] && serve=true
 root=$(cd "$(dirname "$0")/.." && pwd)
 build=${RSP_BUILD_DIR:-$root/build}
 out=$root/out
@@ -43,14 +48,22 @@ wait_for_file "$out/server.port"
 wait_for_file "$out/player.port"
 server=127.0.0.1:$(cat "$out/server.port")
 player=127.0.0.1:$(cat "$out/player.port")
+"$build/clients/web/rsp-web" --server "$server" --tls-ca "$tls/ca.pem" \
+  --tls-cert "$tls/web.pem" --tls-key "$tls/web.key" --listen 127.0.0.1:0 \
+  --port-file "$out/web.port" > "$out/web.log" 2>&1 &
+pids+=($!)
+wait_for_file "$out/web.port"
+viewer=http://127.0.0.1:$(cat "$out/web.port")
 echo "rsp-server on $server (TLS, tokens), simulated Player robot on $player"
+echo "viewer: $viewer/#session=case-study-one-demo (any session: give the token in $tls/watcher.token)"
 
 session=case-study-one-demo
 "$build/clients/eval/rsp-eval" --server "$server" "${as_writer[@]}" --session-id "$session" \
   --external-robot \
   --scenario case-study-one --algorithm ekf --seed 1 \
   --json "$out/case-study-one-ekf.json" --trajectory-csv "$out/case-study-one-ekf.csv" \
-  --map-csv "$out/case-study-one-ekf-map.csv" > "$out/eval.txt" 2>&1 &
+  --map-csv "$out/case-study-one-ekf-map.csv" --tum "$out/case-study-one-ekf.tum" \
+  $($serve && echo --keep-session) > "$out/eval.txt" 2>&1 &
 eval_pid=$!
 for _ in $(seq 300); do grep -q "waiting for the robot" "$out/eval.txt" 2>/dev/null && break; sleep 0.1; done
 "$build/clients/rsp-watch" --server "$server" --tls-ca "$tls/ca.pem" \
@@ -70,5 +83,11 @@ echo "watcher (rsp-watch, every 5000th update):"
 tail -n 3 "$out/watch.log"
 echo
 echo "outputs: $out/case-study-one-ekf.json (figures), $out/case-study-one-ekf.csv (trajectories),"
-echo "         $out/case-study-one-ekf-map.csv (map), $out/watch.jsonl (every update the watcher saw),"
-echo "         $out/server.log, $out/audit.log, $out/player-sim.log, $out/bridge.log"
+echo "         $out/case-study-one-ekf.tum (the trajectory for evo), $out/case-study-one-ekf-map.csv"
+echo "         (map), $out/watch.jsonl (every update the watcher saw),"
+echo "         $out/server.log, $out/audit.log, $out/player-sim.log, $out/bridge.log, $out/web.log"
+if $serve; then
+  echo
+  echo "serving: the viewer at $viewer/#session=case-study-one-demo until Ctrl-C"
+  wait
+fi

@@ -9,7 +9,7 @@
 #                                  SERVER_NAME (compose and Kubernetes service names)
 #   gateway.pem gateway.key        the gateway's certificate: its server side to clients and
 #                                  its client side to the backends
-#   admin.pem writer.pem watcher.pem other-writer.pem (+ .key)
+#   admin.pem writer.pem watcher.pem other-writer.pem web.pem (+ .key)
 #                                  client certificates whose subject CN names the principal
 #   expired.pem expired.key        a client certificate of this CA that expired yesterday
 #   foreign-ca.pem foreign.pem foreign.key
@@ -17,7 +17,8 @@
 #   admin.token writer.token watcher.token
 #                                  random bearer tokens, and principals.json (rsp-server
 #                                  --principals) naming them by hash and by certificate CN:
-#                                  admin, writer, and watcher (may watch every session)
+#                                  admin, writer, watcher (may watch every session), and
+#                                  web (rsp-web's own identity: may watch sessions *-demo)
 # Existing files are kept (running it twice is harmless).
 set -euo pipefail
 if [ $# -lt 1 ]; then
@@ -62,7 +63,7 @@ for name in "$@"; do san="$san,DNS:$name"; done
 ca ca "RSP test CA" 3650
 sign server rsp-server 825 serverAuth ca "$san"
 sign gateway rsp-gateway 825 serverAuth,clientAuth ca "$san"
-for principal in admin writer watcher other-writer; do
+for principal in admin writer watcher other-writer web; do
   sign "$principal" "$principal" 825 clientAuth
 done
 sign expired writer -1 clientAuth
@@ -79,7 +80,8 @@ cat > principals.json <<JSON
   {"name": "writer", "roles": ["writer"], "token_sha256": "$(token_hash writer)",
    "certificate_cn": "writer"},
   {"name": "watcher", "roles": ["watcher"], "token_sha256": "$(token_hash watcher)",
-   "certificate_cn": "watcher", "sessions": ["*"]}
+   "certificate_cn": "watcher", "sessions": ["*"]},
+  {"name": "web", "roles": ["watcher"], "certificate_cn": "web", "sessions": ["*-demo"]}
 ]}
 JSON
 chmod 600 ./*.key ./*.token

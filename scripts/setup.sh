@@ -18,9 +18,9 @@ packages=(
   libceres-dev
 )
 # Tests, benchmarks, plots and the gateway (nginx) tests.
-# clang and its runtime (libFuzzer) for the fuzz stage.
+# clang and its runtime (libFuzzer) for the fuzz stage; chromium for the web viewer's test.
 tools=(libbenchmark-dev python3-matplotlib python3-yaml nginx clang-format git clang
-  libclang-rt-14-dev openssl)
+  libclang-rt-14-dev openssl chromium)
 case "${1:-}" in
   "") packages+=("${tools[@]}") ;;
   --build-only) ;;

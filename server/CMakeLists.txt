@@ -44,13 +44,24 @@ if(NOT RSP_SESSION_ONLY)
   target_link_libraries(rsp_security PUBLIC rsp_proto_conversion spdlog::spdlog OpenSSL::Crypto)
   rsp_set_warnings(rsp_security)
 
+  # HTTP/1.1 on Boost.Beast: rsp-server's /metrics and rsp-web.
+  add_library(rsp_http http/http_server.cc)
+  target_link_libraries(rsp_http PUBLIC rsp_core Boost::headers Threads::Threads)
+  rsp_set_warnings(rsp_http)
+  add_executable(rsp_http_tests http/http_server_test.cc)
+  target_link_libraries(rsp_http_tests PRIVATE rsp_http rsp_test_support GTest::gtest_main)
+  rsp_set_warnings(rsp_http_tests)
+  gtest_discover_tests(rsp_http_tests DISCOVERY_TIMEOUT 60)
+
   add_library(rsp_api
     api/session_conversion.cc
     api/map_calls.cc
     api/slam_service.cc
+    metrics/prometheus_text.cc
     rsp_server.cc
   )
   target_link_libraries(rsp_api PUBLIC rsp_proto_conversion rsp_session rsp_storage rsp_security
+    rsp_http
     spdlog::spdlog
     gRPC::grpc++_reflection absl::synchronization)
   rsp_set_warnings(rsp_api)

@@ -18,6 +18,7 @@
 #include "proto/map_file.h"
 #include "proto/transport_security.h"
 #include "server/api/session_conversion.h"
+#include "server/metrics/prometheus_text.h"
 
 namespace rsp::server {
 
@@ -45,6 +46,11 @@ core::Status ServerOptions::Validate() const {
           "listening on " + listen +
           " (not loopback) lets anyone in: give --principals, or --insecure");
     }
+  }
+  if (!metrics_listen.empty() && !insecure && !proto::IsLoopback(metrics_listen)) {
+    return core::Status::InvalidArgument(
+        "--metrics-listen " + metrics_listen +
+        " (not loopback): the metrics are plaintext and name every session; give --insecure");
   }
   if (max_sessions_per_principal < 0 || max_streams_per_session < 0 || !(max_stream_rate >= 0.0) ||
       max_sequence_gap < 1) {
@@ -206,15 +212,44 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   if (!created->server_ || created->port_ == 0) {
     return {core::StatusCode::kUnavailable, "cannot listen on " + options.listen};
   }
+  if (!options.metrics_listen.empty()) {
+    RspServer* raw = created.get();
+    RSP_RETURN_IF_ERROR(http::HttpServer::Start(
+        {options.metrics_listen},
+        [raw](const http::Request& request, http::ResponseWriter& response) {
+          raw->ServeMetrics(request, response);
+        },
+        &created->metrics_));
+  }
   *server = std::move(created);
   return core::Status::Ok();
 }
 
 RspServer::~RspServer() { Shutdown(); }
 
+void RspServer::ServeMetrics(const http::Request& request, http::ResponseWriter& response) {
+  if (request.path != "/metrics") {
+    response.Send(404, "text/plain", "rsp-server serves /metrics only\n");
+    return;
+  }
+  if (request.method != "GET" && request.method != "HEAD") {
+    response.Send(405, "text/plain", "GET /metrics\n");
+    return;
+  }
+  std::vector<metrics::SessionMetrics> sessions;
+  for (const auto& session : registry_.List()) {
+    metrics::SessionMetrics& metric = sessions.emplace_back();
+    metric.session_id = session->id();
+    api::ToProto(session->Stats(), &metric.stats);
+  }
+  response.Send(200, "text/plain; version=0.0.4; charset=utf-8",
+                metrics::PrometheusText(sessions, metrics::ReadProcessUsage()));
+}
+
 void RspServer::Shutdown() {
   if (stopped_) return;
   stopped_ = true;
+  if (metrics_) metrics_->Stop();
   service_.StopAccepting();
   registry_.CloseAll();
   if (!server_) return;  // It never listened (Start failed).

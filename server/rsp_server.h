@@ -7,6 +7,7 @@
 #include <string>
 
 #include "server/api/slam_service.h"
+#include "server/http/http_server.h"
 #include "server/security/access_control.h"
 #include "server/security/server_tls.h"
 #include "server/session/session_registry.h"
@@ -32,6 +33,9 @@ struct ServerOptions {
   storage::FsyncPolicy fsync = storage::FsyncPolicy::kBatch;
   std::chrono::microseconds fsync_interval{std::chrono::milliseconds(20)};  // For kBatch.
   uint64_t snapshot_records = 20000;  // A session snapshot every this many inputs; 0: none.
+  // Prometheus metrics over plain HTTP at /metrics on this HOST:PORT (empty: none). They name
+  // every session and are not authenticated: off loopback only with `insecure`.
+  std::string metrics_listen;
 
   // Security. Off loopback the server needs TLS and principals, unless `insecure`.
   security::ServerTls tls;
@@ -58,6 +62,7 @@ class RspServer {
   ~RspServer();
 
   int port() const { return port_; }
+  int metrics_port() const { return metrics_ ? metrics_->port() : 0; }  // 0: no metrics.
   size_t memory_budget_bytes() const { return registry_.limits().max_memory_bytes; }
   SessionRegistry& registry() { return registry_; }
 
@@ -79,12 +84,14 @@ class RspServer {
             std::optional<security::Principals> principals, std::shared_ptr<spdlog::logger> audit);
   // Rebuilds every stored session from its journal (before the server listens).
   void RestoreSessions();
+  void ServeMetrics(const http::Request& request, http::ResponseWriter& response);
 
   std::shared_ptr<storage::DataDirectory> data_;  // Null without --data-dir.
   SessionRegistry registry_;
   security::AccessControl access_;
   api::SlamServiceImpl service_;
   std::unique_ptr<grpc::Server> server_;
+  std::unique_ptr<http::HttpServer> metrics_;
   int port_ = 0;
   bool stopped_ = false;
   Restored restored_;

@@ -20,6 +20,13 @@ int main(int argc, char** argv) {
       ->check(rsp::proto::kHostPort)
       ->capture_default_str();
   app.add_option("--port-file", port_file, "write the chosen port to FILE once listening");
+  std::string metrics_port_file;
+  app.add_option("--metrics-listen", options.metrics_listen,
+                 "also serve Prometheus metrics over HTTP at /metrics on HOST:PORT (port 0 picks "
+                 "one; off loopback only with --insecure: the metrics are not authenticated)")
+      ->check(rsp::proto::kHostPort);
+  app.add_option("--metrics-port-file", metrics_port_file,
+                 "write the metrics port to FILE once listening");
   app.add_option("--max-sessions", options.max_sessions, "sessions held at once")
       ->check(rsp::proto::kPositive)
       ->capture_default_str();
@@ -148,12 +155,15 @@ int main(int argc, char** argv) {
                options.tls.enabled() ? "TLS" : "plaintext",
                options.principals_file.empty() ? ", no authentication" : ", authenticated",
                server->memory_budget_bytes() >> 20);
-  if (!port_file.empty()) {
-    std::ofstream file(port_file + ".tmp");
-    file << server->port() << "\n";
-    file.close();
-    if (!file || std::rename((port_file + ".tmp").c_str(), port_file.c_str()) != 0) {
-      std::cerr << "rsp-server: cannot write --port-file " << port_file << "\n";
+  if (server->metrics_port() != 0) {
+    spdlog::info("metrics (Prometheus) on http://{}:{}/metrics",
+                 options.metrics_listen.substr(0, options.metrics_listen.rfind(':')),
+                 server->metrics_port());
+  }
+  for (const auto& [file, port] : {std::pair{port_file, server->port()},
+                                   std::pair{metrics_port_file, server->metrics_port()}}) {
+    if (!file.empty() && !rsp::proto::WritePortFile(file, port)) {
+      std::cerr << "rsp-server: cannot write " << file << "\n";
       server->Shutdown();
       return 1;
     }

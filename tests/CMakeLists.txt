@@ -13,7 +13,7 @@ gtest_discover_tests(rsp_server_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOU
 
 # Security through real TLS on loopback (certificates from scripts/make-certs.sh).
 add_executable(rsp_security_tests security_test.cc)
-target_link_libraries(rsp_security_tests PRIVATE rsp_api rsp_client rsp_test_support
+target_link_libraries(rsp_security_tests PRIVATE rsp_api rsp_client rsp_web rsp_test_support
   rsp_health_proto GTest::gtest_main)
 target_compile_definitions(rsp_security_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 rsp_set_warnings(rsp_security_tests)
@@ -34,8 +34,13 @@ rsp_set_warnings(rsp_dataset_tests)
 gtest_discover_tests(rsp_dataset_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
 # Programs the tests start and own (servers, nginx).
-add_library(rsp_test_support support/child_process.cc)
+add_library(rsp_test_support
+  support/child_process.cc
+  support/headless_chromium.cc
+  support/http_client.cc
+)
 target_include_directories(rsp_test_support PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(rsp_test_support PUBLIC Boost::headers OpenSSL::Crypto Threads::Threads)
 rsp_set_warnings(rsp_test_support)
 
 # Scale-out: rsp-server processes behind nginx's gRPC proxy (docker/gateway).
@@ -70,3 +75,12 @@ target_compile_definitions(rsp_fault_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOU
 add_dependencies(rsp_fault_tests rsp-server rsp-player-bridge rsp-player-sim)
 rsp_set_warnings(rsp_fault_tests)
 gtest_discover_tests(rsp_fault_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# The web viewer (rsp-web) and /metrics over real HTTP; the page in headless chromium.
+add_executable(rsp_web_e2e_tests web_e2e_test.cc)
+target_link_libraries(rsp_web_e2e_tests PRIVATE rsp_web rsp_bridge rsp_api rsp_test_support
+  GTest::gtest_main)
+target_compile_definitions(rsp_web_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  RSP_SCREENSHOT_DIR="${CMAKE_BINARY_DIR}/screenshots")
+rsp_set_warnings(rsp_web_e2e_tests)
+gtest_discover_tests(rsp_web_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

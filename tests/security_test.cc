@@ -5,6 +5,7 @@
 
 #include <cstdlib>
 #include <fstream>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <thread>
 #include <vector>
@@ -13,7 +14,9 @@
 #include "proto/grpc/health/v1/health.grpc.pb.h"
 #include "server/security/principals.h"
 #include "tests/support/child_process.h"
+#include "tests/support/http_client.h"
 #include "tests/support/test_server.h"
+#include "tests/support/web_viewer.h"
 
 namespace rsp {
 namespace {
@@ -467,6 +470,54 @@ TEST(SecurityTest, MalformedPrincipalsFilesAreClearErrors) {
   EXPECT_EQ(principals.ByToken(kWriterToken)->name, "robot-team");
   EXPECT_EQ(principals.ByToken(kStrangerToken), nullptr);
   EXPECT_EQ(principals.ByCertificateName("writer")->name, "robot-team");
+}
+
+// rsp-web in front of the authenticating server: a person's token decides what the page may
+// show, and the viewer's own certificate (no principal here) shows nothing.
+TEST(SecurityTest, TheWebViewerShowsEachTokenOnlyWhatTheServerLetsItWatch) {
+  SecureServer server;
+  ASSERT_TRUE(Create(server.Channel(kWriterToken), "shared-lab").ok());
+  ASSERT_TRUE(Create(server.Channel(kWriterToken), "private-lab").ok());
+  clients::ChannelSecurity security;
+  security.ca_file = Cert("ca.pem");
+  security.cert_file = Cert("watcher.pem");  // CN "watcher": not a principal of this server.
+  security.key_file = Cert("watcher.key");
+  clients::ChannelCredentials own;
+  ASSERT_TRUE(clients::LoadChannelCredentials(security, {server.address()}, &own).ok());
+  test::WebViewer viewer(server.address(), own);
+  const auto sessions = [&](const std::string& token) {
+    const auto response = testing::HttpRequest(viewer.port(), "/api/sessions", token);
+    std::vector<std::string> ids;
+    if (response.status != 200) return std::make_pair(response.status, ids);
+    for (const auto& session : nlohmann::json::parse(response.body)["sessions"]) {
+      ids.push_back(session["id"]);
+    }
+    return std::make_pair(response.status, ids);
+  };
+  EXPECT_EQ(sessions("").first, 401);  // The viewer's own identity is nobody here.
+  EXPECT_EQ(sessions(kStrangerToken).first, 401);
+  EXPECT_EQ(sessions(kWatcherToken), std::make_pair(200, std::vector<std::string>{"shared-lab"}));
+  EXPECT_EQ(sessions(kWriterToken),
+            std::make_pair(200, std::vector<std::string>{"private-lab", "shared-lab"}));
+
+  for (const std::string view : {"map", "stats", "trajectory", "trajectory.tum", "map.csv"}) {
+    EXPECT_EQ(testing::HttpRequest(viewer.port(), "/api/sessions/shared-lab/" + view, kWatcherToken)
+                  .status,
+              200)
+        << view;
+    const auto denied =
+        testing::HttpRequest(viewer.port(), "/api/sessions/private-lab/" + view, kWatcherToken);
+    EXPECT_EQ(denied.status, 403) << view;
+    EXPECT_EQ(denied.body.find("\"x\""), std::string::npos);  // An error, not the map.
+  }
+  int status = 0;
+  const auto events = testing::ReadEvents(viewer.port(), "/api/sessions/private-lab/events", 1,
+                                          std::chrono::seconds(2), &status, kWatcherToken);
+  EXPECT_EQ(status, 403);
+  EXPECT_TRUE(events.empty());
+  testing::ReadEvents(viewer.port(), "/api/sessions/shared-lab/events", 1, std::chrono::seconds(5),
+                      &status, kWatcherToken);
+  EXPECT_EQ(status, 200);
 }
 
 }  // namespace

@@ -23,7 +23,7 @@ add_library(rsp_eval_lib
   remote_experiment.cc
   "${embedded_source}"
 )
-target_link_libraries(rsp_eval_lib PUBLIC rsp_core rsp_client rsp_datasets rsp_api)
+target_link_libraries(rsp_eval_lib PUBLIC rsp_core rsp_client rsp_datasets rsp_api rsp_map_formats)
 target_compile_definitions(rsp_eval_lib PRIVATE
   RSP_PLOT_SCRIPT="${PROJECT_SOURCE_DIR}/scripts/plot_dataset.py")
 rsp_set_warnings(rsp_eval_lib)

@@ -17,6 +17,7 @@
 #include "clients/eval/extraction_score.h"
 #include "clients/lib/channel_security.h"
 #include "clients/lib/link_emulator.h"
+#include "clients/map/map_formats.h"
 #include "core/common/angle.h"
 #include "core/motion/motion_model.h"
 #include "proto/command_line.h"
@@ -33,7 +34,7 @@ namespace {
 struct DatasetFlags {
   ChannelSecurity security;  // How --server is reached.
   std::string dataset, data, algorithm, config, robot = "all", association = "known", server, link,
-                                                json, out_dir, range_model = "depth";
+                                                json, out_dir, range_model = "depth", tum;
   std::optional<int> max_scans, particles;
   std::optional<double> max_time_s, range_offset_m, from_time_s, until_time_s, score_from_time_s;
   std::string map, mode = "localization", save_map;
@@ -86,6 +87,9 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
                   "through an emulated wireless link, e.g. "
                   "delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2");
   app->add_option("--json", f->json, "every figure as a flat JSON object");
+  app->add_option("--tum", f->tum,
+                  "the final trajectory as a TUM file (time x y z qx qy qz qw); with several "
+                  "runs (mrclam --robot all) FILE gets each run's name before its extension");
   app->add_option("--out-dir", f->out_dir,
                   "CSV of trajectories, maps and errors (and PNG plots, see --plot)");
   app->add_flag("--plot", f->plot,
@@ -305,8 +309,30 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   add("watcher_conflated_updates", std::to_string(r.run.watcher_conflated));
 }
 
+core::Status WriteTum(const Trajectory& trajectory, const std::string& path) {
+  std::ofstream file(path);
+  for (const auto& [t, pose] : trajectory) file << TumLine(t, pose.x, pose.y, pose.theta);
+  return file ? core::Status::Ok() : core::Status::NotFound("cannot write " + path);
+}
+
+// --tum FILE for each run: FILE itself for one, else FILE with the run's name before the
+// extension (robots.tum -> robots_MRCLAM1_robot3.tum).
+core::Status WriteTums(const std::string& path, const std::vector<RunResult>& results) {
+  for (const auto& r : results) {
+    std::string file = path;
+    if (results.size() > 1) {
+      const std::filesystem::path p(path);
+      file = (p.parent_path() / (p.stem().string() + "_" + r.dataset.name + p.extension().string()))
+                 .string();
+    }
+    RSP_RETURN_IF_ERROR(WriteTum(r.run.trajectory, file));
+  }
+  return core::Status::Ok();
+}
+
 core::Status WriteCsvs(const RunResult& r, const std::string& dir, const std::string& name) {
   const std::string base = dir + "/" + name;
+  RSP_RETURN_IF_ERROR(WriteTum(r.run.trajectory, base + "_trajectory.tum"));
   {
     std::ofstream file(base + "_trajectory.csv");
     file << "time_s,slam_x,slam_y,slam_theta,ref_x,ref_y\n";
@@ -715,6 +741,9 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     std::ofstream file(flags.json);
     WriteJson(rows, file);
     if (!file) return fail(core::Status::FailedPrecondition("cannot write " + flags.json), 1);
+  }
+  if (!flags.tum.empty()) {
+    if (core::Status status = WriteTums(flags.tum, results); !status.ok()) return fail(status, 1);
   }
   if (!flags.out_dir.empty()) {
     if (core::Status status = WriteOutDir(flags, results, detections, extraction); !status.ok()) {

@@ -19,7 +19,7 @@ namespace {
 struct EvalFlags {
   ChannelSecurity security;  // How --server is reached.
   std::string scenario = "case-study-one", algorithm = "ekf", noise, server, session_id, json,
-              trajectory_csv, map_csv;
+              trajectory_csv, map_csv, tum;
   uint64_t seed = 1;
   std::optional<int> laps, particles, landmark_particles;
   std::optional<uint64_t> filter_seed;
@@ -72,6 +72,7 @@ void AddEvalOptions(CLI::App* app, EvalFlags* f) {
                   "write estimate, truth and dead reckoning per scan");
   app->add_option("--map-csv", f->map_csv,
                   "write the final map (confirmed and tentative landmarks)");
+  app->add_option("--tum", f->tum, "write the estimated trajectory as a TUM file (evo_ape tum)");
 }
 
 }  // namespace
@@ -177,6 +178,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
       {&flags.json, [&](std::ostream& file) { WriteJson(rows, file); }},
       {&flags.trajectory_csv, [&](std::ostream& file) { WriteTrajectoryCsv(result, file); }},
       {&flags.map_csv, [&](std::ostream& file) { WriteMapCsv(result, file); }},
+      {&flags.tum, [&](std::ostream& file) { WriteTrajectoryTum(result, file); }},
   };
   for (const auto& [path, write] : outputs) {
     if (path->empty()) continue;

@@ -6,6 +6,8 @@
 #include <iomanip>
 #include <nlohmann/json.hpp>
 
+#include "clients/map/map_formats.h"
+
 namespace rsp::clients {
 
 std::string FormatFixed(double value, int decimals) {
@@ -157,6 +159,12 @@ void WriteTrajectoryCsv(const core::ExperimentResult& result, std::ostream& out)
     out << s.time << ',' << s.estimate.x << ',' << s.estimate.y << ',' << s.estimate.theta << ','
         << s.truth.x << ',' << s.truth.y << ',' << s.truth.theta << ',' << s.dead_reckoning.x << ','
         << s.dead_reckoning.y << ',' << s.dead_reckoning.theta << '\n';
+  }
+}
+
+void WriteTrajectoryTum(const core::ExperimentResult& result, std::ostream& out) {
+  for (const auto& s : result.samples) {
+    out << TumLine(s.time, s.estimate.x, s.estimate.y, s.estimate.theta);
   }
 }
 

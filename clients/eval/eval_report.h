@@ -52,6 +52,8 @@ void WriteJson(const std::vector<ReportRow>& rows, std::ostream& out);
 
 // time, estimate, truth and dead-reckoning poses per sample.
 void WriteTrajectoryCsv(const core::ExperimentResult& result, std::ostream& out);
+// The estimate per scan as a TUM trajectory (clients/map/map_formats.h's TumLine).
+void WriteTrajectoryTum(const core::ExperimentResult& result, std::ostream& out);
 
 // id, status, position and covariance of every landmark of the final map.
 void WriteMapCsv(const core::ExperimentResult& result, std::ostream& out);

@@ -169,6 +169,24 @@ grpc::Status SlamClient::GetTrajectoryPage(const std::string& session_id, uint64
   return stub_->GetTrajectory(&context, request, page);
 }
 
+grpc::Status SlamClient::GetTrajectory(const std::string& session_id,
+                                       std::vector<pb::TimedPose>* poses, uint64_t from,
+                                       int page_poses) {
+  poses->clear();
+  for (uint64_t next = from;;) {
+    pb::TrajectoryResponse page;
+    const grpc::Status status = GetTrajectoryPage(session_id, next, page_poses, &page);
+    if (!status.ok()) return status;
+    if (page.oldest_index() > next) {
+      return {grpc::StatusCode::DATA_LOSS,
+              "the server forgot the poses before index " + std::to_string(page.oldest_index())};
+    }
+    poses->insert(poses->end(), page.poses().begin(), page.poses().end());
+    next = page.first_index() + static_cast<uint64_t>(page.poses_size());
+    if (page.poses_size() == 0 || next >= page.total()) return grpc::Status::OK;
+  }
+}
+
 SensorStreamer::SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerOptions options)
     : stub_(pb::SlamService::NewStub(std::move(channel))), options_(std::move(options)) {}
 

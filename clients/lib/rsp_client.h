@@ -56,6 +56,9 @@ class SlamClient {
   // Up to max_poses of the session's published poses from index `from` (see GetTrajectory).
   grpc::Status GetTrajectoryPage(const std::string& session_id, uint64_t from, int max_poses,
                                  pb::TrajectoryResponse* page);
+  // Every pose from index `from` on, page by page; DATA_LOSS when the server forgot some.
+  grpc::Status GetTrajectory(const std::string& session_id, std::vector<pb::TimedPose>* poses,
+                             uint64_t from = 0, int page_poses = 2000);
   // The session's map file (ExportMap's chunks joined, checked to add up to the whole file).
   grpc::Status ExportMap(const std::string& session_id, std::string* file);
   // A session on a map file (CreateSessionFromMap): `request` gives its mode (LOCALIZATION or

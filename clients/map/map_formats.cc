@@ -93,4 +93,18 @@ std::string MapToGeoJson(const pb::SavedMap& map, const std::optional<GeoOrigin>
   return collection.dump(1) + "\n";
 }
 
+std::string TumLine(double time, double x, double y, double theta) {
+  return Number(time) + ' ' + Number(x) + ' ' + Number(y) + " 0 0 0 " +
+         Number(std::sin(theta / 2.0)) + ' ' + Number(std::cos(theta / 2.0)) + '\n';
+}
+
+std::string TrajectoryToTum(const std::vector<pb::TimedPose>& poses, int robot_id) {
+  std::string text;
+  for (const pb::TimedPose& pose : poses) {
+    if (robot_id >= 0 && pose.robot_id() != static_cast<uint32_t>(robot_id)) continue;
+    text += TumLine(pose.robot_time(), pose.pose().x(), pose.pose().y(), pose.pose().theta());
+  }
+  return text;
+}
+
 }  // namespace rsp::clients

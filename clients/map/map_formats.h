@@ -3,11 +3,13 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "proto/rsp/v1/rsp.pb.h"
 
 // A saved map (proto/map_file.h) in the formats other tools read: a summary for people, CSV
-// for spreadsheets and scripts, GeoJSON for GIS tools.
+// for spreadsheets and scripts, GeoJSON for GIS tools; and trajectories as TUM files (evo,
+// the TUM RGB-D benchmark tools).
 namespace rsp::clients {
 
 namespace pb = ::rsp::v1;
@@ -33,6 +35,13 @@ std::string MapToCsv(const pb::SavedMap& map);
 // without one, they are the map's metres, and the collection says so in "rsp_frame" (not
 // RFC 7946: GIS tools take them as degrees).
 std::string MapToGeoJson(const pb::SavedMap& map, const std::optional<GeoOrigin>& origin);
+
+// One TUM line, "time x y z qx qy qz qw": z = 0 and the yaw theta as the unit quaternion
+// about z (qz = sin(theta / 2), qw = cos(theta / 2)); numbers in their shortest exact form.
+std::string TumLine(double time, double x, double y, double theta);
+
+// The poses of robot `robot_id` (all of them when negative), one TumLine each, in order.
+std::string TrajectoryToTum(const std::vector<pb::TimedPose>& poses, int robot_id = -1);
 
 }  // namespace rsp::clients
 

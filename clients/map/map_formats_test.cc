@@ -2,7 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <nlohmann/json.hpp>
+#include <sstream>
 
 namespace rsp::clients {
 namespace {
@@ -51,6 +54,33 @@ TEST(MapFormatsTest, TheSummaryNamesTheSourceAndEveryLandmark) {
   EXPECT_NE(text.find("session 'park'"), std::string::npos);
   EXPECT_NE(text.find("2 landmarks"), std::string::npos);
   EXPECT_NE(text.find(" 17\n"), std::string::npos);
+}
+
+TEST(MapFormatsTest, TumLinesCarryTheYawAsAUnitQuaternionAboutZ) {
+  std::vector<pb::TimedPose> poses(3);
+  const double yaws[] = {0.0, 3.14159265358979323846 / 2, -3.0};
+  for (int k = 0; k < 3; ++k) {
+    poses[k].set_robot_time(10.0 + k);
+    poses[k].mutable_pose()->set_x(1.5 * k);
+    poses[k].mutable_pose()->set_y(-2.0);
+    poses[k].mutable_pose()->set_theta(yaws[k]);
+    poses[k].set_robot_id(k == 2 ? 1 : 0);
+  }
+  EXPECT_EQ(TumLine(10.0, 0.0, -2.0, 0.0), "10 0 -2 0 0 0 0 1\n");
+  // Read back as evo does: eight numbers a line; the yaw from the quaternion.
+  std::istringstream all(TrajectoryToTum(poses));
+  int lines = 0;
+  for (double t, x, y, z, qx, qy, qz, qw; all >> t >> x >> y >> z >> qx >> qy >> qz >> qw;) {
+    EXPECT_DOUBLE_EQ(t, 10.0 + lines);
+    EXPECT_EQ(z, 0.0);
+    EXPECT_NEAR(qz * qz + qw * qw, 1.0, 1e-15);
+    EXPECT_NEAR(2.0 * std::atan2(qz, qw), yaws[lines], 1e-12);
+    ++lines;
+  }
+  EXPECT_EQ(lines, 3);
+  const std::string robot_one = TrajectoryToTum(poses, 1);
+  EXPECT_EQ(robot_one.rfind("12 3 -2 0 0 0 ", 0), 0u) << robot_one;
+  EXPECT_EQ(std::count(robot_one.begin(), robot_one.end(), '\n'), 1);
 }
 
 }  // namespace

@@ -1,5 +1,6 @@
 // rsp-map: a session's map to a file, and map files to what people and other tools read.
 //   rsp-map export --server HOST:PORT --session ID --out FILE
+//   rsp-map trajectory --server HOST:PORT --session ID [--robot N] [--out FILE]   (TUM)
 //   rsp-map print FILE
 //   rsp-map csv FILE [--out FILE]
 //   rsp-map geojson FILE [--out FILE] [--origin LAT,LON[,BEARING_DEG]]
@@ -53,6 +54,18 @@ int main(int argc, char** argv) {
   rsp::clients::ChannelSecurity security;
   rsp::clients::AddChannelSecurityFlags(export_map, &security);
 
+  CLI::App* trajectory = app.add_subcommand(
+      "trajectory", "a session's trajectory (GetTrajectory) as a TUM file, for evo and the like");
+  int robot = -1;
+  trajectory->add_option("--server", server, "the server")
+      ->check(rsp::proto::kHostPort)
+      ->capture_default_str();
+  trajectory->add_option("--session", session, "the session")->required();
+  trajectory->add_option("--robot", robot, "only this robot's poses (default: all)")
+      ->check(CLI::NonNegativeNumber);
+  trajectory->add_option("--out", out, "where to write (default: stdout)");
+  rsp::clients::AddChannelSecurityFlags(trajectory, &security);
+
   CLI::App* print = app.add_subcommand("print", "a map file's header and landmarks");
   print->add_option("file", file, "the map file")->required();
   CLI::App* csv = app.add_subcommand("csv", "a map file as CSV");
@@ -83,6 +96,14 @@ int main(int argc, char** argv) {
     std::cerr << "rsp-map: " << map.landmarks_size() << " landmarks of session '" << session
               << "' written to " << out << " (" << bytes.size() << " bytes)\n";
     return 0;
+  }
+  if (trajectory->parsed()) {
+    if (!rsp::clients::UseChannelSecurity(security, {server}, "rsp-map")) return 2;
+    rsp::clients::SlamClient client(rsp::clients::MakeChannel(server), std::chrono::seconds(60));
+    std::vector<pb::TimedPose> poses;
+    const grpc::Status status = client.GetTrajectory(session, &poses);
+    if (!status.ok()) return Fail(server + ": " + status.error_message());
+    return Emit(rsp::clients::TrajectoryToTum(poses, robot), out);
   }
   pb::SavedMap map;
   if (const auto read = rsp::proto::ReadMapFile(file, &map); !read.ok()) {

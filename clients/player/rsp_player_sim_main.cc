@@ -92,10 +92,9 @@ int main(int argc, char** argv) {
   }
   std::cout << "rsp-player-sim: Player server on " << options.host << ":" << server->port() << "\n"
             << std::flush;
-  if (!port_file.empty()) {
-    const std::string& file = port_file;
-    std::ofstream(file + ".tmp") << server->port() << "\n";
-    std::rename((file + ".tmp").c_str(), file.c_str());
+  if (!port_file.empty() && !rsp::proto::WritePortFile(port_file, server->port())) {
+    std::cerr << "rsp-player-sim: cannot write --port-file " << port_file << "\n";
+    return 1;
   }
   int signal = 0;
   sigwait(&signals, &signal);

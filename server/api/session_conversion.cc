@@ -57,4 +57,49 @@ void ToProto(const SessionUpdate& update, pb::Update* out) {
   }
 }
 
+void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
+  using proto::ToProto;  // The core types' conversions, beside this file's own.
+  const std::pair<const char*, const core::StageTime*> stages[] = {
+      {"extraction", &stats.stage_times.extraction},
+      {"prediction", &stats.stage_times.prediction},
+      {"association", &stats.stage_times.association},
+      {"update", &stats.stage_times.update},
+      {"maintenance", &stats.stage_times.maintenance},
+      {"worker_odometry", &stats.worker_odometry},
+      {"worker_scan", &stats.worker_scan}};
+  for (const auto& [name, stage] : stages) {
+    auto* times = out->add_stages();
+    times->set_stage(name);
+    times->set_count(static_cast<uint64_t>(stage->count));
+    times->set_mean_ms(stage->mean_s() * 1e3);
+    times->set_max_ms(stage->max_s * 1e3);
+    for (const double bound : core::kStageHistogramUpperMs) times->add_bucket_upper_ms(bound);
+    for (const int64_t count : stage->histogram)
+      times->add_bucket_counts(static_cast<uint64_t>(count));
+  }
+  out->set_applied_messages(stats.applied_messages);
+  out->set_rejected_messages(stats.rejected_messages);
+  out->set_duplicate_messages(stats.duplicate_messages);
+  out->set_scans(static_cast<uint64_t>(stats.counts.scans));
+  out->set_odometry(static_cast<uint64_t>(stats.counts.odometry + stats.counts.controls));
+  out->set_observations(static_cast<uint64_t>(stats.counts.observations));
+  out->set_queue_depth(stats.queue_depth);
+  out->set_queue_capacity(stats.queue_capacity);
+  out->set_watchers(stats.watchers);
+  out->set_conflated_updates(stats.conflated_updates);
+  out->set_landmarks(stats.landmarks);
+  out->set_matched_observations(static_cast<uint64_t>(stats.counts.matched));
+  out->set_landmarks_promoted(static_cast<uint64_t>(stats.maintenance.promoted));
+  out->set_tentative_dropped(static_cast<uint64_t>(stats.maintenance.dropped_tentative));
+  out->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
+  if (stats.effective_sample_size) out->set_effective_sample_size(*stats.effective_sample_size);
+  if (stats.relocalization) ToProto(*stats.relocalization, out->mutable_localization());
+  ToProto(stats.consistency, out->mutable_consistency());
+  if (stats.calibration) ToProto(*stats.calibration, out->mutable_calibration());
+  out->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
+  out->set_trajectory_revisions(stats.trajectory_revisions);
+  out->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));
+  out->set_out_of_range_observations(static_cast<uint64_t>(stats.counts.out_of_range_observations));
+}
+
 }  // namespace rsp::server::api

@@ -5,6 +5,7 @@
 
 #include "core/pipeline/slam_pipeline.h"
 #include "proto/rsp/v1/rsp.pb.h"
+#include "server/session/session.h"
 #include "server/session/session_types.h"
 
 // The server's own conversions: sensor messages into session inputs, session updates out.
@@ -19,6 +20,9 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
                        const core::PipelineOptions& options, SensorInput* input);
 
 void ToProto(const SessionUpdate& update, pb::Update* out);
+
+// GetStats' answer: counts, the stages' times with their histograms, health and calibration.
+void ToProto(const SessionStats& stats, pb::StatsResponse* out);
 
 }  // namespace rsp::server::api
 

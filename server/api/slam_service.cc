@@ -885,50 +885,7 @@ grpc::Status SlamServiceImpl::DoGetStats(const Context& context, const Caller& c
   grpc::Status status =
       FindSession(context, caller, security::Permission::kRead, request.session_id(), &session);
   if (!status.ok()) return status;
-  const server::SessionStats stats = session->Stats();
-  const std::pair<const char*, const core::StageTime*> stages[] = {
-      {"extraction", &stats.stage_times.extraction},
-      {"prediction", &stats.stage_times.prediction},
-      {"association", &stats.stage_times.association},
-      {"update", &stats.stage_times.update},
-      {"maintenance", &stats.stage_times.maintenance},
-      {"worker_odometry", &stats.worker_odometry},
-      {"worker_scan", &stats.worker_scan}};
-  for (const auto& [name, stage] : stages) {
-    auto* out = response->add_stages();
-    out->set_stage(name);
-    out->set_count(static_cast<uint64_t>(stage->count));
-    out->set_mean_ms(stage->mean_s() * 1e3);
-    out->set_max_ms(stage->max_s * 1e3);
-    for (const double bound : core::kStageHistogramUpperMs) out->add_bucket_upper_ms(bound);
-    for (const int64_t count : stage->histogram)
-      out->add_bucket_counts(static_cast<uint64_t>(count));
-  }
-  response->set_applied_messages(stats.applied_messages);
-  response->set_rejected_messages(stats.rejected_messages);
-  response->set_duplicate_messages(stats.duplicate_messages);
-  response->set_scans(static_cast<uint64_t>(stats.counts.scans));
-  response->set_odometry(static_cast<uint64_t>(stats.counts.odometry + stats.counts.controls));
-  response->set_observations(static_cast<uint64_t>(stats.counts.observations));
-  response->set_queue_depth(stats.queue_depth);
-  response->set_queue_capacity(stats.queue_capacity);
-  response->set_watchers(stats.watchers);
-  response->set_conflated_updates(stats.conflated_updates);
-  response->set_landmarks(stats.landmarks);
-  response->set_matched_observations(static_cast<uint64_t>(stats.counts.matched));
-  response->set_landmarks_promoted(static_cast<uint64_t>(stats.maintenance.promoted));
-  response->set_tentative_dropped(static_cast<uint64_t>(stats.maintenance.dropped_tentative));
-  response->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
-  if (stats.effective_sample_size)
-    response->set_effective_sample_size(*stats.effective_sample_size);
-  if (stats.relocalization) ToProto(*stats.relocalization, response->mutable_localization());
-  ToProto(stats.consistency, response->mutable_consistency());
-  if (stats.calibration) ToProto(*stats.calibration, response->mutable_calibration());
-  response->set_skipped_updates(static_cast<uint64_t>(stats.skipped_updates));
-  response->set_trajectory_revisions(stats.trajectory_revisions);
-  response->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));
-  response->set_out_of_range_observations(
-      static_cast<uint64_t>(stats.counts.out_of_range_observations));
+  ToProto(session->Stats(), response);
   return grpc::Status::OK;
 }
 

@@ -11,6 +11,8 @@ namespace rsp::server {
 namespace {
 
 constexpr size_t kMaxBatch = 256;  // Inputs taken from the queue under one lock.
+// A worker idle this long sends thinned watchers the pose they have not seen.
+constexpr std::chrono::milliseconds kIdlePoseFlush{200};
 
 bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate& b) {
   return a.position == b.position && a.covariance == b.covariance && a.status == b.status &&
@@ -143,7 +145,14 @@ void Session::Run() {
     bool stop = false;
     {
       std::unique_lock<std::mutex> lock(queue_mutex_);
-      queue_changed_.wait(lock, [&] { return closing_ || !queue_.empty(); });
+      // Idle a moment: watchers whose pose-rate thinning skipped the latest pose get it now,
+      // so that none stays on a stale pose when the input pauses or ends.
+      while (!queue_changed_.wait_for(lock, kIdlePoseFlush,
+                                      [&] { return closing_ || !queue_.empty(); })) {
+        lock.unlock();
+        SendSkippedPoses();
+        lock.lock();
+      }
       const size_t n = std::min(queue_.size(), kMaxBatch);
       for (size_t k = 0; k < n; ++k) {
         batch.push_back(std::move(queue_.front()));
@@ -382,10 +391,30 @@ void Session::Publish(bool final) {
                            !update.trajectory_revised_from && !update.consistency && !final;
     for (auto& watcher : watchers_) {
       if (pose_only && update.robot_time < watcher.last_robot_time + watcher.min_pose_interval_s) {
+        watcher.behind = true;
         continue;
       }
       watcher.last_robot_time = update.robot_time;
+      watcher.behind = false;
       if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
+    }
+  }
+  for (const auto& watcher : wake) watcher->Wake();
+}
+
+void Session::SendSkippedPoses() {
+  std::vector<std::shared_ptr<UpdateQueue>> wake;
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    for (auto& watcher : watchers_) {
+      if (!watcher.behind) continue;
+      SessionUpdate update;
+      update.robot_time = summary_.robot_time;
+      update.pose = summary_.pose;
+      update.applied_messages = summary_.applied_messages;
+      watcher.behind = false;
+      watcher.last_robot_time = update.robot_time;
+      if (watcher.queue->Push(std::move(update))) wake.push_back(watcher.queue);
     }
   }
   for (const auto& watcher : wake) watcher->Wake();
@@ -406,7 +435,7 @@ std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
   snapshot.consistency = consistency_;
   const double time = snapshot.robot_time;
   watcher->Push(std::move(snapshot));
-  watchers_.push_back({watcher, min_pose_interval_s, time});
+  watchers_.push_back({watcher, min_pose_interval_s, time, false});
   return watcher;
 }
 

@@ -203,6 +203,7 @@ class Session {
   core::Status Apply(const SensorInput& input);     // Counts it and records its sequence.
   core::Status Dispatch(const SensorInput& input);  // Hands the payload to the pipeline.
   void Publish(bool final);
+  void SendSkippedPoses();  // Worker, when idle: see kIdlePoseFlush.
   // Fills `update` with the landmarks changed since the last publish (worker only).
   void CollectLandmarkChanges(SessionUpdate* update);
   // The pipeline's counts, timings, health and calibration into the published stats; true when
@@ -248,6 +249,7 @@ class Session {
     std::shared_ptr<UpdateQueue> queue;
     double min_pose_interval_s;
     double last_robot_time;
+    bool behind;  // Thinning skipped the latest pose (SendSkippedPoses sends it).
   };
   std::vector<Watcher> watchers_;
   std::deque<TimedPose> trajectory_;   // The newest max_trajectory_poses published poses.

@@ -276,6 +276,26 @@ TEST(SessionTest, RateLimitedWatcherGetsEveryMapChangeButFewerPoses) {
   EXPECT_GT(thinned.updates(), 150);
 }
 
+// Thinning never leaves a watcher on a stale pose: once the input pauses it gets the latest.
+TEST(SessionTest, RateLimitedWatcherGetsTheLatestPoseWhenTheInputPauses) {
+  auto session = MakeSession({4096, 1 << 20});
+  auto sink = std::make_shared<RecordingSink>();
+  const auto watcher = session->AddWatcher([] {}, /*min_pose_interval_s=*/1e6);
+  const auto inputs = SimulatedInputs(3.0);
+  Feed(session.get(), inputs, sink);
+  const SessionSnapshot now = WaitPublished(*session, inputs.size());
+  std::optional<SessionUpdate> last;
+  for (int k = 0; k < 200 && !(last && last->applied_messages == inputs.size()); ++k) {
+    while (auto update = watcher->TryPop(false)) last = update;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  ASSERT_TRUE(last.has_value());
+  EXPECT_EQ(last->applied_messages, inputs.size());
+  EXPECT_EQ(last->pose.pose.vector(), now.estimate.pose.pose.vector());
+  EXPECT_FALSE(last->final);  // The session goes on.
+  session->RemoveWatcher(watcher);
+}
+
 TEST(SessionTest, LateWatcherStartsWithASnapshotOfTheMapAtThatTime) {
   auto session = MakeSession();
   auto sink = std::make_shared<RecordingSink>();

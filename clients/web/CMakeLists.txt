@@ -1,0 +1,31 @@
+# rsp-web: the browser viewer. Its assets are built in (read at configure time, as rsp-eval's
+# configs are), so the binary serves them wherever it runs.
+set(web_assets index.html:text/html app.js:text/javascript style.css:text/css)
+set(assets_source "${CMAKE_CURRENT_BINARY_DIR}/web_assets.cc")
+set(assets_text "#include \"clients/web/web_assets.h\"\nnamespace rsp::clients {\n")
+string(APPEND assets_text "namespace {\nconstexpr WebAsset kAssets[] = {\n")
+foreach(asset ${web_assets})
+  string(REPLACE ":" ";" parts "${asset}")
+  list(GET parts 0 name)
+  list(GET parts 1 type)
+  set(path "${CMAKE_CURRENT_SOURCE_DIR}/assets/${name}")
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${path}")
+  file(READ "${path}" text)
+  string(APPEND assets_text
+    "    {\"/${name}\", \"${type}; charset=utf-8\", R\"rspweb(${text})rspweb\"},\n")
+endforeach()
+string(APPEND assets_text "};\n}  // namespace\n")
+string(APPEND assets_text "const WebAsset* FindWebAsset(std::string_view path) {\n")
+string(APPEND assets_text "  for (const WebAsset& asset : kAssets) {\n")
+string(APPEND assets_text "    if (asset.path == path) return &asset;\n  }\n  return nullptr;\n}\n")
+string(APPEND assets_text "}  // namespace rsp::clients\n")
+file(GENERATE OUTPUT "${assets_source}" CONTENT "${assets_text}")
+
+add_library(rsp_web web_gateway.cc "${assets_source}")
+target_link_libraries(rsp_web PUBLIC rsp_client rsp_map_formats rsp_http)
+target_include_directories(rsp_web PUBLIC ${PROJECT_SOURCE_DIR})
+rsp_set_warnings(rsp_web)
+
+add_executable(rsp-web rsp_web_main.cc)
+target_link_libraries(rsp-web PRIVATE rsp_web)
+rsp_set_warnings(rsp-web)

@@ -1,0 +1,304 @@
+#include "server/http/http_server.h"
+
+#include <sys/socket.h>
+#include <sys/time.h>
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/write.hpp>
+#include <boost/beast/core/flat_buffer.hpp>
+#include <boost/beast/http.hpp>
+
+namespace rsp::http {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace bhttp = boost::beast::http;
+using asio::ip::tcp;
+
+// A connected socket as Beast's synchronous streams want it, whose reads and writes fail after
+// `seconds` of waiting (SO_RCVTIMEO, SO_SNDTIMEO), so that an idle keep-alive link or a browser
+// that stopped reading frees its thread. Asio's own blocking calls would wait on: they poll
+// again when the kernel times out.
+class TimedSocket {
+ public:
+  TimedSocket(int fd, int seconds) : fd_(fd) {
+    timeval timeout{};
+    timeout.tv_sec = seconds;
+    setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof(timeout));
+    setsockopt(fd_, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof(timeout));
+  }
+
+  template <typename Buffers>
+  size_t read_some(const Buffers& buffers, boost::system::error_code& error) {
+    error = {};
+    for (auto it = asio::buffer_sequence_begin(buffers); it != asio::buffer_sequence_end(buffers);
+         ++it) {
+      const asio::mutable_buffer buffer(*it);
+      if (buffer.size() == 0) continue;
+      const ssize_t n = ::recv(fd_, buffer.data(), buffer.size(), 0);
+      if (n == 0) error = asio::error::eof;
+      if (n < 0) error = boost::system::error_code(errno, boost::system::system_category());
+      return n > 0 ? static_cast<size_t>(n) : 0;
+    }
+    return 0;
+  }
+  template <typename Buffers>
+  size_t read_some(const Buffers& buffers) {
+    boost::system::error_code error;
+    const size_t n = read_some(buffers, error);
+    if (error) throw boost::system::system_error(error);
+    return n;
+  }
+
+  template <typename Buffers>
+  size_t write_some(const Buffers& buffers, boost::system::error_code& error) {
+    error = {};
+    for (auto it = asio::buffer_sequence_begin(buffers); it != asio::buffer_sequence_end(buffers);
+         ++it) {
+      const asio::const_buffer buffer(*it);
+      if (buffer.size() == 0) continue;
+      const ssize_t n = ::send(fd_, buffer.data(), buffer.size(), MSG_NOSIGNAL);
+      if (n < 0) error = boost::system::error_code(errno, boost::system::system_category());
+      return n > 0 ? static_cast<size_t>(n) : 0;
+    }
+    return 0;
+  }
+  template <typename Buffers>
+  size_t write_some(const Buffers& buffers) {
+    boost::system::error_code error;
+    const size_t n = write_some(buffers, error);
+    if (error) throw boost::system::system_error(error);
+    return n;
+  }
+
+ private:
+  const int fd_;
+};
+
+namespace {
+
+void ParseQuery(std::string_view query, std::map<std::string, std::string>* parsed) {
+  while (!query.empty()) {
+    const size_t amp = query.find('&');
+    const std::string_view pair = query.substr(0, amp);
+    query = amp == std::string_view::npos ? std::string_view() : query.substr(amp + 1);
+    const size_t eq = pair.find('=');
+    std::string key, value;
+    if (!PercentDecode(pair.substr(0, eq), &key)) continue;
+    if (eq != std::string_view::npos && !PercentDecode(pair.substr(eq + 1), &value)) continue;
+    if (!key.empty()) (*parsed)[key] = value;
+  }
+}
+
+}  // namespace
+
+bool PercentDecode(std::string_view text, std::string* decoded) {
+  decoded->clear();
+  for (size_t i = 0; i < text.size(); ++i) {
+    if (text[i] == '+') {
+      decoded->push_back(' ');
+    } else if (text[i] != '%') {
+      decoded->push_back(text[i]);
+    } else {
+      if (i + 2 >= text.size()) return false;
+      const auto hex = [](char c) -> int {
+        if (c >= '0' && c <= '9') return c - '0';
+        if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+        if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+        return -1;
+      };
+      const int high = hex(text[i + 1]), low = hex(text[i + 2]);
+      if (high < 0 || low < 0) return false;
+      decoded->push_back(static_cast<char>(high * 16 + low));
+      i += 2;
+    }
+  }
+  return true;
+}
+
+void ResponseWriter::Send(int status, const std::string& content_type, std::string body) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (sent_) return;
+  sent_ = true;
+  bhttp::response<bhttp::string_body> response{static_cast<bhttp::status>(status), 11};
+  response.set(bhttp::field::server, "rsp");
+  response.set(bhttp::field::content_type, content_type);
+  response.set(bhttp::field::cache_control, "no-store");
+  response.body() = std::move(body);
+  response.prepare_payload();
+  beast::error_code error;
+  bhttp::write(*socket_, response, error);
+  failed_ = static_cast<bool>(error);
+}
+
+bool ResponseWriter::StartStream(const std::string& content_type) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (sent_) return false;
+  sent_ = streaming_ = true;
+  const std::string header = "HTTP/1.1 200 OK\r\nServer: rsp\r\nContent-Type: " + content_type +
+                             "\r\nCache-Control: no-store\r\nConnection: close\r\n"
+                             "X-Accel-Buffering: no\r\n\r\n";
+  beast::error_code error;
+  asio::write(*socket_, asio::buffer(header), error);
+  failed_ = static_cast<bool>(error);
+  return !failed_;
+}
+
+bool ResponseWriter::Write(std::string_view data) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!streaming_ || failed_) return false;
+  beast::error_code error;
+  asio::write(*socket_, asio::buffer(data.data(), data.size()), error);
+  failed_ = static_cast<bool>(error);
+  return !failed_;
+}
+
+HttpServer::HttpServer(HttpServerOptions options, Handler handler)
+    : options_(std::move(options)), handler_(std::move(handler)), acceptor_(io_) {}
+
+core::Status HttpServer::Start(const HttpServerOptions& options, Handler handler,
+                               std::unique_ptr<HttpServer>* server) {
+  const size_t colon = options.listen.rfind(':');
+  if (colon == std::string::npos) {
+    return core::Status::InvalidArgument("listen address '" + options.listen +
+                                         "' is not HOST:PORT");
+  }
+  std::string host = options.listen.substr(0, colon);
+  if (host.size() > 1 && host.front() == '[' && host.back() == ']') {
+    host = host.substr(1, host.size() - 2);
+  }
+  std::unique_ptr<HttpServer> created(new HttpServer(options, std::move(handler)));
+  beast::error_code error;
+  tcp::resolver resolver(created->io_);
+  const auto endpoints = resolver.resolve(host, options.listen.substr(colon + 1), error);
+  if (error || endpoints.empty()) {
+    return core::Status::InvalidArgument("cannot resolve '" + options.listen +
+                                         "': " + error.message());
+  }
+  const tcp::endpoint endpoint = endpoints.begin()->endpoint();
+  auto& acceptor = created->acceptor_;
+  acceptor.open(endpoint.protocol(), error);
+  if (!error) acceptor.set_option(asio::socket_base::reuse_address(true), error);
+  if (!error) acceptor.bind(endpoint, error);
+  if (!error) acceptor.listen(asio::socket_base::max_listen_connections, error);
+  if (error) {
+    return core::Status::Unavailable("cannot listen on " + options.listen + ": " + error.message());
+  }
+  created->port_ = acceptor.local_endpoint().port();
+  HttpServer* raw = created.get();
+  created->accept_thread_ = std::thread([raw] { raw->AcceptLoop(); });
+  *server = std::move(created);
+  return core::Status::Ok();
+}
+
+HttpServer::~HttpServer() { Stop(); }
+
+void HttpServer::Stop() {
+  if (stopping_.exchange(true)) return;
+  beast::error_code ignored;
+  // shutdown() wakes the blocked accept(); close() alone does not on Linux.
+  ::shutdown(acceptor_.native_handle(), SHUT_RDWR);
+  if (accept_thread_.joinable()) accept_thread_.join();
+  acceptor_.close(ignored);
+  std::list<std::unique_ptr<Connection>> connections;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (auto& connection : connections_) {
+      ::shutdown(connection->socket.native_handle(), SHUT_RDWR);
+    }
+    connections.swap(connections_);
+  }
+  for (auto& connection : connections) connection->thread.join();
+}
+
+void HttpServer::ReapFinished() {
+  for (auto it = connections_.begin(); it != connections_.end();) {
+    if ((*it)->done) {
+      (*it)->thread.join();
+      it = connections_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+}
+
+void HttpServer::AcceptLoop() {
+  while (!stopping_) {
+    tcp::socket socket(io_);
+    beast::error_code error;
+    acceptor_.accept(socket, error);
+    if (stopping_) return;
+    if (error) {
+      if (error == asio::error::bad_descriptor || error == asio::error::invalid_argument) return;
+      continue;  // EMFILE and the like: try the next one.
+    }
+    std::lock_guard<std::mutex> lock(mutex_);
+    ReapFinished();
+    if (static_cast<int>(connections_.size()) >= options_.max_connections) {
+      TimedSocket link(socket.native_handle(), 1);
+      ResponseWriter(&link).Send(503, "text/plain", "too many connections\n");
+      continue;
+    }
+    std::unique_ptr<Connection> connection(new Connection{std::move(socket), {}, {}});
+    Connection* raw = connection.get();
+    connections_.push_back(std::move(connection));
+    raw->thread = std::thread([this, raw] {
+      Serve(raw);
+      raw->done = true;
+    });
+  }
+}
+
+void HttpServer::Serve(Connection* connection) {
+  TimedSocket link(connection->socket.native_handle(), options_.io_timeout_seconds);
+  beast::flat_buffer buffer;
+  while (!stopping_) {
+    bhttp::request_parser<bhttp::string_body> parser;
+    parser.body_limit(options_.max_body_bytes);
+    parser.header_limit(16 << 10);
+    beast::error_code error;
+    bhttp::read(link, buffer, parser, error);
+    if (error == bhttp::error::body_limit) {
+      ResponseWriter(&link).Send(413, "text/plain", "request body too large\n");
+      break;
+    }
+    if (error) {
+      if (error != bhttp::error::end_of_stream && error != asio::error::eof &&
+          error != asio::error::connection_reset && error != asio::error::would_block &&
+          error != asio::error::try_again && error != asio::error::timed_out &&
+          error != asio::error::operation_aborted && buffer.size() > 0) {
+        ResponseWriter(&link).Send(400, "text/plain", "malformed request\n");
+      }
+      break;
+    }
+    const auto& message = parser.get();
+    Request request;
+    request.method = std::string(message.method_string());
+    const std::string_view target(message.target().data(), message.target().size());
+    const size_t question = target.find('?');
+    if (!PercentDecode(target.substr(0, question), &request.path)) {
+      ResponseWriter(&link).Send(400, "text/plain", "malformed path\n");
+      break;
+    }
+    if (question != std::string_view::npos) ParseQuery(target.substr(question + 1), &request.query);
+    const auto authorization = message.find(bhttp::field::authorization);
+    if (authorization != message.end()) {
+      const std::string_view value(authorization->value().data(), authorization->value().size());
+      constexpr std::string_view kBearer = "Bearer ";
+      if (value.substr(0, kBearer.size()) == kBearer) {
+        request.bearer_token = std::string(value.substr(kBearer.size()));
+      }
+    }
+    request.body = message.body();
+    const bool keep_alive = message.keep_alive();
+    ResponseWriter response(&link);
+    handler_(request, response);
+    if (!response.sent()) response.Send(500, "text/plain", "no response\n");
+    if (response.streaming() || !keep_alive) break;
+  }
+  beast::error_code ignored;
+  connection->socket.shutdown(tcp::socket::shutdown_both, ignored);
+  connection->socket.close(ignored);
+}
+
+}  // namespace rsp::http

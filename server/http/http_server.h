@@ -1,0 +1,105 @@
+#ifndef RSP_SERVER_HTTP_HTTP_SERVER_H_
+#define RSP_SERVER_HTTP_HTTP_SERVER_H_
+
+#include <atomic>
+#include <boost/asio/ip/tcp.hpp>
+#include <functional>
+#include <list>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <string_view>
+#include <thread>
+
+#include "core/common/status.h"
+
+// A small HTTP/1.1 server on Boost.Beast for rsp-server's /metrics and rsp-web: one thread per
+// connection with blocking reads and writes (a viewer has a handful of connections, and a
+// streamed response blocks on its data source anyway), a bound on connections, and
+// close-delimited streams for server-sent events.
+namespace rsp::http {
+
+struct Request {
+  std::string method;  // "GET", "POST", ...
+  std::string path;    // Decoded, without the query.
+  std::map<std::string, std::string> query;
+  std::string bearer_token;  // From "Authorization: Bearer TOKEN"; empty without one.
+  std::string body;
+};
+
+class TimedSocket;  // A connection's socket, whose reads and writes time out.
+
+// The reply to one request: either Send() once, or StartStream() and then Write() until it
+// fails. Write() is safe from several threads at once (an event stream's producers).
+class ResponseWriter {
+ public:
+  explicit ResponseWriter(TimedSocket* socket) : socket_(socket) {}
+
+  void Send(int status, const std::string& content_type, std::string body);
+  // Headers for a body of unknown length that ends when the connection closes.
+  bool StartStream(const std::string& content_type);
+  bool Write(std::string_view data);  // False once the peer has gone (or a write timed out).
+
+  bool sent() const { return sent_; }
+  bool streaming() const { return streaming_; }
+
+ private:
+  TimedSocket* socket_;
+  std::mutex mutex_;
+  bool sent_ = false;
+  bool streaming_ = false;
+  bool failed_ = false;
+};
+
+using Handler = std::function<void(const Request& request, ResponseWriter& response)>;
+
+struct HttpServerOptions {
+  std::string listen = "127.0.0.1:0";  // HOST:PORT; port 0 picks a free one.
+  int max_connections = 64;            // Beyond: 503 and close.
+  size_t max_body_bytes = 64 << 10;    // Larger requests: 413.
+  int io_timeout_seconds = 30;         // An idle keep-alive read or a stuck write ends the link.
+};
+
+class HttpServer {
+ public:
+  // Binds and starts accepting; `handler` runs on the connections' threads.
+  static core::Status Start(const HttpServerOptions& options, Handler handler,
+                            std::unique_ptr<HttpServer>* server);
+  ~HttpServer();
+  HttpServer(const HttpServer&) = delete;
+  HttpServer& operator=(const HttpServer&) = delete;
+
+  int port() const { return port_; }
+  // Stops accepting, cuts every connection (streams' writes then fail) and joins the threads.
+  void Stop();
+
+ private:
+  struct Connection {
+    boost::asio::ip::tcp::socket socket;
+    std::thread thread;
+    std::atomic<bool> done{false};
+  };
+
+  HttpServer(HttpServerOptions options, Handler handler);
+  void AcceptLoop();
+  void Serve(Connection* connection);
+  void ReapFinished();  // Under mutex_.
+
+  const HttpServerOptions options_;
+  const Handler handler_;
+  boost::asio::io_context io_;
+  boost::asio::ip::tcp::acceptor acceptor_;
+  int port_ = 0;
+  std::thread accept_thread_;
+  std::atomic<bool> stopping_{false};
+  std::mutex mutex_;  // Guards connections_.
+  std::list<std::unique_ptr<Connection>> connections_;
+};
+
+// "%41%42" -> "AB", '+' -> ' ' (form and query encoding); false for a malformed escape.
+bool PercentDecode(std::string_view text, std::string* decoded);
+
+}  // namespace rsp::http
+
+#endif  // RSP_SERVER_HTTP_HTTP_SERVER_H_

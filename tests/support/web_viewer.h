@@ -1,0 +1,42 @@
+#ifndef RSP_TESTS_SUPPORT_WEB_VIEWER_H_
+#define RSP_TESTS_SUPPORT_WEB_VIEWER_H_
+
+#include <gtest/gtest.h>
+
+#include <memory>
+#include <string>
+
+#include "clients/web/web_gateway.h"
+
+namespace rsp::test {
+
+// rsp-web in process: its gateway on a loopback HTTP port in front of a server.
+class WebViewer {
+ public:
+  explicit WebViewer(const std::string& server, clients::ChannelCredentials credentials = {}) {
+    clients::WebGatewayOptions options;
+    options.server = server;
+    options.credentials = std::move(credentials);
+    options.stats_interval = std::chrono::milliseconds(200);
+    gateway_ = std::make_unique<clients::WebGateway>(options);
+    const core::Status started = http::HttpServer::Start(
+        {"127.0.0.1:0"},
+        [this](const http::Request& request, http::ResponseWriter& response) {
+          gateway_->Handle(request, response);
+        },
+        &http_);
+    EXPECT_TRUE(started.ok()) << started.message();
+  }
+  int port() const { return http_->port(); }
+  std::string url(const std::string& path = "/") const {
+    return "http://127.0.0.1:" + std::to_string(port()) + path;
+  }
+
+ private:
+  std::unique_ptr<clients::WebGateway> gateway_;
+  std::unique_ptr<http::HttpServer> http_;  // Stopped first: no request outlives the gateway.
+};
+
+}  // namespace rsp::test
+
+#endif  // RSP_TESTS_SUPPORT_WEB_VIEWER_H_
