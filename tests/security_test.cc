@@ -489,7 +489,8 @@ TEST(SecurityTest, TheWebViewerShowsEachTokenOnlyWhatTheServerLetsItWatch) {
     const auto response = testing::HttpRequest(viewer.port(), "/api/sessions", token);
     std::vector<std::string> ids;
     if (response.status != 200) return std::make_pair(response.status, ids);
-    for (const auto& session : nlohmann::json::parse(response.body)["sessions"]) {
+    const nlohmann::json list = nlohmann::json::parse(response.body);
+    for (const auto& session : list["sessions"]) {
       ids.push_back(session["id"]);
     }
     return std::make_pair(response.status, ids);

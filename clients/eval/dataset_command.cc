@@ -40,7 +40,7 @@ struct DatasetFlags {
   std::string map, mode = "localization", save_map;
   bool relocalize = false;
   std::optional<uint64_t> filter_seed;
-  bool plot = false, quiet = false;
+  bool plot = false, quiet = false, keep_session = false;
   bool mrclam() const { return dataset == "mrclam"; }
 };
 
@@ -104,6 +104,8 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
   app->add_option("--score-from-time", f->score_from_time_s,
                   "score the trajectory from S seconds after the first message on");
   app->add_option("--save-map", f->save_map, "export the session's final map to this file");
+  app->add_flag("--keep-session", f->keep_session,
+                "leave the session on the server afterwards (to look at it with rsp-web)");
   app->add_option("--map", f->map, "start the session from this map file (see --mode)");
   app->add_option("--mode", f->mode, "with --map: localization or continue")
       ->check(CLI::IsMember({"localization", "continue"}))
@@ -575,6 +577,7 @@ core::Status RunAndScore(const DatasetFlags& flags, const std::string& address,
           flags.mode == "continue" ? pb::SESSION_MODE_CONTINUE : pb::SESSION_MODE_LOCALIZATION;
       run_options.relocalize = flags.relocalize;
       run_options.save_map = flags.save_map;
+      run_options.keep_session = flags.keep_session;
       const double start = r->dataset.messages.front().time();
       if (!flags.quiet) {
         run_options.on_progress = [&, r, start](double t) {

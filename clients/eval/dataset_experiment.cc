@@ -202,14 +202,16 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
     out.flush();
     if (!out) return core::Status::Unavailable("cannot write " + options.save_map);
   }
-  int deletes = 0;
-  grpc::Status deleted = Retried([&] {
-    ++deletes;
-    return client.DeleteSession(id);
-  });
-  if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
-    deleted = grpc::Status::OK;
-  RSP_RETURN_IF_ERROR(FromGrpc(deleted, "DeleteSession"));
+  if (!options.keep_session) {
+    int deletes = 0;
+    grpc::Status deleted = Retried([&] {
+      ++deletes;
+      return client.DeleteSession(id);
+    });
+    if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
+      deleted = grpc::Status::OK;
+    RSP_RETURN_IF_ERROR(FromGrpc(deleted, "DeleteSession"));
+  }
   watcher.Stop();
   run->watcher_updates = watcher.updates();
   run->watcher_conflated = watcher.conflated();
