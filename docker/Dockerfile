@@ -12,9 +12,10 @@ RUN /src/scripts/setup.sh --build-only && rm -rf /var/lib/apt/lists/*
 COPY . /src
 RUN cmake -S /src -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null \
  && cmake --build /build -j"$(nproc)" --target rsp-server rsp-player-bridge rsp-player-sim \
-      rsp-watch rsp-eval rsp-health rsp-map \
+      rsp-watch rsp-eval rsp-health rsp-map rsp-web \
  && install -D -t /out/usr/local/bin /build/server/rsp-server /build/clients/rsp-watch \
       /build/clients/rsp-health /build/clients/rsp-map /build/clients/eval/rsp-eval \
+      /build/clients/web/rsp-web \
       /build/clients/player/rsp-player-bridge /build/clients/player/rsp-player-sim
 
 # Runtime: the shared libraries the binaries link (found with ldd and dpkg -S; their own
@@ -40,7 +41,8 @@ EXPOSE 50051
 HEALTHCHECK --interval=10s --timeout=3s --start-period=5s --retries=3 \
   CMD ["rsp-health", "--server", "127.0.0.1:50051", "--tls-ca", "/etc/rsp-tls/ca.pem", \
        "--timeout-ms", "2000"]
-# Also in this image: rsp-player-bridge, rsp-player-sim, rsp-watch, rsp-eval (--entrypoint).
+# Also in this image: rsp-player-bridge, rsp-player-sim, rsp-watch, rsp-eval, rsp-map, rsp-web
+# (--entrypoint).
 ENTRYPOINT ["rsp-server"]
 CMD ["--listen", "0.0.0.0:50051", "--tls-cert", "/etc/rsp-tls/server.pem", \
      "--tls-key", "/etc/rsp-tls/server.key", "--tls-client-ca", "/etc/rsp-tls/ca.pem", \
