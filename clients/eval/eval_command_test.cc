@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -65,6 +66,40 @@ TEST(EvalCommandTest, WritesTheTableAndJsonUnderStableKeys) {
   }
   EXPECT_NE(json.str().find("\"scenario\": \"case-study-one\""), std::string::npos);
   std::remove(json_path.c_str());
+}
+
+// --tum: one line per scored estimate, the same poses as --trajectory-csv's.
+TEST(EvalCommandTest, WritesTheTrajectoryAsATumFile) {
+  const std::string tum_path = ::testing::TempDir() + "/rsp_eval_test.tum";
+  const std::string csv_path = ::testing::TempDir() + "/rsp_eval_test.csv";
+  std::ostringstream out, err;
+  ASSERT_EQ(RunEvalCommand(
+                {"--laps", "1", "--seed", "3", "--tum", tum_path, "--trajectory-csv", csv_path},
+                out, err),
+            0)
+      << err.str();
+  std::ifstream tum(tum_path), csv(csv_path);
+  std::string header;
+  std::getline(csv, header);
+  int lines = 0;
+  for (std::string tum_line, csv_line; std::getline(tum, tum_line);) {
+    ASSERT_TRUE(std::getline(csv, csv_line)) << "more TUM lines than CSV rows";
+    double t, x, y, z, qx, qy, qz, qw, ct, cx, cy, ctheta;
+    ASSERT_EQ(std::sscanf(tum_line.c_str(), "%lf %lf %lf %lf %lf %lf %lf %lf", &t, &x, &y, &z, &qx,
+                          &qy, &qz, &qw),
+              8);
+    ASSERT_EQ(std::sscanf(csv_line.c_str(), "%lf,%lf,%lf,%lf", &ct, &cx, &cy, &ctheta), 4);
+    EXPECT_NEAR(t, ct, 1e-5);  // The CSV has five decimals.
+    EXPECT_NEAR(x, cx, 1e-5);
+    EXPECT_NEAR(y, cy, 1e-5);
+    EXPECT_NEAR(std::remainder(2.0 * std::atan2(qz, qw) - ctheta, 2.0 * M_PI), 0.0, 1e-5);
+    ++lines;
+  }
+  EXPECT_GT(lines, 100);
+  std::string rest;
+  EXPECT_FALSE(std::getline(csv, rest)) << "more CSV rows than TUM lines";
+  std::remove(tum_path.c_str());
+  std::remove(csv_path.c_str());
 }
 
 }  // namespace

@@ -406,15 +406,15 @@ void Session::SendSkippedPoses() {
   std::vector<std::shared_ptr<UpdateQueue>> wake;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
+    SessionUpdate update{};  // The published pose, alone.
+    update.robot_time = summary_.robot_time;
+    update.pose = summary_.pose;
+    update.applied_messages = summary_.applied_messages;
     for (auto& watcher : watchers_) {
       if (!watcher.behind) continue;
-      SessionUpdate update;
-      update.robot_time = summary_.robot_time;
-      update.pose = summary_.pose;
-      update.applied_messages = summary_.applied_messages;
       watcher.behind = false;
       watcher.last_robot_time = update.robot_time;
-      if (watcher.queue->Push(std::move(update))) wake.push_back(watcher.queue);
+      if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
     }
   }
   for (const auto& watcher : wake) watcher->Wake();
