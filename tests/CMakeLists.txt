@@ -84,6 +84,7 @@ add_executable(rsp_web_e2e_tests web_e2e_test.cc)
 target_link_libraries(rsp_web_e2e_tests PRIVATE rsp_web rsp_bridge rsp_api rsp_test_support
   GTest::gtest_main)
 target_compile_definitions(rsp_web_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  RSP_SCREENSHOT_DIR="${CMAKE_BINARY_DIR}/screenshots")
+  RSP_SCREENSHOT_DIR="${CMAKE_BINARY_DIR}/screenshots" RSP_MAP_BINARY="$<TARGET_FILE:rsp-map>")
+add_dependencies(rsp_web_e2e_tests rsp-map)
 rsp_set_warnings(rsp_web_e2e_tests)
 gtest_discover_tests(rsp_web_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -12,6 +12,7 @@
 #include <sstream>
 #include <thread>
 
+#include "clients/map/map_formats.h"
 #include "clients/player/bridge.h"
 #include "clients/player/player_sim_server.h"
 #include "clients/web/web_gateway.h"
@@ -154,6 +155,35 @@ TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
   const auto none = testing::ReadEvents(viewer.port(), "/api/sessions/none/events", 1,
                                         std::chrono::seconds(2), &status);
   EXPECT_EQ(status, 404);
+}
+
+// rsp-map trajectory: any session's trajectory as a TUM file, through the real binary.
+TEST(ExportsTest, RspMapWritesASessionsTrajectoryAsTum) {
+  test::TestServer server;
+  ASSERT_TRUE(server.Create("tum").ok());
+  const auto messages = test::SimulatedMessages(10.0);
+  test::StreamAll(&server, "tum", messages);
+  test::WaitApplied(&server, "tum", messages.size());
+  std::vector<pb::TimedPose> poses;
+  ASSERT_TRUE(server.client()->GetTrajectory("tum", &poses).ok());
+  testing::ScratchDir scratch("rsp_map_tum");
+  const std::string out = scratch.path() + "/tum.txt";
+  testing::ChildProcess map({RSP_MAP_BINARY, "trajectory", "--server", server.address(),
+                             "--session", "tum", "--out", out},
+                            SIGKILL, scratch.path() + "/log");
+  const auto exit = map.WaitFor(std::chrono::seconds(30));
+  ASSERT_TRUE(exit.has_value());
+  EXPECT_EQ(*exit, 0) << testing::ReadFile(scratch.path() + "/log");
+  EXPECT_EQ(testing::ReadFile(out), clients::TrajectoryToTum(poses));
+  EXPECT_EQ(Lines(testing::ReadFile(out)), static_cast<int>(poses.size()));
+
+  testing::ChildProcess missing({RSP_MAP_BINARY, "trajectory", "--server", server.address(),
+                                 "--session", "nobody", "--out", out},
+                                SIGKILL, scratch.path() + "/log2");
+  const auto failed = missing.WaitFor(std::chrono::seconds(30));
+  ASSERT_TRUE(failed.has_value());
+  EXPECT_NE(*failed, 0);
+  EXPECT_NE(testing::ReadFile(scratch.path() + "/log2").find("nobody"), std::string::npos);
 }
 
 // One metric's value from the text format: `name{labels} value`.
