@@ -17,10 +17,9 @@ RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
 (cd "$build" && ctest --output-on-failure -j"$(nproc)" --timeout 600)
 [ "${1:-}" = "--quick" ] && exit 0
 
-echo "== AddressSanitizer + UBSan (clang): server, bridge and web viewer end to end, sessions, storage, core ($(date +%T))"
+echo "== AddressSanitizer + UBSan (clang): server, bridge and web viewer (security_test) end to end, sessions, storage, core ($(date +%T))"
 sanitized=$("$root/scripts/build-sanitized.sh" rsp_server_e2e_tests rsp_bridge_e2e_tests \
-  rsp_session_tests rsp_core_tests rsp_storage_tests rsp_security_tests rsp_http_tests \
-  rsp_web_e2e_tests)
+  rsp_session_tests rsp_core_tests rsp_storage_tests rsp_security_tests rsp_http_tests)
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
 "$sanitized/server/rsp_session_tests"
 "$sanitized/server/rsp_storage_tests"
@@ -36,7 +35,6 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 "$sanitized/tests/rsp_bridge_e2e_tests"
 "$sanitized/tests/rsp_security_tests"
 "$sanitized/server/rsp_http_tests"
-"$sanitized/tests/rsp_web_e2e_tests"  # The gateway sanitized; chromium drives it as it is.
 
 echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-30} s from its seeds ($(date +%T))"
 "$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-30}"

@@ -106,6 +106,19 @@ TEST(WebViewerTest, ReadsSessionsMapsTrajectoriesAndExportsThroughTheServer) {
   const auto missing = HttpRequest(viewer.port(), "/api/sessions/nobody/map");
   EXPECT_EQ(missing.status, 404);
   EXPECT_NE(Json(missing)["error"].get<std::string>().find("nobody"), std::string::npos);
+  // Ids no session can have, from the URL: the server's INVALID_ARGUMENT, and rsp-web lives on
+  // (a NUL in a gRPC header value would abort the process).
+  for (const std::string& id :
+       std::vector<std::string>{"x%00y", "x%0Ay", std::string(100, 'a'), "a%20b"}) {
+    const auto bad = HttpRequest(viewer.port(), "/api/sessions/" + id + "/map");
+    EXPECT_EQ(bad.status, 400) << id;
+    EXPECT_NE(Json(bad)["error"].get<std::string>().find("session_id"), std::string::npos) << id;
+  }
+  int events_status = 0;
+  testing::ReadEvents(viewer.port(), "/api/sessions/x%00y/events", 0, std::chrono::seconds(2),
+                      &events_status);
+  EXPECT_EQ(events_status, 400);
+  EXPECT_EQ(HttpRequest(viewer.port(), "/api/sessions/lab/stats").status, 200);
 }
 
 // The page's event stream, replayed as the page does, ends with GetMap's map.

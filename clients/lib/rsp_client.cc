@@ -3,6 +3,7 @@
 #include <grpcpp/create_channel.h>
 #include <grpcpp/security/credentials.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <random>
 
@@ -17,7 +18,11 @@ core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
 }
 
 void RouteToSession(const std::string& session_id, grpc::ClientContext* context) {
-  if (!session_id.empty()) context->AddMetadata(proto::kSessionHeader, session_id);
+  // Only printable ASCII may be a header value: gRPC aborts the process on a NUL or a newline.
+  // Such an id is no session's; the server refuses it with INVALID_ARGUMENT.
+  const bool printable = std::all_of(session_id.begin(), session_id.end(),
+                                     [](char c) { return c >= 0x20 && c < 0x7f; });
+  if (!session_id.empty() && printable) context->AddMetadata(proto::kSessionHeader, session_id);
 }
 
 std::string ProposeSessionId() {

@@ -30,7 +30,7 @@ namespace pb = ::rsp::v1;
 core::Status FromGrpc(const grpc::Status& status, const std::string& what);
 
 // Adds the session header (proto::kSessionHeader) to a call's metadata, so that a gateway routes it
-// to the session's server; nothing for an empty id.
+// to the session's server; nothing for an empty id or one that cannot be a header value.
 void RouteToSession(const std::string& session_id, grpc::ClientContext* context);
 
 // A fresh random session id ("rsp-" and 16 hex digits, 64 bits of randomness).
