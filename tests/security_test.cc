@@ -441,6 +441,15 @@ TEST(SecurityTest, OffLoopbackTheServerNeedsTlsAndPrincipals) {
   clients::ChannelSecurity insecure;
   insecure.insecure = true;
   EXPECT_TRUE(clients::LoadChannelCredentials(insecure, {"10.1.2.3:50051"}, &credentials).ok());
+
+  // A token a header cannot carry is refused before any call (gRPC would abort on it).
+  testing::ScratchDir scratch("rsp_token_file");
+  clients::ChannelSecurity odd;
+  odd.token_file = scratch.path() + "/token";
+  std::ofstream(odd.token_file) << "caf\xc3\xa9-token\n";
+  status = clients::LoadChannelCredentials(odd, {"127.0.0.1:50051"}, &credentials);
+  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("--token-file"), std::string::npos) << status.message();
 }
 
 TEST(SecurityTest, MalformedPrincipalsFilesAreClearErrors) {

@@ -118,6 +118,7 @@ TEST(WebViewerTest, ReadsSessionsMapsTrajectoriesAndExportsThroughTheServer) {
   testing::ReadEvents(viewer.port(), "/api/sessions/x%00y/events", 0, std::chrono::seconds(2),
                       &events_status);
   EXPECT_EQ(events_status, 400);
+  EXPECT_EQ(HttpRequest(viewer.port(), "/api/sessions/lab/stats", "caf\xe9").status, 400);
   EXPECT_EQ(HttpRequest(viewer.port(), "/api/sessions/lab/stats").status, 200);
 }
 

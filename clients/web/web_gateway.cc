@@ -181,6 +181,12 @@ void WebGateway::Handle(const http::Request& request, http::ResponseWriter& resp
     response.Send(200, std::string(asset->content_type), std::string(asset->content));
     return;
   }
+  // gRPC aborts the process on a header value that is not printable ASCII: refuse it here.
+  if (!std::all_of(request.bearer_token.begin(), request.bearer_token.end(),
+                   [](char c) { return c > 0x20 && c < 0x7f; })) {
+    return SendJson(response, {{"error", "the bearer token holds characters a token cannot have"}},
+                    400);
+  }
   const auto channel = ChannelFor(request.bearer_token);
   if (request.path == "/api/sessions") {
     ListSessions(channel, response);
