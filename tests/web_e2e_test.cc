@@ -200,6 +200,44 @@ TEST(ExportsTest, RspMapWritesASessionsTrajectoryAsTum) {
   EXPECT_NE(testing::ReadFile(scratch.path() + "/log2").find("nobody"), std::string::npos);
 }
 
+// A smoother's revisions reach the page's stream, and the trajectory read from the revised
+// index on is the server's revised trajectory.
+TEST(WebViewerTest, ASmoothersRevisionsReachTheEventStream) {
+  test::TestServer server;
+  core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  options.algorithm = core::Algorithm::kSmoother;
+  ASSERT_TRUE(server.Create("smooth", nullptr, options).ok());
+  WebViewer viewer(server.address());
+  int status = 0;
+  auto reading = std::async(std::launch::async, [&] {
+    return testing::ReadEvents(viewer.port(), "/api/sessions/smooth/events", 100000,
+                               std::chrono::seconds(4), &status);
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const auto messages = test::SimulatedMessages(30.0);
+  test::StreamAll(&server, "smooth", messages);
+  test::WaitApplied(&server, "smooth", messages.size());
+  uint64_t revised_from = 0;
+  int revisions = 0;
+  for (const auto& event : reading.get()) {
+    if (event.name != "update") continue;
+    const json data = json::parse(event.data);
+    if (!data.contains("revised_from")) continue;
+    revised_from = data["revised_from"];
+    ++revisions;
+  }
+  EXPECT_EQ(status, 200);
+  ASSERT_GT(revisions, 10);
+  std::vector<pb::TimedPose> poses;
+  ASSERT_TRUE(server.client()->GetTrajectory("smooth", &poses, revised_from).ok());
+  const json page = Json(HttpRequest(
+      viewer.port(), "/api/sessions/smooth/trajectory?from=" + std::to_string(revised_from)));
+  ASSERT_EQ(page["poses"].size(), poses.size());
+  for (size_t k = 0; k < poses.size(); ++k) {
+    EXPECT_EQ(page["poses"][k][1], poses[k].pose().x()) << k;
+  }
+}
+
 // One metric's value from the text format: `name{labels} value`.
 double Metric(const std::string& text, const std::string& series) {
   const size_t at = text.find("\n" + series + " ");
