@@ -375,6 +375,18 @@ TEST(BrowserTest, TheViewerDrawsTheLiveSessionAsTheServerHasIt) {
   EXPECT_GE(stage_rows.get<int>(), 4);
   ASSERT_TRUE(browser.Screenshot(folder + "/viewer-final.png"));
 
+  // Zoom: a wheel turn over the map scales the world about the cursor; "fit" scales it back.
+  const std::string transform = "document.getElementById('world').getAttribute('transform')";
+  const json fitted = browser.Evaluate(transform);
+  browser.Evaluate(
+      "document.getElementById('map').dispatchEvent(new WheelEvent('wheel', {deltaY: -400, "
+      "clientX: 300, clientY: 300, bubbles: true, cancelable: true}))");
+  EXPECT_TRUE(browser.WaitFor(transform + " !== " + fitted.dump(), std::chrono::seconds(5)))
+      << "the wheel did not zoom: " << fitted;
+  browser.Evaluate("document.getElementById('fit').click()");
+  EXPECT_TRUE(browser.WaitFor(transform + " === " + fitted.dump(), std::chrono::seconds(5)))
+      << "fit did not restore " << fitted << ": " << browser.Evaluate(transform);
+
   // The list page names the session.
   ASSERT_TRUE(browser.Navigate(viewer.url("/#")));
   EXPECT_TRUE(browser.WaitFor("document.querySelector('tr[data-session=\"browser\"]')",
