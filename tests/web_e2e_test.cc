@@ -304,9 +304,9 @@ TEST(BrowserTest, TheViewerDrawsTheLiveSessionAsTheServerHasIt) {
   test::TestServer server;
   WebViewer viewer(server.address());
   core::sim::Scenario scenario = core::sim::CaseStudyOne();
-  scenario.laps = 1;
+  scenario.laps = 2;  // About 14 s at six times real time: still live on a loaded machine.
   player::PlayerSimOptions sim;
-  sim.speed = 6.0;  // Real time would take a minute; six times is still a live robot.
+  sim.speed = 6.0;  // Real time would take 80 s; six times is still a live robot.
   std::unique_ptr<player::PlayerSimServer> robot;
   ASSERT_TRUE(player::PlayerSimServer::Start(
                   sim, [&] { return player::MakeSimulatorSource(scenario, {}, 3); }, &robot)
