@@ -1,9 +1,12 @@
 #ifndef RSP_PROTO_COMMAND_LINE_H_
 #define RSP_PROTO_COMMAND_LINE_H_
 
+#include <pthread.h>
+
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <cmath>
+#include <csignal>
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
@@ -36,6 +39,24 @@ inline int ParseCommandLine(CLI::App* app, std::vector<std::string> args, std::o
 inline int ParseCommandLine(CLI::App* app, int argc, char** argv) {
   return ParseCommandLine(app, std::vector<std::string>(argv + 1, argv + argc), std::cout,
                           std::cerr);
+}
+
+// A server's main: SIGINT and SIGTERM blocked here, before any thread starts (each inherits the
+// mask), so that WaitForStopSignal takes them synchronously instead of a handler.
+inline sigset_t BlockStopSignals() {
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGINT);
+  sigaddset(&signals, SIGTERM);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  return signals;
+}
+
+// Waits for one of BlockStopSignals' signals; returns its number.
+inline int WaitForStopSignal(const sigset_t& signals) {
+  int signal = 0;
+  sigwait(&signals, &signal);
+  return signal;
 }
 
 // --port-file: the port, written whole (to a temporary, then renamed) so that a reader polling

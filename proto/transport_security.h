@@ -1,7 +1,9 @@
 #ifndef RSP_PROTO_TRANSPORT_SECURITY_H_
 #define RSP_PROTO_TRANSPORT_SECURITY_H_
 
+#include <algorithm>
 #include <string>
+#include <string_view>
 
 #include "core/common/status.h"
 #include "proto/config_file.h"
@@ -18,6 +20,12 @@ inline bool IsLoopback(const std::string& host_port) {
   }
   if (host.compare(0, 5, "ipv4:") == 0) host = host.substr(5);
   return host == "localhost" || host == "::1" || host.compare(0, 4, "127.") == 0;
+}
+
+// Visible ASCII only (0x21-0x7e): what a bearer token or the session routing header may carry.
+// gRPC aborts the process on a header value with a control character or a non-ASCII byte.
+inline bool IsHeaderToken(std::string_view text) {
+  return std::all_of(text.begin(), text.end(), [](char c) { return c > 0x20 && c < 0x7f; });
 }
 
 // A PEM file's text; `flag` names it in the error.

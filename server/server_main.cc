@@ -129,12 +129,7 @@ int main(int argc, char** argv) {
   options.fsync = *rsp::server::storage::ParseFsyncPolicy(fsync);
   options.fsync_interval = std::chrono::microseconds(static_cast<int64_t>(fsync_interval_ms * 1e3));
 
-  // Signals are taken synchronously by this thread; every other thread inherits the mask.
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const sigset_t signals = rsp::proto::BlockStopSignals();
 
   std::unique_ptr<rsp::server::RspServer> server;
   const rsp::core::Status status = rsp::server::RspServer::Start(options, &server);
@@ -168,8 +163,7 @@ int main(int argc, char** argv) {
       return 1;
     }
   }
-  int signal = 0;
-  sigwait(&signals, &signal);
+  const int signal = rsp::proto::WaitForStopSignal(signals);
   spdlog::info("rsp-server: signal {}, finishing in-flight work", signal);
   server->Shutdown();
   spdlog::info("rsp-server stopped");

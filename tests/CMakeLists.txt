@@ -40,7 +40,7 @@ add_library(rsp_test_support
   support/http_client.cc
 )
 target_include_directories(rsp_test_support PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(rsp_test_support PUBLIC Boost::headers OpenSSL::Crypto Threads::Threads)
+target_link_libraries(rsp_test_support PUBLIC rsp_http OpenSSL::Crypto Threads::Threads)
 add_executable(rsp_screenshot support/screenshot_main.cc)  # The README's viewer pictures.
 target_link_libraries(rsp_screenshot PRIVATE rsp_test_support)
 rsp_set_warnings(rsp_screenshot)

@@ -3,7 +3,6 @@
 #include <grpcpp/create_channel.h>
 #include <grpcpp/support/client_interceptor.h>
 
-#include <algorithm>
 #include <cstdlib>
 #include <fstream>
 #include <mutex>
@@ -105,9 +104,7 @@ core::Status LoadChannelCredentials(const ChannelSecurity& security,
   } else if (const char* token = std::getenv("RSP_TOKEN"); token && *token) {
     loaded.token = token;
   }
-  // A header value must be printable ASCII (gRPC aborts on anything else).
-  if (!std::all_of(loaded.token.begin(), loaded.token.end(),
-                   [](char c) { return c > 0x20 && c < 0x7f; })) {
+  if (!proto::IsHeaderToken(loaded.token)) {
     return core::Status::InvalidArgument(
         "the bearer token (" +
         (security.token_file.empty() ? std::string("$RSP_TOKEN") : "--token-file") +

@@ -3,11 +3,11 @@
 #include <grpcpp/create_channel.h>
 #include <grpcpp/security/credentials.h>
 
-#include <algorithm>
 #include <cstdio>
 #include <random>
 
 #include "proto/conversion.h"
+#include "proto/transport_security.h"
 
 namespace rsp::clients {
 
@@ -18,11 +18,10 @@ core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
 }
 
 void RouteToSession(const std::string& session_id, grpc::ClientContext* context) {
-  // Only printable ASCII may be a header value: gRPC aborts the process on a NUL or a newline.
-  // Such an id is no session's; the server refuses it with INVALID_ARGUMENT.
-  const bool printable = std::all_of(session_id.begin(), session_id.end(),
-                                     [](char c) { return c >= 0x20 && c < 0x7f; });
-  if (!session_id.empty() && printable) context->AddMetadata(proto::kSessionHeader, session_id);
+  // An id a header cannot carry is no session's: the server refuses it (INVALID_ARGUMENT).
+  if (!session_id.empty() && proto::IsHeaderToken(session_id)) {
+    context->AddMetadata(proto::kSessionHeader, session_id);
+  }
 }
 
 std::string ProposeSessionId() {
@@ -161,6 +160,12 @@ grpc::Status SlamClient::GetStats(const std::string& session_id, pb::StatsRespon
   grpc::ClientContext context;
   Prepare(session_id, &context);
   return stub_->GetStats(&context, request, stats);
+}
+
+grpc::Status SlamClient::ListSessions(pb::ListSessionsResponse* sessions) {
+  grpc::ClientContext context;
+  Prepare("", &context);
+  return stub_->ListSessions(&context, pb::ListSessionsRequest(), sessions);
 }
 
 grpc::Status SlamClient::GetTrajectoryPage(const std::string& session_id, uint64_t from,

@@ -49,6 +49,8 @@ class SlamClient {
                              const core::Pose2& initial_pose, pb::Session* session);
   grpc::Status GetSession(const std::string& session_id, pb::Session* session);
   grpc::Status DeleteSession(const std::string& session_id);
+  // The sessions the caller may read (the server leaves out the others).
+  grpc::Status ListSessions(pb::ListSessionsResponse* sessions);
   // The whole map, page by page when it is larger than one message (all pages of one state:
   // re-read while the session moves on between them).
   grpc::Status GetMap(const std::string& session_id, pb::MapResponse* map);

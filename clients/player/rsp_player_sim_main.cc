@@ -79,11 +79,7 @@ int main(int argc, char** argv) {
       return rsp::clients::player::MakeSimulatorSource(scenario, {}, seed);
     };
   }
-  sigset_t signals;
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const sigset_t signals = rsp::proto::BlockStopSignals();
   std::unique_ptr<rsp::clients::player::PlayerSimServer> server;
   const auto status = rsp::clients::player::PlayerSimServer::Start(options, factory, &server);
   if (!status.ok()) {
@@ -96,8 +92,7 @@ int main(int argc, char** argv) {
     std::cerr << "rsp-player-sim: cannot write --port-file " << port_file << "\n";
     return 1;
   }
-  int signal = 0;
-  sigwait(&signals, &signal);
+  rsp::proto::WaitForStopSignal(signals);
   server->Stop();
   return 0;
 }

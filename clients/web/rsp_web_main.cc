@@ -60,11 +60,7 @@ int main(int argc, char** argv) {
   }
   options.stats_interval = std::chrono::milliseconds(stats_interval_ms);
 
-  sigset_t signals;  // Blocked before any thread starts, so that sigwait() gets them.
-  sigemptyset(&signals);
-  sigaddset(&signals, SIGINT);
-  sigaddset(&signals, SIGTERM);
-  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  const sigset_t signals = rsp::proto::BlockStopSignals();
 
   rsp::clients::WebGateway gateway(options);
   std::unique_ptr<rsp::http::HttpServer> server;
@@ -86,8 +82,7 @@ int main(int argc, char** argv) {
     std::cerr << "rsp-web: cannot write --port-file " << port_file << "\n";
     return 1;
   }
-  int signal = 0;
-  sigwait(&signals, &signal);
+  rsp::proto::WaitForStopSignal(signals);
   server->Stop();
   return 0;
 }

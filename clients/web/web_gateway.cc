@@ -1,7 +1,5 @@
 #include "clients/web/web_gateway.h"
 
-#include <algorithm>
-#include <atomic>
 #include <condition_variable>
 #include <cstdlib>
 #include <nlohmann/json.hpp>
@@ -13,6 +11,7 @@
 #include "clients/web/web_assets.h"
 #include "proto/conversion.h"
 #include "proto/map_file.h"
+#include "proto/transport_security.h"
 
 namespace rsp::clients {
 namespace {
@@ -117,14 +116,6 @@ std::string Event(const char* name, const json& data) {
   return std::string("event: ") + name + "\ndata: " + data.dump() + "\n\n";
 }
 
-std::unique_ptr<pb::SlamService::Stub> Stub(const std::shared_ptr<grpc::Channel>& channel) {
-  return pb::SlamService::NewStub(channel);
-}
-
-void SetDeadline(grpc::ClientContext* context) {
-  context->set_deadline(std::chrono::system_clock::now() + kCallDeadline);
-}
-
 }  // namespace
 
 int HttpStatusOf(const grpc::Status& status) {
@@ -181,9 +172,7 @@ void WebGateway::Handle(const http::Request& request, http::ResponseWriter& resp
     response.Send(200, std::string(asset->content_type), std::string(asset->content));
     return;
   }
-  // gRPC aborts the process on a header value that is not printable ASCII: refuse it here.
-  if (!std::all_of(request.bearer_token.begin(), request.bearer_token.end(),
-                   [](char c) { return c > 0x20 && c < 0x7f; })) {
+  if (!proto::IsHeaderToken(request.bearer_token)) {
     return SendJson(response, {{"error", "the bearer token holds characters a token cannot have"}},
                     400);
   }
@@ -206,17 +195,12 @@ void WebGateway::Handle(const http::Request& request, http::ResponseWriter& resp
 
 void WebGateway::ListSessions(const std::shared_ptr<grpc::Channel>& channel,
                               http::ResponseWriter& response) {
-  auto stub = Stub(channel);
-  grpc::ClientContext context;
-  SetDeadline(&context);
+  SlamClient client(channel, kCallDeadline);
   pb::ListSessionsResponse list;
-  const grpc::Status status = stub->ListSessions(&context, pb::ListSessionsRequest(), &list);
-  if (!status.ok()) {
-    SendError(response, status);
-    return;
+  if (const grpc::Status status = client.ListSessions(&list); !status.ok()) {
+    return SendError(response, status);
   }
   json sessions = json::array();
-  SlamClient client(channel, kCallDeadline);
   for (const auto& session : list.sessions()) {
     json entry = SessionJson(session);
     pb::StatsResponse stats;  // The health beside each: a failure leaves it out, not the list.

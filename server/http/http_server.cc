@@ -15,66 +15,6 @@ namespace beast = boost::beast;
 namespace bhttp = boost::beast::http;
 using asio::ip::tcp;
 
-// A connected socket as Beast's synchronous streams want it, whose reads and writes fail after
-// `seconds` of waiting (SO_RCVTIMEO, SO_SNDTIMEO), so that an idle keep-alive link or a browser
-// that stopped reading frees its thread. Asio's own blocking calls would wait on: they poll
-// again when the kernel times out.
-class TimedSocket {
- public:
-  TimedSocket(int fd, int seconds) : fd_(fd) {
-    timeval timeout{};
-    timeout.tv_sec = seconds;
-    setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &timeout, sizeof(timeout));
-    setsockopt(fd_, SOL_SOCKET, SO_SNDTIMEO, &timeout, sizeof(timeout));
-  }
-
-  template <typename Buffers>
-  size_t read_some(const Buffers& buffers, boost::system::error_code& error) {
-    error = {};
-    for (auto it = asio::buffer_sequence_begin(buffers); it != asio::buffer_sequence_end(buffers);
-         ++it) {
-      const asio::mutable_buffer buffer(*it);
-      if (buffer.size() == 0) continue;
-      const ssize_t n = ::recv(fd_, buffer.data(), buffer.size(), 0);
-      if (n == 0) error = asio::error::eof;
-      if (n < 0) error = boost::system::error_code(errno, boost::system::system_category());
-      return n > 0 ? static_cast<size_t>(n) : 0;
-    }
-    return 0;
-  }
-  template <typename Buffers>
-  size_t read_some(const Buffers& buffers) {
-    boost::system::error_code error;
-    const size_t n = read_some(buffers, error);
-    if (error) throw boost::system::system_error(error);
-    return n;
-  }
-
-  template <typename Buffers>
-  size_t write_some(const Buffers& buffers, boost::system::error_code& error) {
-    error = {};
-    for (auto it = asio::buffer_sequence_begin(buffers); it != asio::buffer_sequence_end(buffers);
-         ++it) {
-      const asio::const_buffer buffer(*it);
-      if (buffer.size() == 0) continue;
-      const ssize_t n = ::send(fd_, buffer.data(), buffer.size(), MSG_NOSIGNAL);
-      if (n < 0) error = boost::system::error_code(errno, boost::system::system_category());
-      return n > 0 ? static_cast<size_t>(n) : 0;
-    }
-    return 0;
-  }
-  template <typename Buffers>
-  size_t write_some(const Buffers& buffers) {
-    boost::system::error_code error;
-    const size_t n = write_some(buffers, error);
-    if (error) throw boost::system::system_error(error);
-    return n;
-  }
-
- private:
-  const int fd_;
-};
-
 namespace {
 
 void ParseQuery(std::string_view query, std::map<std::string, std::string>* parsed) {
@@ -91,6 +31,21 @@ void ParseQuery(std::string_view query, std::map<std::string, std::string>* pars
 }
 
 }  // namespace
+
+TimedSocket::TimedSocket(int fd, std::chrono::milliseconds timeout) : fd_(fd) {
+  timeval limit{};
+  limit.tv_sec = timeout.count() / 1000;
+  limit.tv_usec = (timeout.count() % 1000) * 1000;
+  setsockopt(fd_, SOL_SOCKET, SO_RCVTIMEO, &limit, sizeof(limit));
+  setsockopt(fd_, SOL_SOCKET, SO_SNDTIMEO, &limit, sizeof(limit));
+}
+
+size_t TimedSocket::Result(ssize_t n, boost::system::error_code& error) {
+  error = {};
+  if (n == 0) error = asio::error::eof;
+  if (n < 0) error = boost::system::error_code(errno, boost::system::system_category());
+  return n > 0 ? static_cast<size_t>(n) : 0;
+}
 
 bool PercentDecode(std::string_view text, std::string* decoded) {
   decoded->clear();
@@ -235,7 +190,7 @@ void HttpServer::AcceptLoop() {
     std::lock_guard<std::mutex> lock(mutex_);
     ReapFinished();
     if (static_cast<int>(connections_.size()) >= options_.max_connections) {
-      TimedSocket link(socket.native_handle(), 1);
+      TimedSocket link(socket.native_handle(), std::chrono::seconds(1));
       ResponseWriter(&link).Send(503, "text/plain", "too many connections\n");
       continue;
     }
@@ -250,7 +205,8 @@ void HttpServer::AcceptLoop() {
 }
 
 void HttpServer::Serve(Connection* connection) {
-  TimedSocket link(connection->socket.native_handle(), options_.io_timeout_seconds);
+  TimedSocket link(connection->socket.native_handle(),
+                   std::chrono::seconds(options_.io_timeout_seconds));
   beast::flat_buffer buffer;
   while (!stopping_) {
     bhttp::request_parser<bhttp::string_body> parser;

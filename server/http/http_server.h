@@ -1,8 +1,13 @@
 #ifndef RSP_SERVER_HTTP_HTTP_SERVER_H_
 #define RSP_SERVER_HTTP_HTTP_SERVER_H_
 
+#include <sys/socket.h>
+
 #include <atomic>
+#include <boost/asio/buffer.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/system/system_error.hpp>
+#include <chrono>
 #include <functional>
 #include <list>
 #include <map>
@@ -28,7 +33,63 @@ struct Request {
   std::string body;
 };
 
-class TimedSocket;  // A connection's socket, whose reads and writes time out.
+// A connected socket as Beast's and Asio's synchronous calls want it, whose reads and writes
+// fail after `timeout` of waiting (SO_RCVTIMEO, SO_SNDTIMEO, with EAGAIN), so that an idle
+// keep-alive link or a peer that stopped reading frees its thread. Asio's own blocking socket
+// calls would wait on: they poll again when the kernel times out. Does not own the socket.
+class TimedSocket {
+ public:
+  TimedSocket(int fd, std::chrono::milliseconds timeout);
+
+  template <typename Buffers>
+  size_t read_some(const Buffers& buffers, boost::system::error_code& error) {
+    const boost::asio::mutable_buffer buffer = First<boost::asio::mutable_buffer>(buffers);
+    if (buffer.size() == 0) return Nothing(error);
+    return Result(::recv(fd_, buffer.data(), buffer.size(), 0), error);
+  }
+  template <typename Buffers>
+  size_t write_some(const Buffers& buffers, boost::system::error_code& error) {
+    const boost::asio::const_buffer buffer = First<boost::asio::const_buffer>(buffers);
+    if (buffer.size() == 0) return Nothing(error);
+    return Result(::send(fd_, buffer.data(), buffer.size(), MSG_NOSIGNAL), error);
+  }
+  // The throwing forms the stream concepts also ask for.
+  template <typename Buffers>
+  size_t read_some(const Buffers& buffers) {
+    return OrThrow([&](boost::system::error_code& error) { return read_some(buffers, error); });
+  }
+  template <typename Buffers>
+  size_t write_some(const Buffers& buffers) {
+    return OrThrow([&](boost::system::error_code& error) { return write_some(buffers, error); });
+  }
+
+ private:
+  // One buffer at a time, the first non-empty one (Asio's loops call again for the rest).
+  template <typename Buffer, typename Buffers>
+  static Buffer First(const Buffers& buffers) {
+    for (auto it = boost::asio::buffer_sequence_begin(buffers);
+         it != boost::asio::buffer_sequence_end(buffers); ++it) {
+      const Buffer buffer(*it);
+      if (buffer.size() > 0) return buffer;
+    }
+    return Buffer();
+  }
+  // recv/send's result as Asio reports it: bytes, EOF for 0, errno for -1.
+  static size_t Result(ssize_t n, boost::system::error_code& error);
+  static size_t Nothing(boost::system::error_code& error) {  // Nothing asked, nothing moved.
+    error = {};
+    return 0;
+  }
+  template <typename Call>
+  static size_t OrThrow(const Call& call) {
+    boost::system::error_code error;
+    const size_t n = call(error);
+    if (error) throw boost::system::system_error(error);
+    return n;
+  }
+
+  const int fd_;
+};
 
 // The reply to one request: either Send() once, or StartStream() and then Write() until it
 // fails. Write() is safe from several threads at once (an event stream's producers).

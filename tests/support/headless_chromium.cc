@@ -1,8 +1,6 @@
 #include "tests/support/headless_chromium.h"
 
 #include <openssl/evp.h>
-#include <sys/socket.h>
-#include <sys/time.h>
 
 #include <boost/asio/connect.hpp>
 #include <boost/beast/core/buffers_to_string.hpp>
@@ -83,9 +81,8 @@ bool HeadlessChromium::Start(const std::string& folder, int width, int height, s
   socket_->next_layer().connect(
       {asio::ip::make_address("127.0.0.1"), static_cast<unsigned short>(port)}, failure);
   if (!failure) {
-    timeval timeout{60, 0};  // No DevTools answer takes this long unless the browser hangs.
-    setsockopt(socket_->next_layer().native_handle(), SOL_SOCKET, SO_RCVTIMEO, &timeout,
-               sizeof(timeout));
+    // No read timeout: Asio's blocking reads would ignore SO_RCVTIMEO; a hung browser is
+    // bounded by the test's own timeout (ctest's).
     socket_->read_message_max(256 << 20);  // Screenshots.
     socket_->handshake("127.0.0.1:" + std::to_string(port), page_path, failure);
   }

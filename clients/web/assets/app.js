@@ -22,15 +22,18 @@ class HttpError extends Error {
   }
 }
 
+// A failed response as an error: rsp-web's JSON {"error": ...}, else the status text.
+async function failure(response) {
+  let message = response.statusText;
+  try {
+    message = (await response.json()).error || message;
+  } catch (e) { /* Not JSON: keep the status text. */ }
+  return new HttpError(response.status, message);
+}
+
 async function api(path, signal) {
   const response = await fetch(path, {headers: authHeaders(), signal});
-  if (!response.ok) {
-    let message = response.statusText;
-    try {
-      message = (await response.json()).error || message;
-    } catch (e) { /* Not JSON: keep the status text. */ }
-    throw new HttpError(response.status, message);
-  }
+  if (!response.ok) throw await failure(response);
   return response.json();
 }
 
@@ -159,11 +162,7 @@ class SessionView {
       let ended = null;
       try {
         const response = await fetch(this.base + '/events', {headers: authHeaders(), signal: this.abort.signal});
-        if (!response.ok) {
-          let message = response.statusText;
-          try { message = (await response.json()).error || message; } catch (e) { /* keep */ }
-          throw new HttpError(response.status, message);
-        }
+        if (!response.ok) throw await failure(response);
         showMessage('');
         const reader = response.body.getReader();
         const decoder = new TextDecoder();
@@ -479,7 +478,7 @@ async function download(what) {
   const id = decodeURIComponent(match[1]);
   const response = await fetch(`/api/sessions/${encodeURIComponent(id)}/${what}`, {headers: authHeaders()});
   if (!response.ok) {
-    showMessage(`${what}: ${response.status} ${response.statusText}`);
+    showMessage(`${what}: ${(await failure(response)).message}`);
     return;
   }
   const link = document.createElement('a');
