@@ -413,6 +413,9 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "smoother.drift_scale", [](auto& o) -> auto& { return o.smoother.drift_scale; }),
       Scalar<P>(
+          "smoother.keyframe_interval_s",
+          [](auto& o) -> auto& { return o.smoother.keyframe_interval_s; }),
+      Scalar<P>(
           "observation_noise.range_sigma_m",
           [](auto& o) -> auto& { return o.observation_noise.range_sigma_m; }),
       Scalar<P>(

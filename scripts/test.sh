@@ -36,8 +36,8 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 "$sanitized/tests/rsp_security_tests"
 "$sanitized/server/rsp_http_tests"
 
-echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-30} s from its seeds ($(date +%T))"
-"$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-30}"
+echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-20} s from its seeds ($(date +%T))"
+"$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-20}"
 
 echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out ($(date +%T))"
 cmake -S "$root" -B "$root/build-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

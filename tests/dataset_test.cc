@@ -137,6 +137,35 @@ double RangeErrorSpreadAgainstVicon(const clients::MrclamOptions& reader) {
   return median(errors);
 }
 
+TEST_F(DatasetTest, MrclamCommandDelayAppliesEachCommandThatMuchLater) {
+  clients::MrclamOptions reader;
+  reader.max_time_s = 60.0;
+  clients::Dataset prompt, delayed;
+  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &prompt).ok());
+  reader.command_delay_s = 0.2;  // Ten rows of the 0.02 s grid.
+  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &delayed).ok());
+  std::vector<const rsp::v1::SensorMessage*> a, b;
+  for (const auto& m : prompt.messages)
+    if (m.has_control()) a.push_back(&m);
+  for (const auto& m : delayed.messages)
+    if (m.has_control()) b.push_back(&m);
+  ASSERT_EQ(a.size(), b.size());
+  int moving = 0;
+  for (size_t i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a[i]->time(), b[i]->time()) << "the time stamps stay";
+    if (i < 10) {
+      EXPECT_EQ(b[i]->control().u0(), 0.0);
+      EXPECT_EQ(b[i]->control().u1(), 0.0);
+      continue;
+    }
+    EXPECT_EQ(b[i]->control().u0(), a[i - 10]->control().u0()) << i;
+    EXPECT_EQ(b[i]->control().u1(), a[i - 10]->control().u1()) << i;
+    if (a[i - 10]->control().u0() != 0.0) ++moving;
+  }
+  EXPECT_GT(moving, 100);
+  EXPECT_EQ(prompt.messages.size(), delayed.messages.size()) << "sightings unchanged";
+}
+
 TEST_F(DatasetTest, MrclamRangesAsDepthAlongTheCameraAxisAgreeWithVicon) {
   for (int robot : {1, 3, 5}) {
     clients::MrclamOptions reader;
@@ -238,7 +267,20 @@ TEST(DatasetScoringTest, LandmarkScoreIsInvariantToARigidMotionOnlyAfterTheFit) 
   EXPECT_EQ(score.scored, 4);
   EXPECT_GT(score.rmse_m, 0.2);
   EXPECT_NEAR(score.rmse_fitted_m, 0.0, 1e-9);
+  EXPECT_NEAR(score.rmse_after_scale_fit_m, 0.0, 1e-9);
+  EXPECT_NEAR(score.map_scale, 1.0, 1e-12);
   EXPECT_TRUE(score.swapped_identities.empty());
+}
+
+TEST(DatasetScoringTest, AMapTooLargeByAScaleIsLeftWithErrorAfterTheRigidFitButNotTheScaleFit) {
+  std::map<int64_t, Eigen::Vector2d> truth = {{1, {0, 0}}, {2, {4, 0}}, {3, {0, 3}}, {4, {5, 5}}};
+  const core::Pose2 moved{0.3, 0.2, 0.05};
+  std::vector<core::LandmarkEstimate> map;
+  for (const auto& [id, p] : truth) map.push_back({id, id, moved.TransformPoint(1.05 * p)});
+  const auto score = clients::ScoreLandmarks(map, truth);
+  EXPECT_GT(score.rmse_fitted_m, 0.05);
+  EXPECT_NEAR(score.rmse_after_scale_fit_m, 0.0, 1e-9);
+  EXPECT_NEAR(score.map_scale, 1.0 / 1.05, 1e-12);
 }
 
 TEST(DatasetScoringTest, ASwappedPairOfIdentitiesIsFoundAndReported) {

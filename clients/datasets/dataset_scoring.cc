@@ -216,6 +216,12 @@ LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
       score.max_fitted_error_m = std::max(score.max_fitted_error_m, e);
     }
     score.rmse_fitted_m = std::sqrt(fitted / estimated.size());
+    const core::SimilarityFit similarity = core::FitSimilarity2d(estimated, expected);
+    double scaled = 0.0;
+    for (size_t i = 0; i < estimated.size(); ++i)
+      scaled += (similarity.Apply(estimated[i]) - expected[i]).squaredNorm();
+    score.rmse_after_scale_fit_m = std::sqrt(scaled / estimated.size());
+    score.map_scale = similarity.scale;
   }
   return score;
 }

@@ -75,6 +75,10 @@ struct LandmarkScore {
   double rmse_m = 0.0;         // In the truth's frame.
   double rmse_fitted_m = 0.0;  // After the best rigid fit of the scored pairs.
   double max_fitted_error_m = 0.0;
+  // After the best similarity fit (rigid and a scale): what is left when the map's scale,
+  // unobservable when both the ranges and the odometry are off by a scale, is taken out too.
+  double rmse_after_scale_fit_m = 0.0;
+  double map_scale = 1.0;  // Of that fit: truth ~ map_scale x estimate.
   // Identity pairs whose truths were exchanged before scoring (see FindSwappedIdentities).
   std::vector<std::pair<int64_t, int64_t>> swapped_identities;
 };

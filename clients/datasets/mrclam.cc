@@ -75,13 +75,16 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
     ++dropped["sightings_before_first_odometry"];
   }
   auto& out = dataset->messages;
-  for (const auto& row : odometry) {
-    const double t = row[0];
+  const auto delay_rows = static_cast<ptrdiff_t>(std::lround(options.command_delay_s / kGridS));
+  for (size_t i = 0; i < odometry.size(); ++i) {
+    const double t = odometry[i][0];
     if (t > end) break;
+    const ptrdiff_t command = static_cast<ptrdiff_t>(i) - delay_rows;
+    const bool acting = command >= 0 && command < static_cast<ptrdiff_t>(odometry.size());
     rsp::v1::SensorMessage control;
     control.set_time(t);
-    control.mutable_control()->set_u0(row[1]);
-    control.mutable_control()->set_u1(row[2]);
+    control.mutable_control()->set_u0(acting ? odometry[command][1] : 0.0);
+    control.mutable_control()->set_u1(acting ? odometry[command][2] : 0.0);
     out.push_back(std::move(control));
     // The sightings at this grid time (measurements sit on the same 0.02 s grid).
     rsp::v1::SensorMessage sightings;
@@ -116,7 +119,8 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
   dataset->initial_pose_method = "first Vicon pose";
   dataset->observation_model =
       std::string(options.range_is_depth ? "range = depth / cos(bearing)" : "range as recorded") +
-      " - " + std::to_string(options.range_offset_m) + " m";
+      " - " + std::to_string(options.range_offset_m) + " m; commands applied " +
+      std::to_string(options.command_delay_s) + " s after their time stamps";
   dataset->duration_s = out.back().time() - out.front().time();
   return core::Status::Ok();
 }

@@ -21,6 +21,10 @@ struct MrclamOptions {
   // on Dataset 1) and is not fitted here: the shipped config estimates it online
   // (calibration.range_bias).
   double range_offset_m = 0.0;
+  // The robots act on a (v, omega) command some time after its time stamp (the controller's
+  // latency and the wheels' acceleration): each command is applied this much later, rounded
+  // to the 0.02 s grid (zero commands before the first).
+  double command_delay_s = 0.0;
 };
 
 // Reads the robot's (v, omega) commands as controls, its barcode sightings of landmarks as

@@ -36,7 +36,8 @@ struct DatasetFlags {
   std::string dataset, data, algorithm, config, robot = "all", association = "known", server, link,
                                                 json, out_dir, range_model = "depth", tum;
   std::optional<int> max_scans, particles;
-  std::optional<double> max_time_s, range_offset_m, from_time_s, until_time_s, score_from_time_s;
+  std::optional<double> max_time_s, range_offset_m, command_delay_s, from_time_s, until_time_s,
+      score_from_time_s;
   std::string map, mode = "localization", save_map;
   bool relocalize = false;
   std::optional<uint64_t> filter_seed;
@@ -78,6 +79,8 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
   app->add_option("--range-offset", f->range_offset_m,
                   "mrclam: metres subtracted from every range (default 0: the config's "
                   "calibration.range_bias estimates the offset online)");
+  app->add_option("--command-delay", f->command_delay_s,
+                  "mrclam: seconds after its time stamp that a robot acts on a command");
   app->add_option("--particles", f->particles, "mpf / fastslam2: pose particles");
   app->add_option("--filter-seed", f->filter_seed, "mpf / fastslam2: the filter's seed");
   app->add_option("--server", f->server, "use this rsp-server (default: an in-process one)")
@@ -271,6 +274,8 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("landmark_rmse_vicon_m", FormatFixed(l.rmse_m, 4));
     add("landmark_rmse_m", FormatFixed(l.rmse_fitted_m, 4));
     add("landmark_max_error_m", FormatFixed(l.max_fitted_error_m, 4));
+    add("landmark_rmse_after_scale_fit_m", FormatFixed(l.rmse_after_scale_fit_m, 4));
+    add("landmark_map_scale", FormatFixed(l.map_scale, 4));
     std::string swaps;
     for (const auto& [a, b] : l.swapped_identities) {
       swaps += (swaps.empty() ? "" : " ") + std::to_string(a) + "<->" + std::to_string(b);
@@ -456,6 +461,7 @@ core::Status ReadDatasets(const DatasetFlags& flags, const core::PipelineOptions
       reader.max_time_s = flags.max_time_s.value_or(-1.0);
       reader.range_is_depth = flags.range_model == "depth";
       if (flags.range_offset_m) reader.range_offset_m = *flags.range_offset_m;
+      if (flags.command_delay_s) reader.command_delay_s = *flags.command_delay_s;
       RSP_RETURN_IF_ERROR(ReadMrclam(flags.data, reader, &result.dataset));
     } else {
       VictoriaParkOptions reader;

@@ -12,6 +12,16 @@ namespace rsp::core {
 // (Umeyama 1991, in 2-D): to ~ fit.TransformPoint(from). Needs two or more pairs.
 Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from, const std::vector<Eigen::Vector2d>& to);
 
+// The same with a scale: to ~ fit.TransformPoint(scale * from). Needs two or more distinct
+// points in `from`.
+struct SimilarityFit {
+  Pose2 rigid;
+  double scale = 1.0;
+  Eigen::Vector2d Apply(const Eigen::Vector2d& p) const { return rigid.TransformPoint(scale * p); }
+};
+SimilarityFit FitSimilarity2d(const std::vector<Eigen::Vector2d>& from,
+                              const std::vector<Eigen::Vector2d>& to);
+
 }  // namespace rsp::core
 
 #endif  // RSP_CORE_COMMON_RIGID_FIT_H_

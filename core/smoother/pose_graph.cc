@@ -23,6 +23,7 @@ Status SmootherOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckCount(full_every_poses, 1, 1000000, "smoother.full_every_poses"));
   RSP_RETURN_IF_ERROR(CheckCount(merge_after_poses, 1, 1000000, "smoother.merge_after_poses"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(drift_scale, "smoother.drift_scale"));
+  RSP_RETURN_IF_ERROR(CheckPositive(keyframe_interval_s, "smoother.keyframe_interval_s"));
   return CheckPositive(loss_scale, "smoother.loss_scale");
 }
 

@@ -30,6 +30,10 @@ struct SmootherOptions {
   // A free landmark's sightings from fixed poses in the window solve, newest first: they anchor
   // it to the fixed past at a cost that does not grow with the trajectory.
   int window_fixed_sightings = 20;
+  // A keyframe also ends every odometry run this long without a sighting, so a blind stretch
+  // is a chain of short factors: its shape is kept in the trajectory, and the calibration,
+  // linearised per factor, stays accurate when the full optimization moves it far from c0.
+  double keyframe_interval_s = 1.0;
   // The full optimization (every pose, landmark and the calibration) runs in the background:
   // when a landmark is seen again after loop_closure_gap_poses poses without a sighting, and
   // every full_every_poses poses. Its result is merged merge_after_poses poses after it started,

@@ -76,6 +76,9 @@ void SmootherSlam::Predict(const Increment& increment, double dt) {
   if (!time_known_) elapsed_ += dt;
   if (time_known_) time_ += dt;
   RefreshCurrent();
+  const double now = time_known_ ? time_ : elapsed_;
+  // Summed steps fall a rounding short of the interval: 1e-9 s of slack.
+  if (now - graph_.poses[newest()].time >= options_.keyframe_interval_s - 1e-9) EnsureKeyframe();
 }
 
 void SmootherSlam::RefreshCurrent() { current_ = Keyframe(newest()).Compose(run_); }

@@ -17,7 +17,8 @@ namespace rsp::core {
 
 // Smoothing SLAM: the whole trajectory and map as a factor graph (core/smoother/pose_graph.h)
 // behind the filters' interface, so association, map maintenance and the service are shared.
-//   Keyframes   a pose at every scan that matched or added a landmark; the odometry between two
+//   Keyframes   a pose at every scan that matched or added a landmark, and after every
+//               options.keyframe_interval_s of odometry without one; the odometry between two
 //               keyframes is integrated once (the same motion model, noise and calibration as
 //               the EKF) into one relative-pose factor with its covariance and d/dc.
 //   Per scan    the newest options.window_poses poses and the landmarks they saw are solved for

@@ -68,6 +68,32 @@ TEST(SmootherSlamTest, OdometryAlonePredictsLikeTheEkf) {
   EXPECT_LT((smoother.pose().covariance - ekf.pose().covariance).norm(), 1e-9);
 }
 
+// A blind stretch is a chain of keyframes options.keyframe_interval_s apart, each where dead
+// reckoning puts it: the trajectory keeps the stretch's curve (not one chord across it).
+TEST(SmootherSlamTest, ABlindStretchGetsAKeyframeEveryInterval) {
+  const RangeBearingModel sensor({0.0, 0.0, 0.0});
+  const auto model = std::make_shared<OdometryModel>();
+  SmootherOptions options;
+  options.keyframe_interval_s = 1.0;
+  SmootherSlam smoother(kStart, model, MotionNoiseOptions{}, sensor, options, 5.0);
+  EkfSlam ekf(kStart, model, MotionNoiseOptions{}, sensor);
+  smoother.SetTime(0.0);
+  std::vector<Pose2> dead_reckoned;
+  for (int k = 1; k <= 100; ++k) {  // 10 s on a circle of radius 2 m: 0.05 m and 0.025 rad a step.
+    smoother.Predict({0.05, 0.025}, 0.1);
+    ekf.Predict({0.05, 0.025}, 0.1);
+    if (k % 10 == 0) dead_reckoned.push_back(ekf.pose().pose);
+  }
+  const PoseGraph& graph = smoother.graph();
+  ASSERT_EQ(graph.poses.size(), 11u);
+  for (size_t k = 1; k < graph.poses.size(); ++k) {
+    EXPECT_NEAR(graph.poses[k].time, static_cast<double>(k), 1e-9);
+    EXPECT_LT((graph.poses[k].x - dead_reckoned[k - 1].vector()).norm(), 1e-9) << k;
+  }
+  EXPECT_LT((smoother.pose().pose.vector() - ekf.pose().pose.vector()).norm(), 1e-9);
+  EXPECT_LT((smoother.pose().covariance - ekf.pose().covariance).norm(), 1e-9);
+}
+
 // A small world driven in a loop with a turn bias: the estimate drifts; when the first
 // landmarks come back into view the full optimization pulls the whole loop in.
 class LoopWorld {
