@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian machine, builds RSP with warnings as errors and runs every test, then
 # the sanitizer stages: the server end-to-end and session tests under AddressSanitizer + UBSan,
-# every libFuzzer target for a bounded time (RSP_FUZZ_SECONDS, default 30), and the gRPC-free
+# every libFuzzer target for a bounded time (RSP_FUZZ_SECONDS, default 20), and the gRPC-free
 # session machinery under ThreadSanitizer (Debian's gRPC is not TSan-built).
 # --quick skips the sanitizer stages.
 set -euo pipefail

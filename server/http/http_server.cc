@@ -3,10 +3,12 @@
 #include <sys/socket.h>
 #include <sys/time.h>
 
+#include <array>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/http.hpp>
+#include <chrono>
 
 namespace rsp::http {
 
@@ -177,6 +179,25 @@ void HttpServer::ReapFinished() {
   }
 }
 
+namespace {
+
+// Answers 503 and closes without losing the answer: closing with the request still unread
+// would reset the connection before the client reads the 503, so the request is drained after a
+// half-close, for at most 200 ms (this runs on the accept thread).
+void RefuseBusy(int fd) {
+  TimedSocket link(fd, std::chrono::milliseconds(100));
+  ResponseWriter(&link).Send(503, "text/plain", "too many connections\n");
+  ::shutdown(fd, SHUT_WR);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(200);
+  std::array<char, 4096> drain;
+  beast::error_code error;
+  while (!error && std::chrono::steady_clock::now() < deadline) {
+    link.read_some(asio::buffer(drain), error);
+  }
+}
+
+}  // namespace
+
 void HttpServer::AcceptLoop() {
   while (!stopping_) {
     tcp::socket socket(io_);
@@ -190,8 +211,7 @@ void HttpServer::AcceptLoop() {
     std::lock_guard<std::mutex> lock(mutex_);
     ReapFinished();
     if (static_cast<int>(connections_.size()) >= options_.max_connections) {
-      TimedSocket link(socket.native_handle(), std::chrono::seconds(1));
-      ResponseWriter(&link).Send(503, "text/plain", "too many connections\n");
+      RefuseBusy(socket.native_handle());
       continue;
     }
     std::unique_ptr<Connection> connection(new Connection{std::move(socket), {}, {}});
