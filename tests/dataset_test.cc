@@ -327,6 +327,36 @@ TEST(DatasetScoringTest, GpsScoreSeparatesAWholeMapRotationFromTheRest) {
   EXPECT_GT(score.rmse_without_glitches_m, 1.0);
   EXPECT_NEAR(score.rmse_after_rigid_fit_m, 0.0, 1e-6);
   EXPECT_NEAR(core::RadToDeg(score.rigid_fit_rotation_rad), -2.0, 1e-6);
+  // Turned about the first fix from the start on: the start alignment takes all of it out.
+  ASSERT_TRUE(score.rmse_start_aligned_m);
+  EXPECT_NEAR(*score.rmse_start_aligned_m, 0.0, 1e-6);
+  EXPECT_NEAR(core::RadToDeg(score.start_alignment_rad), -2.0, 1e-6);
+}
+
+TEST(DatasetScoringTest, TheStartAlignmentTakesItsRotationFromTheFirstHundredMetresOnly) {
+  // A straight 400 m drive along x; the estimate agrees for its first 150 m, then bends 2 deg
+  // about x = 150 m: what the start says stays, so the bend's error remains.
+  std::vector<clients::TimedPosition> gps;
+  clients::Trajectory estimate;
+  const core::Pose2 bend = core::Pose2{150.0, 0.0, 0.0}.Compose(
+      core::Pose2{0.0, 0.0, core::DegToRad(2.0)}.Compose(core::Pose2{-150.0, 0.0, 0.0}));
+  for (int i = 0; i <= 400; ++i) {
+    const core::Pose2 truth{static_cast<double>(i), 0.0, 0.0};
+    gps.push_back({static_cast<double>(i), truth.translation()});
+    estimate.emplace_back(static_cast<double>(i), i <= 150 ? truth : bend.Compose(truth));
+  }
+  const auto score = clients::ScoreAgainstGps(estimate, core::Pose2{}, gps,
+                                              std::vector<bool>(gps.size(), false), 2.0);
+  ASSERT_TRUE(score.rmse_start_aligned_m);
+  EXPECT_NEAR(score.start_alignment_rad, 0.0, 1e-9);
+  EXPECT_NEAR(*score.rmse_start_aligned_m, score.rmse_without_glitches_m, 1e-9);
+  EXPECT_GT(score.rmse_without_glitches_m, 2.0);
+  // An estimate scored from later on (rsp-eval --score-from-time) does not see the start: no
+  // start alignment.
+  const clients::Trajectory later(estimate.begin() + 200, estimate.end());
+  EXPECT_FALSE(
+      clients::ScoreAgainstGps(later, core::Pose2{}, gps, std::vector<bool>(gps.size(), false), 2.0)
+          .rmse_start_aligned_m);
 }
 
 TEST(DatasetScoringTest, InterpolationStopsAtGapsAndEnds) {

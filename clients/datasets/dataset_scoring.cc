@@ -84,6 +84,25 @@ GpsScore ScoreAgainstGps(const Trajectory& estimate, const core::Pose2& robot_T_
     score.rmse_after_rigid_fit_m = std::sqrt(fitted / estimated.size());
     score.rigid_fit_rotation_rad = fit.theta;
   }
+  // The first fix itself is usually unscored (the trajectory's first samples are apart before
+  // the robot moves): the start is the first scored fix, if it is within 5 m of the first fix.
+  if (estimated.size() >= 2 && (fixes.front() - gps.front().position).norm() <= 5.0) {
+    const Eigen::Vector2d origin = fixes.front();
+    double cross = 0.0, dot = 0.0, path = 0.0;
+    for (size_t i = 1; i < fixes.size() && path <= kStartAlignmentPathM; ++i) {
+      path += (fixes[i] - fixes[i - 1]).norm();
+      const Eigen::Vector2d a = estimated[i] - origin, b = fixes[i] - origin;
+      cross += a.x() * b.y() - a.y() * b.x();
+      dot += a.dot(b);
+    }
+    score.start_alignment_rad = std::atan2(cross, dot);
+    const core::Pose2 rotation{0.0, 0.0, score.start_alignment_rad};
+    double aligned = 0.0;
+    for (size_t i = 0; i < estimated.size(); ++i) {
+      aligned += (origin + rotation.TransformPoint(estimated[i] - origin) - fixes[i]).squaredNorm();
+    }
+    score.rmse_start_aligned_m = std::sqrt(aligned / estimated.size());
+  }
   return score;
 }
 

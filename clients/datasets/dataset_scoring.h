@@ -43,7 +43,17 @@ struct GpsScore {
   // unobservable whole-map rotation and shift are taken out (a diagnostic, not the score).
   double rmse_after_rigid_fit_m = 0.0;
   double rigid_fit_rotation_rad = 0.0;
+  // Without glitches, the estimate rotated about the first scored fix so that its own first
+  // kStartAlignmentPathM of GPS path fit best: the map's orientation taken from its start, not
+  // from the initial heading it was given (a diagnostic; only when scoring starts within 5 m of
+  // the first fix, else unset).
+  std::optional<double> rmse_start_aligned_m;
+  double start_alignment_rad = 0.0;
 };
+
+// The path length over which the start alignment is fitted: that of the initial heading's fit
+// (VictoriaParkOptions::heading_fit_distance_m).
+constexpr double kStartAlignmentPathM = 100.0;
 
 // Compares the reference point (robot pose * robot_T_reference) with each fix, interpolating
 // the estimate at the fix's time.

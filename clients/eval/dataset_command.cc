@@ -244,6 +244,10 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("gps_rmse_after_rigid_fit_m", FormatFixed(r.gps->rmse_after_rigid_fit_m, 3));
     add("gps_rigid_fit_rotation_deg",
         FormatFixed(core::RadToDeg(r.gps->rigid_fit_rotation_rad), 2));
+    if (r.gps->rmse_start_aligned_m) {
+      add("gps_rmse_start_aligned_m", FormatFixed(*r.gps->rmse_start_aligned_m, 3));
+      add("gps_start_alignment_deg", FormatFixed(core::RadToDeg(r.gps->start_alignment_rad), 2));
+    }
     add("dead_reckoning_gps_rmse_m", FormatFixed(r.gps_dead_reckoning->rmse_without_glitches_m, 3));
     if (r.online_gps) {
       add("online_gps_rmse_without_glitches_m",
