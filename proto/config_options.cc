@@ -384,6 +384,9 @@ const std::vector<Binding<P>>& SessionBindings() {
           "particles.student_t_dof",
           [](auto& o) -> auto& { return o.particles.noise.student_t_dof; }),
       Scalar<P>(
+          "ekf.observability_constraint_heading_sigma_rad",
+          [](auto& o) -> auto& { return o.ekf.observability_constraint_heading_sigma_rad; }),
+      Scalar<P>(
           "smoother.window_poses", [](auto& o) -> auto& { return o.smoother.window_poses; }),
       Scalar<P>(
           "smoother.window_iterations",

@@ -11,6 +11,8 @@
 #include <algorithm>
 #include <cassert>
 
+#include "core/common/validate.h"
+
 namespace rsp::core {
 
 namespace {
@@ -36,15 +38,22 @@ constexpr int kCalibration = 3;  // State index of c.
 constexpr int kRangeBias = 6;    // State index of b_r.
 }  // namespace
 
+Status EkfOptions::Validate() const {
+  return CheckNonNegative(observability_constraint_heading_sigma_rad,
+                          "ekf.observability_constraint_heading_sigma_rad");
+}
+
 EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
                  const MotionNoiseOptions& noise, const ObservationModel& sensor,
-                 const CalibrationSetup& calibration)
+                 const CalibrationSetup& calibration, const EkfOptions& options)
     : motion_model_(std::move(motion_model)),
       noise_(noise),
       sensor_(sensor.Clone()),
-      calibration_(calibration) {
+      calibration_(calibration),
+      options_(options) {
   Reserve(kRobot + 2 * 16);
   x_.head<3>() = initial.pose.vector();
+  robot_rotation_direction_ << -initial.pose.y, initial.pose.x, 1.0;
   x_.segment<3>(kCalibration) = Calibration{}.odometry();
   x_(kRangeBias) = 0.0;
   P_.topLeftCorner<3, 3>() = initial.covariance;
@@ -83,6 +92,7 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   Eigen::Matrix<double, 2, 3> G_c;
   const Increment calibrated = Calibrate(increment, dt, c, calibration_.turn_bias_per_second, &G_c);
   const MotionStep step = motion_model_->Apply(robot(), calibrated);
+  robot_rotation_direction_ = step.J_pose * robot_rotation_direction_;
   RobotMatrix F = RobotMatrix::Identity();
   F.topLeftCorner<3, 3>() = step.J_pose;
   F.block<3, 3>(0, kCalibration) = step.J_increment * G_c;
@@ -123,6 +133,20 @@ EkfSlam::RobotJacobian EkfSlam::LandmarkRobotCovariance(int i) const {
 Eigen::Vector2d EkfSlam::PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Matrix2d* H_l) const {
   Eigen::Matrix<double, 2, 3> H_pose;
   Eigen::Vector2d z_hat = sensor_->Predict(robot(), x_.segment<2>(i), &H_pose, H_l);
+  const double sigma = options_.observability_constraint_heading_sigma_rad;
+  if (robot_covariance_(2, 2) < sigma * sigma) {
+    Eigen::Matrix<double, 2, 5> H;
+    H << H_pose, *H_l;
+    Eigen::Matrix<double, 5, 3> N = Eigen::Matrix<double, 5, 3>::Zero();
+    N(0, 0) = N(3, 0) = 1.0;
+    N(1, 1) = N(4, 1) = 1.0;
+    N.block<3, 1>(0, 2) = robot_rotation_direction_;
+    N.block<2, 1>(3, 2) = landmarks_[(i - kRobot) / 2].rotation_direction;
+    const Eigen::Matrix<double, 2, 5> constrained =
+        H - H * N * (N.transpose() * N).inverse() * N.transpose();
+    H_pose = constrained.leftCols<3>();
+    *H_l = constrained.rightCols<2>();
+  }
   z_hat.x() += x_(kRangeBias);
   H_r->setZero();
   H_r->leftCols<3>() = H_pose;
@@ -219,7 +243,7 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
       G_r * robot_covariance_ * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
   const int64_t id = next_id_++;
   slot_of_id_[id] = static_cast<int>(landmarks_.size());
-  landmarks_.push_back({id, observation.known_id, 1});
+  landmarks_.push_back({id, observation.known_id, 1, G_pose * robot_rotation_direction_});
   if (observation.known_id != kNoKnownId) id_of_known_id_[observation.known_id] = id;
   changes_.changed.push_back(id);
   return id;
@@ -236,7 +260,11 @@ Status EkfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
     P_.block(i, 0, 2, i).setZero();  // No correlation with the robot or other landmarks.
     P_.block<2, 2>(i, i) = landmark.covariance;
     slot_of_id_[landmark.id] = static_cast<int>(landmarks_.size());
-    landmarks_.push_back({landmark.id, landmark.known_id, landmark.sightings});
+    // A saved map's landmarks: rotation about the origin, as for a robot at rest there.
+    landmarks_.push_back({landmark.id,
+                          landmark.known_id,
+                          landmark.sightings,
+                          {-landmark.position.y(), landmark.position.x()}});
     if (landmark.known_id != kNoKnownId) id_of_known_id_[landmark.known_id] = landmark.id;
     next_id_ = std::max(next_id_, landmark.id + 1);
     changes_.changed.push_back(landmark.id);
@@ -416,6 +444,7 @@ bool EkfSlam::SaveState(StateWriter* out) const {
     out->Put(landmark.id);
     out->Put(landmark.known_id);
     out->Put(landmark.sightings);
+    out->PutMatrix(landmark.rotation_direction);
   }
   SaveIdMap(id_of_known_id_, out);
   out->Put(next_id_);
@@ -424,6 +453,7 @@ bool EkfSlam::SaveState(StateWriter* out) const {
   out->PutMatrix(deferred_F_);
   out->Put<uint8_t>(motion_deferred_);
   out->Put(skipped_updates_);
+  out->PutMatrix(robot_rotation_direction_);
   return true;
 }
 
@@ -433,7 +463,7 @@ Status EkfSlam::LoadState(StateReader* in) {
   Eigen::MatrixXd P;
   uint64_t count = 0;
   if (!in->Get(&capacity) || !in->GetMatrix(&x) || !in->GetMatrix(&P) ||
-      !in->GetCount(&count, 2 * sizeof(int64_t) + sizeof(int))) {
+      !in->GetCount(&count, 2 * sizeof(int64_t) + sizeof(int) + 2 * sizeof(double))) {
     return in->Error("EKF state");
   }
   const int64_t n = kRobot + 2 * static_cast<int64_t>(count);
@@ -450,7 +480,8 @@ Status EkfSlam::LoadState(StateReader* in) {
   slot_of_id_.clear();
   for (uint64_t k = 0; k < count; ++k) {
     Landmark& landmark = landmarks_[k];
-    if (!in->Get(&landmark.id) || !in->Get(&landmark.known_id) || !in->Get(&landmark.sightings)) {
+    if (!in->Get(&landmark.id) || !in->Get(&landmark.known_id) || !in->Get(&landmark.sightings) ||
+        !in->GetMatrix(&landmark.rotation_direction)) {
       return in->Error("EKF landmarks");
     }
     slot_of_id_[landmark.id] = static_cast<int>(k);
@@ -458,7 +489,7 @@ Status EkfSlam::LoadState(StateReader* in) {
   uint8_t deferred = 0;
   if (!LoadIdMap(in, &id_of_known_id_) || !in->Get(&next_id_) || !LoadChanges(in, &changes_) ||
       !in->GetMatrix(&robot_covariance_) || !in->GetMatrix(&deferred_F_) || !in->Get(&deferred) ||
-      !in->Get(&skipped_updates_)) {
+      !in->Get(&skipped_updates_) || !in->GetMatrix(&robot_rotation_direction_)) {
     return in->Error("EKF bookkeeping");
   }
   motion_deferred_ = deferred != 0;

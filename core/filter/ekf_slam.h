@@ -12,6 +12,22 @@
 
 namespace rsp::core {
 
+// The EKF's own options.
+struct EkfOptions {
+  // Observability constraint (Huang, Mourikis & Roumeliotis 2010, in the projection form): an
+  // EKF linearised at its latest estimates gains information about the global heading, which
+  // nothing measures, and so turns its map. N = (the two translations, the rotation) spans the
+  // directions no measurement can see: the robot's rotation direction n_r starts at (-y0, x0, 1)
+  // (0 for c and b_r) and follows the motion Jacobians (n_r' = J_pose n_r); a landmark's is
+  // G_pose n_r when it is added. Each measurement's Jacobian over (pose, landmark) is projected
+  // onto what N leaves: H* = H - H N (N^T N)^-1 N^T, so H* N = 0. It is applied while the
+  // robot's heading sigma is below this (rad): with more, linearising about estimates that far
+  // off fails (MRCLAM's blind starts), and the plain update is used. 0: off.
+  double observability_constraint_heading_sigma_rad = 0.0;
+
+  Status Validate() const;
+};
+
 // EKF SLAM (Dissanayake et al. 2001) over the state
 //   x = (x_r, y_r, theta_r, k_d, k_theta, b, b_r, l1x, l1y, ...):
 // the robot block r (kRobot = 7) is the pose, the odometry calibration c = (k_d, k_theta, b)
@@ -34,7 +50,7 @@ class EkfSlam : public SlamFilter {
 
   EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
           const MotionNoiseOptions& noise, const ObservationModel& sensor,
-          const CalibrationSetup& calibration = {});
+          const CalibrationSetup& calibration = {}, const EkfOptions& options = {});
 
   void Predict(const Increment& increment, double dt) override;
   Status Update(const std::vector<RangeBearing>& observations,
@@ -70,6 +86,7 @@ class EkfSlam : public SlamFilter {
     int64_t id;
     int64_t known_id;
     int sightings;
+    Eigen::Vector2d rotation_direction;  // Its part of N's rotation (EkfOptions).
   };
 
   using RobotMatrix = Eigen::Matrix<double, kRobot, kRobot>;
@@ -92,6 +109,7 @@ class EkfSlam : public SlamFilter {
   MotionNoiseOptions noise_;
   std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
   CalibrationSetup calibration_;
+  EkfOptions options_;
   Eigen::VectorXd x_;
   Eigen::MatrixXd P_;
   std::vector<Landmark> landmarks_;  // In state order: landmark k sits at kRobot + 2k.
@@ -103,6 +121,7 @@ class EkfSlam : public SlamFilter {
   RobotMatrix deferred_F_ = RobotMatrix::Identity();
   bool motion_deferred_ = false;
   int64_t skipped_updates_ = 0;
+  Eigen::Vector3d robot_rotation_direction_ = Eigen::Vector3d::Zero();  // n_r (EkfOptions).
 };
 
 }  // namespace rsp::core

@@ -205,5 +205,50 @@ TEST_F(EkfSlamTest, FindsLandmarksByKnownIdAndNearTheSensor) {
   EXPECT_EQ(ekf_.LandmarksNearSensor(2.0), std::vector<int64_t>{id});
 }
 
+// Nothing measures the map's global heading, so no estimator can know it better than its prior.
+// Driven in a circle among three landmarks with noisy odometry and sightings (seeded), the plain
+// EKF, linearised at estimates that differ from step to step, ends surer of its heading
+// than its prior allowed (the spurious information that turns its maps); with the observability
+// constraint it keeps at least the prior's variance.
+double HeadingVarianceAfterACircle(const EkfOptions& options) {
+  const RangeBearingModel sensor({0.0, 0.0, 0.0});
+  constexpr double kPriorHeadingVariance = 0.01;
+  const PoseEstimate start{{0.0, 0.0, 0.0},
+                           Eigen::Vector3d(1e-6, 1e-6, kPriorHeadingVariance).asDiagonal()};
+  EkfSlam ekf(start, std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor, {}, options);
+  const std::vector<Eigen::Vector2d> landmarks = {{2.0, 1.0}, {0.0, 3.0}, {-1.5, 1.5}};
+  Pose2 truth = start.pose;
+  std::vector<int64_t> ids;
+  for (const auto& l : landmarks) {
+    ids.push_back(ekf.AddLandmark(Observation(sensor.Predict(truth, l, nullptr, nullptr))));
+  }
+  const OdometryModel model;
+  std::mt19937 random(7);
+  std::normal_distribution<double> noise(0.0, 0.01);
+  for (int k = 0; k < 200; ++k) {  // Two laps of a circle of radius 1.6 m.
+    const Increment step{0.1, 0.0628};
+    truth = model.Apply(truth, step).pose;
+    ekf.Predict({step.distance + noise(random), step.dtheta + 0.5 * noise(random)}, 0.1);
+    std::vector<RangeBearing> observations;
+    std::vector<Match> matches;
+    for (size_t j = 0; j < landmarks.size(); ++j) {
+      matches.push_back({static_cast<int>(j), ids[j], 0.0});
+      const Eigen::Vector2d z = sensor.Predict(truth, landmarks[j], nullptr, nullptr);
+      observations.push_back(Observation(z + Eigen::Vector2d(noise(random), noise(random))));
+    }
+    EXPECT_TRUE(ekf.Update(observations, matches).ok());
+  }
+  const double variance = ekf.pose().covariance(2, 2);
+  EXPECT_GT(variance, 0.0);
+  return variance / kPriorHeadingVariance;
+}
+
+TEST(EkfObservabilityTest, TheConstrainedEkfGainsNoInformationAboutTheGlobalHeading) {
+  EXPECT_LT(HeadingVarianceAfterACircle({}), 0.9) << "the plain EKF's spurious information";
+  EkfOptions constrained;
+  constrained.observability_constraint_heading_sigma_rad = 10.0;  // Always on.
+  EXPECT_GT(HeadingVarianceAfterACircle(constrained), 0.99);
+}
+
 }  // namespace
 }  // namespace rsp::core

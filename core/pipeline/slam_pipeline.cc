@@ -65,6 +65,7 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(motion.Validate());
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
+  RSP_RETURN_IF_ERROR(ekf.Validate());
   RSP_RETURN_IF_ERROR(particles.Validate());
   RSP_RETURN_IF_ERROR(smoother.Validate());
   RSP_RETURN_IF_ERROR(observation_noise.Validate());
@@ -100,8 +101,8 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   } else {
     switch (options.algorithm) {
       case Algorithm::kEkf:
-        stages.filter = std::make_unique<EkfSlam>(initial, stages.motion_model,
-                                                  options.motion.noise, sensor, calibration);
+        stages.filter = std::make_unique<EkfSlam>(
+            initial, stages.motion_model, options.motion.noise, sensor, calibration, options.ekf);
         break;
       case Algorithm::kMpf:
         stages.filter =

@@ -10,6 +10,7 @@
 
 #include "core/association/associations.h"
 #include "core/common/stage_timer.h"
+#include "core/filter/ekf_slam.h"
 #include "core/filter/particles.h"
 #include "core/filter/slam_filter.h"
 #include "core/map/map_maintenance.h"
@@ -61,6 +62,7 @@ struct PipelineOptions {
   MotionModelOptions motion;
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
+  EkfOptions ekf;             // The EKF.
   ParticleOptions particles;  // MPF and FastSLAM 2.0.
   SmootherOptions smoother;   // The smoother.
   ObservationNoiseOptions observation_noise;
