@@ -88,14 +88,13 @@ GpsScore ScoreAgainstGps(const Trajectory& estimate, const core::Pose2& robot_T_
   // the robot moves): the start is the first scored fix, if it is within 5 m of the first fix.
   if (estimated.size() >= 2 && (fixes.front() - gps.front().position).norm() <= 5.0) {
     const Eigen::Vector2d origin = fixes.front();
-    double cross = 0.0, dot = 0.0, path = 0.0;
-    for (size_t i = 1; i < fixes.size() && path <= kStartAlignmentPathM; ++i) {
-      path += (fixes[i] - fixes[i - 1]).norm();
-      const Eigen::Vector2d a = estimated[i] - origin, b = fixes[i] - origin;
-      cross += a.x() * b.y() - a.y() * b.x();
-      dot += a.dot(b);
+    size_t start = 1;  // The fixes within kStartAlignmentPathM of GPS path.
+    for (double path = 0.0; start < fixes.size() && path <= kStartAlignmentPathM; ++start) {
+      path += (fixes[start] - fixes[start - 1]).norm();
     }
-    score.start_alignment_rad = std::atan2(cross, dot);
+    score.start_alignment_rad =
+        core::FitRotationAbout(origin, {estimated.begin(), estimated.begin() + start},
+                               {fixes.begin(), fixes.begin() + start});
     const core::Pose2 rotation{0.0, 0.0, score.start_alignment_rad};
     double aligned = 0.0;
     for (size_t i = 0; i < estimated.size(); ++i) {

@@ -7,6 +7,7 @@
 
 #include "clients/datasets/dataset_scoring.h"
 #include "core/common/angle.h"
+#include "core/common/rigid_fit.h"
 #include "core/motion/motion_models.h"
 
 namespace rsp::clients {
@@ -40,14 +41,14 @@ double FitInitialHeading(const std::vector<rsp::v1::SensorMessage>& messages,
   const core::Pose2 start =
       core::Pose2{origin.x(), origin.y(), 0.0}.Compose(robot_T_laser.Inverse());
   const Trajectory dead_reckoning = DeadReckon(messages, start, core::AckermannModel(vehicle));
-  double sum_cross = 0.0, sum_dot = 0.0, path = 0.0;
+  std::vector<Eigen::Vector2d> lasers, fixes;
+  double path = 0.0;
   Eigen::Vector2d last = origin;
   auto walk_to = [&](const Eigen::Vector2d& laser) {  // Path length along the dead reckoning.
     path += (laser - last).norm();
     last = laser;
   };
   size_t next_sample = 0;
-  int used = 0;
   for (size_t i = 1; i < gps.size(); ++i) {
     const auto pose = InterpolatePose(dead_reckoning, gps[i].time, kMaxEstimateGapS);
     if (!pose) continue;  // Before the first control, or in a gap.
@@ -58,13 +59,11 @@ double FitInitialHeading(const std::vector<rsp::v1::SensorMessage>& messages,
     const Eigen::Vector2d laser = pose->TransformPoint(robot_T_laser.translation());
     walk_to(laser);
     if (path > fit_distance_m) break;
-    const Eigen::Vector2d a = laser - origin, b = gps[i].position - origin;
-    sum_cross += a.x() * b.y() - a.y() * b.x();
-    sum_dot += a.dot(b);
-    ++used;
+    lasers.push_back(laser);
+    fixes.push_back(gps[i].position);
   }
-  if (fixes_used) *fixes_used = used;
-  return std::atan2(sum_cross, sum_dot);
+  if (fixes_used) *fixes_used = static_cast<int>(fixes.size());
+  return core::FitRotationAbout(origin, lasers, fixes);
 }
 
 core::Status ReadVictoriaPark(const std::string& folder, const VictoriaParkOptions& options,

@@ -39,6 +39,17 @@ Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from, const std::vector<Eig
   return Fit(from, to, false).rigid;
 }
 
+double FitRotationAbout(const Eigen::Vector2d& origin, const std::vector<Eigen::Vector2d>& from,
+                        const std::vector<Eigen::Vector2d>& to) {
+  double cross = 0.0, dot = 0.0;
+  for (size_t i = 0; i < from.size(); ++i) {
+    const Eigen::Vector2d a = from[i] - origin, b = to[i] - origin;
+    cross += a.x() * b.y() - a.y() * b.x();
+    dot += a.dot(b);
+  }
+  return std::atan2(cross, dot);
+}
+
 SimilarityFit FitSimilarity2d(const std::vector<Eigen::Vector2d>& from,
                               const std::vector<Eigen::Vector2d>& to) {
   return Fit(from, to, true);

@@ -12,6 +12,11 @@ namespace rsp::core {
 // (Umeyama 1991, in 2-D): to ~ fit.TransformPoint(from). Needs two or more pairs.
 Pose2 FitRigid2d(const std::vector<Eigen::Vector2d>& from, const std::vector<Eigen::Vector2d>& to);
 
+// The rotation about `origin` that best maps `from` onto `to` in least squares (closed form: atan2
+// of the summed cross and dot products of the pairs about the origin), radians.
+double FitRotationAbout(const Eigen::Vector2d& origin, const std::vector<Eigen::Vector2d>& from,
+                        const std::vector<Eigen::Vector2d>& to);
+
 // The same with a scale: to ~ fit.TransformPoint(scale * from). Needs two or more distinct
 // points in `from`.
 struct SimilarityFit {

@@ -260,7 +260,7 @@ Status EkfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
     P_.block(i, 0, 2, i).setZero();  // No correlation with the robot or other landmarks.
     P_.block<2, 2>(i, i) = landmark.covariance;
     slot_of_id_[landmark.id] = static_cast<int>(landmarks_.size());
-    // A saved map's landmarks: rotation about the origin, as for a robot at rest there.
+    // A saved map's landmark: its part of the rotation about the origin, as the robot's is.
     landmarks_.push_back({landmark.id,
                           landmark.known_id,
                           landmark.sightings,

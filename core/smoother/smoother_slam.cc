@@ -76,9 +76,8 @@ void SmootherSlam::Predict(const Increment& increment, double dt) {
   if (!time_known_) elapsed_ += dt;
   if (time_known_) time_ += dt;
   RefreshCurrent();
-  const double now = time_known_ ? time_ : elapsed_;
   // Summed steps fall a rounding short of the interval: 1e-9 s of slack.
-  if (now - graph_.poses[newest()].time >= options_.keyframe_interval_s - 1e-9) EnsureKeyframe();
+  if (now() - graph_.poses[newest()].time >= options_.keyframe_interval_s - 1e-9) EnsureKeyframe();
 }
 
 void SmootherSlam::RefreshCurrent() { current_ = Keyframe(newest()).Compose(run_); }
@@ -112,7 +111,7 @@ void SmootherSlam::EnsureKeyframe() {
       SqrtInformation<3>(run_covariance_ + kTiny * Eigen::Matrix3d::Identity());
   keyframe_covariance_ = pose().covariance;
   graph_.odometry.push_back(factor);
-  graph_.poses.push_back({time_known_ ? time_ : elapsed_, current_.vector()});
+  graph_.poses.push_back({now(), current_.vector()});
   graph_.sightings_of_pose.emplace_back();
   drift_.push_back(drift_.back() + Eigen::Vector2d(run_covariance_.topLeftCorner<2, 2>().trace(),
                                                    run_covariance_(2, 2)));

@@ -78,6 +78,7 @@ class SmootherSlam : public SlamFilter {
   };
 
   int newest() const { return static_cast<int>(graph_.poses.size()) - 1; }
+  double now() const { return time_known_ ? time_ : elapsed_; }  // A keyframe's time stamp.
   Pose2 Keyframe(int k) const { return Pose2::FromVector(graph_.poses[k].x); }
   void EnsureKeyframe();  // Ends the odometry run since the newest keyframe with a new one.
   void RefreshCurrent();  // current_ from the newest keyframe and the run since it.
