@@ -65,6 +65,7 @@ set(RSP_SHARED_DIR "${CMAKE_SOURCE_DIR}/../shared" CACHE PATH "Read-only shared 
 add_subdirectory(core)
 add_subdirectory(server)
 if(NOT RSP_SESSION_ONLY)
+  add_subdirectory(common)
   add_subdirectory(proto)
   add_subdirectory(clients)
   add_subdirectory(tests)
@@ -72,4 +73,12 @@ if(NOT RSP_SESSION_ONLY)
   if(RSP_FUZZ)
     add_subdirectory(tests/fuzz)
   endif()
+endif()
+
+# The programs a user runs, together in build/bin: rsp-eval finds rsp-server beside itself.
+if(NOT RSP_SESSION_ONLY)
+  foreach(program rsp-server rsp-player-bridge rsp-player-sim rsp-watch rsp-eval rsp-web rsp-map
+                  rsp-health)
+    set_target_properties(${program} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
+  endforeach()
 endif()

@@ -17,12 +17,12 @@
 #include <thread>
 #include <vector>
 
+#include "common/command_line.h"
 #include "core/eval/experiment.h"
 #include "core/observation/range_bearing_model.h"
 #include "core/pipeline/slam_pipeline.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
-#include "proto/command_line.h"
 #include "server/session/session.h"
 
 namespace {
@@ -37,14 +37,14 @@ std::vector<std::string> Split(const std::string& list) {
   return items;
 }
 
-struct World {
-  sim::Scenario full;   // Every landmark: pre-loaded into the map.
-  sim::Scenario local;  // Those the laser can reach from the loop: what the simulator casts at.
+struct MappedWorld {
+  Scenario full;   // Every landmark: pre-loaded into the map.
+  Scenario local;  // Those the laser can reach from the loop: what the simulator casts at.
 };
 
-World MakeWorld(int landmarks, int laps) {
-  World world;
-  world.full = sim::GeneratedWorld(landmarks, 2.0, 7);
+MappedWorld MakeWorld(int landmarks, int laps) {
+  MappedWorld world;
+  world.full = GeneratedWorld(landmarks, 2.0, 7);
   Eigen::Vector2d center = Eigen::Vector2d::Zero();
   for (const auto& cylinder : world.full.world.cylinders) center += cylinder.center;
   center /= static_cast<double>(landmarks);
@@ -75,12 +75,12 @@ struct Row {
   double memory_mb = 0.0;
 };
 
-PoseEstimate InitialPose(const World& world) {
+PoseEstimate InitialPose(const MappedWorld& world) {
   return {world.local.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
 }
 
 // A pipeline whose map already holds the whole world.
-std::unique_ptr<SlamPipeline> MappedPipeline(const World& world, Algorithm algorithm) {
+std::unique_ptr<SlamPipeline> MappedPipeline(const MappedWorld& world, Algorithm algorithm) {
   PipelineOptions options = DefaultPipelineOptions(world.local);
   options.algorithm = algorithm;
   const PoseEstimate initial = InitialPose(world);
@@ -98,7 +98,7 @@ std::unique_ptr<SlamPipeline> MappedPipeline(const World& world, Algorithm algor
   return std::make_unique<SlamPipeline>(options, std::move(stages));
 }
 
-Row Run(const World& world, Algorithm algorithm, const std::vector<sim::SimulationStep>& steps) {
+Row Run(const MappedWorld& world, Algorithm algorithm, const std::vector<SimulationStep>& steps) {
   const std::unique_ptr<SlamPipeline> mapped = MappedPipeline(world, algorithm);
   SlamPipeline& pipeline = *mapped;
   Clock::duration predict{}, scan{};
@@ -161,8 +161,8 @@ double MeanBetween(const StageTime& before, const StageTime& after) {
   return count > 0 ? (after.total_s - before.total_s) / static_cast<double>(count) : 0.0;
 }
 
-SessionRow RunThroughSession(const World& world, Algorithm algorithm,
-                             const std::vector<sim::SimulationStep>& steps) {
+SessionRow RunThroughSession(const MappedWorld& world, Algorithm algorithm,
+                             const std::vector<SimulationStep>& steps) {
   rsp::server::SessionLimits limits;
   limits.input_queue_capacity = static_cast<int>(2 * steps.size() + 16);
   auto session = rsp::server::Session::Create("bench", MappedPipeline(world, algorithm),
@@ -223,14 +223,14 @@ int main(int argc, char** argv) {
   app.add_option("--sizes", sizes, "comma-separated N")->capture_default_str();
   app.add_option("--algorithms", algorithms, "comma-separated: ekf, mpf, fastslam2, smoother")
       ->capture_default_str();
-  app.add_option("--laps", laps, "laps of the loop")->check(rsp::proto::kPositive);
+  app.add_option("--laps", laps, "laps of the loop")->check(rsp::common::kPositive);
   app.add_option("--ekf-max-n", ekf_max_n, "largest N the EKF runs")->capture_default_str();
   app.add_option("--repeats", repeats, "best of this many runs (short ones)")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--session", session, "also through a server::Session (1) or not (0)")
       ->capture_default_str();
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
   std::printf("%-10s %7s %7s %6s %11s %11s %11s %11s %10s %7s\n", "algorithm", "N", "mapped",
@@ -246,10 +246,10 @@ int main(int argc, char** argv) {
   std::vector<SessionLine> through_session;
   for (const std::string& size : Split(sizes)) {
     const int n = std::stoi(size);
-    const World world = MakeWorld(n, laps);
-    sim::Simulator simulator(world.local, sim::SimulatorOptions{}, 7);
-    std::vector<sim::SimulationStep> steps;
-    for (sim::SimulationStep step; simulator.Next(&step);) steps.push_back(step);
+    const MappedWorld world = MakeWorld(n, laps);
+    Simulator simulator(world.local, SimulatorOptions{}, 7);
+    std::vector<SimulationStep> steps;
+    for (SimulationStep step; simulator.Next(&step);) steps.push_back(step);
     for (const std::string& name : Split(algorithms)) {
       const auto algorithm = ParseAlgorithm(name);
       if (!algorithm) {

@@ -17,10 +17,10 @@
 #include <string>
 #include <vector>
 
+#include "common/command_line.h"
 #include "core/filter/ekf_slam.h"
 #include "core/motion/motion_models.h"
 #include "core/observation/range_bearing_model.h"
-#include "proto/command_line.h"
 
 namespace {
 
@@ -91,12 +91,12 @@ int main(int argc, char** argv) {
                "ekf_bound_bench");
   app.add_option("--sizes", sizes, "comma-separated N")->capture_default_str();
   app.add_option("--observations", observations, "observations per update")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--repeats", repeats, "best of this many")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
   std::printf("triad bandwidth: %.1f GB/s (one thread)\n", TriadGBs());

@@ -34,8 +34,8 @@
 #include <vector>
 
 #include "clients/lib/rsp_client.h"
+#include "common/command_line.h"
 #include "core/eval/experiment.h"
-#include "proto/command_line.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 
@@ -50,16 +50,16 @@ struct Stream {
 };
 
 // Case Study One with a 361-beam laser (0.5 deg), as the load the issue names.
-rsp::core::sim::Scenario LoadScenario() {
-  auto scenario = rsp::core::sim::CaseStudyOne();
+rsp::core::Scenario LoadScenario() {
+  auto scenario = rsp::core::CaseStudyOne();
   scenario.laser.beam_count = 361;
   scenario.laser.angular_resolution_rad = rsp::core::kPi / 360.0;
   return scenario;
 }
 
 Stream MakeStream(double seconds) {
-  rsp::core::sim::Simulator simulator(LoadScenario(), {}, 1);
-  rsp::core::sim::SimulationStep step;
+  rsp::core::Simulator simulator(LoadScenario(), {}, 1);
+  rsp::core::SimulationStep step;
   Stream stream;
   while (simulator.Next(&step) && step.time < seconds) {
     if (step.scan) {
@@ -469,16 +469,16 @@ int main(int argc, char** argv) {
   app.add_option("--sessions", sessions_list, "comma-separated session counts")
       ->capture_default_str();
   app.add_option("--watchers", watchers, "watchers per session")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--seconds", seconds, "seconds per run")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--pose-rate", pose_rate, "watchers' max_pose_rate_hz (0: every step)")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--phase-ms", phase_ms, "robots' phases spread over this many ms")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--durability", durability_list,
                  "comma-separated: none, or an --fsync policy with a --data-dir")
@@ -487,7 +487,7 @@ int main(int argc, char** argv) {
                  "comma-separated: plaintext, tls (TLS and bearer tokens)")
       ->capture_default_str();
   app.add_option("--server", server_path, "the rsp-server binary")->check(CLI::ExistingFile);
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
   session_counts = ParseList(sessions_list);

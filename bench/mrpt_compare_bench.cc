@@ -24,8 +24,8 @@
 #include <string>
 #include <vector>
 
+#include "common/command_line.h"
 #include "core/pipeline/slam_pipeline.h"
-#include "proto/command_line.h"
 
 namespace {
 
@@ -261,11 +261,11 @@ int main(int argc, char** argv) {
   CLI::App app("RSP's EKF side by side with MRPT's range-bearing EKF SLAM.", "mrpt_compare_bench");
   app.add_option("--sizes", sizes_list, "comma-separated N")->capture_default_str();
   app.add_option("--steps", steps, "steps per size")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--naive-max-n", naive_max_n, "largest N MRPT's naive EKF runs")
       ->capture_default_str();
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
   sizes = ParseSizes(sizes_list);

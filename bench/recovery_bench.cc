@@ -21,9 +21,9 @@
 #include <vector>
 
 #include "clients/lib/rsp_client.h"
+#include "common/command_line.h"
 #include "core/eval/experiment.h"
 #include "core/sim/simulator.h"
-#include "proto/command_line.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 
@@ -33,17 +33,17 @@ namespace pb = rsp::v1;
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-rsp::core::sim::Scenario LongScenario() {
-  auto scenario = rsp::core::sim::CaseStudyOne();
+rsp::core::Scenario LongScenario() {
+  auto scenario = rsp::core::CaseStudyOne();
   scenario.laser.beam_count = 361;
   scenario.laser.angular_resolution_rad = rsp::core::kPi / 360.0;
   scenario.laps = 1000;  // Cut at --hours.
   return scenario;
 }
 
-std::vector<pb::SensorMessage> Messages(const rsp::core::sim::Scenario& scenario, double hours) {
-  rsp::core::sim::Simulator simulator(scenario, {}, 1);
-  rsp::core::sim::SimulationStep step;
+std::vector<pb::SensorMessage> Messages(const rsp::core::Scenario& scenario, double hours) {
+  rsp::core::Simulator simulator(scenario, {}, 1);
+  rsp::core::SimulationStep step;
   std::vector<pb::SensorMessage> messages;
   while (simulator.Next(&step) && step.time < 3600.0 * hours) {
     if (step.scan) messages.push_back(rsp::proto::ToProto(0, *step.scan));
@@ -112,7 +112,7 @@ int main(int argc, char** argv) {
   app.add_option("--snapshot-every", snapshot_list, "comma-separated --snapshot-every values")
       ->capture_default_str();
   app.add_option("--server", server_path, "the rsp-server binary")->check(CLI::ExistingFile);
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
   signal(SIGPIPE, SIG_IGN);

@@ -11,10 +11,10 @@
 #include <vector>
 
 #include "clients/lib/rsp_client.h"
+#include "common/command_line.h"
 #include "core/eval/experiment.h"
 #include "core/sim/scenario.h"
 #include "core/sim/simulator.h"
-#include "proto/command_line.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "server/rsp_server.h"
@@ -33,19 +33,19 @@ int main(int argc, char** argv) {
   CLI::App app("Bytes per message and the cost of a message through rsp-server.",
                "service_cost_bench");
   app.add_option("--seconds", seconds, "robot seconds streamed")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   const core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
-  core::sim::Simulator simulator(scenario, {}, 1);
+  core::Simulator simulator(scenario, {}, 1);
   std::vector<v1::SensorMessage> messages;
   size_t odometry_bytes = 0, scan_bytes = 0, observation_bytes = 0, cylinders = 0;
   int odometry = 0, scans = 0, observation_sets = 0;
   const auto extractor = core::MakeFeatureExtractor(options.laser, options.extractors);
-  for (core::sim::SimulationStep step; simulator.Next(&step) && step.time < seconds;) {
+  for (core::SimulationStep step; simulator.Next(&step) && step.time < seconds;) {
     if (step.scan) {
       messages.push_back(proto::ToProto(0, *step.scan));
       scan_bytes += messages.back().ByteSizeLong();
@@ -76,8 +76,8 @@ int main(int argc, char** argv) {
   std::unique_ptr<core::SlamPipeline> pipeline;
   if (!core::SlamPipeline::Create(options, initial, &pipeline).ok()) return 1;
   const auto local_start = Clock::now();
-  core::sim::Simulator replay(scenario, {}, 1);
-  for (core::sim::SimulationStep step; replay.Next(&step) && step.time < seconds;) {
+  core::Simulator replay(scenario, {}, 1);
+  for (core::SimulationStep step; replay.Next(&step) && step.time < seconds;) {
     if (step.scan) pipeline->AddScan(*step.scan);
     pipeline->AddOdometry(step.odometry);
   }

@@ -40,8 +40,8 @@ struct Row {
 
 // landmarks > 0: a generated world of that many, driven once; else Case Study One's ten posts.
 Row RunSimulated(core::Algorithm algorithm, int landmarks, int laps) {
-  core::sim::Scenario scenario =
-      landmarks > 0 ? core::sim::GeneratedWorld(landmarks, 2.0, 7) : core::sim::CaseStudyOne();
+  core::Scenario scenario =
+      landmarks > 0 ? core::GeneratedWorld(landmarks, 2.0, 7) : core::CaseStudyOne();
   scenario.laps = laps;
   core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   options.algorithm = algorithm;
@@ -53,8 +53,8 @@ Row RunSimulated(core::Algorithm algorithm, int landmarks, int laps) {
     std::fprintf(stderr, "invalid options\n");
     std::exit(1);
   }
-  core::sim::Simulator sim(scenario, {}, 3);
-  core::sim::SimulationStep step;
+  core::Simulator sim(scenario, {}, 3);
+  core::SimulationStep step;
   std::vector<core::TrajectorySample> samples;
   core::DeadReckoning dead_reckoning(scenario.initial_pose);
   while (sim.Next(&step)) {

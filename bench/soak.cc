@@ -21,8 +21,8 @@
 
 #include "clients/lib/link_emulator.h"
 #include "clients/lib/rsp_client.h"
+#include "common/command_line.h"
 #include "core/eval/experiment.h"
-#include "proto/command_line.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 
@@ -33,12 +33,12 @@ namespace pb = rsp::v1;
 
 // Case Study One, lap after lap, with a 361-beam laser: `seconds` of robot time.
 std::vector<pb::SensorMessage> MakeStream(double seconds) {
-  auto scenario = rsp::core::sim::CaseStudyOne();
+  auto scenario = rsp::core::CaseStudyOne();
   scenario.laser.beam_count = 361;
   scenario.laser.angular_resolution_rad = rsp::core::kPi / 360.0;
   scenario.laps = 1000;
-  rsp::core::sim::Simulator simulator(scenario, {}, 1);
-  rsp::core::sim::SimulationStep step;
+  rsp::core::Simulator simulator(scenario, {}, 1);
+  rsp::core::SimulationStep step;
   std::vector<pb::SensorMessage> messages;
   while (simulator.Next(&step) && step.time < seconds) {
     if (step.scan) messages.push_back(rsp::proto::ToProto(0, *step.scan));
@@ -80,17 +80,17 @@ int main(int argc, char** argv) {
   CLI::App app("Soak: N real-time sessions, cut links and changing watchers, bounded in time.",
                "soak");
   app.add_option("--minutes", minutes, "how long")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--sessions", sessions, "sessions")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--warmup-minutes", warmup_minutes, "RSS growth counts from then")
       ->capture_default_str();
   app.add_option("--cut-every-s", cut_every_s, "the link cuts every client connection this often")
       ->capture_default_str();
   app.add_option("--server", server_path, "rsp-server binary")->capture_default_str();
-  if (const int code = rsp::proto::ParseCommandLine(&app, argc, argv); code >= 0) return code;
+  if (const int code = rsp::common::ParseCommandLine(&app, argc, argv); code >= 0) return code;
 
   const std::string port_file = "/tmp/rsp_soak." + std::to_string(getpid()) + ".port";
   std::remove(port_file.c_str());
@@ -124,7 +124,7 @@ int main(int argc, char** argv) {
   const double seconds = minutes * 60.0;
   const auto stream = MakeStream(seconds + 5.0);
   rsp::clients::SlamClient admin(rsp::clients::MakeChannel(direct));
-  const auto options = rsp::core::DefaultPipelineOptions(rsp::core::sim::CaseStudyOne());
+  const auto options = rsp::core::DefaultPipelineOptions(rsp::core::CaseStudyOne());
   pb::SessionConfig config;
   rsp::proto::ToProto(options, &config);
   config.mutable_laser()->set_beam_count(361);

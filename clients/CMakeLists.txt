@@ -1,6 +1,7 @@
 # rsp_client: the client side of rsp.v1 (sessions, resuming sensor streams, watching).
-add_library(rsp_client lib/rsp_client.cc lib/channel_security.cc lib/link_emulator.cc)
-target_link_libraries(rsp_client PUBLIC rsp_proto_conversion Boost::headers)
+add_library(rsp_client lib/rsp_client.cc lib/channel_security.cc lib/child_process.cc
+  lib/link_emulator.cc lib/local_server.cc)
+target_link_libraries(rsp_client PUBLIC rsp_proto_conversion rsp_health_proto Boost::headers)
 rsp_set_warnings(rsp_client)
 
 add_executable(rsp-watch watch/rsp_watch_main.cc)
@@ -21,7 +22,7 @@ add_subdirectory(eval)
 add_subdirectory(player)
 
 add_executable(rsp-health health/rsp_health_main.cc)
-target_link_libraries(rsp-health PRIVATE rsp_health_proto rsp_client)
+target_link_libraries(rsp-health PRIVATE rsp_client)
 target_include_directories(rsp-health PRIVATE ${PROJECT_SOURCE_DIR})
 rsp_set_warnings(rsp-health)
 

@@ -22,6 +22,8 @@ add_library(rsp_core
   motion/motion_models.cc
   observation/range_bearing_model.cc
   pipeline/consistency_monitor.cc
+  pipeline/pipeline_options.cc
+  pipeline/pipeline_stages.cc
   pipeline/slam_pipeline.cc
   sensor/cylinder_extractor.cc
   sensor/extractors.cc

@@ -13,10 +13,9 @@ COPY . /src
 RUN cmake -S /src -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null \
  && cmake --build /build -j"$(nproc)" --target rsp-server rsp-player-bridge rsp-player-sim \
       rsp-watch rsp-eval rsp-health rsp-map rsp-web \
- && install -D -t /out/usr/local/bin /build/server/rsp-server /build/clients/rsp-watch \
-      /build/clients/rsp-health /build/clients/rsp-map /build/clients/eval/rsp-eval \
-      /build/clients/web/rsp-web \
-      /build/clients/player/rsp-player-bridge /build/clients/player/rsp-player-sim
+ && install -D -t /out/usr/local/bin /build/bin/rsp-server /build/bin/rsp-watch \
+      /build/bin/rsp-health /build/bin/rsp-map /build/bin/rsp-eval /build/bin/rsp-web \
+      /build/bin/rsp-player-bridge /build/bin/rsp-player-sim
 
 # Runtime: the shared libraries the binaries link (found with ldd and dpkg -S; their own
 # dependencies come with them), a non-root user, the configs under /etc/rsp.

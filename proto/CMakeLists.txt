@@ -31,15 +31,34 @@ target_link_libraries(rsp_storage_proto PUBLIC rsp_proto)
 # the generated code only: what clients, the bridge, the benchmarks and the server share.
 add_library(rsp_proto_conversion
   config_file.cc
+  config_aliases.cc
   config_options.cc
   conversion.cc
-  framing.cc
   map_file.cc
 )
-target_link_libraries(rsp_proto_conversion PUBLIC rsp_proto rsp_core)
+target_link_libraries(rsp_proto_conversion PUBLIC rsp_proto rsp_core rsp_common spdlog::spdlog)
 rsp_set_warnings(rsp_proto_conversion)
 
 add_executable(rsp_proto_tests config_options_test.cc conversion_test.cc map_file_test.cc)
 target_link_libraries(rsp_proto_tests PRIVATE rsp_proto_conversion GTest::gtest_main)
 rsp_set_warnings(rsp_proto_tests)
 gtest_discover_tests(rsp_proto_tests DISCOVERY_TIMEOUT 60)
+target_sources(rsp_proto_tests PRIVATE config_file_test.cc)
+target_compile_definitions(rsp_proto_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# docs/config.md is written by rsp_config_doc from rsp.proto's comments (a descriptor set with
+# source info), core's defaults and the options' validation; the test fails when it is stale
+# (scripts/make-config-doc.sh rewrites it).
+set(RSP_DESCRIPTOR_SET ${CMAKE_CURRENT_BINARY_DIR}/rsp_with_comments.pb)
+add_custom_command(OUTPUT ${RSP_DESCRIPTOR_SET}
+  COMMAND protobuf::protoc --include_source_info --include_imports
+    --descriptor_set_out=${RSP_DESCRIPTOR_SET} -I ${CMAKE_CURRENT_SOURCE_DIR} rsp/v1/rsp.proto
+  DEPENDS rsp/v1/rsp.proto
+  COMMENT "rsp.proto with its comments, for rsp_config_doc")
+add_custom_target(rsp_descriptor_set ALL DEPENDS ${RSP_DESCRIPTOR_SET})
+add_executable(rsp_config_doc config_doc_main.cc config_doc.cc)
+target_link_libraries(rsp_config_doc PRIVATE rsp_proto_conversion)
+add_dependencies(rsp_config_doc rsp_descriptor_set)
+rsp_set_warnings(rsp_config_doc)
+add_test(NAME config_doc_is_current
+  COMMAND sh -c "'$<TARGET_FILE:rsp_config_doc>' '${RSP_DESCRIPTOR_SET}' | diff -u '${PROJECT_SOURCE_DIR}/docs/config.md' - && echo 'docs/config.md is current'")

@@ -3,9 +3,10 @@
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
 #include <google/protobuf/util/json_util.h>
+#include <spdlog/spdlog.h>
 
-#include <fstream>
-#include <sstream>
+#include "common/text_file.h"
+#include "proto/config_aliases.h"
 
 namespace rsp::proto {
 namespace {
@@ -25,13 +26,21 @@ class FirstError : public google::protobuf::io::ErrorCollector {
   std::string error_;
 };
 
+// Each deprecated spelling a config used, once per parse (config_aliases.h).
+void WarnDeprecated(const std::vector<std::string>& notes) {
+  for (const std::string& note : notes) spdlog::warn("{}", note);
+}
+
 }  // namespace
 
 core::Status ParseConfigText(const std::string& text, rsp::v1::SessionConfig* config) {
   google::protobuf::TextFormat::Parser parser;
   FirstError errors;
   parser.RecordErrorsTo(&errors);
-  if (!parser.ParseFromString(text, config)) {
+  std::vector<std::string> notes;
+  const std::string upgraded = UpgradeConfigText(text, &notes);
+  WarnDeprecated(notes);
+  if (!parser.ParseFromString(upgraded, config)) {
     return core::Status::InvalidArgument("config (text format): " + errors.error());
   }
   return core::Status::Ok();
@@ -40,25 +49,19 @@ core::Status ParseConfigText(const std::string& text, rsp::v1::SessionConfig* co
 core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* config) {
   google::protobuf::util::JsonParseOptions options;
   options.ignore_unknown_fields = false;
-  const auto status = google::protobuf::util::JsonStringToMessage(json, config, options);
+  std::vector<std::string> notes;
+  const std::string upgraded = UpgradeConfigJson(json, &notes);
+  WarnDeprecated(notes);
+  const auto status = google::protobuf::util::JsonStringToMessage(upgraded, config, options);
   if (!status.ok()) {
     return core::Status::InvalidArgument("config (JSON): " + std::string(status.message()));
   }
   return core::Status::Ok();
 }
 
-core::Status ReadTextFile(const std::string& path, const std::string& what, std::string* text) {
-  std::ifstream file(path);
-  if (!file) return core::Status::NotFound("cannot read " + what + " " + path);
-  std::stringstream content;
-  content << file.rdbuf();
-  *text = content.str();
-  return core::Status::Ok();
-}
-
 core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config) {
   std::string text;
-  RSP_RETURN_IF_ERROR(ReadTextFile(path, "config file", &text));
+  RSP_RETURN_IF_ERROR(common::ReadTextFile(path, "config file", &text));
   const bool json = path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0;
   const core::Status status = json ? ParseConfigJson(text, config) : ParseConfigText(text, config);
   if (!status.ok()) return core::Status::InvalidArgument(path + ": " + status.message());

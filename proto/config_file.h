@@ -15,9 +15,6 @@ core::Status ParseConfigText(const std::string& text, rsp::v1::SessionConfig* co
 // Parses a SessionConfig in protobuf's JSON mapping; unknown fields are rejected.
 core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* config);
 
-// A whole text file; NOT_FOUND "cannot read WHAT PATH" when it cannot be opened.
-core::Status ReadTextFile(const std::string& path, const std::string& what, std::string* text);
-
 // Reads a config file: JSON when the name ends in .json, text format otherwise.
 core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config);
 

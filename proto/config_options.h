@@ -18,7 +18,10 @@ namespace pb = ::rsp::v1;
 // is INVALID_ARGUMENT naming the field.
 core::Status ApplyConfig(const pb::SessionConfig& config, core::PipelineOptions* options);
 
-// The core defaults with `config` applied, validated (INVALID_ARGUMENT names the field).
+// The core defaults with `config` applied, validated (INVALID_ARGUMENT names the field): where
+// a config enters, it is checked once and passed on as the validated type.
+core::Status FromProto(const pb::SessionConfig& config, core::ValidPipelineOptions* options);
+// The same, as the plain options (a client's copy of what its session will run).
 core::Status FromProto(const pb::SessionConfig& config, core::PipelineOptions* options);
 
 // Every option written out, so the config fully describes the session.

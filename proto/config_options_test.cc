@@ -193,3 +193,61 @@ TEST(ConfigOptionsTest, CamelCaseJsonConfigIsRead) {
 
 }  // namespace
 }  // namespace rsp::proto
+
+namespace rsp::proto {
+namespace {
+
+// Every count a config sets has an upper bound: 2^31 - 1 of any integer option is refused, and
+// the refusal names the option (hypotheses_per_scan at 2^31 - 1 once spun a worker forever).
+// The seed is a value, not a count: any seed is valid.
+TEST(ConfigOptionsTest, EveryCountHasAnUpperBound) {
+  core::PipelineOptions defaults;
+  defaults.extractors = {core::CylinderExtractorOptions{}, core::ReflectorExtractorOptions{}};
+  pb::SessionConfig full;
+  ToProto(defaults, &full);
+  for (const std::string& path : BoundConfigPaths()) {
+    if (path == "seed") continue;
+    pb::SessionConfig config = full;
+    if (path.rfind("extractors.reflectors.", 0) == 0) {
+      config.mutable_extractors()->SwapElements(0, 1);
+    }
+    const auto [parent, field] = Leaf(&config, path);
+    const auto* r = parent->GetReflection();
+    switch (field->cpp_type()) {
+      case FieldDescriptor::CPPTYPE_INT32:
+        r->SetInt32(parent, field, 2147483647);
+        break;
+      case FieldDescriptor::CPPTYPE_INT64:
+        r->SetInt64(parent, field, 2147483647);
+        break;
+      case FieldDescriptor::CPPTYPE_UINT32:
+        r->SetUInt32(parent, field, 2147483647);
+        break;
+      case FieldDescriptor::CPPTYPE_UINT64:
+        r->SetUInt64(parent, field, 2147483647);
+        break;
+      default:
+        continue;
+    }
+    core::PipelineOptions options;
+    const core::Status status = FromProto(config, &options);
+    EXPECT_FALSE(status.ok()) << path << " takes 2^31 - 1";
+    const std::string leaf = path.substr(path.rfind('.') + 1);
+    EXPECT_NE(status.message().find(leaf), std::string::npos) << path << ": " << status.message();
+  }
+}
+
+// A repeated field is a count too: 60000 empty extractors once made a reply of 5.2 MB.
+TEST(ConfigOptionsTest, TheExtractorListIsBounded) {
+  pb::SessionConfig config;
+  for (int k = 0; k < 17; ++k) config.add_extractors()->mutable_cylinders();
+  core::PipelineOptions options;
+  const core::Status status = FromProto(config, &options);
+  EXPECT_FALSE(status.ok());
+  EXPECT_NE(status.message().find("extractors"), std::string::npos) << status.message();
+  config.mutable_extractors()->RemoveLast();
+  EXPECT_TRUE(FromProto(config, &options).ok());
+}
+
+}  // namespace
+}  // namespace rsp::proto

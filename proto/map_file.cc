@@ -4,10 +4,15 @@
 #include <fstream>
 #include <iterator>
 
+#include "common/framing.h"
 #include "proto/conversion.h"
-#include "proto/framing.h"
 
 namespace rsp::proto {
+
+using common::FrameRecord;
+using common::GetUint32;
+using common::kRecordHeaderBytes;
+using common::MaskedCrc32c;
 
 std::string EncodeMapFile(const pb::SavedMap& map) {
   return std::string(kMapMagic, kMapMagicBytes) + FrameRecord(map.SerializeAsString());

@@ -5,7 +5,7 @@
 
 #include <cstdio>
 
-#include "proto/framing.h"
+#include "common/framing.h"
 
 namespace rsp::proto {
 namespace {
@@ -49,7 +49,7 @@ TEST(MapFileTest, EveryDamageIsRefusedNamingWhatIsWrong) {
   EXPECT_NE(DecodeMapFile(good.substr(0, good.size() - 1), &map).message().find("truncated"),
             std::string::npos);
   // Every single flipped bit of the payload is caught by the CRC.
-  for (size_t at = kMapMagicBytes + kRecordHeaderBytes; at < good.size(); ++at) {
+  for (size_t at = kMapMagicBytes + common::kRecordHeaderBytes; at < good.size(); ++at) {
     bad = good;
     bad[at] ^= 0x10;
     const core::Status status = DecodeMapFile(bad, &map);

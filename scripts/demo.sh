@@ -36,19 +36,19 @@ wait_for_file() {
 
 # The robot is replayed as fast as the link takes it (not at 1x); a deep watcher queue lets the
 # evaluating watcher see every step instead of conflated ones.
-"$build/server/rsp-server" --listen 127.0.0.1:0 --port-file "$out/server.port" \
+"$build/bin/rsp-server" --listen 127.0.0.1:0 --port-file "$out/server.port" \
   --watcher-queue 100000 --tls-cert "$tls/server.pem" --tls-key "$tls/server.key" \
   --tls-client-ca "$tls/ca.pem" --principals "$tls/principals.json" \
   --audit-log "$out/audit.log" > "$out/server.log" 2>&1 &
 pids+=($!)
-"$build/clients/player/rsp-player-sim" --listen 127.0.0.1:0 --port-file "$out/player.port" \
+"$build/bin/rsp-player-sim" --listen 127.0.0.1:0 --port-file "$out/player.port" \
   --scenario case-study-one --seed 1 --speed 0 > "$out/player-sim.log" 2>&1 &
 pids+=($!)
 wait_for_file "$out/server.port"
 wait_for_file "$out/player.port"
 server=127.0.0.1:$(cat "$out/server.port")
 player=127.0.0.1:$(cat "$out/player.port")
-"$build/clients/web/rsp-web" --server "$server" --tls-ca "$tls/ca.pem" \
+"$build/bin/rsp-web" --server "$server" --tls-ca "$tls/ca.pem" \
   --tls-cert "$tls/web.pem" --tls-key "$tls/web.key" --listen 127.0.0.1:0 \
   --port-file "$out/web.port" > "$out/web.log" 2>&1 &
 pids+=($!)
@@ -58,7 +58,7 @@ echo "rsp-server on $server (TLS, tokens), simulated Player robot on $player"
 echo "viewer: $viewer/#session=case-study-one-demo (any session: give the token in $tls/watcher.token)"
 
 session=case-study-one-demo
-"$build/clients/eval/rsp-eval" --server "$server" "${as_writer[@]}" --session-id "$session" \
+"$build/bin/rsp-eval" --server "$server" "${as_writer[@]}" --session-id "$session" \
   --external-robot \
   --scenario case-study-one --algorithm ekf --seed 1 \
   --json "$out/case-study-one-ekf.json" --trajectory-csv "$out/case-study-one-ekf.csv" \
@@ -66,12 +66,12 @@ session=case-study-one-demo
   $($serve && echo --keep-session) > "$out/eval.txt" 2>&1 &
 eval_pid=$!
 for _ in $(seq 300); do grep -q "waiting for the robot" "$out/eval.txt" 2>/dev/null && break; sleep 0.1; done
-"$build/clients/rsp-watch" --server "$server" --tls-ca "$tls/ca.pem" \
+"$build/bin/rsp-watch" --server "$server" --tls-ca "$tls/ca.pem" \
   --token-file "$tls/watcher.token" --session "$session" --every 5000 \
   --record "$out/watch.jsonl" > "$out/watch.log" 2>&1 &
 watch_pid=$!
 
-"$build/clients/player/rsp-player-bridge" --server "$server" "${as_writer[@]}" \
+"$build/bin/rsp-player-bridge" --server "$server" "${as_writer[@]}" \
   --session "$session" --attach \
   --player "$player" --mode push --player-timeout-ms 2000 | tee "$out/bridge.log" | tail -n 2
 

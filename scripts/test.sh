@@ -34,7 +34,7 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
   --gtest_filter='-MapE2eTest.ARelocalizing*:Algorithms/RemoteExperimentTest.*/mpf:Algorithms/RemoteExperimentTest.*/fastslam2'
 "$sanitized/tests/rsp_bridge_e2e_tests"
 "$sanitized/tests/rsp_security_tests"
-"$sanitized/server/rsp_http_tests"
+"$sanitized/common/rsp_http_tests"
 
 echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-20} s from its seeds ($(date +%T))"
 "$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-20}"

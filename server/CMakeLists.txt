@@ -1,6 +1,8 @@
 # Session machinery without gRPC: runs (and is tested) under ThreadSanitizer.
 add_library(rsp_session
   session/session.cc
+  session/session_publishing.cc
+  session/session_state.cc
   session/session_registry.cc
   session/stream_progress.cc
   session/update_queue.cc
@@ -22,6 +24,7 @@ if(NOT RSP_SESSION_ONLY)
   # --data-dir: sessions' journals and snapshots in files.
   add_library(rsp_storage
     storage/data_directory.cc
+    storage/group_commit.cc
     storage/journal_file.cc
   )
   target_link_libraries(rsp_storage PUBLIC rsp_session rsp_storage_proto rsp_proto_conversion)
@@ -44,19 +47,15 @@ if(NOT RSP_SESSION_ONLY)
   target_link_libraries(rsp_security PUBLIC rsp_proto_conversion spdlog::spdlog OpenSSL::Crypto)
   rsp_set_warnings(rsp_security)
 
-  # HTTP/1.1 on Boost.Beast: rsp-server's /metrics and rsp-web.
-  add_library(rsp_http http/http_server.cc)
-  target_link_libraries(rsp_http PUBLIC rsp_core Boost::headers Threads::Threads)
-  rsp_set_warnings(rsp_http)
-  add_executable(rsp_http_tests http/http_server_test.cc)
-  target_link_libraries(rsp_http_tests PRIVATE rsp_http rsp_test_support GTest::gtest_main)
-  rsp_set_warnings(rsp_http_tests)
-  gtest_discover_tests(rsp_http_tests DISCOVERY_TIMEOUT 60)
-
   add_library(rsp_api
-    api/session_conversion.cc
+    api/ingest_reactor.cc
     api/map_calls.cc
+    api/service_context.cc
+    api/session_conversion.cc
+    api/session_creation.cc
+    api/session_handlers.cc
     api/slam_service.cc
+    api/watch_reactor.cc
     metrics/prometheus_text.cc
     rsp_server.cc
   )

@@ -12,11 +12,11 @@
 #include <chrono>
 #include <fstream>
 
+#include "common/transport_security.h"
 #include "core/common/validate.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "proto/map_file.h"
-#include "proto/transport_security.h"
 #include "server/api/session_conversion.h"
 #include "server/metrics/prometheus_text.h"
 
@@ -35,7 +35,7 @@ core::Status ServerOptions::Validate() const {
     return core::Status::InvalidArgument("--watcher-queue must be >= 1");
   }
   RSP_RETURN_IF_ERROR(tls.Validate());
-  if (!insecure && !proto::IsLoopback(listen)) {
+  if (!insecure && !common::IsLoopback(listen)) {
     if (!tls.enabled()) {
       return core::Status::InvalidArgument(
           "listening on " + listen +
@@ -47,7 +47,7 @@ core::Status ServerOptions::Validate() const {
           " (not loopback) lets anyone in: give --principals, or --insecure");
     }
   }
-  if (!metrics_listen.empty() && !insecure && !proto::IsLoopback(metrics_listen)) {
+  if (!metrics_listen.empty() && !insecure && !common::IsLoopback(metrics_listen)) {
     return core::Status::InvalidArgument(
         "--metrics-listen " + metrics_listen +
         " (not loopback): the metrics are plaintext and name every session; give --insecure");
@@ -87,8 +87,8 @@ RegistryLimits ToRegistryLimits(const ServerOptions& options) {
   return limits;
 }
 
-api::ServiceLimits ToServiceLimits(const ServerOptions& options) {
-  api::ServiceLimits limits;
+ServiceLimits ToServiceLimits(const ServerOptions& options) {
+  ServiceLimits limits;
   limits.max_message_bytes = static_cast<size_t>(options.max_message_bytes);
   limits.max_sessions_per_principal = options.max_sessions_per_principal;
   limits.max_streams_per_session = options.max_streams_per_session;
@@ -98,9 +98,8 @@ api::ServiceLimits ToServiceLimits(const ServerOptions& options) {
 
 }  // namespace
 
-RspServer::RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data,
-                     std::optional<security::Principals> principals,
-                     std::shared_ptr<spdlog::logger> audit)
+RspServer::RspServer(const ServerOptions& options, std::shared_ptr<DataDirectory> data,
+                     std::optional<Principals> principals, std::shared_ptr<spdlog::logger> audit)
     : data_(std::move(data)),
       registry_(ToRegistryLimits(options), data_),
       access_(std::move(principals), std::move(audit)),
@@ -110,7 +109,7 @@ void RspServer::RestoreSessions() {
   const auto start = std::chrono::steady_clock::now();
   for (auto& stored : data_->List(&restored_.problems)) {
     const pb::CreateSessionRequest& request = stored.stored.request();
-    core::PipelineOptions options;
+    core::ValidPipelineOptions options;
     core::PoseEstimate initial;
     core::Status status = proto::FromProto(request.config(), &options);
     if (status.ok()) status = proto::FromProto(request, &initial);
@@ -129,13 +128,13 @@ void RspServer::RestoreSessions() {
     }
     const auto journal = stored.journal;
     // The reactor's own decoding: a replayed message becomes the input it was.
-    auto decode = [options](const storage::spb::JournalRecord& record, SensorInput* input) {
+    auto decode = [options](const spb::JournalRecord& record, SensorInput* input) {
       pb::SensorMessage message;
       if (!message.ParseFromString(record.message())) {
         return core::Status{core::StatusCode::kDataLoss,
                             "a journal record's message does not parse"};
       }
-      input->rejected = api::FromProto(message, record.stream_id(), options, input);
+      input->rejected = FromProto(message, record.stream_id(), *options, input);
       input->wire = record.message();
       return core::Status::Ok();
     };
@@ -146,6 +145,12 @@ void RspServer::RestoreSessions() {
     if (status.ok()) {
       status = registry_.Restore(stored.id, options, initial, std::move(replayed), &session,
                                  {"", std::move(map), stored.stored.owner()});
+    }
+    if (status.code() == core::StatusCode::kDataLoss) {  // Damaged: kept aside, id held.
+      restored_.problems.push_back("session '" + stored.id + "' not restored: " +
+                                   status.message() + "; quarantined in " +
+                                   data_->Quarantine(stored.id, status.message()));
+      continue;
     }
     if (!status.ok()) {
       restored_.problems.push_back("session '" + stored.id +
@@ -164,18 +169,18 @@ void RspServer::RestoreSessions() {
 
 core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspServer>* server) {
   RSP_RETURN_IF_ERROR(options.Validate());
-  std::shared_ptr<storage::DataDirectory> data;
+  std::shared_ptr<DataDirectory> data;
   if (!options.data_dir.empty()) {
-    RSP_RETURN_IF_ERROR(storage::DataDirectory::Open(
+    RSP_RETURN_IF_ERROR(DataDirectory::Open(
         {options.data_dir, options.fsync, options.fsync_interval, options.snapshot_records},
         &data));
   }
   std::shared_ptr<grpc::ServerCredentials> credentials;
-  RSP_RETURN_IF_ERROR(security::MakeServerCredentials(options.tls, &credentials));
-  std::optional<security::Principals> principals;
+  RSP_RETURN_IF_ERROR(MakeServerCredentials(options.tls, &credentials));
+  std::optional<Principals> principals;
   if (!options.principals_file.empty()) {
     principals.emplace();
-    RSP_RETURN_IF_ERROR(security::Principals::Load(options.principals_file, &*principals));
+    RSP_RETURN_IF_ERROR(Principals::Load(options.principals_file, &*principals));
   }
   std::shared_ptr<spdlog::logger> audit;
   if (!options.audit_log.empty()) {
@@ -214,9 +219,9 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   }
   if (!options.metrics_listen.empty()) {
     RspServer* raw = created.get();
-    RSP_RETURN_IF_ERROR(http::HttpServer::Start(
+    RSP_RETURN_IF_ERROR(common::HttpServer::Start(
         {options.metrics_listen},
-        [raw](const http::Request& request, http::ResponseWriter& response) {
+        [raw](const common::Request& request, common::ResponseWriter& response) {
           raw->ServeMetrics(request, response);
         },
         &created->metrics_));
@@ -227,7 +232,7 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
 
 RspServer::~RspServer() { Shutdown(); }
 
-void RspServer::ServeMetrics(const http::Request& request, http::ResponseWriter& response) {
+void RspServer::ServeMetrics(const common::Request& request, common::ResponseWriter& response) {
   if (request.path != "/metrics") {
     response.Send(404, "text/plain", "rsp-server serves /metrics only\n");
     return;
@@ -236,14 +241,14 @@ void RspServer::ServeMetrics(const http::Request& request, http::ResponseWriter&
     response.Send(405, "text/plain", "GET /metrics\n");
     return;
   }
-  std::vector<metrics::SessionMetrics> sessions;
+  std::vector<SessionMetrics> sessions;
   for (const auto& session : registry_.List()) {
-    metrics::SessionMetrics& metric = sessions.emplace_back();
+    SessionMetrics& metric = sessions.emplace_back();
     metric.session_id = session->id();
-    api::ToProto(session->Stats(), &metric.stats);
+    ToProto(session->Stats(), &metric.stats);
   }
   response.Send(200, "text/plain; version=0.0.4; charset=utf-8",
-                metrics::PrometheusText(sessions, metrics::ReadProcessUsage()));
+                PrometheusText(sessions, ReadProcessUsage()));
 }
 
 void RspServer::Shutdown() {

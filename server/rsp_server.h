@@ -6,8 +6,8 @@
 #include <memory>
 #include <string>
 
+#include "common/http/http_server.h"
 #include "server/api/slam_service.h"
-#include "server/http/http_server.h"
 #include "server/security/access_control.h"
 #include "server/security/server_tls.h"
 #include "server/session/session_registry.h"
@@ -28,9 +28,9 @@ struct ServerOptions {
   size_t max_memory_bytes = 0;
   int max_landmarks = 10000;  // The largest maintenance.max_landmarks a session may ask for.
   // Where sessions are kept across restarts (empty: in memory only), and when an acknowledged
-  // input is on disk (storage::FsyncPolicy).
+  // input is on disk (FsyncPolicy).
   std::string data_dir;
-  storage::FsyncPolicy fsync = storage::FsyncPolicy::kBatch;
+  FsyncPolicy fsync = FsyncPolicy::kBatch;
   std::chrono::microseconds fsync_interval{std::chrono::milliseconds(20)};  // For kBatch.
   uint64_t snapshot_records = 20000;  // A session snapshot every this many inputs; 0: none.
   // Prometheus metrics over plain HTTP at /metrics on this HOST:PORT (empty: none). They name
@@ -38,8 +38,8 @@ struct ServerOptions {
   std::string metrics_listen;
 
   // Security. Off loopback the server needs TLS and principals, unless `insecure`.
-  security::ServerTls tls;
-  std::string principals_file;  // Principals (security::Principals); empty: no authentication.
+  ServerTls tls;
+  std::string principals_file;  // Principals (Principals); empty: no authentication.
   std::string audit_log;        // Audit lines to this file; empty: to the server's log.
   bool insecure = false;
   // Quotas (0: no limit); a principal's own limits override the first and the last.
@@ -80,18 +80,18 @@ class RspServer {
   void Shutdown();
 
  private:
-  RspServer(const ServerOptions& options, std::shared_ptr<storage::DataDirectory> data,
-            std::optional<security::Principals> principals, std::shared_ptr<spdlog::logger> audit);
+  RspServer(const ServerOptions& options, std::shared_ptr<DataDirectory> data,
+            std::optional<Principals> principals, std::shared_ptr<spdlog::logger> audit);
   // Rebuilds every stored session from its journal (before the server listens).
   void RestoreSessions();
-  void ServeMetrics(const http::Request& request, http::ResponseWriter& response);
+  void ServeMetrics(const common::Request& request, common::ResponseWriter& response);
 
-  std::shared_ptr<storage::DataDirectory> data_;  // Null without --data-dir.
+  std::shared_ptr<DataDirectory> data_;  // Null without --data-dir.
   SessionRegistry registry_;
-  security::AccessControl access_;
-  api::SlamServiceImpl service_;
+  AccessControl access_;
+  SlamServiceImpl service_;
   std::unique_ptr<grpc::Server> server_;
-  std::unique_ptr<http::HttpServer> metrics_;
+  std::unique_ptr<common::HttpServer> metrics_;
   int port_ = 0;
   bool stopped_ = false;
   Restored restored_;

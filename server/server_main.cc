@@ -6,7 +6,7 @@
 #include <iostream>
 #include <string>
 
-#include "proto/command_line.h"
+#include "common/command_line.h"
 #include "server/rsp_server.h"
 
 int main(int argc, char** argv) {
@@ -17,29 +17,29 @@ int main(int argc, char** argv) {
       "server reflection) until SIGINT or SIGTERM.",
       "rsp-server");
   app.add_option("--listen", options.listen, "address to listen on (port 0 picks one)")
-      ->check(rsp::proto::kHostPort)
+      ->check(rsp::common::kHostPort)
       ->capture_default_str();
   app.add_option("--port-file", port_file, "write the chosen port to FILE once listening");
   std::string metrics_port_file;
   app.add_option("--metrics-listen", options.metrics_listen,
                  "also serve Prometheus metrics over HTTP at /metrics on HOST:PORT (port 0 picks "
                  "one; off loopback only with --insecure: the metrics are not authenticated)")
-      ->check(rsp::proto::kHostPort);
+      ->check(rsp::common::kHostPort);
   app.add_option("--metrics-port-file", metrics_port_file,
                  "write the metrics port to FILE once listening");
   app.add_option("--max-sessions", options.max_sessions, "sessions held at once")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--max-message-bytes", options.max_message_bytes,
                  "largest message accepted or sent")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--queue", options.input_queue_capacity, "per-session input queue bound")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--watcher-queue", options.watcher_queue_capacity,
                  "per-watcher update queue bound before conflation")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--max-memory", options.max_memory_bytes,
                  "memory all sessions may reserve, e.g. 8GiB (each reserves its worst case: "
@@ -53,12 +53,12 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--max-trajectory-poses", options.max_trajectory_poses,
                  "poses each session keeps for GetTrajectory (older ones are forgotten)")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--data-dir", options.data_dir,
                  "keep sessions here (a journal of their inputs; restored on start); empty: "
                  "in memory only");
-  std::string fsync = rsp::server::storage::FsyncPolicyName(options.fsync);
+  std::string fsync = rsp::server::FsyncPolicyName(options.fsync);
   app.add_option("--fsync", fsync,
                  "with --data-dir, when an acknowledged input is on disk: always (fdatasync "
                  "before each ack batch), batch (one syncfs for all sessions every "
@@ -111,25 +111,25 @@ int main(int argc, char** argv) {
       ->add_option("--max-stream-rate", options.max_stream_rate,
                    "messages per second one stream may send, with a burst of one "
                    "second's worth; beyond it messages are rejected (0: no limit)")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   security
       ->add_option("--max-sequence-gap", options.max_sequence_gap,
                    "how far past its stream's last sequence a message may jump; one "
                    "further ahead is refused (OUT_OF_RANGE) rather than applied")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
   spdlog::set_level(spdlog::level::from_str(log_level));
-  options.fsync = *rsp::server::storage::ParseFsyncPolicy(fsync);
+  options.fsync = *rsp::server::ParseFsyncPolicy(fsync);
   options.fsync_interval = std::chrono::microseconds(static_cast<int64_t>(fsync_interval_ms * 1e3));
 
-  const sigset_t signals = rsp::proto::BlockStopSignals();
+  const sigset_t signals = rsp::common::BlockStopSignals();
 
   std::unique_ptr<rsp::server::RspServer> server;
   const rsp::core::Status status = rsp::server::RspServer::Start(options, &server);
@@ -157,13 +157,13 @@ int main(int argc, char** argv) {
   }
   for (const auto& [file, port] : {std::pair{port_file, server->port()},
                                    std::pair{metrics_port_file, server->metrics_port()}}) {
-    if (!file.empty() && !rsp::proto::WritePortFile(file, port)) {
+    if (!file.empty() && !rsp::common::WritePortFile(file, port)) {
       std::cerr << "rsp-server: cannot write " << file << "\n";
       server->Shutdown();
       return 1;
     }
   }
-  const int signal = rsp::proto::WaitForStopSignal(signals);
+  const int signal = rsp::common::WaitForStopSignal(signals);
   spdlog::info("rsp-server: signal {}, finishing in-flight work", signal);
   server->Shutdown();
   spdlog::info("rsp-server stopped");

@@ -6,7 +6,7 @@ gtest_discover_tests(rsp_simulation_tests DISCOVERY_TIMEOUT 60)
 
 # The server end to end: real gRPC on loopback, port 0.
 add_executable(rsp_server_e2e_tests server_e2e_test.cc map_e2e_test.cc)
-target_link_libraries(rsp_server_e2e_tests PRIVATE rsp_eval_lib rsp_client GTest::gtest_main)
+target_link_libraries(rsp_server_e2e_tests PRIVATE rsp_eval_lib rsp_api rsp_client GTest::gtest_main)
 target_compile_definitions(rsp_server_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 rsp_set_warnings(rsp_server_e2e_tests)
 gtest_discover_tests(rsp_server_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
@@ -28,8 +28,10 @@ gtest_discover_tests(rsp_bridge_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOU
 
 # Real datasets from ../shared through a real server: short slices, with regression bounds.
 add_executable(rsp_dataset_tests dataset_test.cc)
-target_link_libraries(rsp_dataset_tests PRIVATE rsp_eval_lib GTest::gtest_main)
-target_compile_definitions(rsp_dataset_tests PRIVATE RSP_SHARED_DIR="${RSP_SHARED_DIR}")
+target_link_libraries(rsp_dataset_tests PRIVATE rsp_eval_lib rsp_api GTest::gtest_main)
+target_compile_definitions(rsp_dataset_tests PRIVATE RSP_SHARED_DIR="${RSP_SHARED_DIR}"
+  RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>" RSP_EVAL_BINARY="$<TARGET_FILE:rsp-eval>")
+add_dependencies(rsp_dataset_tests rsp-server rsp-eval)
 rsp_set_warnings(rsp_dataset_tests)
 gtest_discover_tests(rsp_dataset_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
 
@@ -40,7 +42,7 @@ add_library(rsp_test_support
   support/http_client.cc
 )
 target_include_directories(rsp_test_support PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(rsp_test_support PUBLIC rsp_http OpenSSL::Crypto Threads::Threads)
+target_link_libraries(rsp_test_support PUBLIC rsp_client rsp_http OpenSSL::Crypto Threads::Threads)
 add_executable(rsp_screenshot support/screenshot_main.cc)  # The README's viewer pictures.
 target_link_libraries(rsp_screenshot PRIVATE rsp_test_support)
 rsp_set_warnings(rsp_screenshot)
@@ -48,7 +50,7 @@ rsp_set_warnings(rsp_test_support)
 
 # Scale-out: rsp-server processes behind nginx's gRPC proxy (docker/gateway).
 add_executable(rsp_gateway_tests gateway_test.cc)
-target_link_libraries(rsp_gateway_tests PRIVATE rsp_eval_lib rsp_client rsp_security
+target_link_libraries(rsp_gateway_tests PRIVATE rsp_eval_lib rsp_api rsp_client rsp_security
   rsp_test_support GTest::gtest_main)
 target_compile_definitions(rsp_gateway_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>")
@@ -88,3 +90,7 @@ target_compile_definitions(rsp_web_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_S
 add_dependencies(rsp_web_e2e_tests rsp-map)
 rsp_set_warnings(rsp_web_e2e_tests)
 gtest_discover_tests(rsp_web_e2e_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)
+
+# The README and docs/: links, commands, line lengths (tests/docs_test.py).
+add_test(NAME docs COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/docs_test.py
+  ${CMAKE_BINARY_DIR})

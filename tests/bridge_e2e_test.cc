@@ -17,21 +17,20 @@
 #include "proto/config_file.h"
 #include "server/rsp_server.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
-namespace player = ::rsp::clients::player;
 
 struct Truth {
   core::Pose2 final_pose;
   uint64_t odometry = 0, scans = 0;
 };
 
-Truth SimulatedTruth(const core::sim::Scenario& scenario, uint64_t seed,
-                     const core::sim::SimulatorOptions& options = {}) {
-  core::sim::Simulator simulator(scenario, options, seed);
-  core::sim::SimulationStep step;
+Truth SimulatedTruth(const core::Scenario& scenario, uint64_t seed,
+                     const core::SimulatorOptions& options = {}) {
+  core::Simulator simulator(scenario, options, seed);
+  core::SimulationStep step;
   Truth truth;
   while (simulator.Next(&step)) {
     truth.final_pose = step.true_pose;
@@ -43,23 +42,23 @@ Truth SimulatedTruth(const core::sim::Scenario& scenario, uint64_t seed,
 
 // Writes the simulated robot's run as a Player writelog 0.3.0 file, laser geometry first. With
 // `bright`, every return inside the laser's range reads intensity 1 (a retro-reflective world).
-void WriteSimulatedLog(const core::sim::Scenario& scenario, uint64_t seed, const std::string& path,
+void WriteSimulatedLog(const core::Scenario& scenario, uint64_t seed, const std::string& path,
                        bool bright = false) {
-  auto source = player::MakeSimulatorSource(scenario, {}, seed);
+  auto source = clients::MakeSimulatorSource(scenario, {}, seed);
   std::ofstream out(path);
-  player::PlayerLogWriter writer(&out, "3.1.1-rsp-sim");
-  player::LogEntry geometry;
+  clients::PlayerLogWriter writer(&out, "3.1.1-rsp-sim");
+  clients::LogEntry geometry;
   geometry.time = 1.7e9;
-  geometry.address.interface = player::kInterfaceLaser;
-  geometry.type = player::kResponseAck;
-  geometry.subtype = player::kRequestGetGeometry;
-  geometry.payload = source->geometry(player::kInterfaceLaser);
+  geometry.address.interface = clients::kInterfaceLaser;
+  geometry.type = clients::kResponseAck;
+  geometry.subtype = clients::kRequestGetGeometry;
+  geometry.payload = source->geometry(clients::kInterfaceLaser);
   writer.Write(geometry);
-  player::SourceMessage message;
+  clients::SourceMessage message;
   while (source->Next(&message)) {
-    player::LogEntry entry;
-    ASSERT_TRUE(player::ToLogEntry(message, 1.7e9, &entry).ok());
-    if (auto* scan = std::get_if<player::LaserScanData>(&entry.payload); scan && bright) {
+    clients::LogEntry entry;
+    ASSERT_TRUE(clients::ToLogEntry(message, 1.7e9, &entry).ok());
+    if (auto* scan = std::get_if<clients::LaserScanData>(&entry.payload); scan && bright) {
       scan->intensity.clear();
       for (const float range : scan->ranges) {
         scan->intensity.push_back(range < scenario.laser.max_range_m ? 1 : 0);
@@ -93,23 +92,23 @@ class BridgeE2eTest : public ::testing::TestWithParam<bool> {
     server::ServerOptions options;
     options.listen = "127.0.0.1:0";
     ASSERT_TRUE(server::RspServer::Start(options, &server_).ok());
-    scenario_ = core::sim::CaseStudyOne();
+    scenario_ = core::CaseStudyOne();
     scenario_.laps = 2;
   }
 
   void StartRobot(double speed, bool one_robot = false) {
-    player::PlayerSimOptions options;
+    clients::PlayerSimOptions options;
     options.speed = speed;
     options.one_robot = one_robot;
     if (one_robot) options.start_delay_s = 0.02;  // Short outages: a reconnect is quick.
     ASSERT_TRUE(
-        player::PlayerSimServer::Start(
-            options, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
+        clients::PlayerSimServer::Start(
+            options, [this] { return clients::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
             .ok());
   }
 
-  player::BridgeOptions Options(const std::string& session, bool pull) {
-    player::BridgeOptions options;
+  clients::BridgeOptions Options(const std::string& session, bool pull) {
+    clients::BridgeOptions options;
     options.player_port = robot_->port();
     options.pull = pull;
     options.server = "127.0.0.1:" + std::to_string(server_->port());
@@ -133,8 +132,8 @@ class BridgeE2eTest : public ::testing::TestWithParam<bool> {
   }
 
   std::unique_ptr<server::RspServer> server_;
-  std::unique_ptr<player::PlayerSimServer> robot_;
-  core::sim::Scenario scenario_;
+  std::unique_ptr<clients::PlayerSimServer> robot_;
+  core::Scenario scenario_;
 };
 
 TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
@@ -143,10 +142,10 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
   // PUSH goes as fast as the socket takes it.
   if (pull) scenario_.laps = 1;
   StartRobot(pull ? 10.0 : 0.0);
-  player::BridgeReport report;
+  clients::BridgeReport report;
   std::atomic<int> estimates{0};
-  const core::Status status = player::RunBridge(
-      Options("bridged", pull), &report, {}, [&](const player::BridgeEstimate&) { ++estimates; });
+  const core::Status status = clients::RunBridge(
+      Options("bridged", pull), &report, {}, [&](const clients::BridgeEstimate&) { ++estimates; });
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_GT(estimates, 10);  // The bridge watched its session's updates come back.
   EXPECT_EQ(report.robot_geometry.size[0], 0.38);  // position2d geometry: the P3-DX footprint.
@@ -190,11 +189,11 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
 
 TEST_F(BridgeE2eTest, BandwidthModeSendsObservationsAFractionOfTheBytesAndMapsTheSame) {
   StartRobot(0.0);
-  player::BridgeReport raw, extracted;
-  ASSERT_TRUE(player::RunBridge(Options("raw", false), &raw).ok());
-  player::BridgeOptions options = Options("extracted", false);
+  clients::BridgeReport raw, extracted;
+  ASSERT_TRUE(clients::RunBridge(Options("raw", false), &raw).ok());
+  clients::BridgeOptions options = Options("extracted", false);
   options.extract_on_robot = true;
-  const core::Status status = player::RunBridge(options, &extracted);
+  const core::Status status = clients::RunBridge(options, &extracted);
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(extracted.scans, raw.scans);
   EXPECT_EQ(extracted.scans_rejected_locally, 0u);
@@ -215,16 +214,16 @@ TEST_F(BridgeE2eTest, BandwidthModeSendsObservationsAFractionOfTheBytesAndMapsTh
 
 TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanLinks) {
   StartRobot(0.0);
-  player::BridgeReport clean, lossy;
-  ASSERT_TRUE(player::RunBridge(Options("clean", false), &clean).ok());
+  clients::BridgeReport clean, lossy;
+  ASSERT_TRUE(clients::RunBridge(Options("clean", false), &clean).ok());
   // 5 ms + up to 5 ms of latency, 1 MB/s, and every connection cut every 0.6 s.
   std::unique_ptr<clients::LinkEmulator> link;
   ASSERT_TRUE(
       clients::LinkEmulator::Start({0.005, 0.005, 1e6, 0.6, 7}, "127.0.0.1", server_->port(), &link)
           .ok());
-  player::BridgeOptions options = Options("lossy", false);
+  clients::BridgeOptions options = Options("lossy", false);
   options.server = "127.0.0.1:" + std::to_string(link->port());
-  const core::Status status = player::RunBridge(options, &lossy);
+  const core::Status status = clients::RunBridge(options, &lossy);
   ASSERT_TRUE(status.ok()) << status.message();
   std::printf("%d cuts, %d reconnects, %.1f s over the link (%.1f s clean)\n", link->cuts(),
               lossy.reconnects, lossy.wall_seconds, clean.wall_seconds);
@@ -239,11 +238,11 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
 
 TEST_F(BridgeE2eTest, ReadsTheLaserThroughTheRangerInterfaceToTheSameMap) {
   StartRobot(0.0);
-  player::BridgeReport laser, ranger;
-  ASSERT_TRUE(player::RunBridge(Options("laser", false), &laser).ok());
-  player::BridgeOptions options = Options("ranger", false);
+  clients::BridgeReport laser, ranger;
+  ASSERT_TRUE(clients::RunBridge(Options("laser", false), &laser).ok());
+  clients::BridgeOptions options = Options("ranger", false);
   options.ranger = true;
-  const core::Status status = player::RunBridge(options, &ranger);
+  const core::Status status = clients::RunBridge(options, &ranger);
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(ranger.scans, laser.scans);
   EXPECT_EQ(ranger.odometry, laser.odometry);
@@ -257,15 +256,15 @@ TEST_F(BridgeE2eTest, ReadsTheLaserThroughTheRangerInterfaceToTheSameMap) {
 TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRate) {
   // The same robot once through rsp-player-sim, once from its writelog file: the same map.
   StartRobot(0.0);
-  player::BridgeReport live, fast, paced;
-  ASSERT_TRUE(player::RunBridge(Options("live", false), &live).ok());
+  clients::BridgeReport live, fast, paced;
+  ASSERT_TRUE(clients::RunBridge(Options("live", false), &live).ok());
   const std::string path = ::testing::TempDir() + "/rsp_bridge_replay.log";
   WriteSimulatedLog(scenario_, 3, path);
-  player::BridgeOptions options = Options("fast", false);
+  clients::BridgeOptions options = Options("fast", false);
   options.log_path = path;
   options.log_speed = 0.0;
   options.max_unacked = 64;  // Paced by the server's acknowledgements.
-  core::Status status = player::RunBridge(options, &fast);
+  core::Status status = clients::RunBridge(options, &fast);
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(fast.odometry, live.odometry);
   EXPECT_EQ(fast.scans, live.scans);
@@ -279,7 +278,7 @@ TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRa
   // At 40x the recorded rate the replay takes at least its duration / 40.
   options.session_id = "paced";
   options.log_speed = 40.0;
-  status = player::RunBridge(options, &paced);
+  status = clients::RunBridge(options, &paced);
   ASSERT_TRUE(status.ok()) << status.message();
   std::printf("replay: %.1f s of robot time in %.2f s as fast as acked, %.2f s at 40x\n",
               fast.robot_seconds, fast.wall_seconds, paced.wall_seconds);
@@ -287,7 +286,7 @@ TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRa
   EXPECT_EQ(paced.odometry, live.odometry);
   options.log_path = path + ".missing";
   options.session_id = "missing";
-  status = player::RunBridge(options, &paced);
+  status = clients::RunBridge(options, &paced);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find(".missing"), std::string::npos) << status.message();
   std::remove(path.c_str());
@@ -298,13 +297,13 @@ TEST_F(BridgeE2eTest, ReplaysAPlayerLogAsFastAsAcknowledgedAndAtAMultipleOfItsRa
 // cylinder session maps it; the same log with dim returns maps none.
 TEST_F(BridgeE2eTest, LaserIntensitiesReachASessionThatMapsReflectors) {
   StartRobot(0.0);
-  player::BridgeReport cylinders, bright, dim;
-  ASSERT_TRUE(player::RunBridge(Options("cylinders", false), &cylinders).ok());
+  clients::BridgeReport cylinders, bright, dim;
+  ASSERT_TRUE(clients::RunBridge(Options("cylinders", false), &cylinders).ok());
   const std::string bright_path = ::testing::TempDir() + "/rsp_bridge_bright.log";
   const std::string dim_path = ::testing::TempDir() + "/rsp_bridge_dim.log";
   WriteSimulatedLog(scenario_, 3, bright_path, /*bright=*/true);
   WriteSimulatedLog(scenario_, 3, dim_path);
-  player::BridgeOptions options = Options("bright", false);
+  clients::BridgeOptions options = Options("bright", false);
   options.config.clear_extractors();
   auto* reflectors = options.config.add_extractors()->mutable_reflectors();
   reflectors->set_max_width_m(0.15);         // The posts are 0.1 m across.
@@ -312,12 +311,12 @@ TEST_F(BridgeE2eTest, LaserIntensitiesReachASessionThatMapsReflectors) {
   reflectors->set_min_points(3);
   options.log_path = bright_path;
   options.log_speed = 0.0;
-  core::Status status = player::RunBridge(options, &bright);
+  core::Status status = clients::RunBridge(options, &bright);
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_EQ(bright.rejected, 0u);
   options.session_id = "dim";
   options.log_path = dim_path;
-  ASSERT_TRUE(player::RunBridge(options, &dim).ok());
+  ASSERT_TRUE(clients::RunBridge(options, &dim).ok());
   EXPECT_EQ(dim.rejected, 0u);
   EXPECT_EQ(dim.estimate.confirmed_landmarks, 0);
 
@@ -354,11 +353,11 @@ TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost
   ASSERT_TRUE(
       clients::LinkEmulator::Start({0.002, 0.0, 60e3, 0.0, 1}, "127.0.0.1", server_->port(), &link)
           .ok());
-  player::BridgeOptions options = Options("thin", true);
+  clients::BridgeOptions options = Options("thin", true);
   options.server = "127.0.0.1:" + std::to_string(link->port());
   options.max_unacked = 300;
-  player::BridgeReport report;
-  const core::Status status = player::RunBridge(options, &report);
+  clients::BridgeReport report;
+  const core::Status status = clients::RunBridge(options, &report);
   ASSERT_TRUE(status.ok()) << status.message();
   const Truth truth = SimulatedTruth(scenario_, 3);
   std::printf("thinned %llu of %llu scans, %llu dropped by Player, %.1f s\n",
@@ -389,12 +388,12 @@ TEST_F(BridgeE2eTest, ReconnectsAndResubscribesWhenThePlayerLinkDrops) {
   ASSERT_TRUE(
       clients::LinkEmulator::Start({0.0, 0.0, 0.0, 2.5, 3}, "127.0.0.1", robot_->port(), &link)
           .ok());
-  player::BridgeOptions options = Options("replugged", true);
+  clients::BridgeOptions options = Options("replugged", true);
   options.player_port = link->port();
   options.player_timeout_ms = 500;
   options.player_reconnect_s = 1.5;
-  player::BridgeReport report;
-  const core::Status status = player::RunBridge(options, &report);
+  clients::BridgeReport report;
+  const core::Status status = clients::RunBridge(options, &report);
   ASSERT_TRUE(status.ok()) << status.message();
   const Truth truth = SimulatedTruth(scenario_, 3);
   std::printf("%d cuts, %d Player reconnects, %llu of %llu odometry samples, %.1f s\n",
@@ -421,16 +420,16 @@ TEST_P(BridgeE2eTest, APlayerServerThatGoesSilentIsDetectedWithinTheTimeout) {
   // Connected and subscribed, and then nothing: the end of a readlog replay, a hung robot.
   const bool pull = GetParam();
   scenario_.laps = 1;
-  player::PlayerSimOptions sim;
+  clients::PlayerSimOptions sim;
   sim.speed = 10.0;
   sim.silent_after_s = 2.0;
-  ASSERT_TRUE(player::PlayerSimServer::Start(
-                  sim, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
+  ASSERT_TRUE(clients::PlayerSimServer::Start(
+                  sim, [this] { return clients::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
                   .ok());
-  player::BridgeOptions options = Options("hung", pull);
+  clients::BridgeOptions options = Options("hung", pull);
   options.player_timeout_ms = 300;
-  player::BridgeReport report;
-  auto run = std::async(std::launch::async, [&] { return player::RunBridge(options, &report); });
+  clients::BridgeReport report;
+  auto run = std::async(std::launch::async, [&] { return clients::RunBridge(options, &report); });
   if (run.wait_for(std::chrono::seconds(20)) != std::future_status::ready) {
     robot_->Stop();  // Hangs up, so that the bridge returns and the test can end.
     run.wait();
@@ -449,18 +448,18 @@ TEST_P(BridgeE2eTest, TheFirstScanArrivesWhenDataStartsAtTheFirstSubscription) {
   // covered by the next, absolute one).
   // With the laser in phase with odometry, a scan stamped 0 is due the moment data starts.
   scenario_.laps = 1;
-  core::sim::SimulatorOptions simulator;
+  core::SimulatorOptions simulator;
   simulator.laser_phase_s = 0.0;
-  player::PlayerSimOptions sim;
+  clients::PlayerSimOptions sim;
   sim.speed = 10.0;
   sim.start_delay_s = 0.0;
   ASSERT_TRUE(
-      player::PlayerSimServer::Start(
-          sim, [this, simulator] { return player::MakeSimulatorSource(scenario_, simulator, 3); },
+      clients::PlayerSimServer::Start(
+          sim, [this, simulator] { return clients::MakeSimulatorSource(scenario_, simulator, 3); },
           &robot_)
           .ok());
-  player::BridgeReport report;
-  const core::Status status = player::RunBridge(Options("first-scan", GetParam()), &report);
+  clients::BridgeReport report;
+  const core::Status status = clients::RunBridge(Options("first-scan", GetParam()), &report);
   ASSERT_TRUE(status.ok()) << status.message();
   const Truth truth = SimulatedTruth(scenario_, 3, simulator);
   EXPECT_EQ(report.scans, truth.scans);
@@ -470,14 +469,14 @@ TEST_P(BridgeE2eTest, TheFirstScanArrivesWhenDataStartsAtTheFirstSubscription) {
 TEST_F(BridgeE2eTest, PullLossFailsTheRunUnlessAllowedAndTheSessionKeepsTheRest) {
   // As fast as the simulator goes, into a queue of 4: it overflows between rounds, every run.
   scenario_.laps = 1;
-  player::PlayerSimOptions sim;
+  clients::PlayerSimOptions sim;
   sim.speed = 0.0;
   sim.pull_queue_capacity = 4;
-  ASSERT_TRUE(player::PlayerSimServer::Start(
-                  sim, [this] { return player::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
+  ASSERT_TRUE(clients::PlayerSimServer::Start(
+                  sim, [this] { return clients::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
                   .ok());
-  player::BridgeReport report;
-  const core::Status lost = player::RunBridge(Options("lossy", /*pull=*/true), &report);
+  clients::BridgeReport report;
+  const core::Status lost = clients::RunBridge(Options("lossy", /*pull=*/true), &report);
   EXPECT_EQ(lost.code(), core::StatusCode::kDataLoss) << lost.message();
   EXPECT_GT(report.player_dropped, 0u);
   EXPECT_NE(lost.message().find(std::to_string(report.player_dropped)), std::string::npos)
@@ -486,9 +485,9 @@ TEST_F(BridgeE2eTest, PullLossFailsTheRunUnlessAllowedAndTheSessionKeepsTheRest)
   ASSERT_TRUE(GetMap("lossy", &map).ok());
   EXPECT_EQ(map.applied_messages(), report.odometry + report.scans) << "the rest all arrived";
 
-  player::BridgeOptions allowed = Options("lossy-allowed", /*pull=*/true);
+  clients::BridgeOptions allowed = Options("lossy-allowed", /*pull=*/true);
   allowed.allow_loss = true;
-  const core::Status status = player::RunBridge(allowed, &report);
+  const core::Status status = clients::RunBridge(allowed, &report);
   EXPECT_TRUE(status.ok()) << status.message();
   EXPECT_GT(report.player_dropped, 0u);
 }
@@ -497,12 +496,12 @@ INSTANTIATE_TEST_SUITE_P(DataModes, BridgeE2eTest, ::testing::Values(false, true
                          [](const auto& info) { return info.param ? "Pull" : "Push"; });
 
 TEST(PlayerClientTest, ReportsAnAbsentServerAndAnUnknownDevice) {
-  player::PlayerClient client;
+  clients::PlayerClient client;
   // A port nothing listens on: take one from a server that has stopped.
   uint16_t closed_port = 0;
   {
-    std::unique_ptr<player::PlayerSimServer> gone;
-    ASSERT_TRUE(player::PlayerSimServer::Start(
+    std::unique_ptr<clients::PlayerSimServer> gone;
+    ASSERT_TRUE(clients::PlayerSimServer::Start(
                     {}, [] { return nullptr; }, &gone)
                     .ok());
     closed_port = gone->port();
@@ -512,27 +511,27 @@ TEST(PlayerClientTest, ReportsAnAbsentServerAndAnUnknownDevice) {
   EXPECT_EQ(absent.code(), core::StatusCode::kUnavailable);
   EXPECT_NE(absent.message().find(std::to_string(closed_port)), std::string::npos);
 
-  std::unique_ptr<player::PlayerSimServer> robot;
+  std::unique_ptr<clients::PlayerSimServer> robot;
   ASSERT_TRUE(
-      player::PlayerSimServer::Start(
-          {}, [] { return player::MakeSimulatorSource(core::sim::CaseStudyOne(), {}, 1); }, &robot)
+      clients::PlayerSimServer::Start(
+          {}, [] { return clients::MakeSimulatorSource(core::CaseStudyOne(), {}, 1); }, &robot)
           .ok());
   ASSERT_TRUE(client.Connect("127.0.0.1", robot->port(), std::chrono::milliseconds(2000)).ok());
   std::string driver;
-  const core::Status missing = client.Subscribe(player::kInterfaceLaser, 3, &driver);
+  const core::Status missing = client.Subscribe(clients::kInterfaceLaser, 3, &driver);
   EXPECT_EQ(missing.code(), core::StatusCode::kNotFound);  // Player answers RESP_NACK.
   EXPECT_NE(missing.message().find("no laser:3 device"), std::string::npos) << missing.message();
-  ASSERT_TRUE(client.Subscribe(player::kInterfaceLaser, 0, &driver).ok());
+  ASSERT_TRUE(client.Subscribe(clients::kInterfaceLaser, 0, &driver).ok());
   EXPECT_EQ(driver, "rspsim");
-  player::Geometry geometry;
-  ASSERT_TRUE(client.GetGeometry(player::kInterfaceLaser, 0, &geometry).ok());
+  clients::Geometry geometry;
+  ASSERT_TRUE(client.GetGeometry(clients::kInterfaceLaser, 0, &geometry).ok());
   EXPECT_DOUBLE_EQ(geometry.pose[0], 0.1);  // Case Study One's laser mount.
-  ASSERT_TRUE(client.SetDataMode(player::kDataModePull).ok());
-  std::vector<player::PlayerMessage> round;
+  ASSERT_TRUE(client.SetDataMode(clients::kDataModePull).ok());
+  std::vector<clients::PlayerMessage> round;
   ASSERT_TRUE(client.Pull(&round).ok());
   for (const auto& message : round)
-    EXPECT_EQ(message.header.address.interface, player::kInterfaceLaser);
+    EXPECT_EQ(message.header.address.interface, clients::kInterfaceLaser);
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

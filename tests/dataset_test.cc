@@ -21,11 +21,23 @@
 #include "proto/conversion.h"
 #include "server/rsp_server.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 const std::string kVictoriaPark = std::string(RSP_SHARED_DIR) + "/datasets/victoria_park";
 const std::string kMrclam = std::string(RSP_SHARED_DIR) + "/datasets/utias_mrclam/MRCLAM_Dataset1";
+
+// rsp-eval without --server starts rsp-server as a process, found on PATH here (the test is no
+// program beside it): the build's rsp-server goes first on PATH for the whole suite.
+class ServerOnPath : public ::testing::Environment {
+ public:
+  void SetUp() override {
+    const std::string folder = std::filesystem::path(RSP_SERVER_BINARY).parent_path().string();
+    const char* path = std::getenv("PATH");
+    setenv("PATH", (folder + ":" + (path ? path : "")).c_str(), 1);
+  }
+};
+const auto* const kServerOnPath = ::testing::AddGlobalTestEnvironment(new ServerOnPath);
 
 class DatasetTest : public ::testing::Test {
  protected:
@@ -540,6 +552,49 @@ TEST(DatasetCommandTest, OutDirIsMadeAndFilledWithTheRunsCsv) {
   std::filesystem::remove_all(::testing::TempDir() + "/rsp_out_dir_test");
 }
 
+// The program, as a user runs it: build/bin/rsp-eval starts the rsp-server beside it, and the
+// figures are the ones the same run gives through a server the test started itself.
+TEST_F(DatasetTest, TheRspEvalProgramStartsTheServerBesideItWithTheSameFigures) {
+  const std::string json = ::testing::TempDir() + "/rsp_eval_local_server.json";
+  std::filesystem::remove(json);
+  const std::string command = std::string("env PATH=/usr/bin:/bin '") + RSP_EVAL_BINARY +
+                              "' --dataset victoria-park --data '" + kVictoriaPark +
+                              "' --max-scans 200 --quiet --json '" + json + "' > /dev/null";
+  ASSERT_EQ(std::system(command.c_str()), 0) << command;
+  std::ifstream in(json);
+  const std::string local((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  std::ostringstream out, err;
+  ASSERT_EQ(clients::RunDatasetEvalCommand(
+                {"--dataset", "victoria-park", "--data", kVictoriaPark, "--max-scans", "200",
+                 "--quiet", "--server", address(), "--json", json + ".remote"},
+                out, err),
+            0)
+      << err.str();
+  std::ifstream remote_in(json + ".remote");
+  const std::string remote((std::istreambuf_iterator<char>(remote_in)),
+                           std::istreambuf_iterator<char>());
+  auto figure = [](const std::string& text, const std::string& key) {
+    const size_t at = text.find("\"" + key + "\":");
+    return at == std::string::npos ? std::string("missing")
+                                   : text.substr(at, text.find_first_of(",}", at) - at);
+  };
+  EXPECT_NE(local.find("\"local process\""), std::string::npos) << local;
+  for (const char* key : {"gps_rmse_without_glitches_m", "landmarks", "matched_observations"}) {
+    EXPECT_EQ(figure(local, key), figure(remote, key)) << key;
+    EXPECT_NE(figure(local, key), "missing") << key << "\n" << local;
+  }
+}
+
+TEST(DatasetCommandTest, WithoutAServerProgramItSaysWhatToDo) {
+  std::ostringstream out, err;
+  EXPECT_EQ(clients::RunDatasetEvalCommand(
+                {"--dataset", "victoria-park", "--data", kVictoriaPark, "--max-scans", "10",
+                 "--quiet", "--server-binary", "/bin/true"},
+                out, err),
+            1);
+  EXPECT_NE(err.str().find("starting a local server"), std::string::npos) << err.str();
+}
+
 TEST(DatasetCommandTest, MrclamAssociationModesAreChosenByName) {
   std::ostringstream out, err;
   ASSERT_EQ(clients::RunDatasetEvalCommand({"--dataset", "mrclam", "--data", kMrclam, "--robot",
@@ -574,4 +629,4 @@ TEST(LinkSpecTest, ParsesAWirelessLinkAndRejectsNonsense) {
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

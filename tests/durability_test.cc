@@ -21,7 +21,7 @@
 #include "proto/conversion.h"
 #include "tests/support/child_process.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
@@ -31,8 +31,8 @@ using namespace std::chrono_literals;
 
 // Case Study One as the robot sends it: each scan, then the odometry sample that covers it.
 std::vector<pb::SensorMessage> CaseStudyOneMessages() {
-  core::sim::Simulator simulator(core::sim::CaseStudyOne(), {}, 3);
-  core::sim::SimulationStep step;
+  core::Simulator simulator(core::CaseStudyOne(), {}, 3);
+  core::SimulationStep step;
   std::vector<pb::SensorMessage> messages;
   while (simulator.Next(&step)) {
     if (step.scan) messages.push_back(proto::ToProto(0, *step.scan));
@@ -51,20 +51,17 @@ struct Outcome {
 // One rsp-server process on a fixed loopback port, restartable on the same data directory.
 class Server {
  public:
-  Server(std::string dir, std::vector<std::string> extra)
-      : dir_(std::move(dir)), extra_(std::move(extra)) {}
+  // `prefix` runs the server through another program (nsenter into a mount namespace).
+  Server(std::string dir, std::vector<std::string> extra, std::vector<std::string> prefix = {})
+      : dir_(std::move(dir)), extra_(std::move(extra)), prefix_(std::move(prefix)) {}
 
   void Start() {
     const std::string port_file = dir_ + "/server.port";
     std::filesystem::remove(port_file);
     // The first start picks a port; restarts take the same one, where the robot reconnects.
-    std::vector<std::string> argv = {RSP_SERVER_BINARY,
-                                     "--listen",
-                                     "127.0.0.1:" + std::to_string(port_),
-                                     "--port-file",
-                                     port_file,
-                                     "--log-level",
-                                     "info"};
+    std::vector<std::string> argv = prefix_;
+    argv.insert(argv.end(), {RSP_SERVER_BINARY, "--listen", "127.0.0.1:" + std::to_string(port_),
+                             "--port-file", port_file, "--log-level", "info"});
     argv.insert(argv.end(), extra_.begin(), extra_.end());
     ++starts_;
     process_ = ChildProcess(argv, SIGKILL, dir_ + "/server." + std::to_string(starts_) + ".log");
@@ -79,13 +76,14 @@ class Server {
  private:
   const std::string dir_;
   const std::vector<std::string> extra_;
+  const std::vector<std::string> prefix_;
   int port_ = 0;
   int starts_ = 0;
   ChildProcess process_;
 };
 
 pb::SessionConfig Config(core::Algorithm algorithm) {
-  core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  core::PipelineOptions options = core::DefaultPipelineOptions(core::CaseStudyOne());
   options.algorithm = algorithm;
   options.particles.pose_particles = 50;  // Keeps the particle runs short.
   pb::SessionConfig config;
@@ -96,8 +94,8 @@ pb::SessionConfig Config(core::Algorithm algorithm) {
 void Create(const std::string& address, core::Algorithm algorithm) {
   clients::SlamClient client(clients::MakeChannel(address));
   pb::Session session;
-  const grpc::Status status = client.CreateSession(
-      "robot", Config(algorithm), core::sim::CaseStudyOne().initial_pose, &session);
+  const grpc::Status status =
+      client.CreateSession("robot", Config(algorithm), core::CaseStudyOne().initial_pose, &session);
   ASSERT_TRUE(status.ok()) << status.error_message();
 }
 
@@ -121,10 +119,10 @@ Outcome Read(const std::string& address) {
 
 // Streams every message, paced to last about `seconds`, through the resuming client.
 void Stream(const std::string& address, const std::vector<pb::SensorMessage>& messages,
-            double seconds, grpc::Status* status) {
+            double seconds, grpc::Status* status, int max_reconnects = 100000) {
   clients::StreamerOptions options;
   options.session_id = "robot";
-  options.max_reconnects = 100000;
+  options.max_reconnects = max_reconnects;
   options.initial_backoff = 5ms;
   options.max_backoff = 50ms;
   clients::SensorStreamer streamer(clients::MakeChannel(address), options);
@@ -245,6 +243,85 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
   EXPECT_LE(static_cast<uint64_t>(std::stoi(restored[1])), 3 * snapshot_every) << log << files;
 }
 
+// A data directory on a small file system that fills up while the robot streams (--fsync
+// batch, snapshots on), then gets its space back. Before, 9195 of 11180 acknowledged messages
+// were gone after a restart, with no rejection, no log line and health SERVING. The tmpfs
+// lives in a mount namespace of its own (a holder process), so nothing outlives the test.
+TEST(DiskFullTest, NothingUnwrittenIsAcknowledgedAndWritesResumeWhenSpaceReturns) {
+  ASSERT_EQ(::geteuid(), 0u) << "mounting a tmpfs needs root (CI runs as root)";
+  testing::ScratchDir scratch("rsp_disk_full_test");
+  const std::string dir = scratch.path(), disk = dir + "/disk";
+  std::filesystem::create_directories(disk);
+  const std::vector<pb::SensorMessage> messages = CaseStudyOneMessages();
+  Outcome reference;
+  {
+    Server server(dir + "/reference", {});
+    std::filesystem::create_directories(dir + "/reference");
+    server.Start();
+    Create(server.address(), core::Algorithm::kEkf);
+    grpc::Status status;
+    Stream(server.address(), messages, 0.0, &status);
+    ASSERT_TRUE(status.ok()) << status.error_message();
+    reference = Read(server.address());
+  }
+  // The namespace's holder, and commands run in it.
+  ChildProcess holder({"/usr/bin/unshare", "--mount", "--propagation", "private", "/bin/sh", "-c",
+                       "mount -t tmpfs -o size=64m tmpfs '" + disk + "' && touch '" + disk +
+                           "/mounted' && exec sleep 600"});
+  const std::vector<std::string> in_namespace = {"/usr/bin/nsenter", "-t",
+                                                 std::to_string(holder.pid()), "-m", "--"};
+  auto run = [&](const std::string& command) {
+    std::string line;
+    for (const auto& word : in_namespace) line += word + " ";
+    return std::system((line + "/bin/sh -c \"" + command + "\"").c_str());
+  };
+  for (int k = 0; k < 500 && run("test -e '" + disk + "/mounted'") != 0; ++k) {
+    std::this_thread::sleep_for(10ms);
+  }
+  ASSERT_EQ(run("test -e '" + disk + "/mounted'"), 0) << "the tmpfs did not come up";
+  // All but about 200 KiB taken: the journal and its snapshots fill the rest early in the run.
+  ASSERT_EQ(run("dd if=/dev/zero of='" + disk + "/filler' bs=1k count=65336 2>/dev/null"), 0);
+
+  Server server(dir, {"--data-dir", disk + "/data", "--fsync", "batch", "--snapshot-every", "800"},
+                in_namespace);
+  server.Start();
+  Create(server.address(), core::Algorithm::kEkf);
+  grpc::Status streamed;
+  // At most 2000 reconnects of at most 50 ms: the test ends, whatever the server does.
+  std::thread robot([&] { Stream(server.address(), messages, 4.0, &streamed, 2000); });
+  // The disk fills: the session says why it takes no input, then the space comes back.
+  clients::SlamClient client(clients::MakeChannel(server.address()));
+  std::string failure;
+  for (int k = 0; k < 3000 && failure.empty(); ++k) {
+    pb::StatsResponse stats;
+    if (client.GetStats("robot", &stats).ok()) failure = stats.storage_failure();
+    std::this_thread::sleep_for(2ms);
+  }
+  EXPECT_NE(failure.find("disk full"), std::string::npos) << failure;
+  std::this_thread::sleep_for(300ms);  // The robot keeps trying against the full disk.
+  ASSERT_EQ(run("rm '" + disk + "/filler'"), 0);
+  robot.join();
+  ASSERT_TRUE(streamed.ok()) << streamed.error_message() << "\n" << server.log();
+  pb::StatsResponse stats;
+  ASSERT_TRUE(client.GetStats("robot", &stats).ok());
+  EXPECT_EQ(stats.storage_failure(), "");
+  const std::string log = server.log();
+  EXPECT_NE(log.find("takes no input until the journal can be written"), std::string::npos);
+  EXPECT_NE(log.find("takes input again"), std::string::npos) << log;
+
+  const Outcome live = Read(server.address());
+  EXPECT_EQ(live.applied, messages.size());
+  EXPECT_TRUE(live.map == reference.map) << "the map differs from the uninterrupted run's";
+  // Every acknowledged message is on disk: a restart brings all of them back.
+  server.Kill();
+  server.Start();
+  const Outcome restored = Read(server.address());
+  EXPECT_EQ(restored.applied, messages.size()) << "acknowledged messages were lost";
+  EXPECT_TRUE(restored.map == reference.map);
+  EXPECT_TRUE(restored.trajectory == reference.trajectory);
+  server.Kill();
+}
+
 INSTANTIATE_TEST_SUITE_P(
     EveryAlgorithm, DurabilityTest,
     ::testing::Values(std::make_tuple(core::Algorithm::kEkf, 50, std::string("batch")),
@@ -253,4 +330,4 @@ INSTANTIATE_TEST_SUITE_P(
     [](const auto& info) { return core::AlgorithmName(std::get<0>(info.param)); });
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

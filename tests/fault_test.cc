@@ -19,7 +19,7 @@
 #include "clients/lib/rsp_client.h"
 #include "tests/support/child_process.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
@@ -238,4 +238,4 @@ TEST_F(FaultTest, AClientKilledMidMessageHarmsNothingAndARestartedBridgeGoesOn) 
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

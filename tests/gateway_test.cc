@@ -21,7 +21,7 @@
 #include "server/security/principals.h"
 #include "tests/support/child_process.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
@@ -114,14 +114,14 @@ class Gateway {
 
 pb::SessionConfig CaseStudyOneConfig() {
   pb::SessionConfig config;
-  proto::ToProto(core::DefaultPipelineOptions(core::sim::CaseStudyOne()), &config);
+  proto::ToProto(core::DefaultPipelineOptions(core::CaseStudyOne()), &config);
   return config;
 }
 
 // Case Study One's robot from `from` to `to` seconds, as the sensor messages it sends.
 std::vector<pb::SensorMessage> RobotMessages(double from, double to) {
-  core::sim::Simulator simulator(core::sim::CaseStudyOne(), {}, 3);
-  core::sim::SimulationStep step;
+  core::Simulator simulator(core::CaseStudyOne(), {}, 3);
+  core::SimulationStep step;
   std::vector<pb::SensorMessage> messages;
   while (simulator.Next(&step) && step.time < to) {
     if (step.time < from) continue;
@@ -390,13 +390,12 @@ TEST(GatewayTlsTest, CaseStudyOneThroughATlsGatewayGivesThePlaintextFigures) {
   const std::string token = "case-study-writer-token";
   const std::string principals = scratch.path() + "/principals.json";
   std::ofstream(principals) << R"({"principals": [{"name": "eval", "roles": ["writer"], )"
-                            << R"("token_sha256": ")" << server::security::Sha256Hex(token)
-                            << "\"}]}";
+                            << R"("token_sha256": ")" << server::Sha256Hex(token) << "\"}]}";
   const std::vector<std::string> tls_flags = {
       "--tls-cert",      certs + "/server.pem", "--tls-key",    certs + "/server.key",
       "--tls-client-ca", certs + "/ca.pem",     "--principals", principals};
 
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   const core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   auto run = [&](const std::string& dir, bool tls, core::ExperimentResult* result) {
     clients::ChannelCredentials credentials;
@@ -449,4 +448,4 @@ TEST(GatewayTlsTest, CaseStudyOneThroughATlsGatewayGivesThePlaintextFigures) {
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

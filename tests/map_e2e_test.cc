@@ -11,15 +11,15 @@
 #include "proto/map_file.h"
 #include "tests/support/test_server.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
 using clients::SensorStreamer;
-using test::SimulatedMessages;
-using test::StreamAll;
-using test::TestServer;
-using test::WaitApplied;
+using testing::SimulatedMessages;
+using testing::StreamAll;
+using testing::TestServer;
+using testing::WaitApplied;
 
 constexpr double kSeconds = 60.0;  // A lap of Case Study One and a bit.
 
@@ -27,8 +27,8 @@ pb::CreateSessionRequest FromMapRequest(const std::string& id, pb::SessionMode m
   pb::CreateSessionRequest request;
   request.set_session_id(id);
   request.set_mode(mode);
-  proto::ToProto(core::DefaultPipelineOptions(core::sim::CaseStudyOne()), request.mutable_config());
-  const core::Pose2 start = core::sim::CaseStudyOne().initial_pose;
+  proto::ToProto(core::DefaultPipelineOptions(core::CaseStudyOne()), request.mutable_config());
+  const core::Pose2 start = core::CaseStudyOne().initial_pose;
   request.mutable_initial_pose()->set_x(start.x);
   request.mutable_initial_pose()->set_y(start.y);
   return request;
@@ -36,8 +36,8 @@ pb::CreateSessionRequest FromMapRequest(const std::string& id, pb::SessionMode m
 
 // The robot's true pose after the first kSeconds (the course does not depend on the noise).
 core::Pose2 TruePoseAtTheEnd() {
-  core::sim::Simulator simulator(core::sim::CaseStudyOne(), {}, 3);
-  core::sim::SimulationStep step, last;
+  core::Simulator simulator(core::CaseStudyOne(), {}, 3);
+  core::SimulationStep step, last;
   while (simulator.Next(&step) && step.time < kSeconds) last = step;
   return last.true_pose;
 }
@@ -248,4 +248,4 @@ TEST_F(MapE2eTest, ARelocalizingSessionOutlivesItsServerAndEndsAsAnUninterrupted
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

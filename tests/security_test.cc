@@ -18,11 +18,11 @@
 #include "tests/support/test_server.h"
 #include "tests/support/web_viewer.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
-using test::SimulatedMessages;
+using testing::SimulatedMessages;
 
 // The test CA and certificates, made once for all tests of this binary.
 const std::string& CertificateDir() {
@@ -46,7 +46,7 @@ constexpr char kWatcherToken[] = "watcher-token-0123456789";
 constexpr char kStrangerToken[] = "watcher-token-forged";
 
 std::string PrincipalsJson(const std::string& writer_extra = "") {
-  using server::security::Sha256Hex;
+  using server::Sha256Hex;
   return R"({"principals": [
     {"name": "ops", "roles": ["admin"], "token_sha256": ")" +
          Sha256Hex(kAdminToken) + R"("},
@@ -116,15 +116,14 @@ class SecureServer {
 
 pb::SessionConfig CaseStudyConfig() {
   pb::SessionConfig config;
-  proto::ToProto(core::DefaultPipelineOptions(core::sim::CaseStudyOne()), &config);
+  proto::ToProto(core::DefaultPipelineOptions(core::CaseStudyOne()), &config);
   return config;
 }
 
 grpc::Status Create(const std::shared_ptr<grpc::Channel>& channel, const std::string& id) {
   clients::SlamClient client(channel);
   pb::Session session;
-  return client.CreateSession(id, CaseStudyConfig(), core::sim::CaseStudyOne().initial_pose,
-                              &session);
+  return client.CreateSession(id, CaseStudyConfig(), core::CaseStudyOne().initial_pose, &session);
 }
 
 // Opens `stream_id` on a raw stream and sends `messages` numbered from `first`; returns the
@@ -468,13 +467,13 @@ TEST(SecurityTest, MalformedPrincipalsFilesAreClearErrors) {
          "certificate_cn": "a"}, {"name": "x", "roles": ["admin"], "certificate_cn": "b"}]})"},
   };
   for (const auto& [expected, json] : cases) {
-    server::security::Principals principals;
-    const core::Status status = server::security::Principals::Parse(json, &principals);
+    server::Principals principals;
+    const core::Status status = server::Principals::Parse(json, &principals);
     EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument) << json;
     EXPECT_NE(status.message().find(expected), std::string::npos) << status.message();
   }
-  server::security::Principals principals;
-  ASSERT_TRUE(server::security::Principals::Parse(PrincipalsJson(), &principals).ok());
+  server::Principals principals;
+  ASSERT_TRUE(server::Principals::Parse(PrincipalsJson(), &principals).ok());
   ASSERT_NE(principals.ByToken(kWriterToken), nullptr);
   EXPECT_EQ(principals.ByToken(kWriterToken)->name, "robot-team");
   EXPECT_EQ(principals.ByToken(kStrangerToken), nullptr);
@@ -493,7 +492,7 @@ TEST(SecurityTest, TheWebViewerShowsEachTokenOnlyWhatTheServerLetsItWatch) {
   security.key_file = Cert("watcher.key");
   clients::ChannelCredentials own;
   ASSERT_TRUE(clients::LoadChannelCredentials(security, {server.address()}, &own).ok());
-  test::WebViewer viewer(server.address(), own);
+  testing::WebViewer viewer(server.address(), own);
   const auto sessions = [&](const std::string& token) {
     const auto response = testing::HttpRequest(viewer.port(), "/api/sessions", token);
     std::vector<std::string> ids;
@@ -531,4 +530,4 @@ TEST(SecurityTest, TheWebViewerShowsEachTokenOnlyWhatTheServerLetsItWatch) {
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

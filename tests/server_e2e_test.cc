@@ -8,6 +8,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <filesystem>
+#include <fstream>
 #include <limits>
 #include <mutex>
 #include <set>
@@ -23,17 +24,17 @@
 #include "server/rsp_server.h"
 #include "tests/support/test_server.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
 using clients::MapWatcher;
 using clients::SensorStreamer;
 using clients::WatchedMap;
-using test::SimulatedMessages;
-using test::StreamAll;
-using test::TestServer;
-using test::WaitApplied;
+using testing::SimulatedMessages;
+using testing::StreamAll;
+using testing::TestServer;
+using testing::WaitApplied;
 
 void ExpectSameMap(const pb::MapResponse& map, const WatchedMap& watched) {
   ASSERT_EQ(static_cast<size_t>(map.landmarks_size()), watched.landmarks.size());
@@ -56,7 +57,7 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
   server::ServerOptions options;
   options.watcher_queue_capacity = 1 << 20;  // Never conflate: every step is scored.
   TestServer server(options);
-  core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  core::Scenario scenario = core::CaseStudyOne();
   scenario.laps = 3;
   core::PipelineOptions pipeline = core::DefaultPipelineOptions(scenario);
   pipeline.algorithm = GetParam();
@@ -107,7 +108,7 @@ INSTANTIATE_TEST_SUITE_P(Algorithms, RemoteExperimentTest,
 
 TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {
   TestServer server;
-  core::sim::Scenario lab = core::sim::CaseStudyOne(), loop = core::sim::FourByFourLoop();
+  core::Scenario lab = core::CaseStudyOne(), loop = core::FourByFourLoop();
   lab.laps = 2;
   loop.laps = 2;
   core::ExperimentResult lab_result, loop_result;
@@ -256,6 +257,28 @@ TEST(ServerE2eTest, ResumingAfterCutLinksLosesAndDuplicatesNothing) {
               static_cast<unsigned long long>(server.Stats("cut").duplicate_messages()));
 }
 
+// max_reconnects bounds the attempts of one outage, not of the run: five outages of one attempt
+// each go through with a bound of 2 (counted over the run, the third outage ended it).
+TEST(ServerE2eTest, MaxReconnectsBoundsEachOutageNotTheRun) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("clean").ok());
+  ASSERT_TRUE(server.Create("cut").ok());
+  const auto messages = SimulatedMessages(30.0);
+  StreamAll(&server, "clean", messages);
+  clients::StreamerOptions options{"cut", "robot"};
+  options.max_reconnects = 2;
+  SensorStreamer streamer(server.channel(), options);
+  for (size_t k = 0; k < messages.size(); ++k) {
+    ASSERT_TRUE(streamer.Send(messages[k]).ok()) << "message " << k;
+    if (k % 500 == 499 && k < 2600) streamer.BreakLink();
+  }
+  ASSERT_TRUE(streamer.Finish().ok());
+  EXPECT_GE(streamer.reconnects(), 5);
+  const pb::MapResponse clean = WaitApplied(&server, "clean", messages.size());
+  const pb::MapResponse cut = WaitApplied(&server, "cut", messages.size());
+  EXPECT_EQ(cut.SerializeAsString(), clean.SerializeAsString());
+}
+
 // In process (so that the sanitizer stage covers it): a server on a data directory stopped
 // half way and a new one on the same directory; the second half streams in, and the map is
 // the uninterrupted run's. Oversized and undecodable inputs are journaled as rejected too.
@@ -301,6 +324,63 @@ TEST(ServerE2eTest, ADurableSessionOutlivesItsServerAndEndsAsAnUninterruptedRun)
   }
   TestServer third(options);
   EXPECT_EQ(third.server()->restored().sessions, 0);
+  std::filesystem::remove_all(dir);
+}
+
+// A byte flipped in the middle of a stored journal: the restart neither cuts nor replays it; the
+// session is quarantined (kept whole, listed, its id refused) until an admin removes it.
+TEST(ServerE2eTest, ACorruptJournalQuarantinesItsSession) {
+  char pattern[] = "/tmp/rsp_e2e_quarantine.XXXXXX";
+  const std::string dir = mkdtemp(pattern);
+  server::ServerOptions options;
+  options.data_dir = dir;
+  options.snapshot_records = 0;
+  const auto messages = SimulatedMessages(10.0);
+  {
+    TestServer first(options);
+    ASSERT_TRUE(first.Create("s").ok());
+    SensorStreamer streamer(first.channel(), {"s", "robot"});
+    for (const auto& message : messages) ASSERT_TRUE(streamer.Send(message).ok());
+    ASSERT_TRUE(streamer.Finish().ok());
+    WaitApplied(&first, "s", messages.size());
+  }
+  const std::string segment = dir + "/sessions/s-s/journal-00000000000000000000.log";
+  std::string before;
+  {
+    std::ifstream in(segment, std::ios::binary);
+    before.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  ASSERT_GT(before.size(), 1000u);
+  before[before.size() / 3] ^= 0x01;
+  { std::ofstream(segment, std::ios::binary | std::ios::trunc) << before; }
+
+  TestServer second(options);
+  EXPECT_EQ(second.server()->restored().sessions, 0);
+  ASSERT_EQ(second.server()->restored().problems.size(), 1u);
+  EXPECT_NE(second.server()->restored().problems[0].find("quarantined"), std::string::npos)
+      << second.server()->restored().problems[0];
+  grpc::ClientContext context;
+  pb::ListSessionsResponse list;
+  ASSERT_TRUE(second.stub()->ListSessions(&context, {}, &list).ok());
+  EXPECT_EQ(list.sessions_size(), 0);
+  ASSERT_EQ(list.quarantined_size(), 1);
+  EXPECT_EQ(list.quarantined(0).session_id(), "s");
+  EXPECT_NE(list.quarantined(0).reason().find("damaged in the middle"), std::string::npos)
+      << list.quarantined(0).reason();
+  std::string kept;
+  {
+    std::ifstream in(list.quarantined(0).folder() + "/journal-00000000000000000000.log",
+                     std::ios::binary);
+    kept.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  }
+  EXPECT_EQ(kept, before);  // Byte for byte: nothing cut.
+  const grpc::Status refused = second.Create("s");
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::FAILED_PRECONDITION);
+  EXPECT_NE(refused.error_message().find("quarantine"), std::string::npos)
+      << refused.error_message();
+  std::filesystem::remove_all(list.quarantined(0).folder());
+  std::filesystem::remove(list.quarantined(0).folder() + ".reason");
+  EXPECT_TRUE(second.Create("s").ok());  // The admin freed the id.
   std::filesystem::remove_all(dir);
 }
 
@@ -460,7 +540,7 @@ TEST(ServerE2eTest, ClientErrorsGetPreciseStatuses) {
   EXPECT_EQ(status.error_code(), grpc::StatusCode::NOT_FOUND);
   EXPECT_NE(status.error_message().find("nobody"), std::string::npos);
 
-  core::PipelineOptions invalid = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  core::PipelineOptions invalid = core::DefaultPipelineOptions(core::CaseStudyOne());
   invalid.laser.max_range_m = -1.0;
   status = server.Create("bad", nullptr, invalid);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
@@ -567,7 +647,7 @@ TEST(ServerE2eTest, ClientProposesTheIdOfAnUnnamedSession) {
   TestServer server;
   clients::SlamClient client(server.channel());
   pb::Session first, second;
-  const core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  const core::PipelineOptions options = core::DefaultPipelineOptions(core::CaseStudyOne());
   pb::SessionConfig config;
   proto::ToProto(options, &config);
   ASSERT_TRUE(client.CreateSession("", config, {}, &first).ok());
@@ -750,7 +830,7 @@ TEST(ServerE2eTest, UndecodableBytesGetInvalidArgumentNamingTheMessage) {
 
 TEST(ServerE2eTest, SizesAreBoundedTheMemoryBudgetHoldsAndTheMapCapIsCounted) {
   server::ServerOptions options;
-  core::PipelineOptions pipeline = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  core::PipelineOptions pipeline = core::DefaultPipelineOptions(core::CaseStudyOne());
   pipeline.maintenance.max_landmarks = 4;  // Case Study One has 10 posts.
   pipeline.maintenance.promote_after_sightings = 2;
   // Room for two sessions such as this one, not three.
@@ -793,7 +873,7 @@ TEST(ServerE2eTest, AMapLargerThanTheMessageLimitIsPagedAndItsSnapshotSplit) {
   server::ServerOptions options;
   options.max_message_bytes = 4096;
   TestServer server(options);
-  core::PipelineOptions pipeline = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  core::PipelineOptions pipeline = core::DefaultPipelineOptions(core::CaseStudyOne());
   pipeline.association.mode = core::AssociationMode::kKnownId;
   pipeline.maintenance.promote_after_sightings = 1;
   ASSERT_TRUE(server.Create("big", nullptr, pipeline).ok());
@@ -873,7 +953,7 @@ TEST(ServerE2eTest, ShutdownFinishesInFlightWorkAndEndsWatchersWithAFinalUpdate)
 // from scans that carry intensities, and refuses a scan without them.
 TEST(ServerE2eTest, ReflectorBeaconsAreMappedFromScanIntensities) {
   TestServer server;
-  core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  core::PipelineOptions options = core::DefaultPipelineOptions(core::CaseStudyOne());
   options.extractors = {core::CylinderExtractorOptions{}, core::ReflectorExtractorOptions{}};
   ASSERT_TRUE(server.Create("beacons", nullptr, options).ok());
   const core::LaserOptions& laser = options.laser;
@@ -891,7 +971,7 @@ TEST(ServerE2eTest, ReflectorBeaconsAreMappedFromScanIntensities) {
       scan.intensities[k] = 1.0;
     }
   }
-  const core::Pose2 start = core::sim::CaseStudyOne().initial_pose;
+  const core::Pose2 start = core::CaseStudyOne().initial_pose;
   std::vector<pb::SensorMessage> messages;
   for (int step = 0; step <= 100; ++step) {  // One second at rest: 100 odometry, 10 scans.
     const double time = 0.01 * step;
@@ -967,7 +1047,7 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
   status = proto::FromProto(config, &options);
   EXPECT_NE(status.message().find("cylinders.min_diameter_m"), std::string::npos);
   // Round trip: core options -> proto -> core options are the same.
-  const core::PipelineOptions original = core::DefaultPipelineOptions(core::sim::FourByFourLoop());
+  const core::PipelineOptions original = core::DefaultPipelineOptions(core::FourByFourLoop());
   proto::ToProto(original, &config);
   ASSERT_TRUE(proto::FromProto(config, &options).ok());
   EXPECT_EQ(options.laser.max_range_m, original.laser.max_range_m);
@@ -1006,4 +1086,4 @@ TEST(ConfigFileTest, UnknownFieldsAndBadValuesAreRejectedWithTheirPlace) {
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

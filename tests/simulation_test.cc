@@ -6,10 +6,18 @@
 
 #include "core/eval/experiment.h"
 
-namespace rsp::core {
+namespace rsp::testing {
+
+using core::Algorithm;
+using core::AlgorithmName;
+using core::DefaultPipelineOptions;
+using core::ExperimentResult;
+using core::PipelineOptions;
+using core::RunSimulatedExperiment;
+using core::Status;
 namespace {
 
-ExperimentResult RunScenario(const sim::Scenario& scenario, uint64_t seed,
+ExperimentResult RunScenario(const core::Scenario& scenario, uint64_t seed,
                              Algorithm algorithm = Algorithm::kEkf) {
   ExperimentResult result;
   PipelineOptions options = DefaultPipelineOptions(scenario);
@@ -30,7 +38,7 @@ class CaseStudyOneTest : public ::testing::TestWithParam<uint64_t> {};
 // odometry that drifts >= 0.3 m over ten laps; SLAM >= 5x better than dead reckoning at the end;
 // every cylinder mapped once, nothing false.
 TEST_P(CaseStudyOneTest, EkfMeetsThePaperTargets) {
-  const sim::Scenario scenario = sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   ASSERT_GE(scenario.laser.range_sigma_m, 0.01);
   const ExperimentResult result = RunScenario(scenario, GetParam());
   EXPECT_GE(result.trajectory.dead_reckoning_final_error_m, 0.3);
@@ -49,7 +57,7 @@ INSTANTIATE_TEST_SUITE_P(Seeds, CaseStudyOneTest, ::testing::Values(1, 2, 3, 4, 
 // MPF mean <= 0.03 m and max <= 0.08 m (the paper: 0.04 m and 0.19 m); FastSLAM 2.0 on average
 // within 20 % of EKF's mean error over the same runs. Every cylinder mapped once, nothing false.
 TEST(CaseStudyOneParticleFiltersTest, MpfAndFastSlam2MeetThePaperTargets) {
-  const sim::Scenario scenario = sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   double ekf_sum = 0.0, fastslam_sum = 0.0;
   for (uint64_t seed = 1; seed <= 5; ++seed) {
     const ExperimentResult mpf = RunScenario(scenario, seed, Algorithm::kMpf);
@@ -80,7 +88,7 @@ TEST(FourByFourLoopTest, ParticleFiltersCloseTheLoopAndMapEveryPostOnce) {
     std::vector<double> max_errors, final_errors;
     int clean_maps = 0;
     for (uint64_t seed = 1; seed <= 5; ++seed) {
-      const ExperimentResult result = RunScenario(sim::FourByFourLoop(), seed, algorithm);
+      const ExperimentResult result = RunScenario(core::FourByFourLoop(), seed, algorithm);
       max_errors.push_back(result.trajectory.max_abs_error_m);
       final_errors.push_back(result.trajectory.final_error_m);
       clean_maps += result.map.landmarks_matched == 10 &&
@@ -95,7 +103,7 @@ TEST(FourByFourLoopTest, ParticleFiltersCloseTheLoopAndMapEveryPostOnce) {
 }
 
 TEST(CaseStudyOneWithWallsTest, WallsAndBoxesDoNotBecomeLandmarks) {
-  const ExperimentResult result = RunScenario(sim::CaseStudyOneWithWalls(), 1);
+  const ExperimentResult result = RunScenario(core::CaseStudyOneWithWalls(), 1);
   EXPECT_EQ(result.map.landmarks_matched, 10);
   EXPECT_EQ(result.map.false_landmarks, 0);
   EXPECT_EQ(result.map.doubled_landmarks, 0);
@@ -103,7 +111,7 @@ TEST(CaseStudyOneWithWallsTest, WallsAndBoxesDoNotBecomeLandmarks) {
 }
 
 TEST(FourByFourLoopTest, ClosesTheLoopFiveTimesAndMapsEveryPostOnce) {
-  const ExperimentResult result = RunScenario(sim::FourByFourLoop(), 1);
+  const ExperimentResult result = RunScenario(core::FourByFourLoop(), 1);
   EXPECT_LE(result.trajectory.max_abs_error_m, 0.08);
   EXPECT_LE(result.trajectory.final_error_m, 0.03);
   EXPECT_EQ(result.map.landmarks_matched, 10);
@@ -112,9 +120,9 @@ TEST(FourByFourLoopTest, ClosesTheLoopFiveTimesAndMapsEveryPostOnce) {
 }
 
 TEST(GeneratedWorldTest, MapsAHundredLandmarksAlongALawnmowerPath) {
-  sim::Scenario scenario = sim::GeneratedWorld(100, 2.0, 9);
+  core::Scenario scenario = core::GeneratedWorld(100, 2.0, 9);
   ExperimentResult result;
-  sim::SimulatorOptions simulator;
+  core::SimulatorOptions simulator;
   simulator.speed_mps = 0.5;
   simulator.max_turn_rate_rad_s = 0.5;
   ASSERT_TRUE(
@@ -130,4 +138,4 @@ TEST(GeneratedWorldTest, MapsAHundredLandmarksAlongALawnmowerPath) {
 }
 
 }  // namespace
-}  // namespace rsp::core
+}  // namespace rsp::testing

@@ -23,15 +23,14 @@
 #include "tests/support/test_server.h"
 #include "tests/support/web_viewer.h"
 
-namespace rsp {
+namespace rsp::testing {
 namespace {
 
 namespace pb = ::rsp::v1;
-namespace player = clients::player;
 using nlohmann::json;
 using testing::HttpRequest;
 
-using test::WebViewer;
+using testing::WebViewer;
 
 json Json(const testing::HttpResponse& response) {
   return json::parse(response.body, nullptr, false);
@@ -42,7 +41,7 @@ int Lines(const std::string& text) {
 }
 
 TEST(WebViewerTest, ServesThePageAndItsAssetsFromTheBinary) {
-  test::TestServer server;
+  testing::TestServer server;
   WebViewer viewer(server.address());
   const auto page = HttpRequest(viewer.port(), "/");
   EXPECT_EQ(page.status, 200);
@@ -59,11 +58,11 @@ TEST(WebViewerTest, ServesThePageAndItsAssetsFromTheBinary) {
 }
 
 TEST(WebViewerTest, ReadsSessionsMapsTrajectoriesAndExportsThroughTheServer) {
-  test::TestServer server;
+  testing::TestServer server;
   ASSERT_TRUE(server.Create("lab").ok());
-  const auto messages = test::SimulatedMessages(40.0);
-  test::StreamAll(&server, "lab", messages);
-  const pb::MapResponse map = test::WaitApplied(&server, "lab", messages.size());
+  const auto messages = testing::SimulatedMessages(40.0);
+  testing::StreamAll(&server, "lab", messages);
+  const pb::MapResponse map = testing::WaitApplied(&server, "lab", messages.size());
   WebViewer viewer(server.address());
 
   const json list = Json(HttpRequest(viewer.port(), "/api/sessions"));
@@ -124,7 +123,7 @@ TEST(WebViewerTest, ReadsSessionsMapsTrajectoriesAndExportsThroughTheServer) {
 
 // The page's event stream, replayed as the page does, ends with GetMap's map.
 TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
-  test::TestServer server;
+  testing::TestServer server;
   ASSERT_TRUE(server.Create("live").ok());
   WebViewer viewer(server.address());
   int status = 0;
@@ -133,9 +132,9 @@ TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
                                std::chrono::seconds(4), &status);
   });
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // Watching before the data.
-  const auto messages = test::SimulatedMessages(60.0);
-  test::StreamAll(&server, "live", messages);
-  const pb::MapResponse map = test::WaitApplied(&server, "live", messages.size());
+  const auto messages = testing::SimulatedMessages(60.0);
+  testing::StreamAll(&server, "live", messages);
+  const pb::MapResponse map = testing::WaitApplied(&server, "live", messages.size());
   const auto events = reading.get();
   EXPECT_EQ(status, 200);
   ASSERT_GE(events.size(), 3u);
@@ -173,11 +172,11 @@ TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
 
 // rsp-map trajectory: any session's trajectory as a TUM file, through the real binary.
 TEST(ExportsTest, RspMapWritesASessionsTrajectoryAsTum) {
-  test::TestServer server;
+  testing::TestServer server;
   ASSERT_TRUE(server.Create("tum").ok());
-  const auto messages = test::SimulatedMessages(10.0);
-  test::StreamAll(&server, "tum", messages);
-  test::WaitApplied(&server, "tum", messages.size());
+  const auto messages = testing::SimulatedMessages(10.0);
+  testing::StreamAll(&server, "tum", messages);
+  testing::WaitApplied(&server, "tum", messages.size());
   std::vector<pb::TimedPose> poses;
   ASSERT_TRUE(server.client()->GetTrajectory("tum", &poses).ok());
   testing::ScratchDir scratch("rsp_map_tum");
@@ -203,8 +202,8 @@ TEST(ExportsTest, RspMapWritesASessionsTrajectoryAsTum) {
 // A smoother's revisions reach the page's stream, and the trajectory read from the revised
 // index on is the server's revised trajectory.
 TEST(WebViewerTest, ASmoothersRevisionsReachTheEventStream) {
-  test::TestServer server;
-  core::PipelineOptions options = core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  testing::TestServer server;
+  core::PipelineOptions options = core::DefaultPipelineOptions(core::CaseStudyOne());
   options.algorithm = core::Algorithm::kSmoother;
   ASSERT_TRUE(server.Create("smooth", nullptr, options).ok());
   WebViewer viewer(server.address());
@@ -214,9 +213,9 @@ TEST(WebViewerTest, ASmoothersRevisionsReachTheEventStream) {
                                std::chrono::seconds(4), &status);
   });
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  const auto messages = test::SimulatedMessages(30.0);
-  test::StreamAll(&server, "smooth", messages);
-  test::WaitApplied(&server, "smooth", messages.size());
+  const auto messages = testing::SimulatedMessages(30.0);
+  testing::StreamAll(&server, "smooth", messages);
+  testing::WaitApplied(&server, "smooth", messages.size());
   uint64_t revised_from = 0;
   int revisions = 0;
   for (const auto& event : reading.get()) {
@@ -248,14 +247,14 @@ double Metric(const std::string& text, const std::string& series) {
 TEST(MetricsTest, ServesPrometheusTextForEverySessionAndTheProcess) {
   server::ServerOptions options;
   options.metrics_listen = "127.0.0.1:0";
-  test::TestServer server(options);
+  testing::TestServer server(options);
   const int port = server.server()->metrics_port();
   ASSERT_GT(port, 0);
   ASSERT_TRUE(server.Create("m1").ok());
   ASSERT_TRUE(server.Create("m2").ok());
-  const auto messages = test::SimulatedMessages(20.0);
-  test::StreamAll(&server, "m1", messages);
-  test::WaitApplied(&server, "m1", messages.size());
+  const auto messages = testing::SimulatedMessages(20.0);
+  testing::StreamAll(&server, "m1", messages);
+  testing::WaitApplied(&server, "m1", messages.size());
   const pb::StatsResponse stats = server.Stats("m1");
 
   const auto response = HttpRequest(port, "/metrics");
@@ -301,17 +300,17 @@ TEST(MetricsTest, ServesPrometheusTextForEverySessionAndTheProcess) {
 // The page in a real browser: the simulated robot streams Case Study One through the bridge
 // while headless chromium shows the session; the drawn map must be GetMap's.
 TEST(BrowserTest, TheViewerDrawsTheLiveSessionAsTheServerHasIt) {
-  test::TestServer server;
+  testing::TestServer server;
   WebViewer viewer(server.address());
-  core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  core::Scenario scenario = core::CaseStudyOne();
   scenario.laps = 2;  // About 14 s at six times real time: still live on a loaded machine.
-  player::PlayerSimOptions sim;
+  clients::PlayerSimOptions sim;
   sim.speed = 6.0;  // Real time would take 80 s; six times is still a live robot.
-  std::unique_ptr<player::PlayerSimServer> robot;
-  ASSERT_TRUE(player::PlayerSimServer::Start(
-                  sim, [&] { return player::MakeSimulatorSource(scenario, {}, 3); }, &robot)
+  std::unique_ptr<clients::PlayerSimServer> robot;
+  ASSERT_TRUE(clients::PlayerSimServer::Start(
+                  sim, [&] { return clients::MakeSimulatorSource(scenario, {}, 3); }, &robot)
                   .ok());
-  player::BridgeOptions bridge;
+  clients::BridgeOptions bridge;
   bridge.player_port = robot->port();
   bridge.server = server.address();
   bridge.session_id = "browser";
@@ -327,9 +326,9 @@ TEST(BrowserTest, TheViewerDrawsTheLiveSessionAsTheServerHasIt) {
   std::string error;
   ASSERT_TRUE(browser.Start(scratch.path(), 1280, 800, &error)) << error;
 
-  player::BridgeReport report;
+  clients::BridgeReport report;
   auto streaming =
-      std::async(std::launch::async, [&] { return player::RunBridge(bridge, &report); });
+      std::async(std::launch::async, [&] { return clients::RunBridge(bridge, &report); });
   for (int k = 0; k < 100 && !server.Map("browser").has_pose(); ++k) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
@@ -395,4 +394,4 @@ TEST(BrowserTest, TheViewerDrawsTheLiveSessionAsTheServerHasIt) {
 }
 
 }  // namespace
-}  // namespace rsp
+}  // namespace rsp::testing

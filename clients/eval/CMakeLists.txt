@@ -17,13 +17,14 @@ file(GENERATE OUTPUT "${embedded_source}" CONTENT "${embedded_text}")
 add_library(rsp_eval_lib
   dataset_command.cc
   dataset_experiment.cc
+  dataset_run_report.cc
   eval_command.cc
   eval_report.cc
   extraction_score.cc
   remote_experiment.cc
   "${embedded_source}"
 )
-target_link_libraries(rsp_eval_lib PUBLIC rsp_core rsp_client rsp_datasets rsp_api rsp_map_formats)
+target_link_libraries(rsp_eval_lib PUBLIC rsp_core rsp_client rsp_datasets rsp_map_formats)
 target_compile_definitions(rsp_eval_lib PRIVATE
   RSP_PLOT_SCRIPT="${PROJECT_SOURCE_DIR}/scripts/plot_dataset.py")
 rsp_set_warnings(rsp_eval_lib)

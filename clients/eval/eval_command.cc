@@ -9,8 +9,8 @@
 #include "clients/eval/eval_report.h"
 #include "clients/eval/remote_experiment.h"
 #include "clients/lib/channel_security.h"
+#include "common/command_line.h"
 #include "core/eval/experiment.h"
-#include "proto/command_line.h"
 
 namespace rsp::clients {
 namespace {
@@ -52,7 +52,7 @@ void AddEvalOptions(CLI::App* app, EvalFlags* f) {
   app->add_option("--student-t-dof", f->student_t_dof,
                   "mpf with --noise student-t: degrees of freedom > 2 (default 4)");
   app->add_option("--server", f->server, "run remotely through this rsp-server")
-      ->check(proto::kHostPort);
+      ->check(common::kHostPort);
   AddChannelSecurityFlags(app, &f->security);
   app->add_option("--session-id", f->session_id, "remote: propose this session id");
   app->add_flag("--realtime", f->realtime,
@@ -63,7 +63,7 @@ void AddEvalOptions(CLI::App* app, EvalFlags* f) {
                 "the robot; score once the whole run is applied");
   app->add_option("--robot-timeout", f->robot_timeout_s,
                   "external robot: give up after S seconds without progress")
-      ->check(proto::kPositive)
+      ->check(common::kPositive)
       ->capture_default_str();
   app->add_flag("--keep-session", f->keep_session,
                 "remote: leave the session on the server afterwards");
@@ -88,12 +88,12 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
       "score). With --dataset NAME: a recorded dataset instead (rsp-eval --dataset x --help).",
       "rsp-eval");
   AddEvalOptions(&app, &flags);
-  if (const int exit_code = proto::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
+  if (const int exit_code = common::ParseCommandLine(&app, args, out, err); exit_code >= 0) {
     return exit_code;
   }
   if (!UseChannelSecurity(flags.security, {flags.server}, "rsp-eval", err)) return 2;
   const uint64_t seed = flags.seed;
-  auto scenario = core::sim::ScenarioByName(flags.scenario, seed);
+  auto scenario = core::ScenarioByName(flags.scenario, seed);
   if (!scenario) {
     err << "rsp-eval: unknown scenario '" << flags.scenario << "'\n";
     return 2;
@@ -102,7 +102,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
   if (flags.laps) scenario->laps = *flags.laps;
   if (flags.range_sigma) scenario->laser.range_sigma_m = *flags.range_sigma;
   if (flags.max_range) scenario->laser.max_range_m = *flags.max_range;
-  core::sim::SimulatorOptions simulator;
+  core::SimulatorOptions simulator;
   if (flags.wheel_sigma) simulator.wheel_sigma_per_sqrt_m = *flags.wheel_sigma;
   core::PipelineOptions options = core::DefaultPipelineOptions(*scenario);
   options.algorithm = *algorithm;

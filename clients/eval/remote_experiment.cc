@@ -71,7 +71,7 @@ class PoseRecorder {
 
 // Creates the experiment's session from `options` and attaches a recorder that holds its
 // snapshot, so that it sees every step sent after this.
-core::Status OpenSession(const RemoteOptions& remote, const core::sim::Scenario& scenario,
+core::Status OpenSession(const RemoteOptions& remote, const core::Scenario& scenario,
                          const core::PipelineOptions& options,
                          const std::shared_ptr<grpc::Channel>& channel, SlamClient* client,
                          RemoteFacts* facts, std::unique_ptr<PoseRecorder>* recorder) {
@@ -89,8 +89,8 @@ core::Status OpenSession(const RemoteOptions& remote, const core::sim::Scenario&
 
 // Reads the final map and stats, ends the watcher (deleting the session unless kept) and scores
 // the estimate at the truth samples the watcher saw (within `time_tolerance` seconds).
-core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scenario,
-                    SlamClient& client, const std::string& session_id, PoseRecorder* recorder,
+core::Status Finish(const RemoteOptions& remote, const core::Scenario& scenario, SlamClient& client,
+                    const std::string& session_id, PoseRecorder* recorder,
                     std::vector<core::TrajectorySample> expected, double time_tolerance,
                     core::ExperimentResult* result, RemoteFacts* facts) {
   pb::MapResponse map;
@@ -147,8 +147,8 @@ core::Status Finish(const RemoteOptions& remote, const core::sim::Scenario& scen
 
 }  // namespace
 
-core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::Scenario& scenario,
-                                 const core::sim::SimulatorOptions& simulator,
+core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::Scenario& scenario,
+                                 const core::SimulatorOptions& simulator,
                                  const core::PipelineOptions& options, uint64_t seed,
                                  core::ExperimentResult* result, RemoteFacts* facts) {
   RSP_RETURN_IF_ERROR(simulator.Validate());
@@ -160,8 +160,8 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
 
   *result = core::ExperimentResult();
   SensorStreamer streamer(channel, {facts->session_id, "eval-robot"});
-  core::sim::Simulator sim(scenario, simulator, seed);
-  core::sim::SimulationStep step;
+  core::Simulator sim(scenario, simulator, seed);
+  core::SimulationStep step;
   core::DeadReckoning dead_reckoning(scenario.initial_pose);
   std::vector<core::TrajectorySample> expected;  // Truth at each scan tick; estimate filled later.
   core::Pose2 previous_truth = scenario.initial_pose;
@@ -199,9 +199,8 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
   return core::Status::Ok();
 }
 
-core::Status RunExternalRobotExperiment(const RemoteOptions& remote,
-                                        const core::sim::Scenario& scenario,
-                                        const core::sim::SimulatorOptions& simulator,
+core::Status RunExternalRobotExperiment(const RemoteOptions& remote, const core::Scenario& scenario,
+                                        const core::SimulatorOptions& simulator,
                                         const core::PipelineOptions& options, uint64_t seed,
                                         double timeout_s,
                                         const std::function<void(const std::string&)>& on_ready,
@@ -214,8 +213,8 @@ core::Status RunExternalRobotExperiment(const RemoteOptions& remote,
   std::vector<core::TrajectorySample> expected;
   uint64_t messages = 0;
   {
-    core::sim::Simulator sim(scenario, simulator, seed);
-    core::sim::SimulationStep step;
+    core::Simulator sim(scenario, simulator, seed);
+    core::SimulationStep step;
     core::DeadReckoning dead_reckoning(scenario.initial_pose);
     core::Pose2 previous_truth = scenario.initial_pose;
     while (sim.Next(&step)) {

@@ -27,8 +27,8 @@ struct RemoteFacts {
 // The same experiment as RunSimulatedExperiment, run through a server: creates a session from
 // `options`, streams the simulated robot into it, collects the estimate with a watcher, reads the
 // final map and the stage timing from the server, and scores it against the ground truth.
-core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::Scenario& scenario,
-                                 const core::sim::SimulatorOptions& simulator,
+core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::Scenario& scenario,
+                                 const core::SimulatorOptions& simulator,
                                  const core::PipelineOptions& options, uint64_t seed,
                                  core::ExperimentResult* result, RemoteFacts* facts);
 
@@ -38,9 +38,8 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::sim::S
 // like RunRemoteExperiment. The ground truth is regenerated here from the scenario and seed (the
 // simulator is deterministic). Estimate times are matched to the truth within 1 ms (Player
 // timestamps travel as epoch seconds). Fails if the run stalls for timeout_s.
-core::Status RunExternalRobotExperiment(const RemoteOptions& remote,
-                                        const core::sim::Scenario& scenario,
-                                        const core::sim::SimulatorOptions& simulator,
+core::Status RunExternalRobotExperiment(const RemoteOptions& remote, const core::Scenario& scenario,
+                                        const core::SimulatorOptions& simulator,
                                         const core::PipelineOptions& options, uint64_t seed,
                                         double timeout_s,
                                         const std::function<void(const std::string&)>& on_ready,

@@ -5,7 +5,7 @@
 #include <string>
 
 #include "clients/lib/channel_security.h"
-#include "proto/command_line.h"
+#include "common/command_line.h"
 #include "proto/grpc/health/v1/health.grpc.pb.h"
 
 int main(int argc, char** argv) {
@@ -16,18 +16,18 @@ int main(int argc, char** argv) {
       "SERVING.",
       "rsp-health");
   app.add_option("--server", server, "the server")
-      ->check(rsp::proto::kHostPort)
+      ->check(rsp::common::kHostPort)
       ->capture_default_str();
   app.add_option("--service", service, "the service to ask about (\"\": the whole server)");
   app.add_option("--timeout-ms", timeout_ms, "deadline of the call")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   rsp::clients::ChannelSecurity security;
-  rsp::clients::AddChannelSecurityFlags(&app, &security);
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::clients::ParseClientCommandLine(&app, argc, argv, &security,
+                                                                 {&server}, "rsp-health");
+      exit_code >= 0) {
     return exit_code;
   }
-  if (!rsp::clients::UseChannelSecurity(security, {server}, "rsp-health")) return 2;
   auto stub = grpc::health::v1::Health::NewStub(rsp::clients::MakeChannel(server));
   grpc::ClientContext context;
   context.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(timeout_ms));

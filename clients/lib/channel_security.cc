@@ -7,7 +7,8 @@
 #include <fstream>
 #include <mutex>
 
-#include "proto/transport_security.h"
+#include "common/command_line.h"
+#include "common/transport_security.h"
 
 namespace rsp::clients {
 namespace {
@@ -82,13 +83,13 @@ core::Status LoadChannelCredentials(const ChannelSecurity& security,
     grpc::SslCredentialsOptions options;
     if (!security.ca_file.empty()) {
       RSP_RETURN_IF_ERROR(
-          proto::ReadPemFile(security.ca_file, "--tls-ca", &options.pem_root_certs));
+          common::ReadPemFile(security.ca_file, "--tls-ca", &options.pem_root_certs));
     }
     if (!security.cert_file.empty()) {
       RSP_RETURN_IF_ERROR(
-          proto::ReadPemFile(security.cert_file, "--tls-cert", &options.pem_cert_chain));
+          common::ReadPemFile(security.cert_file, "--tls-cert", &options.pem_cert_chain));
       RSP_RETURN_IF_ERROR(
-          proto::ReadPemFile(security.key_file, "--tls-key", &options.pem_private_key));
+          common::ReadPemFile(security.key_file, "--tls-key", &options.pem_private_key));
     }
     loaded.transport = grpc::SslCredentials(options);
   } else if (!security.server_name.empty()) {
@@ -104,14 +105,14 @@ core::Status LoadChannelCredentials(const ChannelSecurity& security,
   } else if (const char* token = std::getenv("RSP_TOKEN"); token && *token) {
     loaded.token = token;
   }
-  if (!proto::IsHeaderToken(loaded.token)) {
+  if (!common::IsHeaderToken(loaded.token)) {
     return core::Status::InvalidArgument(
         "the bearer token (" +
         (security.token_file.empty() ? std::string("$RSP_TOKEN") : "--token-file") +
         ") holds a space, a control character or a non-ASCII byte");
   }
   for (const auto& address : addresses) {
-    if (!tls && !security.insecure && !address.empty() && !proto::IsLoopback(address)) {
+    if (!tls && !security.insecure && !address.empty() && !common::IsLoopback(address)) {
       return core::Status::InvalidArgument(
           "plaintext to " + address +
           " (not loopback) would expose the robot's data and token: use --tls-ca (or --tls), "
@@ -169,6 +170,18 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address, int max_m
     credentials = DefaultCredentials();
   }
   return MakeChannel(address, credentials, max_message_bytes);
+}
+
+int ParseClientCommandLine(CLI::App* app, int argc, char** argv, ChannelSecurity* security,
+                           const std::vector<const std::string*>& servers,
+                           const std::string& program) {
+  AddChannelSecurityFlags(app, security);
+  if (const int exit_code = common::ParseCommandLine(app, argc, argv); exit_code >= 0) {
+    return exit_code;
+  }
+  std::vector<std::string> addresses;
+  for (const std::string* server : servers) addresses.push_back(*server);
+  return UseChannelSecurity(*security, addresses, program) ? -1 : 2;
 }
 
 }  // namespace rsp::clients

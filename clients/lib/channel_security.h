@@ -47,6 +47,13 @@ core::Status LoadChannelCredentials(const ChannelSecurity& security,
 bool UseChannelSecurity(const ChannelSecurity& security, const std::vector<std::string>& addresses,
                         const std::string& program, std::ostream& err = std::cerr);
 
+// A client main's command line: the channel security flags added to `app`, then parsed, then
+// the credentials loaded for `servers` (flag variables, read after parsing). -1 to go on, else
+// the exit code: 0 after --help, 2 after an error (printed as "program: message").
+int ParseClientCommandLine(CLI::App* app, int argc, char** argv, ChannelSecurity* security,
+                           const std::vector<const std::string*>& servers,
+                           const std::string& program);
+
 // What MakeChannel(address) uses from now on (a client's main sets it once from its flags).
 void SetDefaultChannelCredentials(ChannelCredentials credentials);
 

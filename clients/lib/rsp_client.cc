@@ -6,8 +6,8 @@
 #include <cstdio>
 #include <random>
 
+#include "common/transport_security.h"
 #include "proto/conversion.h"
-#include "proto/transport_security.h"
 
 namespace rsp::clients {
 
@@ -19,7 +19,7 @@ core::Status FromGrpc(const grpc::Status& status, const std::string& what) {
 
 void RouteToSession(const std::string& session_id, grpc::ClientContext* context) {
   // An id a header cannot carry is no session's: the server refuses it (INVALID_ARGUMENT).
-  if (!session_id.empty() && proto::IsHeaderToken(session_id)) {
+  if (!session_id.empty() && common::IsHeaderToken(session_id)) {
     context->AddMetadata(proto::kSessionHeader, session_id);
   }
 }
@@ -248,12 +248,17 @@ bool IsPermanent(const grpc::Status& status) {
 
 grpc::Status SensorStreamer::Connect() {
   auto backoff = options_.initial_backoff;
+  // The bound is per outage: a link that comes back starts the count again (counted over the
+  // run, six 3-s cuts of a wireless link once ended a run it would have carried through).
+  int tries = 0;
   for (int attempt = 0;; ++attempt) {
     CloseConnection();
     if (connected_once_ || attempt > 0) {
-      if (++reconnects_ > options_.max_reconnects) {
-        return {grpc::StatusCode::UNAVAILABLE,
-                "gave up after " + std::to_string(options_.max_reconnects) + " reconnects"};
+      ++reconnects_;
+      if (++tries > options_.max_reconnects) {
+        return {grpc::StatusCode::UNAVAILABLE, "gave up after " +
+                                                   std::to_string(options_.max_reconnects) +
+                                                   " reconnect attempts in one outage"};
       }
     }
     if (attempt > 0) {

@@ -79,7 +79,9 @@ struct StreamerOptions {
   std::string session_id;
   std::string stream_id = "sensors";
   size_t max_unacked = 20000;  // Send() blocks while this many messages await an ack.
-  int max_reconnects = 50;     // Over the streamer's life; then Send/Finish fail UNAVAILABLE.
+  // Attempts within one outage; then Send/Finish fail UNAVAILABLE. A reconnect that succeeds
+  // ends the outage: the next one has its own attempts.
+  int max_reconnects = 50;
   std::chrono::milliseconds initial_backoff{20};
   std::chrono::milliseconds max_backoff{2000};
 };

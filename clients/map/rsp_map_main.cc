@@ -13,7 +13,7 @@
 
 #include "clients/lib/rsp_client.h"
 #include "clients/map/map_formats.h"
-#include "proto/command_line.h"
+#include "common/command_line.h"
 #include "proto/map_file.h"
 
 namespace {
@@ -47,7 +47,7 @@ int main(int argc, char** argv) {
 
   CLI::App* export_map = app.add_subcommand("export", "a session's map (ExportMap) to a file");
   export_map->add_option("--server", server, "the server")
-      ->check(rsp::proto::kHostPort)
+      ->check(rsp::common::kHostPort)
       ->capture_default_str();
   export_map->add_option("--session", session, "the session")->required();
   export_map->add_option("--out", out, "the map file to write")->required();
@@ -58,7 +58,7 @@ int main(int argc, char** argv) {
       "trajectory", "a session's trajectory (GetTrajectory) as a TUM file, for evo and the like");
   int robot = -1;
   trajectory->add_option("--server", server, "the server")
-      ->check(rsp::proto::kHostPort)
+      ->check(rsp::common::kHostPort)
       ->capture_default_str();
   trajectory->add_option("--session", session, "the session")->required();
   trajectory->add_option("--robot", robot, "only this robot's poses (default: all)")
@@ -78,7 +78,7 @@ int main(int argc, char** argv) {
                       "LAT,LON[,BEARING_DEG]: the map origin on the Earth and the bearing of "
                       "its x axis counter-clockwise from east; without it the coordinates stay "
                       "the map's metres");
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
 

@@ -15,7 +15,7 @@
 #include "proto/conversion.h"
 #include "spdlog/spdlog.h"
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 namespace {
 
 using clients::FromGrpc;
@@ -442,4 +442,4 @@ core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
   return status;
 }
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

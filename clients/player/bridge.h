@@ -10,7 +10,7 @@
 #include "core/common/status.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 
 struct BridgeOptions {
   std::string player_host = "127.0.0.1";
@@ -92,6 +92,6 @@ core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
                        const std::function<void(const BridgeReport&)>& on_progress = {},
                        const std::function<void(const BridgeEstimate&)>& on_estimate = {});
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients
 
 #endif  // RSP_CLIENTS_PLAYER_BRIDGE_H_

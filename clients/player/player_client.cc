@@ -8,7 +8,7 @@
 
 #include "clients/player/xdr.h"
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 namespace {
 
 constexpr uint32_t kMaxPayload = 16u << 20;  // A bad peer cannot make us allocate more.
@@ -213,4 +213,4 @@ core::Status PlayerClient::NextData(PlayerMessage* data) {
   }
 }
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

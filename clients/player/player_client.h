@@ -10,7 +10,7 @@
 
 #include "clients/player/player_messages.h"
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 
 struct PlayerMessage {
   MessageHeader header;
@@ -68,6 +68,6 @@ class PlayerClient {
   std::deque<PlayerMessage> early_data_;  // DATA that arrived while waiting for a reply.
 };
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients
 
 #endif  // RSP_CLIENTS_PLAYER_PLAYER_CLIENT_H_

@@ -4,7 +4,7 @@
 #include <sstream>
 #include <vector>
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 namespace {
 
 const char* InterfaceName(uint16_t interface) {
@@ -173,4 +173,4 @@ void PlayerLogWriter::Write(const LogEntry& entry) {
   *out_ << line.str() << '\n';
 }
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

@@ -13,7 +13,7 @@
 // ../shared/player/PROTOCOL.md: one message per line, "time host robot interface index type
 // subtype" then the payload's fields. position2d state and geometry, laser scans (with or
 // without pose) and laser geometry are understood; other lines are skipped and counted.
-namespace rsp::clients::player {
+namespace rsp::clients {
 
 // A laser scan logged with the robot pose it was taken at (laser 001 002).
 struct LaserScanWithPose {
@@ -60,6 +60,6 @@ class PlayerLogWriter {
   std::ostream* out_;
 };
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients
 
 #endif  // RSP_CLIENTS_PLAYER_PLAYER_LOG_H_

@@ -4,7 +4,7 @@
 
 #include <sstream>
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 namespace {
 
 // The example lines of ../shared/player/PROTOCOL.md (file version 0.3.0), laser cut to 3 beams.
@@ -125,4 +125,4 @@ TEST(PlayerLogTest, SkipsInterfacesItDoesNotUse) {
 }
 
 }  // namespace
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

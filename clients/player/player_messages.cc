@@ -5,7 +5,7 @@
 
 #include "clients/player/xdr.h"
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 namespace {
 
 constexpr char kBannerPrefix[] = "Player v.";
@@ -253,4 +253,4 @@ core::Status DecodeDeviceRequest(const std::vector<uint8_t>& payload, DeviceRequ
   return core::Status::Ok();
 }
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

@@ -10,7 +10,7 @@
 
 // The Player 2.x/3.x messages the bridge needs, encoded and decoded from the facts in
 // ../shared/player/PROTOCOL.md (checked there against a real Player 3.1 server).
-namespace rsp::clients::player {
+namespace rsp::clients {
 
 constexpr size_t kBannerSize = 32;  // "Player v." + version, NUL padded.
 constexpr size_t kHeaderSize = 40;
@@ -125,6 +125,6 @@ struct DeviceRequest {
 std::vector<uint8_t> EncodeDeviceRequest(const DeviceRequest& request);
 core::Status DecodeDeviceRequest(const std::vector<uint8_t>& payload, DeviceRequest* request);
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients
 
 #endif  // RSP_CLIENTS_PLAYER_PLAYER_MESSAGES_H_

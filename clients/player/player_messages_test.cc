@@ -8,7 +8,7 @@
 
 #include "clients/player/xdr.h"
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 namespace {
 
 std::vector<uint8_t> Hex(const std::string& text) {
@@ -206,4 +206,4 @@ TEST(XdrTest, PadsEveryItemToFourBytes) {
 }
 
 }  // namespace
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

@@ -15,7 +15,7 @@
 #include "clients/player/player_log.h"
 #include "clients/player/xdr.h"
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 namespace {
 
 using boost::asio::ip::tcp;
@@ -23,13 +23,13 @@ constexpr uint32_t kLocalHost = 16777343;  // 127.0.0.1 as Player puts it in hea
 
 class SimulatorSource : public DataSource {
  public:
-  SimulatorSource(const core::sim::Scenario& scenario, const core::sim::SimulatorOptions& options,
+  SimulatorSource(const core::Scenario& scenario, const core::SimulatorOptions& options,
                   uint64_t seed)
       : scenario_(scenario), simulator_(scenario, options, seed) {}
 
   bool Next(SourceMessage* message) override {
     if (pending_.empty()) {
-      core::sim::SimulationStep step;
+      core::SimulationStep step;
       if (!simulator_.Next(&step)) return false;
       if (step.scan) pending_.push_back(Scan(*step.scan));
       pending_.push_back(Odometry(step));
@@ -79,7 +79,7 @@ class SimulatorSource : public DataSource {
     return {scan.time, kInterfaceLaser, kLaserDataScan, EncodeLaserScan(data)};
   }
 
-  SourceMessage Odometry(const core::sim::SimulationStep& step) {
+  SourceMessage Odometry(const core::SimulationStep& step) {
     Position2dState state;
     state.x = step.odometry.pose.x;
     state.y = step.odometry.pose.y;
@@ -94,8 +94,8 @@ class SimulatorSource : public DataSource {
     return {step.time, kInterfacePosition2d, kPosition2dDataState, EncodePosition2dState(state)};
   }
 
-  core::sim::Scenario scenario_;
-  core::sim::Simulator simulator_;
+  core::Scenario scenario_;
+  core::Simulator simulator_;
   std::deque<SourceMessage> pending_;
   core::Pose2 previous_;
   double previous_time_ = 0.0;
@@ -148,8 +148,8 @@ class LogSource : public DataSource {
 
 }  // namespace
 
-std::unique_ptr<DataSource> MakeSimulatorSource(const core::sim::Scenario& scenario,
-                                                const core::sim::SimulatorOptions& options,
+std::unique_ptr<DataSource> MakeSimulatorSource(const core::Scenario& scenario,
+                                                const core::SimulatorOptions& options,
                                                 uint64_t seed) {
   return std::make_unique<SimulatorSource>(scenario, options, seed);
 }
@@ -501,4 +501,4 @@ void PlayerSimServer::Stop() {
 
 PlayerSimServer::~PlayerSimServer() { Stop(); }
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

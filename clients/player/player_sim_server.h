@@ -19,7 +19,7 @@
 // (Player itself is not packaged for Debian): a robot with position2d:0 and laser:0 (also served
 // as ranger:0, as Player 3's laser drivers do) whose data come from the RSP simulator or a
 // writelog file.
-namespace rsp::clients::player {
+namespace rsp::clients {
 
 // One data message a source produces, at robot time `time` (seconds from the start).
 struct SourceMessage {
@@ -40,8 +40,8 @@ class DataSource {
 
 // The simulated robot: position2d DATA_STATE at the odometry rate (the odometric pose), laser
 // DATA_SCAN at the laser rate, each scan before the odometry sample that follows it.
-std::unique_ptr<DataSource> MakeSimulatorSource(const core::sim::Scenario& scenario,
-                                                const core::sim::SimulatorOptions& options,
+std::unique_ptr<DataSource> MakeSimulatorSource(const core::Scenario& scenario,
+                                                const core::SimulatorOptions& options,
                                                 uint64_t seed);
 
 // A writelog 0.3.0 file (position2d and laser lines; times relative to the first line).
@@ -103,6 +103,6 @@ class PlayerSimServer {
   std::shared_ptr<Robot> robot_;  // The one_robot run.
 };
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients
 
 #endif  // RSP_CLIENTS_PLAYER_PLAYER_SIM_SERVER_H_

@@ -7,11 +7,11 @@
 
 #include "clients/lib/channel_security.h"
 #include "clients/player/bridge.h"
-#include "proto/command_line.h"
+#include "common/command_line.h"
 #include "proto/config_file.h"
 
 int main(int argc, char** argv) {
-  rsp::clients::player::BridgeOptions options;
+  rsp::clients::BridgeOptions options;
   std::string player = "127.0.0.1:6665", mode = "pull", config_file, initial_pose;
   bool attach = false;
   CLI::App app(
@@ -23,10 +23,10 @@ int main(int argc, char** argv) {
       "rsp-player-bridge");
   app.add_option("--server", options.server, "rsp-server address")
       ->required()
-      ->check(rsp::proto::kHostPort);
+      ->check(rsp::common::kHostPort);
   app.add_option("--session", options.session_id, "session id")->required();
   app.add_option("--player", player, "Player server")
-      ->check(rsp::proto::kHostPort)
+      ->check(rsp::common::kHostPort)
       ->capture_default_str();
   app.add_option("--position2d", options.position2d_index, "position2d index")
       ->capture_default_str();
@@ -45,37 +45,37 @@ int main(int argc, char** argv) {
                  "X,Y,THETA: the robot's start pose for a created session (default 0,0,0)");
   app.add_option("--player-timeout-ms", options.player_timeout_ms,
                  "a silent Player link longer than this is lost")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--player-reconnect-s", options.player_reconnect_s,
                  "a lost Player link is retried this long (backoff 0.1-1 s), then the run ends "
                  "(0: the first loss ends it)")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--log", options.log_path,
                  "replay this Player writelog 0.3.0 file instead of a Player server")
       ->check(CLI::ExistingFile);
   app.add_option("--log-speed", options.log_speed,
                  "log replay at X times the recorded rate; 0: as fast as the server acknowledges")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_flag("--allow-loss", options.allow_loss,
                "exit 0 even when the Player server dropped data for the bridge (its queue "
                "overflowed); without it such a run exits 3");
   app.add_option("--max-reconnects", options.max_reconnects,
-                 "reconnects to rsp-server over the run before giving up")
-      ->check(rsp::proto::kNonNegative)
+                 "reconnect attempts to rsp-server within one outage before giving up")
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--max-unacked", options.max_unacked,
                  "messages held for the server until acknowledged")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   rsp::clients::ChannelSecurity security;
-  rsp::clients::AddChannelSecurityFlags(&app, &security);
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::clients::ParseClientCommandLine(
+          &app, argc, argv, &security, {&options.server}, "rsp-player-bridge");
+      exit_code >= 0) {
     return exit_code;
   }
-  if (!rsp::clients::UseChannelSecurity(security, {options.server}, "rsp-player-bridge")) return 2;
   options.create_session = !attach;
   options.pull = mode == "pull";
   options.player_host = player.substr(0, player.rfind(':'));
@@ -96,10 +96,10 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  rsp::clients::player::BridgeReport report;
+  rsp::clients::BridgeReport report;
   double next_print = 0.0, next_estimate = 0.0;
   std::mutex print_mutex;  // Progress (this thread) and estimates (the watcher's) both print.
-  const auto on_progress = [&](const rsp::clients::player::BridgeReport& r) {
+  const auto on_progress = [&](const rsp::clients::BridgeReport& r) {
     if (r.robot_seconds < next_print) return;
     next_print = r.robot_seconds + 30.0;
     std::lock_guard<std::mutex> lock(print_mutex);
@@ -109,7 +109,7 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
   };
   // The session's estimate as it comes back, every 10 s of robot time.
-  const auto on_estimate = [&](const rsp::clients::player::BridgeEstimate& e) {
+  const auto on_estimate = [&](const rsp::clients::BridgeEstimate& e) {
     if (e.robot_time < next_estimate) return;
     next_estimate = e.robot_time + 10.0;
     std::lock_guard<std::mutex> lock(print_mutex);
@@ -120,7 +120,7 @@ int main(int argc, char** argv) {
         e.tentative_landmarks);
     std::fflush(stdout);
   };
-  const auto status = rsp::clients::player::RunBridge(options, &report, on_progress, on_estimate);
+  const auto status = rsp::clients::RunBridge(options, &report, on_progress, on_estimate);
   const bool lost_data = status.code() == rsp::core::StatusCode::kDataLoss;
   if (!status.ok() && !lost_data) {
     std::cerr << "rsp-player-bridge: " << status.message() << "\n";

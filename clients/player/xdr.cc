@@ -2,7 +2,7 @@
 
 #include <cstring>
 
-namespace rsp::clients::player {
+namespace rsp::clients {
 
 void XdrWriter::U32(uint32_t value) {
   for (int shift = 24; shift >= 0; shift -= 8)
@@ -81,4 +81,4 @@ bool XdrReader::Opaque(size_t max_size, std::vector<uint8_t>* bytes) {
   return true;
 }
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients

@@ -8,7 +8,7 @@
 
 // Sun XDR (RFC 4506) as Player 2.x/3.x uses it on the wire: big-endian, every item padded to
 // four bytes (../shared/player/PROTOCOL.md, "Transport").
-namespace rsp::clients::player {
+namespace rsp::clients {
 
 class XdrWriter {
  public:
@@ -49,6 +49,6 @@ class XdrReader {
 
 constexpr size_t PadTo4(size_t size) { return (size + 3) & ~static_cast<size_t>(3); }
 
-}  // namespace rsp::clients::player
+}  // namespace rsp::clients
 
 #endif  // RSP_CLIENTS_PLAYER_XDR_H_

@@ -10,7 +10,7 @@
 #include <thread>
 
 #include "clients/lib/rsp_client.h"
-#include "proto/command_line.h"
+#include "common/command_line.h"
 
 int main(int argc, char** argv) {
   std::string server, session, record_path;
@@ -23,29 +23,29 @@ int main(int argc, char** argv) {
       "rsp-watch");
   app.add_option("--server", server, "rsp-server address")
       ->required()
-      ->check(rsp::proto::kHostPort);
+      ->check(rsp::common::kHostPort);
   app.add_option("--session", session, "session id")->required();
   app.add_option("--record", record_path,
                  "also write every update (protobuf JSON, one per line) to FILE");
   app.add_option("--every", every, "print every Nth update only; the last is always printed")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_option("--pose-rate", pose_rate,
                  "ask for pose-only updates at most this often (0: every step); map changes "
                  "always come at once")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--wait-seconds", wait_seconds,
                  "retry while the session does not exist yet, up to S seconds")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_flag("--quiet", quiet, "print only the summary at the end");
   rsp::clients::ChannelSecurity security;
-  rsp::clients::AddChannelSecurityFlags(&app, &security);
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code =
+          rsp::clients::ParseClientCommandLine(&app, argc, argv, &security, {&server}, "rsp-watch");
+      exit_code >= 0) {
     return exit_code;
   }
-  if (!rsp::clients::UseChannelSecurity(security, {server}, "rsp-watch")) return 2;
   std::ofstream record;
   if (!record_path.empty()) {
     record.open(record_path);

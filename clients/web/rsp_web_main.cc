@@ -5,12 +5,12 @@
 #include <string>
 
 #include "clients/web/web_gateway.h"
-#include "proto/command_line.h"
-#include "proto/transport_security.h"
+#include "common/command_line.h"
+#include "common/transport_security.h"
 
 int main(int argc, char** argv) {
   rsp::clients::WebGatewayOptions options;
-  rsp::http::HttpServerOptions http;
+  rsp::common::HttpServerOptions http;
   http.listen = "127.0.0.1:8080";
   std::string port_file;
   int stats_interval_ms = 1000;
@@ -23,9 +23,9 @@ int main(int argc, char** argv) {
       "rsp-web");
   app.add_option("--server", options.server, "rsp-server address")
       ->required()
-      ->check(rsp::proto::kHostPort);
+      ->check(rsp::common::kHostPort);
   app.add_option("--listen", http.listen, "HTTP address for browsers (port 0 picks one)")
-      ->check(rsp::proto::kHostPort)
+      ->check(rsp::common::kHostPort)
       ->capture_default_str();
   app.add_option("--port-file", port_file, "write the chosen HTTP port to FILE once listening");
   app.add_option("--stats-interval-ms", stats_interval_ms, "how often a live page gets GetStats")
@@ -33,20 +33,20 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--pose-rate", options.max_pose_rate_hz,
                  "pose-only updates per second of robot time a page gets (0: every step)")
-      ->check(rsp::proto::kNonNegative)
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--max-connections", http.max_connections, "browser connections at once")
-      ->check(rsp::proto::kPositive)
+      ->check(rsp::common::kPositive)
       ->capture_default_str();
   app.add_flag("--insecure-http", insecure_http,
                "allow --listen off loopback: tokens then cross the network in plaintext (put a "
                "TLS-terminating proxy in front)");
   rsp::clients::ChannelSecurity security;
   rsp::clients::AddChannelSecurityFlags(&app, &security);
-  if (const int exit_code = rsp::proto::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
+  if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
   }
-  if (!insecure_http && !rsp::proto::IsLoopback(http.listen)) {
+  if (!insecure_http && !rsp::common::IsLoopback(http.listen)) {
     std::cerr << "rsp-web: --listen " << http.listen
               << " is not loopback: the page's tokens would travel in plaintext; use "
                  "--insecure-http behind a TLS proxy\n";
@@ -60,13 +60,13 @@ int main(int argc, char** argv) {
   }
   options.stats_interval = std::chrono::milliseconds(stats_interval_ms);
 
-  const sigset_t signals = rsp::proto::BlockStopSignals();
+  const sigset_t signals = rsp::common::BlockStopSignals();
 
   rsp::clients::WebGateway gateway(options);
-  std::unique_ptr<rsp::http::HttpServer> server;
-  const rsp::core::Status started = rsp::http::HttpServer::Start(
+  std::unique_ptr<rsp::common::HttpServer> server;
+  const rsp::core::Status started = rsp::common::HttpServer::Start(
       http,
-      [&gateway](const rsp::http::Request& request, rsp::http::ResponseWriter& response) {
+      [&gateway](const rsp::common::Request& request, rsp::common::ResponseWriter& response) {
         gateway.Handle(request, response);
       },
       &server);
@@ -78,11 +78,11 @@ int main(int argc, char** argv) {
   std::cout << "rsp-web: viewer on http://" << host << ":" << server->port() << "/ for "
             << options.server << "\n"
             << std::flush;
-  if (!port_file.empty() && !rsp::proto::WritePortFile(port_file, server->port())) {
+  if (!port_file.empty() && !rsp::common::WritePortFile(port_file, server->port())) {
     std::cerr << "rsp-web: cannot write --port-file " << port_file << "\n";
     return 1;
   }
-  rsp::proto::WaitForStopSignal(signals);
+  rsp::common::WaitForStopSignal(signals);
   server->Stop();
   return 0;
 }

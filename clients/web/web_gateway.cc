@@ -9,9 +9,9 @@
 #include "clients/lib/rsp_client.h"
 #include "clients/map/map_formats.h"
 #include "clients/web/web_assets.h"
+#include "common/transport_security.h"
 #include "proto/conversion.h"
 #include "proto/map_file.h"
-#include "proto/transport_security.h"
 
 namespace rsp::clients {
 namespace {
@@ -100,11 +100,11 @@ json TrajectoryJson(const std::vector<pb::TimedPose>& poses, uint64_t from) {
   return {{"first_index", from}, {"poses", rows}};
 }
 
-void SendJson(http::ResponseWriter& response, const json& body, int status = 200) {
+void SendJson(common::ResponseWriter& response, const json& body, int status = 200) {
   response.Send(status, "application/json", body.dump());
 }
 
-void SendError(http::ResponseWriter& response, const grpc::Status& status) {
+void SendError(common::ResponseWriter& response, const grpc::Status& status) {
   SendJson(
       response,
       {{"error", status.error_message()}, {"grpc_code", static_cast<int>(status.error_code())}},
@@ -163,7 +163,7 @@ std::shared_ptr<grpc::Channel> WebGateway::ChannelFor(const std::string& token) 
   return token_channels_.front().second;
 }
 
-void WebGateway::Handle(const http::Request& request, http::ResponseWriter& response) {
+void WebGateway::Handle(const common::Request& request, common::ResponseWriter& response) {
   if (request.method != "GET") {
     response.Send(405, "text/plain", "rsp-web serves GET requests only\n");
     return;
@@ -172,7 +172,7 @@ void WebGateway::Handle(const http::Request& request, http::ResponseWriter& resp
     response.Send(200, std::string(asset->content_type), std::string(asset->content));
     return;
   }
-  if (!proto::IsHeaderToken(request.bearer_token)) {
+  if (!common::IsHeaderToken(request.bearer_token)) {
     return SendJson(response, {{"error", "the bearer token holds characters a token cannot have"}},
                     400);
   }
@@ -194,7 +194,7 @@ void WebGateway::Handle(const http::Request& request, http::ResponseWriter& resp
 }
 
 void WebGateway::ListSessions(const std::shared_ptr<grpc::Channel>& channel,
-                              http::ResponseWriter& response) {
+                              common::ResponseWriter& response) {
   SlamClient client(channel, kCallDeadline);
   pb::ListSessionsResponse list;
   if (const grpc::Status status = client.ListSessions(&list); !status.ok()) {
@@ -215,9 +215,9 @@ void WebGateway::ListSessions(const std::shared_ptr<grpc::Channel>& channel,
 }
 
 void WebGateway::SessionCall(const std::string& session_id, const std::string& what,
-                             const http::Request& request,
+                             const common::Request& request,
                              const std::shared_ptr<grpc::Channel>& channel,
-                             http::ResponseWriter& response) {
+                             common::ResponseWriter& response) {
   SlamClient client(channel, kCallDeadline);
   if (what == "events") {
     StreamEvents(session_id, channel, response);
@@ -277,7 +277,7 @@ void WebGateway::SessionCall(const std::string& session_id, const std::string& w
 
 void WebGateway::StreamEvents(const std::string& session_id,
                               const std::shared_ptr<grpc::Channel>& channel,
-                              http::ResponseWriter& response) {
+                              common::ResponseWriter& response) {
   // Access and existence first, while an HTTP status can still say so.
   SlamClient client(channel, kCallDeadline);
   pb::Session session;

@@ -9,7 +9,7 @@
 #include <utility>
 
 #include "clients/lib/channel_security.h"
-#include "server/http/http_server.h"
+#include "common/http/http_server.h"
 
 // rsp-web's HTTP side: the viewer's page and assets, and a JSON and server-sent-events view of
 // rsp-server for it, as a gRPC client of the server.
@@ -47,18 +47,19 @@ class WebGateway {
  public:
   explicit WebGateway(WebGatewayOptions options);
 
-  // An http::Handler: answers one request (streams for /events until the browser goes or the
+  // An common::Handler: answers one request (streams for /events until the browser goes or the
   // session ends).
-  void Handle(const http::Request& request, http::ResponseWriter& response);
+  void Handle(const common::Request& request, common::ResponseWriter& response);
 
  private:
   std::shared_ptr<grpc::Channel> ChannelFor(const std::string& token);
-  void ListSessions(const std::shared_ptr<grpc::Channel>& channel, http::ResponseWriter& response);
+  void ListSessions(const std::shared_ptr<grpc::Channel>& channel,
+                    common::ResponseWriter& response);
   void SessionCall(const std::string& session_id, const std::string& what,
-                   const http::Request& request, const std::shared_ptr<grpc::Channel>& channel,
-                   http::ResponseWriter& response);
+                   const common::Request& request, const std::shared_ptr<grpc::Channel>& channel,
+                   common::ResponseWriter& response);
   void StreamEvents(const std::string& session_id, const std::shared_ptr<grpc::Channel>& channel,
-                    http::ResponseWriter& response);
+                    common::ResponseWriter& response);
 
   const WebGatewayOptions options_;
   const std::shared_ptr<grpc::Channel> own_channel_;

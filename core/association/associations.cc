@@ -9,6 +9,7 @@
 #include <unordered_set>
 
 #include "core/common/angle.h"
+#include "core/common/enum_names.h"
 #include "core/common/validate.h"
 
 namespace rsp::core {
@@ -287,15 +288,11 @@ Association JointCompatibilityAssociation::Associate(const std::vector<RangeBear
 }
 
 const char* AssociationModeName(AssociationMode mode) {
-  switch (mode) {
-    case AssociationMode::kNearestNeighbour:
-      return "nearest-neighbour";
-    case AssociationMode::kKnownId:
-      return "known-id";
-    case AssociationMode::kJointCompatibility:
-      return "joint-compatibility";
-  }
-  return "unknown";
+  static constexpr EnumName<AssociationMode> kNames[] = {
+      {AssociationMode::kNearestNeighbour, "nearest-neighbour"},
+      {AssociationMode::kKnownId, "known-id"},
+      {AssociationMode::kJointCompatibility, "joint-compatibility"}};
+  return NameOf(kNames, mode);
 }
 
 std::unique_ptr<DataAssociation> MakeDataAssociation(const AssociationOptions& options) {

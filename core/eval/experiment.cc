@@ -11,14 +11,14 @@ Pose2 DeadReckoning::Track(const Pose2& odometry) {
   return start_.Compose(origin_->Inverse().Compose(odometry));
 }
 
-void ScoreExperiment(const sim::Scenario& scenario, ExperimentResult* result) {
+void ScoreExperiment(const Scenario& scenario, ExperimentResult* result) {
   result->trajectory = EvaluateTrajectory(result->samples);
   std::vector<Eigen::Vector2d> truth;
   for (const auto& cylinder : scenario.world.cylinders) truth.push_back(cylinder.center);
   result->map = EvaluateMap(result->final_estimate.landmarks, truth, 0.3);
 }
 
-PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario) {
+PipelineOptions DefaultPipelineOptions(const Scenario& scenario) {
   PipelineOptions options;
   options.laser = scenario.laser;
   options.association.search_radius_m = scenario.laser.max_range_m + 0.5;
@@ -46,7 +46,7 @@ std::vector<TrajectorySample> Smoothed(std::vector<TrajectorySample> samples,
 
 }  // namespace
 
-Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::SimulatorOptions& simulator,
+Status RunSimulatedExperiment(const Scenario& scenario, const SimulatorOptions& simulator,
                               const PipelineOptions& options, uint64_t seed,
                               ExperimentResult* result, const ExperimentStart& start_from) {
   RSP_RETURN_IF_ERROR(simulator.Validate());
@@ -59,8 +59,8 @@ Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::Simulato
                                            start_from.map));
 
   *result = ExperimentResult();
-  sim::Simulator sim(scenario, simulator, seed);
-  sim::SimulationStep step;
+  Simulator sim(scenario, simulator, seed);
+  SimulationStep step;
   DeadReckoning dead_reckoning(scenario.initial_pose);
   Pose2 previous_truth = scenario.initial_pose;
   while (sim.Next(&step)) {

@@ -49,13 +49,13 @@ class DeadReckoning {
 };
 
 // Fills result->trajectory and result->map from result->samples and result->final_estimate.
-void ScoreExperiment(const sim::Scenario& scenario, ExperimentResult* result);
+void ScoreExperiment(const Scenario& scenario, ExperimentResult* result);
 
 // The pipeline options matching a scenario's laser (the rest at their defaults).
-PipelineOptions DefaultPipelineOptions(const sim::Scenario& scenario);
+PipelineOptions DefaultPipelineOptions(const Scenario& scenario);
 
 // Runs the scenario through a pipeline built from `options`. Fails only on invalid options.
-Status RunSimulatedExperiment(const sim::Scenario& scenario, const sim::SimulatorOptions& simulator,
+Status RunSimulatedExperiment(const Scenario& scenario, const SimulatorOptions& simulator,
                               const PipelineOptions& options, uint64_t seed,
                               ExperimentResult* result, const ExperimentStart& start = {});
 

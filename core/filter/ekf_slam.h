@@ -52,12 +52,14 @@ class EkfSlam : public SlamFilter {
           const MotionNoiseOptions& noise, const ObservationModel& sensor,
           const CalibrationSetup& calibration = {}, const EkfOptions& options = {});
 
+  // A saved map's landmarks with their covariances, before the first step (a continued map).
+  Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;
+
   void Predict(const Increment& increment, double dt) override;
   Status Update(const std::vector<RangeBearing>& observations,
                 const std::vector<Match>& matches) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
-  Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;
 
   std::vector<int64_t> LandmarksNearSensor(double radius) const override;
   std::optional<int64_t> FindByKnownId(int64_t known_id) const override;

@@ -18,14 +18,8 @@ FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionMo
                      const MotionNoiseOptions& noise, const ObservationModel& sensor,
                      const ParticleOptions& particles, double gate_chi2, double grid_cell_m,
                      const CalibrationSetup& calibration)
-    : CatalogFilter(sensor, grid_cell_m),
-      motion_model_(std::move(motion_model)),
-      noise_(noise),
-      sensor_(sensor.Clone()),
-      options_(particles),
-      gate_chi2_(gate_chi2),
-      calibration_(calibration),
-      random_(particles.seed) {
+    : ParticleFilter(std::move(motion_model), noise, sensor, particles, grid_cell_m, calibration),
+      gate_chi2_(gate_chi2) {
   const int n = options_.pose_particles;
   particles_.resize(n);
   for (Particle& particle : particles_) {

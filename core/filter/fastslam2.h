@@ -6,8 +6,8 @@
 #include <unordered_set>
 #include <vector>
 
-#include "core/filter/catalog_filter.h"
 #include "core/filter/landmark_catalog.h"
+#include "core/filter/particle_filter.h"
 #include "core/filter/particles.h"
 #include "core/filter/persistent_map.h"
 #include "core/motion/motion_model.h"
@@ -25,7 +25,7 @@ namespace rsp::core {
 // resampling copies a map in O(1) and a scan costs O(M k log N).
 // Reported landmarks are the particle mixture's moments, refreshed for the landmarks a scan
 // touched (the others change only through resampling, which leaves their mixture nearly as is).
-class FastSlam2 : public CatalogFilter {
+class FastSlam2 : public ParticleFilter {
  public:
   FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
             const MotionNoiseOptions& noise, const ObservationModel& sensor,
@@ -35,9 +35,10 @@ class FastSlam2 : public CatalogFilter {
   void Predict(const Increment& increment, double dt) override;
   Status Update(const std::vector<RangeBearing>& observations,
                 const std::vector<Match>& matches) override;
+  // A saved map's landmarks, the same in every particle's map, before the first step.
+  Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
-  Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;
 
   size_t memory_bytes() const override;
   std::optional<double> effective_sample_size() const override;
@@ -73,13 +74,7 @@ class FastSlam2 : public CatalogFilter {
   void RefreshMoments(int64_t landmark_id);
   void RefreshPose();
 
-  std::shared_ptr<const MotionModel> motion_model_;
-  MotionNoiseOptions noise_;
-  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
-  ParticleOptions options_;
   double gate_chi2_;
-  CalibrationSetup calibration_;
-  Random random_;
   std::vector<Particle> particles_;
   std::vector<double> log_weights_;
 };

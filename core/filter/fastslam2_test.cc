@@ -4,8 +4,8 @@
 
 #include <Eigen/LU>
 
-#include "core/filter/particle_filter_test_support.h"
 #include "core/motion/motion_models.h"
+#include "core/testing/particle_filter_testing.h"
 
 namespace rsp::core {
 namespace {

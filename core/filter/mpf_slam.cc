@@ -16,14 +16,8 @@ MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel>
                  const MotionNoiseOptions& noise, const ObservationModel& sensor,
                  const ParticleOptions& particles, double grid_cell_m,
                  const CalibrationSetup& calibration)
-    : CatalogFilter(sensor, grid_cell_m),
-      motion_model_(std::move(motion_model)),
-      noise_(noise),
-      sensor_(sensor.Clone()),
-      options_(particles),
-      calibration_(calibration),
-      noise_law_(MakeNoiseDistribution(particles.noise)),
-      random_(particles.seed) {
+    : ParticleFilter(std::move(motion_model), noise, sensor, particles, grid_cell_m, calibration),
+      noise_law_(MakeNoiseDistribution(particles.noise)) {
   const int n = options_.pose_particles;
   poses_.reserve(n);
   for (int i = 0; i < n; ++i) {

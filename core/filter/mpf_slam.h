@@ -6,9 +6,9 @@
 #include <unordered_map>
 #include <vector>
 
-#include "core/filter/catalog_filter.h"
 #include "core/filter/landmark_catalog.h"
 #include "core/filter/noise_distribution.h"
+#include "core/filter/particle_filter.h"
 #include "core/filter/particles.h"
 #include "core/motion/motion_model.h"
 #include "core/observation/observation_model.h"
@@ -26,7 +26,7 @@ namespace rsp::core {
 // paper, or Student-t); a new landmark's particles are drawn from a Gaussian around its
 // observation. With odometry calibration each pose particle carries its own (particles.h).
 // Invariants: weights are normalised logs; every landmark filter has N_m particles.
-class MpfSlam : public CatalogFilter {
+class MpfSlam : public ParticleFilter {
  public:
   MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
           const MotionNoiseOptions& noise, const ObservationModel& sensor,
@@ -63,13 +63,7 @@ class MpfSlam : public CatalogFilter {
   void ResampleLandmark(LandmarkFilter* filter);
   bool LoadCalibrations(StateReader* in);  // One per pose particle when calibrating.
 
-  std::shared_ptr<const MotionModel> motion_model_;
-  MotionNoiseOptions noise_;
-  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
-  ParticleOptions options_;
-  CalibrationSetup calibration_;
   std::shared_ptr<const NoiseDistribution> noise_law_;  // Process noise and measurement weights.
-  Random random_;
   std::vector<Pose2> poses_;
   std::vector<double> pose_log_weights_;
   std::vector<Calibration> calibrations_;  // Per pose particle; empty without calibration.

@@ -6,8 +6,8 @@
 
 #include "core/filter/fastslam2.h"
 #include "core/filter/mpf_slam.h"
-#include "core/filter/particle_filter_test_support.h"
 #include "core/motion/motion_models.h"
+#include "core/testing/particle_filter_testing.h"
 
 namespace rsp::core {
 namespace {

@@ -8,17 +8,23 @@
 
 #include "core/common/angle.h"
 #include "core/common/rigid_fit.h"
+#include "core/common/validate.h"
 
 namespace rsp::core {
 
 Status RelocalizationOptions::Validate() const {
-  if (window_scans < 1 || hypotheses_per_scan < 1 || min_inliers < 2 || ambiguity_margin < 0 ||
-      check_window_scans < 1 || min_check_observations < 1 || max_pairs < 1) {
-    return Status::InvalidArgument(
-        "relocalization: window_scans, hypotheses_per_scan, check_window_scans, "
-        "min_check_observations and max_pairs must be positive, min_inliers at least 2, "
-        "ambiguity_margin not negative");
-  }
+  // Each a count of the work a scan may do: bounded above too (hypotheses_per_scan at 2^31 - 1
+  // once kept a worker busy for good).
+  RSP_RETURN_IF_ERROR(CheckCount(window_scans, 1, 1000, "relocalization.window_scans"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(hypotheses_per_scan, 1, 100000, "relocalization.hypotheses_per_scan"));
+  RSP_RETURN_IF_ERROR(CheckCount(min_inliers, 2, 1000, "relocalization.min_inliers"));
+  RSP_RETURN_IF_ERROR(CheckCount(ambiguity_margin, 0, 1000, "relocalization.ambiguity_margin"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(check_window_scans, 1, 10000, "relocalization.check_window_scans"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(min_check_observations, 1, 100000, "relocalization.min_check_observations"));
+  RSP_RETURN_IF_ERROR(CheckCount(max_pairs, 1, 50000000, "relocalization.max_pairs"));
   if (!(pair_tolerance_m > 0) || !(inlier_gate_m > 0) || !(max_pair_distance_m >= 0) ||
       !std::isfinite(pair_tolerance_m) || !std::isfinite(inlier_gate_m) ||
       !std::isfinite(max_pair_distance_m)) {

@@ -1,17 +1,14 @@
 #include "core/map/starting_map.h"
 
+#include "core/common/enum_names.h"
+
 namespace rsp::core {
 
 const char* MapModeName(MapMode mode) {
-  switch (mode) {
-    case MapMode::kMapping:
-      return "mapping";
-    case MapMode::kLocalization:
-      return "localization";
-    case MapMode::kContinue:
-      return "continue";
-  }
-  return "?";
+  static constexpr EnumName<MapMode> kNames[] = {{MapMode::kMapping, "mapping"},
+                                                 {MapMode::kLocalization, "localization"},
+                                                 {MapMode::kContinue, "continue"}};
+  return NameOf(kNames, mode, "?");
 }
 
 }  // namespace rsp::core

@@ -5,7 +5,7 @@
 #include "core/filter/ekf_slam.h"
 #include "core/motion/motion_models.h"
 #include "core/observation/range_bearing_model.h"
-#include "tests/support/numeric_diff.h"
+#include "core/testing/numeric_diff.h"
 
 namespace rsp::core {
 namespace {

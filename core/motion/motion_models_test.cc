@@ -5,7 +5,7 @@
 #include <Eigen/Eigenvalues>
 #include <random>
 
-#include "tests/support/numeric_diff.h"
+#include "core/testing/numeric_diff.h"
 
 namespace rsp::core {
 namespace {

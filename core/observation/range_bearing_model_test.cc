@@ -4,7 +4,7 @@
 
 #include <random>
 
-#include "tests/support/numeric_diff.h"
+#include "core/testing/numeric_diff.h"
 
 namespace rsp::core {
 namespace {

@@ -4,20 +4,16 @@
 #include <cmath>
 #include <cstdio>
 
+#include "core/common/enum_names.h"
 #include "core/common/validate.h"
 
 namespace rsp::core {
 
 const char* HealthStateName(HealthState state) {
-  switch (state) {
-    case HealthState::kConsistent:
-      return "CONSISTENT";
-    case HealthState::kDegraded:
-      return "DEGRADED";
-    case HealthState::kDiverged:
-      return "DIVERGED";
-  }
-  return "UNKNOWN";
+  static constexpr EnumName<HealthState> kNames[] = {{HealthState::kConsistent, "CONSISTENT"},
+                                                     {HealthState::kDegraded, "DEGRADED"},
+                                                     {HealthState::kDiverged, "DIVERGED"}};
+  return NameOf(kNames, state, "UNKNOWN");
 }
 
 Status ConsistencyOptions::Validate() const {
@@ -55,7 +51,8 @@ ConsistencyMonitor::ConsistencyMonitor(const ConsistencyOptions& options) : opti
 }
 
 void ConsistencyMonitor::AddScan(const std::vector<Eigen::Vector2d>& whitened_innovations,
-                                 int rejected) {
+                                 int rejected, bool finite) {
+  finite_ = finite;
   const size_t window = static_cast<size_t>(options_.window);
   for (const Eigen::Vector2d& w : whitened_innovations) {
     innovations_.push_back(w);
@@ -92,7 +89,10 @@ void ConsistencyMonitor::Judge(bool scan) {
   const bool judged = r.judged_sightings >= options_.min_samples;
   const bool sampled = n >= options_.min_samples;
   const double bias = sampled ? r.innovation_mean.cwiseAbs().maxCoeff() * std::sqrt(n) : 0.0;
-  if (judged && r.rejected_share >= options_.diverged_rejected_share) {
+  if (!finite_) {
+    state = HealthState::kDiverged;
+    std::snprintf(reason, sizeof reason, "the estimate is not finite (NaN or Inf)");
+  } else if (judged && r.rejected_share >= options_.diverged_rejected_share) {
     state = HealthState::kDiverged;
     std::snprintf(reason, sizeof reason, "%d of %d sightings of mapped landmarks rejected",
                   rejected, r.judged_sightings);

@@ -68,7 +68,10 @@ class ConsistencyMonitor {
 
   // One scan: the whitened innovation of each matched observation (its squared norm is the
   // NIS), and how many sightings of mapped landmarks the gate rejected.
-  void AddScan(const std::vector<Eigen::Vector2d>& whitened_innovations, int rejected);
+  // `finite`: the estimate (pose and covariance) after the scan holds no NaN or Inf; one that
+  // does is DIVERGED at once, whatever the innovations say.
+  void AddScan(const std::vector<Eigen::Vector2d>& whitened_innovations, int rejected,
+               bool finite = true);
   void CountRecovery() { ++report_.recoveries; }
 
   const ConsistencyReport& report() const { return report_; }
@@ -86,6 +89,7 @@ class ConsistencyMonitor {
   std::deque<uint8_t> rejected_;             // Per judged sighting: 1 if rejected.
   ConsistencyReport report_;
   int better_scans_ = 0;  // Scans in a row that judged a better state than the current one.
+  bool finite_ = true;    // The last scan's estimate (not saved: the next scan says it again).
 };
 
 }  // namespace rsp::core

@@ -36,6 +36,17 @@ TEST(ConsistencyMonitorTest, HonestInnovationsAreConsistentAfterWarmingUp) {
   EXPECT_EQ(report.rejected_share, 0.0);
 }
 
+// A NaN or Inf in the estimate is a diverged filter, at once, though no innovation says so.
+TEST(ConsistencyMonitorTest, ANonFiniteEstimateIsDivergedAtOnce) {
+  ConsistencyMonitor monitor({});
+  Feed(&monitor, 100, 1.0);
+  ASSERT_EQ(monitor.report().state, HealthState::kConsistent);
+  monitor.AddScan({}, 0, /*finite=*/false);
+  EXPECT_EQ(monitor.report().state, HealthState::kDiverged);
+  EXPECT_NE(monitor.report().reason.find("not finite"), std::string::npos)
+      << monitor.report().reason;
+}
+
 TEST(ConsistencyMonitorTest, OverconfidenceBiasAndRejectionsAreNamed) {
   ConsistencyMonitor overconfident({});
   Feed(&overconfident, 50, 1.6);  // NIS about 5: above the 99 % bound, below 5x.

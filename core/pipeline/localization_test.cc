@@ -14,7 +14,7 @@ namespace {
 
 // Relocalization scaled to the simulated worlds: posts about 1 m apart, a laser of 1 to 2 m
 // with 1 cm noise.
-PipelineOptions Options(const sim::Scenario& scenario) {
+PipelineOptions Options(const Scenario& scenario) {
   PipelineOptions options = DefaultPipelineOptions(scenario);
   options.relocalization.window_scans = 30;  // 3 s, 0.6 m of driving.
   options.relocalization.pair_tolerance_m = 0.05;
@@ -24,7 +24,7 @@ PipelineOptions Options(const sim::Scenario& scenario) {
 }
 
 // The confirmed landmarks of one EKF mapping run (seed 1) of `scenario`.
-std::vector<LandmarkEstimate> MapOf(const sim::Scenario& scenario) {
+std::vector<LandmarkEstimate> MapOf(const Scenario& scenario) {
   ExperimentResult mapped;
   EXPECT_TRUE(
       RunSimulatedExperiment(scenario, {}, DefaultPipelineOptions(scenario), 1, &mapped).ok());
@@ -49,7 +49,7 @@ double MaxErrorFrom(const ExperimentResult& result, double from_time) {
 // posts on a jittered 1 m grid, driven along lanes. (Case Study One's posts are laid out almost
 // symmetrically under a half turn: the search rightly finds two poses equally good there.)
 TEST(RelocalizationTest, WithoutAStartPoseTheRobotIsFoundOnTheMap) {
-  const sim::Scenario scenario = sim::GeneratedWorld(49, 1.0, 4);
+  const Scenario scenario = GeneratedWorld(49, 1.0, 4);
   const std::vector<LandmarkEstimate> map = MapOf(scenario);
   ASSERT_GE(map.size(), 45u);
   ExperimentStart start;
@@ -69,7 +69,7 @@ TEST(RelocalizationTest, WithoutAStartPoseTheRobotIsFoundOnTheMap) {
 }
 
 TEST(RelocalizationTest, AWrongStartPoseIsReportedAsALostLockAndTheRobotIsFoundAgain) {
-  const sim::Scenario scenario = sim::GeneratedWorld(49, 1.0, 4);
+  const Scenario scenario = GeneratedWorld(49, 1.0, 4);
   ExperimentStart start;
   start.map = {MapMode::kLocalization, MapOf(scenario)};
   start.initial.emplace();
@@ -90,7 +90,7 @@ TEST(RelocalizationTest, AWrongStartPoseIsReportedAsALostLockAndTheRobotIsFoundA
 class SavedMapTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    scenario_ = new sim::Scenario(sim::CaseStudyOne());
+    scenario_ = new Scenario(CaseStudyOne());
     map_ = new std::vector<LandmarkEstimate>(MapOf(*scenario_));
     ASSERT_GE(map_->size(), 10u);
   }
@@ -111,11 +111,11 @@ class SavedMapTest : public ::testing::Test {
     return result;
   }
 
-  static sim::Scenario* scenario_;
+  static Scenario* scenario_;
   static std::vector<LandmarkEstimate>* map_;
 };
 
-sim::Scenario* SavedMapTest::scenario_ = nullptr;
+Scenario* SavedMapTest::scenario_ = nullptr;
 std::vector<LandmarkEstimate>* SavedMapTest::map_ = nullptr;
 
 TEST_F(SavedMapTest, LocalizationTracksTheRobotAndLeavesTheMapAsLoaded) {
@@ -187,13 +187,13 @@ TEST_F(SavedMapTest, ABadSavedMapOrAModeMismatchIsRefused) {
 }
 
 TEST(RelocalizationTest, ASnapshotTakenWhileSearchingGoesOnBitForBit) {
-  const sim::Scenario scenario = sim::GeneratedWorld(49, 1.0, 4);
+  const Scenario scenario = GeneratedWorld(49, 1.0, 4);
   const PipelineOptions options = Options(scenario);
   const StartingMap map{MapMode::kLocalization, MapOf(scenario), true};
   std::unique_ptr<SlamPipeline> whole, restored;
   ASSERT_TRUE(SlamPipeline::Create(options, {}, &whole, map).ok());
-  sim::Simulator sim(scenario, {}, 3);
-  sim::SimulationStep step;
+  Simulator sim(scenario, {}, 3);
+  SimulationStep step;
   const auto feed = [&](SlamPipeline* pipeline) {
     if (step.scan) {
       ASSERT_TRUE(pipeline->AddScan(*step.scan).ok());

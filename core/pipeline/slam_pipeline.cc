@@ -15,157 +15,35 @@
 #include "core/smoother/smoother_slam.h"
 
 namespace rsp::core {
+namespace {
 
-std::optional<Algorithm> ParseAlgorithm(const std::string& name) {
-  if (name == "ekf") return Algorithm::kEkf;
-  if (name == "mpf") return Algorithm::kMpf;
-  if (name == "fastslam2") return Algorithm::kFastSlam2;
-  if (name == "smoother") return Algorithm::kSmoother;
-  return std::nullopt;
-}
+constexpr double kMaxCoordinateM = 1e7;      // Beyond any map frame (UTM northings are < 1e7).
+constexpr double kMaxInitialVariance = 1e8;  // A 10 km sigma.
 
-std::string AlgorithmName(Algorithm algorithm) {
-  switch (algorithm) {
-    case Algorithm::kEkf:
-      return "ekf";
-    case Algorithm::kMpf:
-      return "mpf";
-    case Algorithm::kFastSlam2:
-      return "fastslam2";
-    case Algorithm::kSmoother:
-      return "smoother";
-  }
-  return "unknown";
-}
-
-Status ObservationNoiseOptions::Validate() const {
-  if (range_sigma_m && !(*range_sigma_m > 0.0 && std::isfinite(*range_sigma_m))) {
-    return Status::InvalidArgument("observation_noise.range_sigma_m must be positive");
-  }
-  if (!(bearing_sigma_rad > 0.0 && std::isfinite(bearing_sigma_rad))) {
-    return Status::InvalidArgument("observation_noise.bearing_sigma_rad must be positive");
-  }
-  return Status::Ok();
-}
-
-Eigen::Matrix2d ObservationNoiseOptions::Covariance(const LaserOptions& laser) const {
-  const double range_sigma = range_sigma_m.value_or(laser.range_sigma_m);
-  return Eigen::Vector2d(range_sigma * range_sigma, bearing_sigma_rad * bearing_sigma_rad)
-      .asDiagonal();
-}
-
-Status PipelineOptions::Validate() const {
-  RSP_RETURN_IF_ERROR(laser.Validate());
-  if (extractors.empty()) return Status::InvalidArgument("extractors must not be empty");
-  for (size_t k = 0; k < extractors.size(); ++k) {
-    if (Status status = core::Validate(extractors[k]); !status.ok()) {
-      return Status::InvalidArgument("extractors[" + std::to_string(k) + "]." + status.message());
-    }
-  }
-  RSP_RETURN_IF_ERROR(motion.Validate());
-  RSP_RETURN_IF_ERROR(association.Validate());
-  RSP_RETURN_IF_ERROR(maintenance.Validate());
-  RSP_RETURN_IF_ERROR(ekf.Validate());
-  RSP_RETURN_IF_ERROR(particles.Validate());
-  RSP_RETURN_IF_ERROR(smoother.Validate());
-  RSP_RETURN_IF_ERROR(observation_noise.Validate());
-  RSP_RETURN_IF_ERROR(relocalization.Validate());
-  RSP_RETURN_IF_ERROR(calibration.Validate());
-  RSP_RETURN_IF_ERROR(consistency.Validate());
-  RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
-  RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
-  RSP_RETURN_IF_ERROR(CheckPositive(max_time_jump_s, "max_time_jump_s"));
-  return CheckCount(max_pending_observation_sets, 0, 10000, "max_pending_observation_sets");
-}
-
-PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial,
-                                  const StartingMap& map) {
-  PipelineStages stages;
-  const RangeBearingModel sensor(options.laser.robot_T_sensor);
-  // Near-sensor queries span the laser's range: a cell of half of it keeps them to ~25 cells.
-  const double grid_cell_m = std::max(options.laser.max_range_m / 2.0, 0.5);
-  stages.extractor = MakeFeatureExtractor(options.laser, options.extractors);
-  stages.motion_model = MakeMotionModel(options.motion);
-  stages.association = MakeDataAssociation(options.association);
-  const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};
-  if (map.mode == MapMode::kLocalization) {
-    stages.filter = std::make_unique<LocalizationFilter>(initial, stages.motion_model,
-                                                         options.motion.noise, sensor, grid_cell_m);
-    RelocalizationOptions relocalization = options.relocalization;
-    if (relocalization.max_pair_distance_m == 0) {
-      relocalization.max_pair_distance_m = 2 * options.laser.max_range_m;
-    }
-    stages.relocalizer = std::make_unique<Relocalizer>(relocalization, sensor, map.landmarks,
-                                                       !map.pose_unknown, options.particles.seed);
-    stages.map_fixed = true;
-  } else {
-    switch (options.algorithm) {
-      case Algorithm::kEkf:
-        stages.filter = std::make_unique<EkfSlam>(
-            initial, stages.motion_model, options.motion.noise, sensor, calibration, options.ekf);
-        break;
-      case Algorithm::kMpf:
-        stages.filter =
-            std::make_unique<MpfSlam>(initial, stages.motion_model, options.motion.noise, sensor,
-                                      options.particles, grid_cell_m, calibration);
-        break;
-      case Algorithm::kFastSlam2:
-        stages.filter = std::make_unique<FastSlam2>(
-            initial, stages.motion_model, options.motion.noise, sensor, options.particles,
-            options.association.gate_chi2, grid_cell_m, calibration);
-        break;
-      case Algorithm::kSmoother:
-        stages.filter =
-            std::make_unique<SmootherSlam>(initial, stages.motion_model, options.motion.noise,
-                                           sensor, options.smoother, grid_cell_m, calibration);
-        break;
-    }
-  }
-  if (map.mode != MapMode::kMapping) {
-    [[maybe_unused]] const Status seeded = stages.filter->SeedLandmarks(map.landmarks);
-    assert(seeded.ok());  // Validated by SlamPipeline::Create.
-  }
-  stages.maintenance = std::make_unique<MapMaintenance>(options.maintenance, options.laser, sensor);
-  return stages;
-}
-
-size_t EstimatePeakMemoryBytes(const PipelineOptions& options) {
-  const double landmarks = options.maintenance.max_landmarks;
-  const double particles = options.particles.pose_particles;
-  double filter = 0.0;
-  switch (options.algorithm) {
-    case Algorithm::kEkf: {
-      // The covariance's capacity after growing (EkfSlam::memory_bytes), and one update's copy.
-      const double dimension = EkfSlam::kRobot + 2.0 * landmarks;
-      filter = 3.25 * sizeof(double) * dimension * dimension;
-      break;
-    }
-    case Algorithm::kMpf:  // One pose filter, a small filter per landmark; two generations.
-      filter = 2.0 * particles * (sizeof(Pose2) + sizeof(double)) +
-               2.0 * landmarks *
-                   (options.particles.landmark_particles * (sizeof(Eigen::Vector2d) + 8.0) + 160.0);
-      break;
-    case Algorithm::kFastSlam2:  // Every particle's map distinct (no sharing), two generations.
-      filter = 2.0 * particles * (landmarks * (6.0 * sizeof(double) + 8.0) + 256.0);
-      break;
-    case Algorithm::kSmoother:  // Grows with the trajectory, not bounded by the map: the graph
-      // at a day's keyframes (10 Hz, 8 h), each with a few sightings; twice while optimizing.
-      filter = 2.0 * 288000.0 * (3.0 * sizeof(SightingFactor) + 200.0);
-      break;
-  }
-  // Tentative landmarks, the landmark index, one scan's extraction buffers.
-  const double rest = landmarks * 400.0 + 64.0 * options.laser.beam_count + (1 << 20);
-  return static_cast<size_t>(filter + rest);
-}
+}  // namespace
 
 SlamPipeline::SlamPipeline(const PipelineOptions& options, PipelineStages stages)
     : options_(options), stages_(std::move(stages)), monitor_(options.consistency) {}
 
 Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& initial,
                             std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
-  RSP_RETURN_IF_ERROR(options.Validate());
+  ValidPipelineOptions valid;
+  RSP_RETURN_IF_ERROR(ValidPipelineOptions::Make(options, &valid));
+  return Create(valid, initial, pipeline, map);
+}
+
+Status SlamPipeline::Create(const ValidPipelineOptions& valid, const PoseEstimate& initial,
+                            std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
+  const PipelineOptions& options = *valid;
   if (!initial.pose.IsFinite() || !initial.covariance.allFinite()) {
     return Status::InvalidArgument("initial pose or covariance is not finite");
+  }
+  // Finite is not enough: the filters multiply these, and 1e308 squared is Inf.
+  if (std::abs(initial.pose.x) > kMaxCoordinateM || std::abs(initial.pose.y) > kMaxCoordinateM ||
+      initial.covariance.cwiseAbs().maxCoeff() > kMaxInitialVariance) {
+    return Status::InvalidArgument(
+        "initial pose must lie within 1e7 m of the origin and its covariance entries be at most "
+        "1e8 (m^2, rad^2)");
   }
   RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(map.landmarks));
   if (map.mode == MapMode::kMapping && !map.landmarks.empty()) {
@@ -485,7 +363,8 @@ void SlamPipeline::Monitor(const std::vector<RangeBearing>& observations,
                            const Association& association,
                            const std::vector<Eigen::Vector2d>& whitened) {
   const int rejected = static_cast<int>(association.rejected.size());
-  monitor_.AddScan(whitened, rejected);
+  const PoseEstimate pose = stages_.filter->pose();
+  monitor_.AddScan(whitened, rejected, pose.pose.IsFinite() && pose.covariance.allFinite());
   const ConsistencyOptions& options = options_.consistency;
   const bool known = options_.association.mode == AssociationMode::kKnownId;
   const int needed = known ? options.recover_after_rejections : options.recover_after_ambiguous;

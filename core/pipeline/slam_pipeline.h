@@ -19,67 +19,13 @@
 #include "core/motion/calibration.h"
 #include "core/motion/motion_model.h"
 #include "core/pipeline/consistency_monitor.h"
+#include "core/pipeline/pipeline_options.h"
+#include "core/pipeline/pipeline_stages.h"
 #include "core/sensor/extractors.h"
 #include "core/sensor/odometry_tracker.h"
 #include "core/smoother/pose_graph.h"
 
 namespace rsp::core {
-
-// EKF SLAM (Dissanayake et al. 2001), MPF SLAM (Yuen & MacDonald 2004), FastSLAM 2.0
-// (Montemerlo et al. 2003).
-enum class Algorithm { kEkf, kMpf, kFastSlam2, kSmoother };
-
-// Parses "ekf", "mpf", "fastslam2" and "smoother".
-std::optional<Algorithm> ParseAlgorithm(const std::string& name);
-std::string AlgorithmName(Algorithm algorithm);
-
-// How a scan newer than the last odometry is brought to its own time.
-enum class ScanTiming {
-  // Predict to the scan's time at once with the last odometry rate (the held control, for
-  // velocity/Ackermann input), update, and apply the rest of the motion when the odometry that
-  // covers the scan arrives: no waiting, the same total motion.
-  kExtrapolate,
-  // Wait for the odometry that covers the scan and interpolate to its time: exact, but the
-  // update waits for the next odometry sample.
-  kInterpolate,
-};
-
-// Noise of pre-extracted observations (a dataset's detections) that arrive without their own
-// covariance.
-struct ObservationNoiseOptions {
-  std::optional<double> range_sigma_m;  // Unset: the laser's range_sigma_m.
-  double bearing_sigma_rad = 0.01;
-
-  Status Validate() const;
-  Eigen::Matrix2d Covariance(const LaserOptions& laser) const;  // Over (range, bearing).
-};
-
-// Everything the paper's RSP configuration file holds, one struct per stage.
-struct PipelineOptions {
-  Algorithm algorithm = Algorithm::kEkf;
-  LaserOptions laser;
-  std::vector<ExtractorOptions> extractors = {CylinderExtractorOptions{}};  // In scan order.
-  MotionModelOptions motion;
-  AssociationOptions association;
-  MapMaintenanceOptions maintenance;
-  EkfOptions ekf;             // The EKF.
-  ParticleOptions particles;  // MPF and FastSLAM 2.0.
-  SmootherOptions smoother;   // The smoother.
-  ObservationNoiseOptions observation_noise;
-  RelocalizationOptions relocalization;  // Localization sessions.
-  CalibrationOptions calibration;        // Online odometry and range-bias calibration.
-  ConsistencyOptions consistency;        // The consistency monitor and its recovery.
-  double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.
-  ScanTiming scan_timing = ScanTiming::kExtrapolate;
-  double max_extrapolation_s = 0.05;  // Farther past the last odometry, a scan waits for it.
-  // An input this much newer than the newest one so far is rejected alone (a clock glitch must
-  // not make every later input "going backwards"); robot time, seconds.
-  double max_time_jump_s = 30.0;
-  int max_pending_observation_sets =
-      10;  // Waiting for odometry to cover them; beyond: applied now.
-
-  Status Validate() const;
-};
 
 struct PipelineCounts {
   int64_t odometry = 0;
@@ -97,36 +43,12 @@ struct PipelineCounts {
   int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
 };
 
-// The most memory a pipeline with these options can come to hold (its filter at
-// maintenance.max_landmarks, with the copies an update or a resampling makes), for a server's
-// memory budget. An upper estimate from the filters' own layouts, not a measurement.
-size_t EstimatePeakMemoryBytes(const PipelineOptions& options);
-
 // The estimate after a step: robot pose with 3x3 covariance, confirmed then tentative landmarks.
 struct SlamEstimate {
   double time = 0.0;
   PoseEstimate pose;
   std::vector<LandmarkEstimate> landmarks;
 };
-
-// The stages of one pipeline; any may be replaced by the caller.
-struct PipelineStages {
-  std::unique_ptr<FeatureExtractor> extractor;
-  std::shared_ptr<const MotionModel> motion_model;
-  std::unique_ptr<DataAssociation> association;
-  std::unique_ptr<SlamFilter> filter;
-  std::unique_ptr<MapMaintenance> maintenance;
-  bool map_fixed = false;  // Localization: maintenance never runs, the map stays as loaded.
-  // Localization: finds the pose on the map when it is unknown, and checks every lock.
-  std::unique_ptr<Relocalizer> relocalizer;
-};
-
-// Builds the default stages for `options` and `map` (both valid: see SlamPipeline::Create).
-// Localization replaces the filter by a LocalizationFilter over the map (whatever the
-// algorithm: the saved map is not re-estimated) and adds a Relocalizer; continuing seeds the
-// algorithm's filter with the map.
-PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial,
-                                  const StartingMap& map = {});
 
 // The paper's pipeline: sensor observation -> Bayesian prediction -> data association ->
 // Bayesian update -> map maintenance, fed by multi-rate input. Odometry (~100 Hz) drives
@@ -137,7 +59,10 @@ class SlamPipeline {
  public:
   SlamPipeline(const PipelineOptions& options, PipelineStages stages);
 
-  // Validates the options and the starting map and builds the default stages.
+  // Validates the starting map and builds the default stages.
+  static Status Create(const ValidPipelineOptions& options, const PoseEstimate& initial,
+                       std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map = {});
+  // The same for options not validated yet (an in-process caller's own).
   static Status Create(const PipelineOptions& options, const PoseEstimate& initial,
                        std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map = {});
 

@@ -51,6 +51,27 @@ TEST(SlamPipelineTest, CreateRejectsInvalidOptionsNamingTheField) {
   EXPECT_EQ(pipeline, nullptr);
 }
 
+// Finite but absurd: 1e308 passes isfinite, and its square in a covariance is Inf (the health
+// state said CONSISTENT on the NaN covariances that followed).
+TEST(SlamPipelineTest, ValuesWhoseProductsOverflowAreRefused) {
+  std::unique_ptr<SlamPipeline> pipeline;
+  PoseEstimate initial;
+  initial.covariance = Eigen::Matrix3d::Identity() * 1e308;
+  Status status = SlamPipeline::Create(PipelineOptions{}, initial, &pipeline);
+  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("covariance entries be at most 1e8"), std::string::npos)
+      << status.message();
+  PipelineOptions options;
+  options.laser.robot_T_sensor = {1e308, 0.0, 0.0};
+  status = SlamPipeline::Create(options, {}, &pipeline);
+  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("laser.robot_t_sensor must be within 100 m"), std::string::npos)
+      << status.message();
+  EXPECT_EQ(pipeline, nullptr);
+  initial.covariance = Eigen::Matrix3d::Identity() * 1e4;  // A 100 m sigma is a real start.
+  EXPECT_TRUE(SlamPipeline::Create(PipelineOptions{}, initial, &pipeline).ok());
+}
+
 TEST(SlamPipelineTest, InterpolatingScanWaitsForOdometryAndIsAppliedAtItsOwnTime) {
   PipelineOptions options;
   options.scan_timing = ScanTiming::kInterpolate;
@@ -202,12 +223,12 @@ TEST(SlamPipelineTest, ObservationsWithoutCovarianceGetTheConfiguredNoise) {
 // Bad inputs in the middle of a good run are rejected and change nothing: the final estimate
 // is bit-identical to the run without them.
 TEST(SlamPipelineTest, BadInputMidRunLeavesTheEstimateIdentical) {
-  const sim::Scenario scenario = sim::CaseStudyOne();
+  const Scenario scenario = CaseStudyOne();
   const PipelineOptions options = DefaultPipelineOptions(scenario);
   auto clean = MakePipeline(options, scenario.initial_pose);
   auto dirty = MakePipeline(options, scenario.initial_pose);
-  sim::Simulator simulator(scenario, {}, 5);
-  sim::SimulationStep step;
+  Simulator simulator(scenario, {}, 5);
+  SimulationStep step;
   int scans = 0, rejected = 0;
   while (simulator.Next(&step) && step.time < 30.0) {
     for (SlamPipeline* pipeline : {clean.get(), dirty.get()}) {

@@ -13,7 +13,7 @@ namespace rsp::core {
 namespace {
 
 // Scans a world from the sensor origin with the default (paper's) laser, with optional noise.
-LaserScan ScanOf(const sim::World& world, const LaserOptions& laser, double sigma, uint32_t seed) {
+LaserScan ScanOf(const World& world, const LaserOptions& laser, double sigma, uint32_t seed) {
   std::mt19937 rng(seed);
   std::normal_distribution<double> noise(0.0, sigma);
   LaserScan scan;
@@ -22,7 +22,7 @@ LaserScan ScanOf(const sim::World& world, const LaserOptions& laser, double sigm
   scan.angle_increment = laser.angular_resolution_rad;
   for (int i = 0; i < laser.beam_count; ++i) {
     const double angle = scan.angle_min + i * scan.angle_increment;
-    const double range = sim::CastRay(world, {0, 0}, {std::cos(angle), std::sin(angle)}, 4.0);
+    const double range = CastRay(world, {0, 0}, {std::cos(angle), std::sin(angle)}, 4.0);
     scan.ranges.push_back(range < 4.0 && sigma > 0.0 ? range + noise(rng) : range);
   }
   return scan;
@@ -30,7 +30,7 @@ LaserScan ScanOf(const sim::World& world, const LaserOptions& laser, double sigm
 
 class CylinderExtractorTest : public ::testing::Test {
  protected:
-  std::vector<RangeBearing> Extract(const sim::World& world, double sigma, uint32_t seed = 1) {
+  std::vector<RangeBearing> Extract(const World& world, double sigma, uint32_t seed = 1) {
     const CylinderExtractor extractor(laser_, options_);
     ObservationSet set;
     EXPECT_TRUE(extractor.Extract(ScanOf(world, laser_, sigma, seed), &set).ok());
@@ -42,7 +42,7 @@ class CylinderExtractorTest : public ::testing::Test {
 };
 
 TEST_F(CylinderExtractorTest, FindsNoiselessCylinderExactly) {
-  sim::World world;
+  World world;
   world.cylinders = {{{0.6, 0.3}, 0.05}};
   const auto observations = Extract(world, 0.0);
   ASSERT_EQ(observations.size(), 1u);
@@ -52,7 +52,7 @@ TEST_F(CylinderExtractorTest, FindsNoiselessCylinderExactly) {
 }
 
 TEST_F(CylinderExtractorTest, CentreErrorWithHokuyoNoiseIsWithinItsCovariance) {
-  sim::World world;
+  World world;
   world.cylinders = {{{0.7, -0.2}, 0.05}};
   const Eigen::Vector2d truth(std::hypot(0.7, 0.2), std::atan2(-0.2, 0.7));
   double sum_d2 = 0.0;
@@ -73,7 +73,7 @@ TEST_F(CylinderExtractorTest, CentreErrorWithHokuyoNoiseIsWithinItsCovariance) {
 }
 
 TEST_F(CylinderExtractorTest, RejectsWallsAndBoxes) {
-  sim::World world;
+  World world;
   world.walls = {{{0.8, -1.0}, {0.8, 1.0}}};  // A wall across the whole view.
   const double h = 0.15;                      // A 0.3 m box nearer, seen corner first.
   const Eigen::Vector2d c(0.5, 0.4);
@@ -86,7 +86,7 @@ TEST_F(CylinderExtractorTest, RejectsWallsAndBoxes) {
 }
 
 TEST_F(CylinderExtractorTest, RejectsCylinderPartlyHiddenBehindAnother) {
-  sim::World world;
+  World world;
   world.cylinders = {{{0.4, 0.0}, 0.05}, {{0.8, 0.05}, 0.05}};
   const auto observations = Extract(world, 0.0);
   ASSERT_EQ(observations.size(), 1u);
@@ -94,7 +94,7 @@ TEST_F(CylinderExtractorTest, RejectsCylinderPartlyHiddenBehindAnother) {
 }
 
 TEST_F(CylinderExtractorTest, IgnoresCylindersBeyondTheUsableRange) {
-  sim::World world;
+  World world;
   world.cylinders = {{{1.5, 0.0}, 0.05}, {{0.3, 0.5}, 0.05}};
   const auto observations = Extract(world, 0.0);
   ASSERT_EQ(observations.size(), 1u);
@@ -104,7 +104,7 @@ TEST_F(CylinderExtractorTest, IgnoresCylindersBeyondTheUsableRange) {
 TEST_F(CylinderExtractorTest, AFarCylinderOnTwoBeamsIsTakenFromItsSilhouetteOnlyWhenAsked) {
   // 3.5 m away, 2 cm across: the 0.35 deg beams (2.1 cm apart there) hit it once or twice.
   laser_.max_range_m = 4.0;
-  sim::World world;
+  World world;
   world.cylinders = {{{3.5, 0.0}, 0.01}};
   options_.min_diameter_m = 0.005;
   EXPECT_TRUE(Extract(world, 0.0).empty()) << "too few beams for a circle fit";
@@ -120,7 +120,7 @@ TEST_F(CylinderExtractorTest, AFarCylinderOnTwoBeamsIsTakenFromItsSilhouetteOnly
 }
 
 TEST_F(CylinderExtractorTest, RejectsTooLargeAndTooSmallCylinders) {
-  sim::World world;
+  World world;
   world.cylinders = {{{0.6, 0.3}, 0.25}, {{0.5, -0.4}, 0.01}};
   EXPECT_TRUE(Extract(world, 0.0).empty());
 }

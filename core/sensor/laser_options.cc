@@ -7,6 +7,12 @@
 
 namespace rsp::core {
 
+namespace {
+
+constexpr double kMaxMountOffsetM = 100.0;
+
+}  // namespace
+
 Status LaserOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(min_range_m, "laser.min_range_m"));
   RSP_RETURN_IF_ERROR(
@@ -24,8 +30,12 @@ Status LaserOptions::Validate() const {
         "(beam_count - 1) * angular_resolution_rad must equal field_of_view_rad");
   }
   RSP_RETURN_IF_ERROR(CheckPositive(range_sigma_m, "laser.range_sigma_m"));
-  if (!robot_T_sensor.IsFinite()) {
-    return Status::InvalidArgument("laser.robot_T_sensor must be finite");
+  // A mounting offset is metres on a robot: 1e308 is finite, but its products overflow.
+  if (!robot_T_sensor.IsFinite() || std::abs(robot_T_sensor.x) > kMaxMountOffsetM ||
+      std::abs(robot_T_sensor.y) > kMaxMountOffsetM || std::abs(robot_T_sensor.theta) > 2 * kPi) {
+    return Status::InvalidArgument("laser.robot_t_sensor must be within " +
+                                   std::to_string(int(kMaxMountOffsetM)) +
+                                   " m of the robot, its theta within 2 pi");
   }
   return Status::Ok();
 }

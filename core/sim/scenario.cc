@@ -5,7 +5,7 @@
 
 #include "core/filter/random.h"
 
-namespace rsp::core::sim {
+namespace rsp::core {
 namespace {
 
 Cylinder Post(double x, double y, double diameter = 0.1) { return {{x, y}, 0.5 * diameter}; }
@@ -110,4 +110,4 @@ std::optional<Scenario> ScenarioByName(const std::string& name, uint64_t seed) {
   return std::nullopt;
 }
 
-}  // namespace rsp::core::sim
+}  // namespace rsp::core

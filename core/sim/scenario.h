@@ -9,7 +9,7 @@
 #include "core/sensor/laser_options.h"
 #include "core/sim/world.h"
 
-namespace rsp::core::sim {
+namespace rsp::core {
 
 // One simulated experiment: the world, the closed loop of waypoints the robot follows `laps`
 // times, where it starts, and the laser as the SLAM side should configure it.
@@ -45,6 +45,6 @@ Scenario GeneratedWorld(int landmarks, double spacing_m, uint64_t seed);
 // seeded by `seed`).
 std::optional<Scenario> ScenarioByName(const std::string& name, uint64_t seed);
 
-}  // namespace rsp::core::sim
+}  // namespace rsp::core
 
 #endif  // RSP_CORE_SIM_SCENARIO_H_

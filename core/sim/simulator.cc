@@ -7,7 +7,7 @@
 #include "core/filter/random.h"
 #include "core/motion/motion_model.h"
 
-namespace rsp::core::sim {
+namespace rsp::core {
 
 Status SimulatorOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(speed_mps, "sim.speed_mps"));
@@ -143,4 +143,4 @@ bool Simulator::Next(SimulationStep* step) {
   return true;
 }
 
-}  // namespace rsp::core::sim
+}  // namespace rsp::core

@@ -9,7 +9,7 @@
 #include "core/sensor/measurements.h"
 #include "core/sim/scenario.h"
 
-namespace rsp::core::sim {
+namespace rsp::core {
 
 // A Pioneer-like differential-drive robot with wheel odometry and a Hokuyo-like laser.
 struct SimulatorOptions {
@@ -67,6 +67,6 @@ class Simulator {
   bool finished_ = false;
 };
 
-}  // namespace rsp::core::sim
+}  // namespace rsp::core
 
 #endif  // RSP_CORE_SIM_SIMULATOR_H_

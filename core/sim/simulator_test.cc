@@ -4,7 +4,7 @@
 
 #include <Eigen/Geometry>
 
-namespace rsp::core::sim {
+namespace rsp::core {
 namespace {
 
 TEST(CastRayTest, HitsCylinderAtItsSurfaceAndWallsAtTheirPlane) {
@@ -81,4 +81,4 @@ TEST(ScenarioTest, NamesResolveAndGeneratedWorldsHaveTheirLandmarkCount) {
 }
 
 }  // namespace
-}  // namespace rsp::core::sim
+}  // namespace rsp::core

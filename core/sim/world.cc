@@ -3,7 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
-namespace rsp::core::sim {
+namespace rsp::core {
 
 double CastRay(const World& world, const Eigen::Vector2d& origin, const Eigen::Vector2d& direction,
                double max_range) {
@@ -30,4 +30,4 @@ double CastRay(const World& world, const Eigen::Vector2d& origin, const Eigen::V
   return nearest;
 }
 
-}  // namespace rsp::core::sim
+}  // namespace rsp::core

@@ -4,7 +4,7 @@
 #include <Eigen/Core>
 #include <vector>
 
-namespace rsp::core::sim {
+namespace rsp::core {
 
 struct Cylinder {
   Eigen::Vector2d center = Eigen::Vector2d::Zero();
@@ -27,6 +27,6 @@ struct World {
 double CastRay(const World& world, const Eigen::Vector2d& origin, const Eigen::Vector2d& direction,
                double max_range);
 
-}  // namespace rsp::core::sim
+}  // namespace rsp::core
 
 #endif  // RSP_CORE_SIM_WORLD_H_

@@ -14,8 +14,9 @@
 #include "proto/rsp/storage/v1/storage.pb.h"
 #include "server/api/raw_calls.h"
 #include "server/api/slam_service.h"
+#include "server/api/unary_calls.h"
 
-namespace rsp::server::api {
+namespace rsp::server {
 namespace {
 
 namespace pb = ::rsp::v1;
@@ -86,16 +87,11 @@ class MapWriter : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::ExportMap(Context* context,
                                                                        const Bytes* request) {
-  Caller caller;
-  grpc::Status status = access_->Authenticate(*context, "ExportMap", &caller);
   pb::ExportMapRequest parsed;
-  if (status.ok()) status = Parse(*request, "the request", &parsed);
   std::shared_ptr<Session> session;
-  if (status.ok()) {
-    status =
-        FindSession(*context, caller, security::Permission::kRead, parsed.session_id(), &session);
-  }
-  const size_t max_bytes = limits_.max_message_bytes;
+  grpc::Status status =
+      OpenSessionRead(service_, context, "ExportMap", *request, &parsed, &session);
+  const size_t max_bytes = service_.limits.max_message_bytes;
   const size_t limit = max_bytes > 1024 ? max_bytes - 1024 : 1024;
   if (status.ok() && parsed.chunk_bytes() > limit) {
     status = {grpc::StatusCode::INVALID_ARGUMENT,
@@ -194,7 +190,7 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
                                                                                  Bytes* response) {
   auto creation = std::make_shared<Creation>();
   const grpc::Status authenticated =
-      access_->Authenticate(*context, "CreateSessionFromMap", &creation->caller);
+      service_.access->Authenticate(*context, "CreateSessionFromMap", &creation->caller);
   if (!authenticated.ok()) {
     auto* failed = new MapReader({}, /*read=*/false);
     failed->Finish(authenticated);
@@ -215,7 +211,7 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
     }
     if (!status.ok()) {
       if (status.error_code() != grpc::StatusCode::PERMISSION_DENIED) {  // Audited already.
-        access_->Audit(creation->caller, request.session_id(), status);
+        service_.access->Audit(creation->caller, request.session_id(), status);
       }
       reader->Finish(status);
       return;
@@ -248,4 +244,4 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
   });
 }
 
-}  // namespace rsp::server::api
+}  // namespace rsp::server

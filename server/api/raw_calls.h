@@ -2,6 +2,7 @@
 #define RSP_SERVER_API_RAW_CALLS_H_
 
 #include <grpcpp/grpcpp.h>
+#include <grpcpp/impl/codegen/proto_utils.h>
 #include <grpcpp/support/proto_buffer_reader.h>
 
 #include <string>
@@ -11,7 +12,7 @@
 
 // What every method of the service on raw bytes shares: parsing and serializing messages,
 // finishing a unary call, the session header's routing check.
-namespace rsp::server::api {
+namespace rsp::server {
 
 inline grpc::ServerUnaryReactor* FinishUnary(grpc::CallbackServerContext* context,
                                              grpc::Status status) {
@@ -64,6 +65,6 @@ inline grpc::Status CheckRoute(const std::string& routed, const std::string& ses
                                                   "'"};
 }
 
-}  // namespace rsp::server::api
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_API_RAW_CALLS_H_

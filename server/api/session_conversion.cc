@@ -1,8 +1,9 @@
 #include "server/api/session_conversion.h"
 
+#include "proto/config_options.h"
 #include "proto/conversion.h"
 
-namespace rsp::server::api {
+namespace rsp::server {
 
 core::Status FromProto(const pb::SensorMessage& message, const std::string& stream_id,
                        const core::PipelineOptions& options, SensorInput* input) {
@@ -100,6 +101,26 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   out->set_trajectory_revisions(stats.trajectory_revisions);
   out->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));
   out->set_out_of_range_observations(static_cast<uint64_t>(stats.counts.out_of_range_observations));
+  out->set_storage_failure(stats.storage_failure);
 }
 
-}  // namespace rsp::server::api
+void Describe(const Session& session, pb::Session* out) {
+  out->set_session_id(session.id());
+  proto::ToProto(session.options(), out->mutable_config());
+  proto::ToProto(session.initial().pose, out->mutable_initial_pose());
+  const SessionSummary summary = session.Summary();
+  out->set_applied_messages(summary.applied_messages);
+  out->set_robot_time(summary.robot_time);
+  out->set_landmarks(summary.confirmed_landmarks);
+  out->set_owner(session.owner());
+  if (const core::StartingMap* map = session.starting_map()) {
+    out->set_mode(map->mode == core::MapMode::kLocalization ? pb::SESSION_MODE_LOCALIZATION
+                  : map->mode == core::MapMode::kContinue   ? pb::SESSION_MODE_CONTINUE
+                                                            : pb::SESSION_MODE_MAPPING);
+    out->set_relocalize(map->pose_unknown);
+  } else {
+    out->set_mode(pb::SESSION_MODE_MAPPING);
+  }
+}
+
+}  // namespace rsp::server

@@ -10,7 +10,7 @@
 
 // The server's own conversions: sensor messages into session inputs, session updates out.
 // Everything a client shares lives in proto/conversion.h.
-namespace rsp::server::api {
+namespace rsp::server {
 
 namespace pb = ::rsp::v1;
 
@@ -21,9 +21,12 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
 
 void ToProto(const SessionUpdate& update, pb::Update* out);
 
+// A session as GetSession, ListSessions and CreateSession describe it.
+void Describe(const Session& session, pb::Session* out);
+
 // GetStats' answer: counts, the stages' times with their histograms, health and calibration.
 void ToProto(const SessionStats& stats, pb::StatsResponse* out);
 
-}  // namespace rsp::server::api
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_API_SESSION_CONVERSION_H_

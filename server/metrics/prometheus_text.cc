@@ -9,7 +9,7 @@
 #include <fstream>
 #include <sstream>
 
-namespace rsp::server::metrics {
+namespace rsp::server {
 
 namespace {
 
@@ -193,4 +193,4 @@ std::string PrometheusText(const std::vector<SessionMetrics>& sessions,
   return w.str();
 }
 
-}  // namespace rsp::server::metrics
+}  // namespace rsp::server

@@ -9,7 +9,7 @@
 // rsp-server's metrics in Prometheus' text exposition format (version 0.0.4): what GetStats
 // says of every session, and the process' CPU and memory. A small writer of the format: no
 // Debian-packaged C++ client library for Prometheus fits (prometheus-cpp is not in Debian 12).
-namespace rsp::server::metrics {
+namespace rsp::server {
 
 namespace pb = ::rsp::v1;
 
@@ -35,6 +35,6 @@ ProcessUsage ReadProcessUsage();
 std::string PrometheusText(const std::vector<SessionMetrics>& sessions,
                            const ProcessUsage& process);
 
-}  // namespace rsp::server::metrics
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_METRICS_PROMETHEUS_TEXT_H_

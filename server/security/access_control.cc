@@ -4,7 +4,9 @@
 #include <grpcpp/security/auth_context.h>
 #include <spdlog/spdlog.h>
 
-namespace rsp::server::security {
+#include "core/common/enum_names.h"
+
+namespace rsp::server {
 namespace {
 
 const Principal& Anonymous() {
@@ -17,17 +19,11 @@ const Principal& Anonymous() {
 }
 
 const char* PermissionName(Permission permission) {
-  switch (permission) {
-    case Permission::kCreate:
-      return "create sessions";
-    case Permission::kRead:
-      return "read";
-    case Permission::kStream:
-      return "stream into";
-    case Permission::kDelete:
-      return "delete";
-  }
-  return "use";
+  static constexpr core::EnumName<Permission> kNames[] = {{Permission::kCreate, "create sessions"},
+                                                          {Permission::kRead, "read"},
+                                                          {Permission::kStream, "stream into"},
+                                                          {Permission::kDelete, "delete"}};
+  return core::NameOf(kNames, permission, "use");
 }
 
 bool Allowed(const Principal& principal, Permission permission, const std::string& session_id,
@@ -132,4 +128,4 @@ void AccessControl::Audit(const Caller& caller, const std::string& session_id,
            caller.method, session_id, name, outcome.ok() ? "" : ": ", outcome.error_message());
 }
 
-}  // namespace rsp::server::security
+}  // namespace rsp::server

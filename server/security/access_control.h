@@ -10,7 +10,7 @@
 
 #include "server/security/principals.h"
 
-namespace rsp::server::security {
+namespace rsp::server {
 
 // What a call wants to do with a session.
 enum class Permission {
@@ -62,6 +62,6 @@ class AccessControl {
   std::shared_ptr<spdlog::logger> audit_;
 };
 
-}  // namespace rsp::server::security
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_SECURITY_ACCESS_CONTROL_H_

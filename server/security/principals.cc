@@ -6,9 +6,9 @@
 #include <nlohmann/json.hpp>
 #include <set>
 
-#include "proto/config_file.h"
+#include "common/text_file.h"
 
-namespace rsp::server::security {
+namespace rsp::server {
 
 bool Principal::MayRead(const std::string& session_id, const std::string& owner) const {
   if (admin || (!owner.empty() && owner == name && (writer || watcher))) return true;
@@ -147,7 +147,7 @@ core::Status Principals::Parse(const std::string& text, Principals* principals) 
 
 core::Status Principals::Load(const std::string& path, Principals* principals) {
   std::string text;
-  if (const core::Status read = proto::ReadTextFile(path, "the principals file", &text);
+  if (const core::Status read = common::ReadTextFile(path, "the principals file", &text);
       !read.ok()) {
     return core::Status::InvalidArgument(read.message());
   }
@@ -166,4 +166,4 @@ const Principal* Principals::ByCertificateName(const std::string& common_name) c
   return found == by_certificate_.end() ? nullptr : &principals_[found->second];
 }
 
-}  // namespace rsp::server::security
+}  // namespace rsp::server

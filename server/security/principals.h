@@ -10,7 +10,7 @@
 
 // Who may call the server: principals with roles, known by a bearer token's hash or by the
 // common name of a client certificate's subject (--principals FILE, JSON).
-namespace rsp::server::security {
+namespace rsp::server {
 
 // admin: everything. writer: creates sessions, streams into and deletes its own, reads its
 // own. watcher: reads and watches the sessions it is granted.
@@ -55,6 +55,6 @@ class Principals {
   std::map<std::string, size_t> by_certificate_;
 };
 
-}  // namespace rsp::server::security
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_SECURITY_PRINCIPALS_H_

@@ -1,8 +1,8 @@
 #include "server/security/server_tls.h"
 
-#include "proto/transport_security.h"
+#include "common/transport_security.h"
 
-namespace rsp::server::security {
+namespace rsp::server {
 
 core::Status ServerTls::Validate() const {
   if (cert_file.empty() != key_file.empty()) {
@@ -29,15 +29,15 @@ core::Status MakeServerCredentials(const ServerTls& tls,
       : tls.require_client_certificate ? GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY
                                        : GRPC_SSL_REQUEST_CLIENT_CERTIFICATE_AND_VERIFY);
   grpc::SslServerCredentialsOptions::PemKeyCertPair pair;
-  RSP_RETURN_IF_ERROR(proto::ReadPemFile(tls.cert_file, "--tls-cert", &pair.cert_chain));
-  RSP_RETURN_IF_ERROR(proto::ReadPemFile(tls.key_file, "--tls-key", &pair.private_key));
+  RSP_RETURN_IF_ERROR(common::ReadPemFile(tls.cert_file, "--tls-cert", &pair.cert_chain));
+  RSP_RETURN_IF_ERROR(common::ReadPemFile(tls.key_file, "--tls-key", &pair.private_key));
   options.pem_key_cert_pairs.push_back(std::move(pair));
   if (!tls.client_ca_file.empty()) {
     RSP_RETURN_IF_ERROR(
-        proto::ReadPemFile(tls.client_ca_file, "--tls-client-ca", &options.pem_root_certs));
+        common::ReadPemFile(tls.client_ca_file, "--tls-client-ca", &options.pem_root_certs));
   }
   *credentials = grpc::SslServerCredentials(options);
   return core::Status::Ok();
 }
 
-}  // namespace rsp::server::security
+}  // namespace rsp::server

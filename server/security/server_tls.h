@@ -8,7 +8,7 @@
 
 #include "core/common/status.h"
 
-namespace rsp::server::security {
+namespace rsp::server {
 
 // The server's side of TLS (PEM files, read once at start).
 struct ServerTls {
@@ -27,6 +27,6 @@ struct ServerTls {
 core::Status MakeServerCredentials(const ServerTls& tls,
                                    std::shared_ptr<grpc::ServerCredentials>* credentials);
 
-}  // namespace rsp::server::security
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_SECURITY_SERVER_TLS_H_

@@ -4,6 +4,7 @@
 #include <functional>
 #include <memory>
 #include <string>
+#include <vector>
 #include <utility>
 
 #include "core/common/status.h"
@@ -26,6 +27,13 @@ class InputJournal {
   // under a lock of the caller's. Commits complete in the order they were asked for. The
   // outcomes (acknowledgements) of the inputs go out from `done`.
   virtual void Commit(std::function<void(core::Status)> done) = 0;
+
+  // OK while every input appended so far can still become durable. After a failed write (a
+  // full disk) the journal keeps the inputs it could not write and refuses new ones with this
+  // status until Retry() has written them. Any thread.
+  virtual core::Status failure() const { return core::Status::Ok(); }
+  // Writes and syncs what a failed write left behind; OK when the journal takes input again.
+  virtual core::Status Retry() { return core::Status::Ok(); }
 
   // Whether the session should take a snapshot now (asked after each commit; `closing`: the
   // session is being closed, the last chance).
@@ -51,6 +59,14 @@ class SessionStorage {
                             std::shared_ptr<InputJournal>* journal) = 0;
   // Forgets a deleted session's data.
   virtual void Remove(const std::string& id) = 0;
+
+  // Damaged session data moved aside, kept for an admin (an id here cannot be created again).
+  struct Quarantined {
+    std::string session_id;
+    std::string folder;
+    std::string reason;
+  };
+  virtual std::vector<Quarantined> ListQuarantined() const { return {}; }
 };
 
 }  // namespace rsp::server

@@ -14,11 +14,6 @@ constexpr size_t kMaxBatch = 256;  // Inputs taken from the queue under one lock
 // A worker idle this long sends thinned watchers the pose they have not seen.
 constexpr std::chrono::milliseconds kIdlePoseFlush{200};
 
-bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate& b) {
-  return a.position == b.position && a.covariance == b.covariance && a.status == b.status &&
-         a.sightings == b.sightings;
-}
-
 }  // namespace
 
 size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
@@ -37,7 +32,7 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
          limits.max_trajectory_poses * sizeof(TimedPose) + saved_map;
 }
 
-core::Status Session::Create(std::string id, const core::PipelineOptions& options,
+core::Status Session::Create(std::string id, const core::ValidPipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session, SessionJournal journal,
                              StartingMapPtr map, std::string owner) {
@@ -111,6 +106,16 @@ EnqueueResult Session::Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink>
 
 core::Status Session::OpenStream(const std::string& stream_id, const std::string& principal,
                                  int max_open) {
+  if (stream_id.size() > kMaxStreamIdBytes) {
+    return core::Status::InvalidArgument("stream_id must be at most " +
+                                         std::to_string(kMaxStreamIdBytes) + " bytes, got " +
+                                         std::to_string(stream_id.size()));
+  }
+  // Where a stream resumes must be durable: no opening while the journal holds what it could
+  // not write.
+  if (const core::Status failed = StorageFailure(); !failed.ok()) {
+    return {failed.code(), "session '" + id_ + "' takes no input now: " + failed.message()};
+  }
   std::lock_guard<std::mutex> lock(state_mutex_);
   if (max_open > 0 && open_streams_ >= max_open) {
     return core::Status::ResourceExhausted("session '" + id_ + "' has its maximum of " +
@@ -151,6 +156,7 @@ void Session::Run() {
                                       [&] { return closing_ || !queue_.empty(); })) {
         lock.unlock();
         SendSkippedPoses();
+        RetryStorage();  // Space may have come back: writes resume without new input.
         lock.lock();
       }
       const size_t n = std::min(queue_.size(), kMaxBatch);
@@ -164,6 +170,7 @@ void Session::Run() {
     for (const auto& waiter : waiters) {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();
     }
+    RetryStorage();
     for (auto& queued : batch) outcomes.push_back(Handle(queued.input, /*journal=*/true));
     std::vector<std::shared_ptr<OutcomeSink>> sinks;
     sinks.reserve(batch.size());
@@ -198,15 +205,35 @@ void Session::Run() {
 
 void Session::DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
                                std::vector<InputOutcome> outcomes, const core::Status& committed) {
+  if (!committed.ok()) {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    commit_failure_ = committed;
+  }
   for (size_t k = 0; k < sinks.size(); ++k) {
     InputOutcome& outcome = outcomes[k];
-    if (!committed.ok() && outcome.status.ok() && !outcome.duplicate) {
-      outcome.status = {
-          core::StatusCode::kUnavailable,
-          "applied, but the journal could not make it durable: " + committed.message()};
+    if (!committed.ok()) {  // An ack must never cover a record that is not on disk.
+      outcome.status = {committed.code(), "session '" + id_ + "': " + committed.message()};
+      outcome.not_durable = true;
     }
     if (sinks[k]) sinks[k]->OnOutcome(outcome);
   }
+}
+
+core::Status Session::StorageFailure() const {
+  if (!journal_) return core::Status::Ok();
+  if (core::Status failed = journal_->failure(); !failed.ok()) return failed;
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  return commit_failure_;
+}
+
+bool Session::RetryStorage() {
+  if (StorageFailure().ok()) return true;
+  const core::Status retried = journal_->Retry();
+  if (!retried.ok()) return false;
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  commit_failure_ = core::Status::Ok();
+  spdlog::info("session '{}' takes input again: its journal is written", id_);
+  return true;
 }
 
 InputOutcome Session::Handle(const SensorInput& input, bool journal) {
@@ -235,8 +262,17 @@ InputOutcome Session::Handle(const SensorInput& input, bool journal) {
   }
   if (journal && journal_) {
     // Not journaled, not applied: the state stays what a replay of the journal gives.
-    outcome.status = journal_->Append(input);
-    if (!outcome.status.ok()) return outcome;
+    if (const core::Status failed = StorageFailure(); !failed.ok()) {
+      outcome.status = failed;
+    } else {
+      outcome.status = journal_->Append(input);
+    }
+    if (!outcome.status.ok()) {
+      outcome.status = {outcome.status.code(),
+                        "session '" + id_ + "': " + outcome.status.message()};
+      outcome.not_durable = true;
+      return outcome;
+    }
   }
   const auto start = std::chrono::steady_clock::now();
   outcome.status = Apply(input);
@@ -286,180 +322,6 @@ core::Status Session::Dispatch(const SensorInput& input) {
         }
       },
       input.payload);
-}
-
-void Session::CollectLandmarkChanges(SessionUpdate* update) {
-  const core::LandmarkChanges changes = pipeline_->TakeLandmarkChanges();
-  if (changes.all) {
-    update->landmarks = pipeline_->confirmed_landmarks();
-  } else {
-    for (const int64_t id : changes.changed) {
-      if (auto landmark = pipeline_->landmark(id)) update->landmarks.push_back(*landmark);
-    }
-  }
-  update->removed_landmarks = changes.removed;
-  std::unordered_map<int64_t, core::LandmarkEstimate> tentative;
-  for (auto& landmark : pipeline_->tentative_landmarks()) {
-    const auto it = published_tentative_.find(landmark.id);
-    if (it == published_tentative_.end() || !SameLandmark(it->second, landmark)) {
-      update->landmarks.push_back(landmark);
-    }
-    tentative.emplace(landmark.id, std::move(landmark));
-  }
-  for (const auto& [id, landmark] : published_tentative_) {
-    if (!tentative.count(id)) update->removed_landmarks.push_back(id);
-  }
-  published_tentative_.swap(tentative);
-}
-
-void Session::ApplyToPublishedMap(const SessionUpdate& update) {
-  for (const auto& landmark : update.landmarks) {
-    const auto [it, added] = landmarks_.insert_or_assign(landmark.id, landmark);
-    summary_.confirmed_landmarks += added && landmark.status == core::LandmarkStatus::kConfirmed;
-  }
-  for (const int64_t id : update.removed_landmarks) {
-    const auto it = landmarks_.find(id);
-    if (it == landmarks_.end()) continue;
-    summary_.confirmed_landmarks -= it->second.status == core::LandmarkStatus::kConfirmed;
-    landmarks_.erase(it);
-  }
-}
-
-uint64_t Session::ReviseTrajectory(const core::TrajectoryRevision& revision) {
-  // Times never decrease along the trajectory: the first revised pose by binary search.
-  const auto first =
-      std::lower_bound(trajectory_.begin(), trajectory_.end(), revision.from_time,
-                       [](const TimedPose& pose, double time) { return pose.robot_time < time; });
-  const uint64_t index = trajectory_forgotten_ + static_cast<uint64_t>(first - trajectory_.begin());
-  ++trajectory_revisions_;
-  trajectory_.erase(first, trajectory_.end());
-  for (const auto& [key, pose] : revision.poses) {
-    if (key.time < revision.from_time) continue;
-    trajectory_.push_back({key.time, pose, key.robot_id});
-  }
-  return index;
-}
-
-void Session::Publish(bool final) {
-  SessionUpdate update;
-  update.pose = pipeline_->pose();
-  update.robot_time = pipeline_->time();
-  update.final = final;
-  // Landmarks change only when a correction ran or the past was revised (a smoother's last
-  // optimization runs without one); between scans an update is a pose.
-  const std::optional<core::TrajectoryRevision> revision = pipeline_->TakeTrajectoryRevision();
-  const int64_t corrections = pipeline_->counts().corrections;
-  if (corrections != published_corrections_ || revision) {
-    published_corrections_ = corrections;
-    CollectLandmarkChanges(&update);
-  }
-
-  std::vector<std::shared_ptr<UpdateQueue>> wake;
-  {
-    std::lock_guard<std::mutex> lock(state_mutex_);
-    update.applied_messages = applied_;
-    summary_.applied_messages = applied_;  // Published together with the estimate it produced.
-    summary_.robot_time = update.robot_time;
-    summary_.pose = update.pose;
-    ApplyToPublishedMap(update);
-    if (revision) update.trajectory_revised_from = ReviseTrajectory(*revision);
-    // A step that changed neither time nor pose (a rejected input, say) adds nothing.
-    const core::Pose2& pose = update.pose.pose;
-    if (trajectory_.empty() || trajectory_.back().robot_time != update.robot_time ||
-        trajectory_.back().pose.x != pose.x || trajectory_.back().pose.y != pose.y ||
-        trajectory_.back().pose.theta != pose.theta) {
-      trajectory_.push_back({update.robot_time, pose, 0});
-      if (trajectory_.size() > limits_.max_trajectory_poses) {
-        trajectory_.pop_front();
-        ++trajectory_forgotten_;
-      }
-    }
-    const int64_t recoveries = consistency_.recoveries;
-    if (CopyPipelineStats()) update.consistency = consistency_;
-    if (consistency_.recoveries != recoveries) {
-      spdlog::info(
-          "session {}: a run of rejected sightings: pose covariance inflated (recovery {}, {} "
-          "sightings rejected so far)",
-          id_, consistency_.recoveries, consistency_.rejected_sightings);
-    }
-    if (update.consistency) {
-      spdlog::info("session {}: estimate {}: {}", id_, core::HealthStateName(consistency_.state),
-                   consistency_.reason);
-    }
-    final_published_ = final_published_ || final;
-    const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() &&
-                           !update.trajectory_revised_from && !update.consistency && !final;
-    for (auto& watcher : watchers_) {
-      if (pose_only && update.robot_time < watcher.last_robot_time + watcher.min_pose_interval_s) {
-        watcher.behind = true;
-        continue;
-      }
-      watcher.last_robot_time = update.robot_time;
-      watcher.behind = false;
-      if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
-    }
-  }
-  for (const auto& watcher : wake) watcher->Wake();
-}
-
-void Session::SendSkippedPoses() {
-  std::vector<std::shared_ptr<UpdateQueue>> wake;
-  {
-    std::lock_guard<std::mutex> lock(state_mutex_);
-    SessionUpdate update{};  // The published pose, alone.
-    update.robot_time = summary_.robot_time;
-    update.pose = summary_.pose;
-    update.applied_messages = summary_.applied_messages;
-    for (auto& watcher : watchers_) {
-      if (!watcher.behind) continue;
-      watcher.behind = false;
-      watcher.last_robot_time = update.robot_time;
-      if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
-    }
-  }
-  for (const auto& watcher : wake) watcher->Wake();
-}
-
-std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
-                                                 double min_pose_interval_s) {
-  auto watcher = std::make_shared<UpdateQueue>(limits_.watcher_queue_capacity);
-  watcher->set_listener(std::move(listener));
-  std::lock_guard<std::mutex> lock(state_mutex_);
-  SessionUpdate snapshot;
-  snapshot.snapshot = true;
-  snapshot.robot_time = summary_.robot_time;
-  snapshot.applied_messages = summary_.applied_messages;
-  snapshot.pose = summary_.pose;
-  snapshot.landmarks = PublishedLandmarks();
-  snapshot.final = final_published_;
-  snapshot.consistency = consistency_;
-  const double time = snapshot.robot_time;
-  watcher->Push(std::move(snapshot));
-  watchers_.push_back({watcher, min_pose_interval_s, time, false});
-  return watcher;
-}
-
-std::vector<core::LandmarkEstimate> Session::PublishedLandmarks() const {
-  std::vector<core::LandmarkEstimate> out;
-  out.reserve(landmarks_.size());
-  // Confirmed (positive ids) first, then tentative (ids -1, -2, ...: oldest first).
-  for (auto it = landmarks_.lower_bound(0); it != landmarks_.end(); ++it) {
-    out.push_back(it->second);
-  }
-  for (auto it = std::make_reverse_iterator(landmarks_.lower_bound(0)); it != landmarks_.rend();
-       ++it) {
-    out.push_back(it->second);
-  }
-  return out;
-}
-
-void Session::RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher) {
-  std::lock_guard<std::mutex> lock(state_mutex_);
-  const auto it = std::find_if(watchers_.begin(), watchers_.end(),
-                               [&](const Watcher& w) { return w.queue == watcher; });
-  if (it == watchers_.end()) return;
-  retired_conflated_ += watcher->conflated();
-  watchers_.erase(it);
 }
 
 SessionSnapshot Session::Snapshot() const {
@@ -516,6 +378,12 @@ SessionStats Session::Stats() const {
   stats.trajectory_revisions = trajectory_revisions_;
   stats.worker_odometry = worker_odometry_;
   stats.worker_scan = worker_scan_;
+  if (!commit_failure_.ok()) stats.storage_failure = commit_failure_.message();
+  if (journal_) {
+    if (const core::Status failed = journal_->failure(); !failed.ok()) {
+      stats.storage_failure = failed.message();
+    }
+  }
   return stats;
 }
 
@@ -527,39 +395,6 @@ void Session::Close() {
   }
   queue_changed_.notify_one();
   if (worker_.joinable()) worker_.join();
-}
-
-void Session::TakeSnapshot() {
-  std::string state;
-  if (SaveState(&state)) journal_->Snapshot(std::move(state));
-}
-
-bool Session::SaveState(std::string* state) const {
-  core::StateWriter out;
-  out.Put<uint32_t>(2);  // The layout's version (2: calibration and consistency monitor).
-  if (!pipeline_->SaveState(&out)) return false;
-  out.Put(published_corrections_);
-  std::lock_guard<std::mutex> lock(state_mutex_);
-  std::vector<std::pair<std::string, uint64_t>> sequences(last_sequence_.begin(),
-                                                          last_sequence_.end());
-  std::sort(sequences.begin(), sequences.end());
-  out.Put<uint64_t>(sequences.size());
-  for (const auto& [stream, sequence] : sequences) {
-    out.Put(stream);
-    out.Put(sequence);
-  }
-  out.Put(applied_);
-  out.Put(rejected_);
-  out.Put(duplicates_);
-  out.Put(trajectory_forgotten_);
-  out.Put<uint64_t>(trajectory_.size());
-  for (const TimedPose& pose : trajectory_) {
-    out.Put(pose.robot_time);
-    out.Put(pose.pose);
-    out.Put(pose.robot_id);
-  }
-  *state = out.Take();
-  return true;
 }
 
 bool Session::CopyPipelineStats() {
@@ -585,74 +420,6 @@ void Session::CopyRelocalization() {
       relocalization_->searched_scans != status->searched_scans) {
     relocalization_ = *status;  // Its words change only with these counts.
   }
-}
-
-core::Status Session::LoadState(const std::string& state) {
-  core::StateReader in(state);
-  uint32_t version = 0;
-  if (!in.Get(&version) || version != 2) {
-    return core::Status::InvalidArgument("session snapshot layout version " +
-                                         std::to_string(version) +
-                                         " is not this server's (2): written by another release");
-  }
-  // Into a new pipeline: a load that fails half way leaves this session as it was.
-  std::unique_ptr<core::SlamPipeline> pipeline;
-  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,
-                                                 map_ ? *map_ : core::StartingMap{}));
-  RSP_RETURN_IF_ERROR(pipeline->LoadState(&in));
-  int64_t corrections = 0;
-  uint64_t streams = 0;
-  if (!in.Get(&corrections) || !in.GetCount(&streams, sizeof(uint64_t) * 2)) {
-    return in.Error("session streams");
-  }
-  std::unordered_map<std::string, uint64_t> sequences;
-  for (uint64_t k = 0; k < streams; ++k) {
-    std::string stream;
-    uint64_t sequence = 0;
-    if (!in.Get(&stream) || !in.Get(&sequence)) return in.Error("session streams");
-    sequences[stream] = sequence;
-  }
-  uint64_t applied = 0, rejected = 0, duplicates = 0, forgotten = 0, poses = 0;
-  if (!in.Get(&applied) || !in.Get(&rejected) || !in.Get(&duplicates) || !in.Get(&forgotten) ||
-      !in.GetCount(&poses, 4 * sizeof(double))) {
-    return in.Error("session counts");
-  }
-  std::deque<TimedPose> trajectory;
-  for (uint64_t k = 0; k < poses; ++k) {
-    TimedPose pose;
-    if (!in.Get(&pose.robot_time) || !in.Get(&pose.pose) || !in.Get(&pose.robot_id)) {
-      return in.Error("session trajectory");
-    }
-    trajectory.push_back(pose);
-  }
-  if (!in.done()) return in.Error("end");
-
-  pipeline_ = std::move(pipeline);
-  published_corrections_ = corrections;
-  // What was published is the pipeline's map as it stands: every applied input was published.
-  published_tentative_.clear();
-  std::lock_guard<std::mutex> lock(state_mutex_);
-  landmarks_.clear();
-  summary_.confirmed_landmarks = 0;
-  for (const auto& landmark : pipeline_->confirmed_landmarks()) {
-    landmarks_[landmark.id] = landmark;
-    ++summary_.confirmed_landmarks;
-  }
-  for (const auto& landmark : pipeline_->tentative_landmarks()) {
-    landmarks_[landmark.id] = landmark;
-    published_tentative_[landmark.id] = landmark;
-  }
-  summary_.pose = pipeline_->pose();
-  summary_.robot_time = pipeline_->time();
-  summary_.applied_messages = applied;
-  last_sequence_ = std::move(sequences);
-  applied_ = applied;
-  rejected_ = rejected;
-  duplicates_ = duplicates;
-  trajectory_ = std::move(trajectory);
-  trajectory_forgotten_ = forgotten;
-  CopyPipelineStats();
-  return core::Status::Ok();
 }
 
 }  // namespace rsp::server

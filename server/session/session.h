@@ -20,6 +20,10 @@
 
 namespace rsp::server {
 
+// A stream id's bound: it is copied into every journal record of its stream (300 ids of 1 MB
+// once took 619 MiB of memory and a 300 MB journal).
+inline constexpr size_t kMaxStreamIdBytes = 128;
+
 struct SessionLimits {
   int input_queue_capacity = 4096;
   int watcher_queue_capacity = 64;
@@ -81,6 +85,8 @@ struct SessionStats {
   // The worker's time per input (apply and publish), by kind: the session's cost per message.
   core::StageTime worker_odometry;
   core::StageTime worker_scan;
+  // Why the session takes no input now (its journal cannot write: a full disk); "" when it does.
+  std::string storage_failure;
 };
 
 enum class EnqueueResult { kQueued, kFull, kClosed };
@@ -109,7 +115,7 @@ class Session {
   // journal has committed it; `journal.replay` is applied first, as the same steps (so the
   // session reaches the state it had, bit for bit), and its error fails the creation.
   // `map`: the saved map the session starts from.
-  static core::Status Create(std::string id, const core::PipelineOptions& options,
+  static core::Status Create(std::string id, const core::ValidPipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session, SessionJournal journal = {},
                              StartingMapPtr map = nullptr, std::string owner = "");
@@ -194,6 +200,11 @@ class Session {
   void TakeSnapshot();  // Worker only: hands the state to the journal.
   // Delivers a batch's outcomes once the journal has committed it (from the journal's thread
   // for a group commit); `committed` turns applied inputs into errors when it failed.
+  // Worker: when the journal or a commit failed, tries the journal again; true when it takes
+  // input (logged when it comes back).
+  bool RetryStorage();
+  // Why input is refused now, or OK (any thread; takes state_mutex_).
+  core::Status StorageFailure() const;
   void DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
                         std::vector<InputOutcome> outcomes, const core::Status& committed);
   void Run();
@@ -225,7 +236,8 @@ class Session {
   std::string owner_;   // Likewise.
   const SessionLimits limits_;
   std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
-  std::shared_ptr<InputJournal> journal_;         // Worker thread only; null: not durable.
+  // Worker thread only (failure() from any); null: not durable.
+  std::shared_ptr<InputJournal> journal_;
   // The tentative landmarks as last published (worker only): they are few, so each
   // correction compares them all; confirmed ones come from the filter's change set.
   std::unordered_map<int64_t, core::LandmarkEstimate> published_tentative_;
@@ -260,6 +272,9 @@ class Session {
   uint64_t duplicates_ = 0;
   uint64_t retired_conflated_ = 0;
   bool final_published_ = false;
+  // A commit that failed (its inputs unacknowledged); cleared once the journal takes input
+  // again (RetryStorage). OpenStream refuses while it or the journal's failure() is set.
+  core::Status commit_failure_;
   core::StageTimes stage_times_;
   core::PipelineCounts counts_;
   core::MapMaintenanceCounts maintenance_counts_;

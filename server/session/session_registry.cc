@@ -25,7 +25,8 @@ std::string MiB(size_t bytes) { return std::to_string((bytes + (1 << 19)) >> 20)
 
 }  // namespace
 
-core::Status SessionRegistry::Create(const std::string& id, const core::PipelineOptions& options,
+core::Status SessionRegistry::Create(const std::string& id,
+                                     const core::ValidPipelineOptions& options,
                                      const core::PoseEstimate& initial,
                                      std::shared_ptr<Session>* session, SessionOrigin origin) {
   const std::string stored = origin.stored;
@@ -37,7 +38,8 @@ core::Status SessionRegistry::Create(const std::string& id, const core::Pipeline
       /*created_now=*/true, std::move(origin), session);
 }
 
-core::Status SessionRegistry::Restore(const std::string& id, const core::PipelineOptions& options,
+core::Status SessionRegistry::Restore(const std::string& id,
+                                      const core::ValidPipelineOptions& options,
                                       const core::PoseEstimate& initial, SessionJournal journal,
                                       std::shared_ptr<Session>* session, SessionOrigin origin) {
   if (id.empty()) return core::Status::InvalidArgument("a restored session needs its id");
@@ -51,11 +53,12 @@ core::Status SessionRegistry::Restore(const std::string& id, const core::Pipelin
 }
 
 core::Status SessionRegistry::Build(
-    const std::string& id, const core::PipelineOptions& options, const core::PoseEstimate& initial,
+    const std::string& id, const core::ValidPipelineOptions& valid,
+    const core::PoseEstimate& initial,
     const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
     bool created_now, SessionOrigin origin, std::shared_ptr<Session>* session) {
   if (!id.empty()) RSP_RETURN_IF_ERROR(CheckId(id));
-  RSP_RETURN_IF_ERROR(options.Validate());  // Before the estimate, which trusts the sizes.
+  const core::PipelineOptions& options = *valid;  // Validated: the estimate trusts the sizes.
   if (options.maintenance.max_landmarks > limits_.max_landmarks) {
     return core::Status::ResourceExhausted(
         "maintenance.max_landmarks " + std::to_string(options.maintenance.max_landmarks) +
@@ -94,8 +97,8 @@ core::Status SessionRegistry::Build(
   SessionJournal journal;
   core::Status status = open_journal(chosen, &journal);
   if (status.ok()) {
-    status = Session::Create(chosen, options, initial, limits_.session, &created,
-                             std::move(journal), std::move(origin.map), std::move(origin.owner));
+    status = Session::Create(chosen, valid, initial, limits_.session, &created, std::move(journal),
+                             std::move(origin.map), std::move(origin.owner));
     // A new session that failed leaves nothing stored; a restored one keeps its data.
     if (!status.ok() && created_now && storage_) storage_->Remove(chosen);
   }

@@ -40,18 +40,22 @@ class SessionRegistry {
   // Creates a session under `id`, or a fresh id when empty. INVALID_ARGUMENT for a malformed
   // id or invalid options, ALREADY_EXISTS, RESOURCE_EXHAUSTED for max_landmarks over the
   // server's, past max_sessions or the memory budget.
-  core::Status Create(const std::string& id, const core::PipelineOptions& options,
+  core::Status Create(const std::string& id, const core::ValidPipelineOptions& options,
                       const core::PoseEstimate& initial, std::shared_ptr<Session>* session,
                       SessionOrigin origin = {});
   // A stored session back after a restart, under its id: checked like Create, then rebuilt by
   // replaying its journal before it takes input.
-  core::Status Restore(const std::string& id, const core::PipelineOptions& options,
+  core::Status Restore(const std::string& id, const core::ValidPipelineOptions& options,
                        const core::PoseEstimate& initial, SessionJournal journal,
                        std::shared_ptr<Session>* session, SessionOrigin origin = {});
 
   std::shared_ptr<Session> Find(const std::string& id) const;  // nullptr when unknown.
   core::Status Delete(const std::string& id);                  // NOT_FOUND when unknown.
   std::vector<std::shared_ptr<Session>> List() const;
+  // The storage's quarantined sessions (none without storage).
+  std::vector<SessionStorage::Quarantined> ListQuarantined() const {
+    return storage_ ? storage_->ListQuarantined() : std::vector<SessionStorage::Quarantined>();
+  }
 
   // Closes every session (each drains its queue and tells its watchers), then forgets them.
   void CloseAll();
@@ -68,7 +72,7 @@ class SessionRegistry {
   // Create and Restore: checks and reserves the id, then builds the session over the journal
   // that `open_journal` gives; a session that fails to build is stored no more when `created_now`.
   core::Status Build(
-      const std::string& id, const core::PipelineOptions& options,
+      const std::string& id, const core::ValidPipelineOptions& valid,
       const core::PoseEstimate& initial,
       const std::function<core::Status(const std::string&, SessionJournal*)>& open_journal,
       bool created_now, SessionOrigin origin, std::shared_ptr<Session>* session);

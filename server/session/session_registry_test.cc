@@ -2,24 +2,29 @@
 
 #include <gtest/gtest.h>
 
+#include "core/testing/valid_options.h"
+
 namespace rsp::server {
 namespace {
 
+using rsp::testing::Valid;
+
 core::PoseEstimate Start() { return {{0, 0, 0}, Eigen::Matrix3d::Identity() * 1e-6}; }
 
-TEST(SessionRegistryTest, OversizedConfigsAreRefusedBeforeAnythingIsAllocated) {
-  SessionRegistry registry(RegistryLimits{});
+// A config reaches the registry only as ValidPipelineOptions, so an oversized one is refused
+// where it enters, before anything is allocated.
+TEST(SessionRegistryTest, OversizedConfigsNeverBecomeValidOptions) {
   core::PipelineOptions options;
   options.algorithm = core::Algorithm::kMpf;
   options.particles.pose_particles = 20000000;  // Took 14 s and 630 MiB before it was bounded.
-  std::shared_ptr<Session> session;
-  const core::Status status = registry.Create("huge", options, Start(), &session);
+  core::ValidPipelineOptions valid;
+  const core::Status status = core::ValidPipelineOptions::Make(options, &valid);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
   EXPECT_NE(status.message().find("particles.pose_particles must be in [1, 100000]"),
             std::string::npos)
       << status.message();
-  EXPECT_TRUE(registry.List().empty());
-  EXPECT_EQ(registry.reserved_memory_bytes(), 0u);
+  EXPECT_EQ(valid->particles.pose_particles, core::ParticleOptions{}.pose_particles);
+  EXPECT_TRUE(core::PipelineOptions{}.Validate().ok()) << "ValidPipelineOptions() holds them";
 }
 
 TEST(SessionRegistryTest, AMapCapOverTheServersIsRefused) {
@@ -29,12 +34,12 @@ TEST(SessionRegistryTest, AMapCapOverTheServersIsRefused) {
   core::PipelineOptions options;
   options.maintenance.max_landmarks = 501;
   std::shared_ptr<Session> session;
-  const core::Status status = registry.Create("big-map", options, Start(), &session);
+  const core::Status status = registry.Create("big-map", Valid(options), Start(), &session);
   EXPECT_EQ(status.code(), core::StatusCode::kResourceExhausted);  // A quota.
   EXPECT_NE(status.message().find("over this server's maximum of 500"), std::string::npos)
       << status.message();
   options.maintenance.max_landmarks = 500;
-  EXPECT_TRUE(registry.Create("big-map", options, Start(), &session).ok());
+  EXPECT_TRUE(registry.Create("big-map", Valid(options), Start(), &session).ok());
 }
 
 TEST(SessionRegistryTest, TheMemoryBudgetRefusesWhatWouldNotFitAndIsGivenBackOnDelete) {
@@ -45,20 +50,20 @@ TEST(SessionRegistryTest, TheMemoryBudgetRefusesWhatWouldNotFitAndIsGivenBackOnD
   limits.max_memory_bytes = one + one / 2;  // Room for one such session, not two.
   SessionRegistry registry(limits);
   std::shared_ptr<Session> first, second;
-  ASSERT_TRUE(registry.Create("first", ekf, Start(), &first).ok());
+  ASSERT_TRUE(registry.Create("first", Valid(ekf), Start(), &first).ok());
   EXPECT_EQ(registry.reserved_memory_bytes(), one);
-  const core::Status refused = registry.Create("second", ekf, Start(), &second);
+  const core::Status refused = registry.Create("second", Valid(ekf), Start(), &second);
   EXPECT_EQ(refused.code(), core::StatusCode::kResourceExhausted);
   EXPECT_NE(refused.message().find("memory budget"), std::string::npos) << refused.message();
   EXPECT_EQ(registry.Find("second"), nullptr);
   // A smaller map fits in what is left.
   core::PipelineOptions small = ekf;
   small.maintenance.max_landmarks = 100;
-  ASSERT_TRUE(registry.Create("small", small, Start(), &second).ok());
+  ASSERT_TRUE(registry.Create("small", Valid(small), Start(), &second).ok());
   ASSERT_TRUE(registry.Delete("first").ok());
   ASSERT_TRUE(registry.Delete("small").ok());
   EXPECT_EQ(registry.reserved_memory_bytes(), 0u);
-  EXPECT_TRUE(registry.Create("second", ekf, Start(), &second).ok());
+  EXPECT_TRUE(registry.Create("second", Valid(ekf), Start(), &second).ok());
 }
 
 TEST(SessionRegistryTest, PeakEstimatesGrowWithWhatTheyDependOn) {

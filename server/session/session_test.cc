@@ -12,16 +12,19 @@
 #include "core/filter/ekf_slam.h"
 #include "core/observation/range_bearing_model.h"
 #include "core/sim/simulator.h"
+#include "core/testing/valid_options.h"
 
 namespace rsp::server {
 namespace {
 
+using rsp::testing::Valid;
+
 // The first `seconds` of a simulated Case Study One run as one stream's inputs (scan before the
 // odometry sample that covers it, as a robot would send them).
 std::vector<SensorInput> SimulatedInputs(double seconds, const std::string& stream_id = "robot") {
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
-  core::sim::Simulator simulator(scenario, {}, 7);
-  core::sim::SimulationStep step;
+  const core::Scenario scenario = core::CaseStudyOne();
+  core::Simulator simulator(scenario, {}, 7);
+  core::SimulationStep step;
   std::vector<SensorInput> inputs;
   while (simulator.Next(&step) && step.time < seconds) {
     if (step.scan) inputs.push_back({stream_id, inputs.size() + 1, {}, *step.scan, 0, {}});
@@ -31,10 +34,10 @@ std::vector<SensorInput> SimulatedInputs(double seconds, const std::string& stre
 }
 
 std::shared_ptr<Session> MakeSession(SessionLimits limits = {}) {
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   std::shared_ptr<Session> session;
   const core::Status status = Session::Create(
-      "test", core::DefaultPipelineOptions(scenario),
+      "test", Valid(core::DefaultPipelineOptions(scenario)),
       {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, limits, &session);
   EXPECT_TRUE(status.ok()) << status.message();
   return session;
@@ -323,7 +326,7 @@ TEST(SessionTest, LateWatcherStartsWithASnapshotOfTheMapAtThatTime) {
 TEST(SessionTest, AWatcherHearsEveryChangeOfTheHealthState) {
   // A monitor with a small window and tight bounds (NIS, bias): its state flips between CONSISTENT
   // and DEGRADED, and each change reaches the watcher in the update where it happened.
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   options.consistency.window = 4;
   options.consistency.min_samples = 2;
@@ -332,7 +335,7 @@ TEST(SessionTest, AWatcherHearsEveryChangeOfTheHealthState) {
   SessionLimits limits;
   limits.watcher_queue_capacity = 1 << 20;  // Never conflated (a slow one hears the latest).
   std::shared_ptr<Session> session;
-  ASSERT_TRUE(Session::Create("test", options,
+  ASSERT_TRUE(Session::Create("test", Valid(options),
                               {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, limits,
                               &session)
                   .ok());
@@ -424,7 +427,7 @@ class RevisingFilter : public core::EkfSlam {
 };
 
 TEST(SessionTest, RevisedPastPosesReachTheTrajectoryAndEveryWatcher) {
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   const core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   const core::PoseEstimate initial{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
   core::PipelineStages stages = core::MakePipelineStages(options, initial);
@@ -485,6 +488,16 @@ TEST(SessionTest, WorkerTimeIsCountedPerInputKindAndSummaryMatchesTheMap) {
   EXPECT_EQ(stats.landmarks, confirmed);
 }
 
+TEST(SessionTest, AStreamIdIsBounded) {
+  auto session = MakeSession();
+  const core::Status status = session->OpenStream(std::string(1 << 20, 's'), "robot", 0);
+  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("at most 128 bytes, got 1048576"), std::string::npos)
+      << status.message();
+  EXPECT_LT(status.message().size(), 200u) << "the id is not echoed";
+  EXPECT_TRUE(session->OpenStream(std::string(kMaxStreamIdBytes, 's'), "robot", 0).ok());
+  session->CloseStream();
+}
 }  // namespace
 }  // namespace rsp::server
 
@@ -540,7 +553,7 @@ struct SnapshotCase {
   bool constrained = false;
 };
 
-core::PipelineOptions SnapshotOptions(const core::sim::Scenario& scenario, SnapshotCase c) {
+core::PipelineOptions SnapshotOptions(const core::Scenario& scenario, SnapshotCase c) {
   core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   options.algorithm = c.algorithm;
   options.particles.pose_particles = 40;
@@ -553,14 +566,14 @@ class SessionSnapshotTest : public ::testing::TestWithParam<SnapshotCase> {};
 // A session restored from a snapshot taken mid-run, and given the inputs after it, ends bit for
 // bit as the session that ran through: map, pose, counts, trajectory.
 TEST_P(SessionSnapshotTest, RestoredFromAMidRunSnapshotItEndsBitForBitAsTheUninterruptedRun) {
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   const core::PipelineOptions options = SnapshotOptions(scenario, GetParam());
   const core::PoseEstimate initial{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
   const std::vector<SensorInput> inputs = SimulatedInputs(60.0);
 
   auto journal = std::make_shared<MemoryJournal>(1500);
   std::shared_ptr<Session> original;
-  ASSERT_TRUE(Session::Create("a", options, initial, {}, &original, {journal, {}}).ok());
+  ASSERT_TRUE(Session::Create("a", Valid(options), initial, {}, &original, {journal, {}}).ok());
   Feed(original.get(), inputs, std::make_shared<RecordingSink>(), /*one_by_one=*/true);
   original->Close();
   ASSERT_GE(journal->snapshots.size(), 2u);
@@ -582,7 +595,7 @@ TEST_P(SessionSnapshotTest, RestoredFromAMidRunSnapshotItEndsBitForBitAsTheUnint
   };
   std::shared_ptr<Session> restored;
   const core::Status status =
-      Session::Create("a", options, initial, {}, &restored, {nullptr, replay});
+      Session::Create("a", Valid(options), initial, {}, &restored, {nullptr, replay});
   ASSERT_TRUE(status.ok()) << status.message();
   restored->Close();
   EXPECT_EQ(replayed, inputs.size() - taken_after);
@@ -598,12 +611,12 @@ TEST_P(SessionSnapshotTest, RestoredFromAMidRunSnapshotItEndsBitForBitAsTheUnint
 }
 
 TEST_P(SessionSnapshotTest, TruncatedExtendedOrMislabelledSnapshotsAreRefusedAsDataLoss) {
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   const core::PipelineOptions options = SnapshotOptions(scenario, GetParam());
   const core::PoseEstimate initial{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
   auto journal = std::make_shared<MemoryJournal>(500);
   std::shared_ptr<Session> original;
-  ASSERT_TRUE(Session::Create("a", options, initial, {}, &original, {journal, {}}).ok());
+  ASSERT_TRUE(Session::Create("a", Valid(options), initial, {}, &original, {journal, {}}).ok());
   Feed(original.get(), SimulatedInputs(10.0), std::make_shared<RecordingSink>());
   original->Close();
   ASSERT_FALSE(journal->snapshots.empty());
@@ -612,7 +625,7 @@ TEST_P(SessionSnapshotTest, TruncatedExtendedOrMislabelledSnapshotsAreRefusedAsD
        {state.substr(0, state.size() / 2), state + "x", std::string("\x02\0\0\0", 4) + state}) {
     std::shared_ptr<Session> session;
     const core::Status status =
-        Session::Create("a", options, initial, {}, &session,
+        Session::Create("a", Valid(options), initial, {}, &session,
                         {nullptr, [&](const auto& load, const auto&) { return load(damaged); }});
     EXPECT_EQ(status.code(), core::StatusCode::kDataLoss) << status.message();
   }

@@ -35,6 +35,10 @@ struct InputOutcome {
   uint64_t sequence = 0;
   core::Status status;
   bool duplicate = false;
+  // The journal cannot make the input durable (a full disk): no acknowledgement. The stream
+  // ends with `status`; the client resends what was not acknowledged once the session takes
+  // input again.
+  bool not_durable = false;
 };
 
 // Receives the outcomes of one stream's inputs, in order: from the session's worker thread, or

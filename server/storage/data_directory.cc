@@ -1,6 +1,7 @@
 #include "server/storage/data_directory.h"
 
 #include <fcntl.h>
+#include <spdlog/spdlog.h>
 #include <sys/file.h>
 #include <unistd.h>
 
@@ -11,120 +12,36 @@
 #include <cstring>
 #include <filesystem>
 
-namespace rsp::server::storage {
+#include "core/common/enum_names.h"
+
+namespace rsp::server {
 namespace {
 
 namespace fs = std::filesystem;
 
 constexpr char kSessionsFolder[] = "sessions";
 constexpr char kSessionFile[] = "session.pb";
+constexpr char kQuarantineFolder[] = "quarantine";
+constexpr char kReasonSuffix[] = ".reason";  // Beside a quarantined folder: its id, then why.
 // Session folders are "s-" and the id: an id may be "." or "..", a folder name may not.
 constexpr char kFolderPrefix[] = "s-";
 
-core::Status Errno(const std::string& what) {
-  return {core::StatusCode::kUnavailable, what + ": " + std::strerror(errno)};
-}
+}  // namespace
+
+namespace {
+
+constexpr core::EnumName<FsyncPolicy> kFsyncPolicyNames[] = {{FsyncPolicy::kAlways, "always"},
+                                                             {FsyncPolicy::kBatch, "batch"},
+                                                             {FsyncPolicy::kNever, "never"}};
 
 }  // namespace
 
 std::optional<FsyncPolicy> ParseFsyncPolicy(const std::string& name) {
-  if (name == "always") return FsyncPolicy::kAlways;
-  if (name == "batch") return FsyncPolicy::kBatch;
-  if (name == "never") return FsyncPolicy::kNever;
-  return std::nullopt;
+  return core::ParseName(kFsyncPolicyNames, name);
 }
 
 std::string FsyncPolicyName(FsyncPolicy policy) {
-  switch (policy) {
-    case FsyncPolicy::kAlways:
-      return "always";
-    case FsyncPolicy::kBatch:
-      return "batch";
-    case FsyncPolicy::kNever:
-      return "never";
-  }
-  return "?";
-}
-
-GroupCommit::GroupCommit(int fd, std::chrono::microseconds interval)
-    : fd_(fd), interval_(interval), thread_([this] { Run(); }) {}
-
-GroupCommit::~GroupCommit() {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    stop_ = true;
-  }
-  changed_.notify_all();
-  thread_.join();
-}
-
-void GroupCommit::Enqueue(std::function<core::Status()> flush,
-                          std::function<void(core::Status)> done) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    waiting_.push_back({std::move(flush), std::move(done)});
-  }
-  changed_.notify_all();
-}
-
-void GroupCommit::Run() {
-  auto last_start = std::chrono::steady_clock::now() - interval_;
-  std::unique_lock<std::mutex> lock(mutex_);
-  for (;;) {
-    changed_.wait(lock, [&] { return stop_ || !waiting_.empty(); });
-    if (waiting_.empty()) return;  // Stopping, nothing waits.
-    // At most one round per interval: the waiters of a few milliseconds share one sync.
-    if (!stop_) changed_.wait_until(lock, last_start + interval_, [&] { return stop_; });
-    last_start = std::chrono::steady_clock::now();
-    // What waits now was written before this round starts: the sync covers it.
-    std::vector<Waiter> round;
-    round.swap(waiting_);
-    lock.unlock();
-    std::vector<core::Status> flushed(round.size());
-    for (size_t k = 0; k < round.size(); ++k) {
-      if (round[k].flush) flushed[k] = round[k].flush();
-    }
-    core::Status status;
-    if (::syncfs(fd_) != 0) {
-      status = {core::StatusCode::kUnavailable,
-                std::string("syncfs of the data directory failed: ") + std::strerror(errno)};
-    }
-    for (size_t k = 0; k < round.size(); ++k) {
-      round[k].done(flushed[k].ok() ? status : flushed[k]);
-    }
-    lock.lock();
-  }
-}
-
-BackgroundWriter::BackgroundWriter()
-    : thread_([this] {
-        std::unique_lock<std::mutex> lock(mutex_);
-        for (;;) {
-          changed_.wait(lock, [&] { return stop_ || !jobs_.empty(); });
-          if (jobs_.empty()) return;  // Stopping, and everything is done.
-          std::function<void()> job = std::move(jobs_.front());
-          jobs_.pop_front();
-          lock.unlock();
-          job();
-          lock.lock();
-        }
-      }) {}
-
-BackgroundWriter::~BackgroundWriter() {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    stop_ = true;
-  }
-  changed_.notify_all();
-  thread_.join();
-}
-
-void BackgroundWriter::Post(std::function<void()> job) {
-  {
-    std::lock_guard<std::mutex> lock(mutex_);
-    jobs_.push_back(std::move(job));
-  }
-  changed_.notify_all();
+  return core::NameOf(kFsyncPolicyNames, policy, "?");
 }
 
 namespace {
@@ -215,11 +132,22 @@ void Prune(const std::string& folder, uint64_t records) {
   }
 }
 
+// True when `folder` holds nothing but journal segments without a record (a creation's first
+// moments: the journal is written before the session's description).
+bool HoldsNoRecord(const fs::path& folder) {
+  std::error_code error;
+  for (const auto& entry : fs::directory_iterator(folder, error)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("journal-", 0) != 0 || entry.file_size(error) > kJournalMagicBytes) return false;
+  }
+  return !error;
+}
+
 }  // namespace
 
 SessionJournalFile::SessionJournalFile(std::string folder, const Options& options,
                                        std::shared_ptr<GroupCommit> group,
-                                       std::shared_ptr<BackgroundWriter> background)
+                                       std::shared_ptr<common::JobThread> background)
     : folder_(std::move(folder)),
       options_(options),
       group_(std::move(group)),
@@ -230,7 +158,50 @@ core::Status SessionJournalFile::OpenSegment(uint64_t start, uint64_t valid_byte
   writer_.reset();
   RSP_RETURN_IF_ERROR(JournalWriter::Open((fs::path(folder_) / SegmentName(start)).string(),
                                           valid_bytes, &writer_));
+  segment_start_ = start;
   return core::Status::Ok();
+}
+
+core::Status SessionJournalFile::ReopenLocked() {
+  if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
+  std::unique_ptr<JournalWriter> reopened;
+  RSP_RETURN_IF_ERROR(JournalWriter::Open(
+      (fs::path(folder_) / SegmentName(segment_start_)).string(), writer_->bytes(), &reopened));
+  writer_ = std::move(reopened);
+  return core::Status::Ok();
+}
+
+core::Status SessionJournalFile::FailLocked(core::Status status) {
+  if (failure_.ok()) {
+    spdlog::error(
+        "{}: {}; this session takes no input until the journal can be written "
+        "({} records held)",
+        folder_, status.message(), buffered_);
+  }
+  failure_ = status;
+  return status;
+}
+
+core::Status SessionJournalFile::failure() const {
+  std::lock_guard<std::mutex> lock(write_mutex_);
+  return failure_;
+}
+
+core::Status SessionJournalFile::Retry() {
+  std::lock_guard<std::mutex> lock(write_mutex_);
+  if (failure_.ok()) return failure_;
+  core::Status status = ReopenLocked();
+  if (status.ok() && buffered_ > 0) status = writer_->AppendFramed(buffer_, buffered_);
+  if (status.ok()) status = writer_->Sync();
+  if (!status.ok()) {
+    failure_ = status;
+    return status;
+  }
+  spdlog::info("{}: the journal is written again ({} held records)", folder_, buffered_);
+  buffer_.clear();
+  buffered_ = 0;
+  failure_ = core::Status::Ok();
+  return failure_;
 }
 
 core::Status SessionJournalFile::Start() { return OpenSegment(0, 0); }
@@ -252,6 +223,7 @@ core::Status SessionJournalFile::Append(const SensorInput& input) {
   const size_t size = record_.ByteSizeLong();
   std::lock_guard<std::mutex> lock(write_mutex_);
   if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
+  if (!failure_.ok()) return failure_;  // Held records first: none is written after a gap.
   std::string& framed = options_.fsync == FsyncPolicy::kBatch ? buffer_ : payload_;
   if (&framed == &payload_) payload_.clear();
   const size_t at = framed.size();
@@ -261,8 +233,8 @@ core::Status SessionJournalFile::Append(const SensorInput& input) {
   FrameInPlace(&framed, at);
   if (&framed == &buffer_) {
     ++buffered_;
-  } else {
-    RSP_RETURN_IF_ERROR(writer_->AppendFramed(payload_, 1));
+  } else if (const core::Status written = writer_->AppendFramed(payload_, 1); !written.ok()) {
+    return FailLocked(written);  // Not written, so neither applied nor acknowledged.
   }
   ++records_;
   return core::Status::Ok();
@@ -270,9 +242,12 @@ core::Status SessionJournalFile::Append(const SensorInput& input) {
 
 core::Status SessionJournalFile::Flush() {
   std::lock_guard<std::mutex> lock(write_mutex_);
+  // A failed journal acknowledges nothing: what it holds is written by Retry() first.
+  if (!failure_.ok()) return failure_;
   if (buffered_ == 0) return core::Status::Ok();
   if (!writer_) return {core::StatusCode::kUnavailable, "the journal is not open"};
   const core::Status status = writer_->AppendFramed(buffer_, buffered_);
+  if (!status.ok()) return FailLocked(status);  // The records stay in buffer_.
   buffer_.clear();
   buffered_ = 0;
   return status;
@@ -281,9 +256,17 @@ core::Status SessionJournalFile::Flush() {
 void SessionJournalFile::Commit(std::function<void(core::Status)> done) {
   switch (options_.fsync) {
     case FsyncPolicy::kAlways: {
-      std::lock_guard<std::mutex> lock(write_mutex_);
-      if (!writer_) return done({core::StatusCode::kUnavailable, "the journal is not open"});
-      return done(writer_->Sync());
+      core::Status synced;
+      {
+        std::lock_guard<std::mutex> lock(write_mutex_);
+        if (!writer_) {
+          synced = {core::StatusCode::kUnavailable, "the journal is not open"};
+        } else if (synced = failure_; synced.ok()) {
+          synced = writer_->Sync();
+          if (!synced.ok()) FailLocked(synced);
+        }
+      }
+      return done(synced);
     }
     case FsyncPolicy::kBatch:
       // The session waits for every commit before it goes: `this` outlives the round.
@@ -291,22 +274,30 @@ void SessionJournalFile::Commit(std::function<void(core::Status)> done) {
     case FsyncPolicy::kNever:
       break;
   }
-  done(core::Status::Ok());
+  done(failure());
 }
 
 bool SessionJournalFile::SnapshotDue(bool closing) const {
   if (options_.snapshot_records == 0 || !writer_ || records_ == last_snapshot_) return false;
+  if (!failure().ok()) return false;  // Its segment could not start: later, after Retry().
   return closing || records_ - last_snapshot_ >= options_.snapshot_records;
 }
 
 void SessionJournalFile::Snapshot(std::string state) {
   // Records from here on go to a new segment, so that older segments can go with old snapshots.
+  // A flush that fails keeps its records (Retry() writes them); the snapshot waits for that.
   bool synced = Flush().ok();
   {
     std::lock_guard<std::mutex> lock(write_mutex_);
-    synced = synced && writer_ && writer_->Sync().ok();
+    if (synced && writer_) {
+      const core::Status status = writer_->Sync();
+      if (!status.ok()) FailLocked(status);
+      synced = status.ok();
+    }
   }
-  if (synced && OpenSegment(records_, 0).ok()) last_snapshot_ = records_;
+  // A snapshot past the records on disk would make the session unrestorable: none until then.
+  if (!synced) return;
+  if (OpenSegment(records_, 0).ok()) last_snapshot_ = records_;
   if (!writer_) {
     notes_.push_back("cannot start a journal segment at record " + std::to_string(records_));
     return;
@@ -377,12 +368,11 @@ core::Status SessionJournalFile::Replay(const Decoder& decode,
   spb::JournalRecord record;
   SensorInput input;
   for (size_t k = first; k < segments.size(); ++k) {
-    if (segments[k].first != next) {
-      notes_.push_back("journal segment " + segments[k].second.filename().string() +
-                       " does not follow record " + std::to_string(next) +
-                       ": it and later "
-                       "ones are not replayed");
-      break;
+    const std::string name = segments[k].second.filename().string();
+    if (segments[k].first != next) {  // Records between were acknowledged and are gone.
+      return {core::StatusCode::kDataLoss, "journal segment " + name +
+                                               " does not follow record " + std::to_string(next) +
+                                               ": segments are missing or emptied"};
     }
     last = k;
     const uint64_t start = segments[k].first;
@@ -410,25 +400,23 @@ core::Status SessionJournalFile::Replay(const Decoder& decode,
         &scan);
     RSP_RETURN_IF_ERROR(scanned);
     next = start + scan.records;
-    if (!scan.damage.empty()) {
-      notes_.push_back("journal cut after record " + std::to_string(next) + " (" +
-                       segments[k].second.filename().string() + ", " +
-                       std::to_string(scan.valid_bytes) + " of " + std::to_string(scan.file_bytes) +
-                       " bytes): " + scan.damage);
-      if (k + 1 < segments.size()) {
-        notes_.push_back("the " + std::to_string(segments.size() - k - 1) +
-                         " later journal segment(s) cannot follow the cut: not replayed");
-      }
-      break;
+    if (scan.damage.empty()) continue;
+    // Only the newest segment's tail can be this server's own unfinished write; damage with
+    // good records after it, in the file or in later segments, is corruption of acked data.
+    if (scan.intact_after != 0 || k + 1 < segments.size()) {
+      return {core::StatusCode::kDataLoss,
+              "journal " + name + " is damaged in the middle: " + scan.damage + ", and " +
+                  (scan.intact_after != 0
+                       ? "good records follow at byte " + std::to_string(scan.intact_after)
+                       : std::to_string(segments.size() - k - 1) + " later segment(s) follow")};
     }
+    notes_.push_back("journal cut after record " + std::to_string(next) + " (" + name + ", " +
+                     std::to_string(scan.valid_bytes) + " of " + std::to_string(scan.file_bytes) +
+                     " bytes): a torn last write: " + scan.damage);
   }
   if (next < base_) {
     return {core::StatusCode::kDataLoss, "the journal ends at record " + std::to_string(next) +
                                              ", before its snapshot's " + std::to_string(base_)};
-  }
-  // Later segments that cannot follow are set aside (kept, renamed), never appended after.
-  for (size_t k = last + 1; k < segments.size(); ++k) {
-    fs::rename(segments[k].second, segments[k].second.string() + ".unreplayed", error);
   }
   records_ = next;
   last_snapshot_ = base_;
@@ -437,7 +425,7 @@ core::Status SessionJournalFile::Replay(const Decoder& decode,
 }
 
 DataDirectory::DataDirectory(const DataDirectoryOptions& options, int lock_fd)
-    : options_(options), lock_fd_(lock_fd), background_(std::make_shared<BackgroundWriter>()) {
+    : options_(options), lock_fd_(lock_fd), background_(std::make_shared<common::JobThread>()) {
   if (options_.fsync == FsyncPolicy::kBatch) {
     group_ = std::make_shared<GroupCommit>(lock_fd_, options_.batch_interval);
   }
@@ -481,22 +469,87 @@ core::Status DataDirectory::Open(const std::string& id, const std::string& descr
   }
   stored.set_format_version(1);
   stored.set_session_id(id);
+  for (const auto& quarantined : ListQuarantined()) {
+    if (quarantined.session_id == id) {
+      return {core::StatusCode::kFailedPrecondition,
+              "session '" + id + "' has damaged data quarantined in " + quarantined.folder + " (" +
+                  quarantined.reason + "): remove that folder and " + quarantined.folder +
+                  kReasonSuffix + " to use the id again"};
+    }
+  }
   const std::string folder = SessionFolder(id);
   std::error_code error;
-  fs::remove_all(folder, error);  // A failed creation's remains.
+  if (fs::exists(folder, error)) {  // Not this server's: kept, never overwritten.
+    const std::string moved = Quarantine(id, "its folder was there before CreateSession");
+    return {core::StatusCode::kFailedPrecondition,
+            "session '" + id + "' had a folder this server did not write: quarantined in " + moved};
+  }
   if (!fs::create_directory(folder, error)) {
-    return {core::StatusCode::kUnavailable,
-            "cannot create " + folder + ": " + (error ? error.message() : "it exists")};
+    return {core::StatusCode::kUnavailable, "cannot create " + folder + ": " + error.message()};
   }
   // The journal exists before the description: a session found on start always has both.
   auto file = std::make_shared<SessionJournalFile>(
       folder, SessionJournalFile::Options{options_.fsync, options_.snapshot_records}, group_,
       background_);
-  RSP_RETURN_IF_ERROR(file->Start());
-  RSP_RETURN_IF_ERROR(
-      WriteFileAtomically((fs::path(folder) / kSessionFile).string(), stored.SerializeAsString()));
+  core::Status status = file->Start();
+  if (status.ok()) {
+    status = WriteFileAtomically((fs::path(folder) / kSessionFile).string(),
+                                 stored.SerializeAsString());
+  }
+  if (!status.ok()) {
+    file.reset();
+    fs::remove_all(folder, error);  // Just written by this call, and nothing acknowledged.
+    return status;
+  }
   *journal = std::move(file);
   return core::Status::Ok();
+}
+
+std::string DataDirectory::QuarantineFolder() const {
+  return (fs::path(options_.path) / kQuarantineFolder).string();
+}
+
+std::string DataDirectory::Quarantine(const std::string& id, const std::string& reason) const {
+  const fs::path from = SessionFolder(id);
+  std::error_code error;
+  fs::create_directories(QuarantineFolder(), error);
+  fs::path to = fs::path(QuarantineFolder()) / from.filename();
+  for (int k = 1; fs::exists(to, error) || fs::exists(to.string() + kReasonSuffix, error); ++k) {
+    to = fs::path(QuarantineFolder()) / (from.filename().string() + "." + std::to_string(k));
+  }
+  // The reason first: a folder in quarantine/ always says whose it is and why.
+  const core::Status written = WriteFileAtomically(to.string() + kReasonSuffix, id + "\n" + reason);
+  fs::rename(from, to, error);
+  if (!written.ok() || error) {
+    spdlog::error("session '{}': {}; cannot move {} to quarantine ({}): left where it is", id,
+                  reason, from.string(), error ? error.message() : written.message());
+    return from.string();
+  }
+  spdlog::error("session '{}' quarantined in {}: {}", id, to.string(), reason);
+  return to.string();
+}
+
+std::vector<SessionStorage::Quarantined> DataDirectory::ListQuarantined() const {
+  std::vector<Quarantined> found;
+  std::error_code error;
+  for (const auto& entry : fs::directory_iterator(QuarantineFolder(), error)) {
+    const std::string name = entry.path().string();
+    if (name.size() <= std::strlen(kReasonSuffix) ||
+        name.compare(name.size() - std::strlen(kReasonSuffix), std::string::npos,
+                     kReasonSuffix) != 0) {
+      continue;
+    }
+    const std::string folder = name.substr(0, name.size() - std::strlen(kReasonSuffix));
+    if (!fs::exists(folder, error)) continue;  // Removed by an admin: the id is free again.
+    std::string contents;
+    if (!ReadWholeFile(name, &contents).ok()) continue;
+    const size_t newline = contents.find('\n');
+    found.push_back({contents.substr(0, newline), folder,
+                     newline == std::string::npos ? "" : contents.substr(newline + 1)});
+  }
+  std::sort(found.begin(), found.end(),
+            [](const auto& a, const auto& b) { return a.folder < b.folder; });
+  return found;
 }
 
 void DataDirectory::Remove(const std::string& id) {
@@ -521,22 +574,34 @@ std::vector<StoredSession> DataDirectory::List(std::vector<std::string>* problem
   std::vector<fs::path> folders;
   for (const auto& entry :
        fs::directory_iterator(fs::path(options_.path) / kSessionsFolder, error)) {
-    if (entry.is_directory()) folders.push_back(entry.path());
+    if (entry.is_directory() && entry.path().filename().string().rfind(kFolderPrefix, 0) == 0) {
+      folders.push_back(entry.path());
+    }
   }
   std::sort(folders.begin(), folders.end());
   for (const auto& folder : folders) {
     std::string contents;
     StoredSession session;
     const fs::path session_file = folder / kSessionFile;
+    const std::string id = folder.filename().string().substr(std::strlen(kFolderPrefix));
     if (!fs::exists(session_file)) {
-      // Killed while being created, before anything was acknowledged: nothing to keep.
-      fs::remove_all(folder, error);
+      if (HoldsNoRecord(folder)) {
+        // Killed while being created, before anything was acknowledged: nothing to keep.
+        fs::remove_all(folder, error);
+        problems->push_back(folder.string() + " removed: a creation cut off before any input");
+      } else {
+        problems->push_back(folder.string() + " has records but no " + kSessionFile +
+                            ": quarantined in " +
+                            Quarantine(id, "records without a " + std::string(kSessionFile)));
+      }
       continue;
     }
     if (!ReadWholeFile(session_file.string(), &contents).ok() ||
         !session.stored.ParseFromString(contents) || session.stored.format_version() != 1 ||
         kFolderPrefix + session.stored.session_id() != folder.filename().string()) {
-      problems->push_back(session_file.string() + " is not a stored session (format 1)");
+      problems->push_back(
+          session_file.string() + " is not a stored session (format 1): quarantined in " +
+          Quarantine(id, std::string(kSessionFile) + " is not a stored session (format 1)"));
       continue;
     }
     session.id = session.stored.session_id();
@@ -548,4 +613,4 @@ std::vector<StoredSession> DataDirectory::List(std::vector<std::string>* problem
   return sessions;
 }
 
-}  // namespace rsp::server::storage
+}  // namespace rsp::server

@@ -12,13 +12,15 @@
 #include <thread>
 #include <vector>
 
+#include "common/job_thread.h"
 #include "proto/rsp/storage/v1/storage.pb.h"
 #include "server/session/input_journal.h"
+#include "server/storage/group_commit.h"
 #include "server/storage/journal_file.h"
 
 // rsp-server's --data-dir: one folder per session holding its creation request and its input
 // journal (proto/rsp/storage/v1/storage.proto), so that sessions outlive the process.
-namespace rsp::server::storage {
+namespace rsp::server {
 
 namespace spb = ::rsp::storage::v1;
 
@@ -38,50 +40,6 @@ struct DataDirectoryOptions {
   uint64_t snapshot_records = 20000;  // A snapshot every this many journal records; 0: none.
 };
 
-// Group commit for FsyncPolicy::kBatch: a thread runs one syncfs(2) per round, at most one
-// round per interval, whenever something waits, and then answers what waited for that round
-// in the order it came.
-class GroupCommit {
- public:
-  GroupCommit(int fd, std::chrono::microseconds interval);
-  ~GroupCommit();  // Runs a last round for whatever still waits.
-
-  // Calls `done` (from the commit thread) once a round that started after this call has
-  // finished, with its error if it failed. `flush`, if given, runs at the round's start (it
-  // writes what its journal buffered); its error goes to `done` instead.
-  void Enqueue(std::function<core::Status()> flush, std::function<void(core::Status)> done);
-
- private:
-  void Run();
-
-  const int fd_;  // Any file of the file system to sync.
-  const std::chrono::microseconds interval_;
-  std::mutex mutex_;  // Guards waiting_ and stop_.
-  std::condition_variable changed_;
-  struct Waiter {
-    std::function<core::Status()> flush;
-    std::function<void(core::Status)> done;
-  };
-  std::vector<Waiter> waiting_;  // For the next round.
-  bool stop_ = false;
-  std::thread thread_;
-};
-
-// Runs jobs (snapshot writes) one after another on its own thread; drains them when destroyed.
-class BackgroundWriter {
- public:
-  BackgroundWriter();
-  ~BackgroundWriter();
-  void Post(std::function<void()> job);
-
- private:
-  std::mutex mutex_;  // Guards jobs_ and stop_.
-  std::condition_variable changed_;
-  std::deque<std::function<void()>> jobs_;
-  bool stop_ = false;
-  std::thread thread_;
-};
-
 // One session's journal, in segments, and its snapshots: appends records, commits them per the
 // policy, starts a segment and writes a snapshot (in the background) every `snapshot_records`
 // records; on restart loads the newest good snapshot and replays the records after it.
@@ -96,12 +54,14 @@ class SessionJournalFile : public InputJournal {
   };
 
   SessionJournalFile(std::string folder, const Options& options, std::shared_ptr<GroupCommit> group,
-                     std::shared_ptr<BackgroundWriter> background);
+                     std::shared_ptr<common::JobThread> background);
 
   core::Status Append(const SensorInput& input) override;
   void Commit(std::function<void(core::Status)> done) override;
   bool SnapshotDue(bool closing) const override;
   void Snapshot(std::string state) override;
+  core::Status failure() const override;
+  core::Status Retry() override;
 
   // A new journal (its first segment empty, on disk).
   core::Status Start();
@@ -118,21 +78,30 @@ class SessionJournalFile : public InputJournal {
 
  private:
   core::Status OpenSegment(uint64_t start, uint64_t valid_bytes);
+  // Under write_mutex_: a failed writer reopened at its last good size (what it wrote past
+  // that is cut: it was this server's own partial write), and failure_ cleared.
+  core::Status ReopenLocked();
+  // Under write_mutex_: records `status` as the journal's failure (logged once).
+  core::Status FailLocked(core::Status status);
 
   const std::string folder_;
   const Options options_;
   const std::shared_ptr<GroupCommit> group_;
-  const std::shared_ptr<BackgroundWriter> background_;
+  const std::shared_ptr<common::JobThread> background_;
   core::Status Flush();  // Writes the buffered records (kBatch).
 
   // kBatch buffers the framed records until the group commit's round writes them all with one
   // write(2): fewer writes, and an ack still follows both the write and the sync.
-  std::mutex write_mutex_;  // Guards writer_ and buffer_ (the worker and the commit thread).
+  mutable std::mutex write_mutex_;  // Guards writer_, buffer_ and failure_ (worker, commit thread).
   std::string buffer_;
   uint64_t buffered_ = 0;                  // Records in buffer_.
   std::unique_ptr<JournalWriter> writer_;  // The newest segment.
-  uint64_t records_ = 0;                   // Journaled so far, over all segments.
-  uint64_t last_snapshot_ = 0;             // Records covered by the newest snapshot.
+  uint64_t segment_start_ = 0;             // Its first record's number.
+  // Set by a failed write or sync; buffer_ then holds every record not yet written (kBatch),
+  // and nothing new is taken until Retry() writes them.
+  core::Status failure_;
+  uint64_t records_ = 0;        // Journaled so far, over all segments.
+  uint64_t last_snapshot_ = 0;  // Records covered by the newest snapshot.
   uint64_t base_ = 0;
   spb::JournalRecord record_;  // Reused: no allocation per input.
   std::string payload_;        // The framed record being written (reused).
@@ -165,23 +134,31 @@ class DataDirectory : public SessionStorage {
   core::Status Open(const std::string& id, const std::string& description,
                     std::shared_ptr<InputJournal>* journal) override;
   void Remove(const std::string& id) override;
+  std::vector<Quarantined> ListQuarantined() const override;
 
-  // Every stored session, in id order; folders that cannot be read are listed in `problems`
-  // and left alone.
+  // Every stored session, in id order. Folders that cannot be read are quarantined and said in
+  // `problems`; a folder holding no more than an empty journal (a creation killed before its
+  // description, so before any ack) is removed, and said there too.
   std::vector<StoredSession> List(std::vector<std::string>* problems) const;
+
+  // Moves session `id`'s folder to quarantine/ with `reason` beside it (never deletes it):
+  // the session is not restored, and its id cannot be created again until an admin removes
+  // the quarantined folder (docs/operations.md). Returns where the data now is.
+  std::string Quarantine(const std::string& id, const std::string& reason) const;
 
   const DataDirectoryOptions& options() const { return options_; }
 
  private:
   DataDirectory(const DataDirectoryOptions& options, int lock_fd);
   std::string SessionFolder(const std::string& id) const;
+  std::string QuarantineFolder() const;
 
   const DataDirectoryOptions options_;
   const int lock_fd_;  // Holds the folder's lock; also the file group commit syncs through.
   std::shared_ptr<GroupCommit> group_;  // kBatch only.
-  std::shared_ptr<BackgroundWriter> background_;
+  std::shared_ptr<common::JobThread> background_;
 };
 
-}  // namespace rsp::server::storage
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_STORAGE_DATA_DIRECTORY_H_

@@ -10,7 +10,7 @@
 #include <future>
 #include <thread>
 
-namespace rsp::server::storage {
+namespace rsp::server {
 namespace {
 
 // Commits and waits for the answer.
@@ -121,18 +121,94 @@ TEST_P(DataDirectoryTest, ASecondServerOnTheSameFolderIsRefused) {
   EXPECT_TRUE(DataDirectory::Open(Options(), &second).ok());
 }
 
-TEST_P(DataDirectoryTest, AFolderKilledBeforeItsDescriptionIsDroppedAndAStrangeOneKept) {
+TEST_P(DataDirectoryTest, ACreationCutOffIsDroppedAndDamagedFoldersAreQuarantinedNotDeleted) {
   std::shared_ptr<DataDirectory> directory;
   ASSERT_TRUE(DataDirectory::Open(Options(), &directory).ok());
+  std::shared_ptr<InputJournal> journal;
+  ASSERT_TRUE(directory->Open("kept", Description("kept"), &journal).ok());
+  ASSERT_TRUE(journal->Append(Input(1, "acknowledged")).ok());
+  ASSERT_TRUE(CommitNow(journal.get()).ok());
+  journal.reset();
+  // "kept" loses its description: its record must survive; "half" has only an empty journal.
+  std::filesystem::remove(path_ + "/sessions/s-kept/session.pb");
   std::filesystem::create_directories(path_ + "/sessions/s-half");
+  {
+    std::ofstream(path_ + "/sessions/s-half/journal-00000000000000000000.log") << "RSPJRNL1";
+  }
   std::filesystem::create_directories(path_ + "/sessions/s-odd");
   ASSERT_TRUE(WriteFileAtomically(path_ + "/sessions/s-odd/session.pb", "garbage").ok());
   std::vector<std::string> problems;
   EXPECT_TRUE(directory->List(&problems).empty());
+  EXPECT_EQ(problems.size(), 3u);
   EXPECT_FALSE(std::filesystem::exists(path_ + "/sessions/s-half"));
-  ASSERT_EQ(problems.size(), 1u);
-  EXPECT_NE(problems[0].find("s-odd"), std::string::npos);
-  EXPECT_TRUE(std::filesystem::exists(path_ + "/sessions/s-odd"));
+  EXPECT_FALSE(std::filesystem::exists(path_ + "/sessions/s-kept"));
+  EXPECT_TRUE(std::filesystem::exists(path_ + "/quarantine/s-kept/journal-00000000000000000000.log"));
+  EXPECT_TRUE(std::filesystem::exists(path_ + "/quarantine/s-odd/session.pb"));
+
+  const auto quarantined = directory->ListQuarantined();
+  ASSERT_EQ(quarantined.size(), 2u);
+  EXPECT_EQ(quarantined[0].session_id, "kept");
+  EXPECT_NE(quarantined[0].reason.find("session.pb"), std::string::npos) << quarantined[0].reason;
+  EXPECT_EQ(quarantined[1].session_id, "odd");
+
+  // Its id is refused (the data is not overwritten) until an admin removes the folder.
+  core::Status status = directory->Open("odd", Description("odd"), &journal);
+  EXPECT_EQ(status.code(), core::StatusCode::kFailedPrecondition);
+  EXPECT_NE(status.message().find("quarantine/s-odd"), std::string::npos) << status.message();
+  std::filesystem::remove_all(path_ + "/quarantine/s-odd");
+  EXPECT_TRUE(directory->Open("odd", Description("odd"), &journal).ok());
+  EXPECT_EQ(directory->ListQuarantined().size(), 1u);
+
+  // A folder this server did not write is never taken over by a creation.
+  std::filesystem::create_directories(path_ + "/sessions/s-stranger");
+  { std::ofstream(path_ + "/sessions/s-stranger/notes.txt") << "someone's"; }
+  status = directory->Open("stranger", Description("stranger"), &journal);
+  EXPECT_EQ(status.code(), core::StatusCode::kFailedPrecondition);
+  EXPECT_TRUE(std::filesystem::exists(path_ + "/quarantine/s-stranger/notes.txt"));
+}
+
+// One flipped byte in the middle of a journal is corruption, not a torn tail: the replay
+// refuses, and the file is left exactly as it was (no cut, no rename).
+TEST_P(DataDirectoryTest, AFlippedByteMidJournalRefusesTheReplayAndCutsNothing) {
+  const std::string segment = path_ + "/sessions/s-a/journal-00000000000000000000.log";
+  {
+    std::shared_ptr<DataDirectory> directory;
+    ASSERT_TRUE(DataDirectory::Open(Options(), &directory).ok());
+    std::shared_ptr<InputJournal> journal;
+    ASSERT_TRUE(directory->Open("a", Description("a"), &journal).ok());
+    for (uint64_t k = 1; k <= 20; ++k) ASSERT_TRUE(journal->Append(Input(k, "message")).ok());
+    ASSERT_TRUE(CommitNow(journal.get()).ok());
+  }
+  std::string before;
+  ASSERT_TRUE(ReadWholeFile(segment, &before).ok());
+  {
+    std::fstream file(segment, std::ios::in | std::ios::out | std::ios::binary);
+    file.seekp(static_cast<std::streamoff>(before.size() / 2));
+    file.put(static_cast<char>(before[before.size() / 2] ^ 0x40));
+  }
+  ASSERT_TRUE(ReadWholeFile(segment, &before).ok());
+  std::shared_ptr<DataDirectory> directory;
+  ASSERT_TRUE(DataDirectory::Open(Options(), &directory).ok());
+  std::vector<std::string> problems;
+  auto stored = directory->List(&problems);
+  ASSERT_EQ(stored.size(), 1u);
+  int applied = 0;
+  const core::Status status = stored[0].journal->Replay(
+      [](const spb::JournalRecord&, SensorInput*) { return core::Status::Ok(); },
+      [](const std::string&) { return core::Status::Ok(); },
+      [&](const SensorInput&) { ++applied; });
+  EXPECT_EQ(status.code(), core::StatusCode::kDataLoss);
+  EXPECT_NE(status.message().find("good records follow"), std::string::npos) << status.message();
+  EXPECT_LT(applied, 20);
+  std::string after;
+  ASSERT_TRUE(ReadWholeFile(segment, &after).ok());
+  EXPECT_EQ(after, before);
+
+  directory->Quarantine("a", status.message());
+  EXPECT_TRUE(directory->List(&problems).empty());
+  ASSERT_TRUE(ReadWholeFile(path_ + "/quarantine/s-a/journal-00000000000000000000.log", &after)
+                  .ok());
+  EXPECT_EQ(after, before);
 }
 
 // Snapshots every 3 records: a restart loads the newest that reads back and replays only what
@@ -236,4 +312,4 @@ INSTANTIATE_TEST_SUITE_P(EveryPolicy, DataDirectoryTest,
                          [](const auto& info) { return FsyncPolicyName(info.param); });
 
 }  // namespace
-}  // namespace rsp::server::storage
+}  // namespace rsp::server

@@ -10,12 +10,16 @@
 #include <memory>
 #include <sstream>
 
-namespace rsp::server::storage {
-namespace {
+namespace rsp::server {
 
 core::Status Errno(const std::string& what) {
+  if (errno == ENOSPC || errno == EDQUOT) {  // Space may return: the caller says what to do.
+    return core::Status::ResourceExhausted("disk full: " + what + ": " + std::strerror(errno));
+  }
   return {core::StatusCode::kUnavailable, what + ": " + std::strerror(errno)};
 }
+
+namespace {
 
 // write(2) until everything is written (a signal or a full pipe may write less).
 bool WriteAll(int fd, const char* data, size_t bytes) {
@@ -32,6 +36,18 @@ bool WriteAll(int fd, const char* data, size_t bytes) {
 std::string Folder(const std::string& path) {
   const size_t slash = path.rfind('/');
   return slash == std::string::npos ? "." : path.substr(0, slash == 0 ? 1 : slash);
+}
+
+// The first offset after `from` where a whole record with a matching CRC starts; 0: none.
+uint64_t NextIntactRecord(const std::string& contents, size_t from) {
+  for (size_t at = from; at + kRecordHeaderBytes <= contents.size(); ++at) {
+    const uint32_t length = GetUint32(&contents[at]);
+    if (length > contents.size() - at - kRecordHeaderBytes) continue;
+    if (MaskedCrc32c(&contents[at + kRecordHeaderBytes], length) == GetUint32(&contents[at + 4])) {
+      return at;
+    }
+  }
+  return 0;
 }
 
 }  // namespace
@@ -82,6 +98,7 @@ core::Status ScanJournal(const std::string& path,
     scan->valid_bytes = at;
     ++scan->records;
   }
+  if (!scan->damage.empty()) scan->intact_after = NextIntactRecord(contents, at + 1);
   return core::Status::Ok();
 }
 
@@ -165,4 +182,4 @@ core::Status ReadWholeFile(const std::string& path, std::string* contents) {
   return core::Status::Ok();
 }
 
-}  // namespace rsp::server::storage
+}  // namespace rsp::server

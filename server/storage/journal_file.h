@@ -6,24 +6,24 @@
 #include <memory>
 #include <string>
 
+#include "common/framing.h"
 #include "core/common/status.h"
-#include "proto/framing.h"
 
 // The journal's file format (proto/rsp/storage/v1/storage.proto says it byte for byte): the
 // magic, then records framed by their length and a masked CRC32C.
-namespace rsp::server::storage {
+namespace rsp::server {
 
 inline constexpr char kJournalMagic[] = "RSPJRNL1";  // The first 8 bytes of a journal.
 inline constexpr size_t kJournalMagicBytes = 8;
 inline constexpr uint32_t kMaxRecordBytes = 64u << 20;  // Longer: the length is damage.
 
-// The records' frame (proto/framing.h), shared with the map files.
-using proto::FrameInPlace;
-using proto::FrameRecord;
-using proto::GetUint32;
-using proto::kRecordHeaderBytes;
-using proto::MaskedCrc32c;
-using proto::PutUint32;
+// The records' frame (common/framing.h), shared with the map files.
+using common::FrameInPlace;
+using common::FrameRecord;
+using common::GetUint32;
+using common::kRecordHeaderBytes;
+using common::MaskedCrc32c;
+using common::PutUint32;
 
 // What reading a journal found.
 struct JournalScan {
@@ -31,6 +31,9 @@ struct JournalScan {
   uint64_t valid_bytes = 0;  // The file up to the end of the last good record.
   uint64_t file_bytes = 0;
   std::string damage;  // Empty when the file ends after its last record; else what is wrong.
+  // Where a good record starts after the damage, 0 when none does. A torn tail (this server's
+  // own unfinished write) has none; damage with good records after it is corruption.
+  uint64_t intact_after = 0;
 };
 
 // Reads a journal, calling `record` with each good payload in order (its 0-based index too)
@@ -76,6 +79,10 @@ core::Status WriteFileAtomically(const std::string& path, const std::string& con
                                  const std::function<void()>& midway = nullptr);
 core::Status ReadWholeFile(const std::string& path, std::string* contents);
 
-}  // namespace rsp::server::storage
+// The status of a failed system call (errno): RESOURCE_EXHAUSTED "disk full: WHAT: ..." when the
+// file system is full (space may return), UNAVAILABLE otherwise.
+core::Status Errno(const std::string& what);
+
+}  // namespace rsp::server
 
 #endif  // RSP_SERVER_STORAGE_JOURNAL_FILE_H_

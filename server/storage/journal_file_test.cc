@@ -8,7 +8,7 @@
 #include <fstream>
 #include <vector>
 
-namespace rsp::server::storage {
+namespace rsp::server {
 namespace {
 
 class JournalFileTest : public ::testing::Test {
@@ -72,6 +72,7 @@ TEST_F(JournalFileTest, TornTailIsCutAtTheLastGoodRecordAndAppendsFollowIt) {
   EXPECT_EQ(Read(&scan), (std::vector<std::string>{"one", "two"}));
   EXPECT_NE(scan.damage.find("record 2"), std::string::npos) << scan.damage;
   EXPECT_NE(scan.damage.find("announced"), std::string::npos) << scan.damage;
+  EXPECT_EQ(scan.intact_after, 0u);  // Nothing good after it: a torn tail.
 
   std::unique_ptr<JournalWriter> writer;
   ASSERT_TRUE(JournalWriter::Open(path_, scan.valid_bytes, &writer).ok());
@@ -93,6 +94,7 @@ TEST_F(JournalFileTest, FlippedPayloadByteFailsTheCrc) {
   EXPECT_EQ(Read(&scan), (std::vector<std::string>{"first"}));
   EXPECT_NE(scan.damage.find("CRC32C"), std::string::npos) << scan.damage;
   EXPECT_EQ(scan.valid_bytes, 8u + 13u);
+  EXPECT_EQ(scan.intact_after, 8u + 13u + 14u);  // "third" is whole: corruption, not a tail.
 }
 
 TEST_F(JournalFileTest, AbsurdLengthIsDamageNotAnAllocation) {
@@ -129,4 +131,4 @@ TEST_F(JournalFileTest, AtomicWriteReplacesTheWholeFile) {
 }
 
 }  // namespace
-}  // namespace rsp::server::storage
+}  // namespace rsp::server

@@ -8,8 +8,8 @@
 #include <cstdint>
 #include <string>
 
+#include "common/framing.h"
 #include "core/pipeline/slam_pipeline.h"
-#include "proto/framing.h"
 #include "proto/map_file.h"
 
 namespace {
@@ -55,7 +55,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   v1::SavedMap map;
   proto::DecodeMapFile(bytes, &map);
   const std::string framed =
-      std::string(proto::kMapMagic, proto::kMapMagicBytes) + proto::FrameRecord(bytes);
+      std::string(proto::kMapMagic, proto::kMapMagicBytes) + common::FrameRecord(bytes);
   if (!proto::DecodeMapFile(framed, &map).ok()) return 0;
   for (const core::MapMode mode : {core::MapMode::kLocalization, core::MapMode::kContinue}) {
     core::StartingMap start;

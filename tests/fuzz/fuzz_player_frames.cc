@@ -7,7 +7,7 @@
 #include "clients/player/player_messages.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
-  using namespace rsp::clients::player;
+  using namespace rsp::clients;
   if (size >= kBannerSize) {
     std::string version;
     CheckBanner(data, &version);

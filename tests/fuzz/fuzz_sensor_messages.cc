@@ -27,8 +27,11 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace rsp;
-  static const core::PipelineOptions options =
-      core::DefaultPipelineOptions(core::sim::CaseStudyOne());
+  static const core::ValidPipelineOptions options = [] {
+    core::ValidPipelineOptions valid;
+    core::ValidPipelineOptions::Make(core::DefaultPipelineOptions(core::CaseStudyOne()), &valid);
+    return valid;
+  }();
   std::shared_ptr<server::Session> session;
   if (!server::Session::Create("fuzz", options, {{0, 0, 0}, Eigen::Matrix3d::Identity() * 1e-6}, {},
                                &session)
@@ -46,7 +49,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     in.PopLimit(limit);
     if (!parsed) break;
     server::SensorInput input;
-    input.rejected = server::api::FromProto(message, "robot", session->options(), &input);
+    input.rejected = server::FromProto(message, "robot", session->options(), &input);
     input.stream_id = "robot";
     input.sequence = static_cast<uint64_t>(k + 1);
     session->Enqueue(input, sink);

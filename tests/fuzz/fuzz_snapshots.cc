@@ -12,14 +12,16 @@
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace rsp;
   if (size < 1) return 0;
-  const core::sim::Scenario scenario = core::sim::CaseStudyOne();
+  const core::Scenario scenario = core::CaseStudyOne();
   core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
   options.algorithm = static_cast<core::Algorithm>(data[0] % 4);
   options.particles.pose_particles = 20;
   const std::string state(reinterpret_cast<const char*>(data + 1), size - 1);
+  core::ValidPipelineOptions valid;
+  if (!core::ValidPipelineOptions::Make(options, &valid).ok()) return 0;
   std::shared_ptr<server::Session> session;
   const core::Status status = server::Session::Create(
-      "fuzz", options, {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, {}, &session,
+      "fuzz", valid, {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, {}, &session,
       {nullptr, [&](const auto& load, const auto&) { return load(state); }});
   if (status.ok()) session->Close();
   return 0;

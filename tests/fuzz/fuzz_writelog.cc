@@ -8,7 +8,7 @@
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   std::istringstream in(std::string(reinterpret_cast<const char*>(data), size));
-  rsp::clients::player::PlayerLogReader reader(&in);
+  rsp::clients::PlayerLogReader reader(&in);
   while (reader.Next()) {
   }
   return 0;

@@ -21,7 +21,6 @@
 namespace {
 
 using namespace rsp;
-namespace player = clients::player;
 
 void Write(const std::string& path, const std::string& bytes) {
   std::filesystem::create_directories(std::filesystem::path(path).parent_path());
@@ -30,13 +29,13 @@ void Write(const std::string& path, const std::string& bytes) {
 
 std::string Frame(uint16_t interface, uint8_t type, uint8_t subtype,
                   const std::vector<uint8_t>& payload) {
-  player::MessageHeader header;
+  clients::MessageHeader header;
   header.address.interface = interface;
   header.type = type;
   header.subtype = subtype;
   header.timestamp = 1.7e9;
   header.size = static_cast<uint32_t>(payload.size());
-  const auto head = player::EncodeHeader(header);
+  const auto head = clients::EncodeHeader(header);
   return std::string(head.begin(), head.end()) + std::string(payload.begin(), payload.end());
 }
 
@@ -49,8 +48,8 @@ int main(int argc, char** argv) {
   }
   const std::string dir = argv[1];
   // Sensor messages: 0.3 s of Case Study One (odometry and scans), a control, an observation set.
-  core::sim::Scenario scenario = core::sim::CaseStudyOne();
-  core::sim::Simulator simulator(scenario, {}, 1);
+  core::Scenario scenario = core::CaseStudyOne();
+  core::Simulator simulator(scenario, {}, 1);
   std::string stream;
   {
     google::protobuf::io::StringOutputStream out(&stream);
@@ -59,7 +58,7 @@ int main(int argc, char** argv) {
       coded.WriteVarint32(static_cast<uint32_t>(message.ByteSizeLong()));
       message.SerializeToCodedStream(&coded);
     };
-    core::sim::SimulationStep step;
+    core::SimulationStep step;
     for (int k = 0; k < 30 && simulator.Next(&step); ++k) {
       put(proto::ToProto(0, step.odometry));
       if (step.scan) put(proto::ToProto(0, *step.scan));
@@ -74,40 +73,40 @@ int main(int argc, char** argv) {
   Write(dir + "/fuzz_sensor_messages/sim", stream);
 
   // Player frames.
-  auto source = player::MakeSimulatorSource(scenario, {}, 1);
-  player::SourceMessage message;
-  while (source->Next(&message) && message.interface != player::kInterfaceLaser) {
+  auto source = clients::MakeSimulatorSource(scenario, {}, 1);
+  clients::SourceMessage message;
+  while (source->Next(&message) && message.interface != clients::kInterfaceLaser) {
   }
   Write(dir + "/fuzz_player_frames/laser",
-        Frame(player::kInterfaceLaser, player::kData, player::kLaserDataScan, message.payload));
+        Frame(clients::kInterfaceLaser, clients::kData, clients::kLaserDataScan, message.payload));
   Write(dir + "/fuzz_player_frames/position2d",
-        Frame(player::kInterfacePosition2d, player::kData, player::kPosition2dDataState,
-              player::EncodePosition2dState({})));
+        Frame(clients::kInterfacePosition2d, clients::kData, clients::kPosition2dDataState,
+              clients::EncodePosition2dState({})));
   Write(dir + "/fuzz_player_frames/geometry",
-        Frame(player::kInterfaceLaser, player::kResponseAck, player::kRequestGetGeometry,
-              player::EncodeGeometry(source->geometry(player::kInterfaceLaser))));
+        Frame(clients::kInterfaceLaser, clients::kResponseAck, clients::kRequestGetGeometry,
+              clients::EncodeGeometry(source->geometry(clients::kInterfaceLaser))));
   Write(dir + "/fuzz_player_frames/ranger_config",
-        Frame(player::kInterfaceRanger, player::kResponseAck, player::kRangerRequestGetConfig,
-              player::EncodeRangerConfig(source->ranger_config())));
+        Frame(clients::kInterfaceRanger, clients::kResponseAck, clients::kRangerRequestGetConfig,
+              clients::EncodeRangerConfig(source->ranger_config())));
   Write(dir + "/fuzz_player_frames/ranges",
-        Frame(player::kInterfaceRanger, player::kData, player::kRangerDataRange,
-              player::EncodeRangerRanges({1.0, 2.0, 3.0})));
-  player::DeviceRequest device;
-  device.address.interface = player::kInterfaceLaser;
-  device.access = player::kAccessOpen;
+        Frame(clients::kInterfaceRanger, clients::kData, clients::kRangerDataRange,
+              clients::EncodeRangerRanges({1.0, 2.0, 3.0})));
+  clients::DeviceRequest device;
+  device.address.interface = clients::kInterfaceLaser;
+  device.access = clients::kAccessOpen;
   device.driver_name = "readlog";
   Write(dir + "/fuzz_player_frames/device",
-        Frame(player::kInterfacePlayer, player::kResponseAck, player::kPlayerRequestDevice,
-              player::EncodeDeviceRequest(device)));
+        Frame(clients::kInterfacePlayer, clients::kResponseAck, clients::kPlayerRequestDevice,
+              clients::EncodeDeviceRequest(device)));
 
   // A writelog: a few odometry and laser lines.
   std::ostringstream log;
   {
-    player::PlayerLogWriter writer(&log, "3.1.1");
-    auto log_source = player::MakeSimulatorSource(scenario, {}, 1);
+    clients::PlayerLogWriter writer(&log, "3.1.1");
+    auto log_source = clients::MakeSimulatorSource(scenario, {}, 1);
     for (int k = 0; k < 12 && log_source->Next(&message); ++k) {
-      player::LogEntry entry;
-      if (player::ToLogEntry(message, 1.7e9, &entry).ok()) writer.Write(entry);
+      clients::LogEntry entry;
+      if (clients::ToLogEntry(message, 1.7e9, &entry).ok()) writer.Write(entry);
     }
   }
   Write(dir + "/fuzz_writelog/sim.log", log.str());
@@ -119,8 +118,8 @@ int main(int argc, char** argv) {
   Write(dir + "/fuzz_dataset_tables/dat", std::string("\x04") + "0.0 5 1.2 0.3\n0.02\t6\t2 -1\n");
 
   // A scan with a post in it, with intensities (byte 0 odd).
-  core::sim::SimulationStep step;
-  core::sim::Simulator again(scenario, {}, 2);
+  core::SimulationStep step;
+  core::Simulator again(scenario, {}, 2);
   while (again.Next(&step) && !step.scan) {
   }
   std::string scan_bytes(1, '\x01');
@@ -141,14 +140,16 @@ int main(int argc, char** argv) {
     core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
     options.algorithm = algorithm;
     options.particles.pose_particles = 20;
+    core::ValidPipelineOptions valid;
+    if (!core::ValidPipelineOptions::Make(options, &valid).ok()) return 1;
     std::shared_ptr<server::Session> session;
-    if (!server::Session::Create("seed", options,
+    if (!server::Session::Create("seed", valid,
                                  {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, {},
                                  &session,
                                  {nullptr,
                                   [&](const auto&, const auto& apply) {
-                                    core::sim::Simulator robot(scenario, {}, 4);
-                                    core::sim::SimulationStep at;
+                                    core::Simulator robot(scenario, {}, 4);
+                                    core::SimulationStep at;
                                     uint64_t sequence = 0;
                                     while (robot.Next(&at) && at.time < 5.0) {
                                       server::SensorInput input;

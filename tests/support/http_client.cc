@@ -6,7 +6,7 @@
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/http.hpp>
 
-#include "server/http/http_server.h"
+#include "common/http/http_server.h"
 
 namespace rsp::testing {
 
@@ -14,7 +14,7 @@ namespace asio = boost::asio;
 namespace beast = boost::beast;
 namespace bhttp = boost::beast::http;
 using asio::ip::tcp;
-using rsp::http::TimedSocket;
+using rsp::common::TimedSocket;
 
 namespace {
 

@@ -19,7 +19,7 @@
 #include "server/rsp_server.h"
 
 // An in-process rsp-server on loopback for end-to-end tests, and Case Study One's robot.
-namespace rsp::test {
+namespace rsp::testing {
 
 namespace pb = ::rsp::v1;
 using clients::SensorStreamer;
@@ -41,13 +41,13 @@ class TestServer {
   pb::SlamService::Stub* stub() { return stub_.get(); }
   server::RspServer* server() { return server_.get(); }
 
-  grpc::Status Create(const std::string& id, pb::Session* session = nullptr,
-                      const core::PipelineOptions& options =
-                          core::DefaultPipelineOptions(core::sim::CaseStudyOne())) {
+  grpc::Status Create(
+      const std::string& id, pb::Session* session = nullptr,
+      const core::PipelineOptions& options = core::DefaultPipelineOptions(core::CaseStudyOne())) {
     pb::CreateSessionRequest request;
     request.set_session_id(id);
     proto::ToProto(options, request.mutable_config());
-    const core::Pose2 start = core::sim::CaseStudyOne().initial_pose;
+    const core::Pose2 start = core::CaseStudyOne().initial_pose;
     request.mutable_initial_pose()->set_x(start.x);
     request.mutable_initial_pose()->set_y(start.y);
     grpc::ClientContext context;
@@ -81,8 +81,8 @@ class TestServer {
 
 // The first `seconds` of Case Study One as sensor messages, in the order a robot sends them.
 inline std::vector<pb::SensorMessage> SimulatedMessages(double seconds, uint64_t seed = 3) {
-  core::sim::Simulator simulator(core::sim::CaseStudyOne(), {}, seed);
-  core::sim::SimulationStep step;
+  core::Simulator simulator(core::CaseStudyOne(), {}, seed);
+  core::SimulationStep step;
   std::vector<pb::SensorMessage> messages;
   while (simulator.Next(&step) && step.time < seconds) {
     if (step.scan) messages.push_back(proto::ToProto(0, *step.scan));
@@ -110,6 +110,6 @@ inline pb::MapResponse WaitApplied(TestServer* server, const std::string& id, ui
   return {};
 }
 
-}  // namespace rsp::test
+}  // namespace rsp::testing
 
 #endif  // RSP_TESTS_SUPPORT_TEST_SERVER_H_

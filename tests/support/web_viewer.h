@@ -8,7 +8,7 @@
 
 #include "clients/web/web_gateway.h"
 
-namespace rsp::test {
+namespace rsp::testing {
 
 // rsp-web in process: its gateway on a loopback HTTP port in front of a server.
 class WebViewer {
@@ -19,9 +19,9 @@ class WebViewer {
     options.credentials = std::move(credentials);
     options.stats_interval = std::chrono::milliseconds(200);
     gateway_ = std::make_unique<clients::WebGateway>(options);
-    const core::Status started = http::HttpServer::Start(
+    const core::Status started = common::HttpServer::Start(
         {"127.0.0.1:0"},
-        [this](const http::Request& request, http::ResponseWriter& response) {
+        [this](const common::Request& request, common::ResponseWriter& response) {
           gateway_->Handle(request, response);
         },
         &http_);
@@ -34,9 +34,9 @@ class WebViewer {
 
  private:
   std::unique_ptr<clients::WebGateway> gateway_;
-  std::unique_ptr<http::HttpServer> http_;  // Stopped first: no request outlives the gateway.
+  std::unique_ptr<common::HttpServer> http_;  // Stopped first: no request outlives the gateway.
 };
 
-}  // namespace rsp::test
+}  // namespace rsp::testing
 
 #endif  // RSP_TESTS_SUPPORT_WEB_VIEWER_H_

@@ -1,5 +1,5 @@
-#ifndef RSP_SERVER_HTTP_HTTP_SERVER_H_
-#define RSP_SERVER_HTTP_HTTP_SERVER_H_
+#ifndef RSP_COMMON_HTTP_HTTP_SERVER_H_
+#define RSP_COMMON_HTTP_HTTP_SERVER_H_
 
 #include <sys/socket.h>
 
@@ -23,7 +23,7 @@
 // connection with blocking reads and writes (a viewer has a handful of connections, and a
 // streamed response blocks on its data source anyway), a bound on connections, and
 // close-delimited streams for server-sent events.
-namespace rsp::http {
+namespace rsp::common {
 
 struct Request {
   std::string method;  // "GET", "POST", ...
@@ -161,6 +161,6 @@ class HttpServer {
 // "%41%42" -> "AB", '+' -> ' ' (form and query encoding); false for a malformed escape.
 bool PercentDecode(std::string_view text, std::string* decoded);
 
-}  // namespace rsp::http
+}  // namespace rsp::common
 
-#endif  // RSP_SERVER_HTTP_HTTP_SERVER_H_
+#endif  // RSP_COMMON_HTTP_HTTP_SERVER_H_

@@ -1,5 +1,5 @@
-#ifndef RSP_TESTS_SUPPORT_NUMERIC_DIFF_H_
-#define RSP_TESTS_SUPPORT_NUMERIC_DIFF_H_
+#ifndef RSP_CORE_TESTING_NUMERIC_DIFF_H_
+#define RSP_CORE_TESTING_NUMERIC_DIFF_H_
 
 #include <Eigen/Core>
 #include <functional>
@@ -28,4 +28,4 @@ inline Eigen::MatrixXd NumericJacobian(
 
 }  // namespace rsp::testing
 
-#endif  // RSP_TESTS_SUPPORT_NUMERIC_DIFF_H_
+#endif  // RSP_CORE_TESTING_NUMERIC_DIFF_H_

@@ -1,5 +1,5 @@
-#ifndef RSP_PROTO_COMMAND_LINE_H_
-#define RSP_PROTO_COMMAND_LINE_H_
+#ifndef RSP_COMMON_COMMAND_LINE_H_
+#define RSP_COMMON_COMMAND_LINE_H_
 
 #include <pthread.h>
 
@@ -16,7 +16,7 @@
 
 // The command lines of the server and the clients (CLI11): unknown flags, malformed numbers and
 // missing values are errors that name the flag.
-namespace rsp::proto {
+namespace rsp::common {
 
 // Parses `args` (the arguments after the program's name) into `app`. Returns -1 to go on,
 // else the exit code: 0 after --help (printed to `out`), 2 after an error (printed to `err`
@@ -106,6 +106,6 @@ inline CLI::Validator NumberAtLeast(double minimum, bool strictly) {
 inline const CLI::Validator kPositive = NumberAtLeast(0.0, true);
 inline const CLI::Validator kNonNegative = NumberAtLeast(0.0, false);
 
-}  // namespace rsp::proto
+}  // namespace rsp::common
 
-#endif  // RSP_PROTO_COMMAND_LINE_H_
+#endif  // RSP_COMMON_COMMAND_LINE_H_

@@ -1,5 +1,5 @@
-#ifndef RSP_PROTO_FRAMING_H_
-#define RSP_PROTO_FRAMING_H_
+#ifndef RSP_COMMON_FRAMING_H_
+#define RSP_COMMON_FRAMING_H_
 
 #include <cstddef>
 #include <cstdint>
@@ -7,7 +7,7 @@
 
 // Records framed by their length and a masked CRC32C: the journal's records and the map file's
 // one record share this frame (their formats are in storage.proto and rsp.proto).
-namespace rsp::proto {
+namespace rsp::common {
 
 inline constexpr size_t kRecordHeaderBytes = 8;  // u32 length, u32 masked CRC32C (little-endian).
 
@@ -24,6 +24,6 @@ void FrameInPlace(std::string* framed, size_t at);
 void PutUint32(uint32_t value, char* out);  // Little-endian.
 uint32_t GetUint32(const char* in);
 
-}  // namespace rsp::proto
+}  // namespace rsp::common
 
-#endif  // RSP_PROTO_FRAMING_H_
+#endif  // RSP_COMMON_FRAMING_H_

@@ -1,15 +1,15 @@
-#ifndef RSP_PROTO_TRANSPORT_SECURITY_H_
-#define RSP_PROTO_TRANSPORT_SECURITY_H_
+#ifndef RSP_COMMON_TRANSPORT_SECURITY_H_
+#define RSP_COMMON_TRANSPORT_SECURITY_H_
 
 #include <algorithm>
 #include <string>
 #include <string_view>
 
+#include "common/text_file.h"
 #include "core/common/status.h"
-#include "proto/config_file.h"
 
 // What the server and the clients share about transport security.
-namespace rsp::proto {
+namespace rsp::common {
 
 // Whether HOST:PORT names this machine's loopback (127.0.0.0/8, ::1, localhost): the only
 // place plaintext is allowed without --insecure.
@@ -37,6 +37,6 @@ inline core::Status ReadPemFile(const std::string& path, const std::string& flag
   return core::Status::Ok();
 }
 
-}  // namespace rsp::proto
+}  // namespace rsp::common
 
-#endif  // RSP_PROTO_TRANSPORT_SECURITY_H_
+#endif  // RSP_COMMON_TRANSPORT_SECURITY_H_

@@ -1,5 +1,5 @@
-#ifndef RSP_CORE_FILTER_PARTICLE_FILTER_TEST_SUPPORT_H_
-#define RSP_CORE_FILTER_PARTICLE_FILTER_TEST_SUPPORT_H_
+#ifndef RSP_CORE_TESTING_PARTICLE_FILTER_TESTING_H_
+#define RSP_CORE_TESTING_PARTICLE_FILTER_TESTING_H_
 
 // Shared by the MPF and FastSLAM 2.0 unit tests: the sensor and a noisy observation of a post.
 #include <Eigen/Core>
@@ -9,7 +9,17 @@
 #include "core/filter/slam_filter.h"
 #include "core/observation/range_bearing_model.h"
 
-namespace rsp::core::testing {
+namespace rsp::testing {
+
+using core::LandmarkEstimate;
+using core::Match;
+using core::Pose2;
+using core::PoseEstimate;
+using core::Random;
+using core::RangeBearing;
+using core::RangeBearingModel;
+using core::SampleGaussian;
+using core::SlamFilter;
 
 struct FilterState {
   PoseEstimate pose;
@@ -59,6 +69,6 @@ inline FilterState Drive(SlamFilter* filter, uint64_t noise_seed, int ticks, dou
   return {filter->pose(), filter->landmarks()};
 }
 
-}  // namespace rsp::core::testing
+}  // namespace rsp::testing
 
-#endif  // RSP_CORE_FILTER_PARTICLE_FILTER_TEST_SUPPORT_H_
+#endif  // RSP_CORE_TESTING_PARTICLE_FILTER_TESTING_H_

@@ -1,4 +1,4 @@
-#include "server/http/http_server.h"
+#include "common/http/http_server.h"
 
 #include <gtest/gtest.h>
 
@@ -10,7 +10,7 @@
 
 #include "tests/support/http_client.h"
 
-namespace rsp::http {
+namespace rsp::common {
 namespace {
 
 using testing::HttpRequest;
@@ -110,4 +110,4 @@ TEST(HttpServerTest, StopEndsStreamsThatWouldRunForever) {
 }
 
 }  // namespace
-}  // namespace rsp::http
+}  // namespace rsp::common

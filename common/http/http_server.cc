@@ -1,4 +1,4 @@
-#include "server/http/http_server.h"
+#include "common/http/http_server.h"
 
 #include <sys/socket.h>
 #include <sys/time.h>
@@ -10,7 +10,7 @@
 #include <boost/beast/http.hpp>
 #include <chrono>
 
-namespace rsp::http {
+namespace rsp::common {
 
 namespace asio = boost::asio;
 namespace beast = boost::beast;
@@ -277,4 +277,4 @@ void HttpServer::Serve(Connection* connection) {
   connection->socket.close(ignored);
 }
 
-}  // namespace rsp::http
+}  // namespace rsp::common

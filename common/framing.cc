@@ -1,9 +1,9 @@
-#include "proto/framing.h"
+#include "common/framing.h"
 
 #include <boost/crc.hpp>
 #include <cstring>
 
-namespace rsp::proto {
+namespace rsp::common {
 namespace {
 
 // CRC-32C: polynomial 0x1EDC6F41, reflected, all ones in and out (RFC 3720).
@@ -42,4 +42,4 @@ std::string FrameRecord(const std::string& payload) {
   return framed;
 }
 
-}  // namespace rsp::proto
+}  // namespace rsp::common

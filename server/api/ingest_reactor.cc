@@ -1,0 +1,330 @@
+#include "server/api/ingest_reactor.h"
+
+#include <grpcpp/alarm.h>
+
+#include <algorithm>
+#include <chrono>
+#include <memory>
+#include <mutex>
+
+#include "proto/conversion.h"
+#include "server/api/raw_calls.h"
+#include "server/api/reactor_link.h"
+#include "server/api/session_conversion.h"
+#include "server/session/stream_progress.h"
+
+namespace rsp::server {
+namespace {
+
+using proto::ToGrpcStatus;
+
+// Acks are coalesced: at most one per stream per interval while data flows (each costs a write
+// on both ends), at once when the client has finished sending.
+constexpr auto kAckInterval = std::chrono::milliseconds(20);
+
+// One sensor stream. Thread-safety: gRPC reactions and session callbacks (worker thread) meet
+// under mutex_, which guards progress_ (the stream's ack state machine, server/session/
+// stream_progress.h, tested under ThreadSanitizer) and the held input; StartRead/StartWrite/
+// Finish run after it is released.
+class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
+ public:
+  IngestReactor(server::SessionRegistry* registry, const ServiceLimits& limits,
+                const AccessControl* access, Caller caller, std::string routed)
+      : registry_(registry),
+        access_(access),
+        caller_(std::move(caller)),
+        routed_(std::move(routed)),
+        max_message_bytes_(limits.max_message_bytes),
+        max_streams_(limits.max_streams_per_session),
+        rate_(caller_.principal->max_messages_per_second >= 0.0
+                  ? caller_.principal->max_messages_per_second
+                  : limits.max_messages_per_second),
+        link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
+        sink_(std::make_shared<Sink>(link_)),
+        progress_(kAckInterval) {
+    StartRead(&raw_read_);
+  }
+
+  void OnReadDone(bool ok) override {
+    if (!ok) {  // The client has sent everything.
+      std::unique_lock<std::mutex> lock(mutex_);
+      progress_.EndReads();
+      Advance(std::move(lock));
+      return;
+    }
+    ++messages_read_;
+    read_.Clear();
+    if (grpc::Status parsed = Parse(
+            raw_read_, "message " + std::to_string(messages_read_) + " of the stream", &read_);
+        !parsed.ok()) {
+      // What came before it stands; nothing after it can be trusted to be in step.
+      Fail(std::unique_lock<std::mutex>(mutex_), parsed);
+      return;
+    }
+    if (!session_) {
+      Open();
+      return;
+    }
+    Submit();
+  }
+
+  void OnWriteDone(bool ok) override {
+    std::unique_lock<std::mutex> lock(mutex_);
+    progress_.WriteDone();
+    if (!ok) {
+      finish_status_ =
+          grpc::Status(grpc::StatusCode::UNAVAILABLE, "the client stopped reading acks");
+      progress_.EndReads();
+    }
+    Advance(std::move(lock));
+  }
+
+  void OnCancel() override {
+    std::unique_lock<std::mutex> lock(mutex_);
+    finish_status_ = grpc::Status::CANCELLED;
+    progress_.Cancel();
+    Advance(std::move(lock));
+  }
+
+  void OnDone() override {
+    link_->Detach();
+    if (session_) session_->CloseStream();
+    delete this;
+  }
+
+  // Worker thread: one input's outcome.
+  void OnOutcome(const server::InputOutcome& outcome) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (outcome.not_durable) {  // Unacknowledged: the client resends it on a new stream.
+      Fail(std::move(lock), ToGrpcStatus(outcome.status));
+      return;
+    }
+    progress_.Outcome(outcome);
+    Advance(std::move(lock));
+  }
+
+  // The coalescing interval has passed.
+  void OnAckTimer() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    progress_
+        .TimerFired();  // Write now: never re-arm (and so destroy) this alarm from its callback.
+    Advance(std::move(lock));
+  }
+
+  // Worker thread: the queue has room for the held message.
+  void OnQueueSpace() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (!held_) return;
+    Enqueue(std::move(lock));
+  }
+
+ private:
+  class Sink : public server::OutcomeSink {
+   public:
+    explicit Sink(std::shared_ptr<ReactorLink<IngestReactor>> link) : link_(std::move(link)) {}
+    void OnOutcome(const server::InputOutcome& outcome) override {
+      link_->Call([&](IngestReactor* reactor) { reactor->OnOutcome(outcome); });
+    }
+    void OnQueueSpace() override {
+      link_->Call([](IngestReactor* reactor) { reactor->OnQueueSpace(); });
+    }
+
+   private:
+    std::shared_ptr<ReactorLink<IngestReactor>> link_;
+  };
+
+  void Open() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (read_.payload_case() != pb::SensorMessage::kOpen) {
+      Fail(std::move(lock),
+           {grpc::StatusCode::FAILED_PRECONDITION, "the first message of a stream must be `open`"});
+      return;
+    }
+    const std::string& id = read_.open().session_id();
+    if (const core::Status valid = server::SessionRegistry::CheckId(id); !valid.ok()) {
+      Fail(std::move(lock), ToGrpcStatus(valid));
+      return;
+    }
+    const grpc::Status route = CheckRoute(routed_, id);
+    if (!route.ok()) {
+      Fail(std::move(lock), route);
+      return;
+    }
+    std::shared_ptr<server::Session> session = registry_->Find(id);
+    if (!session) {
+      Fail(std::move(lock), {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"});
+      return;
+    }
+    grpc::Status allowed = access_->Authorize(caller_, Permission::kStream, id, session->owner());
+    if (allowed.ok()) {
+      allowed = ToGrpcStatus(
+          session->OpenStream(read_.open().stream_id(), caller_.principal->name, max_streams_));
+      if (!allowed.ok()) access_->Audit(caller_, id, allowed);
+    }
+    if (!allowed.ok()) {
+      Fail(std::move(lock), allowed);
+      return;
+    }
+    session_ = std::move(session);  // Its stream is open: closed in OnDone.
+    stream_id_ = read_.open().stream_id();
+    tokens_ = rate_;
+    last_refill_ = std::chrono::steady_clock::now();
+    progress_.Opened(session_->LastSequence(stream_id_));  // Where the client resumes.
+    Advance(std::move(lock));
+    StartRead(&raw_read_);
+  }
+
+  void Submit() {
+    std::unique_lock<std::mutex> lock(mutex_);
+    pending_ = server::SensorInput();
+    const size_t bytes = raw_read_.Length();
+    if (read_.sequence() == 0) {
+      pending_.stream_id = stream_id_;
+      pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
+    } else if (!TakeToken()) {
+      pending_.stream_id = stream_id_;
+      pending_.sequence = read_.sequence();
+      pending_.rejected = core::Status::ResourceExhausted(
+          fmt::format("message {} is over the stream's limit of {:g} messages per second",
+                      read_.sequence(), rate_));
+    } else if (bytes > max_message_bytes_) {
+      pending_.stream_id = stream_id_;
+      pending_.sequence = read_.sequence();
+      pending_.rejected = core::Status::ResourceExhausted(
+          "message " + std::to_string(read_.sequence()) + " is " + std::to_string(bytes) +
+          " bytes, over the server's limit of " + std::to_string(max_message_bytes_));
+    } else {
+      pending_.rejected = FromProto(read_, stream_id_, session_->options(), &pending_);
+      if (pending_.rejected.ok() && session_->durable()) pending_.wire = ToBytes(raw_read_);
+    }
+    Enqueue(std::move(lock));
+  }
+
+  // The rate limit's token bucket (a burst of one second's worth): false when it is empty.
+  bool TakeToken() {
+    if (rate_ <= 0.0) return true;
+    const auto now = std::chrono::steady_clock::now();
+    tokens_ = std::min(rate_,
+                       tokens_ + rate_ * std::chrono::duration<double>(now - last_refill_).count());
+    last_refill_ = now;
+    if (tokens_ < 1.0) return false;
+    tokens_ -= 1.0;
+    return true;
+  }
+
+  // Hands pending_ to the session; reads on once it is queued.
+  void Enqueue(std::unique_lock<std::mutex> lock) {
+    switch (session_->Enqueue(std::move(pending_), sink_)) {
+      case server::EnqueueResult::kQueued:
+        held_ = false;
+        progress_.Queued();
+        lock.unlock();
+        StartRead(&raw_read_);
+        return;
+      case server::EnqueueResult::kFull:
+        held_ = true;  // Backpressure: no read until OnQueueSpace.
+        return;
+      case server::EnqueueResult::kClosed:
+        held_ = false;
+        Fail(std::move(lock),
+             {grpc::StatusCode::UNAVAILABLE,
+              "session '" + session_->id() + "' was deleted or the server is stopping"});
+        return;
+    }
+  }
+
+  void Fail(std::unique_lock<std::mutex> lock, grpc::Status status) {
+    finish_status_ = std::move(status);
+    progress_.EndReads();
+    progress_.DropOutstanding();  // Outcomes still due are dropped: the stream is over.
+    Advance(std::move(lock));
+  }
+
+  // Does what the stream's state machine says next: write the latest ack, arm the coalescing
+  // timer, or finish once nothing is left to say.
+  void Advance(std::unique_lock<std::mutex> lock) {
+    server::StreamProgress::Step step =
+        progress_.Next(std::chrono::steady_clock::now(), !finish_status_.ok());
+    switch (step.kind) {
+      case server::StreamProgress::Step::Kind::kNone:
+        return;
+      case server::StreamProgress::Step::Kind::kArmTimer: {
+        // The previous alarm has fired; destroying the reactor cancels a pending one, whose
+        // callback then finds the link detached.
+        alarm_ = std::make_unique<grpc::Alarm>();
+        const auto deadline =
+            std::chrono::system_clock::now() + (step.timer_at - std::chrono::steady_clock::now());
+        alarm_->Set(deadline, [link = link_](bool) {
+          link->Call([](IngestReactor* reactor) { reactor->OnAckTimer(); });
+        });
+        return;
+      }
+      case server::StreamProgress::Step::Kind::kWriteAck:
+        write_buffer_.Clear();
+        write_buffer_.set_applied_sequence(step.applied_sequence);
+        for (const auto& outcome : step.rejections) {
+          auto* rejection = write_buffer_.add_rejections();
+          rejection->set_sequence(outcome.sequence);
+          rejection->set_code(ToGrpcStatus(outcome.status).error_code());
+          rejection->set_message(outcome.status.message());
+        }
+        Serialize(write_buffer_, &raw_write_);
+        lock.unlock();
+        StartWrite(&raw_write_);
+        return;
+      case server::StreamProgress::Step::Kind::kFinish: {
+        const grpc::Status status = finish_status_;
+        lock.unlock();
+        Finish(status);
+        return;
+      }
+    }
+  }
+
+  server::SessionRegistry* registry_;
+  const AccessControl* access_;
+  const Caller caller_;
+  const std::string routed_;  // The session header of the call ("" if none).
+  const size_t max_message_bytes_;
+  const int max_streams_;
+  const double rate_;  // Messages per second; 0: no limit.
+  double tokens_ = 0.0;
+  std::chrono::steady_clock::time_point last_refill_;
+  std::shared_ptr<ReactorLink<IngestReactor>> link_;
+  std::shared_ptr<Sink> sink_;
+  std::shared_ptr<server::Session> session_;
+  std::string stream_id_;
+  // Touched only between StartRead and its OnReadDone.
+  grpc::ByteBuffer raw_read_;
+  pb::SensorMessage read_;
+  uint64_t messages_read_ = 0;
+
+  std::mutex mutex_;  // Guards everything below.
+  server::StreamProgress progress_;
+  server::SensorInput pending_;
+  bool held_ = false;  // pending_ waits for queue space (backpressure): no read until then.
+  std::unique_ptr<grpc::Alarm> alarm_;
+  pb::StreamAck write_buffer_;  // The ack in flight, and its bytes.
+  grpc::ByteBuffer raw_write_;
+  grpc::Status finish_status_;
+};
+
+class FailedStream : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
+ public:
+  explicit FailedStream(grpc::Status status) { Finish(status); }
+  void OnDone() override { delete this; }
+};
+
+}  // namespace
+
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* StartIngest(
+    const ServiceContext& service, Caller caller, std::string routed) {
+  return new IngestReactor(service.registry, service.limits, service.access, std::move(caller),
+                           std::move(routed));
+}
+
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* RefuseIngest(grpc::Status status) {
+  return new FailedStream(std::move(status));
+}
+
+}  // namespace rsp::server

@@ -1,0 +1,114 @@
+// The session's whole state as bytes, for snapshots and restores (the data directory).
+#include <pthread.h>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <type_traits>
+
+#include "server/session/session.h"
+
+namespace rsp::server {
+
+void Session::TakeSnapshot() {
+  std::string state;
+  if (SaveState(&state)) journal_->Snapshot(std::move(state));
+}
+
+bool Session::SaveState(std::string* state) const {
+  core::StateWriter out;
+  out.Put<uint32_t>(2);  // The layout's version (2: calibration and consistency monitor).
+  if (!pipeline_->SaveState(&out)) return false;
+  out.Put(published_corrections_);
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  std::vector<std::pair<std::string, uint64_t>> sequences(last_sequence_.begin(),
+                                                          last_sequence_.end());
+  std::sort(sequences.begin(), sequences.end());
+  out.Put<uint64_t>(sequences.size());
+  for (const auto& [stream, sequence] : sequences) {
+    out.Put(stream);
+    out.Put(sequence);
+  }
+  out.Put(applied_);
+  out.Put(rejected_);
+  out.Put(duplicates_);
+  out.Put(trajectory_forgotten_);
+  out.Put<uint64_t>(trajectory_.size());
+  for (const TimedPose& pose : trajectory_) {
+    out.Put(pose.robot_time);
+    out.Put(pose.pose);
+    out.Put(pose.robot_id);
+  }
+  *state = out.Take();
+  return true;
+}
+
+core::Status Session::LoadState(const std::string& state) {
+  core::StateReader in(state);
+  uint32_t version = 0;
+  if (!in.Get(&version) || version != 2) {
+    return core::Status::InvalidArgument("session snapshot layout version " +
+                                         std::to_string(version) +
+                                         " is not this server's (2): written by another release");
+  }
+  // Into a new pipeline: a load that fails half way leaves this session as it was.
+  std::unique_ptr<core::SlamPipeline> pipeline;
+  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,
+                                                 map_ ? *map_ : core::StartingMap{}));
+  RSP_RETURN_IF_ERROR(pipeline->LoadState(&in));
+  int64_t corrections = 0;
+  uint64_t streams = 0;
+  if (!in.Get(&corrections) || !in.GetCount(&streams, sizeof(uint64_t) * 2)) {
+    return in.Error("session streams");
+  }
+  std::unordered_map<std::string, uint64_t> sequences;
+  for (uint64_t k = 0; k < streams; ++k) {
+    std::string stream;
+    uint64_t sequence = 0;
+    if (!in.Get(&stream) || !in.Get(&sequence)) return in.Error("session streams");
+    sequences[stream] = sequence;
+  }
+  uint64_t applied = 0, rejected = 0, duplicates = 0, forgotten = 0, poses = 0;
+  if (!in.Get(&applied) || !in.Get(&rejected) || !in.Get(&duplicates) || !in.Get(&forgotten) ||
+      !in.GetCount(&poses, 4 * sizeof(double))) {
+    return in.Error("session counts");
+  }
+  std::deque<TimedPose> trajectory;
+  for (uint64_t k = 0; k < poses; ++k) {
+    TimedPose pose;
+    if (!in.Get(&pose.robot_time) || !in.Get(&pose.pose) || !in.Get(&pose.robot_id)) {
+      return in.Error("session trajectory");
+    }
+    trajectory.push_back(pose);
+  }
+  if (!in.done()) return in.Error("end");
+
+  pipeline_ = std::move(pipeline);
+  published_corrections_ = corrections;
+  // What was published is the pipeline's map as it stands: every applied input was published.
+  published_tentative_.clear();
+  std::lock_guard<std::mutex> lock(state_mutex_);
+  landmarks_.clear();
+  summary_.confirmed_landmarks = 0;
+  for (const auto& landmark : pipeline_->confirmed_landmarks()) {
+    landmarks_[landmark.id] = landmark;
+    ++summary_.confirmed_landmarks;
+  }
+  for (const auto& landmark : pipeline_->tentative_landmarks()) {
+    landmarks_[landmark.id] = landmark;
+    published_tentative_[landmark.id] = landmark;
+  }
+  summary_.pose = pipeline_->pose();
+  summary_.robot_time = pipeline_->time();
+  summary_.applied_messages = applied;
+  last_sequence_ = std::move(sequences);
+  applied_ = applied;
+  rejected_ = rejected;
+  duplicates_ = duplicates;
+  trajectory_ = std::move(trajectory);
+  trajectory_forgotten_ = forgotten;
+  CopyPipelineStats();
+  return core::Status::Ok();
+}
+
+}  // namespace rsp::server
