@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -34,7 +35,9 @@ using clients::WatchedMap;
 using testing::SimulatedMessages;
 using testing::StreamAll;
 using testing::TestServer;
+using testing::Scaled;
 using testing::WaitApplied;
+using testing::WaitFor;
 
 void ExpectSameMap(const pb::MapResponse& map, const WatchedMap& watched) {
   ASSERT_EQ(static_cast<size_t>(map.landmarks_size()), watched.landmarks.size());
@@ -381,6 +384,49 @@ TEST(ServerE2eTest, ACorruptJournalQuarantinesItsSession) {
   std::filesystem::remove_all(list.quarantined(0).folder());
   std::filesystem::remove(list.quarantined(0).folder() + ".reason");
   EXPECT_TRUE(second.Create("s").ok());  // The admin freed the id.
+  std::filesystem::remove_all(dir);
+}
+
+// A watcher that reconnects follows its session through a restart of the server (a data
+// directory, the same port): it ends when the session is deleted, with the whole run seen.
+TEST(ServerE2eTest, AReconnectingWatcherFollowsItsSessionThroughAServerRestart) {
+  char pattern[] = "/tmp/rsp_e2e_watch_restart.XXXXXX";
+  const std::string dir = mkdtemp(pattern);
+  server::ServerOptions options;
+  options.data_dir = dir;
+  const auto messages = SimulatedMessages(20.0);
+  const size_t half = messages.size() / 2;
+  auto first = std::make_unique<TestServer>(options);
+  const int port = first->server()->port();
+  ASSERT_TRUE(first->Create("s").ok());
+  MapWatcher watcher(clients::MakeChannel("127.0.0.1:" + std::to_string(port)), "s");
+  watcher.ReconnectFor(Scaled(std::chrono::seconds(60)));
+  std::atomic<uint64_t> seen{0};
+  grpc::Status status;
+  std::thread thread([&] {
+    status = watcher.Run([&](const pb::Update&, const WatchedMap& map) {
+      seen = map.applied_messages;
+    });
+  });
+  StreamAll(first.get(), "s", {messages.begin(), messages.begin() + half});
+  ASSERT_TRUE(WaitFor([&] { return seen >= half; }, std::chrono::seconds(10)));
+  first.reset();  // Stopping: the watcher hears a final update, then nothing.
+
+  TestServer second(options, port);
+  ASSERT_EQ(second.server()->restored().sessions, 1);
+  {
+    SensorStreamer streamer(second.channel(), {"s", "robot"});
+    for (size_t k = half; k < messages.size(); ++k) ASSERT_TRUE(streamer.Send(messages[k]).ok());
+    ASSERT_TRUE(streamer.Finish().ok());
+  }
+  const pb::MapResponse map = WaitApplied(&second, "s", messages.size());
+  EXPECT_TRUE(WaitFor([&] { return seen >= messages.size(); }, std::chrono::seconds(10)))
+      << "the watcher saw " << seen << " of " << messages.size() << " messages applied";
+  ASSERT_TRUE(second.Delete("s").ok());
+  thread.join();
+  EXPECT_TRUE(status.ok()) << status.error_message();
+  EXPECT_GE(watcher.reconnects(), 1);
+  EXPECT_EQ(watcher.map().landmarks.size(), static_cast<size_t>(map.landmarks_size()));
   std::filesystem::remove_all(dir);
 }
 

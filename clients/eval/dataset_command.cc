@@ -459,7 +459,15 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
     }
     out << "CSV written to " << flags.out_dir << "\n";
   }
-  return 0;
+  // A score over part of the run is not the run's score: said, and not a success.
+  int incomplete = 0;
+  for (const auto& result : results) {
+    if (const std::string missing = MissingSamples(result); !missing.empty()) {
+      err << "rsp-eval: DATA MISSING: " << result.dataset.name << ": " << missing << "\n";
+      ++incomplete;
+    }
+  }
+  return incomplete > 0 ? 1 : 0;
 }
 
 }  // namespace rsp::clients

@@ -11,64 +11,40 @@
 namespace rsp::clients {
 namespace {
 
-// Follows a session live, watching again (from a fresh snapshot) whenever the link breaks,
-// until stopped.
+// Follows a session live on its own thread, through outages of the link or the server (the
+// watcher reconnects), until the session ends or Stop().
 class LiveWatcher {
  public:
   LiveWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id, double pose_rate_hz)
-      : thread_([this, channel, session_id, pose_rate_hz] {
-          for (;;) {
-            MapWatcher watcher(channel, session_id, pose_rate_hz);
-            {
-              std::lock_guard<std::mutex> lock(mutex_);
-              if (stopping_) return;
-              current_ = &watcher;
-            }
-            const grpc::Status status =
-                watcher.Run([this](const pb::Update& update, const WatchedMap& map) {
-                  // The pose as first published: the causal estimate, before any revision.
-                  if (update.snapshot() || !(update.robot_time() > last_time_)) return;
-                  last_time_ = update.robot_time();
-                  std::lock_guard<std::mutex> lock(mutex_);
-                  online_.emplace_back(update.robot_time(), map.pose.pose);
-                });
-            {
-              std::lock_guard<std::mutex> lock(mutex_);
-              current_ = nullptr;
-              updates_ += watcher.map().updates;
-              conflated_ += watcher.map().conflated_updates;
-              if (watcher.map().final || stopping_ ||
-                  status.error_code() == grpc::StatusCode::NOT_FOUND) {
-                return;
-              }
-              ++reconnects_;
-            }
-            std::this_thread::sleep_for(std::chrono::milliseconds(100));
-          }
-        }) {}
+      : watcher_(std::move(channel), std::move(session_id), pose_rate_hz) {
+    watcher_.ReconnectFor(kFollowOutage);
+    thread_ = std::thread([this] {
+      status_ = watcher_.Run([this](const pb::Update& update, const WatchedMap& map) {
+        // The pose as first published: the causal estimate, before any revision.
+        if (update.snapshot() || !(update.robot_time() > last_time_)) return;
+        last_time_ = update.robot_time();
+        online_.emplace_back(update.robot_time(), map.pose.pose);
+      });
+    });
+  }
   ~LiveWatcher() { Stop(); }
 
   void Stop() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stopping_ = true;
-      if (current_) current_->Cancel();
-    }
+    watcher_.Cancel();
     if (thread_.joinable()) thread_.join();
   }
   // After Stop().
-  int64_t updates() const { return updates_; }
-  uint64_t conflated() const { return conflated_; }
-  int reconnects() const { return reconnects_; }
+  int64_t updates() const { return watcher_.map().updates; }
+  uint64_t conflated() const { return watcher_.map().conflated_updates; }
+  int reconnects() const { return watcher_.reconnects(); }
   const Trajectory& online() const { return online_; }
 
  private:
-  std::mutex mutex_;  // Guards current_, stopping_ and the counts while the thread runs.
-  MapWatcher* current_ = nullptr;
-  bool stopping_ = false;
-  int64_t updates_ = 0;
-  uint64_t conflated_ = 0;
-  int reconnects_ = 0;
+  // How long a server may be gone (a restart, a cut link) before the watcher gives up.
+  static constexpr std::chrono::minutes kFollowOutage{2};
+
+  MapWatcher watcher_;
+  grpc::Status status_;
   double last_time_ = -1e300;  // The watcher thread's own.
   Trajectory online_;
   std::thread thread_;  // Last: starts after the members it uses.

@@ -28,6 +28,7 @@ void Score(RunResult* result, std::optional<double> score_from) {
       score_from ? From(result->run.trajectory, *score_from) : result->run.trajectory;
   const Trajectory online = From(result->run.online_trajectory, score_from.value_or(-1e300));
   const bool revised = result->run.stats.trajectory_revisions() > 0 && !online.empty();
+  const Trajectory dead_reckoned = From(result->dead_reckoning, score_from.value_or(-1e300));
   if (!d.gps.empty()) {
     const auto glitch = FlagGpsGlitches(d.gps);
     result->gps = ScoreAgainstGps(scored, d.robot_T_reference, d.gps, glitch, kMaxEstimateGapS);
@@ -54,6 +55,9 @@ void Score(RunResult* result, std::optional<double> score_from) {
     }
     result->gps_dead_reckoning = ScoreAgainstGps(result->dead_reckoning, d.robot_T_reference, d.gps,
                                                  glitch, kMaxEstimateGapS);
+    result->expected_gps_fixes =
+        ScoreAgainstGps(dead_reckoned, d.robot_T_reference, d.gps, glitch, kMaxEstimateGapS)
+            .fixes_scored;
     if (revised) {
       result->online_gps =
           ScoreAgainstGps(online, d.robot_T_reference, d.gps, glitch, kMaxEstimateGapS);
@@ -62,6 +66,8 @@ void Score(RunResult* result, std::optional<double> score_from) {
   if (!d.truth.empty()) {
     result->truth = ScoreAgainstTruth(scored, d.truth, kMaxEstimateGapS);
     if (revised) result->online_truth = ScoreAgainstTruth(online, d.truth, kMaxEstimateGapS);
+    result->expected_truth_samples =
+        ScoreAgainstTruth(dead_reckoned, d.truth, kMaxEstimateGapS).samples;
     result->truth_dead_reckoning =
         ScoreAgainstTruth(result->dead_reckoning, d.truth, kMaxEstimateGapS);
   }
@@ -72,6 +78,30 @@ void Score(RunResult* result, std::optional<double> score_from) {
         FindSwappedIdentities(SightedLandmarkPositions(d), d.landmark_truth);
     result->landmarks = ScoreLandmarks(result->run.landmarks, d.landmark_truth, swaps);
   }
+}
+
+std::string MissingSamples(const RunResult& r) {
+  std::string missing;
+  auto check = [&](const char* what, const char* unit, int scored, int expected) {
+    if (scored >= expected) return;
+    missing += std::string(missing.empty() ? "" : "; ") + what + " scored " +
+               std::to_string(scored) + " of " + std::to_string(expected) + " " + unit + " (" +
+               std::to_string(expected - scored) + " missing)";
+  };
+  if (r.truth) {
+    check("the estimate", "truth poses", r.truth->samples, r.expected_truth_samples);
+    if (r.online_truth) {
+      check("the online estimate", "truth poses", r.online_truth->samples,
+            r.expected_truth_samples);
+    }
+  }
+  if (r.gps) {
+    check("the estimate", "GPS fixes", r.gps->fixes_scored, r.expected_gps_fixes);
+    if (r.online_gps) {
+      check("the online estimate", "GPS fixes", r.online_gps->fixes_scored, r.expected_gps_fixes);
+    }
+  }
+  return missing;
 }
 
 void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<ReportRow>* rows) {

@@ -30,12 +30,22 @@ struct RunResult {
   std::optional<GpsScore> online_gps;
   std::optional<TruthScore> online_truth;
   std::optional<LandmarkScore> landmarks;
+  // What dead reckoning over the same odometry scores in the scored span: what a complete
+  // estimate scores too (MissingSamples).
+  int expected_truth_samples = 0;
+  int expected_gps_fixes = 0;
   core::Status status;
 };
 
 // Scores the run against the dataset's references (GPS, Vicon, landmarks), from robot time
 // `score_from` on when given.
 void Score(RunResult* result, std::optional<double> score_from);
+
+// What the scores did not cover that the run's own input did: the reference samples (truth
+// poses, GPS fixes) dead reckoning over the same odometry scores and the estimate, or the
+// online estimate, does not (a gap in the trajectory, a watcher that missed poses). Empty when
+// nothing is missing; else a sentence saying how much.
+std::string MissingSamples(const RunResult& r);
 
 // The run's rows of the report, each key with `prefix` ("robot3_" when several ran).
 void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<ReportRow>* rows);

@@ -24,6 +24,7 @@ class PoseRecorder {
  public:
   PoseRecorder(std::shared_ptr<grpc::Channel> channel, const std::string& session_id)
       : watcher_(std::move(channel), session_id) {
+    watcher_.ReconnectFor(std::chrono::minutes(2));  // Through a restart of the server.
     thread_ = std::thread([this] {
       watcher_.Run([this](const pb::Update&, const WatchedMap& map) {
         std::lock_guard<std::mutex> lock(mutex_);

@@ -397,16 +397,65 @@ grpc::Status MapWatcher::Run(const Callback& on_update) {
   pb::WatchRequest request;
   request.set_session_id(session_id_);
   request.set_max_pose_rate_hz(max_pose_rate_hz_);
-  RouteToSession(session_id_, &context_);
-  auto reader = stub_->Watch(&context_, request);
-  pb::Update update;
-  while (reader->Read(&update)) {
-    map_.Apply(update);
-    if (on_update && !update.more_follows()) on_update(update, map_);  // Whole maps only.
+  auto backoff = std::chrono::milliseconds(50);
+  auto outage_start = std::chrono::steady_clock::now();
+  uint64_t conflated_earlier = 0;  // Each stream counts its own.
+  bool saw_final = false;
+  for (;;) {
+    std::unique_ptr<grpc::ClientReader<pb::Update>> reader;
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (cancelled_) return {grpc::StatusCode::CANCELLED, "the watcher was cancelled"};
+      context_ = std::make_unique<grpc::ClientContext>();
+      RouteToSession(session_id_, context_.get());
+      reader = stub_->Watch(context_.get(), request);
+    }
+    pb::Update update;
+    bool heard = false;
+    while (reader->Read(&update)) {
+      heard = true;
+      map_.Apply(update);
+      map_.conflated_updates += conflated_earlier;
+      if (on_update && !update.more_follows()) on_update(update, map_);  // Whole maps only.
+    }
+    const grpc::Status status = reader->Finish();
+    if (max_outage_.count() == 0) return status;
+    const auto code = status.error_code();
+    if (saw_final && (code == grpc::StatusCode::NOT_FOUND || (heard && map_.final))) {
+      return grpc::Status::OK;  // Deleted: the final update was the end.
+    }
+    if (code != grpc::StatusCode::OK && code != grpc::StatusCode::UNAVAILABLE &&
+        code != grpc::StatusCode::DEADLINE_EXCEEDED) {
+      return status;  // Not an outage: NOT_FOUND, PERMISSION_DENIED, CANCELLED...
+    }
+    saw_final = map_.final;
+    conflated_earlier = map_.conflated_updates;
+    const auto now = std::chrono::steady_clock::now();
+    if (heard) {  // A new outage starts.
+      outage_start = now;
+      backoff = std::chrono::milliseconds(50);
+    }
+    if (now - outage_start > max_outage_) {
+      return {code, "the watcher gave up after " +
+                        std::to_string(std::chrono::duration_cast<std::chrono::seconds>(
+                                           now - outage_start)
+                                           .count()) +
+                        " s without the server: " + status.error_message()};
+    }
+    std::unique_lock<std::mutex> lock(mutex_);
+    if (cancelled_changed_.wait_for(lock, backoff, [&] { return cancelled_; })) {
+      return {grpc::StatusCode::CANCELLED, "the watcher was cancelled"};
+    }
+    backoff = std::min(backoff * 2, std::chrono::milliseconds(2000));
+    ++reconnects_;
   }
-  return reader->Finish();
 }
 
-void MapWatcher::Cancel() { context_.TryCancel(); }
+void MapWatcher::Cancel() {
+  std::lock_guard<std::mutex> lock(mutex_);
+  cancelled_ = true;
+  if (context_) context_->TryCancel();
+  cancelled_changed_.notify_all();
+}
 
 }  // namespace rsp::clients

@@ -150,7 +150,9 @@ struct WatchedMap {
   void Apply(const pb::Update& update);
 };
 
-// Watches a session until its final update, an error, or Cancel().
+// Watches a session until its final update, an error, or Cancel(). With ReconnectFor, a
+// broken stream (a cut link, a restarting server) is watched again with backoff, from a fresh
+// snapshot, so that a client following a session outlives an outage of the server.
 class MapWatcher {
  public:
   using Callback = std::function<void(const pb::Update& update, const WatchedMap& map)>;
@@ -159,17 +161,28 @@ class MapWatcher {
   MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id,
              double max_pose_rate_hz = 0.0);
 
+  // Before Run(): watch again after a break for up to `max_outage` per outage (0: never, the
+  // default). A final update is checked with one more Watch: a stopping server's final is
+  // followed by its restart's snapshot, a deleted session's by NOT_FOUND (Run then returns OK).
+  void ReconnectFor(std::chrono::milliseconds max_outage) { max_outage_ = max_outage; }
+
   // Blocks, calling `on_update` after each update is applied to map().
   grpc::Status Run(const Callback& on_update = {});
   void Cancel();  // Any thread.
   const WatchedMap& map() const { return map_; }
+  int reconnects() const { return reconnects_; }  // After Run().
 
  private:
   std::unique_ptr<pb::SlamService::Stub> stub_;
   std::string session_id_;
   double max_pose_rate_hz_;
-  grpc::ClientContext context_;
+  std::chrono::milliseconds max_outage_{0};
+  std::mutex mutex_;  // Guards context_ and cancelled_ (Cancel() comes from any thread).
+  std::condition_variable cancelled_changed_;
+  std::unique_ptr<grpc::ClientContext> context_;
+  bool cancelled_ = false;
   WatchedMap map_;
+  int reconnects_ = 0;
 };
 
 }  // namespace rsp::clients

@@ -15,11 +15,12 @@
 int main(int argc, char** argv) {
   std::string server, session, record_path;
   int every = 1;
-  double wait_seconds = 0.0, pose_rate = 0.0;
+  double wait_seconds = 0.0, pose_rate = 0.0, max_outage_s = 600.0;
   bool quiet = false;
   CLI::App app(
       "Attaches to a session and shows its live pose and landmark count: one line per update. "
-      "Ends at the session's final update (deleted, or the server stopping) or on error.",
+      "Ends when the session is deleted or on error; a restarting server or a cut link is "
+      "watched through (--max-outage-s).",
       "rsp-watch");
   app.add_option("--server", server, "rsp-server address")
       ->required()
@@ -37,6 +38,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--wait-seconds", wait_seconds,
                  "retry while the session does not exist yet, up to S seconds")
+      ->check(rsp::common::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--max-outage-s", max_outage_s,
+                 "watch again after a break (a restarting server, a cut link) for up to S "
+                 "seconds per outage, from a fresh snapshot; 0: end at the first break")
       ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_flag("--quiet", quiet, "print only the summary at the end");
@@ -59,6 +65,7 @@ int main(int argc, char** argv) {
       std::chrono::steady_clock::now() + std::chrono::duration<double>(wait_seconds);
   for (;;) {
     rsp::clients::MapWatcher watcher(channel, session, pose_rate);
+    watcher.ReconnectFor(std::chrono::milliseconds(static_cast<int64_t>(max_outage_s * 1e3)));
     // The consistency monitor's state: Watch sends it in the snapshot and when it changes.
     std::string health = "unknown";
     auto print = [&](const rsp::clients::WatchedMap& map) {
@@ -93,9 +100,11 @@ int main(int argc, char** argv) {
     }
     const auto& map = watcher.map();
     std::printf(
-        "rsp-watch: %lld updates, %zu landmarks, robot time %.3f s, %llu conflated, health %s%s\n",
+        "rsp-watch: %lld updates, %zu landmarks, robot time %.3f s, %llu conflated, "
+        "%d reconnects, health %s%s\n",
         static_cast<long long>(map.updates), map.landmarks.size(), map.robot_time,
-        static_cast<unsigned long long>(map.conflated_updates), health.c_str(),
+        static_cast<unsigned long long>(map.conflated_updates), watcher.reconnects(),
+        health.c_str(),
         record ? (", recorded to " + record_path).c_str() : "");
     if (!status.ok()) {
       std::cerr << "rsp-watch: " << status.error_message() << " (code " << status.error_code()

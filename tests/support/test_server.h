@@ -17,6 +17,7 @@
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "server/rsp_server.h"
+#include "tests/support/test_deadlines.h"
 
 // An in-process rsp-server on loopback for end-to-end tests, and Case Study One's robot.
 namespace rsp::testing {
@@ -26,8 +27,9 @@ using clients::SensorStreamer;
 
 class TestServer {
  public:
-  explicit TestServer(server::ServerOptions options = {}) {
-    options.listen = "127.0.0.1:0";
+  // On `port` when given (a restart on the same address), else on any free one.
+  explicit TestServer(server::ServerOptions options = {}, int port = 0) {
+    options.listen = "127.0.0.1:" + std::to_string(port);
     const core::Status status = server::RspServer::Start(options, &server_);
     EXPECT_TRUE(status.ok()) << status.message();
     address_ = "127.0.0.1:" + std::to_string(server_->port());
@@ -101,10 +103,14 @@ inline void StreamAll(TestServer* server, const std::string& id,
 
 // Waits until the session has published the effect of `applied` messages.
 inline pb::MapResponse WaitApplied(TestServer* server, const std::string& id, uint64_t applied) {
-  for (int k = 0; k < 10000; ++k) {
-    pb::MapResponse map = server->Map(id);
-    if (map.applied_messages() >= applied) return map;
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  pb::MapResponse map;
+  if (WaitFor(
+          [&] {
+            map = server->Map(id);
+            return map.applied_messages() >= applied;
+          },
+          std::chrono::seconds(10))) {
+    return map;
   }
   ADD_FAILURE() << "session " << id << " never applied " << applied << " messages";
   return {};
