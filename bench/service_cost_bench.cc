@@ -44,7 +44,8 @@ int main(int argc, char** argv) {
   std::vector<v1::SensorMessage> messages;
   size_t odometry_bytes = 0, scan_bytes = 0, observation_bytes = 0, cylinders = 0;
   int odometry = 0, scans = 0, observation_sets = 0;
-  const auto extractor = core::MakeFeatureExtractor(options.laser, options.extractors);
+  const auto extractor = core::MakeFeatureExtractor(options.laser, options.extractors,
+                                                    options.fuse_detections_within_m);
   for (core::SimulationStep step; simulator.Next(&step) && step.time < seconds;) {
     if (step.scan) {
       messages.push_back(proto::ToProto(0, *step.scan));

@@ -187,6 +187,11 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "max_time_jump_s", [](auto& o) -> auto& { return o.max_time_jump_s; }),
       Scalar<P>(
+          "time_jump_confirmations", [](auto& o) -> auto& { return o.time_jump_confirmations; }),
+      Scalar<P>(
+          "fuse_detections_within_m",
+          [](auto& o) -> auto& { return o.fuse_detections_within_m; }),
+      Scalar<P>(
           "particles.pose_particles", [](auto& o) -> auto& { return o.particles.pose_particles; }),
       Scalar<P>(
           "particles.landmark_particles",

@@ -49,6 +49,7 @@ if(NOT RSP_SESSION_ONLY)
 
   add_library(rsp_api
     api/ingest_reactor.cc
+    api/rate_buckets.cc
     api/map_calls.cc
     api/service_context.cc
     api/session_conversion.cc

@@ -45,7 +45,7 @@ struct ServerOptions {
   // Quotas (0: no limit); a principal's own limits override the first and the last.
   int max_sessions_per_principal = 0;
   int max_streams_per_session = 8;
-  double max_stream_rate = 0.0;  // Messages per second per stream.
+  double max_stream_rate = 0.0;  // Messages per second per principal per session.
   uint64_t max_sequence_gap = 1000;
 
   core::Status Validate() const;

@@ -109,8 +109,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   security
       ->add_option("--max-stream-rate", options.max_stream_rate,
-                   "messages per second one stream may send, with a burst of one "
-                   "second's worth; beyond it messages are rejected (0: no limit)")
+                   "messages per second one principal may send into one session, all its "
+                   "streams together, with a burst of one second's worth; beyond it messages "
+                   "are rejected (0: no limit)")
       ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   security

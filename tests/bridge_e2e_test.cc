@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <future>
@@ -437,6 +438,7 @@ TEST_P(BridgeE2eTest, APlayerServerThatGoesSilentIsDetectedWithinTheTimeout) {
   }
   const core::Status status = run.get();
   ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(report.end, clients::BridgeEnd::kPlayerSilent) << report.end_reason;
   EXPECT_GT(report.robot_seconds, 1.8);  // All that came before the silence was streamed.
   EXPECT_LT(report.robot_seconds, 2.01);
   EXPECT_LT(report.wall_seconds, 5.0) << "2 s of robot time at 10x, then the 0.3 s timeout";
@@ -464,6 +466,24 @@ TEST_P(BridgeE2eTest, TheFirstScanArrivesWhenDataStartsAtTheFirstSubscription) {
   const Truth truth = SimulatedTruth(scenario_, 3, simulator);
   EXPECT_EQ(report.scans, truth.scans);
   EXPECT_GE(report.odometry + 3, truth.odometry);
+}
+
+// A laser that does not match the session's config (513 beams against 361): every scan is
+// rejected, and the report says so and why (rsp-player-bridge then exits 5).
+TEST_F(BridgeE2eTest, ScansThatDoNotMatchTheConfigAreCountedWithTheFirstReason) {
+  scenario_.laps = 1;
+  StartRobot(0.0);
+  clients::BridgeOptions options = Options("mismatch", /*pull=*/true);
+  options.config.mutable_laser()->set_beam_count(361);
+  options.config.mutable_laser()->set_angular_resolution_rad(M_PI / 360.0);
+  clients::BridgeReport report;
+  const core::Status status = clients::RunBridge(options, &report);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_EQ(report.end, clients::BridgeEnd::kPlayerClosed) << report.end_reason;
+  ASSERT_GT(report.scans, 0u);
+  EXPECT_EQ(report.scans_rejected, report.scans - report.scans_thinned);
+  EXPECT_EQ(report.rejected, report.scans_rejected) << "odometry is applied";
+  EXPECT_NE(report.first_rejection.find("513"), std::string::npos) << report.first_rejection;
 }
 
 TEST_F(BridgeE2eTest, PullLossFailsTheRunUnlessAllowedAndTheSessionKeepsTheRest) {

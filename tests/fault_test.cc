@@ -18,6 +18,7 @@
 #include "clients/lib/link_emulator.h"
 #include "clients/lib/rsp_client.h"
 #include "tests/support/child_process.h"
+#include "tests/support/test_deadlines.h"
 
 namespace rsp::testing {
 namespace {
@@ -25,6 +26,7 @@ namespace {
 namespace pb = ::rsp::v1;
 using testing::ChildProcess;
 using testing::ReadFile;
+using testing::Scaled;
 using namespace std::chrono_literals;
 
 // The programs of one test, in a scratch folder, each on a port it chose.
@@ -128,9 +130,28 @@ TEST_F(FaultTest, ASilentPlayerServerIsDetectedAndTheRunEnds) {
   const auto status = bridge.WaitFor(20s);
   ASSERT_TRUE(status) << "the bridge still waits on a Player server that went silent";
   const std::string log = ReadFile(dir_ + "/bridge.log");
-  EXPECT_EQ(WEXITSTATUS(*status), 0) << log;
+  EXPECT_EQ(WEXITSTATUS(*status), 4) << log;  // Told apart from a normal end (exit 0).
   EXPECT_NE(log.find("silent for 500 ms"), std::string::npos) << log;
+  EXPECT_NE(log.find("ended on a silent Player server"), std::string::npos) << log;
   EXPECT_EQ(Applied("player-silent"), Streamed(log)) << log;
+}
+
+// A bridge stopped (SIGSTOP: a debugger, a long stall) for three times its Player timeout: the
+// time it was stopped is not Player's silence, and what waited in the socket is read on resume.
+TEST_F(FaultTest, AStoppedBridgeResumesWithoutTakingItsStopForSilence) {
+  StartRobot({"--speed", "4", "--laps", "1"});  // About 10 s; 1.5 s is ~660 queued messages.
+  ChildProcess bridge = StartBridge("stopped", {});
+  WaitForData("stopped");
+  bridge.Signal(SIGSTOP);
+  std::this_thread::sleep_for(1500ms);
+  bridge.Signal(SIGCONT);
+  const auto status = bridge.WaitFor(Scaled(60s));
+  ASSERT_TRUE(status) << "the bridge did not finish";
+  const std::string log = ReadFile(dir_ + "/bridge.log");
+  EXPECT_EQ(WEXITSTATUS(*status), 0) << log;
+  EXPECT_EQ(log.find("silent"), std::string::npos) << log;
+  EXPECT_GT(Streamed(log), 3000u) << "the whole lap, not what came before the stop: " << log;
+  EXPECT_EQ(Applied("stopped"), Streamed(log)) << log;
 }
 
 TEST_F(FaultTest, ACutServerLinkLosesNothing) {

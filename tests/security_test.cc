@@ -421,6 +421,40 @@ TEST(SecurityTest, QuotasAreResourceExhaustedNamingTheLimit) {
       << huge.error_message();
 }
 
+// Fresh stream ids buy no new burst: the limit is one principal's into one session, all its
+// streams together (it was per stream, and 30 ids of 10 messages each all got in).
+TEST(SecurityTest, FreshStreamIdsShareTheRateLimit) {
+  Options options;
+  options.principals = PrincipalsJson(R"(, "max_messages_per_second": 50)");
+  SecureServer server(options);
+  const auto writer = server.Channel(kWriterToken);
+  ASSERT_TRUE(Create(writer, "rotating").ok());
+  const auto messages = SimulatedMessages(4.0);
+  ASSERT_GT(messages.size(), 300u);
+  size_t accepted = 0;
+  const auto start = std::chrono::steady_clock::now();
+  for (int k = 0; k < 30; ++k) {
+    std::vector<pb::Rejection> rejections;
+    const std::vector<pb::SensorMessage> part(messages.begin() + 10 * k,
+                                              messages.begin() + 10 * k + 10);
+    ASSERT_TRUE(
+        RawStream(writer, "rotating", "id-" + std::to_string(k), part, 1, &rejections).ok());
+    accepted += part.size() - rejections.size();
+  }
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  EXPECT_GE(accepted, 50u);
+  EXPECT_LE(static_cast<double>(accepted), 50.0 + 50.0 * seconds + 1.0)
+      << accepted << " of 300 in " << seconds << " s";
+  // Another session's bucket is its own.
+  ASSERT_TRUE(Create(writer, "other").ok());
+  std::vector<pb::Rejection> rejections;
+  ASSERT_TRUE(RawStream(writer, "other", "robot", {messages.begin(), messages.begin() + 10}, 1,
+                        &rejections)
+                  .ok());
+  EXPECT_TRUE(rejections.empty());
+}
+
 TEST(SecurityTest, OffLoopbackTheServerNeedsTlsAndPrincipals) {
   server::ServerOptions options;
   options.listen = "0.0.0.0:0";

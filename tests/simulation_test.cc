@@ -110,6 +110,23 @@ TEST(CaseStudyOneWithWallsTest, WallsAndBoxesDoNotBecomeLandmarks) {
   EXPECT_LE(result.trajectory.max_abs_error_m, 0.05);
 }
 
+// Posts that are cylinders and reflectors at once (the ACFR setup), both extractors on: each
+// post is observed once per scan (fused), mapped once, and the run is healthy.
+TEST(CaseStudyOneReflectivePostsTest, EveryPostIsMappedOnceAndTheRunIsConsistent) {
+  const core::Scenario scenario = core::CaseStudyOne();
+  core::SimulatorOptions simulator;
+  simulator.reflective_posts = true;
+  PipelineOptions options = DefaultPipelineOptions(scenario);
+  options.extractors = {core::CylinderExtractorOptions{}, core::ReflectorExtractorOptions{}};
+  ExperimentResult result;
+  ASSERT_TRUE(RunSimulatedExperiment(scenario, simulator, options, 1, &result).ok());
+  EXPECT_EQ(result.map.landmarks_matched, 10);
+  EXPECT_EQ(result.map.false_landmarks + result.map.doubled_landmarks, 0);
+  EXPECT_LE(result.map.max_error_m, 0.15);
+  EXPECT_EQ(result.consistency.state, core::HealthState::kConsistent) << result.consistency.reason;
+  EXPECT_GT(result.counts.fused_detections, 0);
+}
+
 TEST(FourByFourLoopTest, ClosesTheLoopFiveTimesAndMapsEveryPostOnce) {
   const ExperimentResult result = RunScenario(core::FourByFourLoop(), 1);
   EXPECT_LE(result.trajectory.max_abs_error_m, 0.08);

@@ -170,6 +170,11 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     }
     rows.push_back({"watcher_updates", std::to_string(facts.watcher_updates)});
     rows.push_back({"watcher_conflated_updates", std::to_string(facts.conflated_updates)});
+    rows.push_back({"watcher_reconnects", std::to_string(facts.watcher_reconnects)});
+    rows.push_back({"samples_from_trajectory", std::to_string(facts.samples_from_trajectory)});
+    rows.push_back({"scored_samples", std::to_string(facts.expected_samples - facts.missed_samples) +
+                                          " of " + std::to_string(facts.expected_samples),
+                    false});
   }
   out << "RSP evaluation (" << (remote ? "remote, " + flags.server : "in process") << ")\n";
   PrintReport(rows, out);
@@ -188,6 +193,12 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
       err << "rsp-eval: cannot write " << *path << "\n";
       return 1;
     }
+  }
+  if (facts.missed_samples > 0) {  // A score over part of the run is not the run's score.
+    err << "rsp-eval: DATA MISSING: scored " << facts.expected_samples - facts.missed_samples
+        << " of " << facts.expected_samples << " scan ticks (" << facts.missed_samples
+        << " without an estimate the watcher heard of)\n";
+    return 1;
   }
   return 0;
 }

@@ -58,7 +58,8 @@ ExtractionScore ScoreExtraction(const std::vector<core::ObservationSet>& ours,
 core::Status ScoreOwnExtraction(const Dataset& dataset, const core::PipelineOptions& options,
                                 std::vector<core::ObservationSet>* detections,
                                 ExtractionScore* score) {
-  const auto extractor = core::MakeFeatureExtractor(options.laser, options.extractors);
+  const auto extractor = core::MakeFeatureExtractor(options.laser, options.extractors,
+                                                    options.fuse_detections_within_m);
   std::vector<core::ObservationSet>& ours = *detections;
   ours.clear();
   for (const auto& message : dataset.messages) {

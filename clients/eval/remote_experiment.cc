@@ -59,6 +59,7 @@ class PoseRecorder {
   // After Join().
   const std::map<double, core::Pose2>& poses() const { return poses_; }
   const WatchedMap& map() const { return watcher_.map(); }
+  int reconnects() const { return watcher_.reconnects(); }
 
  private:
   MapWatcher watcher_;
@@ -96,8 +97,11 @@ core::Status Finish(const RemoteOptions& remote, const core::Scenario& scenario,
                     core::ExperimentResult* result, RemoteFacts* facts) {
   pb::MapResponse map;
   pb::StatsResponse stats;
+  std::vector<pb::TimedPose> trajectory;  // Fills what the watcher missed (an outage, conflation).
   RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(session_id, &map), "GetMap"));
   RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(session_id, &stats), "GetStats"));
+  RSP_RETURN_IF_ERROR(
+      FromGrpc(client.GetTrajectory(session_id, &trajectory), "GetTrajectory"));
   if (remote.keep_session) {
     // Let the watcher catch up with everything applied, then leave.
     for (int k = 0; k < 2000 && recorder->applied() < map.applied_messages(); ++k) {
@@ -110,15 +114,24 @@ core::Status Finish(const RemoteOptions& remote, const core::Scenario& scenario,
   recorder->Join();  // Ends with the session's final update (or the cancel).
   facts->watcher_updates = recorder->map().updates;
   facts->conflated_updates = recorder->map().conflated_updates;
-  const auto& poses = recorder->poses();
-
-  // Score at the scan ticks the watcher saw (a conflated watcher may have skipped some).
+  facts->watcher_reconnects = recorder->reconnects();
+  std::map<double, core::Pose2> published;
+  for (const auto& pose : trajectory) published[pose.robot_time()] = proto::FromProto(pose.pose());
+  // The estimate at a time, within the tolerance: as the watcher heard it, else as published.
+  auto find = [time_tolerance](const std::map<double, core::Pose2>& poses, double t) {
+    auto it = poses.lower_bound(t - time_tolerance);
+    return it == poses.end() || it->first > t + time_tolerance ? nullptr : &it->second;
+  };
+  // Score at the scan ticks (a conflated or reconnecting watcher may have skipped some).
   for (auto& sample : expected) {
-    auto it = poses.lower_bound(sample.time - time_tolerance);
-    if (it == poses.end() || it->first > sample.time + time_tolerance) continue;
-    sample.estimate = it->second;
+    const core::Pose2* estimate = find(recorder->poses(), sample.time);
+    if (!estimate && (estimate = find(published, sample.time))) ++facts->samples_from_trajectory;
+    if (!estimate) continue;
+    sample.estimate = *estimate;
     result->samples.push_back(sample);
   }
+  facts->expected_samples = expected.size();
+  facts->missed_samples = expected.size() - result->samples.size();
   result->final_estimate.time = map.robot_time();
   result->final_estimate.pose = proto::FromProto(map.pose());
   for (const auto& landmark : map.landmarks()) {

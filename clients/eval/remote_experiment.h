@@ -22,6 +22,12 @@ struct RemoteFacts {
   uint64_t rejected = 0;
   uint64_t conflated_updates = 0;
   int64_t watcher_updates = 0;
+  int watcher_reconnects = 0;
+  // Scan ticks of the run with no estimate the watcher heard of: not scored (a whole run's
+  // score has none).
+  uint64_t expected_samples = 0;
+  uint64_t missed_samples = 0;
+  uint64_t samples_from_trajectory = 0;  // Scored with GetTrajectory's pose: the watcher missed it.
 };
 
 // The same experiment as RunSimulatedExperiment, run through a server: creates a session from

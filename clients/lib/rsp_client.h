@@ -104,6 +104,7 @@ class SensorStreamer {
   // Cuts the current link as a dropped connection would (for tests and link emulation).
   void BreakLink();
 
+  uint64_t next_sequence() const { return next_sequence_; }  // The next Send's.
   uint64_t acknowledged() const;
   size_t unacknowledged() const;  // Messages sent (or queued to resend) and not yet acked.
   size_t max_unacknowledged() const { return options_.max_unacked; }

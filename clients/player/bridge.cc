@@ -72,7 +72,8 @@ class SessionSink {
           return std::holds_alternative<core::ReflectorExtractorOptions>(extractor);
         });
     if (options_.extract_on_robot) {
-      extractor_ = core::MakeFeatureExtractor(pipeline.laser, pipeline.extractors);
+      extractor_ = core::MakeFeatureExtractor(pipeline.laser, pipeline.extractors,
+                                              pipeline.fuse_detections_within_m);
     }
     clients::StreamerOptions streamer;
     streamer.session_id = report_->session_id;
@@ -111,13 +112,17 @@ class SessionSink {
     if (send_intensities_ && data.intensity.size() == data.ranges.size()) {
       scan.intensities.assign(data.intensity.begin(), data.intensity.end());
     }
-    if (!extractor_) return FromGrpc(streamer_->Send(proto::ToProto(0, scan)), "StreamSensors");
+    if (!extractor_) {
+      scan_sequences_.push_back(streamer_->next_sequence());
+      return FromGrpc(streamer_->Send(proto::ToProto(0, scan)), "StreamSensors");
+    }
     core::ObservationSet set;
     if (!extractor_->Extract(scan, &set).ok()) {
       ++report_->scans_rejected_locally;
       return core::Status::Ok();
     }
     report_->observations += set.observations.size();
+    scan_sequences_.push_back(streamer_->next_sequence());
     return FromGrpc(streamer_->Send(proto::ToProto(0, set)), "StreamSensors");
   }
 
@@ -130,7 +135,16 @@ class SessionSink {
     RSP_RETURN_IF_ERROR(FromGrpc(streamer_->Finish(), "StreamSensors"));
     UpdateReport();
     report_->reconnects = streamer_->reconnects();
-    report_->rejected = streamer_->rejections().size();
+    const auto rejections = streamer_->rejections();
+    report_->rejected = rejections.size();
+    for (const auto& rejection : rejections) {  // Sequences are sent in increasing order.
+      report_->scans_rejected += std::binary_search(scan_sequences_.begin(), scan_sequences_.end(),
+                                                    rejection.sequence());
+    }
+    if (!rejections.empty()) {
+      report_->first_rejection = "sequence " + std::to_string(rejections.front().sequence()) +
+                                 ": " + rejections.front().message();
+    }
     StopWatching();
     if (!on_estimate_) return core::Status::Ok();
     // The watcher thins pose-only updates; the final estimate is one unary read.
@@ -202,6 +216,7 @@ class SessionSink {
   std::unique_ptr<clients::SensorStreamer> streamer_;
   std::optional<double> time_base_, first_time_;
   double last_time_ = 0.0;
+  std::vector<uint64_t> scan_sequences_;  // Of the scans sent, to tell their rejections apart.
   std::function<void(const BridgeEstimate&)> on_estimate_;
   std::unique_ptr<clients::MapWatcher> watcher_;
   std::optional<BridgeEstimate> last_watched_;  // Written by the watch thread, read after join.
@@ -316,14 +331,18 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
   // (with player_reconnect_s) no data comes back for that long, reconnected or not.
   using Clock = std::chrono::steady_clock;
   uint64_t dropped_before = 0;  // By earlier Player connections.
-  std::optional<Clock::time_point> lost_since;
+  bool lost = false;  // Since lost_since, no data.
+  Clock::time_point lost_since;
   for (;;) {
     std::vector<PlayerMessage> round(1);
     core::Status status = options.pull ? player->Pull(&round) : player->NextData(&round[0]);
     if (status.ok()) {
-      if (lost_since && !round.empty()) {
-        lost_since.reset();
+      if (lost && !round.empty()) {  // Back only once data flows again.
+        lost = false;
         ++report->player_reconnects;
+        spdlog::info("Player link back: data again on position2d:{} and {}:{}",
+                     options.position2d_index, options.ranger ? "ranger" : "laser",
+                     options.laser_index);
       }
       for (const auto& message : round) RSP_RETURN_IF_ERROR(forward(message));
       sink.UpdateReport();
@@ -331,18 +350,21 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
       if (on_progress) on_progress(*report);
       continue;
     }
+    report->end = player->timed_out() ? BridgeEnd::kPlayerSilent : BridgeEnd::kPlayerClosed;
+    report->end_reason = status.message();
     if (options.player_reconnect_s <= 0.0) {
       spdlog::info("Player link ended ({}): the run ends", status.message());
       break;
     }
-    if (!lost_since) {
+    if (!lost) {
+      lost = true;
       lost_since = Clock::now();
       spdlog::warn("Player link lost ({}); reconnecting for up to {:.1f} s", status.message(),
                    options.player_reconnect_s);
     }
     dropped_before += player->dropped();
     const auto deadline =
-        *lost_since + std::chrono::duration_cast<Clock::duration>(
+        lost_since + std::chrono::duration_cast<Clock::duration>(
                           std::chrono::duration<double>(options.player_reconnect_s));
     int attempts = 0;
     player = ReconnectPlayer(options, laser_geometry, deadline, &attempts);
@@ -351,9 +373,8 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
                    options.player_reconnect_s, attempts);
       break;
     }
-    spdlog::info("Player link back after {} attempt(s); resubscribed to position2d:{} and {}:{}",
-                 attempts, options.position2d_index, options.ranger ? "ranger" : "laser",
-                 options.laser_index);
+    spdlog::debug("Player reconnected after {} attempt(s); resubscribed, waiting for data",
+                  attempts);
   }
   RSP_RETURN_IF_ERROR(sink.Finish());
   if (report->player_dropped > 0 && !options.allow_loss) {
@@ -424,6 +445,7 @@ core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
   RSP_RETURN_IF_ERROR(reader.status());
   report->player_version = reader.player_version();
   report->log_lines_skipped = reader.lines_skipped();
+  report->end = BridgeEnd::kLogEnded;
   return sink.Finish();
 }
 

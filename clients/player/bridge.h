@@ -54,8 +54,18 @@ struct BridgeEstimate {
   int tentative_landmarks = 0;
 };
 
+// How the Player side ended (rsp-player-bridge's exit code tells them apart).
+enum class BridgeEnd {
+  kPlayerClosed,  // The Player server closed the connection (and no reconnect brought data).
+  kPlayerSilent,  // It sent nothing for --player-timeout-ms: a hang, or a readlog replay's end.
+  kLogEnded,      // The log file ended.
+};
+
 struct BridgeReport {
   std::string session_id;
+  BridgeEnd end = BridgeEnd::kPlayerClosed;
+  std::string end_reason;       // What the Player side last said.
+  std::string first_rejection;  // The server's reason for the first message it rejected.
   std::string player_version;
   uint64_t odometry = 0;
   uint64_t scans = 0;
@@ -66,6 +76,7 @@ struct BridgeReport {
   int reconnects = 0;         // Of the rsp-server stream.
   int player_reconnects = 0;  // Lost Player links re-established (resubscribed) with data again.
   uint64_t rejected = 0;
+  uint64_t scans_rejected = 0;  // Of `rejected`: scans (raw, or their observations).
   uint64_t observations = 0;            // Bandwidth mode: cylinders sent.
   uint64_t scans_rejected_locally = 0;  // Bandwidth mode: scans the extractor refused.
   uint64_t scans_thinned = 0;           // Not sent: the link was backing up (see RunBridge).

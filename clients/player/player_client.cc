@@ -3,6 +3,7 @@
 #include <boost/asio/connect.hpp>
 #include <boost/asio/read.hpp>
 #include <boost/asio/write.hpp>
+#include <chrono>
 #include <cstring>
 #include <optional>
 
@@ -40,8 +41,19 @@ template <typename Start>
 core::Status PlayerClient::RunWithDeadline(const std::string& what, Start start) {
   std::optional<boost::system::error_code> result;
   start([&result](const boost::system::error_code& error, auto&&...) { result = error; });
-  io_.restart();
-  io_.run_for(timeout_);
+  // Silence is counted in short slices, each for no more than twice what it asked: a slice that
+  // took far longer was this process stopped (SIGSTOP, a stall), not the Player server silent,
+  // and the data waiting in the socket is read in the next slice.
+  using Clock = std::chrono::steady_clock;
+  constexpr Clock::duration kSlice = std::chrono::milliseconds(50);
+  Clock::duration silent{};
+  while (!result && silent < timeout_) {
+    const auto before = Clock::now();
+    io_.restart();
+    io_.run_for(std::min<Clock::duration>(kSlice, timeout_ - silent));
+    silent += std::min<Clock::duration>(Clock::now() - before, 2 * kSlice);
+  }
+  timed_out_ = !result;
   if (!result) {  // Past the deadline: cancel, and let the handler see operation_aborted.
     boost::system::error_code ignored;
     socket_.close(ignored);

@@ -46,6 +46,8 @@ class PlayerClient {
   const std::string& server_version() const { return version_; }
   // DATA the server dropped for this client (SYNCH OVERFLOW counts, PULL mode).
   uint64_t dropped() const { return dropped_; }
+  // Whether the last failure was silence past the timeout (else the link broke or closed).
+  bool timed_out() const { return timed_out_; }
 
  private:
   core::Status Send(uint8_t type, uint16_t interface, uint16_t index, uint8_t subtype,
@@ -65,6 +67,7 @@ class PlayerClient {
   std::string version_;
   uint32_t sequence_ = 0;
   uint64_t dropped_ = 0;
+  bool timed_out_ = false;
   std::deque<PlayerMessage> early_data_;  // DATA that arrived while waiting for a reply.
 };
 

@@ -19,7 +19,10 @@ int main(int argc, char** argv) {
       "file) and streams odometry and raw scans, with the Player timestamps, into an rsp-server "
       "session until the Player side (or the log) ends. On a link slower than the data, odometry "
       "is always sent and scans are thinned (every 2nd above half of --max-unacked waiting, "
-      "every 4th above three quarters, none at the limit); the summary counts them.",
+      "every 4th above three quarters, none at the limit); the summary counts them. Exit codes: 0 "
+      "the Player server closed the link or the log ended, 1 a failure, 2 a bad command line, 3 "
+      "Player dropped data, 4 the Player server went silent (a hang, or a readlog replay's "
+      "end), 5 the server rejected every scan.",
       "rsp-player-bridge");
   app.add_option("--server", options.server, "rsp-server address")
       ->required()
@@ -143,6 +146,24 @@ int main(int argc, char** argv) {
   std::printf("rsp-player-bridge: final estimate: pose (%.3f, %.3f, %.3f), %d landmarks\n",
               report.estimate.pose.x, report.estimate.pose.y, report.estimate.pose.theta,
               report.estimate.confirmed_landmarks);
+  if (report.rejected > 0) {
+    std::fprintf(stderr, "rsp-player-bridge: %llu messages rejected by the server; the first: %s\n",
+                 static_cast<unsigned long long>(report.rejected), report.first_rejection.c_str());
+  }
+  // Every scan refused (a laser that does not match the config, say): no map was made.
+  const uint64_t scans_sent = report.scans - report.scans_thinned - report.scans_rejected_locally;
+  const bool none_applied = scans_sent > 0 && report.scans_rejected >= scans_sent;
+  if (none_applied) {
+    std::fprintf(stderr, "rsp-player-bridge: NO SCAN APPLIED: the server rejected all %llu scans\n",
+                 static_cast<unsigned long long>(scans_sent));
+  }
+  const bool silent = report.end == rsp::clients::BridgeEnd::kPlayerSilent;
+  if (silent) {
+    std::fprintf(stderr,
+                 "rsp-player-bridge: the run ended on a silent Player server (%s): a hung robot, "
+                 "or the end of a readlog replay (exit 4)\n",
+                 report.end_reason.c_str());
+  }
   if (report.player_dropped > 0) {  // Last, where it is seen.
     std::fprintf(stderr, "rsp-player-bridge: DATA LOST: %s\n",
                  lost_data ? status.message().c_str()
@@ -150,5 +171,7 @@ int main(int argc, char** argv) {
                               " data messages dropped by the Player server (--allow-loss)")
                                  .c_str());
   }
-  return lost_data ? 3 : 0;
+  if (lost_data) return 3;
+  if (none_applied) return 5;
+  return silent ? 4 : 0;
 }

@@ -19,6 +19,12 @@
 // an error, never an out-of-bounds read.
 namespace rsp::core {
 
+// The layout snapshots are written in, and the oldest one still read. 2: calibration and the
+// consistency monitor; 3: the pipeline's unconfirmed time jump, its counts of time gaps and of
+// fused detections.
+inline constexpr uint32_t kStateLayout = 3;
+inline constexpr uint32_t kOldestStateLayout = 2;
+
 class StateWriter {
  public:
   template <typename T, typename = std::enable_if_t<std::is_arithmetic_v<T>>>
@@ -73,6 +79,11 @@ class StateWriter {
 class StateReader {
  public:
   explicit StateReader(const std::string& bytes) : bytes_(bytes) {}
+
+  // The layout version the bytes were written in (the caller reads it first and sets it), so
+  // that a part added later is read only from states that have it.
+  uint32_t layout() const { return layout_; }
+  void set_layout(uint32_t layout) { layout_ = layout; }
 
   template <typename T, typename = std::enable_if_t<std::is_arithmetic_v<T>>>
   bool Get(T* value) {
@@ -173,6 +184,7 @@ class StateReader {
   const std::string& bytes_;
   size_t at_ = 0;
   bool ok_ = true;
+  uint32_t layout_ = 0;
 };
 
 }  // namespace rsp::core

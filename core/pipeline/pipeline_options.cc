@@ -68,6 +68,8 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_extrapolation_s, "max_extrapolation_s"));
   RSP_RETURN_IF_ERROR(CheckPositive(max_time_jump_s, "max_time_jump_s"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(fuse_detections_within_m, "fuse_detections_within_m"));
+  RSP_RETURN_IF_ERROR(CheckCount(time_jump_confirmations, 1, 1000, "time_jump_confirmations"));
   return CheckCount(max_pending_observation_sets, 0, 10000, "max_pending_observation_sets");
 }
 

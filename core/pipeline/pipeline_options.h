@@ -57,6 +57,9 @@ struct PipelineOptions {
   Algorithm algorithm = Algorithm::kEkf;
   LaserOptions laser;
   std::vector<ExtractorOptions> extractors = {CylinderExtractorOptions{}};  // In scan order.
+  // Detections by several extractors closer than this (m) are one object, fused (see
+  // MakeFeatureExtractor); 0: never fused.
+  double fuse_detections_within_m = 0.3;
   MotionModelOptions motion;
   AssociationOptions association;
   MapMaintenanceOptions maintenance;
@@ -73,6 +76,10 @@ struct PipelineOptions {
   // An input this much newer than the newest one so far is rejected alone (a clock glitch must
   // not make every later input "going backwards"); robot time, seconds.
   double max_time_jump_s = 30.0;
+  // A jump past max_time_jump_s is accepted once this many inputs in a row agree on the new
+  // time (each within max_time_jump_s of the one before): a robot that paused, a link that
+  // stalled. The motion over the gap is not predicted from a held control; it is counted.
+  int time_jump_confirmations = 3;
   int max_pending_observation_sets =
       10;  // Waiting for odometry to cover them; beyond: applied now.
 

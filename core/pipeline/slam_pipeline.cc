@@ -72,18 +72,40 @@ Status SlamPipeline::Reject(Status status) {
   return status;
 }
 
-Status SlamPipeline::CheckTimeJump(double time) const {
+Status SlamPipeline::AdmitTime(double time) {
+  // Past this (robot seconds, ~300 years) a time is a glitch, however many agree on it.
+  constexpr double kMaxRobotTime = 1e10;
+  if (std::isfinite(time) && std::abs(time) > kMaxRobotTime) {
+    return Status::InvalidArgument("time " + std::to_string(time) + " is beyond " +
+                                   std::to_string(kMaxRobotTime) + " s: rejected");
+  }
   std::optional<double> newest = motion_time_;
   if (last_observation_time_ && (!newest || *last_observation_time_ > *newest)) {
     newest = last_observation_time_;
   }
-  if (!newest || !std::isfinite(time) || time - *newest <= options_.max_time_jump_s) {
+  const double bound = options_.max_time_jump_s;
+  if (!newest || !std::isfinite(time) || time - *newest <= bound) {
+    jump_.reset();  // In step with the inputs before: a lone jump was a glitch.
     return Status::Ok();
   }
-  return Status::InvalidArgument(
-      "time " + std::to_string(time) + " jumps " + std::to_string(time - *newest) +
-      " s past the newest input, more than max_time_jump_s (" +
-      std::to_string(options_.max_time_jump_s) + "): rejected, the session goes on");
+  if (jump_ && std::abs(time - jump_->newest) <= bound) {
+    ++jump_->inputs;
+    jump_->newest = std::max(jump_->newest, time);
+  } else {
+    jump_ = UnconfirmedJump{time, 1};
+  }
+  if (jump_->inputs < options_.time_jump_confirmations) {
+    return Status::InvalidArgument(
+        "time " + std::to_string(time) + " jumps " + std::to_string(time - *newest) +
+        " s past the newest input, more than max_time_jump_s (" + std::to_string(bound) +
+        "): rejected until " + std::to_string(options_.time_jump_confirmations) +
+        " inputs in a row confirm it (" + std::to_string(jump_->inputs) + " so far)");
+  }
+  // Confirmed: a gap. A held control says nothing about it; odometry poses still measure it.
+  jump_.reset();
+  ++counts_.time_gaps;
+  last_control_.reset();
+  return Status::Ok();
 }
 
 Status SlamPipeline::CheckMotionSource(MotionSource source) const {
@@ -95,10 +117,11 @@ Status SlamPipeline::CheckMotionSource(MotionSource source) const {
 }
 
 Status SlamPipeline::AddOdometry(const OdometryPose& odometry) {
-  for (const Status& status :
-       {CheckTimeJump(odometry.time), CheckMotionSource(MotionSource::kOdometry)}) {
-    if (!status.ok()) return Reject(status);
+  // In this order: an input of the other kind must not count toward a time jump.
+  if (Status status = CheckMotionSource(MotionSource::kOdometry); !status.ok()) {
+    return Reject(status);
   }
+  if (Status status = AdmitTime(odometry.time); !status.ok()) return Reject(status);
   std::optional<Increment> increment;
   if (Status status = odometry_.Add(odometry, &increment); !status.ok()) return Reject(status);
   motion_source_ = MotionSource::kOdometry;
@@ -120,10 +143,10 @@ Status SlamPipeline::AddControl(const ControlInput& control) {
   if (!std::isfinite(control.time) || !control.u.allFinite()) {
     return Reject(Status::InvalidArgument("control time or value is not finite"));
   }
-  for (const Status& status :
-       {CheckTimeJump(control.time), CheckMotionSource(MotionSource::kControls)}) {
-    if (!status.ok()) return Reject(status);
+  if (Status status = CheckMotionSource(MotionSource::kControls); !status.ok()) {
+    return Reject(status);
   }
+  if (Status status = AdmitTime(control.time); !status.ok()) return Reject(status);
   if (last_control_ && control.time <= last_control_->time) {
     return Reject(Status::FailedPrecondition("control time " + std::to_string(control.time) +
                                              " does not advance past " +
@@ -187,7 +210,7 @@ void SlamPipeline::ApplyMotion(double t_end, const Increment& whole, const Motio
 
 Status SlamPipeline::AddScan(const LaserScan& scan) {
   if (!std::isfinite(scan.time)) return Reject(Status::InvalidArgument("scan time is not finite"));
-  if (Status status = CheckTimeJump(scan.time); !status.ok()) return Reject(status);
+  if (Status status = AdmitTime(scan.time); !status.ok()) return Reject(status);
   ObservationSet observations;
   {
     ScopedStageTimer timer(&times_.extraction);
@@ -197,6 +220,7 @@ Status SlamPipeline::AddScan(const LaserScan& scan) {
   }
   RSP_RETURN_IF_ERROR(Admit(observations, /*from_outside=*/false));
   ++counts_.scans;
+  counts_.fused_detections += observations.fused_detections;
   return Status::Ok();
 }
 
@@ -208,7 +232,7 @@ Status SlamPipeline::Admit(const ObservationSet& input, bool from_outside) {
   if (!std::isfinite(input.time)) {
     return Reject(Status::InvalidArgument("observation time is not finite"));
   }
-  if (Status status = CheckTimeJump(input.time); !status.ok()) return Reject(status);
+  if (Status status = AdmitTime(input.time); !status.ok()) return Reject(status);
   for (size_t i = 0; i < input.observations.size(); ++i) {
     const RangeBearing& z = input.observations[i];
     const bool finite = std::isfinite(z.range) && std::isfinite(z.bearing) &&
@@ -483,6 +507,13 @@ bool SlamPipeline::SaveState(StateWriter* out) const {
   if (!stages_.filter->SaveState(out)) return false;
   stages_.maintenance->SaveState(out);
   if (stages_.relocalizer) stages_.relocalizer->SaveState(out);
+  out->Put(counts_.time_gaps);  // Layout 3.
+  out->Put(counts_.fused_detections);
+  out->Put<uint8_t>(jump_.has_value());
+  if (jump_) {
+    out->Put(jump_->newest);
+    out->Put(jump_->inputs);
+  }
   return true;
 }
 
@@ -525,6 +556,17 @@ Status SlamPipeline::LoadState(StateReader* in) {
   if (!stages_.maintenance->LoadState(in)) return in->Error("map maintenance");
   if (stages_.relocalizer && !stages_.relocalizer->LoadState(in)) {
     return in->Error("relocalization");
+  }
+  jump_.reset();
+  if (in->layout() >= 3) {
+    uint8_t has_jump = 0;
+    UnconfirmedJump jump;
+    if (!in->Get(&counts_.time_gaps) || !in->Get(&counts_.fused_detections) ||
+        !in->Get(&has_jump) || has_jump > 1 ||
+        (has_jump && (!in->Get(&jump.newest) || !in->Get(&jump.inputs)))) {
+      return in->Error("pipeline's time jump");
+    }
+    if (has_jump) jump_ = jump;
   }
   return Status::Ok();
 }

@@ -41,6 +41,8 @@ struct PipelineCounts {
       0;  // Sets applied at the current state (no odometry covered them).
   int64_t rejected_inputs = 0;
   int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
+  int64_t time_gaps = 0;  // Jumps past max_time_jump_s accepted once confirmed (AdmitTime).
+  int64_t fused_detections = 0;  // Objects several extractors saw, counted once (extractors.h).
 };
 
 // The estimate after a step: robot pose with 3x3 covariance, confirmed then tentative landmarks.
@@ -152,7 +154,9 @@ class SlamPipeline {
   enum class MotionSource { kOdometry, kControls };
   Status Reject(Status status);
   Status CheckMotionSource(MotionSource source) const;  // FAILED_PRECONDITION for the other kind.
-  Status CheckTimeJump(double time) const;              // INVALID_ARGUMENT past max_time_jump_s.
+  // INVALID_ARGUMENT for a time past kMaxRobotTime, or jumping past max_time_jump_s until
+  // time_jump_confirmations inputs in a row confirm it; then the jump is a gap (counted).
+  Status AdmitTime(double time);
 
   PipelineOptions options_;
   PipelineStages stages_;
@@ -164,6 +168,12 @@ class SlamPipeline {
   Increment extrapolated_;             // Motion applied past motion_time_ by extrapolation.
   MotionRate rate_;
   std::optional<double> last_observation_time_;
+  // A jump past max_time_jump_s not yet confirmed: the inputs that agree on it so far.
+  struct UnconfirmedJump {
+    double newest = 0.0;
+    int64_t inputs = 0;
+  };
+  std::optional<UnconfirmedJump> jump_;
   std::deque<ObservationSet> pending_;
   StageTimes times_;
   PipelineCounts counts_;

@@ -134,7 +134,7 @@ TEST(SlamPipelineTest, ATimeJumpBeyondTheBoundIsRejectedAloneAndTheSessionGoesOn
   ASSERT_TRUE(pipeline->AddOdometry({0.01, {0.001, 0, 0}}).ok());
   const Status jump = pipeline->AddOdometry({1e300, {0.002, 0, 0}});
   EXPECT_EQ(jump.code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(jump.message().find("max_time_jump_s"), std::string::npos) << jump.message();
+  EXPECT_NE(jump.message().find("beyond"), std::string::npos) << jump.message();
   LaserScan ahead;
   ahead.time = 1e6;
   EXPECT_NE(pipeline->AddScan(ahead).message().find("max_time_jump_s"), std::string::npos);
@@ -145,6 +145,61 @@ TEST(SlamPipelineTest, ATimeJumpBeyondTheBoundIsRejectedAloneAndTheSessionGoesOn
   EXPECT_EQ(pipeline->counts().rejected_inputs, 3);
   // A gap inside the bound is data, not a glitch.
   ASSERT_TRUE(pipeline->AddOdometry({0.02 + options.max_time_jump_s, {0.003, 0, 0}}).ok());
+}
+
+// A robot that paused (or a link that stalled) for longer than the bound: the jump is taken
+// once time_jump_confirmations inputs in a row agree on the new time, as a gap; the inputs
+// after it are applied, and no number of 1e300s is ever taken.
+TEST(SlamPipelineTest, AConfirmedTimeJumpIsAGapAndTheSessionGoesOnAfterIt) {
+  PipelineOptions options;
+  options.max_time_jump_s = 10.0;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddOdometry({0.01, {0.001, 0, 0}}).ok());
+  for (int k = 0; k < 5; ++k) {
+    EXPECT_NE(pipeline->AddOdometry({1e300, {0.002, 0, 0}}).message().find("beyond"),
+              std::string::npos);
+  }
+  // 25 s later: the first two are held back, the third confirms.
+  const Status first = pipeline->AddOdometry({25.0, {0.5, 0, 0}});
+  EXPECT_EQ(first.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(first.message().find("1 so far"), std::string::npos) << first.message();
+  LaserScan scan;
+  scan.time = 25.05;
+  EXPECT_NE(pipeline->AddScan(scan).message().find("2 so far"), std::string::npos);
+  EXPECT_EQ(pipeline->counts().time_gaps, 0);
+  ASSERT_TRUE(pipeline->AddOdometry({25.1, {0.6, 0, 0}}).ok());
+  EXPECT_EQ(pipeline->counts().time_gaps, 1);
+  EXPECT_NEAR(pipeline->pose().pose.x, 0.6, 1e-12) << "odometry measures the gap's motion";
+  ASSERT_TRUE(pipeline->AddOdometry({25.2, {0.7, 0, 0}}).ok());
+  EXPECT_EQ(pipeline->time(), 25.2);
+  EXPECT_EQ(pipeline->counts().rejected_inputs, 7);
+
+  // Inputs that do not agree with each other confirm nothing.
+  EXPECT_FALSE(pipeline->AddOdometry({100.0, {0.8, 0, 0}}).ok());
+  EXPECT_FALSE(pipeline->AddOdometry({200.0, {0.8, 0, 0}}).ok());
+  EXPECT_FALSE(pipeline->AddOdometry({300.0, {0.8, 0, 0}}).ok());
+  EXPECT_EQ(pipeline->counts().time_gaps, 1);
+}
+
+// The unconfirmed jump is part of the state: a snapshot between its inputs restores it.
+TEST(SlamPipelineTest, AnUnconfirmedTimeJumpSurvivesASnapshot) {
+  PipelineOptions options;
+  options.max_time_jump_s = 10.0;
+  auto pipeline = MakePipeline(options);
+  ASSERT_TRUE(pipeline->AddOdometry({0.0, {0, 0, 0}}).ok());
+  ASSERT_TRUE(pipeline->AddOdometry({0.01, {0.001, 0, 0}}).ok());
+  EXPECT_FALSE(pipeline->AddOdometry({25.0, {0.5, 0, 0}}).ok());
+  EXPECT_FALSE(pipeline->AddOdometry({25.05, {0.55, 0, 0}}).ok());
+  StateWriter out;
+  ASSERT_TRUE(pipeline->SaveState(&out));
+  const std::string bytes = out.Take();
+  StateReader in(bytes);
+  in.set_layout(kStateLayout);
+  auto restored = MakePipeline(options);
+  ASSERT_TRUE(restored->LoadState(&in).ok());
+  ASSERT_TRUE(restored->AddOdometry({25.1, {0.6, 0, 0}}).ok());
+  EXPECT_EQ(restored->counts().time_gaps, 1);
 }
 
 TEST(SlamPipelineTest, ControlsAreHeldUntilTheNextOne) {

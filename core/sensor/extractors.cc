@@ -1,31 +1,74 @@
 #include "core/sensor/extractors.h"
 
+#include <cmath>
+
 namespace rsp::core {
 namespace {
 
-// Several extractors on one scan (cylinders and reflectors, say): all of them, in order.
+// Squared distance between two detections' centres, in the sensor frame.
+double SquaredDistance(const RangeBearing& a, const RangeBearing& b) {
+  return a.range * a.range + b.range * b.range -
+         2.0 * a.range * b.range * std::cos(a.bearing - b.bearing);
+}
+
+// Several extractors on one scan (cylinders and reflectors, say): all of them, in order, each
+// object once.
 class CompositeExtractor : public FeatureExtractor {
  public:
-  explicit CompositeExtractor(std::vector<std::unique_ptr<FeatureExtractor>> parts)
-      : parts_(std::move(parts)) {}
+  CompositeExtractor(std::vector<std::unique_ptr<FeatureExtractor>> parts, double fuse_within_m)
+      : parts_(std::move(parts)), fuse_within2_(fuse_within_m * fuse_within_m) {}
 
   Status Extract(const LaserScan& scan, ObservationSet* observations) const override {
     observations->time = scan.time;
     observations->observations.clear();
+    observations->fused_detections = 0;
     ObservationSet part;
     for (const auto& extractor : parts_) {
       if (Status status = extractor->Extract(scan, &part); !status.ok()) {
         observations->observations.clear();
+        observations->fused_detections = 0;
         return status;
       }
-      observations->observations.insert(observations->observations.end(), part.observations.begin(),
-                                        part.observations.end());
+      const size_t earlier = observations->observations.size();
+      for (const RangeBearing& detection : part.observations) {
+        RangeBearing* same = Nearest(detection, observations->observations, earlier);
+        if (!same) {
+          observations->observations.push_back(detection);
+          continue;
+        }
+        Fuse(detection, same);
+        ++observations->fused_detections;
+      }
     }
     return Status::Ok();
   }
 
  private:
+  // The nearest of the first `earlier` detections within the fusion distance; null if none.
+  RangeBearing* Nearest(const RangeBearing& detection, std::vector<RangeBearing>& kept,
+                        size_t earlier) const {
+    RangeBearing* nearest = nullptr;
+    double best = fuse_within2_;
+    for (size_t k = 0; k < earlier; ++k) {
+      const double d2 = SquaredDistance(detection, kept[k]);
+      if (d2 < best) {
+        best = d2;
+        nearest = &kept[k];
+      }
+    }
+    return nearest;
+  }
+
+  static void Fuse(const RangeBearing& other, RangeBearing* kept) {
+    const double diameter = kept->diameter > 0.0 ? kept->diameter : other.diameter;
+    const int64_t known_id = kept->known_id != kNoKnownId ? kept->known_id : other.known_id;
+    if (other.covariance.determinant() < kept->covariance.determinant()) *kept = other;
+    kept->diameter = diameter;
+    kept->known_id = known_id;
+  }
+
   std::vector<std::unique_ptr<FeatureExtractor>> parts_;
+  double fuse_within2_;
 };
 
 std::unique_ptr<FeatureExtractor> MakeOne(const LaserOptions& laser,
@@ -43,11 +86,12 @@ Status Validate(const ExtractorOptions& options) {
 }
 
 std::unique_ptr<FeatureExtractor> MakeFeatureExtractor(
-    const LaserOptions& laser, const std::vector<ExtractorOptions>& extractors) {
+    const LaserOptions& laser, const std::vector<ExtractorOptions>& extractors,
+    double fuse_within_m) {
   if (extractors.size() == 1) return MakeOne(laser, extractors.front());
   std::vector<std::unique_ptr<FeatureExtractor>> parts;
   for (const auto& options : extractors) parts.push_back(MakeOne(laser, options));
-  return std::make_unique<CompositeExtractor>(std::move(parts));
+  return std::make_unique<CompositeExtractor>(std::move(parts), fuse_within_m);
 }
 
 }  // namespace rsp::core

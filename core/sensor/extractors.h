@@ -18,9 +18,15 @@ using ExtractorOptions = std::variant<CylinderExtractorOptions, ReflectorExtract
 Status Validate(const ExtractorOptions& options);
 
 // The session's extractor: the one configured, or all of them run on every scan with their
-// observations concatenated in config order. `extractors` is non-empty and valid.
+// observations joined in config order. A detection closer than `fuse_within_m` (sensor frame)
+// to one of an earlier extractor's is the same object seen twice (a post that is a cylinder
+// and a reflector): one observation is kept, the one with the smaller covariance (both come
+// from the same beams, so their errors are not independent and are not combined), with the
+// other's diameter and identity where it has none; counted in fused_detections. 0: no fusion.
+// `extractors` is non-empty and valid.
 std::unique_ptr<FeatureExtractor> MakeFeatureExtractor(
-    const LaserOptions& laser, const std::vector<ExtractorOptions>& extractors);
+    const LaserOptions& laser, const std::vector<ExtractorOptions>& extractors,
+    double fuse_within_m);
 
 }  // namespace rsp::core
 

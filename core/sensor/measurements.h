@@ -56,6 +56,7 @@ struct EndOfInput {
 struct ObservationSet {
   double time = 0.0;
   std::vector<RangeBearing> observations;
+  int fused_detections = 0;  // Detections of one object by several extractors, fused into one.
 };
 
 }  // namespace rsp::core

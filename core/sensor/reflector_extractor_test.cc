@@ -114,7 +114,7 @@ TEST_F(ReflectorExtractorTest, RunsTogetherWithTheCylinderExtractor) {
     if (discriminant >= 0.0) scan_.ranges[k] = b - std::sqrt(discriminant);
   }
   const std::vector<ExtractorOptions> both = {CylinderExtractorOptions{}, options_};
-  const auto extractor = MakeFeatureExtractor(laser_, both);
+  const auto extractor = MakeFeatureExtractor(laser_, both, 0.3);
   ObservationSet set;
   ASSERT_TRUE(extractor->Extract(scan_, &set).ok());
   ASSERT_EQ(set.observations.size(), 2u);
@@ -122,9 +122,42 @@ TEST_F(ReflectorExtractorTest, RunsTogetherWithTheCylinderExtractor) {
   EXPECT_NEAR(set.observations[0].bearing, 0.0, 0.01);
   EXPECT_NEAR(set.observations[1].bearing, Bearing(400), 1e-12);
   const auto reflectors_only =
-      MakeFeatureExtractor(laser_, std::vector<ExtractorOptions>{options_});
+      MakeFeatureExtractor(laser_, std::vector<ExtractorOptions>{options_}, 0.3);
   ASSERT_TRUE(reflectors_only->Extract(scan_, &set).ok());
   EXPECT_EQ(set.observations.size(), 1u);
+}
+
+// A reflective post is a cylinder and a reflector at once: one observation per scan, with the
+// cylinder's diameter, and the fusion counted; a beacon elsewhere stays its own.
+TEST_F(ReflectorExtractorTest, APostThatIsACylinderAndAReflectorIsObservedOnce) {
+  AddBeacon(400, 3, 0.6);
+  const double radius = 0.05, distance = 0.5;
+  for (int k = 0; k < laser_.beam_count; ++k) {
+    const double angle = Bearing(k);
+    const double b = distance * std::cos(angle);
+    const double discriminant = b * b - (distance * distance - radius * radius);
+    if (discriminant < 0.0) continue;
+    scan_.ranges[k] = b - std::sqrt(discriminant);
+    scan_.intensities[k] = 2.0;  // Bright: retro-reflective tape on the post.
+  }
+  const std::vector<ExtractorOptions> both = {CylinderExtractorOptions{}, options_};
+  ObservationSet unfused;
+  ASSERT_TRUE(MakeFeatureExtractor(laser_, both, 0.0)->Extract(scan_, &unfused).ok());
+  ASSERT_EQ(unfused.observations.size(), 3u) << "the post twice, and the beacon";
+  EXPECT_EQ(unfused.fused_detections, 0);
+
+  ObservationSet set;
+  ASSERT_TRUE(MakeFeatureExtractor(laser_, both, 0.3)->Extract(scan_, &set).ok());
+  ASSERT_EQ(set.observations.size(), 2u);
+  EXPECT_EQ(set.fused_detections, 1);
+  EXPECT_NEAR(set.observations[0].range, distance, 0.02);
+  EXPECT_NEAR(set.observations[0].bearing, 0.0, 0.01);
+  EXPECT_NEAR(set.observations[0].diameter, 2.0 * radius, 0.02);  // The cylinder's.
+  EXPECT_NEAR(set.observations[1].bearing, Bearing(400), 1e-12);  // The beacon, apart.
+  // The one kept has the smaller covariance of the two.
+  const double kept = set.observations[0].covariance.determinant();
+  EXPECT_LE(kept, unfused.observations[0].covariance.determinant());
+  EXPECT_LE(kept, unfused.observations[1].covariance.determinant());
 }
 
 }  // namespace

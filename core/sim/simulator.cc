@@ -85,12 +85,15 @@ LaserScan Simulator::Scan(double time, const Pose2& world_T_robot) {
   scan.angle_min = -0.5 * laser.field_of_view_rad;
   scan.angle_increment = laser.angular_resolution_rad;
   scan.ranges.resize(laser.beam_count);
+  if (options_.reflective_posts) scan.intensities.resize(laser.beam_count);
   const Pose2 sensor = world_T_robot.Compose(laser.robot_T_sensor);
   for (int i = 0; i < laser.beam_count; ++i) {
     const double angle = sensor.theta + scan.angle_min + i * scan.angle_increment;
+    bool post = false;
     const double range =
         CastRay(scenario_.world, sensor.translation(), {std::cos(angle), std::sin(angle)},
-                scenario_.laser_physical_range_m);
+                scenario_.laser_physical_range_m, &post);
+    if (options_.reflective_posts) scan.intensities[i] = post ? 2.0 : 0.0;
     const bool hit = range < scenario_.laser_physical_range_m;
     // Ranges as the device sends them: 32-bit floats (Player, and rsp.v1 on the wire).
     scan.ranges[i] =

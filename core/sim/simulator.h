@@ -24,6 +24,9 @@ struct SimulatorOptions {
   double left_wheel_scale_error = -0.0015;  // Systematic: wheel radii slightly off.
   double right_wheel_scale_error = 0.0015;
   bool laser_noise = true;  // Gaussian range noise of the scenario's sigma.
+  // Retro-reflective posts: beams that hit a cylinder return intensity 2, others 0 (scans then
+  // carry intensities); off: no intensities.
+  bool reflective_posts = false;
 
   Status Validate() const;
 };

@@ -23,9 +23,10 @@ struct World {
   std::vector<Wall> walls;
 };
 
-// Distance along the unit ray origin + t * direction to the first surface, or max_range.
+// Distance along the unit ray origin + t * direction to the first surface, or max_range;
+// `hit_cylinder` (optional) says whether that surface is a cylinder's.
 double CastRay(const World& world, const Eigen::Vector2d& origin, const Eigen::Vector2d& direction,
-               double max_range);
+               double max_range, bool* hit_cylinder = nullptr);
 
 }  // namespace rsp::core
 

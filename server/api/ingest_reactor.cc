@@ -29,9 +29,11 @@ constexpr auto kAckInterval = std::chrono::milliseconds(20);
 class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   IngestReactor(server::SessionRegistry* registry, const ServiceLimits& limits,
-                const AccessControl* access, Caller caller, std::string routed)
+                const AccessControl* access, RateBuckets* rate_buckets, Caller caller,
+                std::string routed)
       : registry_(registry),
         access_(access),
+        rate_buckets_(rate_buckets),
         caller_(std::move(caller)),
         routed_(std::move(routed)),
         max_message_bytes_(limits.max_message_bytes),
@@ -167,8 +169,6 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     }
     session_ = std::move(session);  // Its stream is open: closed in OnDone.
     stream_id_ = read_.open().stream_id();
-    tokens_ = rate_;
-    last_refill_ = std::chrono::steady_clock::now();
     progress_.Opened(session_->LastSequence(stream_id_));  // Where the client resumes.
     Advance(std::move(lock));
     StartRead(&raw_read_);
@@ -181,12 +181,13 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     if (read_.sequence() == 0) {
       pending_.stream_id = stream_id_;
       pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
-    } else if (!TakeToken()) {
+    } else if (!rate_buckets_->Take(session_->id(), caller_.principal->name, rate_)) {
       pending_.stream_id = stream_id_;
       pending_.sequence = read_.sequence();
-      pending_.rejected = core::Status::ResourceExhausted(
-          fmt::format("message {} is over the stream's limit of {:g} messages per second",
-                      read_.sequence(), rate_));
+      pending_.rejected = core::Status::ResourceExhausted(fmt::format(
+          "message {} is over the limit of {:g} messages per second into session '{}' from "
+          "principal '{}' (all its streams together)",
+          read_.sequence(), rate_, session_->id(), caller_.principal->name));
     } else if (bytes > max_message_bytes_) {
       pending_.stream_id = stream_id_;
       pending_.sequence = read_.sequence();
@@ -198,18 +199,6 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
       if (pending_.rejected.ok() && session_->durable()) pending_.wire = ToBytes(raw_read_);
     }
     Enqueue(std::move(lock));
-  }
-
-  // The rate limit's token bucket (a burst of one second's worth): false when it is empty.
-  bool TakeToken() {
-    if (rate_ <= 0.0) return true;
-    const auto now = std::chrono::steady_clock::now();
-    tokens_ = std::min(rate_,
-                       tokens_ + rate_ * std::chrono::duration<double>(now - last_refill_).count());
-    last_refill_ = now;
-    if (tokens_ < 1.0) return false;
-    tokens_ -= 1.0;
-    return true;
   }
 
   // Hands pending_ to the session; reads on once it is queued.
@@ -287,9 +276,8 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   const std::string routed_;  // The session header of the call ("" if none).
   const size_t max_message_bytes_;
   const int max_streams_;
+  RateBuckets* rate_buckets_;
   const double rate_;  // Messages per second; 0: no limit.
-  double tokens_ = 0.0;
-  std::chrono::steady_clock::time_point last_refill_;
   std::shared_ptr<ReactorLink<IngestReactor>> link_;
   std::shared_ptr<Sink> sink_;
   std::shared_ptr<server::Session> session_;
@@ -319,8 +307,8 @@ class FailedStream : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byte
 
 grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* StartIngest(
     const ServiceContext& service, Caller caller, std::string routed) {
-  return new IngestReactor(service.registry, service.limits, service.access, std::move(caller),
-                           std::move(routed));
+  return new IngestReactor(service.registry, service.limits, service.access, service.rate_buckets,
+                           std::move(caller), std::move(routed));
 }
 
 grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* RefuseIngest(grpc::Status status) {

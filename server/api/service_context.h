@@ -6,6 +6,7 @@
 #include <memory>
 #include <string>
 
+#include "server/api/rate_buckets.h"
 #include "server/security/access_control.h"
 #include "server/session/session_registry.h"
 
@@ -19,13 +20,16 @@ struct ServiceLimits {
   size_t max_message_bytes = 4 << 20;  // Larger sensor messages are rejected one by one.
   int max_sessions_per_principal = 0;
   int max_streams_per_session = 0;     // Open at once.
-  double max_messages_per_second = 0;  // Per stream, with a burst of one second's worth.
+  // Into one session from one principal, all its streams together, with a burst of one
+  // second's worth (RateBuckets).
+  double max_messages_per_second = 0;
 };
 
 struct ServiceContext {
   SessionRegistry* registry;
   ServiceLimits limits;
   const AccessControl* access;  // Authenticates and authorizes every call.
+  RateBuckets* rate_buckets;     // The ingest rate limit's state.
 };
 
 // One authenticated call.

@@ -101,6 +101,8 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   out->set_trajectory_revisions(stats.trajectory_revisions);
   out->set_landmarks_refused_at_cap(static_cast<uint64_t>(stats.maintenance.refused_at_cap));
   out->set_out_of_range_observations(static_cast<uint64_t>(stats.counts.out_of_range_observations));
+  out->set_time_gaps(static_cast<uint64_t>(stats.counts.time_gaps));
+  out->set_fused_detections(static_cast<uint64_t>(stats.counts.fused_detections));
   out->set_storage_failure(stats.storage_failure);
 }
 

@@ -38,7 +38,7 @@ class SlamServiceImpl final : public RawSlamService {
   // Every call is authenticated and authorized by `access`.
   SlamServiceImpl(SessionRegistry* registry, const ServiceLimits& limits,
                   const AccessControl* access)
-      : service_{registry, limits, access} {}
+      : service_{registry, limits, access, &rate_buckets_} {}
 
   // From now on CreateSession answers UNAVAILABLE (the server is shutting down).
   void StopAccepting() { stopping_ = true; }
@@ -97,6 +97,7 @@ class SlamServiceImpl final : public RawSlamService {
   // RESOURCE_EXHAUSTED when the caller already owns its quota of sessions (builder thread).
   grpc::Status CheckSessionQuota(const Caller& caller) const;
 
+  RateBuckets rate_buckets_;  // Before service_, which points to it.
   const ServiceContext service_;
   std::atomic<bool> stopping_{false};
   common::JobThread builder_;  // Last: its jobs use the members above, and it joins first.

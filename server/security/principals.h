@@ -23,7 +23,7 @@ struct Principal {
   std::vector<std::string> sessions;
   // Quota overrides; -1: the server's default.
   int max_sessions = -1;
-  double max_messages_per_second = -1.0;  // Per stream; 0: no limit.
+  double max_messages_per_second = -1.0;  // Per session, all streams; 0: no limit.
 
   bool MayRead(const std::string& session_id, const std::string& owner) const;
 };

@@ -305,7 +305,9 @@ core::Status Session::Dispatch(const SensorInput& input) {
         "robot_id " + std::to_string(input.robot_id) + ": this session estimates " +
         std::to_string(pipeline_->robot_count()) + " robot(s), ids from 0");
   }
-  return std::visit(
+  const double time_before = pipeline_->time();
+  const int64_t gaps_before = pipeline_->counts().time_gaps;
+  const core::Status status = std::visit(
       [&](const auto& payload) {
         using T = std::decay_t<decltype(payload)>;
         if constexpr (std::is_same_v<T, core::OdometryPose>) {
@@ -322,6 +324,12 @@ core::Status Session::Dispatch(const SensorInput& input) {
         }
       },
       input.payload);
+  if (pipeline_->counts().time_gaps > gaps_before) {
+    spdlog::warn("session '{}': robot time jumped from {:.3f} s to {:.3f} s, confirmed by {} "
+                 "inputs: taken as a gap (the inputs before the confirmation were rejected)",
+                 id_, time_before, pipeline_->time(), options_.time_jump_confirmations);
+  }
+  return status;
 }
 
 SessionSnapshot Session::Snapshot() const {

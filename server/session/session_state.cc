@@ -17,7 +17,7 @@ void Session::TakeSnapshot() {
 
 bool Session::SaveState(std::string* state) const {
   core::StateWriter out;
-  out.Put<uint32_t>(2);  // The layout's version (2: calibration and consistency monitor).
+  out.Put<uint32_t>(core::kStateLayout);
   if (!pipeline_->SaveState(&out)) return false;
   out.Put(published_corrections_);
   std::lock_guard<std::mutex> lock(state_mutex_);
@@ -46,11 +46,13 @@ bool Session::SaveState(std::string* state) const {
 core::Status Session::LoadState(const std::string& state) {
   core::StateReader in(state);
   uint32_t version = 0;
-  if (!in.Get(&version) || version != 2) {
-    return core::Status::InvalidArgument("session snapshot layout version " +
-                                         std::to_string(version) +
-                                         " is not this server's (2): written by another release");
+  if (!in.Get(&version) || version < core::kOldestStateLayout || version > core::kStateLayout) {
+    return core::Status::InvalidArgument(
+        "session snapshot layout version " + std::to_string(version) + " is not one this server " +
+        "reads (" + std::to_string(core::kOldestStateLayout) + " to " +
+        std::to_string(core::kStateLayout) + "): written by another release");
   }
+  in.set_layout(version);  // An older snapshot lacks the parts added since; they start empty.
   // Into a new pipeline: a load that fails half way leaves this session as it was.
   std::unique_ptr<core::SlamPipeline> pipeline;
   RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,

@@ -35,7 +35,9 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (!laser.Validate().ok()) return 0;
   for (const auto& options : extractors) {
     ObservationSet observations;
-    MakeFeatureExtractor(laser, {options})->Extract(scan, &observations);
+    MakeFeatureExtractor(laser, {options}, 0.0)->Extract(scan, &observations);
   }
+  ObservationSet fused;  // Both at once, with detections of one object fused.
+  MakeFeatureExtractor(laser, extractors, 0.3)->Extract(scan, &fused);
   return 0;
 }
