@@ -15,6 +15,7 @@ add_library(rsp_core
   filter/slam_filter.cc
   common/landmark_grid.cc
   common/rigid_fit.cc
+  map/double_landmarks.cc
   map/map_maintenance.cc
   map/relocalizer.cc
   map/starting_map.cc
@@ -53,6 +54,7 @@ add_executable(rsp_core_tests
   filter/slam_filter_test.cc
   filter/persistent_map_test.cc
   common/landmark_grid_test.cc
+  map/double_landmarks_test.cc
   map/map_maintenance_test.cc
   motion/calibration_test.cc
   motion/motion_models_test.cc

@@ -115,6 +115,15 @@ const std::vector<Binding<P>>& SessionBindings() {
           "maintenance.view_margin_rad",
           [](auto& o) -> auto& { return o.maintenance.view_margin_rad; }),
       Scalar<P>(
+          "maintenance.double_within_m",
+          [](auto& o) -> auto& { return o.maintenance.doubles.within_m; }),
+      Scalar<P>(
+          "maintenance.double_exclusive_sightings",
+          [](auto& o) -> auto& { return o.maintenance.doubles.exclusive_sightings; }),
+      Scalar<P>(
+          "maintenance.unseen_window_scans",
+          [](auto& o) -> auto& { return o.maintenance.doubles.window_scans; }),
+      Scalar<P>(
           "maintenance.max_landmarks",
           [](auto& o) -> auto& { return o.maintenance.max_landmarks; }),
       Scalar<P>(
@@ -189,8 +198,7 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "time_jump_confirmations", [](auto& o) -> auto& { return o.time_jump_confirmations; }),
       Scalar<P>(
-          "fuse_detections_within_m",
-          [](auto& o) -> auto& { return o.fuse_detections_within_m; }),
+          "fuse_detections_within_m", [](auto& o) -> auto& { return o.fuse_detections_within_m; }),
       Scalar<P>(
           "particles.pose_particles", [](auto& o) -> auto& { return o.particles.pose_particles; }),
       Scalar<P>(

@@ -234,6 +234,8 @@ void ToProto(const core::ConsistencyReport& report, pb::ConsistencyStatus* out) 
   out->set_state_changes(static_cast<uint64_t>(report.state_changes));
   out->set_recoveries(static_cast<uint64_t>(report.recoveries));
   out->set_rejected_sightings(static_cast<uint64_t>(report.rejected_sightings));
+  out->set_suspected_doubles(static_cast<uint32_t>(report.suspected_doubles));
+  out->set_unseen_share(report.unseen_share);
 }
 
 core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status) {
@@ -252,6 +254,8 @@ core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status) {
   report.state_changes = static_cast<int64_t>(status.state_changes());
   report.recoveries = static_cast<int64_t>(status.recoveries());
   report.rejected_sightings = static_cast<int64_t>(status.rejected_sightings());
+  report.suspected_doubles = static_cast<int>(status.suspected_doubles());
+  report.unseen_share = status.unseen_share();
   return report;
 }
 

@@ -24,6 +24,7 @@ if(NOT RSP_SESSION_ONLY)
   # --data-dir: sessions' journals and snapshots in files.
   add_library(rsp_storage
     storage/data_directory.cc
+    storage/quarantine.cc
     storage/group_commit.cc
     storage/journal_file.cc
   )

@@ -6,6 +6,7 @@
 #include <grpcpp/security/server_credentials.h>
 #include <grpcpp/server_builder.h>
 #include <spdlog/sinks/basic_file_sink.h>
+#include <spdlog/spdlog.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -147,8 +148,8 @@ void RspServer::RestoreSessions() {
                                  {"", std::move(map), stored.stored.owner()});
     }
     if (status.code() == core::StatusCode::kDataLoss) {  // Damaged: kept aside, id held.
-      restored_.problems.push_back("session '" + stored.id + "' not restored: " +
-                                   status.message() + "; quarantined in " +
+      restored_.problems.push_back("session '" + stored.id + "' not restored: " + status.message() +
+                                   "; quarantined in " +
                                    data_->Quarantine(stored.id, status.message()));
       continue;
     }
@@ -217,6 +218,19 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   if (!created->server_ || created->port_ == 0) {
     return {core::StatusCode::kUnavailable, "cannot listen on " + options.listen};
   }
+  if (data) {
+    // A journal that cannot write (a full disk) is the data directory's state, so the server's:
+    // NOT_SERVING until every journal writes again.
+    grpc::HealthCheckServiceInterface* health = created->server_->GetHealthCheckService();
+    data->health()->OnChange([health](bool healthy) {
+      health->SetServingStatus(healthy);
+      if (healthy) {
+        spdlog::info("health SERVING: every session's journal writes again");
+      } else {
+        spdlog::error("health NOT_SERVING: a session's journal cannot be written");
+      }
+    });
+  }
   if (!options.metrics_listen.empty()) {
     RspServer* raw = created.get();
     RSP_RETURN_IF_ERROR(common::HttpServer::Start(
@@ -256,6 +270,7 @@ void RspServer::Shutdown() {
   stopped_ = true;
   if (metrics_) metrics_->Stop();
   service_.StopAccepting();
+  if (data_) data_->health()->OnChange(nullptr);  // The health service goes with server_.
   registry_.CloseAll();
   if (!server_) return;  // It never listened (Start failed).
   server_->Shutdown(std::chrono::system_clock::now() + std::chrono::seconds(2));

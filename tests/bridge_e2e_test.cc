@@ -237,6 +237,37 @@ TEST_F(BridgeE2eTest, OverASlowJitteryLinkThatKeepsDroppingTheMapEqualsTheCleanL
   ExpectSameMap(lossy_map, clean_map, 0.0);
 }
 
+// An outage of rsp-server (every connection cut, new ones refused for 1.5 s) does not stop the
+// reading of Player: a Player queue of 100 messages at 4x real time (~440 a second) would
+// overflow within a quarter second of waiting. Nothing is lost, none of it twice.
+TEST_F(BridgeE2eTest, AServerOutageDoesNotStopTheReadingOfPlayer) {
+  scenario_.laps = 1;
+  clients::PlayerSimOptions sim;
+  sim.speed = 4.0;
+  sim.pull_queue_capacity = 100;
+  ASSERT_TRUE(clients::PlayerSimServer::Start(
+                  sim, [this] { return clients::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
+                  .ok());
+  std::unique_ptr<clients::LinkEmulator> link;
+  clients::LinkOptions cuts;
+  cuts.cut_every_s = 3.0;
+  cuts.cut_duration_s = 1.5;
+  ASSERT_TRUE(clients::LinkEmulator::Start(cuts, "127.0.0.1", server_->port(), &link).ok());
+  clients::BridgeOptions options = Options("outage", /*pull=*/true);
+  options.server = "127.0.0.1:" + std::to_string(link->port());
+  clients::BridgeReport report;
+  const core::Status status = clients::RunBridge(options, &report);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_GE(link->cuts(), 2);
+  EXPECT_GE(report.reconnects, 2);
+  EXPECT_EQ(report.player_dropped, 0u) << "Player's queue overflowed while the server was away";
+  const Truth truth = SimulatedTruth(scenario_, 3);
+  EXPECT_EQ(report.odometry, truth.odometry);
+  pb::MapResponse map;
+  ASSERT_TRUE(GetMap("outage", &map).ok());
+  EXPECT_EQ(map.applied_messages(), report.odometry + report.scans - report.scans_thinned);
+}
+
 TEST_F(BridgeE2eTest, ReadsTheLaserThroughTheRangerInterfaceToTheSameMap) {
   StartRobot(0.0);
   clients::BridgeReport laser, ranger;
@@ -476,6 +507,7 @@ TEST_F(BridgeE2eTest, ScansThatDoNotMatchTheConfigAreCountedWithTheFirstReason) 
   clients::BridgeOptions options = Options("mismatch", /*pull=*/true);
   options.config.mutable_laser()->set_beam_count(361);
   options.config.mutable_laser()->set_angular_resolution_rad(M_PI / 360.0);
+  options.allow_loss = true;  // As fast as it goes, Player's queue may overflow: not the point.
   clients::BridgeReport report;
   const core::Status status = clients::RunBridge(options, &report);
   ASSERT_TRUE(status.ok()) << status.message();

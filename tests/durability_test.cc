@@ -19,6 +19,7 @@
 #include "core/sim/simulator.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
+#include "proto/grpc/health/v1/health.grpc.pb.h"
 #include "tests/support/child_process.h"
 
 namespace rsp::testing {
@@ -298,6 +299,15 @@ TEST(DiskFullTest, NothingUnwrittenIsAcknowledgedAndWritesResumeWhenSpaceReturns
     std::this_thread::sleep_for(2ms);
   }
   EXPECT_NE(failure.find("disk full"), std::string::npos) << failure;
+  // The data directory's state is the server's: its health says so while the disk is full.
+  const auto health = [&] {
+    auto stub = grpc::health::v1::Health::NewStub(clients::MakeChannel(server.address()));
+    grpc::ClientContext context;
+    grpc::health::v1::HealthCheckResponse response;
+    stub->Check(&context, {}, &response);
+    return response.status();
+  };
+  EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::NOT_SERVING);
   std::this_thread::sleep_for(300ms);  // The robot keeps trying against the full disk.
   ASSERT_EQ(run("rm '" + disk + "/filler'"), 0);
   robot.join();
@@ -305,6 +315,7 @@ TEST(DiskFullTest, NothingUnwrittenIsAcknowledgedAndWritesResumeWhenSpaceReturns
   pb::StatsResponse stats;
   ASSERT_TRUE(client.GetStats("robot", &stats).ok());
   EXPECT_EQ(stats.storage_failure(), "");
+  EXPECT_EQ(health(), grpc::health::v1::HealthCheckResponse::SERVING);
   const std::string log = server.log();
   EXPECT_NE(log.find("takes no input until the journal can be written"), std::string::npos);
   EXPECT_NE(log.find("takes input again"), std::string::npos) << log;

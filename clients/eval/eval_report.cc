@@ -49,6 +49,8 @@ void AddHealthRows(const core::ConsistencyReport& consistency,
   add("rejected_share", FormatFixed(consistency.rejected_share, 3));
   add("rejected_sightings", std::to_string(consistency.rejected_sightings));
   add("recoveries", std::to_string(consistency.recoveries));
+  add("suspected_doubles", std::to_string(consistency.suspected_doubles));
+  add("unseen_share", FormatFixed(consistency.unseen_share, 3));
   if (!calibration) return;
   const char* names[] = {"distance_scale", "turn_scale", "turn_bias", "range_bias_m"};
   const double means[] = {calibration->mean.distance_scale, calibration->mean.turn_scale,

@@ -11,7 +11,7 @@ target_link_libraries(rsp_player PUBLIC rsp_core Boost::headers Threads::Threads
 rsp_set_warnings(rsp_player)
 
 # The bridge: Player in, rsp-server out.
-add_library(rsp_bridge bridge.cc)
+add_library(rsp_bridge bridge.cc stream_pump.cc)
 target_link_libraries(rsp_bridge PUBLIC rsp_player rsp_client spdlog::spdlog)
 rsp_set_warnings(rsp_bridge)
 

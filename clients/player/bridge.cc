@@ -10,6 +10,7 @@
 #include "clients/lib/rsp_client.h"
 #include "clients/player/player_client.h"
 #include "clients/player/player_log.h"
+#include "clients/player/stream_pump.h"
 #include "core/sensor/extractors.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
@@ -80,7 +81,10 @@ class SessionSink {
     streamer.stream_id = options_.stream_id;
     streamer.max_unacked = options_.max_unacked;
     streamer.max_reconnects = options_.max_reconnects;
-    streamer_ = std::make_unique<clients::SensorStreamer>(channel_, streamer);
+    // Its own thread sends: a reconnect never stops the reading of Player (the queue holds as
+    // many messages again as the link may leave unacknowledged).
+    pump_ = std::make_unique<StreamPump>(
+        std::make_unique<clients::SensorStreamer>(channel_, streamer), options_.max_unacked);
     if (on_estimate_) StartWatching();
     return core::Status::Ok();
   }
@@ -89,7 +93,7 @@ class SessionSink {
     const double time = RobotTime(timestamp);
     ++report_->odometry;
     return FromGrpc(
-        streamer_->Send(proto::ToProto(0, core::OdometryPose{time, {state.x, state.y, state.yaw}})),
+        pump_->Push(proto::ToProto(0, core::OdometryPose{time, {state.x, state.y, state.yaw}})),
         "StreamSensors");
   }
 
@@ -98,7 +102,7 @@ class SessionSink {
     const double time = RobotTime(timestamp);
     ++report_->scans;
     if (thin) {
-      const int stride = ScanStride(streamer_->unacknowledged(), streamer_->max_unacknowledged());
+      const int stride = ScanStride(pump_->backlog(), options_.max_unacked);
       if (stride == 0 || report_->scans % stride != 0) {
         ++report_->scans_thinned;
         return core::Status::Ok();
@@ -112,9 +116,11 @@ class SessionSink {
     if (send_intensities_ && data.intensity.size() == data.ranges.size()) {
       scan.intensities.assign(data.intensity.begin(), data.intensity.end());
     }
+    uint64_t sequence = 0;
     if (!extractor_) {
-      scan_sequences_.push_back(streamer_->next_sequence());
-      return FromGrpc(streamer_->Send(proto::ToProto(0, scan)), "StreamSensors");
+      const grpc::Status pushed = pump_->Push(proto::ToProto(0, scan), &sequence);
+      scan_sequences_.push_back(sequence);
+      return FromGrpc(pushed, "StreamSensors");
     }
     core::ObservationSet set;
     if (!extractor_->Extract(scan, &set).ok()) {
@@ -122,24 +128,26 @@ class SessionSink {
       return core::Status::Ok();
     }
     report_->observations += set.observations.size();
-    scan_sequences_.push_back(streamer_->next_sequence());
-    return FromGrpc(streamer_->Send(proto::ToProto(0, set)), "StreamSensors");
+    const grpc::Status pushed = pump_->Push(proto::ToProto(0, set), &sequence);
+    scan_sequences_.push_back(sequence);
+    return FromGrpc(pushed, "StreamSensors");
   }
 
   void UpdateReport() {
-    report_->bytes_sent = streamer_->bytes_sent();
+    report_->bytes_sent = pump_->bytes_sent();
     report_->robot_seconds = last_time_ - first_time_.value_or(last_time_);
   }
 
   core::Status Finish() {
-    RSP_RETURN_IF_ERROR(FromGrpc(streamer_->Finish(), "StreamSensors"));
+    RSP_RETURN_IF_ERROR(FromGrpc(pump_->Finish(), "StreamSensors"));
     UpdateReport();
-    report_->reconnects = streamer_->reconnects();
-    const auto rejections = streamer_->rejections();
+    report_->bytes_sent = pump_->streamer().bytes_sent();
+    report_->reconnects = pump_->streamer().reconnects();
+    const auto rejections = pump_->streamer().rejections();
     report_->rejected = rejections.size();
     for (const auto& rejection : rejections) {  // Sequences are sent in increasing order.
-      report_->scans_rejected += std::binary_search(scan_sequences_.begin(), scan_sequences_.end(),
-                                                    rejection.sequence());
+      report_->scans_rejected +=
+          std::binary_search(scan_sequences_.begin(), scan_sequences_.end(), rejection.sequence());
     }
     if (!rejections.empty()) {
       report_->first_rejection = "sequence " + std::to_string(rejections.front().sequence()) +
@@ -213,7 +221,7 @@ class SessionSink {
   std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<core::FeatureExtractor> extractor_;
   bool send_intensities_ = false;  // The session has an extractor that reads them.
-  std::unique_ptr<clients::SensorStreamer> streamer_;
+  std::unique_ptr<StreamPump> pump_;
   std::optional<double> time_base_, first_time_;
   double last_time_ = 0.0;
   std::vector<uint64_t> scan_sequences_;  // Of the scans sent, to tell their rejections apart.
@@ -331,7 +339,7 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
   // (with player_reconnect_s) no data comes back for that long, reconnected or not.
   using Clock = std::chrono::steady_clock;
   uint64_t dropped_before = 0;  // By earlier Player connections.
-  bool lost = false;  // Since lost_since, no data.
+  bool lost = false;            // Since lost_since, no data.
   Clock::time_point lost_since;
   for (;;) {
     std::vector<PlayerMessage> round(1);
@@ -365,7 +373,7 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
     dropped_before += player->dropped();
     const auto deadline =
         lost_since + std::chrono::duration_cast<Clock::duration>(
-                          std::chrono::duration<double>(options.player_reconnect_s));
+                         std::chrono::duration<double>(options.player_reconnect_s));
     int attempts = 0;
     player = ReconnectPlayer(options, laser_geometry, deadline, &attempts);
     if (!player) {

@@ -76,7 +76,7 @@ struct BridgeReport {
   int reconnects = 0;         // Of the rsp-server stream.
   int player_reconnects = 0;  // Lost Player links re-established (resubscribed) with data again.
   uint64_t rejected = 0;
-  uint64_t scans_rejected = 0;  // Of `rejected`: scans (raw, or their observations).
+  uint64_t scans_rejected = 0;          // Of `rejected`: scans (raw, or their observations).
   uint64_t observations = 0;            // Bandwidth mode: cylinders sent.
   uint64_t scans_rejected_locally = 0;  // Bandwidth mode: scans the extractor refused.
   uint64_t scans_thinned = 0;           // Not sent: the link was backing up (see RunBridge).
@@ -95,7 +95,10 @@ struct BridgeReport {
 // dead reckoning needs every sample); scans are thinned while more than half of max_unacked
 // messages await acknowledgement: every 2nd scan is sent, every 4th above three quarters, none
 // at the limit; each one left out is counted in scans_thinned. Nothing is dropped once handed
-// to the streamer: it resends across reconnects until acknowledged.
+// to the streamer: it resends across reconnects until acknowledged. Reading Player and sending
+// to rsp-server are decoupled (StreamPump): an outage of the server or a cut link does not stop
+// the reading of Player, whose queue would overflow; the backlog (queued and unacknowledged)
+// drives the thinning, and only odometry can fill the queue to where the reading waits.
 // `on_estimate` (optional) watches the session and is called with each pose and landmark
 // update it sends back (pose-only updates at most 2 per second), from the watcher's thread,
 // and last with the final estimate (read once the stream is all applied).

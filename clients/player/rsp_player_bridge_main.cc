@@ -125,10 +125,7 @@ int main(int argc, char** argv) {
   };
   const auto status = rsp::clients::RunBridge(options, &report, on_progress, on_estimate);
   const bool lost_data = status.code() == rsp::core::StatusCode::kDataLoss;
-  if (!status.ok() && !lost_data) {
-    std::cerr << "rsp-player-bridge: " << status.message() << "\n";
-    return 1;
-  }
+  // The summary always: a run that gave up says how far it got.
   std::printf(
       "rsp-player-bridge: Player %s -> session '%s' (%s): %llu odometry + %llu scans over "
       "%.1f s of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d "
@@ -170,6 +167,10 @@ int main(int argc, char** argv) {
                            : (std::to_string(report.player_dropped) +
                               " data messages dropped by the Player server (--allow-loss)")
                                  .c_str());
+  }
+  if (!status.ok() && !lost_data) {
+    std::cerr << "rsp-player-bridge: " << status.message() << "\n";
+    return 1;
   }
   if (lost_data) return 3;
   if (none_applied) return 5;

@@ -80,8 +80,9 @@ class StateReader {
  public:
   explicit StateReader(const std::string& bytes) : bytes_(bytes) {}
 
-  // The layout version the bytes were written in (the caller reads it first and sets it), so
-  // that a part added later is read only from states that have it.
+  // The layout version the bytes were written in (this build's unless the caller, having read
+  // it from the bytes, sets it), so that a part added later is read only from states that
+  // have it.
   uint32_t layout() const { return layout_; }
   void set_layout(uint32_t layout) { layout_ = layout; }
 
@@ -184,7 +185,7 @@ class StateReader {
   const std::string& bytes_;
   size_t at_ = 0;
   bool ok_ = true;
-  uint32_t layout_ = 0;
+  uint32_t layout_ = kStateLayout;  // This build's, unless the bytes say otherwise.
 };
 
 }  // namespace rsp::core

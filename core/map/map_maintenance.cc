@@ -19,12 +19,12 @@ Status MapMaintenanceOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckPositive(tentative_gate_m, "maintenance.tentative_gate_m"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(view_margin_m, "maintenance.view_margin_m"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(view_margin_rad, "maintenance.view_margin_rad"));
-  return Status::Ok();
+  return doubles.Validate();
 }
 
 MapMaintenance::MapMaintenance(const MapMaintenanceOptions& options, const LaserOptions& laser,
                                const ObservationModel& sensor)
-    : options_(options), laser_(laser), sensor_(sensor.Clone()) {}
+    : options_(options), laser_(laser), sensor_(sensor.Clone()), doubles_(options.doubles) {}
 
 bool MapMaintenance::InView(const Eigen::Vector2d& z) const {
   return z.x() > laser_.min_range_m + options_.view_margin_m &&
@@ -38,12 +38,20 @@ void MapMaintenance::CountConfirmedMisses(const Association& association, SlamFi
     seen.insert(match.landmark_id);
     confirmed_misses_.erase(match.landmark_id);
   }
-  if (options_.drop_confirmed_after_misses == 0) return;
+  std::vector<DoubleLandmarks::InView> in_view;
   for (const int64_t id : filter->LandmarksNearSensor(laser_.max_range_m)) {
-    if (seen.count(id) || !InView(filter->PredictObservation(id).z_hat)) continue;
-    if (++confirmed_misses_[id] >= options_.drop_confirmed_after_misses) {
-      filter->RemoveLandmark(id);
-      confirmed_misses_.erase(id);
+    const Eigen::Vector2d z = filter->PredictObservation(id).z_hat;
+    if (!InView(z)) continue;
+    in_view.push_back({id, z, seen.count(id) > 0});
+  }
+  doubles_.Observe(in_view);
+  if (options_.drop_confirmed_after_misses == 0) return;
+  for (const auto& landmark : in_view) {
+    if (landmark.seen) continue;
+    if (++confirmed_misses_[landmark.id] >= options_.drop_confirmed_after_misses) {
+      filter->RemoveLandmark(landmark.id);
+      doubles_.Forget(landmark.id);
+      confirmed_misses_.erase(landmark.id);
       ++counts_.dropped_confirmed;
     }
   }
@@ -157,6 +165,7 @@ void MapMaintenance::SaveState(StateWriter* out) const {
   out->Put(counts_.dropped_tentative);
   out->Put(counts_.dropped_confirmed);
   out->Put(counts_.refused_at_cap);
+  doubles_.SaveState(out);  // Layout 3.
 }
 
 bool MapMaintenance::LoadState(StateReader* in) {
@@ -182,9 +191,13 @@ bool MapMaintenance::LoadState(StateReader* in) {
     if (!in->Get(&id) || !in->Get(&misses)) return false;
     confirmed_misses_[id] = misses;
   }
-  return in->Get(&next_tentative_id_) && in->Get(&counts_.promoted) &&
-         in->Get(&counts_.dropped_tentative) && in->Get(&counts_.dropped_confirmed) &&
-         in->Get(&counts_.refused_at_cap);
+  if (!in->Get(&next_tentative_id_) || !in->Get(&counts_.promoted) ||
+      !in->Get(&counts_.dropped_tentative) || !in->Get(&counts_.dropped_confirmed) ||
+      !in->Get(&counts_.refused_at_cap)) {
+    return false;
+  }
+  doubles_ = DoubleLandmarks(options_.doubles);  // An older layout has no evidence yet.
+  return in->layout() < 3 || doubles_.LoadState(in);
 }
 
 }  // namespace rsp::core

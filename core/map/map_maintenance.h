@@ -7,6 +7,7 @@
 
 #include "core/association/data_association.h"
 #include "core/filter/slam_filter.h"
+#include "core/map/double_landmarks.h"
 #include "core/observation/observation_model.h"
 #include "core/sensor/laser_options.h"
 
@@ -25,6 +26,7 @@ struct MapMaintenanceOptions {
   // is started; both are counted in refused_at_cap. The map goes on being updated.
   static constexpr int kMaxLandmarks = 100000;
   int max_landmarks = 1000;
+  DoubleLandmarkOptions doubles;  // Watching the map for landmarks mapped twice.
 
   Status Validate() const;
 };
@@ -56,6 +58,9 @@ class MapMaintenance {
   // Tentative landmarks, with status kTentative and ids distinct from the filter's (negative).
   std::vector<LandmarkEstimate> tentative() const;
   const MapMaintenanceCounts& counts() const { return counts_; }
+  // What the map's sightings say of it (suspected doubles, landmarks in view and unseen).
+  const MapHealth& health() const { return doubles_.health(); }
+  std::vector<std::pair<int64_t, int64_t>> SuspectedDoubles() const { return doubles_.Suspects(); }
 
   // Tentative landmarks, miss counts and counters, for a session's snapshot.
   void SaveState(StateWriter* out) const;
@@ -71,6 +76,7 @@ class MapMaintenance {
     int misses;
   };
 
+  // Counts (and drops) mapped landmarks in view and unseen; tells doubles_ what was in view.
   void CountConfirmedMisses(const Association& association, SlamFilter* filter);
   Tentative* FindTentative(const RangeBearing& observation, const Eigen::Vector2d& position);
 
@@ -81,6 +87,7 @@ class MapMaintenance {
   std::unordered_map<int64_t, int> confirmed_misses_;
   int64_t next_tentative_id_ = -1;
   MapMaintenanceCounts counts_;
+  DoubleLandmarks doubles_;
 };
 
 }  // namespace rsp::core

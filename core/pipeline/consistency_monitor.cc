@@ -100,6 +100,12 @@ void ConsistencyMonitor::Judge(bool scan) {
     state = HealthState::kDiverged;
     std::snprintf(reason, sizeof reason, "NIS mean %.1f, %.0f times its expectation 2", r.nis_mean,
                   r.nis_mean / 2.0);
+  } else if (r.suspected_doubles > 0) {  // A wrong map that each double's innovations hide.
+    state = HealthState::kDegraded;
+    std::snprintf(reason, sizeof reason,
+                  "%d landmark pair(s) look mapped twice: never seen together, each seen where "
+                  "the other was missed",
+                  r.suspected_doubles);
   } else if (judged && r.rejected_share >= options_.degraded_rejected_share) {
     state = HealthState::kDegraded;
     std::snprintf(reason, sizeof reason, "%d of %d sightings of mapped landmarks rejected",

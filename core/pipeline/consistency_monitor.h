@@ -9,6 +9,7 @@
 
 #include "core/common/state_io.h"
 #include "core/common/status.h"
+#include "core/map/double_landmarks.h"
 
 // Is the estimate still consistent with what the sensor sees? Over a window of recent scans:
 //   - the normalized innovation squared (NIS, nu^T S^-1 nu) of the matched observations, whose
@@ -18,7 +19,9 @@
 //     gate, or an observation near a landmark that is neither a match nor a new landmark): a
 //     heading that drifted past the gate rejects true sightings from then on;
 //   - the running mean of the whitened innovations L^-1 nu (S = L L^T): zero-mean with standard
-//     error 1/sqrt(n) when unbiased; a systematic range or turn error shows as a bias.
+//     error 1/sqrt(n) when unbiased; a systematic range or turn error shows as a bias;
+//   - the map's own health (map maintenance's MapHealth): landmarks that look mapped twice make
+//     a wrong map that the innovations cannot see (each double is consistent with itself).
 // From these, a health state with its reason.
 namespace rsp::core {
 
@@ -60,6 +63,8 @@ struct ConsistencyReport {
   int64_t state_changes = 0;
   int64_t rejected_sightings = 0;  // Over the session.
   int64_t recoveries = 0;          // Pose covariance inflations (the pipeline's recovery).
+  int suspected_doubles = 0;       // MapHealth's, as last judged.
+  double unseen_share = 0.0;       // Of the landmarks predicted in view, not seen (MapHealth).
 };
 
 class ConsistencyMonitor {
@@ -73,6 +78,11 @@ class ConsistencyMonitor {
   void AddScan(const std::vector<Eigen::Vector2d>& whitened_innovations, int rejected,
                bool finite = true);
   void CountRecovery() { ++report_.recoveries; }
+  // The map's health, judged with the next scan.
+  void SetMapHealth(const MapHealth& health) {
+    report_.suspected_doubles = health.suspected_doubles;
+    report_.unseen_share = health.unseen_share;
+  }
 
   const ConsistencyReport& report() const { return report_; }
 

@@ -388,6 +388,7 @@ void SlamPipeline::Monitor(const std::vector<RangeBearing>& observations,
                            const std::vector<Eigen::Vector2d>& whitened) {
   const int rejected = static_cast<int>(association.rejected.size());
   const PoseEstimate pose = stages_.filter->pose();
+  monitor_.SetMapHealth(stages_.maintenance->health());  // As of the scan before.
   monitor_.AddScan(whitened, rejected, pose.pose.IsFinite() && pose.covariance.allFinite());
   const ConsistencyOptions& options = options_.consistency;
   const bool known = options_.association.mode == AssociationMode::kKnownId;
@@ -557,6 +558,7 @@ Status SlamPipeline::LoadState(StateReader* in) {
   if (stages_.relocalizer && !stages_.relocalizer->LoadState(in)) {
     return in->Error("relocalization");
   }
+  monitor_.SetMapHealth(stages_.maintenance->health());
   jump_.reset();
   if (in->layout() >= 3) {
     uint8_t has_jump = 0;

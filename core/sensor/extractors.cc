@@ -59,12 +59,12 @@ class CompositeExtractor : public FeatureExtractor {
     return nearest;
   }
 
-  static void Fuse(const RangeBearing& other, RangeBearing* kept) {
-    const double diameter = kept->diameter > 0.0 ? kept->diameter : other.diameter;
-    const int64_t known_id = kept->known_id != kNoKnownId ? kept->known_id : other.known_id;
-    if (other.covariance.determinant() < kept->covariance.determinant()) *kept = other;
-    kept->diameter = diameter;
-    kept->known_id = known_id;
+  // The earlier extractor's detection stands (config order is the priority: a cylinder fit
+  // places the centre, a reflector's returns lie on the surface, ~0.8 radius nearer); the later
+  // one gives only what it lacks.
+  static void Fuse(const RangeBearing& later, RangeBearing* kept) {
+    if (kept->diameter <= 0.0) kept->diameter = later.diameter;
+    if (kept->known_id == kNoKnownId) kept->known_id = later.known_id;
   }
 
   std::vector<std::unique_ptr<FeatureExtractor>> parts_;

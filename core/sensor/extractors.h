@@ -20,9 +20,10 @@ Status Validate(const ExtractorOptions& options);
 // The session's extractor: the one configured, or all of them run on every scan with their
 // observations joined in config order. A detection closer than `fuse_within_m` (sensor frame)
 // to one of an earlier extractor's is the same object seen twice (a post that is a cylinder
-// and a reflector): one observation is kept, the one with the smaller covariance (both come
-// from the same beams, so their errors are not independent and are not combined), with the
-// other's diameter and identity where it has none; counted in fused_detections. 0: no fusion.
+// and a reflector): the earlier one is kept, config order being the priority (both come from
+// the same beams, so their errors are not independent and are not combined; a cylinder fit
+// places the centre where a reflector's returns lie on the surface), with the later's
+// diameter and identity where it has none; counted in fused_detections. 0: no fusion.
 // `extractors` is non-empty and valid.
 std::unique_ptr<FeatureExtractor> MakeFeatureExtractor(
     const LaserOptions& laser, const std::vector<ExtractorOptions>& extractors,

@@ -28,6 +28,18 @@ class ReflectorExtractorTest : public ::testing::Test {
     }
   }
 
+  // A post of `radius` centred at `distance`, bearing 0, in front of the wall; `bright`: its
+  // returns read as a reflector's.
+  void AddPost(double radius, double distance, bool bright) {
+    for (int k = 0; k < laser_.beam_count; ++k) {
+      const double b = distance * std::cos(Bearing(k));
+      const double discriminant = b * b - (distance * distance - radius * radius);
+      if (discriminant < 0.0) continue;
+      scan_.ranges[k] = b - std::sqrt(discriminant);
+      if (bright) scan_.intensities[k] = 2.0;
+    }
+  }
+
   double Bearing(double beam) const { return scan_.angle_min + beam * scan_.angle_increment; }
 
   LaserOptions laser_;
@@ -104,15 +116,8 @@ TEST_F(ReflectorExtractorTest, OptionsAreValidatedByName) {
 // Cylinders and reflectors in one session: both detectors' observations, in config order.
 TEST_F(ReflectorExtractorTest, RunsTogetherWithTheCylinderExtractor) {
   AddBeacon(400, 3, 0.6);
-  // A 0.1 m post at 0.5 m, bearing 0, in front of the wall: a dim cylinder.
-  const double radius = 0.05, distance = 0.5;
-  for (int k = 0; k < laser_.beam_count; ++k) {
-    const double angle = Bearing(k);
-    const double b = distance * std::cos(angle);
-    const double c = distance * distance - radius * radius;
-    const double discriminant = b * b - c;
-    if (discriminant >= 0.0) scan_.ranges[k] = b - std::sqrt(discriminant);
-  }
+  const double distance = 0.5;
+  AddPost(0.05, distance, /*bright=*/false);  // A 0.1 m post at 0.5 m: a dim cylinder.
   const std::vector<ExtractorOptions> both = {CylinderExtractorOptions{}, options_};
   const auto extractor = MakeFeatureExtractor(laser_, both, 0.3);
   ObservationSet set;
@@ -132,14 +137,7 @@ TEST_F(ReflectorExtractorTest, RunsTogetherWithTheCylinderExtractor) {
 TEST_F(ReflectorExtractorTest, APostThatIsACylinderAndAReflectorIsObservedOnce) {
   AddBeacon(400, 3, 0.6);
   const double radius = 0.05, distance = 0.5;
-  for (int k = 0; k < laser_.beam_count; ++k) {
-    const double angle = Bearing(k);
-    const double b = distance * std::cos(angle);
-    const double discriminant = b * b - (distance * distance - radius * radius);
-    if (discriminant < 0.0) continue;
-    scan_.ranges[k] = b - std::sqrt(discriminant);
-    scan_.intensities[k] = 2.0;  // Bright: retro-reflective tape on the post.
-  }
+  AddPost(radius, distance, /*bright=*/true);  // Retro-reflective tape on the post.
   const std::vector<ExtractorOptions> both = {CylinderExtractorOptions{}, options_};
   ObservationSet unfused;
   ASSERT_TRUE(MakeFeatureExtractor(laser_, both, 0.0)->Extract(scan_, &unfused).ok());
@@ -154,10 +152,9 @@ TEST_F(ReflectorExtractorTest, APostThatIsACylinderAndAReflectorIsObservedOnce) 
   EXPECT_NEAR(set.observations[0].bearing, 0.0, 0.01);
   EXPECT_NEAR(set.observations[0].diameter, 2.0 * radius, 0.02);  // The cylinder's.
   EXPECT_NEAR(set.observations[1].bearing, Bearing(400), 1e-12);  // The beacon, apart.
-  // The one kept has the smaller covariance of the two.
-  const double kept = set.observations[0].covariance.determinant();
-  EXPECT_LE(kept, unfused.observations[0].covariance.determinant());
-  EXPECT_LE(kept, unfused.observations[1].covariance.determinant());
+  // The cylinder's fit is kept (the earlier extractor), not the reflector's surface estimate.
+  EXPECT_EQ(set.observations[0].range, unfused.observations[0].range);
+  EXPECT_LT(unfused.observations[1].range, distance - 0.02);
 }
 
 }  // namespace

@@ -33,11 +33,11 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
                 std::string routed)
       : registry_(registry),
         access_(access),
-        rate_buckets_(rate_buckets),
         caller_(std::move(caller)),
         routed_(std::move(routed)),
         max_message_bytes_(limits.max_message_bytes),
         max_streams_(limits.max_streams_per_session),
+        rate_buckets_(rate_buckets),
         rate_(caller_.principal->max_messages_per_second >= 0.0
                   ? caller_.principal->max_messages_per_second
                   : limits.max_messages_per_second),

@@ -21,8 +21,6 @@ namespace fs = std::filesystem;
 
 constexpr char kSessionsFolder[] = "sessions";
 constexpr char kSessionFile[] = "session.pb";
-constexpr char kQuarantineFolder[] = "quarantine";
-constexpr char kReasonSuffix[] = ".reason";  // Beside a quarantined folder: its id, then why.
 // Session folders are "s-" and the id: an id may be "." or "..", a folder name may not.
 constexpr char kFolderPrefix[] = "s-";
 
@@ -147,11 +145,17 @@ bool HoldsNoRecord(const fs::path& folder) {
 
 SessionJournalFile::SessionJournalFile(std::string folder, const Options& options,
                                        std::shared_ptr<GroupCommit> group,
-                                       std::shared_ptr<common::JobThread> background)
+                                       std::shared_ptr<common::JobThread> background,
+                                       std::shared_ptr<StorageHealth> health)
     : folder_(std::move(folder)),
       options_(options),
       group_(std::move(group)),
-      background_(std::move(background)) {}
+      background_(std::move(background)),
+      health_(std::move(health)) {}
+
+SessionJournalFile::~SessionJournalFile() {
+  if (!failure_.ok() && health_) health_->Recovered();  // Its session is gone.
+}
 
 core::Status SessionJournalFile::OpenSegment(uint64_t start, uint64_t valid_bytes) {
   std::lock_guard<std::mutex> lock(write_mutex_);
@@ -173,6 +177,7 @@ core::Status SessionJournalFile::ReopenLocked() {
 
 core::Status SessionJournalFile::FailLocked(core::Status status) {
   if (failure_.ok()) {
+    if (health_) health_->Failed();
     spdlog::error(
         "{}: {}; this session takes no input until the journal can be written "
         "({} records held)",
@@ -201,6 +206,7 @@ core::Status SessionJournalFile::Retry() {
   buffer_.clear();
   buffered_ = 0;
   failure_ = core::Status::Ok();
+  if (health_) health_->Recovered();
   return failure_;
 }
 
@@ -370,8 +376,8 @@ core::Status SessionJournalFile::Replay(const Decoder& decode,
   for (size_t k = first; k < segments.size(); ++k) {
     const std::string name = segments[k].second.filename().string();
     if (segments[k].first != next) {  // Records between were acknowledged and are gone.
-      return {core::StatusCode::kDataLoss, "journal segment " + name +
-                                               " does not follow record " + std::to_string(next) +
+      return {core::StatusCode::kDataLoss, "journal segment " + name + " does not follow record " +
+                                               std::to_string(next) +
                                                ": segments are missing or emptied"};
     }
     last = k;
@@ -474,7 +480,7 @@ core::Status DataDirectory::Open(const std::string& id, const std::string& descr
       return {core::StatusCode::kFailedPrecondition,
               "session '" + id + "' has damaged data quarantined in " + quarantined.folder + " (" +
                   quarantined.reason + "): remove that folder and " + quarantined.folder +
-                  kReasonSuffix + " to use the id again"};
+                  kQuarantineReasonSuffix + " to use the id again"};
     }
   }
   const std::string folder = SessionFolder(id);
@@ -490,11 +496,11 @@ core::Status DataDirectory::Open(const std::string& id, const std::string& descr
   // The journal exists before the description: a session found on start always has both.
   auto file = std::make_shared<SessionJournalFile>(
       folder, SessionJournalFile::Options{options_.fsync, options_.snapshot_records}, group_,
-      background_);
+      background_, health_);
   core::Status status = file->Start();
   if (status.ok()) {
-    status = WriteFileAtomically((fs::path(folder) / kSessionFile).string(),
-                                 stored.SerializeAsString());
+    status =
+        WriteFileAtomically((fs::path(folder) / kSessionFile).string(), stored.SerializeAsString());
   }
   if (!status.ok()) {
     file.reset();
@@ -503,53 +509,6 @@ core::Status DataDirectory::Open(const std::string& id, const std::string& descr
   }
   *journal = std::move(file);
   return core::Status::Ok();
-}
-
-std::string DataDirectory::QuarantineFolder() const {
-  return (fs::path(options_.path) / kQuarantineFolder).string();
-}
-
-std::string DataDirectory::Quarantine(const std::string& id, const std::string& reason) const {
-  const fs::path from = SessionFolder(id);
-  std::error_code error;
-  fs::create_directories(QuarantineFolder(), error);
-  fs::path to = fs::path(QuarantineFolder()) / from.filename();
-  for (int k = 1; fs::exists(to, error) || fs::exists(to.string() + kReasonSuffix, error); ++k) {
-    to = fs::path(QuarantineFolder()) / (from.filename().string() + "." + std::to_string(k));
-  }
-  // The reason first: a folder in quarantine/ always says whose it is and why.
-  const core::Status written = WriteFileAtomically(to.string() + kReasonSuffix, id + "\n" + reason);
-  fs::rename(from, to, error);
-  if (!written.ok() || error) {
-    spdlog::error("session '{}': {}; cannot move {} to quarantine ({}): left where it is", id,
-                  reason, from.string(), error ? error.message() : written.message());
-    return from.string();
-  }
-  spdlog::error("session '{}' quarantined in {}: {}", id, to.string(), reason);
-  return to.string();
-}
-
-std::vector<SessionStorage::Quarantined> DataDirectory::ListQuarantined() const {
-  std::vector<Quarantined> found;
-  std::error_code error;
-  for (const auto& entry : fs::directory_iterator(QuarantineFolder(), error)) {
-    const std::string name = entry.path().string();
-    if (name.size() <= std::strlen(kReasonSuffix) ||
-        name.compare(name.size() - std::strlen(kReasonSuffix), std::string::npos,
-                     kReasonSuffix) != 0) {
-      continue;
-    }
-    const std::string folder = name.substr(0, name.size() - std::strlen(kReasonSuffix));
-    if (!fs::exists(folder, error)) continue;  // Removed by an admin: the id is free again.
-    std::string contents;
-    if (!ReadWholeFile(name, &contents).ok()) continue;
-    const size_t newline = contents.find('\n');
-    found.push_back({contents.substr(0, newline), folder,
-                     newline == std::string::npos ? "" : contents.substr(newline + 1)});
-  }
-  std::sort(found.begin(), found.end(),
-            [](const auto& a, const auto& b) { return a.folder < b.folder; });
-  return found;
 }
 
 void DataDirectory::Remove(const std::string& id) {
@@ -607,7 +566,7 @@ std::vector<StoredSession> DataDirectory::List(std::vector<std::string>* problem
     session.id = session.stored.session_id();
     session.journal = std::make_shared<SessionJournalFile>(
         folder.string(), SessionJournalFile::Options{options_.fsync, options_.snapshot_records},
-        group_, background_);
+        group_, background_, health_);
     sessions.push_back(std::move(session));
   }
   return sessions;

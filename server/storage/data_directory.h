@@ -17,6 +17,7 @@
 #include "server/session/input_journal.h"
 #include "server/storage/group_commit.h"
 #include "server/storage/journal_file.h"
+#include "server/storage/storage_health.h"
 
 // rsp-server's --data-dir: one folder per session holding its creation request and its input
 // journal (proto/rsp/storage/v1/storage.proto), so that sessions outlive the process.
@@ -54,7 +55,9 @@ class SessionJournalFile : public InputJournal {
   };
 
   SessionJournalFile(std::string folder, const Options& options, std::shared_ptr<GroupCommit> group,
-                     std::shared_ptr<common::JobThread> background);
+                     std::shared_ptr<common::JobThread> background,
+                     std::shared_ptr<StorageHealth> health);
+  ~SessionJournalFile() override;
 
   core::Status Append(const SensorInput& input) override;
   void Commit(std::function<void(core::Status)> done) override;
@@ -88,7 +91,8 @@ class SessionJournalFile : public InputJournal {
   const Options options_;
   const std::shared_ptr<GroupCommit> group_;
   const std::shared_ptr<common::JobThread> background_;
-  core::Status Flush();  // Writes the buffered records (kBatch).
+  const std::shared_ptr<StorageHealth> health_;  // Told when failure_ sets and clears.
+  core::Status Flush();                          // Writes the buffered records (kBatch).
 
   // kBatch buffers the framed records until the group commit's round writes them all with one
   // write(2): fewer writes, and an ack still follows both the write and the sync.
@@ -124,6 +128,9 @@ struct StoredSession {
   std::shared_ptr<SessionJournalFile> journal;  // Replay() it once.
 };
 
+// Beside a quarantined folder (DataDirectory::Quarantine): its session id, then why.
+inline constexpr char kQuarantineReasonSuffix[] = ".reason";
+
 class DataDirectory : public SessionStorage {
  public:
   // Creates the folder if need be and locks it: a second server on the same folder fails.
@@ -147,6 +154,8 @@ class DataDirectory : public SessionStorage {
   std::string Quarantine(const std::string& id, const std::string& reason) const;
 
   const DataDirectoryOptions& options() const { return options_; }
+  // Whether every journal writes (the server's health service reports it).
+  StorageHealth* health() const { return health_.get(); }
 
  private:
   DataDirectory(const DataDirectoryOptions& options, int lock_fd);
@@ -157,6 +166,7 @@ class DataDirectory : public SessionStorage {
   const int lock_fd_;  // Holds the folder's lock; also the file group commit syncs through.
   std::shared_ptr<GroupCommit> group_;  // kBatch only.
   std::shared_ptr<common::JobThread> background_;
+  std::shared_ptr<StorageHealth> health_ = std::make_shared<StorageHealth>();
 };
 
 }  // namespace rsp::server

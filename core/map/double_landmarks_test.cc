@@ -1,0 +1,74 @@
+#include "core/map/double_landmarks.h"
+
+#include <gtest/gtest.h>
+
+namespace rsp::core {
+namespace {
+
+// One landmark 1 m off its twin: each seen alone while the other is predicted in view and
+// missed, never together: a suspect once both have enough exclusive sightings.
+TEST(DoubleLandmarksTest, TwinsNeverSeenTogetherAreSuspectedAndNeighboursAreNot) {
+  DoubleLandmarks doubles({});
+  const Eigen::Vector2d twin_a(3.0, 0.0), twin_b(3.0, 0.33);   // About 1 m apart at 3 m.
+  const Eigen::Vector2d near_a(2.0, -0.4), near_b(2.0, -0.1);  // Neighbours, 0.6 m apart.
+  for (int scan = 0; scan < 10; ++scan) {
+    const bool first = scan % 2 == 0;  // The object is matched to one twin or the other.
+    doubles.Observe(
+        {{1, twin_a, first}, {2, twin_b, !first}, {3, near_a, true}, {4, near_b, true}});
+    if (scan < 5) {
+      EXPECT_EQ(doubles.health().suspected_doubles, 0) << scan;
+    }
+  }
+  EXPECT_EQ(doubles.health().suspected_doubles, 1);
+  ASSERT_EQ(doubles.Suspects().size(), 1u);
+  EXPECT_EQ(doubles.Suspects()[0], std::make_pair(int64_t{1}, int64_t{2}));
+  EXPECT_NEAR(doubles.health().unseen_share, 0.25, 1e-12);  // One of four unseen each scan.
+
+  // Seen together once: two objects after all.
+  doubles.Observe({{1, twin_a, true}, {2, twin_b, true}});
+  EXPECT_EQ(doubles.health().suspected_doubles, 0);
+}
+
+TEST(DoubleLandmarksTest, FarPairsAreNotWatchedAndForgottenLandmarksLeave) {
+  DoubleLandmarks doubles({});
+  for (int scan = 0; scan < 10; ++scan) {
+    const bool first = scan % 2 == 0;
+    doubles.Observe({{1, {3.0, 0.0}, first}, {2, {3.0, 1.0}, !first}});  // ~2.5 m apart.
+  }
+  EXPECT_EQ(doubles.health().watched_pairs, 0);
+  for (int scan = 0; scan < 10; ++scan) {
+    const bool first = scan % 2 == 0;
+    doubles.Observe({{1, {3.0, 0.0}, first}, {5, {3.0, 0.2}, !first}});
+  }
+  EXPECT_EQ(doubles.health().suspected_doubles, 1);
+  doubles.Forget(5);
+  EXPECT_TRUE(doubles.Suspects().empty());
+}
+
+TEST(DoubleLandmarksTest, TheEvidenceSurvivesASnapshot) {
+  DoubleLandmarks doubles({});
+  for (int scan = 0; scan < 5; ++scan) {
+    doubles.Observe({{1, {3.0, 0.0}, scan % 2 == 0}, {2, {3.0, 0.2}, scan % 2 == 1}});
+  }
+  StateWriter out;
+  doubles.SaveState(&out);
+  const std::string bytes = out.Take();
+  StateReader in(bytes);
+  DoubleLandmarks restored({});
+  ASSERT_TRUE(restored.LoadState(&in));
+  EXPECT_TRUE(in.done());
+  for (auto* d : {&doubles, &restored}) d->Observe({{1, {3.0, 0.0}, false}, {2, {3.0, 0.2}, true}});
+  EXPECT_EQ(restored.health().suspected_doubles, doubles.health().suspected_doubles);
+  EXPECT_EQ(restored.health().suspected_doubles, 1);
+  EXPECT_EQ(restored.Suspects(), doubles.Suspects());
+}
+
+TEST(DoubleLandmarksTest, OptionsAreValidatedByName) {
+  DoubleLandmarkOptions options;
+  options.exclusive_sightings = 0;
+  EXPECT_NE(options.Validate().message().find("maintenance.double_exclusive_sightings"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace rsp::core
