@@ -172,8 +172,9 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     rows.push_back({"watcher_conflated_updates", std::to_string(facts.conflated_updates)});
     rows.push_back({"watcher_reconnects", std::to_string(facts.watcher_reconnects)});
     rows.push_back({"samples_from_trajectory", std::to_string(facts.samples_from_trajectory)});
-    rows.push_back({"scored_samples", std::to_string(facts.expected_samples - facts.missed_samples) +
-                                          " of " + std::to_string(facts.expected_samples),
+    rows.push_back({"scored_samples",
+                    std::to_string(facts.expected_samples - facts.missed_samples) + " of " +
+                        std::to_string(facts.expected_samples),
                     false});
   }
   out << "RSP evaluation (" << (remote ? "remote, " + flags.server : "in process") << ")\n";
