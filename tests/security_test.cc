@@ -449,9 +449,9 @@ TEST(SecurityTest, FreshStreamIdsShareTheRateLimit) {
   // Another session's bucket is its own.
   ASSERT_TRUE(Create(writer, "other").ok());
   std::vector<pb::Rejection> rejections;
-  ASSERT_TRUE(RawStream(writer, "other", "robot", {messages.begin(), messages.begin() + 10}, 1,
-                        &rejections)
-                  .ok());
+  ASSERT_TRUE(
+      RawStream(writer, "other", "robot", {messages.begin(), messages.begin() + 10}, 1, &rejections)
+          .ok());
   EXPECT_TRUE(rejections.empty());
 }
 

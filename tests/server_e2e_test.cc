@@ -32,10 +32,10 @@ namespace pb = ::rsp::v1;
 using clients::MapWatcher;
 using clients::SensorStreamer;
 using clients::WatchedMap;
+using testing::Scaled;
 using testing::SimulatedMessages;
 using testing::StreamAll;
 using testing::TestServer;
-using testing::Scaled;
 using testing::WaitApplied;
 using testing::WaitFor;
 
@@ -404,9 +404,8 @@ TEST(ServerE2eTest, AReconnectingWatcherFollowsItsSessionThroughAServerRestart) 
   std::atomic<uint64_t> seen{0};
   grpc::Status status;
   std::thread thread([&] {
-    status = watcher.Run([&](const pb::Update&, const WatchedMap& map) {
-      seen = map.applied_messages;
-    });
+    status =
+        watcher.Run([&](const pb::Update&, const WatchedMap& map) { seen = map.applied_messages; });
   });
   StreamAll(first.get(), "s", {messages.begin(), messages.begin() + half});
   ASSERT_TRUE(WaitFor([&] { return seen >= half; }, std::chrono::seconds(10)));

@@ -100,8 +100,7 @@ core::Status Finish(const RemoteOptions& remote, const core::Scenario& scenario,
   std::vector<pb::TimedPose> trajectory;  // Fills what the watcher missed (an outage, conflation).
   RSP_RETURN_IF_ERROR(FromGrpc(client.GetMap(session_id, &map), "GetMap"));
   RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(session_id, &stats), "GetStats"));
-  RSP_RETURN_IF_ERROR(
-      FromGrpc(client.GetTrajectory(session_id, &trajectory), "GetTrajectory"));
+  RSP_RETURN_IF_ERROR(FromGrpc(client.GetTrajectory(session_id, &trajectory), "GetTrajectory"));
   if (remote.keep_session) {
     // Let the watcher catch up with everything applied, then leave.
     for (int k = 0; k < 2000 && recorder->applied() < map.applied_messages(); ++k) {

@@ -436,11 +436,12 @@ grpc::Status MapWatcher::Run(const Callback& on_update) {
       backoff = std::chrono::milliseconds(50);
     }
     if (now - outage_start > max_outage_) {
-      return {code, "the watcher gave up after " +
-                        std::to_string(std::chrono::duration_cast<std::chrono::seconds>(
-                                           now - outage_start)
-                                           .count()) +
-                        " s without the server: " + status.error_message()};
+      return {
+          code,
+          "the watcher gave up after " +
+              std::to_string(
+                  std::chrono::duration_cast<std::chrono::seconds>(now - outage_start).count()) +
+              " s without the server: " + status.error_message()};
     }
     std::unique_lock<std::mutex> lock(mutex_);
     if (cancelled_changed_.wait_for(lock, backoff, [&] { return cancelled_; })) {

@@ -104,8 +104,7 @@ int main(int argc, char** argv) {
         "%d reconnects, health %s%s\n",
         static_cast<long long>(map.updates), map.landmarks.size(), map.robot_time,
         static_cast<unsigned long long>(map.conflated_updates), watcher.reconnects(),
-        health.c_str(),
-        record ? (", recorded to " + record_path).c_str() : "");
+        health.c_str(), record ? (", recorded to " + record_path).c_str() : "");
     if (!status.ok()) {
       std::cerr << "rsp-watch: " << status.error_message() << " (code " << status.error_code()
                 << ")\n";

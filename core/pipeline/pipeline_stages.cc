@@ -18,8 +18,8 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
   // Near-sensor queries span the laser's range: a cell of half of it keeps them to ~25 cells.
   const double grid_cell_m = std::max(options.laser.max_range_m / 2.0, 0.5);
-  stages.extractor = MakeFeatureExtractor(options.laser, options.extractors,
-                                          options.fuse_detections_within_m);
+  stages.extractor =
+      MakeFeatureExtractor(options.laser, options.extractors, options.fuse_detections_within_m);
   stages.motion_model = MakeMotionModel(options.motion);
   stages.association = MakeDataAssociation(options.association);
   const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};

@@ -41,7 +41,7 @@ struct PipelineCounts {
       0;  // Sets applied at the current state (no odometry covered them).
   int64_t rejected_inputs = 0;
   int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
-  int64_t time_gaps = 0;  // Jumps past max_time_jump_s accepted once confirmed (AdmitTime).
+  int64_t time_gaps = 0;         // Jumps past max_time_jump_s accepted once confirmed (AdmitTime).
   int64_t fused_detections = 0;  // Objects several extractors saw, counted once (extractors.h).
 };
 

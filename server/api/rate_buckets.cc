@@ -20,8 +20,8 @@ bool RateBuckets::Take(const std::string& session, const std::string& principal,
   if (buckets_.size() > kMaxBuckets) {
     // A bucket idle for a second is full again, the same as none: those go.
     for (auto at = buckets_.begin(); at != buckets_.end();) {
-      at = now - at->second.refilled >= std::chrono::seconds(1) ? buckets_.erase(at)
-                                                                  : std::next(at);
+      at =
+          now - at->second.refilled >= std::chrono::seconds(1) ? buckets_.erase(at) : std::next(at);
     }
   }
   return taken;

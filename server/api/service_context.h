@@ -19,7 +19,7 @@ namespace rsp::server {
 struct ServiceLimits {
   size_t max_message_bytes = 4 << 20;  // Larger sensor messages are rejected one by one.
   int max_sessions_per_principal = 0;
-  int max_streams_per_session = 0;     // Open at once.
+  int max_streams_per_session = 0;  // Open at once.
   // Into one session from one principal, all its streams together, with a burst of one
   // second's worth (RateBuckets).
   double max_messages_per_second = 0;
@@ -29,7 +29,7 @@ struct ServiceContext {
   SessionRegistry* registry;
   ServiceLimits limits;
   const AccessControl* access;  // Authenticates and authorizes every call.
-  RateBuckets* rate_buckets;     // The ingest rate limit's state.
+  RateBuckets* rate_buckets;    // The ingest rate limit's state.
 };
 
 // One authenticated call.

@@ -325,9 +325,10 @@ core::Status Session::Dispatch(const SensorInput& input) {
       },
       input.payload);
   if (pipeline_->counts().time_gaps > gaps_before) {
-    spdlog::warn("session '{}': robot time jumped from {:.3f} s to {:.3f} s, confirmed by {} "
-                 "inputs: taken as a gap (the inputs before the confirmation were rejected)",
-                 id_, time_before, pipeline_->time(), options_.time_jump_confirmations);
+    spdlog::warn(
+        "session '{}': robot time jumped from {:.3f} s to {:.3f} s, confirmed by {} "
+        "inputs: taken as a gap (the inputs before the confirmation were rejected)",
+        id_, time_before, pipeline_->time(), options_.time_jump_confirmations);
   }
   return status;
 }

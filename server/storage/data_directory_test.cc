@@ -132,9 +132,7 @@ TEST_P(DataDirectoryTest, ACreationCutOffIsDroppedAndDamagedFoldersAreQuarantine
   // "kept" loses its description: its record must survive; "half" has only an empty journal.
   std::filesystem::remove(path_ + "/sessions/s-kept/session.pb");
   std::filesystem::create_directories(path_ + "/sessions/s-half");
-  {
-    std::ofstream(path_ + "/sessions/s-half/journal-00000000000000000000.log") << "RSPJRNL1";
-  }
+  { std::ofstream(path_ + "/sessions/s-half/journal-00000000000000000000.log") << "RSPJRNL1"; }
   std::filesystem::create_directories(path_ + "/sessions/s-odd");
   ASSERT_TRUE(WriteFileAtomically(path_ + "/sessions/s-odd/session.pb", "garbage").ok());
   std::vector<std::string> problems;
@@ -142,7 +140,8 @@ TEST_P(DataDirectoryTest, ACreationCutOffIsDroppedAndDamagedFoldersAreQuarantine
   EXPECT_EQ(problems.size(), 3u);
   EXPECT_FALSE(std::filesystem::exists(path_ + "/sessions/s-half"));
   EXPECT_FALSE(std::filesystem::exists(path_ + "/sessions/s-kept"));
-  EXPECT_TRUE(std::filesystem::exists(path_ + "/quarantine/s-kept/journal-00000000000000000000.log"));
+  EXPECT_TRUE(
+      std::filesystem::exists(path_ + "/quarantine/s-kept/journal-00000000000000000000.log"));
   EXPECT_TRUE(std::filesystem::exists(path_ + "/quarantine/s-odd/session.pb"));
 
   const auto quarantined = directory->ListQuarantined();
@@ -206,8 +205,8 @@ TEST_P(DataDirectoryTest, AFlippedByteMidJournalRefusesTheReplayAndCutsNothing) 
 
   directory->Quarantine("a", status.message());
   EXPECT_TRUE(directory->List(&problems).empty());
-  ASSERT_TRUE(ReadWholeFile(path_ + "/quarantine/s-a/journal-00000000000000000000.log", &after)
-                  .ok());
+  ASSERT_TRUE(
+      ReadWholeFile(path_ + "/quarantine/s-a/journal-00000000000000000000.log", &after).ok());
   EXPECT_EQ(after, before);
 }
 
