@@ -81,26 +81,19 @@ void Score(RunResult* result, std::optional<double> score_from) {
 }
 
 std::string MissingSamples(const RunResult& r) {
+  // A revised trajectory (the smoother's) holds its keyframes, further apart than the scoring's
+  // gap, and its online one is thinned by the watch rate: neither covers every truth pose by
+  // design, so only an estimate that publishes every filter step is checked.
+  if (r.run.stats.trajectory_revisions() > 0) return "";
   std::string missing;
-  auto check = [&](const char* what, const char* unit, int scored, int expected) {
+  auto check = [&](const char* unit, int scored, int expected) {
     if (scored >= expected) return;
-    missing += std::string(missing.empty() ? "" : "; ") + what + " scored " +
+    missing += std::string(missing.empty() ? "" : "; ") + "the estimate scored " +
                std::to_string(scored) + " of " + std::to_string(expected) + " " + unit + " (" +
                std::to_string(expected - scored) + " missing)";
   };
-  if (r.truth) {
-    check("the estimate", "truth poses", r.truth->samples, r.expected_truth_samples);
-    if (r.online_truth) {
-      check("the online estimate", "truth poses", r.online_truth->samples,
-            r.expected_truth_samples);
-    }
-  }
-  if (r.gps) {
-    check("the estimate", "GPS fixes", r.gps->fixes_scored, r.expected_gps_fixes);
-    if (r.online_gps) {
-      check("the online estimate", "GPS fixes", r.online_gps->fixes_scored, r.expected_gps_fixes);
-    }
-  }
+  if (r.truth) check("truth poses", r.truth->samples, r.expected_truth_samples);
+  if (r.gps) check("GPS fixes", r.gps->fixes_scored, r.expected_gps_fixes);
   return missing;
 }
 

@@ -41,10 +41,11 @@ struct RunResult {
 // `score_from` on when given.
 void Score(RunResult* result, std::optional<double> score_from);
 
-// What the scores did not cover that the run's own input did: the reference samples (truth
-// poses, GPS fixes) dead reckoning over the same odometry scores and the estimate, or the
-// online estimate, does not (a gap in the trajectory, a watcher that missed poses). Empty when
-// nothing is missing; else a sentence saying how much.
+// What the score did not cover that the run's own input did: the reference samples (truth
+// poses, GPS fixes) dead reckoning over the same odometry scores and the estimate does not (a
+// gap in the trajectory). Only for an estimate that publishes every filter step (not one the
+// smoother revised, whose trajectory holds keyframes). Empty when nothing is missing; else a
+// sentence saying how much.
 std::string MissingSamples(const RunResult& r);
 
 // The run's rows of the report, each key with `prefix` ("robot3_" when several ran).
