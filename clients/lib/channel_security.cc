@@ -148,11 +148,8 @@ std::shared_ptr<grpc::Channel> MakeChannel(const std::string& address,
   arguments.SetMaxSendMessageSize(max_message_bytes);
   // A robot's link drops and comes back: reconnect quickly rather than after gRPC's default 1 s+.
   arguments.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 50);
+  arguments.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 50);
   arguments.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
-  // gRPC takes this as the least time a connection attempt is given (MIN_CONNECT_TIMEOUT of
-  // doc/connection-backoff.md), not only as a backoff: at 50 ms, every handshake over a link with
-  // a round trip past that (a 200 +- 100 ms wireless hop) timed out before its SETTINGS frame.
-  arguments.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 5000);
   if (!credentials.server_name.empty()) {
     arguments.SetSslTargetNameOverride(credentials.server_name);
   }

@@ -249,8 +249,16 @@ bool IsPermanent(const grpc::Status& status) {
 grpc::Status SensorStreamer::Connect() {
   auto backoff = options_.initial_backoff;
   // The bound is per outage: a link that comes back starts the count again (counted over the
-  // run, six 3-s cuts of a wireless link once ended a run it would have carried through).
+  // run, six 3-s cuts of a wireless link once ended a run it would have carried through). The
+  // link is back when the server answers `open` having applied more than at the outage's start:
+  // on a slow link the resend of the backlog may itself be cut, and that is progress, not the
+  // same outage (a server that answers and applies nothing never resets it).
   int tries = 0;
+  uint64_t applied_at_start = 0;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    applied_at_start = acknowledged_;
+  }
   for (int attempt = 0;; ++attempt) {
     CloseConnection();
     if (connected_once_ || attempt > 0) {
@@ -280,6 +288,11 @@ grpc::Status SensorStreamer::Connect() {
       reader_ = std::thread([this, stream = stream_.get()] { ReadAcks(stream); });
       std::unique_lock<std::mutex> lock(mutex_);
       changed_.wait(lock, [&] { return opened_ || broken_; });
+      if (opened_ && acknowledged_ > applied_at_start) {  // Progress: a new outage from here.
+        applied_at_start = acknowledged_;
+        tries = 0;
+        backoff = options_.initial_backoff;
+      }
       if (opened_) {
         // The server said where this stream stands: resend only what it has not applied.
         const std::vector<pb::SensorMessage> resend(unacked_.begin(), unacked_.end());
