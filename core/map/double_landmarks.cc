@@ -48,6 +48,10 @@ void DoubleLandmarks::Observe(const std::vector<InView>& in_view) {
   }
   window_.emplace_back(static_cast<int32_t>(in_view.size()), unseen);
   while (static_cast<int>(window_.size()) > options_.window_scans) window_.pop_front();
+  Summarize();
+}
+
+void DoubleLandmarks::Summarize() {
   int64_t predicted = 0, missed = 0;
   for (const auto& [count, not_seen] : window_) {
     predicted += count;
@@ -64,6 +68,7 @@ void DoubleLandmarks::Forget(int64_t id) {
   for (auto it = pairs_.begin(); it != pairs_.end();) {
     it = it->first.first == id || it->first.second == id ? pairs_.erase(it) : std::next(it);
   }
+  Summarize();
 }
 
 std::vector<std::pair<int64_t, int64_t>> DoubleLandmarks::Suspects() const {
@@ -88,10 +93,6 @@ void DoubleLandmarks::SaveState(StateWriter* out) const {
     out->Put(count);
     out->Put(unseen);
   }
-  out->Put(health_.suspected_doubles);
-  out->Put(health_.watched_pairs);
-  out->Put(health_.unseen_share);
-  out->Put(health_.predicted_in_view);
 }
 
 bool DoubleLandmarks::LoadState(StateReader* in) {
@@ -112,8 +113,8 @@ bool DoubleLandmarks::LoadState(StateReader* in) {
   for (auto& [count, unseen] : window_) {
     if (!in->Get(&count) || !in->Get(&unseen)) return false;
   }
-  return in->Get(&health_.suspected_doubles) && in->Get(&health_.watched_pairs) &&
-         in->Get(&health_.unseen_share) && in->Get(&health_.predicted_in_view);
+  Summarize();  // The health follows from the evidence: not saved.
+  return true;
 }
 
 }  // namespace rsp::core

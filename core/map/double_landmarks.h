@@ -64,6 +64,7 @@ class DoubleLandmarks {
     int32_t second_only = 0;  // The same the other way round.
   };
   bool Suspect(const Evidence& evidence) const;
+  void Summarize();  // health_ from pairs_ and window_.
 
   DoubleLandmarkOptions options_;
   std::map<std::pair<int64_t, int64_t>, Evidence> pairs_;
