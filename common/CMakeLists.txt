@@ -5,7 +5,7 @@ target_link_libraries(rsp_common PUBLIC rsp_core Threads::Threads)
 rsp_set_warnings(rsp_common)
 
 # HTTP/1.1 on Boost.Beast: rsp-server's /metrics and rsp-web.
-add_library(rsp_http http/http_server.cc)
+add_library(rsp_http http/http_server.cc http/busy_refusals.cc)
 target_link_libraries(rsp_http PUBLIC rsp_core Boost::headers Threads::Threads)
 rsp_set_warnings(rsp_http)
 add_executable(rsp_http_tests http/http_server_test.cc)

@@ -5,6 +5,7 @@ add_library(rsp_session
   session/session_state.cc
   session/session_registry.cc
   session/stream_progress.cc
+  session/stream_sequences.cc
   session/update_queue.cc
 )
 target_link_libraries(rsp_session PUBLIC rsp_core spdlog::spdlog Threads::Threads)
@@ -14,6 +15,7 @@ add_executable(rsp_session_tests
   session/session_registry_test.cc
   session/session_test.cc
   session/stream_progress_test.cc
+  session/stream_sequences_test.cc
   session/update_queue_test.cc
 )
 target_link_libraries(rsp_session_tests PRIVATE rsp_session GTest::gtest_main)

@@ -233,8 +233,11 @@ core::Status RspServer::Start(const ServerOptions& options, std::unique_ptr<RspS
   }
   if (!options.metrics_listen.empty()) {
     RspServer* raw = created.get();
+    common::HttpServerOptions http;
+    http.listen = options.metrics_listen;
+    http.allowed_hosts = options.metrics_allowed_hosts;
     RSP_RETURN_IF_ERROR(common::HttpServer::Start(
-        {options.metrics_listen},
+        http,
         [raw](const common::Request& request, common::ResponseWriter& response) {
           raw->ServeMetrics(request, response);
         },

@@ -5,6 +5,7 @@
 
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "common/http/http_server.h"
 #include "server/api/slam_service.h"
@@ -36,6 +37,8 @@ struct ServerOptions {
   // Prometheus metrics over plain HTTP at /metrics on this HOST:PORT (empty: none). They name
   // every session and are not authenticated: off loopback only with `insecure`.
   std::string metrics_listen;
+  // Host names /metrics answers for besides localhost, IP literals and metrics_listen's host.
+  std::vector<std::string> metrics_allowed_hosts;
 
   // Security. Off loopback the server needs TLS and principals, unless `insecure`.
   ServerTls tls;

@@ -25,6 +25,9 @@ int main(int argc, char** argv) {
                  "also serve Prometheus metrics over HTTP at /metrics on HOST:PORT (port 0 picks "
                  "one; off loopback only with --insecure: the metrics are not authenticated)")
       ->check(rsp::common::kHostPort);
+  app.add_option("--metrics-allowed-host", options.metrics_allowed_hosts,
+                 "a Host name /metrics answers for (repeatable; localhost, IP literals and the "
+                 "--metrics-listen host always are): others get 421 (DNS rebinding)");
   app.add_option("--metrics-port-file", metrics_port_file,
                  "write the metrics port to FILE once listening");
   app.add_option("--max-sessions", options.max_sessions, "sessions held at once")

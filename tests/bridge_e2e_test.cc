@@ -8,6 +8,8 @@
 #include <fstream>
 #include <future>
 #include <limits>
+#include <map>
+#include <optional>
 
 #include "clients/lib/link_emulator.h"
 #include "clients/lib/rsp_client.h"
@@ -155,7 +157,7 @@ TEST_P(BridgeE2eTest, StreamsTheWholeRunAndTheSessionMapsEveryPost) {
   EXPECT_EQ(report.odometry, truth.odometry);
   EXPECT_EQ(report.scans, truth.scans);
   EXPECT_EQ(report.rejected, 0u);
-  EXPECT_EQ(report.player_dropped, 0u);
+  EXPECT_FALSE(report.player_lost_data()) << clients::DescribePlayerLoss(report);
   EXPECT_EQ(report.player_version, "3.1.1-rsp-sim");
 
   pb::MapResponse map;
@@ -244,7 +246,7 @@ TEST_F(BridgeE2eTest, AServerOutageDoesNotStopTheReadingOfPlayer) {
   scenario_.laps = 1;
   clients::PlayerSimOptions sim;
   sim.speed = 4.0;
-  sim.pull_queue_capacity = 100;
+  sim.queue_capacity = 100;
   ASSERT_TRUE(clients::PlayerSimServer::Start(
                   sim, [this] { return clients::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
                   .ok());
@@ -260,7 +262,7 @@ TEST_F(BridgeE2eTest, AServerOutageDoesNotStopTheReadingOfPlayer) {
   ASSERT_TRUE(status.ok()) << status.message();
   EXPECT_GE(link->cuts(), 2);
   EXPECT_GE(report.reconnects, 2);
-  EXPECT_EQ(report.player_dropped, 0u) << "Player's queue overflowed while the server was away";
+  EXPECT_FALSE(report.player_lost_data()) << clients::DescribePlayerLoss(report);
   const Truth truth = SimulatedTruth(scenario_, 3);
   EXPECT_EQ(report.odometry, truth.odometry);
   pb::MapResponse map;
@@ -395,10 +397,12 @@ TEST_F(BridgeE2eTest, OnALinkSlowerThanTheDataScansAreThinnedAndNoOdometryIsLost
   std::printf("thinned %llu of %llu scans, %llu dropped by Player, %.1f s\n",
               static_cast<unsigned long long>(report.scans_thinned),
               static_cast<unsigned long long>(report.scans),
-              static_cast<unsigned long long>(report.player_dropped), report.wall_seconds);
+              static_cast<unsigned long long>(report.odometry_missing + report.scans_missing),
+              report.wall_seconds);
   EXPECT_GT(report.scans_thinned, report.scans / 4);
   EXPECT_LT(report.scans_thinned, report.scans);
-  EXPECT_EQ(report.player_dropped, 0u);  // The bridge kept reading Player: nothing lost there.
+  EXPECT_FALSE(report.player_lost_data())  // The bridge kept reading Player: nothing lost.
+      << clients::DescribePlayerLoss(report);
   EXPECT_EQ(report.odometry, truth.odometry);
   pb::MapResponse map;
   ASSERT_TRUE(GetMap("thin", &map).ok());
@@ -523,16 +527,33 @@ TEST_F(BridgeE2eTest, PullLossFailsTheRunUnlessAllowedAndTheSessionKeepsTheRest)
   scenario_.laps = 1;
   clients::PlayerSimOptions sim;
   sim.speed = 0.0;
-  sim.pull_queue_capacity = 4;
+  sim.queue_capacity = 4;
   ASSERT_TRUE(clients::PlayerSimServer::Start(
                   sim, [this] { return clients::MakeSimulatorSource(scenario_, {}, 3); }, &robot_)
                   .ok());
   clients::BridgeReport report;
   const core::Status lost = clients::RunBridge(Options("lossy", /*pull=*/true), &report);
   EXPECT_EQ(lost.code(), core::StatusCode::kDataLoss) << lost.message();
-  EXPECT_GT(report.player_dropped, 0u);
-  EXPECT_NE(lost.message().find(std::to_string(report.player_dropped)), std::string::npos)
+  EXPECT_GT(report.player_overflows, 0u);
+  // Player says only that it dropped (a bool): the gaps count how much. What they can see is
+  // what the source sent up to the last message the bridge got (a loss after it leaves no gap).
+  uint64_t sent = 0;
+  const auto source = clients::MakeSimulatorSource(scenario_, {}, 3);
+  clients::SourceMessage message;
+  std::optional<double> first;
+  while (source->Next(&message)) {
+    if (!first) first = message.time;
+    if (message.time > *first + report.robot_seconds + 1e-6) break;
+    sent += message.interface == clients::kInterfacePosition2d;
+  }
+  ASSERT_GT(sent, report.odometry);
+  EXPECT_NEAR(static_cast<double>(report.odometry_missing),
+              static_cast<double>(sent - report.odometry), 2.0)
+      << "the gaps' count against what the simulator sent and the bridge did not get";
+  EXPECT_NE(lost.message().find(std::to_string(report.odometry_missing + report.scans_missing)),
+            std::string::npos)
       << lost.message();
+  EXPECT_NE(lost.message().find("OVERFLOW"), std::string::npos) << lost.message();
   pb::MapResponse map;
   ASSERT_TRUE(GetMap("lossy", &map).ok());
   EXPECT_EQ(map.applied_messages(), report.odometry + report.scans) << "the rest all arrived";
@@ -541,7 +562,58 @@ TEST_F(BridgeE2eTest, PullLossFailsTheRunUnlessAllowedAndTheSessionKeepsTheRest)
   allowed.allow_loss = true;
   const core::Status status = clients::RunBridge(allowed, &report);
   EXPECT_TRUE(status.ok()) << status.message();
-  EXPECT_GT(report.player_dropped, 0u);
+  EXPECT_TRUE(report.player_lost_data());
+}
+
+// A source that loses the messages [first, first + count) without a word, as Player does in
+// PUSH mode when a client's queue is full (there is no SYNCH to say so).
+class HoleSource : public clients::DataSource {
+ public:
+  HoleSource(std::unique_ptr<clients::DataSource> source, uint64_t first, uint64_t count,
+             std::map<uint16_t, uint64_t>* lost)
+      : source_(std::move(source)), first_(first), count_(count), lost_(lost) {}
+  bool Next(clients::SourceMessage* message) override {
+    for (;;) {
+      if (!source_->Next(message)) return false;
+      const uint64_t index = index_++;
+      if (index < first_ || index >= first_ + count_) return true;
+      ++(*lost_)[message->interface];
+    }
+  }
+  clients::Geometry geometry(uint16_t interface) const override {
+    return source_->geometry(interface);
+  }
+  clients::RangerConfig ranger_config() const override { return source_->ranger_config(); }
+
+ private:
+  std::unique_ptr<clients::DataSource> source_;
+  const uint64_t first_, count_;
+  std::map<uint16_t, uint64_t>* lost_;
+  uint64_t index_ = 0;
+};
+
+TEST_P(BridgeE2eTest, DataPlayerLostWithoutAWordIsCountedFromTheGapsAndFailsTheRun) {
+  scenario_.laps = 1;
+  clients::PlayerSimOptions sim;
+  sim.speed = GetParam() ? 10.0 : 0.0;  // PULL paced (no OVERFLOW), PUSH as fast as it goes.
+  std::map<uint16_t, uint64_t> lost;
+  ASSERT_TRUE(clients::PlayerSimServer::Start(
+                  sim,
+                  [&] {
+                    return std::make_unique<HoleSource>(
+                        clients::MakeSimulatorSource(scenario_, {}, 3), 400, 328, &lost);
+                  },
+                  &robot_)
+                  .ok());
+  clients::BridgeReport report;
+  const core::Status status = clients::RunBridge(Options("holes", GetParam()), &report);
+  EXPECT_EQ(status.code(), core::StatusCode::kDataLoss) << status.message();
+  robot_.reset();  // Its data threads have ended: `lost` is whole.
+  EXPECT_EQ(report.player_overflows, 0u);
+  ASSERT_GT(lost[clients::kInterfaceLaser], 0u);
+  EXPECT_EQ(report.odometry_missing, lost[clients::kInterfacePosition2d]);
+  EXPECT_EQ(report.scans_missing, lost[clients::kInterfaceLaser]);
+  EXPECT_NE(status.message().find("328 messages missing"), std::string::npos) << status.message();
 }
 
 INSTANTIATE_TEST_SUITE_P(DataModes, BridgeE2eTest, ::testing::Values(false, true),

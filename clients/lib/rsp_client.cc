@@ -33,10 +33,22 @@ std::string ProposeSessionId() {
 }
 
 SlamClient::SlamClient(std::shared_ptr<grpc::Channel> channel, std::chrono::milliseconds deadline)
-    : stub_(pb::SlamService::NewStub(std::move(channel))), deadline_(deadline) {}
+    : channel_(std::move(channel)),
+      stub_(pb::SlamService::NewStub(channel_)),
+      deadline_(deadline) {}
 
 void SlamClient::Prepare(const std::string& session_id, grpc::ClientContext* context) const {
-  context->set_deadline(std::chrono::system_clock::now() + deadline_);
+  const auto deadline = std::chrono::system_clock::now() + deadline_;
+  // A call on a channel that is not connected fails at once if the first connection attempt
+  // does, and gRPC gives an attempt as little as its reconnect backoff (50 ms here: a loaded
+  // machine's or a 200 ms wireless hop's handshake takes longer). So the channel gets up to
+  // 5 s (within the deadline) of gRPC's own retries first; a call that still fails then says
+  // why (a refused certificate, a server that is down) rather than "deadline exceeded".
+  if (channel_->GetState(/*try_to_connect=*/true) != GRPC_CHANNEL_READY) {
+    channel_->WaitForConnected(
+        std::min(deadline, std::chrono::system_clock::now() + std::chrono::seconds(5)));
+  }
+  context->set_deadline(deadline);
   RouteToSession(session_id, context);
 }
 

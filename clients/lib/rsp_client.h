@@ -71,6 +71,7 @@ class SlamClient {
  private:
   void Prepare(const std::string& session_id, grpc::ClientContext* context) const;
 
+  std::shared_ptr<grpc::Channel> channel_;
   std::unique_ptr<pb::SlamService::Stub> stub_;
   std::chrono::milliseconds deadline_;
 };

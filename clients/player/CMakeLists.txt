@@ -1,6 +1,7 @@
 # rsp_player: the Player 2.x/3.x protocol (XDR, messages, writelog files), a blocking Player
 # client and a Player-protocol simulated robot server; Boost.Asio, no gRPC.
 add_library(rsp_player
+  data_gaps.cc
   player_client.cc
   player_log.cc
   player_messages.cc
@@ -23,7 +24,7 @@ add_executable(rsp-player-bridge rsp_player_bridge_main.cc)
 target_link_libraries(rsp-player-bridge PRIVATE rsp_bridge)
 rsp_set_warnings(rsp-player-bridge)
 
-add_executable(rsp_player_tests player_log_test.cc player_messages_test.cc)
+add_executable(rsp_player_tests data_gaps_test.cc player_log_test.cc player_messages_test.cc)
 target_link_libraries(rsp_player_tests PRIVATE rsp_player GTest::gtest_main)
 rsp_set_warnings(rsp_player_tests)
 gtest_discover_tests(rsp_player_tests DISCOVERY_TIMEOUT 60)

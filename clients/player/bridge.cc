@@ -8,6 +8,7 @@
 #include <thread>
 
 #include "clients/lib/rsp_client.h"
+#include "clients/player/data_gaps.h"
 #include "clients/player/player_client.h"
 #include "clients/player/player_log.h"
 #include "clients/player/stream_pump.h"
@@ -307,18 +308,21 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
   SessionSink sink(options, report, on_estimate);
   RSP_RETURN_IF_ERROR(sink.Open(laser_geometry));
 
+  DataGaps odometry_gaps, scan_gaps;  // What Player lost for us, counted from the data.
   auto forward = [&](const PlayerMessage& message) -> core::Status {
     const MessageHeader& h = message.header;
     if (h.address.interface == kInterfacePosition2d &&
         h.address.index == options.position2d_index && h.subtype == kPosition2dDataState) {
       Position2dState state;
       RSP_RETURN_IF_ERROR(DecodePosition2dState(message.payload, &state));
+      odometry_gaps.Add(h.timestamp);
       return sink.Odometry(h.timestamp, state);
     }
     if (h.address.interface == kInterfaceLaser && h.address.index == options.laser_index &&
         (h.subtype == kLaserDataScan || h.subtype == kLaserDataScanPose)) {
       LaserScanData data;
       RSP_RETURN_IF_ERROR(DecodeLaserScan(message.payload, &data));
+      scan_gaps.Add(h.timestamp, data.id);
       return sink.Scan(h.timestamp, data, /*thin=*/true);
     }
     if (options.ranger && h.address.interface == kInterfaceRanger &&
@@ -330,6 +334,7 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
       data.resolution = static_cast<float>(ranger_config.angular_res);
       data.max_range = static_cast<float>(ranger_config.max_range);
       data.ranges.assign(ranges.begin(), ranges.end());
+      scan_gaps.Add(h.timestamp);
       return sink.Scan(h.timestamp, data, /*thin=*/true);
     }
     return core::Status::Ok();
@@ -338,8 +343,8 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
   // Until the Player side ends: the connection closes or goes silent past the timeout, and
   // (with player_reconnect_s) no data comes back for that long, reconnected or not.
   using Clock = std::chrono::steady_clock;
-  uint64_t dropped_before = 0;  // By earlier Player connections.
-  bool lost = false;            // Since lost_since, no data.
+  uint64_t overflows_before = 0;  // On earlier Player connections.
+  bool lost = false;              // Since lost_since, no data.
   Clock::time_point lost_since;
   for (;;) {
     std::vector<PlayerMessage> round(1);
@@ -354,7 +359,10 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
       }
       for (const auto& message : round) RSP_RETURN_IF_ERROR(forward(message));
       sink.UpdateReport();
-      report->player_dropped = dropped_before + player->dropped();
+      report->player_overflows = overflows_before + player->overflows();
+      report->odometry_missing = odometry_gaps.missing();
+      report->scans_missing = scan_gaps.missing();
+      report->largest_gap_s = std::max(odometry_gaps.largest_gap_s(), scan_gaps.largest_gap_s());
       if (on_progress) on_progress(*report);
       continue;
     }
@@ -370,7 +378,9 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
       spdlog::warn("Player link lost ({}); reconnecting for up to {:.1f} s", status.message(),
                    options.player_reconnect_s);
     }
-    dropped_before += player->dropped();
+    overflows_before += player->overflows();
+    odometry_gaps.Restart();  // What the reconnect misses is not a loss by the server.
+    scan_gaps.Restart();
     const auto deadline =
         lost_since + std::chrono::duration_cast<Clock::duration>(
                          std::chrono::duration<double>(options.player_reconnect_s));
@@ -385,11 +395,10 @@ core::Status RunFromPlayer(const BridgeOptions& options, BridgeReport* report,
                   attempts);
   }
   RSP_RETURN_IF_ERROR(sink.Finish());
-  if (report->player_dropped > 0 && !options.allow_loss) {
-    return {core::StatusCode::kDataLoss,
-            "the Player server dropped " + std::to_string(report->player_dropped) +
-                " data messages (its queue overflowed: the source outran the bridge); the "
-                "session has the rest (--allow-loss accepts such a run)"};
+  if (report->player_lost_data() && !options.allow_loss) {
+    return {core::StatusCode::kDataLoss, DescribePlayerLoss(*report) +
+                                             "; the session has the rest (--allow-loss accepts "
+                                             "such a run)"};
   }
   return core::Status::Ok();
 }
@@ -458,6 +467,25 @@ core::Status RunFromLog(const BridgeOptions& options, BridgeReport* report,
 }
 
 }  // namespace
+
+std::string DescribePlayerLoss(const BridgeReport& report) {
+  if (!report.player_lost_data()) return "";
+  std::string text = "Player lost data for the bridge: ";
+  const uint64_t missing = report.odometry_missing + report.scans_missing;
+  if (missing > 0) {
+    text += fmt::format(
+        "{} messages missing by the gaps in its data ({} odometry, {} scans; the longest gap "
+        "{:.2f} s)",
+        missing, report.odometry_missing, report.scans_missing, report.largest_gap_s);
+  }
+  if (report.player_overflows > 0) {
+    text += fmt::format(
+        "{}{} PULL round(s) with OVERFLOW (its queue was full; Player says only that some were "
+        "dropped)",
+        missing > 0 ? ", and " : "", report.player_overflows);
+  }
+  return text;
+}
 
 core::Status RunBridge(const BridgeOptions& options, BridgeReport* report,
                        const std::function<void(const BridgeReport&)>& on_progress,

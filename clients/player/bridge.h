@@ -23,8 +23,9 @@ struct BridgeOptions {
   // A lost Player link is retried (reconnect, data mode, subscriptions, geometry; backoff
   // 0.1 s doubling to 1 s) for this long before the run ends; 0: the first loss ends it.
   double player_reconnect_s = 0.0;
-  // Data the Player server dropped for us (PULL mode reports it) makes the run fail with
-  // DATA_LOSS after streaming the rest; true: counted and reported only.
+  // Data the Player server lost for us (a PULL round's OVERFLOW, or gaps in the data's
+  // timestamps and scan ids in either mode: see DataGaps) makes the run fail with DATA_LOSS
+  // after streaming the rest; true: counted and reported only.
   bool allow_loss = false;
   std::string server;      // rsp-server HOST:PORT.
   std::string session_id;  // Session to create (with `config`) or to attach to.
@@ -69,9 +70,17 @@ struct BridgeReport {
   std::string player_version;
   uint64_t odometry = 0;
   uint64_t scans = 0;
-  uint64_t player_dropped = 0;  // DATA the Player server dropped for us (its queue overflowed).
-  uint64_t bytes_sent = 0;      // To rsp-server, sensor messages as encoded.
-  double robot_seconds = 0.0;   // Robot time covered.
+  // Data Player lost for us: PULL rounds whose SYNCH said OVERFLOW (Player 3.1 says only
+  // that), and messages missing by the gaps in each stream (either mode; see DataGaps).
+  uint64_t player_overflows = 0;
+  uint64_t odometry_missing = 0;
+  uint64_t scans_missing = 0;
+  double largest_gap_s = 0.0;  // The longest stretch of a stream with messages missing.
+  bool player_lost_data() const {
+    return player_overflows > 0 || odometry_missing > 0 || scans_missing > 0;
+  }
+  uint64_t bytes_sent = 0;     // To rsp-server, sensor messages as encoded.
+  double robot_seconds = 0.0;  // Robot time covered.
   double wall_seconds = 0.0;
   int reconnects = 0;         // Of the rsp-server stream.
   int player_reconnects = 0;  // Lost Player links re-established (resubscribed) with data again.
@@ -84,6 +93,10 @@ struct BridgeReport {
   Geometry robot_geometry;              // position2d's (the robot's footprint in `size`).
   BridgeEstimate estimate;              // With on_estimate: the session's final estimate.
 };
+
+// What Player lost for the bridge, in words ("" when nothing): the messages missing by the
+// gaps, and the OVERFLOW rounds.
+std::string DescribePlayerLoss(const BridgeReport& report);
 
 // Connects to a Player server, subscribes to position2d and laser, reads their geometry, and
 // streams odometric poses and raw scans (Player header timestamps, relative to the first whole

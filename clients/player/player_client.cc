@@ -202,11 +202,7 @@ core::Status PlayerClient::Pull(std::vector<PlayerMessage>* data) {
     PlayerMessage message;
     RSP_RETURN_IF_ERROR(Read(&message));
     if (message.header.type == kSynch) {
-      if (message.header.subtype == kSynchOverflow) {
-        XdrReader reader(message.payload.data(), message.payload.size());
-        uint32_t count = 0;
-        if (reader.U32(&count)) dropped_ += count;
-      }
+      if (message.header.subtype == kSynchOverflow) ++overflows_;
       return core::Status::Ok();
     }
     if (message.header.type == kData) data->push_back(std::move(message));

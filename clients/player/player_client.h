@@ -44,8 +44,9 @@ class PlayerClient {
   core::Status NextData(PlayerMessage* data);
 
   const std::string& server_version() const { return version_; }
-  // DATA the server dropped for this client (SYNCH OVERFLOW counts, PULL mode).
-  uint64_t dropped() const { return dropped_; }
+  // PULL rounds whose SYNCH said OVERFLOW: the server dropped DATA for this client. Player 3.1
+  // says only that (its drop count is a bool): how much is DataGaps' to count.
+  uint64_t overflows() const { return overflows_; }
   // Whether the last failure was silence past the timeout (else the link broke or closed).
   bool timed_out() const { return timed_out_; }
 
@@ -66,7 +67,7 @@ class PlayerClient {
   std::chrono::milliseconds timeout_{5000};
   std::string version_;
   uint32_t sequence_ = 0;
-  uint64_t dropped_ = 0;
+  uint64_t overflows_ = 0;
   bool timed_out_ = false;
   std::deque<PlayerMessage> early_data_;  // DATA that arrived while waiting for a reply.
 };

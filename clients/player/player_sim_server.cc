@@ -65,8 +65,9 @@ class SimulatorSource : public DataSource {
   }
 
  private:
-  SourceMessage Scan(const core::LaserScan& scan) const {
+  SourceMessage Scan(const core::LaserScan& scan) {
     LaserScanData data;
+    data.id = ++scan_id_;  // Laser drivers number their scans.
     data.min_angle = static_cast<float>(scan.angle_min);
     data.resolution = static_cast<float>(scan.angle_increment);
     data.max_angle =
@@ -99,6 +100,7 @@ class SimulatorSource : public DataSource {
   std::deque<SourceMessage> pending_;
   core::Pose2 previous_;
   double previous_time_ = 0.0;
+  uint32_t scan_id_ = 0;
 };
 
 }  // namespace
@@ -335,7 +337,7 @@ class PlayerSimServer::Connection {
               options_.epoch + message.time);
       }
       XdrWriter overflow;
-      overflow.U32(dropped);
+      overflow.U32(dropped ? 1 : 0);  // Player 3.1's drop_count is a bool, not a count.
       Write(kSynch, kInterfacePlayer, dropped ? kSynchOverflow : kSynchOk,
             dropped ? overflow.bytes() : std::vector<uint8_t>{}, Now());
       {
@@ -405,10 +407,10 @@ class PlayerSimServer::Connection {
       bool written = true;
       for (auto& out : outgoing) {
         if (mode_ == kDataModePull) {
-          if (queue_.size() < options_.pull_queue_capacity) {
+          if (queue_.size() < options_.queue_capacity) {
             queue_.push_back(std::move(out));
           } else {
-            ++dropped_;
+            ++dropped_;  // The next SYNCH says OVERFLOW.
           }
           continue;
         }

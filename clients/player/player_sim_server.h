@@ -68,7 +68,9 @@ struct PlayerSimOptions {
   // A hung robot: at this robot time the data stops but the connection stays open; a PULL
   // data request then gets its RESP_ACK and nothing after it (no SYNCH). Negative: never.
   double silent_after_s = -1.0;
-  size_t pull_queue_capacity = 1024;  // Player's per-client queue; new DATA is dropped past it.
+  // Player's per-client queue in PULL mode; new DATA is dropped past it. (PUSH here writes
+  // each DATA in turn and the source waits for a slow client: nothing is lost.)
+  size_t queue_capacity = 1024;
   std::string version = "3.1.1-rsp-sim";
 };
 

@@ -21,7 +21,8 @@ int main(int argc, char** argv) {
       "is always sent and scans are thinned (every 2nd above half of --max-unacked waiting, "
       "every 4th above three quarters, none at the limit); the summary counts them. Exit codes: 0 "
       "the Player server closed the link or the log ended, 1 a failure, 2 a bad command line, 3 "
-      "Player dropped data, 4 the Player server went silent (a hang, or a readlog replay's "
+      "Player lost data (an OVERFLOW, or gaps in its timestamps or scan ids), 4 the Player server "
+      "went silent (a hang, or a readlog replay's "
       "end), 5 the server rejected every scan.",
       "rsp-player-bridge");
   app.add_option("--server", options.server, "rsp-server address")
@@ -63,8 +64,8 @@ int main(int argc, char** argv) {
       ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_flag("--allow-loss", options.allow_loss,
-               "exit 0 even when the Player server dropped data for the bridge (its queue "
-               "overflowed); without it such a run exits 3");
+               "exit 0 even when the Player server lost data for the bridge (an OVERFLOW, or "
+               "gaps in its data); without it such a run exits 3");
   app.add_option("--max-reconnects", options.max_reconnects,
                  "reconnect attempts to rsp-server within one outage before giving up")
       ->check(rsp::common::kNonNegative)
@@ -129,8 +130,8 @@ int main(int argc, char** argv) {
   std::printf(
       "rsp-player-bridge: Player %s -> session '%s' (%s): %llu odometry + %llu scans over "
       "%.1f s of robot time in %.2f s; %.1f KB sent (%.1f KB per robot second), %d "
-      "reconnects (%d to Player), %llu rejected, %llu dropped by the Player server, %llu "
-      "scans thinned\n",
+      "reconnects (%d to Player), %llu rejected, %llu missing from Player (%llu overflow "
+      "rounds), %llu scans thinned\n",
       report.player_version.c_str(), report.session_id.c_str(),
       options.extract_on_robot ? "observations extracted on the robot" : "raw scans",
       static_cast<unsigned long long>(report.odometry),
@@ -138,7 +139,8 @@ int main(int argc, char** argv) {
       report.bytes_sent / 1e3,
       report.robot_seconds > 0 ? report.bytes_sent / 1e3 / report.robot_seconds : 0.0,
       report.reconnects, report.player_reconnects, static_cast<unsigned long long>(report.rejected),
-      static_cast<unsigned long long>(report.player_dropped),
+      static_cast<unsigned long long>(report.odometry_missing + report.scans_missing),
+      static_cast<unsigned long long>(report.player_overflows),
       static_cast<unsigned long long>(report.scans_thinned));
   std::printf("rsp-player-bridge: final estimate: pose (%.3f, %.3f, %.3f), %d landmarks\n",
               report.estimate.pose.x, report.estimate.pose.y, report.estimate.pose.theta,
@@ -161,12 +163,11 @@ int main(int argc, char** argv) {
                  "or the end of a readlog replay (exit 4)\n",
                  report.end_reason.c_str());
   }
-  if (report.player_dropped > 0) {  // Last, where it is seen.
+  if (report.player_lost_data()) {  // Last, where it is seen.
     std::fprintf(stderr, "rsp-player-bridge: DATA LOST: %s\n",
-                 lost_data ? status.message().c_str()
-                           : (std::to_string(report.player_dropped) +
-                              " data messages dropped by the Player server (--allow-loss)")
-                                 .c_str());
+                 lost_data
+                     ? status.message().c_str()
+                     : (rsp::clients::DescribePlayerLoss(report) + " (--allow-loss)").c_str());
   }
   if (!status.ok() && !lost_data) {
     std::cerr << "rsp-player-bridge: " << status.message() << "\n";

@@ -38,6 +38,14 @@ int main(int argc, char** argv) {
   app.add_option("--max-connections", http.max_connections, "browser connections at once")
       ->check(rsp::common::kPositive)
       ->capture_default_str();
+  app.add_option("--allowed-host", http.allowed_hosts,
+                 "a Host name the viewer answers for (repeatable; localhost, IP literals and the "
+                 "--listen host always are): a page reaching it under another name, as DNS "
+                 "rebinding does, gets 421");
+  app.add_option("--max-connections-per-peer", http.max_connections_per_peer,
+                 "browser connections from one address at once")
+      ->check(rsp::common::kPositive)
+      ->capture_default_str();
   app.add_flag("--insecure-http", insecure_http,
                "allow --listen off loopback: tokens then cross the network in plaintext (put a "
                "TLS-terminating proxy in front)");

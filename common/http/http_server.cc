@@ -1,13 +1,17 @@
 #include "common/http/http_server.h"
 
+#include <poll.h>
 #include <sys/socket.h>
 #include <sys/time.h>
+#include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <boost/asio/connect.hpp>
 #include <boost/asio/write.hpp>
 #include <boost/beast/core/flat_buffer.hpp>
 #include <boost/beast/http.hpp>
+#include <cctype>
 #include <chrono>
 
 namespace rsp::common {
@@ -47,6 +51,53 @@ size_t TimedSocket::Result(ssize_t n, boost::system::error_code& error) {
   if (n == 0) error = asio::error::eof;
   if (n < 0) error = boost::system::error_code(errno, boost::system::system_category());
   return n > 0 ? static_cast<size_t>(n) : 0;
+}
+
+bool TimedSocket::WaitReadable(boost::system::error_code& error) const {
+  for (;;) {
+    const auto left = std::chrono::ceil<std::chrono::milliseconds>(
+        *read_deadline_ - std::chrono::steady_clock::now());
+    if (left.count() <= 0) break;
+    pollfd wait{fd_, POLLIN, 0};
+    const int ready = ::poll(&wait, 1, static_cast<int>(std::min<int64_t>(left.count(), 1 << 30)));
+    if (ready > 0) return true;
+    if (ready < 0 && errno != EINTR) {
+      error = boost::system::error_code(errno, boost::system::system_category());
+      return false;
+    }
+  }
+  error = asio::error::timed_out;
+  return false;
+}
+
+namespace {
+
+std::string Lower(std::string_view text) {
+  std::string lower(text);
+  for (char& c : lower) c = static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return lower;
+}
+
+bool IsIpLiteral(const std::string& host) {
+  boost::system::error_code error;
+  asio::ip::make_address(host, error);
+  return !error;
+}
+
+}  // namespace
+
+bool IsServedHost(std::string_view host, const std::vector<std::string>& names) {
+  std::string name;
+  if (!host.empty() && host.front() == '[') {  // [v6] or [v6]:port.
+    const size_t close = host.find(']');
+    if (close == std::string_view::npos) return false;
+    name = std::string(host.substr(1, close - 1));
+  } else {
+    name = Lower(host.substr(0, host.rfind(':')));
+  }
+  if (name.empty()) return false;
+  if (IsIpLiteral(name) || name == "localhost") return true;
+  return std::find(names.begin(), names.end(), name) != names.end();
 }
 
 bool PercentDecode(std::string_view text, std::string* decoded) {
@@ -111,7 +162,11 @@ bool ResponseWriter::Write(std::string_view data) {
 }
 
 HttpServer::HttpServer(HttpServerOptions options, Handler handler)
-    : options_(std::move(options)), handler_(std::move(handler)), acceptor_(io_) {}
+    : options_(std::move(options)), handler_(std::move(handler)), acceptor_(io_) {
+  for (const std::string& name : options_.allowed_hosts) host_names_.push_back(Lower(name));
+  const std::string listen_host = options_.listen.substr(0, options_.listen.rfind(':'));
+  if (!listen_host.empty() && !IsIpLiteral(listen_host)) host_names_.push_back(Lower(listen_host));
+}
 
 core::Status HttpServer::Start(const HttpServerOptions& options, Handler handler,
                                std::unique_ptr<HttpServer>* server) {
@@ -179,25 +234,6 @@ void HttpServer::ReapFinished() {
   }
 }
 
-namespace {
-
-// Answers 503 and closes without losing the answer: closing with the request still unread
-// would reset the connection before the client reads the 503, so the request is drained after a
-// half-close, for at most 200 ms (this runs on the accept thread).
-void RefuseBusy(int fd) {
-  TimedSocket link(fd, std::chrono::milliseconds(100));
-  ResponseWriter(&link).Send(503, "text/plain", "too many connections\n");
-  ::shutdown(fd, SHUT_WR);
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(200);
-  std::array<char, 4096> drain;
-  beast::error_code error;
-  while (!error && std::chrono::steady_clock::now() < deadline) {
-    link.read_some(asio::buffer(drain), error);
-  }
-}
-
-}  // namespace
-
 void HttpServer::AcceptLoop() {
   while (!stopping_) {
     tcp::socket socket(io_);
@@ -208,13 +244,22 @@ void HttpServer::AcceptLoop() {
       if (error == asio::error::bad_descriptor || error == asio::error::invalid_argument) return;
       continue;  // EMFILE and the like: try the next one.
     }
+    std::string peer = socket.remote_endpoint(error).address().to_string();
+    if (error) continue;  // Gone already.
     std::lock_guard<std::mutex> lock(mutex_);
     ReapFinished();
     if (static_cast<int>(connections_.size()) >= options_.max_connections) {
-      RefuseBusy(socket.native_handle());
+      refusals_.Refuse(::dup(socket.native_handle()), "too many connections");
       continue;
     }
-    std::unique_ptr<Connection> connection(new Connection{std::move(socket), {}, {}});
+    const auto from_peer = std::count_if(connections_.begin(), connections_.end(),
+                                         [&](const auto& other) { return other->peer == peer; });
+    if (from_peer >= options_.max_connections_per_peer) {
+      refusals_.Refuse(::dup(socket.native_handle()), "too many connections from " + peer);
+      continue;
+    }
+    std::unique_ptr<Connection> connection(
+        new Connection{std::move(socket), std::move(peer), {}, {}});
     Connection* raw = connection.get();
     connections_.push_back(std::move(connection));
     raw->thread = std::thread([this, raw] {
@@ -233,7 +278,16 @@ void HttpServer::Serve(Connection* connection) {
     parser.body_limit(options_.max_body_bytes);
     parser.header_limit(16 << 10);
     beast::error_code error;
+    link.SetReadDeadline(std::chrono::steady_clock::now() +
+                         std::chrono::seconds(options_.request_timeout_seconds));
     bhttp::read(link, buffer, parser, error);
+    link.SetReadDeadline(std::nullopt);
+    if (error == asio::error::timed_out) {
+      if (parser.got_some() || buffer.size() > 0) {  // Part of a request: say why it ends.
+        ResponseWriter(&link).Send(408, "text/plain", "request not received in time\n");
+      }
+      break;
+    }
     if (error == bhttp::error::body_limit) {
       ResponseWriter(&link).Send(413, "text/plain", "request body too large\n");
       break;
@@ -248,6 +302,16 @@ void HttpServer::Serve(Connection* connection) {
       break;
     }
     const auto& message = parser.get();
+    if (const auto host = message.find(bhttp::field::host);
+        host != message.end() &&
+        !IsServedHost({host->value().data(), host->value().size()}, host_names_)) {
+      ResponseWriter(&link).Send(
+          421, "text/plain",
+          "this server does not answer for host '" + std::string(host->value()) +
+              "' (a page of another site reaching it through DNS rebinding?); start it with "
+              "--allowed-host NAME to serve that name\n");
+      break;
+    }
     Request request;
     request.method = std::string(message.method_string());
     const std::string_view target(message.target().data(), message.target().size());

@@ -13,10 +13,13 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <thread>
+#include <vector>
 
+#include "common/http/busy_refusals.h"
 #include "core/common/status.h"
 
 // A small HTTP/1.1 server on Boost.Beast for rsp-server's /metrics and rsp-web: one thread per
@@ -36,15 +39,21 @@ struct Request {
 // A connected socket as Beast's and Asio's synchronous calls want it, whose reads and writes
 // fail after `timeout` of waiting (SO_RCVTIMEO, SO_SNDTIMEO, with EAGAIN), so that an idle
 // keep-alive link or a peer that stopped reading frees its thread. Asio's own blocking socket
-// calls would wait on: they poll again when the kernel times out. Does not own the socket.
+// calls would wait on: they poll again when the kernel times out. Reads can also have a
+// deadline for all of them together (a request that trickles in). Does not own the socket.
 class TimedSocket {
  public:
+  using Deadline = std::optional<std::chrono::steady_clock::time_point>;
+
   TimedSocket(int fd, std::chrono::milliseconds timeout);
+  // Reads fail with timed_out once `deadline` has passed, however much each one moved.
+  void SetReadDeadline(Deadline deadline) { read_deadline_ = deadline; }
 
   template <typename Buffers>
   size_t read_some(const Buffers& buffers, boost::system::error_code& error) {
     const boost::asio::mutable_buffer buffer = First<boost::asio::mutable_buffer>(buffers);
     if (buffer.size() == 0) return Nothing(error);
+    if (read_deadline_ && !WaitReadable(error)) return 0;
     return Result(::recv(fd_, buffer.data(), buffer.size(), 0), error);
   }
   template <typename Buffers>
@@ -76,6 +85,8 @@ class TimedSocket {
   }
   // recv/send's result as Asio reports it: bytes, EOF for 0, errno for -1.
   static size_t Result(ssize_t n, boost::system::error_code& error);
+  // Waits for data until the read deadline; false (timed_out) when it passed first.
+  bool WaitReadable(boost::system::error_code& error) const;
   static size_t Nothing(boost::system::error_code& error) {  // Nothing asked, nothing moved.
     error = {};
     return 0;
@@ -89,6 +100,7 @@ class TimedSocket {
   }
 
   const int fd_;
+  Deadline read_deadline_;
 };
 
 // The reply to one request: either Send() once, or StartStream() and then Write() until it
@@ -118,8 +130,17 @@ using Handler = std::function<void(const Request& request, ResponseWriter& respo
 struct HttpServerOptions {
   std::string listen = "127.0.0.1:0";  // HOST:PORT; port 0 picks a free one.
   int max_connections = 64;            // Beyond: 503 and close.
+  int max_connections_per_peer = 8;    // From one address; beyond: 503 and close.
   size_t max_body_bytes = 64 << 10;    // Larger requests: 413.
-  int io_timeout_seconds = 30;         // An idle keep-alive read or a stuck write ends the link.
+  int io_timeout_seconds = 30;         // A stuck write ends the link.
+  // A request (line, headers and body) must arrive whole within this of the server starting
+  // to wait for it, else 408 and close: a peer trickling a header byte at a time (slowloris)
+  // holds a connection this long at most. Also how long an idle keep-alive link is kept.
+  int request_timeout_seconds = 10;
+  // Host header names served besides localhost, IP literals and the listen address's own
+  // name; any other gets 421 (a page of another site reaching a loopback server through DNS
+  // rebinding).
+  std::vector<std::string> allowed_hosts = {};
 };
 
 class HttpServer {
@@ -138,6 +159,7 @@ class HttpServer {
  private:
   struct Connection {
     boost::asio::ip::tcp::socket socket;
+    std::string peer;  // The remote address, without its port.
     std::thread thread;
     std::atomic<bool> done{false};
   };
@@ -148,15 +170,21 @@ class HttpServer {
   void ReapFinished();  // Under mutex_.
 
   const HttpServerOptions options_;
+  std::vector<std::string> host_names_;  // What a Host header may name (IsServedHost).
   const Handler handler_;
   boost::asio::io_context io_;
   boost::asio::ip::tcp::acceptor acceptor_;
   int port_ = 0;
   std::thread accept_thread_;
+  BusyRefusals refusals_;
   std::atomic<bool> stopping_{false};
   std::mutex mutex_;  // Guards connections_.
   std::list<std::unique_ptr<Connection>> connections_;
 };
+
+// Whether a Host header value ("name", "name:port", "[v6]:port") is one this server answers:
+// an IP literal, localhost, or one of `names` (lower case), compared without case.
+bool IsServedHost(std::string_view host, const std::vector<std::string>& names);
 
 // "%41%42" -> "AB", '+' -> ' ' (form and query encoding); false for a malformed escape.
 bool PercentDecode(std::string_view text, std::string* decoded);

@@ -255,18 +255,24 @@ void CollectSightings(const SolveScope& scope, const PoseGraph& graph, std::vect
 
 // The marginals of the newest pose and the free landmarks: blocks of (J^T J)^-1 over the free
 // variables, J the whitened (and robustified) Jacobian at the solution. Dense: a window is small.
-void WindowCovariance(const PoseGraph& graph, ceres::Problem* problem, SolveReport* report) {
-  const int n = static_cast<int>(graph.poses.size());
-  double* newest = const_cast<double*>(graph.poses[n - 1].x.data());
+void WindowCovariance(PoseGraph* graph, ceres::Problem* problem, SolveReport* report) {
+  const int n = static_cast<int>(graph->poses.size());
+  double* newest = graph->poses[n - 1].x.data();
   if (!problem->HasParameterBlock(newest) || problem->IsParameterBlockConstant(newest)) return;
   ceres::Problem::EvaluateOptions options;
   options.num_threads = 1;
+  // The graph's order, not Problem::GetParameterBlocks' (by address): the covariance's bits
+  // must not depend on where the allocator put the blocks (a restored session, or one in a
+  // process that ran other work first, has them elsewhere).
   std::vector<double*> blocks;
-  problem->GetParameterBlocks(&blocks);
+  for (auto& pose : graph->poses) blocks.push_back(pose.x.data());
+  for (auto& landmark : graph->landmarks) blocks.push_back(landmark.position.data());
+  blocks.push_back(graph->odometry_calibration.data());
+  blocks.push_back(&graph->range_bias);
   int size = 0, newest_at = -1;
   std::unordered_map<const double*, int> offset;
   for (double* block : blocks) {
-    if (problem->IsParameterBlockConstant(block)) continue;
+    if (!problem->HasParameterBlock(block) || problem->IsParameterBlockConstant(block)) continue;
     options.parameter_blocks.push_back(block);
     offset[block] = size;
     if (block == newest) newest_at = size;
@@ -286,7 +292,7 @@ void WindowCovariance(const PoseGraph& graph, ceres::Problem* problem, SolveRepo
   std::vector<int> columns{newest_at, newest_at + 1, newest_at + 2};
   std::vector<int> landmark_at;
   for (const int j : report->free_landmarks) {
-    landmark_at.push_back(offset.at(graph.landmarks[j].position.data()));
+    landmark_at.push_back(offset.at(graph->landmarks[j].position.data()));
     columns.push_back(landmark_at.back());
     columns.push_back(landmark_at.back() + 1);
   }
@@ -391,7 +397,7 @@ SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& optio
   report.final_cost = summary.final_cost;
   for (int k = first_free; k < n; ++k) graph->poses[k].x.z() = WrapAngle(graph->poses[k].x.z());
 
-  if (scope.covariance) WindowCovariance(*graph, &problem, &report);
+  if (scope.covariance) WindowCovariance(graph, &problem, &report);
   return report;
 }
 

@@ -97,7 +97,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   // Worker thread: one input's outcome.
   void OnOutcome(const server::InputOutcome& outcome) {
     std::unique_lock<std::mutex> lock(mutex_);
-    if (outcome.not_durable) {  // Unacknowledged: the client resends it on a new stream.
+    if (outcome.unacknowledged) {  // Unacknowledged: the client resends it on a new stream.
       Fail(std::move(lock), ToGrpcStatus(outcome.status));
       return;
     }
@@ -180,10 +180,12 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     const size_t bytes = raw_read_.Length();
     if (read_.sequence() == 0) {
       pending_.stream_id = stream_id_;
+      pending_.unrecorded = true;
       pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
     } else if (!rate_buckets_->Take(session_->id(), caller_.principal->name, rate_)) {
       pending_.stream_id = stream_id_;
       pending_.sequence = read_.sequence();
+      pending_.unrecorded = true;  // Not journaled: the client may send it again later.
       pending_.rejected = core::Status::ResourceExhausted(fmt::format(
           "message {} is over the limit of {:g} messages per second into session '{}' from "
           "principal '{}' (all its streams together)",
@@ -198,6 +200,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
       pending_.rejected = FromProto(read_, stream_id_, session_->options(), &pending_);
       if (pending_.rejected.ok() && session_->durable()) pending_.wire = ToBytes(raw_read_);
     }
+    pending_.digest = Digest(raw_read_);
     Enqueue(std::move(lock));
   }
 
@@ -256,6 +259,11 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
           rejection->set_sequence(outcome.sequence);
           rejection->set_code(ToGrpcStatus(outcome.status).error_code());
           rejection->set_message(outcome.status.message());
+        }
+        for (const auto& [first, last] : step.skipped) {
+          auto* range = write_buffer_.add_skipped();
+          range->set_first(first);
+          range->set_last(last);
         }
         Serialize(write_buffer_, &raw_write_);
         lock.unlock();

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "proto/session_header.h"
+#include "server/session/stream_sequences.h"
 
 // What every method of the service on raw bytes shares: parsing and serializing messages,
 // finishing a unary call, the session header's routing check.
@@ -41,6 +42,17 @@ inline std::string ToBytes(const grpc::ByteBuffer& buffer) {
     bytes.append(reinterpret_cast<const char*>(slice.begin()), slice.size());
   }
   return bytes;
+}
+
+// MessageDigest of a buffer's bytes, slice by slice (no copy).
+inline uint64_t Digest(const grpc::ByteBuffer& buffer) {
+  std::vector<grpc::Slice> slices;
+  server::MessageDigest digest;
+  if (!buffer.Dump(&slices).ok()) return 0;
+  for (const auto& slice : slices) {
+    digest.Add({reinterpret_cast<const char*>(slice.begin()), slice.size()});
+  }
+  return digest.value();
 }
 
 template <typename Message>

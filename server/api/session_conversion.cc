@@ -80,6 +80,7 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   }
   out->set_applied_messages(stats.applied_messages);
   out->set_rejected_messages(stats.rejected_messages);
+  out->set_skipped_sequences(stats.skipped_sequences);
   out->set_duplicate_messages(stats.duplicate_messages);
   out->set_scans(static_cast<uint64_t>(stats.counts.scans));
   out->set_odometry(static_cast<uint64_t>(stats.counts.odometry + stats.counts.controls));

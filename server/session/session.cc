@@ -138,8 +138,7 @@ void Session::CloseStream() {
 
 uint64_t Session::LastSequence(const std::string& stream_id) const {
   std::lock_guard<std::mutex> lock(state_mutex_);
-  const auto it = last_sequence_.find(stream_id);
-  return it == last_sequence_.end() ? 0 : it->second;
+  return sequences_.Last(stream_id);
 }
 
 void Session::Run() {
@@ -165,13 +164,20 @@ void Session::Run() {
         queue_.pop_front();
       }
       waiters.swap(space_waiters_);
-      stop = closing_ && queue_.empty();
+      stop = closing_;
+      for (; stop && !queue_.empty(); queue_.pop_front())
+        batch.push_back(std::move(queue_.front()));
     }
     for (const auto& waiter : waiters) {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();
     }
     RetryStorage();
-    for (auto& queued : batch) outcomes.push_back(Handle(queued.input, /*journal=*/true));
+    for (auto& queued : batch) {
+      // Closing (DeleteSession, a stopping server) stops after the input being applied: what
+      // is still queued is not acknowledged, and its clients resend it.
+      outcomes.push_back(close_requested_ ? Abandoned(queued.input)
+                                          : Handle(queued.input, /*journal=*/true));
+    }
     std::vector<std::shared_ptr<OutcomeSink>> sinks;
     sinks.reserve(batch.size());
     for (auto& queued : batch) sinks.push_back(std::move(queued.sink));
@@ -213,7 +219,7 @@ void Session::DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
     InputOutcome& outcome = outcomes[k];
     if (!committed.ok()) {  // An ack must never cover a record that is not on disk.
       outcome.status = {committed.code(), "session '" + id_ + "': " + committed.message()};
-      outcome.not_durable = true;
+      outcome.unacknowledged = true;
     }
     if (sinks[k]) sinks[k]->OnOutcome(outcome);
   }
@@ -241,24 +247,26 @@ InputOutcome Session::Handle(const SensorInput& input, bool journal) {
   outcome.sequence = input.sequence;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
-    const auto it = last_sequence_.find(input.stream_id);
-    const uint64_t last = it == last_sequence_.end() ? 0 : it->second;
-    if (it != last_sequence_.end() && input.sequence <= last) {
+    if (input.unrecorded) {
+      ++rejected_;
+      outcome.status = input.rejected;
+      return outcome;
+    }
+    const StreamSequences::Verdict verdict =
+        sequences_.Check(input.stream_id, input.sequence, input.digest);
+    if (const core::Status refused = SequenceRefusal(input, verdict); !refused.ok()) {
+      // Neither journaled nor applied, and the stream's sequence stays where it was.
+      ++rejected_;
+      outcome.status = refused;
+      return outcome;
+    }
+    if (verdict.place == StreamSequences::Place::kResend) {
       ++duplicates_;
       outcome.duplicate = true;
       return outcome;
     }
-    if (input.sequence - last > limits_.max_sequence_gap) {
-      // Neither journaled nor applied, and the stream's sequence stays where it was.
-      ++rejected_;
-      outcome.status = {core::StatusCode::kOutOfRange,
-                        "sequence " + std::to_string(input.sequence) + " jumps " +
-                            std::to_string(input.sequence - last) + " ahead of stream '" +
-                            input.stream_id + "' (last " + std::to_string(last) +
-                            "); the server allows " + std::to_string(limits_.max_sequence_gap) +
-                            " (--max-sequence-gap)"};
-      return outcome;
-    }
+    outcome.skipped_first = verdict.skipped_first;
+    outcome.skipped_last = verdict.skipped_last;
   }
   if (journal && journal_) {
     // Not journaled, not applied: the state stays what a replay of the journal gives.
@@ -270,7 +278,8 @@ InputOutcome Session::Handle(const SensorInput& input, bool journal) {
     if (!outcome.status.ok()) {
       outcome.status = {outcome.status.code(),
                         "session '" + id_ + "': " + outcome.status.message()};
-      outcome.not_durable = true;
+      outcome.unacknowledged = true;
+      outcome.skipped_first = outcome.skipped_last = 0;  // Its stream stays where it was.
       return outcome;
     }
   }
@@ -290,13 +299,42 @@ InputOutcome Session::Handle(const SensorInput& input, bool journal) {
 core::Status Session::Apply(const SensorInput& input) {
   const core::Status status = input.rejected.ok() ? Dispatch(input) : input.rejected;
   std::lock_guard<std::mutex> lock(state_mutex_);
-  last_sequence_[input.stream_id] = input.sequence;
+  sequences_.Record(input.stream_id, input.sequence, input.digest);
   if (status.ok()) {
     ++applied_;
   } else {
     ++rejected_;
   }
   return status;
+}
+
+core::Status Session::SequenceRefusal(const SensorInput& input,
+                                      const StreamSequences::Verdict& verdict) const {
+  const std::string where = fmt::format("stream '{}' (last {})", input.stream_id, verdict.last);
+  switch (verdict.place) {
+    case StreamSequences::Place::kNext:
+      if (input.sequence - verdict.last <= limits_.max_sequence_gap) return core::Status::Ok();
+      return {core::StatusCode::kOutOfRange,
+              fmt::format("sequence {} jumps {} ahead of {}; the server allows {} "
+                          "(--max-sequence-gap)",
+                          input.sequence, input.sequence - verdict.last, where,
+                          limits_.max_sequence_gap)};
+    case StreamSequences::Place::kResend:
+      return core::Status::Ok();
+    case StreamSequences::Place::kReused:
+      return {core::StatusCode::kAlreadyExists,
+              fmt::format("sequence {} of {} was already handled with other bytes: not a "
+                          "re-send, not applied (a stream's sequence numbers each name one "
+                          "message)",
+                          input.sequence, where)};
+    case StreamSequences::Place::kUnknown:
+      break;
+  }
+  return {core::StatusCode::kFailedPrecondition,
+          fmt::format("sequence {} of {} was jumped over, or is older than the {} most recent "
+                      "messages the server compares a re-send with: not applied (a stream "
+                      "resumes after the sequence its first ack gives)",
+                      input.sequence, where, StreamSequences::kRecentDigests)};
 }
 
 core::Status Session::Dispatch(const SensorInput& input) {
@@ -378,6 +416,7 @@ SessionStats Session::Stats() const {
   stats.applied_messages = applied_;
   stats.rejected_messages = rejected_;
   stats.duplicate_messages = duplicates_;
+  stats.skipped_sequences = sequences_.skipped();
   stats.queue_capacity = limits_.input_queue_capacity;
   stats.watchers = static_cast<int>(watchers_.size());
   stats.conflated_updates = retired_conflated_;
@@ -396,8 +435,20 @@ SessionStats Session::Stats() const {
   return stats;
 }
 
+InputOutcome Session::Abandoned(const SensorInput& input) const {
+  InputOutcome outcome;
+  outcome.sequence = input.sequence;
+  outcome.unacknowledged = true;
+  outcome.status = {core::StatusCode::kUnavailable,
+                    "session '" + id_ +
+                        "' closed before applying this input (deleted, or the server is "
+                        "stopping): not acknowledged"};
+  return outcome;
+}
+
 void Session::Close() {
   std::lock_guard<std::mutex> close_lock(close_mutex_);
+  close_requested_ = true;
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
     closing_ = true;

@@ -1,6 +1,7 @@
 #ifndef RSP_SERVER_SESSION_SESSION_H_
 #define RSP_SERVER_SESSION_SESSION_H_
 
+#include <atomic>
 #include <condition_variable>
 #include <deque>
 #include <map>
@@ -16,6 +17,7 @@
 #include "core/pipeline/slam_pipeline.h"
 #include "server/session/input_journal.h"
 #include "server/session/session_types.h"
+#include "server/session/stream_sequences.h"
 #include "server/session/update_queue.h"
 
 namespace rsp::server {
@@ -71,6 +73,7 @@ struct SessionStats {
   uint64_t applied_messages = 0;
   uint64_t rejected_messages = 0;
   uint64_t duplicate_messages = 0;
+  uint64_t skipped_sequences = 0;  // Sequence numbers the streams jumped over.
   int queue_depth = 0;
   int queue_capacity = 0;
   int watchers = 0;
@@ -169,8 +172,9 @@ class Session {
   // evaluation over a lossy link gets every pose however its watcher was conflated.
   TrajectoryPage Trajectory(uint64_t from, size_t max_poses) const;
 
-  // Stops accepting input, applies what is queued, sends watchers a final update and joins the
-  // worker. Idempotent.
+  // Stops accepting input, finishes the input being applied (the queued ones are neither
+  // applied nor acknowledged: their clients resend them), sends watchers a final update and
+  // joins the worker: within one input's time, however long the queue. Idempotent.
   void Close();
 
   // The whole session (pipeline, stream sequences, counts, trajectory) as bytes, and back into
@@ -211,8 +215,13 @@ class Session {
   // One input, as the worker handles it: duplicates skipped, the rest journaled (when
   // `journal`), applied and published.
   InputOutcome Handle(const SensorInput& input, bool journal);
-  core::Status Apply(const SensorInput& input);     // Counts it and records its sequence.
-  core::Status Dispatch(const SensorInput& input);  // Hands the payload to the pipeline.
+  core::Status Apply(const SensorInput& input);            // Counts it and records its sequence.
+  core::Status Dispatch(const SensorInput& input);         // Hands the payload to the pipeline.
+  InputOutcome Abandoned(const SensorInput& input) const;  // Closed before it was applied.
+  // Why `input` has no place in its stream at `verdict` (OK when it has one). Under
+  // state_mutex_.
+  core::Status SequenceRefusal(const SensorInput& input,
+                               const StreamSequences::Verdict& verdict) const;
   void Publish(bool final);
   void SendSkippedPoses();  // Worker, when idle: see kIdlePoseFlush.
   // Fills `update` with the landmarks changed since the last publish (worker only).
@@ -248,13 +257,14 @@ class Session {
   std::deque<QueuedInput> queue_;
   std::vector<std::weak_ptr<OutcomeSink>> space_waiters_;
   bool closing_ = false;
+  std::atomic<bool> close_requested_{false};  // closing_, read by the worker between inputs.
 
   mutable std::mutex state_mutex_;
   SessionSummary summary_;
   // The published map by id (tentative ids are negative, confirmed positive), updated by each
   // step's delta: O(changes log N) per step.
   std::map<int64_t, core::LandmarkEstimate> landmarks_;
-  std::unordered_map<std::string, uint64_t> last_sequence_;
+  StreamSequences sequences_;
   std::unordered_map<std::string, std::string> stream_openers_;  // Stream id -> principal.
   int open_streams_ = 0;
   struct Watcher {

@@ -21,14 +21,7 @@ bool Session::SaveState(std::string* state) const {
   if (!pipeline_->SaveState(&out)) return false;
   out.Put(published_corrections_);
   std::lock_guard<std::mutex> lock(state_mutex_);
-  std::vector<std::pair<std::string, uint64_t>> sequences(last_sequence_.begin(),
-                                                          last_sequence_.end());
-  std::sort(sequences.begin(), sequences.end());
-  out.Put<uint64_t>(sequences.size());
-  for (const auto& [stream, sequence] : sequences) {
-    out.Put(stream);
-    out.Put(sequence);
-  }
+  sequences_.SaveLast(&out);
   out.Put(applied_);
   out.Put(rejected_);
   out.Put(duplicates_);
@@ -39,6 +32,7 @@ bool Session::SaveState(std::string* state) const {
     out.Put(pose.pose);
     out.Put(pose.robot_id);
   }
+  sequences_.SaveRecent(&out);
   *state = out.Take();
   return true;
 }
@@ -59,17 +53,8 @@ core::Status Session::LoadState(const std::string& state) {
                                                  map_ ? *map_ : core::StartingMap{}));
   RSP_RETURN_IF_ERROR(pipeline->LoadState(&in));
   int64_t corrections = 0;
-  uint64_t streams = 0;
-  if (!in.Get(&corrections) || !in.GetCount(&streams, sizeof(uint64_t) * 2)) {
-    return in.Error("session streams");
-  }
-  std::unordered_map<std::string, uint64_t> sequences;
-  for (uint64_t k = 0; k < streams; ++k) {
-    std::string stream;
-    uint64_t sequence = 0;
-    if (!in.Get(&stream) || !in.Get(&sequence)) return in.Error("session streams");
-    sequences[stream] = sequence;
-  }
+  StreamSequences sequences;
+  if (!in.Get(&corrections) || !sequences.LoadLast(&in)) return in.Error("session streams");
   uint64_t applied = 0, rejected = 0, duplicates = 0, forgotten = 0, poses = 0;
   if (!in.Get(&applied) || !in.Get(&rejected) || !in.Get(&duplicates) || !in.Get(&forgotten) ||
       !in.GetCount(&poses, 4 * sizeof(double))) {
@@ -83,6 +68,7 @@ core::Status Session::LoadState(const std::string& state) {
     }
     trajectory.push_back(pose);
   }
+  if (in.layout() >= 4 && !sequences.LoadRecent(&in)) return in.Error("session stream digests");
   if (!in.done()) return in.Error("end");
 
   pipeline_ = std::move(pipeline);
@@ -103,7 +89,7 @@ core::Status Session::LoadState(const std::string& state) {
   summary_.pose = pipeline_->pose();
   summary_.robot_time = pipeline_->time();
   summary_.applied_messages = applied;
-  last_sequence_ = std::move(sequences);
+  sequences_ = std::move(sequences);
   applied_ = applied;
   rejected_ = rejected;
   duplicates_ = duplicates;

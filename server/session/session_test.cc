@@ -13,6 +13,7 @@
 #include "core/observation/range_bearing_model.h"
 #include "core/sim/simulator.h"
 #include "core/testing/valid_options.h"
+#include "tests/support/test_deadlines.h"
 
 namespace rsp::server {
 namespace {
@@ -88,6 +89,17 @@ void Feed(Session* session, const std::vector<SensorInput>& inputs,
     if (one_by_one) sink->WaitFor(input.sequence);
   }
   if (!inputs.empty()) sink->WaitFor(inputs.back().sequence);
+}
+
+// Feeds inputs whose sequences may repeat or go back, waiting for each one's outcome.
+void FeedCounting(Session* session, const std::vector<SensorInput>& inputs,
+                  const std::shared_ptr<RecordingSink>& sink) {
+  for (const auto& input : inputs) {
+    const size_t before = sink->outcomes().size();
+    while (session->Enqueue(input, sink) == EnqueueResult::kFull) sink->WaitForSpace();
+    ASSERT_TRUE(testing::WaitFor([&] { return sink->outcomes().size() > before; },
+                                 std::chrono::seconds(10)));
+  }
 }
 
 // Waits until the published snapshot reflects `applied` inputs.
@@ -180,6 +192,104 @@ TEST(SessionTest, AppliesInputsInOrderAndSkipsResentDuplicates) {
   const SessionSnapshot once = WaitPublished(*reference, inputs.size());
   EXPECT_EQ(resumed.estimate.pose.pose.vector(), once.estimate.pose.pose.vector());
   EXPECT_EQ(MapOf(resumed), MapOf(once));
+}
+
+TEST(SessionTest, AJumpIsReportedAndAReusedNumberIsRefusedNotTakenForADuplicate) {
+  auto session = MakeSession();
+  auto sink = std::make_shared<RecordingSink>();
+  auto inputs = SimulatedInputs(3.0);
+  ASSERT_GT(inputs.size(), 120u);
+  for (auto& input : inputs) input.digest = 1000 + input.sequence;  // Each message its bytes.
+  Feed(session.get(), {inputs.begin(), inputs.begin() + 100}, sink);
+  // The owner's client jumps far ahead (within --max-sequence-gap), then the robot goes on.
+  SensorInput ahead = inputs[100];
+  ahead.sequence = 400;
+  Feed(session.get(), {ahead}, sink);
+  FeedCounting(session.get(), {inputs.begin() + 100, inputs.begin() + 110}, sink);
+  auto outcomes = sink->outcomes();
+  ASSERT_EQ(outcomes.size(), 111u);
+  EXPECT_TRUE(outcomes[100].status.ok()) << outcomes[100].status.message();
+  EXPECT_EQ(outcomes[100].skipped_first, 101u);
+  EXPECT_EQ(outcomes[100].skipped_last, 399u);
+  for (size_t k = 101; k < outcomes.size(); ++k) {
+    EXPECT_FALSE(outcomes[k].duplicate) << "sequence " << outcomes[k].sequence;
+    EXPECT_EQ(outcomes[k].status.code(), core::StatusCode::kFailedPrecondition);
+    EXPECT_NE(outcomes[k].status.message().find("jumped over"), std::string::npos);
+  }
+  // An exact re-send is a duplicate; other bytes under a handled number are refused.
+  SensorInput reused = inputs[49];
+  reused.digest = 7;
+  FeedCounting(session.get(), {ahead, inputs[49], reused}, sink);
+  outcomes = sink->outcomes();
+  ASSERT_EQ(outcomes.size(), 114u);
+  EXPECT_TRUE(outcomes[111].duplicate);
+  EXPECT_TRUE(outcomes[112].duplicate);
+  EXPECT_FALSE(outcomes[113].duplicate);
+  EXPECT_EQ(outcomes[113].status.code(), core::StatusCode::kAlreadyExists);
+  const SessionStats stats = session->Stats();
+  EXPECT_EQ(stats.skipped_sequences, 299u);
+  EXPECT_EQ(stats.duplicate_messages, 2u);
+  EXPECT_EQ(stats.rejected_messages, 11u);
+  EXPECT_EQ(stats.applied_messages, 101u);
+  EXPECT_EQ(session->LastSequence("robot"), 400u);
+}
+
+TEST(SessionTest, AnUnrecordedRejectionLeavesTheSequenceForTheResend) {
+  auto session = MakeSession();
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(1.0);
+  Feed(session.get(), {inputs.begin(), inputs.begin() + 10}, sink);
+  SensorInput limited = inputs[10];
+  limited.unrecorded = true;
+  limited.rejected = core::Status::ResourceExhausted("over the rate limit");
+  FeedCounting(session.get(), {limited}, sink);
+  EXPECT_EQ(sink->outcomes().back().status.code(), core::StatusCode::kResourceExhausted);
+  EXPECT_EQ(session->LastSequence("robot"), 10u);
+  FeedCounting(session.get(), {inputs[10]}, sink);  // Sent again once the limit allows.
+  EXPECT_TRUE(sink->outcomes().back().status.ok());
+  EXPECT_FALSE(sink->outcomes().back().duplicate);
+  EXPECT_EQ(session->Stats().applied_messages, 11u);
+}
+
+// A worker busy with a long queue of costly inputs stops within one input's time when the
+// session closes (DeleteSession, SIGTERM); what it had not applied is not acknowledged.
+TEST(SessionTest, ClosingStopsAfterTheInputBeingAppliedAndAcknowledgesNoneOfTheQueued) {
+  const core::Scenario scenario = core::CaseStudyOne();
+  core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  options.algorithm = core::Algorithm::kMpf;
+  options.particles.pose_particles = 3000;  // Each step some milliseconds: the queue, seconds.
+  std::shared_ptr<Session> session;
+  ASSERT_TRUE(Session::Create("busy", Valid(options),
+                              {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, {},
+                              &session)
+                  .ok());
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(60.0);
+  size_t queued = 0;
+  for (const auto& input : inputs) {
+    if (session->Enqueue(input, sink) != EnqueueResult::kQueued) break;
+    ++queued;
+  }
+  ASSERT_GT(queued, 2000u);
+  sink->WaitFor(1);  // The worker is busy.
+  const auto start = std::chrono::steady_clock::now();
+  session->Close();
+  const auto took = std::chrono::steady_clock::now() - start;
+  EXPECT_LT(took, testing::Scaled(std::chrono::seconds(2))) << "Close drained the queue";
+  const auto outcomes = sink->outcomes();
+  ASSERT_EQ(outcomes.size(), queued) << "every queued input has its outcome";
+  size_t applied = 0, unacknowledged = 0;
+  for (const auto& outcome : outcomes) {
+    if (outcome.unacknowledged) {
+      ++unacknowledged;
+      EXPECT_EQ(outcome.status.code(), core::StatusCode::kUnavailable);
+    } else {
+      EXPECT_EQ(unacknowledged, 0u) << "an input applied after one that was abandoned";
+      ++applied;
+    }
+  }
+  EXPECT_GT(unacknowledged, queued / 2);
+  EXPECT_EQ(session->Stats().applied_messages, applied);
 }
 
 TEST(SessionTest, TrajectoryPagesGiveEveryPublishedPoseAndForgetOnlyTheOldest) {
@@ -636,18 +746,17 @@ std::string SnapshotCaseName(const ::testing::TestParamInfo<SnapshotCase>& info)
          (info.param.constrained ? "_constrained" : "");
 }
 
+// The EKF's observability constraint keeps state of its own (the rotation directions), which a
+// snapshot must carry. Registered first, as it once exposed the smoother's restore depending on
+// the process's history (its window covariance took Ceres's parameter blocks in address order).
+INSTANTIATE_TEST_SUITE_P(ConstrainedEkf, SessionSnapshotTest,
+                         ::testing::Values(SnapshotCase{core::Algorithm::kEkf, true}),
+                         SnapshotCaseName);
 INSTANTIATE_TEST_SUITE_P(EveryAlgorithm, SessionSnapshotTest,
                          ::testing::Values(SnapshotCase{core::Algorithm::kEkf},
                                            SnapshotCase{core::Algorithm::kMpf},
                                            SnapshotCase{core::Algorithm::kFastSlam2},
                                            SnapshotCase{core::Algorithm::kSmoother}),
-                         SnapshotCaseName);
-// The EKF's observability constraint keeps state of its own (the rotation directions), which a
-// snapshot must carry. Registered after the others: run before the smoother's case in the same
-// process, that case fails (the smoother's restore depends on the process's history; not
-// understood yet, see the closing note of 2026-12-18).
-INSTANTIATE_TEST_SUITE_P(ConstrainedEkf, SessionSnapshotTest,
-                         ::testing::Values(SnapshotCase{core::Algorithm::kEkf, true}),
                          SnapshotCaseName);
 
 }  // namespace

@@ -28,6 +28,12 @@ struct SensorInput {
   // The rsp.v1.SensorMessage as it arrived, kept for a durable session's journal (empty
   // otherwise, or when the message was rejected before it was decoded).
   std::string wire;
+  // MessageDigest of those bytes, what a re-send is compared with; 0: not known.
+  uint64_t digest = 0;
+  // Refused before it had a place in the stream's order (over a rate limit, or sequence 0):
+  // neither journaled nor applied, and the stream's sequence stays, so the client may send it
+  // again. `rejected` says why.
+  bool unrecorded = false;
 };
 
 // What became of one input: applied (ok), rejected with a reason, or skipped as a duplicate.
@@ -35,10 +41,13 @@ struct InputOutcome {
   uint64_t sequence = 0;
   core::Status status;
   bool duplicate = false;
-  // The journal cannot make the input durable (a full disk): no acknowledgement. The stream
-  // ends with `status`; the client resends what was not acknowledged once the session takes
-  // input again.
-  bool not_durable = false;
+  // The input jumped over [skipped_first, skipped_last] of its stream (0, 0: no jump).
+  uint64_t skipped_first = 0;
+  uint64_t skipped_last = 0;
+  // Not acknowledged: the journal cannot make the input durable (a full disk), or the session
+  // closed before applying it. The stream ends with `status`; the client resends what was not
+  // acknowledged once the session takes input again.
+  bool unacknowledged = false;
 };
 
 // Receives the outcomes of one stream's inputs, in order: from the session's worker thread, or

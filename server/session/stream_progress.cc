@@ -15,6 +15,7 @@ void StreamProgress::Outcome(const InputOutcome& outcome) {
   --outstanding_;
   applied_ = std::max(applied_, outcome.sequence);
   if (!outcome.status.ok()) rejections_.push_back(outcome);
+  if (outcome.skipped_first > 0) skipped_.emplace_back(outcome.skipped_first, outcome.skipped_last);
   dirty_ = true;
 }
 
@@ -49,6 +50,8 @@ StreamProgress::Step StreamProgress::Next(Clock::time_point now, bool failed) {
     step.applied_sequence = applied_;
     step.rejections = std::move(rejections_);
     rejections_.clear();
+    step.skipped = std::move(skipped_);
+    skipped_.clear();
     dirty_ = false;
     writing_ = true;
     return step;

@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include "server/session/session_types.h"
@@ -28,8 +29,9 @@ class StreamProgress {
     enum class Kind { kNone, kWriteAck, kArmTimer, kFinish };
     Kind kind = Kind::kNone;
     uint64_t applied_sequence = 0;         // kWriteAck: everything up to here is handled,
-    std::vector<InputOutcome> rejections;  // these of them rejected.
-    Clock::time_point timer_at;            // kArmTimer: call TimerFired() then.
+    std::vector<InputOutcome> rejections;  // these of them rejected,
+    std::vector<std::pair<uint64_t, uint64_t>> skipped;  // and these ranges jumped over.
+    Clock::time_point timer_at;                          // kArmTimer: call TimerFired() then.
   };
 
   explicit StreamProgress(Clock::duration interval) : interval_(interval) {}
@@ -64,6 +66,7 @@ class StreamProgress {
   int64_t outstanding_ = 0;
   uint64_t applied_ = 0;
   std::vector<InputOutcome> rejections_;
+  std::vector<std::pair<uint64_t, uint64_t>> skipped_;
   Clock::time_point last_ack_;
 };
 

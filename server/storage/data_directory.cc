@@ -216,6 +216,7 @@ core::Status SessionJournalFile::Append(const SensorInput& input) {
   record_.Clear();
   record_.set_stream_id(input.stream_id);
   record_.set_sequence(input.sequence);
+  record_.set_digest(input.digest);
   if (!input.rejected.ok()) {
     record_.set_rejected_code(static_cast<int32_t>(input.rejected.code()));
     record_.set_rejected_message(input.rejected.message());
@@ -400,6 +401,7 @@ core::Status SessionJournalFile::Replay(const Decoder& decode,
           } else {
             RSP_RETURN_IF_ERROR(decode(record, &input));
           }
+          input.digest = record.digest();
           apply(input);
           return core::Status::Ok();
         },
