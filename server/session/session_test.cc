@@ -639,6 +639,31 @@ class MemoryJournal : public InputJournal {
   size_t last_snapshot_ = 0;
 };
 
+// A message refused over a rate limit is not journaled: a replay must not hold it, and its
+// sequence stays free for the resend.
+TEST(SessionJournalTest, AnUnrecordedRejectionIsNotJournaled) {
+  const core::Scenario scenario = core::CaseStudyOne();
+  auto journal = std::make_shared<MemoryJournal>(1 << 20);
+  std::shared_ptr<Session> session;
+  ASSERT_TRUE(Session::Create("a", Valid(core::DefaultPipelineOptions(scenario)),
+                              {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, {},
+                              &session, {journal, {}})
+                  .ok());
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(1.0);
+  Feed(session.get(), {inputs.begin(), inputs.begin() + 5}, sink);
+  SensorInput limited = inputs[5];
+  limited.unrecorded = true;
+  limited.rejected = core::Status::ResourceExhausted("over the rate limit");
+  FeedCounting(session.get(), {limited, inputs[5]}, sink);
+  session->Close();
+  ASSERT_EQ(journal->inputs.size(), 6u);
+  for (size_t k = 0; k < journal->inputs.size(); ++k) {
+    EXPECT_TRUE(journal->inputs[k].rejected.ok()) << k;
+    EXPECT_EQ(journal->inputs[k].sequence, k + 1);
+  }
+}
+
 bool SameMap(const SessionSnapshot& a, const SessionSnapshot& b) {
   if (a.applied_messages != b.applied_messages || a.estimate.time != b.estimate.time ||
       a.estimate.pose.pose.vector() != b.estimate.pose.pose.vector() ||
