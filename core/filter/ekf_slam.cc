@@ -272,6 +272,37 @@ Status EkfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
   return Status::Ok();
 }
 
+Status EkfSlam::MergeLandmarks(int64_t keep, int64_t drop) {
+  const auto kept = slot_of_id_.find(keep), dropped = slot_of_id_.find(drop);
+  if (keep == drop || kept == slot_of_id_.end() || dropped == slot_of_id_.end()) {
+    return Status::InvalidArgument("cannot merge landmark " + std::to_string(drop) + " into " +
+                                   std::to_string(keep) + ": both must be mapped, and distinct");
+  }
+  ApplyDeferredMotion();
+  const int n = dimension();
+  const int i = StateIndex(keep), j = StateIndex(drop);
+  auto P = P_.topLeftCorner(n, n);
+  // H = [0 .. I (keep) .. -I (drop) .. 0]: P H^T is the difference of two column blocks.
+  const Eigen::MatrixX2d PHt = LandmarkColumns(i) - LandmarkColumns(j);
+  Eigen::Matrix2d S = PHt.middleRows<2>(i) - PHt.middleRows<2>(j);
+  constexpr double kFloorM2 = 1e-10;  // (10 um)^2: exact for any map, and S stays PD.
+  S = 0.5 * (S + S.transpose()) + kFloorM2 * Eigen::Matrix2d::Identity();
+  const Eigen::LLT<Eigen::Matrix2d> llt(S);
+  if (llt.info() != Eigen::Success) {
+    return Status::FailedPrecondition("the merge's innovation matrix is not positive definite");
+  }
+  const Eigen::Vector2d nu = x_.segment<2>(j) - x_.segment<2>(i);
+  x_.head(n) += PHt * llt.solve(nu);
+  x_(2) = WrapAngle(x_(2));
+  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
+  LowerDowndate(P, W);
+  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
+  landmarks_[kept->second].sightings += landmarks_[dropped->second].sightings;
+  RemoveLandmark(drop);
+  changes_.all = true;
+  return Status::Ok();
+}
+
 void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   const auto it = slot_of_id_.find(landmark_id);
   if (it == slot_of_id_.end()) return;

@@ -60,6 +60,10 @@ class EkfSlam : public SlamFilter {
                 const std::vector<Match>& matches) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
+  // The update with h(x) = l_keep - l_drop = 0 (noise-free but for a floor that keeps its
+  // innovation matrix positive definite), which moves the pose and every correlated landmark
+  // as the right association would have, then the removal of `drop`. O(n^2).
+  Status MergeLandmarks(int64_t keep, int64_t drop) override;
 
   std::vector<int64_t> LandmarksNearSensor(double radius) const override;
   std::optional<int64_t> FindByKnownId(int64_t known_id) const override;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
+#include <optional>
 #include <random>
 
 #include "core/motion/motion_models.h"
@@ -62,6 +63,61 @@ TEST_F(EkfSlamTest, NewLandmarkCarriesFullCrossCovariance) {
       G_r * before.topLeftCorner<3, 3>() * G_r.transpose() + G_z * R * G_z.transpose();
   EXPECT_TRUE(P.block(kR + 2, kR + 2, 2, 2).isApprox(P_new));
   EXPECT_TRUE(P.topLeftCorner(kR + 2, kR + 2).isApprox(before));
+}
+
+// A post re-seen after a stretch and mapped a second time, then merged: the exact merge (the
+// measurement that the two are one point, then one removed) gives the filter that associated
+// right from the start, to second order in the errors: pose and map within 1 mm, covariance
+// within 2 %.
+TEST_F(EkfSlamTest, AMergeEqualsTheFilterThatAssociatedRightFromTheStart) {
+  EkfSlam right({{0.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-4},
+                std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor_);
+  const Eigen::Vector2d post(1.5, 0.4), beacon(0.8, -1.2);
+  const auto add = [&](EkfSlam* filter, const Eigen::Vector2d& l) {
+    return filter->AddLandmark(Observation(sensor_.Predict(filter->pose().pose, l, nullptr, nullptr)));
+  };
+  const int64_t post_id = add(&ekf_, post), beacon_id = add(&ekf_, beacon);
+  ASSERT_EQ(add(&right, post), post_id);
+  ASSERT_EQ(add(&right, beacon), beacon_id);
+  Pose2 truth;
+  std::mt19937 noise(3);
+  std::normal_distribution<double> unit;
+  std::optional<int64_t> twin;  // The post's second landmark in ekf_.
+  for (int k = 1; k <= 30; ++k) {
+    const Increment step{0.05, 0.02};
+    truth = ApplyEuler(truth, step).pose;
+    const Increment measured{step.distance * (1 + 0.02 * unit(noise)), step.dtheta + 0.002 * unit(noise)};
+    ekf_.Predict(measured, 0.1);
+    right.Predict(measured, 0.1);
+    std::vector<RangeBearing> seen;
+    for (const Eigen::Vector2d& l : {post, beacon}) {
+      Eigen::Vector2d z = sensor_.Predict(truth, l, nullptr, nullptr);
+      z += Eigen::Vector2d(0.01 * unit(noise), 0.01 * unit(noise));
+      seen.push_back(Observation(z));
+    }
+    if (k == 15) twin = ekf_.AddLandmark(seen[0]);  // The revisit not recognised.
+    const int64_t post_in_ekf = twin ? *twin : post_id;
+    const std::vector<Match> matches =
+        k == 15 ? std::vector<Match>{{1, beacon_id, 0.0}}
+                : std::vector<Match>{{0, post_in_ekf, 0.0}, {1, beacon_id, 0.0}};
+    ASSERT_TRUE(ekf_.Update(seen, matches).ok());
+    ASSERT_TRUE(right.Update(seen, {{0, post_id, 0.0}, {1, beacon_id, 0.0}}).ok());
+  }
+  const Eigen::Vector2d apart = ekf_.landmark(post_id)->position - ekf_.landmark(*twin)->position;
+  ASSERT_GT(apart.norm(), 1e-3) << "the twins differ before the merge";
+  ASSERT_TRUE(ekf_.MergeLandmarks(post_id, *twin).ok());
+  EXPECT_EQ(ekf_.landmark_count(), 2);
+  EXPECT_FALSE(ekf_.landmark(*twin));
+  EXPECT_EQ(ekf_.landmark(post_id)->sightings, right.landmark(post_id)->sightings);
+  EXPECT_LT((ekf_.landmark(post_id)->position - right.landmark(post_id)->position).norm(), 1e-3);
+  EXPECT_LT((ekf_.landmark(beacon_id)->position - right.landmark(beacon_id)->position).norm(),
+            1e-3);
+  EXPECT_LT((ekf_.pose().pose.vector() - right.pose().pose.vector()).norm(), 1e-3);
+  const Eigen::MatrixXd P = ekf_.covariance(), Q = right.covariance();
+  ASSERT_EQ(P.rows(), Q.rows());
+  EXPECT_LT((P - Q).norm(), 0.02 * Q.norm());
+  ExpectSymmetricPositiveSemiDefinite();
+  EXPECT_EQ(ekf_.MergeLandmarks(post_id, post_id).code(), StatusCode::kInvalidArgument);
 }
 
 TEST_F(EkfSlamTest, PredictionChangesOnlyRobotRowsAndColumns) {

@@ -84,6 +84,13 @@ class SlamFilter : public LandmarkMapView {
   // Removes a landmark and everything the estimate knew of it.
   virtual void RemoveLandmark(int64_t landmark_id) = 0;
 
+  // Two landmarks found to be one object mapped twice: `drop` is merged into `keep` (its
+  // sightings count for `keep`) and removed. The EKF applies it exactly, as the measurement that
+  // the two are one point; the other filters do not merge (FAILED_PRECONDITION).
+  virtual Status MergeLandmarks(int64_t /*keep*/, int64_t /*drop*/) {
+    return Status::FailedPrecondition("this filter does not merge landmarks (the EKF does)");
+  }
+
   virtual PoseEstimate pose() const = 0;
   virtual std::vector<LandmarkEstimate> landmarks() const = 0;
   virtual std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const = 0;
