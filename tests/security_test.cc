@@ -437,8 +437,10 @@ TEST(SecurityTest, FreshStreamIdsShareTheRateLimit) {
     std::vector<pb::Rejection> rejections;
     const std::vector<pb::SensorMessage> part(messages.begin() + 10 * k,
                                               messages.begin() + 10 * k + 10);
-    ASSERT_TRUE(
-        RawStream(writer, "rotating", "id-" + std::to_string(k), part, 1, &rejections).ok());
+    const grpc::Status streamed =
+        RawStream(writer, "rotating", "id-" + std::to_string(k), part, 1, &rejections);
+    ASSERT_TRUE(streamed.ok()) << "stream " << k << ": " << streamed.error_code() << " "
+                               << streamed.error_message();
     accepted += part.size() - rejections.size();
   }
   const double seconds =

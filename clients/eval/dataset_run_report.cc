@@ -127,6 +127,7 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   if (stats.has_calibration()) calibration = proto::FromProto(stats.calibration());
   AddHealthRows(proto::FromProto(stats.consistency()), calibration, rows, prefix);
   add("landmarks_refused_at_cap", std::to_string(stats.landmarks_refused_at_cap()));
+  add("landmarks_merged", std::to_string(stats.landmarks_merged()));
   if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
   add("duration_s", FormatFixed(r.dataset.duration_s, 1));
   add("wall_time_s", FormatFixed(r.run.wall_time_s, 2));

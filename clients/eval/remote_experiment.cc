@@ -153,6 +153,8 @@ core::Status Finish(const RemoteOptions& remote, const core::Scenario& scenario,
   result->maintenance.promoted = static_cast<int64_t>(stats.landmarks_promoted());
   result->maintenance.dropped_tentative = static_cast<int64_t>(stats.tentative_dropped());
   result->maintenance.dropped_confirmed = static_cast<int64_t>(stats.landmarks_dropped());
+  result->maintenance.merged = static_cast<int64_t>(stats.landmarks_merged());
+  result->maintenance.largest_merge_correction_m = stats.largest_merge_correction_m();
   result->consistency = proto::FromProto(stats.consistency());
   if (stats.has_calibration()) result->calibration = proto::FromProto(stats.calibration());
   return core::Status::Ok();

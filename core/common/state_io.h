@@ -22,7 +22,7 @@ namespace rsp::core {
 // The layout snapshots are written in, and the oldest one still read. 2: calibration and the
 // consistency monitor; 3: the pipeline's unconfirmed time jump, its counts of time gaps and of
 // fused detections; 4: a session's count of skipped sequence numbers and the digests of its
-// streams' recent messages (what a re-send is compared with).
+// streams' recent messages (what a re-send is compared with), map maintenance's merges.
 inline constexpr uint32_t kStateLayout = 4;
 inline constexpr uint32_t kOldestStateLayout = 2;
 

@@ -90,6 +90,7 @@ class SlamFilter : public LandmarkMapView {
   virtual Status MergeLandmarks(int64_t /*keep*/, int64_t /*drop*/) {
     return Status::FailedPrecondition("this filter does not merge landmarks (the EKF does)");
   }
+  virtual bool merges_landmarks() const { return false; }
 
   virtual PoseEstimate pose() const = 0;
   virtual std::vector<LandmarkEstimate> landmarks() const = 0;

@@ -45,6 +45,7 @@ void MapMaintenance::CountConfirmedMisses(const Association& association, SlamFi
     in_view.push_back({id, z, seen.count(id) > 0});
   }
   doubles_.Observe(in_view);
+  if (options_.merge_doubles && filter->merges_landmarks()) MergeDoubles(filter);
   if (options_.drop_confirmed_after_misses == 0) return;
   for (const auto& landmark : in_view) {
     if (landmark.seen) continue;
@@ -54,6 +55,19 @@ void MapMaintenance::CountConfirmedMisses(const Association& association, SlamFi
       confirmed_misses_.erase(landmark.id);
       ++counts_.dropped_confirmed;
     }
+  }
+}
+
+void MapMaintenance::MergeDoubles(SlamFilter* filter) {
+  for (const auto& [keep, drop] : doubles_.Suspects()) {
+    if (!filter->landmark(keep) || !filter->landmark(drop)) continue;  // Merged already.
+    const Eigen::Vector2d before = filter->pose().pose.translation();
+    if (!filter->MergeLandmarks(keep, drop).ok()) continue;
+    doubles_.Forget(drop);
+    confirmed_misses_.erase(drop);
+    ++counts_.merged;
+    counts_.largest_merge_correction_m = std::max(
+        counts_.largest_merge_correction_m, (filter->pose().pose.translation() - before).norm());
   }
 }
 
@@ -165,7 +179,9 @@ void MapMaintenance::SaveState(StateWriter* out) const {
   out->Put(counts_.dropped_tentative);
   out->Put(counts_.dropped_confirmed);
   out->Put(counts_.refused_at_cap);
-  doubles_.SaveState(out);  // Layout 3.
+  doubles_.SaveState(out);   // Layout 3.
+  out->Put(counts_.merged);  // Layout 4.
+  out->Put(counts_.largest_merge_correction_m);
 }
 
 bool MapMaintenance::LoadState(StateReader* in) {
@@ -197,7 +213,10 @@ bool MapMaintenance::LoadState(StateReader* in) {
     return false;
   }
   doubles_ = DoubleLandmarks(options_.doubles);  // An older layout has no evidence yet.
-  return in->layout() < 3 || doubles_.LoadState(in);
+  if (in->layout() < 3) return true;
+  if (!doubles_.LoadState(in)) return false;
+  return in->layout() < 4 ||
+         (in->Get(&counts_.merged) && in->Get(&counts_.largest_merge_correction_m));
 }
 
 }  // namespace rsp::core

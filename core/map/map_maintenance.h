@@ -27,6 +27,8 @@ struct MapMaintenanceOptions {
   static constexpr int kMaxLandmarks = 100000;
   int max_landmarks = 1000;
   DoubleLandmarkOptions doubles;  // Watching the map for landmarks mapped twice.
+  // Merge the suspected doubles, where the filter can (SlamFilter::MergeLandmarks).
+  bool merge_doubles = false;
 
   Status Validate() const;
 };
@@ -36,6 +38,8 @@ struct MapMaintenanceCounts {
   int64_t dropped_tentative = 0;
   int64_t dropped_confirmed = 0;
   int64_t refused_at_cap = 0;  // Candidates not started and promotions refused at max_landmarks.
+  int64_t merged = 0;          // Suspected doubles merged (merge_doubles).
+  double largest_merge_correction_m = 0.0;  // The pose's largest move by one merge.
 };
 
 // Map maintenance (the paper's false and doubled features): observations that match nothing
@@ -78,6 +82,8 @@ class MapMaintenance {
 
   // Counts (and drops) mapped landmarks in view and unseen; tells doubles_ what was in view.
   void CountConfirmedMisses(const Association& association, SlamFilter* filter);
+  // Merges the suspected doubles the filter can merge, the younger id into the older.
+  void MergeDoubles(SlamFilter* filter);
   Tentative* FindTentative(const RangeBearing& observation, const Eigen::Vector2d& position);
 
   MapMaintenanceOptions options_;

@@ -140,5 +140,42 @@ TEST_F(MapMaintenanceTest, RemovesAMappedLandmarkUnseenInViewButKeepsOthers) {
   EXPECT_EQ(maintenance.counts().dropped_confirmed, 1);
 }
 
+// Two landmarks never seen together, each seen where the other was predicted and missed: one
+// post mapped twice. With merge_doubles the younger is merged into the older (the EKF's exact
+// merge); without, both stay and the pair is reported.
+TEST_F(MapMaintenanceTest, MergesASuspectedDoubleIntoTheOlderLandmarkWhenAsked) {
+  for (const bool merge : {false, true}) {
+    SCOPED_TRACE(merge ? "merging" : "reporting only");
+    EkfSlam ekf({{0, 0, 0}, Eigen::Matrix3d::Identity() * 1e-6}, std::make_shared<OdometryModel>(),
+                MotionNoiseOptions{}, sensor_);
+    ekf_ = ekf;
+    options_.promote_after_sightings = 1;
+    options_.drop_confirmed_after_misses = 0;
+    options_.merge_doubles = merge;
+    MapMaintenance maintenance(options_, laser_, sensor_);
+    ScanOfNew(&maintenance, {{0.5, 0.2}});
+    ScanOfNew(&maintenance, {{0.6, 0.35}});
+    ASSERT_EQ(ekf_.landmark_count(), 2);
+    const int64_t older = ekf_.landmarks()[0].id, younger = ekf_.landmarks()[1].id;
+    for (int scan = 0; scan < 6; ++scan) {
+      const bool first = scan < 3;
+      Association association;
+      association.matches.push_back({0, first ? older : younger, 0.0});
+      maintenance.Maintain({See(first ? Eigen::Vector2d(0.5, 0.2) : Eigen::Vector2d(0.6, 0.35))},
+                           association, &ekf_);
+    }
+    if (merge) {
+      ASSERT_EQ(ekf_.landmark_count(), 1);
+      EXPECT_EQ(ekf_.landmarks()[0].id, older);
+      EXPECT_EQ(maintenance.counts().merged, 1);
+      EXPECT_EQ(maintenance.health().suspected_doubles, 0);
+    } else {
+      EXPECT_EQ(ekf_.landmark_count(), 2);
+      EXPECT_EQ(maintenance.counts().merged, 0);
+      EXPECT_EQ(maintenance.health().suspected_doubles, 1);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace rsp::core

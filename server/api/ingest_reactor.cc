@@ -90,7 +90,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
 
   void OnDone() override {
     link_->Detach();
-    if (session_) session_->CloseStream();
+    if (session_ && !stream_released_) session_->CloseStream();
     delete this;
   }
 
@@ -271,6 +271,13 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
         return;
       case server::StreamProgress::Step::Kind::kFinish: {
         const grpc::Status status = finish_status_;
+        // The stream's slot is free before the client hears the end (OnDone may come much
+        // later on a loaded server): a client that opens its next stream at once is not
+        // refused as over --max-streams-per-session.
+        if (session_ && !stream_released_) {
+          stream_released_ = true;
+          session_->CloseStream();
+        }
         lock.unlock();
         Finish(status);
         return;
@@ -285,7 +292,8 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   const size_t max_message_bytes_;
   const int max_streams_;
   RateBuckets* rate_buckets_;
-  const double rate_;  // Messages per second; 0: no limit.
+  bool stream_released_ = false;  // Its session's stream count was given back (at kFinish).
+  const double rate_;             // Messages per second; 0: no limit.
   std::shared_ptr<ReactorLink<IngestReactor>> link_;
   std::shared_ptr<Sink> sink_;
   std::shared_ptr<server::Session> session_;

@@ -94,6 +94,8 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   out->set_landmarks_promoted(static_cast<uint64_t>(stats.maintenance.promoted));
   out->set_tentative_dropped(static_cast<uint64_t>(stats.maintenance.dropped_tentative));
   out->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
+  out->set_landmarks_merged(static_cast<uint64_t>(stats.maintenance.merged));
+  out->set_largest_merge_correction_m(stats.maintenance.largest_merge_correction_m);
   if (stats.effective_sample_size) out->set_effective_sample_size(*stats.effective_sample_size);
   if (stats.relocalization) ToProto(*stats.relocalization, out->mutable_localization());
   ToProto(stats.consistency, out->mutable_consistency());

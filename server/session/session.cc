@@ -345,6 +345,7 @@ core::Status Session::Dispatch(const SensorInput& input) {
   }
   const double time_before = pipeline_->time();
   const int64_t gaps_before = pipeline_->counts().time_gaps;
+  const int64_t merges_before = pipeline_->maintenance_counts().merged;
   const core::Status status = std::visit(
       [&](const auto& payload) {
         using T = std::decay_t<decltype(payload)>;
@@ -367,6 +368,14 @@ core::Status Session::Dispatch(const SensorInput& input) {
         "session '{}': robot time jumped from {:.3f} s to {:.3f} s, confirmed by {} "
         "inputs: taken as a gap (the inputs before the confirmation were rejected)",
         id_, time_before, pipeline_->time(), options_.time_jump_confirmations);
+  }
+  if (const auto& maintenance = pipeline_->maintenance_counts();
+      maintenance.merged > merges_before) {
+    spdlog::info(
+        "session '{}': {} suspected double(s) merged at robot time {:.3f} s ({} so far; the "
+        "largest pose correction by one merge {:.3f} m)",
+        id_, maintenance.merged - merges_before, pipeline_->time(), maintenance.merged,
+        maintenance.largest_merge_correction_m);
   }
   return status;
 }
