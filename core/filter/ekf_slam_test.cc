@@ -74,7 +74,8 @@ TEST_F(EkfSlamTest, AMergeEqualsTheFilterThatAssociatedRightFromTheStart) {
                 std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor_);
   const Eigen::Vector2d post(1.5, 0.4), beacon(0.8, -1.2);
   const auto add = [&](EkfSlam* filter, const Eigen::Vector2d& l) {
-    return filter->AddLandmark(Observation(sensor_.Predict(filter->pose().pose, l, nullptr, nullptr)));
+    return filter->AddLandmark(
+        Observation(sensor_.Predict(filter->pose().pose, l, nullptr, nullptr)));
   };
   const int64_t post_id = add(&ekf_, post), beacon_id = add(&ekf_, beacon);
   ASSERT_EQ(add(&right, post), post_id);
@@ -86,7 +87,8 @@ TEST_F(EkfSlamTest, AMergeEqualsTheFilterThatAssociatedRightFromTheStart) {
   for (int k = 1; k <= 30; ++k) {
     const Increment step{0.05, 0.02};
     truth = ApplyEuler(truth, step).pose;
-    const Increment measured{step.distance * (1 + 0.02 * unit(noise)), step.dtheta + 0.002 * unit(noise)};
+    const Increment measured{step.distance * (1 + 0.02 * unit(noise)),
+                             step.dtheta + 0.002 * unit(noise)};
     ekf_.Predict(measured, 0.1);
     right.Predict(measured, 0.1);
     std::vector<RangeBearing> seen;
