@@ -260,6 +260,35 @@ TEST_F(DatasetTest, ARunOverAPoorLinkEqualsTheRunOverACleanOne) {
   }
 }
 
+// The link of a poor wireless hop (round trips of 400 +- 200 ms, 256 kbps, a 3-s cut every 10 s):
+// every call's handshake outlasts gRPC's 50 ms first connection attempt. The run streams through
+// the cuts and its reads after the stream (GetTrajectory) get through: the same poses as clean.
+TEST_F(DatasetTest, ARunOverAWirelessHopThatKeepsCuttingEqualsTheCleanRun) {
+  clients::MrclamOptions reader;
+  reader.robot = 1;
+  reader.max_time_s = 120.0;
+  clients::Dataset dataset;
+  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
+  clients::DatasetRun clean, poor;
+  ASSERT_TRUE(clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), &clean).ok());
+  clients::LinkOptions link_options;
+  ASSERT_TRUE(clients::ParseLinkSpec("delay_ms=200,jitter_ms=100,kbps=256,cut_every_s=10,cut_s=3",
+                                     &link_options)
+                  .ok());
+  std::unique_ptr<clients::LinkEmulator> link;
+  ASSERT_TRUE(clients::LinkEmulator::Start(link_options, "127.0.0.1", server_->port(), &link).ok());
+  auto options = RunOptions("mrclam");
+  options.server = "127.0.0.1:" + std::to_string(link->port());
+  const core::Status status = clients::RunDatasetThroughServer(dataset, options, &poor);
+  ASSERT_TRUE(status.ok()) << status.message();
+  EXPECT_GT(link->stats().cuts, 0);
+  ASSERT_EQ(poor.trajectory.size(), clean.trajectory.size());
+  for (size_t i = 0; i < clean.trajectory.size(); ++i) {
+    ASSERT_EQ(poor.trajectory[i].second.x, clean.trajectory[i].second.x) << i;
+    ASSERT_EQ(poor.trajectory[i].second.theta, clean.trajectory[i].second.theta) << i;
+  }
+}
+
 TEST(DatasetScoringTest, RigidFitRecoversARotationAndTranslation) {
   const core::Pose2 truth{1.5, -2.0, 0.7};
   std::vector<Eigen::Vector2d> from = {{0, 0}, {3, 1}, {-2, 4}, {5, -3}}, to;
