@@ -55,6 +55,38 @@ class DatasetTest : public ::testing::Test {
     return options;
   }
 
+  // MRCLAM robot 1's first `seconds`, once straight to the server (`clean`) and once through a
+  // link emulator on `link_spec` (`poor`, with the emulator's cut count).
+  void Over(double seconds, const std::string& link_spec, clients::DatasetRun* clean,
+            clients::DatasetRun* poor, int* cuts) {
+    clients::MrclamOptions reader;
+    reader.robot = 1;
+    reader.max_time_s = seconds;
+    clients::Dataset dataset;
+    ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
+    ASSERT_TRUE(clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), clean).ok());
+    clients::LinkOptions link_options;
+    ASSERT_TRUE(clients::ParseLinkSpec(link_spec, &link_options).ok());
+    std::unique_ptr<clients::LinkEmulator> link;
+    ASSERT_TRUE(
+        clients::LinkEmulator::Start(link_options, "127.0.0.1", server_->port(), &link).ok());
+    auto options = RunOptions("mrclam");
+    options.server = "127.0.0.1:" + std::to_string(link->port());
+    const core::Status status = clients::RunDatasetThroughServer(dataset, options, poor);
+    ASSERT_TRUE(status.ok()) << status.message();
+    *cuts = link->stats().cuts;
+  }
+
+  static void ExpectSamePoses(const clients::DatasetRun& actual,
+                              const clients::DatasetRun& expected) {
+    ASSERT_EQ(actual.trajectory.size(), expected.trajectory.size());
+    for (size_t i = 0; i < expected.trajectory.size(); ++i) {
+      ASSERT_EQ(actual.trajectory[i].first, expected.trajectory[i].first) << i;
+      ASSERT_EQ(actual.trajectory[i].second.x, expected.trajectory[i].second.x) << i;
+      ASSERT_EQ(actual.trajectory[i].second.theta, expected.trajectory[i].second.theta) << i;
+    }
+  }
+
   std::unique_ptr<server::RspServer> server_;
 };
 
@@ -229,64 +261,28 @@ TEST_F(DatasetTest, MrclamKnownAssociationMapsEveryLandmarkAndFindsTheSwappedPai
 }
 
 TEST_F(DatasetTest, ARunOverAPoorLinkEqualsTheRunOverACleanOne) {
-  clients::MrclamOptions reader;
-  reader.robot = 1;
-  reader.max_time_s = 400.0;
-  clients::Dataset dataset;
-  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
   clients::DatasetRun clean, poor;
-  ASSERT_TRUE(clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), &clean).ok());
-
-  clients::LinkOptions link_options;
-  ASSERT_TRUE(
-      clients::ParseLinkSpec("delay_ms=5,jitter_ms=3,kbps=8000,cut_every_s=0.3,cut_s=0.05,seed=3",
-                             &link_options)
-          .ok());
-  std::unique_ptr<clients::LinkEmulator> link;
-  ASSERT_TRUE(clients::LinkEmulator::Start(link_options, "127.0.0.1", server_->port(), &link).ok());
-  auto options = RunOptions("mrclam");
-  options.server = "127.0.0.1:" + std::to_string(link->port());
-  const core::Status status = clients::RunDatasetThroughServer(dataset, options, &poor);
-  ASSERT_TRUE(status.ok()) << status.message();
-  EXPECT_GT(link->stats().cuts, 0);
+  int cuts = 0;
+  ASSERT_NO_FATAL_FAILURE(Over(400.0,
+                               "delay_ms=5,jitter_ms=3,kbps=8000,cut_every_s=0.3,cut_s=0.05,seed=3",
+                               &clean, &poor, &cuts));
+  EXPECT_GT(cuts, 0);
   EXPECT_GT(poor.stream_reconnects, 0);
   EXPECT_EQ(poor.rejected, 0u);
   // Nothing lost, nothing applied twice: the same poses, bit for bit.
-  ASSERT_EQ(poor.trajectory.size(), clean.trajectory.size());
-  for (size_t i = 0; i < clean.trajectory.size(); ++i) {
-    ASSERT_EQ(poor.trajectory[i].first, clean.trajectory[i].first) << i;
-    ASSERT_EQ(poor.trajectory[i].second.x, clean.trajectory[i].second.x) << i;
-    ASSERT_EQ(poor.trajectory[i].second.theta, clean.trajectory[i].second.theta) << i;
-  }
+  ExpectSamePoses(poor, clean);
 }
 
 // The link of a poor wireless hop (round trips of 400 +- 200 ms, 256 kbps, a 3-s cut every 10 s):
 // every call's handshake outlasts gRPC's 50 ms first connection attempt. The run streams through
 // the cuts and its reads after the stream (GetTrajectory) get through: the same poses as clean.
 TEST_F(DatasetTest, ARunOverAWirelessHopThatKeepsCuttingEqualsTheCleanRun) {
-  clients::MrclamOptions reader;
-  reader.robot = 1;
-  reader.max_time_s = 120.0;
-  clients::Dataset dataset;
-  ASSERT_TRUE(clients::ReadMrclam(kMrclam, reader, &dataset).ok());
   clients::DatasetRun clean, poor;
-  ASSERT_TRUE(clients::RunDatasetThroughServer(dataset, RunOptions("mrclam"), &clean).ok());
-  clients::LinkOptions link_options;
-  ASSERT_TRUE(clients::ParseLinkSpec("delay_ms=200,jitter_ms=100,kbps=256,cut_every_s=10,cut_s=3",
-                                     &link_options)
-                  .ok());
-  std::unique_ptr<clients::LinkEmulator> link;
-  ASSERT_TRUE(clients::LinkEmulator::Start(link_options, "127.0.0.1", server_->port(), &link).ok());
-  auto options = RunOptions("mrclam");
-  options.server = "127.0.0.1:" + std::to_string(link->port());
-  const core::Status status = clients::RunDatasetThroughServer(dataset, options, &poor);
-  ASSERT_TRUE(status.ok()) << status.message();
-  EXPECT_GT(link->stats().cuts, 0);
-  ASSERT_EQ(poor.trajectory.size(), clean.trajectory.size());
-  for (size_t i = 0; i < clean.trajectory.size(); ++i) {
-    ASSERT_EQ(poor.trajectory[i].second.x, clean.trajectory[i].second.x) << i;
-    ASSERT_EQ(poor.trajectory[i].second.theta, clean.trajectory[i].second.theta) << i;
-  }
+  int cuts = 0;
+  ASSERT_NO_FATAL_FAILURE(Over(120.0, "delay_ms=200,jitter_ms=100,kbps=256,cut_every_s=10,cut_s=3",
+                               &clean, &poor, &cuts));
+  EXPECT_GT(cuts, 0);
+  ExpectSamePoses(poor, clean);
 }
 
 TEST(DatasetScoringTest, RigidFitRecoversARotationAndTranslation) {

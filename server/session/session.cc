@@ -158,15 +158,14 @@ void Session::Run() {
         RetryStorage();  // Space may have come back: writes resume without new input.
         lock.lock();
       }
-      const size_t n = std::min(queue_.size(), kMaxBatch);
+      stop = closing_;
+      // Closing takes the whole queue at once: it is abandoned below, not applied.
+      const size_t n = stop ? queue_.size() : std::min(queue_.size(), kMaxBatch);
       for (size_t k = 0; k < n; ++k) {
         batch.push_back(std::move(queue_.front()));
         queue_.pop_front();
       }
       waiters.swap(space_waiters_);
-      stop = closing_;
-      for (; stop && !queue_.empty(); queue_.pop_front())
-        batch.push_back(std::move(queue_.front()));
     }
     for (const auto& waiter : waiters) {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();

@@ -47,11 +47,12 @@ uint64_t StreamSequences::Last(const std::string& stream) const {
 
 namespace {
 
-// Streams in id order: a snapshot's bytes do not depend on the hash map's order.
+// Streams in id order: a snapshot's bytes do not depend on the hash map's order. For a const
+// map the entries are const.
 template <typename Map>
-std::vector<typename Map::const_pointer> Sorted(const Map& streams) {
-  std::vector<typename Map::const_pointer> sorted;
-  for (const auto& entry : streams) sorted.push_back(&entry);
+auto Sorted(Map& streams) {
+  std::vector<decltype(&*streams.begin())> sorted;
+  for (auto& entry : streams) sorted.push_back(&entry);
   std::sort(sorted.begin(), sorted.end(), [](auto a, auto b) { return a->first < b->first; });
   return sorted;
 }
@@ -92,13 +93,10 @@ void StreamSequences::SaveRecent(core::StateWriter* out) const {
 
 bool StreamSequences::LoadRecent(core::StateReader* in) {
   if (!in->Get(&skipped_)) return false;
-  std::vector<std::string> ids;
-  for (const auto& [id, stream] : streams_) ids.push_back(id);
-  std::sort(ids.begin(), ids.end());
-  for (const std::string& id : ids) {
+  for (auto* entry : Sorted(streams_)) {  // The streams LoadLast read, in SaveLast's order.
+    Stream& stream = entry->second;
     uint64_t count = 0;
     if (!in->GetCount(&count, sizeof(uint64_t) * 2) || count > kRecentDigests) return false;
-    Stream& stream = streams_[id];
     stream.recent.clear();
     uint64_t previous = 0;
     for (uint64_t k = 0; k < count; ++k) {
