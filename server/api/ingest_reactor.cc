@@ -24,8 +24,10 @@ constexpr auto kAckInterval = std::chrono::milliseconds(20);
 
 // One sensor stream. Thread-safety: gRPC reactions and session callbacks (worker thread) meet
 // under mutex_, which guards progress_ (the stream's ack state machine, server/session/
-// stream_progress.h, tested under ThreadSanitizer) and the held input; StartRead/StartWrite/
-// Finish run after it is released.
+// stream_progress.h, tested under ThreadSanitizer) and the held input. StartRead runs under it
+// (gRPC never runs a read's reaction inline), so no read starts after Finish: gRPC may have
+// ended the call then, and a late read would make it run OnDone twice. StartWrite and Finish
+// run after it is released (the state machine keeps them apart).
 class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   IngestReactor(server::SessionRegistry* registry, const ServiceLimits& limits,
@@ -44,7 +46,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
         link_(std::make_shared<ReactorLink<IngestReactor>>(this)),
         sink_(std::make_shared<Sink>(link_)),
         progress_(kAckInterval) {
-    StartRead(&raw_read_);
+    StartRead(&raw_read_);  // Nothing else can touch the stream yet.
   }
 
   void OnReadDone(bool ok) override {
@@ -170,8 +172,8 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     session_ = std::move(session);  // Its stream is open: closed in OnDone.
     stream_id_ = read_.open().stream_id();
     progress_.Opened(session_->LastSequence(stream_id_));  // Where the client resumes.
+    ReadNext(lock);
     Advance(std::move(lock));
-    StartRead(&raw_read_);
   }
 
   void Submit() {
@@ -210,8 +212,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
       case server::EnqueueResult::kQueued:
         held_ = false;
         progress_.Queued();
-        lock.unlock();
-        StartRead(&raw_read_);
+        ReadNext(lock);
         return;
       case server::EnqueueResult::kFull:
         held_ = true;  // Backpressure: no read until OnQueueSpace.
@@ -223,6 +224,13 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
               "session '" + session_->id() + "' was deleted or the server is stopping"});
         return;
     }
+  }
+
+  // Reads the next message unless the stream has finished (or is cancelled: OnCancel may have
+  // finished it while this thread was parsing).
+  void ReadNext(const std::unique_lock<std::mutex>& held) {
+    (void)held;  // Proof that mutex_ is held.
+    if (!finished_) StartRead(&raw_read_);
   }
 
   void Fail(std::unique_lock<std::mutex> lock, grpc::Status status) {
@@ -278,6 +286,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
           stream_released_ = true;
           session_->CloseStream();
         }
+        finished_ = true;
         lock.unlock();
         Finish(status);
         return;
@@ -306,7 +315,8 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   std::mutex mutex_;  // Guards everything below.
   server::StreamProgress progress_;
   server::SensorInput pending_;
-  bool held_ = false;  // pending_ waits for queue space (backpressure): no read until then.
+  bool held_ = false;      // pending_ waits for queue space (backpressure): no read until then.
+  bool finished_ = false;  // Finish was called: no operation may start after it.
   std::unique_ptr<grpc::Alarm> alarm_;
   pb::StreamAck write_buffer_;  // The ack in flight, and its bytes.
   grpc::ByteBuffer raw_write_;
