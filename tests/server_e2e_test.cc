@@ -260,6 +260,30 @@ TEST(ServerE2eTest, ResumingAfterCutLinksLosesAndDuplicatesNothing) {
               static_cast<unsigned long long>(server.Stats("cut").duplicate_messages()));
 }
 
+// Links cut every few messages: each cut cancels a stream while the server may be between
+// reading one message and asking for the next (a read started after the cancel's Finish made
+// gRPC end the call twice: a use-after-free under AddressSanitizer). Still nothing lost.
+TEST(ServerE2eTest, StreamsCutEveryFewMessagesEndCleanlyAndLoseNothing) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("clean").ok());
+  ASSERT_TRUE(server.Create("cut").ok());
+  const auto messages = SimulatedMessages(20.0);
+  StreamAll(&server, "clean", messages);
+  clients::StreamerOptions options{"cut", "robot"};
+  options.initial_backoff = std::chrono::milliseconds(1);
+  options.max_backoff = std::chrono::milliseconds(1);
+  SensorStreamer streamer(server.channel(), options);
+  for (size_t k = 0; k < messages.size(); ++k) {
+    ASSERT_TRUE(streamer.Send(messages[k]).ok()) << "message " << k;
+    if (k % 37 == 36) streamer.BreakLink();
+  }
+  ASSERT_TRUE(streamer.Finish().ok());
+  EXPECT_GE(streamer.reconnects(), 40);
+  const pb::MapResponse clean = WaitApplied(&server, "clean", messages.size());
+  const pb::MapResponse cut = WaitApplied(&server, "cut", messages.size());
+  EXPECT_EQ(cut.SerializeAsString(), clean.SerializeAsString());
+}
+
 // max_reconnects bounds the attempts of one outage, not of the run: five outages of one attempt
 // each go through with a bound of 2 (counted over the run, the third outage ended it).
 TEST(ServerE2eTest, MaxReconnectsBoundsEachOutageNotTheRun) {
