@@ -17,7 +17,9 @@ add_library(rsp_core
   common/rigid_fit.cc
   map/double_landmarks.cc
   map/map_maintenance.cc
+  map/constellation.cc
   map/relocalizer.cc
+  map/revisit_recognizer.cc
   map/starting_map.cc
   motion/calibration.cc
   motion/motion_models.cc
@@ -44,6 +46,7 @@ rsp_set_warnings(rsp_core)
 # Unit tests, beside the code they test.
 add_executable(rsp_core_tests
   association/associations_test.cc
+  map/revisit_recognizer_test.cc
   eval/metrics_test.cc
   filter/ekf_slam_test.cc
   filter/fastslam2_test.cc

@@ -294,6 +294,44 @@ const std::vector<Binding<P>>& SessionBindings() {
           [](auto& o) -> auto& { return o.relocalization.max_pair_distance_m; }),
       Scalar<P>(
           "relocalization.max_pairs", [](auto& o) -> auto& { return o.relocalization.max_pairs; }),
+      Scalar<P>(
+          "revisits.enabled", [](auto& o) -> auto& { return o.revisits.enabled; }),
+      Scalar<P>(
+          "revisits.window_scans", [](auto& o) -> auto& { return o.revisits.window_scans; }),
+      Scalar<P>(
+          "revisits.recent_s", [](auto& o) -> auto& { return o.revisits.recent_s; }),
+      Scalar<P>(
+          "revisits.min_unexplained", [](auto& o) -> auto& { return o.revisits.min_unexplained; }),
+      Scalar<P>(
+          "revisits.pair_tolerance_m",
+          [](auto& o) -> auto& { return o.revisits.pair_tolerance_m; }),
+      Scalar<P>(
+          "revisits.inlier_gate_m", [](auto& o) -> auto& { return o.revisits.inlier_gate_m; }),
+      Scalar<P>(
+          "revisits.draws", [](auto& o) -> auto& { return o.revisits.draws; }),
+      Scalar<P>(
+          "revisits.min_support", [](auto& o) -> auto& { return o.revisits.min_support; }),
+      Scalar<P>(
+          "revisits.min_gain", [](auto& o) -> auto& { return o.revisits.min_gain; }),
+      Scalar<P>(
+          "revisits.ambiguity_margin",
+          [](auto& o) -> auto& { return o.revisits.ambiguity_margin; }),
+      Scalar<P>(
+          "revisits.max_false_match_probability",
+          [](auto& o) -> auto& { return o.revisits.max_false_match_probability; }),
+      Scalar<P>(
+          "revisits.search_radius_m", [](auto& o) -> auto& { return o.revisits.search_radius_m; }),
+      Scalar<P>(
+          "revisits.max_candidates", [](auto& o) -> auto& { return o.revisits.max_candidates; }),
+      Scalar<P>(
+          "revisits.min_support_share",
+          [](auto& o) -> auto& { return o.revisits.min_support_share; }),
+      Scalar<P>(
+          "revisits.max_correction_m",
+          [](auto& o) -> auto& { return o.revisits.max_correction_m; }),
+      Scalar<P>(
+          "revisits.max_correction_rad",
+          [](auto& o) -> auto& { return o.revisits.max_correction_rad; }),
   };
   return *bindings;
 }

@@ -303,6 +303,34 @@ Status EkfSlam::MergeLandmarks(int64_t keep, int64_t drop) {
   return Status::Ok();
 }
 
+Status EkfSlam::ObservePose(const PoseEstimate& measured) {
+  if (!measured.pose.IsFinite() || !measured.covariance.allFinite()) {
+    return Status::InvalidArgument("a pose measurement must be finite");
+  }
+  ApplyDeferredMotion();
+  const int n = dimension();
+  auto P = P_.topLeftCorner(n, n);
+  // H = [I3 0 ..]: P H^T is the pose's three columns.
+  const Eigen::MatrixX3d PHt = RobotColumns().leftCols<3>();
+  Eigen::Matrix3d S = PHt.topRows<3>() + measured.covariance;
+  S = 0.5 * (S + S.transpose());
+  const Eigen::LLT<Eigen::Matrix3d> llt(S);
+  if (llt.info() != Eigen::Success) {
+    return Status::InvalidArgument(
+        "the pose measurement's innovation matrix is not positive "
+        "definite");
+  }
+  Eigen::Vector3d nu = measured.pose.vector() - x_.head<3>();
+  nu(2) = WrapAngle(nu(2));
+  x_.head(n) += PHt * llt.solve(nu);
+  x_(2) = WrapAngle(x_(2));
+  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
+  LowerDowndate(P, W);
+  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
+  changes_.all = true;
+  return Status::Ok();
+}
+
 void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   const auto it = slot_of_id_.find(landmark_id);
   if (it == slot_of_id_.end()) return;

@@ -65,6 +65,7 @@ class EkfSlam : public SlamFilter {
   // as the right association would have, then the removal of `drop`. O(n^2).
   Status MergeLandmarks(int64_t keep, int64_t drop) override;
   bool merges_landmarks() const override { return true; }
+  Status ObservePose(const PoseEstimate& measured) override;
 
   std::vector<int64_t> LandmarksNearSensor(double radius) const override;
   std::optional<int64_t> FindByKnownId(int64_t known_id) const override;

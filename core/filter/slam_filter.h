@@ -92,6 +92,13 @@ class SlamFilter : public LandmarkMapView {
   }
   virtual bool merges_landmarks() const { return false; }
 
+  // A direct measurement of the robot pose (a recognised revisit's): the EKF applies it as a
+  // linear update, exact however far the pose moves, its landmarks following through their
+  // correlations; the other filters take none (FAILED_PRECONDITION).
+  virtual Status ObservePose(const PoseEstimate& /*measured*/) {
+    return Status::FailedPrecondition("this filter takes no pose measurement (the EKF does)");
+  }
+
   virtual PoseEstimate pose() const = 0;
   virtual std::vector<LandmarkEstimate> landmarks() const = 0;
   virtual std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const = 0;

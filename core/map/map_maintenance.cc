@@ -59,16 +59,23 @@ void MapMaintenance::CountConfirmedMisses(const Association& association, SlamFi
 }
 
 void MapMaintenance::MergeDoubles(SlamFilter* filter) {
-  for (const auto& [keep, drop] : doubles_.Suspects()) {
-    if (!filter->landmark(keep) || !filter->landmark(drop)) continue;  // Merged already.
-    const Eigen::Vector2d before = filter->pose().pose.translation();
-    if (!filter->MergeLandmarks(keep, drop).ok()) continue;
-    doubles_.Forget(drop);
-    confirmed_misses_.erase(drop);
-    ++counts_.merged;
-    counts_.largest_merge_correction_m = std::max(
-        counts_.largest_merge_correction_m, (filter->pose().pose.translation() - before).norm());
+  for (const auto& [keep, drop] : doubles_.Suspects()) Merge(keep, drop, filter);
+}
+
+bool MapMaintenance::Merge(int64_t keep, int64_t drop, SlamFilter* filter, bool fuse) {
+  if (!filter->landmark(keep) || !filter->landmark(drop)) return false;  // Merged already.
+  const Eigen::Vector2d before = filter->pose().pose.translation();
+  if (fuse && filter->merges_landmarks()) {
+    if (!filter->MergeLandmarks(keep, drop).ok()) return false;
+  } else {
+    filter->RemoveLandmark(drop);  // Its sightings are lost with it.
   }
+  doubles_.Forget(drop);
+  confirmed_misses_.erase(drop);
+  ++counts_.merged;
+  counts_.largest_merge_correction_m = std::max(
+      counts_.largest_merge_correction_m, (filter->pose().pose.translation() - before).norm());
+  return true;
 }
 
 MapMaintenance::Tentative* MapMaintenance::FindTentative(const RangeBearing& observation,

@@ -62,6 +62,10 @@ class MapMaintenance {
   // Tentative landmarks, with status kTentative and ids distinct from the filter's (negative).
   std::vector<LandmarkEstimate> tentative() const;
   const MapMaintenanceCounts& counts() const { return counts_; }
+  // One landmark found to be another mapped again: merged into `keep` where the filter merges
+  // (SlamFilter::MergeLandmarks) and `fuse` asks for it, removed otherwise; counted either way.
+  // false: one of them is not mapped, or the filter refused.
+  bool Merge(int64_t keep, int64_t drop, SlamFilter* filter, bool fuse = true);
   // What the map's sightings say of it (suspected doubles, landmarks in view and unseen).
   const MapHealth& health() const { return doubles_.health(); }
   std::vector<std::pair<int64_t, int64_t>> SuspectedDoubles() const { return doubles_.Suspects(); }

@@ -1,13 +1,10 @@
 #include "core/map/relocalizer.h"
 
-#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <utility>
 
-#include "core/common/angle.h"
-#include "core/common/rigid_fit.h"
 #include "core/common/validate.h"
 
 namespace rsp::core {
@@ -40,63 +37,30 @@ Status RelocalizationOptions::Validate() const {
   return Status::Ok();
 }
 
+namespace {
+
+std::vector<Eigen::Vector2d> PositionsOf(const std::vector<LandmarkEstimate>& map) {
+  std::vector<Eigen::Vector2d> positions;
+  positions.reserve(map.size());
+  for (const LandmarkEstimate& landmark : map) positions.push_back(landmark.position);
+  return positions;
+}
+
+}  // namespace
+
 Relocalizer::Relocalizer(const RelocalizationOptions& options, const ObservationModel& sensor,
                          const std::vector<LandmarkEstimate>& map, bool pose_known, uint64_t seed)
     : options_(options),
       sensor_(sensor.Clone()),
-      grid_(std::max(options.inlier_gate_m * 4, 1.0)),
+      index_(PositionsOf(map), options.inlier_gate_m, options.max_pair_distance_m,
+             options.max_pairs),
       random_(seed) {
-  map_.reserve(map.size());
-  for (const LandmarkEstimate& landmark : map) map_.push_back(landmark.position);
-  for (size_t i = 0; i < map_.size(); ++i) grid_.Set(static_cast<int64_t>(i), map_[i]);
-  // Every pair within reach of one window, found through a coarse grid of its own.
-  const double reach = options_.max_pair_distance_m;
-  LandmarkGrid coarse(std::max(reach / 2, 1.0));
-  for (size_t i = 0; i < map_.size(); ++i) coarse.Set(static_cast<int64_t>(i), map_[i]);
-  for (size_t i = 0; i < map_.size(); ++i) {
-    for (const int64_t j : coarse.Near(map_[i], reach)) {
-      if (j <= static_cast<int64_t>(i)) continue;
-      pairs_.push_back({(map_[j] - map_[i]).norm(), static_cast<int>(i), static_cast<int>(j)});
-    }
-  }
-  std::sort(pairs_.begin(), pairs_.end(), [](const Pair& p, const Pair& q) {
-    return p.distance < q.distance ||
-           (p.distance == q.distance && (p.a < q.a || (p.a == q.a && p.b < q.b)));
-  });
-  if (pairs_.size() > static_cast<size_t>(options_.max_pairs)) pairs_.resize(options_.max_pairs);
   if (pose_known) {
     status_.state = LocalizationState::kLocked;
     status_.last_event = "started at the given pose";
   } else {
     status_.last_event = "searching: no initial pose";
   }
-}
-
-Relocalizer::Hypothesis Relocalizer::Score(const Pose2& map_T_odometry,
-                                           std::vector<std::pair<int, int>>* inliers) const {
-  Hypothesis score{map_T_odometry, 0, 0};
-  const double gate2 = options_.inlier_gate_m * options_.inlier_gate_m;
-  std::vector<int> landmarks;
-  for (size_t k = 0; k < window_points_.size(); ++k) {
-    const Eigen::Vector2d w = map_T_odometry.TransformPoint(window_points_[k]);
-    int nearest = -1;
-    double nearest2 = gate2;
-    for (const int64_t id : grid_.Near(w, options_.inlier_gate_m)) {
-      const double d2 = (map_[id] - w).squaredNorm();
-      if (d2 <= nearest2) {
-        nearest2 = d2;
-        nearest = static_cast<int>(id);
-      }
-    }
-    if (nearest < 0) continue;
-    ++score.inliers;
-    landmarks.push_back(nearest);
-    if (inliers) inliers->emplace_back(static_cast<int>(k), nearest);
-  }
-  std::sort(landmarks.begin(), landmarks.end());
-  score.landmarks =
-      static_cast<int>(std::unique(landmarks.begin(), landmarks.end()) - landmarks.begin());
-  return score;
 }
 
 std::optional<PoseEstimate> Relocalizer::Search(double time,
@@ -113,68 +77,31 @@ std::optional<PoseEstimate> Relocalizer::Search(double time,
     window_counts_.pop_front();
   }
   const int n = static_cast<int>(window_points_.size());
-  if (n < options_.min_inliers || pairs_.empty()) return std::nullopt;
+  if (n < options_.min_inliers || index_.pair_count() == 0) return std::nullopt;
 
-  Hypothesis best, runner_up;
-  const auto distinct = [&](const Pose2& p, const Pose2& q) {
-    return (p.translation() - q.translation()).norm() > 2 * options_.inlier_gate_m ||
-           std::abs(WrapAngle(p.theta - q.theta)) > 0.1;
-  };
-  std::uniform_int_distribution<int> first(0, n - 1), second(0, n - 2);
-  for (int draw = 0; draw < options_.hypotheses_per_scan; ++draw) {
-    const int i = first(random_);
-    int j = second(random_);
-    if (j >= i) ++j;
-    const Eigen::Vector2d pi = window_points_[i], pj = window_points_[j];
-    const double d = (pj - pi).norm();
-    if (d < 2 * options_.pair_tolerance_m) continue;  // Too short to fix a heading.
-    const auto lo =
-        std::lower_bound(pairs_.begin(), pairs_.end(), d - options_.pair_tolerance_m,
-                         [](const Pair& pair, double value) { return pair.distance < value; });
-    const auto hi =
-        std::upper_bound(lo, pairs_.end(), d + options_.pair_tolerance_m,
-                         [](double value, const Pair& pair) { return value < pair.distance; });
-    if (lo == hi) continue;
-    const Pair& pair = *(lo + std::uniform_int_distribution<long>(0, hi - lo - 1)(random_));
-    const bool swap = std::uniform_int_distribution<int>(0, 1)(random_) == 1;
-    const Eigen::Vector2d ma = map_[swap ? pair.b : pair.a], mb = map_[swap ? pair.a : pair.b];
-    const double angle =
-        std::atan2((mb - ma).y(), (mb - ma).x()) - std::atan2((pj - pi).y(), (pj - pi).x());
-    const Eigen::Vector2d t = ma - Eigen::Rotation2Dd(angle) * pi;
-    const Hypothesis h = Score({t.x(), t.y(), WrapAngle(angle)}, nullptr);
-    const auto better = [](const Hypothesis& a, const Hypothesis& b) {
-      return a.landmarks > b.landmarks || (a.landmarks == b.landmarks && a.inliers > b.inliers);
-    };
-    if (better(h, best)) {
-      if (distinct(h.map_T_odometry, best.map_T_odometry)) runner_up = best;
-      best = h;
-    } else if (better(h, runner_up) && distinct(h.map_T_odometry, best.map_T_odometry)) {
-      runner_up = h;
-    }
-  }
+  const ConstellationOptions matching{options_.pair_tolerance_m, options_.inlier_gate_m,
+                                      options_.hypotheses_per_scan};
+  const ConstellationMatch match = index_.Match(window_points_, matching, &random_);
+  const ConstellationHypothesis& best = match.best;
+  const ConstellationHypothesis& runner_up = match.runner_up;
   if (best.landmarks < options_.min_inliers || best.inliers < options_.min_inlier_share * n ||
       best.landmarks < runner_up.landmarks + options_.ambiguity_margin) {
     return std::nullopt;
   }
 
   // Refined over every observation the best pose put on a landmark.
+  const double gate = options_.inlier_gate_m;
+  const Pose2 map_T_odometry = index_.Refine(window_points_, best, gate);
   std::vector<std::pair<int, int>> inliers;
-  Score(best.map_T_odometry, &inliers);
-  std::vector<Eigen::Vector2d> from, to;
-  for (const auto& [k, m] : inliers) {
-    from.push_back(window_points_[k]);
-    to.push_back(map_[m]);
-  }
-  Pose2 map_T_odometry = FitRigid2d(from, to);
-  if (Score(map_T_odometry, nullptr).landmarks < best.landmarks) {
-    map_T_odometry = best.map_T_odometry;
-  }
+  index_.Score(window_points_, best.map_T_points, gate, &inliers);
   double residual2 = 0, spread2 = 0;
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-  for (const auto& point : to) centre += point / static_cast<double>(to.size());
-  for (size_t k = 0; k < from.size(); ++k) {
-    residual2 += (map_T_odometry.TransformPoint(from[k]) - to[k]).squaredNorm() / from.size();
-    spread2 += (to[k] - centre).squaredNorm() / from.size();
+  for (const auto& [k, m] : inliers) centre += index_.landmarks()[m] / double(inliers.size());
+  for (const auto& [k, m] : inliers) {
+    const Eigen::Vector2d& landmark = index_.landmarks()[m];
+    residual2 += (map_T_odometry.TransformPoint(window_points_[k]) - landmark).squaredNorm() /
+                 double(inliers.size());
+    spread2 += (landmark - centre).squaredNorm() / double(inliers.size());
   }
   // Conservative: the filter tightens it within a few scans.
   const double position_sigma = std::max(std::sqrt(residual2), options_.pair_tolerance_m);

@@ -9,12 +9,12 @@
 #include <string>
 #include <vector>
 
-#include "core/common/landmark_grid.h"
 #include "core/common/pose2.h"
 #include "core/common/state_io.h"
 #include "core/common/status.h"
 #include "core/filter/random.h"
 #include "core/filter/slam_filter.h"
+#include "core/map/constellation.h"
 #include "core/observation/observation_model.h"
 
 namespace rsp::core {
@@ -67,10 +67,10 @@ struct RelocalizationStatus {
 };
 
 // Finds the robot on a fixed map without an initial pose (global relocalization), and checks a
-// lock as the robot goes on. Searching: RANSAC over pairs, each draw pairing two observations
-// of the window with two map landmarks at the same distance, which fixes a pose; the pose that
-// puts the most observations on landmarks wins, refined by least squares over them. Cost per
-// search step: hypotheses_per_scan draws, each checked against the window through a grid.
+// lock as the robot goes on. Searching: the window's observations matched as a constellation
+// against the map (constellation.h: RANSAC over pairwise distances), refined by least squares.
+// Cost per search step: hypotheses_per_scan draws, each checked against the window through a
+// grid.
 class Relocalizer {
  public:
   // `map` are the fixed landmarks; `pose_known`: the session's initial pose is trusted (start
@@ -96,24 +96,9 @@ class Relocalizer {
   bool LoadState(StateReader* in);
 
  private:
-  struct Pair {
-    double distance;
-    int a, b;  // Indices into map_.
-  };
-  struct Hypothesis {
-    Pose2 map_T_odometry;
-    int inliers = 0;    // Observations on a landmark,
-    int landmarks = 0;  // and the distinct landmarks they fall on.
-  };
-
-  // The observations of the window that `map_T_odometry` puts on a landmark (and which).
-  Hypothesis Score(const Pose2& map_T_odometry, std::vector<std::pair<int, int>>* inliers) const;
-
   RelocalizationOptions options_;
   std::shared_ptr<const ObservationModel> sensor_;
-  std::vector<Eigen::Vector2d> map_;  // Positions, index = order of the saved map.
-  LandmarkGrid grid_;                 // Ids are indices into map_.
-  std::vector<Pair> pairs_;           // Sorted by distance.
+  ConstellationIndex index_;  // The map's positions, index = order of the saved map.
   Random random_;
   // The search window: observation points in the odometry frame, and each scan's count.
   std::vector<Eigen::Vector2d> window_points_;

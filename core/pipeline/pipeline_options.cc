@@ -63,6 +63,12 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(smoother.Validate());
   RSP_RETURN_IF_ERROR(observation_noise.Validate());
   RSP_RETURN_IF_ERROR(relocalization.Validate());
+  RSP_RETURN_IF_ERROR(revisits.Validate());
+  if (revisits.enabled && (algorithm == Algorithm::kMpf || algorithm == Algorithm::kFastSlam2)) {
+    return Status::InvalidArgument(
+        "revisits.enabled: the particle filters keep a map per particle, which one match "
+        "cannot correct; revisit recognition is for the ekf and the smoother");
+  }
   RSP_RETURN_IF_ERROR(calibration.Validate());
   RSP_RETURN_IF_ERROR(consistency.Validate());
   RSP_RETURN_IF_ERROR(CheckNonNegative(max_observation_lag_s, "max_observation_lag_s"));

@@ -10,6 +10,7 @@
 #include "core/filter/particles.h"
 #include "core/map/map_maintenance.h"
 #include "core/map/relocalizer.h"
+#include "core/map/revisit_recognizer.h"
 #include "core/motion/calibration.h"
 #include "core/motion/motion_model.h"
 #include "core/pipeline/consistency_monitor.h"
@@ -68,6 +69,7 @@ struct PipelineOptions {
   SmootherOptions smoother;   // The smoother.
   ObservationNoiseOptions observation_noise;
   RelocalizationOptions relocalization;  // Localization sessions.
+  RevisitOptions revisits;               // Mapping with the EKF or the smoother.
   CalibrationOptions calibration;        // Online odometry and range-bias calibration.
   ConsistencyOptions consistency;        // The consistency monitor and its recovery.
   double max_observation_lag_s = 0.1;  // Older observations than this behind the filter: rejected.

@@ -60,6 +60,12 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
     [[maybe_unused]] const Status seeded = stages.filter->SeedLandmarks(map.landmarks);
     assert(seeded.ok());  // Validated by SlamPipeline::Create.
   }
+  if (map.mode != MapMode::kLocalization && options.revisits.enabled) {
+    RevisitOptions revisits = options.revisits;
+    if (revisits.search_radius_m == 0) revisits.search_radius_m = 2 * options.laser.max_range_m;
+    stages.revisits =
+        std::make_unique<RevisitRecognizer>(revisits, sensor, options.particles.seed + 1);
+  }
   stages.maintenance = std::make_unique<MapMaintenance>(options.maintenance, options.laser, sensor);
   return stages;
 }

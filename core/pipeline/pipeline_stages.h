@@ -7,6 +7,7 @@
 #include "core/filter/slam_filter.h"
 #include "core/map/map_maintenance.h"
 #include "core/map/relocalizer.h"
+#include "core/map/revisit_recognizer.h"
 #include "core/map/starting_map.h"
 #include "core/motion/motion_model.h"
 #include "core/pipeline/pipeline_options.h"
@@ -24,6 +25,8 @@ struct PipelineStages {
   bool map_fixed = false;  // Localization: maintenance never runs, the map stays as loaded.
   // Localization: finds the pose on the map when it is unknown, and checks every lock.
   std::unique_ptr<Relocalizer> relocalizer;
+  // Mapping (revisits.enabled): recognises the revisits the association missed.
+  std::unique_ptr<RevisitRecognizer> revisits;
 };
 
 // Builds the default stages for `options` and `map` (both valid: see SlamPipeline::Create).

@@ -325,6 +325,7 @@ void SlamPipeline::AdvanceTo(double t_end, const std::function<Increment(double)
 void SlamPipeline::Predict(const Increment& increment, double dt) {
   ScopedStageTimer timer(&times_.prediction);
   stages_.filter->Predict(increment, dt);
+  if (stages_.revisits) stages_.revisits->Move(*stages_.motion_model, increment);
 }
 
 void SlamPipeline::Correct(const ObservationSet& set) {
@@ -345,9 +346,14 @@ void SlamPipeline::Correct(const ObservationSet& set) {
   }
   Association association;
   std::vector<Eigen::Vector2d> whitened;
+  std::optional<Revisit> revisit;
   {
     ScopedStageTimer timer(&times_.association);
     association = stages_.association->Associate(set.observations, *stages_.filter);
+    if (stages_.revisits) {
+      revisit = stages_.revisits->Observe(set.time, set.observations, association, *stages_.filter);
+      if (revisit) association = ApplyRevisit(*revisit, set.observations);
+    }
     whitened.reserve(association.matches.size());
     for (const Match& match : association.matches) {
       whitened.push_back(WhitenedInnovation(set.observations[match.observation],
@@ -362,6 +368,14 @@ void SlamPipeline::Correct(const ObservationSet& set) {
       ++counts_.invalid_associations;
       return;
     }
+  }
+  if (revisit) {
+    // The recent landmarks the revisit found to be old ones, dropped (see ApplyRevisit; done
+    // already where the filter took the pose).
+    for (const auto& [keep, drop] : revisit->doubles) {
+      stages_.maintenance->Merge(keep, drop, stages_.filter.get(), /*fuse=*/false);
+    }
+    last_revisit_ = revisit->description;
   }
   Monitor(set.observations, association, whitened);
   if (!stages_.map_fixed) {
@@ -381,6 +395,36 @@ void SlamPipeline::Correct(const ObservationSet& set) {
   counts_.observations += observations;
   counts_.matched += static_cast<int64_t>(association.matches.size());
   counts_.unmatched += static_cast<int64_t>(association.unmatched.size());
+}
+
+Association SlamPipeline::ApplyRevisit(const Revisit& revisit,
+                                       const std::vector<RangeBearing>& scan) {
+  // The pose is off by more than its covariance admits: widened by the correction first.
+  const double position2 = revisit.correction_m * revisit.correction_m;
+  stages_.filter->InflatePoseCovariance(
+      Eigen::Vector3d(position2, position2, revisit.correction_rad * revisit.correction_rad)
+          .asDiagonal());
+  if (stages_.filter->ObservePose(revisit.pose).ok()) {
+    // The EKF took the pose where the old landmarks put it, exactly (linear), and the scan is
+    // associated again from there. The doubles are dropped, not fused: they were mapped from
+    // the drifted pose, with correlations too small to say so (fused, they drag the old
+    // landmarks and the heading with them: the blind-loop test's final error 0.4 -> 0.8 m).
+    for (const auto& [keep, drop] : revisit.doubles) {
+      stages_.maintenance->Merge(keep, drop, stages_.filter.get(), /*fuse=*/false);
+    }
+    return stages_.association->Associate(scan, *stages_.filter);
+  }
+  // Elsewhere (the smoother) the batch update with the matched old landmarks moves it, and
+  // the full optimization that a match to old landmarks starts.
+  const int observations = static_cast<int>(scan.size());
+  Association association;
+  association.matches = revisit.matches;
+  std::vector<bool> matched(observations, false);
+  for (const Match& match : revisit.matches) matched[match.observation] = true;
+  for (int k = 0; k < observations; ++k) {
+    if (!matched[k]) association.unmatched.push_back(k);
+  }
+  return association;
 }
 
 void SlamPipeline::Monitor(const std::vector<RangeBearing>& observations,
@@ -515,6 +559,10 @@ bool SlamPipeline::SaveState(StateWriter* out) const {
     out->Put(jump_->newest);
     out->Put(jump_->inputs);
   }
+  if (stages_.revisits) {  // Layout 4 (no older session recognises revisits).
+    stages_.revisits->SaveState(out);
+    out->Put(last_revisit_);
+  }
   return true;
 }
 
@@ -569,6 +617,10 @@ Status SlamPipeline::LoadState(StateReader* in) {
       return in->Error("pipeline's time jump");
     }
     if (has_jump) jump_ = jump;
+  }
+  if (stages_.revisits && in->layout() >= 4 &&
+      (!stages_.revisits->LoadState(in) || !in->Get(&last_revisit_))) {
+    return in->Error("revisit recognition");
   }
   return Status::Ok();
 }

@@ -123,6 +123,11 @@ class SlamPipeline {
   }
   std::optional<CalibrationEstimate> calibration() const { return stages_.filter->calibration(); }
   const ConsistencyReport& consistency() const { return monitor_.report(); }
+  // Revisit recognition (revisits.enabled): its counts, and the last revisit in words.
+  const RevisitCounts* revisit_counts() const {
+    return stages_.revisits ? &stages_.revisits->counts() : nullptr;
+  }
+  const std::string& last_revisit() const { return last_revisit_; }
 
  private:
   // The motion per dt past motion_time_, as last seen: the last odometry increment spread
@@ -147,6 +152,8 @@ class SlamPipeline {
   void StartClock(double time);  // The first motion input: sets the clocks, flushes waiters.
   void Predict(const Increment& increment, double dt);
   void Correct(const ObservationSet& observations);
+  // Widens the pose by a recognised revisit's correction; its matches become the scan's.
+  Association ApplyRevisit(const Revisit& revisit, const std::vector<RangeBearing>& scan);
   // Feeds the monitor one scan's matches and rejections, and inflates the pose covariance after
   // a run of rejections (ConsistencyOptions). `whitened`: the matches' innovations, pre-update.
   void Monitor(const std::vector<RangeBearing>& observations, const Association& association,
@@ -186,6 +193,7 @@ class SlamPipeline {
     double max_bearing2 = 0.0;     // Largest squared bearing innovation, rad^2.
   };
   RejectionRun run_;
+  std::string last_revisit_;
 };
 
 }  // namespace rsp::core

@@ -345,6 +345,8 @@ core::Status Session::Dispatch(const SensorInput& input) {
   const double time_before = pipeline_->time();
   const int64_t gaps_before = pipeline_->counts().time_gaps;
   const int64_t merges_before = pipeline_->maintenance_counts().merged;
+  const core::RevisitCounts* revisits = pipeline_->revisit_counts();
+  const int64_t revisits_before = revisits ? revisits->recognised : 0;
   const core::Status status = std::visit(
       [&](const auto& payload) {
         using T = std::decay_t<decltype(payload)>;
@@ -367,6 +369,9 @@ core::Status Session::Dispatch(const SensorInput& input) {
         "session '{}': robot time jumped from {:.3f} s to {:.3f} s, confirmed by {} "
         "inputs: taken as a gap (the inputs before the confirmation were rejected)",
         id_, time_before, pipeline_->time(), options_.time_jump_confirmations);
+  }
+  if (revisits && revisits->recognised > revisits_before) {
+    spdlog::info("session '{}': {}", id_, pipeline_->last_revisit());
   }
   if (const auto& maintenance = pipeline_->maintenance_counts();
       maintenance.merged > merges_before) {
