@@ -128,6 +128,9 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   AddHealthRows(proto::FromProto(stats.consistency()), calibration, rows, prefix);
   add("landmarks_refused_at_cap", std::to_string(stats.landmarks_refused_at_cap()));
   add("landmarks_merged", std::to_string(stats.landmarks_merged()));
+  add("revisits_recognised", std::to_string(stats.revisits_recognised()));
+  add("revisits_refused", std::to_string(stats.revisits_refused()));
+  add("largest_revisit_correction_m", FormatFixed(stats.largest_revisit_correction_m(), 3));
   if (!r.run.first_rejection.empty()) add("first_rejection", r.run.first_rejection, false);
   add("duration_s", FormatFixed(r.dataset.duration_s, 1));
   add("wall_time_s", FormatFixed(r.run.wall_time_s, 2));

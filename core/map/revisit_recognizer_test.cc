@@ -22,8 +22,10 @@ struct BlindLoopRun {
   Pose2 truth;
 };
 
+// `restore_at_step`: the pipeline is saved there and the rest of the run goes to a new one
+// loaded from those bytes.
 BlindLoopRun DriveBlindLoop(const std::vector<Eigen::Vector2d>& posts, bool revisits,
-                            Algorithm algorithm = Algorithm::kEkf) {
+                            Algorithm algorithm = Algorithm::kEkf, int restore_at_step = -1) {
   PipelineOptions options;
   options.algorithm = algorithm;
   options.laser.max_range_m = 6.0;
@@ -38,7 +40,18 @@ BlindLoopRun DriveBlindLoop(const std::vector<Eigen::Vector2d>& posts, bool revi
   Random random(7);
   Pose2 truth{-3.0, 0.0, 0.0}, odometry = truth;
   double t = 0;
+  int steps = 0;
   const auto step = [&](double distance, double turn) {
+    if (steps++ == restore_at_step) {
+      StateWriter out;
+      EXPECT_TRUE(pipeline->SaveState(&out));
+      std::unique_ptr<SlamPipeline> restored;
+      EXPECT_TRUE(SlamPipeline::Create(options, {}, &restored).ok());
+      StateReader in(out.bytes());
+      in.set_layout(kStateLayout);
+      EXPECT_TRUE(restored->LoadState(&in).ok());
+      pipeline = std::move(restored);
+    }
     truth = truth.Compose({distance * std::cos(turn / 2), distance * std::sin(turn / 2), turn});
     const double seen = turn * 0.97;  // The odometry's turn error.
     odometry =
@@ -111,6 +124,18 @@ TEST(RevisitRecognizerTest, TheSmootherTooRecognisesTheBlindLoop) {
   EXPECT_LT(error, 0.3);
   std::printf("smoother: %d -> %d landmarks for %zu; final error %.2f m\n",
               Confirmed(*before.pipeline), Confirmed(*after.pipeline), kField.size(), error);
+}
+
+// A session's snapshot taken while the revisit's window fills (the robot back at the field):
+// the restored pipeline recognises it as the uninterrupted one does, bit for bit.
+TEST(RevisitRecognizerTest, ASnapshotMidRevisitGoesOnAsTheUninterruptedRun) {
+  const BlindLoopRun whole = DriveBlindLoop(kField, true);
+  const BlindLoopRun restored = DriveBlindLoop(kField, true, Algorithm::kEkf, 815);
+  EXPECT_EQ(restored.pipeline->revisit_counts()->recognised,
+            whole.pipeline->revisit_counts()->recognised);
+  EXPECT_EQ(restored.pipeline->pose().pose.vector(), whole.pipeline->pose().pose.vector());
+  EXPECT_EQ(restored.pipeline->last_revisit(), whole.pipeline->last_revisit());
+  EXPECT_EQ(Confirmed(*restored.pipeline), Confirmed(*whole.pipeline));
 }
 
 // A square grid: every shift by its spacing matches as well as the truth, so no match is

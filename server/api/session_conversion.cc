@@ -96,6 +96,10 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   out->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
   out->set_landmarks_merged(static_cast<uint64_t>(stats.maintenance.merged));
   out->set_largest_merge_correction_m(stats.maintenance.largest_merge_correction_m);
+  out->set_revisit_searches(static_cast<uint64_t>(stats.revisits.searches));
+  out->set_revisits_recognised(static_cast<uint64_t>(stats.revisits.recognised));
+  out->set_revisits_refused(static_cast<uint64_t>(stats.revisits.refused_ambiguous));
+  out->set_largest_revisit_correction_m(stats.revisits.largest_correction_m);
   if (stats.effective_sample_size) out->set_effective_sample_size(*stats.effective_sample_size);
   if (stats.relocalization) ToProto(*stats.relocalization, out->mutable_localization());
   ToProto(stats.consistency, out->mutable_consistency());

@@ -426,6 +426,7 @@ SessionStats Session::Stats() const {
   stats.relocalization = relocalization_;
   stats.consistency = consistency_;
   stats.calibration = calibration_;
+  stats.revisits = revisit_counts_;
   stats.applied_messages = applied_;
   stats.rejected_messages = rejected_;
   stats.duplicate_messages = duplicates_;
@@ -477,6 +478,8 @@ bool Session::CopyPipelineStats() {
   effective_sample_size_ = pipeline_->effective_sample_size();
   skipped_updates_ = pipeline_->skipped_updates();
   calibration_ = pipeline_->calibration();
+  if (const core::RevisitCounts* revisits = pipeline_->revisit_counts())
+    revisit_counts_ = *revisits;
   const core::ConsistencyReport& consistency = pipeline_->consistency();
   const bool changed = consistency.state != consistency_.state;
   consistency_ = consistency;

@@ -83,6 +83,7 @@ struct SessionStats {
   std::optional<core::RelocalizationStatus> relocalization;  // Localization sessions only.
   core::ConsistencyReport consistency;
   std::optional<core::CalibrationEstimate> calibration;  // When the session calibrates.
+  core::RevisitCounts revisits;                          // Zero unless revisits.enabled.
   int64_t skipped_updates = 0;
   uint64_t trajectory_revisions = 0;  // Since this process started the session.
   // The worker's time per input (apply and publish), by kind: the session's cost per message.
@@ -293,6 +294,7 @@ class Session {
   int64_t skipped_updates_ = 0;
   core::ConsistencyReport consistency_;
   std::optional<core::CalibrationEstimate> calibration_;
+  core::RevisitCounts revisit_counts_;
   core::StageTime worker_odometry_;
   core::StageTime worker_scan_;
 
