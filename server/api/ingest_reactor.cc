@@ -10,6 +10,7 @@
 #include "proto/conversion.h"
 #include "server/api/raw_calls.h"
 #include "server/api/reactor_link.h"
+#include "server/api/service_context.h"
 #include "server/api/session_conversion.h"
 #include "server/session/stream_progress.h"
 
@@ -156,7 +157,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     }
     std::shared_ptr<server::Session> session = registry_->Find(id);
     if (!session) {
-      Fail(std::move(lock), {grpc::StatusCode::NOT_FOUND, "no session '" + id + "'"});
+      Fail(std::move(lock), NoSession(*registry_, id));
       return;
     }
     grpc::Status allowed = access_->Authorize(caller_, Permission::kStream, id, session->owner());

@@ -39,6 +39,9 @@ struct Call {
   const Caller& caller;
 };
 
+// NOT_FOUND for a session `registry` does not hold; UNAVAILABLE once the server is stopping.
+grpc::Status NoSession(const SessionRegistry& registry, const std::string& id);
+
 // The session named by a request if the caller has `permission` on it: NOT_FOUND,
 // PERMISSION_DENIED, or INVALID_ARGUMENT when the call's session header names another session.
 grpc::Status FindSession(const Call& call, Permission permission, const std::string& id,

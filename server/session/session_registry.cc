@@ -159,6 +159,7 @@ size_t SessionRegistry::reserved_memory_bytes() const {
 }
 
 void SessionRegistry::CloseAll() {
+  closed_ = true;
   std::map<std::string, std::shared_ptr<Session>> sessions;
   {
     std::lock_guard<std::mutex> lock(mutex_);

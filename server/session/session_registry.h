@@ -1,6 +1,7 @@
 #ifndef RSP_SERVER_SESSION_SESSION_REGISTRY_H_
 #define RSP_SERVER_SESSION_SESSION_REGISTRY_H_
 
+#include <atomic>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -59,6 +60,10 @@ class SessionRegistry {
 
   // Closes every session (each drains its queue and tells its watchers), then forgets them.
   void CloseAll();
+  // CloseAll has begun: a session not found may live on in the next server over the same data
+  // directory, so callers say UNAVAILABLE (retry), not NOT_FOUND (a reconnecting watcher took a
+  // stopping server's NOT_FOUND for the session's deletion and ended).
+  bool closed() const { return closed_; }
 
   size_t reserved_memory_bytes() const;  // By the live sessions, against max_memory_bytes.
   const RegistryLimits& limits() const { return limits_; }
@@ -85,6 +90,7 @@ class SessionRegistry {
   std::map<std::string, size_t> reserved_;  // Memory reserved by each id, built or being built.
   size_t reserved_total_ = 0;
   uint64_t next_id_ = 1;
+  std::atomic<bool> closed_{false};
 };
 
 }  // namespace rsp::server

@@ -42,6 +42,18 @@ TEST(SessionRegistryTest, AMapCapOverTheServersIsRefused) {
   EXPECT_TRUE(registry.Create("big-map", Valid(options), Start(), &session).ok());
 }
 
+// A stopping server's sessions are gone from it but not deleted: closed() lets its calls say
+// UNAVAILABLE (server/api/service_context.cc NoSession), which a reconnecting watcher retries.
+TEST(SessionRegistryTest, ClosingAllIsSeenAsStoppingNotAsDeletion) {
+  SessionRegistry registry{RegistryLimits{}};
+  std::shared_ptr<Session> session;
+  ASSERT_TRUE(registry.Create("s", Valid(core::PipelineOptions{}), Start(), &session).ok());
+  EXPECT_FALSE(registry.closed());
+  registry.CloseAll();
+  EXPECT_TRUE(registry.closed());
+  EXPECT_EQ(registry.Find("s"), nullptr);
+}
+
 TEST(SessionRegistryTest, TheMemoryBudgetRefusesWhatWouldNotFitAndIsGivenBackOnDelete) {
   core::PipelineOptions ekf;  // 1000 landmarks: the covariance alone is about 100 MiB.
   RegistryLimits limits;
