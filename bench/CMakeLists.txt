@@ -44,8 +44,13 @@ add_executable(smoother_bench smoother_bench.cc)
 target_link_libraries(smoother_bench PRIVATE rsp_datasets rsp_proto_conversion)
 rsp_set_warnings(smoother_bench)
 
-# The revisit recogniser's cost per scan against map size (Google Benchmark).
-find_package(benchmark REQUIRED)
-add_executable(revisit_bench revisit_bench.cc)
-target_link_libraries(revisit_bench PRIVATE rsp_core benchmark::benchmark)
-rsp_set_warnings(revisit_bench)
+# The revisit recogniser's cost per scan against map size (Google Benchmark: libbenchmark-dev,
+# installed by ./scripts/setup.sh, not by its --build-only image stage).
+find_package(benchmark QUIET)
+if(benchmark_FOUND)
+  add_executable(revisit_bench revisit_bench.cc)
+  target_link_libraries(revisit_bench PRIVATE rsp_core benchmark::benchmark)
+  rsp_set_warnings(revisit_bench)
+else()
+  message(STATUS "Google Benchmark not found: bench/revisit_bench is not built")
+endif()
