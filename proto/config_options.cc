@@ -183,6 +183,12 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "consistency.settle_scans", [](auto& o) -> auto& { return o.consistency.settle_scans; }),
       Scalar<P>(
+          "consistency.degraded_correction_m",
+          [](auto& o) -> auto& { return o.consistency.degraded_correction_m; }),
+      Scalar<P>(
+          "consistency.correction_memory_scans",
+          [](auto& o) -> auto& { return o.consistency.correction_memory_scans; }),
+      Scalar<P>(
           "max_observation_lag_s", [](auto& o) -> auto& { return o.max_observation_lag_s; }),
       Scalar<P>(
           "max_pending_observation_sets",

@@ -106,6 +106,11 @@ TEST(RevisitRecognizerTest, ABlindLoopIsRecognisedAndItsDoublesDropped) {
   const double error_after =
       (after.pipeline->pose().pose.translation() - after.truth.translation()).norm();
   EXPECT_LT(error_after, 0.3);
+  // 0.56 m moved, 88 scans before the end: the health state says so.
+  const ConsistencyReport& health = after.pipeline->consistency();
+  EXPECT_EQ(health.state, HealthState::kDegraded);
+  EXPECT_NE(health.reason.find("a recognised revisit moved the pose"), std::string::npos)
+      << health.reason;
   std::printf("doubles: %d -> %d landmarks for %zu; final error %.2f -> %.2f m; %s\n",
               Confirmed(*before.pipeline), Confirmed(*after.pipeline), kField.size(), error_before,
               error_after, after.pipeline->last_revisit().c_str());

@@ -37,7 +37,8 @@ Status ConsistencyOptions::Validate() const {
   if (!(ambiguous_agreement >= 0.5 && ambiguous_agreement <= 1.0)) {
     return Status::InvalidArgument("consistency.ambiguous_agreement must be in [0.5, 1]");
   }
-  return Status::Ok();
+  RSP_RETURN_IF_ERROR(CheckPositive(degraded_correction_m, "consistency.degraded_correction_m"));
+  return CheckCount(correction_memory_scans, 0, 100000000, "consistency.correction_memory_scans");
 }
 
 ConsistencyMonitor::ConsistencyMonitor(const ConsistencyOptions& options) : options_(options) {
@@ -62,7 +63,16 @@ void ConsistencyMonitor::AddScan(const std::vector<Eigen::Vector2d>& whitened_in
   report_.rejected_sightings += rejected;
   while (innovations_.size() > window) innovations_.pop_front();
   while (rejected_.size() > window) rejected_.pop_front();
+  ++report_.scans_since_correction;
   Judge(/*scan=*/true);
+}
+
+void ConsistencyMonitor::AddCorrection(double metres, const std::string& what) {
+  if (!(metres > options_.degraded_correction_m)) return;
+  report_.last_correction_m = metres;
+  report_.scans_since_correction = 0;
+  correction_what_ = what;
+  Judge(/*scan=*/false);
 }
 
 void ConsistencyMonitor::Judge(bool scan) {
@@ -106,6 +116,14 @@ void ConsistencyMonitor::Judge(bool scan) {
                   "%d landmark pair(s) look mapped twice: never seen together, each seen where "
                   "the other was missed",
                   r.suspected_doubles);
+  } else if (!correction_what_.empty() &&
+             r.scans_since_correction < options_.correction_memory_scans) {
+    state = HealthState::kDegraded;  // The innovations since cannot see a map drawn off.
+    std::snprintf(reason, sizeof reason,
+                  "%s moved the pose %.2f m %lld scan(s) ago: the map drawn before it may be off "
+                  "by as much",
+                  correction_what_.c_str(), r.last_correction_m,
+                  static_cast<long long>(r.scans_since_correction));
   } else if (judged && r.rejected_share >= options_.degraded_rejected_share) {
     state = HealthState::kDegraded;
     std::snprintf(reason, sizeof reason, "%d of %d sightings of mapped landmarks rejected",
@@ -155,6 +173,9 @@ void ConsistencyMonitor::SaveState(StateWriter* out) const {
   out->Put(report_.rejected_sightings);
   out->Put(report_.recoveries);
   out->Put(better_scans_);
+  out->Put(correction_what_);  // Layout 4.
+  out->Put(report_.last_correction_m);
+  out->Put(report_.scans_since_correction);
 }
 
 bool ConsistencyMonitor::LoadState(StateReader* in) {
@@ -178,6 +199,13 @@ bool ConsistencyMonitor::LoadState(StateReader* in) {
     return false;
   }
   report_.state = static_cast<HealthState>(state);
+  correction_what_.clear();
+  report_.last_correction_m = 0.0;
+  report_.scans_since_correction = 0;
+  if (in->layout() >= 4 && (!in->Get(&correction_what_) || !in->Get(&report_.last_correction_m) ||
+                            !in->Get(&report_.scans_since_correction))) {
+    return false;
+  }
   Judge(/*scan=*/false);  // The report from the windows (the state as saved).
   return true;
 }

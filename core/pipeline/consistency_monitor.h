@@ -46,6 +46,10 @@ struct ConsistencyOptions {
   // agree: at least this share of the run's bearing innovations of one sign.
   int recover_after_ambiguous = 12;
   double ambiguous_agreement = 0.8;
+  // A recognised revisit or a merge of doubles that moves the pose more than this (m) says the
+  // map drawn before it was off by as much: DEGRADED for correction_memory_scans scans after.
+  double degraded_correction_m = 0.5;
+  int correction_memory_scans = 300;
 
   Status Validate() const;
 };
@@ -65,6 +69,9 @@ struct ConsistencyReport {
   int64_t recoveries = 0;          // Pose covariance inflations (the pipeline's recovery).
   int suspected_doubles = 0;       // MapHealth's, as last judged.
   double unseen_share = 0.0;       // Of the landmarks predicted in view, not seen (MapHealth).
+  double last_correction_m =
+      0.0;  // The last correction over degraded_correction_m (AddCorrection).
+  int64_t scans_since_correction = 0;
 };
 
 class ConsistencyMonitor {
@@ -78,6 +85,8 @@ class ConsistencyMonitor {
   void AddScan(const std::vector<Eigen::Vector2d>& whitened_innovations, int rejected,
                bool finite = true);
   void CountRecovery() { ++report_.recoveries; }
+  // A revisit or a merge moved the pose by `metres`; `what` names it in the reason.
+  void AddCorrection(double metres, const std::string& what);
   // The map's health, judged with the next scan.
   void SetMapHealth(const MapHealth& health) {
     report_.suspected_doubles = health.suspected_doubles;
@@ -100,6 +109,7 @@ class ConsistencyMonitor {
   ConsistencyReport report_;
   int better_scans_ = 0;  // Scans in a row that judged a better state than the current one.
   bool finite_ = true;    // The last scan's estimate (not saved: the next scan says it again).
+  std::string correction_what_;  // Of the last correction over degraded_correction_m.
 };
 
 }  // namespace rsp::core

@@ -121,6 +121,33 @@ TEST(ConsistencyMonitorTest, SavesAndLoadsItsWindows) {
   EXPECT_FALSE(ConsistencyMonitor({}).LoadState(&truncated));
 }
 
+// A revisit that moved the pose far says the map drawn before it was off: DEGRADED, with the
+// correction in words, for correction_memory_scans scans; a small one changes nothing. Saved.
+TEST(ConsistencyMonitorTest, ALargeCorrectionIsDegradedForAWhile) {
+  ConsistencyOptions options;
+  options.correction_memory_scans = 50;
+  ConsistencyMonitor monitor(options);
+  Feed(&monitor, 40, 1.0);
+  monitor.AddCorrection(0.3, "a recognised revisit");  // Under degraded_correction_m.
+  EXPECT_EQ(monitor.report().state, HealthState::kConsistent) << monitor.report().reason;
+  monitor.AddCorrection(2.86, "a recognised revisit");
+  EXPECT_EQ(monitor.report().state, HealthState::kDegraded);
+  EXPECT_NE(monitor.report().reason.find("a recognised revisit moved the pose 2.86 m"),
+            std::string::npos)
+      << monitor.report().reason;
+  Feed(&monitor, 20, 1.0);
+  StateWriter out;
+  monitor.SaveState(&out);
+  ConsistencyMonitor loaded(options);
+  StateReader in(out.bytes());
+  ASSERT_TRUE(loaded.LoadState(&in));
+  EXPECT_EQ(loaded.report().reason, monitor.report().reason);
+  EXPECT_EQ(monitor.report().state, HealthState::kDegraded);
+  Feed(&monitor, 40, 1.0);  // 60 scans since: past the memory and settled.
+  EXPECT_EQ(monitor.report().state, HealthState::kConsistent) << monitor.report().reason;
+  EXPECT_EQ(monitor.report().last_correction_m, 2.86);
+}
+
 TEST(ConsistencyMonitorTest, ValidatesItsOptions) {
   ConsistencyOptions options;
   options.min_samples = options.window + 1;

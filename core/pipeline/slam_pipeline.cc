@@ -376,11 +376,18 @@ void SlamPipeline::Correct(const ObservationSet& set) {
       stages_.maintenance->Merge(keep, drop, stages_.filter.get(), /*fuse=*/false);
     }
     last_revisit_ = revisit->description;
+    monitor_.AddCorrection(revisit->correction_m, "a recognised revisit");
   }
   Monitor(set.observations, association, whitened);
   if (!stages_.map_fixed) {
     ScopedStageTimer timer(&times_.maintenance);
+    const int64_t merged = stages_.maintenance->counts().merged;
+    const Eigen::Vector2d before = stages_.filter->pose().pose.translation();
     stages_.maintenance->Maintain(set.observations, association, stages_.filter.get());
+    if (stages_.maintenance->counts().merged > merged) {
+      monitor_.AddCorrection((stages_.filter->pose().pose.translation() - before).norm(),
+                             "a merge of doubles");
+    }
   }
   if (stages_.relocalizer) {
     // The map landmarks the estimate says are in view: a wrong pose sees few of them.
