@@ -111,6 +111,20 @@ ConstellationMatch ConstellationIndex::Match(const std::vector<Eigen::Vector2d>&
   return match;
 }
 
+ConstellationIndex::FitQuality ConstellationIndex::Quality(
+    const std::vector<Eigen::Vector2d>& points, const std::vector<std::pair<int, int>>& inliers,
+    const Pose2& map_T_points) const {
+  const double n = static_cast<double>(inliers.size());
+  double residual2 = 0, spread2 = 0;
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+  for (const auto& [k, m] : inliers) centre += landmarks_[m] / n;
+  for (const auto& [k, m] : inliers) {
+    residual2 += (map_T_points.TransformPoint(points[k]) - landmarks_[m]).squaredNorm() / n;
+    spread2 += (landmarks_[m] - centre).squaredNorm() / n;
+  }
+  return {std::sqrt(residual2), std::sqrt(spread2)};
+}
+
 Pose2 ConstellationIndex::Refine(const std::vector<Eigen::Vector2d>& points,
                                  const ConstellationHypothesis& hypothesis, double gate) const {
   std::vector<std::pair<int, int>> inliers;

@@ -55,6 +55,17 @@ class ConstellationIndex {
                                 const Pose2& map_T_points, double gate,
                                 std::vector<std::pair<int, int>>* inliers) const;
 
+  // How well `map_T_points` lays the points of `inliers` (point, landmark) on their landmarks:
+  // the RMS residual, and the RMS spread of those landmarks about their centre (what fixes the
+  // heading). What a found pose's covariance is made from.
+  struct FitQuality {
+    double rms_residual_m = 0.0;
+    double rms_spread_m = 0.0;
+  };
+  FitQuality Quality(const std::vector<Eigen::Vector2d>& points,
+                     const std::vector<std::pair<int, int>>& inliers,
+                     const Pose2& map_T_points) const;
+
   // `hypothesis` refined by least squares over the points it puts on landmarks; kept as it is
   // when the fit would hold fewer landmarks.
   Pose2 Refine(const std::vector<Eigen::Vector2d>& points,

@@ -94,18 +94,11 @@ std::optional<PoseEstimate> Relocalizer::Search(double time,
   const Pose2 map_T_odometry = index_.Refine(window_points_, best, gate);
   std::vector<std::pair<int, int>> inliers;
   index_.Score(window_points_, best.map_T_points, gate, &inliers);
-  double residual2 = 0, spread2 = 0;
-  Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-  for (const auto& [k, m] : inliers) centre += index_.landmarks()[m] / double(inliers.size());
-  for (const auto& [k, m] : inliers) {
-    const Eigen::Vector2d& landmark = index_.landmarks()[m];
-    residual2 += (map_T_odometry.TransformPoint(window_points_[k]) - landmark).squaredNorm() /
-                 double(inliers.size());
-    spread2 += (landmark - centre).squaredNorm() / double(inliers.size());
-  }
+  const ConstellationIndex::FitQuality fit =
+      index_.Quality(window_points_, inliers, map_T_odometry);
   // Conservative: the filter tightens it within a few scans.
-  const double position_sigma = std::max(std::sqrt(residual2), options_.pair_tolerance_m);
-  const double heading_sigma = position_sigma / std::max(std::sqrt(spread2), 1.0);
+  const double position_sigma = std::max(fit.rms_residual_m, options_.pair_tolerance_m);
+  const double heading_sigma = position_sigma / std::max(fit.rms_spread_m, 1.0);
   PoseEstimate found;
   found.pose = map_T_odometry.Compose(odometry_pose);
   found.covariance.diagonal() << position_sigma * position_sigma, position_sigma * position_sigma,

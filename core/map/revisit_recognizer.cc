@@ -108,7 +108,12 @@ std::optional<Revisit> RevisitRecognizer::Search(double time, const SlamFilter& 
   ++counts_.searches;
   const Pose2 robot = filter.pose().pose;
   // The candidates: old landmarks near the robot, the nearest first.
-  std::vector<std::pair<double, int64_t>> near;
+  struct Candidate {
+    double distance2;
+    int64_t id;
+    Eigen::Vector2d position;
+  };
+  std::vector<Candidate> near;
   std::vector<std::pair<int64_t, Eigen::Vector2d>> recent;
   for (const int64_t id : filter.LandmarksNearSensor(options_.search_radius_m)) {
     const std::optional<LandmarkEstimate> landmark = filter.landmark(id);
@@ -117,15 +122,18 @@ std::optional<Revisit> RevisitRecognizer::Search(double time, const SlamFilter& 
       recent.emplace_back(id, landmark->position);
       continue;
     }
-    near.emplace_back((landmark->position - robot.translation()).squaredNorm(), id);
+    near.push_back(
+        {(landmark->position - robot.translation()).squaredNorm(), id, landmark->position});
   }
-  std::sort(near.begin(), near.end());
+  std::sort(near.begin(), near.end(), [](const Candidate& a, const Candidate& b) {
+    return a.distance2 < b.distance2 || (a.distance2 == b.distance2 && a.id < b.id);
+  });
   if (near.size() > static_cast<size_t>(options_.max_candidates)) {
     near.resize(options_.max_candidates);
   }
   if (static_cast<int>(near.size()) < options_.min_support) return std::nullopt;
   std::vector<Eigen::Vector2d> positions;
-  for (const auto& [d2, id] : near) positions.push_back(filter.landmark(id)->position);
+  for (const Candidate& candidate : near) positions.push_back(candidate.position);
 
   std::vector<Eigen::Vector2d> seen;
   for (const WindowScan& scan : window_) {
@@ -172,22 +180,14 @@ std::optional<Revisit> RevisitRecognizer::Search(double time, const SlamFilter& 
   }
 
   Revisit revisit;
-  revisit.map_correction = map_correction;
   revisit.pose.pose = corrected;
   {
     // Conservative, as the relocalizer's: the residual of the fit, at least half the gate.
     std::vector<std::pair<int, int>> fitted;
     index.Score(points, corrected_T_odometry, gate, &fitted);
-    double residual2 = 0, spread2 = 0;
-    Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-    for (const auto& [k, m] : fitted) centre += positions[m] / double(fitted.size());
-    for (const auto& [k, m] : fitted) {
-      residual2 += (corrected_T_odometry.TransformPoint(points[k]) - positions[m]).squaredNorm() /
-                   double(fitted.size());
-      spread2 += (positions[m] - centre).squaredNorm() / double(fitted.size());
-    }
-    const double position_sigma = std::max(std::sqrt(residual2), gate / 2);
-    const double heading_sigma = position_sigma / std::max(std::sqrt(spread2), 1.0);
+    const ConstellationIndex::FitQuality fit = index.Quality(points, fitted, corrected_T_odometry);
+    const double position_sigma = std::max(fit.rms_residual_m, gate / 2);
+    const double heading_sigma = position_sigma / std::max(fit.rms_spread_m, 1.0);
     revisit.pose.covariance =
         Eigen::Vector3d(position_sigma * position_sigma, position_sigma * position_sigma,
                         heading_sigma * heading_sigma)
@@ -195,8 +195,6 @@ std::optional<Revisit> RevisitRecognizer::Search(double time, const SlamFilter& 
   }
   revisit.correction_m = correction_m;
   revisit.correction_rad = correction_rad;
-  revisit.support = best.landmarks;
-  revisit.false_match_probability = false_match;
 
   // The current scan's observations on old landmarks, one observation per landmark.
   std::vector<std::pair<int, int>> inliers;
@@ -204,19 +202,19 @@ std::optional<Revisit> RevisitRecognizer::Search(double time, const SlamFilter& 
   std::unordered_set<int> taken;
   for (const auto& [k, m] : inliers) {
     if (!taken.insert(m).second) continue;
-    revisit.matches.push_back({k, near[m].second});
+    revisit.matches.push_back({k, near[m].id});
   }
   // Recent landmarks the correction puts on old ones: the same posts mapped again.
   taken.clear();
   inliers.clear();
   std::vector<Eigen::Vector2d> moved;
   for (const auto& [id, position] : recent) {
-    moved.push_back(revisit.map_correction.TransformPoint(position));
+    moved.push_back(map_correction.TransformPoint(position));
   }
   index.Score(moved, Pose2(), gate, &inliers);
   for (const auto& [k, m] : inliers) {
     if (!taken.insert(m).second) continue;
-    revisit.doubles.emplace_back(near[m].second, recent[k].first);
+    revisit.doubles.emplace_back(near[m].id, recent[k].first);
   }
   char text[320];
   std::snprintf(text, sizeof text,

@@ -60,15 +60,12 @@ struct RevisitOptions {
 // A recognised revisit: the correction it applies, the current scan's observations on old
 // landmarks, and the recent landmarks that are old ones mapped again.
 struct Revisit {
-  Pose2 map_correction;         // Maps the estimate's frame onto the old landmarks' frame.
   PoseEstimate pose;            // The robot where the old landmarks put it, with the fit's spread.
   double correction_m = 0.0;    // How far it moves the robot,
   double correction_rad = 0.0;  // and turns it.
   std::vector<Match> matches;   // Into the current scan's observations.
   std::vector<std::pair<int64_t, int64_t>> doubles;  // (old landmark kept, recent one dropped).
-  int support = 0;                                   // Distinct old landmarks matched.
-  double false_match_probability = 1.0;
-  std::string description;  // In words, for the log.
+  std::string description;                           // In words, for the log.
 };
 
 struct RevisitCounts {
