@@ -260,6 +260,12 @@ const std::vector<Binding<P>>& SessionBindings() {
           "smoother.keyframe_interval_s",
           [](auto& o) -> auto& { return o.smoother.keyframe_interval_s; }),
       Scalar<P>(
+          "smoother.merge_max_added_chi2",
+          [](auto& o) -> auto& { return o.smoother.merge_max_added_chi2; }),
+      Scalar<P>(
+          "smoother.merge_test_sightings",
+          [](auto& o) -> auto& { return o.smoother.merge_test_sightings; }),
+      Scalar<P>(
           "observation_noise.range_sigma_m",
           [](auto& o) -> auto& { return o.observation_noise.range_sigma_m; }),
       Scalar<P>(

@@ -128,6 +128,7 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   AddHealthRows(proto::FromProto(stats.consistency()), calibration, rows, prefix);
   add("landmarks_refused_at_cap", std::to_string(stats.landmarks_refused_at_cap()));
   add("landmarks_merged", std::to_string(stats.landmarks_merged()));
+  add("landmark_merges_refused", std::to_string(stats.landmark_merges_refused()));
   add("revisits_recognised", std::to_string(stats.revisits_recognised()));
   add("revisits_refused", std::to_string(stats.revisits_refused()));
   add("largest_revisit_correction_m", FormatFixed(stats.largest_revisit_correction_m(), 3));

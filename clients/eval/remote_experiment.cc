@@ -154,6 +154,7 @@ core::Status Finish(const RemoteOptions& remote, const core::Scenario& scenario,
   result->maintenance.dropped_tentative = static_cast<int64_t>(stats.tentative_dropped());
   result->maintenance.dropped_confirmed = static_cast<int64_t>(stats.landmarks_dropped());
   result->maintenance.merged = static_cast<int64_t>(stats.landmarks_merged());
+  result->maintenance.merges_refused = static_cast<int64_t>(stats.landmark_merges_refused());
   result->maintenance.largest_merge_correction_m = stats.largest_merge_correction_m();
   result->consistency = proto::FromProto(stats.consistency());
   if (stats.has_calibration()) result->calibration = proto::FromProto(stats.calibration());

@@ -86,9 +86,12 @@ class SlamFilter : public LandmarkMapView {
 
   // Two landmarks found to be one object mapped twice: `drop` is merged into `keep` (its
   // sightings count for `keep`) and removed. The EKF applies it exactly, as the measurement that
-  // the two are one point; the other filters do not merge (FAILED_PRECONDITION).
+  // the two are one point; the smoother re-points `drop`'s factors to `keep` once a test on a
+  // copy passes (FAILED_PRECONDITION with the reason when it does not, nothing changed); the
+  // particle filters do not merge (FAILED_PRECONDITION).
   virtual Status MergeLandmarks(int64_t /*keep*/, int64_t /*drop*/) {
-    return Status::FailedPrecondition("this filter does not merge landmarks (the EKF does)");
+    return Status::FailedPrecondition(
+        "this filter does not merge landmarks (the EKF and the smoother do)");
   }
   virtual bool merges_landmarks() const { return false; }
 

@@ -79,6 +79,22 @@ std::vector<std::pair<int64_t, int64_t>> DoubleLandmarks::Suspects() const {
   return suspects;
 }
 
+std::vector<std::pair<int64_t, int64_t>> DoubleLandmarks::MergeCandidates() const {
+  std::vector<std::pair<int64_t, int64_t>> candidates;
+  for (const auto& [key, evidence] : pairs_) {
+    if (Suspect(evidence) &&
+        evidence.first_only + evidence.second_only >= 2 * evidence.refused_at) {
+      candidates.push_back(key);
+    }
+  }
+  return candidates;
+}
+
+void DoubleLandmarks::RefuseMerge(const std::pair<int64_t, int64_t>& pair) {
+  const auto it = pairs_.find(pair);
+  if (it != pairs_.end()) it->second.refused_at = it->second.first_only + it->second.second_only;
+}
+
 void DoubleLandmarks::SaveState(StateWriter* out) const {
   out->Put<uint64_t>(pairs_.size());
   for (const auto& [key, evidence] : pairs_) {
@@ -87,6 +103,7 @@ void DoubleLandmarks::SaveState(StateWriter* out) const {
     out->Put(evidence.together);
     out->Put(evidence.first_only);
     out->Put(evidence.second_only);
+    out->Put(evidence.refused_at);  // Layout 5.
   }
   out->Put<uint64_t>(window_.size());
   for (const auto& [count, unseen] : window_) {
@@ -103,7 +120,8 @@ bool DoubleLandmarks::LoadState(StateReader* in) {
     std::pair<int64_t, int64_t> key;
     Evidence evidence;
     if (!in->Get(&key.first) || !in->Get(&key.second) || !in->Get(&evidence.together) ||
-        !in->Get(&evidence.first_only) || !in->Get(&evidence.second_only)) {
+        !in->Get(&evidence.first_only) || !in->Get(&evidence.second_only) ||
+        (in->layout() >= 5 && !in->Get(&evidence.refused_at))) {
       return false;
     }
     pairs_[key] = evidence;

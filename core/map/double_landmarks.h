@@ -53,6 +53,9 @@ class DoubleLandmarks {
 
   const MapHealth& health() const { return health_; }
   std::vector<std::pair<int64_t, int64_t>> Suspects() const;  // Lower id first.
+  // The suspects worth a merge: not refused, or with twice the evidence they had when refused.
+  std::vector<std::pair<int64_t, int64_t>> MergeCandidates() const;
+  void RefuseMerge(const std::pair<int64_t, int64_t>& pair);  // A merge of it failed its test.
 
   void SaveState(StateWriter* out) const;
   bool LoadState(StateReader* in);
@@ -62,6 +65,7 @@ class DoubleLandmarks {
     int32_t together = 0;     // Scans where both were seen.
     int32_t first_only = 0;   // Scans the lower id was seen, the other in view and missed.
     int32_t second_only = 0;  // The same the other way round.
+    int32_t refused_at = 0;   // first_only + second_only when a merge of it was refused.
   };
   bool Suspect(const Evidence& evidence) const;
   void Summarize();  // health_ from pairs_ and window_.

@@ -63,6 +63,35 @@ TEST(DoubleLandmarksTest, TheEvidenceSurvivesASnapshot) {
   EXPECT_EQ(restored.Suspects(), doubles.Suspects());
 }
 
+// A merge the filter refused is not tried every scan: the pair stays a suspect (the health
+// still says so) and is a merge candidate again once its exclusive sightings have doubled; the
+// refusal survives a snapshot.
+TEST(DoubleLandmarksTest, ARefusedMergeWaitsForTwiceTheEvidence) {
+  DoubleLandmarks doubles({});  // 3 exclusive sightings each make a suspect.
+  auto alternate = [&](DoubleLandmarks* d, int scans) {
+    for (int scan = 0; scan < scans; ++scan) {
+      d->Observe({{1, {3.0, 0.0}, scan % 2 == 0}, {2, {3.0, 0.2}, scan % 2 == 1}});
+    }
+  };
+  alternate(&doubles, 6);
+  ASSERT_EQ(doubles.MergeCandidates().size(), 1u);
+  doubles.RefuseMerge({1, 2});  // At 6 exclusive sightings.
+  EXPECT_TRUE(doubles.MergeCandidates().empty());
+  EXPECT_EQ(doubles.health().suspected_doubles, 1);
+  StateWriter out;
+  doubles.SaveState(&out);
+  const std::string bytes = out.Take();
+  StateReader in(bytes);
+  DoubleLandmarks restored({});
+  ASSERT_TRUE(restored.LoadState(&in));
+  for (auto* d : {&doubles, &restored}) {
+    alternate(d, 5);
+    EXPECT_TRUE(d->MergeCandidates().empty());  // 11 of the 12 needed.
+    alternate(d, 1);
+    EXPECT_EQ(d->MergeCandidates().size(), 1u);
+  }
+}
+
 TEST(DoubleLandmarksTest, OptionsAreValidatedByName) {
   DoubleLandmarkOptions options;
   options.exclusive_sightings = 0;

@@ -59,7 +59,18 @@ void MapMaintenance::CountConfirmedMisses(const Association& association, SlamFi
 }
 
 void MapMaintenance::MergeDoubles(SlamFilter* filter) {
-  for (const auto& [keep, drop] : doubles_.Suspects()) Merge(keep, drop, filter);
+  for (const auto& [keep, drop] : doubles_.MergeCandidates()) {
+    if (!filter->landmark(keep) || !filter->landmark(drop)) continue;  // Merged this scan.
+    const Eigen::Vector2d before = filter->pose().pose.translation();
+    const Status status = filter->MergeLandmarks(keep, drop);
+    if (!status.ok()) {
+      doubles_.RefuseMerge({keep, drop});
+      ++counts_.merges_refused;
+      last_merge_refusal_ = status.message();
+      continue;
+    }
+    Merged(drop, (filter->pose().pose.translation() - before).norm());
+  }
 }
 
 bool MapMaintenance::Merge(int64_t keep, int64_t drop, SlamFilter* filter, bool fuse) {
@@ -70,12 +81,15 @@ bool MapMaintenance::Merge(int64_t keep, int64_t drop, SlamFilter* filter, bool 
   } else {
     filter->RemoveLandmark(drop);  // Its sightings are lost with it.
   }
+  Merged(drop, (filter->pose().pose.translation() - before).norm());
+  return true;
+}
+
+void MapMaintenance::Merged(int64_t drop, double correction_m) {
   doubles_.Forget(drop);
   confirmed_misses_.erase(drop);
   ++counts_.merged;
-  counts_.largest_merge_correction_m = std::max(
-      counts_.largest_merge_correction_m, (filter->pose().pose.translation() - before).norm());
-  return true;
+  counts_.largest_merge_correction_m = std::max(counts_.largest_merge_correction_m, correction_m);
 }
 
 MapMaintenance::Tentative* MapMaintenance::FindTentative(const RangeBearing& observation,
@@ -189,6 +203,7 @@ void MapMaintenance::SaveState(StateWriter* out) const {
   doubles_.SaveState(out);   // Layout 3.
   out->Put(counts_.merged);  // Layout 4.
   out->Put(counts_.largest_merge_correction_m);
+  out->Put(counts_.merges_refused);  // Layout 5.
 }
 
 bool MapMaintenance::LoadState(StateReader* in) {
@@ -222,8 +237,9 @@ bool MapMaintenance::LoadState(StateReader* in) {
   doubles_ = DoubleLandmarks(options_.doubles);  // An older layout has no evidence yet.
   if (in->layout() < 3) return true;
   if (!doubles_.LoadState(in)) return false;
-  return in->layout() < 4 ||
-         (in->Get(&counts_.merged) && in->Get(&counts_.largest_merge_correction_m));
+  if (in->layout() < 4) return true;
+  if (!in->Get(&counts_.merged) || !in->Get(&counts_.largest_merge_correction_m)) return false;
+  return in->layout() < 5 || in->Get(&counts_.merges_refused);
 }
 
 }  // namespace rsp::core

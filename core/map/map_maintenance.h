@@ -2,6 +2,7 @@
 #define RSP_CORE_MAP_MAP_MAINTENANCE_H_
 
 #include <cstdint>
+#include <string>
 #include <unordered_map>
 #include <vector>
 
@@ -40,6 +41,7 @@ struct MapMaintenanceCounts {
   int64_t refused_at_cap = 0;  // Candidates not started and promotions refused at max_landmarks.
   int64_t merged = 0;          // Suspected doubles merged (merge_doubles).
   double largest_merge_correction_m = 0.0;  // The pose's largest move by one merge.
+  int64_t merges_refused = 0;  // Merges the filter's test refused (retried on twice the evidence).
 };
 
 // Map maintenance (the paper's false and doubled features): observations that match nothing
@@ -68,6 +70,8 @@ class MapMaintenance {
   bool Merge(int64_t keep, int64_t drop, SlamFilter* filter, bool fuse = true);
   // What the map's sightings say of it (suspected doubles, landmarks in view and unseen).
   const MapHealth& health() const { return doubles_.health(); }
+  // Why the newest refused merge was refused ("" before one).
+  const std::string& last_merge_refusal() const { return last_merge_refusal_; }
   std::vector<std::pair<int64_t, int64_t>> SuspectedDoubles() const { return doubles_.Suspects(); }
 
   // Tentative landmarks, miss counts and counters, for a session's snapshot.
@@ -88,6 +92,7 @@ class MapMaintenance {
   void CountConfirmedMisses(const Association& association, SlamFilter* filter);
   // Merges the suspected doubles the filter can merge, the younger id into the older.
   void MergeDoubles(SlamFilter* filter);
+  void Merged(int64_t drop, double correction_m);  // The bookkeeping after a merge.
   Tentative* FindTentative(const RangeBearing& observation, const Eigen::Vector2d& position);
 
   MapMaintenanceOptions options_;
@@ -98,6 +103,7 @@ class MapMaintenance {
   int64_t next_tentative_id_ = -1;
   MapMaintenanceCounts counts_;
   DoubleLandmarks doubles_;
+  std::string last_merge_refusal_;
 };
 
 }  // namespace rsp::core

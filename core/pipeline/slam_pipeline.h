@@ -88,6 +88,9 @@ class SlamPipeline {
   const StageTimes& stage_times() const { return times_; }
   const PipelineCounts& counts() const { return counts_; }
   const MapMaintenanceCounts& maintenance_counts() const { return stages_.maintenance->counts(); }
+  const std::string& last_merge_refusal() const {
+    return stages_.maintenance->last_merge_refusal();
+  }
   const PipelineOptions& options() const { return options_; }
   size_t filter_memory_bytes() const { return stages_.filter->memory_bytes(); }
   int64_t skipped_updates() const { return stages_.filter->skipped_updates(); }

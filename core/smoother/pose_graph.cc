@@ -24,6 +24,8 @@ Status SmootherOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckCount(merge_after_poses, 1, 1000000, "smoother.merge_after_poses"));
   RSP_RETURN_IF_ERROR(CheckNonNegative(drift_scale, "smoother.drift_scale"));
   RSP_RETURN_IF_ERROR(CheckPositive(keyframe_interval_s, "smoother.keyframe_interval_s"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(merge_max_added_chi2, "smoother.merge_max_added_chi2"));
+  RSP_RETURN_IF_ERROR(CheckCount(merge_test_sightings, 1, 100000, "smoother.merge_test_sightings"));
   return CheckPositive(loss_scale, "smoother.loss_scale");
 }
 
@@ -311,6 +313,16 @@ void WindowCovariance(PoseGraph* graph, ceres::Problem* problem, SolveReport* re
 }
 
 }  // namespace
+
+double SightingChi2(const PoseGraph& graph, const ObservationModel& sensor, int sighting) {
+  const SightingFactor& factor = graph.sightings[sighting];
+  const Eigen::Vector3d& x = graph.poses[factor.pose].x;
+  const Eigen::Vector2d z_hat = sensor.Predict(
+      Pose2{x.x(), x.y(), x.z()}, graph.landmarks[factor.landmark].position, nullptr, nullptr);
+  const Eigen::Vector2d error(z_hat.x() + graph.range_bias - factor.z.x(),
+                              WrapAngle(z_hat.y() - factor.z.y()));
+  return (factor.sqrt_information * error).squaredNorm();
+}
 
 SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& options,
                            const ObservationModel& sensor, PoseGraph* graph) {

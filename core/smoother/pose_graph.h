@@ -47,6 +47,12 @@ struct SmootherOptions {
   // 0 by default, chosen on Victoria Park scans 0-999: 1 let wrong matches in (19 m RMSE), 0.1
   // and 0 gave 1.96 and 1.94 m.
   double drift_scale = 0.0;
+  // A merge of two landmarks (SmootherSlam::MergeLandmarks) is tried on a copy, fully
+  // optimized, and taken only if it adds at most merge_max_added_chi2 to the graph's chi-square
+  // (a likelihood-ratio test: 9.21 is the 99 % point for the merge's 2 degrees of freedom) and
+  // the merged landmark fits the newest merge_test_sightings sightings of each twin.
+  double merge_max_added_chi2 = 9.21;
+  int merge_test_sightings = 10;
   RobustLoss loss = RobustLoss::kHuber;
   double loss_scale = 3.0;  // In whitened units (standard deviations).
 
@@ -121,6 +127,9 @@ struct SolveReport {
   std::vector<Eigen::Matrix2d> landmark_covariance;           // Per free landmark.
   std::vector<Eigen::Matrix<double, 3, 2>> cross_covariance;  // Newest pose x landmark.
 };
+
+// A sighting's whitened squared residual at the graph's current values (chi-square, 2 dof).
+double SightingChi2(const PoseGraph& graph, const ObservationModel& sensor, int sighting);
 
 // Minimises the graph's cost over the scope's free variables in place (single-threaded, so
 // the same graph always gives the same result); thetas come back wrapped.

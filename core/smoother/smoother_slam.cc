@@ -1,7 +1,11 @@
 #include "core/smoother/smoother_slam.h"
 
 #include <algorithm>
+#include <boost/math/distributions/chi_squared.hpp>
 #include <cassert>
+#include <cstdio>
+#include <iterator>
+#include <string>
 
 #include "core/common/angle.h"
 
@@ -273,6 +277,91 @@ void SmootherSlam::RemoveLandmark(int64_t landmark_id) {
   slot_of_id_.erase(it);
   grid_.Erase(landmark_id);
   changes_.removed.push_back(landmark_id);
+}
+
+Status SmootherSlam::MergeLandmarks(int64_t keep, int64_t drop) {
+  const auto kept = slot_of_id_.find(keep), dropped = slot_of_id_.find(drop);
+  if (keep == drop || kept == slot_of_id_.end() || dropped == slot_of_id_.end()) {
+    return Status::InvalidArgument("cannot merge landmark " + std::to_string(drop) + " into " +
+                                   std::to_string(keep) + ": both must be mapped, and distinct");
+  }
+  const int to = kept->second, from = dropped->second;
+  PoseGraph merged = graph_;
+  const std::vector<int> kept_sightings = merged.landmarks[to].sightings;
+  const std::vector<int> dropped_sightings = merged.landmarks[from].sightings;
+  RepointSightings(from, to, &merged);
+  // Tried on a copy, fully optimized, against the same graph optimized without it.
+  const double merged_cost =
+      SolvePoseGraph(FullScope(options_), options_, *sensor_, &merged).final_cost;
+  char why[200];
+  for (const std::vector<int>* sightings : {&kept_sightings, &dropped_sightings}) {
+    const auto [nis, bound] = RecentNis(merged, *sightings);
+    if (nis > bound) {
+      std::snprintf(why, sizeof why,
+                    "landmark %lld merged into %lld would not fit the newest sightings of %lld: "
+                    "NIS %.2f per degree of freedom, above its 99 %% bound %.2f",
+                    static_cast<long long>(drop), static_cast<long long>(keep),
+                    static_cast<long long>(sightings == &kept_sightings ? keep : drop), nis, bound);
+      return Status::FailedPrecondition(why);
+    }
+  }
+  PoseGraph apart = graph_;
+  const double apart_cost =
+      SolvePoseGraph(FullScope(options_), options_, *sensor_, &apart).final_cost;
+  const double added_chi2 = 2.0 * (merged_cost - apart_cost);  // Ceres' cost is half of it.
+  if (added_chi2 > options_.merge_max_added_chi2) {
+    std::snprintf(why, sizeof why,
+                  "landmark %lld merged into %lld would add %.1f to the graph's chi-square "
+                  "(at most %.2f): two landmarks, not one",
+                  static_cast<long long>(drop), static_cast<long long>(keep), added_chi2,
+                  options_.merge_max_added_chi2);
+    return Status::FailedPrecondition(why);
+  }
+  if (full_result_.valid()) {  // Its result predates the merge: the trial's replaces it.
+    full_result_.wait();
+    full_result_ = {};
+    full_input_.reset();
+  }
+  graph_ = std::move(merged);
+  LandmarkState& state = states_[to];
+  const LandmarkState& other = states_[from];
+  state.sightings += other.sightings;
+  if (other.last_pose > state.last_pose) {
+    state.last_pose = other.last_pose;
+    state.covariance = other.covariance;  // The newer marginal, until the next solve.
+    state.cross = other.cross;
+    state.cross_pose = other.cross_pose;
+  }
+  RemoveLandmark(drop);
+  last_full_at_ = newest();
+  ++full_optimizations_;
+  AfterGlobalChange(0);
+  return Status::Ok();
+}
+
+void SmootherSlam::RepointSightings(int from, int to, PoseGraph* graph) {
+  std::vector<int>& into = graph->landmarks[to].sightings;
+  std::vector<int>& moved = graph->landmarks[from].sightings;
+  for (const int s : moved) graph->sightings[s].landmark = to;
+  std::vector<int> merged;
+  merged.reserve(into.size() + moved.size());
+  std::merge(into.begin(), into.end(), moved.begin(), moved.end(), std::back_inserter(merged));
+  into = std::move(merged);  // Factor indices grow with time: still in time order.
+  moved.clear();
+  graph->landmarks[from].removed = true;
+}
+
+std::pair<double, double> SmootherSlam::RecentNis(const PoseGraph& graph,
+                                                  const std::vector<int>& sightings) const {
+  const int count =
+      std::min<int>(options_.merge_test_sightings, static_cast<int>(sightings.size()));
+  if (count == 0) return {0.0, 0.0};
+  double sum = 0.0;
+  for (int k = 0; k < count; ++k) {
+    sum += SightingChi2(graph, *sensor_, sightings[sightings.size() - 1 - k]);
+  }
+  const double dof = 2.0 * count;
+  return {sum / dof, boost::math::quantile(boost::math::chi_squared(dof), 0.99) / dof};
 }
 
 std::vector<int64_t> SmootherSlam::LandmarksNearSensor(double radius) const {

@@ -6,6 +6,7 @@
 #include <memory>
 #include <optional>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
 #include "core/common/landmark_grid.h"
@@ -45,6 +46,11 @@ class SmootherSlam : public SlamFilter {
                 const std::vector<Match>& matches) override;
   int64_t AddLandmark(const RangeBearing& observation) override;
   void RemoveLandmark(int64_t landmark_id) override;
+  // Re-points `drop`'s sightings to `keep` on a copy of the graph and optimizes it fully; taken
+  // only if the merged landmark then fits the recent sightings of both (FAILED_PRECONDITION
+  // otherwise, nothing changed), as if they had been associated with `keep` from the start.
+  Status MergeLandmarks(int64_t keep, int64_t drop) override;
+  bool merges_landmarks() const override { return true; }
   void Finish() override;
 
   std::vector<int64_t> LandmarksNearSensor(double radius) const override;
@@ -89,6 +95,10 @@ class SmootherSlam : public SlamFilter {
   void StartFull();   // Runs one on full_input_ in the background.
   void MergeFull();
   void AfterGlobalChange(int first_pose);
+  static void RepointSightings(int from, int to, PoseGraph* graph);
+  // The mean NIS per degree of freedom of the newest of `sightings`, and its 99 % bound.
+  std::pair<double, double> RecentNis(const PoseGraph& graph,
+                                      const std::vector<int>& sightings) const;
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 #include <random>
 
 #include "core/common/angle.h"
@@ -281,6 +282,99 @@ TEST(SmootherSlamTest, RejectsMatchesOfUnmappedLandmarks) {
   const std::vector<RangeBearing> observations{Observation({2.0, 0.1})};
   EXPECT_EQ(smoother.Update(observations, {{0, 42, 0.0}}).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(smoother.graph().poses.size(), 1u);
+}
+
+// A post seen again and mapped a second time (the revisit not recognised), then merged: its
+// factors re-pointed, the merge tested on a fully optimized copy and taken; after both finish,
+// the smoother that associated right from the start has the same factors, so the same
+// trajectory and map to Ceres' convergence from other starting values: within 1 mm (the poses'
+// sigmas are centimetres; 0.2 mm seen), as the EKF's exact merge.
+TEST(SmootherSlamMergeTest, AMergeEqualsTheSmootherThatAssociatedRightFromTheStart) {
+  const RangeBearingModel sensor({0.1, 0.0, 0.0});
+  const auto model = std::make_shared<OdometryModel>();
+  const PoseEstimate start{kStart.pose, Eigen::Matrix3d::Identity() * 1e-4};
+  SmootherSlam wrong(start, model, MotionNoiseOptions{}, sensor, SmootherOptions{}, 5.0);
+  SmootherSlam right(start, model, MotionNoiseOptions{}, sensor, SmootherOptions{}, 5.0);
+  const Eigen::Vector2d post(1.5, 0.4), beacon(0.8, -1.2);
+  Pose2 truth;
+  std::mt19937 noise(3);
+  std::normal_distribution<double> unit;
+  auto seen_from = [&](const Pose2& pose) {
+    std::vector<RangeBearing> seen;
+    for (const Eigen::Vector2d& l : {post, beacon}) {
+      const Eigen::Vector2d z = sensor.Predict(pose, l, nullptr, nullptr);
+      seen.push_back(Observation(z + Eigen::Vector2d(0.01 * unit(noise), 0.005 * unit(noise))));
+    }
+    return seen;
+  };
+  const std::vector<RangeBearing> first = seen_from(truth);
+  const int64_t post_id = wrong.AddLandmark(first[0]), beacon_id = wrong.AddLandmark(first[1]);
+  ASSERT_EQ(right.AddLandmark(first[0]), post_id);
+  ASSERT_EQ(right.AddLandmark(first[1]), beacon_id);
+  std::optional<int64_t> twin;
+  for (int k = 1; k <= 30; ++k) {
+    const Increment step{0.05, 0.02};
+    truth = ApplyEuler(truth, step).pose;
+    const Increment measured{step.distance * (1 + 0.02 * unit(noise)),
+                             step.dtheta + 0.002 * unit(noise)};
+    wrong.Predict(measured, 0.1);
+    right.Predict(measured, 0.1);
+    const std::vector<RangeBearing> seen = seen_from(truth);
+    if (k == 15) twin = wrong.AddLandmark(seen[0]);
+    const std::vector<Match> matches =
+        k == 15 ? std::vector<Match>{{1, beacon_id, 0.0}}
+                : std::vector<Match>{{0, twin.value_or(post_id), 0.0}, {1, beacon_id, 0.0}};
+    ASSERT_TRUE(wrong.Update(seen, matches).ok());
+    ASSERT_TRUE(right.Update(seen, {{0, post_id, 0.0}, {1, beacon_id, 0.0}}).ok());
+  }
+  ASSERT_EQ(wrong.landmark_count(), 3);
+  const Status merged = wrong.MergeLandmarks(post_id, *twin);
+  ASSERT_TRUE(merged.ok()) << merged.message();
+  EXPECT_EQ(wrong.landmark_count(), 2);
+  EXPECT_FALSE(wrong.landmark(*twin));
+  wrong.Finish();
+  right.Finish();
+  EXPECT_EQ(wrong.landmark(post_id)->sightings, right.landmark(post_id)->sightings);
+  for (const int64_t id : {post_id, beacon_id}) {
+    EXPECT_LT((wrong.landmark(id)->position - right.landmark(id)->position).norm(), 1e-3) << id;
+  }
+  ASSERT_EQ(wrong.graph().poses.size(), right.graph().poses.size());
+  for (size_t k = 0; k < right.graph().poses.size(); ++k) {
+    EXPECT_LT((wrong.graph().poses[k].x - right.graph().poses[k].x).norm(), 1e-3) << k;
+  }
+  EXPECT_EQ(wrong.MergeLandmarks(post_id, post_id).code(), StatusCode::kInvalidArgument);
+}
+
+// Two posts 1 m apart, seen together from every pose: one point cannot explain both, so the
+// test refuses the merge (the likelihood ratio is far past its bound) and nothing changes.
+TEST(SmootherSlamMergeTest, AMergeOfTwoPostsIsRefusedAndChangesNothing) {
+  const RangeBearingModel sensor({0.1, 0.0, 0.0});
+  SmootherSlam smoother(kStart, std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor,
+                        SmootherOptions{}, 5.0);
+  const Eigen::Vector2d a(2.0, 0.5), b(2.0, -0.5);
+  Pose2 truth;
+  auto seen_from = [&](const Pose2& pose) {
+    return std::vector<RangeBearing>{Observation(sensor.Predict(pose, a, nullptr, nullptr)),
+                                     Observation(sensor.Predict(pose, b, nullptr, nullptr))};
+  };
+  const std::vector<RangeBearing> first = seen_from(truth);
+  const int64_t a_id = smoother.AddLandmark(first[0]), b_id = smoother.AddLandmark(first[1]);
+  for (int k = 1; k <= 10; ++k) {
+    const Increment step{0.05, 0.0};
+    truth = ApplyEuler(truth, step).pose;
+    smoother.Predict(step, 0.1);
+    ASSERT_TRUE(smoother.Update(seen_from(truth), {{0, a_id, 0.0}, {1, b_id, 0.0}}).ok());
+  }
+  const std::vector<LandmarkEstimate> before = smoother.landmarks();
+  const Status refused = smoother.MergeLandmarks(a_id, b_id);
+  EXPECT_EQ(refused.code(), StatusCode::kFailedPrecondition);
+  EXPECT_NE(refused.message().find("would"), std::string::npos) << refused.message();
+  const std::vector<LandmarkEstimate> after = smoother.landmarks();
+  ASSERT_EQ(after.size(), before.size());
+  for (size_t k = 0; k < after.size(); ++k) {
+    EXPECT_EQ(after[k].position, before[k].position);
+    EXPECT_EQ(after[k].sightings, before[k].sightings);
+  }
 }
 
 }  // namespace

@@ -96,6 +96,7 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   out->set_landmarks_dropped(static_cast<uint64_t>(stats.maintenance.dropped_confirmed));
   out->set_landmarks_merged(static_cast<uint64_t>(stats.maintenance.merged));
   out->set_largest_merge_correction_m(stats.maintenance.largest_merge_correction_m);
+  out->set_landmark_merges_refused(static_cast<uint64_t>(stats.maintenance.merges_refused));
   out->set_revisit_searches(static_cast<uint64_t>(stats.revisits.searches));
   out->set_revisits_recognised(static_cast<uint64_t>(stats.revisits.recognised));
   out->set_revisits_refused(static_cast<uint64_t>(stats.revisits.refused_ambiguous));

@@ -345,6 +345,7 @@ core::Status Session::Dispatch(const SensorInput& input) {
   const double time_before = pipeline_->time();
   const int64_t gaps_before = pipeline_->counts().time_gaps;
   const int64_t merges_before = pipeline_->maintenance_counts().merged;
+  const int64_t refusals_before = pipeline_->maintenance_counts().merges_refused;
   const core::RevisitCounts* revisits = pipeline_->revisit_counts();
   const int64_t revisits_before = revisits ? revisits->recognised : 0;
   const core::Status status = std::visit(
@@ -380,6 +381,10 @@ core::Status Session::Dispatch(const SensorInput& input) {
         "largest pose correction by one merge {:.3f} m)",
         id_, maintenance.merged - merges_before, pipeline_->time(), maintenance.merged,
         maintenance.largest_merge_correction_m);
+  }
+  if (pipeline_->maintenance_counts().merges_refused > refusals_before) {
+    spdlog::info("session '{}': a merge of suspected doubles refused at robot time {:.3f} s: {}",
+                 id_, pipeline_->time(), pipeline_->last_merge_refusal());
   }
   return status;
 }
