@@ -236,6 +236,7 @@ void ToProto(const core::ConsistencyReport& report, pb::ConsistencyStatus* out) 
   out->set_rejected_sightings(static_cast<uint64_t>(report.rejected_sightings));
   out->set_suspected_doubles(static_cast<uint32_t>(report.suspected_doubles));
   out->set_unseen_share(report.unseen_share);
+  out->set_crowded_pairs(static_cast<uint32_t>(report.crowded_pairs));
 }
 
 core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status) {
@@ -256,6 +257,7 @@ core::ConsistencyReport FromProto(const pb::ConsistencyStatus& status) {
   report.rejected_sightings = static_cast<int64_t>(status.rejected_sightings());
   report.suspected_doubles = static_cast<int>(status.suspected_doubles());
   report.unseen_share = status.unseen_share();
+  report.crowded_pairs = static_cast<int>(status.crowded_pairs());
   return report;
 }
 

@@ -51,6 +51,7 @@ void AddHealthRows(const core::ConsistencyReport& consistency,
   add("recoveries", std::to_string(consistency.recoveries));
   add("suspected_doubles", std::to_string(consistency.suspected_doubles));
   add("unseen_share", FormatFixed(consistency.unseen_share, 3));
+  add("crowded_pairs", std::to_string(consistency.crowded_pairs));
   if (!calibration) return;
   const char* names[] = {"distance_scale", "turn_scale", "turn_bias", "range_bias_m"};
   const double means[] = {calibration->mean.distance_scale, calibration->mean.turn_scale,

@@ -23,7 +23,8 @@ namespace rsp::core {
 // consistency monitor; 3: the pipeline's unconfirmed time jump, its counts of time gaps and of
 // fused detections; 4: a session's count of skipped sequence numbers and the digests of its
 // streams' recent messages (what a re-send is compared with), map maintenance's merges.
-// 5: refused merges of suspected doubles (their evidence at the refusal, and their count).
+// 5: refused merges of suspected doubles (their evidence at the refusal, and their count), the
+// landmark pairs closer than maintenance.min_separation_m.
 inline constexpr uint32_t kStateLayout = 5;
 inline constexpr uint32_t kOldestStateLayout = 2;
 

@@ -8,6 +8,7 @@ namespace rsp::core {
 
 Status DoubleLandmarkOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(within_m, "maintenance.double_within_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(min_separation_m, "maintenance.min_separation_m"));
   RSP_RETURN_IF_ERROR(
       CheckCount(exclusive_sightings, 1, 1000000, "maintenance.double_exclusive_sightings"));
   return CheckCount(window_scans, 1, 100000, "maintenance.unseen_window_scans");
@@ -20,18 +21,24 @@ bool DoubleLandmarks::Suspect(const Evidence& evidence) const {
 
 void DoubleLandmarks::Observe(const std::vector<InView>& in_view) {
   const double within2 = options_.within_m * options_.within_m;
+  const double crowded2 = options_.min_separation_m * options_.min_separation_m;
   int32_t unseen = 0;
   for (size_t i = 0; i < in_view.size(); ++i) {
     const InView& a = in_view[i];
     unseen += !a.seen;
     for (size_t j = i + 1; j < in_view.size(); ++j) {
       const InView& b = in_view[j];
-      if (!a.seen && !b.seen) continue;  // Nothing learnt about this pair.
       // The distance between the two, from their predicted (range, bearing).
       const double d2 = a.z.x() * a.z.x() + b.z.x() * b.z.x() -
                         2.0 * a.z.x() * b.z.x() * std::cos(a.z.y() - b.z.y());
       const bool lower_first = a.id < b.id;
       const auto key = lower_first ? std::make_pair(a.id, b.id) : std::make_pair(b.id, a.id);
+      if (d2 < crowded2) {
+        crowded_.insert(key);
+      } else {
+        crowded_.erase(key);
+      }
+      if (!a.seen && !b.seen) continue;  // Nothing learnt about this pair.
       if (d2 > within2) {
         pairs_.erase(key);  // Moved apart: the evidence was about another geometry.
         continue;
@@ -60,6 +67,8 @@ void DoubleLandmarks::Summarize() {
   health_.predicted_in_view = predicted;
   health_.unseen_share = predicted > 0 ? static_cast<double>(missed) / predicted : 0.0;
   health_.watched_pairs = static_cast<int64_t>(pairs_.size());
+  health_.crowded_pairs = static_cast<int>(crowded_.size());
+  health_.min_separation_m = options_.min_separation_m;
   health_.suspected_doubles = 0;
   for (const auto& [key, evidence] : pairs_) health_.suspected_doubles += Suspect(evidence);
 }
@@ -67,6 +76,9 @@ void DoubleLandmarks::Summarize() {
 void DoubleLandmarks::Forget(int64_t id) {
   for (auto it = pairs_.begin(); it != pairs_.end();) {
     it = it->first.first == id || it->first.second == id ? pairs_.erase(it) : std::next(it);
+  }
+  for (auto it = crowded_.begin(); it != crowded_.end();) {
+    it = it->first == id || it->second == id ? crowded_.erase(it) : std::next(it);
   }
   Summarize();
 }
@@ -110,6 +122,11 @@ void DoubleLandmarks::SaveState(StateWriter* out) const {
     out->Put(count);
     out->Put(unseen);
   }
+  out->Put<uint64_t>(crowded_.size());  // Layout 5.
+  for (const auto& [first, second] : crowded_) {
+    out->Put(first);
+    out->Put(second);
+  }
 }
 
 bool DoubleLandmarks::LoadState(StateReader* in) {
@@ -130,6 +147,16 @@ bool DoubleLandmarks::LoadState(StateReader* in) {
   window_.assign(scans, {});
   for (auto& [count, unseen] : window_) {
     if (!in->Get(&count) || !in->Get(&unseen)) return false;
+  }
+  crowded_.clear();
+  if (in->layout() >= 5) {
+    uint64_t crowded = 0;
+    if (!in->GetCount(&crowded, 16)) return false;
+    for (uint64_t k = 0; k < crowded; ++k) {
+      std::pair<int64_t, int64_t> key;
+      if (!in->Get(&key.first) || !in->Get(&key.second)) return false;
+      crowded_.insert(key);
+    }
   }
   Summarize();  // The health follows from the evidence: not saved.
   return true;

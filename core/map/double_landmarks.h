@@ -4,6 +4,7 @@
 #include <cstdint>
 #include <deque>
 #include <map>
+#include <set>
 #include <utility>
 #include <vector>
 
@@ -22,6 +23,9 @@ struct DoubleLandmarkOptions {
   double within_m = 2.0;        // Pairs closer than this are watched.
   int exclusive_sightings = 3;  // Scans each was seen, the other predicted in view and missed.
   int window_scans = 100;       // The unseen share is over this many scans.
+  // Closer than this, two landmarks are one object: no two posts the extractors separate sit
+  // that close (the cylinder extractor's max_diameter_m: two such posts would overlap).
+  double min_separation_m = 0.3;
 
   Status Validate() const;
 };
@@ -33,6 +37,8 @@ struct MapHealth {
   // Of the landmarks predicted in view over the window, the share not seen.
   double unseen_share = 0.0;
   int64_t predicted_in_view = 0;  // Over the window.
+  int crowded_pairs = 0;          // Pairs last seen in view closer than min_separation_m.
+  double min_separation_m = 0.0;
 };
 
 class DoubleLandmarks {
@@ -72,6 +78,7 @@ class DoubleLandmarks {
 
   DoubleLandmarkOptions options_;
   std::map<std::pair<int64_t, int64_t>, Evidence> pairs_;
+  std::set<std::pair<int64_t, int64_t>> crowded_;
   std::deque<std::pair<int32_t, int32_t>> window_;  // Per scan: (predicted in view, unseen).
   MapHealth health_;
 };

@@ -92,6 +92,26 @@ TEST(DoubleLandmarksTest, ARefusedMergeWaitsForTwiceTheEvidence) {
   }
 }
 
+// Two landmarks 0.2 m apart (closer than min_separation_m, 0.3) are crowded whether or not
+// either is seen; apart again, or one forgotten, they are not; the set survives a snapshot.
+TEST(DoubleLandmarksTest, LandmarksCloserThanTheSeparationAreCrowded) {
+  DoubleLandmarks doubles({});
+  doubles.Observe({{1, {3.0, 0.0}, true}, {2, {3.0, 0.066}, false}, {3, {3.0, 0.5}, true}});
+  EXPECT_EQ(doubles.health().crowded_pairs, 1);
+  EXPECT_EQ(doubles.health().min_separation_m, 0.3);
+  StateWriter out;
+  doubles.SaveState(&out);
+  const std::string bytes = out.Take();
+  StateReader in(bytes);
+  DoubleLandmarks restored({});
+  ASSERT_TRUE(restored.LoadState(&in));
+  EXPECT_EQ(restored.health().crowded_pairs, 1);
+  doubles.Observe({{1, {3.0, 0.0}, false}, {2, {3.0, 0.2}, false}});  // 0.6 m apart now.
+  EXPECT_EQ(doubles.health().crowded_pairs, 0);
+  restored.Forget(2);
+  EXPECT_EQ(restored.health().crowded_pairs, 0);
+}
+
 TEST(DoubleLandmarksTest, OptionsAreValidatedByName) {
   DoubleLandmarkOptions options;
   options.exclusive_sightings = 0;

@@ -116,6 +116,12 @@ void ConsistencyMonitor::Judge(bool scan) {
                   "%d landmark pair(s) look mapped twice: never seen together, each seen where "
                   "the other was missed",
                   r.suspected_doubles);
+  } else if (r.crowded_pairs > 0) {  // Two posts cannot sit that close: one, mapped twice.
+    state = HealthState::kDegraded;
+    std::snprintf(reason, sizeof reason,
+                  "%d landmark pair(s) closer than %.2f m: one object mapped twice, or two the "
+                  "extractors cannot tell apart",
+                  r.crowded_pairs, r.min_separation_m);
   } else if (!correction_what_.empty() &&
              r.scans_since_correction < options_.correction_memory_scans) {
     state = HealthState::kDegraded;  // The innovations since cannot see a map drawn off.

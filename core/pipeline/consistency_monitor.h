@@ -69,6 +69,8 @@ struct ConsistencyReport {
   int64_t recoveries = 0;          // Pose covariance inflations (the pipeline's recovery).
   int suspected_doubles = 0;       // MapHealth's, as last judged.
   double unseen_share = 0.0;       // Of the landmarks predicted in view, not seen (MapHealth).
+  int crowded_pairs = 0;           // Closer than the map's min_separation_m (MapHealth).
+  double min_separation_m = 0.0;
   double last_correction_m =
       0.0;  // The last correction over degraded_correction_m (AddCorrection).
   int64_t scans_since_correction = 0;
@@ -91,6 +93,8 @@ class ConsistencyMonitor {
   void SetMapHealth(const MapHealth& health) {
     report_.suspected_doubles = health.suspected_doubles;
     report_.unseen_share = health.unseen_share;
+    report_.crowded_pairs = health.crowded_pairs;
+    report_.min_separation_m = health.min_separation_m;
   }
 
   const ConsistencyReport& report() const { return report_; }

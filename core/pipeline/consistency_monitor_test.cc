@@ -148,6 +148,26 @@ TEST(ConsistencyMonitorTest, ALargeCorrectionIsDegradedForAWhile) {
   EXPECT_EQ(monitor.report().last_correction_m, 2.86);
 }
 
+// Honest innovations cannot clear a map whose own geometry says it is wrong: two landmarks
+// closer than any two objects the extractors separate are DEGRADED, with the count in words.
+TEST(ConsistencyMonitorTest, CrowdedLandmarksAreDegraded) {
+  ConsistencyMonitor monitor({});
+  Feed(&monitor, 40, 1.0);
+  ASSERT_EQ(monitor.report().state, HealthState::kConsistent) << monitor.report().reason;
+  MapHealth health;
+  health.crowded_pairs = 2;
+  health.min_separation_m = 0.3;
+  monitor.SetMapHealth(health);
+  Feed(&monitor, 1, 1.0);
+  EXPECT_EQ(monitor.report().state, HealthState::kDegraded);
+  EXPECT_NE(monitor.report().reason.find("2 landmark pair(s) closer than 0.30 m"),
+            std::string::npos)
+      << monitor.report().reason;
+  monitor.SetMapHealth(MapHealth{});
+  Feed(&monitor, 10, 1.0);
+  EXPECT_EQ(monitor.report().state, HealthState::kConsistent) << monitor.report().reason;
+}
+
 TEST(ConsistencyMonitorTest, ValidatesItsOptions) {
   ConsistencyOptions options;
   options.min_samples = options.window + 1;
