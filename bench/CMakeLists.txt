@@ -54,3 +54,7 @@ if(benchmark_FOUND)
 else()
   message(STATUS "Google Benchmark not found: bench/revisit_bench is not built")
 endif()
+
+add_executable(mpf_diagnosis mpf_diagnosis.cc)
+target_link_libraries(mpf_diagnosis PRIVATE rsp_datasets rsp_proto_conversion)
+rsp_set_warnings(mpf_diagnosis)

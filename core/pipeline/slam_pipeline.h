@@ -93,6 +93,7 @@ class SlamPipeline {
   }
   const PipelineOptions& options() const { return options_; }
   size_t filter_memory_bytes() const { return stages_.filter->memory_bytes(); }
+  const SlamFilter& filter() const { return *stages_.filter; }  // Diagnostics and benches.
   int64_t skipped_updates() const { return stages_.filter->skipped_updates(); }
 
   // What a publisher of the estimate needs, at the cost of what changed: the filter's
