@@ -124,6 +124,9 @@ const std::vector<Binding<P>>& SessionBindings() {
           "maintenance.unseen_window_scans",
           [](auto& o) -> auto& { return o.maintenance.doubles.window_scans; }),
       Scalar<P>(
+          "maintenance.double_replaced_sightings",
+          [](auto& o) -> auto& { return o.maintenance.doubles.replaced_sightings; }),
+      Scalar<P>(
           "maintenance.min_separation_m",
           [](auto& o) -> auto& { return o.maintenance.doubles.min_separation_m; }),
       Scalar<P>(

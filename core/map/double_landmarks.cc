@@ -11,12 +11,19 @@ Status DoubleLandmarkOptions::Validate() const {
   RSP_RETURN_IF_ERROR(CheckNonNegative(min_separation_m, "maintenance.min_separation_m"));
   RSP_RETURN_IF_ERROR(
       CheckCount(exclusive_sightings, 1, 1000000, "maintenance.double_exclusive_sightings"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(replaced_sightings, 0, 1000000, "maintenance.double_replaced_sightings"));
   return CheckCount(window_scans, 1, 100000, "maintenance.unseen_window_scans");
 }
 
 bool DoubleLandmarks::Suspect(const Evidence& evidence) const {
-  return evidence.together == 0 && evidence.first_only >= options_.exclusive_sightings &&
-         evidence.second_only >= options_.exclusive_sightings;
+  if (evidence.together > 0) return false;
+  const bool alternating = evidence.first_only >= options_.exclusive_sightings &&
+                           evidence.second_only >= options_.exclusive_sightings;
+  // Ids grow with time: the second is the younger.
+  const bool replaced = options_.replaced_sightings > 0 && evidence.first_only == 0 &&
+                        evidence.second_only >= options_.replaced_sightings;
+  return alternating || replaced;
 }
 
 void DoubleLandmarks::Observe(const std::vector<InView>& in_view) {

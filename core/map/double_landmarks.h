@@ -22,7 +22,10 @@ namespace rsp::core {
 struct DoubleLandmarkOptions {
   double within_m = 2.0;        // Pairs closer than this are watched.
   int exclusive_sightings = 3;  // Scans each was seen, the other predicted in view and missed.
-  int window_scans = 100;       // The unseen share is over this many scans.
+  // A twin that replaced the other: the younger seen this many scans with the older predicted
+  // in view and missed, the older never seen since the younger was mapped. 0: not watched.
+  int replaced_sightings = 10;
+  int window_scans = 100;  // The unseen share is over this many scans.
   // Closer than this, two landmarks are one object: no two posts the extractors separate sit
   // that close (the cylinder extractor's max_diameter_m: two such posts would overlap).
   double min_separation_m = 0.3;

@@ -66,6 +66,26 @@ TEST(DoubleLandmarksTest, TheEvidenceSurvivesASnapshot) {
 // A merge the filter refused is not tried every scan: the pair stays a suspect (the health
 // still says so) and is a merge candidate again once its exclusive sightings have doubled; the
 // refusal survives a snapshot.
+// A twin that replaced the other: the younger (id 2) seen while the older is predicted in view
+// and missed, the older never seen alone since: suspected after double_replaced_sightings (10).
+TEST(DoubleLandmarksTest, ATwinThatReplacedTheOtherIsSuspected) {
+  DoubleLandmarks doubles({});
+  for (int scan = 0; scan < 9; ++scan)
+    doubles.Observe({{1, {3.0, 0.0}, false}, {2, {3.0, 0.2}, true}});
+  EXPECT_EQ(doubles.health().suspected_doubles, 0);
+  doubles.Observe({{1, {3.0, 0.0}, false}, {2, {3.0, 0.2}, true}});
+  EXPECT_EQ(doubles.health().suspected_doubles, 1);
+  // The older seen alone once: two landmarks taking turns, suspected only by the alternating rule.
+  doubles.Observe({{1, {3.0, 0.0}, true}, {2, {3.0, 0.2}, false}});
+  EXPECT_EQ(doubles.health().suspected_doubles, 0);
+  DoubleLandmarkOptions off;
+  off.replaced_sightings = 0;
+  DoubleLandmarks unwatched(off);
+  for (int scan = 0; scan < 20; ++scan)
+    unwatched.Observe({{1, {3.0, 0.0}, false}, {2, {3.0, 0.2}, true}});
+  EXPECT_EQ(unwatched.health().suspected_doubles, 0);
+}
+
 TEST(DoubleLandmarksTest, ARefusedMergeWaitsForTwiceTheEvidence) {
   DoubleLandmarks doubles({});  // 3 exclusive sightings each make a suspect.
   auto alternate = [&](DoubleLandmarks* d, int scans) {

@@ -24,8 +24,10 @@ struct BlindLoopRun {
 
 // `restore_at_step`: the pipeline is saved there and the rest of the run goes to a new one
 // loaded from those bytes.
+// `loops`: blind loops driven, each followed by a crossing of the field.
 BlindLoopRun DriveBlindLoop(const std::vector<Eigen::Vector2d>& posts, bool revisits,
-                            Algorithm algorithm = Algorithm::kEkf, int restore_at_step = -1) {
+                            Algorithm algorithm = Algorithm::kEkf, int restore_at_step = -1,
+                            int loops = 1, bool merge_doubles = false) {
   PipelineOptions options;
   options.algorithm = algorithm;
   options.laser.max_range_m = 6.0;
@@ -33,6 +35,7 @@ BlindLoopRun DriveBlindLoop(const std::vector<Eigen::Vector2d>& posts, bool revi
   options.association.search_radius_m = 6.0;
   options.maintenance.drop_confirmed_after_misses = 0;
   options.revisits.enabled = revisits;
+  options.maintenance.merge_doubles = merge_doubles;
   std::unique_ptr<SlamPipeline> pipeline;
   const Status created = SlamPipeline::Create(
       options, {Pose2{-3.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-6}, &pipeline);
@@ -75,11 +78,13 @@ BlindLoopRun DriveBlindLoop(const std::vector<Eigen::Vector2d>& posts, bool revi
     for (int k = 0; k < 251; ++k) step(0.1, kPi / 251);
   };
   for (int k = 0; k < 140; ++k) step(0.1, 0.0);  // Across the field: x -3 -> 11.
-  // The blind loop back to the start, 8 m and more from the field.
-  half_circle();
-  for (int k = 0; k < 140; ++k) step(0.1, 0.0);
-  half_circle();
-  for (int k = 0; k < 140; ++k) step(0.1, 0.0);  // Across the field again.
+  for (int loop = 0; loop < loops; ++loop) {
+    // The blind loop back to the start, 8 m and more from the field.
+    half_circle();
+    for (int k = 0; k < 140; ++k) step(0.1, 0.0);
+    half_circle();
+    for (int k = 0; k < 140; ++k) step(0.1, 0.0);  // Across the field again.
+  }
   pipeline->Finish();
   return {std::move(pipeline), truth};
 }
@@ -129,6 +134,37 @@ TEST(RevisitRecognizerTest, TheSmootherTooRecognisesTheBlindLoop) {
   EXPECT_LT(error, 0.3);
   std::printf("smoother: %d -> %d landmarks for %zu; final error %.2f m\n",
               Confirmed(*before.pipeline), Confirmed(*after.pipeline), kField.size(), error);
+}
+
+// Without revisit recognition, three blind loops map the field four times over, each copy seen
+// on its own crossing only: the older twins are predicted in view and missed while the younger
+// are seen, so the pairs are suspected (replaced twins) and the state is DEGRADED. With
+// merge_doubles the smoother merges them, each merge tested on a fully optimized copy: the first
+// merges correct the pose mid-crossing, the rest of the field is then associated right, and the
+// run ends with the eight posts, on the truth, DEGRADED for the correction a merge applied.
+TEST(RevisitRecognizerTest, ABlindLoopDrivenThriceMakesSuspectsTheSmootherMerges) {
+  const BlindLoopRun doubled = DriveBlindLoop(kField, false, Algorithm::kSmoother, -1, 3);
+  EXPECT_GT(Confirmed(*doubled.pipeline), 3 * static_cast<int>(kField.size()));
+  EXPECT_GT(doubled.pipeline->consistency().suspected_doubles, 0);
+  EXPECT_NE(doubled.pipeline->consistency().reason.find("look mapped twice"), std::string::npos)
+      << doubled.pipeline->consistency().reason;
+
+  const BlindLoopRun merged = DriveBlindLoop(kField, false, Algorithm::kSmoother, -1, 3, true);
+  const MapMaintenanceCounts& counts = merged.pipeline->maintenance_counts();
+  EXPECT_GE(counts.merged, 1);
+  EXPECT_EQ(Confirmed(*merged.pipeline), static_cast<int>(kField.size()));
+  const double error =
+      (merged.pipeline->pose().pose.translation() - merged.truth.translation()).norm();
+  EXPECT_LT(error, 0.3);
+  const ConsistencyReport& health = merged.pipeline->consistency();
+  EXPECT_EQ(health.state, HealthState::kDegraded);
+  EXPECT_NE(health.reason.find("a merge of doubles moved the pose"), std::string::npos)
+      << health.reason;
+  std::printf(
+      "three blind loops, smoother: %d -> %d landmarks for %zu (%lld merged, %lld "
+      "refused); final error %.2f m\n",
+      Confirmed(*doubled.pipeline), Confirmed(*merged.pipeline), kField.size(),
+      static_cast<long long>(counts.merged), static_cast<long long>(counts.merges_refused), error);
 }
 
 // A session's snapshot taken while the revisit's window fills (the robot back at the field):
