@@ -24,7 +24,8 @@ namespace rsp::core {
 // fused detections; 4: a session's count of skipped sequence numbers and the digests of its
 // streams' recent messages (what a re-send is compared with), map maintenance's merges.
 // 5: refused merges of suspected doubles (their evidence at the refusal, and their count), the
-// landmark pairs closer than maintenance.min_separation_m.
+// landmark pairs closer than maintenance.min_separation_m, the consistency monitor's summed
+// corrections.
 inline constexpr uint32_t kStateLayout = 5;
 inline constexpr uint32_t kOldestStateLayout = 2;
 

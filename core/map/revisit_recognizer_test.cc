@@ -165,6 +165,17 @@ TEST(RevisitRecognizerTest, ABlindLoopDrivenThriceMakesSuspectsTheSmootherMerges
       "refused); final error %.2f m\n",
       Confirmed(*doubled.pipeline), Confirmed(*merged.pipeline), kField.size(),
       static_cast<long long>(counts.merged), static_cast<long long>(counts.merges_refused), error);
+  // The EKF's merges are untested and leave it 1.2 m off; each moves the pose less than
+  // degraded_correction_m, but summed within the memory they keep the state DEGRADED.
+  const BlindLoopRun ekf = DriveBlindLoop(kField, false, Algorithm::kEkf, -1, 3, true);
+  EXPECT_EQ(ekf.pipeline->consistency().state, HealthState::kDegraded);
+  EXPECT_NE(ekf.pipeline->consistency().reason.find("with the corrections before it"),
+            std::string::npos)
+      << ekf.pipeline->consistency().reason;
+  std::printf("three blind loops, EKF merges: %d landmarks, %.2f m off, %s\n",
+              Confirmed(*ekf.pipeline),
+              (ekf.pipeline->pose().pose.translation() - ekf.truth.translation()).norm(),
+              ekf.pipeline->consistency().reason.c_str());
 }
 
 // A session's snapshot taken while the revisit's window fills (the robot back at the field):

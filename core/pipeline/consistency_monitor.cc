@@ -1,5 +1,6 @@
 #include "core/pipeline/consistency_monitor.h"
 
+#include <algorithm>
 #include <boost/math/distributions/chi_squared.hpp>
 #include <cmath>
 #include <cstdio>
@@ -64,14 +65,24 @@ void ConsistencyMonitor::AddScan(const std::vector<Eigen::Vector2d>& whitened_in
   while (innovations_.size() > window) innovations_.pop_front();
   while (rejected_.size() > window) rejected_.pop_front();
   ++report_.scans_since_correction;
+  ++scans_since_any_correction_;
   Judge(/*scan=*/true);
 }
 
 void ConsistencyMonitor::AddCorrection(double metres, const std::string& what) {
-  if (!(metres > options_.degraded_correction_m)) return;
-  report_.last_correction_m = metres;
+  // Corrections within the memory add up: many small merges move a map as far as one large one.
+  if (scans_since_any_correction_ >= options_.correction_memory_scans) {
+    recent_correction_m_ = 0.0;
+    recent_corrections_ = 0;
+  }
+  recent_correction_m_ += std::max(0.0, metres);
+  ++recent_corrections_;
+  scans_since_any_correction_ = 0;
+  if (!(recent_correction_m_ > options_.degraded_correction_m)) return;
+  report_.last_correction_m = recent_correction_m_;
   report_.scans_since_correction = 0;
   correction_what_ = what;
+  summed_corrections_ = recent_corrections_;
   Judge(/*scan=*/false);
 }
 
@@ -126,10 +137,11 @@ void ConsistencyMonitor::Judge(bool scan) {
              r.scans_since_correction < options_.correction_memory_scans) {
     state = HealthState::kDegraded;  // The innovations since cannot see a map drawn off.
     std::snprintf(reason, sizeof reason,
-                  "%s moved the pose %.2f m %lld scan(s) ago: the map drawn before it may be off "
+                  "%s moved the pose %.2f m %lld scan(s) ago%s: the map drawn before it may be off "
                   "by as much",
                   correction_what_.c_str(), r.last_correction_m,
-                  static_cast<long long>(r.scans_since_correction));
+                  static_cast<long long>(r.scans_since_correction),
+                  summed_corrections_ > 1 ? ", with the corrections before it" : "");
   } else if (judged && r.rejected_share >= options_.degraded_rejected_share) {
     state = HealthState::kDegraded;
     std::snprintf(reason, sizeof reason, "%d of %d sightings of mapped landmarks rejected",
@@ -182,6 +194,10 @@ void ConsistencyMonitor::SaveState(StateWriter* out) const {
   out->Put(correction_what_);  // Layout 4.
   out->Put(report_.last_correction_m);
   out->Put(report_.scans_since_correction);
+  out->Put(recent_correction_m_);  // Layout 5.
+  out->Put(recent_corrections_);
+  out->Put(scans_since_any_correction_);
+  out->Put(summed_corrections_);
 }
 
 bool ConsistencyMonitor::LoadState(StateReader* in) {
@@ -210,6 +226,16 @@ bool ConsistencyMonitor::LoadState(StateReader* in) {
   report_.scans_since_correction = 0;
   if (in->layout() >= 4 && (!in->Get(&correction_what_) || !in->Get(&report_.last_correction_m) ||
                             !in->Get(&report_.scans_since_correction))) {
+    return false;
+  }
+  recent_correction_m_ = report_.last_correction_m;  // Older layouts: the last large one.
+  recent_corrections_ = correction_what_.empty() ? 0 : 1;
+  summed_corrections_ = recent_corrections_;
+  scans_since_any_correction_ = report_.scans_since_correction;
+  if (in->layout() >= 5 &&
+      (!in->Get(&recent_correction_m_) || !in->Get(&recent_corrections_) ||
+       !in->Get(&scans_since_any_correction_) || !in->Get(&summed_corrections_) ||
+       recent_corrections_ < 0 || scans_since_any_correction_ < 0)) {
     return false;
   }
   Judge(/*scan=*/false);  // The report from the windows (the state as saved).

@@ -87,7 +87,9 @@ class ConsistencyMonitor {
   void AddScan(const std::vector<Eigen::Vector2d>& whitened_innovations, int rejected,
                bool finite = true);
   void CountRecovery() { ++report_.recoveries; }
-  // A revisit or a merge moved the pose by `metres`; `what` names it in the reason.
+  // A revisit or a merge moved the pose by `metres`; `what` names it in the reason. The
+  // corrections within correction_memory_scans of each other are summed: many small merges
+  // move a map as far as one large one.
   void AddCorrection(double metres, const std::string& what);
   // The map's health, judged with the next scan.
   void SetMapHealth(const MapHealth& health) {
@@ -114,6 +116,11 @@ class ConsistencyMonitor {
   int better_scans_ = 0;  // Scans in a row that judged a better state than the current one.
   bool finite_ = true;    // The last scan's estimate (not saved: the next scan says it again).
   std::string correction_what_;  // Of the last correction over degraded_correction_m.
+  // The corrections within correction_memory_scans of each other, summed.
+  double recent_correction_m_ = 0.0;
+  int32_t recent_corrections_ = 0;
+  int64_t scans_since_any_correction_ = 0;
+  int32_t summed_corrections_ = 0;  // In the last one over degraded_correction_m.
 };
 
 }  // namespace rsp::core

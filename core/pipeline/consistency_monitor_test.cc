@@ -130,6 +130,7 @@ TEST(ConsistencyMonitorTest, ALargeCorrectionIsDegradedForAWhile) {
   Feed(&monitor, 40, 1.0);
   monitor.AddCorrection(0.3, "a recognised revisit");  // Under degraded_correction_m.
   EXPECT_EQ(monitor.report().state, HealthState::kConsistent) << monitor.report().reason;
+  Feed(&monitor, 50, 1.0);  // Past the memory: the 0.3 m is not summed with the next.
   monitor.AddCorrection(2.86, "a recognised revisit");
   EXPECT_EQ(monitor.report().state, HealthState::kDegraded);
   EXPECT_NE(monitor.report().reason.find("a recognised revisit moved the pose 2.86 m"),
@@ -146,6 +147,37 @@ TEST(ConsistencyMonitorTest, ALargeCorrectionIsDegradedForAWhile) {
   Feed(&monitor, 40, 1.0);  // 60 scans since: past the memory and settled.
   EXPECT_EQ(monitor.report().state, HealthState::kConsistent) << monitor.report().reason;
   EXPECT_EQ(monitor.report().last_correction_m, 2.86);
+}
+
+// Merges that each move the pose less than degraded_correction_m (0.5 m) but together more,
+// within correction_memory_scans, are DEGRADED as one large correction; spread wider, they are not.
+TEST(ConsistencyMonitorTest, SmallCorrectionsWithinTheMemoryAddUp) {
+  ConsistencyOptions options;
+  options.correction_memory_scans = 50;
+  ConsistencyMonitor monitor(options);
+  Feed(&monitor, 40, 1.0);
+  monitor.AddCorrection(0.3, "a merge of doubles");
+  Feed(&monitor, 60, 1.0);  // Past the memory.
+  monitor.AddCorrection(0.3, "a merge of doubles");
+  EXPECT_EQ(monitor.report().state, HealthState::kConsistent) << monitor.report().reason;
+  Feed(&monitor, 10, 1.0);
+  monitor.AddCorrection(0.3, "a merge of doubles");
+  EXPECT_EQ(monitor.report().state, HealthState::kDegraded);
+  EXPECT_NE(monitor.report().reason.find("a merge of doubles moved the pose 0.60 m 0 scan(s) "
+                                         "ago, with the corrections before it"),
+            std::string::npos)
+      << monitor.report().reason;
+  StateWriter out;
+  monitor.SaveState(&out);
+  ConsistencyMonitor loaded(options);
+  StateReader in(out.bytes());
+  ASSERT_TRUE(loaded.LoadState(&in));
+  EXPECT_EQ(loaded.report().reason, monitor.report().reason);
+  for (ConsistencyMonitor* m : {&monitor, &loaded}) {
+    Feed(m, 10, 1.0);
+    m->AddCorrection(0.3, "a merge of doubles");  // 0.9 m in all now.
+    EXPECT_NEAR(m->report().last_correction_m, 0.9, 1e-12);
+  }
 }
 
 // Honest innovations cannot clear a map whose own geometry says it is wrong: two landmarks
