@@ -9,14 +9,16 @@
 //   - the landmark filters' spread against the EKF's landmark sigma, and both against the
 //     landmarks' real error after the rigid fit of the map onto Vicon: NEES per landmark
 //     (expectation 2);
-//   - calibration: the MPF without odometry calibration, and the MPF on ranges corrected by
+//   - calibration: the MPF calibrating odometry per particle, and the MPF on ranges corrected by
 //     the EKF's final range bias (the particle filters estimate none).
 //
 //   mpf_diagnosis --data ../shared/datasets/utias_mrclam/MRCLAM_Dataset1 [--robots 1,2,3,4,5]
-//                 [--config configs/mrclam.textproto] [--pose-particles N]
+//                 [--config configs/mrclam.textproto] [--pose-particles N] [--seeds N]
+//                 [--independent-sighting-m M]
 #include <CLI/CLI.hpp>
 #include <Eigen/Dense>
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -150,6 +152,34 @@ void Print(int robot, const char* what, const Diagnosis& d, bool particles) {
   std::fflush(stdout);
 }
 
+// One run varies with the seed by more than most changes move it: the ATE over seeds 1..N.
+int SeedSpread(const std::string& folder, const std::vector<int>& robots, int seeds,
+               const core::PipelineOptions& shipped) {
+  std::printf("%5s %-28s %7s %7s %7s  (%d seeds)\n", "robot", "run", "mean m", "min m", "max m",
+              seeds);
+  for (const int robot : robots) {
+    for (const bool calibrated : {true, false}) {
+      core::PipelineOptions mpf = shipped;
+      mpf.algorithm = core::Algorithm::kMpf;
+      mpf.particles.calibrate_odometry = calibrated;
+      double sum = 0.0, low = 1e300, high = 0.0;
+      for (int seed = 1; seed <= seeds; ++seed) {
+        mpf.particles.seed = seed;
+        const std::optional<Diagnosis> d = Run(folder, robot, 0.0, mpf);
+        if (!d) return 1;
+        sum += d->ate_m;
+        low = std::min(low, d->ate_m);
+        high = std::max(high, d->ate_m);
+      }
+      std::printf("%5d %-28s %7.3f %7.3f %7.3f\n", robot,
+                  calibrated ? "MPF, calibrating per particle" : "MPF, no odometry calibration",
+                  sum / seeds, low, high);
+      std::fflush(stdout);
+    }
+  }
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -158,11 +188,17 @@ int main(int argc, char** argv) {
       "calibration (diagnostics, beside the EKF)"};
   std::string folder, config_file = "configs/mrclam.textproto";
   std::vector<int> robots{1, 2, 3, 4, 5};
-  int pose_particles = 0;
+  int pose_particles = 0, seeds = 1;
+  double independent_sighting_m = -1.0;
   app.add_option("--data", folder, "an MRCLAM dataset folder")->required();
   app.add_option("--config", config_file, "the session config (known association)");
   app.add_option("--robots", robots, "robots to run, 1 to 5")->delimiter(',');
   app.add_option("--pose-particles", pose_particles, "override N_L (0: the config's)");
+  app.add_option("--independent-sighting-m", independent_sighting_m,
+                 "override particles.independent_sighting_m (negative: the config's)");
+  app.add_option("--seeds", seeds,
+                 "above 1: the MPF runs with seeds 1..N, their ATE as mean [min, max] only")
+      ->check(CLI::Range(1, 100));
   CLI11_PARSE(app, argc, argv);
 
   rsp::v1::SessionConfig config;
@@ -173,6 +209,10 @@ int main(int argc, char** argv) {
     return 1;
   }
   if (pose_particles > 0) shipped.particles.pose_particles = pose_particles;
+  if (independent_sighting_m >= 0.0) {
+    shipped.particles.independent_sighting_m = independent_sighting_m;
+  }
+  if (seeds > 1) return SeedSpread(folder, robots, seeds, shipped);
   std::printf("%5s %-28s %7s %7s %8s %7s %8s %8s %8s\n", "robot", "run", "ATE m", "ESS/N",
               "resampl", "tail", "lm sig m", "lm err m", "lm NEES");
   for (const int robot : robots) {
@@ -181,15 +221,15 @@ int main(int argc, char** argv) {
     mpf.algorithm = core::Algorithm::kMpf;
     const std::optional<Diagnosis> e = Run(folder, robot, 0.0, ekf);
     const std::optional<Diagnosis> m = Run(folder, robot, 0.0, mpf);
-    core::PipelineOptions uncalibrated = mpf;
-    uncalibrated.calibration.odometry = false;
-    const std::optional<Diagnosis> u = Run(folder, robot, 0.0, uncalibrated);
+    core::PipelineOptions calibrated = mpf;  // The config's odometry calibration per particle.
+    calibrated.particles.calibrate_odometry = true;
+    const std::optional<Diagnosis> u = Run(folder, robot, 0.0, calibrated);
     if (!e || !m || !u) return 1;
     const std::optional<Diagnosis> b = Run(folder, robot, e->range_bias_m, mpf);
     if (!b) return 1;
     Print(robot, "EKF", *e, false);
     Print(robot, "MPF", *m, true);
-    Print(robot, "MPF, no odometry calibration", *u, true);
+    Print(robot, "MPF, calibrating per particle", *u, true);
     char what[64];
     std::snprintf(what, sizeof what, "MPF, ranges - EKF b_r %.3f", e->range_bias_m);
     Print(robot, what, *b, true);

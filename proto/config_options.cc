@@ -222,6 +222,17 @@ const std::vector<Binding<P>>& SessionBindings() {
       Scalar<P>(
           "particles.resample_ess_fraction",
           [](auto& o) -> auto& { return o.particles.resample_ess_fraction; }),
+      Scalar<P>(
+          "particles.independent_sighting_m",
+          [](auto& o) -> auto& { return o.particles.independent_sighting_m; }),
+      Scalar<P>(
+          "particles.max_scan_ms", [](auto& o) -> auto& { return o.particles.max_scan_ms; }),
+      Scalar<P>(
+          "particles.min_pose_particles",
+          [](auto& o) -> auto& { return o.particles.min_pose_particles; }),
+      Scalar<P>(
+          "particles.calibrate_odometry",
+          [](auto& o) -> auto& { return o.particles.calibrate_odometry; }),
       Enum<P>(
           "particles.noise", [](auto& o) -> auto& { return o.particles.noise.type; },
           std::vector<std::pair<int, core::NoiseDistributionType>>{

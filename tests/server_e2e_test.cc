@@ -149,6 +149,10 @@ TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {
     ASSERT_TRUE(server.stub()->GetStats(&stats_context, request, &stats).ok());
     // Only the particle filter has an effective sample size, within [1, N_L].
     EXPECT_EQ(stats.has_effective_sample_size(), std::string(id) == "lab");
+    EXPECT_EQ(stats.has_pose_particles(), std::string(id) == "lab");
+    if (stats.has_pose_particles()) {
+      EXPECT_EQ(stats.pose_particles(), 100);  // No budget.
+    }
     if (stats.has_effective_sample_size()) {
       EXPECT_GE(stats.effective_sample_size(), 1.0);
       EXPECT_LE(stats.effective_sample_size(), 100.0 + 1e-9);

@@ -126,6 +126,7 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
   std::optional<core::CalibrationEstimate> calibration;
   if (stats.has_calibration()) calibration = proto::FromProto(stats.calibration());
   AddHealthRows(proto::FromProto(stats.consistency()), calibration, rows, prefix);
+  if (stats.has_pose_particles()) add("pose_particles", std::to_string(stats.pose_particles()));
   add("landmarks_refused_at_cap", std::to_string(stats.landmarks_refused_at_cap()));
   add("landmarks_merged", std::to_string(stats.landmarks_merged()));
   add("landmark_merges_refused", std::to_string(stats.landmark_merges_refused()));

@@ -128,6 +128,9 @@ std::vector<ReportRow> BuildReport(const RunDescription& run,
     rows.push_back({"smoothed_ate_rmse_m", FormatFixed(smoothed.ate_rmse_m, 4)});
     rows.push_back({"smoothed_max_abs_error_m", FormatFixed(smoothed.max_abs_error_m, 4)});
   }
+  if (result.pose_particles) {
+    rows.push_back({"pose_particles", std::to_string(*result.pose_particles)});
+  }
   AddHealthRows(result.consistency, result.calibration, &rows);
   return rows;
 }

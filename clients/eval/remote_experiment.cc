@@ -158,6 +158,7 @@ core::Status Finish(const RemoteOptions& remote, const core::Scenario& scenario,
   result->maintenance.largest_merge_correction_m = stats.largest_merge_correction_m();
   result->consistency = proto::FromProto(stats.consistency());
   if (stats.has_calibration()) result->calibration = proto::FromProto(stats.calibration());
+  if (stats.has_pose_particles()) result->pose_particles = stats.pose_particles();
   return core::Status::Ok();
 }
 

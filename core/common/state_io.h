@@ -25,8 +25,9 @@ namespace rsp::core {
 // streams' recent messages (what a re-send is compared with), map maintenance's merges.
 // 5: refused merges of suspected doubles (their evidence at the refusal, and their count), the
 // landmark pairs closer than maintenance.min_separation_m, the consistency monitor's summed
-// corrections.
-inline constexpr uint32_t kStateLayout = 5;
+// corrections. 6: the MPF's odometer of landmark sightings (particles.independent_sighting_m)
+// and its time budget's cost per particle.
+inline constexpr uint32_t kStateLayout = 6;
 inline constexpr uint32_t kOldestStateLayout = 2;
 
 class StateWriter {

@@ -85,6 +85,7 @@ Status RunSimulatedExperiment(const Scenario& scenario, const SimulatorOptions& 
   result->counts = pipeline->counts();
   result->maintenance = pipeline->maintenance_counts();
   result->consistency = pipeline->consistency();
+  result->pose_particles = pipeline->pose_particle_count();
   result->calibration = pipeline->calibration();
   if (const RelocalizationStatus* status = pipeline->relocalization()) {
     result->relocalization = *status;

@@ -29,6 +29,7 @@ struct ExperimentResult {
   std::optional<RelocalizationStatus> relocalization;  // Localization runs.
   ConsistencyReport consistency;                       // At the end of the run.
   std::optional<CalibrationEstimate> calibration;      // When the run calibrates.
+  std::optional<int> pose_particles;                   // Particle filters: in use at the end.
 };
 
 // How an experiment starts: from a saved map (localization, continuing), at another pose.

@@ -8,6 +8,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 #include "core/association/associations.h"
@@ -19,7 +20,8 @@ FastSlam2::FastSlam2(const PoseEstimate& initial, std::shared_ptr<const MotionMo
                      const ParticleOptions& particles, double gate_chi2, double grid_cell_m,
                      const CalibrationSetup& calibration)
     : ParticleFilter(std::move(motion_model), noise, sensor, particles, grid_cell_m, calibration),
-      gate_chi2_(gate_chi2) {
+      gate_chi2_(gate_chi2),
+      budget_(particles) {
   const int n = options_.pose_particles;
   particles_.resize(n);
   for (Particle& particle : particles_) {
@@ -146,6 +148,7 @@ Status FastSlam2::Update(const std::vector<RangeBearing>& observations,
                          const std::vector<Match>& matches) {
   RSP_RETURN_IF_ERROR(
       CheckMatches(observations, matches, [&](int64_t id) { return catalog_.Contains(id); }));
+  const auto start = std::chrono::steady_clock::now();
   const int n = static_cast<int>(particles_.size());
   for (int i = 0; i < n; ++i) {
     Particle& particle = particles_[i];
@@ -162,20 +165,28 @@ Status FastSlam2::Update(const std::vector<RangeBearing>& observations,
     log_weights_[i] += ProposeAndWeigh(&particle, observations, pairings);
   }
   NormalizeLogWeights(&log_weights_);
-  if (EffectiveSampleSize(log_weights_) < options_.resample_ess_fraction * n) {
+  if (!matches.empty()) {
+    budget_.Record(
+        n, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+               .count());
+  }
+  // Resample when the weights degenerate, or to the count the time budget now allows.
+  const int count = budget_.Count(n);
+  if (EffectiveSampleSize(log_weights_) < options_.resample_ess_fraction * n ||
+      std::abs(count - n) > n / 10) {
     // Copying a particle copies its map's root: O(1), the trees stay shared.
-    const std::vector<int> parents = SystematicResample(log_weights_, random_);
+    const std::vector<int> parents = SystematicResample(log_weights_, random_, count);
     std::vector<Particle> resampled;
-    resampled.reserve(n);
+    resampled.reserve(count);
     for (const int parent : parents) resampled.push_back(particles_[parent]);
     particles_.swap(resampled);
     if (calibration_.options.odometry) {
       std::vector<Calibration> calibrations;
       for (const Particle& particle : particles_) calibrations.push_back(particle.calibration);
       RejuvenateCalibrations(&calibrations, random_);
-      for (int i = 0; i < n; ++i) particles_[i].calibration = calibrations[i];
+      for (int i = 0; i < count; ++i) particles_[i].calibration = calibrations[i];
     }
-    log_weights_.assign(n, -std::log(static_cast<double>(n)));
+    log_weights_.assign(count, -std::log(static_cast<double>(count)));
   }
   for (const Match& match : matches) {
     RefreshMoments(match.landmark_id);
@@ -281,14 +292,15 @@ bool FastSlam2::SaveState(StateWriter* out) const {
       out->PutMatrix(landmark.covariance);
     });
   }
+  out->Put(budget_.cost_per_particle_ms());  // Layout 6.
   return true;
 }
 
 Status FastSlam2::LoadState(StateReader* in) {
   uint64_t count = 0;
   if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&log_weights_) ||
-      !in->GetCount(&count, 3 * sizeof(double)) || count != log_weights_.size() ||
-      count != static_cast<uint64_t>(options_.pose_particles)) {
+      !in->GetCount(&count, 3 * sizeof(double)) || count != log_weights_.size() || count == 0 ||
+      count > static_cast<uint64_t>(options_.pose_particles)) {
     return in->Error("FastSLAM 2.0 particles");
   }
   particles_.assign(count, Particle{});
@@ -313,6 +325,9 @@ Status FastSlam2::LoadState(StateReader* in) {
       particle.map.Set(key, landmark);
     }
   }
+  double cost = 0.0;
+  if (in->layout() >= 6 && !in->Get(&cost)) return in->Error("FastSLAM 2.0 time budget");
+  budget_.set_cost_per_particle_ms(cost);
   return Status::Ok();
 }
 

@@ -42,6 +42,9 @@ class FastSlam2 : public ParticleFilter {
 
   size_t memory_bytes() const override;
   std::optional<double> effective_sample_size() const override;
+  std::optional<int> pose_particle_count() const override {
+    return static_cast<int>(particles_.size());
+  }
   std::optional<CalibrationEstimate> calibration() const override;
   bool InflatePoseCovariance(const Eigen::Matrix3d& added) override;
 
@@ -77,6 +80,7 @@ class FastSlam2 : public ParticleFilter {
   double gate_chi2_;
   std::vector<Particle> particles_;
   std::vector<double> log_weights_;
+  ParticleBudget budget_;  // particles.max_scan_ms.
 };
 
 }  // namespace rsp::core

@@ -14,8 +14,7 @@ using testing::FilterState;
 using testing::kSensor;
 using testing::Observe;
 
-FastSlam2 MakeFastSlam(uint64_t seed, int particles = 100) {
-  ParticleOptions options;
+FastSlam2 MakeFastSlam(uint64_t seed, int particles = 100, ParticleOptions options = {}) {
   options.seed = seed;
   options.pose_particles = particles;
   return FastSlam2({{}, Eigen::Matrix3d::Identity() * 1e-6}, std::make_shared<OdometryModel>(),
@@ -52,6 +51,24 @@ TEST(FastSlam2Test, ParticlesShareTheirMapsAfterResampling) {
   const size_t together = filter.distinct_map_nodes();
   EXPECT_LT(together, 100 * one_map / 10) << "one map " << one_map;
   EXPECT_LE(together, one_map + 100 * 20 * 3 * 4);
+}
+
+TEST(FastSlam2Test, ATimeBudgetBoundsTheParticles) {
+  // As the MPF's: an unmeetable budget leaves min_pose_particles, and a snapshot keeps them.
+  ParticleOptions options;
+  options.max_scan_ms = 1e-9;
+  options.min_pose_particles = 15;
+  FastSlam2 filter = MakeFastSlam(3, 100, options);
+  const FilterState estimate = Drive(&filter, 2);
+  EXPECT_EQ(*filter.pose_particle_count(), 15);
+  EXPECT_NEAR(estimate.pose.pose.x, 2.0, 0.05);
+  StateWriter out;
+  ASSERT_TRUE(filter.SaveState(&out));
+  FastSlam2 loaded = MakeFastSlam(3, 100, options);
+  StateReader in(out.bytes());
+  ASSERT_TRUE(loaded.LoadState(&in).ok());
+  EXPECT_EQ(*loaded.pose_particle_count(), 15);
+  EXPECT_EQ(loaded.pose().pose.vector(), filter.pose().pose.vector());
 }
 
 }  // namespace

@@ -8,6 +8,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 
 namespace rsp::core {
@@ -17,7 +18,8 @@ MpfSlam::MpfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel>
                  const ParticleOptions& particles, double grid_cell_m,
                  const CalibrationSetup& calibration)
     : ParticleFilter(std::move(motion_model), noise, sensor, particles, grid_cell_m, calibration),
-      noise_law_(MakeNoiseDistribution(particles.noise)) {
+      noise_law_(MakeNoiseDistribution(particles.noise)),
+      budget_(particles) {
   const int n = options_.pose_particles;
   poses_.reserve(n);
   for (int i = 0; i < n; ++i) {
@@ -41,6 +43,8 @@ void MpfSlam::Predict(const Increment& increment, double dt) {
   const double distance_sigma = std::sqrt(M(0, 0)), dtheta_sigma = std::sqrt(M(1, 1));
   const double position_sigma = std::sqrt(noise_.kappa * noise_.position_var_per_s * dt);
   const double heading_sigma = std::sqrt(noise_.kappa * noise_.heading_var_per_s * dt);
+  travel_ += std::abs(increment.distance);
+  turn_ += std::abs(increment.dtheta);
   for (size_t i = 0; i < poses_.size(); ++i) {
     Pose2& pose = poses_[i];
     Increment moved_by = increment;
@@ -64,6 +68,7 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
   RSP_RETURN_IF_ERROR(
       CheckMatches(observations, matches, [&](int64_t id) { return catalog_.Contains(id); }));
   if (matches.empty()) return Status::Ok();
+  const auto start = std::chrono::steady_clock::now();
   const int n_pose = static_cast<int>(poses_.size());
   const double h_pose = KernelBandwidth(n_pose, 3);
   const double h_landmark = KernelBandwidth(options_.landmark_particles, 2);
@@ -102,9 +107,12 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
       }
       pose_log_likelihood[i] += LogSumExp(pair);
     }
+    const double share = SightingShare(landmark, z.range);
     for (int k = 0; k < options_.landmark_particles; ++k) {
-      landmark.log_weights[k] += LogSumExp(by_landmark[k]);
+      landmark.log_weights[k] += share * LogSumExp(by_landmark[k]);
     }
+    landmark.travel_at_sighting = travel_;
+    landmark.turn_at_sighting = turn_;
     NormalizeLogWeights(&landmark.log_weights);
     if (EffectiveSampleSize(landmark.log_weights) <
         options_.resample_ess_fraction * options_.landmark_particles) {
@@ -117,21 +125,49 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
 
   for (int i = 0; i < n_pose; ++i) pose_log_weights_[i] += pose_log_likelihood[i];
   NormalizeLogWeights(&pose_log_weights_);
-  if (EffectiveSampleSize(pose_log_weights_) < options_.resample_ess_fraction * n_pose) {
-    const std::vector<int> parents = SystematicResample(pose_log_weights_, random_);
-    std::vector<Pose2> resampled(n_pose);
-    for (int i = 0; i < n_pose; ++i) resampled[i] = poses_[parents[i]];
-    poses_.swap(resampled);
-    if (!calibrations_.empty()) {
-      std::vector<Calibration> kept(n_pose);
-      for (int i = 0; i < n_pose; ++i) kept[i] = calibrations_[parents[i]];
-      calibrations_.swap(kept);
-      RejuvenateCalibrations(&calibrations_, random_);
-    }
-    pose_log_weights_.assign(n_pose, -std::log(static_cast<double>(n_pose)));
+  budget_.Record(
+      n_pose,
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+  // Resample when the weights degenerate, or to the count the time budget now allows.
+  const int count = budget_.Count(n_pose);
+  if (EffectiveSampleSize(pose_log_weights_) < options_.resample_ess_fraction * n_pose ||
+      std::abs(count - n_pose) > n_pose / 10) {
+    ResamplePoses(count);
   }
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
   return Status::Ok();
+}
+
+void MpfSlam::ResamplePoses(int count) {
+  const std::vector<int> parents = SystematicResample(pose_log_weights_, random_, count);
+  std::vector<Pose2> resampled(count);
+  for (int i = 0; i < count; ++i) resampled[i] = poses_[parents[i]];
+  poses_.swap(resampled);
+  if (!calibrations_.empty()) {
+    std::vector<Calibration> kept(count);
+    for (int i = 0; i < count; ++i) kept[i] = calibrations_[parents[i]];
+    calibrations_.swap(kept);
+    RejuvenateCalibrations(&calibrations_, random_);
+  }
+  pose_log_weights_.assign(count, -std::log(static_cast<double>(count)));
+}
+
+double MpfSlam::SightingShare(const LandmarkFilter& landmark, double range) const {
+  if (options_.independent_sighting_m <= 0.0) return 1.0;
+  // The motion's displacement at the landmark: travel, and the turn swept at its range.
+  const double moved = (travel_ - landmark.travel_at_sighting) +
+                       std::abs(range) * (turn_ - landmark.turn_at_sighting);
+  return std::min(1.0, moved / options_.independent_sighting_m);
+}
+
+MpfSlam::LandmarkFilter MpfSlam::NewLandmarkFilter() const {
+  LandmarkFilter filter;
+  filter.positions.reserve(options_.landmark_particles);
+  filter.log_weights.assign(options_.landmark_particles,
+                            -std::log(static_cast<double>(options_.landmark_particles)));
+  filter.travel_at_sighting = travel_;
+  filter.turn_at_sighting = turn_;
+  return filter;
 }
 
 void MpfSlam::ResampleLandmark(LandmarkFilter* filter) {
@@ -155,8 +191,7 @@ void MpfSlam::ResampleLandmark(LandmarkFilter* filter) {
 int64_t MpfSlam::AddLandmark(const RangeBearing& observation) {
   // Each particle is one pose particle (drawn by weight) seeing one draw of the observation.
   const int n = options_.landmark_particles;
-  LandmarkFilter filter;
-  filter.positions.reserve(n);
+  LandmarkFilter filter = NewLandmarkFilter();
   const std::vector<int> parents = SystematicResample(pose_log_weights_, random_);
   for (int k = 0; k < n; ++k) {
     const Pose2& pose = poses_[parents[(k * static_cast<int>(poses_.size())) / n]];
@@ -164,7 +199,6 @@ int64_t MpfSlam::AddLandmark(const RangeBearing& observation) {
                               SampleGaussian(observation.covariance, random_);
     filter.positions.push_back(sensor_->Invert(pose, z, nullptr, nullptr));
   }
-  filter.log_weights.assign(n, -std::log(static_cast<double>(n)));
   const int64_t id = catalog_.Add(observation.known_id,
                                   WeightedPointMoments(filter.positions, filter.log_weights));
   landmark_filters_.emplace(id, std::move(filter));
@@ -177,12 +211,10 @@ Status MpfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
   // Each landmark's particle filter is drawn from its saved Gaussian.
   const int n = options_.landmark_particles;
   for (const LandmarkEstimate& landmark : landmarks) {
-    LandmarkFilter filter;
-    filter.positions.reserve(n);
+    LandmarkFilter filter = NewLandmarkFilter();
     for (int k = 0; k < n; ++k) {
       filter.positions.push_back(landmark.position + SampleGaussian(landmark.covariance, random_));
     }
-    filter.log_weights.assign(n, -std::log(static_cast<double>(n)));
     catalog_.Insert(landmark, WeightedPointMoments(filter.positions, filter.log_weights));
     landmark_filters_.emplace(landmark.id, std::move(filter));
   }
@@ -221,18 +253,27 @@ bool MpfSlam::SaveState(StateWriter* out) const {
     for (const auto& position : filter.positions) out->PutMatrix(position);
     out->PutVector(filter.log_weights);
   }
+  // Layout 6: the odometer the sightings are tempered by, and the budget's cost per particle.
+  out->Put(travel_);
+  out->Put(turn_);
+  out->Put(budget_.cost_per_particle_ms());
+  for (const int64_t id : ids) {
+    out->Put(landmark_filters_.at(id).travel_at_sighting);
+    out->Put(landmark_filters_.at(id).turn_at_sighting);
+  }
   return true;
 }
 
 Status MpfSlam::LoadState(StateReader* in) {
   uint64_t count = 0;
   if (!LoadCatalog(in) || !in->GetEngine(&random_) || !in->GetVector(&poses_) ||
-      !in->GetVector(&pose_log_weights_) || !LoadCalibrations(in) ||
-      poses_.size() != static_cast<size_t>(options_.pose_particles) ||
+      !in->GetVector(&pose_log_weights_) || !LoadCalibrations(in) || poses_.empty() ||
+      poses_.size() > static_cast<size_t>(options_.pose_particles) ||
       poses_.size() != pose_log_weights_.size() || !in->GetCount(&count, sizeof(int64_t))) {
     return in->Error("MPF pose particles");
   }
   landmark_filters_.clear();
+  std::vector<int64_t> ids;  // In the order they were written (sorted).
   for (uint64_t k = 0; k < count; ++k) {
     int64_t id = 0;
     uint64_t particles = 0;
@@ -250,7 +291,19 @@ Status MpfSlam::LoadState(StateReader* in) {
     if (!in->GetVector(&filter.log_weights) || filter.log_weights.size() != particles) {
       return in->Error("MPF landmark weights");
     }
+    ids.push_back(id);
     landmark_filters_.emplace(id, std::move(filter));
+  }
+  travel_ = turn_ = 0.0;
+  if (in->layout() < 6) return Status::Ok();  // Older snapshots: every sighting counted fully.
+  double cost = 0.0;
+  if (!in->Get(&travel_) || !in->Get(&turn_) || !in->Get(&cost)) return in->Error("MPF odometer");
+  budget_.set_cost_per_particle_ms(cost);
+  for (const int64_t id : ids) {
+    LandmarkFilter& filter = landmark_filters_.at(id);
+    if (!in->Get(&filter.travel_at_sighting) || !in->Get(&filter.turn_at_sighting)) {
+      return in->Error("MPF landmark sightings");
+    }
   }
   return Status::Ok();
 }

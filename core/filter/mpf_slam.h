@@ -42,6 +42,9 @@ class MpfSlam : public ParticleFilter {
 
   size_t memory_bytes() const override;
   std::optional<double> effective_sample_size() const override;
+  std::optional<int> pose_particle_count() const override {
+    return static_cast<int>(poses_.size());
+  }
   std::optional<CalibrationEstimate> calibration() const override;
   bool InflatePoseCovariance(const Eigen::Matrix3d& added) override;
   bool SaveState(StateWriter* out) const override;
@@ -58,9 +61,16 @@ class MpfSlam : public ParticleFilter {
   struct LandmarkFilter {
     std::vector<Eigen::Vector2d> positions;
     std::vector<double> log_weights;
+    double travel_at_sighting = 0.0;  // The robot's odometer (travel_, turn_) at the last one.
+    double turn_at_sighting = 0.0;
   };
 
+  // The exponent of a sighting's likelihood in the landmark's weights (independent_sighting_m).
+  double SightingShare(const LandmarkFilter& landmark, double range) const;
+  LandmarkFilter NewLandmarkFilter() const;
+
   void ResampleLandmark(LandmarkFilter* filter);
+  void ResamplePoses(int count);           // To `count` particles with equal weights.
   bool LoadCalibrations(StateReader* in);  // One per pose particle when calibrating.
 
   std::shared_ptr<const NoiseDistribution> noise_law_;  // Process noise and measurement weights.
@@ -68,6 +78,9 @@ class MpfSlam : public ParticleFilter {
   std::vector<double> pose_log_weights_;
   std::vector<Calibration> calibrations_;  // Per pose particle; empty without calibration.
   std::unordered_map<int64_t, LandmarkFilter> landmark_filters_;
+  ParticleBudget budget_;
+  double travel_ = 0.0;  // Total |distance| and |turn| of the increments so far.
+  double turn_ = 0.0;
 };
 
 }  // namespace rsp::core

@@ -17,6 +17,16 @@ Status ParticleOptions::Validate() const {
     return Status::InvalidArgument("resample_ess_fraction must be in [0, 1], got " +
                                    std::to_string(resample_ess_fraction));
   }
+  RSP_RETURN_IF_ERROR(CheckNonNegative(independent_sighting_m, "particles.independent_sighting_m"));
+  RSP_RETURN_IF_ERROR(CheckNonNegative(max_scan_ms, "particles.max_scan_ms"));
+  RSP_RETURN_IF_ERROR(
+      CheckCount(min_pose_particles, 1, kMaxPoseParticles, "particles.min_pose_particles"));
+  if (max_scan_ms > 0.0 && min_pose_particles > pose_particles) {
+    return Status::InvalidArgument("particles.min_pose_particles (" +
+                                   std::to_string(min_pose_particles) +
+                                   ") must not exceed pose_particles (" +
+                                   std::to_string(pose_particles) + ") with max_scan_ms set");
+  }
   return noise.Validate();
 }
 
@@ -46,14 +56,16 @@ double EffectiveSampleSize(const std::vector<double>& log_weights) {
   return sum2 > 0.0 ? 1.0 / sum2 : 0.0;
 }
 
-std::vector<int> SystematicResample(const std::vector<double>& log_weights, Random& random) {
+std::vector<int> SystematicResample(const std::vector<double>& log_weights, Random& random,
+                                    int slots) {
   const int n = static_cast<int>(log_weights.size());
-  std::vector<int> parents(n);
-  const double step = 1.0 / n;
+  if (slots <= 0) slots = n;
+  std::vector<int> parents(slots);
+  const double step = 1.0 / slots;
   double pointer = step * static_cast<double>(random() >> 11) / 9007199254740992.0;
   double cumulative = std::exp(log_weights[0]);
   int i = 0;
-  for (int slot = 0; slot < n; ++slot) {
+  for (int slot = 0; slot < slots; ++slot) {
     while (pointer > cumulative && i < n - 1) cumulative += std::exp(log_weights[++i]);
     parents[slot] = i;
     pointer += step;
@@ -91,6 +103,23 @@ PointMoments WeightedPointMoments(const std::vector<Eigen::Vector2d>& points,
     moments.covariance += std::exp(log_weights[i]) * d * d.transpose();
   }
   return moments;
+}
+
+void ParticleBudget::Record(int particles, double update_ms) {
+  if (options_.max_scan_ms <= 0.0 || particles <= 0 || !(update_ms >= 0.0)) return;
+  const double cost = update_ms / particles;
+  // A quarter of each new update: one slow scan (a page fault, a busy core) moves it little.
+  cost_per_particle_ms_ =
+      cost_per_particle_ms_ > 0.0 ? 0.75 * cost_per_particle_ms_ + 0.25 * cost : cost;
+}
+
+int ParticleBudget::Count(int particles) const {
+  if (options_.max_scan_ms <= 0.0) return options_.pose_particles;
+  double target = options_.pose_particles;
+  if (cost_per_particle_ms_ > 0.0) target = 0.8 * options_.max_scan_ms / cost_per_particle_ms_;
+  target = std::min(target, 2.0 * std::max(particles, 1));
+  return static_cast<int>(std::clamp(target, static_cast<double>(options_.min_pose_particles),
+                                     static_cast<double>(options_.pose_particles)));
 }
 
 double KernelBandwidth(int n, int d) {

@@ -25,6 +25,17 @@ struct ParticleOptions {
   double resample_ess_fraction = 0.5;  // Resample when ESS < this fraction of the particle count.
   uint64_t seed = 1;                   // Every random draw of a filter comes from this seed.
   NoiseDistributionOptions noise;      // MPF's process and measurement noise law.
+  // MPF: the robot's motion (travel plus turn times the range) after which a landmark's next
+  // sighting counts as independent of its last. Sightings from nearby poses share the pose's
+  // error, which the factored posterior does not hold, so each is tempered by the share of
+  // this motion made since the last (0: every sighting counts fully, as in the paper).
+  double independent_sighting_m = 0.0;
+  // A time budget per scan update (0: none): the pose particle count adapts, between
+  // min_pose_particles and pose_particles, so that an update takes about max_scan_ms here.
+  double max_scan_ms = 0.0;
+  int min_pose_particles = 10;
+  // Per-particle odometry calibration (when CalibrationOptions::odometry is on).
+  bool calibrate_odometry = true;
 
   Status Validate() const;
 };
@@ -40,8 +51,29 @@ void NormalizeLogWeights(std::vector<double>* log_weights);
 double EffectiveSampleSize(const std::vector<double>& log_weights);
 
 // Systematic (low-variance) resampling (Thrun et al. 2005, table 4.4): one uniform draw, N
-// evenly spaced pointers into the cumulative weights. Returns the chosen parent of each slot.
-std::vector<int> SystematicResample(const std::vector<double>& log_weights, Random& random);
+// evenly spaced pointers into the cumulative weights. Returns the chosen parent of each slot;
+// `slots` of them (0: as many as there are weights).
+std::vector<int> SystematicResample(const std::vector<double>& log_weights, Random& random,
+                                    int slots = 0);
+
+// The pose particle count for particles.max_scan_ms. It follows the cost of one particle in an
+// update (smoothed over the last updates) and aims at 80 % of the budget, so that a scan with
+// more landmarks in view than usual still fits; it grows at most twofold per update. Timing is
+// the machine's: with a budget, a replay of the same input may settle on other counts.
+class ParticleBudget {
+ public:
+  explicit ParticleBudget(const ParticleOptions& options) : options_(options) {}
+  // Records an update of `particles` particles that took `update_ms`.
+  void Record(int particles, double update_ms);
+  // The count the next resampling should draw (pose_particles without a budget).
+  int Count(int particles) const;
+  double cost_per_particle_ms() const { return cost_per_particle_ms_; }
+  void set_cost_per_particle_ms(double cost) { cost_per_particle_ms_ = cost; }
+
+ private:
+  ParticleOptions options_;
+  double cost_per_particle_ms_ = 0.0;  // 0: nothing measured yet.
+};
 
 // Weighted mean and covariance of poses under normalised log weights; the heading mean is the
 // circular mean and heading deviations are wrapped.

@@ -103,5 +103,40 @@ TEST(ParticlesTest, OptionsRejectEmptyFiltersAndBadThresholds) {
   EXPECT_NE(options.Validate().message().find("resample_ess_fraction"), std::string::npos);
 }
 
+TEST(ParticleBudgetTest, AimsAtFourFifthsOfTheBudgetAndGrowsAtMostTwofold) {
+  ParticleOptions options;
+  options.pose_particles = 1000;
+  options.min_pose_particles = 20;
+  EXPECT_EQ(ParticleBudget(options).Count(100), 1000);  // No budget: pose_particles.
+  options.max_scan_ms = 2.0;
+  ParticleBudget budget(options);
+  EXPECT_EQ(budget.Count(100), 200);  // Nothing measured yet: twofold at most.
+  budget.Record(100, 1.0);            // 0.01 ms per particle: 160 fit in 80 % of 2 ms.
+  EXPECT_EQ(budget.Count(100), 160);
+  EXPECT_EQ(budget.Count(50), 100);
+  budget.Record(160, 16.0);  // One slow update (0.1 ms each) moves the cost a quarter.
+  EXPECT_NEAR(budget.cost_per_particle_ms(), 0.75 * 0.01 + 0.25 * 0.1, 1e-12);
+  EXPECT_EQ(budget.Count(160), 49);  // 1.6 ms / 0.0325 ms.
+  for (int k = 0; k < 20; ++k) budget.Record(100, 100.0);
+  EXPECT_EQ(budget.Count(100), 20);  // Never below min_pose_particles.
+}
+
+TEST(ParticleOptionsTest, ABudgetNeedsAMinimumWithinTheCount) {
+  ParticleOptions options;
+  options.max_scan_ms = 5.0;
+  options.min_pose_particles = 200;
+  const Status status = options.Validate();
+  EXPECT_FALSE(status.ok());
+  EXPECT_NE(status.message().find("min_pose_particles (200) must not exceed pose_particles (100)"),
+            std::string::npos)
+      << status.message();
+  options.max_scan_ms = -1.0;
+  options.min_pose_particles = 10;
+  EXPECT_FALSE(options.Validate().ok());
+  options.max_scan_ms = 0.0;
+  options.independent_sighting_m = std::nan("");
+  EXPECT_FALSE(options.Validate().ok());
+}
+
 }  // namespace
 }  // namespace rsp::core

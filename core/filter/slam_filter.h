@@ -147,6 +147,8 @@ class SlamFilter : public LandmarkMapView {
 
   // Effective sample size of the pose particles (particle filters only).
   virtual std::optional<double> effective_sample_size() const { return std::nullopt; }
+  // The pose particles in use (particle filters; particles.max_scan_ms adapts it).
+  virtual std::optional<int> pose_particle_count() const { return std::nullopt; }
 
   // The whole estimate (generator state included) as bytes, and back into a filter built with
   // the same options: a session's snapshot, after which both go on bit for bit alike. false:

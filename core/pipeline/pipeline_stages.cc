@@ -23,6 +23,8 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   stages.motion_model = MakeMotionModel(options.motion);
   stages.association = MakeDataAssociation(options.association);
   const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};
+  CalibrationSetup particle_calibration = calibration;  // MPF and FastSLAM 2.0 may opt out.
+  particle_calibration.options.odometry &= options.particles.calibrate_odometry;
   if (map.mode == MapMode::kLocalization) {
     stages.filter = std::make_unique<LocalizationFilter>(initial, stages.motion_model,
                                                          options.motion.noise, sensor, grid_cell_m);
@@ -42,12 +44,12 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
       case Algorithm::kMpf:
         stages.filter =
             std::make_unique<MpfSlam>(initial, stages.motion_model, options.motion.noise, sensor,
-                                      options.particles, grid_cell_m, calibration);
+                                      options.particles, grid_cell_m, particle_calibration);
         break;
       case Algorithm::kFastSlam2:
         stages.filter = std::make_unique<FastSlam2>(
             initial, stages.motion_model, options.motion.noise, sensor, options.particles,
-            options.association.gate_chi2, grid_cell_m, calibration);
+            options.association.gate_chi2, grid_cell_m, particle_calibration);
         break;
       case Algorithm::kSmoother:
         stages.filter =

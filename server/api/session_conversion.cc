@@ -102,6 +102,7 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   out->set_revisits_refused(static_cast<uint64_t>(stats.revisits.refused_ambiguous));
   out->set_largest_revisit_correction_m(stats.revisits.largest_correction_m);
   if (stats.effective_sample_size) out->set_effective_sample_size(*stats.effective_sample_size);
+  if (stats.pose_particles) out->set_pose_particles(*stats.pose_particles);
   if (stats.relocalization) ToProto(*stats.relocalization, out->mutable_localization());
   ToProto(stats.consistency, out->mutable_consistency());
   if (stats.calibration) ToProto(*stats.calibration, out->mutable_calibration());

@@ -428,6 +428,7 @@ SessionStats Session::Stats() const {
   stats.counts = counts_;
   stats.maintenance = maintenance_counts_;
   stats.effective_sample_size = effective_sample_size_;
+  stats.pose_particles = pose_particle_count_;
   stats.relocalization = relocalization_;
   stats.consistency = consistency_;
   stats.calibration = calibration_;
@@ -481,6 +482,7 @@ bool Session::CopyPipelineStats() {
   counts_ = pipeline_->counts();
   maintenance_counts_ = pipeline_->maintenance_counts();
   effective_sample_size_ = pipeline_->effective_sample_size();
+  pose_particle_count_ = pipeline_->pose_particle_count();
   skipped_updates_ = pipeline_->skipped_updates();
   calibration_ = pipeline_->calibration();
   if (const core::RevisitCounts* revisits = pipeline_->revisit_counts())

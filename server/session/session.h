@@ -80,6 +80,7 @@ struct SessionStats {
   uint64_t conflated_updates = 0;  // Over all watchers, past and present.
   int landmarks = 0;
   std::optional<double> effective_sample_size;               // Particle filters only.
+  std::optional<int> pose_particles;                         // In use (particle filters).
   std::optional<core::RelocalizationStatus> relocalization;  // Localization sessions only.
   core::ConsistencyReport consistency;
   std::optional<core::CalibrationEstimate> calibration;  // When the session calibrates.
@@ -290,6 +291,7 @@ class Session {
   core::PipelineCounts counts_;
   core::MapMaintenanceCounts maintenance_counts_;
   std::optional<double> effective_sample_size_;
+  std::optional<int> pose_particle_count_;
   std::optional<core::RelocalizationStatus> relocalization_;
   int64_t skipped_updates_ = 0;
   core::ConsistencyReport consistency_;
