@@ -122,9 +122,7 @@ class SlamPipeline {
   // are not kept). false: a stage cannot be saved. After a failed load, discard the pipeline.
   bool SaveState(StateWriter* out) const;
   Status LoadState(StateReader* in);
-  std::optional<int> pose_particle_count() const {
-    return stages_.filter->pose_particle_count();
-  }
+  std::optional<int> pose_particle_count() const { return stages_.filter->pose_particle_count(); }
   std::optional<double> effective_sample_size() const {
     return stages_.filter->effective_sample_size();
   }
