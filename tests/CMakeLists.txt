@@ -65,7 +65,7 @@ add_test(NAME deploy_files COMMAND /usr/bin/python3 ${CMAKE_CURRENT_SOURCE_DIR}/
 add_executable(rsp_durability_tests durability_test.cc)
 target_link_libraries(rsp_durability_tests PRIVATE rsp_client rsp_test_support GTest::gtest_main)
 target_compile_definitions(rsp_durability_tests PRIVATE
-  RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>")
+  RSP_SERVER_BINARY="$<TARGET_FILE:rsp-server>" RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(rsp_durability_tests rsp-server)
 rsp_set_warnings(rsp_durability_tests)
 gtest_discover_tests(rsp_durability_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 300)

@@ -20,6 +20,7 @@
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "proto/grpc/health/v1/health.grpc.pb.h"
+#include "proto/map_file.h"
 #include "tests/support/child_process.h"
 
 namespace rsp::testing {
@@ -242,6 +243,49 @@ TEST_P(DurabilityTest, SigkilledServerRestartsOnItsDataAndEndsBitForBitAsAnUnint
     }
   }
   EXPECT_LE(static_cast<uint64_t>(std::stoi(restored[1])), 3 * snapshot_every) << log << files;
+}
+
+// A data directory the release before snapshot layout 6 wrote (commit 3d773ab, layout 5): one
+// session per algorithm, named after it, from that release's `rsp-server --data-dir D
+// --snapshot-every 3000` fed by `rsp-eval --scenario case-study-one --laps 1 --algorithm A
+// --particles 50 --server S --session-id A --keep-session` of the same release, exported by its
+// `rsp-map export` into expected/A.map, then stopped (SIGTERM). The EKF and the smoother keep only
+// their final snapshot (a layout-5 snapshot read whole); the MPF and FastSLAM 2.0 only their
+// snapshot at about 3,100 inputs and the journal after it (read, then about 1,500 inputs replayed
+// by today's filters). Each session must end where that server left it, to the bit.
+TEST(CompatibilityTest, ADataDirectoryOfTheLastLayoutComesBackAsItWas) {
+  const std::filesystem::path fixture =
+      std::filesystem::path(RSP_SOURCE_DIR) / "tests/testdata/data_dir_layout5";
+  testing::ScratchDir scratch("rsp_compatibility_test");
+  const std::string dir = scratch.path();
+  // The server takes a lock and writes new snapshots: it gets a copy, never the repository's.
+  std::filesystem::copy(fixture / "data", dir + "/data", std::filesystem::copy_options::recursive);
+  Server server(dir, {"--data-dir", dir + "/data"});
+  server.Start();
+  clients::SlamClient client(clients::MakeChannel(server.address(), 64 << 20));
+  pb::ListSessionsResponse sessions;
+  ASSERT_TRUE(client.ListSessions(&sessions).ok());
+  ASSERT_EQ(sessions.sessions_size(), 4) << server.log();
+  for (const auto& entry : std::filesystem::directory_iterator(fixture / "expected")) {
+    pb::SavedMap expected, restored;
+    ASSERT_TRUE(proto::ReadMapFile(entry.path().string(), &expected).ok()) << entry.path();
+    SCOPED_TRACE(expected.source_session_id() + " (" + entry.path().filename().string() + ")");
+    std::string file;
+    ASSERT_TRUE(client.ExportMap(expected.source_session_id(), &file).ok());
+    ASSERT_TRUE(proto::DecodeMapFile(file, &restored).ok());
+    EXPECT_EQ(restored.applied_messages(), expected.applied_messages());
+    EXPECT_GT(restored.applied_messages(), 1000u);
+    EXPECT_EQ(restored.robot_time(), expected.robot_time());
+    EXPECT_EQ(restored.pose().SerializeAsString(), expected.pose().SerializeAsString());
+    ASSERT_EQ(restored.landmarks_size(), expected.landmarks_size());
+    EXPECT_GT(restored.landmarks_size(), 0);
+    for (int k = 0; k < restored.landmarks_size(); ++k) {
+      EXPECT_EQ(restored.landmarks(k).SerializeAsString(),
+                expected.landmarks(k).SerializeAsString())
+          << "landmark " << k;
+    }
+  }
+  EXPECT_NE(server.log().find("4 sessions restored"), std::string::npos) << server.log();
 }
 
 // A data directory on a small file system that fills up while the robot streams (--fsync
