@@ -109,6 +109,36 @@ INSTANTIATE_TEST_SUITE_P(Algorithms, RemoteExperimentTest,
                                            core::Algorithm::kFastSlam2, core::Algorithm::kSmoother),
                          [](const auto& info) { return core::AlgorithmName(info.param); });
 
+TEST(ServerE2eTest, ARemoteSmootherRunScoresEveryScanTickThroughAConflatingWatcher) {
+  // A watcher queue of one update: whenever the evaluation's watcher is behind, updates merge.
+  // Before WatchRequest.every_pose the poses merged away were lost, and GetTrajectory could not
+  // fill them for the smoother (its revisions keep keyframes only): `rsp-eval --scenario
+  // case-study-one --laps 1 --algorithm smoother --server S` ended "DATA MISSING: scored 361 of
+  // 425 scan ticks". Now the run scores every tick, bit for bit the in-process run.
+  server::ServerOptions server_options;
+  server_options.watcher_queue_capacity = 1;
+  TestServer server(server_options);
+  core::Scenario scenario = core::CaseStudyOne();
+  scenario.laps = 1;
+  core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  options.algorithm = core::Algorithm::kSmoother;
+  core::ExperimentResult local, remote;
+  ASSERT_TRUE(core::RunSimulatedExperiment(scenario, {}, options, 1, &local).ok());
+  clients::RemoteFacts facts;
+  const core::Status status = clients::RunRemoteExperiment(
+      {server.address(), "smoother", false, false}, scenario, {}, options, 1, &remote, &facts);
+  ASSERT_TRUE(status.ok()) << status.message();
+  std::printf("%llu updates conflated, %llu of %llu scan ticks scored\n",
+              static_cast<unsigned long long>(facts.conflated_updates),
+              static_cast<unsigned long long>(facts.expected_samples - facts.missed_samples),
+              static_cast<unsigned long long>(facts.expected_samples));
+  EXPECT_GT(facts.expected_samples, 400u);
+  EXPECT_EQ(facts.missed_samples, 0u);
+  EXPECT_EQ(facts.samples_from_trajectory, 0u);
+  EXPECT_EQ(remote.trajectory.samples, local.trajectory.samples);
+  EXPECT_EQ(remote.trajectory.mean_abs_error_m, local.trajectory.mean_abs_error_m);
+}
+
 TEST(ServerE2eTest, TwoSessionsWithDifferentConfigsRunAtOnce) {
   TestServer server;
   core::Scenario lab = core::CaseStudyOne(), loop = core::FourByFourLoop();

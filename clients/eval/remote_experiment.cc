@@ -19,16 +19,22 @@ void FillStageTime(const pb::StageStats& stats, core::StageTime* stage) {
   stage->max_s = stats.max_ms() * 1e-3;
 }
 
-// Watches a session on its own thread and records the pose at every robot time it hears of.
+// Watches a session on its own thread and records the first pose it hears of at every robot time
+// (with every_pose, those of updates its queue merged too).
 class PoseRecorder {
  public:
   PoseRecorder(std::shared_ptr<grpc::Channel> channel, const std::string& session_id)
-      : watcher_(std::move(channel), session_id) {
+      : watcher_(std::move(channel), session_id, 0.0, /*every_pose=*/true) {
     watcher_.ReconnectFor(std::chrono::minutes(2));  // Through a restart of the server.
     thread_ = std::thread([this] {
-      watcher_.Run([this](const pb::Update&, const WatchedMap& map) {
+      watcher_.Run([this](const pb::Update& update, const WatchedMap& map) {
         std::lock_guard<std::mutex> lock(mutex_);
-        poses_[map.robot_time] = map.pose.pose;
+        // The first pose heard at a time is the online estimate; a later one at the same time
+        // is a revision (a smoother's final optimization at the last scan's time).
+        for (const auto& passed : update.passed_poses()) {
+          poses_.emplace(passed.robot_time(), proto::FromProto(passed.pose()));
+        }
+        poses_.emplace(map.robot_time, map.pose.pose);
         applied_ = map.applied_messages;
         attached_ = true;
         changed_.notify_all();

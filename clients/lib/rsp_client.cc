@@ -413,15 +413,17 @@ void WatchedMap::Apply(const pb::Update& update) {
 }
 
 MapWatcher::MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id,
-                       double max_pose_rate_hz)
+                       double max_pose_rate_hz, bool every_pose)
     : stub_(pb::SlamService::NewStub(std::move(channel))),
       session_id_(std::move(session_id)),
-      max_pose_rate_hz_(max_pose_rate_hz) {}
+      max_pose_rate_hz_(max_pose_rate_hz),
+      every_pose_(every_pose) {}
 
 grpc::Status MapWatcher::Run(const Callback& on_update) {
   pb::WatchRequest request;
   request.set_session_id(session_id_);
   request.set_max_pose_rate_hz(max_pose_rate_hz_);
+  request.set_every_pose(every_pose_);
   auto backoff = std::chrono::milliseconds(50);
   auto outage_start = std::chrono::steady_clock::now();
   uint64_t conflated_earlier = 0;  // Each stream counts its own.

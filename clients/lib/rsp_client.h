@@ -160,8 +160,10 @@ class MapWatcher {
   using Callback = std::function<void(const pb::Update& update, const WatchedMap& map)>;
 
   // max_pose_rate_hz: 0 for every filter step; otherwise pose-only updates are thinned.
+  // every_pose: updates a slow watcher's queue merged still bring their poses
+  // (Update.passed_poses).
   MapWatcher(std::shared_ptr<grpc::Channel> channel, std::string session_id,
-             double max_pose_rate_hz = 0.0);
+             double max_pose_rate_hz = 0.0, bool every_pose = false);
 
   // Before Run(): watch again after a break for up to `max_outage` per outage (0: never, the
   // default). A final update is checked with one more Watch: a stopping server's final is
@@ -178,6 +180,7 @@ class MapWatcher {
   std::unique_ptr<pb::SlamService::Stub> stub_;
   std::string session_id_;
   double max_pose_rate_hz_;
+  bool every_pose_;
   std::chrono::milliseconds max_outage_{0};
   std::mutex mutex_;  // Guards context_ and cancelled_ (Cancel() comes from any thread).
   std::condition_variable cancelled_changed_;

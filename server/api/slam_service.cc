@@ -74,7 +74,7 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* cont
     status = {grpc::StatusCode::INVALID_ARGUMENT, "max_pose_rate_hz must be >= 0 (0: every step)"};
   }
   if (!status.ok()) return RefuseWatch(status);
-  return StartWatch(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0,
+  return StartWatch(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0, request.every_pose(),
                     service_.limits.max_message_bytes);
 }
 

@@ -23,6 +23,7 @@ std::deque<pb::Update> SplitUpdate(pb::Update update, size_t limit) {
   rest.clear_removed_landmarks();
   rest.set_snapshot(false);
   rest.clear_trajectory_revised_from();
+  rest.clear_passed_poses();  // The first part carries them.
   parts.push_back(std::move(update));
   LandmarkBudget budget(limit);
   for (auto& landmark : landmarks) {
@@ -47,13 +48,13 @@ namespace {
 class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
   WatchReactor(std::shared_ptr<server::Session> session, double min_pose_interval_s,
-               size_t max_message_bytes)
+               bool every_pose, size_t max_message_bytes)
       : session_(std::move(session)),
         link_(std::make_shared<ReactorLink<WatchReactor>>(this)),
         max_message_bytes_(max_message_bytes) {
     auto link = link_;
     queue_ = session_->AddWatcher([link] { link->Call([](WatchReactor* r) { r->Next(); }); },
-                                  min_pose_interval_s);
+                                  min_pose_interval_s, every_pose);
     Next();
   }
 
@@ -137,9 +138,9 @@ class FailedWatch : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
 }  // namespace
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* StartWatch(std::shared_ptr<Session> session,
-                                                       double min_pose_interval_s,
+                                                       double min_pose_interval_s, bool every_pose,
                                                        size_t max_message_bytes) {
-  return new WatchReactor(std::move(session), min_pose_interval_s, max_message_bytes);
+  return new WatchReactor(std::move(session), min_pose_interval_s, every_pose, max_message_bytes);
 }
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* RefuseWatch(grpc::Status status) {

@@ -12,10 +12,11 @@
 namespace rsp::server {
 
 // Watch's reactor: writes the session's updates to one watcher until the final one. Pose-only
-// updates come at most every `min_pose_interval_s` (0: every step); an update over
+// updates come at most every `min_pose_interval_s` (0: every step), with `every_pose` merged
+// updates carry their poses; an update over
 // `max_message_bytes` goes as several.
 grpc::ServerWriteReactor<grpc::ByteBuffer>* StartWatch(std::shared_ptr<Session> session,
-                                                       double min_pose_interval_s,
+                                                       double min_pose_interval_s, bool every_pose,
                                                        size_t max_message_bytes);
 
 // A Watch call refused before it started.

@@ -162,8 +162,10 @@ class Session {
   // Registers a watcher: its queue starts with a snapshot of the current map, then receives
   // every later change, with nothing missed or repeated in between. With a positive
   // min_pose_interval_s, pose-only updates closer than that in robot time are skipped.
+  // With every_pose, merged updates keep their poses (SessionUpdate::passed_poses).
   std::shared_ptr<UpdateQueue> AddWatcher(std::function<void()> listener,
-                                          double min_pose_interval_s = 0.0);
+                                          double min_pose_interval_s = 0.0,
+                                          bool every_pose = false);
   void RemoveWatcher(const std::shared_ptr<UpdateQueue>& watcher);
 
   SessionSnapshot Snapshot() const;  // Copies the whole map.

@@ -153,8 +153,8 @@ void Session::SendSkippedPoses() {
 }
 
 std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
-                                                 double min_pose_interval_s) {
-  auto watcher = std::make_shared<UpdateQueue>(limits_.watcher_queue_capacity);
+                                                 double min_pose_interval_s, bool every_pose) {
+  auto watcher = std::make_shared<UpdateQueue>(limits_.watcher_queue_capacity, every_pose);
   watcher->set_listener(std::move(listener));
   std::lock_guard<std::mutex> lock(state_mutex_);
   SessionUpdate snapshot;

@@ -70,6 +70,8 @@ struct SessionUpdate {
   std::vector<core::LandmarkEstimate> landmarks;
   std::vector<int64_t> removed_landmarks;
   uint64_t conflated_updates = 0;
+  // The poses (robot time, mean) of updates merged into this one, for watchers that keep them.
+  std::vector<std::pair<double, core::Pose2>> passed_poses;
   bool final = false;
   // Trajectory poses from this index on were revised (see Session::Trajectory).
   std::optional<uint64_t> trajectory_revised_from;

@@ -48,6 +48,14 @@ int UpdateQueue::size() const {
 
 void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
   SessionUpdate* into = &queue_.back();
+  if (keep_passed_poses_) {
+    auto& passed = into->passed_poses;
+    passed.emplace_back(into->robot_time, into->pose.pose);
+    passed.insert(passed.end(), update.passed_poses.begin(), update.passed_poses.end());
+    if (passed.size() > kMaxPassedPoses) {
+      passed.erase(passed.begin(), passed.end() - static_cast<ptrdiff_t>(kMaxPassedPoses));
+    }
+  }
   into->robot_time = update.robot_time;
   into->applied_messages = update.applied_messages;
   into->pose = update.pose;

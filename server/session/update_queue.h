@@ -17,7 +17,10 @@ namespace rsp::server {
 // Thread-safe: one producer (the session worker) and one consumer (the watcher's writer).
 class UpdateQueue {
  public:
-  explicit UpdateQueue(int capacity) : capacity_(capacity) {}
+  // keep_passed_poses: a merge keeps the merged updates' poses (WatchRequest.every_pose).
+  static constexpr size_t kMaxPassedPoses = 10000;
+  explicit UpdateQueue(int capacity, bool keep_passed_poses = false)
+      : capacity_(capacity), keep_passed_poses_(keep_passed_poses) {}
 
   // Called (outside the queue's lock) when an update arrives for a consumer that found the queue
   // empty with TryPop(arm = true). Set once, before the queue is shared.
@@ -40,6 +43,7 @@ class UpdateQueue {
   void MergeIntoBack(SessionUpdate&& update);
 
   const int capacity_;
+  const bool keep_passed_poses_;
   std::function<void()> listener_;
   mutable std::mutex mutex_;  // Guards everything below.
   std::deque<SessionUpdate> queue_;

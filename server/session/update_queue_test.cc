@@ -58,6 +58,27 @@ TEST(UpdateQueueTest, FullQueueConflatesLatestPoseAndMergedLandmarks) {
   EXPECT_EQ(map, (std::map<int64_t, double>{{1, 1.5}}));
 }
 
+TEST(UpdateQueueTest, AQueueThatKeepsPassedPosesHandsOnEveryMergedPose) {
+  // WatchRequest.every_pose: the merged updates' poses ride along, oldest first; a queue
+  // without it keeps none.
+  for (const bool keep : {false, true}) {
+    UpdateQueue queue(1, keep);
+    for (int k = 1; k <= 5; ++k)
+      queue.Push(
+          Delta(k, k == 3 ? std::vector{Landmark(1, 1.0)} : std::vector<core::LandmarkEstimate>{}));
+    const auto update = queue.TryPop(false);
+    ASSERT_TRUE(update.has_value());
+    EXPECT_EQ(update->pose.pose.x, 5.0);
+    EXPECT_EQ(update->conflated_updates, 4u);
+    std::vector<double> times;
+    for (const auto& [time, pose] : update->passed_poses) {
+      times.push_back(time);
+      EXPECT_EQ(pose.x, time);
+    }
+    EXPECT_EQ(times, keep ? std::vector<double>({1, 2, 3, 4}) : std::vector<double>{});
+  }
+}
+
 TEST(UpdateQueueTest, SnapshotStaysASnapshotWhenConflated) {
   UpdateQueue queue(1);
   SessionUpdate snapshot = Delta(0.0, {Landmark(1, 1.0), Landmark(2, 2.0)});
