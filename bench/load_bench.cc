@@ -25,6 +25,7 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -179,8 +180,15 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
     request.mutable_initial_pose()->set_y(0.5);
     grpc::ClientContext context;
     pb::Session response;
-    if (!stub->CreateSession(&context, request, &response).ok())
-      std::fprintf(stderr, "create failed\n");
+    const grpc::Status created = stub->CreateSession(&context, request, &response);
+    if (!created.ok()) {
+      // A row over fewer sessions than asked would be quoted as the asked-for load: stop.
+      std::fprintf(stderr, "load_bench: CreateSession %d of %d failed (%d): %s\n", s + 1, sessions,
+                   created.error_code(), created.error_message().c_str());
+      kill(server, SIGTERM);
+      waitpid(server, nullptr, 0);
+      std::exit(1);
+    }
   }
 
   // Send times per session and message; watchers turn them into latencies.
