@@ -171,7 +171,10 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
   const std::string address = "127.0.0.1:" + port;
   auto channel = rsp::clients::MakeChannel(address, credentials);
   auto stub = pb::SlamService::NewStub(channel);
-  const auto options = rsp::core::DefaultPipelineOptions(LoadScenario());
+  auto options = rsp::core::DefaultPipelineOptions(LoadScenario());
+  // The load world has ten posts. A session reserves the server's memory for its landmark cap
+  // (an EKF at the default 1,000: 176 MiB), which held a 24 GiB machine to 102 sessions.
+  options.maintenance.max_landmarks = 100;
   for (int s = 0; s < sessions; ++s) {
     pb::CreateSessionRequest request;
     request.set_session_id("load-" + std::to_string(s));
