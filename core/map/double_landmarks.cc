@@ -45,6 +45,9 @@ void DoubleLandmarks::Observe(const std::vector<InView>& in_view) {
       } else {
         crowded_.erase(key);
       }
+      if (a.known_id != kNoKnownId && b.known_id != kNoKnownId && a.known_id != b.known_id) {
+        continue;  // Two named objects: what one was seen for says nothing of a double.
+      }
       if (!a.seen && !b.seen) continue;  // Nothing learnt about this pair.
       if (d2 > within2) {
         pairs_.erase(key);  // Moved apart: the evidence was about another geometry.

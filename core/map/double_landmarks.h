@@ -52,6 +52,7 @@ class DoubleLandmarks {
     int64_t id = 0;
     Eigen::Vector2d z = Eigen::Vector2d::Zero();
     bool seen = false;
+    int64_t known_id = kNoKnownId;  // Two different identities are never one landmark.
   };
 
   explicit DoubleLandmarks(const DoubleLandmarkOptions& options) : options_(options) {}

@@ -29,6 +29,23 @@ TEST(DoubleLandmarksTest, TwinsNeverSeenTogetherAreSuspectedAndNeighboursAreNot)
   EXPECT_EQ(doubles.health().suspected_doubles, 0);
 }
 
+TEST(DoubleLandmarksTest, LandmarksWithDifferentIdentitiesAreNeverSuspects) {
+  // With known association (MRCLAM's barcodes), a camera that sees one tube at a time on a map a
+  // little off sees one where the other is predicted: the MPF's known-identity runs of D1 robots
+  // 4 and 5 and D2 robot 4 reported "landmark pair(s) look mapped twice" with 15 tubes mapped
+  // once each.
+  for (const bool named : {false, true}) {
+    DoubleLandmarks doubles({});
+    const Eigen::Vector2d a(3.0, 0.0), b(3.0, 0.33);
+    for (int scan = 0; scan < 10; ++scan) {
+      const bool first = scan % 2 == 0;
+      doubles.Observe(
+          {{1, a, first, named ? 7 : kNoKnownId}, {2, b, !first, named ? 9 : kNoKnownId}});
+    }
+    EXPECT_EQ(doubles.health().suspected_doubles, named ? 0 : 1) << named;
+  }
+}
+
 TEST(DoubleLandmarksTest, FarPairsAreNotWatchedAndForgottenLandmarksLeave) {
   DoubleLandmarks doubles({});
   for (int scan = 0; scan < 10; ++scan) {

@@ -42,7 +42,8 @@ void MapMaintenance::CountConfirmedMisses(const Association& association, SlamFi
   for (const int64_t id : filter->LandmarksNearSensor(laser_.max_range_m)) {
     const Eigen::Vector2d z = filter->PredictObservation(id).z_hat;
     if (!InView(z)) continue;
-    in_view.push_back({id, z, seen.count(id) > 0});
+    const std::optional<LandmarkEstimate> landmark = filter->landmark(id);
+    in_view.push_back({id, z, seen.count(id) > 0, landmark ? landmark->known_id : kNoKnownId});
   }
   doubles_.Observe(in_view);
   if (options_.merge_doubles && filter->merges_landmarks()) MergeDoubles(filter);
