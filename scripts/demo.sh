@@ -41,8 +41,11 @@ wait_for_file() {
   --tls-client-ca "$tls/ca.pem" --principals "$tls/principals.json" \
   --audit-log "$out/audit.log" > "$out/server.log" 2>&1 &
 pids+=($!)
+# The simulated robot runs at 20x its real time (23 s). Flat out (--speed 0) the bridge's
+# real-time overflow policy thins scans once half of --max-unacked waits for acks (2,436 of
+# 4,595 seen here), and rsp-eval, which scores every message, then waits for them in vain.
 "$build/bin/rsp-player-sim" --listen 127.0.0.1:0 --port-file "$out/player.port" \
-  --scenario case-study-one --seed 1 --speed 0 > "$out/player-sim.log" 2>&1 &
+  --scenario case-study-one --seed 1 --speed 20 > "$out/player-sim.log" 2>&1 &
 pids+=($!)
 wait_for_file "$out/server.port"
 wait_for_file "$out/player.port"
