@@ -165,15 +165,11 @@ Status FastSlam2::Update(const std::vector<RangeBearing>& observations,
     log_weights_[i] += ProposeAndWeigh(&particle, observations, pairings);
   }
   NormalizeLogWeights(&log_weights_);
-  if (!matches.empty()) {
-    budget_.Record(
-        n, std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-               .count());
-  }
+  if (!matches.empty()) budget_.RecordSince(n, start);
   // Resample when the weights degenerate, or to the count the time budget now allows.
-  const int count = budget_.Count(n);
   if (EffectiveSampleSize(log_weights_) < options_.resample_ess_fraction * n ||
-      std::abs(count - n) > n / 10) {
+      budget_.Resizes(n)) {
+    const int count = budget_.Count(n);
     // Copying a particle copies its map's root: O(1), the trees stay shared.
     const std::vector<int> parents = SystematicResample(log_weights_, random_, count);
     std::vector<Particle> resampled;

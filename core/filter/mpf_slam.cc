@@ -125,14 +125,11 @@ Status MpfSlam::Update(const std::vector<RangeBearing>& observations,
 
   for (int i = 0; i < n_pose; ++i) pose_log_weights_[i] += pose_log_likelihood[i];
   NormalizeLogWeights(&pose_log_weights_);
-  budget_.Record(
-      n_pose,
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+  budget_.RecordSince(n_pose, start);
   // Resample when the weights degenerate, or to the count the time budget now allows.
-  const int count = budget_.Count(n_pose);
   if (EffectiveSampleSize(pose_log_weights_) < options_.resample_ess_fraction * n_pose ||
-      std::abs(count - n_pose) > n_pose / 10) {
-    ResamplePoses(count);
+      budget_.Resizes(n_pose)) {
+    ResamplePoses(budget_.Count(n_pose));
   }
   pose_ = WeightedPoseMoments(poses_, pose_log_weights_);
   return Status::Ok();

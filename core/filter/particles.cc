@@ -113,6 +113,12 @@ void ParticleBudget::Record(int particles, double update_ms) {
       cost_per_particle_ms_ > 0.0 ? 0.75 * cost_per_particle_ms_ + 0.25 * cost : cost;
 }
 
+void ParticleBudget::RecordSince(int particles, std::chrono::steady_clock::time_point start) {
+  Record(
+      particles,
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count());
+}
+
 int ParticleBudget::Count(int particles) const {
   if (options_.max_scan_ms <= 0.0) return options_.pose_particles;
   double target = options_.pose_particles;

@@ -2,7 +2,9 @@
 #define RSP_CORE_FILTER_PARTICLES_H_
 
 #include <Eigen/Core>
+#include <chrono>
 #include <cstdint>
+#include <cstdlib>
 #include <vector>
 
 #include "core/common/pose2.h"
@@ -63,10 +65,15 @@ std::vector<int> SystematicResample(const std::vector<double>& log_weights, Rand
 class ParticleBudget {
  public:
   explicit ParticleBudget(const ParticleOptions& options) : options_(options) {}
-  // Records an update of `particles` particles that took `update_ms`.
+  // Records an update of `particles` particles that took `update_ms`, or that began at `start`.
   void Record(int particles, double update_ms);
+  void RecordSince(int particles, std::chrono::steady_clock::time_point start);
   // The count the next resampling should draw (pose_particles without a budget).
   int Count(int particles) const;
+  // Whether Count differs from `particles` by more than a tenth: worth a resampling of its own.
+  bool Resizes(int particles) const {
+    return std::abs(Count(particles) - particles) > particles / 10;
+  }
   double cost_per_particle_ms() const { return cost_per_particle_ms_; }
   void set_cost_per_particle_ms(double cost) { cost_per_particle_ms_ = cost; }
 
