@@ -28,6 +28,7 @@ add_library(rsp_core
   pipeline/pipeline_options.cc
   pipeline/pipeline_stages.cc
   pipeline/slam_pipeline.cc
+  pipeline/team_pipeline.cc
   sensor/cylinder_extractor.cc
   sensor/extractors.cc
   sensor/laser_options.cc
@@ -66,6 +67,7 @@ add_executable(rsp_core_tests
   pipeline/consistency_monitor_test.cc
   pipeline/localization_test.cc
   pipeline/slam_pipeline_test.cc
+  pipeline/team_pipeline_test.cc
   sensor/cylinder_extractor_test.cc
   sensor/odometry_tracker_test.cc
   smoother/smoother_slam_test.cc

@@ -46,23 +46,56 @@ Status EkfOptions::Validate() const {
 EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
                  const MotionNoiseOptions& noise, const ObservationModel& sensor,
                  const CalibrationSetup& calibration, const EkfOptions& options)
+    : EkfSlam(std::vector<PoseEstimate>{initial}, std::move(motion_model), noise, sensor,
+              calibration, options) {}
+
+EkfSlam::EkfSlam(const std::vector<PoseEstimate>& robots,
+                 std::shared_ptr<const MotionModel> motion_model, const MotionNoiseOptions& noise,
+                 const ObservationModel& sensor, const CalibrationSetup& calibration,
+                 const EkfOptions& options)
     : motion_model_(std::move(motion_model)),
       noise_(noise),
       sensor_(sensor.Clone()),
       calibration_(calibration),
-      options_(options) {
-  Reserve(kRobot + 2 * 16);
-  x_.head<3>() = initial.pose.vector();
-  robot_rotation_direction_ << -initial.pose.y, initial.pose.x, 1.0;
-  x_.segment<3>(kCalibration) = Calibration{}.odometry();
-  x_(kRangeBias) = 0.0;
-  P_.topLeftCorner<3, 3>() = initial.covariance;
-  P_.block<3, 3>(kCalibration, kCalibration) = OdometryCalibrationPrior(calibration.options);
-  if (calibration.options.range_bias) {
-    P_(kRangeBias, kRangeBias) =
-        calibration.options.range_bias_sigma * calibration.options.range_bias_sigma;
+      options_(options),
+      robots_(std::max<int>(1, static_cast<int>(robots.size()))) {
+  assert(!robots.empty());
+  Reserve(landmark_base() + 2 * 16);
+  for (int r = 0; r < robots_; ++r) {
+    const int o = kRobot * r;
+    const PoseEstimate& initial = robots[r];
+    x_.segment<3>(o) = initial.pose.vector();
+    rotation_directions_.emplace_back(-initial.pose.y, initial.pose.x, 1.0);
+    x_.segment<3>(o + kCalibration) = Calibration{}.odometry();
+    x_(o + kRangeBias) = 0.0;
+    P_.block<3, 3>(o, o) = initial.covariance;
+    P_.block<3, 3>(o + kCalibration, o + kCalibration) =
+        OdometryCalibrationPrior(calibration.options);
+    if (calibration.options.range_bias) {
+      P_(o + kRangeBias, o + kRangeBias) =
+          calibration.options.range_bias_sigma * calibration.options.range_bias_sigma;
+    }
   }
-  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
+  robot_covariance_ = P_.block<kRobot, kRobot>(0, 0).selfadjointView<Eigen::Lower>();
+}
+
+void EkfSlam::SelectRobot(int robot) {
+  assert(robot >= 0 && robot < robots_);
+  if (robot == active_) return;
+  ApplyDeferredMotion();
+  active_ = robot;
+  robot_covariance_ = P_.block<kRobot, kRobot>(offset(), offset()).selfadjointView<Eigen::Lower>();
+}
+
+PoseEstimate EkfSlam::robot_pose(int robot) const {
+  if (robot == active_) return pose();
+  const int o = kRobot * robot;
+  return {Pose2::FromVector(x_.segment<3>(o)),
+          P_.block<3, 3>(o, o).selfadjointView<Eigen::Lower>()};
+}
+
+void EkfSlam::WrapHeadings() {
+  for (int r = 0; r < robots_; ++r) x_(kRobot * r + 2) = WrapAngle(x_(kRobot * r + 2));
 }
 
 void EkfSlam::Reserve(int dimension) {
@@ -82,17 +115,18 @@ void EkfSlam::Reserve(int dimension) {
 int EkfSlam::StateIndex(int64_t landmark_id) const {
   const auto it = slot_of_id_.find(landmark_id);
   assert(it != slot_of_id_.end());
-  return kRobot + 2 * it->second;
+  return landmark_base() + 2 * it->second;
 }
 
 void EkfSlam::Predict(const Increment& increment, double dt) {
   const int n = dimension();
+  const int o = offset();
   Calibration c;
-  c.set_odometry(x_.segment<3>(kCalibration));
+  c.set_odometry(x_.segment<3>(o + kCalibration));
   Eigen::Matrix<double, 2, 3> G_c;
   const Increment calibrated = Calibrate(increment, dt, c, calibration_.turn_bias_per_second, &G_c);
   const MotionStep step = motion_model_->Apply(robot(), calibrated);
-  robot_rotation_direction_ = step.J_pose * robot_rotation_direction_;
+  rotation_directions_[active_] = step.J_pose * rotation_directions_[active_];
   RobotMatrix F = RobotMatrix::Identity();
   F.topLeftCorner<3, 3>() = step.J_pose;
   F.block<3, 3>(0, kCalibration) = step.J_increment * G_c;
@@ -102,7 +136,7 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   if (calibration_.options.range_bias) {
     Q(kRangeBias, kRangeBias) = calibration_.options.range_bias_var_per_s * dt;
   }
-  x_.head<3>() = step.pose.vector();
+  x_.segment<3>(o) = step.pose.vector();
   // The robot block changes now (in robot_covariance_, not in P_: a prediction touches no
   // memory that grows with the map); the landmark-robot cross-covariances only need F's product
   // applied before they are next read (P_lr' = P_lr F_1^T ... F_k^T), so a prediction costs
@@ -116,21 +150,29 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
 void EkfSlam::ApplyDeferredMotion() {
   if (!motion_deferred_) return;
   const int n = dimension();
-  P_.topLeftCorner<kRobot, kRobot>() = robot_covariance_;
-  if (n > kRobot) {
-    P_.block(kRobot, 0, n - kRobot, kRobot) =
-        P_.block(kRobot, 0, n - kRobot, kRobot) * deferred_F_.transpose();
+  const int o = offset();
+  P_.block<kRobot, kRobot>(o, o) = robot_covariance_;
+  // The selected robot's column below its block, and its row left of it (the robots before it).
+  if (n > o + kRobot) {
+    P_.block(o + kRobot, o, n - o - kRobot, kRobot) =
+        P_.block(o + kRobot, o, n - o - kRobot, kRobot) * deferred_F_.transpose();
   }
+  if (o > 0) P_.block(o, 0, kRobot, o) = deferred_F_ * P_.block(o, 0, kRobot, o);
   deferred_F_.setIdentity();
   motion_deferred_ = false;
 }
 
 EkfSlam::RobotJacobian EkfSlam::LandmarkRobotCovariance(int i) const {
-  if (!motion_deferred_) return P_.block<2, kRobot>(i, 0);
-  return P_.block<2, kRobot>(i, 0) * deferred_F_.transpose();
+  if (!motion_deferred_) return P_.block<2, kRobot>(i, offset());
+  return P_.block<2, kRobot>(i, offset()) * deferred_F_.transpose();
 }
 
 Eigen::Vector2d EkfSlam::PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Matrix2d* H_l) const {
+  return PredictPoint(i, landmarks_[(i - landmark_base()) / 2].rotation_direction, H_r, H_l);
+}
+
+Eigen::Vector2d EkfSlam::PredictPoint(int i, const Eigen::Vector2d& n_point, RobotJacobian* H_r,
+                                      Eigen::Matrix2d* H_l) const {
   Eigen::Matrix<double, 2, 3> H_pose;
   Eigen::Vector2d z_hat = sensor_->Predict(robot(), x_.segment<2>(i), &H_pose, H_l);
   const double sigma = options_.observability_constraint_heading_sigma_rad;
@@ -140,14 +182,14 @@ Eigen::Vector2d EkfSlam::PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Ma
     Eigen::Matrix<double, 5, 3> N = Eigen::Matrix<double, 5, 3>::Zero();
     N(0, 0) = N(3, 0) = 1.0;
     N(1, 1) = N(4, 1) = 1.0;
-    N.block<3, 1>(0, 2) = robot_rotation_direction_;
-    N.block<2, 1>(3, 2) = landmarks_[(i - kRobot) / 2].rotation_direction;
+    N.block<3, 1>(0, 2) = rotation_directions_[active_];
+    N.block<2, 1>(3, 2) = n_point;
     const Eigen::Matrix<double, 2, 5> constrained =
         H - H * N * (N.transpose() * N).inverse() * N.transpose();
     H_pose = constrained.leftCols<3>();
     *H_l = constrained.rightCols<2>();
   }
-  z_hat.x() += x_(kRangeBias);
+  z_hat.x() += x_(offset() + kRangeBias);
   H_r->setZero();
   H_r->leftCols<3>() = H_pose;
   (*H_r)(0, kRangeBias) = 1.0;
@@ -163,7 +205,8 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   const int n = dimension();
   const int m = 2 * static_cast<int>(matches.size());
   auto P = P_.topLeftCorner(n, n);
-  const Eigen::MatrixXd P_robot = RobotColumns();
+  const int o = offset();
+  const Eigen::MatrixXd P_robot = RobotColumns(active_);
 
   // H is sparse: each observation's two rows touch the robot and one landmark. PHt = P H^T is
   // gathered from those columns, so the cost is O(n m), not O(n^2 m).
@@ -185,7 +228,7 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   Eigen::MatrixXd S = R;
   for (size_t j = 0; j < matches.size(); ++j) {
     S.middleRows<2>(2 * j) +=
-        H_robot[j] * PHt.topRows<kRobot>() + H_landmark[j] * PHt.middleRows<2>(index[j]);
+        H_robot[j] * PHt.middleRows<kRobot>(o) + H_landmark[j] * PHt.middleRows<2>(index[j]);
   }
   S = 0.5 * (S + S.transpose());
   const Eigen::LLT<Eigen::MatrixXd> llt(S);
@@ -197,12 +240,70 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   // x += K nu with K = PHt S^-1; P -= K S K^T = W W^T with W = PHt L^-T: one symmetric rank-m
   // update.
   x_.head(n) += PHt * llt.solve(nu);
-  x_(2) = WrapAngle(x_(2));
+  WrapHeadings();
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
   LowerDowndate(P, W);
-  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
+  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
   changes_.all = true;  // The update moves every correlated landmark.
+  return Status::Ok();
+}
+
+Eigen::Matrix<double, 2, EkfSlam::kRobot> EkfSlam::RobotPairCovariance(int other) const {
+  const int o = offset(), b = kRobot * other;
+  // Stored in the lower triangle: below the selected robot's block when `other` comes after it.
+  const RobotJacobian stored =
+      b > o ? P_.block<2, kRobot>(b, o) : P_.block<kRobot, 2>(o, b).transpose().eval();
+  return motion_deferred_ ? (stored * deferred_F_.transpose()).eval() : stored;
+}
+
+LandmarkPrediction EkfSlam::PredictRobotObservation(int other) const {
+  assert(other >= 0 && other < robots_ && other != active_);
+  const int b = kRobot * other;
+  RobotJacobian H_r;
+  Eigen::Matrix2d H_p;
+  LandmarkPrediction prediction;
+  prediction.z_hat = PredictPoint(b, rotation_directions_[other].head<2>(), &H_r, &H_p);
+  const RobotJacobian P_pr = RobotPairCovariance(other);  // (other's x, y) x selected robot.
+  const Eigen::Matrix2d P_pp = P_.block<2, 2>(b, b).selfadjointView<Eigen::Lower>();
+  prediction.covariance = H_r * robot_covariance_ * H_r.transpose() +
+                          H_r * P_pr.transpose() * H_p.transpose() + H_p * P_pr * H_r.transpose() +
+                          H_p * P_pp * H_p.transpose();
+  return prediction;
+}
+
+Status EkfSlam::ObserveRobot(int other, const RangeBearing& observation) {
+  if (other < 0 || other >= robots_ || other == active_) {
+    return Status::InvalidArgument("robot " + std::to_string(active_) + " cannot sight robot " +
+                                   std::to_string(other) + ": the team has robots 0 to " +
+                                   std::to_string(robots_ - 1) + ", and a robot not itself");
+  }
+  ApplyDeferredMotion();
+  const int n = dimension();
+  const int o = offset(), b = kRobot * other;
+  RobotJacobian H_r;
+  Eigen::Matrix2d H_p;
+  const Eigen::Vector2d z_hat = PredictPoint(b, rotation_directions_[other].head<2>(), &H_r, &H_p);
+  // H is the selected robot's block and the other's position: P H^T from those columns.
+  const Eigen::MatrixX2d PHt =
+      RobotColumns(active_) * H_r.transpose() + RobotColumns(other).leftCols<2>() * H_p.transpose();
+  Eigen::Matrix2d S =
+      H_r * PHt.middleRows<kRobot>(o) + H_p * PHt.middleRows<2>(b) + observation.covariance;
+  S = 0.5 * (S + S.transpose());
+  const Eigen::LLT<Eigen::Matrix2d> llt(S);
+  if (llt.info() != Eigen::Success) {
+    ++skipped_updates_;
+    return Status::Ok();
+  }
+  const Eigen::Vector2d nu(observation.range - z_hat.x(),
+                           WrapAngle(observation.bearing - z_hat.y()));
+  x_.head(n) += PHt * llt.solve(nu);
+  WrapHeadings();
+  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
+  auto P = P_.topLeftCorner(n, n);
+  LowerDowndate(P, W);
+  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
+  changes_.all = true;
   return Status::Ok();
 }
 
@@ -210,7 +311,7 @@ std::optional<LandmarkEstimate> EkfSlam::landmark(int64_t landmark_id) const {
   const auto it = slot_of_id_.find(landmark_id);
   if (it == slot_of_id_.end()) return std::nullopt;
   const int k = it->second;
-  const int i = kRobot + 2 * k;
+  const int i = landmark_base() + 2 * k;
   return LandmarkEstimate{landmarks_[k].id,           landmarks_[k].known_id,
                           x_.segment<2>(i),           LandmarkCovariance(i),
                           LandmarkStatus::kConfirmed, landmarks_[k].sightings};
@@ -231,19 +332,19 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   Eigen::Matrix<double, 2, 3> G_pose;
   Eigen::Matrix2d G_z;
   const Eigen::Vector2d l = sensor_->Invert(
-      robot(), {observation.range - x_(kRangeBias), observation.bearing}, &G_pose, &G_z);
+      robot(), {observation.range - x_(offset() + kRangeBias), observation.bearing}, &G_pose, &G_z);
   RobotJacobian G_r = RobotJacobian::Zero();
   G_r.leftCols<3>() = G_pose;
   G_r.col(kRangeBias) = -G_z.col(0);
   x_.segment<2>(n) = l;
   // Full cross-covariance with the robot and every landmark: P_l,: = G_r P_r,: (new rows only:
   // they are the lower triangle).
-  P_.block(n, 0, 2, n) = G_r * RobotColumns().transpose();
+  P_.block(n, 0, 2, n) = G_r * RobotColumns(active_).transpose();
   P_.block<2, 2>(n, n) =
       G_r * robot_covariance_ * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
   const int64_t id = next_id_++;
   slot_of_id_[id] = static_cast<int>(landmarks_.size());
-  landmarks_.push_back({id, observation.known_id, 1, G_pose * robot_rotation_direction_});
+  landmarks_.push_back({id, observation.known_id, 1, G_pose * rotation_directions_[active_]});
   if (observation.known_id != kNoKnownId) id_of_known_id_[observation.known_id] = id;
   changes_.changed.push_back(id);
   return id;
@@ -253,7 +354,7 @@ Status EkfSlam::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
   if (!landmarks_.empty()) return Status::FailedPrecondition("the EKF already maps landmarks");
   RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(landmarks));
   ApplyDeferredMotion();
-  Reserve(kRobot + 2 * static_cast<int>(landmarks.size()));
+  Reserve(landmark_base() + 2 * static_cast<int>(landmarks.size()));
   for (const LandmarkEstimate& landmark : landmarks) {
     const int i = dimension();
     x_.segment<2>(i) = landmark.position;
@@ -280,6 +381,7 @@ Status EkfSlam::MergeLandmarks(int64_t keep, int64_t drop) {
   }
   ApplyDeferredMotion();
   const int n = dimension();
+  const int o = offset();
   const int i = StateIndex(keep), j = StateIndex(drop);
   auto P = P_.topLeftCorner(n, n);
   // H = [0 .. I (keep) .. -I (drop) .. 0]: P H^T is the difference of two column blocks.
@@ -293,10 +395,10 @@ Status EkfSlam::MergeLandmarks(int64_t keep, int64_t drop) {
   }
   const Eigen::Vector2d nu = x_.segment<2>(j) - x_.segment<2>(i);
   x_.head(n) += PHt * llt.solve(nu);
-  x_(2) = WrapAngle(x_(2));
+  WrapHeadings();
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
   LowerDowndate(P, W);
-  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
+  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
   landmarks_[kept->second].sightings += landmarks_[dropped->second].sightings;
   RemoveLandmark(drop);
   changes_.all = true;
@@ -311,8 +413,9 @@ Status EkfSlam::ObservePose(const PoseEstimate& measured) {
   const int n = dimension();
   auto P = P_.topLeftCorner(n, n);
   // H = [I3 0 ..]: P H^T is the pose's three columns.
-  const Eigen::MatrixX3d PHt = RobotColumns().leftCols<3>();
-  Eigen::Matrix3d S = PHt.topRows<3>() + measured.covariance;
+  const int o = offset();
+  const Eigen::MatrixX3d PHt = RobotColumns(active_).leftCols<3>();
+  Eigen::Matrix3d S = PHt.middleRows<3>(o) + measured.covariance;
   S = 0.5 * (S + S.transpose());
   const Eigen::LLT<Eigen::Matrix3d> llt(S);
   if (llt.info() != Eigen::Success) {
@@ -320,13 +423,13 @@ Status EkfSlam::ObservePose(const PoseEstimate& measured) {
         "the pose measurement's innovation matrix is not positive "
         "definite");
   }
-  Eigen::Vector3d nu = measured.pose.vector() - x_.head<3>();
+  Eigen::Vector3d nu = measured.pose.vector() - x_.segment<3>(o);
   nu(2) = WrapAngle(nu(2));
   x_.head(n) += PHt * llt.solve(nu);
-  x_(2) = WrapAngle(x_(2));
+  WrapHeadings();
   const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
   LowerDowndate(P, W);
-  robot_covariance_ = P_.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
+  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
   changes_.all = true;
   return Status::Ok();
 }
@@ -336,7 +439,7 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
   if (it == slot_of_id_.end()) return;
   ApplyDeferredMotion();
   const int n = dimension();
-  const int i = kRobot + 2 * it->second;
+  const int i = landmark_base() + 2 * it->second;
   const int tail = n - i - 2;
   if (tail > 0) {
     x_.segment(i, tail) = x_.segment(i + 2, tail).eval();
@@ -358,7 +461,7 @@ std::vector<int64_t> EkfSlam::LandmarksNearSensor(double radius) const {
   const double radius2 = radius * radius;
   std::vector<int64_t> near;
   for (size_t k = 0; k < landmarks_.size(); ++k) {
-    if ((x_.segment<2>(kRobot + 2 * k) - sensor_position).squaredNorm() <= radius2) {
+    if ((x_.segment<2>(landmark_base() + 2 * k) - sensor_position).squaredNorm() <= radius2) {
       near.push_back(landmarks_[k].id);
     }
   }
@@ -389,7 +492,7 @@ JointPrediction EkfSlam::PredictJointObservation(const std::vector<int64_t>& lan
   // Only the robot's and these landmarks' rows of P matter: H is zero elsewhere.
   const int n = static_cast<int>(landmark_ids.size());
   std::vector<int> rows;
-  for (int r = 0; r < kRobot; ++r) rows.push_back(r);
+  for (int r = 0; r < kRobot; ++r) rows.push_back(offset() + r);
   for (const int64_t id : landmark_ids) {
     rows.push_back(StateIndex(id));
     rows.push_back(StateIndex(id) + 1);
@@ -433,8 +536,8 @@ PoseEstimate EkfSlam::pose() const { return {robot(), robot_covariance_.topLeftC
 std::optional<CalibrationEstimate> EkfSlam::calibration() const {
   if (!calibration_.options.any()) return std::nullopt;
   CalibrationEstimate estimate;
-  estimate.mean.set_odometry(x_.segment<3>(kCalibration));
-  estimate.mean.range_bias = x_(kRangeBias);
+  estimate.mean.set_odometry(x_.segment<3>(offset() + kCalibration));
+  estimate.mean.range_bias = x_(offset() + kRangeBias);
   estimate.sigma = robot_covariance_.diagonal().tail<4>().cwiseMax(0.0).cwiseSqrt();
   return estimate;
 }
@@ -442,18 +545,24 @@ std::optional<CalibrationEstimate> EkfSlam::calibration() const {
 bool EkfSlam::InflatePoseCovariance(const Eigen::Matrix3d& added) {
   // Process noise on the pose alone: the landmark cross-covariances stay as they are.
   robot_covariance_.topLeftCorner<3, 3>() += 0.5 * (added + added.transpose());
-  if (!motion_deferred_) P_.topLeftCorner<kRobot, kRobot>() = robot_covariance_;
+  if (!motion_deferred_) P_.block<kRobot, kRobot>(offset(), offset()) = robot_covariance_;
   return true;
 }
 
 Eigen::MatrixXd EkfSlam::covariance() const {
   const int n = dimension();
+  const int o = offset();
   Eigen::MatrixXd P = P_.topLeftCorner(n, n).selfadjointView<Eigen::Lower>();
-  P.topLeftCorner<kRobot, kRobot>() = robot_covariance_;
-  if (motion_deferred_ && n > kRobot) {
-    P.block(kRobot, 0, n - kRobot, kRobot) =
-        P.block(kRobot, 0, n - kRobot, kRobot) * deferred_F_.transpose();
-    P.block(0, kRobot, kRobot, n - kRobot) = P.block(kRobot, 0, n - kRobot, kRobot).transpose();
+  P.block<kRobot, kRobot>(o, o) = robot_covariance_;
+  if (motion_deferred_ && n > o + kRobot) {  // The selected robot's other rows lag by F.
+    const int below = n - o - kRobot;
+    P.block(o + kRobot, o, below, kRobot) =
+        P.block(o + kRobot, o, below, kRobot) * deferred_F_.transpose();
+    P.block(o, o + kRobot, kRobot, below) = P.block(o + kRobot, o, below, kRobot).transpose();
+  }
+  if (motion_deferred_ && o > 0) {
+    P.block(o, 0, kRobot, o) = deferred_F_ * P.block(o, 0, kRobot, o);
+    P.block(0, o, o, kRobot) = P.block(o, 0, kRobot, o).transpose();
   }
   return P;
 }
@@ -462,11 +571,19 @@ Eigen::Matrix2d EkfSlam::LandmarkCovariance(int i) const {
   return P_.block<2, 2>(i, i).selfadjointView<Eigen::Lower>();
 }
 
-Eigen::MatrixXd EkfSlam::RobotColumns() const {
+Eigen::MatrixXd EkfSlam::RobotColumns(int robot) const {
+  assert(!motion_deferred_ || dimension() == kRobot);
+  // Above the block the columns are stored as its rows (left of the diagonal), as for landmarks.
   const int n = dimension();
+  const int o = kRobot * robot;
   Eigen::MatrixXd columns(n, kRobot);
-  columns.topRows<kRobot>() = robot_covariance_;
-  columns.bottomRows(n - kRobot) = P_.block(kRobot, 0, n - kRobot, kRobot);
+  columns.topRows(o) = P_.block(o, 0, kRobot, o).transpose();
+  if (robot == active_) {
+    columns.middleRows<kRobot>(o) = robot_covariance_;
+  } else {
+    columns.middleRows<kRobot>(o) = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
+  }
+  columns.bottomRows(n - o - kRobot) = P_.block(o + kRobot, o, n - o - kRobot, kRobot);
   return columns;
 }
 
@@ -484,7 +601,7 @@ std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
   std::vector<LandmarkEstimate> out;
   out.reserve(landmarks_.size());
   for (size_t k = 0; k < landmarks_.size(); ++k) {
-    const int i = kRobot + 2 * static_cast<int>(k);
+    const int i = landmark_base() + 2 * static_cast<int>(k);
     out.push_back({landmarks_[k].id, landmarks_[k].known_id, x_.segment<2>(i),
                    LandmarkCovariance(i), LandmarkStatus::kConfirmed, landmarks_[k].sightings});
   }
@@ -492,6 +609,7 @@ std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
 }
 
 bool EkfSlam::SaveState(StateWriter* out) const {
+  if (robots_ > 1) return false;  // Team snapshots: not yet (the layout holds one robot).
   // The used part of the state and covariance, and the capacity reserved around it (so that
   // later steps see the same memory layout).
   const int n = dimension();
@@ -512,7 +630,7 @@ bool EkfSlam::SaveState(StateWriter* out) const {
   out->PutMatrix(deferred_F_);
   out->Put<uint8_t>(motion_deferred_);
   out->Put(skipped_updates_);
-  out->PutMatrix(robot_rotation_direction_);
+  out->PutMatrix(rotation_directions_[0]);
   return true;
 }
 
@@ -548,7 +666,7 @@ Status EkfSlam::LoadState(StateReader* in) {
   uint8_t deferred = 0;
   if (!LoadIdMap(in, &id_of_known_id_) || !in->Get(&next_id_) || !LoadChanges(in, &changes_) ||
       !in->GetMatrix(&robot_covariance_) || !in->GetMatrix(&deferred_F_) || !in->Get(&deferred) ||
-      !in->Get(&skipped_updates_) || !in->GetMatrix(&robot_rotation_direction_)) {
+      !in->Get(&skipped_updates_) || !in->GetMatrix(&rotation_directions_[0])) {
     return in->Error("EKF bookkeeping");
   }
   motion_deferred_ = deferred != 0;

@@ -44,6 +44,11 @@ struct EkfOptions {
 // Only P's lower triangle is stored and updated (the update touches it once, no mirror pass);
 // the strict upper part of P_ is unspecified. x_ and P_ keep spare capacity so adding a
 // landmark costs O(N) amortised, not a reallocation.
+// A team (several robots mapping one map) has one robot block per robot, r_0 .. r_{R-1}, before
+// the landmarks. SelectRobot names the robot that Predict, Update, AddLandmark, pose() and the
+// predictions act on; only the selected robot's motion is deferred, so switching costs one O(N)
+// pass. ObserveRobot is a sighting of another robot: h = (|p_other - s| + b_r, bearing), a
+// measurement between two robot blocks.
 class EkfSlam : public SlamFilter {
  public:
   static constexpr int kRobot = 7;  // Pose, odometry calibration, range bias.
@@ -51,6 +56,23 @@ class EkfSlam : public SlamFilter {
   EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
           const MotionNoiseOptions& noise, const ObservationModel& sensor,
           const CalibrationSetup& calibration = {}, const EkfOptions& options = {});
+  // A team: one robot per initial pose (at least one), robot 0 selected.
+  EkfSlam(const std::vector<PoseEstimate>& robots, std::shared_ptr<const MotionModel> motion_model,
+          const MotionNoiseOptions& noise, const ObservationModel& sensor,
+          const CalibrationSetup& calibration = {}, const EkfOptions& options = {});
+
+  // The robot the single-robot operations act on from now on, 0 .. robot_count() - 1.
+  void SelectRobot(int robot);
+  int selected_robot() const { return active_; }
+  int robot_count() const override { return robots_; }
+  PoseEstimate robot_pose(int robot) const;
+  // The selected robot's predicted sighting of robot `other`'s origin (its marker), with the
+  // innovation covariance less the measurement noise, for a gate.
+  LandmarkPrediction PredictRobotObservation(int other) const;
+  // The selected robot's sighting of robot `other`: one update over both robot blocks (and,
+  // through the correlations, the map). INVALID_ARGUMENT for itself or an unknown robot; a
+  // numerically unusable update is skipped and counted.
+  Status ObserveRobot(int other, const RangeBearing& observation);
 
   // A saved map's landmarks with their covariances, before the first step (a continued map).
   Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;
@@ -84,8 +106,8 @@ class EkfSlam : public SlamFilter {
   bool SaveState(StateWriter* out) const override;
   Status LoadState(StateReader* in) override;
 
-  // The full state and covariance (robot block first, landmark k at kRobot + 2k), for tests and
-  // diagnostics.
+  // The full state and covariance (robot blocks first, landmark k at kRobot * R + 2k), for tests
+  // and diagnostics.
   Eigen::VectorXd state() const { return x_.head(dimension()); }
   Eigen::MatrixXd covariance() const;  // Symmetric, both triangles filled.
 
@@ -100,18 +122,26 @@ class EkfSlam : public SlamFilter {
   using RobotMatrix = Eigen::Matrix<double, kRobot, kRobot>;
   using RobotJacobian = Eigen::Matrix<double, 2, kRobot>;  // Of a measurement or a landmark.
 
-  int dimension() const { return kRobot + 2 * landmark_count(); }
+  int landmark_base() const { return kRobot * robots_; }  // State index of landmark 0.
+  int dimension() const { return landmark_base() + 2 * landmark_count(); }
+  int offset() const { return kRobot * active_; }  // The selected robot's block.
   int StateIndex(int64_t landmark_id) const;
-  Pose2 robot() const { return Pose2::FromVector(x_.head<3>()); }
+  Pose2 robot() const { return Pose2::FromVector(x_.segment<3>(offset())); }
+  void WrapHeadings();
   void Reserve(int dimension);
   // Symmetric views assembled from the lower triangle.
   Eigen::Matrix2d LandmarkCovariance(int i) const;  // i: the landmark's state index.
-  Eigen::MatrixXd RobotColumns() const;             // P(:, 0:kRobot), n x kRobot.
-  Eigen::MatrixX2d LandmarkColumns(int i) const;    // P(:, i:i+2), n x 2.
+  // P(:, r:r+kRobot) of a robot block, n x kRobot; the motion must not be deferred.
+  Eigen::MatrixXd RobotColumns(int robot) const;
+  Eigen::MatrixX2d LandmarkColumns(int i) const;  // P(:, i:i+2), n x 2.
   void ApplyDeferredMotion();  // Brings P_'s landmark-robot blocks up to date: O(N).
-  RobotJacobian LandmarkRobotCovariance(int i) const;  // True P(i:i+2, 0:kRobot).
-  // The predicted measurement of the landmark at state index i, with H over the robot block.
+  RobotJacobian LandmarkRobotCovariance(int i) const;  // True P(i:i+2, selected robot).
+  RobotJacobian RobotPairCovariance(int other) const;  // True P(other's x y, selected robot).
+  // The predicted measurement of the point at state index i (a landmark, or another robot's
+  // position with its rotation direction n_point), with H over the selected robot's block.
   Eigen::Vector2d PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Matrix2d* H_l) const;
+  Eigen::Vector2d PredictPoint(int i, const Eigen::Vector2d& n_point, RobotJacobian* H_r,
+                               Eigen::Matrix2d* H_l) const;
 
   std::shared_ptr<const MotionModel> motion_model_;
   MotionNoiseOptions noise_;
@@ -125,11 +155,13 @@ class EkfSlam : public SlamFilter {
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   int64_t next_id_ = 1;
   LandmarkChanges changes_;       // Since TakeLandmarkChanges.
-  RobotMatrix robot_covariance_;  // P(0:kRobot, 0:kRobot), symmetric: always current.
+  RobotMatrix robot_covariance_;  // The selected robot's block of P, symmetric: always current.
   RobotMatrix deferred_F_ = RobotMatrix::Identity();
   bool motion_deferred_ = false;
   int64_t skipped_updates_ = 0;
-  Eigen::Vector3d robot_rotation_direction_ = Eigen::Vector3d::Zero();  // n_r (EkfOptions).
+  int robots_ = 1;
+  int active_ = 0;  // The selected robot: the one robot_covariance_ and deferred_F_ are of.
+  std::vector<Eigen::Vector3d> rotation_directions_;  // n_r per robot (EkfOptions).
 };
 
 }  // namespace rsp::core

@@ -25,16 +25,7 @@ constexpr double kMaxInitialVariance = 1e8;  // A 10 km sigma.
 SlamPipeline::SlamPipeline(const PipelineOptions& options, PipelineStages stages)
     : options_(options), stages_(std::move(stages)), monitor_(options.consistency) {}
 
-Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& initial,
-                            std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
-  ValidPipelineOptions valid;
-  RSP_RETURN_IF_ERROR(ValidPipelineOptions::Make(options, &valid));
-  return Create(valid, initial, pipeline, map);
-}
-
-Status SlamPipeline::Create(const ValidPipelineOptions& valid, const PoseEstimate& initial,
-                            std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
-  const PipelineOptions& options = *valid;
+Status ValidateInitialPose(const PoseEstimate& initial) {
   if (!initial.pose.IsFinite() || !initial.covariance.allFinite()) {
     return Status::InvalidArgument("initial pose or covariance is not finite");
   }
@@ -45,6 +36,20 @@ Status SlamPipeline::Create(const ValidPipelineOptions& valid, const PoseEstimat
         "initial pose must lie within 1e7 m of the origin and its covariance entries be at most "
         "1e8 (m^2, rad^2)");
   }
+  return Status::Ok();
+}
+
+Status SlamPipeline::Create(const PipelineOptions& options, const PoseEstimate& initial,
+                            std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
+  ValidPipelineOptions valid;
+  RSP_RETURN_IF_ERROR(ValidPipelineOptions::Make(options, &valid));
+  return Create(valid, initial, pipeline, map);
+}
+
+Status SlamPipeline::Create(const ValidPipelineOptions& valid, const PoseEstimate& initial,
+                            std::unique_ptr<SlamPipeline>* pipeline, const StartingMap& map) {
+  const PipelineOptions& options = *valid;
+  RSP_RETURN_IF_ERROR(ValidateInitialPose(initial));
   RSP_RETURN_IF_ERROR(ValidateSavedLandmarks(map.landmarks));
   if (map.mode == MapMode::kMapping && !map.landmarks.empty()) {
     return Status::InvalidArgument("a mapping session starts without a map");

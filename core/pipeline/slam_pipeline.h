@@ -52,6 +52,9 @@ struct SlamEstimate {
   std::vector<LandmarkEstimate> landmarks;
 };
 
+// INVALID_ARGUMENT unless the pose and covariance are finite and within the filters' range.
+Status ValidateInitialPose(const PoseEstimate& initial);
+
 // The paper's pipeline: sensor observation -> Bayesian prediction -> data association ->
 // Bayesian update -> map maintenance, fed by multi-rate input. Odometry (~100 Hz) drives
 // prediction; before each scan (~10 Hz) the filter predicts to exactly the scan's time (see

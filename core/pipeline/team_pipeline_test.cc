@@ -1,0 +1,263 @@
+#include "core/pipeline/team_pipeline.h"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <cstdio>
+#include <random>
+
+#include "core/eval/experiment.h"
+#include "core/motion/motion_model.h"
+#include "core/observation/range_bearing_model.h"
+#include "core/sim/simulator.h"
+#include "core/testing/numeric_diff.h"
+
+namespace rsp::core {
+namespace {
+
+constexpr int kR = EkfSlam::kRobot;
+
+RangeBearing Sighting(double range, double bearing, const Eigen::Matrix2d& covariance) {
+  RangeBearing z;
+  z.range = range;
+  z.bearing = bearing;
+  z.covariance = covariance;
+  return z;
+}
+
+// Two robots and three landmarks, each robot moved and corrected so that P is dense.
+struct TwoRobots {
+  TwoRobots() : sensor({0.12, 0.03, 0.05}) {
+    CalibrationSetup calibration;
+    calibration.options.odometry = true;
+    calibration.options.range_bias = true;
+    ekf = std::make_unique<EkfSlam>(
+        std::vector<PoseEstimate>{{{0.0, 0.0, 0.1}, Eigen::Matrix3d::Identity() * 1e-3},
+                                  {{1.5, 0.4, 2.0}, Eigen::Matrix3d::Identity() * 2e-3}},
+        MakeMotionModel({}), MotionNoiseOptions{}, sensor, calibration);
+    const Eigen::Matrix2d R = Eigen::Vector2d(1e-4, 1e-3).asDiagonal();
+    for (int step = 0; step < 3; ++step) {
+      for (int robot = 0; robot < 2; ++robot) {
+        ekf->SelectRobot(robot);
+        for (int k = 0; k < 5; ++k) ekf->Predict({0.05, 0.02 * (robot + 1)}, 0.1);
+        if (step == 0) {
+          ekf->AddLandmark(Sighting(1.0 + 0.3 * robot, 0.2 - 0.4 * robot, R));
+        } else {
+          RangeBearing z = Sighting(1.0, 0.1, R);
+          const LandmarkPrediction p = ekf->PredictObservation(ekf->landmarks()[robot].id);
+          z.range = p.z_hat.x() + 0.02;
+          z.bearing = p.z_hat.y() - 0.01;
+          EXPECT_TRUE(ekf->Update({z}, {{0, ekf->landmarks()[robot].id, 0.0}}).ok());
+        }
+      }
+    }
+    ekf->SelectRobot(1);
+    ekf->Predict({0.04, -0.03}, 0.1);  // Leaves robot 1's motion deferred.
+  }
+
+  // The sighting of robot b from robot a's sensor as a function of the whole state.
+  Eigen::VectorXd Measure(const Eigen::VectorXd& x, int a, int b) const {
+    const Pose2 pose = Pose2::FromVector(x.segment<3>(kR * a));
+    Eigen::VectorXd z = sensor.Predict(pose, x.segment<2>(kR * b), nullptr, nullptr);
+    z(0) += x(kR * a + 6);  // The observer's range bias.
+    return z;
+  }
+
+  RangeBearingModel sensor;
+  std::unique_ptr<EkfSlam> ekf;
+};
+
+TEST(TeamEkfTest, ARobotSightingsPredictionHasTheCentralDifferenceJacobian) {
+  TwoRobots team;
+  for (const auto& [a, b] : {std::pair{1, 0}, std::pair{0, 1}}) {
+    team.ekf->SelectRobot(a);
+    const Eigen::VectorXd x = team.ekf->state();
+    const Eigen::MatrixXd P = team.ekf->covariance();
+    const Eigen::MatrixXd J = testing::NumericJacobian(
+        [&](const Eigen::VectorXd& s) { return team.Measure(s, a, b); }, x, {1});
+    const LandmarkPrediction predicted = team.ekf->PredictRobotObservation(b);
+    EXPECT_LT((predicted.z_hat - team.Measure(x, a, b)).norm(), 1e-12);
+    const Eigen::Matrix2d expected = J * P * J.transpose();
+    EXPECT_LT((predicted.covariance - expected).norm(), 1e-7 * expected.norm())
+        << "robot " << a << " seeing " << b << "\n"
+        << predicted.covariance << "\n"
+        << expected;
+  }
+}
+
+TEST(TeamEkfTest, ARobotSightingIsTheKalmanUpdateOverBothRobotBlocks) {
+  TwoRobots team;
+  team.ekf->SelectRobot(0);
+  const Eigen::VectorXd x = team.ekf->state();
+  const Eigen::MatrixXd P = team.ekf->covariance();
+  const Eigen::MatrixXd H = testing::NumericJacobian(
+      [&](const Eigen::VectorXd& s) { return team.Measure(s, 0, 1); }, x, {1});
+  RangeBearing z = Sighting(0.0, 0.0, Eigen::Vector2d(4e-4, 2e-3).asDiagonal());
+  const Eigen::VectorXd z_hat = team.Measure(x, 0, 1);
+  z.range = z_hat(0) + 0.03;
+  z.bearing = z_hat(1) - 0.02;
+  ASSERT_TRUE(team.ekf->ObserveRobot(1, z).ok());
+
+  const Eigen::MatrixXd S = H * P * H.transpose() + z.covariance;
+  const Eigen::MatrixXd K = P * H.transpose() * S.inverse();
+  const Eigen::VectorXd x_expected = x + K * Eigen::Vector2d(0.03, -0.02);
+  const Eigen::MatrixXd P_expected = P - K * S * K.transpose();
+  EXPECT_LT((team.ekf->state() - x_expected).norm(), 1e-8 * x.norm());
+  EXPECT_LT((team.ekf->covariance() - P_expected).norm(), 1e-7 * P.norm());
+  // It moved both robots and the map, and left both robots more certain.
+  EXPECT_LT(team.ekf->robot_pose(1).covariance.trace(), (P.block<3, 3>(kR, kR).trace()));
+  EXPECT_LT(team.ekf->robot_pose(0).covariance.trace(), (P.block<3, 3>(0, 0).trace()));
+}
+
+TEST(TeamEkfTest, ARobotCannotSightItselfOrAnUnknownRobot) {
+  TwoRobots team;
+  team.ekf->SelectRobot(0);
+  const Eigen::VectorXd before = team.ekf->state();
+  const RangeBearing z = Sighting(1.0, 0.0, Eigen::Matrix2d::Identity() * 1e-3);
+  EXPECT_EQ(team.ekf->ObserveRobot(0, z).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(team.ekf->ObserveRobot(2, z).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(team.ekf->state(), before);
+}
+
+TEST(TeamEkfTest, OneRobotTeamIsTheSingleRobotFilter) {
+  const RangeBearingModel sensor({0.1, 0.0, 0.0});
+  const PoseEstimate start{{0.3, -0.2, 0.4}, Eigen::Matrix3d::Identity() * 1e-4};
+  EkfSlam single(start, MakeMotionModel({}), MotionNoiseOptions{}, sensor);
+  EkfSlam team(std::vector<PoseEstimate>{start}, MakeMotionModel({}), MotionNoiseOptions{}, sensor);
+  const RangeBearing z = Sighting(0.8, 0.3, Eigen::Matrix2d::Identity() * 1e-3);
+  for (EkfSlam* ekf : {&single, &team}) {
+    ekf->Predict({0.1, 0.05}, 0.1);
+    ekf->AddLandmark(z);
+    ekf->Predict({0.1, 0.05}, 0.1);
+    ASSERT_TRUE(ekf->Update({z}, {{0, 1, 0.0}}).ok());
+  }
+  EXPECT_EQ(single.state(), team.state());
+  EXPECT_EQ(single.covariance(), team.covariance());
+}
+
+// Case Study One driven by three robots at once: robots 0 and 1 with lasers (robot 1 starting
+// on the far side), robot 2 with no laser, 0.6 m behind robot 0 on its path and sighting it.
+struct ThreeRobotRun {
+  double error[3] = {0, 0, 0};  // Mean position error over every odometry step, m.
+  int landmarks = 0;
+  TeamCounts counts;
+};
+
+Scenario StartingAt(int waypoint, const Eigen::Vector2d& first) {
+  Scenario scenario = CaseStudyOne();
+  std::vector<Eigen::Vector2d> loop;
+  loop.push_back(first);
+  const auto& w = CaseStudyOne().waypoints;
+  for (size_t k = 0; k < w.size(); ++k) loop.push_back(w[(waypoint + k) % w.size()]);
+  if ((loop[1] - first).norm() < 1e-9) loop.erase(loop.begin());
+  scenario.waypoints = loop;
+  const Eigen::Vector2d heading = scenario.waypoints[1] - scenario.waypoints[0];
+  scenario.initial_pose = {first.x(), first.y(), std::atan2(heading.y(), heading.x())};
+  return scenario;
+}
+
+enum class Mode { kAlone, kTeam, kTeamWithSightings };
+
+ThreeRobotRun RunThreeRobots(Mode mode) {
+  const Scenario scenarios[3] = {StartingAt(1, {1.1, 0.5}), StartingAt(2, {2.5, 1.5}),
+                                 CaseStudyOne()};
+  const PipelineOptions options = DefaultPipelineOptions(scenarios[0]);
+  std::vector<Simulator> simulators;
+  std::vector<PoseEstimate> starts;
+  for (int r = 0; r < 3; ++r) {
+    simulators.emplace_back(scenarios[r], SimulatorOptions{}, 11 + r);
+    starts.push_back({scenarios[r].initial_pose, Eigen::Matrix3d::Zero()});
+  }
+  std::unique_ptr<TeamPipeline> team;
+  std::vector<std::unique_ptr<SlamPipeline>> alone(3);
+  if (mode == Mode::kAlone) {
+    for (int r = 0; r < 3; ++r) {
+      EXPECT_TRUE(SlamPipeline::Create(options, starts[r], &alone[r]).ok());
+    }
+  } else {
+    EXPECT_TRUE(TeamPipeline::Create(options, starts, &team).ok());
+  }
+  auto robot = [&](int r) -> SlamPipeline& { return team ? team->robot(r) : *alone[r]; };
+  const Eigen::Matrix2d noise = options.observation_noise.Covariance(options.laser);
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> gauss;
+  const RangeBearingModel sensor(options.laser.robot_T_sensor);
+  ThreeRobotRun run;
+  int64_t steps[3] = {0, 0, 0};
+  SimulationStep step[3];
+  bool running[3] = {true, true, true};
+  while (running[0] || running[1] || running[2]) {
+    for (int r = 0; r < 3; ++r) {
+      if (!running[r] || !(running[r] = simulators[r].Next(&step[r]))) continue;
+      if (step[r].scan && r != 2) {
+        EXPECT_TRUE(robot(r).AddScan(*step[r].scan).ok());
+      }
+      EXPECT_TRUE(robot(r).AddOdometry(step[r].odometry).ok());
+    }
+    // Robot 2 sights robot 0 at its laser's rate, from the true poses with the laser's noise.
+    if (mode == Mode::kTeamWithSightings && running[0] && running[2] && step[2].scan) {
+      const Eigen::Vector2d z =
+          sensor.Predict(step[2].true_pose, step[0].true_pose.translation(), nullptr, nullptr);
+      if (z.x() < options.laser.max_range_m && std::abs(z.y()) < 1.5) {
+        (void)team->AddRobotSighting({step[2].time, 2, 0,
+                                      z.x() + std::sqrt(noise(0, 0)) * gauss(rng),
+                                      z.y() + std::sqrt(noise(1, 1)) * gauss(rng)});
+      }
+    }
+    for (int r = 0; r < 3; ++r) {
+      if (!running[r]) continue;
+      const Pose2 estimate = team ? team->pose(r).pose : alone[r]->pose().pose;
+      run.error[r] += (estimate.translation() - step[r].true_pose.translation()).norm();
+      ++steps[r];
+    }
+  }
+  for (int r = 0; r < 3; ++r) run.error[r] /= static_cast<double>(steps[r]);
+  if (team) {
+    team->Finish();
+    run.landmarks = static_cast<int>(team->landmarks().size());
+    run.counts = team->counts();
+  }
+  return run;
+}
+
+TEST(TeamPipelineTest, ThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSees) {
+  const ThreeRobotRun alone = RunThreeRobots(Mode::kAlone);
+  const ThreeRobotRun team = RunThreeRobots(Mode::kTeam);
+  const ThreeRobotRun sighted = RunThreeRobots(Mode::kTeamWithSightings);
+  std::printf(
+      "mean error (m), robots 0 1 2: alone %.4f %.4f %.4f; one map %.4f %.4f %.4f; "
+      "with sightings %.4f %.4f %.4f (%lld applied, %lld gated, %lld out of time); "
+      "%d landmarks\n",
+      alone.error[0], alone.error[1], alone.error[2], team.error[0], team.error[1], team.error[2],
+      sighted.error[0], sighted.error[1], sighted.error[2],
+      static_cast<long long>(sighted.counts.applied),
+      static_cast<long long>(sighted.counts.rejected_by_gate),
+      static_cast<long long>(sighted.counts.out_of_time), sighted.landmarks);
+  EXPECT_EQ(team.landmarks, 10);  // One map of the ten posts, not one per robot.
+  EXPECT_EQ(sighted.landmarks, 10);
+  // The blind robot only dead-reckons alone; sighting robot 0 it is as good as robot 0.
+  EXPECT_LT(sighted.error[2], 0.3 * alone.error[2]);
+  EXPECT_LT(sighted.error[2], 3 * sighted.error[0] + 0.01);
+  for (int r = 0; r < 3; ++r) EXPECT_LT(sighted.error[r], alone.error[r]) << "robot " << r;
+  EXPECT_GT(sighted.counts.applied, 0.9 * sighted.counts.robot_sightings);
+  EXPECT_EQ(sighted.counts.out_of_time, 0);
+}
+
+TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
+  PipelineOptions options;
+  options.algorithm = Algorithm::kSmoother;
+  std::unique_ptr<TeamPipeline> team;
+  const std::vector<PoseEstimate> starts(2);
+  const Status status = TeamPipeline::Create(options, starts, &team);
+  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("EKF only"), std::string::npos) << status.message();
+  options.algorithm = Algorithm::kEkf;
+  EXPECT_EQ(TeamPipeline::Create(options, {}, &team).code(), StatusCode::kInvalidArgument);
+  EXPECT_TRUE(TeamPipeline::Create(options, starts, &team).ok());
+  EXPECT_EQ(team->AddRobotSighting({0.0, 0, 0, 1.0, 0.0}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(team->AddRobotSighting({0.0, 0, 1, -1.0, 0.0}).code(), StatusCode::kInvalidArgument);
+}
+
+}  // namespace
+}  // namespace rsp::core
