@@ -58,3 +58,7 @@ endif()
 add_executable(mpf_diagnosis mpf_diagnosis.cc)
 target_link_libraries(mpf_diagnosis PRIVATE rsp_datasets rsp_proto_conversion)
 rsp_set_warnings(mpf_diagnosis)
+
+add_executable(mrclam_team mrclam_team.cc)
+target_link_libraries(mrclam_team PRIVATE rsp_datasets rsp_proto_conversion)
+rsp_set_warnings(mrclam_team)

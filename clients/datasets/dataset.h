@@ -49,6 +49,16 @@ struct Dataset {
   // Victoria Park raw scans: the ACFR detector's trees per scan, for scoring our extraction.
   // Empty when the folder has none (the run goes on, unscored).
   std::vector<core::ObservationSet> reference_detections;
+  // MRCLAM: sightings of the other robots (subject 1-5 is robot 1-5), range and bearing to its
+  // marker from the same camera model as the landmarks'. Left out of `messages` (a single
+  // robot's session has no use for them) and counted in `dropped`; a team run uses them.
+  struct RobotSighting {
+    double time = 0.0;
+    int robot = 0;  // The robot seen, 1 to 5.
+    double range = 0.0;
+    double bearing = 0.0;
+  };
+  std::vector<RobotSighting> robot_sightings;
   // What the reader left out of the stream, by reason ("sightings_of_robots": 12, ...), for the
   // report: nothing in a file is dropped without a count.
   std::map<std::string, int64_t> dropped;

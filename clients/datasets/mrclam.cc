@@ -50,9 +50,8 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
   std::map<int, int64_t> barcode_of_subject;
   for (const auto& row : barcodes)
     barcode_of_subject[static_cast<int>(row[0])] = static_cast<int64_t>(row[1]);
-  std::map<int64_t, bool> is_landmark;  // By barcode.
-  for (const auto& [subject, barcode] : barcode_of_subject)
-    is_landmark[barcode] = subject > kRobots;
+  std::map<int64_t, int> subject_of_barcode;
+  for (const auto& [subject, barcode] : barcode_of_subject) subject_of_barcode[barcode] = subject;
   for (const auto& row : landmarks) {
     const auto it = barcode_of_subject.find(static_cast<int>(row[0]));
     if (it == barcode_of_subject.end()) {
@@ -91,15 +90,18 @@ core::Status ReadMrclam(const std::string& folder, const MrclamOptions& options,
     sightings.set_time(t);
     for (; m < measurements.size() && measurements[m][0] <= t + 1e-6; ++m) {
       const auto barcode = static_cast<int64_t>(measurements[m][1]);
-      const auto it = is_landmark.find(barcode);
-      if (it == is_landmark.end() || !it->second) {
-        ++dropped["sightings_of_robots_or_unknown_barcodes"];
-        continue;
-      }
+      const auto it = subject_of_barcode.find(barcode);
       const double bearing = measurements[m][3];
       double range = measurements[m][2];
       if (options.range_is_depth) range /= std::cos(bearing);
       range -= options.range_offset_m;
+      if (it == subject_of_barcode.end() || it->second <= kRobots) {
+        ++dropped["sightings_of_robots_or_unknown_barcodes"];
+        if (it != subject_of_barcode.end() && range > 0.0) {
+          dataset->robot_sightings.push_back({t, it->second, range, bearing});
+        }
+        continue;
+      }
       if (!(range > 0.0)) {
         ++dropped["sightings_without_positive_range"];
         continue;

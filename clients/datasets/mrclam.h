@@ -30,7 +30,8 @@ struct MrclamOptions {
 // Reads the robot's (v, omega) commands as controls, its barcode sightings of landmarks as
 // range-bearing observations (the range from the camera model above) with the barcode as known id
 // (sightings of other robots, of barcodes in neither list, before the first odometry row
-// (negative times) or with no positive range are dropped and counted in `dropped`), its Vicon
+// (negative times) or with no positive range are dropped and counted in `dropped`; those of
+// other robots with a positive range are kept apart in `robot_sightings`), its Vicon
 // poses as truth and the Vicon landmark positions by barcode. The initial pose is the first Vicon
 // pose. From 1000 s on the files print times to 0.1 s only: odometry and truth times come from
 // their 0.02 s grid, and a sighting keeps its printed time (up to 0.05 s off).

@@ -12,9 +12,14 @@
 namespace rsp::core {
 
 Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<PoseEstimate>& robots,
-                            std::unique_ptr<TeamPipeline>* team) {
+                            std::unique_ptr<TeamPipeline>* team, const TeamOptions& team_options) {
   ValidPipelineOptions valid;
   RSP_RETURN_IF_ERROR(ValidPipelineOptions::Make(options, &valid));
+  const ObservationNoiseOptions sighting_noise =
+      team_options.sighting_noise.value_or(options.observation_noise);
+  if (const Status status = sighting_noise.Validate(); !status.ok()) {
+    return Status::InvalidArgument("robot sighting noise: " + status.message());
+  }
   if (options.algorithm != Algorithm::kEkf) {
     return Status::InvalidArgument(
         "several robots share one map with the EKF only (the smoother, MPF and FastSLAM 2.0 "
@@ -39,13 +44,18 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
     stages.filter = std::make_unique<TeamMember>(shared, static_cast<int>(r));
     pipelines.push_back(std::make_unique<SlamPipeline>(*valid, std::move(stages)));
   }
-  team->reset(new TeamPipeline(*valid, std::move(shared), std::move(pipelines)));
+  team->reset(new TeamPipeline(*valid, sighting_noise.Covariance(options.laser), std::move(shared),
+                               std::move(pipelines)));
   return Status::Ok();
 }
 
-TeamPipeline::TeamPipeline(const PipelineOptions& options, std::shared_ptr<EkfSlam> shared,
+TeamPipeline::TeamPipeline(const PipelineOptions& options, const Eigen::Matrix2d& sighting_noise,
+                           std::shared_ptr<EkfSlam> shared,
                            std::vector<std::unique_ptr<SlamPipeline>> robots)
-    : options_(options), shared_(std::move(shared)), robots_(std::move(robots)) {}
+    : options_(options),
+      sighting_noise_(sighting_noise),
+      shared_(std::move(shared)),
+      robots_(std::move(robots)) {}
 
 Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
   const int robots = robot_count();
@@ -75,7 +85,7 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
   RangeBearing z;
   z.range = sighting.range;
   z.bearing = sighting.bearing;
-  z.covariance = options_.observation_noise.Covariance(options_.laser);
+  z.covariance = sighting_noise_;
   shared_->SelectRobot(sighting.observer);
   const LandmarkPrediction predicted = shared_->PredictRobotObservation(sighting.observed);
   const Eigen::Vector2d nu(z.range - predicted.z_hat.x(),

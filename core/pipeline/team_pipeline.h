@@ -2,6 +2,7 @@
 #define RSP_CORE_PIPELINE_TEAM_PIPELINE_H_
 
 #include <memory>
+#include <optional>
 #include <vector>
 
 #include "core/filter/ekf_slam.h"
@@ -18,6 +19,11 @@ struct RobotSighting {
   int observed = 0;
   double range = 0.0;
   double bearing = 0.0;
+};
+
+struct TeamOptions {
+  // The noise of sightings of robots; unset: the landmark sightings' (observation_noise).
+  std::optional<ObservationNoiseOptions> sighting_noise;
 };
 
 struct TeamCounts {
@@ -43,7 +49,7 @@ class TeamPipeline {
   // INVALID_ARGUMENT for invalid options, an algorithm other than the EKF, a localization or
   // continued map, or no robot or an invalid initial pose (naming the robot).
   static Status Create(const PipelineOptions& options, const std::vector<PoseEstimate>& robots,
-                       std::unique_ptr<TeamPipeline>* team);
+                       std::unique_ptr<TeamPipeline>* team, const TeamOptions& team_options = {});
 
   int robot_count() const { return static_cast<int>(robots_.size()); }
   SlamPipeline& robot(int r) { return *robots_[r]; }
@@ -52,7 +58,7 @@ class TeamPipeline {
   // INVALID_ARGUMENT for an unknown robot, a robot sighting itself or a non-finite or
   // non-positive range; FAILED_PRECONDITION when a robot's estimate stands more than
   // kMaxSightingSkewS from the sighting's time, or the innovation fails the gate (both counted;
-  // nothing changes). The sighting's noise is the landmark sightings' (the same sensor).
+  // nothing changes). Its noise is TeamOptions::sighting_noise.
   Status AddRobotSighting(const RobotSighting& sighting);
 
   void Finish();  // Every robot's input has ended.
@@ -63,10 +69,11 @@ class TeamPipeline {
   const TeamCounts& counts() const { return counts_; }
 
  private:
-  TeamPipeline(const PipelineOptions& options, std::shared_ptr<EkfSlam> shared,
-               std::vector<std::unique_ptr<SlamPipeline>> robots);
+  TeamPipeline(const PipelineOptions& options, const Eigen::Matrix2d& sighting_noise,
+               std::shared_ptr<EkfSlam> shared, std::vector<std::unique_ptr<SlamPipeline>> robots);
 
   PipelineOptions options_;
+  Eigen::Matrix2d sighting_noise_;
   std::shared_ptr<EkfSlam> shared_;
   std::vector<std::unique_ptr<SlamPipeline>> robots_;
   TeamCounts counts_;

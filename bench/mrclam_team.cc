@@ -1,0 +1,242 @@
+// MRCLAM's five robots in one team EKF (issue 34), in process, side by side with each robot
+// alone: the shared map, then the shared map with the robots' sightings of each other. The
+// shipped config, known landmark identities; every robot starts at its first Vicon pose.
+//
+//   mrclam_team --data ../shared/datasets/utias_mrclam/MRCLAM_Dataset1
+//               [--config configs/mrclam.textproto] [--robots 1,2,3,4,5]
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <map>
+#include <memory>
+#include <string>
+#include <tuple>
+#include <vector>
+
+#include "clients/datasets/dataset_scoring.h"
+#include "clients/datasets/mrclam.h"
+#include "core/observation/range_bearing_model.h"
+#include "core/pipeline/team_pipeline.h"
+#include "proto/config_file.h"
+#include "proto/config_options.h"
+#include "proto/conversion.h"
+
+namespace {
+
+using namespace rsp;
+
+enum class Mode { kAlone, kOneMap, kOneMapWithSightings };
+
+struct TeamRun {
+  std::vector<double> ate_m;
+  clients::LandmarkScore map;  // The team's map (alone: robot 1's).
+  core::TeamCounts counts;
+  double wall_s = 0.0;
+};
+
+// One input of one robot, in the order the robots are fed: by time, every robot's motion
+// before any sighting at that time.
+struct Event {
+  double time = 0.0;
+  int kind = 0;  // 0 motion, 1 landmark sightings, 2 a sighting of another robot.
+  int robot = 0;
+  size_t index = 0;
+  bool operator<(const Event& o) const {
+    return std::tie(time, kind, robot, index) < std::tie(o.time, o.kind, o.robot, o.index);
+  }
+};
+
+bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOptions& options,
+         const core::TeamOptions& team_options, Mode mode, TeamRun* run) {
+  const int robots = static_cast<int>(datasets.size());
+  std::vector<core::PoseEstimate> starts;
+  for (const auto& d : datasets) starts.push_back({d.initial_pose, Eigen::Matrix3d::Zero()});
+  std::unique_ptr<core::TeamPipeline> team;
+  std::vector<std::unique_ptr<core::SlamPipeline>> alone(robots);
+  core::Status status;
+  if (mode == Mode::kAlone) {
+    for (int r = 0; r < robots && status.ok(); ++r) {
+      status = core::SlamPipeline::Create(options, starts[r], &alone[r]);
+    }
+  } else {
+    status = core::TeamPipeline::Create(options, starts, &team, team_options);
+  }
+  if (!status.ok()) {
+    std::fprintf(stderr, "%s\n", status.message().c_str());
+    return false;
+  }
+  auto robot = [&](int r) -> core::SlamPipeline& { return team ? team->robot(r) : *alone[r]; };
+
+  std::vector<Event> events;
+  for (int r = 0; r < robots; ++r) {
+    const auto& messages = datasets[r].messages;
+    for (size_t i = 0; i < messages.size(); ++i) {
+      events.push_back({messages[i].time(), messages[i].has_control() ? 0 : 1, r, i});
+    }
+    if (mode != Mode::kOneMapWithSightings) continue;
+    for (size_t i = 0; i < datasets[r].robot_sightings.size(); ++i) {
+      events.push_back({datasets[r].robot_sightings[i].time, 2, r, i});
+    }
+  }
+  std::sort(events.begin(), events.end());
+  std::map<int, int> index_of_robot;  // MRCLAM robot number -> team index.
+  for (int r = 0; r < robots; ++r) index_of_robot[datasets[r].name.back() - '0'] = r;
+
+  const Eigen::Matrix2d noise = options.observation_noise.Covariance(options.laser);
+  std::vector<clients::Trajectory> estimates(robots);
+  const auto started = std::chrono::steady_clock::now();
+  for (const Event& e : events) {
+    if (e.kind == 2) {
+      const auto& s = datasets[e.robot].robot_sightings[e.index];
+      const auto seen = index_of_robot.find(s.robot);
+      if (seen == index_of_robot.end()) continue;  // A robot outside this team.
+      (void)team->AddRobotSighting({s.time, e.robot, seen->second, s.range, s.bearing});
+      continue;
+    }
+    const auto& message = datasets[e.robot].messages[e.index];
+    if (e.kind == 0) {
+      (void)robot(e.robot).AddControl(
+          {message.time(), {message.control().u0(), message.control().u1()}});
+    } else {
+      core::ObservationSet set;
+      if (!proto::FromProto(message.observations(), message.time(), noise, &set).ok()) continue;
+      (void)robot(e.robot).AddObservations(set);
+    }
+    estimates[e.robot].emplace_back(message.time(),
+                                    team ? team->pose(e.robot).pose : alone[e.robot]->pose().pose);
+  }
+  for (int r = 0; r < robots; ++r) robot(r).Finish();
+  run->wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+  for (int r = 0; r < robots; ++r) {
+    run->ate_m.push_back(
+        clients::ScoreAgainstTruth(estimates[r], datasets[r].truth, clients::kMaxEstimateGapS)
+            .ate_rmse_m);
+  }
+  const auto swaps = clients::FindSwappedIdentities(clients::SightedLandmarkPositions(datasets[0]),
+                                                    datasets[0].landmark_truth);
+  run->map = clients::ScoreLandmarks(team ? team->landmarks() : robot(0).confirmed_landmarks(),
+                                     datasets[0].landmark_truth, swaps);
+  if (team) run->counts = team->counts();
+  return true;
+}
+
+// The robot sightings against Vicon: each placed from the observer's true pose and compared
+// with the seen robot's true position (a check of the data, not of an estimate).
+void PrintSightingErrors(const std::vector<clients::Dataset>& datasets,
+                         const core::PipelineOptions& options) {
+  std::map<int, int> index_of_robot;
+  for (size_t r = 0; r < datasets.size(); ++r) {
+    index_of_robot[datasets[r].name.back() - '0'] = static_cast<int>(r);
+  }
+  std::vector<clients::Trajectory> truths(datasets.size());
+  for (size_t r = 0; r < datasets.size(); ++r) {
+    for (const auto& t : datasets[r].truth) truths[r].emplace_back(t.time, t.pose);
+  }
+  const Eigen::Matrix2d noise = options.observation_noise.Covariance(options.laser);
+  const core::RangeBearingModel sensor(options.laser.robot_T_sensor);
+  std::printf(
+      "| observer | sightings scored | median range error | median bearing error | "
+      "outside 3 sigma |\n|---|---|---|---|---|\n");
+  for (size_t r = 0; r < datasets.size(); ++r) {
+    std::vector<double> range_errors, bearing_errors;
+    int outside = 0;
+    for (const auto& s : datasets[r].robot_sightings) {
+      const auto seen = index_of_robot.find(s.robot);
+      if (seen == index_of_robot.end()) continue;
+      const std::optional<core::Pose2> observer =
+          clients::InterpolatePose(truths[r], s.time, clients::kMaxEstimateGapS);
+      const std::optional<core::Pose2> observed =
+          clients::InterpolatePose(truths[seen->second], s.time, clients::kMaxEstimateGapS);
+      if (!observer || !observed) continue;
+      const Eigen::Vector2d z =
+          sensor.Predict(*observer, observed->translation(), nullptr, nullptr);
+      const double dr = s.range - z.x(), db = core::WrapAngle(s.bearing - z.y());
+      range_errors.push_back(dr);
+      bearing_errors.push_back(db);
+      outside += dr * dr / noise(0, 0) > 9.0 || db * db / noise(1, 1) > 9.0;
+    }
+    auto median = [](std::vector<double> v) {
+      if (v.empty()) return 0.0;
+      std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+      return v[v.size() / 2];
+    };
+    std::printf("| %s | %zu | %+.3f m | %+.4f rad | %.1f %% |\n", datasets[r].name.c_str(),
+                range_errors.size(), median(range_errors), median(bearing_errors),
+                range_errors.empty() ? 0.0 : 100.0 * outside / range_errors.size());
+  }
+  std::printf("\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"MRCLAM robots in one team EKF beside each robot alone (issue 34)"};
+  std::string folder, config_file = "configs/mrclam.textproto";
+  std::vector<int> robots = {1, 2, 3, 4, 5};
+  app.add_option("--data", folder, "an MRCLAM dataset folder")->required();
+  app.add_option("--config", config_file, "the session config (the EKF, known association)");
+  app.add_option("--robots", robots, "the team's robots, 1 to 5")
+      ->delimiter(',')
+      ->check(CLI::Range(1, 5));
+  double range_sigma = 0.0, bearing_sigma = 0.0;
+  app.add_option("--sighting-range-sigma", range_sigma,
+                 "robot sightings' range sigma, m (0: the landmark sightings')");
+  app.add_option("--sighting-bearing-sigma", bearing_sigma,
+                 "robot sightings' bearing sigma, rad (0: the landmark sightings')");
+  CLI11_PARSE(app, argc, argv);
+
+  rsp::v1::SessionConfig config;
+  core::PipelineOptions options;
+  if (core::Status status = proto::LoadConfigFile(config_file, &config);
+      !status.ok() || !(status = proto::FromProto(config, &options)).ok()) {
+    std::fprintf(stderr, "%s\n", status.message().c_str());
+    return 1;
+  }
+  options.algorithm = core::Algorithm::kEkf;
+  options.association.mode = core::AssociationMode::kKnownId;
+  core::TeamOptions team_options;
+  if (range_sigma > 0.0 || bearing_sigma > 0.0) {
+    team_options.sighting_noise = options.observation_noise;
+    if (range_sigma > 0.0) team_options.sighting_noise->range_sigma_m = range_sigma;
+    if (bearing_sigma > 0.0) team_options.sighting_noise->bearing_sigma_rad = bearing_sigma;
+  }
+  std::vector<clients::Dataset> datasets(robots.size());
+  double duration_s = 0.0;
+  size_t sightings = 0;
+  for (size_t r = 0; r < robots.size(); ++r) {
+    clients::MrclamOptions reading;
+    reading.robot = robots[r];
+    if (const core::Status status = clients::ReadMrclam(folder, reading, &datasets[r]);
+        !status.ok()) {
+      std::fprintf(stderr, "%s\n", status.message().c_str());
+      return 1;
+    }
+    duration_s = std::max(duration_s, datasets[r].duration_s);
+    sightings += datasets[r].robot_sightings.size();
+  }
+  std::printf("%zu robots, %.0f s, %zu sightings of robots\n\n", robots.size(), duration_s,
+              sightings);
+  PrintSightingErrors(datasets, options);
+  std::printf(
+      "| run | ATE per robot (m) | landmarks | after similarity fit | sightings applied "
+      "/ gated / out of time | wall |\n|---|---|---|---|---|---|\n");
+  const std::pair<Mode, const char*> modes[] = {
+      {Mode::kAlone, "each robot alone"},
+      {Mode::kOneMap, "one map"},
+      {Mode::kOneMapWithSightings, "one map, robot sightings"}};
+  for (const auto& [mode, name] : modes) {
+    TeamRun run;
+    if (!Run(datasets, options, team_options, mode, &run)) return 1;
+    std::string ate;
+    for (const double a : run.ate_m)
+      ate += (ate.empty() ? "" : " ") + std::to_string(a).substr(0, 5);
+    std::printf("| %s | %s | %d | %.3f m | %lld / %lld / %lld | %.1f s (%.0fx real time) |\n", name,
+                ate.c_str(), run.map.mapped, run.map.rmse_after_scale_fit_m,
+                static_cast<long long>(run.counts.applied),
+                static_cast<long long>(run.counts.rejected_by_gate),
+                static_cast<long long>(run.counts.out_of_time), run.wall_s,
+                duration_s / run.wall_s);
+  }
+  return 0;
+}
