@@ -184,6 +184,9 @@ int main(int argc, char** argv) {
                  "robot sightings' range sigma, m (0: the landmark sightings')");
   app.add_option("--sighting-bearing-sigma", bearing_sigma,
                  "robot sightings' bearing sigma, rad (0: the landmark sightings')");
+  double min_relative_motion_m = 0.0;
+  app.add_option("--min-relative-motion-m", min_relative_motion_m,
+                 "TeamOptions.min_relative_motion_m (0: every sighting)");
   CLI11_PARSE(app, argc, argv);
 
   rsp::v1::SessionConfig config;
@@ -196,6 +199,7 @@ int main(int argc, char** argv) {
   options.algorithm = core::Algorithm::kEkf;
   options.association.mode = core::AssociationMode::kKnownId;
   core::TeamOptions team_options;
+  team_options.min_relative_motion_m = min_relative_motion_m;
   if (range_sigma > 0.0 || bearing_sigma > 0.0) {
     team_options.sighting_noise = options.observation_noise;
     if (range_sigma > 0.0) team_options.sighting_noise->range_sigma_m = range_sigma;
@@ -220,7 +224,7 @@ int main(int argc, char** argv) {
   PrintSightingErrors(datasets, options);
   std::printf(
       "| run | ATE per robot (m) | landmarks | after similarity fit | sightings applied "
-      "/ gated / out of time | wall |\n|---|---|---|---|---|---|\n");
+      "/ gated / out of time / repeated | wall |\n|---|---|---|---|---|---|\n");
   const std::pair<Mode, const char*> modes[] = {
       {Mode::kAlone, "each robot alone"},
       {Mode::kOneMap, "one map"},
@@ -231,12 +235,13 @@ int main(int argc, char** argv) {
     std::string ate;
     for (const double a : run.ate_m)
       ate += (ate.empty() ? "" : " ") + std::to_string(a).substr(0, 5);
-    std::printf("| %s | %s | %d | %.3f m | %lld / %lld / %lld | %.1f s (%.0fx real time) |\n", name,
-                ate.c_str(), run.map.mapped, run.map.rmse_after_scale_fit_m,
-                static_cast<long long>(run.counts.applied),
-                static_cast<long long>(run.counts.rejected_by_gate),
-                static_cast<long long>(run.counts.out_of_time), run.wall_s,
-                duration_s / run.wall_s);
+    std::printf(
+        "| %s | %s | %d | %.3f m | %lld / %lld / %lld / %lld | %.1f s (%.0fx real time) |\n", name,
+        ate.c_str(), run.map.mapped, run.map.rmse_after_scale_fit_m,
+        static_cast<long long>(run.counts.applied),
+        static_cast<long long>(run.counts.rejected_by_gate),
+        static_cast<long long>(run.counts.out_of_time), static_cast<long long>(run.counts.repeated),
+        run.wall_s, duration_s / run.wall_s);
   }
   return 0;
 }

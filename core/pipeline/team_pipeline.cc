@@ -44,15 +44,16 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
     stages.filter = std::make_unique<TeamMember>(shared, static_cast<int>(r));
     pipelines.push_back(std::make_unique<SlamPipeline>(*valid, std::move(stages)));
   }
-  team->reset(new TeamPipeline(*valid, sighting_noise.Covariance(options.laser), std::move(shared),
-                               std::move(pipelines)));
+  team->reset(new TeamPipeline(*valid, team_options, sighting_noise.Covariance(options.laser),
+                               std::move(shared), std::move(pipelines)));
   return Status::Ok();
 }
 
-TeamPipeline::TeamPipeline(const PipelineOptions& options, const Eigen::Matrix2d& sighting_noise,
-                           std::shared_ptr<EkfSlam> shared,
+TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
+                           const Eigen::Matrix2d& sighting_noise, std::shared_ptr<EkfSlam> shared,
                            std::vector<std::unique_ptr<SlamPipeline>> robots)
     : options_(options),
+      team_options_(team_options),
       sighting_noise_(sighting_noise),
       shared_(std::move(shared)),
       robots_(std::move(robots)) {}
@@ -82,6 +83,23 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
                                         " s: feed the robots in time order");
     }
   }
+  const Pose2 observer = shared_->robot_pose(sighting.observer).pose;
+  const Pose2 observed = shared_->robot_pose(sighting.observed).pose;
+  const auto pair = std::make_pair(sighting.observer, sighting.observed);
+  if (const auto last = last_sighting_.find(pair);
+      last != last_sighting_.end() && team_options_.min_relative_motion_m > 0.0) {
+    // How far the seen robot moved in the observer's frame (its turn counted at its range), and
+    // how far the observer moved: the ways a new sighting can differ from the last one.
+    const Pose2 now = observer.Inverse().Compose(observed);
+    const Pose2 then = last->second.first.Inverse().Compose(last->second.second);
+    const double change = (now.translation() - then.translation()).norm() +
+                          std::abs(WrapAngle(now.theta - then.theta)) * now.translation().norm() +
+                          (observer.translation() - last->second.first.translation()).norm();
+    if (change < team_options_.min_relative_motion_m) {
+      ++counts_.repeated;
+      return Status::Ok();
+    }
+  }
   RangeBearing z;
   z.range = sighting.range;
   z.bearing = sighting.bearing;
@@ -99,6 +117,7 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
   }
   RSP_RETURN_IF_ERROR(shared_->ObserveRobot(sighting.observed, z));
   ++counts_.applied;
+  last_sighting_[pair] = {observer, observed};
   return Status::Ok();
 }
 

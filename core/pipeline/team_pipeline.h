@@ -1,6 +1,7 @@
 #ifndef RSP_CORE_PIPELINE_TEAM_PIPELINE_H_
 #define RSP_CORE_PIPELINE_TEAM_PIPELINE_H_
 
+#include <map>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -24,6 +25,11 @@ struct RobotSighting {
 struct TeamOptions {
   // The noise of sightings of robots; unset: the landmark sightings' (observation_noise).
   std::optional<ObservationNoiseOptions> sighting_noise;
+  // A pair's sighting is used only once the two robots have moved apart or turned this much
+  // (metres, and radians times this) since its last used one: sightings from one relative pose
+  // share their errors (the marker's offset, the camera's bias), so they are not independent
+  // evidence. 0: every sighting is used. Skipped ones are counted.
+  double min_relative_motion_m = 0.0;
 };
 
 struct TeamCounts {
@@ -31,6 +37,7 @@ struct TeamCounts {
   int64_t applied = 0;
   int64_t rejected_by_gate = 0;  // Innovation past association.gate_chi2: a wrong reading.
   int64_t out_of_time = 0;       // A robot's estimate stood too far from the sighting's time.
+  int64_t repeated = 0;  // From nearly the same relative pose as the pair's last (TeamOptions).
 };
 
 // Several robots building one map (issue 34): one SlamPipeline per robot, with its own clock,
@@ -69,11 +76,15 @@ class TeamPipeline {
   const TeamCounts& counts() const { return counts_; }
 
  private:
-  TeamPipeline(const PipelineOptions& options, const Eigen::Matrix2d& sighting_noise,
-               std::shared_ptr<EkfSlam> shared, std::vector<std::unique_ptr<SlamPipeline>> robots);
+  TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
+               const Eigen::Matrix2d& sighting_noise, std::shared_ptr<EkfSlam> shared,
+               std::vector<std::unique_ptr<SlamPipeline>> robots);
 
   PipelineOptions options_;
+  TeamOptions team_options_;
   Eigen::Matrix2d sighting_noise_;
+  // Per (observer, observed): the robots' poses at the pair's last used sighting.
+  std::map<std::pair<int, int>, std::pair<Pose2, Pose2>> last_sighting_;
   std::shared_ptr<EkfSlam> shared_;
   std::vector<std::unique_ptr<SlamPipeline>> robots_;
   TeamCounts counts_;

@@ -244,6 +244,25 @@ TEST(TeamPipelineTest, ThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSe
   EXPECT_EQ(sighted.counts.out_of_time, 0);
 }
 
+TEST(TeamPipelineTest, SightingsFromOneRelativePoseCountOnceWithAMinimumMotion) {
+  PipelineOptions options;
+  options.motion.type = MotionModelType::kVelocity;
+  const std::vector<PoseEstimate> starts = {{{0.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-4},
+                                            {{2.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-4}};
+  TeamOptions team_options;
+  team_options.min_relative_motion_m = 0.1;
+  std::unique_ptr<TeamPipeline> team;
+  ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
+  for (int k = 0; k <= 100; ++k) {  // Two robots standing 2 m apart, robot 0 sighting robot 1.
+    const double t = 0.1 * k;
+    for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->robot(r).AddControl({t, {0.0, 0.0}}).ok());
+    ASSERT_TRUE(team->AddRobotSighting({t, 0, 1, 2.0 + options.laser.robot_T_sensor.x, 0.0}).ok());
+  }
+  EXPECT_EQ(team->counts().robot_sightings, 101);
+  EXPECT_EQ(team->counts().applied, 1);
+  EXPECT_EQ(team->counts().repeated, 100);
+}
+
 TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
   PipelineOptions options;
   options.algorithm = Algorithm::kSmoother;
