@@ -184,7 +184,9 @@ int main(int argc, char** argv) {
                  "robot sightings' range sigma, m (0: the landmark sightings')");
   app.add_option("--sighting-bearing-sigma", bearing_sigma,
                  "robot sightings' bearing sigma, rad (0: the landmark sightings')");
-  double min_relative_motion_m = 0.0;
+  double min_relative_motion_m = 0.0, max_heading_sigma_rad = 0.0;
+  app.add_option("--max-heading-sigma", max_heading_sigma_rad,
+                 "TeamOptions.max_heading_sigma_rad (0: no bound)");
   app.add_option("--min-relative-motion-m", min_relative_motion_m,
                  "TeamOptions.min_relative_motion_m (0: every sighting)");
   CLI11_PARSE(app, argc, argv);
@@ -200,6 +202,7 @@ int main(int argc, char** argv) {
   options.association.mode = core::AssociationMode::kKnownId;
   core::TeamOptions team_options;
   team_options.min_relative_motion_m = min_relative_motion_m;
+  team_options.max_heading_sigma_rad = max_heading_sigma_rad;
   if (range_sigma > 0.0 || bearing_sigma > 0.0) {
     team_options.sighting_noise = options.observation_noise;
     if (range_sigma > 0.0) team_options.sighting_noise->range_sigma_m = range_sigma;
@@ -224,24 +227,39 @@ int main(int argc, char** argv) {
   PrintSightingErrors(datasets, options);
   std::printf(
       "| run | ATE per robot (m) | landmarks | after similarity fit | sightings applied "
-      "/ gated / out of time / repeated | wall |\n|---|---|---|---|---|---|\n");
-  const std::pair<Mode, const char*> modes[] = {
-      {Mode::kAlone, "each robot alone"},
-      {Mode::kOneMap, "one map"},
-      {Mode::kOneMapWithSightings, "one map, robot sightings"}};
-  for (const auto& [mode, name] : modes) {
+      "/ gated / out of time / repeated / uncertain heading | wall |\n|---|---|---|---|---|---|\n");
+  // The last row bounds the sightings' heading sigma by the EKF's own linearisation bound
+  // (ekf.observability_constraint_heading_sigma_rad), where the config sets one.
+  core::TeamOptions bounded = team_options;
+  bounded.max_heading_sigma_rad = options.ekf.observability_constraint_heading_sigma_rad;
+  struct Row {
+    Mode mode;
+    core::TeamOptions team;
+    std::string name;
+  };
+  std::vector<Row> rows = {{Mode::kAlone, team_options, "each robot alone"},
+                           {Mode::kOneMap, team_options, "one map"},
+                           {Mode::kOneMapWithSightings, team_options, "one map, robot sightings"}};
+  if (bounded.max_heading_sigma_rad > 0.0 && team_options.max_heading_sigma_rad == 0.0) {
+    rows.push_back({Mode::kOneMapWithSightings, bounded,
+                    "one map, robot sightings while both heading sigmas < " +
+                        std::to_string(bounded.max_heading_sigma_rad).substr(0, 4) + " rad"});
+  }
+  for (const Row& row : rows) {
     TeamRun run;
-    if (!Run(datasets, options, team_options, mode, &run)) return 1;
+    if (!Run(datasets, options, row.team, row.mode, &run)) return 1;
+    const char* name = row.name.c_str();
     std::string ate;
     for (const double a : run.ate_m)
       ate += (ate.empty() ? "" : " ") + std::to_string(a).substr(0, 5);
     std::printf(
-        "| %s | %s | %d | %.3f m | %lld / %lld / %lld / %lld | %.1f s (%.0fx real time) |\n", name,
-        ate.c_str(), run.map.mapped, run.map.rmse_after_scale_fit_m,
+        "| %s | %s | %d | %.3f m | %lld / %lld / %lld / %lld / %lld | %.1f s (%.0fx real time) "
+        "|\n",
+        name, ate.c_str(), run.map.mapped, run.map.rmse_after_scale_fit_m,
         static_cast<long long>(run.counts.applied),
         static_cast<long long>(run.counts.rejected_by_gate),
         static_cast<long long>(run.counts.out_of_time), static_cast<long long>(run.counts.repeated),
-        run.wall_s, duration_s / run.wall_s);
+        static_cast<long long>(run.counts.uncertain_heading), run.wall_s, duration_s / run.wall_s);
   }
   return 0;
 }

@@ -83,8 +83,17 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
                                         " s: feed the robots in time order");
     }
   }
-  const Pose2 observer = shared_->robot_pose(sighting.observer).pose;
-  const Pose2 observed = shared_->robot_pose(sighting.observed).pose;
+  const PoseEstimate observer_estimate = shared_->robot_pose(sighting.observer);
+  const PoseEstimate observed_estimate = shared_->robot_pose(sighting.observed);
+  const double max_heading_var =
+      team_options_.max_heading_sigma_rad * team_options_.max_heading_sigma_rad;
+  if (max_heading_var > 0.0 && (observer_estimate.covariance(2, 2) > max_heading_var ||
+                                observed_estimate.covariance(2, 2) > max_heading_var)) {
+    ++counts_.uncertain_heading;
+    return Status::Ok();
+  }
+  const Pose2& observer = observer_estimate.pose;
+  const Pose2& observed = observed_estimate.pose;
   const auto pair = std::make_pair(sighting.observer, sighting.observed);
   if (const auto last = last_sighting_.find(pair);
       last != last_sighting_.end() && team_options_.min_relative_motion_m > 0.0) {

@@ -30,6 +30,10 @@ struct TeamOptions {
   // share their errors (the marker's offset, the camera's bias), so they are not independent
   // evidence. 0: every sighting is used. Skipped ones are counted.
   double min_relative_motion_m = 0.0;
+  // A sighting is used only while both robots' heading sigmas are below this (rad): an EKF
+  // linearised at a heading that far off turns a position correction into a wrong heading (a
+  // robot standing still gains heading variance from its turn-bias calibration). 0: no bound.
+  double max_heading_sigma_rad = 0.0;
 };
 
 struct TeamCounts {
@@ -38,6 +42,7 @@ struct TeamCounts {
   int64_t rejected_by_gate = 0;  // Innovation past association.gate_chi2: a wrong reading.
   int64_t out_of_time = 0;       // A robot's estimate stood too far from the sighting's time.
   int64_t repeated = 0;  // From nearly the same relative pose as the pair's last (TeamOptions).
+  int64_t uncertain_heading = 0;  // A robot's heading sigma was above max_heading_sigma_rad.
 };
 
 // Several robots building one map (issue 34): one SlamPipeline per robot, with its own clock,

@@ -263,6 +263,28 @@ TEST(TeamPipelineTest, SightingsFromOneRelativePoseCountOnceWithAMinimumMotion) 
   EXPECT_EQ(team->counts().repeated, 100);
 }
 
+TEST(TeamPipelineTest, NoSightingIsUsedWhileARobotsHeadingIsTooUncertainToLineariseAbout) {
+  PipelineOptions options;
+  options.motion.type = MotionModelType::kVelocity;
+  const std::vector<PoseEstimate> starts = {
+      {{0.0, 0.0, 0.0}, Eigen::Vector3d(1e-4, 1e-4, 1e-4).asDiagonal()},
+      {{2.0, 0.0, 0.0}, Eigen::Vector3d(1e-4, 1e-4, 0.25).asDiagonal()}};  // 0.5 rad.
+  TeamOptions team_options;
+  team_options.max_heading_sigma_rad = 0.2;
+  std::unique_ptr<TeamPipeline> team;
+  ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
+  for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->robot(r).AddControl({0.0, {0.0, 0.0}}).ok());
+  const RobotSighting sighting{0.0, 0, 1, 2.0 + options.laser.robot_T_sensor.x, 0.0};
+  ASSERT_TRUE(team->AddRobotSighting(sighting).ok());
+  EXPECT_EQ(team->counts().uncertain_heading, 1);
+  EXPECT_EQ(team->counts().applied, 0);
+  team_options.max_heading_sigma_rad = 0.0;  // No bound: used.
+  ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
+  for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->robot(r).AddControl({0.0, {0.0, 0.0}}).ok());
+  ASSERT_TRUE(team->AddRobotSighting(sighting).ok());
+  EXPECT_EQ(team->counts().applied, 1);
+}
+
 TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
   PipelineOptions options;
   options.algorithm = Algorithm::kSmoother;
