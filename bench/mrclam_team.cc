@@ -33,6 +33,10 @@ struct TeamRun {
   clients::LandmarkScore map;  // The team's map (alone: robot 1's).
   core::TeamCounts counts;
   double wall_s = 0.0;
+  std::vector<core::TeamMerge> merges;
+  // Per merge: the merged pose's error against Vicon after the rigid fit of the team's map at
+  // that moment onto the true landmarks (what is left when the map's own offset is taken out).
+  std::vector<std::pair<double, double>> merge_errors_in_map;  // (m, rad).
 };
 
 // One input of one robot, in the order the robots are fed: by time, every robot's motion
@@ -47,11 +51,36 @@ struct Event {
   }
 };
 
+std::pair<double, double> MergeErrorInMap(const std::vector<clients::Dataset>& datasets,
+                                          const std::vector<core::LandmarkEstimate>& map,
+                                          const core::TeamMerge& merge) {
+  const auto swaps = clients::FindSwappedIdentities(clients::SightedLandmarkPositions(datasets[0]),
+                                                    datasets[0].landmark_truth);
+  std::map<int64_t, Eigen::Vector2d> truth = datasets[0].landmark_truth;
+  for (const auto& [a, b] : swaps) std::swap(truth[a], truth[b]);
+  std::vector<Eigen::Vector2d> from, to;
+  for (const core::LandmarkEstimate& l : map) {
+    if (const auto it = truth.find(l.known_id); it != truth.end()) {
+      from.push_back(l.position);
+      to.push_back(it->second);
+    }
+  }
+  const core::Pose2 fit = from.size() >= 2 ? core::FitRigid2d(from, to) : core::Pose2{};
+  const clients::Dataset& d = datasets[merge.robot];
+  const size_t k =
+      std::min(d.truth.size() - 1, static_cast<size_t>(std::lround(merge.time / 0.02)));
+  const core::Pose2 aligned = fit.Compose(merge.pose);
+  return {(aligned.translation() - d.truth[k].pose.translation()).norm(),
+          std::abs(core::WrapAngle(aligned.theta - d.truth[k].pose.theta))};
+}
+
 bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOptions& options,
          const core::TeamOptions& team_options, Mode mode, TeamRun* run) {
   const int robots = static_cast<int>(datasets.size());
   std::vector<core::PoseEstimate> starts;
   for (const auto& d : datasets) starts.push_back({d.initial_pose, Eigen::Matrix3d::Zero()});
+  // A robot whose start is unknown maps in its own frame, from the origin.
+  for (const int r : team_options.unknown_starts) starts[r] = {};
   std::unique_ptr<core::TeamPipeline> team;
   std::vector<std::unique_ptr<core::SlamPipeline>> alone(robots);
   core::Status status;
@@ -66,7 +95,6 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
     std::fprintf(stderr, "%s\n", status.message().c_str());
     return false;
   }
-  auto robot = [&](int r) -> core::SlamPipeline& { return team ? team->robot(r) : *alone[r]; };
 
   std::vector<Event> events;
   for (int r = 0; r < robots; ++r) {
@@ -96,17 +124,26 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
     }
     const auto& message = datasets[e.robot].messages[e.index];
     if (e.kind == 0) {
-      (void)robot(e.robot).AddControl(
-          {message.time(), {message.control().u0(), message.control().u1()}});
+      const core::ControlInput control{message.time(),
+                                       {message.control().u0(), message.control().u1()}};
+      (void)(team ? team->AddControl(e.robot, control) : alone[e.robot]->AddControl(control));
     } else {
       core::ObservationSet set;
       if (!proto::FromProto(message.observations(), message.time(), noise, &set).ok()) continue;
-      (void)robot(e.robot).AddObservations(set);
+      (void)(team ? team->AddObservations(e.robot, set) : alone[e.robot]->AddObservations(set));
     }
+    if (team && team->merges().size() > run->merge_errors_in_map.size()) {
+      const core::TeamMerge& merge = team->merges()[run->merge_errors_in_map.size()];
+      run->merge_errors_in_map.push_back(MergeErrorInMap(datasets, team->landmarks(), merge));
+    }
+    if (team && !team->merged(e.robot)) continue;  // In a frame of its own: not scored.
     estimates[e.robot].emplace_back(message.time(),
                                     team ? team->pose(e.robot).pose : alone[e.robot]->pose().pose);
   }
-  for (int r = 0; r < robots; ++r) robot(r).Finish();
+  if (team) team->Finish();
+  for (auto& pipeline : alone) {
+    if (pipeline) pipeline->Finish();
+  }
   run->wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   for (int r = 0; r < robots; ++r) {
     run->ate_m.push_back(
@@ -115,9 +152,12 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
   }
   const auto swaps = clients::FindSwappedIdentities(clients::SightedLandmarkPositions(datasets[0]),
                                                     datasets[0].landmark_truth);
-  run->map = clients::ScoreLandmarks(team ? team->landmarks() : robot(0).confirmed_landmarks(),
+  run->map = clients::ScoreLandmarks(team ? team->landmarks() : alone[0]->confirmed_landmarks(),
                                      datasets[0].landmark_truth, swaps);
-  if (team) run->counts = team->counts();
+  if (team) {
+    run->counts = team->counts();
+    run->merges = team->merges();
+  }
   return true;
 }
 
@@ -185,6 +225,11 @@ int main(int argc, char** argv) {
   app.add_option("--sighting-bearing-sigma", bearing_sigma,
                  "robot sightings' bearing sigma, rad (0: the landmark sightings')");
   double min_relative_motion_m = 0.0, max_heading_sigma_rad = 0.0;
+  core::TeamOptions merge_defaults;
+  double merge_max_sigma_m = merge_defaults.merge_max_sigma_m;
+  double merge_max_sigma_rad = merge_defaults.merge_max_sigma_rad;
+  app.add_option("--merge-max-sigma-m", merge_max_sigma_m, "TeamOptions.merge_max_sigma_m");
+  app.add_option("--merge-max-sigma-rad", merge_max_sigma_rad, "TeamOptions.merge_max_sigma_rad");
   app.add_option("--max-heading-sigma", max_heading_sigma_rad,
                  "TeamOptions.max_heading_sigma_rad (0: no bound)");
   app.add_option("--min-relative-motion-m", min_relative_motion_m,
@@ -203,6 +248,8 @@ int main(int argc, char** argv) {
   core::TeamOptions team_options;
   team_options.min_relative_motion_m = min_relative_motion_m;
   team_options.max_heading_sigma_rad = max_heading_sigma_rad;
+  team_options.merge_max_sigma_m = merge_max_sigma_m;
+  team_options.merge_max_sigma_rad = merge_max_sigma_rad;
   if (range_sigma > 0.0 || bearing_sigma > 0.0) {
     team_options.sighting_noise = options.observation_noise;
     if (range_sigma > 0.0) team_options.sighting_noise->range_sigma_m = range_sigma;
@@ -260,6 +307,56 @@ int main(int argc, char** argv) {
         static_cast<long long>(run.counts.rejected_by_gate),
         static_cast<long long>(run.counts.out_of_time), static_cast<long long>(run.counts.repeated),
         static_cast<long long>(run.counts.uncertain_heading), run.wall_s, duration_s / run.wall_s);
+  }
+  // Robots 2.. with unknown starts: each maps alone until its map is found in the team's. Its
+  // poses before then are in its own frame and not scored. A merge is wrong when it puts the
+  // robot more than 0.5 m or 5 deg from Vicon; the transform of its own frame is compared with
+  // its true start too (its own drift until the merge is in it).
+  core::TeamOptions unknown = bounded.max_heading_sigma_rad > 0.0 ? bounded : team_options;
+  for (size_t r = 1; r < datasets.size(); ++r)
+    unknown.unknown_starts.push_back(static_cast<int>(r));
+  for (const bool own_map : {false, true}) {
+    unknown.merge_own_map = own_map;
+    TeamRun run;
+    if (!Run(datasets, options, unknown, Mode::kOneMapWithSightings, &run)) return 1;
+    std::string ate;
+    for (const double a : run.ate_m) {
+      ate += (ate.empty() ? "" : " ") + std::to_string(a).substr(0, 5);
+    }
+    std::printf(
+        "\nUnknown starts for robots after the first, %s (sightings as in the last "
+        "row): ATE after each merge %s m, %d landmarks, map %.3f m; %lld merge "
+        "searches, %lld refused, %lld too uncertain\n\n",
+        own_map ? "own maps fused" : "robots joining at the fitted pose", ate.c_str(),
+        run.map.mapped, run.map.rmse_after_scale_fit_m,
+        static_cast<long long>(run.counts.merge_searches),
+        static_cast<long long>(run.counts.merges_refused),
+        static_cast<long long>(run.counts.merges_too_uncertain));
+    std::printf(
+        "| robot | merged at | evidence | pose error | in the map then | own frame's "
+        "error | fit RMS |\n|---|---|---|---|---|---|---|\n");
+    int wrong = 0;
+    for (size_t m = 0; m < run.merges.size(); ++m) {
+      const core::TeamMerge& merge = run.merges[m];
+      const clients::Dataset& d = datasets[merge.robot];
+      const size_t k =
+          std::min(d.truth.size() - 1, static_cast<size_t>(std::lround(merge.time / 0.02)));
+      const core::Pose2& at = d.truth[k].pose;
+      const double dp = (merge.pose.translation() - at.translation()).norm();
+      const double dh = std::abs(core::WrapAngle(merge.pose.theta - at.theta));
+      const auto [in_map_m, in_map_rad] = run.merge_errors_in_map[m];
+      const double dt = (merge.team_T_own.translation() - d.initial_pose.translation()).norm();
+      const double dtheta =
+          std::abs(core::WrapAngle(merge.team_T_own.theta - d.initial_pose.theta));
+      wrong += in_map_m > 0.5 || in_map_rad > 5.0 * core::kPi / 180.0;
+      std::printf(
+          "| %s | %.1f s | %s | %.3f m, %.1f deg | %.3f m, %.1f deg | %.3f m, %.1f deg "
+          "| %.3f m |\n",
+          d.name.c_str(), merge.time, merge.evidence.c_str(), dp, dh * 180.0 / core::kPi, in_map_m,
+          in_map_rad * 180.0 / core::kPi, dt, dtheta * 180.0 / core::kPi, merge.rms_residual_m);
+    }
+    std::printf("\n%zu of %zu robots merged, %d wrong (in the map: more than 0.5 m or 5 deg)\n",
+                run.merges.size(), datasets.size() - 1, wrong);
   }
   return 0;
 }

@@ -8,6 +8,7 @@
 
 #include <Eigen/Cholesky>
 #include <Eigen/Dense>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cassert>
 
@@ -307,6 +308,98 @@ Status EkfSlam::ObserveRobot(int other, const RangeBearing& observation) {
   return Status::Ok();
 }
 
+Status EkfSlam::JoinRobot(int robot, const PoseEstimate& pose, const EkfSlam& own) {
+  if (robot < 0 || robot >= robots_ || own.robots_ != 1 || !pose.pose.IsFinite() ||
+      !pose.covariance.allFinite()) {
+    return Status::InvalidArgument("a robot joins as robot 0 to " + std::to_string(robots_ - 1) +
+                                   " of a team, at a finite pose, from a one-robot EKF");
+  }
+  ApplyDeferredMotion();
+  const int n = dimension();
+  const int o = kRobot * robot;
+  RobotMatrix C = own.covariance().topLeftCorner<kRobot, kRobot>();
+  C.topLeftCorner<3, 3>() = 0.5 * (pose.covariance + pose.covariance.transpose());
+  C.block<3, kRobot - 3>(0, 3).setZero();  // The pose is the fit's, not the own filter's.
+  C.block<kRobot - 3, 3>(3, 0).setZero();
+  x_.segment<kRobot>(o) = own.state().head<kRobot>();
+  x_.segment<3>(o) = pose.pose.vector();
+  P_.block(o, 0, kRobot, o).setZero();
+  P_.block<kRobot, kRobot>(o, o) = C;
+  P_.block(o + kRobot, o, n - o - kRobot, kRobot).setZero();
+  rotation_directions_[robot] << -pose.pose.y, pose.pose.x, 1.0;
+  if (robot == active_) robot_covariance_ = C;
+  return Status::Ok();
+}
+
+Status EkfSlam::JoinRobotMap(int robot, const Pose2& team_T_own,
+                             const Eigen::Matrix3d& transform_covariance, const EkfSlam& own,
+                             std::vector<std::pair<int64_t, int64_t>>* added) {
+  if (robot < 0 || robot >= robots_ || own.robots_ != 1) {
+    return Status::InvalidArgument("a robot's own map joins robot 0 to " +
+                                   std::to_string(robots_ - 1) +
+                                   " of a team, from a one-robot EKF");
+  }
+  ApplyDeferredMotion();
+  const int n = dimension();
+  const int o = kRobot * robot;
+  const int m = own.landmark_count();
+  // The own state and its covariance carried into this frame: positions p' = R p + t,
+  // headings theta' = theta + phi, the rest unchanged; J_s over the own state, J_T over
+  // T = (t_x, t_y, phi).
+  const Eigen::VectorXd s = own.state();
+  const int d = kRobot + 2 * m;
+  Eigen::VectorXd s_team = s;
+  Eigen::MatrixXd J_s = Eigen::MatrixXd::Identity(d, d);
+  Eigen::MatrixXd J_T = Eigen::MatrixXd::Zero(d, 3);
+  const Eigen::Matrix2d R = Eigen::Rotation2Dd(team_T_own.theta).toRotationMatrix();
+  const Eigen::Matrix2d dR = Eigen::Rotation2Dd(team_T_own.theta + kPi / 2).toRotationMatrix();
+  auto carry = [&](int i) {
+    s_team.segment<2>(i) = R * s.segment<2>(i) + team_T_own.translation();
+    J_s.block<2, 2>(i, i) = R;
+    J_T.block<2, 2>(i, 0).setIdentity();
+    J_T.block<2, 1>(i, 2) = dR * s.segment<2>(i);
+  };
+  carry(0);
+  s_team(2) = WrapAngle(s(2) + team_T_own.theta);
+  J_T(2, 2) = 1.0;
+  for (int k = 0; k < m; ++k) carry(kRobot + 2 * k);
+  Eigen::MatrixXd C =
+      J_s * own.covariance() * J_s.transpose() + J_T * transform_covariance * J_T.transpose();
+  C = (0.5 * (C + C.transpose())).eval();
+
+  Reserve(n + 2 * m);
+  // The robot's block: its own part of C, uncorrelated with the rest of the state (rows of the
+  // lower triangle left of it, and its columns below it).
+  x_.segment<kRobot>(o) = s_team.head<kRobot>();
+  P_.block(o, 0, kRobot, o).setZero();
+  P_.block<kRobot, kRobot>(o, o) = C.topLeftCorner<kRobot, kRobot>();
+  P_.block(o + kRobot, o, n - o - kRobot, kRobot).setZero();
+  rotation_directions_[robot] << -s_team(1), s_team(0), 1.0;
+  if (robot == active_) robot_covariance_ = C.topLeftCorner<kRobot, kRobot>();
+  // The landmarks, appended: correlated with that block and with each other only.
+  const std::vector<LandmarkEstimate> own_landmarks = own.landmarks();
+  for (int k = 0; k < m; ++k) {
+    const int i = n + 2 * k, c = kRobot + 2 * k;
+    x_.segment<2>(i) = s_team.segment<2>(c);
+    P_.block(i, 0, 2, n).setZero();
+    P_.block<2, kRobot>(i, o) = C.block<2, kRobot>(c, 0);
+    for (int j = 0; j <= k; ++j) {
+      P_.block<2, 2>(i, n + 2 * j) = C.block<2, 2>(c, kRobot + 2 * j);
+    }
+    const LandmarkEstimate& l = own_landmarks[k];
+    const int64_t id = next_id_++;
+    slot_of_id_[id] = static_cast<int>(landmarks_.size());
+    landmarks_.push_back({id, l.known_id, l.sightings, {-x_(i + 1), x_(i)}});
+    if (l.known_id != kNoKnownId && !id_of_known_id_.count(l.known_id)) {
+      id_of_known_id_[l.known_id] = id;
+    }
+    changes_.changed.push_back(id);
+    if (added) added->emplace_back(l.id, id);
+  }
+  changes_.all = true;
+  return Status::Ok();
+}
+
 std::optional<LandmarkEstimate> EkfSlam::landmark(int64_t landmark_id) const {
   const auto it = slot_of_id_.find(landmark_id);
   if (it == slot_of_id_.end()) return std::nullopt;
@@ -447,7 +540,11 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
     P_.block(0, i, n - 2, tail) = P_.block(0, i + 2, n - 2, tail).eval();
   }
   const int slot = it->second;
-  if (landmarks_[slot].known_id != kNoKnownId) id_of_known_id_.erase(landmarks_[slot].known_id);
+  // A joined map's landmark may share a known id with the one it is fused into (JoinRobotMap).
+  if (const auto known = id_of_known_id_.find(landmarks_[slot].known_id);
+      known != id_of_known_id_.end() && known->second == landmark_id) {
+    id_of_known_id_.erase(known);
+  }
   landmarks_.erase(landmarks_.begin() + slot);
   slot_of_id_.erase(it);
   for (size_t k = slot; k < landmarks_.size(); ++k)

@@ -69,6 +69,19 @@ class EkfSlam : public SlamFilter {
   // The selected robot's predicted sighting of robot `other`'s origin (its marker), with the
   // innovation covariance less the measurement noise, for a gate.
   LandmarkPrediction PredictRobotObservation(int other) const;
+  // Places robot `robot` at `pose` (its block otherwise as in `own`, a one-robot EKF: the
+  // calibration and its covariance), uncorrelated with the rest of the state: a robot that mapped
+  // alone joining the team without its map. INVALID_ARGUMENT for an unknown robot.
+  Status JoinRobot(int robot, const PoseEstimate& pose, const EkfSlam& own);
+  // Joins the map a robot built alone (`own`, a one-robot EKF in a frame of its own) into robot
+  // `robot`'s block: own's robot block and landmarks are carried into this frame by
+  // team_T_own, their covariance J_own P_own J_own^T + J_T transform_covariance J_T^T, with no
+  // correlation to the rest of the state; its landmarks are appended (a known id the map has
+  // already stays the map's, to be fused by MergeLandmarks). `added` gets (own id, new id) per
+  // landmark. INVALID_ARGUMENT for an unknown robot or an own filter of several robots.
+  Status JoinRobotMap(int robot, const Pose2& team_T_own,
+                      const Eigen::Matrix3d& transform_covariance, const EkfSlam& own,
+                      std::vector<std::pair<int64_t, int64_t>>* added);
   // The selected robot's sighting of robot `other`: one update over both robot blocks (and,
   // through the correlations, the map). INVALID_ARGUMENT for itself or an unknown robot; a
   // numerically unusable update is skipped and counted.

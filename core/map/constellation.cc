@@ -72,7 +72,7 @@ ConstellationMatch ConstellationIndex::Match(const std::vector<Eigen::Vector2d>&
   ConstellationHypothesis& runner_up = match.runner_up;
   const auto distinct = [&](const Pose2& p, const Pose2& q) {
     return (p.translation() - q.translation()).norm() > 2 * options.inlier_gate_m ||
-           std::abs(WrapAngle(p.theta - q.theta)) > 0.1;
+           std::abs(WrapAngle(p.theta - q.theta)) > options.distinct_rotation_rad;
   };
   const auto better = [](const ConstellationHypothesis& a, const ConstellationHypothesis& b) {
     return a.landmarks > b.landmarks || (a.landmarks == b.landmarks && a.inliers > b.inliers);

@@ -21,6 +21,9 @@ struct ConstellationOptions {
   double pair_tolerance_m = 0.3;
   double inlier_gate_m = 0.5;
   int draws = 2000;  // RANSAC draws per match.
+  // Two transforms are distinct (best and runner-up) when they differ by more than two gates in
+  // translation or by this in rotation.
+  double distinct_rotation_rad = 0.1;
 };
 
 // A candidate transform from the points' frame to the landmarks' frame, and its support.

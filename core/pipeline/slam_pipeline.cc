@@ -530,6 +530,13 @@ void ForEachCount(Counts& counts, F&& f) {
 
 }  // namespace
 
+void SlamPipeline::ReplaceFilter(std::unique_ptr<SlamFilter> filter) {
+  PipelineStages fresh = MakePipelineStages(options_, filter->pose());
+  stages_.filter = std::move(filter);
+  stages_.maintenance = std::move(fresh.maintenance);
+  stages_.revisits = std::move(fresh.revisits);
+}
+
 bool SlamPipeline::SaveState(StateWriter* out) const {
   const auto& odometry = odometry_.last();
   out->Put<uint8_t>(odometry.has_value());

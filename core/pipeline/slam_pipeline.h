@@ -119,6 +119,11 @@ class SlamPipeline {
     return stages_.relocalizer ? &stages_.relocalizer->status() : nullptr;
   }
 
+  // Hands the estimate to another filter (a team robot whose own map joined the team's): the
+  // clocks, held motion, waiting observation sets and health stay; map maintenance and revisit
+  // recognition start again (their bookkeeping is by the old filter's landmark ids).
+  void ReplaceFilter(std::unique_ptr<SlamFilter> filter);
+
   // The pipeline's whole state (clocks, held motion, waiting observation sets, counts, the
   // filter and map maintenance) as bytes, and back into a pipeline built with the same options
   // and stages: a session's snapshot, after which both run on bit for bit alike (stage times

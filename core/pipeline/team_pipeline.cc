@@ -1,15 +1,55 @@
 #include "core/pipeline/team_pipeline.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>
+#include <algorithm>
 #include <cmath>
 #include <string>
+#include <unordered_map>
 #include <utility>
 
+#include "core/common/rigid_fit.h"
 #include "core/filter/team_member.h"
+#include "core/map/constellation.h"
 #include "core/observation/range_bearing_model.h"
 #include "core/pipeline/pipeline_stages.h"
 
 namespace rsp::core {
+namespace {
+
+// The pose q = (x, y, phi) that puts the points (robot frame, covariance C_k) on their
+// landmarks (L_k, covariance S_k): Gauss-Newton on sum e^T W e, e = L - (q_xy + R(phi) p),
+// W = (S + R C R^T)^-1, from `start`; the covariance is the inverse of the normal matrix.
+PoseEstimate WeightedPoseFit(const std::vector<Eigen::Vector2d>& points,
+                             const std::vector<Eigen::Matrix2d>& point_covariances,
+                             const std::vector<Eigen::Vector2d>& landmarks,
+                             const std::vector<Eigen::Matrix2d>& landmark_covariances,
+                             const Pose2& start) {
+  Eigen::Vector3d q = start.vector();
+  Eigen::Matrix3d normal = Eigen::Matrix3d::Identity();
+  for (int iteration = 0; iteration < 10; ++iteration) {
+    const Eigen::Matrix2d R = Eigen::Rotation2Dd(q(2)).toRotationMatrix();
+    const Eigen::Matrix2d dR = Eigen::Rotation2Dd(q(2) + kPi / 2).toRotationMatrix();
+    normal.setZero();
+    Eigen::Vector3d gradient = Eigen::Vector3d::Zero();
+    for (size_t k = 0; k < points.size(); ++k) {
+      const Eigen::Vector2d e = landmarks[k] - q.head<2>() - R * points[k];
+      Eigen::Matrix<double, 2, 3> J;
+      J << Eigen::Matrix2d::Identity(), dR * points[k];
+      const Eigen::Matrix2d W =
+          (landmark_covariances[k] + R * point_covariances[k] * R.transpose()).inverse();
+      normal += J.transpose() * W * J;
+      gradient += J.transpose() * W * e;
+    }
+    const Eigen::Vector3d step = normal.ldlt().solve(gradient);
+    q += step;
+    q(2) = WrapAngle(q(2));
+    if (step.head<2>().norm() < 1e-6 && std::abs(step(2)) < 1e-7) break;
+  }
+  return {Pose2::FromVector(q), normal.inverse()};
+}
+
+}  // namespace
 
 Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<PoseEstimate>& robots,
                             std::unique_ptr<TeamPipeline>* team, const TeamOptions& team_options) {
@@ -34,29 +74,289 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
       return Status::InvalidArgument("robot " + std::to_string(r) + ": " + status.message());
     }
   }
+  std::vector<bool> merged(robots.size(), true);
+  for (const int r : team_options.unknown_starts) {
+    if (r <= 0 || r >= static_cast<int>(robots.size())) {
+      return Status::InvalidArgument("unknown starts name robots 1 to " +
+                                     std::to_string(robots.size() - 1) + ", got " +
+                                     std::to_string(r) + " (robot 0's start is the team's frame)");
+    }
+    merged[r] = false;
+  }
+  if (team_options.merge_min_landmarks < 2 || team_options.merge_margin_landmarks < 1 ||
+      !(team_options.merge_prior_sigma_m > 0.0) || !(team_options.merge_prior_sigma_rad > 0.0)) {
+    return Status::InvalidArgument(
+        "a merge needs at least 2 landmarks, a margin of at least 1 and positive prior sigmas");
+  }
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
   const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};
   auto shared = std::make_shared<EkfSlam>(robots, MakeMotionModel(options.motion),
                                           options.motion.noise, sensor, calibration, options.ekf);
-  std::vector<std::unique_ptr<SlamPipeline>> pipelines;
+  std::vector<std::unique_ptr<SlamPipeline>> pipelines(robots.size());
   for (size_t r = 0; r < robots.size(); ++r) {
+    if (!merged[r]) {  // Alone, in its own frame, until merged.
+      RSP_RETURN_IF_ERROR(SlamPipeline::Create(valid, robots[r], &pipelines[r]));
+      continue;
+    }
     PipelineStages stages = MakePipelineStages(*valid, robots[r]);
     stages.filter = std::make_unique<TeamMember>(shared, static_cast<int>(r));
-    pipelines.push_back(std::make_unique<SlamPipeline>(*valid, std::move(stages)));
+    pipelines[r] = std::make_unique<SlamPipeline>(*valid, std::move(stages));
   }
   team->reset(new TeamPipeline(*valid, team_options, sighting_noise.Covariance(options.laser),
-                               std::move(shared), std::move(pipelines)));
+                               std::move(shared), std::move(pipelines), std::move(merged)));
   return Status::Ok();
 }
 
 TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
                            const Eigen::Matrix2d& sighting_noise, std::shared_ptr<EkfSlam> shared,
-                           std::vector<std::unique_ptr<SlamPipeline>> robots)
+                           std::vector<std::unique_ptr<SlamPipeline>> robots,
+                           std::vector<bool> merged)
     : options_(options),
       team_options_(team_options),
       sighting_noise_(sighting_noise),
       shared_(std::move(shared)),
-      robots_(std::move(robots)) {}
+      robots_(std::move(robots)),
+      merged_(std::move(merged)),
+      searched_corrections_(robots_.size(), -1),
+      random_(options.particles.seed + 2) {}
+
+Status TeamPipeline::AddOdometry(int r, const OdometryPose& odometry) {
+  return robots_[r]->AddOdometry(odometry);
+}
+
+Status TeamPipeline::AddControl(int r, const ControlInput& control) {
+  return robots_[r]->AddControl(control);
+}
+
+Status TeamPipeline::AddScan(int r, const LaserScan& scan) {
+  return AfterInput(r, robots_[r]->AddScan(scan));
+}
+
+Status TeamPipeline::AddObservations(int r, const ObservationSet& observations) {
+  return AfterInput(r, robots_[r]->AddObservations(observations));
+}
+
+Status TeamPipeline::AfterInput(int r, Status status) {
+  if (!merged_[r] && robots_[r]->counts().corrections != searched_corrections_[r]) {
+    searched_corrections_[r] = robots_[r]->counts().corrections;
+    TryMerge(r);
+  }
+  return status;
+}
+
+bool TeamPipeline::FindOwnMap(const std::vector<LandmarkEstimate>& own, Pose2* team_T_own,
+                              std::vector<std::pair<int64_t, int64_t>>* pairs,
+                              std::string* evidence) {
+  const std::vector<LandmarkEstimate> team = shared_->landmarks();
+  std::unordered_map<int64_t, const LandmarkEstimate*> team_by_id;
+  for (const LandmarkEstimate& l : team) team_by_id[l.id] = &l;
+  std::vector<Eigen::Vector2d> from, to;
+  const bool identities = std::any_of(
+      own.begin(), own.end(), [](const LandmarkEstimate& l) { return l.known_id != kNoKnownId; });
+  if (identities) {  // The same landmark by the same identity.
+    for (const LandmarkEstimate& l : own) {
+      const std::optional<int64_t> id = shared_->FindByKnownId(l.known_id);
+      if (l.known_id == kNoKnownId || !id) continue;
+      pairs->emplace_back(l.id, *id);
+      from.push_back(l.position);
+      to.push_back(team_by_id.at(*id)->position);
+    }
+    if (static_cast<int>(pairs->size()) < team_options_.merge_min_landmarks) return false;
+    *team_T_own = FitRigid2d(from, to);
+    *evidence = std::to_string(pairs->size()) + " landmarks by identity";
+  } else {  // The own map's constellation in the team's, by pairwise distances.
+    if (static_cast<int>(own.size()) < team_options_.merge_min_landmarks) return false;
+    std::vector<Eigen::Vector2d> points, positions;
+    for (const LandmarkEstimate& l : own) points.push_back(l.position);
+    for (const LandmarkEstimate& l : team) positions.push_back(l.position);
+    // The gates follow the maps' own precision (three times the median sigma of a point and a
+    // landmark, at most the relocalizer's 0.5 m): a gate much wider than the maps' error lets
+    // a turned copy of the right transform hold as many landmarks, and any match look ambiguous.
+    std::vector<double> sigmas;
+    for (const LandmarkEstimate& l : own) sigmas.push_back(std::sqrt(l.covariance.trace()));
+    for (const LandmarkEstimate& l : team) sigmas.push_back(std::sqrt(l.covariance.trace()));
+    std::nth_element(sigmas.begin(), sigmas.begin() + sigmas.size() / 2, sigmas.end());
+    ConstellationOptions constellation;
+    constellation.inlier_gate_m = std::clamp(3.0 * sigmas[sigmas.size() / 2], 0.05, 0.5);
+    constellation.pair_tolerance_m = constellation.inlier_gate_m;
+    // Distinct: a turn that moves the farthest point by two gates (about the points' centre).
+    Eigen::Vector2d centre = Eigen::Vector2d::Zero();
+    for (const Eigen::Vector2d& p : points) centre += p / static_cast<double>(points.size());
+    double extent = 0.0;
+    for (const Eigen::Vector2d& p : points) extent = std::max(extent, (p - centre).norm());
+    constellation.distinct_rotation_rad =
+        std::min(0.1, 2.0 * constellation.inlier_gate_m / std::max(extent, 1e-3));
+    constexpr int kMaxPairs = 20000;
+    const ConstellationIndex index(positions, constellation.inlier_gate_m,
+                                   2.0 * options_.laser.max_range_m, kMaxPairs);
+    const ConstellationMatch match = index.Match(points, constellation, &random_);
+    if (match.best.landmarks < team_options_.merge_min_landmarks) return false;
+    ++counts_.merges_refused;  // Until it passes below.
+    // Ambiguous: another transform holds half as many landmarks, or nearly as many.
+    if (match.best.landmarks < 2 * match.runner_up.landmarks ||
+        match.best.landmarks - match.runner_up.landmarks < team_options_.merge_margin_landmarks) {
+      last_refusal_ = "ambiguous: " + std::to_string(match.best.landmarks) +
+                      " landmarks fit one transform, " + std::to_string(match.runner_up.landmarks) +
+                      " another";
+      return false;
+    }
+    --counts_.merges_refused;
+    *team_T_own = index.Refine(points, match.best, constellation.inlier_gate_m);
+    std::vector<std::pair<int, int>> inliers;
+    index.Score(points, *team_T_own, constellation.inlier_gate_m, &inliers);
+    for (const auto& [point, landmark] : inliers) {
+      pairs->emplace_back(own[point].id, team[landmark].id);
+      from.push_back(own[point].position);
+      to.push_back(team[landmark].position);
+    }
+    *evidence = std::to_string(pairs->size()) + " landmarks by constellation (the next best " +
+                "transform " + std::to_string(match.runner_up.landmarks) + ")";
+  }
+  return true;
+}
+
+bool TeamPipeline::CheckMerge(const std::vector<LandmarkEstimate>& points,
+                              const std::vector<std::pair<int64_t, int64_t>>& pairs,
+                              const Pose2& team_T_points, const std::string& evidence) {
+  std::unordered_map<int64_t, const LandmarkEstimate*> point_by_id;
+  for (const LandmarkEstimate& l : points) point_by_id[l.id] = &l;
+  const Eigen::Matrix2d R = Eigen::Rotation2Dd(team_T_points.theta).toRotationMatrix();
+  std::vector<Eigen::Vector2d> matched;
+  for (const auto& [point_id, team_id] : pairs) {
+    const LandmarkEstimate& point = *point_by_id.at(point_id);
+    const LandmarkEstimate team = *shared_->landmark(team_id);
+    const Eigen::Vector2d e = team_T_points.TransformPoint(point.position) - team.position;
+    const Eigen::Matrix2d S = team.covariance + R * point.covariance * R.transpose();
+    if (e.dot(S.ldlt().solve(e)) > options_.association.gate_chi2) {
+      ++counts_.merges_refused;
+      last_refusal_ = evidence + ", but one sits " + std::to_string(e.norm()) +
+                      " m off its match after the fit (outside the gate)";
+      return false;
+    }
+    matched.push_back(team.position);
+  }
+  double spread = 0.0;  // What fixes the rotation.
+  for (size_t k = 0; k < matched.size(); ++k) {
+    for (size_t j = 0; j < k; ++j) spread = std::max(spread, (matched[k] - matched[j]).norm());
+  }
+  if (spread < team_options_.merge_min_spread_m) {
+    ++counts_.merges_refused;
+    last_refusal_ = evidence + ", but within " + std::to_string(spread) + " m of each other";
+    return false;
+  }
+  return true;
+}
+
+PoseEstimate TeamPipeline::WeightedFit(const std::vector<LandmarkEstimate>& points,
+                                       const std::vector<std::pair<int64_t, int64_t>>& pairs,
+                                       const Pose2& start) const {
+  std::vector<Eigen::Vector2d> from, to;
+  std::vector<Eigen::Matrix2d> from_covariance, to_covariance;
+  for (const auto& [point_id, team_id] : pairs) {
+    const auto it = std::find_if(points.begin(), points.end(),
+                                 [&](const LandmarkEstimate& l) { return l.id == point_id; });
+    const LandmarkEstimate team = *shared_->landmark(team_id);
+    from.push_back(it->position);
+    from_covariance.push_back(it->covariance);
+    to.push_back(team.position);
+    to_covariance.push_back(team.covariance);
+  }
+  return WeightedPoseFit(from, from_covariance, to, to_covariance, start);
+}
+
+void TeamPipeline::TryMerge(int r) {
+  ++counts_.merge_searches;
+  const auto* own = dynamic_cast<const EkfSlam*>(&robots_[r]->filter());
+  if (team_options_.merge_own_map) {
+    JoinOwnMap(r, *own);
+    return;
+  }
+  // The robot's landmarks as it sees them now, in its own robot frame: rel = R^T (l - p), with
+  // their covariance relative to the robot (J P J^T), small for what it saw lately, large for
+  // what its drift has moved since: the fit weights them so, and so trusts what is near.
+  const Eigen::VectorXd x = own->state();
+  const Eigen::MatrixXd P = own->covariance();
+  const Pose2 pose = Pose2::FromVector(x.head<3>());
+  const double c = std::cos(pose.theta), s = std::sin(pose.theta);
+  Eigen::Matrix2d Rt;
+  Rt << c, s, -s, c;
+  Eigen::Matrix2d dRt;
+  dRt << -s, c, -c, -s;
+  std::vector<LandmarkEstimate> relative = own->landmarks();
+  for (size_t k = 0; k < relative.size(); ++k) {
+    const int i = EkfSlam::kRobot + 2 * static_cast<int>(k);
+    const Eigen::Vector2d d = x.segment<2>(i) - x.head<2>();
+    Eigen::Matrix<double, 2, 5> J;  // Over (x, y, theta, l_x, l_y).
+    J << -Rt, dRt * d, Rt;
+    Eigen::Matrix<double, 5, 5> P_sub;
+    const int index[5] = {0, 1, 2, i, i + 1};
+    for (int a = 0; a < 5; ++a) {
+      for (int b = 0; b < 5; ++b) P_sub(a, b) = P(index[a], index[b]);
+    }
+    relative[k].position = Rt * d;
+    relative[k].covariance = J * P_sub * J.transpose();
+  }
+  Pose2 team_T_robot;
+  std::vector<std::pair<int64_t, int64_t>> pairs;  // (own id, team id).
+  std::string evidence;
+  if (!FindOwnMap(relative, &team_T_robot, &pairs, &evidence)) return;
+  const PoseEstimate fitted = WeightedFit(relative, pairs, team_T_robot);
+  const double max_var_m = team_options_.merge_max_sigma_m * team_options_.merge_max_sigma_m;
+  const double max_var_rad = team_options_.merge_max_sigma_rad * team_options_.merge_max_sigma_rad;
+  if (fitted.covariance(0, 0) > max_var_m || fitted.covariance(1, 1) > max_var_m ||
+      fitted.covariance(2, 2) > max_var_rad) {
+    ++counts_.merges_too_uncertain;
+    return;
+  }
+  if (!CheckMerge(relative, pairs, fitted.pose, evidence)) return;
+  if (!shared_->JoinRobot(r, fitted, *own).ok()) return;
+  double rms = 0.0;
+  for (const auto& [own_id, team_id] : pairs) {
+    const auto it = std::find_if(relative.begin(), relative.end(),
+                                 [&](const LandmarkEstimate& l) { return l.id == own_id; });
+    rms += (fitted.pose.TransformPoint(it->position) - shared_->landmark(team_id)->position)
+               .squaredNorm() /
+           static_cast<double>(pairs.size());
+  }
+  robots_[r]->ReplaceFilter(std::make_unique<TeamMember>(shared_, r));
+  merged_[r] = true;
+  merges_.push_back({r, robots_[r]->time(), evidence, fitted.pose.Compose(pose.Inverse()),
+                     fitted.pose, static_cast<int>(pairs.size()), std::sqrt(rms),
+                     static_cast<int>(relative.size() - pairs.size())});
+}
+
+void TeamPipeline::JoinOwnMap(int r, const EkfSlam& own) {
+  const std::vector<LandmarkEstimate> own_map = own.landmarks();
+  Pose2 team_T_own;
+  std::vector<std::pair<int64_t, int64_t>> pairs;  // (own id, team id).
+  std::string evidence;
+  if (!FindOwnMap(own_map, &team_T_own, &pairs, &evidence) ||
+      !CheckMerge(own_map, pairs, team_T_own, evidence)) {
+    return;
+  }
+  const double sigma_m = team_options_.merge_prior_sigma_m;
+  const double sigma_rad = team_options_.merge_prior_sigma_rad;
+  const Eigen::Matrix3d prior =
+      Eigen::Vector3d(sigma_m * sigma_m, sigma_m * sigma_m, sigma_rad * sigma_rad).asDiagonal();
+  std::vector<std::pair<int64_t, int64_t>> added;  // (own id, new team id).
+  if (!shared_->JoinRobotMap(r, team_T_own, prior, own, &added).ok()) return;
+  std::unordered_map<int64_t, int64_t> new_id;
+  for (const auto& [own_id, team_id] : added) new_id[own_id] = team_id;
+  double rms = 0.0;  // Of the fit, before the fusion.
+  for (const auto& [own_id, team_id] : pairs) {
+    rms += (shared_->landmark(new_id.at(own_id))->position - shared_->landmark(team_id)->position)
+               .squaredNorm() /
+           static_cast<double>(pairs.size());
+  }
+  for (const auto& [own_id, team_id] : pairs) {
+    // The same landmark twice: fused exactly, the joined copy removed.
+    (void)shared_->MergeLandmarks(team_id, new_id.at(own_id));
+  }
+  robots_[r]->ReplaceFilter(std::make_unique<TeamMember>(shared_, r));
+  merged_[r] = true;
+  merges_.push_back({r, robots_[r]->time(), evidence, team_T_own, robots_[r]->pose().pose,
+                     static_cast<int>(pairs.size()), std::sqrt(rms), 0});
+}
 
 Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
   const int robots = robot_count();
@@ -74,6 +374,13 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
         "positive finite range");
   }
   ++counts_.robot_sightings;
+  if (!merged_[sighting.observer] || !merged_[sighting.observed]) {
+    ++counts_.unmerged;
+    return Status::FailedPrecondition(
+        "robot " +
+        std::to_string(merged_[sighting.observer] ? sighting.observed : sighting.observer) +
+        " maps in a frame of its own until it is merged");
+  }
   for (const int r : {sighting.observer, sighting.observed}) {
     if (std::abs(robots_[r]->time() - sighting.time) > kMaxSightingSkewS) {
       ++counts_.out_of_time;

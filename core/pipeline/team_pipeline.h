@@ -4,9 +4,11 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "core/filter/ekf_slam.h"
+#include "core/filter/random.h"
 #include "core/pipeline/pipeline_options.h"
 #include "core/pipeline/slam_pipeline.h"
 
@@ -34,6 +36,34 @@ struct TeamOptions {
   // linearised at a heading that far off turns a position correction into a wrong heading (a
   // robot standing still gains heading variance from its turn-bias calibration). 0: no bound.
   double max_heading_sigma_rad = 0.0;
+  // Robots whose start is unknown (robot 0's never is: its start is the team's frame). Each maps
+  // alone, in a frame of its own starting at its given initial pose, until its map is found in
+  // the team's; then it is merged (TeamMerge).
+  std::vector<int> unknown_starts;
+  // A merge needs this many of the robot's landmarks found in the team's map, spread at least
+  // merge_min_spread_m (what fixes the rotation), each within the association gate of its
+  // match after the fit.
+  int merge_min_landmarks = 4;
+  double merge_min_spread_m = 1.0;
+  // Without identities (constellations): the best transform must hold this many more landmarks
+  // than any distinct one, and twice as many (a symmetric layout, or one a partial map fits two
+  // ways, is refused).
+  int merge_margin_landmarks = 2;
+  // The prior sigma of the frames' transform when a map joins: wide against the fit's own error
+  // (centimetres), so the fused landmarks decide it.
+  double merge_prior_sigma_m = 1.0;
+  double merge_prior_sigma_rad = 0.2;
+  // true: the robot's own map joins the team's, its landmarks fused (EkfSlam::JoinRobotMap);
+  // false: only the robot joins, at the pose its landmarks give (a fit weighted by each
+  // landmark's covariance relative to the robot), and its own map is left (what it maps again
+  // goes into the team's). On MRCLAM the own maps after 40-90 s alone are metres off, and
+  // fusing them pulled the team's map (docs/results.md).
+  bool merge_own_map = false;
+  // A robot joins only once the fit fixes its pose this well (sigmas, m and rad). Chosen on
+  // MRCLAM Dataset 1 (0.15 m / 0.026 rad, three sigmas inside the 0.5 m and 5 deg that make a
+  // merge wrong, waited 176 s; no bound merged wrongly): docs/results.md.
+  double merge_max_sigma_m = 0.3;
+  double merge_max_sigma_rad = 0.05;
 };
 
 struct TeamCounts {
@@ -42,15 +72,33 @@ struct TeamCounts {
   int64_t rejected_by_gate = 0;  // Innovation past association.gate_chi2: a wrong reading.
   int64_t out_of_time = 0;       // A robot's estimate stood too far from the sighting's time.
   int64_t repeated = 0;  // From nearly the same relative pose as the pair's last (TeamOptions).
-  int64_t uncertain_heading = 0;  // A robot's heading sigma was above max_heading_sigma_rad.
+  int64_t uncertain_heading = 0;     // A robot's heading sigma was above max_heading_sigma_rad.
+  int64_t unmerged = 0;              // A robot still in its own frame.
+  int64_t merge_searches = 0;        // Unmerged robots' scans searched for their map in the team's.
+  int64_t merges_refused = 0;        // Found, but ambiguous or failing the gate.
+  int64_t merges_too_uncertain = 0;  // The fit left the pose less certain than merge_max_sigma.
+};
+
+// A robot whose start was unknown, merged into the team's frame.
+struct TeamMerge {
+  int robot = 0;
+  double time = 0.0;            // The robot's time when it merged.
+  std::string evidence;         // In words: what matched.
+  Pose2 team_T_own;             // Its own frame in the team's (before the fusion refined it).
+  Pose2 pose;                   // Its pose in the team's frame then.
+  int landmarks = 0;            // Of its map, found in the team's.
+  double rms_residual_m = 0.0;  // Of the fit.
+  int landmarks_left = 0;       // Of its own map, not carried over (merge_own_map false).
 };
 
 // Several robots building one map (issue 34): one SlamPipeline per robot, with its own clock,
 // motion input, association, map maintenance and health, each estimating through its
-// TeamMember view of one shared EKF (robot blocks r_0 .. r_{R-1}, then the landmarks). A robot's
-// inputs go to robot(r) exactly as to a single-robot pipeline; sightings of one robot by another
-// join their blocks. Robots' clocks share one time base and are fed in time order.
-// Today: the EKF, known initial poses, mapping; not saved in snapshots.
+// TeamMember view of one shared EKF (robot blocks r_0 .. r_{R-1}, then the landmarks). Robots'
+// clocks share one time base and are fed in time order; sightings of one robot by another
+// join their blocks. A robot with an unknown start maps alone until its map is found in the
+// team's (by landmark identities where both have them, else by constellation), then its map is
+// joined and the shared landmarks fused (EkfSlam::JoinRobotMap, MergeLandmarks).
+// Today: the EKF, mapping; not saved in snapshots.
 class TeamPipeline {
  public:
   // A sighting is applied only when both robots' estimates stand within this of its time (the
@@ -58,24 +106,34 @@ class TeamPipeline {
   static constexpr double kMaxSightingSkewS = 0.05;
   static constexpr int kMaxRobots = 64;
 
-  // INVALID_ARGUMENT for invalid options, an algorithm other than the EKF, a localization or
-  // continued map, or no robot or an invalid initial pose (naming the robot).
+  // INVALID_ARGUMENT for invalid options, an algorithm other than the EKF, no robot or an
+  // invalid initial pose (naming the robot), or robot 0 or an unknown robot among the unknown
+  // starts.
   static Status Create(const PipelineOptions& options, const std::vector<PoseEstimate>& robots,
                        std::unique_ptr<TeamPipeline>* team, const TeamOptions& team_options = {});
 
   int robot_count() const { return static_cast<int>(robots_.size()); }
-  SlamPipeline& robot(int r) { return *robots_[r]; }
   const SlamPipeline& robot(int r) const { return *robots_[r]; }
 
+  // A robot's input, as SlamPipeline's; an unmerged robot's scan is then searched for a merge.
+  Status AddOdometry(int r, const OdometryPose& odometry);
+  Status AddControl(int r, const ControlInput& control);
+  Status AddScan(int r, const LaserScan& scan);
+  Status AddObservations(int r, const ObservationSet& observations);
+
   // INVALID_ARGUMENT for an unknown robot, a robot sighting itself or a non-finite or
-  // non-positive range; FAILED_PRECONDITION when a robot's estimate stands more than
-  // kMaxSightingSkewS from the sighting's time, or the innovation fails the gate (both counted;
-  // nothing changes). Its noise is TeamOptions::sighting_noise.
+  // non-positive range; FAILED_PRECONDITION when a robot is not merged yet, a robot's estimate
+  // stands more than kMaxSightingSkewS from the sighting's time, or the innovation fails the
+  // gate (counted; nothing changes). Its noise is TeamOptions::sighting_noise.
   Status AddRobotSighting(const RobotSighting& sighting);
 
   void Finish();  // Every robot's input has ended.
 
-  PoseEstimate pose(int r) const { return shared_->robot_pose(r); }
+  // A robot's pose: in the team's frame once merged (merged(r)), in its own before.
+  PoseEstimate pose(int r) const { return robots_[r]->pose(); }
+  bool merged(int r) const { return merged_[r]; }
+  const std::vector<TeamMerge>& merges() const { return merges_; }
+  const std::string& last_merge_refusal() const { return last_refusal_; }
   std::vector<LandmarkEstimate> landmarks() const { return shared_->landmarks(); }
   const EkfSlam& filter() const { return *shared_; }
   const TeamCounts& counts() const { return counts_; }
@@ -83,16 +141,39 @@ class TeamPipeline {
  private:
   TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
                const Eigen::Matrix2d& sighting_noise, std::shared_ptr<EkfSlam> shared,
-               std::vector<std::unique_ptr<SlamPipeline>> robots);
+               std::vector<std::unique_ptr<SlamPipeline>> robots, std::vector<bool> merged);
+
+  Status AfterInput(int r, Status status);  // Searches an unmerged robot's map for a merge.
+  void TryMerge(int r);
+  // The robot's landmarks (`points`, in some frame of its own) in the team's map, by identity
+  // or constellation: the pairs (point id, team id) and the transform of the unweighted fit;
+  // false when too few are found (or, counted, when ambiguous, with last_refusal_).
+  bool FindOwnMap(const std::vector<LandmarkEstimate>& points, Pose2* team_T_points,
+                  std::vector<std::pair<int64_t, int64_t>>* pairs, std::string* evidence);
+  // Every pair within the gate of its match after the fit, spread enough to fix the rotation;
+  // false (counted, with last_refusal_) otherwise.
+  bool CheckMerge(const std::vector<LandmarkEstimate>& points,
+                  const std::vector<std::pair<int64_t, int64_t>>& pairs, const Pose2& team_T_points,
+                  const std::string& evidence);
+  PoseEstimate WeightedFit(const std::vector<LandmarkEstimate>& points,
+                           const std::vector<std::pair<int64_t, int64_t>>& pairs,
+                           const Pose2& start) const;
+  void JoinOwnMap(int r, const EkfSlam& own);  // TeamOptions::merge_own_map.
 
   PipelineOptions options_;
   TeamOptions team_options_;
   Eigen::Matrix2d sighting_noise_;
-  // Per (observer, observed): the robots' poses at the pair's last used sighting.
-  std::map<std::pair<int, int>, std::pair<Pose2, Pose2>> last_sighting_;
   std::shared_ptr<EkfSlam> shared_;
   std::vector<std::unique_ptr<SlamPipeline>> robots_;
+  std::vector<bool> merged_;
+  std::vector<int64_t>
+      searched_corrections_;  // An unmerged robot's corrections at its last search.
+  std::vector<TeamMerge> merges_;
+  std::string last_refusal_;
+  Random random_;
   TeamCounts counts_;
+  // Per (observer, observed): the robots' poses at the pair's last used sighting.
+  std::map<std::pair<int, int>, std::pair<Pose2, Pose2>> last_sighting_;
 };
 
 }  // namespace rsp::core

@@ -144,11 +144,13 @@ struct ThreeRobotRun {
   TeamCounts counts;
 };
 
-Scenario StartingAt(int waypoint, const Eigen::Vector2d& first) {
-  Scenario scenario = CaseStudyOne();
+// `base` driven from `first`, then its waypoints from `waypoint` on.
+Scenario StartingAt(int waypoint, const Eigen::Vector2d& first,
+                    const Scenario& base = CaseStudyOne()) {
+  Scenario scenario = base;
   std::vector<Eigen::Vector2d> loop;
   loop.push_back(first);
-  const auto& w = CaseStudyOne().waypoints;
+  const auto& w = base.waypoints;
   for (size_t k = 0; k < w.size(); ++k) loop.push_back(w[(waypoint + k) % w.size()]);
   if ((loop[1] - first).norm() < 1e-9) loop.erase(loop.begin());
   scenario.waypoints = loop;
@@ -178,7 +180,12 @@ ThreeRobotRun RunThreeRobots(Mode mode) {
   } else {
     EXPECT_TRUE(TeamPipeline::Create(options, starts, &team).ok());
   }
-  auto robot = [&](int r) -> SlamPipeline& { return team ? team->robot(r) : *alone[r]; };
+  auto scan = [&](int r, const LaserScan& s) {
+    return team ? team->AddScan(r, s) : alone[r]->AddScan(s);
+  };
+  auto odometry = [&](int r, const OdometryPose& o) {
+    return team ? team->AddOdometry(r, o) : alone[r]->AddOdometry(o);
+  };
   const Eigen::Matrix2d noise = options.observation_noise.Covariance(options.laser);
   std::mt19937_64 rng(7);
   std::normal_distribution<double> gauss;
@@ -191,9 +198,9 @@ ThreeRobotRun RunThreeRobots(Mode mode) {
     for (int r = 0; r < 3; ++r) {
       if (!running[r] || !(running[r] = simulators[r].Next(&step[r]))) continue;
       if (step[r].scan && r != 2) {
-        EXPECT_TRUE(robot(r).AddScan(*step[r].scan).ok());
+        EXPECT_TRUE(scan(r, *step[r].scan).ok());
       }
-      EXPECT_TRUE(robot(r).AddOdometry(step[r].odometry).ok());
+      EXPECT_TRUE(odometry(r, step[r].odometry).ok());
     }
     // Robot 2 sights robot 0 at its laser's rate, from the true poses with the laser's noise.
     if (mode == Mode::kTeamWithSightings && running[0] && running[2] && step[2].scan) {
@@ -255,7 +262,7 @@ TEST(TeamPipelineTest, SightingsFromOneRelativePoseCountOnceWithAMinimumMotion) 
   ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
   for (int k = 0; k <= 100; ++k) {  // Two robots standing 2 m apart, robot 0 sighting robot 1.
     const double t = 0.1 * k;
-    for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->robot(r).AddControl({t, {0.0, 0.0}}).ok());
+    for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->AddControl(r, {t, {0.0, 0.0}}).ok());
     ASSERT_TRUE(team->AddRobotSighting({t, 0, 1, 2.0 + options.laser.robot_T_sensor.x, 0.0}).ok());
   }
   EXPECT_EQ(team->counts().robot_sightings, 101);
@@ -273,16 +280,128 @@ TEST(TeamPipelineTest, NoSightingIsUsedWhileARobotsHeadingIsTooUncertainToLinear
   team_options.max_heading_sigma_rad = 0.2;
   std::unique_ptr<TeamPipeline> team;
   ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
-  for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->robot(r).AddControl({0.0, {0.0, 0.0}}).ok());
+  for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->AddControl(r, {0.0, {0.0, 0.0}}).ok());
   const RobotSighting sighting{0.0, 0, 1, 2.0 + options.laser.robot_T_sensor.x, 0.0};
   ASSERT_TRUE(team->AddRobotSighting(sighting).ok());
   EXPECT_EQ(team->counts().uncertain_heading, 1);
   EXPECT_EQ(team->counts().applied, 0);
   team_options.max_heading_sigma_rad = 0.0;  // No bound: used.
   ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
-  for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->robot(r).AddControl({0.0, {0.0, 0.0}}).ok());
+  for (int r = 0; r < 2; ++r) ASSERT_TRUE(team->AddControl(r, {0.0, {0.0, 0.0}}).ok());
   ASSERT_TRUE(team->AddRobotSighting(sighting).ok());
   EXPECT_EQ(team->counts().applied, 1);
+}
+
+// Two robots on one world, robot 1's start unknown to the team: it maps alone from the origin
+// of a frame of its own until its map is found in robot 0's.
+struct UnknownStartRun {
+  bool merged = false;
+  TeamMerge merge;
+  double final_error_m = 0.0;  // Robot 1, in the team's frame.
+  TeamCounts counts;
+  int landmarks = 0;
+  std::string refusal;
+};
+
+UnknownStartRun RunUnknownStart(const Scenario& first, const Scenario& second,
+                                bool merge_own_map = false) {
+  const PipelineOptions options = DefaultPipelineOptions(first);
+  TeamOptions team_options;
+  team_options.unknown_starts = {1};
+  team_options.merge_own_map = merge_own_map;
+  std::unique_ptr<TeamPipeline> team;
+  EXPECT_TRUE(TeamPipeline::Create(options,
+                                   {{first.initial_pose, Eigen::Matrix3d::Zero()}, PoseEstimate{}},
+                                   &team, team_options)
+                  .ok());
+  Simulator simulators[2] = {{first, SimulatorOptions{}, 21}, {second, SimulatorOptions{}, 22}};
+  SimulationStep step[2];
+  bool running[2] = {true, true};
+  UnknownStartRun run;
+  while (running[0] || running[1]) {
+    for (int r = 0; r < 2; ++r) {
+      if (!running[r] || !(running[r] = simulators[r].Next(&step[r]))) continue;
+      if (step[r].scan) {
+        EXPECT_TRUE(team->AddScan(r, *step[r].scan).ok());
+      }
+      EXPECT_TRUE(team->AddOdometry(r, step[r].odometry).ok());
+      if (r == 1 && team->merged(1)) {
+        run.final_error_m =
+            (team->pose(1).pose.translation() - step[1].true_pose.translation()).norm();
+      }
+    }
+  }
+  team->Finish();
+  run.merged = team->merged(1);
+  if (!team->merges().empty()) run.merge = team->merges().front();
+  run.counts = team->counts();
+  run.landmarks = static_cast<int>(team->landmarks().size());
+  run.refusal = team->last_merge_refusal();
+  return run;
+}
+
+TEST(TeamPipelineTest, ARobotWithAnUnknownStartIsMergedWhereItsMapFitsTheTeams) {
+  // Not Case Study One: half a turn about its centre puts 8 of its 10 posts within 0.1 m of
+  // others, so a partial map of it fits two ways (and is refused).
+  const Scenario first = FourByFourLoop();
+  const Scenario second = StartingAt(2, {3.4, 3.4}, first);  // The far corner, heading back.
+  const UnknownStartRun run = RunUnknownStart(first, second);
+  ASSERT_TRUE(run.merged) << run.counts.merge_searches << " searches, " << run.counts.merges_refused
+                          << " refused (" << run.refusal << "), " << run.counts.merges_too_uncertain
+                          << " too uncertain";
+  std::printf(
+      "merged at %.1f s (%s): its frame %.3f m, %.2f deg from its true start; final "
+      "error %.4f m; %d landmarks\n",
+      run.merge.time, run.merge.evidence.c_str(),
+      (run.merge.team_T_own.translation() - second.initial_pose.translation()).norm(),
+      std::abs(WrapAngle(run.merge.team_T_own.theta - second.initial_pose.theta)) * 180 / kPi,
+      run.final_error_m, run.landmarks);
+  EXPECT_NE(run.merge.evidence.find("constellation"), std::string::npos) << run.merge.evidence;
+  EXPECT_LT((run.merge.team_T_own.translation() - second.initial_pose.translation()).norm(), 0.1);
+  EXPECT_LT(std::abs(WrapAngle(run.merge.team_T_own.theta - second.initial_pose.theta)), 0.035);
+  EXPECT_LT(run.final_error_m, 0.05);
+  EXPECT_EQ(run.landmarks, 10);
+}
+
+TEST(TeamPipelineTest, ARobotsOwnMapJoinsTheTeamsWithItsLandmarksFused) {
+  const Scenario first = FourByFourLoop();
+  const Scenario second = StartingAt(2, {3.4, 3.4}, first);
+  const UnknownStartRun run = RunUnknownStart(first, second, /*merge_own_map=*/true);
+  ASSERT_TRUE(run.merged) << run.counts.merge_searches << " searches, " << run.counts.merges_refused
+                          << " refused (" << run.refusal << ")";
+  std::printf("own map fused at %.1f s (%s): final error %.4f m, %d landmarks\n", run.merge.time,
+              run.merge.evidence.c_str(), run.final_error_m, run.landmarks);
+  EXPECT_LT((run.merge.team_T_own.translation() - second.initial_pose.translation()).norm(), 0.1);
+  EXPECT_LT(run.final_error_m, 0.05);
+  EXPECT_EQ(run.landmarks, 10);  // Every shared post fused, not mapped twice.
+}
+
+TEST(TeamPipelineTest, AMapThatFitsTheTeamsTwoWaysIsNeverMerged) {
+  // Fifteen posts on a 5 x 3 grid: turned by half a turn about its centre it is the same map,
+  // so any match has a twin as good.
+  Scenario grid = CaseStudyOne();
+  grid.world.cylinders.clear();
+  for (int i = 0; i < 5; ++i) {
+    for (int j = 0; j < 3; ++j)
+      grid.world.cylinders.push_back({{0.3 + 0.6 * i, 0.2 + 0.8 * j}, 0.05});
+  }
+  grid.waypoints = {{0.3, 0.6}, {2.7, 0.6}, {2.7, 1.4}, {0.3, 1.4}};
+  grid.initial_pose = {0.3, 0.6, 0.0};
+  grid.laps = 3;
+  Scenario second = grid;
+  second.waypoints = {{2.7, 1.4}, {0.3, 1.4}, {0.3, 0.6}, {2.7, 0.6}};
+  second.initial_pose = {2.7, 1.4, kPi};
+  const UnknownStartRun run = RunUnknownStart(grid, second);
+  std::printf(
+      "%lld searches, %lld refused (%s); merged: %d at %.1f s, %s, frame %.3f m %.2f rad "
+      "from the true start\n",
+      static_cast<long long>(run.counts.merge_searches),
+      static_cast<long long>(run.counts.merges_refused), run.refusal.c_str(), run.merged,
+      run.merge.time, run.merge.evidence.c_str(),
+      (run.merge.team_T_own.translation() - second.initial_pose.translation()).norm(),
+      WrapAngle(run.merge.team_T_own.theta - second.initial_pose.theta));
+  EXPECT_FALSE(run.merged);
+  EXPECT_GT(run.counts.merges_refused, 0);
 }
 
 TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
