@@ -144,17 +144,18 @@ Status TeamPipeline::AfterInput(int r, Status status) {
   return status;
 }
 
-bool TeamPipeline::FindOwnMap(const std::vector<LandmarkEstimate>& own, Pose2* team_T_own,
+bool TeamPipeline::FindOwnMap(const std::vector<LandmarkEstimate>& points, Pose2* team_T_points,
                               std::vector<std::pair<int64_t, int64_t>>* pairs,
                               std::string* evidence) {
   const std::vector<LandmarkEstimate> team = shared_->landmarks();
   std::unordered_map<int64_t, const LandmarkEstimate*> team_by_id;
   for (const LandmarkEstimate& l : team) team_by_id[l.id] = &l;
   std::vector<Eigen::Vector2d> from, to;
-  const bool identities = std::any_of(
-      own.begin(), own.end(), [](const LandmarkEstimate& l) { return l.known_id != kNoKnownId; });
+  const bool identities = std::any_of(points.begin(), points.end(), [](const LandmarkEstimate& l) {
+    return l.known_id != kNoKnownId;
+  });
   if (identities) {  // The same landmark by the same identity.
-    for (const LandmarkEstimate& l : own) {
+    for (const LandmarkEstimate& l : points) {
       const std::optional<int64_t> id = shared_->FindByKnownId(l.known_id);
       if (l.known_id == kNoKnownId || !id) continue;
       pairs->emplace_back(l.id, *id);
@@ -162,18 +163,18 @@ bool TeamPipeline::FindOwnMap(const std::vector<LandmarkEstimate>& own, Pose2* t
       to.push_back(team_by_id.at(*id)->position);
     }
     if (static_cast<int>(pairs->size()) < team_options_.merge_min_landmarks) return false;
-    *team_T_own = FitRigid2d(from, to);
+    *team_T_points = FitRigid2d(from, to);
     *evidence = std::to_string(pairs->size()) + " landmarks by identity";
   } else {  // The own map's constellation in the team's, by pairwise distances.
-    if (static_cast<int>(own.size()) < team_options_.merge_min_landmarks) return false;
-    std::vector<Eigen::Vector2d> points, positions;
-    for (const LandmarkEstimate& l : own) points.push_back(l.position);
+    if (static_cast<int>(points.size()) < team_options_.merge_min_landmarks) return false;
+    std::vector<Eigen::Vector2d> xy, positions;
+    for (const LandmarkEstimate& l : points) xy.push_back(l.position);
     for (const LandmarkEstimate& l : team) positions.push_back(l.position);
     // The gates follow the maps' own precision (three times the median sigma of a point and a
     // landmark, at most the relocalizer's 0.5 m): a gate much wider than the maps' error lets
     // a turned copy of the right transform hold as many landmarks, and any match look ambiguous.
     std::vector<double> sigmas;
-    for (const LandmarkEstimate& l : own) sigmas.push_back(std::sqrt(l.covariance.trace()));
+    for (const LandmarkEstimate& l : points) sigmas.push_back(std::sqrt(l.covariance.trace()));
     for (const LandmarkEstimate& l : team) sigmas.push_back(std::sqrt(l.covariance.trace()));
     std::nth_element(sigmas.begin(), sigmas.begin() + sigmas.size() / 2, sigmas.end());
     ConstellationOptions constellation;
@@ -181,32 +182,31 @@ bool TeamPipeline::FindOwnMap(const std::vector<LandmarkEstimate>& own, Pose2* t
     constellation.pair_tolerance_m = constellation.inlier_gate_m;
     // Distinct: a turn that moves the farthest point by two gates (about the points' centre).
     Eigen::Vector2d centre = Eigen::Vector2d::Zero();
-    for (const Eigen::Vector2d& p : points) centre += p / static_cast<double>(points.size());
+    for (const Eigen::Vector2d& p : xy) centre += p / static_cast<double>(xy.size());
     double extent = 0.0;
-    for (const Eigen::Vector2d& p : points) extent = std::max(extent, (p - centre).norm());
+    for (const Eigen::Vector2d& p : xy) extent = std::max(extent, (p - centre).norm());
     constellation.distinct_rotation_rad =
         std::min(0.1, 2.0 * constellation.inlier_gate_m / std::max(extent, 1e-3));
     constexpr int kMaxPairs = 20000;
     const ConstellationIndex index(positions, constellation.inlier_gate_m,
                                    2.0 * options_.laser.max_range_m, kMaxPairs);
-    const ConstellationMatch match = index.Match(points, constellation, &random_);
+    const ConstellationMatch match = index.Match(xy, constellation, &random_);
     if (match.best.landmarks < team_options_.merge_min_landmarks) return false;
-    ++counts_.merges_refused;  // Until it passes below.
     // Ambiguous: another transform holds half as many landmarks, or nearly as many.
     if (match.best.landmarks < 2 * match.runner_up.landmarks ||
         match.best.landmarks - match.runner_up.landmarks < team_options_.merge_margin_landmarks) {
+      ++counts_.merges_refused;
       last_refusal_ = "ambiguous: " + std::to_string(match.best.landmarks) +
                       " landmarks fit one transform, " + std::to_string(match.runner_up.landmarks) +
                       " another";
       return false;
     }
-    --counts_.merges_refused;
-    *team_T_own = index.Refine(points, match.best, constellation.inlier_gate_m);
+    *team_T_points = index.Refine(xy, match.best, constellation.inlier_gate_m);
     std::vector<std::pair<int, int>> inliers;
-    index.Score(points, *team_T_own, constellation.inlier_gate_m, &inliers);
+    index.Score(xy, *team_T_points, constellation.inlier_gate_m, &inliers);
     for (const auto& [point, landmark] : inliers) {
-      pairs->emplace_back(own[point].id, team[landmark].id);
-      from.push_back(own[point].position);
+      pairs->emplace_back(points[point].id, team[landmark].id);
+      from.push_back(points[point].position);
       to.push_back(team[landmark].position);
     }
     *evidence = std::to_string(pairs->size()) + " landmarks by constellation (the next best " +
