@@ -253,8 +253,9 @@ PoseEstimate TeamPipeline::WeightedFit(const std::vector<LandmarkEstimate>& poin
   std::vector<Eigen::Vector2d> from, to;
   std::vector<Eigen::Matrix2d> from_covariance, to_covariance;
   for (const auto& [point_id, team_id] : pairs) {
+    const int64_t id = point_id;  // A structured binding cannot be captured (C++17).
     const auto it = std::find_if(points.begin(), points.end(),
-                                 [&](const LandmarkEstimate& l) { return l.id == point_id; });
+                                 [id](const LandmarkEstimate& l) { return l.id == id; });
     const LandmarkEstimate team = *shared_->landmark(team_id);
     from.push_back(it->position);
     from_covariance.push_back(it->covariance);
@@ -312,8 +313,9 @@ void TeamPipeline::TryMerge(int r) {
   if (!shared_->JoinRobot(r, fitted, *own).ok()) return;
   double rms = 0.0;
   for (const auto& [own_id, team_id] : pairs) {
+    const int64_t id = own_id;  // A structured binding cannot be captured (C++17).
     const auto it = std::find_if(relative.begin(), relative.end(),
-                                 [&](const LandmarkEstimate& l) { return l.id == own_id; });
+                                 [id](const LandmarkEstimate& l) { return l.id == id; });
     rms += (fitted.pose.TransformPoint(it->position) - shared_->landmark(team_id)->position)
                .squaredNorm() /
            static_cast<double>(pairs.size());
