@@ -229,6 +229,8 @@ int main(int argc, char** argv) {
   double merge_max_sigma_m = merge_defaults.merge_max_sigma_m;
   double merge_max_sigma_rad = merge_defaults.merge_max_sigma_rad;
   app.add_option("--merge-max-sigma-m", merge_max_sigma_m, "TeamOptions.merge_max_sigma_m");
+  double merge_link_window_s = merge_defaults.merge_link_window_s;
+  app.add_option("--merge-link-window-s", merge_link_window_s, "TeamOptions.merge_link_window_s");
   app.add_option("--merge-max-sigma-rad", merge_max_sigma_rad, "TeamOptions.merge_max_sigma_rad");
   app.add_option("--max-heading-sigma", max_heading_sigma_rad,
                  "TeamOptions.max_heading_sigma_rad (0: no bound)");
@@ -250,6 +252,7 @@ int main(int argc, char** argv) {
   team_options.max_heading_sigma_rad = max_heading_sigma_rad;
   team_options.merge_max_sigma_m = merge_max_sigma_m;
   team_options.merge_max_sigma_rad = merge_max_sigma_rad;
+  team_options.merge_link_window_s = merge_link_window_s;
   if (range_sigma > 0.0 || bearing_sigma > 0.0) {
     team_options.sighting_noise = options.observation_noise;
     if (range_sigma > 0.0) team_options.sighting_noise->range_sigma_m = range_sigma;

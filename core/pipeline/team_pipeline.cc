@@ -83,10 +83,18 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
     }
     merged[r] = false;
   }
-  if (team_options.merge_min_landmarks < 2 || team_options.merge_margin_landmarks < 1 ||
-      !(team_options.merge_prior_sigma_m > 0.0) || !(team_options.merge_prior_sigma_rad > 0.0)) {
+  const TeamOptions& t = team_options;
+  const auto positive = [](double v) { return v > 0.0 && std::isfinite(v); };
+  if (t.merge_min_landmarks < 2 || t.merge_margin_landmarks < 1 || t.merge_min_links < 0 ||
+      t.merge_min_links > kMaxMergeLinks || !positive(t.merge_prior_sigma_m) ||
+      !positive(t.merge_prior_sigma_rad) || !positive(t.merge_max_sigma_m) ||
+      !positive(t.merge_max_sigma_rad) || !positive(t.merge_link_window_s) ||
+      !(t.merge_min_spread_m >= 0.0) || !(t.min_relative_motion_m >= 0.0) ||
+      !(t.max_heading_sigma_rad >= 0.0)) {
     return Status::InvalidArgument(
-        "a merge needs at least 2 landmarks, a margin of at least 1 and positive prior sigmas");
+        "team options: a merge needs at least 2 landmarks, a margin of at least 1, 0 to " +
+        std::to_string(kMaxMergeLinks) +
+        " links, positive sigmas and window, and no negative distance or bound");
   }
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
   const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};
@@ -118,6 +126,7 @@ TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& te
       robots_(std::move(robots)),
       merged_(std::move(merged)),
       searched_corrections_(robots_.size(), -1),
+      links_(robots_.size()),
       random_(options.particles.seed + 2) {}
 
 Status TeamPipeline::AddOdometry(int r, const OdometryPose& odometry) {
@@ -310,7 +319,6 @@ void TeamPipeline::TryMerge(int r) {
     return;
   }
   if (!CheckMerge(relative, pairs, fitted.pose, evidence)) return;
-  if (!shared_->JoinRobot(r, fitted, *own).ok()) return;
   double rms = 0.0;
   for (const auto& [own_id, team_id] : pairs) {
     const int64_t id = own_id;  // A structured binding cannot be captured (C++17).
@@ -320,11 +328,83 @@ void TeamPipeline::TryMerge(int r) {
                .squaredNorm() /
            static_cast<double>(pairs.size());
   }
+  Join(r, fitted, evidence, static_cast<int>(pairs.size()), std::sqrt(rms),
+       static_cast<int>(relative.size() - pairs.size()));
+}
+
+void TeamPipeline::Join(int r, const PoseEstimate& fitted, const std::string& evidence,
+                        int landmarks, double rms_m, int landmarks_left) {
+  const auto* own = dynamic_cast<const EkfSlam*>(&robots_[r]->filter());
+  const Pose2 own_pose = own->pose().pose;
+  if (!shared_->JoinRobot(r, fitted, *own).ok()) return;
   robots_[r]->ReplaceFilter(std::make_unique<TeamMember>(shared_, r));
   merged_[r] = true;
-  merges_.push_back({r, robots_[r]->time(), evidence, fitted.pose.Compose(pose.Inverse()),
-                     fitted.pose, static_cast<int>(pairs.size()), std::sqrt(rms),
-                     static_cast<int>(relative.size() - pairs.size())});
+  links_[r].clear();
+  merges_.push_back({r, robots_[r]->time(), evidence, fitted.pose.Compose(own_pose.Inverse()),
+                     fitted.pose, landmarks, rms_m, landmarks_left});
+}
+
+void TeamPipeline::LinkFrames(int r, const Eigen::Vector2d& own_point,
+                              const Eigen::Vector2d& team_point, double time, double merged_var,
+                              double range) {
+  ++counts_.frame_links;
+  const Eigen::Matrix2d& noise = sighting_noise_;  // Over (range, bearing).
+  const double own_trace = robots_[r]->pose().covariance.topLeftCorner<2, 2>().trace();
+  std::deque<FrameLink>& links = links_[r];
+  links.push_back({time, own_point, team_point,
+                   noise(0, 0) + range * range * noise(1, 1) + merged_var, own_trace});
+  while (!links.empty() && (links.front().time < time - team_options_.merge_link_window_s ||
+                            links.size() > static_cast<size_t>(kMaxMergeLinks))) {
+    links.pop_front();
+  }
+  if (team_options_.merge_min_links == 0 ||
+      static_cast<int>(links.size()) < team_options_.merge_min_links) {
+    return;
+  }
+  std::vector<Eigen::Vector2d> from, to;
+  double spread_own = 0.0, spread_team = 0.0;
+  for (const FrameLink& link : links) {
+    spread_own = std::max(spread_own, (link.own - links.front().own).norm());
+    spread_team = std::max(spread_team, (link.team - links.front().team).norm());
+    from.push_back(link.own);
+    to.push_back(link.team);
+  }
+  if (std::min(spread_own, spread_team) < team_options_.merge_min_spread_m) return;
+  const Pose2 team_T_own = FitRigid2d(from, to);
+  // Each link's variance: the sighting's and the merged robot's, and the unmerged robot's own
+  // drift since it was made (its frame moves under it as its pose uncertainty grows).
+  double sum2 = 0.0, sigma2 = 0.0;
+  for (const FrameLink& link : links) {
+    const double var = link.var_m2 + 0.5 * std::max(0.0, own_trace - link.own_trace_m2);
+    const double e = (team_T_own.TransformPoint(link.own) - link.team).norm();
+    if (e > 3.0 * std::sqrt(var)) {
+      ++counts_.merges_refused;
+      last_refusal_ = std::to_string(links.size()) + " sightings link robot " + std::to_string(r) +
+                      "'s frame to the team's, but one sits " + std::to_string(e) +
+                      " m off the others' transform";
+      return;
+    }
+    sum2 += e * e;
+    sigma2 += var;
+  }
+  // The pose where the links put the robot: a fit of n points spread s has about sigma^2 / n
+  // of translation variance and sigma^2 / (n s^2) of heading variance.
+  const double n = static_cast<double>(links.size());
+  const double var = std::max(sum2, sigma2) / n / n;
+  const double spread = std::min(spread_own, spread_team);
+  PoseEstimate fitted;
+  fitted.pose = team_T_own.Compose(robots_[r]->pose().pose);
+  fitted.covariance = Eigen::Vector3d(var, var, var / (spread * spread)).asDiagonal();
+  if (var > team_options_.merge_max_sigma_m * team_options_.merge_max_sigma_m ||
+      var / (spread * spread) >
+          team_options_.merge_max_sigma_rad * team_options_.merge_max_sigma_rad) {
+    ++counts_.merges_too_uncertain;
+    return;
+  }
+  Join(r, fitted,
+       std::to_string(links.size()) + " sightings between robots over " +
+           std::to_string(links.back().time - links.front().time).substr(0, 4) + " s",
+       0, std::sqrt(sum2 / n), 0);
 }
 
 void TeamPipeline::JoinOwnMap(int r, const EkfSlam& own) {
@@ -376,13 +456,6 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
         "positive finite range");
   }
   ++counts_.robot_sightings;
-  if (!merged_[sighting.observer] || !merged_[sighting.observed]) {
-    ++counts_.unmerged;
-    return Status::FailedPrecondition(
-        "robot " +
-        std::to_string(merged_[sighting.observer] ? sighting.observed : sighting.observer) +
-        " maps in a frame of its own until it is merged");
-  }
   for (const int r : {sighting.observer, sighting.observed}) {
     if (std::abs(robots_[r]->time() - sighting.time) > kMaxSightingSkewS) {
       ++counts_.out_of_time;
@@ -391,6 +464,32 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
                                         " s, the sighting is at " + std::to_string(sighting.time) +
                                         " s: feed the robots in time order");
     }
+  }
+  if (merged_[sighting.observer] != merged_[sighting.observed]) {  // A link of two frames.
+    const RangeBearingModel sensor(options_.laser.robot_T_sensor);
+    const Eigen::Vector2d z(sighting.range, sighting.bearing);
+    const int unmerged = merged_[sighting.observer] ? sighting.observed : sighting.observer;
+    const Pose2 observer = robots_[sighting.observer]->pose().pose;
+    const Eigen::Vector2d seen = sensor.Invert(observer, z, nullptr, nullptr);
+    const Eigen::Vector2d other = robots_[sighting.observed]->pose().pose.translation();
+    const bool own_observer = unmerged == sighting.observer;
+    // What the merged robot's own uncertainty adds where the link puts a point: its position,
+    // and, when it is the observer, its heading at the sighting's range.
+    const Eigen::Matrix3d merged_covariance =
+        robots_[own_observer ? sighting.observed : sighting.observer]->pose().covariance;
+    const double merged_var =
+        0.5 * merged_covariance.topLeftCorner<2, 2>().trace() +
+        (own_observer ? 0.0 : merged_covariance(2, 2) * sighting.range * sighting.range);
+    LinkFrames(unmerged, own_observer ? seen : other, own_observer ? other : seen, sighting.time,
+               merged_var, sighting.range);
+    return Status::Ok();
+  }
+  if (!merged_[sighting.observer]) {
+    ++counts_.unmerged;
+    return Status::FailedPrecondition(
+        "robot " +
+        std::to_string(merged_[sighting.observer] ? sighting.observed : sighting.observer) +
+        " maps in a frame of its own until it is merged");
   }
   const PoseEstimate observer_estimate = shared_->robot_pose(sighting.observer);
   const PoseEstimate observed_estimate = shared_->robot_pose(sighting.observed);

@@ -1,6 +1,7 @@
 #ifndef RSP_CORE_PIPELINE_TEAM_PIPELINE_H_
 #define RSP_CORE_PIPELINE_TEAM_PIPELINE_H_
 
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -59,6 +60,17 @@ struct TeamOptions {
   // goes into the team's). On MRCLAM the own maps after 40-90 s alone are metres off, and
   // fusing them pulled the team's map (docs/results.md).
   bool merge_own_map = false;
+  // Sightings between an unmerged robot and a merged one link the two frames: each puts one
+  // robot's position in both (the sighting placed from the observer's pose in its frame, the
+  // seen robot's own pose in the other). Once this many links of the last merge_link_window_s,
+  // spread merge_min_spread_m in both frames, fit one rigid transform with every residual within
+  // three sigmas of their noise (the sighting's, the merged robot's, the unmerged robot's drift
+  // since), the robot joins where they put it. 0: no merge by sightings. Chosen on MRCLAM D1: off
+  // (merges by 10 links over 3-25 s put the merged robot 0.2-1.0 m and 4-17 deg off, and every
+  // robot's ATE went from 0.35-0.43 to 0.95-1.48 m); a robot without landmarks of its own (a blind
+  // one) can merge no other way (TeamPipelineTest).
+  int merge_min_links = 0;
+  double merge_link_window_s = 30.0;
   // A robot joins only once the fit fixes its pose this well (sigmas, m and rad). Chosen on
   // MRCLAM Dataset 1 (0.15 m / 0.026 rad, three sigmas inside the 0.5 m and 5 deg that make a
   // merge wrong, waited 176 s; no bound merged wrongly): docs/results.md.
@@ -77,6 +89,7 @@ struct TeamCounts {
   int64_t merge_searches = 0;        // Unmerged robots' scans searched for their map in the team's.
   int64_t merges_refused = 0;        // Found, but ambiguous or failing the gate.
   int64_t merges_too_uncertain = 0;  // The fit left the pose less certain than merge_max_sigma.
+  int64_t frame_links = 0;  // Sightings between an unmerged and a merged robot, kept as links.
 };
 
 // A robot whose start was unknown, merged into the team's frame.
@@ -105,6 +118,7 @@ class TeamPipeline {
   // EKF keeps each robot's latest pose, not its past ones).
   static constexpr double kMaxSightingSkewS = 0.05;
   static constexpr int kMaxRobots = 64;
+  static constexpr int kMaxMergeLinks = 10000;  // Links kept per unmerged robot, at most.
 
   // INVALID_ARGUMENT for invalid options, an algorithm other than the EKF, no robot or an
   // invalid initial pose (naming the robot), or robot 0 or an unknown robot among the unknown
@@ -159,6 +173,13 @@ class TeamPipeline {
                            const std::vector<std::pair<int64_t, int64_t>>& pairs,
                            const Pose2& start) const;
   void JoinOwnMap(int r, const EkfSlam& own);  // TeamOptions::merge_own_map.
+  // A sighting between unmerged robot `r` and a merged one, as a link of the two frames; then a
+  // merge by the links.
+  void LinkFrames(int r, const Eigen::Vector2d& own_point, const Eigen::Vector2d& team_point,
+                  double time, double merged_var, double range);
+  // Joins robot r at `fitted` (its pose in the team's frame), with the evidence in words.
+  void Join(int r, const PoseEstimate& fitted, const std::string& evidence, int landmarks,
+            double rms_m, int landmarks_left);
 
   PipelineOptions options_;
   TeamOptions team_options_;
@@ -166,8 +187,16 @@ class TeamPipeline {
   std::shared_ptr<EkfSlam> shared_;
   std::vector<std::unique_ptr<SlamPipeline>> robots_;
   std::vector<bool> merged_;
-  std::vector<int64_t>
-      searched_corrections_;  // An unmerged robot's corrections at its last search.
+  // An unmerged robot's corrections at its last search.
+  std::vector<int64_t> searched_corrections_;
+  struct FrameLink {
+    double time;
+    Eigen::Vector2d own;   // A robot's position in the unmerged robot's frame,
+    Eigen::Vector2d team;  // and in the team's.
+    double var_m2;         // Its position variance: the sighting's and the merged robot's,
+    double own_trace_m2;   // and the unmerged robot's position variance (trace) when made.
+  };
+  std::vector<std::deque<FrameLink>> links_;  // Per unmerged robot, the newest window.
   std::vector<TeamMerge> merges_;
   std::string last_refusal_;
   Random random_;

@@ -142,6 +142,7 @@ struct ThreeRobotRun {
   double error[3] = {0, 0, 0};  // Mean position error over every odometry step, m.
   int landmarks = 0;
   TeamCounts counts;
+  std::optional<TeamMerge> merge;
 };
 
 // `base` driven from `first`, then its waypoints from `waypoint` on.
@@ -159,7 +160,7 @@ Scenario StartingAt(int waypoint, const Eigen::Vector2d& first,
   return scenario;
 }
 
-enum class Mode { kAlone, kTeam, kTeamWithSightings };
+enum class Mode { kAlone, kTeam, kTeamWithSightings, kSightingsFromAnUnknownStart };
 
 ThreeRobotRun RunThreeRobots(Mode mode) {
   const Scenario scenarios[3] = {StartingAt(1, {1.1, 0.5}), StartingAt(2, {2.5, 1.5}),
@@ -178,7 +179,13 @@ ThreeRobotRun RunThreeRobots(Mode mode) {
       EXPECT_TRUE(SlamPipeline::Create(options, starts[r], &alone[r]).ok());
     }
   } else {
-    EXPECT_TRUE(TeamPipeline::Create(options, starts, &team).ok());
+    TeamOptions team_options;
+    if (mode == Mode::kSightingsFromAnUnknownStart) {
+      team_options.unknown_starts = {2};  // Robot 2 starts in a frame of its own, at its origin.
+      team_options.merge_min_links = 10;  // Blind, it has no map to be found by.
+      starts[2] = {};
+    }
+    EXPECT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
   }
   auto scan = [&](int r, const LaserScan& s) {
     return team ? team->AddScan(r, s) : alone[r]->AddScan(s);
@@ -203,7 +210,8 @@ ThreeRobotRun RunThreeRobots(Mode mode) {
       EXPECT_TRUE(odometry(r, step[r].odometry).ok());
     }
     // Robot 2 sights robot 0 at its laser's rate, from the true poses with the laser's noise.
-    if (mode == Mode::kTeamWithSightings && running[0] && running[2] && step[2].scan) {
+    if ((mode == Mode::kTeamWithSightings || mode == Mode::kSightingsFromAnUnknownStart) &&
+        running[0] && running[2] && step[2].scan) {
       const Eigen::Vector2d z =
           sensor.Predict(step[2].true_pose, step[0].true_pose.translation(), nullptr, nullptr);
       if (z.x() < options.laser.max_range_m && std::abs(z.y()) < 1.5) {
@@ -213,7 +221,7 @@ ThreeRobotRun RunThreeRobots(Mode mode) {
       }
     }
     for (int r = 0; r < 3; ++r) {
-      if (!running[r]) continue;
+      if (!running[r] || (team && !team->merged(r))) continue;
       const Pose2 estimate = team ? team->pose(r).pose : alone[r]->pose().pose;
       run.error[r] += (estimate.translation() - step[r].true_pose.translation()).norm();
       ++steps[r];
@@ -224,6 +232,7 @@ ThreeRobotRun RunThreeRobots(Mode mode) {
     team->Finish();
     run.landmarks = static_cast<int>(team->landmarks().size());
     run.counts = team->counts();
+    if (!team->merges().empty()) run.merge = team->merges().front();
   }
   return run;
 }
@@ -249,6 +258,20 @@ TEST(TeamPipelineTest, ThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSe
   for (int r = 0; r < 3; ++r) EXPECT_LT(sighted.error[r], alone.error[r]) << "robot " << r;
   EXPECT_GT(sighted.counts.applied, 0.9 * sighted.counts.robot_sightings);
   EXPECT_EQ(sighted.counts.out_of_time, 0);
+}
+
+TEST(TeamPipelineTest, ABlindRobotWithAnUnknownStartIsMergedByItsSightingsOfAnother) {
+  const ThreeRobotRun sighted = RunThreeRobots(Mode::kTeamWithSightings);
+  const ThreeRobotRun unknown = RunThreeRobots(Mode::kSightingsFromAnUnknownStart);
+  ASSERT_TRUE(unknown.merge.has_value()) << unknown.counts.frame_links << " links";
+  std::printf(
+      "robot 2 merged at %.1f s (%s), %lld links; mean error after it %.4f m (known "
+      "start %.4f)\n",
+      unknown.merge->time, unknown.merge->evidence.c_str(),
+      static_cast<long long>(unknown.counts.frame_links), unknown.error[2], sighted.error[2]);
+  EXPECT_NE(unknown.merge->evidence.find("sightings"), std::string::npos);
+  EXPECT_LT(unknown.merge->time, 20.0);
+  EXPECT_LT(unknown.error[2], 2 * sighted.error[2] + 0.005);
 }
 
 TEST(TeamPipelineTest, SightingsFromOneRelativePoseCountOnceWithAMinimumMotion) {
@@ -414,6 +437,12 @@ TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
   EXPECT_NE(status.message().find("EKF only"), std::string::npos) << status.message();
   options.algorithm = Algorithm::kEkf;
   EXPECT_EQ(TeamPipeline::Create(options, {}, &team).code(), StatusCode::kInvalidArgument);
+  TeamOptions bad;
+  bad.merge_min_links = -1;
+  EXPECT_EQ(TeamPipeline::Create(options, starts, &team, bad).code(), StatusCode::kInvalidArgument);
+  bad = {};
+  bad.unknown_starts = {0};  // Robot 0's start is the team's frame.
+  EXPECT_EQ(TeamPipeline::Create(options, starts, &team, bad).code(), StatusCode::kInvalidArgument);
   EXPECT_TRUE(TeamPipeline::Create(options, starts, &team).ok());
   EXPECT_EQ(team->AddRobotSighting({0.0, 0, 0, 1.0, 0.0}).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(team->AddRobotSighting({0.0, 0, 1, -1.0, 0.0}).code(), StatusCode::kInvalidArgument);
