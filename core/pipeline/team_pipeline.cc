@@ -129,19 +129,29 @@ TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& te
       links_(robots_.size()),
       random_(options.particles.seed + 2) {}
 
+Status TeamPipeline::CheckRobot(int r) const {
+  if (r >= 0 && r < robot_count()) return Status::Ok();
+  return Status::InvalidArgument("robot " + std::to_string(r) + ": the team has robots 0 to " +
+                                 std::to_string(robot_count() - 1));
+}
+
 Status TeamPipeline::AddOdometry(int r, const OdometryPose& odometry) {
+  RSP_RETURN_IF_ERROR(CheckRobot(r));
   return robots_[r]->AddOdometry(odometry);
 }
 
 Status TeamPipeline::AddControl(int r, const ControlInput& control) {
+  RSP_RETURN_IF_ERROR(CheckRobot(r));
   return robots_[r]->AddControl(control);
 }
 
 Status TeamPipeline::AddScan(int r, const LaserScan& scan) {
+  RSP_RETURN_IF_ERROR(CheckRobot(r));
   return AfterInput(r, robots_[r]->AddScan(scan));
 }
 
 Status TeamPipeline::AddObservations(int r, const ObservationSet& observations) {
+  RSP_RETURN_IF_ERROR(CheckRobot(r));
   return AfterInput(r, robots_[r]->AddObservations(observations));
 }
 

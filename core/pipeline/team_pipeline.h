@@ -129,7 +129,8 @@ class TeamPipeline {
   int robot_count() const { return static_cast<int>(robots_.size()); }
   const SlamPipeline& robot(int r) const { return *robots_[r]; }
 
-  // A robot's input, as SlamPipeline's; an unmerged robot's scan is then searched for a merge.
+  // A robot's input, as SlamPipeline's (INVALID_ARGUMENT for an unknown robot); an unmerged
+  // robot's scan is then searched for a merge.
   Status AddOdometry(int r, const OdometryPose& odometry);
   Status AddControl(int r, const ControlInput& control);
   Status AddScan(int r, const LaserScan& scan);
@@ -143,6 +144,7 @@ class TeamPipeline {
 
   void Finish();  // Every robot's input has ended.
 
+  // Readers take r in 0 .. robot_count() - 1.
   // A robot's pose: in the team's frame once merged (merged(r)), in its own before.
   PoseEstimate pose(int r) const { return robots_[r]->pose(); }
   bool merged(int r) const { return merged_[r]; }
@@ -157,6 +159,7 @@ class TeamPipeline {
                const Eigen::Matrix2d& sighting_noise, std::shared_ptr<EkfSlam> shared,
                std::vector<std::unique_ptr<SlamPipeline>> robots, std::vector<bool> merged);
 
+  Status CheckRobot(int r) const;           // INVALID_ARGUMENT naming the team's robots.
   Status AfterInput(int r, Status status);  // Searches an unmerged robot's map for a merge.
   void TryMerge(int r);
   // The robot's landmarks (`points`, in some frame of its own) in the team's map, by identity

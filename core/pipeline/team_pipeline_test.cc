@@ -70,7 +70,8 @@ struct TwoRobots {
 
 TEST(TeamEkfTest, ARobotSightingsPredictionHasTheCentralDifferenceJacobian) {
   TwoRobots team;
-  for (const auto& [a, b] : {std::pair{1, 0}, std::pair{0, 1}}) {
+  for (const auto& [observer, seen] : {std::pair{1, 0}, std::pair{0, 1}}) {
+    const int a = observer, b = seen;  // A structured binding cannot be captured (C++17).
     team.ekf->SelectRobot(a);
     const Eigen::VectorXd x = team.ekf->state();
     const Eigen::MatrixXd P = team.ekf->covariance();
@@ -445,6 +446,8 @@ TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
   EXPECT_EQ(TeamPipeline::Create(options, starts, &team, bad).code(), StatusCode::kInvalidArgument);
   EXPECT_TRUE(TeamPipeline::Create(options, starts, &team).ok());
   EXPECT_EQ(team->AddRobotSighting({0.0, 0, 0, 1.0, 0.0}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(team->AddControl(2, {0.0, {0.0, 0.0}}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(team->AddControl(-1, {0.0, {0.0, 0.0}}).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(team->AddRobotSighting({0.0, 0, 1, -1.0, 0.0}).code(), StatusCode::kInvalidArgument);
 }
 
