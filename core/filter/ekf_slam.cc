@@ -706,7 +706,6 @@ std::vector<LandmarkEstimate> EkfSlam::landmarks() const {
 }
 
 bool EkfSlam::SaveState(StateWriter* out) const {
-  if (robots_ > 1) return false;  // Team snapshots: not yet (the layout holds one robot).
   // The used part of the state and covariance, and the capacity reserved around it (so that
   // later steps see the same memory layout).
   const int n = dimension();
@@ -728,6 +727,10 @@ bool EkfSlam::SaveState(StateWriter* out) const {
   out->Put<uint8_t>(motion_deferred_);
   out->Put(skipped_updates_);
   out->PutMatrix(rotation_directions_[0]);
+  if (robots_ > 1) {  // A team's (it is loaded into a team of as many robots).
+    out->Put<int32_t>(active_);
+    for (int r = 1; r < robots_; ++r) out->PutMatrix(rotation_directions_[r]);
+  }
   return true;
 }
 
@@ -740,10 +743,10 @@ Status EkfSlam::LoadState(StateReader* in) {
       !in->GetCount(&count, 2 * sizeof(int64_t) + sizeof(int) + 2 * sizeof(double))) {
     return in->Error("EKF state");
   }
-  const int64_t n = kRobot + 2 * static_cast<int64_t>(count);
-  // Reserve() grows by half from kRobot + 2 * 16: a larger capacity is damage, not a layout.
+  const int64_t n = landmark_base() + 2 * static_cast<int64_t>(count);
+  // Reserve() grows by half from the robots + 2 * 16: a larger capacity is damage, not a layout.
   if (x.size() != n || P.rows() != n || P.cols() != n || capacity < n ||
-      capacity > std::max<int64_t>(kRobot + 2 * 16, 2 * n + kRobot)) {
+      capacity > std::max<int64_t>(landmark_base() + 2 * 16, 2 * n + kRobot)) {
     return in->Error("EKF dimensions");
   }
   x_ = Eigen::VectorXd::Zero(capacity);
@@ -767,6 +770,14 @@ Status EkfSlam::LoadState(StateReader* in) {
     return in->Error("EKF bookkeeping");
   }
   motion_deferred_ = deferred != 0;
+  if (robots_ > 1) {
+    int32_t active = 0;
+    if (!in->Get(&active) || active < 0 || active >= robots_) return in->Error("EKF team robot");
+    active_ = active;
+    for (int r = 1; r < robots_; ++r) {
+      if (!in->GetMatrix(&rotation_directions_[r])) return in->Error("EKF team directions");
+    }
+  }
   return Status::Ok();
 }
 

@@ -12,8 +12,8 @@ namespace rsp::core {
 // One robot's view of a team's shared EKF: every call selects the robot, then forwards. A
 // robot's pipeline (its clock, association, map maintenance and health) runs on it unchanged,
 // while the estimate, map and correlations are the team's. Selecting changes which robot's
-// motion is deferred, not the estimate, so the const queries select too. Team snapshots are not
-// written yet: a view cannot be saved (SaveState false), so a team session is not durable.
+// motion is deferred, not the estimate, so the const queries select too. A view holds no state
+// of its own: the shared filter is saved once, by TeamPipeline::SaveState.
 class TeamMember : public SlamFilter {
  public:
   TeamMember(std::shared_ptr<EkfSlam> team, int robot) : team_(std::move(team)), robot_(robot) {}
@@ -69,6 +69,8 @@ class TeamMember : public SlamFilter {
   bool InflatePoseCovariance(const Eigen::Matrix3d& added) override {
     return Selected().InflatePoseCovariance(added);
   }
+  bool SaveState(StateWriter*) const override { return true; }
+  Status LoadState(StateReader*) override { return Status::Ok(); }
 
  private:
   EkfSlam& Selected() const {

@@ -548,6 +548,110 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
   return Status::Ok();
 }
 
+bool TeamPipeline::SaveState(StateWriter* out) const {
+  if (!shared_->SaveState(out)) return false;
+  for (int r = 0; r < robot_count(); ++r) {
+    out->Put<uint8_t>(merged_[r]);
+    if (!robots_[r]->SaveState(out)) return false;  // An unmerged robot's own EKF with it.
+    out->Put(searched_corrections_[r]);
+    out->Put<uint64_t>(links_[r].size());
+    for (const FrameLink& link : links_[r]) {
+      out->Put(link.time);
+      out->PutMatrix(link.own);
+      out->PutMatrix(link.team);
+      out->Put(link.var_m2);
+      out->Put(link.own_trace_m2);
+    }
+  }
+  out->Put<uint64_t>(merges_.size());
+  for (const TeamMerge& merge : merges_) {
+    out->Put<int32_t>(merge.robot);
+    out->Put(merge.time);
+    out->Put(merge.evidence);
+    out->Put(merge.team_T_own);
+    out->Put(merge.pose);
+    out->Put<int32_t>(merge.landmarks);
+    out->Put(merge.rms_residual_m);
+    out->Put<int32_t>(merge.landmarks_left);
+  }
+  out->Put(last_refusal_);
+  out->PutEngine(random_);
+  const TeamCounts& c = counts_;
+  for (const int64_t count : {c.robot_sightings, c.applied, c.rejected_by_gate, c.out_of_time,
+                              c.repeated, c.uncertain_heading, c.unmerged, c.merge_searches,
+                              c.merges_refused, c.merges_too_uncertain, c.frame_links}) {
+    out->Put(count);
+  }
+  out->Put<uint64_t>(last_sighting_.size());
+  for (const auto& [pair, poses] : last_sighting_) {  // A std::map: in key order.
+    out->Put<int32_t>(pair.first);
+    out->Put<int32_t>(pair.second);
+    out->Put(poses.first);
+    out->Put(poses.second);
+  }
+  return true;
+}
+
+Status TeamPipeline::LoadState(StateReader* in) {
+  RSP_RETURN_IF_ERROR(shared_->LoadState(in));
+  for (int r = 0; r < robot_count(); ++r) {
+    uint8_t merged = 0;
+    if (!in->Get(&merged)) return in->Error("team robot");
+    if (merged && !merged_[r]) {  // Merged since: on the shared filter, as it was then.
+      robots_[r]->ReplaceFilter(std::make_unique<TeamMember>(shared_, r));
+      merged_[r] = true;
+    } else if (!merged && merged_[r]) {
+      return in->Error("team: robot " + std::to_string(r) + " has a known start here");
+    }
+    RSP_RETURN_IF_ERROR(robots_[r]->LoadState(in));
+    uint64_t links = 0;
+    if (!in->Get(&searched_corrections_[r]) || !in->GetCount(&links, 4 * sizeof(double)) ||
+        links > kMaxMergeLinks + 1) {
+      return in->Error("team links");
+    }
+    links_[r].assign(links, {});
+    for (FrameLink& link : links_[r]) {
+      if (!in->Get(&link.time) || !in->GetMatrix(&link.own) || !in->GetMatrix(&link.team) ||
+          !in->Get(&link.var_m2) || !in->Get(&link.own_trace_m2)) {
+        return in->Error("team link");
+      }
+    }
+  }
+  uint64_t merges = 0;
+  if (!in->GetCount(&merges, 4 * sizeof(double))) return in->Error("team merges");
+  merges_.assign(merges, {});
+  for (TeamMerge& merge : merges_) {
+    int32_t robot = 0, landmarks = 0, left = 0;
+    if (!in->Get(&robot) || !in->Get(&merge.time) || !in->Get(&merge.evidence) ||
+        !in->Get(&merge.team_T_own) || !in->Get(&merge.pose) || !in->Get(&landmarks) ||
+        !in->Get(&merge.rms_residual_m) || !in->Get(&left) || robot < 0 || robot >= robot_count()) {
+      return in->Error("team merge");
+    }
+    merge.robot = robot;
+    merge.landmarks = landmarks;
+    merge.landmarks_left = left;
+  }
+  TeamCounts& c = counts_;
+  if (!in->Get(&last_refusal_) || !in->GetEngine(&random_)) return in->Error("team");
+  for (int64_t* count : {&c.robot_sightings, &c.applied, &c.rejected_by_gate, &c.out_of_time,
+                         &c.repeated, &c.uncertain_heading, &c.unmerged, &c.merge_searches,
+                         &c.merges_refused, &c.merges_too_uncertain, &c.frame_links}) {
+    if (!in->Get(count)) return in->Error("team counts");
+  }
+  uint64_t pairs = 0;
+  if (!in->GetCount(&pairs, 8 + 6 * sizeof(double))) return in->Error("team sightings");
+  last_sighting_.clear();
+  for (uint64_t k = 0; k < pairs; ++k) {
+    int32_t a = 0, b = 0;
+    std::pair<Pose2, Pose2> poses;
+    if (!in->Get(&a) || !in->Get(&b) || !in->Get(&poses.first) || !in->Get(&poses.second)) {
+      return in->Error("team sighting");
+    }
+    last_sighting_[{a, b}] = poses;
+  }
+  return Status::Ok();
+}
+
 void TeamPipeline::Finish() {
   for (auto& robot : robots_) robot->Finish();
 }

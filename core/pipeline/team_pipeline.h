@@ -111,7 +111,7 @@ struct TeamMerge {
 // join their blocks. A robot with an unknown start maps alone until its map is found in the
 // team's (by landmark identities where both have them, else by constellation), then its map is
 // joined and the shared landmarks fused (EkfSlam::JoinRobotMap, MergeLandmarks).
-// Today: the EKF, mapping; not saved in snapshots.
+// Today: the EKF, mapping.
 class TeamPipeline {
  public:
   // A sighting is applied only when both robots' estimates stand within this of its time (the
@@ -143,6 +143,12 @@ class TeamPipeline {
   Status AddRobotSighting(const RobotSighting& sighting);
 
   void Finish();  // Every robot's input has ended.
+
+  // The whole team (the shared EKF, each robot's pipeline or own EKF, merges, links, counts) as
+  // bytes, and back into a team created with the same options, robots and team options: after
+  // it both go on bit for bit alike. After a failed load, discard the team.
+  bool SaveState(StateWriter* out) const;
+  Status LoadState(StateReader* in);
 
   // Readers take r in 0 .. robot_count() - 1.
   // A robot's pose: in the team's frame once merged (merged(r)), in its own before.
@@ -193,11 +199,12 @@ class TeamPipeline {
   // An unmerged robot's corrections at its last search.
   std::vector<int64_t> searched_corrections_;
   struct FrameLink {
-    double time;
-    Eigen::Vector2d own;   // A robot's position in the unmerged robot's frame,
-    Eigen::Vector2d team;  // and in the team's.
-    double var_m2;         // Its position variance: the sighting's and the merged robot's,
-    double own_trace_m2;   // and the unmerged robot's position variance (trace) when made.
+    double time = 0.0;
+    Eigen::Vector2d own =
+        Eigen::Vector2d::Zero();  // A robot's position in the unmerged robot's frame,
+    Eigen::Vector2d team = Eigen::Vector2d::Zero();  // and in the team's.
+    double var_m2 = 0.0;        // Its position variance: the sighting's and the merged robot's,
+    double own_trace_m2 = 0.0;  // and the unmerged robot's position variance (trace) when made.
   };
   std::vector<std::deque<FrameLink>> links_;  // Per unmerged robot, the newest window.
   std::vector<TeamMerge> merges_;

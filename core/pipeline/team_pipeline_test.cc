@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <random>
 
+#include "core/common/state_io.h"
 #include "core/eval/experiment.h"
 #include "core/motion/motion_model.h"
 #include "core/observation/range_bearing_model.h"
@@ -398,6 +399,57 @@ TEST(TeamPipelineTest, ARobotsOwnMapJoinsTheTeamsWithItsLandmarksFused) {
   EXPECT_LT((run.merge.team_T_own.translation() - second.initial_pose.translation()).norm(), 0.1);
   EXPECT_LT(run.final_error_m, 0.05);
   EXPECT_EQ(run.landmarks, 10);  // Every shared post fused, not mapped twice.
+}
+
+// The 4 x 4 loop with robot 1's start unknown, saved at `save_at` steps and loaded into a new
+// team: both go on alike to the end, bit for bit.
+void ExpectASavedTeamGoesOnAsTheOriginal(int save_at, bool merged_when_saved) {
+  const Scenario first = FourByFourLoop();
+  const Scenario second = StartingAt(2, {3.4, 3.4}, first);
+  const PipelineOptions options = DefaultPipelineOptions(first);
+  TeamOptions team_options;
+  team_options.unknown_starts = {1};
+  const std::vector<PoseEstimate> starts = {{first.initial_pose, Eigen::Matrix3d::Zero()}, {}};
+  std::unique_ptr<TeamPipeline> team, restored;
+  ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, team_options).ok());
+  ASSERT_TRUE(TeamPipeline::Create(options, starts, &restored, team_options).ok());
+  Simulator simulators[2] = {{first, SimulatorOptions{}, 21}, {second, SimulatorOptions{}, 22}};
+  SimulationStep step;
+  for (int k = 0; k < 12000; ++k) {
+    if (k == save_at) {
+      EXPECT_EQ(team->merged(1), merged_when_saved);
+      StateWriter out;
+      ASSERT_TRUE(team->SaveState(&out));
+      const std::string bytes = out.Take();
+      StateReader in(bytes);
+      in.set_layout(kStateLayout);
+      ASSERT_TRUE(restored->LoadState(&in).ok());
+    }
+    for (int r = 0; r < 2; ++r) {
+      if (!simulators[r].Next(&step)) continue;
+      for (TeamPipeline* t : {team.get(), restored.get()}) {
+        if (k < save_at && t == restored.get()) continue;
+        if (step.scan) {
+          ASSERT_TRUE(t->AddScan(r, *step.scan).ok());
+        }
+        ASSERT_TRUE(t->AddOdometry(r, step.odometry).ok());
+      }
+    }
+  }
+  ASSERT_TRUE(team->merged(1));
+  EXPECT_TRUE(restored->merged(1));
+  EXPECT_EQ(team->filter().state(), restored->filter().state());
+  EXPECT_EQ(team->filter().covariance(), restored->filter().covariance());
+  EXPECT_EQ(team->merges().size(), restored->merges().size());
+  EXPECT_EQ(team->counts().merge_searches, restored->counts().merge_searches);
+}
+
+TEST(TeamPipelineTest, ATeamSavedBeforeARobotMergesGoesOnBitForBit) {
+  ExpectASavedTeamGoesOnAsTheOriginal(/*save_at=*/2000, /*merged_when_saved=*/false);  // 20 s.
+}
+
+TEST(TeamPipelineTest, ATeamSavedAfterARobotMergedGoesOnBitForBit) {
+  ExpectASavedTeamGoesOnAsTheOriginal(/*save_at=*/6000, /*merged_when_saved=*/true);  // 60 s.
 }
 
 TEST(TeamPipelineTest, AMapThatFitsTheTeamsTwoWaysIsNeverMerged) {
