@@ -37,7 +37,8 @@ struct EkfOptions {
 // and the measurement h(x) = (|l - s| + b_r, bearing), so H_r gains dh/db_r = (1, 0).
 // A disabled calibration has zero prior and zero walk: its rows of P stay zero, K never moves
 // it, and the filter is the plain pose-only EKF.
-// Invariants: P is symmetric positive semi-definite, (7 + 2N) x (7 + 2N); theta_r is wrapped.
+// Invariants: P is symmetric positive semi-definite, (7R + 2N) x (7R + 2N) for R robots (1 but
+// in a team); every theta_r is wrapped.
 // Between corrections P_ lags the motion: the robot block is robot_covariance_, and the true
 // P(l, r) is P_(l, r) deferred_F_^T (deferred_F_ the product of the predictions' Jacobians);
 // ApplyDeferredMotion brings P_ up to date before anything reads or writes it whole.

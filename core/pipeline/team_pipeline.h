@@ -111,7 +111,8 @@ struct TeamMerge {
 // join their blocks. A robot with an unknown start maps alone until its map is found in the
 // team's (by landmark identities where both have them, else by constellation), then its map is
 // joined and the shared landmarks fused (EkfSlam::JoinRobotMap, MergeLandmarks).
-// Today: the EKF, mapping.
+// Today: the EKF, mapping. Not thread-safe: one owner (the views select robots in the shared
+// filter, even from const queries).
 class TeamPipeline {
  public:
   // A sighting is applied only when both robots' estimates stand within this of its time (the

@@ -88,6 +88,26 @@ TEST(TeamEkfTest, ARobotSightingsPredictionHasTheCentralDifferenceJacobian) {
   }
 }
 
+TEST(TeamEkfTest, ASightingStraightBehindHasTheCentralDifferenceJacobianAcrossPi) {
+  // Robot 1 just behind robot 0's sensor, a little to either side: bearings near +pi and -pi.
+  const RangeBearingModel sensor({0.1, 0.0, 0.0});
+  for (const double side : {1e-3, -1e-3}) {
+    EkfSlam ekf(std::vector<PoseEstimate>{{{0.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-3},
+                                          {{-1.5, side, 0.7}, Eigen::Matrix3d::Identity() * 2e-3}},
+                MakeMotionModel({}), MotionNoiseOptions{}, sensor);
+    ekf.SelectRobot(0);
+    const Eigen::VectorXd x = ekf.state();
+    const auto h = [&](const Eigen::VectorXd& s) -> Eigen::VectorXd {
+      return sensor.Predict(Pose2::FromVector(s.head<3>()), s.segment<2>(kR), nullptr, nullptr);
+    };
+    const Eigen::MatrixXd J = testing::NumericJacobian(h, x, {1});
+    const LandmarkPrediction predicted = ekf.PredictRobotObservation(1);
+    EXPECT_NEAR(std::abs(predicted.z_hat.y()), kPi, 0.01);
+    const Eigen::Matrix2d expected = J * ekf.covariance() * J.transpose();
+    EXPECT_LT((predicted.covariance - expected).norm(), 1e-7 * expected.norm()) << side;
+  }
+}
+
 TEST(TeamEkfTest, ARobotSightingIsTheKalmanUpdateOverBothRobotBlocks) {
   TwoRobots team;
   team.ekf->SelectRobot(0);
