@@ -54,13 +54,11 @@ EkfSlam::EkfSlam(const std::vector<PoseEstimate>& robots,
                  std::shared_ptr<const MotionModel> motion_model, const MotionNoiseOptions& noise,
                  const ObservationModel& sensor, const CalibrationSetup& calibration,
                  const EkfOptions& options)
-    : motion_model_(std::move(motion_model)),
-      noise_(noise),
-      sensor_(sensor.Clone()),
-      calibration_(calibration),
+    : calibration_(calibration),
       options_(options),
       robots_(std::max<int>(1, static_cast<int>(robots.size()))) {
   assert(!robots.empty());
+  models_.assign(robots_, {std::move(motion_model), noise, sensor.Clone()});
   Reserve(landmark_base() + 2 * 16);
   for (int r = 0; r < robots_; ++r) {
     const int o = kRobot * r;
@@ -78,6 +76,12 @@ EkfSlam::EkfSlam(const std::vector<PoseEstimate>& robots,
     }
   }
   robot_covariance_ = P_.block<kRobot, kRobot>(0, 0).selfadjointView<Eigen::Lower>();
+}
+
+void EkfSlam::SetRobotModels(int robot, std::shared_ptr<const MotionModel> motion_model,
+                             const MotionNoiseOptions& noise, const ObservationModel& sensor) {
+  assert(robot >= 0 && robot < robots_);
+  models_[robot] = {std::move(motion_model), noise, sensor.Clone()};
 }
 
 void EkfSlam::SelectRobot(int robot) {
@@ -126,13 +130,13 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   c.set_odometry(x_.segment<3>(o + kCalibration));
   Eigen::Matrix<double, 2, 3> G_c;
   const Increment calibrated = Calibrate(increment, dt, c, calibration_.turn_bias_per_second, &G_c);
-  const MotionStep step = motion_model_->Apply(robot(), calibrated);
+  const MotionStep step = models().motion->Apply(robot(), calibrated);
   rotation_directions_[active_] = step.J_pose * rotation_directions_[active_];
   RobotMatrix F = RobotMatrix::Identity();
   F.topLeftCorner<3, 3>() = step.J_pose;
   F.block<3, 3>(0, kCalibration) = step.J_increment * G_c;
   RobotMatrix Q = RobotMatrix::Zero();
-  Q.topLeftCorner<3, 3>() = ProcessNoise(step, calibrated, dt, noise_);
+  Q.topLeftCorner<3, 3>() = ProcessNoise(step, calibrated, dt, models().noise);
   Q.block<3, 3>(kCalibration, kCalibration) = OdometryCalibrationWalk(calibration_.options, dt);
   if (calibration_.options.range_bias) {
     Q(kRangeBias, kRangeBias) = calibration_.options.range_bias_var_per_s * dt;
@@ -175,7 +179,7 @@ Eigen::Vector2d EkfSlam::PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Ma
 Eigen::Vector2d EkfSlam::PredictPoint(int i, const Eigen::Vector2d& n_point, RobotJacobian* H_r,
                                       Eigen::Matrix2d* H_l) const {
   Eigen::Matrix<double, 2, 3> H_pose;
-  Eigen::Vector2d z_hat = sensor_->Predict(robot(), x_.segment<2>(i), &H_pose, H_l);
+  Eigen::Vector2d z_hat = models().sensor->Predict(robot(), x_.segment<2>(i), &H_pose, H_l);
   const double sigma = options_.observability_constraint_heading_sigma_rad;
   if (robot_covariance_(2, 2) < sigma * sigma) {
     Eigen::Matrix<double, 2, 5> H;
@@ -424,7 +428,7 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   // The landmark from the range less the bias: G_r over the robot block gains dl/db_r.
   Eigen::Matrix<double, 2, 3> G_pose;
   Eigen::Matrix2d G_z;
-  const Eigen::Vector2d l = sensor_->Invert(
+  const Eigen::Vector2d l = models().sensor->Invert(
       robot(), {observation.range - x_(offset() + kRangeBias), observation.bearing}, &G_pose, &G_z);
   RobotJacobian G_r = RobotJacobian::Zero();
   G_r.leftCols<3>() = G_pose;
@@ -554,7 +558,7 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
 
 std::vector<int64_t> EkfSlam::LandmarksNearSensor(double radius) const {
   const Eigen::Vector2d sensor_position =
-      robot().TransformPoint(sensor_->robot_T_sensor().translation());
+      robot().TransformPoint(models().sensor->robot_T_sensor().translation());
   const double radius2 = radius * radius;
   std::vector<int64_t> near;
   for (size_t k = 0; k < landmarks_.size(); ++k) {

@@ -62,6 +62,11 @@ class EkfSlam : public SlamFilter {
           const MotionNoiseOptions& noise, const ObservationModel& sensor,
           const CalibrationSetup& calibration = {}, const EkfOptions& options = {});
 
+  // A team robot's own motion model, noise and sensor mounting (by default all robots have the
+  // ones the filter was built with).
+  void SetRobotModels(int robot, std::shared_ptr<const MotionModel> motion_model,
+                      const MotionNoiseOptions& noise, const ObservationModel& sensor);
+
   // The robot the single-robot operations act on from now on, 0 .. robot_count() - 1.
   void SelectRobot(int robot);
   int selected_robot() const { return active_; }
@@ -157,9 +162,14 @@ class EkfSlam : public SlamFilter {
   Eigen::Vector2d PredictPoint(int i, const Eigen::Vector2d& n_point, RobotJacobian* H_r,
                                Eigen::Matrix2d* H_l) const;
 
-  std::shared_ptr<const MotionModel> motion_model_;
-  MotionNoiseOptions noise_;
-  std::shared_ptr<const ObservationModel> sensor_;  // Shared by copies: immutable.
+  // Each robot's motion model, noise and sensor (a team's robots may differ).
+  struct RobotModels {
+    std::shared_ptr<const MotionModel> motion;
+    MotionNoiseOptions noise;
+    std::shared_ptr<const ObservationModel> sensor;  // Shared by copies: immutable.
+  };
+  const RobotModels& models() const { return models_[active_]; }  // The selected robot's.
+  std::vector<RobotModels> models_;
   CalibrationSetup calibration_;
   EkfOptions options_;
   Eigen::VectorXd x_;

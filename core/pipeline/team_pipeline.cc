@@ -55,10 +55,10 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
                             std::unique_ptr<TeamPipeline>* team, const TeamOptions& team_options) {
   ValidPipelineOptions valid;
   RSP_RETURN_IF_ERROR(ValidPipelineOptions::Make(options, &valid));
-  const ObservationNoiseOptions sighting_noise =
-      team_options.sighting_noise.value_or(options.observation_noise);
-  if (const Status status = sighting_noise.Validate(); !status.ok()) {
-    return Status::InvalidArgument("robot sighting noise: " + status.message());
+  if (team_options.sighting_noise) {
+    if (const Status status = team_options.sighting_noise->Validate(); !status.ok()) {
+      return Status::InvalidArgument("robot sighting noise: " + status.message());
+    }
   }
   if (options.algorithm != Algorithm::kEkf) {
     return Status::InvalidArgument(
@@ -96,32 +96,62 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
         std::to_string(kMaxMergeLinks) +
         " links, positive sigmas and window, and no negative distance or bound");
   }
-  const RangeBearingModel sensor(options.laser.robot_T_sensor);
+  // Each robot's own options (its laser and mounting, motion noise, extraction, association and
+  // maintenance), or the team's.
+  std::vector<ValidPipelineOptions> own(robots.size(), valid);
+  if (!t.robot_options.empty()) {
+    if (t.robot_options.size() != robots.size()) {
+      return Status::InvalidArgument("team options: robot options for " +
+                                     std::to_string(t.robot_options.size()) + " of " +
+                                     std::to_string(robots.size()) + " robots (none, or each)");
+    }
+    for (size_t r = 0; r < robots.size(); ++r) {
+      if (const Status status = ValidPipelineOptions::Make(t.robot_options[r], &own[r]);
+          !status.ok()) {
+        return Status::InvalidArgument("robot " + std::to_string(r) + ": " + status.message());
+      }
+      // One calibration setup for the team: its turn bias has one unit.
+      if (own[r]->algorithm != Algorithm::kEkf || own[r]->motion.type != options.motion.type) {
+        return Status::InvalidArgument("robot " + std::to_string(r) +
+                                       ": a team's robots run the EKF with the team's motion "
+                                       "model type (their noise and laser may differ)");
+      }
+    }
+  }
   const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};
-  auto shared = std::make_shared<EkfSlam>(robots, MakeMotionModel(options.motion),
-                                          options.motion.noise, sensor, calibration, options.ekf);
+  auto shared = std::make_shared<EkfSlam>(
+      robots, MakeMotionModel(options.motion), options.motion.noise,
+      RangeBearingModel(options.laser.robot_T_sensor), calibration, options.ekf);
   std::vector<std::unique_ptr<SlamPipeline>> pipelines(robots.size());
+  std::vector<Eigen::Matrix2d> sighting_noise;
   for (size_t r = 0; r < robots.size(); ++r) {
+    const PipelineOptions& mine = *own[r];
+    shared->SetRobotModels(static_cast<int>(r), MakeMotionModel(mine.motion), mine.motion.noise,
+                           RangeBearingModel(mine.laser.robot_T_sensor));
+    // A sighting by this robot: its own sensor's noise unless the team sets one.
+    sighting_noise.push_back(
+        t.sighting_noise.value_or(mine.observation_noise).Covariance(mine.laser));
     if (!merged[r]) {  // Alone, in its own frame, until merged.
-      RSP_RETURN_IF_ERROR(SlamPipeline::Create(valid, robots[r], &pipelines[r]));
+      RSP_RETURN_IF_ERROR(SlamPipeline::Create(own[r], robots[r], &pipelines[r]));
       continue;
     }
-    PipelineStages stages = MakePipelineStages(*valid, robots[r]);
+    PipelineStages stages = MakePipelineStages(mine, robots[r]);
     stages.filter = std::make_unique<TeamMember>(shared, static_cast<int>(r));
-    pipelines[r] = std::make_unique<SlamPipeline>(*valid, std::move(stages));
+    pipelines[r] = std::make_unique<SlamPipeline>(mine, std::move(stages));
   }
-  team->reset(new TeamPipeline(*valid, team_options, sighting_noise.Covariance(options.laser),
-                               std::move(shared), std::move(pipelines), std::move(merged)));
+  team->reset(new TeamPipeline(*valid, team_options, std::move(sighting_noise), std::move(shared),
+                               std::move(pipelines), std::move(merged)));
   return Status::Ok();
 }
 
 TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
-                           const Eigen::Matrix2d& sighting_noise, std::shared_ptr<EkfSlam> shared,
+                           std::vector<Eigen::Matrix2d> sighting_noise,
+                           std::shared_ptr<EkfSlam> shared,
                            std::vector<std::unique_ptr<SlamPipeline>> robots,
                            std::vector<bool> merged)
     : options_(options),
       team_options_(team_options),
-      sighting_noise_(sighting_noise),
+      sighting_noise_(std::move(sighting_noise)),
       shared_(std::move(shared)),
       robots_(std::move(robots)),
       merged_(std::move(merged)),
@@ -354,11 +384,11 @@ void TeamPipeline::Join(int r, const PoseEstimate& fitted, const std::string& ev
                      fitted.pose, landmarks, rms_m, landmarks_left});
 }
 
-void TeamPipeline::LinkFrames(int r, const Eigen::Vector2d& own_point,
+void TeamPipeline::LinkFrames(int r, int observer, const Eigen::Vector2d& own_point,
                               const Eigen::Vector2d& team_point, double time, double merged_var,
                               double range) {
   ++counts_.frame_links;
-  const Eigen::Matrix2d& noise = sighting_noise_;  // Over (range, bearing).
+  const Eigen::Matrix2d& noise = sighting_noise_[observer];  // Over (range, bearing).
   const double own_trace = robots_[r]->pose().covariance.topLeftCorner<2, 2>().trace();
   std::deque<FrameLink>& links = links_[r];
   links.push_back({time, own_point, team_point,
@@ -476,7 +506,7 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
     }
   }
   if (merged_[sighting.observer] != merged_[sighting.observed]) {  // A link of two frames.
-    const RangeBearingModel sensor(options_.laser.robot_T_sensor);
+    const RangeBearingModel sensor(robots_[sighting.observer]->options().laser.robot_T_sensor);
     const Eigen::Vector2d z(sighting.range, sighting.bearing);
     const int unmerged = merged_[sighting.observer] ? sighting.observed : sighting.observer;
     const Pose2 observer = robots_[sighting.observer]->pose().pose;
@@ -490,8 +520,8 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
     const double merged_var =
         0.5 * merged_covariance.topLeftCorner<2, 2>().trace() +
         (own_observer ? 0.0 : merged_covariance(2, 2) * sighting.range * sighting.range);
-    LinkFrames(unmerged, own_observer ? seen : other, own_observer ? other : seen, sighting.time,
-               merged_var, sighting.range);
+    LinkFrames(unmerged, sighting.observer, own_observer ? seen : other,
+               own_observer ? other : seen, sighting.time, merged_var, sighting.range);
     return Status::Ok();
   }
   if (!merged_[sighting.observer]) {
@@ -530,7 +560,7 @@ Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
   RangeBearing z;
   z.range = sighting.range;
   z.bearing = sighting.bearing;
-  z.covariance = sighting_noise_;
+  z.covariance = sighting_noise_[sighting.observer];
   shared_->SelectRobot(sighting.observer);
   const LandmarkPrediction predicted = shared_->PredictRobotObservation(sighting.observed);
   const Eigen::Vector2d nu(z.range - predicted.z_hat.x(),

@@ -26,8 +26,13 @@ struct RobotSighting {
 };
 
 struct TeamOptions {
-  // The noise of sightings of robots; unset: the landmark sightings' (observation_noise).
+  // The noise of sightings of robots; unset: each observer's landmark sightings'
+  // (observation_noise on its laser).
   std::optional<ObservationNoiseOptions> sighting_noise;
+  // Each robot's own options (its laser and mounting, observation and motion noise, extraction,
+  // association, maintenance), one per robot; empty: every robot has the team's. The EKF,
+  // calibration and consistency options and the motion model type are the team's.
+  std::vector<PipelineOptions> robot_options;
   // A pair's sighting is used only once the two robots have moved apart or turned this much
   // (metres, and radians times this) since its last used one: sightings from one relative pose
   // share their errors (the marker's offset, the camera's bias), so they are not independent
@@ -163,7 +168,7 @@ class TeamPipeline {
 
  private:
   TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
-               const Eigen::Matrix2d& sighting_noise, std::shared_ptr<EkfSlam> shared,
+               std::vector<Eigen::Matrix2d> sighting_noise, std::shared_ptr<EkfSlam> shared,
                std::vector<std::unique_ptr<SlamPipeline>> robots, std::vector<bool> merged);
 
   Status CheckRobot(int r) const;           // INVALID_ARGUMENT naming the team's robots.
@@ -185,15 +190,15 @@ class TeamPipeline {
   void JoinOwnMap(int r, const EkfSlam& own);  // TeamOptions::merge_own_map.
   // A sighting between unmerged robot `r` and a merged one, as a link of the two frames; then a
   // merge by the links.
-  void LinkFrames(int r, const Eigen::Vector2d& own_point, const Eigen::Vector2d& team_point,
-                  double time, double merged_var, double range);
+  void LinkFrames(int r, int observer, const Eigen::Vector2d& own_point,
+                  const Eigen::Vector2d& team_point, double time, double merged_var, double range);
   // Joins robot r at `fitted` (its pose in the team's frame), with the evidence in words.
   void Join(int r, const PoseEstimate& fitted, const std::string& evidence, int landmarks,
             double rms_m, int landmarks_left);
 
   PipelineOptions options_;
   TeamOptions team_options_;
-  Eigen::Matrix2d sighting_noise_;
+  std::vector<Eigen::Matrix2d> sighting_noise_;  // Of a sighting, by its observer.
   std::shared_ptr<EkfSlam> shared_;
   std::vector<std::unique_ptr<SlamPipeline>> robots_;
   std::vector<bool> merged_;

@@ -500,6 +500,53 @@ TEST(TeamPipelineTest, AMapThatFitsTheTeamsTwoWaysIsNeverMerged) {
   EXPECT_GT(run.counts.merges_refused, 0);
 }
 
+// Two robots on Case Study One, robot 1's laser mounted 0.25 m ahead (robot 0's: 0.1 m): the
+// mean position error of robot 1 with its own options, or with the team's.
+double SecondRobotErrorWithItsMount(bool own_options) {
+  const Scenario first = StartingAt(1, {1.1, 0.5});
+  Scenario second = StartingAt(2, {2.5, 1.5});
+  second.laser.robot_T_sensor = {0.25, 0.0, 0.0};
+  TeamOptions team_options;
+  if (own_options) {
+    team_options.robot_options = {DefaultPipelineOptions(first), DefaultPipelineOptions(second)};
+  }
+  std::unique_ptr<TeamPipeline> team;
+  EXPECT_TRUE(TeamPipeline::Create(DefaultPipelineOptions(first),
+                                   {{first.initial_pose, Eigen::Matrix3d::Zero()},
+                                    {second.initial_pose, Eigen::Matrix3d::Zero()}},
+                                   &team, team_options)
+                  .ok());
+  Simulator simulators[2] = {{first, SimulatorOptions{}, 31}, {second, SimulatorOptions{}, 32}};
+  SimulationStep step;
+  double error = 0.0;
+  int steps = 0;
+  for (bool running = true; running;) {
+    running = false;
+    for (int r = 0; r < 2; ++r) {
+      if (!simulators[r].Next(&step)) continue;
+      running = true;
+      if (step.scan) (void)team->AddScan(r, *step.scan);
+      (void)team->AddOdometry(r, step.odometry);
+      if (r == 1) {
+        error += (team->pose(1).pose.translation() - step.true_pose.translation()).norm();
+        ++steps;
+      }
+    }
+  }
+  return error / steps;
+}
+
+TEST(TeamPipelineTest, EachRobotMayHaveItsOwnLaserMount) {
+  const double own = SecondRobotErrorWithItsMount(true);
+  const double shared = SecondRobotErrorWithItsMount(false);
+  std::printf(
+      "robot 1, laser 0.25 m ahead: mean error %.4f m with its own mount, %.4f m taken "
+      "for the team's 0.1 m\n",
+      own, shared);
+  EXPECT_LT(own, 0.02);
+  EXPECT_LT(own, 0.5 * shared);
+}
+
 TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
   PipelineOptions options;
   options.algorithm = Algorithm::kSmoother;
@@ -512,6 +559,9 @@ TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
   EXPECT_EQ(TeamPipeline::Create(options, {}, &team).code(), StatusCode::kInvalidArgument);
   TeamOptions bad;
   bad.merge_min_links = -1;
+  EXPECT_EQ(TeamPipeline::Create(options, starts, &team, bad).code(), StatusCode::kInvalidArgument);
+  bad = {};
+  bad.robot_options = {options};  // One of two.
   EXPECT_EQ(TeamPipeline::Create(options, starts, &team, bad).code(), StatusCode::kInvalidArgument);
   bad = {};
   bad.unknown_starts = {0};  // Robot 0's start is the team's frame.
