@@ -31,7 +31,6 @@
 #include "clients/datasets/mrclam.h"
 #include "core/pipeline/slam_pipeline.h"
 #include "proto/config_file.h"
-#include "proto/config_options.h"
 #include "proto/conversion.h"
 
 namespace {
@@ -201,10 +200,8 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1, 100));
   CLI11_PARSE(app, argc, argv);
 
-  rsp::v1::SessionConfig config;
   core::PipelineOptions shipped;
-  if (core::Status status = proto::LoadConfigFile(config_file, &config);
-      !status.ok() || !(status = proto::FromProto(config, &shipped)).ok()) {
+  if (const core::Status status = proto::LoadPipelineOptions(config_file, &shipped); !status.ok()) {
     std::fprintf(stderr, "%s\n", status.message().c_str());
     return 1;
   }

@@ -19,7 +19,6 @@
 #include "core/observation/range_bearing_model.h"
 #include "core/pipeline/team_pipeline.h"
 #include "proto/config_file.h"
-#include "proto/config_options.h"
 #include "proto/conversion.h"
 
 namespace {
@@ -238,10 +237,8 @@ int main(int argc, char** argv) {
                  "TeamOptions.min_relative_motion_m (0: every sighting)");
   CLI11_PARSE(app, argc, argv);
 
-  rsp::v1::SessionConfig config;
   core::PipelineOptions options;
-  if (core::Status status = proto::LoadConfigFile(config_file, &config);
-      !status.ok() || !(status = proto::FromProto(config, &options)).ok()) {
+  if (const core::Status status = proto::LoadPipelineOptions(config_file, &options); !status.ok()) {
     std::fprintf(stderr, "%s\n", status.message().c_str());
     return 1;
   }

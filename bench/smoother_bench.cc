@@ -19,7 +19,6 @@
 #include "core/eval/experiment.h"
 #include "core/sim/scenario.h"
 #include "proto/config_file.h"
-#include "proto/config_options.h"
 #include "proto/conversion.h"
 
 namespace {
@@ -81,10 +80,8 @@ int RunVictoriaPark(const std::string& folder, const std::string& config_file) {
     std::fprintf(stderr, "%s\n", status.message().c_str());
     return 1;
   }
-  rsp::v1::SessionConfig config;
   core::PipelineOptions options;
-  if (core::Status status = proto::LoadConfigFile(config_file, &config);
-      !status.ok() || !(status = proto::FromProto(config, &options)).ok()) {
+  if (const core::Status status = proto::LoadPipelineOptions(config_file, &options); !status.ok()) {
     std::fprintf(stderr, "%s\n", status.message().c_str());
     return 1;
   }

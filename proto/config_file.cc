@@ -7,6 +7,7 @@
 
 #include "common/text_file.h"
 #include "proto/config_aliases.h"
+#include "proto/config_options.h"
 
 namespace rsp::proto {
 namespace {
@@ -66,6 +67,12 @@ core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* con
   const core::Status status = json ? ParseConfigJson(text, config) : ParseConfigText(text, config);
   if (!status.ok()) return core::Status::InvalidArgument(path + ": " + status.message());
   return core::Status::Ok();
+}
+
+core::Status LoadPipelineOptions(const std::string& path, core::PipelineOptions* options) {
+  rsp::v1::SessionConfig config;
+  RSP_RETURN_IF_ERROR(LoadConfigFile(path, &config));
+  return FromProto(config, options);
 }
 
 }  // namespace rsp::proto

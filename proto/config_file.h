@@ -4,6 +4,7 @@
 #include <string>
 
 #include "core/common/status.h"
+#include "core/pipeline/pipeline_options.h"
 #include "proto/rsp/v1/rsp.pb.h"
 
 namespace rsp::proto {
@@ -17,6 +18,9 @@ core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* co
 
 // Reads a config file: JSON when the name ends in .json, text format otherwise.
 core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config);
+
+// Reads a config file into pipeline options (an in-process run's, a bench's).
+core::Status LoadPipelineOptions(const std::string& path, core::PipelineOptions* options);
 
 }  // namespace rsp::proto
 
