@@ -50,6 +50,15 @@ struct Event {
   }
 };
 
+// MRCLAM robot number (1-5, the reader's name ends in it) -> index in the team.
+std::map<int, int> IndexOfRobot(const std::vector<clients::Dataset>& datasets) {
+  std::map<int, int> index;
+  for (size_t r = 0; r < datasets.size(); ++r) {
+    index[datasets[r].name.back() - '0'] = static_cast<int>(r);
+  }
+  return index;
+}
+
 std::pair<double, double> MergeErrorInMap(const std::vector<clients::Dataset>& datasets,
                                           const std::vector<core::LandmarkEstimate>& map,
                                           const core::TeamMerge& merge) {
@@ -107,8 +116,7 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
     }
   }
   std::sort(events.begin(), events.end());
-  std::map<int, int> index_of_robot;  // MRCLAM robot number -> team index.
-  for (int r = 0; r < robots; ++r) index_of_robot[datasets[r].name.back() - '0'] = r;
+  const std::map<int, int> index_of_robot = IndexOfRobot(datasets);
 
   const Eigen::Matrix2d noise = options.observation_noise.Covariance(options.laser);
   std::vector<clients::Trajectory> estimates(robots);
@@ -164,10 +172,7 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
 // with the seen robot's true position (a check of the data, not of an estimate).
 void PrintSightingErrors(const std::vector<clients::Dataset>& datasets,
                          const core::PipelineOptions& options) {
-  std::map<int, int> index_of_robot;
-  for (size_t r = 0; r < datasets.size(); ++r) {
-    index_of_robot[datasets[r].name.back() - '0'] = static_cast<int>(r);
-  }
+  const std::map<int, int> index_of_robot = IndexOfRobot(datasets);
   std::vector<clients::Trajectory> truths(datasets.size());
   for (size_t r = 0; r < datasets.size(); ++r) {
     for (const auto& t : datasets[r].truth) truths[r].emplace_back(t.time, t.pose);

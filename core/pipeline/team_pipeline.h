@@ -90,7 +90,7 @@ struct TeamCounts {
   int64_t out_of_time = 0;       // A robot's estimate stood too far from the sighting's time.
   int64_t repeated = 0;  // From nearly the same relative pose as the pair's last (TeamOptions).
   int64_t uncertain_heading = 0;     // A robot's heading sigma was above max_heading_sigma_rad.
-  int64_t unmerged = 0;              // A robot still in its own frame.
+  int64_t unmerged = 0;              // Between two robots both still in frames of their own.
   int64_t merge_searches = 0;        // Unmerged robots' scans searched for their map in the team's.
   int64_t merges_refused = 0;        // Found, but ambiguous or failing the gate.
   int64_t merges_too_uncertain = 0;  // The fit left the pose less certain than merge_max_sigma.

@@ -142,20 +142,40 @@ TEST(TeamEkfTest, ARobotCannotSightItselfOrAnUnknownRobot) {
   EXPECT_EQ(team.ekf->state(), before);
 }
 
-TEST(TeamEkfTest, OneRobotTeamIsTheSingleRobotFilter) {
+// A team whose robot 0 never moves nor sees anything: robot 1 (its block at offset 7, its motion
+// deferred past robot 0's block) estimates as a robot alone does (the one-robot filter shares
+// the code, so it is the offsets that this checks).
+TEST(TeamEkfTest, ARobotBesideAnIdleOneEstimatesAsARobotAlone) {
   const RangeBearingModel sensor({0.1, 0.0, 0.0});
+  CalibrationSetup calibration;
+  calibration.options.odometry = true;
+  calibration.options.range_bias = true;
   const PoseEstimate start{{0.3, -0.2, 0.4}, Eigen::Matrix3d::Identity() * 1e-4};
-  EkfSlam single(start, MakeMotionModel({}), MotionNoiseOptions{}, sensor);
-  EkfSlam team(std::vector<PoseEstimate>{start}, MakeMotionModel({}), MotionNoiseOptions{}, sensor);
-  const RangeBearing z = Sighting(0.8, 0.3, Eigen::Matrix2d::Identity() * 1e-3);
+  EkfSlam single(start, MakeMotionModel({}), MotionNoiseOptions{}, sensor, calibration);
+  EkfSlam team(std::vector<PoseEstimate>{{{5.0, 5.0, 1.0}, Eigen::Matrix3d::Identity()}, start},
+               MakeMotionModel({}), MotionNoiseOptions{}, sensor, calibration);
+  team.SelectRobot(1);
+  const Eigen::Matrix2d R = Eigen::Matrix2d::Identity() * 1e-3;
   for (EkfSlam* ekf : {&single, &team}) {
     ekf->Predict({0.1, 0.05}, 0.1);
-    ekf->AddLandmark(z);
-    ekf->Predict({0.1, 0.05}, 0.1);
-    ASSERT_TRUE(ekf->Update({z}, {{0, 1, 0.0}}).ok());
+    const int64_t a = ekf->AddLandmark(Sighting(0.8, 0.3, R));
+    const int64_t b = ekf->AddLandmark(Sighting(1.2, -0.4, R));
+    for (int k = 0; k < 3; ++k) ekf->Predict({0.1, 0.05}, 0.1);
+    ASSERT_TRUE(
+        ekf->Update({Sighting(0.72, 0.41, R), Sighting(1.1, -0.35, R)}, {{0, a, 0.0}, {1, b, 0.0}})
+            .ok());
+    ekf->Predict({0.05, -0.02}, 0.1);  // Left deferred.
   }
-  EXPECT_EQ(single.state(), team.state());
-  EXPECT_EQ(single.covariance(), team.covariance());
+  // Robot 1's block and the landmarks, after robot 0's block: the single filter's state.
+  const Eigen::VectorXd x = team.state();
+  const Eigen::MatrixXd P = team.covariance();
+  const int n = static_cast<int>(single.state().size());
+  EXPECT_LT((x.tail(n) - single.state()).norm(), 1e-12);
+  EXPECT_LT((P.bottomRightCorner(n, n) - single.covariance()).norm(),
+            1e-12 * single.covariance().norm());
+  // Robot 0 was left as it started, uncorrelated with all of it.
+  EXPECT_EQ(team.robot_pose(0).pose.vector(), Eigen::Vector3d(5.0, 5.0, 1.0));
+  EXPECT_EQ(P.topRows<kR>().rightCols(n), Eigen::MatrixXd::Zero(kR, n));
 }
 
 // Case Study One driven by three robots at once: robots 0 and 1 with lasers (robot 1 starting
