@@ -35,11 +35,13 @@ add_library(rsp_proto_conversion
   config_options.cc
   conversion.cc
   map_file.cc
+  team_config.cc
 )
 target_link_libraries(rsp_proto_conversion PUBLIC rsp_proto rsp_core rsp_common spdlog::spdlog)
 rsp_set_warnings(rsp_proto_conversion)
 
-add_executable(rsp_proto_tests config_options_test.cc conversion_test.cc map_file_test.cc)
+add_executable(rsp_proto_tests config_options_test.cc conversion_test.cc map_file_test.cc
+  team_config_test.cc)
 target_link_libraries(rsp_proto_tests PRIVATE rsp_proto_conversion GTest::gtest_main)
 rsp_set_warnings(rsp_proto_tests)
 gtest_discover_tests(rsp_proto_tests DISCOVERY_TIMEOUT 60)

@@ -2,6 +2,8 @@
 
 #include <string>
 
+#include "proto/team_config.h"
+
 namespace rsp::proto {
 namespace {
 
@@ -69,28 +71,7 @@ void ToProto(const core::Pose2& pose, pb::Pose2* out) {
 }
 
 core::Status FromProto(const pb::CreateSessionRequest& request, core::PoseEstimate* initial) {
-  initial->pose = FromProto(request.initial_pose());
-  if (!initial->pose.IsFinite()) {
-    return core::Status::InvalidArgument("initial_pose must be finite");
-  }
-  initial->pose.theta = core::WrapAngle(initial->pose.theta);
-  if (request.initial_covariance_size() == 0) {
-    initial->covariance = Eigen::Matrix3d::Identity() * 1e-8;
-    return core::Status::Ok();
-  }
-  if (request.initial_covariance_size() != 9) {
-    return core::Status::InvalidArgument(
-        "initial_covariance must have 9 values (row-major 3x3), got " +
-        std::to_string(request.initial_covariance_size()));
-  }
-  initial->covariance = FromProto<3>(request.initial_covariance());
-  if (!initial->covariance.allFinite() ||
-      !initial->covariance.isApprox(initial->covariance.transpose()) ||
-      initial->covariance.diagonal().minCoeff() < 0.0) {
-    return core::Status::InvalidArgument(
-        "initial_covariance must be finite and symmetric with a non-negative diagonal");
-  }
-  return core::Status::Ok();
+  return FromProto(request.initial_pose(), request.initial_covariance(), "initial", initial);
 }
 
 pb::SensorMessage ToProto(uint64_t sequence, const core::OdometryPose& odometry) {

@@ -1,6 +1,7 @@
 # Session machinery without gRPC: runs (and is tested) under ThreadSanitizer.
 add_library(rsp_session
   session/session.cc
+  session/session_team.cc
   session/session_publishing.cc
   session/session_state.cc
   session/session_registry.cc
@@ -17,6 +18,8 @@ add_executable(rsp_session_tests
   session/stream_progress_test.cc
   session/stream_sequences_test.cc
   session/update_queue_test.cc
+  session/time_collator_test.cc
+  session/session_team_test.cc
 )
 target_link_libraries(rsp_session_tests PRIVATE rsp_session GTest::gtest_main)
 rsp_set_warnings(rsp_session_tests)

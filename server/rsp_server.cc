@@ -114,6 +114,8 @@ void RspServer::RestoreSessions() {
     core::PoseEstimate initial;
     core::Status status = proto::FromProto(request.config(), &options);
     if (status.ok()) status = proto::FromProto(request, &initial);
+    std::shared_ptr<const core::TeamSetup> team;
+    if (status.ok()) status = TeamFromProto(request, &team);
     std::shared_ptr<core::StartingMap> map;
     if (status.ok() && !stored.stored.map_file().empty()) {  // A session from a saved map.
       pb::SavedMap saved;
@@ -145,7 +147,7 @@ void RspServer::RestoreSessions() {
     std::shared_ptr<Session> session;
     if (status.ok()) {
       status = registry_.Restore(stored.id, options, initial, std::move(replayed), &session,
-                                 {"", std::move(map), stored.stored.owner()});
+                                 {"", std::move(map), stored.stored.owner(), std::move(team)});
     }
     if (status.code() == core::StatusCode::kDataLoss) {  // Damaged: kept aside, id held.
       restored_.problems.push_back("session '" + stored.id + "' not restored: " + status.message() +

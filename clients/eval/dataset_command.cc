@@ -1,5 +1,7 @@
 #include "clients/eval/dataset_command.h"
 
+#include <google/protobuf/text_format.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -44,6 +46,10 @@ struct DatasetFlags {
   bool relocalize = false;
   std::optional<uint64_t> filter_seed;
   bool plot = false, quiet = false, keep_session = false;
+  // mrclam --robot all --team: one session for the five robots (CreateSessionRequest.team).
+  bool team = false, no_sightings = false;
+  std::vector<int> unknown_starts;  // Robot numbers (2-5) whose start the team is not told.
+  std::string team_config;          // A TeamConfig in protobuf text.
   bool mrclam() const { return dataset == "mrclam"; }
 };
 
@@ -122,6 +128,103 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
       ->capture_default_str();
   app->add_flag("--relocalize", f->relocalize,
                 "with --mode localization: no start pose; the session finds it on the map");
+  app->add_flag("--team", f->team,
+                "mrclam --robot all: the five robots in one session, one map (the EKF), each on "
+                "a stream of its own, with their sightings of each other");
+  app->add_flag("--no-sightings", f->no_sightings,
+                "with --team: leave the robots' sightings of each other out");
+  app->add_option("--unknown-starts", f->unknown_starts,
+                  "with --team: robots (2 to 5) whose start the session is not told; each maps "
+                  "in a frame of its own until its map is found in the team's, and is scored "
+                  "from its merge on")
+      ->delimiter(',')
+      ->check(CLI::Range(2, 5));
+  app->add_option("--team-config", f->team_config,
+                  "with --team: the team's options, a TeamConfig in protobuf text (robots' "
+                  "starts come from the data)")
+      ->check(CLI::ExistingFile);
+}
+
+// --team's TeamConfig: the file's options, the unknown starts of the command line.
+core::Status LoadTeamConfig(const DatasetFlags& flags, pb::TeamConfig* team) {
+  if (!flags.team_config.empty()) {
+    std::ifstream in(flags.team_config);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (!in && !in.eof()) return core::Status::NotFound("cannot read " + flags.team_config);
+    if (!google::protobuf::TextFormat::ParseFromString(text, team)) {
+      return core::Status::InvalidArgument(flags.team_config +
+                                           " is not a TeamConfig in protobuf "
+                                           "text (see TeamConfig in proto/rsp/v1/rsp.proto)");
+    }
+    if (team->robots_size() > 0) {
+      return core::Status::InvalidArgument(flags.team_config +
+                                           ": the robots come from the data; give options only");
+    }
+  }
+  for (int robot = 1; robot <= 5; ++robot) {
+    pb::TeamRobot* added = team->add_robots();
+    for (const int unknown : flags.unknown_starts) {
+      if (unknown == robot) added->set_unknown_start(true);
+    }
+  }
+  return core::Status::Ok();
+}
+
+// --team: the five robots in one session; each robot with an unknown start scored from its
+// merge on (before it, its poses are in a frame of its own).
+core::Status RunTeamAndScore(const DatasetFlags& flags, const std::string& address,
+                             const pb::SessionConfig& config, std::vector<RunResult>* results,
+                             std::ostream& err) {
+  pb::TeamConfig team;
+  RSP_RETURN_IF_ERROR(LoadTeamConfig(flags, &team));
+  std::vector<const Dataset*> robots;
+  std::map<int, int> team_index;
+  for (size_t r = 0; r < results->size(); ++r) {
+    robots.push_back(&(*results)[r].dataset);
+    team_index[static_cast<int>(r) + 1] = static_cast<int>(r);  // MRCLAM robot r + 1.
+  }
+  DatasetRunOptions run_options;
+  run_options.server = address;
+  run_options.config = config;
+  run_options.keep_session = flags.keep_session;
+  const double start = robots[0]->messages.front().time();
+  double duration = 0.0;
+  for (const Dataset* robot : robots) duration = std::max(duration, robot->duration_s);
+  if (!flags.quiet) {
+    run_options.on_progress = [&](double t) {
+      err << "rsp-eval: team " << FormatFixed(100.0 * (t - start) / duration, 0) << "% ("
+          << FormatFixed(t - start, 0) << " of " << FormatFixed(duration, 0) << " s)\n";
+    };
+  }
+  std::vector<DatasetRun> runs;
+  int64_t left = 0;
+  RSP_RETURN_IF_ERROR(RunTeamThroughServer(robots, team_index, run_options, team,
+                                           !flags.no_sightings, &runs, &left));
+  std::string never_merged;
+  for (size_t r = 0; r < results->size(); ++r) {
+    RunResult& result = (*results)[r];
+    result.run = std::move(runs[r]);
+    std::optional<double> from;
+    if (flags.score_from_time_s)
+      from = result.dataset.messages.front().time() + *flags.score_from_time_s;
+    if (team.robots(static_cast<int>(r)).unknown_start()) {
+      const auto& merges = result.run.stats.team().merges();
+      const auto merge =
+          std::find_if(merges.begin(), merges.end(),
+                       [&](const pb::TeamMergeEvent& m) { return m.robot_id() == r; });
+      if (merge == merges.end()) {
+        never_merged += " " + result.dataset.name;
+        continue;
+      }
+      from = std::max(from.value_or(-1e300), merge->robot_time());
+    }
+    Score(&result, from);
+  }
+  if (!never_merged.empty()) {
+    return core::Status::FailedPrecondition("never merged into the team's frame, so not scored:" +
+                                            never_merged);
+  }
+  return core::Status::Ok();
 }
 
 // The session config: the file or the built-in copy of the shipped one, with the command
@@ -309,6 +412,26 @@ core::Status RunAndScore(const DatasetFlags& flags, const std::string& address,
   return core::Status::Ok();
 }
 
+// A team session's merges and sightings of robots.
+void AddTeamRows(const pb::TeamStatus& team, std::vector<ReportRow>* rows) {
+  rows->push_back({"team", "one session, one map", false});
+  for (const pb::TeamMergeEvent& merge : team.merges()) {
+    const std::string robot = "robot" + std::to_string(merge.robot_id() + 1) + "_";
+    rows->push_back({robot + "merge_time_s", FormatFixed(merge.robot_time(), 2)});
+    rows->push_back({robot + "merge_sigma_m", FormatFixed(merge.sigma_m(), 3)});
+    rows->push_back({robot + "merge_sigma_rad", FormatFixed(merge.sigma_rad(), 4)});
+    rows->push_back({robot + "merge_evidence", merge.evidence(), false});
+  }
+  rows->push_back({"team_robot_sightings", std::to_string(team.robot_sightings())});
+  rows->push_back({"team_sightings_applied", std::to_string(team.sightings_applied())});
+  rows->push_back(
+      {"team_sightings_rejected_by_gate", std::to_string(team.sightings_rejected_by_gate())});
+  rows->push_back({"team_sightings_out_of_time", std::to_string(team.sightings_out_of_time())});
+  rows->push_back({"team_sightings_unmerged", std::to_string(team.sightings_unmerged())});
+  rows->push_back({"team_merges_refused", std::to_string(team.merges_refused())});
+  rows->push_back({"team_reordered_inputs", std::to_string(team.reordered_inputs())});
+}
+
 // The report's rows: what ran, each run's figures (per robot when several), the link's.
 std::vector<ReportRow> ReportRows(const DatasetFlags& flags, const core::PipelineOptions& options,
                                   const Connection& connection,
@@ -329,6 +452,7 @@ std::vector<ReportRow> ReportRows(const DatasetFlags& flags, const core::Pipelin
       wall = std::max(wall, r.run.wall_time_s);
     }
     rows.push_back({"robots", std::to_string(results.size())});
+    if (flags.team) AddTeamRows(results[0].run.stats.team(), &rows);
     rows.push_back({"max_ate_rmse_m", FormatFixed(worst_ate, 4)});
     rows.push_back({"max_landmark_rmse_m", FormatFixed(worst_landmarks, 4)});
     rows.push_back({"concurrent_wall_time_s", FormatFixed(wall, 2)});
@@ -424,7 +548,20 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   if (core::Status status = SliceDatasets(flags, options, &results, &map_file); !status.ok()) {
     return fail(status, 2);
   }
-  if (core::Status status = RunAndScore(flags, connection.address, config, map_file, &results, err);
+  if (flags.team && (!flags.mrclam() || flags.robot != "all" || !flags.map.empty())) {
+    return fail(core::Status::InvalidArgument("--team is for --dataset mrclam --robot all, "
+                                              "mapping (no --map)"),
+                2);
+  }
+  if (!flags.team &&
+      (flags.no_sightings || !flags.unknown_starts.empty() || !flags.team_config.empty())) {
+    return fail(core::Status::InvalidArgument(
+                    "--no-sightings, --unknown-starts and --team-config need --team"),
+                2);
+  }
+  if (core::Status status =
+          flags.team ? RunTeamAndScore(flags, connection.address, config, &results, err)
+                     : RunAndScore(flags, connection.address, config, map_file, &results, err);
       !status.ok()) {
     return fail(status, 1);
   }

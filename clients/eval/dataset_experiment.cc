@@ -1,10 +1,12 @@
 #include "clients/eval/dataset_experiment.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <random>
 #include <thread>
+#include <tuple>
 
 #include "proto/conversion.h"
 
@@ -19,11 +21,18 @@ class LiveWatcher {
       : watcher_(std::move(channel), std::move(session_id), pose_rate_hz) {
     watcher_.ReconnectFor(kFollowOutage);
     thread_ = std::thread([this] {
-      status_ = watcher_.Run([this](const pb::Update& update, const WatchedMap& map) {
-        // The pose as first published: the causal estimate, before any revision.
-        if (update.snapshot() || !(update.robot_time() > last_time_)) return;
-        last_time_ = update.robot_time();
-        online_.emplace_back(update.robot_time(), map.pose.pose);
+      status_ = watcher_.Run([this](const pb::Update& update, const WatchedMap&) {
+        // The pose as first published: the causal estimate, before any revision. A team's
+        // updates each carry one robot's pose.
+        if (update.snapshot()) return;
+        const size_t robot = update.robot_id();
+        if (robot >= online_.size()) {
+          online_.resize(robot + 1);
+          last_time_.resize(robot + 1, -1e300);
+        }
+        if (!(update.robot_time() > last_time_[robot])) return;
+        last_time_[robot] = update.robot_time();
+        online_[robot].emplace_back(update.robot_time(), proto::FromProto(update.pose()).pose);
       });
     });
   }
@@ -37,7 +46,8 @@ class LiveWatcher {
   int64_t updates() const { return watcher_.map().updates; }
   uint64_t conflated() const { return watcher_.map().conflated_updates; }
   int reconnects() const { return watcher_.reconnects(); }
-  const Trajectory& online() const { return online_; }
+  // Robot r's poses as published (robot 0 unless a team).
+  Trajectory online(size_t r = 0) const { return r < online_.size() ? online_[r] : Trajectory(); }
 
  private:
   // How long a server may be gone (a restart, a cut link) before the watcher gives up.
@@ -45,8 +55,8 @@ class LiveWatcher {
 
   MapWatcher watcher_;
   grpc::Status status_;
-  double last_time_ = -1e300;  // The watcher thread's own.
-  Trajectory online_;
+  std::vector<double> last_time_;  // The watcher thread's own, per robot.
+  std::vector<Trajectory> online_;
   std::thread thread_;  // Last: starts after the members it uses.
 };
 
@@ -71,11 +81,12 @@ std::string ProposeSessionId(const std::string& name) {
   return name + "-" + suffix;
 }
 
-// Every pose the session published, in pages small enough to cross a poor link between cuts;
-// DATA_LOSS if the server had to forget the oldest.
-grpc::Status ReadTrajectory(SlamClient& client, const std::string& session_id, Trajectory* out) {
+// Every pose the session published, per robot (one unless a team), in pages small enough to
+// cross a poor link between cuts; DATA_LOSS if the server had to forget the oldest.
+grpc::Status ReadTrajectories(SlamClient& client, const std::string& session_id, size_t robots,
+                              std::vector<Trajectory>* out) {
   constexpr int kPagePoses = 2000;  // About 80 kB.
-  out->clear();
+  out->assign(robots, Trajectory());
   uint64_t next = 0;
   for (;;) {
     pb::TrajectoryResponse page;
@@ -87,8 +98,13 @@ grpc::Status ReadTrajectory(SlamClient& client, const std::string& session_id, T
               "the server forgot the first " + std::to_string(page.oldest_index()) + " poses"};
     }
     for (const auto& pose : page.poses()) {
-      out->emplace_back(pose.robot_time(),
-                        core::Pose2{pose.pose().x(), pose.pose().y(), pose.pose().theta()});
+      if (pose.robot_id() >= robots) {
+        return {grpc::StatusCode::INTERNAL, "the trajectory names robot " +
+                                                std::to_string(pose.robot_id()) + " of " +
+                                                std::to_string(robots)};
+      }
+      (*out)[pose.robot_id()].emplace_back(
+          pose.robot_time(), core::Pose2{pose.pose().x(), pose.pose().y(), pose.pose().theta()});
     }
     next = page.first_index() + static_cast<uint64_t>(page.poses_size());
     if (page.poses_size() == 0 || next >= page.total()) return grpc::Status::OK;
@@ -166,7 +182,9 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   RSP_RETURN_IF_ERROR(FromGrpc(Retried([&] { return client.GetMap(id, &map); }), "GetMap"));
   RSP_RETURN_IF_ERROR(
       FromGrpc(Retried([&] { return client.GetStats(id, &run->stats); }), "GetStats"));
-  RSP_RETURN_IF_ERROR(FromGrpc(ReadTrajectory(client, id, &run->trajectory), "GetTrajectory"));
+  std::vector<Trajectory> trajectories;
+  RSP_RETURN_IF_ERROR(FromGrpc(ReadTrajectories(client, id, 1, &trajectories), "GetTrajectory"));
+  run->trajectory = std::move(trajectories[0]);
   for (const auto& landmark : map.landmarks()) run->landmarks.push_back(proto::FromProto(landmark));
   run->final_pose = proto::FromProto(map.pose());
   if (!options.save_map.empty()) {
@@ -195,6 +213,172 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   run->online_trajectory = watcher.online();
   run->wall_time_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return core::Status::Ok();
+}
+
+namespace {
+
+// One message of one robot of a team, in the order they are sent: by robot time, a robot's
+// own messages before its sightings at that time.
+struct TeamMessage {
+  double time = 0.0;
+  int robot = 0;
+  size_t index = 0;       // Into the robot's messages, or its sightings.
+  bool sighting = false;  // A sighting of another robot.
+  bool operator<(const TeamMessage& o) const {
+    return std::tie(time, sighting, robot, index) < std::tie(o.time, o.sighting, o.robot, o.index);
+  }
+};
+
+}  // namespace
+
+core::Status RunTeamThroughServer(const std::vector<const Dataset*>& robots,
+                                  const std::map<int, int>& team_index,
+                                  const DatasetRunOptions& options, const pb::TeamConfig& team,
+                                  bool sightings, std::vector<DatasetRun>* runs,
+                                  int64_t* sightings_left) {
+  const auto start = std::chrono::steady_clock::now();
+  const size_t count = robots.size();
+  runs->assign(count, DatasetRun());
+  *sightings_left = 0;
+  auto channel = MakeChannel(options.server);
+  SlamClient client(channel, std::chrono::seconds(60));
+  const std::string id =
+      options.session_id.empty() ? ProposeSessionId(robots[0]->name + "-team") : options.session_id;
+  pb::CreateSessionRequest request;
+  request.set_session_id(id);
+  *request.mutable_config() = options.config;
+  *request.mutable_team() = team;
+  for (size_t r = 0; r < count; ++r) {
+    pb::TeamRobot* robot = r < static_cast<size_t>(team.robots_size())
+                               ? request.mutable_team()->mutable_robots(r)
+                               : request.mutable_team()->add_robots();
+    proto::ToProto(robots[r]->initial_pose, robot->mutable_initial_pose());
+  }
+  pb::Session session;
+  int attempts = 0;
+  grpc::Status created = Retried([&] {
+    ++attempts;
+    return client.CreateSession(request, &session);
+  });
+  if (created.error_code() == grpc::StatusCode::ALREADY_EXISTS && attempts > 1) {
+    created = grpc::Status::OK;
+  }
+  RSP_RETURN_IF_ERROR(FromGrpc(created, "CreateSession"));
+  LiveWatcher watcher(channel, id, options.watch_pose_rate_hz);
+
+  std::vector<TeamMessage> order;
+  for (size_t r = 0; r < count; ++r) {
+    const int robot = static_cast<int>(r);
+    for (size_t i = 0; i < robots[r]->messages.size(); ++i) {
+      order.push_back({robots[r]->messages[i].time(), robot, i, false});
+    }
+    for (size_t i = 0; sightings && i < robots[r]->robot_sightings.size(); ++i) {
+      order.push_back({robots[r]->robot_sightings[i].time, robot, i, true});
+    }
+  }
+  std::sort(order.begin(), order.end());
+  std::vector<std::unique_ptr<SensorStreamer>> streamers;
+  for (size_t r = 0; r < count; ++r) {
+    streamers.push_back(std::make_unique<SensorStreamer>(
+        channel, StreamerOptions{id, "robot-" + std::to_string(r)}));
+  }
+  grpc::Status status;
+  double reported = -1e9;
+  for (const TeamMessage& next : order) {
+    const Dataset& dataset = *robots[next.robot];
+    pb::SensorMessage message;
+    if (next.sighting) {
+      const Dataset::RobotSighting& seen = dataset.robot_sightings[next.index];
+      const auto observed = team_index.find(seen.robot);
+      if (observed == team_index.end()) {
+        ++*sightings_left;  // A robot outside the team.
+        continue;
+      }
+      message.set_time(seen.time);
+      pb::RobotSighting* sighting = message.mutable_robot_sightings()->add_sightings();
+      sighting->set_robot_id(static_cast<uint32_t>(observed->second));
+      sighting->set_range(seen.range);
+      sighting->set_bearing(seen.bearing);
+    } else {
+      message = dataset.messages[next.index];
+    }
+    message.set_robot_id(static_cast<uint32_t>(next.robot));
+    status = streamers[next.robot]->Send(std::move(message));
+    if (!status.ok()) break;
+    ++(*runs)[next.robot].messages;
+    if (options.on_progress && next.time >= reported + 10.0) {
+      reported = next.time;
+      options.on_progress(next.time);
+    }
+  }
+  for (size_t r = 0; r < count && status.ok(); ++r) {
+    if (robots[r]->messages.empty()) continue;
+    pb::SensorMessage end;
+    end.set_time(robots[r]->messages.back().time());
+    end.set_robot_id(static_cast<uint32_t>(r));
+    end.mutable_end_of_input();
+    status = streamers[r]->Send(end);
+  }
+  for (size_t r = 0; r < count && status.ok(); ++r) status = streamers[r]->Finish();
+  for (size_t r = 0; r < count; ++r) {
+    DatasetRun& run = (*runs)[r];
+    run.session_id = id;
+    run.bytes_sent = streamers[r]->bytes_sent();
+    run.stream_reconnects = streamers[r]->reconnects();
+    const auto rejections = streamers[r]->rejections();
+    run.rejected = rejections.size();
+    if (!rejections.empty()) {
+      run.first_rejection = "sequence " + std::to_string(rejections.front().sequence()) + ": " +
+                            rejections.front().message();
+    }
+  }
+  if (!status.ok()) {
+    watcher.Stop();
+    Retried([&] { return client.DeleteSession(id); });
+    return FromGrpc(status, "StreamSensors");
+  }
+
+  pb::MapResponse map;
+  pb::StatsResponse stats;
+  std::vector<Trajectory> trajectories;
+  RSP_RETURN_IF_ERROR(FromGrpc(Retried([&] { return client.GetMap(id, &map); }), "GetMap"));
+  RSP_RETURN_IF_ERROR(FromGrpc(Retried([&] { return client.GetStats(id, &stats); }), "GetStats"));
+  RSP_RETURN_IF_ERROR(
+      FromGrpc(ReadTrajectories(client, id, count, &trajectories), "GetTrajectory"));
+  std::vector<core::LandmarkEstimate> landmarks;
+  for (const auto& landmark : map.landmarks()) landmarks.push_back(proto::FromProto(landmark));
+  for (size_t r = 0; r < count; ++r) {
+    DatasetRun& run = (*runs)[r];
+    pb::PoseResponse pose;
+    RSP_RETURN_IF_ERROR(FromGrpc(
+        Retried([&] { return client.GetPose(id, static_cast<uint32_t>(r), &pose); }), "GetPose"));
+    run.final_pose = proto::FromProto(pose.pose());
+    run.trajectory = std::move(trajectories[r]);
+    run.landmarks = landmarks;
+    run.stats = stats;
+  }
+  if (!options.keep_session) {
+    int deletes = 0;
+    grpc::Status deleted = Retried([&] {
+      ++deletes;
+      return client.DeleteSession(id);
+    });
+    if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
+      deleted = grpc::Status::OK;
+    RSP_RETURN_IF_ERROR(FromGrpc(deleted, "DeleteSession"));
+  }
+  watcher.Stop();
+  const double wall =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  for (size_t r = 0; r < count; ++r) {
+    DatasetRun& run = (*runs)[r];
+    run.watcher_updates = watcher.updates();
+    run.watcher_conflated = watcher.conflated();
+    run.watcher_reconnects = watcher.reconnects();
+    run.online_trajectory = watcher.online(r);
+    run.wall_time_s = wall;
+  }
   return core::Status::Ok();
 }
 

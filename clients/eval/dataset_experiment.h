@@ -2,6 +2,7 @@
 #define RSP_CLIENTS_EVAL_DATASET_EXPERIMENT_H_
 
 #include <functional>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -51,6 +52,18 @@ struct DatasetRun {
 // UNAVAILABLE on a cut link are retried where repeating them is safe.
 core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOptions& options,
                                      DatasetRun* run);
+
+// Several robots in one team session (CreateSessionRequest.team: `team`, its robots' starts
+// filled from the datasets' initial poses; robot r is robots[r]). Each robot streams on a
+// stream of its own ("robot-<r>"), every message sent in one robot-time order, and with
+// `sightings` its sightings of the others (Dataset::robot_sightings; `team_index` maps a
+// sighted robot's number to its index, others are left out and counted in `sightings_left`).
+// runs[r]: robot r's trajectory (and online one), pose, the team's map and stats.
+core::Status RunTeamThroughServer(const std::vector<const Dataset*>& robots,
+                                  const std::map<int, int>& team_index,
+                                  const DatasetRunOptions& options, const rsp::v1::TeamConfig& team,
+                                  bool sightings, std::vector<DatasetRun>* runs,
+                                  int64_t* sightings_left);
 
 }  // namespace rsp::clients
 

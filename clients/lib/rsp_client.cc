@@ -56,14 +56,29 @@ grpc::Status SlamClient::CreateSession(const std::string& session_id,
                                        const pb::SessionConfig& config,
                                        const core::Pose2& initial_pose, pb::Session* session) {
   pb::CreateSessionRequest request;
-  request.set_session_id(session_id.empty() ? ProposeSessionId() : session_id);
+  request.set_session_id(session_id);
   *request.mutable_config() = config;
   request.mutable_initial_pose()->set_x(initial_pose.x);
   request.mutable_initial_pose()->set_y(initial_pose.y);
   request.mutable_initial_pose()->set_theta(initial_pose.theta);
+  return CreateSession(std::move(request), session);
+}
+
+grpc::Status SlamClient::CreateSession(pb::CreateSessionRequest request, pb::Session* session) {
+  if (request.session_id().empty()) request.set_session_id(ProposeSessionId());
   grpc::ClientContext context;
   Prepare(request.session_id(), &context);
   return stub_->CreateSession(&context, request, session);
+}
+
+grpc::Status SlamClient::GetPose(const std::string& session_id, uint32_t robot_id,
+                                 pb::PoseResponse* pose) {
+  pb::GetPoseRequest request;
+  request.set_session_id(session_id);
+  request.set_robot_id(robot_id);
+  grpc::ClientContext context;
+  Prepare(session_id, &context);
+  return stub_->GetPose(&context, request, pose);
 }
 
 grpc::Status SlamClient::ExportMap(const std::string& session_id, std::string* file) {

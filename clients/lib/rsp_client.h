@@ -47,6 +47,10 @@ class SlamClient {
   // CreateSession call to the server that will own it. The response names the session.
   grpc::Status CreateSession(const std::string& session_id, const pb::SessionConfig& config,
                              const core::Pose2& initial_pose, pb::Session* session);
+  // The same from a whole request (a team's, say); an empty id is proposed as above.
+  grpc::Status CreateSession(pb::CreateSessionRequest request, pb::Session* session);
+  // The pose of robot `robot_id` (0 unless the session hosts a team).
+  grpc::Status GetPose(const std::string& session_id, uint32_t robot_id, pb::PoseResponse* pose);
   grpc::Status GetSession(const std::string& session_id, pb::Session* session);
   grpc::Status DeleteSession(const std::string& session_id);
   // The sessions the caller may read (the server leaves out the others).

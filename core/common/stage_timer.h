@@ -30,6 +30,13 @@ struct StageTime {
     ++histogram[bucket - kStageHistogramUpperMs.begin()];
   }
   double mean_s() const { return count > 0 ? total_s / static_cast<double>(count) : 0.0; }
+  // Another timer's samples joined to these (last_s stays this one's).
+  void Merge(const StageTime& other) {
+    count += other.count;
+    total_s += other.total_s;
+    max_s = std::max(max_s, other.max_s);
+    for (size_t k = 0; k < histogram.size(); ++k) histogram[k] += other.histogram[k];
+  }
 };
 
 // Per-stage timing of the pipeline, in the order the paper draws the stages.
@@ -39,6 +46,14 @@ struct StageTimes {
   StageTime association;
   StageTime update;
   StageTime maintenance;
+
+  void Merge(const StageTimes& other) {
+    extraction.Merge(other.extraction);
+    prediction.Merge(other.prediction);
+    association.Merge(other.association);
+    update.Merge(other.update);
+    maintenance.Merge(other.maintenance);
+  }
 };
 
 // Adds the time from construction to destruction to a StageTime.

@@ -1,6 +1,7 @@
 #ifndef RSP_CORE_MAP_MAP_MAINTENANCE_H_
 #define RSP_CORE_MAP_MAP_MAINTENANCE_H_
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <unordered_map>
@@ -42,6 +43,17 @@ struct MapMaintenanceCounts {
   int64_t merged = 0;          // Suspected doubles merged (merge_doubles).
   double largest_merge_correction_m = 0.0;  // The pose's largest move by one merge.
   int64_t merges_refused = 0;  // Merges the filter's test refused (retried on twice the evidence).
+
+  MapMaintenanceCounts& operator+=(const MapMaintenanceCounts& o) {
+    promoted += o.promoted;
+    dropped_tentative += o.dropped_tentative;
+    dropped_confirmed += o.dropped_confirmed;
+    refused_at_cap += o.refused_at_cap;
+    merged += o.merged;
+    largest_merge_correction_m = std::max(largest_merge_correction_m, o.largest_merge_correction_m);
+    merges_refused += o.merges_refused;
+    return *this;
+  }
 };
 
 // Map maintenance (the paper's false and doubled features): observations that match nothing

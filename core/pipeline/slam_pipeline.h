@@ -43,6 +43,26 @@ struct PipelineCounts {
   int64_t invalid_associations = 0;  // Scans whose matches the filter refused (see Correct).
   int64_t time_gaps = 0;         // Jumps past max_time_jump_s accepted once confirmed (AdmitTime).
   int64_t fused_detections = 0;  // Objects several extractors saw, counted once (extractors.h).
+
+  PipelineCounts& operator+=(const PipelineCounts& o) {
+    for (auto [mine, theirs] : {std::pair{&odometry, o.odometry},
+                                {&controls, o.controls},
+                                {&scans, o.scans},
+                                {&observation_sets, o.observation_sets},
+                                {&corrections, o.corrections},
+                                {&observations, o.observations},
+                                {&out_of_range_observations, o.out_of_range_observations},
+                                {&matched, o.matched},
+                                {&unmatched, o.unmatched},
+                                {&applied_without_motion, o.applied_without_motion},
+                                {&rejected_inputs, o.rejected_inputs},
+                                {&invalid_associations, o.invalid_associations},
+                                {&time_gaps, o.time_gaps},
+                                {&fused_detections, o.fused_detections}}) {
+      *mine += theirs;
+    }
+    return *this;
+  }
 };
 
 // The estimate after a step: robot pose with 3x3 covariance, confirmed then tentative landmarks.

@@ -1,6 +1,7 @@
 #include "core/pipeline/team_pipeline.h"
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
@@ -16,6 +17,13 @@
 
 namespace rsp::core {
 namespace {
+
+// A merge's sigmas from the merged pose's covariance: the larger position axis, the heading.
+void SetSigmas(const Eigen::Matrix3d& covariance, TeamMerge* merge) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> position(covariance.topLeftCorner<2, 2>());
+  merge->sigma_m = std::sqrt(std::max(0.0, position.eigenvalues()(1)));
+  merge->sigma_rad = std::sqrt(std::max(0.0, covariance(2, 2)));
+}
 
 // The pose q = (x, y, phi) that puts the points (robot frame, covariance C_k) on their
 // landmarks (L_k, covariance S_k): Gauss-Newton on sum e^T W e, e = L - (q_xy + R(phi) p),
@@ -382,6 +390,7 @@ void TeamPipeline::Join(int r, const PoseEstimate& fitted, const std::string& ev
   links_[r].clear();
   merges_.push_back({r, robots_[r]->time(), evidence, fitted.pose.Compose(own_pose.Inverse()),
                      fitted.pose, landmarks, rms_m, landmarks_left});
+  SetSigmas(robots_[r]->pose().covariance, &merges_.back());
 }
 
 void TeamPipeline::LinkFrames(int r, int observer, const Eigen::Vector2d& own_point,
@@ -478,6 +487,7 @@ void TeamPipeline::JoinOwnMap(int r, const EkfSlam& own) {
   merged_[r] = true;
   merges_.push_back({r, robots_[r]->time(), evidence, team_T_own, robots_[r]->pose().pose,
                      static_cast<int>(pairs.size()), std::sqrt(rms), 0});
+  SetSigmas(robots_[r]->pose().covariance, &merges_.back());
 }
 
 Status TeamPipeline::AddRobotSighting(const RobotSighting& sighting) {
@@ -603,6 +613,8 @@ bool TeamPipeline::SaveState(StateWriter* out) const {
     out->Put<int32_t>(merge.landmarks);
     out->Put(merge.rms_residual_m);
     out->Put<int32_t>(merge.landmarks_left);
+    out->Put(merge.sigma_m);
+    out->Put(merge.sigma_rad);
   }
   out->Put(last_refusal_);
   out->PutEngine(random_);
@@ -654,7 +666,8 @@ Status TeamPipeline::LoadState(StateReader* in) {
     int32_t robot = 0, landmarks = 0, left = 0;
     if (!in->Get(&robot) || !in->Get(&merge.time) || !in->Get(&merge.evidence) ||
         !in->Get(&merge.team_T_own) || !in->Get(&merge.pose) || !in->Get(&landmarks) ||
-        !in->Get(&merge.rms_residual_m) || !in->Get(&left) || robot < 0 || robot >= robot_count()) {
+        !in->Get(&merge.rms_residual_m) || !in->Get(&left) || !in->Get(&merge.sigma_m) ||
+        !in->Get(&merge.sigma_rad) || robot < 0 || robot >= robot_count()) {
       return in->Error("team merge");
     }
     merge.robot = robot;
@@ -684,6 +697,12 @@ Status TeamPipeline::LoadState(StateReader* in) {
 
 void TeamPipeline::Finish() {
   for (auto& robot : robots_) robot->Finish();
+}
+
+Status TeamPipeline::Finish(int r) {
+  RSP_RETURN_IF_ERROR(CheckRobot(r));
+  robots_[r]->Finish();
+  return Status::Ok();
 }
 
 }  // namespace rsp::core

@@ -83,6 +83,13 @@ struct TeamOptions {
   double merge_max_sigma_rad = 0.05;
 };
 
+// A team as a session is created with: each robot's start (robot r is starts[r]) and the
+// team's options.
+struct TeamSetup {
+  std::vector<PoseEstimate> starts;
+  TeamOptions options;
+};
+
 struct TeamCounts {
   int64_t robot_sightings = 0;  // Given.
   int64_t applied = 0;
@@ -107,6 +114,9 @@ struct TeamMerge {
   int landmarks = 0;            // Of its map, found in the team's.
   double rms_residual_m = 0.0;  // Of the fit.
   int landmarks_left = 0;       // Of its own map, not carried over (merge_own_map false).
+  // The sigmas of `pose` right after the merge: position (the larger axis) and heading.
+  double sigma_m = 0.0;
+  double sigma_rad = 0.0;
 };
 
 // Several robots building one map (issue 34): one SlamPipeline per robot, with its own clock,
@@ -133,6 +143,7 @@ class TeamPipeline {
                        std::unique_ptr<TeamPipeline>* team, const TeamOptions& team_options = {});
 
   int robot_count() const { return static_cast<int>(robots_.size()); }
+  const PipelineOptions& options() const { return options_; }  // The team's.
   const SlamPipeline& robot(int r) const { return *robots_[r]; }
 
   // A robot's input, as SlamPipeline's (INVALID_ARGUMENT for an unknown robot); an unmerged
@@ -148,7 +159,8 @@ class TeamPipeline {
   // gate (counted; nothing changes). Its noise is TeamOptions::sighting_noise.
   Status AddRobotSighting(const RobotSighting& sighting);
 
-  void Finish();  // Every robot's input has ended.
+  void Finish();         // Every robot's input has ended.
+  Status Finish(int r);  // Robot r's input has ended (INVALID_ARGUMENT for an unknown robot).
 
   // The whole team (the shared EKF, each robot's pipeline or own EKF, merges, links, counts) as
   // bytes, and back into a team created with the same options, robots and team options: after
@@ -163,6 +175,9 @@ class TeamPipeline {
   const std::vector<TeamMerge>& merges() const { return merges_; }
   const std::string& last_merge_refusal() const { return last_refusal_; }
   std::vector<LandmarkEstimate> landmarks() const { return shared_->landmarks(); }
+  std::optional<LandmarkEstimate> landmark(int64_t id) const { return shared_->landmark(id); }
+  // The team map's landmarks changed since the last call (SlamFilter::TakeLandmarkChanges).
+  LandmarkChanges TakeLandmarkChanges() { return shared_->TakeLandmarkChanges(); }
   const EkfSlam& filter() const { return *shared_; }
   const TeamCounts& counts() const { return counts_; }
 

@@ -198,8 +198,8 @@ grpc::ServerReadReactor<grpc::ByteBuffer>* SlamServiceImpl::CreateSessionFromMap
   }
   return new MapReader([this, context, response, creation](
                            MapReader* reader, pb::CreateSessionRequest request, std::string file) {
-    grpc::Status status =
-        CheckCreate(*context, creation->caller, request, &creation->options, &creation->initial);
+    grpc::Status status = CheckCreate(*context, creation->caller, request, &creation->options,
+                                      &creation->initial, &creation->team);
     const bool localization = request.mode() == pb::SESSION_MODE_LOCALIZATION;
     if (status.ok() && !localization && request.mode() != pb::SESSION_MODE_CONTINUE) {
       status = {grpc::StatusCode::INVALID_ARGUMENT,

@@ -2,6 +2,7 @@
 
 #include "proto/config_options.h"
 #include "proto/conversion.h"
+#include "proto/team_config.h"
 
 namespace rsp::server {
 
@@ -31,6 +32,22 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
     case pb::SensorMessage::kEndOfInput:
       input->payload = core::EndOfInput{time};
       return core::Status::Ok();
+    case pb::SensorMessage::kRobotSightings: {
+      const auto& sightings = message.robot_sightings().sightings();
+      if (sightings.empty() || sightings.size() > kMaxRobotSightingsPerMessage) {
+        return core::Status::InvalidArgument("robot_sightings must hold 1 to " +
+                                             std::to_string(kMaxRobotSightingsPerMessage) +
+                                             " sightings, got " + std::to_string(sightings.size()));
+      }
+      RobotSightings set;
+      set.time = time;
+      for (const pb::RobotSighting& sighting : sightings) {
+        set.sightings.push_back({time, input->robot_id, static_cast<int>(sighting.robot_id()),
+                                 sighting.range(), sighting.bearing()});
+      }
+      input->payload = std::move(set);
+      return core::Status::Ok();
+    }
     case pb::SensorMessage::kOpen:
       return core::Status::InvalidArgument("a stream is opened once, by its first message");
     case pb::SensorMessage::PAYLOAD_NOT_SET:
@@ -39,6 +56,66 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
   return core::Status::InvalidArgument("sensor message " + std::to_string(message.sequence()) +
                                        " has no payload");
 }
+
+core::Status TeamFromProto(const pb::CreateSessionRequest& request,
+                           std::shared_ptr<const core::TeamSetup>* team) {
+  team->reset();
+  if (!request.has_team()) return core::Status::Ok();
+  if (request.has_initial_pose() || request.initial_covariance_size() > 0) {
+    return core::Status::InvalidArgument(
+        "initial_pose and initial_covariance are for one robot: a team's robots each have "
+        "theirs in team.robots");
+  }
+  if (request.mode() == pb::SESSION_MODE_LOCALIZATION ||
+      request.mode() == pb::SESSION_MODE_CONTINUE) {
+    return core::Status::InvalidArgument("a team session maps: it starts from no saved map");
+  }
+  auto setup = std::make_shared<core::TeamSetup>();
+  RSP_RETURN_IF_ERROR(proto::FromProto(request.team(), request.config(), setup.get()));
+  *team = std::move(setup);
+  return core::Status::Ok();
+}
+
+namespace {
+
+void ToProto(const RobotState& robot, pb::RobotState* out) {
+  out->set_robot_id(static_cast<uint32_t>(robot.robot_id));
+  out->set_robot_time(robot.robot_time);
+  proto::ToProto(robot.pose, out->mutable_pose());
+  out->set_own_frame(robot.own_frame);
+}
+
+void ToProto(const core::TeamMerge& merge, pb::TeamMergeEvent* out) {
+  out->set_robot_id(static_cast<uint32_t>(merge.robot));
+  out->set_robot_time(merge.time);
+  out->set_evidence(merge.evidence);
+  proto::ToProto(merge.team_T_own, out->mutable_team_t_own());
+  proto::ToProto(merge.pose, out->mutable_pose());
+  out->set_sigma_m(merge.sigma_m);
+  out->set_sigma_rad(merge.sigma_rad);
+  out->set_landmarks(merge.landmarks);
+  out->set_rms_residual_m(merge.rms_residual_m);
+}
+
+void ToTeamStatus(const TeamStats& team, pb::TeamStatus* out) {
+  for (const RobotState& robot : team.robots) ToProto(robot, out->add_robots());
+  for (const core::TeamMerge& merge : team.merges) ToProto(merge, out->add_merges());
+  const core::TeamCounts& c = team.counts;
+  out->set_robot_sightings(static_cast<uint64_t>(c.robot_sightings));
+  out->set_sightings_applied(static_cast<uint64_t>(c.applied));
+  out->set_sightings_rejected_by_gate(static_cast<uint64_t>(c.rejected_by_gate));
+  out->set_sightings_out_of_time(static_cast<uint64_t>(c.out_of_time));
+  out->set_sightings_repeated(static_cast<uint64_t>(c.repeated));
+  out->set_sightings_uncertain_heading(static_cast<uint64_t>(c.uncertain_heading));
+  out->set_sightings_unmerged(static_cast<uint64_t>(c.unmerged));
+  out->set_merge_searches(static_cast<uint64_t>(c.merge_searches));
+  out->set_merges_refused(static_cast<uint64_t>(c.merges_refused));
+  out->set_merges_too_uncertain(static_cast<uint64_t>(c.merges_too_uncertain));
+  out->set_frame_links(static_cast<uint64_t>(c.frame_links));
+  out->set_last_merge_refusal(team.last_merge_refusal);
+}
+
+}  // namespace
 
 void ToProto(const SessionUpdate& update, pb::Update* out) {
   out->Clear();
@@ -61,6 +138,10 @@ void ToProto(const SessionUpdate& update, pb::Update* out) {
   if (update.consistency) {
     proto::ToProto(*update.consistency, out->mutable_consistency());
   }
+  out->set_robot_id(static_cast<uint32_t>(update.robot_id));
+  out->set_own_frame(update.own_frame);
+  for (const RobotState& robot : update.robots) ToProto(robot, out->add_robots());
+  for (const core::TeamMerge& merge : update.merges) ToProto(merge, out->add_merges());
 }
 
 void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
@@ -118,6 +199,7 @@ void ToProto(const SessionStats& stats, pb::StatsResponse* out) {
   out->set_time_gaps(static_cast<uint64_t>(stats.counts.time_gaps));
   out->set_fused_detections(static_cast<uint64_t>(stats.counts.fused_detections));
   out->set_storage_failure(stats.storage_failure);
+  if (stats.team) ToTeamStatus(*stats.team, out->mutable_team());
 }
 
 void Describe(const Session& session, pb::Session* out) {
@@ -129,6 +211,7 @@ void Describe(const Session& session, pb::Session* out) {
   out->set_robot_time(summary.robot_time);
   out->set_landmarks(summary.confirmed_landmarks);
   out->set_owner(session.owner());
+  if (const core::TeamSetup* team = session.team()) proto::ToProto(*team, out->mutable_team());
   if (const core::StartingMap* map = session.starting_map()) {
     out->set_mode(map->mode == core::MapMode::kLocalization ? pb::SESSION_MODE_LOCALIZATION
                   : map->mode == core::MapMode::kContinue   ? pb::SESSION_MODE_CONTINUE

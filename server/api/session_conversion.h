@@ -19,6 +19,12 @@ namespace pb = ::rsp::v1;
 core::Status FromProto(const pb::SensorMessage& message, const std::string& stream_id,
                        const core::PipelineOptions& options, SensorInput* input);
 
+// CreateSessionRequest.team as the robots a session hosts, null when unset. INVALID_ARGUMENT
+// when initial_pose or initial_covariance is given beside it (each robot has its own), for a
+// session from a map, or for a malformed team.
+core::Status TeamFromProto(const pb::CreateSessionRequest& request,
+                           std::shared_ptr<const core::TeamSetup>* team);
+
 void ToProto(const SessionUpdate& update, pb::Update* out);
 
 // A session as GetSession, ListSessions and CreateSession describe it.

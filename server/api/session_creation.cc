@@ -48,13 +48,15 @@ class CreateSessionReactor : public grpc::ServerUnaryReactor {
 grpc::Status SlamServiceImpl::CheckCreate(const Context& context, const Caller& caller,
                                           const pb::CreateSessionRequest& request,
                                           core::ValidPipelineOptions* options,
-                                          core::PoseEstimate* initial) const {
+                                          core::PoseEstimate* initial,
+                                          std::shared_ptr<const core::TeamSetup>* team) const {
   if (stopping_) return {grpc::StatusCode::UNAVAILABLE, "server is stopping"};
   grpc::Status status =
       service_.access->Authorize(caller, Permission::kCreate, request.session_id());
   if (status.ok()) status = CheckRoute(RoutedSession(context), request.session_id());
   if (status.ok()) status = ToGrpcStatus(FromProto(request.config(), options));
   if (status.ok()) status = ToGrpcStatus(FromProto(request, initial));
+  if (status.ok()) status = ToGrpcStatus(TeamFromProto(request, team));
   return status;
 }
 
@@ -85,7 +87,7 @@ void SlamServiceImpl::BuildSession(
     std::shared_ptr<server::Session> session;
     const core::Status created = service_.registry->Create(
         creation->request->session_id(), creation->options, creation->initial, &session,
-        {creation->stored, creation->map, creation->caller.principal->name});
+        {creation->stored, creation->map, creation->caller.principal->name, creation->team});
     if (!created.ok()) {
       finish(ToGrpcStatus(created), nullptr);
       return;
@@ -122,7 +124,7 @@ grpc::ServerUnaryReactor* SlamServiceImpl::CreateSession(Context* context, const
   status = Parse(*request, "the request", request_message.get());
   if (status.ok()) {
     status = CheckCreate(*context, creation->caller, *request_message, &creation->options,
-                         &creation->initial);
+                         &creation->initial, &creation->team);
   }
   if (status.ok() && (request_message->mode() == pb::SESSION_MODE_LOCALIZATION ||
                       request_message->mode() == pb::SESSION_MODE_CONTINUE)) {

@@ -54,10 +54,23 @@ grpc::Status GetMap(const Call& call, const Session& session, const pb::GetMapRe
   return grpc::Status::OK;
 }
 
-grpc::Status GetPose(const Call&, const Session& session, const pb::GetPoseRequest&,
+grpc::Status GetPose(const Call&, const Session& session, const pb::GetPoseRequest& request,
                      pb::PoseResponse* response) {
   const SessionSummary summary = session.Summary();
-  DescribeEstimate(summary.robot_time, summary.pose, summary.applied_messages, response);
+  const size_t robots = std::max<size_t>(1, summary.robots.size());
+  if (request.robot_id() >= robots) {
+    return {grpc::StatusCode::INVALID_ARGUMENT,
+            "robot_id " + std::to_string(request.robot_id()) + ": session '" + session.id() +
+                "' estimates " + std::to_string(robots) + " robot(s), ids from 0"};
+  }
+  if (summary.robots.empty()) {
+    DescribeEstimate(summary.robot_time, summary.pose, summary.applied_messages, response);
+    return grpc::Status::OK;
+  }
+  const RobotState& robot = summary.robots[request.robot_id()];
+  DescribeEstimate(robot.robot_time, robot.pose, summary.applied_messages, response);
+  response->set_robot_id(request.robot_id());
+  response->set_own_frame(robot.own_frame);
   return grpc::Status::OK;
 }
 

@@ -73,11 +73,12 @@ class SlamServiceImpl final : public RawSlamService {
  private:
   using Context = grpc::CallbackServerContext;
 
-  // Checks a CreateSessionRequest (its caller's permission, its session header) into options
-  // and an initial pose.
+  // Checks a CreateSessionRequest (its caller's permission, its session header) into options,
+  // an initial pose and the team it hosts (null: one robot).
   grpc::Status CheckCreate(const Context& context, const Caller& caller,
                            const rsp::v1::CreateSessionRequest& request,
-                           core::ValidPipelineOptions* options, core::PoseEstimate* initial) const;
+                           core::ValidPipelineOptions* options, core::PoseEstimate* initial,
+                           std::shared_ptr<const core::TeamSetup>* team) const;
   // Builds a session on the builder thread, then calls `finish` there with the outcome (and
   // the session's description when built). `cancelled` says whether the caller gave up.
   // `stored` is what the data directory keeps (a StoredSession with the request and map file).
@@ -86,6 +87,7 @@ class SlamServiceImpl final : public RawSlamService {
     std::shared_ptr<const rsp::v1::CreateSessionRequest> request;
     core::ValidPipelineOptions options;
     core::PoseEstimate initial;
+    std::shared_ptr<const core::TeamSetup> team;  // Null: one robot.
     StartingMapPtr map;
     std::string stored;
     // Run first on the builder thread when set (decoding a map file): fills map and stored.

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <type_traits>
 
 namespace rsp::server {
@@ -13,11 +14,20 @@ namespace {
 constexpr size_t kMaxBatch = 256;  // Inputs taken from the queue under one lock.
 // A worker idle this long sends thinned watchers the pose they have not seen.
 constexpr std::chrono::milliseconds kIdlePoseFlush{200};
+// A team's worker holding inputs for a stream that may have gone quiet looks again this often.
+constexpr std::chrono::milliseconds kCollateRetry{50};
+
+// The robot time an input carries; NaN for one rejected before it was decoded.
+double InputTime(const SensorInput& input) {
+  if (input.unrecorded || !input.rejected.ok()) return std::numeric_limits<double>::quiet_NaN();
+  return std::visit([](const auto& payload) { return payload.time; }, input.payload);
+}
 
 }  // namespace
 
 size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
-                                    const SessionLimits& limits, const core::StartingMap* map) {
+                                    const SessionLimits& limits, const core::StartingMap* map,
+                                    const core::TeamSetup* team) {
   // A localization session's fixed map: catalog entry, grid and id maps, and the
   // relocalizer's index of landmark pairs (some fifty per landmark on an outdoor map).
   const size_t saved_map =
@@ -27,7 +37,10 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
   const size_t scan =
       (2 * sizeof(double) + 2 * sizeof(float)) * static_cast<size_t>(options.laser.beam_count) +
       256;
-  return core::EstimatePeakMemoryBytes(options) +
+  // A team: one shared map, each robot's pipeline (its candidates, association, own map
+  // before a merge): counted as a whole pipeline per robot, an upper bound.
+  const size_t pipelines = team ? std::max<size_t>(1, team->starts.size()) : 1;
+  return pipelines * core::EstimatePeakMemoryBytes(options) +
          static_cast<size_t>(limits.input_queue_capacity) * scan +
          limits.max_trajectory_poses * sizeof(TimedPose) + saved_map;
 }
@@ -35,12 +48,21 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
 core::Status Session::Create(std::string id, const core::ValidPipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session, SessionJournal journal,
-                             StartingMapPtr map, std::string owner) {
+                             StartingMapPtr map, std::string owner,
+                             std::shared_ptr<const core::TeamSetup> team) {
   std::unique_ptr<core::SlamPipeline> pipeline;
-  RSP_RETURN_IF_ERROR(
-      core::SlamPipeline::Create(options, initial, &pipeline, map ? *map : core::StartingMap{}));
+  std::unique_ptr<core::TeamPipeline> team_pipeline;
+  if (team) {
+    if (map) return core::Status::InvalidArgument("a team session maps: it starts from no map");
+    RSP_RETURN_IF_ERROR(
+        core::TeamPipeline::Create(*options, team->starts, &team_pipeline, team->options));
+  } else {
+    RSP_RETURN_IF_ERROR(
+        core::SlamPipeline::Create(options, initial, &pipeline, map ? *map : core::StartingMap{}));
+  }
   std::shared_ptr<Session> created(
-      new Session(std::move(id), std::move(pipeline), initial, limits));
+      new Session(std::move(id), std::move(pipeline), std::move(team_pipeline), initial, limits));
+  created->team_setup_ = std::move(team);
   created->map_ = std::move(map);
   created->owner_ = std::move(owner);
   if (journal.replay) {
@@ -60,20 +82,28 @@ std::shared_ptr<Session> Session::Create(std::string id,
                                          const core::PoseEstimate& initial,
                                          const SessionLimits& limits) {
   std::shared_ptr<Session> session(
-      new Session(std::move(id), std::move(pipeline), initial, limits));
+      new Session(std::move(id), std::move(pipeline), nullptr, initial, limits));
   session->Start();
   return session;
 }
 
 Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
-                 const core::PoseEstimate& initial, const SessionLimits& limits)
+                 std::unique_ptr<core::TeamPipeline> team, const core::PoseEstimate& initial,
+                 const SessionLimits& limits)
     : id_(std::move(id)),
-      options_(pipeline->options()),
+      options_(pipeline ? pipeline->options() : team->options()),
       initial_(initial),
       limits_(limits),
-      pipeline_(std::move(pipeline)) {
-  summary_.pose = pipeline_->pose();
-  summary_.robot_time = pipeline_->time();
+      pipeline_(std::move(pipeline)),
+      team_(std::move(team)) {
+  if (team_) {
+    collator_ = std::make_unique<TimeCollator<QueuedInput>>(
+        team_->robot_count(), kTeamStaleAfter, static_cast<size_t>(limits.input_queue_capacity),
+        TimeCollator<QueuedInput>::Clock::now());
+  }
+  summary_.pose = lead().pose();
+  summary_.robot_time = lead().time();
+  for (int r = 0; team_ && r < team_->robot_count(); ++r) summary_.robots.push_back(TeamRobot(r));
   // A saved map's landmarks are there before the first input: published at once.
   SessionUpdate initial_map;
   CollectLandmarkChanges(&initial_map);
@@ -151,8 +181,10 @@ void Session::Run() {
       std::unique_lock<std::mutex> lock(queue_mutex_);
       // Idle a moment: watchers whose pose-rate thinning skipped the latest pose get it now,
       // so that none stays on a stale pose when the input pauses or ends.
-      while (!queue_changed_.wait_for(lock, kIdlePoseFlush,
+      const bool holding = collator_ && collator_->held() > 0;
+      while (!queue_changed_.wait_for(lock, holding ? kCollateRetry : kIdlePoseFlush,
                                       [&] { return closing_ || !queue_.empty(); })) {
+        if (holding) break;  // A held stream's partner may have gone quiet: collate again.
         lock.unlock();
         SendSkippedPoses();
         RetryStorage();  // Space may have come back: writes resume without new input.
@@ -171,6 +203,21 @@ void Session::Run() {
       if (auto sink = waiter.lock()) sink->OnQueueSpace();
     }
     RetryStorage();
+    if (collator_) {
+      // A team's streams into robot-time order: what may still wait for an earlier input
+      // stays held (closing releases it all, to be abandoned below).
+      const auto now = TimeCollator<QueuedInput>::Clock::now();
+      for (auto& queued : batch) {
+        const std::string stream = queued.input.stream_id;
+        const int robot = queued.input.robot_id;
+        const bool ended = std::holds_alternative<core::EndOfInput>(queued.input.payload);
+        collator_->Push(stream, robot, InputTime(queued.input), std::move(queued), now);
+        if (ended) collator_->Finish(robot);
+      }
+      batch.clear();
+      while (auto next = collator_->Pop(now, /*drain=*/stop)) batch.push_back(std::move(*next));
+      if (batch.empty() && !stop) continue;
+    }
     for (auto& queued : batch) {
       // Closing (DeleteSession, a stopping server) stops after the input being applied: what
       // is still queued is not acknowledged, and its clients resend it.
@@ -337,11 +384,14 @@ core::Status Session::SequenceRefusal(const SensorInput& input,
 }
 
 core::Status Session::Dispatch(const SensorInput& input) {
-  if (input.robot_id < 0 || input.robot_id >= pipeline_->robot_count()) {
+  if (input.robot_id < 0 || input.robot_id >= robot_count()) {
     return core::Status::InvalidArgument(
         "robot_id " + std::to_string(input.robot_id) + ": this session estimates " +
-        std::to_string(pipeline_->robot_count()) + " robot(s), ids from 0");
+        std::to_string(robot_count()) + " robot(s), ids from 0" +
+        (team_ ? "" : " (a session of several robots is created with CreateSessionRequest.team)"));
   }
+  input_robot_ = input.robot_id;
+  if (team_) return DispatchTeam(input);
   const double time_before = pipeline_->time();
   const int64_t gaps_before = pipeline_->counts().time_gaps;
   const int64_t merges_before = pipeline_->maintenance_counts().merged;
@@ -359,6 +409,9 @@ core::Status Session::Dispatch(const SensorInput& input) {
           return pipeline_->AddScan(payload);
         } else if constexpr (std::is_same_v<T, core::ObservationSet>) {
           return pipeline_->AddObservations(payload);
+        } else if constexpr (std::is_same_v<T, RobotSightings>) {
+          return core::Status::InvalidArgument(
+              "robot sightings need a session of several robots (CreateSessionRequest.team)");
         } else {
           pipeline_->Finish();
           return core::Status::Ok();
@@ -446,6 +499,7 @@ SessionStats Session::Stats() const {
   stats.trajectory_revisions = trajectory_revisions_;
   stats.worker_odometry = worker_odometry_;
   stats.worker_scan = worker_scan_;
+  stats.team = team_stats_;
   if (!commit_failure_.ok()) stats.storage_failure = commit_failure_.message();
   if (journal_) {
     if (const core::Status failed = journal_->failure(); !failed.ok()) {
@@ -478,6 +532,11 @@ void Session::Close() {
 }
 
 bool Session::CopyPipelineStats() {
+  if (team_) {
+    const core::HealthState before = consistency_.state;
+    CopyTeamStats();
+    return consistency_.state != before;
+  }
   stage_times_ = pipeline_->stage_times();
   counts_ = pipeline_->counts();
   maintenance_counts_ = pipeline_->maintenance_counts();

@@ -15,9 +15,11 @@
 
 #include "core/map/starting_map.h"
 #include "core/pipeline/slam_pipeline.h"
+#include "core/pipeline/team_pipeline.h"
 #include "server/session/input_journal.h"
 #include "server/session/session_types.h"
 #include "server/session/stream_sequences.h"
+#include "server/session/time_collator.h"
 #include "server/session/update_queue.h"
 
 namespace rsp::server {
@@ -61,9 +63,22 @@ struct SessionSnapshot {
 // The published estimate without its map (GetPose, GetSession): O(1) to read.
 struct SessionSummary {
   double robot_time = 0.0;
-  core::PoseEstimate pose;
+  core::PoseEstimate pose;  // A team's: the robot that moved last.
   uint64_t applied_messages = 0;
   int confirmed_landmarks = 0;
+  std::vector<RobotState> robots;  // A team session's, by robot id; empty otherwise.
+};
+
+// A team session's robots, merges and sightings of robots.
+struct TeamStats {
+  std::vector<RobotState> robots;
+  std::vector<core::TeamMerge> merges;
+  core::TeamCounts counts;
+  std::string last_merge_refusal;
+  // Inputs held to be applied in robot-time order across the robots' streams (TimeCollator):
+  // now, and released out of their arrival order so far.
+  int held_inputs = 0;
+  uint64_t reordered_inputs = 0;
 };
 
 struct SessionStats {
@@ -92,6 +107,7 @@ struct SessionStats {
   core::StageTime worker_scan;
   // Why the session takes no input now (its journal cannot write: a full disk); "" when it does.
   std::string storage_failure;
+  std::optional<TeamStats> team;  // A team session only.
 };
 
 enum class EnqueueResult { kQueued, kFull, kClosed };
@@ -119,17 +135,20 @@ class Session {
   // journal, every input is journaled before it is applied, and its outcome goes out once the
   // journal has committed it; `journal.replay` is applied first, as the same steps (so the
   // session reaches the state it had, bit for bit), and its error fails the creation.
-  // `map`: the saved map the session starts from.
+  // `map`: the saved map the session starts from. `team`: the session hosts a team of robots
+  // (core::TeamPipeline; `initial` is unused), one map; null: one robot.
   static core::Status Create(std::string id, const core::ValidPipelineOptions& options,
                              const core::PoseEstimate& initial, const SessionLimits& limits,
                              std::shared_ptr<Session>* session, SessionJournal journal = {},
-                             StartingMapPtr map = nullptr, std::string owner = "");
+                             StartingMapPtr map = nullptr, std::string owner = "",
+                             std::shared_ptr<const core::TeamSetup> team = nullptr);
   // The most memory a session with these options and limits can hold: its pipeline's peak,
   // a full input queue of scans, a full trajectory, a saved map's landmarks. What the
   // server's budget reserves.
   static size_t EstimateMemoryBytes(const core::PipelineOptions& options,
                                     const SessionLimits& limits,
-                                    const core::StartingMap* map = nullptr);
+                                    const core::StartingMap* map = nullptr,
+                                    const core::TeamSetup* team = nullptr);
   // A session over a pipeline built by the caller (custom stages).
   static std::shared_ptr<Session> Create(std::string id,
                                          std::unique_ptr<core::SlamPipeline> pipeline,
@@ -191,18 +210,25 @@ class Session {
   const core::PipelineOptions& options() const { return options_; }
   const core::PoseEstimate& initial() const { return initial_; }
   const core::StartingMap* starting_map() const { return map_.get(); }  // Null: mapping.
+  const core::TeamSetup* team() const { return team_setup_.get(); }     // Null: one robot.
   // The principal the session belongs to ("" when it was created without authentication).
   const std::string& owner() const { return owner_; }
   bool durable() const { return journal_ != nullptr; }  // Inputs are journaled (SensorInput::wire).
 
  private:
+  // Exactly one of `pipeline` and `team` is set.
   Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
-          const core::PoseEstimate& initial, const SessionLimits& limits);
+          std::unique_ptr<core::TeamPipeline> team, const core::PoseEstimate& initial,
+          const SessionLimits& limits);
 
   struct QueuedInput {
     SensorInput input;
     std::shared_ptr<OutcomeSink> sink;
   };
+  // A team's inputs across its streams, in robot-time order (worker only). A robot stream
+  // silent for kTeamStaleAfter is not waited for.
+  static constexpr std::chrono::milliseconds kTeamStaleAfter{500};
+  std::unique_ptr<TimeCollator<QueuedInput>> collator_;
 
   void Start();         // Starts the worker.
   void TakeSnapshot();  // Worker only: hands the state to the journal.
@@ -219,8 +245,16 @@ class Session {
   // One input, as the worker handles it: duplicates skipped, the rest journaled (when
   // `journal`), applied and published.
   InputOutcome Handle(const SensorInput& input, bool journal);
-  core::Status Apply(const SensorInput& input);            // Counts it and records its sequence.
-  core::Status Dispatch(const SensorInput& input);         // Hands the payload to the pipeline.
+  core::Status Apply(const SensorInput& input);         // Counts it and records its sequence.
+  core::Status Dispatch(const SensorInput& input);      // Hands the payload to the pipeline.
+  core::Status DispatchTeam(const SensorInput& input);  // Dispatch's, for a team's robot.
+  // The pipeline whose counts and health the session reports: a team's robot 0 (worker only).
+  const core::SlamPipeline& lead() const { return team_ ? team_->robot(0) : *pipeline_; }
+  int robot_count() const { return team_ ? team_->robot_count() : 1; }
+  RobotState TeamRobot(int r) const;  // Worker only.
+  // A team's counts, times and health over its robots into the published stats (requires
+  // state_mutex_); the health is the worst robot's, its reason naming the robot.
+  void CopyTeamStats();
   InputOutcome Abandoned(const SensorInput& input) const;  // Closed before it was applied.
   // Why `input` has no place in its stream at `verdict` (OK when it has one). Under
   // state_mutex_.
@@ -248,7 +282,11 @@ class Session {
   StartingMapPtr map_;  // Set before the worker starts, then never changed.
   std::string owner_;   // Likewise.
   const SessionLimits limits_;
-  std::unique_ptr<core::SlamPipeline> pipeline_;  // Worker thread only.
+  std::unique_ptr<core::SlamPipeline> pipeline_;       // Worker thread only; null for a team.
+  std::unique_ptr<core::TeamPipeline> team_;           // Worker thread only; null for one robot.
+  std::shared_ptr<const core::TeamSetup> team_setup_;  // Set before the worker starts.
+  int input_robot_ = 0;          // The robot of the input being published (worker only).
+  size_t published_merges_ = 0;  // The team's merges already sent to watchers (worker only).
   // Worker thread only (failure() from any); null: not durable.
   std::shared_ptr<InputJournal> journal_;
   // The tentative landmarks as last published (worker only): they are few, so each
@@ -274,8 +312,10 @@ class Session {
   struct Watcher {
     std::shared_ptr<UpdateQueue> queue;
     double min_pose_interval_s;
-    double last_robot_time;
-    bool behind;  // Thinning skipped the latest pose (SendSkippedPoses sends it).
+    // Per robot (one, or a team's): the robot time of the last pose sent, and whether thinning
+    // skipped its latest pose (SendSkippedPoses sends it).
+    std::vector<double> last_robot_time;
+    std::vector<bool> behind;
   };
   std::vector<Watcher> watchers_;
   std::deque<TimedPose> trajectory_;   // The newest max_trajectory_poses published poses.
@@ -301,6 +341,7 @@ class Session {
   core::RevisitCounts revisit_counts_;
   core::StageTime worker_odometry_;
   core::StageTime worker_scan_;
+  std::optional<TeamStats> team_stats_;
 
   // Batches handed to the journal and not yet delivered: the worker ends only when none is.
   std::mutex commit_mutex_;

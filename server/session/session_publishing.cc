@@ -21,6 +21,20 @@ bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate&
 }  // namespace
 
 void Session::CollectLandmarkChanges(SessionUpdate* update) {
+  if (team_) {
+    // The team's map; a robot's tentative landmarks (and an unmerged robot's own map) stay
+    // its own until they join the team's.
+    const core::LandmarkChanges changes = team_->TakeLandmarkChanges();
+    if (changes.all) {
+      update->landmarks = team_->landmarks();
+    } else {
+      for (const int64_t id : changes.changed) {
+        if (auto landmark = team_->landmark(id)) update->landmarks.push_back(*landmark);
+      }
+    }
+    update->removed_landmarks = changes.removed;
+    return;
+  }
   const core::LandmarkChanges changes = pipeline_->TakeLandmarkChanges();
   if (changes.all) {
     update->landmarks = pipeline_->confirmed_landmarks();
@@ -74,16 +88,30 @@ uint64_t Session::ReviseTrajectory(const core::TrajectoryRevision& revision) {
 
 void Session::Publish(bool final) {
   SessionUpdate update;
-  update.pose = pipeline_->pose();
-  update.robot_time = pipeline_->time();
   update.final = final;
-  // Landmarks change only when a correction ran or the past was revised (a smoother's last
-  // optimization runs without one); between scans an update is a pose.
-  const std::optional<core::TrajectoryRevision> revision = pipeline_->TakeTrajectoryRevision();
-  const int64_t corrections = pipeline_->counts().corrections;
-  if (corrections != published_corrections_ || revision) {
-    published_corrections_ = corrections;
+  std::optional<core::TrajectoryRevision> revision;
+  if (team_) {
+    const RobotState robot = TeamRobot(input_robot_);
+    update.robot_id = robot.robot_id;
+    update.robot_time = robot.robot_time;
+    update.pose = robot.pose;
+    update.own_frame = robot.own_frame;
+    // Any robot's step, sighting or merge may move the team's map: its change set says what.
     CollectLandmarkChanges(&update);
+    const auto& merges = team_->merges();
+    update.merges.assign(merges.begin() + static_cast<ptrdiff_t>(published_merges_), merges.end());
+    published_merges_ = merges.size();
+  } else {
+    update.pose = pipeline_->pose();
+    update.robot_time = pipeline_->time();
+    // Landmarks change only when a correction ran or the past was revised (a smoother's last
+    // optimization runs without one); between scans an update is a pose.
+    revision = pipeline_->TakeTrajectoryRevision();
+    const int64_t corrections = pipeline_->counts().corrections;
+    if (corrections != published_corrections_ || revision) {
+      published_corrections_ = corrections;
+      CollectLandmarkChanges(&update);
+    }
   }
 
   std::vector<std::shared_ptr<UpdateQueue>> wake;
@@ -91,16 +119,27 @@ void Session::Publish(bool final) {
     std::lock_guard<std::mutex> lock(state_mutex_);
     update.applied_messages = applied_;
     summary_.applied_messages = applied_;  // Published together with the estimate it produced.
-    summary_.robot_time = update.robot_time;
-    summary_.pose = update.pose;
-    ApplyToPublishedMap(update);
-    if (revision) update.trajectory_revised_from = ReviseTrajectory(*revision);
     // A step that changed neither time nor pose (a rejected input, say) adds nothing.
     const core::Pose2& pose = update.pose.pose;
-    if (trajectory_.empty() || trajectory_.back().robot_time != update.robot_time ||
-        trajectory_.back().pose.x != pose.x || trajectory_.back().pose.y != pose.y ||
-        trajectory_.back().pose.theta != pose.theta) {
-      trajectory_.push_back({update.robot_time, pose, 0});
+    const double last_time = team_                 ? summary_.robots[update.robot_id].robot_time
+                             : trajectory_.empty() ? -1.0
+                                                   : trajectory_.back().robot_time;
+    const core::Pose2 last_pose = team_                 ? summary_.robots[update.robot_id].pose.pose
+                                  : trajectory_.empty() ? core::Pose2{}
+                                                        : trajectory_.back().pose;
+    const bool moved = (!team_ && trajectory_.empty()) || last_time != update.robot_time ||
+                       last_pose.x != pose.x || last_pose.y != pose.y ||
+                       last_pose.theta != pose.theta;
+    summary_.robot_time = update.robot_time;
+    summary_.pose = update.pose;
+    if (team_) {
+      summary_.robots[update.robot_id] = {update.robot_id, update.robot_time, update.pose,
+                                          update.own_frame};
+    }
+    ApplyToPublishedMap(update);
+    if (revision) update.trajectory_revised_from = ReviseTrajectory(*revision);
+    if (moved) {
+      trajectory_.push_back({update.robot_time, pose, update.robot_id});
       if (trajectory_.size() > limits_.max_trajectory_poses) {
         trajectory_.pop_front();
         ++trajectory_forgotten_;
@@ -120,14 +159,17 @@ void Session::Publish(bool final) {
     }
     final_published_ = final_published_ || final;
     const bool pose_only = update.landmarks.empty() && update.removed_landmarks.empty() &&
-                           !update.trajectory_revised_from && !update.consistency && !final;
+                           !update.trajectory_revised_from && !update.consistency &&
+                           update.merges.empty() && !final;
+    const int r = update.robot_id;
     for (auto& watcher : watchers_) {
-      if (pose_only && update.robot_time < watcher.last_robot_time + watcher.min_pose_interval_s) {
-        watcher.behind = true;
+      if (pose_only &&
+          update.robot_time < watcher.last_robot_time[r] + watcher.min_pose_interval_s) {
+        watcher.behind[r] = true;
         continue;
       }
-      watcher.last_robot_time = update.robot_time;
-      watcher.behind = false;
+      watcher.last_robot_time[r] = update.robot_time;
+      watcher.behind[r] = false;
       if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
     }
   }
@@ -138,15 +180,25 @@ void Session::SendSkippedPoses() {
   std::vector<std::shared_ptr<UpdateQueue>> wake;
   {
     std::lock_guard<std::mutex> lock(state_mutex_);
-    SessionUpdate update{};  // The published pose, alone.
-    update.robot_time = summary_.robot_time;
-    update.pose = summary_.pose;
-    update.applied_messages = summary_.applied_messages;
-    for (auto& watcher : watchers_) {
-      if (!watcher.behind) continue;
-      watcher.behind = false;
-      watcher.last_robot_time = update.robot_time;
-      if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
+    for (int r = 0; r < static_cast<int>(std::max<size_t>(1, summary_.robots.size())); ++r) {
+      SessionUpdate update{};  // The published pose, alone.
+      if (team_setup_) {
+        const RobotState& robot = summary_.robots[r];
+        update.robot_id = r;
+        update.robot_time = robot.robot_time;
+        update.pose = robot.pose;
+        update.own_frame = robot.own_frame;
+      } else {
+        update.robot_time = summary_.robot_time;
+        update.pose = summary_.pose;
+      }
+      update.applied_messages = summary_.applied_messages;
+      for (auto& watcher : watchers_) {
+        if (!watcher.behind[r]) continue;
+        watcher.behind[r] = false;
+        watcher.last_robot_time[r] = update.robot_time;
+        if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
+      }
     }
   }
   for (const auto& watcher : wake) watcher->Wake();
@@ -165,9 +217,13 @@ std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
   snapshot.landmarks = PublishedLandmarks();
   snapshot.final = final_published_;
   snapshot.consistency = consistency_;
+  snapshot.robots = summary_.robots;
+  if (team_stats_) snapshot.merges = team_stats_->merges;
   const double time = snapshot.robot_time;
+  const size_t robots = std::max<size_t>(1, summary_.robots.size());
   watcher->Push(std::move(snapshot));
-  watchers_.push_back({watcher, min_pose_interval_s, time, false});
+  watchers_.push_back({watcher, min_pose_interval_s, std::vector<double>(robots, time),
+                       std::vector<bool>(robots, false)});
   return watcher;
 }
 

@@ -65,7 +65,8 @@ core::Status SessionRegistry::Build(
         " is over this server's maximum of " + std::to_string(limits_.max_landmarks) +
         " landmarks per session (--max-landmarks)");
   }
-  const size_t memory = Session::EstimateMemoryBytes(options, limits_.session, origin.map.get());
+  const size_t memory =
+      Session::EstimateMemoryBytes(options, limits_.session, origin.map.get(), origin.team.get());
   std::string chosen = id;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -97,8 +98,9 @@ core::Status SessionRegistry::Build(
   SessionJournal journal;
   core::Status status = open_journal(chosen, &journal);
   if (status.ok()) {
-    status = Session::Create(chosen, valid, initial, limits_.session, &created, std::move(journal),
-                             std::move(origin.map), std::move(origin.owner));
+    status =
+        Session::Create(chosen, valid, initial, limits_.session, &created, std::move(journal),
+                        std::move(origin.map), std::move(origin.owner), std::move(origin.team));
     // A new session that failed leaves nothing stored; a restored one keeps its data.
     if (!status.ok() && created_now && storage_) storage_->Remove(chosen);
   }

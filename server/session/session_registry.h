@@ -17,6 +17,7 @@ struct SessionOrigin {
   std::string stored;  // What the storage keeps to recreate the session (the API's record).
   StartingMapPtr map;  // The saved map it starts from (null: mapping).
   std::string owner;   // The principal it belongs to.
+  std::shared_ptr<const core::TeamSetup> team;  // The robots it hosts (null: one robot).
 };
 
 struct RegistryLimits {

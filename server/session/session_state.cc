@@ -18,7 +18,7 @@ void Session::TakeSnapshot() {
 bool Session::SaveState(std::string* state) const {
   core::StateWriter out;
   out.Put<uint32_t>(core::kStateLayout);
-  if (!pipeline_->SaveState(&out)) return false;
+  if (team_ ? !team_->SaveState(&out) : !pipeline_->SaveState(&out)) return false;
   out.Put(published_corrections_);
   std::lock_guard<std::mutex> lock(state_mutex_);
   sequences_.SaveLast(&out);
@@ -49,9 +49,16 @@ core::Status Session::LoadState(const std::string& state) {
   in.set_layout(version);  // An older snapshot lacks the parts added since; they start empty.
   // Into a new pipeline: a load that fails half way leaves this session as it was.
   std::unique_ptr<core::SlamPipeline> pipeline;
-  RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,
-                                                 map_ ? *map_ : core::StartingMap{}));
-  RSP_RETURN_IF_ERROR(pipeline->LoadState(&in));
+  std::unique_ptr<core::TeamPipeline> team;
+  if (team_setup_) {
+    RSP_RETURN_IF_ERROR(
+        core::TeamPipeline::Create(options_, team_setup_->starts, &team, team_setup_->options));
+    RSP_RETURN_IF_ERROR(team->LoadState(&in));
+  } else {
+    RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,
+                                                   map_ ? *map_ : core::StartingMap{}));
+    RSP_RETURN_IF_ERROR(pipeline->LoadState(&in));
+  }
   int64_t corrections = 0;
   StreamSequences sequences;
   if (!in.Get(&corrections) || !sequences.LoadLast(&in)) return in.Error("session streams");
@@ -72,22 +79,29 @@ core::Status Session::LoadState(const std::string& state) {
   if (!in.done()) return in.Error("end");
 
   pipeline_ = std::move(pipeline);
+  team_ = std::move(team);
   published_corrections_ = corrections;
   // What was published is the pipeline's map as it stands: every applied input was published.
   published_tentative_.clear();
   std::lock_guard<std::mutex> lock(state_mutex_);
   landmarks_.clear();
   summary_.confirmed_landmarks = 0;
-  for (const auto& landmark : pipeline_->confirmed_landmarks()) {
+  for (const auto& landmark : team_ ? team_->landmarks() : pipeline_->confirmed_landmarks()) {
     landmarks_[landmark.id] = landmark;
     ++summary_.confirmed_landmarks;
   }
-  for (const auto& landmark : pipeline_->tentative_landmarks()) {
-    landmarks_[landmark.id] = landmark;
-    published_tentative_[landmark.id] = landmark;
+  if (team_) {
+    team_->TakeLandmarkChanges();  // Published above.
+    published_merges_ = team_->merges().size();
+    for (int r = 0; r < team_->robot_count(); ++r) summary_.robots[r] = TeamRobot(r);
+  } else {
+    for (const auto& landmark : pipeline_->tentative_landmarks()) {
+      landmarks_[landmark.id] = landmark;
+      published_tentative_[landmark.id] = landmark;
+    }
   }
-  summary_.pose = pipeline_->pose();
-  summary_.robot_time = pipeline_->time();
+  summary_.pose = lead().pose();
+  summary_.robot_time = lead().time();
   summary_.applied_messages = applied;
   sequences_ = std::move(sequences);
   applied_ = applied;

@@ -9,11 +9,20 @@
 
 #include "core/filter/slam_filter.h"
 #include "core/pipeline/consistency_monitor.h"
+#include "core/pipeline/team_pipeline.h"
 #include "core/sensor/measurements.h"
 
 // The session layer's own message types: plain structs, no protobuf, so the session machinery
 // can be driven (and run under ThreadSanitizer) without gRPC.
 namespace rsp::server {
+
+// Other robots of a team seen by the input's robot at one time (RobotSighting.observer is the
+// input's robot_id).
+struct RobotSightings {
+  double time = 0.0;
+  std::vector<core::RobotSighting> sightings;
+};
+inline constexpr int kMaxRobotSightingsPerMessage = 64;
 
 // One sensor message of one client stream. A message that could not even be decoded carries
 // its error in `rejected`: the worker reports it in sequence order without applying anything.
@@ -22,7 +31,7 @@ struct SensorInput {
   uint64_t sequence = 0;
   core::Status rejected;
   std::variant<core::OdometryPose, core::ControlInput, core::LaserScan, core::ObservationSet,
-               core::EndOfInput>
+               core::EndOfInput, RobotSightings>
       payload;
   int robot_id = 0;  // Which of the session's robots (0 for a single-robot session).
   // The rsp.v1.SensorMessage as it arrived, kept for a durable session's journal (empty
@@ -60,6 +69,15 @@ class OutcomeSink {
   virtual void OnQueueSpace() = 0;
 };
 
+// A team robot's published pose, on its own clock; own_frame: not merged yet, in a frame of
+// its own.
+struct RobotState {
+  int robot_id = 0;
+  double robot_time = 0.0;
+  core::PoseEstimate pose;
+  bool own_frame = false;
+};
+
 // A change of the session's estimate, as sent to a watcher: a snapshot (the whole map) or a
 // delta (landmarks added or moved, landmarks removed), each with the current pose.
 struct SessionUpdate {
@@ -77,6 +95,12 @@ struct SessionUpdate {
   std::optional<uint64_t> trajectory_revised_from;
   // The estimate's health: in a snapshot, and in the update where its state changed.
   std::optional<core::ConsistencyReport> consistency;
+  // A team session: the robot whose pose this is, and whether it is in a frame of its own; a
+  // snapshot has every robot, and merges since the last update (all, in a snapshot).
+  int robot_id = 0;
+  bool own_frame = false;
+  std::vector<RobotState> robots;
+  std::vector<core::TeamMerge> merges;
 };
 
 }  // namespace rsp::server

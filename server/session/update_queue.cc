@@ -4,6 +4,19 @@
 #include <unordered_map>
 
 namespace rsp::server {
+namespace {
+
+void UpsertRobot(RobotState robot, std::vector<RobotState>* robots) {
+  for (RobotState& kept : *robots) {
+    if (kept.robot_id == robot.robot_id) {
+      if (robot.robot_time >= kept.robot_time) kept = std::move(robot);
+      return;
+    }
+  }
+  robots->push_back(std::move(robot));
+}
+
+}  // namespace
 
 bool UpdateQueue::Push(SessionUpdate update) {
   std::lock_guard<std::mutex> lock(mutex_);
@@ -56,6 +69,14 @@ void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
       passed.erase(passed.begin(), passed.end() - static_cast<ptrdiff_t>(kMaxPassedPoses));
     }
   }
+  if (into->robot_id != update.robot_id || !update.robots.empty()) {
+    // A team's robots: the one this update replaces stays in `robots`, at its latest.
+    UpsertRobot({into->robot_id, into->robot_time, into->pose, into->own_frame}, &into->robots);
+    for (RobotState& robot : update.robots) UpsertRobot(std::move(robot), &into->robots);
+  }
+  into->robot_id = update.robot_id;
+  into->own_frame = update.own_frame;
+  into->merges.insert(into->merges.end(), update.merges.begin(), update.merges.end());
   into->robot_time = update.robot_time;
   into->applied_messages = update.applied_messages;
   into->pose = update.pose;

@@ -1,0 +1,103 @@
+#include "server/session/time_collator.h"
+
+#include <gtest/gtest.h>
+
+#include <limits>
+#include <string>
+#include <vector>
+
+namespace rsp::server {
+namespace {
+
+using Collator = TimeCollator<std::string>;
+using std::chrono::milliseconds;
+
+constexpr milliseconds kStale{500};
+
+std::vector<std::string> PopAll(Collator* collator, Collator::Clock::time_point now) {
+  std::vector<std::string> out;
+  while (auto item = collator->Pop(now)) out.push_back(*item);
+  return out;
+}
+
+TEST(TimeCollatorTest, TwoRobotsStreamsComeOutInRobotTimeOrderEachInItsOwnOrder) {
+  const auto now = Collator::Clock::now();
+  Collator collator(2, kStale, 100, now);
+  // Robot 0 runs ahead: nothing of it goes until robot 1 has sent something as late.
+  collator.Push("a", 0, 1.0, "a1", now);
+  collator.Push("a", 0, 2.0, "a2", now);
+  EXPECT_TRUE(PopAll(&collator, now).empty()) << "robot 1 may still send something before 1 s";
+  collator.Push("b", 1, 1.5, "b1", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"a1", "b1"}))
+      << "a2 waits: robot 1 may still send something before 2 s";
+  collator.Push("b", 1, 3.5, "b2", now);
+  collator.Push("b", 1, 4.5, "b3", now);
+  collator.Push("a", 0, 4.0, "a3", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"a2", "b2", "a3"}));
+  EXPECT_EQ(collator.held(), 1u);  // b3 waits for robot 0.
+  EXPECT_EQ(collator.reordered(), 1u) << "a2 arrived before b1 and went after it";
+}
+
+TEST(TimeCollatorTest, ARobotThatEndedOrWentQuietIsNotWaitedFor) {
+  const auto now = Collator::Clock::now();
+  Collator collator(3, kStale, 100, now);
+  collator.Push("a", 0, 1.0, "a1", now);
+  collator.Push("b", 1, 2.0, "b1", now);
+  EXPECT_TRUE(PopAll(&collator, now).empty()) << "robot 2 has sent nothing yet";
+  collator.Finish(2);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"a1"}));
+  collator.Finish(0);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"b1"}));
+  collator.Push("c", 2, 3.0, "c1", now);  // Back: waited for again.
+  collator.Push("b", 1, 4.0, "b2", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"c1"}));
+  EXPECT_TRUE(PopAll(&collator, now).empty()) << "b2 waits for robot 2";
+  EXPECT_EQ(PopAll(&collator, now + kStale), (std::vector<std::string>{"b2"}))
+      << "robot 2 sent nothing for the stale period";
+}
+
+TEST(TimeCollatorTest, ARobotNeverSeenIsWaitedForOnlyTheStalePeriod) {
+  const auto now = Collator::Clock::now();
+  Collator collator(2, kStale, 100, now);
+  collator.Push("a", 0, 1.0, "a1", now);
+  EXPECT_TRUE(PopAll(&collator, now + kStale / 2).empty());
+  EXPECT_EQ(PopAll(&collator, now + kStale), (std::vector<std::string>{"a1"}));
+}
+
+TEST(TimeCollatorTest, OneStreamOfSeveralRobotsIsNeverHeldBehindItself) {
+  const auto now = Collator::Clock::now();
+  Collator collator(2, kStale, 100, now);
+  collator.Push("both", 0, 1.0, "r0-1", now);
+  collator.Push("both", 1, 1.0, "r1-1", now);
+  collator.Push("both", 0, 2.0, "r0-2", now);
+  collator.Push("both", 1, 2.0, "r1-2", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"r0-1", "r1-1", "r0-2", "r1-2"}));
+  EXPECT_EQ(collator.reordered(), 0u);
+}
+
+TEST(TimeCollatorTest, PastItsCapacityTheEarliestGoesAndClosingDrainsInOrder) {
+  const auto now = Collator::Clock::now();
+  Collator collator(2, kStale, 2, now);
+  collator.Push("a", 0, 1.0, "a1", now);
+  collator.Push("a", 0, 2.0, "a2", now);
+  EXPECT_TRUE(PopAll(&collator, now).empty());
+  collator.Push("a", 0, 3.0, "a3", now);  // Three held, over the capacity of two.
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"a1"}));
+  collator.Push("b", 1, 0.5, "b1", now);
+  std::vector<std::string> drained;
+  while (auto item = collator.Pop(now, /*drain=*/true)) drained.push_back(*item);
+  EXPECT_EQ(drained, (std::vector<std::string>{"b1", "a2", "a3"}));
+}
+
+TEST(TimeCollatorTest, AnInputWithoutATimeKeepsItsPlaceInItsStream) {
+  const auto now = Collator::Clock::now();
+  Collator collator(2, kStale, 100, now);
+  collator.Push("a", 0, 1.0, "a1", now);
+  collator.Push("b", 1, 2.0, "b1", now);
+  collator.Push("a", 0, std::numeric_limits<double>::quiet_NaN(), "a-rejected", now);
+  collator.Push("a", 0, 3.0, "a2", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"a1", "a-rejected", "b1"}));
+}
+
+}  // namespace
+}  // namespace rsp::server
