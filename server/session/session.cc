@@ -104,6 +104,7 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
   summary_.pose = lead().pose();
   summary_.robot_time = lead().time();
   for (int r = 0; team_ && r < team_->robot_count(); ++r) summary_.robots.push_back(TeamRobot(r));
+  robot_on_trajectory_.assign(summary_.robots.size(), false);
   // A saved map's landmarks are there before the first input: published at once.
   SessionUpdate initial_map;
   CollectLandmarkChanges(&initial_map);

@@ -318,9 +318,10 @@ class Session {
     std::vector<bool> behind;
   };
   std::vector<Watcher> watchers_;
-  std::deque<TimedPose> trajectory_;   // The newest max_trajectory_poses published poses.
-  uint64_t trajectory_forgotten_ = 0;  // Poses dropped from its front.
-  uint64_t trajectory_revisions_ = 0;  // Revisions applied (ReviseTrajectory).
+  std::deque<TimedPose> trajectory_;       // The newest max_trajectory_poses published poses.
+  std::vector<bool> robot_on_trajectory_;  // A team's robots that have a pose on it.
+  uint64_t trajectory_forgotten_ = 0;      // Poses dropped from its front.
+  uint64_t trajectory_revisions_ = 0;      // Revisions applied (ReviseTrajectory).
   uint64_t applied_ = 0;  // Inputs applied so far (the snapshot holds the published count).
   uint64_t rejected_ = 0;
   uint64_t duplicates_ = 0;

@@ -127,9 +127,10 @@ void Session::Publish(bool final) {
     const core::Pose2 last_pose = team_                 ? summary_.robots[update.robot_id].pose.pose
                                   : trajectory_.empty() ? core::Pose2{}
                                                         : trajectory_.back().pose;
-    const bool moved = (!team_ && trajectory_.empty()) || last_time != update.robot_time ||
-                       last_pose.x != pose.x || last_pose.y != pose.y ||
-                       last_pose.theta != pose.theta;
+    const bool first = team_ ? !robot_on_trajectory_[update.robot_id] : trajectory_.empty();
+    const bool moved = first || last_time != update.robot_time || last_pose.x != pose.x ||
+                       last_pose.y != pose.y || last_pose.theta != pose.theta;
+    if (team_) robot_on_trajectory_[update.robot_id] = true;
     summary_.robot_time = update.robot_time;
     summary_.pose = update.pose;
     if (team_) {
