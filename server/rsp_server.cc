@@ -58,6 +58,9 @@ core::Status ServerOptions::Validate() const {
     return core::Status::InvalidArgument(
         "quotas must be >= 0 (0: no limit) and --max-sequence-gap >= 1");
   }
+  if (team_wait_ms < 1 || team_wait_ms > 60000) {
+    return core::Status::InvalidArgument("--team-wait-ms must be in [1, 60000]");
+  }
   if (fsync_interval.count() < 100 || fsync_interval > std::chrono::seconds(1)) {
     return core::Status::InvalidArgument("--fsync-interval-ms must be in [0.1, 1000]");
   }
@@ -85,6 +88,7 @@ RegistryLimits ToRegistryLimits(const ServerOptions& options) {
   limits.session.watcher_queue_capacity = options.watcher_queue_capacity;
   limits.session.max_trajectory_poses = options.max_trajectory_poses;
   limits.session.max_sequence_gap = options.max_sequence_gap;
+  limits.session.team_wait = std::chrono::milliseconds(options.team_wait_ms);
   return limits;
 }
 

@@ -50,6 +50,9 @@ struct ServerOptions {
   int max_streams_per_session = 8;
   double max_stream_rate = 0.0;  // Messages per second per principal per session.
   uint64_t max_sequence_gap = 1000;
+  // How long a team session's inputs wait for a robot that has gone silent before they are
+  // applied without it (its later inputs come too late for sightings with the others), ms.
+  int team_wait_ms = 500;
 
   core::Status Validate() const;
 };

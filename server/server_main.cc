@@ -123,6 +123,11 @@ int main(int argc, char** argv) {
                    "further ahead is refused (OUT_OF_RANGE) rather than applied")
       ->check(rsp::common::kPositive)
       ->capture_default_str();
+  app.add_option("--team-wait-ms", options.team_wait_ms,
+                 "how long a team session's inputs wait for a robot gone silent before they are "
+                 "applied without it")
+      ->check(CLI::Range(1, 60000))
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();

@@ -98,7 +98,7 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
       team_(std::move(team)) {
   if (team_) {
     collator_ = std::make_unique<TimeCollator<QueuedInput>>(
-        team_->robot_count(), kTeamStaleAfter, static_cast<size_t>(limits.input_queue_capacity),
+        team_->robot_count(), limits.team_wait, static_cast<size_t>(limits.input_queue_capacity),
         TimeCollator<QueuedInput>::Clock::now());
   }
   summary_.pose = lead().pose();

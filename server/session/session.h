@@ -2,6 +2,7 @@
 #define RSP_SERVER_SESSION_SESSION_H_
 
 #include <atomic>
+#include <chrono>
 #include <condition_variable>
 #include <deque>
 #include <map>
@@ -36,6 +37,8 @@ struct SessionLimits {
   // (OUT_OF_RANGE), not applied: one forged far-ahead sequence would otherwise turn every
   // later message of the stream into a "duplicate". Clients number their messages 1, 2, ...
   uint64_t max_sequence_gap = 1000;
+  // A team's inputs wait this long for a robot that has gone silent (TimeCollator).
+  std::chrono::milliseconds team_wait{500};
 };
 
 // One published robot pose (the mean, without covariance): the session's trajectory.
@@ -225,9 +228,7 @@ class Session {
     SensorInput input;
     std::shared_ptr<OutcomeSink> sink;
   };
-  // A team's inputs across its streams, in robot-time order (worker only). A robot stream
-  // silent for kTeamStaleAfter is not waited for.
-  static constexpr std::chrono::milliseconds kTeamStaleAfter{500};
+  // A team's inputs across its streams, in robot-time order (worker only).
   std::unique_ptr<TimeCollator<QueuedInput>> collator_;
 
   void Start();         // Starts the worker.

@@ -134,8 +134,9 @@ void Session::Publish(bool final) {
     summary_.robot_time = update.robot_time;
     summary_.pose = update.pose;
     if (team_) {
-      summary_.robots[update.robot_id] = {update.robot_id, update.robot_time, update.pose,
-                                          update.own_frame};
+      // Every robot: a step of one moves the others' estimates too (a sighting, a landmark they
+      // share), and GetPose gives the estimate as it stands (O(1) per robot).
+      for (int r = 0; r < team_->robot_count(); ++r) summary_.robots[r] = TeamRobot(r);
     }
     ApplyToPublishedMap(update);
     if (revision) update.trajectory_revised_from = ReviseTrajectory(*revision);
