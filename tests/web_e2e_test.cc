@@ -20,6 +20,7 @@
 #include "tests/support/child_process.h"
 #include "tests/support/headless_chromium.h"
 #include "tests/support/http_client.h"
+#include "tests/support/team_run.h"
 #include "tests/support/test_server.h"
 #include "tests/support/web_viewer.h"
 
@@ -391,6 +392,45 @@ TEST(BrowserTest, TheViewerDrawsTheLiveSessionAsTheServerHasIt) {
   EXPECT_TRUE(browser.WaitFor("document.querySelector('tr[data-session=\"browser\"]')",
                               std::chrono::seconds(10)));
   std::cout << "screenshots in " << folder << "\n";
+}
+
+// A team session in the browser: every robot drawn where the server has it, each with its own
+// trajectory.
+TEST(BrowserTest, TheViewerDrawsEveryRobotOfATeam) {
+  server::ServerOptions options;
+  options.team_wait_ms = static_cast<int>(testing::Scaled(std::chrono::seconds(5)).count());
+  testing::TestServer server(options);
+  WebViewer viewer(server.address());
+  const testing::TeamRun run(10.0);
+  {
+    grpc::ClientContext context;
+    pb::Session session;
+    ASSERT_TRUE(server.stub()->CreateSession(&context, run.Request("team"), &session).ok());
+  }
+  testing::StreamApart(&server, "team", run, 0.0, 1e9);
+  testing::ScratchDir scratch("rsp_browser_team_test");
+  testing::HeadlessChromium browser;
+  std::string error;
+  ASSERT_TRUE(browser.Start(scratch.path(), 1280, 800, &error)) << error;
+  ASSERT_TRUE(browser.Navigate(viewer.url("/#session=team")));
+  ASSERT_TRUE(
+      browser.WaitFor("document.getElementById('robot-0') && document.getElementById('robot-1') && "
+                      "document.querySelectorAll('#trajectories .trajectory').length === 2",
+                      std::chrono::seconds(30)))
+      << browser.Evaluate("document.getElementById('robots').innerHTML");
+  for (uint32_t r = 0; r < 2; ++r) {
+    pb::PoseResponse pose;
+    ASSERT_TRUE(server.client()->GetPose("team", r, &pose).ok());
+    const json drawn =
+        browser.Evaluate("(() => { const r = document.getElementById('robot-" + std::to_string(r) +
+                         "'); return [Number(r.dataset.x), Number(r.dataset.y)]; })()");
+    ASSERT_TRUE(drawn.is_array());
+    EXPECT_NEAR(drawn[0].get<double>(), pose.pose().pose().x(), 1e-6) << "robot " << r;
+    EXPECT_NEAR(drawn[1].get<double>(), pose.pose().pose().y(), 1e-6) << "robot " << r;
+  }
+  const std::string folder = RSP_SCREENSHOT_DIR;
+  std::filesystem::create_directories(folder);
+  ASSERT_TRUE(browser.Screenshot(folder + "/viewer-team.png"));
 }
 
 }  // namespace

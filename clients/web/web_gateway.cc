@@ -336,6 +336,7 @@ void WebGateway::StreamEvents(const std::string& session_id,
                   {"applied", update.applied_messages()},
                   {"snapshot", whole},
                   {"pose", PoseJson(map.pose)},
+                  {"robot", update.robot_id()},  // Whose pose (a team session's robots).
                   {"landmarks", landmarks},
                   {"removed", removed},
                   {"conflated", update.conflated_updates()},
@@ -344,6 +345,16 @@ void WebGateway::StreamEvents(const std::string& session_id,
       event["revised_from"] = update.trajectory_revised_from();
     }
     if (update.has_consistency()) event["health"] = ConsistencyJson(update.consistency());
+    if (update.robots_size() > 0) {  // A team's other robots (a snapshot, a merged update).
+      json robots = json::array();
+      for (const auto& robot : update.robots()) {
+        json pose = PoseJson(proto::FromProto(robot.pose()));
+        pose["robot"] = robot.robot_id();
+        pose["own_frame"] = robot.own_frame();
+        robots.push_back(pose);
+      }
+      event["robots"] = robots;
+    }
     if (!response.Write(Event("update", event))) watcher.Cancel();
   });
   {

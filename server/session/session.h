@@ -66,7 +66,8 @@ struct SessionSnapshot {
 // The published estimate without its map (GetPose, GetSession): O(1) to read.
 struct SessionSummary {
   double robot_time = 0.0;
-  core::PoseEstimate pose;  // A team's: the robot that moved last.
+  core::PoseEstimate pose;  // A team's: the robot that moved last,
+  int robot_id = 0;         // this one.
   uint64_t applied_messages = 0;
   int confirmed_landmarks = 0;
   std::vector<RobotState> robots;  // A team session's, by robot id; empty otherwise.

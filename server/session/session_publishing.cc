@@ -133,6 +133,7 @@ void Session::Publish(bool final) {
     if (team_) robot_on_trajectory_[update.robot_id] = true;
     summary_.robot_time = update.robot_time;
     summary_.pose = update.pose;
+    summary_.robot_id = update.robot_id;
     if (team_) {
       // Every robot: a step of one moves the others' estimates too (a sighting, a landmark they
       // share), and GetPose gives the estimate as it stands (O(1) per robot).
@@ -220,6 +221,8 @@ std::shared_ptr<UpdateQueue> Session::AddWatcher(std::function<void()> listener,
   snapshot.final = final_published_;
   snapshot.consistency = consistency_;
   snapshot.robots = summary_.robots;
+  snapshot.robot_id = summary_.robot_id;
+  if (!summary_.robots.empty()) snapshot.own_frame = summary_.robots[summary_.robot_id].own_frame;
   if (team_stats_) snapshot.merges = team_stats_->merges;
   const double time = snapshot.robot_time;
   const size_t robots = std::max<size_t>(1, summary_.robots.size());

@@ -133,8 +133,8 @@ class SessionView {
     this.abort = new AbortController();
     this.landmarks = new Map();  // id -> {data, element}
     this.poses = [];             // The trajectory by index: [t, x, y, theta, robot].
-    this.tail = [];              // Poses seen live since the last trajectory read: [x, y].
-    this.pose = null;            // Robot 0's latest estimate {x, y, theta, cov}.
+    this.tail = [];              // Poses seen live since the last trajectory read: [x, y, robot].
+    this.live = new Map();       // Each robot's latest estimate {x, y, theta, cov}, by robot id.
     this.camera = {cx: 0, cy: 0, scale: 50};  // Pixels per metre.
     this.userMoved = false;
     this.updates = 0;
@@ -237,8 +237,10 @@ class SessionView {
       circle.setAttribute('cx', landmark.x);
       circle.setAttribute('cy', landmark.y);
     }
-    this.pose = u.pose;
-    this.tail.push([u.pose.x, u.pose.y]);
+    const robot = u.robot ?? 0;
+    for (const other of u.robots ?? []) this.live.set(other.robot, other);
+    this.live.set(robot, u.pose);
+    this.tail.push([u.pose.x, u.pose.y, robot]);
     if (u.revised_from !== undefined) this.revise(u.revised_from);
     if (u.health) this.showHealth(u.health);
     this.updates += 1;
@@ -246,7 +248,8 @@ class SessionView {
     $('updates').textContent = this.updates;
     $('robot-time').textContent = fixed(u.t, 2) + ' s';
     $('pose').textContent = `${fixed(u.pose.x, 2)}, ${fixed(u.pose.y, 2)} m, ` +
-                            `${fixed(u.pose.theta * 180 / Math.PI, 1)}°`;
+                            `${fixed(u.pose.theta * 180 / Math.PI, 1)}°` +
+                            (this.live.size > 1 ? ` (robot ${robot})` : '');
     let confirmed = 0;
     for (const {data} of this.landmarks.values()) confirmed += data.confirmed ? 1 : 0;
     $('landmark-count').textContent = this.landmarks.size;
@@ -332,7 +335,7 @@ class SessionView {
     const xs = [], ys = [];
     for (const {data} of this.landmarks.values()) { xs.push(data.x); ys.push(data.y); }
     for (const pose of this.poses) { xs.push(pose[1]); ys.push(pose[2]); }
-    if (this.pose) { xs.push(this.pose.x); ys.push(this.pose.y); }
+    for (const pose of this.live.values()) { xs.push(pose.x); ys.push(pose.y); }
     if (xs.length === 0) return;
     const minX = Math.min(...xs), maxX = Math.max(...xs), minY = Math.min(...ys), maxY = Math.max(...ys);
     const {w, h} = this.size();
@@ -344,7 +347,8 @@ class SessionView {
   render() {
     if (this.stopped) return;
     if (!this.userMoved) this.fit();
-    if ($('follow').checked && this.pose) { this.camera.cx = this.pose.x; this.camera.cy = this.pose.y; }
+    const followed = this.live.get(0);  // Follow robot 0 (the team's frame).
+    if ($('follow').checked && followed) { this.camera.cx = followed.x; this.camera.cy = followed.y; }
     const {w, h} = this.size();
     const {cx, cy, scale} = this.camera;
     this.world.setAttribute('transform',
@@ -388,18 +392,18 @@ class SessionView {
       points.y = y;
     };
     for (const pose of this.poses) add(pose[4], pose[1], pose[2]);
-    for (const [x, y] of this.tail) add(0, x, y);
+    for (const [x, y, robot] of this.tail) add(robot, x, y);
     layer.replaceChildren();
     for (const [robot, points] of byRobot) {
       svg('polyline', {class: 'trajectory', 'data-robot': robot, points: points.text.join(' ')}, layer);
     }
   }
 
-  // Robot 0 from the live estimate (with its ellipse); others from their last trajectory pose.
+  // Each robot from its live estimate (with its ellipse), else its last trajectory pose.
   drawRobots(pixel) {
     const robots = new Map();
     for (const pose of this.poses) robots.set(pose[4], {x: pose[1], y: pose[2], theta: pose[3]});
-    if (this.pose) robots.set(0, this.pose);
+    for (const [robot, pose] of this.live) robots.set(robot, pose);
     const layer = $('robots');
     layer.replaceChildren();
     const size = 9 * pixel;
