@@ -19,6 +19,7 @@
 #include "clients/player/player_sim_server.h"
 #include "proto/config_file.h"
 #include "server/rsp_server.h"
+#include "tests/support/team_run.h"
 
 namespace rsp::testing {
 namespace {
@@ -655,6 +656,88 @@ TEST(PlayerClientTest, ReportsAnAbsentServerAndAnUnknownDevice) {
   ASSERT_TRUE(client.Pull(&round).ok());
   for (const auto& message : round)
     EXPECT_EQ(message.header.address.interface, clients::kInterfaceLaser);
+}
+
+// Two robots, each with its own Player server and bridge, into one team session: the first
+// bridge creates it (--team-config), the other finds it there; each follows its own robot.
+TEST(TeamBridgeE2eTest, TwoBridgesMapOneWorldAndEachGetsItsOwnRobotBack) {
+  server::ServerOptions server_options;
+  server_options.listen = "127.0.0.1:0";
+  server_options.team_wait_ms = static_cast<int>(testing::Scaled(std::chrono::seconds(5)).count());
+  std::unique_ptr<server::RspServer> server;
+  ASSERT_TRUE(server::RspServer::Start(server_options, &server).ok());
+  core::Scenario scenarios[2] = {Ahead(0.6), core::CaseStudyOne()};
+  for (core::Scenario& scenario : scenarios) scenario.laps = 1;
+  pb::TeamConfig team;
+  for (const core::Scenario& scenario : scenarios) {
+    proto::ToProto(scenario.initial_pose, team.add_robots()->mutable_initial_pose());
+  }
+  std::unique_ptr<clients::PlayerSimServer> robots[2];
+  clients::BridgeOptions options[2];
+  for (int r = 0; r < 2; ++r) {
+    clients::PlayerSimOptions sim;
+    sim.speed = 10.0;
+    const uint64_t seed = 3 + r;
+    ASSERT_TRUE(
+        clients::PlayerSimServer::Start(
+            sim,
+            [&scenarios, r, seed] { return clients::MakeSimulatorSource(scenarios[r], {}, seed); },
+            &robots[r])
+            .ok());
+    options[r].player_port = robots[r]->port();
+    options[r].server = "127.0.0.1:" + std::to_string(server->port());
+    options[r].session_id = "team";
+    options[r].player_timeout_ms = 2000;
+    ASSERT_TRUE(
+        proto::LoadConfigFile(std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto",
+                              &options[r].config)
+            .ok());
+    options[r].config.mutable_laser()->clear_robot_t_sensor();  // Player's laser geometry.
+    options[r].team = team;
+    options[r].robot_id = static_cast<uint32_t>(r);
+    options[r].stream_id = "bridge-" + std::to_string(r);
+    options[r].time_base = 1.7e9;  // The simulated Player servers' epoch: one clock.
+  }
+  clients::BridgeReport reports[2];
+  std::atomic<int> own_frame_estimates{0};
+  std::future<core::Status> runs[2];
+  for (int r = 0; r < 2; ++r) {
+    runs[r] = std::async(std::launch::async, [&, r] {
+      return clients::RunBridge(options[r], &reports[r], {}, [&](const clients::BridgeEstimate& e) {
+        own_frame_estimates += e.own_frame;
+      });
+    });
+  }
+  for (int r = 0; r < 2; ++r) {
+    const core::Status status = runs[r].get();
+    ASSERT_TRUE(status.ok()) << "robot " << r << ": " << status.message();
+  }
+  EXPECT_EQ(own_frame_estimates, 0) << "both starts are known";
+  clients::SlamClient client(clients::MakeChannel(options[0].server));
+  pb::MapResponse map;
+  ASSERT_TRUE(client.GetMap("team", &map).ok());
+  int confirmed = 0;
+  for (const auto& landmark : map.landmarks())
+    confirmed += landmark.status() == pb::LANDMARK_CONFIRMED;
+  EXPECT_EQ(confirmed, 10) << "one map of the ten posts from both robots";
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_EQ(reports[r].rejected, 0u) << reports[r].first_rejection;
+    pb::PoseResponse pose;
+    ASSERT_TRUE(client.GetPose("team", static_cast<uint32_t>(r), &pose).ok());
+    // Each bridge's estimate is its own robot's, not the other's (robot 0 stands 0.6 m from
+    // robot 1); the one that ended first moved a little after (the other's steps move it).
+    EXPECT_LT(std::hypot(reports[r].estimate.pose.x - pose.pose().pose().x(),
+                         reports[r].estimate.pose.y - pose.pose().pose().y()),
+              0.01)
+        << "robot " << r;
+    EXPECT_GT(reports[r].estimate.sigma.x(), 0.0);
+    const Truth truth = SimulatedTruth(scenarios[r], 3 + r);
+    EXPECT_EQ(reports[r].odometry, truth.odometry);
+    EXPECT_LT(std::hypot(pose.pose().pose().x() - truth.final_pose.x,
+                         pose.pose().pose().y() - truth.final_pose.y),
+              0.05)
+        << "robot " << r;
+  }
 }
 
 }  // namespace

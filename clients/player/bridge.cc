@@ -55,11 +55,25 @@ class SessionSink {
       }
       clients::SlamClient client(channel_);
       rsp::v1::Session session;
-      const core::Pose2 start_pose{options_.initial_x, options_.initial_y, options_.initial_theta};
-      RSP_RETURN_IF_ERROR(
-          FromGrpc(client.CreateSession(options_.session_id, config, start_pose, &session),
-                   "CreateSession"));
-      report_->session_id = session.session_id();
+      if (options_.team) {
+        // A team's first bridge creates the session; the others find it there.
+        rsp::v1::CreateSessionRequest request;
+        request.set_session_id(options_.session_id);
+        *request.mutable_config() = config;
+        *request.mutable_team() = *options_.team;
+        const grpc::Status created = client.CreateSession(request, &session);
+        if (created.error_code() != grpc::StatusCode::ALREADY_EXISTS) {
+          RSP_RETURN_IF_ERROR(FromGrpc(created, "CreateSession"));
+          report_->session_id = session.session_id();
+        }
+      } else {
+        const core::Pose2 start_pose{options_.initial_x, options_.initial_y,
+                                     options_.initial_theta};
+        RSP_RETURN_IF_ERROR(
+            FromGrpc(client.CreateSession(options_.session_id, config, start_pose, &session),
+                     "CreateSession"));
+        report_->session_id = session.session_id();
+      }
     }
     // The session's own config decides what the robot sends: bandwidth mode extracts with
     // exactly its laser and extractor options; intensities go along only for an extractor that
@@ -67,6 +81,12 @@ class SessionSink {
     clients::SlamClient client(channel_);
     rsp::v1::Session session;
     RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report_->session_id, &session), "GetSession"));
+    const uint32_t robots = std::max(1, session.team().robots_size());
+    if (options_.robot_id >= robots) {
+      return core::Status::InvalidArgument("--robot-id " + std::to_string(options_.robot_id) +
+                                           ": session '" + report_->session_id + "' hosts " +
+                                           std::to_string(robots) + " robot(s), ids from 0");
+    }
     core::PipelineOptions pipeline;
     RSP_RETURN_IF_ERROR(proto::FromProto(session.config(), &pipeline));
     send_intensities_ = std::any_of(
@@ -79,7 +99,10 @@ class SessionSink {
     }
     clients::StreamerOptions streamer;
     streamer.session_id = report_->session_id;
-    streamer.stream_id = options_.stream_id;
+    // A team's robots each stream on their own: their sequences are their own.
+    streamer.stream_id = options_.robot_id == 0
+                             ? options_.stream_id
+                             : options_.stream_id + "-robot-" + std::to_string(options_.robot_id);
     streamer.max_unacked = options_.max_unacked;
     streamer.max_reconnects = options_.max_reconnects;
     // Its own thread sends: a reconnect never stops the reading of Player (the queue holds as
@@ -93,9 +116,9 @@ class SessionSink {
   core::Status Odometry(double timestamp, const Position2dState& state) {
     const double time = RobotTime(timestamp);
     ++report_->odometry;
-    return FromGrpc(
-        pump_->Push(proto::ToProto(0, core::OdometryPose{time, {state.x, state.y, state.yaw}})),
-        "StreamSensors");
+    return FromGrpc(pump_->Push(Ours(proto::ToProto(
+                        0, core::OdometryPose{time, {state.x, state.y, state.yaw}}))),
+                    "StreamSensors");
   }
 
   // `thin`: apply the overflow policy (a real-time input); otherwise wait for the link.
@@ -119,7 +142,7 @@ class SessionSink {
     }
     uint64_t sequence = 0;
     if (!extractor_) {
-      const grpc::Status pushed = pump_->Push(proto::ToProto(0, scan), &sequence);
+      const grpc::Status pushed = pump_->Push(Ours(proto::ToProto(0, scan)), &sequence);
       scan_sequences_.push_back(sequence);
       return FromGrpc(pushed, "StreamSensors");
     }
@@ -129,7 +152,7 @@ class SessionSink {
       return core::Status::Ok();
     }
     report_->observations += set.observations.size();
-    const grpc::Status pushed = pump_->Push(proto::ToProto(0, set), &sequence);
+    const grpc::Status pushed = pump_->Push(Ours(proto::ToProto(0, set)), &sequence);
     scan_sequences_.push_back(sequence);
     return FromGrpc(pushed, "StreamSensors");
   }
@@ -159,7 +182,9 @@ class SessionSink {
     // The watcher thins pose-only updates; the final estimate is one unary read.
     clients::SlamClient client(channel_);
     rsp::v1::MapResponse map;
-    const grpc::Status read = client.GetMap(report_->session_id, &map);
+    grpc::Status read = client.GetMap(report_->session_id, &map);
+    rsp::v1::PoseResponse pose;  // This robot's (the map's is the last to move, in a team).
+    if (read.ok()) read = client.GetPose(report_->session_id, options_.robot_id, &pose);
     if (read.error_code() == grpc::StatusCode::NOT_FOUND && last_watched_) {
       // Everything was acknowledged and the session's owner (an evaluation, say) has already
       // deleted it: the estimate is the last one watched, its final update.
@@ -171,9 +196,9 @@ class SessionSink {
     }
     RSP_RETURN_IF_ERROR(FromGrpc(read, "GetMap"));
     BridgeEstimate estimate;
-    estimate.robot_time = map.robot_time();
+    estimate.robot_time = pose.robot_time();
     estimate.applied_messages = map.applied_messages();
-    estimate.pose = proto::FromProto(map.pose()).pose;
+    SetPose(proto::FromProto(pose.pose()), pose.own_frame(), &estimate);
     for (const auto& landmark : map.landmarks()) {
       (landmark.status() == rsp::v1::LANDMARK_CONFIRMED ? estimate.confirmed_landmarks
                                                         : estimate.tentative_landmarks)++;
@@ -187,11 +212,21 @@ class SessionSink {
   void StartWatching() {
     watcher_ = std::make_unique<clients::MapWatcher>(channel_, report_->session_id, 2.0);
     watch_thread_ = std::thread([this] {
-      watcher_->Run([this](const rsp::v1::Update&, const clients::WatchedMap& map) {
-        BridgeEstimate estimate;
-        estimate.robot_time = map.robot_time;
+      watcher_->Run([this](const rsp::v1::Update& update, const clients::WatchedMap& map) {
+        // This robot's pose: the update's when it is ours, else the snapshot's (or a merged
+        // update's) entry for it; an update of another robot's pose brings only the map.
+        BridgeEstimate estimate = last_watched_.value_or(BridgeEstimate());
+        if (update.robot_id() == options_.robot_id) {
+          estimate.robot_time = map.robot_time;
+          SetPose(map.pose, update.own_frame(), &estimate);
+        }
+        for (const auto& robot : update.robots()) {
+          if (robot.robot_id() != options_.robot_id) continue;
+          estimate.robot_time = robot.robot_time();
+          SetPose(proto::FromProto(robot.pose()), robot.own_frame(), &estimate);
+        }
         estimate.applied_messages = map.applied_messages;
-        estimate.pose = map.pose.pose;
+        estimate.confirmed_landmarks = estimate.tentative_landmarks = 0;
         for (const auto& [id, landmark] : map.landmarks) {
           (landmark.status == core::LandmarkStatus::kConfirmed ? estimate.confirmed_landmarks
                                                                : estimate.tentative_landmarks)++;
@@ -209,8 +244,20 @@ class SessionSink {
     watcher_.reset();
   }
 
+  // A message of this bridge's robot.
+  rsp::v1::SensorMessage Ours(rsp::v1::SensorMessage message) const {
+    message.set_robot_id(options_.robot_id);
+    return message;
+  }
+
+  static void SetPose(const core::PoseEstimate& pose, bool own_frame, BridgeEstimate* out) {
+    out->pose = pose.pose;
+    out->sigma = pose.covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
+    out->own_frame = own_frame;
+  }
+
   double RobotTime(double timestamp) {
-    if (!time_base_) time_base_ = std::floor(timestamp);
+    if (!time_base_) time_base_ = options_.time_base.value_or(std::floor(timestamp));
     const double time = timestamp - *time_base_;
     if (!first_time_) first_time_ = time;
     last_time_ = time;

@@ -1,8 +1,10 @@
 #ifndef RSP_CLIENTS_PLAYER_BRIDGE_H_
 #define RSP_CLIENTS_PLAYER_BRIDGE_H_
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 
 #include "clients/player/player_messages.h"
@@ -32,7 +34,7 @@ struct BridgeOptions {
   bool create_session = true;
   rsp::v1::SessionConfig config;  // Its laser mount is taken from Player's laser geometry if unset.
   double initial_x = 0.0, initial_y = 0.0, initial_theta = 0.0;  // Where the robot starts.
-  std::string stream_id = "player-bridge";
+  std::string stream_id = "player-bridge";  // Robot N > 0 of a team: with "-robot-N".
   // Bandwidth mode for slow links: extract cylinders here, with the session's laser and extractor
   // config, and send range-bearing observations instead of raw scans.
   bool extract_on_robot = false;
@@ -44,13 +46,24 @@ struct BridgeOptions {
   size_t max_unacked = 20000;
   // Reconnects to rsp-server over the run (backoff 20 ms doubling to 2 s); then it fails.
   int max_reconnects = 50;
+  // A team session: this robot's id in it, and with `team` set the team the session is
+  // created with (the config's robots; initial_x/y/theta are then unused). The first bridge of a
+  // team creates the session, the others find it there and stream into it.
+  uint32_t robot_id = 0;
+  std::optional<rsp::v1::TeamConfig> team;
+  // Robot time is the Player timestamp less this; unset: its first whole second. A team's
+  // bridges give the same base (0: Player's clock as it is), so their times compare.
+  std::optional<double> time_base;
 };
 
-// The session's estimate as the bridge gets it back (a Watch on its own session).
+// The session's estimate of this bridge's robot as the bridge gets it back (a Watch on its own
+// session).
 struct BridgeEstimate {
   double robot_time = 0.0;
   uint64_t applied_messages = 0;
   core::Pose2 pose;
+  Eigen::Vector3d sigma = Eigen::Vector3d::Zero();  // Of x, y (m) and theta (rad).
+  bool own_frame = false;  // A team's robot not merged yet: in a frame of its own.
   int confirmed_landmarks = 0;
   int tentative_landmarks = 0;
 };

@@ -1,6 +1,10 @@
 // rsp-player-bridge: the robot-side client. Reads position2d and laser from a Player server and
 // streams them into an rsp-server session.
+#include <google/protobuf/text_format.h>
+
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <mutex>
 #include <string>
@@ -10,9 +14,48 @@
 #include "common/command_line.h"
 #include "proto/config_file.h"
 
+namespace {
+
+// --follow's file: this header, then the latest estimate on one line. The file is replaced
+// whole (written beside it, then renamed), so a reader never sees half a line.
+constexpr char kFollowHeader[] =
+    "# rsp-player-bridge follow: robot_time x y theta sigma_x sigma_y sigma_theta own_frame";
+
+std::string FollowLine(const rsp::clients::BridgeEstimate& e) {
+  char line[256];
+  std::snprintf(line, sizeof(line), "%.3f %.4f %.4f %.5f %.4f %.4f %.5f %d", e.robot_time, e.pose.x,
+                e.pose.y, e.pose.theta, e.sigma.x(), e.sigma.y(), e.sigma.z(), e.own_frame ? 1 : 0);
+  return line;
+}
+
+// A path --follow may write: new, or a file it wrote before (never someone else's data).
+bool MayFollowInto(const std::string& path) {
+  if (!std::filesystem::exists(path)) return true;
+  std::ifstream in(path);
+  std::string first;
+  std::getline(in, first);
+  return first == kFollowHeader;
+}
+
+bool WriteFollowFile(const std::string& path, const rsp::clients::BridgeEstimate& e) {
+  const std::string temporary = path + ".tmp";
+  {
+    std::ofstream out(temporary, std::ios::trunc);
+    out << kFollowHeader << "\n" << FollowLine(e) << "\n";
+    if (!out.flush()) return false;
+  }
+  std::error_code error;
+  std::filesystem::rename(temporary, path, error);
+  return !error;
+}
+
+}  // namespace
+
 int main(int argc, char** argv) {
   rsp::clients::BridgeOptions options;
-  std::string player = "127.0.0.1:6665", mode = "pull", config_file, initial_pose;
+  std::string player = "127.0.0.1:6665", mode = "pull", config_file, initial_pose, team_file,
+              follow;
+  double time_base = 0.0;
   bool attach = false;
   CLI::App app(
       "Subscribes to position2d and laser on a Player 2.x/3.x server (or reads a Player log "
@@ -74,6 +117,21 @@ int main(int argc, char** argv) {
                  "messages held for the server until acknowledged")
       ->check(rsp::common::kPositive)
       ->capture_default_str();
+  app.add_option("--robot-id", options.robot_id,
+                 "this robot's id in a team session (its index in the team's robots)")
+      ->capture_default_str();
+  app.add_option("--team-config", team_file,
+                 "a TeamConfig in protobuf text (the robots' starts, the team's options): the "
+                 "session hosts that team; the first bridge creates it, the others stream into it")
+      ->check(CLI::ExistingFile);
+  auto* time_base_option =
+      app.add_option("--time-base", time_base,
+                     "robot time is the Player timestamp less this, s (default: its first whole "
+                     "second); a team's bridges give the same base, e.g. 0");
+  app.add_option("--follow", follow,
+                 "this robot's estimate as the session has it, as it comes back: '-' prints "
+                 "each, a path gets the latest (a header line, then 'robot_time x y theta "
+                 "sigma_x sigma_y sigma_theta own_frame'), replaced whole each time");
   rsp::clients::ChannelSecurity security;
   if (const int exit_code = rsp::clients::ParseClientCommandLine(
           &app, argc, argv, &security, {&options.server}, "rsp-player-bridge");
@@ -92,6 +150,23 @@ int main(int argc, char** argv) {
                 << "'\n";
       return 2;
     }
+  }
+  if (time_base_option->count() > 0) options.time_base = time_base;
+  if (!team_file.empty()) {
+    std::ifstream in(team_file);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    rsp::v1::TeamConfig team;
+    if (!google::protobuf::TextFormat::ParseFromString(text, &team)) {
+      std::cerr << "rsp-player-bridge: " << team_file
+                << " is not a TeamConfig in protobuf text (proto/rsp/v1/rsp.proto)\n";
+      return 2;
+    }
+    options.team = team;
+  }
+  if (!follow.empty() && follow != "-" && !MayFollowInto(follow)) {
+    std::cerr << "rsp-player-bridge: --follow " << follow
+              << " exists and is not a file the bridge wrote: not overwritten\n";
+    return 2;
   }
   if (!config_file.empty()) {
     const auto status = rsp::proto::LoadConfigFile(config_file, &options.config);
@@ -112,8 +187,17 @@ int main(int argc, char** argv) {
                 static_cast<unsigned long long>(r.scans), r.bytes_sent / 1e3);
     std::fflush(stdout);
   };
-  // The session's estimate as it comes back, every 10 s of robot time.
+  // The session's estimate as it comes back: every 10 s of robot time, and each one to --follow.
+  bool follow_failed = false;
   const auto on_estimate = [&](const rsp::clients::BridgeEstimate& e) {
+    if (follow == "-") {
+      std::lock_guard<std::mutex> lock(print_mutex);
+      std::printf("rsp-player-bridge: follow %s\n", FollowLine(e).c_str());
+      std::fflush(stdout);
+    } else if (!follow.empty() && !WriteFollowFile(follow, e) && !follow_failed) {
+      follow_failed = true;  // Said once; the run goes on.
+      std::fprintf(stderr, "rsp-player-bridge: cannot write --follow %s\n", follow.c_str());
+    }
     if (e.robot_time < next_estimate) return;
     next_estimate = e.robot_time + 10.0;
     std::lock_guard<std::mutex> lock(print_mutex);
@@ -171,6 +255,11 @@ int main(int argc, char** argv) {
   }
   if (!status.ok() && !lost_data) {
     std::cerr << "rsp-player-bridge: " << status.message() << "\n";
+    return 1;
+  }
+  if (follow_failed) {
+    std::fprintf(stderr, "rsp-player-bridge: the estimate could not be written to %s\n",
+                 follow.c_str());
     return 1;
   }
   if (lost_data) return 3;
