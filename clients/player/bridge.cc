@@ -216,14 +216,14 @@ class SessionSink {
         // This robot's pose: the update's when it is ours, else the snapshot's (or a merged
         // update's) entry for it; an update of another robot's pose brings only the map.
         BridgeEstimate estimate = last_watched_.value_or(BridgeEstimate());
-        if (update.robot_id() == options_.robot_id) {
-          estimate.robot_time = map.robot_time;
-          SetPose(map.pose, update.own_frame(), &estimate);
-        }
         for (const auto& robot : update.robots()) {
           if (robot.robot_id() != options_.robot_id) continue;
           estimate.robot_time = robot.robot_time();
           SetPose(proto::FromProto(robot.pose()), robot.own_frame(), &estimate);
+        }
+        if (update.robot_id() == options_.robot_id) {  // Newer than its `robots` entry.
+          estimate.robot_time = map.robot_time;
+          SetPose(map.pose, update.own_frame(), &estimate);
         }
         estimate.applied_messages = map.applied_messages;
         estimate.confirmed_landmarks = estimate.tentative_landmarks = 0;

@@ -68,7 +68,10 @@ int main(int argc, char** argv) {
     watcher.ReconnectFor(std::chrono::milliseconds(static_cast<int64_t>(max_outage_s * 1e3)));
     // The consistency monitor's state: Watch sends it in the snapshot and when it changes.
     std::string health = "unknown";
-    auto print = [&](const rsp::clients::WatchedMap& map) {
+    bool team = false;  // A team session: each line names its robot.
+    auto print = [&](const rsp::v1::Update& update, const rsp::clients::WatchedMap& map) {
+      team = team || update.robots_size() > 0 || update.robot_id() > 0;
+      if (team) std::printf("robot=%u ", update.robot_id());
       std::printf(
           "t=%9.3f applied=%8llu pose=(%7.3f, %7.3f, %6.1f deg) landmarks=%zu conflated=%llu%s\n",
           map.robot_time, static_cast<unsigned long long>(map.applied_messages), map.pose.pose.x,
@@ -91,7 +94,7 @@ int main(int argc, char** argv) {
                           c.reason().c_str());
             }
           }
-          if (!quiet && (map.updates % every == 0 || map.final)) print(map);
+          if (!quiet && (map.updates % every == 0 || map.final)) print(update, map);
         });
     if (status.error_code() == grpc::StatusCode::NOT_FOUND && watcher.map().updates == 0 &&
         std::chrono::steady_clock::now() < deadline) {

@@ -126,10 +126,11 @@ void ToProto(const SessionUpdate& update, pb::Update* out) {
   for (const auto& landmark : update.landmarks) proto::ToProto(landmark, out->add_landmarks());
   for (const int64_t id : update.removed_landmarks) out->add_removed_landmarks(id);
   out->set_conflated_updates(update.conflated_updates);
-  for (const auto& [time, pose] : update.passed_poses) {
+  for (const TimedPose& pose : update.passed_poses) {
     pb::TimedPose* passed = out->add_passed_poses();
-    passed->set_robot_time(time);
-    proto::ToProto(pose, passed->mutable_pose());
+    passed->set_robot_time(pose.robot_time);
+    proto::ToProto(pose.pose, passed->mutable_pose());
+    passed->set_robot_id(static_cast<uint32_t>(pose.robot_id));
   }
   out->set_final(update.final);
   if (update.trajectory_revised_from) {

@@ -40,8 +40,10 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
   // A team: one shared map, each robot's pipeline (its candidates, association, own map
   // before a merge): counted as a whole pipeline per robot, an upper bound.
   const size_t pipelines = team ? std::max<size_t>(1, team->starts.size()) : 1;
+  // A team's collation holds up to a queue's worth of inputs beside the queue.
+  const size_t queues = team ? 2 : 1;
   return pipelines * core::EstimatePeakMemoryBytes(options) +
-         static_cast<size_t>(limits.input_queue_capacity) * scan +
+         queues * static_cast<size_t>(limits.input_queue_capacity) * scan +
          limits.max_trajectory_poses * sizeof(TimedPose) + saved_map;
 }
 

@@ -41,13 +41,6 @@ struct SessionLimits {
   std::chrono::milliseconds team_wait{500};
 };
 
-// One published robot pose (the mean, without covariance): the session's trajectory.
-struct TimedPose {
-  double robot_time = 0.0;
-  core::Pose2 pose;
-  int robot_id = 0;
-};
-
 // A page of the trajectory: poses [first_index, first_index + poses.size()) of all the poses
 // published so far (`total`); indices below `oldest_index` were forgotten.
 struct TrajectoryPage {

@@ -69,6 +69,14 @@ class OutcomeSink {
   virtual void OnQueueSpace() = 0;
 };
 
+// One published robot pose (the mean, without covariance): the session's trajectory, and the
+// poses a conflated update carries.
+struct TimedPose {
+  double robot_time = 0.0;
+  core::Pose2 pose;
+  int robot_id = 0;
+};
+
 // A team robot's published pose, on its own clock; own_frame: not merged yet, in a frame of
 // its own.
 struct RobotState {
@@ -89,7 +97,7 @@ struct SessionUpdate {
   std::vector<int64_t> removed_landmarks;
   uint64_t conflated_updates = 0;
   // The poses (robot time, mean) of updates merged into this one, for watchers that keep them.
-  std::vector<std::pair<double, core::Pose2>> passed_poses;
+  std::vector<TimedPose> passed_poses;
   bool final = false;
   // Trajectory poses from this index on were revised (see Session::Trajectory).
   std::optional<uint64_t> trajectory_revised_from;

@@ -63,7 +63,7 @@ void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
   SessionUpdate* into = &queue_.back();
   if (keep_passed_poses_) {
     auto& passed = into->passed_poses;
-    passed.emplace_back(into->robot_time, into->pose.pose);
+    passed.push_back({into->robot_time, into->pose.pose, into->robot_id});
     passed.insert(passed.end(), update.passed_poses.begin(), update.passed_poses.end());
     if (passed.size() > kMaxPassedPoses) {
       passed.erase(passed.begin(), passed.end() - static_cast<ptrdiff_t>(kMaxPassedPoses));
@@ -76,6 +76,11 @@ void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
   }
   into->robot_id = update.robot_id;
   into->own_frame = update.own_frame;
+  // The update's own robot is its pose; `robots` holds the others.
+  auto& robots = into->robots;
+  robots.erase(std::remove_if(robots.begin(), robots.end(),
+                              [&](const RobotState& r) { return r.robot_id == into->robot_id; }),
+               robots.end());
   into->merges.insert(into->merges.end(), update.merges.begin(), update.merges.end());
   into->robot_time = update.robot_time;
   into->applied_messages = update.applied_messages;

@@ -42,6 +42,30 @@ TEST(UpdateQueueTest, KeepsOrderBelowCapacity) {
   EXPECT_EQ(queue.conflated(), 0u);
 }
 
+// A team's updates each carry one robot's pose: merged, the others stay in `robots` at their
+// latest, and the poses kept for an every-pose watcher say whose they are.
+TEST(UpdateQueueTest, ConflatedTeamUpdatesKeepEveryRobotsLatestPose) {
+  UpdateQueue queue(1, /*keep_passed_poses=*/true);
+  for (int k = 0; k < 5; ++k) {
+    SessionUpdate update = Delta(k);
+    update.robot_id = k % 2;
+    update.own_frame = k == 3;
+    queue.Push(update);
+  }
+  const auto update = queue.TryPop(false);
+  ASSERT_TRUE(update.has_value());
+  EXPECT_EQ(update->robot_id, 0);
+  EXPECT_EQ(update->pose.pose.x, 4.0);
+  ASSERT_EQ(update->robots.size(), 1u) << "the others: robot 0's pose is the update's";
+  EXPECT_EQ(update->robots[0].robot_id, 1);
+  EXPECT_EQ(update->robots[0].robot_time, 3.0);
+  EXPECT_TRUE(update->robots[0].own_frame);
+  ASSERT_EQ(update->passed_poses.size(), 4u);
+  for (const TimedPose& passed : update->passed_poses) {
+    EXPECT_EQ(passed.robot_id, static_cast<int>(passed.robot_time) % 2);
+  }
+}
+
 TEST(UpdateQueueTest, FullQueueConflatesLatestPoseAndMergedLandmarks) {
   UpdateQueue queue(1);
   queue.Push(Delta(1.0, {Landmark(1, 1.0), Landmark(2, 2.0)}));
@@ -71,9 +95,9 @@ TEST(UpdateQueueTest, AQueueThatKeepsPassedPosesHandsOnEveryMergedPose) {
     EXPECT_EQ(update->pose.pose.x, 5.0);
     EXPECT_EQ(update->conflated_updates, 4u);
     std::vector<double> times;
-    for (const auto& [time, pose] : update->passed_poses) {
-      times.push_back(time);
-      EXPECT_EQ(pose.x, time);
+    for (const TimedPose& passed : update->passed_poses) {
+      times.push_back(passed.robot_time);
+      EXPECT_EQ(passed.pose.x, passed.robot_time);
     }
     EXPECT_EQ(times, keep ? std::vector<double>({1, 2, 3, 4}) : std::vector<double>{});
   }
