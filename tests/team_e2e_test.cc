@@ -59,6 +59,28 @@ TEST(TeamE2eTest, TwoRobotsStreamingApartShareOneMapAndEachGetsItsPoseBack) {
     const core::Pose2 estimate = proto::FromProto(pose.pose().pose());
     EXPECT_LT((estimate.translation() - run.truth[r].translation()).norm(), 0.05) << "robot " << r;
   }
+  // The trajectory by robot: every page of robot 1's poses holds all of them and no other's.
+  std::vector<pb::TimedPose> all;
+  ASSERT_TRUE(server.client()->GetTrajectory("team", &all).ok());
+  size_t robot1 = 0;
+  for (const auto& timed : all) robot1 += timed.robot_id() == 1;
+  size_t filtered = 0;
+  for (uint64_t next = 0; next < all.size();) {
+    pb::GetTrajectoryRequest request;
+    request.set_session_id("team");
+    request.set_from_index(next);
+    request.set_max_poses(500);
+    request.set_robot_id(1);
+    grpc::ClientContext context;
+    pb::TrajectoryResponse page;
+    ASSERT_TRUE(server.stub()->GetTrajectory(&context, request, &page).ok());
+    ASSERT_GT(page.next_index(), next);
+    for (const auto& timed : page.poses()) EXPECT_EQ(timed.robot_id(), 1u);
+    filtered += static_cast<size_t>(page.poses_size());
+    next = page.next_index();
+  }
+  EXPECT_GT(robot1, 100u);
+  EXPECT_EQ(filtered, robot1);
   pb::PoseResponse pose;
   const grpc::Status unknown = server.client()->GetPose("team", 2, &pose);
   EXPECT_EQ(unknown.error_code(), grpc::StatusCode::INVALID_ARGUMENT);

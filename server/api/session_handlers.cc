@@ -90,9 +90,14 @@ grpc::Status GetTrajectory(const Call&, const Session& session,
   }
   const int page_size =
       request.max_poses() == 0 ? kMaxPage : std::min(request.max_poses(), kMaxPage);
+  constexpr size_t kMaxScanned = 200000;  // Poses a filtered page looks at, at most.
   const TrajectoryPage page =
-      session.Trajectory(request.from_index(), static_cast<size_t>(page_size));
+      request.has_robot_id()
+          ? session.Trajectory(request.from_index(), static_cast<size_t>(page_size),
+                               static_cast<int>(request.robot_id()), kMaxScanned)
+          : session.Trajectory(request.from_index(), static_cast<size_t>(page_size));
   response->set_first_index(page.first_index);
+  response->set_next_index(page.next_index);
   response->set_oldest_index(page.oldest_index);
   response->set_total(page.total);
   for (const auto& pose : page.poses) {

@@ -460,16 +460,26 @@ SessionSummary Session::Summary() const {
   return summary_;
 }
 
-TrajectoryPage Session::Trajectory(uint64_t from, size_t max_poses) const {
+TrajectoryPage Session::Trajectory(uint64_t from, size_t max_poses, std::optional<int> robot,
+                                   size_t max_scanned) const {
   TrajectoryPage page;
   std::lock_guard<std::mutex> lock(state_mutex_);
   page.oldest_index = trajectory_forgotten_;
   page.total = trajectory_forgotten_ + trajectory_.size();
   page.first_index = std::min(std::max(from, page.oldest_index), page.total);
-  const auto begin =
-      trajectory_.begin() + static_cast<ptrdiff_t>(page.first_index - page.oldest_index);
-  const auto count = std::min<size_t>(max_poses, static_cast<size_t>(trajectory_.end() - begin));
-  page.poses.assign(begin, begin + static_cast<ptrdiff_t>(count));
+  auto it = trajectory_.begin() + static_cast<ptrdiff_t>(page.first_index - page.oldest_index);
+  if (!robot) {
+    const auto count = std::min<size_t>(max_poses, static_cast<size_t>(trajectory_.end() - it));
+    page.poses.assign(it, it + static_cast<ptrdiff_t>(count));
+    page.next_index = page.first_index + count;
+    return page;
+  }
+  size_t scanned = 0;
+  for (; it != trajectory_.end() && page.poses.size() < max_poses && scanned < max_scanned;
+       ++it, ++scanned) {
+    if (it->robot_id == *robot) page.poses.push_back(*it);
+  }
+  page.next_index = page.first_index + scanned;
   return page;
 }
 

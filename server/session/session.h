@@ -48,6 +48,7 @@ struct TrajectoryPage {
   uint64_t first_index = 0;
   uint64_t oldest_index = 0;
   uint64_t total = 0;
+  uint64_t next_index = 0;  // After the last pose looked at.
 };
 
 // What a unary read (GetMap) sees: the estimate as last published.
@@ -190,7 +191,10 @@ class Session {
 
   // Up to max_poses published poses from index `from` (or from the oldest still kept): how an
   // evaluation over a lossy link gets every pose however its watcher was conflated.
-  TrajectoryPage Trajectory(uint64_t from, size_t max_poses) const;
+  // With `robot`, only that robot's poses, looking at no more than max_scanned of all;
+  // TrajectoryPage::next_index is where the next page starts.
+  TrajectoryPage Trajectory(uint64_t from, size_t max_poses, std::optional<int> robot = {},
+                            size_t max_scanned = SIZE_MAX) const;
 
   // Stops accepting input, finishes the input being applied (the queued ones are neither
   // applied nor acknowledged: their clients resend them), sends watchers a final update and
