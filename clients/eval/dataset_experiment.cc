@@ -2,8 +2,11 @@
 
 #include <algorithm>
 #include <chrono>
+#include <condition_variable>
 #include <cstdio>
 #include <fstream>
+#include <limits>
+#include <mutex>
 #include <random>
 #include <thread>
 #include <tuple>
@@ -267,60 +270,96 @@ core::Status RunTeamThroughServer(const std::vector<const Dataset*>& robots,
   RSP_RETURN_IF_ERROR(FromGrpc(created, "CreateSession"));
   LiveWatcher watcher(channel, id, options.watch_pose_rate_hz);
 
-  std::vector<TeamMessage> order;
+  // Each robot's messages in its own order (a robot's messages before its sightings at a time).
+  std::vector<std::vector<TeamMessage>> orders(count);
   for (size_t r = 0; r < count; ++r) {
     const int robot = static_cast<int>(r);
     for (size_t i = 0; i < robots[r]->messages.size(); ++i) {
-      order.push_back({robots[r]->messages[i].time(), robot, i, false});
+      orders[r].push_back({robots[r]->messages[i].time(), robot, i, false});
     }
     for (size_t i = 0; sightings && i < robots[r]->robot_sightings.size(); ++i) {
-      order.push_back({robots[r]->robot_sightings[i].time, robot, i, true});
+      orders[r].push_back({robots[r]->robot_sightings[i].time, robot, i, true});
     }
+    std::sort(orders[r].begin(), orders[r].end());
   }
-  std::sort(order.begin(), order.end());
+  // One thread per robot, as robots stream: a stream that reconnects holds up only its own
+  // robot, and the others wait for it no more than kPaceWindowS of robot time ahead (the server
+  // applies the streams in robot-time order, and a robot far ahead would meet the late one's
+  // sightings out of time).
+  constexpr double kPaceWindowS = 0.5;
+  std::mutex pace_mutex;
+  std::condition_variable paced;
+  std::vector<double> next_time(count, std::numeric_limits<double>::infinity());
+  for (size_t r = 0; r < count; ++r) {
+    if (!orders[r].empty()) next_time[r] = orders[r].front().time;
+  }
+  double reported = -1e9;
+  std::vector<grpc::Status> statuses(count);
   std::vector<std::unique_ptr<SensorStreamer>> streamers;
   for (size_t r = 0; r < count; ++r) {
     streamers.push_back(std::make_unique<SensorStreamer>(
         channel, StreamerOptions{id, "robot-" + std::to_string(r)}));
   }
-  grpc::Status status;
-  double reported = -1e9;
-  for (const TeamMessage& next : order) {
-    const Dataset& dataset = *robots[next.robot];
-    pb::SensorMessage message;
-    if (next.sighting) {
-      const Dataset::RobotSighting& seen = dataset.robot_sightings[next.index];
-      const auto observed = team_index.find(seen.robot);
-      if (observed == team_index.end()) {
-        ++*sightings_left;  // A robot outside the team.
-        continue;
+  auto stream_robot = [&](size_t r) {
+    const Dataset& dataset = *robots[r];
+    SensorStreamer& streamer = *streamers[r];
+    grpc::Status& status = statuses[r];
+    for (size_t k = 0; k < orders[r].size() && status.ok(); ++k) {
+      const TeamMessage& next = orders[r][k];
+      {
+        std::unique_lock<std::mutex> lock(pace_mutex);
+        next_time[r] = next.time;
+        paced.notify_all();
+        paced.wait(lock, [&] {
+          return next.time <= *std::min_element(next_time.begin(), next_time.end()) + kPaceWindowS;
+        });
+        if (options.on_progress && next.time >= reported + 10.0) {
+          reported = next.time;
+          options.on_progress(next.time);
+        }
       }
-      message.set_time(seen.time);
-      pb::RobotSighting* sighting = message.mutable_robot_sightings()->add_sightings();
-      sighting->set_robot_id(static_cast<uint32_t>(observed->second));
-      sighting->set_range(seen.range);
-      sighting->set_bearing(seen.bearing);
-    } else {
-      message = dataset.messages[next.index];
+      pb::SensorMessage message;
+      if (next.sighting) {
+        const Dataset::RobotSighting& seen = dataset.robot_sightings[next.index];
+        const auto observed = team_index.find(seen.robot);
+        if (observed == team_index.end()) {
+          std::lock_guard<std::mutex> lock(pace_mutex);
+          ++*sightings_left;  // A robot outside the team.
+          continue;
+        }
+        message.set_time(seen.time);
+        pb::RobotSighting* sighting = message.mutable_robot_sightings()->add_sightings();
+        sighting->set_robot_id(static_cast<uint32_t>(observed->second));
+        sighting->set_range(seen.range);
+        sighting->set_bearing(seen.bearing);
+      } else {
+        message = dataset.messages[next.index];
+      }
+      message.set_robot_id(static_cast<uint32_t>(r));
+      status = streamer.Send(std::move(message));
+      if (status.ok()) ++(*runs)[r].messages;
     }
-    message.set_robot_id(static_cast<uint32_t>(next.robot));
-    status = streamers[next.robot]->Send(std::move(message));
-    if (!status.ok()) break;
-    ++(*runs)[next.robot].messages;
-    if (options.on_progress && next.time >= reported + 10.0) {
-      reported = next.time;
-      options.on_progress(next.time);
+    {
+      std::lock_guard<std::mutex> lock(pace_mutex);
+      next_time[r] = std::numeric_limits<double>::infinity();  // Done: waited for no more.
+      paced.notify_all();
     }
+    if (status.ok() && !dataset.messages.empty()) {
+      pb::SensorMessage end;
+      end.set_time(dataset.messages.back().time());
+      end.set_robot_id(static_cast<uint32_t>(r));
+      end.mutable_end_of_input();
+      status = streamer.Send(end);
+    }
+    if (status.ok()) status = streamer.Finish();
+  };
+  std::vector<std::thread> threads;
+  for (size_t r = 0; r < count; ++r) threads.emplace_back(stream_robot, r);
+  for (auto& thread : threads) thread.join();
+  grpc::Status status;
+  for (const grpc::Status& robot_status : statuses) {
+    if (status.ok() && !robot_status.ok()) status = robot_status;
   }
-  for (size_t r = 0; r < count && status.ok(); ++r) {
-    if (robots[r]->messages.empty()) continue;
-    pb::SensorMessage end;
-    end.set_time(robots[r]->messages.back().time());
-    end.set_robot_id(static_cast<uint32_t>(r));
-    end.mutable_end_of_input();
-    status = streamers[r]->Send(end);
-  }
-  for (size_t r = 0; r < count && status.ok(); ++r) status = streamers[r]->Finish();
   for (size_t r = 0; r < count; ++r) {
     DatasetRun& run = (*runs)[r];
     run.session_id = id;
