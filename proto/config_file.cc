@@ -69,6 +69,25 @@ core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* con
   return core::Status::Ok();
 }
 
+core::Status LoadTeamConfigFile(const std::string& path, rsp::v1::TeamConfig* team) {
+  std::string text;
+  RSP_RETURN_IF_ERROR(common::ReadTextFile(path, "team config file", &text));
+  if (path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0) {
+    google::protobuf::util::JsonParseOptions options;
+    options.ignore_unknown_fields = false;
+    const auto status = google::protobuf::util::JsonStringToMessage(text, team, options);
+    if (status.ok()) return core::Status::Ok();
+    return core::Status::InvalidArgument(
+        path + " (a TeamConfig in JSON): " + std::string(status.message()));
+  }
+  google::protobuf::TextFormat::Parser parser;
+  FirstError errors;
+  parser.RecordErrorsTo(&errors);
+  if (parser.ParseFromString(text, team)) return core::Status::Ok();
+  return core::Status::InvalidArgument(path +
+                                       " (a TeamConfig in protobuf text): " + errors.error());
+}
+
 core::Status LoadPipelineOptions(const std::string& path, core::PipelineOptions* options) {
   rsp::v1::SessionConfig config;
   RSP_RETURN_IF_ERROR(LoadConfigFile(path, &config));

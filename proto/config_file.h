@@ -19,6 +19,10 @@ core::Status ParseConfigJson(const std::string& json, rsp::v1::SessionConfig* co
 // Reads a config file: JSON when the name ends in .json, text format otherwise.
 core::Status LoadConfigFile(const std::string& path, rsp::v1::SessionConfig* config);
 
+// Reads a TeamConfig file (CreateSessionRequest.team): protobuf text, with the first error's
+// line and column, or JSON when the name ends in .json.
+core::Status LoadTeamConfigFile(const std::string& path, rsp::v1::TeamConfig* team);
+
 // Reads a config file into pipeline options (an in-process run's, a bench's).
 core::Status LoadPipelineOptions(const std::string& path, core::PipelineOptions* options);
 

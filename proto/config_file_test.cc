@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -105,6 +106,34 @@ TEST(ConfigFileTest, ShapesTheDocsShowLoad) {
     core::PipelineOptions options;
     EXPECT_TRUE(FromProto(config, &options).ok());
   }
+}
+
+// A team's file, as rsp-eval --team-config and rsp-player-bridge --team-config read it: text or
+// JSON, and an error names the file and where in it.
+TEST(ConfigFileTest, ATeamConfigFileLoadsAsTextOrJsonAndAnErrorSaysWhere) {
+  const std::string folder = ::testing::TempDir();
+  const auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(folder + name) << text;
+    return folder + name;
+  };
+  pb::TeamConfig team;
+  ASSERT_TRUE(
+      LoadTeamConfigFile(
+          write("team.textproto", "robots { unknown_start: true }\nmax_heading_sigma_rad: 0.2"),
+          &team)
+          .ok());
+  EXPECT_EQ(team.robots_size(), 1);
+  EXPECT_EQ(team.max_heading_sigma_rad(), 0.2);
+  team.Clear();
+  ASSERT_TRUE(LoadTeamConfigFile(write("team.json", R"({"mergeMinLandmarks": 5})"), &team).ok());
+  EXPECT_EQ(team.merge_min_landmarks(), 5);
+  const core::Status bad =
+      LoadTeamConfigFile(write("bad.textproto", "max_heading_sigma_rad: 0.2\nno_such: 1"), &team);
+  EXPECT_EQ(bad.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.message().find("bad.textproto"), std::string::npos) << bad.message();
+  EXPECT_NE(bad.message().find("line 2"), std::string::npos) << bad.message();
+  EXPECT_EQ(LoadTeamConfigFile(folder + "missing.textproto", &team).code(),
+            core::StatusCode::kNotFound);
 }
 
 }  // namespace

@@ -1,7 +1,5 @@
 #include "clients/eval/dataset_command.h"
 
-#include <google/protobuf/text_format.h>
-
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -148,14 +146,7 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
 // --team's TeamConfig: the file's options, the unknown starts of the command line.
 core::Status LoadTeamConfig(const DatasetFlags& flags, pb::TeamConfig* team) {
   if (!flags.team_config.empty()) {
-    std::ifstream in(flags.team_config);
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-    if (!in && !in.eof()) return core::Status::NotFound("cannot read " + flags.team_config);
-    if (!google::protobuf::TextFormat::ParseFromString(text, team)) {
-      return core::Status::InvalidArgument(flags.team_config +
-                                           " is not a TeamConfig in protobuf "
-                                           "text (see TeamConfig in proto/rsp/v1/rsp.proto)");
-    }
+    RSP_RETURN_IF_ERROR(proto::LoadTeamConfigFile(flags.team_config, team));
     if (team->robots_size() > 0) {
       return core::Status::InvalidArgument(flags.team_config +
                                            ": the robots come from the data; give options only");

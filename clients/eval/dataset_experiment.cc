@@ -75,6 +75,32 @@ grpc::Status Retried(const std::function<grpc::Status()>& call) {
   }
 }
 
+// A creation retried as Retried does: ALREADY_EXISTS after a retry is the earlier attempt's
+// session, whose reply was lost.
+grpc::Status CreateRetried(const std::function<grpc::Status()>& create) {
+  int attempts = 0;
+  const grpc::Status created = Retried([&] {
+    ++attempts;
+    return create();
+  });
+  if (created.error_code() == grpc::StatusCode::ALREADY_EXISTS && attempts > 1) {
+    return grpc::Status::OK;
+  }
+  return created;
+}
+
+// DeleteSession retried; NOT_FOUND after a retry is the earlier attempt's deletion.
+core::Status DeleteRetried(SlamClient& client, const std::string& id) {
+  int deletes = 0;
+  grpc::Status deleted = Retried([&] {
+    ++deletes;
+    return client.DeleteSession(id);
+  });
+  if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
+    deleted = grpc::Status::OK;
+  return FromGrpc(deleted, "DeleteSession");
+}
+
 // A session id of the client's own, so that a CreateSession repeated after a lost reply is
 // recognised (ALREADY_EXISTS) rather than creating a second session.
 std::string ProposeSessionId(const std::string& name) {
@@ -126,9 +152,7 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   run->session_id =
       options.session_id.empty() ? ProposeSessionId(dataset.name) : options.session_id;
   pb::Session session;
-  int attempts = 0;
-  grpc::Status created = Retried([&] {
-    ++attempts;
+  const grpc::Status created = CreateRetried([&] {
     if (options.map_file.empty()) {
       return client.CreateSession(run->session_id, options.config, dataset.initial_pose, &session);
     }
@@ -140,9 +164,6 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
     request.set_relocalize(options.relocalize);
     return client.CreateSessionFromMap(request, options.map_file, &session);
   });
-  if (created.error_code() == grpc::StatusCode::ALREADY_EXISTS && attempts > 1) {
-    created = grpc::Status::OK;  // An earlier attempt made it; its reply was lost.
-  }
   RSP_RETURN_IF_ERROR(FromGrpc(created, "CreateSession"));
   LiveWatcher watcher(channel, run->session_id, options.watch_pose_rate_hz);
 
@@ -199,16 +220,7 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
     out.flush();
     if (!out) return core::Status::Unavailable("cannot write " + options.save_map);
   }
-  if (!options.keep_session) {
-    int deletes = 0;
-    grpc::Status deleted = Retried([&] {
-      ++deletes;
-      return client.DeleteSession(id);
-    });
-    if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
-      deleted = grpc::Status::OK;
-    RSP_RETURN_IF_ERROR(FromGrpc(deleted, "DeleteSession"));
-  }
+  if (!options.keep_session) RSP_RETURN_IF_ERROR(DeleteRetried(client, id));
   watcher.Stop();
   run->watcher_updates = watcher.updates();
   run->watcher_conflated = watcher.conflated();
@@ -259,15 +271,8 @@ core::Status RunTeamThroughServer(const std::vector<const Dataset*>& robots,
     proto::ToProto(robots[r]->initial_pose, robot->mutable_initial_pose());
   }
   pb::Session session;
-  int attempts = 0;
-  grpc::Status created = Retried([&] {
-    ++attempts;
-    return client.CreateSession(request, &session);
-  });
-  if (created.error_code() == grpc::StatusCode::ALREADY_EXISTS && attempts > 1) {
-    created = grpc::Status::OK;
-  }
-  RSP_RETURN_IF_ERROR(FromGrpc(created, "CreateSession"));
+  RSP_RETURN_IF_ERROR(FromGrpc(
+      CreateRetried([&] { return client.CreateSession(request, &session); }), "CreateSession"));
   LiveWatcher watcher(channel, id, options.watch_pose_rate_hz);
 
   // Each robot's messages in its own order (a robot's messages before its sightings at a time).
@@ -397,16 +402,7 @@ core::Status RunTeamThroughServer(const std::vector<const Dataset*>& robots,
     run.landmarks = landmarks;
     run.stats = stats;
   }
-  if (!options.keep_session) {
-    int deletes = 0;
-    grpc::Status deleted = Retried([&] {
-      ++deletes;
-      return client.DeleteSession(id);
-    });
-    if (deleted.error_code() == grpc::StatusCode::NOT_FOUND && deletes > 1)
-      deleted = grpc::Status::OK;
-    RSP_RETURN_IF_ERROR(FromGrpc(deleted, "DeleteSession"));
-  }
+  if (!options.keep_session) RSP_RETURN_IF_ERROR(DeleteRetried(client, id));
   watcher.Stop();
   const double wall =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -1,7 +1,5 @@
 // rsp-player-bridge: the robot-side client. Reads position2d and laser from a Player server and
 // streams them into an rsp-server session.
-#include <google/protobuf/text_format.h>
-
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -153,12 +151,9 @@ int main(int argc, char** argv) {
   }
   if (time_base_option->count() > 0) options.time_base = time_base;
   if (!team_file.empty()) {
-    std::ifstream in(team_file);
-    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     rsp::v1::TeamConfig team;
-    if (!google::protobuf::TextFormat::ParseFromString(text, &team)) {
-      std::cerr << "rsp-player-bridge: " << team_file
-                << " is not a TeamConfig in protobuf text (proto/rsp/v1/rsp.proto)\n";
+    if (const auto status = rsp::proto::LoadTeamConfigFile(team_file, &team); !status.ok()) {
+      std::cerr << "rsp-player-bridge: " << status.message() << "\n";
       return 2;
     }
     options.team = team;

@@ -106,7 +106,7 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
   summary_.pose = lead().pose();
   summary_.robot_time = lead().time();
   for (int r = 0; team_ && r < team_->robot_count(); ++r) summary_.robots.push_back(TeamRobot(r));
-  robot_on_trajectory_.assign(summary_.robots.size(), false);
+  newest_poses_.assign(std::max<size_t>(1, summary_.robots.size()), std::nullopt);
   // A saved map's landmarks are there before the first input: published at once.
   SessionUpdate initial_map;
   CollectLandmarkChanges(&initial_map);
@@ -513,6 +513,7 @@ SessionStats Session::Stats() const {
   stats.worker_odometry = worker_odometry_;
   stats.worker_scan = worker_scan_;
   stats.team = team_stats_;
+  if (stats.team) stats.team->robots = summary_.robots;
   if (!commit_failure_.ok()) stats.storage_failure = commit_failure_.message();
   if (journal_) {
     if (const core::Status failed = journal_->failure(); !failed.ok()) {

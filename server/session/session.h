@@ -69,7 +69,7 @@ struct SessionSummary {
 
 // A team session's robots, merges and sightings of robots.
 struct TeamStats {
-  std::vector<RobotState> robots;
+  std::vector<RobotState> robots;  // As published (SessionSummary::robots).
   std::vector<core::TeamMerge> merges;
   core::TeamCounts counts;
   std::string last_merge_refusal;
@@ -271,6 +271,7 @@ class Session {
   // Applies a revision of past poses to the trajectory; returns the first revised index.
   // Requires state_mutex_.
   uint64_t ReviseTrajectory(const core::TrajectoryRevision& revision);
+  void RememberNewestPoses();  // newest_poses_ from the trajectory (requires state_mutex_).
   void ApplyToPublishedMap(const SessionUpdate& update);  // Requires state_mutex_.
   // The published map, confirmed landmarks then tentative (requires state_mutex_).
   std::vector<core::LandmarkEstimate> PublishedLandmarks() const;
@@ -317,10 +318,12 @@ class Session {
     std::vector<bool> behind;
   };
   std::vector<Watcher> watchers_;
-  std::deque<TimedPose> trajectory_;       // The newest max_trajectory_poses published poses.
-  std::vector<bool> robot_on_trajectory_;  // A team's robots that have a pose on it.
-  uint64_t trajectory_forgotten_ = 0;      // Poses dropped from its front.
-  uint64_t trajectory_revisions_ = 0;      // Revisions applied (ReviseTrajectory).
+  std::deque<TimedPose> trajectory_;  // The newest max_trajectory_poses published poses.
+  // Each robot's newest pose on the trajectory (one robot, or a team's), what a step that did not
+  // move it is told apart by.
+  std::vector<std::optional<TimedPose>> newest_poses_;
+  uint64_t trajectory_forgotten_ = 0;  // Poses dropped from its front.
+  uint64_t trajectory_revisions_ = 0;  // Revisions applied (ReviseTrajectory).
   uint64_t applied_ = 0;  // Inputs applied so far (the snapshot holds the published count).
   uint64_t rejected_ = 0;
   uint64_t duplicates_ = 0;

@@ -83,7 +83,21 @@ uint64_t Session::ReviseTrajectory(const core::TrajectoryRevision& revision) {
     if (key.time < revision.from_time) continue;
     trajectory_.push_back({key.time, pose, key.robot_id});
   }
+  RememberNewestPoses();
   return index;
+}
+
+void Session::RememberNewestPoses() {
+  newest_poses_.assign(newest_poses_.size(), std::nullopt);
+  size_t found = 0;
+  for (auto it = trajectory_.rbegin(); it != trajectory_.rend() && found < newest_poses_.size();
+       ++it) {
+    const auto r = static_cast<size_t>(it->robot_id);
+    if (r < newest_poses_.size() && !newest_poses_[r]) {
+      newest_poses_[r] = *it;
+      ++found;
+    }
+  }
 }
 
 void Session::Publish(bool final) {
@@ -119,18 +133,6 @@ void Session::Publish(bool final) {
     std::lock_guard<std::mutex> lock(state_mutex_);
     update.applied_messages = applied_;
     summary_.applied_messages = applied_;  // Published together with the estimate it produced.
-    // A step that changed neither time nor pose (a rejected input, say) adds nothing.
-    const core::Pose2& pose = update.pose.pose;
-    const double last_time = team_                 ? summary_.robots[update.robot_id].robot_time
-                             : trajectory_.empty() ? -1.0
-                                                   : trajectory_.back().robot_time;
-    const core::Pose2 last_pose = team_                 ? summary_.robots[update.robot_id].pose.pose
-                                  : trajectory_.empty() ? core::Pose2{}
-                                                        : trajectory_.back().pose;
-    const bool first = team_ ? !robot_on_trajectory_[update.robot_id] : trajectory_.empty();
-    const bool moved = first || last_time != update.robot_time || last_pose.x != pose.x ||
-                       last_pose.y != pose.y || last_pose.theta != pose.theta;
-    if (team_) robot_on_trajectory_[update.robot_id] = true;
     summary_.robot_time = update.robot_time;
     summary_.pose = update.pose;
     summary_.robot_id = update.robot_id;
@@ -141,8 +143,14 @@ void Session::Publish(bool final) {
     }
     ApplyToPublishedMap(update);
     if (revision) update.trajectory_revised_from = ReviseTrajectory(*revision);
-    if (moved) {
+    // A step that changed neither the robot's time nor its pose (a rejected input, say) adds
+    // nothing.
+    const core::Pose2& pose = update.pose.pose;
+    std::optional<TimedPose>& newest = newest_poses_[update.robot_id];
+    if (!newest || newest->robot_time != update.robot_time || newest->pose.x != pose.x ||
+        newest->pose.y != pose.y || newest->pose.theta != pose.theta) {
       trajectory_.push_back({update.robot_time, pose, update.robot_id});
+      newest = trajectory_.back();
       if (trajectory_.size() > limits_.max_trajectory_poses) {
         trajectory_.pop_front();
         ++trajectory_forgotten_;

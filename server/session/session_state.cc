@@ -108,10 +108,7 @@ core::Status Session::LoadState(const std::string& state) {
   rejected_ = rejected;
   duplicates_ = duplicates;
   trajectory_ = std::move(trajectory);
-  for (const TimedPose& pose : trajectory_) {
-    if (static_cast<size_t>(pose.robot_id) < robot_on_trajectory_.size())
-      robot_on_trajectory_[pose.robot_id] = true;
-  }
+  RememberNewestPoses();
   trajectory_forgotten_ = forgotten;
   CopyPipelineStats();
   return core::Status::Ok();

@@ -98,14 +98,14 @@ void Session::CopyTeamStats() {
   skipped_updates_ = skipped;
   consistency_ = *worst;
   consistency_.reason = "robot " + std::to_string(worst_robot) + ": " + worst->reason;
-  TeamStats stats;
-  for (int r = 0; r < team_->robot_count(); ++r) stats.robots.push_back(TeamRobot(r));
-  stats.merges = team_->merges();
+  // Every step: the merges are copied only when there is a new one (they only grow), the
+  // robots come from the summary when the stats are read.
+  TeamStats& stats = team_stats_ ? *team_stats_ : team_stats_.emplace();
+  if (stats.merges.size() != team_->merges().size()) stats.merges = team_->merges();
   stats.counts = team_->counts();
   stats.last_merge_refusal = team_->last_merge_refusal();
   stats.held_inputs = static_cast<int>(collator_->held());
   stats.reordered_inputs = collator_->reordered();
-  team_stats_ = std::move(stats);
 }
 
 }  // namespace rsp::server

@@ -11,23 +11,14 @@
 #include "core/sim/simulator.h"
 #include "core/testing/valid_options.h"
 #include "server/session/session.h"
+#include "tests/support/team_scenario.h"
 #include "tests/support/test_deadlines.h"
 
 namespace rsp::server {
 namespace {
 
+using rsp::testing::Ahead;
 using rsp::testing::Valid;
-
-// Case Study One's loop driven from `ahead` metres along its first leg.
-core::Scenario Ahead(double ahead) {
-  core::Scenario scenario = core::CaseStudyOne();
-  const Eigen::Vector2d w0 = scenario.waypoints[0], w1 = scenario.waypoints[1];
-  const Eigen::Vector2d first = w0 + ahead * (w1 - w0).normalized();
-  scenario.waypoints.push_back(w0);
-  scenario.waypoints[0] = first;
-  scenario.initial_pose = {first.x(), first.y(), std::atan2((w1 - w0).y(), (w1 - w0).x())};
-  return scenario;
-}
 
 // Two robots on the loop, `seconds` of it: robot 0 0.6 m ahead of robot 1, which sights it at
 // each of its scans when it is in range. Each robot's inputs are a

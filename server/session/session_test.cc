@@ -565,6 +565,28 @@ TEST(SessionTest, RevisedPastPosesReachTheTrajectoryAndEveryWatcher) {
   EXPECT_LT(before.poses[0].robot_time, 0.2);
 }
 
+// The smoother revises its keyframes up to the newest, which is the pose it publishes: that pose
+// is on the trajectory once, not again after the revision.
+TEST(SessionTest, ARevisionEndingAtTheCurrentPoseDoesNotRepeatIt) {
+  const core::Scenario scenario = core::CaseStudyOne();
+  core::PipelineOptions options = core::DefaultPipelineOptions(scenario);
+  options.algorithm = core::Algorithm::kSmoother;
+  std::shared_ptr<Session> session;
+  ASSERT_TRUE(Session::Create("smoother", Valid(options),
+                              {scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8}, {},
+                              &session)
+                  .ok());
+  Feed(session.get(), SimulatedInputs(3.0), std::make_shared<RecordingSink>());
+  ASSERT_GT(session->Stats().trajectory_revisions, 0u);
+  const TrajectoryPage all = session->Trajectory(0, 1 << 20);
+  for (size_t k = 1; k < all.poses.size(); ++k) {
+    const TimedPose &a = all.poses[k - 1], &b = all.poses[k];
+    EXPECT_FALSE(a.robot_time == b.robot_time && a.pose.x == b.pose.x && a.pose.y == b.pose.y &&
+                 a.pose.theta == b.pose.theta)
+        << "pose " << k << " repeats the one before it, at " << b.robot_time << " s";
+  }
+}
+
 TEST(SessionTest, InputForAnotherRobotIsRejectedAndTheSessionGoesOn) {
   auto session = MakeSession();
   auto inputs = SimulatedInputs(1.0);

@@ -8,21 +8,11 @@
 #include <vector>
 
 #include "core/observation/range_bearing_model.h"
+#include "tests/support/team_scenario.h"
 #include "tests/support/test_server.h"
 
 // Two simulated robots on Case Study One for team sessions: their messages, starts and truth.
 namespace rsp::testing {
-
-// Case Study One's loop from `ahead` metres along its first leg.
-inline core::Scenario Ahead(double ahead) {
-  core::Scenario scenario = core::CaseStudyOne();
-  const Eigen::Vector2d w0 = scenario.waypoints[0], w1 = scenario.waypoints[1];
-  const Eigen::Vector2d first = w0 + ahead * (w1 - w0).normalized();
-  scenario.waypoints.push_back(w0);
-  scenario.waypoints[0] = first;
-  scenario.initial_pose = {first.x(), first.y(), std::atan2((w1 - w0).y(), (w1 - w0).x())};
-  return scenario;
-}
 
 // Robot 0 0.6 m ahead of robot 1 on the loop; robot 1 sights it at its scans when in range.
 struct TeamRun {
