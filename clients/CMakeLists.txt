@@ -13,6 +13,7 @@ add_library(rsp_datasets
   datasets/dataset.cc
   datasets/dataset_scoring.cc
   datasets/mrclam.cc
+  datasets/simulated_team.cc
   datasets/victoria_park.cc
 )
 target_link_libraries(rsp_datasets PUBLIC rsp_core rsp_proto_conversion)

@@ -6,8 +6,8 @@
 # rsp-web serves a live viewer of the session to any browser (its address is printed).
 # Everything talks TLS with a test CA (scripts/make-certs.sh, in out/tls) and bearer tokens:
 # rsp-eval and the bridge as the principal "writer", the watcher as "watcher", rsp-web with its
-# own client certificate as "web" (which may watch the demo's session). Then a team of five real
-# robots (MRCLAM Dataset 1 from ../shared) in one session.
+# own client certificate as "web" (which may watch the demo's session). Then a team of three
+# simulated robots, and one of five real robots (MRCLAM Dataset 1 from ../shared), in one session.
 # Outputs go to out/.
 #   demo.sh [--serve]   --serve: keep the server and the viewer running until Ctrl-C
 set -euo pipefail
@@ -85,6 +85,18 @@ cat "$out/eval.txt"
 echo
 echo "watcher (rsp-watch, every 5000th update):"
 tail -n 3 "$out/watch.log"
+# A team of three simulated robots on Case Study One's loop, each seeing the others (rsp-eval
+# starts a server of its own): each robot's ATE, then the same robots alone.
+echo
+echo "a team: three simulated robots in one session (rsp-eval --dataset simulated --robots 3 --team):"
+"$build/bin/rsp-eval" --dataset simulated --robots 3 --team --quiet \
+  --json "$out/simulated-team.json" > "$out/simulated-team.txt" 2>&1 ||
+  { tail -n 5 "$out/simulated-team.txt"; exit 1; }
+grep -E "robot[1-3]_ate_rmse_m|team_sightings_applied" "$out/simulated-team.txt"
+"$build/bin/rsp-eval" --dataset simulated --robots 3 --quiet > "$out/simulated-alone.txt" 2>&1 ||
+  { tail -n 5 "$out/simulated-alone.txt"; exit 1; }
+echo "the same robots, each alone in a session of its own:"
+grep -E "robot[1-3]_ate_rmse_m" "$out/simulated-alone.txt"
 # A team: MRCLAM's five robots in one session, each on a stream of its own, seeing each other
 # (real data from ../shared, when it is there; rsp-eval starts a server of its own).
 mrclam=$root/../shared/datasets/utias_mrclam/MRCLAM_Dataset1
@@ -101,7 +113,7 @@ echo "outputs: $out/case-study-one-ekf.json (figures), $out/case-study-one-ekf.c
 echo "         $out/case-study-one-ekf.tum (the trajectory for evo), $out/case-study-one-ekf-map.csv"
 echo "         (map), $out/watch.jsonl (every update the watcher saw),"
 echo "         $out/server.log, $out/audit.log, $out/player-sim.log, $out/bridge.log, $out/web.log,"
-echo "         $out/mrclam-team.txt (the team's report)"
+echo "         $out/simulated-team.txt, $out/mrclam-team.txt (the teams' reports)"
 if $serve; then
   echo
   echo "serving: the viewer at $viewer/#session=case-study-one-demo until Ctrl-C"

@@ -537,6 +537,44 @@ TEST(DatasetCommandTest, ReportCountsDroppedAndOutOfRangeSightings) {
   EXPECT_EQ(Row(report, "observations"), "2") << report;
 }
 
+// Three simulated robots on Case Study One's loop (rsp-eval --dataset simulated --robots 3),
+// two laps, through a local rsp-server: alone, in one team session with one map, and with their
+// sightings of each other. Measured: ATE alone 0.0116 0.0106 0.0067 m, one map 0.0065 0.0066
+// 0.0064, with sightings 0.0025 0.0022 0.0024.
+TEST(DatasetCommandTest, ThreeSimulatedRobotsInOneSessionBeatEachRobotAlone) {
+  auto run = [](std::vector<std::string> extra) {
+    std::vector<std::string> args = {"--dataset", "simulated", "--robots", "3",
+                                     "--laps",    "2",         "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::ostringstream out, err;
+    EXPECT_EQ(clients::RunDatasetEvalCommand(args, out, err), 0) << err.str();
+    return out.str();
+  };
+  const std::string alone = run({});
+  const std::string one_map = run({"--team", "--no-sightings"});
+  const std::string sighted = run({"--team"});
+  EXPECT_EQ(Row(sighted, "robots"), "3") << sighted;
+  EXPECT_GT(std::stoi(Row(sighted, "team_sightings_applied")),
+            0.95 * std::stoi(Row(sighted, "team_robot_sightings")))
+      << sighted;
+  EXPECT_EQ(Row(one_map, "team_sightings_applied"), "0") << one_map;
+  for (const std::string robot : {"robot1_", "robot2_", "robot3_"}) {
+    EXPECT_EQ(Row(sighted, robot + "landmarks"), "10") << sighted;  // One map of the ten posts.
+    const double ate_alone = std::stod(Row(alone, robot + "ate_rmse_m"));
+    const double ate_one_map = std::stod(Row(one_map, robot + "ate_rmse_m"));
+    const double ate_sighted = std::stod(Row(sighted, robot + "ate_rmse_m"));
+    EXPECT_LT(ate_sighted, ate_one_map) << robot << "\n" << sighted;
+    EXPECT_LT(ate_sighted, 0.6 * ate_alone) << robot << "\n" << alone;
+    EXPECT_LT(ate_sighted, 0.005) << robot;
+  }
+  std::ostringstream out, err;
+  EXPECT_EQ(
+      clients::RunDatasetEvalCommand(
+          {"--dataset", "simulated", "--robots", "3", "--team", "--unknown-starts", "4"}, out, err),
+      2);
+  EXPECT_NE(err.str().find("the team has robots 1 to 3"), std::string::npos) << err.str();
+}
+
 TEST(DatasetCommandTest, RawVictoriaParkWithoutReferenceRunsAndSaysSo) {
   // The data without tree_detections.csv: links to the shared files, nothing copied.
   const std::string dir = ::testing::TempDir() + "/rsp_vp_no_reference";

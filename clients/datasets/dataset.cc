@@ -3,6 +3,9 @@
 #include <cerrno>
 #include <cstdlib>
 #include <fstream>
+#include <optional>
+
+#include "proto/conversion.h"
 
 namespace rsp::clients {
 namespace {
@@ -32,7 +35,14 @@ Trajectory DeadReckon(const std::vector<rsp::v1::SensorMessage>& messages, const
   core::Pose2 pose = start;
   double held_since = 0.0;
   Eigen::Vector2d held = Eigen::Vector2d::Zero();
+  std::optional<core::Pose2> first_odometry;
   for (const auto& message : messages) {
+    if (message.has_odometry()) {  // Odometric poses: the start, moved as they moved.
+      const core::Pose2 odometry = proto::FromProto(message.odometry().pose());
+      if (!first_odometry) first_odometry = odometry;
+      out.emplace_back(message.time(), start.Compose(first_odometry->Inverse().Compose(odometry)));
+      continue;
+    }
     if (!message.has_control()) continue;
     if (!out.empty()) {
       pose = model.Apply(pose, model.ToIncrement(held, message.time() - held_since)).pose;

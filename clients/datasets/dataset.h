@@ -66,7 +66,8 @@ struct Dataset {
 };
 
 // Dead reckoning of the controls in `messages` from `start`: the pose at each control's time,
-// every control held until the next one (as the session's motion model holds it).
+// every control held until the next one (as the session's motion model holds it); odometric
+// poses (Player position2d) are taken as they come, their first at `start`.
 Trajectory DeadReckon(const std::vector<rsp::v1::SensorMessage>& messages, const core::Pose2& start,
                       const core::MotionModel& model);
 

@@ -11,6 +11,7 @@
 #include <thread>
 
 #include "clients/datasets/mrclam.h"
+#include "clients/datasets/simulated_team.h"
 #include "clients/datasets/victoria_park.h"
 #include "clients/eval/dataset_experiment.h"
 #include "clients/eval/dataset_run_report.h"
@@ -22,6 +23,7 @@
 #include "clients/map/map_formats.h"
 #include "common/command_line.h"
 #include "core/common/angle.h"
+#include "core/eval/experiment.h"
 #include "core/motion/motion_model.h"
 #include "proto/config_file.h"
 #include "proto/config_options.h"
@@ -48,18 +50,39 @@ struct DatasetFlags {
   bool team = false, no_sightings = false;
   std::vector<int> unknown_starts;  // Robot numbers (2-5) whose start the team is not told.
   std::string team_config;          // A TeamConfig in protobuf text.
+  SimulatedTeamOptions simulated;   // --dataset simulated: the scenario, robots, seed and laps.
   bool mrclam() const { return dataset == "mrclam"; }
+  bool simulated_team() const { return dataset == "simulated"; }
+  // The runs whose robots see each other (MRCLAM's five, a simulated team).
+  bool several_robots() const { return (mrclam() && robot == "all") || simulated_team(); }
 };
 
 void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
   app->add_option("--dataset", f->dataset,
                   "victoria-park (ACFR tree detections, all 7249 scans), victoria-park-raw (raw "
                   "laser scans 0-1999, the server extracts trees), mrclam (UTIAS MRCLAM; --data "
-                  "is an MRCLAM_DatasetN folder)")
+                  "is an MRCLAM_DatasetN folder), simulated (a team of simulated robots on one "
+                  "loop: --scenario, --robots; no --data)")
       ->required()
-      ->check(CLI::IsMember({"victoria-park", "victoria-park-raw", "mrclam"}));
-  app->add_option("--data", f->data, "the dataset's folder, e.g. ../shared/datasets/victoria_park")
-      ->required();
+      ->check(CLI::IsMember({"victoria-park", "victoria-park-raw", "mrclam", "simulated"}));
+  app->add_option("--data", f->data,
+                  "the dataset's folder, e.g. ../shared/datasets/victoria_park (not for "
+                  "simulated)");
+  app->add_option("--scenario", f->simulated.scenario,
+                  "simulated: the loop the robots drive (case-study-one, case-study-one-walls, "
+                  "loop-4x4)")
+      ->capture_default_str();
+  app->add_option("--robots", f->simulated.robots,
+                  "simulated: how many robots, spread evenly along the loop, each seeing the "
+                  "others within its laser's physical range")
+      ->check(CLI::Range(1, SimulatedTeamOptions::kMaxRobots))
+      ->capture_default_str();
+  app->add_option("--seed", f->simulated.seed, "simulated: robot r's simulator seed is SEED + r")
+      ->capture_default_str();
+  app->add_option("--laps", f->simulated.laps,
+                  "simulated: laps of the loop (default: the "
+                  "scenario's)")
+      ->check(CLI::Range(1, 1000));
   app->add_option("--algorithm", f->algorithm,
                   "ekf, mpf, fastslam2 or smoother (default: the config's)")
       ->check(CLI::IsMember({"ekf", "mpf", "fastslam2", "smoother"}));
@@ -127,16 +150,17 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
   app->add_flag("--relocalize", f->relocalize,
                 "with --mode localization: no start pose; the session finds it on the map");
   app->add_flag("--team", f->team,
-                "mrclam --robot all: the five robots in one session, one map (the EKF), each on "
-                "a stream of its own, with their sightings of each other");
+                "mrclam --robot all, or simulated: every robot in one session, one map (the EKF), "
+                "each on a stream of its own, with their sightings of each other");
   app->add_flag("--no-sightings", f->no_sightings,
                 "with --team: leave the robots' sightings of each other out");
-  app->add_option("--unknown-starts", f->unknown_starts,
-                  "with --team: robots (2 to 5) whose start the session is not told; each maps "
-                  "in a frame of its own until its map is found in the team's, and is scored "
-                  "from its merge on")
+  app->add_option(
+         "--unknown-starts", f->unknown_starts,
+         "with --team: robots (2 or higher) whose start the session is not told; each maps "
+         "in a frame of its own until its map is found in the team's, and is scored "
+         "from its merge on")
       ->delimiter(',')
-      ->check(CLI::Range(2, 5));
+      ->check(CLI::Range(2, SimulatedTeamOptions::kMaxRobots));
   app->add_option("--team-config", f->team_config,
                   "with --team: the team's options, a TeamConfig in protobuf text (robots' "
                   "starts come from the data)")
@@ -144,7 +168,7 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
 }
 
 // --team's TeamConfig: the file's options, the unknown starts of the command line.
-core::Status LoadTeamConfig(const DatasetFlags& flags, pb::TeamConfig* team) {
+core::Status LoadTeamConfig(const DatasetFlags& flags, int robots, pb::TeamConfig* team) {
   if (!flags.team_config.empty()) {
     RSP_RETURN_IF_ERROR(proto::LoadTeamConfigFile(flags.team_config, team));
     if (team->robots_size() > 0) {
@@ -152,7 +176,7 @@ core::Status LoadTeamConfig(const DatasetFlags& flags, pb::TeamConfig* team) {
                                            ": the robots come from the data; give options only");
     }
   }
-  for (int robot = 1; robot <= 5; ++robot) {
+  for (int robot = 1; robot <= robots; ++robot) {
     pb::TeamRobot* added = team->add_robots();
     for (const int unknown : flags.unknown_starts) {
       if (unknown == robot) added->set_unknown_start(true);
@@ -167,12 +191,12 @@ core::Status RunTeamAndScore(const DatasetFlags& flags, const std::string& addre
                              const pb::SessionConfig& config, std::vector<RunResult>* results,
                              std::ostream& err) {
   pb::TeamConfig team;
-  RSP_RETURN_IF_ERROR(LoadTeamConfig(flags, &team));
+  RSP_RETURN_IF_ERROR(LoadTeamConfig(flags, static_cast<int>(results->size()), &team));
   std::vector<const Dataset*> robots;
   std::map<int, int> team_index;
   for (size_t r = 0; r < results->size(); ++r) {
     robots.push_back(&(*results)[r].dataset);
-    team_index[static_cast<int>(r) + 1] = static_cast<int>(r);  // MRCLAM robot r + 1.
+    team_index[static_cast<int>(r) + 1] = static_cast<int>(r);  // Robot r + 1 of the data.
   }
   DatasetRunOptions run_options;
   run_options.server = address;
@@ -222,10 +246,21 @@ core::Status RunTeamAndScore(const DatasetFlags& flags, const std::string& addre
 // line's overrides applied through the options (the config's one conversion).
 core::Status LoadSessionConfig(const DatasetFlags& flags, pb::SessionConfig* config,
                                core::PipelineOptions* options) {
-  RSP_RETURN_IF_ERROR(flags.config.empty()
-                          ? proto::ParseConfigText(
-                                EmbeddedConfig(flags.mrclam() ? "mrclam" : "victoria_park"), config)
-                          : proto::LoadConfigFile(flags.config, config));
+  if (flags.simulated_team() && flags.config.empty()) {
+    // The simulation's own models, as rsp-eval --scenario runs them.
+    const std::optional<core::Scenario> scenario =
+        core::ScenarioByName(flags.simulated.scenario, flags.simulated.seed);
+    if (!scenario) {
+      return core::Status::InvalidArgument("no scenario named '" + flags.simulated.scenario + "'");
+    }
+    proto::ToProto(core::DefaultPipelineOptions(*scenario), config);
+  } else {
+    RSP_RETURN_IF_ERROR(
+        flags.config.empty()
+            ? proto::ParseConfigText(EmbeddedConfig(flags.mrclam() ? "mrclam" : "victoria_park"),
+                                     config)
+            : proto::LoadConfigFile(flags.config, config));
+  }
   RSP_RETURN_IF_ERROR(proto::FromProto(*config, options));
   if (!flags.algorithm.empty()) options->algorithm = *core::ParseAlgorithm(flags.algorithm);
   if (flags.particles) options->particles.pose_particles = *flags.particles;
@@ -243,6 +278,22 @@ core::Status LoadSessionConfig(const DatasetFlags& flags, pb::SessionConfig* con
 // The datasets to run: one, or MRCLAM's robots side by side; with their dead reckoning.
 core::Status ReadDatasets(const DatasetFlags& flags, const core::PipelineOptions& options,
                           std::vector<RunResult>* results) {
+  if (flags.simulated_team()) {
+    if (!flags.data.empty()) {
+      return core::Status::InvalidArgument("--dataset simulated reads no --data");
+    }
+    std::vector<Dataset> robots;
+    RSP_RETURN_IF_ERROR(SimulateTeam(flags.simulated, options, &robots));
+    results->assign(robots.size(), RunResult());
+    for (size_t r = 0; r < robots.size(); ++r) {
+      RunResult& result = (*results)[r];
+      result.dataset = std::move(robots[r]);
+      result.dead_reckoning = DeadReckon(result.dataset.messages, result.dataset.initial_pose,
+                                         *core::MakeMotionModel(options.motion));
+    }
+    return core::Status::Ok();
+  }
+  if (flags.data.empty()) return core::Status::InvalidArgument("--dataset needs --data FOLDER");
   std::vector<int> robots = {0};
   if (flags.mrclam()) {
     robots = flags.robot == "all" ? std::vector<int>{1, 2, 3, 4, 5}
@@ -439,13 +490,15 @@ std::vector<ReportRow> ReportRows(const DatasetFlags& flags, const core::Pipelin
     for (const auto& r : results) {
       AddRunRows(r, r.dataset.name.substr(r.dataset.name.find("robot")) + "_", &rows);
       worst_ate = std::max(worst_ate, r.truth->ate_rmse_m);
-      worst_landmarks = std::max(worst_landmarks, r.landmarks->rmse_fitted_m);
+      if (r.landmarks) worst_landmarks = std::max(worst_landmarks, r.landmarks->rmse_fitted_m);
       wall = std::max(wall, r.run.wall_time_s);
     }
     rows.push_back({"robots", std::to_string(results.size())});
     if (flags.team) AddTeamRows(results[0].run.stats.team(), &rows);
     rows.push_back({"max_ate_rmse_m", FormatFixed(worst_ate, 4)});
-    rows.push_back({"max_landmark_rmse_m", FormatFixed(worst_landmarks, 4)});
+    if (results[0].landmarks) {
+      rows.push_back({"max_landmark_rmse_m", FormatFixed(worst_landmarks, 4)});
+    }
     rows.push_back({"concurrent_wall_time_s", FormatFixed(wall, 2)});
   }
   if (connection.link) {
@@ -539,10 +592,18 @@ int RunDatasetEvalCommand(const std::vector<std::string>& args, std::ostream& ou
   if (core::Status status = SliceDatasets(flags, options, &results, &map_file); !status.ok()) {
     return fail(status, 2);
   }
-  if (flags.team && (!flags.mrclam() || flags.robot != "all" || !flags.map.empty())) {
-    return fail(core::Status::InvalidArgument("--team is for --dataset mrclam --robot all, "
-                                              "mapping (no --map)"),
+  if (flags.team && (!flags.several_robots() || !flags.map.empty())) {
+    return fail(core::Status::InvalidArgument("--team is for --dataset mrclam --robot all or "
+                                              "--dataset simulated, mapping (no --map)"),
                 2);
+  }
+  for (const int unknown : flags.unknown_starts) {
+    if (unknown > static_cast<int>(results.size())) {
+      return fail(core::Status::InvalidArgument("--unknown-starts " + std::to_string(unknown) +
+                                                ": the team has robots 1 to " +
+                                                std::to_string(results.size())),
+                  2);
+    }
   }
   if (!flags.team &&
       (flags.no_sightings || !flags.unknown_starts.empty() || !flags.team_config.empty())) {

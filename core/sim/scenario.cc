@@ -47,6 +47,32 @@ Scenario CaseStudyOneWithWalls() {
   return scenario;
 }
 
+std::vector<Scenario> SpreadAlongTheLoop(const Scenario& base, int robots) {
+  const auto& w = base.waypoints;
+  const size_t n = w.size();
+  std::vector<double> cumulative = {0.0};  // Up to waypoint k, the loop closed.
+  for (size_t k = 0; k < n; ++k)
+    cumulative.push_back(cumulative.back() + (w[(k + 1) % n] - w[k]).norm());
+  std::vector<Scenario> team;
+  for (int r = 0; r < robots; ++r) {
+    const double s = cumulative.back() * r / robots;
+    size_t k = 0;
+    while (k + 1 < n && cumulative[k + 1] <= s) ++k;
+    const Eigen::Vector2d direction = (w[(k + 1) % n] - w[k]).normalized();
+    const Eigen::Vector2d first = w[k] + (s - cumulative[k]) * direction;
+    Scenario scenario = base;
+    scenario.name = base.name + "-robot" + std::to_string(r + 1);
+    scenario.waypoints = {first};
+    for (size_t j = 1; j <= n; ++j) {
+      const Eigen::Vector2d& next = w[(k + j) % n];
+      if ((next - first).norm() > 1e-9) scenario.waypoints.push_back(next);
+    }
+    scenario.initial_pose = {first.x(), first.y(), std::atan2(direction.y(), direction.x())};
+    team.push_back(std::move(scenario));
+  }
+  return team;
+}
+
 Scenario FourByFourLoop() {
   Scenario scenario;
   scenario.name = "loop-4x4";

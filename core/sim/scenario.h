@@ -41,6 +41,11 @@ Scenario FourByFourLoop();
 // once along a lawnmower path between the rows; for scaling runs.
 Scenario GeneratedWorld(int landmarks, double spacing_m, uint64_t seed);
 
+// `robots` copies of a closed-loop scenario for a team, robot r starting r / robots of the way
+// around the loop (robot 0 at its start), driving the same way; each named "<name>-robotN"
+// (N = r + 1).
+std::vector<Scenario> SpreadAlongTheLoop(const Scenario& base, int robots);
+
 // "case-study-one", "case-study-one-walls", "loop-4x4" or "generated-N" (N landmarks, 2 m spacing,
 // seeded by `seed`).
 std::optional<Scenario> ScenarioByName(const std::string& name, uint64_t seed);

@@ -80,5 +80,31 @@ TEST(ScenarioTest, NamesResolveAndGeneratedWorldsHaveTheirLandmarkCount) {
   EXPECT_FALSE(ScenarioByName("nowhere", 1).has_value());
 }
 
+// Case Study One's loop (6 m) shared by three robots: 2 m apart along it, each driving it the
+// same way round, robot 0 from the loop's own start.
+TEST(ScenarioTest, ATeamIsSpreadEvenlyAlongTheLoop) {
+  const std::vector<Scenario> team = SpreadAlongTheLoop(CaseStudyOne(), 3);
+  ASSERT_EQ(team.size(), 3u);
+  EXPECT_EQ(team[0].waypoints, CaseStudyOne().waypoints);
+  EXPECT_EQ(team[1].name, "case-study-one-robot2");
+  // 2 m from (0.5, 0.5): along the 2 m first leg to its end, (2.5, 0.5), facing up the next.
+  EXPECT_NEAR(team[1].initial_pose.x, 2.5, 1e-12);
+  EXPECT_NEAR(team[1].initial_pose.y, 0.5, 1e-12);
+  EXPECT_NEAR(team[1].initial_pose.theta, kPi / 2, 1e-12);
+  // 4 m: 1 m up the right side and 1 m back along the top, heading -x.
+  EXPECT_NEAR(team[2].initial_pose.x, 1.5, 1e-12);
+  EXPECT_NEAR(team[2].initial_pose.y, 1.5, 1e-12);
+  EXPECT_NEAR(std::abs(team[2].initial_pose.theta), kPi, 1e-12);
+  for (const Scenario& robot : team) {
+    ASSERT_EQ(robot.waypoints.size(), 4u + (robot.waypoints[0] != team[1].waypoints[0] &&
+                                            robot.waypoints[0] != team[0].waypoints[0]));
+    double length = 0.0;
+    for (size_t k = 0; k < robot.waypoints.size(); ++k) {
+      length += (robot.waypoints[(k + 1) % robot.waypoints.size()] - robot.waypoints[k]).norm();
+    }
+    EXPECT_NEAR(length, 6.0, 1e-12) << robot.name;  // The same loop.
+  }
+}
+
 }  // namespace
 }  // namespace rsp::core
