@@ -17,6 +17,8 @@
 #include "clients/player/player_client.h"
 #include "clients/player/player_log.h"
 #include "clients/player/player_sim_server.h"
+#include "core/pipeline/team_pipeline.h"
+#include "core/sim/scenario.h"
 #include "proto/config_file.h"
 #include "server/rsp_server.h"
 #include "tests/support/team_run.h"
@@ -738,6 +740,120 @@ TEST(TeamBridgeE2eTest, TwoBridgesMapOneWorldAndEachGetsItsOwnRobotBack) {
               0.05)
         << "robot " << r;
   }
+}
+
+// Three rsp-player-sim robots spread along Case Study One's loop (rsp-player-sim --robots 3
+// --robot K), three bridges, one team session: the map and every robot's pose are those of a
+// TeamPipeline fed the same simulation in process. What differs is Player's wire (float
+// ranges) and ties in time between robots (the server takes them as the streams come): 9 um
+// seen, 0.1 mm allowed.
+TEST(TeamBridgeE2eTest, ThreeBridgesMapWhatTheTeamMapsInProcess) {
+  core::Scenario loop = core::CaseStudyOne();
+  loop.laps = 1;
+  const std::vector<core::Scenario> scenarios = core::SpreadAlongTheLoop(loop, 3);
+  constexpr int kRobots = 3;
+  pb::SessionConfig config;
+  ASSERT_TRUE(proto::LoadConfigFile(
+                  std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto", &config)
+                  .ok());
+  config.mutable_laser()->clear_robot_t_sensor();  // Player's laser geometry.
+
+  // In process: the simulation, every robot's scan and odometry in time order.
+  core::PipelineOptions options;
+  ASSERT_TRUE(proto::FromProto(config, &options).ok());
+  options.laser.robot_T_sensor = loop.laser.robot_T_sensor;
+  std::vector<core::PoseEstimate> starts;
+  std::vector<core::Simulator> simulators;
+  for (int r = 0; r < kRobots; ++r) {
+    starts.push_back({scenarios[r].initial_pose, Eigen::Matrix3d::Zero()});
+    simulators.emplace_back(scenarios[r], core::SimulatorOptions{}, 1 + r);
+  }
+  std::unique_ptr<core::TeamPipeline> in_process;
+  ASSERT_TRUE(core::TeamPipeline::Create(options, starts, &in_process).ok());
+  for (bool any = true; any;) {
+    any = false;
+    for (int r = 0; r < kRobots; ++r) {
+      core::SimulationStep step;
+      if (!simulators[r].Next(&step)) continue;
+      any = true;
+      if (step.scan) {
+        ASSERT_TRUE(in_process->AddScan(r, *step.scan).ok());
+      }
+      ASSERT_TRUE(in_process->AddOdometry(r, step.odometry).ok());
+    }
+  }
+  in_process->Finish();
+
+  // Through the service.
+  server::ServerOptions server_options;
+  server_options.listen = "127.0.0.1:0";
+  server_options.team_wait_ms = static_cast<int>(testing::Scaled(std::chrono::seconds(5)).count());
+  std::unique_ptr<server::RspServer> server;
+  ASSERT_TRUE(server::RspServer::Start(server_options, &server).ok());
+  pb::TeamConfig team;
+  for (const core::Scenario& scenario : scenarios) {
+    proto::ToProto(scenario.initial_pose, team.add_robots()->mutable_initial_pose());
+  }
+  std::unique_ptr<clients::PlayerSimServer> robots[kRobots];
+  clients::BridgeOptions bridges[kRobots];
+  for (int r = 0; r < kRobots; ++r) {
+    clients::PlayerSimOptions sim;
+    sim.speed = 10.0;
+    const core::Scenario scenario = scenarios[r];
+    ASSERT_TRUE(clients::PlayerSimServer::Start(
+                    sim,
+                    [scenario, r] { return clients::MakeSimulatorSource(scenario, {}, 1 + r); },
+                    &robots[r])
+                    .ok());
+    bridges[r].player_port = robots[r]->port();
+    bridges[r].server = "127.0.0.1:" + std::to_string(server->port());
+    bridges[r].session_id = "three";
+    bridges[r].player_timeout_ms = 2000;
+    bridges[r].config = config;
+    bridges[r].team = team;
+    bridges[r].robot_id = static_cast<uint32_t>(r);
+    bridges[r].stream_id = "bridge-" + std::to_string(r);
+    bridges[r].time_base = 1.7e9;  // The simulated Player servers' epoch: one clock.
+  }
+  clients::BridgeReport reports[kRobots];
+  std::future<core::Status> runs[kRobots];
+  for (int r = 0; r < kRobots; ++r) {
+    runs[r] = std::async(std::launch::async,
+                         [&, r] { return clients::RunBridge(bridges[r], &reports[r]); });
+  }
+  for (int r = 0; r < kRobots; ++r) {
+    const core::Status status = runs[r].get();
+    ASSERT_TRUE(status.ok()) << "robot " << r << ": " << status.message();
+    EXPECT_EQ(reports[r].rejected, 0u) << reports[r].first_rejection;
+  }
+  clients::SlamClient client(clients::MakeChannel(bridges[0].server));
+  double worst_pose = 0.0, worst_landmark = 0.0;
+  for (int r = 0; r < kRobots; ++r) {
+    pb::PoseResponse pose;
+    ASSERT_TRUE(client.GetPose("three", static_cast<uint32_t>(r), &pose).ok());
+    const core::Pose2 expected = in_process->pose(r).pose;
+    const double off =
+        std::hypot(pose.pose().pose().x() - expected.x, pose.pose().pose().y() - expected.y);
+    worst_pose = std::max(worst_pose, off);
+    EXPECT_LT(off, 1e-4) << "robot " << r;
+    EXPECT_LT(std::abs(core::WrapAngle(pose.pose().pose().theta() - expected.theta)), 1e-4)
+        << "robot " << r;
+  }
+  pb::MapResponse map;
+  ASSERT_TRUE(client.GetMap("three", &map).ok());
+  const std::vector<core::LandmarkEstimate> expected = in_process->landmarks();
+  ASSERT_EQ(map.landmarks_size(), static_cast<int>(expected.size()));
+  for (const auto& landmark : map.landmarks()) {
+    double nearest = std::numeric_limits<double>::infinity();
+    for (const auto& other : expected) {
+      nearest = std::min(nearest, std::hypot(landmark.x() - other.position.x(),
+                                             landmark.y() - other.position.y()));
+    }
+    worst_landmark = std::max(worst_landmark, nearest);
+    EXPECT_LT(nearest, 1e-4) << "landmark " << landmark.id();
+  }
+  std::printf("through three bridges against in process: poses %.2g m, landmarks %.2g m apart\n",
+              worst_pose, worst_landmark);
 }
 
 }  // namespace

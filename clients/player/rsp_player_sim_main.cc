@@ -7,12 +7,13 @@
 
 #include "clients/player/player_sim_server.h"
 #include "common/command_line.h"
+#include "core/sim/scenario.h"
 
 int main(int argc, char** argv) {
   rsp::clients::PlayerSimOptions options;
   std::string listen = "127.0.0.1:6665", port_file, scenario_name = "case-study-one", log_path;
   uint64_t seed = 1;
-  int laps = 0;
+  int laps = 0, robots = 1, robot = 1;
   double speed = 1.0;
   CLI::App app(
       "Serves a robot over the Player 2.x/3.x protocol (PUSH and PULL data modes, device "
@@ -29,6 +30,15 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--seed", seed, "simulator seed")->capture_default_str();
   app.add_option("--laps", laps, "override the scenario's laps")->check(rsp::common::kNonNegative);
+  app.add_option("--robots", robots,
+                 "a team of N robots on the scenario's loop, spread evenly along it (as rsp-eval "
+                 "--dataset simulated spreads them); this server is --robot K of them")
+      ->check(CLI::Range(1, 16))
+      ->capture_default_str();
+  app.add_option("--robot", robot,
+                 "with --robots: which robot this server is, 1 to N (its seed is --seed + K - 1)")
+      ->check(CLI::Range(1, 16))
+      ->capture_default_str();
   app.add_option("--log", log_path, "replay a writelog 0.3.0 file instead of simulating")
       ->check(CLI::ExistingFile);
   app.add_option("--speed", speed,
@@ -56,6 +66,10 @@ int main(int argc, char** argv) {
   options.speed = speed;
   rsp::clients::PlayerSimServer::SourceFactory factory;
   if (!log_path.empty()) {
+    if (robots > 1) {
+      std::cerr << "rsp-player-sim: --robots simulates a team; a --log holds one robot\n";
+      return 2;
+    }
     const std::string path = log_path;
     std::unique_ptr<rsp::clients::DataSource> probe;
     const auto status = rsp::clients::MakeLogSource(path, &probe);
@@ -75,6 +89,18 @@ int main(int argc, char** argv) {
       return 2;
     }
     if (laps > 0) scenario->laps = laps;
+    if (robot > robots || (robots > 1 && !scenario->closed_loop)) {
+      std::cerr << "rsp-player-sim: --robot " << robot << " of --robots " << robots
+                << (robot > robots ? ": no such robot" : ": the scenario is not a loop") << "\n";
+      return 2;
+    }
+    if (robots > 1) {
+      scenario = rsp::core::SpreadAlongTheLoop(*scenario, robots)[robot - 1];
+      seed += static_cast<uint64_t>(robot - 1);
+    }
+    const rsp::core::Pose2& start = scenario->initial_pose;
+    std::cout << "rsp-player-sim: " << scenario->name << " starts at x " << start.x << " y "
+              << start.y << " theta " << start.theta << "\n";
     factory = [scenario = *scenario, seed] {
       return rsp::clients::MakeSimulatorSource(scenario, {}, seed);
     };
