@@ -78,6 +78,34 @@ EkfSlam::EkfSlam(const std::vector<PoseEstimate>& robots,
   robot_covariance_ = P_.block<kRobot, kRobot>(0, 0).selfadjointView<Eigen::Lower>();
 }
 
+int EkfSlam::AddRobot(const PoseEstimate& initial) {
+  ApplyDeferredMotion();  // P_ whole, as the lower triangle it stores.
+  const int base = landmark_base(), n = dimension(), rest = n - base;
+  // Capacity kRobot larger: the growth rule's bound (LoadState) still holds.
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(x_.size() + kRobot);
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(x.size(), x.size());
+  x.head(base) = x_.head(base);
+  x.segment(base + kRobot, rest) = x_.segment(base, rest);
+  P.topLeftCorner(base, base) = P_.topLeftCorner(base, base);
+  P.block(base + kRobot, 0, rest, base) = P_.block(base, 0, rest, base);
+  P.block(base + kRobot, base + kRobot, rest, rest) = P_.block(base, base, rest, rest);
+  const int o = base;
+  x.segment<3>(o) = initial.pose.vector();
+  x.segment<3>(o + kCalibration) = Calibration{}.odometry();
+  P.block<3, 3>(o, o) = initial.covariance;
+  P.block<3, 3>(o + kCalibration, o + kCalibration) =
+      OdometryCalibrationPrior(calibration_.options);
+  if (calibration_.options.range_bias) {
+    P(o + kRangeBias, o + kRangeBias) =
+        calibration_.options.range_bias_sigma * calibration_.options.range_bias_sigma;
+  }
+  x_.swap(x);
+  P_.swap(P);
+  models_.push_back(models_[0]);
+  rotation_directions_.emplace_back(-initial.pose.y, initial.pose.x, 1.0);
+  return robots_++;
+}
+
 void EkfSlam::SetRobotModels(int robot, std::shared_ptr<const MotionModel> motion_model,
                              const MotionNoiseOptions& noise, const ObservationModel& sensor) {
   assert(robot >= 0 && robot < robots_);

@@ -67,6 +67,10 @@ class EkfSlam : public SlamFilter {
   void SetRobotModels(int robot, std::shared_ptr<const MotionModel> motion_model,
                       const MotionNoiseOptions& noise, const ObservationModel& sensor);
 
+  // A robot joining the team, with the models of robot 0 (SetRobotModels changes them): its
+  // block goes after the others' and before the landmarks, uncorrelated with the state; its id
+  // is the old robot_count(). The selected robot stays selected. O(N^2): the covariance moves.
+  int AddRobot(const PoseEstimate& initial);
   // The robot the single-robot operations act on from now on, 0 .. robot_count() - 1.
   void SelectRobot(int robot);
   int selected_robot() const { return active_; }

@@ -167,6 +167,35 @@ TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& te
       links_(robots_.size()),
       random_(options.particles.seed + 2) {}
 
+Status TeamPipeline::AddRobot(const PoseEstimate& start, bool unknown_start, int* robot) {
+  if (robot_count() >= kMaxRobots) {
+    return Status::ResourceExhausted("a team has at most " + std::to_string(kMaxRobots) +
+                                     " robots");
+  }
+  RSP_RETURN_IF_ERROR(ValidateInitialPose(start));
+  std::unique_ptr<SlamPipeline> pipeline;
+  if (unknown_start) {  // Alone, in its own frame, until merged.
+    RSP_RETURN_IF_ERROR(SlamPipeline::Create(options_, start, &pipeline));
+  }
+  const int r = shared_->AddRobot(start);
+  shared_->SetRobotModels(r, MakeMotionModel(options_.motion), options_.motion.noise,
+                          RangeBearingModel(options_.laser.robot_T_sensor));
+  if (!unknown_start) {
+    PipelineStages stages = MakePipelineStages(options_, start);
+    stages.filter = std::make_unique<TeamMember>(shared_, r);
+    pipeline = std::make_unique<SlamPipeline>(options_, std::move(stages));
+  }
+  robots_.push_back(std::move(pipeline));
+  sighting_noise_.push_back(
+      team_options_.sighting_noise.value_or(options_.observation_noise).Covariance(options_.laser));
+  merged_.push_back(!unknown_start);
+  if (unknown_start) team_options_.unknown_starts.push_back(r);
+  searched_corrections_.push_back(-1);
+  links_.emplace_back();
+  *robot = r;
+  return Status::Ok();
+}
+
 Status TeamPipeline::CheckRobot(int r) const {
   if (r >= 0 && r < robot_count()) return Status::Ok();
   return Status::InvalidArgument("robot " + std::to_string(r) + ": the team has robots 0 to " +

@@ -153,6 +153,12 @@ class TeamPipeline {
   Status AddScan(int r, const LaserScan& scan);
   Status AddObservations(int r, const ObservationSet& observations);
 
+  // A robot joining the running team with the team's options: known start (its pose in the
+  // team's frame), or unknown (it maps alone from `start` until merged); its id, the old
+  // robot_count(), in *robot. As if it had been named at creation and sent nothing so far.
+  // INVALID_ARGUMENT for an invalid start; RESOURCE_EXHAUSTED past kMaxRobots.
+  Status AddRobot(const PoseEstimate& start, bool unknown_start, int* robot);
+
   // INVALID_ARGUMENT for an unknown robot, a robot sighting itself or a non-finite or
   // non-positive range; FAILED_PRECONDITION when a robot is not merged yet, a robot's estimate
   // stands more than kMaxSightingSkewS from the sighting's time, or the innovation fails the

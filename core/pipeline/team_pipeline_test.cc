@@ -492,6 +492,100 @@ TEST(TeamPipelineTest, ATeamSavedAfterARobotMergedGoesOnBitForBit) {
   ExpectASavedTeamGoesOnAsTheOriginal(/*save_at=*/6000, /*merged_when_saved=*/true);  // 60 s.
 }
 
+// Two robots on Case Study One's loop, robot 1 switched on 20 s after robot 0: named at the
+// team's creation (and silent until then), or joining then (AddRobot). With `saved`, the
+// joined team is saved at 30 s and goes on from a team created alike (joined before the load).
+void ExpectAJoiningRobotEstimatesAsOneNamedAtCreation(bool saved) {
+  const std::vector<Scenario> scenarios = SpreadAlongTheLoop(CaseStudyOne(), 2);
+  const PipelineOptions options = DefaultPipelineOptions(scenarios[0]);
+  std::vector<PoseEstimate> starts;
+  for (const Scenario& scenario : scenarios) {
+    starts.push_back({scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8});
+  }
+  std::unique_ptr<TeamPipeline> named, joined;
+  ASSERT_TRUE(TeamPipeline::Create(options, starts, &named).ok());
+  ASSERT_TRUE(TeamPipeline::Create(options, {starts[0]}, &joined).ok());
+  Simulator simulators[2] = {{scenarios[0], {}, 5}, {scenarios[1], {}, 6}};
+  constexpr double kJoinS = 20.0, kSaveS = 30.0;
+  SimulationStep step;
+  bool saved_yet = false;
+  for (int tick = 0; simulators[0].Next(&step) && tick < 8000; ++tick) {
+    const bool on = step.time >= kJoinS;
+    if (on && joined->robot_count() == 1) {
+      int r = -1;
+      ASSERT_TRUE(joined->AddRobot(starts[1], /*unknown_start=*/false, &r).ok());
+      ASSERT_EQ(r, 1);
+    }
+    for (TeamPipeline* team : {named.get(), joined.get()}) {
+      if (step.scan) {
+        ASSERT_TRUE(team->AddScan(0, *step.scan).ok());
+      }
+      ASSERT_TRUE(team->AddOdometry(0, step.odometry).ok());
+    }
+    if (on) {
+      SimulationStep other;
+      ASSERT_TRUE(simulators[1].Next(&other));
+      for (TeamPipeline* team : {named.get(), joined.get()}) {
+        if (other.scan) {
+          ASSERT_TRUE(team->AddScan(1, *other.scan).ok());
+        }
+        ASSERT_TRUE(team->AddOdometry(1, other.odometry).ok());
+      }
+    }
+    if (saved && !saved_yet && step.time >= kSaveS) {
+      saved_yet = true;
+      StateWriter out;
+      ASSERT_TRUE(joined->SaveState(&out));
+      const std::string bytes = out.Take();
+      std::unique_ptr<TeamPipeline> restored;
+      ASSERT_TRUE(TeamPipeline::Create(options, {starts[0]}, &restored).ok());
+      int r = -1;
+      ASSERT_TRUE(restored->AddRobot(starts[1], false, &r).ok());
+      StateReader in(bytes);
+      ASSERT_TRUE(restored->LoadState(&in).ok());
+      joined = std::move(restored);
+    }
+  }
+  ASSERT_EQ(joined->robot_count(), 2);
+  EXPECT_EQ(joined->landmarks().size(), 10u);
+  const Eigen::VectorXd& a = named->filter().state();
+  const Eigen::VectorXd& b = joined->filter().state();
+  ASSERT_EQ(a.size(), b.size());
+  EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-9);
+  const Eigen::MatrixXd pa = named->filter().covariance(), pb = joined->filter().covariance();
+  EXPECT_LT((pa - pb).cwiseAbs().maxCoeff(), 1e-12);
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_EQ(named->robot(r).counts().corrections, joined->robot(r).counts().corrections);
+  }
+}
+
+TEST(TeamPipelineTest, ARobotJoiningLaterEstimatesAsOneNamedAtCreation) {
+  ExpectAJoiningRobotEstimatesAsOneNamedAtCreation(/*saved=*/false);
+}
+
+TEST(TeamPipelineTest, ATeamSavedAfterARobotJoinedGoesOnAsOneNamedAtCreation) {
+  ExpectAJoiningRobotEstimatesAsOneNamedAtCreation(/*saved=*/true);
+}
+
+TEST(TeamPipelineTest, AJoinBeyondTheTeamsBoundOrFromAnInvalidStartIsRefused) {
+  const PipelineOptions options = DefaultPipelineOptions(CaseStudyOne());
+  std::unique_ptr<TeamPipeline> team;
+  ASSERT_TRUE(TeamPipeline::Create(options, {PoseEstimate{}}, &team).ok());
+  int r = -1;
+  PoseEstimate bad;
+  bad.pose.x = std::nan("");
+  EXPECT_EQ(team->AddRobot(bad, false, &r).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(team->robot_count(), 1);
+  for (int k = 1; k < TeamPipeline::kMaxRobots; ++k) {
+    ASSERT_TRUE(team->AddRobot({{0.1 * k, 0.0, 0.0}, {}}, k % 2 == 0, &r).ok());
+    EXPECT_EQ(r, k);
+  }
+  EXPECT_EQ(team->AddRobot({}, false, &r).code(), StatusCode::kResourceExhausted);
+  EXPECT_EQ(team->robot_count(), TeamPipeline::kMaxRobots);
+  EXPECT_FALSE(team->merged(2));
+  EXPECT_TRUE(team->merged(3));
+}
+
 TEST(TeamPipelineTest, AMapThatFitsTheTeamsTwoWaysIsNeverMerged) {
   // Fifteen posts on a 5 x 3 grid: turned by half a turn about its centre it is the same map,
   // so any match has a twin as good.
