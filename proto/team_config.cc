@@ -75,8 +75,8 @@ core::Status FromProto(const pb::Pose2& pose, const google::protobuf::RepeatedFi
 core::Status FromProto(const pb::TeamConfig& config, const pb::SessionConfig& session,
                        core::TeamSetup* team) {
   const int robots = config.robots_size();
-  if (robots < 2 || robots > core::TeamPipeline::kMaxRobots) {
-    return core::Status::InvalidArgument("team.robots: a team has 2 to " +
+  if (robots < 1 || robots > core::TeamPipeline::kMaxRobots) {
+    return core::Status::InvalidArgument("team.robots: a team has 1 to " +
                                          std::to_string(core::TeamPipeline::kMaxRobots) +
                                          " robots, got " + std::to_string(robots));
   }

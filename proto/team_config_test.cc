@@ -87,9 +87,9 @@ TEST(TeamConfigTest, ARobotsConfigIsLaidOverTheSessionsAndItsExtractorsReplaceTh
 
 TEST(TeamConfigTest, AMalformedTeamIsRefusedNamingTheField) {
   core::TeamSetup team;
-  core::Status status = FromProto(Parse("robots {}"), pb::SessionConfig(), &team);
+  core::Status status = FromProto(Parse(""), pb::SessionConfig(), &team);
   EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
-  EXPECT_NE(status.message().find("2 to 64 robots, got 1"), std::string::npos) << status.message();
+  EXPECT_NE(status.message().find("1 to 64 robots, got 0"), std::string::npos) << status.message();
 
   pb::TeamConfig many;
   for (int r = 0; r < 65; ++r) many.add_robots();

@@ -742,6 +742,108 @@ TEST(TeamBridgeE2eTest, TwoBridgesMapOneWorldAndEachGetsItsOwnRobotBack) {
   }
 }
 
+// Simulated robots behind Player, robot r driving scenarios[r] with seed 1 + r at 10x, and for
+// each a bridge's options into team session `id` (robot r, one clock) with `config`.
+struct PlayerTeam {
+  std::vector<std::unique_ptr<clients::PlayerSimServer>> robots;
+  std::vector<clients::BridgeOptions> bridges;
+};
+
+void StartPlayerTeam(const std::vector<core::Scenario>& scenarios, const std::string& id,
+                     int server_port, const pb::SessionConfig& config, PlayerTeam* team) {
+  for (size_t r = 0; r < scenarios.size(); ++r) {
+    clients::PlayerSimOptions sim;
+    sim.speed = 10.0;
+    const core::Scenario scenario = scenarios[r];
+    const uint64_t seed = 1 + r;
+    team->robots.emplace_back();
+    ASSERT_TRUE(clients::PlayerSimServer::Start(
+                    sim,
+                    [scenario, seed] { return clients::MakeSimulatorSource(scenario, {}, seed); },
+                    &team->robots.back())
+                    .ok());
+    clients::BridgeOptions bridge;
+    bridge.player_port = team->robots.back()->port();
+    bridge.server = "127.0.0.1:" + std::to_string(server_port);
+    bridge.session_id = id;
+    bridge.player_timeout_ms = 2000;
+    bridge.config = config;
+    bridge.robot_id = static_cast<uint32_t>(r);
+    bridge.stream_id = "bridge-" + std::to_string(r);
+    bridge.time_base = 1.7e9;  // The simulated Player servers' epoch: one clock.
+    team->bridges.push_back(bridge);
+  }
+}
+
+// The shipped Pioneer config with the laser mount left to Player's geometry.
+pb::SessionConfig PlayerPioneerConfig() {
+  pb::SessionConfig config;
+  EXPECT_TRUE(proto::LoadConfigFile(
+                  std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto", &config)
+                  .ok());
+  config.mutable_laser()->clear_robot_t_sensor();
+  return config;
+}
+
+// A team session created with one robot; a second bridge joins it while it runs (--join, from
+// its start in the team's frame), and both robots map the ten posts into one map.
+TEST(TeamBridgeE2eTest, ABridgeJoinsARunningTeamAndBothMapOneWorld) {
+  server::ServerOptions server_options;
+  server_options.listen = "127.0.0.1:0";
+  server_options.team_wait_ms = static_cast<int>(testing::Scaled(std::chrono::seconds(5)).count());
+  std::unique_ptr<server::RspServer> server;
+  ASSERT_TRUE(server::RspServer::Start(server_options, &server).ok());
+  core::Scenario loop = core::CaseStudyOne();
+  loop.laps = 1;
+  const std::vector<core::Scenario> scenarios = core::SpreadAlongTheLoop(loop, 2);
+  pb::TeamConfig team;  // Robot 0 only.
+  proto::ToProto(scenarios[0].initial_pose, team.add_robots()->mutable_initial_pose());
+  PlayerTeam players;
+  StartPlayerTeam(scenarios, "joined", server->port(), PlayerPioneerConfig(), &players);
+  std::vector<clients::BridgeOptions>& bridges = players.bridges;
+  bridges[0].team = team;
+  bridges[1].join = true;
+  bridges[1].initial_x = scenarios[1].initial_pose.x;
+  bridges[1].initial_y = scenarios[1].initial_pose.y;
+  bridges[1].initial_theta = scenarios[1].initial_pose.theta;
+  clients::BridgeReport reports[2];
+  std::future<core::Status> first =
+      std::async(std::launch::async, [&] { return clients::RunBridge(bridges[0], &reports[0]); });
+  clients::SlamClient client(clients::MakeChannel(bridges[0].server));
+  pb::Session session;
+  ASSERT_TRUE(
+      WaitFor([&] { return client.GetSession("joined", &session).ok(); }, std::chrono::seconds(10)))
+      << "the first bridge made no session";
+  const core::Status joined = clients::RunBridge(bridges[1], &reports[1]);
+  ASSERT_TRUE(joined.ok()) << joined.message();
+  const core::Status status = first.get();
+  ASSERT_TRUE(status.ok()) << status.message();
+  pb::StatsResponse stats;
+  ASSERT_TRUE(client.GetStats("joined", &stats).ok());
+  EXPECT_EQ(stats.team().robots_size(), 2);
+  pb::MapResponse map;
+  ASSERT_TRUE(client.GetMap("joined", &map).ok());
+  EXPECT_EQ(map.landmarks_size(), 10);
+  for (int r = 0; r < 2; ++r) {
+    EXPECT_EQ(reports[r].rejected, 0u) << "robot " << r << ": " << reports[r].first_rejection;
+    pb::PoseResponse pose;
+    ASSERT_TRUE(client.GetPose("joined", static_cast<uint32_t>(r), &pose).ok());
+    const Truth truth = SimulatedTruth(scenarios[r], 1 + r);
+    EXPECT_LT(std::hypot(pose.pose().pose().x() - truth.final_pose.x,
+                         pose.pose().pose().y() - truth.final_pose.y),
+              0.05)
+        << "robot " << r;
+  }
+  // A third bridge naming an id past the next is refused before it streams.
+  clients::BridgeOptions beyond = bridges[1];
+  beyond.robot_id = 5;
+  clients::BridgeReport report;
+  const core::Status refused = clients::RunBridge(beyond, &report);
+  EXPECT_EQ(refused.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("the next to join is 2"), std::string::npos)
+      << refused.message();
+}
+
 // Three rsp-player-sim robots spread along Case Study One's loop (rsp-player-sim --robots 3
 // --robot K), three bridges, one team session: the map and every robot's pose are those of a
 // TeamPipeline fed the same simulation in process. What differs is Player's wire (float
@@ -752,11 +854,7 @@ TEST(TeamBridgeE2eTest, ThreeBridgesMapWhatTheTeamMapsInProcess) {
   loop.laps = 1;
   const std::vector<core::Scenario> scenarios = core::SpreadAlongTheLoop(loop, 3);
   constexpr int kRobots = 3;
-  pb::SessionConfig config;
-  ASSERT_TRUE(proto::LoadConfigFile(
-                  std::string(RSP_SOURCE_DIR) + "/configs/pioneer_hokuyo.textproto", &config)
-                  .ok());
-  config.mutable_laser()->clear_robot_t_sensor();  // Player's laser geometry.
+  const pb::SessionConfig config = PlayerPioneerConfig();
 
   // In process: the simulation, every robot's scan and odometry in time order.
   core::PipelineOptions options;
@@ -794,27 +892,10 @@ TEST(TeamBridgeE2eTest, ThreeBridgesMapWhatTheTeamMapsInProcess) {
   for (const core::Scenario& scenario : scenarios) {
     proto::ToProto(scenario.initial_pose, team.add_robots()->mutable_initial_pose());
   }
-  std::unique_ptr<clients::PlayerSimServer> robots[kRobots];
-  clients::BridgeOptions bridges[kRobots];
-  for (int r = 0; r < kRobots; ++r) {
-    clients::PlayerSimOptions sim;
-    sim.speed = 10.0;
-    const core::Scenario scenario = scenarios[r];
-    ASSERT_TRUE(clients::PlayerSimServer::Start(
-                    sim,
-                    [scenario, r] { return clients::MakeSimulatorSource(scenario, {}, 1 + r); },
-                    &robots[r])
-                    .ok());
-    bridges[r].player_port = robots[r]->port();
-    bridges[r].server = "127.0.0.1:" + std::to_string(server->port());
-    bridges[r].session_id = "three";
-    bridges[r].player_timeout_ms = 2000;
-    bridges[r].config = config;
-    bridges[r].team = team;
-    bridges[r].robot_id = static_cast<uint32_t>(r);
-    bridges[r].stream_id = "bridge-" + std::to_string(r);
-    bridges[r].time_base = 1.7e9;  // The simulated Player servers' epoch: one clock.
-  }
+  PlayerTeam players;
+  StartPlayerTeam(scenarios, "three", server->port(), config, &players);
+  std::vector<clients::BridgeOptions>& bridges = players.bridges;
+  for (clients::BridgeOptions& bridge : bridges) bridge.team = team;
   clients::BridgeReport reports[kRobots];
   std::future<core::Status> runs[kRobots];
   for (int r = 0; r < kRobots; ++r) {

@@ -112,11 +112,12 @@ TEST(TeamE2eTest, ATeamRequestThatCannotBeHostedIsRefusedSayingWhy) {
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(status.error_message().find("EKF only"), std::string::npos) << status.error_message();
 
-  pb::CreateSessionRequest alone = run.Request("c");
-  alone.mutable_team()->mutable_robots()->RemoveLast();
-  status = create(alone);
+  pb::CreateSessionRequest none = run.Request("c");
+  none.mutable_team()->clear_robots();
+  none.mutable_team()->set_min_relative_motion_m(1.0);  // A team with options and no robot.
+  status = create(none);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_NE(status.error_message().find("2 to 64 robots"), std::string::npos);
+  EXPECT_NE(status.error_message().find("1 to 64 robots"), std::string::npos);
 
   // A robot sighting streamed into a one-robot session: refused in the ack, named.
   ASSERT_TRUE(server.Create("one").ok());
@@ -165,6 +166,105 @@ TEST(TeamE2eTest, ADurableTeamSessionIsRestoredWithEveryRobotWhereItWas) {
   EXPECT_EQ(session.team().robots_size(), 2);
   StreamApart(&restarted, "team", run, 4.0, 1e9);  // Each stream resumes after its last.
   EXPECT_EQ(restarted.Stats("team").team().sightings_out_of_time(), 0u);
+}
+
+// A team session created with robot 0 alone; robot 1 joins it later on a stream of its own
+// (SensorMessage.join_team first), is estimated, and is restored with it from the data
+// directory. Joins the session cannot take are refused in the ack, saying why.
+TEST(TeamE2eTest, ARobotJoinsARunningTeamAndIsRestoredWithIt) {
+  ScratchDir scratch("rsp_team_join_test");
+  server::ServerOptions options = TeamServerOptions();
+  options.data_dir = scratch.path();
+  options.snapshot_records = 200;  // Snapshots after the join: the restore loads one.
+  const TeamRun run(8.0);
+  pb::CreateSessionRequest request = run.Request("team");
+  request.mutable_team()->mutable_robots()->RemoveLast();  // Robot 0 only, at creation.
+  auto join = [&](uint32_t robot) {
+    pb::SensorMessage message;
+    message.set_robot_id(robot);
+    message.set_time(0.0);
+    proto::ToProto(run.starts[1], message.mutable_join_team()->mutable_initial_pose());
+    return message;
+  };
+  pb::PoseResponse before;
+  int port = 0;
+  {
+    TestServer server(options);
+    port = server.server()->port();
+    grpc::ClientContext context;
+    pb::Session session;
+    ASSERT_TRUE(server.stub()->CreateSession(&context, request, &session).ok());
+    {
+      SensorStreamer robot0(server.channel(), {"team", "robot-0"});
+      for (const pb::SensorMessage& message : run.messages[0]) {
+        ASSERT_TRUE(robot0.Send(message).ok());
+      }
+      ASSERT_TRUE(robot0.Finish().ok());
+    }
+    pb::PoseResponse pose;
+    EXPECT_EQ(server.client()->GetPose("team", 1, &pose).error_code(),
+              grpc::StatusCode::INVALID_ARGUMENT);  // Not in the team yet.
+    {
+      SensorStreamer robot1(server.channel(), {"team", "robot-1"});
+      ASSERT_TRUE(robot1.Send(join(1)).ok());
+      for (const pb::SensorMessage& message : run.messages[1]) {
+        ASSERT_TRUE(robot1.Send(message).ok());
+      }
+      ASSERT_TRUE(robot1.Finish().ok());
+      for (const pb::Rejection& rejection : robot1.rejections()) {
+        // Only its sightings of robot 0, whose estimate is 8 s ahead by now.
+        EXPECT_NE(rejection.message().find("sighting"), std::string::npos) << rejection.message();
+      }
+    }
+    const pb::StatsResponse stats = server.Stats("team");
+    ASSERT_EQ(stats.team().robots_size(), 2);
+    ASSERT_TRUE(server.client()->GetPose("team", 1, &before).ok());
+    EXPECT_LT(std::hypot(before.pose().pose().x() - run.truth[1].x,
+                         before.pose().pose().y() - run.truth[1].y),
+              0.05);
+    EXPECT_GT(before.robot_time(), 7.9);
+
+    // Joins that cannot be taken, each named in the ack; the team stays as it is.
+    SensorStreamer others(server.channel(), {"team", "others"});
+    pb::SensorMessage again = join(1), beyond = join(5), own_config = join(2);
+    own_config.mutable_join_team()->mutable_config()->mutable_laser()->set_max_range_m(2.0);
+    for (pb::SensorMessage message : {again, beyond, own_config}) {
+      ASSERT_TRUE(others.Send(message).ok());
+    }
+    ASSERT_TRUE(others.Finish().ok());
+    const auto rejections = others.rejections();
+    ASSERT_EQ(rejections.size(), 3u);
+    EXPECT_EQ(rejections[0].code(), grpc::StatusCode::ALREADY_EXISTS);
+    EXPECT_NE(rejections[0].message().find("robot 1 is in the team already"), std::string::npos)
+        << rejections[0].message();
+    EXPECT_EQ(rejections[1].code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(rejections[1].message().find("the next robot's id is 2"), std::string::npos)
+        << rejections[1].message();
+    EXPECT_EQ(rejections[2].code(), grpc::StatusCode::INVALID_ARGUMENT);
+    EXPECT_NE(rejections[2].message().find("join_team.config"), std::string::npos)
+        << rejections[2].message();
+    EXPECT_EQ(server.Stats("team").team().robots_size(), 2);
+
+    ASSERT_TRUE(server.Create("one").ok());
+    SensorStreamer single(server.channel(), {"one", "s"});
+    ASSERT_TRUE(single.Send(join(1)).ok());
+    ASSERT_TRUE(single.Finish().ok());
+    ASSERT_EQ(single.rejections().size(), 1u);
+    EXPECT_NE(single.rejections()[0].message().find("robots join a team session"),
+              std::string::npos)
+        << single.rejections()[0].message();
+  }
+  TestServer restarted(options, port);
+  // From a snapshot holding the joined robot (one that failed to load would mean a replay of
+  // the whole journal, some 1,900 records).
+  EXPECT_LT(restarted.server()->restored().records, 200u);
+  EXPECT_TRUE(restarted.server()->restored().problems.empty());
+  pb::PoseResponse after;
+  ASSERT_TRUE(restarted.client()->GetPose("team", 1, &after).ok());
+  EXPECT_EQ(after.robot_time(), before.robot_time());
+  EXPECT_EQ(after.pose().pose().x(), before.pose().pose().x());
+  EXPECT_EQ(after.pose().pose().theta(), before.pose().pose().theta());
+  EXPECT_EQ(restarted.Stats("team").team().robots_size(), 2);
 }
 
 }  // namespace

@@ -45,7 +45,7 @@ class SessionSink {
   core::Status Open(const std::optional<Geometry>& laser_mount) {
     channel_ = clients::MakeChannel(options_.server);
     report_->session_id = options_.session_id;
-    if (options_.create_session) {
+    if (options_.create_session && !options_.join) {  // A joining robot's session runs.
       rsp::v1::SessionConfig config = options_.config;
       if (!config.laser().has_robot_t_sensor() && laser_mount) {
         auto* mount = config.mutable_laser()->mutable_robot_t_sensor();
@@ -81,7 +81,25 @@ class SessionSink {
     clients::SlamClient client(channel_);
     rsp::v1::Session session;
     RSP_RETURN_IF_ERROR(FromGrpc(client.GetSession(report_->session_id, &session), "GetSession"));
-    const uint32_t robots = std::max(1, session.team().robots_size());
+    uint32_t robots = std::max(1, session.team().robots_size());
+    bool join = false;
+    if (options_.join) {
+      if (!session.has_team()) {
+        return core::Status::InvalidArgument("--join: session '" + report_->session_id +
+                                             "' estimates one robot; robots join a team session");
+      }
+      rsp::v1::StatsResponse stats;  // The robots it has now, joined ones too.
+      RSP_RETURN_IF_ERROR(FromGrpc(client.GetStats(report_->session_id, &stats), "GetStats"));
+      robots = static_cast<uint32_t>(stats.team().robots_size());
+      join = options_.robot_id >= robots;
+      if (options_.robot_id > robots) {
+        return core::Status::InvalidArgument(
+            "--join --robot-id " + std::to_string(options_.robot_id) + ": session '" +
+            report_->session_id + "' has " + std::to_string(robots) +
+            " robot(s); the next to join is " + std::to_string(robots));
+      }
+      robots += join;
+    }
     if (options_.robot_id >= robots) {
       return core::Status::InvalidArgument("--robot-id " + std::to_string(options_.robot_id) +
                                            ": session '" + report_->session_id + "' hosts " +
@@ -109,12 +127,14 @@ class SessionSink {
     // many messages again as the link may leave unacknowledged).
     pump_ = std::make_unique<StreamPump>(
         std::make_unique<clients::SensorStreamer>(channel_, streamer), options_.max_unacked);
+    pending_join_ = join;
     if (on_estimate_) StartWatching();
     return core::Status::Ok();
   }
 
   core::Status Odometry(double timestamp, const Position2dState& state) {
     const double time = RobotTime(timestamp);
+    RSP_RETURN_IF_ERROR(JoinFirst(time));
     ++report_->odometry;
     return FromGrpc(pump_->Push(Ours(proto::ToProto(
                         0, core::OdometryPose{time, {state.x, state.y, state.yaw}}))),
@@ -124,6 +144,7 @@ class SessionSink {
   // `thin`: apply the overflow policy (a real-time input); otherwise wait for the link.
   core::Status Scan(double timestamp, const LaserScanData& data, bool thin) {
     const double time = RobotTime(timestamp);
+    RSP_RETURN_IF_ERROR(JoinFirst(time));
     ++report_->scans;
     if (thin) {
       const int stride = ScanStride(pump_->backlog(), options_.max_unacked);
@@ -250,6 +271,19 @@ class SessionSink {
     return message;
   }
 
+  // A joining robot's first message is its join, at the time of its first data.
+  core::Status JoinFirst(double time) {
+    if (!pending_join_) return core::Status::Ok();
+    pending_join_ = false;
+    rsp::v1::SensorMessage join;
+    join.set_time(time);
+    rsp::v1::TeamRobot* robot = join.mutable_join_team();
+    proto::ToProto(core::Pose2{options_.initial_x, options_.initial_y, options_.initial_theta},
+                   robot->mutable_initial_pose());
+    robot->set_unknown_start(options_.join_unknown_start);
+    return FromGrpc(pump_->Push(Ours(std::move(join))), "StreamSensors (join_team)");
+  }
+
   static void SetPose(const core::PoseEstimate& pose, bool own_frame, BridgeEstimate* out) {
     out->pose = pose.pose;
     out->sigma = pose.covariance.diagonal().cwiseMax(0.0).cwiseSqrt();
@@ -270,6 +304,7 @@ class SessionSink {
   std::unique_ptr<core::FeatureExtractor> extractor_;
   bool send_intensities_ = false;  // The session has an extractor that reads them.
   std::unique_ptr<StreamPump> pump_;
+  bool pending_join_ = false;  // The stream's first message is to be the join (options_.join).
   std::optional<double> time_base_, first_time_;
   double last_time_ = 0.0;
   std::vector<uint64_t> scan_sequences_;  // Of the scans sent, to tell their rejections apart.

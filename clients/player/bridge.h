@@ -51,6 +51,12 @@ struct BridgeOptions {
   // team creates the session, the others find it there and stream into it.
   uint32_t robot_id = 0;
   std::optional<rsp::v1::TeamConfig> team;
+  // Join the running team session as robot_id (the team's next id) from initial_x/y/theta in
+  // the team's frame, or, with join_unknown_start, from a start the team is not told (it maps
+  // alone from there until merged): the stream's first message is the join. A robot already in
+  // the team (a bridge restarted) streams on without joining again.
+  bool join = false;
+  bool join_unknown_start = false;
   // Robot time is the Player timestamp less this; unset: its first whole second. A team's
   // bridges give the same base (0: Player's clock as it is), so their times compare.
   std::optional<double> time_base;

@@ -87,7 +87,8 @@ int main(int argc, char** argv) {
                "bandwidth mode: extract features here (with the session's config) and send "
                "range-bearing observations instead of raw scans");
   app.add_option("--initial-pose", initial_pose,
-                 "X,Y,THETA: the robot's start pose for a created session (default 0,0,0)");
+                 "X,Y,THETA: the robot's start pose for a created session, or with --join in the "
+                 "team's frame (default 0,0,0)");
   app.add_option("--player-timeout-ms", options.player_timeout_ms,
                  "a silent Player link longer than this is lost")
       ->check(rsp::common::kPositive)
@@ -122,6 +123,12 @@ int main(int argc, char** argv) {
                  "a TeamConfig in protobuf text (the robots' starts, the team's options): the "
                  "session hosts that team; the first bridge creates it, the others stream into it")
       ->check(CLI::ExistingFile);
+  app.add_flag("--join", options.join,
+               "join the running team session --session as --robot-id (its next id), starting "
+               "at --initial-pose in the team's frame; a robot already in it streams on");
+  app.add_flag("--unknown-start", options.join_unknown_start,
+               "with --join: the team is not told where the robot starts (it maps alone from "
+               "--initial-pose in a frame of its own until its map is found in the team's)");
   auto* time_base_option =
       app.add_option("--time-base", time_base,
                      "robot time is the Player timestamp less this, s (default: its first whole "
@@ -137,6 +144,10 @@ int main(int argc, char** argv) {
     return exit_code;
   }
   options.create_session = !attach;
+  if (options.join_unknown_start && !options.join) {
+    std::cerr << "rsp-player-bridge: --unknown-start needs --join\n";
+    return 2;
+  }
   options.pull = mode == "pull";
   options.player_host = player.substr(0, player.rfind(':'));
   options.player_port = static_cast<uint16_t>(std::stoi(player.substr(player.rfind(':') + 1)));

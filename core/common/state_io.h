@@ -26,8 +26,8 @@ namespace rsp::core {
 // 5: refused merges of suspected doubles (their evidence at the refusal, and their count), the
 // landmark pairs closer than maintenance.min_separation_m, the consistency monitor's summed
 // corrections. 6: the MPF's odometer of landmark sightings (particles.independent_sighting_m)
-// and its time budget's cost per particle.
-inline constexpr uint32_t kStateLayout = 6;
+// and its time budget's cost per particle. 7: the robots that joined a team session.
+inline constexpr uint32_t kStateLayout = 7;
 inline constexpr uint32_t kOldestStateLayout = 2;
 
 class StateWriter {

@@ -48,6 +48,21 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
       input->payload = std::move(set);
       return core::Status::Ok();
     }
+    case pb::SensorMessage::kJoinTeam: {
+      const pb::TeamRobot& robot = message.join_team();
+      if (robot.has_config()) {
+        return core::Status::InvalidArgument(
+            "join_team.config: a robot joining a running team takes the session's config (a "
+            "robot's own config is given at creation, in TeamConfig.robots)");
+      }
+      TeamJoin join;
+      join.time = time;
+      join.unknown_start = robot.unknown_start();
+      RSP_RETURN_IF_ERROR(proto::FromProto(robot.initial_pose(), robot.initial_covariance(),
+                                           "join_team.initial", &join.start));
+      input->payload = join;
+      return core::Status::Ok();
+    }
     case pb::SensorMessage::kOpen:
       return core::Status::InvalidArgument("a stream is opened once, by its first message");
     case pb::SensorMessage::PAYLOAD_NOT_SET:

@@ -387,6 +387,7 @@ core::Status Session::SequenceRefusal(const SensorInput& input,
 }
 
 core::Status Session::Dispatch(const SensorInput& input) {
+  if (const auto* join = std::get_if<TeamJoin>(&input.payload)) return Join(input.robot_id, *join);
   if (input.robot_id < 0 || input.robot_id >= robot_count()) {
     return core::Status::InvalidArgument(
         "robot_id " + std::to_string(input.robot_id) + ": this session estimates " +
@@ -415,6 +416,8 @@ core::Status Session::Dispatch(const SensorInput& input) {
         } else if constexpr (std::is_same_v<T, RobotSightings>) {
           return core::Status::InvalidArgument(
               "robot sightings need a session of several robots (CreateSessionRequest.team)");
+        } else if constexpr (std::is_same_v<T, TeamJoin>) {
+          return core::Status::Ok();  // Join's.
         } else {
           pipeline_->Finish();
           return core::Status::Ok();
@@ -513,6 +516,8 @@ SessionStats Session::Stats() const {
   stats.worker_odometry = worker_odometry_;
   stats.worker_scan = worker_scan_;
   stats.team = team_stats_;
+  // A team before its first input has its robots already (a joining bridge counts them).
+  if (team_setup_ && !stats.team) stats.team.emplace();
   if (stats.team) stats.team->robots = summary_.robots;
   if (!commit_failure_.ok()) stats.storage_failure = commit_failure_.message();
   if (journal_) {

@@ -247,6 +247,10 @@ class Session {
   core::Status Apply(const SensorInput& input);         // Counts it and records its sequence.
   core::Status Dispatch(const SensorInput& input);      // Hands the payload to the pipeline.
   core::Status DispatchTeam(const SensorInput& input);  // Dispatch's, for a team's robot.
+  core::Status Join(int robot, const TeamJoin& join);   // Dispatch's, for a joining robot.
+  // The published state's per-robot parts (the summary, newest poses, watchers' thinning, the
+  // collator) for robots that joined (requires state_mutex_; worker only).
+  void MakeRoomForRobots();
   // The pipeline whose counts and health the session reports: a team's robot 0 (worker only).
   const core::SlamPipeline& lead() const { return team_ ? team_->robot(0) : *pipeline_; }
   int robot_count() const { return team_ ? team_->robot_count() : 1; }
@@ -285,8 +289,9 @@ class Session {
   std::unique_ptr<core::SlamPipeline> pipeline_;       // Worker thread only; null for a team.
   std::unique_ptr<core::TeamPipeline> team_;           // Worker thread only; null for one robot.
   std::shared_ptr<const core::TeamSetup> team_setup_;  // Set before the worker starts.
-  int input_robot_ = 0;          // The robot of the input being published (worker only).
-  size_t published_merges_ = 0;  // The team's merges already sent to watchers (worker only).
+  std::vector<TeamJoin> joined_;  // The robots that joined since, in order (worker only).
+  int input_robot_ = 0;           // The robot of the input being published (worker only).
+  size_t published_merges_ = 0;   // The team's merges already sent to watchers (worker only).
   // Worker thread only (failure() from any); null: not durable.
   std::shared_ptr<InputJournal> journal_;
   // The tentative landmarks as last published (worker only): they are few, so each

@@ -18,6 +18,15 @@ void Session::TakeSnapshot() {
 bool Session::SaveState(std::string* state) const {
   core::StateWriter out;
   out.Put<uint32_t>(core::kStateLayout);
+  if (team_) {  // The robots that joined, to be joined again before the team's state is read.
+    out.Put<uint64_t>(joined_.size());
+    for (const TeamJoin& join : joined_) {
+      out.Put(join.time);
+      out.Put(join.start.pose);
+      out.PutMatrix(join.start.covariance);
+      out.Put<uint8_t>(join.unknown_start);
+    }
+  }
   if (team_ ? !team_->SaveState(&out) : !pipeline_->SaveState(&out)) return false;
   out.Put(published_corrections_);
   std::lock_guard<std::mutex> lock(state_mutex_);
@@ -50,9 +59,27 @@ core::Status Session::LoadState(const std::string& state) {
   // Into a new pipeline: a load that fails half way leaves this session as it was.
   std::unique_ptr<core::SlamPipeline> pipeline;
   std::unique_ptr<core::TeamPipeline> team;
+  std::vector<TeamJoin> joined;
   if (team_setup_) {
+    uint64_t joins = 0;
+    if (in.layout() >= 7 && !in.GetCount(&joins, 13 * sizeof(double))) {
+      return in.Error("team joins");
+    }
+    joined.resize(joins);
+    for (TeamJoin& join : joined) {
+      uint8_t unknown = 0;
+      if (!in.Get(&join.time) || !in.Get(&join.start.pose) ||
+          !in.GetMatrix(&join.start.covariance) || !in.Get(&unknown)) {
+        return in.Error("team join");
+      }
+      join.unknown_start = unknown != 0;
+    }
     RSP_RETURN_IF_ERROR(
         core::TeamPipeline::Create(options_, team_setup_->starts, &team, team_setup_->options));
+    for (const TeamJoin& join : joined) {
+      int r = -1;
+      RSP_RETURN_IF_ERROR(team->AddRobot(join.start, join.unknown_start, &r));
+    }
     RSP_RETURN_IF_ERROR(team->LoadState(&in));
   } else {
     RSP_RETURN_IF_ERROR(core::SlamPipeline::Create(options_, initial_, &pipeline,
@@ -80,6 +107,7 @@ core::Status Session::LoadState(const std::string& state) {
 
   pipeline_ = std::move(pipeline);
   team_ = std::move(team);
+  joined_ = std::move(joined);
   published_corrections_ = corrections;
   // What was published is the pipeline's map as it stands: every applied input was published.
   published_tentative_.clear();
@@ -93,6 +121,7 @@ core::Status Session::LoadState(const std::string& state) {
   if (team_) {
     team_->TakeLandmarkChanges();  // Published above.
     published_merges_ = team_->merges().size();
+    MakeRoomForRobots();
     for (int r = 0; r < team_->robot_count(); ++r) summary_.robots[r] = TeamRobot(r);
   } else {
     for (const auto& landmark : pipeline_->tentative_landmarks()) {

@@ -2,6 +2,7 @@
 // sightings join two robots, and the team's counts and health are its robots' together.
 #include <spdlog/spdlog.h>
 
+#include <limits>
 #include <type_traits>
 
 #include "server/session/session.h"
@@ -42,6 +43,8 @@ core::Status Session::DispatchTeam(const SensorInput& input) {
                               std::to_string(refused) + " of " +
                                   std::to_string(payload.sightings.size()) +
                                   " robot sightings refused, the first: " + first.message()};
+        } else if constexpr (std::is_same_v<T, TeamJoin>) {
+          return core::Status::Ok();  // Join's.
         } else {
           return team_->Finish(r);
         }
@@ -68,6 +71,52 @@ core::Status Session::DispatchTeam(const SensorInput& input) {
                  team_->last_merge_refusal());
   }
   return status;
+}
+
+core::Status Session::Join(int robot, const TeamJoin& join) {
+  if (!team_) {
+    return core::Status::InvalidArgument(
+        "join_team: robots join a team session (CreateSessionRequest.team); this one estimates "
+        "one robot");
+  }
+  if (robot < team_->robot_count()) {
+    return {core::StatusCode::kAlreadyExists,
+            "join_team: robot " + std::to_string(robot) + " is in the team already"};
+  }
+  if (robot > team_->robot_count()) {
+    return core::Status::InvalidArgument("join_team: robot " + std::to_string(robot) +
+                                         " cannot join; the next robot's id is " +
+                                         std::to_string(team_->robot_count()));
+  }
+  int r = -1;
+  RSP_RETURN_IF_ERROR(team_->AddRobot(join.start, join.unknown_start, &r));
+  joined_.push_back(join);
+  input_robot_ = r;  // Its start is what is published.
+  {
+    std::lock_guard<std::mutex> lock(state_mutex_);
+    MakeRoomForRobots();
+  }
+  spdlog::info(
+      "session '{}': robot {} joined the team at its time {:.3f} s, {} ({:.3f}, {:.3f}, "
+      "{:.4f} rad)",
+      id_, r, join.time,
+      join.unknown_start ? "its start unknown, mapping alone from" : "starting at",
+      join.start.pose.x, join.start.pose.y, join.start.pose.theta);
+  return core::Status::Ok();
+}
+
+void Session::MakeRoomForRobots() {
+  const size_t robots = static_cast<size_t>(team_->robot_count());
+  for (int r = static_cast<int>(summary_.robots.size()); r < team_->robot_count(); ++r) {
+    summary_.robots.push_back(TeamRobot(r));
+  }
+  newest_poses_.resize(robots);
+  for (Watcher& watcher : watchers_) {  // A new robot's first pose goes to every watcher.
+    watcher.last_robot_time.resize(robots, -std::numeric_limits<double>::infinity());
+    watcher.behind.resize(robots, false);
+  }
+  const auto now = TimeCollator<QueuedInput>::Clock::now();
+  while (collator_->robots() < team_->robot_count()) collator_->AddRobot(now);
 }
 
 RobotState Session::TeamRobot(int r) const {

@@ -24,6 +24,13 @@ struct RobotSightings {
 };
 inline constexpr int kMaxRobotSightingsPerMessage = 64;
 
+// The input's robot joins the running team (SensorMessage.join_team) at `time`.
+struct TeamJoin {
+  double time = 0.0;
+  core::PoseEstimate start;
+  bool unknown_start = false;
+};
+
 // One sensor message of one client stream. A message that could not even be decoded carries
 // its error in `rejected`: the worker reports it in sequence order without applying anything.
 struct SensorInput {
@@ -31,7 +38,7 @@ struct SensorInput {
   uint64_t sequence = 0;
   core::Status rejected;
   std::variant<core::OdometryPose, core::ControlInput, core::LaserScan, core::ObservationSet,
-               core::EndOfInput, RobotSightings>
+               core::EndOfInput, RobotSightings, TeamJoin>
       payload;
   int robot_id = 0;  // Which of the session's robots (0 for a single-robot session).
   // The rsp.v1.SensorMessage as it arrived, kept for a durable session's journal (empty

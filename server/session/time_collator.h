@@ -51,6 +51,23 @@ class TimeCollator {
     ++held_;
   }
 
+  // A robot joining the team: waited for from now on, like the others (its items already held,
+  // pushed while it was outside the team, are its own).
+  void AddRobot(Clock::time_point now) {
+    Robot robot;
+    robot.last_arrival = now;
+    const int id = static_cast<int>(robots_.size());
+    for (const auto& [name, stream] : streams_) {
+      for (const Held& held : stream.held) {
+        if (held.robot != id) continue;
+        ++robot.held;
+        robot.last_time = std::max(robot.last_time, held.time);
+      }
+    }
+    robots_.push_back(robot);
+  }
+  int robots() const { return static_cast<int>(robots_.size()); }
+
   // The robot's input has ended: it is not waited for until it sends again.
   void Finish(int robot) {
     if (robot >= 0 && robot < static_cast<int>(robots_.size())) robots_[robot].finished = true;

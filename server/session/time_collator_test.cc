@@ -38,6 +38,27 @@ TEST(TimeCollatorTest, TwoRobotsStreamsComeOutInRobotTimeOrderEachInItsOwnOrder)
   EXPECT_EQ(collator.reordered(), 1u) << "a2 arrived before b1 and went after it";
 }
 
+// A robot outside the team (one joining: its join and first inputs come before it is in)
+// waits for the others and is waited for by none; once added, it is waited for, and what of it
+// was held already counts as its own.
+TEST(TimeCollatorTest, ARobotAddedLaterIsWaitedForFromThenOn) {
+  const auto now = Collator::Clock::now();
+  Collator collator(1, kStale, 100, now);
+  collator.Push("a", 0, 1.0, "a1", now);
+  collator.Push("c", 1, 0.5, "join", now);
+  collator.Push("c", 1, 3.0, "c1", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"join", "a1"}))
+      << "c1 waits for robot 0 to reach 3 s";
+  collator.AddRobot(now);
+  EXPECT_EQ(collator.robots(), 2);
+  collator.Push("a", 0, 4.0, "a2", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"c1"}))
+      << "a2 waits: robot 1 may still send something before 4 s (c1, held, counted as its)";
+  collator.Push("c", 1, 5.0, "c2", now);
+  EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"a2"}));
+  EXPECT_EQ(collator.held(), 1u);
+}
+
 TEST(TimeCollatorTest, ARobotThatEndedOrWentQuietIsNotWaitedFor) {
   const auto now = Collator::Clock::now();
   Collator collator(3, kStale, 100, now);
