@@ -278,6 +278,12 @@ class Session {
   void RememberNewestPoses();  // newest_poses_ from the trajectory (requires state_mutex_).
   void ApplyToPublishedMap(const SessionUpdate& update);  // Requires state_mutex_.
   // The published map, confirmed landmarks then tentative (requires state_mutex_).
+  // The tentative landmarks to publish: the pipeline's, or a team's merged robots' (ids made
+  // distinct across robots).
+  std::vector<core::LandmarkEstimate> TentativeLandmarks() const;
+  // Adds to `update` the tentative landmarks that changed since the last publish, and removes
+  // those gone (promoted or dropped).
+  void CollectTentativeChanges(SessionUpdate* update);
   std::vector<core::LandmarkEstimate> PublishedLandmarks() const;
 
   const std::string id_;

@@ -20,10 +20,24 @@ bool SameLandmark(const core::LandmarkEstimate& a, const core::LandmarkEstimate&
 
 }  // namespace
 
+std::vector<core::LandmarkEstimate> Session::TentativeLandmarks() const {
+  if (!team_) return pipeline_->tentative_landmarks();
+  // Each merged robot's candidates, in the team's frame; an unmerged robot's (and its own map)
+  // stay in its frame, unpublished. Robots number their candidates alike (-1, -2, ...): robot
+  // r's -k is published as -k * kMaxRobots - r, one id per candidate of the team.
+  std::vector<core::LandmarkEstimate> out;
+  for (int r = 0; r < team_->robot_count(); ++r) {
+    if (!team_->merged(r)) continue;
+    for (core::LandmarkEstimate& landmark : team_->robot(r).tentative_landmarks()) {
+      landmark.id = landmark.id * core::TeamPipeline::kMaxRobots - r;
+      out.push_back(std::move(landmark));
+    }
+  }
+  return out;
+}
+
 void Session::CollectLandmarkChanges(SessionUpdate* update) {
   if (team_) {
-    // The team's map; a robot's tentative landmarks (and an unmerged robot's own map) stay
-    // its own until they join the team's.
     const core::LandmarkChanges changes = team_->TakeLandmarkChanges();
     if (changes.all) {
       update->landmarks = team_->landmarks();
@@ -33,6 +47,15 @@ void Session::CollectLandmarkChanges(SessionUpdate* update) {
       }
     }
     update->removed_landmarks = changes.removed;
+    // Candidates change at a robot's correction only (and a merge comes with one).
+    int64_t corrections = 0;
+    for (int r = 0; r < team_->robot_count(); ++r) {
+      corrections += team_->robot(r).counts().corrections;
+    }
+    if (corrections != published_corrections_) {
+      published_corrections_ = corrections;
+      CollectTentativeChanges(update);
+    }
     return;
   }
   const core::LandmarkChanges changes = pipeline_->TakeLandmarkChanges();
@@ -44,8 +67,12 @@ void Session::CollectLandmarkChanges(SessionUpdate* update) {
     }
   }
   update->removed_landmarks = changes.removed;
+  CollectTentativeChanges(update);
+}
+
+void Session::CollectTentativeChanges(SessionUpdate* update) {
   std::unordered_map<int64_t, core::LandmarkEstimate> tentative;
-  for (auto& landmark : pipeline_->tentative_landmarks()) {
+  for (auto& landmark : TentativeLandmarks()) {
     const auto it = published_tentative_.find(landmark.id);
     if (it == published_tentative_.end() || !SameLandmark(it->second, landmark)) {
       update->landmarks.push_back(landmark);

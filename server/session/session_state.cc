@@ -123,11 +123,10 @@ core::Status Session::LoadState(const std::string& state) {
     published_merges_ = team_->merges().size();
     MakeRoomForRobots();
     for (int r = 0; r < team_->robot_count(); ++r) summary_.robots[r] = TeamRobot(r);
-  } else {
-    for (const auto& landmark : pipeline_->tentative_landmarks()) {
-      landmarks_[landmark.id] = landmark;
-      published_tentative_[landmark.id] = landmark;
-    }
+  }
+  for (const auto& landmark : TentativeLandmarks()) {
+    landmarks_[landmark.id] = landmark;
+    published_tentative_[landmark.id] = landmark;
   }
   summary_.pose = lead().pose();
   summary_.robot_time = lead().time();

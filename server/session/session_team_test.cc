@@ -2,12 +2,17 @@
 // each robot's pose published and read back, the team saved and restored.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <iterator>
+#include <map>
 #include <random>
+#include <set>
 
 #include "core/common/state_io.h"
 #include "core/eval/experiment.h"
 #include "core/observation/range_bearing_model.h"
+#include "core/pipeline/team_pipeline.h"
 #include "core/sim/simulator.h"
 #include "core/testing/valid_options.h"
 #include "server/session/session.h"
@@ -190,6 +195,64 @@ TEST(TeamSessionTest, TwoRobotStreamsAreAppliedInRobotTimeOrderAndEachRobotIsPub
   EXPECT_TRUE(snapshot_had_both);
   EXPECT_TRUE(saw_robot[0] && saw_robot[1]);
   EXPECT_GE(session->Snapshot().estimate.landmarks.size(), 6u) << "one map from both robots";
+}
+
+// A team's published map holds its robots' tentative landmarks too, each robot's under ids of
+// its own (robots number their candidates alike), as an in-process team fed alike has them.
+TEST(TeamSessionTest, EachRobotsTentativeLandmarksArePublishedUnderIdsOfTheirOwn) {
+  TwoRobotWorld world(4.0);
+  // Posts stay candidates (a candidate lives a few scans at the shipped count of 3).
+  world.options.maintenance.promote_after_sightings = 1000;
+  const std::shared_ptr<Session> session = MakeTeamSession(world);
+  auto sink = std::make_shared<CountingSink>();
+  Feed(session.get(), world, sink, /*interleaved=*/true);
+
+  std::unique_ptr<core::TeamPipeline> team;
+  ASSERT_TRUE(core::TeamPipeline::Create(world.options, world.team.starts, &team).ok());
+  std::vector<const SensorInput*> order;
+  for (const auto& stream : world.streams) {
+    for (const SensorInput& input : stream) order.push_back(&input);
+  }
+  std::stable_sort(order.begin(), order.end(), [](const SensorInput* a, const SensorInput* b) {
+    return std::visit([](const auto& p) { return p.time; }, a->payload) <
+           std::visit([](const auto& p) { return p.time; }, b->payload);
+  });
+  for (const SensorInput* input : order) {
+    const int r = input->robot_id;
+    if (const auto* scan = std::get_if<core::LaserScan>(&input->payload)) {
+      (void)team->AddScan(r, *scan);
+    } else if (const auto* odometry = std::get_if<core::OdometryPose>(&input->payload)) {
+      (void)team->AddOdometry(r, *odometry);
+    } else if (const auto* sightings = std::get_if<RobotSightings>(&input->payload)) {
+      for (core::RobotSighting sighting : sightings->sightings) {
+        (void)team->AddRobotSighting(sighting);
+      }
+    }
+  }
+  std::map<int64_t, Eigen::Vector2d> expected, published;
+  std::set<int64_t> own_ids[2];
+  for (int r = 0; r < 2; ++r) {
+    for (const core::LandmarkEstimate& landmark : team->robot(r).tentative_landmarks()) {
+      expected[landmark.id * core::TeamPipeline::kMaxRobots - r] = landmark.position;
+      own_ids[r].insert(landmark.id);
+    }
+  }
+  for (const core::LandmarkEstimate& landmark : session->Snapshot().estimate.landmarks) {
+    if (landmark.status == core::LandmarkStatus::kTentative) {
+      published[landmark.id] = landmark.position;
+    }
+  }
+  ASSERT_FALSE(own_ids[0].empty());
+  ASSERT_FALSE(own_ids[1].empty());
+  std::vector<int64_t> shared;
+  std::set_intersection(own_ids[0].begin(), own_ids[0].end(), own_ids[1].begin(), own_ids[1].end(),
+                        std::back_inserter(shared));
+  EXPECT_FALSE(shared.empty()) << "the robots number their candidates alike";
+  ASSERT_EQ(published.size(), expected.size());
+  for (const auto& [id, position] : expected) {
+    ASSERT_TRUE(published.count(id)) << id;
+    EXPECT_LT((published[id] - position).norm(), 1e-9) << id;
+  }
 }
 
 TEST(TeamSessionTest, ATeamSessionSavedAndRestoredGoesOnBitForBit) {
