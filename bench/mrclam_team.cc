@@ -7,6 +7,7 @@
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <map>
 #include <memory>
@@ -29,6 +30,9 @@ enum class Mode { kAlone, kOneMap, kOneMapWithSightings };
 
 struct TeamRun {
   std::vector<double> ate_m;
+  // After one rigid fit of every robot's scored poses together onto Vicon: the team's frame
+  // (robot 1's start and its drift before the others merge) taken out, nothing per robot.
+  std::vector<double> team_aligned_ate_m;
   clients::LandmarkScore map;  // The team's map (alone: robot 1's).
   core::TeamCounts counts;
   double wall_s = 0.0;
@@ -157,6 +161,9 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
         clients::ScoreAgainstTruth(estimates[r], datasets[r].truth, clients::kMaxEstimateGapS)
             .ate_rmse_m);
   }
+  std::vector<std::vector<clients::TimedPose>> truths;
+  for (const auto& d : datasets) truths.push_back(d.truth);
+  run->team_aligned_ate_m = clients::TeamAlignedAte(estimates, truths, clients::kMaxEstimateGapS);
   const auto swaps = clients::FindSwappedIdentities(clients::SightedLandmarkPositions(datasets[0]),
                                                     datasets[0].landmark_truth);
   run->map = clients::ScoreLandmarks(team ? team->landmarks() : alone[0]->confirmed_landmarks(),
@@ -324,16 +331,19 @@ int main(int argc, char** argv) {
     unknown.merge_own_map = own_map;
     TeamRun run;
     if (!Run(datasets, options, unknown, Mode::kOneMapWithSightings, &run)) return 1;
-    std::string ate;
+    std::string ate, aligned;
     for (const double a : run.ate_m) {
       ate += (ate.empty() ? "" : " ") + std::to_string(a).substr(0, 5);
     }
+    for (const double a : run.team_aligned_ate_m) {
+      aligned += (aligned.empty() ? "" : " ") + std::to_string(a).substr(0, 5);
+    }
     std::printf(
         "\nUnknown starts for robots after the first, %s (sightings as in the last "
-        "row): ATE after each merge %s m, %d landmarks, map %.3f m; %lld merge "
-        "searches, %lld refused, %lld too uncertain\n\n",
+        "row): ATE after each merge %s m (after one rigid fit of the whole team: %s m), %d "
+        "landmarks, map %.3f m; %lld merge searches, %lld refused, %lld too uncertain\n\n",
         own_map ? "own maps fused" : "robots joining at the fitted pose", ate.c_str(),
-        run.map.mapped, run.map.rmse_after_scale_fit_m,
+        aligned.c_str(), run.map.mapped, run.map.rmse_after_scale_fit_m,
         static_cast<long long>(run.counts.merge_searches),
         static_cast<long long>(run.counts.merges_refused),
         static_cast<long long>(run.counts.merges_too_uncertain));

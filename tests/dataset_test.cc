@@ -295,6 +295,26 @@ TEST(DatasetScoringTest, RigidFitRecoversARotationAndTranslation) {
   EXPECT_NEAR(fit.theta, truth.theta, 1e-12);
 }
 
+// Two robots' estimates moved together (the team's frame off) score 0 after the team's fit;
+// one robot off against the other keeps its error (the fit is one for the team).
+TEST(DatasetScoringTest, TheTeamsFitTakesOutItsFrameAndNothingPerRobot) {
+  const core::Pose2 frame{0.4, -0.3, 0.1};
+  std::vector<std::vector<clients::TimedPose>> truths(2);
+  std::vector<clients::Trajectory> moved(2), one_off(2);
+  for (int k = 0; k <= 100; ++k) {
+    const double t = 0.1 * k;
+    for (int r = 0; r < 2; ++r) {
+      const core::Pose2 truth{t * (r + 1), std::sin(t) + 3 * r, 0.0};
+      truths[r].push_back({t, truth});
+      moved[r].emplace_back(t, frame.Compose(truth));
+      one_off[r].emplace_back(t, r == 1 ? core::Pose2{truth.x + 0.5, truth.y, 0.0} : truth);
+    }
+  }
+  for (const double ate : clients::TeamAlignedAte(moved, truths, 0.5)) EXPECT_LT(ate, 1e-9);
+  const std::vector<double> apart = clients::TeamAlignedAte(one_off, truths, 0.5);
+  EXPECT_GT(apart[0] + apart[1], 0.4);
+}
+
 TEST(DatasetScoringTest, LandmarkScoreIsInvariantToARigidMotionOnlyAfterTheFit) {
   std::map<int64_t, Eigen::Vector2d> truth = {{1, {0, 0}}, {2, {4, 0}}, {3, {0, 3}}, {4, {5, 5}}};
   const core::Pose2 moved{0.3, 0.2, 0.05};
@@ -566,6 +586,9 @@ TEST(DatasetCommandTest, ThreeSimulatedRobotsInOneSessionBeatEachRobotAlone) {
     EXPECT_LT(ate_sighted, ate_one_map) << robot << "\n" << sighted;
     EXPECT_LT(ate_sighted, 0.6 * ate_alone) << robot << "\n" << alone;
     EXPECT_LT(ate_sighted, 0.005) << robot;
+    // One rigid fit of the whole team can only take out what the team's frame is off.
+    EXPECT_LE(std::stod(Row(sighted, robot + "team_aligned_ate_rmse_m")), ate_sighted + 1e-3)
+        << sighted;
   }
   std::ostringstream out, err;
   EXPECT_EQ(

@@ -244,4 +244,32 @@ LandmarkScore ScoreLandmarks(const std::vector<core::LandmarkEstimate>& map,
   return score;
 }
 
+std::vector<double> TeamAlignedAte(const std::vector<Trajectory>& estimates,
+                                   const std::vector<std::vector<TimedPose>>& truths,
+                                   double max_gap_s) {
+  std::vector<Eigen::Vector2d> from, to;
+  std::vector<size_t> whose;
+  for (size_t r = 0; r < estimates.size(); ++r) {
+    for (const TimedPose& truth : truths[r]) {
+      const auto at = InterpolatePose(estimates[r], truth.time, max_gap_s);
+      if (!at) continue;
+      from.push_back(at->translation());
+      to.push_back(truth.pose.translation());
+      whose.push_back(r);
+    }
+  }
+  const core::Pose2 fit = from.size() >= 2 ? FitRigid2d(from, to) : core::Pose2{};
+  std::vector<double> sum(estimates.size(), 0.0);
+  std::vector<int> count(estimates.size(), 0);
+  for (size_t k = 0; k < from.size(); ++k) {
+    sum[whose[k]] += (fit.TransformPoint(from[k]) - to[k]).squaredNorm();
+    ++count[whose[k]];
+  }
+  std::vector<double> ate(estimates.size(), 0.0);
+  for (size_t r = 0; r < ate.size(); ++r) {
+    if (count[r] > 0) ate[r] = std::sqrt(sum[r] / count[r]);
+  }
+  return ate;
+}
+
 }  // namespace rsp::clients

@@ -76,6 +76,13 @@ TruthScore ScoreAgainstTruth(const Trajectory& estimate, const std::vector<Timed
 
 using core::FitRigid2d;  // core/common/rigid_fit.h: the scores' rigid fits.
 
+// A team's position RMSE per robot after one rigid fit of every robot's estimate together onto
+// its truth (at the truth's times): what is left when the team's frame, which only its known
+// starts fix, is taken out, and nothing per robot. estimates[r] pairs with truths[r].
+std::vector<double> TeamAlignedAte(const std::vector<Trajectory>& estimates,
+                                   const std::vector<std::vector<TimedPose>>& truths,
+                                   double max_gap_s);
+
 struct LandmarkScore {
   int true_landmarks = 0;
   int mapped = 0;              // Confirmed landmarks in the estimate.

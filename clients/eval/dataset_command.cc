@@ -216,6 +216,8 @@ core::Status RunTeamAndScore(const DatasetFlags& flags, const std::string& addre
   RSP_RETURN_IF_ERROR(RunTeamThroughServer(robots, team_index, run_options, team,
                                            !flags.no_sightings, &runs, &left));
   std::string never_merged;
+  std::vector<Trajectory> scored(results->size());
+  std::vector<std::vector<TimedPose>> truths(results->size());
   for (size_t r = 0; r < results->size(); ++r) {
     RunResult& result = (*results)[r];
     result.run = std::move(runs[r]);
@@ -234,6 +236,14 @@ core::Status RunTeamAndScore(const DatasetFlags& flags, const std::string& addre
       from = std::max(from.value_or(-1e300), merge->robot_time());
     }
     Score(&result, from);
+    for (const auto& pose : result.run.trajectory) {
+      if (!from || pose.first >= *from) scored[r].push_back(pose);
+    }
+    truths[r] = result.dataset.truth;
+  }
+  const std::vector<double> aligned = TeamAlignedAte(scored, truths, kMaxEstimateGapS);
+  for (size_t r = 0; r < results->size(); ++r) {
+    if (!results->at(r).dataset.truth.empty()) (*results)[r].team_aligned_ate_m = aligned[r];
   }
   if (!never_merged.empty()) {
     return core::Status::FailedPrecondition("never merged into the team's frame, so not scored:" +

@@ -176,6 +176,7 @@ void AddRunRows(const RunResult& r, const std::string& prefix, std::vector<Repor
     add("heading_rmse_deg", FormatFixed(r.truth->heading_rmse_deg, 3));
     add("dead_reckoning_ate_rmse_m", FormatFixed(r.truth_dead_reckoning->ate_rmse_m, 4));
     if (r.online_truth) add("online_ate_rmse_m", FormatFixed(r.online_truth->ate_rmse_m, 4));
+    if (r.team_aligned_ate_m) add("team_aligned_ate_rmse_m", FormatFixed(*r.team_aligned_ate_m, 4));
   }
   if (r.landmarks) {
     const auto& l = *r.landmarks;

@@ -30,6 +30,8 @@ struct RunResult {
   std::optional<GpsScore> online_gps;
   std::optional<TruthScore> online_truth;
   std::optional<LandmarkScore> landmarks;
+  // A team run's: this robot's ATE after one rigid fit of the whole team (TeamAlignedAte).
+  std::optional<double> team_aligned_ate_m;
   // What dead reckoning over the same odometry scores in the scored span: what a complete
   // estimate scores too (MissingSamples).
   int expected_truth_samples = 0;
