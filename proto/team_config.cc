@@ -40,6 +40,8 @@ const std::vector<Binding<T>>& TeamBindings() {
           "merge_min_links", [](auto& o) -> auto& { return o.merge_min_links; }),
       Scalar<T>(
           "merge_link_window_s", [](auto& o) -> auto& { return o.merge_link_window_s; }),
+      Scalar<T>(
+          "max_robots", [](auto& o) -> auto& { return o.max_robots; }),
   };
   return *bindings;
 }

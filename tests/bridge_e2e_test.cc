@@ -796,8 +796,9 @@ TEST(TeamBridgeE2eTest, ABridgeJoinsARunningTeamAndBothMapOneWorld) {
   core::Scenario loop = core::CaseStudyOne();
   loop.laps = 1;
   const std::vector<core::Scenario> scenarios = core::SpreadAlongTheLoop(loop, 2);
-  pb::TeamConfig team;  // Robot 0 only.
+  pb::TeamConfig team;  // Robot 0 only, with room for another.
   proto::ToProto(scenarios[0].initial_pose, team.add_robots()->mutable_initial_pose());
+  team.set_max_robots(2);
   PlayerTeam players;
   StartPlayerTeam(scenarios, "joined", server->port(), PlayerPioneerConfig(), &players);
   std::vector<clients::BridgeOptions>& bridges = players.bridges;

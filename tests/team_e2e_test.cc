@@ -178,7 +178,8 @@ TEST(TeamE2eTest, ARobotJoinsARunningTeamAndIsRestoredWithIt) {
   options.snapshot_records = 200;  // Snapshots after the join: the restore loads one.
   const TeamRun run(8.0);
   pb::CreateSessionRequest request = run.Request("team");
-  request.mutable_team()->mutable_robots()->RemoveLast();  // Robot 0 only, at creation.
+  request.mutable_team()->mutable_robots()->RemoveLast();  // Robot 0 only, at creation,
+  request.mutable_team()->set_max_robots(2);               // and room for one more.
   auto join = [&](uint32_t robot) {
     pb::SensorMessage message;
     message.set_robot_id(robot);
@@ -226,14 +227,14 @@ TEST(TeamE2eTest, ARobotJoinsARunningTeamAndIsRestoredWithIt) {
 
     // Joins that cannot be taken, each named in the ack; the team stays as it is.
     SensorStreamer others(server.channel(), {"team", "others"});
-    pb::SensorMessage again = join(1), beyond = join(5), own_config = join(2);
+    pb::SensorMessage again = join(1), beyond = join(5), own_config = join(2), no_room = join(2);
     own_config.mutable_join_team()->mutable_config()->mutable_laser()->set_max_range_m(2.0);
-    for (pb::SensorMessage message : {again, beyond, own_config}) {
+    for (pb::SensorMessage message : {again, beyond, own_config, no_room}) {
       ASSERT_TRUE(others.Send(message).ok());
     }
     ASSERT_TRUE(others.Finish().ok());
     const auto rejections = others.rejections();
-    ASSERT_EQ(rejections.size(), 3u);
+    ASSERT_EQ(rejections.size(), 4u);
     EXPECT_EQ(rejections[0].code(), grpc::StatusCode::ALREADY_EXISTS);
     EXPECT_NE(rejections[0].message().find("robot 1 is in the team already"), std::string::npos)
         << rejections[0].message();
@@ -243,6 +244,9 @@ TEST(TeamE2eTest, ARobotJoinsARunningTeamAndIsRestoredWithIt) {
     EXPECT_EQ(rejections[2].code(), grpc::StatusCode::INVALID_ARGUMENT);
     EXPECT_NE(rejections[2].message().find("join_team.config"), std::string::npos)
         << rejections[2].message();
+    EXPECT_EQ(rejections[3].code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+    EXPECT_NE(rejections[3].message().find("made for 2 robot(s)"), std::string::npos)
+        << rejections[3].message();
     EXPECT_EQ(server.Stats("team").team().robots_size(), 2);
 
     ASSERT_TRUE(server.Create("one").ok());

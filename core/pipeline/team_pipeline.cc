@@ -98,11 +98,14 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
       !positive(t.merge_prior_sigma_rad) || !positive(t.merge_max_sigma_m) ||
       !positive(t.merge_max_sigma_rad) || !positive(t.merge_link_window_s) ||
       !(t.merge_min_spread_m >= 0.0) || !(t.min_relative_motion_m >= 0.0) ||
-      !(t.max_heading_sigma_rad >= 0.0)) {
+      !(t.max_heading_sigma_rad >= 0.0) || t.max_robots < 0 || t.max_robots > kMaxRobots ||
+      (t.max_robots > 0 && t.max_robots < static_cast<int>(robots.size()))) {
     return Status::InvalidArgument(
         "team options: a merge needs at least 2 landmarks, a margin of at least 1, 0 to " +
         std::to_string(kMaxMergeLinks) +
-        " links, positive sigmas and window, and no negative distance or bound");
+        " links, positive sigmas and window, no negative distance or bound, and room for its "
+        "robots (max_robots 0, or " +
+        std::to_string(robots.size()) + " to " + std::to_string(kMaxRobots) + ")");
   }
   // Each robot's own options (its laser and mounting, motion noise, extraction, association and
   // maintenance), or the team's.
@@ -147,7 +150,9 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
     stages.filter = std::make_unique<TeamMember>(shared, static_cast<int>(r));
     pipelines[r] = std::make_unique<SlamPipeline>(mine, std::move(stages));
   }
-  team->reset(new TeamPipeline(*valid, team_options, std::move(sighting_noise), std::move(shared),
+  TeamOptions kept = team_options;
+  if (kept.max_robots == 0) kept.max_robots = static_cast<int>(robots.size());
+  team->reset(new TeamPipeline(*valid, kept, std::move(sighting_noise), std::move(shared),
                                std::move(pipelines), std::move(merged)));
   return Status::Ok();
 }
@@ -168,9 +173,11 @@ TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& te
       random_(options.particles.seed + 2) {}
 
 Status TeamPipeline::AddRobot(const PoseEstimate& start, bool unknown_start, int* robot) {
-  if (robot_count() >= kMaxRobots) {
-    return Status::ResourceExhausted("a team has at most " + std::to_string(kMaxRobots) +
-                                     " robots");
+  if (robot_count() >= team_options_.max_robots) {
+    return Status::ResourceExhausted(
+        "the team was made for " + std::to_string(team_options_.max_robots) +
+        " robot(s) at most (TeamConfig.max_robots; unset: the robots named at its creation), and "
+        "has them");
   }
   RSP_RETURN_IF_ERROR(ValidateInitialPose(start));
   std::unique_ptr<SlamPipeline> pipeline;

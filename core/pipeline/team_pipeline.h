@@ -81,6 +81,9 @@ struct TeamOptions {
   // merge wrong, waited 176 s; no bound merged wrongly): docs/results.md.
   double merge_max_sigma_m = 0.3;
   double merge_max_sigma_rad = 0.05;
+  // The robots the team may grow to by AddRobot, at least those it is created with and at most
+  // TeamPipeline::kMaxRobots; 0: those it is created with (no robot joins).
+  int max_robots = 0;
 };
 
 // A team as a session is created with: each robot's start (robot r is starts[r]) and the
@@ -156,7 +159,7 @@ class TeamPipeline {
   // A robot joining the running team with the team's options: known start (its pose in the
   // team's frame), or unknown (it maps alone from `start` until merged); its id, the old
   // robot_count(), in *robot. As if it had been named at creation and sent nothing so far.
-  // INVALID_ARGUMENT for an invalid start; RESOURCE_EXHAUSTED past kMaxRobots.
+  // INVALID_ARGUMENT for an invalid start; RESOURCE_EXHAUSTED past TeamOptions::max_robots.
   Status AddRobot(const PoseEstimate& start, bool unknown_start, int* robot);
 
   // INVALID_ARGUMENT for an unknown robot, a robot sighting itself or a non-finite or

@@ -503,8 +503,10 @@ void ExpectAJoiningRobotEstimatesAsOneNamedAtCreation(bool saved) {
     starts.push_back({scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8});
   }
   std::unique_ptr<TeamPipeline> named, joined;
+  TeamOptions room;
+  room.max_robots = 2;
   ASSERT_TRUE(TeamPipeline::Create(options, starts, &named).ok());
-  ASSERT_TRUE(TeamPipeline::Create(options, {starts[0]}, &joined).ok());
+  ASSERT_TRUE(TeamPipeline::Create(options, {starts[0]}, &joined, room).ok());
   Simulator simulators[2] = {{scenarios[0], {}, 5}, {scenarios[1], {}, 6}};
   constexpr double kJoinS = 20.0, kSaveS = 30.0;
   SimulationStep step;
@@ -538,7 +540,7 @@ void ExpectAJoiningRobotEstimatesAsOneNamedAtCreation(bool saved) {
       ASSERT_TRUE(joined->SaveState(&out));
       const std::string bytes = out.Take();
       std::unique_ptr<TeamPipeline> restored;
-      ASSERT_TRUE(TeamPipeline::Create(options, {starts[0]}, &restored).ok());
+      ASSERT_TRUE(TeamPipeline::Create(options, {starts[0]}, &restored, room).ok());
       int r = -1;
       ASSERT_TRUE(restored->AddRobot(starts[1], false, &r).ok());
       StateReader in(bytes);
@@ -567,17 +569,26 @@ TEST(TeamPipelineTest, ATeamSavedAfterARobotJoinedGoesOnAsOneNamedAtCreation) {
   ExpectAJoiningRobotEstimatesAsOneNamedAtCreation(/*saved=*/true);
 }
 
-TEST(TeamPipelineTest, AJoinBeyondTheTeamsBoundOrFromAnInvalidStartIsRefused) {
+TEST(TeamPipelineTest, AJoinPastTheTeamsRoomOrFromAnInvalidStartIsRefused) {
   const PipelineOptions options = DefaultPipelineOptions(CaseStudyOne());
   std::unique_ptr<TeamPipeline> team;
   ASSERT_TRUE(TeamPipeline::Create(options, {PoseEstimate{}}, &team).ok());
   int r = -1;
+  EXPECT_EQ(team->AddRobot({}, false, &r).code(), StatusCode::kResourceExhausted)
+      << "made for the robots it was created with";
+  TeamOptions room;
+  room.max_robots = TeamPipeline::kMaxRobots + 1;
+  EXPECT_EQ(TeamPipeline::Create(options, {PoseEstimate{}}, &team, room).code(),
+            StatusCode::kInvalidArgument);
+  room.max_robots = TeamPipeline::kMaxRobots;
+  ASSERT_TRUE(TeamPipeline::Create(options, {PoseEstimate{}}, &team, room).ok());
   PoseEstimate bad;
   bad.pose.x = std::nan("");
   EXPECT_EQ(team->AddRobot(bad, false, &r).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(team->robot_count(), 1);
   for (int k = 1; k < TeamPipeline::kMaxRobots; ++k) {
-    ASSERT_TRUE(team->AddRobot({{0.1 * k, 0.0, 0.0}, {}}, k % 2 == 0, &r).ok());
+    ASSERT_TRUE(
+        team->AddRobot({{0.1 * k, 0.0, 0.0}, Eigen::Matrix3d::Zero()}, k % 2 == 0, &r).ok());
     EXPECT_EQ(r, k);
   }
   EXPECT_EQ(team->AddRobot({}, false, &r).code(), StatusCode::kResourceExhausted);

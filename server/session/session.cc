@@ -38,8 +38,10 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
       (2 * sizeof(double) + 2 * sizeof(float)) * static_cast<size_t>(options.laser.beam_count) +
       256;
   // A team: one shared map, each robot's pipeline (its candidates, association, own map
-  // before a merge): counted as a whole pipeline per robot, an upper bound.
-  const size_t pipelines = team ? std::max<size_t>(1, team->starts.size()) : 1;
+  // before a merge): counted as a whole pipeline per robot it may grow to, an upper bound.
+  const size_t pipelines = team ? std::max<size_t>({1, team->starts.size(),
+                                                    static_cast<size_t>(team->options.max_robots)})
+                                : 1;
   // A team's collation holds up to a queue's worth of inputs beside the queue.
   const size_t queues = team ? 2 : 1;
   return pipelines * core::EstimatePeakMemoryBytes(options) +
