@@ -243,7 +243,7 @@ core::Status RunTeamAndScore(const DatasetFlags& flags, const std::string& addre
   }
   const std::vector<double> aligned = TeamAlignedAte(scored, truths, kMaxEstimateGapS);
   for (size_t r = 0; r < results->size(); ++r) {
-    if (!results->at(r).dataset.truth.empty()) (*results)[r].team_aligned_ate_m = aligned[r];
+    if (!truths[r].empty()) (*results)[r].team_aligned_ate_m = aligned[r];
   }
   if (!never_merged.empty()) {
     return core::Status::FailedPrecondition("never merged into the team's frame, so not scored:" +

@@ -60,22 +60,23 @@ EkfSlam::EkfSlam(const std::vector<PoseEstimate>& robots,
   assert(!robots.empty());
   models_.assign(robots_, {std::move(motion_model), noise, sensor.Clone()});
   Reserve(landmark_base() + 2 * 16);
-  for (int r = 0; r < robots_; ++r) {
-    const int o = kRobot * r;
-    const PoseEstimate& initial = robots[r];
-    x_.segment<3>(o) = initial.pose.vector();
-    rotation_directions_.emplace_back(-initial.pose.y, initial.pose.x, 1.0);
-    x_.segment<3>(o + kCalibration) = Calibration{}.odometry();
-    x_(o + kRangeBias) = 0.0;
-    P_.block<3, 3>(o, o) = initial.covariance;
-    P_.block<3, 3>(o + kCalibration, o + kCalibration) =
-        OdometryCalibrationPrior(calibration.options);
-    if (calibration.options.range_bias) {
-      P_(o + kRangeBias, o + kRangeBias) =
-          calibration.options.range_bias_sigma * calibration.options.range_bias_sigma;
-    }
-  }
+  for (int r = 0; r < robots_; ++r) StartRobotBlock(r, robots[r]);
   robot_covariance_ = P_.block<kRobot, kRobot>(0, 0).selfadjointView<Eigen::Lower>();
+}
+
+void EkfSlam::StartRobotBlock(int robot, const PoseEstimate& initial) {
+  const int o = kRobot * robot;
+  x_.segment<3>(o) = initial.pose.vector();
+  rotation_directions_.emplace_back(-initial.pose.y, initial.pose.x, 1.0);
+  x_.segment<3>(o + kCalibration) = Calibration{}.odometry();
+  x_(o + kRangeBias) = 0.0;
+  P_.block<3, 3>(o, o) = initial.covariance;
+  P_.block<3, 3>(o + kCalibration, o + kCalibration) =
+      OdometryCalibrationPrior(calibration_.options);
+  if (calibration_.options.range_bias) {
+    P_(o + kRangeBias, o + kRangeBias) =
+        calibration_.options.range_bias_sigma * calibration_.options.range_bias_sigma;
+  }
 }
 
 int EkfSlam::AddRobot(const PoseEstimate& initial) {
@@ -89,20 +90,10 @@ int EkfSlam::AddRobot(const PoseEstimate& initial) {
   P.topLeftCorner(base, base) = P_.topLeftCorner(base, base);
   P.block(base + kRobot, 0, rest, base) = P_.block(base, 0, rest, base);
   P.block(base + kRobot, base + kRobot, rest, rest) = P_.block(base, base, rest, rest);
-  const int o = base;
-  x.segment<3>(o) = initial.pose.vector();
-  x.segment<3>(o + kCalibration) = Calibration{}.odometry();
-  P.block<3, 3>(o, o) = initial.covariance;
-  P.block<3, 3>(o + kCalibration, o + kCalibration) =
-      OdometryCalibrationPrior(calibration_.options);
-  if (calibration_.options.range_bias) {
-    P(o + kRangeBias, o + kRangeBias) =
-        calibration_.options.range_bias_sigma * calibration_.options.range_bias_sigma;
-  }
   x_.swap(x);
   P_.swap(P);
   models_.push_back(models_[0]);
-  rotation_directions_.emplace_back(-initial.pose.y, initial.pose.x, 1.0);
+  StartRobotBlock(robots_, initial);
   return robots_++;
 }
 

@@ -152,6 +152,9 @@ class EkfSlam : public SlamFilter {
   Pose2 robot() const { return Pose2::FromVector(x_.segment<3>(offset())); }
   void WrapHeadings();
   void Reserve(int dimension);
+  // Robot `robot`'s block at its start, uncorrelated (its rows of P zero beforehand), and its
+  // rotation direction appended.
+  void StartRobotBlock(int robot, const PoseEstimate& initial);
   // Symmetric views assembled from the lower triangle.
   Eigen::Matrix2d LandmarkCovariance(int i) const;  // i: the landmark's state index.
   // P(:, r:r+kRobot) of a robot block, n x kRobot; the motion must not be deferred.

@@ -57,6 +57,23 @@ PoseEstimate WeightedPoseFit(const std::vector<Eigen::Vector2d>& points,
   return {Pose2::FromVector(q), normal.inverse()};
 }
 
+// Team robot r's part, as created or joining: its models in the shared filter, the noise of
+// its sightings of others (its own sensor's unless the team sets one), and its pipeline: alone in
+// a frame of its own while its start is unknown, else a view of the shared filter.
+Status MakeTeamRobot(const PipelineOptions& mine, const TeamOptions& team,
+                     const PoseEstimate& start, bool merged, int r,
+                     const std::shared_ptr<EkfSlam>& shared,
+                     std::unique_ptr<SlamPipeline>* pipeline, Eigen::Matrix2d* sighting_noise) {
+  shared->SetRobotModels(r, MakeMotionModel(mine.motion), mine.motion.noise,
+                         RangeBearingModel(mine.laser.robot_T_sensor));
+  *sighting_noise = team.sighting_noise.value_or(mine.observation_noise).Covariance(mine.laser);
+  if (!merged) return SlamPipeline::Create(mine, start, pipeline);
+  PipelineStages stages = MakePipelineStages(mine, start);
+  stages.filter = std::make_unique<TeamMember>(shared, r);
+  *pipeline = std::make_unique<SlamPipeline>(mine, std::move(stages));
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<PoseEstimate>& robots,
@@ -134,21 +151,10 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
       robots, MakeMotionModel(options.motion), options.motion.noise,
       RangeBearingModel(options.laser.robot_T_sensor), calibration, options.ekf);
   std::vector<std::unique_ptr<SlamPipeline>> pipelines(robots.size());
-  std::vector<Eigen::Matrix2d> sighting_noise;
+  std::vector<Eigen::Matrix2d> sighting_noise(robots.size());
   for (size_t r = 0; r < robots.size(); ++r) {
-    const PipelineOptions& mine = *own[r];
-    shared->SetRobotModels(static_cast<int>(r), MakeMotionModel(mine.motion), mine.motion.noise,
-                           RangeBearingModel(mine.laser.robot_T_sensor));
-    // A sighting by this robot: its own sensor's noise unless the team sets one.
-    sighting_noise.push_back(
-        t.sighting_noise.value_or(mine.observation_noise).Covariance(mine.laser));
-    if (!merged[r]) {  // Alone, in its own frame, until merged.
-      RSP_RETURN_IF_ERROR(SlamPipeline::Create(own[r], robots[r], &pipelines[r]));
-      continue;
-    }
-    PipelineStages stages = MakePipelineStages(mine, robots[r]);
-    stages.filter = std::make_unique<TeamMember>(shared, static_cast<int>(r));
-    pipelines[r] = std::make_unique<SlamPipeline>(mine, std::move(stages));
+    RSP_RETURN_IF_ERROR(MakeTeamRobot(*own[r], t, robots[r], merged[r], static_cast<int>(r), shared,
+                                      &pipelines[r], &sighting_noise[r]));
   }
   TeamOptions kept = team_options;
   if (kept.max_robots == 0) kept.max_robots = static_cast<int>(robots.size());
@@ -179,22 +185,15 @@ Status TeamPipeline::AddRobot(const PoseEstimate& start, bool unknown_start, int
         " robot(s) at most (TeamConfig.max_robots; unset: the robots named at its creation), and "
         "has them");
   }
+  // Past these checks nothing fails (the team's options are valid): a refusal changes nothing.
   RSP_RETURN_IF_ERROR(ValidateInitialPose(start));
-  std::unique_ptr<SlamPipeline> pipeline;
-  if (unknown_start) {  // Alone, in its own frame, until merged.
-    RSP_RETURN_IF_ERROR(SlamPipeline::Create(options_, start, &pipeline));
-  }
   const int r = shared_->AddRobot(start);
-  shared_->SetRobotModels(r, MakeMotionModel(options_.motion), options_.motion.noise,
-                          RangeBearingModel(options_.laser.robot_T_sensor));
-  if (!unknown_start) {
-    PipelineStages stages = MakePipelineStages(options_, start);
-    stages.filter = std::make_unique<TeamMember>(shared_, r);
-    pipeline = std::make_unique<SlamPipeline>(options_, std::move(stages));
-  }
+  std::unique_ptr<SlamPipeline> pipeline;
+  Eigen::Matrix2d sighting_noise;
+  RSP_RETURN_IF_ERROR(MakeTeamRobot(options_, team_options_, start, !unknown_start, r, shared_,
+                                    &pipeline, &sighting_noise));
   robots_.push_back(std::move(pipeline));
-  sighting_noise_.push_back(
-      team_options_.sighting_noise.value_or(options_.observation_noise).Covariance(options_.laser));
+  sighting_noise_.push_back(sighting_noise);
   merged_.push_back(!unknown_start);
   if (unknown_start) team_options_.unknown_starts.push_back(r);
   searched_corrections_.push_back(-1);

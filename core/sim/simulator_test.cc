@@ -95,9 +95,11 @@ TEST(ScenarioTest, ATeamIsSpreadEvenlyAlongTheLoop) {
   EXPECT_NEAR(team[2].initial_pose.x, 1.5, 1e-12);
   EXPECT_NEAR(team[2].initial_pose.y, 1.5, 1e-12);
   EXPECT_NEAR(std::abs(team[2].initial_pose.theta), kPi, 1e-12);
-  for (const Scenario& robot : team) {
-    ASSERT_EQ(robot.waypoints.size(), 4u + (robot.waypoints[0] != team[1].waypoints[0] &&
-                                            robot.waypoints[0] != team[0].waypoints[0]));
+  // Robots 0 and 1 start at a corner (the loop's four), robot 2 mid-leg (one more).
+  const size_t corners[3] = {4, 4, 5};
+  for (size_t r = 0; r < team.size(); ++r) {
+    const Scenario& robot = team[r];
+    ASSERT_EQ(robot.waypoints.size(), corners[r]) << robot.name;
     double length = 0.0;
     for (size_t k = 0; k < robot.waypoints.size(); ++k) {
       length += (robot.waypoints[(k + 1) % robot.waypoints.size()] - robot.waypoints[k]).norm();
