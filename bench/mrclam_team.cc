@@ -1,9 +1,10 @@
-// MRCLAM's five robots in one team EKF (issue 34), in process, side by side with each robot
-// alone: the shared map, then the shared map with the robots' sightings of each other. The
-// shipped config, known landmark identities; every robot starts at its first Vicon pose.
+// MRCLAM's five robots in one team EKF or smoother (issue 34), in process, side by side with
+// each robot alone: the shared map, then the shared map with the robots' sightings of each
+// other. The shipped config, known landmark identities; every robot starts at its first Vicon
+// pose. The smoother's trajectories are scored as revised (as GetTrajectory gives them).
 //
 //   mrclam_team --data ../shared/datasets/utias_mrclam/MRCLAM_Dataset1
-//               [--config configs/mrclam.textproto] [--robots 1,2,3,4,5]
+//               [--config configs/mrclam.textproto] [--robots 1,2,3,4,5] [--algorithm smoother]
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
@@ -86,6 +87,39 @@ std::pair<double, double> MergeErrorInMap(const std::vector<clients::Dataset>& d
           std::abs(core::WrapAngle(aligned.theta - d.truth[k].pose.theta))};
 }
 
+// A revision replaces each robot's poses from its first time on by its keyframes (robot
+// `alone_robot` for a robot alone, whose revisions name robot 0).
+void Revise(const core::TrajectoryRevision& revision, int alone_robot,
+            std::vector<clients::Trajectory>* estimates) {
+  for (size_t r = 0; r < estimates->size(); ++r) {
+    if (alone_robot >= 0 && static_cast<int>(r) != alone_robot) continue;
+    clients::Trajectory& trajectory = (*estimates)[r];
+    trajectory.erase(
+        std::lower_bound(trajectory.begin(), trajectory.end(),
+                         std::make_pair(revision.from_time, core::Pose2()),
+                         [](const auto& a, const auto& b) { return a.first < b.first; }),
+        trajectory.end());
+  }
+  for (const auto& [key, pose] : revision.poses) {
+    const int r = alone_robot >= 0 ? alone_robot : key.robot_id;
+    if (r < static_cast<int>(estimates->size())) (*estimates)[r].emplace_back(key.time, pose);
+  }
+}
+
+void TakeRevisions(core::TeamPipeline* team,
+                   std::vector<std::unique_ptr<core::SlamPipeline>>* alone,
+                   std::vector<clients::Trajectory>* estimates) {
+  if (team) {
+    if (const auto revision = team->TakeTrajectoryRevision()) Revise(*revision, -1, estimates);
+    return;
+  }
+  for (size_t r = 0; r < alone->size(); ++r) {
+    if (const auto revision = (*alone)[r]->TakeTrajectoryRevision()) {
+      Revise(*revision, static_cast<int>(r), estimates);
+    }
+  }
+}
+
 bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOptions& options,
          const core::TeamOptions& team_options, Mode mode, TeamRun* run) {
   const int robots = static_cast<int>(datasets.size());
@@ -147,6 +181,7 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
       const core::TeamMerge& merge = team->merges()[run->merge_errors_in_map.size()];
       run->merge_errors_in_map.push_back(MergeErrorInMap(datasets, team->landmarks(), merge));
     }
+    TakeRevisions(team.get(), &alone, &estimates);
     if (team && !team->merged(e.robot)) continue;  // In a frame of its own: not scored.
     estimates[e.robot].emplace_back(message.time(),
                                     team ? team->pose(e.robot).pose : alone[e.robot]->pose().pose);
@@ -155,6 +190,7 @@ bool Run(const std::vector<clients::Dataset>& datasets, const core::PipelineOpti
   for (auto& pipeline : alone) {
     if (pipeline) pipeline->Finish();
   }
+  TakeRevisions(team.get(), &alone, &estimates);
   run->wall_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
   for (int r = 0; r < robots; ++r) {
     run->ate_m.push_back(
@@ -247,14 +283,18 @@ int main(int argc, char** argv) {
                  "TeamOptions.max_heading_sigma_rad (0: no bound)");
   app.add_option("--min-relative-motion-m", min_relative_motion_m,
                  "TeamOptions.min_relative_motion_m (0: every sighting)");
+  std::string algorithm = "ekf";
+  app.add_option("--algorithm", algorithm, "the team's estimator (the smoother: known starts)")
+      ->check(CLI::IsMember({"ekf", "smoother"}));
   CLI11_PARSE(app, argc, argv);
+  const bool smoother = algorithm == "smoother";
 
   core::PipelineOptions options;
   if (const core::Status status = proto::LoadPipelineOptions(config_file, &options); !status.ok()) {
     std::fprintf(stderr, "%s\n", status.message().c_str());
     return 1;
   }
-  options.algorithm = core::Algorithm::kEkf;
+  options.algorithm = smoother ? core::Algorithm::kSmoother : core::Algorithm::kEkf;
   options.association.mode = core::AssociationMode::kKnownId;
   core::TeamOptions team_options;
   team_options.min_relative_motion_m = min_relative_motion_m;
@@ -299,7 +339,8 @@ int main(int argc, char** argv) {
   std::vector<Row> rows = {{Mode::kAlone, team_options, "each robot alone"},
                            {Mode::kOneMap, team_options, "one map"},
                            {Mode::kOneMapWithSightings, team_options, "one map, robot sightings"}};
-  if (bounded.max_heading_sigma_rad > 0.0 && team_options.max_heading_sigma_rad == 0.0) {
+  if (!smoother && bounded.max_heading_sigma_rad > 0.0 &&
+      team_options.max_heading_sigma_rad == 0.0) {
     rows.push_back({Mode::kOneMapWithSightings, bounded,
                     "one map, robot sightings while both heading sigmas < " +
                         std::to_string(bounded.max_heading_sigma_rad).substr(0, 4) + " rad"});
@@ -324,6 +365,7 @@ int main(int argc, char** argv) {
   // poses before then are in its own frame and not scored. A merge is wrong when it puts the
   // robot more than 0.5 m or 5 deg from Vicon; the transform of its own frame is compared with
   // its true start too (its own drift until the merge is in it).
+  if (smoother) return 0;  // Unknown starts merge by the EKF only.
   core::TeamOptions unknown = bounded.max_heading_sigma_rad > 0.0 ? bounded : team_options;
   for (size_t r = 1; r < datasets.size(); ++r)
     unknown.unknown_starts.push_back(static_cast<int>(r));

@@ -561,10 +561,10 @@ TEST(DatasetCommandTest, ReportCountsDroppedAndOutOfRangeSightings) {
 // two laps, through a local rsp-server: alone, in one team session with one map, and with their
 // sightings of each other. Measured: ATE alone 0.0116 0.0106 0.0067 m, one map 0.0065 0.0066
 // 0.0064, with sightings 0.0025 0.0022 0.0024.
-TEST(DatasetCommandTest, ThreeSimulatedRobotsInOneSessionBeatEachRobotAlone) {
-  auto run = [](std::vector<std::string> extra) {
-    std::vector<std::string> args = {"--dataset", "simulated", "--robots", "3",
-                                     "--laps",    "2",         "--quiet"};
+void ExpectThreeSimulatedRobotsInOneSessionBeatEachRobotAlone(const std::string& algorithm) {
+  auto run = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = {"--dataset", "simulated", "--robots",    "3",      "--laps",
+                                     "2",         "--quiet",   "--algorithm", algorithm};
     args.insert(args.end(), extra.begin(), extra.end());
     std::ostringstream out, err;
     EXPECT_EQ(clients::RunDatasetEvalCommand(args, out, err), 0) << err.str();
@@ -590,12 +590,21 @@ TEST(DatasetCommandTest, ThreeSimulatedRobotsInOneSessionBeatEachRobotAlone) {
     EXPECT_LE(std::stod(Row(sighted, robot + "team_aligned_ate_rmse_m")), ate_sighted + 1e-3)
         << sighted;
   }
+}
+
+TEST(DatasetCommandTest, ThreeSimulatedRobotsInOneSessionBeatEachRobotAlone) {
+  ExpectThreeSimulatedRobotsInOneSessionBeatEachRobotAlone("ekf");
   std::ostringstream out, err;
   EXPECT_EQ(
       clients::RunDatasetEvalCommand(
           {"--dataset", "simulated", "--robots", "3", "--team", "--unknown-starts", "4"}, out, err),
       2);
   EXPECT_NE(err.str().find("the team has robots 1 to 3"), std::string::npos) << err.str();
+}
+
+// The smoother's team through the service: a keyframe chain per robot in one graph.
+TEST(DatasetCommandTest, ThreeSimulatedSmootherRobotsInOneSessionBeatEachRobotAlone) {
+  ExpectThreeSimulatedRobotsInOneSessionBeatEachRobotAlone("smoother");
 }
 
 TEST(DatasetCommandTest, RawVictoriaParkWithoutReferenceRunsAndSaysSo) {

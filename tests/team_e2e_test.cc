@@ -110,7 +110,8 @@ TEST(TeamE2eTest, ATeamRequestThatCannotBeHostedIsRefusedSayingWhy) {
   mpf.mutable_config()->set_algorithm(pb::ALGORITHM_MPF);
   status = create(mpf);
   EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
-  EXPECT_NE(status.error_message().find("EKF only"), std::string::npos) << status.error_message();
+  EXPECT_NE(status.error_message().find("EKF or the smoother only"), std::string::npos)
+      << status.error_message();
 
   pb::CreateSessionRequest none = run.Request("c");
   none.mutable_team()->clear_robots();

@@ -26,8 +26,9 @@ namespace rsp::core {
 // 5: refused merges of suspected doubles (their evidence at the refusal, and their count), the
 // landmark pairs closer than maintenance.min_separation_m, the consistency monitor's summed
 // corrections. 6: the MPF's odometer of landmark sightings (particles.independent_sighting_m)
-// and its time budget's cost per particle. 7: the robots that joined a team session.
-inline constexpr uint32_t kStateLayout = 7;
+// and its time budget's cost per particle. 7: the robots that joined a team session. 8: the
+// smoother's keyframe chains (a robot per chain, robot sightings, each robot's calibration).
+inline constexpr uint32_t kStateLayout = 8;
 inline constexpr uint32_t kOldestStateLayout = 2;
 
 class StateWriter {

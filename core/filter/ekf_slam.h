@@ -6,7 +6,7 @@
 #include <unordered_map>
 #include <vector>
 
-#include "core/filter/slam_filter.h"
+#include "core/filter/team_filter.h"
 #include "core/motion/motion_model.h"
 #include "core/observation/observation_model.h"
 
@@ -50,7 +50,7 @@ struct EkfOptions {
 // predictions act on; only the selected robot's motion is deferred, so switching costs one O(N)
 // pass. ObserveRobot is a sighting of another robot: h = (|p_other - s| + b_r, bearing), a
 // measurement between two robot blocks.
-class EkfSlam : public SlamFilter {
+class EkfSlam : public TeamFilter {
  public:
   static constexpr int kRobot = 7;  // Pose, odometry calibration, range bias.
 
@@ -62,23 +62,19 @@ class EkfSlam : public SlamFilter {
           const MotionNoiseOptions& noise, const ObservationModel& sensor,
           const CalibrationSetup& calibration = {}, const EkfOptions& options = {});
 
-  // A team robot's own motion model, noise and sensor mounting (by default all robots have the
-  // ones the filter was built with).
+  // TeamFilter: a robot's models; by default all robots have the ones the filter was built with.
   void SetRobotModels(int robot, std::shared_ptr<const MotionModel> motion_model,
-                      const MotionNoiseOptions& noise, const ObservationModel& sensor);
+                      const MotionNoiseOptions& noise, const ObservationModel& sensor) override;
 
   // A robot joining the team, with the models of robot 0 (SetRobotModels changes them): its
   // block goes after the others' and before the landmarks, uncorrelated with the state; its id
   // is the old robot_count(). The selected robot stays selected. O(N^2): the covariance moves.
-  int AddRobot(const PoseEstimate& initial);
-  // The robot the single-robot operations act on from now on, 0 .. robot_count() - 1.
-  void SelectRobot(int robot);
+  int AddRobot(const PoseEstimate& initial) override;
+  void SelectRobot(int robot) override;
   int selected_robot() const { return active_; }
   int robot_count() const override { return robots_; }
-  PoseEstimate robot_pose(int robot) const;
-  // The selected robot's predicted sighting of robot `other`'s origin (its marker), with the
-  // innovation covariance less the measurement noise, for a gate.
-  LandmarkPrediction PredictRobotObservation(int other) const;
+  PoseEstimate robot_pose(int robot) const override;
+  LandmarkPrediction PredictRobotObservation(int other) const override;
   // Places robot `robot` at `pose` (its block otherwise as in `own`, a one-robot EKF: the
   // calibration and its covariance), uncorrelated with the rest of the state: a robot that mapped
   // alone joining the team without its map. INVALID_ARGUMENT for an unknown robot.
@@ -95,7 +91,7 @@ class EkfSlam : public SlamFilter {
   // The selected robot's sighting of robot `other`: one update over both robot blocks (and,
   // through the correlations, the map). INVALID_ARGUMENT for itself or an unknown robot; a
   // numerically unusable update is skipped and counted.
-  Status ObserveRobot(int other, const RangeBearing& observation);
+  Status ObserveRobot(int other, const RangeBearing& observation) override;
 
   // A saved map's landmarks with their covariances, before the first step (a continued map).
   Status SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) override;

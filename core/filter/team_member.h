@@ -5,19 +5,21 @@
 #include <optional>
 #include <vector>
 
-#include "core/filter/ekf_slam.h"
+#include "core/filter/team_filter.h"
 
 namespace rsp::core {
 
-// One robot's view of a team's shared EKF: every call selects the robot, then forwards. A
+// One robot's view of a team's shared filter (the EKF's robot blocks, the smoother's chains):
+// every call selects the robot, then forwards. A
 // robot's pipeline (its clock, association, map maintenance and health) runs on it unchanged,
 // while the estimate, map and correlations are the team's. Selecting changes which robot's
 // motion is deferred, not the estimate, so the const queries select too. A view holds no state
 // of its own: the shared filter is saved once, by TeamPipeline::SaveState.
 class TeamMember : public SlamFilter {
  public:
-  TeamMember(std::shared_ptr<EkfSlam> team, int robot) : team_(std::move(team)), robot_(robot) {}
+  TeamMember(std::shared_ptr<TeamFilter> team, int robot) : team_(std::move(team)), robot_(robot) {}
 
+  void SetTime(double time) override { Selected().SetTime(time); }
   void Predict(const Increment& increment, double dt) override {
     Selected().Predict(increment, dt);
   }
@@ -73,12 +75,12 @@ class TeamMember : public SlamFilter {
   Status LoadState(StateReader*) override { return Status::Ok(); }
 
  private:
-  EkfSlam& Selected() const {
+  TeamFilter& Selected() const {
     team_->SelectRobot(robot_);
     return *team_;
   }
 
-  std::shared_ptr<EkfSlam> team_;
+  std::shared_ptr<TeamFilter> team_;
   int robot_;
 };
 

@@ -12,12 +12,13 @@
 
 namespace rsp::core {
 
+double GridCellSize(const LaserOptions& laser) { return std::max(laser.max_range_m / 2.0, 0.5); }
+
 PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEstimate& initial,
                                   const StartingMap& map) {
   PipelineStages stages;
   const RangeBearingModel sensor(options.laser.robot_T_sensor);
-  // Near-sensor queries span the laser's range: a cell of half of it keeps them to ~25 cells.
-  const double grid_cell_m = std::max(options.laser.max_range_m / 2.0, 0.5);
+  const double grid_cell_m = GridCellSize(options.laser);
   stages.extractor =
       MakeFeatureExtractor(options.laser, options.extractors, options.fuse_detections_within_m);
   stages.motion_model = MakeMotionModel(options.motion);

@@ -29,6 +29,9 @@ struct PipelineStages {
   std::unique_ptr<RevisitRecognizer> revisits;
 };
 
+// The landmark grid's cell for near-sensor queries: half the laser's range (~25 cells a query).
+double GridCellSize(const LaserOptions& laser);
+
 // Builds the default stages for `options` and `map` (both valid: see SlamPipeline::Create).
 // Localization replaces the filter by a LocalizationFilter over the map (whatever the
 // algorithm: the saved map is not re-estimated) and adds a Relocalizer; continuing seeds the

@@ -313,6 +313,8 @@ void SlamPipeline::Finish() {
 }
 
 void SlamPipeline::AdvanceTo(double t_end, const std::function<Increment(double)>& increment_over) {
+  // The filter's clock where the motion starts (a smoother stamps keyframes with it).
+  stages_.filter->SetTime(*filter_time_);
   while (!pending_.empty() && pending_.front().time <= t_end) {
     const double dt = pending_.front().time - *filter_time_;
     if (dt > 0.0) {

@@ -14,9 +14,14 @@
 #include "core/map/constellation.h"
 #include "core/observation/range_bearing_model.h"
 #include "core/pipeline/pipeline_stages.h"
+#include "core/smoother/smoother_slam.h"
 
 namespace rsp::core {
 namespace {
+
+constexpr char kSmootherKnownStarts[] =
+    "a smoother team needs every robot's start (a robot of unknown start is merged by the EKF "
+    "only)";
 
 // A merge's sigmas from the merged pose's covariance: the larger position axis, the heading.
 void SetSigmas(const Eigen::Matrix3d& covariance, TeamMerge* merge) {
@@ -62,7 +67,7 @@ PoseEstimate WeightedPoseFit(const std::vector<Eigen::Vector2d>& points,
 // a frame of its own while its start is unknown, else a view of the shared filter.
 Status MakeTeamRobot(const PipelineOptions& mine, const TeamOptions& team,
                      const PoseEstimate& start, bool merged, int r,
-                     const std::shared_ptr<EkfSlam>& shared,
+                     const std::shared_ptr<TeamFilter>& shared,
                      std::unique_ptr<SlamPipeline>* pipeline, Eigen::Matrix2d* sighting_noise) {
   shared->SetRobotModels(r, MakeMotionModel(mine.motion), mine.motion.noise,
                          RangeBearingModel(mine.laser.robot_T_sensor));
@@ -85,10 +90,14 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
       return Status::InvalidArgument("robot sighting noise: " + status.message());
     }
   }
-  if (options.algorithm != Algorithm::kEkf) {
+  const bool smoother = options.algorithm == Algorithm::kSmoother;
+  if (options.algorithm != Algorithm::kEkf && !smoother) {
     return Status::InvalidArgument(
-        "several robots share one map with the EKF only (the smoother, MPF and FastSLAM 2.0 "
+        "several robots share one map with the EKF or the smoother only (MPF and FastSLAM 2.0 "
         "estimate one robot)");
+  }
+  if (smoother && !team_options.unknown_starts.empty()) {
+    return Status::InvalidArgument(kSmootherKnownStarts);
   }
   if (robots.empty() || robots.size() > static_cast<size_t>(kMaxRobots)) {
     return Status::InvalidArgument("a team has 1 to " + std::to_string(kMaxRobots) +
@@ -139,17 +148,24 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
         return Status::InvalidArgument("robot " + std::to_string(r) + ": " + status.message());
       }
       // One calibration setup for the team: its turn bias has one unit.
-      if (own[r]->algorithm != Algorithm::kEkf || own[r]->motion.type != options.motion.type) {
+      if (own[r]->algorithm != options.algorithm || own[r]->motion.type != options.motion.type) {
         return Status::InvalidArgument("robot " + std::to_string(r) +
-                                       ": a team's robots run the EKF with the team's motion "
-                                       "model type (their noise and laser may differ)");
+                                       ": a team's robots run the team's algorithm with its "
+                                       "motion model type (their noise and laser may differ)");
       }
     }
   }
   const CalibrationSetup calibration{options.calibration, TurnBiasPerSecond(options.motion.type)};
-  auto shared = std::make_shared<EkfSlam>(
-      robots, MakeMotionModel(options.motion), options.motion.noise,
-      RangeBearingModel(options.laser.robot_T_sensor), calibration, options.ekf);
+  const RangeBearingModel sensor(options.laser.robot_T_sensor);
+  std::shared_ptr<TeamFilter> shared;
+  if (smoother) {
+    shared = std::make_shared<SmootherSlam>(robots, MakeMotionModel(options.motion),
+                                            options.motion.noise, sensor, options.smoother,
+                                            GridCellSize(options.laser), calibration);
+  } else {
+    shared = std::make_shared<EkfSlam>(robots, MakeMotionModel(options.motion),
+                                       options.motion.noise, sensor, calibration, options.ekf);
+  }
   std::vector<std::unique_ptr<SlamPipeline>> pipelines(robots.size());
   std::vector<Eigen::Matrix2d> sighting_noise(robots.size());
   for (size_t r = 0; r < robots.size(); ++r) {
@@ -165,13 +181,14 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
 
 TeamPipeline::TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
                            std::vector<Eigen::Matrix2d> sighting_noise,
-                           std::shared_ptr<EkfSlam> shared,
+                           std::shared_ptr<TeamFilter> shared,
                            std::vector<std::unique_ptr<SlamPipeline>> robots,
                            std::vector<bool> merged)
     : options_(options),
       team_options_(team_options),
       sighting_noise_(std::move(sighting_noise)),
       shared_(std::move(shared)),
+      ekf_(dynamic_cast<EkfSlam*>(shared_.get())),
       robots_(std::move(robots)),
       merged_(std::move(merged)),
       searched_corrections_(robots_.size(), -1),
@@ -185,6 +202,7 @@ Status TeamPipeline::AddRobot(const PoseEstimate& start, bool unknown_start, int
         " robot(s) at most (TeamConfig.max_robots; unset: the robots named at its creation), and "
         "has them");
   }
+  if (unknown_start && !ekf_) return Status::InvalidArgument(kSmootherKnownStarts);
   // Past these checks nothing fails (the team's options are valid): a refusal changes nothing.
   RSP_RETURN_IF_ERROR(ValidateInitialPose(start));
   const int r = shared_->AddRobot(start);
@@ -419,7 +437,7 @@ void TeamPipeline::Join(int r, const PoseEstimate& fitted, const std::string& ev
                         int landmarks, double rms_m, int landmarks_left) {
   const auto* own = dynamic_cast<const EkfSlam*>(&robots_[r]->filter());
   const Pose2 own_pose = own->pose().pose;
-  if (!shared_->JoinRobot(r, fitted, *own).ok()) return;
+  if (!ekf_->JoinRobot(r, fitted, *own).ok()) return;
   robots_[r]->ReplaceFilter(std::make_unique<TeamMember>(shared_, r));
   merged_[r] = true;
   links_[r].clear();
@@ -505,7 +523,7 @@ void TeamPipeline::JoinOwnMap(int r, const EkfSlam& own) {
   const Eigen::Matrix3d prior =
       Eigen::Vector3d(sigma_m * sigma_m, sigma_m * sigma_m, sigma_rad * sigma_rad).asDiagonal();
   std::vector<std::pair<int64_t, int64_t>> added;  // (own id, new team id).
-  if (!shared_->JoinRobotMap(r, team_T_own, prior, own, &added).ok()) return;
+  if (!ekf_->JoinRobotMap(r, team_T_own, prior, own, &added).ok()) return;
   std::unordered_map<int64_t, int64_t> new_id;
   for (const auto& [own_id, team_id] : added) new_id[own_id] = team_id;
   double rms = 0.0;  // Of the fit, before the fusion.
@@ -732,11 +750,13 @@ Status TeamPipeline::LoadState(StateReader* in) {
 
 void TeamPipeline::Finish() {
   for (auto& robot : robots_) robot->Finish();
+  shared_->Finish();
 }
 
 Status TeamPipeline::Finish(int r) {
   RSP_RETURN_IF_ERROR(CheckRobot(r));
   robots_[r]->Finish();
+  shared_->Finish();  // The smoother's full optimization: the team's best estimate so far.
   return Status::Ok();
 }
 

@@ -10,6 +10,7 @@
 
 #include "core/filter/ekf_slam.h"
 #include "core/filter/random.h"
+#include "core/filter/team_filter.h"
 #include "core/pipeline/pipeline_options.h"
 #include "core/pipeline/slam_pipeline.h"
 
@@ -129,8 +130,8 @@ struct TeamMerge {
 // join their blocks. A robot with an unknown start maps alone until its map is found in the
 // team's (by landmark identities where both have them, else by constellation), then its map is
 // joined and the shared landmarks fused (EkfSlam::JoinRobotMap, MergeLandmarks).
-// Today: the EKF, mapping. Not thread-safe: one owner (the views select robots in the shared
-// filter, even from const queries).
+// The EKF or the smoother (known starts only: merges need the EKF), mapping. Not thread-safe: one
+// owner (the views select robots in the shared filter, even from const queries).
 class TeamPipeline {
  public:
   // A sighting is applied only when both robots' estimates stand within this of its time (the
@@ -168,8 +169,10 @@ class TeamPipeline {
   // gate (counted; nothing changes). Its noise is TeamOptions::sighting_noise.
   Status AddRobotSighting(const RobotSighting& sighting);
 
-  void Finish();         // Every robot's input has ended.
-  Status Finish(int r);  // Robot r's input has ended (INVALID_ARGUMENT for an unknown robot).
+  // Every robot's input has ended; robot r's has (INVALID_ARGUMENT for an unknown robot). Each
+  // runs the smoother's full optimization.
+  void Finish();
+  Status Finish(int r);
 
   // The whole team (the shared EKF, each robot's pipeline or own EKF, merges, links, counts) as
   // bytes, and back into a team created with the same options, robots and team options: after
@@ -187,12 +190,17 @@ class TeamPipeline {
   std::optional<LandmarkEstimate> landmark(int64_t id) const { return shared_->landmark(id); }
   // The team map's landmarks changed since the last call (SlamFilter::TakeLandmarkChanges).
   LandmarkChanges TakeLandmarkChanges() { return shared_->TakeLandmarkChanges(); }
-  const EkfSlam& filter() const { return *shared_; }
+  const TeamFilter& filter() const { return *shared_; }
+  const EkfSlam* ekf() const { return ekf_; }  // The team's EKF; null for the smoother.
+  // The team's past poses revised since the last call (the smoother's; SlamFilter's).
+  std::optional<TrajectoryRevision> TakeTrajectoryRevision() {
+    return shared_->TakeTrajectoryRevision();
+  }
   const TeamCounts& counts() const { return counts_; }
 
  private:
   TeamPipeline(const PipelineOptions& options, const TeamOptions& team_options,
-               std::vector<Eigen::Matrix2d> sighting_noise, std::shared_ptr<EkfSlam> shared,
+               std::vector<Eigen::Matrix2d> sighting_noise, std::shared_ptr<TeamFilter> shared,
                std::vector<std::unique_ptr<SlamPipeline>> robots, std::vector<bool> merged);
 
   Status CheckRobot(int r) const;           // INVALID_ARGUMENT naming the team's robots.
@@ -223,7 +231,8 @@ class TeamPipeline {
   PipelineOptions options_;
   TeamOptions team_options_;
   std::vector<Eigen::Matrix2d> sighting_noise_;  // Of a sighting, by its observer.
-  std::shared_ptr<EkfSlam> shared_;
+  std::shared_ptr<TeamFilter> shared_;
+  EkfSlam* ekf_;  // shared_ when it is the EKF (what merges of unknown starts need), else null.
   std::vector<std::unique_ptr<SlamPipeline>> robots_;
   std::vector<bool> merged_;
   // An unmerged robot's corrections at its last search.

@@ -204,10 +204,11 @@ Scenario StartingAt(int waypoint, const Eigen::Vector2d& first,
 
 enum class Mode { kAlone, kTeam, kTeamWithSightings, kSightingsFromAnUnknownStart };
 
-ThreeRobotRun RunThreeRobots(Mode mode) {
+ThreeRobotRun RunThreeRobots(Mode mode, Algorithm algorithm = Algorithm::kEkf) {
   const Scenario scenarios[3] = {StartingAt(1, {1.1, 0.5}), StartingAt(2, {2.5, 1.5}),
                                  CaseStudyOne()};
-  const PipelineOptions options = DefaultPipelineOptions(scenarios[0]);
+  PipelineOptions options = DefaultPipelineOptions(scenarios[0]);
+  options.algorithm = algorithm;
   std::vector<Simulator> simulators;
   std::vector<PoseEstimate> starts;
   for (int r = 0; r < 3; ++r) {
@@ -279,10 +280,10 @@ ThreeRobotRun RunThreeRobots(Mode mode) {
   return run;
 }
 
-TEST(TeamPipelineTest, ThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSees) {
-  const ThreeRobotRun alone = RunThreeRobots(Mode::kAlone);
-  const ThreeRobotRun team = RunThreeRobots(Mode::kTeam);
-  const ThreeRobotRun sighted = RunThreeRobots(Mode::kTeamWithSightings);
+void ExpectThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSees(Algorithm algorithm) {
+  const ThreeRobotRun alone = RunThreeRobots(Mode::kAlone, algorithm);
+  const ThreeRobotRun team = RunThreeRobots(Mode::kTeam, algorithm);
+  const ThreeRobotRun sighted = RunThreeRobots(Mode::kTeamWithSightings, algorithm);
   std::printf(
       "mean error (m), robots 0 1 2: alone %.4f %.4f %.4f; one map %.4f %.4f %.4f; "
       "with sightings %.4f %.4f %.4f (%lld applied, %lld gated, %lld out of time); "
@@ -300,6 +301,15 @@ TEST(TeamPipelineTest, ThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSe
   for (int r = 0; r < 3; ++r) EXPECT_LT(sighted.error[r], alone.error[r]) << "robot " << r;
   EXPECT_GT(sighted.counts.applied, 0.9 * sighted.counts.robot_sightings);
   EXPECT_EQ(sighted.counts.out_of_time, 0);
+}
+
+TEST(TeamPipelineTest, ThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSees) {
+  ExpectThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSees(Algorithm::kEkf);
+}
+
+// The smoother's team: a keyframe chain per robot in one graph, sightings as factors.
+TEST(TeamPipelineTest, ThreeSmootherRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSees) {
+  ExpectThreeRobotsShareOneMapAndTheSightedRobotFollowsTheOneItSees(Algorithm::kSmoother);
 }
 
 TEST(TeamPipelineTest, ABlindRobotWithAnUnknownStartIsMergedByItsSightingsOfAnother) {
@@ -478,8 +488,8 @@ void ExpectASavedTeamGoesOnAsTheOriginal(int save_at, bool merged_when_saved) {
   }
   ASSERT_TRUE(team->merged(1));
   EXPECT_TRUE(restored->merged(1));
-  EXPECT_EQ(team->filter().state(), restored->filter().state());
-  EXPECT_EQ(team->filter().covariance(), restored->filter().covariance());
+  EXPECT_EQ(team->ekf()->state(), restored->ekf()->state());
+  EXPECT_EQ(team->ekf()->covariance(), restored->ekf()->covariance());
   EXPECT_EQ(team->merges().size(), restored->merges().size());
   EXPECT_EQ(team->counts().merge_searches, restored->counts().merge_searches);
 }
@@ -550,11 +560,11 @@ void ExpectAJoiningRobotEstimatesAsOneNamedAtCreation(bool saved) {
   }
   ASSERT_EQ(joined->robot_count(), 2);
   EXPECT_EQ(joined->landmarks().size(), 10u);
-  const Eigen::VectorXd& a = named->filter().state();
-  const Eigen::VectorXd& b = joined->filter().state();
+  const Eigen::VectorXd& a = named->ekf()->state();
+  const Eigen::VectorXd& b = joined->ekf()->state();
   ASSERT_EQ(a.size(), b.size());
   EXPECT_LT((a - b).cwiseAbs().maxCoeff(), 1e-9);
-  const Eigen::MatrixXd pa = named->filter().covariance(), pb = joined->filter().covariance();
+  const Eigen::MatrixXd pa = named->ekf()->covariance(), pb = joined->ekf()->covariance();
   EXPECT_LT((pa - pb).cwiseAbs().maxCoeff(), 1e-12);
   for (int r = 0; r < 2; ++r) {
     EXPECT_EQ(named->robot(r).counts().corrections, joined->robot(r).counts().corrections);
@@ -672,14 +682,30 @@ TEST(TeamPipelineTest, EachRobotMayHaveItsOwnLaserMount) {
   EXPECT_LT(own, 0.5 * shared);
 }
 
-TEST(TeamPipelineTest, OnlyTheEkfTakesATeam) {
+TEST(TeamPipelineTest, OnlyTheEkfAndTheSmootherTakeATeam) {
   PipelineOptions options;
-  options.algorithm = Algorithm::kSmoother;
   std::unique_ptr<TeamPipeline> team;
   const std::vector<PoseEstimate> starts(2);
-  const Status status = TeamPipeline::Create(options, starts, &team);
-  EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(status.message().find("EKF only"), std::string::npos) << status.message();
+  for (const Algorithm algorithm : {Algorithm::kMpf, Algorithm::kFastSlam2}) {
+    options.algorithm = algorithm;
+    const Status status = TeamPipeline::Create(options, starts, &team);
+    EXPECT_EQ(status.code(), StatusCode::kInvalidArgument);
+    EXPECT_NE(status.message().find("EKF or the smoother only"), std::string::npos)
+        << status.message();
+  }
+  options.algorithm = Algorithm::kSmoother;
+  TeamOptions room;
+  room.max_robots = 3;
+  ASSERT_TRUE(TeamPipeline::Create(options, starts, &team, room).ok());
+  int joined = -1;
+  const Status unknown = team->AddRobot(PoseEstimate{}, /*unknown_start=*/true, &joined);
+  EXPECT_EQ(unknown.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(unknown.message().find("needs every robot's start"), std::string::npos)
+      << unknown.message();
+  TeamOptions unknown_starts;
+  unknown_starts.unknown_starts = {1};
+  EXPECT_EQ(TeamPipeline::Create(options, starts, &team, unknown_starts).code(),
+            StatusCode::kInvalidArgument);
   options.algorithm = Algorithm::kEkf;
   EXPECT_EQ(TeamPipeline::Create(options, {}, &team).code(), StatusCode::kInvalidArgument);
   TeamOptions bad;

@@ -3,6 +3,7 @@
 #include <ceres/ceres.h>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <memory>
 #include <unordered_map>
@@ -46,10 +47,20 @@ void PoseGraph::AddSighting(const SightingFactor& factor) {
 }
 
 void PoseGraph::Save(StateWriter* out) const {
+  out->Put<uint64_t>(robots.size());
+  for (const GraphRobot& robot : robots) {
+    out->Put(robot.first_pose);
+    out->PutMatrix(robot.first_pose_prior);
+    out->PutMatrix(robot.first_pose_sqrt_information);
+    out->PutMatrix(robot.odometry_calibration);
+    out->Put(robot.range_bias);
+  }
   out->Put<uint64_t>(poses.size());
   for (const GraphPose& pose : poses) {
     out->Put(pose.time);
     out->PutMatrix(pose.x);
+    out->Put(pose.robot);
+    out->Put(pose.previous);
   }
   for (const OdometryFactor& factor : odometry) {
     out->PutMatrix(factor.delta);
@@ -71,22 +82,52 @@ void PoseGraph::Save(StateWriter* out) const {
     out->PutMatrix(factor.z);
     out->PutMatrix(factor.sqrt_information);
   }
-  out->PutMatrix(first_pose_prior);
-  out->PutMatrix(first_pose_sqrt_information);
-  out->PutMatrix(odometry_calibration);
-  out->Put(range_bias);
+  out->Put<uint64_t>(robot_sightings.size());
+  for (const RobotSightingFactor& factor : robot_sightings) {
+    out->Put(factor.pose);
+    out->Put(factor.observed_pose);
+    out->PutMatrix(factor.offset);
+    out->PutMatrix(factor.observed_offset);
+    out->PutMatrix(factor.z);
+    out->PutMatrix(factor.sqrt_information);
+  }
   out->PutMatrix(calibration_prior_weight);
   out->Put(range_bias_prior_weight);
 }
 
 bool PoseGraph::Load(StateReader* in) {
   *this = PoseGraph();
+  const bool team = in->layout() >= 8;  // Before: one robot, its parameters at the end.
   uint64_t count = 0;
+  if (team) {
+    if (!in->GetCount(&count, sizeof(int) + 4 * sizeof(double)) || count == 0) return false;
+    robots.resize(count);
+    for (GraphRobot& robot : robots) {
+      if (!in->Get(&robot.first_pose) || !in->GetMatrix(&robot.first_pose_prior) ||
+          !in->GetMatrix(&robot.first_pose_sqrt_information) ||
+          !in->GetMatrix(&robot.odometry_calibration) || !in->Get(&robot.range_bias)) {
+        return false;
+      }
+    }
+  }
   if (!in->GetCount(&count, sizeof(double))) return false;
   poses.resize(count);
   sightings_of_pose.resize(count);
-  for (GraphPose& pose : poses) {
+  for (size_t k = 0; k < poses.size(); ++k) {
+    GraphPose& pose = poses[k];
     if (!in->Get(&pose.time) || !in->GetMatrix(&pose.x)) return false;
+    pose.previous = static_cast<int>(k) - 1;
+    if (team && (!in->Get(&pose.robot) || !in->Get(&pose.previous))) return false;
+    // A chain runs forward within one robot.
+    if (pose.robot < 0 || pose.robot >= static_cast<int>(robots.size()) || pose.previous < -1 ||
+        pose.previous >= static_cast<int>(k) ||
+        (pose.previous >= 0 && poses[pose.previous].robot != pose.robot)) {
+      return false;
+    }
+  }
+  for (const GraphRobot& robot : robots) {
+    // -1: a robot that has no keyframe yet.
+    if (robot.first_pose < -1 || robot.first_pose >= static_cast<int>(poses.size())) return false;
   }
   odometry.resize(count == 0 ? 0 : count - 1);
   for (OdometryFactor& factor : odometry) {
@@ -105,6 +146,7 @@ bool PoseGraph::Load(StateReader* in) {
     }
     landmark.removed = removed;
   }
+  const auto valid_pose = [&](int k) { return k >= 0 && k < static_cast<int>(poses.size()); };
   if (!in->GetCount(&count, 2 * sizeof(int))) return false;
   for (uint64_t k = 0; k < count; ++k) {
     SightingFactor factor;
@@ -112,15 +154,30 @@ bool PoseGraph::Load(StateReader* in) {
         !in->GetMatrix(&factor.sqrt_information)) {
       return false;
     }
-    if (factor.pose < 0 || factor.pose >= static_cast<int>(poses.size()) || factor.landmark < 0 ||
+    if (!valid_pose(factor.pose) || factor.landmark < 0 ||
         factor.landmark >= static_cast<int>(landmarks.size())) {
       return false;
     }
     AddSighting(factor);
   }
-  return in->GetMatrix(&first_pose_prior) && in->GetMatrix(&first_pose_sqrt_information) &&
-         in->GetMatrix(&odometry_calibration) && in->Get(&range_bias) &&
-         in->GetMatrix(&calibration_prior_weight) && in->Get(&range_bias_prior_weight);
+  if (!team) {
+    GraphRobot& robot = robots[0];
+    return in->GetMatrix(&robot.first_pose_prior) &&
+           in->GetMatrix(&robot.first_pose_sqrt_information) &&
+           in->GetMatrix(&robot.odometry_calibration) && in->Get(&robot.range_bias) &&
+           in->GetMatrix(&calibration_prior_weight) && in->Get(&range_bias_prior_weight);
+  }
+  if (!in->GetCount(&count, 2 * sizeof(int))) return false;
+  robot_sightings.resize(count);
+  for (RobotSightingFactor& factor : robot_sightings) {
+    if (!in->Get(&factor.pose) || !in->Get(&factor.observed_pose) ||
+        !in->GetMatrix(&factor.offset) || !in->GetMatrix(&factor.observed_offset) ||
+        !in->GetMatrix(&factor.z) || !in->GetMatrix(&factor.sqrt_information) ||
+        !valid_pose(factor.pose) || !valid_pose(factor.observed_pose)) {
+      return false;
+    }
+  }
+  return in->GetMatrix(&calibration_prior_weight) && in->Get(&range_bias_prior_weight);
 }
 
 namespace {
@@ -180,16 +237,64 @@ class SightingCost : public ceres::SizedCostFunction<2, 3, 2, 1> {
   const SightingFactor& factor_;
 };
 
+// Another robot's origin (its marker) from a pose, with the observer's range bias.
+class RobotSightingCost : public ceres::SizedCostFunction<2, 3, 3, 1> {
+ public:
+  RobotSightingCost(const ObservationModel& sensor, const RobotSightingFactor& factor)
+      : sensor_(sensor), factor_(factor) {}
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    const Pose2 keyframe{parameters[0][0], parameters[0][1], parameters[0][2]};
+    const Pose2 pose = keyframe.Compose(Pose2::FromVector(factor_.offset));
+    // The other robot's origin, its offset past its keyframe (the marker is on the origin).
+    const double theta = parameters[1][2];
+    const Eigen::Matrix2d R = Eigen::Rotation2Dd(theta).toRotationMatrix();
+    const Eigen::Matrix2d dR = Eigen::Rotation2Dd(theta + kPi / 2).toRotationMatrix();
+    const Eigen::Vector2d d = factor_.observed_offset.head<2>();
+    const Eigen::Vector2d point = Eigen::Vector2d(parameters[1][0], parameters[1][1]) + R * d;
+    Eigen::Matrix<double, 2, 3> J_pose;
+    Eigen::Matrix2d J_point;
+    Eigen::Vector2d z_hat = sensor_.Predict(pose, point, &J_pose, &J_point);
+    const Eigen::Vector2d error(z_hat.x() + parameters[2][0] - factor_.z.x(),
+                                WrapAngle(z_hat.y() - factor_.z.y()));
+    const Eigen::Matrix2d& L = factor_.sqrt_information;
+    Eigen::Map<Eigen::Vector2d> out(residuals);
+    out = L * error;
+    if (jacobians) {
+      using RowMajor23 = Eigen::Matrix<double, 2, 3, Eigen::RowMajor>;
+      if (jacobians[0]) {
+        const Eigen::Vector2d o = factor_.offset.head<2>();
+        Eigen::Matrix3d J_compose = Eigen::Matrix3d::Identity();  // d pose / d keyframe.
+        J_compose.block<2, 1>(0, 2) =
+            Eigen::Rotation2Dd(keyframe.theta + kPi / 2).toRotationMatrix() * o;
+        Eigen::Map<RowMajor23>{jacobians[0]} = L * J_pose * J_compose;
+      }
+      if (jacobians[1]) {
+        Eigen::Map<RowMajor23> J{jacobians[1]};
+        J.leftCols<2>() = L * J_point;
+        J.col(2) = L * J_point * (dR * d);
+      }
+      if (jacobians[2]) Eigen::Map<Eigen::Vector2d>{jacobians[2]} = L.col(0);
+    }
+    return true;
+  }
+
+ private:
+  const ObservationModel& sensor_;
+  const RobotSightingFactor& factor_;
+};
+
 struct PosePrior {
-  const PoseGraph* graph;
+  const GraphRobot* robot;
   template <typename T>
   bool operator()(const T* x, T* residual) const {
-    const Eigen::Matrix<T, 3, 1> prior = graph->first_pose_prior.cast<T>();
+    const Eigen::Matrix<T, 3, 1> prior = robot->first_pose_prior.cast<T>();
     const T dtheta = x[2] - prior(2);
     const Eigen::Matrix<T, 3, 1> error(x[0] - prior(0), x[1] - prior(1),
                                        atan2(sin(dtheta), cos(dtheta)));
     Eigen::Map<Eigen::Matrix<T, 3, 1>> out(residual);
-    out = graph->first_pose_sqrt_information.cast<T>() * error;
+    out = robot->first_pose_sqrt_information.cast<T>() * error;
     return true;
   }
 };
@@ -255,29 +360,31 @@ void CollectSightings(const SolveScope& scope, const PoseGraph& graph, std::vect
   }
 }
 
-// The marginals of the newest pose and the free landmarks: blocks of (J^T J)^-1 over the free
+// The marginals of one pose and the free landmarks: blocks of (J^T J)^-1 over the free
 // variables, J the whitened (and robustified) Jacobian at the solution. Dense: a window is small.
-void WindowCovariance(PoseGraph* graph, ceres::Problem* problem, SolveReport* report) {
-  const int n = static_cast<int>(graph->poses.size());
-  double* newest = graph->poses[n - 1].x.data();
-  if (!problem->HasParameterBlock(newest) || problem->IsParameterBlockConstant(newest)) return;
+void WindowCovariance(int pose, const std::vector<int>& other_poses, PoseGraph* graph,
+                      ceres::Problem* problem, SolveReport* report) {
+  double* wanted = graph->poses[pose].x.data();
+  if (!problem->HasParameterBlock(wanted) || problem->IsParameterBlockConstant(wanted)) return;
   ceres::Problem::EvaluateOptions options;
   options.num_threads = 1;
   // The graph's order, not Problem::GetParameterBlocks' (by address): the covariance's bits
   // must not depend on where the allocator put the blocks (a restored session, or one in a
   // process that ran other work first, has them elsewhere).
   std::vector<double*> blocks;
-  for (auto& pose : graph->poses) blocks.push_back(pose.x.data());
+  for (auto& graph_pose : graph->poses) blocks.push_back(graph_pose.x.data());
   for (auto& landmark : graph->landmarks) blocks.push_back(landmark.position.data());
-  blocks.push_back(graph->odometry_calibration.data());
-  blocks.push_back(&graph->range_bias);
-  int size = 0, newest_at = -1;
+  for (auto& robot : graph->robots) {
+    blocks.push_back(robot.odometry_calibration.data());
+    blocks.push_back(&robot.range_bias);
+  }
+  int size = 0, pose_at = -1;
   std::unordered_map<const double*, int> offset;
   for (double* block : blocks) {
     if (!problem->HasParameterBlock(block) || problem->IsParameterBlockConstant(block)) continue;
     options.parameter_blocks.push_back(block);
     offset[block] = size;
-    if (block == newest) newest_at = size;
+    if (block == wanted) pose_at = size;
     size += problem->ParameterBlockTangentSize(block);
   }
   ceres::CRSMatrix crs;
@@ -290,42 +397,67 @@ void WindowCovariance(PoseGraph* graph, ceres::Problem* problem, SolveReport* re
       }
     }
   }
-  // The columns asked for: the newest pose's and each free landmark's.
-  std::vector<int> columns{newest_at, newest_at + 1, newest_at + 2};
+  // The columns asked for: the pose's and each free landmark's.
+  std::vector<int> columns{pose_at, pose_at + 1, pose_at + 2};
   std::vector<int> landmark_at;
   for (const int j : report->free_landmarks) {
     landmark_at.push_back(offset.at(graph->landmarks[j].position.data()));
     columns.push_back(landmark_at.back());
     columns.push_back(landmark_at.back() + 1);
   }
+  std::vector<std::pair<int, int>> others;  // (pose, its column), for the free ones.
+  for (const int k : other_poses) {
+    const auto at = offset.find(graph->poses[k].x.data());
+    if (k == pose || at == offset.end()) continue;
+    others.emplace_back(k, static_cast<int>(columns.size()));
+    for (int i = 0; i < 3; ++i) columns.push_back(at->second + i);
+  }
   Eigen::MatrixXd unit = Eigen::MatrixXd::Zero(size, static_cast<int>(columns.size()));
   for (size_t c = 0; c < columns.size(); ++c) unit(columns[c], static_cast<int>(c)) = 1.0;
   const Eigen::LLT<Eigen::MatrixXd> llt(information);
   if (llt.info() != Eigen::Success) return;
   const Eigen::MatrixXd covariance = llt.solve(unit);  // size x columns.
-  report->pose_covariance = covariance.block<3, 3>(newest_at, 0);
+  report->pose_covariance = covariance.block<3, 3>(pose_at, 0);
   for (size_t k = 0; k < landmark_at.size(); ++k) {
     const int column = 3 + 2 * static_cast<int>(k);
     report->landmark_covariance.push_back(covariance.block<2, 2>(landmark_at[k], column));
-    report->cross_covariance.push_back(covariance.block<3, 2>(newest_at, column));
+    report->cross_covariance.push_back(covariance.block<3, 2>(pose_at, column));
+  }
+  for (const auto& [k, column] : others) {
+    report->other_pose_covariance.emplace_back(
+        k, covariance.block<3, 3>(offset.at(graph->poses[k].x.data()), column));
   }
   report->covariance_ok = true;
 }
 
 }  // namespace
 
-double SightingChi2(const PoseGraph& graph, const ObservationModel& sensor, int sighting) {
+void EvaluateRobotSighting(const RobotSightingFactor& factor, const ObservationModel& sensor,
+                           const Eigen::Vector3d& a, const Eigen::Vector3d& b, double range_bias,
+                           Eigen::Vector2d* residual, Eigen::Matrix<double, 2, 3>* J_a,
+                           Eigen::Matrix<double, 2, 3>* J_b, Eigen::Vector2d* J_bias) {
+  const RobotSightingCost cost(sensor, factor);
+  const double* parameters[3] = {a.data(), b.data(), &range_bias};
+  Eigen::Matrix<double, 2, 3, Eigen::RowMajor> ja, jb;
+  double* jacobians[3] = {ja.data(), jb.data(), J_bias->data()};
+  cost.Evaluate(parameters, residual->data(), jacobians);
+  *J_a = ja;
+  *J_b = jb;
+}
+
+double SightingChi2(const PoseGraph& graph, const GraphSensors& sensors, int sighting) {
   const SightingFactor& factor = graph.sightings[sighting];
-  const Eigen::Vector3d& x = graph.poses[factor.pose].x;
-  const Eigen::Vector2d z_hat = sensor.Predict(
+  const GraphPose& pose = graph.poses[factor.pose];
+  const Eigen::Vector3d& x = pose.x;
+  const Eigen::Vector2d z_hat = sensors[pose.robot]->Predict(
       Pose2{x.x(), x.y(), x.z()}, graph.landmarks[factor.landmark].position, nullptr, nullptr);
-  const Eigen::Vector2d error(z_hat.x() + graph.range_bias - factor.z.x(),
+  const Eigen::Vector2d error(z_hat.x() + graph.robots[pose.robot].range_bias - factor.z.x(),
                               WrapAngle(z_hat.y() - factor.z.y()));
   return (factor.sqrt_information * error).squaredNorm();
 }
 
 SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& options,
-                           const ObservationModel& sensor, PoseGraph* graph) {
+                           const GraphSensors& sensors, PoseGraph* graph) {
   SolveReport report;
   const int n = static_cast<int>(graph->poses.size());
   if (n == 0) return report;
@@ -337,60 +469,72 @@ SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& optio
   problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   ceres::Problem problem(problem_options);
   const std::unique_ptr<ceres::LossFunction> loss = MakeLoss(options);
-  double* calibration = graph->odometry_calibration.data();
-  double* range_bias = &graph->range_bias;
+  const auto pose_block = [&](int k) { return graph->poses[k].x.data(); };
 
-  for (int k = std::max(first_free - 1, 0); k + 1 < n; ++k) {
+  for (int k = std::max(first_free, 1); k < n; ++k) {
+    const GraphPose& pose = graph->poses[k];
+    if (pose.previous < 0) continue;
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<OdometryResidual, 3, 3, 3, 3>(
-                                 new OdometryResidual{&graph->odometry[k]}),
-                             nullptr, graph->poses[k].x.data(), graph->poses[k + 1].x.data(),
-                             calibration);
+                                 new OdometryResidual{&graph->odometry[k - 1]}),
+                             nullptr, pose_block(pose.previous), pose_block(k),
+                             graph->robots[pose.robot].odometry_calibration.data());
   }
   std::vector<int> used;
   CollectSightings(effective, *graph, &used, &report.free_landmarks);
   for (const int s : used) {
     const SightingFactor& factor = graph->sightings[s];
-    problem.AddResidualBlock(new SightingCost(sensor, factor), loss.get(),
-                             graph->poses[factor.pose].x.data(),
-                             graph->landmarks[factor.landmark].position.data(), range_bias);
+    const int robot = graph->poses[factor.pose].robot;
+    problem.AddResidualBlock(
+        new SightingCost(*sensors[robot], factor), loss.get(), pose_block(factor.pose),
+        graph->landmarks[factor.landmark].position.data(), &graph->robots[robot].range_bias);
+  }
+  for (const RobotSightingFactor& factor : graph->robot_sightings) {
+    if (factor.pose < first_free && factor.observed_pose < first_free) continue;
+    const int robot = graph->poses[factor.pose].robot;
+    problem.AddResidualBlock(new RobotSightingCost(*sensors[robot], factor), loss.get(),
+                             pose_block(factor.pose), pose_block(factor.observed_pose),
+                             &graph->robots[robot].range_bias);
   }
   for (int k = 0; k < first_free; ++k) {
-    if (problem.HasParameterBlock(graph->poses[k].x.data())) {
-      problem.SetParameterBlockConstant(graph->poses[k].x.data());
-    }
+    if (problem.HasParameterBlock(pose_block(k))) problem.SetParameterBlockConstant(pose_block(k));
   }
-  if (first_free == 0) {
-    double* x0 = graph->poses[0].x.data();
-    if (graph->first_pose_sqrt_information.isZero()) {
+  for (const GraphRobot& robot : graph->robots) {
+    if (robot.first_pose < first_free) continue;  // Fixed, or not started.
+    double* x0 = pose_block(robot.first_pose);
+    if (robot.first_pose_sqrt_information.isZero()) {
       if (problem.HasParameterBlock(x0)) problem.SetParameterBlockConstant(x0);
     } else {
       problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<PosePrior, 3, 3>(new PosePrior{graph}), nullptr, x0);
+          new ceres::AutoDiffCostFunction<PosePrior, 3, 3>(new PosePrior{&robot}), nullptr, x0);
     }
   }
-  // The calibration: free in a full optimization where enabled, else constant.
-  if (problem.HasParameterBlock(calibration)) {
-    const Eigen::Vector3d& weight = graph->calibration_prior_weight;
-    std::vector<int> fixed;
-    for (int i = 0; i < 3; ++i) {
-      if (!scope.calibration_free || weight(i) == 0.0) fixed.push_back(i);
+  // Each robot's calibration: free in a full optimization where enabled, else constant.
+  for (GraphRobot& robot : graph->robots) {
+    double* calibration = robot.odometry_calibration.data();
+    if (problem.HasParameterBlock(calibration)) {
+      const Eigen::Vector3d& weight = graph->calibration_prior_weight;
+      std::vector<int> fixed;
+      for (int i = 0; i < 3; ++i) {
+        if (!scope.calibration_free || weight(i) == 0.0) fixed.push_back(i);
+      }
+      if (fixed.size() == 3) {
+        problem.SetParameterBlockConstant(calibration);
+      } else {
+        problem.AddResidualBlock(
+            new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(new CalibrationPrior{weight}),
+            nullptr, calibration);
+        if (!fixed.empty()) problem.SetManifold(calibration, new ceres::SubsetManifold(3, fixed));
+      }
     }
-    if (fixed.size() == 3) {
-      problem.SetParameterBlockConstant(calibration);
-    } else {
-      problem.AddResidualBlock(
-          new ceres::AutoDiffCostFunction<CalibrationPrior, 3, 3>(new CalibrationPrior{weight}),
-          nullptr, calibration);
-      if (!fixed.empty()) problem.SetManifold(calibration, new ceres::SubsetManifold(3, fixed));
-    }
-  }
-  if (problem.HasParameterBlock(range_bias)) {
-    if (!scope.calibration_free || graph->range_bias_prior_weight == 0.0) {
-      problem.SetParameterBlockConstant(range_bias);
-    } else {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<RangeBiasPrior, 1, 1>(
-                                   new RangeBiasPrior{graph->range_bias_prior_weight}),
-                               nullptr, range_bias);
+    double* range_bias = &robot.range_bias;
+    if (problem.HasParameterBlock(range_bias)) {
+      if (!scope.calibration_free || graph->range_bias_prior_weight == 0.0) {
+        problem.SetParameterBlockConstant(range_bias);
+      } else {
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<RangeBiasPrior, 1, 1>(
+                                     new RangeBiasPrior{graph->range_bias_prior_weight}),
+                                 nullptr, range_bias);
+      }
     }
   }
 
@@ -409,7 +553,10 @@ SolveReport SolvePoseGraph(const SolveScope& scope, const SmootherOptions& optio
   report.final_cost = summary.final_cost;
   for (int k = first_free; k < n; ++k) graph->poses[k].x.z() = WrapAngle(graph->poses[k].x.z());
 
-  if (scope.covariance) WindowCovariance(graph, &problem, &report);
+  if (scope.covariance) {
+    WindowCovariance(scope.covariance_pose < 0 ? n - 1 : scope.covariance_pose, scope.other_poses,
+                     graph, &problem, &report);
+  }
   return report;
 }
 

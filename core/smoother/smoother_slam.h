@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "core/common/landmark_grid.h"
-#include "core/filter/slam_filter.h"
+#include "core/filter/team_filter.h"
 #include "core/motion/motion_model.h"
 #include "core/smoother/pose_graph.h"
 
@@ -32,13 +32,36 @@ namespace rsp::core {
 //               outside the window keeps its last marginal, widened by the odometry's variance
 //               accumulated since it was last seen (the drift a loop closure must absorb).
 // Every change of past poses is reported as a TrajectoryRevision.
-class SmootherSlam : public SlamFilter {
+// A team (TeamFilter) is one graph: a keyframe chain per robot, interleaved in time order (the
+// window is the team's newest window_poses keyframes, whichever robots made them), each robot
+// with its own odometry calibration and range bias, and sightings of robots as factors between
+// two robots' keyframes. A robot's chain starts at its first input.
+class SmootherSlam : public TeamFilter {
  public:
   SmootherSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
                const MotionNoiseOptions& noise, const ObservationModel& sensor,
                const SmootherOptions& options, double grid_cell_m,
                const CalibrationSetup& calibration = {});
+  // A team: one robot per initial pose (at least one), robot 0 selected.
+  SmootherSlam(const std::vector<PoseEstimate>& robots,
+               std::shared_ptr<const MotionModel> motion_model, const MotionNoiseOptions& noise,
+               const ObservationModel& sensor, const SmootherOptions& options, double grid_cell_m,
+               const CalibrationSetup& calibration = {});
   ~SmootherSlam() override;  // Waits for a background optimization.
+
+  // TeamFilter.
+  void SetRobotModels(int robot, std::shared_ptr<const MotionModel> motion_model,
+                      const MotionNoiseOptions& noise, const ObservationModel& sensor) override;
+  int AddRobot(const PoseEstimate& initial) override;
+  void SelectRobot(int robot) override { active_ = robot; }
+  int robot_count() const override { return static_cast<int>(robots_.size()); }
+  PoseEstimate robot_pose(int robot) const override;
+  // The two robots' poses taken as independent (the smoother keeps no joint marginal of them).
+  LandmarkPrediction PredictRobotObservation(int other) const override;
+  // A factor between the two robots' newest keyframes, the odometry since each held fixed (its
+  // variance added to the noise): no keyframe. The next window solve (the team's next scan with
+  // a match) takes it.
+  Status ObserveRobot(int other, const RangeBearing& observation) override;
 
   void SetTime(double time) override;
   void Predict(const Increment& increment, double dt) override;
@@ -57,7 +80,7 @@ class SmootherSlam : public SlamFilter {
   std::optional<int64_t> FindByKnownId(int64_t known_id) const override;
   LandmarkPrediction PredictObservation(int64_t landmark_id) const override;
 
-  PoseEstimate pose() const override;
+  PoseEstimate pose() const override { return robot_pose(active_); }
   std::vector<LandmarkEstimate> landmarks() const override;
   std::optional<LandmarkEstimate> landmark(int64_t landmark_id) const override;
   int landmark_count() const override { return static_cast<int>(slot_of_id_.size()); }
@@ -83,12 +106,41 @@ class SmootherSlam : public SlamFilter {
     int sightings = 0;
   };
 
-  int newest() const { return static_cast<int>(graph_.poses.size()) - 1; }
-  double now() const { return time_known_ ? time_ : elapsed_; }  // A keyframe's time stamp.
+  // A robot's models and its odometry since its newest keyframe.
+  struct RobotRun {
+    std::shared_ptr<const MotionModel> motion_model;
+    MotionNoiseOptions noise;
+    std::shared_ptr<const ObservationModel> sensor;
+    PoseEstimate initial;  // Until its first keyframe.
+    int keyframe = -1;     // Its newest keyframe; -1: none yet (a chain starts at its first input).
+    // The odometry run since the newest keyframe, integrated in its frame.
+    Pose2 run;
+    Eigen::Matrix3d run_covariance = Eigen::Matrix3d::Zero();
+    Eigen::Matrix3d run_J_c = Eigen::Matrix3d::Zero();
+    bool run_moved = false;
+    Pose2 current;
+    Eigen::Matrix3d keyframe_covariance = Eigen::Matrix3d::Zero();
+    double time = 0.0;
+    double elapsed = 0.0;  // Since construction, before the first SetTime.
+    bool time_known = false;
+    double now() const { return time_known ? time : elapsed; }  // A keyframe's time stamp.
+  };
+
+  RobotRun& active() { return robots_[active_]; }
+  const RobotRun& active() const { return robots_[active_]; }
+  int newest() const { return active().keyframe; }  // The selected robot's newest keyframe.
   Pose2 Keyframe(int k) const { return Pose2::FromVector(graph_.poses[k].x); }
-  void EnsureKeyframe();  // Ends the odometry run since the newest keyframe with a new one.
-  void RefreshCurrent();  // current_ from the newest keyframe and the run since it.
-  Eigen::Matrix<double, 3, 3> CurrentFromKeyframe() const;  // d current / d keyframe.
+  void AppendRobot(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
+                   const MotionNoiseOptions& noise, std::shared_ptr<const ObservationModel> sensor);
+  void StartChain(RobotRun* robot, int r);  // Its first keyframe, where its input starts.
+  void StartActive() {
+    if (active().keyframe < 0) StartChain(&active(), active_);
+  }
+  void EnsureKeyframe();  // Ends the selected robot's odometry run with a new keyframe.
+  void RefreshCurrent(RobotRun* robot);  // current from the newest keyframe and the run since.
+  void RefreshAll();
+  Eigen::Matrix<double, 3, 3> CurrentFromKeyframe(const RobotRun& robot) const;
+  GraphSensors Sensors() const;
   void SolveWindow();
   void ReviseFrom(int first_pose);
   void LaunchFull();  // Copies the graph and starts a full optimization of the copy.
@@ -100,29 +152,17 @@ class SmootherSlam : public SlamFilter {
   std::pair<double, double> RecentNis(const PoseGraph& graph,
                                       const std::vector<int>& sightings) const;
 
-  std::shared_ptr<const MotionModel> motion_model_;
-  MotionNoiseOptions noise_;
-  std::shared_ptr<const ObservationModel> sensor_;
   SmootherOptions options_;
   CalibrationSetup calibration_;
   PoseGraph graph_;
   std::vector<LandmarkState> states_;   // By graph slot.
-  std::vector<Eigen::Vector2d> drift_;  // Per keyframe: summed odometry variance (xy, theta).
+  std::vector<Eigen::Vector2d> drift_;  // Per keyframe: its chain's summed odometry variance.
   std::unordered_map<int64_t, int> slot_of_id_;
   std::unordered_map<int64_t, int64_t> id_of_known_id_;
   LandmarkGrid grid_;
   int64_t next_id_ = 1;
-
-  // The odometry run since the newest keyframe, integrated in its frame.
-  Pose2 run_;
-  Eigen::Matrix3d run_covariance_ = Eigen::Matrix3d::Zero();
-  Eigen::Matrix3d run_J_c_ = Eigen::Matrix3d::Zero();
-  bool run_moved_ = false;
-  Pose2 current_;
-  Eigen::Matrix3d keyframe_covariance_ = Eigen::Matrix3d::Zero();
-  double time_ = 0.0;
-  double elapsed_ = 0.0;  // Since construction, before the first SetTime.
-  bool time_known_ = false;
+  std::vector<RobotRun> robots_;
+  int active_ = 0;
 
   LandmarkChanges changes_;
   std::optional<int> revised_from_;  // First keyframe revised since TakeTrajectoryRevision.

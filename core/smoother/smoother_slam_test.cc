@@ -378,4 +378,91 @@ TEST(SmootherSlamMergeTest, AMergeOfTwoPostsIsRefusedAndChangesNothing) {
 }
 
 }  // namespace
+// A robot sighting's analytic Jacobians, offsets past both keyframes included, against central
+// differences; also with the observed robot straight behind (the bearing wraps at pi).
+TEST(SmootherTeamTest, ARobotSightingHasTheCentralDifferenceJacobians) {
+  const RangeBearingModel sensor({0.12, 0.03, 0.1});
+  for (const double behind : {0.0, 1.0}) {
+    RobotSightingFactor factor;
+    factor.offset = {0.3, -0.1, 0.2};
+    factor.observed_offset = {-0.2, 0.25, -0.4};
+    factor.z = {2.0, behind ? kPi - 0.01 : 0.3};
+    factor.sqrt_information << 20.0, 3.0, 0.0, 40.0;
+    const Eigen::Vector3d a(0.5, -0.3, 0.4 + behind * kPi);
+    const Eigen::Vector3d b(behind ? -1.3 : 2.1, behind ? -1.2 : 1.1, -0.7);
+    const double bias = 0.05;
+    Eigen::Vector2d r, J_bias;
+    Eigen::Matrix<double, 2, 3> J_a, J_b;
+    EvaluateRobotSighting(factor, sensor, a, b, bias, &r, &J_a, &J_b, &J_bias);
+    const auto residual = [&](const Eigen::Vector3d& pa, const Eigen::Vector3d& pb, double c) {
+      Eigen::Vector2d out, unused_bias;
+      Eigen::Matrix<double, 2, 3> unused_a, unused_b;
+      EvaluateRobotSighting(factor, sensor, pa, pb, c, &out, &unused_a, &unused_b, &unused_bias);
+      return out;
+    };
+    const double h = 1e-6;
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::Vector3d e = h * Eigen::Vector3d::Unit(i);
+      const Eigen::Vector2d da = (residual(a + e, b, bias) - residual(a - e, b, bias)) / (2 * h);
+      const Eigen::Vector2d db = (residual(a, b + e, bias) - residual(a, b - e, bias)) / (2 * h);
+      EXPECT_LT((da - J_a.col(i)).norm(), 1e-5) << "keyframe a, column " << i;
+      EXPECT_LT((db - J_b.col(i)).norm(), 1e-5) << "keyframe b, column " << i;
+    }
+    const Eigen::Vector2d dc = (residual(a, b, bias + h) - residual(a, b, bias - h)) / (2 * h);
+    EXPECT_LT((dc - J_bias).norm(), 1e-5);
+  }
+}
+
+// Two robots standing still, robot 0 known, robot 1 with a loose prior 0.5 m off: robot 0's
+// sightings of robot 1 (noise-free, from two headings) put robot 1 where it is, and a team
+// saved between them goes on bit for bit.
+TEST(SmootherTeamTest, SightingsOfARobotPlaceItAndASavedTeamGoesOnBitForBit) {
+  const RangeBearingModel sensor({0.0, 0.0, 0.0});
+  const Pose2 truth{2.0, 1.0, 0.3};
+  const PoseEstimate known{{0.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-10};
+  const PoseEstimate loose{{2.3, 0.6, 0.3}, Eigen::Vector3d(0.25, 0.25, 1e-6).asDiagonal()};
+  SmootherOptions options;
+  const auto make = [&] {
+    return SmootherSlam({known, loose}, std::make_shared<OdometryModel>(), MotionNoiseOptions{},
+                        sensor, options, 5.0);
+  };
+  SmootherSlam team = make(), restored = make();
+  EXPECT_EQ(team.robot_count(), 2);
+  const Eigen::Vector2d landmark(1.0, 3.0);
+  const auto step = [&](SmootherSlam* filter, int k) {
+    filter->SelectRobot(0);
+    filter->SetTime(k * 0.1);
+    // Robot 0 turns on the spot between sightings; a landmark gives the window its solves.
+    filter->Predict(Increment{0.0, 0.2}, 0.1);
+    const Pose2 pose = filter->pose().pose;
+    const Eigen::Vector2d z = sensor.Predict(pose, truth.translation(), nullptr, nullptr);
+    EXPECT_TRUE(filter->ObserveRobot(1, Observation(z, kNoKnownId, 0.01, 0.005)).ok());
+    const Eigen::Vector2d z_landmark = sensor.Predict(pose, landmark, nullptr, nullptr);
+    if (filter->landmark_count() == 0) {
+      filter->AddLandmark(Observation(z_landmark));
+    } else {
+      EXPECT_TRUE(filter->Update({Observation(z_landmark)}, {{0, 1}}).ok());
+    }
+  };
+  for (int k = 0; k < 6; ++k) step(&team, k);
+  StateWriter out;
+  ASSERT_TRUE(team.SaveState(&out));
+  const std::string bytes = out.Take();
+  StateReader in(bytes);
+  ASSERT_TRUE(restored.LoadState(&in).ok());
+  for (int k = 6; k < 12; ++k) {
+    step(&team, k);
+    step(&restored, k);
+  }
+  team.Finish();
+  restored.Finish();
+  EXPECT_LT((team.robot_pose(1).pose.translation() - truth.translation()).norm(), 1e-3);
+  ASSERT_EQ(team.graph().poses.size(), restored.graph().poses.size());
+  for (size_t k = 0; k < team.graph().poses.size(); ++k) {
+    EXPECT_EQ(team.graph().poses[k].x, restored.graph().poses[k].x) << "keyframe " << k;
+  }
+  EXPECT_EQ(team.ObserveRobot(0, Observation({1.0, 0.0})).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(team.ObserveRobot(2, Observation({1.0, 0.0})).code(), StatusCode::kInvalidArgument);
+}
+
 }  // namespace rsp::core

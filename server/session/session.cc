@@ -104,6 +104,7 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
     collator_ = std::make_unique<TimeCollator<QueuedInput>>(
         team_->robot_count(), limits.team_wait, static_cast<size_t>(limits.input_queue_capacity),
         TimeCollator<QueuedInput>::Clock::now());
+    team_robots_ = team_->robot_count();
   }
   summary_.pose = lead().pose();
   summary_.robot_time = lead().time();
@@ -129,10 +130,14 @@ EnqueueResult Session::Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink>
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
     if (closing_) return EnqueueResult::kClosed;
-    if (static_cast<int>(queue_.size()) >= limits_.input_queue_capacity) {
+    const int robots = team_robots_.load();
+    const int robot = static_cast<int>(input.robot_id);
+    if (static_cast<int>(queue_.size()) >= limits_.input_queue_capacity ||
+        (robots > 1 && queued_by_robot_[robot] >= limits_.input_queue_capacity / robots)) {
       space_waiters_.push_back(sink);
       return EnqueueResult::kFull;
     }
+    if (robots > 1) ++queued_by_robot_[robot];
     queue_.push_back({std::move(input), std::move(sink)});
   }
   queue_changed_.notify_one();
@@ -201,6 +206,10 @@ void Session::Run() {
       for (size_t k = 0; k < n; ++k) {
         batch.push_back(std::move(queue_.front()));
         queue_.pop_front();
+        const auto queued = queued_by_robot_.find(static_cast<int>(batch.back().input.robot_id));
+        if (queued != queued_by_robot_.end() && --queued->second == 0) {
+          queued_by_robot_.erase(queued);
+        }
       }
       waiters.swap(space_waiters_);
     }
@@ -223,12 +232,14 @@ void Session::Run() {
       while (auto next = collator_->Pop(now, /*drain=*/stop)) batch.push_back(std::move(*next));
       if (batch.empty() && !stop) continue;
     }
+    const auto handling = std::chrono::steady_clock::now();
     for (auto& queued : batch) {
       // Closing (DeleteSession, a stopping server) stops after the input being applied: what
       // is still queued is not acknowledged, and its clients resend it.
       outcomes.push_back(close_requested_ ? Abandoned(queued.input)
                                           : Handle(queued.input, /*journal=*/true));
     }
+    if (collator_) collator_->Credit(std::chrono::steady_clock::now() - handling);
     std::vector<std::shared_ptr<OutcomeSink>> sinks;
     sinks.reserve(batch.size());
     for (auto& queued : batch) sinks.push_back(std::move(queued.sink));

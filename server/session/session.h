@@ -308,6 +308,13 @@ class Session {
   mutable std::mutex queue_mutex_;
   std::condition_variable queue_changed_;
   std::deque<QueuedInput> queue_;
+  // A team's robots share the queue fairly: each may hold capacity / robots of it, so a slow
+  // worker's freed room cannot all go to the robots ahead while the one the collation waits for
+  // is refused (MRCLAM D1, five smoother robots: the collation then overflowed and released the
+  // others' inputs past it, 3,515 of 6,453 sightings out of time; 1,379 with the shares). Its
+  // robots' queued counts.
+  std::map<int, int> queued_by_robot_;
+  std::atomic<int> team_robots_{0};  // 0: not a team.
   std::vector<std::weak_ptr<OutcomeSink>> space_waiters_;
   bool closing_ = false;
   std::atomic<bool> close_requested_{false};  // closing_, read by the worker between inputs.

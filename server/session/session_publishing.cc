@@ -142,6 +142,7 @@ void Session::Publish(bool final) {
     const auto& merges = team_->merges();
     update.merges.assign(merges.begin() + static_cast<ptrdiff_t>(published_merges_), merges.end());
     published_merges_ = merges.size();
+    revision = team_->TakeTrajectoryRevision();
   } else {
     update.pose = pipeline_->pose();
     update.robot_time = pipeline_->time();

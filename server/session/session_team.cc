@@ -117,6 +117,7 @@ void Session::MakeRoomForRobots() {
   }
   const auto now = TimeCollator<QueuedInput>::Clock::now();
   while (collator_->robots() < team_->robot_count()) collator_->AddRobot(now);
+  team_robots_ = team_->robot_count();
 }
 
 RobotState Session::TeamRobot(int r) const {

@@ -19,8 +19,8 @@ namespace rsp::server {
 // its own order (its acknowledgements do); across streams, the input with the earliest time is
 // released once every other robot of the team has sent something at least as late, so nothing
 // older can still come from it. A robot is not waited for once its input has ended (Finish) or
-// it has sent nothing for `stale_after` of wall time (a dropped link, a robot not switched on:
-// the count starts when the collator is made); past `capacity` held items the earliest goes
+// it has sent nothing for `stale_after` of wall time the worker spent waiting (a dropped link,
+// a robot not switched on: the count starts when the collator is made; see Credit); past `capacity` held items the earliest goes
 // regardless. Live robots stream in real time, so an input waits about one message period of
 // the slowest robot; a replay faster than real time goes at the pace of its slowest stream.
 // Not thread-safe (the session's worker owns it).
@@ -67,6 +67,12 @@ class TimeCollator {
     robots_.push_back(robot);
   }
   int robots() const { return static_cast<int>(robots_.size()); }
+
+  // The worker was busy applying inputs for `busy`: no stream could be heard meanwhile (each
+  // waits for the worker's queue), so that time is not a robot's silence.
+  void Credit(Clock::duration busy) {
+    for (Robot& robot : robots_) robot.last_arrival += busy;
+  }
 
   // The robot's input has ended: it is not waited for until it sends again.
   void Finish(int robot) {

@@ -38,6 +38,22 @@ TEST(TimeCollatorTest, TwoRobotsStreamsComeOutInRobotTimeOrderEachInItsOwnOrder)
   EXPECT_EQ(collator.reordered(), 1u) << "a2 arrived before b1 and went after it";
 }
 
+// Time the worker spent applying inputs is not silence: a robot is stale only after
+// stale_after of the worker's waiting.
+TEST(TimeCollatorTest, TimeSpentBusyIsNotARobotsSilence) {
+  const auto start = Collator::Clock::now();
+  Collator collator(2, kStale, 100, start);
+  collator.Push("a", 0, 1.0, "a1", start);
+  collator.Push("b", 1, 1.0, "b1", start);
+  EXPECT_EQ(PopAll(&collator, start).size(), 2u);
+  collator.Push("a", 0, 2.0, "a2", start);
+  collator.Credit(milliseconds(800));  // Applying a1 and b1 took 0.8 s.
+  EXPECT_TRUE(PopAll(&collator, start + milliseconds(900)).empty())
+      << "robot 1 was silent for 0.1 s of waiting, not 0.9 s";
+  EXPECT_EQ(PopAll(&collator, start + milliseconds(1400)), (std::vector<std::string>{"a2"}))
+      << "0.6 s of waiting: robot 1 is stale";
+}
+
 // A robot outside the team (one joining: its join and first inputs come before it is in)
 // waits for the others and is waited for by none; once added, it is waited for, and what of it
 // was held already counts as its own.
