@@ -42,8 +42,8 @@ size_t Session::EstimateMemoryBytes(const core::PipelineOptions& options,
   const size_t pipelines = team ? std::max<size_t>({1, team->starts.size(),
                                                     static_cast<size_t>(team->options.max_robots)})
                                 : 1;
-  // A team's collation holds up to a queue's worth of inputs beside the queue.
-  const size_t queues = team ? 2 : 1;
+  // A team's collation holds up to two queues' worth of inputs beside the queue.
+  const size_t queues = team ? 3 : 1;
   return pipelines * core::EstimatePeakMemoryBytes(options) +
          queues * static_cast<size_t>(limits.input_queue_capacity) * scan +
          limits.max_trajectory_poses * sizeof(TimedPose) + saved_map;
@@ -181,19 +181,50 @@ uint64_t Session::LastSequence(const std::string& stream_id) const {
   return sequences_.Last(stream_id);
 }
 
+bool Session::QueueHoldsAny(const std::vector<int>& robots) const {
+  return std::any_of(queue_.begin(), queue_.end(), [&](const QueuedInput& queued) {
+    return std::find(robots.begin(), robots.end(), queued.input.robot_id) != robots.end();
+  });
+}
+
+void Session::TakeFromQueue(const std::vector<int>& robots, std::vector<QueuedInput>* batch) {
+  // Each stream's order is kept: past an item left behind, its stream gives nothing more.
+  std::deque<QueuedInput> rest;
+  std::vector<std::string> passed;
+  for (QueuedInput& queued : queue_) {
+    const std::string& stream = queued.input.stream_id;
+    const bool wanted =
+        std::find(robots.begin(), robots.end(), queued.input.robot_id) != robots.end();
+    if (wanted && batch->size() < kMaxBatch &&
+        std::find(passed.begin(), passed.end(), stream) == passed.end()) {
+      batch->push_back(std::move(queued));
+      continue;
+    }
+    if (std::find(passed.begin(), passed.end(), stream) == passed.end()) passed.push_back(stream);
+    rest.push_back(std::move(queued));
+  }
+  queue_ = std::move(rest);
+}
+
 void Session::Run() {
   std::vector<QueuedInput> batch;
   std::vector<InputOutcome> outcomes;
   for (;;) {
     std::vector<std::weak_ptr<OutcomeSink>> waiters;
     bool stop = false;
+    // A full collation takes from the queue only the robots it waits for.
+    std::vector<int> awaited;
+    if (collator_ && collator_->full()) {
+      awaited = collator_->Awaited(TimeCollator<QueuedInput>::Clock::now());
+    }
     {
       std::unique_lock<std::mutex> lock(queue_mutex_);
       // Idle a moment: watchers whose pose-rate thinning skipped the latest pose get it now,
       // so that none stays on a stale pose when the input pauses or ends.
       const bool holding = collator_ && collator_->held() > 0;
-      while (!queue_changed_.wait_for(lock, holding ? kCollateRetry : kIdlePoseFlush,
-                                      [&] { return closing_ || !queue_.empty(); })) {
+      while (!queue_changed_.wait_for(lock, holding ? kCollateRetry : kIdlePoseFlush, [&] {
+        return closing_ || (awaited.empty() ? !queue_.empty() : QueueHoldsAny(awaited));
+      })) {
         if (holding) break;  // A held stream's partner may have gone quiet: collate again.
         lock.unlock();
         SendSkippedPoses();
@@ -202,11 +233,17 @@ void Session::Run() {
       }
       stop = closing_;
       // Closing takes the whole queue at once: it is abandoned below, not applied.
-      const size_t n = stop ? queue_.size() : std::min(queue_.size(), kMaxBatch);
-      for (size_t k = 0; k < n; ++k) {
-        batch.push_back(std::move(queue_.front()));
-        queue_.pop_front();
-        const auto queued = queued_by_robot_.find(static_cast<int>(batch.back().input.robot_id));
+      if (stop || awaited.empty()) {
+        const size_t n = stop ? queue_.size() : std::min(queue_.size(), kMaxBatch);
+        for (size_t k = 0; k < n; ++k) {
+          batch.push_back(std::move(queue_.front()));
+          queue_.pop_front();
+        }
+      } else {
+        TakeFromQueue(awaited, &batch);
+      }
+      for (const QueuedInput& taken : batch) {
+        const auto queued = queued_by_robot_.find(static_cast<int>(taken.input.robot_id));
         if (queued != queued_by_robot_.end() && --queued->second == 0) {
           queued_by_robot_.erase(queued);
         }

@@ -226,6 +226,10 @@ class Session {
     SensorInput input;
     std::shared_ptr<OutcomeSink> sink;
   };
+  // Under queue_mutex_: whether the queue holds an input of these robots, and those inputs
+  // moved into `batch` (at most kMaxBatch), each stream's order kept.
+  bool QueueHoldsAny(const std::vector<int>& robots) const;
+  void TakeFromQueue(const std::vector<int>& robots, std::vector<QueuedInput>* batch);
   // A team's inputs across its streams, in robot-time order (worker only).
   std::unique_ptr<TimeCollator<QueuedInput>> collator_;
 
@@ -308,13 +312,12 @@ class Session {
   mutable std::mutex queue_mutex_;
   std::condition_variable queue_changed_;
   std::deque<QueuedInput> queue_;
-  // A team's robots share the queue fairly: each may hold capacity / robots of it, so a slow
-  // worker's freed room cannot all go to the robots ahead while the one the collation waits for
-  // is refused (MRCLAM D1, five smoother robots: the collation then overflowed and released the
-  // others' inputs past it, 3,515 of 6,453 sightings out of time; 1,379 with the shares). Its
-  // robots' queued counts.
-  std::map<int, int> queued_by_robot_;
-  std::atomic<int> team_robots_{0};  // 0: not a team.
+  // A team's robots share the queue: each may hold capacity / robots of it, so the robot a
+  // full collation waits for always has room, and the worker takes it past the others
+  // (TakeFromQueue). Without both, a slow worker's collation released the robots ahead past a
+  // lagging one (MRCLAM D1, five smoother robots: 3,515 of 6,453 sightings out of time).
+  std::map<int, int> queued_by_robot_;  // Its robots' queued counts.
+  std::atomic<int> team_robots_{0};     // 0: not a team.
   std::vector<std::weak_ptr<OutcomeSink>> space_waiters_;
   bool closing_ = false;
   std::atomic<bool> close_requested_{false};  // closing_, read by the worker between inputs.

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cstdint>
 #include <deque>
+#include <iterator>
 #include <limits>
 #include <map>
 #include <optional>
@@ -20,10 +21,11 @@ namespace rsp::server {
 // released once every other robot of the team has sent something at least as late, so nothing
 // older can still come from it. A robot is not waited for once its input has ended (Finish) or
 // it has sent nothing for `stale_after` of wall time the worker spent waiting (a dropped link,
-// a robot not switched on: the count starts when the collator is made; see Credit); past `capacity` held items the earliest goes
-// regardless. Live robots stream in real time, so an input waits about one message period of
-// the slowest robot; a replay faster than real time goes at the pace of its slowest stream.
-// Not thread-safe (the session's worker owns it).
+// a robot not switched on: the count starts when the collator is made; see Credit). Holding
+// `capacity` items it is full: the worker then brings only what it waits for (Awaited); past
+// twice that the earliest goes regardless. Live robots stream in real time, so an input waits
+// about one message period of the slowest robot; a replay faster than real time goes at the
+// pace of its slowest stream. Not thread-safe (the session's worker owns it).
 template <typename Item>
 class TimeCollator {
  public:
@@ -82,30 +84,10 @@ class TimeCollator {
   // The next item in robot-time order, or nothing while an earlier one may still come (or
   // nothing is held). `drain`: release in order without waiting (closing).
   std::optional<Item> Pop(Clock::time_point now, bool drain = false) {
-    auto earliest = streams_.end();
-    for (auto it = streams_.begin(); it != streams_.end();) {
-      if (it->second.held.empty()) {
-        it = streams_.erase(it);  // Its order is kept by its items; nothing else to keep.
-        continue;
-      }
-      if (earliest == streams_.end() ||
-          it->second.held.front().time < earliest->second.held.front().time) {
-        earliest = it;
-      }
-      ++it;
-    }
+    const auto earliest = Earliest();
     if (earliest == streams_.end()) return std::nullopt;
-    const Held& front = earliest->second.held.front();
-    if (!drain && held_ <= capacity_) {
-      for (size_t r = 0; r < robots_.size(); ++r) {
-        const Robot& robot = robots_[r];
-        // A robot with items held already sent something later than all of them, or queued
-        // them behind this one in its stream (one stream may carry several robots).
-        if (static_cast<int>(r) == front.robot || robot.finished || robot.held > 0) continue;
-        if (robot.last_time < front.time && now - robot.last_arrival < stale_after_) {
-          return std::nullopt;  // Robot r may still send something earlier.
-        }
-      }
+    if (!drain && held_ <= 2 * capacity_ && !Awaited(earliest->second.held.front(), now).empty()) {
+      return std::nullopt;  // A robot may still send something earlier.
     }
     Item item = std::move(earliest->second.held.front().item);
     const uint64_t arrival = earliest->second.held.front().arrival;
@@ -119,6 +101,17 @@ class TimeCollator {
   }
 
   size_t held() const { return held_; }
+  // Held to capacity: the worker should bring only what the earliest item waits for (the
+  // robots ahead wait in the session's queue, where each has its share); past twice the
+  // capacity the earliest goes regardless.
+  bool full() const { return held_ >= capacity_; }
+  // The robots the earliest held item waits for: each has sent nothing as late, holds nothing,
+  // and is neither finished nor stale.
+  std::vector<int> Awaited(Clock::time_point now) const {
+    const auto earliest = Earliest();
+    if (earliest == streams_.end()) return {};
+    return Awaited(earliest->second.held.front(), now);
+  }
   // Items released before one that arrived earlier: the order the collation changed.
   uint64_t reordered() const { return reordered_; }
 
@@ -139,6 +132,40 @@ class TimeCollator {
     bool finished = false;
     int held = 0;  // Its items held now.
   };
+
+  // The stream whose next item is the earliest (end() when nothing is held).
+  typename std::map<std::string, Stream>::const_iterator Earliest() const {
+    auto earliest = streams_.end();
+    for (auto it = streams_.begin(); it != streams_.end(); ++it) {
+      if (it->second.held.empty()) continue;
+      if (earliest == streams_.end() ||
+          it->second.held.front().time < earliest->second.held.front().time) {
+        earliest = it;
+      }
+    }
+    return earliest;
+  }
+  typename std::map<std::string, Stream>::iterator Earliest() {
+    for (auto it = streams_.begin(); it != streams_.end();) {
+      // An empty stream's order is kept by its items: nothing else to keep.
+      it = it->second.held.empty() ? streams_.erase(it) : std::next(it);
+    }
+    const auto found = std::as_const(*this).Earliest();
+    return found == streams_.cend() ? streams_.end() : streams_.find(found->first);
+  }
+  std::vector<int> Awaited(const Held& front, Clock::time_point now) const {
+    std::vector<int> awaited;
+    for (size_t r = 0; r < robots_.size(); ++r) {
+      const Robot& robot = robots_[r];
+      // A robot with items held already sent something later than all of them, or queued
+      // them behind this one in its stream (one stream may carry several robots).
+      if (static_cast<int>(r) == front.robot || robot.finished || robot.held > 0) continue;
+      if (robot.last_time < front.time && now - robot.last_arrival < stale_after_) {
+        awaited.push_back(static_cast<int>(r));
+      }
+    }
+    return awaited;
+  }
 
   const Clock::duration stale_after_;
   const size_t capacity_;

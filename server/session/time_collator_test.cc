@@ -112,18 +112,27 @@ TEST(TimeCollatorTest, OneStreamOfSeveralRobotsIsNeverHeldBehindItself) {
   EXPECT_EQ(collator.reordered(), 0u);
 }
 
-TEST(TimeCollatorTest, PastItsCapacityTheEarliestGoesAndClosingDrainsInOrder) {
+// Full, it says which robots it waits for (the worker brings only theirs); past twice its
+// capacity the earliest goes regardless.
+TEST(TimeCollatorTest, FullItNamesWhatItAwaitsPastTwiceItsCapacityTheEarliestGoes) {
   const auto now = Collator::Clock::now();
   Collator collator(2, kStale, 2, now);
   collator.Push("a", 0, 1.0, "a1", now);
+  EXPECT_FALSE(collator.full());
   collator.Push("a", 0, 2.0, "a2", now);
-  EXPECT_TRUE(PopAll(&collator, now).empty());
-  collator.Push("a", 0, 3.0, "a3", now);  // Three held, over the capacity of two.
+  EXPECT_TRUE(collator.full());
+  EXPECT_EQ(collator.Awaited(now), std::vector<int>{1});
+  collator.Push("a", 0, 3.0, "a3", now);
+  collator.Push("a", 0, 4.0, "a4", now);
+  EXPECT_TRUE(PopAll(&collator, now).empty()) << "four held: robot 1 is still waited for";
+  collator.Push("a", 0, 5.0, "a5", now);  // Five, over twice the capacity of two.
   EXPECT_EQ(PopAll(&collator, now), (std::vector<std::string>{"a1"}));
+  EXPECT_TRUE(collator.Awaited(now + 2 * kStale).empty()) << "robot 1 is stale by then";
   collator.Push("b", 1, 0.5, "b1", now);
+  EXPECT_TRUE(collator.Awaited(now).empty()) << "robot 1 holds an item";
   std::vector<std::string> drained;
   while (auto item = collator.Pop(now, /*drain=*/true)) drained.push_back(*item);
-  EXPECT_EQ(drained, (std::vector<std::string>{"b1", "a2", "a3"}));
+  EXPECT_EQ(drained, (std::vector<std::string>{"b1", "a2", "a3", "a4", "a5"}));
 }
 
 TEST(TimeCollatorTest, AnInputWithoutATimeKeepsItsPlaceInItsStream) {
