@@ -27,9 +27,10 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 # relocalizer's code runs here through the Case Study One map tests and under fuzz_map_files.
 # The remote experiment runs here with the EKF only: the particle filters' runs are filter work
 # (86 s of the stage), and their service path is the EKF's; likewise the particle filters'
-# calibration drive (the EKF's runs here).
+# calibration drive (the EKF's runs here). The smoother's three-robot world (4.5 min here) too:
+# the team smoother's code runs here through SmootherTeamTest and the team EKF's world.
 "$sanitized/core/rsp_core_tests" \
-  --gtest_filter='-RelocalizationTest.*:SavedMapTest.Continuing*:CalibratingPipelineTest.ParticleFilters*'
+  --gtest_filter='-RelocalizationTest.*:SavedMapTest.Continuing*:CalibratingPipelineTest.ParticleFilters*:TeamPipelineTest.ThreeSmootherRobots*'
 "$sanitized/tests/rsp_server_e2e_tests" \
   --gtest_filter='-MapE2eTest.ARelocalizing*:Algorithms/RemoteExperimentTest.*/mpf:Algorithms/RemoteExperimentTest.*/fastslam2'
 "$sanitized/tests/rsp_bridge_e2e_tests"
