@@ -136,7 +136,7 @@ TEST(TeamE2eTest, ATeamRequestThatCannotBeHostedIsRefusedSayingWhy) {
       << streamer.rejections()[0].message();
 }
 
-TEST(TeamE2eTest, ADurableTeamSessionIsRestoredWithEveryRobotWhereItWas) {
+void ExpectADurableTeamSessionIsRestoredWithEveryRobotWhereItWas(pb::Algorithm algorithm) {
   ScratchDir scratch("rsp_team_durability_test");
   server::ServerOptions options = TeamServerOptions();
   options.data_dir = scratch.path();
@@ -148,7 +148,10 @@ TEST(TeamE2eTest, ADurableTeamSessionIsRestoredWithEveryRobotWhereItWas) {
     port = server.server()->port();
     grpc::ClientContext context;
     pb::Session session;
-    ASSERT_TRUE(server.stub()->CreateSession(&context, run.Request("team"), &session).ok());
+    pb::CreateSessionRequest request = run.Request("team");
+    request.mutable_config()->set_algorithm(algorithm);
+    ASSERT_TRUE(server.stub()->CreateSession(&context, request, &session).ok());
+    EXPECT_EQ(session.config().algorithm(), algorithm);
     StreamApart(&server, "team", run, 0.0, 4.0);
     for (uint32_t r = 0; r < 2; ++r) {
       ASSERT_TRUE(server.client()->GetPose("team", r, &before[r]).ok());
@@ -167,6 +170,15 @@ TEST(TeamE2eTest, ADurableTeamSessionIsRestoredWithEveryRobotWhereItWas) {
   EXPECT_EQ(session.team().robots_size(), 2);
   StreamApart(&restarted, "team", run, 4.0, 1e9);  // Each stream resumes after its last.
   EXPECT_EQ(restarted.Stats("team").team().sightings_out_of_time(), 0u);
+}
+
+TEST(TeamE2eTest, ADurableTeamSessionIsRestoredWithEveryRobotWhereItWas) {
+  ExpectADurableTeamSessionIsRestoredWithEveryRobotWhereItWas(pb::ALGORITHM_EKF);
+}
+
+// The team smoother's graph of keyframe chains, restored to the bit.
+TEST(TeamE2eTest, ADurableSmootherTeamSessionIsRestoredWithEveryRobotWhereItWas) {
+  ExpectADurableTeamSessionIsRestoredWithEveryRobotWhereItWas(pb::ALGORITHM_SMOOTHER);
 }
 
 // A team session created with robot 0 alone; robot 1 joins it later on a stream of its own
