@@ -4,7 +4,11 @@
 // latency from sending a message to a watcher seeing its effect, and the server's CPU.
 //
 //   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--pose-rate 0]
-//              [--phase-ms 100] [--durability none] [--transport plaintext] [--server PATH]
+//              [--phase-ms 100] [--durability none] [--transport plaintext] [--batch-ms 0,100]
+//              [--server PATH]
+// --batch-ms: comma-separated batch spans, side by side: 0 sends every input alone (an old
+//   client), 100 the odometry since the last scan with the scan in one message (the default of
+//   SensorStreamer and the bridge).
 // --pose-rate: the watchers' max_pose_rate_hz (0: every step; map changes always at once).
 // --phase-ms: the robots start at phases spread evenly over this many ms. 100 (one scan period)
 //   is independent robots; 10 (one odometry period) lines up every robot's scans within 10 ms,
@@ -103,6 +107,7 @@ double Percentile(std::vector<double> values, double p) {
 struct Row {
   std::string transport;
   std::string durability;
+  int batch_ms;
   double mb_per_robot_hour;
   int sessions, watchers;
   double input_rate, update_rate;
@@ -127,7 +132,7 @@ const std::string& CertificateDir() {
 }
 
 Row Run(const std::string& server_path, const std::string& transport, const std::string& durability,
-        int sessions, int watchers, double pose_rate, double phase_ms, double seconds,
+        int batch_ms, int sessions, int watchers, double pose_rate, double phase_ms, double seconds,
         const Stream& stream) {
   const std::string port_file = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".port";
   const std::string data_dir = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".data";
@@ -287,12 +292,27 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
       robot.stream->WritesDone(tag(kWritesDone, s));
       return;
     }
-    if (due(s, robot.next) > Clock::now()) return;
-    pb::SensorMessage message = stream.messages[robot.next];
+    // The inputs of one message: one, or a batch as SensorStreamer gathers it (the odometry
+    // since the last scan and the scan, at most batch_ms), sent once its last input is due.
+    size_t end = robot.next + 1;
+    while (batch_ms > 0 && end < last_message && !stream.is_scan[end - 1] &&
+           stream.messages[end].time() - stream.messages[robot.next].time() < 1e-3 * batch_ms) {
+      ++end;
+    }
+    if (due(s, end - 1) > Clock::now()) return;
+    pb::SensorMessage message;
+    if (end - robot.next == 1) {
+      message = stream.messages[robot.next];
+    } else {
+      for (size_t k = robot.next; k < end; ++k) {
+        *message.mutable_batch()->add_inputs() = stream.messages[k];
+      }
+    }
     message.set_sequence(robot.next + 1);
-    sent[s][robot.next] = Clock::now();
-    progress[s] = robot.next + 1;
-    ++robot.next;
+    // Latency counts from when the robot had the input: a batch's wait is in it.
+    for (size_t k = robot.next; k < end; ++k) sent[s][k] = due(s, k);
+    progress[s] = end;
+    robot.next = end;
     robot.writing = true;
     robot.stream->Write(message, tag(kWrite, s));
   };
@@ -430,6 +450,7 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
   Row row{};
   row.transport = transport;
   row.durability = durability;
+  row.batch_ms = batch_ms;
   uint64_t stored_bytes = 0;
   std::error_code error;
   for (const auto& entry : std::filesystem::recursive_directory_iterator(data_dir, error)) {
@@ -476,6 +497,7 @@ int main(int argc, char** argv) {
   std::string sessions_list = "1,10,50,100";
   std::string durability_list = "none";
   std::string transport_list = "plaintext";
+  std::string batch_list = "0,100";
   CLI::App app("N real-time sessions against a separate rsp-server process.", "load_bench");
   app.add_option("--sessions", sessions_list, "comma-separated session counts")
       ->capture_default_str();
@@ -497,6 +519,10 @@ int main(int argc, char** argv) {
   app.add_option("--transport", transport_list,
                  "comma-separated: plaintext, tls (TLS and bearer tokens)")
       ->capture_default_str();
+  app.add_option("--batch-ms", batch_list,
+                 "comma-separated: each robot's batch span in ms (0: every input alone, as an "
+                 "old client; 100: the streamer's default), side by side")
+      ->capture_default_str();
   app.add_option("--server", server_path, "the rsp-server binary")->check(CLI::ExistingFile);
   if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
     return exit_code;
@@ -511,11 +537,11 @@ int main(int argc, char** argv) {
       seconds, watchers, pose_rate, phase_ms, server_path.c_str(),
       std::thread::hardware_concurrency());
   std::printf(
-      "latency: from sending a message to a watcher receiving the update it caused "
-      "(with scan_timing INTERPOLATE a scan also waits for the next odometry, 5.8 ms here)."
-      "\n\n");
-  std::printf("%9s %8s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
-              "transport", "durable", "MB/robot-h", "sessions", "watchers", "msgs/s in",
+      "latency: from the robot having an input (its time in the run; a batch's inputs wait for "
+      "its last) to a watcher receiving the update it caused (with scan_timing INTERPOLATE a "
+      "scan also waits for the next odometry, 5.8 ms here); msgs/s in counts inputs.\n\n");
+  std::printf("%9s %8s %6s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
+              "transport", "durable", "batch", "MB/robot-h", "sessions", "watchers", "msgs/s in",
               "upd/s out", "in p50 ms", "in p99 ms", "scan p50", "scan p99", "srv cpu%",
               "cpu ms/ses/s", "client cpu%", "lag s", "conflated", "keeps");
   auto split = [](const std::string& text) {
@@ -534,20 +560,22 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
+  const std::vector<int> batches = ParseList(batch_list);
   for (const int sessions : session_counts) {
     for (const auto& durability : durabilities) {
       for (const auto& transport : transports) {
-        const Row r = Run(server_path, transport, durability, sessions, watchers, pose_rate,
-                          phase_ms, seconds, stream);
-        std::printf(
-            "%9s %8s %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f %10.1f "
-            "%8.3f "
-            "%10llu %6s\n",
-            r.transport.c_str(), r.durability.c_str(), r.mb_per_robot_hour, r.sessions, r.watchers,
-            r.input_rate, r.update_rate, r.input_p50, r.input_p99, r.scan_p50, r.scan_p99,
-            r.cpu_percent, r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
-            static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
-        std::fflush(stdout);
+        for (const int batch_ms : batches) {
+          const Row r = Run(server_path, transport, durability, batch_ms, sessions, watchers,
+                            pose_rate, phase_ms, seconds, stream);
+          std::printf(
+              "%9s %8s %6d %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f "
+              "%10.1f %8.3f %10llu %6s\n",
+              r.transport.c_str(), r.durability.c_str(), r.batch_ms, r.mb_per_robot_hour,
+              r.sessions, r.watchers, r.input_rate, r.update_rate, r.input_p50, r.input_p99,
+              r.scan_p50, r.scan_p99, r.cpu_percent, r.cpu_ms_per_session_s, r.client_cpu_percent,
+              r.max_lag_s, static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
+          std::fflush(stdout);
+        }
       }
     }
   }

@@ -18,6 +18,9 @@ namespace rsp::proto {
 
 namespace pb = ::rsp::v1;
 
+// The most inputs one SensorMessage.batch holds (the server refuses more).
+inline constexpr int kMaxBatchInputs = 256;
+
 // The one mapping from core errors to gRPC statuses.
 grpc::Status ToGrpcStatus(const core::Status& status);
 

@@ -5,7 +5,8 @@ rsp_set_warnings(rsp_simulation_tests)
 gtest_discover_tests(rsp_simulation_tests DISCOVERY_TIMEOUT 60)
 
 # The server end to end: real gRPC on loopback, port 0.
-add_executable(rsp_server_e2e_tests server_e2e_test.cc map_e2e_test.cc team_e2e_test.cc)
+add_executable(rsp_server_e2e_tests server_e2e_test.cc map_e2e_test.cc team_e2e_test.cc
+  batch_e2e_test.cc)
 target_link_libraries(rsp_server_e2e_tests PRIVATE rsp_eval_lib rsp_api rsp_client rsp_test_support
   GTest::gtest_main)
 target_compile_definitions(rsp_server_e2e_tests PRIVATE RSP_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

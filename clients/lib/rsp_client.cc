@@ -229,12 +229,35 @@ SensorStreamer::SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerO
 
 SensorStreamer::~SensorStreamer() { CloseConnection(); }
 
+namespace {
+
+// The inputs a message numbers: a batch's, or itself.
+uint64_t InputCount(const pb::SensorMessage& message) {
+  return message.has_batch() ? static_cast<uint64_t>(message.batch().inputs_size()) : 1;
+}
+
+}  // namespace
+
 void SensorStreamer::ReadAcks(grpc::ClientReaderWriter<pb::SensorMessage, pb::StreamAck>* stream) {
   pb::StreamAck ack;
   while (stream->Read(&ack)) {
     std::lock_guard<std::mutex> lock(mutex_);
     acknowledged_ = std::max(acknowledged_, ack.applied_sequence());
-    while (!unacked_.empty() && unacked_.front().sequence() <= acknowledged_) unacked_.pop_front();
+    while (!unacked_.empty() && unacked_.front().sequence() <= acknowledged_) {
+      pb::SensorMessage& front = unacked_.front();
+      const uint64_t inputs = InputCount(front);
+      if (front.sequence() + inputs - 1 <= acknowledged_) {
+        unacked_inputs_ -= inputs;
+        unacked_.pop_front();
+        continue;
+      }
+      // The ack ends inside a batch: a resend starts after it.
+      const uint64_t done = acknowledged_ - front.sequence() + 1;
+      front.mutable_batch()->mutable_inputs()->DeleteSubrange(0, static_cast<int>(done));
+      front.set_sequence(acknowledged_ + 1);
+      unacked_inputs_ -= done;
+      break;
+    }
     for (const auto& rejection : ack.rejections()) rejections_.push_back(rejection);
     opened_ = true;
     changed_.notify_all();
@@ -339,12 +362,28 @@ grpc::Status SensorStreamer::Connect() {
 
 bool SensorStreamer::Write(const pb::SensorMessage& message) {
   bytes_sent_ += message.ByteSizeLong();
+  ++messages_sent_;
   return stream_->Write(message);
 }
 
 bool SensorStreamer::broken() const {
   std::lock_guard<std::mutex> lock(mutex_);
   return broken_;
+}
+
+bool SensorStreamer::Batchable(const pb::SensorMessage& message) const {
+  switch (message.payload_case()) {
+    case pb::SensorMessage::kOdometry:
+    case pb::SensorMessage::kControl:
+    case pb::SensorMessage::kScan:
+    case pb::SensorMessage::kObservations:
+    case pb::SensorMessage::kEndOfInput:
+    case pb::SensorMessage::kRobotSightings:
+      return options_.batch_ms.count() > 0 &&
+             (batch_.batch().inputs_size() == 0 || message.robot_id() == batch_.robot_id());
+    default:
+      return false;  // A join, or a message that is not an input.
+  }
 }
 
 grpc::Status SensorStreamer::Send(pb::SensorMessage message) {
@@ -356,10 +395,65 @@ grpc::Status SensorStreamer::Send(pb::SensorMessage message) {
     std::lock_guard<std::mutex> lock(mutex_);
     next_sequence_ = std::max(next_sequence_, acknowledged_ + 1);
   }
-  message.set_sequence(next_sequence_++);
+  if (!Batchable(message)) {
+    if (grpc::Status flushed = Flush(); !flushed.ok()) return flushed;
+    message.set_sequence(next_sequence_++);
+    return Transmit(std::move(message));
+  }
+  const auto now = std::chrono::steady_clock::now();
+  pb::InputBatch* batch = batch_.mutable_batch();
+  if (batch->inputs_size() == 0) {
+    batch_.set_sequence(next_sequence_);
+    batch_.set_robot_id(message.robot_id());
+    batch_started_ = now;
+  }
+  ++next_sequence_;
+  const double first_time = batch->inputs_size() > 0 ? batch->inputs(0).time() : message.time();
+  const bool motion = message.has_odometry() || message.has_control();
+  // A scan ends its batch; one the session interpolates between its neighbours is applied
+  // with the motion after it, which then ends the batch.
+  const bool ends = (options_.interpolated_scans ? motion && batch_sensed_ : !motion) ||
+                    message.has_end_of_input() ||
+                    batch->inputs_size() + 1 >= proto::kMaxBatchInputs ||
+                    message.time() - first_time >= 1e-3 * options_.batch_ms.count() ||
+                    now - batch_started_ >= options_.batch_ms;
+  batch_sensed_ = batch_sensed_ || !motion;
+  message.clear_sequence();
+  message.clear_robot_id();
+  *batch->add_inputs() = std::move(message);
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    ++gathered_;
+  }
+  return ends ? Flush() : grpc::Status::OK;
+}
+
+grpc::Status SensorStreamer::Flush() {
+  const int inputs = batch_.batch().inputs_size();
+  if (inputs == 0) return grpc::Status::OK;
+  pb::SensorMessage message;
+  if (inputs == 1) {  // Alone it goes as itself: what every server reads.
+    message = std::move(*batch_.mutable_batch()->mutable_inputs(0));
+    message.set_sequence(batch_.sequence());
+    message.set_robot_id(batch_.robot_id());
+  } else {
+    message = std::move(batch_);
+    message.set_time(message.batch().inputs(inputs - 1).time());
+  }
+  batch_.Clear();
+  batch_sensed_ = false;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    gathered_ = 0;
+  }
+  return Transmit(std::move(message));
+}
+
+grpc::Status SensorStreamer::Transmit(pb::SensorMessage message) {
   {
     std::unique_lock<std::mutex> lock(mutex_);
-    changed_.wait(lock, [&] { return unacked_.size() < options_.max_unacked || broken_; });
+    changed_.wait(lock, [&] { return unacked_inputs_ < options_.max_unacked || broken_; });
+    unacked_inputs_ += InputCount(message);
     unacked_.push_back(message);
   }
   // A (re)connection resends every unacknowledged message, this one included.
@@ -369,6 +463,7 @@ grpc::Status SensorStreamer::Send(pb::SensorMessage message) {
 }
 
 grpc::Status SensorStreamer::Finish() {
+  if (grpc::Status flushed = Flush(); !flushed.ok()) return flushed;
   for (;;) {
     {
       std::unique_lock<std::mutex> lock(mutex_);
@@ -403,7 +498,7 @@ uint64_t SensorStreamer::acknowledged() const {
 
 size_t SensorStreamer::unacknowledged() const {
   std::lock_guard<std::mutex> lock(mutex_);
-  return unacked_.size();
+  return unacked_inputs_ + gathered_;
 }
 
 int SensorStreamer::reconnects() const { return reconnects_; }

@@ -89,7 +89,17 @@ struct StreamerOptions {
   int max_reconnects = 50;
   std::chrono::milliseconds initial_backoff{20};
   std::chrono::milliseconds max_backoff{2000};
+  // Inputs go in batches (SensorMessage.batch) of at most this span: a batch is sent with a
+  // scan, observations or sightings (the odometry since the last one and it), at end_of_input,
+  // when its inputs span batch_ms of robot time or its first waited batch_ms on the wall clock,
+  // at 256 inputs, and at Flush() and Finish(). 0: every input alone. At most kMaxBatchMs.
+  std::chrono::milliseconds batch_ms{100};
+  // The session interpolates scans between their odometry neighbours (scan_timing
+  // INTERPOLATE): a scan is applied with the motion after it, so that motion ends its batch
+  // (otherwise the scan would wait a batch at the server).
+  bool interpolated_scans = false;
 };
+inline constexpr std::chrono::milliseconds kMaxBatchMs{100};
 
 // Streams one source's sensor messages into a session. Every message keeps its sequence number
 // until the server acknowledges it; when the stream breaks the streamer reconnects with
@@ -100,8 +110,11 @@ class SensorStreamer {
   SensorStreamer(std::shared_ptr<grpc::Channel> channel, StreamerOptions options);
   ~SensorStreamer();
 
-  // Numbers and sends one message (its sequence is overwritten).
+  // Numbers and sends one message (its sequence is overwritten), or adds it to the batch being
+  // gathered (StreamerOptions::batch_ms).
   grpc::Status Send(pb::SensorMessage message);
+  // Sends the batch being gathered, if any (a source that pauses calls it within batch_ms).
+  grpc::Status Flush();
 
   // Closes the stream once every message has been acknowledged.
   grpc::Status Finish();
@@ -111,10 +124,13 @@ class SensorStreamer {
 
   uint64_t next_sequence() const { return next_sequence_; }  // The next Send's.
   uint64_t acknowledged() const;
-  size_t unacknowledged() const;  // Messages sent (or queued to resend) and not yet acked.
+  // Inputs sent (or queued to resend, or gathered in a batch) and not yet acknowledged.
+  size_t unacknowledged() const;
   size_t max_unacknowledged() const { return options_.max_unacked; }
+  std::chrono::milliseconds batch_ms() const { return options_.batch_ms; }
   int reconnects() const;
   uint64_t bytes_sent() const;
+  uint64_t messages_sent() const { return messages_sent_; }  // gRPC messages, re-sends too.
   std::vector<pb::Rejection> rejections() const;
 
  private:
@@ -123,6 +139,9 @@ class SensorStreamer {
   grpc::Status CloseConnection();  // Returns the closed stream's status.
   bool Write(const pb::SensorMessage& message);
   bool broken() const;
+  grpc::Status Transmit(pb::SensorMessage message);  // One numbered message onto the stream.
+  // Whether `message` may join the batch being gathered, and whether it then ends it.
+  bool Batchable(const pb::SensorMessage& message) const;
 
   std::unique_ptr<pb::SlamService::Stub> stub_;
   StreamerOptions options_;
@@ -131,12 +150,18 @@ class SensorStreamer {
   std::thread reader_;
   uint64_t next_sequence_ = 1;
   uint64_t bytes_sent_ = 0;
+  uint64_t messages_sent_ = 0;
   int reconnects_ = 0;
   bool connected_once_ = false;
+  pb::SensorMessage batch_;  // Being gathered (its inputs unnumbered; sequence: the first's).
+  std::chrono::steady_clock::time_point batch_started_;
+  bool batch_sensed_ = false;  // batch_ holds a scan, observations or sightings.
 
   mutable std::mutex mutex_;  // Guards everything below (shared with the reader thread).
   std::condition_variable changed_;
-  std::deque<pb::SensorMessage> unacked_;
+  std::deque<pb::SensorMessage> unacked_;  // Messages, a batch's first inputs trimmed when acked.
+  size_t unacked_inputs_ = 0;
+  size_t gathered_ = 0;  // Inputs in batch_ (read by unacknowledged() from other threads).
   uint64_t acknowledged_ = 0;
   bool opened_ = false;  // The server answered this connection's `open`.
   bool broken_ = true;   // No usable connection.

@@ -122,6 +122,8 @@ class SessionSink {
                              ? options_.stream_id
                              : options_.stream_id + "-robot-" + std::to_string(options_.robot_id);
     streamer.max_unacked = options_.max_unacked;
+    streamer.batch_ms = std::chrono::milliseconds(options_.batch_ms);
+    streamer.interpolated_scans = pipeline.scan_timing == core::ScanTiming::kInterpolate;
     streamer.max_reconnects = options_.max_reconnects;
     // Its own thread sends: a reconnect never stops the reading of Player (the queue holds as
     // many messages again as the link may leave unacknowledged).

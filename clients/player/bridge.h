@@ -44,6 +44,9 @@ struct BridgeOptions {
   double log_speed = 1.0;
   // Unacknowledged messages the bridge may hold for the server; beyond it Send() waits.
   size_t max_unacked = 20000;
+  // Inputs go to the server in batches spanning at most this (the odometry since the last scan
+  // and the scan: one message, not eleven); 0: each alone. At most clients::kMaxBatchMs.
+  int batch_ms = 100;
   // Reconnects to rsp-server over the run (backoff 20 ms doubling to 2 s); then it fails.
   int max_reconnects = 50;
   // A team session: this robot's id in it, and with `team` set the team the session is

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "clients/lib/channel_security.h"
+#include "clients/lib/rsp_client.h"
 #include "clients/player/bridge.h"
 #include "common/command_line.h"
 #include "proto/config_file.h"
@@ -115,6 +116,11 @@ int main(int argc, char** argv) {
   app.add_option("--max-unacked", options.max_unacked,
                  "messages held for the server until acknowledged")
       ->check(rsp::common::kPositive)
+      ->capture_default_str();
+  app.add_option("--batch-ms", options.batch_ms,
+                 "send the inputs in batches spanning at most this many ms (the odometry since "
+                 "the last scan, and the scan); 0: each input alone")
+      ->check(CLI::Range(0, static_cast<int>(rsp::clients::kMaxBatchMs.count())))
       ->capture_default_str();
   app.add_option("--robot-id", options.robot_id,
                  "this robot's id in a team session (its index in the team's robots)")

@@ -50,7 +50,21 @@ void StreamPump::Send() {
     pb::SensorMessage message;
     {
       std::unique_lock<std::mutex> lock(mutex_);
-      changed_.wait(lock, [&] { return !queue_.empty() || stopping_; });
+      // A batch being gathered goes within its latency bound when Player goes quiet.
+      const auto ready = [&] { return !queue_.empty() || stopping_; };
+      if (!ready() && streamer_->batch_ms().count() > 0 &&
+          !changed_.wait_for(lock, streamer_->batch_ms(), ready)) {
+        sending_ = true;
+        lock.unlock();
+        const grpc::Status flushed = streamer_->Flush();
+        lock.lock();
+        sending_ = false;
+        if (!flushed.ok()) failed_ = flushed;
+        changed_.notify_all();
+        if (!flushed.ok()) return;
+        continue;
+      }
+      changed_.wait(lock, ready);
       if (queue_.empty()) return;  // Stopping, and all is sent.
       message = std::move(queue_.front());
       queue_.pop_front();

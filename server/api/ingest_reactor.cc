@@ -97,14 +97,16 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     delete this;
   }
 
-  // Worker thread: one input's outcome.
-  void OnOutcome(const server::InputOutcome& outcome) {
+  // Worker thread: consecutive inputs' outcomes, taken under one lock (one ack for a batch).
+  void OnOutcomes(const std::vector<server::InputOutcome>& outcomes) {
     std::unique_lock<std::mutex> lock(mutex_);
-    if (outcome.unacknowledged) {  // Unacknowledged: the client resends it on a new stream.
-      Fail(std::move(lock), ToGrpcStatus(outcome.status));
-      return;
+    for (const server::InputOutcome& outcome : outcomes) {
+      if (outcome.unacknowledged) {  // Unacknowledged: the client resends it on a new stream.
+        Fail(std::move(lock), ToGrpcStatus(outcome.status));
+        return;
+      }
+      progress_.Outcome(outcome);
     }
-    progress_.Outcome(outcome);
     Advance(std::move(lock));
   }
 
@@ -127,8 +129,9 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
   class Sink : public server::OutcomeSink {
    public:
     explicit Sink(std::shared_ptr<ReactorLink<IngestReactor>> link) : link_(std::move(link)) {}
-    void OnOutcome(const server::InputOutcome& outcome) override {
-      link_->Call([&](IngestReactor* reactor) { reactor->OnOutcome(outcome); });
+    void OnOutcome(const server::InputOutcome& outcome) override { OnOutcomes({outcome}); }
+    void OnOutcomes(const std::vector<server::InputOutcome>& outcomes) override {
+      link_->Call([&](IngestReactor* reactor) { reactor->OnOutcomes(outcomes); });
     }
     void OnQueueSpace() override {
       link_->Call([](IngestReactor* reactor) { reactor->OnQueueSpace(); });
@@ -179,40 +182,66 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
 
   void Submit() {
     std::unique_lock<std::mutex> lock(mutex_);
-    pending_ = server::SensorInput();
+    pending_.clear();
+    const bool batch = read_.payload_case() == pb::SensorMessage::kBatch;
+    const int inputs = batch ? read_.batch().inputs_size() : 1;
+    if (batch && (inputs == 0 || inputs > kMaxBatchInputs)) {
+      // Its sequence numbers cannot be placed: nothing after it would be in step.
+      Fail(std::move(lock),
+           {grpc::StatusCode::INVALID_ARGUMENT,
+            "message " + std::to_string(read_.sequence()) + " of stream '" + stream_id_ +
+                "': a batch holds 1 to " + std::to_string(kMaxBatchInputs) + " inputs, got " +
+                std::to_string(inputs)});
+      return;
+    }
+    // A refusal of the whole message is one per input it numbers: the stream stays in step.
+    const auto refuse = [&](int count, bool unrecorded, const core::Status& why) {
+      pending_.resize(static_cast<size_t>(count));
+      for (int k = 0; k < count; ++k) {
+        server::SensorInput& input = pending_[static_cast<size_t>(k)];
+        input.stream_id = stream_id_;
+        input.sequence = read_.sequence() + static_cast<uint64_t>(k);
+        input.unrecorded = unrecorded;
+        input.rejected = why;
+      }
+    };
     const size_t bytes = raw_read_.Length();
     if (read_.sequence() == 0) {
-      pending_.stream_id = stream_id_;
-      pending_.unrecorded = true;
-      pending_.rejected = core::Status::InvalidArgument("sequence must be >= 1");
-    } else if (!rate_buckets_->Take(session_->id(), caller_.principal->name, rate_)) {
-      pending_.stream_id = stream_id_;
-      pending_.sequence = read_.sequence();
-      pending_.unrecorded = true;  // Not journaled: the client may send it again later.
-      pending_.rejected = core::Status::ResourceExhausted(fmt::format(
-          "message {} is over the limit of {:g} messages per second into session '{}' from "
-          "principal '{}' (all its streams together)",
-          read_.sequence(), rate_, session_->id(), caller_.principal->name));
+      // Numbered from nothing: one refusal.
+      refuse(1, /*unrecorded=*/true, core::Status::InvalidArgument("sequence must be >= 1"));
+    } else if (!rate_buckets_->Take(session_->id(), caller_.principal->name, rate_,
+                                    RateBuckets::Clock::now(), inputs)) {
+      // Not journaled: the client may send it again later.
+      refuse(inputs, /*unrecorded=*/true,
+             core::Status::ResourceExhausted(fmt::format(
+                 "message {} ({} input(s)) is over the limit of {:g} inputs per second into "
+                 "session '{}' from principal '{}' (all its streams together)",
+                 read_.sequence(), inputs, rate_, session_->id(), caller_.principal->name)));
     } else if (bytes > max_message_bytes_) {
-      pending_.stream_id = stream_id_;
-      pending_.sequence = read_.sequence();
-      pending_.rejected = core::Status::ResourceExhausted(
-          "message " + std::to_string(read_.sequence()) + " is " + std::to_string(bytes) +
-          " bytes, over the server's limit of " + std::to_string(max_message_bytes_));
+      refuse(inputs, /*unrecorded=*/false,
+             core::Status::ResourceExhausted(
+                 "message " + std::to_string(read_.sequence()) + " is " + std::to_string(bytes) +
+                 " bytes, over the server's limit of " + std::to_string(max_message_bytes_)));
+    } else if (batch) {
+      // The count was checked above: the batch as a whole is valid.
+      (void)BatchFromProto(read_, stream_id_, session_->options(), session_->durable(), &pending_);
     } else {
-      pending_.rejected = FromProto(read_, stream_id_, session_->options(), &pending_);
-      if (pending_.rejected.ok() && session_->durable()) pending_.wire = ToBytes(raw_read_);
+      pending_.emplace_back();
+      server::SensorInput& input = pending_.back();
+      input.rejected = FromProto(read_, stream_id_, session_->options(), &input);
+      if (input.rejected.ok() && session_->durable()) input.wire = ToBytes(raw_read_);
     }
-    pending_.digest = Digest(raw_read_);
+    if (!batch) pending_[0].digest = Digest(raw_read_);
     Enqueue(std::move(lock));
   }
 
   // Hands pending_ to the session; reads on once it is queued.
   void Enqueue(std::unique_lock<std::mutex> lock) {
-    switch (session_->Enqueue(std::move(pending_), sink_)) {
+    const size_t inputs = pending_.size();
+    switch (session_->Enqueue(&pending_, sink_)) {
       case server::EnqueueResult::kQueued:
         held_ = false;
-        progress_.Queued();
+        for (size_t k = 0; k < inputs; ++k) progress_.Queued();
         ReadNext(lock);
         return;
       case server::EnqueueResult::kFull:
@@ -315,7 +344,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
 
   std::mutex mutex_;  // Guards everything below.
   server::StreamProgress progress_;
-  server::SensorInput pending_;
+  std::vector<server::SensorInput> pending_;  // The message's inputs (a batch's, or itself).
   bool held_ = false;      // pending_ waits for queue space (backpressure): no read until then.
   bool finished_ = false;  // Finish was called: no operation may start after it.
   std::unique_ptr<grpc::Alarm> alarm_;

@@ -5,7 +5,7 @@
 namespace rsp::server {
 
 bool RateBuckets::Take(const std::string& session, const std::string& principal, double rate,
-                       Clock::time_point now) {
+                       Clock::time_point now, int tokens) {
   if (rate <= 0.0) return true;
   std::lock_guard<std::mutex> lock(mutex_);
   auto [it, created] = buckets_.try_emplace({session, principal}, Bucket{rate, now});
@@ -15,8 +15,8 @@ bool RateBuckets::Take(const std::string& session, const std::string& principal,
         rate, bucket.tokens + rate * std::chrono::duration<double>(now - bucket.refilled).count());
     bucket.refilled = now;
   }
-  const bool taken = bucket.tokens >= 1.0;
-  if (taken) bucket.tokens -= 1.0;
+  const bool taken = bucket.tokens >= tokens;
+  if (taken) bucket.tokens -= tokens;
   if (buckets_.size() > kMaxBuckets) {
     // A bucket idle for a second is full again, the same as none: those go.
     for (auto at = buckets_.begin(); at != buckets_.end();) {

@@ -16,10 +16,11 @@ class RateBuckets {
  public:
   using Clock = std::chrono::steady_clock;
 
-  // Takes one token from (session, principal)'s bucket of `rate` per second with a burst of one
-  // second's worth; false when it is empty. A rate of 0 or less is no limit.
+  // Takes `tokens` (a message's inputs) from (session, principal)'s bucket of `rate` per second
+  // with a burst of one second's worth; false, taking none, when it holds fewer. A rate of 0 or
+  // less is no limit.
   bool Take(const std::string& session, const std::string& principal, double rate,
-            Clock::time_point now = Clock::now());
+            Clock::time_point now = Clock::now(), int tokens = 1);
 
   size_t size() const;  // Buckets held (bounded: full ones are forgotten past kMaxBuckets).
 

@@ -3,6 +3,7 @@
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "proto/team_config.h"
+#include "server/session/stream_sequences.h"
 
 namespace rsp::server {
 
@@ -65,11 +66,61 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
     }
     case pb::SensorMessage::kOpen:
       return core::Status::InvalidArgument("a stream is opened once, by its first message");
+    case pb::SensorMessage::kBatch:
+      return core::Status::InvalidArgument("a batch's inputs cannot be batches");
     case pb::SensorMessage::PAYLOAD_NOT_SET:
       break;
   }
   return core::Status::InvalidArgument("sensor message " + std::to_string(message.sequence()) +
                                        " has no payload");
+}
+
+core::Status BatchFromProto(const pb::SensorMessage& message, const std::string& stream_id,
+                            const core::PipelineOptions& options, bool keep_wire,
+                            std::vector<SensorInput>* inputs) {
+  inputs->clear();
+  const auto& batch = message.batch().inputs();
+  if (batch.empty() || batch.size() > kMaxBatchInputs) {
+    return core::Status::InvalidArgument("message " + std::to_string(message.sequence()) +
+                                         ": a batch holds 1 to " + std::to_string(kMaxBatchInputs) +
+                                         " inputs, got " + std::to_string(batch.size()));
+  }
+  inputs->resize(static_cast<size_t>(batch.size()));
+  pb::SensorMessage alone;
+  std::string bytes;
+  for (int k = 0; k < batch.size(); ++k) {
+    const pb::SensorMessage& item = batch[k];
+    SensorInput& input = (*inputs)[static_cast<size_t>(k)];
+    alone = item;
+    alone.set_sequence(message.sequence() + static_cast<uint64_t>(k));
+    alone.set_robot_id(message.robot_id());
+    alone.SerializeToString(&bytes);
+    MessageDigest digest;
+    digest.Add(bytes);
+    input.digest = digest.value();
+    if (item.sequence() != 0 || item.robot_id() != 0) {
+      input.stream_id = stream_id;
+      input.sequence = alone.sequence();
+      input.robot_id = static_cast<int>(alone.robot_id());
+      input.rejected = core::Status::InvalidArgument(
+          "input " + std::to_string(k) + " of batch " + std::to_string(message.sequence()) +
+          " sets its own sequence or robot_id: a batch's inputs take the batch's (numbered on "
+          "from its sequence)");
+      continue;
+    }
+    if (item.payload_case() == pb::SensorMessage::kJoinTeam) {
+      input.stream_id = stream_id;
+      input.sequence = alone.sequence();
+      input.robot_id = static_cast<int>(alone.robot_id());
+      input.rejected = core::Status::InvalidArgument(
+          "input " + std::to_string(k) + " of batch " + std::to_string(message.sequence()) +
+          ": a robot joins a team by a message of its own, not in a batch");
+      continue;
+    }
+    input.rejected = FromProto(alone, stream_id, options, &input);
+    if (input.rejected.ok() && keep_wire) input.wire = std::move(bytes);
+  }
+  return core::Status::Ok();
 }
 
 core::Status TeamFromProto(const pb::CreateSessionRequest& request,

@@ -2,8 +2,10 @@
 #define RSP_SERVER_API_SESSION_CONVERSION_H_
 
 #include <string>
+#include <vector>
 
 #include "core/pipeline/slam_pipeline.h"
+#include "proto/conversion.h"
 #include "proto/rsp/v1/rsp.pb.h"
 #include "server/session/session.h"
 #include "server/session/session_types.h"
@@ -18,6 +20,18 @@ namespace pb = ::rsp::v1;
 // the configured observation noise.
 core::Status FromProto(const pb::SensorMessage& message, const std::string& stream_id,
                        const core::PipelineOptions& options, SensorInput* input);
+
+using proto::kMaxBatchInputs;
+
+// A batch message's inputs (SensorMessage.batch), numbered on from its sequence, each as the
+// message it stands for alone (its sequence and the batch's robot_id set): that message's bytes
+// are its digest and, with `keep_wire`, its journal record, so a batch and its inputs sent one
+// by one are the same stream. An input that is wrong alone is rejected alone
+// (SensorInput::rejected); INVALID_ARGUMENT for the batch as a whole when it holds no input or
+// more than kMaxBatchInputs.
+core::Status BatchFromProto(const pb::SensorMessage& message, const std::string& stream_id,
+                            const core::PipelineOptions& options, bool keep_wire,
+                            std::vector<SensorInput>* inputs);
 
 // CreateSessionRequest.team as the robots a session hosts, null when unset. INVALID_ARGUMENT
 // when initial_pose or initial_covariance is given beside it (each robot has its own), for a

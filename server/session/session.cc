@@ -126,22 +126,46 @@ void Session::Start() {
 
 Session::~Session() { Close(); }
 
-EnqueueResult Session::Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink> sink) {
+EnqueueResult Session::Enqueue(std::vector<SensorInput>* inputs,
+                               std::shared_ptr<OutcomeSink> sink) {
   {
     std::lock_guard<std::mutex> lock(queue_mutex_);
     if (closing_) return EnqueueResult::kClosed;
     const int robots = team_robots_.load();
-    const int robot = static_cast<int>(input.robot_id);
-    if (static_cast<int>(queue_.size()) >= limits_.input_queue_capacity ||
-        (robots > 1 && queued_by_robot_[robot] >= limits_.input_queue_capacity / robots)) {
+    const int n = static_cast<int>(inputs->size());
+    // All of a message's inputs or none; into an empty queue (or share) whatever its size, so a
+    // batch larger than the capacity still goes.
+    const int queued = static_cast<int>(queue_.size());
+    const auto full = [&](int held, int capacity) { return held > 0 && held + n > capacity; };
+    if (full(queued, limits_.input_queue_capacity)) {
       space_waiters_.push_back(sink);
       return EnqueueResult::kFull;
     }
-    if (robots > 1) ++queued_by_robot_[robot];
-    queue_.push_back({std::move(input), std::move(sink)});
+    if (robots > 1) {
+      std::map<int, int> adding;
+      for (const SensorInput& input : *inputs) ++adding[input.robot_id];
+      for (const auto& [robot, count] : adding) {
+        const int held = queued_by_robot_[robot];
+        if (held > 0 && held + count > limits_.input_queue_capacity / robots) {
+          space_waiters_.push_back(sink);
+          return EnqueueResult::kFull;
+        }
+      }
+      for (const auto& [robot, count] : adding) queued_by_robot_[robot] += count;
+    }
+    for (SensorInput& input : *inputs) queue_.push_back({std::move(input), sink});
+    inputs->clear();
   }
   queue_changed_.notify_one();
   return EnqueueResult::kQueued;
+}
+
+EnqueueResult Session::Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink> sink) {
+  std::vector<SensorInput> inputs;
+  inputs.push_back(std::move(input));
+  const EnqueueResult result = Enqueue(&inputs, std::move(sink));
+  if (result != EnqueueResult::kQueued) input = std::move(inputs.front());  // Still the caller's.
+  return result;
 }
 
 core::Status Session::OpenStream(const std::string& stream_id, const std::string& principal,
@@ -314,13 +338,18 @@ void Session::DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
     std::lock_guard<std::mutex> lock(state_mutex_);
     commit_failure_ = committed;
   }
+  // Each run of one sink's outcomes goes in one call: a batch's inputs get one ack.
+  std::vector<InputOutcome> run;
   for (size_t k = 0; k < sinks.size(); ++k) {
     InputOutcome& outcome = outcomes[k];
     if (!committed.ok()) {  // An ack must never cover a record that is not on disk.
       outcome.status = {committed.code(), "session '" + id_ + "': " + committed.message()};
       outcome.unacknowledged = true;
     }
-    if (sinks[k]) sinks[k]->OnOutcome(outcome);
+    run.push_back(std::move(outcome));
+    if (k + 1 < sinks.size() && sinks[k + 1] == sinks[k]) continue;
+    if (sinks[k]) sinks[k]->OnOutcomes(run);
+    run.clear();
   }
 }
 

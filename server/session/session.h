@@ -161,6 +161,9 @@ class Session {
   // there is room. kClosed: the session is closing. Outcomes reach the sink from the worker.
   // `input` is moved from only when it is queued (a held input stays the caller's, uncopied).
   EnqueueResult Enqueue(SensorInput&& input, std::shared_ptr<OutcomeSink> sink);
+  // A message's inputs (a batch's), all queued together or none; `inputs` is emptied when they
+  // are. Into an empty queue they go whatever their number.
+  EnqueueResult Enqueue(std::vector<SensorInput>* inputs, std::shared_ptr<OutcomeSink> sink);
   EnqueueResult Enqueue(const SensorInput& input, std::shared_ptr<OutcomeSink> sink) {
     SensorInput copy = input;
     return Enqueue(std::move(copy), std::move(sink));

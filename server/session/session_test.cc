@@ -486,6 +486,38 @@ TEST(SessionTest, FullQueueRefusesWithoutBlockingAndSignalsSpace) {
   EXPECT_EQ(WaitPublished(*session, inputs.size()).applied_messages, inputs.size());
 }
 
+// A message's inputs go into the queue all together or not at all, and a batch larger than the
+// whole queue still goes when the queue is empty: every input applied in order, none twice.
+TEST(SessionTest, ABatchIsQueuedWholeAndOneLargerThanTheQueueGoesIntoAnEmptyOne) {
+  auto session = MakeSession({8, 4});
+  auto sink = std::make_shared<RecordingSink>();
+  const auto inputs = SimulatedInputs(10.0);
+  int full = 0;
+  for (size_t first = 0; first < inputs.size(); first += 13) {  // 13: over the capacity of 8.
+    std::vector<SensorInput> batch(inputs.begin() + first,
+                                   inputs.begin() + std::min(first + 13, inputs.size()));
+    const size_t size = batch.size();
+    for (;;) {
+      const EnqueueResult result = session->Enqueue(&batch, sink);
+      if (result == EnqueueResult::kQueued) break;
+      ASSERT_EQ(result, EnqueueResult::kFull);
+      ASSERT_EQ(batch.size(), size);  // Refused whole: still the caller's.
+      ++full;
+      sink->WaitForSpace();
+    }
+    EXPECT_TRUE(batch.empty());
+  }
+  sink->WaitFor(inputs.back().sequence);
+  EXPECT_GT(full, 0);
+  const std::vector<InputOutcome> outcomes = sink->outcomes();
+  ASSERT_EQ(outcomes.size(), inputs.size());
+  for (size_t k = 0; k < outcomes.size(); ++k) {
+    EXPECT_EQ(outcomes[k].sequence, k + 1);
+    EXPECT_TRUE(outcomes[k].status.ok()) << outcomes[k].status.message();
+  }
+  EXPECT_EQ(WaitPublished(*session, inputs.size()).applied_messages, inputs.size());
+}
+
 TEST(SessionTest, ClosedSessionRefusesInputAndSessionsRunConcurrently) {
   std::vector<std::shared_ptr<Session>> sessions;
   for (int k = 0; k < 4; ++k) sessions.push_back(MakeSession());

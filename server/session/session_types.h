@@ -72,6 +72,10 @@ class OutcomeSink {
  public:
   virtual ~OutcomeSink() = default;
   virtual void OnOutcome(const InputOutcome& outcome) = 0;
+  // Several consecutive outcomes of the stream at once (a batch's): one ack for them all.
+  virtual void OnOutcomes(const std::vector<InputOutcome>& outcomes) {
+    for (const InputOutcome& outcome : outcomes) OnOutcome(outcome);
+  }
   // The queue has room again after an Enqueue that found it full.
   virtual void OnQueueSpace() = 0;
 };
