@@ -233,6 +233,7 @@ void Session::TakeFromQueue(const std::vector<int>& robots, std::vector<QueuedIn
 void Session::Run() {
   std::vector<QueuedInput> batch;
   std::vector<InputOutcome> outcomes;
+  bool idle_work_due = false;  // Input was handled since the worker was last idle.
   for (;;) {
     std::vector<std::weak_ptr<OutcomeSink>> waiters;
     bool stop = false;
@@ -243,16 +244,28 @@ void Session::Run() {
     }
     {
       std::unique_lock<std::mutex> lock(queue_mutex_);
-      // Idle a moment: watchers whose pose-rate thinning skipped the latest pose get it now,
-      // so that none stays on a stale pose when the input pauses or ends.
       const bool holding = collator_ && collator_->held() > 0;
-      while (!queue_changed_.wait_for(lock, holding ? kCollateRetry : kIdlePoseFlush, [&] {
+      const auto ready = [&] {
         return closing_ || (awaited.empty() ? !queue_.empty() : QueueHoldsAny(awaited));
-      })) {
-        if (holding) break;  // A held stream's partner may have gone quiet: collate again.
+      };
+      while (!ready()) {
+        if (holding) {
+          queue_changed_.wait_for(lock, kCollateRetry, ready);
+          break;  // A held stream's partner may have gone quiet: collate again.
+        }
+        // Idle a moment after input: watchers whose pose-rate thinning skipped the latest pose
+        // get it, so that none stays on a stale pose when the input pauses or ends; while the
+        // journal cannot write it is tried again, so writes resume without new input. Then the
+        // session sleeps until input (or a failed commit) comes: an idle one costs no wake-up.
+        if (!idle_work_due && !storage_wake_) {
+          queue_changed_.wait(lock, [&] { return ready() || storage_wake_; });
+          continue;
+        }
+        storage_wake_ = false;
+        if (queue_changed_.wait_for(lock, kIdlePoseFlush, ready)) break;
         lock.unlock();
         SendSkippedPoses();
-        RetryStorage();  // Space may have come back: writes resume without new input.
+        idle_work_due = !RetryStorage();
         lock.lock();
       }
       stop = closing_;
@@ -293,6 +306,7 @@ void Session::Run() {
       while (auto next = collator_->Pop(now, /*drain=*/stop)) batch.push_back(std::move(*next));
       if (batch.empty() && !stop) continue;
     }
+    idle_work_due = true;
     const auto handling = std::chrono::steady_clock::now();
     for (auto& queued : batch) {
       // Closing (DeleteSession, a stopping server) stops after the input being applied: what
@@ -335,8 +349,15 @@ void Session::Run() {
 void Session::DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
                                std::vector<InputOutcome> outcomes, const core::Status& committed) {
   if (!committed.ok()) {
-    std::lock_guard<std::mutex> lock(state_mutex_);
-    commit_failure_ = committed;
+    {
+      std::lock_guard<std::mutex> lock(state_mutex_);
+      commit_failure_ = committed;
+    }
+    {
+      std::lock_guard<std::mutex> lock(queue_mutex_);
+      storage_wake_ = true;  // An idle worker retries the journal (RetryStorage) from now on.
+    }
+    queue_changed_.notify_one();
   }
   // Each run of one sink's outcomes goes in one call: a batch's inputs get one ack.
   std::vector<InputOutcome> run;

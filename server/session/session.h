@@ -323,6 +323,7 @@ class Session {
   std::atomic<int> team_robots_{0};     // 0: not a team.
   std::vector<std::weak_ptr<OutcomeSink>> space_waiters_;
   bool closing_ = false;
+  bool storage_wake_ = false;  // A commit failed: the idle worker retries the journal.
   std::atomic<bool> close_requested_{false};  // closing_, read by the worker between inputs.
 
   mutable std::mutex state_mutex_;
