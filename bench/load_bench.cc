@@ -138,9 +138,14 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
   const std::string data_dir = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".data";
   std::remove(port_file.c_str());
   std::filesystem::remove_all(data_dir);
-  std::vector<std::string> args = {server_path,   "--listen",       "127.0.0.1:0",
-                                   "--port-file", port_file,        "--log-level",
-                                   "warn",        "--max-sessions", "1000"};
+  // Each session reserves its worst case from the memory budget (a full queue, a full
+  // trajectory: 77 MiB at the defaults, so 235 sessions fill this machine's budget); a fleet
+  // server bounds both: 512 queued inputs (5 s of a robot), 100,000 poses (15 minutes).
+  std::vector<std::string> args = {
+      server_path, "--listen",    "127.0.0.1:0", "--port-file",
+      port_file,   "--log-level", "warn",        "--max-sessions",
+      "1000",      "--queue",     "512",         "--max-trajectory-poses",
+      "100000"};
   rsp::clients::ChannelCredentials credentials;
   if (transport == "tls") {
     const std::string& tls = CertificateDir();

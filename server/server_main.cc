@@ -112,9 +112,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   security
       ->add_option("--max-stream-rate", options.max_stream_rate,
-                   "messages per second one principal may send into one session, all its "
-                   "streams together, with a burst of one second's worth; beyond it messages "
-                   "are rejected (0: no limit)")
+                   "inputs per second one principal may send into one session (a batch counts "
+                   "its inputs), all its streams together, with a burst of one second's worth; "
+                   "beyond it messages are rejected (0: no limit)")
       ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   security
