@@ -3,6 +3,7 @@ add_library(rsp_session
   session/session.cc
   session/session_team.cc
   session/session_publishing.cc
+  session/worker_pool.cc
   session/session_state.cc
   session/session_registry.cc
   session/stream_progress.cc
@@ -20,6 +21,7 @@ add_executable(rsp_session_tests
   session/update_queue_test.cc
   session/time_collator_test.cc
   session/session_team_test.cc
+  session/worker_pool_test.cc
 )
 target_link_libraries(rsp_session_tests PRIVATE rsp_session GTest::gtest_main)
 rsp_set_warnings(rsp_session_tests)

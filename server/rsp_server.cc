@@ -89,6 +89,7 @@ RegistryLimits ToRegistryLimits(const ServerOptions& options) {
   limits.session.max_trajectory_poses = options.max_trajectory_poses;
   limits.session.max_sequence_gap = options.max_sequence_gap;
   limits.session.team_wait = std::chrono::milliseconds(options.team_wait_ms);
+  limits.session.workers = std::make_shared<WorkerPool>(options.workers);
   return limits;
 }
 

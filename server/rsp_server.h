@@ -53,6 +53,8 @@ struct ServerOptions {
   // How long a team session's inputs wait for a robot that has gone silent before they are
   // applied without it (its later inputs come too late for sightings with the others), ms.
   int team_wait_ms = 500;
+  // Threads the sessions run on (server/session/worker_pool.h); 0: the machine's cores.
+  int workers = 0;
 
   core::Status Validate() const;
 };

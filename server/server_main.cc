@@ -128,6 +128,10 @@ int main(int argc, char** argv) {
                  "applied without it")
       ->check(CLI::Range(1, 60000))
       ->capture_default_str();
+  app.add_option("--workers", options.workers,
+                 "threads the sessions run on, a turn at a time each (0: the machine's cores)")
+      ->check(CLI::Range(0, 1024))
+      ->capture_default_str();
   app.add_option("--log-level", log_level, "log level")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "critical", "off"}))
       ->capture_default_str();

@@ -16,6 +16,9 @@ constexpr size_t kMaxBatch = 256;  // Inputs taken from the queue under one lock
 constexpr std::chrono::milliseconds kIdlePoseFlush{200};
 // A team's worker holding inputs for a stream that may have gone quiet looks again this often.
 constexpr std::chrono::milliseconds kCollateRetry{50};
+// A turn on the worker pool hands the worker back after the input that passes this (one robot's
+// session; a team's takes what its collation releases).
+constexpr std::chrono::milliseconds kTurnBudget{2};
 
 // The robot time an input carries; NaN for one rejected before it was decoded.
 double InputTime(const SensorInput& input) {
@@ -98,6 +101,7 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
       options_(pipeline ? pipeline->options() : team->options()),
       initial_(initial),
       limits_(limits),
+      pool_(limits.workers ? limits.workers : WorkerPool::Default()),
       pipeline_(std::move(pipeline)),
       team_(std::move(team)) {
   if (team_) {
@@ -118,10 +122,8 @@ Session::Session(std::string id, std::unique_ptr<core::SlamPipeline> pipeline,
 }
 
 void Session::Start() {
-  worker_ = std::thread([this] {
-    pthread_setname_np(pthread_self(), "rsp-session");  // Not the creating gRPC thread's name.
-    Run();
-  });
+  started_ = true;
+  pool_->Schedule(this);
 }
 
 Session::~Session() { Close(); }
@@ -156,7 +158,7 @@ EnqueueResult Session::Enqueue(std::vector<SensorInput>* inputs,
     for (SensorInput& input : *inputs) queue_.push_back({std::move(input), sink});
     inputs->clear();
   }
-  queue_changed_.notify_one();
+  pool_->Schedule(this);
   return EnqueueResult::kQueued;
 }
 
@@ -230,120 +232,147 @@ void Session::TakeFromQueue(const std::vector<int>& robots, std::vector<QueuedIn
   queue_ = std::move(rest);
 }
 
-void Session::Run() {
+WorkerPool::Turn Session::WhenIdle(bool holding) {
+  const auto now = std::chrono::steady_clock::now();
+  if (holding) {
+    // A held stream's partner may have gone quiet: collate again then.
+    if (now < collate_at_) return {WorkerPool::Turn::Kind::kAt, collate_at_};
+    return {WorkerPool::Turn::Kind::kMore, {}};
+  }
+  // A moment after input: watchers whose pose-rate thinning skipped the latest pose get it, so
+  // that none stays on a stale pose when the input pauses or ends; while the journal cannot
+  // write it is tried again, so writes resume without new input. Then the session waits for
+  // input (or a failed commit): an idle one costs no wake-up.
+  if (!idle_work_due_) return {WorkerPool::Turn::Kind::kIdle, {}};
+  if (now < idle_at_) return {WorkerPool::Turn::Kind::kAt, idle_at_};
+  SendSkippedPoses();
+  idle_work_due_ = !RetryStorage();
+  if (!idle_work_due_) return {WorkerPool::Turn::Kind::kIdle, {}};
+  idle_at_ = now + kIdlePoseFlush;
+  return {WorkerPool::Turn::Kind::kAt, idle_at_};
+}
+
+WorkerPool::Turn Session::RunTurn() {
   std::vector<QueuedInput> batch;
   std::vector<InputOutcome> outcomes;
-  bool idle_work_due = false;  // Input was handled since the worker was last idle.
-  for (;;) {
-    std::vector<std::weak_ptr<OutcomeSink>> waiters;
-    bool stop = false;
-    // A full collation takes from the queue only the robots it waits for.
-    std::vector<int> awaited;
-    if (collator_ && collator_->full()) {
-      awaited = collator_->Awaited(TimeCollator<QueuedInput>::Clock::now());
+  std::vector<std::weak_ptr<OutcomeSink>> waiters;
+  bool stop = false;
+  // A full collation takes from the queue only the robots it waits for.
+  std::vector<int> awaited;
+  if (collator_ && collator_->full()) {
+    awaited = collator_->Awaited(TimeCollator<QueuedInput>::Clock::now());
+  }
+  const bool holding = collator_ && collator_->held() > 0;
+  {
+    std::unique_lock<std::mutex> lock(queue_mutex_);
+    if (storage_wake_) {  // A commit failed: retry the journal in a moment.
+      storage_wake_ = false;
+      idle_work_due_ = true;
+      idle_at_ = std::chrono::steady_clock::now() + kIdlePoseFlush;
     }
-    {
-      std::unique_lock<std::mutex> lock(queue_mutex_);
-      const bool holding = collator_ && collator_->held() > 0;
-      const auto ready = [&] {
-        return closing_ || (awaited.empty() ? !queue_.empty() : QueueHoldsAny(awaited));
-      };
-      while (!ready()) {
-        if (holding) {
-          queue_changed_.wait_for(lock, kCollateRetry, ready);
-          break;  // A held stream's partner may have gone quiet: collate again.
-        }
-        // Idle a moment after input: watchers whose pose-rate thinning skipped the latest pose
-        // get it, so that none stays on a stale pose when the input pauses or ends; while the
-        // journal cannot write it is tried again, so writes resume without new input. Then the
-        // session sleeps until input (or a failed commit) comes: an idle one costs no wake-up.
-        if (!idle_work_due && !storage_wake_) {
-          queue_changed_.wait(lock, [&] { return ready() || storage_wake_; });
-          continue;
-        }
-        storage_wake_ = false;
-        if (queue_changed_.wait_for(lock, kIdlePoseFlush, ready)) break;
-        lock.unlock();
-        SendSkippedPoses();
-        idle_work_due = !RetryStorage();
-        lock.lock();
-      }
-      stop = closing_;
-      // Closing takes the whole queue at once: it is abandoned below, not applied.
-      if (stop || awaited.empty()) {
-        const size_t n = stop ? queue_.size() : std::min(queue_.size(), kMaxBatch);
-        for (size_t k = 0; k < n; ++k) {
-          batch.push_back(std::move(queue_.front()));
-          queue_.pop_front();
-        }
-      } else {
-        TakeFromQueue(awaited, &batch);
-      }
-      for (const QueuedInput& taken : batch) {
-        const auto queued = queued_by_robot_.find(static_cast<int>(taken.input.robot_id));
-        if (queued != queued_by_robot_.end() && --queued->second == 0) {
-          queued_by_robot_.erase(queued);
-        }
-      }
-      waiters.swap(space_waiters_);
+    const bool ready = closing_ || (awaited.empty() ? !queue_.empty() : QueueHoldsAny(awaited));
+    if (!ready) {
+      const WorkerPool::Turn idle = WhenIdle(holding);
+      if (idle.kind != WorkerPool::Turn::Kind::kMore) return idle;
     }
-    for (const auto& waiter : waiters) {
-      if (auto sink = waiter.lock()) sink->OnQueueSpace();
-    }
-    RetryStorage();
-    if (collator_) {
-      // A team's streams into robot-time order: what may still wait for an earlier input
-      // stays held (closing releases it all, to be abandoned below).
-      const auto now = TimeCollator<QueuedInput>::Clock::now();
-      for (auto& queued : batch) {
-        const std::string stream = queued.input.stream_id;
-        const int robot = queued.input.robot_id;
-        const bool ended = std::holds_alternative<core::EndOfInput>(queued.input.payload);
-        collator_->Push(stream, robot, InputTime(queued.input), std::move(queued), now);
-        if (ended) collator_->Finish(robot);
+    stop = closing_;
+    // Closing takes the whole queue at once: it is abandoned below, not applied.
+    if (stop || awaited.empty()) {
+      const size_t n = stop ? queue_.size() : std::min(queue_.size(), kMaxBatch);
+      for (size_t k = 0; k < n; ++k) {
+        batch.push_back(std::move(queue_.front()));
+        queue_.pop_front();
       }
-      batch.clear();
-      while (auto next = collator_->Pop(now, /*drain=*/stop)) batch.push_back(std::move(*next));
-      if (batch.empty() && !stop) continue;
-    }
-    idle_work_due = true;
-    const auto handling = std::chrono::steady_clock::now();
-    for (auto& queued : batch) {
-      // Closing (DeleteSession, a stopping server) stops after the input being applied: what
-      // is still queued is not acknowledged, and its clients resend it.
-      outcomes.push_back(close_requested_ ? Abandoned(queued.input)
-                                          : Handle(queued.input, /*journal=*/true));
-    }
-    if (collator_) collator_->Credit(std::chrono::steady_clock::now() - handling);
-    std::vector<std::shared_ptr<OutcomeSink>> sinks;
-    sinks.reserve(batch.size());
-    for (auto& queued : batch) sinks.push_back(std::move(queued.sink));
-    if (journal_) {
-      // Acknowledged means stored: the outcomes wait for the journal's commit, the worker
-      // does not (the estimate is published already; a group commit answers later).
-      {
-        std::lock_guard<std::mutex> lock(commit_mutex_);
-        ++commits_in_flight_;
-      }
-      journal_->Commit([this, sinks = std::move(sinks),
-                        outcomes = std::move(outcomes)](const core::Status& committed) mutable {
-        DeliverCommitted(std::move(sinks), std::move(outcomes), committed);
-        std::lock_guard<std::mutex> lock(commit_mutex_);
-        --commits_in_flight_;
-        commits_done_.notify_all();
-      });
     } else {
-      DeliverCommitted(std::move(sinks), std::move(outcomes), core::Status::Ok());
+      TakeFromQueue(awaited, &batch);
+    }
+    for (const QueuedInput& taken : batch) {
+      const auto queued = queued_by_robot_.find(static_cast<int>(taken.input.robot_id));
+      if (queued != queued_by_robot_.end() && --queued->second == 0) {
+        queued_by_robot_.erase(queued);
+      }
+    }
+    waiters.swap(space_waiters_);
+  }
+  for (const auto& waiter : waiters) {
+    if (auto sink = waiter.lock()) sink->OnQueueSpace();
+  }
+  RetryStorage();
+  if (collator_) {
+    // A team's streams into robot-time order: what may still wait for an earlier input
+    // stays held (closing releases it all, to be abandoned below).
+    const auto now = TimeCollator<QueuedInput>::Clock::now();
+    for (auto& queued : batch) {
+      const std::string stream = queued.input.stream_id;
+      const int robot = queued.input.robot_id;
+      const bool ended = std::holds_alternative<core::EndOfInput>(queued.input.payload);
+      collator_->Push(stream, robot, InputTime(queued.input), std::move(queued), now);
+      if (ended) collator_->Finish(robot);
     }
     batch.clear();
-    outcomes.clear();
-    if (journal_ && journal_->SnapshotDue(/*closing=*/stop)) TakeSnapshot();
-    if (stop) break;
+    while (auto next = collator_->Pop(now, /*drain=*/stop)) batch.push_back(std::move(*next));
+    collate_at_ = std::chrono::steady_clock::now() + kCollateRetry;
   }
-  std::unique_lock<std::mutex> lock(commit_mutex_);
-  commits_done_.wait(lock, [&] { return commits_in_flight_ == 0; });
-  lock.unlock();
-  Publish(/*final=*/true);
+  const auto handling = std::chrono::steady_clock::now();
+  size_t handled = 0;
+  for (; handled < batch.size(); ++handled) {
+    // A turn's budget (one robot's alone): a session with a slow filter gives the worker
+    // back after the step that passes it, the rest of its queue waiting for its next turn.
+    if (!collator_ && !stop && handled > 0 &&
+        std::chrono::steady_clock::now() - handling > kTurnBudget) {
+      break;
+    }
+    // Closing (DeleteSession, a stopping server) stops after the input being applied: what
+    // is still queued is not acknowledged, and its clients resend it.
+    outcomes.push_back(close_requested_ ? Abandoned(batch[handled].input)
+                                        : Handle(batch[handled].input, /*journal=*/true));
+  }
+  if (handled < batch.size()) {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    for (size_t k = batch.size(); k-- > handled;) queue_.push_front(std::move(batch[k]));
+    batch.resize(handled);
+  }
+  if (!batch.empty()) {
+    idle_work_due_ = true;
+    idle_at_ = std::chrono::steady_clock::now() + kIdlePoseFlush;
+  }
+  if (collator_) collator_->Credit(std::chrono::steady_clock::now() - handling);
+  std::vector<std::shared_ptr<OutcomeSink>> sinks;
+  sinks.reserve(batch.size());
+  for (auto& queued : batch) sinks.push_back(std::move(queued.sink));
+  if (journal_ && !batch.empty()) {
+    // Acknowledged means stored: the outcomes wait for the journal's commit, the worker
+    // does not (the estimate is published already; a group commit answers later).
+    {
+      std::lock_guard<std::mutex> lock(commit_mutex_);
+      ++commits_in_flight_;
+    }
+    journal_->Commit([this, sinks = std::move(sinks),
+                      outcomes = std::move(outcomes)](const core::Status& committed) mutable {
+      DeliverCommitted(std::move(sinks), std::move(outcomes), committed);
+      std::lock_guard<std::mutex> lock(commit_mutex_);
+      --commits_in_flight_;
+      commits_done_.notify_all();
+    });
+  } else if (!batch.empty()) {
+    DeliverCommitted(std::move(sinks), std::move(outcomes), core::Status::Ok());
+  }
+  if (journal_ && journal_->SnapshotDue(/*closing=*/stop)) TakeSnapshot();
+  if (stop) {
+    std::unique_lock<std::mutex> lock(commit_mutex_);
+    commits_done_.wait(lock, [&] { return commits_in_flight_ == 0; });
+    lock.unlock();
+    Publish(/*final=*/true);
+    return {WorkerPool::Turn::Kind::kDone, {}};
+  }
+  bool more = false;
+  {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
+    more = closing_ || !queue_.empty() || storage_wake_;
+  }
+  if (more) return {WorkerPool::Turn::Kind::kMore, {}};
+  const WorkerPool::Turn idle = WhenIdle(collator_ && collator_->held() > 0);
+  return idle;
 }
 
 void Session::DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
@@ -357,7 +386,7 @@ void Session::DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
       std::lock_guard<std::mutex> lock(queue_mutex_);
       storage_wake_ = true;  // An idle worker retries the journal (RetryStorage) from now on.
     }
-    queue_changed_.notify_one();
+    pool_->Schedule(this);
   }
   // Each run of one sink's outcomes goes in one call: a batch's inputs get one ack.
   std::vector<InputOutcome> run;
@@ -646,8 +675,9 @@ void Session::Close() {
     std::lock_guard<std::mutex> lock(queue_mutex_);
     closing_ = true;
   }
-  queue_changed_.notify_one();
-  if (worker_.joinable()) worker_.join();
+  if (!started_) return;
+  pool_->Schedule(this);
+  pool_->WaitDone(this);
 }
 
 bool Session::CopyPipelineStats() {

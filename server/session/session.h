@@ -22,6 +22,7 @@
 #include "server/session/stream_sequences.h"
 #include "server/session/time_collator.h"
 #include "server/session/update_queue.h"
+#include "server/session/worker_pool.h"
 
 namespace rsp::server {
 
@@ -39,6 +40,8 @@ struct SessionLimits {
   uint64_t max_sequence_gap = 1000;
   // A team's inputs wait this long for a robot that has gone silent (TimeCollator).
   std::chrono::milliseconds team_wait{500};
+  // The threads the session runs on (rsp-server --workers); null: WorkerPool::Default().
+  std::shared_ptr<WorkerPool> workers = nullptr;
 };
 
 // A page of the trajectory: poses [first_index, first_index + poses.size()) of all the poses
@@ -117,9 +120,10 @@ struct SessionJournal {
   JournalReplay replay;
 };
 
-// One SLAM session: a pipeline, its own worker thread and bounded input queue, and the fan-out
-// of updates to its watchers. The pipeline is touched only by the worker; callers (gRPC
-// threads) only queue inputs and read published snapshots, so no filter work runs on them.
+// One SLAM session: a pipeline, a bounded input queue whose inputs a WorkerPool's threads apply
+// a turn at a time (one thread at a time: "the worker"), and the fan-out of updates to its
+// watchers. The pipeline is touched only by the worker; callers (gRPC threads) only queue inputs
+// and read published snapshots, so no filter work runs on them.
 //
 // Locks: queue_mutex_ guards the input queue, closing_ and space waiters; state_mutex_ guards
 // the published snapshot, the per-stream sequences, the watcher list and the stats. They are
@@ -127,7 +131,7 @@ struct SessionJournal {
 // A saved map a session starts from (localization or continuing); null: a mapping session.
 using StartingMapPtr = std::shared_ptr<const core::StartingMap>;
 
-class Session {
+class Session : private WorkerPool::Task {
  public:
   // Fails with INVALID_ARGUMENT naming the field when the options are invalid. With a
   // journal, every input is journaled before it is applied, and its outcome goes out once the
@@ -201,7 +205,8 @@ class Session {
 
   // Stops accepting input, finishes the input being applied (the queued ones are neither
   // applied nor acknowledged: their clients resend them), sends watchers a final update and
-  // joins the worker: within one input's time, however long the queue. Idempotent.
+  // waits for the session's last turn on its pool: within one input's time, however long the
+  // queue. Idempotent. Not from one of the pool's threads.
   void Close();
 
   // The whole session (pipeline, stream sequences, counts, trajectory) as bytes, and back into
@@ -236,7 +241,13 @@ class Session {
   // A team's inputs across its streams, in robot-time order (worker only).
   std::unique_ptr<TimeCollator<QueuedInput>> collator_;
 
-  void Start();         // Starts the worker.
+  void Start();  // Gives the session to its pool.
+  // One turn on the pool (worker): inputs from the queue within kTurnBudget, or what a team's
+  // collation releases; the last (kDone) once closing, after the final publish.
+  WorkerPool::Turn RunTurn() override;
+  // With nothing ready: what the session waits for (a collation retry, the idle pose flush and
+  // journal retry, or nothing); kMore when a held collation is due again now.
+  WorkerPool::Turn WhenIdle(bool holding);
   void TakeSnapshot();  // Worker only: hands the state to the journal.
   // Delivers a batch's outcomes once the journal has committed it (from the journal's thread
   // for a group commit); `committed` turns applied inputs into errors when it failed.
@@ -247,7 +258,6 @@ class Session {
   core::Status StorageFailure() const;
   void DeliverCommitted(std::vector<std::shared_ptr<OutcomeSink>> sinks,
                         std::vector<InputOutcome> outcomes, const core::Status& committed);
-  void Run();
   // One input, as the worker handles it: duplicates skipped, the rest journaled (when
   // `journal`), applied and published.
   InputOutcome Handle(const SensorInput& input, bool journal);
@@ -299,6 +309,7 @@ class Session {
   StartingMapPtr map_;  // Set before the worker starts, then never changed.
   std::string owner_;   // Likewise.
   const SessionLimits limits_;
+  const std::shared_ptr<WorkerPool> pool_;
   std::unique_ptr<core::SlamPipeline> pipeline_;       // Worker thread only; null for a team.
   std::unique_ptr<core::TeamPipeline> team_;           // Worker thread only; null for one robot.
   std::shared_ptr<const core::TeamSetup> team_setup_;  // Set before the worker starts.
@@ -313,7 +324,6 @@ class Session {
   int64_t published_corrections_ = -1;  // Worker only.
 
   mutable std::mutex queue_mutex_;
-  std::condition_variable queue_changed_;
   std::deque<QueuedInput> queue_;
   // A team's robots share the queue: each may hold capacity / robots of it, so the robot a
   // full collation waits for always has room, and the worker takes it past the others
@@ -377,7 +387,12 @@ class Session {
   int commits_in_flight_ = 0;
 
   std::mutex close_mutex_;
-  std::thread worker_;
+  bool started_ = false;  // Set by Start() before any other thread sees the session.
+  // Worker only: input was handled since the last idle flush, which is due at idle_at_; a held
+  // collation is tried again at collate_at_.
+  bool idle_work_due_ = false;
+  std::chrono::steady_clock::time_point idle_at_;
+  std::chrono::steady_clock::time_point collate_at_;
 };
 
 }  // namespace rsp::server

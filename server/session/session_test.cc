@@ -542,6 +542,45 @@ TEST(SessionTest, ClosedSessionRefusesInputAndSessionsRunConcurrently) {
             sessions[3]->Snapshot().estimate.pose.pose.vector());
 }
 
+// Eight sessions on one worker thread, fed at once from eight threads and one of them closed
+// midway: every other applies all its inputs in order and ends with the estimate of a session
+// alone; the closed one stops (Close returns within its turn) and refuses input after.
+TEST(SessionTest, SessionsSharingOneWorkerEachApplyEveryInputInOrder) {
+  SessionLimits limits;
+  limits.workers = std::make_shared<WorkerPool>(1);
+  const auto inputs = SimulatedInputs(10.0);
+  auto alone = MakeSession();
+  Feed(alone.get(), inputs, std::make_shared<RecordingSink>());
+  const SessionSnapshot reference = WaitPublished(*alone, inputs.size());
+  std::vector<std::shared_ptr<Session>> sessions;
+  for (int k = 0; k < 8; ++k) sessions.push_back(MakeSession(limits));
+  std::vector<std::shared_ptr<RecordingSink>> sinks;
+  std::vector<std::thread> producers;
+  for (size_t k = 0; k < sessions.size(); ++k) {
+    sinks.push_back(std::make_shared<RecordingSink>());
+    producers.emplace_back([&, k] {
+      if (k > 0) {
+        Feed(sessions[k].get(), inputs, sinks[k]);
+        return;
+      }
+      const std::vector<SensorInput> half(inputs.begin(), inputs.begin() + inputs.size() / 2);
+      Feed(sessions[k].get(), half, sinks[k]);
+      sessions[k]->Close();
+    });
+  }
+  for (auto& producer : producers) producer.join();
+  EXPECT_EQ(sessions[0]->Enqueue(inputs.back(), nullptr), EnqueueResult::kClosed);
+  for (size_t k = 1; k < sessions.size(); ++k) {
+    const SessionSnapshot snapshot = WaitPublished(*sessions[k], inputs.size());
+    EXPECT_EQ(MapOf(snapshot), MapOf(reference)) << "session " << k;
+    EXPECT_EQ(snapshot.estimate.pose.pose.vector(), reference.estimate.pose.pose.vector());
+    const std::vector<InputOutcome> outcomes = sinks[k]->outcomes();
+    ASSERT_EQ(outcomes.size(), inputs.size());
+    for (size_t n = 0; n < outcomes.size(); ++n) ASSERT_EQ(outcomes[n].sequence, n + 1);
+  }
+  for (auto& session : sessions) session->Close();
+}
+
 // An EKF that, like a smoother, revises its past: after each correction it says every pose
 // from `from_time` on is shifted by 1 m in x.
 class RevisingFilter : public core::EkfSlam {
