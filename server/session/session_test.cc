@@ -555,9 +555,9 @@ TEST(SessionTest, SessionsSharingOneWorkerEachApplyEveryInputInOrder) {
   std::vector<std::shared_ptr<Session>> sessions;
   for (int k = 0; k < 8; ++k) sessions.push_back(MakeSession(limits));
   std::vector<std::shared_ptr<RecordingSink>> sinks;
+  for (size_t k = 0; k < sessions.size(); ++k) sinks.push_back(std::make_shared<RecordingSink>());
   std::vector<std::thread> producers;
   for (size_t k = 0; k < sessions.size(); ++k) {
-    sinks.push_back(std::make_shared<RecordingSink>());
     producers.emplace_back([&, k] {
       if (k > 0) {
         Feed(sessions[k].get(), inputs, sinks[k]);
