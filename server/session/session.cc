@@ -263,18 +263,22 @@ WorkerPool::Turn Session::RunTurn() {
     awaited = collator_->Awaited(TimeCollator<QueuedInput>::Clock::now());
   }
   const bool holding = collator_ && collator_->held() > 0;
+  bool ready = false;
   {
-    std::unique_lock<std::mutex> lock(queue_mutex_);
+    std::lock_guard<std::mutex> lock(queue_mutex_);
     if (storage_wake_) {  // A commit failed: retry the journal in a moment.
       storage_wake_ = false;
       idle_work_due_ = true;
       idle_at_ = std::chrono::steady_clock::now() + kIdlePoseFlush;
     }
-    const bool ready = closing_ || (awaited.empty() ? !queue_.empty() : QueueHoldsAny(awaited));
-    if (!ready) {
-      const WorkerPool::Turn idle = WhenIdle(holding);
-      if (idle.kind != WorkerPool::Turn::Kind::kMore) return idle;
-    }
+    ready = closing_ || (awaited.empty() ? !queue_.empty() : QueueHoldsAny(awaited));
+  }
+  if (!ready) {  // Without the queue's lock: the idle work publishes (state_mutex_, watchers).
+    const WorkerPool::Turn idle = WhenIdle(holding);
+    if (idle.kind != WorkerPool::Turn::Kind::kMore) return idle;
+  }
+  {
+    std::lock_guard<std::mutex> lock(queue_mutex_);
     stop = closing_;
     // Closing takes the whole queue at once: it is abandoned below, not applied.
     if (stop || awaited.empty()) {
