@@ -70,7 +70,9 @@ void WorkerPool::Work() {
       if (timers_.empty()) {
         changed_.wait(lock);
       } else {
-        changed_.wait_until(lock, timers_.begin()->first);
+        // A copy: wait_until holds on to its argument, and another worker may erase the timer.
+        const Clock::time_point next = timers_.begin()->first;
+        changed_.wait_until(lock, next);
       }
       continue;
     }
