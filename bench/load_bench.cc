@@ -5,7 +5,9 @@
 //
 //   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--pose-rate 0]
 //              [--phase-ms 100] [--durability none] [--transport plaintext] [--batch-ms 0,100]
-//              [--server PATH]
+//              [--idle-seconds 0] [--server PATH]
+// --idle-seconds: before each run its sessions, created and not yet fed or watched, idle this
+//   long; a "# idle:" line gives their resident memory each and the server's CPU meanwhile.
 // --batch-ms: comma-separated batch spans, side by side: 0 sends every input alone (an old
 //   client), 100 the odometry since the last scan with the scan in one message (the default of
 //   SensorStreamer and the bridge).
@@ -91,6 +93,15 @@ double ProcessCpuSeconds(pid_t pid) {
   return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
 }
 
+double ResidentMegabytes(pid_t pid) {
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  std::string line;
+  while (std::getline(status, line)) {
+    if (line.rfind("VmRSS:", 0) == 0) return std::stod(line.substr(6)) / 1024.0;
+  }
+  return 0.0;
+}
+
 double SelfCpuSeconds() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -133,7 +144,7 @@ const std::string& CertificateDir() {
 
 Row Run(const std::string& server_path, const std::string& transport, const std::string& durability,
         int batch_ms, int sessions, int watchers, double pose_rate, double phase_ms, double seconds,
-        const Stream& stream) {
+        double idle_seconds, const Stream& stream) {
   const std::string port_file = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".port";
   const std::string data_dir = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".data";
   std::remove(port_file.c_str());
@@ -185,6 +196,7 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
   // The load world has ten posts. A session reserves the server's memory for its landmark cap
   // (an EKF at the default 1,000: 176 MiB), which held a 24 GiB machine to 102 sessions.
   options.maintenance.max_landmarks = 100;
+  const double rss_before = ResidentMegabytes(server);
   for (int s = 0; s < sessions; ++s) {
     pb::CreateSessionRequest request;
     request.set_session_id("load-" + std::to_string(s));
@@ -202,6 +214,19 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
       waitpid(server, nullptr, 0);
       std::exit(1);
     }
+  }
+
+  if (idle_seconds > 0.0) {
+    // The sessions as created, before any input or watcher: what each costs while idle.
+    const double rss_after = ResidentMegabytes(server);
+    const double cpu_start = ProcessCpuSeconds(server);
+    std::this_thread::sleep_for(std::chrono::duration<double>(idle_seconds));
+    const double idle_cpu = ProcessCpuSeconds(server) - cpu_start;
+    std::printf(
+        "# idle: %d sessions, %.3f MB resident each (%.1f -> %.1f MB), server CPU %.2f %% "
+        "over %g s\n",
+        sessions, (rss_after - rss_before) / sessions, rss_before, rss_after,
+        100.0 * idle_cpu / idle_seconds, idle_seconds);
   }
 
   // Send times per session and message; watchers turn them into latencies.
@@ -503,6 +528,7 @@ int main(int argc, char** argv) {
   std::string durability_list = "none";
   std::string transport_list = "plaintext";
   std::string batch_list = "0,100";
+  double idle_seconds = 0.0;
   CLI::App app("N real-time sessions against a separate rsp-server process.", "load_bench");
   app.add_option("--sessions", sessions_list, "comma-separated session counts")
       ->capture_default_str();
@@ -527,6 +553,11 @@ int main(int argc, char** argv) {
   app.add_option("--batch-ms", batch_list,
                  "comma-separated: each robot's batch span in ms (0: every input alone, as an "
                  "old client; 100: the streamer's default), side by side")
+      ->capture_default_str();
+  app.add_option("--idle-seconds", idle_seconds,
+                 "before each run, the created sessions idle this long: their resident memory "
+                 "and the server's CPU meanwhile (0: not measured)")
+      ->check(rsp::common::kNonNegative)
       ->capture_default_str();
   app.add_option("--server", server_path, "the rsp-server binary")->check(CLI::ExistingFile);
   if (const int exit_code = rsp::common::ParseCommandLine(&app, argc, argv); exit_code >= 0) {
@@ -571,7 +602,7 @@ int main(int argc, char** argv) {
       for (const auto& transport : transports) {
         for (const int batch_ms : batches) {
           const Row r = Run(server_path, transport, durability, batch_ms, sessions, watchers,
-                            pose_rate, phase_ms, seconds, stream);
+                            pose_rate, phase_ms, seconds, idle_seconds, stream);
           std::printf(
               "%9s %8s %6d %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f "
               "%10.1f %8.3f %10llu %6s\n",
