@@ -1,6 +1,9 @@
 #include "server/api/watch_reactor.h"
 
 #include <mutex>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include "server/api/landmark_budget.h"
 #include "server/api/raw_calls.h"
@@ -42,6 +45,36 @@ std::deque<pb::Update> SplitUpdate(pb::Update update, size_t limit) {
 }
 
 namespace {
+
+using EncodedParts = std::vector<std::pair<std::string, bool>>;
+
+// An update's messages as bytes, each with whether it is the final one.
+EncodedParts Encode(const SessionUpdate& update, size_t limit) {
+  pb::Update message;
+  ToProto(update, &message);
+  EncodedParts parts;
+  for (const pb::Update& part : SplitUpdate(std::move(message), limit)) {
+    parts.emplace_back(part.SerializeAsString(), part.final());
+  }
+  return parts;
+}
+
+// The update's messages, encoded once for every watcher holding the same copy of it.
+EncodedParts EncodeShared(const SessionUpdate& update, size_t limit) {
+  if (!update.encoded) return Encode(update, limit);
+  EncodedUpdate& shared = *update.encoded;
+  std::lock_guard<std::mutex> lock(shared.mutex);
+  if (!shared.made) {
+    shared.parts = Encode(update, limit);
+    shared.conflated_updates = update.conflated_updates;
+    shared.max_message_bytes = limit;
+    shared.made = true;
+  }
+  if (shared.conflated_updates != update.conflated_updates || shared.max_message_bytes != limit) {
+    return Encode(update, limit);  // This watcher's copy says otherwise.
+  }
+  return shared.parts;
+}
 
 // One watcher: writes the updates of its queue, one at a time, until the final one; an update
 // over the message limit goes as several (SplitUpdate).
@@ -93,16 +126,16 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
       FinishLocked(std::move(lock), grpc::Status::CANCELLED);
       return;
     }
-    if (parts_.empty()) {
+    if (next_part_ == parts_.size()) {
       auto update = queue_->TryPop(/*arm=*/true);
       if (!update) return;
-      pb::Update message;
-      ToProto(*update, &message);
-      parts_ = SplitUpdate(std::move(message), max_message_bytes_);
+      parts_ = EncodeShared(*update, max_message_bytes_);
+      next_part_ = 0;
     }
-    Serialize(parts_.front(), &raw_buffer_);
-    wrote_final_ = parts_.front().final();
-    parts_.pop_front();
+    const auto& [bytes, last] = parts_[next_part_++];
+    grpc::Slice slice(bytes);
+    raw_buffer_ = grpc::ByteBuffer(&slice, 1);
+    wrote_final_ = last;
     writing_ = true;
     lock.unlock();
     StartWrite(&raw_buffer_);
@@ -120,8 +153,9 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   std::shared_ptr<ReactorLink<WatchReactor>> link_;
   std::shared_ptr<server::UpdateQueue> queue_;
   const size_t max_message_bytes_;
-  std::mutex mutex_;              // Guards the flags and the buffers while a write is prepared.
-  std::deque<pb::Update> parts_;  // Of the update being written, still to write.
+  std::mutex mutex_;      // Guards the flags and the buffers while a write is prepared.
+  EncodedParts parts_;    // Of the update being written,
+  size_t next_part_ = 0;  // the next to write.
   grpc::ByteBuffer raw_buffer_;
   bool writing_ = false;
   bool wrote_final_ = false;

@@ -201,6 +201,7 @@ void Session::Publish(bool final) {
                            !update.trajectory_revised_from && !update.consistency &&
                            update.merges.empty() && !final;
     const int r = update.robot_id;
+    if (watchers_.size() > 1) update.encoded = std::make_shared<EncodedUpdate>();
     for (auto& watcher : watchers_) {
       if (pose_only &&
           update.robot_time < watcher.last_robot_time[r] + watcher.min_pose_interval_s) {

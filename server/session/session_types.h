@@ -2,6 +2,8 @@
 #define RSP_SERVER_SESSION_SESSION_TYPES_H_
 
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <optional>
 #include <string>
 #include <variant>
@@ -97,6 +99,18 @@ struct RobotState {
   bool own_frame = false;
 };
 
+// An update's wire form, made by the first watcher that sends it and reused by every other whose
+// copy is the same (not merged since, the same conflated count, the same message limit): the
+// fan-out encodes an update once, not once per watcher. The session layer only makes it; the
+// API layer (server/api/watch_reactor.cc) fills it.
+struct EncodedUpdate {
+  std::mutex mutex;  // Guards everything below.
+  bool made = false;
+  uint64_t conflated_updates = 0;
+  size_t max_message_bytes = 0;
+  std::vector<std::pair<std::string, bool>> parts;  // Serialized messages, and "final" each.
+};
+
 // A change of the session's estimate, as sent to a watcher: a snapshot (the whole map) or a
 // delta (landmarks added or moved, landmarks removed), each with the current pose.
 struct SessionUpdate {
@@ -120,6 +134,9 @@ struct SessionUpdate {
   bool own_frame = false;
   std::vector<RobotState> robots;
   std::vector<core::TeamMerge> merges;
+  // Shared by the copies the watchers' queues hold of one published update (null: encoded by
+  // its watcher alone, as a merged or a snapshot update is).
+  std::shared_ptr<EncodedUpdate> encoded;
 };
 
 }  // namespace rsp::server

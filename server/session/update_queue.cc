@@ -61,6 +61,8 @@ int UpdateQueue::size() const {
 
 void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
   SessionUpdate* into = &queue_.back();
+  into->encoded.reset();  // Merged, it is this watcher's own.
+
   if (keep_passed_poses_) {
     auto& passed = into->passed_poses;
     passed.push_back({into->robot_time, into->pose.pose, into->robot_id});

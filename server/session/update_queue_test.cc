@@ -82,6 +82,26 @@ TEST(UpdateQueueTest, FullQueueConflatesLatestPoseAndMergedLandmarks) {
   EXPECT_EQ(map, (std::map<int64_t, double>{{1, 1.5}}));
 }
 
+// One published update's copies share its encoding; a merged one is its watcher's own.
+TEST(UpdateQueueTest, AMergedUpdateDropsTheSharedEncoding) {
+  UpdateQueue fast(4), slow(1);
+  SessionUpdate first = Delta(1.0, {Landmark(1, 1.0)});
+  first.encoded = std::make_shared<EncodedUpdate>();
+  SessionUpdate second = Delta(2.0, {Landmark(1, 1.5)});
+  second.encoded = std::make_shared<EncodedUpdate>();
+  for (UpdateQueue* queue : {&fast, &slow}) {
+    queue->Push(first);
+    queue->Push(second);
+  }
+  const auto fast_first = fast.TryPop(false);
+  ASSERT_TRUE(fast_first.has_value());
+  EXPECT_EQ(fast_first->encoded, first.encoded);  // Shared: encoded once for both.
+  const auto merged = slow.TryPop(false);
+  ASSERT_TRUE(merged.has_value());
+  EXPECT_EQ(merged->conflated_updates, 1u);
+  EXPECT_EQ(merged->encoded, nullptr);
+}
+
 TEST(UpdateQueueTest, AQueueThatKeepsPassedPosesHandsOnEveryMergedPose) {
   // WatchRequest.every_pose: the merged updates' poses ride along, oldest first; a queue
   // without it keeps none.
