@@ -185,13 +185,10 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     pending_.clear();
     const bool batch = read_.payload_case() == pb::SensorMessage::kBatch;
     const int inputs = batch ? read_.batch().inputs_size() : 1;
-    if (batch && (inputs == 0 || inputs > kMaxBatchInputs)) {
+    if (const core::Status size = batch ? CheckBatchSize(read_) : core::Status::Ok(); !size.ok()) {
       // Its sequence numbers cannot be placed: nothing after it would be in step.
       Fail(std::move(lock),
-           {grpc::StatusCode::INVALID_ARGUMENT,
-            "message " + std::to_string(read_.sequence()) + " of stream '" + stream_id_ +
-                "': a batch holds 1 to " + std::to_string(kMaxBatchInputs) + " inputs, got " +
-                std::to_string(inputs)});
+           {grpc::StatusCode::INVALID_ARGUMENT, "stream '" + stream_id_ + "', " + size.message()});
       return;
     }
     // A refusal of the whole message is one per input it numbers: the stream stays in step.
@@ -223,7 +220,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
                  "message " + std::to_string(read_.sequence()) + " is " + std::to_string(bytes) +
                  " bytes, over the server's limit of " + std::to_string(max_message_bytes_)));
     } else if (batch) {
-      // The count was checked above: the batch as a whole is valid.
+      // Its size was checked above: no error for the batch as a whole.
       (void)BatchFromProto(read_, stream_id_, session_->options(), session_->durable(), &pending_);
     } else {
       pending_.emplace_back();
@@ -241,7 +238,7 @@ class IngestReactor : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::Byt
     switch (session_->Enqueue(&pending_, sink_)) {
       case server::EnqueueResult::kQueued:
         held_ = false;
-        for (size_t k = 0; k < inputs; ++k) progress_.Queued();
+        progress_.Queued(static_cast<int64_t>(inputs));
         ReadNext(lock);
         return;
       case server::EnqueueResult::kFull:

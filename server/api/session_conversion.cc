@@ -75,16 +75,20 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
                                        " has no payload");
 }
 
+core::Status CheckBatchSize(const pb::SensorMessage& message) {
+  const int inputs = message.batch().inputs_size();
+  if (inputs >= 1 && inputs <= kMaxBatchInputs) return core::Status::Ok();
+  return core::Status::InvalidArgument("message " + std::to_string(message.sequence()) +
+                                       ": a batch holds 1 to " + std::to_string(kMaxBatchInputs) +
+                                       " inputs, got " + std::to_string(inputs));
+}
+
 core::Status BatchFromProto(const pb::SensorMessage& message, const std::string& stream_id,
                             const core::PipelineOptions& options, bool keep_wire,
                             std::vector<SensorInput>* inputs) {
   inputs->clear();
+  RSP_RETURN_IF_ERROR(CheckBatchSize(message));
   const auto& batch = message.batch().inputs();
-  if (batch.empty() || batch.size() > kMaxBatchInputs) {
-    return core::Status::InvalidArgument("message " + std::to_string(message.sequence()) +
-                                         ": a batch holds 1 to " + std::to_string(kMaxBatchInputs) +
-                                         " inputs, got " + std::to_string(batch.size()));
-  }
   inputs->resize(static_cast<size_t>(batch.size()));
   pb::SensorMessage alone;
   std::string bytes;
@@ -98,23 +102,21 @@ core::Status BatchFromProto(const pb::SensorMessage& message, const std::string&
     MessageDigest digest;
     digest.Add(bytes);
     input.digest = digest.value();
+    std::string refusal;
     if (item.sequence() != 0 || item.robot_id() != 0) {
-      input.stream_id = stream_id;
-      input.sequence = alone.sequence();
-      input.robot_id = static_cast<int>(alone.robot_id());
-      input.rejected = core::Status::InvalidArgument(
-          "input " + std::to_string(k) + " of batch " + std::to_string(message.sequence()) +
-          " sets its own sequence or robot_id: a batch's inputs take the batch's (numbered on "
-          "from its sequence)");
-      continue;
+      refusal =
+          "sets its own sequence or robot_id: a batch's inputs take the batch's (numbered "
+          "on from its sequence)";
+    } else if (item.payload_case() == pb::SensorMessage::kJoinTeam) {
+      refusal = "is a join_team: a robot joins a team by a message of its own, not in a batch";
     }
-    if (item.payload_case() == pb::SensorMessage::kJoinTeam) {
+    if (!refusal.empty()) {
       input.stream_id = stream_id;
       input.sequence = alone.sequence();
       input.robot_id = static_cast<int>(alone.robot_id());
-      input.rejected = core::Status::InvalidArgument(
-          "input " + std::to_string(k) + " of batch " + std::to_string(message.sequence()) +
-          ": a robot joins a team by a message of its own, not in a batch");
+      input.rejected =
+          core::Status::InvalidArgument("input " + std::to_string(k) + " of batch " +
+                                        std::to_string(message.sequence()) + " " + refusal);
       continue;
     }
     input.rejected = FromProto(alone, stream_id, options, &input);

@@ -23,12 +23,14 @@ core::Status FromProto(const pb::SensorMessage& message, const std::string& stre
 
 using proto::kMaxBatchInputs;
 
+// INVALID_ARGUMENT unless the batch message holds 1 to kMaxBatchInputs inputs.
+core::Status CheckBatchSize(const pb::SensorMessage& message);
+
 // A batch message's inputs (SensorMessage.batch), numbered on from its sequence, each as the
 // message it stands for alone (its sequence and the batch's robot_id set): that message's bytes
 // are its digest and, with `keep_wire`, its journal record, so a batch and its inputs sent one
 // by one are the same stream. An input that is wrong alone is rejected alone
-// (SensorInput::rejected); INVALID_ARGUMENT for the batch as a whole when it holds no input or
-// more than kMaxBatchInputs.
+// (SensorInput::rejected); CheckBatchSize's error for the batch as a whole.
 core::Status BatchFromProto(const pb::SensorMessage& message, const std::string& stream_id,
                             const core::PipelineOptions& options, bool keep_wire,
                             std::vector<SensorInput>* inputs);

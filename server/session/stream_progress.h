@@ -37,7 +37,8 @@ class StreamProgress {
   explicit StreamProgress(Clock::duration interval) : interval_(interval) {}
 
   void Opened(uint64_t resume_sequence);  // Acks start from where the client resumes.
-  void Queued() { ++outstanding_; }       // An input was handed to the session.
+  // Inputs (one, or a batch's) were handed to the session.
+  void Queued(int64_t inputs = 1) { outstanding_ += inputs; }
   void Outcome(const InputOutcome& outcome);
   void EndReads();  // Opening or streaming -> draining.
   void Cancel();

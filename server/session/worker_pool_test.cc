@@ -26,6 +26,7 @@ class CountingTask : public WorkerPool::Task {
 
   Turn RunTurn() override {
     EXPECT_FALSE(inside_.exchange(true)) << "task " << id_ << " on two workers at once";
+    EXPECT_FALSE(ended_) << "task " << id_ << " ran after its last turn";
     while (gate_ && !gate_->load()) std::this_thread::yield();
     {
       std::lock_guard<std::mutex> lock(*log_mutex_);
@@ -38,6 +39,7 @@ class CountingTask : public WorkerPool::Task {
     }
     if (finishing_ && units_ == 0) {
       turn.kind = Turn::Kind::kDone;
+      ended_ = true;
     } else if (units_ > 0) {
       turn.kind = Turn::Kind::kMore;
     }
@@ -53,43 +55,50 @@ class CountingTask : public WorkerPool::Task {
   std::atomic<bool> finishing_{false};
   std::atomic<bool> inside_{false};
   const std::atomic<bool>* gate_ = nullptr;
-  int done_ = 0;  // Its own worker's (one at a time).
+  int done_ = 0;        // Its own worker's (one at a time).
+  bool ended_ = false;  // Likewise: it returned kDone.
 };
 
 // Many producers schedule many tasks at once on two workers: every unit of work is done, no task
-// ever runs on two workers at once, and each ends (WaitDone) once finished.
+// ever runs on two workers at once, each ends (WaitDone) once finished, and a done task scheduled
+// again never runs (the pool's destructor would run what it still held).
 TEST(WorkerPoolTest, EveryTaskRunsOnOneWorkerAtATimeAndEveryUnitIsDone) {
-  WorkerPool pool(2);
   std::vector<int> log;
   std::mutex log_mutex;
   constexpr int kTasks = 40, kProducers = 4, kUnits = 50;
-  std::vector<std::unique_ptr<CountingTask>> tasks;
+  std::vector<std::unique_ptr<CountingTask>> tasks;  // Outlive the pool.
   for (int t = 0; t < kTasks; ++t)
     tasks.push_back(std::make_unique<CountingTask>(t, &log, &log_mutex));
-  std::vector<std::thread> producers;
-  for (int p = 0; p < kProducers; ++p) {
-    producers.emplace_back([&, p] {
-      for (int u = 0; u < kUnits; ++u) {
-        for (int t = p; t < kTasks; t += kProducers) {
-          tasks[t]->Add(1);
-          pool.Schedule(tasks[t].get());
+  size_t turns = 0;
+  {
+    WorkerPool pool(2);
+    std::vector<std::thread> producers;
+    for (int p = 0; p < kProducers; ++p) {
+      producers.emplace_back([&, p] {
+        for (int u = 0; u < kUnits; ++u) {
+          for (int t = p; t < kTasks; t += kProducers) {
+            tasks[t]->Add(1);
+            pool.Schedule(tasks[t].get());
+          }
         }
-      }
-    });
+      });
+    }
+    for (auto& producer : producers) producer.join();
+    for (auto& task : tasks) {
+      task->Finish();
+      pool.Schedule(task.get());
+    }
+    for (auto& task : tasks) {
+      pool.WaitDone(task.get());
+      EXPECT_EQ(task->done(), kUnits);
+    }
+    {
+      std::lock_guard<std::mutex> lock(log_mutex);
+      turns = log.size();
+    }
+    for (auto& task : tasks) pool.Schedule(task.get());
   }
-  for (auto& producer : producers) producer.join();
-  for (auto& task : tasks) {
-    task->Finish();
-    pool.Schedule(task.get());
-  }
-  for (auto& task : tasks) {
-    pool.WaitDone(task.get());
-    EXPECT_EQ(task->done(), kUnits);
-  }
-  pool.Schedule(tasks[0].get());  // A done task is never run again.
-  std::lock_guard<std::mutex> lock(log_mutex);
-  const size_t turns = log.size();
-  EXPECT_GE(turns, static_cast<size_t>(kTasks * kUnits));
+  EXPECT_EQ(log.size(), turns);  // No done task ran again.
 }
 
 // The scheduling rule on one worker: between two turns of one task, every other task that had
