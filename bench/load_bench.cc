@@ -5,13 +5,15 @@
 //
 //   load_bench [--sessions 1,10,50,100] [--watchers 1] [--seconds 10] [--pose-rate 0]
 //              [--phase-ms 100] [--durability none] [--transport plaintext] [--batch-ms 0,100]
-//              [--idle-seconds 0] [--server PATH]
+//              [--watch-rate 0] [--idle-seconds 0] [--server PATH]
 // --idle-seconds: before each run its sessions, created and not yet fed or watched, idle this
 //   long; a "# idle:" line gives their resident memory each and the server's CPU meanwhile.
 // --batch-ms: comma-separated batch spans, side by side: 0 sends every input alone (an old
 //   client), 100 the odometry since the last scan with the scan in one message (the default of
 //   SensorStreamer and the bridge).
 // --pose-rate: the watchers' max_pose_rate_hz (0: every step; map changes always at once).
+// --watch-rate: comma-separated max_update_rate_hz of the watchers (updates per second of wall
+//   time, map changes merged in; 0: no limit), side by side.
 // --phase-ms: the robots start at phases spread evenly over this many ms. 100 (one scan period)
 //   is independent robots; 10 (one odometry period) lines up every robot's scans within 10 ms,
 //   a burst of N scans every 100 ms: the worst case.
@@ -30,6 +32,7 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -110,7 +113,7 @@ double SelfCpuSeconds() {
 }
 
 double Percentile(std::vector<double> values, double p) {
-  if (values.empty()) return 0.0;
+  if (values.empty()) return std::nan("");  // Printed as nan: nothing was measured.
   std::sort(values.begin(), values.end());
   return values[std::min(values.size() - 1, static_cast<size_t>(p * (values.size() - 1) + 0.5))];
 }
@@ -119,6 +122,7 @@ struct Row {
   std::string transport;
   std::string durability;
   int batch_ms;
+  double watch_rate;
   double mb_per_robot_hour;
   int sessions, watchers;
   double input_rate, update_rate;
@@ -143,8 +147,8 @@ const std::string& CertificateDir() {
 }
 
 Row Run(const std::string& server_path, const std::string& transport, const std::string& durability,
-        int batch_ms, int sessions, int watchers, double pose_rate, double phase_ms, double seconds,
-        double idle_seconds, const Stream& stream) {
+        int batch_ms, int sessions, int watchers, double pose_rate, double watch_rate,
+        double phase_ms, double seconds, double idle_seconds, const Stream& stream) {
   const std::string port_file = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".port";
   const std::string data_dir = "/tmp/rsp_load_bench." + std::to_string(getpid()) + ".data";
   std::remove(port_file.c_str());
@@ -289,6 +293,7 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
     pb::WatchRequest request;
     request.set_session_id("load-" + std::to_string(watch.session));
     request.set_max_pose_rate_hz(pose_rate);
+    request.set_max_update_rate_hz(watch_rate);
     watch.reader = stub->PrepareAsyncWatch(&watch.context, request, &cq);
     watch.reader->StartCall(tag(kWatchStart, static_cast<int>(w)));
   }
@@ -490,6 +495,7 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
   row.mb_per_robot_hour = stored_bytes / 1e6 / sessions / (wall / 3600.0);
   row.sessions = sessions;
   row.watchers = watchers;
+  row.watch_rate = watch_rate;
   size_t messages = 0;
   for (int s = 0; s < sessions; ++s) messages += progress[s];
   row.input_rate = messages / wall;
@@ -528,6 +534,7 @@ int main(int argc, char** argv) {
   std::string durability_list = "none";
   std::string transport_list = "plaintext";
   std::string batch_list = "0,100";
+  std::string watch_rate_list = "0";
   double idle_seconds = 0.0;
   CLI::App app("N real-time sessions against a separate rsp-server process.", "load_bench");
   app.add_option("--sessions", sessions_list, "comma-separated session counts")
@@ -554,6 +561,10 @@ int main(int argc, char** argv) {
                  "comma-separated: each robot's batch span in ms (0: every input alone, as an "
                  "old client; 100: the streamer's default), side by side")
       ->capture_default_str();
+  app.add_option("--watch-rate", watch_rate_list,
+                 "comma-separated: the watchers' max_update_rate_hz (updates per second of wall "
+                 "time; 0: no limit), side by side")
+      ->capture_default_str();
   app.add_option("--idle-seconds", idle_seconds,
                  "before each run, the created sessions idle this long: their resident memory "
                  "and the server's CPU meanwhile (0: not measured)")
@@ -576,10 +587,11 @@ int main(int argc, char** argv) {
       "latency: from the robot having an input (its time in the run; a batch's inputs wait for "
       "its last) to a watcher receiving the update it caused (with scan_timing INTERPOLATE a "
       "scan also waits for the next odometry, 5.8 ms here); msgs/s in counts inputs.\n\n");
-  std::printf("%9s %8s %6s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
-              "transport", "durable", "batch", "MB/robot-h", "sessions", "watchers", "msgs/s in",
-              "upd/s out", "in p50 ms", "in p99 ms", "scan p50", "scan p99", "srv cpu%",
-              "cpu ms/ses/s", "client cpu%", "lag s", "conflated", "keeps");
+  std::printf(
+      "%9s %8s %6s %6s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
+      "transport", "durable", "batch", "w rate", "MB/robot-h", "sessions", "watchers", "msgs/s in",
+      "upd/s out", "in p50 ms", "in p99 ms", "scan p50", "scan p99", "srv cpu%", "cpu ms/ses/s",
+      "client cpu%", "lag s", "conflated", "keeps");
   auto split = [](const std::string& text) {
     std::vector<std::string> items;
     std::stringstream list(text);
@@ -597,20 +609,25 @@ int main(int argc, char** argv) {
     }
   }
   const std::vector<int> batches = ParseList(batch_list);
+  std::vector<double> watch_rates;
+  for (const auto& item : split(watch_rate_list)) watch_rates.push_back(std::stod(item));
   for (const int sessions : session_counts) {
     for (const auto& durability : durabilities) {
       for (const auto& transport : transports) {
         for (const int batch_ms : batches) {
-          const Row r = Run(server_path, transport, durability, batch_ms, sessions, watchers,
-                            pose_rate, phase_ms, seconds, idle_seconds, stream);
-          std::printf(
-              "%9s %8s %6d %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f %12.2f "
-              "%10.1f %8.3f %10llu %6s\n",
-              r.transport.c_str(), r.durability.c_str(), r.batch_ms, r.mb_per_robot_hour,
-              r.sessions, r.watchers, r.input_rate, r.update_rate, r.input_p50, r.input_p99,
-              r.scan_p50, r.scan_p99, r.cpu_percent, r.cpu_ms_per_session_s, r.client_cpu_percent,
-              r.max_lag_s, static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
-          std::fflush(stdout);
+          for (const double watch_rate : watch_rates) {
+            const Row r = Run(server_path, transport, durability, batch_ms, sessions, watchers,
+                              pose_rate, watch_rate, phase_ms, seconds, idle_seconds, stream);
+            std::printf(
+                "%9s %8s %6d %6g %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f "
+                "%12.2f %10.1f %8.3f %10llu %6s\n",
+                r.transport.c_str(), r.durability.c_str(), r.batch_ms, r.watch_rate,
+                r.mb_per_robot_hour, r.sessions, r.watchers, r.input_rate, r.update_rate,
+                r.input_p50, r.input_p99, r.scan_p50, r.scan_p99, r.cpu_percent,
+                r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
+                static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
+            std::fflush(stdout);
+          }
         }
       }
     }

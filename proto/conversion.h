@@ -20,6 +20,8 @@ namespace pb = ::rsp::v1;
 
 // The most inputs one SensorMessage.batch holds (the server refuses more).
 inline constexpr int kMaxBatchInputs = 256;
+// The highest WatchRequest.max_update_rate_hz the server takes.
+inline constexpr double kMaxWatchUpdateRateHz = 1000.0;
 
 // The one mapping from core errors to gRPC statuses.
 grpc::Status ToGrpcStatus(const core::Status& status);

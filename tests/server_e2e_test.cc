@@ -219,6 +219,55 @@ TEST(ServerE2eTest, ThreeWatchersSeeTheSameFinalMap) {
   }
 }
 
+// A watcher that asks for at most R updates a second gets no more, and what was merged into
+// them still makes the same final map as a watcher of every step.
+TEST(ServerE2eTest, APacedWatcherGetsAtMostItsRateAndTheSameFinalMap) {
+  TestServer server;
+  ASSERT_TRUE(server.Create("paced").ok());
+  constexpr double kRateHz = 20.0;
+  MapWatcher every_step(server.channel(), "paced");
+  MapWatcher paced(server.channel(), "paced");
+  paced.LimitUpdateRate(kRateHz);
+  grpc::Status every_status, paced_status;
+  const auto start = std::chrono::steady_clock::now();
+  std::thread every_thread([&] { every_status = every_step.Run(); });
+  std::thread paced_thread([&] { paced_status = paced.Run(); });
+  const auto messages = SimulatedMessages(60.0);
+  StreamAll(&server, "paced", messages);
+  const pb::MapResponse map = WaitApplied(&server, "paced", messages.size());
+  ASSERT_GT(map.landmarks_size(), 3);
+  ASSERT_TRUE(server.Delete("paced").ok());
+  every_thread.join();
+  paced_thread.join();
+  const double wall_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  ASSERT_TRUE(every_status.ok()) << every_status.error_message();
+  ASSERT_TRUE(paced_status.ok()) << paced_status.error_message();
+  ExpectSameMap(map, every_step.map());
+  ExpectSameMap(map, paced.map());
+  EXPECT_TRUE(paced.map().final);
+  // A bucket of two updates, refilled at the rate: at most 2 + R * t in t seconds.
+  EXPECT_LE(paced.map().updates, 2 + static_cast<int64_t>(std::ceil(kRateHz * wall_s)))
+      << "over " << wall_s << " s";
+  EXPECT_GT(every_step.map().updates, 4 * paced.map().updates) << "the pacing merged nothing";
+  EXPECT_GT(paced.map().conflated_updates, 0u);
+  ASSERT_TRUE(server.Create("bounded").ok());
+  for (const double rate : {-1.0, 1e6, std::nan("")}) {  // Past the bound, or not a number.
+    {
+      grpc::ClientContext context;
+      pb::WatchRequest request;
+      request.set_session_id("bounded");
+      request.set_max_update_rate_hz(rate);
+      auto reader = server.stub()->Watch(&context, request);
+      pb::Update update;
+      EXPECT_FALSE(reader->Read(&update));
+      const grpc::Status status = reader->Finish();
+      EXPECT_EQ(status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << rate;
+      EXPECT_NE(status.error_message().find("max_update_rate_hz"), std::string::npos);
+    }
+  }
+}
+
 TEST(ServerE2eTest, LateWatcherStartsFromASnapshotEqualToTheMapAtThatTime) {
   TestServer server;
   ASSERT_TRUE(server.Create("late").ok());

@@ -122,12 +122,17 @@ TEST(WebViewerTest, ReadsSessionsMapsTrajectoriesAndExportsThroughTheServer) {
   EXPECT_EQ(HttpRequest(viewer.port(), "/api/sessions/lab/stats").status, 200);
 }
 
-// The page's event stream, replayed as the page does, ends with GetMap's map.
-TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
+// The page's event stream, replayed as the page does, ends with GetMap's map: with every
+// update (rate 0), and at rsp-web's 30 updates a second, where each carries what gathered.
+class WebViewerRateTest : public ::testing::TestWithParam<double> {};
+
+TEST_P(WebViewerRateTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
+  const double rate_hz = GetParam();
   testing::TestServer server;
   ASSERT_TRUE(server.Create("live").ok());
-  WebViewer viewer(server.address());
+  WebViewer viewer(server.address(), {}, rate_hz);
   int status = 0;
+  const auto start = std::chrono::steady_clock::now();
   auto reading = std::async(std::launch::async, [&] {
     return testing::ReadEvents(viewer.port(), "/api/sessions/live/events", 100000,
                                std::chrono::seconds(4), &status);
@@ -137,6 +142,8 @@ TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
   testing::StreamAll(&server, "live", messages);
   const pb::MapResponse map = testing::WaitApplied(&server, "live", messages.size());
   const auto events = reading.get();
+  const double read_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   EXPECT_EQ(status, 200);
   ASSERT_GE(events.size(), 3u);
   EXPECT_EQ(events[0].name, "session");
@@ -157,7 +164,12 @@ TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
     applied = data["applied"];
     ++updates;
   }
-  EXPECT_GT(updates, 10);
+  if (rate_hz == 0.0) {
+    EXPECT_GT(updates, 10);
+  } else {  // The bucket: two at once, then the rate.
+    EXPECT_GE(updates, 2);
+    EXPECT_LE(updates, 2 + static_cast<int>(std::ceil(rate_hz * read_s))) << read_s << " s";
+  }
   EXPECT_GT(stats, 0);
   EXPECT_EQ(applied, messages.size());
   ASSERT_EQ(static_cast<int>(landmarks.size()), map.landmarks_size());
@@ -170,6 +182,9 @@ TEST(WebViewerTest, EventsStreamASnapshotThenDeltasThatAddUpToTheMap) {
                                         std::chrono::seconds(2), &status);
   EXPECT_EQ(status, 404);
 }
+
+INSTANTIATE_TEST_SUITE_P(EveryUpdateAndThirtyASecond, WebViewerRateTest,
+                         ::testing::Values(0.0, 30.0));
 
 // rsp-map trajectory: any session's trajectory as a TUM file, through the real binary.
 TEST(ExportsTest, RspMapWritesASessionsTrajectoryAsTum) {
@@ -207,7 +222,7 @@ TEST(WebViewerTest, ASmoothersRevisionsReachTheEventStream) {
   core::PipelineOptions options = core::DefaultPipelineOptions(core::CaseStudyOne());
   options.algorithm = core::Algorithm::kSmoother;
   ASSERT_TRUE(server.Create("smooth", nullptr, options).ok());
-  WebViewer viewer(server.address());
+  WebViewer viewer(server.address(), {}, /*max_update_rate_hz=*/0.0);  // Every revision.
   int status = 0;
   auto reading = std::async(std::launch::async, [&] {
     return testing::ReadEvents(viewer.port(), "/api/sessions/smooth/events", 100000,

@@ -534,6 +534,7 @@ grpc::Status MapWatcher::Run(const Callback& on_update) {
   request.set_session_id(session_id_);
   request.set_max_pose_rate_hz(max_pose_rate_hz_);
   request.set_every_pose(every_pose_);
+  request.set_max_update_rate_hz(max_update_rate_hz_);
   auto backoff = std::chrono::milliseconds(50);
   auto outage_start = std::chrono::steady_clock::now();
   uint64_t conflated_earlier = 0;  // Each stream counts its own.

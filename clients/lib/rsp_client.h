@@ -198,6 +198,9 @@ class MapWatcher {
   // default). A final update is checked with one more Watch: a stopping server's final is
   // followed by its restart's snapshot, a deleted session's by NOT_FOUND (Run then returns OK).
   void ReconnectFor(std::chrono::milliseconds max_outage) { max_outage_ = max_outage; }
+  // Before Run(): at most this many updates per second of wall time, each carrying what
+  // gathered since the last (WatchRequest.max_update_rate_hz; 0, the default: no limit).
+  void LimitUpdateRate(double updates_per_second) { max_update_rate_hz_ = updates_per_second; }
 
   // Blocks, calling `on_update` after each update is applied to map().
   grpc::Status Run(const Callback& on_update = {});
@@ -210,6 +213,7 @@ class MapWatcher {
   std::string session_id_;
   double max_pose_rate_hz_;
   bool every_pose_;
+  double max_update_rate_hz_ = 0.0;
   std::chrono::milliseconds max_outage_{0};
   std::mutex mutex_;  // Guards context_ and cancelled_ (Cancel() comes from any thread).
   std::condition_variable cancelled_changed_;

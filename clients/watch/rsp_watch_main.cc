@@ -11,11 +11,12 @@
 
 #include "clients/lib/rsp_client.h"
 #include "common/command_line.h"
+#include "proto/conversion.h"
 
 int main(int argc, char** argv) {
   std::string server, session, record_path;
   int every = 1;
-  double wait_seconds = 0.0, pose_rate = 0.0, max_outage_s = 600.0;
+  double wait_seconds = 0.0, pose_rate = 0.0, update_rate = 0.0, max_outage_s = 600.0;
   bool quiet = false;
   CLI::App app(
       "Attaches to a session and shows its live pose and landmark count: one line per update. "
@@ -35,6 +36,11 @@ int main(int argc, char** argv) {
                  "ask for pose-only updates at most this often (0: every step); map changes "
                  "always come at once")
       ->check(rsp::common::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--update-rate", update_rate,
+                 "ask for at most this many updates per second of wall time, each carrying "
+                 "every change since the last (0: no limit)")
+      ->check(CLI::Range(0.0, rsp::proto::kMaxWatchUpdateRateHz))
       ->capture_default_str();
   app.add_option("--wait-seconds", wait_seconds,
                  "retry while the session does not exist yet, up to S seconds")
@@ -66,6 +72,7 @@ int main(int argc, char** argv) {
   for (;;) {
     rsp::clients::MapWatcher watcher(channel, session, pose_rate);
     watcher.ReconnectFor(std::chrono::milliseconds(static_cast<int64_t>(max_outage_s * 1e3)));
+    watcher.LimitUpdateRate(update_rate);
     // The consistency monitor's state: Watch sends it in the snapshot and when it changes.
     std::string health = "unknown";
     bool team = false;  // A team session: each line names its robot.

@@ -7,6 +7,7 @@
 #include "clients/web/web_gateway.h"
 #include "common/command_line.h"
 #include "common/transport_security.h"
+#include "proto/conversion.h"
 
 int main(int argc, char** argv) {
   rsp::clients::WebGatewayOptions options;
@@ -34,6 +35,11 @@ int main(int argc, char** argv) {
   app.add_option("--pose-rate", options.max_pose_rate_hz,
                  "pose-only updates per second of robot time a page gets (0: every step)")
       ->check(rsp::common::kNonNegative)
+      ->capture_default_str();
+  app.add_option("--update-rate", options.max_update_rate_hz,
+                 "updates per second of wall time a page gets, each with every change since "
+                 "the last (0: no limit)")
+      ->check(CLI::Range(0.0, rsp::proto::kMaxWatchUpdateRateHz))
       ->capture_default_str();
   app.add_option("--max-connections", http.max_connections, "browser connections at once")
       ->check(rsp::common::kPositive)

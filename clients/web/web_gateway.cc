@@ -290,6 +290,7 @@ void WebGateway::StreamEvents(const std::string& session_id,
   MapWatcher watcher(channel, session_id, options_.max_pose_rate_hz);
   // Through a restart of the server: the page gets the new stream's snapshot as a whole map.
   watcher.ReconnectFor(std::chrono::minutes(10));
+  watcher.LimitUpdateRate(options_.max_update_rate_hz);
   std::mutex mutex;
   std::condition_variable stop;
   bool stopping = false;

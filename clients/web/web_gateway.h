@@ -39,8 +39,9 @@ struct WebGatewayOptions {
   // identity of calls that come without a person's token.
   ChannelCredentials credentials;
   std::chrono::milliseconds stats_interval{1000};
-  double max_pose_rate_hz = 30.0;  // Watch's thinning of pose-only updates, for a browser.
-  int max_token_channels = 32;     // Channels kept for persons' tokens (least recent dropped).
+  double max_pose_rate_hz = 30.0;    // Watch's thinning of pose-only updates, for a browser.
+  double max_update_rate_hz = 30.0;  // Updates per second of wall time: a page draws at 30 Hz.
+  int max_token_channels = 32;       // Channels kept for persons' tokens (least recent dropped).
 };
 
 class WebGateway {

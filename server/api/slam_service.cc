@@ -1,7 +1,10 @@
 #include "server/api/slam_service.h"
 
+#include <spdlog/spdlog.h>
+
 #include <cmath>
 
+#include "proto/conversion.h"
 #include "server/api/ingest_reactor.h"
 #include "server/api/session_handlers.h"
 #include "server/api/unary_calls.h"
@@ -70,12 +73,22 @@ grpc::ServerWriteReactor<grpc::ByteBuffer>* SlamServiceImpl::Watch(Context* cont
                          &session);
   }
   const double rate = request.max_pose_rate_hz();
+  const double update_rate = request.max_update_rate_hz();
   if (status.ok() && (!std::isfinite(rate) || rate < 0.0)) {
     status = {grpc::StatusCode::INVALID_ARGUMENT, "max_pose_rate_hz must be >= 0 (0: every step)"};
   }
+  if (status.ok() && !(update_rate >= 0.0 && update_rate <= proto::kMaxWatchUpdateRateHz)) {
+    status = {grpc::StatusCode::INVALID_ARGUMENT,
+              fmt::format("max_update_rate_hz must be in [0, {}] (0: no limit), got {}",
+                          proto::kMaxWatchUpdateRateHz, update_rate)};
+  }
   if (!status.ok()) return RefuseWatch(status);
-  return StartWatch(std::move(session), rate > 0.0 ? 1.0 / rate : 0.0, request.every_pose(),
-                    service_.limits.max_message_bytes);
+  WatchOptions options;
+  options.min_pose_interval_s = rate > 0.0 ? 1.0 / rate : 0.0;
+  options.max_update_rate_hz = update_rate;
+  options.every_pose = request.every_pose();
+  options.max_message_bytes = service_.limits.max_message_bytes;
+  return StartWatch(std::move(session), options);
 }
 
 }  // namespace rsp::server

@@ -1,5 +1,9 @@
 #include "server/api/watch_reactor.h"
 
+#include <grpcpp/alarm.h>
+
+#include <algorithm>
+#include <chrono>
 #include <mutex>
 #include <string>
 #include <utility>
@@ -77,17 +81,24 @@ EncodedParts EncodeShared(const SessionUpdate& update, size_t limit) {
 }
 
 // One watcher: writes the updates of its queue, one at a time, until the final one; an update
-// over the message limit goes as several (SplitUpdate).
+// over the message limit goes as several (SplitUpdate). Paced (max_update_rate_hz), an update
+// takes a token from a bucket refilled at the rate and holding kBurst: a source at the rate with
+// jitter is not delayed (a strict interval would ratchet to its latest phase). Out of tokens, it
+// waits on an alarm without looking at the queue (which then wakes nobody), and writes what
+// gathered meanwhile as one update.
 class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
-  WatchReactor(std::shared_ptr<server::Session> session, double min_pose_interval_s,
-               bool every_pose, size_t max_message_bytes)
+  using Clock = std::chrono::steady_clock;
+  static constexpr double kBurst = 2.0;  // Updates a paced watcher may send back to back.
+
+  WatchReactor(std::shared_ptr<server::Session> session, const WatchOptions& options)
       : session_(std::move(session)),
         link_(std::make_shared<ReactorLink<WatchReactor>>(this)),
-        max_message_bytes_(max_message_bytes) {
+        max_message_bytes_(options.max_message_bytes),
+        rate_hz_(options.max_update_rate_hz) {
     auto link = link_;
     queue_ = session_->AddWatcher([link] { link->Call([](WatchReactor* r) { r->Next(); }); },
-                                  min_pose_interval_s, every_pose);
+                                  options.min_pose_interval_s, options.every_pose);
     Next();
   }
 
@@ -127,10 +138,13 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
       return;
     }
     if (next_part_ == parts_.size()) {
-      auto update = queue_->TryPop(/*arm=*/true);
+      const bool paced = rate_hz_ > 0.0;
+      if (paced && !RefillLocked()) return;
+      auto update = paced ? queue_->TryPopMerged(/*arm=*/true) : queue_->TryPop(/*arm=*/true);
       if (!update) return;
       parts_ = EncodeShared(*update, max_message_bytes_);
       next_part_ = 0;
+      if (paced) tokens_ -= 1.0;
     }
     const auto& [bytes, last] = parts_[next_part_++];
     grpc::Slice slice(bytes);
@@ -142,6 +156,34 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   }
 
  private:
+  // Adds the tokens earned since the last refill; true when one is there to take, else the
+  // alarm is armed (one at a time) to call Next() when it will be.
+  bool RefillLocked() {
+    const Clock::time_point now = Clock::now();
+    tokens_ = std::min(
+        kBurst, tokens_ + rate_hz_ * std::chrono::duration<double>(now - refilled_at_).count());
+    refilled_at_ = now;
+    if (tokens_ >= 1.0) return true;
+    if (alarm_armed_) return false;
+    alarm_armed_ = true;
+    // The previous alarm has fired; destroying the reactor cancels a pending one, whose
+    // callback then finds the link detached.
+    alarm_ = std::make_unique<grpc::Alarm>();
+    const auto deadline = std::chrono::system_clock::now() +
+                          std::chrono::duration_cast<std::chrono::system_clock::duration>(
+                              std::chrono::duration<double>((1.0 - tokens_) / rate_hz_));
+    alarm_->Set(deadline, [link = link_](bool) {
+      link->Call([](WatchReactor* reactor) {
+        {
+          std::lock_guard<std::mutex> lock(reactor->mutex_);
+          reactor->alarm_armed_ = false;
+        }
+        reactor->Next();
+      });
+    });
+    return false;
+  }
+
   void FinishLocked(std::unique_lock<std::mutex> lock, grpc::Status status) {
     if (finished_) return;
     finished_ = true;
@@ -153,6 +195,7 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   std::shared_ptr<ReactorLink<WatchReactor>> link_;
   std::shared_ptr<server::UpdateQueue> queue_;
   const size_t max_message_bytes_;
+  const double rate_hz_;  // Paced: updates per second; 0: every update as it comes.
   std::mutex mutex_;      // Guards the flags and the buffers while a write is prepared.
   EncodedParts parts_;    // Of the update being written,
   size_t next_part_ = 0;  // the next to write.
@@ -161,6 +204,10 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
   bool wrote_final_ = false;
   bool cancelled_ = false;
   bool finished_ = false;
+  double tokens_ = kBurst;  // Paced: updates that may start now (the bucket).
+  Clock::time_point refilled_at_ = Clock::now();
+  std::unique_ptr<grpc::Alarm> alarm_;
+  bool alarm_armed_ = false;
 };
 
 class FailedWatch : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
@@ -172,9 +219,8 @@ class FailedWatch : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
 }  // namespace
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* StartWatch(std::shared_ptr<Session> session,
-                                                       double min_pose_interval_s, bool every_pose,
-                                                       size_t max_message_bytes) {
-  return new WatchReactor(std::move(session), min_pose_interval_s, every_pose, max_message_bytes);
+                                                       const WatchOptions& options) {
+  return new WatchReactor(std::move(session), options);
 }
 
 grpc::ServerWriteReactor<grpc::ByteBuffer>* RefuseWatch(grpc::Status status) {

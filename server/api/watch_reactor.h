@@ -11,13 +11,18 @@
 
 namespace rsp::server {
 
-// Watch's reactor: writes the session's updates to one watcher until the final one. Pose-only
-// updates come at most every `min_pose_interval_s` (0: every step), with `every_pose` merged
-// updates carry their poses; an update over
-// `max_message_bytes` goes as several.
+// What a watcher asked for (WatchRequest).
+struct WatchOptions {
+  double min_pose_interval_s = 0.0;  // Pose-only updates closer in robot time are skipped.
+  double max_update_rate_hz = 0.0;   // Updates per second of wall time; 0: no limit.
+  bool every_pose = false;           // Merged updates carry their poses.
+  size_t max_message_bytes = 0;      // An update over it goes as several.
+};
+
+// Watch's reactor: writes the session's updates to one watcher until the final one. With a
+// max_update_rate_hz, what is queued while the rate is used up goes as one merged update.
 grpc::ServerWriteReactor<grpc::ByteBuffer>* StartWatch(std::shared_ptr<Session> session,
-                                                       double min_pose_interval_s, bool every_pose,
-                                                       size_t max_message_bytes);
+                                                       const WatchOptions& options);
 
 // A Watch call refused before it started.
 grpc::ServerWriteReactor<grpc::ByteBuffer>* RefuseWatch(grpc::Status status);

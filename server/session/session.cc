@@ -319,6 +319,7 @@ WorkerPool::Turn Session::RunTurn() {
   }
   const auto handling = std::chrono::steady_clock::now();
   size_t handled = 0;
+  deferring_wakes_ = true;
   for (; handled < batch.size(); ++handled) {
     // A turn's budget (one robot's alone): a session with a slow filter gives the worker
     // back after the step that passes it, the rest of its queue waiting for its next turn.
@@ -331,6 +332,9 @@ WorkerPool::Turn Session::RunTurn() {
     outcomes.push_back(close_requested_ ? Abandoned(batch[handled].input)
                                         : Handle(batch[handled].input, /*journal=*/true));
   }
+  deferring_wakes_ = false;
+  for (const auto& watcher : deferred_wakes_) watcher->Wake();  // Each once: Push arms one.
+  deferred_wakes_.clear();
   if (handled < batch.size()) {
     std::lock_guard<std::mutex> lock(queue_mutex_);
     for (size_t k = batch.size(); k-- > handled;) queue_.push_front(std::move(batch[k]));

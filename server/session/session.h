@@ -393,6 +393,10 @@ class Session : private WorkerPool::Task {
   bool idle_work_due_ = false;
   std::chrono::steady_clock::time_point idle_at_;
   std::chrono::steady_clock::time_point collate_at_;
+  // Worker only: while a turn applies its inputs, the watchers its steps published to are woken
+  // once at its end, so a watcher finds the whole turn queued (a paced one sends it as one).
+  bool deferring_wakes_ = false;
+  std::vector<std::shared_ptr<UpdateQueue>> deferred_wakes_;
 };
 
 }  // namespace rsp::server

@@ -213,6 +213,10 @@ void Session::Publish(bool final) {
       if (watcher.queue->Push(update)) wake.push_back(watcher.queue);
     }
   }
+  if (deferring_wakes_) {
+    deferred_wakes_.insert(deferred_wakes_.end(), wake.begin(), wake.end());
+    return;
+  }
   for (const auto& watcher : wake) watcher->Wake();
 }
 

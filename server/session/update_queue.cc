@@ -24,7 +24,7 @@ bool UpdateQueue::Push(SessionUpdate update) {
     queue_.push_back(std::move(update));
     back_indexed_ = false;
   } else {
-    MergeIntoBack(std::move(update));
+    MergeInto(&queue_.back(), std::move(update));
     ++conflated_;
   }
   queue_.back().conflated_updates = conflated_;
@@ -39,6 +39,24 @@ void UpdateQueue::Wake() const {
 
 std::optional<SessionUpdate> UpdateQueue::TryPop(bool arm) {
   std::lock_guard<std::mutex> lock(mutex_);
+  return PopFrontLocked(arm);
+}
+
+std::optional<SessionUpdate> UpdateQueue::TryPopMerged(bool arm) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  std::optional<SessionUpdate> update = PopFrontLocked(arm);
+  if (!update) return update;
+  back_indexed_ = false;  // back_slots_ now indexes `update`.
+  for (; !queue_.empty(); queue_.pop_front()) {
+    MergeInto(&*update, std::move(queue_.front()));
+    ++conflated_;
+  }
+  back_indexed_ = false;
+  update->conflated_updates = conflated_;
+  return update;
+}
+
+std::optional<SessionUpdate> UpdateQueue::PopFrontLocked(bool arm) {
   if (queue_.empty()) {
     armed_ = arm;
     return std::nullopt;
@@ -59,8 +77,7 @@ int UpdateQueue::size() const {
   return static_cast<int>(queue_.size());
 }
 
-void UpdateQueue::MergeIntoBack(SessionUpdate&& update) {
-  SessionUpdate* into = &queue_.back();
+void UpdateQueue::MergeInto(SessionUpdate* into, SessionUpdate&& update) {
   into->encoded.reset();  // Merged, it is this watcher's own.
 
   if (keep_passed_poses_) {

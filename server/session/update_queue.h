@@ -33,14 +33,18 @@ class UpdateQueue {
 
   // The oldest update, or nothing; with arm = true an empty queue arms the listener.
   std::optional<SessionUpdate> TryPop(bool arm);
+  // Every queued update merged into one (each merged one counted as conflated), or nothing.
+  std::optional<SessionUpdate> TryPopMerged(bool arm);
 
   uint64_t conflated() const;
   int size() const;
 
  private:
-  // Merges into queue_.back(); back_slots_ indexes its landmarks by id, built when the first
-  // landmark update merges into it, so a merge costs O(update), never O(queued landmarks).
-  void MergeIntoBack(SessionUpdate&& update);
+  std::optional<SessionUpdate> PopFrontLocked(bool arm);
+  // Merges `update` into `into` (queue_.back(), or one popped update); back_slots_ indexes
+  // into's landmarks by id, built when the first landmark update merges into it, so a merge
+  // costs O(update), never O(queued landmarks).
+  void MergeInto(SessionUpdate* into, SessionUpdate&& update);
 
   const int capacity_;
   const bool keep_passed_poses_;

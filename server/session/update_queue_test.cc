@@ -123,6 +123,30 @@ TEST(UpdateQueueTest, AQueueThatKeepsPassedPosesHandsOnEveryMergedPose) {
   }
 }
 
+// A paced watcher takes everything queued as one update: the same map and pose as taking them
+// one by one, each merged one counted.
+TEST(UpdateQueueTest, TakingEverythingMergedEndsWhereTakingOneByOneDoes) {
+  UpdateQueue merged(8), one_by_one(8);
+  const std::vector<SessionUpdate> updates = {Delta(1, {Landmark(1, 1.0), Landmark(2, 2.0)}),
+                                              Delta(2, {Landmark(1, 1.5)}), Delta(3, {}, {2}),
+                                              Delta(4, {Landmark(3, 3.0)}), Delta(5)};
+  for (const auto& update : updates) {
+    merged.Push(update);
+    one_by_one.Push(update);
+  }
+  std::map<int64_t, double> merged_map, expected_map;
+  double merged_x = 0.0, expected_x = 0.0;
+  const auto update = merged.TryPopMerged(false);
+  ASSERT_TRUE(update.has_value());
+  Apply(*update, &merged_map, &merged_x);
+  while (const auto next = one_by_one.TryPop(false)) Apply(*next, &expected_map, &expected_x);
+  EXPECT_EQ(merged_map, expected_map);
+  EXPECT_EQ(merged_x, expected_x);
+  EXPECT_EQ(update->conflated_updates, 4u);
+  EXPECT_EQ(merged.conflated(), 4u);
+  EXPECT_FALSE(merged.TryPopMerged(false).has_value());
+}
+
 TEST(UpdateQueueTest, SnapshotStaysASnapshotWhenConflated) {
   UpdateQueue queue(1);
   SessionUpdate snapshot = Delta(0.0, {Landmark(1, 1.0), Landmark(2, 2.0)});

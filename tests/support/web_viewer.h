@@ -13,9 +13,12 @@ namespace rsp::testing {
 // rsp-web in process: its gateway on a loopback HTTP port in front of a server.
 class WebViewer {
  public:
-  explicit WebViewer(const std::string& server, clients::ChannelCredentials credentials = {}) {
+  // max_update_rate_hz: the page's updates per second (rsp-web's 30; 0: every update).
+  explicit WebViewer(const std::string& server, clients::ChannelCredentials credentials = {},
+                     double max_update_rate_hz = 30.0) {
     clients::WebGatewayOptions options;
     options.server = server;
+    options.max_update_rate_hz = max_update_rate_hz;
     options.credentials = std::move(credentials);
     options.stats_interval = std::chrono::milliseconds(200);
     gateway_ = std::make_unique<clients::WebGateway>(options);
