@@ -54,6 +54,7 @@ if(NOT RSP_SESSION_ONLY)
   find_package(Protobuf REQUIRED)
   find_package(gRPC REQUIRED CONFIG)
   find_package(OpenSSL REQUIRED)  # SHA-256 of bearer tokens (gRPC itself uses the same libssl).
+  find_package(zstd REQUIRED CONFIG)  # Snapshots in the data directory.
 endif()
 
 enable_testing()

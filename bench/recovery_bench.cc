@@ -65,6 +65,7 @@ Server StartServer(const std::string& path, const std::vector<std::string>& extr
   args.insert(args.end(), extra.begin(), extra.end());
   const auto start = Clock::now();
   Server server;
+  std::fflush(stdout);  // Or the child inherits what is buffered and prints it again.
   server.pid = fork();
   if (server.pid == 0) {
     std::freopen(log.c_str(), "w", stderr);

@@ -15,7 +15,7 @@ packages=(
   libspdlog-dev libfmt-dev
   libgtest-dev libgmock-dev
   libcli11-dev nlohmann-json3-dev libssl-dev
-  libceres-dev
+  libceres-dev libzstd-dev
 )
 # Tests, benchmarks, plots and the gateway (nginx) tests.
 # clang and its runtime (libFuzzer) for the fuzz stage; chromium for the web viewer's test.

@@ -9,6 +9,7 @@ add_library(rsp_session
   session/stream_progress.cc
   session/stream_sequences.cc
   session/update_queue.cc
+  session/trajectory_codec.cc
 )
 target_link_libraries(rsp_session PUBLIC rsp_core spdlog::spdlog Threads::Threads)
 rsp_set_warnings(rsp_session)
@@ -22,6 +23,7 @@ add_executable(rsp_session_tests
   session/time_collator_test.cc
   session/session_team_test.cc
   session/worker_pool_test.cc
+  session/trajectory_codec_test.cc
 )
 target_link_libraries(rsp_session_tests PRIVATE rsp_session GTest::gtest_main)
 rsp_set_warnings(rsp_session_tests)
@@ -34,8 +36,10 @@ if(NOT RSP_SESSION_ONLY)
     storage/quarantine.cc
     storage/group_commit.cc
     storage/journal_file.cc
+    storage/compression.cc
   )
-  target_link_libraries(rsp_storage PUBLIC rsp_session rsp_storage_proto rsp_proto_conversion)
+  target_link_libraries(rsp_storage PUBLIC rsp_session rsp_storage_proto rsp_proto_conversion
+                                           zstd::libzstd_shared)
   rsp_set_warnings(rsp_storage)
 
   add_executable(rsp_storage_tests

@@ -28,7 +28,8 @@ namespace rsp::core {
 // corrections. 6: the MPF's odometer of landmark sightings (particles.independent_sighting_m)
 // and its time budget's cost per particle. 7: the robots that joined a team session. 8: the
 // smoother's keyframe chains (a robot per chain, robot sightings, each robot's calibration).
-inline constexpr uint32_t kStateLayout = 8;
+// 9: a session's trajectory by columns, as varints of second differences (trajectory_codec.h).
+inline constexpr uint32_t kStateLayout = 9;
 inline constexpr uint32_t kOldestStateLayout = 2;
 
 class StateWriter {
@@ -73,6 +74,12 @@ class StateWriter {
     std::ostringstream text;
     text << engine;
     Put(text.str());
+  }
+
+  // LEB128: 7 bits a byte, small values in one.
+  void PutVarint(uint64_t value) {
+    for (; value >= 0x80; value >>= 7) bytes_.push_back(static_cast<char>((value & 0x7f) | 0x80));
+    bytes_.push_back(static_cast<char>(value));
   }
 
   const std::string& bytes() const { return bytes_; }
@@ -146,6 +153,17 @@ class StateReader {
       return Fail();
     }
     return true;
+  }
+
+  bool GetVarint(uint64_t* value) {
+    *value = 0;
+    for (int shift = 0; shift < 64; shift += 7) {
+      uint8_t byte = 0;
+      if (!Get(&byte)) return false;
+      *value |= static_cast<uint64_t>(byte & 0x7f) << shift;
+      if ((byte & 0x80) == 0) return true;
+    }
+    return Fail();  // Longer than 10 bytes: not one this writer made.
   }
 
   bool Get(Pose2* pose) { return Get(&pose->x) && Get(&pose->y) && Get(&pose->theta); }

@@ -7,6 +7,7 @@
 #include <type_traits>
 
 #include "server/session/session.h"
+#include "server/session/trajectory_codec.h"
 
 namespace rsp::server {
 
@@ -35,12 +36,7 @@ bool Session::SaveState(std::string* state) const {
   out.Put(rejected_);
   out.Put(duplicates_);
   out.Put(trajectory_forgotten_);
-  out.Put<uint64_t>(trajectory_.size());
-  for (const TimedPose& pose : trajectory_) {
-    out.Put(pose.robot_time);
-    out.Put(pose.pose);
-    out.Put(pose.robot_id);
-  }
+  PutTrajectory(trajectory_, &out);
   sequences_.SaveRecent(&out);
   *state = out.Take();
   return true;
@@ -89,18 +85,23 @@ core::Status Session::LoadState(const std::string& state) {
   int64_t corrections = 0;
   StreamSequences sequences;
   if (!in.Get(&corrections) || !sequences.LoadLast(&in)) return in.Error("session streams");
-  uint64_t applied = 0, rejected = 0, duplicates = 0, forgotten = 0, poses = 0;
-  if (!in.Get(&applied) || !in.Get(&rejected) || !in.Get(&duplicates) || !in.Get(&forgotten) ||
-      !in.GetCount(&poses, 4 * sizeof(double))) {
+  uint64_t applied = 0, rejected = 0, duplicates = 0, forgotten = 0;
+  if (!in.Get(&applied) || !in.Get(&rejected) || !in.Get(&duplicates) || !in.Get(&forgotten)) {
     return in.Error("session counts");
   }
   std::deque<TimedPose> trajectory;
-  for (uint64_t k = 0; k < poses; ++k) {
-    TimedPose pose;
-    if (!in.Get(&pose.robot_time) || !in.Get(&pose.pose) || !in.Get(&pose.robot_id)) {
-      return in.Error("session trajectory");
+  if (in.layout() >= 9) {
+    if (!GetTrajectory(&in, &trajectory)) return in.Error("session trajectory");
+  } else {  // Pose by pose, each value as it is in memory.
+    uint64_t poses = 0;
+    if (!in.GetCount(&poses, 4 * sizeof(double))) return in.Error("session counts");
+    for (uint64_t k = 0; k < poses; ++k) {
+      TimedPose pose;
+      if (!in.Get(&pose.robot_time) || !in.Get(&pose.pose) || !in.Get(&pose.robot_id)) {
+        return in.Error("session trajectory");
+      }
+      trajectory.push_back(pose);
     }
-    trajectory.push_back(pose);
   }
   if (in.layout() >= 4 && !sequences.LoadRecent(&in)) return in.Error("session stream digests");
   if (!in.done()) return in.Error("end");

@@ -13,6 +13,7 @@
 #include <filesystem>
 
 #include "core/common/enum_names.h"
+#include "server/storage/compression.h"
 
 namespace rsp::server {
 namespace {
@@ -45,6 +46,8 @@ std::string FsyncPolicyName(FsyncPolicy policy) {
 namespace {
 
 constexpr char kSnapshotMagic[] = "RSPSNAP1";
+constexpr uint32_t kSnapshotFormat = 2;  // Its state compressed.
+constexpr int kSnapshotZstdLevel = 3;    // zstd's default: most of level 19's size, 20x faster.
 
 std::string SegmentName(uint64_t start) {
   char name[40];
@@ -102,8 +105,16 @@ core::Status ReadSnapshot(const fs::path& path, spb::Snapshot* snapshot) {
       contents.size() != kJournalMagicBytes + framed.size()) {
     return {core::StatusCode::kDataLoss, path.string() + ": its length or CRC32C does not match"};
   }
-  if (!snapshot->ParseFromString(contents.substr(header)) || snapshot->format_version() != 1) {
-    return {core::StatusCode::kDataLoss, path.string() + " is not a Snapshot (format 1)"};
+  if (!snapshot->ParseFromString(contents.substr(header)) || snapshot->format_version() < 1 ||
+      snapshot->format_version() > kSnapshotFormat) {
+    return {core::StatusCode::kDataLoss, path.string() + " is not a Snapshot (format 1 to " +
+                                             std::to_string(kSnapshotFormat) + ")"};
+  }
+  if (snapshot->format_version() == 2) {
+    std::string state;
+    RSP_RETURN_IF_ERROR(
+        Decompress(snapshot->state(), snapshot->state_bytes(), path.string(), &state));
+    snapshot->set_state(std::move(state));
   }
   return core::Status::Ok();
 }
@@ -309,13 +320,9 @@ void SessionJournalFile::Snapshot(std::string state) {
     notes_.push_back("cannot start a journal segment at record " + std::to_string(records_));
     return;
   }
-  spb::Snapshot snapshot;
-  snapshot.set_format_version(1);
-  snapshot.set_journal_records(records_);
-  snapshot.set_state(std::move(state));
-  {
+  {  // Compressed and framed by the background writer: the worker only hands the state over.
     std::lock_guard<std::mutex> lock(pending_->mutex);
-    pending_->contents = kSnapshotMagic + FrameRecord(snapshot.SerializeAsString());
+    pending_->contents = std::move(state);
     pending_->records = records_;
     if (pending_->queued) return;  // The posted job will write this newer one instead.
     pending_->queued = true;
@@ -329,6 +336,12 @@ void SessionJournalFile::Snapshot(std::string state) {
       records = pending->records;
       pending->queued = false;
     }
+    spb::Snapshot snapshot;
+    snapshot.set_format_version(kSnapshotFormat);
+    snapshot.set_journal_records(records);
+    snapshot.set_state_bytes(contents.size());
+    snapshot.set_state(Compress(contents, kSnapshotZstdLevel));
+    contents = kSnapshotMagic + FrameRecord(snapshot.SerializeAsString());
     const std::string path = (fs::path(folder) / SnapshotName(records)).string();
     // A session deleted meanwhile has no folder any more: nothing to keep.
     if (WriteFileAtomically(path, contents, SnapshotFault()).ok()) Prune(folder, records);

@@ -113,8 +113,8 @@ class SessionJournalFile : public InputJournal {
   // The newest snapshot not yet written: a writer behind (a burst, a replay catching up)
   // writes only the newest one, never a queue of stale ones.
   struct PendingSnapshot {
-    std::mutex mutex;  // Guards the fields below (the worker and the background writer).
-    std::string contents;
+    std::mutex mutex;      // Guards the fields below (the worker and the background writer).
+    std::string contents;  // The session's state, as SaveState wrote it.
     uint64_t records = 0;
     bool queued = false;  // A write job is posted and has not taken `contents` yet.
   };

@@ -10,6 +10,8 @@
 #include <future>
 #include <thread>
 
+#include "server/storage/compression.h"
+
 namespace rsp::server {
 namespace {
 
@@ -303,6 +305,36 @@ TEST_P(DataDirectoryTest, RestartLoadsTheNewestGoodSnapshotAndReplaysOnlyTheReco
   EXPECT_EQ(loaded, "after 6");
   ASSERT_EQ(damaged->notes().size(), 1u);
   EXPECT_NE(damaged->notes()[0].find("CRC32C"), std::string::npos) << damaged->notes()[0];
+
+  // A snapshot as the previous release wrote it (format 1: the state not compressed) loads; a
+  // compressed one whose size does not match its frame is refused by name.
+  const auto write_snapshot = [&](uint32_t format, const std::string& state, uint64_t bytes) {
+    ::rsp::storage::v1::Snapshot snapshot;
+    snapshot.set_format_version(format);
+    snapshot.set_journal_records(9);
+    snapshot.set_state(state);
+    snapshot.set_state_bytes(bytes);
+    ASSERT_TRUE(WriteFileAtomically(folder + "/snapshot-00000000000000000009.pb",
+                                    "RSPSNAP1" + FrameRecord(snapshot.SerializeAsString()))
+                    .ok());
+  };
+  write_snapshot(1, "after 9, format 1", 0);
+  loaded = "first";
+  sequences.clear();
+  replay(&loaded, &sequences);
+  EXPECT_EQ(loaded, "after 9, format 1");
+  EXPECT_EQ(sequences, (std::vector<uint64_t>{10}));
+  write_snapshot(2, Compress("after 9, format 2", 3), 18);  // It holds 17.
+  loaded = "first";
+  const auto short_frame = replay(&loaded, &sequences);
+  EXPECT_EQ(loaded, "after 6");
+  ASSERT_EQ(short_frame->notes().size(), 1u);
+  EXPECT_NE(short_frame->notes()[0].find("zstd frame"), std::string::npos)
+      << short_frame->notes()[0];
+  write_snapshot(2, Compress("after 9, format 2", 3), 17);
+  loaded = "first";
+  replay(&loaded, &sequences);
+  EXPECT_EQ(loaded, "after 9, format 2");
 }
 
 INSTANTIATE_TEST_SUITE_P(EveryPolicy, DataDirectoryTest,
