@@ -8,7 +8,7 @@ set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 seconds=${1:-60}
 targets=(fuzz_sensor_messages fuzz_config fuzz_player_frames fuzz_writelog fuzz_dataset_tables
-  fuzz_extractors fuzz_snapshots fuzz_map_files)
+  fuzz_extractors fuzz_snapshots fuzz_map_files fuzz_journal)
 build=$("$root/scripts/build-sanitized.sh" "${targets[@]}")
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
 failed=0

@@ -23,6 +23,7 @@
 #include "proto/config_options.h"
 #include "proto/conversion.h"
 #include "server/rsp_server.h"
+#include "server/storage/journal_file.h"
 #include "tests/support/test_server.h"
 
 namespace rsp::testing {
@@ -449,9 +450,15 @@ TEST(ServerE2eTest, ACorruptJournalQuarantinesItsSession) {
   {
     TestServer first(options);
     ASSERT_TRUE(first.Create("s").ok());
-    SensorStreamer streamer(first.channel(), {"s", "robot"});
-    for (const auto& message : messages) ASSERT_TRUE(streamer.Send(message).ok());
-    ASSERT_TRUE(streamer.Finish().ok());
+    // In four streams, each acknowledged (committed) before the next: four commits at least.
+    const size_t quarter = messages.size() / 4 + 1;
+    for (size_t from = 0; from < messages.size(); from += quarter) {
+      SensorStreamer streamer(first.channel(), {"s", "robot"});
+      for (size_t k = from; k < std::min(messages.size(), from + quarter); ++k) {
+        ASSERT_TRUE(streamer.Send(messages[k]).ok());
+      }
+      ASSERT_TRUE(streamer.Finish().ok());
+    }
     WaitApplied(&first, "s", messages.size());
   }
   const std::string segment = dir + "/sessions/s-s/journal-00000000000000000000.log";
@@ -461,7 +468,13 @@ TEST(ServerE2eTest, ACorruptJournalQuarantinesItsSession) {
     before.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   }
   ASSERT_GT(before.size(), 1000u);
-  before[before.size() / 3] ^= 0x01;
+  // A byte of the middle frame (a record, or a compressed journal's block of them) flipped.
+  std::vector<size_t> frames;
+  for (size_t at = 8; at + 8 <= before.size(); at += 8 + server::GetUint32(&before[at])) {
+    frames.push_back(at);
+  }
+  ASSERT_GE(frames.size(), 3u);
+  before[frames[frames.size() / 2] + 8] ^= 0x01;
   { std::ofstream(segment, std::ios::binary | std::ios::trunc) << before; }
 
   TestServer second(options);

@@ -12,14 +12,25 @@ std::string Compress(const std::string& raw, int level) {
   return out;
 }
 
+core::Status InflatedSize(const std::string& compressed, uint64_t max_bytes,
+                          const std::string& what, uint64_t* bytes) {
+  const unsigned long long frame = ZSTD_getFrameContentSize(compressed.data(), compressed.size());
+  if (frame == ZSTD_CONTENTSIZE_ERROR || frame == ZSTD_CONTENTSIZE_UNKNOWN || frame > max_bytes) {
+    return {core::StatusCode::kDataLoss,
+            what + ": not a zstd frame of at most " + std::to_string(max_bytes) + " bytes"};
+  }
+  *bytes = frame;
+  return core::Status::Ok();
+}
+
 core::Status Decompress(const std::string& compressed, uint64_t expected_bytes,
                         const std::string& what, std::string* raw) {
   const unsigned long long frame = ZSTD_getFrameContentSize(compressed.data(), compressed.size());
   if (frame == ZSTD_CONTENTSIZE_ERROR || frame == ZSTD_CONTENTSIZE_UNKNOWN ||
       frame != expected_bytes || expected_bytes > kMaxInflatedBytes) {
-    return {core::StatusCode::kDataLoss,
-            what + ": not a zstd frame of the " + std::to_string(expected_bytes) +
-                " bytes it should hold"};
+    return {core::StatusCode::kDataLoss, what + ": not a zstd frame of the " +
+                                             std::to_string(expected_bytes) +
+                                             " bytes it should hold"};
   }
   raw->assign(expected_bytes, '\0');
   const size_t size =

@@ -14,6 +14,10 @@ namespace rsp::server {
 inline constexpr uint64_t kMaxInflatedBytes = uint64_t{32} << 30;
 
 std::string Compress(const std::string& raw, int level);
+// The size `compressed` says it inflates to; DATA_LOSS naming `what` when it is not a zstd frame
+// that says, or says more than `max_bytes`.
+core::Status InflatedSize(const std::string& compressed, uint64_t max_bytes,
+                          const std::string& what, uint64_t* bytes);
 // DATA_LOSS naming `what` when `compressed` is not one whole zstd frame of `expected_bytes`.
 core::Status Decompress(const std::string& compressed, uint64_t expected_bytes,
                         const std::string& what, std::string* raw);

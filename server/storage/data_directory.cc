@@ -171,8 +171,12 @@ SessionJournalFile::~SessionJournalFile() {
 core::Status SessionJournalFile::OpenSegment(uint64_t start, uint64_t valid_bytes) {
   std::lock_guard<std::mutex> lock(write_mutex_);
   writer_.reset();
+  // Records written in commits (batch) compress as blocks; written one by one (always,
+  // never), a record alone is too small to compress, so those segments stay plain.
+  const JournalFormat format =
+      options_.fsync == FsyncPolicy::kBatch ? JournalFormat::kCompressed : JournalFormat::kPlain;
   RSP_RETURN_IF_ERROR(JournalWriter::Open((fs::path(folder_) / SegmentName(start)).string(),
-                                          valid_bytes, &writer_));
+                                          valid_bytes, &writer_, format));
   segment_start_ = start;
   return core::Status::Ok();
 }

@@ -9,6 +9,9 @@
 #include <fstream>
 #include <memory>
 #include <sstream>
+#include <vector>
+
+#include "server/storage/compression.h"
 
 namespace rsp::server {
 
@@ -20,6 +23,8 @@ core::Status Errno(const std::string& what) {
 }
 
 namespace {
+
+constexpr int kJournalZstdLevel = 1;  // The fastest: a commit's block is compressed inline.
 
 // write(2) until everything is written (a signal or a full pipe may write less).
 bool WriteAll(int fd, const char* data, size_t bytes) {
@@ -50,6 +55,26 @@ uint64_t NextIntactRecord(const std::string& contents, size_t from) {
   return 0;
 }
 
+// A compressed block's records into `records`; what is wrong with it, or "".
+std::string Unblock(const std::string& block, std::vector<std::string>* records) {
+  uint64_t size = 0;
+  std::string framed;
+  core::Status status = InflatedSize(block, kMaxRecordBytes, "the block", &size);
+  if (status.ok()) status = Decompress(block, size, "the block", &framed);
+  if (!status.ok()) return status.message();
+  for (size_t at = 0; at < framed.size();) {
+    if (framed.size() - at < kRecordHeaderBytes) return "a record's header is cut off inside it";
+    const uint32_t length = GetUint32(&framed[at]);
+    if (length > framed.size() - at - kRecordHeaderBytes ||
+        MaskedCrc32c(&framed[at + kRecordHeaderBytes], length) != GetUint32(&framed[at + 4])) {
+      return "record " + std::to_string(records->size()) + " inside it does not hold";
+    }
+    records->emplace_back(framed, at + kRecordHeaderBytes, length);
+    at += kRecordHeaderBytes + length;
+  }
+  return "";
+}
+
 }  // namespace
 
 core::Status ScanJournal(const std::string& path,
@@ -64,15 +89,19 @@ core::Status ScanJournal(const std::string& path,
     if (!contents.empty()) scan->damage = "the file is shorter than its magic (a torn creation)";
     return core::Status::Ok();
   }
-  if (contents.compare(0, kJournalMagicBytes, kJournalMagic) != 0) {
-    return {core::StatusCode::kDataLoss, path + " is not an RSP journal (no RSPJRNL1 magic)"};
+  const bool compressed = contents.compare(0, kJournalMagicBytes, kCompressedJournalMagic) == 0;
+  if (!compressed && contents.compare(0, kJournalMagicBytes, kJournalMagic) != 0) {
+    return {core::StatusCode::kDataLoss,
+            path + " is not an RSP journal (no RSPJRNL1 or RSPJRNL2 magic)"};
   }
   size_t at = kJournalMagicBytes;
   scan->valid_bytes = at;
   std::string payload;
+  std::vector<std::string> records;  // A block's, all checked before the first is handed on.
   while (at < contents.size()) {
     std::ostringstream where;
-    where << "record " << scan->records << " at byte " << at;
+    where << (compressed ? "the block of record " : "record ") << scan->records << " at byte "
+          << at;
     if (contents.size() - at < kRecordHeaderBytes) {
       scan->damage = where.str() + ": its header is cut off";
       break;
@@ -93,27 +122,46 @@ core::Status ScanJournal(const std::string& path,
       break;
     }
     payload.assign(contents, at + kRecordHeaderBytes, length);
-    RSP_RETURN_IF_ERROR(record(scan->records, payload));
+    records.clear();
+    if (!compressed) {
+      records.push_back(std::move(payload));
+    } else if (const std::string bad = Unblock(payload, &records); !bad.empty()) {
+      scan->damage = where.str() + ": " + bad;  // Its CRC held: written so, not torn.
+      break;
+    }
+    for (const std::string& good : records) {
+      RSP_RETURN_IF_ERROR(record(scan->records, good));
+      ++scan->records;
+    }
     at += kRecordHeaderBytes + length;
     scan->valid_bytes = at;
-    ++scan->records;
   }
   if (!scan->damage.empty()) scan->intact_after = NextIntactRecord(contents, at + 1);
   return core::Status::Ok();
 }
 
 core::Status JournalWriter::Open(const std::string& path, uint64_t valid_bytes,
-                                 std::unique_ptr<JournalWriter>* writer) {
-  const int fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_CLOEXEC, 0644);
+                                 std::unique_ptr<JournalWriter>* writer, JournalFormat format) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd < 0) return Errno("cannot open " + path);
   std::unique_ptr<JournalWriter> opened(new JournalWriter(fd, valid_bytes));
+  char magic[kJournalMagicBytes] = {};
+  if (valid_bytes >= kJournalMagicBytes) {  // Appended in the format it was started in.
+    if (::pread(fd, magic, kJournalMagicBytes, 0) != static_cast<ssize_t>(kJournalMagicBytes)) {
+      return Errno("cannot read the magic of " + path);
+    }
+    opened->compressed_ = std::memcmp(magic, kCompressedJournalMagic, kJournalMagicBytes) == 0;
+  } else {
+    opened->compressed_ = format == JournalFormat::kCompressed;
+  }
   if (::ftruncate(fd, static_cast<off_t>(valid_bytes)) != 0) return Errno("cannot cut " + path);
   if (::lseek(fd, static_cast<off_t>(valid_bytes), SEEK_SET) < 0) {
     return Errno("cannot seek in " + path);
   }
   if (valid_bytes < kJournalMagicBytes) {
     if (::ftruncate(fd, 0) != 0 || ::lseek(fd, 0, SEEK_SET) < 0 ||
-        !WriteAll(fd, kJournalMagic, kJournalMagicBytes)) {
+        !WriteAll(fd, opened->compressed_ ? kCompressedJournalMagic : kJournalMagic,
+                  kJournalMagicBytes)) {
       return Errno("cannot start " + path);
     }
     opened->bytes_ = kJournalMagicBytes;
@@ -130,8 +178,23 @@ core::Status JournalWriter::Append(const std::string& payload) {
   return AppendFramed(FrameRecord(payload), 1);
 }
 
-core::Status JournalWriter::AppendFramed(const std::string& framed, uint64_t count) {
+std::string JournalWriter::Blocks(const std::string& framed) {
+  std::string blocks;
+  for (size_t start = 0; start < framed.size();) {
+    size_t end = start;
+    do {  // Whole records, at least one.
+      end += kRecordHeaderBytes + GetUint32(&framed[end]);
+    } while (end < framed.size() && end - start < kBlockTargetBytes);
+    blocks += FrameRecord(Compress(framed.substr(start, end - start), kJournalZstdLevel));
+    start = end;
+  }
+  return blocks;
+}
+
+core::Status JournalWriter::AppendFramed(const std::string& records, uint64_t count) {
   if (!failed_.ok()) return failed_;
+  const std::string blocks = compressed_ ? Blocks(records) : std::string();
+  const std::string& framed = compressed_ ? blocks : records;
   if (!WriteAll(fd_, framed.data(), framed.size())) {
     failed_ = Errno("cannot write the journal");
     // A partial record would be cut at the next start; later ones must not follow it.

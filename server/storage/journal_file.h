@@ -10,12 +10,18 @@
 #include "core/common/status.h"
 
 // The journal's file format (proto/rsp/storage/v1/storage.proto says it byte for byte): the
-// magic, then records framed by their length and a masked CRC32C.
+// magic, then records framed by their length and a masked CRC32C; in a compressed journal
+// (RSPJRNL2) each such frame holds a zstd block of records framed the same way.
 namespace rsp::server {
 
 inline constexpr char kJournalMagic[] = "RSPJRNL1";  // The first 8 bytes of a journal.
+// Since 2026-12-25: each frame is a block, one zstd frame of framed records (a commit's).
+inline constexpr char kCompressedJournalMagic[] = "RSPJRNL2";
 inline constexpr size_t kJournalMagicBytes = 8;
 inline constexpr uint32_t kMaxRecordBytes = 64u << 20;  // Longer: the length is damage.
+inline constexpr size_t kBlockTargetBytes = 1u << 20;   // A block closes past it (records whole).
+
+enum class JournalFormat { kPlain, kCompressed };  // RSPJRNL1, RSPJRNL2.
 
 // The records' frame (common/framing.h), shared with the map files.
 using common::FrameInPlace;
@@ -47,9 +53,10 @@ core::Status ScanJournal(const std::string& path,
 class JournalWriter {
  public:
   // Opens `path` for appending after its first `valid_bytes` (anything later is cut off); a
-  // new file gets the magic.
+  // new file gets the magic of `format`, an existing one is appended in its own.
   static core::Status Open(const std::string& path, uint64_t valid_bytes,
-                           std::unique_ptr<JournalWriter>* writer);
+                           std::unique_ptr<JournalWriter>* writer,
+                           JournalFormat format = JournalFormat::kCompressed);
   ~JournalWriter();
 
   JournalWriter(const JournalWriter&) = delete;
@@ -66,8 +73,11 @@ class JournalWriter {
 
  private:
   JournalWriter(int fd, uint64_t bytes) : fd_(fd), bytes_(bytes) {}
+  // `framed` records as blocks of about kBlockTargetBytes, each compressed and framed.
+  static std::string Blocks(const std::string& framed);
 
   int fd_;
+  bool compressed_ = true;
   uint64_t bytes_;
   uint64_t records_ = 0;  // Appended by this writer.
   core::Status failed_;   // After a failed write or sync nothing more is written.

@@ -17,6 +17,7 @@
 #include "core/sim/simulator.h"
 #include "proto/conversion.h"
 #include "server/session/session.h"
+#include "server/storage/journal_file.h"
 
 namespace {
 
@@ -173,6 +174,18 @@ int main(int argc, char** argv) {
     session->SaveState(&state);
     Write(dir + "/fuzz_snapshots/" + core::AlgorithmName(algorithm),
           std::string(1, static_cast<char>(algorithm)) + state);
+  }
+  // Journals: a commit of three records, plain and compressed.
+  for (const auto format : {server::JournalFormat::kPlain, server::JournalFormat::kCompressed}) {
+    const bool compressed = format == server::JournalFormat::kCompressed;
+    const std::string path = dir + "/fuzz_journal/" + (compressed ? "compressed" : "plain");
+    std::filesystem::create_directories(dir + "/fuzz_journal");
+    std::filesystem::remove(path);
+    std::unique_ptr<server::JournalWriter> writer;
+    if (!server::JournalWriter::Open(path, 0, &writer, format).ok()) return 1;
+    const std::string commit = server::FrameRecord("odometry") + server::FrameRecord("") +
+                               server::FrameRecord(std::string(64, 's'));
+    if (!writer->AppendFramed(commit, 3).ok()) return 1;
   }
   std::cout << "seeds written under " << dir << "\n";
   return 0;
