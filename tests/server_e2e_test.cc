@@ -103,6 +103,15 @@ TEST_P(RemoteExperimentTest, RemoteExperimentEqualsTheInProcessOne) {
   EXPECT_NE(local.consistency.state, core::HealthState::kDiverged) << local.consistency.reason;
   EXPECT_LE(remote.trajectory.max_abs_error_m, 0.05);
   EXPECT_EQ(facts.conflated_updates, 0u);
+  if (GetParam() == core::Algorithm::kEkf) {  // An old client's stream, one input a message.
+    clients::RemoteOptions unbatched{server.address(), "unbatched", false, false};
+    unbatched.batch_ms = std::chrono::milliseconds(0);
+    core::ExperimentResult alone;
+    ASSERT_TRUE(
+        clients::RunRemoteExperiment(unbatched, scenario, {}, pipeline, 4, &alone, &facts).ok());
+    EXPECT_EQ(alone.trajectory.mean_abs_error_m, local.trajectory.mean_abs_error_m);
+    EXPECT_EQ(alone.final_estimate.pose.pose.vector(), local.final_estimate.pose.pose.vector());
+  }
 }
 
 INSTANTIATE_TEST_SUITE_P(Algorithms, RemoteExperimentTest,

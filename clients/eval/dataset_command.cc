@@ -20,6 +20,7 @@
 #include "clients/lib/channel_security.h"
 #include "clients/lib/link_emulator.h"
 #include "clients/lib/local_server.h"
+#include "clients/lib/rsp_client.h"
 #include "clients/map/map_formats.h"
 #include "common/command_line.h"
 #include "core/common/angle.h"
@@ -46,6 +47,7 @@ struct DatasetFlags {
   bool relocalize = false;
   std::optional<uint64_t> filter_seed;
   bool plot = false, quiet = false, keep_session = false;
+  int batch_ms = 100;  // The streamers' batch span.
   // mrclam --robot all --team: one session for the five robots (CreateSessionRequest.team).
   bool team = false, no_sightings = false;
   std::vector<int> unknown_starts;  // Robot numbers (2-5) whose start the team is not told.
@@ -120,6 +122,10 @@ void AddDatasetOptions(CLI::App* app, DatasetFlags* f) {
                   "rsp-eval, else on PATH)")
       ->check(CLI::ExistingFile);
   AddChannelSecurityFlags(app, &f->security);
+  app->add_option("--batch-ms", f->batch_ms,
+                  "each robot's batch span in ms (0: every input in a message of its own)")
+      ->check(CLI::Range(0, static_cast<int>(kMaxBatchMs.count())))
+      ->capture_default_str();
   app->add_option("--link", f->link,
                   "through an emulated wireless link, e.g. "
                   "delay_ms=50,jitter_ms=20,kbps=1000,cut_every_s=30,cut_s=2");
@@ -202,6 +208,7 @@ core::Status RunTeamAndScore(const DatasetFlags& flags, const std::string& addre
   run_options.server = address;
   run_options.config = config;
   run_options.keep_session = flags.keep_session;
+  run_options.batch_ms = std::chrono::milliseconds(flags.batch_ms);
   const double start = robots[0]->messages.front().time();
   double duration = 0.0;
   for (const Dataset* robot : robots) duration = std::max(duration, robot->duration_s);
@@ -438,6 +445,7 @@ core::Status RunAndScore(const DatasetFlags& flags, const std::string& address,
       run_options.relocalize = flags.relocalize;
       run_options.save_map = flags.save_map;
       run_options.keep_session = flags.keep_session;
+      run_options.batch_ms = std::chrono::milliseconds(flags.batch_ms);
       const double start = r->dataset.messages.front().time();
       if (!flags.quiet) {
         run_options.on_progress = [&, r, start](double t) {

@@ -167,7 +167,9 @@ core::Status RunDatasetThroughServer(const Dataset& dataset, const DatasetRunOpt
   RSP_RETURN_IF_ERROR(FromGrpc(created, "CreateSession"));
   LiveWatcher watcher(channel, run->session_id, options.watch_pose_rate_hz);
 
-  SensorStreamer streamer(channel, {run->session_id, "dataset"});
+  StreamerOptions streamer_options{run->session_id, "dataset"};
+  streamer_options.batch_ms = options.batch_ms;
+  SensorStreamer streamer(channel, streamer_options);
   grpc::Status status;
   double reported = -1e9;
   for (const auto& message : dataset.messages) {
@@ -302,8 +304,9 @@ core::Status RunTeamThroughServer(const std::vector<const Dataset*>& robots,
   std::vector<grpc::Status> statuses(count);
   std::vector<std::unique_ptr<SensorStreamer>> streamers;
   for (size_t r = 0; r < count; ++r) {
-    streamers.push_back(std::make_unique<SensorStreamer>(
-        channel, StreamerOptions{id, "robot-" + std::to_string(r)}));
+    StreamerOptions streamer_options{id, "robot-" + std::to_string(r)};
+    streamer_options.batch_ms = options.batch_ms;
+    streamers.push_back(std::make_unique<SensorStreamer>(channel, streamer_options));
   }
   auto stream_robot = [&](size_t r) {
     const Dataset& dataset = *robots[r];

@@ -1,6 +1,7 @@
 #ifndef RSP_CLIENTS_EVAL_DATASET_EXPERIMENT_H_
 #define RSP_CLIENTS_EVAL_DATASET_EXPERIMENT_H_
 
+#include <chrono>
 #include <functional>
 #include <map>
 #include <string>
@@ -20,9 +21,10 @@ struct DatasetRunOptions {
   // A map file to start from (CreateSessionFromMap) in `mode`; empty: a mapping session.
   std::string map_file;
   rsp::v1::SessionMode mode = rsp::v1::SESSION_MODE_MAPPING;
-  bool relocalize = false;    // Localization without a start pose.
-  std::string save_map;       // Non-empty: the final map is exported to this file.
-  bool keep_session = false;  // Left on the server at the end (else deleted).
+  bool relocalize = false;                  // Localization without a start pose.
+  std::string save_map;                     // Non-empty: the final map is exported to this file.
+  bool keep_session = false;                // Left on the server at the end (else deleted).
+  std::chrono::milliseconds batch_ms{100};  // The streamers' (StreamerOptions::batch_ms).
   // Called now and then from the streaming thread with the robot time reached.
   std::function<void(double robot_time)> on_progress;
 };

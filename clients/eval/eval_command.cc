@@ -9,6 +9,7 @@
 #include "clients/eval/eval_report.h"
 #include "clients/eval/remote_experiment.h"
 #include "clients/lib/channel_security.h"
+#include "clients/lib/rsp_client.h"
 #include "common/command_line.h"
 #include "core/eval/experiment.h"
 
@@ -26,6 +27,7 @@ struct EvalFlags {
   std::optional<double> range_sigma, max_range, wheel_sigma, kappa, student_t_dof;
   double robot_timeout_s = 60.0;
   bool realtime = false, external_robot = false, keep_session = false;
+  int batch_ms = 100;  // Remote: the streamer's batch span.
 };
 
 void AddEvalOptions(CLI::App* app, EvalFlags* f) {
@@ -64,6 +66,10 @@ void AddEvalOptions(CLI::App* app, EvalFlags* f) {
   app->add_option("--robot-timeout", f->robot_timeout_s,
                   "external robot: give up after S seconds without progress")
       ->check(common::kPositive)
+      ->capture_default_str();
+  app->add_option("--batch-ms", f->batch_ms,
+                  "remote: the stream's batch span in ms (0: every input in a message of its own)")
+      ->check(CLI::Range(0, static_cast<int>(kMaxBatchMs.count())))
       ->capture_default_str();
   app->add_flag("--keep-session", f->keep_session,
                 "remote: leave the session on the server afterwards");
@@ -125,6 +131,7 @@ int RunEvalCommand(const std::vector<std::string>& args, std::ostream& out, std:
     remote_options.session_id = flags.session_id;
     remote_options.realtime = flags.realtime;
     remote_options.keep_session = flags.keep_session;
+    remote_options.batch_ms = std::chrono::milliseconds(flags.batch_ms);
     if (flags.external_robot) {
       const double timeout = flags.robot_timeout_s;
       status = RunExternalRobotExperiment(

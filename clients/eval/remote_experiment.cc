@@ -182,7 +182,9 @@ core::Status RunRemoteExperiment(const RemoteOptions& remote, const core::Scenar
   RSP_RETURN_IF_ERROR(OpenSession(remote, scenario, options, channel, &client, facts, &recorder));
 
   *result = core::ExperimentResult();
-  SensorStreamer streamer(channel, {facts->session_id, "eval-robot"});
+  StreamerOptions streamer_options{facts->session_id, "eval-robot"};
+  streamer_options.batch_ms = remote.batch_ms;
+  SensorStreamer streamer(channel, streamer_options);
   core::Simulator sim(scenario, simulator, seed);
   core::SimulationStep step;
   core::DeadReckoning dead_reckoning(scenario.initial_pose);

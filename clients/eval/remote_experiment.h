@@ -1,6 +1,7 @@
 #ifndef RSP_CLIENTS_EVAL_REMOTE_EXPERIMENT_H_
 #define RSP_CLIENTS_EVAL_REMOTE_EXPERIMENT_H_
 
+#include <chrono>
 #include <functional>
 #include <string>
 
@@ -13,6 +14,7 @@ struct RemoteOptions {
   std::string session_id;     // Proposed id; empty lets the server choose.
   bool realtime = false;      // Pace the stream at the robot's clock instead of flat out.
   bool keep_session = false;  // Leave the session on the server afterwards.
+  std::chrono::milliseconds batch_ms{100};  // The streamer's (StreamerOptions::batch_ms).
 };
 
 struct RemoteFacts {
