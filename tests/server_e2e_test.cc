@@ -238,10 +238,14 @@ TEST(ServerE2eTest, APacedWatcherGetsAtMostItsRateAndTheSameFinalMap) {
   MapWatcher every_step(server.channel(), "paced");
   MapWatcher paced(server.channel(), "paced");
   paced.LimitUpdateRate(kRateHz);
-  grpc::Status every_status, paced_status;
+  // One update a thousand seconds: its bucket's two, then the final at once when deleted.
+  MapWatcher seldom(server.channel(), "paced");
+  seldom.LimitUpdateRate(0.001);
+  grpc::Status every_status, paced_status, seldom_status;
   const auto start = std::chrono::steady_clock::now();
   std::thread every_thread([&] { every_status = every_step.Run(); });
   std::thread paced_thread([&] { paced_status = paced.Run(); });
+  std::thread seldom_thread([&] { seldom_status = seldom.Run(); });
   const auto messages = SimulatedMessages(60.0);
   StreamAll(&server, "paced", messages);
   const pb::MapResponse map = WaitApplied(&server, "paced", messages.size());
@@ -249,6 +253,7 @@ TEST(ServerE2eTest, APacedWatcherGetsAtMostItsRateAndTheSameFinalMap) {
   ASSERT_TRUE(server.Delete("paced").ok());
   every_thread.join();
   paced_thread.join();
+  seldom_thread.join();
   const double wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   ASSERT_TRUE(every_status.ok()) << every_status.error_message();
@@ -256,6 +261,10 @@ TEST(ServerE2eTest, APacedWatcherGetsAtMostItsRateAndTheSameFinalMap) {
   ExpectSameMap(map, every_step.map());
   ExpectSameMap(map, paced.map());
   EXPECT_TRUE(paced.map().final);
+  ASSERT_TRUE(seldom_status.ok()) << seldom_status.error_message();
+  ExpectSameMap(map, seldom.map());
+  EXPECT_TRUE(seldom.map().final);
+  EXPECT_LE(seldom.map().updates, 3);
   // A bucket of two updates, refilled at the rate: at most 2 + R * t in t seconds.
   EXPECT_LE(paced.map().updates, 2 + static_cast<int64_t>(std::ceil(kRateHz * wall_s)))
       << "over " << wall_s << " s";

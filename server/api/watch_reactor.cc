@@ -84,8 +84,8 @@ EncodedParts EncodeShared(const SessionUpdate& update, size_t limit) {
 // over the message limit goes as several (SplitUpdate). Paced (max_update_rate_hz), an update
 // takes a token from a bucket refilled at the rate and holding kBurst: a source at the rate with
 // jitter is not delayed (a strict interval would ratchet to its latest phase). Out of tokens, it
-// waits on an alarm without looking at the queue (which then wakes nobody), and writes what
-// gathered meanwhile as one update.
+// waits on an alarm without looking at the queue (which then wakes nobody but for the final
+// update, which goes at once), and writes what gathered meanwhile as one update.
 class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
  public:
   using Clock = std::chrono::steady_clock;
@@ -139,7 +139,7 @@ class WatchReactor : public grpc::ServerWriteReactor<grpc::ByteBuffer> {
     }
     if (next_part_ == parts_.size()) {
       const bool paced = rate_hz_ > 0.0;
-      if (paced && !RefillLocked()) return;
+      if (paced && !RefillLocked() && !queue_->final_queued()) return;
       auto update = paced ? queue_->TryPopMerged(/*arm=*/true) : queue_->TryPop(/*arm=*/true);
       if (!update) return;
       parts_ = EncodeShared(*update, max_message_bytes_);

@@ -28,7 +28,8 @@ bool UpdateQueue::Push(SessionUpdate update) {
     ++conflated_;
   }
   queue_.back().conflated_updates = conflated_;
-  const bool wake = armed_;
+  final_queued_ = final_queued_ || queue_.back().final;
+  const bool wake = armed_ || queue_.back().final;
   armed_ = false;
   return wake;
 }
@@ -65,6 +66,11 @@ std::optional<SessionUpdate> UpdateQueue::PopFrontLocked(bool arm) {
   queue_.pop_front();
   if (queue_.empty()) back_indexed_ = false;
   return update;
+}
+
+bool UpdateQueue::final_queued() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  return final_queued_;
 }
 
 uint64_t UpdateQueue::conflated() const {

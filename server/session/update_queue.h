@@ -26,8 +26,8 @@ class UpdateQueue {
   // empty with TryPop(arm = true). Set once, before the queue is shared.
   void set_listener(std::function<void()> listener) { listener_ = std::move(listener); }
 
-  // Queues or merges `update`; returns true when the armed consumer must be woken (call Wake()
-  // once no other lock is held).
+  // Queues or merges `update`; returns true when the armed consumer, or any consumer for the
+  // final update, must be woken (call Wake() once no other lock is held).
   bool Push(SessionUpdate update);
   void Wake() const;
 
@@ -35,6 +35,8 @@ class UpdateQueue {
   std::optional<SessionUpdate> TryPop(bool arm);
   // Every queued update merged into one (each merged one counted as conflated), or nothing.
   std::optional<SessionUpdate> TryPopMerged(bool arm);
+  // The final update is queued: a paced consumer sends it without waiting for its rate.
+  bool final_queued() const;
 
   uint64_t conflated() const;
   int size() const;
@@ -54,6 +56,7 @@ class UpdateQueue {
   std::unordered_map<int64_t, size_t> back_slots_;
   bool back_indexed_ = false;
   bool armed_ = false;
+  bool final_queued_ = false;
   uint64_t conflated_ = 0;
 };
 
