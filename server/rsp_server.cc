@@ -20,6 +20,7 @@
 #include "proto/map_file.h"
 #include "server/api/session_conversion.h"
 #include "server/metrics/prometheus_text.h"
+#include "server/storage/journal_file.h"
 
 namespace rsp::server {
 
@@ -30,6 +31,14 @@ core::Status ServerOptions::Validate() const {
   if (max_sessions < 1) return core::Status::InvalidArgument("--max-sessions must be >= 1");
   if (max_message_bytes < 1024) {
     return core::Status::InvalidArgument("--max-message-bytes must be >= 1024");
+  }
+  // A journal record holds a message and its envelope; past 64 MiB a record is damage to the
+  // reader, so a larger message would be acknowledged and then lost at the next restart.
+  constexpr int kMaxMessageBytes = static_cast<int>(kMaxRecordBytes - (1u << 20));
+  if (max_message_bytes > kMaxMessageBytes) {
+    return core::Status::InvalidArgument(
+        "--max-message-bytes must be <= " + std::to_string(kMaxMessageBytes) +
+        " (63 MiB): a journal record holds at most 64 MiB");
   }
   if (input_queue_capacity < 1) return core::Status::InvalidArgument("--queue must be >= 1");
   if (watcher_queue_capacity < 1) {

@@ -683,6 +683,13 @@ TEST(ServerE2eTest, ListenFailuresAreErrorsAndAPortIsNotShared) {
   EXPECT_EQ(status.code(), core::StatusCode::kUnavailable);
   EXPECT_NE(status.message().find("cannot listen on nonsense"), std::string::npos);
   EXPECT_EQ(server, nullptr);
+  // A message limit past what a journal record holds is refused before anything starts.
+  server::ServerOptions huge_messages;
+  huge_messages.max_message_bytes = 100 << 20;
+  status = server::RspServer::Start(huge_messages, &server);
+  EXPECT_EQ(status.code(), core::StatusCode::kInvalidArgument);
+  EXPECT_NE(status.message().find("--max-message-bytes must be <="), std::string::npos);
+  EXPECT_EQ(server, nullptr);
 
   TestServer first;
   options.listen = first.address();
