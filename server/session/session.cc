@@ -333,7 +333,7 @@ WorkerPool::Turn Session::RunTurn() {
                                         : Handle(batch[handled].input, /*journal=*/true));
   }
   deferring_wakes_ = false;
-  for (const auto& watcher : deferred_wakes_) watcher->Wake();  // Each once: Push arms one.
+  for (const auto& watcher : deferred_wakes_) watcher->Wake();  // A second wake-up is a no-op.
   deferred_wakes_.clear();
   if (handled < batch.size()) {
     std::lock_guard<std::mutex> lock(queue_mutex_);

@@ -25,12 +25,12 @@ core::Status InflatedSize(const std::string& compressed, uint64_t max_bytes,
 
 core::Status Decompress(const std::string& compressed, uint64_t expected_bytes,
                         const std::string& what, std::string* raw) {
-  const unsigned long long frame = ZSTD_getFrameContentSize(compressed.data(), compressed.size());
-  if (frame == ZSTD_CONTENTSIZE_ERROR || frame == ZSTD_CONTENTSIZE_UNKNOWN ||
-      frame != expected_bytes || expected_bytes > kMaxInflatedBytes) {
-    return {core::StatusCode::kDataLoss, what + ": not a zstd frame of the " +
-                                             std::to_string(expected_bytes) +
-                                             " bytes it should hold"};
+  uint64_t frame = 0;
+  RSP_RETURN_IF_ERROR(InflatedSize(compressed, kMaxInflatedBytes, what, &frame));
+  if (frame != expected_bytes) {
+    return {core::StatusCode::kDataLoss, what + ": a zstd frame of " + std::to_string(frame) +
+                                             " bytes where " + std::to_string(expected_bytes) +
+                                             " were expected"};
   }
   raw->assign(expected_bytes, '\0');
   const size_t size =
