@@ -5,6 +5,7 @@ add_library(rsp_core
   eval/experiment.cc
   eval/metrics.cc
   filter/ekf_slam.cc
+  filter/compressed_ekf.cc
   filter/fastslam2.cc
   filter/landmark_catalog.cc
   filter/localization_filter.cc
@@ -50,6 +51,7 @@ add_executable(rsp_core_tests
   map/revisit_recognizer_test.cc
   eval/metrics_test.cc
   filter/ekf_slam_test.cc
+  filter/compressed_ekf_test.cc
   filter/fastslam2_test.cc
   filter/mpf_slam_test.cc
   filter/noise_distribution_test.cc

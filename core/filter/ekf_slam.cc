@@ -18,18 +18,24 @@ namespace rsp::core {
 
 namespace {
 
-// P -= W W^T on the lower triangle, in column panels of kPanel: each panel's lower part is one
-// GEMM (the diagonal tile computed whole). The flops of a triangular rank update at the speed
-// of Eigen's GEMM kernel, about twice that of its triangular product.
+// P -= A B^T on the lower triangle (A B^T symmetric), in column panels of kPanel: each panel's
+// lower part is one GEMM (the diagonal tile computed whole). The flops of a triangular rank
+// update at the speed of Eigen's GEMM kernel, about twice that of its triangular product.
 template <typename Block>
-void LowerDowndate(Block& P, const Eigen::MatrixXd& W) {
+void LowerDowndate(Block& P, const Eigen::MatrixXd& A, const Eigen::MatrixXd& B) {
   constexpr int kPanel = 64;
   const int n = static_cast<int>(P.rows());
   for (int j0 = 0; j0 < n; j0 += kPanel) {
     const int width = std::min(kPanel, n - j0);
     P.block(j0, j0, n - j0, width).noalias() -=
-        W.middleRows(j0, n - j0) * W.middleRows(j0, width).transpose();
+        A.middleRows(j0, n - j0) * B.middleRows(j0, width).transpose();
   }
+}
+
+// P -= W W^T on the lower triangle.
+template <typename Block>
+void LowerDowndate(Block& P, const Eigen::MatrixXd& W) {
+  LowerDowndate(P, W, W);
 }
 
 }  // namespace
@@ -40,8 +46,23 @@ constexpr int kRangeBias = 6;    // State index of b_r.
 }  // namespace
 
 Status EkfOptions::Validate() const {
-  return CheckNonNegative(observability_constraint_heading_sigma_rad,
-                          "ekf.observability_constraint_heading_sigma_rad");
+  RSP_RETURN_IF_ERROR(CheckNonNegative(observability_constraint_heading_sigma_rad,
+                                       "ekf.observability_constraint_heading_sigma_rad"));
+  if (!compressed.enabled) return Status::Ok();
+  RSP_RETURN_IF_ERROR(CheckNonNegative(compressed.area_radius_m, "ekf.compressed.area_radius_m"));
+  RSP_RETURN_IF_ERROR(
+      CheckPositive(compressed.switch_distance_m, "ekf.compressed.switch_distance_m"));
+  if (compressed.area_radius_m > 0 && compressed.area_radius_m <= compressed.switch_distance_m) {
+    return Status::InvalidArgument(
+        "ekf.compressed.area_radius_m must exceed ekf.compressed.switch_distance_m");
+  }
+  if (observability_constraint_heading_sigma_rad > 0) {
+    return Status::InvalidArgument(
+        "ekf.compressed does not take ekf.observability_constraint_heading_sigma_rad: the "
+        "constraint's projected Jacobian spans every landmark, so no update stays within an "
+        "area; set one of them to 0");
+  }
+  return Status::Ok();
 }
 
 EkfSlam::EkfSlam(const PoseEstimate& initial, std::shared_ptr<const MotionModel> motion_model,
@@ -142,6 +163,28 @@ int EkfSlam::StateIndex(int64_t landmark_id) const {
   return landmark_base() + 2 * it->second;
 }
 
+template <typename Gain, typename Llt, typename Innovation, typename ApplyH>
+void EkfSlam::Correct(const Gain& PHt, const Llt& llt, const Innovation& nu,
+                      const ApplyH& apply_h) {
+  const int n = dimension();
+  // P -= K S K^T = W W^T with W = PHt L^-T.
+  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
+  if (area_) {
+    // The ledger, from the state before the update (Guivant & Nebot 2001, with V = L^-1 H phi):
+    // theta += phi^T H^T S^-1 nu, psi += phi^T H^T S^-1 H phi, phi -= K H phi.
+    const Eigen::MatrixXd V = llt.matrixL().solve(apply_h(area_->phi));
+    area_->theta += V.transpose() * llt.matrixL().solve(nu);
+    area_->psi.noalias() += V.transpose() * V;
+    area_->phi.noalias() -= W * V;
+  }
+  x_.head(n) += PHt * llt.solve(nu);
+  WrapHeadings();
+  auto P = P_.topLeftCorner(n, n);
+  LowerDowndate(P, W);
+  robot_covariance_ = P_.block<kRobot, kRobot>(offset(), offset()).selfadjointView<Eigen::Lower>();
+  changes_.all = true;  // The update moves every correlated landmark.
+}
+
 void EkfSlam::Predict(const Increment& increment, double dt) {
   const int n = dimension();
   const int o = offset();
@@ -168,7 +211,8 @@ void EkfSlam::Predict(const Increment& increment, double dt) {
   robot_covariance_ = F * robot_covariance_ * F.transpose() + Q;
   robot_covariance_ = (0.5 * (robot_covariance_ + robot_covariance_.transpose())).eval();
   motion_deferred_ = true;
-  if (n > kRobot) deferred_F_ = F * deferred_F_;
+  // An area's filter defers too without a landmark: the rest of the map is correlated with it.
+  if (n > kRobot || area_) deferred_F_ = F * deferred_F_;
 }
 
 void EkfSlam::ApplyDeferredMotion() {
@@ -182,6 +226,8 @@ void EkfSlam::ApplyDeferredMotion() {
         P_.block(o + kRobot, o, n - o - kRobot, kRobot) * deferred_F_.transpose();
   }
   if (o > 0) P_.block(o, 0, kRobot, o) = deferred_F_ * P_.block(o, 0, kRobot, o);
+  // The area's cross-covariance with the rest, P(r, B) = phi_r P(area, B), moves the same way.
+  if (area_) area_->phi.topRows<kRobot>() = deferred_F_ * area_->phi.topRows<kRobot>();
   deferred_F_.setIdentity();
   motion_deferred_ = false;
 }
@@ -192,13 +238,14 @@ EkfSlam::RobotJacobian EkfSlam::LandmarkRobotCovariance(int i) const {
 }
 
 Eigen::Vector2d EkfSlam::PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Matrix2d* H_l) const {
-  return PredictPoint(i, landmarks_[(i - landmark_base()) / 2].rotation_direction, H_r, H_l);
+  return PredictPoint(x_.segment<2>(i), landmarks_[(i - landmark_base()) / 2].rotation_direction,
+                      H_r, H_l);
 }
 
-Eigen::Vector2d EkfSlam::PredictPoint(int i, const Eigen::Vector2d& n_point, RobotJacobian* H_r,
-                                      Eigen::Matrix2d* H_l) const {
+Eigen::Vector2d EkfSlam::PredictPoint(const Eigen::Vector2d& point, const Eigen::Vector2d& n_point,
+                                      RobotJacobian* H_r, Eigen::Matrix2d* H_l) const {
   Eigen::Matrix<double, 2, 3> H_pose;
-  Eigen::Vector2d z_hat = models().sensor->Predict(robot(), x_.segment<2>(i), &H_pose, H_l);
+  Eigen::Vector2d z_hat = models().sensor->Predict(robot(), point, &H_pose, H_l);
   const double sigma = options_.observability_constraint_heading_sigma_rad;
   if (robot_covariance_(2, 2) < sigma * sigma) {
     Eigen::Matrix<double, 2, 5> H;
@@ -228,7 +275,6 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
   ApplyDeferredMotion();
   const int n = dimension();
   const int m = 2 * static_cast<int>(matches.size());
-  auto P = P_.topLeftCorner(n, n);
   const int o = offset();
   const Eigen::MatrixXd P_robot = RobotColumns(active_);
 
@@ -261,15 +307,15 @@ Status EkfSlam::Update(const std::vector<RangeBearing>& observations,
     return Status::Ok();
   }
 
-  // x += K nu with K = PHt S^-1; P -= K S K^T = W W^T with W = PHt L^-T: one symmetric rank-m
-  // update.
-  x_.head(n) += PHt * llt.solve(nu);
-  WrapHeadings();
-  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
-  LowerDowndate(P, W);
-  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
+  Correct(PHt, llt, nu, [&](const Eigen::MatrixXd& M) {
+    Eigen::MatrixXd HM(m, M.cols());
+    for (size_t j = 0; j < matches.size(); ++j) {
+      HM.middleRows<2>(2 * j) =
+          H_robot[j] * M.middleRows<kRobot>(o) + H_landmark[j] * M.middleRows<2>(index[j]);
+    }
+    return HM;
+  });
   for (const auto& match : matches) ++landmarks_[slot_of_id_.at(match.landmark_id)].sightings;
-  changes_.all = true;  // The update moves every correlated landmark.
   return Status::Ok();
 }
 
@@ -287,7 +333,8 @@ LandmarkPrediction EkfSlam::PredictRobotObservation(int other) const {
   RobotJacobian H_r;
   Eigen::Matrix2d H_p;
   LandmarkPrediction prediction;
-  prediction.z_hat = PredictPoint(b, rotation_directions_[other].head<2>(), &H_r, &H_p);
+  prediction.z_hat =
+      PredictPoint(x_.segment<2>(b), rotation_directions_[other].head<2>(), &H_r, &H_p);
   const RobotJacobian P_pr = RobotPairCovariance(other);  // (other's x, y) x selected robot.
   const Eigen::Matrix2d P_pp = P_.block<2, 2>(b, b).selfadjointView<Eigen::Lower>();
   prediction.covariance = H_r * robot_covariance_ * H_r.transpose() +
@@ -303,11 +350,11 @@ Status EkfSlam::ObserveRobot(int other, const RangeBearing& observation) {
                                    std::to_string(robots_ - 1) + ", and a robot not itself");
   }
   ApplyDeferredMotion();
-  const int n = dimension();
   const int o = offset(), b = kRobot * other;
   RobotJacobian H_r;
   Eigen::Matrix2d H_p;
-  const Eigen::Vector2d z_hat = PredictPoint(b, rotation_directions_[other].head<2>(), &H_r, &H_p);
+  const Eigen::Vector2d z_hat =
+      PredictPoint(x_.segment<2>(b), rotation_directions_[other].head<2>(), &H_r, &H_p);
   // H is the selected robot's block and the other's position: P H^T from those columns.
   const Eigen::MatrixX2d PHt =
       RobotColumns(active_) * H_r.transpose() + RobotColumns(other).leftCols<2>() * H_p.transpose();
@@ -321,13 +368,9 @@ Status EkfSlam::ObserveRobot(int other, const RangeBearing& observation) {
   }
   const Eigen::Vector2d nu(observation.range - z_hat.x(),
                            WrapAngle(observation.bearing - z_hat.y()));
-  x_.head(n) += PHt * llt.solve(nu);
-  WrapHeadings();
-  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
-  auto P = P_.topLeftCorner(n, n);
-  LowerDowndate(P, W);
-  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
-  changes_.all = true;
+  Correct(PHt, llt, nu, [&](const Eigen::MatrixXd& M) -> Eigen::MatrixXd {
+    return H_r * M.middleRows<kRobot>(o) + H_p * M.middleRows<2>(b);
+  });
   return Status::Ok();
 }
 
@@ -458,6 +501,11 @@ int64_t EkfSlam::AddLandmark(const RangeBearing& observation) {
   P_.block(n, 0, 2, n) = G_r * RobotColumns(active_).transpose();
   P_.block<2, 2>(n, n) =
       G_r * robot_covariance_ * G_r.transpose() + G_z * observation.covariance * G_z.transpose();
+  if (area_) {  // Its cross-covariance with the rest of the map is G_r P(r, B).
+    Eigen::MatrixXd& phi = area_->phi;
+    phi.conservativeResize(n + 2, Eigen::NoChange);
+    phi.bottomRows<2>() = G_r * phi.middleRows<kRobot>(offset());
+  }
   const int64_t id = next_id_++;
   slot_of_id_[id] = static_cast<int>(landmarks_.size());
   landmarks_.push_back({id, observation.known_id, 1, G_pose * rotation_directions_[active_]});
@@ -496,10 +544,7 @@ Status EkfSlam::MergeLandmarks(int64_t keep, int64_t drop) {
                                    std::to_string(keep) + ": both must be mapped, and distinct");
   }
   ApplyDeferredMotion();
-  const int n = dimension();
-  const int o = offset();
   const int i = StateIndex(keep), j = StateIndex(drop);
-  auto P = P_.topLeftCorner(n, n);
   // H = [0 .. I (keep) .. -I (drop) .. 0]: P H^T is the difference of two column blocks.
   const Eigen::MatrixX2d PHt = LandmarkColumns(i) - LandmarkColumns(j);
   Eigen::Matrix2d S = PHt.middleRows<2>(i) - PHt.middleRows<2>(j);
@@ -510,11 +555,9 @@ Status EkfSlam::MergeLandmarks(int64_t keep, int64_t drop) {
     return Status::FailedPrecondition("the merge's innovation matrix is not positive definite");
   }
   const Eigen::Vector2d nu = x_.segment<2>(j) - x_.segment<2>(i);
-  x_.head(n) += PHt * llt.solve(nu);
-  WrapHeadings();
-  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
-  LowerDowndate(P, W);
-  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
+  Correct(PHt, llt, nu, [&](const Eigen::MatrixXd& M) -> Eigen::MatrixXd {
+    return M.middleRows<2>(i) - M.middleRows<2>(j);
+  });
   landmarks_[kept->second].sightings += landmarks_[dropped->second].sightings;
   RemoveLandmark(drop);
   changes_.all = true;
@@ -526,8 +569,6 @@ Status EkfSlam::ObservePose(const PoseEstimate& measured) {
     return Status::InvalidArgument("a pose measurement must be finite");
   }
   ApplyDeferredMotion();
-  const int n = dimension();
-  auto P = P_.topLeftCorner(n, n);
   // H = [I3 0 ..]: P H^T is the pose's three columns.
   const int o = offset();
   const Eigen::MatrixX3d PHt = RobotColumns(active_).leftCols<3>();
@@ -541,12 +582,8 @@ Status EkfSlam::ObservePose(const PoseEstimate& measured) {
   }
   Eigen::Vector3d nu = measured.pose.vector() - x_.segment<3>(o);
   nu(2) = WrapAngle(nu(2));
-  x_.head(n) += PHt * llt.solve(nu);
-  WrapHeadings();
-  const Eigen::MatrixXd W = llt.matrixL().solve(PHt.transpose()).transpose();
-  LowerDowndate(P, W);
-  robot_covariance_ = P_.block<kRobot, kRobot>(o, o).selfadjointView<Eigen::Lower>();
-  changes_.all = true;
+  Correct(PHt, llt, nu,
+          [&](const Eigen::MatrixXd& M) -> Eigen::MatrixXd { return M.middleRows<3>(o); });
   return Status::Ok();
 }
 
@@ -561,6 +598,11 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
     x_.segment(i, tail) = x_.segment(i + 2, tail).eval();
     P_.block(i, 0, tail, n) = P_.block(i + 2, 0, tail, n).eval();
     P_.block(0, i, n - 2, tail) = P_.block(0, i + 2, n - 2, tail).eval();
+  }
+  if (area_) {
+    Eigen::MatrixXd& phi = area_->phi;
+    if (tail > 0) phi.middleRows(i, tail) = phi.middleRows(i + 2, tail).eval();
+    phi.conservativeResize(n - 2, Eigen::NoChange);
   }
   const int slot = it->second;
   // A joined map's landmark may share a known id with the one it is fused into (JoinRobotMap).
@@ -802,6 +844,237 @@ Status EkfSlam::LoadState(StateReader* in) {
     }
   }
   return Status::Ok();
+}
+
+std::unique_ptr<EkfSlam> EkfSlam::ExtractArea(const std::vector<int64_t>& area,
+                                              Eigen::MatrixXd* outside) const {
+  assert(robots_ == 1 && !motion_deferred_ && !area_);
+  const RobotModels& robot_models = models_[0];
+  auto local = std::make_unique<EkfSlam>(PoseEstimate{robot(), Eigen::Matrix3d::Identity()},
+                                         robot_models.motion, robot_models.noise,
+                                         *robot_models.sensor, calibration_, options_);
+  local->models_ = models_;
+  // The area in this filter's state order, so that it keeps its order when written back.
+  std::vector<int> slots;
+  for (const int64_t id : area) slots.push_back(slot_of_id_.at(id));
+  std::sort(slots.begin(), slots.end());
+  AreaLedger ledger;
+  std::vector<int> indices;  // The area's states in this filter.
+  for (int r = 0; r < kRobot; ++r) indices.push_back(r);
+  for (const int slot : slots) {
+    ledger.ids.push_back(landmarks_[slot].id);
+    indices.push_back(landmark_base() + 2 * slot);
+    indices.push_back(landmark_base() + 2 * slot + 1);
+  }
+  const int m = static_cast<int>(indices.size());
+  const int n = dimension();
+  local->x_ = Eigen::VectorXd::Zero(0);
+  local->P_.resize(0, 0);
+  local->Reserve(m + 2 * 16);
+  for (int r = 0; r < m; ++r) {
+    local->x_(r) = x_(indices[r]);
+    for (int c = 0; c <= r; ++c) local->P_(r, c) = P_(indices[r], indices[c]);
+  }
+  // C = P(:, area): columns above the diagonal are stored as rows (the lower triangle).
+  *outside = Eigen::MatrixXd::Zero(n, m);
+  std::vector<bool> in_area(n, false);
+  for (const int i : indices) in_area[i] = true;
+  for (int c = 0; c < m; ++c) {
+    const int j = indices[c];
+    for (int b = 0; b < n; ++b) {
+      if (!in_area[b]) (*outside)(b, c) = b > j ? P_(b, j) : P_(j, b);
+    }
+  }
+  local->landmarks_.clear();
+  local->slot_of_id_.clear();
+  for (const int slot : slots) {
+    local->slot_of_id_[landmarks_[slot].id] = static_cast<int>(local->landmarks_.size());
+    local->landmarks_.push_back(landmarks_[slot]);
+  }
+  for (const auto& [known, id] : id_of_known_id_) {
+    if (local->slot_of_id_.count(id)) local->id_of_known_id_[known] = id;
+  }
+  local->next_id_ = next_id_;
+  local->robot_covariance_ = P_.block<kRobot, kRobot>(0, 0).selfadjointView<Eigen::Lower>();
+  local->rotation_directions_ = rotation_directions_;
+  ledger.phi = Eigen::MatrixXd::Identity(m, m);
+  ledger.psi = Eigen::MatrixXd::Zero(m, m);
+  ledger.theta = Eigen::VectorXd::Zero(m);
+  local->area_ = std::move(ledger);
+  return local;
+}
+
+void EkfSlam::AbsorbArea(EkfSlam& area, const Eigen::MatrixXd& outside,
+                         const std::vector<int64_t>& removed_outside) {
+  assert(area.area_ && robots_ == 1);
+  area.ApplyDeferredMotion();
+  const AreaLedger& ledger = *area.area_;
+  const Eigen::MatrixXd& C = outside;  // Zero on the area's own rows: they stay as they are.
+  const int n = dimension();
+  // The rest of the map, from the ledger.
+  x_.head(n) += C * ledger.theta;
+  {
+    auto P = P_.topLeftCorner(n, n);
+    LowerDowndate(P, C * ledger.psi, C);
+  }
+  // The area's states as they are now in this filter's rows: the robot, its landmarks where they
+  // are, those it added after the last.
+  const int m = area.dimension();
+  std::vector<int> row_of(m);  // The area filter's state row -> this filter's.
+  std::vector<size_t> added;   // Slots (in the area filter) of the landmarks it added.
+  for (int r = 0; r < kRobot; ++r) row_of[r] = r;
+  int end = n;
+  for (size_t k = 0; k < area.landmarks_.size(); ++k) {
+    const auto it = slot_of_id_.find(area.landmarks_[k].id);
+    int row = end;
+    if (it != slot_of_id_.end()) {
+      row = landmark_base() + 2 * it->second;
+    } else {
+      added.push_back(k);
+      end += 2;
+    }
+    row_of[kRobot + 2 * k] = row;
+    row_of[kRobot + 2 * k + 1] = row + 1;
+  }
+  Reserve(end);
+  const Eigen::MatrixXd cross = C * ledger.phi.transpose();  // P(B, area now), n x m.
+  for (int r = 0; r < m; ++r) {
+    const int g = row_of[r];
+    if (g >= n) {
+      P_.block(g, 0, 1, n) = cross.col(r).transpose();
+    } else {
+      P_.block(g, 0, 1, g) = cross.col(r).head(g).transpose();
+      P_.col(g).segment(g + 1, n - g - 1) = cross.col(r).segment(g + 1, n - g - 1);
+    }
+  }
+  for (int r = 0; r < m; ++r) {
+    x_(row_of[r]) = area.x_(r);
+    for (int c = 0; c <= r; ++c) {
+      const int g = row_of[r], h = row_of[c];
+      if (g >= h) {
+        P_(g, h) = area.P_(r, c);
+      } else {
+        P_(h, g) = area.P_(r, c);
+      }
+    }
+  }
+  // Bookkeeping: sightings, the added landmarks, identities, the robot's rotation direction.
+  for (const Landmark& landmark : area.landmarks_) {
+    if (const auto it = slot_of_id_.find(landmark.id); it != slot_of_id_.end()) {
+      landmarks_[it->second].sightings = landmark.sightings;
+    }
+  }
+  for (const size_t k : added) {
+    slot_of_id_[area.landmarks_[k].id] = static_cast<int>(landmarks_.size());
+    landmarks_.push_back(area.landmarks_[k]);
+  }
+  for (const auto& [known, id] : area.id_of_known_id_) id_of_known_id_[known] = id;
+  next_id_ = area.next_id_;
+  skipped_updates_ += area.skipped_updates_;
+  rotation_directions_ = area.rotation_directions_;
+  robot_covariance_ = P_.block<kRobot, kRobot>(0, 0).selfadjointView<Eigen::Lower>();
+  // Landmarks the area removed (or merged away), and those removed outside it meanwhile.
+  std::vector<int64_t> removed = removed_outside;
+  for (const int64_t id : ledger.ids) {
+    if (!area.slot_of_id_.count(id)) removed.push_back(id);
+  }
+  for (const int64_t id : removed) RemoveLandmark(id);
+  changes_ = {};
+}
+
+std::vector<int64_t> EkfSlam::landmark_ids() const {
+  std::vector<int64_t> ids;
+  ids.reserve(landmarks_.size());
+  for (const Landmark& landmark : landmarks_) ids.push_back(landmark.id);
+  return ids;
+}
+
+Eigen::MatrixXd EkfSlam::AreaRows(const std::vector<int>& rows) const {
+  const Eigen::MatrixXd& phi = area_->phi;
+  Eigen::MatrixXd out(rows.size(), phi.cols());
+  const int o = offset();
+  for (size_t k = 0; k < rows.size(); ++k) {
+    const int r = rows[k];
+    if (motion_deferred_ && r >= o && r < o + kRobot) {
+      out.row(k) = deferred_F_.row(r - o) * phi.middleRows<kRobot>(o);
+    } else {
+      out.row(k) = phi.row(r);
+    }
+  }
+  return out;
+}
+
+Eigen::MatrixXd EkfSlam::CovarianceOf(const std::vector<int>& rows) const {
+  const int m = static_cast<int>(rows.size());
+  const int o = offset();
+  Eigen::MatrixXd P(m, m);
+  auto robot_row = [&](int i) { return i >= o && i < o + kRobot; };
+  for (int r = 0; r < m; ++r) {
+    for (int c = 0; c <= r; ++c) {
+      const int i = std::max(rows[r], rows[c]), j = std::min(rows[r], rows[c]);
+      double value = P_(i, j);
+      if (robot_row(i) && robot_row(j)) {
+        value = robot_covariance_(i - o, j - o);
+      } else if (motion_deferred_ && (robot_row(i) || robot_row(j))) {
+        // One robot state, one not: the stored value lags the deferred motion.
+        const int robot_state = robot_row(i) ? i : j, other = robot_row(i) ? j : i;
+        Eigen::Matrix<double, 1, kRobot> stored;
+        for (int k = 0; k < kRobot; ++k) {
+          stored(k) = other > o + k ? P_(other, o + k) : P_(o + k, other);
+        }
+        value = stored.dot(deferred_F_.row(robot_state - o));
+      }
+      P(r, c) = P(c, r) = value;
+    }
+  }
+  return P;
+}
+
+JointPrediction EkfSlam::PredictPoints(const std::vector<Eigen::Vector2d>& positions,
+                                       const std::vector<Eigen::Vector2d>& directions,
+                                       const Eigen::MatrixXd& covariance) const {
+  const int n = static_cast<int>(positions.size());
+  JointPrediction prediction;
+  prediction.z_hat.resize(2 * n);
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2 * n, kRobot + 2 * n);
+  for (int k = 0; k < n; ++k) {
+    RobotJacobian H_r;
+    Eigen::Matrix2d H_l;
+    prediction.z_hat.segment<2>(2 * k) = PredictPoint(positions[k], directions[k], &H_r, &H_l);
+    H.block<2, kRobot>(2 * k, 0) = H_r;
+    H.block<2, 2>(2 * k, kRobot + 2 * k) = H_l;
+  }
+  prediction.covariance = H * covariance * H.transpose();
+  return prediction;
+}
+
+void EkfSlam::SaveArea(StateWriter* out) const {
+  const AreaLedger& ledger = *area_;
+  out->Put<uint64_t>(ledger.ids.size());
+  for (const int64_t id : ledger.ids) out->Put(id);
+  out->PutMatrix(ledger.phi);
+  out->PutMatrix(ledger.psi);
+  out->PutMatrix(ledger.theta);
+}
+
+bool EkfSlam::LoadArea(StateReader* in) {
+  AreaLedger ledger;
+  uint64_t count = 0;
+  if (!in->GetCount(&count, sizeof(int64_t))) return false;
+  ledger.ids.resize(count);
+  for (int64_t& id : ledger.ids) {
+    if (!in->Get(&id)) return false;
+  }
+  if (!in->GetMatrix(&ledger.phi) || !in->GetMatrix(&ledger.psi) || !in->GetMatrix(&ledger.theta)) {
+    return false;
+  }
+  const int64_t m = kRobot + 2 * static_cast<int64_t>(count);
+  if (ledger.phi.rows() != dimension() || ledger.phi.cols() != m || ledger.psi.rows() != m ||
+      ledger.psi.cols() != m || ledger.theta.size() != m) {
+    return false;
+  }
+  area_ = std::move(ledger);
+  return true;
 }
 
 }  // namespace rsp::core

@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <memory>
+#include <optional>
 #include <unordered_map>
 #include <vector>
 
@@ -24,6 +25,19 @@ struct EkfOptions {
   // robot's heading sigma is below this (rad): with more, linearising about estimates that far
   // off fails (MRCLAM's blind starts), and the plain update is used. 0: off.
   double observability_constraint_heading_sigma_rad = 0.0;
+
+  // The compressed EKF (core/filter/compressed_ekf.h): updates within a local area of the map,
+  // the rest brought up to date when the robot leaves it. Exact: the same estimate as the full
+  // EKF after every global update.
+  struct Compressed {
+    bool enabled = false;
+    // The area: the landmarks within this of the robot when it is entered, m (0: the laser's
+    // max range plus switch_distance_m, so every landmark in view is in the area).
+    double area_radius_m = 0.0;
+    // The robot leaving the area's centre by more than this starts a new area, m.
+    double switch_distance_m = 2.0;
+  };
+  Compressed compressed;
 
   Status Validate() const;
 };
@@ -125,6 +139,48 @@ class EkfSlam : public TeamFilter {
   bool SaveState(StateWriter* out) const override;
   Status LoadState(StateReader* in) override;
 
+  // The compressed EKF's two halves (compressed_ekf.h). ExtractArea: a filter of the robot and
+  // `area` (ids of this filter's landmarks) alone, which keeps the area's ledger (Guivant &
+  // Nebot 2001: phi, psi, theta) as it predicts and corrects. `outside` gets the rest's
+  // cross-covariance with the area's states, P(:, area), its rows of the area's own states
+  // zero. One robot, no deferred motion, no observability constraint.
+  std::unique_ptr<EkfSlam> ExtractArea(const std::vector<int64_t>& area,
+                                       Eigen::MatrixXd* outside) const;
+  // Writes an area back (its states, and those it added), the rest of the state brought up to
+  // date from its ledger: x_B += C theta, P_BB -= C psi C^T, P_B,area = C phi^T (C = `outside`);
+  // then the area's removed landmarks and `removed_outside` go. O(n^2 n_area).
+  void AbsorbArea(EkfSlam& area, const Eigen::MatrixXd& outside,
+                  const std::vector<int64_t>& removed_outside);
+  // An area's ledger and original states, for the exact estimate of a landmark outside it.
+  struct AreaLedger {
+    std::vector<int64_t> ids;  // The area's landmarks when it was extracted, in state order.
+    Eigen::MatrixXd phi;       // P(area now, B) = phi P(area at extraction, B).
+    Eigen::MatrixXd psi;       // P_BB now = P_BB(0) - C psi C^T.
+    Eigen::VectorXd theta;     // x_B now = x_B(0) + C theta.
+  };
+  const AreaLedger& area_ledger() const { return *area_; }
+  // phi's rows for the given state rows of this (an area's) filter, the robot's with the
+  // deferred motion applied: C phi_rows^T is their current covariance with the rest.
+  Eigen::MatrixXd AreaRows(const std::vector<int>& rows) const;
+  // The state index of one of this filter's landmarks (kRobot * robots + 2 slot).
+  int landmark_index(int64_t landmark_id) const { return StateIndex(landmark_id); }
+  bool has_landmark(int64_t landmark_id) const { return slot_of_id_.count(landmark_id) != 0; }
+  std::vector<int64_t> landmark_ids() const;  // In state order.
+  // The current covariance of these state rows of this filter (deferred motion applied).
+  Eigen::MatrixXd CovarianceOf(const std::vector<int>& rows) const;
+  // The joint prediction of points given by position, rotation direction and the current
+  // covariance of (the robot block, the points' x y in order): what PredictJointObservation
+  // computes from this filter's own rows.
+  JointPrediction PredictPoints(const std::vector<Eigen::Vector2d>& positions,
+                                const std::vector<Eigen::Vector2d>& directions,
+                                const Eigen::MatrixXd& covariance) const;
+  Eigen::Vector2d rotation_direction(int64_t landmark_id) const {
+    return landmarks_[slot_of_id_.at(landmark_id)].rotation_direction;
+  }
+  // The ledger as bytes (after SaveState), and back.
+  void SaveArea(StateWriter* out) const;
+  bool LoadArea(StateReader* in);
+
   // The full state and covariance (robot blocks first, landmark k at kRobot * R + 2k), for tests
   // and diagnostics.
   Eigen::VectorXd state() const { return x_.head(dimension()); }
@@ -162,8 +218,12 @@ class EkfSlam : public TeamFilter {
   // The predicted measurement of the point at state index i (a landmark, or another robot's
   // position with its rotation direction n_point), with H over the selected robot's block.
   Eigen::Vector2d PredictMeasurement(int i, RobotJacobian* H_r, Eigen::Matrix2d* H_l) const;
-  Eigen::Vector2d PredictPoint(int i, const Eigen::Vector2d& n_point, RobotJacobian* H_r,
-                               Eigen::Matrix2d* H_l) const;
+  Eigen::Vector2d PredictPoint(const Eigen::Vector2d& point, const Eigen::Vector2d& n_point,
+                               RobotJacobian* H_r, Eigen::Matrix2d* H_l) const;
+  // x += K nu, P -= K S K^T with K = PHt S^-1 (S = L L^T, llt's), as one symmetric rank-m
+  // update; an area's ledger follows, apply_h(M) giving H M for any M with the state's rows.
+  template <typename Gain, typename Llt, typename Innovation, typename ApplyH>
+  void Correct(const Gain& PHt, const Llt& llt, const Innovation& nu, const ApplyH& apply_h);
 
   // Each robot's motion model, noise and sensor (a team's robots may differ).
   struct RobotModels {
@@ -189,6 +249,7 @@ class EkfSlam : public TeamFilter {
   int robots_ = 1;
   int active_ = 0;  // The selected robot: the one robot_covariance_ and deferred_F_ are of.
   std::vector<Eigen::Vector3d> rotation_directions_;  // n_r per robot (EkfOptions).
+  std::optional<AreaLedger> area_;                    // An area's filter only (ExtractArea).
 };
 
 }  // namespace rsp::core

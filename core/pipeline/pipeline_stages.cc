@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cassert>
 
+#include "core/filter/compressed_ekf.h"
 #include "core/filter/ekf_slam.h"
 #include "core/filter/fastslam2.h"
 #include "core/filter/localization_filter.h"
@@ -39,8 +40,14 @@ PipelineStages MakePipelineStages(const PipelineOptions& options, const PoseEsti
   } else {
     switch (options.algorithm) {
       case Algorithm::kEkf:
-        stages.filter = std::make_unique<EkfSlam>(
-            initial, stages.motion_model, options.motion.noise, sensor, calibration, options.ekf);
+        if (options.ekf.compressed.enabled) {
+          stages.filter = std::make_unique<CompressedEkf>(initial, stages.motion_model,
+                                                          options.motion.noise, sensor, calibration,
+                                                          options.ekf, options.laser.max_range_m);
+        } else {
+          stages.filter = std::make_unique<EkfSlam>(
+              initial, stages.motion_model, options.motion.noise, sensor, calibration, options.ekf);
+        }
         break;
       case Algorithm::kMpf:
         stages.filter =

@@ -1,0 +1,373 @@
+// The compressed EKF: an EkfSlam of the local area, its ledger, and the whole map between
+// global updates. C = P(:, A) at the area's start (outside_), and with the ledger
+//   x_B = x_B(0) + C theta,  P_BB = P_BB(0) - C psi C^T,  P(A now, B) = phi C^T.
+#include "core/filter/compressed_ekf.h"
+
+#include <algorithm>
+#include <cassert>
+
+namespace rsp::core {
+
+CompressedEkf::CompressedEkf(const PoseEstimate& initial,
+                             std::shared_ptr<const MotionModel> motion_model,
+                             const MotionNoiseOptions& noise, const ObservationModel& sensor,
+                             const CalibrationSetup& calibration, const EkfOptions& options,
+                             double laser_max_range_m)
+    : whole_(initial, std::move(motion_model), noise, sensor, calibration, options),
+      area_radius_m_(options.compressed.area_radius_m > 0
+                         ? options.compressed.area_radius_m
+                         : laser_max_range_m + options.compressed.switch_distance_m),
+      switch_distance_m_(options.compressed.switch_distance_m),
+      sensor_offset_(sensor.robot_T_sensor().translation()) {
+  StartArea({});
+}
+
+Eigen::Vector2d CompressedEkf::SensorPosition() const {
+  return area_->pose().pose.TransformPoint(sensor_offset_);
+}
+
+const CompressedEkf::Outside* CompressedEkf::FindOutside(int64_t id) const {
+  const auto it = outside_index_.find(id);
+  if (it == outside_index_.end() || outside_landmarks_[it->second].removed) return nullptr;
+  return &outside_landmarks_[it->second];
+}
+
+void CompressedEkf::StartArea(const std::vector<int64_t>& also) {
+  center_ = whole_.pose().pose.TransformPoint(sensor_offset_);
+  std::vector<int64_t> ids = whole_.LandmarksNearSensor(area_radius_m_);
+  for (const int64_t id : also) {
+    if (std::find(ids.begin(), ids.end(), id) == ids.end()) ids.push_back(id);
+  }
+  EnterArea(ids);
+}
+
+void CompressedEkf::EnterArea(const std::vector<int64_t>& ids) {
+  area_ = whole_.ExtractArea(ids, &outside_);
+  outside_landmarks_.clear();
+  outside_index_.clear();
+  for (const int64_t id : whole_.landmark_ids()) {
+    if (area_->has_landmark(id)) continue;
+    const int row = whole_.landmark_index(id);
+    const double reach = std::max(outside_.row(row).norm(), outside_.row(row + 1).norm());
+    outside_index_[id] = outside_landmarks_.size();
+    outside_landmarks_.push_back({id, row, whole_.landmark(id)->position, reach});
+  }
+}
+
+void CompressedEkf::EndArea() {
+  const LandmarkChanges area_changes = area_->TakeLandmarkChanges();
+  changes_.removed.insert(changes_.removed.end(), area_changes.removed.begin(),
+                          area_changes.removed.end());
+  whole_.AbsorbArea(*area_, outside_, removed_outside_);
+  removed_outside_.clear();
+  changes_.all = true;  // The rest of the map moved with everything the area saw.
+  ++global_updates_;
+}
+
+void CompressedEkf::Synchronize() {
+  EndArea();
+  StartArea({});
+}
+
+void CompressedEkf::SwitchIfLeft() {
+  if ((SensorPosition() - center_).norm() > switch_distance_m_) Synchronize();
+}
+
+void CompressedEkf::EnsureInArea(const std::vector<int64_t>& ids) {
+  std::vector<int64_t> outside;
+  for (const int64_t id : ids) {
+    if (!InArea(id)) outside.push_back(id);
+  }
+  if (outside.empty()) return;
+  EndArea();
+  StartArea(outside);
+}
+
+void CompressedEkf::Predict(const Increment& increment, double dt) {
+  area_->Predict(increment, dt);
+  SwitchIfLeft();
+}
+
+Status CompressedEkf::Update(const std::vector<RangeBearing>& observations,
+                             const std::vector<Match>& matches) {
+  RSP_RETURN_IF_ERROR(CheckMatches(observations, matches, [&](int64_t id) {
+    return InArea(id) || FindOutside(id) != nullptr;
+  }));
+  std::vector<int64_t> ids;
+  for (const Match& match : matches) ids.push_back(match.landmark_id);
+  EnsureInArea(ids);
+  RSP_RETURN_IF_ERROR(area_->Update(observations, matches));
+  SwitchIfLeft();
+  return Status::Ok();
+}
+
+int64_t CompressedEkf::AddLandmark(const RangeBearing& observation) {
+  return area_->AddLandmark(observation);
+}
+
+void CompressedEkf::RemoveLandmark(int64_t landmark_id) {
+  if (InArea(landmark_id)) {
+    area_->RemoveLandmark(landmark_id);
+    return;
+  }
+  const auto it = outside_index_.find(landmark_id);
+  if (it == outside_index_.end() || outside_landmarks_[it->second].removed) return;
+  // Removing a landmark of B changes nothing else: it goes at the global update.
+  outside_landmarks_[it->second].removed = true;
+  removed_outside_.push_back(landmark_id);
+  changes_.removed.push_back(landmark_id);
+}
+
+Status CompressedEkf::MergeLandmarks(int64_t keep, int64_t drop) {
+  const auto mapped = [&](int64_t id) { return InArea(id) || FindOutside(id) != nullptr; };
+  if (keep == drop || !mapped(keep) || !mapped(drop)) {
+    return Status::InvalidArgument("cannot merge landmark " + std::to_string(drop) + " into " +
+                                   std::to_string(keep) + ": both must be mapped, and distinct");
+  }
+  EnsureInArea({keep, drop});
+  return area_->MergeLandmarks(keep, drop);
+}
+
+Status CompressedEkf::ObservePose(const PoseEstimate& measured) {
+  RSP_RETURN_IF_ERROR(area_->ObservePose(measured));
+  SwitchIfLeft();
+  return Status::Ok();
+}
+
+Status CompressedEkf::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
+  if (landmark_count() != 0) return Status::FailedPrecondition("the EKF already maps landmarks");
+  EndArea();
+  const Status seeded = whole_.SeedLandmarks(landmarks);
+  StartArea({});
+  return seeded;
+}
+
+Eigen::Vector2d CompressedEkf::OutsidePosition(const Outside& l) const {
+  return l.position + outside_.middleRows<2>(l.row) * area_->area_ledger().theta;
+}
+
+std::vector<int64_t> CompressedEkf::LandmarksNearSensor(double radius) const {
+  std::vector<int64_t> near = area_->LandmarksNearSensor(radius);
+  const Eigen::Vector2d sensor = SensorPosition();
+  const double moved = area_->area_ledger().theta.norm();
+  for (const Outside& l : outside_landmarks_) {
+    // Only a landmark whose start is near enough can be near now: the exact mean for those.
+    if (l.removed || (l.position - sensor).norm() > radius + l.reach * moved) continue;
+    if ((OutsidePosition(l) - sensor).norm() <= radius) near.push_back(l.id);
+  }
+  return near;
+}
+
+std::optional<int64_t> CompressedEkf::FindByKnownId(int64_t known_id) const {
+  if (const auto id = area_->FindByKnownId(known_id)) return id;
+  // The whole map's, unless it is the area's (then the area removed it) or removed.
+  const auto id = whole_.FindByKnownId(known_id);
+  if (!id || FindOutside(*id) == nullptr) return std::nullopt;
+  return id;
+}
+
+Eigen::MatrixXd CompressedEkf::CurrentCovariance(const std::vector<int64_t>& ids,
+                                                 std::vector<Eigen::Vector2d>* positions,
+                                                 std::vector<Eigen::Vector2d>* directions) const {
+  const EkfSlam::AreaLedger& ledger = area_->area_ledger();
+  const int n = static_cast<int>(ids.size());
+  const int k = EkfSlam::kRobot;
+  // Each entry's rows: in the area filter (robot, area landmarks), or in whole_ (B).
+  std::vector<int> area_rows, whole_rows;
+  std::vector<int> where(k + 2 * n);  // The entry's index into area_rows or ~ into whole_rows.
+  for (int r = 0; r < k; ++r) {
+    where[r] = static_cast<int>(area_rows.size());
+    area_rows.push_back(r);
+  }
+  for (int j = 0; j < n; ++j) {
+    const int64_t id = ids[j];
+    if (InArea(id)) {
+      const LandmarkEstimate l = *area_->landmark(id);
+      positions->push_back(l.position);
+      directions->push_back(area_->rotation_direction(id));
+      for (int d = 0; d < 2; ++d) {
+        where[k + 2 * j + d] = static_cast<int>(area_rows.size());
+        area_rows.push_back(area_->landmark_index(id) + d);
+      }
+    } else {
+      const Outside& l = *FindOutside(id);
+      positions->push_back(OutsidePosition(l));
+      directions->push_back(whole_.rotation_direction(id));
+      for (int d = 0; d < 2; ++d) {
+        where[k + 2 * j + d] = ~static_cast<int>(whole_rows.size());
+        whole_rows.push_back(l.row + d);
+      }
+    }
+  }
+  const Eigen::MatrixXd P_aa = area_->CovarianceOf(area_rows);
+  const Eigen::MatrixXd phi = area_->AreaRows(area_rows);
+  Eigen::MatrixXd C(whole_rows.size(), outside_.cols());
+  for (size_t r = 0; r < whole_rows.size(); ++r) C.row(r) = outside_.row(whole_rows[r]);
+  const Eigen::MatrixXd P_bb = whole_.CovarianceOf(whole_rows) - C * ledger.psi * C.transpose();
+  const Eigen::MatrixXd P_ba = C * phi.transpose();
+  const int m = k + 2 * n;
+  Eigen::MatrixXd P(m, m);
+  for (int r = 0; r < m; ++r) {
+    for (int c = 0; c < m; ++c) {
+      const int a = where[r], b = where[c];
+      if (a >= 0 && b >= 0) {
+        P(r, c) = P_aa(a, b);
+      } else if (a < 0 && b < 0) {
+        P(r, c) = P_bb(~a, ~b);
+      } else {
+        P(r, c) = a < 0 ? P_ba(~a, b) : P_ba(~b, a);
+      }
+    }
+  }
+  return P;
+}
+
+LandmarkPrediction CompressedEkf::PredictObservation(int64_t landmark_id) const {
+  if (InArea(landmark_id)) return area_->PredictObservation(landmark_id);
+  std::vector<Eigen::Vector2d> positions, directions;
+  const Eigen::MatrixXd P = CurrentCovariance({landmark_id}, &positions, &directions);
+  const JointPrediction joint = area_->PredictPoints(positions, directions, P);
+  LandmarkPrediction prediction;
+  prediction.landmark_id = landmark_id;
+  prediction.z_hat = joint.z_hat;
+  prediction.covariance = joint.covariance;
+  return prediction;
+}
+
+JointPrediction CompressedEkf::PredictJointObservation(
+    const std::vector<int64_t>& landmark_ids) const {
+  if (std::all_of(landmark_ids.begin(), landmark_ids.end(),
+                  [&](int64_t id) { return InArea(id); })) {
+    return area_->PredictJointObservation(landmark_ids);
+  }
+  std::vector<Eigen::Vector2d> positions, directions;
+  const Eigen::MatrixXd P = CurrentCovariance(landmark_ids, &positions, &directions);
+  return area_->PredictPoints(positions, directions, P);
+}
+
+std::optional<LandmarkEstimate> CompressedEkf::landmark(int64_t landmark_id) const {
+  if (InArea(landmark_id)) return area_->landmark(landmark_id);
+  if (FindOutside(landmark_id) == nullptr) return std::nullopt;
+  std::vector<Eigen::Vector2d> positions, directions;
+  const Eigen::MatrixXd P = CurrentCovariance({landmark_id}, &positions, &directions);
+  LandmarkEstimate estimate = *whole_.landmark(landmark_id);
+  estimate.position = positions[0];
+  estimate.covariance = P.bottomRightCorner<2, 2>();
+  return estimate;
+}
+
+std::vector<LandmarkEstimate> CompressedEkf::landmarks() const {
+  // In the full EKF's order: the whole map's (the area's where they are), then those the area
+  // added.
+  const EkfSlam::AreaLedger& ledger = area_->area_ledger();
+  const bool moved = !ledger.theta.isZero(0.0) || !ledger.psi.isZero(0.0);
+  const Eigen::MatrixXd Cpsi = moved ? (outside_ * ledger.psi).eval() : Eigen::MatrixXd();
+  std::vector<LandmarkEstimate> out;
+  out.reserve(landmark_count());
+  for (const int64_t id : whole_.landmark_ids()) {
+    if (InArea(id)) {
+      out.push_back(*area_->landmark(id));
+      continue;
+    }
+    const Outside* l = FindOutside(id);
+    if (l == nullptr) continue;  // Removed since the area started.
+    LandmarkEstimate estimate = *whole_.landmark(id);
+    if (moved) {
+      const auto C = outside_.middleRows<2>(l->row);
+      estimate.position += C * ledger.theta;
+      estimate.covariance -= Cpsi.middleRows<2>(l->row) * C.transpose();
+    }
+    out.push_back(std::move(estimate));
+  }
+  for (LandmarkEstimate& estimate : area_->landmarks()) {
+    if (!whole_.has_landmark(estimate.id)) out.push_back(std::move(estimate));
+  }
+  return out;
+}
+
+int CompressedEkf::landmark_count() const {
+  int outside = 0;
+  for (const Outside& l : outside_landmarks_) outside += l.removed ? 0 : 1;
+  return outside + area_->landmark_count();
+}
+
+LandmarkChanges CompressedEkf::TakeLandmarkChanges() {
+  LandmarkChanges area = area_->TakeLandmarkChanges();
+  LandmarkChanges changes;
+  std::swap(changes, changes_);
+  changes.removed.insert(changes.removed.end(), area.removed.begin(), area.removed.end());
+  if (changes.all) {
+    changes.changed.clear();
+  } else if (area.all) {  // An update moves the area's landmarks; B's follow at the global one.
+    changes.changed = area_->landmark_ids();
+  } else {
+    changes.changed = std::move(area.changed);
+  }
+  return changes;
+}
+
+int64_t CompressedEkf::skipped_updates() const {
+  return whole_.skipped_updates() + area_->skipped_updates();
+}
+
+bool CompressedEkf::InflatePoseCovariance(const Eigen::Matrix3d& added) {
+  return area_->InflatePoseCovariance(added);
+}
+
+size_t CompressedEkf::memory_bytes() const {
+  return whole_.memory_bytes() + area_->memory_bytes() +
+         sizeof(double) * static_cast<size_t>(outside_.size()) +
+         outside_landmarks_.capacity() * sizeof(Outside) + 2 * outside_index_.size() * 32;
+}
+
+bool CompressedEkf::SaveState(StateWriter* out) const {
+  // The whole map as of the last global update, the area (filter and ledger) and the rest's
+  // bookkeeping; C is the whole map's own, read again from it.
+  if (!whole_.SaveState(out)) return false;
+  const std::vector<int64_t>& ids = area_->area_ledger().ids;
+  out->Put<uint64_t>(ids.size());
+  for (const int64_t id : ids) out->Put(id);
+  if (!area_->SaveState(out)) return false;
+  area_->SaveArea(out);
+  out->PutMatrix(center_);
+  out->Put<uint64_t>(removed_outside_.size());
+  for (const int64_t id : removed_outside_) out->Put(id);
+  SaveChanges(changes_, out);
+  out->Put(global_updates_);
+  return true;
+}
+
+Status CompressedEkf::LoadState(StateReader* in) {
+  RSP_RETURN_IF_ERROR(whole_.LoadState(in));
+  uint64_t count = 0;
+  if (!in->GetCount(&count, sizeof(int64_t))) return in->Error("compressed EKF area");
+  std::vector<int64_t> ids(count);
+  for (int64_t& id : ids) {
+    if (!in->Get(&id) || !whole_.has_landmark(id)) return in->Error("compressed EKF area ids");
+  }
+  // The area as it was entered (C from the whole map, unchanged since), then as it is.
+  EnterArea(ids);
+  RSP_RETURN_IF_ERROR(area_->LoadState(in));
+  if (!area_->LoadArea(in) || area_->area_ledger().ids != ids) {
+    return in->Error("compressed EKF ledger");
+  }
+  Eigen::Vector2d center;
+  uint64_t removed = 0;
+  if (!in->GetMatrix(&center) || !in->GetCount(&removed, sizeof(int64_t))) {
+    return in->Error("compressed EKF bookkeeping");
+  }
+  center_ = center;
+  removed_outside_.assign(removed, 0);
+  for (int64_t& id : removed_outside_) {
+    if (!in->Get(&id)) return in->Error("compressed EKF removals");
+    const auto it = outside_index_.find(id);
+    if (it == outside_index_.end()) return in->Error("compressed EKF removals");
+    outside_landmarks_[it->second].removed = true;
+  }
+  if (!LoadChanges(in, &changes_) || !in->Get(&global_updates_)) {
+    return in->Error("compressed EKF bookkeeping");
+  }
+  return Status::Ok();
+}
+
+}  // namespace rsp::core
