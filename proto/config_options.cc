@@ -245,6 +245,14 @@ const std::vector<Binding<P>>& SessionBindings() {
           "ekf.observability_constraint_heading_sigma_rad",
           [](auto& o) -> auto& { return o.ekf.observability_constraint_heading_sigma_rad; }),
       Scalar<P>(
+          "ekf.compressed.enabled", [](auto& o) -> auto& { return o.ekf.compressed.enabled; }),
+      Scalar<P>(
+          "ekf.compressed.area_radius_m",
+          [](auto& o) -> auto& { return o.ekf.compressed.area_radius_m; }),
+      Scalar<P>(
+          "ekf.compressed.switch_distance_m",
+          [](auto& o) -> auto& { return o.ekf.compressed.switch_distance_m; }),
+      Scalar<P>(
           "smoother.window_poses", [](auto& o) -> auto& { return o.smoother.window_poses; }),
       Scalar<P>(
           "smoother.window_iterations",

@@ -16,6 +16,8 @@
 #include "clients/eval/dataset_experiment.h"
 #include "clients/eval/extraction_score.h"
 #include "clients/lib/link_emulator.h"
+#include "core/filter/compressed_ekf.h"
+#include "core/pipeline/slam_pipeline.h"
 #include "proto/config_file.h"
 #include "proto/config_options.h"
 #include "proto/conversion.h"
@@ -155,6 +157,67 @@ TEST_F(DatasetTest, VictoriaParkRawScansAreExtractedByTheServer) {
   // bush just behind dropped and silhouettes deeper than their radius dropped).
   EXPECT_GT(extraction.recall, 0.9);
   EXPECT_GT(extraction.precision, 0.85);
+}
+
+// The compressed EKF on Victoria Park's first 2,000 scans (the shipped config, its association
+// and map maintenance, in process): the same estimate as the full EKF at the end, every
+// landmark's mean and covariance to 1e-9 of the largest entry.
+TEST(CompressedEkfDatasetTest, VictoriaParksFirst2000ScansGiveTheFullEkfsEstimate) {
+  clients::VictoriaParkOptions reader;
+  reader.max_scans = 2000;
+  clients::Dataset dataset;
+  ASSERT_TRUE(clients::ReadVictoriaPark(kVictoriaPark, reader, &dataset).ok());
+  rsp::v1::SessionConfig config;
+  ASSERT_TRUE(proto::ParseConfigText(clients::EmbeddedConfig("victoria_park"), &config).ok());
+  core::PipelineOptions full;
+  ASSERT_TRUE(proto::FromProto(config, &full).ok());
+  full.algorithm = core::Algorithm::kEkf;
+  core::PipelineOptions compressed = full;
+  compressed.ekf.compressed.enabled = true;
+  std::unique_ptr<core::SlamPipeline> a, b;
+  const core::PoseEstimate start{dataset.initial_pose, Eigen::Matrix3d::Zero()};
+  ASSERT_TRUE(core::SlamPipeline::Create(full, start, &a).ok());
+  ASSERT_TRUE(core::SlamPipeline::Create(compressed, start, &b).ok());
+  const Eigen::Matrix2d noise = full.observation_noise.Covariance(full.laser);
+  for (const auto& message : dataset.messages) {
+    for (core::SlamPipeline* pipeline : {a.get(), b.get()}) {
+      if (message.has_control()) {
+        ASSERT_TRUE(
+            pipeline->AddControl({message.time(), {message.control().u0(), message.control().u1()}})
+                .ok());
+      } else if (message.has_observations()) {
+        core::ObservationSet set;
+        ASSERT_TRUE(proto::FromProto(message.observations(), message.time(), noise, &set).ok());
+        ASSERT_TRUE(pipeline->AddObservations(set).ok());
+      }
+    }
+  }
+  a->Finish();
+  b->Finish();
+  const auto& filter = dynamic_cast<const core::CompressedEkf&>(b->filter());
+  const core::SlamEstimate x = a->Estimate(), y = b->Estimate();
+  const auto relative = [](const Eigen::MatrixXd& u, const Eigen::MatrixXd& v) {
+    return (u - v).cwiseAbs().maxCoeff() / v.cwiseAbs().maxCoeff();
+  };
+  EXPECT_LT(relative(y.pose.pose.vector(), x.pose.pose.vector()), 1e-9);
+  EXPECT_LT(relative(y.pose.covariance, x.pose.covariance), 1e-9);
+  ASSERT_EQ(y.landmarks.size(), x.landmarks.size());
+  ASSERT_GT(x.landmarks.size(), 100u);
+  for (size_t k = 0; k < x.landmarks.size(); ++k) {
+    EXPECT_EQ(y.landmarks[k].id, x.landmarks[k].id);
+    EXPECT_LT((y.landmarks[k].position - x.landmarks[k].position).cwiseAbs().maxCoeff(), 1e-9);
+    EXPECT_LT(relative(y.landmarks[k].covariance, x.landmarks[k].covariance), 1e-9);
+  }
+  const auto& whole = filter.whole();
+  const auto& ekf = dynamic_cast<const core::EkfSlam&>(a->filter());
+  const double state = relative(whole.state(), ekf.state());
+  const double covariance = relative(whole.covariance(), ekf.covariance());
+  EXPECT_LT(state, 1e-9);
+  EXPECT_LT(covariance, 1e-9);
+  std::printf(
+      "%zu landmarks, %lld global updates, relative difference: state %.2e, covariance "
+      "%.2e\n",
+      x.landmarks.size(), static_cast<long long>(filter.global_updates()), state, covariance);
 }
 
 // Median |range error| against Vicon of one robot's sightings, as the reader turns them into

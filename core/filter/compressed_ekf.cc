@@ -90,9 +90,8 @@ void CompressedEkf::Predict(const Increment& increment, double dt) {
 
 Status CompressedEkf::Update(const std::vector<RangeBearing>& observations,
                              const std::vector<Match>& matches) {
-  RSP_RETURN_IF_ERROR(CheckMatches(observations, matches, [&](int64_t id) {
-    return InArea(id) || FindOutside(id) != nullptr;
-  }));
+  RSP_RETURN_IF_ERROR(CheckMatches(
+      observations, matches, [&](int64_t id) { return InArea(id) || FindOutside(id) != nullptr; }));
   std::vector<int64_t> ids;
   for (const Match& match : matches) ids.push_back(match.landmark_id);
   EnsureInArea(ids);

@@ -82,7 +82,7 @@ class CompressedEkf : public SlamFilter {
   // Starts an area around the sensor that also holds `also` (landmarks of B).
   void StartArea(const std::vector<int64_t>& also);
   void EnterArea(const std::vector<int64_t>& ids);  // Exactly these, with the rest's bookkeeping.
-  void EndArea();  // The global update.
+  void EndArea();                                   // The global update.
   void SwitchIfLeft();
   // Makes every named landmark one of the area's (a new area when one is of B).
   void EnsureInArea(const std::vector<int64_t>& ids);

@@ -8,8 +8,12 @@
 #include <random>
 #include <tuple>
 
+#include "core/eval/experiment.h"
 #include "core/motion/motion_models.h"
 #include "core/observation/range_bearing_model.h"
+#include "core/pipeline/slam_pipeline.h"
+#include "core/sim/scenario.h"
+#include "core/sim/simulator.h"
 
 namespace rsp::core {
 namespace {
@@ -105,9 +109,8 @@ class Drive {
   const std::map<int, int64_t>& mapped() const { return id_of_post_; }
 
  private:
-  const std::array<Eigen::Vector2d, 4> kCorners = {
-      Eigen::Vector2d(24, 0), Eigen::Vector2d(24, 24), Eigen::Vector2d(0, 24),
-      Eigen::Vector2d(0, 0)};
+  const std::array<Eigen::Vector2d, 4> kCorners = {Eigen::Vector2d(24, 0), Eigen::Vector2d(24, 24),
+                                                   Eigen::Vector2d(0, 24), Eigen::Vector2d(0, 0)};
   std::mt19937_64 random_;
   std::vector<Eigen::Vector2d> posts_;
   RangeBearingModel sensor_{{0.1, 0.0, 0.0}};
@@ -190,10 +193,11 @@ TEST(CompressedEkfTest, EqualsTheFullEkfAfterEveryGlobalUpdateAndReadsExactlyBet
   f.compressed.Synchronize();
   largest = std::max(largest, ExpectWholeEqualsFull(f.compressed, f.full));
   EXPECT_EQ(f.compressed.landmark_count(), f.full.landmark_count());
-  std::printf("%lld global updates, %d landmarks (%d in the last area), largest relative "
-              "difference %.2e\n",
-              static_cast<long long>(updates_seen), f.full.landmark_count(),
-              f.compressed.area_landmark_count(), largest);
+  std::printf(
+      "%lld global updates, %d landmarks (%d in the last area), largest relative "
+      "difference %.2e\n",
+      static_cast<long long>(updates_seen), f.full.landmark_count(),
+      f.compressed.area_landmark_count(), largest);
 }
 
 // Updates that reach outside the area, removals on both sides of its edge, a merge of a double
@@ -217,7 +221,8 @@ TEST(CompressedEkfTest, CorrectionsAcrossTheAreasEdgeEqualTheFullEkf) {
   observation.range = seen.z_hat.x() + 0.05;
   observation.bearing = seen.z_hat.y() - 0.01;
   observation.covariance = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
-  for (SlamFilter* filter : f.both()) ASSERT_TRUE(filter->Update({observation}, {{0, far[0]}}).ok());
+  for (SlamFilter* filter : f.both())
+    ASSERT_TRUE(filter->Update({observation}, {{0, far[0]}}).ok());
   EXPECT_EQ(f.compressed.global_updates(), before + 1);
   // Removed outside the area and inside it.
   const int64_t in_view = f.compressed.LandmarksNearSensor(3.0).at(0);
@@ -269,6 +274,47 @@ TEST(CompressedEkfTest, ASavedFilterGoesOnBitForBit) {
   ASSERT_TRUE(g.compressed.SaveState(&b));
   EXPECT_EQ(a.bytes(), b.bytes());
   EXPECT_GT(g.compressed.global_updates(), 5);
+}
+
+// Case Study One through the whole pipeline (extraction, association, map maintenance): the
+// compressed EKF with areas far smaller than the loop (a new one every 0.5 m) ends with the full
+// EKF's estimate.
+TEST(CompressedEkfTest, CaseStudyOneThroughThePipelineEndsWithTheFullEkfsEstimate) {
+  const Scenario scenario = CaseStudyOne();
+  PipelineOptions full = DefaultPipelineOptions(scenario);
+  full.calibration.range_bias = true;
+  PipelineOptions compressed = full;
+  compressed.ekf.compressed.enabled = true;
+  compressed.ekf.compressed.switch_distance_m = 0.5;
+  compressed.ekf.compressed.area_radius_m = scenario.laser.max_range_m + 0.6;
+  std::unique_ptr<SlamPipeline> a, b;
+  const PoseEstimate start{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
+  ASSERT_TRUE(SlamPipeline::Create(full, start, &a).ok());
+  ASSERT_TRUE(SlamPipeline::Create(compressed, start, &b).ok());
+  Simulator simulator(scenario, {}, 3);
+  SimulationStep step;
+  while (simulator.Next(&step)) {
+    for (SlamPipeline* pipeline : {a.get(), b.get()}) {
+      if (step.scan) {
+        ASSERT_TRUE(pipeline->AddScan(*step.scan).ok());
+      }
+      ASSERT_TRUE(pipeline->AddOdometry(step.odometry).ok());
+    }
+  }
+  a->Finish();
+  b->Finish();
+  const auto& filter = dynamic_cast<const CompressedEkf&>(b->filter());
+  EXPECT_GT(filter.global_updates(), 100);
+  const SlamEstimate x = a->Estimate(), y = b->Estimate();
+  EXPECT_LT(RelativeDifference(y.pose.pose.vector(), x.pose.pose.vector()), kRelative);
+  EXPECT_LT(RelativeDifference(y.pose.covariance, x.pose.covariance), kRelative);
+  ASSERT_EQ(y.landmarks.size(), x.landmarks.size());
+  for (size_t k = 0; k < x.landmarks.size(); ++k) {
+    EXPECT_EQ(y.landmarks[k].id, x.landmarks[k].id);
+    EXPECT_LT((y.landmarks[k].position - x.landmarks[k].position).cwiseAbs().maxCoeff(), 1e-9);
+    EXPECT_LT(RelativeDifference(y.landmarks[k].covariance, x.landmarks[k].covariance), kRelative);
+  }
+  ExpectWholeEqualsFull(filter, dynamic_cast<const EkfSlam&>(a->filter()));
 }
 
 TEST(CompressedEkfTest, OptionsThatCannotWorkAreRefused) {

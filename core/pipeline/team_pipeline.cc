@@ -99,6 +99,11 @@ Status TeamPipeline::Create(const PipelineOptions& options, const std::vector<Po
   if (smoother && !team_options.unknown_starts.empty()) {
     return Status::InvalidArgument(kSmootherKnownStarts);
   }
+  if (options.ekf.compressed.enabled && !smoother) {
+    return Status::InvalidArgument(
+        "ekf.compressed estimates one robot: a team's EKF is the full one (leave "
+        "ekf.compressed.enabled off)");
+  }
   if (robots.empty() || robots.size() > static_cast<size_t>(kMaxRobots)) {
     return Status::InvalidArgument("a team has 1 to " + std::to_string(kMaxRobots) +
                                    " robots, got " + std::to_string(robots.size()));

@@ -717,6 +717,11 @@ TEST(TeamPipelineTest, OnlyTheEkfAndTheSmootherTakeATeam) {
   bad = {};
   bad.unknown_starts = {0};  // Robot 0's start is the team's frame.
   EXPECT_EQ(TeamPipeline::Create(options, starts, &team, bad).code(), StatusCode::kInvalidArgument);
+  PipelineOptions compressed = options;
+  compressed.ekf.compressed.enabled = true;
+  const Status one_robot = TeamPipeline::Create(compressed, starts, &team);
+  EXPECT_NE(one_robot.message().find("ekf.compressed estimates one robot"), std::string::npos)
+      << one_robot.message();
   EXPECT_TRUE(TeamPipeline::Create(options, starts, &team).ok());
   EXPECT_EQ(team->AddRobotSighting({0.0, 0, 0, 1.0, 0.0}).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(team->AddControl(2, {0.0, {0.0, 0.0}}).code(), StatusCode::kInvalidArgument);
