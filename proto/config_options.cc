@@ -250,8 +250,8 @@ const std::vector<Binding<P>>& SessionBindings() {
           "ekf.compressed.area_radius_m",
           [](auto& o) -> auto& { return o.ekf.compressed.area_radius_m; }),
       Scalar<P>(
-          "ekf.compressed.switch_distance_m",
-          [](auto& o) -> auto& { return o.ekf.compressed.switch_distance_m; }),
+          "ekf.compressed.view_margin_m",
+          [](auto& o) -> auto& { return o.ekf.compressed.view_margin_m; }),
       Scalar<P>(
           "smoother.window_poses", [](auto& o) -> auto& { return o.smoother.window_poses; }),
       Scalar<P>(

@@ -174,6 +174,8 @@ TEST(CompressedEkfDatasetTest, VictoriaParksFirst2000ScansGiveTheFullEkfsEstimat
   full.algorithm = core::Algorithm::kEkf;
   core::PipelineOptions compressed = full;
   compressed.ekf.compressed.enabled = true;
+  // Areas much smaller than the default (three times the laser's range): many global updates.
+  compressed.ekf.compressed.area_radius_m = full.laser.max_range_m + 10.0;
   std::unique_ptr<core::SlamPipeline> a, b;
   const core::PoseEstimate start{dataset.initial_pose, Eigen::Matrix3d::Zero()};
   ASSERT_TRUE(core::SlamPipeline::Create(full, start, &a).ok());
@@ -203,6 +205,7 @@ TEST(CompressedEkfDatasetTest, VictoriaParksFirst2000ScansGiveTheFullEkfsEstimat
   EXPECT_LT(relative(y.pose.covariance, x.pose.covariance), 1e-9);
   ASSERT_EQ(y.landmarks.size(), x.landmarks.size());
   ASSERT_GT(x.landmarks.size(), 100u);
+  EXPECT_GT(filter.global_updates(), 50);
   for (size_t k = 0; k < x.landmarks.size(); ++k) {
     EXPECT_EQ(y.landmarks[k].id, x.landmarks[k].id);
     EXPECT_LT((y.landmarks[k].position - x.landmarks[k].position).cwiseAbs().maxCoeff(), 1e-9);

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cassert>
+#include <limits>
 
 namespace rsp::core {
 
@@ -14,10 +15,9 @@ CompressedEkf::CompressedEkf(const PoseEstimate& initial,
                              const CalibrationSetup& calibration, const EkfOptions& options,
                              double laser_max_range_m)
     : whole_(initial, std::move(motion_model), noise, sensor, calibration, options),
-      area_radius_m_(options.compressed.area_radius_m > 0
-                         ? options.compressed.area_radius_m
-                         : laser_max_range_m + options.compressed.switch_distance_m),
-      switch_distance_m_(options.compressed.switch_distance_m),
+      area_radius_m_(options.compressed.area_radius_m > 0 ? options.compressed.area_radius_m
+                                                          : 3.0 * laser_max_range_m),
+      view_m_(laser_max_range_m + options.compressed.view_margin_m),
       sensor_offset_(sensor.robot_T_sensor().translation()) {
   StartArea({});
 }
@@ -48,10 +48,10 @@ void CompressedEkf::EnterArea(const std::vector<int64_t>& ids) {
   for (const int64_t id : whole_.landmark_ids()) {
     if (area_->has_landmark(id)) continue;
     const int row = whole_.landmark_index(id);
-    const double reach = std::max(outside_.row(row).norm(), outside_.row(row + 1).norm());
     outside_index_[id] = outside_landmarks_.size();
-    outside_landmarks_.push_back({id, row, whole_.landmark(id)->position, reach});
+    outside_landmarks_.push_back({id, row, whole_.landmark(id)->position});
   }
+  AfterCorrection();
 }
 
 void CompressedEkf::EndArea() {
@@ -69,8 +69,18 @@ void CompressedEkf::Synchronize() {
   StartArea({});
 }
 
+void CompressedEkf::AfterCorrection() {
+  moved_.noalias() = outside_ * area_->area_ledger().theta;
+  double nearest = std::numeric_limits<double>::infinity();
+  for (const Outside& l : outside_landmarks_) {
+    if (!l.removed) nearest = std::min(nearest, (OutsidePosition(l) - center_).norm());
+  }
+  // And within the area's own disc: what it maps beyond (new landmarks) is the next area's.
+  safe_distance_m_ = std::min(nearest, area_radius_m_) - view_m_;
+}
+
 void CompressedEkf::SwitchIfLeft() {
-  if ((SensorPosition() - center_).norm() > switch_distance_m_) Synchronize();
+  if ((SensorPosition() - center_).norm() >= safe_distance_m_) Synchronize();
 }
 
 void CompressedEkf::EnsureInArea(const std::vector<int64_t>& ids) {
@@ -96,6 +106,7 @@ Status CompressedEkf::Update(const std::vector<RangeBearing>& observations,
   for (const Match& match : matches) ids.push_back(match.landmark_id);
   EnsureInArea(ids);
   RSP_RETURN_IF_ERROR(area_->Update(observations, matches));
+  AfterCorrection();
   SwitchIfLeft();
   return Status::Ok();
 }
@@ -124,11 +135,14 @@ Status CompressedEkf::MergeLandmarks(int64_t keep, int64_t drop) {
                                    std::to_string(keep) + ": both must be mapped, and distinct");
   }
   EnsureInArea({keep, drop});
-  return area_->MergeLandmarks(keep, drop);
+  RSP_RETURN_IF_ERROR(area_->MergeLandmarks(keep, drop));
+  AfterCorrection();
+  return Status::Ok();
 }
 
 Status CompressedEkf::ObservePose(const PoseEstimate& measured) {
   RSP_RETURN_IF_ERROR(area_->ObservePose(measured));
+  AfterCorrection();
   SwitchIfLeft();
   return Status::Ok();
 }
@@ -142,17 +156,14 @@ Status CompressedEkf::SeedLandmarks(const std::vector<LandmarkEstimate>& landmar
 }
 
 Eigen::Vector2d CompressedEkf::OutsidePosition(const Outside& l) const {
-  return l.position + outside_.middleRows<2>(l.row) * area_->area_ledger().theta;
+  return l.position + moved_.segment<2>(l.row);
 }
 
 std::vector<int64_t> CompressedEkf::LandmarksNearSensor(double radius) const {
   std::vector<int64_t> near = area_->LandmarksNearSensor(radius);
   const Eigen::Vector2d sensor = SensorPosition();
-  const double moved = area_->area_ledger().theta.norm();
   for (const Outside& l : outside_landmarks_) {
-    // Only a landmark whose start is near enough can be near now: the exact mean for those.
-    if (l.removed || (l.position - sensor).norm() > radius + l.reach * moved) continue;
-    if ((OutsidePosition(l) - sensor).norm() <= radius) near.push_back(l.id);
+    if (!l.removed && (OutsidePosition(l) - sensor).norm() <= radius) near.push_back(l.id);
   }
   return near;
 }
@@ -273,7 +284,7 @@ std::vector<LandmarkEstimate> CompressedEkf::landmarks() const {
     LandmarkEstimate estimate = *whole_.landmark(id);
     if (moved) {
       const auto C = outside_.middleRows<2>(l->row);
-      estimate.position += C * ledger.theta;
+      estimate.position = OutsidePosition(*l);
       estimate.covariance -= Cpsi.middleRows<2>(l->row) * C.transpose();
     }
     out.push_back(std::move(estimate));
@@ -366,6 +377,7 @@ Status CompressedEkf::LoadState(StateReader* in) {
   if (!LoadChanges(in, &changes_) || !in->Get(&global_updates_)) {
     return in->Error("compressed EKF bookkeeping");
   }
+  AfterCorrection();
   return Status::Ok();
 }
 

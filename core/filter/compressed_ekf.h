@@ -14,10 +14,12 @@ namespace rsp::core {
 // The compressed EKF (Guivant & Nebot 2001): the full EKF's estimate, at the cost of the local
 // area between global updates. The map is split into the area A (the robot and the landmarks
 // within the area radius of the sensor when the area was entered) and the rest B. While the
-// robot stays within switch_distance_m of where it entered, every prediction and correction
-// touches A alone (an EkfSlam of A, O(n_A^2) per scan), and the effect on B is accumulated in
-// its ledger (phi, psi, theta: EkfSlam::AreaLedger). When the robot leaves, a global update
-// brings B up to date in one O(N^2 n_A) pass (EkfSlam::AbsorbArea) and a new area starts.
+// sensor's view (the laser's range plus the view margin) stays within the area's disc and
+// reaches no landmark of B, every
+// prediction and correction touches A alone (an EkfSlam of A, O(n_A^2) per scan), and the
+// effect on B is accumulated in its ledger (phi, psi, theta: EkfSlam::AreaLedger). When one
+// can, a global update brings B up to date in one O(N^2 n_A) pass (EkfSlam::AbsorbArea) and a
+// new area starts around the sensor.
 // A correction that names a landmark of B (a long-range or revisit match) starts a new area
 // that holds it first, so every update stays within the area: the estimate equals the full
 // EKF's after every global update (to rounding). Between them a landmark of B is read exactly
@@ -72,7 +74,6 @@ class CompressedEkf : public SlamFilter {
     int64_t id;
     int row;                   // Its state index in whole_ (and its rows of outside_).
     Eigen::Vector2d position;  // Its mean when the area started.
-    double reach;              // |C_l|: its mean moves at most reach |theta| within the area.
     bool removed = false;
   };
 
@@ -83,6 +84,9 @@ class CompressedEkf : public SlamFilter {
   void StartArea(const std::vector<int64_t>& also);
   void EnterArea(const std::vector<int64_t>& ids);  // Exactly these, with the rest's bookkeeping.
   void EndArea();                                   // The global update.
+  // After the area's estimate moved: B's means (C theta, one product a correction) and how far
+  // the sensor may go from center_ before a landmark of B could be in view.
+  void AfterCorrection();
   void SwitchIfLeft();
   // Makes every named landmark one of the area's (a new area when one is of B).
   void EnsureInArea(const std::vector<int64_t>& ids);
@@ -95,12 +99,14 @@ class CompressedEkf : public SlamFilter {
   EkfSlam whole_;  // The whole map, as of the last global update.
   std::unique_ptr<EkfSlam> area_;
   Eigen::MatrixXd outside_;  // C = P(:, area) at the area's start, its own rows zero.
+  Eigen::VectorXd moved_;    // C theta: how far each mean of B has moved since.
   std::vector<Outside> outside_landmarks_;
   std::unordered_map<int64_t, size_t> outside_index_;
   std::vector<int64_t> removed_outside_;
   Eigen::Vector2d center_ = Eigen::Vector2d::Zero();  // The sensor where the area started.
   double area_radius_m_;
-  double switch_distance_m_;
+  double view_m_;  // The laser's max range plus the view margin.
+  double safe_distance_m_ = 0.0;
   Eigen::Vector2d sensor_offset_;  // The sensor in the robot frame.
   LandmarkChanges changes_;
   int64_t global_updates_ = 0;

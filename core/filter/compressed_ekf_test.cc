@@ -38,7 +38,6 @@ EkfOptions Compressed(double area_radius_m = 0.0) {
   EkfOptions options;
   options.compressed.enabled = true;
   options.compressed.area_radius_m = area_radius_m;
-  options.compressed.switch_distance_m = 2.0;
   return options;
 }
 
@@ -120,7 +119,7 @@ class Drive {
 };
 
 struct Filters {
-  explicit Filters(const EkfOptions& options = Compressed())
+  explicit Filters(const EkfOptions& options = Compressed(9.0))
       : full(Initial(), std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor,
              Calibrating()),
         compressed(Initial(), std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor,
@@ -223,7 +222,7 @@ TEST(CompressedEkfTest, CorrectionsAcrossTheAreasEdgeEqualTheFullEkf) {
   observation.covariance = Eigen::Vector2d(0.01, 1e-4).asDiagonal();
   for (SlamFilter* filter : f.both())
     ASSERT_TRUE(filter->Update({observation}, {{0, far[0]}}).ok());
-  EXPECT_EQ(f.compressed.global_updates(), before + 1);
+  EXPECT_GT(f.compressed.global_updates(), before);
   // Removed outside the area and inside it.
   const int64_t in_view = f.compressed.LandmarksNearSensor(3.0).at(0);
   for (SlamFilter* filter : f.both()) {
@@ -285,8 +284,7 @@ TEST(CompressedEkfTest, CaseStudyOneThroughThePipelineEndsWithTheFullEkfsEstimat
   full.calibration.range_bias = true;
   PipelineOptions compressed = full;
   compressed.ekf.compressed.enabled = true;
-  compressed.ekf.compressed.switch_distance_m = 0.5;
-  compressed.ekf.compressed.area_radius_m = scenario.laser.max_range_m + 0.6;
+  compressed.ekf.compressed.area_radius_m = scenario.laser.max_range_m + 0.7;
   std::unique_ptr<SlamPipeline> a, b;
   const PoseEstimate start{scenario.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
   ASSERT_TRUE(SlamPipeline::Create(full, start, &a).ok());
@@ -322,11 +320,14 @@ TEST(CompressedEkfTest, OptionsThatCannotWorkAreRefused) {
   EXPECT_TRUE(options.Validate().ok());
   options.observability_constraint_heading_sigma_rad = 0.2;
   EXPECT_NE(options.Validate().message().find("observability_constraint"), std::string::npos);
-  options = Compressed(1.5);
-  EXPECT_FALSE(options.Validate().ok());  // The area would not cover the switch distance.
   options = Compressed();
-  options.compressed.switch_distance_m = 0.0;
+  options.compressed.view_margin_m = -1.0;
   EXPECT_FALSE(options.Validate().ok());
+  PipelineOptions pipeline;
+  pipeline.ekf = Compressed(pipeline.laser.max_range_m);
+  const Status small = pipeline.Validate();
+  EXPECT_NE(small.message().find("would hold less than the laser sees"), std::string::npos)
+      << small.message();
 }
 
 }  // namespace

@@ -50,12 +50,7 @@ Status EkfOptions::Validate() const {
                                        "ekf.observability_constraint_heading_sigma_rad"));
   if (!compressed.enabled) return Status::Ok();
   RSP_RETURN_IF_ERROR(CheckNonNegative(compressed.area_radius_m, "ekf.compressed.area_radius_m"));
-  RSP_RETURN_IF_ERROR(
-      CheckPositive(compressed.switch_distance_m, "ekf.compressed.switch_distance_m"));
-  if (compressed.area_radius_m > 0 && compressed.area_radius_m <= compressed.switch_distance_m) {
-    return Status::InvalidArgument(
-        "ekf.compressed.area_radius_m must exceed ekf.compressed.switch_distance_m");
-  }
+  RSP_RETURN_IF_ERROR(CheckNonNegative(compressed.view_margin_m, "ekf.compressed.view_margin_m"));
   if (observability_constraint_heading_sigma_rad > 0) {
     return Status::InvalidArgument(
         "ekf.compressed does not take ekf.observability_constraint_heading_sigma_rad: the "

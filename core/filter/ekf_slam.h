@@ -31,11 +31,12 @@ struct EkfOptions {
   // EKF after every global update.
   struct Compressed {
     bool enabled = false;
-    // The area: the landmarks within this of the robot when it is entered, m (0: the laser's
-    // max range plus switch_distance_m, so every landmark in view is in the area).
+    // The area: the landmarks within this of the sensor when it is entered, m (0: three times
+    // the laser's max range). A larger area costs O(n_A^2) a scan and is left less often.
     double area_radius_m = 0.0;
-    // The robot leaving the area's centre by more than this starts a new area, m.
-    double switch_distance_m = 2.0;
+    // A new area starts when a landmark outside it could be within the laser's max range plus
+    // this of the sensor, m: so every landmark in view is the area's.
+    double view_margin_m = 0.5;
   };
   Compressed compressed;
 

@@ -59,6 +59,14 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
   RSP_RETURN_IF_ERROR(ekf.Validate());
+  if (const auto& c = ekf.compressed;
+      c.enabled && c.area_radius_m > 0 && c.area_radius_m <= laser.max_range_m + c.view_margin_m) {
+    return Status::InvalidArgument(
+        "ekf.compressed.area_radius_m must exceed laser.max_range_m + "
+        "ekf.compressed.view_margin_m (" +
+        std::to_string(laser.max_range_m + c.view_margin_m) +
+        " m): a smaller area would hold less than the laser sees");
+  }
   RSP_RETURN_IF_ERROR(particles.Validate());
   RSP_RETURN_IF_ERROR(smoother.Validate());
   RSP_RETURN_IF_ERROR(observation_noise.Validate());
