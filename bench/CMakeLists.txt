@@ -9,6 +9,10 @@ add_executable(case_study_two_bench case_study_two_bench.cc)
 target_link_libraries(case_study_two_bench PRIVATE rsp_session)
 rsp_set_warnings(case_study_two_bench)
 
+add_executable(compressed_ekf_bench compressed_ekf_bench.cc)
+target_link_libraries(compressed_ekf_bench PRIVATE rsp_session)
+rsp_set_warnings(compressed_ekf_bench)
+
 # Side by side with MRPT, when Debian's libmrpt-slam-dev is installed (./scripts/setup.sh --mrpt).
 find_package(mrpt-slam CONFIG QUIET)
 if(mrpt-slam_FOUND)

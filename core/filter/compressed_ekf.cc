@@ -5,9 +5,21 @@
 
 #include <algorithm>
 #include <cassert>
+#include <cmath>
 #include <limits>
 
 namespace rsp::core {
+
+namespace {
+
+// Every state row of an area filter of `landmarks` landmarks (one robot).
+std::vector<int> AllRows(int landmarks) {
+  std::vector<int> rows(EkfSlam::kRobot + 2 * landmarks);
+  for (size_t r = 0; r < rows.size(); ++r) rows[r] = static_cast<int>(r);
+  return rows;
+}
+
+}  // namespace
 
 CompressedEkf::CompressedEkf(const PoseEstimate& initial,
                              std::shared_ptr<const MotionModel> motion_model,
@@ -48,9 +60,15 @@ void CompressedEkf::EnterArea(const std::vector<int64_t>& ids) {
   for (const int64_t id : whole_.landmark_ids()) {
     if (area_->has_landmark(id)) continue;
     const int row = whole_.landmark_index(id);
+    const LandmarkEstimate start = *whole_.landmark(id);
+    const Eigen::Matrix2d& P = start.covariance;  // Its largest axis: sqrt of lambda_max.
+    const double half_trace = 0.5 * (P(0, 0) + P(1, 1));
+    const double sigma =
+        std::sqrt(std::max(0.0, half_trace + std::hypot(0.5 * (P(0, 0) - P(1, 1)), P(1, 0))));
     outside_index_[id] = outside_landmarks_.size();
-    outside_landmarks_.push_back({id, row, whole_.landmark(id)->position});
+    outside_landmarks_.push_back({id, row, start.position, sigma});
   }
+  area_start_covariance_ = area_->CovarianceOf(AllRows(area_->landmark_count()));
   AfterCorrection();
 }
 
@@ -70,10 +88,13 @@ void CompressedEkf::Synchronize() {
 }
 
 void CompressedEkf::AfterCorrection() {
-  moved_.noalias() = outside_ * area_->area_ledger().theta;
+  const Eigen::VectorXd& theta = area_->area_ledger().theta;
+  moved_bound_ = std::sqrt(std::max(0.0, theta.dot(area_start_covariance_ * theta)));
   double nearest = std::numeric_limits<double>::infinity();
   for (const Outside& l : outside_landmarks_) {
-    if (!l.removed) nearest = std::min(nearest, (OutsidePosition(l) - center_).norm());
+    // The exact mean only where its bound could make it the nearest.
+    if (l.removed || (l.position - center_).norm() - l.sigma * moved_bound_ >= nearest) continue;
+    nearest = std::min(nearest, (OutsidePosition(l) - center_).norm());
   }
   // And within the area's own disc: what it maps beyond (new landmarks) is the next area's.
   safe_distance_m_ = std::min(nearest, area_radius_m_) - view_m_;
@@ -156,14 +177,15 @@ Status CompressedEkf::SeedLandmarks(const std::vector<LandmarkEstimate>& landmar
 }
 
 Eigen::Vector2d CompressedEkf::OutsidePosition(const Outside& l) const {
-  return l.position + moved_.segment<2>(l.row);
+  return l.position + outside_.middleRows<2>(l.row) * area_->area_ledger().theta;
 }
 
 std::vector<int64_t> CompressedEkf::LandmarksNearSensor(double radius) const {
   std::vector<int64_t> near = area_->LandmarksNearSensor(radius);
   const Eigen::Vector2d sensor = SensorPosition();
   for (const Outside& l : outside_landmarks_) {
-    if (!l.removed && (OutsidePosition(l) - sensor).norm() <= radius) near.push_back(l.id);
+    if (l.removed || (l.position - sensor).norm() - l.sigma * moved_bound_ > radius) continue;
+    if ((OutsidePosition(l) - sensor).norm() <= radius) near.push_back(l.id);
   }
   return near;
 }

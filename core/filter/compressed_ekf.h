@@ -74,6 +74,9 @@ class CompressedEkf : public SlamFilter {
     int64_t id;
     int row;                   // Its state index in whole_ (and its rows of outside_).
     Eigen::Vector2d position;  // Its mean when the area started.
+    // The sqrt of its covariance's largest eigenvalue then: its mean moves at most
+    // sigma sqrt(theta^T P_AA(0) theta) within the area (Cauchy-Schwarz on the joint covariance).
+    double sigma;
     bool removed = false;
   };
 
@@ -84,8 +87,8 @@ class CompressedEkf : public SlamFilter {
   void StartArea(const std::vector<int64_t>& also);
   void EnterArea(const std::vector<int64_t>& ids);  // Exactly these, with the rest's bookkeeping.
   void EndArea();                                   // The global update.
-  // After the area's estimate moved: B's means (C theta, one product a correction) and how far
-  // the sensor may go from center_ before a landmark of B could be in view.
+  // After the area's estimate moved: the bound on how far B's means moved, and how far the
+  // sensor may go from center_ before a landmark of B could be in view.
   void AfterCorrection();
   void SwitchIfLeft();
   // Makes every named landmark one of the area's (a new area when one is of B).
@@ -98,8 +101,9 @@ class CompressedEkf : public SlamFilter {
 
   EkfSlam whole_;  // The whole map, as of the last global update.
   std::unique_ptr<EkfSlam> area_;
-  Eigen::MatrixXd outside_;  // C = P(:, area) at the area's start, its own rows zero.
-  Eigen::VectorXd moved_;    // C theta: how far each mean of B has moved since.
+  Eigen::MatrixXd outside_;                // C = P(:, area) at the area's start, its own rows zero.
+  Eigen::MatrixXd area_start_covariance_;  // P_AA(0).
+  double moved_bound_ = 0.0;               // sqrt(theta^T P_AA(0) theta).
   std::vector<Outside> outside_landmarks_;
   std::unordered_map<int64_t, size_t> outside_index_;
   std::vector<int64_t> removed_outside_;

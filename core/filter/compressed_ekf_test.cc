@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <functional>
 #include <map>
@@ -164,6 +165,15 @@ TEST(CompressedEkfTest, EqualsTheFullEkfAfterEveryGlobalUpdateAndReadsExactlyBet
       ASSERT_EQ(a[k].id, b[k].id);
       EXPECT_LT((a[k].position - b[k].position).cwiseAbs().maxCoeff(), 1e-9);
       EXPECT_LT(RelativeDifference(a[k].covariance, b[k].covariance), kRelative);
+    }
+    // The landmarks near the sensor at any radius (the exact means outside the area, where
+    // their bound lets them be near).
+    for (const double radius : {3.0, 8.0, 20.0}) {
+      std::vector<int64_t> u = f.compressed.LandmarksNearSensor(radius);
+      std::vector<int64_t> v = f.full.LandmarksNearSensor(radius);
+      std::sort(u.begin(), u.end());
+      std::sort(v.begin(), v.end());
+      EXPECT_EQ(u, v) << radius;
     }
     // A landmark far outside the area and one in view, predicted alone and jointly.
     int64_t far = 0;
