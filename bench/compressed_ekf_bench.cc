@@ -7,13 +7,14 @@
 //
 //   compressed_ekf_bench [--sizes 1000,2000,5000,10000,20000] [--routes loop,crossing]
 //                        [--full-max-n 5000] [--area-radius M]
+#include <unistd.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
 #include <string>
-#include <unistd.h>
 #include <vector>
 
 #include "common/command_line.h"

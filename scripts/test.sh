@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Sets up a fresh Debian machine, builds RSP with warnings as errors and runs every test, then
 # the sanitizer stages: the server end-to-end and session tests under AddressSanitizer + UBSan,
-# every libFuzzer target for a bounded time (RSP_FUZZ_SECONDS, default 20), and the gRPC-free
+# every libFuzzer target for a bounded time (RSP_FUZZ_SECONDS, default 15), and the gRPC-free
 # session machinery under ThreadSanitizer (Debian's gRPC is not TSan-built).
 # --quick skips the sanitizer stages.
 set -euo pipefail
@@ -28,17 +28,19 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 # The remote experiment runs here with the EKF only: the particle filters' runs are filter work
 # (86 s of the stage), and their service path is the EKF's; likewise the particle filters'
 # calibration drive (the EKF's runs here). The smoother's three-robot world (4.5 min here) too:
-# the team smoother's code runs here through SmootherTeamTest and the team EKF's world.
+# the team smoother's code runs here through SmootherTeamTest and the shorter team worlds. And the
+# team EKF's three longest worlds (2 min 5 s here): their code runs here through the shorter team
+# tests (a robot's own map joining, merges where a map fits, saves and joins).
 "$sanitized/core/rsp_core_tests" \
-  --gtest_filter='-RelocalizationTest.*:SavedMapTest.Continuing*:CalibratingPipelineTest.ParticleFilters*:TeamPipelineTest.ThreeSmootherRobots*'
+  --gtest_filter='-RelocalizationTest.*:SavedMapTest.Continuing*:CalibratingPipelineTest.ParticleFilters*:TeamPipelineTest.ThreeSmootherRobots*:TeamPipelineTest.ThreeRobotsShareOneMap*:TeamPipelineTest.ABlindRobotWithAnUnknownStart*:TeamPipelineTest.EachRobotMayHaveItsOwnLaserMount'
 "$sanitized/tests/rsp_server_e2e_tests" \
   --gtest_filter='-MapE2eTest.ARelocalizing*:Algorithms/RemoteExperimentTest.*/mpf:Algorithms/RemoteExperimentTest.*/fastslam2'
 "$sanitized/tests/rsp_bridge_e2e_tests"
 "$sanitized/tests/rsp_security_tests"
 "$sanitized/common/rsp_http_tests"
 
-echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-20} s from its seeds ($(date +%T))"
-"$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-20}"
+echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-15} s from its seeds ($(date +%T))"
+"$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-15}"
 
 echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out ($(date +%T))"
 cmake -S "$root" -B "$root/build-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -804,11 +804,14 @@ Status EkfSlam::LoadState(StateReader* in) {
     return in->Error("EKF state");
   }
   const int64_t n = landmark_base() + 2 * static_cast<int64_t>(count);
-  // Reserve() grows by half from the robots + 2 * 16: a larger capacity is damage, not a layout.
-  if (x.size() != n || P.rows() != n || P.cols() != n || capacity < n ||
-      capacity > std::max<int64_t>(landmark_base() + 2 * 16, 2 * n + kRobot)) {
+  if (x.size() != n || P.rows() != n || P.cols() != n || capacity < n) {
     return in->Error("EKF dimensions");
   }
+  // Reserve() grows by half from the robots + 2 * 16, but removals (and an area's extraction,
+  // ExtractArea) leave more than that: the capacity is bounded as if it had grown to this size,
+  // not refused (it holds no values, and a damaged one must not allocate without bound).
+  capacity =
+      std::min<int64_t>(capacity, std::max<int64_t>(landmark_base() + 2 * 16, 2 * n + kRobot));
   x_ = Eigen::VectorXd::Zero(capacity);
   P_ = Eigen::MatrixXd::Zero(capacity, capacity);
   x_.head(n) = x;

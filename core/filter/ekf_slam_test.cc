@@ -6,6 +6,7 @@
 #include <optional>
 #include <random>
 
+#include "core/common/state_io.h"
 #include "core/motion/motion_models.h"
 #include "core/observation/range_bearing_model.h"
 
@@ -120,6 +121,30 @@ TEST_F(EkfSlamTest, AMergeEqualsTheFilterThatAssociatedRightFromTheStart) {
   EXPECT_LT((P - Q).norm(), 0.02 * Q.norm());
   ExpectSymmetricPositiveSemiDefinite();
   EXPECT_EQ(ekf_.MergeLandmarks(post_id, post_id).code(), StatusCode::kInvalidArgument);
+}
+
+// A map that grew and then lost most of its landmarks (merges, maintenance) keeps a capacity
+// larger than growth alone explains: its snapshot still loads, and both go on alike.
+TEST_F(EkfSlamTest, AMapThatShrankAfterGrowingIsSavedAndLoaded) {
+  std::vector<int64_t> ids;
+  for (int k = 0; k < 60; ++k) ids.push_back(AddLandmarkAt({1.0 + 0.1 * k, 0.5}));
+  for (int k = 0; k < 55; ++k) ekf_.RemoveLandmark(ids[k]);
+  StateWriter saved;
+  ASSERT_TRUE(ekf_.SaveState(&saved));
+  EkfSlam loaded({{0.0, 0.0, 0.0}, Eigen::Matrix3d::Identity() * 1e-4},
+                 std::make_shared<OdometryModel>(), MotionNoiseOptions{}, sensor_);
+  StateReader reader(saved.bytes());
+  const Status status = loaded.LoadState(&reader);
+  ASSERT_TRUE(status.ok()) << status.message();
+  for (EkfSlam* filter : {&ekf_, &loaded}) {
+    filter->Predict({0.1, 0.05}, 0.1);
+    const RangeBearing z =
+        Observation(sensor_.Predict(filter->pose().pose, {7.0, 0.6}, nullptr, nullptr));
+    ASSERT_TRUE(filter->Update({z}, {{0, ids[59]}}).ok());
+    for (int k = 0; k < 40; ++k) filter->AddLandmark(Observation({2.0 + 0.05 * k, 0.1}));
+  }
+  EXPECT_EQ(loaded.state(), ekf_.state());
+  EXPECT_EQ(loaded.covariance(), ekf_.covariance());
 }
 
 TEST_F(EkfSlamTest, PredictionChangesOnlyRobotRowsAndColumns) {

@@ -775,10 +775,11 @@ bool SameMap(const SessionSnapshot& a, const SessionSnapshot& b) {
 }
 
 // An algorithm, and for the EKF whether its observability constraint (and the state it keeps)
-// is on.
+// is on, or whether it runs compressed.
 struct SnapshotCase {
   core::Algorithm algorithm;
   bool constrained = false;
+  bool compressed = false;
 };
 
 core::PipelineOptions SnapshotOptions(const core::Scenario& scenario, SnapshotCase c) {
@@ -786,6 +787,10 @@ core::PipelineOptions SnapshotOptions(const core::Scenario& scenario, SnapshotCa
   options.algorithm = c.algorithm;
   options.particles.pose_particles = 40;
   if (c.constrained) options.ekf.observability_constraint_heading_sigma_rad = 0.2;
+  if (c.compressed) {  // Areas far smaller than the loop: snapshots fall inside areas.
+    options.ekf.compressed.enabled = true;
+    options.ekf.compressed.area_radius_m = scenario.laser.max_range_m + 0.7;
+  }
   return options;
 }
 
@@ -861,7 +866,8 @@ TEST_P(SessionSnapshotTest, TruncatedExtendedOrMislabelledSnapshotsAreRefusedAsD
 
 std::string SnapshotCaseName(const ::testing::TestParamInfo<SnapshotCase>& info) {
   return std::string(core::AlgorithmName(info.param.algorithm)) +
-         (info.param.constrained ? "_constrained" : "");
+         (info.param.constrained ? "_constrained" : "") +
+         (info.param.compressed ? "_compressed" : "");
 }
 
 // The EKF's observability constraint keeps state of its own (the rotation directions), which a
@@ -875,6 +881,11 @@ INSTANTIATE_TEST_SUITE_P(EveryAlgorithm, SessionSnapshotTest,
                                            SnapshotCase{core::Algorithm::kMpf},
                                            SnapshotCase{core::Algorithm::kFastSlam2},
                                            SnapshotCase{core::Algorithm::kSmoother}),
+                         SnapshotCaseName);
+// The compressed EKF's snapshot: the whole map as of its last global update, the area's filter
+// and its ledger.
+INSTANTIATE_TEST_SUITE_P(CompressedEkf, SessionSnapshotTest,
+                         ::testing::Values(SnapshotCase{core::Algorithm::kEkf, false, true}),
                          SnapshotCaseName);
 
 }  // namespace
