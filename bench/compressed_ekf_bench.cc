@@ -13,6 +13,7 @@
 #include <chrono>
 #include <cstdio>
 #include <fstream>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -96,15 +97,15 @@ double ResidentMb() {
   return resident * static_cast<double>(sysconf(_SC_PAGESIZE)) / 1e6;
 }
 
-Row Run(const MappedWorld& world, bool compressed, double area_radius_m,
-        const std::vector<SimulationStep>& steps) {
+// A pipeline whose map already holds the whole world (reserved once: no growth during the run).
+std::unique_ptr<SlamPipeline> MappedPipeline(const MappedWorld& world, bool compressed,
+                                             double area_radius_m) {
   PipelineOptions options = DefaultPipelineOptions(world.local);
   options.algorithm = Algorithm::kEkf;
   options.ekf.compressed.enabled = compressed;
   options.ekf.compressed.area_radius_m = area_radius_m;
   const PoseEstimate initial{world.local.initial_pose, Eigen::Matrix3d::Identity() * 1e-8};
   PipelineStages stages = MakePipelineStages(options, initial);
-  // The whole world mapped before the drive (reserved once: no growth during the run).
   std::vector<LandmarkEstimate> map;
   for (const auto& cylinder : world.full.world.cylinders) {
     LandmarkEstimate landmark;
@@ -115,7 +116,13 @@ Row Run(const MappedWorld& world, bool compressed, double area_radius_m,
     map.push_back(landmark);
   }
   if (!stages.filter->SeedLandmarks(map).ok()) std::abort();
-  SlamPipeline pipeline(options, std::move(stages));
+  return std::make_unique<SlamPipeline>(options, std::move(stages));
+}
+
+Row Run(const MappedWorld& world, bool compressed, double area_radius_m,
+        const std::vector<SimulationStep>& steps) {
+  const std::unique_ptr<SlamPipeline> mapped = MappedPipeline(world, compressed, area_radius_m);
+  SlamPipeline& pipeline = *mapped;
   std::vector<double> cycles;
   double cycle_ms = -1.0;  // Until the first scan.
   for (const auto& step : steps) {
@@ -151,12 +158,61 @@ Row Run(const MappedWorld& world, bool compressed, double area_radius_m,
   return row;
 }
 
+// The full and the compressed EKF on the first `scans` scans, then both finished (the
+// compressed one's global update): the largest difference, relative to the largest entry, of
+// the pose, every landmark's mean and covariance, and `samples` random entries of the whole
+// covariance (the full one, n x n, is not copied).
+void CheckEqual(const MappedWorld& world, double area_radius_m,
+                const std::vector<SimulationStep>& steps, int scans, int samples) {
+  const auto full = MappedPipeline(world, false, area_radius_m);
+  const auto compressed = MappedPipeline(world, true, area_radius_m);
+  int seen = 0;
+  const auto start = Clock::now();
+  for (const auto& step : steps) {
+    if (step.scan && ++seen > scans) break;
+    for (SlamPipeline* pipeline : {full.get(), compressed.get()}) {
+      if (step.scan) (void)pipeline->AddScan(*step.scan);
+      (void)pipeline->AddOdometry(step.odometry);
+    }
+  }
+  full->Finish();
+  compressed->Finish();
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  const auto relative = [](const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+    return (a - b).cwiseAbs().maxCoeff() / std::max(1e-300, b.cwiseAbs().maxCoeff());
+  };
+  const SlamEstimate a = compressed->Estimate(), b = full->Estimate();
+  double pose = std::max(relative(a.pose.pose.vector(), b.pose.pose.vector()),
+                         relative(a.pose.covariance, b.pose.covariance));
+  double means = 0.0, marginals = 0.0;
+  for (size_t k = 0; k < b.landmarks.size() && k < a.landmarks.size(); ++k) {
+    means = std::max(means, (a.landmarks[k].position - b.landmarks[k].position).norm());
+    marginals = std::max(marginals, relative(a.landmarks[k].covariance, b.landmarks[k].covariance));
+  }
+  const auto& e = dynamic_cast<const EkfSlam&>(full->filter());
+  const auto& c = dynamic_cast<const CompressedEkf&>(compressed->filter()).whole();
+  std::mt19937_64 random(1);
+  std::uniform_int_distribution<int> row(0, static_cast<int>(e.state().size()) - 1);
+  std::vector<int> rows;
+  for (int k = 0; k < samples; ++k) rows.push_back(row(random));
+  const double entries = relative(c.CovarianceOf(rows), e.CovarianceOf(rows));
+  std::printf(
+      "equality after %d scans (%.0f s), %zu landmarks each, %lld global updates: pose %.2e, "
+      "largest landmark mean difference %.2e m, landmark covariances %.2e, %d x %d random "
+      "covariance entries %.2e (relative to the largest entry)\n",
+      std::min(seen, scans), seconds, b.landmarks.size(),
+      static_cast<long long>(
+          dynamic_cast<const CompressedEkf&>(compressed->filter()).global_updates()),
+      pose, means, marginals, samples, samples, entries);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   std::string sizes = "1000,2000,5000,10000,20000", routes = "loop,crossing";
   int full_max_n = 5000;
   double area_radius_m = 0.0;
+  int check_scans = 0;
   CLI::App app("Time per cycle and memory against map size: the full EKF beside the compressed.");
   app.add_option("--sizes", sizes, "comma-separated N")->capture_default_str();
   app.add_option("--routes", routes, "loop (one area), crossing (areas left)")
@@ -164,7 +220,22 @@ int main(int argc, char** argv) {
   app.add_option("--full-max-n", full_max_n, "largest N the full EKF runs")->capture_default_str();
   app.add_option("--area-radius", area_radius_m, "ekf.compressed.area_radius_m (0: default)")
       ->capture_default_str();
+  app.add_option("--check-equal", check_scans,
+                 "instead: both filters on this many scans of each route and size, compared")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
+  if (check_scans > 0) {
+    for (const std::string& route : Split(routes)) {
+      for (const std::string& size : Split(sizes)) {
+        const MappedWorld world = MakeWorld(std::stoi(size), route);
+        Simulator simulator(world.local, {}, 1);
+        std::vector<SimulationStep> steps;
+        for (SimulationStep step; simulator.Next(&step);) steps.push_back(step);
+        CheckEqual(world, area_radius_m, steps, check_scans, 300);
+      }
+    }
+    return 0;
+  }
 
   std::printf("%-9s %6s %-10s %7s %9s %9s %9s %9s %7s %10s %10s\n", "route", "N", "filter",
               "cycles", "median", "p99", "max", "mean", "global", "filter MB", "RSS MB");
