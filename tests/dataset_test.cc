@@ -673,6 +673,34 @@ TEST(DatasetCommandTest, ThreeSimulatedSmootherRobotsInOneSessionBeatEachRobotAl
   ExpectThreeSimulatedRobotsInOneSessionBeatEachRobotAlone("smoother");
 }
 
+// The compressed EKF through the service (rsp-eval, a local rsp-server, the shipped config with
+// `ekf { compressed {} }` and 50 m areas): Victoria Park's first 600 scans give the full EKF's
+// figures to the printed digit.
+TEST(DatasetCommandTest, ACompressedEkfSessionGivesTheFullEkfsFigures) {
+  const std::string config = ::testing::TempDir() + "/rsp_compressed_vp.textproto";
+  {
+    std::ofstream file(config);
+    file << clients::EmbeddedConfig("victoria_park")
+         << "\nekf { compressed { enabled: true area_radius_m: 50 } }\n";
+  }
+  auto run = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = {"--dataset",   "victoria-park", "--data", kVictoriaPark,
+                                     "--max-scans", "600",           "--quiet"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    std::ostringstream out, err;
+    EXPECT_EQ(clients::RunDatasetEvalCommand(args, out, err), 0) << err.str();
+    return out.str();
+  };
+  const std::string full = run({});
+  const std::string compressed = run({"--config", config});
+  for (const char* figure : {"landmarks", "matched_observations", "gps_rmse_without_glitches_m",
+                             "gps_rmse_after_rigid_fit_m", "health_state", "nis_mean"}) {
+    EXPECT_EQ(Row(compressed, figure), Row(full, figure)) << figure << "\n" << compressed;
+  }
+  EXPECT_GT(std::stoi(Row(full, "landmarks")), 50) << full;
+  std::filesystem::remove(config);
+}
+
 TEST(DatasetCommandTest, RawVictoriaParkWithoutReferenceRunsAndSaysSo) {
   // The data without tree_detections.csv: links to the shared files, nothing copied.
   const std::string dir = ::testing::TempDir() + "/rsp_vp_no_reference";

@@ -371,11 +371,16 @@ bool CompressedEkf::SaveState(StateWriter* out) const {
 
 Status CompressedEkf::LoadState(StateReader* in) {
   RSP_RETURN_IF_ERROR(whole_.LoadState(in));
+  // The whole map never predicts (its area does).
+  if (!whole_.can_extract_area()) return in->Error("compressed EKF whole map");
   uint64_t count = 0;
   if (!in->GetCount(&count, sizeof(int64_t))) return in->Error("compressed EKF area");
   std::vector<int64_t> ids(count);
+  std::unordered_set<int64_t> distinct;
   for (int64_t& id : ids) {
-    if (!in->Get(&id) || !whole_.has_landmark(id)) return in->Error("compressed EKF area ids");
+    if (!in->Get(&id) || !whole_.has_landmark(id) || !distinct.insert(id).second) {
+      return in->Error("compressed EKF area ids");
+    }
   }
   // The area as it was entered (C from the whole map, unchanged since), then as it is.
   EnterArea(ids);

@@ -147,6 +147,7 @@ class EkfSlam : public TeamFilter {
   // zero. One robot, no deferred motion, no observability constraint.
   std::unique_ptr<EkfSlam> ExtractArea(const std::vector<int64_t>& area,
                                        Eigen::MatrixXd* outside) const;
+  bool can_extract_area() const { return robots_ == 1 && !motion_deferred_ && !area_; }
   // Writes an area back (its states, and those it added), the rest of the state brought up to
   // date from its ledger: x_B += C theta, P_BB -= C psi C^T, P_B,area = C phi^T (C = `outside`);
   // then the area's removed landmarks and `removed_outside` go. O(n^2 n_area).

@@ -59,11 +59,13 @@ Status PipelineOptions::Validate() const {
   RSP_RETURN_IF_ERROR(association.Validate());
   RSP_RETURN_IF_ERROR(maintenance.Validate());
   RSP_RETURN_IF_ERROR(ekf.Validate());
+  // The area's radius as CompressedEkf takes it (0: three times the laser's range).
   if (const auto& c = ekf.compressed;
-      c.enabled && c.area_radius_m > 0 && c.area_radius_m <= laser.max_range_m + c.view_margin_m) {
+      c.enabled && (c.area_radius_m > 0 ? c.area_radius_m : 3 * laser.max_range_m) <=
+                       laser.max_range_m + c.view_margin_m) {
     return Status::InvalidArgument(
-        "ekf.compressed.area_radius_m must exceed laser.max_range_m + "
-        "ekf.compressed.view_margin_m (" +
+        "ekf.compressed.area_radius_m (0: three times laser.max_range_m) must exceed "
+        "laser.max_range_m + ekf.compressed.view_margin_m (" +
         std::to_string(laser.max_range_m + c.view_margin_m) +
         " m): a smaller area would hold less than the laser sees");
   }
