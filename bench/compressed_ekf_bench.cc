@@ -14,7 +14,6 @@
 #include <cstdio>
 #include <fstream>
 #include <random>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -30,13 +29,6 @@ namespace {
 
 using namespace rsp::core;
 using Clock = std::chrono::steady_clock;
-
-std::vector<std::string> Split(const std::string& list) {
-  std::vector<std::string> items;
-  std::stringstream stream(list);
-  for (std::string item; std::getline(stream, item, ',');) items.push_back(item);
-  return items;
-}
 
 struct MappedWorld {
   Scenario full;   // Every landmark: mapped before the drive.
@@ -185,7 +177,9 @@ void CheckEqual(const MappedWorld& world, double area_radius_m,
   double pose = std::max(relative(a.pose.pose.vector(), b.pose.pose.vector()),
                          relative(a.pose.covariance, b.pose.covariance));
   double means = 0.0, marginals = 0.0;
+  int other_ids = 0;  // Landmarks that are not the same one in both maps.
   for (size_t k = 0; k < b.landmarks.size() && k < a.landmarks.size(); ++k) {
+    other_ids += a.landmarks[k].id != b.landmarks[k].id;
     means = std::max(means, (a.landmarks[k].position - b.landmarks[k].position).norm());
     marginals = std::max(marginals, relative(a.landmarks[k].covariance, b.landmarks[k].covariance));
   }
@@ -197,10 +191,11 @@ void CheckEqual(const MappedWorld& world, double area_radius_m,
   for (int k = 0; k < samples; ++k) rows.push_back(row(random));
   const double entries = relative(c.CovarianceOf(rows), e.CovarianceOf(rows));
   std::printf(
-      "equality after %d scans (%.0f s), %zu landmarks each, %lld global updates: pose %.2e, "
-      "largest landmark mean difference %.2e m, landmark covariances %.2e, %d x %d random "
-      "covariance entries %.2e (relative to the largest entry)\n",
-      std::min(seen, scans), seconds, b.landmarks.size(),
+      "equality after %d scans (%.0f s), %zu landmarks (compressed %zu, %d with another id), "
+      "%lld global updates: pose %.2e, largest landmark mean difference %.2e m, landmark "
+      "covariances %.2e, %d x %d random covariance entries %.2e (relative to the largest "
+      "entry)\n",
+      std::min(seen, scans), seconds, b.landmarks.size(), a.landmarks.size(), other_ids,
       static_cast<long long>(
           dynamic_cast<const CompressedEkf&>(compressed->filter()).global_updates()),
       pose, means, marginals, samples, samples, entries);
@@ -209,13 +204,16 @@ void CheckEqual(const MappedWorld& world, double area_radius_m,
 }  // namespace
 
 int main(int argc, char** argv) {
-  std::string sizes = "1000,2000,5000,10000,20000", routes = "loop,crossing";
+  std::vector<int> sizes = {1000, 2000, 5000, 10000, 20000};
+  std::vector<std::string> routes = {"loop", "crossing"};
   int full_max_n = 5000;
   double area_radius_m = 0.0;
   int check_scans = 0;
   CLI::App app("Time per cycle and memory against map size: the full EKF beside the compressed.");
-  app.add_option("--sizes", sizes, "comma-separated N")->capture_default_str();
+  app.add_option("--sizes", sizes, "comma-separated N")->delimiter(',')->capture_default_str();
   app.add_option("--routes", routes, "loop (one area), crossing (areas left)")
+      ->delimiter(',')
+      ->check(CLI::IsMember({"loop", "crossing"}))
       ->capture_default_str();
   app.add_option("--full-max-n", full_max_n, "largest N the full EKF runs")->capture_default_str();
   app.add_option("--area-radius", area_radius_m, "ekf.compressed.area_radius_m (0: default)")
@@ -225,9 +223,9 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   if (check_scans > 0) {
-    for (const std::string& route : Split(routes)) {
-      for (const std::string& size : Split(sizes)) {
-        const MappedWorld world = MakeWorld(std::stoi(size), route);
+    for (const std::string& route : routes) {
+      for (const int n : sizes) {
+        const MappedWorld world = MakeWorld(n, route);
         Simulator simulator(world.local, {}, 1);
         std::vector<SimulationStep> steps;
         for (SimulationStep step; simulator.Next(&step);) steps.push_back(step);
@@ -239,9 +237,8 @@ int main(int argc, char** argv) {
 
   std::printf("%-9s %6s %-10s %7s %9s %9s %9s %9s %7s %10s %10s\n", "route", "N", "filter",
               "cycles", "median", "p99", "max", "mean", "global", "filter MB", "RSS MB");
-  for (const std::string& route : Split(routes)) {
-    for (const std::string& size : Split(sizes)) {
-      const int n = std::stoi(size);
+  for (const std::string& route : routes) {
+    for (const int n : sizes) {
       const MappedWorld world = MakeWorld(n, route);
       Simulator simulator(world.local, {}, 1);
       std::vector<SimulationStep> steps;

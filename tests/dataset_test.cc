@@ -698,6 +698,18 @@ TEST(DatasetCommandTest, ACompressedEkfSessionGivesTheFullEkfsFigures) {
     EXPECT_EQ(Row(compressed, figure), Row(full, figure)) << figure << "\n" << compressed;
   }
   EXPECT_GT(std::stoi(Row(full, "landmarks")), 50) << full;
+  // The server takes the block: an area smaller than the laser's 40 m view is refused.
+  {
+    std::ofstream file(config);
+    file << clients::EmbeddedConfig("victoria_park")
+         << "\nekf { compressed { enabled: true area_radius_m: 10 } }\n";
+  }
+  std::ostringstream out, err;
+  EXPECT_NE(clients::RunDatasetEvalCommand({"--dataset", "victoria-park", "--data", kVictoriaPark,
+                                            "--max-scans", "10", "--quiet", "--config", config},
+                                           out, err),
+            0);
+  EXPECT_NE(err.str().find("would hold less than the laser sees"), std::string::npos) << err.str();
   std::filesystem::remove(config);
 }
 

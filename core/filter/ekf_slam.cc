@@ -934,6 +934,7 @@ void EkfSlam::AbsorbArea(EkfSlam& area, const Eigen::MatrixXd& outside,
     row_of[kRobot + 2 * k] = row;
     row_of[kRobot + 2 * k + 1] = row + 1;
   }
+  assert(std::is_sorted(row_of.begin(), row_of.end()));
   Reserve(end);
   const Eigen::MatrixXd cross = C * ledger.phi.transpose();  // P(B, area now), n x m.
   for (int r = 0; r < m; ++r) {
@@ -945,16 +946,11 @@ void EkfSlam::AbsorbArea(EkfSlam& area, const Eigen::MatrixXd& outside,
       P_.col(g).segment(g + 1, n - g - 1) = cross.col(r).segment(g + 1, n - g - 1);
     }
   }
+  // row_of grows with r (the area keeps this filter's order, added landmarks come last), so the
+  // area's lower triangle lands in this one's.
   for (int r = 0; r < m; ++r) {
     x_(row_of[r]) = area.x_(r);
-    for (int c = 0; c <= r; ++c) {
-      const int g = row_of[r], h = row_of[c];
-      if (g >= h) {
-        P_(g, h) = area.P_(r, c);
-      } else {
-        P_(h, g) = area.P_(r, c);
-      }
-    }
+    for (int c = 0; c <= r; ++c) P_(row_of[r], row_of[c]) = area.P_(r, c);
   }
   // Bookkeeping: sightings, the added landmarks, identities, the robot's rotation direction.
   for (const Landmark& landmark : area.landmarks_) {
