@@ -5,8 +5,12 @@
 //   loop      the 4 x 4 m loop in the middle of the world, twice (the robot never leaves one area);
 //   crossing  a straight 40 m drive along a lane through the middle (a new area every few metres).
 //
+// Flat out by default; with --real-time each input waits for its time in the data (10 Hz scans,
+// 100 Hz odometry), as a session's would, and a cycle's time is still only the filter's: the
+// compressed EKF's global update runs in the background meanwhile.
+//
 //   compressed_ekf_bench [--sizes 1000,2000,5000,10000,20000] [--routes loop,crossing]
-//                        [--full-max-n 5000] [--area-radius M]
+//                        [--full-max-n 5000] [--area-radius M] [--real-time]
 #include <unistd.h>
 
 #include <algorithm>
@@ -15,6 +19,7 @@
 #include <fstream>
 #include <random>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "common/command_line.h"
@@ -112,12 +117,18 @@ std::unique_ptr<SlamPipeline> MappedPipeline(const MappedWorld& world, bool comp
 }
 
 Row Run(const MappedWorld& world, bool compressed, double area_radius_m,
-        const std::vector<SimulationStep>& steps) {
+        const std::vector<SimulationStep>& steps, bool real_time) {
   const std::unique_ptr<SlamPipeline> mapped = MappedPipeline(world, compressed, area_radius_m);
   SlamPipeline& pipeline = *mapped;
   std::vector<double> cycles;
   double cycle_ms = -1.0;  // Until the first scan.
+  const auto begin = Clock::now();
   for (const auto& step : steps) {
+    if (real_time) {
+      std::this_thread::sleep_until(
+          begin + std::chrono::duration_cast<Clock::duration>(
+                      std::chrono::duration<double>(step.time - steps.front().time)));
+    }
     if (step.scan) {
       if (cycle_ms >= 0.0) cycles.push_back(cycle_ms);
       const auto start = Clock::now();
@@ -209,6 +220,7 @@ int main(int argc, char** argv) {
   int full_max_n = 5000;
   double area_radius_m = 0.0;
   int check_scans = 0;
+  bool real_time = false;
   CLI::App app("Time per cycle and memory against map size: the full EKF beside the compressed.");
   app.add_option("--sizes", sizes, "comma-separated N")->delimiter(',')->capture_default_str();
   app.add_option("--routes", routes, "loop (one area), crossing (areas left)")
@@ -221,6 +233,7 @@ int main(int argc, char** argv) {
   app.add_option("--check-equal", check_scans,
                  "instead: both filters on this many scans of each route and size, compared")
       ->capture_default_str();
+  app.add_flag("--real-time", real_time, "each input at its time in the data, not flat out");
   CLI11_PARSE(app, argc, argv);
   if (check_scans > 0) {
     for (const std::string& route : routes) {
@@ -245,7 +258,7 @@ int main(int argc, char** argv) {
       for (SimulationStep step; simulator.Next(&step);) steps.push_back(step);
       for (const bool compressed : {false, true}) {
         if (!compressed && n > full_max_n) continue;
-        const Row row = Run(world, compressed, area_radius_m, steps);
+        const Row row = Run(world, compressed, area_radius_m, steps, real_time);
         std::printf("%-9s %6d %-10s %7d %9.3f %9.3f %9.3f %9.3f %7lld %10.1f %10.1f\n",
                     route.c_str(), row.landmarks, compressed ? "compressed" : "full", row.cycles,
                     row.median_ms, row.p99_ms, row.max_ms, row.mean_ms,
@@ -256,7 +269,9 @@ int main(int argc, char** argv) {
   }
   std::printf(
       "\ncycle: one scan and the odometry after it, ms (the global update included where it "
-      "falls);\nglobal: the compressed EKF's global updates; filter MB: memory_bytes(); RSS: the "
-      "process after the run.\n");
+      "falls, %s);\nglobal: the compressed EKF's global updates; filter MB: memory_bytes(); RSS: "
+      "the "
+      "process after the run.\n",
+      real_time ? "inputs at their times: its background pass runs between them" : "flat out");
   return 0;
 }

@@ -42,7 +42,7 @@ add_library(rsp_core
   smoother/smoother_slam.cc
 )
 target_include_directories(rsp_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(rsp_core PUBLIC Eigen3::Eigen Boost::headers PRIVATE Ceres::ceres)
+target_link_libraries(rsp_core PUBLIC Eigen3::Eigen Boost::headers Threads::Threads PRIVATE Ceres::ceres)
 rsp_set_warnings(rsp_core)
 
 # Unit tests, beside the code they test.
@@ -51,7 +51,6 @@ add_executable(rsp_core_tests
   map/revisit_recognizer_test.cc
   eval/metrics_test.cc
   filter/ekf_slam_test.cc
-  filter/compressed_ekf_test.cc
   filter/fastslam2_test.cc
   filter/mpf_slam_test.cc
   filter/noise_distribution_test.cc
@@ -79,3 +78,10 @@ add_executable(rsp_core_tests
 target_link_libraries(rsp_core_tests PRIVATE rsp_core GTest::gtest_main GTest::gmock)
 rsp_set_warnings(rsp_core_tests)
 gtest_discover_tests(rsp_core_tests DISCOVERY_TIMEOUT 60)
+
+# The compressed EKF's, on their own: its global update runs on a second thread, so the
+# ThreadSanitizer stage (scripts/test.sh) builds and runs these without the rest.
+add_executable(rsp_compressed_ekf_tests filter/compressed_ekf_test.cc)
+target_link_libraries(rsp_compressed_ekf_tests PRIVATE rsp_core GTest::gtest_main)
+rsp_set_warnings(rsp_compressed_ekf_tests)
+gtest_discover_tests(rsp_compressed_ekf_tests DISCOVERY_TIMEOUT 60)

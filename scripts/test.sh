@@ -19,7 +19,8 @@ RSP_BUILD_DIR=$build "$root/scripts/build.sh" -DRSP_WERROR=ON
 
 echo "== AddressSanitizer + UBSan (clang): server, bridge and web viewer (security_test) end to end, sessions, storage, core ($(date +%T))"
 sanitized=$("$root/scripts/build-sanitized.sh" rsp_server_e2e_tests rsp_bridge_e2e_tests \
-  rsp_session_tests rsp_core_tests rsp_storage_tests rsp_security_tests rsp_http_tests)
+  rsp_session_tests rsp_core_tests rsp_compressed_ekf_tests rsp_storage_tests rsp_security_tests \
+  rsp_http_tests)
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1
 "$sanitized/server/rsp_session_tests"
 "$sanitized/server/rsp_storage_tests"
@@ -33,6 +34,7 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 # tests (a robot's own map joining, merges where a map fits, saves and joins).
 "$sanitized/core/rsp_core_tests" \
   --gtest_filter='-RelocalizationTest.*:SavedMapTest.Continuing*:CalibratingPipelineTest.ParticleFilters*:TeamPipelineTest.ThreeSmootherRobots*:TeamPipelineTest.ThreeRobotsShareOneMap*:TeamPipelineTest.ABlindRobotWithAnUnknownStart*:TeamPipelineTest.EachRobotMayHaveItsOwnLaserMount'
+"$sanitized/core/rsp_compressed_ekf_tests"
 "$sanitized/tests/rsp_server_e2e_tests" \
   --gtest_filter='-MapE2eTest.ARelocalizing*:Algorithms/RemoteExperimentTest.*/mpf:Algorithms/RemoteExperimentTest.*/fastslam2'
 "$sanitized/tests/rsp_bridge_e2e_tests"
@@ -42,9 +44,13 @@ export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktra
 echo "== libFuzzer (clang, ASan + UBSan): each target ${RSP_FUZZ_SECONDS:-15} s from its seeds ($(date +%T))"
 "$root/scripts/fuzz.sh" "${RSP_FUZZ_SECONDS:-15}"
 
-echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out ($(date +%T))"
+echo "== ThreadSanitizer: session registry, input queues, workers, watcher fan-out, the compressed EKF's background pass ($(date +%T))"
 cmake -S "$root" -B "$root/build-tsan" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DRSP_TSAN=ON -DRSP_SESSION_ONLY=ON -DRSP_WERROR=ON >/dev/null
-cmake --build "$root/build-tsan" -j"$(nproc)" --target rsp_session_tests
-TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1 "$root/build-tsan/server/rsp_session_tests"
+cmake --build "$root/build-tsan" -j"$(nproc)" --target rsp_session_tests rsp_compressed_ekf_tests
+export TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1
+"$root/build-tsan/server/rsp_session_tests"
+# The equality drive (a minute here) reads as the others do; these three cover the pass beside
+# reads of the rest, corrections that wait for it, and a snapshot taken while it runs.
+"$root/build-tsan/core/rsp_compressed_ekf_tests" --gtest_filter='CompressedEkfTest.Corrections*:CompressedEkfTest.ASaved*:CompressedEkfTest.CaseStudyOne*'
 echo "== all stages passed ($(date +%T))"

@@ -19,6 +19,11 @@ std::vector<int> AllRows(int landmarks) {
   return rows;
 }
 
+double LargestSigma(const Eigen::Matrix2d& P) {  // The sqrt of lambda_max.
+  const double half_trace = 0.5 * (P(0, 0) + P(1, 1));
+  return std::sqrt(std::max(0.0, half_trace + std::hypot(0.5 * (P(0, 0) - P(1, 1)), P(1, 0))));
+}
+
 }  // namespace
 
 CompressedEkf::CompressedEkf(const PoseEstimate& initial,
@@ -31,8 +36,10 @@ CompressedEkf::CompressedEkf(const PoseEstimate& initial,
                                                           : 3.0 * laser_max_range_m),
       view_m_(laser_max_range_m + options.compressed.view_margin_m),
       sensor_offset_(sensor.robot_T_sensor().translation()) {
-  StartArea({});
+  StartAreaFromWhole({});
 }
+
+CompressedEkf::~CompressedEkf() { WaitForGlobalUpdate(); }
 
 Eigen::Vector2d CompressedEkf::SensorPosition() const {
   return area_->pose().pose.TransformPoint(sensor_offset_);
@@ -44,7 +51,7 @@ const CompressedEkf::Outside* CompressedEkf::FindOutside(int64_t id) const {
   return &outside_landmarks_[it->second];
 }
 
-void CompressedEkf::StartArea(const std::vector<int64_t>& also) {
+void CompressedEkf::StartAreaFromWhole(const std::vector<int64_t>& also) {
   center_ = whole_.pose().pose.TransformPoint(sensor_offset_);
   std::vector<int64_t> ids = whole_.LandmarksNearSensor(area_radius_m_);
   for (const int64_t id : also) {
@@ -55,36 +62,216 @@ void CompressedEkf::StartArea(const std::vector<int64_t>& also) {
 
 void CompressedEkf::EnterArea(const std::vector<int64_t>& ids) {
   area_ = whole_.ExtractArea(ids, &outside_);
-  outside_landmarks_.clear();
-  outside_index_.clear();
-  for (const int64_t id : whole_.landmark_ids()) {
-    if (area_->has_landmark(id)) continue;
-    const int row = whole_.landmark_index(id);
-    const LandmarkEstimate start = *whole_.landmark(id);
-    const Eigen::Matrix2d& P = start.covariance;  // Its largest axis: sqrt of lambda_max.
-    const double half_trace = 0.5 * (P(0, 0) + P(1, 1));
-    const double sigma =
-        std::sqrt(std::max(0.0, half_trace + std::hypot(0.5 * (P(0, 0) - P(1, 1)), P(1, 0))));
-    outside_index_[id] = outside_landmarks_.size();
-    outside_landmarks_.push_back({id, row, start.position, sigma});
-  }
-  area_start_covariance_ = area_->CovarianceOf(AllRows(area_->landmark_count()));
+  DeriveOutside();
   AfterCorrection();
 }
 
-void CompressedEkf::EndArea() {
+void CompressedEkf::DeriveOutside() {
+  const std::vector<int64_t>& ids = area_->area_ledger().ids;
+  const std::unordered_set<int64_t> in_area(ids.begin(), ids.end());
+  const std::unordered_set<int64_t> removed(removed_outside_.begin(), removed_outside_.end());
+  outside_landmarks_.clear();
+  outside_index_.clear();
+  outside_known_.clear();
+  for (const int64_t id : whole_.landmark_ids()) {
+    if (in_area.count(id)) continue;
+    const LandmarkEstimate start = *whole_.landmark(id);
+    Outside l{id, whole_.landmark_index(id), start.position, LargestSigma(start.covariance)};
+    l.removed = removed.count(id) != 0;
+    l.known_id = start.known_id;
+    l.direction = whole_.rotation_direction(id);
+    if (l.known_id != kNoKnownId) outside_known_[l.known_id] = id;
+    outside_index_[id] = outside_landmarks_.size();
+    outside_landmarks_.push_back(l);
+  }
+  std::vector<int> rows = AllRows(0);
+  for (const int64_t id : ids) {
+    rows.push_back(whole_.landmark_index(id));
+    rows.push_back(whole_.landmark_index(id) + 1);
+  }
+  area_start_covariance_ = whole_.CovarianceOf(rows);
+  whole_skipped_ = whole_.skipped_updates();
+  whole_bytes_ = whole_.memory_bytes();
+}
+
+void CompressedEkf::AbsorbNow() {
+  Settle();
   const LandmarkChanges area_changes = area_->TakeLandmarkChanges();
   changes_.removed.insert(changes_.removed.end(), area_changes.removed.begin(),
                           area_changes.removed.end());
-  whole_.AbsorbArea(*area_, outside_, removed_outside_);
+  area_->SettleMotion();
+  whole_.AbsorbArea(*area_, outside_, outside_ * area_->area_ledger().theta, removed_outside_);
   removed_outside_.clear();
   changes_.all = true;  // The rest of the map moved with everything the area saw.
   ++global_updates_;
 }
 
 void CompressedEkf::Synchronize() {
-  EndArea();
-  StartArea({});
+  AbsorbNow();
+  StartAreaFromWhole({});
+}
+
+void CompressedEkf::WaitForGlobalUpdate() const {
+  if (!pending_ || pending_->next_columns) return;
+  pending_->next_columns = pending_->pass.get();
+}
+
+void CompressedEkf::PollPass() {
+  if (pending_ && !pending_->next_columns &&
+      pending_->pass.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
+    WaitForGlobalUpdate();
+  }
+}
+
+void CompressedEkf::Settle() {
+  if (!pending_) return;
+  WaitForGlobalUpdate();
+  PublishRest();
+  outside_ = std::move(*pending_->next_columns);
+  pending_.reset();
+  DeriveOutside();
+  AfterCorrection();
+}
+
+void CompressedEkf::PublishRest() {
+  if (!pending_ || !pending_->next_columns || pending_->published) return;
+  pending_->published = true;
+  // Supersedes what was not taken yet (those now of the area are in changed): bounded by N.
+  changes_.given.clear();
+  for (const Outside& l : outside_landmarks_) {
+    if (!l.removed) changes_.given.push_back(*whole_.landmark(l.id));
+  }
+}
+
+void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
+  Settle();  // The last pass first: the whole map and C are current.
+  const Eigen::Vector2d center = SensorPosition();
+  std::vector<int64_t> near = LandmarksNearSensor(area_radius_m_);
+  near.insert(near.end(), also.begin(), also.end());
+  const std::unordered_set<int64_t> next_set(near.begin(), near.end());
+  area_->SettleMotion();
+  const EkfSlam::AreaLedger& ledger = area_->area_ledger();
+  // The map's order after the pass: the whole map's less the removed, then what the area added.
+  std::vector<int64_t> removed = removed_outside_;
+  for (const int64_t id : ledger.ids) {
+    if (!area_->has_landmark(id)) removed.push_back(id);
+  }
+  const std::unordered_set<int64_t> removed_set(removed.begin(), removed.end());
+  std::vector<int64_t> order;
+  for (const int64_t id : whole_.landmark_ids()) {
+    if (!removed_set.count(id)) order.push_back(id);
+  }
+  for (const int64_t id : area_->landmark_ids()) {
+    if (!whole_.has_landmark(id)) order.push_back(id);
+  }
+  std::vector<int64_t> ids;  // The next area's, in that order.
+  for (const int64_t id : order) {
+    if (next_set.count(id)) ids.push_back(id);
+  }
+  // The next area's exact current estimate.
+  std::vector<Eigen::Vector2d> positions, directions;
+  const Eigen::MatrixXd P = CurrentCovariance(ids, &positions, &directions);
+  Eigen::VectorXd x(P.rows());
+  x.head<EkfSlam::kRobot>() = area_->state().head<EkfSlam::kRobot>();
+  for (size_t k = 0; k < ids.size(); ++k) x.segment<2>(EkfSlam::kRobot + 2 * k) = positions[k];
+  std::unique_ptr<EkfSlam> next = area_->NextArea(ids, whole_, x, P);
+  Eigen::VectorXd moved = outside_ * ledger.theta;
+
+  // What the rest's reads need while the pass runs.
+  auto pending = std::make_unique<Pending>();
+  for (int c = 0; c < EkfSlam::kRobot; ++c) {
+    pending->area_columns.push_back(c);
+    pending->area_rows.push_back(c);
+  }
+  for (size_t k = 0; k < ids.size(); ++k) {
+    const bool of_area = area_->has_landmark(ids[k]);
+    const int row = of_area ? area_->landmark_index(ids[k]) : whole_.landmark_index(ids[k]);
+    for (int d = 0; d < 2; ++d) {
+      const int column = EkfSlam::kRobot + 2 * static_cast<int>(k) + d;
+      (of_area ? pending->area_columns : pending->stale_columns).push_back(column);
+      (of_area ? pending->area_rows : pending->stale_rows).push_back(row + d);
+    }
+  }
+  pending->phi_area = area_->AreaRows(pending->area_rows);
+  pending->c_stale.resize(pending->stale_rows.size(), outside_.cols());
+  for (size_t r = 0; r < pending->stale_rows.size(); ++r) {
+    pending->c_stale.row(r) = outside_.row(pending->stale_rows[r]);
+  }
+  pending->psi_c_stale = ledger.psi * pending->c_stale.transpose();
+  pending->stale = whole_.CovarianceColumns(pending->stale_rows);
+
+  // The rest of the next area: where it is now and where its reads come from.
+  std::vector<Outside> rest;
+  std::unordered_map<int64_t, size_t> rest_index;
+  outside_known_.clear();
+  for (size_t k = 0; k < order.size(); ++k) {
+    const int64_t id = order[k];
+    if (next_set.count(id)) continue;
+    const bool of_area = area_->has_landmark(id);
+    const LandmarkEstimate now = of_area ? *area_->landmark(id) : *whole_.landmark(id);
+    Outside l{id, EkfSlam::kRobot + 2 * static_cast<int>(k), now.position,
+              LargestSigma(now.covariance)};  // Before this update's: never smaller.
+    l.known_id = now.known_id;
+    l.direction = of_area ? area_->rotation_direction(id) : whole_.rotation_direction(id);
+    if (of_area) {
+      l.area_row = area_->landmark_index(id);
+    } else {
+      l.old_row = whole_.landmark_index(id);
+      l.position += moved.segment<2>(l.old_row);  // As the pass moves it.
+    }
+    if (l.known_id != kNoKnownId) outside_known_[l.known_id] = id;
+    rest_index[id] = rest.size();
+    rest.push_back(l);
+  }
+
+  const LandmarkChanges area_changes = area_->TakeLandmarkChanges();
+  changes_.removed.insert(changes_.removed.end(), area_changes.removed.begin(),
+                          area_changes.removed.end());
+  changes_.changed.insert(changes_.changed.end(), ids.begin(), ids.end());
+  whole_skipped_ += area_->skipped_updates();
+  pending->area = std::move(area_);
+  pending->columns = std::move(outside_);
+  const Pending* view = pending.get();
+  pending->pass =
+      std::async(std::launch::async, [this, view, moved = std::move(moved), removed, ids]() {
+        whole_.AbsorbArea(*view->area, view->columns, moved, removed);
+        return whole_.ColumnsOf(ids);
+      });
+  pending_ = std::move(pending);
+  area_ = std::move(next);
+  outside_ = Eigen::MatrixXd();
+  outside_landmarks_ = std::move(rest);
+  outside_index_ = std::move(rest_index);
+  removed_outside_.clear();
+  area_start_covariance_ = P;
+  center_ = center;
+  ++global_updates_;
+  AfterCorrection();
+}
+
+Eigen::Matrix<double, 2, Eigen::Dynamic> CompressedEkf::OutsideRow(const Outside& l) const {
+  if (!pending_) return outside_.middleRows<2>(l.row);
+  const auto cached = pending_->rows.find(l.id);
+  if (cached != pending_->rows.end()) return cached->second;
+  const Pending& p = *pending_;
+  Eigen::Matrix<double, 2, Eigen::Dynamic> row(2, area_start_covariance_.cols());
+  Eigen::MatrixXd of_area, of_rest;  // C'(l, A's states), C'(l, B's states).
+  if (l.area_row >= 0) {
+    std::vector<int> rows = {l.area_row, l.area_row + 1};
+    rows.insert(rows.end(), p.area_rows.begin(), p.area_rows.end());
+    of_area = p.area->CovarianceOf(rows).topRows<2>().rightCols(p.area_rows.size());
+    of_rest = p.area->AreaRows({l.area_row, l.area_row + 1}) * p.c_stale.transpose();
+  } else {
+    const auto C = p.columns.middleRows<2>(l.old_row);
+    of_area = C * p.phi_area.transpose();
+    of_rest = p.stale.middleRows<2>(l.old_row) - C * p.psi_c_stale;
+  }
+  for (size_t c = 0; c < p.area_columns.size(); ++c) row.col(p.area_columns[c]) = of_area.col(c);
+  for (size_t c = 0; c < p.stale_columns.size(); ++c) {
+    row.col(p.stale_columns[c]) = of_rest.col(c);
+  }
+  pending_->rows.emplace(l.id, row);
+  return row;
 }
 
 void CompressedEkf::AfterCorrection() {
@@ -101,7 +288,7 @@ void CompressedEkf::AfterCorrection() {
 }
 
 void CompressedEkf::SwitchIfLeft() {
-  if ((SensorPosition() - center_).norm() >= safe_distance_m_) Synchronize();
+  if ((SensorPosition() - center_).norm() >= safe_distance_m_) GlobalUpdate({});
 }
 
 void CompressedEkf::EnsureInArea(const std::vector<int64_t>& ids) {
@@ -109,18 +296,18 @@ void CompressedEkf::EnsureInArea(const std::vector<int64_t>& ids) {
   for (const int64_t id : ids) {
     if (!InArea(id)) outside.push_back(id);
   }
-  if (outside.empty()) return;
-  EndArea();
-  StartArea(outside);
+  if (!outside.empty()) GlobalUpdate(outside);
 }
 
 void CompressedEkf::Predict(const Increment& increment, double dt) {
+  PollPass();
   area_->Predict(increment, dt);
   SwitchIfLeft();
 }
 
 Status CompressedEkf::Update(const std::vector<RangeBearing>& observations,
                              const std::vector<Match>& matches) {
+  PollPass();
   RSP_RETURN_IF_ERROR(CheckMatches(
       observations, matches, [&](int64_t id) { return InArea(id) || FindOutside(id) != nullptr; }));
   std::vector<int64_t> ids;
@@ -170,14 +357,14 @@ Status CompressedEkf::ObservePose(const PoseEstimate& measured) {
 
 Status CompressedEkf::SeedLandmarks(const std::vector<LandmarkEstimate>& landmarks) {
   if (landmark_count() != 0) return Status::FailedPrecondition("the EKF already maps landmarks");
-  EndArea();
+  AbsorbNow();
   const Status seeded = whole_.SeedLandmarks(landmarks);
-  StartArea({});
+  StartAreaFromWhole({});
   return seeded;
 }
 
 Eigen::Vector2d CompressedEkf::OutsidePosition(const Outside& l) const {
-  return l.position + outside_.middleRows<2>(l.row) * area_->area_ledger().theta;
+  return l.position + OutsideRow(l) * area_->area_ledger().theta;
 }
 
 std::vector<int64_t> CompressedEkf::LandmarksNearSensor(double radius) const {
@@ -192,10 +379,10 @@ std::vector<int64_t> CompressedEkf::LandmarksNearSensor(double radius) const {
 
 std::optional<int64_t> CompressedEkf::FindByKnownId(int64_t known_id) const {
   if (const auto id = area_->FindByKnownId(known_id)) return id;
-  // The whole map's, unless it is the area's (then the area removed it) or removed.
-  const auto id = whole_.FindByKnownId(known_id);
-  if (!id || FindOutside(*id) == nullptr) return std::nullopt;
-  return id;
+  // The rest's, unless it is the area's (then the area removed it) or removed.
+  const auto it = outside_known_.find(known_id);
+  if (it == outside_known_.end() || FindOutside(it->second) == nullptr) return std::nullopt;
+  return it->second;
 }
 
 Eigen::MatrixXd CompressedEkf::CurrentCovariance(const std::vector<int64_t>& ids,
@@ -224,7 +411,7 @@ Eigen::MatrixXd CompressedEkf::CurrentCovariance(const std::vector<int64_t>& ids
     } else {
       const Outside& l = *FindOutside(id);
       positions->push_back(OutsidePosition(l));
-      directions->push_back(whole_.rotation_direction(id));
+      directions->push_back(l.direction);
       for (int d = 0; d < 2; ++d) {
         where[k + 2 * j + d] = ~static_cast<int>(whole_rows.size());
         whole_rows.push_back(l.row + d);
@@ -233,8 +420,11 @@ Eigen::MatrixXd CompressedEkf::CurrentCovariance(const std::vector<int64_t>& ids
   }
   const Eigen::MatrixXd P_aa = area_->CovarianceOf(area_rows);
   const Eigen::MatrixXd phi = area_->AreaRows(area_rows);
-  Eigen::MatrixXd C(whole_rows.size(), outside_.cols());
-  for (size_t r = 0; r < whole_rows.size(); ++r) C.row(r) = outside_.row(whole_rows[r]);
+  Eigen::MatrixXd C(whole_rows.size(), area_start_covariance_.cols());
+  for (size_t j = 0; j < ids.size(); ++j) {
+    if (where[k + 2 * j] < 0) C.middleRows<2>(~where[k + 2 * j]) = OutsideRow(*FindOutside(ids[j]));
+  }
+  WaitForGlobalUpdate();  // The rest's own covariance is the whole map's.
   const Eigen::MatrixXd P_bb = whole_.CovarianceOf(whole_rows) - C * ledger.psi * C.transpose();
   const Eigen::MatrixXd P_ba = C * phi.transpose();
   const int m = k + 2 * n;
@@ -291,9 +481,11 @@ std::optional<LandmarkEstimate> CompressedEkf::landmark(int64_t landmark_id) con
 std::vector<LandmarkEstimate> CompressedEkf::landmarks() const {
   // In the full EKF's order: the whole map's (the area's where they are), then those the area
   // added.
+  WaitForGlobalUpdate();
+  const Eigen::MatrixXd& C = pending_ ? *pending_->next_columns : outside_;  // P(:, area) then.
   const EkfSlam::AreaLedger& ledger = area_->area_ledger();
   const bool moved = !ledger.theta.isZero(0.0) || !ledger.psi.isZero(0.0);
-  const Eigen::MatrixXd Cpsi = moved ? (outside_ * ledger.psi).eval() : Eigen::MatrixXd();
+  const Eigen::MatrixXd Cpsi = moved ? (C * ledger.psi).eval() : Eigen::MatrixXd();
   std::vector<LandmarkEstimate> out;
   out.reserve(landmark_count());
   for (const int64_t id : whole_.landmark_ids()) {
@@ -305,9 +497,8 @@ std::vector<LandmarkEstimate> CompressedEkf::landmarks() const {
     if (l == nullptr) continue;  // Removed since the area started.
     LandmarkEstimate estimate = *whole_.landmark(id);
     if (moved) {
-      const auto C = outside_.middleRows<2>(l->row);
-      estimate.position = OutsidePosition(*l);
-      estimate.covariance -= Cpsi.middleRows<2>(l->row) * C.transpose();
+      estimate.position += C.middleRows<2>(l->row) * ledger.theta;
+      estimate.covariance -= Cpsi.middleRows<2>(l->row) * C.middleRows<2>(l->row).transpose();
     }
     out.push_back(std::move(estimate));
   }
@@ -324,37 +515,58 @@ int CompressedEkf::landmark_count() const {
 }
 
 LandmarkChanges CompressedEkf::TakeLandmarkChanges() {
+  PollPass();
+  PublishRest();
   LandmarkChanges area = area_->TakeLandmarkChanges();
   LandmarkChanges changes;
   std::swap(changes, changes_);
   changes.removed.insert(changes.removed.end(), area.removed.begin(), area.removed.end());
   if (changes.all) {
     changes.changed.clear();
+    changes.given.clear();
   } else if (area.all) {  // An update moves the area's landmarks; B's follow at the global one.
-    changes.changed = area_->landmark_ids();
+    const std::vector<int64_t> ids = area_->landmark_ids();
+    changes.changed.insert(changes.changed.end(), ids.begin(), ids.end());
   } else {
-    changes.changed = std::move(area.changed);
+    changes.changed.insert(changes.changed.end(), area.changed.begin(), area.changed.end());
   }
+  // The area's only: the rest's come in `given` (a read of each would wait for the pass).
+  std::sort(changes.changed.begin(), changes.changed.end());
+  changes.changed.erase(std::unique(changes.changed.begin(), changes.changed.end()),
+                        changes.changed.end());
+  changes.changed.erase(std::remove_if(changes.changed.begin(), changes.changed.end(),
+                                       [&](int64_t id) { return !InArea(id); }),
+                        changes.changed.end());
   return changes;
 }
 
-int64_t CompressedEkf::skipped_updates() const {
-  return whole_.skipped_updates() + area_->skipped_updates();
-}
+int64_t CompressedEkf::skipped_updates() const { return whole_skipped_ + area_->skipped_updates(); }
 
 bool CompressedEkf::InflatePoseCovariance(const Eigen::Matrix3d& added) {
   return area_->InflatePoseCovariance(added);
 }
 
 size_t CompressedEkf::memory_bytes() const {
-  return whole_.memory_bytes() + area_->memory_bytes() +
-         sizeof(double) * static_cast<size_t>(outside_.size()) +
-         outside_landmarks_.capacity() * sizeof(Outside) + 2 * outside_index_.size() * 32;
+  size_t bytes = whole_bytes_ + area_->memory_bytes() +
+                 sizeof(double) * static_cast<size_t>(outside_.size()) +
+                 outside_landmarks_.capacity() * sizeof(Outside) + 2 * outside_index_.size() * 32;
+  if (pending_) {
+    const Pending& p = *pending_;
+    bytes +=
+        p.area->memory_bytes() +
+        sizeof(double) * static_cast<size_t>(p.columns.size() + p.stale.size() + p.phi_area.size() +
+                                             p.c_stale.size() + p.psi_c_stale.size()) +
+        p.rows.size() * (sizeof(double) * 2 * area_start_covariance_.cols() + 64);
+    if (p.next_columns) bytes += sizeof(double) * static_cast<size_t>(p.next_columns->size());
+  }
+  return bytes;
 }
 
 bool CompressedEkf::SaveState(StateWriter* out) const {
   // The whole map as of the last global update, the area (filter and ledger) and the rest's
-  // bookkeeping; C is the whole map's own, read again from it.
+  // bookkeeping; C is the whole map's own, read again from it. The pass first (the class
+  // comment): the live filter reads the rest as the restored one will.
+  const_cast<CompressedEkf*>(this)->Settle();
   if (!whole_.SaveState(out)) return false;
   const std::vector<int64_t>& ids = area_->area_ledger().ids;
   out->Put<uint64_t>(ids.size());
@@ -370,6 +582,9 @@ bool CompressedEkf::SaveState(StateWriter* out) const {
 }
 
 Status CompressedEkf::LoadState(StateReader* in) {
+  WaitForGlobalUpdate();  // It writes the whole map.
+  pending_.reset();
+  removed_outside_.clear();
   RSP_RETURN_IF_ERROR(whole_.LoadState(in));
   // The whole map never predicts (its area does).
   if (!whole_.can_extract_area()) return in->Error("compressed EKF whole map");

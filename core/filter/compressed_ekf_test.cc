@@ -154,6 +154,7 @@ TEST(CompressedEkfTest, EqualsTheFullEkfAfterEveryGlobalUpdateAndReadsExactlyBet
   drive.after_input = [&] {
     if (f.compressed.global_updates() == updates_seen) return;
     updates_seen = f.compressed.global_updates();
+    f.compressed.WaitForGlobalUpdate();  // Its pass, in the background.
     largest = std::max(largest, ExpectWholeEqualsFull(f.compressed, f.full));
   };
   for (int scan = 0; scan < 1000; ++scan) {
@@ -261,28 +262,63 @@ TEST(CompressedEkfTest, CorrectionsAcrossTheAreasEdgeEqualTheFullEkf) {
   EXPECT_FALSE(f.compressed.MergeLandmarks(far[1], far[2]).ok());  // far[1] is gone.
 }
 
-// Saved within an area and loaded into a new filter, both go on bit for bit alike.
-TEST(CompressedEkfTest, ASavedFilterGoesOnBitForBit) {
-  Drive drive(5), replay(5);
-  Filters f, g;
-  for (int scan = 0; scan < 250; ++scan) {
+// A global update's pass runs in the background; once it is done, the next changes give every
+// landmark of the rest with the whole map's estimate (watchers get it without a read of each), and
+// only once.
+TEST(CompressedEkfTest, TheRestIsGivenOnceItsBackgroundPassIsDone) {
+  Drive drive(3);
+  Filters f;
+  int64_t before = 0;
+  for (int scan = 0; scan < 1000 && f.compressed.global_updates() < 30; ++scan) {
+    before = f.compressed.global_updates();
     drive.Step({&f.compressed});
-    replay.Step({&g.compressed});
   }
-  StateWriter saved;
-  ASSERT_TRUE(f.compressed.SaveState(&saved));
-  Filters loaded;
-  StateReader reader(saved.bytes());
-  ASSERT_TRUE(loaded.compressed.LoadState(&reader).ok());
-  for (int scan = 0; scan < 250; ++scan) {
-    drive.Step({&loaded.compressed});
-    replay.Step({&g.compressed});
+  ASSERT_GT(f.compressed.global_updates(), before);
+  f.compressed.WaitForGlobalUpdate();
+  const LandmarkChanges changes = f.compressed.TakeLandmarkChanges();
+  EXPECT_FALSE(changes.all);
+  const int rest = f.compressed.landmark_count() - f.compressed.area_landmark_count();
+  ASSERT_GT(rest, 20);
+  ASSERT_EQ(static_cast<int>(changes.given.size()), rest);
+  for (const LandmarkEstimate& given : changes.given) {
+    const std::optional<LandmarkEstimate> whole = f.compressed.whole().landmark(given.id);
+    ASSERT_TRUE(whole.has_value());
+    EXPECT_EQ(given.position, whole->position);
+    EXPECT_EQ(given.covariance, whole->covariance);
+    EXPECT_FALSE(f.compressed.area_landmark_count() > 0 &&
+                 std::count(changes.changed.begin(), changes.changed.end(), given.id) > 0);
   }
-  StateWriter a, b;
-  ASSERT_TRUE(loaded.compressed.SaveState(&a));
-  ASSERT_TRUE(g.compressed.SaveState(&b));
-  EXPECT_EQ(a.bytes(), b.bytes());
-  EXPECT_GT(g.compressed.global_updates(), 5);
+  EXPECT_TRUE(f.compressed.TakeLandmarkChanges().given.empty());
+}
+
+// Saved within an area and loaded into a new filter, both go on bit for bit alike: saved right
+// after a global update (its pass still running) and long after one.
+TEST(CompressedEkfTest, ASavedFilterGoesOnBitForBit) {
+  for (const bool just_after : {true, false}) {
+    Drive drive(5);
+    Filters f;
+    int scan = 0;
+    for (int64_t before = 0; scan < 250 || (just_after && f.compressed.global_updates() == before);
+         ++scan) {
+      if (scan == 250) before = f.compressed.global_updates();
+      drive.Step({&f.compressed});
+    }
+    Drive replay = drive;  // The same inputs from here on.
+    StateWriter saved;
+    ASSERT_TRUE(f.compressed.SaveState(&saved));
+    Filters loaded;
+    StateReader reader(saved.bytes());
+    ASSERT_TRUE(loaded.compressed.LoadState(&reader).ok());
+    for (int more = 0; more < 250; ++more) {
+      drive.Step({&f.compressed});
+      replay.Step({&loaded.compressed});
+    }
+    StateWriter a, b;
+    ASSERT_TRUE(loaded.compressed.SaveState(&a));
+    ASSERT_TRUE(f.compressed.SaveState(&b));
+    EXPECT_EQ(a.bytes(), b.bytes()) << just_after;
+    EXPECT_GT(f.compressed.global_updates(), 5);
+  }
 }
 
 // Case Study One through the whole pipeline (extraction, association, map maintenance): the

@@ -847,54 +847,84 @@ Status EkfSlam::LoadState(StateReader* in) {
 std::unique_ptr<EkfSlam> EkfSlam::ExtractArea(const std::vector<int64_t>& area,
                                               Eigen::MatrixXd* outside) const {
   assert(robots_ == 1 && !motion_deferred_ && !area_);
-  const RobotModels& robot_models = models_[0];
-  auto local = std::make_unique<EkfSlam>(PoseEstimate{robot(), Eigen::Matrix3d::Identity()},
-                                         robot_models.motion, robot_models.noise,
-                                         *robot_models.sensor, calibration_, options_);
-  local->models_ = models_;
   // The area in this filter's state order, so that it keeps its order when written back.
-  std::vector<int> slots;
-  for (const int64_t id : area) slots.push_back(slot_of_id_.at(id));
-  std::sort(slots.begin(), slots.end());
-  AreaLedger ledger;
-  std::vector<int> indices;  // The area's states in this filter.
-  for (int r = 0; r < kRobot; ++r) indices.push_back(r);
-  for (const int slot : slots) {
-    ledger.ids.push_back(landmarks_[slot].id);
-    indices.push_back(landmark_base() + 2 * slot);
-    indices.push_back(landmark_base() + 2 * slot + 1);
-  }
+  std::vector<int64_t> ids = area;
+  std::sort(ids.begin(), ids.end(),
+            [&](int64_t a, int64_t b) { return slot_of_id_.at(a) < slot_of_id_.at(b); });
+  const std::vector<int> indices = AreaIndices(ids);
   const int m = static_cast<int>(indices.size());
+  Eigen::VectorXd x(m);
+  Eigen::MatrixXd P(m, m);
+  for (int r = 0; r < m; ++r) {
+    x(r) = x_(indices[r]);
+    for (int c = 0; c <= r; ++c) P(r, c) = P_(indices[r], indices[c]);
+  }
+  *outside = ColumnsOf(ids);
+  return NextArea(ids, *this, x, P);
+}
+
+std::vector<int> EkfSlam::AreaIndices(const std::vector<int64_t>& ids) const {
+  std::vector<int> indices;
+  for (int r = 0; r < kRobot; ++r) indices.push_back(r);
+  for (const int64_t id : ids) {
+    indices.push_back(StateIndex(id));
+    indices.push_back(StateIndex(id) + 1);
+  }
+  return indices;
+}
+
+Eigen::MatrixXd EkfSlam::CovarianceColumns(const std::vector<int>& columns) const {
+  assert(!motion_deferred_);
   const int n = dimension();
+  Eigen::MatrixXd out(n, columns.size());
+  for (size_t c = 0; c < columns.size(); ++c) {
+    // Column j below the diagonal, row j above it (the lower triangle).
+    const int j = columns[c];
+    out.col(c).head(j) = P_.row(j).head(j).transpose();
+    out.col(c).tail(n - j) = P_.col(j).segment(j, n - j);
+  }
+  return out;
+}
+
+Eigen::MatrixXd EkfSlam::ColumnsOf(const std::vector<int64_t>& area) const {
+  const std::vector<int> indices = AreaIndices(area);
+  Eigen::MatrixXd C = CovarianceColumns(indices);
+  for (const int i : indices) C.row(i).setZero();
+  return C;
+}
+
+std::unique_ptr<EkfSlam> EkfSlam::NextArea(const std::vector<int64_t>& ids, const EkfSlam& rest,
+                                           const Eigen::VectorXd& x,
+                                           const Eigen::MatrixXd& P) const {
+  const RobotModels& robot_models = models_[0];
+  auto local = std::make_unique<EkfSlam>(
+      PoseEstimate{Pose2::FromVector(x.head<3>()), Eigen::Matrix3d::Identity()},
+      robot_models.motion, robot_models.noise, *robot_models.sensor, calibration_, options_);
+  local->models_ = models_;
+  const int m = static_cast<int>(x.size());
   local->x_ = Eigen::VectorXd::Zero(0);
   local->P_.resize(0, 0);
   local->Reserve(m + 2 * 16);
-  for (int r = 0; r < m; ++r) {
-    local->x_(r) = x_(indices[r]);
-    for (int c = 0; c <= r; ++c) local->P_(r, c) = P_(indices[r], indices[c]);
-  }
-  // C = P(:, area): columns above the diagonal are stored as rows (the lower triangle).
-  *outside = Eigen::MatrixXd::Zero(n, m);
-  std::vector<bool> in_area(n, false);
-  for (const int i : indices) in_area[i] = true;
-  for (int c = 0; c < m; ++c) {
-    const int j = indices[c];
-    for (int b = 0; b < n; ++b) {
-      if (!in_area[b]) (*outside)(b, c) = b > j ? P_(b, j) : P_(j, b);
-    }
-  }
+  local->x_.head(m) = x;
+  for (int c = 0; c < m; ++c) local->P_.col(c).segment(c, m - c) = P.col(c).segment(c, m - c);
   local->landmarks_.clear();
   local->slot_of_id_.clear();
-  for (const int slot : slots) {
-    local->slot_of_id_[landmarks_[slot].id] = static_cast<int>(local->landmarks_.size());
-    local->landmarks_.push_back(landmarks_[slot]);
-  }
-  for (const auto& [known, id] : id_of_known_id_) {
-    if (local->slot_of_id_.count(id)) local->id_of_known_id_[known] = id;
+  for (const int64_t id : ids) {
+    const EkfSlam& source = has_landmark(id) ? *this : rest;
+    const Landmark& landmark = source.landmarks_[source.slot_of_id_.at(id)];
+    local->slot_of_id_[id] = static_cast<int>(local->landmarks_.size());
+    local->landmarks_.push_back(landmark);
+    if (landmark.known_id == kNoKnownId) continue;
+    const auto known = source.id_of_known_id_.find(landmark.known_id);
+    if (known != source.id_of_known_id_.end() && known->second == id) {
+      local->id_of_known_id_[landmark.known_id] = id;
+    }
   }
   local->next_id_ = next_id_;
-  local->robot_covariance_ = P_.block<kRobot, kRobot>(0, 0).selfadjointView<Eigen::Lower>();
+  local->robot_covariance_ = P.topLeftCorner<kRobot, kRobot>().selfadjointView<Eigen::Lower>();
   local->rotation_directions_ = rotation_directions_;
+  AreaLedger ledger;
+  ledger.ids = ids;
   ledger.phi = Eigen::MatrixXd::Identity(m, m);
   ledger.psi = Eigen::MatrixXd::Zero(m, m);
   ledger.theta = Eigen::VectorXd::Zero(m);
@@ -902,15 +932,15 @@ std::unique_ptr<EkfSlam> EkfSlam::ExtractArea(const std::vector<int64_t>& area,
   return local;
 }
 
-void EkfSlam::AbsorbArea(EkfSlam& area, const Eigen::MatrixXd& outside,
+void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
+                         const Eigen::VectorXd& moved,
                          const std::vector<int64_t>& removed_outside) {
-  assert(area.area_ && robots_ == 1);
-  area.ApplyDeferredMotion();
+  assert(area.area_ && robots_ == 1 && !area.motion_deferred_);
   const AreaLedger& ledger = *area.area_;
   const Eigen::MatrixXd& C = outside;  // Zero on the area's own rows: they stay as they are.
   const int n = dimension();
   // The rest of the map, from the ledger.
-  x_.head(n) += C * ledger.theta;
+  x_.head(n) += moved;
   {
     auto P = P_.topLeftCorner(n, n);
     LowerDowndate(P, C * ledger.psi, C);

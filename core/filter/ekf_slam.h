@@ -143,15 +143,28 @@ class EkfSlam : public TeamFilter {
   // The compressed EKF's two halves (compressed_ekf.h). ExtractArea: a filter of the robot and
   // `area` (ids of this filter's landmarks) alone, which keeps the area's ledger (Guivant &
   // Nebot 2001: phi, psi, theta) as it predicts and corrects. `outside` gets the rest's
-  // cross-covariance with the area's states, P(:, area), its rows of the area's own states
-  // zero. One robot, no deferred motion, no observability constraint.
+  // cross-covariance with the area's states, ColumnsOf(area). One robot, no deferred motion, no
+  // observability constraint.
   std::unique_ptr<EkfSlam> ExtractArea(const std::vector<int64_t>& area,
                                        Eigen::MatrixXd* outside) const;
   bool can_extract_area() const { return robots_ == 1 && !motion_deferred_ && !area_; }
+  // P(:, area's states) (the robot block and the landmarks `area`, in this order), its rows of
+  // the area's own states zero: an area's C.
+  Eigen::MatrixXd ColumnsOf(const std::vector<int64_t>& area) const;
+  // P(:, columns) for state indices; no deferred motion.
+  Eigen::MatrixXd CovarianceColumns(const std::vector<int>& columns) const;
+  // A new area's filter from this one (an area's, settled): the robot and the landmarks `ids`
+  // (this filter's, or else `rest`'s) with mean x and covariance P (lower triangle read), the
+  // models, identities and bookkeeping of the filters they come from, a fresh ledger.
+  std::unique_ptr<EkfSlam> NextArea(const std::vector<int64_t>& ids, const EkfSlam& rest,
+                                    const Eigen::VectorXd& x, const Eigen::MatrixXd& P) const;
+  // Applies the deferred motion now (an area before it is written back).
+  void SettleMotion() { ApplyDeferredMotion(); }
   // Writes an area back (its states, and those it added), the rest of the state brought up to
-  // date from its ledger: x_B += C theta, P_BB -= C psi C^T, P_B,area = C phi^T (C = `outside`);
-  // then the area's removed landmarks and `removed_outside` go. O(n^2 n_area).
-  void AbsorbArea(EkfSlam& area, const Eigen::MatrixXd& outside,
+  // date from its ledger: x_B += moved (C theta), P_BB -= C psi C^T, P_B,area = C phi^T (C =
+  // `outside`); then the area's removed landmarks and `removed_outside` go. O(n^2 n_area). The
+  // area is only read (settled beforehand), so others may read it meanwhile.
+  void AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside, const Eigen::VectorXd& moved,
                   const std::vector<int64_t>& removed_outside);
   // An area's ledger and original states, for the exact estimate of a landmark outside it.
   struct AreaLedger {
@@ -203,6 +216,8 @@ class EkfSlam : public TeamFilter {
   int dimension() const { return landmark_base() + 2 * landmark_count(); }
   int offset() const { return kRobot * active_; }  // The selected robot's block.
   int StateIndex(int64_t landmark_id) const;
+  // The state indices of the robot block and then of these landmarks, in this order.
+  std::vector<int> AreaIndices(const std::vector<int64_t>& ids) const;
   Pose2 robot() const { return Pose2::FromVector(x_.segment<3>(offset())); }
   void WrapHeadings();
   void Reserve(int dimension);

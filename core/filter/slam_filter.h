@@ -57,7 +57,11 @@ struct LandmarkChanges {
   bool all = false;              // Every landmark may have moved (an EKF update).
   std::vector<int64_t> changed;  // Added, moved or re-sighted (without `all`).
   std::vector<int64_t> removed;
-  bool empty() const { return !all && changed.empty() && removed.empty(); }
+  // Changed, with the estimate to publish: the compressed EKF gives the rest of its map as of
+  // its last global update once the background pass has it (reading each again would cost the
+  // pass). Not saved: a restored session publishes its whole map.
+  std::vector<LandmarkEstimate> given;
+  bool empty() const { return !all && changed.empty() && removed.empty() && given.empty(); }
 };
 
 // The Bayesian prediction and update stages of one SLAM algorithm over the robot pose and the

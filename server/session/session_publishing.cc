@@ -65,6 +65,7 @@ void Session::CollectLandmarkChanges(SessionUpdate* update) {
     for (const int64_t id : changes.changed) {
       if (auto landmark = pipeline_->landmark(id)) update->landmarks.push_back(*landmark);
     }
+    update->landmarks.insert(update->landmarks.end(), changes.given.begin(), changes.given.end());
   }
   update->removed_landmarks = changes.removed;
   CollectTentativeChanges(update);
