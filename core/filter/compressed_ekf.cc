@@ -129,7 +129,15 @@ void CompressedEkf::Settle() {
   PublishRest();
   outside_ = std::move(*pending_->next_columns);
   pending_.reset();
-  DeriveOutside();
+  // The rest's rows are the whole map's already; its means as the whole map has them (to the
+  // bit what DeriveOutside reads, so a restored filter reads alike; its sigmas, bounds only,
+  // may be older and larger).
+  const Eigen::VectorXd x = whole_.state();
+  for (Outside& l : outside_landmarks_) {
+    l.position = x.segment<2>(l.row);
+    l.old_row = l.area_row = -1;
+  }
+  whole_bytes_ = whole_.memory_bytes();
   AfterCorrection();
 }
 
@@ -138,8 +146,8 @@ void CompressedEkf::PublishRest() {
   pending_->published = true;
   // Supersedes what was not taken yet (those now of the area are in changed): bounded by N.
   changes_.given.clear();
-  for (const Outside& l : outside_landmarks_) {
-    if (!l.removed) changes_.given.push_back(*whole_.landmark(l.id));
+  for (LandmarkEstimate& estimate : pending_->rest_estimates) {
+    if (FindOutside(estimate.id) != nullptr) changes_.given.push_back(std::move(estimate));
   }
 }
 
@@ -198,7 +206,6 @@ void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
     pending->c_stale.row(r) = outside_.row(pending->stale_rows[r]);
   }
   pending->psi_c_stale = ledger.psi * pending->c_stale.transpose();
-  pending->stale = whole_.CovarianceColumns(pending->stale_rows);
 
   // The rest of the next area: where it is now and where its reads come from.
   std::vector<Outside> rest;
@@ -207,18 +214,19 @@ void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   for (size_t k = 0; k < order.size(); ++k) {
     const int64_t id = order[k];
     if (next_set.count(id)) continue;
-    const bool of_area = area_->has_landmark(id);
-    const LandmarkEstimate now = of_area ? *area_->landmark(id) : *whole_.landmark(id);
-    Outside l{id, EkfSlam::kRobot + 2 * static_cast<int>(k), now.position,
-              LargestSigma(now.covariance)};  // Before this update's: never smaller.
-    l.known_id = now.known_id;
-    l.direction = of_area ? area_->rotation_direction(id) : whole_.rotation_direction(id);
-    if (of_area) {
+    Outside l;
+    if (area_->has_landmark(id)) {
+      const LandmarkEstimate now = *area_->landmark(id);
+      l = {id, 0, now.position, LargestSigma(now.covariance)};
+      l.known_id = now.known_id;
+      l.direction = area_->rotation_direction(id);
       l.area_row = area_->landmark_index(id);
-    } else {
-      l.old_row = whole_.landmark_index(id);
-      l.position += moved.segment<2>(l.old_row);  // As the pass moves it.
+    } else {  // Of the rest already: its sigma is before this update's, never smaller.
+      l = outside_landmarks_[outside_index_.at(id)];
+      l.old_row = l.row;
+      l.position += moved.segment<2>(l.row);  // As the pass moves it.
     }
+    l.row = EkfSlam::kRobot + 2 * static_cast<int>(k);
     if (l.known_id != kNoKnownId) outside_known_[l.known_id] = id;
     rest_index[id] = rest.size();
     rest.push_back(l);
@@ -231,12 +239,21 @@ void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   whole_skipped_ += area_->skipped_updates();
   pending->area = std::move(area_);
   pending->columns = std::move(outside_);
-  const Pending* view = pending.get();
-  pending->pass =
-      std::async(std::launch::async, [this, view, moved = std::move(moved), removed, ids]() {
-        whole_.AbsorbArea(*view->area, view->columns, moved, removed);
-        return whole_.ColumnsOf(ids);
-      });
+  std::vector<int64_t> rest_ids;
+  for (const Outside& l : rest) rest_ids.push_back(l.id);
+  Pending* view = pending.get();
+  std::promise<void> stale_copied;
+  view->stale_copied = stale_copied.get_future();
+  // S first (a gather of rows across the whole matrix: off this thread too), then the pass.
+  auto pass = [this, view, stale_copied = std::move(stale_copied), moved = std::move(moved),
+               removed, ids, rest_ids = std::move(rest_ids)]() mutable {
+    view->stale = whole_.CovarianceColumns(view->stale_rows);
+    stale_copied.set_value();
+    whole_.AbsorbArea(*view->area, view->columns, moved, removed);
+    for (const int64_t id : rest_ids) view->rest_estimates.push_back(*whole_.landmark(id));
+    return whole_.ColumnsOf(ids);
+  };
+  pending->pass = std::async(std::launch::async, std::move(pass));
   pending_ = std::move(pending);
   area_ = std::move(next);
   outside_ = Eigen::MatrixXd();
@@ -264,6 +281,7 @@ Eigen::Matrix<double, 2, Eigen::Dynamic> CompressedEkf::OutsideRow(const Outside
   } else {
     const auto C = p.columns.middleRows<2>(l.old_row);
     of_area = C * p.phi_area.transpose();
+    p.stale_copied.wait();
     of_rest = p.stale.middleRows<2>(l.old_row) - C * p.psi_c_stale;
   }
   for (size_t c = 0; c < p.area_columns.size(); ++c) row.col(p.area_columns[c]) = of_area.col(c);
@@ -277,10 +295,17 @@ Eigen::Matrix<double, 2, Eigen::Dynamic> CompressedEkf::OutsideRow(const Outside
 void CompressedEkf::AfterCorrection() {
   const Eigen::VectorXd& theta = area_->area_ledger().theta;
   moved_bound_ = std::sqrt(std::max(0.0, theta.dot(area_start_covariance_ * theta)));
+  // The nearest landmark of the rest, its exact mean computed only where its bound lets it be
+  // the nearest: within the least upper bound.
+  double least_upper = std::numeric_limits<double>::infinity();
+  for (const Outside& l : outside_landmarks_) {
+    if (!l.removed) {
+      least_upper = std::min(least_upper, (l.position - center_).norm() + l.sigma * moved_bound_);
+    }
+  }
   double nearest = std::numeric_limits<double>::infinity();
   for (const Outside& l : outside_landmarks_) {
-    // The exact mean only where its bound could make it the nearest.
-    if (l.removed || (l.position - center_).norm() - l.sigma * moved_bound_ >= nearest) continue;
+    if (l.removed || (l.position - center_).norm() - l.sigma * moved_bound_ > least_upper) continue;
     nearest = std::min(nearest, (OutsidePosition(l) - center_).norm());
   }
   // And within the area's own disc: what it maps beyond (new landmarks) is the next area's.
@@ -364,7 +389,10 @@ Status CompressedEkf::SeedLandmarks(const std::vector<LandmarkEstimate>& landmar
 }
 
 Eigen::Vector2d CompressedEkf::OutsidePosition(const Outside& l) const {
-  return l.position + OutsideRow(l) * area_->area_ledger().theta;
+  const Eigen::VectorXd& theta = area_->area_ledger().theta;
+  // Unmoved (no correction since the area started): its row is not needed, nor waited for.
+  if (theta.isZero(0.0)) return l.position;
+  return l.position + OutsideRow(l) * theta;
 }
 
 std::vector<int64_t> CompressedEkf::LandmarksNearSensor(double radius) const {
@@ -552,11 +580,12 @@ size_t CompressedEkf::memory_bytes() const {
                  outside_landmarks_.capacity() * sizeof(Outside) + 2 * outside_index_.size() * 32;
   if (pending_) {
     const Pending& p = *pending_;
-    bytes +=
-        p.area->memory_bytes() +
-        sizeof(double) * static_cast<size_t>(p.columns.size() + p.stale.size() + p.phi_area.size() +
-                                             p.c_stale.size() + p.psi_c_stale.size()) +
-        p.rows.size() * (sizeof(double) * 2 * area_start_covariance_.cols() + 64);
+    const size_t stale = p.stale_rows.size() * static_cast<size_t>(p.columns.rows());
+    bytes += p.area->memory_bytes() +
+             sizeof(double) * (static_cast<size_t>(p.columns.size() + p.phi_area.size() +
+                                                   p.c_stale.size() + p.psi_c_stale.size()) +
+                               stale) +
+             p.rows.size() * (sizeof(double) * 2 * area_start_covariance_.cols() + 64);
     if (p.next_columns) bytes += sizeof(double) * static_cast<size_t>(p.next_columns->size());
   }
   return bytes;

@@ -110,10 +110,12 @@ class CompressedEkf : public SlamFilter {
     Eigen::MatrixXd phi_area;                    // phi(area_rows).
     Eigen::MatrixXd c_stale;                     // C(stale_rows).
     Eigen::MatrixXd psi_c_stale;                 // psi C(stale_rows)^T.
-    Eigen::MatrixXd stale;                       // S(:, stale_rows).
+    Eigen::MatrixXd stale;                       // S(:, stale_rows), by the pass's thread:
+    std::future<void> stale_copied;              // read it after this.
     std::future<Eigen::MatrixXd> pass;           // Gives C' from the whole map.
-    std::optional<Eigen::MatrixXd> next_columns;  // C', once the pass is done.
-    bool published = false;  // The rest's estimates, as of the update, given to watchers.
+    std::optional<Eigen::MatrixXd> next_columns;   // C', once the pass is done.
+    std::vector<LandmarkEstimate> rest_estimates;  // The rest's, after the pass (by it).
+    bool published = false;                        // The rest's estimates given to watchers.
     std::unordered_map<int64_t, Eigen::Matrix<double, 2, Eigen::Dynamic>> rows;  // C' read.
   };
 

@@ -876,12 +876,20 @@ std::vector<int> EkfSlam::AreaIndices(const std::vector<int64_t>& ids) const {
 Eigen::MatrixXd EkfSlam::CovarianceColumns(const std::vector<int>& columns) const {
   assert(!motion_deferred_);
   const int n = dimension();
-  Eigen::MatrixXd out(n, columns.size());
-  for (size_t c = 0; c < columns.size(); ++c) {
-    // Column j below the diagonal, row j above it (the lower triangle).
+  const int m = static_cast<int>(columns.size());
+  Eigen::MatrixXd out(n, m);
+  // Column j below the diagonal; above it, row j: read by P_'s columns (the rows of all the
+  // columns at once, a few cache lines each) rather than along each row (a page per entry).
+  int last = 0;
+  for (int c = 0; c < m; ++c) {
     const int j = columns[c];
-    out.col(c).head(j) = P_.row(j).head(j).transpose();
     out.col(c).tail(n - j) = P_.col(j).segment(j, n - j);
+    last = std::max(last, j);
+  }
+  for (int b = 0; b < last; ++b) {
+    for (int c = 0; c < m; ++c) {
+      if (columns[c] > b) out(b, c) = P_(columns[c], b);
+    }
   }
   return out;
 }
