@@ -128,7 +128,7 @@ void CompressedEkf::Settle() {
   WaitForGlobalUpdate();
   PublishRest();
   outside_ = std::move(*pending_->next_columns);
-  pending_.reset();
+  retired_ = std::move(pending_);  // Freed by the next pass's thread (its matrices are large).
   // The rest's rows are the whole map's already; its means as the whole map has them (to the
   // bit what DeriveOutside reads, so a restored filter reads alike; its sigmas, bounds only,
   // may be older and larger).
@@ -239,14 +239,23 @@ void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   whole_skipped_ += area_->skipped_updates();
   pending->area = std::move(area_);
   pending->columns = std::move(outside_);
+  // S's rows of the rest near the area (those its reads can reach soon), copied now: the
+  // pass's copy of S is a gather across the whole matrix, of the order of 100 ms at 20,000.
   std::vector<int64_t> rest_ids;
-  for (const Outside& l : rest) rest_ids.push_back(l.id);
+  for (const Outside& l : rest) {
+    rest_ids.push_back(l.id);
+    if (l.old_row < 0 || (l.position - center).norm() > area_radius_m_ + view_m_) continue;
+    pending->near_stale.emplace(
+        l.id, whole_.CovarianceBlock({l.old_row, l.old_row + 1}, pending->stale_rows));
+  }
   Pending* view = pending.get();
   std::promise<void> stale_copied;
   view->stale_copied = stale_copied.get_future();
   // S first (a gather of rows across the whole matrix: off this thread too), then the pass.
   auto pass = [this, view, stale_copied = std::move(stale_copied), moved = std::move(moved),
-               removed, ids, rest_ids = std::move(rest_ids)]() mutable {
+               removed, ids, rest_ids = std::move(rest_ids),
+               retired = std::move(retired_)]() mutable {
+    retired.reset();
     view->stale = whole_.CovarianceColumns(view->stale_rows);
     stale_copied.set_value();
     whole_.AbsorbArea(*view->area, view->columns, moved, removed);
@@ -281,8 +290,13 @@ Eigen::Matrix<double, 2, Eigen::Dynamic> CompressedEkf::OutsideRow(const Outside
   } else {
     const auto C = p.columns.middleRows<2>(l.old_row);
     of_area = C * p.phi_area.transpose();
-    p.stale_copied.wait();
-    of_rest = p.stale.middleRows<2>(l.old_row) - C * p.psi_c_stale;
+    const auto near = p.near_stale.find(l.id);
+    if (near != p.near_stale.end()) {
+      of_rest = near->second - C * p.psi_c_stale;
+    } else {
+      p.stale_copied.wait();
+      of_rest = p.stale.middleRows<2>(l.old_row) - C * p.psi_c_stale;
+    }
   }
   for (size_t c = 0; c < p.area_columns.size(); ++c) row.col(p.area_columns[c]) = of_area.col(c);
   for (size_t c = 0; c < p.stale_columns.size(); ++c) {
@@ -587,6 +601,7 @@ size_t CompressedEkf::memory_bytes() const {
                                stale) +
              p.rows.size() * (sizeof(double) * 2 * area_start_covariance_.cols() + 64);
     if (p.next_columns) bytes += sizeof(double) * static_cast<size_t>(p.next_columns->size());
+    bytes += p.near_stale.size() * (sizeof(double) * 2 * p.stale_rows.size() + 64);
   }
   return bytes;
 }

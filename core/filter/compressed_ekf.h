@@ -111,8 +111,10 @@ class CompressedEkf : public SlamFilter {
     Eigen::MatrixXd c_stale;                     // C(stale_rows).
     Eigen::MatrixXd psi_c_stale;                 // psi C(stale_rows)^T.
     Eigen::MatrixXd stale;                       // S(:, stale_rows), by the pass's thread:
-    std::future<void> stale_copied;              // read it after this.
-    std::future<Eigen::MatrixXd> pass;           // Gives C' from the whole map.
+    std::future<void> stale_copied;              // read it after this;
+    // S's rows of the rest near the area, copied before the pass: read without waiting.
+    std::unordered_map<int64_t, Eigen::Matrix<double, 2, Eigen::Dynamic>> near_stale;
+    std::future<Eigen::MatrixXd> pass;             // Gives C' from the whole map.
     std::optional<Eigen::MatrixXd> next_columns;   // C', once the pass is done.
     std::vector<LandmarkEstimate> rest_estimates;  // The rest's, after the pass (by it).
     bool published = false;                        // The rest's estimates given to watchers.
@@ -169,6 +171,7 @@ class CompressedEkf : public SlamFilter {
   size_t whole_bytes_ = 0;
   // Last: it goes first, waiting for a pass that writes whole_.
   mutable std::unique_ptr<Pending> pending_;
+  std::unique_ptr<Pending> retired_;  // The last one, for the next pass to free.
 };
 
 }  // namespace rsp::core

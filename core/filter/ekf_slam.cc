@@ -894,6 +894,18 @@ Eigen::MatrixXd EkfSlam::CovarianceColumns(const std::vector<int>& columns) cons
   return out;
 }
 
+Eigen::MatrixXd EkfSlam::CovarianceBlock(const std::vector<int>& rows,
+                                         const std::vector<int>& columns) const {
+  assert(!motion_deferred_);
+  Eigen::MatrixXd out(rows.size(), columns.size());
+  for (size_t r = 0; r < rows.size(); ++r) {
+    for (size_t c = 0; c < columns.size(); ++c) {
+      out(r, c) = rows[r] >= columns[c] ? P_(rows[r], columns[c]) : P_(columns[c], rows[r]);
+    }
+  }
+  return out;
+}
+
 Eigen::MatrixXd EkfSlam::ColumnsOf(const std::vector<int64_t>& area) const {
   const std::vector<int> indices = AreaIndices(area);
   Eigen::MatrixXd C = CovarianceColumns(indices);

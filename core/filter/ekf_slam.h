@@ -151,8 +151,10 @@ class EkfSlam : public TeamFilter {
   // P(:, area's states) (the robot block and the landmarks `area`, in this order), its rows of
   // the area's own states zero: an area's C.
   Eigen::MatrixXd ColumnsOf(const std::vector<int64_t>& area) const;
-  // P(:, columns) for state indices; no deferred motion.
+  // P(:, columns) and P(rows, columns) for state indices; no deferred motion.
   Eigen::MatrixXd CovarianceColumns(const std::vector<int>& columns) const;
+  Eigen::MatrixXd CovarianceBlock(const std::vector<int>& rows,
+                                  const std::vector<int>& columns) const;
   // A new area's filter from this one (an area's, settled): the robot and the landmarks `ids`
   // (this filter's, or else `rest`'s) with mean x and covariance P (lower triangle read), the
   // models, identities and bookkeeping of the filters they come from, a fresh ledger.
