@@ -34,6 +34,7 @@ CompressedEkf::CompressedEkf(const PoseEstimate& initial,
     : whole_(initial, std::move(motion_model), noise, sensor, calibration, options),
       area_radius_m_(options.compressed.area_radius_m > 0 ? options.compressed.area_radius_m
                                                           : 3.0 * laser_max_range_m),
+      background_pass_flops_(options.compressed.background_pass_flops),
       view_m_(laser_max_range_m + options.compressed.view_margin_m),
       sensor_offset_(sensor.robot_T_sensor().translation()) {
   StartAreaFromWhole({});
@@ -153,6 +154,13 @@ void CompressedEkf::PublishRest() {
 
 void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   Settle();  // The last pass first: the whole map and C are current.
+  const double n = static_cast<double>(outside_.rows()),
+               n_area = static_cast<double>(outside_.cols());
+  if (n * n * n_area <= background_pass_flops_) {  // Cheaper here than on a thread.
+    AbsorbNow();
+    StartAreaFromWhole(also);
+    return;
+  }
   const Eigen::Vector2d center = SensorPosition();
   std::vector<int64_t> near = LandmarksNearSensor(area_radius_m_);
   near.insert(near.end(), also.begin(), also.end());

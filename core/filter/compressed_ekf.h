@@ -161,6 +161,7 @@ class CompressedEkf : public SlamFilter {
   std::vector<int64_t> removed_outside_;
   Eigen::Vector2d center_ = Eigen::Vector2d::Zero();  // The sensor where the area started.
   double area_radius_m_;
+  double background_pass_flops_;
   double view_m_;  // The laser's max range plus the view margin.
   double safe_distance_m_ = 0.0;
   Eigen::Vector2d sensor_offset_;                       // The sensor in the robot frame.

@@ -39,6 +39,7 @@ EkfOptions Compressed(double area_radius_m = 0.0) {
   EkfOptions options;
   options.compressed.enabled = true;
   options.compressed.area_radius_m = area_radius_m;
+  options.compressed.background_pass_flops = 0;  // Every pass in the background, as at scale.
   return options;
 }
 

@@ -37,6 +37,11 @@ struct EkfOptions {
     // A new area starts when a landmark outside it could be within the laser's max range plus
     // this of the sensor, m: so every landmark in view is the area's.
     double view_margin_m = 0.5;
+    // A global update whose pass costs more than this (N^2 n_A multiply-adds, N and n_A in
+    // states) runs in the background; a smaller one on the session's thread, where it is
+    // cheaper than a thread and the view's copies (Victoria Park's). 0: always in the
+    // background. Not in the config: the tests set it.
+    double background_pass_flops = 1e8;
   };
   Compressed compressed;
 
