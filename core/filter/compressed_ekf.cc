@@ -299,7 +299,9 @@ Eigen::Matrix<double, 2, Eigen::Dynamic> CompressedEkf::OutsideRow(const Outside
     const auto C = p.columns.middleRows<2>(l.old_row);
     of_area = C * p.phi_area.transpose();
     const auto near = p.near_stale.find(l.id);
-    if (near != p.near_stale.end()) {
+    if (p.stale_rows.empty()) {  // The new area holds none of the old rest.
+      of_rest.resize(2, 0);
+    } else if (near != p.near_stale.end()) {
       of_rest = near->second - C * p.psi_c_stale;
     } else {
       p.stale_copied.wait();
