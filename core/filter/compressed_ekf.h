@@ -156,6 +156,7 @@ class CompressedEkf : public SlamFilter {
   Eigen::MatrixXd outside_;
   Eigen::MatrixXd area_start_covariance_;  // P_AA(0).
   double moved_bound_ = 0.0;               // sqrt(theta^T P_AA(0) theta).
+  std::vector<int> changed_columns_;       // The ledger's, as of the last correction.
   std::vector<Outside> outside_landmarks_;
   std::unordered_map<int64_t, size_t> outside_index_;
   std::vector<int64_t> removed_outside_;

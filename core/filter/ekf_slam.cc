@@ -952,6 +952,19 @@ std::unique_ptr<EkfSlam> EkfSlam::NextArea(const std::vector<int64_t>& ids, cons
   return local;
 }
 
+std::vector<int> EkfSlam::AreaLedger::ChangedColumns() const {
+  std::vector<int> changed;
+  for (int j = 0; j < kRobot; ++j) changed.push_back(j);
+  for (int j = kRobot; j < static_cast<int>(phi.cols()); ++j) {
+    const auto column = phi.col(j);
+    const int nonzeros = static_cast<int>((column.array() != 0.0).count());
+    const bool as_extracted = theta(j) == 0.0 && psi.col(j).isZero(0.0) &&
+                              (nonzeros == 0 || (nonzeros == 1 && column.sum() == 1.0));
+    if (!as_extracted) changed.push_back(j);
+  }
+  return changed;
+}
+
 void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
                          const Eigen::VectorXd& moved,
                          const std::vector<int64_t>& removed_outside) {
@@ -959,11 +972,13 @@ void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
   const AreaLedger& ledger = *area.area_;
   const Eigen::MatrixXd& C = outside;  // Zero on the area's own rows: they stay as they are.
   const int n = dimension();
-  // The rest of the map, from the ledger.
+  // The rest of the map, from the ledger's changed columns (the others add exact zeros).
+  const std::vector<int> changed = ledger.ChangedColumns();
+  const Eigen::MatrixXd C_changed = C(Eigen::all, changed);
   x_.head(n) += moved;
   {
     auto P = P_.topLeftCorner(n, n);
-    LowerDowndate(P, C * ledger.psi, C);
+    LowerDowndate(P, C_changed * ledger.psi(changed, changed), C_changed);
   }
   // The area's states as they are now in this filter's rows: the robot, its landmarks where they
   // are, those it added after the last.
@@ -986,7 +1001,16 @@ void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
   }
   assert(std::is_sorted(row_of.begin(), row_of.end()));
   Reserve(end);
-  const Eigen::MatrixXd cross = C * ledger.phi.transpose();  // P(B, area now), n x m.
+  // P(B, area now) = C phi^T, n x m; an unchanged column of phi is a unit column (or zero).
+  Eigen::MatrixXd cross = C_changed * ledger.phi(Eigen::all, changed).transpose();
+  for (int j = 0, next = 0; j < static_cast<int>(ledger.phi.cols()); ++j) {
+    if (next < static_cast<int>(changed.size()) && changed[next] == j) {
+      ++next;
+      continue;
+    }
+    Eigen::Index row;
+    if (ledger.phi.col(j).cwiseAbs().maxCoeff(&row) != 0.0) cross.col(row) += C.col(j);
+  }
   for (int r = 0; r < m; ++r) {
     const int g = row_of[r];
     if (g >= n) {
