@@ -167,10 +167,16 @@ void EkfSlam::Correct(const Gain& PHt, const Llt& llt, const Innovation& nu,
   if (area_) {
     // The ledger, from the state before the update (Guivant & Nebot 2001, with V = L^-1 H phi):
     // theta += phi^T H^T S^-1 nu, psi += phi^T H^T S^-1 H phi, phi -= K H phi.
-    const Eigen::MatrixXd V = llt.matrixL().solve(apply_h(area_->phi));
-    area_->theta += V.transpose() * llt.matrixL().solve(nu);
-    area_->psi.noalias() += V.transpose() * V;
-    area_->phi.noalias() -= W * V;
+    // Over the columns H phi reaches (the others' V is zero: they stay as they are, exactly).
+    const Eigen::MatrixXd H_phi = apply_h(area_->phi);
+    std::vector<int> reached;
+    for (int j = 0; j < static_cast<int>(H_phi.cols()); ++j) {
+      if (!H_phi.col(j).isZero(0.0)) reached.push_back(j);
+    }
+    const Eigen::MatrixXd V = llt.matrixL().solve(H_phi(Eigen::all, reached));
+    area_->theta(reached) += V.transpose() * llt.matrixL().solve(nu);
+    area_->psi(reached, reached) += V.transpose() * V;
+    area_->phi(Eigen::all, reached) -= W * V;
   }
   x_.head(n) += PHt * llt.solve(nu);
   WrapHeadings();
