@@ -103,7 +103,7 @@ void CompressedEkf::AbsorbNow() {
   area_->SettleMotion();
   whole_.AbsorbArea(
       *area_, outside_,
-      outside_(Eigen::all, changed_columns_) * area_->area_ledger().theta(changed_columns_),
+      outside_(Eigen::all, changed_columns()) * area_->area_ledger().theta(changed_columns()),
       removed_outside_);
   removed_outside_.clear();
   changes_.all = true;  // The rest of the map moved with everything the area saw.
@@ -158,7 +158,7 @@ void CompressedEkf::PublishRest() {
 void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   Settle();  // The last pass first: the whole map and C are current.
   const double n = static_cast<double>(outside_.rows()),
-               changed = static_cast<double>(changed_columns_.size());
+               changed = static_cast<double>(changed_columns().size());
   if (n * n * changed <= background_pass_flops_) {  // Cheaper here than on a thread.
     AbsorbNow();
     StartAreaFromWhole(also);
@@ -194,7 +194,7 @@ void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   x.head<EkfSlam::kRobot>() = area_->state().head<EkfSlam::kRobot>();
   for (size_t k = 0; k < ids.size(); ++k) x.segment<2>(EkfSlam::kRobot + 2 * k) = positions[k];
   std::unique_ptr<EkfSlam> next = area_->NextArea(ids, whole_, x, P);
-  Eigen::VectorXd moved = outside_(Eigen::all, changed_columns_) * ledger.theta(changed_columns_);
+  Eigen::VectorXd moved = outside_(Eigen::all, changed_columns()) * ledger.theta(changed_columns());
 
   // What the rest's reads need while the pass runs.
   auto pending = std::make_unique<Pending>();
@@ -320,10 +320,9 @@ Eigen::Matrix<double, 2, Eigen::Dynamic> CompressedEkf::OutsideRow(const Outside
 }
 
 void CompressedEkf::AfterCorrection() {
-  changed_columns_ = area_->area_ledger().ChangedColumns();
-  const Eigen::VectorXd theta = area_->area_ledger().theta(changed_columns_);
-  moved_bound_ = std::sqrt(
-      std::max(0.0, theta.dot(area_start_covariance_(changed_columns_, changed_columns_) * theta)));
+  const Eigen::VectorXd theta = area_->area_ledger().theta(changed_columns());
+  moved_bound_ = std::sqrt(std::max(
+      0.0, theta.dot(area_start_covariance_(changed_columns(), changed_columns()) * theta)));
   // The nearest landmark of the rest, its exact mean computed only where its bound lets it be
   // the nearest: within the least upper bound.
   double least_upper = std::numeric_limits<double>::infinity();
@@ -421,8 +420,8 @@ Eigen::Vector2d CompressedEkf::OutsidePosition(const Outside& l) const {
   const Eigen::VectorXd& theta = area_->area_ledger().theta;
   // Unmoved (no correction since the area started): its row is not needed, nor waited for.
   if (theta.isZero(0.0)) return l.position;
-  return l.position +
-         OutsideRow(l)(Eigen::all, changed_columns_) * theta(changed_columns_);  // As landmarks().
+  return l.position + OutsideRow(l)(Eigen::all, changed_columns()) *
+                          theta(changed_columns());  // As landmarks().
 }
 
 std::vector<int64_t> CompressedEkf::LandmarksNearSensor(double radius) const {
@@ -483,10 +482,10 @@ Eigen::MatrixXd CompressedEkf::CurrentCovariance(const std::vector<int64_t>& ids
     if (where[k + 2 * j] < 0) C.middleRows<2>(~where[k + 2 * j]) = OutsideRow(*FindOutside(ids[j]));
   }
   WaitForGlobalUpdate();  // The rest's own covariance is the whole map's.
-  const Eigen::MatrixXd C_changed = C(Eigen::all, changed_columns_);
+  const Eigen::MatrixXd C_changed = C(Eigen::all, changed_columns());
   const Eigen::MatrixXd P_bb =
       whole_.CovarianceOf(whole_rows) -
-      C_changed * ledger.psi(changed_columns_, changed_columns_) * C_changed.transpose();
+      C_changed * ledger.psi(changed_columns(), changed_columns()) * C_changed.transpose();
   const Eigen::MatrixXd P_ba = C * phi.transpose();
   const int m = k + 2 * n;
   Eigen::MatrixXd P(m, m);
@@ -547,7 +546,7 @@ std::vector<LandmarkEstimate> CompressedEkf::landmarks() const {
   const EkfSlam::AreaLedger& ledger = area_->area_ledger();
   const bool moved = !ledger.theta.isZero(0.0) || !ledger.psi.isZero(0.0);
   // Over the ledger's changed columns only (the others add exact zeros).
-  const std::vector<int>& changed = changed_columns_;
+  const std::vector<int>& changed = changed_columns();
   const Eigen::MatrixXd C_changed = moved ? C(Eigen::all, changed).eval() : Eigen::MatrixXd();
   const Eigen::MatrixXd Cpsi =
       moved ? (C_changed * ledger.psi(changed, changed)).eval() : Eigen::MatrixXd();

@@ -123,6 +123,7 @@ class CompressedEkf : public SlamFilter {
 
   Eigen::Vector2d SensorPosition() const;
   bool InArea(int64_t id) const { return area_->has_landmark(id); }
+  const std::vector<int>& changed_columns() const { return area_->area_ledger().changed; }
   const Outside* FindOutside(int64_t id) const;
   // Starts an area around the sensor from the whole map (up to date) that also holds `also`.
   void StartAreaFromWhole(const std::vector<int64_t>& also);
@@ -156,7 +157,6 @@ class CompressedEkf : public SlamFilter {
   Eigen::MatrixXd outside_;
   Eigen::MatrixXd area_start_covariance_;  // P_AA(0).
   double moved_bound_ = 0.0;               // sqrt(theta^T P_AA(0) theta).
-  std::vector<int> changed_columns_;       // The ledger's, as of the last correction.
   std::vector<Outside> outside_landmarks_;
   std::unordered_map<int64_t, size_t> outside_index_;
   std::vector<int64_t> removed_outside_;

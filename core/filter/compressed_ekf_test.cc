@@ -294,6 +294,60 @@ TEST(CompressedEkfTest, TheRestIsGivenOnceItsBackgroundPassIsDone) {
 
 // Saved within an area and loaded into a new filter, both go on bit for bit alike: saved right
 // after a global update (its pass still running) and long after one.
+// The ledger's changed columns (ekf_slam.h AreaLedger::changed): the robot's and those of the
+// landmarks seen in the area, no others; every other column exactly as extracted; the same after
+// a removal and after the ledger is saved and read back. What lets the global update skip them.
+TEST(CompressedEkfTest, OnlyTheRobotAndTheLandmarksSeenInTheAreaChangeItsLedger) {
+  Drive drive(3);
+  Filters f;
+  for (int scan = 0; scan < 120; ++scan) drive.Step({&f.full});
+  const std::vector<int64_t> ids = f.full.landmark_ids();
+  Eigen::MatrixXd outside;
+  std::unique_ptr<EkfSlam> area = f.full.ExtractArea(ids, &outside);
+  std::map<int64_t, int> sightings;
+  for (const LandmarkEstimate& l : area->landmarks()) sightings[l.id] = l.sightings;
+  for (int scan = 0; scan < 15; ++scan) drive.Step({area.get()});
+  area->SettleMotion();
+  std::vector<int> seen;  // The extracted columns of the landmarks sighted since.
+  for (int k = 0; k < EkfSlam::kRobot; ++k) seen.push_back(k);
+  for (size_t j = 0; j < ids.size(); ++j) {
+    if (area->landmark(ids[j])->sightings > sightings[ids[j]]) {
+      seen.push_back(EkfSlam::kRobot + 2 * static_cast<int>(j));
+      seen.push_back(EkfSlam::kRobot + 2 * static_cast<int>(j) + 1);
+    }
+  }
+  const EkfSlam::AreaLedger& ledger = area->area_ledger();
+  EXPECT_EQ(ledger.changed, seen);
+  EXPECT_GT(seen.size(), EkfSlam::kRobot + 4);
+  EXPECT_LT(seen.size(), ledger.phi.cols() / 2);  // Most of the area was not seen.
+  auto expect_unchanged_as_extracted = [](const EkfSlam::AreaLedger& ledger) {
+    for (int j = 0; j < ledger.phi.cols(); ++j) {
+      if (std::binary_search(ledger.changed.begin(), ledger.changed.end(), j)) continue;
+      EXPECT_EQ(ledger.theta(j), 0.0) << j;
+      EXPECT_TRUE(ledger.psi.col(j).isZero(0.0)) << j;
+      EXPECT_LE((ledger.phi.col(j).array() != 0.0).count(), 1) << j;
+      EXPECT_TRUE(ledger.phi.col(j).isZero(0.0) || ledger.phi.col(j).sum() == 1.0) << j;
+    }
+  };
+  expect_unchanged_as_extracted(ledger);
+  // An unseen landmark removed: its column is zero, still unchanged; the others as they were.
+  const auto unseen = std::find_if(ids.begin(), ids.end(), [&](int64_t id) {
+    return area->landmark(id)->sightings == sightings[id];
+  });
+  ASSERT_NE(unseen, ids.end());
+  area->RemoveLandmark(*unseen);
+  EXPECT_EQ(area->area_ledger().changed, seen);
+  expect_unchanged_as_extracted(area->area_ledger());
+  StateWriter out;
+  ASSERT_TRUE(area->SaveState(&out));
+  area->SaveArea(&out);
+  std::unique_ptr<EkfSlam> loaded = f.full.ExtractArea(ids, &outside);
+  StateReader in(out.bytes());
+  ASSERT_TRUE(loaded->LoadState(&in).ok());
+  ASSERT_TRUE(loaded->LoadArea(&in));
+  EXPECT_EQ(loaded->area_ledger().changed, seen);
+}
+
 TEST(CompressedEkfTest, ASavedFilterGoesOnBitForBit) {
   for (const bool just_after : {true, false}) {
     Drive drive(5);

@@ -11,6 +11,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cassert>
+#include <numeric>
 
 #include "core/common/validate.h"
 
@@ -177,6 +178,7 @@ void EkfSlam::Correct(const Gain& PHt, const Llt& llt, const Innovation& nu,
     area_->theta(reached) += V.transpose() * llt.matrixL().solve(nu);
     area_->psi(reached, reached) += V.transpose() * V;
     area_->phi(Eigen::all, reached) -= W * V;
+    area_->Recheck(reached);
   }
   x_.head(n) += PHt * llt.solve(nu);
   WrapHeadings();
@@ -604,6 +606,7 @@ void EkfSlam::RemoveLandmark(int64_t landmark_id) {
     Eigen::MatrixXd& phi = area_->phi;
     if (tail > 0) phi.middleRows(i, tail) = phi.middleRows(i + 2, tail).eval();
     phi.conservativeResize(n - 2, Eigen::NoChange);
+    area_->Recheck(area_->changed);  // A column may have changed in the removed rows only.
   }
   const int slot = it->second;
   // A joined map's landmark may share a known id with the one it is fused into (JoinRobotMap).
@@ -954,21 +957,25 @@ std::unique_ptr<EkfSlam> EkfSlam::NextArea(const std::vector<int64_t>& ids, cons
   ledger.phi = Eigen::MatrixXd::Identity(m, m);
   ledger.psi = Eigen::MatrixXd::Zero(m, m);
   ledger.theta = Eigen::VectorXd::Zero(m);
+  for (int j = 0; j < kRobot; ++j) ledger.changed.push_back(j);
   local->area_ = std::move(ledger);
   return local;
 }
 
-std::vector<int> EkfSlam::AreaLedger::ChangedColumns() const {
-  std::vector<int> changed;
-  for (int j = 0; j < kRobot; ++j) changed.push_back(j);
-  for (int j = kRobot; j < static_cast<int>(phi.cols()); ++j) {
+void EkfSlam::AreaLedger::Recheck(const std::vector<int>& columns) {
+  std::vector<bool> is_changed(phi.cols(), false);
+  for (const int j : changed) is_changed[j] = true;
+  for (const int j : columns) {
     const auto column = phi.col(j);
     const int nonzeros = static_cast<int>((column.array() != 0.0).count());
     const bool as_extracted = theta(j) == 0.0 && psi.col(j).isZero(0.0) &&
                               (nonzeros == 0 || (nonzeros == 1 && column.sum() == 1.0));
-    if (!as_extracted) changed.push_back(j);
+    is_changed[j] = j < kRobot || !as_extracted;
   }
-  return changed;
+  changed.clear();
+  for (int j = 0; j < static_cast<int>(is_changed.size()); ++j) {
+    if (is_changed[j]) changed.push_back(j);
+  }
 }
 
 void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
@@ -979,7 +986,7 @@ void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
   const Eigen::MatrixXd& C = outside;  // Zero on the area's own rows: they stay as they are.
   const int n = dimension();
   // The rest of the map, from the ledger's changed columns (the others add exact zeros).
-  const std::vector<int> changed = ledger.ChangedColumns();
+  const std::vector<int>& changed = ledger.changed;
   const Eigen::MatrixXd C_changed = C(Eigen::all, changed);
   x_.head(n) += moved;
   {
@@ -1147,6 +1154,9 @@ bool EkfSlam::LoadArea(StateReader* in) {
       ledger.psi.cols() != m || ledger.theta.size() != m) {
     return false;
   }
+  std::vector<int> columns(m);
+  std::iota(columns.begin(), columns.end(), 0);
+  ledger.Recheck(columns);
   area_ = std::move(ledger);
   return true;
 }

@@ -179,12 +179,14 @@ class EkfSlam : public TeamFilter {
     Eigen::MatrixXd phi;       // P(area now, B) = phi P(area at extraction, B).
     Eigen::MatrixXd psi;       // P_BB now = P_BB(0) - C psi C^T.
     Eigen::VectorXd theta;     // x_B now = x_B(0) + C theta.
-    // The columns an update or the motion changed: the robot's (always) and those of the
-    // landmarks seen in the area. Every other column j is exactly as extracted (phi(:, j) a unit
-    // column, or zero once its landmark is removed; psi(:, j) and theta(j) zero), so the products
-    // with C skip it: O(N^2 t) for t changed columns instead of O(N^2 n_A). The same between
-    // two corrections (a prediction changes the robot's columns only).
-    std::vector<int> ChangedColumns() const;
+    // The columns an update or the motion changed, in order: the robot's (always) and those of
+    // the landmarks seen in the area. Every other column j is exactly as extracted (phi(:, j) a
+    // unit column, or zero once its landmark is removed; psi(:, j) and theta(j) zero), so the
+    // products with C skip it: O(N^2 t) for t changed columns instead of O(N^2 n_A). A
+    // prediction changes the robot's columns only.
+    std::vector<int> changed;
+    // Keeps `changed` exact for these columns (those a correction reached): O(n_A + m) each.
+    void Recheck(const std::vector<int>& columns);
   };
   const AreaLedger& area_ledger() const { return *area_; }
   // phi's rows for the given state rows of this (an area's) filter, the robot's with the
