@@ -20,8 +20,8 @@ namespace rsp::core {
 // reaches no landmark of B, every
 // prediction and correction touches A alone (an EkfSlam of A, O(n_A^2) per scan), and the
 // effect on B is accumulated in its ledger (phi, psi, theta: EkfSlam::AreaLedger). When one
-// can, a global update brings B up to date in one O(N^2 n_A) pass (EkfSlam::AbsorbArea) and a
-// new area starts around the sensor.
+// can, a global update brings B up to date in one O(N^2 t) pass (EkfSlam::AbsorbArea; t the
+// states the area saw) and a new area starts around the sensor.
 // A correction that names a landmark of B (a long-range or revisit match) starts a new area
 // that holds it first, so every update stays within the area: the estimate equals the full
 // EKF's after every global update (to rounding). Between them a landmark of B is read exactly
