@@ -126,8 +126,8 @@ struct Row {
   double mb_per_robot_hour;
   int sessions, watchers;
   double input_rate, update_rate;
-  double input_p50, input_p99, scan_p50, scan_p99;
-  double cpu_percent, cpu_ms_per_session_s, client_cpu_percent;
+  double input_p50, input_p99, scan_p50, scan_p99, scan_p999;
+  double cpu_percent, cpu_percent_per_robot, client_cpu_percent;
   double max_lag_s;
   uint64_t conflated;
   bool keeps_up;
@@ -504,8 +504,9 @@ Row Run(const std::string& server_path, const std::string& transport, const std:
   row.input_p99 = Percentile(input_latency, 0.99);
   row.scan_p50 = Percentile(scan_latency, 0.5);
   row.scan_p99 = Percentile(scan_latency, 0.99);
+  row.scan_p999 = Percentile(scan_latency, 0.999);
   row.cpu_percent = 100.0 * cpu / wall;
-  row.cpu_ms_per_session_s = 1000.0 * cpu / wall / sessions;
+  row.cpu_percent_per_robot = row.cpu_percent / sessions;  // The figure: % of a core.
   row.client_cpu_percent = 100.0 * client_cpu / wall;
   row.max_lag_s = max_lag_s;
   row.conflated = conflated;
@@ -588,10 +589,11 @@ int main(int argc, char** argv) {
       "its last) to a watcher receiving the update it caused (with scan_timing INTERPOLATE a "
       "scan also waits for the next odometry, 5.8 ms here); msgs/s in counts inputs.\n\n");
   std::printf(
-      "%9s %8s %6s %6s %10s %8s %8s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s %6s\n",
+      "%9s %8s %6s %6s %10s %8s %8s %10s %10s %10s %10s %10s %10s %10s %8s %12s %10s %8s %10s "
+      "%6s\n",
       "transport", "durable", "batch", "w rate", "MB/robot-h", "sessions", "watchers", "msgs/s in",
-      "upd/s out", "in p50 ms", "in p99 ms", "scan p50", "scan p99", "srv cpu%", "cpu ms/ses/s",
-      "client cpu%", "lag s", "conflated", "keeps");
+      "upd/s out", "in p50 ms", "in p99 ms", "scan p50", "scan p99", "scan p99.9", "srv cpu%",
+      "srv %/robot", "client cpu%", "lag s", "conflated", "keeps");
   auto split = [](const std::string& text) {
     std::vector<std::string> items;
     std::stringstream list(text);
@@ -619,12 +621,12 @@ int main(int argc, char** argv) {
             const Row r = Run(server_path, transport, durability, batch_ms, sessions, watchers,
                               pose_rate, watch_rate, phase_ms, seconds, idle_seconds, stream);
             std::printf(
-                "%9s %8s %6d %6g %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %8.1f "
-                "%12.2f %10.1f %8.3f %10llu %6s\n",
+                "%9s %8s %6d %6g %10.1f %8d %8d %10.0f %10.0f %10.2f %10.2f %10.2f %10.2f %10.2f "
+                "%8.1f %12.3f %10.1f %8.3f %10llu %6s\n",
                 r.transport.c_str(), r.durability.c_str(), r.batch_ms, r.watch_rate,
                 r.mb_per_robot_hour, r.sessions, r.watchers, r.input_rate, r.update_rate,
-                r.input_p50, r.input_p99, r.scan_p50, r.scan_p99, r.cpu_percent,
-                r.cpu_ms_per_session_s, r.client_cpu_percent, r.max_lag_s,
+                r.input_p50, r.input_p99, r.scan_p50, r.scan_p99, r.scan_p999, r.cpu_percent,
+                r.cpu_percent_per_robot, r.client_cpu_percent, r.max_lag_s,
                 static_cast<unsigned long long>(r.conflated), r.keeps_up ? "yes" : "NO");
             std::fflush(stdout);
           }
