@@ -292,8 +292,6 @@ TEST(CompressedEkfTest, TheRestIsGivenOnceItsBackgroundPassIsDone) {
   EXPECT_TRUE(f.compressed.TakeLandmarkChanges().given.empty());
 }
 
-// Saved within an area and loaded into a new filter, both go on bit for bit alike: saved right
-// after a global update (its pass still running) and long after one.
 // The ledger's changed columns (ekf_slam.h AreaLedger::changed): the robot's and those of the
 // landmarks seen in the area, no others; every other column exactly as extracted; the same after
 // a removal and after the ledger is saved and read back. What lets the global update skip them.
@@ -348,6 +346,8 @@ TEST(CompressedEkfTest, OnlyTheRobotAndTheLandmarksSeenInTheAreaChangeItsLedger)
   EXPECT_EQ(loaded->area_ledger().changed, seen);
 }
 
+// Saved within an area and loaded into a new filter, both go on bit for bit alike: saved right
+// after a global update (its pass still running) and long after one.
 TEST(CompressedEkfTest, ASavedFilterGoesOnBitForBit) {
   for (const bool just_after : {true, false}) {
     Drive drive(5);
