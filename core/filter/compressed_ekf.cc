@@ -101,10 +101,7 @@ void CompressedEkf::AbsorbNow() {
   changes_.removed.insert(changes_.removed.end(), area_changes.removed.begin(),
                           area_changes.removed.end());
   area_->SettleMotion();
-  whole_.AbsorbArea(
-      *area_, outside_,
-      outside_(Eigen::all, changed_columns()) * area_->area_ledger().theta(changed_columns()),
-      removed_outside_);
+  whole_.AbsorbArea(*area_, outside_, removed_outside_);
   removed_outside_.clear();
   changes_.all = true;  // The rest of the map moved with everything the area saw.
   ++global_updates_;
@@ -194,7 +191,7 @@ void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   x.head<EkfSlam::kRobot>() = area_->state().head<EkfSlam::kRobot>();
   for (size_t k = 0; k < ids.size(); ++k) x.segment<2>(EkfSlam::kRobot + 2 * k) = positions[k];
   std::unique_ptr<EkfSlam> next = area_->NextArea(ids, whole_, x, P);
-  Eigen::VectorXd moved = outside_(Eigen::all, changed_columns()) * ledger.theta(changed_columns());
+  const Eigen::VectorXd moved = ledger.Moved(outside_);  // Where the pass moves the rest.
 
   // What the rest's reads need while the pass runs.
   auto pending = std::make_unique<Pending>();
@@ -263,13 +260,12 @@ void CompressedEkf::GlobalUpdate(const std::vector<int64_t>& also) {
   std::promise<void> stale_copied;
   view->stale_copied = stale_copied.get_future();
   // S first (a gather of rows across the whole matrix: off this thread too), then the pass.
-  auto pass = [this, view, stale_copied = std::move(stale_copied), moved = std::move(moved),
-               removed, ids, rest_ids = std::move(rest_ids),
-               retired = std::move(retired_)]() mutable {
+  auto pass = [this, view, stale_copied = std::move(stale_copied), removed, ids,
+               rest_ids = std::move(rest_ids), retired = std::move(retired_)]() mutable {
     retired.reset();
     view->stale = whole_.CovarianceColumns(view->stale_rows);
     stale_copied.set_value();
-    whole_.AbsorbArea(*view->area, view->columns, moved, removed);
+    whole_.AbsorbArea(*view->area, view->columns, removed);
     for (const int64_t id : rest_ids) view->rest_estimates.push_back(*whole_.landmark(id));
     return whole_.ColumnsOf(ids);
   };

@@ -979,7 +979,6 @@ void EkfSlam::AreaLedger::Recheck(const std::vector<int>& columns) {
 }
 
 void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
-                         const Eigen::VectorXd& moved,
                          const std::vector<int64_t>& removed_outside) {
   assert(area.area_ && robots_ == 1 && !area.motion_deferred_);
   const AreaLedger& ledger = *area.area_;
@@ -988,7 +987,7 @@ void EkfSlam::AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
   // The rest of the map, from the ledger's changed columns (the others add exact zeros).
   const std::vector<int>& changed = ledger.changed;
   const Eigen::MatrixXd C_changed = C(Eigen::all, changed);
-  x_.head(n) += moved;
+  x_.head(n) += ledger.Moved(C);
   {
     auto P = P_.topLeftCorner(n, n);
     LowerDowndate(P, C_changed * ledger.psi(changed, changed), C_changed);

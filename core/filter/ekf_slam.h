@@ -37,9 +37,9 @@ struct EkfOptions {
     // A new area starts when a landmark outside it could be within the laser's max range plus
     // this of the sensor, m: so every landmark in view is the area's.
     double view_margin_m = 0.5;
-    // A global update whose pass costs more than this (N^2 n_A multiply-adds, N and n_A in
-    // states) runs in the background; a smaller one on the session's thread, where it is
-    // cheaper than a thread and the view's copies (Victoria Park's). 0: always in the
+    // A global update whose pass costs more than this (N^2 t multiply-adds, N the states and t
+    // the ledger's changed columns) runs in the background; a smaller one on the session's thread,
+    // where it is cheaper than a thread and the view's copies (Victoria Park's). 0: always in the
     // background. Not in the config: the tests set it.
     double background_pass_flops = 1e8;
   };
@@ -168,10 +168,11 @@ class EkfSlam : public TeamFilter {
   // Applies the deferred motion now (an area before it is written back).
   void SettleMotion() { ApplyDeferredMotion(); }
   // Writes an area back (its states, and those it added), the rest of the state brought up to
-  // date from its ledger: x_B += moved (C theta), P_BB -= C psi C^T, P_B,area = C phi^T (C =
-  // `outside`); then the area's removed landmarks and `removed_outside` go. O(n^2 n_area). The
-  // area is only read (settled beforehand), so others may read it meanwhile.
-  void AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside, const Eigen::VectorXd& moved,
+  // date from its ledger: x_B += C theta, P_BB -= C psi C^T, P_B,area = C phi^T (C =
+  // `outside`); then the area's removed landmarks and `removed_outside` go. O(n^2 t), t the
+  // ledger's changed columns. The area is only read (settled beforehand), so others may read it
+  // meanwhile.
+  void AbsorbArea(const EkfSlam& area, const Eigen::MatrixXd& outside,
                   const std::vector<int64_t>& removed_outside);
   // An area's ledger and original states, for the exact estimate of a landmark outside it.
   struct AreaLedger {
@@ -187,6 +188,10 @@ class EkfSlam : public TeamFilter {
     std::vector<int> changed;
     // Keeps `changed` exact for these columns (those a correction reached): O(n_A + m) each.
     void Recheck(const std::vector<int>& columns);
+    // C theta over the changed columns: how far the rest's means moved (C: its rows of P(:, A)).
+    Eigen::VectorXd Moved(const Eigen::MatrixXd& C) const {
+      return C(Eigen::all, changed) * theta(changed);
+    }
   };
   const AreaLedger& area_ledger() const { return *area_; }
   // phi's rows for the given state rows of this (an area's) filter, the robot's with the
